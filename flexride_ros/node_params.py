@@ -122,6 +122,13 @@ NODE_PARAMS: tuple[NodeParam, ...] = (
               "SCHED_FIFO priority of the stepping thread (1..99; 0 = normal scheduling). "
               "Needs CAP_SYS_NICE; if refused the node warns and keeps normal scheduling.",
               read_only=True, range=(0, 99)),
+    NodeParam("realtime.wakers", "int", 2,
+              "Stepping threads (scheduler = thread), pinned to distinct CPUs; the first free one "
+              "runs each due step, so a stall of one CPU does not delay the step. Capped at the "
+              "CPUs available; 1 = a single unpinned thread.", read_only=True, range=(1, 64)),
+    NodeParam("realtime.backup_delay", "float", 0.0003,
+              "How long after a step's deadline the i-th backup stepping thread wakes (x i) to do "
+              "the step if it is still not done.", "s", read_only=True, range=(0.0, 0.1)),
     NodeParam("progress", "bool", False,
               "Print a one-line status (sim time, rate, lateness, overruns, CPU, bounce) to "
               "stderr every diagnostics.period (used by `make run`).", read_only=True),

@@ -244,16 +244,35 @@ def test_publisher_stop_restart_and_second_publisher(tsim):
 # ----------------------------------------------------------------------------------------
 
 
+def _children(pid: int) -> list[int]:
+    out = []
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                with open(f"/proc/{d}/stat") as f:
+                    if int(f.read().rsplit(")", 1)[1].split()[1]) == pid:
+                        out.append(int(d))
+            except (OSError, IndexError, ValueError):
+                continue
+    return out
+
+
 def _listening_tcp(pid: int) -> list[str]:
-    """Local addresses (hex ip:port as in /proc/net/tcp*) of LISTEN sockets owned by pid."""
+    """Local addresses (hex ip:port as in /proc/net/tcp*) of LISTEN sockets owned by pid
+    or by its child processes (rerun runs in the node's output child process)."""
     inodes = set()
-    for fd in os.listdir(f"/proc/{pid}/fd"):
+    for p in [pid] + _children(pid):
         try:
-            link = os.readlink(f"/proc/{pid}/fd/{fd}")
+            fds = os.listdir(f"/proc/{p}/fd")
         except OSError:
             continue
-        if link.startswith("socket:["):
-            inodes.add(link[8:-1])
+        for fd in fds:
+            try:
+                link = os.readlink(f"/proc/{p}/fd/{fd}")
+            except OSError:
+                continue
+            if link.startswith("socket:["):
+                inodes.add(link[8:-1])
     out = []
     for table in ("/proc/net/tcp", "/proc/net/tcp6"):
         with open(table) as f:
@@ -286,9 +305,10 @@ def test_actuator_step_force_matches_batch_and_times_out(tmp_path):
     try:
         assert proc.wait_for_line("flexible model", 60), proc.text()
         assert client.wait_for(lambda: len(bvel) > 20, 30), proc.text()
-        # rerun serve listens on loopback only
+        # rerun serve listens on loopback only (the output child opens it within a few s)
+        assert client.wait_for(lambda: any(a.endswith(f":{port:04X}") for a in _listening_tcp(proc.proc.pid)),
+                               20), _listening_tcp(proc.proc.pid)
         addrs = _listening_tcp(proc.proc.pid)
-        assert any(a.endswith(f":{port:04X}") for a in addrs), addrs
         assert all(a.startswith("0100007F:") or a.startswith("00000000000000000000000001000000:")
                    for a in addrs), addrs
         pub = client.node.create_publisher(Float64, "actuator/front", 10)
@@ -455,6 +475,8 @@ def test_disk_full_mid_run_disables_recording_stepping_continues(tmp_path):
     d = next(d for d in diag if d[2].get("recording", "").startswith("disabled"))
     assert d[0] == 2 and "File too large" in d[2]["recording"], d          # level ERROR
     assert "failed and is disabled, stepping continues" in out, out
+    # the 400 kB limit is below the output ring's size: the in-process fallback writes
+    assert "output process unavailable" in out, out
     assert rc == 1 and _summary_numbers(out)["steps"] == 3000, out        # stepping went on
     assert "ERROR: record disabled" in out
     b = np.array(_times(path, ["bounce"])["bounce"])      # readable up to its last flush

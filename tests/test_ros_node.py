@@ -404,6 +404,28 @@ def test_cdr_encoders_round_trip():
     assert M.float64_cdr(-1.25) == serialize_message(Float64(data=-1.25))
 
 
+@pytest.mark.parametrize("n, frame", [(21, "base_link"), (2, "map"), (7, "a/very/long/frame_id_x")])
+def test_beam_marker_cdr_equals_rclpy_serialization(n, frame):
+    """The patched template decodes to the message rclpy would serialize, field for field.
+
+    (Not byte for byte: rclpy leaves CDR alignment padding uninitialized.)"""
+    from rclpy.serialization import deserialize_message, serialize_message
+    from visualization_msgs.msg import Marker
+    from flexride_ros.ros import messages as M
+    x = np.linspace(2.5, -2.5, n)
+    enc = M.BeamMarkerCdr(x, frame)
+    rng = np.random.default_rng(n)
+    for t_ns in (0, 1_000_000, 123 * 10**9 + 456_789_012):
+        z = rng.standard_normal(n) * 0.01
+        ref = serialize_message(M.fill_beam_marker(M.beam_marker_message(n), x.tolist(), z.tolist(), frame, t_ns))
+        got = enc.encode(t_ns, z)
+        assert len(got) == len(ref)
+        m = deserialize_message(got, Marker)
+        assert m == deserialize_message(ref, Marker)
+        assert m.header.frame_id == frame and m.type == Marker.LINE_STRIP and len(m.points) == n
+        assert [p.z for p in m.points] == z.tolist() and [p.x for p in m.points] == x.tolist()
+
+
 @pytest.mark.ros
 def test_wheels_and_lumped_mass_in_the_node(tmp_path):
     """Issue 5 models run in the node: the state carries the wheel DOFs and the recorded

@@ -170,9 +170,9 @@ class BeamShape:
         self.bend = np.asarray(deflection, float)
         self.x_marker = (length_m / 2.0 - np.asarray(x_m, float)).tolist()
 
-    def heights(self, q: np.ndarray, exaggeration: float) -> list[float]:
+    def heights(self, q: np.ndarray, exaggeration: float) -> np.ndarray:
         """Marker heights z (m) for generalized coordinates ``q``."""
-        return (self.rigid @ q + exaggeration * (self.bend @ q)).tolist()
+        return self.rigid @ q + exaggeration * (self.bend @ q)
 
 
 def beam_marker_message(n_points: int, ns: str = "flexride_beam") -> Marker:
@@ -197,6 +197,45 @@ def fill_beam_marker(m: Marker, x: Sequence[float], z: Sequence[float], frame_id
         p.x = xi
         p.z = zi
     return m
+
+
+class BeamMarkerCdr:
+    """``beam_marker`` as pre-serialized CDR: stamp and point heights patched into a template.
+
+    Building the 20-odd ``geometry_msgs/Point`` objects and converting them in ``publish``
+    cost ~40 us hot and ~300 us on a cold 1 kHz step (measured in the node), a spike every
+    ``marker.rate_hz`` period. Here a template made by :func:`beam_marker_message` is
+    serialized once by rclpy (so the layout is rclpy's own); :meth:`encode` writes the stamp
+    (the first 8 bytes after the CDR header: ``int32 sec, uint32 nanosec``) and the z of
+    every point (``points``: contiguous ``float64 x, y, z`` records, located in the template
+    by unique sentinel values) and returns bytes for ``Publisher.publish``. The frame id is
+    fixed per encoder (a change of ``marker.frame_id`` makes a new one).
+    """
+
+    def __init__(self, x: Sequence[float], frame_id: str, ns: str = "flexride_beam") -> None:
+        from rclpy.serialization import serialize_message
+
+        x = [float(v) for v in x]
+        n = len(x)
+        m = beam_marker_message(n, ns)
+        sentinel_z = [-1.2345678901234567e-301 * (i + 1) for i in range(n)]
+        fill_beam_marker(m, x, sentinel_z, frame_id, 0x5A5A5A5A * NS_PER_S + 0x1234567)
+        raw = bytearray(serialize_message(m))
+        rec = np.array([[xi, 0.0, zi] for xi, zi in zip(x, sentinel_z)], dtype="<f8").tobytes()
+        off = raw.find(rec)
+        if off < 0 or raw.find(rec, off + 1) >= 0 or raw[4:12] != struct.pack("<iI", 0x5A5A5A5A, 0x1234567):
+            raise RuntimeError("beam marker CDR template: layout not recognized")  # pragma: no cover
+        self.frame_id = frame_id
+        self._buf = raw
+        self._pts = np.frombuffer(raw, dtype="<f8", count=3 * n, offset=off).reshape(n, 3)
+        self._pts[:, 2] = 0.0
+
+    def encode(self, t_ns: int, z: np.ndarray) -> bytes:
+        """CDR bytes of the marker at sim time ``t_ns`` (ns) with point heights ``z`` (m)."""
+        sec, nsec = divmod(t_ns, NS_PER_S)
+        struct.pack_into("<iI", self._buf, 4, sec, nsec)
+        self._pts[:, 2] = z
+        return bytes(self._buf)
 
 
 def diagnostic_array(t_ns: int, name: str, hardware_id: str, level: bytes, message: str,
@@ -236,6 +275,6 @@ def float_list(values: Iterable[float]) -> list[float]:
 __all__ = [
     "NS_PER_S", "CDR_HEADER", "float64_cdr", "MultiArrayCdr", "JointStateCdr",
     "time_from_ns", "ns_from_time", "StateProjection", "BeamShape",
-    "beam_marker_message", "fill_beam_marker", "diagnostic_array", "diagnostic_values",
+    "beam_marker_message", "fill_beam_marker", "BeamMarkerCdr", "diagnostic_array", "diagnostic_values",
     "float_list",
 ]

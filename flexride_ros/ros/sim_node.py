@@ -429,6 +429,8 @@ class OutputWorker:
         self._t = np.zeros(self._cap, dtype=np.int64)
         self._u = np.zeros((self._cap, self._m))
         self._y = np.zeros((self._cap, ny))
+        for arr in (self._t, self._u, self._y):    # map the pages now, not on the stepping thread
+            arr.fill(0)
         self._sinks = tuple(sinks.items())
         self._period = float(period_s)
         self.produced = 0
@@ -659,10 +661,14 @@ class SimNode(Node):
         self._u_prev = (float(self._u[0]), float(self._u[1]))
         self._make_messages(v)
         self._make_interfaces(v)
-        self._recorder = None
-        self._rerun = None
+        self._record_spec: dict[str, Any] | None = None   # McapRecorder / RerunStreamer kwargs,
+        self._rerun_spec: dict[str, Any] | None = None    # run by the output child process
+        self._outproc: Any = None                          # recording.output_process.OutputProcess
         self._comfort = None
         self._worker: OutputWorker | None = None
+        self._outs: tuple[Any, ...] = ()                   # what each step is put into
+        self._inproc_sinks: dict[str, Callable] = {}       # fallback: MCAP / rerun on the thread
+        self._inproc_closers: dict[str, Callable] = {}
         self._files: list[str] = []
         self._output_errors: dict[str, str] = {}
         self._open_outputs(v)
@@ -680,11 +686,13 @@ class SimNode(Node):
         self.n_steps = int(round(dur * self.rate_hz)) if dur > 0 else 0
         self.timing = StepTiming(self.dt_ns, window=int(self.rate_hz * float(v["diagnostics.period"])) + 1)
         self._thread: threading.Thread | None = None
+        self._threads: list[threading.Thread] = []
+        self._step_lock = threading.Lock()   # one stepping thread at a time (realtime.wakers)
         self._timer = None
         self._t_origin_ns = 0
         self._t_done_ns = 0
         self._wall0 = self._cpu0 = 0.0
-        self._thread_cpu = 0.0
+        self._thread_cpu = [0.0]       # per stepping thread, s
         self._diag_prev: tuple[float, int, float] | None = None
         self._diag_counts_prev: tuple[int, ...] = (0, 0, 0, 0)
         self._started = False
@@ -791,6 +799,8 @@ class SimNode(Node):
             self._exaggeration = float(self._values["marker.exaggeration"])
         if "marker.frame_id" in names:
             self._frame_id = str(self._values["marker.frame_id"])
+            # encoded here (executor thread): the stepping thread only swaps the reference
+            self._c_marker = M.BeamMarkerCdr(self._beam.x_marker, self._frame_id)
 
     # ---- setup ---------------------------------------------------------------------------
     def _build_model(self, v: Mapping[str, Any]) -> None:
@@ -889,9 +899,9 @@ class SimNode(Node):
         xs = np.linspace(0.0, self._model.wheelbase, npts)
         self._beam = M.BeamShape(self._model.shape_matrix(xs), self._model.deflection_matrix(xs), xs,
                                  self._model.wheelbase)
-        self._m_marker = M.beam_marker_message(npts)
         self._exaggeration = float(v["marker.exaggeration"])
         self._frame_id = str(v["marker.frame_id"])
+        self._c_marker = M.BeamMarkerCdr(self._beam.x_marker, self._frame_id)
         self._marker_every = max(1, int(round(self.rate_hz / float(v["marker.rate_hz"]))))
         self._decim = int(v["publish_decimation"])
         self._publish_clock = bool(v["publish_clock"])
@@ -934,8 +944,7 @@ class SimNode(Node):
         self._diag_timer = self.create_timer(float(v["diagnostics.period"]), self._on_diagnostics)
 
     def _open_outputs(self, v: Mapping[str, Any]) -> None:
-        from ..recording.mcap_recorder import McapRecorder, RecordingError
-        from ..recording.rerun_stream import RerunStreamer
+        """Validate the output paths here; the output child process opens and writes the files."""
         from ..solver.statespace import state_space
         model, dm = self._model, self._dm
         if v["record.path"]:
@@ -954,29 +963,53 @@ class SimNode(Node):
             }
             try:
                 path = output_path(v["record.path"], "record.path")
-                self._recorder = McapRecorder(
-                    path, output_names=dm.output_names,
-                    dof_names=model.system.dof_names, station_positions=model.stations.tolist(),
+                self._record_spec = dict(
+                    path=path, output_names=list(dm.output_names),
+                    dof_names=list(model.system.dof_names), station_positions=model.stations.tolist(),
                     metadata=meta, flush_interval_s=float(v["record.flush_interval"]),
                     actuator_topics=self._actuated)
                 self._files.append(v["record.path"])
-            except (RecordingError, OSError, ValueError) as e:
-                self._output_errors["record"] = str(e)
-                self.get_logger().error(f"record.path: {e}; recording is disabled, stepping continues")
+            except (OSError, ValueError) as e:
+                self._output_failed_at_open("record", str(e))
         if v["rerun.mode"] != "off":
             try:
                 rpath = output_path(v["rerun.path"], "rerun.path") if v["rerun.mode"] == "save" else v["rerun.path"]
-                self._rerun = RerunStreamer(
-                    v["rerun.mode"], path=rpath, url=v["rerun.url"],
-                    rate_hz=float(v["rerun.rate_hz"]), output_names=dm.output_names,
+                self._rerun_spec = dict(
+                    mode=v["rerun.mode"], path=rpath, url=v["rerun.url"],
+                    rate_hz=float(v["rerun.rate_hz"]), output_names=list(dm.output_names),
                     stations_m=model.stations.tolist(), length_m=model.wheelbase,
                     exaggeration=float(v["marker.exaggeration"]))
                 if v["rerun.mode"] == "save":
                     self._files.append(v["rerun.path"])
-            except Exception as e:  # rerun raises assorted errors (ImportError, RuntimeError...)
-                self._output_errors["rerun"] = f"rerun.mode = {v['rerun.mode']}: {e}"
-                self.get_logger().error(f"rerun.mode = {v['rerun.mode']}: {e}; rerun is disabled, "
-                                        "stepping continues")
+            except (OSError, ValueError) as e:
+                self._output_failed_at_open("rerun", str(e))
+        if self._record_spec or self._rerun_spec:
+            from ..recording.output_process import OutputProcess, open_sinks
+            try:
+                # started now: its ~2 s of imports overlap the rest of the node's start
+                self._outproc = OutputProcess(dm.n_outputs, self._n_in, record=self._record_spec,
+                                              rerun=self._rerun_spec)
+                self._outproc.on_sink_error = self._on_output_failed
+            except OSError as e:
+                # e.g. RLIMIT_FSIZE below the ring's size, or no fork/exec allowed: same outputs,
+                # written by a thread of this process (more GIL contention with the stepping)
+                self.get_logger().warning(f"output process unavailable ({e}); MCAP / rerun are "
+                                          "written by a thread of this process")
+                self._inproc_sinks, self._inproc_closers = open_sinks(
+                    self._record_spec, self._rerun_spec, self._output_failed_at_open)
+
+    def _output_failed_at_open(self, name: str, message: str) -> None:
+        v = self._values
+        if name == "record":
+            self._output_errors["record"] = message
+            self.get_logger().error(f"record.path: {message}; recording is disabled, stepping continues")
+        else:
+            self._output_errors["rerun"] = f"rerun.mode = {v['rerun.mode']}: {message}"
+            self.get_logger().error(f"rerun.mode = {v['rerun.mode']}: {message}; rerun is disabled, "
+                                    "stepping continues")
+        path = v["record.path"] if name == "record" else v["rerun.path"]
+        if path in self._files:
+            self._files.remove(path)
 
     # ---- callbacks (executor thread) -----------------------------------------------------
     def _on_road(self, j: int, msg: Float64) -> None:
@@ -1041,9 +1074,14 @@ class SimNode(Node):
         response.message = self._reset_msg if ok else "reset not applied in time (stepping stalled)"
         return response
 
+    def _process_cpu_s(self) -> float:
+        """CPU time of this process and of its output child process (s)."""
+        child = self._outproc.child_cpu_s if self._outproc is not None else 0.0
+        return time.process_time() + getattr(self, "_child_cpu_s", child)
+
     def _on_diagnostics(self) -> None:
         now = time.monotonic()
-        cpu = time.process_time()
+        cpu = self._process_cpu_s()
         k = self._k
         prev = self._diag_prev
         self._diag_prev = (now, k, cpu)
@@ -1068,9 +1106,9 @@ class SimNode(Node):
         problems, errors = self._check_inputs(vals)
         errors += [f"{name} disabled: {m}" for name, m in self._output_errors.items()]
         vals["recording"] = ("disabled: " + self._output_errors["record"] if "record" in self._output_errors
-                             else ("on" if self._recorder is not None else "off"))
-        if self._worker is not None:
-            vals["output_backlog_steps"] = self._worker.backlog
+                             else ("on" if self._record_spec is not None else "off"))
+        if self._outproc is not None:
+            vals["output_backlog_steps"] = self._outproc.backlog
         rc = self._comfort
         if rc is not None:
             vals.update({"comfort_a_w_m_s2": rc.a_w, "comfort_mtvv_m_s2": rc.mtvv,
@@ -1156,10 +1194,12 @@ class SimNode(Node):
         sinks = self._make_sinks()
         if sinks:
             self._worker = OutputWorker(self._dm.n_outputs, sinks, n_inputs=self._n_in)
-            self._worker.on_sink_error = self._on_output_failed
+            self._worker.on_sink_error = lambda name, msg: self._on_output_failed(name, msg, False)
+        self._outs = tuple(w for w in (self._outproc, self._worker) if w is not None)
+        for w in self._outs:
             # step 0 (t = 0, the initial equilibrium) too, so that an offline replay of the
             # recorded inputs from static equilibrium reproduces the recorded outputs exactly
-            self._worker.put(0, self._stepper.last_input, self._stepper.outputs)
+            w.put(0, self._stepper.last_input, self._stepper.outputs)
         # A full (generation 2) garbage collection scans every object of the process (numpy,
         # scipy, rerun, DDS bindings: ~10^6) while holding the GIL, which stalled the stepping
         # thread for up to ~120 ms. Move everything allocated so far out of the collector's
@@ -1167,7 +1207,7 @@ class SimNode(Node):
         gc.collect()
         gc.freeze()
         self._wall0 = time.monotonic()
-        self._cpu0 = time.process_time()
+        self._cpu0 = self._process_cpu_s()
         self._t_origin_ns = time.monotonic_ns() + 2 * self.dt_ns
         if self._values["scheduler"] == "thread":
             prio = int(self._values["realtime.priority"])
@@ -1176,24 +1216,22 @@ class SimNode(Node):
                 # preempted by other processes, the FIFO stepping thread waits (priority
                 # inversion), so it runs FIFO one level below the stepping thread.
                 self._sched_fifo(prio - 1, "executor thread")
-            self._thread = threading.Thread(target=self._thread_main, name="flexride-step", daemon=True)
-            self._thread.start()
+            cpus = self._waker_cpus()
+            self._thread_cpu = [0.0] * len(cpus)
+            self._threads = [threading.Thread(target=self._thread_main, args=(i, c), daemon=True,
+                                              name=f"flexride-step{i}") for i, c in enumerate(cpus)]
+            self._thread = self._threads[0]
+            for t in self._threads:
+                t.start()
         else:
             period = int(self._values["timer.substeps"]) * self.dt
             self._timer = self.create_timer(period, self._on_timer)
 
     def _make_sinks(self) -> dict[str, Callable[[int, list, np.ndarray], Any]]:
-        """The output worker's sinks: record, rerun, comfort (each one disabled alone on error)."""
-        sinks: dict[str, Callable[[int, list, np.ndarray], Any]] = {}
-        rec = self._recorder
-        if rec is not None:
-            if self._actuated:
-                sinks["record"] = lambda t_ns, u, y: rec.record_step(t_ns, u[0], u[1], y, (u[2], u[3]))
-            else:
-                sinks["record"] = lambda t_ns, u, y: rec.record_step(t_ns, u[0], u[1], y)
-        if self._rerun is not None:
-            rr = self._rerun
-            sinks["rerun"] = lambda t_ns, u, y: rr.log(t_ns * 1e-9, u[0], u[1], y)
+        """Sinks of the in-process output thread: only comfort, which publishes (MCAP and
+        rerun run in the output child process, :mod:`flexride_ros.recording.output_process`,
+        unless it could not be started)."""
+        sinks: dict[str, Callable[[int, list, np.ndarray], Any]] = dict(self._inproc_sinks)
         if self._p_comfort is not None:
             from ..solver.comfort import RunningComfort
             self._comfort = rc = RunningComfort(float(self.rate_hz), "Wk")
@@ -1211,8 +1249,11 @@ class SimNode(Node):
             sinks["comfort"] = comfort_sink
         return sinks
 
-    def _on_output_failed(self, name: str, message: str) -> None:
-        """A worker sink failed (output worker thread): disable that output, report, go on."""
+    def _on_output_failed(self, name: str, message: str, at_open: bool = False) -> None:
+        """An output failed (reader / worker thread): disable that output, report, go on."""
+        if at_open:
+            self._output_failed_at_open(name, message)
+            return
         what = {"record": f"MCAP recording {self._values['record.path']!r}",
                 "rerun": f"rerun ({self._values['rerun.mode']})", "comfort": "comfort metrics"}[name]
         self._output_errors[name] = message
@@ -1230,37 +1271,89 @@ class SimNode(Node):
                                       f"({e}); normal scheduling")
             return False
 
-    def _set_priority(self) -> None:
+    def _set_priority(self, cpu: int | None = None) -> None:
         prio = int(self._values["realtime.priority"])
         sys.setswitchinterval(0.0005)   # a GIL holder yields within 0.5 ms (default 5 ms)
         if prio > 0:
             self._sched_fifo(prio, "stepping thread")
+        if cpu is not None:
+            try:
+                os.sched_setaffinity(0, {cpu})
+            except (OSError, AttributeError) as e:
+                self.get_logger().warning(f"realtime.wakers: cannot pin a stepping thread to CPU {cpu} ({e})")
 
-    def _thread_main(self) -> None:
-        self._set_priority()
+    def _waker_cpus(self) -> list[int | None]:
+        """One CPU per stepping thread (``realtime.wakers``, capped at the CPUs this process may use).
+
+        A single waker is not pinned; several are pinned to distinct CPUs, since the point is
+        that a stall of one virtual CPU (measured here: 0.2-0.8 % of 1 ms wakeups late by more
+        than a period, uncorrelated between the two vCPUs) does not stall the others.
+        """
+        n = int(self._values["realtime.wakers"])
+        try:
+            cpus = sorted(os.sched_getaffinity(0))
+        except (OSError, AttributeError):
+            cpus = list(range(os.cpu_count() or 1))
+        if n <= 1 or len(cpus) <= 1:
+            if n > 1:
+                self.get_logger().info(f"realtime.wakers: {n} requested, 1 CPU available; one stepping thread")
+            return [None]
+        return cpus[: min(n, len(cpus))]
+
+    def _thread_main(self, index: int = 0, cpu: int | None = None) -> None:
+        """A stepping thread: sleep to the next due step (+ ``index`` x ``realtime.backup_delay``), run every due step.
+
+        With ``realtime.wakers`` = N > 1 there are N of these, pinned to distinct CPUs; a
+        non-blocking step lock lets exactly one step at a time, so the steps stay strictly
+        sequential whatever thread runs them. Waker 0 wakes at the deadline; waker i at the
+        deadline + i x backup delay, finds the step already done (the usual case) and goes back
+        to sleep, or does it because waker 0 was stalled.
+        """
+        self._set_priority(cpu)
         period, origin = self.dt_ns, self._t_origin_ns
+        delay = int(round(index * float(self._values["realtime.backup_delay"]) * 1e9))
         n_end = self.n_steps
         timing_add = self.timing.add
         monotonic_ns, sleep = time.monotonic_ns, time.sleep
+        step_lock, stop = self._step_lock, self._stop
+        target = 1
         try:
-            while not self._stop.is_set():
-                k = self._k + 1
-                deadline = origin + k * period
-                now = monotonic_ns()
-                if deadline > now:
-                    sleep((deadline - now) * 1e-9)
-                self._step(k)
-                done = monotonic_ns()
-                timing_add(done - deadline)
-                self._t_done_ns = done
-                if k % 1000 == 0:
-                    self._thread_cpu = time.thread_time()
-                if n_end and k >= n_end:
+            while not stop.is_set():
+                k_next = max(self._k + 1, target)
+                if n_end and k_next > n_end:
                     break
+                wake = origin + k_next * period + delay
+                now = monotonic_ns()
+                if wake > now:
+                    sleep((wake - now) * 1e-9)
+                if stop.is_set():
+                    break
+                if not step_lock.acquire(blocking=False):
+                    target = k_next + 1        # another waker is stepping: aim at the next one
+                    continue
+                try:
+                    while not stop.is_set():
+                        k = self._k + 1
+                        deadline = origin + k * period
+                        if deadline > monotonic_ns() or (n_end and k > n_end):
+                            break
+                        self._step(k)
+                        done = monotonic_ns()
+                        timing_add(done - deadline)
+                        self._t_done_ns = done
+                        if k % 1000 == 0:
+                            self._thread_cpu[index] = time.thread_time()
+                        if n_end and k >= n_end:
+                            self.finished.set()
+                            break
+                finally:
+                    step_lock.release()
+                target = self._k + 1
         except Exception as e:  # surfaced in the summary and the exit code
             self._step_failed(e)
-        self._thread_cpu = time.thread_time()
-        self.finished.set()
+            stop.set()                         # the other wakers stop too
+        self._thread_cpu[index] = time.thread_time()
+        self.finished.set()                    # a waker only ends when stepping is over
 
     def _on_timer(self) -> None:
         """scheduler = timer: run every step whose deadline has passed."""
@@ -1323,10 +1416,10 @@ class SimNode(Node):
             y = self._stepper.step(front, rear)
         t_ns = k * self.dt_ns
         self._k = k
-        if self._worker is not None:
-            self._worker.put(t_ns, u, y)
-            if self._worker.error:
-                raise RuntimeError(self._worker.error)
+        for w in self._outs:
+            w.put(t_ns, u, y)
+            if w.error:
+                raise RuntimeError(w.error)
         if k % self._decim == 0:
             self._publish(k, t_ns, front, rear, y)
         else:
@@ -1368,16 +1461,15 @@ class SimNode(Node):
 
     def _publish_marker(self, t_ns: int) -> None:
         q = self._stepper.state[: self._nq]
-        z = self._beam.heights(q, self._exaggeration)
-        self._p_marker.publish(M.fill_beam_marker(self._m_marker, self._beam.x_marker, z,
-                                                  self._frame_id, t_ns))
+        self._p_marker.publish(self._c_marker.encode(t_ns, self._beam.heights(q, self._exaggeration)))
 
     # ---- shutdown ------------------------------------------------------------------------
     def stop(self) -> None:
         """Stop stepping (idempotent); waits for the stepping thread."""
         self._stop.set()
-        if self._thread is not None and self._thread is not threading.current_thread():
-            self._thread.join(timeout=5.0)
+        for t in self._threads:
+            if t is not threading.current_thread():
+                t.join(timeout=5.0)
         if self._timer is not None:
             self._timer.cancel()
         self.finished.set()
@@ -1388,21 +1480,25 @@ class SimNode(Node):
         if not self._closed:
             self._closed = True
             self._wall1 = time.monotonic()
-            self._cpu1 = time.process_time()
-            if self._worker is not None:
-                self._worker.close()
-                if self._worker.error:
-                    self.error = self.error or f"recording: {self._worker.error}"
-                if self._worker.backlog:
-                    self.error = self.error or f"recording: {self._worker.backlog} steps not written"
+            self._cpu1 = time.process_time()          # + the child's, once it has finished
+            for w in (self._worker, self._outproc):
+                if w is not None:
+                    w.close()
+                    if w.error:
+                        self.error = self.error or f"recording: {w.error}"
+                    if w.backlog and not w.error:
+                        self.error = self.error or f"recording: {w.backlog} steps not written"
+            for name, close in self._inproc_closers.items():
+                try:
+                    close()
+                except Exception as e:
+                    self.error = self.error or f"{name}: {e}"
+            if self._outproc is not None:
+                self._child_cpu_s = self._outproc.child_cpu_s
+                for name, msg in self._outproc.closed_report.get("errors", {}).items():
+                    self.error = self.error or f"{name}: {msg}"
             for name, msg in self._output_errors.items():
                 self.error = self.error or f"{name} disabled: {msg}"
-            for name, obj in (("record", self._recorder), ("rerun", self._rerun)):
-                if obj is not None:
-                    try:
-                        obj.close()
-                    except Exception as e:
-                        self.error = self.error or f"{name}: {e}"
         return self.summary()
 
     def achieved_rate_hz(self) -> float:
@@ -1413,7 +1509,8 @@ class SimNode(Node):
     def summary(self) -> RunSummary:
         t = self.timing
         end = getattr(self, "_wall1", time.monotonic())
-        cpu_end = getattr(self, "_cpu1", time.process_time())
+        cpu_end = (self._cpu1 + getattr(self, "_child_cpu_s", 0.0)) if hasattr(self, "_cpu1") \
+            else self._process_cpu_s()
         wall = max(end - self._wall0, 1e-9) if self._started else 0.0
         s = RunSummary(
             steps=t.count, sim_time_s=self._k * self.dt, wall_time_s=wall, rate_hz=self.rate_hz,
@@ -1422,7 +1519,7 @@ class SimNode(Node):
             late_p50_ms=t.run_percentile_ms(50), late_p99_ms=t.run_percentile_ms(99),
             late_max_ms=t.max_ns / 1e6 if t.count else math.nan,
             cpu_pct=100.0 * (cpu_end - self._cpu0) / wall if wall else math.nan,
-            step_thread_cpu_pct=100.0 * self._thread_cpu / wall if wall and self._thread else math.nan,
+            step_thread_cpu_pct=100.0 * sum(self._thread_cpu) / wall if wall and self._threads else math.nan,
             files=list(self._files), error=self.error)
         return s
 

@@ -19,8 +19,9 @@ Figures (printed, and written as JSON with ``--json``):
   the node exited), ``rss_peak_mb``;
 * ``rss_slope_mb_per_h``: least-squares slope of RSS against time over the samples after
   ``--warmup`` s of stepping (the first seconds allocate caches, DDS buffers and MCAP chunk
-  buffers once, and the node's preallocated 16384-row output ring is paged in by its first
-  wrap: ~4 MB over the first 16.4 s at 1 kHz, see :func:`default_warmup`);
+  buffers once; the output rings are paged in when they are made, and the warm-up still
+  covers one wrap of the 16384-row ring, see :func:`default_warmup`). RSS is the node's plus
+  its output child process's (the shared ring is counted in both);
 * ``steps`` vs ``expected_steps = duration * rate``; and the running *drift*: for each
   diagnostics report ``steps - rate * (t_wall - t_origin)``, where ``t_origin`` (the wall time
   of sim time 0) is estimated as the earliest ``t_wall - steps / rate`` over the reports
@@ -191,10 +192,11 @@ def ring_steps() -> int:
 def default_warmup(duration_s: float, rate_hz: float) -> float:
     """RSS-fit warm-up (s): ``max(min(60, duration / 4), ring fill time + 2 s)``.
 
-    The node's output ring (recording / rerun, :class:`~flexride_ros.ros.sim_node.OutputWorker`)
-    is preallocated with ``np.zeros``, whose pages the kernel maps on first write: RSS grows
-    by ~0.25 MB/s at 1 kHz until the ring has wrapped once (16384 steps = 16.4 s), then stays
-    flat.  That is not a leak, so the fit starts after it.  Capped below the duration.
+    The node's output rings (:class:`~flexride_ros.ros.sim_node.OutputWorker`,
+    :class:`~flexride_ros.recording.output_process.OutputProcess`) are paged in when made;
+    before they were, RSS grew by ~0.25 MB/s at 1 kHz until the ring had wrapped once
+    (16384 steps = 16.4 s), and the warm-up still spans one wrap to stay clear of any such
+    first-pass growth (not a leak).  Capped below the duration.
     """
     w = max(min(60.0, 0.25 * duration_s), ring_steps() / float(rate_hz) + 2.0)
     return min(w, 0.8 * duration_s)
@@ -376,9 +378,14 @@ def run_soak(*, duration_s: float = 3600.0, rate_hz: int = 1000, record: str | N
         nxt = time.monotonic()
         while proc.poll() is None:
             try:
-                samples.append((time.monotonic(), ps.memory_info().rss / 1e6))
+                rss = ps.memory_info().rss
             except psutil.Error:
                 break
+            try:      # + the output child process (MCAP / rerun); the shared ring counts twice
+                rss += sum(c.memory_info().rss for c in ps.children(recursive=True))
+            except psutil.Error:
+                pass
+            samples.append((time.monotonic(), rss / 1e6))
             now = time.monotonic()
             if now >= next_log and listener.reports:
                 _, k, ov = listener.reports[-1]

@@ -1,0 +1,193 @@
+"""The output child process: every row put reaches the MCAP file and the .rrd, in order.
+
+Real child processes, real files read back (no ROS needed).
+"""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("mcap")
+pytest.importorskip("mcap_ros2")
+
+from flexride_ros.recording import McapRecorder, read_messages  # noqa: E402
+from flexride_ros.recording.output_process import OutputProcess  # noqa: E402
+
+from test_mcap_recorder import STATIONS, output_names, synthetic  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _record_spec(path: Path, names: list[str], **kw) -> dict:
+    return {"path": str(path), "output_names": names, "dof_names": ["y", "theta", "eta_1", "eta_2"],
+            "station_positions": STATIONS.tolist(), "metadata": {"flexride.test": {"a": 1.5}}, **kw}
+
+
+def test_rows_reach_the_file_identical_to_an_in_process_recorder(tmp_path):
+    """Same rows through the child and through McapRecorder directly: the same messages."""
+    names = output_names()
+    n = 5000
+    u, y = synthetic(n, names)
+    out = OutputProcess(len(names), 2, record=_record_spec(tmp_path / "child.mcap", names))
+    for k in range(n):
+        out.put(k * 1_000_000, u[k], y[k])
+    out.close()
+    assert out.error == "" and out.sink_errors == {}, (out.error, out.sink_errors)
+    assert out.closed_report["consumed"] == n and out.backlog == 0
+    with McapRecorder(tmp_path / "direct.mcap", **{k: v for k, v in _record_spec(
+            tmp_path / "direct.mcap", names).items() if k != "path"}) as rec:
+        for k in range(n):
+            rec.record_step(k * 1_000_000, u[k, 0], u[k, 1], y[k])
+    a = list(read_messages(tmp_path / "child.mcap", decode=False))
+    b = list(read_messages(tmp_path / "direct.mcap", decode=False))
+    assert len(a) == 6 * n and a == b
+
+
+def test_ring_wraps_and_child_keeps_up(tmp_path):
+    """More rows than the ring holds, put at a steady pace: nothing lost, order kept."""
+    names = output_names()
+    n, cap = 3000, 256
+    u, y = synthetic(n, names)
+    out = OutputProcess(len(names), 2, record=_record_spec(tmp_path / "w.mcap", names), capacity=cap,
+                        period_s=0.002)
+    for k in range(n):
+        while out.backlog >= cap - 1:      # the producer here waits; the node never does
+            time.sleep(0.001)
+        out.put(k * 1_000_000, u[k], y[k])
+    out.close()
+    assert out.error == ""
+    t = [lt for topic, lt, _ in read_messages(tmp_path / "w.mcap", ["bounce"])]
+    assert t == [k * 1_000_000 for k in range(n)]
+    got = np.array([m.data for _, _, m in read_messages(tmp_path / "w.mcap", ["bounce"])])
+    np.testing.assert_array_equal(got, y[:, names.index("bounce")])
+
+
+def test_overflow_is_reported_not_silent(tmp_path):
+    names = output_names()
+    out = OutputProcess(len(names), 2, record=_record_spec(tmp_path / "o.mcap", names), capacity=8)
+    u, y = synthetic(100, names)
+    for k in range(100):           # the child needs ~1-2 s to start: the ring of 8 overflows
+        out.put(k * 1_000_000, u[k], y[k])
+    out.close()
+    assert "fell 8 steps behind" in out.error
+
+
+def test_open_failure_is_reported_with_the_path(tmp_path):
+    names = output_names()
+    got = []
+    bad = tmp_path / "file"
+    bad.write_text("x")
+    out = OutputProcess(len(names), 2, record=_record_spec(bad / "sub.mcap", names))
+    out.on_sink_error = lambda name, msg, at_open: got.append((name, msg, at_open))
+    u, y = synthetic(10, names)
+    for k in range(10):
+        out.put(k * 1_000_000, u[k], y[k])
+    out.close()
+    assert out.error == ""                       # the child itself ran fine
+    assert set(out.sink_errors) == {"record"} and str(bad) in out.sink_errors["record"]
+    assert got and got[0][0] == "record" and got[0][2] is True
+
+
+def test_rerun_sink_writes_a_verified_rrd(tmp_path):
+    pytest.importorskip("rerun")
+    names = output_names()
+    rrd = tmp_path / "r.rrd"
+    out = OutputProcess(len(names), 2, rerun={
+        "mode": "save", "path": str(rrd), "rate_hz": 30.0, "output_names": names,
+        "stations_m": STATIONS.tolist(), "length_m": 5.0})
+    u, y = synthetic(2000, names)
+    for k in range(2000):
+        out.put(k * 1_000_000, u[k], y[k])
+    out.close()
+    assert out.error == "" and out.sink_errors == {}
+    rerun_bin = Path(sys.executable).with_name("rerun")
+    r = subprocess.run([str(rerun_bin), "rrd", "verify", str(rrd)], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert out.child_cpu_s > 0
+
+
+_PARENT = textwrap.dedent("""
+    import sys, time, numpy as np
+    sys.path.insert(0, {tests!r})
+    from test_mcap_recorder import STATIONS, output_names, synthetic
+    from flexride_ros.recording.output_process import OutputProcess
+    names = output_names()
+    out = OutputProcess(len(names), 2, record={{"path": {path!r}, "output_names": names,
+        "dof_names": ["y"], "station_positions": STATIONS.tolist()}})
+    u, y = synthetic(3000, names)
+    for k in range(3000):
+        out.put(k * 1_000_000, u[k], y[k])
+        if k % 100 == 99:
+            time.sleep(0.01)
+    print("PUT", out.pid, flush=True)
+    time.sleep(60)
+""")
+
+
+def test_parent_killed_the_child_still_finishes_the_file(tmp_path):
+    """SIGKILL of the parent: the child sees EOF on its stdin, drains the ring, closes the file."""
+    path = tmp_path / "k.mcap"
+    code = _PARENT.format(tests=str(REPO / "tests"), path=str(path))
+    p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True, cwd=REPO)
+    line = p.stdout.readline()
+    assert line.startswith("PUT"), line
+    child = int(line.split()[1])
+    p.send_signal(signal.SIGKILL)
+    p.wait(timeout=10)
+    for _ in range(300):                     # the child finishes on its own
+        try:
+            os.kill(child, 0)
+        except ProcessLookupError:
+            break
+        time.sleep(0.1)
+    else:
+        pytest.fail("output child did not exit after its parent was killed")
+    from mcap.reader import make_reader
+    with open(path, "rb") as f:
+        summary = make_reader(f).get_summary()        # a summary: the file was finished
+    assert summary is not None and summary.statistics.message_count == 6 * 3000
+
+
+_FULL = textwrap.dedent("""
+    import json, resource, sys, time, numpy as np
+    sys.path.insert(0, {tests!r})
+    from test_mcap_recorder import STATIONS, output_names, synthetic
+    from flexride_ros.recording.output_process import OutputProcess
+    resource.setrlimit(resource.RLIMIT_FSIZE, (1_000_000, 1_000_000))   # inherited by the child
+    names = output_names()
+    out = OutputProcess(len(names), 2, capacity=256, period_s=0.002, record={{"path": {path!r},
+        "output_names": names, "dof_names": ["y"], "station_positions": STATIONS.tolist(),
+        "flush_interval_s": 0.05}})
+    got = []
+    out.on_sink_error = lambda name, msg, at_open: got.append([name, msg, at_open])
+    u, y = synthetic(40000, names)
+    for k in range(40000):
+        while out.backlog >= 255:
+            time.sleep(0.001)
+        out.put(k * 1_000_000, u[k], y[k])
+    out.close()
+    print(json.dumps({{"got": got, "error": out.error, "consumed": out.consumed}}))
+""")
+
+
+def test_write_failure_in_the_child_disables_the_sink_and_is_reported(tmp_path):
+    """A file size limit (EFBIG, like a full disk) hit mid-run: reported once, rows still drained."""
+    import json
+    path = tmp_path / "f.mcap"
+    r = subprocess.run([sys.executable, "-c", _FULL.format(tests=str(REPO / "tests"), path=str(path))],
+                       capture_output=True, text=True, timeout=300, cwd=REPO)
+    assert r.returncode == 0, r.stderr
+    d = json.loads(r.stdout.strip().splitlines()[-1])
+    assert d["error"] == "" and d["consumed"] == 40000            # the ring kept draining
+    assert len(d["got"]) == 1 and d["got"][0][0] == "record" and d["got"][0][2] is False
+    assert "File too large" in d["got"][0][1]
+    b = [t for _, t, _ in read_messages(path, ["bounce"])]          # readable up to its last flush
+    assert len(b) > 1000 and b == [k * 1_000_000 for k in range(len(b))]
