@@ -410,9 +410,12 @@ def test_cpu_hog_overruns_counted_no_drift_sigint_finishes(tmp_path):
 
 
 @pytest.mark.ros
-def test_sigkill_leaves_a_readable_mcap_and_loses_under_1s(tmp_path):
+def test_sigkill_of_the_node_the_output_process_still_finishes_the_mcap(tmp_path):
+    """SIGKILL cannot be caught, but the MCAP is written by the node's output child process:
+    it sees end of file on its stdin, drains the ring and finishes the file (summary and all).
+    Nothing the node stepped before the kill is lost."""
+    from mcap.reader import make_reader
     from rosgraph_msgs.msg import Clock
-    from flexride_ros.recording.mcap_recorder import complete_prefix_length
     path = tmp_path / "kill.mcap"
     dom = domain_id()
     proc = NodeProcess("flexride_ros.ros.sim_node", {"record.path": str(path), "rate_hz": 1000,
@@ -427,24 +430,37 @@ def test_sigkill_leaves_a_readable_mcap_and_loses_under_1s(tmp_path):
         assert proc.wait_for_line("flexible model", 60), proc.text()
         assert client.wait_for(lambda: last[0] > 0, 30)
         time.sleep(2.3)
+        children = _children(proc.proc.pid)
+        assert children, "no output child process"
         proc.proc.send_signal(signal.SIGKILL)
         assert proc.proc.wait(timeout=10) == -signal.SIGKILL
-        time.sleep(0.3)
         t_kill = last[0]
+        deadline = time.monotonic() + 30
+        while any(os.path.exists(f"/proc/{c}") and not _zombie(c) for c in children):
+            assert time.monotonic() < deadline, "output child did not finish"
+            time.sleep(0.05)
     finally:
         client.close()
         proc.stop()
     with open(path, "rb") as fh:
-        size = os.fstat(fh.fileno()).st_size
-        assert complete_prefix_length(fh) <= size
+        summary = make_reader(fh).get_summary()
+    assert summary is not None                          # finished: summary and indexes written
     times = _times(path)
     b = np.array(times["bounce"])
     assert b.size > 100 and np.array_equal(b, np.arange(b.size, dtype=np.int64) * 1_000_000)
     for topic in ("road/front", "state", "deflection"):
-        assert len(times[topic]) >= b.size - 1
+        assert len(times[topic]) == b.size
     lost = (t_kill - int(b[-1])) * 1e-9
-    print(f"\nSIGKILL at sim t = {t_kill * 1e-9:.3f} s: file readable to {b[-1] * 1e-9:.3f} s, lost {lost:.3f} s")
-    assert -0.01 <= lost <= 1.0, lost
+    print(f"\nSIGKILL at sim t >= {t_kill * 1e-9:.3f} s: file finished, last step {b[-1] * 1e-9:.3f} s")
+    assert lost <= 0.0, lost          # every step published before the kill was recorded
+
+
+def _zombie(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] == "Z"
+    except OSError:
+        return True
 
 
 def _fsize_limit(nbytes: int):

@@ -199,11 +199,15 @@ def _read_mcap(path):
 
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory):
-    """A 1 s run at 1 kHz on the built-in bump road with MCAP + rerun recording."""
+    """A 1 s run at 1 kHz on the built-in bump road with MCAP + rerun recording.
+
+    With a single stepping thread (``realtime.wakers`` 1); the ``sim`` fixture runs the default
+    two (topic road, reset and dynamic parameters stepped by either thread)."""
     tmp = tmp_path_factory.mktemp("rec")
     mcap_path, rrd_path = tmp / "run.mcap", tmp / "run.rrd"
     p = NodeProcess("flexride_ros.ros.sim_node", {
         "road.source": "bump", "road.speed": 10.0, "road.bump.start": 1.0, "duration": 1.0,
+        "realtime.wakers": 1,
         "record.path": str(mcap_path), "rerun.mode": "save", "rerun.path": str(rrd_path)},
         domain_id())
     rc = p.wait(timeout=90)

@@ -119,7 +119,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         f"  missed steps     {s.overruns} ({100 - on_time:.3f} %), on time {on_time:.3f} %  "
         f"[goal >= {GOAL_ON_TIME_PCT} %: {'PASS' if ok_time else 'FAIL'}]",
         f"  CPU              {s.cpu_pct:.1f} % of one core "
-        f"(stepping thread {s.step_thread_cpu_pct:.1f} %)  "
+        f"(stepping threads {s.step_thread_cpu_pct:.1f} %, MCAP/rerun process "
+        f"{s.output_process_cpu_pct:.1f} %)  "
         f"[goal <= {GOAL_CPU_PCT:g} %: {'PASS' if ok_cpu else 'FAIL'}]",
         f"  files            {', '.join(s.files) or 'none'}",
     ]), flush=True)

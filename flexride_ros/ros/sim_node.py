@@ -71,9 +71,12 @@ Input policy (documented contract; ``tests/test_node_faults.py`` checks it):
 * Paths from parameters: ``~`` is expanded; a directory is refused (clear error naming the
   parameter); missing parent directories of outputs are created; ``road.file`` must be an
   existing file (exit code 2 otherwise).
-* SIGINT / SIGTERM finish the MCAP file (summary written).  SIGKILL leaves it readable with
-  the stream reader (``read_messages``) up to the last flush: at most ``record.flush_interval``
-  (0.5 s) + the output worker period (10 ms) of sim time is lost (measured in the tests).
+* SIGINT / SIGTERM finish the MCAP file (summary written).  The files are written by the
+  output child process (below), which also finishes them when the node is killed with
+  SIGKILL: it sees end of file on its stdin, drains the ring and closes the MCAP, so every
+  step stepped before the kill is in a complete file (tested).  Were the child killed too,
+  the MCAP stays readable with the stream reader (``read_messages``) up to its last flush
+  (``record.flush_interval``, 0.5 s).
 
 Service ``reset`` (std_srvs/Trigger): back to static equilibrium for the current road input;
 sim time keeps running (it never jumps back).
@@ -104,18 +107,33 @@ late (bursty publishing), so the thread design is the default; the timer stays s
 
 Further measured choices (same bench):
 
-* MCAP recording and rerun run on an :class:`OutputWorker` thread fed through a ring: inside
-  the stepping thread a recorder chunk flush (up to 4 ms) and a rerun frame (1-6 ms) made
-  2.6-3 % of the steps overrun; off-thread 0.2-0.3 %.
+* MCAP recording and rerun: inside the stepping thread a recorder chunk flush (up to 4 ms) and
+  a rerun frame (1-6 ms) made 2.6-3 % of the steps overrun; on a writer thread of the node
+  0.2-0.8 % (99.24 % on time in a 60 s bench, 99.54 % with recording off: the writer's GIL
+  bursts delay the stepping thread).  They now run in a child process with its own GIL
+  (:mod:`flexride_ros.recording.output_process`), fed through a shared-memory ring; the
+  stepping thread's ``put`` is a copy into shared memory.  Only the comfort meter (it
+  publishes) stays on an in-process :class:`OutputWorker` thread, SCHED_FIFO below the
+  executor so that a preempted GIL holder cannot stall the stepping (29-61 ms stalls measured
+  while it ran at normal priority).
+* ``realtime.wakers`` = 2 (default): two stepping threads pinned to the two CPUs, the second
+  waking 0.3 ms after each deadline and stepping only if the first has not.  An empty
+  absolute-deadline sleep loop here (FIFO) misses 0.01-0.9 % of 1 ms deadlines (the virtual
+  CPU is not run in time); two such loops in two processes on the two CPUs missed 0.3 % and
+  0.16 % alone, 0 % together (20 s): the stalls are per CPU.  60 s bench, recording + rerun:
+  1 waker 99.41-99.51 % on time, CPU 23.5-26.6 % (3 runs); 2 wakers 99.80-99.85 %, CPU
+  28.8-30.2 % (2 runs): 2.5-3.4x fewer misses for ~4.5 % of a core (each wakeup of the
+  backup costs ~45 us of CPU on this VM).
+* ``beam_marker`` is pre-serialized too (:class:`~flexride_ros.ros.messages.BeamMarkerCdr`):
+  building the Point objects took ~300 us on a cold 1 kHz step, every marker period.
 * The per-step messages are published as pre-serialized CDR (``messages.py``): publishing
   the six per-step topics went from 33 to 12 us per step, total CPU from 25.7 % to 18 %.
   So every step is published (``publish_decimation`` = 1) and the 25 % budget still holds.
 * ``realtime.priority`` (SCHED_FIFO, used by the bench) and a 0.5 ms GIL switch interval cut
   overruns under load (3.2 % -> 0.09 % in the prototype); ``gc.freeze()`` at start removes
   the 30-120 ms full garbage collections of the ~10^5 objects loaded at startup.
-* 60 s bench (recording + rerun, FIFO 10): 1000.0 Hz achieved, CPU 22 % of one core, p50
-  0.13 ms, p99 0.86 ms; 99.2-99.7 % on time, the misses being bursts of up to ~100 ms
-  stalls from the loaded shared VM (a 30 s run on a quieter machine: 99.71 %, max 4.9 ms).
+* Neither design meets both goals of the issue here (>= 99.9 % on time, <= 25 % of a core;
+  ``flexride bench-node`` prints both, with the machine's own sleep-loop floor beside them).
 """
 from __future__ import annotations
 
@@ -423,7 +441,8 @@ class OutputWorker:
     """
 
     def __init__(self, ny: int, sinks: Mapping[str, Callable[[int, list, np.ndarray], Any]],
-                 capacity: int = 1 << 14, period_s: float = 0.01, n_inputs: int = 2) -> None:
+                 capacity: int = 1 << 14, period_s: float = 0.01, n_inputs: int = 2,
+                 priority: int = 0) -> None:
         self._cap = int(capacity)
         self._m = int(n_inputs)
         self._t = np.zeros(self._cap, dtype=np.int64)
@@ -433,6 +452,7 @@ class OutputWorker:
             arr.fill(0)
         self._sinks = tuple(sinks.items())
         self._period = float(period_s)
+        self._priority = int(priority)
         self.produced = 0
         self.consumed = 0
         self.error = ""
@@ -480,6 +500,13 @@ class OutputWorker:
                 pass
 
     def _run(self) -> None:
+        if self._priority > 0:
+            # a normal-priority GIL holder preempted by other processes stalls a FIFO stepping
+            # thread waiting for the GIL (priority inversion; measured: 29-61 ms stalls)
+            try:
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self._priority))
+            except (OSError, AttributeError):
+                pass
         try:
             while not self._stop.wait(self._period):
                 self._drain()
@@ -517,6 +544,7 @@ class RunSummary:
     late_max_ms: float = math.nan
     cpu_pct: float = math.nan
     step_thread_cpu_pct: float = math.nan
+    output_process_cpu_pct: float = math.nan   # the MCAP / rerun child (included in cpu_pct)
     files: list[str] = field(default_factory=list)
     error: str = ""
 
@@ -528,7 +556,8 @@ class RunSummary:
             f"{self.rate_hz:g} Hz; lateness p50 {self.late_p50_ms:.3f} ms, p99 "
             f"{self.late_p99_ms:.3f} ms, max {self.late_max_ms:.3f} ms; overruns "
             f"{self.overruns} ({self.on_time_pct:.3f} % on time); CPU {self.cpu_pct:.1f} % of "
-            f"one core (stepping thread {self.step_thread_cpu_pct:.1f} %); files written: {files}."
+            f"one core (stepping threads {self.step_thread_cpu_pct:.1f} %, output process "
+            f"{self.output_process_cpu_pct:.1f} %); files written: {files}."
             + (f" ERROR: {self.error}" if self.error else "")
         )
 
@@ -1193,7 +1222,9 @@ class SimNode(Node):
         self._started = True
         sinks = self._make_sinks()
         if sinks:
-            self._worker = OutputWorker(self._dm.n_outputs, sinks, n_inputs=self._n_in)
+            prio = int(self._values["realtime.priority"])
+            self._worker = OutputWorker(self._dm.n_outputs, sinks, n_inputs=self._n_in,
+                                        priority=prio - 2 if prio > 2 else 0)
             self._worker.on_sink_error = lambda name, msg: self._on_output_failed(name, msg, False)
         self._outs = tuple(w for w in (self._outproc, self._worker) if w is not None)
         for w in self._outs:
@@ -1520,6 +1551,8 @@ class SimNode(Node):
             late_max_ms=t.max_ns / 1e6 if t.count else math.nan,
             cpu_pct=100.0 * (cpu_end - self._cpu0) / wall if wall else math.nan,
             step_thread_cpu_pct=100.0 * sum(self._thread_cpu) / wall if wall and self._threads else math.nan,
+            output_process_cpu_pct=(100.0 * getattr(self, "_child_cpu_s", 0.0) / wall
+                                    if wall and self._outproc is not None else math.nan),
             files=list(self._files), error=self.error)
         return s
 
