@@ -203,7 +203,7 @@ NODE_PARAMS: tuple[NodeParam, ...] = (
     # --- comfort --------------------------------------------------------------------------
     NodeParam("comfort.rate_hz", "float", 2.0,
               "Publish rate of `comfort` (running ISO 2631-1 Wk a_w, MTVV, VDV of accel_cg, "
-              "computed on the output thread); 0 = off.", "Hz", read_only=True,
+              "computed in the output process); 0 = off.", "Hz", read_only=True,
               range=(0.0, 100.0)),
     # --- recording and viewing ------------------------------------------------------------
     NodeParam("record.path", "str", "",

@@ -360,14 +360,15 @@ def test_actuator_step_force_matches_batch_and_times_out(tmp_path):
     m_ = min(len(got), len(ref) - j)
     assert np.max(np.abs(got[i0:m_, 1] - ref[i0 + j:m_ + j, 1])) < TOL
     assert np.ptp(got[:, 0]) > 1e-3
-    # comfort (2 Hz): running Wk metrics of accel_cg from step 0, as RunningComfort offline
+    # comfort (2 Hz): snapshots of the running Wk metrics of accel_cg from step 0 (metered in
+    # the output process, published at the latest step it drained): each one equals
+    # RunningComfort offline after some step
     from flexride_ros.solver.comfort import RunningComfort
     acc = res.outputs[:, dm.index("accel_cg")]
     rc, ref_c = RunningComfort(RATE, "Wk"), []
     for i, a in enumerate(acc):
         rc.update(float(a))
-        if i % (RATE // 2) == 0:
-            ref_c.append((rc.a_w, rc.mtvv, rc.vdv))
+        ref_c.append((rc.a_w, rc.mtvv, rc.vdv))
     ref_c = np.array(ref_c)
     assert len(comfort) >= 3 and {lab for lab, _ in comfort} == {"a_w,mtvv,vdv"}
     for _, c in comfort:

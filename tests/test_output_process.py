@@ -191,3 +191,25 @@ def test_write_failure_in_the_child_disables_the_sink_and_is_reported(tmp_path):
     assert "File too large" in d["got"][0][1]
     b = [t for _, t, _ in read_messages(path, ["bounce"])]          # readable up to its last flush
     assert len(b) > 1000 and b == [k * 1_000_000 for k in range(len(b))]
+
+
+def test_comfort_metered_in_the_child_equals_the_offline_meter(tmp_path):
+    """The child's running Wk comfort meter on one output column: the snapshot read through
+    the seqlock equals RunningComfort fed the same column, after the last row."""
+    from flexride_ros.solver.comfort import RunningComfort
+    names = output_names()
+    n, i = 4000, names.index("accel_cg")
+    _, y = synthetic(n, names)
+    y[:, i] = 2.0 * np.sin(2 * np.pi * 5.0 * np.arange(n) / 1000.0)      # 5 Hz, in the Wk band
+    out = OutputProcess(len(names), 2, comfort={"fs_hz": 1000.0, "index": i})
+    assert out.comfort() is None                                      # nothing drained yet
+    for k in range(n):
+        out.put(k * 1_000_000, np.zeros(2), y[k])
+    out.close()
+    ref = RunningComfort(1000.0, "Wk")
+    for v in y[:, i]:
+        ref.update(float(v))
+    got = out.comfort()
+    assert got is not None and out.error == ""
+    np.testing.assert_allclose(got, (ref.a_w, ref.mtvv, ref.vdv), rtol=1e-12)
+    assert got[0] > 0.5

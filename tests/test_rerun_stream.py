@@ -172,3 +172,41 @@ def test_package_imports_without_mcap_rerun_rclpy():
     root = Path(__file__).resolve().parents[1]
     p = subprocess.run([sys.executable, "-c", code], cwd=root, capture_output=True, text=True, timeout=60)
     assert p.returncode == 0, p.stderr
+
+
+def scalar_rows(rrd: Path, entity: str) -> list[tuple[float, float]]:
+    """``(sim_time s, value)`` of every Scalars row of ``entity``, from ``rerun rrd print -vvv``."""
+    out = subprocess.run([str(RERUN), "rrd", "print", "-vvv", str(rrd)], capture_output=True,
+                         text=True, timeout=60, check=True).stdout
+    rows = []
+    for chunk in re.split(r"\nChunk\(", out):
+        if f" - {entity} - " not in chunk.split("\n", 1)[0]:
+            continue
+        for m in re.finditer(r"row_\S+\s+┆ (P\S+)\s+┆ \[([^\]]*)\]", chunk):
+            d = re.fullmatch(r"P(?:0D)?(?:T(?:(\d+)H)?(?:(\d+)M)?(?:([\d.]+)S)?)?", m.group(1))
+            assert d, m.group(1)
+            h, mi, sec = (float(g) if g else 0.0 for g in d.groups())
+            rows.append((3600 * h + 60 * mi + sec, float(m.group(2))))
+    return sorted(rows)
+
+
+@pytest.mark.skipif(not RERUN.exists(), reason="rerun CLI not installed")
+@pytest.mark.parametrize("batch", [1, 7])
+def test_batched_columns_hold_every_sample_exactly(tmp_path, batch):
+    """Samples sent in column batches: read back, every logged time and value is there
+    (including the partial batch that close() sends)."""
+    path = tmp_path / "b.rrd"
+    r = make("save", path=str(path), rate_hz=50.0, batch=batch)
+    sent = {"/bounce": [], "/road/front": []}
+    y = np.zeros(len(NAMES))
+    for k in range(1003):
+        t = k * 1e-3
+        y[0] = 0.01 * np.sin(7 * t) + 1e-4 * k
+        if r.log(t, -0.002 * k, 0.0, y):
+            sent["/bounce"].append((round(t, 9), float(y[0])))
+            sent["/road/front"].append((round(t, 9), -0.002 * k))
+    r.close()
+    assert len(sent["/bounce"]) % 7 != 0                 # a partial last batch
+    for entity, want in sent.items():
+        got = [(round(t, 9), v) for t, v in scalar_rows(path, entity)]
+        assert got == want, entity

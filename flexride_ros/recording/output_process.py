@@ -43,8 +43,9 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-_HEADER_WORDS = 8          # int64: produced, consumed, child CPU ns, child pid, reserved
-_PRODUCED, _CONSUMED, _CHILD_CPU_NS = 0, 1, 2
+_HEADER_WORDS = 16         # int64: produced, consumed, child CPU ns, comfort seq; float64 comfort
+_PRODUCED, _CONSUMED, _CHILD_CPU_NS, _COMFORT_SEQ = 0, 1, 2, 3
+_COMFORT = slice(4, 7)     # a_w, MTVV, VDV (float64 view of the header), guarded by the seq
 
 
 def _layout(capacity: int, n_inputs: int, ny: int) -> tuple[int, int, int, int]:
@@ -85,6 +86,9 @@ class OutputProcess:
     n_inputs : number of model inputs per step (road front, rear[, actuator forces]).
     record : keyword arguments of ``McapRecorder`` (``path`` included), or None.
     rerun : keyword arguments of ``RerunStreamer`` (``mode`` included), or None.
+    comfort : ``{"fs_hz": rate, "index": column of y}``: the child also runs an ISO 2631-1
+        Wk :class:`~flexride_ros.solver.comfort.RunningComfort` on that output, read with
+        :meth:`comfort`; or None.
     capacity : ring rows; at 1 kHz the default 2**15 lets the child fall 32 s behind (its
         start, ~2 s, included) before :attr:`error` is set.
     period_s : how often the child looks for new rows (s).
@@ -99,13 +103,15 @@ class OutputProcess:
     """
 
     def __init__(self, ny: int, n_inputs: int, *, record: Mapping[str, Any] | None = None,
-                 rerun: Mapping[str, Any] | None = None, capacity: int = 1 << 15,
-                 period_s: float = 0.01) -> None:
+                 rerun: Mapping[str, Any] | None = None, comfort: Mapping[str, Any] | None = None,
+                 capacity: int = 1 << 15,
+                 period_s: float = 0.05) -> None:
         self._cap, self._m, self._ny = int(capacity), int(n_inputs), int(ny)
         size = _layout(self._cap, self._m, self._ny)[3]
         self._fd = _shared_fd(size)
         self._mm = mmap.mmap(self._fd, size)
         self._hdr, self._t, self._u, self._y = _views(self._mm, self._cap, self._m, self._ny)
+        self._hdr_f = self._hdr.view(np.float64)
         for a in (self._t, self._u, self._y):   # fault every page in now: a flat RSS from the
             a.fill(0)                           # start, no page faults on the stepping thread
         self.produced = 0
@@ -113,10 +119,11 @@ class OutputProcess:
         self.sink_errors: dict[str, str] = {}
         self.on_sink_error: Callable[[str, str, bool], Any] | None = None
         self.closed_report: dict[str, Any] = {}
+        self._last_comfort: tuple[float, float, float] | None = None
         self._sinks = [name for name, spec in (("record", record), ("rerun", rerun)) if spec]
         spec = {"fd": self._fd, "capacity": self._cap, "n_inputs": self._m, "ny": self._ny,
                 "period_s": float(period_s), "record": dict(record) if record else None,
-                "rerun": dict(rerun) if rerun else None}
+                "rerun": dict(rerun) if rerun else None, "comfort": dict(comfort) if comfort else None}
         r_fd, w_fd = os.pipe()
         spec["report_fd"] = w_fd
         env = dict(os.environ)
@@ -169,6 +176,23 @@ class OutputProcess:
         ~2 s, are not counted, as the node's own start-up is not), updated every poll."""
         return int(self._hdr[_CHILD_CPU_NS]) * 1e-9
 
+    def comfort(self) -> tuple[float, float, float] | None:
+        """``(a_w, MTVV, VDV)`` of the last drained step (a consistent snapshot), or None
+        before the first one (or without ``comfort``)."""
+        hdr, f = self._hdr, self._hdr_f
+        if hdr is None or f is None:
+            return self._last_comfort
+        for _ in range(1000):           # seqlock: retry while the child is writing (odd seq)
+            s0 = int(hdr[_COMFORT_SEQ])
+            if s0 % 2:
+                continue
+            vals = (float(f[4]), float(f[5]), float(f[6]))
+            if s0 == int(hdr[_COMFORT_SEQ]):
+                if s0:
+                    self._last_comfort = vals
+                return self._last_comfort
+        return self._last_comfort
+
     @property
     def pid(self) -> int:
         return self._proc.pid
@@ -211,6 +235,8 @@ class OutputProcess:
         if not self.closed_report and not self.error:
             self.error = "output process ended without its closing report"
         if self._mm is not None:
+            self.comfort()
+            self._hdr_f = None          # type: ignore[assignment]
             cpu = self.child_cpu_s
             self._hdr = np.array([self.produced, self.consumed, int(cpu * 1e9)] + [0] * (_HEADER_WORDS - 3),
                                  dtype=np.int64)    # keep the figures after unmapping
@@ -290,10 +316,17 @@ def child_main() -> int:
     size = _layout(cap, m, ny)[3]
     mm = mmap.mmap(int(spec["fd"]), size)
     hdr, t, u, y = _views(mm, cap, m, ny)
+    hdr_f = hdr.view(np.float64)
     _ = int(t.sum()) + float(u.sum()) + float(y.sum())   # map every page now (flat RSS)
     sinks, closers = open_sinks(spec.get("record"), spec.get("rerun"),
                                 lambda name, msg: report(event="open_failed", name=name, message=msg))
     errors: dict[str, str] = {}
+    rc = None
+    if spec.get("comfort"):
+        from ..solver.comfort import RunningComfort
+        rc = RunningComfort(float(spec["comfort"]["fs_hz"]), "Wk")
+        i_acc = int(spec["comfort"]["index"])
+        sinks["comfort"] = lambda tn, ui, yi: rc.update(yi.item(i_acc))
     period = float(spec["period_s"])
     consumed = int(hdr[_CONSUMED])
     cpu0 = time.process_time_ns()       # report the running cost, not the start-up imports
@@ -315,6 +348,11 @@ def child_main() -> int:
             if n % 256 == 255:
                 hdr[_CONSUMED] = consumed
         hdr[_CONSUMED] = consumed
+        if rc is not None and "comfort" in sinks and consumed:
+            seq = int(hdr[_COMFORT_SEQ])
+            hdr[_COMFORT_SEQ] = seq + 1                  # odd: being written
+            hdr_f[4], hdr_f[5], hdr_f[6] = rc.a_w, rc.mtvv, rc.vdv
+            hdr[_COMFORT_SEQ] = seq + 2
         hdr[_CHILD_CPU_NS] = time.process_time_ns() - cpu0
         if stopping:
             break

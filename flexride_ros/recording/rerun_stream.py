@@ -79,6 +79,7 @@ class RerunStreamer:
         rigid_scale: float = 1.0,
         application_id: str = "flexride",
         recording_id: str | None = None,
+        batch: int | None = None,
     ) -> None:
         if mode not in RERUN_MODES:
             raise ValueError(f"rerun.mode must be one of {', '.join(RERUN_MODES)}; got {mode!r}")
@@ -118,10 +119,24 @@ class RerunStreamer:
         self._A[:, 1] = -rigid_scale * (x - self.length_m / 2)
         self._A[:, 2] = 0.0
         self._A[:, 3:] = -exaggeration * np.eye(S)
-        self._pts = np.empty((S, 2))
-        self._pts[:, 0] = x
-        self._road = np.array([[0.0, 0.0], [self.length_m, 0.0]])
         self._rigid_scale = float(rigid_scale)
+        # Samples are sent in columns (``send_columns``), ``batch`` at a time: 7 ``log`` calls
+        # per sample cost ~460 us (~1.4 % of a core at 30 Hz, ~5.7 % with rerun's threads in
+        # the output process); a column send of a batch costs about what one log does.
+        # Default: 0.5 s of samples when saving, 0.1 s for a live viewer.
+        if batch is None:
+            batch = max(1, int(round(self.rate_hz * (0.5 if mode == "save" else 0.1))))
+        if int(batch) < 1:
+            raise ValueError(f"batch must be >= 1, got {batch!r}")
+        B = self.batch = int(batch)
+        self._bt = np.zeros(B)
+        self._bv = np.zeros((B, 3))            # bounce, pitch, deflection_mid
+        self._bu = np.zeros((B, 2))            # road front, rear
+        self._bshape = np.zeros((B, S, 2))
+        self._bshape[:, :, 0] = x
+        self._broad = np.zeros((B, 2, 2))
+        self._broad[:, 1, 0] = self.length_m
+        self._bn = 0
 
         if mode == "off":
             return
@@ -235,7 +250,8 @@ class RerunStreamer:
         """Log one step at sim time ``t_s`` (s) if due; road inputs in m. Returns True if logged.
 
         At most ``rate_hz`` samples per second of sim time. A sim time going backwards
-        (reset) restarts the throttle.
+        (reset) restarts the throttle. Samples are buffered and sent ``batch`` at a time
+        (:meth:`flush` and :meth:`close` send the rest).
         """
         if t_s < self._next_t and t_s >= self._last_t:
             self._last_t = t_s
@@ -246,25 +262,43 @@ class RerunStreamer:
         nxt = self._next_t + self._period
         self._next_t = nxt if t_s < nxt < t_s + self._period else t_s + self._period
         self._last_t = t_s
-        rr, s = self._rr, self._stream
         buf = self._ybuf
         buf[: self._ny] = y
         v = buf.take(self._gather)
-        s.set_time(TIMELINE, duration=t_s)
-        s.log("bounce", rr.Scalars(v[0]))
-        s.log("pitch", rr.Scalars(v[1]))
-        s.log("deflection_mid", rr.Scalars(v[2]))
-        s.log("road/front", rr.Scalars(front))
-        s.log("road/rear", rr.Scalars(rear))
-        pts = self._pts
-        pts[:, 1] = self._A @ v
-        s.log("beam/shape", rr.LineStrips2D([pts]))
-        road = self._road
-        road[0, 1] = -self._rigid_scale * front
-        road[1, 1] = -self._rigid_scale * rear
-        s.log("beam/road", rr.Points2D(road))
+        i = self._bn
+        self._bt[i] = t_s
+        self._bv[i] = v[:3]
+        self._bu[i, 0] = front
+        self._bu[i, 1] = rear
+        self._bshape[i, :, 1] = self._A @ v
+        self._broad[i, 0, 1] = -self._rigid_scale * front
+        self._broad[i, 1, 1] = -self._rigid_scale * rear
+        self._bn = i + 1
+        if self._bn == self.batch:
+            self._send_batch()
         self.logged += 1
         return True
+
+    def _send_batch(self) -> None:
+        """Send the buffered samples as columns on the ``sim_time`` timeline."""
+        n, self._bn = self._bn, 0
+        if n == 0 or self._stream is None:
+            return
+        rr, s = self._rr, self._stream
+        idx = [rr.TimeColumn(TIMELINE, duration=self._bt[:n].copy())]
+        for j, name in enumerate(("bounce", "pitch", "deflection_mid")):
+            s.send_columns(name, indexes=idx, columns=rr.Scalars.columns(scalars=self._bv[:n, j].copy()))
+        s.send_columns("road/front", indexes=idx, columns=rr.Scalars.columns(scalars=self._bu[:n, 0].copy()))
+        s.send_columns("road/rear", indexes=idx, columns=rr.Scalars.columns(scalars=self._bu[:n, 1].copy()))
+        s.send_columns("beam/shape", indexes=idx,
+                       columns=rr.LineStrips2D.columns(strips=list(self._bshape[:n].copy())))
+        s.send_columns("beam/road", indexes=idx,
+                       columns=rr.Points2D.columns(positions=self._broad[:n].reshape(-1, 2).copy()).partition([2] * n))
+
+    def flush(self) -> None:
+        """Send the samples buffered so far (a live viewer then shows them)."""
+        if not self._closed:
+            self._send_batch()
 
     # -- lifecycle -----------------------------------------------------------
 
@@ -276,7 +310,10 @@ class RerunStreamer:
         """Flush pending data (at most ``timeout_s``) and disconnect; finishes a saved .rrd. Idempotent."""
         if self._closed:
             return
-        self._closed = True
+        try:
+            self._send_batch()
+        finally:
+            self._closed = True
         s, self._stream = self._stream, None
         if s is None:
             return

@@ -1012,13 +1012,18 @@ class SimNode(Node):
                     self._files.append(v["rerun.path"])
             except (OSError, ValueError) as e:
                 self._output_failed_at_open("rerun", str(e))
-        if self._record_spec or self._rerun_spec:
+        comfort = ({"fs_hz": float(self.rate_hz), "index": dm.output_names.index("accel_cg")}
+                   if self._p_comfort is not None else None)
+        if self._record_spec or self._rerun_spec or comfort:
             from ..recording.output_process import OutputProcess, open_sinks
             try:
                 # started now: its ~2 s of imports overlap the rest of the node's start
                 self._outproc = OutputProcess(dm.n_outputs, self._n_in, record=self._record_spec,
-                                              rerun=self._rerun_spec)
+                                              rerun=self._rerun_spec, comfort=comfort)
                 self._outproc.on_sink_error = self._on_output_failed
+                if comfort:
+                    # the child meters; the executor publishes its latest snapshot
+                    self.create_timer(1.0 / float(v["comfort.rate_hz"]), self._publish_comfort)
             except OSError as e:
                 # e.g. RLIMIT_FSIZE below the ring's size, or no fork/exec allowed: same outputs,
                 # written by a thread of this process (more GIL contention with the stepping)
@@ -1026,6 +1031,20 @@ class SimNode(Node):
                                           "written by a thread of this process")
                 self._inproc_sinks, self._inproc_closers = open_sinks(
                     self._record_spec, self._rerun_spec, self._output_failed_at_open)
+
+    def _comfort_now(self) -> tuple[float, float, float] | None:
+        """``(a_w, MTVV, VDV)`` of accel_cg so far (m/s^2, m/s^2, m/s^1.75), or None."""
+        if self._comfort is not None:
+            rc = self._comfort
+            return (rc.a_w, rc.mtvv, rc.vdv)
+        if self._outproc is not None:
+            return self._outproc.comfort()
+        return None
+
+    def _publish_comfort(self) -> None:
+        vals = self._outproc.comfort() if self._outproc is not None else None
+        if vals is not None and "comfort" not in self._output_errors:
+            self._p_comfort.publish(self._c_comfort.encode(np.array(vals)))
 
     def _output_failed_at_open(self, name: str, message: str) -> None:
         v = self._values
@@ -1138,10 +1157,10 @@ class SimNode(Node):
                              else ("on" if self._record_spec is not None else "off"))
         if self._outproc is not None:
             vals["output_backlog_steps"] = self._outproc.backlog
-        rc = self._comfort
-        if rc is not None:
-            vals.update({"comfort_a_w_m_s2": rc.a_w, "comfort_mtvv_m_s2": rc.mtvv,
-                         "comfort_vdv_m_s175": rc.vdv})
+        cv = self._comfort_now()
+        if cv is not None:
+            vals.update({"comfort_a_w_m_s2": cv[0], "comfort_mtvv_m_s2": cv[1],
+                         "comfort_vdv_m_s175": cv[2]})
         if errors:
             level, msg = DiagnosticStatus.ERROR, "; ".join(errors + problems)
         elif problems:
@@ -1259,11 +1278,11 @@ class SimNode(Node):
             self._timer = self.create_timer(period, self._on_timer)
 
     def _make_sinks(self) -> dict[str, Callable[[int, list, np.ndarray], Any]]:
-        """Sinks of the in-process output thread: only comfort, which publishes (MCAP and
-        rerun run in the output child process, :mod:`flexride_ros.recording.output_process`,
-        unless it could not be started)."""
+        """Sinks of the in-process output thread, used only when the output child process
+        (:mod:`flexride_ros.recording.output_process`: MCAP, rerun, comfort) could not be
+        started."""
         sinks: dict[str, Callable[[int, list, np.ndarray], Any]] = dict(self._inproc_sinks)
-        if self._p_comfort is not None:
+        if self._p_comfort is not None and self._outproc is None:   # else the child meters
             from ..solver.comfort import RunningComfort
             self._comfort = rc = RunningComfort(float(self.rate_hz), "Wk")
             i_acc = self._dm.output_names.index("accel_cg")
