@@ -219,7 +219,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     mcap_path, rrd_path = out / f"{stamp}.mcap", out / f"{stamp}.rrd"
     ros_args = ["--ros-args", "-p", f"duration:={args.duration}", "-p", f"record.path:={mcap_path}",
                 "-p", "rerun.mode:=save", "-p", f"rerun.path:={rrd_path}", "-p", "progress:=true",
-                "-p", "realtime.priority:=10"]
+                "-p", "realtime.priority:=10", "-p", "realtime.lock_memory:=true"]
     if args.params:
         ros_args += ["--params-file", args.params]
     print(f"flexride run: {args.duration:g} s of the sim node on its default road -> {mcap_path}, {rrd_path}",

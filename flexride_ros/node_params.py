@@ -129,6 +129,10 @@ NODE_PARAMS: tuple[NodeParam, ...] = (
     NodeParam("realtime.backup_delay", "float", 0.0003,
               "How long after a step's deadline the i-th backup stepping thread wakes (x i) to do "
               "the step if it is still not done.", "s", read_only=True, range=(0.0, 0.1)),
+    NodeParam("realtime.lock_memory", "bool", False,
+              "mlockall(MCL_CURRENT | MCL_FUTURE) at start: no page of the node is paged out "
+              "and faulted back in while stepping. Needs CAP_IPC_LOCK or a large enough "
+              "RLIMIT_MEMLOCK; if refused the node warns and goes on.", read_only=True),
     NodeParam("progress", "bool", False,
               "Print a one-line status (sim time, rate, lateness, overruns, CPU, bounce) to "
               "stderr every diagnostics.period (used by `make run`).", read_only=True),

@@ -1,6 +1,6 @@
 """MCAP recording and rerun streaming in a child process, fed through a shared-memory ring.
 
-Why a process: the stepping thread of the sim node runs at 1 kHz with a period of 1 ms.
+Why a process: the stepping thread of the sim node runs at 1 kHz, a period of 1 ms.
 Encoding ~6 MCAP messages per step, closing 1 MiB chunks and logging rerun frames on a
 thread of the same process holds the GIL for bursts of 1-6 ms, and every burst that meets a
 deadline delays a step (``flexride bench-node``: 99.24 % of the steps on time with the
@@ -26,7 +26,9 @@ Protocol (all of it in this module):
 
 Sinks: ``record`` (:class:`~flexride_ros.recording.mcap_recorder.McapRecorder`) and
 ``rerun`` (:class:`~flexride_ros.recording.rerun_stream.RerunStreamer`), each given by its
-keyword arguments. Nothing here imports ROS.
+keyword arguments, and ``comfort`` (a running ISO 2631-1 Wk meter on one output column,
+whose latest ``(a_w, MTVV, VDV)`` the child writes to the header under a sequence lock after
+each drain; the node publishes it from its executor). Nothing here imports ROS.
 """
 from __future__ import annotations
 
@@ -290,6 +292,12 @@ def child_main() -> int:
     """Entry point of the child (``python -m flexride_ros.recording.output_process``)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    try:
+        # the writing can wait (the ring holds seconds); the node's normal-priority threads
+        # (DDS, whose mutexes the publishing stepping thread takes) should not wait for it
+        os.nice(10)
+    except OSError:
+        pass
     spec = json.loads(sys.stdin.buffer.readline() or b"{}")
     out = os.fdopen(int(spec["report_fd"]), "w", buffering=1)
     lock = threading.Lock()

@@ -76,6 +76,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                     help="SCHED_FIFO priority of the stepping thread (0 = normal), default 10")
     ap.add_argument("--wakers", type=int, default=2,
                     help="stepping threads pinned to distinct CPUs (realtime.wakers), default 2")
+    ap.add_argument("--no-lock-memory", action="store_true",
+                    help="do not mlockall the node's memory (realtime.lock_memory false)")
     ap.add_argument("--decimation", type=int, default=1,
                     help="publish the output topics every N-th step (1 = every step)")
     ap.add_argument("--no-record", action="store_true", help="no MCAP recording")
@@ -95,14 +97,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     os.makedirs(out, exist_ok=True)
     overrides = {"duration": float(a.duration), "rate_hz": int(a.rate), "scheduler": a.scheduler,
                  "timer.substeps": int(a.substeps), "realtime.priority": int(a.priority),
-                 "realtime.wakers": int(a.wakers),
+                 "realtime.wakers": int(a.wakers), "realtime.lock_memory": not a.no_lock_memory,
                  "publish_decimation": int(a.decimation)}
     if not a.no_record:
         overrides["record.path"] = os.path.join(out, "bench.mcap")
     if not a.no_rerun:
         overrides.update({"rerun.mode": "save", "rerun.path": os.path.join(out, "bench.rrd")})
     print(f"flexride bench-node: {a.duration:g} s at {a.rate} Hz, scheduler {a.scheduler}, "
-          f"priority {a.priority}, {a.wakers} waker(s), record {'off' if a.no_record else 'on'}, rerun "
+          f"priority {a.priority}, {a.wakers} waker(s), memory {'pageable' if a.no_lock_memory else 'locked'}, record {'off' if a.no_record else 'on'}, rerun "
           f"{'off' if a.no_rerun else 'save'}", flush=True)
     base = sleep_loop_baseline(a.rate, a.baseline, a.priority) if a.baseline > 0 else None
     code, s = run(["flexride-bench-node"], overrides=overrides, progress=not a.quiet)

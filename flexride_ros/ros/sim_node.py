@@ -118,12 +118,23 @@ Further measured choices (same bench):
   while it ran at normal priority).
 * ``realtime.wakers`` = 2 (default): two stepping threads pinned to the two CPUs, the second
   waking 0.3 ms after each deadline and stepping only if the first has not.  An empty
-  absolute-deadline sleep loop here (FIFO) misses 0.01-0.9 % of 1 ms deadlines (the virtual
-  CPU is not run in time); two such loops in two processes on the two CPUs missed 0.3 % and
-  0.16 % alone, 0 % together (20 s): the stalls are per CPU.  60 s bench, recording + rerun:
-  1 waker 99.41-99.51 % on time, CPU 23.5-26.6 % (3 runs); 2 wakers 99.80-99.85 %, CPU
-  28.8-30.2 % (2 runs): 2.5-3.4x fewer misses for ~4.5 % of a core (each wakeup of the
-  backup costs ~45 us of CPU on this VM).
+  absolute-deadline sleep loop here (FIFO) misses 0.1-1 % of 1 ms deadlines (the virtual
+  CPU is not run in time); two such loops in two processes on the two CPUs missed 0.29 % and
+  0.16 % alone, 0 % together (20 s): the stalls are per CPU.  In one process the GIL limits
+  the gain (a stall of the thread holding it stalls both).  60 s bench, recording + rerun,
+  final code (``flexride bench-node --wakers N``, alternating, 2026-12-14): 2 wakers
+  99.71 / 99.78 / 99.74 % on time, CPU 25.3 / 26.9 / 28.1 %; 1 waker 99.51 / 99.50 %, CPU
+  21.0 / 20.7 %; the sleep-loop floor in the same runs 99.53-99.88 %.  Earlier runs of the
+  same design: 2 wakers 99.58-99.85 %, CPU 23.1-26.0 %.  So 2 wakers halve the misses for
+  ~5 % of a core (a wakeup of the backup costs ~45 us of CPU on this VM).
+* ``realtime.lock_memory`` (mlockall, used by the bench and ``make run``): this VM runs DAMON
+  proactive reclaim (``kdamond``, action pageout); locking keeps the node's pages resident.
+  No effect was measurable beyond the run-to-run noise (locked 99.84 / 99.58 %, pageable
+  99.68 / 99.74 %), so it stays opt-in.
+* The output child runs at nice +10: its work can wait (the ring holds 32 s), the node's
+  DDS threads, whose locks the publishing stepping thread takes, should not.
+* rerun samples are sent in column batches (``send_columns``, 0.5 s of samples when saving):
+  the child's CPU went from 9.8 % to 6.4 % of a core (rerun alone 5.7 -> 2.2 %).
 * ``beam_marker`` is pre-serialized too (:class:`~flexride_ros.ros.messages.BeamMarkerCdr`):
   building the Point objects took ~300 us on a cold 1 kHz step, every marker period.
 * The per-step messages are published as pre-serialized CDR (``messages.py``): publishing
@@ -577,6 +588,18 @@ class _Decl:
     lo: float | None = None
     hi: float | None = None
     choices: tuple[str, ...] = ()
+
+
+def _status_kb(key: str) -> float:
+    """A ``/proc/self/status`` figure in kB (nan if unavailable)."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith(key + ":"):
+                    return float(line.split()[1])
+    except OSError:
+        pass
+    return math.nan
 
 
 def parameter_table() -> tuple[_Decl, ...]:
@@ -1256,6 +1279,8 @@ class SimNode(Node):
         # reach; what the run allocates later is young and cheap to scan.
         gc.collect()
         gc.freeze()
+        if self._values["realtime.lock_memory"]:
+            self._lock_memory()
         self._wall0 = time.monotonic()
         self._cpu0 = self._process_cpu_s()
         self._t_origin_ns = time.monotonic_ns() + 2 * self.dt_ns
@@ -1310,6 +1335,26 @@ class SimNode(Node):
         if name == "record" and self._values["record.path"] in self._files:
             self._files.remove(self._values["record.path"])
         self.get_logger().error(f"{what} failed and is disabled, stepping continues: {message}")
+
+    def _lock_memory(self) -> bool:
+        """mlockall(MCL_CURRENT | MCL_FUTURE): page-outs (this VM runs DAMON proactive reclaim)
+        and their faults, taken while a thread holds the GIL, stalled the stepping by up to
+        ~30 ms; an empty sleep loop, with few pages, never saw them."""
+        import ctypes
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            # MCL_ONFAULT (4, Linux >= 4.4): lock the pages in use and those touched later,
+            # without faulting in every reserved stack and arena (~1 GB with it off)
+            if libc.mlockall(1 | 2 | 4) == 0 or libc.mlockall(1 | 2) == 0:
+                self.get_logger().info(f"realtime.lock_memory: memory locked (resident "
+                                       f"{_status_kb('VmRSS') / 1024:.0f} MB)")
+                return True
+            err = ctypes.get_errno()
+            reason = os.strerror(err)
+        except (OSError, AttributeError) as e:
+            reason = str(e)
+        self.get_logger().warning(f"realtime.lock_memory: mlockall refused ({reason}); memory stays pageable")
+        return False
 
     def _sched_fifo(self, prio: int, what: str) -> bool:
         """SCHED_FIFO at ``prio`` for the calling thread (Linux: pid 0 = this thread)."""
