@@ -19,6 +19,12 @@ STATIONS = np.linspace(0.0, 4.0, 9)
 NAMES = (["bounce", "pitch", "bounce_velocity", "pitch_velocity", "eta_1", "eta_2", "deflection_mid"]
          + [f"deflection_{i}" for i in range(len(STATIONS))])
 SERIES = ["bounce", "pitch", "deflection_mid", "road/front", "road/rear"]
+try:
+    import rerun  # noqa: F401
+    HAVE_RERUN = True
+except ImportError:          # the solver installs without it (requirements.txt)
+    HAVE_RERUN = False
+needs_rerun = pytest.mark.skipif(not HAVE_RERUN, reason="rerun-sdk not installed")
 
 
 def make(mode: str, **kw) -> RerunStreamer:
@@ -78,6 +84,7 @@ def test_save_verify_and_entities(tmp_path):
     assert "sim_time" in vv
 
 
+@needs_rerun
 def test_throttle_counts_and_reset(tmp_path):
     r = make("save", path=str(tmp_path / "t.rrd"), rate_hz=30.0)
     n = run_steps(r, 10_000)  # 10 s of sim time at 1 kHz
@@ -100,6 +107,7 @@ def test_mode_validation_and_off():
     r.close()
 
 
+@needs_rerun
 def test_save_unwritable_path(tmp_path):
     blocker = tmp_path / "file"
     blocker.write_text("x")
@@ -108,6 +116,7 @@ def test_save_unwritable_path(tmp_path):
         make("save", path=str(bad))
 
 
+@needs_rerun
 def test_spawn_without_display_is_clear(monkeypatch):
     if not sys.platform.startswith("linux"):
         pytest.skip("display check is Linux only")
@@ -131,6 +140,7 @@ def _listening(port: int) -> list[str]:
             if c.status == psutil.CONN_LISTEN and c.laddr.port == port]
 
 
+@needs_rerun
 def test_serve_binds_loopback_only_and_connect(tmp_path):
     port = _free_port()
     server = make("serve", url=f"rerun+http://127.0.0.1:{port}/proxy")

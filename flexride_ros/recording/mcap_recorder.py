@@ -299,7 +299,7 @@ class McapRecorder:
         the summary), so the chunk rate sets the memory growth of a long recording: with
         1 MiB chunks the periodic flush (2 per second at 0.5 s) closes them, ~6.5 MB/h;
         64 KiB chunks closed ~8 per second at 1 kHz (~27 MB/h, measured by the soak).
-        Chunks are closed on the node's writer thread, never on the stepping thread.
+        Chunks are closed in the node's output process, never on the stepping thread.
     compression : ``"lz4"``, ``"zstd"``, ``"none"`` or ``"auto"`` (zstd, else lz4, else none).
     fsync : also ``os.fsync`` after each periodic flush (in a background thread so the
         caller never waits on the disk). A kill alone does not need it; a power loss does.

@@ -14,6 +14,10 @@ the goals: >= 99.9 % of the steps on time and <= 25 % of one core.
 priority: the timing floor of the machine itself (OS and hypervisor), printed beside the
 node's figures so that the two are compared in the same run.
     python -m flexride_ros.ros.bench_node --duration 10
+
+``--floor S`` measures only the machine: an empty sleep loop in one process per CPU, each
+pinned, all on the same deadlines; it prints the on-time share of each and of the earliest
+of them, the case for the two stepping threads (``realtime.wakers``).
 """
 from __future__ import annotations
 
@@ -22,7 +26,7 @@ import os
 import shutil
 import sys
 import tempfile
-from typing import Sequence
+from typing import Any, Sequence
 
 GOAL_ON_TIME_PCT = 99.9
 GOAL_CPU_PCT = 25.0
@@ -66,6 +70,52 @@ def sleep_loop_baseline(rate_hz: float, duration_s: float, priority: int = 0) ->
     return result
 
 
+def _floor_loop(cpu: int, origin_ns: int, n: int, period_ns: int, priority: int, out: Any) -> None:
+    """One pinned empty sleep loop (a child process of :func:`cpu_floor`): lateness per step."""
+    import time
+    import numpy as np
+    if priority > 0:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        except (OSError, AttributeError):
+            pass
+    os.sched_setaffinity(0, {cpu})
+    late = np.frombuffer(out.get_obj(), dtype=np.int64)
+    mono, sleep = time.monotonic_ns, time.sleep
+    for k in range(n):
+        d = origin_ns + k * period_ns
+        now = mono()
+        if d > now:
+            sleep((d - now) * 1e-9)
+        late[k] = mono() - d
+
+
+def cpu_floor(rate_hz: float, duration_s: float, priority: int = 10) -> dict[str, Any]:
+    """Empty absolute-deadline sleep loops in separate processes, one pinned to each CPU, on
+    the same deadlines: the misses of each, and of the earliest of them (what redundant
+    stepping threads on distinct CPUs could reach without a shared GIL)."""
+    import multiprocessing as mp
+    import time
+    import numpy as np
+    cpus = sorted(os.sched_getaffinity(0))
+    ctx = mp.get_context("spawn")
+    n, period = max(1, int(duration_s * rate_hz)), int(round(1e9 / rate_hz))
+    bufs = [ctx.Array("q", n) for _ in cpus]
+    origin = time.monotonic_ns() + int(3e9)            # after the children have started
+    procs = [ctx.Process(target=_floor_loop, args=(c, origin, n, period, priority, b)) for c, b in zip(cpus, bufs)]
+    for p in procs:
+        p.start()
+    for p in procs:
+        p.join()
+    late = np.array([np.frombuffer(b.get_obj(), dtype=np.int64) for b in bufs])
+    first = late.min(axis=0)
+    return {"cpus": cpus, "steps": n,
+            "on_time_pct": [100.0 * float(np.mean(x <= period)) for x in late],
+            "max_ms": [float(x.max()) / 1e6 for x in late],
+            "earliest_on_time_pct": 100.0 * float(np.mean(first <= period)),
+            "earliest_max_ms": float(first.max()) / 1e6}
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="flexride bench-node", description=__doc__.split("\n\n")[0])
     ap.add_argument("--duration", type=float, default=60.0, help="sim time to run (s), default 60")
@@ -89,7 +139,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--baseline", type=float, default=10.0,
                     help="s of an empty absolute-deadline sleep loop first, the machine's timing floor "
                          "(0 = skip), default 10")
+    ap.add_argument("--floor", type=float, default=0.0, metavar="S",
+                    help="only measure the machine: S s of empty sleep loops, one process pinned to "
+                         "each CPU, on the same deadlines (each alone and the earliest of them)")
     a = ap.parse_args(list(sys.argv[1:] if argv is None else argv))
+    if a.floor > 0:
+        f = cpu_floor(a.rate, a.floor, a.priority)
+        for c, on, mx in zip(f["cpus"], f["on_time_pct"], f["max_ms"]):
+            print(f"  CPU {c}: empty sleep loop {f['steps']} deadlines at {a.rate} Hz, on time {on:.3f} %, "
+                  f"max lateness {mx:.3f} ms")
+        print(f"  earliest of the {len(f['cpus'])} loops: on time {f['earliest_on_time_pct']:.3f} %, "
+              f"max lateness {f['earliest_max_ms']:.3f} ms")
+        return 0
 
     from .sim_node import run   # imports rclpy: keep --help fast and ROS-free
 

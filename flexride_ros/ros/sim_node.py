@@ -112,15 +112,17 @@ Further measured choices (same bench):
   0.2-0.8 % (99.24 % on time in a 60 s bench, 99.54 % with recording off: the writer's GIL
   bursts delay the stepping thread).  They now run in a child process with its own GIL
   (:mod:`flexride_ros.recording.output_process`), fed through a shared-memory ring; the
-  stepping thread's ``put`` is a copy into shared memory.  Only the comfort meter (it
-  publishes) stays on an in-process :class:`OutputWorker` thread, SCHED_FIFO below the
-  executor so that a preempted GIL holder cannot stall the stepping (29-61 ms stalls measured
-  while it ran at normal priority).
+  stepping thread's ``put`` is a copy into shared memory.  The comfort meter runs there too
+  (the executor publishes its snapshot).  Only if no child can be started do these sinks run
+  on an in-process :class:`OutputWorker` thread, SCHED_FIFO below the executor so that a
+  preempted GIL holder cannot stall the stepping (29-61 ms stalls measured with a
+  normal-priority comfort thread).
 * ``realtime.wakers`` = 2 (default): two stepping threads pinned to the two CPUs, the second
   waking 0.3 ms after each deadline and stepping only if the first has not.  An empty
   absolute-deadline sleep loop here (FIFO) misses 0.1-1 % of 1 ms deadlines (the virtual
-  CPU is not run in time); two such loops in two processes on the two CPUs missed 0.29 % and
-  0.16 % alone, 0 % together (20 s): the stalls are per CPU.  In one process the GIL limits
+  CPU is not run in time); two such loops in two processes pinned to the two CPUs missed
+  0.16-0.34 % each and 0-0.06 % both at once (3 runs of 20 s, ``flexride bench-node --floor
+  20``): the stalls are mostly per CPU.  In one process the GIL limits
   the gain (a stall of the thread holding it stalls both).  60 s bench, recording + rerun,
   final code (``flexride bench-node --wakers N``, alternating, 2026-12-14): 2 wakers
   99.71 / 99.78 / 99.74 % on time, CPU 25.3 / 26.9 / 28.1 %; 1 waker 99.51 / 99.50 %, CPU
