@@ -553,3 +553,35 @@ def test_output_worker_disables_a_failing_sink_only():
     assert [g[0] for g in got] == list(range(20)) and got[7][1] == [7.0, -7.0, 14.0, 0.0]
     assert w.sinks == ("comfort",) and errors == [("record", "[Errno 28] No space left on device")]
     assert w.sink_errors == {"record": "[Errno 28] No space left on device"} and not w.error
+
+
+@pytest.mark.ros
+def test_output_process_killed_recording_disabled_stepping_continues(tmp_path):
+    """The node's output child dies mid-run (SIGKILL): recording is reported disabled (log,
+    /diagnostics ERROR, exit code 1), stepping goes on to the end, and the MCAP written so far
+    stays readable."""
+    path = tmp_path / "dead.mcap"
+    dom = domain_id()
+    proc = NodeProcess("flexride_ros.ros.sim_node", {
+        "record.path": str(path), "duration": 6.0, "diagnostics.period": 0.25}, dom)
+    client = TestClient(dom)
+    diag = client.watch_diagnostics()
+    try:
+        assert proc.wait_for_line("flexible model", 60), proc.text()
+        assert client.wait_for(lambda: any(d[2].get("output_backlog_steps", "x") != "x" and
+                                           int(d[2].get("steps", "0")) > 1500 for d in diag), 30), diag[-1:]
+        children = _children(proc.proc.pid)
+        assert len(children) == 1, children
+        os.kill(children[0], signal.SIGKILL)
+        ok = client.wait_for(lambda: any(d[2].get("recording", "").startswith("disabled") for d in diag), 10)
+        rc = proc.wait(timeout=30)
+    finally:
+        client.close()
+        proc.stop()
+    out = proc.text()
+    assert ok, (diag[-1:], out[-2000:])
+    d = next(d for d in diag if d[2].get("recording", "").startswith("disabled"))
+    assert d[0] == 2 and "output process died" in d[2]["recording"], d
+    assert rc == 1 and _summary_numbers(out)["steps"] == 6000, out[-2000:]
+    b = np.array(_times(path, ["bounce"])["bounce"])          # readable up to its last flush
+    assert b.size > 500 and np.array_equal(b, np.arange(b.size, dtype=np.int64) * 1_000_000)

@@ -213,3 +213,32 @@ def test_comfort_metered_in_the_child_equals_the_offline_meter(tmp_path):
     assert got is not None and out.error == ""
     np.testing.assert_allclose(got, (ref.a_w, ref.mtvv, ref.vdv), rtol=1e-12)
     assert got[0] > 0.5
+
+
+def test_child_death_is_reported_and_put_stops(tmp_path):
+    """The child killed mid-run: every sink is reported failed (not at open), put() becomes a
+    no-op (it never raises), close() returns and names the death."""
+    names = output_names()
+    got = []
+    out = OutputProcess(len(names), 2, record=_record_spec(tmp_path / "d.mcap", names),
+                        comfort={"fs_hz": 1000.0, "index": names.index("accel_cg")})
+    out.on_sink_error = lambda name, msg, at_open: got.append((name, msg, at_open))
+    u, y = synthetic(400, names)
+    for k in range(200):
+        out.put(k * 1_000_000, u[k], y[k])
+    for _ in range(200):                       # until the child has opened its sinks and drained
+        if out.consumed == 200:
+            break
+        time.sleep(0.05)
+    os.kill(out.pid, signal.SIGKILL)
+    for _ in range(200):
+        if got:
+            break
+        time.sleep(0.05)
+    for k in range(200, 400):
+        out.put(k * 1_000_000, u[k], y[k])     # no exception, nothing written
+    assert out.produced == 200
+    out.close()
+    assert sorted(n for n, _, _ in got) == ["comfort", "record"]
+    assert all(not at_open and "died" in msg for _, msg, at_open in got), got
+    assert "died" in out.error

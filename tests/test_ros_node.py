@@ -458,3 +458,36 @@ def test_wheels_and_lumped_mass_in_the_node(tmp_path):
         y = np.array([m[2].data for m in msgs[topic]])
         assert np.max(np.abs(res[topic] - y)) < TOL
     assert np.max(np.abs(res["tyre_load_front"])) > 1.0     # the bump reached the tyres
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize("stall_at", [180, 199])
+def test_two_wakers_run_every_step_when_one_stalls_near_the_end(stall_at):
+    """A waker stalled inside a step near the end (holding the step lock): the other must not
+    end the run early; all n steps run, each exactly once, in order."""
+    import rclpy
+    from flexride_ros.ros import sim_node as S
+    rclpy.init(args=[])
+    node = None
+    try:
+        node = S.SimNode(parameter_overrides=S._overrides(
+            {"duration": 0.2, "rate_hz": 1000, "realtime.wakers": 2, "comfort.rate_hz": 0.0}))
+        done = []
+        orig = node._step
+
+        def step(k: int) -> None:
+            if k == stall_at:
+                time.sleep(0.03)                # 30 steps' worth, lock held
+            orig(k)
+            done.append(k)
+
+        node._step = step
+        node.start()
+        assert node.finished.wait(10.0)
+        s = node.close()
+        assert done == list(range(1, 201)), (len(done), done[-5:])
+        assert s.steps == 200 and node._k == 200
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()

@@ -70,7 +70,8 @@ def _views(buf: Any, capacity: int, n_inputs: int, ny: int) -> tuple[np.ndarray,
 def _shared_fd(size: int) -> int:
     """An anonymous file descriptor of ``size`` bytes that a child can inherit."""
     if hasattr(os, "memfd_create"):
-        fd = os.memfd_create("flexride-output-ring", 0)      # not close-on-exec: inherited
+        # close-on-exec: only the output child gets it (pass_fds), no other program we start
+        fd = os.memfd_create("flexride-output-ring", os.MFD_CLOEXEC)
     else:   # pragma: no cover - non-Linux POSIX
         f = tempfile.TemporaryFile(dir="/dev/shm" if os.path.isdir("/dev/shm") else None)
         fd = os.dup(f.fileno())
@@ -101,7 +102,9 @@ class OutputProcess:
     on_sink_error : called as ``f(name, message, at_open)`` from a reader thread when a sink
         fails; ``at_open`` tells an open failure from a failure while running.
     error : set when the ring overflowed or the child died unexpectedly (nothing dropped
-        silently).
+        silently). Either way every sink is reported failed through :attr:`on_sink_error`
+        (``at_open`` False) and :meth:`put` stops writing, so the files hold a complete prefix
+        of the run; :meth:`put` never raises.
     """
 
     def __init__(self, ny: int, n_inputs: int, *, record: Mapping[str, Any] | None = None,
@@ -111,7 +114,36 @@ class OutputProcess:
         self._cap, self._m, self._ny = int(capacity), int(n_inputs), int(ny)
         size = _layout(self._cap, self._m, self._ny)[3]
         self._fd = _shared_fd(size)
-        self._mm = mmap.mmap(self._fd, size)
+        try:
+            self._mm = mmap.mmap(self._fd, size)
+            self._start(size, record, rerun, comfort, period_s)
+        except BaseException:
+            self._abandon()
+            raise
+
+    def _abandon(self) -> None:
+        """Release what a failed start left (the caller falls back to in-process sinks)."""
+        proc = getattr(self, "_proc", None)
+        if proc is not None and proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        for f in (getattr(self, "_reports", None), getattr(proc, "stdin", None)):
+            try:
+                if f is not None:
+                    f.close()
+            except OSError:
+                pass
+        mm = getattr(self, "_mm", None)
+        if mm is not None:
+            self._hdr = self._t = self._u = self._y = self._hdr_f = None  # type: ignore[assignment]
+            try:
+                mm.close()
+            except BufferError:
+                pass
+        os.close(self._fd)
+
+    def _start(self, size: int, record: Mapping[str, Any] | None, rerun: Mapping[str, Any] | None,
+               comfort: Mapping[str, Any] | None, period_s: float) -> None:
         self._hdr, self._t, self._u, self._y = _views(self._mm, self._cap, self._m, self._ny)
         self._hdr_f = self._hdr.view(np.float64)
         for a in (self._t, self._u, self._y):   # fault every page in now: a flat RSS from the
@@ -122,11 +154,15 @@ class OutputProcess:
         self.on_sink_error: Callable[[str, str, bool], Any] | None = None
         self.closed_report: dict[str, Any] = {}
         self._last_comfort: tuple[float, float, float] | None = None
-        self._sinks = [name for name, spec in (("record", record), ("rerun", rerun)) if spec]
+        self._stopped = False       # overflow or child death: put() writes no more
+        self._closing = False
+        self._sinks = [name for name, spec in (("record", record), ("rerun", rerun), ("comfort", comfort))
+                       if spec]
         spec = {"fd": self._fd, "capacity": self._cap, "n_inputs": self._m, "ny": self._ny,
                 "period_s": float(period_s), "record": dict(record) if record else None,
                 "rerun": dict(rerun) if rerun else None, "comfort": dict(comfort) if comfort else None}
         r_fd, w_fd = os.pipe()
+        self._reports = os.fdopen(r_fd, "rb")
         spec["report_fd"] = w_fd
         env = dict(os.environ)
         # the child imports this package from wherever the parent did (venv, colcon install)
@@ -135,22 +171,23 @@ class OutputProcess:
         self._proc = subprocess.Popen(
             [sys.executable, "-m", "flexride_ros.recording.output_process"],
             stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, pass_fds=(self._fd, w_fd), env=env,
-            close_fds=True)
+            close_fds=True, start_new_session=True)   # a terminal's Ctrl-C reaches the node only
         os.close(w_fd)
         assert self._proc.stdin is not None
         self._proc.stdin.write((json.dumps(spec) + "\n").encode())
         self._proc.stdin.flush()
-        self._reports = os.fdopen(r_fd, "rb")
         self._reader = threading.Thread(target=self._read_reports, name="flexride-output-reports", daemon=True)
         self._reader.start()
 
     # ---- stepping thread -----------------------------------------------------------------
     def put(self, t_ns: int, u: np.ndarray, y: np.ndarray) -> None:
         """Queue one step (stepping thread): ~1 us, no allocation, no system call."""
+        if self._stopped:
+            return
         n = self.produced
         if n - int(self._hdr[_CONSUMED]) >= self._cap:
-            if not self.error:
-                self.error = f"output process fell {self._cap} steps behind (recording incomplete)"
+            self._stop_all(f"output process fell {self._cap} steps behind; recording stopped at "
+                           f"sim time {t_ns * 1e-9:.3f} s (the files end there)")
             return
         i = n % self._cap
         self._t[i] = t_ns
@@ -158,6 +195,22 @@ class OutputProcess:
         self._y[i] = y
         self.produced = n + 1
         self._hdr[_PRODUCED] = n + 1      # published after the row (x86-TSO / aligned store)
+
+    def _stop_all(self, message: str) -> None:
+        """Overflow or child death: no more rows; every live sink reported failed, once."""
+        if self._stopped:
+            return
+        self._stopped = True
+        self.error = self.error or message
+        cb = self.on_sink_error
+        for name in self._sinks:
+            if name not in self.sink_errors:
+                self.sink_errors[name] = message
+                if cb is not None:
+                    try:
+                        cb(name, message, False)
+                    except Exception:
+                        pass
 
     # ---- status --------------------------------------------------------------------------
     @property
@@ -182,7 +235,7 @@ class OutputProcess:
         """``(a_w, MTVV, VDV)`` of the last drained step (a consistent snapshot), or None
         before the first one (or without ``comfort``)."""
         hdr, f = self._hdr, self._hdr_f
-        if hdr is None or f is None:
+        if hdr is None or f is None or self._stopped:
             return self._last_comfort
         for _ in range(1000):           # seqlock: retry while the child is writing (odd seq)
             s0 = int(hdr[_COMFORT_SEQ])
@@ -217,9 +270,14 @@ class OutputProcess:
                         pass
             elif kind == "closed":
                 self.closed_report = ev
+        # the report pipe ended: the child exited. Before close() asked it to, that is a death.
+        if not self._closing and not self.closed_report:
+            rc = self._proc.wait()
+            self._stop_all(f"output process died (exit code {rc}); recording stopped")
 
     def close(self, timeout_s: float = 60.0) -> None:
         """Let the child drain the ring and finish its files, wait for it (idempotent)."""
+        self._closing = True
         if self._proc.stdin is not None and not self._proc.stdin.closed:
             try:
                 self._proc.stdin.close()           # EOF: drain, finish, exit
@@ -232,6 +290,10 @@ class OutputProcess:
             rc = self._proc.wait()
             self.error = self.error or f"output process did not finish within {timeout_s:g} s (killed)"
         self._reader.join(timeout=5.0)
+        try:
+            self._reports.close()
+        except OSError:
+            pass
         if rc != 0 and not self.error:
             self.error = f"output process exited with code {rc}"
         if not self.closed_report and not self.error:
@@ -299,6 +361,8 @@ def child_main() -> int:
     except OSError:
         pass
     spec = json.loads(sys.stdin.buffer.readline() or b"{}")
+    for fd in (int(spec["fd"]), int(spec["report_fd"])):
+        os.set_inheritable(fd, False)     # not into a rerun viewer this child may spawn
     out = os.fdopen(int(spec["report_fd"]), "w", buffering=1)
     lock = threading.Lock()
 

@@ -314,13 +314,12 @@ class RerunStreamer:
             self._send_batch()
         finally:
             self._closed = True
-        s, self._stream = self._stream, None
-        if s is None:
-            return
-        try:
-            s.flush(timeout_sec=timeout_s)
-        finally:
-            s.disconnect()
+            s, self._stream = self._stream, None
+            if s is not None:      # finish the .rrd even if the last batch failed
+                try:
+                    s.flush(timeout_sec=timeout_s)
+                finally:
+                    s.disconnect()
 
     def __enter__(self) -> "RerunStreamer":
         return self

@@ -67,7 +67,9 @@ Input policy (documented contract; ``tests/test_node_faults.py`` checks it):
   ``/dev/full``) or fails while running (disk full, file size limit) is disabled with an
   error log and /diagnostics level ERROR (``recording: disabled: ...``); stepping and
   publishing continue; the summary reports the error and the exit code is 1.  A failure
-  mid-run leaves the MCAP readable up to its last flush (the writer is not finished).
+  mid-run leaves the MCAP readable up to its last flush (the writer is not finished).  The
+  same holds when the output child process dies or falls 32 s behind (ring full): all its
+  outputs are reported disabled, nothing more is queued, stepping goes on (tested).
 * Paths from parameters: ``~`` is expanded; a directory is refused (clear error naming the
   parameter); missing parent directories of outputs are created; ``road.file`` must be an
   existing file (exit code 2 otherwise).
@@ -449,7 +451,8 @@ class OutputWorker:
     :attr:`sink_errors` (``{name: message}``); :attr:`on_sink_error` (if set) is called
     once with ``(name, message)`` from the worker thread.  That is how a full disk stops
     the recording cleanly while stepping continues.  If the ring overflows (the worker fell
-    ``capacity`` rows behind) :attr:`error` is set (nothing is dropped silently).
+    ``capacity`` rows behind) :attr:`error` is set, every sink is reported failed and no more
+    rows are taken (nothing is dropped silently; the files hold a complete prefix).
     :meth:`close` drains the remaining rows before returning.
     """
 
@@ -477,10 +480,14 @@ class OutputWorker:
 
     def put(self, t_ns: int, u: np.ndarray, y: np.ndarray) -> None:
         """Queue one step (stepping thread); ``u`` has ``n_inputs`` entries."""
+        if self.error:
+            return
         n = self.produced
         if n - self.consumed >= self._cap:
-            if not self.error:
-                self.error = f"output worker fell {self._cap} steps behind (recording incomplete)"
+            # no more rows (the files keep a complete prefix); every sink reported failed
+            self.error = f"output worker fell {self._cap} steps behind; outputs stopped at sim time {t_ns * 1e-9:.3f} s"
+            for name, _ in self._sinks:
+                self._disable(name, RuntimeError(self.error))
             return
         i = n % self._cap
         self._t[i] = t_ns
@@ -1177,8 +1184,9 @@ class SimNode(Node):
             "cpu_pct_one_core": cpu_pct, "sim_time_s": k * self.dt,
         }
         problems, errors = self._check_inputs(vals)
-        errors += [f"{name} disabled: {m}" for name, m in self._output_errors.items()]
-        vals["recording"] = ("disabled: " + self._output_errors["record"] if "record" in self._output_errors
+        out_err = dict(self._output_errors)   # a snapshot: the reader thread may add to it
+        errors += [f"{name} disabled: {m}" for name, m in out_err.items()]
+        vals["recording"] = ("disabled: " + out_err["record"] if "record" in out_err
                              else ("on" if self._record_spec is not None else "off"))
         if self._outproc is not None:
             vals["output_backlog_steps"] = self._outproc.backlog
@@ -1343,6 +1351,14 @@ class SimNode(Node):
         and their faults, taken while a thread holds the GIL, stalled the stepping by up to
         ~30 ms; an empty sleep loop, with few pages, never saw them."""
         import ctypes
+        import resource
+        soft, _ = resource.getrlimit(resource.RLIMIT_MEMLOCK)
+        if soft != resource.RLIM_INFINITY and os.geteuid() != 0:
+            # with MCL_FUTURE every later allocation would count against the limit and fail
+            # beyond it (DDS, numpy): refuse up front instead of failing mid-run
+            self.get_logger().warning(f"realtime.lock_memory: RLIMIT_MEMLOCK is {soft // 1024} KiB, not "
+                                      "unlimited; memory stays pageable")
+            return False
         try:
             libc = ctypes.CDLL(None, use_errno=True)
             # MCL_ONFAULT (4, Linux >= 4.4): lock the pages in use and those touched later,
@@ -1416,17 +1432,22 @@ class SimNode(Node):
         target = 1
         try:
             while not stop.is_set():
-                k_next = max(self._k + 1, target)
-                if n_end and k_next > n_end:
+                if n_end and self._k >= n_end:
                     break
+                k_next = max(self._k + 1, target)
+                last = bool(n_end) and k_next >= n_end
+                if last:
+                    k_next = n_end                 # never aim past the end while steps remain
                 wake = origin + k_next * period + delay
                 now = monotonic_ns()
                 if wake > now:
                     sleep((wake - now) * 1e-9)
                 if stop.is_set():
                     break
-                if not step_lock.acquire(blocking=False):
-                    target = k_next + 1        # another waker is stepping: aim at the next one
+                # another waker is stepping: aim at the next step, or (for the last one) wait
+                # for it, so that no waker ends the run while steps remain
+                if not (step_lock.acquire(timeout=0.05) if last else step_lock.acquire(blocking=False)):
+                    target = k_next + 1
                     continue
                 try:
                     while not stop.is_set():
@@ -1450,7 +1471,7 @@ class SimNode(Node):
             self._step_failed(e)
             stop.set()                         # the other wakers stop too
         self._thread_cpu[index] = time.thread_time()
-        self.finished.set()                    # a waker only ends when stepping is over
+        self.finished.set()   # a waker ends only on stop, an error, or with the last step done
 
     def _on_timer(self) -> None:
         """scheduler = timer: run every step whose deadline has passed."""
@@ -1514,9 +1535,7 @@ class SimNode(Node):
         t_ns = k * self.dt_ns
         self._k = k
         for w in self._outs:
-            w.put(t_ns, u, y)
-            if w.error:
-                raise RuntimeError(w.error)
+            w.put(t_ns, u, y)       # never raises: an output that falls behind is disabled
         if k % self._decim == 0:
             self._publish(k, t_ns, front, rear, y)
         else:
@@ -1594,7 +1613,7 @@ class SimNode(Node):
                 self._child_cpu_s = self._outproc.child_cpu_s
                 for name, msg in self._outproc.closed_report.get("errors", {}).items():
                     self.error = self.error or f"{name}: {msg}"
-            for name, msg in self._output_errors.items():
+            for name, msg in dict(self._output_errors).items():
                 self.error = self.error or f"{name} disabled: {msg}"
         return self.summary()
 
