@@ -7,6 +7,7 @@ each other.
 """
 from __future__ import annotations
 
+import itertools
 import os
 import random
 import signal
@@ -31,9 +32,15 @@ def have_rclpy() -> bool:
         return False
 
 
+_DOMAIN_BASE = (os.getpid() * 7 + random.randrange(1000)) % 101
+_DOMAIN_SEQ = itertools.count()
+
+
 def domain_id() -> int:
-    """A DDS domain for this test process, in 100..200 (0..232 are valid)."""
-    return 100 + (os.getpid() * 7 + random.randrange(1000)) % 101
+    """A DDS domain in 100..200 (0..232 are valid), a new one at each call of this test
+    process (101 before one repeats): a node that outlives its test (a module fixture) can
+    never share a domain with the next test's nodes, as random draws sometimes did."""
+    return 100 + (_DOMAIN_BASE + next(_DOMAIN_SEQ)) % 101
 
 
 def ros_env(domain: int, extra: Mapping[str, str] | None = None) -> dict[str, str]:

@@ -467,7 +467,7 @@ def test_two_wakers_run_every_step_when_one_stalls_near_the_end(stall_at):
     end the run early; all n steps run, each exactly once, in order."""
     import rclpy
     from flexride_ros.ros import sim_node as S
-    rclpy.init(args=[])
+    rclpy.init(args=[], domain_id=domain_id())
     node = None
     try:
         node = S.SimNode(parameter_overrides=S._overrides(
