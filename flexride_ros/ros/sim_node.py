@@ -127,10 +127,10 @@ Further measured choices (same bench):
   20``): the stalls are mostly per CPU.  In one process the GIL limits
   the gain (a stall of the thread holding it stalls both).  60 s bench, recording + rerun,
   final code (``flexride bench-node --wakers N``, alternating, 2026-12-14): 2 wakers
-  99.71 / 99.78 / 99.74 % on time, CPU 25.3 / 26.9 / 28.1 %; 1 waker 99.51 / 99.50 %, CPU
-  21.0 / 20.7 %; the sleep-loop floor in the same runs 99.53-99.88 %.  Earlier runs of the
-  same design: 2 wakers 99.58-99.85 %, CPU 23.1-26.0 %.  So 2 wakers halve the misses for
-  ~5 % of a core (a wakeup of the backup costs ~45 us of CPU on this VM).
+  99.53-99.78 % on time, CPU 25.3-28.7 % (5 runs); 1 waker 99.05-99.51 %, CPU 20.7-23.4 %
+  (3 runs); the sleep-loop floor in the same runs 99.27-99.88 %.  Earlier runs of the same
+  design: 2 wakers 99.58-99.85 %, CPU 23.1-26.0 %.  So 2 wakers halve the misses for ~5 %
+  of a core (a wakeup of the backup costs ~45 us of CPU on this VM).
 * ``realtime.lock_memory`` (mlockall, used by the bench and ``make run``): this VM runs DAMON
   proactive reclaim (``kdamond``, action pageout); locking keeps the node's pages resident.
   No effect was measurable beyond the run-to-run noise (locked 99.84 / 99.58 %, pageable
