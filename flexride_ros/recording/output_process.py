@@ -15,7 +15,9 @@ Protocol (all of it in this module):
   file) holding a header (``produced``, ``consumed``, child CPU time) and the ring rows
   ``t_ns[cap]``, ``u[cap, n_inputs]``, ``y[cap, ny]``, and passes its descriptor to the child.
   The parent is the only writer of ``produced`` (after writing the row), the child the only
-  writer of ``consumed`` (after handing the row to every sink).
+  writer of ``consumed`` (after handing the row to every sink).  The ordering relies on
+  aligned 8-byte stores becoming visible in program order (x86-TSO); on weakly ordered CPUs
+  (ARM) a row could be read before it is complete (not tested there).
 * The child gets its configuration as one JSON line on stdin. End of file on stdin means
   "drain the ring, finish the files, exit"; the parent closes stdin in :meth:`close`, and a
   parent that dies (even by SIGKILL) closes it too, so the files are finished either way.
