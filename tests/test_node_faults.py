@@ -568,8 +568,14 @@ def test_output_process_killed_recording_disabled_stepping_continues(tmp_path):
     diag = client.watch_diagnostics()
     try:
         assert proc.wait_for_line("flexible model", 60), proc.text()
-        assert client.wait_for(lambda: any(d[2].get("output_backlog_steps", "x") != "x" and
-                                           int(d[2].get("steps", "0")) > 1500 for d in diag), 30), diag[-1:]
+        def flushed() -> int:      # bounce messages the child has flushed to the file so far
+            try:
+                return len(_times(path, ["bounce"]).get("bounce", []))
+            except Exception:
+                return 0
+        # the child needs a few s to start (more on a fresh clone: .pyc compilation)
+        assert client.wait_for(lambda: flushed() > 200, 40), (diag[-1:], proc.text()[-2000:])
+        n_before = flushed()
         children = _children(proc.proc.pid)
         assert len(children) == 1, children
         os.kill(children[0], signal.SIGKILL)
@@ -584,4 +590,4 @@ def test_output_process_killed_recording_disabled_stepping_continues(tmp_path):
     assert d[0] == 2 and "output process died" in d[2]["recording"], d
     assert rc == 1 and _summary_numbers(out)["steps"] == 6000, out[-2000:]
     b = np.array(_times(path, ["bounce"])["bounce"])          # readable up to its last flush
-    assert b.size > 500 and np.array_equal(b, np.arange(b.size, dtype=np.int64) * 1_000_000)
+    assert b.size >= n_before and np.array_equal(b, np.arange(b.size, dtype=np.int64) * 1_000_000)
