@@ -15,6 +15,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from mcaputil import mcap_bytes
+
 REPO = Path(__file__).resolve().parents[1]
 
 
@@ -69,22 +71,6 @@ def write(path: Path, content) -> Path:
 def npz_bytes(**arrays) -> bytes:
     buf = io.BytesIO()
     np.savez(buf, **arrays)
-    return buf.getvalue()
-
-
-def mcap_bytes(streams, schemas=None) -> bytes:
-    from mcap_ros2.writer import Writer
-
-    buf = io.BytesIO()
-    writer = Writer(buf)
-    registered = {}
-    for topic, msgs in streams.items():
-        name, text = (schemas or {}).get(topic, ("std_msgs/msg/Float64", "float64 data"))
-        if name not in registered:
-            registered[name] = writer.register_msgdef(name, text)
-        for log_time, value in msgs:
-            writer.write_message(topic, registered[name], {"data": value}, log_time=log_time)
-    writer.finish()
     return buf.getvalue()
 
 

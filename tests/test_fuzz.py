@@ -39,6 +39,7 @@ from flexride_ros.solver import roadio
 from flexride_ros.solver.params import SOLVER_KEY_NAMES, ParamsError, RideParams, load_params, params_from_mapping
 from flexride_ros.solver.road import ROAD_KINDS, RoadConfigError, make_road_source
 from flexride_ros.solver.roadio import RoadFileError, read_profile_csv, read_road_file, read_table
+from mcaputil import mcap_bytes
 
 # Deeper runs off CI: FLEXRIDE_FUZZ_SCALE=20 multiplies every example budget;
 # FLEXRIDE_FUZZ_RANDOM=1 draws fresh random examples instead of the fixed derandomized ones.
@@ -455,25 +456,6 @@ def test_npz_mutant_without_shape_check_is_caught(monkeypatch):
 # =================================================================== MCAP
 
 
-def mcap_bytes(streams, compression="zstd", chunk_size=1 << 20, schemas=None) -> bytes:
-    from mcap.writer import CompressionType
-    from mcap_ros2.writer import Writer
-
-    buf = io.BytesIO()
-    writer = Writer(buf, chunk_size=chunk_size, compression=getattr(CompressionType, compression.upper()))
-    registered = {}
-    for topic, msgs in streams.items():
-        name, text = (schemas or {}).get(topic, ("std_msgs/msg/Float64", "float64 data"))
-        if name not in registered:
-            registered[name] = writer.register_msgdef(name, text)
-        for log_time, value in msgs:
-            if name != "std_msgs/msg/Float64":
-                value = 1.0  # other schemas: any representable value
-            writer.write_message(topic, registered[name], {"data": value}, log_time=log_time)
-    writer.finish()
-    return buf.getvalue()
-
-
 T0 = 1_700_000_000_000_000_000
 _stamps = [T0 + k * 10_000_000 for k in range(20)]
 _road = {"/road/front": [(s, 0.01 * k) for k, s in enumerate(_stamps)],
@@ -520,6 +502,7 @@ def mcap_streams(draw):
         streams[topic] = [(T0 + o, v) for o, v in zip(offs, draw(st.lists(cell_floats, min_size=n, max_size=n)))]
         if draw(st.integers(0, 5)) == 0:
             schemas[topic] = ("std_msgs/msg/Float32", "float32 data")
+            streams[topic] = [(t, 1.0) for t, _ in streams[topic]]   # any representable value
     return streams, schemas
 
 
