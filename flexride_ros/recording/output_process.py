@@ -317,6 +317,43 @@ class OutputProcess:
 # ---------------------------------------------------------------------------------------
 
 
+def drain_rows(t: np.ndarray, u: np.ndarray, y: np.ndarray, start: int, end: int,
+               sinks: dict[str, Callable[[int, list, np.ndarray], Any]],
+               on_failed: Callable[[str, str], Any],
+               progress: Callable[[int], Any] | None = None, every: int = 256) -> int:
+    """Hand the ring rows ``start .. end-1`` (row ``n`` at index ``n % len(t)``), in order, to
+    every sink as ``sinks[name](t_ns, u_list, y_row)``.
+
+    A sink that raises is removed from ``sinks`` and reported once as ``on_failed(name,
+    message)``; the others go on. Another thread may remove sinks meanwhile (``fail_sink``).
+    ``progress(n)``, if given, is told the rows done every ``every`` rows and at the end.
+    Used by the output child and by the node's in-process fallback. Returns ``end``.
+    """
+    cap = len(t)
+    for n in range(start, end):
+        i = n % cap
+        tn, ui, yi = int(t[i]), u[i].tolist(), y[i]
+        for name in list(sinks):
+            sink = sinks.get(name)
+            if sink is None:
+                continue
+            try:
+                sink(tn, ui, yi)
+            except Exception as e:
+                fail_sink(sinks, name, str(e) or type(e).__name__, on_failed)
+        if progress is not None and n % every == every - 1:
+            progress(n + 1)
+    if progress is not None:
+        progress(end)
+    return end
+
+
+def fail_sink(sinks: dict[str, Any], name: str, message: str, on_failed: Callable[[str, str], Any]) -> None:
+    """Remove sink ``name`` and report it once (``on_failed`` must not raise)."""
+    if sinks.pop(name, None) is not None:
+        on_failed(name, message)
+
+
 def open_sinks(record: Mapping[str, Any] | None, rerun: Mapping[str, Any] | None,
                on_open_failed: Callable[[str, str], Any]) -> tuple[dict[str, Callable], dict[str, Callable]]:
     """Open the ``record`` / ``rerun`` sinks from their keyword arguments.
@@ -395,6 +432,11 @@ def child_main() -> int:
     sinks, closers = open_sinks(spec.get("record"), spec.get("rerun"),
                                 lambda name, msg: report(event="open_failed", name=name, message=msg))
     errors: dict[str, str] = {}
+
+    def failed(name: str, msg: str) -> None:
+        errors[name] = msg
+        report(event="sink_failed", name=name, message=msg)
+
     rc = None
     if spec.get("comfort"):
         from ..solver.comfort import RunningComfort
@@ -406,22 +448,8 @@ def child_main() -> int:
     cpu0 = time.process_time_ns()       # report the running cost, not the start-up imports
     while True:
         stopping = stop.is_set()
-        end = int(hdr[_PRODUCED])
-        for n in range(consumed, end):
-            i = n % cap
-            tn, ui, yi = int(t[i]), u[i].tolist(), y[i]
-            for name in list(sinks):
-                try:
-                    sinks[name](tn, ui, yi)
-                except Exception as e:
-                    msg = str(e) or type(e).__name__
-                    errors[name] = msg
-                    del sinks[name]
-                    report(event="sink_failed", name=name, message=msg)
-            consumed = n + 1
-            if n % 256 == 255:
-                hdr[_CONSUMED] = consumed
-        hdr[_CONSUMED] = consumed
+        consumed = drain_rows(t, u, y, consumed, int(hdr[_PRODUCED]), sinks, failed,
+                              progress=lambda n: hdr.__setitem__(_CONSUMED, n))
         if rc is not None and "comfort" in sinks and consumed:
             seq = int(hdr[_COMFORT_SEQ])
             hdr[_COMFORT_SEQ] = seq + 1                  # odd: being written

@@ -165,6 +165,7 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from .. import node_params as NP
+from ..recording.output_process import drain_rows, fail_sink
 from ..solver.discrete import discretize
 from ..solver.model import build_model
 from ..solver.params import SOLVER_KEYS, ParamsError, params_from_mapping, params_to_flat
@@ -466,7 +467,7 @@ class OutputWorker:
         self._y = np.zeros((self._cap, ny))
         for arr in (self._t, self._u, self._y):    # map the pages now, not on the stepping thread
             arr.fill(0)
-        self._sinks = tuple(sinks.items())
+        self._sinks = dict(sinks)
         self._period = float(period_s)
         self._priority = int(priority)
         self.produced = 0
@@ -486,8 +487,8 @@ class OutputWorker:
         if n - self.consumed >= self._cap:
             # no more rows (the files keep a complete prefix); every sink reported failed
             self.error = f"output worker fell {self._cap} steps behind; outputs stopped at sim time {t_ns * 1e-9:.3f} s"
-            for name, _ in self._sinks:
-                self._disable(name, RuntimeError(self.error))
+            for name in list(self._sinks):
+                fail_sink(self._sinks, name, self.error, self._failed)
             return
         i = n % self._cap
         self._t[i] = t_ns
@@ -496,21 +497,13 @@ class OutputWorker:
         self.produced = n + 1
 
     def _drain(self) -> None:
-        end = self.produced
-        t, uu, yy, cap = self._t, self._u, self._y, self._cap
-        for n in range(self.consumed, end):
-            i = n % cap
-            tn, u, y = int(t[i]), uu[i].tolist(), yy[i]
-            for name, sink in self._sinks:     # (a tuple: _disable replaces it)
-                try:
-                    sink(tn, u, y)
-                except Exception as e:
-                    self._disable(name, e)
-            self.consumed = n + 1
+        drain_rows(self._t, self._u, self._y, self.consumed, self.produced, self._sinks, self._failed,
+                   progress=self._set_consumed)
 
-    def _disable(self, name: str, e: Exception) -> None:
-        msg = str(e) or type(e).__name__
-        self._sinks = tuple((k, v) for k, v in self._sinks if k != name)
+    def _set_consumed(self, n: int) -> None:
+        self.consumed = n
+
+    def _failed(self, name: str, msg: str) -> None:
         self.sink_errors[name] = msg
         cb = self.on_sink_error
         if cb is not None:
@@ -536,7 +529,7 @@ class OutputWorker:
 
     @property
     def sinks(self) -> tuple[str, ...]:
-        return tuple(k for k, _ in self._sinks)
+        return tuple(self._sinks)
 
     @property
     def backlog(self) -> int:
