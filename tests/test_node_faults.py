@@ -464,6 +464,19 @@ def _zombie(pid: int) -> bool:
         return True
 
 
+def _recording_disabled(diag):
+    """The first /diagnostics report whose ``recording`` value says disabled, or None."""
+    return next((d for d in diag if d[2].get("recording", "").startswith("disabled")), None)
+
+
+def _flushed_bounce(path) -> int:
+    """bounce messages readable in a growing MCAP so far (0 before the first flush)."""
+    try:
+        return len(_times(path, ["bounce"]).get("bounce", []))
+    except Exception:
+        return 0
+
+
 def _fsize_limit(nbytes: int):
     def limit() -> None:
         resource.setrlimit(resource.RLIMIT_FSIZE, (nbytes, nbytes))
@@ -482,14 +495,14 @@ def test_disk_full_mid_run_disables_recording_stepping_continues(tmp_path):
     diag = client.watch_diagnostics()
     try:
         assert proc.wait_for_line("flexible model", 60), proc.text()
-        ok = client.wait_for(lambda: any(d[2].get("recording", "").startswith("disabled") for d in diag), 30)
+        ok = client.wait_for(lambda: _recording_disabled(diag) is not None, 30)
         rc = proc.wait(timeout=30)
     finally:
         client.close()
         proc.stop()
     out = proc.text()
     assert ok, (diag[-1:], out)
-    d = next(d for d in diag if d[2].get("recording", "").startswith("disabled"))
+    d = _recording_disabled(diag)
     assert d[0] == 2 and "File too large" in d[2]["recording"], d          # level ERROR
     assert "failed and is disabled, stepping continues" in out, out
     # the 400 kB limit is below the output ring's size: the in-process fallback writes
@@ -568,25 +581,20 @@ def test_output_process_killed_recording_disabled_stepping_continues(tmp_path):
     diag = client.watch_diagnostics()
     try:
         assert proc.wait_for_line("flexible model", 60), proc.text()
-        def flushed() -> int:      # bounce messages the child has flushed to the file so far
-            try:
-                return len(_times(path, ["bounce"]).get("bounce", []))
-            except Exception:
-                return 0
         # the child needs a few s to start (more on a fresh clone: .pyc compilation)
-        assert client.wait_for(lambda: flushed() > 200, 40), (diag[-1:], proc.text()[-2000:])
-        n_before = flushed()
+        assert client.wait_for(lambda: _flushed_bounce(path) > 200, 40), (diag[-1:], proc.text()[-2000:])
+        n_before = _flushed_bounce(path)
         children = _children(proc.proc.pid)
         assert len(children) == 1, children
         os.kill(children[0], signal.SIGKILL)
-        ok = client.wait_for(lambda: any(d[2].get("recording", "").startswith("disabled") for d in diag), 10)
+        ok = client.wait_for(lambda: _recording_disabled(diag) is not None, 10)
         rc = proc.wait(timeout=30)
     finally:
         client.close()
         proc.stop()
     out = proc.text()
     assert ok, (diag[-1:], out[-2000:])
-    d = next(d for d in diag if d[2].get("recording", "").startswith("disabled"))
+    d = _recording_disabled(diag)
     assert d[0] == 2 and "output process died" in d[2]["recording"], d
     assert rc == 1 and _summary_numbers(out)["steps"] == 6000, out[-2000:]
     b = np.array(_times(path, ["bounce"])["bounce"])          # readable up to its last flush
