@@ -118,7 +118,7 @@ class OutputProcess:
         self._fd = _shared_fd(size)
         try:
             self._mm = mmap.mmap(self._fd, size)
-            self._start(size, record, rerun, comfort, period_s)
+            self._start(record, rerun, comfort, period_s)
         except BaseException:
             self._abandon()
             raise
@@ -144,7 +144,7 @@ class OutputProcess:
                 pass
         os.close(self._fd)
 
-    def _start(self, size: int, record: Mapping[str, Any] | None, rerun: Mapping[str, Any] | None,
+    def _start(self, record: Mapping[str, Any] | None, rerun: Mapping[str, Any] | None,
                comfort: Mapping[str, Any] | None, period_s: float) -> None:
         self._hdr, self._t, self._u, self._y = _views(self._mm, self._cap, self._m, self._ny)
         self._hdr_f = self._hdr.view(np.float64)
@@ -204,15 +204,18 @@ class OutputProcess:
             return
         self._stopped = True
         self.error = self.error or message
-        cb = self.on_sink_error
         for name in self._sinks:
             if name not in self.sink_errors:
-                self.sink_errors[name] = message
-                if cb is not None:
-                    try:
-                        cb(name, message, False)
-                    except Exception:
-                        pass
+                self._sink_failed(name, message, False)
+
+    def _sink_failed(self, name: str, message: str, at_open: bool) -> None:
+        self.sink_errors[name] = message
+        cb = self.on_sink_error
+        if cb is not None:
+            try:
+                cb(name, message, at_open)
+            except Exception:
+                pass
 
     # ---- status --------------------------------------------------------------------------
     @property
@@ -262,14 +265,7 @@ class OutputProcess:
                 continue
             kind = ev.get("event")
             if kind in ("open_failed", "sink_failed"):
-                name, msg = str(ev.get("name")), str(ev.get("message"))
-                self.sink_errors[name] = msg
-                cb = self.on_sink_error
-                if cb is not None:
-                    try:
-                        cb(name, msg, kind == "open_failed")
-                    except Exception:
-                        pass
+                self._sink_failed(str(ev.get("name")), str(ev.get("message")), kind == "open_failed")
             elif kind == "closed":
                 self.closed_report = ev
         # the report pipe ended: the child exited. Before close() asked it to, that is a death.

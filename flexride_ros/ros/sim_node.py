@@ -1067,7 +1067,7 @@ class SimNode(Node):
         return None
 
     def _publish_comfort(self) -> None:
-        vals = self._outproc.comfort() if self._outproc is not None else None
+        vals = self._comfort_now()
         if vals is not None and "comfort" not in self._output_errors:
             self._p_comfort.publish(self._c_comfort.encode(np.array(vals)))
 
@@ -1147,10 +1147,13 @@ class SimNode(Node):
         response.message = self._reset_msg if ok else "reset not applied in time (stepping stalled)"
         return response
 
+    def _child_cpu_s(self) -> float:
+        """CPU time of the output child process (s; still known after it has finished)."""
+        return self._outproc.child_cpu_s if self._outproc is not None else 0.0
+
     def _process_cpu_s(self) -> float:
         """CPU time of this process and of its output child process (s)."""
-        child = self._outproc.child_cpu_s if self._outproc is not None else 0.0
-        return time.process_time() + getattr(self, "_child_cpu_s", child)
+        return time.process_time() + self._child_cpu_s()
 
     def _on_diagnostics(self) -> None:
         now = time.monotonic()
@@ -1340,9 +1343,9 @@ class SimNode(Node):
         self.get_logger().error(f"{what} failed and is disabled, stepping continues: {message}")
 
     def _lock_memory(self) -> bool:
-        """mlockall(MCL_CURRENT | MCL_FUTURE): page-outs (this VM runs DAMON proactive reclaim)
-        and their faults, taken while a thread holds the GIL, stalled the stepping by up to
-        ~30 ms; an empty sleep loop, with few pages, never saw them."""
+        """mlockall(MCL_CURRENT | MCL_FUTURE [| MCL_ONFAULT]): a guard against page-outs (this VM
+        runs DAMON proactive reclaim) and their faults taken while a thread holds the GIL.  On
+        this VM no effect was measurable beyond the run-to-run noise (module docstring)."""
         import ctypes
         import resource
         soft, _ = resource.getrlimit(resource.RLIMIT_MEMLOCK)
@@ -1603,7 +1606,6 @@ class SimNode(Node):
                 except Exception as e:
                     self.error = self.error or f"{name}: {e}"
             if self._outproc is not None:
-                self._child_cpu_s = self._outproc.child_cpu_s
                 for name, msg in self._outproc.closed_report.get("errors", {}).items():
                     self.error = self.error or f"{name}: {msg}"
             for name, msg in dict(self._output_errors).items():
@@ -1618,8 +1620,7 @@ class SimNode(Node):
     def summary(self) -> RunSummary:
         t = self.timing
         end = getattr(self, "_wall1", time.monotonic())
-        cpu_end = (self._cpu1 + getattr(self, "_child_cpu_s", 0.0)) if hasattr(self, "_cpu1") \
-            else self._process_cpu_s()
+        cpu_end = (self._cpu1 + self._child_cpu_s()) if hasattr(self, "_cpu1") else self._process_cpu_s()
         wall = max(end - self._wall0, 1e-9) if self._started else 0.0
         s = RunSummary(
             steps=t.count, sim_time_s=self._k * self.dt, wall_time_s=wall, rate_hz=self.rate_hz,
@@ -1629,7 +1630,7 @@ class SimNode(Node):
             late_max_ms=t.max_ns / 1e6 if t.count else math.nan,
             cpu_pct=100.0 * (cpu_end - self._cpu0) / wall if wall else math.nan,
             step_thread_cpu_pct=100.0 * sum(self._thread_cpu) / wall if wall and self._threads else math.nan,
-            output_process_cpu_pct=(100.0 * getattr(self, "_child_cpu_s", 0.0) / wall
+            output_process_cpu_pct=(100.0 * self._child_cpu_s() / wall
                                     if wall and self._outproc is not None else math.nan),
             files=list(self._files), error=self.error)
         return s
