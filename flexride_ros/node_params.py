@@ -25,6 +25,9 @@ ISO8608_CLASSES: tuple[str, ...] = tuple("ABCDEFGH")
 #: Stepping designs (``thread``: dedicated thread with absolute-deadline sleeps;
 #: ``timer``: rclpy wall timer running ``timer.substeps`` steps per callback).
 SCHEDULERS: tuple[str, ...] = ("thread", "timer")
+#: rclpy executors for the sim node's subscriptions, services, parameters and timers
+#: (``events``: rclpy.experimental.EventsExecutor, C++; ``single``: SingleThreadedExecutor).
+EXECUTORS: tuple[str, ...] = ("events", "single")
 
 #: Solver keys that may change while the node runs (re-discretized without a jump).
 DYNAMIC_SOLVER_KEYS: frozenset[str] = frozenset({
@@ -108,6 +111,12 @@ NODE_PARAMS: tuple[NodeParam, ...] = (
               "Stepping design: 'thread' (dedicated thread, absolute-deadline sleeps, publishes "
               "from that thread) or 'timer' (rclpy wall timer running timer.substeps steps).",
               read_only=True, choices=SCHEDULERS),
+    NodeParam("executor", "str", "events",
+              "rclpy executor serving subscriptions, services, parameters and timers: 'events' "
+              "(rclpy.experimental.EventsExecutor, in C++: holds the GIL only inside callbacks, "
+              "so it delays the stepping threads less) or 'single' (SingleThreadedExecutor, "
+              "pure Python). If 'events' is missing from the rclpy install, the node warns and "
+              "uses 'single'.", read_only=True, choices=EXECUTORS),
     NodeParam("timer.substeps", "int", 10,
               "Steps per timer callback when scheduler = timer (timer period = substeps / rate_hz).",
               read_only=True, range=(1, 1000)),
@@ -300,7 +309,7 @@ def markdown_table(node: str | None = "sim", extra: Iterable[tuple[str, Any, str
 
 
 __all__ = [
-    "NodeParam", "NODE_PARAMS", "ROAD_SOURCES", "RERUN_MODES", "ISO8608_CLASSES", "SCHEDULERS",
+    "NodeParam", "NODE_PARAMS", "ROAD_SOURCES", "RERUN_MODES", "ISO8608_CLASSES", "SCHEDULERS", "EXECUTORS",
     "DYNAMIC_SOLVER_KEYS", "node_parameter_names", "node_params", "get", "defaults",
     "validate", "markdown_table",
 ]

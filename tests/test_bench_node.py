@@ -6,10 +6,14 @@ CPU on the same deadlines, and the earliest of them is never later than any one 
 from __future__ import annotations
 
 import os
+import subprocess
+import sys
 
 import pytest
 
-from flexride_ros.ros.bench_node import cpu_floor
+from rosutil import domain_id, have_rclpy, ros_env
+
+from flexride_ros.ros.bench_node import CpuFloor, cpu_floor
 
 
 @pytest.mark.skipif(not hasattr(os, "sched_getaffinity"), reason="Linux affinity API")
@@ -21,3 +25,45 @@ def test_cpu_floor_one_pinned_loop_per_cpu_and_the_earliest_of_them():
     assert all(0.0 <= x <= 100.0 for x in f["on_time_pct"])
     assert f["earliest_on_time_pct"] >= max(f["on_time_pct"])
     assert 0.0 <= f["earliest_max_ms"] <= min(f["max_ms"])
+
+
+@pytest.mark.skipif(not hasattr(os, "sched_getaffinity"), reason="Linux affinity API")
+def test_cpu_floor_beside_a_run_stops_when_told_and_reports_only_the_window():
+    import time
+    f = CpuFloor(1000.0, 60.0, priority=0, phase=0.5, start_delay_s=0.2)
+    try:
+        t_give_up = time.monotonic() + 30.0
+        while time.monotonic() < t_give_up:        # until every loop has passed 300 deadlines
+            try:
+                if f.stats()["steps"] >= 300:
+                    break
+            except ValueError:
+                pass
+            time.sleep(0.05)
+    finally:
+        f.stop()
+    whole = f.stats()
+    assert 300 <= whole["steps"] < 60_000            # stopped long before its 60 s
+    d0 = f.origin_ns + 100 * f.period_ns
+    win = f.stats(d0, d0 + 99 * f.period_ns)           # exactly deadlines 100..199
+    assert win["steps"] == 100 and win["cpus"] == whole["cpus"]
+    assert win["earliest_on_time_pct"] >= max(win["on_time_pct"])
+    with pytest.raises(ValueError, match="window"):
+        f.stats(0, f.origin_ns - 1)
+
+
+@pytest.mark.ros
+@pytest.mark.skipif(not have_rclpy(), reason="rclpy (ROS 2 Jazzy wheels) not installed")
+@pytest.mark.skipif(not hasattr(os, "sched_getaffinity"), reason="Linux affinity API")
+@pytest.mark.parametrize("executor", ["events", "single"])
+def test_bench_node_command_reports_the_node_and_the_floor_beside_it(tmp_path, executor):
+    out = subprocess.run(
+        [sys.executable, "-m", "flexride_ros.cli", "bench-node", "--duration", "1", "--baseline", "0",
+         "--priority", "0", "--no-rerun", "--executor", executor, "--floor-during", "--quiet",
+         "--out", str(tmp_path)],
+        env=ros_env(domain_id()), capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stdout + out.stderr
+    text = out.stdout
+    assert f"executor {executor}" in text and "steps            1000 in" in text
+    assert "machine floor    during the run" in text and "the earliest of them" in text
+    assert (tmp_path / "bench.mcap").stat().st_size > 0

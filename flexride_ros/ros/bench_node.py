@@ -8,12 +8,20 @@ the goals: >= 99.9 % of the steps on time and <= 25 % of one core.
 
     flexride bench-node [--duration 60] [--rate 1000] [--scheduler thread|timer]
                         [--priority 10] [--no-record] [--no-rerun] [--out DIR] [--keep]
-                        [--baseline 10]
+                        [--baseline 10] [--wakers 2] [--executor events|single]
 
 ``--baseline`` first runs an empty absolute-deadline sleep loop at the same rate and
 priority: the timing floor of the machine itself (OS and hypervisor), printed beside the
 node's figures so that the two are compared in the same run.
     python -m flexride_ros.ros.bench_node --duration 10
+
+``--floor-during`` runs the same loops as ``--floor`` *beside* the node (half a period out
+of phase, so that they do not wake at the stepping threads' instants) and prints their figures
+over the node's run: the machine's floor in the same window, for one CPU and for redundant
+CPUs. They perturb the node, and in its favour: in 3 alternating pairs of 30 s runs here the
+node's CPU was 19.2-20.9 % with them and 22.2-25.5 % without, and its p50 lateness lower. The
+extra wakeups keep the virtual CPUs from idling long (likely the hypervisor's halt polling),
+which makes the node's own wakeups cheaper. So the goal figures come from runs without them.
 
 ``--floor S`` measures only the machine: an empty sleep loop in one process per CPU, each
 pinned, all on the same deadlines; it prints the on-time share of each and of the earliest
@@ -70,8 +78,10 @@ def sleep_loop_baseline(rate_hz: float, duration_s: float, priority: int = 0) ->
     return result
 
 
-def _floor_loop(cpu: int, origin_ns: int, n: int, period_ns: int, priority: int, out: Any) -> None:
-    """One pinned empty sleep loop (a child process of :func:`cpu_floor`): lateness per step."""
+def _floor_loop(cpu: int, origin_ns: int, n: int, period_ns: int, priority: int, out: Any,
+                stop: Any = None) -> None:
+    """One pinned empty sleep loop (a child process of :class:`CpuFloor`): lateness per
+    deadline into ``out``, until ``n`` deadlines or ``stop`` is set."""
     import time
     import numpy as np
     if priority > 0:
@@ -80,9 +90,11 @@ def _floor_loop(cpu: int, origin_ns: int, n: int, period_ns: int, priority: int,
         except (OSError, AttributeError):
             pass
     os.sched_setaffinity(0, {cpu})
-    late = np.frombuffer(out.get_obj(), dtype=np.int64)
+    late = np.frombuffer(out, dtype=np.int64)
     mono, sleep = time.monotonic_ns, time.sleep
     for k in range(n):
+        if stop is not None and stop.value:
+            break
         d = origin_ns + k * period_ns
         now = mono()
         if d > now:
@@ -90,30 +102,88 @@ def _floor_loop(cpu: int, origin_ns: int, n: int, period_ns: int, priority: int,
         late[k] = mono() - d
 
 
+class CpuFloor:
+    """Empty absolute-deadline sleep loops in separate processes, one pinned to each CPU.
+
+    What redundant stepping on distinct CPUs without a shared GIL could reach at best: a
+    deadline is met by the set of loops if the earliest of them is on time. Start it, run
+    something (or nothing), :meth:`stop` it, then read :meth:`stats` over any window of
+    monotonic time. ``phase`` (fraction of a period) shifts the loops' deadlines, so that
+    loops running beside the node do not wake at the same instants as its stepping threads.
+    """
+
+    def __init__(self, rate_hz: float, max_s: float, priority: int = 10, phase: float = 0.0,
+                 start_delay_s: float = 2.0) -> None:
+        import multiprocessing as mp
+        import time
+        import numpy as np
+        self.cpus = sorted(os.sched_getaffinity(0))
+        self.period_ns = int(round(1e9 / rate_hz))
+        n = max(1, int(max_s * rate_hz))
+        ctx = mp.get_context("spawn")
+        self._bufs = [ctx.RawArray("q", n) for _ in self.cpus]
+        for b in self._bufs:
+            np.frombuffer(b, dtype=np.int64)[:] = -1          # -1: deadline not reached
+        self._stop = ctx.RawValue("b", 0)
+        # the first deadline comes after the children have started (spawn imports numpy)
+        self.origin_ns = time.monotonic_ns() + int(start_delay_s * 1e9) + int(phase * self.period_ns)
+        self._procs = [ctx.Process(target=_floor_loop, daemon=True,
+                                   args=(c, self.origin_ns, n, self.period_ns, priority, b, self._stop))
+                       for c, b in zip(self.cpus, self._bufs)]
+        for p in self._procs:
+            p.start()
+
+    def wait_running(self, timeout_s: float = 30.0) -> None:
+        """Block until every loop has passed its first deadline (the node should start after)."""
+        import time
+        import numpy as np
+        firsts = [np.frombuffer(b, dtype=np.int64, count=1) for b in self._bufs]
+        t_end = time.monotonic() + timeout_s
+        while any(int(f[0]) < 0 for f in firsts):
+            if time.monotonic() > t_end or not all(p.is_alive() for p in self._procs):
+                self.stop()
+                raise RuntimeError("the machine-floor loops did not start")
+            time.sleep(0.01)
+
+    def join(self) -> None:
+        """Wait for the loops to run all their deadlines."""
+        for p in self._procs:
+            p.join()
+
+    def stop(self) -> None:
+        """End the loops now (they stop at their next deadline)."""
+        self._stop.value = 1
+        self.join()
+
+    def stats(self, t0_ns: int | None = None, t1_ns: int | None = None) -> dict[str, Any]:
+        """On-time share (lateness <= one period) and maximum lateness of each loop and of the
+        earliest of them, over the deadlines in [t0_ns, t1_ns] that every loop reached."""
+        import numpy as np
+        late = np.array([np.frombuffer(b, dtype=np.int64) for b in self._bufs])
+        d = self.origin_ns + self.period_ns * np.arange(late.shape[1])
+        keep = np.all(late >= 0, axis=0)
+        if t0_ns is not None:
+            keep &= d >= t0_ns
+        if t1_ns is not None:
+            keep &= d <= t1_ns
+        late = late[:, keep]
+        if late.shape[1] == 0:
+            raise ValueError("no deadline of the floor loops lies in the window")
+        first = late.min(axis=0)
+        per = self.period_ns
+        return {"cpus": self.cpus, "steps": int(late.shape[1]),
+                "on_time_pct": [100.0 * float(np.mean(x <= per)) for x in late],
+                "max_ms": [float(x.max()) / 1e6 for x in late],
+                "earliest_on_time_pct": 100.0 * float(np.mean(first <= per)),
+                "earliest_max_ms": float(first.max()) / 1e6}
+
+
 def cpu_floor(rate_hz: float, duration_s: float, priority: int = 10) -> dict[str, Any]:
-    """Empty absolute-deadline sleep loops in separate processes, one pinned to each CPU, on
-    the same deadlines: the misses of each, and of the earliest of them (what redundant
-    stepping threads on distinct CPUs could reach without a shared GIL)."""
-    import multiprocessing as mp
-    import time
-    import numpy as np
-    cpus = sorted(os.sched_getaffinity(0))
-    ctx = mp.get_context("spawn")
-    n, period = max(1, int(duration_s * rate_hz)), int(round(1e9 / rate_hz))
-    bufs = [ctx.Array("q", n) for _ in cpus]
-    origin = time.monotonic_ns() + int(3e9)            # after the children have started
-    procs = [ctx.Process(target=_floor_loop, args=(c, origin, n, period, priority, b)) for c, b in zip(cpus, bufs)]
-    for p in procs:
-        p.start()
-    for p in procs:
-        p.join()
-    late = np.array([np.frombuffer(b.get_obj(), dtype=np.int64) for b in bufs])
-    first = late.min(axis=0)
-    return {"cpus": cpus, "steps": n,
-            "on_time_pct": [100.0 * float(np.mean(x <= period)) for x in late],
-            "max_ms": [float(x.max()) / 1e6 for x in late],
-            "earliest_on_time_pct": 100.0 * float(np.mean(first <= period)),
-            "earliest_max_ms": float(first.max()) / 1e6}
+    """:class:`CpuFloor` alone for ``duration_s``: the misses of each loop and of the earliest
+    of them (what redundant stepping threads on distinct CPUs could reach without a shared GIL)."""
+    f = CpuFloor(rate_hz, duration_s, priority)
+    f.join()
+    return f.stats()
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -126,6 +196,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                     help="SCHED_FIFO priority of the stepping thread (0 = normal), default 10")
     ap.add_argument("--wakers", type=int, default=2,
                     help="stepping threads pinned to distinct CPUs (realtime.wakers), default 2")
+    ap.add_argument("--executor", choices=("events", "single"), default="events",
+                    help="rclpy executor of the node (executor parameter), default events")
     ap.add_argument("--no-lock-memory", action="store_true",
                     help="do not mlockall the node's memory (realtime.lock_memory false)")
     ap.add_argument("--decimation", type=int, default=1,
@@ -139,6 +211,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--baseline", type=float, default=10.0,
                     help="s of an empty absolute-deadline sleep loop first, the machine's timing floor "
                          "(0 = skip), default 10")
+    ap.add_argument("--floor-during", action="store_true",
+                    help="also run the machine-floor loops (one pinned empty sleep loop per CPU, "
+                         "half a period out of phase) beside the node and print their figures "
+                         "over its run; they perturb the node (see the module docstring)")
     ap.add_argument("--floor", type=float, default=0.0, metavar="S",
                     help="only measure the machine: S s of empty sleep loops, one process pinned to "
                          "each CPU, on the same deadlines (each alone and the earliest of them)")
@@ -159,16 +235,27 @@ def main(argv: Sequence[str] | None = None) -> int:
     overrides = {"duration": float(a.duration), "rate_hz": int(a.rate), "scheduler": a.scheduler,
                  "timer.substeps": int(a.substeps), "realtime.priority": int(a.priority),
                  "realtime.wakers": int(a.wakers), "realtime.lock_memory": not a.no_lock_memory,
+                 "executor": a.executor,
                  "publish_decimation": int(a.decimation)}
     if not a.no_record:
         overrides["record.path"] = os.path.join(out, "bench.mcap")
     if not a.no_rerun:
         overrides.update({"rerun.mode": "save", "rerun.path": os.path.join(out, "bench.rrd")})
     print(f"flexride bench-node: {a.duration:g} s at {a.rate} Hz, scheduler {a.scheduler}, "
-          f"priority {a.priority}, {a.wakers} waker(s), memory {'pageable' if a.no_lock_memory else 'locked'}, record {'off' if a.no_record else 'on'}, rerun "
+          f"priority {a.priority}, {a.wakers} waker(s), executor {a.executor}, memory {'pageable' if a.no_lock_memory else 'locked'}, record {'off' if a.no_record else 'on'}, rerun "
           f"{'off' if a.no_rerun else 'save'}", flush=True)
     base = sleep_loop_baseline(a.rate, a.baseline, a.priority) if a.baseline > 0 else None
-    code, s = run(["flexride-bench-node"], overrides=overrides, progress=not a.quiet)
+    import time
+    during = None
+    if a.floor_during:
+        during = CpuFloor(a.rate, a.duration + 120.0, a.priority, phase=0.5, start_delay_s=0.5)
+        during.wait_running()
+    try:
+        code, s = run(["flexride-bench-node"], overrides=overrides, progress=not a.quiet)
+    finally:
+        t_end = time.monotonic_ns()
+        if during is not None:
+            during.stop()
     if s is None:
         return code or 1
     on_time = s.on_time_pct
@@ -194,6 +281,22 @@ def main(argv: Sequence[str] | None = None) -> int:
               f"node misses / floor misses = "
               + (f"{(100 - on_time) / (100 - base['on_time_pct']):.2f}" if base["on_time_pct"] < 100 else "n/a "
                  "(the floor missed none)"), flush=True)
+    if during is not None:
+        try:
+            f = during.stats(t_end - int(s.wall_time_s * 1e9), t_end)
+        except ValueError as e:
+            print(f"  machine floor    not measured: {e}", flush=True)
+        else:
+            on = " / ".join(f"{x:.3f}" for x in f["on_time_pct"])
+            miss = 100.0 - f["earliest_on_time_pct"]
+            print(f"  machine floor    during the run: empty sleep loops pinned to CPUs "
+                  f"{', '.join(map(str, f['cpus']))}, same priority, half a period out of phase, "
+                  f"{f['steps']} deadlines: on time {on} %; the earliest of them "
+                  f"{f['earliest_on_time_pct']:.3f} % (max lateness {f['earliest_max_ms']:.3f} ms), "
+                  "the best a design stepping redundantly on every CPU could do here; "
+                  "node misses / redundant floor misses = "
+                  + (f"{(100 - on_time) / miss:.1f}" if miss > 0 else "n/a (the floor missed none)"),
+                  flush=True)
     if not a.out and not a.keep:
         shutil.rmtree(out, ignore_errors=True)
     if code:

@@ -634,7 +634,7 @@ _SOLVER_NAMES = frozenset(k.name for k in SOLVER_KEYS)
 import rclpy  # noqa: E402  (after the ROS-free helpers, which the tests import alone)
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,  # noqa: E402
                                 ParameterType, SetParametersResult)
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor  # noqa: E402
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import qos_profile_sensor_data, QoSProfile, ReliabilityPolicy  # noqa: E402
@@ -704,6 +704,8 @@ class SimNode(Node):
         if self._on_progress is None and v["progress"]:
             self._on_progress = lambda line: print(line, file=sys.stderr, flush=True)
         self.rate_hz = int(v["rate_hz"])
+        #: which rclpy executor :func:`run` spins this node with (``executor`` parameter)
+        self.executor_kind = str(v["executor"])
         self.dt = 1.0 / self.rate_hz
         self.dt_ns = NS_PER_S // self.rate_hz if NS_PER_S % self.rate_hz == 0 else None
         if self.dt_ns is None:
@@ -1651,6 +1653,26 @@ def _overrides(values: Mapping[str, Any] | None) -> list[Parameter]:
     return out
 
 
+def make_executor(node: SimNode) -> Executor:
+    """The executor for ``node`` as its ``executor`` parameter says.
+
+    ``events`` is rclpy's EventsExecutor (rclpy.experimental, C++). The SingleThreadedExecutor
+    rebuilds its wait set in Python on every wakeup while holding the GIL; a stepping thread
+    that wakes meanwhile waits for the GIL, up to the switch interval per handoff. Measured
+    with ``flexride bench-node`` (20 s, 4 alternating pairs): isolated missed steps (runs of at
+    most 3) fell from 25-40 to 13-20 per 20 000 steps, on time 99.62-99.85 % -> 99.83-99.90 %.
+    """
+    if node.executor_kind == "events":
+        try:
+            from rclpy.experimental import EventsExecutor
+        except ImportError as e:
+            node.get_logger().warning(f"executor: 'events' is not available in this rclpy ({e}); "
+                                      "using 'single' (SingleThreadedExecutor)")
+        else:
+            return EventsExecutor(context=node.context)
+    return SingleThreadedExecutor(context=node.context)
+
+
 def run(argv: Sequence[str] | None = None, *, overrides: Mapping[str, Any] | None = None,
         progress: bool = True, stream=None) -> tuple[int, RunSummary | None]:
     """Run the node until ``duration`` (or SIGINT/SIGTERM) and print a summary.
@@ -1670,7 +1692,7 @@ def run(argv: Sequence[str] | None = None, *, overrides: Mapping[str, Any] | Non
     try:
         node = SimNode(parameter_overrides=_overrides(overrides),
                        on_progress=(lambda line: print(line, file=stream, flush=True)) if progress else None)
-        executor = SingleThreadedExecutor()
+        executor = make_executor(node)
         executor.add_node(node)
         node.start()
         while rclpy.ok() and not node.finished.is_set():
