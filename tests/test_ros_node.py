@@ -387,6 +387,16 @@ def test_step_timing():
     assert t.overruns == 10 and t.count == 1000 and t.max_ns == 2_000_000
     assert t.run_percentile_ms(50) == pytest.approx(0.11)
     assert t.window_stats()["max_ms"] == pytest.approx(2.0)
+    assert t.episodes == 1 and t.longest_episode == 10
+
+
+def test_step_timing_counts_runs_of_consecutive_overruns_as_episodes():
+    from flexride_ros.ros.sim_node import StepTiming
+    t = StepTiming(1_000_000, window=16)
+    late, ok, edge = 1_000_001, 999_999, 1_000_000          # one period exactly is on time
+    for x in [ok, late, late, ok, edge] + [late] * 5 + [ok, late, edge, late]:
+        t.add(x)
+    assert t.overruns == 9 and t.episodes == 4 and t.longest_episode == 5
 
 
 def test_cdr_encoders_round_trip():

@@ -266,7 +266,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         f"  achieved rate    {s.achieved_rate_hz:.2f} Hz (nominal {s.rate_hz:g})",
         f"  lateness         p50 {s.late_p50_ms:.3f} ms  p99 {s.late_p99_ms:.3f} ms  "
         f"max {s.late_max_ms:.3f} ms",
-        f"  missed steps     {s.overruns} ({100 - on_time:.3f} %), on time {on_time:.3f} %  "
+        f"  missed steps     {s.overruns} ({100 - on_time:.3f} %) in {s.overrun_episodes} episodes "
+        f"(longest {s.longest_overrun_steps} steps), on time {on_time:.3f} %  "
         f"[goal >= {GOAL_ON_TIME_PCT} %: {'PASS' if ok_time else 'FAIL'}]",
         f"  CPU              {s.cpu_pct:.1f} % of one core "
         f"(stepping threads {s.step_thread_cpu_pct:.1f} %, MCAP/rerun process "

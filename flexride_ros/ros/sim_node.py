@@ -395,7 +395,9 @@ class StepTiming:
 
     A window ring (the last ``window`` steps) gives the diagnostics percentiles; a
     cumulative 10 us histogram gives the run's percentiles; the maximum and the overrun
-    count (lateness > one period) are exact.
+    count (lateness > one period) are exact.  An *episode* is a run of consecutive overruns:
+    one stall of S ms makes about S overruns in one episode, so ``episodes`` and
+    ``longest_episode`` (steps) tell a few long stalls from many isolated late steps.
     """
 
     BIN_NS = 10_000
@@ -406,6 +408,9 @@ class StepTiming:
         self.window = np.zeros(max(16, int(window)), dtype=np.int64)
         self.count = 0
         self.overruns = 0
+        self.episodes = 0
+        self.longest_episode = 0
+        self._run = 0               # overruns in a row so far
         self.max_ns = 0
         self.hist = np.zeros(self.NBINS, dtype=np.int64)
 
@@ -415,6 +420,13 @@ class StepTiming:
         self.count = c + 1
         if late_ns > self.period_ns:
             self.overruns += 1
+            r = self._run = self._run + 1
+            if r == 1:
+                self.episodes += 1
+            if r > self.longest_episode:
+                self.longest_episode = r
+        else:
+            self._run = 0
         if late_ns > self.max_ns:
             self.max_ns = late_ns
         b = late_ns // self.BIN_NS
@@ -551,6 +563,8 @@ class RunSummary:
     rate_hz: float = 0.0
     achieved_rate_hz: float = 0.0
     overruns: int = 0
+    overrun_episodes: int = 0       # runs of consecutive overruns
+    longest_overrun_steps: int = 0  # the longest such run
     on_time_pct: float = 100.0
     late_p50_ms: float = math.nan
     late_p99_ms: float = math.nan
@@ -568,7 +582,8 @@ class RunSummary:
             f"{self.wall_time_s:.3f} s wall, achieved {self.achieved_rate_hz:.1f} Hz of "
             f"{self.rate_hz:g} Hz; lateness p50 {self.late_p50_ms:.3f} ms, p99 "
             f"{self.late_p99_ms:.3f} ms, max {self.late_max_ms:.3f} ms; overruns "
-            f"{self.overruns} ({self.on_time_pct:.3f} % on time); CPU {self.cpu_pct:.1f} % of "
+            f"{self.overruns} in {self.overrun_episodes} episodes, longest {self.longest_overrun_steps} "
+            f"steps ({self.on_time_pct:.3f} % on time); CPU {self.cpu_pct:.1f} % of "
             f"one core (stepping threads {self.step_thread_cpu_pct:.1f} %, output process "
             f"{self.output_process_cpu_pct:.1f} %); files written: {files}."
             + (f" ERROR: {self.error}" if self.error else "")
@@ -1178,6 +1193,7 @@ class SimNode(Node):
             "rate_hz": float(self.rate_hz), "achieved_rate_hz": rate,
             "lateness_p50_ms": ws["p50_ms"], "lateness_p99_ms": ws["p99_ms"],
             "lateness_max_ms": ws["max_ms"], "overruns": t.overruns, "steps": t.count,
+            "overrun_episodes": t.episodes, "longest_overrun_steps": t.longest_episode,
             "on_time_pct": 100.0 * (1 - t.overruns / t.count) if t.count else 100.0,
             "cpu_pct_one_core": cpu_pct, "sim_time_s": k * self.dt,
         }
@@ -1627,6 +1643,7 @@ class SimNode(Node):
         s = RunSummary(
             steps=t.count, sim_time_s=self._k * self.dt, wall_time_s=wall, rate_hz=self.rate_hz,
             achieved_rate_hz=self.achieved_rate_hz(), overruns=t.overruns,
+            overrun_episodes=t.episodes, longest_overrun_steps=t.longest_episode,
             on_time_pct=100.0 * (1.0 - t.overruns / t.count) if t.count else 100.0,
             late_p50_ms=t.run_percentile_ms(50), late_p99_ms=t.run_percentile_ms(99),
             late_max_ms=t.max_ns / 1e6 if t.count else math.nan,
