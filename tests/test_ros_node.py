@@ -501,3 +501,32 @@ def test_two_wakers_run_every_step_when_one_stalls_near_the_end(stall_at):
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+
+
+@pytest.mark.ros
+def test_make_executor_events_single_and_the_fallback_when_events_is_missing(monkeypatch):
+    import sys as _sys
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from flexride_ros.ros import sim_node as S
+    rclpy.init(args=[], domain_id=domain_id())
+    nodes = []
+    try:
+        def node(kind: str):
+            n = S.SimNode(parameter_overrides=S._overrides({"executor": kind, "comfort.rate_hz": 0.0}))
+            nodes.append(n)
+            return n
+        ex = S.make_executor(node("events"))
+        assert type(ex).__name__ == "EventsExecutor"
+        ex.shutdown()
+        assert isinstance(S.make_executor(node("single")), SingleThreadedExecutor)
+        warnings = []
+        n = node("events")
+        monkeypatch.setattr(n, "get_logger", lambda: type("L", (), {"warning": staticmethod(warnings.append)})())
+        monkeypatch.setitem(_sys.modules, "rclpy.experimental", None)     # import fails
+        assert isinstance(S.make_executor(n), SingleThreadedExecutor)
+        assert len(warnings) == 1 and "'events' is not available" in warnings[0]
+    finally:
+        for n in nodes:
+            n.destroy_node()
+        rclpy.try_shutdown()

@@ -131,6 +131,16 @@ Further measured choices (same bench):
   (3 runs); the sleep-loop floor in the same runs 99.27-99.88 %.  Earlier runs of the same
   design: 2 wakers 99.58-99.85 %, CPU 23.1-26.0 %.  So 2 wakers halve the misses for ~5 %
   of a core (a wakeup of the backup costs ~45 us of CPU on this VM).
+* ``executor`` = events (default): rclpy's EventsExecutor (C++) instead of the
+  SingleThreadedExecutor.  A ``perf sched`` trace of the bench showed the Python executor
+  thread, which rebuilds its wait set in Python on every wakeup, running in the windows of
+  the isolated late steps for 15-21 ms of 30 s (20 % of the CPU time there, against 1 %
+  overall): a stepping thread waking then waits for the GIL, up to the switch interval per
+  handoff.  With the EventsExecutor it was 1.0-1.6 ms.  60 s bench, alternating
+  (2026-12-14, 3 runs each): events 99.78-99.89 % on time, CPU 22.0-23.9 %; single
+  99.29-99.71 %, CPU 24.2-24.4 %.  Most of the remaining misses come in windows where both
+  virtual CPUs sat idle with a timer due, or woke together late (the hypervisor), which no
+  design in the guest can beat.
 * ``realtime.lock_memory`` (mlockall, used by the bench and ``make run``): this VM runs DAMON
   proactive reclaim (``kdamond``, action pageout); locking keeps the node's pages resident.
   No effect was measurable beyond the run-to-run noise (locked 99.84 / 99.58 %, pageable
@@ -147,8 +157,9 @@ Further measured choices (same bench):
 * ``realtime.priority`` (SCHED_FIFO, used by the bench) and a 0.5 ms GIL switch interval cut
   overruns under load (3.2 % -> 0.09 % in the prototype); ``gc.freeze()`` at start removes
   the 30-120 ms full garbage collections of the ~10^5 objects loaded at startup.
-* Neither design meets both goals of the issue here (>= 99.9 % on time, <= 25 % of a core;
-  ``flexride bench-node`` prints both, with the machine's own sleep-loop floor beside them).
+* The default design meets the CPU goal (<= 25 % of a core) but not the on-time goal
+  (>= 99.9 %) in the 60 s bench here; ``flexride bench-node`` prints both, with the
+  machine's own sleep-loop floor beside them (``--floor-during``: measured during the run).
 """
 from __future__ import annotations
 
