@@ -113,8 +113,8 @@ NODE_PARAMS: tuple[NodeParam, ...] = (
               read_only=True, choices=SCHEDULERS),
     NodeParam("executor", "str", "events",
               "rclpy executor serving subscriptions, services, parameters and timers: 'events' "
-              "(rclpy.experimental.EventsExecutor, in C++: holds the GIL only inside callbacks, "
-              "so it delays the stepping threads less) or 'single' (SingleThreadedExecutor, "
+              "(rclpy.experimental.EventsExecutor: waits and dispatches in C++, so it holds the "
+              "GIL far less often than the Python executor and delays the stepping threads less) or 'single' (SingleThreadedExecutor, "
               "pure Python). If 'events' is missing from the rclpy install, the node warns and "
               "uses 'single'.", read_only=True, choices=EXECUTORS),
     NodeParam("timer.substeps", "int", 10,

@@ -30,7 +30,9 @@ def test_cpu_floor_one_pinned_loop_per_cpu_and_the_earliest_of_them():
 @pytest.mark.skipif(not hasattr(os, "sched_getaffinity"), reason="Linux affinity API")
 def test_cpu_floor_beside_a_run_stops_when_told_and_reports_only_the_window():
     import time
-    f = CpuFloor(1000.0, 60.0, priority=0, phase=0.5, start_delay_s=0.2)
+    t_made = time.monotonic_ns()
+    f = CpuFloor(1000.0, 60.0, priority=0)
+    assert f.origin_ns > t_made          # the origin is set once every loop runs
     try:
         t_give_up = time.monotonic() + 30.0
         while time.monotonic() < t_give_up:        # until every loop has passed 300 deadlines
@@ -66,4 +68,8 @@ def test_bench_node_command_reports_the_node_and_the_floor_beside_it(tmp_path, e
     text = out.stdout
     assert f"executor {executor}" in text and "steps            1000 in" in text
     assert "machine floor    during the run" in text and "the earliest of them" in text
+    # the floor's figures cover the node's stepping window: 1 s, about 1000 deadlines
+    import re
+    n_floor = int(re.search(r"(\d+) deadlines: on time", text).group(1))
+    assert 900 <= n_floor <= 1100, text
     assert (tmp_path / "bench.mcap").stat().st_size > 0

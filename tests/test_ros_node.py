@@ -492,10 +492,15 @@ def test_two_wakers_run_every_step_when_one_stalls_near_the_end(stall_at):
             done.append(k)
 
         node._step = step
+        t_before = time.monotonic()
         node.start()
         assert node.finished.wait(10.0)
         s = node.close()
+        t_after = time.monotonic()
         assert done == list(range(1, 201)), (len(done), done[-5:])
+        # the stepping window on the monotonic clock (bench-node --floor-during uses it)
+        assert t_before <= s.monotonic_start_s < s.monotonic_end_s <= t_after
+        assert s.monotonic_end_s - s.monotonic_start_s == pytest.approx(s.wall_time_s, rel=1e-9)
         assert s.steps == 200 and node._k == 200
     finally:
         if node is not None:

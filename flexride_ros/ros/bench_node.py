@@ -15,10 +15,10 @@ priority: the timing floor of the machine itself (OS and hypervisor), printed be
 node's figures so that the two are compared in the same run.
     python -m flexride_ros.ros.bench_node --duration 10
 
-``--floor-during`` runs the same loops as ``--floor`` *beside* the node (half a period out
-of phase, so that they do not wake at the stepping threads' instants) and prints their figures
-over the node's run: the machine's floor in the same window, for one CPU and for redundant
-CPUs. They perturb the node, and in its favour: in 3 alternating pairs of 30 s runs here the
+``--floor-during`` runs the same loops as ``--floor`` *beside* the node (on their own
+deadlines, not synchronized with the node's) and prints their figures over the node's
+stepping window: the machine's floor in the same window, for one CPU and for redundant CPUs.
+They perturb the node, and in its favour: in 3 alternating pairs of 30 s runs here the
 node's CPU was 19.2-20.9 % with them and 22.2-25.5 % without, and its p50 lateness lower. The
 extra wakeups keep the virtual CPUs from idling long (likely the hypervisor's halt polling),
 which makes the node's own wakeups cheaper. So the goal figures come from runs without them.
@@ -78,12 +78,15 @@ def sleep_loop_baseline(rate_hz: float, duration_s: float, priority: int = 0) ->
     return result
 
 
-def _floor_loop(cpu: int, origin_ns: int, n: int, period_ns: int, priority: int, out: Any,
-                stop: Any = None) -> None:
-    """One pinned empty sleep loop (a child process of :class:`CpuFloor`): lateness per
-    deadline into ``out``, until ``n`` deadlines or ``stop`` is set."""
+def _floor_loop(index: int, cpu: int, n: int, period_ns: int, priority: int, out: Any,
+                ready: Any, origin: Any, stop: Any) -> None:
+    """One pinned empty sleep loop (a child process of :class:`CpuFloor`): reports ready,
+    waits for the common origin, then writes its lateness per deadline into ``out`` until
+    ``n`` deadlines or ``stop``."""
+    import signal
     import time
     import numpy as np
+    signal.signal(signal.SIGINT, signal.SIG_IGN)      # the parent stops the loops
     if priority > 0:
         try:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
@@ -92,8 +95,12 @@ def _floor_loop(cpu: int, origin_ns: int, n: int, period_ns: int, priority: int,
     os.sched_setaffinity(0, {cpu})
     late = np.frombuffer(out, dtype=np.int64)
     mono, sleep = time.monotonic_ns, time.sleep
+    ready[index] = 1
+    while origin.value == 0 and not stop.value:
+        sleep(0.001)
+    origin_ns = origin.value
     for k in range(n):
-        if stop is not None and stop.value:
+        if stop.value:
             break
         d = origin_ns + k * period_ns
         now = mono()
@@ -106,14 +113,14 @@ class CpuFloor:
     """Empty absolute-deadline sleep loops in separate processes, one pinned to each CPU.
 
     What redundant stepping on distinct CPUs without a shared GIL could reach at best: a
-    deadline is met by the set of loops if the earliest of them is on time. Start it, run
-    something (or nothing), :meth:`stop` it, then read :meth:`stats` over any window of
-    monotonic time. ``phase`` (fraction of a period) shifts the loops' deadlines, so that
-    loops running beside the node do not wake at the same instants as its stepping threads.
+    deadline is met by the set of loops if the earliest of them is on time. The constructor
+    returns once every loop is running on the common deadlines; run something (or nothing),
+    :meth:`stop` (or :meth:`join`), then read :meth:`stats` over any window of monotonic
+    time. The loops' deadlines are not synchronized with anything else.
     """
 
-    def __init__(self, rate_hz: float, max_s: float, priority: int = 10, phase: float = 0.0,
-                 start_delay_s: float = 2.0) -> None:
+    def __init__(self, rate_hz: float, max_s: float, priority: int = 10,
+                 ready_timeout_s: float = 30.0) -> None:
         import multiprocessing as mp
         import time
         import numpy as np
@@ -125,35 +132,37 @@ class CpuFloor:
         for b in self._bufs:
             np.frombuffer(b, dtype=np.int64)[:] = -1          # -1: deadline not reached
         self._stop = ctx.RawValue("b", 0)
-        # the first deadline comes after the children have started (spawn imports numpy)
-        self.origin_ns = time.monotonic_ns() + int(start_delay_s * 1e9) + int(phase * self.period_ns)
+        self._origin = ctx.RawValue("q", 0)
+        ready = ctx.RawArray("b", len(self.cpus))
         self._procs = [ctx.Process(target=_floor_loop, daemon=True,
-                                   args=(c, self.origin_ns, n, self.period_ns, priority, b, self._stop))
-                       for c, b in zip(self.cpus, self._bufs)]
+                                   args=(i, c, n, self.period_ns, priority, b, ready, self._origin, self._stop))
+                       for i, (c, b) in enumerate(zip(self.cpus, self._bufs))]
         for p in self._procs:
             p.start()
-
-    def wait_running(self, timeout_s: float = 30.0) -> None:
-        """Block until every loop has passed its first deadline (the node should start after)."""
-        import time
-        import numpy as np
-        firsts = [np.frombuffer(b, dtype=np.int64, count=1) for b in self._bufs]
-        t_end = time.monotonic() + timeout_s
-        while any(int(f[0]) < 0 for f in firsts):
+        # the common origin is set once every child runs (a spawned child imports numpy
+        # first, ~0.3-2 s here): no deadline passes before the loops are there
+        t_end = time.monotonic() + ready_timeout_s
+        while not all(ready):
             if time.monotonic() > t_end or not all(p.is_alive() for p in self._procs):
                 self.stop()
-                raise RuntimeError("the machine-floor loops did not start")
-            time.sleep(0.01)
+                raise RuntimeError(f"the machine-floor loops did not start within {ready_timeout_s:g} s")
+            time.sleep(0.005)
+        self.origin_ns = time.monotonic_ns() + 20_000_000       # the children poll every 1 ms
+        self._origin.value = self.origin_ns
 
-    def join(self) -> None:
-        """Wait for the loops to run all their deadlines."""
+    def join(self, timeout_s: float | None = None) -> None:
+        """Wait for the loops to end (all their deadlines run, or stopped); a loop still
+        running after ``timeout_s`` is terminated."""
         for p in self._procs:
-            p.join()
+            p.join(timeout_s)
+            if p.is_alive():
+                p.terminate()
+                p.join(1.0)
 
     def stop(self) -> None:
-        """End the loops now (they stop at their next deadline)."""
+        """End the loops now (each stops at its next deadline)."""
         self._stop.value = 1
-        self.join()
+        self.join(5.0)
 
     def stats(self, t0_ns: int | None = None, t1_ns: int | None = None) -> dict[str, Any]:
         """On-time share (lateness <= one period) and maximum lateness of each loop and of the
@@ -182,7 +191,7 @@ def cpu_floor(rate_hz: float, duration_s: float, priority: int = 10) -> dict[str
     """:class:`CpuFloor` alone for ``duration_s``: the misses of each loop and of the earliest
     of them (what redundant stepping threads on distinct CPUs could reach without a shared GIL)."""
     f = CpuFloor(rate_hz, duration_s, priority)
-    f.join()
+    f.join(duration_s + 30.0)
     return f.stats()
 
 
@@ -212,9 +221,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                     help="s of an empty absolute-deadline sleep loop first, the machine's timing floor "
                          "(0 = skip), default 10")
     ap.add_argument("--floor-during", action="store_true",
-                    help="also run the machine-floor loops (one pinned empty sleep loop per CPU, "
-                         "half a period out of phase) beside the node and print their figures "
-                         "over its run; they perturb the node (see the module docstring)")
+                    help="also run the machine-floor loops (one pinned empty sleep loop per CPU) "
+                         "beside the node and print their figures over its stepping window; they "
+                         "perturb the node (see the module docstring)")
     ap.add_argument("--floor", type=float, default=0.0, metavar="S",
                     help="only measure the machine: S s of empty sleep loops, one process pinned to "
                          "each CPU, on the same deadlines (each alone and the earliest of them)")
@@ -245,15 +254,12 @@ def main(argv: Sequence[str] | None = None) -> int:
           f"priority {a.priority}, {a.wakers} waker(s), executor {a.executor}, memory {'pageable' if a.no_lock_memory else 'locked'}, record {'off' if a.no_record else 'on'}, rerun "
           f"{'off' if a.no_rerun else 'save'}", flush=True)
     base = sleep_loop_baseline(a.rate, a.baseline, a.priority) if a.baseline > 0 else None
-    import time
     during = None
     if a.floor_during:
-        during = CpuFloor(a.rate, a.duration + 120.0, a.priority, phase=0.5, start_delay_s=0.5)
-        during.wait_running()
+        during = CpuFloor(a.rate, a.duration + 120.0, a.priority)
     try:
         code, s = run(["flexride-bench-node"], overrides=overrides, progress=not a.quiet)
     finally:
-        t_end = time.monotonic_ns()
         if during is not None:
             during.stop()
     if s is None:
@@ -284,14 +290,15 @@ def main(argv: Sequence[str] | None = None) -> int:
                  "(the floor missed none)"), flush=True)
     if during is not None:
         try:
-            f = during.stats(t_end - int(s.wall_time_s * 1e9), t_end)
+            # the node's stepping window (RunSummary: monotonic start and end of the stepping)
+            f = during.stats(int(s.monotonic_start_s * 1e9), int(s.monotonic_end_s * 1e9))
         except ValueError as e:
             print(f"  machine floor    not measured: {e}", flush=True)
         else:
             on = " / ".join(f"{x:.3f}" for x in f["on_time_pct"])
             miss = 100.0 - f["earliest_on_time_pct"]
             print(f"  machine floor    during the run: empty sleep loops pinned to CPUs "
-                  f"{', '.join(map(str, f['cpus']))}, same priority, half a period out of phase, "
+                  f"{', '.join(map(str, f['cpus']))}, same priority, their own deadlines, "
                   f"{f['steps']} deadlines: on time {on} %; the earliest of them "
                   f"{f['earliest_on_time_pct']:.3f} % (max lateness {f['earliest_max_ms']:.3f} ms), "
                   "the best a design stepping redundantly on every CPU could do here; "

@@ -140,7 +140,12 @@ Further measured choices (same bench):
   (2026-12-14, 3 runs each): events 99.78-99.89 % on time, CPU 22.0-23.9 %; single
   99.29-99.71 %, CPU 24.2-24.4 %.  Most of the remaining misses come in windows where both
   virtual CPUs sat idle with a timer due, or woke together late (the hypervisor), which no
-  design in the guest can beat.
+  design in the guest can beat.  The EventsExecutor is in ``rclpy.experimental``; known
+  crashes upstream: ros2/rclpy#1641 (a raising *Task* with one node; fixed by #1718; this
+  node schedules no Tasks) and #1644 (open; publishers with event callbacks destroyed during
+  discovery; this node creates its publishers once, without event callbacks).  A raising
+  callback surfaces from ``spin_once`` as with the Python executor (checked).
+  ``executor:=single`` is the way back.
 * ``realtime.lock_memory`` (mlockall, used by the bench and ``make run``): this VM runs DAMON
   proactive reclaim (``kdamond``, action pageout); locking keeps the node's pages resident.
   No effect was measurable beyond the run-to-run noise (locked 99.84 / 99.58 %, pageable
@@ -407,7 +412,7 @@ class StepTiming:
     A window ring (the last ``window`` steps) gives the diagnostics percentiles; a
     cumulative 10 us histogram gives the run's percentiles; the maximum and the overrun
     count (lateness > one period) are exact.  An *episode* is a run of consecutive overruns:
-    one stall of S ms makes about S overruns in one episode, so ``episodes`` and
+    one stall of S seconds makes about S x rate_hz overruns in one episode, so ``episodes`` and
     ``longest_episode`` (steps) tell a few long stalls from many isolated late steps.
     """
 
@@ -583,6 +588,9 @@ class RunSummary:
     cpu_pct: float = math.nan
     step_thread_cpu_pct: float = math.nan
     output_process_cpu_pct: float = math.nan   # the MCAP / rerun child (included in cpu_pct)
+    #: the stepping window on the monotonic clock (time.monotonic(), s): start and stop
+    monotonic_start_s: float = math.nan
+    monotonic_end_s: float = math.nan
     files: list[str] = field(default_factory=list)
     error: str = ""
 
@@ -1653,6 +1661,8 @@ class SimNode(Node):
         wall = max(end - self._wall0, 1e-9) if self._started else 0.0
         s = RunSummary(
             steps=t.count, sim_time_s=self._k * self.dt, wall_time_s=wall, rate_hz=self.rate_hz,
+            monotonic_start_s=self._wall0 if self._started else math.nan,
+            monotonic_end_s=end if self._started else math.nan,
             achieved_rate_hz=self.achieved_rate_hz(), overruns=t.overruns,
             overrun_episodes=t.episodes, longest_overrun_steps=t.longest_episode,
             on_time_pct=100.0 * (1.0 - t.overruns / t.count) if t.count else 100.0,
@@ -1715,6 +1725,7 @@ def run(argv: Sequence[str] | None = None, *, overrides: Mapping[str, Any] | Non
     args = list(argv) if argv is not None else None
     rclpy.init(args=args)
     node: SimNode | None = None
+    executor: Executor | None = None
     summary = None
     code = 0
     try:
@@ -1732,10 +1743,16 @@ def run(argv: Sequence[str] | None = None, *, overrides: Mapping[str, Any] | Non
         pass
     finally:
         if node is not None:
-            summary = node.close()
+            summary = node.close()          # first: stepping stopped, files finished
             print(summary.text(), file=stream, flush=True)
             if summary.error:
                 code = 1
+        if executor is not None:
+            try:
+                executor.shutdown()         # before the node is destroyed: it holds the node's handles
+            except Exception as e:          # noqa: BLE001 - the run's result is already out
+                print(f"flexride_sim: executor shutdown: {type(e).__name__}: {e}", file=stream, flush=True)
+        if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
     return code, summary
