@@ -138,7 +138,8 @@ Further measured choices (same bench):
   overall): a stepping thread waking then waits for the GIL, up to the switch interval per
   handoff.  With the EventsExecutor it was 1.0-1.6 ms.  60 s bench, alternating
   (2026-12-14, 3 runs each): events 99.78-99.89 % on time, CPU 22.0-23.9 %; single
-  99.29-99.71 %, CPU 24.2-24.4 %.  Most of the remaining misses come in windows where both
+  99.29-99.71 %, CPU 24.2-24.4 %.  Six later runs of events, on a noisier machine (its
+  sleep-loop floor 98.76-99.86 %): 99.46-99.74 %, CPU 24.1-26.3 %.  Most of the remaining misses come in windows where both
   virtual CPUs sat idle with a timer due, or woke together late (the hypervisor), which no
   design in the guest can beat.  The EventsExecutor is in ``rclpy.experimental``; known
   crashes upstream: ros2/rclpy#1641 (a raising *Task* with one node; fixed by #1718; this
