@@ -175,9 +175,11 @@ def test_diagnostics(sim):
         sim.client.node.destroy_subscription(sub)
     vals = diagnostic_values(got[-1])
     for key in ("achieved_rate_hz", "lateness_p50_ms", "lateness_p99_ms", "lateness_max_ms",
-                "overruns", "cpu_pct_one_core"):
+                "overruns", "overrun_episodes", "longest_overrun_steps", "cpu_pct_one_core"):
         assert key in vals, vals
     assert abs(float(vals["achieved_rate_hz"]) - RATE) < 0.2 * RATE, vals
+    n, e, longest = (int(float(vals[k])) for k in ("overruns", "overrun_episodes", "longest_overrun_steps"))
+    assert e <= n and longest <= n and (n == 0) == (e == 0) == (longest == 0) and (e == 0 or longest >= 1), vals
 
 
 # ----------------------------------------------------------------------------------------
