@@ -226,22 +226,45 @@ def test_duration_summary_and_recording(recorded):
     assert summary is not None and summary.chunk_indexes
     types = {t: m[0][1] for t, m in msgs.items()}
     assert types["bounce"] == "std_msgs/msg/Float64" and types["state"] == "sensor_msgs/msg/JointState"
+    _assert_every_step_recorded_and_replayed(msgs, 1000)
+
+
+def _assert_every_step_recorded_and_replayed(msgs, n_steps: int, rate_hz: int = 1000) -> None:
+    """Each recorded topic holds step 0 and the ``n_steps`` steps at strictly increasing log
+    times, and the batch solver run over the recorded road inputs gives the recorded bounce."""
     for topic in ("road/front", "road/rear", "bounce", "pitch", "state", "deflection"):
         times = [m[0] for m in msgs[topic]]
-        assert len(times) == 1001, topic          # step 0 (t = 0) and the 1000 steps
-        assert np.all(np.diff(times) > 0) and times[0] == 0 and times[-1] == 1_000_000_000
+        assert len(times) == n_steps + 1, topic          # step 0 (t = 0) and the n steps
+        assert np.all(np.diff(times) > 0) and times[0] == 0
+        assert times[-1] == n_steps * (1_000_000_000 // rate_hz)
     # offline replay of the recorded inputs reproduces the recorded bounce
     from flexride_ros.solver.batch import simulate_batch
     from flexride_ros.solver.discrete import discretize
     from flexride_ros.solver.model import build_model
     from flexride_ros.solver.params import params_from_mapping
     model = build_model(params_from_mapping({}))
-    dm = discretize(model.system, model.outputs, 1e-3)
+    dm = discretize(model.system, model.outputs, 1.0 / rate_hz)
     u = np.array([[f[2].data, r[2].data] for f, r in zip(msgs["road/front"], msgs["road/rear"])])
     assert u[:, 0].max() > 0.04 and u[:, 1].max() > 0.04      # the bump passed both axles
     res = simulate_batch(dm, u)
     bounce = np.array([m[2].data for m in msgs["bounce"]])
     assert np.max(np.abs(res.outputs[:, dm.index("bounce")] - bounce)) < TOL
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize("executor", ["events", "single"])
+def test_timer_scheduler_records_every_step_with_either_executor(tmp_path, executor):
+    """scheduler = timer: the executor's wall timer runs the steps (timer.substeps per call)."""
+    mcap_path = tmp_path / "timer.mcap"
+    p = NodeProcess("flexride_ros.ros.sim_node", {
+        "road.source": "bump", "road.speed": 10.0, "road.bump.start": 0.1, "duration": 0.5,
+        "scheduler": "timer", "timer.substeps": 5, "executor": executor,
+        "record.path": str(mcap_path)}, domain_id())
+    rc = p.wait(timeout=90)
+    out = p.text()
+    assert rc == 0 and "flexride_sim: 500 steps" in out, out
+    _, msgs = _read_mcap(mcap_path)
+    _assert_every_step_recorded_and_replayed(msgs, 500)
 
 
 @pytest.mark.ros
