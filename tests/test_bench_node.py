@@ -73,3 +73,29 @@ def test_bench_node_command_reports_the_node_and_the_floor_beside_it(tmp_path, e
     n_floor = int(re.search(r"(\d+) deadlines: on time", text).group(1))
     assert 900 <= n_floor <= 1100, text
     assert (tmp_path / "bench.mcap").stat().st_size > 0
+
+
+@pytest.mark.ros
+@pytest.mark.skipif(not have_rclpy(), reason="rclpy (ROS 2 Jazzy wheels) not installed")
+@pytest.mark.skipif(not hasattr(os, "sched_getaffinity") or len(os.sched_getaffinity(0)) < 2,
+                    reason="needs 2 CPUs")
+def test_redundant_stepping_processes_run_each_step_once_in_order():
+    """The alternative design measured by bench_redundant: two processes sharing the state.
+    Each step is done exactly once, in order: the shared state at the end equals one stepper
+    run over the same road."""
+    import numpy as np
+    from flexride_ros.ros.bench_redundant import road_m, run_redundant
+    from flexride_ros.solver.discrete import discretize
+    from flexride_ros.solver.model import build_model
+    from flexride_ros.solver.params import params_from_mapping
+    from flexride_ros.solver.stepper import Stepper
+    r = run_redundant(0.5, 1000, priority=0, domain=domain_id())
+    assert r["steps"] == r["n"] == 500
+    assert np.all(r["late_ns"] >= 0) and set(np.unique(r["who"])) <= {0, 1}
+    model = build_model(params_from_mapping({}))
+    st = Stepper(discretize(model.system, model.outputs, 1e-3))
+    for k in range(1, 501):
+        st.step(*road_m(k, 1000))
+    n = st._x.shape[0]
+    assert np.max(np.abs(r["x"][:n] - st._x)) <= 1e-12 * max(1.0, np.max(np.abs(st._x)))
+    assert np.max(np.abs(st._x)) > 1e-4          # the road moved the model

@@ -78,21 +78,27 @@ def sleep_loop_baseline(rate_hz: float, duration_s: float, priority: int = 0) ->
     return result
 
 
-def _floor_loop(index: int, cpu: int, n: int, period_ns: int, priority: int, out: Any,
-                ready: Any, origin: Any, stop: Any) -> None:
-    """One pinned empty sleep loop (a child process of :class:`CpuFloor`): reports ready,
-    waits for the common origin, then writes its lateness per deadline into ``out`` until
-    ``n`` deadlines or ``stop``."""
+def pin_child_process(cpu: int, priority: int) -> None:
+    """Set up a measurement child process: SIGINT ignored (its parent ends it), SCHED_FIFO at
+    ``priority`` if > 0 (silently normal if refused), pinned to ``cpu``."""
     import signal
-    import time
-    import numpy as np
-    signal.signal(signal.SIGINT, signal.SIG_IGN)      # the parent stops the loops
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     if priority > 0:
         try:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
         except (OSError, AttributeError):
             pass
     os.sched_setaffinity(0, {cpu})
+
+
+def _floor_loop(index: int, cpu: int, n: int, period_ns: int, priority: int, out: Any,
+                ready: Any, origin: Any, stop: Any) -> None:
+    """One pinned empty sleep loop (a child process of :class:`CpuFloor`): reports ready,
+    waits for the common origin, then writes its lateness per deadline into ``out`` until
+    ``n`` deadlines or ``stop``."""
+    import time
+    import numpy as np
+    pin_child_process(cpu, priority)
     late = np.frombuffer(out, dtype=np.int64)
     mono, sleep = time.monotonic_ns, time.sleep
     ready[index] = 1
