@@ -89,9 +89,11 @@ def test_redundant_stepping_processes_run_each_step_once_in_order():
     from flexride_ros.solver.model import build_model
     from flexride_ros.solver.params import params_from_mapping
     from flexride_ros.solver.stepper import Stepper
-    r = run_redundant(0.5, 1000, priority=0, domain=domain_id())
+    # no backup delay: both processes wake at each deadline and race for the claim, so both
+    # step (measured: 180-320 steps each of 500) and the state must cross between them
+    r = run_redundant(0.5, 1000, priority=0, backup_delay_s=0.0, domain=domain_id())
     assert r["steps"] == r["n"] == 500
-    assert np.all(r["late_ns"] >= 0) and set(np.unique(r["who"])) <= {0, 1}
+    assert np.all(r["late_ns"] >= 0) and set(np.unique(r["who"])) == {0, 1}
     model = build_model(params_from_mapping({}))
     st = Stepper(discretize(model.system, model.outputs, 1e-3))
     for k in range(1, 501):
