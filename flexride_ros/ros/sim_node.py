@@ -139,9 +139,11 @@ Further measured choices (same bench):
   handoff.  With the EventsExecutor it was 1.0-1.6 ms.  60 s bench, alternating
   (2026-12-14, 3 runs each): events 99.78-99.89 % on time, CPU 22.0-23.9 %; single
   99.29-99.71 %, CPU 24.2-24.4 %.  Six later runs of events, on a noisier machine (its
-  sleep-loop floor 98.76-99.86 %): 99.46-99.74 %, CPU 24.1-26.3 %.  Most of the remaining misses come in windows where both
-  virtual CPUs sat idle with a timer due, or woke together late (the hypervisor), which no
-  design in the guest can beat.  The EventsExecutor is in ``rclpy.experimental``; known
+  sleep-loop floor 98.76-99.86 %): 99.46-99.74 %, CPU 24.1-26.3 %.  Most of the remaining
+  misses come in windows where both virtual CPUs sat idle with a timer due, or woke
+  together late (the hypervisor).  Stepping in two processes with no shared GIL
+  (:mod:`flexride_ros.ros.bench_redundant`) did no better: 99.63-99.70 % against the
+  node's 99.76-99.84 % in alternating runs.  The EventsExecutor is in ``rclpy.experimental``; known
   crashes upstream: ros2/rclpy#1641 (a raising *Task* with one node; fixed by #1718; this
   node schedules no Tasks) and #1644 (open; publishers with event callbacks destroyed during
   discovery; this node creates its publishers once, without event callbacks).  A raising
@@ -163,8 +165,8 @@ Further measured choices (same bench):
 * ``realtime.priority`` (SCHED_FIFO, used by the bench) and a 0.5 ms GIL switch interval cut
   overruns under load (3.2 % -> 0.09 % in the prototype); ``gc.freeze()`` at start removes
   the 30-120 ms full garbage collections of the ~10^5 objects loaded at startup.
-* The default design meets the CPU goal (<= 25 % of a core) but not the on-time goal
-  (>= 99.9 %) in the 60 s bench here; ``flexride bench-node`` prints both, with the
+* The default design meets the CPU goal (<= 25 % of a core) in most runs but not the
+  on-time goal (>= 99.9 %) in the 60 s bench here; ``flexride bench-node`` prints both, with the
   machine's own sleep-loop floor beside them (``--floor-during``: measured during the run).
 """
 from __future__ import annotations
