@@ -6,6 +6,7 @@ Each DDS test gets its own ROS_DOMAIN_ID (tests/rosutil.py).
 """
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import re
@@ -477,6 +478,20 @@ def _flushed_bounce(path) -> int:
         return 0
 
 
+@contextlib.contextmanager
+def _running_with_diagnostics(proc: NodeProcess, dom: int):
+    """A test client watching /diagnostics beside ``proc``, once the node has started;
+    client closed and node stopped on the way out."""
+    client = TestClient(dom)
+    diag = client.watch_diagnostics()
+    try:
+        assert proc.wait_for_line("flexible model", 60), proc.text()
+        yield client, diag
+    finally:
+        client.close()
+        proc.stop()
+
+
 def _fsize_limit(nbytes: int):
     def limit() -> None:
         resource.setrlimit(resource.RLIMIT_FSIZE, (nbytes, nbytes))
@@ -491,15 +506,9 @@ def test_disk_full_mid_run_disables_recording_stepping_continues(tmp_path):
     proc = NodeProcess("flexride_ros.ros.sim_node", {
         "record.path": str(path), "duration": 3.0, "diagnostics.period": 0.25},
         dom, preexec_fn=_fsize_limit(400_000))
-    client = TestClient(dom)
-    diag = client.watch_diagnostics()
-    try:
-        assert proc.wait_for_line("flexible model", 60), proc.text()
+    with _running_with_diagnostics(proc, dom) as (client, diag):
         ok = client.wait_for(lambda: _recording_disabled(diag) is not None, 30)
         rc = proc.wait(timeout=30)
-    finally:
-        client.close()
-        proc.stop()
     out = proc.text()
     assert ok, (diag[-1:], out)
     d = _recording_disabled(diag)
@@ -577,10 +586,7 @@ def test_output_process_killed_recording_disabled_stepping_continues(tmp_path):
     dom = domain_id()
     proc = NodeProcess("flexride_ros.ros.sim_node", {
         "record.path": str(path), "duration": 6.0, "diagnostics.period": 0.25}, dom)
-    client = TestClient(dom)
-    diag = client.watch_diagnostics()
-    try:
-        assert proc.wait_for_line("flexible model", 60), proc.text()
+    with _running_with_diagnostics(proc, dom) as (client, diag):
         # the child needs a few s to start (more on a fresh clone: .pyc compilation)
         assert client.wait_for(lambda: _flushed_bounce(path) > 200, 40), (diag[-1:], proc.text()[-2000:])
         n_before = _flushed_bounce(path)
@@ -589,9 +595,6 @@ def test_output_process_killed_recording_disabled_stepping_continues(tmp_path):
         os.kill(children[0], signal.SIGKILL)
         ok = client.wait_for(lambda: _recording_disabled(diag) is not None, 10)
         rc = proc.wait(timeout=30)
-    finally:
-        client.close()
-        proc.stop()
     out = proc.text()
     assert ok, (diag[-1:], out[-2000:])
     d = _recording_disabled(diag)
