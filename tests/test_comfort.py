@@ -372,15 +372,15 @@ def test_bad_signal_names_accel(accel):
 def test_bad_options_name_their_parameter():
     x = np.ones(100)
     with pytest.raises(ValueError, match="integration_s"):
-        cf.comfort_metrics(x, 100.0, "Wk", integration_s=0.0)
+        cf.comfort_metrics(x, 1000.0, "Wk", integration_s=0.0)
     with pytest.raises(ValueError, match="running"):
-        cf.comfort_metrics(x, 100.0, "Wk", running="boxcar")
+        cf.comfort_metrics(x, 1000.0, "Wk", running="boxcar")
     with pytest.raises(ValueError, match="discard_s"):
-        cf.comfort_metrics(x, 100.0, "Wk", discard_s=5.0)
+        cf.comfort_metrics(x, 1000.0, "Wk", discard_s=5.0)
     with pytest.raises(ValueError, match="discard_s"):
-        cf.RunningComfort(100.0, "Wk", discard_s=-1.0)
+        cf.RunningComfort(1000.0, "Wk", discard_s=-1.0)
     with pytest.raises(ValueError, match="x"):
-        cf.RunningComfort(100.0, "Wk").update(float("nan"))
+        cf.RunningComfort(1000.0, "Wk").update(float("nan"))
     with pytest.raises(ValueError, match="f_hz"):
         cf.weighting_response("Wk", [1.0, np.inf])
 
@@ -393,3 +393,106 @@ def test_scalar_running_window_does_not_drift_after_large_values():
     for v in [1e4, -1e4] * 1000 + [1e-3, -1e-3] * 1500:
         rc.update(v)
     assert rc.running_rms == pytest.approx(1e-3, rel=1e-9)
+
+
+# --------------------------------------------------------------------------- low rates
+def _independent_error(name: str, fs: float) -> float:
+    """Max relative magnitude error of the shipped filter against the independently
+    rebuilt polynomial form, on a denser grid (1000 points) than the module's check."""
+    lo, hi = cf.EVALUATION_BAND_HZ[name]
+    f = np.geomspace(lo, hi, 1000)
+    _, h = sg.sosfreqz(cf.weighting_filter(name, fs), worN=f, fs=fs)
+    return float(np.max(np.abs(np.abs(h) / np.abs(_poly_response(name, f)) - 1.0)))
+
+
+def test_evaluation_bands_are_iso_2631_ranges():
+    # ISO 2631-1 clauses 6-9: 0.5-80 Hz for health, comfort and perception, 0.1-0.5 Hz
+    # for motion sickness
+    assert cf.EVALUATION_BAND_HZ == {"Wk": (0.5, 80.0), "Wd": (0.5, 80.0), "We": (0.5, 80.0),
+                                     "Wf": (0.1, 0.5)}
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_min_rate_is_where_the_filter_meets_the_tolerance(name):
+    """At min_rate_hz the filter is within 2 % of the ISO curve over the whole band
+    (checked on a finer grid than the module's, against the polynomial form: 0.05 %
+    slack for the grid), one hertz lower it is not, and above it the error keeps falling
+    (spot checks up to 48 kHz)."""
+    fmin = cf.min_rate_hz(name)
+    assert cf.EVALUATION_BAND_HZ[name][1] * 2 < fmin < 1000.0
+    assert _independent_error(name, fmin) <= cf.WEIGHTING_TOLERANCE + 5e-4
+    assert cf.low_rate_reason(name, fmin) is None
+    if fmin - 1.0 > 2 * cf.EVALUATION_BAND_HZ[name][1]:
+        assert _independent_error(name, fmin - 1.0) > cf.WEIGHTING_TOLERANCE - 5e-4
+    assert cf.low_rate_reason(name, fmin - 1.0) is not None
+    for fs in (fmin * 1.5, 2 * fmin, 1000.0, 4000.0, 48000.0):
+        assert cf.weighting_error(name, fs) <= cf.WEIGHTING_TOLERANCE
+        assert _independent_error(name, fs) <= cf.WEIGHTING_TOLERANCE + 5e-4
+
+
+def test_wk_min_rate_and_an_inaccurate_rate_that_used_to_be_accepted():
+    """Wk needs about 413 Hz.  At 100 Hz (Nyquist 50 Hz: the 50-80 Hz part of the band is
+    lost) and at 300 Hz (the whole band is below Nyquist but the filter is 8 % off at
+    80 Hz) the old meter returned numbers; now the rate is refused."""
+    assert 400.0 <= cf.min_rate_hz("Wk") <= 420.0
+    assert _independent_error("Wk", 300.0) > 0.05
+    assert math.isinf(cf.weighting_error("Wk", 100.0))
+    assert cf.weighting_error("Wk", 300.0) == pytest.approx(_independent_error("Wk", 300.0),
+                                                            rel=0.05)
+
+
+@pytest.mark.parametrize("fs", [1.0, 2.0, 4.0, 5.0, 10.0, 100.0, 300.0])
+def test_comfort_metrics_refuses_a_rate_that_cannot_be_metered(fs):
+    x = np.sin(np.arange(200) * 0.3)
+    with pytest.raises(ValueError, match=rf"^fs_hz: sample rate {fs:g} Hz is too low for Wk "
+                                         r".*0\.5-80 Hz.*needs at least 4\d\d Hz$"):
+        cf.comfort_metrics(x, fs, "Wk")
+    # an already weighted signal has no band to check
+    assert cf.comfort_metrics(x, fs, None).a_w == pytest.approx(np.sqrt(np.mean(x * x)))
+
+
+@pytest.mark.parametrize("fs", [1.0, 2.0, 5.0, 10.0])
+def test_running_meter_at_a_low_rate_is_disabled_with_one_warning(fs):
+    """What the sim node builds at rate_hz 1..10: no exception, one RuntimeWarning that
+    names the rate and the reason, NaN values (no number rather than a wrong one), input
+    still checked and counted."""
+    import warnings
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        rc = cf.RunningComfort(fs, "Wk")
+    assert len(caught) == 1 and caught[0].category is RuntimeWarning
+    msg = str(caught[0].message)
+    assert f"{fs:g} Hz" in msg and "0.5-80 Hz" in msg and "Nyquist" in msg, msg
+    assert not rc.enabled and rc.disabled_reason in msg
+    assert math.isnan(rc.update(0.5)) and math.isnan(rc.update(np.ones(7)))
+    assert rc.n_samples == 8
+    for v in (rc.a_w, rc.vdv, rc.mtvv, rc.running_rms, rc.peak, rc.weighted, rc.crest_factor):
+        assert math.isnan(v)
+    m = rc.metrics()
+    assert math.isnan(m.a_w) and math.isnan(m.vdv) and math.isnan(m.mtvv)
+    with pytest.raises(ValueError, match="x"):
+        rc.update(float("inf"))
+
+
+def test_running_meter_at_a_meterable_rate_warns_nothing():
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        rc = cf.RunningComfort(cf.min_rate_hz("Wk"), "Wk")
+    assert rc.enabled and rc.disabled_reason is None
+
+
+def test_wf_is_metered_at_a_low_rate_where_its_band_fits():
+    """Wf's band (0.1-0.5 Hz) fits below the Nyquist frequency of a 4 Hz signal: a
+    0.2 Hz sine of 1 m/s^2 r.m.s. gives a_w = |Wf(0.2 Hz)| within 2 %, batch and running."""
+    fs, f = 4.0, 0.2
+    assert cf.low_rate_reason("Wf", fs) is None
+    t = np.arange(int(400 * fs)) / fs
+    x = np.sqrt(2.0) * np.sin(2 * np.pi * f * t)
+    w = abs(_poly_response("Wf", np.array([f]))[0])
+    m = cf.comfort_metrics(x, fs, "Wf", discard_s=100.0)
+    assert m.a_w == pytest.approx(w, rel=0.02)
+    rc = cf.RunningComfort(fs, "Wf", discard_s=100.0)
+    for v in x:
+        rc.update(float(v))
+    assert rc.a_w == pytest.approx(m.a_w, rel=1e-9)

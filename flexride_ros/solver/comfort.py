@@ -61,8 +61,23 @@ Digital filters
   close to z = 1) and the DC gain is matched to the state-space model.
 
 Accuracy degrades when the band of interest approaches the Nyquist frequency; the
-design is valid for any ``fs_hz`` above twice the prewarp frequencies, but the 0.5-80 Hz
+design exists for any ``fs_hz`` above twice the prewarp frequencies, but the 0.5-80 Hz
 accuracy claim holds for ``fs_hz >= 1000``.
+
+Low sample rates
+----------------
+ISO 2631-1 defines the weighted value over the weighting's frequency range
+(:data:`EVALUATION_BAND_HZ`: 0.5-80 Hz for health, comfort and perception, Wk/Wd/We;
+0.1-0.5 Hz for motion sickness, Wf).  A signal sampled at ``fs_hz`` carries nothing above
+``fs_hz / 2``, and the digital weighting must follow the standard's curve over the whole
+range, so :func:`weighting_error` measures the filter against :func:`weighting_response`
+on that range and a rate is meterable only when the error is within
+:data:`WEIGHTING_TOLERANCE` (2 %).  Below it (Wk: below about 413 Hz, see
+:func:`min_rate_hz`) a value would leave out or misweight part of the band (the bending
+modes sit in its upper part), so it would not be an ISO 2631-1 value:
+:func:`comfort_metrics` refuses such a rate (ValueError naming ``fs_hz``), and
+:class:`RunningComfort` is built *disabled* (values NaN, one RuntimeWarning naming the
+rate and the reason) so that a node running at a low rate keeps running.
 
 Metrics (ISO 2631-1 clause 6)
 -----------------------------
@@ -87,6 +102,7 @@ from __future__ import annotations
 
 import functools
 import math
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
@@ -107,6 +123,11 @@ __all__ = [
     "comfort_metrics",
     "running_rms",
     "RunningComfort",
+    "EVALUATION_BAND_HZ",
+    "WEIGHTING_TOLERANCE",
+    "weighting_error",
+    "min_rate_hz",
+    "low_rate_reason",
 ]
 
 _BUTTERWORTH_Q = 1.0 / math.sqrt(2.0)
@@ -288,6 +309,81 @@ def _design(name: str, fs: float) -> np.ndarray:
     return sos  # cached: callers must not modify it (weighting_filter returns a copy)
 
 
+#: ISO 2631-1 frequency range (Hz) over which each weighting's value is defined: 0.5-80 Hz
+#: for health, comfort and perception (Wk, Wd, We), 0.1-0.5 Hz for motion sickness (Wf).
+EVALUATION_BAND_HZ: dict[str, tuple[float, float]] = {
+    "Wk": (0.5, 80.0), "Wd": (0.5, 80.0), "We": (0.5, 80.0), "Wf": (0.1, 0.5)}
+#: Largest relative magnitude error of the digital weighting over its band for a meterable rate.
+WEIGHTING_TOLERANCE = 0.02
+_ERROR_GRID_POINTS = 400      # log-spaced frequencies over the band for weighting_error
+
+
+@functools.lru_cache(maxsize=256)
+def _weighting_error(name: str, fs: float) -> float:
+    lo, hi = EVALUATION_BAND_HZ[name]
+    if fs / 2.0 <= hi:
+        return math.inf
+    try:
+        sos = _design(name, fs)
+    except ValueError:          # no design at this rate (Nyquist below a prewarp frequency)
+        return math.inf
+    f = np.geomspace(lo, hi, _ERROR_GRID_POINTS)
+    _, h = scipy.signal.sosfreqz(sos, worN=f, fs=fs)
+    return float(np.max(np.abs(np.abs(h) / np.abs(weighting_response(name, f)) - 1.0)))
+
+
+def weighting_error(weighting: str, fs_hz: float) -> float:
+    """Largest relative magnitude error ``| |H(f)| / |W(f)| - 1 |`` of the digital weighting
+    at ``fs_hz`` against the analytical :func:`weighting_response`, over the weighting's
+    :data:`EVALUATION_BAND_HZ` (400 log-spaced frequencies); ``inf`` when the band does not
+    fit below the Nyquist frequency or no filter can be designed at that rate."""
+    return _weighting_error(weighting_parameters(weighting).name, _check_fs(fs_hz))
+
+
+@functools.lru_cache(maxsize=8)
+def _min_rate_hz(name: str) -> float:
+    # bisection on whole hertz between a failing and a passing rate (the error falls
+    # with the rate above the band's top: aliasing ~ (f / (fs - f))^3)
+    lo, hi = 2.0 * EVALUATION_BAND_HZ[name][1], 1.0e5
+    while hi - lo > 1.0:
+        mid = math.floor((lo + hi) / 2.0)
+        if _weighting_error(name, float(mid)) <= WEIGHTING_TOLERANCE:
+            hi = float(mid)
+        else:
+            lo = float(mid)
+    return hi
+
+
+def min_rate_hz(weighting: str) -> float:
+    """Lowest whole-hertz sample rate at which ``weighting`` is within
+    :data:`WEIGHTING_TOLERANCE` over its band (Wk about 413 Hz, Wf about 3 Hz)."""
+    return _min_rate_hz(weighting_parameters(weighting).name)
+
+
+def low_rate_reason(weighting: str, fs_hz: float) -> str | None:
+    """Why ``weighting`` cannot be metered at ``fs_hz`` (one line naming the rate and the
+    lowest rate that works), or None when it can (see "Low sample rates" in the module
+    docstring)."""
+    name = weighting_parameters(weighting).name
+    fs = _check_fs(fs_hz)
+    err = _weighting_error(name, fs)
+    if err <= WEIGHTING_TOLERANCE:
+        return None
+    lo, hi = EVALUATION_BAND_HZ[name]
+    band = f"ISO 2631-1 defines {name} over {lo:g}-{hi:g} Hz"
+    if fs / 2.0 <= lo:
+        why = f"all of it lies above the Nyquist frequency {fs / 2.0:g} Hz"
+    elif fs / 2.0 <= hi:
+        why = f"the part above the Nyquist frequency {fs / 2.0:g} Hz is lost"
+    elif math.isinf(err):
+        why = f"no {name} filter can be designed at this rate"
+    else:
+        why = (f"the digital {name} filter deviates up to {100.0 * err:.3g} % from the "
+               f"standard's curve there (tolerance {100.0 * WEIGHTING_TOLERANCE:g} %)")
+    return (f"sample rate {fs:g} Hz is too low for {name} comfort metrics: {band} and "
+            f"{why}; {name} needs at least {_min_rate_hz(name):g} Hz")
+
+
 def weighting_filter(weighting: str, fs_hz: float) -> np.ndarray:
     """Digital ISO 2631-1 weighting filter at sample rate ``fs_hz`` (Hz).
 
@@ -439,6 +535,9 @@ def comfort_metrics(accel, fs_hz: float, weighting: str | None = "Wk", *,
     Returns
     -------
     ComfortMetrics (``a_w``, ``vdv``, ``mtvv``, ``crest_factor``, ...).
+
+    Raises ValueError naming ``fs_hz`` when ``weighting`` cannot be metered at ``fs_hz``
+    (:func:`low_rate_reason`: the band does not fit, or the filter misses the tolerance).
     """
     x = _check_signal(accel)
     fs = _check_fs(fs_hz)
@@ -450,6 +549,9 @@ def comfort_metrics(accel, fs_hz: float, weighting: str | None = "Wk", *,
     start = int(round(d * fs))
     if start >= x.size:
         raise ValueError(f"discard_s: {discard_s} s leaves no samples of the {x.size / fs} s signal")
+    reason = None if name is None else low_rate_reason(name, fs)
+    if reason is not None:
+        raise ValueError(f"fs_hz: {reason}")
     xw = x if name is None else scipy.signal.sosfilt(_design(name, fs), x)
     rr = running_rms(xw, fs, tau, running)
     return _metrics_from(xw[start:], rr[start:], fs, name, tau, running, start)
@@ -471,6 +573,11 @@ class RunningComfort:
     ``peak``, ``crest_factor``, ``weighted`` (last weighted sample); ``metrics()``
     returns a :class:`ComfortMetrics` snapshot.  Before the first evaluated sample
     (all discarded or none fed) the values are 0 and ``crest_factor`` nan.
+
+    At a rate where ``weighting`` cannot be metered (:func:`low_rate_reason`) the meter is
+    built disabled instead of failing: ``enabled`` is False, ``disabled_reason`` holds the
+    one-line reason, one RuntimeWarning carries it, ``update`` still checks its input and
+    counts samples, and every value is NaN (no number rather than a wrong one).
     """
 
     def __init__(self, fs_hz: float, weighting: str | None = "Wk", *,
@@ -483,7 +590,14 @@ class RunningComfort:
         if not math.isfinite(d) or d < 0.0:
             raise ValueError(f"discard_s: must be finite and >= 0 s, got {discard_s!r}")
         self.discard_samples = int(round(d * self.fs_hz))
-        self._sos = None if self.weighting is None else _design(self.weighting, self.fs_hz)
+        self.disabled_reason: str | None = (None if self.weighting is None
+                                            else low_rate_reason(self.weighting, self.fs_hz))
+        self.enabled = self.disabled_reason is None
+        if not self.enabled:
+            warnings.warn(f"comfort meter disabled: {self.disabled_reason}", RuntimeWarning,
+                          stacklevel=2)
+        self._sos = (None if self.weighting is None or not self.enabled
+                     else _design(self.weighting, self.fs_hz))
         # Per-section coefficients as plain floats for the scalar path.
         self._coef: tuple[tuple[float, float, float, float, float], ...] = () if self._sos is None else tuple(
             (float(b0 / a0), float(b1 / a0), float(b2 / a0), float(a1 / a0), float(a2 / a0))
@@ -599,12 +713,18 @@ class RunningComfort:
             xf = float(x)
             if not math.isfinite(xf):
                 raise ValueError("x: sample must be finite")
+            if not self.enabled:
+                self._n_seen += 1
+                return math.nan
             self._step(xf)
         else:
             arr = np.asarray(x, dtype=float)
             if arr.ndim == 0:
                 return self.update(float(arr))
             arr = _check_signal(arr, "x")
+            if not self.enabled:
+                self._n_seen += arr.size
+                return math.nan
             self._block(arr)
         return self._rr
 
@@ -616,38 +736,41 @@ class RunningComfort:
 
     @property
     def duration_s(self) -> float:
-        """Evaluated duration (s), i.e. after ``discard_s``."""
+        """Evaluated duration (s), i.e. after ``discard_s`` (0 while disabled)."""
         return self._n_eval / self.fs_hz
+
+    def _value(self, v: float) -> float:
+        return v if self.enabled else math.nan
 
     @property
     def a_w(self) -> float:
         """Weighted r.m.s. so far (u)."""
-        return math.sqrt(self._sum2 / self._n_eval) if self._n_eval else 0.0
+        return self._value(math.sqrt(self._sum2 / self._n_eval) if self._n_eval else 0.0)
 
     @property
     def vdv(self) -> float:
         """Vibration dose value so far (u s^0.25, m/s^1.75)."""
-        return (self._sum4 / self.fs_hz) ** 0.25
+        return self._value((self._sum4 / self.fs_hz) ** 0.25)
 
     @property
     def mtvv(self) -> float:
         """Maximum of the running r.m.s. so far (u)."""
-        return self._mtvv
+        return self._value(self._mtvv)
 
     @property
     def running_rms(self) -> float:
         """Current running r.m.s. (u)."""
-        return self._rr
+        return self._value(self._rr)
 
     @property
     def weighted(self) -> float:
         """Last weighted sample a_w(t) (u)."""
-        return self._last
+        return self._value(self._last)
 
     @property
     def peak(self) -> float:
         """Max |a_w(t)| so far (u)."""
-        return self._peak
+        return self._value(self._peak)
 
     @property
     def crest_factor(self) -> float:
@@ -661,8 +784,9 @@ class RunningComfort:
         nan = math.nan
         return ComfortMetrics(
             weighting=self.weighting, fs_hz=self.fs_hz, duration_s=t, n_samples=self._n_eval,
-            a_w=a, vdv=self.vdv, mtvv=self._mtvv, mtvv_time_s=self._mtvv_index / self.fs_hz,
-            peak=self._peak, crest_factor=self.crest_factor,
+            a_w=a, vdv=self.vdv, mtvv=self.mtvv,
+            mtvv_time_s=self._value(self._mtvv_index / self.fs_hz),
+            peak=self.peak, crest_factor=self.crest_factor,
             mtvv_ratio=self._mtvv / a if a > 0.0 else nan,
             vdv_ratio=self.vdv / (a * t**0.25) if a > 0.0 else nan,
             integration_s=self.integration_s, running=self.running)
