@@ -1,19 +1,35 @@
-"""Rerun streaming of the simulation (time series + animated deflected beam).
+"""Rerun streaming of the simulation: every step's scalars, and an animated deflected beam.
 
-Entities (all on the ``sim_time`` timeline, a duration in s):
+Every scalar the model outputs, the inputs, and (optionally) the running comfort metrics
+are logged for EVERY step, on the ``sim_time`` timeline (a duration, exact to the ns of
+the step's ``t_ns``), in column batches (``send_columns``).  Point samples at a display
+rate would alias: the first bending mode (~39 Hz) sampled at 30 Hz shows as a false
+~9 Hz.  Only the beam drawing is throttled to ``rate_hz`` (a display rate).
 
-================  ==============  ============================================
-entity            archetype       content
-================  ==============  ============================================
-bounce            Scalars         CG bounce (m)
-pitch             Scalars         pitch (rad, REP 103, nose down positive)
-deflection_mid    Scalars         bending deflection at L/2 (m)
-road/front        Scalars         front road elevation (m)
-road/rear         Scalars         rear road elevation (m)
-beam/shape        LineStrips2D    the beam through the stations, see below
-beam/road         Points2D        road elevation under the front and rear ends
-beam/reference    LineStrips2D    undeformed beam (static)
-================  ==============  ============================================
+Entities, grouped by kind (one time series view per group in the blueprint):
+
+==============================  ==========================================  =========
+entity                          from output / input                         unit
+==============================  ==========================================  =========
+displacement/<name>             bounce, pitch, wheel_front, wheel_rear      m, rad
+velocity/<name>                 ``*_velocity``, body_velocity_*, ...        m/s, rad/s
+acceleration/<name>             bounce/pitch_acceleration, accel_cg,        m/s^2,
+                                accel_seat_<i>                              rad/s^2
+suspension/deflection/<c>       susp_defl_<c> (c = front, rear)             m
+suspension/force/<c>            susp_force_<c>                              N
+tyre/deflection/<c>             tyre_defl_<c> (with wheels)                 m
+tyre/load/<c>                   tyre_load_<c> (with wheels)                 N
+bending/<name>                  deflection_mid, eta_<i>                     m
+bending/stations/<name>         deflection_<i> (v at station i)             m
+other/<name>                    any other output (nothing is left out)
+road/front, road/rear           inputs u[0], u[1] (road elevation)          m
+actuator/front, actuator/rear   inputs u[2], u[3] (``n_inputs`` = 4)        N
+comfort/a_w, /mtvv, /vdv        running ISO 2631-1 Wk metrics of accel_cg   m/s^2,
+                                since the start (``comfort_fs_hz`` > 0)     m/s^1.75
+beam/shape                      LineStrips2D at ``rate_hz``, see below
+beam/road                       Points2D: road under the front and rear ends
+beam/reference                  LineStrips2D: the undeformed beam (static)
+==============================  ==========================================  =========
 
 Beam drawing: point ``i`` is ``(x_i, -(rigid_scale * r(x_i) + exaggeration * v(x_i)))``
 with ``r(x) = bounce + pitch * (x - L/2)`` the rigid line through the spring points and
@@ -21,7 +37,24 @@ with ``r(x) = bounce + pitch * (x - L/2)`` the rigid line through the spring poi
 it is the true ``w(x)``. The vertical axis is negated because rerun's 2D views draw y
 down; up on screen is up on the vehicle. The front end (x = 0) is on the left.
 
-A blueprint (time series views and a 2D view of the beam) is sent with the stream.
+A blueprint (:meth:`RerunStreamer.blueprint`) is sent with the stream: displacements,
+accelerations, suspension (deflection | force) and bending on the left; the beam view
+and tabs with road, comfort, tyres, velocities, actuators and stations on the right.
+Series are drawn with min/max aggregation, so a zoomed-out plot shows the true envelope.
+
+Headless use (no display; ``rerun file.rrd`` needs one and fails without):
+
+* save: ``rerun.mode: save`` writes an .rrd; check it with ``rerun rrd verify FILE`` and
+  ``rerun rrd print FILE`` (``-v`` lists the chunks); read it in Python with
+  ``rerun.chunk.RrdReader(FILE)``; view it later in a browser with
+  ``rerun --serve-web --bind 127.0.0.1 --web-viewer-port 9090 FILE`` and open
+  ``http://127.0.0.1:9090`` (``--bind`` defaults to 0.0.0.0: give it).
+* live: ``rerun --serve-web --bind 127.0.0.1 --port 9876 --web-viewer-port 9090`` hosts
+  the web viewer and a gRPC proxy on loopback; run the node with ``rerun.mode: connect``
+  (default ``rerun.url`` is that proxy).  Or ``rerun.mode: serve`` (the node's own gRPC
+  server on 127.0.0.1) and ``rerun --serve-web --bind 127.0.0.1 --web-viewer-port 9090
+  rerun+http://127.0.0.1:9876/proxy``.  Not ``rr.serve_web_viewer``: it binds 0.0.0.0.
+
 ``rerun`` is imported lazily; mode ``off`` works without it.
 """
 from __future__ import annotations
@@ -37,16 +70,38 @@ import numpy as np
 
 from .mcap_recorder import RecordingError
 
-__all__ = ["RERUN_MODES", "RerunStreamer", "DEFAULT_URL"]
+__all__ = ["RERUN_MODES", "RerunStreamer", "DEFAULT_URL", "series_entity"]
 
 RERUN_MODES = ("off", "save", "spawn", "connect", "serve")
 DEFAULT_URL = "rerun+http://127.0.0.1:9876/proxy"
 SERVE_HOST = "127.0.0.1"  # serve mode never binds other interfaces
 TIMELINE = "sim_time"
+COMFORT_NAMES = ("a_w", "mtvv", "vdv")
+
+_SUFFIXED = (  # (regex on the output name, entity path template)
+    (re.compile(r"susp_defl_(\w+)"), "suspension/deflection/{0}"),
+    (re.compile(r"susp_force_(\w+)"), "suspension/force/{0}"),
+    (re.compile(r"tyre_defl_(\w+)"), "tyre/deflection/{0}"),
+    (re.compile(r"tyre_load_(\w+)"), "tyre/load/{0}"),
+    (re.compile(r"deflection_\d+"), "bending/stations/{name}"),
+    (re.compile(r"deflection_mid|eta_\d+"), "bending/{name}"),
+    (re.compile(r".*_velocity(_\w+)?|body_velocity_\w+"), "velocity/{name}"),
+    (re.compile(r"bounce_acceleration|pitch_acceleration|accel_\w+"), "acceleration/{name}"),
+    (re.compile(r"bounce|pitch|wheel_\w+"), "displacement/{name}"),
+)
+
+
+def series_entity(name: str) -> str:
+    """Entity path of the time series of model output ``name`` (table above)."""
+    for rx, tmpl in _SUFFIXED:
+        m = rx.fullmatch(name)
+        if m:
+            return tmpl.format(*m.groups(), name=name)
+    return f"other/{name}"
 
 
 class RerunStreamer:
-    """Stream the simulation to rerun, throttled by sim time.
+    """Stream every simulation step to rerun (scalars every step, beam at ``rate_hz``).
 
     Parameters
     ----------
@@ -55,14 +110,24 @@ class RerunStreamer:
         server on 127.0.0.1, port from ``url``, default 9876).
     path : .rrd output file for ``save``.
     url : viewer / server URL (``connect``: where to send; ``serve``: its port is used).
-    rate_hz : maximum logging rate in sim time (Hz); steps in between return at once.
-    output_names : names of the entries of ``y`` passed to :meth:`log`.
+    rate_hz : display rate of the beam drawing in sim time (Hz). Scalars are never throttled.
+    output_names : names of the entries of ``y`` (architecture.md output table).
     stations_m : deflection stations (m from the front end), matching ``deflection_i``.
     length_m : beam length L (m).
     exaggeration : scale of the bending deflection in the beam drawing (-).
     rigid_scale : scale of the rigid motion (bounce line) in the beam drawing (-).
     application_id : rerun application id.
     recording_id : rerun recording id (default: random).
+    batch : most steps buffered before a column send (>= 1).
+    batch_s : most sim time (s) buffered before a column send (default 0.5 s when saving,
+        0.1 s for a live viewer); :meth:`flush` and :meth:`close` send the rest.
+    n_inputs : length of the input row ``u``: 2 (road front, rear) or 4 (+ actuator forces).
+    comfort_fs_hz : step rate (Hz) of the run; > 0 (and an ``accel_cg`` output) also logs the
+        running ISO 2631-1 Wk ``a_w``, ``MTVV``, ``VDV`` of accel_cg every step. 0 = off.
+
+    Feeding: :meth:`write` (one ``(t_ns, u, y)`` row, the output process's row interface),
+    :meth:`write_rows` (arrays of rows), or :meth:`log` (``t_s, front, rear, y``). ``t_ns``
+    should increase; a sim time going back (reset) restarts the beam's display throttle.
     """
 
     def __init__(
@@ -79,7 +144,10 @@ class RerunStreamer:
         rigid_scale: float = 1.0,
         application_id: str = "flexride",
         recording_id: str | None = None,
-        batch: int | None = None,
+        batch: int = 1024,
+        batch_s: float | None = None,
+        n_inputs: int = 2,
+        comfort_fs_hz: float = 0.0,
     ) -> None:
         if mode not in RERUN_MODES:
             raise ValueError(f"rerun.mode must be one of {', '.join(RERUN_MODES)}; got {mode!r}")
@@ -87,14 +155,21 @@ class RerunStreamer:
             raise ValueError(f"rerun.rate_hz must be > 0, got {rate_hz!r}")
         if not length_m > 0:
             raise ValueError(f"length_m must be > 0, got {length_m!r}")
+        if int(batch) < 1:
+            raise ValueError(f"batch must be >= 1, got {batch!r}")
+        if int(n_inputs) not in (2, 4):
+            raise ValueError(f"n_inputs must be 2 or 4, got {n_inputs!r}")
+        if not (comfort_fs_hz >= 0 and math.isfinite(comfort_fs_hz)):
+            raise ValueError(f"comfort_fs_hz must be >= 0, got {comfort_fs_hz!r}")
         self.mode = mode
         self.path = str(path)
         self.url = url or DEFAULT_URL
         self.rate_hz = float(rate_hz)
-        self._period = 1.0 / self.rate_hz
-        self._next_t = -math.inf
+        self._period_ns = 1e9 / self.rate_hz
+        self._next_t = -math.inf      # next beam frame due (ns)
         self._last_t = -math.inf
-        self.logged = 0  # number of logged samples
+        self.steps = 0                # steps written (every one is logged)
+        self.logged = 0               # beam frames drawn
         self._closed = mode == "off"
         self._stream: Any = None
         self.server_uri: str | None = None
@@ -104,39 +179,48 @@ class RerunStreamer:
         for req in ("bounce", "pitch"):
             if req not in index:
                 raise ValueError(f"output_names lacks {req!r}")
+        self.output_names = tuple(names)
         self.length_m = float(length_m)
         x = np.asarray(stations_m, dtype=float)
         S = len(x)
-        self._ny = len(names)
-        zero = self._ny  # slot holding 0.0 for missing outputs (rigid model)
-        self._ybuf = np.zeros(self._ny + 1)
-        self._gather = np.array(
-            [index["bounce"], index["pitch"], index.get("deflection_mid", zero)]
-            + [index.get(f"deflection_{i}", zero) for i in range(S)], dtype=np.intp)
-        # screen y = -(rigid_scale * (b + p (x - L/2)) + exaggeration * v): one small matmul
-        self._A = np.empty((S, 3 + S))
+        self._ny = ny = len(names)
+        self._m = int(n_inputs)
+        #: entity path of every logged scalar series: outputs, inputs, comfort
+        self.series: dict[str, str] = {n: series_entity(n) for n in names}
+        self._input_paths = ["road/front", "road/rear"] + (
+            ["actuator/front", "actuator/rear"] if self._m == 4 else [])
+        # beam drawing: screen y = A @ [bounce, pitch, v_0..v_{S-1}]
+        zero = ny  # slot holding 0.0 for missing deflections (rigid model)
+        self._ybuf = np.zeros(ny + 1)
+        self._gather = np.array([index["bounce"], index["pitch"]]
+                                + [index.get(f"deflection_{i}", zero) for i in range(S)], dtype=np.intp)
+        self._A = np.empty((S, 2 + S))
         self._A[:, 0] = -rigid_scale
         self._A[:, 1] = -rigid_scale * (x - self.length_m / 2)
-        self._A[:, 2] = 0.0
-        self._A[:, 3:] = -exaggeration * np.eye(S)
+        self._A[:, 2:] = -exaggeration * np.eye(S)
         self._rigid_scale = float(rigid_scale)
-        # Samples are sent in columns (``send_columns``), ``batch`` at a time: 7 ``log`` calls
-        # per sample cost ~460 us (~1.4 % of a core at 30 Hz, ~5.7 % with rerun's threads in
-        # the output process); a column send of a batch costs about what one log does.
-        # Default: 0.5 s of samples when saving, 0.1 s for a live viewer.
-        if batch is None:
-            batch = max(1, int(round(self.rate_hz * (0.5 if mode == "save" else 0.1))))
-        if int(batch) < 1:
-            raise ValueError(f"batch must be >= 1, got {batch!r}")
+
+        self._comfort: Any = None
+        if comfort_fs_hz > 0 and "accel_cg" in index:
+            from ..solver.comfort import RunningComfort
+            self._comfort = RunningComfort(float(comfort_fs_hz), "Wk")
+            self._i_acc = index["accel_cg"]
+        # column buffers: ``batch`` steps, sent when full or ``batch_s`` of sim time old
         B = self.batch = int(batch)
-        self._bt = np.zeros(B)
-        self._bv = np.zeros((B, 3))            # bounce, pitch, deflection_mid
-        self._bu = np.zeros((B, 2))            # road front, rear
-        self._bshape = np.zeros((B, S, 2))
-        self._bshape[:, :, 0] = x
-        self._broad = np.zeros((B, 2, 2))
-        self._broad[:, 1, 0] = self.length_m
+        if batch_s is None:
+            batch_s = 0.5 if mode == "save" else 0.1
+        self._batch_ns = float(batch_s) * 1e9
+        self._bt = np.zeros(B, dtype=np.int64)
+        self._bu = np.zeros((B, self._m))
+        self._by = np.zeros((B, ny))
+        self._bc = np.zeros((B, 3))
         self._bn = 0
+        self._kt = np.zeros(B, dtype=np.int64)  # beam frames (at most one per step)
+        self._kshape = np.zeros((B, S, 2))
+        self._kshape[:, :, 0] = x
+        self._kroad = np.zeros((B, 2, 2))
+        self._kroad[:, 1, 0] = self.length_m
+        self._kn = 0
 
         if mode == "off":
             return
@@ -161,24 +245,44 @@ class RerunStreamer:
     # -- setup ---------------------------------------------------------------
 
     def blueprint(self) -> Any:
-        """The rerun blueprint: four time series views beside the 2D beam view."""
+        """The rerun blueprint: the ride at a glance (time series by kind, the beam view)."""
         import rerun.blueprint as rrb
 
         L = self.length_m
+        paths = set(self.series.values()) | set(self._input_paths)
+        if self._comfort is not None:
+            paths |= {f"comfort/{n}" for n in COMFORT_NAMES}
+
+        def has(prefix: str) -> bool:
+            return any(p.startswith(prefix + "/") for p in paths)
+
+        def ts(origin: str, name: str, contents: Any = "$origin/**") -> Any:
+            return rrb.TimeSeriesView(origin="/" + origin, name=name, contents=contents)
+
+        left = [ts("displacement", "displacements (m, pitch rad)"),
+                ts("acceleration", "accelerations (m/s², pitch rad/s²)"),
+                rrb.Horizontal(ts("suspension/deflection", "suspension deflection (m)"),
+                               ts("suspension/force", "suspension force (N)")),
+                ts("bending", "bending: mid-span deflection, modal coordinates (m)",
+                   contents=["+ $origin/**", "- $origin/stations/**"])]
+        tabs = [ts("road", "road (m)")]
+        for origin, name in (("comfort", "comfort Wk (a_w, MTVV m/s², VDV m/s^1.75)"),
+                             ("tyre/load", "tyre load (N)"), ("tyre/deflection", "tyre deflection (m)"),
+                             ("velocity", "velocities (m/s, rad/s)"), ("actuator", "actuator force (N)"),
+                             ("bending/stations", "deflection at the stations (m)"), ("other", "other")):
+            if has(origin):
+                tabs.append(ts(origin, name))
         return rrb.Blueprint(
             rrb.Horizontal(
+                rrb.Vertical(*left, row_shares=[1, 1, 1, 1]),
                 rrb.Vertical(
-                    rrb.TimeSeriesView(origin="/bounce", name="bounce (m)"),
-                    rrb.TimeSeriesView(origin="/pitch", name="pitch (rad)"),
-                    rrb.TimeSeriesView(origin="/deflection_mid", name="deflection_mid (m)"),
-                    rrb.TimeSeriesView(origin="/road", name="road (m)"),
-                ),
-                rrb.Spatial2DView(
-                    origin="/beam", name="beam (bending exaggerated)",
-                    visual_bounds=rrb.VisualBounds2D(
-                        x_range=[-0.1 * L, 1.1 * L], y_range=[-0.3 * L, 0.3 * L]),
-                ),
-                column_shares=[1, 1],
+                    rrb.Spatial2DView(
+                        origin="/beam", name="beam (bending exaggerated)",
+                        visual_bounds=rrb.VisualBounds2D(
+                            x_range=[-0.1 * L, 1.1 * L], y_range=[-0.3 * L, 0.3 * L])),
+                    rrb.Tabs(*tabs),
+                    row_shares=[1, 1]),
+                column_shares=[3, 2],
             ),
             rrb.TimePanel(timeline=TIMELINE),
             collapse_panels=True,
@@ -241,62 +345,132 @@ class RerunStreamer:
         s.log("beam/shape", rr.LineStrips2D.from_fields(colors=[[255, 140, 0]], radii=0.02), static=True)
         s.log("beam/road", rr.Points2D.from_fields(colors=[[40, 120, 255]], radii=0.04,
                                                    labels=["front", "rear"]), static=True)
-        for name in ("bounce", "pitch", "deflection_mid", "road/front", "road/rear"):
-            s.log(name, rr.SeriesLines(names=[name]), static=True)
+        labels = dict(zip(self.series.values(), self.series.keys()))
+        labels.update({p: p.replace("/", " ") for p in self._input_paths})
+        if self._comfort is not None:
+            labels.update({f"comfort/{n}": n for n in COMFORT_NAMES})
+        for path, label in labels.items():
+            s.log(path, rr.SeriesLines(names=[label], aggregation_policy="minmax"), static=True)
 
     # -- logging -------------------------------------------------------------
 
     def log(self, t_s: float, front: float, rear: float, y: np.ndarray) -> bool:
-        """Log one step at sim time ``t_s`` (s) if due; road inputs in m. Returns True if logged.
+        """One step at sim time ``t_s`` (s), road inputs in m (no actuator forces: 0).
+        Returns True if a beam frame was drawn for it."""
+        u = (front, rear) if self._m == 2 else (front, rear, 0.0, 0.0)
+        return self.write(int(round(t_s * 1e9)), u, y)
 
-        At most ``rate_hz`` samples per second of sim time. A sim time going backwards
-        (reset) restarts the throttle. Samples are buffered and sent ``batch`` at a time
-        (:meth:`flush` and :meth:`close` send the rest).
-        """
-        if t_s < self._next_t and t_s >= self._last_t:
-            self._last_t = t_s
-            return False
+    def write(self, t_ns: int, u: Sequence[float], y: np.ndarray) -> bool:
+        """One step: sim time ``t_ns`` (ns), inputs ``u`` (``n_inputs``: m, m[, N, N]),
+        outputs ``y`` (``output_names``). Every scalar is logged; returns True if a beam
+        frame was drawn too (at most ``rate_hz`` per second of sim time)."""
         if self._closed:
             return False
-        # schedule on a fixed grid so the mean rate is exactly rate_hz, but never in the past
-        nxt = self._next_t + self._period
-        self._next_t = nxt if t_s < nxt < t_s + self._period else t_s + self._period
-        self._last_t = t_s
+        i = self._bn
+        self._bt[i] = t_ns
+        self._bu[i] = u[: self._m]
+        self._by[i] = y
+        if self._comfort is not None:
+            c = self._comfort
+            c.update(float(self._by[i, self._i_acc]))
+            self._bc[i] = (c.a_w, c.mtvv, c.vdv)
+        self._bn = i + 1
+        self.steps += 1
+        drawn = self._beam_due(t_ns)
+        if drawn:
+            self._draw_beam(t_ns, self._bu[i], self._by[i])
+        if self._bn == self.batch or t_ns - self._bt[0] >= self._batch_ns:
+            self._send_batch()
+        return drawn
+
+    def write_rows(self, t_ns: np.ndarray, u: np.ndarray, y: np.ndarray) -> int:
+        """Many steps: ``t_ns`` (N,) ns, ``u`` (N, n_inputs), ``y`` (N, ny). Returns the beam
+        frames drawn. Same result as N calls of :meth:`write`."""
+        t_ns = np.asarray(t_ns, dtype=np.int64)
+        u = np.asarray(u, dtype=float).reshape(len(t_ns), -1)
+        y = np.asarray(y, dtype=float).reshape(len(t_ns), self._ny)
+        drawn = 0
+        k, N = 0, len(t_ns)
+        while k < N and not self._closed:
+            i = self._bn
+            n = min(N - k, self.batch - i)
+            # rows up to the one that makes the batch sim-time full (as write() does)
+            limit = (self._bt[0] if i else t_ns[k]) + self._batch_ns
+            n = min(n, int(np.searchsorted(t_ns[k:k + n], limit, side="left")) + 1)
+            sl = slice(k, k + n)
+            self._bt[i:i + n] = t_ns[sl]
+            self._bu[i:i + n] = u[sl, : self._m]
+            self._by[i:i + n] = y[sl]
+            if self._comfort is not None:
+                c, out = self._comfort, self._bc
+                for j, a in enumerate(y[sl, self._i_acc].tolist()):
+                    c.update(a)
+                    out[i + j] = (c.a_w, c.mtvv, c.vdv)
+            for j in range(n):
+                tj = int(t_ns[k + j])
+                if self._beam_due(tj):
+                    self._draw_beam(tj, self._bu[i + j], self._by[i + j])
+                    drawn += 1
+            self._bn = i + n
+            self.steps += n
+            k += n
+            if self._bn == self.batch or self._bt[self._bn - 1] - self._bt[0] >= self._batch_ns:
+                self._send_batch()
+        return drawn
+
+    def _beam_due(self, t_ns: int) -> bool:
+        if t_ns < self._next_t and t_ns >= self._last_t:
+            self._last_t = t_ns
+            return False
+        # a fixed grid so the mean rate is exactly rate_hz, but never in the past
+        nxt = self._next_t + self._period_ns
+        self._next_t = nxt if t_ns < nxt < t_ns + self._period_ns else t_ns + self._period_ns
+        self._last_t = t_ns
+        return True
+
+    def _draw_beam(self, t_ns: int, u: np.ndarray, y: np.ndarray) -> None:
+        if self._kn == self.batch:     # more frames than steps per batch cannot happen; be safe
+            self._send_batch()
         buf = self._ybuf
         buf[: self._ny] = y
         v = buf.take(self._gather)
-        i = self._bn
-        self._bt[i] = t_s
-        self._bv[i] = v[:3]
-        self._bu[i, 0] = front
-        self._bu[i, 1] = rear
-        self._bshape[i, :, 1] = self._A @ v
-        self._broad[i, 0, 1] = -self._rigid_scale * front
-        self._broad[i, 1, 1] = -self._rigid_scale * rear
-        self._bn = i + 1
-        if self._bn == self.batch:
-            self._send_batch()
+        k = self._kn
+        self._kt[k] = t_ns
+        self._kshape[k, :, 1] = self._A @ v
+        self._kroad[k, 0, 1] = -self._rigid_scale * u[0]
+        self._kroad[k, 1, 1] = -self._rigid_scale * u[1]
+        self._kn = k + 1
         self.logged += 1
-        return True
 
     def _send_batch(self) -> None:
-        """Send the buffered samples as columns on the ``sim_time`` timeline."""
+        """Send the buffered steps as columns on the ``sim_time`` timeline."""
         n, self._bn = self._bn, 0
-        if n == 0 or self._stream is None:
+        k, self._kn = self._kn, 0
+        s = self._stream
+        if s is None:
             return
-        rr, s = self._rr, self._stream
-        idx = [rr.TimeColumn(TIMELINE, duration=self._bt[:n].copy())]
-        for j, name in enumerate(("bounce", "pitch", "deflection_mid")):
-            s.send_columns(name, indexes=idx, columns=rr.Scalars.columns(scalars=self._bv[:n, j].copy()))
-        s.send_columns("road/front", indexes=idx, columns=rr.Scalars.columns(scalars=self._bu[:n, 0].copy()))
-        s.send_columns("road/rear", indexes=idx, columns=rr.Scalars.columns(scalars=self._bu[:n, 1].copy()))
-        s.send_columns("beam/shape", indexes=idx,
-                       columns=rr.LineStrips2D.columns(strips=list(self._bshape[:n].copy())))
-        s.send_columns("beam/road", indexes=idx,
-                       columns=rr.Points2D.columns(positions=self._broad[:n].reshape(-1, 2).copy()).partition([2] * n))
+        rr = self._rr
+        if n:
+            idx = [rr.TimeColumn(TIMELINE, duration=self._bt[:n].astype("timedelta64[ns]"))]
+            Y, U = self._by[:n], self._bu[:n]
+            for j, path in enumerate(self.series.values()):
+                s.send_columns(path, indexes=idx, columns=rr.Scalars.columns(scalars=Y[:, j].copy()))
+            for j, path in enumerate(self._input_paths):
+                s.send_columns(path, indexes=idx, columns=rr.Scalars.columns(scalars=U[:, j].copy()))
+            if self._comfort is not None:
+                for j, name in enumerate(COMFORT_NAMES):
+                    s.send_columns(f"comfort/{name}", indexes=idx,
+                                   columns=rr.Scalars.columns(scalars=self._bc[:n, j].copy()))
+        if k:
+            idx = [rr.TimeColumn(TIMELINE, duration=self._kt[:k].astype("timedelta64[ns]"))]
+            s.send_columns("beam/shape", indexes=idx,
+                           columns=rr.LineStrips2D.columns(strips=list(self._kshape[:k].copy())))
+            s.send_columns("beam/road", indexes=idx,
+                           columns=rr.Points2D.columns(
+                               positions=self._kroad[:k].reshape(-1, 2).copy()).partition([2] * k))
 
     def flush(self) -> None:
-        """Send the samples buffered so far (a live viewer then shows them)."""
+        """Send the steps buffered so far (a live viewer then shows them)."""
         if not self._closed:
             self._send_batch()
 
