@@ -1,0 +1,96 @@
+"""``flexride sweep SPEC.yaml --out results.parquet``: a design study on Dask.
+
+``register(subparsers)`` adds the subcommand (called from :func:`flexride_ros.cli.build_parser`).
+Bad input (spec, options, an incompatible output file, an unreachable scheduler) is one
+line on stderr and exit code 2; the spec is fully checked before any case runs.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+EXIT_USAGE = 2
+
+
+def _fail(msg: str) -> int:
+    print(f"flexride sweep: error: {' '.join(str(msg).split())}", file=sys.stderr)
+    return EXIT_USAGE
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from flexride_ros.sweep.spec import SpecError, load_spec
+
+    out = Path(args.out)
+    if out.suffix.lower() != ".parquet":
+        return _fail(f"--out {args.out}: expected a .parquet file")
+    if args.workers is not None and not 0 <= args.workers <= 256:
+        return _fail(f"--workers must be between 0 and 256, got {args.workers}")
+    if args.scheduler and args.workers is not None:
+        return _fail("--workers applies to the local cluster; an existing cluster (--scheduler) has its own")
+    if args.scheduler and not args.scheduler.startswith(("tcp://", "tls://", "inproc://", "ucx://")):
+        return _fail(f"--scheduler {args.scheduler}: expected an address like tcp://HOST:PORT")
+    if args.plot and Path(args.plot).suffix.lower() not in (".png", ".pdf", ".svg"):
+        return _fail(f"--plot {args.plot}: expected a .png, .pdf or .svg file")
+    try:
+        spec_path = Path(args.spec).resolve()
+        for what, path in (("--out", out), ("--plot", Path(args.plot) if args.plot else None)):
+            if path is not None and path.resolve() == spec_path:
+                return _fail(f"{what} {path} is the spec file itself")
+        if out.exists() and out.is_dir():
+            return _fail(f"--out {args.out}: is a directory")
+        if not out.resolve().parent.is_dir():
+            return _fail(f"--out {args.out}: the folder {out.resolve().parent} does not exist")
+        spec = load_spec(args.spec)
+    except SpecError as exc:
+        return _fail(str(exc))
+
+    from flexride_ros.sweep import plot as sweep_plot
+    from flexride_ros.sweep.execute import SweepRunError, run_sweep
+    from flexride_ros.sweep.store import StoreError
+
+    workers = (os.cpu_count() or 1) if args.workers is None else args.workers
+    where = args.scheduler or ("this process" if workers == 0 else f"a local Dask cluster of {workers} workers")
+    print(f"flexride sweep: {len(spec.cases)} cases ({spec.method}, {spec.design} over "
+          f"{', '.join(spec.keys) or 'no keys'}) on {where} -> {out}", file=sys.stderr)
+    try:
+        summary = run_sweep(spec, out, workers=workers, scheduler=args.scheduler, quiet=args.quiet)
+    except (StoreError, SweepRunError) as exc:
+        return _fail(str(exc))
+    rate = summary.ran / summary.elapsed_s if summary.elapsed_s > 0 else float("nan")
+    print(f"flexride sweep: ran {summary.ran} cases ({summary.failed} failed), skipped {summary.skipped}, "
+          f"in {summary.elapsed_s:.1f} s ({rate:.1f} cases/s); {summary.rows} rows in {out}", file=sys.stderr)
+    if args.plot:
+        try:
+            path = sweep_plot.plot_results(out, args.plot, spec)
+        except (StoreError, ValueError) as exc:
+            return _fail(f"--plot {args.plot}: {exc}")
+        print(f"wrote {path}", file=sys.stderr)
+    return 0
+
+
+def register(sub) -> None:
+    """Add ``sweep`` to the ``flexride`` subparsers."""
+    p = sub.add_parser("sweep", help="parameter sweep (grid / Latin hypercube) on Dask -> Parquet",
+                       description="Evaluate every case of a sweep spec (see config/sweep.yaml) on a Dask cluster; "
+                                   "cases already in --out are skipped.")
+    p.add_argument("spec", metavar="SPEC.yaml", help="sweep spec (YAML)")
+    p.add_argument("--out", required=True, metavar="FILE.parquet", help="results (appended to when it exists)")
+    p.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="run on an existing Dask cluster")
+    p.add_argument("--workers", type=int, metavar="N",
+                   help="worker processes of the local cluster (default: the number of CPUs; 0 = in this process)")
+    p.add_argument("--plot", metavar="FILE.png", help="also plot the results (Pareto front or heat map)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_sweep)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="flexride")
+    register(parser.add_subparsers(dest="command", required=True))
+    args = parser.parse_args(argv)
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

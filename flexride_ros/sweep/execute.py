@@ -1,0 +1,168 @@
+"""Run a sweep: skip the cases already in the output, evaluate the rest on Dask, write parts.
+
+``workers=0`` evaluates in this process (no Dask); otherwise a
+``dask.distributed.LocalCluster`` (worker processes, one thread each, no dashboard,
+bound to 127.0.0.1) is started, or ``scheduler="tcp://HOST:PORT"`` connects to an
+existing cluster whose workers can import ``flexride_ros``. Cases are sent in tasks of
+consecutive cases (which share their model), with a bounded number of tasks in flight
+(``as_completed``); finished rows are written as Parquet parts about every
+``flush_s`` seconds. A case's result depends only on the case (the road seed is part of
+it), so every way of running gives the same numbers.
+"""
+from __future__ import annotations
+
+import math
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+from . import store
+from .metrics import evaluate_cases
+
+
+class SweepRunError(RuntimeError):
+    """The sweep cannot run (no scheduler, workers cannot import the package)."""
+
+
+@dataclass
+class SweepSummary:
+    total: int            # cases in the spec
+    skipped: int          # already in the output
+    ran: int              # evaluated now
+    failed: int           # of those, with an error
+    elapsed_s: float
+    workers: int
+    rows: int             # rows in the output at the end
+
+
+def _batches(tasks: list, size: int) -> list[list]:
+    return [tasks[i:i + size] for i in range(0, len(tasks), size)]
+
+
+def _progress(total: int, quiet: bool):
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc="sweep", unit="case", file=sys.stderr, disable=True if quiet else None,
+                leave=False, dynamic_ncols=True)
+
+
+def _client(scheduler: str | None, workers: int):
+    """(client, cluster or None, number of workers)."""
+    import logging
+
+    from distributed import Client, LocalCluster
+
+    if scheduler:
+        try:
+            client = Client(scheduler, timeout="10s")
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise SweepRunError(f"--scheduler {scheduler}: cannot connect: {' '.join(str(exc).split())}") from None
+        n = len(client.scheduler_info().get("workers", {}))
+        if n == 0:
+            try:
+                client.wait_for_workers(1, timeout=30)
+            except (TimeoutError, OSError):
+                client.close()
+                raise SweepRunError(f"--scheduler {scheduler}: no workers joined within 30 s") from None
+            n = len(client.scheduler_info().get("workers", {}))
+        return client, None, n
+    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                           dashboard_address=None, silence_logs=logging.ERROR)
+    return Client(cluster), cluster, workers
+
+
+def run_sweep(spec, out: str | Path, *, workers: int = 2, scheduler: str | None = None,
+              batch_size: int | None = None, flush_s: float = 1.0, quiet: bool = False,
+              log: Callable[[str], None] | None = None) -> SweepSummary:
+    """Evaluate the cases of ``spec`` missing from ``out``; returns a :class:`SweepSummary`.
+
+    Raises :class:`store.StoreError` when ``out`` is not compatible with the spec and
+    :class:`SweepRunError` when the cluster cannot be used; a failing *case* is recorded.
+    """
+    log = log or (lambda msg: print(msg, file=sys.stderr))
+    out = Path(out)
+    t_start = time.perf_counter()
+    store.check_compatible(out, spec)
+    store.consolidate(out, spec)            # fold parts left by an interrupted run into the file
+    done = store.done_ids(out)
+    todo = [c for c in spec.cases if c.case_id not in done]
+    skipped = len(spec.cases) - len(todo)
+    if skipped:
+        log(f"{skipped} of {len(spec.cases)} cases already in {out}; running {len(todo)}")
+    writer = store.PartWriter(out, spec)
+    tasks = [c.task(spec.metrics) for c in todo]
+    failed = 0
+    n_workers = max(1, workers)
+    buffer: list[dict] = []
+    last_flush = time.monotonic()
+
+    def collect(rows, bar) -> None:
+        nonlocal failed, last_flush
+        buffer.extend(rows)
+        failed += sum(1 for r in rows if r.get("error"))
+        bar.update(len(rows))
+        if time.monotonic() - last_flush >= flush_s:
+            writer.write(buffer)
+            buffer.clear()
+            last_flush = time.monotonic()
+
+    try:
+        if tasks and workers == 0 and not scheduler:
+            with _progress(len(tasks), quiet) as bar:
+                for batch in _batches(tasks, batch_size or 1):
+                    collect(evaluate_cases(batch), bar)
+        elif tasks:
+            client, cluster, n_workers = _client(scheduler, workers)
+            try:
+                _run_dask(client, tasks, n_workers, batch_size, collect, quiet)
+            finally:
+                client.close()
+                if cluster is not None:
+                    cluster.close()
+    finally:
+        writer.write(buffer)
+        buffer.clear()
+        rows = store.consolidate(out, spec)
+    return SweepSummary(total=len(spec.cases), skipped=skipped, ran=len(tasks), failed=failed,
+                        elapsed_s=time.perf_counter() - t_start, workers=0 if workers == 0 and not scheduler
+                        else n_workers, rows=rows)
+
+
+def _run_dask(client, tasks: list, n_workers: int, batch_size: int | None, collect, quiet: bool) -> None:
+    from distributed import as_completed
+
+    # about eight tasks per worker, at most 32 cases each: small enough to balance and to
+    # lose little on a kill, large enough that the per-task overhead (~ms) stays small
+    size = batch_size or max(1, min(32, math.ceil(len(tasks) / (8 * n_workers))))
+    batches = _batches(tasks, size)
+    pending = iter(batches)
+    in_flight = 4 * n_workers
+
+    owner: dict = {}
+
+    def submit(batch):
+        fut = client.submit(evaluate_cases, batch, pure=False)
+        owner[fut.key] = batch
+        return fut
+
+    futures = as_completed([submit(b) for _, b in zip(range(in_flight), pending)])
+    with _progress(len(tasks), quiet) as bar:
+        for fut in futures:
+            try:
+                rows = fut.result()
+            except (ImportError, ModuleNotFoundError) as exc:
+                raise SweepRunError(f"the Dask workers cannot import the sweep code ({exc}); start them with the "
+                                    f"Python environment that has flexride_ros installed") from None
+            except Exception as exc:  # noqa: BLE001 - a worker died: record its cases as failed
+                msg = " ".join(f"{type(exc).__name__}: {exc}".split())[:500]
+                batch = owner.get(fut.key, [])
+                rows = [{"case_id": t["case_id"], **{m: math.nan for m in t["metrics"]}, "error": msg,
+                         "elapsed_s": math.nan} for t in batch]
+            owner.pop(fut.key, None)
+            collect(rows, bar)
+            nxt = next(pending, None)
+            if nxt is not None:
+                futures.add(submit(nxt))
+            fut.release()

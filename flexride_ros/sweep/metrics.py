@@ -1,0 +1,259 @@
+"""Sweep metrics and the evaluation of one case (runs on the Dask workers).
+
+Method ``time``: the case's model (:func:`~flexride_ros.solver.build_model`, exact FOH
+discretization at ``rate_hz``) driven over one pass of a seeded ISO 8608 road of
+``length_m`` (:func:`~flexride_ros.solver.make_road_source` ``iso8608``, periodic, the rear
+input delayed by wheelbase / speed) by :func:`~flexride_ros.solver.simulate_batch`; the
+first ``discard_s`` (start-up transient) are left out of every metric. Comfort values come
+from :func:`~flexride_ros.solver.comfort_metrics` (ISO 2631-1 Wk on ``accel_cg``), as
+``flexride comfort`` computes them.
+
+Method ``spectral``: :func:`flexride_ros.solver.spectral.spectral_response` for the road
+class at the speed (stationary random response from H(jw) and the road PSD); it gives RMS
+values only, so peak, VDV and MTVV metrics are ``time``-only.
+
+RMS values are about zero (the road and the responses about static equilibrium have zero
+mean). Where a metric takes front and rear, it is the larger of the two.
+"""
+from __future__ import annotations
+
+import json
+import math
+import time as _time
+from dataclasses import dataclass
+from typing import Any, Iterable, Mapping, Sequence
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Metric:
+    name: str
+    unit: str
+    doc: str
+    methods: tuple[str, ...]
+    outputs: tuple[str, ...] = ()        # model outputs it reads
+    kind: str = "rms"                    # rms | peak | comfort
+    needs_wheels: bool = False
+
+
+_BOTH = ("spectral", "time")
+_TIME = ("time",)
+_SUSP = ("susp_defl_front", "susp_defl_rear")
+_TYRE = ("tyre_load_front", "tyre_load_rear")
+
+METRICS: dict[str, Metric] = {m.name: m for m in (
+    Metric("a_w", "m/s^2", "ISO 2631-1 Wk-weighted RMS vertical acceleration at the CG (accel_cg)", _BOTH,
+           ("accel_cg",), "comfort"),
+    Metric("vdv", "m/s^1.75", "vibration dose value of the Wk-weighted accel_cg over the evaluated run", _TIME,
+           ("accel_cg",), "comfort"),
+    Metric("mtvv", "m/s^2", "maximum transient vibration value (max 1 s running RMS, Wk, accel_cg)", _TIME,
+           ("accel_cg",), "comfort"),
+    Metric("accel_cg_rms", "m/s^2", "unweighted RMS of accel_cg", _BOTH, ("accel_cg",)),
+    Metric("susp_travel_rms", "m", "RMS suspension deflection, the larger of front and rear", _BOTH, _SUSP),
+    Metric("susp_travel_peak", "m", "peak |suspension deflection|, the larger of front and rear", _TIME, _SUSP,
+           "peak"),
+    Metric("tyre_load_rms", "N", "RMS dynamic tyre load, the larger of the corners with a wheel", _BOTH, _TYRE,
+           needs_wheels=True),
+    Metric("tyre_load_peak", "N", "peak |dynamic tyre load|, the larger of the corners with a wheel", _TIME, _TYRE,
+           "peak", needs_wheels=True),
+    Metric("deflection_mid_rms", "m", "RMS mid-span bending deflection v(L/2)", _BOTH, ("deflection_mid",)),
+    Metric("deflection_mid_peak", "m", "peak |mid-span bending deflection v(L/2)|", _TIME, ("deflection_mid",),
+           "peak"),
+)}
+#: Generic metrics of any model output: ``rms:NAME`` (both methods), ``peak:NAME`` (time).
+GENERIC = {"rms": _BOTH, "peak": _TIME}
+
+
+def metric_unit(name: str) -> str:
+    if name in METRICS:
+        return METRICS[name].unit
+    return ""
+
+
+def _metric(name: str) -> Metric:
+    if name in METRICS:
+        return METRICS[name]
+    kind, _, output = name.partition(":")
+    return Metric(name, "", f"{kind} of {output}", GENERIC[kind], (output,), kind)
+
+
+def check_metrics(names: Sequence, method: str, flats: Sequence[Mapping[str, Any]]) -> tuple[str, ...]:
+    """Validate metric names for ``method``; raises ``ValueError(message, index)``."""
+    import difflib
+
+    out = []
+    known = list(METRICS) + ["rms:OUTPUT", "peak:OUTPUT"]
+    output_names = None
+    for i, name in enumerate(names):
+        if not isinstance(name, str):
+            raise ValueError(f"expected a metric name, got {name!r}", i)
+        kind, sep, output = name.partition(":")
+        if name not in METRICS and not (sep and kind in GENERIC and output):
+            hint = difflib.get_close_matches(name, list(METRICS), n=1, cutoff=0.6)
+            more = f" (did you mean {hint[0]!r}?)" if hint else ""
+            raise ValueError(f"unknown metric {name!r}{more}; known: {', '.join(known)}", i)
+        m = _metric(name)
+        if method not in m.methods:
+            raise ValueError(f"metric {name!r} is not available for method {method} (only for "
+                             f"{', '.join(m.methods)}): {method} gives "
+                             + ("RMS values only" if method == "spectral" else "no such value"), i)
+        if m.needs_wheels:
+            for flat in flats:
+                if not (flat.get("wheels.front.mass", 0) > 0 or flat.get("wheels.rear.mass", 0) > 0):
+                    raise ValueError(f"metric {name!r} needs wheels (wheels.front.mass or wheels.rear.mass > 0, "
+                                     f"with a tyre) in every case", i)
+        if sep:
+            if output_names is None:
+                output_names = _output_names(flats)
+            if output_names is not None and output not in output_names:
+                hint = difflib.get_close_matches(output, output_names, n=1, cutoff=0.6)
+                more = f" (did you mean {hint[0]!r}?)" if hint else ""
+                raise ValueError(f"metric {name!r}: the model has no output {output!r}{more}", i)
+        if name in out:
+            raise ValueError(f"metric {name!r} is listed twice", i)
+        out.append(name)
+    if not out:
+        raise ValueError("expected at least one metric")
+    return tuple(out)
+
+
+def _output_names(flats) -> tuple[str, ...] | None:
+    """Output names of the first case that validates (None if none does)."""
+    from flexride_ros.solver import ParamsError, build_model, params_from_mapping
+
+    for flat in flats:
+        try:
+            return tuple(build_model(params_from_mapping(flat, source="case")).outputs.names)
+        except ParamsError:
+            continue
+    return None
+
+
+# ------------------------------------------------------------------------------ evaluation
+
+
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(f"{type(exc).__name__}: {exc}".split())
+    return text if len(text) <= 500 else text[:497] + "..."
+
+
+class _ModelCache:
+    """The last built model (consecutive cases of a task usually share their parameters)."""
+
+    def __init__(self) -> None:
+        self.key = None
+        self.model = None
+        self.discrete: dict[float, Any] = {}
+
+    def get(self, flat: Mapping[str, Any]):
+        from flexride_ros.solver import build_model, params_from_mapping
+
+        key = json.dumps(flat, sort_keys=True)
+        if key != self.key:
+            self.key, self.model, self.discrete = None, None, {}
+            self.model = build_model(params_from_mapping(flat, source="case"))
+            self.key = key
+        return self.model
+
+    def discretized(self, flat, rate_hz: float):
+        from flexride_ros.solver import discretize
+
+        model = self.get(flat)
+        if rate_hz not in self.discrete:
+            self.discrete[rate_hz] = discretize(model.system, model.outputs, 1.0 / rate_hz)
+        return model, self.discrete[rate_hz]
+
+
+def _present(names: Iterable[str], available: Sequence[str], metric: str) -> list[str]:
+    got = [n for n in names if n in available]
+    if not got:
+        raise ValueError(f"metric {metric}: the model has none of the outputs {', '.join(names)}")
+    return got
+
+
+def _time_metrics(task: Mapping, cache: _ModelCache) -> dict[str, float]:
+    from flexride_ros.solver import comfort_metrics, make_road_source, simulate_batch
+
+    rate, speed, length = task["rate_hz"], task["speed_mps"], task["length_m"]
+    model, dm = cache.discretized(task["flat"], rate)
+    metrics = [_metric(n) for n in task["metrics"]]
+    needed: list[str] = []
+    per_metric = {}
+    for m in metrics:
+        got = _present(m.outputs, dm.output_names, m.name)
+        per_metric[m.name] = got
+        needed += [g for g in got if g not in needed]
+    source = make_road_source("iso8608", road_class=task["road_class"], seed=int(task["seed"]), length=length,
+                              speed=speed, wheelbase=model.wheelbase)
+    n = int(round(length / speed * rate))
+    t = np.arange(n) / rate
+    u = np.column_stack(source.sample(t))
+    if dm.n_inputs > u.shape[1]:       # actuator force inputs: passive (0 N)
+        u = np.hstack([u, np.zeros((n, dm.n_inputs - u.shape[1]))])
+    res = simulate_batch(dm, u, names=needed)
+    start = int(round(task["discard_s"] * rate))
+    comfort = None
+    out = {}
+    for m in metrics:
+        if m.kind == "comfort":
+            if comfort is None:
+                comfort = comfort_metrics(res["accel_cg"], rate, "Wk", discard_s=task["discard_s"])
+            out[m.name] = float(getattr(comfort, m.name))
+            continue
+        values = []
+        for name in per_metric[m.name]:
+            y = res[name][start:]
+            values.append(float(np.sqrt(np.mean(y * y))) if m.kind == "rms" else float(np.max(np.abs(y))))
+        out[m.name] = max(values)
+    return out
+
+
+def _spectral_metrics(task: Mapping, cache: _ModelCache) -> dict[str, float]:
+    from flexride_ros.solver.spectral import spectral_response
+
+    model = cache.get(task["flat"])
+    res = spectral_response(model, road_class=task["road_class"], speed_mps=task["speed_mps"])
+    out = {}
+    for name in task["metrics"]:
+        m = _metric(name)
+        if m.kind == "comfort":
+            out[name] = float(res.a_w)
+            continue
+        got = _present(m.outputs, tuple(res.rms), name)
+        out[name] = max(float(res.rms[g]) for g in got)
+    return out
+
+
+def evaluate_case(task: Mapping, cache: _ModelCache | None = None) -> dict[str, Any]:
+    """Metrics of one case (a :meth:`Case.task` dict) as a result row; never raises.
+
+    The row holds ``case_id``, one float per metric (NaN on failure), ``error`` (None, or
+    one line ``ExceptionType: message``) and ``elapsed_s`` (wall time of the case).
+    """
+    cache = cache or _ModelCache()
+    t0 = _time.perf_counter()
+    row: dict[str, Any] = {"case_id": task["case_id"]}
+    try:
+        if task.get("error"):      # the parameter combination did not validate (spec.Case.error)
+            row.update({name: math.nan for name in task["metrics"]})
+            row["error"] = task["error"]
+            row["elapsed_s"] = 0.0
+            return row
+        values = (_time_metrics if task["method"] == "time" else _spectral_metrics)(task, cache)
+        for name in task["metrics"]:
+            if not math.isfinite(values[name]):
+                raise FloatingPointError(f"metric {name} is not finite ({values[name]})")
+        row.update(values)
+        row["error"] = None
+    except Exception as exc:  # noqa: BLE001 - a failing case is recorded, not raised
+        row.update({name: math.nan for name in task["metrics"]})
+        row["error"] = _one_line(exc)
+    row["elapsed_s"] = _time.perf_counter() - t0
+    return row
+
+
+def evaluate_cases(tasks: Sequence[Mapping]) -> list[dict[str, Any]]:
+    """:func:`evaluate_case` over a batch of tasks (one Dask task), sharing the model cache."""
+    cache = _ModelCache()
+    return [evaluate_case(t, cache) for t in tasks]

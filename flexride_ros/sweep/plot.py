@@ -1,0 +1,153 @@
+"""Figures of sweep results: comfort vs suspension travel with the Pareto front, or a heat map.
+
+``pareto`` (default when the metrics include ``a_w`` and ``susp_travel_rms``): one point
+per design point and road condition (class, speed; time-method seeds averaged), the
+non-dominated points (lower a_w and lower travel) joined per road condition.
+``heatmap``: a metric over two swept keys (mean over the other dimensions); on a Latin
+hypercube the points are drawn as coloured markers instead of cells.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .metrics import metric_unit
+
+
+def pareto_mask(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """True for the points not dominated in (minimize x, minimize y); NaNs are never on it."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    ok = np.isfinite(x) & np.isfinite(y)
+    mask = np.zeros(x.size, bool)
+    idx = np.flatnonzero(ok)
+    order = idx[np.lexsort((y[idx], x[idx]))]
+    best = np.inf
+    for i in order:
+        if y[i] < best:
+            mask[i] = True
+            best = y[i]
+    return mask
+
+
+def _label(name: str) -> str:
+    unit = metric_unit(name)
+    return f"{name} ({unit})" if unit else name
+
+
+def _frame(table, spec):
+    """Rows without errors, seeds averaged: dict column -> array, plus the group keys."""
+    cols = table.to_pydict()
+    ok = [e is None for e in cols["error"]]
+    keys = [k for k in spec.keys if k in cols]
+    groups: dict[tuple, list[int]] = {}
+    for i, good in enumerate(ok):
+        if good:
+            g = tuple(cols[k][i] for k in keys) + (cols["road_class"][i], cols["speed_mps"][i])
+            groups.setdefault(g, []).append(i)
+    frame = {k: [] for k in keys + ["road_class", "speed_mps"]}
+    metrics = [m for m in spec.metrics if m in cols]
+    for m in metrics:
+        frame[m] = []
+    for g, rows in groups.items():
+        for k, v in zip(keys + ["road_class", "speed_mps"], g):
+            frame[k].append(v)
+        for m in metrics:
+            frame[m].append(float(np.mean([cols[m][i] for i in rows])))
+    return {k: np.asarray(v) for k, v in frame.items()}, keys
+
+
+def plot_results(results_path, out_png, spec) -> Path:
+    """Draw the spec's plot (``spec.plot``, default pareto or else a heat map) into ``out_png``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .store import read_results
+
+    table = read_results(results_path)
+    if table is None or table.num_rows == 0:
+        raise ValueError(f"{results_path}: no results to plot")
+    frame, keys = _frame(table, spec)
+    if frame["speed_mps"].size == 0:
+        raise ValueError("every case failed: nothing to plot")
+    kind = spec.plot.get("kind") if spec.plot else None
+    if kind is None:
+        kind = "pareto" if {"a_w", "susp_travel_rms"} <= set(spec.metrics) else "heatmap"
+    fig, ax = plt.subplots(figsize=(9.0, 5.5), layout="constrained")
+    if kind == "pareto":
+        if not {"a_w", "susp_travel_rms"} <= set(spec.metrics):
+            raise ValueError("a Pareto plot needs the metrics a_w and susp_travel_rms")
+        _pareto(ax, frame, plt)
+    else:
+        if len(keys) < 2 and not spec.plot:
+            raise ValueError("a heat map needs two swept keys (or the metrics a_w and susp_travel_rms)")
+        x = spec.plot.get("x", keys[0] if keys else None)
+        y = spec.plot.get("y", keys[1] if len(keys) > 1 else None)
+        metric = spec.plot.get("metric", spec.metrics[0])
+        _heatmap(ax, fig, frame, x, y, metric, spec.design)
+    n_fail = sum(e is not None for e in table.column("error").to_pylist())
+    title = f"{Path(spec.path).name}: {table.num_rows} cases, method {spec.method}"
+    ax.set_title(title + (f" ({n_fail} failed, not shown)" if n_fail else ""), fontsize=10)
+    out = Path(out_png)
+    fig.savefig(out, dpi=130)
+    plt.close(fig)
+    return out
+
+
+def _pareto(ax, frame, plt) -> None:
+    x_mm = frame["susp_travel_rms"] * 1e3
+    y = frame["a_w"]
+    conds = sorted(set(zip(frame["road_class"].tolist(), frame["speed_mps"].tolist())))
+    colors = plt.get_cmap("tab10")
+    for j, (cls, v) in enumerate(conds):
+        sel = (frame["road_class"] == cls) & (frame["speed_mps"] == v)
+        xs, ys = x_mm[sel], y[sel]
+        c = colors(j % 10)
+        ax.scatter(xs, ys, s=18, color=c, alpha=0.55, label=f"class {cls}, {v:g} m/s")
+        front = pareto_mask(xs, ys)
+        o = np.argsort(xs[front])
+        ax.plot(xs[front][o], ys[front][o], "-o", color=c, ms=6, mec="black", mew=0.8, lw=1.5,
+                label=f"Pareto front, class {cls}, {v:g} m/s")
+    ax.set_xlabel("RMS suspension travel, larger of front and rear (mm)")
+    ax.set_ylabel("a_w: Wk-weighted RMS acceleration at the CG (m/s²)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8, frameon=False)
+
+
+def _heatmap(ax, fig, frame, x: str, y: str, metric: str, design: str) -> None:
+    xs, ys, zs = frame[x].astype(float), frame[y].astype(float), frame[metric]
+    label = _label(metric)
+    if design == "grid":
+        ux, uy = np.unique(xs), np.unique(ys)
+        grid = np.full((uy.size, ux.size), np.nan)
+        for i, vy in enumerate(uy):
+            for j, vx in enumerate(ux):
+                sel = (xs == vx) & (ys == vy)
+                if sel.any():
+                    grid[i, j] = np.mean(zs[sel])
+        im = ax.pcolormesh(_edges(ux), _edges(uy), grid, shading="flat", cmap="viridis")
+        for i, vy in enumerate(uy):
+            for j, vx in enumerate(ux):
+                if np.isfinite(grid[i, j]):
+                    ax.text(vx, vy, f"{grid[i, j]:.3g}", ha="center", va="center", fontsize=7, color="white")
+    else:
+        im = ax.scatter(xs, ys, c=zs, s=40, cmap="viridis")
+    fig.colorbar(im, ax=ax, label=label + " (mean over the other dimensions)")
+    ax.set_xlabel(_key_label(x))
+    ax.set_ylabel(_key_label(y))
+
+
+def _key_label(key: str) -> str:
+    from flexride_ros.solver.params import SOLVER_KEYS
+
+    unit = {k.name: k.unit for k in SOLVER_KEYS}.get(key, "")
+    return f"{key} ({unit})" if unit else key
+
+
+def _edges(v: np.ndarray) -> np.ndarray:
+    if v.size == 1:
+        return np.array([v[0] - 0.5, v[0] + 0.5])
+    mid = 0.5 * (v[1:] + v[:-1])
+    return np.concatenate([[2 * v[0] - mid[0]], mid, [2 * v[-1] - mid[-1]]])
