@@ -194,8 +194,8 @@ def test_write_failure_in_the_child_disables_the_sink_and_is_reported(tmp_path):
 
 
 def test_comfort_metered_in_the_child_equals_the_offline_meter(tmp_path):
-    """The child's running Wk comfort meter on one output column: the snapshot read through
-    the seqlock equals RunningComfort fed the same column, after the last row."""
+    """The child's running Wk comfort meter on one output column: the snapshot the child
+    reports after its last drain equals RunningComfort fed the same column."""
     from flexride_ros.solver.comfort import RunningComfort
     names = output_names()
     n, i = 4000, names.index("accel_cg")
@@ -242,3 +242,55 @@ def test_child_death_is_reported_and_put_stops(tmp_path):
     assert sorted(n for n, _, _ in got) == ["comfort", "record"]
     assert all(not at_open and "died" in msg for _, msg, at_open in got), got
     assert "died" in out.error
+
+
+def test_every_row_arrives_whole_through_a_small_fast_ring(tmp_path):
+    """Publication ordering: rows written at the highest rate the child sustains into a
+    64-row ring (each slot reused thousands of times) for ~3 s; every recorded value must be
+    the one written for its step. A row read before it is complete, or a slot the parent
+    reuses before the child has read it, shows up as a value of another step."""
+    import struct
+    names = output_names()
+    cap, S = 64, len(STATIONS)
+    i_b, i_p = names.index("bounce"), names.index("pitch")
+    i_d = [names.index(f"deflection_{j}") for j in range(S)]
+    out = OutputProcess(len(names), 2, capacity=cap, period_s=0.0002,
+                        record=_record_spec(tmp_path / "o.mcap", names, compression="none"))
+    col = np.arange(len(names), dtype=float)
+    u, y = np.empty(2), np.empty(len(names))
+    k, t_end = 0, None
+    while True:
+        if out.backlog >= cap - 16:        # the producer here waits; the node never does
+            time.sleep(0.0001)
+            continue
+        u[0], u[1] = k + 0.25, -float(k)
+        np.multiply(col, 1e-3, out=y)
+        y += 1e3 * k                       # y[j] = 1000 k + j / 1000: exact in float64
+        out.put(k, u, y)
+        k += 1
+        if t_end is None and out.consumed > 0:
+            t_end = time.monotonic() + 3.0  # 3 s after the child started draining
+        if t_end is not None and time.monotonic() > t_end:
+            break
+    out.close()
+    assert out.error == "" and out.sink_errors == {}, (out.error, out.sink_errors)
+    assert out.closed_report["consumed"] == k and k > 10_000, k
+    seen = {"road/front": [], "road/rear": [], "bounce": [], "pitch": [], "deflection": []}
+    for topic, t, raw in read_messages(tmp_path / "o.mcap", decode=False):
+        name = topic.lstrip("/")
+        if name not in seen:
+            continue
+        if name == "deflection":
+            seen[name].append((t, struct.unpack_from(f"<{S}d", raw, len(raw) - 8 * S)))
+        else:
+            seen[name].append((t, struct.unpack_from("<d", raw, 4)[0]))
+    steps = np.arange(k)
+    for name, expected in (("road/front", steps + 0.25), ("road/rear", -steps.astype(float)),
+                           ("bounce", 1e3 * steps + 1e-3 * i_b), ("pitch", 1e3 * steps + 1e-3 * i_p)):
+        t, v = (np.array(a) for a in zip(*seen[name]))
+        np.testing.assert_array_equal(t, steps, err_msg=name)
+        bad = np.flatnonzero(v != expected)
+        assert bad.size == 0, f"{name}: {bad.size} rows hold another step's value, first at step {bad[:1]}"
+    t, v = zip(*seen["deflection"])
+    np.testing.assert_array_equal(np.array(t), steps)
+    np.testing.assert_array_equal(np.array(v), 1e3 * steps[:, None] + 1e-3 * np.array(i_d)[None, :])

@@ -295,11 +295,10 @@ class McapRecorder:
     flush_interval_s : wall-time period (s) at which the open chunk is closed and handed
         to the OS (bounds the data lost if the process is killed). ``0`` disables.
     chunk_size : chunk size target (bytes of uncompressed records). The mcap writer keeps
-        one chunk index (~900 B) in memory per chunk until the file is closed (it goes into
-        the summary), so the chunk rate sets the memory growth of a long recording: with
-        1 MiB chunks the periodic flush (2 per second at 0.5 s) closes them, ~6.5 MB/h;
-        64 KiB chunks closed ~8 per second at 1 kHz (~27 MB/h, measured by the soak).
-        Chunks are closed in the node's output process, never on the stepping thread.
+        one chunk index in memory per chunk until the file is closed (it goes into the
+        summary), so the chunk rate sets the memory growth of a long recording (figures in
+        docs/measurements_recording.md). Chunks are closed in the node's output process,
+        never on the stepping thread.
     compression : ``"lz4"``, ``"zstd"``, ``"none"`` or ``"auto"`` (zstd, else lz4, else none).
     fsync : also ``os.fsync`` after each periodic flush (in a background thread so the
         caller never waits on the disk). A kill alone does not need it; a power loss does.

@@ -1,36 +1,47 @@
 """MCAP recording and rerun streaming in a child process, fed through a shared-memory ring.
 
-Why a process: the stepping thread of the sim node runs at 1 kHz, a period of 1 ms.
-Encoding ~6 MCAP messages per step, closing 1 MiB chunks and logging rerun frames on a
-thread of the same process holds the GIL for bursts of 1-6 ms, and every burst that meets a
-deadline delays a step (``flexride bench-node``: 99.24 % of the steps on time with the
-writer thread, 99.54 % with recording off, on the 2-vCPU machine of the README). Here the
-writer has its own interpreter and GIL; the stepping thread only copies each step's
-``(t_ns, u, y)`` into shared memory (:meth:`OutputProcess.put`, ~1 us, no allocation, no
-system call).
+Why a process: encoding the per-step messages, closing chunks and logging rerun frames on a
+thread of the node holds its GIL for bursts of milliseconds, and a 1 kHz stepping thread
+waiting for that GIL misses deadlines (figures in docs/measurements_recording.md). Here the
+writer has its own interpreter and GIL; the stepping thread copies each step's
+``(t_ns, u, y)`` into shared memory (:meth:`OutputProcess.put`: no allocation, one system
+call per publication batch).
 
 Protocol (all of it in this module):
 
 * The parent creates an anonymous shared file (``memfd_create``, else an unlinked temp
-  file) holding a header (``produced``, ``consumed``, child CPU time) and the ring rows
-  ``t_ns[cap]``, ``u[cap, n_inputs]``, ``y[cap, ny]``, and passes its descriptor to the child.
-  The parent is the only writer of ``produced`` (after writing the row), the child the only
-  writer of ``consumed`` (after handing the row to every sink).  The ordering relies on
-  aligned 8-byte stores becoming visible in program order (x86-TSO); on weakly ordered CPUs
-  (ARM) a row could be read before it is complete (not tested there).
-* The child gets its configuration as one JSON line on stdin. End of file on stdin means
-  "drain the ring, finish the files, exit"; the parent closes stdin in :meth:`close`, and a
-  parent that dies (even by SIGKILL) closes it too, so the files are finished either way.
-* The child reports on its own pipe (JSON lines): ``open_failed`` (a sink could not be
-  opened), ``sink_failed`` (a sink raised while running: disabled, the others go on) and
-  ``closed`` (rows written, errors). The child ignores SIGINT / SIGTERM: a Ctrl-C in a
-  terminal reaches the whole process group, and the parent decides when recording ends.
+  file) holding a header and the ring rows ``t_ns[cap]``, ``u[cap, n_inputs]``,
+  ``y[cap, ny]``, and passes its descriptor to the child.
+* Memory ordering, correct on weakly ordered CPUs (ARM64) by construction: no index is ever
+  read from shared memory while the other side may be writing it. Every hand-over goes
+  through the kernel, whose locks order memory like a mutex (release on one side, acquire
+  on the other):
+
+  - rows parent -> child: after writing rows, :meth:`OutputProcess.put` adds their number
+    to a *doorbell* (an ``eventfd``, else a pipe) every ``publish_rows`` rows or
+    ``publish_period_s``; the child reads the doorbell and touches only rows counted
+    there, so it sees them complete;
+  - rows child -> parent (slots free again) and the child's figures (CPU, comfort): JSON
+    lines on the child's report pipe; the parent reuses a slot only after a report said it
+    was consumed;
+  - end: the parent closes the child's stdin (:meth:`OutputProcess.close`) or dies (the
+    kernel closes it, even after SIGKILL). End of file on that pipe is ordered after every
+    store the parent made, so the child then also drains the rows written but not yet
+    published (``produced`` in the header), finishes the files and exits. A SIGKILL of the
+    parent thus loses no row it had put.
+
+* The child gets its configuration as one JSON line on stdin. It reports on its own pipe:
+  ``open_failed`` (a sink could not be opened), ``sink_failed`` (a sink raised while
+  running: disabled, the others go on), ``stats`` (rows consumed, CPU, comfort; at most
+  every ``_REPORT_PERIOD_S`` or each quarter ring) and ``closed`` (rows written, errors).
+  The child ignores SIGINT / SIGTERM: a Ctrl-C in a terminal reaches the whole process
+  group, and the parent decides when recording ends.
 
 Sinks: ``record`` (:class:`~flexride_ros.recording.mcap_recorder.McapRecorder`) and
 ``rerun`` (:class:`~flexride_ros.recording.rerun_stream.RerunStreamer`), each given by its
-keyword arguments, and ``comfort`` (a running ISO 2631-1 Wk meter on one output column,
-whose latest ``(a_w, MTVV, VDV)`` the child writes to the header under a sequence lock after
-each drain; the node publishes it from its executor). Nothing here imports ROS.
+keyword arguments, and ``comfort`` (a running ISO 2631-1 Wk meter on one output column whose
+latest ``(a_w, MTVV, VDV)`` comes back in the ``stats`` reports; the node publishes it from
+its executor). Nothing here imports ROS.
 """
 from __future__ import annotations
 
@@ -38,6 +49,7 @@ import json
 import mmap
 import os
 import signal
+import struct
 import subprocess
 import sys
 import tempfile
@@ -47,9 +59,10 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-_HEADER_WORDS = 16         # int64: produced, consumed, child CPU ns, comfort seq; float64 comfort
-_PRODUCED, _CONSUMED, _CHILD_CPU_NS, _COMFORT_SEQ = 0, 1, 2, 3
-_COMFORT = slice(4, 7)     # a_w, MTVV, VDV (float64 view of the header), guarded by the seq
+_HEADER_WORDS = 16         # int64; only word 0 is used (room for alignment / later fields)
+_PRODUCED = 0              # rows written by the parent; read by the child only after EOF
+_REPORT_PERIOD_S = 0.1     # the child's ``stats`` reports, at most this often (s) ...
+_REPORT_FRACTION = 4       # ... or whenever a quarter of the ring was consumed
 
 
 def _layout(capacity: int, n_inputs: int, ny: int) -> tuple[int, int, int, int]:
@@ -82,6 +95,69 @@ def _shared_fd(size: int) -> int:
     return fd
 
 
+class Doorbell:
+    """A row counter handed from one process to another through the kernel.
+
+    ``ring(n)`` adds ``n`` (a ``write`` system call), ``take()`` returns the sum added since
+    the last ``take`` and clears it (non-blocking, 0 if nothing). The kernel takes the same
+    lock in both calls, so everything the ringing thread stored before ``ring`` is visible to
+    the thread after its ``take`` returned the count, on any CPU. An ``eventfd`` (Linux),
+    else a non-blocking pipe of 8-byte counts. ``fds`` go to the other process (pass_fds);
+    :meth:`from_fds` rebuilds it there.
+    """
+
+    _COUNT = struct.Struct("<Q")
+
+    def __init__(self, fds: tuple[int, int] | None = None) -> None:
+        if fds is not None:
+            self.rfd, self.wfd = fds
+        elif hasattr(os, "eventfd"):
+            self.rfd = self.wfd = os.eventfd(0, os.EFD_CLOEXEC | os.EFD_NONBLOCK)
+        else:   # pragma: no cover - non-Linux POSIX
+            self.rfd, self.wfd = os.pipe()
+            os.set_blocking(self.rfd, False)
+            os.set_blocking(self.wfd, False)
+        self.eventfd = self.rfd == self.wfd
+
+    @classmethod
+    def from_fds(cls, fds: Any) -> "Doorbell":
+        r, w = (int(x) for x in fds)
+        for fd in {r, w}:
+            os.set_blocking(fd, False)
+        return cls((r, w))
+
+    @property
+    def fds(self) -> tuple[int, int]:
+        return self.rfd, self.wfd
+
+    def ring(self, n: int) -> bool:
+        """Add ``n``; False if the kernel refused (a full fallback pipe): ring again later."""
+        try:
+            if self.eventfd:
+                os.eventfd_write(self.wfd, n)
+            else:
+                os.write(self.wfd, self._COUNT.pack(n))   # 8 bytes < PIPE_BUF: never torn
+        except BlockingIOError:
+            return False
+        return True
+
+    def take(self) -> int:
+        try:
+            if self.eventfd:
+                return os.eventfd_read(self.rfd)
+            data = os.read(self.rfd, 8 * 4096)
+        except BlockingIOError:
+            return 0
+        return sum(c for (c,) in self._COUNT.iter_unpack(data))
+
+    def close(self) -> None:
+        for fd in {self.rfd, self.wfd}:
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+
+
 class OutputProcess:
     """The parent's handle on the output child process (same interface as the node's worker).
 
@@ -97,6 +173,10 @@ class OutputProcess:
     capacity : ring rows; at 1 kHz the default 2**15 lets the child fall 32 s behind (its
         start, ~2 s, included) before :attr:`error` is set.
     period_s : how often the child looks for new rows (s).
+    publish_rows, publish_period_s : :meth:`put` rings the doorbell once ``publish_rows``
+        rows are waiting (at most a quarter ring) or ``publish_period_s`` (s) after the last
+        ring, whichever comes first (at 1 kHz: one system call per 2 ms by default). Rows not yet published reach
+        the child at the next ring, at :meth:`close` or when the parent dies.
 
     Attributes
     ----------
@@ -111,12 +191,16 @@ class OutputProcess:
 
     def __init__(self, ny: int, n_inputs: int, *, record: Mapping[str, Any] | None = None,
                  rerun: Mapping[str, Any] | None = None, comfort: Mapping[str, Any] | None = None,
-                 capacity: int = 1 << 15,
-                 period_s: float = 0.05) -> None:
+                 capacity: int = 1 << 15, period_s: float = 0.05, publish_rows: int = 64,
+                 publish_period_s: float = 0.002) -> None:
         self._cap, self._m, self._ny = int(capacity), int(n_inputs), int(ny)
+        self._publish_rows = max(1, min(int(publish_rows), self._cap // 4))
+        self._publish_period_ns = max(0, int(publish_period_s * 1e9))
         size = _layout(self._cap, self._m, self._ny)[3]
         self._fd = _shared_fd(size)
+        self._bell: Doorbell | None = None
         try:
+            self._bell = Doorbell()
             self._mm = mmap.mmap(self._fd, size)
             self._start(record, rerun, comfort, period_s)
         except BaseException:
@@ -137,20 +221,25 @@ class OutputProcess:
                 pass
         mm = getattr(self, "_mm", None)
         if mm is not None:
-            self._hdr = self._t = self._u = self._y = self._hdr_f = None  # type: ignore[assignment]
+            self._hdr = self._t = self._u = self._y = None  # type: ignore[assignment]
             try:
                 mm.close()
             except BufferError:
                 pass
+        if self._bell is not None:
+            self._bell.close()
         os.close(self._fd)
 
     def _start(self, record: Mapping[str, Any] | None, rerun: Mapping[str, Any] | None,
                comfort: Mapping[str, Any] | None, period_s: float) -> None:
         self._hdr, self._t, self._u, self._y = _views(self._mm, self._cap, self._m, self._ny)
-        self._hdr_f = self._hdr.view(np.float64)
         for a in (self._t, self._u, self._y):   # fault every page in now: a flat RSS from the
             a.fill(0)                           # start, no page faults on the stepping thread
         self.produced = 0
+        self._published = 0
+        self._next_publish_ns = 0
+        self._consumed = 0          # as last reported by the child (a slot is reused only after)
+        self._child_cpu_ns = 0
         self.error = ""
         self.sink_errors: dict[str, str] = {}
         self.on_sink_error: Callable[[str, str, bool], Any] | None = None
@@ -160,8 +249,10 @@ class OutputProcess:
         self._closing = False
         self._sinks = [name for name, spec in (("record", record), ("rerun", rerun), ("comfort", comfort))
                        if spec]
-        spec = {"fd": self._fd, "capacity": self._cap, "n_inputs": self._m, "ny": self._ny,
-                "period_s": float(period_s), "record": dict(record) if record else None,
+        assert self._bell is not None
+        spec = {"fd": self._fd, "doorbell": list(self._bell.fds), "capacity": self._cap,
+                "n_inputs": self._m, "ny": self._ny, "period_s": float(period_s),
+                "record": dict(record) if record else None,
                 "rerun": dict(rerun) if rerun else None, "comfort": dict(comfort) if comfort else None}
         r_fd, w_fd = os.pipe()
         self._reports = os.fdopen(r_fd, "rb")
@@ -172,7 +263,8 @@ class OutputProcess:
         env["PYTHONPATH"] = os.pathsep.join([root] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
         self._proc = subprocess.Popen(
             [sys.executable, "-m", "flexride_ros.recording.output_process"],
-            stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, pass_fds=(self._fd, w_fd), env=env,
+            stdin=subprocess.PIPE, stdout=subprocess.DEVNULL,
+            pass_fds=tuple({self._fd, w_fd, *self._bell.fds}), env=env,
             close_fds=True, start_new_session=True)   # a terminal's Ctrl-C reaches the node only
         os.close(w_fd)
         assert self._proc.stdin is not None
@@ -183,20 +275,29 @@ class OutputProcess:
 
     # ---- stepping thread -----------------------------------------------------------------
     def put(self, t_ns: int, u: np.ndarray, y: np.ndarray) -> None:
-        """Queue one step (stepping thread): ~1 us, no allocation, no system call."""
+        """Queue one step (stepping thread): no allocation; a system call per publication."""
         if self._stopped:
             return
         n = self.produced
-        if n - int(self._hdr[_CONSUMED]) >= self._cap:
+        if n - self._consumed >= self._cap:
             self._stop_all(f"output process fell {self._cap} steps behind; recording stopped at "
-                           f"sim time {t_ns * 1e-9:.3f} s (the files end there)")
+                           f"t = {t_ns * 1e-9:.3f} s (the files end there)")
             return
         i = n % self._cap
         self._t[i] = t_ns
         self._u[i] = u
         self._y[i] = y
-        self.produced = n + 1
-        self._hdr[_PRODUCED] = n + 1      # published after the row (x86-TSO / aligned store)
+        n += 1
+        self.produced = n
+        self._hdr[_PRODUCED] = n     # read by the child only after EOF (module docstring)
+        if n - self._published >= self._publish_rows or time.monotonic_ns() >= self._next_publish_ns:
+            self._publish(n)
+
+    def _publish(self, n: int) -> None:
+        assert self._bell is not None
+        if self._bell.ring(n - self._published):      # the rows before n are complete
+            self._published = n
+            self._next_publish_ns = time.monotonic_ns() + self._publish_period_ns
 
     def _stop_all(self, message: str) -> None:
         """Overflow or child death: no more rows; every live sink reported failed, once."""
@@ -220,11 +321,13 @@ class OutputProcess:
     # ---- status --------------------------------------------------------------------------
     @property
     def consumed(self) -> int:
-        return int(self._hdr[_CONSUMED])
+        """Rows the child has handed to its sinks, as of its last report (at most
+        ``_REPORT_PERIOD_S`` old while it runs; exact after :meth:`close`)."""
+        return self._consumed
 
     @property
     def backlog(self) -> int:
-        return self.produced - self.consumed
+        return self.produced - self._consumed
 
     @property
     def sinks(self) -> tuple[str, ...]:
@@ -233,24 +336,12 @@ class OutputProcess:
     @property
     def child_cpu_s(self) -> float:
         """CPU time the child has used since it opened its sinks (s; the one-off imports,
-        ~2 s, are not counted, as the node's own start-up is not), updated every poll."""
-        return int(self._hdr[_CHILD_CPU_NS]) * 1e-9
+        ~2 s, are not counted, as the node's own start-up is not), as of its last report."""
+        return self._child_cpu_ns * 1e-9
 
     def comfort(self) -> tuple[float, float, float] | None:
-        """``(a_w, MTVV, VDV)`` of the last drained step (a consistent snapshot), or None
-        before the first one (or without ``comfort``)."""
-        hdr, f = self._hdr, self._hdr_f
-        if hdr is None or f is None or self._stopped:
-            return self._last_comfort
-        for _ in range(1000):           # seqlock: retry while the child is writing (odd seq)
-            s0 = int(hdr[_COMFORT_SEQ])
-            if s0 % 2:
-                continue
-            vals = (float(f[4]), float(f[5]), float(f[6]))
-            if s0 == int(hdr[_COMFORT_SEQ]):
-                if s0:
-                    self._last_comfort = vals
-                return self._last_comfort
+        """``(a_w, MTVV, VDV)`` after the last reported drain (one report: a consistent
+        snapshot), or None before the first one (or without ``comfort``)."""
         return self._last_comfort
 
     @property
@@ -264,10 +355,16 @@ class OutputProcess:
             except ValueError:
                 continue
             kind = ev.get("event")
-            if kind in ("open_failed", "sink_failed"):
+            if kind in ("stats", "closed"):
+                self._child_cpu_ns = int(ev.get("cpu_ns", self._child_cpu_ns))
+                c = ev.get("comfort")
+                if c is not None:
+                    self._last_comfort = (float(c[0]), float(c[1]), float(c[2]))
+                self._consumed = int(ev.get("consumed", self._consumed))
+                if kind == "closed":
+                    self.closed_report = ev
+            elif kind in ("open_failed", "sink_failed"):
                 self._sink_failed(str(ev.get("name")), str(ev.get("message")), kind == "open_failed")
-            elif kind == "closed":
-                self.closed_report = ev
         # the report pipe ended: the child exited. Before close() asked it to, that is a death.
         if not self._closing and not self.closed_report:
             rc = self._proc.wait()
@@ -297,15 +394,13 @@ class OutputProcess:
         if not self.closed_report and not self.error:
             self.error = "output process ended without its closing report"
         if self._mm is not None:
-            self.comfort()
-            self._hdr_f = None          # type: ignore[assignment]
-            cpu = self.child_cpu_s
-            self._hdr = np.array([self.produced, self.consumed, int(cpu * 1e9)] + [0] * (_HEADER_WORDS - 3),
-                                 dtype=np.int64)    # keep the figures after unmapping
-            self._t = self._u = self._y = None      # type: ignore[assignment]
+            self._hdr = self._t = self._u = self._y = None      # type: ignore[assignment]
             self._mm.close()
             self._mm = None
             os.close(self._fd)
+            if self._bell is not None:
+                self._bell.close()
+                self._bell = None
 
 
 # ---------------------------------------------------------------------------------------
@@ -318,7 +413,8 @@ def drain_rows(t: np.ndarray, u: np.ndarray, y: np.ndarray, start: int, end: int
                on_failed: Callable[[str, str], Any],
                progress: Callable[[int], Any] | None = None, every: int = 256) -> int:
     """Hand the ring rows ``start .. end-1`` (row ``n`` at index ``n % len(t)``), in order, to
-    every sink as ``sinks[name](t_ns, u_list, y_row)``.
+    every sink as ``sinks[name](t_ns, u_list, y_row)``. ``y_row`` is a view of the ring,
+    valid only during the call (a sink copies what it keeps).
 
     A sink that raises is removed from ``sinks`` and reported once as ``on_failed(name,
     message)``; the others go on. Another thread may remove sinks meanwhile (``fail_sink``).
@@ -396,7 +492,8 @@ def child_main() -> int:
     except OSError:
         pass
     spec = json.loads(sys.stdin.buffer.readline() or b"{}")
-    for fd in (int(spec["fd"]), int(spec["report_fd"])):
+    bell = Doorbell.from_fds(spec["doorbell"])
+    for fd in {int(spec["fd"]), int(spec["report_fd"]), *bell.fds}:
         os.set_inheritable(fd, False)     # not into a rerun viewer this child may spawn
     out = os.fdopen(int(spec["report_fd"]), "w", buffering=1)
     lock = threading.Lock()
@@ -423,7 +520,6 @@ def child_main() -> int:
     size = _layout(cap, m, ny)[3]
     mm = mmap.mmap(int(spec["fd"]), size)
     hdr, t, u, y = _views(mm, cap, m, ny)
-    hdr_f = hdr.view(np.float64)
     _ = int(t.sum()) + float(u.sum()) + float(y.sum())   # map every page now (flat RSS)
     sinks, closers = open_sinks(spec.get("record"), spec.get("rerun"),
                                 lambda name, msg: report(event="open_failed", name=name, message=msg))
@@ -439,19 +535,31 @@ def child_main() -> int:
         rc = RunningComfort(float(spec["comfort"]["fs_hz"]), "Wk")
         i_acc = int(spec["comfort"]["index"])
         sinks["comfort"] = lambda tn, ui, yi: rc.update(yi.item(i_acc))
-    period = float(spec["period_s"])
-    consumed = int(hdr[_CONSUMED])
     cpu0 = time.process_time_ns()       # report the running cost, not the start-up imports
+    step = max(1, cap // _REPORT_FRACTION)
+    sent = {"n": 0, "at": time.monotonic()}
+
+    def stats(n: int, event: str = "stats", force: bool = False, **extra: Any) -> None:
+        """Tell the parent rows ``< n`` are consumed (their slots are free again): sent after
+        the rows were handed over, through a pipe (ordered, see the module docstring)."""
+        now = time.monotonic()
+        if not force and n - sent["n"] < step and now - sent["at"] < _REPORT_PERIOD_S:
+            return
+        sent["n"], sent["at"] = n, now
+        comfort = ([rc.a_w, rc.mtvv, rc.vdv] if rc is not None and "comfort" in sinks and n else None)
+        report(event=event, consumed=n, cpu_ns=time.process_time_ns() - cpu0, comfort=comfort, **extra)
+
+    period = float(spec["period_s"])
+    consumed = published = 0
     while True:
         stopping = stop.is_set()
-        consumed = drain_rows(t, u, y, consumed, int(hdr[_PRODUCED]), sinks, failed,
-                              progress=lambda n: hdr.__setitem__(_CONSUMED, n))
-        if rc is not None and "comfort" in sinks and consumed:
-            seq = int(hdr[_COMFORT_SEQ])
-            hdr[_COMFORT_SEQ] = seq + 1                  # odd: being written
-            hdr_f[4], hdr_f[5], hdr_f[6] = rc.a_w, rc.mtvv, rc.vdv
-            hdr[_COMFORT_SEQ] = seq + 2
-        hdr[_CHILD_CPU_NS] = time.process_time_ns() - cpu0
+        published += bell.take()
+        if stopping:
+            # EOF on stdin: the parent closed it or died, after all its stores; the rows
+            # written but not yet published count too
+            published = max(published, int(hdr[_PRODUCED]))
+        consumed = drain_rows(t, u, y, consumed, published, sinks, failed,
+                              progress=stats, every=min(256, step))
         if stopping:
             break
         stop.wait(period)
@@ -460,8 +568,7 @@ def child_main() -> int:
             close()
         except Exception as e:
             errors.setdefault(name, str(e) or type(e).__name__)
-    hdr[_CHILD_CPU_NS] = time.process_time_ns() - cpu0
-    report(event="closed", consumed=consumed, errors=errors)
+    stats(consumed, event="closed", force=True, errors=errors)
     return 0
 
 
