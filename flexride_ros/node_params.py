@@ -16,6 +16,11 @@ import math
 from dataclasses import dataclass
 from typing import Any, Iterable, Mapping
 
+
+class ConfigError(ValueError):
+    """A node's parameters are invalid (the message names the parameter)."""
+
+
 #: Road sources the sim node (and the road node) understand.
 ROAD_SOURCES: tuple[str, ...] = ("topic", "iso8608", "bump", "sine", "csv", "mcap")
 #: Rerun modes (``off`` disables streaming).

@@ -231,6 +231,7 @@ def loops(tmp_path_factory):
 
 
 @ros
+@pytest.mark.slow
 @pytest.mark.ros
 def test_recordings_complete_and_replay_exact(loops):
     dm, runs = loops
@@ -254,6 +255,7 @@ def test_recordings_complete_and_replay_exact(loops):
 
 
 @ros
+@pytest.mark.slow
 @pytest.mark.ros
 def test_forces_are_the_skyhook_law_with_a_causal_delay(loops):
     """Every recorded force is the control law applied to the body velocity of an EARLIER
@@ -277,6 +279,7 @@ def test_forces_are_the_skyhook_law_with_a_causal_delay(loops):
 
 
 @ros
+@pytest.mark.slow
 @pytest.mark.ros
 def test_skyhook_lowers_weighted_body_acceleration(loops):
     """The must-show figure: Wk a_w of the CG acceleration, skyhook vs passive."""
@@ -292,6 +295,7 @@ def test_skyhook_lowers_weighted_body_acceleration(loops):
 
 
 @ros
+@pytest.mark.slow
 @pytest.mark.ros
 def test_offline_closed_loop_gives_a_comparable_reduction(loops):
     dm, runs = loops

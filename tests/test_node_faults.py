@@ -384,11 +384,18 @@ def test_actuator_step_force_matches_batch_and_times_out(tmp_path):
 
 @pytest.mark.ros
 def test_cpu_hog_overruns_counted_no_drift_sigint_finishes(tmp_path):
+    """Busy loops on every core, and one certain stall: the node process stopped (SIGSTOP) for
+    0.2 s.  The ~200 steps due meanwhile finish more than a period late: they must be counted
+    as overruns in one episode; the stepping then catches up (sim time locked to wall time)."""
     path = tmp_path / "hog.mcap"
     proc = NodeProcess("flexride_ros.ros.sim_node", {"record.path": str(path), "rate_hz": 1000}, domain_id())
     assert proc.wait_for_line("flexible model", 60), proc.text()
     time.sleep(0.5)
     hogs = _hogs(4, 4.0)                   # 4 busy loops on the 2 cores
+    time.sleep(1.0)
+    os.kill(proc.proc.pid, signal.SIGSTOP)
+    time.sleep(0.2)
+    os.kill(proc.proc.pid, signal.SIGCONT)
     for h in hogs:
         h.wait(timeout=30)
     time.sleep(1.0)                         # let the stepping catch up
@@ -396,7 +403,11 @@ def test_cpu_hog_overruns_counted_no_drift_sigint_finishes(tmp_path):
     out = proc.text()
     assert rc == 0, out
     s = _summary_numbers(out)
-    print(f"\nCPU hog: {s['steps']} steps, overruns {s['overruns']}, achieved {s['achieved_hz']} Hz")
+    m = re.search(r"overruns (\d+) in (\d+) episodes, longest (\d+) steps", out)
+    assert m, out
+    overruns, episodes, longest = map(int, m.groups())
+    # steps due in [stop, continue - 1 ms] end after the continue: >= 199 in a row
+    assert overruns >= 190 and longest >= 190 and 1 <= episodes <= overruns, m.group(0)
     assert s["achieved_hz"] > 0.99 * 1000          # sim time locked to wall time (catch-up)
     from mcap.reader import make_reader
     with open(path, "rb") as fh:
@@ -531,50 +542,6 @@ def test_dev_full_record_path_reported_and_stepping_continues():
     assert rc == 1, out
     assert "No space left on device; recording is disabled, stepping continues" in out, out
     assert _summary_numbers(out)["steps"] == 1000, out
-
-
-# ----------------------------------------------------------------------------------------
-# ROS-free pieces
-# ----------------------------------------------------------------------------------------
-
-
-def test_output_and_input_paths(tmp_path, monkeypatch):
-    from flexride_ros.ros.sim_node import input_path, output_path
-    monkeypatch.setenv("HOME", str(tmp_path))
-    assert output_path("~/runs/a.mcap", "record.path") == str(tmp_path / "runs" / "a.mcap")
-    with pytest.raises(ValueError, match="record.path .* is a directory"):
-        output_path(str(tmp_path), "record.path")
-    with pytest.raises(ValueError, match="is a directory"):
-        output_path(str(tmp_path) + "/sub/", "record.path")
-    (tmp_path / "f.txt").write_text("x")
-    with pytest.raises(ValueError, match="is not a directory"):
-        output_path(str(tmp_path / "f.txt" / "a.mcap"), "rerun.path")
-    with pytest.raises(ValueError, match="empty"):
-        output_path("", "record.path")
-    with pytest.raises(ValueError, match="road.file .* is a directory"):
-        input_path(str(tmp_path), "road.file")
-    with pytest.raises(ValueError, match="no such file"):
-        input_path("~/nope.csv", "road.file")
-    assert input_path("~/f.txt", "road.file") == str(tmp_path / "f.txt")
-
-
-def test_output_worker_disables_a_failing_sink_only():
-    from flexride_ros.ros.sim_node import OutputWorker
-    got, errors = [], []
-
-    def bad(t, u, y):
-        if t >= 5:
-            raise OSError(28, "No space left on device")
-
-    w = OutputWorker(3, {"record": bad, "comfort": lambda t, u, y: got.append((t, u, y.tolist()))},
-                     period_s=0.001, n_inputs=4)
-    w.on_sink_error = lambda name, msg: errors.append((name, msg))
-    for k in range(20):
-        w.put(k, np.array([k, -k, 2.0 * k, 0.0]), np.array([k, k + 1.0, k + 2.0]))
-    w.close()
-    assert [g[0] for g in got] == list(range(20)) and got[7][1] == [7.0, -7.0, 14.0, 0.0]
-    assert w.sinks == ("comfort",) and errors == [("record", "[Errno 28] No space left on device")]
-    assert w.sink_errors == {"record": "[Errno 28] No space left on device"} and not w.error
 
 
 @pytest.mark.ros

@@ -370,60 +370,6 @@ def test_node_parameter_table():
     assert p.vehicle.mass == 603.043 and p.output.seats == (1.5, 2.8)
 
 
-def test_road_feed_fast_periodic_profile_and_speed_change():
-    from flexride_ros.ros.sim_node import RoadFeed
-    from flexride_ros.solver.road import make_road_source
-    src = make_road_source("iso8608", road_class="C", seed=3, length=500.0, speed=20.0, wheelbase=4.25)
-    feed = RoadFeed(src, dt=1e-3, wheelbase=4.25, speed=20.0, rear_from_front=False)
-    x = np.linspace(-10.0, 1200.0, 5000)
-    assert np.max(np.abs(feed._fast_eval(x) - src.profile(x))) < 1e-12
-    f0, r0 = feed.initial()
-    sf, sr = src.sample(np.array([0.0]))
-    assert (f0, r0) == pytest.approx((float(sf[0]), float(sr[0])), abs=1e-12)
-    u = [feed.sample(k) for k in range(1, 151)]
-    ref_f, ref_r = src.sample(np.arange(1, 151) * 1e-3)
-    assert np.max(np.abs(np.array(u) - np.c_[ref_f, ref_r])) < 1e-12
-    # speed change: the front wheel keeps its position and continues at the new speed
-    feed.set_speed(10.0)
-    u2 = [feed.sample(k) for k in range(151, 301)]
-    xs = 150 * 1e-3 * 20.0 + np.arange(1, 151) * 1e-3 * 10.0
-    assert np.max(np.abs(np.array(u2)[:, 0] - src.profile(xs))) < 1e-12
-    assert np.max(np.abs(np.array(u2)[:, 1] - src.profile(xs - 4.25))) < 1e-12
-
-
-def test_road_feed_topic_rear_from_front_delay():
-    from flexride_ros.ros.sim_node import RoadFeed
-    feed = RoadFeed(None, dt=0.01, wheelbase=1.0, speed=10.0, rear_from_front=True)   # delay 10 steps
-    feed.initial()
-    out = []
-    for k in range(1, 40):
-        feed.topic_front = 0.001 * k
-        out.append(feed.sample(k))
-    out = np.array(out)
-    assert out[20, 0] == pytest.approx(0.021) and out[20, 1] == pytest.approx(0.011)
-    assert out[3, 1] == 0.0          # before the delay has elapsed: the first front value (0) is held
-
-
-def test_step_timing():
-    from flexride_ros.ros.sim_node import StepTiming
-    t = StepTiming(1_000_000, window=100)
-    for late in [100_000] * 990 + [2_000_000] * 10:
-        t.add(late)
-    assert t.overruns == 10 and t.count == 1000 and t.max_ns == 2_000_000
-    assert t.run_percentile_ms(50) == pytest.approx(0.11)
-    assert t.window_stats()["max_ms"] == pytest.approx(2.0)
-    assert t.episodes == 1 and t.longest_episode == 10
-
-
-def test_step_timing_counts_runs_of_consecutive_overruns_as_episodes():
-    from flexride_ros.ros.sim_node import StepTiming
-    t = StepTiming(1_000_000, window=16)
-    late, ok, edge = 1_000_001, 999_999, 1_000_000          # one period exactly is on time
-    for x in [ok, late, late, ok, edge] + [late] * 5 + [ok, late, edge, late]:
-        t.add(x)
-    assert t.overruns == 9 and t.episodes == 4 and t.longest_episode == 5
-
-
 def test_cdr_encoders_round_trip():
     """The node publishes pre-serialized CDR; rclpy must decode it to the same message."""
     from rclpy.serialization import deserialize_message, serialize_message
@@ -501,11 +447,12 @@ def test_two_wakers_run_every_step_when_one_stalls_near_the_end(stall_at):
     """A waker stalled inside a step near the end (holding the step lock): the other must not
     end the run early; all n steps run, each exactly once, in order."""
     import rclpy
+    from flexride_ros.ros import parameters as P
     from flexride_ros.ros import sim_node as S
     rclpy.init(args=[], domain_id=domain_id())
     node = None
     try:
-        node = S.SimNode(parameter_overrides=S._overrides(
+        node = S.SimNode(parameter_overrides=P.overrides(
             {"duration": 0.2, "rate_hz": 1000, "realtime.wakers": 2, "comfort.rate_hz": 0.0}))
         done = []
         orig = node._step
@@ -538,12 +485,13 @@ def test_make_executor_events_single_and_the_fallback_when_events_is_missing(mon
     import sys as _sys
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
+    from flexride_ros.ros import parameters as P
     from flexride_ros.ros import sim_node as S
     rclpy.init(args=[], domain_id=domain_id())
     nodes = []
     try:
         def node(kind: str):
-            n = S.SimNode(parameter_overrides=S._overrides({"executor": kind, "comfort.rate_hz": 0.0}))
+            n = S.SimNode(parameter_overrides=P.overrides({"executor": kind, "comfort.rate_hz": 0.0}))
             nodes.append(n)
             return n
         ex = S.make_executor(node("events"))

@@ -10,7 +10,8 @@ the rear is the profile ``wheelbase`` behind the front (``road.wheelbase``, 0 =
 ``vehicle.length``).  With ``road.rear_from_front`` a file's rear track is replaced by the
 front delayed by wheelbase / speed.
 
-Publishing runs on a dedicated thread with absolute deadlines (like the sim node).
+Publishing runs on a dedicated thread with absolute deadlines (the deadline loop of
+:mod:`flexride_ros.runtime.loop`, as the sim node's stepping).
 File roads end at their last sample (``road.duration`` = 0) unless ``road.loop``;
 ``road.duration`` > 0 stops after that time.  QoS: sensor data (best effort, depth 5),
 matching the sim node's subscriptions.
@@ -22,31 +23,28 @@ import threading
 import time
 from typing import Any, Sequence
 
-import rclpy
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data
 from std_msgs.msg import Float64
 
 from .. import node_params as NP
-from ..solver.road import RoadConfigError, make_road_source
-from .sim_node import ConfigError, RoadFeed, _descriptor, _Decl, _plain
+from ..node_params import ConfigError
+from ..runtime.loop import DeadlineLoop
+from ..runtime.road_feed import RoadFeed, road_source
+from ..runtime.timing import StepTiming
+from . import parameters as P
+from .node_main import run_node
 
 NODE_NAME = "flexride_road"
 NS_PER_S = 1_000_000_000
 
 
-def _table() -> dict[str, _Decl]:
-    out = {}
-    for p in NP.node_params("road"):
-        lo, hi = p.range if p.range is not None else (None, None)
-        desc = f"{p.description} ({p.unit})" if p.unit else p.description
-        out[p.name] = _Decl(p.name, p.kind, p.default, desc, p.read_only, lo, hi, p.choices)
-    out["vehicle.length"] = _Decl("vehicle.length", "float", 4.25,
-                                  "wheelbase used when road.wheelbase = 0 (m)", True, 0.0, None)
-    return out
+def decls() -> tuple[P.Decl, ...]:
+    """The road node's parameters: its node_params plus ``vehicle.length``."""
+    return P.node_decls("road") + (P.Decl("vehicle.length", "float", 4.25,
+                                          "wheelbase used when road.wheelbase = 0 (m)", True, 0.0, None),)
 
 
 class RoadNode(Node):
@@ -54,15 +52,7 @@ class RoadNode(Node):
 
     def __init__(self, *, parameter_overrides: Sequence[Parameter] | None = None, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, parameter_overrides=list(parameter_overrides or []), **kwargs)
-        self._table = _table()
-        overrides = getattr(self, "_parameter_overrides", None)
-        for name, d in self._table.items():
-            if d.kind == "float" and isinstance(overrides, dict) and name in overrides:
-                ov = overrides[name]
-                if ov.type_ == Parameter.Type.INTEGER:
-                    overrides[name] = Parameter(name, Parameter.Type.DOUBLE, float(ov.value))
-            self.declare_parameter(name, d.default, _descriptor(d))
-        v = {n: _plain(self.get_parameter(n).value, d.kind) for n, d in self._table.items()}
+        v = P.declare(self, decls())
         reasons = NP.validate(v)
         if reasons:
             raise ConfigError("; ".join(reasons))
@@ -74,25 +64,7 @@ class RoadNode(Node):
         self.rate_hz = float(v["road.rate_hz"])
         self.period_ns = int(round(NS_PER_S / self.rate_hz))
         wheelbase = float(v["road.wheelbase"]) or float(v["vehicle.length"])
-        common = dict(speed=float(v["road.speed"]), wheelbase=wheelbase)
-        try:
-            if kind == "iso8608":
-                src = make_road_source("iso8608", road_class=v["road.iso8608.class"],
-                                       seed=int(v["road.iso8608.seed"]),
-                                       length=float(v["road.iso8608.length"]), **common)
-            elif kind == "bump":
-                src = make_road_source("bump", height=v["road.bump.height"], length=v["road.bump.length"],
-                                       start=v["road.bump.start"], **common)
-            elif kind == "sine":
-                src = make_road_source("sine", amplitude=v["road.sine.amplitude"],
-                                       wavelength=v["road.sine.wavelength"], **common)
-            elif kind == "csv":
-                src = make_road_source("csv", path=v["road.file"], **common)
-            else:
-                src = make_road_source("mcap", path=v["road.file"], front_topic=v["road.mcap.front_topic"],
-                                       rear_topic=v["road.mcap.rear_topic"], **common)
-        except (RoadConfigError, ValueError, OSError) as e:
-            raise ConfigError(f"road.source = {kind}: {e}") from e
+        src = road_source(v, wheelbase)
         self.source = src
         self.file_duration = src.duration_s if kind in ("csv", "mcap") else None
         dur = float(v["road.duration"])
@@ -109,10 +81,15 @@ class RoadNode(Node):
         self._stop = threading.Event()
         self.context.on_shutdown(self._stop.set)
         self.published = 0
-        self.late_steps = 0
+        self.timing = StepTiming(self.period_ns, window=16)
         self._thread = threading.Thread(target=self._run, name="flexride-road", daemon=True)
         self.get_logger().info(f"road {kind} at {self.rate_hz:g} Hz"
                                + (f", {self.duration:g} s" if self.duration else ", until shutdown"))
+
+    @property
+    def late_steps(self) -> int:
+        """Samples published more than one period after their deadline."""
+        return self.timing.overruns
 
     def _on_set(self, params: list[Parameter]) -> SetParametersResult:
         """``road.speed`` is dynamic; everything else is read-only (descriptor)."""
@@ -129,40 +106,35 @@ class RoadNode(Node):
     def start(self) -> None:
         self._thread.start()
 
+    def _publish(self, k: int) -> None:
+        """Sample ``k`` (0 at the first deadline), looping a file road if ``road.loop``."""
+        if k == 0:
+            f, r = self._feed.initial()
+        else:
+            kk = k % self._loop_steps if self._loop_steps else k
+            if self._loop_steps and kk == 0:
+                self._feed = RoadFeed(self.source, dt=self._feed.dt, wheelbase=self._feed.wheelbase,
+                                      speed=self._feed.speed, rear_from_front=self._feed.rear_from_front)
+                f, r = self._feed.initial()
+            else:
+                f, r = self._feed.sample(kk)
+        self._m_front.data = float(f)
+        self._m_rear.data = float(r)
+        self._p_front.publish(self._m_front)
+        self._p_rear.publish(self._m_rear)
+        self.published += 1
+
+    def _failed(self, e: Exception) -> None:
+        # the context shut down under a publish is a normal stop; anything else is reported
+        if self.context.ok() and not self._stop.is_set():
+            self.get_logger().error(f"road publishing stopped: {type(e).__name__}: {e}")
+
     def _run(self) -> None:
-        period = self.period_ns
-        origin = time.monotonic_ns() + period
-        n_end = int(round(self.duration * self.rate_hz)) if self.duration else 0
-        k = 0
-        f, r = self._feed.initial()
-        try:
-            while not self._stop.is_set():
-                deadline = origin + k * period
-                now = time.monotonic_ns()
-                if deadline > now:
-                    time.sleep((deadline - now) * 1e-9)
-                if k > 0:
-                    kk = k % self._loop_steps if self._loop_steps else k
-                    if self._loop_steps and kk == 0:
-                        self._feed = RoadFeed(self.source, dt=self._feed.dt, wheelbase=self._feed.wheelbase,
-                                              speed=self._feed.speed,
-                                              rear_from_front=self._feed.rear_from_front)
-                        f, r = self._feed.initial()
-                    else:
-                        f, r = self._feed.sample(kk)
-                self._m_front.data = float(f)
-                self._m_rear.data = float(r)
-                self._p_front.publish(self._m_front)
-                self._p_rear.publish(self._m_rear)
-                self.published += 1
-                if time.monotonic_ns() - deadline > period:
-                    self.late_steps += 1
-                if n_end and k >= n_end:
-                    break
-                k += 1
-        except Exception as e:  # context shut down under a publish, or a bad sample
-            if self.context.ok() and not self._stop.is_set():
-                self.get_logger().error(f"road publishing stopped: {type(e).__name__}: {e}")
+        # loop step j publishes sample k = j - 1: sample 0 is due one period from now
+        n_end = int(round(self.duration * self.rate_hz)) + 1 if self.duration else 0
+        loop = DeadlineLoop(self.period_ns, time.monotonic_ns(), lambda j: self._publish(j - 1),
+                            timing=self.timing, n_end=n_end, stop=self._stop, on_error=self._failed)
+        loop.run_waker()
         self.finished.set()
 
     def stop(self) -> None:
@@ -171,30 +143,15 @@ class RoadNode(Node):
             self._thread.join(timeout=5.0)
 
 
+def _finish(node: RoadNode) -> None:
+    node.stop()
+    print(f"flexride_road: published {node.published} samples per topic ({node.late_steps} late)", flush=True)
+
+
 def main(args: Sequence[str] | None = None) -> int:
     """Console script ``road`` (``ros2 run flexride_ros road --ros-args -p road.source:=mcap ...``)."""
-    rclpy.init(args=sys.argv if args is None else list(args))
-    node = None
-    code = 0
-    try:
-        node = RoadNode()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        node.start()
-        while rclpy.ok() and not node.finished.is_set():
-            executor.spin_once(timeout_sec=0.1)
-    except ConfigError as e:
-        print(f"flexride_road: invalid parameters: {e}", file=sys.stderr)
-        code = 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.stop()
-            print(f"flexride_road: published {node.published} samples per topic "
-                  f"({node.late_steps} late)", flush=True)
-            node.destroy_node()
-        rclpy.try_shutdown()
+    code, _ = run_node(RoadNode, name=NODE_NAME, args=sys.argv if args is None else list(args),
+                       invalid=(ConfigError,), on_exit=_finish)
     return code
 
 

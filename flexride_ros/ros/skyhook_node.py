@@ -40,7 +40,6 @@ once, so the plant is not left with a stale force.
 from __future__ import annotations
 
 import math
-import signal
 import sys
 import time
 from typing import Any, Sequence
@@ -95,14 +94,14 @@ def check_parameter(name: str, value: Any) -> str | None:
 # The control law above imports without ROS (plain-pytest tests, offline simulation); the
 # node needs rclpy and the message packages.
 try:
-    import rclpy
-    from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
+    from rcl_interfaces.msg import SetParametersResult
     from rclpy.exceptions import ParameterException
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from rclpy.node import Node
     from rclpy.parameter import Parameter
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     from std_msgs.msg import Float64, Float64MultiArray
+
+    from . import parameters as P
 except ImportError as _e:          # pragma: no cover - exercised by a Python without ROS
     _ROS_IMPORT_ERROR: ImportError | None = _e
     Node = object                  # type: ignore[assignment,misc]
@@ -110,30 +109,27 @@ else:
     _ROS_IMPORT_ERROR = None
 
 
+def decls() -> tuple[Any, ...]:
+    """The skyhook node's parameters (:class:`flexride_ros.ros.parameters.Decl`)."""
+    out = [P.Decl(name, "float", default, doc, False, lo, hi)
+           for name, (default, lo, hi, doc) in NUMERIC_PARAMS.items()]
+    out.append(P.Decl("enabled", "bool", True, "false: publish 0 N (actuators stay alive at zero force).", False))
+    return tuple(out)
+
+
 class SkyhookNode(Node):
     """The ``flexride_skyhook`` node (see the module docstring)."""
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
-        overrides = getattr(self, "_parameter_overrides", None)
-        for name, (default, lo, hi, doc) in NUMERIC_PARAMS.items():
-            if isinstance(overrides, dict) and name in overrides:
-                ov = overrides[name]      # "-p skyhook.coefficient:=3000" (an int): accept it
-                if ov.type_ == Parameter.Type.INTEGER:
-                    overrides[name] = Parameter(name, Parameter.Type.DOUBLE, float(ov.value))
-            self.declare_parameter(name, default, ParameterDescriptor(
-                description=doc,
-                floating_point_range=[FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]))
-        self.declare_parameter("enabled", True, ParameterDescriptor(
-            description="false: publish 0 N (actuators stay alive at zero force)."))
+        values = P.declare(self, decls())       # "-p skyhook.coefficient:=3000" (an int) accepted
         # values given at start-up (-p / params file) go through the same checks
-        reasons = [r for r in (check_parameter(n, self.get_parameter(n).value)
-                               for n in (*NUMERIC_PARAMS, "enabled")) if r]
+        reasons = [r for r in (check_parameter(n, val) for n, val in values.items()) if r]
         if reasons:
             raise ValueError("; ".join(reasons))
-        self._c = float(self.get_parameter("skyhook.coefficient").value)
-        self._limit = float(self.get_parameter("skyhook.force_limit").value)
-        self._enabled = bool(self.get_parameter("enabled").value)
+        self._c = float(values["skyhook.coefficient"])
+        self._limit = float(values["skyhook.force_limit"])
+        self._enabled = bool(values["enabled"])
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self.received = 0
@@ -196,8 +192,15 @@ class SkyhookNode(Node):
         self._p_rear.publish(self._m_rear)
 
 
-def _stop_on_signal(signum: int, frame: Any) -> None:
-    raise KeyboardInterrupt
+def _finish(node: SkyhookNode) -> None:
+    if node.context.ok():
+        try:
+            node.publish_zero()
+            time.sleep(0.05)        # let DDS hand the last sample over
+        except Exception:
+            pass
+    print(f"{NODE_NAME}: {node.received} body_velocity messages answered, "
+          f"{node.rejected} ignored", flush=True)
 
 
 def main(args: Sequence[str] | None = None) -> int:
@@ -205,42 +208,15 @@ def main(args: Sequence[str] | None = None) -> int:
 
     SIGINT / SIGTERM: the node publishes 0 N on both actuators, then shuts down (exit 0).
     rclpy's own signal handlers would shut the context down first (no last publish), so
-    this node installs its own and spins in 0.1 s slices to notice them.
+    this node runs with its own (``own_signals`` of :func:`~flexride_ros.ros.node_main.run_node`).
     Exit code 2: invalid start-up parameters (one line on stderr).
     """
     if _ROS_IMPORT_ERROR is not None:
         print(f"{NODE_NAME}: needs ROS 2 (rclpy): {_ROS_IMPORT_ERROR}", file=sys.stderr)
         return 2
-    from rclpy.signals import SignalHandlerOptions
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    old = {sig: signal.signal(sig, _stop_on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
-    node: SkyhookNode | None = None
-    code = 0
-    try:
-        node = SkyhookNode()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ValueError, ParameterException) as e:      # invalid start-up parameters
-        print(f"{NODE_NAME}: invalid parameters: {e}", file=sys.stderr, flush=True)
-        code = 2
-    finally:
-        for sig, h in old.items():
-            signal.signal(sig, h)
-        if node is not None:
-            if rclpy.ok():
-                try:
-                    node.publish_zero()
-                    time.sleep(0.05)        # let DDS hand the last sample over
-                except Exception:
-                    pass
-            print(f"{NODE_NAME}: {node.received} body_velocity messages answered, "
-                  f"{node.rejected} ignored", flush=True)
-            node.destroy_node()
-        rclpy.try_shutdown()
+    from .node_main import run_node
+    code, _ = run_node(SkyhookNode, name=NODE_NAME, args=args, invalid=(ValueError, ParameterException),
+                       on_exit=_finish, own_signals=True)
     return code
 
 

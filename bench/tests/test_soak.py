@@ -1,4 +1,4 @@
-"""The soak command (``flexride soak`` = :mod:`flexride_ros.ros.soak`): a CI-sized real run of
+"""The soak tool (``make soak`` = ``python -m bench.soak``): a CI-sized real run of
 the sim node (subprocess, DDS, MCAP recording on), and its analysis on synthetic data.
 
 CI soak: 30 s of sim time at 1 kHz (~35 s wall).  Asserted: node exit code 0, no step error,
@@ -26,7 +26,7 @@ import sys
 import numpy as np
 import pytest
 
-from flexride_ros.ros import soak
+from bench import soak
 from rosutil import REPO, domain_id, have_rclpy, ros_env
 
 CI_DURATION = 30.0
@@ -104,10 +104,9 @@ def test_usage_errors_exit_2(capsys):
     assert "--duration" in err and "--warmup" in err and "NAME:=VALUE" in err
 
 
-@pytest.mark.skipif(not have_rclpy(), reason="rclpy (ROS 2 Jazzy wheels) not installed")
 def test_parse_summary_reads_the_nodes_own_summary():
     """The parser follows the sim node's RunSummary.text() (fails if that format changes)."""
-    from flexride_ros.ros.sim_node import RunSummary
+    from flexride_ros.runtime.timing import RunSummary
     s = RunSummary(steps=30000, sim_time_s=30.0, wall_time_s=30.01, rate_hz=1000,
                    achieved_rate_hz=999.94, overruns=42, on_time_pct=99.86, late_p50_ms=0.1,
                    late_p99_ms=0.9, late_max_ms=12.0, cpu_pct=20.0, step_thread_cpu_pct=12.0,
@@ -125,12 +124,13 @@ def test_parse_summary_reads_the_nodes_own_summary():
 # ----------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 @pytest.mark.ros
 @pytest.mark.skipif(not have_rclpy(), reason="rclpy (ROS 2 Jazzy wheels) not installed")
 def test_short_soak(tmp_path):
     domain = domain_id()
     out = tmp_path / "soak.json"
-    cmd = [sys.executable, "-m", "flexride_ros.ros.soak", "--duration", str(CI_DURATION),
+    cmd = [sys.executable, "-m", "bench.soak", "--duration", str(CI_DURATION),
            "--domain-id", str(domain), "--max-rss-slope", str(CI_MAX_SLOPE_MB_H),
            "--max-drift", str(CI_MAX_DRIFT_S), "--record", str(tmp_path / "soak.mcap"),
            "--json", str(out)]

@@ -1,35 +1,75 @@
-"""``flexride bench-node --floor``: the machine-floor measurement behind ``realtime.wakers``.
+"""The node benchmark (``make bench-node`` = ``python -m bench.node``) and the machine-floor
+measurement behind ``realtime.wakers``.
 
-Timing figures are not asserted (they measure the machine); the bookkeeping is: one loop per
-CPU on the same deadlines, and the earliest of them is never later than any one of them.
+Timing figures are not asserted (they measure the machine); the bookkeeping is: the floor's
+statistics on synthetic lateness, one loop per CPU that never runs a deadline early and
+takes its full duration, and the windowing over a run.
 """
 from __future__ import annotations
 
 import os
 import subprocess
 import sys
+import time
 
+import numpy as np
 import pytest
 
-from rosutil import domain_id, have_rclpy, ros_env
+from rosutil import REPO, domain_id, have_rclpy, ros_env
 
-from flexride_ros.ros.bench_node import CpuFloor, cpu_floor
+from bench.node import CpuFloor, floor_stats, sleep_loop_baseline
 
 
+def test_floor_stats_on_synthetic_lateness():
+    """Two loops, 10 deadlines of 1 ms: loop 0 late at deadlines 1 and 2, loop 1 at 2 and 3;
+    the earliest of them is late only at deadline 2 (by loop 1's 1.5 ms)."""
+    per = 1_000_000
+    late = np.full((2, 10), 100_000, dtype=np.int64)
+    late[0, [1, 2]] = [3_000_000, 2_000_000]
+    late[1, [2, 3]] = [1_500_000, 4_000_000]
+    late[:, 9] = -1                                    # deadline 9 not reached: left out
+    f = floor_stats(late, origin_ns=0, period_ns=per, cpus=[0, 1])
+    assert f["steps"] == 9
+    assert f["on_time_pct"] == pytest.approx([100 * 7 / 9, 100 * 7 / 9])
+    assert f["max_ms"] == pytest.approx([3.0, 4.0])
+    assert f["earliest_on_time_pct"] == pytest.approx(100 * 8 / 9)
+    assert f["earliest_max_ms"] == pytest.approx(1.5)
+    w = floor_stats(late, 0, per, [0, 1], t0_ns=3 * per, t1_ns=5 * per)     # deadlines 3, 4, 5
+    assert w["steps"] == 3 and w["on_time_pct"] == pytest.approx([100.0, 100 * 2 / 3])
+    assert w["earliest_on_time_pct"] == 100.0
+    with pytest.raises(ValueError, match="window"):
+        floor_stats(late, 0, per, [0, 1], t0_ns=20 * per)
+
+
+@pytest.mark.slow
 @pytest.mark.skipif(not hasattr(os, "sched_getaffinity"), reason="Linux affinity API")
-def test_cpu_floor_one_pinned_loop_per_cpu_and_the_earliest_of_them():
-    f = cpu_floor(1000.0, 0.3, priority=0)
-    cpus = sorted(os.sched_getaffinity(0))
-    assert f["cpus"] == cpus and f["steps"] == 300
-    assert len(f["on_time_pct"]) == len(f["max_ms"]) == len(cpus)
-    assert all(0.0 <= x <= 100.0 for x in f["on_time_pct"])
-    assert f["earliest_on_time_pct"] >= max(f["on_time_pct"])
-    assert 0.0 <= f["earliest_max_ms"] <= min(f["max_ms"])
+def test_cpu_floor_one_pinned_loop_per_cpu_never_early_and_for_its_full_duration():
+    t0 = time.monotonic()
+    f = CpuFloor(1000.0, 0.3, priority=0)
+    f.join(30.0)
+    t_end = time.monotonic_ns()
+    late = f.lateness_ns()
+    assert f.cpus == sorted(os.sched_getaffinity(0)) and late.shape == (len(f.cpus), 300)
+    # every deadline reached, none run before it was due; the last one is in the past
+    assert np.all(late >= 0), late.min()
+    assert t_end >= f.origin_ns + 299 * f.period_ns
+    assert time.monotonic() - t0 >= 0.299
+    s = f.stats()
+    assert s["steps"] == 300 and s["cpus"] == f.cpus
+    assert s["earliest_max_ms"] == pytest.approx(late.min(axis=0).max() / 1e6)
 
 
+@pytest.mark.slow
+def test_sleep_loop_baseline_runs_every_deadline_for_its_duration():
+    t0 = time.monotonic()
+    b = sleep_loop_baseline(1000.0, 0.2, priority=0)
+    assert b["steps"] == 200 and time.monotonic() - t0 >= 0.199
+    assert 0.0 <= b["p50_ms"] <= b["p99_ms"] <= b["max_ms"]
+
+
+@pytest.mark.slow
 @pytest.mark.skipif(not hasattr(os, "sched_getaffinity"), reason="Linux affinity API")
 def test_cpu_floor_beside_a_run_stops_when_told_and_reports_only_the_window():
-    import time
     t_made = time.monotonic_ns()
     f = CpuFloor(1000.0, 60.0, priority=0)
     assert f.origin_ns > t_made          # the origin is set once every loop runs
@@ -49,21 +89,21 @@ def test_cpu_floor_beside_a_run_stops_when_told_and_reports_only_the_window():
     d0 = f.origin_ns + 100 * f.period_ns
     win = f.stats(d0, d0 + 99 * f.period_ns)           # exactly deadlines 100..199
     assert win["steps"] == 100 and win["cpus"] == whole["cpus"]
-    assert win["earliest_on_time_pct"] >= max(win["on_time_pct"])
     with pytest.raises(ValueError, match="window"):
         f.stats(0, f.origin_ns - 1)
 
 
+@pytest.mark.slow
 @pytest.mark.ros
 @pytest.mark.skipif(not have_rclpy(), reason="rclpy (ROS 2 Jazzy wheels) not installed")
 @pytest.mark.skipif(not hasattr(os, "sched_getaffinity"), reason="Linux affinity API")
 @pytest.mark.parametrize("executor", ["events", "single"])
 def test_bench_node_command_reports_the_node_and_the_floor_beside_it(tmp_path, executor):
     out = subprocess.run(
-        [sys.executable, "-m", "flexride_ros.cli", "bench-node", "--duration", "1", "--baseline", "0",
+        [sys.executable, "-m", "bench.node", "--duration", "1", "--baseline", "0",
          "--priority", "0", "--no-rerun", "--executor", executor, "--floor-during", "--quiet",
          "--out", str(tmp_path)],
-        env=ros_env(domain_id()), capture_output=True, text=True, timeout=120)
+        cwd=REPO, env=ros_env(domain_id()), capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stdout + out.stderr
     text = out.stdout
     assert f"executor {executor}" in text and "steps            1000 in" in text
@@ -75,16 +115,17 @@ def test_bench_node_command_reports_the_node_and_the_floor_beside_it(tmp_path, e
     assert (tmp_path / "bench.mcap").stat().st_size > 0
 
 
+@pytest.mark.slow
 @pytest.mark.ros
 @pytest.mark.skipif(not have_rclpy(), reason="rclpy (ROS 2 Jazzy wheels) not installed")
 @pytest.mark.skipif(not hasattr(os, "sched_getaffinity") or len(os.sched_getaffinity(0)) < 2,
                     reason="needs 2 CPUs")
 def test_redundant_stepping_processes_run_each_step_once_in_order():
-    """The alternative design measured by bench_redundant: two processes sharing the state.
+    """The alternative design measured by bench.redundant: two processes sharing the state.
     Each step is done exactly once, in order: the shared state at the end equals one stepper
     run over the same road."""
     import numpy as np
-    from flexride_ros.ros.bench_redundant import road_m, run_redundant
+    from bench.redundant import road_m, run_redundant
     from flexride_ros.solver.discrete import discretize
     from flexride_ros.solver.model import build_model
     from flexride_ros.solver.params import params_from_mapping

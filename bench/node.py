@@ -6,26 +6,25 @@ rate, the lateness p50/p99/max (deadline to the end of the step's work), the mis
 (lateness above one period) and the CPU of the whole process in % of one core, and checks
 the goals: >= 99.9 % of the steps on time and <= 25 % of one core.
 
-    flexride bench-node [--duration 60] [--rate 1000] [--scheduler thread|timer]
-                        [--priority 10] [--no-record] [--no-rerun] [--out DIR] [--keep]
-                        [--baseline 10] [--wakers 2] [--executor events|single]
+    make bench-node                     # = python -m bench.node
+    python -m bench.node [--duration 60] [--rate 1000] [--scheduler thread|timer]
+                         [--priority 10] [--no-record] [--no-rerun] [--out DIR] [--keep]
+                         [--baseline 10] [--wakers 2] [--executor events|single]
 
 ``--baseline`` first runs an empty absolute-deadline sleep loop at the same rate and
 priority: the timing floor of the machine itself (OS and hypervisor), printed beside the
 node's figures so that the two are compared in the same run.
-    python -m flexride_ros.ros.bench_node --duration 10
 
 ``--floor-during`` runs the same loops as ``--floor`` *beside* the node (on their own
 deadlines, not synchronized with the node's) and prints their figures over the node's
-stepping window: the machine's floor in the same window, for one CPU and for redundant CPUs.
-They perturb the node, and in its favour: in 3 alternating pairs of 30 s runs here the
-node's CPU was 19.2-20.9 % with them and 22.2-25.5 % without, and its p50 lateness lower. The
-extra wakeups keep the virtual CPUs from idling long (likely the hypervisor's halt polling),
-which makes the node's own wakeups cheaper. So the goal figures come from runs without them.
+stepping window.  They perturb the node, in its favour (docs/measurements.md), so the goal
+figures come from runs without them.
 
 ``--floor S`` measures only the machine: an empty sleep loop in one process per CPU, each
 pinned, all on the same deadlines; it prints the on-time share of each and of the earliest
 of them, the case for the two stepping threads (``realtime.wakers``).
+
+Every loop here is :class:`flexride_ros.runtime.loop.DeadlineLoop`, the node's own.
 """
 from __future__ import annotations
 
@@ -40,37 +39,57 @@ GOAL_ON_TIME_PCT = 99.9
 GOAL_CPU_PCT = 25.0
 
 
+class _Lateness:
+    """Lateness (ns) of each step of a :class:`DeadlineLoop`, written in order into ``out``."""
+
+    def __init__(self, out: Any) -> None:
+        self.out = out
+        self.n = 0
+
+    def add(self, late_ns: int) -> None:
+        self.out[self.n] = late_ns
+        self.n += 1
+
+
+class _Flag:
+    """``is_set()`` of a shared ``multiprocessing`` value (the loops' stop flag)."""
+
+    def __init__(self, value: Any) -> None:
+        self.value = value
+
+    def is_set(self) -> bool:
+        return bool(self.value.value)
+
+
 def sleep_loop_baseline(rate_hz: float, duration_s: float, priority: int = 0) -> dict[str, float]:
     """The machine's own timing floor: an empty loop on absolute-deadline sleeps.
 
-    Same rate, deadline rule and priority as the node's stepping thread, but no work, no
-    GIL contention and no ROS. Its misses (lateness above one period) come from the OS and
-    the hypervisor alone, so no Python design can do better on this machine.
+    Same rate, deadline rule (:class:`DeadlineLoop`) and priority as the node's stepping
+    thread, but no work, no GIL contention and no ROS. Its misses (lateness above one
+    period) come from the OS and the hypervisor alone, so no Python design can do better on
+    this machine.
     """
     import threading
     import time
 
+    import numpy as np
+
+    from flexride_ros.runtime.loop import DeadlineLoop
+    from flexride_ros.runtime.realtime import sched_fifo
+
     result: dict[str, float] = {}
 
     def loop() -> None:
-        if priority > 0:
-            try:
-                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-            except (OSError, AttributeError):
-                result["priority_refused"] = 1.0
+        if priority > 0 and sched_fifo(priority) is not None:
+            result["priority_refused"] = 1.0
         period = int(round(1e9 / rate_hz))
         n = max(1, int(duration_s * rate_hz))
-        late = []
-        origin = time.monotonic_ns() + period
-        for k in range(n):
-            deadline = origin + k * period
-            now = time.monotonic_ns()
-            if deadline > now:
-                time.sleep((deadline - now) * 1e-9)
-            late.append(time.monotonic_ns() - deadline)
-        late.sort()
-        result.update(steps=float(n), p50_ms=late[n // 2] / 1e6, p99_ms=late[min(n - 1, int(0.99 * n))] / 1e6,
-                      max_ms=late[-1] / 1e6, on_time_pct=100.0 * sum(1 for x in late if x <= period) / n)
+        late = _Lateness(np.zeros(n, dtype=np.int64))
+        DeadlineLoop(period, time.monotonic_ns(), lambda k: None, timing=late, n_end=n).run_waker()
+        x = np.sort(late.out[: late.n])
+        m = x.shape[0]
+        result.update(steps=float(m), p50_ms=x[m // 2] / 1e6, p99_ms=x[min(m - 1, int(0.99 * m))] / 1e6,
+                      max_ms=x[-1] / 1e6, on_time_pct=100.0 * float(np.mean(x <= period)))
 
     t = threading.Thread(target=loop, name="baseline")
     t.start()
@@ -82,13 +101,12 @@ def pin_child_process(cpu: int, priority: int) -> None:
     """Set up a measurement child process: SIGINT ignored (its parent ends it), SCHED_FIFO at
     ``priority`` if > 0 (silently normal if refused), pinned to ``cpu``."""
     import signal
+
+    from flexride_ros.runtime.realtime import pin_to_cpu, sched_fifo
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     if priority > 0:
-        try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-        except (OSError, AttributeError):
-            pass
-    os.sched_setaffinity(0, {cpu})
+        sched_fifo(priority)
+    pin_to_cpu(cpu)
 
 
 def _floor_loop(index: int, cpu: int, n: int, period_ns: int, priority: int, out: Any,
@@ -98,21 +116,14 @@ def _floor_loop(index: int, cpu: int, n: int, period_ns: int, priority: int, out
     ``n`` deadlines or ``stop``."""
     import time
     import numpy as np
+    from flexride_ros.runtime.loop import DeadlineLoop
     pin_child_process(cpu, priority)
-    late = np.frombuffer(out, dtype=np.int64)
-    mono, sleep = time.monotonic_ns, time.sleep
     ready[index] = 1
     while origin.value == 0 and not stop.value:
-        sleep(0.001)
-    origin_ns = origin.value
-    for k in range(n):
-        if stop.value:
-            break
-        d = origin_ns + k * period_ns
-        now = mono()
-        if d > now:
-            sleep((d - now) * 1e-9)
-        late[k] = mono() - d
+        time.sleep(0.001)
+    # deadline k of the floor (k = 0..n-1) is step k + 1 of the loop
+    DeadlineLoop(period_ns, origin.value - period_ns, lambda k: None, timing=_Lateness(
+        np.frombuffer(out, dtype=np.int64)), n_end=n, stop=_Flag(stop)).run_waker()
 
 
 class CpuFloor:
@@ -170,27 +181,38 @@ class CpuFloor:
         self._stop.value = 1
         self.join(5.0)
 
-    def stats(self, t0_ns: int | None = None, t1_ns: int | None = None) -> dict[str, Any]:
-        """On-time share (lateness <= one period) and maximum lateness of each loop and of the
-        earliest of them, over the deadlines in [t0_ns, t1_ns] that every loop reached."""
+    def lateness_ns(self) -> Any:
+        """``(n_cpus, n)`` int64 array: lateness of each loop at each deadline (ns; -1: not reached)."""
         import numpy as np
-        late = np.array([np.frombuffer(b, dtype=np.int64) for b in self._bufs])
-        d = self.origin_ns + self.period_ns * np.arange(late.shape[1])
-        keep = np.all(late >= 0, axis=0)
-        if t0_ns is not None:
-            keep &= d >= t0_ns
-        if t1_ns is not None:
-            keep &= d <= t1_ns
-        late = late[:, keep]
-        if late.shape[1] == 0:
-            raise ValueError("no deadline of the floor loops lies in the window")
-        first = late.min(axis=0)
-        per = self.period_ns
-        return {"cpus": self.cpus, "steps": int(late.shape[1]),
-                "on_time_pct": [100.0 * float(np.mean(x <= per)) for x in late],
-                "max_ms": [float(x.max()) / 1e6 for x in late],
-                "earliest_on_time_pct": 100.0 * float(np.mean(first <= per)),
-                "earliest_max_ms": float(first.max()) / 1e6}
+        return np.array([np.frombuffer(b, dtype=np.int64) for b in self._bufs])
+
+    def stats(self, t0_ns: int | None = None, t1_ns: int | None = None) -> dict[str, Any]:
+        """:func:`floor_stats` of the loops over the deadlines in [t0_ns, t1_ns]."""
+        return floor_stats(self.lateness_ns(), self.origin_ns, self.period_ns, self.cpus, t0_ns, t1_ns)
+
+
+def floor_stats(late: Any, origin_ns: int, period_ns: int, cpus: Sequence[int],
+                t0_ns: int | None = None, t1_ns: int | None = None) -> dict[str, Any]:
+    """On-time share (lateness <= one period) and maximum lateness of each loop and of the
+    earliest of them, over the deadlines ``origin_ns + k period_ns`` in [t0_ns, t1_ns] that
+    every loop reached (``late``: ``(loops, deadlines)`` ns, -1 = not reached)."""
+    import numpy as np
+    late = np.asarray(late)
+    d = origin_ns + period_ns * np.arange(late.shape[1])
+    keep = np.all(late >= 0, axis=0)
+    if t0_ns is not None:
+        keep &= d >= t0_ns
+    if t1_ns is not None:
+        keep &= d <= t1_ns
+    late = late[:, keep]
+    if late.shape[1] == 0:
+        raise ValueError("no deadline of the floor loops lies in the window")
+    first = late.min(axis=0)
+    return {"cpus": list(cpus), "steps": int(late.shape[1]),
+            "on_time_pct": [100.0 * float(np.mean(x <= period_ns)) for x in late],
+            "max_ms": [float(x.max()) / 1e6 for x in late],
+            "earliest_on_time_pct": 100.0 * float(np.mean(first <= period_ns)),
+            "earliest_max_ms": float(first.max()) / 1e6}
 
 
 def cpu_floor(rate_hz: float, duration_s: float, priority: int = 10) -> dict[str, Any]:
@@ -202,7 +224,7 @@ def cpu_floor(rate_hz: float, duration_s: float, priority: int = 10) -> dict[str
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="flexride bench-node", description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m bench.node", description=__doc__.split("\n\n")[0])
     ap.add_argument("--duration", type=float, default=60.0, help="sim time to run (s), default 60")
     ap.add_argument("--rate", type=int, default=1000, help="step rate (Hz), default 1000")
     ap.add_argument("--scheduler", choices=("thread", "timer"), default="thread")
@@ -243,7 +265,7 @@ def main(argv: Sequence[str] | None = None) -> int:
               f"max lateness {f['earliest_max_ms']:.3f} ms")
         return 0
 
-    from .sim_node import run   # imports rclpy: keep --help fast and ROS-free
+    from flexride_ros.ros.sim_node import run   # imports rclpy: keep --help fast and ROS-free
 
     out = a.out or tempfile.mkdtemp(prefix="flexride-bench-")
     os.makedirs(out, exist_ok=True)
@@ -256,7 +278,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         overrides["record.path"] = os.path.join(out, "bench.mcap")
     if not a.no_rerun:
         overrides.update({"rerun.mode": "save", "rerun.path": os.path.join(out, "bench.rrd")})
-    print(f"flexride bench-node: {a.duration:g} s at {a.rate} Hz, scheduler {a.scheduler}, "
+    print(f"bench-node: {a.duration:g} s at {a.rate} Hz, scheduler {a.scheduler}, "
           f"priority {a.priority}, {a.wakers} waker(s), executor {a.executor}, memory {'pageable' if a.no_lock_memory else 'locked'}, record {'off' if a.no_record else 'on'}, rerun "
           f"{'off' if a.no_rerun else 'save'}", flush=True)
     base = sleep_loop_baseline(a.rate, a.baseline, a.priority) if a.baseline > 0 else None
@@ -264,7 +286,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if a.floor_during:
         during = CpuFloor(a.rate, a.duration + 120.0, a.priority)
     try:
-        code, s = run(["flexride-bench-node"], overrides=overrides, progress=not a.quiet)
+        code, s = run(["bench-node"], overrides=overrides, progress=not a.quiet)
     finally:
         if during is not None:
             during.stop()
@@ -273,7 +295,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     on_time = s.on_time_pct
     ok_time, ok_cpu = on_time >= GOAL_ON_TIME_PCT, s.cpu_pct <= GOAL_CPU_PCT
     print("\n".join([
-        "flexride bench-node results",
+        "bench-node results",
         f"  steps            {s.steps} in {s.wall_time_s:.2f} s wall",
         f"  achieved rate    {s.achieved_rate_hz:.2f} Hz (nominal {s.rate_hz:g})",
         f"  lateness         p50 {s.late_p50_ms:.3f} ms  p99 {s.late_p99_ms:.3f} ms  "

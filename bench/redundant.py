@@ -9,15 +9,11 @@ due step that the other has not.  No GIL is shared, so a stall of one process's 
 blocks the other.  The step's work is the node's: the real :class:`Stepper` on the default
 vehicle (state copied from and back to shared memory), six publishes, a synthetic road.
 Nothing is recorded (the node's MCAP/rerun child adds ~6 % of a core); compare with
-``flexride bench-node --no-record --no-rerun`` run alternately.
+``python -m bench.node --no-record --no-rerun`` run alternately.
 
-    python -m flexride_ros.ros.bench_redundant [--duration 60] [--rate 1000] [--priority 10]
+    python -m bench.redundant [--duration 60] [--rate 1000] [--priority 10]
 
-Measured here (2026-12-14, 60 s, 2 alternating pairs): redundant processes 99.63-99.70 % on
-time, CPU 19.2-20.2 % of a core; the node (``--no-record --no-rerun``) 99.76-99.84 %, CPU
-18.5-21.6 %.  (An earlier draft of this script with lighter stand-in messages, 2 more pairs:
-99.76-99.79 % against the node's 99.78-99.84 %.)  So removing the shared GIL did not reduce
-the misses: they come from stalls of both virtual CPUs together.
+The result (it did not beat the node): docs/measurements.md.
 """
 from __future__ import annotations
 
@@ -43,18 +39,18 @@ def _stepper_process(index: int, cpu: int, origin_ns: int, n: int, rate_hz: int,
     """One of the redundant stepping processes (spawned by :func:`run_redundant`)."""
     import gc
 
-    from .bench_node import pin_child_process
+    from bench.node import pin_child_process
     pin_child_process(cpu, priority)
     sys.setswitchinterval(0.0005)
     import rclpy
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64, Float64MultiArray
 
-    from ..solver.discrete import discretize
-    from ..solver.model import build_model
-    from ..solver.params import params_from_mapping
-    from ..solver.stepper import Stepper
-    from . import messages as M
+    from flexride_ros.ros import messages as M
+    from flexride_ros.solver.discrete import discretize
+    from flexride_ros.solver.model import build_model
+    from flexride_ros.solver.params import params_from_mapping
+    from flexride_ros.solver.stepper import Stepper
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=domain)
     node = rclpy.create_node(f"flexride_redundant_{index}", context=context)
@@ -165,7 +161,7 @@ def run_redundant(duration_s: float, rate_hz: int = 1000, priority: int = 10,
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m flexride_ros.ros.bench_redundant",
+    ap = argparse.ArgumentParser(prog="python -m bench.redundant",
                                  description=__doc__.split("\n\n")[0])
     ap.add_argument("--duration", type=float, default=60.0, help="s of stepping, default 60")
     ap.add_argument("--rate", type=int, default=1000, help="step rate (Hz), default 1000")

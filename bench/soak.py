@@ -1,4 +1,4 @@
-"""``flexride soak``: a long run of the ``flexride_sim`` node that checks for memory growth,
+"""``make soak`` (``python -m bench.soak``): a long run of the ``flexride_sim`` node that checks for memory growth,
 time drift and step errors.
 
 The sim node runs as a child process (``python -m flexride_ros.ros.sim_node``, exactly as
@@ -41,9 +41,8 @@ bad arguments.
 Memory that grows *by design* of the MCAP writer (``mcap`` 1.6 Python ``Writer``): it keeps
 one ``ChunkIndex`` per written chunk (with a dict of per-channel message-index offsets) in
 memory until it writes the summary at close.  Measured with ``tracemalloc``: ~900 bytes per
-chunk; the recorder's 64 KiB chunks close ~7.8 times a second at 1 kHz, i.e. ~26 MB/h, and the
-10-minute soak with recording shows +28.6 MB/h while the same soak without recording
-(``--no-record``) is flat.  The report prints this expected figure
+chunk; the recorder's 64 KiB chunks close ~7.8 times a second at 1 kHz, i.e. ~26 MB/h
+(soak figures with and without recording: docs/measurements.md).  The report prints this expected figure
 (``mcap_index_mb_per_h`` = chunks per hour x ``MCAP_INDEX_BYTES_PER_CHUNK``) next to the
 measured slope.  The default threshold (10 MB/h) is NOT widened for it: a run of hours at
 1 kHz would grow by tens of MB per hour of recording, which is a finding (larger chunks or
@@ -183,7 +182,7 @@ def ring_steps() -> int:
     """Rows of the sim node's output ring (``OutputWorker`` capacity, default 16384)."""
     try:
         import inspect
-        from .sim_node import OutputWorker
+        from flexride_ros.recording.output_worker import OutputWorker
         return int(inspect.signature(OutputWorker).parameters["capacity"].default)
     except Exception:
         return 1 << 14
@@ -192,7 +191,7 @@ def ring_steps() -> int:
 def default_warmup(duration_s: float, rate_hz: float) -> float:
     """RSS-fit warm-up (s): ``max(min(60, duration / 4), ring fill time + 2 s)``.
 
-    The node's output rings (:class:`~flexride_ros.ros.sim_node.OutputWorker`,
+    The node's output rings (:class:`~flexride_ros.recording.output_worker.OutputWorker`,
     :class:`~flexride_ros.recording.output_process.OutputProcess`) are paged in when made;
     before they were, RSS grew by ~0.25 MB/s at 1 kHz until the ring had wrapped once
     (16384 steps = 16.4 s), and the warm-up still spans one wrap to stay clear of any such
@@ -456,7 +455,7 @@ def run_soak(*, duration_s: float = 3600.0, rate_hz: int = 1000, record: str | N
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
-        prog="flexride soak",
+        prog="python -m bench.soak",
         description="Run the flexride_sim node for a long time with recording on and check "
                     "memory growth (RSS slope), drift (steps vs elapsed time x rate) and step errors.")
     p.add_argument("--duration", type=float, default=3600.0, help="sim time to run (s) [3600]")
@@ -500,10 +499,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         if ":=" not in kv:
             errs.append(f"-p {kv!r}: expected NAME:=VALUE")
     if errs:
-        print("flexride soak: " + "; ".join(errs), file=sys.stderr)
+        print("soak: " + "; ".join(errs), file=sys.stderr)
         return 2
     if a.no_record and a.record:
-        print("flexride soak: --no-record and --record exclude each other", file=sys.stderr)
+        print("soak: --no-record and --record exclude each other", file=sys.stderr)
         return 2
     res = run_soak(duration_s=a.duration, rate_hz=a.rate_hz, record=a.record, keep_record=a.keep_record,
                    no_record=a.no_record,

@@ -1,0 +1,122 @@
+"""The sim node's per-step topics, published as pre-serialized CDR (see messages.py).
+
+:class:`StepPublisher` creates the publishers of ``bounce``, ``pitch``, ``deflection``,
+``state``, ``body_acceleration``, ``road/used``, ``beam_marker``, ``body_velocity`` (actuated
+models) and ``/clock`` (``publish_clock``), and the fixed-shape encoders of their messages.
+:meth:`StepPublisher.publish` runs on the stepping thread and allocates only the bytes it
+publishes.  Why pre-serialized: docs/measurements.md.
+"""
+from __future__ import annotations
+
+import struct
+from typing import Any, Mapping
+
+import numpy as np
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, Float64MultiArray
+from visualization_msgs.msg import Marker
+
+from . import messages as M
+
+NS_PER_S = 1_000_000_000
+_F64 = struct.Struct("<4sd")
+
+
+class StepPublisher:
+    """Per-step publishing of one sim node (``values``: its parameters)."""
+
+    def __init__(self, node: Node, model: Any, dm: Any, values: Mapping[str, Any], *, rate_hz: int,
+                 actuated: bool) -> None:
+        v = values
+        names = dm.output_names
+        idx = {n: i for i, n in enumerate(names)}
+        self.rate_hz = int(rate_hz)
+        self.i_bounce, self._i_pitch = idx["bounce"], idx["pitch"]
+        S = len(model.stations)
+        i0 = idx.get("deflection_0", 0)
+        self._sl_defl = slice(i0, i0 + S)
+        nseat = len(model.seats)
+        ia = idx["accel_cg"]
+        self._sl_acc = slice(ia, ia + 1 + nseat)
+        self._proj = M.StateProjection(names, model.outputs.Cq)
+        # JointState straight from the outputs when the model has every velocity output
+        vel_names = [f"{n}_velocity" for n in self._proj.names]
+        self._i_pos = np.array([idx[n] for n in self._proj.names], dtype=np.intp)
+        self._i_vel = (np.array([idx[n] for n in vel_names], dtype=np.intp)
+                       if all(n in idx for n in vel_names) else None)
+        self._c_defl = M.MultiArrayCdr("station", S)
+        self._c_acc = M.MultiArrayCdr("point", 1 + nseat)
+        self._c_state = M.JointStateCdr(self._proj.names)
+        self._c_used = M.JointStateCdr(("front", "rear"))
+        nj = len(self._proj.names)
+        self._v_pos, self._v_vel = np.zeros(nj), np.zeros(nj)
+        self._v_upos, self._v_uvel = np.zeros(2), np.zeros(2)
+        self._m_clock = Clock()
+        npts = int(v["marker.points"])
+        xs = np.linspace(0.0, model.wheelbase, npts)
+        self._beam = M.BeamShape(model.shape_matrix(xs), model.deflection_matrix(xs), xs, model.wheelbase)
+        self.exaggeration = float(v["marker.exaggeration"])
+        self._c_marker = M.BeamMarkerCdr(self._beam.x_marker, str(v["marker.frame_id"]))
+        self._nq = model.system.n_dof
+        #: the road input of the last step (m), for the road/used velocity
+        self.u_prev = (0.0, 0.0)
+        q = 10
+        self._p_bounce = node.create_publisher(Float64, "bounce", q)
+        self._p_pitch = node.create_publisher(Float64, "pitch", q)
+        self._p_defl = node.create_publisher(Float64MultiArray, "deflection", q)
+        self._p_state = node.create_publisher(JointState, "state", q)
+        self._p_acc = node.create_publisher(Float64MultiArray, "body_acceleration", q)
+        self._p_used = node.create_publisher(JointState, "road/used", q)
+        self._p_marker = node.create_publisher(Marker, "beam_marker", q)
+        self._p_clock = (node.create_publisher(
+            Clock, "/clock", QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
+            if bool(v["publish_clock"]) else None)
+        self._p_bvel = None
+        if actuated:
+            self._i_bvel = np.array([idx["body_velocity_front"], idx["body_velocity_rear"]], dtype=np.intp)
+            self._v_bvel = np.zeros(2)
+            self._c_bvel = M.MultiArrayCdr("point", 2)
+            self._p_bvel = node.create_publisher(Float64MultiArray, "body_velocity", q)
+
+    def set_frame_id(self, frame_id: str) -> None:
+        """New ``marker.frame_id`` (encoded here, off the stepping thread; it swaps a reference)."""
+        self._c_marker = M.BeamMarkerCdr(self._beam.x_marker, frame_id)
+
+    def publish(self, t_ns: int, front: float, rear: float, y: np.ndarray, state: np.ndarray) -> None:
+        """Publish the outputs ``y`` of the step at sim time ``t_ns`` (inputs front, rear in m)."""
+        hdr_f64 = _F64.pack
+        self._p_bounce.publish(hdr_f64(M.CDR_HEADER, y.item(self.i_bounce)))
+        self._p_pitch.publish(hdr_f64(M.CDR_HEADER, y.item(self._i_pitch)))
+        self._p_defl.publish(self._c_defl.encode(y[self._sl_defl]))
+        self._p_acc.publish(self._c_acc.encode(y[self._sl_acc]))
+        sec, nsec = divmod(t_ns, NS_PER_S)
+        pos, vel = self._v_pos, self._v_vel
+        if self._i_vel is not None:
+            y.take(self._i_pos, out=pos)
+            y.take(self._i_vel, out=vel)
+        else:
+            self._proj.fill(state, pos, vel)
+        self._p_state.publish(self._c_state.encode(sec, nsec, pos, vel))
+        f0, r0 = self.u_prev
+        up, uv = self._v_upos, self._v_uvel
+        up[0] = front
+        up[1] = rear
+        uv[0] = (front - f0) * self.rate_hz
+        uv[1] = (rear - r0) * self.rate_hz
+        self._p_used.publish(self._c_used.encode(sec, nsec, up, uv))
+        self.u_prev = (front, rear)
+        if self._p_bvel is not None:
+            y.take(self._i_bvel, out=self._v_bvel)
+            self._p_bvel.publish(self._c_bvel.encode(self._v_bvel))
+        if self._p_clock is not None:
+            clk = self._m_clock.clock
+            clk.sec = sec
+            clk.nanosec = nsec
+            self._p_clock.publish(self._m_clock)
+
+    def publish_marker(self, t_ns: int, state: np.ndarray) -> None:
+        """``beam_marker`` of the model state (generalized coordinates first)."""
+        self._p_marker.publish(self._c_marker.encode(t_ns, self._beam.heights(state[: self._nq], self.exaggeration)))

@@ -1,0 +1,217 @@
+"""Road input of the nodes, one sample pair ``(front, rear)`` (m) per step (ROS-free).
+
+:func:`road_source` is the one mapping from the nodes' ``road.*`` parameters to a solver
+road source (:func:`flexride_ros.solver.road.make_road_source`), used by the sim node and the
+road node; :class:`RoadFeed` samples it (or the last road-topic values) step by step.
+"""
+from __future__ import annotations
+
+import math
+from typing import Any, Callable, Mapping
+
+import numpy as np
+
+from ..node_params import ConfigError
+from ..paths import input_path
+from ..solver.road import RoadConfigError, SampledProfile, SpatialSource, make_road_source
+
+
+def road_source(values: Mapping[str, Any], wheelbase: float) -> Any:
+    """The road source the ``road.*`` parameter ``values`` select; ``None`` for ``topic``.
+
+    ``wheelbase`` (m) is the distance from the front to the rear wheel. Raises
+    :class:`~flexride_ros.node_params.ConfigError` naming ``road.source`` (and ``road.file``
+    when that is the problem).
+    """
+    kind = values["road.source"]
+    if kind == "topic":
+        return None
+    v = values
+    common = dict(speed=float(v["road.speed"]), wheelbase=float(wheelbase))
+    try:
+        if kind == "iso8608":
+            return make_road_source("iso8608", road_class=v["road.iso8608.class"],
+                                    seed=int(v["road.iso8608.seed"]),
+                                    length=float(v["road.iso8608.length"]), **common)
+        if kind == "bump":
+            return make_road_source("bump", height=float(v["road.bump.height"]),
+                                    length=float(v["road.bump.length"]),
+                                    start=float(v["road.bump.start"]), **common)
+        if kind == "sine":
+            return make_road_source("sine", amplitude=float(v["road.sine.amplitude"]),
+                                    wavelength=float(v["road.sine.wavelength"]), **common)
+        if kind == "csv":
+            return make_road_source("csv", path=input_path(v["road.file"], "road.file"), **common)
+        if kind == "mcap":
+            return make_road_source("mcap", path=input_path(v["road.file"], "road.file"),
+                                    front_topic=v["road.mcap.front_topic"],
+                                    rear_topic=v["road.mcap.rear_topic"], **common)
+    except (RoadConfigError, ValueError, OSError) as e:
+        raise ConfigError(f"road.source = {kind}: {e}") from e
+    raise ConfigError(f"road.source = {kind!r} is not a road source")
+
+
+class DelayLine:
+    """Front-input history at step resolution, read back with a fractional delay (linear)."""
+
+    def __init__(self, max_delay_steps: int) -> None:
+        self._n = max(4, int(max_delay_steps) + 3)
+        self._buf = np.zeros(self._n)
+        self._k = -1
+        self._filled = 0
+
+    def push(self, value: float) -> None:
+        self._k += 1
+        self._buf[self._k % self._n] = value
+        self._filled = min(self._filled + 1, self._n)
+
+    def read(self, delay_steps: float) -> float:
+        """Value ``delay_steps`` (>= 0) steps ago; before the first sample the oldest is held."""
+        d = min(max(delay_steps, 0.0), self._filled - 1.0)
+        i = int(d)
+        f = d - i
+        a = self._buf[(self._k - i) % self._n]
+        if f == 0.0:
+            return float(a)
+        b = self._buf[(self._k - i - 1) % self._n]
+        return float(a + f * (b - a))
+
+
+class RoadFeed:
+    """Road input ``(front, rear)`` (m) for each step ``k`` (sim time ``k dt``).
+
+    * ``source=None`` (``road.source = topic``): the last received samples
+      (:attr:`topic_front`, :attr:`topic_rear`, set by the subscriptions) are used.
+    * spatial sources (iso8608, bump, sine, csv x/z profile): the front wheel sits at
+      ``x0 + distance travelled``; the distance advances by ``speed dt`` per step, so a
+      speed change (:meth:`set_speed`) bends the trajectory without a jump. The rear is the
+      profile ``wheelbase`` behind the front.
+    * time sources (csv/mcap road files): sampled at ``k dt``; with ``rear_from_front`` the
+      rear is the front delayed by ``wheelbase / speed``.
+
+    Samples of built-in sources are computed in blocks of ``block`` steps (one vectorized
+    call); a speed change recomputes the rest of the block.  Thread model: :meth:`sample`
+    runs on the stepping thread, :meth:`set_speed` and the topic setters on another.
+    """
+
+    def __init__(self, source: Any, *, dt: float, wheelbase: float, speed: float,
+                 rear_from_front: bool, block: int = 100) -> None:
+        self.source = source
+        self.dt = float(dt)
+        self.wheelbase = float(wheelbase)
+        self.rear_from_front = bool(rear_from_front)
+        self.block = int(block)
+        self.topic_front = 0.0
+        self.topic_rear = 0.0
+        self._speed = float(speed)
+        self._new_speed: float | None = None
+        self.spatial = isinstance(source, SpatialSource)
+        self._fast_eval = self._periodic_evaluator(source.profile) if self.spatial else None
+        self._delay: DelayLine | None = None
+        if source is None and self.rear_from_front:
+            self._delay = DelayLine(int(math.ceil(self.wheelbase / 0.1 / self.dt)))  # slowest speed 0.1 m/s
+        self._x = source.x0 if self.spatial else 0.0    # front position at the last sampled step
+        self._blk_k0 = 0
+        self._blk_front = np.zeros(0)
+        self._blk_rear = np.zeros(0)
+        self._blk_x = np.zeros(0)
+
+    @property
+    def speed(self) -> float:
+        return self._speed if self._new_speed is None else self._new_speed
+
+    def set_speed(self, speed: float) -> None:
+        """New forward speed (m/s, > 0); applies from the next step."""
+        self._new_speed = float(speed)
+
+    def initial(self) -> tuple[float, float]:
+        """Input at step 0."""
+        if self.source is None:
+            if self._delay is not None:
+                self._delay.push(self.topic_front)
+                return self.topic_front, self.topic_front
+            return self.topic_front, self.topic_rear
+        if self.spatial:
+            f, r = self._profile(np.array([self._x]))
+            return float(f[0]), float(r[0])
+        f, r = self._time_block(np.array([0.0]))
+        return float(f[0]), float(r[0])
+
+    def sample(self, k: int) -> tuple[float, float]:
+        """Input at step ``k`` (called once per step, k increasing by one)."""
+        src = self.source
+        if self._new_speed is not None:
+            self._speed = self._new_speed
+            self._new_speed = None
+            if src is not None:
+                self._cut(k)           # recompute the rest of the block with the new speed
+        if src is None:
+            if self._delay is not None:
+                front = self.topic_front
+                self._delay.push(front)
+                return front, self._delay.read(self.wheelbase / self._speed / self.dt)
+            return self.topic_front, self.topic_rear
+        i = k - self._blk_k0
+        if i < 0 or i >= self._blk_front.shape[0]:
+            self._cut(k)
+            self._fill(k)
+            i = 0
+        return float(self._blk_front[i]), float(self._blk_rear[i])
+
+    def _cut(self, k: int) -> None:
+        """Drop the samples of steps >= k; ``_x`` becomes the front position of step k-1."""
+        i = k - 1 - self._blk_k0
+        if self.spatial and 0 <= i < self._blk_x.shape[0]:
+            self._x = float(self._blk_x[i])
+        self._blk_front = self._blk_front[:0]
+        self._blk_rear = self._blk_rear[:0]
+        self._blk_x = self._blk_x[:0]
+
+    def _fill(self, k: int) -> None:
+        n = self.block
+        if self.spatial:
+            # self._x is the position of step k-1; positions of steps k .. k+n-1:
+            x = self._x + self._speed * self.dt * np.arange(1, n + 1)
+            f, r = self._profile(x)
+            self._blk_x = x
+        else:
+            f, r = self._time_block(self.dt * np.arange(k, k + n))
+        self._blk_k0 = k
+        self._blk_front, self._blk_rear = f, r
+
+    def _profile(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        f = self._fast_eval
+        if f is None:
+            p = self.source.profile
+            return np.asarray(p(x), float), np.asarray(p(x - self.source.wheelbase), float)
+        return f(x), f(x - self.source.wheelbase)
+
+    @staticmethod
+    def _periodic_evaluator(profile: Any) -> Callable[[np.ndarray], np.ndarray] | None:
+        """Fast linear interpolation of a periodic uniform-grid profile (the ISO road).
+
+        ``np.interp(..., period=)`` re-sorts the whole grid on every call (ms for a 10 km
+        road); on a uniform grid the cell index is a division.  Same values to rounding.
+        """
+        if not (isinstance(profile, SampledProfile) and profile.periodic):
+            return None
+        s0 = float(profile.s[0])
+        dx = float(profile.s[1] - profile.s[0])
+        z = np.asarray(profile.z, float)
+        n = z.shape[0]
+        z_next = np.roll(z, -1)
+
+        def evaluate(x: np.ndarray) -> np.ndarray:
+            u = (np.asarray(x, float) - s0) / dx
+            i = np.floor(u)
+            frac = u - i
+            j = np.mod(i, n).astype(np.intp)
+            return z[j] + frac * (z_next[j] - z[j])
+
+        return evaluate
+
+    def _time_block(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        f, r = self.source.sample(t)
+        if self.rear_from_front:
+            r = self.source.sample(t - self.wheelbase / self._speed)[0]
+        return np.asarray(f, float), np.asarray(r, float)

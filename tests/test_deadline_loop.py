@@ -1,0 +1,118 @@
+"""The one deadline loop (flexride_ros.runtime.loop.DeadlineLoop); no ROS.
+
+Asserted: every step once, in order, never before its deadline; the end, stop and error
+paths; several wakers sharing the steps; the timer form catching up.  No timing figures.
+"""
+from __future__ import annotations
+
+import threading
+import time
+
+import pytest
+
+from flexride_ros.runtime.loop import DeadlineLoop
+from flexride_ros.runtime.timing import StepTiming
+
+PERIOD = 1_000_000          # 1 ms
+
+
+class Recorder:
+    def __init__(self, loop_ref):
+        self.loop_ref = loop_ref
+        self.calls: list[tuple[int, int, str]] = []    # (k, monotonic ns at start, thread)
+
+    def __call__(self, k: int) -> None:
+        self.calls.append((k, time.monotonic_ns(), threading.current_thread().name))
+
+
+def _loop(n, step=None, **kw):
+    rec = Recorder(None)
+    timing = StepTiming(PERIOD, window=64)
+    loop = DeadlineLoop(PERIOD, time.monotonic_ns() + 2 * PERIOD, step or rec, timing=timing, n_end=n, **kw)
+    return loop, rec, timing
+
+
+def test_every_step_once_in_order_never_early_and_finished():
+    loop, rec, timing = _loop(200)
+    loop.run_waker()
+    assert [c[0] for c in rec.calls] == list(range(1, 201))
+    assert all(t >= loop.deadline_ns(k) for k, t, _ in rec.calls)
+    assert loop.finished.is_set() and loop.k == 200 and timing.count == 200
+    assert loop.done_ns >= loop.deadline_ns(200)
+    assert 0 < loop.achieved_rate_hz(200) <= 1e9 / PERIOD * 200 / 199
+
+
+def test_a_stall_is_caught_up_and_counted_as_one_episode():
+    def step(k):
+        if k == 50:
+            time.sleep(0.02)            # 20 periods
+    loop, _, timing = _loop(120, step=step)
+    loop.run_waker()
+    assert loop.k == 120 and timing.count == 120
+    assert timing.overruns >= 15 and timing.episodes >= 1 and timing.longest_episode >= 15
+
+
+def test_stop_ends_the_loop_between_steps():
+    stop = threading.Event()
+    loop, rec, _ = _loop(0, stop=stop)         # no end: until stopped
+    th = threading.Thread(target=loop.run_waker)
+    th.start()
+    time.sleep(0.05)
+    stop.set()
+    th.join(2.0)
+    assert not th.is_alive() and loop.finished.is_set()
+    n = loop.k
+    assert n > 10 and [c[0] for c in rec.calls] == list(range(1, n + 1))
+
+
+def test_an_error_goes_to_on_error_and_stops_every_waker():
+    errors = []
+
+    def step(k):
+        if k == 30:
+            raise RuntimeError("boom")
+    loop, _, _ = _loop(0, step=step, on_error=errors.append, wakers=2)
+    ths = [threading.Thread(target=loop.run_waker, args=(i, i * 300_000)) for i in range(2)]
+    for t in ths:
+        t.start()
+    for t in ths:
+        t.join(2.0)
+    assert not any(t.is_alive() for t in ths)
+    assert [str(e) for e in errors] == ["boom"] and loop.stop.is_set() and loop.k == 29
+
+
+@pytest.mark.parametrize("stall_at", [60, 99])
+def test_two_wakers_share_the_steps_and_the_backup_takes_over_a_stall(stall_at):
+    """Waker 1 (0.3 ms behind) does the steps while waker 0 is stalled inside a step; every
+    step runs once, in order, and the run does not end early."""
+    calls = []
+
+    def step(k):
+        calls.append((k, threading.current_thread().name))
+        if k == stall_at:
+            time.sleep(0.01)
+    loop, _, timing = _loop(100, step=step, wakers=2)
+    ths = [threading.Thread(target=loop.run_waker, args=(i, i * 300_000), name=f"w{i}") for i in range(2)]
+    for t in ths:
+        t.start()
+    for t in ths:
+        t.join(5.0)
+    assert [k for k, _ in calls] == list(range(1, 101)) and timing.count == 100
+    assert loop.finished.is_set() and len(loop.thread_cpu_s) == 2
+
+
+def test_run_due_runs_every_passed_deadline_and_nothing_early():
+    loop, rec, _ = _loop(50)
+    loop.run_due()
+    assert rec.calls == []                       # the first deadline is 2 periods ahead
+    time.sleep(0.02)
+    t_call = time.monotonic_ns()
+    loop.run_due()
+    n = loop.k
+    assert n >= 15 and [c[0] for c in rec.calls] == list(range(1, n + 1))
+    assert loop.deadline_ns(n) <= time.monotonic_ns() and loop.deadline_ns(n + 1) > t_call
+    time.sleep(0.05)
+    loop.run_due()
+    assert loop.k == 50 and loop.finished.is_set()
+    loop.run_due()
+    assert len(rec.calls) == 50                  # finished: nothing more

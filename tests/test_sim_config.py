@@ -1,0 +1,55 @@
+"""The sim node's parameter validation and model (re)build (flexride_ros.runtime.sim_config)
+and its outputs' specs (flexride_ros.runtime.outputs); no ROS."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from flexride_ros import node_params as NP
+from flexride_ros.runtime import sim_config
+from flexride_ros.runtime.outputs import NodeOutputs
+from flexride_ros.solver.discrete import discretize
+from flexride_ros.solver.model import build_model
+from flexride_ros.solver.params import params_from_mapping, params_to_flat
+
+
+def _values(**kw):
+    v = dict(params_to_flat(params_from_mapping({})))
+    v.update(NP.defaults("sim"))
+    v.update(kw)
+    return v
+
+
+def test_validate_names_each_bad_parameter():
+    assert sim_config.validate(_values()) == []
+    r = sim_config.validate(_values(**{"marker.frame_id": "/map", "road.speed": 0.0}))
+    assert any("marker.frame_id" in x for x in r) and any("road.speed" in x for x in r)
+    r = sim_config.validate(_values(**{"output.stations": ["a"]}))
+    assert r == ["output.stations must be a list of numbers, got ['a']"]
+    r = sim_config.validate(_values(**{"vehicle.mass": -1.0}))
+    assert len(r) == 1 and "vehicle.mass" in r[0]
+
+
+def test_build_equals_the_solver_and_rebuild_refuses_a_size_change():
+    v = _values()
+    _, model, dm = sim_config.build(v, 1e-3)
+    ref = discretize(*(lambda m: (m.system, m.outputs))(build_model(params_from_mapping({}))), 1e-3)
+    np.testing.assert_array_equal(dm.Phi, ref.Phi)
+    softer = _values(**{"suspension.front.damping": 0.5 * v["suspension.front.damping"]})
+    m2, dm2 = sim_config.rebuild(softer, 1e-3, dm)
+    assert dm2.n_state == dm.n_state and not np.array_equal(dm2.Phi, dm.Phi)
+    with pytest.raises(ValueError, match="alters the model size; restart"):
+        sim_config.rebuild(_values(**{"model.flexible_modes": v["model.flexible_modes"] + 1}), 1e-3, dm)
+
+
+def test_node_outputs_refuse_a_directory_and_start_nothing_when_all_are_off(tmp_path):
+    v = _values(**{"record.path": str(tmp_path), "rerun.mode": "off"})
+    _, model, dm = sim_config.build(v, 1e-3)
+    errors = []
+    out = NodeOutputs(v, model, dm, n_inputs=2, actuated=False, rate_hz=1000, comfort=False,
+                      log_error=errors.append, log_warning=errors.append)
+    assert out.process is None and out.files == [] and "is a directory" in out.errors["record"]
+    assert len(errors) == 1 and errors[0].startswith("record.path: ") and "recording is disabled" in errors[0]
+    out.start(np.zeros(2), np.zeros(dm.n_outputs), None)
+    assert out.writers == () and out.comfort_now() is None and out.backlog is None
+    assert out.close() == f"record disabled: {out.errors['record']}"
