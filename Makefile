@@ -5,7 +5,7 @@ VPY := $(VENV)/bin/python
 STAMP := $(VENV)/.setup-stamp
 DURATION ?= 30
 
-.PHONY: setup run test test-solver bench bench-node clean
+.PHONY: setup run test test-solver bench bench-node soak clean
 
 # Idempotent: re-runs pip only when the requirement files or setup.py change.
 setup: $(STAMP)
@@ -31,8 +31,13 @@ test-solver: setup
 bench: setup
 	$(VPY) -m flexride_ros.cli bench
 
+# Real-time node benchmark (on-time %, CPU %) and the long soak (1 h): measurement tools in
+# bench/; options through ARGS, e.g. `make bench-node ARGS="--duration 30"`.
 bench-node: setup
-	$(VPY) -m flexride_ros.cli bench-node
+	$(VPY) -m bench.node $(ARGS)
+
+soak: setup
+	$(VPY) -m bench.soak $(ARGS)
 
 clean:
 	rm -rf $(VENV) build install log *.egg-info

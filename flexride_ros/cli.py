@@ -1,7 +1,9 @@
 """``flexride``: the command-line interface of the solver, the analyses and the node.
 
 Every subcommand reports bad input as one line on stderr and exits with code 2.
-ROS is imported only by the subcommands that run nodes (``sim``, ``run``, ``bench-node``).
+ROS is imported only by the subcommands that run nodes (``sim``, ``run``, ``skyhook``).
+The node benchmark and the soak are measurement tools, not product: ``make bench-node``,
+``make soak`` (top-level ``bench/``).
 """
 from __future__ import annotations
 
@@ -233,22 +235,10 @@ def cmd_bench(args: argparse.Namespace, rest: Sequence[str]) -> int:
     return bench_main(list(rest)) or 0
 
 
-def cmd_soak(args: argparse.Namespace, rest: Sequence[str]) -> int:
-    from flexride_ros.ros.soak import main as soak_main
-
-    return soak_main(list(rest)) or 0
-
-
 def cmd_skyhook(args: argparse.Namespace, rest: Sequence[str]) -> int:
     from flexride_ros.ros.skyhook_node import main as skyhook_main
 
     return skyhook_main(["flexride-skyhook", *rest]) or 0
-
-
-def cmd_bench_node(args: argparse.Namespace, rest: Sequence[str]) -> int:
-    from flexride_ros.ros.bench_node import main as bench_node_main
-
-    return bench_node_main(list(rest)) or 0
 
 
 # ------------------------------------------------------------------------------- parser
@@ -293,8 +283,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--params", metavar="FILE", help="ROS 2 params file for the node")
     p.set_defaults(func=cmd_run)
     p = sub.add_parser("bench", help="solver benchmark (stepper, batch, lsim baseline)", add_help=False)
-    p = sub.add_parser("bench-node", help="real-time node benchmark", add_help=False)
-    p = sub.add_parser("soak", help="long run of the node: RSS slope, drift, overruns", add_help=False)
     p = sub.add_parser("skyhook", help="run the ROS 2 skyhook controller node (accepts --ros-args ...)",
                        add_help=False)
 
@@ -324,8 +312,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
     # pass-through commands hand everything after their name to their own parser
-    passthrough = {"sim": cmd_sim, "bench": cmd_bench, "bench-node": cmd_bench_node, "soak": cmd_soak,
-                   "skyhook": cmd_skyhook}
+    passthrough = {"sim": cmd_sim, "bench": cmd_bench, "skyhook": cmd_skyhook}
     if argv and argv[0] in passthrough:
         func = passthrough[argv[0]]
         call = lambda: func(argparse.Namespace(), argv[1:])  # noqa: E731
