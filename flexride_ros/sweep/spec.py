@@ -40,10 +40,10 @@ from typing import Any, Mapping
 import numpy as np
 import yaml
 
-from flexride_ros.solver import ParamsError, load_params, load_preset, params_from_mapping
+from flexride_ros.solver import ParamsError, comfort_metrics, load_params, load_preset, params_from_mapping
 from flexride_ros.solver.params import PRESETS, SOLVER_KEYS, params_to_flat
 
-from .metrics import check_metrics
+from .metrics import METRICS, check_metrics
 
 METHODS = ("spectral", "time")
 DESIGNS = ("grid", "lhs")
@@ -508,12 +508,19 @@ def parse_spec(text: str, source: str = "<spec>") -> SweepSpec:
 
     metrics_raw = data.get("metrics", ["a_w", "susp_travel_rms"])
     metrics = _list(doc, ("metrics",), metrics_raw, "metric names")
+    points = [{k: _normalize(k, v) for k, v in p.items()} for p in points]
     flats = [{**context, **p} for p in points]
     try:
         metrics = check_metrics(metrics, method, flats)
     except ValueError as exc:
         i = exc.args[1] if len(exc.args) > 1 else None
         doc.fail(("metrics",) + ((i,) if i is not None else ()), exc.args[0])
+
+    if method == "time" and any(METRICS[m].kind == "comfort" for m in metrics if m in METRICS):
+        try:      # the comfort module refuses rates at which its Wk filter is not accurate
+            comfort_metrics(np.zeros(64), rate, "Wk")
+        except ValueError as exc:
+            doc.fail(("time", "rate_hz"), f"too low for the comfort metrics: {exc}")
 
     plot = _mapping(doc, ("plot",), data.get("plot"), PLOT_KEYS)
     if plot:

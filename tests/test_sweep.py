@@ -1,0 +1,463 @@
+"""flexride sweep: spec validation (line-numbered errors), case generation, metrics, Parquet, resume.
+
+The cluster runs (LocalCluster, separate scheduler/worker processes) are in test_sweep_cluster.py.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from flexride_ros.cli import main as cli_main
+from flexride_ros.sweep import evaluate_case, load_spec, parse_spec
+from flexride_ros.sweep.spec import SpecError
+from flexride_ros.sweep.store import META_SPEC, META_VERSIONS, parts_dir, read_results
+
+ROOT = Path(__file__).resolve().parents[1]
+WHEELS = ("fixed: {wheels.front.mass: 40, wheels.front.tyre_stiffness: 200000, "
+          "wheels.rear.mass: 40, wheels.rear.tyre_stiffness: 200000}")
+
+
+def write(tmp_path: Path, text: str, name: str = "spec.yaml") -> Path:
+    p = tmp_path / name
+    p.write_text(textwrap.dedent(text).lstrip())
+    return p
+
+
+def line_of(path: Path, needle: str) -> int:
+    return next(i for i, line in enumerate(path.read_text().splitlines(), 1) if needle in line)
+
+
+def run_cli(capsys, *argv) -> tuple[int, str]:
+    rc = cli_main(["sweep", *map(str, argv)])
+    return rc, capsys.readouterr().err
+
+
+# ------------------------------------------------------------------------------ bad specs
+
+
+BAD = {
+    "unknown key": ("""
+        method: time
+        parameters:
+          suspension.front.damping: [1000, 2000]
+          suspension.front.dampng: [1000, 2000]
+        """, "suspension.front.dampng", ["unknown solver parameter", "did you mean 'suspension.front.damping'"]),
+    "bad range": ("""
+        design: grid
+        parameters:
+          suspension.front.stiffness:
+            min: 40000
+            max: 20000
+            num: 3
+        """, "max: 20000", ["bad range", "max (20000) must be > min (40000)"]),
+    "negative value": ("""
+        parameters:
+          suspension.rear.damping: [1000,
+                                    -5]
+        """, "-5]", ["suspension.rear.damping", "must be >= 0"]),
+    "unknown metric": ("""
+        parameters:
+          suspension.rear.damping: [1000, 2000]
+        metrics: [a_w,
+                  susp_travle_rms]
+        """, "susp_travle_rms", ["unknown metric 'susp_travle_rms'", "did you mean 'susp_travel_rms'"]),
+    "metric not for method": ("""
+        method: spectral
+        metrics:
+          - a_w
+          - vdv
+        """, "- vdv", ["'vdv' is not available for method spectral"]),
+    "tyre load without wheels": ("""
+        method: time
+        metrics: [a_w, tyre_load_rms]
+        """, "metrics:", ["needs wheels"]),
+    "unknown top-level key": ("""
+        method: time
+        paramters: {suspension.rear.damping: [1000]}
+        """, "paramters", ["unknown key (did you mean 'parameters'?)"]),
+    "lhs without seed": ("""
+        design: lhs
+        samples: 4
+        parameters:
+          suspension.rear.damping: {min: 1000, max: 2000}
+        """, "design: lhs", ["needs seed"]),
+    "not sweepable": ("""
+        parameters:
+          chassis.fem_elements: [10, 20]
+        """, "chassis.fem_elements", ["cannot be swept"]),
+    "bad road class": ("""
+        road:
+          classes: [C, J]
+        """, "classes", ["road classes are A-H, got 'J'"]),
+    "seeds with spectral": ("""
+        method: spectral
+        road:
+          seeds: [1, 2]
+        """, "seeds", ["applies to method time only"]),
+    "rate too low for comfort": ("""
+        method: time
+        time: {rate_hz: 200}
+        """, "rate_hz", ["time.rate_hz: too low for the comfort metrics"]),
+    "bad fixed value": ("""
+        fixed:
+          vehicle.mass: -3
+        """, "vehicle.mass", ["vehicle.mass", "must be > 0"]),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD))
+def test_bad_spec_is_one_line_with_key_and_line_exit_2(tmp_path, capsys, case):
+    text, needle, phrases = BAD[case]
+    spec = write(tmp_path, text)
+    out = tmp_path / "r.parquet"
+    rc, err = run_cli(capsys, spec, "--out", out, "--workers", "0")
+    assert rc == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert lines[0].startswith(f"flexride sweep: error: {spec}:{line_of(spec, needle)}: "), lines[0]
+    for phrase in phrases:
+        assert phrase in lines[0]
+    assert not out.exists() and not parts_dir(out).exists()     # nothing ran
+
+
+def test_bad_spec_from_the_console_script_has_no_traceback(tmp_path):
+    spec = write(tmp_path, """
+        parameters:
+          suspension.front.damping: {min: 1000, max: 2000, num: 1}
+        """)
+    r = subprocess.run([str(ROOT / ".venv/bin/flexride"), "sweep", str(spec), "--out", str(tmp_path / "r.parquet")],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2
+    assert r.stderr.strip() == f"flexride sweep: error: {spec}:2: parameters.suspension.front.damping.num: " \
+                               f"bad range: num must be >= 2, got 1"
+
+
+def test_invalid_yaml_and_bad_options(tmp_path, capsys):
+    spec = write(tmp_path, "parameters:\n  a: [1,\n")
+    rc, err = run_cli(capsys, spec, "--out", tmp_path / "r.parquet")
+    assert rc == 2 and "invalid YAML" in err and len(err.strip().splitlines()) == 1
+    good = write(tmp_path, "method: spectral\n", "good.yaml")
+    rc, err = run_cli(capsys, good, "--out", tmp_path / "r.csv")
+    assert rc == 2 and "expected a .parquet file" in err
+    rc, err = run_cli(capsys, good, "--out", tmp_path / "r.parquet", "--scheduler", "tcp://127.0.0.1:1", "--workers", "2")
+    assert rc == 2 and "--workers applies to the local cluster" in err
+    (tmp_path / "other.parquet").write_bytes(b"not parquet")
+    rc, err = run_cli(capsys, good, "--out", tmp_path / "other.parquet")
+    assert rc == 2 and "refusing to overwrite" in err
+    assert (tmp_path / "other.parquet").read_bytes() == b"not parquet"
+
+
+# ------------------------------------------------------------------------------ case generation
+
+
+def test_grid_cases_are_the_product_in_order_with_linspace_and_log_ranges(tmp_path):
+    spec = parse_spec(textwrap.dedent("""
+        method: time
+        parameters:
+          suspension.front.damping: {min: 1000, max: 4000, num: 4}
+          suspension.rear.damping: {min: 1000, max: 100000, num: 3, log: true}
+          model.type: [flexible, rigid]
+        road: {classes: [B, C], speeds_mps: [10, 20], seeds: [3, 4], length_m: 200}
+        """))
+    assert len(spec.cases) == 4 * 3 * 2 * 2 * 2 * 2
+    fronts = sorted({c.point["suspension.front.damping"] for c in spec.cases})
+    rears = sorted({c.point["suspension.rear.damping"] for c in spec.cases})
+    np.testing.assert_allclose(fronts, [1000, 2000, 3000, 4000], rtol=1e-15)
+    np.testing.assert_allclose(rears, [1e3, 1e4, 1e5], rtol=1e-12)
+    first = spec.cases[:8]       # one design point crossed with class x speed x seed, seeds innermost
+    assert [(c.road_class, c.speed_mps, c.seed) for c in first] == [
+        (k, v, s) for k in "BC" for v in (10.0, 20.0) for s in (3, 4)]
+    assert len(set(spec.case_ids)) == len(spec.cases)
+
+
+def test_lhs_is_stratified_in_every_key_and_reproducible():
+    text = textwrap.dedent("""
+        design: lhs
+        samples: 20
+        seed: 11
+        parameters:
+          suspension.front.damping: {min: 1000, max: 3000}
+          suspension.rear.stiffness: {min: 20000, max: 50000, log: true}
+          model.flexible_modes: [1, 2, 3, 4]
+        """)
+    a, b = parse_spec(text), parse_spec(text)
+    assert a.case_ids == b.case_ids
+    assert parse_spec(text.replace("seed: 11", "seed: 12")).case_ids != a.case_ids
+    n = 20
+    damp = np.array([c.point["suspension.front.damping"] for c in a.cases])
+    stiff = np.array([c.point["suspension.rear.stiffness"] for c in a.cases])
+    # Latin hypercube: exactly one sample in each of the n equal strata of every dimension
+    assert sorted(np.floor(n * (damp - 1000) / 2000).astype(int)) == list(range(n))
+    u = np.log(stiff / 20000) / np.log(50000 / 20000)
+    assert sorted(np.floor(n * u).astype(int)) == list(range(n))
+    modes = [c.point["model.flexible_modes"] for c in a.cases]
+    assert sorted(modes) == sorted([1, 2, 3, 4] * 5)       # choices: n / 4 strata each
+
+
+def test_case_id_depends_on_what_sets_the_result_only(tmp_path):
+    base = """
+        method: time
+        {fixed}
+        parameters:
+          suspension.front.damping: [1000, 2000]
+          suspension.rear.damping: [1500, 2500]
+        road: {{classes: [C], speeds_mps: [20], seeds: [1], length_m: 200}}
+        """
+    a = parse_spec(textwrap.dedent(base.format(fixed="")))
+    swapped = textwrap.dedent(base.format(fixed="")).replace(
+        "  suspension.front.damping: [1000, 2000]\n  suspension.rear.damping: [1500, 2500]",
+        "  suspension.rear.damping: [1500, 2500]\n  suspension.front.damping: [1000.0, 2000.0]")
+    assert set(parse_spec(swapped).case_ids) == set(a.case_ids)     # key order and 1000 vs 1000.0
+    changed = parse_spec(textwrap.dedent(base.format(fixed="fixed: {vehicle.mass: 600}")))
+    assert not set(changed.case_ids) & set(a.case_ids)
+    longer = parse_spec(textwrap.dedent(base.format(fixed="")).replace("length_m: 200", "length_m: 300"))
+    assert not set(longer.case_ids) & set(a.case_ids)
+
+
+# ------------------------------------------------------------------------------ metrics
+
+
+def test_time_metrics_against_an_independent_computation():
+    """A case's time metrics equal the same road simulated by hand through the public solver API."""
+    from flexride_ros.solver import build_model, comfort_metrics, discretize, make_road_source, params_from_mapping
+    from flexride_ros.solver.params import params_to_flat
+
+    spec = parse_spec(textwrap.dedent(f"""
+        method: time
+        {WHEELS}
+        parameters: {{suspension.front.damping: [3000]}}
+        road: {{classes: [D], speeds_mps: [15], seeds: [5], length_m: 150}}
+        time: {{rate_hz: 500, discard_s: 1.5}}
+        metrics: [a_w, vdv, mtvv, susp_travel_rms, susp_travel_peak, tyre_load_rms, deflection_mid_peak]
+        """))
+    row = evaluate_case(spec.cases[0].task(spec.metrics))
+    assert row["error"] is None
+    flat = params_to_flat(params_from_mapping(spec.cases[0].flat))
+    model = build_model(params_from_mapping(flat))
+    dm = discretize(model.system, model.outputs, 1 / 500)
+    src = make_road_source("iso8608", road_class="D", seed=5, length=150.0, speed=15.0, wheelbase=model.wheelbase)
+    t = np.arange(5000) / 500
+    front, rear = src.sample(t)
+    np.testing.assert_array_equal(rear, src.front(t - model.wheelbase / 15.0))
+    # an independent integration: the real-time Stepper, one step at a time (not simulate_batch)
+    from flexride_ros.solver import Stepper
+
+    from flexride_ros.solver import simulate_batch
+
+    u = np.column_stack([front, rear])
+    stepper = Stepper(dm, u0=u[0])
+    names = list(dm.output_names)
+    y = np.empty((t.size, len(names)))
+    y[0] = simulate_batch(dm, u[:1]).outputs[0]    # the output at t_0 (static equilibrium, u' = 0)
+    for k in range(1, t.size):
+        y[k] = stepper.step(front[k], rear[k])
+    start = int(1.5 * 500)
+    col = {n: y[:, i] for i, n in enumerate(names)}
+    cm = comfort_metrics(col["accel_cg"], 500, "Wk", discard_s=1.5)
+    rms = lambda x: math.sqrt(np.mean(x[start:] ** 2))  # noqa: E731
+    expect = {
+        "a_w": cm.a_w, "vdv": cm.vdv, "mtvv": cm.mtvv,
+        "susp_travel_rms": max(rms(col["susp_defl_front"]), rms(col["susp_defl_rear"])),
+        "susp_travel_peak": max(np.abs(col["susp_defl_front"][start:]).max(), np.abs(col["susp_defl_rear"][start:]).max()),
+        "tyre_load_rms": max(rms(col["tyre_load_front"]), rms(col["tyre_load_rear"])),
+        "deflection_mid_peak": np.abs(col["deflection_mid"][start:]).max(),
+    }
+    for k, v in expect.items():
+        # the same exact-FOH recursion evaluated two ways: rounding differences only
+        assert row[k] == pytest.approx(v, rel=1e-9), k
+
+
+def test_spectral_and_time_sweeps_agree_within_3_percent(tmp_path):
+    """The two methods of the sweep describe the same road: 3 % is the issue's agreement target.
+
+    The time road is one pass over a periodic sum of harmonics at n_k = k / length, so its
+    mean square is the spectral integral sampled at df = V / length (no seed scatter beyond
+    the discarded start and the evaluated window not being a whole period); the measured
+    remainder (up to ~2 %, largest for accelerations at low speed) is the road generator's
+    linear interpolation between its dx = 0.05 m samples, which removes power near n_max.
+    """
+    pytest.importorskip("flexride_ros.solver.spectral")
+    common = f"""
+        {WHEELS}
+        parameters: {{suspension.front.damping: [1000, 4000]}}
+        metrics: [a_w, susp_travel_rms, tyre_load_rms]
+        """
+    t = parse_spec(textwrap.dedent(common + """
+        method: time
+        road: {classes: [C], speeds_mps: [10, 25], seeds: [1, 2], length_m: 1000}
+        time: {rate_hz: 1000, discard_s: 2}
+        """))
+    s = parse_spec(textwrap.dedent(common + """
+        method: spectral
+        road: {classes: [C], speeds_mps: [10, 25]}
+        """))
+    spectral = {(c.point["suspension.front.damping"], c.speed_mps): evaluate_case(c.task(s.metrics)) for c in s.cases}
+    for c in t.cases:
+        row = evaluate_case(c.task(t.metrics))
+        ref = spectral[(c.point["suspension.front.damping"], c.speed_mps)]
+        assert row["error"] is None and ref["error"] is None
+        for m in t.metrics:
+            assert row[m] == pytest.approx(ref[m], rel=0.03), (m, c.point, c.speed_mps, c.seed)
+
+
+# ------------------------------------------------------------------------------ runs and files
+
+
+def test_failing_cases_are_recorded_and_do_not_stop_the_sweep(tmp_path, capsys):
+    # wheels.front.mass 40 needs a tyre, a tyre needs a mass: two of the four combinations do not
+    # validate (recorded without running); (0, 0) validates but has no front tyre, so its
+    # rms:tyre_load_front fails while running; (40, 2e5) succeeds.
+    spec = write(tmp_path, """
+        method: time
+        fixed: {wheels.rear.mass: 40, wheels.rear.tyre_stiffness: 200000}
+        parameters:
+          wheels.front.mass: [40, 0]
+          wheels.front.tyre_stiffness: [200000, 0]
+        road: {classes: [C], speeds_mps: [20], seeds: [1], length_m: 120}
+        time: {rate_hz: 500, discard_s: 1}
+        metrics: [a_w, rms:tyre_load_front]
+        """)
+    out = tmp_path / "r.parquet"
+    rc, err = run_cli(capsys, spec, "--out", out, "--workers", "0", "--quiet")
+    assert rc == 0, err
+    assert "ran 4 cases (3 failed)" in err
+    t = pq.read_table(out).to_pydict()
+    by = {(m, k): i for i, (m, k) in enumerate(zip(t["wheels.front.mass"], t["wheels.front.tyre_stiffness"]))}
+    ok = by[(40.0, 200000.0)]
+    assert t["error"][ok] is None and t["a_w"][ok] > 0 and t["rms:tyre_load_front"][ok] > 0
+    assert "ParamsError" in t["error"][by[(40.0, 0.0)]] and "wheels.front.tyre_stiffness" in t["error"][by[(40.0, 0.0)]]
+    assert "ParamsError" in t["error"][by[(0.0, 200000.0)]] and "wheels.front.mass" in t["error"][by[(0.0, 200000.0)]]
+    bad = by[(0.0, 0.0)]
+    assert "has none of the outputs tyre_load_front" in t["error"][bad]
+    assert math.isnan(t["a_w"][bad]) and math.isnan(t["rms:tyre_load_front"][bad])
+
+
+def test_results_file_has_spec_versions_and_one_row_per_case(tmp_path, capsys):
+    spec = write(tmp_path, """
+        method: time
+        parameters: {suspension.front.damping: [1500, 2500]}
+        road: {classes: [B, C], speeds_mps: [20], seeds: [1], length_m: 120}
+        time: {rate_hz: 500, discard_s: 1}
+        metrics: [a_w, susp_travel_rms]
+        """)
+    out = tmp_path / "r.parquet"
+    rc, err = run_cli(capsys, spec, "--out", out, "--workers", "0", "--quiet")
+    assert rc == 0, err
+    table = pq.read_table(out)
+    meta = table.schema.metadata
+    assert meta[META_SPEC].decode() == spec.read_text()
+    versions = json.loads(meta[META_VERSIONS])
+    assert {"flexride_ros", "numpy", "scipy", "dask"} <= set(versions)
+    assert table.column("case_id").to_pylist() == list(load_spec(spec).case_ids)
+    assert table.column("road_class").to_pylist() == ["B", "C", "B", "C"]
+    assert not parts_dir(out).exists()
+    # rerun: everything skipped, the file unchanged
+    before = out.read_bytes()
+    rc, err = run_cli(capsys, spec, "--out", out, "--workers", "0", "--quiet")
+    assert rc == 0 and "4 of 4 cases already in" in err and "ran 0 cases" in err
+    assert out.read_bytes() == before
+    # another metric set into the same file is refused
+    spec2 = write(tmp_path, spec.read_text().replace("susp_travel_rms", "vdv"), "spec2.yaml")
+    rc, err = run_cli(capsys, spec2, "--out", out, "--workers", "0")
+    assert rc == 2 and "choose another --out" in err
+
+
+def test_resume_after_the_sweep_process_is_killed(tmp_path):
+    """SIGKILL mid-way keeps the finished parts; the rerun runs only the missing cases."""
+    spec = write(tmp_path, """
+        method: time
+        parameters:
+          suspension.front.damping: {min: 1000, max: 4000, num: 10}
+          suspension.rear.damping: {min: 1000, max: 4000, num: 4}
+        road: {classes: [C], speeds_mps: [20], seeds: [1], length_m: 1000}
+        time: {rate_hz: 500, discard_s: 1}
+        metrics: [a_w, susp_travel_rms]
+        """)
+    out = tmp_path / "r.parquet"
+    cmd = [str(ROOT / ".venv/bin/flexride"), "sweep", str(spec), "--out", str(out), "--workers", "0", "--quiet"]
+    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    deadline = time.monotonic() + 60
+    try:
+        while not (parts_dir(out).is_dir() and list(parts_dir(out).glob("*.parquet"))):
+            assert proc.poll() is None, f"the sweep ended before it could be interrupted: {proc.stderr.read()}"
+            assert time.monotonic() < deadline
+            time.sleep(0.02)
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=30)
+    first = read_results(out)
+    n_first = first.num_rows
+    assert 0 < n_first < 40
+    first_rows = {r["case_id"]: r for r in first.to_pylist()}
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert f"{n_first} of 40 cases already in" in r.stderr
+    final = pq.read_table(out)
+    ids = final.column("case_id").to_pylist()
+    assert sorted(ids) == sorted(load_spec(spec).case_ids) and len(set(ids)) == 40
+    assert not parts_dir(out).exists()
+    rows = final.to_pylist()
+    run_ids = {row["run_id"] for row in rows}
+    assert len(run_ids) == 2
+    for row in rows:
+        if row["case_id"] in first_rows:     # not recomputed: same run and the same timing
+            assert row == first_rows[row["case_id"]]
+        else:
+            assert row["run_id"] != next(iter(first_rows.values()))["run_id"]
+    assert sum(row["case_id"] not in first_rows for row in rows) == 40 - n_first
+
+
+def test_plot_pareto_and_heatmap(tmp_path, capsys):
+    spec = write(tmp_path, """
+        method: time
+        parameters:
+          suspension.front.damping: [1000, 3000]
+          suspension.rear.damping: [1000, 3000]
+        road: {classes: [C], speeds_mps: [20], seeds: [1], length_m: 120}
+        time: {rate_hz: 500, discard_s: 1}
+        metrics: [a_w, susp_travel_rms]
+        """)
+    out = tmp_path / "r.parquet"
+    rc, err = run_cli(capsys, spec, "--out", out, "--workers", "0", "--quiet", "--plot", tmp_path / "p.png")
+    assert rc == 0, err
+    assert (tmp_path / "p.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    heat = write(tmp_path, spec.read_text() + "plot: {kind: heatmap, x: suspension.front.damping, "
+                                              "y: suspension.rear.damping, metric: a_w}\n", "heat.yaml")
+    rc, err = run_cli(capsys, heat, "--out", out, "--workers", "0", "--quiet", "--plot", tmp_path / "h.png")
+    assert rc == 0, err
+    assert (tmp_path / "h.png").stat().st_size > 10_000
+
+
+def test_pareto_mask_against_brute_force():
+    from flexride_ros.sweep.plot import pareto_mask
+
+    rng = np.random.default_rng(3)
+    x, y = rng.random(200), rng.random(200)
+    x[5], y[7] = np.nan, np.nan
+    mask = pareto_mask(x, y)
+    for i in range(200):
+        ok = np.isfinite(x[i]) and np.isfinite(y[i])
+        dominated = np.any((x <= x[i]) & (y <= y[i]) & ((x < x[i]) | (y < y[i])))
+        assert mask[i] == (ok and not dominated), i
+
+
+def test_worked_example_spec_is_valid():
+    spec = load_spec(ROOT / "config" / "sweep.yaml")
+    assert len(spec.cases) == 96 and spec.method in ("spectral", "time")
+    assert {"a_w", "susp_travel_rms"} <= set(spec.metrics)
+
+
+def test_spec_error_names_file_line_and_key_directly():
+    with pytest.raises(SpecError, match=r"^<spec>:3: parameters\.vehicle\.mass\.max: bad range"):
+        parse_spec("method: time\nparameters:\n  vehicle.mass: {min: 5, max: 5, num: 2}\n")
