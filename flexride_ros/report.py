@@ -56,13 +56,6 @@ def _md_table(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
     return "\n".join(out)
 
 
-def _system_frequencies(model) -> np.ndarray:
-    import scipy.linalg
-
-    lam = scipy.linalg.eigh(model.system.M, model.system.K, eigvals_only=True)
-    return np.sort(1.0 / np.sqrt(lam))
-
-
 def _pct(a: float, b: float) -> str:
     return f"{(a - b) / b * 100:+.2f} %"
 
@@ -79,8 +72,7 @@ def build_report(params, out_dir, *, preset: str | None = "paper", quick: bool =
     """
     from tqdm import tqdm
 
-    from flexride_ros.solver.analytical import natural_frequencies as analytical_freqs
-    from flexride_ros.solver.fem import fem_frequencies
+    from flexride_ros.solver.frequencies import natural_frequencies
     from flexride_ros.solver.model import build_model
     from flexride_ros.solver.params import load_preset
     from flexride_ros.solver.analysis import paper_rigid_model
@@ -102,10 +94,10 @@ def build_report(params, out_dir, *, preset: str | None = "paper", quick: bool =
     flex_p = studies.flexible_counterpart(params)
     flex = build_model(flex_p)
     n_b = flex_p.model.flexible_modes
-    w_an = np.asarray(analytical_freqs(v, s, N_TABLE_MODES))
-    w_fem = np.asarray(fem_frequencies(v, s, el_ref, N_TABLE_MODES))
-    w_fem100 = np.asarray(fem_frequencies(v, s, 100, N_TABLE_MODES))
-    w_sys = _system_frequencies(flex)[:N_TABLE_MODES]
+    w_an = natural_frequencies(flex, "analytical", N_TABLE_MODES)
+    w_fem = natural_frequencies(flex, "fem", N_TABLE_MODES, elements=el_ref)
+    w_fem100 = natural_frequencies(flex, "fem", N_TABLE_MODES, elements=100)
+    w_sys = natural_frequencies(flex, "system")[:N_TABLE_MODES]
     is_paper = _same_vehicle(params, load_preset("paper"))
     fem_cols = [(f"FEM {el_ref} el. (rad/s)", w_fem)]
     if el_ref != 100:
@@ -125,8 +117,8 @@ def build_report(params, out_dir, *, preset: str | None = "paper", quick: bool =
                          "fem_100_rad_s": w_fem100.tolist(), "coupled_model_rad_s": w_sys.tolist()}
 
     rig = load_preset("rig")
-    r_an = np.asarray(analytical_freqs(rig.vehicle, rig.suspension, N_TABLE_MODES))
-    r_fem = np.asarray(fem_frequencies(rig.vehicle, rig.suspension, el_ref, N_TABLE_MODES))
+    r_an = natural_frequencies(rig, "analytical", N_TABLE_MODES)
+    r_fem = natural_frequencies(rig, "fem", N_TABLE_MODES, elements=el_ref)
     head2 = ["mode", "analytical (rad/s)", f"FEM {el_ref} el. (rad/s)", "paper analytical", "paper FEM",
              "experiment", "analytical vs experiment"]
     rows2 = [[i + 1, f"{r_an[i]:.3f}", f"{r_fem[i]:.3f}", f"{PAPER_TABLE2['analytical'][i]:.3f}",
@@ -136,8 +128,8 @@ def build_report(params, out_dir, *, preset: str | None = "paper", quick: bool =
 
     rig_ok = build_model(studies.rigid_counterpart(params))
     rig_paper = paper_rigid_model(params)
-    w_rig = _system_frequencies(rig_ok)
-    w_rigp = _system_frequencies(rig_paper)
+    w_rig = natural_frequencies(rig_ok, "system")
+    w_rigp = natural_frequencies(rig_paper, "system")
     J_cg, J_end = float(rig_ok.system.M[1, 1]), float(rig_paper.system.M[1, 1])
     rows3 = [["rigid, J about the CG (correct)", f"{J_cg:.2f}", f"{w_rig[0]:.4f}", f"{w_rig[1]:.4f}"],
              ["rigid, paper Table 3 J = m L²/3 (about the end)", f"{J_end:.2f}", f"{w_rigp[0]:.4f}", f"{w_rigp[1]:.4f}"],

@@ -32,6 +32,8 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from flexride_ros.solver.names import NamedColumns
+
 __all__ = [
     "Study",
     "StudyError",
@@ -137,8 +139,7 @@ def _simulate(params_or_model, u: np.ndarray, dt: float):
     from flexride_ros.solver.model import RideModel, build_model
 
     model = params_or_model if isinstance(params_or_model, RideModel) else build_model(params_or_model)
-    dm = discretize(model.system, model.outputs, dt)
-    res = simulate_batch(dm, u)
+    res = simulate_batch(discretize(model, dt), u)
     return tuple(res.names), tuple(res.units), np.asarray(res.outputs)
 
 
@@ -422,13 +423,12 @@ def frf_study(params, out_dir, *, omega_min: float = 1.0, omega_max: float | Non
     kw = dict(input=input, wheelbase_m=flex.wheelbase, speed_mps=speed)
     acc = _accel_output(flex)
     outs = ["bounce", "pitch", "deflection_mid", acc]
-    results = {"flexible": analysis.frf(flex.system, flex.outputs, omega, **kw),
-               "rigid": analysis.frf(rig.system, rig.outputs, omega, **kw)}
+    results = {"flexible": analysis.frf(flex, omega, **kw), "rigid": analysis.frf(rig, omega, **kw)}
     if paper:
         results["paper_per_mode"] = analysis.paper_per_mode_frf(flexible_counterpart(params), omega,
                                                                 int(paper_modes), **kw)
         prig = analysis.paper_rigid_model(params)
-        results["paper_rigid"] = analysis.frf(prig.system, prig.outputs, omega, **kw)
+        results["paper_rigid"] = analysis.frf(prig, omega, **kw)
     labels = _model_labels(params, int(paper_modes))
     cols: dict[str, np.ndarray] = {"omega_rad_s": omega, "f_hz": omega / (2 * np.pi)}
     summary: dict[str, Any] = {"input": input, "speed_mps": speed,
@@ -514,15 +514,23 @@ def fem_check(params, u: np.ndarray, dt: float, elements: int = 60):
     """Time response of the full FEM beam (same end springs/dampers): ``(names, y)``.
 
     Outputs ``bounce, pitch, deflection_mid`` (:func:`fem.fem_output_map`)."""
-    from flexride_ros.solver.fem import fem_output_map, fem_system
-    from flexride_ros.solver.model import RideModel  # noqa: F401  (documentation)
     from flexride_ros.solver.batch import simulate_batch
     from flexride_ros.solver.discrete import discretize
+    from flexride_ros.solver.fem import fem_output_map, fem_system
 
     sysm = fem_system(params.vehicle, params.suspension, int(elements))
     outm = fem_output_map(params.vehicle, int(elements))
-    res = simulate_batch(discretize(sysm, outm, dt), u)
+    res = simulate_batch(discretize((sysm, outm), dt), u)
     return tuple(res.names), np.asarray(res.outputs)
+
+
+@dataclass(frozen=True, eq=False)
+class _Run(NamedColumns):
+    """One model's time response in a comparison: ``run["bounce"]`` is a column of ``y``."""
+
+    names: tuple[str, ...]
+    y: np.ndarray
+    _values_field = "y"
 
 
 def compare_study(params, excitation: str, out_dir, *, dt: float = 1e-3, duration: float | None = None,
@@ -585,7 +593,7 @@ def compare_study(params, excitation: str, out_dir, *, dt: float = 1e-3, duratio
     keys = ["flexible", "rigid"] + (["paper_per_mode", "paper_rigid"] if paper else [])
     if fem_elements:
         keys.append("fem")
-    ys: dict[str, tuple[tuple[str, ...], np.ndarray]] = {}
+    ys: dict[str, _Run] = {}
     summary: dict[str, Any] = {"excitation": excitation, "duration_s": T, "dt_s": dt}
     N = int(round(T / dt)) + 1
     t = np.arange(N) * dt
@@ -596,28 +604,28 @@ def compare_study(params, excitation: str, out_dir, *, dt: float = 1e-3, duratio
             summary.update(input=inp, speed_mps=V)
             for key in keys:
                 if key == "flexible":
-                    r = analysis.impulse_response(flex.system, flex.outputs, T, dt, **kw)
-                    ys[key] = (r.output_names, np.asarray(r.y))
+                    r = analysis.impulse_response(flex, T, dt, **kw)
+                    ys[key] = _Run(r.output_names, np.asarray(r.y))
                 elif key == "rigid":
-                    r = analysis.impulse_response(rig.system, rig.outputs, T, dt, **kw)
-                    ys[key] = (r.output_names, np.asarray(r.y))
+                    r = analysis.impulse_response(rig, T, dt, **kw)
+                    ys[key] = _Run(r.output_names, np.asarray(r.y))
                 elif key == "paper_per_mode":
                     acc_y = None
                     for sub, om in analysis.paper_per_mode_systems(pflex, int(paper_modes)):
-                        r = analysis.impulse_response(sub, om, T, dt, **kw)
+                        r = analysis.impulse_response((sub, om), T, dt, **kw)
                         acc_y = np.asarray(r.y) if acc_y is None else acc_y + r.y
-                    ys[key] = (r.output_names, acc_y)
+                    ys[key] = _Run(r.output_names, acc_y)
                 elif key == "paper_rigid":
                     m = analysis.paper_rigid_model(params)
-                    r = analysis.impulse_response(m.system, m.outputs, T, dt, **kw)
-                    ys[key] = (r.output_names, np.asarray(r.y))
+                    r = analysis.impulse_response(m, T, dt, **kw)
+                    ys[key] = _Run(r.output_names, np.asarray(r.y))
                 elif key == "fem":
                     from flexride_ros.solver.fem import fem_output_map, fem_system
 
                     sysm = fem_system(params.vehicle, params.suspension, int(fem_elements))
                     om = fem_output_map(params.vehicle, int(fem_elements))
-                    r = analysis.impulse_response(sysm, om, T, dt, **kw)
-                    ys[key] = (r.output_names, np.asarray(r.y))
+                    r = analysis.impulse_response((sysm, om), T, dt, **kw)
+                    ys[key] = _Run(r.output_names, np.asarray(r.y))
                 bar.update()
             t = np.asarray(r.t)
         else:
@@ -636,12 +644,12 @@ def compare_study(params, excitation: str, out_dir, *, dt: float = 1e-3, duratio
                     names, _, y = _simulate(analysis.paper_rigid_model(params), u, dt)
                 else:
                     names, y = fem_check(params, u, dt, int(fem_elements))
-                ys[key] = (tuple(names), y)
+                ys[key] = _Run(tuple(names), y)
                 bar.update()
 
     def col(key: str, o: str) -> np.ndarray | None:
-        names, y = ys[key]
-        return y[:, names.index(o)] if o in names else None
+        run = ys[key]
+        return run[o] if o in run else None
 
     # ---- key numbers
     for key in keys:
@@ -663,11 +671,11 @@ def compare_study(params, excitation: str, out_dir, *, dt: float = 1e-3, duratio
         if t[-1] - n_per * 2 * np.pi / omega < L / V:
             raise StudyError("the sine run is too short for a steady state after the rear delay")
         for key in keys:
-            names, y = ys[key]
-            amp, _ph, _off, _res = analysis.fit_sinusoid(t[sel], y[sel], omega)
+            run = ys[key]
+            amp, _ph, _off, _res = analysis.fit_sinusoid(t[sel], run.y[sel], omega)
             for o in ("bounce", "pitch", "deflection_mid"):
-                if o in names:
-                    summary[f"{key}_{o}_amplitude"] = float(amp[names.index(o)])
+                if o in run:
+                    summary[f"{key}_{o}_amplitude"] = float(amp[run.index(o)])
     if excitation == "iso8608":
         fs = 1.0 / dt
         for key in ("flexible", "rigid", "paper_rigid", "paper_per_mode"):

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from flexride_ros.solver.analytical import natural_frequencies
+from flexride_ros.solver.analytical import beam_frequencies as natural_frequencies
 from flexride_ros.solver.batch import simulate_batch
 from flexride_ros.solver.chassis import chassis_fem, chassis_free_modes, mass_properties
 from flexride_ros.solver.discrete import discretize

@@ -33,13 +33,13 @@ CASES = {"paper": PAPER, "rig": RIG, "asym": ASYM, "soft": SOFT, "stiff": STIFF}
 # --- reference values (model.md §5) ------------------------------------------
 
 def test_paper_vehicle_reference_frequencies():
-    w = an.natural_frequencies(*PAPER, 4)
+    w = an.beam_frequencies(*PAPER, 4)
     ref = np.array([10.48375, 18.25535, 243.8931, 670.1126])
     np.testing.assert_allclose(w, ref, rtol=1e-5)
 
 
 def test_rig_reference_frequencies():
-    w = an.natural_frequencies(*RIG, 4)
+    w = an.beam_frequencies(*RIG, 4)
     ref = np.array([66.8821, 185.5271, 310.9963, 549.700])
     np.testing.assert_allclose(w, ref, rtol=1e-5)
 
@@ -51,7 +51,7 @@ def test_analytical_matches_fem_400_elements(case):
     """First 6 modes within 1e-5. Hermite FEM converges as h^4 (measured error at 400
     elements ~1e-8 for these modes), so the tolerance is not the FEM's error."""
     v, s = CASES[case]
-    wa = an.natural_frequencies(v, s, 6)
+    wa = an.beam_frequencies(v, s, 6)
     wf = fem.fem_frequencies(v, s, 400, 6)
     np.testing.assert_allclose(wa, wf, rtol=1e-5)
 
@@ -61,7 +61,7 @@ def test_twelve_roots_distinct_ascending_and_match_fem(case):
     """12 roots: none missed or duplicated. Tolerance 1e-6: the FEM error of mode 12
     at 400 elements is ~3e-8 (h^4 convergence, checked against 200 elements below)."""
     v, s = CASES[case]
-    wa = an.natural_frequencies(v, s, 12)
+    wa = an.beam_frequencies(v, s, 12)
     assert np.all(np.diff(wa) > 1e-6 * wa[1:])
     wf400 = fem.fem_frequencies(v, s, 400, 12)
     wf200 = fem.fem_frequencies(v, s, 200, 12)
@@ -76,8 +76,8 @@ def test_near_symmetric_matches_symmetric_split():
     infinitesimally asymmetric beam takes the general 4x4 path: same roots."""
     v, s = RIG
     s2 = Suspension(front=s.front, rear=Corner(s.rear.stiffness * (1 + 1e-10), 0.0))
-    w_sym = an.natural_frequencies(v, s, 12)
-    w_gen = an.natural_frequencies(v, s2, 12)
+    w_sym = an.beam_frequencies(v, s, 12)
+    w_gen = an.beam_frequencies(v, s2, 12)
     np.testing.assert_allclose(w_sym, w_gen, rtol=1e-9)
     assert {md.parity for md in an.mode_shapes(v, s, 12)} == {1, -1}
     assert {md.parity for md in an.mode_shapes(v, s2, 12)} == {0}
@@ -86,7 +86,7 @@ def test_near_symmetric_matches_symmetric_split():
 def test_rigid_beam_limit():
     """EI -> infinity: the two rigid-like modes become the rigid half car with J = m L^2/12."""
     v, s = STIFF
-    w = an.natural_frequencies(v, s, 3)
+    w = an.beam_frequencies(v, s, 3)
     L = v.length
     wr = rigid_frequencies(v.mass, v.mass * L**2 / 12, L / 2, L / 2, s.front.stiffness, s.rear.stiffness)
     # the correction is O((w_rigid / w_bending)^2) ~ 1e-10 here
@@ -158,11 +158,11 @@ def test_chordless_integrals_quadrature_and_fem():
 
 def test_bad_input_raises_naming_parameter():
     with pytest.raises(ValueError, match="vehicle.area_moment"):
-        an.natural_frequencies(Vehicle(area_moment=-1.0), Suspension(), 4)
+        an.beam_frequencies(Vehicle(area_moment=-1.0), Suspension(), 4)
     with pytest.raises(ValueError, match="suspension.rear.stiffness"):
-        an.natural_frequencies(Vehicle(), Suspension(rear=Corner(0.0, 0.0)), 4)
+        an.beam_frequencies(Vehicle(), Suspension(rear=Corner(0.0, 0.0)), 4)
     with pytest.raises(ValueError, match="count"):
-        an.natural_frequencies(Vehicle(), Suspension(), 0)
+        an.beam_frequencies(Vehicle(), Suspension(), 0)
     with pytest.raises(ValueError, match="elements"):
         fem.fem_frequencies(Vehicle(), Suspension(), 0, 4)
 

@@ -108,7 +108,7 @@ def test_coupled_frequencies_converge_to_free_frequencies(p):
     for n in (1, 2, 4, 8, 16):
         md = build_model(dataclasses.replace(p, model=ModelOptions(flexible_modes=n)))
         w = undamped_frequencies(md.system)
-        wa = an.natural_frequencies(p.vehicle, p.suspension, n + 2)
+        wa = an.beam_frequencies(p.vehicle, p.suspension, n + 2)
         np.testing.assert_allclose(w[2:], wa[2:], rtol=1e-9)
         err = w[:2] / wa[:2] - 1
         assert np.all(err > -1e-12)
@@ -329,7 +329,7 @@ def test_augmented_basis_reproduces_first_free_modes(p, n):
     md = build_model(dataclasses.replace(p, model=ModelOptions(flexible_modes=n, basis="augmented")))
     assert md.system.n_dof == n + 4
     w = undamped_frequencies(md.system)
-    wa = an.natural_frequencies(p.vehicle, p.suspension, n + 2)
+    wa = an.beam_frequencies(p.vehicle, p.suspension, n + 2)
     np.testing.assert_allclose(w[:n + 2], wa, rtol=1e-9)
     assert np.all(w[n + 2:] > wa[-1])       # the two extra Ritz values lie above
 

@@ -313,18 +313,6 @@ def test_batch_out_buffer():
         simulate_batch(dm, u, out=np.zeros((100, 7)))
 
 
-def test_bench_smoke(capsys):
-    """The benchmark runs end to end on a tiny N and its lsim cross-check agrees."""
-    from flexride_ros.solver import bench
-    rows = bench.run_benchmark(steps=2000, modes=(2,), repeats=1, lsim_steps=1000,
-                               stepper_block=500, stepper_repeats=1, dlsim_steps=1000)
-    assert rows[0].lsim_maxrel < 1e-9
-    assert rows[0].stepper_us > 0 and rows[0].batch_rate("modal") > 0
-    assert bench.main(["--steps", "2000", "--lsim-steps", "1000", "--repeats", "1", "--modes", "2"]) == 0
-    out = capsys.readouterr().out
-    assert "batch/lsim" in out and "scaled linearly" in out
-
-
 from hypothesis import given, settings, strategies as st_
 
 

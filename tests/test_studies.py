@@ -263,7 +263,7 @@ def _table_rows(md: str, title: str) -> list[list[str]]:
 
 
 def test_report_tables_agree_with_analytical(tmp_path):
-    from flexride_ros.solver.analytical import natural_frequencies
+    from flexride_ros.solver.analytical import beam_frequencies as natural_frequencies
     from flexride_ros.solver.params import load_preset
 
     flexride("report", "--preset", "paper", "--out", tmp_path, "--quick")

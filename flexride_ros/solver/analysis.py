@@ -19,7 +19,11 @@ Correct physics (default)
 * :func:`sine_response` -- a time-domain run of the discretized model (exact FOH) under a
   road sine, with the steady-state amplitude and phase of every output from a least-squares
   sinusoid fit over the last whole periods.
-* :func:`natural_frequencies` -- undamped natural frequencies (rad/s).
+* :func:`natural_frequencies` -- undamped natural frequencies (rad/s), from :mod:`.frequencies`.
+
+Every entry point takes the model first: a ``RideModel``, a ``(system, outputs)`` pair, or
+``system, outputs`` as two arguments (the older spelling). Results name their output columns
+(``result["bounce"]``, ``result.get("pitch")``, :class:`.names.NamedColumns`).
 
 The paper's method (reproduces its ERRORS, not physics)
 -------------------------------------------------------
@@ -44,9 +48,13 @@ from typing import Literal, Sequence
 import numpy as np
 import scipy.linalg
 
+from .batch import simulate_batch
 from .discrete import DiscreteModel, discretize
+from .frequencies import natural_frequencies
+from .model import build_model
+from .names import NamedColumns
 from .params import RideParams
-from .system import OutputMap, SecondOrderSystem
+from .system import OutputMap, SecondOrderSystem, accepts_model, model_parts
 
 __all__ = [
     "FrfResult",
@@ -134,24 +142,12 @@ def _check_outputs(system: SecondOrderSystem, outputs: OutputMap) -> None:
             f"system has {system.n_dof} / {system.n_inputs}")
 
 
-class _NamedOutputs:
-    """Mixin: column access by output name (``result['bounce']``)."""
-
-    output_names: tuple[str, ...]
-
-    def index(self, name: str) -> int:
-        try:
-            return self.output_names.index(name)
-        except ValueError:
-            raise KeyError(f"unknown output {name!r}; known: {', '.join(self.output_names)}") from None
-
-
 # ---------------------------------------------------------------------------
 # frequency response
 
 
 @dataclass(frozen=True, eq=False)
-class FrfResult(_NamedOutputs):
+class FrfResult(NamedColumns):
     """Frequency response of the outputs to one road input.
 
     Attributes
@@ -172,9 +168,8 @@ class FrfResult(_NamedOutputs):
     input: str
     delay_s: float
 
-    def __getitem__(self, name: str) -> np.ndarray:
-        """``H`` of output ``name``: (n_omega,) complex."""
-        return self.H[:, self.index(name)]
+    _names_field = "output_names"
+    _values_field = "H"      # result["bounce"]: (n_omega,) complex
 
     @property
     def magnitude(self) -> np.ndarray:
@@ -187,19 +182,20 @@ class FrfResult(_NamedOutputs):
         return np.angle(self.H)
 
 
-def frf(system: SecondOrderSystem, outputs: OutputMap, omega_rad_s, *,
-        input: InputSel = "front", wheelbase_m: float | None = None,
+@accepts_model
+def frf(model, omega_rad_s, *, input: InputSel = "front", wheelbase_m: float | None = None,
         speed_mps: float | None = None) -> FrfResult:
     """Frequency response ``H(jw)`` of all outputs, computed directly (no time stepping).
 
     Parameters
     ----------
-    system, outputs : the model (``RideModel.system``, ``RideModel.outputs``).
+    model : a ``RideModel`` or ``(system, outputs)`` (``frf(system, outputs, omega)`` works too).
     omega_rad_s : angular frequencies (rad/s), any shape (flattened), >= 0.
     input : ``'front'``, ``'rear'`` or ``'both'`` (road, per metre), or the name of another
         input column of ``system`` such as ``'force_front'`` (``actuators.enabled``; per newton).
     wheelbase_m, speed_mps : for ``'both'``, the rear input is the front one delayed by
         ``tau = wheelbase_m / speed_mps``; without ``speed_mps`` both wheels move in phase.
+        ``wheelbase_m`` defaults to ``model.wheelbase`` for a ``RideModel``.
 
     Returns
     -------
@@ -210,6 +206,9 @@ def frf(system: SecondOrderSystem, outputs: OutputMap, omega_rad_s, *,
     One batched ``np.linalg.solve`` over the stack of dynamic stiffness matrices
     ``K - w^2 M + j w C``. Raises ``numpy.linalg.LinAlgError`` at an undamped resonance.
     """
+    system, outputs = model_parts(model)
+    if wheelbase_m is None:
+        wheelbase_m = getattr(model, "wheelbase", None)
     _check_outputs(system, outputs)
     w = np.asarray(omega_rad_s, dtype=float).ravel()
     if not np.all(np.isfinite(w)):
@@ -237,7 +236,7 @@ def frf(system: SecondOrderSystem, outputs: OutputMap, omega_rad_s, *,
 
 
 @dataclass(frozen=True, eq=False)
-class ImpulseResult(_NamedOutputs):
+class ImpulseResult(NamedColumns):
     """Exact response to a unit road impulse ``u_j = delta(t - t_j)`` (1 m s), sampled.
 
     The response is ``y(t) = y_reg(t) + sum_j [direct[:, j] delta(t - t_j)
@@ -273,8 +272,8 @@ class ImpulseResult(_NamedOutputs):
     delay_s: float
     dt: float
 
-    def __getitem__(self, name: str) -> np.ndarray:
-        return self.y[:, self.index(name)]
+    _names_field = "output_names"
+    _values_field = "y"
 
 
 def _propagate(Phi: np.ndarray, z0: np.ndarray, n: int) -> np.ndarray:
@@ -287,9 +286,9 @@ def _propagate(Phi: np.ndarray, z0: np.ndarray, n: int) -> np.ndarray:
     return Z[:n]
 
 
-def impulse_response(system: SecondOrderSystem, outputs: OutputMap, duration_s: float,
-                     dt: float, *, input: InputSel = "front", wheelbase_m: float | None = None,
-                     speed_mps: float | None = None) -> ImpulseResult:
+@accepts_model
+def impulse_response(model, duration_s: float, dt: float, *, input: InputSel = "front",
+                     wheelbase_m: float | None = None, speed_mps: float | None = None) -> ImpulseResult:
     """Exact (sampled) response of all outputs to a unit road impulse.
 
     Method: with the shifted state ``z~ = z - B1 u`` of :mod:`.discrete`, a Dirac
@@ -302,10 +301,14 @@ def impulse_response(system: SecondOrderSystem, outputs: OutputMap, duration_s: 
 
     Parameters
     ----------
+    model : a ``RideModel`` or ``(system, outputs)`` (or ``system, outputs`` as two arguments).
     duration_s : record length T (s); samples ``t_k = k dt``, ``k = 0 .. round(T/dt)``.
     dt : sample time (s).
     input, wheelbase_m, speed_mps : as in :func:`frf`.
     """
+    system, outputs = model_parts(model)
+    if wheelbase_m is None:
+        wheelbase_m = getattr(model, "wheelbase", None)
     _check_two_inputs(system)
     _check_outputs(system, outputs)
     tau = _delay(input, wheelbase_m, speed_mps)
@@ -361,7 +364,7 @@ def fit_sinusoid(t, y, omega_rad_s: float) -> tuple[np.ndarray, np.ndarray, np.n
 
 
 @dataclass(frozen=True, eq=False)
-class SineResult(_NamedOutputs):
+class SineResult(NamedColumns):
     """Response to a road sine and its fitted steady state.
 
     Attributes
@@ -391,8 +394,8 @@ class SineResult(_NamedOutputs):
     n_periods: int
     dt: float
 
-    def __getitem__(self, name: str) -> np.ndarray:
-        return self.y[:, self.index(name)]
+    _names_field = "output_names"
+    _values_field = "y"
 
     @property
     def gain(self) -> np.ndarray:
@@ -416,12 +419,11 @@ def _sine_road(t: np.ndarray, amplitude: float, w: float, input: str, tau: float
 
 def _simulate(dm: DiscreteModel, u: np.ndarray) -> np.ndarray:
     """Outputs (N, ny) of the discretized model for the road u (N, 2), batch convention."""
-    from .batch import simulate_batch
     return np.asarray(simulate_batch(dm, u).outputs)
 
 
-def sine_response(system: SecondOrderSystem, outputs: OutputMap, amplitude_m: float,
-                  omega_rad_s: float, duration_s: float, dt: float, *,
+@accepts_model
+def sine_response(model, amplitude_m: float, omega_rad_s: float, duration_s: float, dt: float, *,
                   input: InputSel = "front", wheelbase_m: float | None = None,
                   speed_mps: float | None = None, n_periods: int = 4) -> SineResult:
     """Time response to a road sine with the discretized model, and its steady state.
@@ -435,6 +437,7 @@ def sine_response(system: SecondOrderSystem, outputs: OutputMap, amplitude_m: fl
 
     Parameters
     ----------
+    model : a ``RideModel`` or ``(system, outputs)`` (or ``system, outputs`` as two arguments).
     amplitude_m : road amplitude A (m).  omega_rad_s : w (rad/s) > 0.
     duration_s : length (s); must leave ``n_periods`` periods after the last input starts.
         The transient must have decayed by then (check ``fit_residual``).
@@ -450,6 +453,9 @@ def sine_response(system: SecondOrderSystem, outputs: OutputMap, amplitude_m: fl
     feed-through nearly cancels the state part at low frequency). Use :func:`frf` for exact
     steady-state gains; this function is the time-domain cross-check.
     """
+    system, outputs = model_parts(model)
+    if wheelbase_m is None:
+        wheelbase_m = getattr(model, "wheelbase", None)
     _check_two_inputs(system)
     w = float(omega_rad_s)
     if not (math.isfinite(w) and w > 0):
@@ -476,56 +482,6 @@ def sine_response(system: SecondOrderSystem, outputs: OutputMap, amplitude_m: fl
     return SineResult(t=t, u=u, y=y, output_names=outputs.names, output_units=outputs.units,
                       omega=w, amplitude_in=A, amplitude=amp, phase_rad=ph, offset=off,
                       fit_residual=res, input=input, delay_s=tau, n_periods=n_periods, dt=dm.dt)
-
-
-# ---------------------------------------------------------------------------
-# natural frequencies
-
-
-def _system_frequencies(system: SecondOrderSystem) -> np.ndarray:
-    """Undamped natural frequencies (rad/s) of ``(K, M)``, ascending.
-
-    Solved as ``eigh(M, K)`` (eigenvalues ``1/w^2``): robust when ``K`` spans many orders of
-    magnitude (stiff bending vs soft suspension, model.md §6). ``K`` must be positive definite
-    (true whenever both springs are nonzero).
-    """
-    lam = scipy.linalg.eigh(system.M, system.K, eigvals_only=True)
-    return np.sort(1.0 / np.sqrt(lam))
-
-
-def natural_frequencies(model, method: Literal["system", "analytical", "fem"] = "system",
-                        count: int | None = None, *, elements: int = 200) -> np.ndarray:
-    """Undamped natural frequencies (rad/s, ascending) of a ``RideModel``.
-
-    method
-        ``'system'``: of the model's own coupled ``(K, M)`` (all ``n_dof`` of them);
-        ``'analytical'``: roots of the characteristic determinant (:mod:`.analytical`), or
-        the closed form of :func:`.rigid.rigid_frequencies` for a rigid model;
-        ``'fem'``: the Hermite FEM beam (:mod:`.fem`) with ``elements`` elements.
-    count
-        how many (default: ``model.system.n_dof``, i.e. 2 rigid-like + the bending modes).
-    """
-    n = model.system.n_dof if count is None else int(count)
-    if method == "system":
-        return _system_frequencies(model.system)[:n]
-    p = model.params
-    rigid = p.model.type == "rigid"
-    if method == "analytical":
-        if rigid:
-            from .rigid import rigid_frequencies
-            v, s = p.vehicle, p.suspension
-            J = v.mass * v.length ** 2 / 12 if v.pitch_inertia is None else float(v.pitch_inertia)
-            cg = v.length / 2 if v.cg_position is None else float(v.cg_position)
-            return rigid_frequencies(v.mass, J, cg, v.length - cg, s.front.stiffness,
-                                     s.rear.stiffness)[:n]
-        from . import analytical
-        return np.asarray(analytical.natural_frequencies(p.vehicle, p.suspension, n))
-    if method == "fem":
-        if rigid:
-            raise ValueError("method='fem' describes the flexible beam; the model is rigid")
-        from . import fem
-        return np.asarray(fem.fem_frequencies(p.vehicle, p.suspension, int(elements), n))
-    raise ValueError(f"method must be 'system', 'analytical' or 'fem', got {method!r}")
 
 
 # ---------------------------------------------------------------------------
@@ -566,7 +522,6 @@ def paper_per_mode_systems(params: RideParams, n_modes: int = 4
     "the first four modes" (two rigid-like + two bending); it sums one system per mode,
     and the rigid motion it multiplies is the same either way (each system reproduces it).
     """
-    from .model import build_model
     model = build_model(_flexible_params(params, n_modes))
     sysm, outm = model.system, model.outputs
     n_b = sysm.n_dof - 2
@@ -576,7 +531,7 @@ def paper_per_mode_systems(params: RideParams, n_modes: int = 4
 
 
 @dataclass(frozen=True, eq=False)
-class PaperPerModeResult(_NamedOutputs):
+class PaperPerModeResult(NamedColumns):
     """PAPER'S ERROR, not physics: summed outputs of the per-mode 3-DOF systems.
 
     Attributes
@@ -593,8 +548,8 @@ class PaperPerModeResult(_NamedOutputs):
     output_names: tuple[str, ...]
     output_units: tuple[str, ...]
 
-    def __getitem__(self, name: str) -> np.ndarray:
-        return self.y[:, self.index(name)]
+    _names_field = "output_names"
+    _values_field = "y"
 
 
 def paper_per_mode_response(params: RideParams, u, dt: float, n_modes: int = 4
@@ -658,5 +613,4 @@ def paper_rigid_params(params: RideParams) -> RideParams:
 
 def paper_rigid_model(params: RideParams):
     """REPRODUCES THE PAPER'S ERROR: ``build_model(paper_rigid_params(params))``."""
-    from .model import build_model
     return build_model(paper_rigid_params(params))

@@ -38,49 +38,19 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import brentq
 
+from .beam import MAX_MODES, ChordlessBasis, beam_key, check_count, gauss_legendre, spring_beam_eig
 from .params import Suspension, Vehicle
 
 __all__ = [
     "BeamMode",
     "ChordlessBasis",
     "characteristic_determinant",
-    "natural_frequencies",
+    "beam_frequencies",
     "mode_shapes",
     "chordless_basis",
     "gauss_legendre",
     "MAX_MODES",
 ]
-
-MAX_MODES = 40  # beyond this the scan grid and quadrature have not been validated
-
-# ---------------------------------------------------------------------------
-# parameter checks
-
-
-def _positive(value: float, name: str) -> float:
-    v = float(value)
-    if not np.isfinite(v) or v <= 0.0:
-        raise ValueError(f"{name} must be a positive finite number, got {value!r}")
-    return v
-
-
-def _beam_key(vehicle: Vehicle, suspension: Suspension) -> tuple[float, float, float, float, float]:
-    """(m, L, EI, k1, k2) after validation; the only numbers the free modes depend on."""
-    m = _positive(vehicle.mass, "vehicle.mass")
-    L = _positive(vehicle.length, "vehicle.length")
-    E = _positive(vehicle.youngs_modulus, "vehicle.youngs_modulus")
-    I = _positive(vehicle.area_moment, "vehicle.area_moment")
-    _positive(vehicle.density, "vehicle.density")
-    k1 = _positive(suspension.front.stiffness, "suspension.front.stiffness")
-    k2 = _positive(suspension.rear.stiffness, "suspension.rear.stiffness")
-    return m, L, E * I, k1, k2
-
-
-def _check_count(count: int, name: str = "count") -> int:
-    if isinstance(count, bool) or int(count) != count or not 1 <= int(count) <= MAX_MODES:
-        raise ValueError(f"{name} must be an integer in 1..{MAX_MODES}, got {count!r}")
-    return int(count)
-
 
 # ---------------------------------------------------------------------------
 # basis functions and the boundary matrix
@@ -175,10 +145,8 @@ def _roots_in(grid: np.ndarray, f) -> list[float]:
 
 def _fem_lambdas(m: float, L: float, EI: float, k1: float, k2: float, count: int) -> np.ndarray:
     """Coarse FEM eigenvalues lam = k L (upper bounds of the exact ones)."""
-    from .fem import _fem_frequencies_raw  # local import: fem imports this module
-
     elements = max(24, 4 * count)
-    w = _fem_frequencies_raw(m, L, EI, k1, k2, elements, count + 1)
+    w = spring_beam_eig(m, L, EI, k1, k2, elements, count + 1)[0]
     return L * (m / L * w**2 / EI) ** 0.25
 
 
@@ -217,17 +185,6 @@ def _det_of(lam: float, beta1: float, beta2: float, end: str) -> float:
 
 # ---------------------------------------------------------------------------
 # modes
-
-
-def gauss_legendre(a: float, b: float, panels: int, order: int = 20) -> tuple[np.ndarray, np.ndarray]:
-    """Composite Gauss-Legendre nodes and weights on [a, b] (``panels`` equal panels)."""
-    t, w = np.polynomial.legendre.leggauss(order)
-    edges = np.linspace(a, b, panels + 1)
-    half = 0.5 * np.diff(edges)
-    mid = 0.5 * (edges[1:] + edges[:-1])
-    x = (mid[:, None] + half[:, None] * t[None, :]).ravel()
-    wt = (half[:, None] * w[None, :]).ravel()
-    return x, wt
 
 
 @dataclass(frozen=True)
@@ -305,51 +262,21 @@ def mode_shapes(vehicle: Vehicle, suspension: Suspension, count: int) -> tuple[B
     Modes 1-2 are the rigid-like (bounce/pitch) ones, 3.. are bending modes.
     Results are cached on (m, L, E I, k1, k2, count).
     """
-    return _modes_cached(*_beam_key(vehicle, suspension), _check_count(count))
+    return _modes_cached(*beam_key(vehicle, suspension), check_count(count))
 
 
-def natural_frequencies(vehicle: Vehicle, suspension: Suspension, count: int) -> np.ndarray:
-    """First ``count`` undamped natural frequencies (rad/s, ascending) of the free problem."""
+def beam_frequencies(vehicle: Vehicle, suspension: Suspension, count: int) -> np.ndarray:
+    """First ``count`` undamped natural frequencies (rad/s, ascending) of the uniform beam on
+    its end springs (the roots of the characteristic determinant).
+
+    For the frequencies of a built model, by any method, use
+    :func:`flexride_ros.solver.frequencies.natural_frequencies`.
+    """
     return np.array([md.omega for md in mode_shapes(vehicle, suspension, count)])
 
 
 # ---------------------------------------------------------------------------
 # chordless modal basis used by the coupled model
-
-
-@dataclass(frozen=True)
-class ChordlessBasis:
-    """A basis of chordless bending shapes ``V_i`` (``V_i(0) = V_i(L) = 0``) and its integrals.
-
-    The model (model.md §3) needs, for i, j = 1..n::
-
-        int_v[i]     = int_0^L V_i dx          (m)
-        int_xv[i]    = int_0^L x V_i dx        (m^2)
-        int_vv[i,j]  = int_0^L V_i V_j dx      (m)
-        int_ddvv[i,j]= int_0^L V_i'' V_j'' dx  (1/m^3)
-
-    ``V_i`` are dimensionless (see the normalization of the source), so the
-    modal coordinates ``eta_i`` are in metres. ``evaluate(x)`` returns the
-    (len(x), n) matrix ``V_j(x_i)``. ``omegas`` are the free-mode frequencies
-    the shapes come from (rad/s), for information.
-    """
-
-    length: float
-    int_v: np.ndarray
-    int_xv: np.ndarray
-    int_vv: np.ndarray
-    int_ddvv: np.ndarray
-    omegas: np.ndarray
-    _shapes: object  # callable x -> (len(x), n)
-    source: str = "analytical"
-
-    def evaluate(self, x) -> np.ndarray:
-        x = np.atleast_1d(np.asarray(x, dtype=float))
-        return np.asarray(self._shapes(x)).reshape(len(x), len(self.int_v))
-
-    @property
-    def n(self) -> int:
-        return len(self.int_v)
 
 
 @functools.lru_cache(maxsize=64)
@@ -378,7 +305,7 @@ def _chordless_cached(m, L, EI, k1, k2, n, augmented=False) -> ChordlessBasis:
     def shapes(xq: np.ndarray) -> np.ndarray:
         return np.stack([md.v(xq) for md in modes], axis=1) * scale
 
-    return ChordlessBasis(length=L, _shapes=shapes, source="augmented" if augmented else "analytical",
+    return ChordlessBasis(length=L, shape_function=shapes, source="augmented" if augmented else "analytical",
                           **arrays)
 
 
@@ -395,5 +322,5 @@ def chordless_basis(vehicle: Vehicle, suspension: Suspension, n: int, augmented:
     Integrals by composite 20-point Gauss-Legendre (one panel per ~3 rad of
     ``k x``), accurate to ~1e-13 relative. Cached on (m, L, E I, k1, k2, n).
     """
-    return _chordless_cached(*_beam_key(vehicle, suspension), _check_count(n, "model.flexible_modes"),
+    return _chordless_cached(*beam_key(vehicle, suspension), check_count(n, "model.flexible_modes"),
                              bool(augmented))

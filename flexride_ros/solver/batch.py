@@ -27,9 +27,8 @@ Methods (``method=``):
 Long runs are processed in chunks of ``chunk`` samples, so temporaries stay at
 ``O(chunk * n_state)``; only the result (N, ny) is allocated in full (or passed as ``out``).
 Products along the time axis are issued in BLAS-single-threaded blocks (see
-``_BLAS_BLOCK_MNK``).  Measured (``python -m flexride_ros.solver.bench``, 3.6e6 steps, ride
-model with 2 bending modes): modal ~6.6e6 steps/s, blocked ~1.7e6, dlsim ~1.6e5,
-scipy.signal.lsim ~2e5 -> ``"auto"`` prefers modal.
+``_BLAS_BLOCK_MNK``). ``"auto"`` prefers modal because it is the fastest of the methods on
+the ride models (docs/measurements.md, "Batch method"; ``make bench``).
 """
 from __future__ import annotations
 
@@ -42,6 +41,7 @@ import scipy.linalg
 import scipy.signal
 
 from .discrete import DiscreteModel
+from .names import NamedColumns, names_summary
 
 __all__ = ["BatchResult", "simulate_batch", "modal_decomposition", "METHODS"]
 
@@ -49,7 +49,7 @@ METHODS = ("auto", "modal", "blocked", "dlsim")
 
 
 @dataclass(frozen=True, eq=False)
-class BatchResult:
+class BatchResult(NamedColumns):
     """Result of :func:`simulate_batch`.
 
     Attributes
@@ -71,18 +71,27 @@ class BatchResult:
     final_input: np.ndarray
     method: str
 
-    def index(self, name: str) -> int:
-        try:
-            return self.names.index(name)
-        except ValueError:
-            raise KeyError(f"unknown output {name!r}; known: {', '.join(self.names)}") from None
+    # index(name), get(name) / result[name] -> the column (a view, shape (N,)): NamedColumns
 
-    def get(self, name: str) -> np.ndarray:
-        """Column of output ``name`` (a view, shape (N,))."""
-        return self.outputs[:, self.index(name)]
+    def __repr__(self) -> str:
+        n = len(self.time)
+        span = f", t={self.time[0]:g}..{self.time[-1]:g} s" if n else ""
+        return (f"BatchResult(samples={n}, outputs={names_summary(self.names)}, dt={self.dt:g} s{span}, "
+                f"method={self.method})")
 
-    def __getitem__(self, name: str) -> np.ndarray:
-        return self.get(name)
+    def to_pandas(self):
+        """The outputs as a ``pandas.DataFrame``: one column per output, indexed by ``time_s``.
+
+        The frame copies the data (pandas owns it); units are in ``frame.attrs["units"]``
+        (name -> SI unit). Needs pandas (``pip install pandas``).
+        """
+        import pandas as pd
+
+        frame = pd.DataFrame(np.array(self.outputs), columns=list(self.names),
+                             index=pd.Index(np.array(self.time), name="time_s"))
+        frame.attrs["units"] = dict(zip(self.names, self.units))
+        frame.attrs["dt_s"] = self.dt
+        return frame
 
 
 @dataclass(frozen=True, eq=False)
@@ -146,20 +155,19 @@ def _check_u(dm: DiscreteModel, u) -> np.ndarray:
 # transposed work buffer XT = [s_k; u_k; u_{k-1}] (columns k0..k1-1, rows nz + 2m), with the
 # real stacked state s_k (z~_k = R s_k), and yields (k0, k1).  XT is preallocated once by the
 # caller; rows are contiguous, so the lfilter outputs are written without strides.  Other
-# large temporaries are preallocated once per run as well: freshly allocated (page-faulted)
-# arrays were measured to cost more than the arithmetic here.
+# large temporaries are preallocated once per run as well: first-touch page faults of fresh
+# arrays cost more than the arithmetic (docs/measurements.md, "Batch buffers").
 
 def _chunks(N: int, chunk: int) -> Iterator[tuple[int, int]]:
     for k0 in range(1, N, chunk):
         yield k0, min(N, k0 + chunk)
 
 
-# BLAS threading: OpenBLAS splits a GEMM over threads once m*n*k exceeds a threshold (~2.6e5
-# real, less for complex).  On a small machine shared with other processes (this one: 2 cores,
-# ROS nodes, tests) the threaded tall-skinny GEMM was measured 10-100x SLOWER and erratic
-# (threads spinning for a busy core) against single-threaded.  Products along the long time
-# axis are therefore issued in blocks kept well under the threshold (m*n*k <= 2^16, complex
-# counted 4x), which OpenBLAS runs on the calling thread; Python overhead ~1 us per block.
+# BLAS threading: OpenBLAS splits a GEMM over threads once m*n*k exceeds a threshold. On a
+# small machine shared with other processes the threaded tall-skinny GEMM is much slower and
+# erratic (docs/measurements.md, "Batch BLAS blocks"). Products along the long time axis are
+# therefore issued in blocks kept well under the threshold (m*n*k <= 2^16, complex counted
+# 4x), which OpenBLAS runs on the calling thread.
 _BLAS_BLOCK_MNK = 1 << 16
 
 
@@ -298,7 +306,7 @@ def simulate_batch(dm: DiscreteModel, u, z0=None, *, t0: float = 0.0,
     cond_limit : largest accepted ``cond(V)`` for ``"modal"`` (``"auto"`` falls back to
         ``"blocked"``, explicit ``"modal"`` raises ValueError).
     out : optional preallocated C-contiguous float64 (N, ny) array for the outputs (reused
-        across runs it saves the page faults of a fresh large array: ~0.2 s per GB here).
+        across runs it saves the first-touch page faults of a fresh large array).
 
     Returns
     -------

@@ -3,7 +3,7 @@
 Geometry (SI, x from the front end, 0 <= x <= L = ``vehicle.length``): the front
 spring-damper acts at ``x1 = suspension.front.position``, the rear one at
 ``x2 = L - suspension.rear.position`` (wheelbase ``d = x2 - x1``). The beam is a
-Hermite FEM model (:func:`.fem.beam_matrices_nodes`) on a mesh with nodes at the
+Hermite FEM model (:func:`.beam.beam_matrices_nodes`) on a mesh with nodes at the
 ends, the attachments, the segment ends and the lumped masses; elements take the
 ``chassis.segment_*`` properties of their segment (or the uniform ``vehicle`` beam).
 Lumped masses add ``m`` to their node's displacement and ``J`` to its rotation.
@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from .fem import beam_matrices_nodes, hermite_matrix_nodes
+from .beam import beam_matrices_nodes, hermite_matrix_nodes
 from .params import RideParams
 
 __all__ = ["ChassisFEM", "FemModalBasis", "chassis_fem", "chassis_free_modes", "chassis_basis",

@@ -34,7 +34,9 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from .system import OutputMap, SecondOrderSystem
+from .continuous import continuous_state_space, output_equations
+from .names import NamedIndex, names_summary
+from .system import OutputMap, SecondOrderSystem, accepts_model, model_parts
 
 __all__ = ["DiscreteModel", "discretize", "continuous_state_space"]
 
@@ -46,32 +48,8 @@ def _ro(a: np.ndarray) -> np.ndarray:
     return arr
 
 
-def continuous_state_space(system: SecondOrderSystem) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(A, B0, B1)`` of ``z' = A z + B0 u + B1 u'`` with ``z = [q, q']``.
-
-    Raises ValueError if the mass matrix ``M`` is singular or ill-conditioned.
-    """
-    n, m = system.n_dof, system.n_inputs
-    M = system.M
-    if not np.isfinite(np.linalg.cond(M)) or np.linalg.cond(M) > 1e14:
-        raise ValueError(f"system.M is singular or ill-conditioned (cond = {np.linalg.cond(M):.3g})")
-    # One factorization for all the M^-1 products.
-    lu = scipy.linalg.lu_factor(M)
-    MiK, MiC, MiKin, MiCin = (scipy.linalg.lu_solve(lu, X)
-                              for X in (system.K, system.C, system.K_in, system.C_in))
-    A = np.zeros((2 * n, 2 * n))
-    A[:n, n:] = np.eye(n)
-    A[n:, :n] = -MiK
-    A[n:, n:] = -MiC
-    B0 = np.zeros((2 * n, m))
-    B0[n:] = MiKin
-    B1 = np.zeros((2 * n, m))
-    B1[n:] = MiCin
-    return A, B0, B1
-
-
 @dataclass(frozen=True, eq=False)
-class DiscreteModel:
+class DiscreteModel(NamedIndex):
     """Exact FOH discretization of a second-order system with its outputs.
 
     Shifted state ``z~ = z - B1 u`` (``z = [q, q']``, physical).  One step::
@@ -107,6 +85,12 @@ class DiscreteModel:
     system: SecondOrderSystem
     outputs: OutputMap
 
+    _names_field = "output_names"
+
+    def __repr__(self) -> str:
+        return (f"DiscreteModel(dt={self.dt:g} s, states={self.n_state}, "
+                f"inputs=[{', '.join(self.input_names)}], outputs={names_summary(self.output_names)})")
+
     # ---- sizes and names -------------------------------------------------------------
     @property
     def n_state(self) -> int:
@@ -138,10 +122,6 @@ class DiscreteModel:
         """``q`` names then ``<q>_dot`` names."""
         d = self.system.dof_names
         return tuple(d) + tuple(f"{x}_dot" for x in d)
-
-    def index(self, name: str) -> int:
-        """Column of output ``name`` (KeyError naming the known outputs)."""
-        return self.outputs.index(name)
 
     # ---- input / state checking ------------------------------------------------------
     def check_input(self, u, name: str = "u") -> np.ndarray:
@@ -225,11 +205,14 @@ def _check_dt(dt) -> float:
     return val
 
 
-def discretize(system: SecondOrderSystem, outputs: OutputMap, dt: float) -> DiscreteModel:
-    """Exact FOH discretization of ``system`` and ``outputs`` with sample time ``dt`` (s).
+@accepts_model
+def discretize(model, dt: float) -> DiscreteModel:
+    """Exact FOH discretization of ``model`` with sample time ``dt`` (s).
 
-    Exact for any road that is linear between samples and stable for any ``dt``
-    (no ODE solver; one matrix exponential).  See the module docstring for the equations.
+    ``model``: a ``RideModel`` or a ``(system, outputs)`` pair; ``discretize(system, outputs,
+    dt)`` is accepted too (``RideModel.discretize(dt)`` is the same call). Exact for any road
+    that is linear between samples and stable for any ``dt`` (no ODE solver; one matrix
+    exponential). See the module docstring for the equations.
 
     Raises
     ------
@@ -237,21 +220,14 @@ def discretize(system: SecondOrderSystem, outputs: OutputMap, dt: float) -> Disc
         ``dt`` not positive and finite; ``outputs`` sizes not matching ``system``;
         singular mass matrix.
     TypeError
-        ``system`` / ``outputs`` of the wrong type.
+        ``model`` neither a RideModel nor a (SecondOrderSystem, OutputMap) pair.
     """
-    if not isinstance(system, SecondOrderSystem):
-        raise TypeError(f"system must be a SecondOrderSystem, got {type(system).__name__}")
-    if not isinstance(outputs, OutputMap):
-        raise TypeError(f"outputs must be an OutputMap, got {type(outputs).__name__}")
+    system, outputs = model_parts(model)
     dt = _check_dt(dt)
     n, m = system.n_dof, system.n_inputs
-    if outputs.Cq.shape[1] != n:
-        raise ValueError(f"outputs has {outputs.Cq.shape[1]} coordinate columns, system has {n} dofs")
-    if outputs.Du.shape[1] != m:
-        raise ValueError(f"outputs has {outputs.Du.shape[1]} input columns, system has {m} inputs")
-
-    A, B0, B1 = continuous_state_space(system)
-    B = B0 + A @ B1
+    cf = output_equations(system, outputs)
+    A, B1 = cf.A, cf.B1
+    B = cf.B0 + A @ B1
     nz = 2 * n
 
     # Augmented FOH exponential, time scaled by dt: with tau = s/dt in [0, 1],
@@ -266,15 +242,10 @@ def discretize(system: SecondOrderSystem, outputs: OutputMap, dt: float) -> Disc
     Gw = E[:nz, nz + m:]      # response to the ramp (u_{k+1} - u_k) tau
     G0 = Gu - Gw
     G1 = Gw
-
-    # Outputs: eliminate q'' with the equation of motion (rows of A, B0, B1 for q'').
-    Cz = np.hstack([outputs.Cq, outputs.Cv]) + outputs.Ca @ A[n:]
-    D = outputs.Du + outputs.Ca @ B0[n:]
-    Dd = outputs.Ddu + outputs.Ca @ B1[n:]
-    Ds = D + Cz @ B1
+    Ds = cf.D + cf.Cz @ B1
 
     return DiscreteModel(
         dt=dt, Phi=_ro(Phi), G0=_ro(G0), G1=_ro(G1), B1=_ro(B1),
-        Cz=_ro(Cz), D=_ro(D), Ds=_ro(Ds), Dd=_ro(Dd), A=_ro(A), B=_ro(B),
+        Cz=_ro(cf.Cz), D=_ro(cf.D), Ds=_ro(Ds), Dd=_ro(cf.Dd), A=_ro(A), B=_ro(B),
         system=system, outputs=outputs,
     )

@@ -53,8 +53,11 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg
 
-from .analytical import ChordlessBasis, chordless_basis, natural_frequencies
+from .analytical import beam_frequencies, chordless_basis
+from .beam import ChordlessBasis
+from .discrete import DiscreteModel, discretize
 from .fem import fem_chordless_basis
+from .names import names_summary
 
 #: Bending bases: chordless analytical bending modes, the same plus the chordless parts
 #: of the two rigid-like modes (exact first n+2 free modes), or FEM bending modes.
@@ -89,6 +92,16 @@ class RideModel:
     basis: ChordlessBasis | None = field(default=None, repr=False)
     length: float | None = None                  # m, beam length (None: = wheelbase, springs at the ends)
     front_position: float = 0.0                  # m from the front end: front spring attachment x1
+
+    def __repr__(self) -> str:
+        kind = "rigid" if self.is_rigid else f"flexible, basis {self.basis.source}"
+        return (f"RideModel({kind}: dof={names_summary(self.system.dof_names)}, "
+                f"inputs=[{', '.join(self.system.input_names)}], outputs={names_summary(self.outputs.names)}, "
+                f"wheelbase={self.wheelbase:g} m)")
+
+    def discretize(self, dt: float) -> DiscreteModel:
+        """Exact FOH discretization with sample time ``dt`` (s): ``discretize(self, dt)``."""
+        return discretize(self, dt)
 
     @property
     def is_rigid(self) -> bool:
@@ -361,9 +374,8 @@ def rigid_like_frequency_error(params: RideParams, system: SecondOrderSystem) ->
     The plain chordless bending basis cannot represent the bending content of the two
     rigid-like modes; when the suspension is stiff against the beam this error is large.
     """
-    exact = natural_frequencies(params.vehicle, params.suspension, 2)
-    w = np.sort(1.0 / np.sqrt(scipy.linalg.eigh(system.M, system.K, eigvals_only=True)))[:2]
-    return w / exact - 1.0
+    exact = beam_frequencies(params.vehicle, params.suspension, 2)
+    return system.undamped_frequencies()[:2] / exact - 1.0
 
 
 def _warn_if_rigid_like_modes_missed(params: RideParams, system: SecondOrderSystem) -> None:
@@ -482,8 +494,7 @@ def build_model(params: RideParams) -> RideModel:
         x1 = basis.fem.x_front           # the mesh node (the same point to 1e-9 L)
         x2 = basis.fem.x_rear
         if params.model.basis != "augmented":
-            err = np.sort(1.0 / np.sqrt(scipy.linalg.eigh(system.M, system.K, eigvals_only=True)))[:2] \
-                / basis.exact_omegas[:2] - 1.0
+            err = system.undamped_frequencies()[:2] / basis.exact_omegas[:2] - 1.0
             if np.max(np.abs(err)) > RIGID_LIKE_WARN_REL:
                 warnings.warn(
                     f"general chassis with model.flexible_modes = {params.model.flexible_modes} misses the "

@@ -13,6 +13,9 @@ CSV
     ``#`` starts a comment anywhere on a line. Road files need the columns
     ``time, front, rear`` in any order; further columns are allowed and ignored.
     Line numbers in error messages are 1-based physical lines of the file.
+    UTF-8, a leading byte-order mark ignored. Cells are ASCII decimal numbers
+    (``nan``/``inf`` parse, and road files refuse them as non-finite); ``1_0`` is
+    non-numeric.
 NPZ
     ``numpy.savez`` archive with 1-D float arrays ``time, front, rear``
     (road files) or any equal-length 1-D arrays (result tables).
@@ -39,9 +42,11 @@ import os
 import stat
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Mapping
+from typing import Callable, ClassVar, Mapping
 
 import numpy as np
+
+from .names import NamedColumns
 
 __all__ = [
     "RoadFileError",
@@ -66,18 +71,26 @@ class RoadFileError(ValueError):
 
 
 @dataclass(frozen=True)
-class RoadTable:
+class RoadTable(NamedColumns):
     """Time-domain road input.
 
     Attributes:
         time: (N,) s, strictly increasing, N >= 2.
         front: (N,) m, road elevation under the front spring.
         rear: (N,) m, road elevation under the rear spring.
+
+    ``table["front"]`` / ``table.get(name)`` also give the columns by name (``ROAD_COLUMNS``).
     """
 
     time: np.ndarray
     front: np.ndarray
     rear: np.ndarray
+
+    names: ClassVar[tuple[str, ...]] = ROAD_COLUMNS
+    _name_kind = "road column"
+
+    def _column(self, i: int) -> np.ndarray:
+        return getattr(self, ROAD_COLUMNS[i])
 
     @property
     def u(self) -> np.ndarray:
@@ -108,6 +121,15 @@ def _check_file(path: Path) -> None:
 # ---------------------------------------------------------------- CSV parsing
 
 
+def _csv_float(cell: str) -> float:
+    """One CSV number: ``float()`` syntax (decimal, exponent, nan/inf) without the two
+    Python extensions no CSV writer means: digit-group underscores (``1_0`` would read
+    as 10) and non-ASCII digits (``'\u0661\u0662'`` would read as 12)."""
+    if "_" in cell or not cell.isascii():
+        raise ValueError(cell)
+    return float(cell)
+
+
 def _parse_csv(path: Path) -> tuple[list[str], np.ndarray, np.ndarray]:
     """Parse a numeric CSV with a header.
 
@@ -118,7 +140,7 @@ def _parse_csv(path: Path) -> tuple[list[str], np.ndarray, np.ndarray]:
     """
     _check_file(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        text = path.read_text(encoding="utf-8-sig")   # a leading UTF-8 BOM is not the header
     except FileNotFoundError:
         raise RoadFileError(f"{path}: file not found") from None
     except (OSError, UnicodeDecodeError) as exc:
@@ -151,7 +173,7 @@ def _parse_csv(path: Path) -> tuple[list[str], np.ndarray, np.ndarray]:
         row = []
         for col, (name, cell) in enumerate(zip(names, fields), start=1):
             try:
-                row.append(float(cell))
+                row.append(_csv_float(cell))
             except ValueError:
                 raise RoadFileError(
                     f"{path}: line {lineno}, column {col} ({name}): non-numeric value {cell!r}"

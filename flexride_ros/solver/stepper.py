@@ -15,11 +15,12 @@ from __future__ import annotations
 import numpy as np
 
 from .discrete import DiscreteModel
+from .names import NamedIndex, unknown_name
 
 __all__ = ["Stepper"]
 
 
-class Stepper:
+class Stepper(NamedIndex):
     """Steps a :class:`DiscreteModel` in real time.
 
     Parameters
@@ -34,6 +35,8 @@ class Stepper:
     :meth:`step` and :meth:`step_inputs` return a view into an internal buffer that is
     **overwritten by the next call** (and replaced by :meth:`set_model`); copy it to keep it.
     """
+
+    _names_field = "output_names"     # index(name): position in the step() output
 
     def __init__(self, dm: DiscreteModel, u0=None, z0=None, t0: float = 0.0) -> None:
         if not isinstance(dm, DiscreteModel):
@@ -177,7 +180,7 @@ class Stepper:
         try:
             return float(self._y[self._index[name]])
         except KeyError:
-            raise KeyError(f"unknown output {name!r}; known: {', '.join(self.output_names)}") from None
+            raise unknown_name(name, self.output_names) from None
 
     @property
     def state(self) -> np.ndarray:

@@ -9,14 +9,24 @@ and a set of linear outputs::
 
     y = Cq q + Cv q' + Ca q'' + Du u + Ddu u'
 
-The accelerations ``q''`` are eliminated with the equation of motion when the
-system is discretized (:mod:`flexride_ros.solver.discrete`).
+The accelerations ``q''`` are eliminated with the equation of motion in one place,
+:func:`.continuous.output_equations` (used by the discretization and the state-space export).
+
+Every analysis entry point takes the model as its first argument: a ``RideModel``, a
+``(system, outputs)`` pair, or -- the older spelling, still accepted -- ``system`` and
+``outputs`` as two positional arguments (:func:`accepts_model`, :func:`model_parts`).
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.linalg
+
+from .names import NamedIndex, names_summary
+
+__all__ = ["SecondOrderSystem", "OutputMap", "model_parts", "accepts_model"]
 
 
 def _frozen(a, shape_name: str, ndim: int = 2) -> np.ndarray:
@@ -67,6 +77,10 @@ class SecondOrderSystem:
         object.__setattr__(self, "dof_names", tuple(self.dof_names))
         object.__setattr__(self, "input_names", tuple(self.input_names))
 
+    def __repr__(self) -> str:
+        return (f"SecondOrderSystem(dof={names_summary(self.dof_names)}, "
+                f"inputs=[{', '.join(self.input_names)}])")
+
     @property
     def n_dof(self) -> int:
         return self.M.shape[0]
@@ -75,16 +89,27 @@ class SecondOrderSystem:
     def n_inputs(self) -> int:
         return len(self.input_names)
 
+    def undamped_frequencies(self) -> np.ndarray:
+        """All undamped natural frequencies (rad/s, ascending) of ``K psi = w^2 M psi``.
+
+        Solved as the inverse pencil ``eigh(M, K)`` (eigenvalues ``1/w^2``): robust when ``K``
+        spans many orders of magnitude (stiff bending vs soft suspension, model.md §6).
+        ``K`` must be positive definite (true whenever every spring is non-zero).
+        """
+        lam = scipy.linalg.eigh(self.M, self.K, eigvals_only=True)
+        return np.sort(1.0 / np.sqrt(lam))
+
     def static_displacement(self, u) -> np.ndarray:
         """Static equilibrium ``q = K^-1 K_in u`` for a constant input ``u`` (m)."""
         return np.linalg.solve(self.K, self.K_in @ np.asarray(u, dtype=float))
 
 
 @dataclass(frozen=True)
-class OutputMap:
+class OutputMap(NamedIndex):
     """Linear outputs ``y = Cq q + Cv q' + Ca q'' + Du u + Ddu u'``.
 
-    One row per entry of ``names``; ``units`` gives each output's SI unit.
+    One row per entry of ``names``; ``units`` gives each output's SI unit;
+    ``index(name)`` the row of an output (KeyError listing the known ones).
     """
 
     names: tuple[str, ...]
@@ -111,12 +136,8 @@ class OutputMap:
         object.__setattr__(self, "names", tuple(self.names))
         object.__setattr__(self, "units", tuple(self.units))
 
-    def index(self, name: str) -> int:
-        """Row of output ``name``; raises KeyError naming the known outputs."""
-        try:
-            return self.names.index(name)
-        except ValueError:
-            raise KeyError(f"unknown output {name!r}; known: {', '.join(self.names)}") from None
+    def __repr__(self) -> str:
+        return f"OutputMap(outputs={names_summary(self.names)}, dof={self.Cq.shape[1]}, inputs={self.Du.shape[1]})"
 
     def select(self, names) -> "OutputMap":
         """A new map holding only the outputs ``names``, in that order."""
@@ -127,3 +148,41 @@ class OutputMap:
             Du=self.Du[rows], Ddu=self.Ddu[rows],
             units=tuple(self.units[r] for r in rows),
         )
+
+
+def model_parts(model) -> tuple[SecondOrderSystem, OutputMap]:
+    """``(system, outputs)`` of a ``RideModel`` (anything with ``.system`` and ``.outputs``) or
+    of a ``(SecondOrderSystem, OutputMap)`` pair; ``TypeError`` otherwise."""
+    if isinstance(model, tuple) and len(model) == 2:
+        system, outputs = model
+    else:
+        system, outputs = getattr(model, "system", None), getattr(model, "outputs", None)
+    if not isinstance(system, SecondOrderSystem) or not isinstance(outputs, OutputMap):
+        raise TypeError("expected a RideModel or a (SecondOrderSystem, OutputMap) pair as the system, got "
+                        f"{type(model).__name__}")
+    return system, outputs
+
+
+def accepts_model(func):
+    """Decorator for ``func(model, ...)``: also accept the older ``func(system, outputs, ...)``.
+
+    A :class:`SecondOrderSystem` first argument (or ``system=`` / ``outputs=`` keywords) is
+    folded into the pair ``(system, outputs)`` before ``func`` sees it; ``func`` then calls
+    :func:`model_parts`.
+    """
+    @functools.wraps(func)
+    def wrapper(*args, **kwargs):
+        if "system" in kwargs:
+            if args:
+                raise TypeError(f"{func.__name__}: system= given together with a positional model")
+            args = ((kwargs.pop("system"), kwargs.pop("outputs", None)),)
+        elif len(args) >= 2 and (isinstance(args[0], SecondOrderSystem) or isinstance(args[1], OutputMap)):
+            args = ((args[0], args[1]),) + args[2:]      # model_parts checks both types
+        elif args and isinstance(args[0], SecondOrderSystem):
+            if "outputs" in kwargs:
+                args = ((args[0], kwargs.pop("outputs")),)
+            else:
+                raise TypeError(f"{func.__name__}(system, outputs, ...): the OutputMap is missing")
+        return func(*args, **kwargs)
+
+    return wrapper

@@ -1,7 +1,8 @@
 """Solver benchmark: real-time stepper, vectorized batch run, and scipy.signal.lsim.
 
-``python -m flexride_ros.solver.bench [--steps N] [--quick] [--modes 2 6]`` (the CLI wires
-``flexride bench`` to :func:`main`).  For each number of bending modes it measures, on the
+``python -m bench.solver [--steps N] [--quick] [--modes 2 6]`` from the repository root
+(``make bench``; a measurement tool, not installed).  For each number of bending modes it
+measures, on the
 ride model (``model.build_model``, paper vehicle, dt = 1 ms) and a random road (front and
 rear, rear delayed by wheelbase / speed):
 
@@ -29,9 +30,11 @@ from typing import Sequence
 import numpy as np
 import scipy.signal
 
-from .batch import simulate_batch
-from .discrete import DiscreteModel, discretize
-from .stepper import Stepper
+from flexride_ros.solver.batch import modal_decomposition, simulate_batch
+from flexride_ros.solver.discrete import DiscreteModel
+from flexride_ros.solver.model import build_model
+from flexride_ros.solver.params import ModelOptions, RideParams
+from flexride_ros.solver.stepper import Stepper
 
 __all__ = ["BenchRow", "run_benchmark", "main", "ride_discrete_model"]
 
@@ -61,28 +64,10 @@ class BenchRow:
 
 
 def ride_discrete_model(modes: int, dt: float = DT) -> tuple[DiscreteModel, float, str]:
-    """Discrete ride model with ``modes`` bending modes; returns (dm, wheelbase, source).
-
-    Uses ``model.build_model(RideParams(...))``; if the physics module cannot be imported, a
-    random stable stand-in of the same size (``source`` says which).
-    """
-    try:
-        from .model import build_model
-        from .params import ModelOptions, RideParams
-    except ImportError:           # pragma: no cover - only before model.py exists
-        from .system import OutputMap, SecondOrderSystem
-        n, ny, rng = modes + 2, 23 + modes, np.random.default_rng(0)
-        X = rng.normal(size=(n, n))
-        M = X @ X.T + n * np.eye(n)
-        X = rng.normal(size=(n, n))
-        K = (X @ X.T + n * np.eye(n)) * 1e4
-        s = SecondOrderSystem(M, 0.01 * K, K, rng.normal(size=(n, 2)) * 1e4,
-                              rng.normal(size=(n, 2)) * 1e2, tuple(f"q{i}" for i in range(n)))
-        o = OutputMap(tuple(f"y{i}" for i in range(ny)), *(rng.normal(size=(ny, c)) for c in (n, n, n, 2, 2)),
-                      units=("-",) * ny)
-        return discretize(s, o, dt), 4.25, "random stand-in (model.py missing)"
+    """Discrete ride model with ``modes`` bending modes (``build_model(RideParams(...))``, the
+    paper vehicle); returns (dm, wheelbase, source)."""
     rm = build_model(RideParams(model=ModelOptions(flexible_modes=modes)))
-    return discretize(rm.system, rm.outputs, dt), float(rm.wheelbase), "build_model(RideParams)"
+    return rm.discretize(dt), float(rm.wheelbase), "build_model(RideParams)"
 
 
 def random_road(N: int, dt: float, wheelbase: float, seed: int = 0) -> np.ndarray:
@@ -168,7 +153,6 @@ def run_benchmark(steps: int = 3_600_000, modes: Sequence[int] = (2, 6), repeats
         scale = np.abs(y_l).max(axis=0)
         scale[scale == 0] = 1.0
         maxrel = float((np.abs(y_b - y_l).max(axis=0) / scale).max())
-        from .batch import modal_decomposition
         rows.append(BenchRow(nm, dm.n_state, dm.n_outputs, source, steps, us, batch_s, nl,
                              lsim_s, maxrel, modal_decomposition(dm.Phi).cond, repeats))
     return rows
@@ -213,15 +197,39 @@ def format_table(rows: list[BenchRow]) -> str:
     return "\n".join(lines)
 
 
+def blas_blocks(rows: int = 3_600_000, k: int = 14, c: int = 27, repeats: int = 3) -> str:
+    """The design decision behind ``batch._BLAS_BLOCK_MNK``: the output GEMM of a batch run
+    ``(rows, k) @ (k, c)`` as ONE numpy call (OpenBLAS may thread it) against row blocks of
+    ``m*n*k <= 2^16`` (single-threaded in OpenBLAS), best of ``repeats``, in the same run."""
+    rng = np.random.default_rng(0)
+    X = rng.normal(size=(rows, k))
+    G = rng.normal(size=(k, c))
+    out = np.empty((rows, c))
+    step = max(32, (1 << 16) // (k * c))
+
+    def blocked():
+        for i in range(0, rows, step):
+            np.matmul(X[i:i + step], G, out=out[i:i + step])
+
+    one = _time(lambda: np.matmul(X, G, out=out), repeats)
+    blk = _time(blocked, repeats)
+    return (f"output GEMM ({rows} x {k}) @ ({k} x {c}): one call {one * 1e3:.1f} ms, "
+            f"row blocks of {step} {blk * 1e3:.1f} ms, ratio one/blocked {one / blk:.2f}")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="flexride bench", description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m bench.solver", description=__doc__.split("\n\n")[0])
     ap.add_argument("--steps", type=int, default=3_600_000, help="batch length N (default 3.6e6 = 1 h at 1 kHz)")
     ap.add_argument("--quick", action="store_true", help="N = 100000 and fewer repeats (seconds)")
     ap.add_argument("--modes", type=int, nargs="+", default=[2, 6], help="bending modes (default 2 6)")
     ap.add_argument("--repeats", type=int, default=None, help="batch and lsim repeats (best of)")
     ap.add_argument("--lsim-steps", type=int, default=None, help="lsim prefix length (default 200000)")
+    ap.add_argument("--blas", action="store_true", help="only the BLAS block-size measurement (one GEMM vs blocks)")
     ap.add_argument("-v", "--verbose", action="store_true")
     args = ap.parse_args(argv)
+    if args.blas:
+        print(blas_blocks(rows=min(args.steps, 3_600_000), repeats=args.repeats or 3))
+        return 0
     steps = 100_000 if args.quick and args.steps == 3_600_000 else args.steps
     repeats = args.repeats or (2 if args.quick else 3)
     lsim_steps = args.lsim_steps or (20_000 if args.quick else 200_000)
