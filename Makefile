@@ -28,8 +28,9 @@ test: setup
 test-solver: setup
 	$(VPY) -m pytest -q tests -m "not ros"
 
+# Solver benchmark (stepper us/step, batch steps/s against scipy lsim): bench/solver.py.
 bench: setup
-	$(VPY) -m flexride_ros.cli bench
+	$(VPY) -m bench.solver $(ARGS)
 
 # Real-time node benchmark (on-time %, CPU %) and the long soak (1 h): measurement tools in
 # bench/; options through ARGS, e.g. `make bench-node ARGS="--duration 30"`.

@@ -68,36 +68,18 @@ def _progress(total: int, desc: str):
 # ------------------------------------------------------------------------------- modes
 
 def natural_frequencies(params, count: int, method: str = "analytical", elements: int = 400) -> np.ndarray:
-    """Natural frequencies (rad/s, ascending) of ``params`` by ``method``.
+    """Natural frequencies (rad/s, ascending) of ``params`` by ``method``:
+    :func:`flexride_ros.solver.frequencies.natural_frequencies` with the options' names in its errors."""
+    from flexride_ros.solver.frequencies import natural_frequencies as solver_frequencies
 
-    ``analytical``: the characteristic determinant (flexible) or the closed form (rigid);
-    ``fem``: the Hermite-beam FEM with ``elements`` elements; ``system``: the eigenvalues of
-    the coupled modal system actually simulated (``model.flexible_modes`` bending modes).
-    """
     if count < 1:
         raise CliError(f"--count must be >= 1, got {count}")
     if elements < 2:
         raise CliError(f"--elements must be >= 2, got {elements}")
-    rigid = params.model.type == "rigid"
-    if method == "system" or (rigid and method == "analytical"):
-        import scipy.linalg
-
-        from flexride_ros.solver.model import build_model
-
-        system = build_model(params).system
-        omega = np.sqrt(np.abs(scipy.linalg.eigh(system.K, system.M, eigvals_only=True)))
-        if count > len(omega):
-            raise CliError(f"--count {count}: the {params.model.type} model has only {len(omega)} modes")
-        return np.sort(omega)[:count]
-    if rigid:
-        raise CliError("--method fem needs a flexible model (model.type is rigid)")
-    if method == "fem":
-        from flexride_ros.solver.fem import fem_frequencies
-
-        return np.asarray(fem_frequencies(params.vehicle, params.suspension, elements, count))
-    from flexride_ros.solver.analytical import natural_frequencies as analytical_frequencies
-
-    return np.asarray(analytical_frequencies(params.vehicle, params.suspension, count))
+    try:
+        return solver_frequencies(params, method, count, elements=elements)
+    except ValueError as exc:
+        raise CliError(f"--method {method}: {exc}") from None
 
 
 def cmd_modes(args: argparse.Namespace) -> int:
@@ -229,12 +211,6 @@ def cmd_run(args: argparse.Namespace) -> int:
     return sim_main(["flexride-sim", *ros_args]) or 0
 
 
-def cmd_bench(args: argparse.Namespace, rest: Sequence[str]) -> int:
-    from flexride_ros.solver.bench import main as bench_main
-
-    return bench_main(list(rest)) or 0
-
-
 def cmd_skyhook(args: argparse.Namespace, rest: Sequence[str]) -> int:
     from flexride_ros.ros.skyhook_node import main as skyhook_main
 
@@ -282,7 +258,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out-dir", default="runs", help="where runs/<stamp>.mcap and .rrd go (default runs)")
     p.add_argument("--params", metavar="FILE", help="ROS 2 params file for the node")
     p.set_defaults(func=cmd_run)
-    p = sub.add_parser("bench", help="solver benchmark (stepper, batch, lsim baseline)", add_help=False)
     p = sub.add_parser("skyhook", help="run the ROS 2 skyhook controller node (accepts --ros-args ...)",
                        add_help=False)
 
@@ -312,7 +287,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
     # pass-through commands hand everything after their name to their own parser
-    passthrough = {"sim": cmd_sim, "bench": cmd_bench, "skyhook": cmd_skyhook}
+    passthrough = {"sim": cmd_sim, "skyhook": cmd_skyhook}
     if argv and argv[0] in passthrough:
         func = passthrough[argv[0]]
         call = lambda: func(argparse.Namespace(), argv[1:])  # noqa: E731
