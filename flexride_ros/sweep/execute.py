@@ -159,7 +159,7 @@ def _run_dask(client, tasks: list, n_workers: int, batch_size: int | None, colle
                 msg = " ".join(f"{type(exc).__name__}: {exc}".split())[:500]
                 batch = owner.get(fut.key, [])
                 rows = [{"case_id": t["case_id"], **{m: math.nan for m in t["metrics"]}, "error": msg,
-                         "elapsed_s": math.nan} for t in batch]
+                         "elapsed_s": math.nan, "worker": None} for t in batch]
             owner.pop(fut.key, None)
             collect(rows, bar)
             nxt = next(pending, None)

@@ -19,6 +19,8 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import socket
 import time as _time
 from dataclasses import dataclass
 from typing import Any, Iterable, Mapping, Sequence
@@ -132,6 +134,9 @@ def _output_names(flats) -> tuple[str, ...] | None:
 
 # ------------------------------------------------------------------------------ evaluation
 
+def _worker() -> str:
+    return f"{socket.gethostname()}:{os.getpid()}"
+
 
 def _one_line(exc: BaseException) -> str:
     text = " ".join(f"{type(exc).__name__}: {exc}".split())
@@ -229,7 +234,8 @@ def evaluate_case(task: Mapping, cache: _ModelCache | None = None) -> dict[str, 
     """Metrics of one case (a :meth:`Case.task` dict) as a result row; never raises.
 
     The row holds ``case_id``, one float per metric (NaN on failure), ``error`` (None, or
-    one line ``ExceptionType: message``) and ``elapsed_s`` (wall time of the case).
+    one line ``ExceptionType: message``), ``elapsed_s`` (wall time of the case) and
+    ``worker`` (``host:pid`` of the process that evaluated it).
     """
     cache = cache or _ModelCache()
     t0 = _time.perf_counter()
@@ -239,6 +245,7 @@ def evaluate_case(task: Mapping, cache: _ModelCache | None = None) -> dict[str, 
             row.update({name: math.nan for name in task["metrics"]})
             row["error"] = task["error"]
             row["elapsed_s"] = 0.0
+            row["worker"] = _worker()
             return row
         values = (_time_metrics if task["method"] == "time" else _spectral_metrics)(task, cache)
         for name in task["metrics"]:
@@ -250,6 +257,7 @@ def evaluate_case(task: Mapping, cache: _ModelCache | None = None) -> dict[str, 
         row.update({name: math.nan for name in task["metrics"]})
         row["error"] = _one_line(exc)
     row["elapsed_s"] = _time.perf_counter() - t0
+    row["worker"] = _worker()
     return row
 
 
