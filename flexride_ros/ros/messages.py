@@ -60,10 +60,9 @@ def ns_from_time(stamp: Time) -> int:
 #
 # The per-step messages never change shape, so everything but the numbers is constant.
 # Encoding = joining constant byte strings with the packed numbers; ``publish(bytes)``
-# then skips rclpy's Python -> C message conversion (measured: 1.3 us per publish instead
-# of 2.4 us for a Float64 and 4.7 us for a JointState, in a hot loop).  CDR (XCDR1, little
-# endian, as rmw_fastrtps writes it): 4-byte encapsulation header, then primitives aligned
-# to their size relative to the body start.  ``tests/test_ros_node.py`` checks the bytes
+# then skips rclpy's Python -> C message conversion (the gain: docs/measurements.md).
+# CDR (XCDR1, little endian, as rmw_fastrtps writes it): 4-byte encapsulation header, then
+# primitives aligned to their size relative to the body start.  ``tests/test_ros_node.py`` checks the bytes
 # against ``rclpy.serialization.serialize_message``.
 
 _F64 = struct.Struct("<4sd")
@@ -203,8 +202,7 @@ class BeamMarkerCdr:
     """``beam_marker`` as pre-serialized CDR: stamp and point heights patched into a template.
 
     Building the 20-odd ``geometry_msgs/Point`` objects and converting them in ``publish``
-    cost ~40 us hot and ~300 us on a cold 1 kHz step (measured in the node), a spike every
-    ``marker.rate_hz`` period. Here a template made by :func:`beam_marker_message` is
+    made a late step every ``marker.rate_hz`` period (docs/measurements.md). Here a template made by :func:`beam_marker_message` is
     serialized once by rclpy (so the layout is rclpy's own); :meth:`encode` writes the stamp
     (the first 8 bytes after the CDR header: ``int32 sec, uint32 nanosec``) and the z of
     every point (``points``: contiguous ``float64 x, y, z`` records, located in the template
