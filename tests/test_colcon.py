@@ -175,6 +175,7 @@ def test_install_layout(readme_run):
     assert (prefix / "share" / "ament_index" / "resource_index" / "packages" / "flexride_ros").is_file()
     assert (prefix / "share" / "flexride_ros" / "package.xml").is_file()
     assert (prefix / "share" / "flexride_ros" / "config" / "sim.yaml").is_file()
+    assert (prefix / "share" / "flexride_ros" / "config" / "fastdds_localhost.xml").is_file()
     for exe in ("sim", "road"):
         assert os.access(prefix / "lib" / "flexride_ros" / exe, os.X_OK), exe
     for script in ("setup.bash", "setup.sh", "local_setup.bash"):
