@@ -121,7 +121,7 @@ _PARENT = textwrap.dedent("""
     from flexride_ros.recording.output_process import OutputProcess
     names = output_names()
     out = OutputProcess(len(names), 2, record={{"path": {path!r}, "output_names": names,
-        "dof_names": ["y"], "station_positions": STATIONS.tolist()}})
+        "dof_names": ["y"], "station_positions": STATIONS.tolist(), "bag": {bag!r}}})
     u, y = synthetic(3000, names)
     for k in range(3000):
         out.put(k * 1_000_000, u[k], y[k])
@@ -132,10 +132,12 @@ _PARENT = textwrap.dedent("""
 """)
 
 
-def test_parent_killed_the_child_still_finishes_the_file(tmp_path):
-    """SIGKILL of the parent: the child sees EOF on its stdin, drains the ring, closes the file."""
-    path = tmp_path / "k.mcap"
-    code = _PARENT.format(tests=str(REPO / "tests"), path=str(path))
+@pytest.mark.parametrize("bag", [False, True])
+def test_parent_killed_the_child_still_finishes_the_file(tmp_path, bag):
+    """SIGKILL of the parent: the child sees EOF on its stdin, drains the ring (every row put,
+    published or not), closes the file; a bag also gets its metadata.yaml."""
+    path = tmp_path / ("k" if bag else "k.mcap")
+    code = _PARENT.format(tests=str(REPO / "tests"), path=str(path), bag=bag)
     p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True, cwd=REPO)
     line = p.stdout.readline()
     assert line.startswith("PUT"), line
@@ -151,9 +153,17 @@ def test_parent_killed_the_child_still_finishes_the_file(tmp_path):
     else:
         pytest.fail("output child did not exit after its parent was killed")
     from mcap.reader import make_reader
-    with open(path, "rb") as f:
+    mcap_path = path / "k_0.mcap" if bag else path
+    with open(mcap_path, "rb") as f:
         summary = make_reader(f).get_summary()        # a summary: the file was finished
     assert summary is not None and summary.statistics.message_count == 6 * 3000
+    if bag:
+        import yaml
+        from rosbags.rosbag2 import Reader
+        info = yaml.safe_load((path / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+        assert info["message_count"] == 6 * 3000
+        with Reader(path) as r:
+            assert r.message_count == 6 * 3000
 
 
 _FULL = textwrap.dedent("""

@@ -303,9 +303,29 @@ class McapRecorder:
     fsync : also ``os.fsync`` after each periodic flush (in a background thread so the
         caller never waits on the disk). A kill alone does not need it; a power loss does.
     frame_id : JointState header frame id.
-    topic_prefix : prepended to every topic name (e.g. ``"/"`` for absolute names, as
-        ``ros2 bag record`` stores them); default relative names as in :data:`TOPIC_TYPES`.
+    topic_prefix : prepended to every topic name not given in ``topic_names`` (e.g.
+        ``"/"``); default relative names as in :data:`TOPIC_TYPES`.
     actuator_topics : also write :data:`ACTUATOR_TOPICS` (the ``forces`` of each step).
+    bag : ``path`` names a rosbag2 bag directory ``NAME``: the recorder writes
+        ``NAME/NAME_0.mcap`` and, when it closes, ``NAME/metadata.yaml``
+        (:mod:`~flexride_ros.recording.rosbag2`). Without it ``path`` is one ``.mcap`` file
+        that carries the same records inside (for Foxglove drag-and-drop).
+    topic_names : ``{key: name}`` for keys of :data:`TOPIC_TYPES` / :data:`ACTUATOR_TOPICS`:
+        the fully qualified name the node's publisher resolved (namespace, remaps), stored
+        as is.
+    qos : ``{key: profile or [profiles]}``: the publisher's offered QoS in
+        :func:`~flexride_ros.recording.rosbag2.qos_profile` form (or its keyword
+        arguments); default :data:`~flexride_ros.recording.rosbag2.DEFAULT_QOS`.
+    topics : keys to record (default all); the others get no channel.
+    rate_hz : step rate, stored in ``flexride.recording`` (sim time of step ``k`` =
+        ``k / rate_hz``, ``k`` = the message ``sequence``).
+    ros_distro : written to the bag metadata (default ``$ROS_DISTRO``, else ``jazzy``).
+
+    Time: ``log_time``, ``publish_time`` and the JointState header stamp of each step are
+    the ``t_ns`` given to :meth:`record_step` (the node passes the step's deadline on its
+    ROS clock); the message ``sequence`` is the step index ``k`` since the start.
+    The metadata ``flexride.parameters`` (if given) also goes into the bag's
+    ``custom_data`` (JSON), so a bag converted to another storage keeps it.
     """
 
     def __init__(
@@ -323,8 +343,19 @@ class McapRecorder:
         frame_id: str = "",
         topic_prefix: str = "",
         actuator_topics: bool = False,
+        bag: bool = False,
+        topic_names: Mapping[str, str] | None = None,
+        qos: Mapping[str, Any] | None = None,
+        topics: Sequence[str] | None = None,
+        rate_hz: float | None = None,
+        ros_distro: str | None = None,
     ) -> None:
-        self.path = str(path)
+        from . import rosbag2 as rb
+
+        self.bag_dir = str(path) if bag else None
+        self.path = (os.path.join(self.bag_dir, rb.bag_file_name(self.bag_dir)) if self.bag_dir
+                     else str(path))
+        self._ros_distro = ros_distro
         self.actuator_topics = bool(actuator_topics)
         self._closed = False
         self._failed = False
@@ -332,6 +363,8 @@ class McapRecorder:
         self._writer = None
         self._fsync_thread: threading.Thread | None = None
         self.steps = 0
+        self.first_t_ns: int | None = None    # stamps of the first / last recorded step (ns)
+        self.last_t_ns: int | None = None
         self.last_flush_t_ns: int | None = None  # sim time of the last message handed to the OS
 
         names = list(output_names)
@@ -372,6 +405,21 @@ class McapRecorder:
         self._do_fsync = bool(fsync)
         self._fsync_event = threading.Event()
 
+        known = dict(TOPIC_TYPES)
+        if self.actuator_topics:
+            known.update(ACTUATOR_TOPICS)
+        names_given = dict(topic_names or {})
+        for key in list(names_given) + list(qos or {}) + list(topics or []):
+            if key not in known:
+                raise ValueError(f"unknown recorded topic {key!r} (known: {', '.join(known)})")
+        selected = [k for k in known if topics is None or k in set(topics)]
+        self._stats: dict[str, Any] = {}
+        for key in selected:
+            q = (qos or {}).get(key, rb.DEFAULT_QOS)
+            self._stats[key] = rb.TopicStats(names_given.get(key, topic_prefix + key), known[key],
+                                             [q] if isinstance(q, Mapping) else list(q),
+                                             rb.type_description_hash(known[key]))
+        self._parameters = dict((metadata or {}).get("flexride.parameters", {}))
         try:
             import mcap.writer as mw
         except ImportError as e:  # pragma: no cover - depends on the install
@@ -380,6 +428,8 @@ class McapRecorder:
 
         try:
             Path(self.path).parent.mkdir(parents=True, exist_ok=True)
+            if self.bag_dir is not None:   # a stale one would describe another recording
+                Path(self.bag_dir, "metadata.yaml").unlink(missing_ok=True)
             # unbuffered-ish: the writer batches whole records itself
             self._file = open(self.path, "wb", buffering=256 * 1024)
         except OSError as e:
@@ -392,19 +442,23 @@ class McapRecorder:
         if ros2_ver:
             library += f" mcap-ros2-support/{ros2_ver}"
         try:
-            self._writer = mw.Writer(self._file, chunk_size=int(chunk_size), compression=comp)
+            # no attachments: an empty attachment index group would get a SummaryOffset
+            # pointing at nothing (what rosbag2's C++ writer never writes)
+            index = mw.IndexType.CHUNK | mw.IndexType.MESSAGE | mw.IndexType.METADATA
+            self._writer = mw.Writer(self._file, chunk_size=int(chunk_size), compression=comp,
+                                     index_types=index)
             self._writer.start(profile="ros2", library=library)
             self._channels: dict[str, int] = {}
             schema_ids: dict[str, int] = {}
-            topics = dict(TOPIC_TYPES)
-            if self.actuator_topics:
-                topics.update(ACTUATOR_TOPICS)
-            for topic, typ in topics.items():
+            for key, st in self._stats.items():
+                typ = st.type
                 if typ not in schema_ids:
                     schema_ids[typ] = self._writer.register_schema(
                         typ, "ros2msg", ros2msg_definition(typ).encode())
-                self._channels[topic] = self._writer.register_channel(
-                    topic_prefix + topic, "cdr", schema_ids[typ])
+                self._channels[key] = self._writer.register_channel(
+                    st.name, "cdr", schema_ids[typ],
+                    {"offered_qos_profiles": rb.qos_yaml(st.qos), "topic_type_hash": st.type_hash})
+            self._write_bag_record()
             self.add_metadata("flexride.recording", {
                 "output_names": names,
                 "dof_names": list(dof_names),
@@ -412,7 +466,10 @@ class McapRecorder:
                 "joint_names": list(self.joint_names),
                 "missing_velocities": list(self.missing_velocities),
                 "deflection_layout": "std_msgs/Float64MultiArray data[i] = v(station_positions_m[i]) (m)",
-                "time": "log_time = publish_time = sim time (ns)",
+                "rate_hz": rate_hz,
+                "time": "log_time = publish_time = header stamp = the step's stamp on the node's "
+                        "clock (ns); sequence = step index k; sim time = k / rate_hz (s)",
+                "topics": {k: st.name for k, st in self._stats.items()},
             })
             for name, d in (metadata or {}).items():
                 self.add_metadata(name, d)
@@ -421,9 +478,10 @@ class McapRecorder:
             self._fail()
             raise RecordingError(f"cannot write MCAP recording {self.path!r}: {e.strerror or e}") from e
 
-        self._ch = tuple(self._channels[t] for t in TOPIC_TYPES)
-        self._ch_act = (tuple(self._channels[t] for t in ACTUATOR_TOPICS)
+        self._ch = tuple(self._channels.get(t) for t in TOPIC_TYPES)
+        self._ch_act = (tuple(self._channels.get(t) for t in ACTUATOR_TOPICS)
                         if self.actuator_topics else None)
+
         if self._do_fsync:
             self._fsync_thread = threading.Thread(target=self._fsync_loop, name="mcap-fsync", daemon=True)
             self._fsync_thread.start()
@@ -473,17 +531,28 @@ class McapRecorder:
         seq = self.steps
         add = self._writer.add_message
         try:
-            add(c_front, t_ns, f64(front), t_ns, seq)
-            add(c_rear, t_ns, f64(rear), t_ns, seq)
-            add(c_bounce, t_ns, f64(v[0]), t_ns, seq)
-            add(c_pitch, t_ns, f64(v[1]), t_ns, seq)
-            add(c_state, t_ns, cdr.joint_state(sec, nsec, v[self._sl_pos], v[self._sl_vel]), t_ns, seq)
-            add(c_defl, t_ns, cdr.float64_multi_array(v[self._sl_defl]), t_ns, seq)
+            if c_front is not None:
+                add(c_front, t_ns, f64(front), t_ns, seq)
+            if c_rear is not None:
+                add(c_rear, t_ns, f64(rear), t_ns, seq)
+            if c_bounce is not None:
+                add(c_bounce, t_ns, f64(v[0]), t_ns, seq)
+            if c_pitch is not None:
+                add(c_pitch, t_ns, f64(v[1]), t_ns, seq)
+            if c_state is not None:
+                add(c_state, t_ns, cdr.joint_state(sec, nsec, v[self._sl_pos], v[self._sl_vel]), t_ns, seq)
+            if c_defl is not None:
+                add(c_defl, t_ns, cdr.float64_multi_array(v[self._sl_defl]), t_ns, seq)
             if self._ch_act is not None:
                 ff, fr = (0.0, 0.0) if forces is None else forces
-                add(self._ch_act[0], t_ns, f64(float(ff)), t_ns, seq)
-                add(self._ch_act[1], t_ns, f64(float(fr)), t_ns, seq)
+                if self._ch_act[0] is not None:
+                    add(self._ch_act[0], t_ns, f64(float(ff)), t_ns, seq)
+                if self._ch_act[1] is not None:
+                    add(self._ch_act[1], t_ns, f64(float(fr)), t_ns, seq)
             self.steps = seq + 1
+            if self.first_t_ns is None:
+                self.first_t_ns = t_ns
+            self.last_t_ns = t_ns
             if self._flush_interval > 0 and time.monotonic() >= self._next_flush:
                 self._periodic_flush(t_ns)
         except OSError as e:
@@ -551,6 +620,22 @@ class McapRecorder:
     def closed(self) -> bool:
         return self._closed
 
+    def bag_metadata(self) -> dict[str, Any]:
+        """``{"rosbag2_bagfile_information": ...}`` of what was written so far (every recorded
+        topic has one message per step, at the step's stamp)."""
+        from . import rosbag2 as rb
+        for st in self._stats.values():
+            st.count, st.first_ns, st.last_ns = self.steps, self.first_t_ns, self.last_t_ns
+        custom = {"flexride.parameters": json.dumps(self._parameters, sort_keys=True)} if self._parameters else {}
+        return rb.bag_metadata(self._stats.values(), os.path.basename(self.path), custom_data=custom,
+                               ros_distro=self._ros_distro)
+
+    def _write_bag_record(self) -> None:
+        """The MCAP ``rosbag2`` metadata record (rosbag2 writes it at open and at close)."""
+        from .rosbag2 import serialized_metadata
+        inner = self.bag_metadata()["rosbag2_bagfile_information"]
+        self._writer.add_metadata("rosbag2", {"serialized_metadata": serialized_metadata(inner)})
+
     def close(self) -> None:
         """Finish the file (last chunk, summary, chunk and metadata indexes, footer). Idempotent.
 
@@ -563,6 +648,7 @@ class McapRecorder:
         self._closed = True
         f, self._file = self._file, None
         try:
+            self._write_bag_record()
             self._writer.finish()
             f.flush()
             os.fsync(f.fileno())
@@ -574,6 +660,14 @@ class McapRecorder:
                 f.close()
             except OSError:
                 pass
+        if self.bag_dir is not None:
+            from .rosbag2 import write_metadata_yaml
+            try:
+                write_metadata_yaml(self.bag_dir, self.bag_metadata())
+            except OSError as e:
+                self._failed = True
+                raise RecordingError(f"cannot write {os.path.join(self.bag_dir, 'metadata.yaml')!r}: "
+                                     f"{e.strerror or e}") from e
 
     def __enter__(self) -> "McapRecorder":
         return self

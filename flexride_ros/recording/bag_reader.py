@@ -1,0 +1,159 @@
+"""Read a recorded run back for replay: road inputs and stored parameters (no ROS).
+
+Opens, through ``rosbags`` (reads rosbag2 storages without ROS): a rosbag2 bag directory
+(``metadata.yaml`` + ``.mcap`` or ``.db3``), a single ``.mcap`` file, or a single rosbag2
+sqlite3 ``.db3`` file. Messages are deserialized with the Jazzy typestore.
+
+The road inputs are the ``std_msgs/msg/Float64`` topics ``road/front`` and ``road/rear``
+(matched as fully qualified names: ``/road/front`` or any ``/<namespace>/road/front`` if
+exactly one topic ends so). Times are ``log_time`` from the first road message, in s.
+
+The parameters are the node parameters recorded as ``flexride.parameters``: from the bag's
+``custom_data`` (``metadata.yaml`` or the MCAP ``rosbag2`` record), else from the MCAP
+metadata record of that name; ``{}`` if the recording has none.
+"""
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..solver.roadio import RoadFileError, RoadTable
+
+__all__ = ["RecordedRun", "read_bag", "is_bag"]
+
+PARAMETERS_KEY = "flexride.parameters"
+
+
+@dataclass(frozen=True)
+class RecordedRun:
+    """What :func:`read_bag` returns.
+
+    Attributes:
+        road: road inputs (time from 0 s, front / rear in m).
+        parameters: ``{name: value}`` recorded by the node (``{}`` if none).
+        topics: ``{fully qualified name: type}`` of every topic in the bag.
+        start_ns: ``log_time`` of the first road message (ns on the recording's clock).
+    """
+
+    road: RoadTable
+    parameters: dict[str, Any] = field(default_factory=dict)
+    topics: dict[str, str] = field(default_factory=dict)
+    start_ns: int = 0
+
+
+def is_bag(path: str | os.PathLike[str]) -> bool:
+    """True for what :func:`read_bag` opens: a directory with ``metadata.yaml``, ``.mcap``, ``.db3``."""
+    p = Path(path)
+    return (p.is_dir() and (p / "metadata.yaml").is_file()) or p.suffix.lower() in (".mcap", ".db3")
+
+
+def _pick(path: Path, topics: dict[str, str], key: str) -> str:
+    key = key.strip().strip("/")
+    exact = "/" + key
+    if exact in topics:
+        return exact
+    ends = [t for t in topics if t.endswith("/" + key) or t == key]
+    if len(ends) == 1:
+        return ends[0]
+    have = ", ".join(sorted(topics)) or "none"
+    why = "several" if ends else "no"
+    raise RoadFileError(f"{path}: {why} topic named {exact} (or /<namespace>/{key}); topics in the bag: {have}")
+
+
+def _parameters_from_custom(meta: Any) -> dict[str, Any] | None:
+    custom = (meta or {}).get("custom_data") or {}
+    if PARAMETERS_KEY in custom:
+        return dict(json.loads(custom[PARAMETERS_KEY]))
+    return None
+
+
+def _mcap_parameters(path: Path) -> dict[str, Any]:
+    """``flexride.parameters`` from an MCAP's rosbag2 record or its own metadata record."""
+    import yaml
+    from mcap.reader import make_reader
+
+    found: dict[str, Any] = {}
+    with open(path, "rb") as f:
+        for rec in make_reader(f).iter_metadata():
+            if rec.name == "rosbag2":
+                got = _parameters_from_custom(yaml.safe_load(rec.metadata.get("serialized_metadata", "")))
+                if got is not None:
+                    return got
+            elif rec.name == PARAMETERS_KEY:
+                found = {k: json.loads(v) if v[:1] in "[{0123456789-tfn\"" else v
+                         for k, v in rec.metadata.items()}
+    return found
+
+
+def _parameters(path: Path, storage_files: list[Path]) -> dict[str, Any]:
+    import yaml
+
+    meta_file = path / "metadata.yaml" if path.is_dir() else path.parent / "metadata.yaml"
+    if meta_file.is_file():
+        info = (yaml.safe_load(meta_file.read_text()) or {}).get("rosbag2_bagfile_information", {})
+        if path.is_dir() or path.name in info.get("relative_file_paths", []):
+            got = _parameters_from_custom(info)
+            if got is not None:
+                return got
+    for f in storage_files:
+        if f.suffix == ".mcap":
+            got = _mcap_parameters(f)
+            if got:
+                return got
+    return {}
+
+
+def read_bag(path: str | os.PathLike[str], front_topic: str = "road/front",
+             rear_topic: str = "road/rear") -> RecordedRun:
+    """Road inputs and parameters of a recorded run (see the module docstring).
+
+    Raises :class:`~flexride_ros.solver.roadio.RoadFileError` (one line naming the file)
+    for a missing, unreadable or unsuitable bag.
+    """
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    p = Path(path)
+    if not p.exists():
+        raise RoadFileError(f"{p}: file not found")
+    stamps: dict[str, list[int]] = {"front": [], "rear": []}
+    values: dict[str, list[float]] = {"front": [], "rear": []}
+    try:
+        with AnyReader([p], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+            topics = {c.topic: c.msgtype for c in reader.connections}
+            which = {_pick(p, topics, front_topic): "front", _pick(p, topics, rear_topic): "rear"}
+            if len(which) != 2:
+                raise RoadFileError(f"{p}: front and rear topic are the same ({front_topic!r})")
+            conns = [c for c in reader.connections if c.topic in which]
+            for c in conns:
+                if c.msgtype != "std_msgs/msg/Float64":
+                    raise RoadFileError(f"{p}: topic {c.topic} has type {c.msgtype}, expected std_msgs/msg/Float64")
+            for conn, t_ns, raw in reader.messages(connections=conns):
+                w = which[conn.topic]
+                stamps[w].append(int(t_ns))
+                values[w].append(float(reader.deserialize(raw, conn.msgtype).data))
+            files = [Path(x) for x in getattr(reader.readers[0], "paths", [])] if reader.readers else []
+    except RoadFileError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - rosbags raises assorted errors on damaged input
+        raise RoadFileError(f"{p}: cannot read bag ({type(exc).__name__}: {exc})") from None
+    for w in ("front", "rear"):
+        if len(stamps[w]) < 2:
+            raise RoadFileError(f"{p}: topic {w} has {len(stamps[w])} messages, need at least 2")
+    first = min(stamps["front"][0], stamps["rear"][0])
+    series = {}
+    for w in ("front", "rear"):
+        order = np.argsort(np.array(stamps[w], dtype=np.int64), kind="stable")
+        t = (np.array(stamps[w], dtype=np.int64)[order] - first) / 1e9
+        if np.any(np.diff(t) <= 0):
+            raise RoadFileError(f"{p}: topic {w}: repeated log_time; time must be strictly increasing")
+        series[w] = (t, np.array(values[w], dtype=float)[order])
+    time = np.union1d(series["front"][0], series["rear"][0])
+    road = RoadTable(time, np.interp(time, *series["front"]), np.interp(time, *series["rear"]))
+    storage = files or ([p] if p.is_file() else sorted(p.glob("*.mcap")))
+    return RecordedRun(road=road, parameters=_parameters(p, storage), topics=topics, start_ns=first)

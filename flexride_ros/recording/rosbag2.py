@@ -1,0 +1,271 @@
+"""rosbag2 bag layout and metadata as Jazzy's ``ros2 bag record -s mcap`` writes them (no ROS).
+
+A bag is a directory ``NAME/`` holding ``NAME_0.mcap`` and ``metadata.yaml``
+(``rosbag2_bagfile_information``, :data:`METADATA_VERSION` = 9, the version Jazzy writes:
+rosbag2_storage ``bag_metadata.hpp`` / ``yaml.hpp``). Inside the MCAP, as
+rosbag2_storage_mcap writes it: a ``rosbag2`` metadata record ``{"serialized_metadata":
+<the same YAML>}`` and per channel the metadata ``offered_qos_profiles`` (YAML list of QoS
+profiles, version-9 spelling: policies as strings, durations as ``{sec, nsec}``) and
+``topic_type_hash`` (``RIHS01_...``).
+
+QoS profiles are dicts in that rosbag2 form; :func:`qos_profile` builds one from rclpy-like
+fields (durations in ns). Type hashes come from the type description files the installed
+message packages ship (``share/<pkg>/msg/<Type>.json``, ``type_hashes``), see
+:func:`type_description_hash`.
+
+A bag whose ``metadata.yaml`` is missing (its writer was killed before it finished) is
+recovered with :func:`reindex` (``python -m flexride_ros.recording.rosbag2 reindex BAG``),
+which rebuilds the file from the MCAP's records the way ``ros2 bag reindex`` does.
+"""
+from __future__ import annotations
+
+import json
+import os
+import sys
+from pathlib import Path
+from typing import Any, Iterable, Mapping, Sequence
+
+import yaml
+
+__all__ = [
+    "METADATA_VERSION",
+    "DEFAULT_QOS",
+    "qos_profile",
+    "qos_yaml",
+    "type_description_hash",
+    "TopicStats",
+    "bag_metadata",
+    "write_metadata_yaml",
+    "bag_file_name",
+    "reindex",
+]
+
+METADATA_VERSION = 9
+#: a rosbag2 infinite duration (RMW_DURATION_INFINITE), as the graph reports an unset one
+_INFINITE = {"sec": 9223372036, "nsec": 854775807}
+_HISTORY = {"system_default", "keep_last", "keep_all", "unknown"}
+_RELIABILITY = {"system_default", "reliable", "best_effort", "unknown", "best_available"}
+_DURABILITY = {"system_default", "transient_local", "volatile", "unknown", "best_available"}
+_LIVELINESS = {"system_default", "automatic", "manual_by_topic", "unknown", "best_available"}
+
+
+class _Dumper(yaml.SafeDumper):
+    """Plain YAML: no ``&id``/``*id`` aliases for repeated values (yaml-cpp writes none)."""
+
+    def ignore_aliases(self, data: Any) -> bool:
+        return True
+
+
+def _dump(data: Any) -> str:
+    return yaml.dump(data, Dumper=_Dumper, sort_keys=False, default_flow_style=False)
+
+
+def _duration(ns: int) -> dict[str, int]:
+    ns = int(ns)
+    if ns < 0:
+        raise ValueError(f"QoS duration must be >= 0 ns, got {ns}")
+    sec, nsec = divmod(ns, 1_000_000_000)
+    return {"sec": sec, "nsec": nsec}
+
+
+def qos_profile(history: str = "keep_last", depth: int = 10, reliability: str = "reliable",
+                durability: str = "volatile", deadline_ns: int = 0, lifespan_ns: int = 0,
+                liveliness: str = "system_default", liveliness_lease_duration_ns: int = 0,
+                avoid_ros_namespace_conventions: bool = False) -> dict[str, Any]:
+    """One QoS profile in rosbag2's version-9 form. Policies by their rmw names
+    (``keep_last``, ``reliable``, ``transient_local``...); durations in ns, 0 = unset
+    (rclpy's default). Defaults: rclpy's ``QoSProfile(depth=10)``."""
+    for name, value, allowed in (("history", history, _HISTORY), ("reliability", reliability, _RELIABILITY),
+                                 ("durability", durability, _DURABILITY),
+                                 ("liveliness", liveliness, _LIVELINESS)):
+        if value not in allowed:
+            raise ValueError(f"QoS {name} must be one of {sorted(allowed)}, got {value!r}")
+    return {"history": history, "depth": int(depth), "reliability": reliability, "durability": durability,
+            "deadline": _duration(deadline_ns), "lifespan": _duration(lifespan_ns),
+            "liveliness": liveliness, "liveliness_lease_duration": _duration(liveliness_lease_duration_ns),
+            "avoid_ros_namespace_conventions": bool(avoid_ros_namespace_conventions)}
+
+
+#: rclpy's default publisher profile (``QoSProfile(depth=10)``), used when none is given
+DEFAULT_QOS = qos_profile()
+
+
+def _check_qos(q: Mapping[str, Any]) -> dict[str, Any]:
+    """A profile in rosbag2 form (as :func:`qos_profile` returns, or its keyword arguments)."""
+    if "deadline" in q:
+        missing = set(DEFAULT_QOS) - set(q)
+        if missing:
+            raise ValueError(f"QoS profile lacks {sorted(missing)}")
+        return {k: q[k] for k in DEFAULT_QOS}
+    return qos_profile(**q)
+
+
+def qos_yaml(profiles: Sequence[Mapping[str, Any]]) -> str:
+    """The ``offered_qos_profiles`` channel metadata: a YAML list of profiles."""
+    return _dump([_check_qos(p) for p in profiles])
+
+
+def _share_dirs() -> list[Path]:
+    """Candidate ``<prefix>/share`` directories: AMENT_PREFIX_PATH, then this Python's prefix."""
+    prefixes = [p for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
+    prefixes.append(sys.prefix)
+    return [Path(p) / "share" for p in prefixes]
+
+
+_HASH_CACHE: dict[str, str] = {}
+
+
+def type_description_hash(type_name: str) -> str:
+    """``RIHS01_<sha256>`` of ``pkg/msg/Type`` from its installed type description file
+    (``share/pkg/msg/Type.json``, generated by rosidl at build time); "" if none is found
+    (rosbag2 also writes "" when the hash is unknown)."""
+    if type_name in _HASH_CACHE:
+        return _HASH_CACHE[type_name]
+    parts = type_name.split("/")
+    if len(parts) != 3:
+        raise ValueError(f"not a ROS 2 type name pkg/msg/Type: {type_name!r}")
+    pkg, kind, name = parts
+    found = ""
+    for share in _share_dirs():
+        f = share / pkg / kind / f"{name}.json"
+        if f.is_file():
+            for h in json.loads(f.read_text()).get("type_hashes", []):
+                if h.get("type_name") == type_name:
+                    found = str(h["hash_string"])
+                    break
+            if found:
+                break
+    _HASH_CACHE[type_name] = found
+    return found
+
+
+class TopicStats:
+    """Message count and first / last ``log_time`` (ns) of one topic while recording."""
+
+    __slots__ = ("name", "type", "qos", "type_hash", "count", "first_ns", "last_ns")
+
+    def __init__(self, name: str, type_name: str, qos: Sequence[Mapping[str, Any]], type_hash: str) -> None:
+        self.name, self.type, self.type_hash = name, type_name, type_hash
+        self.qos = [_check_qos(q) for q in qos]
+        self.count, self.first_ns, self.last_ns = 0, None, None
+
+    def add(self, t_ns: int, n: int = 1) -> None:
+        if self.first_ns is None or t_ns < self.first_ns:
+            self.first_ns = t_ns
+        if self.last_ns is None or t_ns > self.last_ns:
+            self.last_ns = t_ns
+        self.count += n
+
+
+def bag_file_name(bag_dir: str | os.PathLike[str], index: int = 0) -> str:
+    """``NAME_<index>.mcap``: the storage file name rosbag2 gives the bag ``NAME``."""
+    return f"{Path(bag_dir).name}_{index}.mcap"
+
+
+def bag_metadata(topics: Iterable[TopicStats], relative_file: str, *, custom_data: Mapping[str, str] | None = None,
+                 ros_distro: str | None = None, compression_format: str = "",
+                 compression_mode: str = "") -> dict[str, Any]:
+    """The ``rosbag2_bagfile_information`` mapping of a one-file bag (version 9)."""
+    topics = list(topics)
+    firsts = [t.first_ns for t in topics if t.first_ns is not None]
+    lasts = [t.last_ns for t in topics if t.last_ns is not None]
+    start = min(firsts) if firsts else 0
+    duration = (max(lasts) - start) if lasts else 0
+    count = sum(t.count for t in topics)
+    return {"rosbag2_bagfile_information": {
+        "version": METADATA_VERSION,
+        "storage_identifier": "mcap",
+        "duration": {"nanoseconds": int(duration)},
+        "starting_time": {"nanoseconds_since_epoch": int(start)},
+        "message_count": int(count),
+        "topics_with_message_count": [
+            {"topic_metadata": {"name": t.name, "type": t.type, "serialization_format": "cdr",
+                                "offered_qos_profiles": t.qos, "type_description_hash": t.type_hash},
+             "message_count": int(t.count)} for t in topics],
+        "compression_format": compression_format,
+        "compression_mode": compression_mode,
+        "relative_file_paths": [relative_file],
+        "files": [{"path": relative_file, "starting_time": {"nanoseconds_since_epoch": int(start)},
+                   "duration": {"nanoseconds": int(duration)}, "message_count": int(count)}],
+        "custom_data": dict(custom_data or {}),
+        "ros_distro": ros_distro or os.environ.get("ROS_DISTRO") or "jazzy",
+    }}
+
+
+def serialized_metadata(meta: Mapping[str, Any]) -> str:
+    """The YAML text of ``metadata.yaml`` / of the MCAP ``rosbag2`` record. rosbag2 stores
+    the inner mapping (``BagMetadata``) in the record and wraps it in the file."""
+    return _dump(dict(meta))
+
+
+def write_metadata_yaml(bag_dir: str | os.PathLike[str], meta: Mapping[str, Any]) -> Path:
+    """Write ``bag_dir/metadata.yaml`` atomically (a temp file renamed over it)."""
+    path = Path(bag_dir) / "metadata.yaml"
+    tmp = path.with_name(".metadata.yaml.tmp")
+    with open(tmp, "w") as f:
+        f.write(serialized_metadata(meta))
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+    return path
+
+
+def reindex(bag_dir: str | os.PathLike[str]) -> Path:
+    """Rebuild ``metadata.yaml`` of a bag from its ``NAME_<i>.mcap`` (also a file whose
+    writer was killed: read up to its last complete record). Topics, QoS and type hashes
+    from the channel records, counts and times from the messages, ``custom_data`` and
+    ``ros_distro`` from the last ``rosbag2`` metadata record, if any. Returns the path."""
+    from mcap.exceptions import EndOfFile
+    from mcap.records import Channel, Message, Metadata, Schema
+    from mcap.stream_reader import StreamReader
+
+    from .mcap_recorder import _LimitedReader, complete_prefix_length
+
+    d = Path(bag_dir)
+    files = sorted(d.glob(f"{d.name}_*.mcap"), key=lambda p: int(p.stem.rsplit("_", 1)[1])
+                   if p.stem.rsplit("_", 1)[1].isdigit() else -1)
+    if len(files) != 1:
+        raise ValueError(f"{d}: expected one {d.name}_<N>.mcap, found {len(files)}")
+    schemas: dict[int, str] = {}
+    stats: dict[int, TopicStats] = {}
+    previous: dict[str, Any] = {}
+    with open(files[0], "rb") as f:
+        records = StreamReader(_LimitedReader(f, complete_prefix_length(f)),  # type: ignore[arg-type]
+                               record_size_limit=None).records
+        while True:
+            try:
+                rec = next(records)
+            except (StopIteration, EndOfFile):
+                break
+            if isinstance(rec, Schema):
+                schemas[rec.id] = rec.name
+            elif isinstance(rec, Channel) and rec.id not in stats:
+                qos = yaml.safe_load(rec.metadata.get("offered_qos_profiles", "") or "[]") or []
+                stats[rec.id] = TopicStats(rec.topic, schemas.get(rec.schema_id, ""), qos,
+                                           rec.metadata.get("topic_type_hash", ""))
+            elif isinstance(rec, Message):
+                stats[rec.channel_id].add(rec.log_time)
+            elif isinstance(rec, Metadata) and rec.name == "rosbag2":
+                previous = yaml.safe_load(rec.metadata.get("serialized_metadata", "")) or {}
+    meta = bag_metadata(stats.values(), files[0].name, custom_data=previous.get("custom_data") or {},
+                        ros_distro=previous.get("ros_distro"))
+    return write_metadata_yaml(d, meta)
+
+
+def _main(argv: list[str] | None = None) -> int:
+    import argparse
+    ap = argparse.ArgumentParser(prog="python -m flexride_ros.recording.rosbag2",
+                                 description="Rebuild metadata.yaml of a bag from its MCAP file.")
+    ap.add_argument("command", choices=["reindex"])
+    ap.add_argument("bag", help="bag directory NAME holding NAME_0.mcap")
+    a = ap.parse_args(argv)
+    try:
+        print(reindex(a.bag))
+    except (OSError, ValueError) as e:
+        print(f"error: bag {a.bag}: {e}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(_main())

@@ -1,0 +1,257 @@
+"""Recordings as rosbag2 bags: read back with rosbags (independent of our code), the
+metadata checked field by field against the file, pymcap-cli doctor, reindex, and replay
+input read through recording.bag_reader (also from a sqlite3 bag written by rosbags)."""
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+pytest.importorskip("mcap")
+pytest.importorskip("mcap_ros2")
+pytest.importorskip("rosbags")
+
+from mcap.reader import make_reader  # noqa: E402
+from rosbags.highlevel import AnyReader  # noqa: E402
+from rosbags.rosbag2 import Reader  # noqa: E402
+from rosbags.typesys import Stores, get_typestore  # noqa: E402
+
+from flexride_ros.recording import McapRecorder, read_messages  # noqa: E402
+from flexride_ros.recording import rosbag2 as rb  # noqa: E402
+from flexride_ros.recording.bag_reader import read_bag  # noqa: E402
+
+from test_mcap_recorder import STATIONS, TOPICS, output_names, synthetic  # noqa: E402
+
+T0_NS = 1_765_000_000_123_456_789           # a wall-clock stamp (Dec 2025), not 1970
+N = 400
+PARAMS = {"suspension.front.stiffness": 60000.0, "rate_hz": 1000, "road.source": "iso8608"}
+NAMES = {key: f"/veh1/{key}" for key in TOPICS}          # as a namespaced node resolves them
+NAMES["bounce"] = "/veh1/body/bounce_remapped"           # a remap
+QOS = {"deflection": rb.qos_profile(depth=1, reliability="best_effort", deadline_ns=5_000_000),
+       "road/front": {"durability": "transient_local", "depth": 3}}
+TS = get_typestore(Stores.ROS2_JAZZY)
+
+
+def _record(path: Path, bag: bool = True, **kw) -> tuple[np.ndarray, np.ndarray]:
+    names = output_names()
+    u, y = synthetic(N, names)
+    with McapRecorder(path, output_names=names, dof_names=["y", "theta", "eta_1", "eta_2"],
+                      station_positions=STATIONS, bag=bag, topic_names=NAMES, qos=QOS, rate_hz=1000.0,
+                      metadata={"flexride.parameters": PARAMS}, compression="zstd", **kw) as rec:
+        for k in range(N):
+            rec.record_step(T0_NS + k * 1_000_000, u[k, 0], u[k, 1], y[k])
+    return u, y
+
+
+@pytest.fixture(scope="module")
+def bag(tmp_path_factory) -> tuple[Path, np.ndarray, np.ndarray]:
+    d = tmp_path_factory.mktemp("bags") / "run_2025"
+    u, y = _record(d)
+    return d, u, y
+
+
+def test_bag_layout_is_a_directory_with_metadata_and_name_0(bag):
+    d, _, _ = bag
+    assert sorted(p.name for p in d.iterdir()) == ["metadata.yaml", "run_2025_0.mcap"]
+
+
+def _expected_qos(key: str) -> dict:
+    q = QOS.get(key, rb.DEFAULT_QOS)
+    return q if "deadline" in q else rb.qos_profile(**q)
+
+
+def test_metadata_yaml_field_by_field_against_the_file(bag):
+    d, _, _ = bag
+    info = yaml.safe_load((d / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert list(info) == ["version", "storage_identifier", "duration", "starting_time", "message_count",
+                          "topics_with_message_count", "compression_format", "compression_mode",
+                          "relative_file_paths", "files", "custom_data", "ros_distro"]
+    assert info["version"] == 9 and info["storage_identifier"] == "mcap"
+    with open(d / "run_2025_0.mcap", "rb") as f:
+        summary = make_reader(f).get_summary()
+    st = summary.statistics
+    assert info["message_count"] == st.message_count == 6 * N
+    assert info["starting_time"] == {"nanoseconds_since_epoch": st.message_start_time} and st.message_start_time == T0_NS
+    assert info["duration"] == {"nanoseconds": st.message_end_time - st.message_start_time}
+    assert info["duration"]["nanoseconds"] == (N - 1) * 1_000_000
+    assert info["relative_file_paths"] == ["run_2025_0.mcap"]
+    assert info["files"] == [{"path": "run_2025_0.mcap", "starting_time": info["starting_time"],
+                              "duration": info["duration"], "message_count": 6 * N}]
+    assert info["compression_format"] == "" and info["compression_mode"] == ""   # chunk compression only
+    assert json.loads(info["custom_data"]["flexride.parameters"]) == PARAMS
+    assert info["ros_distro"]
+    per_channel = {summary.channels[c].topic: n for c, n in st.channel_message_counts.items()}
+    got = {}
+    for t in info["topics_with_message_count"]:
+        m = t["topic_metadata"]
+        assert set(m) == {"name", "type", "serialization_format", "offered_qos_profiles", "type_description_hash"}
+        got[m["name"]] = m
+        assert t["message_count"] == per_channel[m["name"]] == N
+    assert set(got) == set(NAMES.values())
+    for key, name in NAMES.items():
+        m = got[name]
+        assert m["type"] == TOPICS[key] and m["serialization_format"] == "cdr"
+        assert m["offered_qos_profiles"] == [_expected_qos(key)]
+        # the hash from the installed type description file equals rosbags' own RIHS01 computation
+        assert m["type_description_hash"] == TS.hash_rihs01(TOPICS[key])
+        assert m["type_description_hash"].startswith("RIHS01_")
+
+
+def test_mcap_records_as_rosbag2_writes_them(bag):
+    d, _, _ = bag
+    info = yaml.safe_load((d / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    with open(d / "run_2025_0.mcap", "rb") as f:
+        reader = make_reader(f)
+        header = reader.get_header()
+        summary = reader.get_summary()
+        records = [m for m in reader.iter_metadata() if m.name == "rosbag2"]
+    assert header.profile == "ros2"
+    assert len(records) == 2                                   # at open and at close
+    assert yaml.safe_load(records[-1].metadata["serialized_metadata"]) == info
+    assert yaml.safe_load(records[0].metadata["serialized_metadata"])["message_count"] == 0
+    for ch in summary.channels.values():
+        key = next(k for k, v in NAMES.items() if v == ch.topic)
+        assert yaml.safe_load(ch.metadata["offered_qos_profiles"]) == [_expected_qos(key)]
+        assert ch.metadata["topic_type_hash"] == TS.hash_rihs01(TOPICS[key])
+        assert summary.schemas[ch.schema_id].name == TOPICS[key]
+
+
+def test_rosbags_reads_the_directory_and_every_message_equals_mcap_ros2(bag):
+    d, _, _ = bag
+    with Reader(d) as r:
+        assert r.message_count == 6 * N and r.start_time == T0_NS
+        assert {c.topic for c in r.connections} == set(NAMES.values())
+    ref = {}
+    for topic, t, m in read_messages(d / "run_2025_0.mcap"):
+        ref[(topic, t)] = m
+    n = 0
+    with AnyReader([d], default_typestore=TS) as r:
+        for conn, t, raw in r.messages():
+            msg = r.deserialize(raw, conn.msgtype)
+            want = ref[(conn.topic, t)]
+            if conn.msgtype == "std_msgs/msg/Float64":
+                assert msg.data == want.data
+            elif conn.msgtype == "sensor_msgs/msg/JointState":
+                assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == divmod(t, 1_000_000_000)
+                assert list(msg.name) == list(want.name)
+                np.testing.assert_array_equal(msg.position, want.position)
+                np.testing.assert_array_equal(np.isnan(msg.velocity), np.isnan(want.velocity))
+                np.testing.assert_array_equal(np.nan_to_num(msg.velocity), np.nan_to_num(want.velocity))
+            else:
+                assert msg.layout.dim[0].label == want.layout.dim[0].label == "station"
+                np.testing.assert_array_equal(msg.data, want.data)
+            n += 1
+    assert n == len(ref) == 6 * N
+
+
+def _doctor(path: Path) -> subprocess.CompletedProcess:
+    exe = shutil.which("pymcap-cli", path=str(Path(sys.executable).parent)) or shutil.which("pymcap-cli")
+    if exe is None:
+        pytest.skip("pymcap-cli not installed")
+    import os
+    return subprocess.run([exe, "doctor", str(path)], capture_output=True, text=True, timeout=120,
+                          env={**os.environ, "COLUMNS": "200"})
+
+
+def _doctor_errors(out: str) -> int:
+    import re
+    m = re.search(r"(\d+)\s+errors,", out)
+    assert m, out
+    return int(m.group(1))
+
+
+def test_pymcap_cli_doctor_reports_no_error(bag, tmp_path):
+    d, _, _ = bag
+    r = _doctor(d / "run_2025_0.mcap")
+    assert _doctor_errors(r.stdout + r.stderr) == 0, r.stdout
+    # the check can fail: the mcap writer's default (an empty attachment index group) is an error
+    import mcap.writer as mw
+    p = tmp_path / "default.mcap"
+    with open(p, "wb") as f:
+        w = mw.Writer(f)
+        w.start(profile="ros2", library="test")
+        w.add_message(w.register_channel("/x", "cdr", w.register_schema("std_msgs/msg/Float64", "ros2msg",
+                                                                         b"float64 data\n")), 1, b"\0\1\0\0" + bytes(8), 1)
+        w.finish()
+    r = _doctor(p)
+    assert _doctor_errors(r.stdout + r.stderr) >= 1, r.stdout
+
+
+def test_reindex_rebuilds_the_same_metadata(bag, tmp_path):
+    d, _, _ = bag
+    copy = tmp_path / d.name
+    shutil.copytree(d, copy)
+    (copy / "metadata.yaml").unlink()
+    r = subprocess.run([sys.executable, "-m", "flexride_ros.recording.rosbag2", "reindex", str(copy)],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert yaml.safe_load((copy / "metadata.yaml").read_text()) == yaml.safe_load((d / "metadata.yaml").read_text())
+    r = subprocess.run([sys.executable, "-m", "flexride_ros.recording.rosbag2", "reindex", str(tmp_path / "nope")],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "nope" in r.stderr
+
+
+def test_bag_reader_returns_the_recorded_road_and_parameters(bag, tmp_path):
+    d, u, _ = bag
+    t = np.arange(N) * 1e-3
+    single = tmp_path / "single.mcap"
+    _record(single, bag=False)                          # the single-file mode carries the same
+    for path in (d, d / "run_2025_0.mcap", single):
+        run = read_bag(path)
+        np.testing.assert_allclose(run.road.time, t, rtol=0, atol=1e-12)
+        np.testing.assert_array_equal(run.road.front, u[:, 0])
+        np.testing.assert_array_equal(run.road.rear, u[:, 1])
+        assert run.parameters == PARAMS and run.start_ns == T0_NS
+        assert run.topics[NAMES["road/front"]] == "std_msgs/msg/Float64"
+
+
+def test_sqlite3_bag_written_by_rosbags_reads_back(tmp_path):
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    Float64 = TS.types["std_msgs/msg/Float64"]
+    d = tmp_path / "drive_log"
+    front = 0.01 * np.sin(np.arange(50) * 0.3)
+    rear = 0.02 * np.cos(np.arange(50) * 0.2)
+    with Writer(d, version=9, storage_plugin=StoragePlugin.SQLITE3) as w:
+        w.set_custom_data("flexride.parameters", json.dumps({"vehicle.speed_mps": 12.5}))
+        cf = w.add_connection("/road/front", "std_msgs/msg/Float64", typestore=TS)
+        cr = w.add_connection("/road/rear", "std_msgs/msg/Float64", typestore=TS)
+        for k in range(50):
+            w.write(cf, T0_NS + k * 10_000_000, TS.serialize_cdr(Float64(data=float(front[k])), Float64.__msgtype__))
+            w.write(cr, T0_NS + k * 10_000_000, TS.serialize_cdr(Float64(data=float(rear[k])), Float64.__msgtype__))
+    db3 = next(d.glob("*.db3"))
+    for path in (d, db3):
+        run = read_bag(path)
+        np.testing.assert_allclose(run.road.time, np.arange(50) * 0.01, rtol=0, atol=1e-12)
+        np.testing.assert_array_equal(run.road.front, front)
+        np.testing.assert_array_equal(run.road.rear, rear)
+        assert run.parameters == {"vehicle.speed_mps": 12.5}
+
+
+def test_bag_reader_bad_input_is_one_line_naming_the_file(tmp_path):
+    from flexride_ros.solver.roadio import RoadFileError
+    bad = tmp_path / "x.mcap"
+    bad.write_bytes(b"not an mcap at all")
+    for p in (bad, tmp_path / "missing.db3"):
+        with pytest.raises(RoadFileError) as e:
+            read_bag(p)
+        assert str(p) in str(e.value) and "\n" not in str(e.value)
+
+
+def test_selected_topics_and_unknown_keys(tmp_path):
+    names = output_names()
+    u, y = synthetic(5, names)
+    with McapRecorder(tmp_path / "sel", output_names=names, dof_names=["y"], station_positions=STATIONS,
+                      bag=True, topics=["road/front", "road/rear"]) as rec:
+        for k in range(5):
+            rec.record_step(T0_NS + k, u[k, 0], u[k, 1], y[k])
+    with Reader(tmp_path / "sel") as r:
+        assert sorted(c.topic for c in r.connections) == ["road/front", "road/rear"] and r.message_count == 10
+    with pytest.raises(ValueError, match="unknown recorded topic 'bogus'"):
+        McapRecorder(tmp_path / "x", output_names=names, dof_names=["y"], station_positions=STATIONS,
+                     bag=True, topics=["bogus"])
