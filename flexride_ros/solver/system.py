@@ -177,7 +177,10 @@ def accepts_model(func):
                 raise TypeError(f"{func.__name__}: system= given together with a positional model")
             args = ((kwargs.pop("system"), kwargs.pop("outputs", None)),)
         elif len(args) >= 2 and (isinstance(args[0], SecondOrderSystem) or isinstance(args[1], OutputMap)):
-            args = ((args[0], args[1]),) + args[2:]      # model_parts checks both types
+            if not isinstance(args[1], OutputMap):
+                raise TypeError(f"{func.__name__}(system, outputs, ...): outputs must be an OutputMap, got "
+                                f"{type(args[1]).__name__} (or pass a RideModel)")
+            args = ((args[0], args[1]),) + args[2:]      # model_parts checks the system
         elif args and isinstance(args[0], SecondOrderSystem):
             if "outputs" in kwargs:
                 args = ((args[0], kwargs.pop("outputs")),)
