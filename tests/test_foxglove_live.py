@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from flexride_ros.recording import RecordingError
-from flexride_ros.recording.foxglove_live import SUBPROTOCOL, FoxgloveLive
+from flexride_ros.recording.foxglove_live import SUBPROTOCOL, FoxgloveLive, foxglove_spec, open_foxglove
 from flexride_ros.recording.mcap_recorder import ros2msg_definition
 
 foxglove = pytest.importorskip("foxglove")
@@ -278,3 +278,80 @@ def test_errors_name_the_parameter():
     off.write(0, (0.0, 0.0), np.zeros(2))
     assert off.url is None and off.port is None
     off.close()
+
+
+_CHILD = r"""
+import json, sys, time
+import numpy as np
+from flexride_ros.recording.foxglove_live import open_foxglove
+spec = json.loads(sys.stdin.readline())
+sinks, closers, failed = {}, {}, []
+live = open_foxglove(spec, sinks, closers, lambda n, m: failed.append((n, m)))
+print(json.dumps({"port": live.port if live else None, "failed": failed}), flush=True)
+names = spec["output_names"]
+y = np.zeros(len(names))
+k = 0
+t0 = time.monotonic()
+while time.monotonic() - t0 < 20:            # rows as the output child hands them (every 50 ms)
+    for _ in range(50):
+        y[names.index("bounce")] = 1e-3 * k
+        sinks["foxglove"](k * 1_000_000, [0.0, 0.0], y)
+        k += 1
+    time.sleep(0.05)
+closers["foxglove"]()
+"""
+
+
+def test_spec_from_node_parameters_and_a_child_process_sink():
+    """``foxglove_spec`` (node parameters -> JSON) and ``open_foxglove`` in a child process,
+    as the output process runs it: a client on 127.0.0.1 decodes bounce; the child listens
+    on 127.0.0.1 only."""
+    import subprocess
+    import sys
+
+    names = ["bounce", "pitch", "deflection_mid", "accel_cg"]
+    assert foxglove_spec({"foxglove.mode": "off"}, names, [], n_inputs=2, rate_hz=1000.0) is None
+    assert foxglove_spec({}, names, [], n_inputs=2, rate_hz=1000.0) is None
+    with pytest.raises(ValueError, match="foxglove.port"):
+        foxglove_spec({"foxglove.mode": "serve", "foxglove.port": "80"}, names, [], n_inputs=2, rate_hz=1e3)
+    with pytest.raises(ValueError, match="foxglove.mode"):
+        foxglove_spec({"foxglove.mode": "on"}, names, [], n_inputs=2, rate_hz=1e3)
+    spec = foxglove_spec({"foxglove.mode": "serve", "foxglove.port": 0, "comfort.rate_hz": 2.0},
+                         names, [], n_inputs=2, rate_hz=1000.0)
+    assert spec["host"] == "127.0.0.1" and spec["comfort_fs_hz"] == 1000.0
+    assert json.loads(json.dumps(spec)) == spec
+    failed = []
+    assert open_foxglove({**spec, "port": 70000}, {}, {}, lambda n, m: failed.append(n)) is None
+    assert failed == ["foxglove"]
+    p = subprocess.Popen([sys.executable, "-c", _CHILD], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                         text=True)
+    try:
+        p.stdin.write(json.dumps(spec) + "\n")
+        p.stdin.flush()
+        hello = json.loads(p.stdout.readline())
+        assert hello["failed"] == [] and hello["port"]
+        port = hello["port"]
+        listen = [c.laddr.ip for c in psutil.Process(p.pid).net_connections("all")
+                  if c.status == psutil.CONN_LISTEN]
+        assert listen == ["127.0.0.1"]
+
+        async def client():
+            ws, channels, subs = await connect(f"ws://127.0.0.1:{port}", ["/bounce", "/comfort"])
+            try:
+                got = await receive(ws, lambda g: len(g.get(1, [])) >= 200 and len(g.get(2, [])) >= 1)
+                return channels, got
+            finally:
+                await ws.close()
+
+        channels, got = asyncio.run(client())
+    finally:
+        p.kill()
+        p.wait()
+    dec = decoder(channels["/bounce"])
+    vals = [(t, dec(b).data) for t, b in got[1]]
+    assert len(vals) >= 200
+    for t, v in vals:                                       # value = 1e-3 * step index
+        assert v == pytest.approx(1e-3 * (t // 1_000_000), abs=1e-12)
+    assert np.all(np.diff([t for t, _ in vals]) == 1_000_000)   # consecutive steps, none lost
+    c = decoder(channels["/comfort"])(got[2][0][1])
+    assert c.layout.dim[0].label == "a_w,mtvv,vdv" and list(c.data) == [0.0, 0.0, 0.0]  # accel 0

@@ -55,7 +55,7 @@ from __future__ import annotations
 import logging
 import math
 import re
-from typing import Any, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -63,7 +63,8 @@ from .cdr import CdrLayout
 from .mcap_recorder import CdrLayouts, RecordingError, ros2msg_definition
 from ..solver.model import state_joint_names
 
-__all__ = ["FOXGLOVE_MODES", "FoxgloveLive", "DEFAULT_HOST", "DEFAULT_PORT", "SUBPROTOCOL"]
+__all__ = ["FOXGLOVE_MODES", "FoxgloveLive", "DEFAULT_HOST", "DEFAULT_PORT", "SUBPROTOCOL",
+           "foxglove_spec", "open_foxglove"]
 
 FOXGLOVE_MODES = ("off", "serve")
 DEFAULT_HOST = "127.0.0.1"
@@ -361,3 +362,52 @@ class FoxgloveLive:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
+
+
+# ---------------------------------------------------------------------------
+# Wiring helpers (node parameters -> JSON-able keyword arguments -> output-process sink)
+# ---------------------------------------------------------------------------
+
+
+def foxglove_spec(values: Mapping[str, Any], output_names: Sequence[str], stations_m: Sequence[float],
+                  *, n_inputs: int, rate_hz: float) -> dict[str, Any] | None:
+    """:class:`FoxgloveLive` keyword arguments (JSON-serializable) from the node parameters
+    ``foxglove.mode`` (off | serve), ``foxglove.host``, ``foxglove.port`` and, if present,
+    ``comfort.rate_hz`` (0 = no ``/comfort``); None when the mode is ``off``.
+
+    ``rate_hz`` is the node's step rate (Hz). Raises ``ValueError`` naming the parameter.
+    """
+    mode = values.get("foxglove.mode", "off")
+    if mode not in FOXGLOVE_MODES:
+        raise ValueError(f"foxglove.mode must be one of {', '.join(FOXGLOVE_MODES)}; got {mode!r}")
+    if mode == "off":
+        return None
+    host = values.get("foxglove.host", DEFAULT_HOST)
+    port = values.get("foxglove.port", DEFAULT_PORT)
+    if isinstance(port, bool) or not isinstance(port, int) or not 0 <= port <= 65535:
+        raise ValueError(f"foxglove.port must be an integer 0..65535, got {port!r}")
+    if not isinstance(host, str) or not host:
+        raise ValueError(f"foxglove.host must be an address, got {host!r}")
+    comfort_hz = float(values.get("comfort.rate_hz", 0.0) or 0.0)
+    return dict(mode=mode, host=host, port=int(port), output_names=list(output_names),
+                station_positions=[float(x) for x in stations_m], n_inputs=int(n_inputs),
+                comfort_fs_hz=float(rate_hz) if comfort_hz > 0 else 0.0,
+                comfort_rate_hz=comfort_hz if comfort_hz > 0 else 2.0)
+
+
+def open_foxglove(spec: Mapping[str, Any] | None, sinks: dict[str, Callable], closers: dict[str, Callable],
+                  on_open_failed: Callable[[str, str], Any]) -> FoxgloveLive | None:
+    """Open sink ``foxglove`` from :func:`foxglove_spec` keyword arguments into the output
+    process's ``sinks`` (``f(t_ns, u_list, y_row)``) and ``closers``; an open failure is
+    reported as ``on_open_failed("foxglove", message)``. Returns the sink (None if not opened)."""
+    if not spec:
+        return None
+    try:
+        kw = dict(spec)
+        live = FoxgloveLive(kw.pop("mode", "serve"), **kw)
+    except Exception as e:   # the SDK raises assorted errors
+        on_open_failed("foxglove", str(e) or type(e).__name__)
+        return None
+    sinks["foxglove"] = live.write
+    closers["foxglove"] = live.close
+    return live
