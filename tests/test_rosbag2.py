@@ -255,3 +255,36 @@ def test_selected_topics_and_unknown_keys(tmp_path):
     with pytest.raises(ValueError, match="unknown recorded topic 'bogus'"):
         McapRecorder(tmp_path / "x", output_names=names, dof_names=["y"], station_positions=STATIONS,
                      bag=True, topics=["bogus"])
+
+
+def test_extra_per_step_topics_decode_to_what_the_node_publishes(tmp_path):
+    """body_acceleration, road/used and /clock: their values against y, u and the stamp,
+    decoded by rosbags (not by our encoder's inverse)."""
+    names = output_names() + ["accel_seat_0", "accel_seat_1"]
+    n, rate = 50, 500.0
+    u, y = synthetic(n, names)
+    i_acc = names.index("accel_cg")
+    keys = list(TOPICS) + ["body_acceleration", "road/used", "/clock"]
+    with McapRecorder(tmp_path / "x", output_names=names, dof_names=["y"], station_positions=STATIONS, bag=True,
+                      topics=keys, rate_hz=rate, topic_names={"body_acceleration": "/ns/body_acceleration"}) as rec:
+        for k in range(n):
+            rec.record_step(T0_NS + k * 2_000_000, u[k, 0], u[k, 1], y[k])
+    got: dict[str, list] = {}
+    with AnyReader([tmp_path / "x"], default_typestore=TS) as r:
+        assert {c.topic for c in r.connections} >= {"/ns/body_acceleration", "road/used", "/clock"}
+        for conn, t, raw in r.messages():
+            got.setdefault(conn.topic, []).append((t, r.deserialize(raw, conn.msgtype)))
+    for k, (t, m) in enumerate(got["/ns/body_acceleration"]):
+        assert t == T0_NS + k * 2_000_000 and m.layout.dim[0].label == "point"
+        np.testing.assert_array_equal(m.data, y[k, i_acc:i_acc + 3])
+    prev = np.zeros(2)
+    for k, (t, m) in enumerate(got["road/used"]):
+        assert list(m.name) == ["front", "rear"]
+        np.testing.assert_array_equal(m.position, u[k])
+        np.testing.assert_allclose(m.velocity, (u[k] - prev) * rate, rtol=1e-12, atol=0)
+        prev = u[k]
+    for k, (t, m) in enumerate(got["/clock"]):
+        assert m.clock.sec * 1_000_000_000 + m.clock.nanosec == t == T0_NS + k * 2_000_000
+    with pytest.raises(ValueError, match="rate_hz"):
+        McapRecorder(tmp_path / "y", output_names=names, dof_names=["y"], station_positions=STATIONS,
+                     bag=True, topics=["road/used"])

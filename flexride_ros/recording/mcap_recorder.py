@@ -59,6 +59,7 @@ __all__ = [
     "complete_prefix_length",
     "TOPIC_TYPES",
     "ACTUATOR_TOPICS",
+    "EXTRA_TOPICS",
     "CdrLayouts",
 ]
 
@@ -73,7 +74,17 @@ ACTUATOR_TOPICS: dict[str, str] = {
     "actuator/rear": "std_msgs/msg/Float64",
 }
 
-#: topic -> ROS 2 message type of every channel the recorder writes
+#: more per-step channels, recorded when selected with ``topics`` (what the sim node also
+#: publishes each step: body_acceleration = accel_cg, accel_seat_0.. (m/s^2, dim "point");
+#: road/used = JointState front, rear: position = road input (m), velocity = its backward
+#: difference times ``rate_hz`` (m/s, 0 before the first step); /clock = the step stamp)
+EXTRA_TOPICS: dict[str, str] = {
+    "body_acceleration": "std_msgs/msg/Float64MultiArray",
+    "road/used": "sensor_msgs/msg/JointState",
+    "/clock": "rosgraph_msgs/msg/Clock",
+}
+
+#: topic -> ROS 2 message type of the channels the recorder writes by default
 TOPIC_TYPES: dict[str, str] = {
     "road/front": "std_msgs/msg/Float64",
     "road/rear": "std_msgs/msg/Float64",
@@ -195,14 +206,16 @@ class CdrLayouts:
     Parameters
     ----------
     joint_names : JointState names (position and velocity have this length; effort is empty).
-    n_stations : number S of deflection stations.
+    n_stations : number S of deflection stations (the Float64MultiArray length).
     frame_id : JointState header frame id.
+    label : the Float64MultiArray's one dimension label.
 
     Each encoder returns the complete serialized message (4-byte encapsulation header
     followed by the body), ready to be MCAP Message data.
     """
 
-    def __init__(self, joint_names: Sequence[str], n_stations: int, frame_id: str = "") -> None:
+    def __init__(self, joint_names: Sequence[str], n_stations: int, frame_id: str = "",
+                 label: str = "station") -> None:
         self.n_joints = n = len(joint_names)
         self.n_stations = S = int(n_stations)
         self._float64 = struct.Struct("<4sd")
@@ -231,7 +244,7 @@ class CdrLayouts:
         # std_msgs/Float64MultiArray: layout{dim[1] = {"station", S, S}, data_offset = 0}, data[S]
         t = CdrLayout()
         t.u32(1)
-        t.string("station")
+        t.string(label)
         t.u32(S)
         t.u32(S)
         t.u32(0)
@@ -254,7 +267,7 @@ class CdrLayouts:
             sec, nanosec, self._js_head, *position, self._js_mid, *velocity, self._js_tail)
 
     def float64_multi_array(self, data: Sequence[float]) -> bytes:
-        """std_msgs/msg/Float64MultiArray with the fixed "station" layout (m)."""
+        """std_msgs/msg/Float64MultiArray with the fixed one-dimension layout."""
         return _CDR_HEADER + self._fma.pack(self._fma_head, *data)
 
 
@@ -408,15 +421,20 @@ class McapRecorder:
         known = dict(TOPIC_TYPES)
         if self.actuator_topics:
             known.update(ACTUATOR_TOPICS)
+        known.update(EXTRA_TOPICS)
         names_given = dict(topic_names or {})
         for key in list(names_given) + list(qos or {}) + list(topics or []):
             if key not in known:
                 raise ValueError(f"unknown recorded topic {key!r} (known: {', '.join(known)})")
-        selected = [k for k in known if topics is None or k in set(topics)]
+        default = [k for k in known if k not in EXTRA_TOPICS]
+        selected = [k for k in known if (k in default if topics is None else k in set(topics))]
+        if "road/used" in selected and not rate_hz:
+            raise ValueError("recording road/used needs rate_hz (its velocity is a difference)")
         self._stats: dict[str, Any] = {}
         for key in selected:
             q = (qos or {}).get(key, rb.DEFAULT_QOS)
-            self._stats[key] = rb.TopicStats(names_given.get(key, topic_prefix + key), known[key],
+            default_name = key if key.startswith("/") else topic_prefix + key
+            self._stats[key] = rb.TopicStats(names_given.get(key, default_name), known[key],
                                              [q] if isinstance(q, Mapping) else list(q),
                                              rb.type_description_hash(known[key]))
         self._parameters = dict((metadata or {}).get("flexride.parameters", {}))
@@ -444,9 +462,9 @@ class McapRecorder:
         try:
             # no attachments: an empty attachment index group would get a SummaryOffset
             # pointing at nothing (what rosbag2's C++ writer never writes)
-            index = mw.IndexType.CHUNK | mw.IndexType.MESSAGE | mw.IndexType.METADATA
+            index_types = mw.IndexType.CHUNK | mw.IndexType.MESSAGE | mw.IndexType.METADATA
             self._writer = mw.Writer(self._file, chunk_size=int(chunk_size), compression=comp,
-                                     index_types=index)
+                                     index_types=index_types)
             self._writer.start(profile="ros2", library=library)
             self._channels: dict[str, int] = {}
             schema_ids: dict[str, int] = {}
@@ -481,6 +499,23 @@ class McapRecorder:
         self._ch = tuple(self._channels.get(t) for t in TOPIC_TYPES)
         self._ch_act = (tuple(self._channels.get(t) for t in ACTUATOR_TOPICS)
                         if self.actuator_topics else None)
+        self._rate_hz = float(rate_hz or 0.0)
+        self._u_prev = (0.0, 0.0)
+        self._ch_acc = self._channels.get("body_acceleration")
+        self._ch_used = self._channels.get("road/used")
+        self._ch_clock = self._channels.get("/clock")
+        self._clock = struct.Struct("<4siI")
+        if self._ch_acc is not None:
+            if "accel_cg" not in index:
+                raise ValueError("recording body_acceleration needs the accel_cg output")
+            ia = index["accel_cg"]
+            n_pt = 1
+            while f"accel_seat_{n_pt - 1}" in index and index[f"accel_seat_{n_pt - 1}"] == ia + n_pt:
+                n_pt += 1
+            self._sl_acc = slice(ia, ia + n_pt)
+            self._cdr_acc = CdrLayouts((), n_pt, label="point")
+        if self._ch_used is not None:
+            self._cdr_used = CdrLayouts(("front", "rear"), 0, frame_id)
 
         if self._do_fsync:
             self._fsync_thread = threading.Thread(target=self._fsync_loop, name="mcap-fsync", daemon=True)
@@ -549,6 +584,16 @@ class McapRecorder:
                     add(self._ch_act[0], t_ns, f64(float(ff)), t_ns, seq)
                 if self._ch_act[1] is not None:
                     add(self._ch_act[1], t_ns, f64(float(fr)), t_ns, seq)
+            if self._ch_acc is not None:
+                add(self._ch_acc, t_ns, self._cdr_acc.float64_multi_array(y[self._sl_acc].tolist()), t_ns, seq)
+            if self._ch_used is not None:
+                f0, r0 = self._u_prev
+                rate = self._rate_hz
+                add(self._ch_used, t_ns, self._cdr_used.joint_state(
+                    sec, nsec, (front, rear), ((front - f0) * rate, (rear - r0) * rate)), t_ns, seq)
+                self._u_prev = (front, rear)
+            if self._ch_clock is not None:
+                add(self._ch_clock, t_ns, self._clock.pack(_CDR_HEADER, sec, nsec), t_ns, seq)
             self.steps = seq + 1
             if self.first_t_ns is None:
                 self.first_t_ns = t_ns
