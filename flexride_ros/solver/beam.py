@@ -31,6 +31,7 @@ __all__ = [
     "beam_matrices",
     "beam_matrices_nodes",
     "hermite_matrix_nodes",
+    "chord_split_eig",
     "spring_beam_eig",
 ]
 
@@ -222,38 +223,46 @@ def hermite_matrix_nodes(nodes, x, deriv: int = 0) -> np.ndarray:
 # FEM eigen-solve of the uniform beam on end springs
 
 
-def spring_beam_eig(m: float, L: float, EI: float, k1: float, k2: float, elements: int,
-                    count: int) -> tuple[np.ndarray, np.ndarray]:
-    """Lowest ``count`` (omega (rad/s), DOF vectors) of the Hermite beam on end springs.
+def chord_split_eig(M: np.ndarray, Kb: np.ndarray, nodes, i_front: int, i_rear: int,
+                    k: tuple[float, float], count: int) -> tuple[np.ndarray, np.ndarray]:
+    """Lowest ``count`` (omega (rad/s), DOF vectors) of a free Hermite beam (``M``, bending
+    stiffness ``Kb``) on two springs ``k = (k_front, k_rear)`` at the nodes ``i_front``, ``i_rear``.
 
     The soft spring directions are split off exactly before the eigen-solve:
-    ``d = R a + E b`` with ``a = [w_0, w_N]`` driving the chord (the linear
-    function through the ends, on which the beam stiffness vanishes exactly) and
-    ``b`` the remaining DOFs (chordless). Then ``K' = diag(k1, k2) (+) E^T K E``
-    is block diagonal, so the Cholesky round-off of the ~1e12 times stiffer
-    bending block no longer leaks into the rigid-like modes (a plain
-    ``eigh(M, K)`` loses them, model.md §6). Solved as the inverse pencil
-    ``M' z = mu K' z`` (mu = 1/w^2); the frequencies are Rayleigh quotients.
+    ``d = R a + E b`` with ``a`` the displacements at the two attachments driving the chord
+    (the linear function through them, on which the beam stiffness vanishes exactly) and
+    ``b`` the remaining DOFs. Then ``K' = diag(k_front, k_rear) (+) E^T Kb E`` is block
+    diagonal, so the Cholesky round-off of the ~1e12 times stiffer bending block no longer
+    leaks into the rigid-like modes (a plain ``eigh(M, K)`` loses them, model.md §6). Solved
+    as the inverse pencil ``M' z = mu K' z`` (mu = 1/w^2); the frequencies are Rayleigh
+    quotients (the eigenvalues carry an absolute error ~eps mu_max, large relative to the
+    stiff modes; the quotient squares the vector error). Vectors are not normalized.
     """
-    M, Kb = beam_matrices(m, L, EI, elements)
+    x = check_nodes(nodes)
     ndof = M.shape[0]
-    x = np.linspace(0.0, L, elements + 1)
+    x1, x2 = x[i_front], x[i_rear]
+    d = x2 - x1
     R = np.zeros((ndof, 2))
-    R[0::2, 0], R[1::2, 0] = 1.0 - x / L, -1.0 / L
-    R[0::2, 1], R[1::2, 1] = x / L, 1.0 / L
-    b = np.setdiff1d(np.arange(ndof), [0, ndof - 2])
+    R[0::2, 0], R[1::2, 0] = (x2 - x) / d, -1.0 / d
+    R[0::2, 1], R[1::2, 1] = (x - x1) / d, 1.0 / d
+    b = np.setdiff1d(np.arange(ndof), [2 * i_front, 2 * i_rear])
     T = np.zeros((ndof, ndof))
     T[:, :2] = R
     T[b, 2 + np.arange(len(b))] = 1.0
     Mp = T.T @ M @ T
     Kp = np.zeros_like(Mp)
-    Kp[0, 0], Kp[1, 1] = k1, k2
+    Kp[0, 0], Kp[1, 1] = k
     Kp[2:, 2:] = Kb[np.ix_(b, b)]
     count = min(int(count), ndof)
-    mu, z = scipy.linalg.eigh(Mp, Kp, subset_by_index=[ndof - count, ndof - 1])
-    z = z[:, np.argsort(mu)[::-1]]  # largest mu = lowest frequency first
-    # Rayleigh quotients: the eigh eigenvalues carry an absolute error ~eps mu_max,
-    # large relative to the stiff (high) modes; the quotient squares the vector error.
+    _, z = scipy.linalg.eigh(Mp, Kp, subset_by_index=[ndof - count, ndof - 1])
     w2 = np.einsum("ij,ik,kj->j", z, Kp, z) / np.einsum("ij,ik,kj->j", z, Mp, z)
     order = np.argsort(w2)
     return np.sqrt(w2[order]), T @ z[:, order]
+
+
+def spring_beam_eig(m: float, L: float, EI: float, k1: float, k2: float, elements: int,
+                    count: int) -> tuple[np.ndarray, np.ndarray]:
+    """Lowest ``count`` (omega (rad/s), DOF vectors) of the uniform Hermite beam (``elements``
+    equal elements) on end springs ``k1`` (x = 0), ``k2`` (x = L): :func:`chord_split_eig`."""
+    M, Kb = beam_matrices(m, L, EI, elements)
+    return chord_split_eig(M, Kb, np.linspace(0.0, L, elements + 1), 0, elements, (k1, k2), count)

@@ -22,8 +22,8 @@ model on ``[1, x - x1, V_1 .. V_n]``; the bending block is ``V^T K_b V`` and the
 springs act on ``y, theta`` only (the ``V_i`` vanish at the attachment nodes
 exactly), so the ~1e10 stiffness ratio never mixes into the soft directions.
 
-The free modes are solved like :mod:`.fem` (chord split through the attachment
-points, inverse pencil, Rayleigh quotients).
+The free modes are solved like :mod:`.fem`, by :func:`.beam.chord_split_eig` (chord split
+through the attachment points, inverse pencil, Rayleigh quotients).
 """
 from __future__ import annotations
 
@@ -31,9 +31,8 @@ import functools
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 
-from .beam import beam_matrices_nodes, hermite_matrix_nodes
+from .beam import beam_matrices_nodes, chord_split_eig, hermite_matrix_nodes
 from .params import RideParams
 
 __all__ = ["ChassisFEM", "FemModalBasis", "chassis_fem", "chassis_free_modes", "chassis_basis",
@@ -171,27 +170,9 @@ def chassis_free_modes(fem: ChassisFEM, count: int) -> tuple[np.ndarray, np.ndar
 
     ``Phi^T M Phi = m_total I``, sign ``w(x_front) > 0`` (else the rotation there).
     """
-    M, Kb = fem.M, fem.Kb
-    ndof = M.shape[0]
-    x = fem.nodes
-    d = fem.wheelbase
-    i1, i2 = 2 * fem.i_front, 2 * fem.i_rear
-    R = np.zeros((ndof, 2))
-    R[0::2, 0], R[1::2, 0] = (fem.x_rear - x) / d, -1.0 / d
-    R[0::2, 1], R[1::2, 1] = (x - fem.x_front) / d, 1.0 / d
-    b = np.setdiff1d(np.arange(ndof), [i1, i2])
-    T = np.zeros((ndof, ndof))
-    T[:, :2] = R
-    T[b, 2 + np.arange(len(b))] = 1.0
-    Mp = T.T @ M @ T
-    Kp = np.zeros_like(Mp)
-    Kp[0, 0], Kp[1, 1] = fem.k
-    Kp[2:, 2:] = Kb[np.ix_(b, b)]
-    count = min(int(count), ndof)
-    mu, z = scipy.linalg.eigh(Mp, Kp, subset_by_index=[ndof - count, ndof - 1])
-    w2 = np.einsum("ij,ik,kj->j", z, Kp, z) / np.einsum("ij,ik,kj->j", z, Mp, z)
-    order = np.argsort(w2)
-    w, Phi = np.sqrt(w2[order]), T @ z[:, order]
+    M = fem.M
+    i1 = 2 * fem.i_front
+    w, Phi = chord_split_eig(M, fem.Kb, fem.nodes, fem.i_front, fem.i_rear, fem.k, count)
     Phi = Phi / np.sqrt(np.einsum("ij,ik,kj->j", Phi, M, Phi) / fem.mass)
     ref = np.where(np.abs(Phi[i1]) > 1e-8, Phi[i1], Phi[i1 + 1])
     return w, Phi * np.where(ref < 0, -1.0, 1.0)
