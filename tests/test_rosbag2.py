@@ -159,8 +159,15 @@ def _doctor(path: Path) -> subprocess.CompletedProcess:
                           env={**os.environ, "COLUMNS": "200"})
 
 
+def _doctor_out(path: Path) -> str:
+    r = _doctor(path)
+    return r.stdout + r.stderr
+
+
 def _doctor_errors(out: str) -> int:
     import re
+    if re.search(r"passed MCAP doctor checks", out):
+        return 0
     m = re.search(r"(\d+)\s+errors,", out)
     assert m, out
     return int(m.group(1))
@@ -288,3 +295,49 @@ def test_extra_per_step_topics_decode_to_what_the_node_publishes(tmp_path):
     with pytest.raises(ValueError, match="rate_hz"):
         McapRecorder(tmp_path / "y", output_names=names, dof_names=["y"], station_positions=STATIONS,
                      bag=True, topics=["road/used"])
+
+
+_KILLED = """
+import sys, time, numpy as np
+sys.path.insert(0, {tests!r})
+from test_mcap_recorder import STATIONS, output_names
+from flexride_ros.recording import McapRecorder
+names = output_names()
+rec = McapRecorder(sys.argv[1], output_names=names, dof_names=["y"], station_positions=STATIONS,
+                   bag=True, flush_interval_s=0.05, fsync=False)
+y = np.zeros(len(names))
+for k in range(100000):
+    y[0] = k
+    rec.record_step({t0} + k * 1_000_000, 0.0, 0.0, y)
+    if k == 300:
+        print("GO", flush=True)
+    time.sleep(0.0005)
+"""
+
+
+def test_writer_killed_bag_without_metadata_is_recovered_by_reindex(tmp_path):
+    """The recording process itself SIGKILLed (no metadata.yaml): reindex rebuilds it from
+    the complete records of the torn MCAP, and rosbags then opens the bag."""
+    import signal
+    import time
+    d = tmp_path / "torn"
+    p = subprocess.Popen([sys.executable, "-c", _KILLED.format(tests=str(Path(__file__).parent), t0=T0_NS), str(d)],
+                         stdout=subprocess.PIPE, text=True)
+    assert p.stdout.readline().startswith("GO")
+    time.sleep(0.3)
+    p.send_signal(signal.SIGKILL)
+    p.wait(timeout=10)
+    assert not (d / "metadata.yaml").exists()
+    readable = [(t_, ts) for t_, ts, _ in read_messages(d / "torn_0.mcap", decode=False)]
+    assert len(readable) > 6 * 300
+    rb.reindex(d)
+    info = yaml.safe_load((d / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert info["message_count"] == len(readable)
+    assert info["starting_time"]["nanoseconds_since_epoch"] == T0_NS
+    assert info["duration"]["nanoseconds"] == max(ts for _, ts in readable) - T0_NS
+    assert (d / "torn_0.mcap.torn").exists() and _doctor_errors(_doctor_out(d / "torn_0.mcap")) == 0
+    with Reader(d) as r:
+        assert r.message_count == len(readable)
+    assert [(t_, ts) for t_, ts, _ in read_messages(d / "torn_0.mcap", decode=False)] == readable
+    run = read_bag(d)
+    assert len(run.road.time) == len(readable) // 6

@@ -15,7 +15,8 @@ message packages ship (``share/<pkg>/msg/<Type>.json``, ``type_hashes``), see
 
 A bag whose ``metadata.yaml`` is missing (its writer was killed before it finished) is
 recovered with :func:`reindex` (``python -m flexride_ros.recording.rosbag2 reindex BAG``),
-which rebuilds the file from the MCAP's records the way ``ros2 bag reindex`` does.
+which rebuilds the file from the MCAP's records the way ``ros2 bag reindex`` does, and
+first finishes a torn MCAP (complete records kept, the original renamed ``*.torn``).
 """
 from __future__ import annotations
 
@@ -210,45 +211,97 @@ def write_metadata_yaml(bag_dir: str | os.PathLike[str], meta: Mapping[str, Any]
     return path
 
 
+def _finished(path: Path) -> bool:
+    """True if the MCAP has its summary and footer (its writer closed it)."""
+    from mcap.reader import make_reader
+    try:
+        with open(path, "rb") as f:
+            return make_reader(f).get_summary() is not None
+    except Exception:  # noqa: BLE001 - mcap raises assorted errors on a torn file
+        return False
+
+
 def reindex(bag_dir: str | os.PathLike[str]) -> Path:
-    """Rebuild ``metadata.yaml`` of a bag from its ``NAME_<i>.mcap`` (also a file whose
-    writer was killed: read up to its last complete record). Topics, QoS and type hashes
-    from the channel records, counts and times from the messages, ``custom_data`` and
-    ``ros_distro`` from the last ``rosbag2`` metadata record, if any. Returns the path."""
+    """Rebuild ``metadata.yaml`` of a bag from its ``NAME_<i>.mcap``, as ``ros2 bag reindex``
+    does; returns its path. A torn MCAP (its writer was killed: no summary, maybe a partial
+    last record) is first rewritten as a finished file holding its complete records (the
+    original is kept as ``NAME_<i>.mcap.torn``), so that every reader opens it.
+
+    Topics, QoS and type hashes come from the channel records, counts and times from the
+    messages, ``custom_data`` and ``ros_distro`` from the last ``rosbag2`` metadata record.
+    """
     from mcap.exceptions import EndOfFile
-    from mcap.records import Channel, Message, Metadata, Schema
+    from mcap.records import Channel, Header, Message, Metadata, Schema
     from mcap.stream_reader import StreamReader
+    import mcap.writer as mw
 
     from .mcap_recorder import _LimitedReader, complete_prefix_length
 
     d = Path(bag_dir)
-    files = sorted(d.glob(f"{d.name}_*.mcap"), key=lambda p: int(p.stem.rsplit("_", 1)[1])
-                   if p.stem.rsplit("_", 1)[1].isdigit() else -1)
+    if not d.is_dir():
+        raise ValueError("not a bag directory")
+    files = sorted(p for p in d.glob(f"{d.name}_*.mcap") if p.stem.rsplit("_", 1)[1].isdigit())
     if len(files) != 1:
-        raise ValueError(f"{d}: expected one {d.name}_<N>.mcap, found {len(files)}")
+        raise ValueError(f"expected one {d.name}_<N>.mcap in it, found {len(files)}")
+    src = files[0]
+    torn = not _finished(src)
     schemas: dict[int, str] = {}
     stats: dict[int, TopicStats] = {}
     previous: dict[str, Any] = {}
-    with open(files[0], "rb") as f:
-        records = StreamReader(_LimitedReader(f, complete_prefix_length(f)),  # type: ignore[arg-type]
-                               record_size_limit=None).records
-        while True:
-            try:
-                rec = next(records)
-            except (StopIteration, EndOfFile):
-                break
-            if isinstance(rec, Schema):
-                schemas[rec.id] = rec.name
-            elif isinstance(rec, Channel) and rec.id not in stats:
-                qos = yaml.safe_load(rec.metadata.get("offered_qos_profiles", "") or "[]") or []
-                stats[rec.id] = TopicStats(rec.topic, schemas.get(rec.schema_id, ""), qos,
-                                           rec.metadata.get("topic_type_hash", ""))
-            elif isinstance(rec, Message):
-                stats[rec.channel_id].add(rec.log_time)
-            elif isinstance(rec, Metadata) and rec.name == "rosbag2":
-                previous = yaml.safe_load(rec.metadata.get("serialized_metadata", "")) or {}
-    meta = bag_metadata(stats.values(), files[0].name, custom_data=previous.get("custom_data") or {},
-                        ros_distro=previous.get("ros_distro"))
+    tmp = src.with_name(src.name + ".tmp")
+    out = open(tmp, "wb") if torn else None
+    writer = None
+    ids: dict[tuple[str, int], int] = {}
+    try:
+        with open(src, "rb") as f:
+            records = StreamReader(_LimitedReader(f, complete_prefix_length(f)),  # type: ignore[arg-type]
+                                   record_size_limit=None).records
+            while True:
+                try:
+                    rec = next(records)
+                except (StopIteration, EndOfFile):
+                    break
+                if isinstance(rec, Header) and out is not None:
+                    writer = mw.Writer(out, compression=mw.CompressionType.ZSTD if mw.zstandard
+                                       else mw.CompressionType.LZ4,
+                                       index_types=mw.IndexType.CHUNK | mw.IndexType.MESSAGE
+                                       | mw.IndexType.METADATA)
+                    writer.start(profile=rec.profile, library=rec.library)
+                elif isinstance(rec, Schema):
+                    schemas[rec.id] = rec.name
+                    if writer is not None and ("s", rec.id) not in ids:
+                        ids[("s", rec.id)] = writer.register_schema(rec.name, rec.encoding, rec.data)
+                elif isinstance(rec, Channel) and rec.id not in stats:
+                    qos = yaml.safe_load(rec.metadata.get("offered_qos_profiles", "") or "[]") or []
+                    stats[rec.id] = TopicStats(rec.topic, schemas.get(rec.schema_id, ""), qos,
+                                               rec.metadata.get("topic_type_hash", ""))
+                    if writer is not None:
+                        ids[("c", rec.id)] = writer.register_channel(
+                            rec.topic, rec.message_encoding, ids.get(("s", rec.schema_id), 0), dict(rec.metadata))
+                elif isinstance(rec, Message):
+                    stats[rec.channel_id].add(rec.log_time)
+                    if writer is not None:
+                        writer.add_message(ids[("c", rec.channel_id)], rec.log_time, rec.data,
+                                           rec.publish_time, rec.sequence)
+                elif isinstance(rec, Metadata):
+                    if rec.name == "rosbag2":
+                        previous = yaml.safe_load(rec.metadata.get("serialized_metadata", "")) or {}
+                    elif writer is not None:
+                        writer.add_metadata(rec.name, dict(rec.metadata))
+        meta = bag_metadata(stats.values(), src.name, custom_data=previous.get("custom_data") or {},
+                            ros_distro=previous.get("ros_distro"))
+        if writer is not None and out is not None:
+            writer.add_metadata("rosbag2", {"serialized_metadata":
+                                            serialized_metadata(meta["rosbag2_bagfile_information"])})
+            writer.finish()
+            out.flush()
+            os.fsync(out.fileno())
+    finally:
+        if out is not None:
+            out.close()
+    if torn:
+        os.replace(src, src.with_name(src.name + ".torn"))
+        os.replace(tmp, src)
     return write_metadata_yaml(d, meta)
 
 
