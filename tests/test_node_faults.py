@@ -296,12 +296,11 @@ def test_actuator_step_force_matches_batch_and_times_out(tmp_path):
     proc = NodeProcess("flexride_ros.ros.sim_node", {
         "road.source": "topic", "rate_hz": RATE, "actuators.enabled": True,
         "actuators.timeout": timeout, "diagnostics.period": 0.25, "record.path": str(path),
+        "comfort.rate_hz": 0.0,      # below 413 Hz the Wk meter is off: comfort has its own test
         "rerun.mode": "serve", "rerun.url": f"rerun+http://127.0.0.1:{port}/proxy"}, dom)
     client = TestClient(dom)
     bvel = client.watch(Float64MultiArray, "body_velocity", convert=lambda m: (
         m.layout.dim[0].label, m.layout.dim[0].size, tuple(m.data)))
-    comfort = client.watch(Float64MultiArray, "comfort", convert=lambda m: (
-        m.layout.dim[0].label, tuple(m.data)))
     diag = client.watch_diagnostics()
     try:
         assert proc.wait_for_line("flexible model", 60), proc.text()
@@ -344,7 +343,7 @@ def test_actuator_step_force_matches_batch_and_times_out(tmp_path):
     assert np.all(np.diff(on) == 1)                            # one contiguous step
     held_s = on.size / RATE
     assert 1.0 + 0.5 * timeout < held_s < 1.0 + timeout + 0.25, held_s   # zero ~timeout after the last
-    dm, _ = _model({"actuators.enabled": True})
+    dm, _ = _model({"actuators.enabled": True}, rate=RATE)
     res = simulate_batch(dm, u)
     bounce = np.array([b for _, b in msgs["bounce"]])
     ib = dm.index("bounce")
@@ -361,20 +360,45 @@ def test_actuator_step_force_matches_batch_and_times_out(tmp_path):
     m_ = min(len(got), len(ref) - j)
     assert np.max(np.abs(got[i0:m_, 1] - ref[i0 + j:m_ + j, 1])) < TOL
     assert np.ptp(got[:, 0]) > 1e-3
-    # comfort (2 Hz): snapshots of the running Wk metrics of accel_cg from step 0 (metered in
-    # the output process, published at the latest step it drained): each one equals
-    # RunningComfort offline after some step
+
+
+@pytest.mark.ros
+def test_comfort_snapshots_equal_the_offline_meter(tmp_path):
+    """``comfort`` (2 Hz): snapshots of the running Wk metrics of accel_cg from step 0, metered
+    in the output process: each equals RunningComfort offline after some step of the recorded
+    run (1 kHz: the Wk meter needs >= 413 Hz)."""
+    from std_msgs.msg import Float64MultiArray
+    from flexride_ros.recording.mcap_recorder import read_messages
+    from flexride_ros.solver.batch import simulate_batch
     from flexride_ros.solver.comfort import RunningComfort
-    acc = res.outputs[:, dm.index("accel_cg")]
-    rc, ref_c = RunningComfort(RATE, "Wk"), []
-    for i, a in enumerate(acc):
-        rc.update(float(a))
-        ref_c.append((rc.a_w, rc.mtvv, rc.vdv))
-    ref_c = np.array(ref_c)
-    assert len(comfort) >= 3 and {lab for lab, _ in comfort} == {"a_w,mtvv,vdv"}
+    path = tmp_path / "comfort.mcap"
+    dom = domain_id()
+    proc = NodeProcess("flexride_ros.ros.sim_node", {
+        "road.source": "bump", "road.speed": 10.0, "road.bump.start": 40.0, "duration": 10.0,
+        "rate_hz": 1000, "record.path": str(path), "comfort.rate_hz": 2.0}, dom)
+    client = TestClient(dom)
+    comfort = client.watch(Float64MultiArray, "comfort", convert=lambda m: (
+        m.layout.dim[0].label, tuple(m.data)))
+    try:
+        rc = proc.wait(timeout=90)
+    finally:
+        client.close()
+    assert rc == 0, proc.text()[-2000:]
+    msgs: dict[str, list] = {}
+    for topic, t, m in read_messages(path, ["road/front", "road/rear"]):
+        msgs.setdefault(topic, []).append(m.data)
+    u = np.c_[msgs["road/front"], msgs["road/rear"]]
+    dm, _ = _model(rate=1000)
+    acc = simulate_batch(dm, u).outputs[:, dm.index("accel_cg")]
+    rc_, ref = RunningComfort(1000, "Wk"), []
+    for a in acc:
+        rc_.update(float(a))
+        ref.append((rc_.a_w, rc_.mtvv, rc_.vdv))
+    ref = np.array(ref)
+    assert len(comfort) >= 3 and {lab for lab, _ in comfort} == {"a_w,mtvv,vdv"}, comfort
     for _, c in comfort:
-        assert np.min(np.max(np.abs(ref_c - np.array(c)), axis=1)) < 1e-9 * max(1.0, max(c)), c
-    assert max(c[0] for _, c in comfort) > 0.01          # the force step shook the body
+        assert np.min(np.max(np.abs(ref - np.array(c)), axis=1)) < 1e-9 * max(1.0, max(c)), c
+    assert max(c[0] for _, c in comfort) > 0.01          # the bump shook the body
 
 
 # ----------------------------------------------------------------------------------------
