@@ -10,6 +10,12 @@ discarded) runs in this process (``--workers 0``, the baseline) and on a warm Lo
 imported, one case run) before its clock starts, so the figure is the sweep itself: spec
 cases -> Parquet rows, progress and part files included; cluster start-up is printed apart.
 The metrics are the same for both methods: a_w, susp_travel_rms, tyre_load_rms.
+
+Also printed, because a shared machine's load moves the wall-clock figures: cases per CPU
+second (this process plus the workers: the cost of a case including the Dask overhead) and
+how busy the workers were (sum of the cases' wall times / (workers x sweep wall time): near
+100 % means the dispatch keeps every worker fed and the throughput is set by the CPU the
+workers get).
 """
 from __future__ import annotations
 
@@ -56,9 +62,12 @@ def _warm(n_workers: int):
     from flexride_ros.sweep.metrics import evaluate_cases
     from flexride_ros.sweep.spec import parse_spec
 
+    import dask
+
     t0 = time.perf_counter()
-    cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                           dashboard_address=None, silence_logs=logging.ERROR)
+    with dask.config.set({"distributed.worker.profile.enabled": False}):   # as run_sweep's LocalCluster
+        cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                               dashboard_address=None, silence_logs=logging.ERROR)
     client = Client(cluster)
     tasks = []
     for method in ("spectral", "time"):
@@ -85,18 +94,31 @@ def run(method: str, workers: int, cases: int, length_m: float, seed: int, tmp: 
     if workers:
         cluster, client, startup = _warm(workers)
     try:
+        cpu0 = _worker_cpu(client) + time.process_time()
         t0 = time.perf_counter()
         summary = run_sweep(spec, out, workers=0 if not workers else workers,
                             scheduler=cluster.scheduler_address if cluster else None, quiet=True,
                             log=lambda _msg: None)
         wall = time.perf_counter() - t0
+        cpu = _worker_cpu(client) + time.process_time() - cpu0
     finally:
         if client is not None:
             client.close()
             cluster.close()
     assert summary.ran == len(spec.cases) and summary.failed == 0, summary
+    import pyarrow.parquet as pq
+
+    busy = sum(pq.read_table(out, columns=["elapsed_s"]).column("elapsed_s").to_pylist())
     return {"method": method, "workers": workers, "cases": summary.ran, "wall_s": wall,
-            "cases_per_s": summary.ran / wall, "startup_s": startup}
+            "cases_per_s": summary.ran / wall, "startup_s": startup, "cpu_s": cpu,
+            "busy": busy / (max(workers, 1) * wall)}
+
+
+def _worker_cpu(client) -> float:
+    """CPU seconds used so far by the cluster's worker processes (0 without a cluster)."""
+    if client is None:
+        return 0.0
+    return float(sum(client.run(time.process_time).values()))
 
 
 def main(argv=None) -> int:
@@ -114,20 +136,24 @@ def main(argv=None) -> int:
                     rows.append(run(method, workers, args.cases, args.length, 100 + r, tmp))
                     x = rows[-1]
                     print(f"  {method:<8} workers {workers}: {x['cases']} cases in {x['wall_s']:.2f} s = "
-                          f"{x['cases_per_s']:.1f} cases/s (cluster start + warm-up {x['startup_s']:.1f} s)",
-                          flush=True)
+                          f"{x['cases_per_s']:.1f} cases/s, {x['cases'] / x['cpu_s']:.1f} cases per CPU-s, workers "
+                          f"busy {100 * x['busy']:.0f} % (cluster start + warm-up {x['startup_s']:.1f} s)", flush=True)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     load = os.getloadavg()
     print(f"\nsweep throughput ({os.cpu_count()} CPUs, load average {load[0]:.1f} {load[1]:.1f} {load[2]:.1f}; "
           f"best of {args.repeat})")
-    print("| method | in-process (cases/s) | 1 worker (cases/s) | 2 workers (cases/s) | 2 w / 1 w | 1 w / in-process |")
-    print("|---|---|---|---|---|---|")
+    print("| method | in-process (cases/s) | 1 worker (cases/s) | 2 workers (cases/s) | 2 w / 1 w | 1 w / in-process "
+          "| cases per CPU-s: in-process, 1 w, 2 w | workers busy: 1 w, 2 w |")
+    print("|---|---|---|---|---|---|---|---|")
     for method in ("spectral", "time"):
-        best = {w: max(x["cases_per_s"] for x in rows if x["method"] == method and x["workers"] == w)
-                for w in (0, 1, 2)}
+        sel = {w: [x for x in rows if x["method"] == method and x["workers"] == w] for w in (0, 1, 2)}
+        best = {w: max(x["cases_per_s"] for x in sel[w]) for w in sel}
+        eff = {w: max(x["cases"] / x["cpu_s"] for x in sel[w]) for w in sel}
+        busy = {w: max(x["busy"] for x in sel[w]) for w in sel}
         print(f"| {method} | {best[0]:.1f} | {best[1]:.1f} | {best[2]:.1f} | {best[2] / best[1]:.2f} | "
-              f"{best[1] / best[0]:.2f} |")
+              f"{best[1] / best[0]:.2f} | {eff[0]:.1f}, {eff[1]:.1f}, {eff[2]:.1f} | "
+              f"{100 * busy[1]:.0f} %, {100 * busy[2]:.0f} % |")
     return 0
 
 

@@ -402,7 +402,7 @@ def test_resume_after_the_sweep_process_is_killed(tmp_path):
     first_rows = {r["case_id"]: r for r in first.to_pylist()}
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
-    assert f"{n_first} of 40 cases already in" in r.stderr
+    assert f"{n_first} of 40 cases already in" in r.stderr and f"ran {40 - n_first} cases" in r.stderr
     final = pq.read_table(out)
     ids = final.column("case_id").to_pylist()
     assert sorted(ids) == sorted(load_spec(spec).case_ids) and len(set(ids)) == 40

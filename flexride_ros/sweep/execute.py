@@ -68,8 +68,12 @@ def _client(scheduler: str | None, workers: int):
                 raise SweepRunError(f"--scheduler {scheduler}: no workers joined within 30 s") from None
             n = len(client.scheduler_info().get("workers", {}))
         return client, None, n
-    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                           dashboard_address=None, silence_logs=logging.ERROR)
+    import dask
+
+    # no dashboard, so no use for the workers' statistical profiler (a sampling thread per worker)
+    with dask.config.set({"distributed.worker.profile.enabled": False}):
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                               dashboard_address=None, silence_logs=logging.ERROR)
     return Client(cluster), cluster, workers
 
 
