@@ -104,60 +104,89 @@ def cmd_modes(args: argparse.Namespace) -> int:
 # ------------------------------------------------------------------------------- simulate
 
 def simulate_road(params, t: np.ndarray, u: np.ndarray, rate_hz: float, chunk: int = 500_000):
-    """Batch-simulate ``params`` on the road ``u`` (N, 2) sampled at ``rate_hz``.
+    """Simulate ``params`` on the road ``u`` (N, 2) sampled at ``rate_hz``, ``chunk`` samples at a time.
 
-    Returns ``(names, units, y)``; runs in chunks so that a progress bar can follow.
+    Returns ``(names, units, y)`` (all outputs in memory: for short runs; ``flexride simulate``
+    streams instead, :mod:`flexride_ros.simulate_file`).
     """
-    from flexride_ros.solver.batch import simulate_batch
     from flexride_ros.solver.discrete import discretize
     from flexride_ros.solver.model import build_model
+    from flexride_ros.solver.streaming import simulate_chunked
 
     model = build_model(params)
-    dm = discretize(model.system, model.outputs, 1.0 / rate_hz)
+    dm = discretize(model, 1.0 / rate_hz)
     if dm.n_inputs > u.shape[1]:
         # actuator force inputs (actuators.enabled): a road file carries none -> passive (0 N)
         u = np.hstack([u, np.zeros((len(u), dm.n_inputs - u.shape[1]))])
-    n = len(u)
-    y = np.empty((n, dm.n_outputs))
-    z = None
-    start = 0
-    with _progress(n, "simulate") as bar:
-        while start < n:
-            # each chunk starts at the previous chunk's last sample (its row 0 repeats it)
-            lo = max(start - 1, 0)
-            hi = min(start + chunk, n)
-            res = simulate_batch(dm, u[lo:hi], z0=z)
-            y[start:hi] = res.outputs[start - lo:]
-            z = res.final_state
-            bar.update(hi - start)
-            start = hi
-    return dm.output_names, dm.output_units, y
+    res = simulate_chunked(dm, u, chunk)
+    return dm.output_names, dm.output_units, res.outputs
+
+
+def _road_options(items: Sequence[str]) -> dict:
+    """``--road-opt KEY=VALUE[,KEY=VALUE]`` (repeatable) as typed values (YAML scalars)."""
+    import yaml
+
+    opts = {}
+    for item in items or ():
+        for part in item.split(","):
+            key, sep, value = part.partition("=")
+            if not sep or not key.strip():
+                raise CliError(f"--road-opt {part!r}: expected KEY=VALUE (e.g. road_class=C,speed=20)")
+            try:
+                opts[key.strip()] = yaml.safe_load(value)
+            except yaml.YAMLError:
+                opts[key.strip()] = value
+    return opts
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
-    from flexride_ros.solver.roadio import read_road_file, resample, write_table
+    """Stream the model over a road file or a generated road into --out (:mod:`flexride_ros.simulate_file`)."""
+    from flexride_ros.simulate_file import select_columns, simulate_to_file
+    from flexride_ros.solver.discrete import discretize
+    from flexride_ros.solver.model import build_model
+    from flexride_ros.solver.road import RoadConfigError, TableSource, make_road_source
+    from flexride_ros.solver.roadio import read_road_file
+    from flexride_ros.solver.streaming import road_steps
+    from flexride_ros.table_stream import SUFFIXES
 
     params = load_params_from_args(args, type=args.model, flexible_modes=args.flexible_modes)
     if not (math.isfinite(args.rate) and 0 < args.rate <= 1e7):
         raise CliError(f"--rate must be a finite number in (0, 1e7] Hz, got {args.rate:g}")
-    if Path(args.out).suffix.lower() not in (".csv", ".npz"):
-        raise CliError(f"--out {args.out}: unsupported suffix (expected .csv or .npz)")
-    table = read_road_file(args.road, front_topic=args.front_topic, rear_topic=args.rear_topic)
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        raise CliError(f"--duration must be a finite number of seconds > 0, got {args.duration:g}")
+    if Path(args.out).suffix.lower() not in SUFFIXES:
+        raise CliError(f"--out {args.out}: unsupported suffix (expected {', '.join(SUFFIXES)})")
+    model = build_model(params)
+    dm = discretize(model, 1.0 / args.rate)
     try:
-        t, u = resample(table, args.rate)
-    except ValueError as exc:          # includes RoadFileError
-        raise CliError(f"{args.road}: {exc}") from None
-    names, _units, y = simulate_road(params, t, u, args.rate)
-    columns = {"time": t, "road_front": u[:, 0], "road_rear": u[:, 1]}
-    columns.update({name: y[:, i] for i, name in enumerate(names)})
+        columns = select_columns(dm, args.outputs)
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
     try:
-        write_table(args.out, columns)
-    except (OSError, ValueError) as exc:
+        if args.road:
+            if args.road_opt:
+                raise CliError("--road-opt applies to --road-kind, not to a road file")
+            table = read_road_file(args.road, front_topic=args.front_topic, rear_topic=args.rear_topic)
+            source, t0 = TableSource(table.time, table.front, table.rear), float(table.time[0])
+        else:
+            opts = _road_options(args.road_opt)
+            opts.setdefault("wheelbase", model.wheelbase)
+            source, t0 = make_road_source(args.road_kind, duration=args.duration, **opts), 0.0
+    except RoadConfigError as exc:
+        raise CliError(f"{args.road or '--road-opt'}: {exc}") from None
+    try:
+        n = road_steps(source, dm.dt, args.duration)
+    except ValueError as exc:          # an unbounded road without --duration, or too many samples
+        raise CliError(f"--duration: {exc}") from None
+    try:
+        with _progress(n, "simulate") as bar:
+            summary = simulate_to_file(dm, source, n, args.out, columns, t0=t0, progress=bar.update)
+    except OSError as exc:
         raise CliError(f"cannot write {args.out}: {exc}") from None
-    i_b, i_p = names.index("bounce"), names.index("pitch")
-    print(f"simulated {len(t)} steps ({t[-1] - t[0]:.3f} s at {args.rate:g} Hz, model {params.model.type}); "
-          f"peak |bounce| {np.max(np.abs(y[:, i_b])) * 1e3:.3f} mm, peak |pitch| "
-          f"{np.max(np.abs(y[:, i_p])) * 1e3:.3f} mrad -> {args.out}", file=sys.stderr)
+    peaks = summary.peaks
+    print(f"simulated {summary.n_steps} steps ({summary.duration_s:.3f} s at {args.rate:g} Hz, model "
+          f"{params.model.type}); peak |bounce| {peaks.get('bounce', math.nan) * 1e3:.3f} mm, peak |pitch| "
+          f"{peaks.get('pitch', math.nan) * 1e3:.3f} mrad; {len(columns)} columns -> {args.out}", file=sys.stderr)
     return 0
 
 
@@ -234,15 +263,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plot", metavar="DIR", help="also write mode-shape figures to DIR")
     p.set_defaults(func=cmd_modes)
 
-    p = sub.add_parser("simulate", help="run the model over a road file (.csv, .npz or .mcap)")
+    p = sub.add_parser("simulate", help="run the model over a road file or a generated road, streaming to a file")
     add_params_args(p)
-    p.add_argument("--road", required=True, metavar="FILE", help="road: .csv/.npz with time,front,rear or a .mcap log")
+    g = p.add_mutually_exclusive_group(required=True)
+    g.add_argument("--road", metavar="FILE", help="road: .csv/.npz with time,front,rear or a .mcap log")
+    g.add_argument("--road-kind", metavar="KIND", help="generated road (road.kind: iso8608, bump, sine, ...), "
+                   "sampled chunk by chunk; settings with --road-opt")
+    p.add_argument("--road-opt", action="append", metavar="KEY=VALUE[,...]",
+                   help="road.* setting of --road-kind, e.g. road_class=C,speed=20,seed=1 (wheelbase: the model's)")
+    p.add_argument("--duration", type=float, help="s to simulate (required for an unbounded generated road)")
+    p.add_argument("--outputs", metavar="NAME,NAME,...",
+                   help="columns to write after time (road_front, road_rear, model outputs; default all)")
     p.add_argument("--rate", type=float, default=1000.0, help="step rate in Hz (default 1000)")
     p.add_argument("--model", choices=("flexible", "rigid"), help="override model.type")
     p.add_argument("--flexible-modes", type=int, help="override model.flexible_modes")
     p.add_argument("--front-topic", default="road/front", help="MCAP topic of the front input (default road/front)")
     p.add_argument("--rear-topic", default="road/rear", help="MCAP topic of the rear input (default road/rear)")
-    p.add_argument("--out", required=True, metavar="FILE", help="result file (.csv or .npz)")
+    p.add_argument("--out", required=True, metavar="FILE", help="result file (.csv, .npz or .parquet)")
     p.set_defaults(func=cmd_simulate)
 
     p = sub.add_parser("ss", help="export the continuous state space (A, B, C, D, E and names)")

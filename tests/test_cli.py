@@ -72,7 +72,8 @@ def test_simulate_csv_roundtrip_matches_batch(tmp_path):
     model = build_model(load_preset("paper"))
     ref = simulate_batch(discretize(model.system, model.outputs, 1 / 500), u)
     for name in ("bounce", "pitch", "deflection_mid"):
-        np.testing.assert_allclose(data[name], ref.outputs[:, ref.names.index(name)], rtol=0, atol=1e-15 + 1e-12 * np.max(np.abs(data[name])))
+        # the CSV carries 9 significant digits (half a unit of the 9th: <= 5e-9 relative)
+        np.testing.assert_allclose(data[name], ref.outputs[:, ref.names.index(name)], rtol=5.1e-9, atol=0)
 
 
 def test_simulate_npz_and_overrides(tmp_path):

@@ -1,0 +1,302 @@
+"""Spectral (frequency-domain) response of a ride model to a stationary random road.
+
+Physics
+-------
+The road is a stationary random profile ``z(x)`` with one-sided spatial displacement PSD
+``G_d(n)`` (m^3, n in cycles/m; ISO 8608 class by default, :func:`.road.iso8608_psd`),
+driven at constant speed ``V``: ``front(t) = z(V t)``, ``rear(t) = front(t - tau)``,
+``tau = wheelbase / V`` (the same convention as :class:`.road.SpatialSource`). The temporal
+one-sided PSD of the front input is ``G(f) = G_d(f / V) / V`` (m^2/Hz). With the input
+cross-spectral matrix ``S_u(f) = G(f) [[1, e^{+j w tau}], [e^{-j w tau}, 1]]``
+(``S_u[i, k] = E[U_i U_k^*]``, ``U_rear = U_front e^{-j w tau}``) the output PSD is::
+
+    S_y(f) = H(jw) S_u(f) H(jw)^H = |H_f(jw) + H_r(jw) e^{-j w tau}|^2 G(f),   w = 2 pi f
+
+with ``H_f``, ``H_r`` the responses to the front and rear road inputs (:func:`.analysis.frf`,
+``input="both"`` gives the bracket directly). With wheels the road acts on the tyres through
+the model's input matrices; with actuators the force inputs are held at 0 (passive).
+RMS values are ``sqrt(int S_y df)`` over the road band ``[V n_min, V n_max]`` (the road has
+no power outside it); the ISO 2631-1 weighted value is
+``a_w = sqrt(int |W(j 2 pi f)|^2 S_acc(f) df)`` with :func:`.comfort.weighting_response`
+(the weighting's own band-limiting filters are its band, as in ``flexride comfort``).
+
+Numerics
+--------
+Frequency grid: ``n_freq`` log-spaced points over the band plus, for every lightly damped
+pole ``lambda = -sigma + j w_d`` of the model with ``w_d / 2 pi`` in the band,
+``points_per_mode`` points ``f = f_d + b tan(theta)`` (``b = sigma / 2 pi``, the half-power
+half width; theta uniform in (-pi/2, pi/2)), which makes a resonance's Lorentzian flat in
+theta. Integration: trapezoid in f. Discretization error: ``SpectralResult.rel_error``
+holds, per output, the relative change of the mean square when every other grid point is
+dropped (trapezoid error ~ h^2, so the error of the full grid is about a third of that);
+with the defaults it is below 1e-4 for the presets (tested against ``scipy.integrate.quad``).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable, Sequence
+
+import numpy as np
+import scipy.integrate
+import scipy.linalg
+
+from .analysis import frf
+from .comfort import weighting_names, weighting_response
+from .model import RideModel
+from .road import ISO8608_GD0, iso8608_psd
+
+__all__ = ["SpectralResult", "spectral_response", "spectral_table", "frequency_grid", "WEIGHTED_OUTPUT"]
+
+#: Output each ISO 2631-1 weighting applies to (We: rotational, the body pitch acceleration).
+WEIGHTED_OUTPUT = {"Wk": "accel_cg", "Wd": "accel_cg", "Wf": "accel_cg", "We": "pitch_acceleration"}
+
+
+@dataclass(frozen=True, eq=False)
+class SpectralResult:
+    """Random-road response of every requested output.
+
+    Attributes
+    ----------
+    freq_hz : (nf,) frequency grid (Hz), ascending, covering ``band_hz``.
+    psd : (nf, ny) one-sided PSD of each output ((output unit)^2 / Hz).
+    names, units : the ny outputs (columns of ``psd``).
+    rms : output name -> RMS over the band (output unit).
+    a_w : ``weighting``-weighted RMS of its output (``WEIGHTED_OUTPUT``; Wk: ``accel_cg``, m/s^2).
+    weighting : the weighting of ``a_w``.
+    weighted_rms : weighting name -> weighted RMS (Wk, Wd, Wf of ``accel_cg`` in m/s^2;
+        We of ``pitch_acceleration`` in rad/s^2).
+    rel_error : output name -> estimated relative error of the mean square (module docstring).
+    road_class : ISO 8608 class, or None for a user ``road_psd``.
+    speed_mps, n_min, n_max : the road (m/s, cycles/m); ``band_hz = (V n_min, V n_max)``.
+    """
+
+    freq_hz: np.ndarray
+    psd: np.ndarray
+    names: tuple[str, ...]
+    units: tuple[str, ...]
+    rms: dict[str, float]
+    a_w: float
+    weighting: str
+    weighted_rms: dict[str, float]
+    rel_error: dict[str, float]
+    road_class: str | None
+    speed_mps: float
+    n_min: float
+    n_max: float
+    band_hz: tuple[float, float] = field(default=(0.0, 0.0))
+
+    def index(self, name: str) -> int:
+        try:
+            return self.names.index(name)
+        except ValueError:
+            raise KeyError(f"unknown output {name!r}; known: {', '.join(self.names)}") from None
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        """PSD column of output ``name``: (nf,)."""
+        return self.psd[:, self.index(name)]
+
+    def to_dict(self) -> dict:
+        """JSON-able summary: ``a_w``, ``rms``, ``weighted_rms`` and the road / band (no PSD arrays)."""
+        return {
+            "a_w": float(self.a_w), "weighting": self.weighting,
+            "rms": {k: float(v) for k, v in self.rms.items()},
+            "weighted_rms": {k: float(v) for k, v in self.weighted_rms.items()},
+            "units": dict(zip(self.names, self.units)),
+            "road_class": self.road_class, "speed_mps": self.speed_mps,
+            "n_min": self.n_min, "n_max": self.n_max, "band_hz": list(self.band_hz),
+            "n_frequencies": int(self.freq_hz.size),
+            "max_rel_error": float(max(self.rel_error.values(), default=0.0)),
+        }
+
+
+# ---------------------------------------------------------------------------- checks
+
+
+def _positive(value, name: str) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number, got {value!r}") from None
+    if not math.isfinite(v) or v <= 0.0:
+        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+    return v
+
+
+def _road_class(road_class) -> str:
+    cls = str(road_class).strip().upper() if isinstance(road_class, str) else None
+    if cls not in ISO8608_GD0:
+        raise ValueError(f"road_class must be one of {', '.join(ISO8608_GD0)}, got {road_class!r}")
+    return cls
+
+
+def _weighting(weighting) -> str:
+    for name in weighting_names():
+        if isinstance(weighting, str) and name.lower() == weighting.strip().lower():
+            return name
+    raise ValueError(f"weighting must be one of {', '.join(weighting_names())}, got {weighting!r}")
+
+
+# ---------------------------------------------------------------------------- grid
+
+
+def _poles(model: RideModel) -> np.ndarray:
+    """Eigenvalues (rad/s) of ``[[0, I], [-M^-1 K, -M^-1 C]]``."""
+    sysm = model.system
+    n = sysm.n_dof
+    A = np.zeros((2 * n, 2 * n))
+    A[:n, n:] = np.eye(n)
+    A[n:, :n] = -np.linalg.solve(sysm.M, sysm.K)
+    A[n:, n:] = -np.linalg.solve(sysm.M, sysm.C)
+    return scipy.linalg.eigvals(A)
+
+
+def _every_other(n: int) -> np.ndarray:
+    mask = np.zeros(n, dtype=bool)
+    mask[::2] = True
+    return mask
+
+
+def frequency_grid(model: RideModel, f_lo_hz: float, f_hi_hz: float, n_freq: int = 401,
+                   points_per_mode: int = 97, delay_s: float = 0.0,
+                   points_per_delay_period: int = 25) -> tuple[np.ndarray, np.ndarray]:
+    """Integration grid (Hz) on ``[f_lo_hz, f_hi_hz]`` and the mask of its coarse sub-grid.
+
+    Union of ``n_freq`` log-spaced points, a uniform grid of ``points_per_delay_period``
+    points per period ``1 / delay_s`` of the wheelbase interference ``|H_f + H_r e^{-jw tau}|^2``
+    (``f_hi tau`` periods over the band: ``n_max * wheelbase`` of them, whatever the speed),
+    and ``points_per_mode`` points ``f_d + b tan(theta)`` at every damped pole in the band
+    (module docstring). The coarse sub-grid takes every other point of each part (about half
+    the density everywhere) and gives the trapezoid error estimate.
+    """
+    parts = [np.geomspace(f_lo_hz, f_hi_hz, int(n_freq))]
+    if delay_s > 0.0:
+        n_lin = int(math.ceil((f_hi_hz - f_lo_hz) * delay_s * points_per_delay_period)) + 1
+        parts.append(np.linspace(f_lo_hz, f_hi_hz, max(n_lin, 3) | 1))
+    theta = np.linspace(-0.5 * np.pi, 0.5 * np.pi, int(points_per_mode) + 2)[1:-1]
+    for lam in _poles(model):
+        if lam.imag <= 0.0:
+            continue
+        f_d, b = lam.imag / (2 * np.pi), abs(lam.real) / (2 * np.pi)
+        if not f_lo_hz < f_d < f_hi_hz:
+            continue
+        b = max(b, 1e-6 * f_d)
+        f = f_d + b * np.tan(theta)
+        parts.append(f[(f > f_lo_hz) & (f < f_hi_hz)])
+    masks = [_every_other(p.size) for p in parts]
+    f, inverse = np.unique(np.concatenate(parts), return_inverse=True)
+    coarse = np.zeros(f.size, dtype=bool)
+    np.logical_or.at(coarse, inverse, np.concatenate(masks))
+    coarse[0] = coarse[-1] = True
+    f[0], f[-1] = f_lo_hz, f_hi_hz
+    return f, coarse
+
+
+# ---------------------------------------------------------------------------- main
+
+
+def _mean_square(f: np.ndarray, S: np.ndarray, keep: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Trapezoid integral of ``S`` (nf, k) in f, and its relative change on the coarse grid ``keep``."""
+    full = scipy.integrate.trapezoid(S, f, axis=0)
+    half = scipy.integrate.trapezoid(S[keep], f[keep], axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rel = np.where(full > 0, np.abs(half - full) / np.where(full > 0, full, 1.0), 0.0)
+    return full, rel
+
+
+def spectral_response(model: RideModel, road_class: str | None = "C", speed_mps: float = 20.0, *,
+                      n_min: float = 0.01, n_max: float = 10.0,
+                      road_psd: Callable[[np.ndarray], np.ndarray] | None = None,
+                      outputs: Sequence[str] | None = None, n_freq: int = 401,
+                      points_per_mode: int = 97, weighting: str = "Wk") -> SpectralResult:
+    """PSD and RMS of the outputs of ``model`` on a stationary random road at ``speed_mps``.
+
+    Parameters
+    ----------
+    model : a :class:`RideModel` (``build_model``) with ``front``, ``rear`` road inputs.
+    road_class : ISO 8608 class ``"A"`` .. ``"H"`` (geometric-mean ``G_d(n0)``, waviness 2);
+        ignored (may be None) when ``road_psd`` is given.
+    speed_mps : V (m/s), > 0.
+    n_min, n_max : spatial band (cycles/m), the road generator's defaults (0.01, 10).
+    road_psd : optional callable ``G_d(n)`` (m^3, one-sided) for n (cycles/m) arrays.
+    outputs : output names for ``psd`` / ``rms`` (default: all ``model.outputs.names``).
+    n_freq : log-spaced base points (>= 16); ``points_per_mode`` (>= 8) per resonance.
+    weighting : the ISO 2631-1 weighting of ``a_w`` (default Wk on ``accel_cg``).
+
+    Raises ValueError naming the parameter (non-finite or non-positive speed or band, unknown
+    class, output or weighting, a road PSD that is not finite and >= 0).
+    """
+    if not isinstance(model, RideModel):
+        raise TypeError(f"model must be a RideModel (build_model), got {type(model).__name__}")
+    V = _positive(speed_mps, "speed_mps")
+    n_lo, n_hi = _positive(n_min, "n_min"), _positive(n_max, "n_max")
+    if not n_lo < n_hi:
+        raise ValueError(f"n_min ({n_lo:g}) must be < n_max ({n_hi:g}) cycles/m")
+    for name, val, lo in (("n_freq", n_freq, 16), ("points_per_mode", points_per_mode, 8)):
+        if isinstance(val, bool) or not isinstance(val, (int, np.integer)) or not lo <= val <= 1_000_000:
+            raise ValueError(f"{name} must be an integer in {lo}..1000000, got {val!r}")
+    wname = _weighting(weighting)
+    if road_psd is None:
+        cls = _road_class(road_class)
+
+        def gd(n):
+            return iso8608_psd(n, cls)
+    else:
+        if not callable(road_psd):
+            raise ValueError(f"road_psd must be a callable G_d(n) in m^3, got {type(road_psd).__name__}")
+        cls, gd = None, road_psd
+    all_names = tuple(model.outputs.names)
+    if outputs is None:
+        names = all_names
+    else:
+        if isinstance(outputs, str):
+            outputs = [outputs]
+        unknown = [o for o in outputs if o not in all_names]
+        if unknown:
+            raise ValueError(f"outputs: unknown output {unknown[0]!r}; known: {', '.join(all_names)}")
+        names = tuple(dict.fromkeys(outputs))
+    f_lo, f_hi = V * n_lo, V * n_hi
+    f, coarse = frequency_grid(model, f_lo, f_hi, int(n_freq), int(points_per_mode), model.wheelbase / V)
+    G = np.asarray(gd(f / V), dtype=float) / V
+    if G.shape != f.shape or not np.all(np.isfinite(G)) or np.any(G < 0):
+        raise ValueError("road_psd must return finite values >= 0 of the shape of n")
+    res = frf(model, 2 * np.pi * f, input="both",
+              wheelbase_m=model.wheelbase, speed_mps=V)
+    H2 = np.abs(res.H) ** 2                                   # (nf, ny_all)
+    cols = [all_names.index(n) for n in names]
+    psd = H2[:, cols] * G[:, None]
+    ms, rel = _mean_square(f, psd, coarse)
+    weighted, wrel = {}, {}
+    for w, out in WEIGHTED_OUTPUT.items():
+        if out not in all_names:
+            continue
+        Sw = H2[:, all_names.index(out)] * G * np.abs(weighting_response(w, f)) ** 2
+        m, r = _mean_square(f, Sw[:, None], coarse)
+        weighted[w], wrel[f"{w}({out})"] = math.sqrt(float(m[0])), float(r[0])
+    if wname not in weighted:
+        raise ValueError(f"weighting {wname}: the model has no output {WEIGHTED_OUTPUT[wname]}")
+    psd.setflags(write=False)
+    f.setflags(write=False)
+    units = tuple(model.outputs.units[i] for i in cols)
+    rel_error = {n: float(r) for n, r in zip(names, rel)} | wrel
+    return SpectralResult(freq_hz=f, psd=psd, names=names, units=units,
+                          rms={n: math.sqrt(float(m)) for n, m in zip(names, ms)},
+                          a_w=weighted[wname], weighting=wname, weighted_rms=weighted,
+                          rel_error=rel_error, road_class=cls, speed_mps=V, n_min=n_lo, n_max=n_hi,
+                          band_hz=(f_lo, f_hi))
+
+
+def spectral_table(result: SpectralResult) -> list[str]:
+    """Readable lines: the weighted values, then every output's RMS with its unit."""
+    lines = [f"road {result.road_class or 'user PSD'} at {result.speed_mps:g} m/s, "
+             f"band {result.band_hz[0]:g}-{result.band_hz[1]:g} Hz ({result.n_min:g}-{result.n_max:g} "
+             f"cycles/m), {result.freq_hz.size} frequencies",
+             f"  a_w ({result.weighting}, {WEIGHTED_OUTPUT[result.weighting]})  {result.a_w:.6g}"]
+    for w, v in result.weighted_rms.items():
+        unit = "rad/s^2" if w == "We" else "m/s^2"
+        lines.append(f"  weighted {w:<3} ({WEIGHTED_OUTPUT[w]})  {v:.6g} {unit}")
+    width = max(len(n) for n in result.names)
+    lines.append(f"  {'output':<{width}}  {'RMS':>12}  unit")
+    for n, u in zip(result.names, result.units):
+        lines.append(f"  {n:<{width}}  {result.rms[n]:>12.6g}  {u}")
+    return lines

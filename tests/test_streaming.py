@@ -1,0 +1,178 @@
+"""Chunked simulation (solver/streaming.py) and the streaming ``flexride simulate`` (CLI, writers).
+
+Reference: one ``simulate_batch`` call over the whole road (itself tested against the Stepper
+and lsim elsewhere). The chunked run must give the same rows to 1e-12 of the output scale for
+chunk sizes that divide N, that do not, of one sample, and larger than N; with wheels too.
+"""
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from flexride_ros.solver import (build_model, discretize, load_preset, make_road_source, params_from_mapping,
+                                 simulate_batch)
+from flexride_ros.solver.streaming import iter_simulate, road_steps, simulate_chunked
+from flexride_ros.table_stream import open_table_writer, round_significant
+
+WHEELS = {"wheels.front.mass": 45.0, "wheels.front.tyre_stiffness": 2.0e5, "wheels.front.tyre_damping": 150.0,
+          "wheels.rear.mass": 38.0, "wheels.rear.tyre_stiffness": 1.8e5, "wheels.rear.tyre_damping": 120.0}
+
+
+def _road(n, seed=5):
+    rng = np.random.default_rng(seed)
+    return np.cumsum(rng.normal(size=(n, 2)), axis=0) * 1e-4
+
+
+@pytest.mark.parametrize("params", [load_preset("paper"), params_from_mapping(WHEELS)], ids=["paper", "wheels"])
+@pytest.mark.parametrize("chunk", [1, 7, 250, 1000, 1333, 4096, 10_000])
+def test_chunked_equals_one_shot(params, chunk):
+    dm = discretize(build_model(params), 1e-3)
+    u = _road(4000)
+    whole = simulate_batch(dm, u)
+    parts = list(iter_simulate(dm, u, chunk))
+    assert len(parts) == -(-len(u) // chunk)
+    got = np.concatenate([p.outputs for p in parts])
+    # scale of a column: its own peak, but at least 0.1 of the largest peak of the same unit (a
+    # restart rounds relative to the state's norm, so a tiny modal coordinate such as eta_2_velocity
+    # or the zero deflection at the support carries the rounding of the large ones)
+    peak = np.abs(whole.outputs).max(axis=0)
+    units = np.array(whole.units)
+    scale = np.array([max(p, 0.1 * peak[units == u].max()) for p, u in zip(peak, units)])
+    worst = np.max(np.abs(got - whole.outputs) / scale, axis=0)
+    # every chunk restart converts the state (physical -> modal) once more: with one-sample chunks
+    # (4000 restarts) the rounding adds up to ~3e-12; realistic chunks stay below 1e-12
+    tol = 1e-11 if chunk == 1 else 1e-12
+    assert np.all(worst <= tol), dict(zip(whole.names, worst))
+    np.testing.assert_allclose(np.concatenate([p.time for p in parts]), whole.time, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(parts[-1].final_state, whole.final_state, rtol=0,
+                               atol=1e-12 * np.abs(whole.final_state).max())
+
+
+def test_chunked_from_source_and_iterable_and_names():
+    model = build_model(params_from_mapping(WHEELS))
+    dm = discretize(model, 1e-3)
+    src = make_road_source("iso8608", road_class="D", seed=2, length=500.0, speed=15.0, wheelbase=model.wheelbase)
+    n = 3333
+    t = np.arange(n) * dm.dt
+    u = np.column_stack(src.sample(t))
+    whole = simulate_batch(dm, u, names=["bounce", "tyre_load_rear"])
+    a = simulate_chunked(dm, src, 1000, n_steps=n, names=["bounce", "tyre_load_rear"])
+    b = simulate_chunked(dm, (u[i:i + 777] for i in range(0, n, 777)), names=["bounce", "tyre_load_rear"])
+    for res in (a, b):
+        assert res.names == ("bounce", "tyre_load_rear")
+        np.testing.assert_allclose(res.outputs, whole.outputs, rtol=0, atol=1e-12 * np.abs(whole.outputs).max())
+    # the chunk sizes are honoured
+    sizes = [len(r.outputs) for r in iter_simulate(dm, src, 1000, n_steps=n)]
+    assert sizes == [1000, 1000, 1000, 333]
+
+
+def test_road_steps_needs_a_duration_for_unbounded_roads():
+    src = make_road_source("iso8608", speed=10.0, wheelbase=3.0)
+    with pytest.raises(ValueError, match="duration"):
+        road_steps(src, 1e-3)
+    assert road_steps(src, 1e-3, 2.0) == 2001
+
+
+def test_round_significant_prints_short():
+    x = np.array([1 / 3, -2 / 3 * 1e-7, 123456.789123, 0.0, 1e-300, np.pi * 1e5])
+    r = round_significant(x, 9)
+    np.testing.assert_allclose(r, x, rtol=5.1e-9)
+    # shortest round-trip text of the rounded value has at most 10 significant digits
+    for v in r[x != 0]:
+        digits = repr(float(v)).split("e")[0].replace("-", "").replace(".", "").strip("0")
+        assert len(digits) <= 10, repr(float(v))
+
+
+# ------------------------------------------------------------------------- CLI
+
+def flexride(*args, check=True):
+    res = subprocess.run([sys.executable, "-m", "flexride_ros.cli", *map(str, args)], capture_output=True,
+                         text=True, timeout=300)
+    if check:
+        assert res.returncode == 0, res.stderr
+    return res
+
+
+def test_simulate_outputs_and_formats_agree(tmp_path):
+    """--road-kind: the same job to .parquet, .csv and .npz; the chosen columns only; values = batch."""
+    cols = "bounce,accel_cg,road_rear,susp_defl_front"
+    common = ["simulate", "--preset", "paper", "--road-kind", "iso8608", "--road-opt", "road_class=C,speed=20,seed=4",
+              "--road-opt", "length=400", "--duration", "12.5", "--rate", "800", "--outputs", cols]
+    for ext in ("parquet", "csv", "npz"):
+        flexride(*common, "--out", tmp_path / f"o.{ext}")
+    table = pq.read_table(tmp_path / "o.parquet")
+    assert table.column_names == ["time", "bounce", "accel_cg", "road_rear", "susp_defl_front"]
+    assert b"units" in table.schema.metadata
+    pa_cols = {n: table.column(n).to_numpy() for n in table.column_names}
+    n = 10001
+    assert len(pa_cols["time"]) == n
+    np.testing.assert_allclose(pa_cols["time"], np.arange(n) / 800.0, rtol=0, atol=1e-12)
+    # reference: the road source sampled in one go, one batch run
+    model = build_model(load_preset("paper"))
+    dm = discretize(model, 1 / 800.0)
+    src = make_road_source("iso8608", road_class="C", speed=20.0, seed=4, length=400.0, wheelbase=model.wheelbase)
+    u = np.column_stack(src.sample(np.arange(n) / 800.0))
+    ref = simulate_batch(dm, u)
+    for name in ("bounce", "accel_cg", "susp_defl_front"):
+        np.testing.assert_allclose(pa_cols[name], ref[name], rtol=0, atol=1e-12 * np.abs(ref[name]).max())
+    # the CLI samples at k dt, the reference at k / rate: the same times to rounding
+    np.testing.assert_allclose(pa_cols["road_rear"], u[:, 1], rtol=0, atol=1e-13 * np.abs(u).max())
+    csv = np.genfromtxt(tmp_path / "o.csv", delimiter=",", names=True)
+    npz = np.load(tmp_path / "o.npz")
+    assert list(csv.dtype.names) == table.column_names == npz.files
+    for name in table.column_names:
+        np.testing.assert_array_equal(npz[name], pa_cols[name])
+        np.testing.assert_allclose(csv[name], pa_cols[name], rtol=5.1e-9 if name != "time" else 1e-12, atol=0)
+    # CSV text is short: at most 10 significant digits per value
+    line = (tmp_path / "o.csv").read_text().splitlines()[500]
+    assert all(len(v.split("e")[0].replace("-", "").replace(".", "").lstrip("0")) <= 10 for v in line.split(","))
+
+
+def test_simulate_road_file_parquet_roundtrip(tmp_path):
+    t = np.linspace(0.0, 2.0, 401)
+    np.savez(tmp_path / "road.npz", time=t, front=0.01 * np.sin(5 * t), rear=0.01 * np.sin(5 * (t - 0.2)))
+    flexride("simulate", "--road", tmp_path / "road.npz", "--out", tmp_path / "r.parquet", "--outputs", "pitch")
+    table = pq.read_table(tmp_path / "r.parquet")
+    assert table.column_names == ["time", "pitch"] and table.num_rows == 2001
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--outputs", "bounce,nope"], "'nope'"),
+    (["--outputs", ","], "--outputs"),
+    (["--duration", "nan"], "--duration"),
+    (["--duration", "-3"], "--duration"),
+])
+def test_simulate_bad_options_one_line_exit_2(tmp_path, args, needle):
+    res = flexride("simulate", "--road-kind", "iso8608", "--road-opt", "speed=20", "--out", tmp_path / "x.parquet",
+                   *args, check=False)
+    lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
+    assert res.returncode == 2 and len(lines) == 1 and needle in lines[0], res.stderr
+    assert "Traceback" not in res.stderr
+    if "nope" in needle:
+        assert "valid names: time, road_front, road_rear, bounce" in lines[0]
+    assert not (tmp_path / "x.parquet").exists()
+
+
+def test_simulate_unbounded_road_without_duration_and_bad_road_opt(tmp_path):
+    res = flexride("simulate", "--road-kind", "iso8608", "--road-opt", "speed=20", "--out", tmp_path / "x.csv",
+                   check=False)
+    assert res.returncode == 2 and "--duration" in res.stderr and "Traceback" not in res.stderr
+    res = flexride("simulate", "--road-kind", "iso8608", "--road-opt", "speed=-1", "--duration", "1",
+                   "--out", tmp_path / "x.csv", check=False)
+    assert res.returncode == 2 and "road.speed" in res.stderr and "Traceback" not in res.stderr
+    res = flexride("simulate", "--road-kind", "iso8608", "--road-opt", "speed", "--duration", "1",
+                   "--out", tmp_path / "x.csv", check=False)
+    assert res.returncode == 2 and "KEY=VALUE" in res.stderr
+
+
+def test_writer_removes_partial_file_on_error(tmp_path):
+    path = tmp_path / "p.parquet"
+    with pytest.raises(RuntimeError):
+        with open_table_writer(path, ["time", "a"]) as w:
+            w.write(np.zeros((10, 2)))
+            raise RuntimeError("interrupted")
+    assert not path.exists()
