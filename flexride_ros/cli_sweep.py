@@ -31,6 +31,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         return _fail("--workers applies to the local cluster; an existing cluster (--scheduler) has its own")
     if args.scheduler and not args.scheduler.startswith(("tcp://", "tls://", "inproc://", "ucx://")):
         return _fail(f"--scheduler {args.scheduler}: expected an address like tcp://HOST:PORT")
+    if not 0 <= args.flush_every <= 3600:
+        return _fail(f"--flush-every must be between 0 and 3600 s, got {args.flush_every:g}")
     if args.plot and Path(args.plot).suffix.lower() not in (".png", ".pdf", ".svg"):
         return _fail(f"--plot {args.plot}: expected a .png, .pdf or .svg file")
     try:
@@ -55,7 +57,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     print(f"flexride sweep: {len(spec.cases)} cases ({spec.method}, {spec.design} over "
           f"{', '.join(spec.keys) or 'no keys'}) on {where} -> {out}", file=sys.stderr)
     try:
-        summary = run_sweep(spec, out, workers=workers, scheduler=args.scheduler, quiet=args.quiet)
+        summary = run_sweep(spec, out, workers=workers, scheduler=args.scheduler, quiet=args.quiet,
+                            flush_s=args.flush_every)
     except (StoreError, SweepRunError) as exc:
         return _fail(str(exc))
     rate = summary.ran / summary.elapsed_s if summary.elapsed_s > 0 else float("nan")
@@ -81,6 +84,8 @@ def register(sub) -> None:
     p.add_argument("--workers", type=int, metavar="N",
                    help="worker processes of the local cluster (default: the number of CPUs; 0 = in this process)")
     p.add_argument("--plot", metavar="FILE.png", help="also plot the results (Pareto front or heat map)")
+    p.add_argument("--flush-every", type=float, default=1.0, metavar="SECONDS",
+                   help="write finished rows to the output at most this often (default 1 s; 0 = every batch)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_sweep)
 

@@ -380,12 +380,13 @@ def test_resume_after_the_sweep_process_is_killed(tmp_path):
         parameters:
           suspension.front.damping: {min: 1000, max: 4000, num: 10}
           suspension.rear.damping: {min: 1000, max: 4000, num: 4}
-        road: {classes: [C], speeds_mps: [20], seeds: [1], length_m: 1000}
+        road: {classes: [C], speeds_mps: [20], seeds: [1], length_m: 400}
         time: {rate_hz: 500, discard_s: 1}
         metrics: [a_w, susp_travel_rms]
         """)
     out = tmp_path / "r.parquet"
-    cmd = [str(ROOT / ".venv/bin/flexride"), "sweep", str(spec), "--out", str(out), "--workers", "0", "--quiet"]
+    cmd = [str(ROOT / ".venv/bin/flexride"), "sweep", str(spec), "--out", str(out), "--workers", "0", "--quiet",
+           "--flush-every", "0"]
     proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True, start_new_session=True)
     deadline = time.monotonic() + 60
     try:
