@@ -54,7 +54,7 @@ from .frequencies import natural_frequencies
 from .model import build_model
 from .names import NamedColumns
 from .params import RideParams
-from .system import OutputMap, SecondOrderSystem, accepts_model, model_parts
+from .system import OutputMap, SecondOrderSystem, accepts_model, check_sizes, model_parts
 
 __all__ = [
     "FrfResult",
@@ -135,13 +135,6 @@ def _frf_matrix(system: SecondOrderSystem, outputs: OutputMap, w: np.ndarray) ->
     return Cy @ Hq + outputs.Du[None] + jw * outputs.Ddu[None]      # (nw, ny, m)
 
 
-def _check_outputs(system: SecondOrderSystem, outputs: OutputMap) -> None:
-    if outputs.Cq.shape[1] != system.n_dof or outputs.Du.shape[1] != system.n_inputs:
-        raise ValueError(
-            f"outputs sized for {outputs.Cq.shape[1]} dofs / {outputs.Du.shape[1]} inputs, "
-            f"system has {system.n_dof} / {system.n_inputs}")
-
-
 # ---------------------------------------------------------------------------
 # frequency response
 
@@ -209,7 +202,7 @@ def frf(model, omega_rad_s, *, input: InputSel = "front", wheelbase_m: float | N
     system, outputs = model_parts(model)
     if wheelbase_m is None:
         wheelbase_m = getattr(model, "wheelbase", None)
-    _check_outputs(system, outputs)
+    check_sizes(system, outputs)
     w = np.asarray(omega_rad_s, dtype=float).ravel()
     if not np.all(np.isfinite(w)):
         raise ValueError("omega_rad_s holds non-finite values")
@@ -310,7 +303,7 @@ def impulse_response(model, duration_s: float, dt: float, *, input: InputSel = "
     if wheelbase_m is None:
         wheelbase_m = getattr(model, "wheelbase", None)
     _check_two_inputs(system)
-    _check_outputs(system, outputs)
+    check_sizes(system, outputs)
     tau = _delay(input, wheelbase_m, speed_mps)
     dm = discretize(system, outputs, dt)
     T = float(duration_s)

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from .system import OutputMap, SecondOrderSystem
+from .system import OutputMap, SecondOrderSystem, check_sizes
 
 __all__ = ["ContinuousForm", "continuous_state_space", "output_equations"]
 
@@ -67,11 +67,8 @@ def output_equations(system: SecondOrderSystem, outputs: OutputMap) -> Continuou
 
     Raises ValueError if ``outputs`` is not sized for ``system`` or ``M`` is singular.
     """
-    n, m = system.n_dof, system.n_inputs
-    if outputs.Cq.shape[1] != n:
-        raise ValueError(f"outputs has {outputs.Cq.shape[1]} coordinate columns, system has {n} dofs")
-    if outputs.Du.shape[1] != m:
-        raise ValueError(f"outputs has {outputs.Du.shape[1]} input columns, system has {m} inputs")
+    check_sizes(system, outputs)
+    n = system.n_dof
     A, B0, B1 = continuous_state_space(system)
     Cz = np.hstack([outputs.Cq, outputs.Cv]) + outputs.Ca @ A[n:]
     D = outputs.Du + outputs.Ca @ B0[n:]

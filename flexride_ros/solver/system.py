@@ -26,7 +26,7 @@ import scipy.linalg
 
 from .names import NamedIndex, names_summary
 
-__all__ = ["SecondOrderSystem", "OutputMap", "model_parts", "accepts_model"]
+__all__ = ["SecondOrderSystem", "OutputMap", "model_parts", "accepts_model", "check_sizes"]
 
 
 def _frozen(a, shape_name: str, ndim: int = 2) -> np.ndarray:
@@ -148,6 +148,15 @@ class OutputMap(NamedIndex):
             Du=self.Du[rows], Ddu=self.Ddu[rows],
             units=tuple(self.units[r] for r in rows),
         )
+
+
+def check_sizes(system: SecondOrderSystem, outputs: OutputMap) -> None:
+    """ValueError unless ``outputs`` has one column per dof and per input of ``system``."""
+    n, m = system.n_dof, system.n_inputs
+    if outputs.Cq.shape[1] != n:
+        raise ValueError(f"outputs has {outputs.Cq.shape[1]} coordinate columns, system has {n} dofs")
+    if outputs.Du.shape[1] != m:
+        raise ValueError(f"outputs has {outputs.Du.shape[1]} input columns, system has {m} inputs")
 
 
 def model_parts(model) -> tuple[SecondOrderSystem, OutputMap]:
