@@ -1,4 +1,4 @@
-"""ROS-free schema of the ``flexride_sim`` / ``flexride_road`` node parameters.
+"""ROS-free schema of the ``flexride_sim`` / ``flexride_road`` / ``flexride_skyhook`` node parameters.
 
 The solver keys (``vehicle.*``, ``suspension.*``, ``model.*``, ``output.*``) are owned by
 :mod:`flexride_ros.solver.params`; this module lists every *node* parameter beyond them:
@@ -59,7 +59,7 @@ class NodeParam:
     read_only: bool = False
     range: tuple[float, float] | None = None
     choices: tuple[str, ...] = ()
-    nodes: tuple[str, ...] = ("sim",)   # which nodes declare it: "sim", "road"
+    nodes: tuple[str, ...] = ("sim",)   # which nodes declare it: "sim", "road", "skyhook"
 
     def check(self, value: Any) -> str | None:
         """Return a reason string if ``value`` is not acceptable, else ``None``."""
@@ -244,6 +244,14 @@ NODE_PARAMS: tuple[NodeParam, ...] = (
               read_only=True, range=(2, 1000)),
     NodeParam("marker.rate_hz", "float", 30.0, "beam_marker publish rate.", "Hz",
               read_only=True, range=(0.1, 1000.0)),
+    # ---- the skyhook controller node (flexride_skyhook); all dynamic
+    NodeParam("skyhook.coefficient", "float", 2000.0,
+              "Skyhook damping coefficient c_sky: F = -c_sky * v_body.", "N s/m",
+              range=(0.0, 1.0e6), nodes=("skyhook",)),
+    NodeParam("skyhook.force_limit", "float", 2000.0, "Actuator force saturation: |F| <= force_limit.",
+              "N", range=(0.0, 1.0e6), nodes=("skyhook",)),
+    NodeParam("enabled", "bool", True, "false: publish 0 N (actuators stay alive at zero force).",
+              nodes=("skyhook",)),
 )
 
 _BY_NAME: dict[str, NodeParam] = {p.name: p for p in NODE_PARAMS}
@@ -252,7 +260,7 @@ _BY_NAME: dict[str, NodeParam] = {p.name: p for p in NODE_PARAMS}
 def node_parameter_names(node: str | None = None) -> tuple[str, ...]:
     """Names of the node parameters (beyond the solver keys).
 
-    ``node`` = ``"sim"`` or ``"road"`` restricts to the parameters that node declares;
+    ``node`` = ``"sim"``, ``"road"`` or ``"skyhook"`` restricts to the parameters that node declares;
     ``None`` gives all of them (what the CLI's params loader should accept).
     """
     return tuple(p.name for p in NODE_PARAMS if node is None or node in p.nodes)

@@ -18,8 +18,8 @@ absolute body velocity is the "damper to the sky" of Karnopp et al. (1974); the 
 suspension dampers stay in place, so the skyhook adds body damping without stiffening the
 wheel-to-body transmission at high frequency.
 
-Parameters (all dynamic, validated before they are stored; a rejected change leaves the
-node's state unchanged and returns the reason):
+Parameters (``node_params("skyhook")``; all dynamic, validated before they are stored; a
+rejected change leaves the node's state unchanged and returns the reason):
 
 =========================  ======  =======  =================================================
 name                       type    default  meaning
@@ -44,16 +44,10 @@ import sys
 import time
 from typing import Any, Sequence
 
+from .. import node_params as NP
+
 NODE_NAME = "flexride_skyhook"
-
-#: ``name: (default, low, high, description)`` of the numeric parameters.
-NUMERIC_PARAMS: dict[str, tuple[float, float, float, str]] = {
-    "skyhook.coefficient": (2000.0, 0.0, 1.0e6,
-                            "Skyhook damping coefficient c_sky (N s/m): F = -c_sky * v_body."),
-    "skyhook.force_limit": (2000.0, 0.0, 1.0e6,
-                            "Actuator force saturation (N): |F| <= force_limit."),
-}
-
+_PARAMS = {p.name: p for p in NP.node_params("skyhook")}
 
 def skyhook_force(v: float, c: float, limit: float) -> float:
     """Skyhook force (N) for the absolute body velocity ``v`` (m/s, up positive).
@@ -72,19 +66,13 @@ def skyhook_force(v: float, c: float, limit: float) -> float:
 
 
 def check_parameter(name: str, value: Any) -> str | None:
-    """Reason why ``value`` is not acceptable for parameter ``name`` (None: acceptable)."""
-    if name == "enabled":
-        return None if isinstance(value, bool) else f"enabled must be a bool, got {value!r}"
-    if name in NUMERIC_PARAMS:
-        _, lo, hi, _ = NUMERIC_PARAMS[name]
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            return f"{name} must be a number, got {value!r}"
-        if not math.isfinite(float(value)):
-            return f"{name} must be finite, got {value!r}"
-        if not lo <= float(value) <= hi:
-            return f"{name} = {value!r} is out of range [{lo:g}, {hi:g}]"
-        return None
-    return None     # not ours (e.g. use_sim_time): rclpy's own checks apply
+    """Reason why ``value`` is not acceptable for parameter ``name`` (None: acceptable).
+
+    The node's parameters are ``node_params("skyhook")``; any other name is not ours (e.g.
+    ``use_sim_time``: rclpy's own checks apply).
+    """
+    p = _PARAMS.get(name)
+    return None if p is None else p.check(value)
 
 
 # ----------------------------------------------------------------------------------------
@@ -109,20 +97,12 @@ else:
     _ROS_IMPORT_ERROR = None
 
 
-def decls() -> tuple[Any, ...]:
-    """The skyhook node's parameters (:class:`flexride_ros.ros.parameters.Decl`)."""
-    out = [P.Decl(name, "float", default, doc, False, lo, hi)
-           for name, (default, lo, hi, doc) in NUMERIC_PARAMS.items()]
-    out.append(P.Decl("enabled", "bool", True, "false: publish 0 N (actuators stay alive at zero force).", False))
-    return tuple(out)
-
-
 class SkyhookNode(Node):
     """The ``flexride_skyhook`` node (see the module docstring)."""
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
-        values = P.declare(self, decls())       # "-p skyhook.coefficient:=3000" (an int) accepted
+        values = P.declare(self, P.node_decls("skyhook"))   # "-p skyhook.coefficient:=3000" (an int) accepted
         # values given at start-up (-p / params file) go through the same checks
         reasons = [r for r in (check_parameter(n, val) for n, val in values.items()) if r]
         if reasons:
