@@ -301,6 +301,9 @@ def build_parser() -> argparse.ArgumentParser:
     from flexride_ros.cli_studies import register as register_studies
 
     register_studies(sub)   # road, comfort, frf, compare, report
+    from flexride_ros.cli_spectral import register as register_spectral
+
+    register_spectral(sub)  # spectral
     from flexride_ros.cli_sweep import register as register_sweep
 
     register_sweep(sub)     # sweep

@@ -240,3 +240,38 @@ def test_seeded_roads_statistical_agreement_bounce_pitch(model):
     """Narrow-band outputs (bounce: about 7 % standard error per 100 s): 16 seeds x 400 s."""
     _seeded_check(model, ["bounce", "pitch", "susp_defl_front", "susp_defl_rear"], n_seeds=16, T=400.0,
                   length=40_000.0)
+
+
+# ------------------------------------------------------------------------- CLI
+
+def _flexride(*args):
+    import subprocess
+    import sys
+
+    return subprocess.run([sys.executable, "-m", "flexride_ros.cli", *map(str, args)], capture_output=True,
+                          text=True, timeout=120)
+
+
+def test_cli_json_and_table():
+    import json
+
+    res = _flexride("spectral", "--preset", "paper", "--road-class", "D", "--speed", "12", "--json")
+    assert res.returncode == 0, res.stderr
+    d = json.loads(res.stdout)
+    ref = spectral_response(MODELS["paper"](), "D", 12.0)
+    assert d["a_w"] == pytest.approx(ref.a_w, rel=1e-12)
+    assert d["rms"] == pytest.approx(ref.rms, rel=1e-12)
+    res = _flexride("spectral", "--road-class", "c", "--outputs", "bounce,pitch")
+    assert res.returncode == 0 and "a_w (Wk, accel_cg)" in res.stdout and "pitch" in res.stdout
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--speed", "nan"], "--speed"), (["--speed", "-3"], "--speed"), (["--road-class", "Q"], "--road-class"),
+    (["--outputs", "nope"], "--outputs"), (["--n-min", "2", "--n-max", "1"], "--n-min"),
+    (["--weighting", "Wz"], "--weighting"), (["--flexible-modes", "0"], "flexible_modes"),
+])
+def test_cli_bad_input_one_line_exit_2(args, needle):
+    res = _flexride("spectral", *args)
+    lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
+    assert res.returncode == 2 and len(lines) == 1 and needle in lines[0], res.stderr
+    assert "Traceback" not in res.stderr and res.stdout == ""
