@@ -36,16 +36,9 @@ import scipy.linalg
 
 from .continuous import continuous_state_space, output_equations
 from .names import NamedIndex, names_summary
-from .system import OutputMap, SecondOrderSystem, accepts_model, model_parts
+from .system import OutputMap, SecondOrderSystem, accepts_model, model_parts, readonly
 
 __all__ = ["DiscreteModel", "discretize", "continuous_state_space"]
-
-
-def _ro(a: np.ndarray) -> np.ndarray:
-    """Contiguous float64 read-only copy (shared matrices must not be mutated by callers)."""
-    arr = np.array(a, dtype=float, order="C")
-    arr.setflags(write=False)
-    return arr
 
 
 @dataclass(frozen=True, eq=False)
@@ -245,7 +238,7 @@ def discretize(model, dt: float) -> DiscreteModel:
     Ds = cf.D + cf.Cz @ B1
 
     return DiscreteModel(
-        dt=dt, Phi=_ro(Phi), G0=_ro(G0), G1=_ro(G1), B1=_ro(B1),
-        Cz=_ro(cf.Cz), D=_ro(cf.D), Ds=_ro(Ds), Dd=_ro(cf.Dd), A=_ro(A), B=_ro(B),
+        dt=dt, Phi=readonly(Phi), G0=readonly(G0), G1=readonly(G1), B1=readonly(B1),
+        Cz=readonly(cf.Cz), D=readonly(cf.D), Ds=readonly(Ds), Dd=readonly(cf.Dd), A=readonly(A), B=readonly(B),
         system=system, outputs=outputs,
     )

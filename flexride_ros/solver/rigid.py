@@ -15,17 +15,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from .beam import non_negative, positive
 from .system import SecondOrderSystem
 
 __all__ = ["rigid_matrices", "rigid_system", "rigid_frequencies"]
 
 
 def _check(value: float, name: str, allow_zero: bool = False) -> float:
-    v = float(value)
-    if not np.isfinite(v) or v < 0.0 or (v == 0.0 and not allow_zero):
-        kind = "non-negative" if allow_zero else "positive"
-        raise ValueError(f"{name} must be a {kind} finite number, got {value!r}")
-    return v
+    return non_negative(value, name) if allow_zero else positive(value, name)
 
 
 def rigid_matrices(m: float, J: float, l1: float, l2: float, k1: float, k2: float, c1: float = 0.0, c2: float = 0.0):

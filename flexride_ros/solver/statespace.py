@@ -46,7 +46,7 @@ import numpy as np
 
 from .continuous import output_equations
 from .names import names_summary, unknown_name
-from .system import accepts_model, model_parts
+from .system import accepts_model, model_parts, readonly
 
 __all__ = ["RideStateSpace", "state_space", "export_state_space", "load_state_space", "CONVENTION",
            "VELOCITY_CONVENTION"]
@@ -59,12 +59,6 @@ VELOCITY_CONVENTION = ("z' = A z + B u; y = C z + D u; z = [q, q'] physical stat
 
 _ARRAYS = ("A", "B", "C", "D", "E", "B1")
 _NAMES = ("state_names", "input_names", "input_units", "output_names", "output_units")
-
-
-def _ro(a) -> np.ndarray:
-    arr = np.array(a, dtype=float)
-    arr.setflags(write=False)
-    return arr
 
 
 @dataclass(frozen=True, eq=False)
@@ -134,7 +128,7 @@ class RideStateSpace:
         """The same system with only the outputs ``outputs`` (names), in that order."""
         rows = [self.output_index(n) for n in outputs]
         kw = {f.name: getattr(self, f.name) for f in fields(self)}
-        kw.update(C=_ro(self.C[rows]), D=_ro(self.D[rows]), E=_ro(self.E[rows]),
+        kw.update(C=readonly(self.C[rows]), D=readonly(self.D[rows]), E=readonly(self.E[rows]),
                   output_names=tuple(self.output_names[r] for r in rows),
                   output_units=tuple(self.output_units[r] for r in rows))
         return RideStateSpace(**kw)
@@ -155,9 +149,9 @@ class RideStateSpace:
         n = len(self.state_names) // 2
         base = [s.rstrip("~") for s in self.state_names]
         return RideStateSpace(
-            A=self.A, B=_ro(np.hstack([B0, self.B1[:, road]])), C=self.C,
-            D=_ro(np.hstack([D0, self.E[:, road]])), E=_ro(np.zeros((len(self.output_names), len(self.input_names) + nv))),
-            B1=_ro(np.zeros((2 * n, len(self.input_names) + nv))),
+            A=self.A, B=readonly(np.hstack([B0, self.B1[:, road]])), C=self.C,
+            D=readonly(np.hstack([D0, self.E[:, road]])), E=readonly(np.zeros((len(self.output_names), len(self.input_names) + nv))),
+            B1=readonly(np.zeros((2 * n, len(self.input_names) + nv))),
             state_names=tuple(base),
             input_names=self.input_names + tuple(f"{self.input_names[j]}_velocity" for j in road),
             input_units=self.input_units + ("m/s",) * nv,
@@ -197,7 +191,7 @@ def state_space(model, *, velocity_inputs: bool = False) -> RideStateSpace:
     A, B1 = cf.A, cf.B1
     d = system.dof_names
     ss = RideStateSpace(
-        A=_ro(A), B=_ro(cf.B0 + A @ B1), C=_ro(cf.Cz), D=_ro(cf.D + cf.Cz @ B1), E=_ro(cf.Dd), B1=_ro(B1),
+        A=readonly(A), B=readonly(cf.B0 + A @ B1), C=readonly(cf.Cz), D=readonly(cf.D + cf.Cz @ B1), E=readonly(cf.Dd), B1=readonly(B1),
         state_names=tuple(f"{x}~" if np.any(B1[i]) else x for i, x in enumerate(d))
         + tuple(f"{x}_dot~" if np.any(B1[n + i]) else f"{x}_dot" for i, x in enumerate(d)),
         input_names=tuple(system.input_names),

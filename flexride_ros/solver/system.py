@@ -26,16 +26,22 @@ import scipy.linalg
 
 from .names import NamedIndex, names_summary
 
-__all__ = ["SecondOrderSystem", "OutputMap", "model_parts", "accepts_model", "check_sizes"]
+__all__ = ["SecondOrderSystem", "OutputMap", "model_parts", "accepts_model", "check_sizes", "readonly"]
+
+
+def readonly(a) -> np.ndarray:
+    """A C-contiguous float64 read-only copy (shared matrices must not be mutated by callers)."""
+    arr = np.array(a, dtype=float, order="C")
+    arr.setflags(write=False)
+    return arr
 
 
 def _frozen(a, shape_name: str, ndim: int = 2) -> np.ndarray:
-    arr = np.array(a, dtype=float)
+    arr = readonly(a)
     if arr.ndim != ndim:
         raise ValueError(f"{shape_name} must be {ndim}-D, got shape {arr.shape}")
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{shape_name} holds non-finite values")
-    arr.setflags(write=False)
     return arr
 
 
