@@ -19,7 +19,8 @@ of one core.
     .venv/bin/python -m bench.viewers --compare RUN.mcap RUN.rrd
 
 compares one node run's two files (``make run`` writes both): the mid-span deflection
-samples (MCAP ``deflection`` at the station at L/2, .rrd ``bending/deflection_mid``), their
+samples (MCAP ``deflection`` at the station at L/2, .rrd series ``deflection_mid`` of
+entity ``bending``), their
 count and time steps, and the spectral peak above 5 Hz of each (and of 30 Hz point samples).
 """
 from __future__ import annotations
@@ -50,14 +51,18 @@ async def main(url, seconds):
         await ws.send(json.dumps({"op": "subscribe", "subscriptions": [
             {"id": i + 1, "channelId": c["id"]} for i, c in enumerate(chans)]}))
         print("subscribed", len(chans), flush=True)
-        n, end = 0, time.monotonic() + seconds
+        n, end, per = 0, time.monotonic() + seconds, {}
         while time.monotonic() < end:
             try:
                 m = await asyncio.wait_for(ws.recv(), max(0.01, end - time.monotonic()))
             except (asyncio.TimeoutError, websockets.ConnectionClosed):
                 break
-            n += isinstance(m, bytes) and m[0] == 1
-        print("received", n, flush=True)
+            if isinstance(m, bytes) and m[0] == 1:
+                n += 1
+                sid = int.from_bytes(m[1:5], "little")
+                per[sid] = per.get(sid, 0) + 1
+        names = {i + 1: c["topic"] for i, c in enumerate(chans)}
+        print("received", n, {names[k]: v for k, v in sorted(per.items())}, flush=True)
 asyncio.run(main(sys.argv[1], float(sys.argv[2])))
 """
 
@@ -121,12 +126,19 @@ def compare(mcap_path: str, rrd_path: str) -> int:
     mid = int(np.argmin(abs(st - st[-1] / 2)))
     mc = [(t, m.data[mid]) for _, t, m in read_messages(mcap_path, ["deflection"])]
     t_m, v_m = np.array([t for t, _ in mc]), np.array([v for _, v in mc])
-    rows = []
+    rows, chunks, labels = [], [], []
     for chunk in RrdReader(rrd_path).stream():
-        if chunk.entity_path == "/bending/deflection_mid":
-            rb = chunk.to_record_batch()
-            t = rb.column("sim_time").cast("int64").to_numpy()
-            rows += list(zip(t.tolist(), (v[0] for v in rb.column("Scalars:scalars").to_pylist())))
+        rb = chunk.to_record_batch()
+        if chunk.entity_path != "/bending":
+            continue
+        if "SeriesLines:names" in rb.schema.names:
+            labels = rb.column("SeriesLines:names").to_pylist()[0]
+        if "sim_time" in rb.schema.names:
+            chunks.append(rb)
+    j = labels.index("deflection_mid")
+    for rb in chunks:
+        t = rb.column("sim_time").cast("int64").to_numpy()
+        rows += list(zip(t.tolist(), (v[j] for v in rb.column("Scalars:scalars").to_pylist())))
     rows.sort()
     t_r, v_r = np.array([t for t, _ in rows]), np.array([v for _, v in rows])
     fs = 1e9 / float(np.median(np.diff(t_m)))
@@ -176,12 +188,15 @@ def main(argv=None) -> int:
                          station_positions=model.stations.tolist(), comfort_fs_hz=1000.0)
         us = cpu_per_step(lambda: [f.write_rows(t_ns[i:j], u[i:j], y[i:j]) for i, j in rows], n)
         print(f"round {r}: foxglove, no client     {us:6.1f} us/step")
+        f.close()
+        f = FoxgloveLive("serve", port=0, output_names=list(dm.output_names),
+                         station_positions=model.stations.tolist(), comfort_fs_hz=1000.0)
         c = subprocess.Popen([sys.executable, "-c", _CLIENT, f.url, str(a.seconds + 5)],
                              stdout=subprocess.PIPE, text=True)
         assert c.stdout is not None
         line = c.stdout.readline().strip()
         deadline = time.monotonic() + 10
-        while not f._ch["bounce"].has_sinks() and time.monotonic() < deadline:
+        while not all(ch.has_sinks() for ch in f._ch.values()) and time.monotonic() < deadline:
             time.sleep(0.01)
         period = 0.05
 

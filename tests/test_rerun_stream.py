@@ -74,10 +74,26 @@ def read_rrd(path: Path) -> dict[str, dict[str, tuple[np.ndarray, list]]]:
     return out
 
 
-def scalars(rrd: dict, entity: str) -> tuple[np.ndarray, np.ndarray]:
+def series(rrd: dict, r: RerunStreamer, name: str, entity: str | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """``(sim_time ns, values)`` of series ``name`` (an output, or an input / comfort name
+    with its ``entity``): its column in the rows of the kind's entity."""
+    entity = r.series[name] if entity is None else entity
     t, v = rrd["/" + entity]["Scalars:scalars"]
-    assert all(len(x) == 1 for x in v)
-    return t, np.array([x[0] for x in v])
+    labels = r.groups[entity]
+    assert all(len(x) == len(labels) for x in v)
+    return t, np.array([x[labels.index(name)] for x in v])
+
+
+def static_names(path: Path) -> dict[str, list[str]]:
+    """``{entity: SeriesLines names}`` logged statically."""
+    from rerun.chunk import RrdReader
+
+    out = {}
+    for chunk in RrdReader(str(path)).stream():
+        d = chunk.to_record_batch().to_pydict()
+        if "SeriesLines:names" in d:
+            out[chunk.entity_path] = d["SeriesLines:names"][0]
+    return out
 
 
 def peak_hz(x: np.ndarray, fs_hz: float, above_hz: float = 0.0, pad: int = 1 << 19) -> float:
@@ -109,16 +125,16 @@ def test_every_step_logged_and_the_spectrum_is_true(tmp_path):
     assert abs(frames - 30 * 5) <= 1 and frames == r.logged       # the beam at its display rate
     verify(path)
     rrd = read_rrd(path)
-    tt, v = scalars(rrd, "bending/deflection_mid")
+    tt, v = series(rrd, r, "deflection_mid")
     np.testing.assert_array_equal(tt, t_ns)                         # every step, exact times
     np.testing.assert_array_equal(v, y[:, 6])                       # and exact values
     assert abs(peak_hz(v, 1000.0) - 38.8) <= 0.01 * 38.8
     for j, name in enumerate(NAMES):                                # every output, every step
-        tt, v = scalars(rrd, series_entity(name))
+        tt, v = series(rrd, r, name)
         np.testing.assert_array_equal(tt, t_ns, err_msg=name)
         np.testing.assert_array_equal(v, y[:, j], err_msg=name)
     for j, side in enumerate(("front", "rear")):
-        tt, v = scalars(rrd, f"road/{side}")
+        tt, v = series(rrd, r, side, "road")
         np.testing.assert_array_equal(tt, t_ns)
         np.testing.assert_array_equal(v, u[:, j])
     bt, shapes = rrd["/beam/shape"]["LineStrips2D:strips"]
@@ -152,7 +168,7 @@ def test_write_rows_equals_write_and_partial_batches(tmp_path, batch, batch_s):
         for c in da[e]:
             np.testing.assert_array_equal(da[e][c][0], db[e][c][0], err_msg=f"{e} {c}")
             assert da[e][c][1] == db[e][c][1], (e, c)
-    tt, v = scalars(da, "displacement/bounce")
+    tt, v = series(da, ra, "bounce")
     np.testing.assert_array_equal(tt, t_ns)
 
 
@@ -192,25 +208,30 @@ def test_all_kinds_and_comfort_every_step(tmp_path):
     r.write_rows(t_ns, u, y)
     r.close()
     rrd = read_rrd(path)
-    kinds = {e.split("/")[0] for e in r.series.values()}
+    kinds = {e.split("/")[0] for e in r.groups}
     assert {"displacement", "velocity", "acceleration", "suspension", "tyre", "bending"} <= kinds
     assert "other" not in kinds
-    for want in ("acceleration/accel_cg", "acceleration/accel_seat_1", "acceleration/pitch_acceleration",
-                 "suspension/force/rear", "suspension/deflection/front", "tyre/load/front",
-                 "displacement/wheel_rear", "velocity/body_velocity_front"):
-        assert want in r.series.values()
+    for name, kind in (("accel_cg", "acceleration"), ("accel_seat_1", "acceleration"),
+                       ("pitch_acceleration", "acceleration"), ("susp_force_rear", "suspension/force"),
+                       ("susp_defl_front", "suspension/deflection"), ("tyre_load_front", "tyre/load"),
+                       ("wheel_rear", "displacement"), ("body_velocity_front", "velocity")):
+        assert name in r.groups[kind]
+    names = static_names(path)                                     # the legend: output names
+    for entity, labels in r.groups.items():
+        assert names["/" + entity] == list(labels), entity
     for j, name in enumerate(dm.output_names):
-        tt, v = scalars(rrd, r.series[name])
+        tt, v = series(rrd, r, name)
         np.testing.assert_array_equal(tt, t_ns, err_msg=name)
         np.testing.assert_array_equal(v, y[:, j], err_msg=name)
     for j, e in enumerate(("road/front", "road/rear", "actuator/front", "actuator/rear")):
-        np.testing.assert_array_equal(scalars(rrd, e)[1], u[:, j], err_msg=e)
+        entity, side = e.split("/")
+        np.testing.assert_array_equal(series(rrd, r, side, entity)[1], u[:, j], err_msg=e)
     ref = comfort_metrics(y[:, dm.output_names.index("accel_cg")], 1000.0, "Wk")
     for name, want in (("a_w", ref.a_w), ("mtvv", ref.mtvv), ("vdv", ref.vdv)):
-        tt, v = scalars(rrd, f"comfort/{name}")
+        tt, v = series(rrd, r, name, "comfort")
         np.testing.assert_array_equal(tt, t_ns)
         assert v[-1] == pytest.approx(want, rel=1e-9), name
-    assert np.all(np.diff(scalars(rrd, "comfort/mtvv")[1]) >= 0)    # a running maximum
+    assert np.all(np.diff(series(rrd, r, "mtvv", "comfort")[1]) >= 0)    # a running maximum
 
 
 @needs_rerun
@@ -245,7 +266,7 @@ def test_rrd_and_mcap_of_one_run_agree(tmp_path):
     mc = [(t, m.data[mid]) for _, t, m in read_messages(tmp_path / "run.mcap", ["deflection"])]
     t_mcap = np.array([t for t, _ in mc])
     v_mcap = np.array([v for _, v in mc])
-    t_rrd, v_rrd = scalars(read_rrd(tmp_path / "run.rrd"), "bending/deflection_mid")
+    t_rrd, v_rrd = series(read_rrd(tmp_path / "run.rrd"), rr_, "deflection_mid")
     np.testing.assert_array_equal(t_rrd, t_mcap)
     assert len(t_rrd) == N
     np.testing.assert_allclose(v_rrd, v_mcap, rtol=0, atol=1e-15)
@@ -292,19 +313,14 @@ def test_blueprint_groups_by_kind(tmp_path):
 
 
 def test_series_entity_map():
-    assert series_entity("bounce") == "displacement/bounce"
-    assert series_entity("wheel_front") == "displacement/wheel_front"
-    assert series_entity("wheel_front_velocity") == "velocity/wheel_front_velocity"
-    assert series_entity("eta_2") == "bending/eta_2"
-    assert series_entity("eta_2_velocity") == "velocity/eta_2_velocity"
-    assert series_entity("deflection_mid") == "bending/deflection_mid"
-    assert series_entity("deflection_10") == "bending/stations/deflection_10"
-    assert series_entity("accel_seat_3") == "acceleration/accel_seat_3"
-    assert series_entity("bounce_acceleration") == "acceleration/bounce_acceleration"
-    assert series_entity("susp_force_rear") == "suspension/force/rear"
-    assert series_entity("tyre_load_front") == "tyre/load/front"
-    assert series_entity("susp_velocity_rear") == "velocity/susp_velocity_rear"
-    assert series_entity("something_new") == "other/something_new"
+    for name, kind in (("bounce", "displacement"), ("wheel_front", "displacement"),
+                       ("wheel_front_velocity", "velocity"), ("eta_2", "bending"),
+                       ("eta_2_velocity", "velocity"), ("deflection_mid", "bending"),
+                       ("deflection_10", "bending/stations"), ("accel_seat_3", "acceleration"),
+                       ("bounce_acceleration", "acceleration"), ("susp_force_rear", "suspension/force"),
+                       ("tyre_load_front", "tyre/load"), ("susp_velocity_rear", "velocity"),
+                       ("something_new", "other")):
+        assert series_entity(name) == kind, name
 
 
 def test_mode_validation_and_off():

@@ -299,6 +299,7 @@ class FoxgloveLive:
         if self._acc is not None and ch["body_acceleration"].has_sinks():
             ch["body_acceleration"].log(self._acc.encode(v[self._sl_acc]), log_time=t_ns)
         prev = self._prev_u
+        went_back = prev is not None and t_ns < self._prev_t
         if prev is None or t_ns <= self._prev_t:
             rate = (0.0, 0.0)
         else:
@@ -314,6 +315,8 @@ class FoxgloveLive:
                 ch["actuator/rear"].log(f64(float(u[3])), log_time=t_ns)
         if self._bvel is not None and ch["body_velocity"].has_sinks():
             ch["body_velocity"].log(self._bvel.encode(v[self._sl_bvel]), log_time=t_ns)
+        if went_back:                      # sim time went back (a replay): restart the throttle
+            self._comfort_next = -math.inf
         if self._comfort is not None and t_ns >= self._comfort_next:
             nxt = self._comfort_next + self._comfort_period_ns
             self._comfort_next = nxt if t_ns < nxt < t_ns + self._comfort_period_ns else t_ns + self._comfort_period_ns

@@ -6,30 +6,34 @@ the step's ``t_ns``), in column batches (``send_columns``).  Point samples at a 
 rate would alias: the first bending mode (~39 Hz) sampled at 30 Hz shows as a false
 ~9 Hz.  Only the beam drawing is throttled to ``rate_hz`` (a display rate).
 
-Entities, grouped by kind (one time series view per group in the blueprint):
+Entities, one per kind (one time series view each in the blueprint); each scalar entity
+holds several series, one scalar per series per row, in the order given, each named after
+its output (``SeriesLines`` names); ``RerunStreamer.groups`` lists them for a run:
 
-==============================  ==========================================  =========
-entity                          from output / input                         unit
-==============================  ==========================================  =========
-displacement/<name>             bounce, pitch, wheel_front, wheel_rear      m, rad
-velocity/<name>                 ``*_velocity``, body_velocity_*, ...        m/s, rad/s
-acceleration/<name>             bounce/pitch_acceleration, accel_cg,        m/s^2,
-                                accel_seat_<i>                              rad/s^2
-suspension/deflection/<c>       susp_defl_<c> (c = front, rear)             m
-suspension/force/<c>            susp_force_<c>                              N
-tyre/deflection/<c>             tyre_defl_<c> (with wheels)                 m
-tyre/load/<c>                   tyre_load_<c> (with wheels)                 N
-bending/<name>                  deflection_mid, eta_<i>                     m
-bending/stations/<name>         deflection_<i> (v at station i)             m
-other/<name>                    any other output (nothing is left out)
-road/front, road/rear           inputs u[0], u[1] (road elevation)          m
-actuator/front, actuator/rear   inputs u[2], u[3] (``n_inputs`` = 4)        N
-comfort/a_w, /mtvv, /vdv        running ISO 2631-1 Wk metrics of accel_cg   m/s^2,
-                                since the start (``comfort_fs_hz`` > 0)     m/s^1.75
-beam/shape                      LineStrips2D at ``rate_hz``, see below
-beam/road                       Points2D: road under the front and rear ends
-beam/reference                  LineStrips2D: the undeformed beam (static)
-==============================  ==========================================  =========
+=====================  ===============================================  ==================
+entity                 series (outputs / inputs)                        unit
+=====================  ===============================================  ==================
+displacement           bounce, pitch, wheel_front, wheel_rear           m, rad
+velocity               ``*_velocity``, body_velocity_*, susp_velocity_*  m/s, rad/s
+acceleration           bounce/pitch_acceleration, accel_cg, accel_seat_i  m/s^2, rad/s^2
+suspension/deflection  susp_defl_front, susp_defl_rear                  m
+suspension/force       susp_force_front, susp_force_rear                N
+tyre/deflection        tyre_defl_front, _rear (with wheels)             m
+tyre/load              tyre_load_front, _rear (with wheels)             N
+bending                deflection_mid, eta_<i>                          m
+bending/stations       deflection_<i> (v at station i)                  m
+other                  any other output (nothing is left out)
+road                   front, rear: inputs u[0], u[1] (road elevation)  m
+actuator               front, rear: inputs u[2], u[3] (n_inputs = 4)    N
+comfort                a_w, mtvv, vdv: running ISO 2631-1 Wk metrics    m/s^2, m/s^1.75
+                       of accel_cg since the start (comfort_fs_hz > 0)
+beam/shape             LineStrips2D at ``rate_hz``, see below
+beam/road              Points2D: road under the front and rear ends
+beam/reference         LineStrips2D: the undeformed beam (static)
+=====================  ===============================================  ==================
+
+One entity per kind rather than per series: a row's time and row id are then stored once
+for all its series (the .rrd is about half the size, docs/measurements_viewers.md).
 
 Beam drawing: point ``i`` is ``(x_i, -(rigid_scale * r(x_i) + exaggeration * v(x_i)))``
 with ``r(x) = bounce + pitch * (x - L/2)`` the rigid line through the spring points and
@@ -78,26 +82,25 @@ SERVE_HOST = "127.0.0.1"  # serve mode never binds other interfaces
 TIMELINE = "sim_time"
 COMFORT_NAMES = ("a_w", "mtvv", "vdv")
 
-_SUFFIXED = (  # (regex on the output name, entity path template)
-    (re.compile(r"susp_defl_(\w+)"), "suspension/deflection/{0}"),
-    (re.compile(r"susp_force_(\w+)"), "suspension/force/{0}"),
-    (re.compile(r"tyre_defl_(\w+)"), "tyre/deflection/{0}"),
-    (re.compile(r"tyre_load_(\w+)"), "tyre/load/{0}"),
-    (re.compile(r"deflection_\d+"), "bending/stations/{name}"),
-    (re.compile(r"deflection_mid|eta_\d+"), "bending/{name}"),
-    (re.compile(r".*_velocity(_\w+)?|body_velocity_\w+"), "velocity/{name}"),
-    (re.compile(r"bounce_acceleration|pitch_acceleration|accel_\w+"), "acceleration/{name}"),
-    (re.compile(r"bounce|pitch|wheel_\w+"), "displacement/{name}"),
+_KINDS = (  # (regex on the output name, entity of its kind), first match wins
+    (re.compile(r"susp_defl_\w+"), "suspension/deflection"),
+    (re.compile(r"susp_force_\w+"), "suspension/force"),
+    (re.compile(r"tyre_defl_\w+"), "tyre/deflection"),
+    (re.compile(r"tyre_load_\w+"), "tyre/load"),
+    (re.compile(r"deflection_\d+"), "bending/stations"),
+    (re.compile(r"deflection_mid|eta_\d+"), "bending"),
+    (re.compile(r".*_velocity(_\w+)?|body_velocity_\w+"), "velocity"),
+    (re.compile(r"bounce_acceleration|pitch_acceleration|accel_\w+"), "acceleration"),
+    (re.compile(r"bounce|pitch|wheel_\w+"), "displacement"),
 )
 
 
 def series_entity(name: str) -> str:
-    """Entity path of the time series of model output ``name`` (table above)."""
-    for rx, tmpl in _SUFFIXED:
-        m = rx.fullmatch(name)
-        if m:
-            return tmpl.format(*m.groups(), name=name)
-    return f"other/{name}"
+    """Entity path (kind) holding the series of model output ``name`` (table above)."""
+    for rx, entity in _KINDS:
+        if rx.fullmatch(name):
+            return entity
+    return "other"
 
 
 class RerunStreamer:
@@ -185,10 +188,14 @@ class RerunStreamer:
         S = len(x)
         self._ny = ny = len(names)
         self._m = int(n_inputs)
-        #: entity path of every logged scalar series: outputs, inputs, comfort
+        #: output name -> entity of its kind
         self.series: dict[str, str] = {n: series_entity(n) for n in names}
-        self._input_paths = ["road/front", "road/rear"] + (
-            ["actuator/front", "actuator/rear"] if self._m == 4 else [])
+        groups: dict[str, list[int]] = {}
+        for j, n in enumerate(names):
+            groups.setdefault(self.series[n], []).append(j)
+        self._out_groups = [(e, np.array(ix, dtype=np.intp)) for e, ix in groups.items()]
+        self._in_groups = [("road", np.array([0, 1], dtype=np.intp))] + (
+            [("actuator", np.array([2, 3], dtype=np.intp))] if self._m == 4 else [])
         # beam drawing: screen y = A @ [bounce, pitch, v_0..v_{S-1}]
         zero = ny  # slot holding 0.0 for missing deflections (rigid model)
         self._ybuf = np.zeros(ny + 1)
@@ -205,6 +212,14 @@ class RerunStreamer:
             from ..solver.comfort import RunningComfort
             self._comfort = RunningComfort(float(comfort_fs_hz), "Wk")
             self._i_acc = index["accel_cg"]
+        #: entity -> names of its series, in the order of the scalars of each row
+        self.groups: dict[str, tuple[str, ...]] = {
+            e: tuple(names[j] for j in ix) for e, ix in self._out_groups}
+        self.groups["road"] = ("front", "rear")
+        if self._m == 4:
+            self.groups["actuator"] = ("front", "rear")
+        if self._comfort is not None:
+            self.groups["comfort"] = COMFORT_NAMES
         # column buffers: ``batch`` steps, sent when full or ``batch_s`` of sim time old
         B = self.batch = int(batch)
         if batch_s is None:
@@ -249,12 +264,8 @@ class RerunStreamer:
         import rerun.blueprint as rrb
 
         L = self.length_m
-        paths = set(self.series.values()) | set(self._input_paths)
-        if self._comfort is not None:
-            paths |= {f"comfort/{n}" for n in COMFORT_NAMES}
-
-        def has(prefix: str) -> bool:
-            return any(p.startswith(prefix + "/") for p in paths)
+        def has(entity: str) -> bool:
+            return entity in self.groups
 
         def ts(origin: str, name: str, contents: Any = "$origin/**") -> Any:
             return rrb.TimeSeriesView(origin="/" + origin, name=name, contents=contents)
@@ -345,12 +356,8 @@ class RerunStreamer:
         s.log("beam/shape", rr.LineStrips2D.from_fields(colors=[[255, 140, 0]], radii=0.02), static=True)
         s.log("beam/road", rr.Points2D.from_fields(colors=[[40, 120, 255]], radii=0.04,
                                                    labels=["front", "rear"]), static=True)
-        labels = dict(zip(self.series.values(), self.series.keys()))
-        labels.update({p: p.replace("/", " ") for p in self._input_paths})
-        if self._comfort is not None:
-            labels.update({f"comfort/{n}": n for n in COMFORT_NAMES})
-        for path, label in labels.items():
-            s.log(path, rr.SeriesLines(names=[label], aggregation_policy="minmax"), static=True)
+        for entity, labels in self.groups.items():
+            s.log(entity, rr.SeriesLines(names=list(labels), aggregation_policy="minmax"), static=True)
 
     # -- logging -------------------------------------------------------------
 
@@ -452,15 +459,14 @@ class RerunStreamer:
         rr = self._rr
         if n:
             idx = [rr.TimeColumn(TIMELINE, duration=self._bt[:n].astype("timedelta64[ns]"))]
-            Y, U = self._by[:n], self._bu[:n]
-            for j, path in enumerate(self.series.values()):
-                s.send_columns(path, indexes=idx, columns=rr.Scalars.columns(scalars=Y[:, j].copy()))
-            for j, path in enumerate(self._input_paths):
-                s.send_columns(path, indexes=idx, columns=rr.Scalars.columns(scalars=U[:, j].copy()))
+            sends = [(e, self._by[:n], ix) for e, ix in self._out_groups]
+            sends += [(e, self._bu[:n], ix) for e, ix in self._in_groups]
             if self._comfort is not None:
-                for j, name in enumerate(COMFORT_NAMES):
-                    s.send_columns(f"comfort/{name}", indexes=idx,
-                                   columns=rr.Scalars.columns(scalars=self._bc[:n, j].copy()))
+                sends.append(("comfort", self._bc[:n], np.arange(3)))
+            for entity, block, ix in sends:
+                cols = block.take(ix, axis=1)          # (n, g), a copy
+                s.send_columns(entity, indexes=idx, columns=rr.Scalars.columns(
+                    scalars=cols.reshape(-1)).partition([len(ix)] * n))
         if k:
             idx = [rr.TimeColumn(TIMELINE, duration=self._kt[:k].astype("timedelta64[ns]"))]
             s.send_columns("beam/shape", indexes=idx,
