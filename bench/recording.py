@@ -155,22 +155,34 @@ def _started(cls: Any, ny: int, **kw: Any) -> Any:
     return out
 
 
-def ring_throughput(cls: Any, rows: int, ny: int = 26) -> float:
-    """Rows/s from the first ``put`` until ``close`` returned (child drained everything);
-    the producer waits when the ring is three quarters full."""
+def ring_throughput(cls: Any, rows: int, ny: int = 26) -> tuple[float, float]:
+    """``(rows/s, puts/s)``: rows from the first ``put`` until the parent knows the child
+    consumed them all (the new ring learns it from a report, at most ``_REPORT_PERIOD_S``
+    late: a bias against it), and the producer's own rate; the producer waits when the ring
+    is three quarters full. The child's exit is not timed: the baseline's child, loaded
+    from a bare package tree, imports less than the real one and exits faster."""
     out = _started(cls, ny)
     cap = out._cap
     u, y = np.zeros(2), np.random.default_rng(0).standard_normal(ny)
     high = cap - cap // 4
+    waited = 0.0
     t0 = time.perf_counter()
     for k in range(1, rows + 1):
-        while out.produced - out.consumed >= high:
-            time.sleep(50e-6)
+        if out.produced - out.consumed >= high:
+            w0 = time.perf_counter()
+            while out.produced - out.consumed >= high:
+                time.sleep(50e-6)
+            waited += time.perf_counter() - w0
         out.put(k, u, y)
-    out.close()
+    t1 = time.perf_counter()
+    if hasattr(out, "_publish"):
+        out._publish(out.produced)          # the last partial batch (else: next put or close)
+    while out.consumed < rows + 1 and not out.error:
+        time.sleep(0.001)
     dt = time.perf_counter() - t0
+    out.close()
     assert out.error == "" and out.consumed == rows + 1, (out.error, out.consumed)
-    return rows / dt
+    return rows / dt, rows / max(t1 - t0 - waited, 1e-9)
 
 
 def put_cost_at_1khz(cls: Any, seconds: float, ny: int = 26) -> dict:
@@ -205,7 +217,7 @@ def bench_ring(rows: int, seconds: float, rounds: int) -> None:
             print(f"ring: git tag {BASELINE_TAG} not available, new ring only")
         else:
             rings.insert(0, (f"{BASELINE_TAG} (old)", old))
-        thr: dict[str, list[float]] = {name: [] for name, _ in rings}
+        thr: dict[str, list[tuple[float, float]]] = {name: [] for name, _ in rings}
         put: dict[str, list[dict]] = {name: [] for name, _ in rings}
         for _ in range(rounds):                       # alternating: old, new, old, new ...
             for name, cls in rings:
@@ -213,8 +225,9 @@ def bench_ring(rows: int, seconds: float, rounds: int) -> None:
                 put[name].append(put_cost_at_1khz(cls, seconds))
         for name, _ in rings:
             p = put[name]
-            print(f"ring {name:18s}: " + ", ".join(f"{r / 1e3:.0f}" for r in thr[name])
-                  + f" k rows/s; put at 1 kHz: mean " + "/".join(f"{d['mean_us']:.2f}" for d in p)
+            print(f"ring {name:18s}: " + ", ".join(f"{r / 1e3:.0f}" for r, _ in thr[name])
+                  + " k rows/s (puts back-to-back " + ", ".join(f"{p / 1e3:.0f}" for _, p in thr[name])
+                  + " k/s); put at 1 kHz: mean " + "/".join(f"{d['mean_us']:.2f}" for d in p)
                   + " us, p50 " + "/".join(f"{d['p50_us']:.2f}" for d in p)
                   + " us, p99 " + "/".join(f"{d['p99_us']:.2f}" for d in p)
                   + " us, max " + "/".join(f"{d['max_us']:.0f}" for d in p) + " us")

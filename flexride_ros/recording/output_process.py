@@ -33,7 +33,7 @@ Protocol (all of it in this module):
 * The child gets its configuration as one JSON line on stdin. It reports on its own pipe:
   ``open_failed`` (a sink could not be opened), ``sink_failed`` (a sink raised while
   running: disabled, the others go on), ``stats`` (rows consumed, CPU, comfort; at most
-  every ``_REPORT_PERIOD_S`` or each quarter ring) and ``closed`` (rows written, errors).
+  every ``_REPORT_PERIOD_S`` or each 1/16 of the ring) and ``closed`` (rows written, errors).
   The child ignores SIGINT / SIGTERM: a Ctrl-C in a terminal reaches the whole process
   group, and the parent decides when recording ends.
 
@@ -62,7 +62,7 @@ import numpy as np
 _HEADER_WORDS = 16         # int64; only word 0 is used (room for alignment / later fields)
 _PRODUCED = 0              # rows written by the parent; read by the child only after EOF
 _REPORT_PERIOD_S = 0.1     # the child's ``stats`` reports, at most this often (s) ...
-_REPORT_FRACTION = 4       # ... or whenever a quarter of the ring was consumed
+_REPORT_FRACTION = 16      # ... or whenever a sixteenth of the ring was consumed
 
 
 def _layout(capacity: int, n_inputs: int, ny: int) -> tuple[int, int, int, int]:
