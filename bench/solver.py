@@ -217,6 +217,66 @@ def blas_blocks(rows: int = 3_600_000, k: int = 14, c: int = 27, repeats: int = 
             f"row blocks of {step} {blk * 1e3:.1f} ms, ratio one/blocked {one / blk:.2f}")
 
 
+def _rel_rms(y: np.ndarray, ref: np.ndarray) -> float:
+    return float(np.sqrt(np.mean((y - ref) ** 2) / np.mean(ref ** 2)))
+
+
+def dropped_e(duration_s: float = 10.0, speed_mps: float = 20.0, road_class: str = "C", seed: int = 1) -> str:
+    """The design decision behind the velocity-input state space, two measurements (paper preset):
+
+    1. ISO 8608 road at 1 kHz: relative RMS error of ``accel_cg`` and ``susp_force_front`` when
+       the shifted form's ``(A, B, C, D)`` is used alone (``E u'`` dropped, what
+       ``control.ss(A, B, C, D)`` does), against ``simulate_batch`` on the same samples;
+    2. a smooth road (two sines, 1.1 and 3.7 Hz, smooth start, 10 m/s, 1 s at 10 kHz) with its
+       exact derivative: the same dropped-E error, and the velocity-input form's error.
+    """
+    from flexride_ros.solver.params import load_preset
+    from flexride_ros.solver.road import Iso8608Profile, SpatialSource
+    from flexride_ros.solver.statespace import state_space
+
+    model = build_model(load_preset("paper"))
+    ss = state_space(model)
+    drop = scipy.signal.StateSpace(ss.A, ss.B, ss.C, ss.D)
+    names = ("accel_cg", "susp_force_front")
+    # 1. rough road, the solver's own samples
+    dt = DT
+    t = np.arange(0.0, duration_s, dt)
+    src = SpatialSource(Iso8608Profile(road_class, length=max(100.0, speed_mps * duration_s + 20.0), dx=0.05,
+                                       seed=seed), speed_mps, model.wheelbase)
+    u = np.column_stack(src.sample(t))
+    dm = model.discretize(dt)
+    res = simulate_batch(dm, u)
+    _, y, _ = scipy.signal.lsim(drop, u, t, X0=ss.initial_state(dm.static_state(u[0]), u[0]))
+    rough = ", ".join(f"{n} {100 * _rel_rms(y[:, res.index(n)], res[n]):.1f} %" for n in names)
+    # 2. smooth road with its exact derivative
+    w1, w2, t_ramp, tau = 2 * np.pi * 1.1, 2 * np.pi * 3.7, 0.3, model.wheelbase / 10.0
+    dt = 1e-4
+    t = np.arange(0.0, 1.0, dt)
+
+    def road(tt, derivative=False):
+        s = np.clip(tt, 0.0, None)
+        g = np.exp(-(s / t_ramp) ** 2)
+        f = 0.01 * np.sin(w1 * s) + 0.004 * np.sin(w2 * s + 0.3)
+        if not derivative:
+            return f * (1.0 - g)
+        df = 0.01 * w1 * np.cos(w1 * s) + 0.004 * w2 * np.cos(w2 * s + 0.3)
+        return np.where(tt > 0, df * (1.0 - g) + f * 2.0 * s / t_ramp ** 2 * g, 0.0)
+
+    u = np.column_stack([road(t), road(t - tau)])
+    du = np.column_stack([road(t, True), road(t - tau, True)])
+    res = simulate_batch(model.discretize(dt), u)
+    left = np.vstack([np.zeros((1, 2)), np.diff(u, axis=0) / dt])
+    ref = res.outputs + (du - left) @ ss.E.T         # the batch run with the exact road velocity
+    _, y_drop, _ = scipy.signal.lsim(drop, u, t)
+    _, y_vel, _ = scipy.signal.lsim(ss.velocity_inputs().to_scipy(), np.hstack([u, du]), t)
+    smooth = "; ".join(f"{n}: E dropped {100 * _rel_rms(y_drop[:, res.index(n)], ref[:, res.index(n)]):.1f} %, "
+                       f"velocity inputs {100 * _rel_rms(y_vel[:, res.index(n)], ref[:, res.index(n)]):.1g} %"
+                       for n in names)
+    return (f"{model!r}\nISO 8608 class {road_class} road, {speed_mps:g} m/s, {duration_s:g} s at 1 kHz, (A, B, C, D) "
+            f"with E dropped, relative RMS error against simulate_batch: {rough}\n"
+            f"smooth road, exact road velocity, 10 kHz: {smooth}")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m bench.solver", description=__doc__.split("\n\n")[0])
     ap.add_argument("--steps", type=int, default=3_600_000, help="batch length N (default 3.6e6 = 1 h at 1 kHz)")
@@ -225,8 +285,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--repeats", type=int, default=None, help="batch and lsim repeats (best of)")
     ap.add_argument("--lsim-steps", type=int, default=None, help="lsim prefix length (default 200000)")
     ap.add_argument("--blas", action="store_true", help="only the BLAS block-size measurement (one GEMM vs blocks)")
+    ap.add_argument("--statespace", action="store_true",
+                    help="only the state-space form measurement (E u' dropped vs velocity inputs)")
     ap.add_argument("-v", "--verbose", action="store_true")
     args = ap.parse_args(argv)
+    if args.statespace:
+        print(dropped_e())
+        return 0
     if args.blas:
         print(blas_blocks(rows=min(args.steps, 3_600_000), repeats=args.repeats or 3))
         return 0

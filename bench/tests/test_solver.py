@@ -25,3 +25,12 @@ def test_solver_bench_runs_and_its_lsim_cross_check_agrees(capsys):
 def test_blas_block_measurement_runs(capsys):
     assert bench.main(["--blas", "--steps", "5000", "--repeats", "1"]) == 0
     assert "ratio one/blocked" in capsys.readouterr().out
+
+
+def test_statespace_measurement_shows_the_dropped_e_error():
+    lines = bench.dropped_e(duration_s=2.0).splitlines()
+    rough = float(lines[1].split("susp_force_front ")[1].split(" %")[0])
+    drop = float(lines[2].split("accel_cg: E dropped ")[1].split(" %")[0])
+    vel = float(lines[2].split("velocity inputs ")[1].split(" %")[0])
+    # E carries most of the damper force: without it the error is of the order of the signal
+    assert rough > 50.0 and drop > 5.0 and vel < 0.01, lines
