@@ -3,6 +3,8 @@ results; short reprs; one named-column lookup with a clear KeyError; BatchResult
 one natural-frequency routine whose three methods agree where they describe the same body."""
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -11,6 +13,8 @@ from flexride_ros.solver import (
     analysis, build_model, discretize, frf, impulse_response, load_preset, natural_frequencies, params_from_mapping,
     rigid_frequencies, simulate_batch, sine_response, state_space)
 
+from flexride_ros.solver.params import ModelOptions
+
 from test_wheels import WHEELS
 
 DT = 1e-3
@@ -18,7 +22,9 @@ DT = 1e-3
 
 @pytest.fixture(scope="module")
 def model() -> RideModel:
-    return build_model(load_preset("paper"))
+    # pinned: the paper vehicle with its 2 analytical bending modes (the project defaults may change)
+    return build_model(dataclasses.replace(load_preset("paper"), model=ModelOptions(flexible_modes=2,
+                                                                                   basis="analytical")))
 
 
 @pytest.fixture(scope="module")

@@ -9,6 +9,8 @@
 """
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 import scipy.signal
@@ -16,6 +18,7 @@ import scipy.signal
 control = pytest.importorskip("control")
 
 from flexride_ros.solver import build_model, load_preset, simulate_batch, state_space  # noqa: E402
+from flexride_ros.solver.params import ModelOptions  # noqa: E402
 
 W1, W2 = 2 * np.pi * 1.1, 2 * np.pi * 3.7     # rad/s, road harmonics
 T_RAMP = 0.3                                  # s, smooth start (the road and its slope start at 0)
@@ -38,7 +41,9 @@ def road_velocity(t):
 
 @pytest.fixture(scope="module")
 def model():
-    return build_model(load_preset("paper"))
+    # pinned: the paper vehicle with its 2 analytical bending modes (the project defaults may change)
+    return build_model(dataclasses.replace(load_preset("paper"), model=ModelOptions(flexible_modes=2,
+                                                                                   basis="analytical")))
 
 
 def _roads(model, dt, duration_s=1.0):
