@@ -40,7 +40,6 @@ import math
 import os
 import re
 import struct
-import sys
 import threading
 import time
 from pathlib import Path
@@ -49,7 +48,9 @@ from typing import Any, Callable, Iterator, Mapping, Sequence
 import numpy as np
 
 from ..solver.model import state_joint_names
+from .ament_share import share_dirs
 from .cdr import CDR_HEADER, CdrLayout
+from .mcap_prefix import LimitedReader, complete_prefix_length
 
 __all__ = [
     "RecordingError",
@@ -135,10 +136,8 @@ def _split_type(type_name: str) -> tuple[str, str]:
 
 
 def _share_dirs() -> list[Path]:
-    """Candidate ``<prefix>/share`` directories: AMENT_PREFIX_PATH, then this Python's prefix."""
-    prefixes = [p for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
-    prefixes.append(sys.prefix)
-    return [Path(p) / "share" for p in prefixes]
+    """Where the installed ``.msg`` files are looked for (:func:`.ament_share.share_dirs`)."""
+    return share_dirs()
 
 
 _MSG_TEXT_CACHE: dict[str, str] = {}
@@ -733,47 +732,6 @@ class McapRecorder:
 # ---------------------------------------------------------------------------
 
 
-class _LimitedReader:
-    """A read-only view of the first ``limit`` bytes of a binary file."""
-
-    def __init__(self, f: Any, limit: int) -> None:
-        self._f, self._left = f, limit
-
-    def read(self, n: int = -1) -> bytes:
-        if n < 0 or n > self._left:
-            n = self._left
-        data = self._f.read(n)
-        self._left -= len(data)
-        return data
-
-
-def complete_prefix_length(f: Any) -> int:
-    """Bytes of an MCAP file that hold whole top-level records (all of a finished file).
-
-    A killed writer can leave a torn record at the end; this walks the record headers
-    (opcode u8, length u64) and stops before the first record that does not fit.
-    """
-    f.seek(0, os.SEEK_END)
-    size = f.tell()
-    pos = 8  # magic
-    f.seek(pos)
-    while True:
-        hdr = f.read(9)
-        if len(hdr) < 9:
-            break
-        op, length = struct.unpack("<BQ", hdr)
-        end = pos + 9 + length
-        if end > size:
-            break
-        pos = end
-        if op == 0x02:  # footer: the closing magic follows
-            pos = min(size, pos + 8)
-            break
-        f.seek(pos)
-    f.seek(0)
-    return min(pos, size)
-
-
 def read_messages(
     path: str | os.PathLike[str],
     topics: Sequence[str] | None = None,
@@ -801,7 +759,7 @@ def read_messages(
     channels: dict[int, Any] = {}
     decoders: dict[int, Any] = {}
     with open(path, "rb") as f:
-        limited = _LimitedReader(f, complete_prefix_length(f))
+        limited = LimitedReader(f, complete_prefix_length(f))
         records = StreamReader(limited, record_size_limit=None).records  # type: ignore[arg-type]
         while True:
             try:

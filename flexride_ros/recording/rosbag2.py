@@ -28,6 +28,9 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import yaml
 
+from .ament_share import share_dirs
+from .mcap_prefix import LimitedReader, complete_prefix_length
+
 __all__ = [
     "METADATA_VERSION",
     "DEFAULT_QOS",
@@ -106,13 +109,6 @@ def qos_yaml(profiles: Sequence[Mapping[str, Any]]) -> str:
     return _dump([_check_qos(p) for p in profiles])
 
 
-def _share_dirs() -> list[Path]:
-    """Candidate ``<prefix>/share`` directories: AMENT_PREFIX_PATH, then this Python's prefix."""
-    prefixes = [p for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
-    prefixes.append(sys.prefix)
-    return [Path(p) / "share" for p in prefixes]
-
-
 _HASH_CACHE: dict[str, str] = {}
 
 
@@ -127,7 +123,7 @@ def type_description_hash(type_name: str) -> str:
         raise ValueError(f"not a ROS 2 type name pkg/msg/Type: {type_name!r}")
     pkg, kind, name = parts
     found = ""
-    for share in _share_dirs():
+    for share in share_dirs():
         f = share / pkg / kind / f"{name}.json"
         if f.is_file():
             for h in json.loads(f.read_text()).get("type_hashes", []):
@@ -235,7 +231,6 @@ def reindex(bag_dir: str | os.PathLike[str]) -> Path:
     from mcap.stream_reader import StreamReader
     import mcap.writer as mw
 
-    from .mcap_recorder import _LimitedReader, complete_prefix_length
 
     d = Path(bag_dir)
     if not d.is_dir():
@@ -254,7 +249,7 @@ def reindex(bag_dir: str | os.PathLike[str]) -> Path:
     ids: dict[tuple[str, int], int] = {}
     try:
         with open(src, "rb") as f:
-            records = StreamReader(_LimitedReader(f, complete_prefix_length(f)),  # type: ignore[arg-type]
+            records = StreamReader(LimitedReader(f, complete_prefix_length(f)),  # type: ignore[arg-type]
                                    record_size_limit=None).records
             while True:
                 try:
