@@ -2,7 +2,7 @@
 
 Typical use::
 
-    from flexride_ros.solver import load_preset, build_model, discretize, Stepper, simulate_batch
+    from flexride_ros.solver import load_preset, build_model, Stepper, simulate_batch, state_space
 
     model = build_model(load_preset("paper"))
     dm = model.discretize(1e-3)                 # = discretize(model, 1e-3)
@@ -38,11 +38,13 @@ from .stepper import Stepper
 from .system import OutputMap, SecondOrderSystem
 
 __all__ = [
-    "BatchResult", "DiscreteModel", "RideStateSpace", "beam_frequencies", "export_state_space", "state_space", "OutputMap", "ParamsError", "RideModel", "RideParams", "RoadConfigError",
-    "RoadFileError", "RoadSource", "RoadTable", "RunningComfort", "SecondOrderSystem", "Stepper",
-    "build_model", "comfort_metrics", "discretize", "fem_frequencies", "fem_output_map", "fem_system", "frf",
-    "impulse_response", "iso8608_psd", "load_params", "load_preset", "make_road_source", "mode_shapes",
-    "natural_frequencies", "paper_per_mode_response", "params_from_mapping", "read_road_file", "read_table",
-    "resample", "rigid_frequencies", "rigid_system", "simulate_batch", "sine_response", "weighting_filter",
+    "BatchResult", "DiscreteModel", "OutputMap", "ParamsError", "RideModel", "RideParams",
+    "RideStateSpace", "RoadConfigError", "RoadFileError", "RoadSource", "RoadTable",
+    "RunningComfort", "SecondOrderSystem", "Stepper", "beam_frequencies", "build_model",
+    "comfort_metrics", "discretize", "export_state_space", "fem_frequencies", "fem_output_map",
+    "fem_system", "frf", "impulse_response", "iso8608_psd", "load_params", "load_preset",
+    "make_road_source", "mode_shapes", "natural_frequencies", "paper_per_mode_response",
+    "params_from_mapping", "read_road_file", "read_table", "resample", "rigid_frequencies",
+    "rigid_system", "simulate_batch", "sine_response", "state_space", "weighting_filter",
     "weighting_response", "write_table",
 ]
