@@ -52,6 +52,11 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     from flexride_ros.sweep.execute import SweepRunError, run_sweep
     from flexride_ros.sweep.store import StoreError
 
+    if args.plot:
+        try:
+            sweep_plot.plot_kind(spec)
+        except ValueError as exc:
+            return _fail(f"--plot {args.plot}: {spec.path}: {exc}")
     workers = (os.cpu_count() or 1) if args.workers is None else args.workers
     where = args.scheduler or ("this process" if workers == 0 else f"a local Dask cluster of {workers} workers")
     print(f"flexride sweep: {len(spec.cases)} cases ({spec.method}, {spec.design} over "

@@ -152,6 +152,9 @@ def test_invalid_yaml_and_bad_options(tmp_path, capsys):
     assert rc == 2 and "expected a .parquet file" in err
     rc, err = run_cli(capsys, good, "--out", tmp_path / "r.parquet", "--scheduler", "tcp://127.0.0.1:1", "--workers", "2")
     assert rc == 2 and "--workers applies to the local cluster" in err
+    noplot = write(tmp_path, "method: time\nmetrics: [vdv]\n", "noplot.yaml")
+    rc, err = run_cli(capsys, noplot, "--out", tmp_path / "n.parquet", "--workers", "0", "--plot", tmp_path / "n.png")
+    assert rc == 2 and "a heat map needs two swept keys" in err and not (tmp_path / "n.parquet").exists()
     (tmp_path / "other.parquet").write_bytes(b"not parquet")
     rc, err = run_cli(capsys, good, "--out", tmp_path / "other.parquet")
     assert rc == 2 and "refusing to overwrite" in err
@@ -462,3 +465,31 @@ def test_worked_example_spec_is_valid():
 def test_spec_error_names_file_line_and_key_directly():
     with pytest.raises(SpecError, match=r"^<spec>:3: parameters\.vehicle\.mass\.max: bad range"):
         parse_spec("method: time\nparameters:\n  vehicle.mass: {min: 5, max: 5, num: 2}\n")
+
+
+def test_solver_warnings_are_recorded_per_case_not_printed(monkeypatch, recwarn):
+    import warnings
+
+    import flexride_ros.solver as solver
+
+    real = solver.build_model
+
+    def warning_build_model(params):
+        warnings.warn("model truncation estimate: 1.2 %", RuntimeWarning)
+        return real(params)
+
+    monkeypatch.setattr(solver, "build_model", warning_build_model)
+    spec = parse_spec(textwrap.dedent("""
+        method: time
+        parameters: {suspension.front.damping: [1500, 2500]}
+        road: {classes: [C], speeds_mps: [20], seeds: [1, 2], length_m: 120}
+        time: {rate_hz: 500, discard_s: 1}
+        metrics: [a_w]
+        """))
+    from flexride_ros.sweep import evaluate_cases
+
+    rows = evaluate_cases([c.task(spec.metrics) for c in spec.cases])
+    # every case carries the warning of its model, also the ones that reused the cached model
+    assert all(r["warning"].startswith("model truncation estimate: 1.2 %") for r in rows)
+    assert all(r["error"] is None for r in rows)
+    assert not [w for w in recwarn if "truncation" in str(w.message)]

@@ -22,6 +22,7 @@ import math
 import os
 import socket
 import time as _time
+import warnings
 from dataclasses import dataclass
 from typing import Any, Iterable, Mapping, Sequence
 
@@ -139,8 +140,12 @@ def _worker() -> str:
 
 
 def _one_line(exc: BaseException) -> str:
-    text = " ".join(f"{type(exc).__name__}: {exc}".split())
-    return text if len(text) <= 500 else text[:497] + "..."
+    return _one_line_text(f"{type(exc).__name__}: {exc}")
+
+
+def _one_line_text(text: str, limit: int = 500) -> str:
+    text = " ".join(text.split())
+    return text if len(text) <= limit else text[:limit - 3] + "..."
 
 
 class _ModelCache:
@@ -150,14 +155,18 @@ class _ModelCache:
         self.key = None
         self.model = None
         self.discrete: dict[float, Any] = {}
+        self.warnings: list[str] = []          # warnings of building the model
 
     def get(self, flat: Mapping[str, Any]):
         from flexride_ros.solver import build_model, params_from_mapping
 
         key = json.dumps(flat, sort_keys=True)
         if key != self.key:
-            self.key, self.model, self.discrete = None, None, {}
-            self.model = build_model(params_from_mapping(flat, source="case"))
+            self.key, self.model, self.discrete, self.warnings = None, None, {}, []
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                self.model = build_model(params_from_mapping(flat, source="case"))
+            self.warnings = [str(w.message) for w in caught]
             self.key = key
         return self.model
 
@@ -234,12 +243,14 @@ def evaluate_case(task: Mapping, cache: _ModelCache | None = None) -> dict[str, 
     """Metrics of one case (a :meth:`Case.task` dict) as a result row; never raises.
 
     The row holds ``case_id``, one float per metric (NaN on failure), ``error`` (None, or
-    one line ``ExceptionType: message``), ``elapsed_s`` (wall time of the case) and
-    ``worker`` (``host:pid`` of the process that evaluated it).
+    one line ``ExceptionType: message``), ``warning`` (None, or the warnings the solver raised
+    for the case, e.g. a truncation estimate of the model, joined into one line: recorded
+    instead of printed once per case), ``elapsed_s`` (wall time of the case) and ``worker``
+    (``host:pid`` of the process that evaluated it).
     """
     cache = cache or _ModelCache()
     t0 = _time.perf_counter()
-    row: dict[str, Any] = {"case_id": task["case_id"]}
+    row: dict[str, Any] = {"case_id": task["case_id"], "warning": None}
     try:
         if task.get("error"):      # the parameter combination did not validate (spec.Case.error)
             row.update({name: math.nan for name in task["metrics"]})
@@ -247,7 +258,11 @@ def evaluate_case(task: Mapping, cache: _ModelCache | None = None) -> dict[str, 
             row["elapsed_s"] = 0.0
             row["worker"] = _worker()
             return row
-        values = (_time_metrics if task["method"] == "time" else _spectral_metrics)(task, cache)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            values = (_time_metrics if task["method"] == "time" else _spectral_metrics)(task, cache)
+        messages = list(dict.fromkeys(cache.warnings + [str(w.message) for w in caught]))
+        row["warning"] = _one_line_text("; ".join(messages)) if messages else None
         for name in task["metrics"]:
             if not math.isfinite(values[name]):
                 raise FloatingPointError(f"metric {name} is not finite ({values[name]})")

@@ -57,6 +57,19 @@ def _frame(table, spec):
     return {k: np.asarray(v) for k, v in frame.items()}, keys
 
 
+def plot_kind(spec) -> str:
+    """The plot a spec makes (``pareto`` or ``heatmap``); ValueError if it can make none."""
+    kind = spec.plot.get("kind") if spec.plot else None
+    pareto_ok = {"a_w", "susp_travel_rms"} <= set(spec.metrics)
+    if kind is None:
+        kind = "pareto" if pareto_ok else "heatmap"
+    if kind == "pareto" and not pareto_ok:
+        raise ValueError("a Pareto plot needs the metrics a_w and susp_travel_rms")
+    if kind == "heatmap" and not spec.plot and len(spec.keys) < 2:
+        raise ValueError("a heat map needs two swept keys (or the metrics a_w and susp_travel_rms for a Pareto plot)")
+    return kind
+
+
 def plot_results(results_path, out_png, spec) -> Path:
     """Draw the spec's plot (``spec.plot``, default pareto or else a heat map) into ``out_png``."""
     import matplotlib
@@ -72,17 +85,11 @@ def plot_results(results_path, out_png, spec) -> Path:
     frame, keys = _frame(table, spec)
     if frame["speed_mps"].size == 0:
         raise ValueError("every case failed: nothing to plot")
-    kind = spec.plot.get("kind") if spec.plot else None
-    if kind is None:
-        kind = "pareto" if {"a_w", "susp_travel_rms"} <= set(spec.metrics) else "heatmap"
+    kind = plot_kind(spec)
     fig, ax = plt.subplots(figsize=(9.0, 5.5), layout="constrained")
     if kind == "pareto":
-        if not {"a_w", "susp_travel_rms"} <= set(spec.metrics):
-            raise ValueError("a Pareto plot needs the metrics a_w and susp_travel_rms")
         _pareto(ax, frame, plt)
     else:
-        if len(keys) < 2 and not spec.plot:
-            raise ValueError("a heat map needs two swept keys (or the metrics a_w and susp_travel_rms)")
         x = spec.plot.get("x", keys[0] if keys else None)
         y = spec.plot.get("y", keys[1] if len(keys) > 1 else None)
         metric = spec.plot.get("metric", spec.metrics[0])

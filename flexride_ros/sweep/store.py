@@ -12,8 +12,8 @@ Columns: ``case_id`` (string, a hash of everything that determines the case's re
 the swept keys (their solver names), ``method``, ``road_class``, ``speed_mps``, ``seed``
 (null for spectral), one float64 column per metric (NaN when the case failed), ``error``
 (null or one line), ``elapsed_s`` (wall time of the case on its worker), ``worker``
-(``host:pid`` of the process that evaluated it) and ``run_id`` (the invocation that
-computed the row). Schema metadata: ``flexride.sweep.spec`` (the
+(``host:pid`` of the process that evaluated it), ``warning`` (null or the solver's warnings
+for the case in one line) and ``run_id`` (the invocation that computed the row). Schema metadata: ``flexride.sweep.spec`` (the
 spec's YAML text), ``flexride.sweep.versions`` (JSON: flexride_ros, numpy, scipy, dask,
 distributed, pyarrow), ``flexride.sweep.metrics`` and ``flexride.sweep.method``.
 """
@@ -61,7 +61,8 @@ def schema(spec, metadata: Mapping[bytes, bytes] | None = None):
     fields += [pa.field("method", pa.string()), pa.field("road_class", pa.string()),
                pa.field("speed_mps", pa.float64()), pa.field("seed", pa.int64())]
     fields += [pa.field(m, pa.float64()) for m in spec.metrics]
-    fields += [pa.field("error", pa.string()), pa.field("elapsed_s", pa.float64()), pa.field("worker", pa.string()),
+    fields += [pa.field("error", pa.string()), pa.field("warning", pa.string()), pa.field("elapsed_s", pa.float64()),
+               pa.field("worker", pa.string()),
                pa.field("run_id", pa.string())]
     return pa.schema(fields, metadata=metadata)
 
