@@ -33,7 +33,7 @@ def road_m(k: int, rate_hz: int) -> tuple[float, float]:
     return 0.01 * float(np.sin(w_t)), 0.01 * float(np.sin(w_t - 1.0))
 
 
-def _stepper_process(index: int, cpu: int, origin_ns: int, n: int, rate_hz: int, priority: int,
+def _stepper_process(index: int, cpu: int, origin: Any, ready: Any, n: int, rate_hz: int, priority: int,
                      backup_delay_s: float, domain: int, x_sh: Any, k_sh: Any, lock: Any,
                      late_sh: Any, who_sh: Any, cpu_sh: Any, stop: Any) -> None:
     """One of the redundant stepping processes (spawned by :func:`run_redundant`)."""
@@ -80,6 +80,10 @@ def _stepper_process(index: int, cpu: int, origin_ns: int, n: int, rate_hz: int,
     zeros3, zeros4 = np.zeros(3), np.zeros(4)
     gc.collect()
     gc.freeze()
+    ready[index] = 1                               # set up: wait for the common origin
+    while origin.value == 0 and not stop.value:
+        time.sleep(0.001)
+    origin_ns = origin.value
     c0 = time.process_time()
     target = 1
     while not stop.value:
@@ -139,12 +143,16 @@ def run_redundant(duration_s: float, rate_hz: int = 1000, priority: int = 10,
     late_sh, who_sh = ctx.RawArray("q", n), ctx.RawArray("b", n)
     np.frombuffer(late_sh, dtype=np.int64)[:] = -1
     cpu_sh, stop = ctx.RawArray("d", 2), ctx.RawValue("b", 0)
-    origin = time.monotonic_ns() + 6_000_000_000               # after both have started
+    origin, ready = ctx.RawValue("q", 0), ctx.RawArray("b", 2)
     procs = [ctx.Process(target=_stepper_process, daemon=True,
-                         args=(i, cpus[i], origin, n, rate_hz, priority, backup_delay_s, domain,
+                         args=(i, cpus[i], origin, ready, n, rate_hz, priority, backup_delay_s, domain,
                                x_sh, k_sh, lock, late_sh, who_sh, cpu_sh, stop)) for i in range(2)]
     for p in procs:
         p.start()
+    t_give_up = time.monotonic() + 120.0           # rclpy and the model load first (seconds)
+    while not all(ready) and time.monotonic() < t_give_up and all(p.is_alive() for p in procs):
+        time.sleep(0.005)
+    origin.value = time.monotonic_ns() + 20_000_000  # the processes poll every 1 ms
     try:
         for p in procs:
             p.join(duration_s + 60.0)
