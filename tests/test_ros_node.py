@@ -508,3 +508,25 @@ def test_make_executor_events_single_and_the_fallback_when_events_is_missing(mon
         for n in nodes:
             n.destroy_node()
         rclpy.try_shutdown()
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize("module, args, needle", [
+    ("flexride_ros.ros.road_node", ["-p", "road.source:=topic"],
+     "flexride_road: invalid parameters: road.source = topic makes no sense"),
+    ("flexride_ros.ros.road_node", ["-p", "road.source:=csv", "-p", "road.file:=/nonexistent.csv"],
+     "flexride_road: invalid parameters: road.source = csv: road.file = '/nonexistent.csv': no such file"),
+    ("flexride_ros.ros.sim_node", ["-p", "road.source:=mcap", "-p", "road.file:=/nonexistent.mcap"],
+     "flexride_sim: invalid parameters: road.source = mcap: road.file = '/nonexistent.mcap': no such file"),
+])
+def test_invalid_startup_parameters_one_line_exit_2(module, args, needle):
+    """The one node main loop (ros/node_main.py) and the one road-source selection: a bad road
+    is one line naming the parameter and exit code 2, for the sim and the road node alike."""
+    import subprocess
+    import sys
+    from rosutil import REPO, ros_env
+    res = subprocess.run([sys.executable, "-m", module, "--ros-args", *args], cwd=REPO,
+                         env=ros_env(domain_id()), capture_output=True, text=True, timeout=60)
+    out = res.stdout + res.stderr
+    assert res.returncode == 2, out
+    assert needle in out and "Traceback" not in out, out
