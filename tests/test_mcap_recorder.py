@@ -104,8 +104,9 @@ def test_msg_definitions_are_complete_and_fallback_equivalent(monkeypatch):
     # without any share directory the field-only fallbacks encode identically
     lay = mr.CdrLayouts(["bounce", "pitch", "eta_1"], 5)
     installed = {t: mr.ros2msg_definition(t) for t in set(TOPICS.values())}
-    monkeypatch.setattr(mr, "_share_dirs", lambda: [])
-    monkeypatch.setattr(mr, "_MSG_TEXT_CACHE", {})
+    from flexride_ros.recording import ros2msg
+    monkeypatch.setattr(ros2msg, "_share_dirs", lambda: [])
+    monkeypatch.setattr(ros2msg, "_MSG_TEXT_CACHE", {})
     for t in set(TOPICS.values()):
         text = mr.ros2msg_definition(t)
         assert "#" not in text

@@ -1,7 +1,10 @@
 """MCAP recorder for the simulation: CDR-encoded ROS 2 messages, one set per step.
 
-Per step ``k`` at sim time ``t_ns`` (ns) the recorder writes, with ``log_time`` and
-``publish_time`` equal to ``t_ns``:
+Per step ``k`` stamped ``t_ns`` (ns; the node passes the step's deadline on its ROS clock)
+the recorder writes, with ``log_time`` and ``publish_time`` equal to ``t_ns`` and
+``sequence`` = ``k`` (by default, or the ``topics`` selected among these and
+:data:`EXTRA_TOPICS`; names as in :data:`TOPIC_TYPES` or the fully qualified ``topic_names``
+given):
 
 =============  ==============================  =========================================
 topic          type                            content
@@ -23,7 +26,9 @@ up), hold the actuator forces each step used (``forces`` of :meth:`McapRecorder.
 
 The file uses profile ``ros2``, ``ros2msg`` schemas holding the complete concatenated
 definition (as ``ros2 bag record`` writes them), lz4 (or zstd) compressed chunks with
-message indexes, and a summary with chunk indexes written by :meth:`McapRecorder.close`.
+message indexes, and a summary with chunk indexes written by :meth:`McapRecorder.close`;
+the ``rosbag2`` metadata record and channel metadata of :mod:`.rosbag2`; with ``bag=True``
+a rosbag2 bag directory (``NAME/NAME_0.mcap`` + ``metadata.yaml``).
 Every ``flush_interval_s`` of wall time the open chunk is closed and written to the OS,
 so a killed process leaves a file that a stream reader reads up to the last flush
 (see :func:`read_messages`).
@@ -38,7 +43,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import re
 import struct
 import threading
 import time
@@ -48,9 +52,9 @@ from typing import Any, Callable, Iterator, Mapping, Sequence
 import numpy as np
 
 from ..solver.model import state_joint_names
-from .ament_share import share_dirs
-from .cdr import CDR_HEADER, CdrLayout
+from .cdr import CDR_HEADER, CdrLayouts
 from .mcap_prefix import LimitedReader, complete_prefix_length
+from .ros2msg import ros2msg_definition
 
 __all__ = [
     "RecordingError",
@@ -95,179 +99,7 @@ TOPIC_TYPES: dict[str, str] = {
     "deflection": "std_msgs/msg/Float64MultiArray",
 }
 
-# ---------------------------------------------------------------------------
-# ros2msg schema text
-# ---------------------------------------------------------------------------
-
-# Field-only fallbacks used when the installed .msg files cannot be found (no ROS
-# install and no ament share directory). They define the same wire format as the
-# standard interfaces; the installed files, when present, are preferred because they
-# are what `ros2 bag record` stores (comments included).
-_FALLBACK_MSG: dict[str, str] = {
-    "std_msgs/msg/Float64": "float64 data\n",
-    "builtin_interfaces/msg/Time": "int32 sec\nuint32 nanosec\n",
-    "std_msgs/msg/Header": "builtin_interfaces/Time stamp\nstring frame_id\n",
-    "sensor_msgs/msg/JointState": (
-        "std_msgs/Header header\n\nstring[] name\nfloat64[] position\n"
-        "float64[] velocity\nfloat64[] effort\n"
-    ),
-    "std_msgs/msg/MultiArrayDimension": "string label\nuint32 size\nuint32 stride\n",
-    "std_msgs/msg/MultiArrayLayout": "MultiArrayDimension[] dim\nuint32 data_offset\n",
-    "std_msgs/msg/Float64MultiArray": "MultiArrayLayout layout\nfloat64[] data\n",
-}
-
-_PRIMITIVES = frozenset(
-    "bool byte char float32 float64 int8 uint8 int16 uint16 int32 uint32 int64 uint64 "
-    "string wstring".split()
-)
-# a field line starts with its type (optionally an array); comments start with '#'
-_FIELD_TYPE_RE = re.compile(r"(?:^|\n)\s*([a-zA-Z0-9_/]+)(?:\[[^\]]*\])?\s+")
-_DELIMITER = "=" * 80 + "\n"
-
-
-def _split_type(type_name: str) -> tuple[str, str]:
-    """``pkg/Type`` or ``pkg/msg/Type`` -> (pkg, Type)."""
-    parts = type_name.split("/")
-    if len(parts) == 2:
-        return parts[0], parts[1]
-    if len(parts) == 3 and parts[1] == "msg":
-        return parts[0], parts[2]
-    raise ValueError(f"not a ROS 2 message type name: {type_name!r}")
-
-
-def _share_dirs() -> list[Path]:
-    """Where the installed ``.msg`` files are looked for (:func:`.ament_share.share_dirs`)."""
-    return share_dirs()
-
-
-_MSG_TEXT_CACHE: dict[str, str] = {}
-
-
-def _load_msg_text(type_name: str) -> str:
-    pkg, name = _split_type(type_name)
-    key = f"{pkg}/msg/{name}"
-    if key not in _MSG_TEXT_CACHE:
-        text = None
-        for share in _share_dirs():
-            f = share / pkg / "msg" / f"{name}.msg"
-            if f.is_file():
-                text = f.read_text()
-                break
-        if text is None:
-            if key not in _FALLBACK_MSG:
-                raise ValueError(f"no .msg definition found for {type_name!r}")
-            text = _FALLBACK_MSG[key]
-        _MSG_TEXT_CACHE[key] = text
-    return _MSG_TEXT_CACHE[key]
-
-
-def ros2msg_definition(type_name: str) -> str:
-    """Complete ``ros2msg`` definition of ``type_name`` (e.g. ``sensor_msgs/msg/JointState``).
-
-    Same construction as rosbag2's local message definition source: the root .msg text,
-    then each dependency (sorted, depth first, each once) preceded by a line of 80 ``=``
-    and a ``MSG: pkg/Type`` line.
-    """
-    seen: set[str] = set()
-
-    def deps_of(text: str, pkg: str) -> list[str]:
-        out = set()
-        for m in _FIELD_TYPE_RE.finditer(text):
-            t = m.group(1)
-            if t in _PRIMITIVES:
-                continue
-            out.add(t if "/" in t else f"{pkg}/{t}")
-        return sorted(out)
-
-    def expand(t: str) -> str:
-        pkg, _ = _split_type(t)
-        text = _load_msg_text(t)
-        result = text
-        for dep in deps_of(text, pkg):
-            if dep not in seen:
-                seen.add(dep)
-                result += "\n" + _DELIMITER + "MSG: " + dep + "\n" + expand(dep)
-        return result
-
-    return expand(type_name)
-
-
-# ---------------------------------------------------------------------------
-# Precomputed CDR layouts
-# ---------------------------------------------------------------------------
-
 _CDR_HEADER = CDR_HEADER
-
-
-class CdrLayouts:
-    """Fixed-shape CDR encoders for the recorded messages.
-
-    Parameters
-    ----------
-    joint_names : JointState names (position and velocity have this length; effort is empty).
-    n_stations : number S of deflection stations (the Float64MultiArray length).
-    frame_id : JointState header frame id.
-    label : the Float64MultiArray's one dimension label.
-
-    Each encoder returns the complete serialized message (4-byte encapsulation header
-    followed by the body), ready to be MCAP Message data.
-    """
-
-    def __init__(self, joint_names: Sequence[str], n_stations: int, frame_id: str = "",
-                 label: str = "station") -> None:
-        self.n_joints = n = len(joint_names)
-        self.n_stations = S = int(n_stations)
-        self._float64 = struct.Struct("<4sd")
-
-        # sensor_msgs/JointState: header{stamp{sec, nanosec}, frame_id}, name[], position[],
-        # velocity[], effort[]
-        t = CdrLayout()
-        t.var(8, 4, "iI")
-        t.string(frame_id)
-        t.u32(n)
-        for name in joint_names:
-            t.string(name)
-        t.u32(n)
-        if n:
-            t.var(8 * n, 8, f"{n}d")
-        t.u32(n)
-        if n:
-            t.var(8 * n, 8, f"{n}d")
-        t.u32(0)  # effort: empty
-        self._js, consts = t.build_struct()
-        if n:
-            self._js_head, self._js_mid, self._js_tail = consts
-        else:  # degenerate, kept for completeness
-            self._js_head = consts[0]
-
-        # std_msgs/Float64MultiArray: layout{dim[1] = {"station", S, S}, data_offset = 0}, data[S]
-        t = CdrLayout()
-        t.u32(1)
-        t.string(label)
-        t.u32(S)
-        t.u32(S)
-        t.u32(0)
-        t.u32(S)
-        if S:
-            t.var(8 * S, 8, f"{S}d")
-        self._fma, consts = t.build_struct()
-        (self._fma_head,) = consts
-
-    def float64(self, value: float) -> bytes:
-        """std_msgs/msg/Float64 (``data`` = value)."""
-        return self._float64.pack(_CDR_HEADER, value)
-
-    def joint_state(self, sec: int, nanosec: int, position: Sequence[float],
-                    velocity: Sequence[float]) -> bytes:
-        """sensor_msgs/msg/JointState with the fixed names; stamp (s, ns); m, rad, /s."""
-        if not self.n_joints:
-            return _CDR_HEADER + self._js.pack(sec, nanosec, self._js_head)
-        return _CDR_HEADER + self._js.pack(
-            sec, nanosec, self._js_head, *position, self._js_mid, *velocity, self._js_tail)
-
-    def float64_multi_array(self, data: Sequence[float]) -> bytes:
-        """std_msgs/msg/Float64MultiArray with the fixed one-dimension layout."""
-        return _CDR_HEADER + self._fma.pack(self._fma_head, *data)
 
 
 # ---------------------------------------------------------------------------
@@ -377,7 +209,7 @@ class McapRecorder:
         self.steps = 0
         self.first_t_ns: int | None = None    # stamps of the first / last recorded step (ns)
         self.last_t_ns: int | None = None
-        self.last_flush_t_ns: int | None = None  # sim time of the last message handed to the OS
+        self.last_flush_t_ns: int | None = None  # stamp of the last message handed to the OS
 
         names = list(output_names)
         index = {n: i for i, n in enumerate(names)}
@@ -545,7 +377,7 @@ class McapRecorder:
 
     def record_step(self, t_ns: int, front: float, rear: float, y: np.ndarray,
                     forces: Sequence[float] | None = None) -> None:
-        """Record one step: road inputs as used (m) and outputs ``y`` at sim time ``t_ns`` (ns).
+        """Record one step: road inputs as used (m) and outputs ``y``, stamped ``t_ns`` (ns).
 
         ``forces`` = ``(front, rear)`` actuator forces (N) as used, written when the recorder
         was opened with ``actuator_topics=True`` (0 if not given).
