@@ -1,6 +1,6 @@
 # Worked example of a design study: `flexride sweep config/sweep.yaml --out sweep.parquet --plot sweep.png`
 # Damper and spring rates of the paper's flexible vehicle, with 40 kg wheels and 200 kN/m tyres,
-# on an ISO 8608 class C road at two speeds: 48 Latin-hypercube designs x 2 speeds = 96 cases,
+# on an ISO 8608 class C road at two speeds: 32 Latin-hypercube designs x 2 speeds = 64 cases,
 # spectral method (stationary random response from H(jw) and the road PSD).
 description: comfort vs suspension travel of the paper vehicle on a class C road
 base: paper                      # a preset (paper, paper_rigid, rig) or a params file next to this spec
@@ -11,7 +11,7 @@ fixed:                           # set in every case (any solver key)
   wheels.rear.tyre_stiffness: 200000
 method: spectral                 # spectral | time
 design: lhs                      # grid | lhs (Latin hypercube, scipy.stats.qmc)
-samples: 48
+samples: 32
 seed: 7
 parameters:                      # vehicle.*, suspension.*, wheels.*, model.* keys
   suspension.front.damping: {min: 800, max: 6000, log: true}     # N s/m

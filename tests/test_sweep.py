@@ -458,7 +458,7 @@ def test_pareto_mask_against_brute_force():
 
 def test_worked_example_spec_is_valid():
     spec = load_spec(ROOT / "config" / "sweep.yaml")
-    assert len(spec.cases) == 96 and spec.method in ("spectral", "time")
+    assert len(spec.cases) == 64 and spec.method in ("spectral", "time")
     assert {"a_w", "susp_travel_rms"} <= set(spec.metrics)
 
 
