@@ -341,3 +341,22 @@ def test_writer_killed_bag_without_metadata_is_recovered_by_reindex(tmp_path):
     assert [(t_, ts) for t_, ts, _ in read_messages(d / "torn_0.mcap", decode=False)] == readable
     run = read_bag(d)
     assert len(run.road.time) == len(readable) // 6
+
+
+def test_recorded_ride_params_and_their_differences(tmp_path):
+    """The solver keys of a bag's parameters build the RideParams the run used; the node's
+    own keys are ignored; the differences to a preset are exactly the changed keys."""
+    from flexride_ros.recording.bag_reader import differing_parameters, recorded_ride_params
+    from flexride_ros.solver.params import load_preset, params_to_flat
+    preset = load_preset("paper")
+    flat = dict(params_to_flat(preset))
+    flat["suspension.front.stiffness"] = 60000.0
+    recorded = {**flat, "rate_hz": 1000, "record.path": "runs/x", "road.source": "iso8608"}
+    run = type("R", (), {"parameters": recorded})()
+    got = recorded_ride_params(run, source="bag x")
+    assert got.suspension.front.stiffness == 60000.0
+    k_preset = params_to_flat(preset)["suspension.front.stiffness"]
+    assert k_preset != 60000.0
+    assert differing_parameters(got, preset) == {"suspension.front.stiffness": (60000.0, k_preset)}
+    assert differing_parameters(got, got) == {}
+    assert recorded_ride_params(type("R", (), {"parameters": {}})()) is None

@@ -24,7 +24,7 @@ import numpy as np
 
 from ..solver.roadio import RoadFileError, RoadTable
 
-__all__ = ["RecordedRun", "read_bag", "is_bag"]
+__all__ = ["RecordedRun", "read_bag", "is_bag", "recorded_ride_params", "differing_parameters"]
 
 PARAMETERS_KEY = "flexride.parameters"
 
@@ -157,3 +157,26 @@ def read_bag(path: str | os.PathLike[str], front_topic: str = "road/front",
     road = RoadTable(time, np.interp(time, *series["front"]), np.interp(time, *series["rear"]))
     storage = files or ([p] if p.is_file() else sorted(p.glob("*.mcap")))
     return RecordedRun(road=road, parameters=_parameters(p, storage), topics=topics, start_ns=first)
+
+
+def recorded_ride_params(run: RecordedRun, source: str = "<bag>") -> Any:
+    """The :class:`~flexride_ros.solver.params.RideParams` of a recorded run: its solver keys
+    (``vehicle.*``, ``suspension.*``, ``model.*``, ...; the node's own parameters ignored),
+    validated as a params file would be; None if the bag has no parameters.
+    Raises :class:`~flexride_ros.solver.params.ParamsError` naming ``source``."""
+    from ..solver.params import params_from_mapping, params_to_flat, load_preset
+
+    if not run.parameters:
+        return None
+    solver_keys = set(params_to_flat(load_preset("paper")))
+    prefixes = {k.split(".", 1)[0] + "." for k in solver_keys}
+    flat = {k: v for k, v in run.parameters.items() if any(k.startswith(p) for p in prefixes)}
+    return params_from_mapping(flat, source=source)
+
+
+def differing_parameters(recorded: Any, given: Any) -> dict[str, tuple[Any, Any]]:
+    """``{key: (recorded value, given value)}`` of the solver keys where two RideParams differ."""
+    from ..solver.params import params_to_flat
+
+    a, b = params_to_flat(recorded), params_to_flat(given)
+    return {k: (a.get(k), b.get(k)) for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)}
