@@ -493,3 +493,27 @@ def test_solver_warnings_are_recorded_per_case_not_printed(monkeypatch, recwarn)
     assert all(r["warning"].startswith("model truncation estimate: 1.2 %") for r in rows)
     assert all(r["error"] is None for r in rows)
     assert not [w for w in recwarn if "truncation" in str(w.message)]
+
+
+def test_parts_merge_keeps_first_row_per_case_and_cleans_up(tmp_path):
+    from flexride_ros.sweep import store
+
+    spec = parse_spec("method: time\nparameters: {suspension.front.damping: [1000, 2000, 3000]}\n"
+                      "road: {length_m: 120}\ntime: {rate_hz: 500, discard_s: 1}\nmetrics: [a_w]\n")
+    out = tmp_path / "r.parquet"
+    rows = [{"case_id": c.case_id, "a_w": float(i), "error": None, "elapsed_s": 0.0} for i, c in enumerate(spec.cases)]
+    w1 = store.PartWriter(out, spec, run_id="first")
+    w1.write(rows[2:])
+    w1.write(rows[:1])
+    w2 = store.PartWriter(out, spec, run_id="second")
+    w2.write([dict(rows[0], a_w=99.0), rows[1]])        # case 0 again (a crash between replace and unlink)
+    (store.parts_dir(out) / "part-x-000009.parquet.tmp").write_bytes(b"half a part")   # an interrupted write
+    assert sorted(store.done_ids(out)) == sorted(spec.case_ids)
+    assert store.consolidate(out, spec) == 3
+    table = pq.read_table(out).to_pydict()
+    assert table["case_id"] == list(spec.case_ids)       # the spec's order
+    assert table["a_w"] == [0.0, 1.0, 2.0] and table["run_id"] == ["first", "second", "first"]
+    assert not store.parts_dir(out).exists()
+    store.parts_dir(out).mkdir()
+    (store.parts_dir(out) / "part-y-000001.parquet.tmp").write_bytes(b"")
+    assert store.consolidate(out, spec) == 3 and not store.parts_dir(out).exists()

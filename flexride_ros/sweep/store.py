@@ -178,10 +178,9 @@ def consolidate(out: Path, spec) -> int:
 
     parts = _part_files(out)
     table = read_results(out)
-    if table is None:
-        return 0
-    if not parts and out.exists():
-        return table.num_rows
+    if table is None or not parts:
+        _remove_parts_dir(out, [])
+        return 0 if table is None else table.num_rows
     order = {cid: i for i, cid in enumerate(spec.case_ids)}
     ids = table.column("case_id").to_pylist()
     idx = sorted(range(len(ids)), key=lambda i: (order.get(ids[i], len(order)), i))
@@ -194,12 +193,18 @@ def consolidate(out: Path, spec) -> int:
     finally:
         if tmp.exists():
             tmp.unlink()
-    for p in parts:
+    _remove_parts_dir(out, parts)
+    return table.num_rows
+
+
+def _remove_parts_dir(out: Path, parts: list[Path]) -> None:
+    """Delete merged parts, the temporaries of an interrupted part write, and the empty folder."""
+    d = parts_dir(out)
+    if not d.is_dir():
+        return
+    for p in [*parts, *d.glob("*.tmp")]:
         p.unlink(missing_ok=True)
-    for p in parts_dir(out).glob("*.tmp") if parts_dir(out).is_dir() else ():
-        p.unlink(missing_ok=True)   # an interrupted part write
     try:
-        parts_dir(out).rmdir()
+        d.rmdir()
     except OSError:
         pass
-    return table.num_rows
