@@ -304,3 +304,45 @@ def test_every_row_arrives_whole_through_a_small_fast_ring(tmp_path):
     t, v = zip(*seen["deflection"])
     np.testing.assert_array_equal(np.array(t), steps)
     np.testing.assert_array_equal(np.array(v), 1e3 * steps[:, None] + 1e-3 * np.array(i_d)[None, :])
+
+
+@pytest.mark.parametrize("kind", ["eventfd", "pipe"])
+def test_doorbell_counts_add_up_and_take_clears(kind):
+    """ring(n) adds, take() returns the sum since the last take and 0 when nothing is waiting,
+    for the eventfd and for the pipe fallback (non-Linux)."""
+    from flexride_ros.recording.output_process import Doorbell
+    if kind == "eventfd":
+        if not hasattr(os, "eventfd"):
+            pytest.skip("no eventfd here")
+        bell = Doorbell()
+        assert bell.eventfd
+    else:
+        r, w = os.pipe()
+        bell = Doorbell.from_fds((r, w))
+        assert not bell.eventfd
+    try:
+        assert bell.take() == 0
+        for n in (1, 63, 64, 1000):
+            assert bell.ring(n)
+        assert bell.take() == 1128 and bell.take() == 0
+    finally:
+        bell.close()
+
+
+def test_pipe_doorbell_carries_every_row(tmp_path, monkeypatch):
+    """The whole parent/child protocol with the pipe fallback instead of an eventfd."""
+    names = output_names()
+    monkeypatch.delattr(os, "eventfd")
+    n = 2000
+    u, y = synthetic(n, names)
+    out = OutputProcess(len(names), 2, record=_record_spec(tmp_path / "p.mcap", names), capacity=256,
+                        period_s=0.002)
+    assert not out._bell.eventfd
+    for k in range(n):
+        while out.backlog >= 200:
+            time.sleep(0.001)
+        out.put(k * 1_000_000, u[k], y[k])
+    out.close()
+    assert out.error == "" and out.closed_report["consumed"] == n
+    got = np.array([m.data for _, _, m in read_messages(tmp_path / "p.mcap", ["bounce"])])
+    np.testing.assert_array_equal(got, y[:, names.index("bounce")])
