@@ -24,7 +24,7 @@ PAPER = RideParams(
     vehicle=Vehicle(mass=603.043, length=4.25, youngs_modulus=210e9, area_moment=2.6e-5,
                     density=7850.0),
     suspension=Suspension(front=Corner(35000.0, 2570.0), rear=Corner(32000.0, 2480.0)),
-    model=ModelOptions(type="flexible", flexible_modes=2),
+    model=ModelOptions(type="flexible", flexible_modes=2, basis="analytical"),
 )
 L = PAPER.vehicle.length
 

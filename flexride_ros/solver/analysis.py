@@ -482,11 +482,15 @@ def sine_response(model, amplitude_m: float, omega_rad_s: float, duration_s: flo
 
 
 def _flexible_params(params: RideParams, n_modes: int) -> RideParams:
+    """The flexible model with ``n_modes`` BENDING eigenmodes as coordinates (one per 3-DOF
+    system of the paper): the analytical (or FEM) basis, never the augmented one, whose first
+    two shapes are the chordless parts of the rigid-like modes."""
     n_modes = int(n_modes)
     if n_modes < 1:
         raise ValueError(f"n_modes must be >= 1, got {n_modes}")
+    basis = "fem" if params.model.basis == "fem" else "analytical"
     return dataclasses.replace(params, model=dataclasses.replace(
-        params.model, type="flexible", flexible_modes=n_modes))
+        params.model, type="flexible", flexible_modes=n_modes, basis=basis))
 
 
 def _sub_system(system: SecondOrderSystem, outputs: OutputMap,
