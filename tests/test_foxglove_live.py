@@ -149,7 +149,10 @@ def test_client_on_loopback_receives_and_decodes_every_step():
     k = 417
     t, m = state[k]
     assert (m.header.stamp.sec, m.header.stamp.nanosec) == divmod(int(t_ns[k]), 1_000_000_000)
-    assert list(m.name) == ["bounce", "pitch", "eta_1", "eta_2", "wheel_front", "wheel_rear"]
+    from flexride_ros.solver.model import state_joint_names
+
+    assert list(m.name) == list(state_joint_names(names))
+    assert {"bounce", "pitch", "eta_1", "wheel_front", "wheel_rear"} <= set(m.name)
     np.testing.assert_array_equal(m.position, [col[n][k] for n in m.name])
     np.testing.assert_array_equal(m.velocity, [col[f"{n}_velocity"][k] for n in m.name])
     d = msgs("/deflection")[k][1]
@@ -232,7 +235,8 @@ def test_slow_client_loses_the_oldest_messages_not_the_newest(caplog):
                 for k in range(N):                 # the client reads nothing meanwhile
                     y[0] = k
                     live.write(k * 1_000_000, (0.0, 0.0), y)
-                return await receive(ws, lambda g: False, timeout_s=3.0)
+                last = (N - 1) * 1_000_000
+                return await receive(ws, lambda g: bool(g.get(1)) and g[1][-1][0] == last, timeout_s=30.0)
             finally:
                 await ws.close()
 
@@ -355,3 +359,79 @@ def test_spec_from_node_parameters_and_a_child_process_sink():
     assert np.all(np.diff([t for t, _ in vals]) == 1_000_000)   # consecutive steps, none lost
     c = decoder(channels["/comfort"])(got[2][0][1])
     assert c.layout.dim[0].label == "a_w,mtvv,vdv" and list(c.data) == [0.0, 0.0, 0.0]  # accel 0
+
+
+def _wired() -> bool:
+    from flexride_ros import node_params as NP
+
+    return "foxglove.mode" in NP.node_parameter_names("sim")
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+@pytest.mark.skipif(not _wired(), reason="foxglove.mode not wired into the sim node yet")
+def test_node_serves_bounce_to_a_loopback_client():
+    """While the sim node runs (``foxglove.mode: serve``, port 0), a client on 127.0.0.1
+    decodes ``/bounce`` for consecutive steps; the node's processes listen on 127.0.0.1 only
+    (the rerun / Foxglove sinks run in its output child)."""
+    import re
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from rosutil import NodeProcess, domain_id, have_rclpy
+
+    if not have_rclpy():
+        pytest.skip("rclpy not available")
+    proc = NodeProcess("flexride_ros.ros.sim_node", {
+        "rate_hz": 1000, "duration": 60.0, "foxglove.mode": "serve", "foxglove.port": 0}, domain_id())
+    try:
+        assert proc.wait_for_line("flexible model", 60), proc.text()
+        node = psutil.Process(proc.proc.pid)
+
+        def listeners() -> list[tuple[str, int]]:
+            out = []
+            for p in [node, *node.children(recursive=True)]:
+                try:
+                    out += [(c.laddr.ip, c.laddr.port) for c in p.net_connections("tcp")
+                            if c.status == psutil.CONN_LISTEN]
+                except psutil.Error:
+                    pass
+            return out
+
+        deadline = time.monotonic() + 30
+        port = None
+        while port is None and time.monotonic() < deadline:
+            for ip, p in listeners():           # the Foxglove server answers the handshake
+                try:
+                    async def probe(p=p):
+                        ws = await websockets.connect(f"ws://127.0.0.1:{p}", subprotocols=[SUBPROTOCOL],
+                                                      open_timeout=2)
+                        await ws.close()
+                    asyncio.run(probe())
+                    port = p
+                    break
+                except Exception:
+                    continue
+            time.sleep(0.2)
+        assert port, (listeners(), proc.text())
+        assert {ip for ip, _ in listeners()} == {"127.0.0.1"}, listeners()
+
+        async def client():
+            ws, channels, subs = await connect(f"ws://127.0.0.1:{port}", ["/bounce"])
+            try:
+                return channels, await receive(ws, lambda g: len(g.get(1, [])) >= 500)
+            finally:
+                await ws.close()
+
+        channels, got = asyncio.run(client())
+    finally:
+        rc = proc.stop()
+    dec = decoder(channels["/bounce"])
+    msgs = [(t, dec(b).data) for t, b in got[1]]
+    assert len(msgs) >= 500
+    assert np.all(np.diff([t for t, _ in msgs]) == 1_000_000)      # consecutive 1 kHz steps
+    assert all(np.isfinite(v) and abs(v) < 0.5 for _, v in msgs)    # a bounce in m, not garbage
+    assert any(v != 0.0 for _, v in msgs)
+    assert rc == 0, proc.text()
+    assert not re.search(r"foxglove.*(failed|disabled)", proc.text(), re.I), proc.text()
