@@ -40,5 +40,9 @@ bench-node: setup
 soak: setup
 	$(VPY) -m bench.soak $(ARGS)
 
+# Convergence study of the modal model against a full FEM (docs/convergence.md; ~15 min).
+convergence: setup
+	$(VPY) -m bench.convergence $(ARGS)
+
 clean:
 	rm -rf $(VENV) build install log *.egg-info
