@@ -20,6 +20,7 @@ def test_recording_bench_prints_both_rings_and_the_recorders():
                        cwd=REPO, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     out = r.stdout
-    assert re.search(r"ring new \(doorbell\)\s*: \d+ k rows/s; put at 1 kHz: mean [\d.]+ us", out), out
+    assert re.search(r"ring new \(doorbell\)\s*: \d+ k rows/s \(puts back-to-back \d+ k/s\); "
+                     r"put at 1 kHz: mean [\d.]+ us", out), out
     assert "baseline-s4" in out                 # the old ring measured in the same run
     assert "McapRecorder.record_step" in out and "RerunStreamer.log" in out
