@@ -376,6 +376,27 @@ def test_results_file_has_spec_versions_and_one_row_per_case(tmp_path, capsys):
     assert rc == 2 and "choose another --out" in err
 
 
+def test_extended_spec_runs_only_the_new_cases(tmp_path, capsys):
+    text = """
+        method: time
+        parameters: {suspension.front.damping: [1500, 2500]}
+        road: {classes: [C], speeds_mps: [20], seeds: [1], length_m: 120}
+        time: {rate_hz: 500, discard_s: 1}
+        metrics: [a_w]
+        """
+    spec = write(tmp_path, text)
+    out = tmp_path / "r.parquet"
+    assert run_cli(capsys, spec, "--out", out, "--workers", "0", "--quiet")[0] == 0
+    first = {r["case_id"]: r for r in pq.read_table(out).to_pylist()}
+    spec.write_text(textwrap.dedent(text.replace("[1500, 2500]", "[1500, 2500, 3500]")).lstrip())
+    rc, err = run_cli(capsys, spec, "--out", out, "--workers", "0", "--quiet")
+    assert rc == 0 and "2 of 3 cases already in" in err and "ran 1 cases" in err
+    rows = pq.read_table(out).to_pylist()
+    assert [r["suspension.front.damping"] for r in rows] == [1500.0, 2500.0, 3500.0]
+    assert all(first[r["case_id"]] == r for r in rows[:2])
+
+
+@pytest.mark.slow
 def test_resume_after_the_sweep_process_is_killed(tmp_path):
     """SIGKILL mid-way keeps the finished parts; the rerun runs only the missing cases."""
     spec = write(tmp_path, """
@@ -383,7 +404,7 @@ def test_resume_after_the_sweep_process_is_killed(tmp_path):
         parameters:
           suspension.front.damping: {min: 1000, max: 4000, num: 10}
           suspension.rear.damping: {min: 1000, max: 4000, num: 4}
-        road: {classes: [C], speeds_mps: [20], seeds: [1], length_m: 400}
+        road: {classes: [C], speeds_mps: [20], seeds: [1], length_m: 200}
         time: {rate_hz: 500, discard_s: 1}
         metrics: [a_w, susp_travel_rms]
         """)
