@@ -58,7 +58,7 @@ class RunSummary:
 
 
 def simulate_to_file(dm: DiscreteModel, source, n_steps: int, out, columns: Sequence[str], *,
-                     t0: float = 0.0, chunk_steps: int = 1 << 18, track: Sequence[str] = ("bounce", "pitch"),
+                     t0: float = 0.0, chunk_steps: int = 1 << 17, track: Sequence[str] = ("bounce", "pitch"),
                      progress: Callable[[int], None] | None = None) -> RunSummary:
     """Stream ``n_steps`` samples at ``dm.dt`` of the road ``source`` through ``dm`` into ``out``.
 

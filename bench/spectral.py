@@ -1,0 +1,88 @@
+"""Benchmark: spectral random-road cases per second against time-domain cases, same metric (a_w).
+
+``python -m bench.spectral`` computes the Wk-weighted a_w at the CG of the paper preset (and of a
+vehicle with wheels) on ISO 8608 class C at several speeds, two ways, in this process:
+
+* spectral: :func:`flexride_ros.solver.spectral.spectral_response` (model built once per vehicle;
+  one case = one speed), and the spectral case including ``build_model`` (what a sweep over
+  vehicle parameters pays);
+* time domain: one seeded road (``make_road_source``), ``simulate_batch`` of ``accel_cg`` at
+  2 kHz over ``--seconds`` (default 200 s, plus 20 s warm-up), the Wk filter and a_w
+  (``comfort_metrics``), i.e. what ``flexride simulate`` + ``flexride comfort`` compute. Its
+  statistical standard error for that duration (from the PSD, as in tests/test_spectral.py) is
+  printed, with the observed deviation from the spectral value.
+
+Prints cases per CPU second of each (``time.process_time``: this machine is shared, CPU time
+does not count the time other processes hold the cores) and the ratio, measured in the same run.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+import warnings
+
+import numpy as np
+import scipy.integrate
+
+WHEELS = {"wheels.front.mass": 45.0, "wheels.front.tyre_stiffness": 2.0e5, "wheels.front.tyre_damping": 150.0,
+          "wheels.rear.mass": 38.0, "wheels.rear.tyre_stiffness": 1.8e5, "wheels.rear.tyre_damping": 120.0}
+
+
+def main(argv=None) -> int:
+    from flexride_ros.solver import (build_model, comfort_metrics, discretize, load_preset, make_road_source,
+                                     params_from_mapping, simulate_batch, weighting_response)
+    from flexride_ros.solver.spectral import spectral_response
+
+    ap = argparse.ArgumentParser(prog="python -m bench.spectral", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--seconds", type=float, default=200.0, help="time-domain road duration per case (s)")
+    ap.add_argument("--rate", type=float, default=2000.0, help="time-domain rate (Hz, default 2000)")
+    ap.add_argument("--repeat", type=int, default=20, help="spectral repetitions per speed")
+    args = ap.parse_args(argv)
+    warnings.simplefilter("ignore", RuntimeWarning)
+    speeds = (10.0, 20.0, 30.0)
+    vehicles = {"paper": load_preset("paper"), "wheels": params_from_mapping(WHEELS)}
+    print(f"a_w (Wk, accel_cg) on ISO 8608 C; time domain: {args.seconds:g} s + 20 s warm-up at {args.rate:g} Hz")
+    print(f"{'vehicle':<8} {'V m/s':>6} {'spectral':>10} {'time dom.':>10} {'rel. dev':>9} {'1-sigma':>8}")
+    t_spec = t_spec_build = t_time = 0.0
+    n_spec = n_time = 0
+    for label, params in vehicles.items():
+        model = build_model(params)
+        for V in speeds:
+            t0 = time.process_time()
+            for _ in range(args.repeat):
+                sp = spectral_response(model, "C", V)
+            t_spec += time.process_time() - t0
+            n_spec += args.repeat
+            t0 = time.process_time()
+            spectral_response(build_model(params), "C", V)
+            t_spec_build += time.process_time() - t0
+            # time domain, same metric
+            t0 = time.process_time()
+            dm = discretize(model, 1.0 / args.rate)
+            src = make_road_source("iso8608", road_class="C", seed=int(V), speed=V, wheelbase=model.wheelbase,
+                                   dx=min(0.05, V / args.rate))
+            n = int((args.seconds + 20.0) * args.rate) + 1
+            u = np.column_stack(src.sample(np.arange(n) / args.rate))
+            acc = simulate_batch(dm, u, names=["accel_cg"])["accel_cg"]
+            a_w = comfort_metrics(acc, args.rate, "Wk", discard_s=20.0).a_w
+            t_time += time.process_time() - t0
+            n_time += 1
+            S = sp["accel_cg"] * np.abs(weighting_response("Wk", sp.freq_hz)) ** 2
+            se = 0.5 * math.sqrt(scipy.integrate.trapezoid(S ** 2, sp.freq_hz) / args.seconds) / \
+                scipy.integrate.trapezoid(S, sp.freq_hz)
+            print(f"{label:<8} {V:>6g} {sp.a_w:>10.5g} {a_w:>10.5g} {a_w / sp.a_w - 1:>+9.4f} {se:>8.4f}")
+    spec_rate, time_rate = n_spec / t_spec, n_time / t_time
+    print(f"spectral: {spec_rate:.1f} cases per CPU s ({1e3 / spec_rate:.2f} ms/case, model built once); with build_model "
+          f"per case {len(vehicles) * len(speeds) / t_spec_build:.1f} cases/s")
+    print("(cases/s below are per CPU second)")
+    print(f"time domain ({args.seconds:g} s road at {args.rate:g} Hz): {time_rate:.3f} cases/s "
+          f"({1 / time_rate:.2f} s/case)")
+    print(f"ratio spectral / time-domain cases per second: {spec_rate / time_rate:.0f}x "
+          f"(with build_model: {len(vehicles) * len(speeds) / t_spec_build / time_rate:.0f}x)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
