@@ -360,3 +360,51 @@ def test_recorded_ride_params_and_their_differences(tmp_path):
     assert differing_parameters(got, preset) == {"suspension.front.stiffness": (60000.0, k_preset)}
     assert differing_parameters(got, got) == {}
     assert recorded_ride_params(type("R", (), {"parameters": {}})()) is None
+
+
+@pytest.mark.filterwarnings("ignore:model.basis:RuntimeWarning")   # the solver's truncation note
+def test_replay_with_the_recorded_parameters_reproduces_the_run(tmp_path):
+    """A run with a non-default stiffness, recorded as a bag; reading the bag back (road and
+    parameters, nothing else given) and simulating again gives the recorded bounce to 1e-9
+    of its peak, while the preset's parameters do not."""
+    from flexride_ros.recording.bag_reader import differing_parameters, recorded_ride_params
+    from flexride_ros.solver.batch import simulate_batch
+    from flexride_ros.solver.discrete import discretize
+    from flexride_ros.solver.model import build_model
+    from flexride_ros.solver.params import load_preset, params_from_mapping, params_to_flat
+
+    preset = load_preset("paper")
+    flat = dict(params_to_flat(preset))
+    flat["suspension.front.stiffness"] = 60000.0
+    params = params_from_mapping(flat, source="test")
+    rate, n = 1000.0, 1500
+    k = np.arange(n)
+    u = np.column_stack([0.01 * np.sin(2 * np.pi * 1.3 * k / rate), 0.008 * np.sin(2 * np.pi * 1.3 * k / rate - 0.7)])
+
+    def run(p):
+        dm = discretize(build_model(p), 1.0 / rate)
+        return dm, simulate_batch(dm, u)
+
+    dm, res = run(params)
+    y = res.outputs
+    names = list(dm.output_names)
+    with McapRecorder(tmp_path / "rec", output_names=names, dof_names=list(build_model(params).system.dof_names),
+                      station_positions=build_model(params).stations, bag=True, rate_hz=rate,
+                      metadata={"flexride.parameters": {**flat, "rate_hz": 1000}}) as rec:
+        for i in range(n):
+            rec.record_step(T0_NS + i * 1_000_000, u[i, 0], u[i, 1], y[i])
+    back = read_bag(tmp_path / "rec")
+    p_back = recorded_ride_params(back, source="rec")
+    assert differing_parameters(p_back, preset) == {
+        "suspension.front.stiffness": (60000.0, params_to_flat(preset)["suspension.front.stiffness"])}
+    np.testing.assert_array_equal(back.road.u, u)                     # inputs replayed as recorded
+    np.testing.assert_allclose(back.road.time, k / rate, rtol=0, atol=1e-12)
+    recorded_bounce = np.array([m.data for _, _, m in read_messages(tmp_path / "rec" / "rec_0.mcap", ["bounce"])])
+    i_b = names.index("bounce")
+    _, again = run(p_back)
+    y2 = again.outputs
+    peak = np.abs(recorded_bounce).max()
+    assert np.abs(y2[:, i_b] - recorded_bounce).max() <= 1e-9 * peak
+    _, preset_run = run(preset)
+    y3 = preset_run.outputs
+    assert np.abs(y3[:, i_b] - recorded_bounce).max() > 1e-3 * peak   # the parameters matter
