@@ -2,7 +2,9 @@
 (``rerun.chunk.RrdReader``) and checked with the rerun CLI; headless viewing on loopback only."""
 from __future__ import annotations
 
+import os
 import re
+import signal
 import socket
 import subprocess
 import sys
@@ -416,7 +418,8 @@ def test_headless_web_viewer_on_loopback(tmp_path):
         web, grpc = _free_port(), _free_port()
         p = subprocess.Popen([str(RERUN), "--serve-web", "--bind", "127.0.0.1", "--web-viewer-port",
                               str(web), "--port", str(grpc), *args],
-                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                             start_new_session=True)   # the viewer forks a server: end the group
         try:
             proc = psutil.Process(p.pid)
 
@@ -438,11 +441,11 @@ def test_headless_web_viewer_on_loopback(tmp_path):
                 c.write_rows(*synthetic(300))
                 c.close(timeout_s=5.0)
         finally:
-            p.terminate()
+            os.killpg(p.pid, signal.SIGTERM)
             try:
                 p.wait(timeout=10)
             except subprocess.TimeoutExpired:
-                p.kill()
+                os.killpg(p.pid, signal.SIGKILL)
                 p.wait()
 
 
