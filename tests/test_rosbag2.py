@@ -408,3 +408,19 @@ def test_replay_with_the_recorded_parameters_reproduces_the_run(tmp_path):
     _, preset_run = run(preset)
     y3 = preset_run.outputs
     assert np.abs(y3[:, i_b] - recorded_bounce).max() > 1e-3 * peak   # the parameters matter
+
+
+def test_qos_from_rclpy_profiles():
+    """rclpy profiles as the node's publishers hold them, in rosbag2's version-9 spelling."""
+    qos = pytest.importorskip("rclpy.qos")
+    from rclpy.duration import Duration
+    p = rb.qos_from_rclpy(qos.qos_profile_sensor_data)
+    assert (p["history"], p["depth"], p["reliability"], p["durability"]) == ("keep_last", 5, "best_effort", "volatile")
+    q = qos.QoSProfile(depth=1, durability=qos.DurabilityPolicy.TRANSIENT_LOCAL,
+                       deadline=Duration(seconds=2, nanoseconds=5), liveliness=qos.LivelinessPolicy.MANUAL_BY_TOPIC)
+    p = rb.qos_from_rclpy(q)
+    assert p["durability"] == "transient_local" and p["liveliness"] == "manual_by_topic"
+    assert p["deadline"] == {"sec": 2, "nsec": 5} and p["lifespan"] == {"sec": 0, "nsec": 0}
+    assert rb.qos_from_rclpy(qos.QoSProfile(depth=10)) == rb.DEFAULT_QOS
+    with pytest.raises(ValueError, match="reliability"):
+        rb.qos_profile(reliability="sometimes")

@@ -35,6 +35,7 @@ __all__ = [
     "METADATA_VERSION",
     "DEFAULT_QOS",
     "qos_profile",
+    "qos_from_rclpy",
     "qos_yaml",
     "type_description_hash",
     "TopicStats",
@@ -92,6 +93,17 @@ def qos_profile(history: str = "keep_last", depth: int = 10, reliability: str = 
 
 #: rclpy's default publisher profile (``QoSProfile(depth=10)``), used when none is given
 DEFAULT_QOS = qos_profile()
+
+
+def qos_from_rclpy(q: Any) -> dict[str, Any]:
+    """The profile of an ``rclpy.qos.QoSProfile`` (e.g. ``publisher.qos_profile``), read by
+    attribute only (no rclpy import here): policy enum names lowercased, durations in ns."""
+    return qos_profile(
+        history=q.history.name.lower(), depth=int(q.depth), reliability=q.reliability.name.lower(),
+        durability=q.durability.name.lower(), deadline_ns=q.deadline.nanoseconds,
+        lifespan_ns=q.lifespan.nanoseconds, liveliness=q.liveliness.name.lower(),
+        liveliness_lease_duration_ns=q.liveliness_lease_duration.nanoseconds,
+        avoid_ros_namespace_conventions=bool(q.avoid_ros_namespace_conventions))
 
 
 def _check_qos(q: Mapping[str, Any]) -> dict[str, Any]:
