@@ -407,14 +407,18 @@ def test_serve_binds_loopback_only_and_connect(tmp_path):
 @needs_cli
 def test_headless_web_viewer_on_loopback(tmp_path):
     """The documented headless ways: ``rerun --serve-web --bind 127.0.0.1`` serves the web
-    viewer of a saved .rrd, or a live proxy that a ``connect`` streamer sends to; the viewer
-    page answers on 127.0.0.1 and nothing listens elsewhere."""
+    viewer of a saved .rrd, or a live proxy that a ``connect`` streamer sends to, or a viewer
+    of a ``serve`` streamer's URL; the viewer page answers on 127.0.0.1 and nothing listens
+    elsewhere."""
     psutil = pytest.importorskip("psutil")
     path = tmp_path / "web.rrd"
     r = make("save", path=str(path))
     r.write_rows(*synthetic(500))
     r.close()
-    for args in ([str(path)], []):                       # a saved file; a live proxy
+    served = make("serve", url=f"rerun+http://127.0.0.1:{_free_port()}/proxy")
+    served.write_rows(*synthetic(300))
+    served.flush()
+    for args in ([str(path)], [], [served.server_uri]):  # a saved file; a live proxy; a served URL
         web, grpc = _free_port(), _free_port()
         p = subprocess.Popen([str(RERUN), "--serve-web", "--bind", "127.0.0.1", "--web-viewer-port",
                               str(web), "--port", str(grpc), *args],
@@ -432,7 +436,7 @@ def test_headless_web_viewer_on_loopback(tmp_path):
                         pass
                 return out
 
-            assert _wait(lambda: len(addrs()) >= 2), addrs()
+            assert _wait(lambda: len(addrs()) >= (1 if args and args[0].startswith("rerun+") else 2)), addrs()
             with urllib.request.urlopen(f"http://127.0.0.1:{web}/", timeout=10) as resp:
                 assert resp.status == 200 and b"<html" in resp.read(4096).lower()
             assert set(addrs()) == {"127.0.0.1"}, addrs()
@@ -447,6 +451,7 @@ def test_headless_web_viewer_on_loopback(tmp_path):
             except subprocess.TimeoutExpired:
                 os.killpg(p.pid, signal.SIGKILL)
                 p.wait()
+    served.close()
 
 
 def test_package_imports_without_mcap_rerun_rclpy():

@@ -110,7 +110,8 @@ class RerunStreamer:
     ----------
     mode : ``off`` (nothing), ``save`` (write ``path`` .rrd), ``spawn`` (start a native
         viewer; needs a display), ``connect`` (gRPC client to ``url``), ``serve`` (host a gRPC
-        server on 127.0.0.1, port from ``url``, default 9876).
+        server on 127.0.0.1, port from ``url``, default 9876; it keeps up to rerun's default
+        1 GiB for late viewers, then drops the oldest data: about 40 min of a 1 kHz run).
     path : .rrd output file for ``save``.
     url : viewer / server URL (``connect``: where to send; ``serve``: its port is used).
     rate_hz : display rate of the beam drawing in sim time (Hz). Scalars are never throttled.
