@@ -135,10 +135,16 @@ def _heatmap(ax, fig, frame, x: str, y: str, metric: str, design: str) -> None:
                 if sel.any():
                     grid[i, j] = np.mean(zs[sel])
         im = ax.pcolormesh(_edges(ux), _edges(uy), grid, shading="flat", cmap="viridis")
+        mid = np.nanmean([np.nanmin(grid), np.nanmax(grid)])
         for i, vy in enumerate(uy):
             for j, vx in enumerate(ux):
-                if np.isfinite(grid[i, j]):
-                    ax.text(vx, vy, f"{grid[i, j]:.3g}", ha="center", va="center", fontsize=7, color="white")
+                if np.isfinite(grid[i, j]):     # dark text on the light (high) end of viridis
+                    ax.text(vx, vy, f"{grid[i, j]:.3g}", ha="center", va="center", fontsize=8,
+                            color="black" if grid[i, j] > mid else "white")
+        if ux.size <= 12:
+            ax.set_xticks(ux)
+        if uy.size <= 12:
+            ax.set_yticks(uy)
     else:
         im = ax.scatter(xs, ys, c=zs, s=40, cmap="viridis")
     fig.colorbar(im, ax=ax, label=label + " (mean over the other dimensions)")
