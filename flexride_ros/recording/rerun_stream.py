@@ -110,8 +110,7 @@ class RerunStreamer:
     ----------
     mode : ``off`` (nothing), ``save`` (write ``path`` .rrd), ``spawn`` (start a native
         viewer; needs a display), ``connect`` (gRPC client to ``url``), ``serve`` (host a gRPC
-        server on 127.0.0.1, port from ``url``, default 9876; it keeps up to rerun's default
-        1 GiB for late viewers, then drops the oldest data: about 40 min of a 1 kHz run).
+        server on 127.0.0.1, port from ``url``, default 9876).
     path : .rrd output file for ``save``.
     url : viewer / server URL (``connect``: where to send; ``serve``: its port is used).
     rate_hz : display rate of the beam drawing in sim time (Hz). Scalars are never throttled.
@@ -128,6 +127,10 @@ class RerunStreamer:
     n_inputs : length of the input row ``u``: 2 (road front, rear) or 4 (+ actuator forces).
     comfort_fs_hz : step rate (Hz) of the run; > 0 (and an ``accel_cg`` output) also logs the
         running ISO 2631-1 Wk ``a_w``, ``MTVV``, ``VDV`` of accel_cg every step. 0 = off.
+    server_memory_limit : ``serve``: memory the gRPC server keeps for viewers that connect
+        later (rerun size string); beyond it the OLDEST data is dropped from that buffer (a
+        connected viewer has already received it). A 1 kHz run takes ~0.9 MB/s there, so the
+        default keeps the last ~5 min (docs/measurements_viewers.md).
 
     Feeding: :meth:`write` (one ``(t_ns, u, y)`` row, the output process's row interface),
     :meth:`write_rows` (arrays of rows), or :meth:`log` (``t_s, front, rear, y``). ``t_ns``
@@ -152,6 +155,7 @@ class RerunStreamer:
         batch_s: float | None = None,
         n_inputs: int = 2,
         comfort_fs_hz: float = 0.0,
+        server_memory_limit: str = "256MiB",
     ) -> None:
         if mode not in RERUN_MODES:
             raise ValueError(f"rerun.mode must be one of {', '.join(RERUN_MODES)}; got {mode!r}")
@@ -168,6 +172,7 @@ class RerunStreamer:
         self.mode = mode
         self.path = str(path)
         self.url = url or DEFAULT_URL
+        self.server_memory_limit = str(server_memory_limit)
         self.rate_hz = float(rate_hz)
         self._period_ns = 1e9 / self.rate_hz
         self._next_t = -math.inf      # next beam frame due (ns)
@@ -317,7 +322,8 @@ class RerunStreamer:
         elif mode == "serve":
             port = self._port_from_url(self.url)
             try:
-                sink = rr.GrpcServerSink(bind_ip=SERVE_HOST, port=port)
+                sink = rr.GrpcServerSink(bind_ip=SERVE_HOST, port=port,
+                                         server_memory_limit=self.server_memory_limit)
                 s.set_sinks(sink, default_blueprint=blueprint)
             except Exception as e:
                 raise RecordingError(
