@@ -424,3 +424,20 @@ def test_qos_from_rclpy_profiles():
     assert rb.qos_from_rclpy(qos.QoSProfile(depth=10)) == rb.DEFAULT_QOS
     with pytest.raises(ValueError, match="reliability"):
         rb.qos_profile(reliability="sometimes")
+
+
+def test_a_recording_without_steps_is_still_a_valid_bag(tmp_path):
+    """Closed before the first step: the channels are kept (outside chunks), doctor passes,
+    rosbags opens it, the metadata counts 0 messages."""
+    with McapRecorder(tmp_path / "empty", output_names=output_names(), dof_names=["y"], station_positions=STATIONS,
+                      bag=True, topic_names=NAMES, metadata={"flexride.parameters": PARAMS}):
+        pass
+    r = _doctor(tmp_path / "empty" / "empty_0.mcap")
+    assert _doctor_errors(r.stdout + r.stderr) == 0, r.stdout
+    with Reader(tmp_path / "empty") as rd:
+        assert rd.message_count == 0 and {c.topic for c in rd.connections} == set(NAMES.values())
+    info = yaml.safe_load((tmp_path / "empty" / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert info["message_count"] == 0 and json.loads(info["custom_data"]["flexride.parameters"]) == PARAMS
+    with open(tmp_path / "empty" / "empty_0.mcap", "rb") as f:
+        assert {m.name for m in make_reader(f).iter_metadata()} >= {"rosbag2", "flexride.recording",
+                                                                    "flexride.parameters"}

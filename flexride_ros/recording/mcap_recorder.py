@@ -294,6 +294,8 @@ class McapRecorder:
             # no attachments: an empty attachment index group would get a SummaryOffset
             # pointing at nothing (what rosbag2's C++ writer never writes)
             index_types = mw.IndexType.CHUNK | mw.IndexType.MESSAGE | mw.IndexType.METADATA
+            self._library = library
+            self._metadata_written: list[tuple[str, dict[str, str]]] = []
             self._writer = mw.Writer(self._file, chunk_size=int(chunk_size), compression=comp,
                                      index_types=index_types)
             self._writer.start(profile="ros2", library=library)
@@ -305,8 +307,7 @@ class McapRecorder:
                     schema_ids[typ] = self._writer.register_schema(
                         typ, "ros2msg", ros2msg_definition(typ).encode())
                 self._channels[key] = self._writer.register_channel(
-                    st.name, "cdr", schema_ids[typ],
-                    {"offered_qos_profiles": rb.qos_yaml(st.qos), "topic_type_hash": st.type_hash})
+                    st.name, "cdr", schema_ids[typ], self._channel_metadata(st))
             self._write_bag_record()
             self.add_metadata("flexride.recording", {
                 "output_names": names,
@@ -370,7 +371,9 @@ class McapRecorder:
         """Write an MCAP metadata record (values not ``str`` are stored as JSON)."""
         self._check_open()
         try:
-            self._writer.add_metadata(name, _as_str_dict(name, data))
+            rec = _as_str_dict(name, data)
+            self._writer.add_metadata(name, rec)
+            self._metadata_written.append((name, rec))
         except OSError as e:
             self._fail()
             raise RecordingError(f"cannot write MCAP recording {self.path!r}: {e.strerror or e}") from e
@@ -506,6 +509,27 @@ class McapRecorder:
         return rb.bag_metadata(self._stats.values(), os.path.basename(self.path), custom_data=custom,
                                ros_distro=self._ros_distro)
 
+    def _rewrite_unchunked(self, f: Any) -> None:
+        """A recording without messages: the mcap writer drops a chunk without messages, and
+        the schema and channel records with it; write them again outside chunks."""
+        import mcap.writer as mw
+        f.seek(0)
+        f.truncate()
+        self._writer = w = mw.Writer(f, use_chunking=False, index_types=mw.IndexType.METADATA)
+        w.start(profile="ros2", library=self._library)
+        schema_ids: dict[str, int] = {}
+        for key, st in self._stats.items():
+            if st.type not in schema_ids:
+                schema_ids[st.type] = w.register_schema(st.type, "ros2msg", ros2msg_definition(st.type).encode())
+            w.register_channel(st.name, "cdr", schema_ids[st.type], self._channel_metadata(st))
+        for name, rec in self._metadata_written:
+            w.add_metadata(name, rec)
+
+    @staticmethod
+    def _channel_metadata(st: Any) -> dict[str, str]:
+        from .rosbag2 import qos_yaml
+        return {"offered_qos_profiles": qos_yaml(st.qos), "topic_type_hash": st.type_hash}
+
     def _write_bag_record(self) -> None:
         """The MCAP ``rosbag2`` metadata record (rosbag2 writes it at open and at close)."""
         from .rosbag2 import serialized_metadata
@@ -524,6 +548,8 @@ class McapRecorder:
         self._closed = True
         f, self._file = self._file, None
         try:
+            if self.steps == 0:
+                self._rewrite_unchunked(f)
             self._write_bag_record()
             self._writer.finish()
             f.flush()
