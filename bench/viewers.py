@@ -16,6 +16,11 @@ per step (``time.process_time``: the caller and the sinks' own threads) and what
 Old and new alternate ``--rounds`` times in one run. At 1 kHz, ``x`` us/step is ``x / 10`` %
 of one core.
 
+    .venv/bin/python -m bench.viewers --serve-memory LIMIT [--seconds S]
+
+prints the RSS growth of a ``serve`` streamer (no viewer) fed S s of the run, with rerun's
+``server_memory_limit`` LIMIT (e.g. ``16MiB``, ``1GiB``).
+
     .venv/bin/python -m bench.viewers --compare RUN.mcap RUN.rrd
 
 compares one node run's two files (``make run`` writes both): the mid-span deflection
@@ -152,14 +157,47 @@ def compare(mcap_path: str, rrd_path: str) -> int:
     return 0
 
 
+def serve_memory(limit: str, seconds: float) -> int:
+    import socket
+
+    import psutil
+
+    from flexride_ros.recording.rerun_stream import RerunStreamer
+
+    model, dm, t_ns, u, y = run_data(seconds + 1.0)
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    r = RerunStreamer("serve", url=f"rerun+http://127.0.0.1:{port}/proxy", output_names=list(dm.output_names),
+                      stations_m=model.stations.tolist(), length_m=model.wheelbase, comfort_fs_hz=1000.0,
+                      server_memory_limit=limit)
+    p = psutil.Process()
+    r.write_rows(t_ns[:1000], u[:1000], y[:1000])
+    r.flush()
+    time.sleep(1.0)
+    rss0 = p.memory_info().rss
+    for i in range(1000, len(t_ns), 50):
+        r.write_rows(t_ns[i:i + 50], u[i:i + 50], y[i:i + 50])
+    r.flush()
+    time.sleep(2.0)
+    grow = p.memory_info().rss - rss0
+    r.close()
+    print(f"server_memory_limit {limit}: RSS growth {grow / 1e6:.1f} MB over {seconds:g} s of sim time "
+          f"({grow / seconds / 1e3:.0f} kB/s)")
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seconds", type=float, default=20.0)
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--compare", nargs=2, metavar=("MCAP", "RRD"))
+    ap.add_argument("--serve-memory", metavar="LIMIT")
     a = ap.parse_args(argv)
     if a.compare:
         return compare(*a.compare)
+    if a.serve_memory:
+        return serve_memory(a.serve_memory, a.seconds)
     from flexride_ros.recording.foxglove_live import FoxgloveLive
     from flexride_ros.recording.rerun_stream import RerunStreamer
 
