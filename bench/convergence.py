@@ -40,6 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
+from flexride_ros.solver.accuracy import SAFETY, truncation_error_estimate
 from flexride_ros.solver.fem import fem_modes
 from flexride_ros.solver import (
     SecondOrderSystem, OutputMap, Stepper, build_model, discretize, fem_output_map, fem_system,
@@ -55,6 +56,7 @@ TOL = {"bounce": 1e-3, "pitch": 1e-3, "deflection_mid": 5e-3}
 BASES = ("analytical", "augmented", "fem")
 MODES = (2, 4, 6, 8, 12, 16, 20)
 #: the FEM modal basis gives the analytical basis's shapes to ~1e-6: a few counts show it
+ESTIMATED = ("analytical", "augmented")   # bases whose warning is checked against the measurement
 BASIS_MODES = {"analytical": MODES, "augmented": MODES, "fem": (2, 6, 12)}
 DEFAULT = ("augmented", 16)       # the chosen default (model.basis, model.flexible_modes)
 FEM_ELEMENTS = 96               # reference mesh; its convergence: 48 vs 96 (and 192 with --fem-192)
@@ -215,6 +217,7 @@ class Result:
     fem_conv: dict         # road -> (3,) rel. difference FEM N vs 2N
     err: dict              # (basis, modes, road) -> (3,)
     n_state: dict          # (basis, modes) -> state size
+    warned: dict = dataclasses.field(default_factory=dict)   # (basis, modes) -> build_model's warning fired
 
 
 def beta_of(p) -> float:
@@ -244,16 +247,19 @@ def study_vehicle(v: Vehicle, seed: int, bases=BASES, modes=None, elements=FEM_E
         sys2, out2 = fem_reference(p0, 2 * elements)
         for r, u in roads.items():
             conv[r + "_2x"] = rel_l2(ref[r], simulate(sys2, out2, u))
-    err, nst = {}, {}
+    err, nst, warned = {}, {}, {}
     for b in bases:
         for n in (modes if modes is not None else BASIS_MODES[b]):
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 m = build_model(params_for(v, b, n))
             nst[(b, n)] = 2 * m.system.n_dof
+            if b in ESTIMATED:
+                e = truncation_error_estimate(m)
+                warned[(b, n)] = e is not None and any(SAFETY * e[k] > TOL[k] for k in OUTPUTS)
             for r, u in roads.items():
                 err[(b, n, r)] = rel_l2(simulate(m.system, m.outputs, u), ref[r])
-    return Result(v.name, beta_of(p0), bool(p0.wheels.any), conv, err, nst)
+    return Result(v.name, beta_of(p0), bool(p0.wheels.any), conv, err, nst, warned)
 
 
 def run_study(vehicles, **kw) -> list[Result]:
@@ -268,11 +274,20 @@ def run_study(vehicles, **kw) -> list[Result]:
 
 # ---------------------------------------------------------------------------- cost
 
-def stepper_cost_us(params, steps: int = 20000, repeats: int = 5) -> tuple[int, int, float]:
-    """(state size, outputs, median us per Stepper.step) for the model of ``params`` at 1 kHz."""
+def stepper_cost_us(params, steps: int = 20000, repeats: int = 5) -> tuple[int, int, float, float]:
+    """(state size, outputs, median us per Stepper.step at 1 kHz, ms of the first build_model).
+
+    The build time is for a vehicle no cache has seen (mass nudged by 1e-9): mode roots,
+    basis integrals and the truncation-error estimate included.
+    """
+    fresh = dataclasses.replace(params, vehicle=dataclasses.replace(
+        params.vehicle, mass=params.vehicle.mass * (1 + 1e-9 * (1 + len(_SEEN)))))
+    _SEEN.append(1)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        m = build_model(params)
+        t = time.perf_counter()
+        m = build_model(fresh)
+        build_ms = (time.perf_counter() - t) * 1e3
     dm = discretize(m.system, m.outputs, DT)
     st = Stepper(dm)
     rng = np.random.default_rng(0)
@@ -285,15 +300,17 @@ def stepper_cost_us(params, steps: int = 20000, repeats: int = 5) -> tuple[int, 
         for a, b in zip(f, r):
             step(a, b)
         samples.append((time.perf_counter() - t) / steps * 1e6)
-    return dm.n_state, dm.n_outputs, statistics.median(samples)
+    return dm.n_state, dm.n_outputs, statistics.median(samples), build_ms
+
+
+_SEEN: list = []
 
 
 def cost_table(configs, base_flat: dict) -> list[tuple]:
     rows = []
     for b, n in configs:
         p = params_from_mapping({**base_flat, "model.basis": b, "model.flexible_modes": n})
-        ns, ny, us = stepper_cost_us(p)
-        rows.append((b, n, ns, ny, us))
+        rows.append((b, n, *stepper_cost_us(p)))
     return rows
 
 
@@ -306,8 +323,8 @@ def _fmt(x: float) -> str:
 def summary_table(results: list[Result], bases=BASES) -> str:
     """Worst case over all vehicles per (basis, modes, road, output); 'ok' = all within TOL."""
     lines = ["| basis | modes | state | bump bounce | bump pitch | bump defl_mid | ISO bounce | ISO pitch | "
-             "ISO defl_mid | vehicles within tol |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "ISO defl_mid | vehicles within tol | warning right |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for b in bases:
         for n in BASIS_MODES[b]:
             cells = []
@@ -317,8 +334,17 @@ def summary_table(results: list[Result], bases=BASES) -> str:
             ok = sum(all(np.all(res.err[(b, n, r)] <= np.array([TOL[o] for o in OUTPUTS])) for r in ROADS)
                      for res in results)
             ns = max(res.n_state[(b, n)] for res in results)
-            lines.append(f"| {b} | {n} | {ns} | " + " | ".join(cells) + f" | {ok}/{len(results)} |")
+            agree = "-"
+            if all((b, n) in res.warned for res in results):
+                right = [res.warned[(b, n)] == _outside(res, b, n) for res in results]
+                wrong = [res.vehicle for res, r in zip(results, right) if not r]
+                agree = f"{sum(right)}/{len(results)}" + (f" ({', '.join(wrong)})" if wrong else "")
+            lines.append(f"| {b} | {n} | {ns} | " + " | ".join(cells) + f" | {ok}/{len(results)} | {agree} |")
     return "\n".join(lines)
+
+
+def _outside(res: Result, b: str, n: int) -> bool:
+    return any(np.any(res.err[(b, n, r)] > np.array([TOL[o] for o in OUTPUTS])) for r in ROADS)
 
 
 def vehicle_table(results: list[Result], basis: str, modes: int) -> str:
@@ -363,11 +389,11 @@ def main(argv=None) -> int:
 
 def _cost_md(rows) -> str:
     base = rows[0][4]
-    lines = [f"| basis | modes | state size | outputs | Stepper.step (us) | vs analytical 2 | budget {STEPPER_BUDGET_US:g} us |",
-             "|---|---|---|---|---|---|---|"]
-    for b, n, ns, ny, us in rows:
+    lines = [f"| basis | modes | state size | outputs | Stepper.step (us) | vs analytical 2 | budget {STEPPER_BUDGET_US:g} us "
+             "| first build_model (ms) |", "|---|---|---|---|---|---|---|---|"]
+    for b, n, ns, ny, us, build_ms in rows:
         lines.append(f"| {b} | {n} | {ns} | {ny} | {us:.2f} | {us / base:.2f}x | "
-                     f"{'ok' if us <= STEPPER_BUDGET_US else 'OVER'} |")
+                     f"{'ok' if us <= STEPPER_BUDGET_US else 'OVER'} | {build_ms:.0f} |")
     return "\n".join(lines)
 
 
@@ -382,7 +408,9 @@ def _doc(results, summ, cost, elapsed, a) -> str:
         "## Worst relative L2 error over all vehicles",
         "",
         f"Tolerances: bounce, pitch {TOL['bounce']:.0e}; deflection_mid {TOL['deflection_mid']:.0e}. "
-        "`state` is the largest state size (2 x DOF, with wheels).",
+        "`state` is the largest state size (2 x DOF, with wheels). `warning right`: vehicles on which "
+        "build_model's truncation-error warning fired exactly when the measured error is outside a "
+        "tolerance (the vehicles where it did not are named).",
         "",
         summ,
         "",

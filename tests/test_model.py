@@ -21,7 +21,8 @@ from flexride_ros.solver.rigid import rigid_frequencies
 
 
 def params(**model) -> RideParams:
-    return RideParams(model=ModelOptions(**model))
+    """Parameters with the analytical basis unless given (these tests are about that basis)."""
+    return RideParams(model=ModelOptions(**{"basis": "analytical", **model}))
 
 
 ASYM = RideParams(vehicle=Vehicle(mass=400.0, length=3.0, youngs_modulus=70e9, area_moment=1e-5, density=2700.0),
@@ -106,7 +107,7 @@ def test_coupled_frequencies_converge_to_free_frequencies(p):
     exactly, the two rigid-like ones converge from above as bending shapes are added."""
     errors = []
     for n in (1, 2, 4, 8, 16):
-        md = build_model(dataclasses.replace(p, model=ModelOptions(flexible_modes=n)))
+        md = build_model(dataclasses.replace(p, model=ModelOptions(basis="analytical", flexible_modes=n)))
         w = undamped_frequencies(md.system)
         wa = an.beam_frequencies(p.vehicle, p.suspension, n + 2)
         np.testing.assert_allclose(w[2:], wa[2:], rtol=1e-9)
@@ -155,7 +156,7 @@ def test_static_uniform_lift_and_pitch_sign(kind):
 
 
 def test_output_names_follow_architecture_table():
-    p = RideParams(model=ModelOptions(flexible_modes=2), output=OutputOptions(stations=(0.5, 2.0), seats=(1.0, 3.0)))
+    p = RideParams(model=ModelOptions(basis="analytical", flexible_modes=2), output=OutputOptions(stations=(0.5, 2.0), seats=(1.0, 3.0)))
     names = build_model(p).outputs.names
     assert names == ("bounce", "pitch", "bounce_velocity", "pitch_velocity", "bounce_acceleration",
                      "pitch_acceleration", "eta_1", "eta_2", "eta_1_velocity", "eta_2_velocity", "deflection_mid", "deflection_0", "deflection_1",
@@ -169,7 +170,7 @@ def test_output_names_follow_architecture_table():
 @pytest.mark.parametrize("kind", ["flexible", "rigid"])
 def test_output_rows_against_direct_formulas(kind):
     p = RideParams(vehicle=Vehicle(cg_position=1.9 if kind == "rigid" else None),
-                   model=ModelOptions(type=kind, flexible_modes=4), output=OutputOptions(seats=(0.7, 3.3)))
+                   model=ModelOptions(basis="analytical", type=kind, flexible_modes=4), output=OutputOptions(seats=(0.7, 3.3)))
     md = build_model(p)
     rng = np.random.default_rng(3)
     n = md.system.n_dof
@@ -229,7 +230,7 @@ def test_rigid_model_matches_rigid_closed_form():
 def test_structural_damping_definition():
     zeta = 0.02
     p = RideParams(suspension=Suspension(front=Corner(35000.0, 0.0), rear=Corner(32000.0, 0.0)),
-                   model=ModelOptions(flexible_modes=4, structural_damping=zeta))
+                   model=ModelOptions(basis="analytical", flexible_modes=4, structural_damping=zeta))
     md = build_model(p)
     S = md.system
     w2, Psi = scipy.linalg.eigh(S.K, S.M)
@@ -365,8 +366,10 @@ def test_build_model_warns_when_the_plain_basis_misses_the_rigid_like_modes():
     import warnings
 
     with pytest.warns(RuntimeWarning, match="model.basis: augmented"):
-        build_model(dataclasses.replace(RIG, model=ModelOptions(flexible_modes=2)))
+        build_model(dataclasses.replace(RIG, model=ModelOptions(basis="analytical", flexible_modes=2)))
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         build_model(RideParams())                     # paper vehicle: 1.6e-4, no warning
+        # (the rig with 2 augmented modes IS outside the issue-14 tolerances: test_convergence.py)
+        warnings.filterwarnings("ignore", message=".*estimated truncation error")
         build_model(dataclasses.replace(RIG, model=ModelOptions(flexible_modes=2, basis="augmented")))

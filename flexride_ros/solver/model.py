@@ -57,6 +57,7 @@ from .analytical import beam_frequencies, chordless_basis
 from .beam import ChordlessBasis
 from .discrete import DiscreteModel, discretize
 from .fem import fem_chordless_basis
+from .accuracy import warn_if_inaccurate
 from .names import names_summary
 
 #: Bending bases: chordless analytical bending modes, the same plus the chordless parts
@@ -512,4 +513,5 @@ def build_model(params: RideParams) -> RideModel:
     model = RideModel(params, system, None, x2 - x1, stations, seats, cg, basis,
                       length=None if (x1 == 0.0 and x2 == L) else L, front_position=x1)
     object.__setattr__(model, "outputs", _output_map(model))
+    warn_if_inaccurate(model)      # estimated truncation error vs the issue-14 tolerances (accuracy.py)
     return model

@@ -119,9 +119,9 @@ class Actuators:
 @dataclass(frozen=True)
 class ModelOptions:
     type: str = "flexible"             # "flexible" | "rigid"
-    flexible_modes: int = 2            # bending modes kept (2 -> the paper's "first four modes")
+    flexible_modes: int = 16           # bending modes kept (docs/convergence.md; the paper kept 2)
     structural_damping: float = 0.0    # modal damping ratio of the bending modes
-    basis: str = "analytical"          # "analytical" | "augmented" | "fem" (see SOLVER_KEYS)
+    basis: str = "augmented"           # "analytical" | "augmented" | "fem" (see SOLVER_KEYS)
 
 
 @dataclass(frozen=True)
@@ -218,11 +218,12 @@ SOLVER_KEYS: tuple[KeySpec, ...] = (
             "add the actuator force inputs force_front, force_rear (N, pushing the body up)"),
     KeySpec("model.type", "str", "flexible", "", "flexible (beam, coupled modal) or rigid (2-DOF)",
             choices=("flexible", "rigid")),
-    KeySpec("model.flexible_modes", "int", 2, "", "bending modes kept (2 gives the paper's four system modes)",
+    KeySpec("model.flexible_modes", "int", 16, "", "bending modes kept (16: within the issue-14 tolerances, "
+            "docs/convergence.md; 2 with model.basis analytical gives the paper's four system modes)",
             minimum=1, maximum=MAX_FLEXIBLE_MODES),
     KeySpec("model.structural_damping", "float", 0.0, "", "modal damping ratio of the bending modes",
             minimum=0.0, maximum=0.999),
-    KeySpec("model.basis", "str", "analytical", "",
+    KeySpec("model.basis", "str", "augmented", "",
             "bending basis: analytical bending eigenmodes (n+2 DOF), augmented (adds the chordless parts of "
             "the two rigid-like modes: n+4 DOF, exact first n+2 frequencies) or FEM bending modes",
             choices=("analytical", "augmented", "fem")),

@@ -1,0 +1,157 @@
+"""Cheap estimate of the modal truncation error of a built model, and the warning build_model emits.
+
+Tolerances (issue 14; relative L2 error against a converged full FEM on a bump and an ISO 8608
+road at 1 kHz): bounce and pitch 1e-3, mid-span deflection 5e-3 (:data:`TOLERANCES`).
+
+Estimate (uniform flexible beam, springs at the ends). The model keeps the first
+``n = model.flexible_modes`` bending modes. The omitted ones (``j = n+1 .. n+EXTRA_MODES``) are
+taken as the free-free beam modes (``cos lam cosh lam = 1``, ``W(0) = 2``, ``W(L) = +-2``, mean
+``W^2`` = 1: at these indices the springs barely change them), each a damped oscillator
+(``m eta'' + c_j eta' + (m w_j^2 + k_j) eta = W_j(0) F_f + W_j(L) F_r`` with ``c_j, k_j`` the end
+dampers and springs seen by the mode) driven by the model's own suspension forces on the body
+(``susp_force_front/rear``, zero-order hold over each step, which is exact for the FOH road's
+damper term). Their summed contribution to bounce, pitch and deflection_mid, relative to the
+model's outputs, estimates the error on the two canonical roads of ``bench/convergence.py``. For
+the ``augmented`` basis the quasi-static part of that response is removed (the chordless
+rigid-like shapes already carry the inertia-relief deflection). Checked against the FEM in
+``tests/test_convergence.py``; the figures are in docs/convergence.md.
+"""
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import scipy.signal
+
+__all__ = ["TOLERANCES", "truncation_error_estimate", "warn_if_inaccurate"]
+
+#: relative L2 tolerances of the issue-14 accuracy goal
+TOLERANCES = {"bounce": 1e-3, "pitch": 1e-3, "deflection_mid": 5e-3}
+#: the estimate is multiplied by this before the comparison (it ran 0.6-0.95x the FEM error)
+SAFETY = 1.5
+DT_S = 1e-3              # the node's 1 kHz step
+EXTRA_MODES = 30         # omitted modes summed (their share falls as j^-4)
+ROADS = (dict(kind="bump", speed=10.0, height=0.05, length=0.5, start=0.5, seconds=3.0),
+         dict(kind="iso8608", speed=20.0, road_class="C", length=200.0, seed=0, seconds=4.0))
+_NAMES = ("bounce", "pitch", "deflection_mid")
+
+
+def _free_free(j: np.ndarray):
+    """``(lam, W(L/2))`` of free-free elastic modes ``j`` (1-based); ``W(0) = 2``, ``W(L) = 2 (-1)^(j+1)``."""
+    lam = (j + 0.5) * np.pi
+    low = lam < 30.0
+    for _ in range(20):        # Newton on cos(l) cosh(l) = 1 (the asymptote is exact to e^-lam above 30)
+        lo = lam[low]
+        f = np.cos(lo) * np.cosh(lo) - 1.0
+        df = np.cos(lo) * np.sinh(lo) - np.sin(lo) * np.cosh(lo)
+        lam[low] = lo - f / df
+    h = lam / 2
+    with np.errstate(over="ignore", invalid="ignore"):
+        sig = (np.cosh(lam) - np.cos(lam)) / (np.sinh(lam) - np.sin(lam))
+        direct = np.cosh(h) + np.cos(h) - sig * (np.sinh(h) + np.sin(h))
+    return lam, np.where(low, direct, np.cos(h) - np.sin(h))
+
+
+def _zoh_filter(a0: float, a1: float, gain: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact zero-order-hold discretization (step DT_S) of ``x'' + a1 x' + a0 x = gain f``, as lfilter (b, a).
+
+    ``expm(A dt) = c0 I + c1 A`` (Cayley-Hamilton, eigenvalues l1 != l2 of ``A = [[0, 1], [-a0, -a1]]``),
+    ``Bd = A^-1 (Ad - I) B``; ``H(z) = ((z - Ad11) Bd0 + Ad01 Bd1) / (z^2 - tr Ad z + det Ad)``.
+    """
+    disc = complex(a1 * a1 - 4.0 * a0)
+    r = np.sqrt(disc)
+    if abs(r) < 1e-9 * max(1.0, abs(a1)):          # critically damped: nudge apart
+        r = 1e-9 * max(1.0, abs(a1))
+    l1, l2 = (-a1 + r) / 2, (-a1 - r) / 2
+    e1, e2 = np.exp(l1 * DT_S), np.exp(l2 * DT_S)
+    c1 = (e1 - e2) / (l1 - l2)
+    c0 = (l1 * e2 - l2 * e1) / (l1 - l2)
+    A = np.array([[0.0, 1.0], [-a0, -a1]])
+    Ad = np.real(c0 * np.eye(2) + c1 * A)
+    Bd = np.linalg.solve(A, (Ad - np.eye(2)) @ np.array([0.0, gain]))
+    b = np.array([0.0, Bd[0], Ad[0, 1] * Bd[1] - Ad[1, 1] * Bd[0]])
+    a = np.array([1.0, -np.trace(Ad), np.linalg.det(Ad)])
+    return b, a
+
+
+def _road(spec: dict, wheelbase: float) -> np.ndarray:
+    from .road import make_road_source
+    spec = dict(spec)
+    seconds = spec.pop("seconds")
+    kind = spec.pop("kind")
+    src = make_road_source(kind, wheelbase=wheelbase, **spec)
+    t = np.arange(int(round(seconds / DT_S)) + 1) * DT_S
+    return np.column_stack(src.sample(t))
+
+
+def truncation_error_estimate(model) -> dict[str, float] | None:
+    """Estimated relative L2 truncation error of bounce, pitch, deflection_mid (worst of the two roads).
+
+    None for models it does not cover (rigid, general chassis, actuator inputs).
+    """
+    p = model.params
+    if model.is_rigid or p.general_chassis or p.actuators.enabled:
+        return None
+    try:
+        hit = _CACHE.get(p)
+    except TypeError:          # unhashable parameters: no cache
+        return _estimate(p, model)
+    if hit is None:
+        if len(_CACHE) >= 64:
+            _CACHE.pop(next(iter(_CACHE)))
+        hit = _CACHE[p] = _estimate(p, model)
+    return dict(hit)
+
+
+_CACHE: dict = {}
+
+
+def _estimate(p, model) -> dict[str, float]:
+    from .batch import simulate_batch
+    from .discrete import discretize
+    v, s = p.vehicle, p.suspension
+    m, L, EI = float(v.mass), float(v.length), float(v.bending_stiffness)
+    n = int(p.model.flexible_modes)
+    j = np.arange(n + 1, n + 1 + EXTRA_MODES, dtype=float)
+    lam, w_half = _free_free(j)
+    w0, w1 = 2.0 * np.ones_like(j), np.where(j % 2 == 1, 2.0, -2.0)
+    omega = np.sqrt(EI / (m / L)) * (lam / L) ** 2
+    c_mode = s.front.damping * w0**2 + s.rear.damping * w1**2
+    k_mode = s.front.stiffness * w0**2 + s.rear.stiffness * w1**2
+    coef = np.column_stack([(w0 + w1) / 2, (w1 - w0) / L, w_half - (w0 + w1) / 2])   # (modes, 3)
+    quasi_static_done = p.model.basis == "augmented"
+    dm = discretize(model.system, model.outputs, DT_S)
+    names = _NAMES + ("susp_force_front", "susp_force_rear")
+    worst = np.zeros(3)
+    for spec in ROADS:
+        u = _road(spec, float(model.wheelbase))
+        y = simulate_batch(dm, u, names=names, method="blocked").outputs
+        F = y[:, 3:5] - y[0, 3:5]
+        resp = np.zeros((len(u), 3))
+        for i in range(len(j)):
+            b, a = _zoh_filter(omega[i] ** 2 + k_mode[i] / m, c_mode[i] / m, 1.0 / m)
+            f = w0[i] * F[:, 0] + w1[i] * F[:, 1]
+            eta = scipy.signal.lfilter(b, a, np.r_[f[1:], f[-1:]])    # eta(t_k) from the force over (t_{k-1}, t_k]
+            if quasi_static_done:
+                eta = eta - f / (m * omega[i] ** 2 + k_mode[i])
+            resp += np.outer(eta, coef[i])
+        ref = np.linalg.norm(y[:, :3], axis=0)
+        worst = np.maximum(worst, np.linalg.norm(resp, axis=0) / np.where(ref > 0, ref, np.inf))
+    return dict(zip(_NAMES, (float(x) for x in worst)))
+
+
+def warn_if_inaccurate(model, stacklevel: int = 3) -> dict[str, float] | None:
+    """Warn (RuntimeWarning) when the estimate times :data:`SAFETY` exceeds a tolerance; returns the estimate."""
+    est = truncation_error_estimate(model)
+    if est is None:
+        return None
+    over = [k for k, e in est.items() if SAFETY * e > TOLERANCES[k]]
+    if over:
+        p = model.params.model
+        detail = ", ".join(f"{k} ~{100 * est[k]:.2g} % (tolerance {100 * TOLERANCES[k]:g} %)" for k in over)
+        warnings.warn(
+            f"model.basis = {p.basis} with model.flexible_modes = {p.flexible_modes}: estimated truncation error "
+            f"against a converged FEM at 1 kHz: {detail}; raise model.flexible_modes (max 20)"
+            + ("" if p.basis == "augmented" else " or use model.basis: augmented"),
+            RuntimeWarning, stacklevel=stacklevel)
+    return est
