@@ -5,7 +5,7 @@ VPY := $(VENV)/bin/python
 STAMP := $(VENV)/.setup-stamp
 DURATION ?= 30
 
-.PHONY: setup run test test-solver bench bench-node soak clean
+.PHONY: setup run test test-fast test-solver bench bench-node soak clean
 
 # Idempotent: re-runs pip only when the requirement files or setup.py change.
 setup: $(STAMP)
@@ -22,8 +22,13 @@ run: setup
 	mkdir -p runs
 	$(VPY) -m flexride_ros.cli run --duration $(DURATION)
 
+# Everything, what CI runs (solver, CLI, real rclpy processes over DDS, colcon, bench tools).
 test: setup
-	$(VPY) -m pytest -q tests
+	$(VPY) -m pytest -q tests bench
+
+# Everything but the tests marked slow (soak, closed loop, colcon, clusters, bench tools).
+test-fast: setup
+	$(VPY) -m pytest -q tests bench -m "not slow"
 
 test-solver: setup
 	$(VPY) -m pytest -q tests -m "not ros"

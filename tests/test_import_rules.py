@@ -1,0 +1,161 @@
+"""The import rules of docs/architecture.md, checked on the source with ``ast``.
+
+- ``solver`` imports nothing of ours outside ``solver`` and no ROS module;
+- ``recording``, ``runtime`` and the other ROS-free modules import no rclpy / ROS message
+  package and nothing of ``flexride_ros.ros``;
+- only ``flexride_ros.ros`` imports rclpy;
+- no import cycle between our modules (function-level imports included);
+- no module imports another module's private (underscore) names;
+- nothing installed is a benchmark or soak tool (those live in the top-level ``bench/``).
+
+Every import statement is counted, also the ones inside functions: a lazy import is still a
+dependency, and a cycle through one is still a cycle.
+"""
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+PKG = REPO / "flexride_ros"
+ROS_TOP = {"rclpy", "rcl_interfaces", "rosgraph_msgs", "std_msgs", "std_srvs", "sensor_msgs",
+           "geometry_msgs", "visualization_msgs", "diagnostic_msgs", "builtin_interfaces",
+           "ament_index_python", "rosidl_runtime_py", "rmw", "launch"}
+
+
+def _module_name(path: Path) -> str:
+    rel = path.relative_to(REPO).with_suffix("")
+    parts = list(rel.parts)
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+def _modules() -> dict[str, Path]:
+    return {_module_name(p): p for p in sorted(PKG.rglob("*.py"))}
+
+
+MODULES = _modules()
+
+
+def _is_package(name: str) -> bool:
+    return MODULES[name].name == "__init__.py"
+
+
+def _resolve(module: str, level: int, current: str) -> str:
+    if level == 0:
+        return module
+    base = current.split(".")
+    if not _is_package(current):
+        base = base[:-1]
+    base = base[: len(base) - (level - 1)]
+    return ".".join(base + ([module] if module else []))
+
+
+def _imports(name: str) -> list[tuple[str, tuple[str, ...], int]]:
+    """(imported module, names taken from it, line) for every import in module ``name``."""
+    tree = ast.parse(MODULES[name].read_text(), str(MODULES[name]))
+    out = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            out += [(a.name, (), node.lineno) for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            target = _resolve(node.module or "", node.level, name)
+            out.append((target, tuple(a.name for a in node.names), node.lineno))
+    return out
+
+
+def _ours(target: str, names: tuple[str, ...]) -> list[str]:
+    """Our modules that an import statement depends on (``from pkg import sub`` -> pkg.sub)."""
+    if not target.startswith("flexride_ros"):
+        return []
+    deps = []
+    for n in names:
+        if f"{target}.{n}" in MODULES:
+            deps.append(f"{target}.{n}")
+    if target in MODULES and len(deps) < max(len(names), 1):
+        deps.append(target)
+    return deps
+
+
+def _edges() -> dict[str, set[str]]:
+    return {m: {d for t, names, _ in _imports(m) for d in _ours(t, names) if d != m} for m in MODULES}
+
+
+def test_solver_imports_only_solver_and_no_ros():
+    bad = []
+    for m in MODULES:
+        if not m.startswith("flexride_ros.solver"):
+            continue
+        for target, names, line in _imports(m):
+            top = target.split(".")[0]
+            if top in ROS_TOP:
+                bad.append(f"{m}:{line} imports {target}")
+            for d in _ours(target, names):
+                if not d.startswith("flexride_ros.solver"):
+                    bad.append(f"{m}:{line} imports {d}")
+    assert not bad, "\n".join(bad)
+
+
+@pytest.mark.parametrize("layer", ["flexride_ros.recording", "flexride_ros.runtime", "flexride_ros.paths",
+                                   "flexride_ros.node_params", "flexride_ros.cli", "flexride_ros.studies",
+                                   "flexride_ros.report"])
+def test_ros_free_layers_import_no_rclpy(layer):
+    mods = [m for m in MODULES if m == layer or m.startswith(layer + ".")]
+    if not mods:
+        pytest.skip(f"{layer} does not exist")
+    bad = []
+    for m in mods:
+        for target, names, line in _imports(m):
+            if target.split(".")[0] in ROS_TOP:
+                bad.append(f"{m}:{line} imports {target}")
+            # the CLI may start a node (lazily, in the subcommand that runs it); nothing else may
+            if layer != "flexride_ros.cli":
+                bad += [f"{m}:{line} imports {d}" for d in _ours(target, names)
+                        if d.startswith("flexride_ros.ros")]
+    assert not bad, "\n".join(bad)
+
+
+def test_no_import_cycle():
+    edges = _edges()
+    # Tarjan-free: depth-first search with a stack, reporting the first cycle found
+    state: dict[str, int] = {}
+    stack: list[str] = []
+    cycles: list[list[str]] = []
+
+    def visit(m: str) -> None:
+        state[m] = 1
+        stack.append(m)
+        for d in sorted(edges[m]):
+            # a package's own __init__ importing its submodules is how re-exports work; a
+            # submodule importing its package back is a cycle and is reported
+            if state.get(d) == 1:
+                cycles.append(stack[stack.index(d):] + [d])
+            elif d not in state:
+                visit(d)
+        stack.pop()
+        state[m] = 2
+
+    for m in sorted(edges):
+        if m not in state:
+            visit(m)
+    assert not cycles, "\n".join(" -> ".join(c) for c in cycles)
+
+
+def test_no_private_names_imported_from_another_module():
+    bad = []
+    for m in MODULES:
+        for target, names, line in _imports(m):
+            if not target.startswith("flexride_ros") or target == m:
+                continue
+            bad += [f"{m}:{line} imports {target}.{n}" for n in names
+                    if n.startswith("_") and not n.startswith("__")]
+    assert not bad, "\n".join(bad)
+
+
+def test_no_benchmark_or_soak_module_in_the_package():
+    bad = [m for m in MODULES if any(part.startswith(("bench", "soak")) for part in m.split("."))]
+    assert not bad, bad
+    assert (REPO / "bench").is_dir()
