@@ -198,7 +198,8 @@ class SimNode(Node):
             force_max_n=float(v["actuators.max_force"]), force_timeout_s=float(v["actuators.timeout"]),
             warn=log.warning, info=log.info)
         self._stepper = Stepper(self._dm, u0=self._u)
-        self._pub = StepPublisher(self, self._model, self._dm, v, rate_hz=self.rate_hz, actuated=self._actuated)
+        self._pub = StepPublisher(self, self._model, self._dm, v, rate_hz=self.rate_hz, actuated=self._actuated,
+                                  stepper=self._stepper)
         self._pub.u_prev = (float(self._u[0]), float(self._u[1]))
         self._marker_every = max(1, int(round(self.rate_hz / float(v["marker.rate_hz"]))))
         self._decim = int(v["publish_decimation"])
@@ -465,11 +466,11 @@ class SimNode(Node):
         for w in self._outs:
             w.put(t_ns, u, y)       # never raises: an output that falls behind is disabled
         if k % self._decim == 0:
-            self._pub.publish(t_ns, front, rear, y, self._stepper.state)
+            self._pub.publish(t_ns, front, rear, y)
         else:
             self._pub.u_prev = (front, rear)
         if k % self._marker_every == 0:
-            self._pub.publish_marker(t_ns, self._stepper.state)
+            self._pub.publish_marker(t_ns)
 
     # ---- shutdown ------------------------------------------------------------------------
     def stop(self) -> None:

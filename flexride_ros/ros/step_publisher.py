@@ -26,11 +26,13 @@ _F64 = struct.Struct("<4sd")
 
 
 class StepPublisher:
-    """Per-step publishing of one sim node (``values``: its parameters)."""
+    """Per-step publishing of one sim node (``values``: its parameters; ``stepper``: its
+    :class:`~flexride_ros.solver.stepper.Stepper`, read for the state only when needed)."""
 
     def __init__(self, node: Node, model: Any, dm: Any, values: Mapping[str, Any], *, rate_hz: int,
-                 actuated: bool) -> None:
+                 actuated: bool, stepper: Any) -> None:
         v = values
+        self._stepper = stepper
         names = dm.output_names
         idx = {n: i for i, n in enumerate(names)}
         self.rate_hz = int(rate_hz)
@@ -85,7 +87,7 @@ class StepPublisher:
         """New ``marker.frame_id`` (encoded here, off the stepping thread; it swaps a reference)."""
         self._c_marker = M.BeamMarkerCdr(self._beam.x_marker, frame_id)
 
-    def publish(self, t_ns: int, front: float, rear: float, y: np.ndarray, state: np.ndarray) -> None:
+    def publish(self, t_ns: int, front: float, rear: float, y: np.ndarray) -> None:
         """Publish the outputs ``y`` of the step at sim time ``t_ns`` (inputs front, rear in m)."""
         hdr_f64 = _F64.pack
         self._p_bounce.publish(hdr_f64(M.CDR_HEADER, y.item(self.i_bounce)))
@@ -98,7 +100,7 @@ class StepPublisher:
             y.take(self._i_pos, out=pos)
             y.take(self._i_vel, out=vel)
         else:
-            self._proj.fill(state, pos, vel)
+            self._proj.fill(self._stepper.state, pos, vel)
         self._p_state.publish(self._c_state.encode(sec, nsec, pos, vel))
         f0, r0 = self.u_prev
         up, uv = self._v_upos, self._v_uvel
@@ -117,6 +119,7 @@ class StepPublisher:
             clk.nanosec = nsec
             self._p_clock.publish(self._m_clock)
 
-    def publish_marker(self, t_ns: int, state: np.ndarray) -> None:
+    def publish_marker(self, t_ns: int) -> None:
         """``beam_marker`` of the model state (generalized coordinates first)."""
-        self._p_marker.publish(self._c_marker.encode(t_ns, self._beam.heights(state[: self._nq], self.exaggeration)))
+        q = self._stepper.state[: self._nq]
+        self._p_marker.publish(self._c_marker.encode(t_ns, self._beam.heights(q, self.exaggeration)))
