@@ -278,6 +278,9 @@ def test_errors_name_the_parameter():
             FoxgloveLive("serve", port=first.port, **kw)                # in use
     finally:
         first.close()
+    acc = dict(output_names=["bounce", "pitch", "accel_cg"], station_positions=[])
+    assert "comfort" in FoxgloveLive("off", comfort_fs_hz=1000.0, **acc).topics
+    assert "comfort" not in FoxgloveLive("off", comfort_fs_hz=200.0, **acc).topics   # Wk disabled there
     off = FoxgloveLive("off", **kw)
     off.write(0, (0.0, 0.0), np.zeros(2))
     assert off.url is None and off.port is None

@@ -332,6 +332,10 @@ def test_mode_validation_and_off():
         make("save")
     with pytest.raises(ValueError, match="n_inputs"):
         make("off", n_inputs=3)
+    with_acc = NAMES + ["accel_cg"]
+    assert "comfort" in make("off", output_names=with_acc, comfort_fs_hz=1000.0).groups
+    assert "comfort" not in make("off", output_names=with_acc, comfort_fs_hz=200.0).groups  # Wk disabled
+    assert "comfort" not in make("off", output_names=with_acc).groups
     r = make("off")
     assert not r.log(0.0, 0.0, 0.0, np.zeros(len(NAMES)))
     assert r.write_rows(*synthetic(10)) == 0

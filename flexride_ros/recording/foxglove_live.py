@@ -55,6 +55,7 @@ from __future__ import annotations
 import logging
 import math
 import re
+import warnings
 from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
@@ -132,7 +133,8 @@ class FoxgloveLive:
     n_inputs : length of ``u``: 2 (road front, rear) or 4 (+ actuator forces, N).
     topic_prefix : prepended to every channel name (default ``"/"``; e.g. ``"/ns/"``).
     frame_id : JointState header frame id.
-    comfort_fs_hz : step rate (Hz); > 0 (and an ``accel_cg`` output) serves ``/comfort``.
+    comfort_fs_hz : step rate (Hz); > 0 (and an ``accel_cg`` output) serves ``/comfort``,
+        unless the meter is disabled at that rate (Wk needs >= 413 Hz).
     comfort_rate_hz : ``/comfort`` publish rate in sim time (Hz).
     message_backlog_size : per-client queue of outgoing messages (SDK), see the module doc.
     time_every : rows of :meth:`write` between two time broadcasts.
@@ -209,8 +211,12 @@ class FoxgloveLive:
         self._comfort_next = -math.inf
         if comfort_fs_hz > 0 and "accel_cg" in index:
             from ..solver.comfort import RunningComfort
-            self._comfort = RunningComfort(float(comfort_fs_hz), "Wk")
-            self._i_acc = index["accel_cg"]
+            with warnings.catch_warnings():       # a disabled meter warns; it is left out here
+                warnings.simplefilter("ignore", RuntimeWarning)
+                meter = RunningComfort(float(comfort_fs_hz), "Wk")
+            if getattr(meter, "enabled", True):
+                self._comfort = meter
+                self._i_acc = index["accel_cg"]
 
         #: channel name (without prefix) -> ROS 2 type, in the order they are advertised
         self.topics: dict[str, str] = {"road/front": _F64, "road/rear": _F64, "bounce": _F64,

@@ -67,6 +67,7 @@ import math
 import os
 import re
 import sys
+import warnings
 from typing import Any, Sequence
 from urllib.parse import urlparse
 
@@ -126,7 +127,8 @@ class RerunStreamer:
         0.1 s for a live viewer); :meth:`flush` and :meth:`close` send the rest.
     n_inputs : length of the input row ``u``: 2 (road front, rear) or 4 (+ actuator forces).
     comfort_fs_hz : step rate (Hz) of the run; > 0 (and an ``accel_cg`` output) also logs the
-        running ISO 2631-1 Wk ``a_w``, ``MTVV``, ``VDV`` of accel_cg every step. 0 = off.
+        running ISO 2631-1 Wk ``a_w``, ``MTVV``, ``VDV`` of accel_cg every step. 0 = off; also
+        off when the meter is disabled at that rate (Wk needs >= 413 Hz: no false values).
     server_memory_limit : ``serve``: memory the gRPC server keeps for viewers that connect
         later (rerun size string); beyond it the OLDEST data is dropped from that buffer (a
         connected viewer has already received it). A 1 kHz run takes ~0.9 MB/s there, so the
@@ -216,8 +218,12 @@ class RerunStreamer:
         self._comfort: Any = None
         if comfort_fs_hz > 0 and "accel_cg" in index:
             from ..solver.comfort import RunningComfort
-            self._comfort = RunningComfort(float(comfort_fs_hz), "Wk")
-            self._i_acc = index["accel_cg"]
+            with warnings.catch_warnings():       # a disabled meter warns; it is left out here
+                warnings.simplefilter("ignore", RuntimeWarning)
+                meter = RunningComfort(float(comfort_fs_hz), "Wk")
+            if getattr(meter, "enabled", True):
+                self._comfort = meter
+                self._i_acc = index["accel_cg"]
         #: entity -> names of its series, in the order of the scalars of each row
         self.groups: dict[str, tuple[str, ...]] = {
             e: tuple(names[j] for j in ix) for e, ix in self._out_groups}
