@@ -346,3 +346,26 @@ def test_pipe_doorbell_carries_every_row(tmp_path, monkeypatch):
     assert out.error == "" and out.closed_report["consumed"] == n
     got = np.array([m.data for _, _, m in read_messages(tmp_path / "p.mcap", ["bounce"])])
     np.testing.assert_array_equal(got, y[:, names.index("bounce")])
+
+
+def test_foxglove_sink_runs_in_the_child_and_its_open_failure_is_reported(tmp_path):
+    """foxglove: served from the child on a free loopback port (opened, fed, closed without
+    error); a spec the SDK refuses is an open failure of that sink only."""
+    pytest.importorskip("foxglove")
+    from flexride_ros.recording.foxglove_live import foxglove_spec
+    names = output_names()
+    spec = foxglove_spec({"foxglove.mode": "serve", "foxglove.host": "127.0.0.1", "foxglove.port": 0},
+                         names, STATIONS.tolist(), n_inputs=2, rate_hz=1000.0)
+    u, y = synthetic(500, names)
+    out = OutputProcess(len(names), 2, foxglove=spec, record=_record_spec(tmp_path / "f.mcap", names))
+    for k in range(500):
+        out.put(k * 1_000_000, u[k], y[k])
+    out.close()
+    assert out.error == "" and out.sink_errors == {} and out.closed_report["consumed"] == 500
+    bad = dict(spec, mode="nonsense")
+    out = OutputProcess(len(names), 2, foxglove=bad, record=_record_spec(tmp_path / "g.mcap", names))
+    for k in range(10):
+        out.put(k * 1_000_000, u[k], y[k])
+    out.close()
+    assert set(out.sink_errors) == {"foxglove"} and out.error == ""
+    assert len(list(read_messages(tmp_path / "g.mcap", ["bounce"]))) == 10   # the others go on

@@ -37,9 +37,10 @@ Protocol (all of it in this module):
   The child ignores SIGINT / SIGTERM: a Ctrl-C in a terminal reaches the whole process
   group, and the parent decides when recording ends.
 
-Sinks: ``record`` (:class:`~flexride_ros.recording.mcap_recorder.McapRecorder`) and
-``rerun`` (:class:`~flexride_ros.recording.rerun_stream.RerunStreamer`), each given by its
-keyword arguments, and ``comfort`` (a running ISO 2631-1 Wk meter on one output column whose
+Sinks: ``record`` (:class:`~flexride_ros.recording.mcap_recorder.McapRecorder`),
+``rerun`` (:class:`~flexride_ros.recording.rerun_stream.RerunStreamer`) and ``foxglove``
+(:class:`~flexride_ros.recording.foxglove_live.FoxgloveLive`), each given by its keyword
+arguments, and ``comfort`` (a running ISO 2631-1 Wk meter on one output column whose
 latest ``(a_w, MTVV, VDV)`` comes back in the ``stats`` reports; the node publishes it from
 its executor). Nothing here imports ROS.
 """
@@ -167,6 +168,8 @@ class OutputProcess:
     n_inputs : number of model inputs per step (road front, rear[, actuator forces]).
     record : keyword arguments of ``McapRecorder`` (``path`` included), or None.
     rerun : keyword arguments of ``RerunStreamer`` (``mode`` included), or None.
+    foxglove : keyword arguments of :class:`~flexride_ros.recording.foxglove_live.FoxgloveLive`
+        (:func:`~flexride_ros.recording.foxglove_live.foxglove_spec`), or None.
     comfort : ``{"fs_hz": rate, "index": column of y}``: the child also runs an ISO 2631-1
         Wk :class:`~flexride_ros.solver.comfort.RunningComfort` on that output, read with
         :meth:`comfort`; or None.
@@ -192,7 +195,7 @@ class OutputProcess:
     def __init__(self, ny: int, n_inputs: int, *, record: Mapping[str, Any] | None = None,
                  rerun: Mapping[str, Any] | None = None, comfort: Mapping[str, Any] | None = None,
                  capacity: int = 1 << 15, period_s: float = 0.05, publish_rows: int = 64,
-                 publish_period_s: float = 0.002) -> None:
+                 publish_period_s: float = 0.002, foxglove: Mapping[str, Any] | None = None) -> None:
         self._cap, self._m, self._ny = int(capacity), int(n_inputs), int(ny)
         self._publish_rows = max(1, min(int(publish_rows), self._cap // 4))
         self._publish_period_ns = max(0, int(publish_period_s * 1e9))
@@ -202,7 +205,7 @@ class OutputProcess:
         try:
             self._bell = Doorbell()
             self._mm = mmap.mmap(self._fd, size)
-            self._start(record, rerun, comfort, period_s)
+            self._start(record, rerun, comfort, period_s, foxglove)
         except BaseException:
             self._abandon()
             raise
@@ -231,7 +234,8 @@ class OutputProcess:
         os.close(self._fd)
 
     def _start(self, record: Mapping[str, Any] | None, rerun: Mapping[str, Any] | None,
-               comfort: Mapping[str, Any] | None, period_s: float) -> None:
+               comfort: Mapping[str, Any] | None, period_s: float,
+               foxglove: Mapping[str, Any] | None = None) -> None:
         self._hdr, self._t, self._u, self._y = _views(self._mm, self._cap, self._m, self._ny)
         for a in (self._t, self._u, self._y):   # fault every page in now: a flat RSS from the
             a.fill(0)                           # start, no page faults on the stepping thread
@@ -247,13 +251,14 @@ class OutputProcess:
         self._last_comfort: tuple[float, float, float] | None = None
         self._stopped = False       # overflow or child death: put() writes no more
         self._closing = False
-        self._sinks = [name for name, spec in (("record", record), ("rerun", rerun), ("comfort", comfort))
-                       if spec]
+        self._sinks = [name for name, spec in (("record", record), ("rerun", rerun), ("comfort", comfort),
+                                               ("foxglove", foxglove)) if spec]
         assert self._bell is not None
         spec = {"fd": self._fd, "doorbell": list(self._bell.fds), "capacity": self._cap,
                 "n_inputs": self._m, "ny": self._ny, "period_s": float(period_s),
                 "record": dict(record) if record else None,
-                "rerun": dict(rerun) if rerun else None, "comfort": dict(comfort) if comfort else None}
+                "rerun": dict(rerun) if rerun else None, "comfort": dict(comfort) if comfort else None,
+                "foxglove": dict(foxglove) if foxglove else None}
         r_fd, w_fd = os.pipe()
         self._reports = os.fdopen(r_fd, "rb")
         spec["report_fd"] = w_fd
@@ -521,8 +526,11 @@ def child_main() -> int:
     mm = mmap.mmap(int(spec["fd"]), size)
     hdr, t, u, y = _views(mm, cap, m, ny)
     _ = int(t.sum()) + float(u.sum()) + float(y.sum())   # map every page now (flat RSS)
-    sinks, closers = open_sinks(spec.get("record"), spec.get("rerun"),
-                                lambda name, msg: report(event="open_failed", name=name, message=msg))
+    open_failed = lambda name, msg: report(event="open_failed", name=name, message=msg)  # noqa: E731
+    sinks, closers = open_sinks(spec.get("record"), spec.get("rerun"), open_failed)
+    if spec.get("foxglove"):
+        from .foxglove_live import open_foxglove
+        open_foxglove(spec["foxglove"], sinks, closers, open_failed)
     errors: dict[str, str] = {}
 
     def failed(name: str, msg: str) -> None:
