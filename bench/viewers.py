@@ -93,13 +93,13 @@ def baseline_streamer():
                              cwd=REPO, capture_output=True, check=True, text=True).stdout
     except (OSError, subprocess.CalledProcessError):
         return None
-    d = tempfile.mkdtemp()
-    f = Path(d) / "rerun_stream_baseline.py"
-    f.write_text(src)
-    # named inside the package so that its relative import (.mcap_recorder) resolves
-    spec = importlib.util.spec_from_file_location("flexride_ros.recording._rerun_stream_baseline", f)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    with tempfile.TemporaryDirectory() as d:
+        f = Path(d) / "rerun_stream_baseline.py"
+        f.write_text(src)
+        # named inside the package so that its relative import (.mcap_recorder) resolves
+        spec = importlib.util.spec_from_file_location("flexride_ros.recording._rerun_stream_baseline", f)
+        mod = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(mod)
     return mod.RerunStreamer
 
 
@@ -198,14 +198,18 @@ def main(argv=None) -> int:
         return compare(*a.compare)
     if a.serve_memory:
         return serve_memory(a.serve_memory, a.seconds)
+    model, dm, t_ns, u, y = run_data(a.seconds)
+    Old = baseline_streamer()
+    with tempfile.TemporaryDirectory() as tmp:
+        return _bench(a, model, dm, t_ns, u, y, Old, tmp)
+
+
+def _bench(a, model, dm, t_ns, u, y, Old, tmp: str) -> int:
     from flexride_ros.recording.foxglove_live import FoxgloveLive
     from flexride_ros.recording.rerun_stream import RerunStreamer
 
-    model, dm, t_ns, u, y = run_data(a.seconds)
     n = len(t_ns)
     kw = dict(output_names=list(dm.output_names), stations_m=model.stations.tolist(), length_m=model.wheelbase)
-    Old = baseline_streamer()
-    tmp = tempfile.mkdtemp()
     rows = [(k, min(k + 50, n)) for k in range(0, n, 50)]
     print(f"{n} steps of {len(dm.output_names)} outputs; CPU us/step (1 kHz: /10 = % of a core)")
     for r in range(a.rounds):
