@@ -252,10 +252,16 @@ def main(argv: Sequence[str] | None = None) -> int:
                     help="also run the machine-floor loops (one pinned empty sleep loop per CPU) "
                          "beside the node and print their figures over its stepping window; they "
                          "perturb the node (see the module docstring)")
+    ap.add_argument("-p", "--param", action="append", default=[], metavar="NAME:=VALUE",
+                    help="extra node parameter, as ros2 run's -p (repeatable), e.g. model.flexible_modes:=2")
     ap.add_argument("--floor", type=float, default=0.0, metavar="S",
                     help="only measure the machine: S s of empty sleep loops, one process pinned to "
                          "each CPU, on the same deadlines (each alone and the earliest of them)")
     a = ap.parse_args(list(sys.argv[1:] if argv is None else argv))
+    bad = [kv for kv in a.param if ":=" not in kv]
+    if bad:
+        print(f"bench-node: -p {bad[0]!r}: expected NAME:=VALUE", file=sys.stderr)
+        return 2
     if a.floor > 0:
         f = cpu_floor(a.rate, a.floor, a.priority)
         for c, on, mx in zip(f["cpus"], f["on_time_pct"], f["max_ms"]):
@@ -286,7 +292,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if a.floor_during:
         during = CpuFloor(a.rate, a.duration + 120.0, a.priority)
     try:
-        code, s = run(["bench-node"], overrides=overrides, progress=not a.quiet)
+        ros_args = ["--ros-args", *[x for kv in a.param for x in ("-p", kv)]] if a.param else []
+        code, s = run(["bench-node", *ros_args], overrides=overrides, progress=not a.quiet)
     finally:
         if during is not None:
             during.stop()
