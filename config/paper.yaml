@@ -13,4 +13,5 @@
       rear: {stiffness: 32000.0, damping: 2480.0}
     model:
       type: flexible
-      flexible_modes: 2      # two bending modes: the paper's "first four modes"
+      # model.basis / model.flexible_modes: the defaults (augmented, 16; docs/convergence.md).
+      # The paper's own model, its "first four modes": basis: analytical, flexible_modes: 2.

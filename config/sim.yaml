@@ -16,9 +16,9 @@ flexride_sim:
       rear: {stiffness: 32000.0, damping: 2480.0}
     model:
       type: flexible
-      flexible_modes: 2        # two bending modes: the paper's "first four modes"
+      flexible_modes: 16       # within the issue-14 tolerances (docs/convergence.md); the paper kept 2
       structural_damping: 0.0  # modal damping ratio of the bending modes (dynamic)
-      basis: analytical
+      basis: augmented
     output:
       stations: [0.0, 0.425, 0.85, 1.275, 1.7, 2.125, 2.55, 2.975, 3.4, 3.825, 4.25]  # m from the front
       seats: [1.5, 2.8]        # m from the front: body_acceleration = [cg, seat_0, seat_1]

@@ -99,10 +99,11 @@ def test_free_modes_match_independent_fem():
 
 
 def test_uniform_beam_fem_basis_agrees_with_analytical():
-    base = params_from_mapping({"model.flexible_modes": 4})
+    base = params_from_mapping({"model.flexible_modes": 4, "model.basis": "analytical"})
     v = base.vehicle
     uni = {"chassis.segment_ends": [v.length], "chassis.segment_bending_stiffness": [v.bending_stiffness],
-           "chassis.segment_mass_per_length": [v.mass_per_length], "model.flexible_modes": 4}
+           "chassis.segment_mass_per_length": [v.mass_per_length], "model.flexible_modes": 4,
+           "model.basis": "analytical"}
     exact = natural_frequencies(v, base.suspension, 6)
     # free modes of the FEM model vs the characteristic determinant
     w, _ = chassis_free_modes(chassis_fem(params_from_mapping(uni)), 6)
@@ -179,7 +180,8 @@ def test_modal_time_response_converges_to_full_fem():
     names = ["bounce", "pitch", "deflection_0", "deflection_1", "deflection_2"]
     errs = []
     for n in (1, 2, 4, 8):
-        p = params_from_mapping({**CAR, "model.flexible_modes": n, "output.stations": stations})
+        p = params_from_mapping({**CAR, "model.flexible_modes": n, "model.basis": "analytical",   # plain basis
+                                 "output.stations": stations})
         model = build_model(p)
         res = simulate_batch(discretize(model.system, model.outputs, t[1] - t[0]), u)
         errs.append([rel_l2(res[k], ref[:, i]) for i, k in enumerate(names)])

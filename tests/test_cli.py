@@ -118,7 +118,9 @@ def test_ss_export_json_and_npz(tmp_path):
     flexride("ss", "--preset", "paper", "--out", tmp_path / "m.json")
     flexride("ss", "--preset", "paper", "--model", "rigid", "--out", tmp_path / "r.npz")
     ss = load_state_space(tmp_path / "m.json")
-    assert np.asarray(ss["A"]).shape == (8, 8) and ss["input_names"] == ["front", "rear"]
+    from flexride_ros.solver import build_model, load_preset
+    nz = 2 * build_model(load_preset("paper")).system.n_dof          # [q, q'] of the preset's model
+    assert np.asarray(ss["A"]).shape == (nz, nz) and ss["input_names"] == ["front", "rear"]
     # the poles of A are those of the second-order model: |lambda| of the undamped pair ~ omega_n
     poles = scipy.linalg.eigvals(np.asarray(ss["A"]))
     assert np.all(poles.real < 0)
@@ -137,8 +139,9 @@ def test_simulate_actuator_model_runs_passive(tmp_path):
     flexride("simulate", "--params", p, "--road", tmp_path / "road.npz", "--out", tmp_path / "a.npz")
     flexride("simulate", "--road", tmp_path / "road.npz", "--out", tmp_path / "b.npz")
     a, b = np.load(tmp_path / "a.npz"), np.load(tmp_path / "b.npz")
-    # same physics; only the rounding of the larger expm differs
-    np.testing.assert_allclose(a["bounce"], b["bounce"], rtol=0, atol=1e-10 * np.max(np.abs(b["bounce"])))
+    # same physics; only the rounding of the larger expm differs (the default's stiffest retained
+    # mode, ~15 kHz, has w dt ~ 100 at 1 ms: rounding ~2e-8 of the peak, 1e-13 with 2 modes)
+    np.testing.assert_allclose(a["bounce"], b["bounce"], rtol=0, atol=1e-7 * np.max(np.abs(b["bounce"])))
 
 
 def test_simulate_road_chunks_join_exactly():

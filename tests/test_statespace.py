@@ -25,9 +25,14 @@ def lsim_exported(ss, t, u, z0=None):
     return y + du @ ss["E"].T
 
 
+# 2 analytical modes: with the 16-mode default (modes to ~15 kHz, w dt ~ 100) lsim's own expm
+# agrees with the batch only to ~1e-5, which would hide an export error of that size.
+_SMALL = {"model.basis": "analytical", "model.flexible_modes": 2}
+
+
 @pytest.mark.parametrize("mapping", [
-    {},
-    {**WHEELS, "actuators.enabled": True, "output.seats": [1.0, 3.0], "model.structural_damping": 0.02},
+    _SMALL,
+    {**_SMALL, **WHEELS, "actuators.enabled": True, "output.seats": [1.0, 3.0], "model.structural_damping": 0.02},
     {"model.type": "rigid", "wheels.front.mass": 40.0, "wheels.front.tyre_stiffness": 2e5, "actuators.enabled": True},
 ])
 def test_lsim_of_export_equals_simulate_batch(mapping, tmp_path):

@@ -267,7 +267,9 @@ def test_batch_bad_input_raises():
 def test_ride_model_batch_equals_stepper(modes):
     model = pytest.importorskip("flexride_ros.solver.model")
     from flexride_ros.solver.params import ModelOptions, RideParams
-    rm = model.build_model(RideParams(model=ModelOptions(flexible_modes=modes)))
+    # the analytical basis: the models this 1e-10 agreement was set for (the augmented default's
+    # modes up to ~15 kHz make the modal decomposition's rounding ~3e-9)
+    rm = model.build_model(RideParams(model=ModelOptions(flexible_modes=modes, basis="analytical")))
     dm = discretize(rm.system, rm.outputs, 1e-3)
     # 50 mm x 0.5 m half-sine bump at 10 m/s, rear delayed by wheelbase / speed.
     t = np.arange(800) * 1e-3

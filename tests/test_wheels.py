@@ -107,7 +107,7 @@ def test_defaults_unchanged_without_keys():
     zero = build_model(params_from_mapping({k: 0.0 for k in WHEELS} | {"actuators.enabled": False}))
     for a in ("M", "C", "K", "K_in", "C_in"):
         assert np.array_equal(getattr(base.system, a), getattr(zero.system, a))
-    assert base.system.dof_names == ("y", "theta", "eta_1", "eta_2")
+    assert base.system.dof_names == ("y", "theta") + tuple(f"eta_{i + 1}" for i in range(base.basis.n))
     assert base.system.input_names == ("front", "rear")
     assert zero.outputs.names == base.outputs.names and base.outputs.names[-1] == "susp_force_rear"
     assert not any(n.startswith(("wheel", "tyre")) for n in base.outputs.names)
