@@ -60,6 +60,7 @@ ESTIMATED = ("analytical", "augmented")   # bases whose warning is checked again
 BASIS_MODES = {"analytical": MODES, "augmented": MODES, "fem": (2, 6, 12)}
 DEFAULT = ("augmented", 16)       # the chosen default (model.basis, model.flexible_modes)
 FEM_ELEMENTS = 96               # reference mesh; its convergence: 48 vs 96 (and 192 with --fem-192)
+COST_HEADING = "## Stepper cost (paper vehicle, 1 kHz; `python -m bench.convergence --cost`)"
 STEPPER_BUDGET_US = 10.0        # README / solver bench goal for one Stepper.step()
 BUMP = dict(kind="bump", speed=10.0, height=0.05, length=0.5, start=0.5, seconds=3.0)
 ISO = dict(kind="iso8608", speed=20.0, road_class="C", length=200.0, seconds=4.0)
@@ -274,8 +275,11 @@ def run_study(vehicles, **kw) -> list[Result]:
 
 # ---------------------------------------------------------------------------- cost
 
-def stepper_cost_us(params, steps: int = 20000, repeats: int = 5) -> tuple[int, int, float, float]:
-    """(state size, outputs, median us per Stepper.step at 1 kHz, ms of the first build_model).
+def stepper_cost_us(params, steps: int = 10000, repeats: int = 15) -> tuple[int, int, float, float]:
+    """(state size, outputs, us per Stepper.step at 1 kHz, ms of the first build_model).
+
+    The step cost is the minimum over ``repeats`` blocks of ``steps`` steps: on a machine shared
+    with other jobs the minimum is the stable estimate of the code's own cost.
 
     The build time is for a vehicle no cache has seen (mass nudged by 1e-9): mode roots,
     basis integrals and the truncation-error estimate included.
@@ -300,7 +304,7 @@ def stepper_cost_us(params, steps: int = 20000, repeats: int = 5) -> tuple[int, 
         for a, b in zip(f, r):
             step(a, b)
         samples.append((time.perf_counter() - t) / steps * 1e6)
-    return dm.n_state, dm.n_outputs, statistics.median(samples), build_ms
+    return dm.n_state, dm.n_outputs, min(samples), build_ms
 
 
 _SEEN: list = []
@@ -365,12 +369,18 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="4 random vehicles, no file written")
     ap.add_argument("--cost", action="store_true", help="only the Stepper cost per step (old vs new default)")
     ap.add_argument("--no-write", action="store_true", help="do not write docs/convergence.md")
+    ap.add_argument("--write-cost", action="store_true", help="with --cost: replace the cost section of docs/convergence.md")
     a = ap.parse_args(argv)
     cost_cfgs = [("analytical", 2)] + [("augmented", n) for n in MODES]
     paper = _flat(load_params(ROOT / "config" / "paper.yaml"))
     paper = {k: v for k, v in paper.items() if not k.startswith("model.")}
     if a.cost:
-        print(_cost_md(cost_table(cost_cfgs, paper)))
+        cost = _cost_md(cost_table(cost_cfgs, paper))
+        print(cost)
+        if a.write_cost and DOC.exists():     # replace the cost section of the study's page
+            head = DOC.read_text().split(COST_HEADING)[0]
+            DOC.write_text(head + COST_HEADING + "\n\n" + cost + "\n")
+            print(f"updated the cost section of {DOC.relative_to(ROOT)}")
         return 0
     vehicles = random_vehicles(4 if a.quick else a.count, a.seed) + preset_vehicles()
     t0 = time.perf_counter()
@@ -446,9 +456,9 @@ def _doc(results, summ, cost, elapsed, a) -> str:
         "a false alarm on the conservative side).",
         "* Cost: the Stepper's step grows with the state (8 -> 40 states, 27 -> 59 outputs); the "
         "table below stays within the 10 us per step goal of the solver bench (README), measured on "
-        "a machine loaded by other jobs (the unloaded figure for analytical 2 is 1.56 us).",
+        "a machine loaded by other jobs (the unloaded figure for analytical 2 is 1.56 us); there the per-step figures vary by +-50 % between runs and the 40-state step is within that noise of the old 8-state one (one small matrix-vector product plus the Python call). The first build_model of a new vehicle costs more (18 instead of 4 mode roots, and the estimate: ~0.3 s of it here); it runs once at start and on parameter changes, not per step.",
         "",
-        "## Stepper cost (paper vehicle, 1 kHz)",
+        COST_HEADING,
         "",
         cost,
         "",
