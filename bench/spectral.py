@@ -12,6 +12,9 @@ vehicle with wheels) on ISO 8608 class C at several speeds, two ways, in this pr
   statistical standard error for that duration (from the PSD, as in tests/test_spectral.py) is
   printed, with the observed deviation from the spectral value.
 
+``--accuracy``: instead, the grid + trapezoid mean square against ``scipy.integrate.quad``
+(epsrel 1e-10) of the same integrand, per vehicle, speed and output, and the built-in estimate.
+
 Prints cases per CPU second of each (``time.process_time``: this machine is shared, CPU time
 does not count the time other processes hold the cores) and the ratio, measured in the same run.
 """
@@ -39,8 +42,11 @@ def main(argv=None) -> int:
     ap.add_argument("--seconds", type=float, default=200.0, help="time-domain road duration per case (s)")
     ap.add_argument("--rate", type=float, default=2000.0, help="time-domain rate (Hz, default 2000)")
     ap.add_argument("--repeat", type=int, default=20, help="spectral repetitions per speed")
+    ap.add_argument("--accuracy", action="store_true", help="discretization error against quad instead")
     args = ap.parse_args(argv)
     warnings.simplefilter("ignore", RuntimeWarning)
+    if args.accuracy:
+        return accuracy()
     speeds = (10.0, 20.0, 30.0)
     vehicles = {"paper": load_preset("paper"), "wheels": params_from_mapping(WHEELS)}
     print(f"a_w (Wk, accel_cg) on ISO 8608 C; time domain: {args.seconds:g} s + 20 s warm-up at {args.rate:g} Hz")
@@ -81,6 +87,33 @@ def main(argv=None) -> int:
           f"({1 / time_rate:.2f} s/case)")
     print(f"ratio spectral / time-domain cases per second: {spec_rate / time_rate:.0f}x "
           f"(with build_model: {len(vehicles) * len(speeds) / t_spec_build / time_rate:.0f}x)")
+    return 0
+
+
+def accuracy() -> int:
+    from flexride_ros.solver import build_model, frf, iso8608_psd, load_preset, params_from_mapping
+    from flexride_ros.solver.spectral import model_poles, spectral_response
+
+    vehicles = {"paper": load_preset("paper"), "wheels": params_from_mapping(WHEELS)}
+    names = ("bounce", "pitch", "accel_cg", "susp_defl_front", "deflection_mid")
+    print(f"{'vehicle':<8} {'V':>4} {'nf':>5}  max |ms/quad - 1| over {', '.join(names)}   built-in estimate (max)")
+    for label, params in vehicles.items():
+        model = build_model(params)
+        for V in (5.0, 8.0, 20.0, 40.0):
+            res = spectral_response(model, "C", V)
+            lo, hi = res.band_hz
+            pts = sorted({p.imag / (2 * np.pi) for p in model_poles(model) if lo < p.imag / (2 * np.pi) < hi})
+            worst = 0.0
+            for name in names:
+                j = model.outputs.names.index(name)
+
+                def g(f):
+                    H = frf(model, [2 * np.pi * f], input="both", wheelbase_m=model.wheelbase, speed_mps=V).H[0, j]
+                    return abs(H) ** 2 * float(iso8608_psd(f / V, "C")) / V
+                q, _ = scipy.integrate.quad(g, lo, hi, points=pts or None, limit=4000, epsabs=0.0, epsrel=1e-10)
+                worst = max(worst, abs(res.rms[name] ** 2 / q - 1))
+            est = max(res.rel_error[n] for n in names)
+            print(f"{label:<8} {V:>4g} {res.freq_hz.size:>5}  {worst:.2e}   {est:.2e}")
     return 0
 
 

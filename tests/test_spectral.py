@@ -70,6 +70,31 @@ def model(request):
     return MODELS[request.param]()
 
 
+#: Time-domain checks run at 2-4 kHz; a model's bending modes must then lie well below Nyquist, or
+#: the road's sample-to-sample kinks excite modes above it whose sampled accelerations alias into
+#: the Wk band (the 16-mode default: a_w +28 % at 4 kHz, -0.2 % at 8 kHz). 4 bending modes: <= 0.4 kHz.
+TD_MODES = 4
+
+
+def _with_modes(params, n):
+    from dataclasses import replace
+
+    from flexride_ros.solver.params import params_to_flat
+    return params_from_mapping({**params_to_flat(replace(params, model=replace(params.model, flexible_modes=n)))})
+
+
+@pytest.fixture(scope="module", params=list(MODELS))
+def td_model(request):
+    params = {"paper": lambda: load_preset("paper"), "wheels": lambda: params_from_mapping(WHEELS),
+              "asymmetric": random_asymmetric_params}[request.param]()
+    m = build_model(_with_modes(params, TD_MODES))
+    f_max = max(p.imag for p in np.linalg.eigvals(np.block([
+        [np.zeros((m.system.n_dof,) * 2), np.eye(m.system.n_dof)],
+        [-np.linalg.solve(m.system.M, m.system.K), -np.linalg.solve(m.system.M, m.system.C)]]))) / (2 * np.pi)
+    assert f_max < 1000.0, f_max          # below the 2 kHz runs' Nyquist
+    return m
+
+
 def _psd_point(model, name, V, road_class="C"):
     j = model.outputs.names.index(name)
 
@@ -156,7 +181,8 @@ def _simulate_road(model, V, rate, length, seed, t_start, n):
 FULL_PERIOD_OUTPUTS = ("bounce", "pitch", "susp_defl_front", "susp_defl_rear", "deflection_mid")
 
 
-def test_full_period_time_domain_equals_harmonic_sum_and_spectral(model):
+def test_full_period_time_domain_equals_harmonic_sum_and_spectral(td_model):
+    model = td_model
     V, rate, length = 20.0, 4000.0, 2000.0
     period = int(round(length / V * rate))
     warm = int(30 * rate)
@@ -228,7 +254,8 @@ def _seeded_check(model, names, n_seeds, T, rate=2000.0, length=10_000.0):
         assert sd < 1.8 * se_one, (name, sd, se_one)
 
 
-def test_seeded_roads_statistical_agreement(model):
+def test_seeded_roads_statistical_agreement(td_model):
+    model = td_model
     """Broad-band outputs and a_w: 8 seeds x 100 s (relative standard error of the mean <= 0.6 %)."""
     names = ["a_w", "deflection_mid"] + [
         n_ for n_ in model.outputs.names if n_.startswith("tyre_load")]
@@ -236,7 +263,8 @@ def test_seeded_roads_statistical_agreement(model):
 
 
 @pytest.mark.slow
-def test_seeded_roads_statistical_agreement_bounce_pitch(model):
+def test_seeded_roads_statistical_agreement_bounce_pitch(td_model):
+    model = td_model
     """Narrow-band outputs (bounce: about 7 % standard error per 100 s): 16 seeds x 400 s."""
     _seeded_check(model, ["bounce", "pitch", "susp_defl_front", "susp_defl_rear"], n_seeds=16, T=400.0,
                   length=40_000.0)
@@ -248,7 +276,7 @@ def _flexride(*args):
     import subprocess
     import sys
 
-    return subprocess.run([sys.executable, "-m", "flexride_ros.cli", *map(str, args)], capture_output=True,
+    return subprocess.run([sys.executable, "-W", "ignore::RuntimeWarning", "-m", "flexride_ros.cli", *map(str, args)], capture_output=True,
                           text=True, timeout=120)
 
 

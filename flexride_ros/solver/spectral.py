@@ -22,14 +22,18 @@ no power outside it); the ISO 2631-1 weighted value is
 
 Numerics
 --------
-Frequency grid: ``n_freq`` log-spaced points over the band plus, for every lightly damped
-pole ``lambda = -sigma + j w_d`` of the model with ``w_d / 2 pi`` in the band,
-``points_per_mode`` points ``f = f_d + b tan(theta)`` (``b = sigma / 2 pi``, the half-power
-half width; theta uniform in (-pi/2, pi/2)), which makes a resonance's Lorentzian flat in
-theta. Integration: trapezoid in f. Discretization error: ``SpectralResult.rel_error``
-holds, per output, the relative change of the mean square when every other grid point is
-dropped (trapezoid error ~ h^2, so the error of the full grid is about a third of that);
-with the defaults it is below 1e-4 for the presets (tested against ``scipy.integrate.quad``).
+Frequency grid (:func:`frequency_grid`): ``n_freq`` log-spaced points over the band; a uniform
+grid with ``points_per_delay_period`` (25) points per period ``1 / tau`` of the wheelbase
+interference ``|H_f + H_r e^{-j w tau}|^2`` (``n_max * wheelbase`` periods over the band,
+whatever the speed: ~1100 points for the paper car); and, for every damped pole
+``lambda = -sigma + j w_d`` with ``w_d / 2 pi`` in the band, ``points_per_mode`` points
+``f = f_d + b tan(theta)`` (``b = sigma / 2 pi``, the half-power half width; theta uniform in
+(-pi/2, pi/2)), which makes a resonance's Lorentzian flat in theta. Integration: trapezoid in f.
+Discretization error: ``SpectralResult.rel_error`` holds, per output, the relative change of
+the mean square on the coarse sub-grid (every other point of each part): an indication of
+the order of the error, not a bound. Against ``scipy.integrate.quad`` (epsrel 1e-10) the
+mean squares agree to <= 2.4e-4 (RMS 1.2e-4) for the presets, with wheels and a random asymmetric
+vehicle at 5-40 m/s (tests/test_spectral.py; ``python -m bench.spectral --accuracy``).
 """
 from __future__ import annotations
 
@@ -46,7 +50,8 @@ from .comfort import weighting_names, weighting_response
 from .model import RideModel
 from .road import ISO8608_GD0, iso8608_psd
 
-__all__ = ["SpectralResult", "spectral_response", "spectral_table", "frequency_grid", "WEIGHTED_OUTPUT"]
+__all__ = ["SpectralResult", "spectral_response", "spectral_table", "frequency_grid", "model_poles",
+           "WEIGHTED_OUTPUT"]
 
 #: Output each ISO 2631-1 weighting applies to (We: rotational, the body pitch acceleration).
 WEIGHTED_OUTPUT = {"Wk": "accel_cg", "Wd": "accel_cg", "Wf": "accel_cg", "We": "pitch_acceleration"}
@@ -140,7 +145,7 @@ def _weighting(weighting) -> str:
 # ---------------------------------------------------------------------------- grid
 
 
-def _poles(model: RideModel) -> np.ndarray:
+def model_poles(model: RideModel) -> np.ndarray:
     """Eigenvalues (rad/s) of ``[[0, I], [-M^-1 K, -M^-1 C]]``."""
     sysm = model.system
     n = sysm.n_dof
@@ -174,7 +179,7 @@ def frequency_grid(model: RideModel, f_lo_hz: float, f_hi_hz: float, n_freq: int
         n_lin = int(math.ceil((f_hi_hz - f_lo_hz) * delay_s * points_per_delay_period)) + 1
         parts.append(np.linspace(f_lo_hz, f_hi_hz, max(n_lin, 3) | 1))
     theta = np.linspace(-0.5 * np.pi, 0.5 * np.pi, int(points_per_mode) + 2)[1:-1]
-    for lam in _poles(model):
+    for lam in model_poles(model):
         if lam.imag <= 0.0:
             continue
         f_d, b = lam.imag / (2 * np.pi), abs(lam.real) / (2 * np.pi)
