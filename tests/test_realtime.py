@@ -59,8 +59,8 @@ def test_stepping_cpus():
 
 
 def test_lock_memory_refuses_a_finite_memlock_limit_up_front():
-    """With a finite RLIMIT_MEMLOCK (not root) it refuses without calling mlockall; run in a
-    child process so that this one's memory stays as it is."""
+    """With a finite RLIMIT_MEMLOCK (not root) it refuses without calling mlockall; as root it
+    locks (VmLck > 0).  Run in a child process so that this one's memory stays as it is."""
     code = ("import resource, os\n"
             "resource.setrlimit(resource.RLIMIT_MEMLOCK, (65536, resource.getrlimit(resource.RLIMIT_MEMLOCK)[1]))\n"
             "from flexride_ros.runtime.realtime import lock_memory, status_kb\n"
@@ -72,6 +72,8 @@ def test_lock_memory_refuses_a_finite_memlock_limit_up_front():
     if root == "False":
         assert "RLIMIT_MEMLOCK is 64 KiB, not unlimited" in res.stdout
         assert float(rest[-1]) == 0.0                   # nothing locked
+    else:                                               # root may lock beyond the limit: it does
+        assert rest[0] == "None" and float(rest[-1]) > 0.0, res.stdout
 
 
 def test_status_kb_reads_proc_status():
