@@ -222,7 +222,8 @@ def _rel_rms(y: np.ndarray, ref: np.ndarray) -> float:
 
 
 def dropped_e(duration_s: float = 10.0, speed_mps: float = 20.0, road_class: str = "C", seed: int = 1) -> str:
-    """The design decision behind the velocity-input state space, two measurements (paper preset):
+    """The design decision behind the velocity-input state space, two measurements (the paper
+    vehicle, 2 analytical bending modes):
 
     1. ISO 8608 road at 1 kHz: relative RMS error of ``accel_cg`` and ``susp_force_front`` when
        the shifted form's ``(A, B, C, D)`` is used alone (``E u'`` dropped, what
@@ -234,7 +235,11 @@ def dropped_e(duration_s: float = 10.0, speed_mps: float = 20.0, road_class: str
     from flexride_ros.solver.road import Iso8608Profile, SpatialSource
     from flexride_ros.solver.statespace import state_space
 
-    model = build_model(load_preset("paper"))
+    import dataclasses
+
+    # pinned: the paper vehicle with 2 analytical bending modes (the default model before issue 14)
+    model = build_model(dataclasses.replace(load_preset("paper"),
+                                            model=ModelOptions(flexible_modes=2, basis="analytical")))
     ss = state_space(model)
     drop = scipy.signal.StateSpace(ss.A, ss.B, ss.C, ss.D)
     names = ("accel_cg", "susp_force_front")
