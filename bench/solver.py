@@ -64,9 +64,10 @@ class BenchRow:
 
 
 def ride_discrete_model(modes: int, dt: float = DT) -> tuple[DiscreteModel, float, str]:
-    """Discrete ride model with ``modes`` bending modes (``build_model(RideParams(...))``, the
-    paper vehicle); returns (dm, wheelbase, source)."""
-    rm = build_model(RideParams(model=ModelOptions(flexible_modes=modes)))
+    """Discrete ride model with ``modes`` analytical bending modes (``build_model(RideParams(...))``,
+    the paper vehicle; the basis pinned so that the figures stay comparable across default
+    changes); returns (dm, wheelbase, source)."""
+    rm = build_model(RideParams(model=ModelOptions(flexible_modes=modes, basis="analytical")))
     return rm.discretize(dt), float(rm.wheelbase), "build_model(RideParams)"
 
 
