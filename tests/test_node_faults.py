@@ -362,6 +362,13 @@ def test_actuator_step_force_matches_batch_and_times_out(tmp_path):
     assert np.ptp(got[:, 0]) > 1e-3
 
 
+#: the paper vehicle's 2 analytical bending modes (4 DOF): the node's stepper and the batch
+#: solver agree on accel_cg to ~2e-13 relative there (bump road, 10 s); with the 16-mode
+#: augmented default the stiff modes leave ~4e-6 relative (rounding), too coarse for the 1e-9
+#: comparison below
+PAPER_MODES = {"model.flexible_modes": 2, "model.basis": "analytical"}
+
+
 @pytest.mark.ros
 def test_comfort_snapshots_equal_the_offline_meter(tmp_path):
     """``comfort`` (2 Hz): snapshots of the running Wk metrics of accel_cg from step 0, metered
@@ -375,7 +382,7 @@ def test_comfort_snapshots_equal_the_offline_meter(tmp_path):
     dom = domain_id()
     proc = NodeProcess("flexride_ros.ros.sim_node", {
         "road.source": "bump", "road.speed": 10.0, "road.bump.start": 40.0, "duration": 10.0,
-        "rate_hz": 1000, "record.path": str(path), "comfort.rate_hz": 2.0}, dom)
+        "rate_hz": 1000, "record.path": str(path), "comfort.rate_hz": 2.0, **PAPER_MODES}, dom)
     client = TestClient(dom)
     comfort = client.watch(Float64MultiArray, "comfort", convert=lambda m: (
         m.layout.dim[0].label, tuple(m.data)))
@@ -388,7 +395,7 @@ def test_comfort_snapshots_equal_the_offline_meter(tmp_path):
     for topic, t, m in read_messages(path, ["road/front", "road/rear"]):
         msgs.setdefault(topic, []).append(m.data)
     u = np.c_[msgs["road/front"], msgs["road/rear"]]
-    dm, _ = _model(rate=1000)
+    dm, _ = _model(PAPER_MODES, rate=1000)
     acc = simulate_batch(dm, u).outputs[:, dm.index("accel_cg")]
     rc_, ref = RunningComfort(1000, "Wk"), []
     for a in acc:
