@@ -18,49 +18,10 @@ from flexride_ros.solver.discrete import DiscreteModel, discretize
 from flexride_ros.solver.stepper import Stepper
 from flexride_ros.solver.system import OutputMap, SecondOrderSystem
 
+from conftest import random_system, two_mass_system  # noqa: E402
+
 
 # ---- test systems -------------------------------------------------------------------------
-
-def random_system(seed: int, n: int = 3, m: int = 2, ny: int = 7):
-    """Random stable system: SPD M and K, PSD C (possibly rank deficient), random outputs."""
-    rng = np.random.default_rng(seed)
-    X = rng.normal(size=(n, n))
-    M = X @ X.T + n * np.eye(n)
-    X = rng.normal(size=(n, n))
-    K = (X @ X.T + n * np.eye(n)) * 50.0
-    X = rng.normal(size=(n, n - 1))           # rank n-1: one undamped direction is allowed
-    C = X @ X.T * 0.3
-    sys_ = SecondOrderSystem(M, C, K, rng.normal(size=(n, m)) * 30.0, rng.normal(size=(n, m)),
-                             tuple(f"q{i}" for i in range(n)), tuple(f"u{j}" for j in range(m)))
-    out = OutputMap(tuple(f"y{i}" for i in range(ny)), rng.normal(size=(ny, n)),
-                    rng.normal(size=(ny, n)), rng.normal(size=(ny, n)), rng.normal(size=(ny, m)),
-                    rng.normal(size=(ny, m)), ("-",) * ny)
-    return sys_, out
-
-
-def two_mass_system(c1: float = 400.0, c2: float = 300.0, c3: float = 250.0):
-    """Two masses in a chain between two moving bases (inputs: base displacements, m).
-
-    base1 --k1,c1-- m1 --k2,c2-- m2 --k3,c3-- base2.  Outputs: displacements, velocities,
-    accelerations and the two base-spring forces on the bodies.
-    """
-    m1, m2 = 250.0, 40.0
-    k1, k2, k3 = 2.0e4, 1.5e5, 3.0e4
-    M = np.diag([m1, m2])
-    K = np.array([[k1 + k2, -k2], [-k2, k2 + k3]])
-    C = np.array([[c1 + c2, -c2], [-c2, c2 + c3]])
-    K_in = np.array([[k1, 0.0], [0.0, k3]])
-    C_in = np.array([[c1, 0.0], [0.0, c3]])
-    sys_ = SecondOrderSystem(M, C, K, K_in, C_in, ("x1", "x2"))
-    I2, Z2 = np.eye(2), np.zeros((2, 2))
-    names = ("x1", "x2", "v1", "v2", "a1", "a2", "f1", "f2")
-    Cq = np.vstack([I2, Z2, Z2, -np.diag([k1, k3])])
-    Cv = np.vstack([Z2, I2, Z2, -np.diag([c1, c3])])
-    Ca = np.vstack([Z2, Z2, I2, Z2])
-    Du = np.vstack([Z2, Z2, Z2, np.diag([k1, k3])])
-    Ddu = np.vstack([Z2, Z2, Z2, np.diag([c1, c3])])
-    out = OutputMap(names, Cq, Cv, Ca, Du, Ddu, ("m", "m", "m/s", "m/s", "m/s^2", "m/s^2", "N", "N"))
-    return sys_, out
 
 
 def ref_matrices(s: SecondOrderSystem):

@@ -24,34 +24,14 @@ from mcap_ros2.decoder import DecoderFactory  # noqa: E402
 from flexride_ros.recording import mcap_recorder as mr  # noqa: E402
 from flexride_ros.recording import McapRecorder, RecordingError, read_messages  # noqa: E402
 
+from conftest import (  # noqa: E402
+    RECORDER_STATIONS as STATIONS,
+    RECORDER_TOPICS as TOPICS,
+    recorder_output_names as output_names,
+    recorder_synthetic as synthetic,
+)
+
 REPO = Path(__file__).resolve().parents[1]
-STATIONS = np.linspace(0.0, 5.0, 11)
-TOPICS = {
-    "road/front": "std_msgs/msg/Float64",
-    "road/rear": "std_msgs/msg/Float64",
-    "bounce": "std_msgs/msg/Float64",
-    "pitch": "std_msgs/msg/Float64",
-    "state": "sensor_msgs/msg/JointState",
-    "deflection": "std_msgs/msg/Float64MultiArray",
-}
-
-
-def output_names(n_eta: int = 2, n_st: int = 11, eta_vel: bool = False) -> list[str]:
-    names = ["bounce", "pitch", "bounce_velocity", "pitch_velocity",
-             "bounce_acceleration", "pitch_acceleration"]
-    names += [f"eta_{i + 1}" for i in range(n_eta)]
-    if eta_vel:
-        names += [f"eta_{i + 1}_velocity" for i in range(n_eta)]
-    names += ["deflection_mid"] + [f"deflection_{i}" for i in range(n_st)] + ["accel_cg"]
-    return names
-
-
-def synthetic(n: int, names: list[str]) -> tuple[np.ndarray, np.ndarray]:
-    """Steps (n, 2) of road inputs (m) and outputs (n, ny) that differ per step and entry."""
-    k = np.arange(n)[:, None]
-    u = np.hstack([1e-3 * np.sin(0.01 * k), 2e-3 * np.cos(0.013 * k)])
-    y = np.sin(0.001 * (k + 1) * (np.arange(len(names))[None, :] + 1.0)) * 1e-2
-    return u, y
 
 
 # -- CDR layouts against mcap_ros2 ------------------------------------------------------

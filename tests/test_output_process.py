@@ -21,7 +21,11 @@ pytest.importorskip("mcap_ros2")
 from flexride_ros.recording import McapRecorder, read_messages  # noqa: E402
 from flexride_ros.recording.output_process import OutputProcess  # noqa: E402
 
-from test_mcap_recorder import STATIONS, output_names, synthetic  # noqa: E402
+from conftest import (  # noqa: E402
+    RECORDER_STATIONS as STATIONS,
+    recorder_output_names as output_names,
+    recorder_synthetic as synthetic,
+)
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -117,7 +121,11 @@ def test_rerun_sink_writes_a_verified_rrd(tmp_path):
 _PARENT = textwrap.dedent("""
     import sys, time, numpy as np
     sys.path.insert(0, {tests!r})
-    from test_mcap_recorder import STATIONS, output_names, synthetic
+    from conftest import (
+        RECORDER_STATIONS as STATIONS,
+        recorder_output_names as output_names,
+        recorder_synthetic as synthetic,
+    )
     from flexride_ros.recording.output_process import OutputProcess
     names = output_names()
     out = OutputProcess(len(names), 2, record={{"path": {path!r}, "output_names": names,
@@ -169,7 +177,11 @@ def test_parent_killed_the_child_still_finishes_the_file(tmp_path, bag):
 _FULL = textwrap.dedent("""
     import json, resource, sys, time, numpy as np
     sys.path.insert(0, {tests!r})
-    from test_mcap_recorder import STATIONS, output_names, synthetic
+    from conftest import (
+        RECORDER_STATIONS as STATIONS,
+        recorder_output_names as output_names,
+        recorder_synthetic as synthetic,
+    )
     from flexride_ros.recording.output_process import OutputProcess
     resource.setrlimit(resource.RLIMIT_FSIZE, (1_000_000, 1_000_000))   # inherited by the child
     names = output_names()

@@ -22,8 +22,7 @@ from flexride_ros.solver.params import ParamsError, params_from_mapping
 from flexride_ros.solver.rigid import rigid_frequencies
 from flexride_ros.solver.stepper import Stepper
 
-WHEELS = {"wheels.front.mass": 45.0, "wheels.front.tyre_stiffness": 2.0e5, "wheels.front.tyre_damping": 150.0,
-          "wheels.rear.mass": 38.0, "wheels.rear.tyre_stiffness": 1.8e5, "wheels.rear.tyre_damping": 120.0}
+from conftest import WHEELS, lsim_second_order, bump_and_random_road, rel_l2  # noqa: E402
 
 
 def P(**kw):
@@ -60,42 +59,6 @@ def fem_with_wheels(params, elements=40):
         K_in[iz, j] = wheel.tyre_stiffness
         C_in[iz, j] = wheel.tyre_damping
     return M, C, K, K_in, C_in, nb
-
-
-def lsim_second_order(M, C, K, K_in, C_in, Cq, Cv, Du, Ddu, t, u):
-    """Outputs y = Cq q + Cv q' + Du u + Ddu u' of M q'' + C q' + K q = K_in u + C_in u'.
-
-    Exact for a piecewise-linear u (lsim's linear interpolation) with the shifted state;
-    Ddu u' uses the left difference of u (the solver's convention)."""
-    n = M.shape[0]
-    Mi = np.linalg.inv(M)
-    A = np.block([[np.zeros((n, n)), np.eye(n)], [-Mi @ K, -Mi @ C]])
-    B0 = np.vstack([np.zeros_like(K_in), Mi @ K_in])
-    B1 = np.vstack([np.zeros_like(C_in), Mi @ C_in])
-    Cz = np.hstack([Cq, Cv])
-    sysc = scipy.signal.StateSpace(A, B0 + A @ B1, Cz, Du + Cz @ B1)
-    _, y, _ = scipy.signal.lsim(sysc, u, t, X0=np.zeros(2 * n))
-    du = np.vstack([np.zeros((1, u.shape[1])), np.diff(u, axis=0) / (t[1] - t[0])])
-    return np.atleast_2d(y.T).T + du @ Ddu.T
-
-
-def bump_and_random_road(L, speed=10.0, dt=1e-3, T=2.5, seed=3):
-    """50 mm x 0.5 m half-sine bump at 1 m plus a smooth random road; rear delayed by L / V (m)."""
-    t = np.arange(0.0, T, dt)
-    rng = np.random.default_rng(seed)
-    xs = np.arange(-10.0, speed * T + 10.0, 0.05)
-    rough = np.convolve(rng.normal(size=xs.size), np.hanning(15) / np.hanning(15).sum(), "same") * 4e-3
-
-    def profile(x):
-        b = np.where((x > 1.0) & (x < 1.5), 0.05 * np.sin(np.pi * (x - 1.0) / 0.5), 0.0)
-        return b + np.interp(x, xs, rough)
-
-    u = np.column_stack([profile(speed * t), profile(speed * t - L)])
-    return t, u - u[0]
-
-
-def rel_l2(a, b):
-    return np.linalg.norm(a - b) / np.linalg.norm(b)
 
 
 # ---------------------------------------------------------------------------
