@@ -234,8 +234,14 @@ NODE_PARAMS: tuple[NodeParam, ...] = (
     NodeParam("rerun.path", "str", "", "Output .rrd for rerun.mode = save.", read_only=True),
     NodeParam("rerun.url", "str", "rerun+http://127.0.0.1:9876/proxy",
               "Viewer URL for rerun.mode = connect.", read_only=True),
-    NodeParam("rerun.rate_hz", "float", 30.0, "Viewer update rate.", "Hz",
+    NodeParam("rerun.rate_hz", "float", 30.0, "Rate of the beam drawing in rerun (every scalar is "
+              "logged every step).", "Hz",
               read_only=True, range=(1.0, 1000.0)),
+    NodeParam("foxglove.mode", "str", "off", "Foxglove live view: off, serve (the topics over the "
+              "Foxglove WebSocket protocol).", read_only=True, choices=("off", "serve")),
+    NodeParam("foxglove.host", "str", "127.0.0.1", "Address the Foxglove server binds.", read_only=True),
+    NodeParam("foxglove.port", "int", 8765, "Port of the Foxglove server (0 = any free port).",
+              read_only=True, range=(0, 65535)),
     NodeParam("marker.exaggeration", "float", 100.0,
               "Scale of the bending deflection in beam_marker (rigid-body motion unscaled). "
               "Dynamic.", range=(0.0, 1e6)),

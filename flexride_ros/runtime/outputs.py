@@ -46,7 +46,8 @@ def rerun_spec(values: Mapping[str, Any], model: Any, dm: Any) -> dict[str, Any]
     path = output_path(values["rerun.path"], "rerun.path") if mode == "save" else values["rerun.path"]
     return dict(mode=mode, path=path, url=values["rerun.url"], rate_hz=float(values["rerun.rate_hz"]),
                 output_names=list(dm.output_names), stations_m=model.stations.tolist(),
-                length_m=model.wheelbase, exaggeration=float(values["marker.exaggeration"]))
+                length_m=model.wheelbase, exaggeration=float(values["marker.exaggeration"]),
+                n_inputs=int(dm.n_inputs), comfort_fs_hz=1.0 / float(dm.dt))
 
 
 class NodeOutputs:
@@ -90,13 +91,20 @@ class NodeOutputs:
                     self.files.append(v["rerun.path"])
             except (OSError, ValueError) as e:
                 self._failed_at_open("rerun", str(e))
+        from ..recording.foxglove_live import foxglove_spec
+        self.foxglove: dict[str, Any] | None = None
+        try:
+            self.foxglove = foxglove_spec(v, dm.output_names, model.stations.tolist(),
+                                          n_inputs=self._n_in, rate_hz=float(rate_hz))
+        except ValueError as e:
+            self._failed_at_open("foxglove", str(e))
         comfort_kw = {"fs_hz": float(rate_hz), "index": self._i_acc} if comfort else None
-        if self.record or self.rerun or comfort_kw:
+        if self.record or self.rerun or comfort_kw or self.foxglove:
             from ..recording.output_process import OutputProcess, open_sinks
             try:
                 # started now: its ~2 s of imports overlap the rest of the node's start
                 self.process = OutputProcess(dm.n_outputs, self._n_in, record=self.record,
-                                             rerun=self.rerun, comfort=comfort_kw)
+                                             rerun=self.rerun, comfort=comfort_kw, foxglove=self.foxglove)
                 self.process.on_sink_error = self.failed
             except OSError as e:
                 # e.g. RLIMIT_FSIZE below the ring's size, or no fork/exec allowed: same outputs,
@@ -104,6 +112,8 @@ class NodeOutputs:
                 log_warning(f"output process unavailable ({e}); MCAP / rerun are "
                             "written by a thread of this process")
                 self._sinks, self._closers = open_sinks(self.record, self.rerun, self._failed_at_open)
+                from ..recording.foxglove_live import open_foxglove
+                open_foxglove(self.foxglove, self._sinks, self._closers, self._failed_at_open)
 
     @property
     def child_meters_comfort(self) -> bool:
@@ -165,6 +175,10 @@ class NodeOutputs:
         if name == "record":
             self.errors["record"] = message
             self._log_error(f"record.path: {message}; recording is disabled, stepping continues")
+        elif name == "foxglove":
+            self.errors["foxglove"] = message
+            self._log_error(f"{message}; the Foxglove live view is disabled, stepping continues")
+            return
         else:
             self.errors["rerun"] = f"rerun.mode = {v['rerun.mode']}: {message}"
             self._log_error(f"rerun.mode = {v['rerun.mode']}: {message}; rerun is disabled, stepping continues")
@@ -179,7 +193,8 @@ class NodeOutputs:
             return
         v = self._v
         what = {"record": f"MCAP recording {v['record.path']!r}",
-                "rerun": f"rerun ({v['rerun.mode']})", "comfort": "comfort metrics"}[name]
+                "rerun": f"rerun ({v['rerun.mode']})", "comfort": "comfort metrics",
+                "foxglove": "Foxglove live view"}[name]
         self.errors[name] = message
         if name == "record" and v["record.path"] in self.files:
             self.files.remove(v["record.path"])
