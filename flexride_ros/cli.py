@@ -166,7 +166,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         if args.road:
             if args.road_opt:
                 raise CliError("--road-opt applies to --road-kind, not to a road file")
-            table = read_road_file(args.road, front_topic=args.front_topic, rear_topic=args.rear_topic)
+            from flexride_ros.solver.checks import ROAD_MAX_ABS_M   # the node's road.max_abs default
+
+            table = read_road_file(args.road, front_topic=args.front_topic, rear_topic=args.rear_topic,
+                                   max_abs_m=ROAD_MAX_ABS_M)
             source, t0 = TableSource(table.time, table.front, table.rear), float(table.time[0])
         else:
             opts = _road_options(args.road_opt)
@@ -249,8 +252,13 @@ def cmd_skyhook(args: argparse.Namespace, rest: Sequence[str]) -> int:
 # ------------------------------------------------------------------------------- parser
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    from flexride_ros.cli_checks import OneLineParser
+
+    parser = OneLineParser(
         prog="flexride", description="Flexible half-car ride model: solver, analyses and ROS 2 node.")
+    parser.add_argument("--memory-limit-gb", type=float, metavar="GB",
+                        help="memory budget of one command (default 4, or FLEXRIDE_MEMORY_LIMIT_GB); "
+                             "give it before the command")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     p = sub.add_parser("modes", help="natural frequencies (analytical or FEM)")
@@ -324,23 +332,29 @@ def _expected_errors() -> tuple[type[BaseException], ...]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    # one validator for options, paths and errors: flexride_ros.cli_checks (issue 13)
+    from flexride_ros.cli_checks import guarded, reject_passthrough_extras, split_global_options
+    from flexride_ros.solver.checks import ValidationError
+
     argv = list(sys.argv[1:] if argv is None else argv)
+    try:
+        argv = split_global_options(argv)      # --memory-limit-gb GB
+    except ValidationError as exc:
+        print(f"flexride: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
     parser = build_parser()
     # pass-through commands hand everything after their name to their own parser
     passthrough = {"sim": cmd_sim, "skyhook": cmd_skyhook}
     if argv and argv[0] in passthrough:
-        func = passthrough[argv[0]]
-        call = lambda: func(argparse.Namespace(), argv[1:])  # noqa: E731
-    else:
-        args = parser.parse_args(argv)
-        call = lambda: args.func(args)  # noqa: E731
-    try:
-        return call()
-    except _expected_errors() as exc:
-        print(f"flexride {argv[0] if argv else ''}: error: {exc}".replace("  ", " "), file=sys.stderr)
-        return EXIT_USAGE
-    except KeyboardInterrupt:
-        return 130
+        func, rest = passthrough[argv[0]], argv[1:]
+
+        def call() -> int:
+            reject_passthrough_extras(argv[0], rest)
+            return func(argparse.Namespace(), rest)
+
+        return guarded(argv[0], None, call, extra_errors=_expected_errors())
+    args = parser.parse_args(argv)
+    return guarded(args.command, args, lambda: args.func(args), extra_errors=_expected_errors())
 
 
 if __name__ == "__main__":

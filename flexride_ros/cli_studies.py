@@ -111,7 +111,14 @@ def cmd_comfort(args: argparse.Namespace) -> int:
     """ISO 2631-1 metrics of one column of a uniformly sampled time table."""
     from flexride_ros.studies import comfort_of_file
 
-    m = comfort_of_file(args.input, args.column, args.weighting, discard_s=args.discard)
+    import numpy as np
+
+    with np.errstate(over="ignore", invalid="ignore"):   # an overflow is reported below, as an error
+        m = comfort_of_file(args.input, args.column, args.weighting, discard_s=args.discard)
+    from flexride_ros.solver.checks import check_finite_result  # a non-finite metric is an error, never printed
+
+    check_finite_result({k: getattr(m, k) for k in ("a_w", "vdv", "mtvv")}, f"{args.input}: column {args.column}",
+                        cause="the values are too large for the metrics (they overflow)")
     if args.json:
         print(json.dumps(_json_safe(m.as_dict())))
         return 0
@@ -135,6 +142,9 @@ def cmd_frf(args: argparse.Namespace) -> int:
     params = _load_params(args)
     st = frf_study(params, args.out, omega_min=args.omega_min, omega_max=args.omega_max, points=args.points,
                    input=args.input, speed=args.speed, paper=args.paper_method, plot=args.plot)
+    from flexride_ros.solver.checks import check_finite_result  # a non-finite result is an error, never printed
+
+    check_finite_result(st.summary, "frf", cause="the frequency range or the parameters overflow the response")
     _report_paths(st.paths)
     s = st.summary
     print(f"bounce FRF peak: flexible {s['flexible_bounce_peak']:.4g} m/m at {s['flexible_bounce_peak_omega_rad_s']:.4g} "
@@ -155,6 +165,9 @@ def cmd_compare(args: argparse.Namespace) -> int:
     if args.omega is not None:
         kw["omega"] = args.omega
     st = compare_study(params, args.excitation, args.out, **kw)
+    from flexride_ros.solver.checks import check_finite_result  # a non-finite result is an error, never printed
+
+    check_finite_result(st.summary, "compare", cause="the excitation or the parameters overflow the response")
     _report_paths(st.paths)
     s = st.summary
     for key in ("flexible", "rigid", "paper_per_mode", "paper_rigid", "fem"):

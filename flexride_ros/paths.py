@@ -40,3 +40,35 @@ def input_path(value: str, what: str) -> str:
     if not os.path.exists(path):
         raise ValueError(f"{what} = {value!r}: no such file")
     return path
+
+
+def same_file(a: str, b: str) -> bool:
+    """True if paths ``a`` and ``b`` name the same file: equal after ``~`` and symlinks are
+    resolved (``realpath``), or both exist with the same device and inode (hard links)."""
+    a, b = os.path.expanduser(a), os.path.expanduser(b)
+    if os.path.realpath(a) == os.path.realpath(b):
+        return True
+    try:
+        sa, sb = os.stat(a), os.stat(b)
+    except OSError:
+        return False
+    return (sa.st_dev, sa.st_ino) == (sb.st_dev, sb.st_ino)
+
+
+def check_distinct(inputs: dict[str, str], outputs: dict[str, str]) -> None:
+    """Raise :class:`ValueError` if an output is one of the inputs or another output.
+
+    ``inputs`` / ``outputs`` map a name (an option or a parameter, e.g. ``road.file``) to a
+    path; empty paths are skipped. Call it before anything is opened: writing an output would
+    clobber the input (or the two outputs each other) and both files would be lost.
+    """
+    outs = [(k, v) for k, v in outputs.items() if isinstance(v, str) and v]
+    ins = [(k, v) for k, v in inputs.items() if isinstance(v, str) and v]
+    for i, (ko, vo) in enumerate(outs):
+        for ki, vi in ins:
+            if same_file(vo, vi):
+                raise ValueError(f"{ko} = {vo!r} is the same file as the input {ki} = {vi!r}; "
+                                 "give the output another name")
+        for ko2, vo2 in outs[i + 1:]:
+            if same_file(vo, vo2):
+                raise ValueError(f"{ko} = {vo!r} and {ko2} = {vo2!r} are the same file; give each output its own")

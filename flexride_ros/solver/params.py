@@ -436,7 +436,7 @@ def params_from_mapping(
             if get(key):
                 fail(key, "is computed from chassis.segment_* / chassis.lumped_* in the rigid model; "
                      "remove one of them")
-    return RideParams(
+    params = RideParams(
         vehicle=vehicle,
         suspension=Suspension(
             front=Corner(get("suspension.front.stiffness"), get("suspension.front.damping"), p1),
@@ -456,6 +456,14 @@ def params_from_mapping(
             seats=tuple(get("output.seats")),
         ),
     )
+    from .checks import ValidationError, check_physics   # the physical ranges (one validator, checks.py)
+
+    try:
+        check_physics(params)
+    except ValidationError as exc:
+        key = str(exc).split(":", 1)[0]
+        raise ParamsError(f"{_where(source, lines.get(key))}: {exc}") from None
+    return params
 
 
 def params_to_flat(params: RideParams) -> dict[str, object]:
@@ -510,13 +518,23 @@ def _key_lines(node: yaml.Node, prefix: str = "", source: str = "<parameters>",
     if _depth > MAX_DEPTH:
         raise ParamsError(f"{source}: parameters nested deeper than {MAX_DEPTH} levels (at {prefix.rstrip('.')!r})")
     if isinstance(node, yaml.MappingNode):
+        seen: dict[object, int] = {}
         for knode, vnode in node.value:
+            if isinstance(knode, yaml.ScalarNode) and knode.tag != "tag:yaml.org,2002:merge":
+                if knode.value in seen:   # PyYAML keeps the last silently; ROS and the CLI refuse it
+                    raise ParamsError(f"{source}:{knode.start_mark.line + 1}: duplicate key "
+                                      f"{prefix}{knode.value!s} (first at line {seen[knode.value]})")
+                seen[knode.value] = knode.start_mark.line + 1
             if len(out) >= MAX_KEYS:
                 raise ParamsError(f"{source}: more than {MAX_KEYS} parameters (YAML alias expansion?)")
             name = f"{prefix}{knode.value}"
             out[name] = knode.start_mark.line + 1
             _key_lines(vnode, name + ".", source, out, _depth + 1)
     return out
+
+
+#: the node whose section of a ROS 2 params file the CLI reads (the sim node's name)
+DEFAULT_NODE_NAME = "flexride_sim"
 
 
 def _ros_section(doc: Mapping, source: str, node_name: str | None) -> tuple[Mapping, str]:
@@ -527,16 +545,19 @@ def _ros_section(doc: Mapping, source: str, node_name: str | None) -> tuple[Mapp
     if len(ros_nodes) != len(doc):
         odd = sorted(set(doc) - set(ros_nodes))
         raise ParamsError(f"{source}: mixes ROS node sections with plain keys {odd}")
-    for name in ([node_name] if node_name else []) + ["/**", "flexride_sim"]:
-        if name in ros_nodes:
-            break
-    else:
-        if len(ros_nodes) == 1:
-            name = next(iter(ros_nodes))
-        else:
-            raise ParamsError(
-                f"{source}: several node sections ({', '.join(ros_nodes)}); none is '/**' or {node_name!r}")
+    # the sections rcl applies to the node (wildcards and its name, with or without the leading
+    # '/'): a file with none of them is refused, as the node would ignore it (issue 13, item 10)
+    node = node_name or DEFAULT_NODE_NAME
+    matching = [n for n in ros_nodes if n in ("/**", "/*", "**", node, "/" + node.lstrip("/"))]
+    if not matching:
+        raise ParamsError(f"{source}: no section for node {node!r} (sections: {', '.join(map(str, ros_nodes))}); "
+                          f"name it '/**' or '{node}'")
+    if len(matching) > 1:
+        raise ParamsError(f"{source}: several sections apply to node {node!r} ({', '.join(matching)}); keep one")
+    name = matching[0]
     params = ros_nodes[name]["ros__parameters"]
+    if params is None:
+        params = {}
     if not isinstance(params, Mapping):
         raise ParamsError(f"{source}: {name}.ros__parameters must be a mapping")
     return params, f"{name}.ros__parameters."

@@ -376,12 +376,16 @@ def read_road_file(
     path: str | os.PathLike[str],
     front_topic: str = "road/front",
     rear_topic: str = "road/rear",
+    max_abs_m: float | None = None,
 ) -> RoadTable:
     """Read a road input file (``.csv``, ``.npz`` or ``.mcap``; see the module docstring).
 
     Args:
         path: file path; the format is chosen by the (case-insensitive) suffix.
         front_topic, rear_topic: MCAP topics (ignored for CSV/NPZ).
+        max_abs_m: a height with ``|z|`` above this (m) is refused, naming its line or index
+            (the node passes its ``road.max_abs``, ``flexride simulate`` the node's default
+            :data:`~flexride_ros.solver.checks.ROAD_MAX_ABS_M`); None: no bound.
 
     Returns:
         RoadTable with time (s), front and rear (m). CSV/NPZ times are returned
@@ -392,17 +396,27 @@ def read_road_file(
     """
     p = Path(path)
     suffix = p.suffix.lower()
+    where = _index_locator
     if suffix == ".csv":
         names, data, lines = _parse_csv(p)
         time, front, rear = _select_columns(p, names, data, ROAD_COLUMNS)
-        _check_series(p, time, {"front": front, "rear": rear}, _line_locator(lines))
+        where = _line_locator(lines)
+        _check_series(p, time, {"front": front, "rear": rear}, where)
     elif suffix == ".npz":
         time, front, rear = _npz_columns(p, _load_npz(p), ROAD_COLUMNS)
         _check_series(p, time, {"front": front, "rear": rear}, _index_locator)
     elif suffix == ".mcap":
-        return _read_mcap(p, front_topic, rear_topic)
+        table = _read_mcap(p, front_topic, rear_topic)
+        time, front, rear = table.time, table.front, table.rear
     else:
         raise RoadFileError(f"{p}: unsupported road file type {p.suffix!r} (expected .csv, .npz or .mcap)")
+    if max_abs_m is not None:
+        from .checks import ValidationError, check_road_values
+
+        try:   # the same bound as road topics (the node's road.max_abs)
+            check_road_values(str(p), {"front": front, "rear": rear}, max_abs_m, where=where)
+        except ValidationError as exc:
+            raise RoadFileError(str(exc)) from None
     return RoadTable(time.copy(), front.copy(), rear.copy())
 
 

@@ -1,0 +1,304 @@
+"""The ``flexride`` CLI's one validator for options, paths and errors (ROS-free).
+
+:func:`guarded` runs a subcommand after :func:`validate_options` (every number option
+finite and in the range of :data:`OPTION_RULES`; sizes checked against the memory budget,
+:mod:`flexride_ros.solver.limits`) and :func:`check_paths` (no output is an input or
+another output, also through symlinks and hard links: :func:`flexride_ros.paths.check_distinct`).
+Known error types (:data:`KNOWN_ERRORS`, and OSError on the user's paths) become one line
+``flexride <command>: error: ...`` and exit code 2; files this run created before it failed
+are removed and said so. Any other exception keeps its traceback: it is a bug.
+
+:class:`OneLineParser` makes argparse's own errors one line too (no usage block).
+"""
+from __future__ import annotations
+
+import argparse
+import errno
+import math
+import os
+import sys
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+from flexride_ros.solver.checks import ROAD_MAX_ABS_M, ValidationError, check_number
+from flexride_ros.solver.limits import check_array
+
+EXIT_USAGE = 2
+
+__all__ = ["OneLineParser", "Rule", "OPTION_RULES", "validate_options", "check_paths", "guarded",
+           "reject_passthrough_extras"]
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """argparse with its errors as one line ``<prog>: error: <message>`` (exit 2)."""
+
+    def error(self, message: str):  # noqa: D401 - argparse's API
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
+
+
+@dataclass(frozen=True)
+class Rule:
+    """Range of one option (``dest`` of argparse); None: unbounded on that side."""
+
+    minimum: float | None = None
+    maximum: float | None = None
+    integer: bool = False
+    exclusive_min: bool = False
+    unit: str = ""
+
+
+_POS = dict(minimum=0.0, exclusive_min=True)
+#: the highest angular frequency an option may ask for (rad/s): 1e9 rad/s is far beyond any
+#: mode of a vehicle, and (1e9)^2 * M stays far from overflow
+OMEGA_MAX_RAD_S = 1e9
+#: largest upper bound of the model's DOF (20 bending modes + 4 + 2 wheels): for estimates
+_MAX_DOF = 26
+
+OPTION_RULES: dict[str, dict[str, Rule]] = {
+    "modes": {"count": Rule(1, 40, integer=True), "elements": Rule(2, 5000, integer=True)},
+    "simulate": {"rate": Rule(maximum=1e7, unit="Hz", **_POS), "duration": Rule(unit="s", **_POS),
+                 "flexible_modes": Rule(1, 20, integer=True)},
+    "ss": {"flexible_modes": Rule(1, 20, integer=True)},
+    "run": {"duration": Rule(maximum=1e7, unit="s", **_POS)},
+    "road": {"seed": Rule(0, 2**32 - 1, integer=True), "length": Rule(100.0, 1e7, unit="m"),
+             "dx": Rule(maximum=100.0, unit="m", **_POS), "n_min": Rule(maximum=1e3, unit="cycles/m", **_POS),
+             "n_max": Rule(maximum=1e3, unit="cycles/m", **_POS), "speed": Rule(maximum=1e3, unit="m/s", **_POS),
+             "rate": Rule(maximum=1e7, unit="Hz", **_POS), "duration": Rule(maximum=1e9, unit="s", **_POS)},
+    "comfort": {"discard": Rule(0.0, unit="s")},
+    "frf": {"points": Rule(2, 10**9, integer=True), "speed": Rule(maximum=1e3, unit="m/s", **_POS),
+            "omega_min": Rule(maximum=OMEGA_MAX_RAD_S, unit="rad/s", **_POS),
+            "omega_max": Rule(maximum=OMEGA_MAX_RAD_S, unit="rad/s", **_POS)},
+    "compare": {"dt": Rule(maximum=1.0, unit="s", **_POS), "duration": Rule(maximum=1e7, unit="s", **_POS),
+                "speed": Rule(maximum=1e3, unit="m/s", **_POS),
+                "amplitude": Rule(-ROAD_MAX_ABS_M, ROAD_MAX_ABS_M, unit="m"),
+                "omega": Rule(maximum=OMEGA_MAX_RAD_S, unit="rad/s", **_POS),
+                "seed": Rule(0, 2**32 - 1, integer=True), "fem_elements": Rule(0, 2000, integer=True)},
+    "spectral": {"speed": Rule(maximum=1e3, unit="m/s", **_POS), "n_min": Rule(unit="cycles/m", **_POS),
+                 "n_max": Rule(maximum=1e3, unit="cycles/m", **_POS), "flexible_modes": Rule(1, 20, integer=True)},
+    "sweep": {"workers": Rule(1, 1024, integer=True), "flush_every": Rule(maximum=1e6, unit="s", **_POS)},
+}
+
+#: bytes kept per sample / frequency point, upper bounds of what the studies allocate:
+#: a road sample (t, front, rear, the generator's FFT work arrays), one time step of compare
+#: (states and outputs of up to four models), one FRF point (complex (n, n) systems and their
+#: solutions); budgets only need the order of magnitude
+BYTES_PER_ROAD_SAMPLE = 128
+BYTES_PER_COMPARE_STEP = 4 * 8 * (4 * _MAX_DOF + 64)
+BYTES_PER_FRF_POINT = 4 * 16 * _MAX_DOF * _MAX_DOF
+
+_DEFAULT_DURATION = {"impulse": 5.0, "sine": 30.0, "bump": 3.0, "iso8608": 10.0}
+
+
+def _option(dest: str) -> str:
+    return "--" + dest.replace("_", "-")
+
+
+def _memory_checks(command: str, args: argparse.Namespace) -> None:
+    if command == "frf":
+        check_array(args.points, BYTES_PER_FRF_POINT, f"frf --points {args.points}")
+    elif command == "compare":
+        duration = args.duration or _DEFAULT_DURATION.get(args.excitation, 30.0)
+        check_array(duration / args.dt, BYTES_PER_COMPARE_STEP,
+                    f"compare: {duration:g} s at --dt {args.dt:g} ({duration / args.dt:.3g} steps)")
+    elif command == "road":
+        if args.rate is not None and args.speed is not None:
+            duration = args.duration or args.length / args.speed
+            check_array(duration * args.rate, BYTES_PER_ROAD_SAMPLE,
+                        f"road: {duration:g} s at --rate {args.rate:g} ({duration * args.rate:.3g} samples)")
+        check_array(args.length / args.dx, BYTES_PER_ROAD_SAMPLE,
+                    f"road: --length {args.length:g} at --dx {args.dx:g} ({args.length / args.dx:.3g} samples)")
+
+
+def validate_options(command: str, args: argparse.Namespace) -> None:
+    """Raise :class:`ValidationError` naming the first bad option of ``args``: any float not
+    finite, a value outside :data:`OPTION_RULES` or a size beyond the memory budget."""
+    rules = OPTION_RULES.get(command, {})
+    for dest, value in vars(args).items():
+        if isinstance(value, float) and not math.isfinite(value):
+            raise ValidationError(f"{_option(dest)}: must be finite, got {value!r}")
+        rule = rules.get(dest)
+        if rule is not None and value is not None:
+            check_number(_option(dest), value, rule.minimum, rule.maximum, integer=rule.integer,
+                         exclusive_min=rule.exclusive_min, unit=rule.unit)
+    if command == "frf" and args.omega_max is not None and not args.omega_max > args.omega_min:
+        raise ValidationError(f"--omega-max {args.omega_max:g} must be > --omega-min {args.omega_min:g} rad/s")
+    if command == "road" and args.n_max is not None and not args.n_max > args.n_min:
+        raise ValidationError(f"--n-max {args.n_max:g} must be > --n-min {args.n_min:g} cycles/m")
+    if command == "compare" and args.omega is not None and not args.omega < math.pi / args.dt:
+        raise ValidationError(f"--omega {args.omega:g} rad/s is at or above the Nyquist frequency pi / --dt = "
+                              f"{math.pi / args.dt:.6g} rad/s of --dt {args.dt:g} s: lower it or the time step")
+    _memory_checks(command, args)
+
+
+# ------------------------------------------------------------------------------ paths
+
+#: (dest, what) of the options that name input files / output files / output folders
+INPUTS = {"params": "--params", "road": "--road", "spec": "SPEC"}
+FILE_OUTPUTS = {"simulate": ("out",), "ss": ("out",), "road": ("out",), "sweep": ("out", "plot")}
+DIR_OUTPUTS = {"frf": ("out",), "compare": ("out",), "report": ("out",), "modes": ("plot",), "run": ("out_dir",)}
+
+
+def _paths(command: str, args: argparse.Namespace) -> tuple[dict[str, str], dict[str, str], dict[str, str]]:
+    ns = vars(args)
+    inputs = {what: ns[d] for d, what in INPUTS.items() if isinstance(ns.get(d), str)}
+    if command == "comfort" and ns.get("input"):
+        inputs["--in"] = ns["input"]
+    files = {_option(d): ns[d] for d in FILE_OUTPUTS.get(command, ()) if ns.get(d)}
+    dirs = {_option(d): ns[d] for d in DIR_OUTPUTS.get(command, ()) if ns.get(d)}
+    return inputs, files, dirs
+
+
+def check_paths(command: str, args: argparse.Namespace) -> None:
+    """Refuse (ValueError naming both options) an output that is an input or another output,
+    an output file that is a directory, an output folder that is a file."""
+    from flexride_ros.paths import check_distinct, output_path
+
+    inputs, files, dirs = _paths(command, args)
+    try:
+        for what, value in files.items():
+            output_path(value, what)
+        for what, value in dirs.items():
+            if os.path.exists(value) and not os.path.isdir(value):
+                raise ValidationError(f"{what} = {value!r} exists and is not a directory")
+        check_distinct(inputs, {**files, **dirs})
+    except ValueError as exc:   # paths.py raises ValueError (the node reports it as configuration)
+        raise ValidationError(str(exc)) from None
+
+
+# ------------------------------------------------------------------------------ outputs
+
+class _Outputs:
+    """What this run may create: the files and folders existing before, to remove the new ones
+    after a failure (a partly written file is never left looking finished)."""
+
+    def __init__(self, files: Mapping[str, str], dirs: Mapping[str, str]):
+        self.files = [Path(p) for p in files.values()]
+        self.dirs = [Path(p) for p in dirs.values()]
+        self.before = {p for p in self.files if os.path.lexists(p)}
+        self.dir_before = {d: self._listing(d) for d in self.dirs}
+
+    @staticmethod
+    def _listing(d: Path) -> set[Path] | None:
+        if not d.is_dir():
+            return None
+        out = set()
+        for root, _, names in os.walk(d):
+            out.update(Path(root) / n for n in names)
+            if len(out) > 100_000:
+                break
+        return out
+
+    def cleanup(self) -> str:
+        """Remove what this run created; a note for the error line ('' if nothing)."""
+        removed, kept = [], []
+        for p in self.files:
+            if os.path.lexists(p):
+                (kept if p in self.before else removed).append(p)
+        for d, before in self.dir_before.items():
+            after = self._listing(d) or set()
+            removed += sorted(after - (before or set()))
+        done = []
+        for p in removed:
+            try:
+                p.unlink()
+                done.append(p)
+            except OSError:
+                kept.append(p)
+        notes = []
+        if done:
+            notes.append(f"removed the partly written {', '.join(map(str, done[:3]))}"
+                         + (f" and {len(done) - 3} more" if len(done) > 3 else ""))
+        if kept:
+            notes.append(f"{', '.join(map(str, kept[:3]))} may be incomplete")
+        return "; ".join(notes)
+
+
+_FS_ERRNOS = {errno.ENOSPC, errno.EFBIG, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM, errno.EIO,
+              errno.ENOENT, errno.ENOTDIR, errno.EISDIR, errno.EEXIST, errno.ENAMETOOLONG, errno.ELOOP,
+              errno.ETXTBSY, errno.EBUSY}
+
+
+def known_errors() -> tuple[type[BaseException], ...]:
+    """The user-input error types of the package (each prints as one line)."""
+    from flexride_ros.solver.params import ParamsError
+    from flexride_ros.solver.road import RoadConfigError
+    from flexride_ros.solver.roadio import RoadFileError
+    from flexride_ros.studies import StudyError
+
+    errors: list[type[BaseException]] = [ValidationError, ParamsError, RoadFileError, RoadConfigError, StudyError,
+                                         MemoryError]
+    try:
+        from flexride_ros.node_params import ConfigError
+        errors.append(ConfigError)
+    except ImportError:  # pragma: no cover
+        pass
+    return tuple(errors)
+
+
+def _one_line(text: str) -> str:
+    return " ".join(str(text).split())
+
+
+def guarded(command: str, args: argparse.Namespace | None, call: Callable[[], int],
+            extra_errors: tuple[type[BaseException], ...] = ()) -> int:
+    """Validate ``args`` (None: a pass-through command), run ``call`` and map the known errors
+    to one line on stderr and exit code 2 (see the module docstring)."""
+    prefix = f"flexride {command}: error: "
+    outputs = None
+    try:
+        if args is not None:
+            validate_options(command, args)
+            check_paths(command, args)
+            _, files, dirs = _paths(command, args)
+            outputs = _Outputs(files, dirs)
+        return call()
+    except KeyboardInterrupt:
+        note = outputs.cleanup() if outputs else ""
+        if note:
+            print(f"flexride {command}: interrupted; {note}", file=sys.stderr)
+        return 130
+    except (*known_errors(), *extra_errors, OSError) as exc:
+        if isinstance(exc, OSError):
+            if not (exc.errno in _FS_ERRNOS or exc.filename is not None):
+                raise
+            where = exc.filename or ", ".join(map(str, (outputs.files + outputs.dirs) if outputs else ())) or "output"
+            msg = f"{where}: {exc.strerror or exc}"
+        elif isinstance(exc, MemoryError):
+            msg = f"out of memory ({exc or 'allocation failed'}); lower the sizes or durations given"
+        else:
+            msg = str(exc)
+        note = outputs.cleanup() if outputs else ""
+        print(prefix + _one_line(msg) + (f" ({note})" if note else ""), file=sys.stderr)
+        return EXIT_USAGE
+
+
+def reject_passthrough_extras(command: str, rest: list[str]) -> None:
+    """A pass-through node command takes only ROS arguments: anything before ``--ros-args``
+    (other than -h/--help) is refused."""
+    head = []
+    for a in rest:
+        if a == "--ros-args":
+            break
+        head.append(a)
+    extras = [a for a in head if a not in ("-h", "--help")]
+    if extras:
+        raise ValidationError(f"unrecognized arguments: {' '.join(extras)} (the node takes ROS arguments after "
+                              f"--ros-args, e.g. flexride {command} --ros-args -p duration:=10.0)")
+
+
+def split_global_options(argv: list[str]) -> list[str]:
+    """Apply and remove the leading global options (``--memory-limit-gb GB``) of ``argv``."""
+    from flexride_ros.solver.limits import set_memory_limit_gb
+
+    argv = list(argv)
+    while argv and argv[0].startswith("--memory-limit-gb"):
+        opt = argv.pop(0)
+        if "=" in opt:
+            value = opt.split("=", 1)[1]
+        elif argv:
+            value = argv.pop(0)
+        else:
+            raise ValidationError("--memory-limit-gb: expected a number of GB")
+        set_memory_limit_gb(value)
+    return argv
