@@ -175,6 +175,12 @@ def main(argv=None) -> int:
             start[name] = _run(cmd)[2]
         print(f"  start-up CPU (10 ms jobs): flexride {start['flexride']:.2f} s, lsim {start['lsim']:.2f} s, "
               f"lfilter {start['lfilter']:.2f} s")
+        if not args.no_10h:
+            # before this process reads the result tables: a forked child's peak RSS (wait4) starts
+            # from the parent's RSS at the fork (measured: 795 MB when run after _read, 273 MB before)
+            wall, rss, cpu = _run(_flexride_cmd(36000.0, f"{d}/ten.parquet"))
+            print(f"  flexride simulate 10 h -> .parquet  CPU {cpu:8.2f} s  wall {wall:8.2f} s  peak RSS {rss:7.1f} MB"
+                  f"  (goal < 500 MB)")
         csv_mb = os.path.getsize(f"{d}/f.csv") / 1e6
         f, ls, lf = _read(f"{d}/f.parquet"), _read(f"{d}/l.parquet"), _read(f"{d}/b.parquet")
         for label, other in (("lsim", ls), ("lfilter", lf)):
@@ -193,10 +199,6 @@ def main(argv=None) -> int:
         key = "flexride simulate -> .csv"
         print(f"  ratio flexride(.csv) / lfilter   CPU {res[key] / res['lfilter floor -> .parquet']:.3f}"
               f"  (CSV {csv_mb:.0f} MB, {csv_mb / res[key]:.0f} MB per CPU s, whole process)")
-        if not args.no_10h:
-            wall, rss, cpu = _run(_flexride_cmd(36000.0, f"{d}/ten.parquet"))
-            print(f"  flexride simulate 10 h -> .parquet  CPU {cpu:8.2f} s  wall {wall:8.2f} s  peak RSS {rss:7.1f} MB"
-                  f"  (goal < 500 MB)")
     new, old = _csv_writers(min(n, 720_000))
     print(f"CSV writer, 5 columns: streaming 9 digits {new:.0f} MB per CPU s, numpy.savetxt %.17g {old:.0f} MB per CPU s "
           f"({new / old:.1f}x)")

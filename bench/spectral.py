@@ -7,7 +7,8 @@ vehicle with wheels) on ISO 8608 class C at several speeds, two ways, in this pr
   one case = one speed), and the spectral case including ``build_model`` (what a sweep over
   vehicle parameters pays);
 * time domain: one seeded road (``make_road_source``), ``simulate_batch`` of ``accel_cg`` at
-  2 kHz over ``--seconds`` (default 200 s, plus 20 s warm-up), the Wk filter and a_w
+  8 kHz (the default models' bending modes reach several kHz; at 1-4 kHz their sampled
+  accelerations alias into the Wk band: a_w +7 % at 1 kHz, +28 % at 4 kHz) over ``--seconds`` (default 200 s, plus 20 s warm-up), the Wk filter and a_w
   (``comfort_metrics``), i.e. what ``flexride simulate`` + ``flexride comfort`` compute. Its
   statistical standard error for that duration (from the PSD, as in tests/test_spectral.py) is
   printed, with the observed deviation from the spectral value.
@@ -40,7 +41,7 @@ def main(argv=None) -> int:
 
     ap = argparse.ArgumentParser(prog="python -m bench.spectral", description=__doc__.split("\n\n")[0])
     ap.add_argument("--seconds", type=float, default=200.0, help="time-domain road duration per case (s)")
-    ap.add_argument("--rate", type=float, default=2000.0, help="time-domain rate (Hz, default 2000)")
+    ap.add_argument("--rate", type=float, default=8000.0, help="time-domain rate (Hz, default 8000)")
     ap.add_argument("--repeat", type=int, default=20, help="spectral repetitions per speed")
     ap.add_argument("--accuracy", action="store_true", help="discretization error against quad instead")
     args = ap.parse_args(argv)
