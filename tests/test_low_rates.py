@@ -77,12 +77,6 @@ def test_low_rate_runs_and_records(tmp_path, rate_hz):
     np.testing.assert_allclose(res.outputs[:, dm.index("pitch")], pitch, rtol=0, atol=TOL)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "sim node: at a rate where the Wk meter cannot be built (comfort.low_rate_reason('Wk', "
-    "rate_hz) is not None) the node still advertises the comfort topic and hands the comfort "
-    "spec to the output child, whose meter is then disabled and holds NaN a_w/MTVV/VDV; the "
-    "node should, at such a rate, create no comfort publisher, pass comfort=None to "
-    "OutputProcess, build no in-process RunningComfort, and log the reason once"))
 def test_low_rate_has_no_comfort_topic_and_nothing_non_finite():
     """What the node should do when the meter cannot run: no ``comfort`` publisher (rather
     than a topic that is silent or carries NaN), and no non-finite ``comfort_*`` value in

@@ -115,6 +115,7 @@ wires and holds the callbacks.
 """
 from __future__ import annotations
 
+import math
 import sys
 import threading
 import time
@@ -138,6 +139,7 @@ from ..runtime.loop import DeadlineLoop
 from ..runtime.outputs import NodeOutputs
 from ..runtime.road_feed import RoadFeed, road_source
 from ..runtime.timing import RunMeter, RunSummary, StepTiming
+from ..solver.comfort import low_rate_reason
 from ..solver.params import ParamsError
 from ..solver.stepper import Stepper
 from . import messages as M
@@ -252,8 +254,12 @@ class SimNode(Node):
                 sub = self.create_subscription(Float64, f"actuator/{side}",
                                                lambda m, j=j: self._on_actuator(j, m), qos_profile_sensor_data)
                 self._input_subs.append((f"actuator/{side}", sub))
+        comfort_on = float(v["comfort.rate_hz"]) > 0
+        low_rate = low_rate_reason("Wk", float(self.rate_hz)) if comfort_on else None
+        if low_rate is not None:      # no topic, no meter (child or in-process): said once
+            self.get_logger().warning(f"comfort: off at rate_hz = {self.rate_hz}: {low_rate}")
         self._p_comfort = (self.create_publisher(Float64MultiArray, "comfort", q)
-                           if float(v["comfort.rate_hz"]) > 0 else None)
+                           if comfort_on and low_rate is None else None)
         self._c_comfort = M.MultiArrayCdr(COMFORT_LABEL, 3)
         self.create_service(Trigger, "reset", self._on_reset)
         self._diag_timer = self.create_timer(float(v["diagnostics.period"]), self._on_diagnostics)
@@ -461,6 +467,8 @@ class SimNode(Node):
             y = self._stepper.step_inputs(u)
         else:
             y = self._stepper.step(front, rear)
+        if not math.isfinite(float(y.sum())):      # never publish or record a non-finite value
+            raise FloatingPointError(f"non-finite outputs at step {k} (t = {k * self.dt:g} s); stepping stopped")
         t_ns = k * self.dt_ns
         self._k = k
         for w in self._outs:

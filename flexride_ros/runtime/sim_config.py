@@ -10,6 +10,8 @@ from typing import Any, Mapping
 
 from .. import node_params as NP
 from ..node_params import ConfigError
+from ..paths import check_distinct
+from ..solver.checks import ValidationError, check_discrete, check_model
 from ..solver.discrete import discretize
 from ..solver.model import build_model
 from ..solver.params import SOLVER_KEYS, ParamsError, params_from_mapping
@@ -43,6 +45,10 @@ def validate(values: Mapping[str, Any]) -> list[str]:
         except (TypeError, ValueError):
             reasons.append(f"{key} must be a list of numbers, got {values.get(key)!r}")
     if not reasons:
+        why = distinct_paths(values)
+        if why:
+            reasons.append(why)
+    if not reasons:
         try:
             params_from_mapping(solver_mapping(values), source="parameters",
                                 allowed_extra=NP.node_parameter_names())
@@ -51,26 +57,56 @@ def validate(values: Mapping[str, Any]) -> list[str]:
     return reasons
 
 
+def distinct_paths(values: Mapping[str, Any]) -> str | None:
+    """Why the node's output files would clobber its input or each other (``record.path``,
+    ``rerun.path`` with ``rerun.mode = save``, ``road.file`` with a file road), also through
+    symlinks and hard links (:func:`flexride_ros.paths.check_distinct`); None if they do not."""
+    inputs = {"road.file": values.get("road.file", "")} if values.get("road.source") in ("csv", "mcap") else {}
+    outputs = {"record.path": values.get("record.path", "")}
+    if values.get("rerun.mode") == "save":
+        outputs["rerun.path"] = values.get("rerun.path", "")
+    try:
+        check_distinct(inputs, outputs)
+    except ValueError as e:
+        return str(e)
+    return None
+
+
+def checked_model(rp: Any, dt_s: float) -> tuple[Any, Any]:
+    """``(RideModel, DiscreteModel at dt_s)`` of ``rp``, both checked: poles finite and not
+    unstable (:func:`~flexride_ros.solver.checks.check_model`), the discretization finite with
+    spectral radius <= 1 (:func:`~flexride_ros.solver.checks.check_discrete`): the model the
+    node steps cannot produce non-finite or growing outputs from bounded inputs.
+    Raises ValueError (ValidationError) with the reason."""
+    model = build_model(rp)
+    check_model(model)
+    dm = discretize(model.system, model.outputs, dt_s)
+    check_discrete(dm)
+    return model, dm
+
+
 def build(values: Mapping[str, Any], dt_s: float) -> tuple[Any, Any, Any]:
-    """``(RideParams, RideModel, DiscreteModel at dt_s)``; raises ConfigError / ParamsError."""
+    """``(RideParams, RideModel, DiscreteModel at dt_s)`` (checked as :func:`checked_model`);
+    raises ConfigError / ParamsError."""
     rp = params_from_mapping(solver_mapping(values), source="parameters")
     try:
-        model = build_model(rp)
-        return rp, model, discretize(model.system, model.outputs, dt_s)
-    except ValueError as e:
+        model, dm = checked_model(rp, dt_s)
+        return rp, model, dm
+    except (ValueError, FloatingPointError, ArithmeticError) as e:
         raise ConfigError(str(e)) from e
 
 
 def rebuild(values: Mapping[str, Any], dt_s: float, current: Any) -> tuple[Any, Any]:
     """``(RideModel, DiscreteModel)`` for changed solver ``values`` while running.
 
-    Raises ValueError with the reason if the model cannot be built or its size (states,
-    outputs) differs from the ``current`` DiscreteModel (that needs a restart).
+    Raises ValueError with the reason if the model cannot be built, fails the checks of
+    :func:`checked_model` (non-finite or unstable poles, a non-finite or growing
+    discretization at ``dt_s``) or its size (states, outputs) differs from the ``current``
+    DiscreteModel (that needs a restart).  The running model is not touched here.
     """
     try:
-        model = build_model(params_from_mapping(solver_mapping(values), source="parameters"))
-        dm = discretize(model.system, model.outputs, dt_s)
-    except (ValueError, ParamsError) as e:
+        model, dm = checked_model(params_from_mapping(solver_mapping(values), source="parameters"), dt_s)
+    except (ValueError, ParamsError, ValidationError, ArithmeticError) as e:
         raise ValueError(f"model rebuild failed: {e}") from e
     if dm.n_state != current.n_state or dm.output_names != current.output_names:
         raise ValueError("the change alters the model size; restart the node")
