@@ -224,7 +224,8 @@ def cmd_sim(args: argparse.Namespace, rest: Sequence[str]) -> int:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    """`make run`: the sim node on the built-in default road, recording MCAP and RRD."""
+    """`make run`: the sim node on the built-in default road, recording a rosbag2 bag
+    directory ``runs/<stamp>/`` (metadata.yaml + <stamp>_0.mcap) and ``runs/<stamp>.rrd``."""
     import time
 
     from flexride_ros.ros.sim_node import main as sim_main
@@ -232,13 +233,13 @@ def cmd_run(args: argparse.Namespace) -> int:
     out = Path(args.out_dir)
     out.mkdir(parents=True, exist_ok=True)
     stamp = time.strftime("%Y%m%d-%H%M%S")
-    mcap_path, rrd_path = out / f"{stamp}.mcap", out / f"{stamp}.rrd"
-    ros_args = ["--ros-args", "-p", f"duration:={args.duration}", "-p", f"record.path:={mcap_path}",
+    bag_path, rrd_path = out / stamp, out / f"{stamp}.rrd"
+    ros_args = ["--ros-args", "-p", f"duration:={args.duration}", "-p", f"record.path:={bag_path}",
                 "-p", "rerun.mode:=save", "-p", f"rerun.path:={rrd_path}", "-p", "progress:=true",
                 "-p", "realtime.priority:=10", "-p", "realtime.lock_memory:=true"]
     if args.params:
         ros_args += ["--params-file", args.params]
-    print(f"flexride run: {args.duration:g} s of the sim node on its default road -> {mcap_path}, {rrd_path}",
+    print(f"flexride run: {args.duration:g} s of the sim node on its default road -> bag {bag_path}/, {rrd_path}",
           file=sys.stderr)
     return sim_main(["flexride-sim", *ros_args]) or 0
 
@@ -300,7 +301,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("sim", help="run the ROS 2 sim node (accepts --ros-args ...)", add_help=False)
     p = sub.add_parser("run", help="the default job of `make run`: the node for DURATION s, recording")
     p.add_argument("--duration", type=float, default=30.0, help="sim time in s (default 30)")
-    p.add_argument("--out-dir", default="runs", help="where runs/<stamp>.mcap and .rrd go (default runs)")
+    p.add_argument("--out-dir", default="runs", help="where the bag runs/<stamp>/ and runs/<stamp>.rrd go (default runs)")
     p.add_argument("--params", metavar="FILE", help="ROS 2 params file for the node")
     p.set_defaults(func=cmd_run)
     p = sub.add_parser("skyhook", help="run the ROS 2 skyhook controller node (accepts --ros-args ...)",

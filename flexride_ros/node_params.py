@@ -25,6 +25,10 @@ class ConfigError(ValueError):
 ROAD_SOURCES: tuple[str, ...] = ("topic", "iso8608", "bump", "sine", "csv", "mcap")
 #: Rerun modes (``off`` disables streaming).
 RERUN_MODES: tuple[str, ...] = ("off", "save", "spawn", "connect", "serve")
+#: Per-step topics the sim node can record (``record.topics``), as the node names them.
+RECORD_TOPICS: tuple[str, ...] = ("road/front", "road/rear", "bounce", "pitch", "state", "deflection",
+                                  "body_acceleration", "road/used", "/clock", "actuator/front",
+                                  "actuator/rear")
 #: ISO 8608 road classes.
 ISO8608_CLASSES: tuple[str, ...] = tuple("ABCDEFGH")
 #: Stepping designs (``thread``: dedicated thread with absolute-deadline sleeps;
@@ -46,7 +50,8 @@ DYNAMIC_SOLVER_KEYS: frozenset[str] = frozenset({
 class NodeParam:
     """One node parameter.
 
-    ``kind`` is one of ``bool``, ``int``, ``float``, ``str``, ``float_array``.
+    ``kind`` is one of ``bool``, ``int``, ``float``, ``str``, ``float_array``, ``str_array``
+    (``choices`` then lists the allowed elements).
     ``range`` is an inclusive ``(low, high)`` for numbers (``math.inf`` allowed);
     ``choices`` lists the allowed values of a string parameter (empty: any string).
     """
@@ -93,6 +98,13 @@ class NodeParam:
                 return f"{self.name} must be a list of numbers, got {value!r}"
             if not all(math.isfinite(v) for v in vals):
                 return f"{self.name} must hold finite numbers"
+            return None
+        if self.kind == "str_array":
+            if isinstance(value, str) or not all(isinstance(v, str) for v in value):
+                return f"{self.name} must be a list of strings, got {value!r}"
+            bad = [v for v in value if self.choices and v not in self.choices]
+            if bad:
+                return f"{self.name}: unknown name {bad[0]!r} (valid: {', '.join(self.choices)})"
             return None
         return f"{self.name}: unknown kind {self.kind}"
 
@@ -225,8 +237,14 @@ NODE_PARAMS: tuple[NodeParam, ...] = (
               range=(0.0, 100.0)),
     # --- recording and viewing ------------------------------------------------------------
     NodeParam("record.path", "str", "",
-              "MCAP file recording every step (inputs as used and outputs); '' is off.",
-              read_only=True),
+              "Recording of every step (inputs as used and outputs), stamped on the node's ROS "
+              "clock: a rosbag2 bag directory (NAME/metadata.yaml + NAME/NAME_0.mcap, as "
+              "`ros2 bag record -o NAME -s mcap`), or one .mcap file if the path ends in .mcap; "
+              "'' is off.", read_only=True),
+    NodeParam("record.topics", "str_array", list(RECORD_TOPICS),
+              "Topics recorded each step (names as the node uses them, before namespace and "
+              "remaps); the default records all of them that this node has (actuator/* with "
+              "actuators, /clock with publish_clock).", read_only=True, choices=RECORD_TOPICS),
     NodeParam("record.flush_interval", "float", 0.5, "MCAP flush period.", "s",
               read_only=True, range=(0.01, 60.0)),
     NodeParam("rerun.mode", "str", "off", "Rerun streaming: off, save (.rrd), spawn, connect, "

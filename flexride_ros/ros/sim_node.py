@@ -23,7 +23,7 @@ comfort                std_msgs/Float64MultiArray           running ISO 2631-1 W
                                                             m/s^1.75; at comfort.rate_hz (0 = off)
 /diagnostics           diagnostic_msgs/DiagnosticArray      step timing: rate, lateness, overruns, CPU;
                                                             input health, recording state, comfort
-/clock                 rosgraph_msgs/Clock                  sim time (publish_clock)
+/clock                 rosgraph_msgs/Clock                  the step stamps (publish_clock; see Time)
 =====================  ===================================  ======================================
 
 With ``actuators.enabled: true`` (model inputs ``front, rear, force_front, force_rear``):
@@ -85,7 +85,11 @@ sim time keeps running (it never jumps back).
 
 Time: step ``k`` computes the state at sim time ``t_k = k / rate_hz`` (the run starts at
 ``t_0 = 0``) and is due at wall time ``t_start + t_k`` (absolute deadlines, monotonic clock:
-no drift). Every step uses the nominal dt. *Lateness* is the time from a step's deadline to
+no drift).  Stamps (header stamps, ``/clock``, ``/diagnostics``, the recording's
+``log_time``) are on the node's ROS clock: the step's deadline in ROS (system) time, or the
+latest ``/clock`` time when the node runs with ``use_sim_time`` (then ``publish_clock`` must
+be false).  The sim time of a recorded step is its message ``sequence`` / ``rate_hz``
+(``flexride.recording`` metadata). Every step uses the nominal dt. *Lateness* is the time from a step's deadline to
 the end of its work (inputs sampled, stepped, recorded, published); a step whose lateness
 exceeds one period is an *overrun* (it finished after the next step was due). Overruns are
 counted and reported (diagnostics, summary); late steps are still all computed, with the
@@ -203,12 +207,16 @@ class SimNode(Node):
         self._pub = StepPublisher(self, self._model, self._dm, v, rate_hz=self.rate_hz, actuated=self._actuated,
                                   stepper=self._stepper)
         self._pub.u_prev = (float(self._u[0]), float(self._u[1]))
+        if bool(v["publish_clock"]) and self.get_clock().ros_time_is_active:
+            raise ConfigError("publish_clock = true with use_sim_time = true: the node would stamp "
+                              "its steps with the /clock it publishes itself")
         self._marker_every = max(1, int(round(self.rate_hz / float(v["marker.rate_hz"]))))
         self._decim = int(v["publish_decimation"])
         self._make_interfaces(v)
         self._out = NodeOutputs(v, self._model, self._dm, n_inputs=self._n_in, actuated=self._actuated,
                                 rate_hz=self.rate_hz, comfort=self._p_comfort is not None,
-                                log_error=log.error, log_warning=log.warning)
+                                log_error=log.error, log_warning=log.warning,
+                                record_topics=self._pub.record_topics(self, self._actuated))
         if self._out.child_meters_comfort:     # the child meters; the executor publishes its snapshot
             self.create_timer(1.0 / float(v["comfort.rate_hz"]), self._publish_comfort)
         self._outs: tuple[Any, ...] = ()       # what each step is put into (set at start)
@@ -222,6 +230,8 @@ class SimNode(Node):
         self.finished = threading.Event()
         self.error = ""
         self._k = 0                      # the last step computed
+        self._stamp_ns = 0               # its stamp on the node's ROS clock (ns)
+        self._ros_offset_ns = 0          # ROS time - monotonic time (wall/ROS clock), set at start
         dur = float(v["duration"])
         self.n_steps = int(round(dur * self.rate_hz)) if dur > 0 else 0
         self.timing = StepTiming(self.dt_ns, window=int(self.rate_hz * float(v["diagnostics.period"])) + 1)
@@ -361,7 +371,7 @@ class SimNode(Node):
         out = self._out
         errors = H.outputs_values(vals, dict(out.errors), out.record is not None, out.backlog, out.comfort_now())
         level, msg = H.overall_status(level, msg, problems, errors)
-        self._p_diag.publish(M.diagnostic_array(k * self.dt_ns, "flexride_sim: stepping",
+        self._p_diag.publish(M.diagnostic_array(self._stamp_ns, "flexride_sim: stepping",
                                                 self.get_fully_qualified_name(), bytes([level]), msg, vals))
         if self._on_progress is not None:
             total = f" / {self.n_steps * self.dt:g} s" if self.n_steps else ""
@@ -380,11 +390,6 @@ class SimNode(Node):
         v, log = self._values, self.get_logger()
         prio = int(v["realtime.priority"])
         on_worker = (lambda: RT.sched_fifo(prio - 2)) if prio > 2 else None   # below the executor
-        self._out.start(self._stepper.last_input, self._stepper.outputs,
-                        (lambda vals: self._p_comfort.publish(self._c_comfort.encode(vals)))
-                        if self._p_comfort is not None else None, on_worker)
-        self._outs = self._out.writers
-        RT.freeze_gc()
         if v["realtime.lock_memory"]:
             why = RT.lock_memory()
             if why is None:
@@ -396,9 +401,18 @@ class SimNode(Node):
         cpus = RT.stepping_cpus(int(v["realtime.wakers"])) if thread else [None]
         if thread and int(v["realtime.wakers"]) > 1 and cpus == [None]:
             log.info(f"realtime.wakers: {v['realtime.wakers']} requested, 1 CPU available; one stepping thread")
+        m0 = time.monotonic_ns()
+        ros_ns = self.get_clock().now().nanoseconds
+        self._ros_offset_ns = ros_ns - (m0 + time.monotonic_ns()) // 2
         self._loop = DeadlineLoop(self.dt_ns, time.monotonic_ns() + 2 * self.dt_ns, self._step,
                                   timing=self.timing, n_end=self.n_steps, stop=self._stop,
                                   finished=self.finished, on_error=self._step_failed, wakers=len(cpus))
+        self._stamp_ns = self.stamp_ns(0)
+        self._out.start(self._stepper.last_input, self._stepper.outputs,
+                        (lambda vals: self._p_comfort.publish(self._c_comfort.encode(vals)))
+                        if self._p_comfort is not None else None, on_worker, t0_ns=self._stamp_ns)
+        self._outs = self._out.writers
+        RT.freeze_gc()
         if thread:
             if prio > 1:
                 # a preempted normal-priority GIL holder would stall the FIFO stepping thread
@@ -410,6 +424,14 @@ class SimNode(Node):
                 t.start()
         else:
             self._timer = self.create_timer(int(v["timer.substeps"]) * self.dt, self._loop.run_due)
+
+    def stamp_ns(self, k: int) -> int:
+        """Stamp of step ``k`` on the node's ROS clock (ns): its deadline (wall/ROS time), or
+        the latest ``/clock`` time when the node runs on sim time (``use_sim_time``)."""
+        clock = self.get_clock()
+        if clock.ros_time_is_active:
+            return clock.now().nanoseconds
+        return self._loop.origin_ns + k * self.dt_ns + self._ros_offset_ns
 
     def _warn_refused(self, why: str | None, prio: int, what: str) -> None:
         if why is not None:
@@ -469,7 +491,8 @@ class SimNode(Node):
             y = self._stepper.step(front, rear)
         if not math.isfinite(float(y.sum())):      # never publish or record a non-finite value
             raise FloatingPointError(f"non-finite outputs at step {k} (t = {k * self.dt:g} s); stepping stopped")
-        t_ns = k * self.dt_ns
+        t_ns = self.stamp_ns(k)        # ROS clock; sim time stays k * dt (the recorded sequence)
+        self._stamp_ns = t_ns
         self._k = k
         for w in self._outs:
             w.put(t_ns, u, y)       # never raises: an output that falls behind is disabled

@@ -3,6 +3,8 @@
 :class:`StepPublisher` creates the publishers of ``bounce``, ``pitch``, ``deflection``,
 ``state``, ``body_acceleration``, ``road/used``, ``beam_marker``, ``body_velocity`` (actuated
 models) and ``/clock`` (``publish_clock``), and the fixed-shape encoders of their messages.
+Header stamps and ``/clock`` are the step's stamp on the node's ROS clock (the same stamps
+as the recording's ``log_time``).
 :meth:`StepPublisher.publish` runs on the stepping thread and allocates only the bytes it
 publishes.  Why pre-serialized: docs/measurements.md.
 """
@@ -83,12 +85,34 @@ class StepPublisher:
             self._c_bvel = M.MultiArrayCdr("point", 2)
             self._p_bvel = node.create_publisher(Float64MultiArray, "body_velocity", q)
 
+    def record_topics(self, node: Node, actuated: bool) -> dict[str, tuple[str, Any]]:
+        """``{key: (fully qualified name, offered QoS)}`` of the per-step topics a recording
+        may hold (keys of :data:`~flexride_ros.node_params.RECORD_TOPICS`): published ones
+        with their publisher's resolved name and QoS; the inputs (``road/*``,
+        ``actuator/*``: received, not published here) resolved as the node's subscriptions
+        resolve them, with rosbag2's default QoS (None)."""
+        from ..recording.rosbag2 import qos_from_rclpy
+        out: dict[str, tuple[str, Any]] = {}
+        for key in ("road/front", "road/rear"):
+            out[key] = (node.resolve_topic_name(key), None)
+        pubs = {"bounce": self._p_bounce, "pitch": self._p_pitch, "state": self._p_state,
+                "deflection": self._p_defl, "body_acceleration": self._p_acc, "road/used": self._p_used}
+        if self._p_clock is not None:
+            pubs["/clock"] = self._p_clock
+        for key, pub in pubs.items():
+            out[key] = (pub.topic_name, qos_from_rclpy(pub.qos_profile))
+        if actuated:
+            for key in ("actuator/front", "actuator/rear"):
+                out[key] = (node.resolve_topic_name(key), None)
+        return out
+
     def set_frame_id(self, frame_id: str) -> None:
         """New ``marker.frame_id`` (encoded here, off the stepping thread; it swaps a reference)."""
         self._c_marker = M.BeamMarkerCdr(self._beam.x_marker, frame_id)
 
     def publish(self, t_ns: int, front: float, rear: float, y: np.ndarray) -> None:
-        """Publish the outputs ``y`` of the step at sim time ``t_ns`` (inputs front, rear in m)."""
+        """Publish the outputs ``y`` of the step stamped ``t_ns`` (ns on the node's ROS clock:
+        the header stamps and ``/clock``; inputs front, rear in m)."""
         hdr_f64 = _F64.pack
         self._p_bounce.publish(hdr_f64(M.CDR_HEADER, y.item(self.i_bounce)))
         self._p_pitch.publish(hdr_f64(M.CDR_HEADER, y.item(self._i_pitch)))
@@ -120,6 +144,6 @@ class StepPublisher:
             self._p_clock.publish(self._m_clock)
 
     def publish_marker(self, t_ns: int) -> None:
-        """``beam_marker`` of the model state (generalized coordinates first)."""
+        """``beam_marker`` of the model state (generalized coordinates first), stamped ``t_ns``."""
         q = self._stepper.state[: self._nq]
         self._p_marker.publish(self._c_marker.encode(t_ns, self._beam.heights(q, self.exaggeration)))

@@ -4,7 +4,7 @@
 (:class:`~flexride_ros.recording.output_process.OutputProcess`, own interpreter and GIL) or,
 if none can be started, runs the same sinks on an in-process
 :class:`~flexride_ros.recording.output_worker.OutputWorker` thread.  The stepping thread
-puts each step's ``(t_ns, u, y)`` into every object of :attr:`NodeOutputs.writers`
+puts each step's ``(t_ns, u, y)`` (``t_ns``: the step's stamp on the node's ROS clock) into every object of :attr:`NodeOutputs.writers`
 (``put`` never raises).  An output that fails at open or while running is *disabled* and
 reported (``log_error``), listed in :attr:`NodeOutputs.errors`, and removed from
 :attr:`NodeOutputs.files`; stepping goes on.  Why a child process: docs/measurements.md.
@@ -18,9 +18,35 @@ import numpy as np
 from ..paths import output_path
 
 
-def record_spec(values: Mapping[str, Any], model: Any, dm: Any, actuated: bool) -> dict[str, Any]:
-    """McapRecorder keyword arguments for ``record.path`` (raises ValueError naming it)."""
+def record_spec(values: Mapping[str, Any], model: Any, dm: Any, actuated: bool, *,
+                topics: Mapping[str, tuple[str, Any]] | None = None,
+                rate_hz: float | None = None) -> dict[str, Any]:
+    """McapRecorder keyword arguments for ``record.path`` (raises ValueError naming it).
+
+    ``record.path`` ending in ``.mcap`` is one MCAP file, anything else a rosbag2 bag
+    directory (``bag=True``). ``topics``: ``{key: (fully qualified name, offered QoS or
+    None)}`` of every per-step topic this node has (keys of
+    :data:`~flexride_ros.node_params.RECORD_TOPICS`; QoS in
+    :func:`~flexride_ros.recording.rosbag2.qos_profile` form, None = rosbag2's default).
+    ``record.topics`` selects among them: its default records all of them; a name given
+    that this node does not have raises ValueError naming ``record.topics``.
+    """
+    from ..node_params import get as node_param
     from ..solver.statespace import state_space
+    path = output_path(values["record.path"], "record.path")
+    kw: dict[str, Any] = {"bag": not str(values["record.path"]).lower().endswith(".mcap")}
+    if topics is not None:
+        wanted = list(values.get("record.topics", node_param("record.topics").default))
+        if wanted == list(node_param("record.topics").default):
+            wanted = [k for k in wanted if k in topics]
+        missing = [k for k in wanted if k not in topics]
+        if missing:
+            raise ValueError(f"record.topics: {missing[0]!r} is not a topic of this node "
+                             f"(valid here: {', '.join(topics)})")
+        kw.update(topics=wanted, topic_names={k: topics[k][0] for k in wanted},
+                  qos={k: topics[k][1] for k in wanted if topics[k][1] is not None})
+    if rate_hz is not None:
+        kw["rate_hz"] = float(rate_hz)
     s = model.system
     meta = {
         "flexride.parameters": {k: values[k] for k in sorted(values)},
@@ -34,10 +60,10 @@ def record_spec(values: Mapping[str, Any], model: Any, dm: Any, actuated: bool) 
         "flexride.state_space": {k: (a.tolist() if isinstance(a, np.ndarray) else a)
                                  for k, a in state_space(model).items()},
     }
-    return dict(path=output_path(values["record.path"], "record.path"), output_names=list(dm.output_names),
+    return dict(path=path, output_names=list(dm.output_names),
                 dof_names=list(s.dof_names), station_positions=model.stations.tolist(),
                 metadata=meta, flush_interval_s=float(values["record.flush_interval"]),
-                actuator_topics=actuated)
+                actuator_topics=actuated, **kw)
 
 
 def rerun_spec(values: Mapping[str, Any], model: Any, dm: Any) -> dict[str, Any]:
@@ -54,12 +80,15 @@ class NodeOutputs:
     """MCAP / rerun / comfort of one node run (see the module docstring).
 
     ``values``: the node's parameters; ``comfort``: meter ``accel_cg`` (``comfort.rate_hz`` > 0);
+    ``record_topics``: the node's per-step topics for :func:`record_spec` (None: the
+    recorder's own relative names and default QoS);
     ``log_error`` / ``log_warning``: one-line reports (called from any thread).
     """
 
     def __init__(self, values: Mapping[str, Any], model: Any, dm: Any, *, n_inputs: int, actuated: bool,
                  rate_hz: int, comfort: bool, log_error: Callable[[str], Any],
-                 log_warning: Callable[[str], Any]) -> None:
+                 log_warning: Callable[[str], Any],
+                 record_topics: Mapping[str, tuple[str, Any]] | None = None) -> None:
         self._v = values
         self._n_in = int(n_inputs)
         self._ny = dm.n_outputs
@@ -80,7 +109,7 @@ class NodeOutputs:
         v = values
         if v["record.path"]:
             try:
-                self.record = record_spec(v, model, dm, actuated)
+                self.record = record_spec(v, model, dm, actuated, topics=record_topics, rate_hz=rate_hz)
                 self.files.append(v["record.path"])
             except (OSError, ValueError) as e:
                 self._failed_at_open("record", str(e))
@@ -121,10 +150,10 @@ class NodeOutputs:
         return self._comfort and self.process is not None
 
     def start(self, u0: np.ndarray, y0: np.ndarray, publish_comfort: Callable[[np.ndarray], Any] | None,
-              on_worker_start: Callable[[], Any] | None = None) -> None:
-        """Before the first step: start the fallback worker if needed and put step 0 (t = 0,
-        the initial equilibrium, so that an offline replay from static equilibrium reproduces
-        the recording exactly).  ``publish_comfort(values)`` publishes a fallback comfort
+              on_worker_start: Callable[[], Any] | None = None, t0_ns: int = 0) -> None:
+        """Before the first step: start the fallback worker if needed and put step 0 (stamped
+        ``t0_ns`` on the node's ROS clock, the initial equilibrium, so that an offline replay
+        from static equilibrium reproduces the recording exactly).  ``publish_comfort(values)`` publishes a fallback comfort
         snapshot ``[a_w, MTVV, VDV]`` every ``comfort.rate_hz``."""
         sinks = dict(self._sinks)
         if self._comfort and self.process is None and publish_comfort is not None:
@@ -135,19 +164,21 @@ class NodeOutputs:
             self.worker.on_sink_error = lambda name, msg: self.failed(name, msg, False)
         self.writers = tuple(w for w in (self.process, self.worker) if w is not None)
         for w in self.writers:
-            w.put(0, u0, y0)
+            w.put(int(t0_ns), u0, y0)
 
     def _comfort_sink(self, publish: Callable[[np.ndarray], Any]) -> Callable[[int, list, np.ndarray], None]:
         from ..solver.comfort import RunningComfort
         self.meter = rc = RunningComfort(float(self._rate_hz), "Wk")
         i_acc = self._i_acc
         every = max(1, int(round(self._rate_hz / float(self._v["comfort.rate_hz"]))))
-        dt_ns = 1_000_000_000 // self._rate_hz
         vals = np.zeros(3)
+        steps = [0]          # t_ns is a ROS-clock stamp: count the steps instead
 
         def comfort_sink(t_ns: int, u: list, y: np.ndarray) -> None:
             rc.update(y.item(i_acc))
-            if (t_ns // dt_ns) % every == 0:
+            k = steps[0]
+            steps[0] = k + 1
+            if k % every == 0:
                 vals[0], vals[1], vals[2] = rc.a_w, rc.mtvv, rc.vdv
                 publish(vals)
 
