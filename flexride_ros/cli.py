@@ -139,6 +139,44 @@ def _road_options(items: Sequence[str]) -> dict:
     return opts
 
 
+def _simulate_params(args: argparse.Namespace, run):
+    """simulate's RideParams: for a recorded run (``run`` from read_bag) the recorded ones
+    unless --params/--preset is given (then the keys that differ are printed); else as
+    every command (--preset/--params, then --model/--flexible-modes)."""
+    from dataclasses import replace
+
+    model_kw = {k: v for k, v in (("type", args.model), ("flexible_modes", args.flexible_modes)) if v is not None}
+    if run is None:
+        return load_params_from_args(args, **model_kw)
+    from flexride_ros.recording.bag_reader import differing_parameters, recorded_ride_params
+    from flexride_ros.solver.params import params_from_mapping, params_to_flat
+
+    recorded = recorded_ride_params(run, source=args.road)
+    rate = run.parameters.get("rate_hz")
+    if rate is not None and float(rate) != float(args.rate):
+        print(f"flexride simulate: {args.road} was recorded at rate_hz {rate}; replaying at --rate {args.rate:g}",
+              file=sys.stderr)
+    if recorded is None or args.params or args.preset:
+        params = load_params_from_args(args, **model_kw)
+        given = f"--params {args.params}" if args.params else f"--preset {args.preset or 'paper'}"
+        if recorded is None:
+            print(f"flexride simulate: {args.road} holds no recorded parameters; using {given}", file=sys.stderr)
+            return params
+        diff = differing_parameters(recorded, params)
+        if diff:
+            print(f"flexride simulate: {given} differs from the parameters recorded in {args.road} in "
+                  f"{len(diff)} keys: " + ", ".join(f"{k} (recorded {a!r}, given {b!r})" for k, (a, b) in diff.items()),
+                  file=sys.stderr)
+        else:
+            print(f"flexride simulate: {given} equals the parameters recorded in {args.road}", file=sys.stderr)
+        return params
+    print(f"flexride simulate: using the parameters recorded in {args.road}", file=sys.stderr)
+    if model_kw:
+        recorded = params_from_mapping(params_to_flat(replace(recorded, model=replace(recorded.model, **model_kw))),
+                                       source="command line")
+    return recorded
+
+
 def cmd_simulate(args: argparse.Namespace) -> int:
     """Stream the model over a road file or a generated road into --out (:mod:`flexride_ros.simulate_file`)."""
     from flexride_ros.simulate_file import select_columns, simulate_to_file
@@ -149,7 +187,13 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from flexride_ros.solver.streaming import road_steps
     from flexride_ros.table_stream import SUFFIXES
 
-    params = load_params_from_args(args, type=args.model, flexible_modes=args.flexible_modes)
+    run = None
+    if args.road and not args.road_opt:
+        from flexride_ros.recording.bag_reader import is_bag, read_bag   # not in solver/roadio: no recording there
+
+        if is_bag(args.road):
+            run = read_bag(args.road, front_topic=args.front_topic, rear_topic=args.rear_topic)
+    params = _simulate_params(args, run)
     if not (math.isfinite(args.rate) and 0 < args.rate <= 1e7):
         raise CliError(f"--rate must be a finite number in (0, 1e7] Hz, got {args.rate:g}")
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
@@ -168,8 +212,14 @@ def cmd_simulate(args: argparse.Namespace) -> int:
                 raise CliError("--road-opt applies to --road-kind, not to a road file")
             from flexride_ros.solver.checks import ROAD_MAX_ABS_M   # the node's road.max_abs default
 
-            table = read_road_file(args.road, front_topic=args.front_topic, rear_topic=args.rear_topic,
-                                   max_abs_m=ROAD_MAX_ABS_M)
+            if run is not None:
+                table = run.road
+                if not (np.all(np.isfinite(table.front)) and np.all(np.isfinite(table.rear))
+                        and max(np.max(np.abs(table.front)), np.max(np.abs(table.rear))) <= ROAD_MAX_ABS_M):
+                    raise CliError(f"{args.road}: road inputs not finite or beyond {ROAD_MAX_ABS_M:g} m")
+            else:
+                table = read_road_file(args.road, front_topic=args.front_topic, rear_topic=args.rear_topic,
+                                       max_abs_m=ROAD_MAX_ABS_M)
             source, t0 = TableSource(table.time, table.front, table.rear), float(table.time[0])
         else:
             opts = _road_options(args.road_opt)
@@ -181,6 +231,11 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         n = road_steps(source, dm.dt, args.duration)
     except ValueError as exc:          # an unbounded road without --duration, or too many samples
         raise CliError(f"--duration: {exc}") from None
+    from flexride_ros.solver.limits import check_disk   # before writing: a road spanning 1e6 s is 1e9 rows
+
+    per_value = 17 if Path(args.out).suffix.lower() == ".csv" else 8
+    check_disk(float(n) * (len(columns) + 1) * per_value, args.out,
+               f"{n:.4g} steps x {len(columns) + 1} columns ({n / args.rate:.4g} s at {args.rate:g} Hz)")
     try:
         with _progress(n, "simulate") as bar:
             summary = simulate_to_file(dm, source, n, args.out, columns, t0=t0, progress=bar.update)
@@ -275,7 +330,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("simulate", help="run the model over a road file or a generated road, streaming to a file")
     add_params_args(p)
     g = p.add_mutually_exclusive_group(required=True)
-    g.add_argument("--road", metavar="FILE", help="road: .csv/.npz with time,front,rear or a .mcap log")
+    g.add_argument("--road", metavar="FILE", help="road: .csv/.npz with time,front,rear, or a recording: rosbag2 "
+                   "bag directory, .mcap or .db3 (its recorded parameters unless --params/--preset)")
     g.add_argument("--road-kind", metavar="KIND", help="generated road (road.kind: iso8608, bump, sine, ...), "
                    "sampled chunk by chunk; settings with --road-opt")
     p.add_argument("--road-opt", action="append", metavar="KEY=VALUE[,...]",

@@ -237,8 +237,12 @@ def discretize(model, dt: float) -> DiscreteModel:
     G1 = Gw
     Ds = cf.D + cf.Cz @ B1
 
-    return DiscreteModel(
+    dm = DiscreteModel(
         dt=dt, Phi=readonly(Phi), G0=readonly(G0), G1=readonly(G1), B1=readonly(B1),
         Cz=readonly(cf.Cz), D=readonly(cf.D), Ds=readonly(Ds), Dd=readonly(cf.Dd), A=readonly(A), B=readonly(B),
         system=system, outputs=outputs,
     )
+    from .checks import check_discrete   # finite and not growing at dt (ValidationError, a ValueError)
+
+    check_discrete(dm)
+    return dm

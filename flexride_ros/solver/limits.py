@@ -15,7 +15,7 @@ import os
 from .checks import ValidationError
 
 __all__ = ["MemoryBudgetError", "DEFAULT_LIMIT_GB", "ENV_VAR", "memory_limit_bytes", "set_memory_limit_gb",
-           "check_bytes", "check_array"]
+           "check_bytes", "check_array", "check_disk"]
 
 #: default budget of one allocation plan: below the RAM of a small laptop
 DEFAULT_LIMIT_GB = 4.0
@@ -69,3 +69,24 @@ def check_array(n_items: float, bytes_per_item: float, what: str) -> int:
         raise MemoryBudgetError(f"{what}: {n_items!r} items cannot be allocated")
     check_bytes(float(n_items) * float(bytes_per_item), what)
     return int(n_items)
+
+
+def check_disk(n_bytes: float, path: str | os.PathLike, what: str) -> None:
+    """Raise :class:`MemoryBudgetError` if writing ``n_bytes`` to ``path`` would not fit in the
+    free space of its file system (the nearest existing parent folder is asked)."""
+    import shutil
+
+    probe = os.path.abspath(os.fspath(path))
+    while probe and not os.path.isdir(probe):
+        parent = os.path.dirname(probe)
+        if parent == probe:
+            break
+        probe = parent
+    try:
+        free = shutil.disk_usage(probe).free
+    except OSError:
+        return  # the writer reports an unreachable path itself
+    if not n_bytes <= free:
+        need = f"{n_bytes / 1e9:.3g} GB" if math.isfinite(n_bytes) else "unbounded space"
+        raise MemoryBudgetError(f"{what}: this would write {need} to {os.fspath(path)} "
+                                f"({free / 1e9:.3g} GB free there)")

@@ -513,5 +513,8 @@ def build_model(params: RideParams) -> RideModel:
     model = RideModel(params, system, None, x2 - x1, stations, seats, cg, basis,
                       length=None if (x1 == 0.0 and x2 == L) else L, front_position=x1)
     object.__setattr__(model, "outputs", _output_map(model))
+    from .checks import check_model   # finite, not unstable poles (ValidationError, a ValueError)
+
+    check_model(model)
     warn_if_inaccurate(model)      # estimated truncation error vs the issue-14 tolerances (accuracy.py)
     return model

@@ -1,0 +1,401 @@
+"""Hostile input to the ``flexride`` CLI (issue 13, items 2, 5-10, CLI side).
+
+For each case: exit code 2, exactly one line on stderr naming what is wrong, no traceback,
+nothing non-finite printed, and no file changed that the user did not ask to write (every
+file under the case's folder is hashed before and after). Most cases run in-process
+(``flexride_ros.cli.main``); a few run as subprocesses (warnings, the real stderr, disk full).
+"""
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import io
+import math
+import os
+import re
+import subprocess
+import sys
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mcaputil import mcap_bytes
+
+from flexride_ros.cli import main
+from flexride_ros.paths import check_distinct, same_file
+from flexride_ros.solver import limits
+from flexride_ros.solver.checks import ValidationError, check_discrete, check_model, check_number
+from flexride_ros.solver.params import ParamsError, load_params, load_preset
+
+REPO = Path(__file__).resolve().parents[1]
+NONFINITE = re.compile(r"(?<![A-Za-z_])(nan|inf|-inf|NaN|Inf|infinity)(?![A-Za-z_])")
+
+
+def snapshot(root: Path) -> dict[str, tuple[int, str]]:
+    out = {}
+    for p in sorted(root.rglob("*")):
+        if p.is_file() and not p.is_symlink():
+            out[str(p.relative_to(root))] = (p.stat().st_mtime_ns, hashlib.sha256(p.read_bytes()).hexdigest())
+    return out
+
+
+def run_cli(*args, cwd: Path):
+    """main(args) in ``cwd`` with stdout/stderr captured; (rc, stdout, stderr)."""
+    out, err = io.StringIO(), io.StringIO()
+    old = os.getcwd()
+    os.chdir(cwd)
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err), warnings.catch_warnings():
+            warnings.simplefilter("error")   # a warning would be an extra stderr line
+            try:
+                rc = main([str(a) for a in args])
+            except SystemExit as exc:        # argparse
+                rc = exc.code
+    finally:
+        os.chdir(old)
+    return rc, out.getvalue(), err.getvalue()
+
+
+def assert_one_line_error(rc, out, err, fragment):
+    assert rc == 2, (rc, err[-2000:])
+    assert "Traceback" not in err, err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1, err
+    assert re.search(fragment, lines[0]), (fragment, lines[0])
+    assert not NONFINITE.search(out), out
+    return lines[0]
+
+
+# --------------------------------------------------------------------------- fixtures
+
+GOOD_CSV = "time,front,rear\n0,0,0\n0.5,0.01,0\n1.0,0,0.01\n"
+T0 = 1_700_000_000_000_000_000
+
+
+@pytest.fixture()
+def case_dir(tmp_path):
+    (tmp_path / "road.csv").write_text(GOOD_CSV)
+    (tmp_path / "plain.yaml").write_text("vehicle:\n  mass: 600.0\n")
+    (tmp_path / "afile").write_text("not a folder\n")
+    return tmp_path
+
+
+def yaml_file(d: Path, name: str, text: str | bytes) -> str:
+    p = d / name
+    (p.write_bytes if isinstance(text, bytes) else p.write_text)(text)
+    return name
+
+
+# Extreme values that pass the schema's sign checks (issue 13, item 6): each is refused by the
+# physical ranges (solver/checks.py) naming the key; the model is never built.
+EXTREME_PARAMS = {
+    "mass_tiny": ("vehicle:\n  mass: 1.0e-300\n", r"vehicle\.mass: 1e-300 kg is outside"),
+    "length_tiny": ("vehicle:\n  length: 1.0e-300\n", r"vehicle\.length"),
+    "spring_tiny": ("suspension:\n  front:\n    stiffness: 1.0e-9\n", r"suspension\.front\.stiffness"),
+    "spring_vs_beam": ("suspension:\n  front:\n    stiffness: 0.01\n", r"k L\^3 / \(E I\) = .* outside"),
+    "ei_huge": ("vehicle:\n  youngs_modulus: 1.0e300\n", r"vehicle\.youngs_modulus"),
+    "area_moment_huge": ("vehicle:\n  area_moment: 1.0e200\n", r"vehicle\.area_moment"),
+    "pitch_inertia_tiny": ("model:\n  type: rigid\nvehicle:\n  pitch_inertia: 1.0e-300\n", r"vehicle\.pitch_inertia"),
+    "damping_huge": ("suspension:\n  front:\n    damping: 1.0e300\n", r"suspension\.front\.damping"),
+    "damping_1e20": ("suspension:\n  rear:\n    damping: 1.0e20\n", r"suspension\.rear\.damping"),
+    "stiffness_huge_report": ("suspension:\n  front:\n    stiffness: 1.0e300\n", r"suspension\.front\.stiffness"),
+    "wheel_tiny": ("wheels:\n  front:\n    mass: 1.0e-300\n    tyre_stiffness: 2.0e5\n", r"wheels\.front\.mass"),
+    "duplicate_key": ("vehicle:\n  mass: 600.0\n  mass: 700.0\n", r":3: duplicate key vehicle\.mass \(first at line 2\)"),
+    "wrong_node": ("wrong_node:\n  ros__parameters:\n    vehicle:\n      mass: 500.0\n",
+                   r"no section for node 'flexride_sim' \(sections: wrong_node\)"),
+    "non_utf8": ("vehicle:\n  mass: 600.0 # caf\xe9\n".encode("latin-1"), r"not UTF-8"),
+}
+COMMANDS_WITH_PARAMS = {
+    "modes": lambda p: ["modes", "--params", p],
+    "modes_system": lambda p: ["modes", "--method", "system", "--params", p],
+    "frf": lambda p: ["frf", "--params", p, "--out", "studies"],
+    "report": lambda p: ["report", "--params", p, "--out", "rep", "--quick"],
+    "simulate": lambda p: ["simulate", "--params", p, "--road", "road.csv", "--out", "o.csv"],
+}
+
+
+@pytest.mark.parametrize("command", sorted(COMMANDS_WITH_PARAMS))
+@pytest.mark.parametrize("case", sorted(EXTREME_PARAMS))
+def test_extreme_parameters_are_one_line_errors(case_dir, case, command):
+    if command in ("report", "frf", "simulate") and case not in ("mass_tiny", "stiffness_huge_report",
+                                                                   "duplicate_key", "wrong_node", "pitch_inertia_tiny"):
+        pytest.skip("the same validator as modes; a few representatives keep the suite fast")
+    text, fragment = EXTREME_PARAMS[case]
+    name = yaml_file(case_dir, "p.yaml", text)
+    before = snapshot(case_dir)
+    rc, out, err = run_cli(*COMMANDS_WITH_PARAMS[command](name), cwd=case_dir)
+    line = assert_one_line_error(rc, out, err, fragment)
+    assert "p.yaml" in line
+    assert snapshot(case_dir) == before
+
+
+# ------------------------------------------------------------------- option values (item 6-8)
+
+OPTION_CASES = {
+    "modes_count": (["modes", "--count", "10000"], r"--count: must be >= 1 and <= 40, got 10000"),
+    "modes_elements": (["modes", "--method", "fem", "--elements", "10000000"], r"--elements"),
+    "road_seed": (["road", "--seed", "-1", "--out", "r.csv"], r"--seed: must be >= 0"),
+    "road_rate": (["road", "--rate", "1e9", "--speed", "10", "--out", "r.csv"], r"--rate: must be > 0 and <= 1e\+07"),
+    "road_samples": (["road", "--rate", "1e7", "--speed", "0.001", "--out", "r.csv"],
+                     r"this would need .* GB \(limit 4 GB; raise it with --memory-limit-gb or FLEXRIDE_MEMORY_LIMIT_GB\)"),
+    "road_dx": (["road", "--length", "1e7", "--dx", "1e-6", "--out", "r.csv"], r"this would need"),
+    "compare_amp_nan": (["compare", "--excitation", "sine", "--amplitude", "nan"], r"--amplitude: must be finite"),
+    "compare_amp_huge": (["compare", "--excitation", "sine", "--amplitude", "1e300"], r"--amplitude: must be"),
+    "compare_omega_huge": (["compare", "--excitation", "sine", "--omega", "1e300"], r"--omega"),
+    "compare_omega_nyquist": (["compare", "--excitation", "sine", "--omega", "4000"], r"Nyquist"),
+    "compare_dt": (["compare", "--excitation", "impulse", "--dt", "1e-9"], r"steps\): this would need .* GB"),
+    "compare_seed": (["compare", "--excitation", "iso8608", "--seed", "-5"], r"--seed"),
+    "frf_omega_max": (["frf", "--omega-max", "1e300"], r"--omega-max: must be > 0 and <= 1e\+09 rad/s"),
+    "frf_omega_inf": (["frf", "--omega-max", "inf"], r"--omega-max"),
+    "frf_order": (["frf", "--omega-min", "100", "--omega-max", "10"], r"--omega-max 10 must be > --omega-min"),
+    "frf_points": (["frf", "--points", "100000000"], r"frf --points 100000000: this would need .* GB"),
+    "frf_points_zero": (["frf", "--points", "0"], r"--points"),
+    "comfort_discard": (["comfort", "--in", "road.csv", "--column", "front", "--discard", "nan"], r"--discard"),
+    "simulate_rate": (["simulate", "--road", "road.csv", "--out", "o.csv", "--rate", "nan"], r"--rate"),
+    "simulate_modes": (["simulate", "--road", "road.csv", "--out", "o.csv", "--flexible-modes", "1000"],
+                       r"--flexible-modes"),
+    "run_duration": (["run", "--duration", "-1", "--out-dir", "runs"], r"--duration: must be > 0"),
+    "run_duration_nan": (["run", "--duration", "nan", "--out-dir", "runs"], r"--duration: must be finite"),
+    "spectral_speed": (["spectral", "--speed", "inf"], r"--speed"),
+    "sim_bogus": (["sim", "--bogus"], r"unrecognized arguments: --bogus .*--ros-args"),
+    "skyhook_bogus": (["skyhook", "extra", "--ros-args"], r"unrecognized arguments: extra"),
+    "argparse_type": (["modes", "--count", "abc"], r"argument --count: invalid int value: 'abc'"),
+    "memory_limit_bad": (["--memory-limit-gb", "-3", "modes"], r"--memory-limit-gb: must be a finite number"),
+    "memory_limit_low": (["--memory-limit-gb", "0.001", "frf"], r"limit 0\.001 GB"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(OPTION_CASES))
+def test_bad_option_values(case_dir, case):
+    argv, fragment = OPTION_CASES[case]
+    before = snapshot(case_dir)
+    try:
+        rc, out, err = run_cli(*argv, cwd=case_dir)
+    finally:
+        limits.set_memory_limit_gb(None)
+    assert_one_line_error(rc, out, err, fragment)
+    assert snapshot(case_dir) == before     # nothing written, not even the output folder's files
+
+
+# ------------------------------------------------------------------------- results (item 8)
+
+def test_comfort_on_overflowing_values_is_an_error(case_dir):
+    t = np.arange(3000) * 1e-3
+    z = np.where(np.arange(3000) % 2, 1e300, -1e300)
+    (case_dir / "huge.csv").write_text("time,z\n" + "".join(f"{float(a)!r},{float(b)!r}\n" for a, b in zip(t, z)))
+    before = snapshot(case_dir)
+    rc, out, err = run_cli("comfort", "--in", "huge.csv", "--column", "z", cwd=case_dir)
+    assert_one_line_error(rc, out, err, r"huge\.csv: column z: result a_w is inf: .*overflow")
+    rc, out, err = run_cli("comfort", "--in", "huge.csv", "--column", "z", "--json", cwd=case_dir)
+    assert_one_line_error(rc, out, err, r"a_w")
+    assert out == ""
+    assert snapshot(case_dir) == before
+
+
+@pytest.mark.parametrize("kind", ["csv", "npz", "mcap"])
+def test_road_files_are_held_to_road_max_abs(case_dir, kind):
+    """1e300 m in a road file is refused like on a topic (road.max_abs, default 1 m), naming the place."""
+    if kind == "csv":
+        (case_dir / "big.csv").write_text("time,front,rear\n0,0,0\n0.5,1e300,0\n1,0,0\n")
+        where = r"line 3, column front"
+    elif kind == "npz":
+        np.savez(case_dir / "big.npz", time=[0.0, 0.5, 1.0], front=[0.0, 0.0, 0.0], rear=[0.0, -2.0, 0.0])
+        where = r"column rear"
+    else:
+        stamps = [T0 + k * 10_000_000 for k in range(20)]
+        (case_dir / "big.mcap").write_bytes(mcap_bytes({"/road/front": [(s, 5.0) for s in stamps],
+                                                        "/road/rear": [(s, 0.0) for s in stamps]}))
+        where = r"column front"
+    before = snapshot(case_dir)
+    rc, out, err = run_cli("simulate", "--road", f"big.{kind}", "--out", "o.csv", cwd=case_dir)
+    assert_one_line_error(rc, out, err, where + r": .* exceeds road\.max_abs = 1 m")
+    assert snapshot(case_dir) == before
+
+
+@pytest.mark.parametrize("case", ["csv_1e6_s", "mcap_1e18_ns"])
+def test_road_file_spans_are_estimated_before_writing(case_dir, case):
+    """A 2-row CSV spanning 1e6 s or an MCAP spanning 1e18 ns: refused before the first row."""
+    if case == "csv_1e6_s":
+        (case_dir / "long.csv").write_text("time,front,rear\n0,0,0\n1e6,0,0\n")
+        name = "long.csv"
+    else:
+        (case_dir / "long.mcap").write_bytes(mcap_bytes({"/road/front": [(T0, 0.0), (T0 + 10**18, 0.0)],
+                                                         "/road/rear": [(T0, 0.0), (T0 + 10**18, 0.0)]}))
+        name = "long.mcap"
+    before = snapshot(case_dir)
+    rc, out, err = run_cli("simulate", "--road", name, "--out", "o.csv", cwd=case_dir)
+    assert_one_line_error(rc, out, err, r"steps x .* columns .*: this would write .* GB to o\.csv \(.* GB free there\)")
+    assert snapshot(case_dir) == before
+
+
+# ------------------------------------------------------------------- paths (items 2, 6, 9)
+
+def test_output_equal_to_input_is_refused_also_through_links(case_dir):
+    os.symlink(case_dir / "road.csv", case_dir / "sym.csv")
+    os.link(case_dir / "road.csv", case_dir / "hard.csv")
+    (case_dir / "sub").mkdir()
+    for out in ("road.csv", "./road.csv", "sub/../road.csv", "sym.csv", "hard.csv", str(case_dir / "road.csv")):
+        before = snapshot(case_dir)
+        rc, so, err = run_cli("simulate", "--road", "road.csv", "--out", out, cwd=case_dir)
+        assert_one_line_error(rc, so, err, r"--out = .* is the same file as the input --road")
+        assert snapshot(case_dir) == before
+    rc, so, err = run_cli("road", "--params", "plain.yaml", "--out", "plain.yaml", cwd=case_dir)
+    assert_one_line_error(rc, so, err, r"same file as the input --params")
+    rc, so, err = run_cli("sweep", str(REPO / "config" / "sweep.yaml"), "--out", "s.parquet", "--plot", "s.parquet",
+                          cwd=case_dir)
+    assert_one_line_error(rc, so, err, r"--out = 's\.parquet' and --plot = 's\.parquet' are the same file")
+
+
+def test_paths_functions_the_node_shares(tmp_path):
+    a = tmp_path / "a.mcap"
+    a.write_bytes(b"x")
+    os.link(a, tmp_path / "b.mcap")
+    assert same_file(str(a), str(tmp_path / "b.mcap"))
+    assert same_file(str(a), str(tmp_path / "." / "a.mcap"))
+    assert not same_file(str(a), str(tmp_path / "c.mcap"))
+    with pytest.raises(ValueError, match=r"record\.path = .* and rerun\.path = .* are the same file"):
+        check_distinct({"road.file": str(tmp_path / "r.csv")},
+                       {"record.path": str(a), "rerun.path": str(tmp_path / "b.mcap")})
+    with pytest.raises(ValueError, match=r"record\.path = .* is the same file as the input road\.file"):
+        check_distinct({"road.file": str(a)}, {"record.path": str(a)})
+    check_distinct({"road.file": str(a)}, {"record.path": str(tmp_path / "x.mcap"), "rerun.path": ""})
+
+
+OUTPUT_PATH_CASES = {
+    # (argv with OUT as the output, what OUT is)
+    "road_dir": (["road", "--out", "OUT"], "dir", r"is a directory"),
+    "simulate_dir": (["simulate", "--road", "road.csv", "--out", "OUT.csv"], "dir", r"is a directory"),
+    "ss_parent_file": (["ss", "--out", "afile/m.npz"], None, r"'afile' is not a directory|afile"),
+    "frf_file": (["frf", "--out", "afile"], None, r"--out = 'afile' exists and is not a directory"),
+    "compare_file": (["compare", "--excitation", "bump", "--out", "afile"], None, r"not a directory"),
+    "report_file": (["report", "--quick", "--out", "afile"], None, r"not a directory"),
+    "modes_plot_file": (["modes", "--plot", "afile"], None, r"--plot = 'afile' exists and is not a directory"),
+    "run_out_dir_file": (["run", "--duration", "1", "--out-dir", "afile"], None, r"--out-dir = 'afile'"),
+    "road_readonly": (["road", "--out", "ro/r.csv"], "ro", r"ro/r\.csv: Permission denied"),
+    "frf_readonly": (["frf", "--out", "ro"], "ro", r"ro.*Permission denied"),
+    "modes_plot_readonly": (["modes", "--plot", "ro"], "ro", r"ro.*Permission denied"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(OUTPUT_PATH_CASES))
+def test_unwritable_outputs(case_dir, case):
+    argv, kind, fragment = OUTPUT_PATH_CASES[case]
+    if kind == "dir":
+        (case_dir / ("OUT.csv" if "OUT.csv" in argv else "OUT")).mkdir()
+    if kind == "ro":
+        if os.geteuid() == 0:
+            pytest.skip("root writes into read-only folders; the disk-full test covers the write errors")
+        (case_dir / "ro").mkdir(mode=0o555)
+    before = snapshot(case_dir)
+    rc, out, err = run_cli(*argv, cwd=case_dir)
+    assert_one_line_error(rc, out, err, fragment)
+    assert snapshot(case_dir) == before
+
+
+# ------------------------------------------------------- disk full (subprocess, RLIMIT_FSIZE)
+
+def _limited(max_bytes: int):
+    def pre():
+        import resource
+        resource.setrlimit(resource.RLIMIT_FSIZE, (max_bytes, max_bytes))
+    return pre
+
+
+@pytest.mark.parametrize("argv, written", [
+    (["road", "--out", "r.csv"], ["r.csv"]),
+    (["simulate", "--road", "road.csv", "--out", "o.csv"], ["o.csv"]),
+    (["frf", "--out", "studies"], ["studies/frf.csv"]),
+    (["compare", "--excitation", "bump", "--out", "studies"], ["studies"]),
+])
+def test_disk_full_is_one_line_and_the_partial_file_removed(case_dir, argv, written):
+    """A write failing with EFBIG (RLIMIT_FSIZE: what a full disk does to the writer) is one
+    line naming the path; the partly written file is removed, never reported as written."""
+    before = snapshot(case_dir)
+    res = subprocess.run([sys.executable, "-m", "flexride_ros.cli", *argv], cwd=case_dir, capture_output=True,
+                         text=True, timeout=120, preexec_fn=_limited(4096),
+                         env=dict(os.environ, PYTHONWARNINGS="default"))
+    line = assert_one_line_error(res.returncode, res.stdout, res.stderr, r"File too large|No space left")
+    # the guard removes what the run created; simulate's streaming writer removes its own file first
+    assert "removed the partly written" in line or argv[0] == "simulate", line
+    assert "wrote " not in res.stderr
+    assert snapshot(case_dir) == before
+    for w in written:
+        p = case_dir / w
+        assert not p.is_file(), p
+
+
+def test_subprocess_stderr_is_one_line_with_warnings_on(case_dir):
+    """The real process (warnings at their default) prints one line: no RuntimeWarning first."""
+    (case_dir / "p.yaml").write_text("vehicle:\n  mass: 1.0e-300\n")
+    for argv in (["modes", "--params", "p.yaml"], ["simulate", "--params", "p.yaml", "--road", "road.csv",
+                                                  "--out", "o.csv"], ["frf", "--omega-max", "1e300"]):
+        res = subprocess.run([sys.executable, "-W", "default", "-m", "flexride_ros.cli", *argv], cwd=case_dir,
+                             capture_output=True, text=True, timeout=120)
+        assert_one_line_error(res.returncode, res.stdout, res.stderr, r"error: ")
+
+
+# ---------------------------------------------------------------------- validator units
+
+def test_check_number_and_model_checks():
+    assert check_number("--x", "3", 1, 5, integer=True) == 3
+    for bad in ("abc", None, True, math.nan, math.inf, 0.5, 10):
+        with pytest.raises(ValidationError, match=r"^--x: "):
+            check_number("--x", bad, 1, 5, integer=True)
+    from flexride_ros.solver.discrete import discretize
+    from flexride_ros.solver.model import build_model
+
+    model = build_model(load_preset("paper"))
+    poles = check_model(model)
+    # independent: the undamped frequencies of the same system are the |imag| of lightly damped poles
+    # within the damping; here just that the slowest pole magnitude is the first natural frequency
+    # to within the damping ratio's effect (|s| = omega_n for a second-order pole pair)
+    w = model.system.undamped_frequencies()
+    assert abs(np.min(np.abs(poles)) / np.min(w) - 1) < 0.5
+    check_discrete(discretize(model, 1e-3))
+
+
+def test_check_model_rejects_an_unstable_system():
+    """A negative stiffness (bypassing the schema) gives a pole in the right half-plane."""
+    from dataclasses import replace
+
+    from flexride_ros.solver.model import build_model
+
+    model = build_model(load_preset("paper"))
+    system = replace(model.system, K=-np.asarray(model.system.K))
+    with pytest.raises(ValidationError, match=r"unstable \(pole "):
+        check_model(system)
+
+
+def test_params_loader_same_result_for_every_form(tmp_path):
+    """ROS section '/**', the node's name, '/flexride_sim' and a plain mapping: the same values."""
+    body = "    vehicle:\n      mass: 610.0\n"
+    for name in ("/**", "flexride_sim", "/flexride_sim"):
+        p = tmp_path / "f.yaml"
+        p.write_text(f"{name!r}:\n  ros__parameters:\n{body}" if name.startswith("/") else
+                     f"{name}:\n  ros__parameters:\n{body}")
+        assert load_params(p).vehicle.mass == 610.0
+    (tmp_path / "two.yaml").write_text("/**:\n  ros__parameters:\n    vehicle:\n      mass: 1.0\n"
+                                       "flexride_sim:\n  ros__parameters:\n    vehicle:\n      mass: 2.0\n")
+    with pytest.raises(ParamsError, match=r"several sections apply to node 'flexride_sim'"):
+        load_params(tmp_path / "two.yaml")
+    (tmp_path / "other.yaml").write_text("flexride_skyhook:\n  ros__parameters:\n    vehicle:\n      mass: 1.0\n")
+    with pytest.raises(ParamsError, match=r"no section for node 'flexride_sim'"):
+        load_params(tmp_path / "other.yaml")
+    assert load_params(tmp_path / "other.yaml", node_name="flexride_skyhook").vehicle.mass == 1.0
+
+
+def test_memory_budget_env_and_override(monkeypatch):
+    monkeypatch.setenv(limits.ENV_VAR, "0.5")
+    assert limits.memory_limit_bytes() == 0.5e9
+    with pytest.raises(limits.MemoryBudgetError, match=r"this would need 0\.8 GB \(limit 0\.5 GB"):
+        limits.check_array(1e8, 8, "x")
+    limits.set_memory_limit_gb(2)
+    try:
+        limits.check_array(1e8, 8, "x")      # 0.8 GB < 2 GB
+    finally:
+        limits.set_memory_limit_gb(None)
+    monkeypatch.setenv(limits.ENV_VAR, "lots")
+    with pytest.raises(ValidationError, match=limits.ENV_VAR):
+        limits.memory_limit_bytes()
