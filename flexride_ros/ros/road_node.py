@@ -1,10 +1,14 @@
 """``flexride_road``: publishes ``road/front`` and ``road/rear`` (std_msgs/Float64, m).
 
 Sources (``road.source``): the built-in roads of :mod:`flexride_ros.solver.road`
-(``iso8608``, ``bump``, ``sine``, ``csv``) or an MCAP log (``mcap``: the road topics of a
-recorded drive, e.g. a file written by ``flexride_sim`` with ``record.path``), replayed in
-real time at ``road.rate_hz`` (linear interpolation between the recorded samples; run
-time 0 = the first recorded sample).  A sim node with ``road.source:=topic`` then drives
+(``iso8608``, ``bump``, ``sine``, ``csv``) or a recording (``mcap``: the road topics of a
+recorded drive, e.g. a bag written by ``flexride_sim`` with ``record.path``: a rosbag2 bag
+directory, an ``.mcap`` file or a rosbag2 sqlite3 ``.db3``, read through
+:func:`~flexride_ros.recording.bag_reader.read_bag`; topics matched as fully qualified
+names, namespaced ones included), replayed in real time at ``road.rate_hz`` (linear
+interpolation between the recorded samples; run time 0 = the first recorded sample).  A
+recording that stores the sim node's ``rate_hz`` is replayed at that rate unless
+``road.rate_hz`` is given (differs from its default).  A sim node with ``road.source:=topic`` then drives
 on it.  Spatial roads are sampled at the distance travelled at ``road.speed`` (dynamic);
 the rear is the profile ``wheelbase`` behind the front (``road.wheelbase``, 0 =
 ``vehicle.length``).  With ``road.rear_from_front`` a file's rear track is replaced by the
@@ -62,9 +66,14 @@ class RoadNode(Node):
             raise ConfigError("road.source = topic makes no sense for the road node; pick a built-in "
                               "source or mcap")
         self.rate_hz = float(v["road.rate_hz"])
-        self.period_ns = int(round(NS_PER_S / self.rate_hz))
         wheelbase = float(v["road.wheelbase"]) or float(v["vehicle.length"])
-        src = road_source(v, wheelbase)
+        if kind == "mcap":
+            src, recorded_rate = _recorded_source(v)
+            if recorded_rate and v["road.rate_hz"] == NP.get("road.rate_hz").default:
+                self.rate_hz = float(recorded_rate)
+        else:
+            src = road_source(v, wheelbase)
+        self.period_ns = int(round(NS_PER_S / self.rate_hz))
         self.source = src
         self.file_duration = src.duration_s if kind in ("csv", "mcap") else None
         dur = float(v["road.duration"])
@@ -141,6 +150,29 @@ class RoadNode(Node):
         self._stop.set()
         if self._thread.is_alive():
             self._thread.join(timeout=5.0)
+
+
+def _recorded_source(v: dict) -> tuple[Any, float | None]:
+    """``(TableSource, recorded rate_hz or None)`` of ``road.file`` (bag directory, .mcap,
+    .db3); ConfigError naming road.file."""
+    import os
+
+    from ..recording.bag_reader import is_bag, read_bag
+    from ..solver.road import TableSource
+    from ..solver.roadio import RoadFileError
+    path = os.path.expanduser(str(v["road.file"]))
+    if not v["road.file"] or not os.path.exists(path):
+        raise ConfigError(f"road.source = mcap: road.file = {v['road.file']!r}: no such file")
+    if not is_bag(path):
+        raise ConfigError(f"road.source = mcap: road.file = {v['road.file']!r} is not a bag directory "
+                          "(metadata.yaml), .mcap or .db3")
+    try:
+        run = read_bag(path, front_topic=v["road.mcap.front_topic"], rear_topic=v["road.mcap.rear_topic"])
+    except RoadFileError as e:
+        raise ConfigError(f"road.source = mcap: road.file: {e}") from e
+    t = run.road
+    rate = run.parameters.get("rate_hz")
+    return TableSource(t.time, t.front, t.rear), (float(rate) if rate else None)
 
 
 def _finish(node: RoadNode) -> None:
