@@ -25,6 +25,56 @@ def _raise_interrupt(signum: int, frame: Any) -> None:
     raise KeyboardInterrupt
 
 
+def _init(args: Sequence[str] | None, own_signals: bool) -> None:
+    if own_signals:
+        from rclpy.signals import SignalHandlerOptions
+        rclpy.init(args=None if args is None else list(args), signal_handler_options=SignalHandlerOptions.NO)
+    else:
+        rclpy.init(args=None if args is None else list(args))
+
+
+def _ros_arg(args: Sequence[str], flags: tuple[str, ...]) -> list[str | None]:
+    """The values following ``flags`` inside ``--ros-args`` sections of ``args`` (None: the
+    flag is the last argument)."""
+    out: list[str | None] = []
+    inside = False
+    for i, a in enumerate(args):
+        if a == "--ros-args":
+            inside = True
+        elif a == "--":
+            inside = False
+        elif inside and a in flags:
+            out.append(args[i + 1] if i + 1 < len(args) else None)
+    return out
+
+
+def check_params_files(args: Sequence[str] | None, node_name: str) -> None:
+    """Check every ``--params-file`` in ``args`` before rcl parses it (rcl's only report is
+    ``RCLError: failed to initialize rcl: Couldn't parse params file``): the same loader as
+    the CLI (:func:`flexride_ros.solver.params.load_params`: YAML errors with their line,
+    duplicate keys, a file without a section for this node, non-UTF-8, a directory or a
+    missing file), and a ROS 2 params file (node sections), which is what rcl reads.
+    Raises ParamsError (one line naming the file)."""
+    import yaml
+
+    from .. import node_params as NP
+    from ..solver.params import ParamsError, load_params
+
+    name = node_name
+    for remap in _ros_arg(list(args or ()), ("-r", "--remap")):
+        if remap and remap.split(":=")[0].split(":")[-1] == "__node":
+            name = remap.split(":=", 1)[-1]
+    for path in _ros_arg(list(args or ()), ("--params-file",)):
+        if path is None:
+            raise ParamsError("--params-file: no file name given")
+        load_params(path, allowed_extra=NP.node_parameter_names(), node_name=name)
+        with open(path, encoding="utf-8") as fh:
+            doc = yaml.safe_load(fh) or {}
+        if not all(isinstance(v, dict) and "ros__parameters" in v for v in doc.values()):
+            raise ParamsError(f"{path}: a node's --params-file needs node sections "
+                              f"('/**:' or '{name}:' with 'ros__parameters:'), not a plain mapping")
+
+
 def run_node(make_node: Callable[[], Any], *, name: str, args: Sequence[str] | None,
              invalid: tuple[type[BaseException], ...], stream: Any = None,
              make_executor: Callable[[Any], Executor] | None = None,
@@ -35,12 +85,23 @@ def run_node(make_node: Callable[[], Any], *, name: str, args: Sequence[str] | N
     on the node's context.  ``stream``: where the invalid-parameters line goes (stderr).
     """
     stream = sys.stderr if stream is None else stream
+    from rclpy._rclpy_pybind11 import RCLError
+
+    from ..solver.params import ParamsError
+    try:
+        check_params_files(args, name)
+    except (ParamsError, ValueError) as e:
+        print(f"{name}: invalid parameters: {e}", file=stream, flush=True)
+        return 2, None
+    try:
+        _init(args, own_signals)
+    except RCLError as e:       # what rcl refuses beyond the checks above (bad --ros-args): one line
+        print(f"{name}: invalid arguments: {str(e).splitlines()[0] if str(e) else 'RCLError'}", file=stream,
+              flush=True)
+        return 2, None
     if own_signals:
-        from rclpy.signals import SignalHandlerOptions
-        rclpy.init(args=None if args is None else list(args), signal_handler_options=SignalHandlerOptions.NO)
         old = {sig: signal.signal(sig, _raise_interrupt) for sig in (signal.SIGINT, signal.SIGTERM)}
     else:
-        rclpy.init(args=None if args is None else list(args))
         old = {}
     node = None
     executor: Executor | None = None

@@ -14,10 +14,12 @@ from dataclasses import dataclass
 from typing import Any, Iterable, Mapping
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from .. import node_params as NP
+from ..node_params import ConfigError
 from ..solver.params import SOLVER_KEYS, params_from_mapping, params_to_flat
 
 _BIG = sys.float_info.max
@@ -92,23 +94,107 @@ def plain(value: Any, kind: str) -> Any:
     return value
 
 
+_T = Parameter.Type
+#: what each kind expects, and an example ``-p`` value
+_EXPECTED = {"bool": ("a bool", "true"), "int": ("an integer", None), "float": ("a number", None),
+             "str": ("a string", "text"), "floats": ("a list of numbers", "[1.0, 2.5]"),
+             "str_array": ("a list of strings", "['a', 'b']")}
+_ARRAYS = (_T.BYTE_ARRAY, _T.BOOL_ARRAY, _T.INTEGER_ARRAY, _T.DOUBLE_ARRAY, _T.STRING_ARRAY)
+
+
+def _example(d: Decl) -> str:
+    what, ex = _EXPECTED.get(d.kind, (d.kind, None))
+    if d.choices and d.kind == "str":
+        ex = d.choices[0]
+    elif ex is None:
+        ex = str(int(d.default)) if d.kind == "int" else repr(float(d.default))
+    return f"expected {what}, e.g. -p {d.name}:={ex}"
+
+
+def _type_name(p: Parameter) -> str:
+    return p.type_.name.lower().replace("double", "float").replace("integer", "int")
+
+
+def coerce_override(d: Decl, p: Parameter) -> Parameter:
+    """The start-up value ``p`` (``-p`` or params file) of parameter ``d`` as the type ``d``
+    declares, or ConfigError (one line: the parameter, the type expected, an example, what
+    was given).
+
+    Accepted conversions: an integer for a float (``-p vehicle.mass:=600``), an integral
+    float for an integer (``-p rate_hz:=1000.0``, what ROS users type: the parameter stays an
+    integer, as the step period must be a whole number of ns dividing 1 s), an empty list of
+    any type for an array.  Numbers must be finite and within the declared range.
+    """
+    t, v = p.type_, p.value
+    out: Parameter | None = None
+    if d.kind == "float":
+        if t == _T.DOUBLE:
+            out = p
+        elif t == _T.INTEGER:
+            out = Parameter(d.name, _T.DOUBLE, float(v))
+    elif d.kind == "int":
+        if t == _T.INTEGER:
+            out = p
+        elif t == _T.DOUBLE and math.isfinite(v) and float(v).is_integer() and abs(v) < 2 ** 63:
+            out = Parameter(d.name, _T.INTEGER, int(v))
+    elif d.kind == "bool":
+        out = p if t == _T.BOOL else None
+    elif d.kind == "str":
+        out = p if t == _T.STRING else None
+    elif d.kind == "floats":
+        if t == _T.DOUBLE_ARRAY:
+            out = p
+        elif t == _T.INTEGER_ARRAY or (t in _ARRAYS and len(v) == 0):
+            out = Parameter(d.name, _T.DOUBLE_ARRAY, [float(x) for x in v])
+    elif d.kind == "str_array":
+        if t == _T.STRING_ARRAY:
+            out = p
+        elif t in _ARRAYS and len(v) == 0:
+            out = Parameter(d.name, _T.STRING_ARRAY, [])
+    else:
+        out = p
+    if out is None:
+        given = "nothing" if t == _T.NOT_SET else f"{v!r} ({_type_name(p)})"
+        raise ConfigError(f"{d.name}: {_example(d)}; got {given}")
+    values = [out.value] if d.kind in ("int", "float") else (out.value if d.kind == "floats" else [])
+    for x in values:
+        if not math.isfinite(float(x)):
+            raise ConfigError(f"{d.name}: must be finite, got {x!r}")
+        if d.lo is not None and x < d.lo or d.hi is not None and x > d.hi:
+            lo = "-inf" if d.lo is None else f"{d.lo:g}"
+            hi = "inf" if d.hi is None else f"{d.hi:g}"
+            raise ConfigError(f"{d.name}: {x!r} is out of range [{lo}, {hi}]")
+    if d.choices and d.kind == "str" and out.value not in d.choices:
+        raise ConfigError(f"{d.name}: {out.value!r} is not one of {', '.join(d.choices)}")
+    return out
+
+
 def declare(node: Node, decls: Iterable[Decl]) -> dict[str, Any]:
     """Declare ``decls`` on ``node``; return ``{name: plain value}`` as given at start-up.
 
-    An integer given for a float parameter (``-p mass:=600``, YAML ``35000``) is accepted as
-    that float.
+    Start-up values are checked and converted first (:func:`coerce_override`); every
+    mistake (type, range, non-finite) raises ConfigError naming the parameter, the type
+    expected and an example, never rclpy's InvalidParameterTypeException traceback.
     """
     table = {d.name: d for d in decls}
     overrides = getattr(node, "_parameter_overrides", None)
+    problems = []
     for name, d in table.items():
-        if d.kind == "float" and isinstance(overrides, dict) and name in overrides:
-            ov = overrides[name]
-            if ov.type_ == Parameter.Type.INTEGER:
-                overrides[name] = Parameter(name, Parameter.Type.DOUBLE, float(ov.value))
+        if isinstance(overrides, dict) and name in overrides:
+            try:
+                overrides[name] = coerce_override(d, overrides[name])
+            except ConfigError as e:
+                problems.append(str(e))
+    if problems:
+        raise ConfigError("; ".join(problems))
+    for name, d in table.items():
         default = d.default
         if d.kind == "floats":
             default = [float(x) for x in default] if default else []
-        node.declare_parameter(name, default, descriptor(d))
+        try:
+            node.declare_parameter(name, default, descriptor(d))
+        except (ParameterException, TypeError) as e:    # a case coerce_override missed: still one line
+            raise ConfigError(f"{name}: {_example(d)}; {e}") from None
     return {n: plain(node.get_parameter(n).value, d.kind) for n, d in table.items()}
 
 

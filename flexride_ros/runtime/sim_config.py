@@ -6,6 +6,7 @@ plain Python values (float arrays as lists).
 """
 from __future__ import annotations
 
+import math
 from typing import Any, Mapping
 
 from .. import node_params as NP
@@ -16,6 +17,8 @@ from ..solver.discrete import discretize
 from ..solver.model import build_model
 from ..solver.params import SOLVER_KEYS, ParamsError, params_from_mapping
 
+#: longest ``duration`` (s): ``k * dt_ns`` stays far inside int64 ns at 10 kHz (1e18 ns)
+MAX_DURATION_S = 1e9
 #: the solver's parameter names (model, vehicle, suspension, output)
 SOLVER_NAMES = frozenset(k.name for k in SOLVER_KEYS)
 
@@ -35,6 +38,10 @@ def validate(values: Mapping[str, Any]) -> list[str]:
     """Reasons why ``values`` (all parameters) are rejected, each naming its parameter;
     builds nothing."""
     reasons = NP.validate({k: v for k, v in values.items() if k not in SOLVER_NAMES})
+    dur = values.get("duration", 0.0)
+    if isinstance(dur, (int, float)) and math.isfinite(dur) and dur > MAX_DURATION_S:
+        reasons.append(f"duration = {dur!r} s is longer than {MAX_DURATION_S:g} s (sim time in ns must fit "
+                       "64 bits); use 0 to run until shutdown")
     fid = values.get("marker.frame_id", "x")
     if not fid or fid.startswith("/") or any(c.isspace() for c in fid):
         reasons.append(f"marker.frame_id = {fid!r} must be a non-empty frame name without "

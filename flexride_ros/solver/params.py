@@ -584,6 +584,8 @@ def load_params(
             raise ParamsError(f"{source}: cannot read parameters file: not a regular file")
         with open(source, encoding="utf-8") as fh:
             text = fh.read()
+    except ParamsError:
+        raise
     except OSError as exc:
         raise ParamsError(f"{source}: cannot read parameters file: {exc.strerror or exc}") from None
     except ValueError as exc:  # UnicodeDecodeError, or a NUL byte in the path
