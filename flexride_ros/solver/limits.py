@@ -87,6 +87,9 @@ def check_disk(n_bytes: float, path: str | os.PathLike, what: str) -> None:
     except OSError:
         return  # the writer reports an unreachable path itself
     if not n_bytes <= free:
-        need = f"{n_bytes / 1e9:.3g} GB" if math.isfinite(n_bytes) else "unbounded space"
-        raise MemoryBudgetError(f"{what}: this would write {need} to {os.fspath(path)} "
-                                f"({free / 1e9:.3g} GB free there)")
+        need = _size(n_bytes) if math.isfinite(n_bytes) else "unbounded space"
+        raise MemoryBudgetError(f"{what}: this would write {need} to {os.fspath(path)} ({_size(free)} free there)")
+
+
+def _size(n_bytes: float) -> str:
+    return f"{n_bytes / 1e9:.3g} GB" if n_bytes >= 1e8 else f"{n_bytes / 1e6:.3g} MB"
