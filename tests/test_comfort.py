@@ -324,7 +324,8 @@ def test_metrics_scale_linearly_with_amplitude(scale, seed):
 
 def test_we_documented_as_rotational():
     assert cf.WEIGHTINGS["We"].unit == "rad/s^2"
-    assert "rad/s^2" in cf.__doc__ and "pitch" in cf.__doc__
+    from flexride_ros.solver import weighting
+    assert "rad/s^2" in weighting.__doc__ and "pitch" in weighting.__doc__
 
 
 # --------------------------------------------------------------------------- errors
