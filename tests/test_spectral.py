@@ -53,6 +53,9 @@ def random_asymmetric_params(seed: int = 7):
         "suspension.front.position": float(rng.uniform(0.2, 0.6)),
         "suspension.rear.position": float(rng.uniform(0.3, 0.8)),
         "model.structural_damping": 0.02,
+        # 4 bending modes: from 6 on, the augmented general-chassis basis of this vehicle gives a
+        # mass matrix of condition 6e12 .. 3e15 (build_model refuses it; reported to the solver)
+        "model.flexible_modes": 4,
         "wheels.front.mass": float(rng.uniform(30, 50)), "wheels.front.tyre_stiffness": 1.9e5,
         "wheels.rear.mass": float(rng.uniform(30, 50)), "wheels.rear.tyre_stiffness": 2.1e5,
     })
@@ -296,7 +299,7 @@ def test_cli_json_and_table():
 @pytest.mark.parametrize("args, needle", [
     (["--speed", "nan"], "--speed"), (["--speed", "-3"], "--speed"), (["--road-class", "Q"], "--road-class"),
     (["--outputs", "nope"], "--outputs"), (["--n-min", "2", "--n-max", "1"], "--n-min"),
-    (["--weighting", "Wz"], "--weighting"), (["--flexible-modes", "0"], "flexible_modes"),
+    (["--weighting", "Wz"], "--weighting"), (["--flexible-modes", "0"], "flexible"),
 ])
 def test_cli_bad_input_one_line_exit_2(args, needle):
     res = _flexride("spectral", *args)

@@ -49,6 +49,7 @@ from .analysis import frf
 from .comfort import weighting_names, weighting_response
 from .model import RideModel
 from .road import ISO8608_GD0, iso8608_psd
+from .system import OutputMap
 
 __all__ = ["SpectralResult", "spectral_response", "spectral_table", "frequency_grid", "model_poles",
            "WEIGHTED_OUTPUT"]
@@ -265,10 +266,16 @@ def spectral_response(model: RideModel, road_class: str | None = "C", speed_mps:
     G = np.asarray(gd(f / V), dtype=float) / V
     if G.shape != f.shape or not np.all(np.isfinite(G)) or np.any(G < 0):
         raise ValueError("road_psd must return finite values >= 0 of the shape of n")
-    res = frf(model, 2 * np.pi * f, input="both",
-              wheelbase_m=model.wheelbase, speed_mps=V)
-    H2 = np.abs(res.H) ** 2                                   # (nf, ny_all)
-    cols = [all_names.index(n) for n in names]
+    # the FRF of the requested outputs and the weighted ones only (rows of the model's OutputMap)
+    need = tuple(dict.fromkeys(names + tuple(o for o in WEIGHTED_OUTPUT.values() if o in all_names)))
+    om = model.outputs
+    rows = [all_names.index(n) for n in need]
+    sub = OutputMap(need, om.Cq[rows], om.Cv[rows], om.Ca[rows], om.Du[rows], om.Ddu[rows],
+                    tuple(om.units[i] for i in rows))
+    res = frf((model.system, sub), 2 * np.pi * f, input="both", wheelbase_m=model.wheelbase, speed_mps=V)
+    H2 = np.abs(res.H) ** 2                                   # (nf, len(need))
+    all_names = need
+    cols = [need.index(n) for n in names]
     psd = H2[:, cols] * G[:, None]
     ms, rel = _mean_square(f, psd, coarse)
     weighted, wrel = {}, {}
@@ -282,7 +289,7 @@ def spectral_response(model: RideModel, road_class: str | None = "C", speed_mps:
         raise ValueError(f"weighting {wname}: the model has no output {WEIGHTED_OUTPUT[wname]}")
     psd.setflags(write=False)
     f.setflags(write=False)
-    units = tuple(model.outputs.units[i] for i in cols)
+    units = tuple(sub.units[i] for i in cols)
     rel_error = {n: float(r) for n, r in zip(names, rel)} | wrel
     return SpectralResult(freq_hz=f, psd=psd, names=names, units=units,
                           rms={n: math.sqrt(float(m)) for n, m in zip(names, ms)},
