@@ -195,7 +195,8 @@ def _read_mcap(path):
         summary = reader.get_summary()
         out: dict[str, list] = {}
         for schema, channel, message, ros in reader.iter_decoded_messages():
-            out.setdefault(channel.topic, []).append((message.log_time, schema.name, ros))
+            # recorded names are fully qualified (/bounce): keyed here by the node-relative name
+            out.setdefault(channel.topic.lstrip("/"), []).append((message.log_time, schema.name, ros))
     return summary, out
 
 
@@ -235,8 +236,8 @@ def _assert_every_step_recorded_and_replayed(msgs, n_steps: int, rate_hz: int = 
     for topic in ("road/front", "road/rear", "bounce", "pitch", "state", "deflection"):
         times = [m[0] for m in msgs[topic]]
         assert len(times) == n_steps + 1, topic          # step 0 (t = 0) and the n steps
-        assert np.all(np.diff(times) > 0) and times[0] == 0
-        assert times[-1] == n_steps * (1_000_000_000 // rate_hz)
+        # stamps on the ROS clock: step k at the first step's stamp + k dt, exactly
+        assert np.all(np.diff(times) == 1_000_000_000 // rate_hz), topic
     # offline replay of the recorded inputs reproduces the recorded bounce
     from flexride_ros.solver.batch import simulate_batch
     from flexride_ros.solver.discrete import discretize

@@ -140,7 +140,7 @@ from ..runtime import health as H
 from ..runtime import realtime as RT
 from ..runtime import sim_config
 from ..runtime.loop import DeadlineLoop
-from ..runtime.outputs import NodeOutputs
+from ..runtime.outputs import NodeOutputs, selected_record_topics
 from ..runtime.road_feed import RoadFeed, road_source
 from ..runtime.timing import RunMeter, RunSummary, StepTiming
 from ..solver.comfort import low_rate_reason
@@ -216,7 +216,7 @@ class SimNode(Node):
         self._out = NodeOutputs(v, self._model, self._dm, n_inputs=self._n_in, actuated=self._actuated,
                                 rate_hz=self.rate_hz, comfort=self._p_comfort is not None,
                                 log_error=log.error, log_warning=log.warning,
-                                record_topics=self._pub.record_topics(self, self._actuated))
+                                record_topics=self._record_topics())
         if self._out.child_meters_comfort:     # the child meters; the executor publishes its snapshot
             self.create_timer(1.0 / float(v["comfort.rate_hz"]), self._publish_comfort)
         self._outs: tuple[Any, ...] = ()       # what each step is put into (set at start)
@@ -249,6 +249,16 @@ class SimNode(Node):
         log.info(f"{v['model.type']} model, {self._model.system.n_dof} DOF, {self.rate_hz} Hz, "
                  f"road {v['road.source']} at {v['road.speed']:g} m/s, scheduler {v['scheduler']}, "
                  f"record {v['record.path'] or 'off'}, rerun {v['rerun.mode']}")
+
+    def _record_topics(self) -> dict[str, tuple[str, Any]]:
+        """The per-step topics a recording may hold; ConfigError for a record.topics name
+        this node does not have (exit 2)."""
+        topics = self._pub.record_topics(self, self._actuated)
+        try:
+            selected_record_topics(self._values, topics)
+        except ValueError as e:
+            raise ConfigError(str(e)) from None
+        return topics
 
     def _make_interfaces(self, v: Mapping[str, Any]) -> None:
         q = 10

@@ -18,6 +18,21 @@ import numpy as np
 from ..paths import output_path
 
 
+def selected_record_topics(values: Mapping[str, Any], topics: Mapping[str, Any]) -> list[str]:
+    """The keys ``record.topics`` selects among the node's ``topics`` (its default: all of
+    them); ValueError naming ``record.topics`` for a name this node does not have."""
+    from ..node_params import get as node_param
+    default = list(node_param("record.topics").default)
+    wanted = list(values.get("record.topics", default))
+    if wanted == default:
+        return [k for k in wanted if k in topics]
+    missing = [k for k in wanted if k not in topics]
+    if missing:
+        raise ValueError(f"record.topics: {missing[0]!r} is not a topic of this node "
+                         f"(valid here: {', '.join(topics)})")
+    return wanted
+
+
 def record_spec(values: Mapping[str, Any], model: Any, dm: Any, actuated: bool, *,
                 topics: Mapping[str, tuple[str, Any]] | None = None,
                 rate_hz: float | None = None) -> dict[str, Any]:
@@ -31,18 +46,11 @@ def record_spec(values: Mapping[str, Any], model: Any, dm: Any, actuated: bool, 
     ``record.topics`` selects among them: its default records all of them; a name given
     that this node does not have raises ValueError naming ``record.topics``.
     """
-    from ..node_params import get as node_param
     from ..solver.statespace import state_space
     path = output_path(values["record.path"], "record.path")
     kw: dict[str, Any] = {"bag": not str(values["record.path"]).lower().endswith(".mcap")}
     if topics is not None:
-        wanted = list(values.get("record.topics", node_param("record.topics").default))
-        if wanted == list(node_param("record.topics").default):
-            wanted = [k for k in wanted if k in topics]
-        missing = [k for k in wanted if k not in topics]
-        if missing:
-            raise ValueError(f"record.topics: {missing[0]!r} is not a topic of this node "
-                             f"(valid here: {', '.join(topics)})")
+        wanted = selected_record_topics(values, topics)
         kw.update(topics=wanted, topic_names={k: topics[k][0] for k in wanted},
                   qos={k: topics[k][1] for k in wanted if topics[k][1] is not None})
     if rate_hz is not None:
