@@ -456,3 +456,87 @@ def test_full_disk(case_dir, argv):
                                      r"\(0\.0\d+ MB free there\)")
         assert "wrote " not in err
         assert snapshot(case_dir) == before, line   # keep.txt untouched, the partial outputs removed
+
+
+# ----------------------------------------------------------- CSV forms (item 10) and generated cases
+
+def test_csv_underscore_number_and_bom(case_dir):
+    (case_dir / "us.csv").write_text("time,front,rear\n0,0,0\n1_0,0,0\n")
+    rc, out, err = run_cli("simulate", "--road", "us.csv", "--out", "o.csv", cwd=case_dir)
+    assert_one_line_error(rc, out, err, r"us\.csv: line 3, column 1 \(time\): non-numeric value '1_0'")
+    (case_dir / "bom.csv").write_bytes(b"\xef\xbb\xbf" + GOOD_CSV.encode())
+    rc, out, err = run_cli("simulate", "--road", "bom.csv", "--out", "o.csv", cwd=case_dir)
+    assert rc == 0, err
+
+
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+_EXTREMES = st.sampled_from([1e-300, 1e300, 5e-324, 1e-30, 1e30, 1e-12, 1e20, 1e-3, 1e13, 0.0, -1e-300])
+_ANY_FLOAT = st.one_of(_EXTREMES, _EXTREMES, st.floats(allow_nan=True, allow_infinity=True),
+                       st.floats(min_value=1e-8, max_value=1e12))
+_KEYS = ("vehicle.mass", "vehicle.length", "vehicle.youngs_modulus", "vehicle.area_moment",
+         "suspension.front.stiffness", "suspension.rear.damping", "wheels.front.mass",
+         "wheels.front.tyre_stiffness", "vehicle.pitch_inertia", "model.structural_damping")
+
+
+@settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(values=st.dictionaries(st.sampled_from(_KEYS), _ANY_FLOAT, min_size=1, max_size=4),
+       rigid=st.booleans(), dt=st.sampled_from([1e-4, 1e-3, 1e-2]))
+def test_generated_parameters_are_refused_or_give_a_finite_stable_model(values, rigid, dt):
+    """Any float for these keys: ParamsError (one line, naming a key) or a model whose poles are
+    finite and stable and whose discretization is finite: never another exception."""
+    from flexride_ros.solver.discrete import discretize
+    from flexride_ros.solver.model import build_model
+    from flexride_ros.solver.params import params_from_mapping, params_to_flat
+
+    flat = params_to_flat(load_preset("paper"))
+    flat.update(values)
+    flat["model.type"] = "rigid" if rigid else "flexible"
+    flat["model.flexible_modes"] = 4
+    try:
+        p = params_from_mapping(flat)
+    except ParamsError as exc:
+        msg = str(exc)
+        assert "\n" not in msg and any(k.split(".")[-1] in msg for k in flat), msg
+        return
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)   # the accuracy estimate's truncation warning
+        try:
+            model = build_model(p)
+        except ValueError as exc:      # e.g. a wheel without a tyre: a ValueError naming the key
+            assert "\n" not in str(exc) and "." in str(exc), exc
+            return
+        poles = check_model(model)
+        dm = discretize(model, dt)
+    assert np.all(np.isfinite(poles)) and np.all(np.isfinite(dm.Phi)) and np.all(np.isfinite(dm.G1))
+
+
+@settings(max_examples=40, deadline=None)
+@given(points=st.one_of(st.integers(), st.sampled_from([0, 1, 2, 10**9, 10**12])),
+       omega=st.one_of(st.floats(), st.sampled_from([1e300, 1e9, 1e10, 0.0, -1.0])),
+       amplitude=st.floats(), dt=st.one_of(st.floats(), st.sampled_from([1e-12, 1e-9, 1e-6, 1.0, 2.0])))
+def test_generated_option_values_are_validated_before_running(points, omega, amplitude, dt):
+    """validate_options: a ValidationError naming the option, or values every study can run with
+    (finite, in range, within the memory budget)."""
+    import argparse
+
+    from flexride_ros.cli_checks import validate_options
+    from flexride_ros.solver.limits import memory_limit_bytes
+
+    frf = argparse.Namespace(points=points, omega_min=1.0, omega_max=omega, speed=None, input="front")
+    cmp = argparse.Namespace(excitation="sine", dt=dt, duration=None, speed=None, amplitude=amplitude, omega=omega,
+                             seed=1, fem_elements=0)
+    for command, ns in (("frf", frf), ("compare", cmp)):
+        try:
+            validate_options(command, ns)
+        except ValidationError as exc:
+            assert re.match(r"^(--[a-z-]+|frf --points|compare: )", str(exc)), exc
+            assert "\n" not in str(exc)
+            continue
+        assert all(math.isfinite(v) for v in vars(ns).values() if isinstance(v, float))
+        if command == "frf":
+            assert 2 <= points and points * 26 * 26 * 64 <= memory_limit_bytes()
+            assert 1.0 < omega <= 1e9
+        else:
+            assert 0 < dt <= 1 and abs(amplitude) <= 1 and 0 < omega < math.pi / dt
