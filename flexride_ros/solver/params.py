@@ -571,9 +571,23 @@ def load_params(
     """Load :class:`RideParams` from a YAML file.
 
     The file is either a ROS 2 parameters file (``<node>: {ros__parameters: {...}}``;
-    the section ``node_name``, ``/**`` or ``flexride_sim`` is used) or a plain mapping
-    of the same keys, nested or dotted. Errors raise :class:`ParamsError` naming the
-    file, the line and the key.
+    the one section that applies to ``node_name`` (default ``flexride_sim``): ``/**``,
+    ``/*``, the name or ``/name``; none or several is an error) or a plain mapping of the
+    same keys, nested or dotted. Duplicate keys are an error. Errors raise
+    :class:`ParamsError` naming the file, the line and the key.
+    """
+    section, lines, source = read_params_file(path, node_name)
+    return params_from_mapping(section, source=source, allowed_extra=allowed_extra, lines=lines)
+
+
+def read_params_file(path: str | os.PathLike, node_name: str | None = None
+                     ) -> tuple[Mapping, dict[str, int], str]:
+    """``(parameters, key -> line, source)`` of a params file, as :func:`load_params` reads it
+    (the same checks and errors; nothing validated against the schema yet).
+
+    The node calls this before ``rclpy.init`` on its ``--params-file`` so that the CLI and
+    the node accept and refuse the same files with the same messages; ``parameters`` holds
+    the node's own keys too (nested; flatten with dotted names).
     """
     source = os.fspath(path)
     try:
@@ -611,7 +625,7 @@ def load_params(
         raise ParamsError(f"{source}: expected a mapping of parameters at the top level")
     section, prefix = _ros_section(doc, source, node_name)
     lines = {k[len(prefix):]: v for k, v in _key_lines(root, source=source).items() if k.startswith(prefix)}
-    return params_from_mapping(section, source=source, allowed_extra=allowed_extra, lines=lines)
+    return section, lines, source
 
 
 # --------------------------------------------------------------------------------------
