@@ -388,6 +388,17 @@ def _expected_errors() -> tuple[type[BaseException], ...]:
     return tuple(errors)
 
 
+def _one_line_warnings(command: str) -> None:
+    """Show warnings (e.g. build_model's accuracy estimate) as ``flexride CMD: warning: ...``,
+    one line each, instead of Python's two-line form with a source line."""
+    import warnings
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        print(f"flexride {command}: warning: {message}", file=file or sys.stderr)
+
+    warnings.showwarning = show
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     # one validator for options, paths and errors: flexride_ros.cli_checks (issue 13)
     from flexride_ros.cli_checks import guarded, reject_passthrough_extras, split_global_options
@@ -404,6 +415,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     passthrough = {"sim": cmd_sim, "skyhook": cmd_skyhook}
     if argv and argv[0] in passthrough:
         func, rest = passthrough[argv[0]], argv[1:]
+        _one_line_warnings(argv[0])
 
         def call() -> int:
             reject_passthrough_extras(argv[0], rest)
@@ -411,6 +423,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         return guarded(argv[0], None, call, extra_errors=_expected_errors())
     args = parser.parse_args(argv)
+    _one_line_warnings(args.command)
     return guarded(args.command, args, lambda: args.func(args), extra_errors=_expected_errors())
 
 
