@@ -55,9 +55,11 @@ Input policy (documented contract; ``tests/test_node_faults.py`` checks it):
   reported *stale* (warning, /diagnostics WARN, ``road_<side>_stale_events``); the last
   sample is HELD, not decayed: a decay would itself be a road the vehicle never saw, while
   a held elevation is a flat road continuing at that height, which leaves the body at rest
-  on it.  A restart simply resumes (info log).  The check runs in the diagnostics timer,
-  so the warning comes within ``road.timeout + diagnostics.period``.
-* Publisher count changes on an input topic (``count_publishers`` in the diagnostics timer)
+  on it.  A restart simply resumes (info log).  The check runs in the diagnostics thread
+  (its own thread, not an executor timer, so that a flood of road messages cannot delay
+  it), so the warning comes within ``road.timeout + diagnostics.period``, also under a
+  flood (tests/test_flood.py).
+* Publisher count changes on an input topic (``count_publishers`` in the diagnostics thread)
   are warned; with more than one publisher /diagnostics stays WARN: their samples
   interleave and the last one received wins (no arbitration).
 * Actuators: the last accepted force is held; when the step's deadline is more than
@@ -282,7 +284,11 @@ class SimNode(Node):
                            if comfort_on and low_rate is None else None)
         self._c_comfort = M.MultiArrayCdr(COMFORT_LABEL, 3)
         self.create_service(Trigger, "reset", self._on_reset)
-        self._diag_timer = self.create_timer(float(v["diagnostics.period"]), self._on_diagnostics)
+        # /diagnostics (and stale detection) from a thread of its own, not an executor timer:
+        # a road-topic flood queues the executor's events and starved the timer (issue 13 item 4;
+        # tests/test_flood.py, docs/measurements_node-validation.md)
+        self._diag_period_s = float(v["diagnostics.period"])
+        self._diag_thread: threading.Thread | None = None
 
     # ---- parameters (executor thread) ----------------------------------------------------
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
@@ -363,6 +369,22 @@ class SimNode(Node):
         if vals is not None and "comfort" not in self._out.errors:
             self._p_comfort.publish(self._c_comfort.encode(np.array(vals)))
 
+    def _diagnostics_main(self) -> None:
+        """The diagnostics thread: :meth:`_on_diagnostics` every ``diagnostics.period`` (s) on
+        absolute deadlines until stop; an error is logged once and ends the reports."""
+        period, due = self._diag_period_s, time.monotonic()
+        self._rates.update(due, self._k, self._meter.process_cpu_s())     # the first window starts now
+        while True:
+            due += period
+            if self._stop.wait(max(0.0, due - time.monotonic())):
+                return
+            try:
+                self._on_diagnostics()
+            except Exception as e:      # noqa: BLE001 - shutdown under a publish, or a bug: say it once
+                if not self._stop.is_set() and self.context.ok():
+                    self.get_logger().error(f"diagnostics stopped: {type(e).__name__}: {e}")
+                return
+
     def _on_diagnostics(self) -> None:
         k = self._k
         rates = self._rates.update(time.monotonic(), k, self._meter.process_cpu_s())
@@ -407,6 +429,8 @@ class SimNode(Node):
             else:
                 log.warning(f"realtime.lock_memory: {why}; memory stays pageable")
         self._meter.start()
+        self._diag_thread = threading.Thread(target=self._diagnostics_main, daemon=True, name="flexride-diag")
+        self._diag_thread.start()
         thread = v["scheduler"] == "thread"
         cpus = RT.stepping_cpus(int(v["realtime.wakers"])) if thread else [None]
         if thread and int(v["realtime.wakers"]) > 1 and cpus == [None]:
@@ -517,7 +541,7 @@ class SimNode(Node):
     def stop(self) -> None:
         """Stop stepping (idempotent); waits for the stepping threads."""
         self._stop.set()
-        for t in self._threads:
+        for t in self._threads + ([self._diag_thread] if self._diag_thread is not None else []):
             if t is not threading.current_thread():
                 t.join(timeout=5.0)
         if self._timer is not None:
