@@ -1,0 +1,302 @@
+"""The sim node's recordings as rosbag2 bags (issue 12): layout from `flexride run`, fully
+qualified names that follow namespace and remaps, stamps on the ROS clock, replay through
+`flexride simulate --road BAG` with the recorded parameters, and a sqlite3 bag replayed.
+
+Every test runs real node processes over DDS (fresh ROS_DOMAIN_ID, localhost discovery).
+"""
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rosutil import PYTHON, REPO, NodeProcess, TestClient, domain_id, have_rclpy, ros_env
+
+pytestmark = [pytest.mark.ros, pytest.mark.skipif(not have_rclpy(), reason="rclpy not available")]
+
+NS_PER_MS = 1_000_000
+SIM = [PYTHON, "-m", "flexride_ros.ros.sim_node"]
+
+
+def _typestore():
+    from rosbags.typesys import Stores, get_typestore
+    return get_typestore(Stores.ROS2_JAZZY)
+
+
+def _read_bag(path: Path) -> dict[str, list]:
+    """``{topic: [(log_time, msg), ...]}`` through rosbags' AnyReader on the bag directory."""
+    from rosbags.highlevel import AnyReader
+    out: dict[str, list] = {}
+    with AnyReader([Path(path)], default_typestore=_typestore()) as r:
+        for conn, t, raw in r.messages():
+            out.setdefault(conn.topic, []).append((int(t), r.deserialize(raw, conn.msgtype)))
+    return out
+
+
+def _check_bag_dir(bag: Path) -> dict[str, int]:
+    """A rosbag2 directory that rosbags' Reader opens with no extra file; ``{topic: count}``."""
+    from rosbags.rosbag2 import Reader
+    files = sorted(p.name for p in bag.iterdir())
+    assert files == sorted(["metadata.yaml", f"{bag.name}_0.mcap"]), files
+    with Reader(bag) as r:
+        counts = {c.topic: c.msgcount for c in r.connections}
+        assert r.message_count == sum(counts.values())
+    return counts
+
+
+def _graph_names(client: TestClient, proc: NodeProcess | subprocess.Popen, want: int) -> set[str]:
+    """Topic names in the live graph (the test client's view) while ``proc`` runs."""
+    seen: set[str] = set()
+    end = time.monotonic() + 60
+    poll = proc.proc.poll if isinstance(proc, NodeProcess) else proc.poll
+    while time.monotonic() < end and poll() is None:
+        seen |= {n for n, _ in client.node.get_topic_names_and_types()}
+        if len(seen) >= want:
+            break
+        time.sleep(0.1)
+    return seen
+
+
+def _start_stamp_ns(text: str) -> int:
+    """ROS (system) time of the node's start-up log line (rcutils stamps it on the wall clock)."""
+    m = re.search(r"\[INFO\] \[(\d+)\.(\d+)\] \[[^\]]*flexride_sim\]: \S+ model", text)
+    assert m, text
+    return int(m.group(1)) * 1_000_000_000 + int(m.group(2).ljust(9, "0")[:9])
+
+
+def test_make_run_bag_opens_with_rosbags_and_stamps_are_wall_time(tmp_path):
+    """`flexride run --duration 2` (what `make run` runs) writes runs/<stamp>/ as a rosbag2
+    bag: Reader and AnyReader open the directory, every message deserializes with the Jazzy
+    typestore, topic names are the fully qualified ones a live subscriber sees, and the
+    first log_time is within 1 s of the wall clock when the node started."""
+    dom = domain_id()
+    client = TestClient(dom)
+    t_launch = time.time_ns()
+    proc = subprocess.Popen([PYTHON, "-m", "flexride_ros.cli", "run", "--duration", "2", "--out-dir", str(tmp_path)],
+                            cwd=str(REPO), env=ros_env(dom), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True)
+    try:
+        graph = _graph_names(client, proc, 10)
+        out, _ = proc.communicate(timeout=120)
+    finally:
+        client.close()
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, out
+    bags = [p for p in tmp_path.iterdir() if p.is_dir()]
+    assert len(bags) == 1 and (tmp_path / f"{bags[0].name}.rrd").is_file(), list(tmp_path.iterdir())
+    bag = bags[0]
+    counts = _check_bag_dir(bag)
+    msgs = _read_bag(bag)
+    published = {"/bounce", "/pitch", "/state", "/deflection", "/body_acceleration", "/road/used"}
+    assert set(counts) == published | {"/road/front", "/road/rear"}, counts
+    assert published <= graph, (published - graph, graph)          # names as the graph has them
+    assert all(n == 2001 for n in counts.values()), counts         # step 0 + 2000 steps
+    t = np.array([m[0] for m in msgs["/bounce"]], dtype=np.int64)
+    assert np.all(np.diff(t) == NS_PER_MS)
+    start = _start_stamp_ns(out)
+    assert abs(int(t[0]) - start) < 1_000_000_000, (t[0], start)
+    assert t_launch < t[0] < time.time_ns()
+    st = msgs["/state"][5]
+    assert st[1].header.stamp.sec * 1_000_000_000 + st[1].header.stamp.nanosec == st[0]
+
+
+def test_namespaced_remapped_node_records_the_names_it_publishes(tmp_path):
+    """__ns:=/car and bounce:=/car/body/bounce: the bag's names equal the live graph's, the
+    road inputs as the node's subscriptions resolve them; record.topics selects."""
+    dom = domain_id()
+    bag = tmp_path / "car"
+    cmd = SIM + ["--ros-args", "-r", "__ns:=/car", "-r", "bounce:=/car/body/bounce"]
+    client = TestClient(dom)
+    proc = NodeProcess("", {"road.source": "topic", "duration": 1.5, "record.path": str(bag)}, dom, cmd=cmd)
+    try:
+        graph = _graph_names(client, proc, 12)
+        assert proc.wait(timeout=90) == 0, proc.text()
+    finally:
+        client.close()
+        proc.stop()
+    counts = _check_bag_dir(bag)
+    expected = {"/car/road/front", "/car/road/rear", "/car/body/bounce", "/car/pitch", "/car/state",
+                "/car/deflection", "/car/body_acceleration", "/car/road/used"}
+    assert set(counts) == expected, counts
+    assert expected <= graph, (expected - graph, sorted(graph))
+    _read_bag(bag)                                                   # every message deserializes
+
+    sel = tmp_path / "sel"
+    proc = NodeProcess("", {"duration": 0.3, "record.path": str(sel), "record.topics": "['bounce', '/clock']",
+                            "publish_clock": True}, domain_id(), cmd=cmd)
+    assert proc.wait(timeout=90) == 0, proc.text()
+    assert set(_check_bag_dir(sel)) == {"/car/body/bounce", "/clock"}
+    clk = _read_bag(sel)["/clock"]
+    assert all(m.clock.sec * 1_000_000_000 + m.clock.nanosec == t for t, m in clk)
+
+
+@pytest.mark.parametrize("topics, why", [("[bounce, bogus]", "'bogus'"),
+                                         ("[actuator/front]", "not a topic of this node")])
+def test_unknown_record_topic_is_one_line_exit_2(tmp_path, topics, why):
+    proc = NodeProcess("flexride_ros.ros.sim_node", {"duration": 0.2, "record.path": str(tmp_path / "x"),
+                                                     "record.topics": topics}, domain_id())
+    rc = proc.wait(timeout=60)
+    text = proc.text()
+    assert rc == 2 and why in text and "valid" in text and "Traceback" not in text, text
+
+
+def test_sim_time_stamps_follow_clock(tmp_path):
+    """use_sim_time with a /clock publisher: each step is stamped with the /clock time the
+    node last received (steps before the first /clock: 0)."""
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rosgraph_msgs.msg import Clock
+    dom = domain_id()
+    client = TestClient(dom)
+    pub = client.node.create_publisher(Clock, "/clock", QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+    sent: list[int] = []
+    base = 1_234_000_000_000
+    stop = threading.Event()
+
+    def clock_loop():
+        n = 0
+        while not stop.is_set():
+            t = base + n * 10 * NS_PER_MS
+            m = Clock()
+            m.clock.sec, m.clock.nanosec = divmod(t, 1_000_000_000)
+            sent.append(t)
+            pub.publish(m)
+            n += 1
+            time.sleep(0.01)
+
+    th = threading.Thread(target=clock_loop, daemon=True)
+    th.start()
+    bag = tmp_path / "sim"
+    proc = NodeProcess("flexride_ros.ros.sim_node", {"duration": 4.0, "record.path": str(bag),
+                                                     "use_sim_time": True}, dom)
+    try:
+        assert proc.wait(timeout=90) == 0, proc.text()
+    finally:
+        stop.set()
+        th.join()
+        client.close()
+        proc.stop()
+    t = np.array([m[0] for m in _read_bag(bag)["/bounce"]], dtype=np.int64)
+    nz = t[t != 0]
+    assert nz.size > 500, (nz.size, t.size)        # /clock arrives after discovery (~1-2 s)
+    assert np.all(t[np.argmax(t != 0):] != 0)                 # once on /clock, never back to 0
+    assert set(nz.tolist()) <= set(sent) and nz[0] >= base   # every stamp a /clock time sent
+
+
+def test_publish_clock_with_use_sim_time_is_refused():
+    proc = NodeProcess("flexride_ros.ros.sim_node", {"publish_clock": True, "use_sim_time": True}, domain_id())
+    assert proc.wait(timeout=60) == 2
+    assert "publish_clock" in proc.text() and "Traceback" not in proc.text(), proc.text()
+
+
+def _simulate(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "flexride_ros.cli", "simulate", *args], capture_output=True,
+                          text=True, timeout=180, cwd=str(REPO))
+
+
+def test_replay_uses_the_recorded_parameters(tmp_path):
+    """A bag recorded with suspension.front.stiffness 60000 replays to 1e-9 without --params
+    (the preset alone differs by far more); --params names the differing key."""
+    bag = tmp_path / "stiff"
+    proc = NodeProcess("flexride_ros.ros.sim_node", {
+        "road.source": "bump", "road.speed": 10.0, "road.bump.start": 0.2, "duration": 1.0,
+        "suspension.front.stiffness": 60000.0, "record.path": str(bag)}, domain_id())
+    assert proc.wait(timeout=90) == 0, proc.text()
+    msgs = _read_bag(bag)
+    rec = {k: np.array([m[1].data for m in msgs[f"/{k}"]]) for k in ("bounce", "pitch")}
+    res = _simulate("--road", str(bag), "--out", str(tmp_path / "a.npz"))
+    assert res.returncode == 0 and "using the parameters recorded" in res.stderr, res.stderr
+    a = np.load(tmp_path / "a.npz")
+    for k in rec:
+        assert len(a[k]) == len(rec[k]) and np.max(np.abs(a[k] - rec[k])) < 1e-9, k
+    res = _simulate("--road", str(bag), "--params", str(REPO / "config" / "paper.yaml"),
+                    "--out", str(tmp_path / "b.npz"))
+    assert res.returncode == 0, res.stderr
+    assert "differs from the parameters recorded" in res.stderr
+    assert "suspension.front.stiffness (recorded 60000.0, given 35000.0)" in res.stderr, res.stderr
+    b = np.load(tmp_path / "b.npz")
+    assert np.max(np.abs(b["bounce"] - rec["bounce"])) > 1e-5     # the stiffness matters
+
+
+def test_sqlite3_bag_replays_through_simulate(tmp_path):
+    """A rosbag2 sqlite3 bag written with rosbags' writer (no recorded parameters): simulate
+    replays its road on the preset, equal to the batch solver on the same samples."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    from flexride_ros.solver.batch import simulate_batch
+    from flexride_ros.solver.discrete import discretize
+    from flexride_ros.solver.model import build_model
+    from flexride_ros.solver.params import load_preset
+    ts = _typestore()
+    Float64 = ts.types["std_msgs/msg/Float64"]
+    rate, n = 1000, 800
+    t = np.arange(n) / rate
+    front = 0.03 * np.sin(2 * np.pi * 2.0 * t) * (t > 0.1)
+    rear = 0.02 * np.sin(2 * np.pi * 3.0 * t + 0.5)
+    bag = tmp_path / "drive"
+    t0 = 1_700_000_000_000_000_000
+    with Writer(bag, version=8, storage_plugin=StoragePlugin.SQLITE3) as w:
+        cf = w.add_connection("/road/front", "std_msgs/msg/Float64", typestore=ts)
+        cr = w.add_connection("/road/rear", "std_msgs/msg/Float64", typestore=ts)
+        for k in range(n):
+            w.write(cf, t0 + k * NS_PER_MS, ts.serialize_cdr(Float64(data=float(front[k])), Float64.__msgtype__))
+            w.write(cr, t0 + k * NS_PER_MS, ts.serialize_cdr(Float64(data=float(rear[k])), Float64.__msgtype__))
+    assert any(p.suffix == ".db3" for p in bag.iterdir())
+    params = load_preset("paper")
+    model = build_model(params)
+    dm = discretize(model, 1.0 / rate)
+    ref = simulate_batch(dm, np.column_stack([front, rear]))
+    db3 = next(p for p in bag.iterdir() if p.suffix == ".db3")
+    for road in (bag, db3):
+        out = tmp_path / f"r_{road.suffix or 'dir'}.npz"
+        res = _simulate("--road", str(road), "--out", str(out))
+        assert res.returncode == 0 and "no recorded parameters" in res.stderr, res.stderr
+        r = np.load(out)
+        assert np.allclose(r["road_front"], front, atol=1e-15, rtol=0)
+        assert np.max(np.abs(r["bounce"] - ref.outputs[:, dm.index("bounce")])) < 1e-9
+
+
+def test_bad_bag_is_one_line_exit_2(tmp_path):
+    (tmp_path / "empty").mkdir()
+    (tmp_path / "empty" / "metadata.yaml").write_text("not: a bag\n")
+    res = _simulate("--road", str(tmp_path / "empty"), "--out", str(tmp_path / "x.npz"))
+    assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1, res.stderr
+    assert "empty" in res.stderr and "Traceback" not in res.stderr
+
+
+def test_road_node_plays_a_bag_into_a_live_sim(tmp_path):
+    """road node (road.source mcap on a bag directory) -> sim (road.source topic): the sim
+    used the recorded road samples."""
+    src = tmp_path / "src"
+    proc = NodeProcess("flexride_ros.ros.sim_node", {"road.source": "bump", "road.speed": 10.0,
+                                                     "road.bump.start": 0.2, "duration": 1.0,
+                                                     "record.path": str(src)}, domain_id())
+    assert proc.wait(timeout=90) == 0, proc.text()
+    rec_front = np.sort([m[1].data for m in _read_bag(src)["/road/front"]])
+    dom = domain_id()
+    client = TestClient(dom)
+    sim = NodeProcess("flexride_ros.ros.sim_node", {"road.source": "topic", "rate_hz": 1000}, dom)
+    road = None
+    try:
+        assert sim.wait_for_line("flexible model", 60), sim.text()
+        road = NodeProcess("flexride_ros.ros.road_node", {"road.source": "mcap", "road.file": str(src),
+                                                          "road.loop": True}, dom)
+        ok = client.wait_for(lambda: sum(1 for f, _ in client.used.values() if abs(f) > 1e-6) > 100, 60)
+        assert ok, road.text() + sim.text()
+        assert "1000 Hz" in road.text(), road.text()                 # the recorded rate_hz
+        fronts = [f for f, _ in client.snapshot()[1].values() if abs(f) > 1e-6]
+    finally:
+        client.close()
+        if road is not None:
+            assert road.stop() == 0, road.text()
+        sim.stop()
+    # the recorded samples (the replay runs at the recorded rate: the samples themselves)
+    i = np.clip(np.searchsorted(rec_front, fronts), 1, len(rec_front) - 1)
+    near = np.minimum(np.abs(rec_front[i] - fronts), np.abs(rec_front[i - 1] - fronts))
+    assert near.max() < 1e-9 and max(fronts) > 0.5 * rec_front.max() > 0
