@@ -129,7 +129,7 @@ def compare(mcap_path: str, rrd_path: str) -> int:
         meta = {m.name: m.metadata for m in make_reader(f).iter_metadata()}
     st = np.array(json.loads(meta["flexride.recording"]["station_positions_m"]))
     mid = int(np.argmin(abs(st - st[-1] / 2)))
-    mc = [(t, m.data[mid]) for _, t, m in read_messages(mcap_path, ["deflection"])]
+    mc = [(t, m.data[mid]) for _, t, m in read_messages(mcap_path, ["deflection", "/deflection"])]   # the node records /deflection
     t_m, v_m = np.array([t for t, _ in mc]), np.array([v for _, v in mc])
     rows, chunks, labels = [], [], []
     for chunk in RrdReader(rrd_path).stream():

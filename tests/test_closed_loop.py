@@ -123,8 +123,8 @@ def read_inputs(path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     from flexride_ros.recording.mcap_recorder import read_messages
     col = {t: i for i, t in enumerate(TOPICS)}
     rows: dict[int, list[float]] = {}
-    for topic, t_ns, raw in read_messages(path, TOPICS, decode=False):
-        rows.setdefault(t_ns, [math.nan] * len(TOPICS))[col[topic]] = struct.unpack_from("<d", raw, 4)[0]
+    for topic, t_ns, raw in read_messages(path, ["/" + t for t in TOPICS], decode=False):
+        rows.setdefault(t_ns, [math.nan] * len(TOPICS))[col[topic.lstrip("/")]] = struct.unpack_from("<d", raw, 4)[0]
     ts = np.array(sorted(rows), dtype=np.int64)
     data = np.array([rows[t] for t in ts])
     return ts, data[:, :4], data[:, 4]

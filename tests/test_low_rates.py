@@ -33,7 +33,7 @@ def _read_mcap(path) -> dict[str, list]:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
         assert reader.get_summary() is not None, "MCAP without summary (not finished)"
         for _schema, channel, message, ros in reader.iter_decoded_messages():
-            out.setdefault(channel.topic, []).append((message.log_time, ros))
+            out.setdefault(channel.topic.lstrip("/"), []).append((message.log_time, ros))   # /bounce -> bounce
     return out
 
 
@@ -59,7 +59,7 @@ def test_low_rate_runs_and_records(tmp_path, rate_hz):
     msgs = _read_mcap(mcap_path)
     for topic in TOPICS:
         times = [t for t, _ in msgs[topic]]
-        assert times == [k * dt_ns for k in range(n_steps + 1)], (topic, times)
+        assert [t - times[0] for t in times] == [k * dt_ns for k in range(n_steps + 1)], (topic, times)
 
     from flexride_ros.solver.batch import simulate_batch
     from flexride_ros.solver.discrete import discretize

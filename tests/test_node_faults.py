@@ -50,9 +50,11 @@ def _summary_numbers(out: str) -> dict[str, float]:
 
 def _times(path, topics=None):
     from flexride_ros.recording.mcap_recorder import read_messages
+    # recorded names are fully qualified (/bounce): asked for and keyed by the relative name
+    want = None if topics is None else ["/" + t.lstrip("/") for t in topics]
     out: dict[str, list[int]] = {}
-    for topic, t, _ in read_messages(path, topics, decode=False):
-        out.setdefault(topic, []).append(t)
+    for topic, t, _ in read_messages(path, want, decode=False):
+        out.setdefault(topic.lstrip("/"), []).append(t)
     return out
 
 
@@ -332,7 +334,7 @@ def test_actuator_step_force_matches_batch_and_times_out(tmp_path):
     # the recording: forces used, exact against simulate_batch with that force column
     msgs: dict[str, list] = {}
     for topic, t, m in read_messages(path):
-        msgs.setdefault(topic, []).append((t, m.data if hasattr(m, "data") else m))
+        msgs.setdefault(topic.lstrip("/"), []).append((t, m.data if hasattr(m, "data") else m))
     n = len(msgs["bounce"])
     cols = ["road/front", "road/rear", "actuator/front", "actuator/rear"]
     assert all(len(msgs[c]) == n for c in cols)
@@ -392,8 +394,8 @@ def test_comfort_snapshots_equal_the_offline_meter(tmp_path):
         client.close()
     assert rc == 0, proc.text()[-2000:]
     msgs: dict[str, list] = {}
-    for topic, t, m in read_messages(path, ["road/front", "road/rear"]):
-        msgs.setdefault(topic, []).append(m.data)
+    for topic, t, m in read_messages(path, ["/road/front", "/road/rear"]):
+        msgs.setdefault(topic.lstrip("/"), []).append(m.data)
     u = np.c_[msgs["road/front"], msgs["road/rear"]]
     dm, _ = _model(PAPER_MODES, rate=1000)
     acc = simulate_batch(dm, u).outputs[:, dm.index("accel_cg")]
@@ -450,19 +452,23 @@ def test_cpu_hog_overruns_counted_no_drift_sigint_finishes(tmp_path):
     assert s["steps"] in (n, n - 1) and n > 5000, s
     k = np.arange(n + 1, dtype=np.int64) * 1_000_000
     for topic in ("road/front", "road/rear", "bounce", "pitch", "state", "deflection"):
-        assert np.array_equal(np.array(times[topic]), k), topic   # log time == k dt exactly
+        t = np.array(times[topic])
+        assert np.array_equal(t - t[0], k), topic   # log time (ROS clock) == start + k dt exactly
 
 
 @pytest.mark.ros
 def test_sigkill_of_the_node_the_output_process_still_finishes_the_mcap(tmp_path):
-    """SIGKILL cannot be caught, but the MCAP is written by the node's output child process:
-    it sees end of file on its stdin, drains the ring and finishes the file (summary and all).
-    Nothing the node stepped before the kill is lost."""
+    """SIGKILL cannot be caught, but the bag is written by the node's output child process:
+    it sees end of file on its stdin, drains the ring and finishes the bag (MCAP summary and
+    metadata.yaml: a complete rosbag2 bag, no reindex needed). Nothing the node stepped
+    before the kill is lost (/clock = the step stamps, the same as the recorded log_time)."""
     from mcap.reader import make_reader
+    from rosbags.rosbag2 import Reader
     from rosgraph_msgs.msg import Clock
-    path = tmp_path / "kill.mcap"
+    bag = tmp_path / "kill"
+    path = bag / "kill_0.mcap"
     dom = domain_id()
-    proc = NodeProcess("flexride_ros.ros.sim_node", {"record.path": str(path), "rate_hz": 1000,
+    proc = NodeProcess("flexride_ros.ros.sim_node", {"record.path": str(bag), "rate_hz": 1000,
                                                       "publish_clock": True}, dom)
     client = TestClient(dom)
     last = [0]
@@ -491,11 +497,14 @@ def test_sigkill_of_the_node_the_output_process_still_finishes_the_mcap(tmp_path
     assert summary is not None                          # finished: summary and indexes written
     times = _times(path)
     b = np.array(times["bounce"])
-    assert b.size > 100 and np.array_equal(b, np.arange(b.size, dtype=np.int64) * 1_000_000)
-    for topic in ("road/front", "state", "deflection"):
+    assert b.size > 100 and np.array_equal(b - b[0], np.arange(b.size, dtype=np.int64) * 1_000_000)
+    for topic in ("road/front", "state", "deflection", "clock"):
         assert len(times[topic]) == b.size
+    with Reader(bag) as r:                              # metadata.yaml written at close
+        assert {c.topic: c.msgcount for c in r.connections}["/bounce"] == b.size
+        assert r.end_time - 1 == int(b[-1])
     lost = (t_kill - int(b[-1])) * 1e-9
-    print(f"\nSIGKILL at sim t >= {t_kill * 1e-9:.3f} s: file finished, last step {b[-1] * 1e-9:.3f} s")
+    print(f"\nSIGKILL at sim t >= {(t_kill - b[0]) * 1e-9:.3f} s: bag finished, last step {(b[-1] - b[0]) * 1e-9:.3f} s")
     assert lost <= 0.0, lost          # every step published before the kill was recorded
 
 
@@ -561,7 +570,7 @@ def test_disk_full_mid_run_disables_recording_stepping_continues(tmp_path):
     assert rc == 1 and _summary_numbers(out)["steps"] == 3000, out        # stepping went on
     assert "ERROR: record disabled" in out
     b = np.array(_times(path, ["bounce"])["bounce"])      # readable up to its last flush
-    assert b.size > 100 and np.array_equal(b, np.arange(b.size, dtype=np.int64) * 1_000_000)
+    assert b.size > 100 and np.array_equal(b - b[0], np.arange(b.size, dtype=np.int64) * 1_000_000)
 
 
 @pytest.mark.ros
@@ -599,4 +608,4 @@ def test_output_process_killed_recording_disabled_stepping_continues(tmp_path):
     assert d[0] == 2 and "output process died" in d[2]["recording"], d
     assert rc == 1 and _summary_numbers(out)["steps"] == 6000, out[-2000:]
     b = np.array(_times(path, ["bounce"])["bounce"])          # readable up to its last flush
-    assert b.size >= n_before and np.array_equal(b, np.arange(b.size, dtype=np.int64) * 1_000_000)
+    assert b.size >= n_before and np.array_equal(b - b[0], np.arange(b.size, dtype=np.int64) * 1_000_000)

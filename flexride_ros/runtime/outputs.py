@@ -11,6 +11,7 @@ reported (``log_error``), listed in :attr:`NodeOutputs.errors`, and removed from
 """
 from __future__ import annotations
 
+import os
 from typing import Any, Callable, Mapping
 
 import numpy as np
@@ -38,8 +39,8 @@ def record_spec(values: Mapping[str, Any], model: Any, dm: Any, actuated: bool, 
                 rate_hz: float | None = None) -> dict[str, Any]:
     """McapRecorder keyword arguments for ``record.path`` (raises ValueError naming it).
 
-    ``record.path`` ending in ``.mcap`` is one MCAP file, anything else a rosbag2 bag
-    directory (``bag=True``). ``topics``: ``{key: (fully qualified name, offered QoS or
+    ``record.path`` ending in ``.mcap`` (or naming an existing file) is one MCAP file,
+    anything else a rosbag2 bag directory (``bag=True``). ``topics``: ``{key: (fully qualified name, offered QoS or
     None)}`` of every per-step topic this node has (keys of
     :data:`~flexride_ros.node_params.RECORD_TOPICS`; QoS in
     :func:`~flexride_ros.recording.rosbag2.qos_profile` form, None = rosbag2's default).
@@ -48,7 +49,9 @@ def record_spec(values: Mapping[str, Any], model: Any, dm: Any, actuated: bool, 
     """
     from ..solver.statespace import state_space
     path = output_path(values["record.path"], "record.path")
-    kw: dict[str, Any] = {"bag": not str(values["record.path"]).lower().endswith(".mcap")}
+    bag = not (str(values["record.path"]).lower().endswith(".mcap")
+               or (os.path.exists(path) and not os.path.isdir(path)))    # e.g. /dev/full: that file
+    kw: dict[str, Any] = {"bag": bag}
     if topics is not None:
         wanted = selected_record_topics(values, topics)
         kw.update(topics=wanted, topic_names={k: topics[k][0] for k in wanted},
