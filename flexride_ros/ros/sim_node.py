@@ -246,6 +246,7 @@ class SimNode(Node):
         self._closed = False
 
         self.context.on_shutdown(self._stop.set)
+        self.add_pre_set_parameters_callback(self._coerce_parameters)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._on_parameters_set)
         log.info(f"{v['model.type']} model, {self._model.system.n_dof} DOF, {self.rate_hz} Hz, "
@@ -291,6 +292,35 @@ class SimNode(Node):
         self._diag_thread: threading.Thread | None = None
 
     # ---- parameters (executor thread) ----------------------------------------------------
+    def _coerce_parameters(self, params: list[Parameter]) -> list[Parameter]:
+        """Pre-set callback: ``damping := 3000`` (an integer) as the float 3000.0 and an
+        integral float for an integer parameter, as at start-up; anything else unchanged
+        (then rejected with a reason)."""
+        out = []
+        for p in params:
+            d = self._table.get(p.name)
+            try:
+                out.append(P.coerce_override(d, p) if d is not None else p)
+            except ConfigError:
+                out.append(p)
+        return out
+
+    def set_parameters_atomically(self, parameter_list: list[Parameter]) -> SetParametersResult:
+        """rclpy's, with a rejection reason that always names the parameter (rclpy's own type
+        check says only "Wrong parameter type ...") and the expected type with an example."""
+        result = super().set_parameters_atomically(parameter_list)
+        if not result.successful and not any(p.name in result.reason for p in parameter_list):
+            if len(parameter_list) == 1 and parameter_list[0].name in self._table:
+                p = parameter_list[0]
+                try:
+                    P.coerce_override(self._table[p.name], p)
+                except ConfigError as e:
+                    result.reason = str(e)
+            if not any(p.name in result.reason for p in parameter_list):
+                result.reason = f"{', '.join(p.name for p in parameter_list)}: {result.reason}"
+            self.get_logger().warning(f"rejected parameter change: {result.reason}")
+        return result
+
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         """Validate a parameter change (runs before the change is stored)."""
         cand = dict(self._values)

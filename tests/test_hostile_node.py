@@ -1,0 +1,242 @@
+"""Hostile inputs to the sim node (issue 13, node side): start-up parameters, params files,
+output paths, and runtime parameter changes.
+
+For each case: exit code 2 (start-up) or a rejected SetParameters with a reason naming the
+parameter (runtime); one line naming what is wrong; no "Traceback" in the output; no file
+changed that the user did not ask to write; nothing non-finite published or recorded.
+The start-up failures are fast (the node stops before rclpy.init or before stepping); the
+runtime cases share one node run.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import subprocess
+
+import numpy as np
+import pytest
+
+from rosutil import PYTHON, REPO, NodeProcess, TestClient, domain_id, have_rclpy, ros_env
+
+pytestmark = [pytest.mark.ros,
+              pytest.mark.skipif(not have_rclpy(), reason="rclpy (ROS 2 Jazzy wheels) not installed")]
+
+NODE = "flexride_sim"
+MODULE = "flexride_ros.ros.sim_node"
+
+
+def _run(args: list[str], timeout: float = 60.0) -> tuple[int, str]:
+    """The node with raw ``--ros-args`` ``args`` (as a user types them); (rc, stdout + stderr)."""
+    p = subprocess.run([PYTHON, "-m", MODULE, "--ros-args", *args], cwd=str(REPO), env=ros_env(domain_id()),
+                       stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, timeout=timeout)
+    return p.returncode, p.stdout
+
+
+def _assert_one_line_error(rc: int, out: str, *needles: str) -> str:
+    assert rc == 2, out
+    assert "Traceback" not in out and "Error:" not in out.replace("invalid parameters", ""), out
+    lines = [ln for ln in out.splitlines() if "invalid" in ln]
+    assert len(lines) == 1, out
+    for n in needles:
+        assert n in lines[0], (n, lines[0])
+    return lines[0]
+
+
+# ---- start-up: typed and ranged parameters --------------------------------------------
+STARTUP = [
+    # (-p value, what the one line must name)
+    ("rate_hz:=1000.5", ("rate_hz", "integer", "-p rate_hz:=")),
+    ("rate_hz:=abc", ("rate_hz", "integer", "'abc'")),
+    ("rate_hz:=0", ("rate_hz", "range")),
+    ("rate_hz:=-1", ("rate_hz", "range")),
+    ("rate_hz:=10001", ("rate_hz", "range")),
+    ("rate_hz:=3", ("rate_hz", "1e9")),                 # period not a whole number of ns
+    ("duration:=-1", ("duration", "range")),
+    ("duration:=nan", ("duration", "finite")),
+    ("duration:=inf", ("duration", "finite")),
+    ("duration:=1e308", ("duration", "1e+09")),
+    ("duration:=abc", ("duration", "number")),
+    ("vehicle.mass:=-1.0", ("vehicle.mass",)),
+    ("vehicle.mass:=1.0e-300", ("vehicle.mass",)),
+    ("suspension.front.damping:=1.0e300", ("suspension.front.damping",)),
+    ("road.speed:=0.0", ("road.speed", "range")),
+    ("diagnostics.period:=0.0", ("diagnostics.period", "range")),
+    ("output.stations:=[abc]", ("output.stations", "list of numbers")),
+    ("output.stations:=abc", ("output.stations", "list of numbers")),
+    ("record.path:=123", ("record.path", "string")),
+    ("progress:=maybe", ("progress", "bool")),
+    ("road.source:=nowhere", ("road.source",)),
+]
+
+
+#: run by ``make test-fast`` (each case is a node process, ~2-5 s); the rest are marked slow
+FAST = ("rate_hz:=abc", "duration:=nan", "output.stations:=[abc]", "vehicle.mass:=-1.0")
+
+
+@pytest.mark.parametrize("arg,needles", [pytest.param(a, n, id=a, marks=() if a in FAST else pytest.mark.slow)
+                                         for a, n in STARTUP])
+def test_startup_parameter_mistake_is_one_line_exit_2(arg, needles):
+    rc, out = _run(["-p", arg])
+    _assert_one_line_error(rc, out, *needles)
+
+
+def test_rate_hz_typed_as_a_float_is_accepted():
+    """``-p rate_hz:=1000.0`` (what ROS users type) runs at 1000 Hz; the parameter stays an
+    integer (the step period must be a whole number of ns)."""
+    rc, out = _run(["-p", "rate_hz:=500.0", "-p", "duration:=0.2"])
+    assert rc == 0, out
+    assert "500 Hz" in out and "flexride_sim: 100 steps" in out, out
+
+
+# ---- start-up: params files --------------------------------------------------------------
+def _params_files(tmp_path):
+    d = tmp_path
+    (d / "bad.yaml").write_text("/**:\n  ros__parameters:\n    rate_hz: [1\n")
+    (d / "dir.yaml").mkdir()
+    (d / "dup.yaml").write_text("/**:\n  ros__parameters:\n    rate_hz: 100\n    rate_hz: 200\n")
+    (d / "wrong.yaml").write_text("wrong_node:\n  ros__parameters:\n    rate_hz: 100\n")
+    (d / "plain.yaml").write_text("rate_hz: 100\n")
+    (d / "latin1.yaml").write_bytes(b"/**:\n  ros__parameters:\n    marker.frame_id: '\xe9'\n")
+    (d / "typed.yaml").write_text("/**:\n  ros__parameters:\n    rate_hz: fast\n")
+    (d / "physics.yaml").write_text("flexride_sim:\n  ros__parameters:\n    vehicle.mass: 1.0e-300\n")
+    return {
+        "bad.yaml": ("bad.yaml:4", "YAML"),         # where YAML noticed: the stream end
+        "dir.yaml": ("dir.yaml", "directory"),
+        "missing.yaml": ("missing.yaml", "No such file"),
+        "dup.yaml": ("dup.yaml:4", "duplicate", "rate_hz"),
+        "wrong.yaml": ("wrong.yaml", "no section", "flexride_sim"),
+        "plain.yaml": ("plain.yaml", "node sections"),
+        "latin1.yaml": ("latin1.yaml", "UTF-8"),
+        "typed.yaml": ("rate_hz", "integer"),
+        "physics.yaml": ("physics.yaml", "vehicle.mass"),
+    }
+
+
+def test_params_file_mistakes_are_one_line_exit_2(tmp_path):
+    for name, needles in _params_files(tmp_path).items():
+        rc, out = _run(["--params-file", str(tmp_path / name)])
+        _assert_one_line_error(rc, out, *needles)
+    rc, out = _run(["--params-file"])
+    _assert_one_line_error(rc, out, "--params-file")
+
+
+# ---- start-up: outputs never clobber inputs or each other ----------------------------------
+def _road_csv(path):
+    t = np.arange(0, 2.0, 0.01)
+    lines = ["time,front,rear"] + [f"{x:.2f},{0.01 * math.sin(x):.6f},{0.0:.6f}" for x in t]
+    path.write_text("\n".join(lines) + "\n")
+    return path.read_bytes()
+
+
+def test_outputs_that_are_inputs_or_each_other_are_refused(tmp_path):
+    road = tmp_path / "road.csv"
+    content = _road_csv(road)
+    os.symlink(road, tmp_path / "road_link.mcap")
+    os.link(road, tmp_path / "road_hard.mcap")
+    cases = {
+        "record = road.file": ["-p", f"record.path:={road}"],
+        "record = road.file via symlink": ["-p", f"record.path:={tmp_path / 'road_link.mcap'}"],
+        "record = road.file via hard link": ["-p", f"record.path:={tmp_path / 'road_hard.mcap'}"],
+    }
+    for what, args in cases.items():
+        rc, out = _run(["-p", "road.source:=csv", "-p", f"road.file:={road}", "-p", "duration:=0.5", *args])
+        _assert_one_line_error(rc, out, "record.path", "road.file", "same file")
+        assert road.read_bytes() == content, what                    # the input is untouched
+    same = tmp_path / "run.mcap"
+    for rerun_path in (same, tmp_path / "." / "run.mcap"):
+        rc, out = _run(["-p", "duration:=0.5", "-p", f"record.path:={same}", "-p", "rerun.mode:=save",
+                        "-p", f"rerun.path:={rerun_path}"])
+        _assert_one_line_error(rc, out, "record.path", "rerun.path", "same file")
+        assert not same.exists()                                     # nothing started, nothing written
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["road.csv", "road_hard.mcap", "road_link.mcap"]
+
+
+# ---- the checks behind a runtime change (ROS-free) -------------------------------------------
+def test_checked_model_rejects_what_the_ranges_would_let_through():
+    """The second line of defence: a model built from parameters that bypass the physical
+    ranges (damping 1e300) fails the pole / discretization checks."""
+    from flexride_ros.runtime import sim_config
+    from flexride_ros.solver.params import params_from_mapping
+    rp = params_from_mapping({"model.type": "rigid"})
+    model, dm = sim_config.checked_model(rp, 1e-3)
+    sus = dataclasses.replace(rp.suspension, front=dataclasses.replace(rp.suspension.front, damping=1e300))
+    with pytest.raises(ValueError, match="pole|non-finite|spectral|singular"):
+        sim_config.checked_model(dataclasses.replace(rp, suspension=sus), 1e-3)
+    assert np.all(np.isfinite(dm.Phi))        # the unmodified model passes
+
+
+# ---- runtime: SetParameters, one node run ----------------------------------------------------
+def _read_mcap(path) -> dict[str, list]:
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    out: dict[str, list] = {}
+    with open(path, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        assert reader.get_summary() is not None, "MCAP without summary (not finished)"
+        for _schema, channel, message, ros in reader.iter_decoded_messages():
+            out.setdefault(channel.topic.lstrip("/"), []).append(ros)   # "bounce" or "/bounce"
+    return out
+
+
+RUNTIME_REJECTED = [
+    # (parameter, value, what the reason must name)
+    ("suspension.front.damping", 1e300, "suspension.front.damping"),
+    ("suspension.front.damping", 1e20, "suspension.front.damping"),
+    ("suspension.rear.damping", float("nan"), "suspension.rear.damping"),
+    ("suspension.front.damping", float("inf"), "suspension.front.damping"),
+    ("suspension.front.damping", -1.0, "suspension.front.damping"),
+    ("suspension.front.damping", "abc", "suspension.front.damping"),
+    ("model.structural_damping", -0.5, "model.structural_damping"),
+    ("model.structural_damping", float("nan"), "model.structural_damping"),
+    ("road.speed", 0.0, "road.speed"),
+    ("rate_hz", 500, "rate_hz"),                 # read-only
+    ("marker.frame_id", "", "marker.frame_id"),
+]
+
+
+def test_runtime_changes_rejected_with_reason_and_nothing_non_finite(tmp_path):
+    from std_msgs.msg import Float64
+    mcap_path = tmp_path / "run.mcap"
+    dom = domain_id()
+    client = TestClient(dom)
+    bounce = client.watch(Float64, "bounce", convert=lambda m: m.data)
+    diags = client.watch_diagnostics()
+    p = NodeProcess(MODULE, {"rate_hz": 500, "duration": 60.0, "record.path": str(mcap_path),
+                             "diagnostics.period": 0.5}, dom)
+    try:
+        assert p.wait_for_line("flexible model", 60), p.text()
+        assert client.wait_for(lambda: len(diags) >= 1, 15.0), p.text()
+        before = client.get_parameters(NODE, ["suspension.front.damping", "suspension.rear.damping",
+                                              "model.structural_damping"])
+        for name, value, needle in RUNTIME_REJECTED:
+            res = client.set_parameters(NODE, {name: value})
+            assert len(res) == 1 and not res[0].successful, (name, value)
+            assert needle in res[0].reason, (name, value, res[0].reason)
+            assert "\n" not in res[0].reason.strip(), res[0].reason
+        # the running model untouched: the values read back are the old ones
+        assert client.get_parameters(NODE, ["suspension.front.damping", "suspension.rear.damping",
+                                            "model.structural_damping"]) == before
+        # a valid change afterwards is applied (the rejected ones left nothing pending)
+        res = client.set_parameters(NODE, {"model.structural_damping": 0.05})
+        assert res[0].successful, res[0].reason
+        res = client.set_parameters(NODE, {"suspension.front.damping": 3000})     # an integer: as 3000.0
+        assert res[0].successful, res[0].reason
+        assert client.get_parameters(NODE, ["suspension.front.damping"]) == [3000.0]
+        n0 = len(bounce)
+        assert client.wait_for(lambda: len(bounce) > n0 + 500, 20.0), p.text()
+        assert p.proc.poll() is None, p.text()
+    finally:
+        rc = p.stop()
+        client.close()
+    out = p.text()
+    assert rc == 0, out
+    assert "Traceback" not in out and "stepping stopped" not in out, out
+    assert out.count("rejected parameter change") >= 1
+    assert bounce and all(math.isfinite(b) and abs(b) < 1.0 for b in bounce), max(map(abs, bounce))
+    rec = _read_mcap(mcap_path)
+    for topic in ("bounce", "pitch"):
+        vals = np.array([m.data for m in rec[topic]])
+        assert vals.size > 500 and np.all(np.isfinite(vals)) and np.max(np.abs(vals)) < 1.0, topic
+    state = np.array([list(m.position) + list(m.velocity) for m in rec["state"]])
+    assert np.all(np.isfinite(state))
