@@ -239,7 +239,8 @@ NODE_PARAMS: tuple[NodeParam, ...] = (
     NodeParam("record.path", "str", "",
               "Recording of every step (inputs as used and outputs), stamped on the node's ROS "
               "clock: a rosbag2 bag directory (NAME/metadata.yaml + NAME/NAME_0.mcap, as "
-              "`ros2 bag record -o NAME -s mcap`), or one .mcap file if the path ends in .mcap; "
+              "`ros2 bag record -o NAME -s mcap`), or one .mcap file if the path ends in .mcap or "
+              "names an existing file; "
               "'' is off.", read_only=True),
     NodeParam("record.topics", "str_array", list(RECORD_TOPICS),
               "Topics recorded each step (names as the node uses them, before namespace and "
