@@ -285,6 +285,8 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     from flexride_ros.ros.sim_node import main as sim_main
 
+    if args.params:   # the same loader and errors as every CLI command, before the node starts (issue 13)
+        load_params_from_args(args)
     out = Path(args.out_dir)
     out.mkdir(parents=True, exist_ok=True)
     stamp = time.strftime("%Y%m%d-%H%M%S")
@@ -419,6 +421,10 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         def call() -> int:
             reject_passthrough_extras(argv[0], rest)
+            if argv[0] == "sim":   # its --params-file through the CLI's loader: the same errors
+                for i, a in enumerate(rest[:-1]):
+                    if a == "--params-file":
+                        load_params_from_args(argparse.Namespace(params=rest[i + 1]))
             return func(argparse.Namespace(), rest)
 
         return guarded(argv[0], None, call, extra_errors=_expected_errors())

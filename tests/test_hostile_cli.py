@@ -79,6 +79,9 @@ def case_dir(tmp_path):
     (tmp_path / "road.csv").write_text(GOOD_CSV)
     (tmp_path / "plain.yaml").write_text("vehicle:\n  mass: 600.0\n")
     (tmp_path / "afile").write_text("not a folder\n")
+    (tmp_path / "wrong.yaml").write_text("wrong_node:\n  ros__parameters:\n    vehicle:\n      mass: 500.0\n")
+    (tmp_path / "dup.yaml").write_text("/**:\n  ros__parameters:\n    rate_hz: 100\n    rate_hz: 200\n")
+    (tmp_path / "plain_bad.yaml").write_text("vehicel.mass: 3.0\n")
     return tmp_path
 
 
@@ -158,6 +161,11 @@ OPTION_CASES = {
                        r"--flexible-modes"),
     "run_duration": (["run", "--duration", "-1", "--out-dir", "runs"], r"--duration: must be > 0"),
     "run_duration_nan": (["run", "--duration", "nan", "--out-dir", "runs"], r"--duration: must be finite"),
+    "run_params_wrong_node": (["run", "--params", "wrong.yaml", "--out-dir", "runs"],
+                              r"wrong\.yaml: no section for node 'flexride_sim'"),
+    "sim_params_wrong_node": (["sim", "--ros-args", "--params-file", "wrong.yaml"], r"wrong\.yaml: no section"),
+    "sim_params_dup": (["sim", "--ros-args", "--params-file", "dup.yaml"], r"dup\.yaml:4: duplicate key .*rate_hz \(first at line 3\)"),
+    "sim_params_plain_bad": (["sim", "--ros-args", "--params-file", "plain_bad.yaml"], r"plain_bad\.yaml:1: unknown"),
     "spectral_speed": (["spectral", "--speed", "inf"], r"--speed"),
     "sim_bogus": (["sim", "--bogus"], r"unrecognized arguments: --bogus .*--ros-args"),
     "skyhook_bogus": (["skyhook", "extra", "--ros-args"], r"unrecognized arguments: extra"),
@@ -430,6 +438,7 @@ def tmpfs(path: Path, options: str):
     ["modes", "--plot", "fs"],
     ["simulate", "--road", "road.csv", "--out", "fs/o.csv"],
     ["ss", "--out", "fs/m.npz"],
+    ["run", "--duration", "1", "--out-dir", "fs/runs"],
 ])
 def test_read_only_file_system(case_dir, argv):
     with tmpfs(case_dir / "fs", "size=64k,ro"):
