@@ -270,6 +270,7 @@ def test_bad_bag_is_one_line_exit_2(tmp_path):
     assert "empty" in res.stderr and "Traceback" not in res.stderr
 
 
+@pytest.mark.slow
 def test_road_node_plays_a_bag_into_a_live_sim(tmp_path):
     """road node (road.source mcap on a bag directory) -> sim (road.source topic): the sim
     used the recorded road samples."""
