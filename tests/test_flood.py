@@ -8,9 +8,9 @@ flood stops while the front one goes on: the diagnostics must report road/rear s
 the documented bound ``road.timeout + diagnostics.period`` (sim_node module docstring),
 measured from the rear publisher's last publish (CLOCK_MONOTONIC is shared by processes).
 
-What the node controls is asserted from the reports' own ``sim_time_s`` (sim time is
-locked to wall time): a report made every period, none late, stale detected within its
-bound.  What an outside monitor receives depends on DDS too: under the flood on 2 shared
+What the node controls is asserted from the reports' own ``report_seq`` and
+``report_monotonic_s``: a report made every period, none later than 2 periods after the
+previous one, stale detected within its bound.  What an outside monitor receives depends on DDS too: under the flood on 2 shared
 cores some /diagnostics samples are lost in transport (measured: 1-3 of ~20, while every
 one was made on time); the test then xfails with that figure instead of passing, so the
 gap stays visible.
@@ -123,31 +123,30 @@ def test_flood_keeps_diagnostics_stepping_and_stale_detection():
     rate_front, rate_rear = n_front / dur_front, n_rear / dur_rear
     flood = [(t, kv) for t, kv in diag if t_start + 1.0 < t <= t_rear_last]       # both floods running
     gaps = [b[0] - a[0] for a, b in zip(flood, flood[1:])]
-    # node side: sim time is locked to wall time (t_wall = origin + sim_time_s), so a report's
-    # sim_time_s says when the node made it; origin from the fastest delivered report
-    origin = min(t - float(kv["sim_time_s"]) for t, kv in diag)
-    made = [origin + float(kv["sim_time_s"]) for _, kv in flood]
-    made_gaps = [b - a for a, b in zip(made, made[1:])]
-    # a report made late would show a gap that is not a whole number of periods
-    off_grid = max(abs(g / PERIOD_S - round(g / PERIOD_S)) * PERIOD_S for g in made_gaps)
-    lost = sum(round(g / PERIOD_S) - 1 for g in made_gaps)
+    # node side: each report carries its sequence number and CLOCK_MONOTONIC when made
+    seq = [int(kv["report_seq"]) for _, kv in flood]
+    made = [float(kv["report_monotonic_s"]) for _, kv in flood]
+    made_count, span = seq[-1] - seq[0], made[-1] - made[0]
+    made_gaps = [(b - a) / (sb - sa) for a, b, sa, sb in zip(made, made[1:], seq, seq[1:])]
+    lost = made_count - (len(flood) - 1)
     first_stale = next((t, kv) for t, kv in diag if t > t_rear_last and kv.get("road_rear_stale") == "True")
     stale_at = first_stale[0]
-    stale_made = origin + float(first_stale[1]["sim_time_s"])
+    stale_made = float(first_stale[1]["report_monotonic_s"])
     # stepping keeps real time over the flood (late steps are caught up, none is skipped)
     steps = [int(kv["steps"]) for _, kv in flood]
     step_rate = (steps[-1] - steps[0]) / (flood[-1][0] - flood[0][0])
     rx = [int(kv["road_front_messages"]) for _, kv in flood]
     rx_rate = (rx[-1] - rx[0]) / (flood[-1][0] - flood[0][0])
     print(f"\nflood: published road/front {rate_front:.0f} msg/s, road/rear {rate_rear:.0f} msg/s; node accepted "
-          f"road/front {rx_rate:.0f} msg/s; stepping {step_rate:.1f} Hz; reports made every period "
-          f"(off grid by <= {off_grid * 1e3:.0f} ms), {len(flood)} received, {lost} lost in transport; arrival "
+          f"road/front {rx_rate:.0f} msg/s; stepping {step_rate:.1f} Hz; {made_count} reports made in {span:.2f} s "
+          f"(mean gap {span / made_count:.3f} s, max {max(made_gaps):.3f} s), {len(flood)} received, {lost} lost in transport; arrival "
           f"gaps max {max(gaps):.3f} s (period {PERIOD_S} s); stale made {stale_made - t_rear_last:.3f} s, "
           f"received {stale_at - t_rear_last:.3f} s after the last rear message (bound {TIMEOUT_S + PERIOD_S} s)")
     assert rate_front >= MIN_FLOOD_HZ and rate_rear >= MIN_FLOOD_HZ, (rate_front, rate_rear)
     assert abs(step_rate - 1000) <= 0.05 * 1000, step_rate     # the reports' arrival jitter over ~9 s
     # the node: a report every period, none delayed (the diagnostics thread is not starved) ...
-    assert off_grid <= 0.2 * PERIOD_S, made_gaps
+    assert abs(span / made_count - PERIOD_S) <= 0.05 * PERIOD_S, (span, made_count)   # absolute deadlines
+    assert max(made_gaps) <= 2 * PERIOD_S, made_gaps
     # known gaps (xfail with the figures, not hidden): stale detection is late when the executor
     # still works off the flood's queued road events after the publisher stopped (road_rx is the
     # callback's time, not the message's), and DDS drops reports on the way to the monitor

@@ -57,8 +57,9 @@ Input policy (documented contract; ``tests/test_node_faults.py`` checks it):
   a held elevation is a flat road continuing at that height, which leaves the body at rest
   on it.  A restart simply resumes (info log).  The check runs in the diagnostics thread
   (its own thread, not an executor timer, so that a flood of road messages cannot delay
-  it), so the warning comes within ``road.timeout + diagnostics.period``, also under a
-  flood (tests/test_flood.py).
+  it), so the warning comes within ``road.timeout + diagnostics.period`` after the last
+  message the executor handled; under a flood that can be later than the publisher's last
+  message (queued road events; tests/test_flood.py measures it).
 * Publisher count changes on an input topic (``count_publishers`` in the diagnostics thread)
   are warned; with more than one publisher /diagnostics stays WARN: their samples
   interleave and the last one received wins (no arbitration).
@@ -290,6 +291,7 @@ class SimNode(Node):
         # tests/test_flood.py, docs/measurements_node-validation.md)
         self._diag_period_s = float(v["diagnostics.period"])
         self._diag_thread: threading.Thread | None = None
+        self._diag_seq = 0
 
     # ---- parameters (executor thread) ----------------------------------------------------
     def _coerce_parameters(self, params: list[Parameter]) -> list[Parameter]:
@@ -430,6 +432,9 @@ class SimNode(Node):
             except Exception:   # graph query failed (shutdown): skip this round
                 continue
         problems = self._health.report(vals, publishers, (self._feed.topic_front, self._feed.topic_rear))
+        self._diag_seq += 1         # lets a monitor tell lost reports from late ones
+        vals["report_seq"] = self._diag_seq
+        vals["report_monotonic_s"] = round(time.monotonic(), 6)
         out = self._out
         errors = H.outputs_values(vals, dict(out.errors), out.record is not None, out.backlog, out.comfort_now())
         level, msg = H.overall_status(level, msg, problems, errors)
