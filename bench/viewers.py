@@ -146,6 +146,8 @@ def compare(mcap_path: str, rrd_path: str) -> int:
         rows += list(zip(t.tolist(), (v[j] for v in rb.column("Scalars:scalars").to_pylist())))
     rows.sort()
     t_r, v_r = np.array([t for t, _ in rows]), np.array([v for _, v in rows])
+    t_m = t_m - t_m[0]          # the MCAP holds ROS-clock stamps, the .rrd the time since the first step
+    t_r = t_r - t_r[0]
     fs = 1e9 / float(np.median(np.diff(t_m)))
     print(f"station {mid} at {st[mid]:.4f} m of L = {st[-1]:.4f} m; step rate {fs:.1f} Hz")
     print(f"MCAP samples {len(t_m)}, .rrd samples {len(t_r)}, same times: {np.array_equal(t_m, t_r)}, "

@@ -479,7 +479,16 @@ def open_sinks(record: Mapping[str, Any] | None, rerun: Mapping[str, Any] | None
             from .rerun_stream import RerunStreamer
             kw = dict(rerun)
             rr = RerunStreamer(kw.pop("mode"), **kw)
-            sinks["rerun"] = lambda t, u, y: rr.log(t * 1e-9, u[0], u[1], y)
+            first_ns: list[int] = []
+
+            def rerun_sink(t, u, y):
+                # rows carry the step's stamp on the node's ROS clock; rerun's sim_time timeline
+                # is the time since the first step (a duration), actuator forces included
+                if not first_ns:
+                    first_ns.append(int(t))
+                return rr.write(int(t) - first_ns[0], u, y)
+
+            sinks["rerun"] = rerun_sink
             closers["rerun"] = rr.close
         except Exception as e:   # rerun raises assorted errors (ImportError, RuntimeError...)
             on_open_failed("rerun", str(e) or type(e).__name__)
