@@ -108,15 +108,33 @@ def _range_error(key: str, value: float, lo: float, hi: float, unit: str) -> Val
                            f"[{lo:g}, {hi:g}] {unit}")
 
 
+def _flat(params) -> dict[str, object]:
+    """The dotted values checked here, read from RideParams' attributes (no import of params.py:
+    it imports this module)."""
+    v, s, w, c = params.vehicle, params.suspension, params.wheels, params.chassis
+    flat: dict[str, object] = {
+        "vehicle.mass": v.mass, "vehicle.length": v.length, "vehicle.youngs_modulus": v.youngs_modulus,
+        "vehicle.area_moment": v.area_moment, "vehicle.density": v.density,
+        "vehicle.pitch_inertia": v.pitch_inertia or 0.0,
+    }
+    for corner in ("front", "rear"):
+        flat[f"suspension.{corner}.stiffness"] = getattr(s, corner).stiffness
+        flat[f"suspension.{corner}.damping"] = getattr(s, corner).damping
+        for k in ("mass", "tyre_stiffness", "tyre_damping"):
+            flat[f"wheels.{corner}.{k}"] = getattr(getattr(w, corner), k)
+    for k in ("segment_ends", "segment_bending_stiffness", "segment_mass_per_length", "lumped_masses",
+              "lumped_inertias"):
+        flat[f"chassis.{k}"] = list(getattr(c, k))
+    return flat
+
+
 def check_physics(params, where: str = "") -> None:
     """Raise :class:`ValidationError` if a value of ``params`` (RideParams) is outside
     :data:`PHYSICAL_RANGES` or the spring-to-beam ratio outside :data:`SPRING_BEAM_RATIO`.
 
     ``where`` (a file name) prefixes the message."""
-    from .params import params_to_flat
-
     pre = f"{where}: " if where else ""
-    flat = params_to_flat(params)
+    flat = _flat(params)
     for key, (lo, hi, unit) in PHYSICAL_RANGES.items():
         v = float(flat[key])
         if v == 0.0 and lo == 0.0:
