@@ -240,3 +240,15 @@ def test_runtime_changes_rejected_with_reason_and_nothing_non_finite(tmp_path):
         assert vals.size > 500 and np.all(np.isfinite(vals)) and np.max(np.abs(vals)) < 1.0, topic
     state = np.array([list(m.position) + list(m.velocity) for m in rec["state"]])
     assert np.all(np.isfinite(state))
+
+
+@pytest.mark.parametrize("module,arg,needle", [
+    ("flexride_ros.ros.road_node", "road.rate_hz:=abc", "road.rate_hz"),
+    ("flexride_ros.ros.skyhook_node", "skyhook.coefficient:=abc", "skyhook.coefficient"),
+    ("flexride_ros.ros.road_node", "road.speed:=0.0", "road.speed"),
+])
+def test_other_nodes_same_one_line_errors(module, arg, needle):
+    """The road and skyhook nodes declare through the same ros/parameters.declare."""
+    p = subprocess.run([PYTHON, "-m", module, "--ros-args", "-p", arg], cwd=str(REPO), env=ros_env(domain_id()),
+                       stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, timeout=60)
+    _assert_one_line_error(p.returncode, p.stdout, needle)
