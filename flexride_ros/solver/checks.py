@@ -175,7 +175,10 @@ def check_physics(params, where: str = "") -> None:
 def _poles(system) -> np.ndarray:
     M, C, K = (np.asarray(a, dtype=float) for a in (system.M, system.C, system.K))
     n = M.shape[0]
-    cond = np.linalg.cond(M)
+    # condition of the diagonally scaled M: the DOFs mix units (m, rad, modal, wheel), which
+    # alone gives cond(M) ~1e15 for valid models (wheels + a lumped mass without inertia)
+    d = np.sqrt(np.abs(np.diag(M)))
+    cond = np.linalg.cond(M / np.outer(d, d)) if np.all(d > 0) and np.all(np.isfinite(d)) else np.inf
     if not np.isfinite(cond) or cond > 1e12:
         raise ValidationError(f"the mass matrix is singular or ill-conditioned (condition number {cond:.3g}): "
                               "check vehicle.mass, vehicle.pitch_inertia, wheels.*.mass, chassis.lumped_*")
