@@ -139,10 +139,11 @@ def _road_options(items: Sequence[str]) -> dict:
     return opts
 
 
-def _simulate_params(args: argparse.Namespace, run):
+def _simulate_params(args: argparse.Namespace, run, notes: list[str]):
     """simulate's RideParams: for a recorded run (``run`` from read_bag) the recorded ones
     unless --params/--preset is given (then the keys that differ are printed); else as
-    every command (--preset/--params, then --model/--flexible-modes)."""
+    every command (--preset/--params, then --model/--flexible-modes). What it has to say goes to
+    ``notes``, printed once the run succeeded (an error stays the only line on stderr)."""
     from dataclasses import replace
 
     model_kw = {k: v for k, v in (("type", args.model), ("flexible_modes", args.flexible_modes)) if v is not None}
@@ -154,23 +155,21 @@ def _simulate_params(args: argparse.Namespace, run):
     recorded = recorded_ride_params(run, source=args.road)
     rate = run.parameters.get("rate_hz")
     if rate is not None and float(rate) != float(args.rate):
-        print(f"flexride simulate: {args.road} was recorded at rate_hz {rate}; replaying at --rate {args.rate:g}",
-              file=sys.stderr)
+        notes.append(f"flexride simulate: {args.road} was recorded at rate_hz {rate}; replaying at --rate {args.rate:g}")
     if recorded is None or args.params or args.preset:
         params = load_params_from_args(args, **model_kw)
         given = f"--params {args.params}" if args.params else f"--preset {args.preset or 'paper'}"
         if recorded is None:
-            print(f"flexride simulate: {args.road} holds no recorded parameters; using {given}", file=sys.stderr)
+            notes.append(f"flexride simulate: {args.road} holds no recorded parameters; using {given}")
             return params
         diff = differing_parameters(recorded, params)
         if diff:
-            print(f"flexride simulate: {given} differs from the parameters recorded in {args.road} in "
-                  f"{len(diff)} keys: " + ", ".join(f"{k} (recorded {a!r}, given {b!r})" for k, (a, b) in diff.items()),
-                  file=sys.stderr)
+            notes.append(f"flexride simulate: {given} differs from the parameters recorded in {args.road} in "
+                  f"{len(diff)} keys: " + ", ".join(f"{k} (recorded {a!r}, given {b!r})" for k, (a, b) in diff.items()))
         else:
-            print(f"flexride simulate: {given} equals the parameters recorded in {args.road}", file=sys.stderr)
+            notes.append(f"flexride simulate: {given} equals the parameters recorded in {args.road}")
         return params
-    print(f"flexride simulate: using the parameters recorded in {args.road}", file=sys.stderr)
+    notes.append(f"flexride simulate: using the parameters recorded in {args.road}")
     if model_kw:
         recorded = params_from_mapping(params_to_flat(replace(recorded, model=replace(recorded.model, **model_kw))),
                                        source="command line")
@@ -187,13 +186,20 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from flexride_ros.solver.streaming import road_steps
     from flexride_ros.table_stream import SUFFIXES
 
-    run = None
+    run, notes = None, []
     if args.road and not args.road_opt:
         from flexride_ros.recording.bag_reader import is_bag, read_bag   # not in solver/roadio: no recording there
+        from flexride_ros.solver.roadio import RoadFileError
 
         if is_bag(args.road):
-            run = read_bag(args.road, front_topic=args.front_topic, rear_topic=args.rear_topic)
-    params = _simulate_params(args, run)
+            try:
+                run = read_bag(args.road, front_topic=args.front_topic, rear_topic=args.rear_topic)
+            except RoadFileError:
+                if Path(args.road).suffix.lower() != ".mcap":
+                    raise
+                # a single MCAP that rosbags cannot open (torn, not ros2): the project's own MCAP
+                # reader reads what it can, or names what is wrong with the file
+    params = _simulate_params(args, run, notes)
     if not (math.isfinite(args.rate) and 0 < args.rate <= 1e7):
         raise CliError(f"--rate must be a finite number in (0, 1e7] Hz, got {args.rate:g}")
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
@@ -213,10 +219,11 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             from flexride_ros.solver.checks import ROAD_MAX_ABS_M   # the node's road.max_abs default
 
             if run is not None:
-                table = run.road
-                if not (np.all(np.isfinite(table.front)) and np.all(np.isfinite(table.rear))
-                        and max(np.max(np.abs(table.front)), np.max(np.abs(table.rear))) <= ROAD_MAX_ABS_M):
-                    raise CliError(f"{args.road}: road inputs not finite or beyond {ROAD_MAX_ABS_M:g} m")
+                from flexride_ros.solver.checks import check_road_values
+
+                table = run.road          # the same bound as every road file (roadio) and the node's topics
+                check_road_values(str(args.road), {"front": table.front, "rear": table.rear}, ROAD_MAX_ABS_M,
+                                  where=lambda i: f"sample {i} (t = {table.time[i]:.9g} s)")
             else:
                 table = read_road_file(args.road, front_topic=args.front_topic, rear_topic=args.rear_topic,
                                        max_abs_m=ROAD_MAX_ABS_M)
@@ -241,6 +248,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             summary = simulate_to_file(dm, source, n, args.out, columns, t0=t0, progress=bar.update)
     except OSError as exc:
         raise CliError(f"cannot write {args.out}: {exc}") from None
+    for note in notes:
+        print(note, file=sys.stderr)
     peaks = summary.peaks
     print(f"simulated {summary.n_steps} steps ({summary.duration_s:.3f} s at {args.rate:g} Hz, model "
           f"{params.model.type}); peak |bounce| {peaks.get('bounce', math.nan) * 1e3:.3f} mm, peak |pitch| "

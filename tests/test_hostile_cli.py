@@ -205,13 +205,7 @@ def test_comfort_on_overflowing_values_is_an_error(case_dir):
     assert snapshot(case_dir) == before
 
 
-# simulate on an MCAP without recorded parameters first prints a note ("holds no recorded
-# parameters; using --preset paper", cli._simulate_params), so an error makes two stderr lines
-MCAP_NOTE = pytest.mark.xfail(strict=True, reason="simulate prints a note line before the error for an MCAP "
-                              "without recorded parameters (cli._simulate_params, issue 12 replay)")
-
-
-@pytest.mark.parametrize("kind", ["csv", "npz", pytest.param("mcap", marks=MCAP_NOTE)])
+@pytest.mark.parametrize("kind", ["csv", "npz", "mcap"])
 def test_road_files_are_held_to_road_max_abs(case_dir, kind):
     """1e300 m in a road file is refused like on a topic (road.max_abs, default 1 m), naming the place."""
     if kind == "csv":
@@ -231,7 +225,7 @@ def test_road_files_are_held_to_road_max_abs(case_dir, kind):
     assert snapshot(case_dir) == before
 
 
-@pytest.mark.parametrize("case", ["csv_1e6_s", pytest.param("mcap_1e18_ns", marks=MCAP_NOTE)])
+@pytest.mark.parametrize("case", ["csv_1e6_s", "mcap_1e18_ns"])
 def test_road_file_spans_are_estimated_before_writing(case_dir, case):
     """A 2-row CSV spanning 1e6 s or an MCAP spanning 1e18 ns: refused before the first row."""
     if case == "csv_1e6_s":
