@@ -386,7 +386,7 @@ def test_skyhook_node_answers_and_validates_parameters():
 @ros
 @pytest.mark.ros
 @pytest.mark.parametrize("arg, needle", [("skyhook.coefficient:=-5.0", "out of range"),
-                                         ("enabled:=3", "expecting type 'BOOL'")])
+                                         ("enabled:=3", "enabled: expected a bool, e.g. -p enabled:=true; got 3")])
 def test_skyhook_node_invalid_startup_parameters_exit_2(arg, needle):
     from rosutil import REPO, ros_env
     res = subprocess.run([sys.executable, "-m", "flexride_ros.ros.skyhook_node", "--ros-args", "-p", arg],

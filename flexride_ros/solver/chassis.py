@@ -228,6 +228,15 @@ def _basis_cached(params: RideParams, n: int, augmented: bool, elements: int | N
     R[0::2, 1], R[1::2, 1] = (x - fem.x_front) / d, 1.0 / d
     V = P - R @ P[[i1, i2]]
     V[[i1, i2]] = 0.0     # exact (it is already, to rounding)
+    if augmented:
+        # the chordless parts of the two rigid-like modes are small (~ the beam's compliance
+        # against the springs): scaled like the bending ones (V^T M V = total mass) so that the
+        # modal mass matrix is not ill-conditioned by scale alone (same subspace, same response)
+        mass = float(np.sum(fem.M[0::2, 0::2]))
+        for j in range(2):
+            mj = float(V[:, j] @ fem.M @ V[:, j])
+            if mj > 0.0:
+                V[:, j] *= np.sqrt(mass / mj)
     for a in (V, w):
         a.setflags(write=False)
     return FemModalBasis(fem=fem, V=V, omegas=w[first:], exact_omegas=w)
