@@ -1,7 +1,7 @@
 """Sweep throughput (cases/s) with 1 and 2 Dask workers, for method spectral and time, one run.
 
 ``python -m bench.sweep [--cases 48] [--length 500] [--repeat 1]`` prints a table and a
-Markdown copy for docs/measurements_sweep.md.
+Markdown copy for docs/measurements.md.
 
 For each method the same design (Latin hypercube over the four spring and damper rates of the
 paper vehicle with wheels, class C, 20 m/s; time method: a 500 m seeded road at 1 kHz, 2 s

@@ -141,7 +141,7 @@ class McapRecorder:
     chunk_size : chunk size target (bytes of uncompressed records). The mcap writer keeps
         one chunk index in memory per chunk until the file is closed (it goes into the
         summary), so the chunk rate sets the memory growth of a long recording (figures in
-        docs/measurements_recording.md). Chunks are closed in the node's output process,
+        docs/measurements.md). Chunks are closed in the node's output process,
         never on the stepping thread.
     compression : ``"lz4"``, ``"zstd"``, ``"none"`` or ``"auto"`` (zstd, else lz4, else none).
     fsync : also ``os.fsync`` after each periodic flush (in a background thread so the

@@ -2,7 +2,7 @@
 
 Why a process: encoding the per-step messages, closing chunks and logging rerun frames on a
 thread of the node holds its GIL for bursts of milliseconds, and a 1 kHz stepping thread
-waiting for that GIL misses deadlines (figures in docs/measurements_recording.md). Here the
+waiting for that GIL misses deadlines (figures in docs/measurements.md). Here the
 writer has its own interpreter and GIL; the stepping thread copies each step's
 ``(t_ns, u, y)`` into shared memory (:meth:`OutputProcess.put`: no allocation, one system
 call per publication batch).

@@ -33,7 +33,7 @@ beam/reference         LineStrips2D: the undeformed beam (static)
 =====================  ===============================================  ==================
 
 One entity per kind rather than per series: a row's time and row id are then stored once
-for all its series (the .rrd is about half the size, docs/measurements_viewers.md).
+for all its series (the .rrd is about half the size, docs/measurements.md).
 
 Beam drawing: point ``i`` is ``(x_i, -(rigid_scale * r(x_i) + exaggeration * v(x_i)))``
 with ``r(x) = bounce + pitch * (x - L/2)`` the rigid line through the spring points and
@@ -132,7 +132,7 @@ class RerunStreamer:
     server_memory_limit : ``serve``: memory the gRPC server keeps for viewers that connect
         later (rerun size string); beyond it the OLDEST data is dropped from that buffer (a
         connected viewer has already received it). A 1 kHz run takes ~0.9 MB/s there, so the
-        default keeps the last ~5 min (docs/measurements_viewers.md).
+        default keeps the last ~5 min (docs/measurements.md).
 
     Feeding: :meth:`write` (one ``(t_ns, u, y)`` row, the output process's row interface),
     :meth:`write_rows` (arrays of rows), or :meth:`log` (``t_s, front, rear, y``). ``t_ns``

@@ -288,7 +288,7 @@ class SimNode(Node):
         self.create_service(Trigger, "reset", self._on_reset)
         # /diagnostics (and stale detection) from a thread of its own, not an executor timer:
         # a road-topic flood queues the executor's events and starved the timer (issue 13 item 4;
-        # tests/test_flood.py, docs/measurements_node-validation.md)
+        # tests/test_flood.py, docs/measurements.md)
         self._diag_period_s = float(v["diagnostics.period"])
         self._diag_thread: threading.Thread | None = None
         self._diag_seq = 0
