@@ -55,7 +55,6 @@ from __future__ import annotations
 import logging
 import math
 import re
-import warnings
 from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
@@ -211,12 +210,9 @@ class FoxgloveLive:
         self._comfort_next = -math.inf
         if comfort_fs_hz > 0 and "accel_cg" in index:
             from ..solver.comfort import RunningComfort
-            with warnings.catch_warnings():       # a disabled meter warns; it is left out here
-                warnings.simplefilter("ignore", RuntimeWarning)
-                meter = RunningComfort(float(comfort_fs_hz), "Wk")
-            if getattr(meter, "enabled", True):
-                self._comfort = meter
-                self._i_acc = index["accel_cg"]
+
+            self._comfort = RunningComfort.if_meterable(float(comfort_fs_hz), "Wk")   # None below ~413 Hz
+            self._i_acc = index["accel_cg"]
 
         #: channel name (without prefix) -> ROS 2 type, in the order they are advertised
         self.topics: dict[str, str] = {"road/front": _F64, "road/rear": _F64, "bounce": _F64,

@@ -67,7 +67,6 @@ import math
 import os
 import re
 import sys
-import warnings
 from typing import Any, Sequence
 from urllib.parse import urlparse
 
@@ -218,12 +217,9 @@ class RerunStreamer:
         self._comfort: Any = None
         if comfort_fs_hz > 0 and "accel_cg" in index:
             from ..solver.comfort import RunningComfort
-            with warnings.catch_warnings():       # a disabled meter warns; it is left out here
-                warnings.simplefilter("ignore", RuntimeWarning)
-                meter = RunningComfort(float(comfort_fs_hz), "Wk")
-            if getattr(meter, "enabled", True):
-                self._comfort = meter
-                self._i_acc = index["accel_cg"]
+
+            self._comfort = RunningComfort.if_meterable(float(comfort_fs_hz), "Wk")   # None below ~413 Hz
+            self._i_acc = index["accel_cg"]
         #: entity -> names of its series, in the order of the scalars of each row
         self.groups: dict[str, tuple[str, ...]] = {
             e: tuple(names[j] for j in ix) for e, ix in self._out_groups}

@@ -225,6 +225,15 @@ class RunningComfort:
     counts samples, and every value is NaN (no number rather than a wrong one).
     """
 
+    @classmethod
+    def if_meterable(cls, fs_hz: float, weighting: str = "Wk", **kwargs) -> "RunningComfort | None":
+        """A meter at ``fs_hz``, or None (silently) where the rate is too low for ``weighting``
+        (:func:`~flexride_ros.solver.weighting.low_rate_reason`): for viewers that leave the
+        comfort series out rather than show non-values."""
+        if low_rate_reason(weighting_parameters(weighting).name, check_rate_hz(fs_hz)) is not None:
+            return None
+        return cls(fs_hz, weighting, **kwargs)
+
     def __init__(self, fs_hz: float, weighting: str | None = "Wk", *,
                  integration_s: float = 1.0, running: RunningMode = "linear",
                  discard_s: float = 0.0) -> None:
