@@ -52,9 +52,9 @@ def test_run_meter_summary_counts_wall_and_cpu_including_the_child():
                    has_child=True, files=[], error="")
     assert s0.wall_time_s == 0.0 and math.isnan(s0.monotonic_start_s) and s0.on_time_pct == 100.0
     m.start()
-    c0 = time.process_time()
-    while time.process_time() - c0 < 0.1:      # 0.1 s of CPU on this thread
-        pass
+    c0 = time.thread_time()
+    while time.thread_time() - c0 < 0.1:       # 0.1 s of CPU on this thread (so >= 0.1 s of wall;
+        pass                                   # process_time also counts other threads of pytest)
     for _ in range(100):
         t.add(2_000_000)
     m.end()
