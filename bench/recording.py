@@ -5,7 +5,7 @@
 Prints:
 
 * the node-to-child ring (:class:`~flexride_ros.recording.output_process.OutputProcess`)
-  against the one of git tag ``baseline-s4`` (loaded with ``git show``), in the same run,
+  against the one of the commit before it (``BASELINE_TAG``, loaded with ``git show``), in the same run,
   alternating: rows/s through the ring with no sink (producer as fast as the ring lets it),
   and the stepping-side cost of one ``put`` called at 1 kHz (mean, p50, p99, max in us);
 
@@ -38,7 +38,8 @@ from flexride_ros.recording.mcap_recorder import McapRecorder, ros2msg_definitio
 from flexride_ros.recording.rerun_stream import RerunStreamer
 
 REPO = Path(__file__).resolve().parents[1]
-BASELINE_TAG = "baseline-s4"
+BASELINE_TAG = "baseline-s4"                                   # its name in the output
+BASELINE_COMMIT = "46ca01334a97c1e8134058b48024afd7208e1612"   # main before the portable ring (in every clone)
 
 
 def _names(n_eta: int = 2, n_st: int = 11) -> list[str]:
@@ -112,13 +113,13 @@ def bench_rerun(path: str, steps: int, y: np.ndarray, names: list[str], st: np.n
 
 
 def baseline_ring_class(tmp: str) -> Any:
-    """``OutputProcess`` of git tag ``baseline-s4`` (its ring relies on x86 store order), or None without git.
+    """``OutputProcess`` of commit ``BASELINE_TAG`` (its ring relies on x86 store order), or None without git.
 
     Its child runs ``python -m flexride_ros.recording.output_process`` from the directory of
     the parent module's file, so the old module is written into a package tree under ``tmp``.
     """
     try:
-        src = subprocess.run(["git", "show", f"{BASELINE_TAG}:flexride_ros/recording/output_process.py"],
+        src = subprocess.run(["git", "show", f"{BASELINE_COMMIT}:flexride_ros/recording/output_process.py"],
                              cwd=REPO, capture_output=True, check=True, text=True).stdout
     except (OSError, subprocess.CalledProcessError):
         return None
@@ -214,7 +215,7 @@ def bench_ring(rows: int, seconds: float, rounds: int) -> None:
         old = baseline_ring_class(tmp)
         rings = [("new (doorbell)", output_process.OutputProcess)]
         if old is None:
-            print(f"ring: git tag {BASELINE_TAG} not available, new ring only")
+            print(f"ring: commit {BASELINE_COMMIT} ({BASELINE_TAG}) not available, new ring only")
         else:
             rings.insert(0, (f"{BASELINE_TAG} (old)", old))
         thr: dict[str, list[tuple[float, float]]] = {name: [] for name, _ in rings}
