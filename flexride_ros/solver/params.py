@@ -563,6 +563,22 @@ def _ros_section(doc: Mapping, source: str, node_name: str | None) -> tuple[Mapp
     return params, f"{name}.ros__parameters."
 
 
+def parse_yaml(text: str, source: str, error: type[Exception] = ParamsError) -> tuple[object, object]:
+    """``(data, node tree)`` of a YAML text (safe loader; the tree gives line numbers), or
+    ``error`` with one line: ``SOURCE[:LINE]: invalid YAML: ...`` (params files, sweep specs)."""
+    try:
+        return yaml.safe_load(text), yaml.compose(text, Loader=yaml.SafeLoader)
+    except RecursionError:
+        raise error(f"{source}: invalid YAML: nested too deeply") from None
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        line = f":{mark.line + 1}" if mark is not None else ""
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise error(f"{source}{line}: invalid YAML: {problem}") from None
+    except Exception as exc:  # noqa: BLE001 - PyYAML's constructors leak e.g. IndexError for '!!float '
+        raise error(f"{source}: invalid YAML: cannot construct a value ({type(exc).__name__}: {exc})") from None
+
+
 def load_params(
     path: str | os.PathLike,
     allowed_extra: Iterable[str] = (),
@@ -607,18 +623,7 @@ def read_params_file(path: str | os.PathLike, node_name: str | None = None
             raise ParamsError(f"{source}: cannot read parameters file: not UTF-8 text ({exc.reason} at byte "
                               f"{exc.start})") from None
         raise ParamsError(f"{source!r}: cannot read parameters file: {exc}") from None
-    try:
-        doc = yaml.safe_load(text)
-        root = yaml.compose(text, Loader=yaml.SafeLoader)
-    except RecursionError:
-        raise ParamsError(f"{source}: invalid YAML: nested too deeply") from None
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        line = f":{mark.line + 1}" if mark is not None else ""
-        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise ParamsError(f"{source}{line}: invalid YAML: {problem}") from None
-    except Exception as exc:  # noqa: BLE001 - PyYAML's constructors leak e.g. IndexError for '!!float '
-        raise ParamsError(f"{source}: invalid YAML: cannot construct a value ({type(exc).__name__}: {exc})") from None
+    doc, root = parse_yaml(text, source)
     if doc is None:
         doc = {}
     if not isinstance(doc, Mapping):

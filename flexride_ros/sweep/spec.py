@@ -135,18 +135,9 @@ class _Doc:
 
     def __init__(self, source: str, text: str) -> None:
         self.source = source
-        try:
-            self.data = yaml.safe_load(text)
-            root = yaml.compose(text, Loader=yaml.SafeLoader)
-        except RecursionError:
-            raise SpecError(f"{source}: invalid YAML: nested too deeply") from None
-        except yaml.YAMLError as exc:
-            mark = getattr(exc, "problem_mark", None)
-            line = f":{mark.line + 1}" if mark is not None else ""
-            problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-            raise SpecError(f"{source}{line}: invalid YAML: {problem}") from None
-        except Exception as exc:  # noqa: BLE001 - PyYAML constructors leak e.g. ValueError
-            raise SpecError(f"{source}: invalid YAML: {type(exc).__name__}: {exc}") from None
+        from flexride_ros.solver.params import parse_yaml
+
+        self.data, root = parse_yaml(text, source, SpecError)
         self.lines = _lines(root) if root is not None else {}
 
     def line(self, path: tuple) -> int | None:
