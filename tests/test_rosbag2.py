@@ -119,7 +119,13 @@ def test_mcap_records_as_rosbag2_writes_them(bag):
     assert header.profile == "ros2"
     assert len(records) == 2                                   # at open and at close
     assert yaml.safe_load(records[-1].metadata["serialized_metadata"]) == info
-    assert yaml.safe_load(records[0].metadata["serialized_metadata"])["message_count"] == 0
+    opening = yaml.safe_load(records[0].metadata["serialized_metadata"])
+    # as Jazzy's SequentialWriter::open writes it (init_metadata): no topics, no messages,
+    # starting time std::chrono::nanoseconds::max(); the same files, custom_data, distro
+    assert opening["message_count"] == 0 and opening["topics_with_message_count"] == []
+    assert opening["starting_time"] == {"nanoseconds_since_epoch": 2 ** 63 - 1}
+    assert [f["path"] for f in opening["files"]] == info["relative_file_paths"]
+    assert opening["custom_data"] == info["custom_data"] and opening["ros_distro"] == info["ros_distro"]
     for ch in summary.channels.values():
         key = next(k for k, v in NAMES.items() if v == ch.topic)
         assert yaml.safe_load(ch.metadata["offered_qos_profiles"]) == [_expected_qos(key)]
@@ -446,3 +452,131 @@ def test_a_recording_without_steps_is_still_a_valid_bag(tmp_path):
     with open(tmp_path / "empty" / "empty_0.mcap", "rb") as f:
         assert {m.name for m in make_reader(f).iter_metadata()} >= {"rosbag2", "flexride.recording",
                                                                     "flexride.parameters"}
+
+
+def _doctor_findings(path: Path) -> list[dict]:
+    r = _doctor_jsonl(path)
+    return [json.loads(line) for line in r.stdout.splitlines() if line.startswith("{")]
+
+
+def _doctor_jsonl(path: Path) -> subprocess.CompletedProcess:
+    exe = shutil.which("pymcap-cli", path=str(Path(sys.executable).parent)) or shutil.which("pymcap-cli")
+    if exe is None:
+        pytest.skip("pymcap-cli not installed")
+    return subprocess.run([exe, "doctor", "--format", "jsonl", str(path)], capture_output=True, text=True,
+                          timeout=120)
+
+
+MSG_EVERY = 37          # a message topic every 37 steps (not a per-step rate)
+
+
+@pytest.fixture(scope="module")
+def msg_bag(tmp_path_factory):
+    """A bag with the per-step body_velocity and the three message topics (beam_marker,
+    comfort, /diagnostics), their bytes serialized by rosbags (not by our encoders); the
+    last /diagnostics after the last step."""
+    names = output_names() + ["body_velocity_front", "body_velocity_rear"]
+    u, y = synthetic(N, names)
+    Header, Time = TS.types["std_msgs/msg/Header"], TS.types["builtin_interfaces/msg/Time"]
+    Marker, Point = TS.types["visualization_msgs/msg/Marker"], TS.types["geometry_msgs/msg/Point"]
+    Diag, Status, KV = (TS.types[f"diagnostic_msgs/msg/{n}"] for n in ("DiagnosticArray", "DiagnosticStatus", "KeyValue"))
+    F64MA, Layout, Dim = (TS.types[f"std_msgs/msg/{n}"] for n in ("Float64MultiArray", "MultiArrayLayout",
+                                                                    "MultiArrayDimension"))
+    T = TS.types
+    marker_rest = dict(
+        pose=T["geometry_msgs/msg/Pose"](position=Point(x=0.0, y=0.0, z=0.0),
+                                         orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0)),
+        scale=T["geometry_msgs/msg/Vector3"](x=0.02, y=0.0, z=0.0),
+        color=T["std_msgs/msg/ColorRGBA"](r=0.1, g=0.4, b=0.9, a=1.0),
+        lifetime=T["builtin_interfaces/msg/Duration"](sec=0, nanosec=0), frame_locked=False, colors=[],
+        texture_resource="", texture=T["sensor_msgs/msg/CompressedImage"](
+            header=Header(stamp=Time(sec=0, nanosec=0), frame_id=""), format="", data=np.zeros(0, np.uint8)),
+        uv_coordinates=[], text="", mesh_resource="",
+        mesh_file=T["visualization_msgs/msg/MeshFile"](filename="", data=np.zeros(0, np.uint8)),
+        mesh_use_embedded_materials=False)
+    sent: dict[str, list] = {"beam_marker": [], "comfort": [], "/diagnostics": []}
+    d = tmp_path_factory.mktemp("msgbags") / "msgs"
+    keys = ["bounce", "body_velocity", "beam_marker", "comfort", "/diagnostics"]
+    with McapRecorder(d, output_names=names, dof_names=["y"], station_positions=STATIONS, bag=True, rate_hz=1000.0,
+                      topics=keys, topic_names={"beam_marker": "/veh1/beam_marker", "comfort": "/veh1/comfort"},
+                      qos={"/diagnostics": {"depth": 1}}) as rec:
+        assert rec.message_topics == ("beam_marker", "comfort", "/diagnostics")
+        for k in range(N):
+            t = T0_NS + k * 1_000_000
+            rec.record_step(t, u[k, 0], u[k, 1], y[k])
+            if k % MSG_EVERY == 0:
+                sec, nsec = divmod(t, 1_000_000_000)
+                m = Marker(header=Header(stamp=Time(sec=sec, nanosec=nsec), frame_id="base_link"), ns="flexride_beam",
+                           id=0, type=4, action=0, points=[Point(x=float(i), y=0.0, z=float(y[k, 0]) * i)
+                                                           for i in range(5)], **marker_rest)
+                data = bytes(TS.serialize_cdr(m, "visualization_msgs/msg/Marker"))
+                rec.record_message("beam_marker", t, data)
+                sent["beam_marker"].append((t, data))
+                c = F64MA(layout=Layout(dim=[Dim(label="a_w,mtvv,vdv", size=3, stride=3)], data_offset=0),
+                          data=np.array([k * 1e-3, k * 2e-3, k * 3e-3]))
+                data = bytes(TS.serialize_cdr(c, "std_msgs/msg/Float64MultiArray"))
+                rec.record_message("comfort", t + 300_000, data)
+                sent["comfort"].append((t + 300_000, data))
+        t_end = T0_NS + N * 1_000_000 + 5_000_000
+        dg = Diag(header=Header(stamp=Time(sec=t_end // 10**9, nanosec=t_end % 10**9), frame_id=""),
+                  status=[Status(level=b"\x01"[0], name="flexride_sim: stepping", message="ok", hardware_id="/x",
+                                 values=[KV(key="rate_hz", value="1000")])])
+        data = bytes(TS.serialize_cdr(dg, "diagnostic_msgs/msg/DiagnosticArray"))
+        rec.record_message("/diagnostics", t_end, data)
+        sent["/diagnostics"].append((t_end, data))
+        with pytest.raises(ValueError, match="no recorded channel 'bogus'"):
+            rec.record_message("bogus", t_end, data)
+    return d, u, y, names, sent
+
+
+def test_message_topics_and_body_velocity_in_a_bag(msg_bag):
+    """Message topics hold exactly the bytes given at their log_time (rosbags' Reader and
+    AnyReader on the directory; mcap_ros2 decodes the same values); body_velocity is the two
+    outputs each step; metadata.yaml counts each topic's own messages and spans them all."""
+    d, u, y, names, sent = msg_bag
+    n_msg = len(range(0, N, MSG_EVERY))
+    info = yaml.safe_load((d / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    counts = {t["topic_metadata"]["name"]: t["message_count"] for t in info["topics_with_message_count"]}
+    assert counts == {"bounce": N, "body_velocity": N, "/veh1/beam_marker": n_msg, "/veh1/comfort": n_msg,
+                      "/diagnostics": 1}
+    assert info["message_count"] == 2 * N + 2 * n_msg + 1
+    assert info["starting_time"]["nanoseconds_since_epoch"] == T0_NS
+    assert info["duration"]["nanoseconds"] == sent["/diagnostics"][0][0] - T0_NS     # the last message
+    qos = {t["topic_metadata"]["name"]: t["topic_metadata"] for t in info["topics_with_message_count"]}
+    assert qos["/diagnostics"]["offered_qos_profiles"] == [rb.qos_profile(depth=1)]
+    assert qos["/veh1/beam_marker"]["type_description_hash"] == TS.hash_rihs01("visualization_msgs/msg/Marker")
+    with open(d / "msgs_0.mcap", "rb") as f:
+        st = make_reader(f).get_summary()
+    assert {st.channels[c].topic: n for c, n in st.statistics.channel_message_counts.items()} == counts
+    with Reader(d) as r:
+        assert {c.topic: c.msgcount for c in r.connections} == counts
+    got: dict[str, list] = {}
+    i_bv = [names.index("body_velocity_front"), names.index("body_velocity_rear")]
+    with AnyReader([d], default_typestore=TS) as r:
+        for conn, t, raw in r.messages():
+            msg = r.deserialize(raw, conn.msgtype)
+            got.setdefault(conn.topic, []).append((t, bytes(raw), msg))
+    for k, (t, _, m) in enumerate(got["body_velocity"]):
+        assert t == T0_NS + k * 1_000_000 and m.layout.dim[0].label == "point" and m.layout.dim[0].size == 2
+        np.testing.assert_array_equal(m.data, y[k, i_bv])
+    for key, name in (("beam_marker", "/veh1/beam_marker"), ("comfort", "/veh1/comfort"),
+                      ("/diagnostics", "/diagnostics")):
+        assert [(t, raw) for t, raw, _ in got[name]] == sent[key], key
+    ref = {(topic, t): m for topic, t, m in read_messages(d / "msgs_0.mcap", ["/veh1/beam_marker", "/diagnostics"])}
+    for t, _, m in got["/veh1/beam_marker"]:
+        assert [p.z for p in ref[("/veh1/beam_marker", t)].points] == [p.z for p in m.points]
+    (t, _, m), = got["/diagnostics"]
+    assert ref[("/diagnostics", t)].status[0].values[0].value == m.status[0].values[0].value == "1000"
+
+
+def test_doctor_only_warns_of_the_two_rosbag2_records(msg_bag):
+    """pymcap-cli doctor: no error; its one warning is METADATA_NAME_DUPLICATE, the second
+    ``rosbag2`` record, which Jazzy's rosbag2 writes the same way (open and close)."""
+    d = msg_bag[0]
+    found = _doctor_findings(d / "msgs_0.mcap")
+    summary = next(f for f in found if f.get("type") == "summary")
+    assert summary["errors"] == 0 and summary["complete"], found
+    warnings = [f for f in found if f.get("severity") == "warning"]
+    assert [w["code"] for w in warnings] == ["METADATA_NAME_DUPLICATE"], warnings
+    with open(d / "msgs_0.mcap", "rb") as f:
+        assert sum(m.name == "rosbag2" for m in make_reader(f).iter_metadata()) == 2

@@ -24,10 +24,16 @@ With ``actuator_topics=True`` (models with actuator inputs) two more channels,
 ``actuator/front`` and ``actuator/rear`` (std_msgs/msg/Float64, N, positive pushing the body
 up), hold the actuator forces each step used (``forces`` of :meth:`McapRecorder.record_step`).
 
+Selected with ``topics``: the per-step :data:`EXTRA_TOPICS` (``body_acceleration``,
+``road/used``, ``/clock``, ``body_velocity``) and the :data:`MESSAGE_TOPICS`
+(``beam_marker``, ``comfort``, ``/diagnostics``: not one per step; the caller hands their
+serialized bytes to :meth:`McapRecorder.record_message`).
+
 The file uses profile ``ros2``, ``ros2msg`` schemas holding the complete concatenated
 definition (as ``ros2 bag record`` writes them), lz4 (or zstd) compressed chunks with
 message indexes, and a summary with chunk indexes written by :meth:`McapRecorder.close`;
-the ``rosbag2`` metadata record and channel metadata of :mod:`.rosbag2`; with ``bag=True``
+the ``rosbag2`` metadata record (at open and at close, as rosbag2 writes it) and channel
+metadata of :mod:`.rosbag2`; with ``bag=True``
 a rosbag2 bag directory (``NAME/NAME_0.mcap`` + ``metadata.yaml``).
 Every ``flush_interval_s`` of wall time the open chunk is closed and written to the OS,
 so a killed process leaves a file that a stream reader reads up to the last flush
@@ -65,6 +71,7 @@ __all__ = [
     "TOPIC_TYPES",
     "ACTUATOR_TOPICS",
     "EXTRA_TOPICS",
+    "MESSAGE_TOPICS",
     "CdrLayouts",
 ]
 
@@ -82,11 +89,22 @@ ACTUATOR_TOPICS: dict[str, str] = {
 #: more per-step channels, recorded when selected with ``topics`` (what the sim node also
 #: publishes each step: body_acceleration = accel_cg, accel_seat_0.. (m/s^2, dim "point");
 #: road/used = JointState front, rear: position = road input (m), velocity = its backward
-#: difference times ``rate_hz`` (m/s, 0 before the first step); /clock = the step stamp)
+#: difference times ``rate_hz`` (m/s, 0 before the first step); /clock = the step stamp;
+#: body_velocity = outputs body_velocity_front, body_velocity_rear (m/s, dim "point"))
 EXTRA_TOPICS: dict[str, str] = {
     "body_acceleration": "std_msgs/msg/Float64MultiArray",
     "road/used": "sensor_msgs/msg/JointState",
     "/clock": "rosgraph_msgs/msg/Clock",
+    "body_velocity": "std_msgs/msg/Float64MultiArray",
+}
+
+#: channels of messages that are not one per step, recorded when selected with ``topics``:
+#: written as the serialized CDR bytes the node published, at the ``log_time`` it gives
+#: (:meth:`McapRecorder.record_message`)
+MESSAGE_TOPICS: dict[str, str] = {
+    "beam_marker": "visualization_msgs/msg/Marker",
+    "comfort": "std_msgs/msg/Float64MultiArray",
+    "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
 }
 
 #: topic -> ROS 2 message type of the channels the recorder writes by default
@@ -253,11 +271,12 @@ class McapRecorder:
         if self.actuator_topics:
             known.update(ACTUATOR_TOPICS)
         known.update(EXTRA_TOPICS)
+        known.update(MESSAGE_TOPICS)
         names_given = dict(topic_names or {})
         for key in list(names_given) + list(qos or {}) + list(topics or []):
             if key not in known:
                 raise ValueError(f"unknown recorded topic {key!r} (known: {', '.join(known)})")
-        default = [k for k in known if k not in EXTRA_TOPICS]
+        default = [k for k in known if k not in EXTRA_TOPICS and k not in MESSAGE_TOPICS]
         selected = [k for k in known if (k in default if topics is None else k in set(topics))]
         if "road/used" in selected and not rate_hz:
             raise ValueError("recording road/used needs rate_hz (its velocity is a difference)")
@@ -308,7 +327,7 @@ class McapRecorder:
                         typ, "ros2msg", ros2msg_definition(typ).encode())
                 self._channels[key] = self._writer.register_channel(
                     st.name, "cdr", schema_ids[typ], self._channel_metadata(st))
-            self._write_bag_record()
+            self._write_bag_record(at_open=True)
             self.add_metadata("flexride.recording", {
                 "output_names": names,
                 "dof_names": list(dof_names),
@@ -336,6 +355,15 @@ class McapRecorder:
         self._ch_acc = self._channels.get("body_acceleration")
         self._ch_used = self._channels.get("road/used")
         self._ch_clock = self._channels.get("/clock")
+        self._ch_bvel = self._channels.get("body_velocity")
+        if self._ch_bvel is not None:
+            missing = [n for n in ("body_velocity_front", "body_velocity_rear") if n not in index]
+            if missing:
+                raise ValueError(f"recording body_velocity needs the {missing[0]} output")
+            self._i_bvel = np.array([index["body_velocity_front"], index["body_velocity_rear"]], dtype=np.intp)
+            self._cdr_bvel = CdrLayouts((), 2, label="point")
+        #: keys of the channels written by :meth:`record_message` -> [channel id, next sequence]
+        self._msg_ch = {k: [self._channels[k], 0] for k in MESSAGE_TOPICS if k in self._channels}
         self._clock = struct.Struct("<4siI")
         if self._ch_acc is not None:
             if "accel_cg" not in index:
@@ -428,12 +456,41 @@ class McapRecorder:
                 self._u_prev = (front, rear)
             if self._ch_clock is not None:
                 add(self._ch_clock, t_ns, self._clock.pack(_CDR_HEADER, sec, nsec), t_ns, seq)
+            if self._ch_bvel is not None:
+                add(self._ch_bvel, t_ns, self._cdr_bvel.float64_multi_array(y.take(self._i_bvel).tolist()), t_ns, seq)
             self.steps = seq + 1
             if self.first_t_ns is None:
                 self.first_t_ns = t_ns
             self.last_t_ns = t_ns
             if self._flush_interval > 0 and time.monotonic() >= self._next_flush:
                 self._periodic_flush(t_ns)
+        except OSError as e:
+            self._fail()
+            raise RecordingError(f"cannot write MCAP recording {self.path!r}: {e.strerror or e}") from e
+
+    @property
+    def message_topics(self) -> tuple[str, ...]:
+        """The keys of :data:`MESSAGE_TOPICS` this recorder writes (:meth:`record_message`)."""
+        return tuple(self._msg_ch)
+
+    def record_message(self, key: str, t_ns: int, data: bytes) -> None:
+        """Write one message of ``key`` (a selected key of :data:`MESSAGE_TOPICS`): ``data`` is
+        its serialized CDR exactly as published, ``t_ns`` its ``log_time`` = ``publish_time``
+        (ns on the node's ROS clock); ``sequence`` counts that channel's messages.
+
+        Raises ValueError for a key that has no channel here, :class:`RecordingError` on an
+        I/O error (as :meth:`record_step`)."""
+        if self._closed:
+            self._check_open()
+        ch = self._msg_ch.get(key)
+        if ch is None:
+            raise ValueError(f"no recorded channel {key!r} (recording: {', '.join(self._msg_ch) or 'none'})")
+        try:
+            self._writer.add_message(ch[0], t_ns, data, t_ns, ch[1])
+            ch[1] += 1
+            self._stats[key].add(t_ns)
+            if self._flush_interval > 0 and time.monotonic() >= self._next_flush:
+                self._periodic_flush(self.last_t_ns if self.last_t_ns is not None else t_ns)
         except OSError as e:
             self._fail()
             raise RecordingError(f"cannot write MCAP recording {self.path!r}: {e.strerror or e}") from e
@@ -500,11 +557,13 @@ class McapRecorder:
         return self._closed
 
     def bag_metadata(self) -> dict[str, Any]:
-        """``{"rosbag2_bagfile_information": ...}`` of what was written so far (every recorded
-        topic has one message per step, at the step's stamp)."""
+        """``{"rosbag2_bagfile_information": ...}`` of what was written so far (a per-step
+        topic has one message per step, at the step's stamp; a :data:`MESSAGE_TOPICS` one
+        those given to :meth:`record_message`)."""
         from . import rosbag2 as rb
-        for st in self._stats.values():
-            st.count, st.first_ns, st.last_ns = self.steps, self.first_t_ns, self.last_t_ns
+        for key, st in self._stats.items():
+            if key not in MESSAGE_TOPICS:
+                st.count, st.first_ns, st.last_ns = self.steps, self.first_t_ns, self.last_t_ns
         custom = {"flexride.parameters": json.dumps(self._parameters, sort_keys=True)} if self._parameters else {}
         return rb.bag_metadata(self._stats.values(), os.path.basename(self.path), custom_data=custom,
                                ros_distro=self._ros_distro)
@@ -530,11 +589,20 @@ class McapRecorder:
         from .rosbag2 import qos_yaml
         return {"offered_qos_profiles": qos_yaml(st.qos), "topic_type_hash": st.type_hash}
 
-    def _write_bag_record(self) -> None:
-        """The MCAP ``rosbag2`` metadata record (rosbag2 writes it at open and at close)."""
-        from .rosbag2 import serialized_metadata
+    def _write_bag_record(self, at_open: bool = False) -> None:
+        """The MCAP ``rosbag2`` metadata record, written as Jazzy's rosbag2 writes it: once at
+        open (``SequentialWriter::open`` -> ``update_metadata``: no topics yet, no messages,
+        starting time the largest time point) and once at close (the final metadata), so two
+        records named ``rosbag2`` (pymcap-cli doctor's METADATA_NAME_DUPLICATE warning holds
+        for rosbag2's own files too; readers take the last one)."""
+        from .rosbag2 import opening_metadata, serialized_metadata
         inner = self.bag_metadata()["rosbag2_bagfile_information"]
-        self._writer.add_metadata("rosbag2", {"serialized_metadata": serialized_metadata(inner)})
+        if at_open:
+            inner = opening_metadata(inner)
+        rec = {"serialized_metadata": serialized_metadata(inner)}
+        self._writer.add_metadata("rosbag2", rec)
+        if at_open:
+            self._metadata_written.append(("rosbag2", rec))     # kept by _rewrite_unchunked
 
     def close(self) -> None:
         """Finish the file (last chunk, summary, chunk and metadata indexes, footer). Idempotent.
@@ -548,7 +616,7 @@ class McapRecorder:
         self._closed = True
         f, self._file = self._file, None
         try:
-            if self.steps == 0:
+            if self.steps == 0 and not any(n for _, n in self._msg_ch.values()):
                 self._rewrite_unchunked(f)
             self._write_bag_record()
             self._writer.finish()

@@ -40,6 +40,7 @@ __all__ = [
     "type_description_hash",
     "TopicStats",
     "bag_metadata",
+    "opening_metadata",
     "write_metadata_yaml",
     "bag_file_name",
     "reindex",
@@ -199,6 +200,23 @@ def bag_metadata(topics: Iterable[TopicStats], relative_file: str, *, custom_dat
         "custom_data": dict(custom_data or {}),
         "ros_distro": ros_distro or os.environ.get("ROS_DISTRO") or "jazzy",
     }}
+
+
+#: rosbag2's starting time before the first message (``std::chrono::nanoseconds::max()``)
+_TIME_MAX_NS = 2 ** 63 - 1
+
+
+def opening_metadata(meta: Mapping[str, Any]) -> dict[str, Any]:
+    """The ``rosbag2`` record rosbag2 writes when it opens a bag (Jazzy
+    ``SequentialWriter::open`` -> ``init_metadata`` -> ``update_metadata``): the final
+    record's storage, files, ``custom_data`` and ``ros_distro``, but no topics yet, no
+    messages and the starting times at the largest time point."""
+    out = dict(meta)
+    start = {"nanoseconds_since_epoch": _TIME_MAX_NS}
+    out.update(duration={"nanoseconds": 0}, starting_time=start, message_count=0, topics_with_message_count=[])
+    out["files"] = [{"path": f["path"], "starting_time": start, "duration": {"nanoseconds": 0}, "message_count": 0}
+                    for f in meta.get("files", [])]
+    return out
 
 
 def serialized_metadata(meta: Mapping[str, Any]) -> str:
