@@ -128,12 +128,14 @@ _PARENT = textwrap.dedent("""
     )
     from flexride_ros.recording.output_process import OutputProcess
     names = output_names()
+    topics = ["road/front", "road/rear", "bounce", "pitch", "state", "deflection", "/diagnostics"]
     out = OutputProcess(len(names), 2, record={{"path": {path!r}, "output_names": names,
-        "dof_names": ["y"], "station_positions": STATIONS.tolist(), "bag": {bag!r}}})
+        "dof_names": ["y"], "station_positions": STATIONS.tolist(), "bag": {bag!r}, "topics": topics}})
     u, y = synthetic(3000, names)
     for k in range(3000):
         out.put(k * 1_000_000, u[k], y[k])
         if k % 100 == 99:
+            assert out.put_message("/diagnostics", k * 1_000_000, bytes(8) + k.to_bytes(4, "little"))
             time.sleep(0.01)
     print("PUT", out.pid, flush=True)
     time.sleep(60)
@@ -143,7 +145,8 @@ _PARENT = textwrap.dedent("""
 @pytest.mark.parametrize("bag", [False, True])
 def test_parent_killed_the_child_still_finishes_the_file(tmp_path, bag):
     """SIGKILL of the parent: the child sees EOF on its stdin, drains the ring (every row put,
-    published or not), closes the file; a bag also gets its metadata.yaml."""
+    published or not) and the message channel (every message sent), closes the file; a bag
+    also gets its metadata.yaml."""
     path = tmp_path / ("k" if bag else "k.mcap")
     code = _PARENT.format(tests=str(REPO / "tests"), path=str(path), bag=bag)
     p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True, cwd=REPO)
@@ -164,14 +167,16 @@ def test_parent_killed_the_child_still_finishes_the_file(tmp_path, bag):
     mcap_path = path / "k_0.mcap" if bag else path
     with open(mcap_path, "rb") as f:
         summary = make_reader(f).get_summary()        # a summary: the file was finished
-    assert summary is not None and summary.statistics.message_count == 6 * 3000
+    assert summary is not None and summary.statistics.message_count == 6 * 3000 + 30
+    diag = [(t, raw) for _, t, raw in read_messages(mcap_path, ["/diagnostics"], decode=False)]
+    assert diag == [(k * 1_000_000, bytes(8) + k.to_bytes(4, "little")) for k in range(99, 3000, 100)]
     if bag:
         import yaml
         from rosbags.rosbag2 import Reader
         info = yaml.safe_load((path / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-        assert info["message_count"] == 6 * 3000
+        assert info["message_count"] == 6 * 3000 + 30
         with Reader(path) as r:
-            assert r.message_count == 6 * 3000
+            assert r.message_count == 6 * 3000 + 30
 
 
 _FULL = textwrap.dedent("""
@@ -381,3 +386,94 @@ def test_foxglove_sink_runs_in_the_child_and_its_open_failure_is_reported(tmp_pa
     out.close()
     assert set(out.sink_errors) == {"foxglove"} and out.error == ""
     assert len(list(read_messages(tmp_path / "g.mcap", ["bounce"]))) == 10   # the others go on
+
+
+_MSG_TOPICS = ["bounce", "beam_marker", "comfort", "/diagnostics"]
+
+
+def _message(k: int, size: int = 64) -> bytes:
+    """A distinct payload per k (the bytes are carried, not decoded)."""
+    return k.to_bytes(8, "little") * (size // 8)
+
+
+def test_messages_reach_the_file_through_the_channel(tmp_path):
+    """Rows and published messages interleaved: every message is in the file on its channel,
+    at its log_time, byte for byte, none dropped; the closing report counts them; a key
+    that is not recorded is refused."""
+    names = output_names()
+    n = 2000
+    u, y = synthetic(n, names)
+    out = OutputProcess(len(names), 2, record=_record_spec(tmp_path / "m.mcap", names, topics=_MSG_TOPICS,
+                                                           rate_hz=1000.0))
+    assert out.message_topics == ("beam_marker", "comfort", "/diagnostics")
+    sent: dict[str, list] = {k: [] for k in out.message_topics}
+    for k in range(n):
+        t = k * 1_000_000
+        out.put(t, u[k], y[k])
+        if k % 33 == 0:
+            assert out.put_message("beam_marker", t, _message(k, 1200))
+            sent["beam_marker"].append((t, _message(k, 1200)))
+        if k % 500 == 7:
+            assert out.put_message("comfort", t + 1, _message(k))
+            sent["comfort"].append((t + 1, _message(k)))
+            assert out.put_message("/diagnostics", t + 2, _message(k, 3000))
+            sent["/diagnostics"].append((t + 2, _message(k, 3000)))
+    with pytest.raises(ValueError, match="'pitch' is not carried"):
+        out.put_message("pitch", 0, b"")
+    out.close()
+    assert out.error == "" and out.sink_errors == {} and out.messages_dropped == 0
+    assert out.closed_report["messages"] == {k: len(v) for k, v in sent.items()}
+    got: dict[str, list] = {}
+    for topic, t, raw in read_messages(tmp_path / "m.mcap", decode=False):
+        got.setdefault(topic, []).append((t, raw))
+    assert {k: got[k] for k in sent} == sent
+    assert len(got["bounce"]) == n
+
+
+def test_a_full_message_channel_drops_and_counts_and_never_blocks(tmp_path):
+    """The child reads the channel once a second here; 300 messages of 64 kB sent at once
+    overflow the socket buffer: send returns False without waiting, every drop is counted
+    per topic, and the file holds exactly the messages that were queued, in order."""
+    names = output_names()
+    out = OutputProcess(len(names), 2, period_s=1.0,
+                        record=_record_spec(tmp_path / "f.mcap", names, topics=_MSG_TOPICS))
+    u, y = synthetic(1, names)
+    out.put(0, u[0], y[0])
+    ok = [out.put_message("beam_marker", k, _message(k, 65536)) for k in range(300)]
+    assert not all(ok) and any(ok)
+    assert out.message_drops == {"beam_marker": ok.count(False)} == {"beam_marker": out.messages_dropped}
+    out.close()
+    kept = [t for _, t, _ in read_messages(tmp_path / "f.mcap", ["beam_marker"], decode=False)]
+    assert kept == [k for k in range(300) if ok[k]]
+    assert out.closed_report["messages"] == {"beam_marker": ok.count(True)}
+
+
+def test_worker_fallback_carries_messages_and_drops_when_full(tmp_path):
+    """The in-process worker (no child): messages reach the recorder through its bounded
+    queue; a full queue drops and counts."""
+    from flexride_ros.recording.output_process import open_sinks
+    from flexride_ros.recording.output_worker import OutputWorker
+    names = output_names()
+    u, y = synthetic(10, names)
+    sinks, closers = open_sinks(_record_spec(tmp_path / "w.mcap", names, topics=_MSG_TOPICS), None,
+                                lambda n, m: pytest.fail(m))
+    w = OutputWorker(len(names), sinks, period_s=10.0, message_capacity=5)    # drains only at close
+    for k in range(10):
+        w.put(k, u[k], y[k])
+    ok = [w.put_message("/diagnostics", k, _message(k)) for k in range(8)]
+    assert ok == [True] * 5 + [False] * 3 and w.message_drops == {"/diagnostics": 3}
+    w.close()
+    closers["record"]()
+    got = [(t, raw) for _, t, raw in read_messages(tmp_path / "w.mcap", ["/diagnostics"], decode=False)]
+    assert got == [(k, _message(k)) for k in range(5)]
+
+
+def test_message_channel_without_a_reader_drops():
+    from flexride_ros.recording.message_channel import MessageChannel
+    ch = MessageChannel(["a", "b"])
+    assert ch.buffer_bytes > 64 * 1024
+    ch.close_receiver()
+    assert ch.send("b", 1, b"x") is False and ch.drops() == {"b": 1}
+    with pytest.raises(ValueError, match="'c' is not carried"):
+        ch.send("c", 1, b"x")
+    ch.close()

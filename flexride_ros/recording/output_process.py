@@ -30,6 +30,13 @@ Protocol (all of it in this module):
     published (``produced`` in the header), finishes the files and exits. A SIGKILL of the
     parent thus loses no row it had put.
 
+* Messages that are not one per step (``record`` topics among
+  :data:`~flexride_ros.recording.mcap_recorder.MESSAGE_TOPICS`: ``beam_marker``,
+  ``comfort``, ``/diagnostics``) go as their published CDR bytes through a
+  :class:`~flexride_ros.recording.message_channel.MessageChannel` (bounded, never blocks,
+  drops counted per topic: :meth:`OutputProcess.put_message`); the child writes them with
+  :meth:`~flexride_ros.recording.mcap_recorder.McapRecorder.record_message` after each
+  batch of rows, and after end of file reads the channel until it is empty.
 * The child gets its configuration as one JSON line on stdin. It reports on its own pipe:
   ``open_failed`` (a sink could not be opened), ``sink_failed`` (a sink raised while
   running: disabled, the others go on), ``stats`` (rows consumed, CPU, comfort; at most
@@ -186,6 +193,8 @@ class OutputProcess:
     sink_errors : ``{name: message}`` of the sinks that failed (at open or while running).
     on_sink_error : called as ``f(name, message, at_open)`` from a reader thread when a sink
         fails; ``at_open`` tells an open failure from a failure while running.
+    messages_dropped : messages :meth:`put_message` could not queue (channel full, too
+        large, child gone), all topics; :attr:`message_drops` per topic.
     error : set when the ring overflowed or the child died unexpectedly (nothing dropped
         silently). Either way every sink is reported failed through :attr:`on_sink_error`
         (``at_open`` False) and :meth:`put` stops writing, so the files hold a complete prefix
@@ -202,7 +211,13 @@ class OutputProcess:
         size = _layout(self._cap, self._m, self._ny)[3]
         self._fd = _shared_fd(size)
         self._bell: Doorbell | None = None
+        self._msgs: Any = None
         try:
+            from .mcap_recorder import MESSAGE_TOPICS
+            keys = [k for k in (record or {}).get("topics") or () if k in MESSAGE_TOPICS]
+            if keys:
+                from .message_channel import MessageChannel
+                self._msgs = MessageChannel(keys)
             self._bell = Doorbell()
             self._mm = mmap.mmap(self._fd, size)
             self._start(record, rerun, comfort, period_s, foxglove)
@@ -231,6 +246,8 @@ class OutputProcess:
                 pass
         if self._bell is not None:
             self._bell.close()
+        if self._msgs is not None:
+            self._msgs.close()
         os.close(self._fd)
 
     def _start(self, record: Mapping[str, Any] | None, rerun: Mapping[str, Any] | None,
@@ -259,6 +276,10 @@ class OutputProcess:
                 "record": dict(record) if record else None,
                 "rerun": dict(rerun) if rerun else None, "comfort": dict(comfort) if comfort else None,
                 "foxglove": dict(foxglove) if foxglove else None}
+        fds = {self._fd, *self._bell.fds}
+        if self._msgs is not None:
+            spec["messages"] = {"fd": self._msgs.receiver_fd, "topics": list(self._msgs.topics)}
+            fds.add(self._msgs.receiver_fd)
         r_fd, w_fd = os.pipe()
         self._reports = os.fdopen(r_fd, "rb")
         spec["report_fd"] = w_fd
@@ -269,9 +290,11 @@ class OutputProcess:
         self._proc = subprocess.Popen(
             [sys.executable, "-m", "flexride_ros.recording.output_process"],
             stdin=subprocess.PIPE, stdout=subprocess.DEVNULL,
-            pass_fds=tuple({self._fd, w_fd, *self._bell.fds}), env=env,
+            pass_fds=tuple(fds | {w_fd}), env=env,
             close_fds=True, start_new_session=True)   # a terminal's Ctrl-C reaches the node only
         os.close(w_fd)
+        if self._msgs is not None:
+            self._msgs.close_receiver()       # the child's copy is the only reader now
         assert self._proc.stdin is not None
         self._proc.stdin.write((json.dumps(spec) + "\n").encode())
         self._proc.stdin.flush()
@@ -297,6 +320,27 @@ class OutputProcess:
         self._hdr[_PRODUCED] = n     # read by the child only after EOF (module docstring)
         if n - self._published >= self._publish_rows or time.monotonic_ns() >= self._next_publish_ns:
             self._publish(n)
+
+    def put_message(self, key: str, t_ns: int, data: bytes) -> bool:
+        """Queue one published message of ``key`` (a recorded key of ``MESSAGE_TOPICS``) with
+        ``log_time`` ``t_ns``; ``data``: its serialized CDR. Any thread (one per topic);
+        never blocks; False if not queued (dropped and counted, or not recorded)."""
+        if self._msgs is None or self._stopped or self._closing or "record" in self.sink_errors:
+            return False
+        return self._msgs.send(key, t_ns, data)
+
+    @property
+    def message_topics(self) -> tuple[str, ...]:
+        """The keys :meth:`put_message` carries."""
+        return self._msgs.topics if self._msgs is not None else ()
+
+    @property
+    def messages_dropped(self) -> int:
+        return sum(self._msgs.dropped) if self._msgs is not None else 0
+
+    @property
+    def message_drops(self) -> dict[str, int]:
+        return self._msgs.drops() if self._msgs is not None else {}
 
     def _publish(self, n: int) -> None:
         assert self._bell is not None
@@ -406,6 +450,8 @@ class OutputProcess:
             if self._bell is not None:
                 self._bell.close()
                 self._bell = None
+            if self._msgs is not None:
+                self._msgs.close()
 
 
 # ---------------------------------------------------------------------------------------
@@ -451,6 +497,35 @@ def fail_sink(sinks: dict[str, Any], name: str, message: str, on_failed: Callabl
         on_failed(name, message)
 
 
+def deliver_message(sinks: dict[str, Any], key: str, t_ns: int, data: bytes,
+                    on_failed: Callable[[str, str], Any]) -> bool:
+    """Write one published message into the ``record`` sink (its ``message`` method:
+    :meth:`McapRecorder.record_message`); False if there is none (disabled). A sink that
+    raises is failed as in :func:`drain_rows`."""
+    sink = sinks.get("record")
+    write = getattr(sink, "message", None)
+    if write is None:
+        return False
+    try:
+        write(key, t_ns, data)
+    except Exception as e:
+        fail_sink(sinks, "record", str(e) or type(e).__name__, on_failed)
+        return False
+    return True
+
+
+def _record_sink(rec: Any) -> Callable[[int, list, np.ndarray], None]:
+    """The ``record`` sink of a McapRecorder: a step per call; ``.message`` writes a message."""
+    if rec.actuator_topics:
+        def sink(t, u, y):
+            rec.record_step(t, u[0], u[1], y, (u[2], u[3]))
+    else:
+        def sink(t, u, y):
+            rec.record_step(t, u[0], u[1], y)
+    sink.message = rec.record_message       # type: ignore[attr-defined]
+    return sink
+
+
 def open_sinks(record: Mapping[str, Any] | None, rerun: Mapping[str, Any] | None,
                on_open_failed: Callable[[str, str], Any]) -> tuple[dict[str, Callable], dict[str, Callable]]:
     """Open the ``record`` / ``rerun`` sinks from their keyword arguments.
@@ -467,10 +542,7 @@ def open_sinks(record: Mapping[str, Any] | None, rerun: Mapping[str, Any] | None
             from .mcap_recorder import McapRecorder
             kw = dict(record)
             rec = McapRecorder(kw.pop("path"), **kw)
-            if rec.actuator_topics:
-                sinks["record"] = lambda t, u, y: rec.record_step(t, u[0], u[1], y, (u[2], u[3]))
-            else:
-                sinks["record"] = lambda t, u, y: rec.record_step(t, u[0], u[1], y)
+            sinks["record"] = _record_sink(rec)
             closers["record"] = rec.close
         except Exception as e:
             on_open_failed("record", str(e) or type(e).__name__)
@@ -566,6 +638,17 @@ def child_main() -> int:
         comfort = ([rc.a_w, rc.mtvv, rc.vdv] if rc is not None and "comfort" in sinks and n else None)
         report(event=event, consumed=n, cpu_ns=time.process_time_ns() - cpu0, comfort=comfort, **extra)
 
+    reader = None
+    written: dict[str, int] = {}
+    if spec.get("messages"):
+        from .message_channel import MessageReader
+        reader = MessageReader(spec["messages"]["fd"], spec["messages"]["topics"])
+        os.set_inheritable(int(spec["messages"]["fd"]), False)
+
+    def on_message(key: str, t_ns: int, data: bytes) -> None:
+        if deliver_message(sinks, key, t_ns, data, failed):
+            written[key] = written.get(key, 0) + 1
+
     period = float(spec["period_s"])
     consumed = published = 0
     while True:
@@ -577,6 +660,8 @@ def child_main() -> int:
             published = max(published, int(hdr[_PRODUCED]))
         consumed = drain_rows(t, u, y, consumed, published, sinks, failed,
                               progress=stats, every=min(256, step))
+        if reader is not None:
+            reader.read(on_message)     # after EOF: everything the parent sent, it sent before
         if stopping:
             break
         stop.wait(period)
@@ -585,7 +670,7 @@ def child_main() -> int:
             close()
         except Exception as e:
             errors.setdefault(name, str(e) or type(e).__name__)
-    stats(consumed, event="closed", force=True, errors=errors)
+    stats(consumed, event="closed", force=True, errors=errors, messages=written)
     return 0
 
 

@@ -6,12 +6,13 @@ Used by the sim node only when no output child process
 """
 from __future__ import annotations
 
+import collections
 import threading
 from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from .output_process import drain_rows, fail_sink
+from .output_process import deliver_message, drain_rows, fail_sink
 
 
 class OutputWorker:
@@ -32,11 +33,15 @@ class OutputWorker:
     ``capacity`` rows behind) :attr:`error` is set, every sink is reported failed and no more
     rows are taken (nothing is dropped silently; the files hold a complete prefix).
     :meth:`close` drains the remaining rows before returning.
+
+    Published messages that are not one per step go through :meth:`put_message` into a
+    bounded queue (``message_capacity`` messages; a full queue drops and counts, never
+    blocks) and from the worker thread into the ``record`` sink, as in the output child.
     """
 
     def __init__(self, ny: int, sinks: Mapping[str, Callable[[int, list, np.ndarray], Any]],
                  capacity: int = 1 << 14, period_s: float = 0.01, n_inputs: int = 2,
-                 on_thread_start: Callable[[], Any] | None = None) -> None:
+                 on_thread_start: Callable[[], Any] | None = None, message_capacity: int = 1024) -> None:
         self._cap = int(capacity)
         self._m = int(n_inputs)
         self._t = np.zeros(self._cap, dtype=np.int64)
@@ -52,6 +57,10 @@ class OutputWorker:
         self.error = ""
         self.sink_errors: dict[str, str] = {}
         self.on_sink_error: Callable[[str, str], Any] | None = None
+        self._msgs: collections.deque = collections.deque()
+        self._msg_cap = int(message_capacity)
+        #: messages :meth:`put_message` dropped, per topic
+        self.message_drops: dict[str, int] = {}
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="flexride-output", daemon=True)
         self._thread.start()
@@ -73,9 +82,28 @@ class OutputWorker:
         self._y[i] = y
         self.produced = n + 1
 
+    def put_message(self, key: str, t_ns: int, data: bytes) -> bool:
+        """Queue one published message for the ``record`` sink (any thread; never blocks);
+        False if not queued (no recording, or the queue is full: dropped and counted)."""
+        if self.error or "record" not in self._sinks:
+            return False
+        if len(self._msgs) >= self._msg_cap:
+            self.message_drops[key] = self.message_drops.get(key, 0) + 1
+            return False
+        self._msgs.append((key, t_ns, data))        # deque.append: atomic
+        return True
+
+    @property
+    def messages_dropped(self) -> int:
+        return sum(self.message_drops.values())
+
     def _drain(self) -> None:
         drain_rows(self._t, self._u, self._y, self.consumed, self.produced, self._sinks, self._failed,
                    progress=self._set_consumed)
+        q = self._msgs
+        while q:
+            key, t_ns, data = q.popleft()
+            deliver_message(self._sinks, key, t_ns, data, self._failed)
 
     def _set_consumed(self, n: int) -> None:
         self.consumed = n
