@@ -1,115 +1,174 @@
 """A road-topic flood must not starve /diagnostics, the stepping or stale detection (issue 13, item 4).
 
-Two publisher processes (one per road topic, rclpy, best effort like the node's sensor-data
-subscription) aim at ``FLOOD_HZ`` messages/s each for ``FLOOD_S`` s.  While they run, an
-outside monitor (the test client) must receive /diagnostics at its period (every gap
-<= 2 x ``diagnostics.period``) and the node must keep stepping at its rate.  Then the rear
-flood stops while the front one goes on: the diagnostics must report road/rear stale within
-the documented bound ``road.timeout + diagnostics.period`` (sim_node module docstring),
-measured from the rear publisher's last publish (CLOCK_MONOTONIC is shared by processes).
+``FLOOD_PROCS`` publisher processes per road topic (``FLEXRIDE_FLOOD_PROCS``, default 1;
+rclpy, best effort like the node's sensor-data subscription, publishing one pre-serialized
+CDR message as bytes, a third of the cost of a ``Float64`` publish) aim at ``FLOOD_HZ``
+messages/s per topic for ``FLOOD_S`` s.  While they run, an outside monitor (a process of
+its own that subscribes to /diagnostics only, reliable with depth 10 as a diagnostic
+aggregator) must receive every report, every gap <= 2 x ``diagnostics.period``, and the node
+must keep stepping at its rate.  Then the rear flood stops while the front one goes on: the
+monitor must see road/rear reported stale within the documented bound ``road.timeout +
+diagnostics.period`` (sim_node module docstring), measured from the rear publishers' last
+publish (CLOCK_MONOTONIC is shared by processes).
 
-What the node controls is asserted from the reports' own ``report_seq`` and
-``report_monotonic_s``: a report made every period, none later than 2 periods after the
-previous one, stale detected within its bound.  What an outside monitor receives depends on DDS too: under the flood on 2 shared
-cores some /diagnostics samples are lost in transport (measured: 1-3 of ~20, while every
-one was made on time); the test then xfails with that figure instead of passing, so the
-gap stays visible.
-
-The achieved publish rates are printed (``pytest -s``) and asserted to be a real flood
-(>= ``MIN_FLOOD_HZ``, well above what any road source publishes: 1 kHz).
+The achieved publish rates are printed (``pytest -s``; figures in
+docs/measurements_flood.md).  A flood short of ``FLOOD_HZ`` because other processes took the
+publishers' CPU (2 shared cores) makes the test xfail with the figures, after every
+assertion on the node has passed; a publisher too slow with a whole core fails it.
 """
 from __future__ import annotations
 
+import os
 import subprocess
 import time
 
 import pytest
 
-from rosutil import PYTHON, REPO, NodeProcess, TestClient, domain_id, have_rclpy, ros_env
+from rosutil import PYTHON, REPO, NodeProcess, domain_id, have_rclpy, ros_env
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow,
               pytest.mark.skipif(not have_rclpy(), reason="rclpy (ROS 2 Jazzy wheels) not installed")]
 
-FLOOD_HZ = 20_000           # per topic (issue 13: 20 k msg/s)
-MIN_FLOOD_HZ = 5_000        # what the test needs to call it a flood (2 shared cores)
+FLOOD_HZ = 20_000           # per topic (issue 13: 20 k msg/s on both road topics)
+FLOOD_PROCS = int(os.environ.get("FLEXRIDE_FLOOD_PROCS", "1"))     # publisher processes per topic
+#: what the test needs to call it a flood at all (5 x the node's rate); whether FLOOD_HZ was
+#: reached is judged at the end (see STARVED_CPU)
+MIN_FLOOD_HZ = 5_000
 FLOOD_S = 10.0
 PERIOD_S = 0.5              # diagnostics.period
 TIMEOUT_S = 1.0             # road.timeout
-#: DDS delivery of the diagnostics message to the monitor and the monitor's own executor
-DELIVERY_S = 0.2
+#: a publisher behind its schedule publishes flat out; below this CPU share (of one core) it
+#: was descheduled in favour of other processes (starved), not too slow
+STARVED_CPU = 0.9
+#: allowed on top of the stale bound: the diagnostics thread's wake-up jitter and the report's
+#: delivery to the monitor (both a few ms when nothing is starved; docs/measurements_flood.md)
+JITTER_S = 0.1
 
-#: ``python -c`` publisher: argv topic, rate (msg/s), duration (s); prints
-#: ``sent <n> in <s> s, last at <monotonic s>`` when done
+#: ``python -c`` publisher: argv topic, rate (msg/s), duration (s), start (CLOCK_MONOTONIC s);
+#: publishes from ``start`` on, to an absolute schedule in bursts of up to 200; prints
+#: ``sent <n> in <s> s, last at <monotonic s>, cpu <process CPU s while publishing> s`` when done
 FLOOD_PUB = r"""
 import sys, time
 import rclpy
 from rclpy.qos import qos_profile_sensor_data
+from rclpy.serialization import serialize_message
 from std_msgs.msg import Float64
-topic, rate, dur = sys.argv[1], float(sys.argv[2]), float(sys.argv[3])
+topic, rate, dur, start = sys.argv[1], float(sys.argv[2]), float(sys.argv[3]), float(sys.argv[4])
 rclpy.init()
-node = rclpy.create_node("flood_" + topic.replace("/", "_"))
+node = rclpy.create_node("flood")
 pub = node.create_publisher(Float64, topic, qos_profile_sensor_data)
-time.sleep(1.0)                      # discovery
-msg = Float64()
-msg.data = 0.001
-n, chunk = 0, 100
-t0 = time.monotonic()
+raw = serialize_message(Float64(data=0.001))     # the same CDR bytes every time
+publish = pub.publish
+time.sleep(max(0.0, start - time.monotonic()))
+n, t0, c0 = 0, time.monotonic(), time.process_time()
 while True:
     now = time.monotonic()
     if now - t0 >= dur:
         break
     due = int((now - t0) * rate)
     if n >= due:
-        time.sleep(min(0.001, (n + chunk - due) / rate))
+        time.sleep(min(0.002, (n + 1 - due) / rate))
         continue
-    for _ in range(min(chunk, due - n + chunk)):
-        pub.publish(msg)
-    n += min(chunk, due - n + chunk)
+    k = min(200, due - n)
+    for _ in range(k):
+        publish(raw)
+    n += k
 last = time.monotonic()
-print(f"sent {n} in {last - t0:.3f} s, last at {last:.6f}", flush=True)
+print(f"sent {n} in {last - t0:.3f} s, last at {last:.6f}, cpu {time.process_time() - c0:.3f} s", flush=True)
 node.destroy_node()
 rclpy.shutdown()
 """
 
 
-def _flood(topic: str, duration_s: float, domain: int) -> subprocess.Popen:
-    return subprocess.Popen([PYTHON, "-c", FLOOD_PUB, topic, str(FLOOD_HZ), str(duration_s)], cwd=str(REPO),
-                            env=ros_env(domain), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+#: ``python -c`` outside monitor: a process of its own that subscribes to /diagnostics only
+#: (reliable, depth 10) and prints one line per report: ``diag <callback CLOCK_MONOTONIC s>
+#: <DDS receive CLOCK_REALTIME s> <report_seq> <road_rear_stale> <values as key=value;...>``
+MONITOR = r"""
+import sys, time
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from flexride_ros.ros.node_main import with_message_info
+rclpy.init()
+node = rclpy.create_node("flood_monitor")
+def on_diag(m, info):
+    kv = {k.key: k.value for k in m.status[0].values}
+    print("diag", f"{time.monotonic():.6f}", f"{info['received_timestamp'] * 1e-9:.6f}",
+          ";".join(f"{k}={v}" for k, v in kv.items() if "=" not in k + v and ";" not in k + v), flush=True)
+qos = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
+node.create_subscription(DiagnosticArray, "/diagnostics", with_message_info(on_diag), qos)
+print("monitor ready", flush=True)
+try:
+    rclpy.spin(node)
+except KeyboardInterrupt:
+    pass
+rclpy.try_shutdown()
+"""
 
 
-def _sent(out: str) -> tuple[int, float, float]:
-    line = [ln for ln in out.splitlines() if ln.startswith("sent ")][-1].split()
-    return int(line[1]), float(line[3]), float(line[-1])
+def _arrivals(text: str) -> list[tuple[float, float, dict]]:
+    """The monitor's ``(callback monotonic s, DDS receive wall s, {key: value})`` lines."""
+    out = []
+    for ln in text.splitlines():
+        if ln.startswith("diag "):
+            _, t, rx, kv = ln.split(" ", 3)
+            out.append((float(t), float(rx), dict(p.split("=", 1) for p in kv.split(";"))))
+    return out
+
+
+def _wait(predicate, timeout_s: float) -> bool:
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if predicate():
+            return True
+        time.sleep(0.05)
+    return False
+
+
+def _floods(topic: str, duration_s: float, start: float, domain: int) -> list[subprocess.Popen]:
+    return [subprocess.Popen([PYTHON, "-c", FLOOD_PUB, topic, str(FLOOD_HZ / FLOOD_PROCS), str(duration_s),
+                              str(start)], cwd=str(REPO), env=ros_env(domain), stdout=subprocess.PIPE,
+                             stderr=subprocess.STDOUT, text=True)
+            for _ in range(FLOOD_PROCS)]
+
+
+def _sent(procs: list[subprocess.Popen], timeout: float) -> tuple[float, float, float]:
+    """``(msg/s over the group, last publish CLOCK_MONOTONIC s, CPU share of the busiest
+    publisher (1 = a whole core))`` once all of ``procs`` ended."""
+    n, dur, last, cpu = 0, 0.0, 0.0, 0.0
+    for p in procs:
+        out = p.communicate(timeout=timeout)[0]
+        lines = [ln for ln in out.splitlines() if ln.startswith("sent ")]
+        assert lines, out
+        f = lines[-1].replace(",", "").split()
+        n, dur, last = n + int(f[1]), max(dur, float(f[3])), max(last, float(f[7]))
+        cpu = max(cpu, float(f[9]) / float(f[3]))
+    return n / dur, last, cpu
 
 
 def test_flood_keeps_diagnostics_stepping_and_stale_detection():
-    from diagnostic_msgs.msg import DiagnosticArray
-    from rclpy.qos import qos_profile_sensor_data
     dom = domain_id()
-    client = TestClient(dom)
-    arrivals: list[tuple[float, dict]] = []
-
-    def on_diag(m) -> None:
-        with client.lock:
-            arrivals.append((time.monotonic(), {kv.key: kv.value for kv in m.status[0].values}))
-
-    client.node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, qos_profile_sensor_data)
+    monitor = NodeProcess("", {}, dom, cmd=[PYTHON, "-c", MONITOR])
     node = NodeProcess("flexride_ros.ros.sim_node",
                        {"road.source": "topic", "rate_hz": 1000, "duration": 60.0, "diagnostics.period": PERIOD_S,
                         "road.timeout": TIMEOUT_S}, dom)
     floods: list[subprocess.Popen] = []
+
+    def rear_stale_seen() -> bool:
+        return any(kv.get("road_rear_stale") == "True" for t, _, kv in _arrivals(monitor.text()) if t > t_rear_last)
+
     try:
+        assert monitor.wait_for_line("monitor ready", 30), monitor.text()
         assert node.wait_for_line("flexible model", 60), node.text()
-        assert client.wait_for(lambda: len(arrivals) >= 2, 15.0), node.text()
-        t_start = time.monotonic()
-        floods = [_flood("road/front", FLOOD_S + 4.0, dom), _flood("road/rear", FLOOD_S, dom)]
-        rear_out = floods[1].communicate(timeout=FLOOD_S + 30)[0]
-        n_rear, dur_rear, t_rear_last = _sent(rear_out)
-        # the front flood still runs: wait until road/rear is reported stale
-        assert client.wait_for(lambda: any(kv.get("road_rear_stale") == "True" for t, kv in arrivals
-                                           if t > t_rear_last), 3 * (TIMEOUT_S + PERIOD_S)), node.text()
-        front_out = floods[0].communicate(timeout=30)[0]
-        n_front, dur_front, _ = _sent(front_out)
+        assert _wait(lambda: len(_arrivals(monitor.text())) >= 2, 15.0), (node.text(), monitor.text())
+        start = time.monotonic() + 1.5          # publishers' start-up and discovery
+        front = _floods("road/front", FLOOD_S + 3.0, start, dom)
+        rear = _floods("road/rear", FLOOD_S, start, dom)
+        floods = front + rear
+        rate_rear, t_rear_last, cpu_rear = _sent(rear, FLOOD_S + 30)
+        # the front flood still runs: wait until the monitor sees road/rear reported stale
+        assert _wait(rear_stale_seen, 3 * (TIMEOUT_S + PERIOD_S)), (node.text(), monitor.text())
+        rate_front, _, cpu_front = _sent(front, 30)
         assert node.proc.poll() is None, node.text()
     finally:
         for f in floods:
@@ -117,44 +176,53 @@ def test_flood_keeps_diagnostics_stepping_and_stale_detection():
                 f.kill()
                 f.wait(timeout=5)
         node.stop()
-        client.close()
-    with client.lock:
-        diag = list(arrivals)
-    rate_front, rate_rear = n_front / dur_front, n_rear / dur_rear
-    flood = [(t, kv) for t, kv in diag if t_start + 1.0 < t <= t_rear_last]       # both floods running
+        monitor.stop()
+    diag = _arrivals(monitor.text())
+    load1 = os.getloadavg()[0]
+    flood = [a for a in diag if start + 1.0 < a[0] <= t_rear_last]       # both floods running
     gaps = [b[0] - a[0] for a, b in zip(flood, flood[1:])]
+    rx_gaps = [b[1] - a[1] for a, b in zip(flood, flood[1:])]
     # node side: each report carries its sequence number and CLOCK_MONOTONIC when made
-    seq = [int(kv["report_seq"]) for _, kv in flood]
-    made = [float(kv["report_monotonic_s"]) for _, kv in flood]
+    seq = [int(kv["report_seq"]) for _, _, kv in flood]
+    made = [float(kv["report_monotonic_s"]) for _, _, kv in flood]
     made_count, span = seq[-1] - seq[0], made[-1] - made[0]
     made_gaps = [(b - a) / (sb - sa) for a, b, sa, sb in zip(made, made[1:], seq, seq[1:])]
     lost = made_count - (len(flood) - 1)
-    first_stale = next((t, kv) for t, kv in diag if t > t_rear_last and kv.get("road_rear_stale") == "True")
-    stale_at = first_stale[0]
-    stale_made = float(first_stale[1]["report_monotonic_s"])
+    first_stale = next((t, kv) for t, _, kv in diag if t > t_rear_last and kv.get("road_rear_stale") == "True")
+    stale_made = float(first_stale[1]["report_monotonic_s"]) - t_rear_last
+    stale_seen = first_stale[0] - t_rear_last
     # stepping keeps real time over the flood (late steps are caught up, none is skipped)
-    steps = [int(kv["steps"]) for _, kv in flood]
-    step_rate = (steps[-1] - steps[0]) / (flood[-1][0] - flood[0][0])
-    rx = [int(kv["road_front_messages"]) for _, kv in flood]
-    rx_rate = (rx[-1] - rx[0]) / (flood[-1][0] - flood[0][0])
-    print(f"\nflood: published road/front {rate_front:.0f} msg/s, road/rear {rate_rear:.0f} msg/s; node accepted "
-          f"road/front {rx_rate:.0f} msg/s; stepping {step_rate:.1f} Hz; {made_count} reports made in {span:.2f} s "
-          f"(mean gap {span / made_count:.3f} s, max {max(made_gaps):.3f} s), {len(flood)} received, {lost} lost in transport; arrival "
-          f"gaps max {max(gaps):.3f} s (period {PERIOD_S} s); stale made {stale_made - t_rear_last:.3f} s, "
-          f"received {stale_at - t_rear_last:.3f} s after the last rear message (bound {TIMEOUT_S + PERIOD_S} s)")
+    steps = [int(kv["steps"]) for _, _, kv in flood]
+    step_rate = (steps[-1] - steps[0]) / (made[-1] - made[0])
+    rx = [int(kv["road_front_messages"]) for _, _, kv in flood]
+    rx_rate = (rx[-1] - rx[0]) / (made[-1] - made[0])
+    queue_ms = max(float(kv["road_front_queue_max_ms"]) for _, _, kv in flood)
+    print(f"\nflood ({FLOOD_PROCS} process(es) per topic, aim {FLOOD_HZ} msg/s): published road/front "
+          f"{rate_front:.0f} msg/s, road/rear {rate_rear:.0f} msg/s; node handled road/front {rx_rate:.0f} msg/s, "
+          f"receive-to-handling max {queue_ms:.1f} ms; stepping {step_rate:.1f} Hz; {made_count} reports made in "
+          f"{span:.2f} s (mean gap {span / made_count:.3f} s, max {max(made_gaps):.3f} s), {len(flood) - 1} received, "
+          f"{lost} lost; monitor gaps max {max(gaps):.3f} s (callback), {max(rx_gaps):.3f} s (DDS receive), period "
+          f"{PERIOD_S} s; stale made {stale_made:.3f} s, seen {stale_seen:.3f} s after the last rear message "
+          f"(bound {TIMEOUT_S + PERIOD_S} s); publishers' CPU {cpu_front:.0%} / {cpu_rear:.0%} of a core, "
+          f"load average {load1:.1f}")
     assert rate_front >= MIN_FLOOD_HZ and rate_rear >= MIN_FLOOD_HZ, (rate_front, rate_rear)
-    assert abs(step_rate - 1000) <= 0.05 * 1000, step_rate     # the reports' arrival jitter over ~9 s
+    assert abs(step_rate - 1000) <= 0.02 * 1000, step_rate
     # the node: a report every period, none delayed (the diagnostics thread is not starved) ...
-    assert abs(span / made_count - PERIOD_S) <= 0.05 * PERIOD_S, (span, made_count)   # absolute deadlines
+    assert abs(span / made_count - PERIOD_S) <= 0.02 * PERIOD_S, (span, made_count)   # absolute deadlines
     assert max(made_gaps) <= 2 * PERIOD_S, made_gaps
-    # known gaps (xfail with the figures, not hidden): stale detection is late when the executor
-    # still works off the flood's queued road events after the publisher stopped (road_rx is the
-    # callback's time, not the message's), and DDS drops reports on the way to the monitor
-    late = []
-    if stale_made - t_rear_last > TIMEOUT_S + PERIOD_S + DELIVERY_S:
-        late.append(f"stale made {stale_made - t_rear_last:.3f} s after the last rear message "
-                    f"(bound {TIMEOUT_S + PERIOD_S} s + {DELIVERY_S} s delivery)")
-    if max(gaps) > 2 * PERIOD_S or stale_at - t_rear_last > TIMEOUT_S + PERIOD_S + DELIVERY_S:
-        late.append(f"{lost} reports lost in DDS transport (arrival gap max {max(gaps):.3f} s)")
-    if late:
-        pytest.xfail("; ".join(late))
+    # ... the monitor gets every one of them, at the period (within 2x) ...
+    assert lost == 0, (lost, seq)
+    assert max(gaps) <= 2 * PERIOD_S, gaps
+    # ... and a stopped publisher is reported stale within the documented bound
+    # (as the monitor sees it: the report's DDS delivery is inside the jitter allowance)
+    assert TIMEOUT_S < stale_seen <= TIMEOUT_S + PERIOD_S + JITTER_S, (stale_seen, stale_made)
+    # the issue's 20 k msg/s per topic: a publisher that fell short while it had a whole core
+    # is too slow (fail); one that fell short with less was starved by other processes on the
+    # 2 shared cores, which the project cannot help: said, not hidden (xfail with the figures)
+    short = [(topic, rate, cpu) for topic, rate, cpu in (("road/front", rate_front, cpu_front),
+                                                         ("road/rear", rate_rear, cpu_rear))
+             if rate < 0.95 * FLOOD_HZ]
+    assert all(cpu < STARVED_CPU for _, _, cpu in short), f"publisher too slow: {short}"
+    if short:
+        pytest.xfail("flood short of 20 k msg/s because its publishers were starved of CPU: " + ", ".join(
+            f"{t} {r:.0f} msg/s with {c:.0%} of a core" for t, r, c in short) + f" (load average {load1:.1f})")

@@ -86,6 +86,42 @@ def test_report_stale_roads_publishers_and_rejections():
     assert "actuator_front_force_n" not in vals
 
 
+def test_road_freshness_counts_from_the_receive_time_not_the_handling_time():
+    """A message handled late (an executor backlog under a flood) counts from when the
+    middleware received it: the wall clock maps the receive stamp to the monotonic clock."""
+    mono, wall = Clock(), Clock()
+    wall.ns = 1_800_000_000 * S             # CLOCK_REALTIME is far from CLOCK_MONOTONIC
+    h = H.InputHealth(road_topics=True, actuated=False, road_max_m=1.0, road_timeout_s=0.5, force_max_n=1.0,
+                      force_timeout_s=0.2, warn=[].append, info=[].append, clock_ns=mono, wall_ns=wall)
+    received = wall.ns
+    mono.ns += int(0.4 * S)                 # handled 0.4 s after it arrived
+    wall.ns += int(0.4 * S)
+    assert h.accept_road(1, 0.01, held=0.0, received_ns=received)
+    assert h.road_rx[1] == mono.ns - int(0.4 * S)
+    h.accept_road(0, 0.02, held=0.0)        # no receive time: counts as now
+    mono.ns += int(0.2 * S)                 # 0.6 s after road/rear arrived, 0.2 s after it was handled
+    wall.ns += int(0.2 * S)
+    vals: dict = {}
+    p = h.report(vals, [], (0.0, 0.0))
+    assert vals["road_rear_stale"] is True and vals["road_rear_age_s"] == pytest.approx(0.6, abs=1e-9)
+    assert vals["road_front_stale"] is False and vals["road_front_age_s"] == pytest.approx(0.2, abs=1e-9)
+    assert vals["road_rear_queue_max_ms"] == pytest.approx(400.0) and vals["road_front_queue_max_ms"] == 0.0
+    assert p == ["road/rear stale (0.6 s), last sample held"]
+    # an older message handled after a newer one does not move the receive time back;
+    # a stamp in the future counts as now; the queue maximum restarts every report
+    h.accept_road(1, 0.0, held=0.01, received_ns=wall.ns + S)
+    rx = h.road_rx[1]
+    assert rx == mono.ns
+    h.accept_road(1, 0.0, held=0.01, received_ns=wall.ns - int(0.3 * S))
+    assert h.road_rx[1] == rx
+    vals = {}
+    h.report(vals, [], (0.0, 0.0))
+    assert vals["road_rear_queue_max_ms"] == pytest.approx(300.0)
+    vals = {}
+    h.report(vals, [], (0.0, 0.0))
+    assert vals["road_rear_queue_max_ms"] == 0.0
+
+
 def test_report_actuator_values():
     h, clock, _, _ = _health(road_topics=False)
     h.accept_force(1, 700.0)

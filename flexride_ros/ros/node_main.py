@@ -21,6 +21,27 @@ import rclpy
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 
 
+def with_message_info(callback: Callable[[Any, dict], Any]) -> Callable[..., Any]:
+    """A subscription callback that gets ``(msg, info)`` under every rclpy executor.
+
+    ``info`` is rclpy's message info dict (``received_timestamp``, ``source_timestamp``:
+    CLOCK_REALTIME ns).  rclpy picks the two-argument form from the callback's signature;
+    the SingleThreadedExecutor then calls ``callback(msg, info)``, while the EventsExecutor of
+    the installed rclpy 7.1 passes the ``(msg, info)`` tuple as one argument (its C++
+    ``HandleSubscriptionReady`` does not unpack it).  The wrapper accepts both.
+    """
+    import inspect
+
+    def on_message(*args: Any) -> Any:
+        msg, info = args if len(args) == 2 else args[0]
+        return callback(msg, info)
+
+    kind = inspect.Parameter.POSITIONAL_ONLY
+    on_message.__signature__ = inspect.Signature(       # type: ignore[attr-defined]
+        [inspect.Parameter("msg", kind), inspect.Parameter("info", kind)])
+    return on_message
+
+
 def _raise_interrupt(signum: int, frame: Any) -> None:
     raise KeyboardInterrupt
 

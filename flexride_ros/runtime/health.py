@@ -43,26 +43,37 @@ class Throttle:
 class InputHealth:
     """Input bookkeeping of the sim node; index ``j`` is 0 for front, 1 for rear.
 
-    Thread model: :meth:`accept_road`, :meth:`accept_force` and :meth:`report` run on the
-    executor thread, :meth:`force` on the stepping thread (an accepted force is stored as
-    one ``(N, ns)`` tuple: a single reference assignment).  The limits (``road_max_m``,
-    ``road_timeout_s``, ``force_max_n``, ``force_timeout_ns``) may be changed at any time.
+    Thread model: :meth:`accept_road` and :meth:`accept_force` run on the executor thread,
+    :meth:`report` on the diagnostics thread, :meth:`force` on the stepping thread (an
+    accepted force is stored as one ``(N, ns)`` tuple: a single reference assignment).  The
+    limits (``road_max_m``, ``road_timeout_s``, ``force_max_n``, ``force_timeout_ns``) may be
+    changed at any time.
+
+    Freshness of a road topic is judged from when the middleware *received* its last valid
+    message (``received_ns`` of :meth:`accept_road`, the ``received_timestamp`` of rclpy's
+    message info, CLOCK_REALTIME ns), not from when the executor got to it: a flood queues
+    the executor's events, and a message handled late must not make a stopped publisher look
+    alive (tests/test_flood.py).  The receive time is mapped to the monotonic clock through
+    ``wall_ns`` at the moment of handling (a stamp in the future counts as now).  The largest
+    receive-to-handling delay of each window is reported (``road_<side>_queue_max_ms``).
     """
 
     def __init__(self, *, road_topics: bool, actuated: bool, road_max_m: float, road_timeout_s: float,
                  force_max_n: float, force_timeout_s: float, warn: Callable[[str], Any],
                  info: Callable[[str], Any], clock_ns: Callable[[], int] = time.monotonic_ns,
-                 throttle: Throttle | None = None) -> None:
+                 wall_ns: Callable[[], int] = time.time_ns, throttle: Throttle | None = None) -> None:
         self.road_topics = bool(road_topics)
         self.actuated = bool(actuated)
         self.road_max_m = float(road_max_m)
         self.road_timeout_s = float(road_timeout_s)
         self.force_max_n = float(force_max_n)
         self.force_timeout_ns = int(float(force_timeout_s) * NS_PER_S)
-        self._warn, self._info, self._clock_ns = warn, info, clock_ns
+        self._warn, self._info, self._clock_ns, self._wall_ns = warn, info, clock_ns, wall_ns
         self._throttle = throttle or Throttle()
-        # per input topic j: last accepted message time (ns, monotonic)
+        # per input topic j: when the last accepted message was received (ns, monotonic)
         self.road_rx: list[int | None] = [None, None]
+        # per input topic j: largest receive-to-handling delay since the last report (ns)
+        self.road_queue_ns = [0, 0]
         self.road_msgs = [0, 0]
         self.road_rejected = [0, 0]
         self.road_stale = [False, False]
@@ -81,9 +92,10 @@ class InputHealth:
             self._warn(message)
 
     # ---- samples -------------------------------------------------------------------------
-    def accept_road(self, j: int, z: float, held: float) -> bool:
+    def accept_road(self, j: int, z: float, held: float, received_ns: int | None = None) -> bool:
         """A road/<side> sample ``z`` (m): True if accepted; else counted and warned
-        (``held``: the value kept instead)."""
+        (``held``: the value kept instead).  ``received_ns``: when the middleware received it
+        (CLOCK_REALTIME ns; None: now)."""
         if not abs(z) <= self.road_max_m:           # also False for NaN
             self.road_rejected[j] += 1
             self._warn_throttled("road_rejected", (
@@ -91,7 +103,13 @@ class InputHealth:
                 f"{self.road_max_m:g} m); holding the last good value {held:+.6g} m "
                 f"({self.road_rejected[j]} rejected so far)"))
             return False
-        self.road_rx[j] = self._clock_ns()
+        now = self._clock_ns()
+        lag = 0 if received_ns is None else min(max(0, self._wall_ns() - int(received_ns)), now)
+        if lag > self.road_queue_ns[j]:
+            self.road_queue_ns[j] = lag
+        rx = now - lag
+        if self.road_rx[j] is None or rx > self.road_rx[j]:
+            self.road_rx[j] = rx
         self.road_msgs[j] += 1
         return True
 
@@ -154,6 +172,9 @@ class InputHealth:
                 vals[f"road_{side}_messages"] = self.road_msgs[j]
                 vals[f"road_{side}_rejected"] = self.road_rejected[j]
                 vals[f"road_{side}_age_s"] = age if rx is not None else math.inf
+                # the executor's backlog: how long the slowest message waited to be handled
+                vals[f"road_{side}_queue_max_ms"] = self.road_queue_ns[j] * 1e-6
+                self.road_queue_ns[j] = 0
                 stale = age > self.road_timeout_s
                 if stale and not self.road_stale[j]:
                     self.road_stale_events[j] += 1
