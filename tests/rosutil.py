@@ -1,7 +1,8 @@
 """Helpers for the ROS 2 integration tests: isolated DDS domains, node subprocesses, and an
 in-process rclpy test client with its own context.
 
-Every test run gets its own ``ROS_DOMAIN_ID`` (derived from the pid, in 100..200) and
+Every test gets its own ``ROS_DOMAIN_ID`` (in 100..200; each pytest-xdist worker draws from
+its own slice, so concurrent workers never share one) and
 ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` so that parallel runs on one machine do not see
 each other.
 """
@@ -32,15 +33,37 @@ def have_rclpy() -> bool:
         return False
 
 
-_DOMAIN_BASE = (os.getpid() * 7 + random.randrange(1000)) % 101
+_DOMAIN_LO, _DOMAIN_N = 100, 101          # domains 100..200 (0..232 are valid for Fast DDS)
+
+
+def _domain_slice() -> tuple[int, int]:
+    """``(first, count)`` of the domains this test process may use.
+
+    Under pytest-xdist (``PYTEST_XDIST_WORKER`` = ``gw<i>`` of ``PYTEST_XDIST_WORKER_COUNT``)
+    each worker gets its own disjoint slice of 100..200, so two workers' tests never share a
+    domain; a plain pytest run uses the whole range."""
+    worker = os.environ.get("PYTEST_XDIST_WORKER", "")
+    count = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1") or 1)
+    if not worker.startswith("gw") or count <= 1:
+        return _DOMAIN_LO, _DOMAIN_N
+    i = int(worker[2:]) % count
+    size = _DOMAIN_N // count
+    if size < 2:
+        raise RuntimeError(f"{count} xdist workers: too many for {_DOMAIN_N} DDS domains")
+    return _DOMAIN_LO + i * size, size
+
+
+_DOMAIN_FIRST, _DOMAIN_COUNT = _domain_slice()
+_DOMAIN_BASE = (os.getpid() * 7 + random.randrange(1000)) % _DOMAIN_COUNT
 _DOMAIN_SEQ = itertools.count()
 
 
 def domain_id() -> int:
-    """A DDS domain in 100..200 (0..232 are valid), a new one at each call of this test
-    process (101 before one repeats): a node that outlives its test (a module fixture) can
-    never share a domain with the next test's nodes, as random draws sometimes did."""
-    return 100 + (_DOMAIN_BASE + next(_DOMAIN_SEQ)) % 101
+    """A DDS domain in 100..200 (in this xdist worker's slice of it, see :func:`_domain_slice`),
+    a new one at each call of this test process (the slice's size before one repeats: 101 in a
+    plain run, 50 with two workers): a node that outlives its test (a module fixture) can never
+    share a domain with the next test's nodes, as random draws sometimes did."""
+    return _DOMAIN_FIRST + (_DOMAIN_BASE + next(_DOMAIN_SEQ)) % _DOMAIN_COUNT
 
 
 def ros_env(domain: int, extra: Mapping[str, str] | None = None) -> dict[str, str]:
