@@ -1,35 +1,38 @@
 """Skyhook control of the flexible half car in a real ROS graph, and the control law alone.
 
-Closed loop (``@pytest.mark.ros``): the ``flexride_sim`` node (``actuators.enabled``, ISO 8608
-class C road at 20 m/s, fixed seed, 1 kHz) and the ``flexride_skyhook`` node run as two
-processes in their own DDS domain.  Two runs on the same road for the same sim time:
+Closed loop (``@pytest.mark.ros``, ``@pytest.mark.serial``: the loop delay depends on free
+CPU): the ``flexride_sim`` node (``actuators.enabled``, ISO 8608 class C road at 20 m/s, fixed
+seed, 1 kHz) and the ``flexride_skyhook`` node run as two processes in their own DDS domain.
+Two runs on the same road for the same sim time, at the same time in two domains:
 
-* passive: skyhook running with ``enabled:=false`` (it publishes 0 N, so the DDS traffic and
-  the CPU load are those of the active run);
-* skyhook: ``skyhook.coefficient`` 2000 N s/m, ``skyhook.force_limit`` 2000 N.
+* skyhook: ``skyhook.coefficient`` 2000 N s/m, ``skyhook.force_limit`` 2000 N;
+* passive: skyhook running with ``enabled:=false`` (it publishes 0 N, so the loop's DDS
+  traffic is that of the active run), at nice 19: with 0 N its physics does not depend on
+  its timing, and the active run keeps the CPU it needs.
 
 Each run records an MCAP file.  The recorded inputs as used (road front/rear and the actuator
 forces of every step) are replayed through the solver's :class:`Stepper`; the replay
 reproduces the recorded bounce exactly, so its ``accel_cg`` is the node's.  The Wk-weighted
 (ISO 2631-1) r.m.s. ``a_w`` of the CG acceleration is computed with ``comfort_metrics`` over
-the same sim-time window of both runs (the first ``DISCARD_S`` s left out: DDS discovery and
-the Wk filter start-up).
+the same sim-time window of both runs (the first ``DISCARD_S`` s left out: DDS discovery, done
+~0.13 s into the run as the forces show; the Wk filter starts at rest with the body).
+
+Record length: ``DURATION`` 5 s, a 4 s comfort window.  Over 40 road seeds (offline, same
+window) the skyhook/passive a_w ratio has a standard deviation of 0.018 (passive a_w 6.8 %)
+around 0.75 / 0.77 / 0.79 for a loop delay of 1 / 2 / 3 steps (worst seed 0.82): the
+asserted ratio (below ``MARGIN`` = 0.92) is > 7 standard errors away even at 3 steps, and a
+longer record only narrows what is already resolved (docs/measurements_test-infra.md).
 
 ``model.structural_damping = 0.02``: the paper's beam has no structural damping, so its first
 bending mode (38.8 Hz) would be damped only by the suspension dampers at the beam ends.
 Welded steel frames and bodies have 1-5 % modal damping (joints, trim); 2 % is a
-conservative, realistic value.  Even so the bending band (20-60 Hz) carries ~80 % of the
+conservative, realistic value.  Even so the bending band (20-60 Hz) carries most of the
 passive Wk a_w^2 on this road: the paper's model has no tyres, so the road's short
 wavelengths reach the body directly.  The skyhook acts on the absolute body velocity at the
 suspension points, which includes the bending motion of the beam ends, so it damps both the
-rigid modes and the bending mode; its benefit depends on the loop delay (offline, with the
-same road: -19 % a_w with a one-step delay, -15 % with 3 steps, -7 % with 5, and worse than
-passive beyond ~7 ms), which the test measures from the recording and prints.
-
-Measured (3 runs of this file, 2 shared vCPUs with other test suites and soaks running):
-passive a_w 3.903 m/s^2, skyhook 3.229-3.243 m/s^2 (16.9-17.3 % lower; offline with a
-one-step delay 18.9 %, two steps 17.4 %); loop delay 1 step for 43-62 % of the steps, 2 steps
-for 22-34 %, median 1-2, p99 6-14 steps.
+rigid modes and the bending mode; its benefit falls with the loop delay (offline on this road,
+a few steps cost a few points, and beyond ~6 ms it is worse than passive), which the test
+measures from the recording and prints.
 Asserted: skyhook a_w below ``MARGIN`` x passive (MARGIN = 0.92, i.e. at least 8 % lower).
 
 Independent offline check: the same closed loop simulated in pure Python (``Stepper.step_inputs``
@@ -41,6 +44,7 @@ delay only costs): the ROS figure is the physics of the loop, not an artefact.
 from __future__ import annotations
 
 import math
+import os
 import signal
 import struct
 import subprocess
@@ -54,13 +58,13 @@ from flexride_ros.ros.skyhook_node import check_parameter, skyhook_force
 from rosutil import NodeProcess, TestClient, domain_id, have_rclpy
 
 RATE = 1000                # Hz
-DURATION = 15.0            # s of sim time per run
-DISCARD_S = 3.0            # s left out of the comfort window (discovery, Wk filter start-up)
+DURATION = 5.0             # s of sim time per run (a 4 s comfort window: module docstring)
+DISCARD_S = 1.0            # s left out of the comfort window (discovery: forces from ~0.13 s)
 C_SKY = 2000.0             # N s/m
 F_MAX = 2000.0             # N
 SEED = 7
 ZETA = 0.02
-MARGIN = 0.92              # skyhook a_w < MARGIN * passive a_w (measured ratio ~0.82)
+MARGIN = 0.92              # skyhook a_w < MARGIN * passive a_w (offline ratio 0.77-0.81 at 1-3 steps)
 
 SIM_PARAMS = {
     "road.source": "iso8608", "road.iso8608.class": "C", "road.iso8608.seed": SEED,
@@ -194,44 +198,82 @@ def loop_delays(forces: np.ndarray, v_body: np.ndarray, max_delay: int = 300) ->
 # ----------------------------------------------------------------------------------------
 
 
-def _run(tmp_path, name: str, enabled: bool) -> dict:
-    domain = domain_id()
-    sky = NodeProcess("flexride_ros.ros.skyhook_node",
-                      {"skyhook.coefficient": C_SKY, "skyhook.force_limit": F_MAX, "enabled": enabled},
-                      domain)
-    sim = None
-    try:
-        assert sky.wait_for_line("skyhook c =", 60), sky.text()
-        path = tmp_path / f"{name}.mcap"
-        t0 = time.monotonic()
-        sim = NodeProcess("flexride_ros.ros.sim_node", {**SIM_PARAMS, "record.path": str(path)}, domain)
-        rc = sim.wait(timeout=DURATION + 90)
-        wall = time.monotonic() - t0
-        assert rc == 0, sim.text()
-    finally:
-        if sim is not None and sim.proc.poll() is None:
-            sim.stop()
-        sky_rc = sky.stop()
-    assert sky_rc == 0, sky.text()
-    summary = [ln for ln in sim.text().splitlines() if ln.startswith("flexride_sim:")]
-    print(f"\n[{name}] {summary[-1] if summary else sim.text()[-400:]} (process wall {wall:.1f} s)")
-    print(f"[{name}] {[ln for ln in sky.text().splitlines() if 'answered' in ln]}")
-    ts, u, bounce = read_inputs(path)
-    return {"ts": ts, "u": u, "bounce": bounce, "sim_text": sim.text(), "sky_text": sky.text()}
+def _niced(increment: int):
+    """preexec_fn: lower the child's CPU priority (its children, the output process, inherit it)."""
+    def apply() -> None:
+        os.nice(increment)
+    return apply
+
+
+class _Pair:
+    """One closed loop: a skyhook node and a sim node in their own DDS domain, recording."""
+
+    def __init__(self, tmp_path, name: str, enabled: bool, nice: int = 0) -> None:
+        self.name, self.domain, self.nice = name, domain_id(), nice
+        self.path = tmp_path / f"{name}.mcap"
+        self.sim: NodeProcess | None = None
+        self.sky = NodeProcess("flexride_ros.ros.skyhook_node",
+                               {"skyhook.coefficient": C_SKY, "skyhook.force_limit": F_MAX, "enabled": enabled},
+                               self.domain, preexec_fn=_niced(nice) if nice else None)
+
+    def start_sim(self) -> None:
+        assert self.sky.wait_for_line("skyhook c =", 60), self.sky.text()
+        self.t0 = time.monotonic()
+        self.sim = NodeProcess("flexride_ros.ros.sim_node", {**SIM_PARAMS, "record.path": str(self.path)},
+                               self.domain, preexec_fn=_niced(self.nice) if self.nice else None)
+
+    def finish(self) -> dict:
+        assert self.sim is not None
+        rc = self.sim.wait(timeout=DURATION + 90)
+        wall = time.monotonic() - self.t0
+        assert rc == 0, self.sim.text()
+        sky_rc = self.sky.stop()
+        assert sky_rc == 0, self.sky.text()
+        sim_text, sky_text = self.sim.text(), self.sky.text()
+        summary = [ln for ln in sim_text.splitlines() if ln.startswith("flexride_sim:")]
+        print(f"\n[{self.name}, nice {self.nice}] {summary[-1] if summary else sim_text[-400:]} "
+              f"(process wall {wall:.1f} s)")
+        print(f"[{self.name}] {[ln for ln in sky_text.splitlines() if 'answered' in ln]}")
+        ts, u, bounce = read_inputs(self.path)
+        return {"ts": ts, "u": u, "bounce": bounce, "sim_text": sim_text, "sky_text": sky_text}
+
+    def kill(self) -> None:
+        for p in (self.sim, self.sky):
+            if p is not None and p.proc.poll() is None:
+                p.stop()
 
 
 @pytest.fixture(scope="module")
 def loops(tmp_path_factory):
+    """The skyhook run and the passive run, at the same time in two DDS domains.
+
+    The passive run (forces exactly 0 N, so its physics does not depend on its timing) runs
+    at the lowest CPU priority (nice 19): the skyhook run, whose loop delay is measured, keeps
+    the CPU it needs, and the passive run takes what is left (its steps may be late; every one
+    is still recorded, and its replay and road are checked exactly)."""
     tmp = tmp_path_factory.mktemp("closed_loop")
-    dm = _dm()
-    runs = {"passive": _run(tmp, "passive", enabled=False), "skyhook": _run(tmp, "skyhook", enabled=True)}
+    pairs = {"skyhook": _Pair(tmp, "skyhook", enabled=True),
+             "passive": _Pair(tmp, "passive", enabled=False, nice=19)}
+    try:
+        for pair in pairs.values():
+            pair.start_sim()
+        dm = _dm()
+        runs = {name: pair.finish() for name, pair in pairs.items()}
+    finally:
+        for pair in pairs.values():
+            pair.kill()
     for r in runs.values():
         r["y"] = replay(dm, r["u"])
+        f = np.flatnonzero(np.any(r["u"][:, 2:] != 0.0, axis=1))
+        r["first_force_s"] = f[0] / RATE if f.size else math.nan
+    print(f"\nfirst nonzero actuator force at sim t = {runs['skyhook']['first_force_s']:.3f} s "
+          f"(comfort window from {DISCARD_S} s)")
     return dm, runs
 
 
 @ros
 @pytest.mark.slow
+@pytest.mark.serial
 @pytest.mark.ros
 def test_recordings_complete_and_replay_exact(loops):
     dm, runs = loops
@@ -256,6 +298,7 @@ def test_recordings_complete_and_replay_exact(loops):
 
 @ros
 @pytest.mark.slow
+@pytest.mark.serial
 @pytest.mark.ros
 def test_forces_are_the_skyhook_law_with_a_causal_delay(loops):
     """Every recorded force is the control law applied to the body velocity of an EARLIER
@@ -280,6 +323,7 @@ def test_forces_are_the_skyhook_law_with_a_causal_delay(loops):
 
 @ros
 @pytest.mark.slow
+@pytest.mark.serial
 @pytest.mark.ros
 def test_skyhook_lowers_weighted_body_acceleration(loops):
     """The must-show figure: Wk a_w of the CG acceleration, skyhook vs passive."""
@@ -296,6 +340,7 @@ def test_skyhook_lowers_weighted_body_acceleration(loops):
 
 @ros
 @pytest.mark.slow
+@pytest.mark.serial
 @pytest.mark.ros
 def test_offline_closed_loop_gives_a_comparable_reduction(loops):
     dm, runs = loops
@@ -393,3 +438,44 @@ def test_skyhook_node_invalid_startup_parameters_exit_2(arg, needle):
                          cwd=REPO, env=ros_env(domain_id()), capture_output=True, text=True, timeout=60)
     assert res.returncode == 2, res.stdout + res.stderr
     assert needle in res.stderr and "Traceback" not in res.stderr, res.stderr
+
+
+# ----------------------------------------------------------------------------------------
+# why DURATION is enough: `python tests/test_closed_loop.py` (offline, no ROS; ~1 min)
+# ----------------------------------------------------------------------------------------
+
+
+def window_statistics(seeds=range(40), windows_s=(2.0, 3.0, 4.0, 6.0, 12.0), delays=(1, 2, 3)) -> str:
+    """Skyhook/passive Wk a_w ratio over road seeds for comfort windows of ``windows_s`` (after
+    ``DISCARD_S``) with the offline closed loop at ``delays`` steps: mean, standard deviation
+    (the standard error of one run's ratio) and worst seed; a markdown table."""
+    from flexride_ros.solver.model import build_model
+    from flexride_ros.solver.params import params_from_mapping
+    from flexride_ros.solver.road import make_road_source
+    model = build_model(params_from_mapping(dict(SOLVER_OVERRIDES)))
+    dm = _dm()
+    ia = dm.index("accel_cg")
+    t = np.arange(int((DISCARD_S + max(windows_s)) * RATE) + 1) / RATE
+    ratios = np.empty((len(seeds), len(windows_s), len(delays)))
+    passive = np.empty((len(seeds), len(windows_s)))
+    for i, seed in enumerate(seeds):
+        road = np.column_stack(make_road_source("iso8608", road_class="C", seed=seed, speed=20.0,
+                                                wheelbase=model.wheelbase).sample(t))
+        y_p = offline_closed_loop(dm, road, 0.0, F_MAX)[:, ia]
+        y_s = [offline_closed_loop(dm, road, C_SKY, F_MAX, delay=d)[:, ia] for d in delays]
+        for j, w in enumerate(windows_s):
+            n = int(round((DISCARD_S + w) * RATE)) + 1
+            passive[i, j] = wk_rms(y_p[:n])
+            ratios[i, j] = [wk_rms(y[:n]) / passive[i, j] for y in y_s]
+    lines = ["| window (s) | passive a_w sd | " + " | ".join(f"ratio, delay {d}: mean / sd / worst" for d in delays) + " |",
+             "|---|---|" + "---|" * len(delays)]
+    for j, w in enumerate(windows_s):
+        cells = [f"{ratios[:, j, k].mean():.3f} / {ratios[:, j, k].std(ddof=1):.3f} / {ratios[:, j, k].max():.3f}"
+                 for k in range(len(delays))]
+        lines.append(f"| {w:g} | {100 * passive[:, j].std(ddof=1) / passive[:, j].mean():.1f} % | "
+                     + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    print(window_statistics())
