@@ -94,6 +94,7 @@ def test_cpu_floor_beside_a_run_stops_when_told_and_reports_only_the_window():
 
 
 @pytest.mark.slow
+@pytest.mark.serial      # the floor's deadline count spans the node's stepping window
 @pytest.mark.ros
 @pytest.mark.skipif(not have_rclpy(), reason="rclpy (ROS 2 Jazzy wheels) not installed")
 @pytest.mark.skipif(not hasattr(os, "sched_getaffinity"), reason="Linux affinity API")
@@ -116,6 +117,7 @@ def test_bench_node_command_reports_the_node_and_the_floor_beside_it(tmp_path, e
 
 
 @pytest.mark.slow
+@pytest.mark.serial      # both processes must get a CPU at the deadlines to both step
 @pytest.mark.ros
 @pytest.mark.skipif(not have_rclpy(), reason="rclpy (ROS 2 Jazzy wheels) not installed")
 @pytest.mark.skipif(not hasattr(os, "sched_getaffinity") or len(os.sched_getaffinity(0)) < 2,

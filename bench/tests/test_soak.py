@@ -125,6 +125,7 @@ def test_parse_summary_reads_the_nodes_own_summary():
 
 
 @pytest.mark.slow
+@pytest.mark.serial      # the drift bound needs the CPU the node asks for
 @pytest.mark.ros
 @pytest.mark.skipif(not have_rclpy(), reason="rclpy (ROS 2 Jazzy wheels) not installed")
 def test_short_soak(tmp_path):
