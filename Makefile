@@ -22,16 +22,33 @@ run: setup
 	mkdir -p runs
 	$(VPY) -m flexride_ros.cli run --duration $(DURATION)
 
+# Tests run in two phases: every test not marked serial on TEST_WORKERS pytest-xdist workers
+# (--dist loadfile: a module's tests, and so its module-scoped node runs, stay on one worker),
+# then the tests marked serial alone (their assertions depend on timing or free CPU: rates,
+# lateness, overruns, drift, on-time figures; or they load every core).  Both phases always
+# run; the target fails if either failed.  Exit code 5 (no test selected) is accepted only for
+# a serial phase whose selection may be empty (test-fast, test-solver).
+TEST_WORKERS ?= 2
+PYTEST := $(VPY) -m pytest -q
+# $(call two_phase,MARKER EXPRESSION OR EMPTY,PATHS,ALLOW EMPTY SERIAL PHASE)
+define two_phase
+	$(PYTEST) -n $(TEST_WORKERS) --dist loadfile -m "$(if $(1),($(1)) and )not serial" $(2); a=$$?; \
+	$(PYTEST) -m "$(if $(1),($(1)) and )serial" $(2); b=$$?; \
+	if [ -n "$(3)" ] && [ $$b -eq 5 ]; then b=0; fi; \
+	[ $$a -eq 0 ] && [ $$b -eq 0 ]
+endef
+
 # Everything, what CI runs (solver, CLI, real rclpy processes over DDS, colcon, bench tools).
 test: setup
-	$(VPY) -m pytest -q tests bench
+	$(call two_phase,,tests bench,)
 
 # Everything but the tests marked slow (soak, closed loop, colcon, clusters, bench tools).
 test-fast: setup
-	$(VPY) -m pytest -q tests bench -m "not slow"
+	$(call two_phase,not slow,tests bench,yes)
 
+# The tests without DDS.
 test-solver: setup
-	$(VPY) -m pytest -q tests -m "not ros"
+	$(call two_phase,not ros,tests,yes)
 
 # Solver benchmark (stepper us/step, batch steps/s against scipy lsim): bench/solver.py.
 bench: setup
