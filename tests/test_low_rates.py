@@ -5,7 +5,8 @@ fit below the Nyquist frequency; see :func:`flexride_ros.solver.comfort.low_rate
 it used to raise in the output child, which aborted and recorded nothing.  Here the node must
 run its duration, exit 0, record every step in the MCAP (log time ``k / rate_hz``), and the
 recording must read back and replay: the batch solver at ``dt = 1 / rate_hz`` over the
-recorded road inputs gives the recorded bounce.
+recorded road inputs gives the recorded bounce.  The four runs start at once (module fixture
+``runs``, one DDS domain each): at these rates a node steps a few times in seconds of wall time.
 """
 from __future__ import annotations
 
@@ -37,16 +38,64 @@ def _read_mcap(path) -> dict[str, list]:
     return out
 
 
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    """The four low-rate runs, started at once in their own domains (each lasts seconds of
+    wall time doing almost nothing): ``{rate_hz: (NodeProcess, mcap path)}``; a test waits
+    for its own run.  Started before the first test of this file, so they run beside it."""
+    tmp = tmp_path_factory.mktemp("low_rates")
+    procs: dict[int, tuple[NodeProcess, object]] = {}
+    try:
+        for rate_hz, duration in sorted(DURATION_S.items()):
+            path = tmp / f"rate{rate_hz}.mcap"
+            # the default road (ISO 8608 class C) and the default comfort topic (comfort.rate_hz 2)
+            procs[rate_hz] = (NodeProcess("flexride_ros.ros.sim_node",
+                                          {"rate_hz": rate_hz, "duration": duration, "record.path": str(path)},
+                                          domain_id()), path)
+        yield procs
+    finally:
+        for p, _ in procs.values():
+            if p.proc.poll() is None:
+                p.stop()
+
+
+def test_low_rate_has_no_comfort_topic_and_nothing_non_finite(runs):
+    """What the node should do when the meter cannot run: no ``comfort`` publisher (rather
+    than a topic that is silent or carries NaN), and no non-finite ``comfort_*`` value in
+    /diagnostics.  (First in this file: it runs while the ``runs`` nodes step.)"""
+    from std_msgs.msg import Float64MultiArray
+    rate_hz, duration = 2, 6.0
+    dom = domain_id()
+    client = TestClient(dom)
+    p = None
+    try:
+        comfort = client.watch(Float64MultiArray, "comfort", convert=lambda m: list(m.data))
+        diags = client.watch_diagnostics()
+        p = NodeProcess("flexride_ros.ros.sim_node",
+                        {"rate_hz": rate_hz, "duration": duration, "diagnostics.period": 0.5}, dom)
+        assert p.wait_for_line("flexible model", 60), p.text()
+        assert client.wait_for(lambda: len(diags) >= 2, 10.0), p.text()   # discovery is done
+        publishers = client.node.count_publishers("/comfort")
+        rc = p.wait(timeout=60 + 2 * duration)
+        assert rc == 0, p.text()
+    finally:
+        if p is not None and p.proc.poll() is None:
+            p.stop()
+        client.close()
+    assert all(math.isfinite(v) for vals in comfort for v in vals), comfort[:3]
+    for _level, _msg, kv in diags:
+        for key, value in kv.items():
+            if key.startswith("comfort"):
+                assert value.lower() not in ("nan", "inf", "-inf"), (key, value)
+    assert publishers == 0, f"{publishers} comfort publisher(s) at rate_hz {rate_hz}"
+
+
 @pytest.mark.parametrize("rate_hz", sorted(DURATION_S))
-def test_low_rate_runs_and_records(tmp_path, rate_hz):
+def test_low_rate_runs_and_records(runs, rate_hz):
     duration = DURATION_S[rate_hz]
     n_steps = int(round(duration * rate_hz))
     dt_ns = 1_000_000_000 // rate_hz
-    mcap_path = tmp_path / f"rate{rate_hz}.mcap"
-    # the default road (ISO 8608 class C) and the default comfort topic (comfort.rate_hz 2)
-    p = NodeProcess("flexride_ros.ros.sim_node",
-                    {"rate_hz": rate_hz, "duration": duration, "record.path": str(mcap_path)},
-                    domain_id())
+    p, mcap_path = runs[rate_hz]
     rc = p.wait(timeout=60 + 2 * duration)
     out = p.text()
     assert rc == 0, out
@@ -75,34 +124,3 @@ def test_low_rate_runs_and_records(tmp_path, rate_hz):
     res = simulate_batch(dm, u)
     np.testing.assert_allclose(res.outputs[:, dm.index("bounce")], bounce, rtol=0, atol=TOL)
     np.testing.assert_allclose(res.outputs[:, dm.index("pitch")], pitch, rtol=0, atol=TOL)
-
-
-def test_low_rate_has_no_comfort_topic_and_nothing_non_finite():
-    """What the node should do when the meter cannot run: no ``comfort`` publisher (rather
-    than a topic that is silent or carries NaN), and no non-finite ``comfort_*`` value in
-    /diagnostics."""
-    from std_msgs.msg import Float64MultiArray
-    rate_hz, duration = 2, 6.0
-    dom = domain_id()
-    client = TestClient(dom)
-    p = None
-    try:
-        comfort = client.watch(Float64MultiArray, "comfort", convert=lambda m: list(m.data))
-        diags = client.watch_diagnostics()
-        p = NodeProcess("flexride_ros.ros.sim_node",
-                        {"rate_hz": rate_hz, "duration": duration, "diagnostics.period": 0.5}, dom)
-        assert p.wait_for_line("flexible model", 60), p.text()
-        assert client.wait_for(lambda: len(diags) >= 2, 10.0), p.text()   # discovery is done
-        publishers = client.node.count_publishers("/comfort")
-        rc = p.wait(timeout=60 + 2 * duration)
-        assert rc == 0, p.text()
-    finally:
-        if p is not None and p.proc.poll() is None:
-            p.stop()
-        client.close()
-    assert all(math.isfinite(v) for vals in comfort for v in vals), comfort[:3]
-    for _level, _msg, kv in diags:
-        for key, value in kv.items():
-            if key.startswith("comfort"):
-                assert value.lower() not in ("nan", "inf", "-inf"), (key, value)
-    assert publishers == 0, f"{publishers} comfort publisher(s) at rate_hz {rate_hz}"
