@@ -52,9 +52,11 @@ def run_stepper(dm: DiscreteModel, u: np.ndarray, z0=None):
     return np.array(Z), np.array(Y)
 
 
-def ivp_reference(s: SecondOrderSystem, o: OutputMap, u: np.ndarray, dt: float, z0):
-    """solve_ivp over each FOH interval (u' constant on it), outputs with the left slope."""
+def ivp_reference(s: SecondOrderSystem, o: OutputMap, u: np.ndarray, dt: float, z0, mode: str = "instant"):
+    """solve_ivp over each FOH interval (u' constant on it), outputs with the left slope;
+    ``mode="mean"``: the acceleration terms as ``Ca (q'_k - q'_{k-1}) / dt`` (step means)."""
     A, B0, B1 = ref_matrices(s)
+    n = s.n_dof
     z = np.array(z0, float)
     Z, Y = [z.copy()], [ref_output(s, o, z, u[0], np.zeros(s.n_inputs))]
     scale = max(1e-300, np.abs(u).max())
@@ -63,24 +65,29 @@ def ivp_reference(s: SecondOrderSystem, o: OutputMap, u: np.ndarray, dt: float, 
         def f(t, x, uk=u[k - 1], du=du):
             return A @ x + B0 @ (uk + du * t) + B1 @ du
         sol = solve_ivp(f, (0.0, dt), z, method="DOP853", rtol=1e-13, atol=1e-15 * scale)
-        z = sol.y[:, -1]
+        z_prev, z = z, sol.y[:, -1]
         Z.append(z.copy())
-        Y.append(ref_output(s, o, z, u[k], du))
+        y = ref_output(s, o, z, u[k], du)
+        if mode == "mean":
+            qdd = np.linalg.solve(s.M, s.K_in @ u[k] + s.C_in @ du - s.C @ z[n:] - s.K @ z[:n])
+            y = y - o.Ca @ qdd + o.Ca @ (z[n:] - z_prev[n:]) / dt
+        Y.append(y)
     return np.array(Z), np.array(Y)
 
 
 # ---- FOH against the continuous system ----------------------------------------------------
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_foh_matches_solve_ivp_random_system(seed):
+@pytest.mark.parametrize("mode", ["instant", "mean"])
+def test_foh_matches_solve_ivp_random_system(seed, mode):
     s, o = random_system(seed)
     dt = 0.013
     rng = np.random.default_rng(100 + seed)
     u = np.cumsum(rng.normal(size=(40, 2)), axis=0) * 1e-2      # rough piecewise-linear road
     z0 = rng.normal(size=2 * s.n_dof) * 1e-2
-    dm = discretize(s, o, dt)
+    dm = discretize(s, o, dt, acceleration_output=mode)
     Z, Y = run_stepper(dm, u, z0)
-    Zr, Yr = ivp_reference(s, o, u, dt, z0)
+    Zr, Yr = ivp_reference(s, o, u, dt, z0, mode)
     # DOP853 at rtol 1e-13 over 40 intervals: global error ~1e-11 relative.
     assert np.abs(Z - Zr).max() <= 1e-9 * np.abs(Zr).max()
     assert np.abs(Y - Yr).max() <= 1e-9 * np.abs(Yr).max()
@@ -91,7 +98,7 @@ def test_foh_matches_solve_ivp_two_mass():
     dt = 2e-3
     t = np.arange(120) * dt
     u = np.column_stack([0.05 * np.sin(2 * np.pi * 3.0 * t), 0.03 * np.sign(np.sin(2 * np.pi * 5.0 * t))])
-    dm = discretize(s, o, dt)
+    dm = discretize(s, o, dt, acceleration_output="instant")
     Z, Y = run_stepper(dm, u)
     Zr, Yr = ivp_reference(s, o, u, dt, dm.static_state(u[0]))
     for j in range(Y.shape[1]):      # per output: each has its own scale (m, m/s^2, N)
@@ -109,7 +116,7 @@ def test_constant_input_is_exact():
     q_s = np.linalg.solve(s.K, s.K_in @ a)
     z_s = np.concatenate([q_s, np.zeros(2)])
     u = np.tile(a, (300, 1))
-    Z, Y = run_stepper(discretize(s, o, dt), u, z0)
+    Z, Y = run_stepper(discretize(s, o, dt, acceleration_output="instant"), u, z0)
     for k in (1, 7, 150, 299):
         zr = z_s + scipy.linalg.expm(A * k * dt) @ (z0 - z_s)
         np.testing.assert_allclose(Z[k], zr, rtol=0, atol=1e-12 * np.abs(z0).max() + 1e-14)
@@ -132,7 +139,7 @@ def test_linear_input_is_exact(seed):
     zp = lambda t: np.concatenate([qp0 + qp1 * t, qp1])
     t = np.arange(60) * dt
     u = a + np.outer(t, b)
-    Z, Y = run_stepper(discretize(s, o, dt), u, z0)
+    Z, Y = run_stepper(discretize(s, o, dt, acceleration_output="instant"), u, z0)
     for k in (1, 2, 30, 59):
         zr = zp(t[k]) + scipy.linalg.expm(A * t[k]) @ (z0 - zp(0.0))
         np.testing.assert_allclose(Z[k], zr, rtol=0, atol=1e-11 * np.abs(zr).max())

@@ -47,17 +47,21 @@ def critically_damped_system():
 
 # ---- stepper ------------------------------------------------------------------------------
 
-def test_stepper_matches_reference_step_and_fast_path():
+@pytest.mark.parametrize("mode", ["instant", "mean"])
+def test_stepper_matches_reference_step_and_fast_path(mode):
     s, o = random_system(11)
-    dm = discretize(s, o, 4e-3)
+    dm = discretize(s, o, 4e-3, acceleration_output=mode)
     u = rough_road(200, 2, 1)
     z0 = np.linspace(-1, 1, 6) * 1e-3
     st_fast = Stepper(dm, u0=u[0], z0=z0)
     st_gen = Stepper(dm, u0=u[0], z0=z0)
     zt = dm.to_shifted(z0, u[0])
     for k in range(1, len(u)):
-        zt = dm.step_shifted(zt, u[k - 1], u[k])
-        y_ref = dm.output_shifted(zt, u[k], (u[k] - u[k - 1]) / dm.dt)
+        zt_prev, zt = zt, dm.step_shifted(zt, u[k - 1], u[k])
+        y_ref = dm.output_after_step(zt_prev, u[k - 1], zt, u[k])
+        if mode == "instant":
+            np.testing.assert_allclose(y_ref, dm.output_shifted(zt, u[k], (u[k] - u[k - 1]) / dm.dt),
+                                       rtol=0, atol=1e-14 * np.abs(y_ref).max())
         y_fast = st_fast.step(u[k, 0], u[k, 1])
         y_gen = st_gen.step_inputs(u[k])
         np.testing.assert_allclose(y_fast, y_ref, rtol=0, atol=1e-12 * np.abs(y_ref).max())
@@ -159,10 +163,11 @@ def test_generic_inputs_and_shape_errors():
         Stepper(object())
 
 
-def test_step_allocates_nothing():
+@pytest.mark.parametrize("mode", ["instant", "mean"])
+def test_step_allocates_nothing(mode):
     """10k fast-path steps: no growth in allocated blocks, traced peak far below one array."""
     s, o = random_system(13, n=4, ny=30)
-    st = Stepper(discretize(s, o, 1e-3))
+    st = Stepper(discretize(s, o, 1e-3, acceleration_output=mode))
     road = [float(x) for x in np.linspace(0, 0.01, 1000)]
     for _ in range(100):
         st.step(0.001, 0.002)                   # warm up (lazy internals)
@@ -188,9 +193,10 @@ def test_step_allocates_nothing():
 
 @pytest.mark.parametrize("method", ["auto", "modal", "blocked", "dlsim"])
 @pytest.mark.parametrize("seed", [21, 22])
-def test_batch_equals_stepper(method, seed):
+@pytest.mark.parametrize("mode", ["instant", "mean"])
+def test_batch_equals_stepper(method, seed, mode):
     s, o = random_system(seed, n=4, ny=9)
-    dm = discretize(s, o, 3e-3)
+    dm = discretize(s, o, 3e-3, acceleration_output=mode)
     u = rough_road(700, 2, seed)
     z0 = np.random.default_rng(seed).normal(size=8) * 1e-3
     Y, st = stepper_outputs(dm, u, z0)
@@ -289,10 +295,11 @@ def test_ride_model_batch_equals_stepper(modes):
 
 
 def test_batch_matches_scipy_lsim():
-    """scipy.signal.lsim (interp=True) on the continuous shifted system, u' term added."""
+    """scipy.signal.lsim (interp=True) on the continuous shifted system, u' term added: the
+    instantaneous outputs (the step means: tests/test_accel_output.py)."""
     import scipy.signal
     s, o = two_mass_system()
-    dm = discretize(s, o, 2e-3)
+    dm = discretize(s, o, 2e-3, acceleration_output="instant")
     u = rough_road(300, 2, 8) * 10
     sysc = scipy.signal.StateSpace(dm.A, dm.B, dm.Cz, dm.Ds)
     x0 = dm.to_shifted(dm.static_state(u[0]), u[0])

@@ -1,9 +1,12 @@
 """Vectorized batch simulation of a :class:`DiscreteModel` (same results as the Stepper).
 
 Convention (architecture.md): the state at ``t_0`` is ``z0`` (default: static equilibrium
-for ``u[0]``); row 0 of the result is the output at ``t_0`` with zero road velocity; row
-``k >= 1`` is the output after the exact FOH step from ``u[k-1]`` to ``u[k]`` with the left
-road derivative ``(u[k] - u[k-1]) / dt``, identical (to rounding) to ``Stepper.step``.
+for ``u[0]``); row 0 of the result is the instantaneous output at ``t_0`` with zero road
+velocity; row ``k >= 1`` is the output after the exact FOH step from ``u[k-1]`` to ``u[k]``
+with the left road derivative ``(u[k] - u[k-1]) / dt`` and, with
+``dm.acceleration_output == "mean"``, the accelerations as exact means over the step
+``(t_{k-1}, t_k]`` (``(p_k - p_{k-1}) / dt`` of the velocities ``p = Pz z~ + Pu u``,
+:mod:`.discrete`), identical (to rounding) to ``Stepper.step``.
 
 Methods (``method=``):
 
@@ -328,7 +331,12 @@ def simulate_batch(dm: DiscreteModel, u, z0=None, *, t0: float = 0.0,
     rows = list(range(dm.n_outputs)) if names is None else [dm.index(n) for n in names]
     out_names = tuple(dm.output_names[r] for r in rows)
     units = tuple(dm.output_units[r] for r in rows)
-    Cz, Ds, Dd = dm.Cz[rows], dm.Ds[rows], dm.Dd[rows] / dm.dt
+    Sz, Su, Sdu = dm.Sz[rows], dm.Su[rows], dm.Sdu[rows] / dm.dt
+    # step-mean rows among the requested ones: columns of Y and rows of (Pz, Pu)
+    mean_pos = {r: i for i, r in enumerate(dm.mean_rows)}
+    mean_cols = [j for j, r in enumerate(rows) if r in mean_pos]
+    Pz = dm.Pz[[mean_pos[rows[j]] for j in mean_cols]]
+    Pu = dm.Pu[[mean_pos[rows[j]] for j in mean_cols]]
 
     if method in ("auto", "modal"):
         md = modal_decomposition(dm.Phi)
@@ -351,8 +359,10 @@ def simulate_batch(dm: DiscreteModel, u, z0=None, *, t0: float = 0.0,
         R = np.eye(nz)
         gen = (_blocked_states if used == "blocked" else _dlsim_states)(dm, u, zt0, XT)
 
-    # One GEMM per chunk: y_k = [s_k; u_k; u_{k-1}]^T G.
-    G = np.vstack([(Cz @ R).T, (Ds + Dd).T, (-Dd).T])
+    # One GEMM per chunk: y_k = [s_k; u_k; u_{k-1}]^T G; for step-mean rows a second one gives
+    # the velocities p_k = [s_k; u_k]^T Gp, whose differences / dt are added.
+    G = np.vstack([(Sz @ R).T, (Su + Sdu).T, (-Sdu).T])
+    Gp = np.vstack([(Pz @ R).T, Pu.T]) if mean_cols else None
     if out is None:
         Y = np.empty((N, len(rows)))
     else:
@@ -361,11 +371,19 @@ def simulate_batch(dm: DiscreteModel, u, z0=None, *, t0: float = 0.0,
                 or not Y.flags.c_contiguous or not Y.flags.writeable):
             raise ValueError(f"out must be a writeable C-contiguous float64 array of shape "
                              f"({N}, {len(rows)}), got {getattr(Y, 'shape', type(Y))}")
-    Y[0] = Cz @ zt0 + Ds @ u[0]
+    Y[0] = dm.Cz[rows] @ zt0 + dm.Ds[rows] @ u[0]      # instantaneous, zero road velocity
+    if mean_cols:
+        P = np.empty((XT.shape[1] + 1, len(mean_cols)))   # row 0: p at the sample before the chunk
+        P[0] = Pz @ zt0 + Pu @ u[0]
+        inv_dt = 1.0 / dm.dt
     s_last = None
     for k0, k1 in gen:
         n = k1 - k0
         _mm_tall(XT[:, :n].T, G, Y[k0:k1])
+        if mean_cols:
+            _mm_tall(XT[:nz + m, :n].T, Gp, P[1:n + 1])
+            Y[k0:k1, mean_cols] += (P[1:n + 1] - P[:n]) * inv_dt
+            P[0] = P[n]
         s_last = XT[:nz, n - 1].copy()
     zt_final = zt0 if s_last is None else R @ s_last
     z_final = zt_final + dm.B1 @ u[-1]

@@ -122,6 +122,7 @@ class ModelOptions:
     flexible_modes: int = 16           # bending modes kept (docs/convergence.md; the paper kept 2)
     structural_damping: float = 0.0    # modal damping ratio of the bending modes
     basis: str = "augmented"           # "analytical" | "augmented" | "fem" (see SOLVER_KEYS)
+    acceleration_output: str = "instant"  # TEMP "mean" (over the step ending at t_k) | "instant" (see SOLVER_KEYS)
 
 
 @dataclass(frozen=True)
@@ -227,6 +228,10 @@ SOLVER_KEYS: tuple[KeySpec, ...] = (
             "bending basis: analytical bending eigenmodes (n+2 DOF), augmented (adds the chordless parts of "
             "the two rigid-like modes: n+4 DOF, exact first n+2 frequencies) or FEM bending modes",
             choices=("analytical", "augmented", "fem")),
+    KeySpec("model.acceleration_output", "str", "instant", "",
+            "acceleration outputs at t_k: mean = exact mean over the step (t_k - dt, t_k] (an anti-alias "
+            "against the kHz bending modes; delay dt/2), instant = the sample at t_k (aliases them at 1-4 kHz; "
+            "docs/measurements_accel.md)", choices=("mean", "instant")),
     KeySpec("output.stations", "floats", [], "m",
             "deflection stations from the front end; empty means 11 equally spaced over L"),
     KeySpec("output.seats", "floats", [], "m", "body points (e.g. seats) for vertical acceleration, from the front end"),
@@ -450,6 +455,7 @@ def params_from_mapping(
             flexible_modes=get("model.flexible_modes"),
             structural_damping=get("model.structural_damping"),
             basis=get("model.basis"),
+            acceleration_output=get("model.acceleration_output"),
         ),
         output=OutputOptions(
             stations=tuple(stations) if stations else None,
@@ -498,6 +504,7 @@ def params_to_flat(params: RideParams) -> dict[str, object]:
         "model.flexible_modes": m.flexible_modes,
         "model.structural_damping": m.structural_damping,
         "model.basis": m.basis,
+        "model.acceleration_output": m.acceleration_output,
         "output.stations": [float(x) for x in station_positions(params)],
         "output.seats": [float(x) for x in o.seats],
     }

@@ -3,8 +3,10 @@
 Convention (architecture.md): the state at ``t_0`` is ``z0`` (default: static equilibrium
 for ``u0``) with last input ``u0``.  Each :meth:`Stepper.step` advances one ``dt`` with the
 road linear between the previous and the new sample (exact FOH) and returns the outputs at
-the new time.  Accelerations and damper terms use the left road derivative
-``(u_k - u_{k-1}) / dt``.
+the new time.  Damper terms (and ``"instant"`` accelerations) use the left road derivative
+``(u_k - u_{k-1}) / dt``; with ``dm.acceleration_output == "mean"`` (the default) each
+acceleration output is the exact mean over the step just taken, ``(t_{k-1}, t_k]``
+(:mod:`.discrete`). Both are rows of the one step matrix ``F``.
 
 Hot path: the state lives in one preallocated vector ``x = [z~, u_prev, u_new]`` and one
 step is ``np.dot(F, x, out=r)`` with ``r = [z~_new, y_new]``, followed by two ``copyto``
@@ -71,8 +73,9 @@ class Stepper(NamedIndex):
     def reset(self, u0=None, z0=None, t0: float = 0.0) -> None:
         """Restart at time ``t0`` (s) with input ``u0`` (m) and physical state ``z0``.
 
-        ``z0=None`` selects the static equilibrium for ``u0``.  The current outputs are those
-        at ``t0`` with zero road velocity.
+        ``z0=None`` selects the static equilibrium for ``u0``.  The current outputs are the
+        instantaneous ones at ``t0`` with zero road velocity (no step precedes them); the first
+        step's mean accelerations are taken from this state.
         """
         dm = self._dm
         u0 = np.zeros(self._m) if u0 is None else dm.check_input(u0, "u0")

@@ -4,7 +4,9 @@
 chunk after the first is simulated by :func:`.batch.simulate_batch` starting from the previous
 chunk's ``final_state`` with the previous chunk's last road sample prepended (and its repeated
 output row dropped), so the concatenated rows are those of one :func:`simulate_batch` call over
-the whole road (the same exact FOH steps; equal to rounding, tested to 1e-12). Memory is
+the whole road (the same exact FOH steps; equal to rounding, tested to 1e-12); step-mean
+accelerations (``dm.acceleration_output == "mean"``) across a chunk boundary use the carried
+state, so they too equal the one-shot rows. Memory is
 ``O(chunk_steps * (n_outputs + n_state))`` whatever the duration when the road comes from a
 :class:`.road.RoadSource` (sampled chunk by chunk) or from an iterator of chunks.
 
