@@ -87,7 +87,7 @@ def checked_model(rp: Any, dt_s: float) -> tuple[Any, Any]:
     Raises ValueError (ValidationError) with the reason."""
     model = build_model(rp)
     check_model(model)
-    dm = discretize(model.system, model.outputs, dt_s)
+    dm = discretize(model, dt_s)        # the RideModel: model.acceleration_output applies
     check_discrete(dm)
     return model, dm
 

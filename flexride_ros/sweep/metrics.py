@@ -175,7 +175,7 @@ class _ModelCache:
 
         model = self.get(flat)
         if rate_hz not in self.discrete:
-            self.discrete[rate_hz] = discretize(model.system, model.outputs, 1.0 / rate_hz)
+            self.discrete[rate_hz] = discretize(model, 1.0 / rate_hz)   # model.acceleration_output applies
         return model, self.discrete[rate_hz]
 
 
