@@ -96,7 +96,6 @@ def _params_files(tmp_path):
     (d / "dir.yaml").mkdir()
     (d / "dup.yaml").write_text("/**:\n  ros__parameters:\n    rate_hz: 100\n    rate_hz: 200\n")
     (d / "wrong.yaml").write_text("wrong_node:\n  ros__parameters:\n    rate_hz: 100\n")
-    (d / "plain.yaml").write_text("rate_hz: 100\n")
     (d / "latin1.yaml").write_bytes(b"/**:\n  ros__parameters:\n    marker.frame_id: '\xe9'\n")
     (d / "typed.yaml").write_text("/**:\n  ros__parameters:\n    rate_hz: fast\n")
     (d / "physics.yaml").write_text("flexride_sim:\n  ros__parameters:\n    vehicle.mass: 1.0e-300\n")
@@ -106,7 +105,6 @@ def _params_files(tmp_path):
         "missing.yaml": ("missing.yaml", "No such file"),
         "dup.yaml": ("dup.yaml:4", "duplicate", "rate_hz"),
         "wrong.yaml": ("wrong.yaml", "no section", "flexride_sim"),
-        "plain.yaml": ("plain.yaml", "node sections"),
         "latin1.yaml": ("latin1.yaml", "UTF-8"),
         "typed.yaml": ("rate_hz", "integer"),
         "physics.yaml": ("physics.yaml", "vehicle.mass"),
@@ -119,6 +117,122 @@ def test_params_file_mistakes_are_one_line_exit_2(tmp_path):
         _assert_one_line_error(rc, out, *needles)
     rc, out = _run(["--params-file"])
     _assert_one_line_error(rc, out, "--params-file")
+
+
+# ---- the same params file gives the CLI and the node the same parameters and errors ----------
+SAME_PARAMS = {"rate_hz": 500, "duration": 0.2, "suspension.front.damping": 2500.0, "vehicle.mass": 1300.0,
+               "marker.frame_id": "plain_frame", "output.stations": [0.5, 1.5]}
+PARAMS_FORMS = {
+    # a plain mapping, nested and dotted keys mixed
+    "plain.yaml": "rate_hz: 500\nduration: 0.2\nsuspension:\n  front:\n    damping: 2500.0\nvehicle.mass: 1300.0\n"
+                  "marker.frame_id: plain_frame\noutput.stations: [0.5, 1.5]\n",
+    # the ROS 2 form, wildcard section and the node's own name
+    "ros.yaml": "/**:\n  ros__parameters:\n    rate_hz: 500\n    duration: 0.2\n    suspension.front.damping: 2500.0\n"
+                "    vehicle:\n      mass: 1300.0\n    marker.frame_id: plain_frame\n    output.stations: [0.5, 1.5]\n",
+    "named.yaml": "flexride_sim:\n  ros__parameters:\n    rate_hz: 500\n    duration: 0.2\n    suspension:\n"
+                  "      front: {damping: 2500.0}\n    vehicle.mass: 1300.0\n    marker.frame_id: plain_frame\n"
+                  "    output.stations: [0.5, 1.5]\n",
+}
+
+
+def _recorded_parameters(mcap_path) -> dict:
+    import json
+
+    from mcap.reader import make_reader
+    with open(mcap_path, "rb") as f:
+        meta = {m.name: m.metadata for m in make_reader(f).iter_metadata()}
+    def value(v: str):          # non-string values are stored as JSON, strings as they are
+        try:
+            return json.loads(v)
+        except ValueError:
+            return v
+
+    return {k: value(v) for k, v in meta["flexride.parameters"].items()}
+
+
+def test_a_plain_mapping_reaches_rcl_as_the_same_values(tmp_path):
+    """What the node hands rcl for a plain mapping (node_main.ros_params_text), parsed by rcl
+    itself (rclpy.init), gives the same overrides as the ROS 2 form of the same values (cheap:
+    no DDS traffic, no node run)."""
+    import rclpy
+    from rclpy.context import Context
+
+    from flexride_ros.ros.node_main import check_params_files
+
+    def overrides(path) -> dict:
+        ctx = Context()
+        rclpy.init(args=["--ros-args", "--params-file", str(path)], context=ctx, domain_id=domain_id())
+        try:
+            node = rclpy.create_node("flexride_sim", context=ctx,
+                                     automatically_declare_parameters_from_overrides=True)
+            try:
+                return {n: p.value for n, p in node._parameters.items()
+                        if n not in ("use_sim_time", "start_type_description_service")}
+            finally:
+                node.destroy_node()
+        finally:
+            rclpy.try_shutdown(context=ctx)
+
+    for name in PARAMS_FORMS:
+        (tmp_path / name).write_text(PARAMS_FORMS[name])
+    ros = overrides(tmp_path / "ros.yaml")
+    assert {k: (list(v) if k == "output.stations" else v) for k, v in ros.items()} == SAME_PARAMS
+    (path, section), = check_params_files(["--ros-args", "--params-file", str(tmp_path / "plain.yaml")], NODE)
+    assert path == str(tmp_path / "plain.yaml")
+    from flexride_ros.ros.node_main import ros_params_text
+    (tmp_path / "translated.yaml").write_text(ros_params_text(section))
+    assert overrides(tmp_path / "translated.yaml") == ros
+    assert check_params_files(["--ros-args", "--params-file", str(tmp_path / "named.yaml")], NODE) == []
+
+
+@pytest.mark.slow
+def test_plain_and_ros_params_files_give_the_node_and_the_cli_the_same_parameters(tmp_path):
+    """The node reads a plain mapping as the CLI does (issue 13, item 10): every form of the same
+    values gives the node the same parameters (as it records them) and the CLI the same model."""
+    from flexride_ros import node_params as NP
+    from flexride_ros.solver.params import load_params
+    recorded, cli = {}, {}
+    for name, text in PARAMS_FORMS.items():
+        f = tmp_path / name
+        f.write_text(text)
+        out_mcap = tmp_path / f"{f.stem}.mcap"
+        rc, out = _run(["--params-file", str(f), "-p", f"record.path:={out_mcap}"])
+        assert rc == 0, (name, out)
+        assert "flexride_sim: 100 steps" in out and "500 Hz" in out, (name, out)
+        recorded[name] = _recorded_parameters(out_mcap)
+        cli[name] = load_params(f, allowed_extra=NP.node_parameter_names())
+    for name in PARAMS_FORMS:
+        got = {k: recorded[name][k] for k in SAME_PARAMS}
+        assert got == SAME_PARAMS, (name, got)
+        assert recorded[name] == {**recorded["ros.yaml"], "record.path": recorded[name]["record.path"]}, name
+        assert cli[name] == cli["ros.yaml"], name
+    assert cli["plain.yaml"].vehicle.mass == 1300.0 and cli["plain.yaml"].suspension.front.damping == 2500.0
+
+
+@pytest.mark.slow
+def test_params_file_errors_are_the_same_line_for_the_cli_and_the_node(tmp_path):
+    """``wrong_node:`` only, duplicate keys (plain and ROS form), non-UTF-8 (plain and ROS form),
+    a wrong key in a plain mapping: both refuse with the same reason, exit code 2."""
+    files = {
+        "wrong.yaml": b"wrong_node:\n  ros__parameters:\n    rate_hz: 100\n",
+        "dup_ros.yaml": b"/**:\n  ros__parameters:\n    rate_hz: 100\n    rate_hz: 200\n",
+        "dup_plain.yaml": b"vehicle:\n  mass: 1200.0\nvehicle:\n  length: 3.0\n",
+        "latin1_ros.yaml": b"/**:\n  ros__parameters:\n    marker.frame_id: '\xe9'\n",
+        "latin1_plain.yaml": b"marker.frame_id: '\xe9'\n",
+        "unknown_plain.yaml": b"vehicle:\n  mas: 1200.0\n",
+    }
+    for name, data in files.items():
+        f = tmp_path / name
+        f.write_bytes(data)
+        rc, out = _run(["--params-file", str(f)])
+        node_line = _assert_one_line_error(rc, out, name)
+        cli = subprocess.run([PYTHON, "-m", "flexride_ros.cli", "modes", "--params", str(f)], cwd=str(REPO),
+                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, timeout=60)
+        assert cli.returncode == 2 and "Traceback" not in cli.stdout, (name, cli.stdout)
+        cli_line = cli.stdout.strip().splitlines()[-1]
+        # "flexride_sim: invalid parameters: <reason>" and "flexride modes: error: <reason>"
+        reason = node_line.split("invalid parameters: ", 1)[1]
+        assert cli_line.split("error: ", 1)[1] == reason, (name, node_line, cli_line)
 
 
 # ---- start-up: outputs never clobber inputs or each other ----------------------------------

@@ -69,31 +69,81 @@ def _ros_arg(args: Sequence[str], flags: tuple[str, ...]) -> list[str | None]:
     return out
 
 
-def check_params_files(args: Sequence[str] | None, node_name: str) -> None:
+def check_params_files(args: Sequence[str] | None, node_name: str) -> list[tuple[str, dict]]:
     """Check every ``--params-file`` in ``args`` before rcl parses it (rcl's only report is
-    ``RCLError: failed to initialize rcl: Couldn't parse params file``): the same loader as
-    the CLI (:func:`flexride_ros.solver.params.load_params`: YAML errors with their line,
-    duplicate keys, a file without a section for this node, non-UTF-8, a directory or a
-    missing file), and a ROS 2 params file (node sections), which is what rcl reads.
-    Raises ParamsError (one line naming the file)."""
+    ``RCLError: failed to initialize rcl: Couldn't parse params file``) with the same loader
+    as the CLI (:func:`flexride_ros.solver.params.load_params`: YAML errors with their line,
+    duplicate keys, a ROS 2 params file without a section for this node, non-UTF-8, a
+    directory or a missing file).  Raises ParamsError (one line naming the file).
+
+    Returns ``(path, parameters)`` of each file that is a plain mapping (no
+    ``<node>: ros__parameters:`` sections), which the CLI reads too but rcl does not:
+    :func:`run_node` hands those to rcl as ROS 2 params files (:func:`ros_params_text`).
+    """
     import yaml
 
     from .. import node_params as NP
-    from ..solver.params import ParamsError, load_params
+    from ..solver.params import ParamsError, load_params, read_params_file
 
     name = node_name
     for remap in _ros_arg(list(args or ()), ("-r", "--remap")):
         if remap and remap.split(":=")[0].split(":")[-1] == "__node":
             name = remap.split(":=", 1)[-1]
+    plain: list[tuple[str, dict]] = []
     for path in _ros_arg(list(args or ()), ("--params-file",)):
         if path is None:
             raise ParamsError("--params-file: no file name given")
         load_params(path, allowed_extra=NP.node_parameter_names(), node_name=name)
+        section, _, _ = read_params_file(path, name)
         with open(path, encoding="utf-8") as fh:
             doc = yaml.safe_load(fh) or {}
-        if not all(isinstance(v, dict) and "ros__parameters" in v for v in doc.values()):
-            raise ParamsError(f"{path}: a node's --params-file needs node sections "
-                              f"('/**:' or '{name}:' with 'ros__parameters:'), not a plain mapping")
+        if doc and not any(isinstance(v, dict) and "ros__parameters" in v for v in doc.values()):
+            plain.append((path, dict(section)))
+    return plain
+
+
+def ros_params_text(parameters: dict) -> str:
+    """A ROS 2 params file (``/**: ros__parameters:``, nested) holding the plain mapping
+    ``parameters`` (nested or dotted keys, as :func:`~flexride_ros.solver.params.load_params`
+    reads them): rcl then gives the node exactly the values the CLI reads."""
+    import yaml
+
+    nested: dict = {}
+
+    def put(prefix: str, value: object) -> None:
+        if isinstance(value, dict) and value:
+            for k, v in value.items():
+                put(f"{prefix}.{k}" if prefix else str(k), v)
+            return
+        *parents, leaf = prefix.split(".")
+        d = nested
+        for p in parents:
+            d = d.setdefault(p, {})
+        d[leaf] = value
+
+    put("", parameters)
+    return yaml.safe_dump({"/**": {"ros__parameters": nested}}, sort_keys=False)
+
+
+def _with_ros_params_files(args: Sequence[str], plain: list[tuple[str, dict]], tmp_dir: str) -> list[str]:
+    """``args`` with each plain-mapping ``--params-file`` replaced by a ROS 2 params file
+    written into ``tmp_dir``."""
+    import os
+
+    out = list(args)
+    files = dict(plain)
+    inside = False
+    for i, a in enumerate(out):
+        if a == "--ros-args":
+            inside = True
+        elif a == "--":
+            inside = False
+        elif inside and a == "--params-file" and i + 1 < len(out) and out[i + 1] in files:
+            path = os.path.join(tmp_dir, f"params_{i}.yaml")
+            with open(path, "w", encoding="utf-8") as fh:
+                fh.write(ros_params_text(files[out[i + 1]]))
+            out[i + 1] = path
+    return out
 
 
 def run_node(make_node: Callable[[], Any], *, name: str, args: Sequence[str] | None,
@@ -110,12 +160,17 @@ def run_node(make_node: Callable[[], Any], *, name: str, args: Sequence[str] | N
 
     from ..solver.params import ParamsError
     try:
-        check_params_files(args, name)
+        plain = check_params_files(args, name)
     except (ParamsError, ValueError) as e:
         print(f"{name}: invalid parameters: {e}", file=stream, flush=True)
         return 2, None
     try:
-        _init(args, own_signals)
+        if plain:       # rcl reads its params files in rcl_init, so the copies live only until then
+            import tempfile
+            with tempfile.TemporaryDirectory(prefix="flexride_params_") as tmp:
+                _init(_with_ros_params_files(list(args or ()), plain, tmp), own_signals)
+        else:
+            _init(args, own_signals)
     except RCLError as e:       # what rcl refuses beyond the checks above (bad --ros-args): one line
         print(f"{name}: invalid arguments: {str(e).splitlines()[0] if str(e) else 'RCLError'}", file=stream,
               flush=True)
