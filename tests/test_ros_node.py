@@ -315,32 +315,43 @@ def test_sigterm_finishes_recording(tmp_path):
 
 @pytest.mark.ros
 def test_road_node_replays_mcap_into_sim(recorded):
-    """road node (mcap source, real time) -> sim node (topic source): the sim used the
-    recorded road samples."""
+    """road node (mcap source, real time, looping) -> sim node (topic source): every nonzero
+    front and rear input the sim used is one of the recorded samples.
+
+    The recording is 1 s of a 50 mm bump passing the front axle and then the rear one, 50 ms
+    each at 10 m/s: with the sim at the recording's 1 kHz a loop gives ~50 nonzero samples per
+    axle, so > 100 of them take one to two loops (at 250 Hz, four: the test client's load per
+    second is higher, per sample the same).  Both nodes start at once (what the road node
+    sends before the sim listens comes again in the next loop)."""
     _, _, mcap_path, _ = recorded
     _, msgs = _read_mcap(mcap_path)
-    rec_front = np.sort([m[2].data for m in msgs["road/front"]])
+    rec = {side: np.sort([m[2].data for m in msgs[f"road/{side}"]]) for side in ("front", "rear")}
     dom = domain_id()
-    sim_p = NodeProcess("flexride_ros.ros.sim_node", {"road.source": "topic", "rate_hz": RATE}, dom)
     client = TestClient(dom)
-    road_p = None
+    sim_p = NodeProcess("flexride_ros.ros.sim_node", {"road.source": "topic", "rate_hz": 1000}, dom)
+    road_p = NodeProcess("flexride_ros.ros.road_node", {
+        "road.source": "mcap", "road.file": str(mcap_path), "road.loop": True}, dom)
     try:
         assert sim_p.wait_for_line("flexible model", 60), sim_p.text()
-        road_p = NodeProcess("flexride_ros.ros.road_node", {
-            "road.source": "mcap", "road.file": str(mcap_path), "road.loop": True}, dom)
-        ok = client.wait_for(lambda: sum(1 for f, _ in client.used.values() if abs(f) > 1e-6) > 100, 60)
+
+        def n_nonzero() -> int:
+            return sum((abs(f) > 1e-6) + (abs(r) > 1e-6) for f, r in client.used.values())
+
+        ok = client.wait_for(lambda: n_nonzero() > 100, 60)
         assert ok, road_p.text() + sim_p.text()
         _, used, _, _ = client.snapshot()
-        fronts = [f for f, _ in used.values() if abs(f) > 1e-6]
-        # the recorded samples (to interpolation rounding: replay resamples at its rate)
-        i = np.clip(np.searchsorted(rec_front, fronts), 1, len(rec_front) - 1)
-        near = np.minimum(np.abs(rec_front[i] - fronts), np.abs(rec_front[i - 1] - fronts))
-        assert near.max() < 1e-9, near.max()
-        assert max(fronts) > 0.04
+        for i, side in enumerate(("front", "rear")):
+            vals = [u[i] for u in used.values() if abs(u[i]) > 1e-6]
+            assert vals, side
+            # the recorded samples (to interpolation rounding: replay resamples at its rate)
+            r = rec[side]
+            j = np.clip(np.searchsorted(r, vals), 1, len(r) - 1)
+            near = np.minimum(np.abs(r[j] - vals), np.abs(r[j - 1] - vals))
+            assert near.max() < 1e-9, (side, near.max())
+            assert max(vals) > 0.04, side                        # the bump's top came through
     finally:
         client.close()
-        if road_p is not None:
-            assert road_p.stop(signal.SIGINT) == 0, road_p.text()
+        assert road_p.stop(signal.SIGINT) == 0, road_p.text()
         assert sim_p.stop(signal.SIGINT) == 0, sim_p.text()
 
 
