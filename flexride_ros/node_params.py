@@ -25,10 +25,11 @@ class ConfigError(ValueError):
 ROAD_SOURCES: tuple[str, ...] = ("topic", "iso8608", "bump", "sine", "csv", "mcap")
 #: Rerun modes (``off`` disables streaming).
 RERUN_MODES: tuple[str, ...] = ("off", "save", "spawn", "connect", "serve")
-#: Per-step topics the sim node can record (``record.topics``), as the node names them.
+#: Topics the sim node can record (``record.topics``), as the node names them: per step,
+#: then those published at their own rates (beam_marker, comfort, /diagnostics).
 RECORD_TOPICS: tuple[str, ...] = ("road/front", "road/rear", "bounce", "pitch", "state", "deflection",
                                   "body_acceleration", "road/used", "/clock", "actuator/front",
-                                  "actuator/rear")
+                                  "actuator/rear", "body_velocity", "beam_marker", "comfort", "/diagnostics")
 #: ISO 8608 road classes.
 ISO8608_CLASSES: tuple[str, ...] = tuple("ABCDEFGH")
 #: Stepping designs (``thread``: dedicated thread with absolute-deadline sleeps;
@@ -243,9 +244,11 @@ NODE_PARAMS: tuple[NodeParam, ...] = (
               "names an existing file; "
               "'' is off.", read_only=True),
     NodeParam("record.topics", "str_array", list(RECORD_TOPICS),
-              "Topics recorded each step (names as the node uses them, before namespace and "
-              "remaps); the default records all of them that this node has (actuator/* with "
-              "actuators, /clock with publish_clock).", read_only=True, choices=RECORD_TOPICS),
+              "Topics recorded (names as the node uses them, before namespace and remaps): "
+              "per step, and beam_marker, comfort, /diagnostics as published; the default "
+              "records all of them that this node has (actuator/* and body_velocity with "
+              "actuators, /clock with publish_clock, comfort with comfort.rate_hz > 0).",
+              read_only=True, choices=RECORD_TOPICS),
     NodeParam("record.flush_interval", "float", 0.5, "MCAP flush period.", "s",
               read_only=True, range=(0.01, 60.0)),
     NodeParam("rerun.mode", "str", "off", "Rerun streaming: off, save (.rrd), spawn, connect, "

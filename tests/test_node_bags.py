@@ -70,20 +70,35 @@ def _start_stamp_ns(text: str) -> int:
     return int(m.group(1)) * 1_000_000_000 + int(m.group(2).ljust(9, "0")[:9])
 
 
-def test_make_run_bag_opens_with_rosbags_and_stamps_are_wall_time(tmp_path):
-    """`flexride run --duration 2` (what `make run` runs) writes runs/<stamp>/ as a rosbag2
-    bag: Reader and AnyReader open the directory, every message deserializes with the Jazzy
-    typestore, topic names are the fully qualified ones a live subscriber sees, and the
-    first log_time is within 1 s of the wall clock when the node started."""
+def _watch_raw(client: TestClient, msg_type, topic: str) -> list[bytes]:
+    """Every message on ``topic`` as the serialized bytes the live subscriber received."""
+    from rclpy.qos import QoSProfile
+    out: list[bytes] = []
+    client.node.create_subscription(msg_type, topic, out.append, QoSProfile(depth=1000), raw=True)
+    return out
+
+
+@pytest.fixture(scope="module")
+def make_run(tmp_path_factory):
+    """One `flexride run --duration 2` (what `make run` runs), a live subscriber watching the
+    graph and /diagnostics, /comfort, /beam_marker as serialized bytes."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from std_msgs.msg import Float64MultiArray
+    from visualization_msgs.msg import Marker
+    tmp_path = tmp_path_factory.mktemp("make_run")
     dom = domain_id()
     client = TestClient(dom)
+    live = {"/diagnostics": _watch_raw(client, DiagnosticArray, "/diagnostics"),
+            "/comfort": _watch_raw(client, Float64MultiArray, "comfort"),
+            "/beam_marker": _watch_raw(client, Marker, "beam_marker")}
     t_launch = time.time_ns()
     proc = subprocess.Popen([PYTHON, "-m", "flexride_ros.cli", "run", "--duration", "2", "--out-dir", str(tmp_path)],
                             cwd=str(REPO), env=ros_env(dom), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             text=True)
     try:
-        graph = _graph_names(client, proc, 10)
+        graph = _graph_names(client, proc, 13)
         out, _ = proc.communicate(timeout=120)
+        time.sleep(0.2)                     # the last messages reach the live subscriber
     finally:
         client.close()
         if proc.poll() is None:
@@ -91,48 +106,111 @@ def test_make_run_bag_opens_with_rosbags_and_stamps_are_wall_time(tmp_path):
     assert proc.returncode == 0, out
     bags = [p for p in tmp_path.iterdir() if p.is_dir()]
     assert len(bags) == 1 and (tmp_path / f"{bags[0].name}.rrd").is_file(), list(tmp_path.iterdir())
-    bag = bags[0]
+    return {"bag": bags[0], "out": out, "graph": graph, "live": {k: list(v) for k, v in live.items()},
+            "t_launch": t_launch, "t_end": time.time_ns()}
+
+
+PER_STEP = {"/bounce", "/pitch", "/state", "/deflection", "/body_acceleration", "/road/used"}
+AT_OWN_RATE = {"/beam_marker", "/comfort", "/diagnostics"}
+
+
+def test_make_run_bag_opens_with_rosbags_and_stamps_are_wall_time(make_run):
+    """`flexride run` writes runs/<stamp>/ as a rosbag2 bag: Reader and AnyReader open the
+    directory, every message deserializes with the Jazzy typestore, topic names are the
+    fully qualified ones a live subscriber sees, and the first log_time is within 1 s of the
+    wall clock when the node started."""
+    bag, out, graph = make_run["bag"], make_run["out"], make_run["graph"]
     counts = _check_bag_dir(bag)
     msgs = _read_bag(bag)
-    published = {"/bounce", "/pitch", "/state", "/deflection", "/body_acceleration", "/road/used"}
+    published = PER_STEP | AT_OWN_RATE
     assert set(counts) == published | {"/road/front", "/road/rear"}, counts
     assert published <= graph, (published - graph, graph)          # names as the graph has them
-    assert all(n == 2001 for n in counts.values()), counts         # step 0 + 2000 steps
+    assert all(counts[k] == 2001 for k in PER_STEP), counts      # step 0 + 2000 steps
+    t_launch = make_run["t_launch"]
     t = np.array([m[0] for m in msgs["/bounce"]], dtype=np.int64)
     assert np.all(np.diff(t) == NS_PER_MS)
     start = _start_stamp_ns(out)
     assert abs(int(t[0]) - start) < 1_000_000_000, (t[0], start)
-    assert t_launch < t[0] < time.time_ns()
+    assert t_launch < t[0] < make_run["t_end"]
     st = msgs["/state"][5]
     assert st[1].header.stamp.sec * 1_000_000_000 + st[1].header.stamp.nanosec == st[0]
 
 
+def _stamp(m) -> int:
+    return m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
+
+
+def test_message_topics_are_recorded_as_published(make_run):
+    """beam_marker, comfort and /diagnostics, which are not one per step, are in the bag as
+    `ros2 bag record -a` would catch them: every message the live subscriber received is in
+    the bag byte for byte (up to the transport's padding to 4 bytes); none is missing (beam_marker: every 33rd step, at that step's
+    stamp; /diagnostics: report_seq 1, 2, ... without a gap); log_time is the stamp of the
+    latest step at publication (the header stamp where there is one)."""
+    bag, live = make_run["bag"], make_run["live"]
+    from rosbags.highlevel import AnyReader
+    raw: dict[str, list] = {}
+    with AnyReader([bag], default_typestore=_typestore()) as r:
+        for conn, t, data in r.messages():
+            if conn.topic in AT_OWN_RATE | {"/bounce"}:
+                raw.setdefault(conn.topic, []).append((int(t), bytes(data), r.deserialize(data, conn.msgtype)))
+    for topic in AT_OWN_RATE:
+        got = {d for _, d, _ in raw.get(topic, [])}
+        # comfort comes from the output child's first reports, after its ~2 s start with
+        # rerun: maybe none in this 2 s run (the namespaced run below counts it)
+        assert live[topic] or topic == "/comfort", topic
+        # the DDS transport pads what it delivers to a multiple of 4 bytes (what rosbag2
+        # would store); the bag holds the bytes as published
+        padded = {d + bytes(-len(d) % 4) for d in got}
+        missing = [x for x in live[topic] if x not in got and x not in padded]
+        assert not missing, (topic, len(missing), len(live[topic]), len(got))
+    steps = [t for t, _, _ in raw["/bounce"]]
+    marker = raw["/beam_marker"]
+    assert [steps.index(t) for t, _, _ in marker] == list(range(33, 2001, 33))    # marker.rate_hz 30
+    assert all(t == _stamp(m) for t, _, m in marker)
+    diag = raw["/diagnostics"]
+    seq = [int({kv.key: kv.value for kv in m.status[0].values}["report_seq"]) for _, _, m in diag]
+    assert seq == list(range(1, len(seq) + 1)) and len(seq) >= 1
+    assert all(t == _stamp(m) and t in steps for t, _, m in diag)
+    assert all({kv.key: kv.value for kv in m.status[0].values}["record_messages_dropped"] == "0" for _, _, m in diag)
+    comfort = raw.get("/comfort", [])
+    assert all(t in steps and m.layout.dim[0].label == "a_w,mtvv,vdv" for t, _, m in comfort)
+
+
 def test_namespaced_remapped_node_records_the_names_it_publishes(tmp_path):
-    """__ns:=/car and bounce:=/car/body/bounce: the bag's names equal the live graph's, the
-    road inputs as the node's subscriptions resolve them; record.topics selects."""
+    """__ns:=/car, bounce:=/car/body/bounce and actuators: the bag's names equal the live
+    graph's (the message topics and body_velocity included), the inputs as the node's
+    subscriptions resolve them; record.topics selects among all of them."""
     dom = domain_id()
     bag = tmp_path / "car"
     cmd = SIM + ["--ros-args", "-r", "__ns:=/car", "-r", "bounce:=/car/body/bounce"]
     client = TestClient(dom)
-    proc = NodeProcess("", {"road.source": "topic", "duration": 1.5, "record.path": str(bag)}, dom, cmd=cmd)
+    proc = NodeProcess("", {"road.source": "topic", "duration": 1.5, "record.path": str(bag),
+                            "actuators.enabled": True, "diagnostics.period": 0.5}, dom, cmd=cmd)
     try:
-        graph = _graph_names(client, proc, 12)
+        graph = _graph_names(client, proc, 16)
         assert proc.wait(timeout=90) == 0, proc.text()
     finally:
         client.close()
         proc.stop()
     counts = _check_bag_dir(bag)
-    expected = {"/car/road/front", "/car/road/rear", "/car/body/bounce", "/car/pitch", "/car/state",
-                "/car/deflection", "/car/body_acceleration", "/car/road/used"}
-    assert set(counts) == expected, counts
-    assert expected <= graph, (expected - graph, sorted(graph))
+    published = {"/car/body/bounce", "/car/pitch", "/car/state", "/car/deflection", "/car/body_acceleration",
+                 "/car/road/used", "/car/body_velocity", "/car/beam_marker", "/car/comfort", "/diagnostics"}
+    inputs = {"/car/road/front", "/car/road/rear", "/car/actuator/front", "/car/actuator/rear"}
+    assert set(counts) == published | inputs, counts
+    assert published | inputs <= graph, (published - graph, sorted(graph))
+    assert counts["/car/body_velocity"] == 1501 and counts["/diagnostics"] >= 2, counts
     _read_bag(bag)                                                   # every message deserializes
 
     sel = tmp_path / "sel"
-    proc = NodeProcess("", {"duration": 0.3, "record.path": str(sel), "record.topics": "['bounce', '/clock']",
-                            "publish_clock": True}, domain_id(), cmd=cmd)
+    topics = ["bounce", "/clock", "body_velocity", "beam_marker", "comfort", "/diagnostics"]
+    proc = NodeProcess("", {"duration": 1.2, "record.path": str(sel), "record.topics": repr(topics).replace("'", ""),
+                            "publish_clock": True, "actuators.enabled": True, "diagnostics.period": 0.5},
+                       domain_id(), cmd=cmd)
     assert proc.wait(timeout=90) == 0, proc.text()
-    assert set(_check_bag_dir(sel)) == {"/car/body/bounce", "/clock"}
+    counts = _check_bag_dir(sel)
+    assert set(counts) == {"/car/body/bounce", "/clock", "/car/body_velocity", "/car/beam_marker", "/car/comfort",
+                           "/diagnostics"}, counts
+    assert all(n > 0 for n in counts.values()), counts
     clk = _read_bag(sel)["/clock"]
     assert all(m.clock.sec * 1_000_000_000 + m.clock.nanosec == t for t, m in clk)
 
@@ -147,9 +225,10 @@ def test_unknown_record_topic_is_one_line_exit_2(tmp_path, topics, why):
     assert rc == 2 and why in text and "valid" in text and "Traceback" not in text, text
 
 
-def test_sim_time_stamps_follow_clock(tmp_path):
-    """use_sim_time with a /clock publisher: each step is stamped with the /clock time the
-    node last received (steps before the first /clock: 0)."""
+def test_sim_time_waits_for_clock_then_stamps_follow_it(tmp_path):
+    """use_sim_time: the node says once that it waits for /clock and does not step before
+    it (no step stamped 0); then each step is stamped with the /clock time it last received,
+    and every step of `duration` is recorded."""
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from rosgraph_msgs.msg import Clock
     dom = domain_id()
@@ -171,22 +250,29 @@ def test_sim_time_stamps_follow_clock(tmp_path):
             time.sleep(0.01)
 
     th = threading.Thread(target=clock_loop, daemon=True)
-    th.start()
     bag = tmp_path / "sim"
-    proc = NodeProcess("flexride_ros.ros.sim_node", {"duration": 4.0, "record.path": str(bag),
+    proc = NodeProcess("flexride_ros.ros.sim_node", {"duration": 1.5, "record.path": str(bag),
                                                      "use_sim_time": True}, dom)
     try:
+        assert proc.wait_for_line("waiting for /clock", 60), proc.text()
+        assert client.wait_for(lambda: pub.get_subscription_count() > 0, 30)   # the node's /clock subscription
+        time.sleep(1.0)
+        assert client.snapshot()[0] == {} and not client.bounce     # nothing stepped, nothing published
+        th.start()
         assert proc.wait(timeout=90) == 0, proc.text()
     finally:
         stop.set()
-        th.join()
+        if th.is_alive():
+            th.join()
         client.close()
         proc.stop()
-    t = np.array([m[0] for m in _read_bag(bag)["/bounce"]], dtype=np.int64)
-    nz = t[t != 0]
-    assert nz.size > 500, (nz.size, t.size)        # /clock arrives after discovery (~1-2 s)
-    assert np.all(t[np.argmax(t != 0):] != 0)                 # once on /clock, never back to 0
-    assert set(nz.tolist()) <= set(sent) and nz[0] >= base   # every stamp a /clock time sent
+    assert proc.text().count("waiting for /clock") == 1, proc.text()
+    msgs = _read_bag(bag)
+    t = np.array([m[0] for m in msgs["/bounce"]], dtype=np.int64)
+    assert t.size == 1501 and t[0] >= base, (t.size, t[:3])        # step 0 + every step of duration
+    assert set(t.tolist()) <= set(sent)                              # every stamp a /clock time sent
+    assert np.all(np.diff(t) >= 0)
+    assert all(_stamp(m) in set(sent) for _, m in msgs["/diagnostics"])
 
 
 def test_publish_clock_with_use_sim_time_is_refused():

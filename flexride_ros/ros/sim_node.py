@@ -131,6 +131,7 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import Executor, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -140,9 +141,11 @@ from std_srvs.srv import Trigger
 
 from ..node_params import ConfigError
 from ..runtime import health as H
+from ..runtime import node_tasks as NT
 from ..runtime import realtime as RT
 from ..runtime import sim_config
 from ..runtime.loop import DeadlineLoop
+from ..runtime.message_tap import MessageTap
 from ..runtime.outputs import NodeOutputs, selected_record_topics
 from ..runtime.road_feed import RoadFeed, road_source
 from ..runtime.timing import RunMeter, RunSummary, StepTiming
@@ -151,8 +154,9 @@ from ..solver.params import ParamsError
 from ..solver.stepper import Stepper
 from . import messages as M
 from . import parameters as P
-from .node_main import run_node
-from .step_publisher import StepPublisher
+from .node_main import run_node, with_message_info
+from .checked_parameters import CheckedParameters
+from .step_publisher import RecordedPublisher, StepPublisher
 
 NODE_NAME = "flexride_sim"
 NS_PER_S = 1_000_000_000
@@ -162,7 +166,7 @@ COMFORT_LABEL = "a_w,mtvv,vdv"
 WARN_THROTTLE_S = H.WARN_THROTTLE_S
 
 
-class SimNode(Node):
+class SimNode(CheckedParameters, Node):
     """The ``flexride_sim`` node (see the module docstring).
 
     Construct, then :meth:`start`; spin an executor until :attr:`finished` or shutdown;
@@ -220,6 +224,10 @@ class SimNode(Node):
                                 rate_hz=self.rate_hz, comfort=self._p_comfort is not None,
                                 log_error=log.error, log_warning=log.warning,
                                 record_topics=self._record_topics())
+        self._tap = MessageTap(self._out)      # beam_marker, comfort, /diagnostics as published
+        for rp in (self._pub.marker, self._p_diag, self._p_comfort):
+            if rp is not None:
+                rp.tap = self._tap.sender(rp.key)
         if self._out.child_meters_comfort:     # the child meters; the executor publishes its snapshot
             self.create_timer(1.0 / float(v["comfort.rate_hz"]), self._publish_comfort)
         self._outs: tuple[Any, ...] = ()       # what each step is put into (set at start)
@@ -242,7 +250,7 @@ class SimNode(Node):
         self._rates = H.RateWindow()
         self._loop: DeadlineLoop | None = None
         self._threads: list[threading.Thread] = []
-        self._timer = None
+        self._timer = self._clock_timer = None
         self._started = False
         self._closed = False
 
@@ -257,7 +265,7 @@ class SimNode(Node):
     def _record_topics(self) -> dict[str, tuple[str, Any]]:
         """The per-step topics a recording may hold; ConfigError for a record.topics name
         this node does not have (exit 2)."""
-        topics = self._pub.record_topics(self, self._actuated)
+        topics = self._pub.record_topics(self, self._actuated, (self._p_diag, self._p_comfort))
         try:
             selected_record_topics(self._values, topics)
         except ValueError as e:
@@ -266,12 +274,13 @@ class SimNode(Node):
 
     def _make_interfaces(self, v: Mapping[str, Any]) -> None:
         q = 10
-        self._p_diag = self.create_publisher(DiagnosticArray, "/diagnostics", q)
+        self._p_diag = RecordedPublisher(self.create_publisher(DiagnosticArray, "/diagnostics", q), "/diagnostics")
         self._input_subs: list[tuple[str, Any]] = []     # (label, subscription) watched by diagnostics
         if v["road.source"] == "topic":
             for j, side in enumerate(("front", "rear")):
                 sub = self.create_subscription(Float64, f"road/{side}",
-                                               lambda m, j=j: self._on_road(j, m), qos_profile_sensor_data)
+                                               with_message_info(lambda m, info, j=j: self._on_road(j, m, info)),
+                                               qos_profile_sensor_data)
                 self._input_subs.append((f"road/{side}", sub))
         if self._actuated:
             for j, side in enumerate(("front", "rear")):
@@ -282,7 +291,7 @@ class SimNode(Node):
         low_rate = low_rate_reason("Wk", float(self.rate_hz)) if comfort_on else None
         if low_rate is not None:      # no topic, no meter (child or in-process): said once
             self.get_logger().warning(f"comfort: off at rate_hz = {self.rate_hz}: {low_rate}")
-        self._p_comfort = (self.create_publisher(Float64MultiArray, "comfort", q)
+        self._p_comfort = (RecordedPublisher(self.create_publisher(Float64MultiArray, "comfort", q), "comfort")
                            if comfort_on and low_rate is None else None)
         self._c_comfort = M.MultiArrayCdr(COMFORT_LABEL, 3)
         self.create_service(Trigger, "reset", self._on_reset)
@@ -294,35 +303,6 @@ class SimNode(Node):
         self._diag_seq = 0
 
     # ---- parameters (executor thread) ----------------------------------------------------
-    def _coerce_parameters(self, params: list[Parameter]) -> list[Parameter]:
-        """Pre-set callback: ``damping := 3000`` (an integer) as the float 3000.0 and an
-        integral float for an integer parameter, as at start-up; anything else unchanged
-        (then rejected with a reason)."""
-        out = []
-        for p in params:
-            d = self._table.get(p.name)
-            try:
-                out.append(P.coerce_override(d, p) if d is not None else p)
-            except ConfigError:
-                out.append(p)
-        return out
-
-    def set_parameters_atomically(self, parameter_list: list[Parameter]) -> SetParametersResult:
-        """rclpy's, with a rejection reason that always names the parameter (rclpy's own type
-        check says only "Wrong parameter type ...") and the expected type with an example."""
-        result = super().set_parameters_atomically(parameter_list)
-        if not result.successful and not any(p.name in result.reason for p in parameter_list):
-            if len(parameter_list) == 1 and parameter_list[0].name in self._table:
-                p = parameter_list[0]
-                try:
-                    P.coerce_override(self._table[p.name], p)
-                except ConfigError as e:
-                    result.reason = str(e)
-            if not any(p.name in result.reason for p in parameter_list):
-                result.reason = f"{', '.join(p.name for p in parameter_list)}: {result.reason}"
-            self.get_logger().warning(f"rejected parameter change: {result.reason}")
-        return result
-
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         """Validate a parameter change (runs before the change is stored)."""
         cand = dict(self._values)
@@ -353,27 +333,19 @@ class SimNode(Node):
             with self._lock:
                 self._pending_dm = dm          # the stepping thread calls Stepper.set_model
             self.get_logger().info(f"re-discretizing for {', '.join(sorted(solver_changed))}")
-        hl = self._health
-        if "road.speed" in names:
-            self._feed.set_speed(float(v["road.speed"]))
-        if "road.max_abs" in names:
-            hl.road_max_m = float(v["road.max_abs"])
-        if "road.timeout" in names:
-            hl.road_timeout_s = float(v["road.timeout"])
-        if "actuators.timeout" in names:
-            hl.force_timeout_ns = int(float(v["actuators.timeout"]) * NS_PER_S)
-        if "actuators.max_force" in names:
-            hl.force_max_n = float(v["actuators.max_force"])
+        NT.apply_input_settings(v, names, self._feed, self._health)
         if "marker.exaggeration" in names:
             self._pub.exaggeration = float(v["marker.exaggeration"])
         if "marker.frame_id" in names:
             self._pub.set_frame_id(str(v["marker.frame_id"]))
 
     # ---- callbacks (executor thread) -----------------------------------------------------
-    def _on_road(self, j: int, msg: Float64) -> None:
-        """road/front (j = 0) or road/rear (j = 1): validate, then hold (policy: module doc)."""
+    def _on_road(self, j: int, msg: Float64, info: Mapping[str, Any] | None = None) -> None:
+        """road/front (j = 0) or road/rear (j = 1): validate, then hold (policy: module doc);
+        freshness counts from the message's receive time (``info``)."""
         feed = self._feed
-        if self._health.accept_road(j, msg.data, feed.topic_front if j == 0 else feed.topic_rear):
+        if self._health.accept_road(j, msg.data, feed.topic_front if j == 0 else feed.topic_rear,
+                                    None if info is None else info.get("received_timestamp")):
             if j == 0:
                 feed.topic_front = msg.data
             else:
@@ -399,23 +371,17 @@ class SimNode(Node):
     def _publish_comfort(self) -> None:
         vals = self._out.comfort_now()
         if vals is not None and "comfort" not in self._out.errors:
-            self._p_comfort.publish(self._c_comfort.encode(np.array(vals)))
+            self._p_comfort.publish(self._c_comfort.encode(np.array(vals)), self._stamp_ns)
 
     def _diagnostics_main(self) -> None:
         """The diagnostics thread: :meth:`_on_diagnostics` every ``diagnostics.period`` (s) on
         absolute deadlines until stop; an error is logged once and ends the reports."""
-        period, due = self._diag_period_s, time.monotonic()
-        self._rates.update(due, self._k, self._meter.process_cpu_s())     # the first window starts now
-        while True:
-            due += period
-            if self._stop.wait(max(0.0, due - time.monotonic())):
-                return
-            try:
-                self._on_diagnostics()
-            except Exception as e:      # noqa: BLE001 - shutdown under a publish, or a bug: say it once
-                if not self._stop.is_set() and self.context.ok():
-                    self.get_logger().error(f"diagnostics stopped: {type(e).__name__}: {e}")
-                return
+        self._rates.update(time.monotonic(), self._k, self._meter.process_cpu_s())  # the first window starts now
+
+        def failed(e: Exception) -> None:     # shutdown under a publish, or a bug: say it once
+            if not self._stop.is_set() and self.context.ok():
+                self.get_logger().error(f"diagnostics stopped: {type(e).__name__}: {e}")
+        NT.run_periodic(self._diag_period_s, self._stop, self._on_diagnostics, failed)
 
     def _on_diagnostics(self) -> None:
         k = self._k
@@ -436,33 +402,41 @@ class SimNode(Node):
         vals["report_seq"] = self._diag_seq
         vals["report_monotonic_s"] = round(time.monotonic(), 6)
         out = self._out
+        if self._tap.topics:
+            vals["record_messages_dropped"] = self._tap.dropped
         errors = H.outputs_values(vals, dict(out.errors), out.record is not None, out.backlog, out.comfort_now())
         level, msg = H.overall_status(level, msg, problems, errors)
-        self._p_diag.publish(M.diagnostic_array(self._stamp_ns, "flexride_sim: stepping",
-                                                self.get_fully_qualified_name(), bytes([level]), msg, vals))
+        stamp = self._stamp_ns
+        self._p_diag.publish(M.diagnostic_array(stamp, "flexride_sim: stepping", self.get_fully_qualified_name(),
+                                                bytes([level]), msg, vals), stamp)
         if self._on_progress is not None:
-            total = f" / {self.n_steps * self.dt:g} s" if self.n_steps else ""
-            self._on_progress(
-                f"[flexride_sim] t = {k * self.dt:8.2f} s{total}  rate {rate:7.1f} Hz  "
-                f"late p50 {vals['lateness_p50_ms']:.3f} p99 {vals['lateness_p99_ms']:.3f} max "
-                f"{vals['lateness_max_ms']:.3f} ms  overruns {self.timing.overruns}  cpu {cpu_pct:.1f} %  "
-                f"bounce {self._stepper.outputs[self._pub.i_bounce] * 1e3:+.2f} mm")
+            self._on_progress(NT.progress_line(
+                t_s=k * self.dt, total_s=self.n_steps * self.dt, rate_hz=rate, vals=vals, overruns=self.timing.overruns,
+                cpu_pct=cpu_pct, bounce_m=float(self._stepper.outputs[self._pub.i_bounce])))
 
     # ---- stepping ------------------------------------------------------------------------
     def start(self) -> None:
-        """Start stepping (the first deadline is two periods from now)."""
-        if self._started:
+        """Start stepping: the first deadline is two periods from now; with ``use_sim_time``
+        two periods after the first ``/clock`` (an executor timer on the steady clock waits
+        for it: before it the ROS time is 0, and so would every stamp be)."""
+        clock = self.get_clock()
+        if not clock.ros_time_is_active:
+            return self._start_stepping()
+        wait = NT.ClockStart(lambda: clock.now().nanoseconds, self._start_stepping)
+        if self._clock_timer is None and not wait.poll():
+            self.get_logger().info("use_sim_time: waiting for /clock")
+            self._clock_timer = self.create_timer(0.005, lambda: wait.poll() and self._clock_timer.cancel(),
+                                                  clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def _start_stepping(self) -> None:
+        if self._started or self._stop.is_set():
             return
         self._started = True
         v, log = self._values, self.get_logger()
         prio = int(v["realtime.priority"])
         on_worker = (lambda: RT.sched_fifo(prio - 2)) if prio > 2 else None   # below the executor
         if v["realtime.lock_memory"]:
-            why = RT.lock_memory()
-            if why is None:
-                log.info(f"realtime.lock_memory: memory locked (resident {RT.status_kb('VmRSS') / 1024:.0f} MB)")
-            else:
-                log.warning(f"realtime.lock_memory: {why}; memory stays pageable")
+            NT.lock_memory(log.info, log.warning)
         self._meter.start()
         self._diag_thread = threading.Thread(target=self._diagnostics_main, daemon=True, name="flexride-diag")
         self._diag_thread.start()
@@ -478,7 +452,7 @@ class SimNode(Node):
                                   finished=self.finished, on_error=self._step_failed, wakers=len(cpus))
         self._stamp_ns = self.stamp_ns(0)
         self._out.start(self._stepper.last_input, self._stepper.outputs,
-                        (lambda vals: self._p_comfort.publish(self._c_comfort.encode(vals)))
+                        (lambda vals: self._p_comfort.publish(self._c_comfort.encode(vals), self._stamp_ns))
                         if self._p_comfort is not None else None, on_worker, t0_ns=self._stamp_ns)
         self._outs = self._out.writers
         RT.freeze_gc()
@@ -486,7 +460,7 @@ class SimNode(Node):
             if prio > 1:
                 # a preempted normal-priority GIL holder would stall the FIFO stepping thread
                 # (priority inversion): the executor thread runs FIFO one level below it
-                self._warn_refused(RT.sched_fifo(prio - 1), prio - 1, "executor thread")
+                NT.fifo_refused(RT.sched_fifo(prio - 1), prio - 1, "executor thread", log.warning)
             self._threads = [threading.Thread(target=self._thread_main, args=(i, c), daemon=True,
                                               name=f"flexride-step{i}") for i, c in enumerate(cpus)]
             for t in self._threads:
@@ -502,21 +476,9 @@ class SimNode(Node):
             return clock.now().nanoseconds
         return self._loop.origin_ns + k * self.dt_ns + self._ros_offset_ns
 
-    def _warn_refused(self, why: str | None, prio: int, what: str) -> None:
-        if why is not None:
-            self.get_logger().warning(f"realtime.priority: SCHED_FIFO {prio} refused for the {what} ({why}); "
-                                      "normal scheduling")
-
     def _thread_main(self, index: int, cpu: int | None) -> None:
         """Stepping thread ``index``: real-time settings, then the deadline loop's waker."""
-        prio = int(self._values["realtime.priority"])
-        RT.set_gil_switch_interval()
-        if prio > 0:
-            self._warn_refused(RT.sched_fifo(prio), prio, "stepping thread")
-        if cpu is not None:
-            why = RT.pin_to_cpu(cpu)
-            if why is not None:
-                self.get_logger().warning(f"realtime.wakers: cannot pin a stepping thread to CPU {cpu} ({why})")
+        NT.realtime_thread(int(self._values["realtime.priority"]), cpu, self.get_logger().warning)
         delay = int(round(index * float(self._values["realtime.backup_delay"]) * 1e9))
         self._loop.run_waker(index, delay)
 
@@ -579,8 +541,9 @@ class SimNode(Node):
         for t in self._threads + ([self._diag_thread] if self._diag_thread is not None else []):
             if t is not threading.current_thread():
                 t.join(timeout=5.0)
-        if self._timer is not None:
-            self._timer.cancel()
+        for timer in (self._timer, self._clock_timer):
+            if timer is not None:
+                timer.cancel()
         self.finished.set()
 
     def close(self) -> RunSummary:
@@ -590,6 +553,8 @@ class SimNode(Node):
             self._closed = True
             self._meter.end()
             self.error = self.error or self._out.close()
+            if self._tap.dropped:
+                self.get_logger().warning(f"recording: messages dropped (channel full): {self._tap.drops()}")
         return self.summary()
 
     def summary(self) -> RunSummary:

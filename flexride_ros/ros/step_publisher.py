@@ -7,15 +7,20 @@ Header stamps and ``/clock`` are the step's stamp on the node's ROS clock (the s
 as the recording's ``log_time``).
 :meth:`StepPublisher.publish` runs on the stepping thread and allocates only the bytes it
 publishes.  Why pre-serialized: docs/measurements.md.
+
+:class:`RecordedPublisher` wraps a publisher whose messages are not one per step
+(``beam_marker``, ``comfort``, ``/diagnostics``): with a ``tap`` (the recording records
+that topic) it publishes the serialized bytes and hands the same bytes to the recording.
 """
 from __future__ import annotations
 
 import struct
-from typing import Any, Mapping
+from typing import Any, Callable, Iterable, Mapping
 
 import numpy as np
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
@@ -25,6 +30,27 @@ from . import messages as M
 
 NS_PER_S = 1_000_000_000
 _F64 = struct.Struct("<4sd")
+
+
+class RecordedPublisher:
+    """``pub`` (an rclpy publisher) whose messages the recording may hold under ``key``.
+
+    ``tap``: ``send(key, t_ns, data)`` of :class:`~flexride_ros.runtime.message_tap.MessageTap`
+    when ``key`` is recorded, else None. :meth:`publish` takes a message or its CDR bytes."""
+
+    def __init__(self, pub: Any, key: str) -> None:
+        self.pub, self.key = pub, key
+        self.tap: Callable[[str, int, bytes], Any] | None = None
+
+    def publish(self, msg: Any, t_ns: int) -> None:
+        """Publish ``msg``; recorded with ``log_time`` ``t_ns`` (ns, the node's ROS clock)."""
+        tap = self.tap
+        if tap is None:
+            self.pub.publish(msg)
+            return
+        data = msg if isinstance(msg, bytes) else serialize_message(msg)
+        self.pub.publish(data)
+        tap(self.key, t_ns, data)
 
 
 class StepPublisher:
@@ -74,7 +100,8 @@ class StepPublisher:
         self._p_state = node.create_publisher(JointState, "state", q)
         self._p_acc = node.create_publisher(Float64MultiArray, "body_acceleration", q)
         self._p_used = node.create_publisher(JointState, "road/used", q)
-        self._p_marker = node.create_publisher(Marker, "beam_marker", q)
+        #: ``beam_marker`` (recorded as published when its ``tap`` is set)
+        self.marker = RecordedPublisher(node.create_publisher(Marker, "beam_marker", q), "beam_marker")
         self._p_clock = (node.create_publisher(
             Clock, "/clock", QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
             if bool(v["publish_clock"]) else None)
@@ -85,12 +112,13 @@ class StepPublisher:
             self._c_bvel = M.MultiArrayCdr("point", 2)
             self._p_bvel = node.create_publisher(Float64MultiArray, "body_velocity", q)
 
-    def record_topics(self, node: Node, actuated: bool) -> dict[str, tuple[str, Any]]:
-        """``{key: (fully qualified name, offered QoS)}`` of the per-step topics a recording
-        may hold (keys of :data:`~flexride_ros.node_params.RECORD_TOPICS`): published ones
-        with their publisher's resolved name and QoS; the inputs (``road/*``,
-        ``actuator/*``: received, not published here) resolved as the node's subscriptions
-        resolve them, with rosbag2's default QoS (None)."""
+    def record_topics(self, node: Node, actuated: bool,
+                      others: Iterable[RecordedPublisher | None] = ()) -> dict[str, tuple[str, Any]]:
+        """``{key: (fully qualified name, offered QoS)}`` of the topics a recording may hold
+        (keys of :data:`~flexride_ros.node_params.RECORD_TOPICS`): published ones (these and
+        the node's ``others``, e.g. ``/diagnostics``) with their publisher's resolved name and
+        QoS; the inputs (``road/*``, ``actuator/*``: received, not published here) resolved
+        as the node's subscriptions resolve them, with rosbag2's default QoS (None)."""
         from ..recording.rosbag2 import qos_from_rclpy
         out: dict[str, tuple[str, Any]] = {}
         for key in ("road/front", "road/rear"):
@@ -99,6 +127,11 @@ class StepPublisher:
                 "deflection": self._p_defl, "body_acceleration": self._p_acc, "road/used": self._p_used}
         if self._p_clock is not None:
             pubs["/clock"] = self._p_clock
+        if self._p_bvel is not None:
+            pubs["body_velocity"] = self._p_bvel
+        for rp in (self.marker, *others):
+            if rp is not None:
+                pubs[rp.key] = rp.pub
         for key, pub in pubs.items():
             out[key] = (pub.topic_name, qos_from_rclpy(pub.qos_profile))
         if actuated:
@@ -146,4 +179,4 @@ class StepPublisher:
     def publish_marker(self, t_ns: int) -> None:
         """``beam_marker`` of the model state (generalized coordinates first), stamped ``t_ns``."""
         q = self._stepper.state[: self._nq]
-        self._p_marker.publish(self._c_marker.encode(t_ns, self._beam.heights(q, self.exaggeration)))
+        self.marker.publish(self._c_marker.encode(t_ns, self._beam.heights(q, self.exaggeration)), t_ns)
