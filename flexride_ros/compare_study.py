@@ -13,9 +13,10 @@ from typing import Any
 import numpy as np
 
 from flexride_ros.solver.names import NamedColumns
-from flexride_ros.study_support import (EXCITATIONS, PAPER_MODES, SETTLE_S, STYLES, Study, StudyError,
+from flexride_ros.study_support import (DPI, EXCITATIONS, PAPER_MODES, SETTLE_S, Study, StudyError,
                                         accel_output, flexible_counterpart, model_labels, out_dir_path,
-                                        progress, pyplot, rigid_counterpart, save_figure, simulate,
+                                        paper_method_quietly, progress, pyplot, rigid_counterpart, save_figure,
+                                        simulate,
                                         write_csv)
 
 
@@ -78,7 +79,7 @@ def compare_study(params, excitation: str, out_dir, *, dt: float = 1e-3, duratio
                   omega: float = math.pi / 2, road_class: str = "C", seed: int = 1,
                   bump_height: float = 0.05, bump_length: float = 0.5, paper: bool = False,
                   paper_modes: int = PAPER_MODES, fem_elements: int = 0, plot: bool = True,
-                  name: str | None = None) -> Study:
+                  name: str | None = None, keep_figures: bool = False) -> Study:
     """Time responses, rigid vs flexible (cf. the paper's Fig. 6-7).
 
     Excitations (defaults in brackets):
@@ -98,8 +99,13 @@ def compare_study(params, excitation: str, out_dir, *, dt: float = 1e-3, duratio
     Models: flexible (coupled), rigid; with ``paper=True`` also the paper's per-mode sum
     and Table 3 rigid (labelled as errors); with ``fem_elements > 0`` also the FEM beam and
     the relative L2 differences of bounce, pitch and mid-span deflection to it.
-    Writes ``<name>.png`` and ``<name>.csv`` (``time``, ``road_front``, ``road_rear``,
-    ``<model>_<output>``); default name ``compare_<excitation>``.
+    Writes ``<name>.csv`` (``time``, ``road_front``, ``road_rear``, ``<model>_<output>``) and,
+    with ``plot``, ``<name>.png`` (:func:`figures.time_figure`: the paper's method on panels of
+    its own); default name ``compare_<excitation>``. For ``iso8608`` and runs of at least
+    :data:`PSD_MIN_DURATION_S` (not the impulse) also ``<name>_psd.csv`` and, with ``plot``,
+    ``<name>_psd.png``: Welch PSDs of the body and pitch accelerations with the ISO 2631-1
+    band (:func:`figures.psd_figure`). ``keep_figures`` puts the open Figures in
+    ``Study.figures`` (``"time"``, ``"psd"``).
     """
     from flexride_ros.solver import analysis
     from flexride_ros.solver.comfort import comfort_metrics
@@ -130,6 +136,7 @@ def compare_study(params, excitation: str, out_dir, *, dt: float = 1e-3, duratio
     acc = accel_output(flex)
     outs = ["bounce", "pitch", "deflection_mid", acc, "pitch_acceleration"]
     labels = model_labels(params, int(paper_modes))
+    labels["fem"] = f"FEM beam, {int(fem_elements)} Hermite elements (reference)"
     keys = ["flexible", "rigid"] + (["paper_per_mode", "paper_rigid"] if paper else [])
     if fem_elements:
         keys.append("fem")
@@ -151,7 +158,7 @@ def compare_study(params, excitation: str, out_dir, *, dt: float = 1e-3, duratio
                     ys[key] = _Run(r.output_names, np.asarray(r.y))
                 elif key == "paper_per_mode":
                     acc_y = None
-                    for sub, om in analysis.paper_per_mode_systems(pflex, int(paper_modes)):
+                    for sub, om in paper_method_quietly(analysis.paper_per_mode_systems, pflex, int(paper_modes)):
                         r = analysis.impulse_response((sub, om), T, dt, **kw)
                         acc_y = np.asarray(r.y) if acc_y is None else acc_y + r.y
                     ys[key] = _Run(r.output_names, acc_y)
@@ -178,7 +185,7 @@ def compare_study(params, excitation: str, out_dir, *, dt: float = 1e-3, duratio
                 elif key == "rigid":
                     names, _, y = simulate(rig, u, dt)
                 elif key == "paper_per_mode":
-                    r = analysis.paper_per_mode_response(pflex, u, dt, int(paper_modes))
+                    r = paper_method_quietly(analysis.paper_per_mode_response, pflex, u, dt, int(paper_modes))
                     names, y = r.output_names, np.asarray(r.y)
                 elif key == "paper_rigid":
                     names, _, y = simulate(analysis.paper_rigid_model(params), u, dt)
@@ -245,81 +252,91 @@ def compare_study(params, excitation: str, out_dir, *, dt: float = 1e-3, duratio
             c = col(key, o)
             if c is not None:
                 cols[f"{key}_{o}"] = c
-    paths = []
-    if plot:
-        shown = outs[:3] if excitation == "impulse" else outs[:4]
-        paths.append(_plot_time(t, u, col, keys, labels, shown, excitation, summary, out / f"{name}.png"))
-    paths.append(write_csv(out / f"{name}.csv", cols))
-    return Study(paths, summary)
+    paths, figs = [], {}
 
-
-def _plot_time(t, u, col, keys, labels, outs, excitation, summary, path: Path) -> Path:
-    plt = pyplot()
-    impulse = excitation == "impulse"
-    panels = list(outs) + ([] if u is None else ["road"])
-    nrow = (len(panels) + 1) // 2
-    fig, axes = plt.subplots(nrow, 2, figsize=(11, 3.1 * nrow + 0.8), sharex=True)
-    axes = axes.ravel()
-    scale = {"bounce": (1e3, "mm"), "pitch": (1e3, "mrad"), "deflection_mid": (1e3, "mm"),
-             "accel_cg": (1.0, "m/s²"), "accel_seat_0": (1.0, "m/s²")}
-    if impulse:
-        scale = {"bounce": (1.0, "m per m·s of road impulse = 1/s"),
-                 "pitch": (1.0, "rad per m·s = rad/(m s)"),
-                 "deflection_mid": (1.0, "m per m·s = 1/s"),
-                 "accel_cg": (1.0, "(m/s²) per m·s, regular part"),
-                 "accel_seat_0": (1.0, "(m/s²) per m·s, regular part")}
-    titles = {"bounce": "CG bounce", "pitch": "pitch (positive nose-down, REP 103)",
-              "deflection_mid": "mid-span bending deflection v(L/2)",
-              "accel_cg": "CG vertical acceleration (incl. bending)",
-              "accel_seat_0": "seat 0 vertical acceleration (incl. bending)"}
-    for ax, o in zip(axes, panels):
-        if o == "road":
-            ax.plot(t, u[:, 0] * 1e3, color="0.3", lw=1.0, label="front")
-            ax.plot(t, u[:, 1] * 1e3, color="0.6", lw=1.0, ls="--", label="rear (delayed by L/V)")
-            ax.set_title("road input", fontsize=10)
-            ax.set_ylabel("road elevation (mm)")
-            ax.legend(fontsize=7)
+    def emit(key: str, fig, path: Path) -> None:
+        if keep_figures:
+            fig.savefig(path, dpi=DPI)
+            figs[key] = fig
+            paths.append(path)
         else:
-            k, unit = scale.get(o, (1.0, ""))
-            for key in keys:
-                c = col(key, o)
-                if c is None or (key in ("rigid", "paper_rigid") and o == "deflection_mid"):
-                    continue
-                ax.plot(t, c * k, label=labels[key], **STYLES[key])
-            ax.set_title(titles.get(o, o), fontsize=10)
-            ax.set_ylabel(f"{o} ({unit})" if not impulse else unit, fontsize=8 if impulse else 10)
-            if impulse and o in ("bounce", "pitch"):
-                # A road Dirac through a damper makes q' jump at t = 0+ and excites every bending
-                # mode (the jump grows with the modes kept); scale the axis on the settled response.
-                late = t >= SETTLE_S
-                lim = 0.0
-                for key in keys:
-                    c = col(key, o)
-                    if c is not None:
-                        lim = max(lim, float(np.max(np.abs(c[late]))))
-                        if key in ("rigid", "paper_rigid", "flexible"):
-                            lim = max(lim, float(np.max(np.abs(c[1:]))))
-                if lim > 0:
-                    ax.set_ylim(-1.3 * lim, 1.3 * lim)
-                    off = ", ".join(f"{key} {col(key, o)[0]:.3g}" for key in keys
-                                    if col(key, o) is not None and abs(col(key, o)[0]) > 1.3 * lim)
-                    if off:
-                        ax.text(0.98, 0.03, f"off scale at t = 0+: {off}", transform=ax.transAxes,
-                                ha="right", fontsize=7, color="0.3")
-        ax.grid(alpha=0.3)
-    for ax in axes[len(panels):]:
-        ax.set_visible(False)
-    for ax in axes[max(len(panels) - 2, 0):len(panels)]:
-        ax.set_xlabel("time (s)")
-        ax.tick_params(labelbottom=True)
-    axes[0].legend(fontsize=7, loc="best")
+            paths.append(save_figure(fig, path))
+
+    psd_wanted = excitation == "iso8608" or T >= PSD_MIN_DURATION_S
+    psd_cols = _psd_columns(t, col, keys, acc, summary, excitation) if psd_wanted and excitation != "impulse" else None
+    if plot:
+        from flexride_ros.figures import time_figure
+
+        shown = outs[:3] if excitation == "impulse" else outs[:4]
+        runs = {key: {o: col(key, o) for o in shown if col(key, o) is not None} for key in keys}
+        title = _time_title(excitation, summary)
+        window = None
+        if psd_cols is not None and T > TIME_WINDOW_S:
+            window = TIME_WINDOW_S
+            title += (f"\nfirst {TIME_WINDOW_S:g} s of the {T:g} s run shown (all of it in the CSV"
+                      + (" and the PSD figure)" if psd_cols is not None else ")"))
+        emit("time", time_figure(t, u, runs, labels, shown, title=title, impulse=excitation == "impulse",
+                                 settle_s=SETTLE_S, window_s=window), out / f"{name}.png")
+        if psd_cols is not None:
+            emit("psd", _psd_plot(psd_cols, keys, labels, acc, summary, excitation), out / f"{name}_psd.png")
+    paths.append(write_csv(out / f"{name}.csv", cols))
+    if psd_cols is not None:
+        paths.append(write_csv(out / f"{name}_psd.csv", psd_cols))
+    return Study(paths, summary, figs)
+
+
+#: runs at least this long (s) also get the PSD figure (a time plot of them is a solid band)
+PSD_MIN_DURATION_S = 60.0
+#: with a PSD figure, the time figure shows at most this many seconds from the start (the CSV
+#: and the PSD hold the whole run)
+TIME_WINDOW_S = 10.0
+
+
+def _psd_columns(t, col, keys, acc, summary, excitation) -> dict[str, np.ndarray]:
+    """Welch PSDs (:func:`figures.welch_psd`) of the body and pitch accelerations of each model
+    after ``comfort_discard_s`` (the comfort metrics' start-up cut): ``frequency_hz`` and
+    ``<model>_<output>_psd`` ((m/s²)²/Hz, (rad/s²)²/Hz)."""
+    from flexride_ros.figures import welch_psd
+
+    dt = float(t[1] - t[0])
+    discard = summary.get("comfort_discard_s", min(1.0, 0.2 * float(t[-1])))
+    summary.setdefault("comfort_discard_s", discard)
+    sel = t >= t[0] + discard - 1e-12
+    cols: dict[str, np.ndarray] = {}
+    for key in keys:
+        for o in (acc, "pitch_acceleration"):
+            c = col(key, o)
+            if c is None:
+                continue
+            f, p, nper = welch_psd(c[sel], 1.0 / dt)
+            cols.setdefault("frequency_hz", f)
+            cols[f"{key}_{o}_psd"] = p
+            summary["psd_segment_samples"] = nper
+    summary["psd_discard_s"] = discard
+    return cols
+
+
+def _psd_plot(cols, keys, labels, acc, summary, excitation):
+    from flexride_ros.figures import psd_figure
+
+    psds = {key: {o: cols[f"{key}_{o}_psd"] for o in (acc, "pitch_acceleration") if f"{key}_{o}_psd" in cols}
+            for key in keys if key != "fem"}
+    a_w = {key: {o: summary[f"{key}_{o}_{w}_a_w"] for o, w in ((acc, "Wk"), ("pitch_acceleration", "We"))
+                 if f"{key}_{o}_{w}_a_w" in summary} for key in psds}
+    df = float(cols["frequency_hz"][1])
+    title = (f"Acceleration spectra, {_time_title(excitation, summary).split(': ', 1)[1]}\n"
+             f"Welch, Hann, {summary['psd_segment_samples']} samples per segment (Δf = {df:.3g} Hz), 50 % overlap, "
+             f"first {summary['psd_discard_s']:g} s left out")
+    return psd_figure(cols["frequency_hz"], psds, labels,
+                      [(acc, "Wk", "m/s²"), ("pitch_acceleration", "We", "rad/s²")], title=title, a_w=a_w)
+
+
+def _time_title(excitation: str, summary) -> str:
     what = {"impulse": f"unit road impulse at the {summary.get('input')} wheel(s) (cf. paper Fig. 6)",
-            "sine": (f"road sine {summary.get('amplitude_m', 0) * 1e3:g} mm at {summary.get('omega_rad_s', 0):.3g} rad/s, "
-                     f"rear delayed by {summary.get('rear_delay_s', 0):.3g} s (cf. paper Fig. 7)"),
-            "bump": (f"half-sine bump {summary.get('bump_height_m', 0) * 1e3:g} mm x {summary.get('bump_length_m', 0):g} m "
-                     f"at {summary.get('speed_mps')} m/s"),
+            "sine": (f"road sine {summary.get('amplitude_m', 0) * 1e3:g} mm at {summary.get('omega_rad_s', 0):.3g} "
+                     f"rad/s, rear delayed by {summary.get('rear_delay_s', 0):.3g} s (cf. paper Fig. 7)"),
+            "bump": (f"half-sine bump {summary.get('bump_height_m', 0) * 1e3:g} mm x "
+                     f"{summary.get('bump_length_m', 0):g} m at {summary.get('speed_mps')} m/s"),
             "iso8608": (f"ISO 8608 class {summary.get('road_class')} road (seed {summary.get('seed')}) "
                         f"at {summary.get('speed_mps')} m/s")}[excitation]
-    fig.suptitle(f"Time response, rigid vs flexible: {what}", fontsize=10)
-    fig.tight_layout()
-    return save_figure(fig, path)
+    return f"Time response, rigid vs flexible: {what}"

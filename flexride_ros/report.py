@@ -250,10 +250,12 @@ def build_report(params, out_dir, *, preset: str | None = "paper", quick: bool =
     add(_img(frf.paths[0], out, "FRF") + "\n")
     add(f"Computed directly from H(jω) = (K − ω²M + jωC)⁻¹(K_in + jωC_in) (the matrices are constant, so a "
         "transfer function exists, contrary to the paper), for a unit road displacement under the front wheel. "
+        "Magnitude over phase (degrees), frequency in Hz; the purple carets mark the natural frequencies. "
         f"Bounce peak: flexible {F['flexible_bounce_peak']:.3f} m/m at {F['flexible_bounce_peak_omega_rad_s']:.2f} "
-        f"rad/s, rigid {F['rigid_bounce_peak']:.3f} m/m at {F['rigid_bounce_peak_omega_rad_s']:.2f} rad/s. Below "
+        f"rad/s ({F['flexible_bounce_peak_hz']:.3f} Hz), rigid {F['rigid_bounce_peak']:.3f} m/m at "
+        f"{F['rigid_bounce_peak_omega_rad_s']:.2f} rad/s ({F['rigid_bounce_peak_hz']:.3f} Hz). Below "
         "about 50 rad/s rigid and flexible agree; the flexible model adds the bending resonances (near "
-        f"{w_an[2]:.0f} and {w_an[3]:.0f} rad/s), an anti-resonance, and much more body acceleration above them. "
+        f"{w_an[2]:.0f} and {w_an[3]:.0f} rad/s, {w_an[2] / (2 * np.pi):.1f} and {w_an[3] / (2 * np.pi):.1f} Hz), an anti-resonance, and much more body acceleration above them. "
         f"The per-mode sum starts at {F['paper_per_mode_bounce_gain_at_omega_min']:.2f} m/m at low frequency "
         f"instead of the coupled model's {F['flexible_bounce_gain_at_omega_min']:.2f} (a front wheel input alone lifts "
         "the CG by half as much).\n")
@@ -272,6 +274,13 @@ def build_report(params, out_dir, *, preset: str | None = "paper", quick: bool =
 
     add(f"## ISO 8608 class {I['road_class']} road at {I['speed_mps']:g} m/s and ISO 2631-1 comfort\n")
     add(_img(iso.paths[0], out, "ISO 8608 road response") + "\n")
+    psd_png = [p for p in iso.paths if p.name.endswith("_psd.png")]
+    if psd_png:
+        add(_img(psd_png[0], out, "acceleration PSDs with the ISO 2631-1 band") + "\n")
+        add(f"Welch PSDs of the body and pitch accelerations ({I['psd_segment_samples']} samples per segment, first "
+            f"{I['psd_discard_s']:g} s left out), with the ISO 2631-1 evaluation band 0.5-80 Hz shaded and Wk's "
+            "most sensitive 4-8 Hz region darker; the thin dashed curves are the weighted PSDs |W|² S, whose "
+            "integral is a_w². They show at which frequencies each model's a_w arises.\n")
     add(_md_table(["model", f"a_w Wk of {acc} (m/s²)", "VDV (m/s^1.75)", "MTVV (m/s²)", "crest factor",
                    "a_w We of pitch acc. (rad/s²)"],
                   [[k, f"{I[f'{k}_{acc}_Wk_a_w']:.4f}", f"{I[f'{k}_{acc}_Wk_vdv']:.4f}",

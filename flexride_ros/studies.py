@@ -31,9 +31,10 @@ from typing import Any, Sequence
 import numpy as np
 
 from flexride_ros.compare_study import compare_study, fem_check  # noqa: F401 (re-exported)
-from flexride_ros.study_support import (EXCITATIONS, PAPER_MODES, SETTLE_S, STYLES, Study,  # noqa: F401 (report.py)
+from flexride_ros.study_support import (DPI, EXCITATIONS, PAPER_MODES, SETTLE_S, Study,  # noqa: F401 (report.py)
                                         StudyError, accel_output, flexible_counterpart, model_labels,
-                                        out_dir_path, pyplot, rigid_counterpart, save_figure, write_csv)
+                                        out_dir_path, paper_method_quietly, pyplot, rigid_counterpart,
+                                        save_figure, write_csv)
 
 __all__ = [
     "Study",
@@ -268,96 +269,163 @@ _FRF_LABELS = {
     "accel_cg": ("CG vertical acceleration / road", "(m/s²)/m"),
     "accel_seat_0": ("seat 0 vertical acceleration / road", "(m/s²)/m"),
 }
+#: points per period of the wheelbase comb of a two-wheel FRF (|H| oscillates with period
+#: 2 pi / tau in omega) on the grid up to where the figure can show the comb
+COMB_POINTS_PER_PERIOD = 12
+#: the figure draws a two-wheel |H| itself where one comb period spans at least this many
+#: pixels of a panel (about 600 px over the frequency range), above it the bounds over the delay
+COMB_MIN_PIXELS = 6.0
+PANEL_WIDTH_PX = 600.0
+_FRF_CHUNK = 4096              # frequencies per batched solve (bounds the (n_w, n, n) work arrays)
+
+
+def _frf_chunked(evaluate, omega: np.ndarray) -> dict[str, np.ndarray]:
+    """``evaluate(w) -> FrfResult`` over ``omega`` in chunks; ``{output: complex H}``."""
+    parts = [evaluate(omega[i:i + _FRF_CHUNK]) for i in range(0, omega.size, _FRF_CHUNK)]
+    return {o: np.concatenate([p[o] for p in parts]) for o in parts[0].output_names}
+
+
+def comb_visible_limit(wmin: float, wmax: float, delay_s: float) -> float:
+    """Highest angular frequency (rad/s) up to which one period ``2 pi / tau`` of the wheelbase
+    comb spans :data:`COMB_MIN_PIXELS` on a log axis ``wmin..wmax`` :data:`PANEL_WIDTH_PX` wide."""
+    decades = math.log10(wmax / wmin)
+    return 2 * np.pi / delay_s * PANEL_WIDTH_PX / (COMB_MIN_PIXELS * math.log(10) * decades)
+
+
+def frf_grid(wmin: float, wmax: float, points: int, *, systems: Sequence = (), delay_s: float = 0.0
+             ) -> tuple[np.ndarray, float | None]:
+    """The FRF grid (rad/s): ``points`` log-spaced frequencies, refined around every damped
+    resonance of ``systems`` and, for a two-wheel input with a delay ``tau = delay_s``, a
+    linear grid with :data:`COMB_POINTS_PER_PERIOD` points per comb period ``2 pi / tau``
+    from ``wmin`` to 1.5 x :func:`comb_visible_limit`. Returns ``(omega, comb_limit)``: the
+    comb is drawn up to ``comb_limit`` rad/s (None: no comb, or up to ``wmax``)."""
+    omega = [np.geomspace(wmin, wmax, int(points)), _pole_grid(list(systems), wmin, wmax)]
+    limit = None
+    if delay_s > 0:
+        step = 2 * np.pi / delay_s / COMB_POINTS_PER_PERIOD
+        vis = comb_visible_limit(wmin, wmax, delay_s)
+        omega.append(np.arange(wmin, min(wmax, 1.5 * vis), step))
+        limit = None if vis >= wmax else float(vis)
+    return np.unique(np.concatenate(omega)), limit
+
 
 def frf_study(params, out_dir, *, omega_min: float = 1.0, omega_max: float | None = None,
-              points: int = 1500, input: str = "front", speed: float | None = None,
-              paper: bool = False, paper_modes: int = PAPER_MODES, plot: bool = True,
-              name: str = "frf") -> Study:
+              points: int = 1500, frequencies_hz: Sequence[float] | None = None, input: str = "front",
+              speed: float | None = None, paper: bool = False, paper_modes: int = PAPER_MODES, plot: bool = True,
+              name: str = "frf", axis: str = "hz", keep_figures: bool = False) -> Study:
     """FRFs of bounce, pitch, mid-span deflection and body acceleration, rigid vs flexible.
 
     Computed directly from ``H(jw) = (K - w^2 M + j w C)^-1 (K_in + j w C_in)``
-    (:func:`analysis.frf`, model.md §8.4) on a log grid from ``omega_min`` to ``omega_max``
-    rad/s (default 2x the highest natural frequency of the flexible model), refined around
-    every damped resonance. ``input``: ``front`` (default: a unit road displacement under the
-    front wheel only), ``rear``, or ``both`` (rear = front delayed by wheelbase / ``speed``;
-    in phase without ``speed``). ``paper=True`` overlays the paper's per-mode sum and its
-    Table 3 rigid inertia, labelled as errors. The body acceleration is the first seat
-    (``output.seats``) if any, else the CG.
+    (:func:`analysis.frf`, model.md §8.4). Frequencies: exactly ``frequencies_hz`` (Hz, in the
+    order given, nothing added) when given; else :func:`frf_grid` from ``omega_min`` to
+    ``omega_max`` rad/s (default 2x the highest natural frequency of the flexible model).
+    ``input``: ``front`` (default: a unit road displacement under the front wheel only),
+    ``rear``, or ``both`` (rear = front delayed by wheelbase / ``speed``; in phase without
+    ``speed``). ``paper=True`` overlays the paper's per-mode sum and its Table 3 rigid inertia,
+    labelled as errors. The body acceleration is the first seat (``output.seats``) if any, else
+    the CG. ``params.model.flexible_modes`` / ``basis`` set the flexible model.
 
-    Writes ``<name>.png`` (log-log magnitude, 2x2 panels; like the paper's Fig. 8, whose
-    panel (a) is the bounce) and ``<name>.csv`` (``omega_rad_s``, ``f_hz`` and for each model
-    and output ``<model>_<output>_mag`` and ``_phase_rad``).
+    Writes ``<name>.csv``: ``frequency_hz``, ``omega_rad_s`` and for each model and output
+    ``<model>_<output>_mag`` (output unit per m of road) and ``_phase_rad`` (``np.angle``); for
+    ``both`` with a delay also ``<model>_<output>_min_mag`` / ``_max_mag``, the bounds
+    ``||H_f| - |H_r||`` and ``|H_f| + |H_r|`` between which ``|H|`` oscillates with the delay.
+    With ``plot``, ``<name>.png`` (:func:`figures.frf_figure`: magnitude over phase, Hz axis, or
+    rad/s with ``axis="rad_s"``; a two-wheel |H| is drawn itself where the figure can show its
+    comb, above that as its bounds). ``keep_figures`` puts the open Figure in ``Study.figures["frf"]``.
     """
     from flexride_ros.solver import analysis
     from flexride_ros.solver.model import build_model
 
     if input not in ("front", "rear", "both"):
         raise StudyError(f"--input must be front, rear or both, got {input!r}")
+    if axis not in ("hz", "rad_s"):
+        raise StudyError(f"axis must be hz or rad_s, got {axis!r}")
     flex = build_model(flexible_counterpart(params))
     rig = build_model(rigid_counterpart(params))
-    w_nat = analysis.natural_frequencies(flex)
-    wmax = float(omega_max) if omega_max is not None else max(2.0 * float(w_nat[-1]), 100.0)
-    wmin = float(omega_min)
-    if not (0 < wmin < wmax):
-        raise StudyError(f"need 0 < omega_min < omega_max, got {wmin:g}, {wmax:g} rad/s")
-    if int(points) < 10:
-        raise StudyError(f"points must be >= 10, got {points}")
-    omega = np.unique(np.concatenate([np.geomspace(wmin, wmax, int(points)),
-                                      _pole_grid([flex.system, rig.system], wmin, wmax)]))
-    kw = dict(input=input, wheelbase_m=flex.wheelbase, speed_mps=speed)
+    w_nat = np.asarray(analysis.natural_frequencies(flex), dtype=float)
+    tau = flex.wheelbase / speed if (input == "both" and speed) else 0.0
+    comb_limit = None
+    if frequencies_hz is not None:
+        f_given = np.asarray(frequencies_hz, dtype=float).ravel()
+        if f_given.size == 0 or not np.all(np.isfinite(f_given) & (f_given > 0)):
+            raise StudyError("--frequencies-hz: every frequency must be a finite number > 0 Hz")
+        omega = 2 * np.pi * f_given
+    else:
+        wmax = float(omega_max) if omega_max is not None else max(2.0 * float(w_nat[-1]), 100.0)
+        wmin = float(omega_min)
+        if not (0 < wmin < wmax):
+            raise StudyError(f"need 0 < omega_min < omega_max, got {wmin:g}, {wmax:g} rad/s")
+        if int(points) < 2:
+            raise StudyError(f"points must be >= 2, got {points}")
+        omega, comb_limit = frf_grid(wmin, wmax, int(points), systems=[flex.system, rig.system], delay_s=tau)
+        f_given = omega / (2 * np.pi)
     acc = accel_output(flex)
     outs = ["bounce", "pitch", "deflection_mid", acc]
-    results = {"flexible": analysis.frf(flex, omega, **kw), "rigid": analysis.frf(rig, omega, **kw)}
+    evaluators = {"flexible": lambda w, i: analysis.frf(flex, w, input=i),
+                  "rigid": lambda w, i: analysis.frf(rig, w, input=i)}
     if paper:
-        results["paper_per_mode"] = analysis.paper_per_mode_frf(flexible_counterpart(params), omega,
-                                                                int(paper_modes), **kw)
-        prig = analysis.paper_rigid_model(params)
-        results["paper_rigid"] = analysis.frf(prig, omega, **kw)
+        pflex, prig = flexible_counterpart(params), analysis.paper_rigid_model(params)
+        evaluators["paper_per_mode"] = lambda w, i: paper_method_quietly(analysis.paper_per_mode_frf, pflex, w,
+                                                                          int(paper_modes), input=i)
+        evaluators["paper_rigid"] = lambda w, i: analysis.frf(prig, w, input=i)
+    bounds: dict[str, dict[str, tuple[np.ndarray, np.ndarray]]] = {}
+    try:
+        if input == "both":
+            # H = H_front + H_rear exp(-j w tau) (analysis.frf's formula), from the two single-wheel
+            # responses, which also give the bounds of |H| over the delay
+            delay = np.exp(-1j * omega * tau)
+            results = {}
+            for key, ev in evaluators.items():
+                hf = _frf_chunked(lambda w, e=ev: e(w, "front"), omega)
+                hr = _frf_chunked(lambda w, e=ev: e(w, "rear"), omega)
+                results[key] = {o: hf[o] + hr[o] * delay for o in hf}
+                bounds[key] = {o: (np.abs(np.abs(hf[o]) - np.abs(hr[o])), np.abs(hf[o]) + np.abs(hr[o])) for o in hf}
+        else:
+            results = {key: _frf_chunked(lambda w, e=ev: e(w, input), omega) for key, ev in evaluators.items()}
+    except np.linalg.LinAlgError:
+        raise StudyError("a frequency asked for is at an undamped resonance of the model (the dynamic "
+                         "stiffness is singular there): move it or add damping") from None
     labels = model_labels(params, int(paper_modes))
-    cols: dict[str, np.ndarray] = {"omega_rad_s": omega, "f_hz": omega / (2 * np.pi)}
-    summary: dict[str, Any] = {"input": input, "speed_mps": speed,
-                               "natural_frequencies_rad_s": [float(w) for w in w_nat]}
+    cols: dict[str, np.ndarray] = {"frequency_hz": f_given, "omega_rad_s": omega}
+    summary: dict[str, Any] = {"input": input, "speed_mps": speed, "rear_delay_s": tau,
+                               "natural_frequencies_rad_s": [float(w) for w in w_nat],
+                               "natural_frequencies_hz": [float(w / (2 * np.pi)) for w in w_nat],
+                               "points": int(omega.size), "comb_drawn_to_rad_s": comb_limit}
     for key, r in results.items():
         for o in outs:
-            if o not in r.output_names:
-                continue
-            H = r[o]
-            cols[f"{key}_{o}_mag"] = np.abs(H)
-            cols[f"{key}_{o}_phase_rad"] = np.angle(H)
-        # peak of the bounce FRF and its static (lowest-frequency) gain
+            if o in r:
+                cols[f"{key}_{o}_mag"] = np.abs(r[o])
+                cols[f"{key}_{o}_phase_rad"] = np.angle(r[o])
+                if tau and key in bounds:
+                    cols[f"{key}_{o}_min_mag"], cols[f"{key}_{o}_max_mag"] = bounds[key][o]
         hb = np.abs(r["bounce"])
+        k = int(np.argmax(hb))
         summary[f"{key}_bounce_peak"] = float(hb.max())
-        summary[f"{key}_bounce_peak_omega_rad_s"] = float(omega[int(np.argmax(hb))])
-        summary[f"{key}_bounce_gain_at_omega_min"] = float(hb[0])
+        summary[f"{key}_bounce_peak_omega_rad_s"] = float(omega[k])
+        summary[f"{key}_bounce_peak_hz"] = float(f_given[k])
+        summary[f"{key}_bounce_gain_at_omega_min"] = float(hb[int(np.argmin(omega))])
     out = out_dir_path(out_dir)
-    paths = []
+    paths, figs = [], {}
     if plot:
-        plt = pyplot()
-        fig, axes = plt.subplots(2, 2, figsize=(11, 8), sharex=True)
-        where = {"front": "front wheel", "rear": "rear wheel",
-                 "both": ("both wheels in phase" if speed is None else
-                          f"both wheels, rear delayed by L/V = {flex.wheelbase / speed:.3g} s (V = {speed:g} m/s)")}
-        for ax, o in zip(axes.ravel(), outs):
-            for key, r in results.items():
-                mag = np.abs(r[o])
-                if not np.any(mag > 1e-14 * max(1.0, float(np.abs(results['flexible'][o]).max()))):
-                    continue   # e.g. the rigid model has no deflection
-                ax.loglog(omega, mag, label=labels[key], **STYLES[key])
-            for w in w_nat:
-                ax.axvline(w, color="0.75", lw=0.6, ls=":")
-            title, unit = _FRF_LABELS.get(o, (o, ""))
-            ax.set_title(f"|{title}|", fontsize=10)
-            ax.set_ylabel(f"|H| ({unit})")
-            ax.grid(True, which="both", alpha=0.25)
-        for ax in axes[1]:
-            ax.set_xlabel("angular frequency ω (rad/s)")
-        axes[0, 0].legend(fontsize=7, loc="lower left")
-        axes[1, 0].text(0.02, 0.02, "rigid model: no bending deflection", transform=axes[1, 0].transAxes,
-                        fontsize=7, color="C3")
-        fig.suptitle(f"Frequency response to a unit road displacement at the {where[input]}\n"
-                     "direct H(jω); dotted lines: natural frequencies of the flexible model (cf. paper Fig. 8)",
-                     fontsize=10)
-        fig.tight_layout()
-        paths.append(save_figure(fig, out / f"{name}.png"))
+        from flexride_ros.figures import frf_figure
+
+        order = np.argsort(omega, kind="stable")
+        where = {"front": "under the front wheel only", "rear": "under the rear wheel only",
+                 "both": ("under both wheels in phase (no wheelbase delay)" if not tau else
+                          f"under both wheels, the rear delayed by L/V = {tau:.3g} s (V = {speed:g} m/s)")}
+        title = (f"Frequency response to a unit road displacement {where[input]}\n"
+                 "H(jω) = (K − ω²M + jωC)⁻¹(K_in + jωC_in) evaluated directly (cf. paper Fig. 8)")
+        sel = lambda d: {o: d[o][order] for o in outs if o in d}  # noqa: E731
+        fig = frf_figure(f_given[order], {k: sel(h) for k, h in results.items()}, outs, labels,
+                         w_nat / (2 * np.pi), title=title, output_titles=_FRF_LABELS, axis=axis,
+                         bounds=({k: {o: (b[o][0][order], b[o][1][order]) for o in outs if o in b}
+                                  for k, b in bounds.items()} if tau and frequencies_hz is None else None),
+                         comb_to_hz=None if comb_limit is None else comb_limit / (2 * np.pi))
+        if keep_figures:
+            fig.savefig(out / f"{name}.png", dpi=DPI)
+            figs["frf"] = fig
+            paths.append(out / f"{name}.png")
+        else:
+            paths.append(save_figure(fig, out / f"{name}.png"))
     paths.append(write_csv(out / f"{name}.csv", cols))
-    return Study(paths, summary)
+    return Study(paths, summary, figs)

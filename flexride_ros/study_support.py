@@ -26,6 +26,9 @@ class Study:
 
     paths: list[Path] = field(default_factory=list)
     summary: dict[str, Any] = field(default_factory=dict)
+    #: open Matplotlib figures by name, only when a study was asked to keep them (tests read
+    #: the plotted data back); close them with ``pyplot().close(fig)``
+    figures: dict[str, Any] = field(default_factory=dict)
 
 
 
@@ -78,6 +81,17 @@ def flexible_counterpart(params, flexible_modes: int | None = None):
     return dataclasses.replace(params, model=mo)
 
 
+def paper_method_quietly(func, *args, **kwargs):
+    """Call ``func`` (building the paper's per-mode systems) without build_model's accuracy
+    warning: those systems are the paper's 4 analytical modes on purpose (they reproduce its
+    errors), so a truncation warning about them would only confuse the user."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=r"model\.basis = ", category=RuntimeWarning)
+        return func(*args, **kwargs)
+
+
 def accel_output(model) -> str:
     """The body acceleration studied: the first seat if any, else the CG."""
     return "accel_seat_0" if len(model.seats) else "accel_cg"
@@ -100,15 +114,6 @@ def simulate(params_or_model, u: np.ndarray, dt: float):
     model = params_or_model if isinstance(params_or_model, RideModel) else build_model(params_or_model)
     res = simulate_batch(discretize(model, dt), u)
     return tuple(res.names), tuple(res.units), np.asarray(res.outputs)
-
-
-STYLES = {
-    "flexible": dict(color="C0", lw=1.8, ls="-"),
-    "rigid": dict(color="C3", lw=1.6, ls="-"),
-    "paper_per_mode": dict(color="C2", lw=1.2, ls="--"),
-    "paper_rigid": dict(color="C1", lw=1.2, ls=":"),
-    "fem": dict(color="k", lw=0.9, ls="--"),
-}
 
 
 def model_labels(params, paper_modes: int) -> dict[str, str]:
