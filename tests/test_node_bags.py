@@ -176,6 +176,34 @@ def test_message_topics_are_recorded_as_published(make_run):
     assert all(t in steps and m.layout.dim[0].label == "a_w,mtvv,vdv" for t, _, m in comfort)
 
 
+def test_node_bag_passes_doctor_and_mcap_ros2_decodes_the_same(make_run):
+    """pymcap-cli doctor: no error, and its one warning is the second `rosbag2` record
+    (rosbag2 writes it at open and close too); mcap_ros2 decodes every message, the message
+    topics to the same values as rosbags."""
+    import json
+    import shutil
+
+    from flexride_ros.recording import read_messages
+    bag = make_run["bag"]
+    mcap = bag / f"{bag.name}_0.mcap"
+    exe = shutil.which("pymcap-cli", path=str(Path(sys.executable).parent)) or shutil.which("pymcap-cli")
+    if exe is not None:
+        r = subprocess.run([exe, "doctor", "--format", "jsonl", str(mcap)], capture_output=True, text=True, timeout=120)
+        found = [json.loads(x) for x in r.stdout.splitlines() if x.startswith("{")]
+        summary = next(f for f in found if f.get("type") == "summary")
+        assert summary["errors"] == 0 and summary["complete"], found
+        assert [f["code"] for f in found if f.get("severity") == "warning"] == ["METADATA_NAME_DUPLICATE"], found
+    ours = {}
+    for topic, t, m in read_messages(mcap):
+        ours.setdefault(topic, []).append((t, m))
+    theirs = _read_bag(bag)
+    assert {k: len(v) for k, v in ours.items()} == {k: len(v) for k, v in theirs.items()}
+    for (t, a), (t2, b) in zip(ours["/beam_marker"], theirs["/beam_marker"]):
+        assert t == t2 and [p.z for p in a.points] == [p.z for p in b.points] and a.header.frame_id == b.header.frame_id
+    for (t, a), (t2, b) in zip(ours["/diagnostics"], theirs["/diagnostics"]):
+        assert t == t2 and [(v.key, v.value) for v in a.status[0].values] == [(v.key, v.value) for v in b.status[0].values]
+
+
 def test_namespaced_remapped_node_records_the_names_it_publishes(tmp_path):
     """__ns:=/car, bounce:=/car/body/bounce and actuators: the bag's names equal the live
     graph's (the message topics and body_velocity included), the inputs as the node's
