@@ -47,7 +47,7 @@ def test_lsim_of_export_equals_simulate_batch(mapping, tmp_path):
         u[:, 2:] = 300.0 * rng.normal(size=(len(t), 2))
         u[0, 2:] = 0.0
     ss = load_state_space(export_state_space(model, tmp_path / "m.npz"))
-    res = simulate_batch(discretize(model.system, model.outputs, dt), u)
+    res = simulate_batch(discretize(model.system, model.outputs, dt, acceleration_output="instant"), u)
     y = lsim_exported(ss, t, u)
     scale = np.maximum(np.abs(res.outputs).max(axis=0), 1e-300)
     err = np.max(np.abs(y - res.outputs) / scale)

@@ -17,7 +17,7 @@ import scipy.signal
 
 control = pytest.importorskip("control")
 
-from flexride_ros.solver import build_model, load_preset, simulate_batch, state_space  # noqa: E402
+from flexride_ros.solver import build_model, discretize, load_preset, simulate_batch, state_space  # noqa: E402
 from flexride_ros.solver.params import ModelOptions  # noqa: E402
 
 W1, W2 = 2 * np.pi * 1.1, 2 * np.pi * 3.7     # rad/s, road harmonics
@@ -61,7 +61,7 @@ def _batch_with_exact_velocity(model, dt, t, u, du):
     ``E u'`` term uses the left slope (u_k - u_{k-1}) / dt, an O(dt) convention. Replacing it
     by the exact derivative makes both sides describe the same smooth road.
     """
-    res = simulate_batch(model.discretize(dt), u)
+    res = simulate_batch(discretize(model, dt, acceleration_output="instant"), u)   # sample values, as lsim
     left = np.vstack([np.zeros((1, u.shape[1])), np.diff(u, axis=0) / dt])
     return res, res.outputs + (du - left) @ state_space(model).E.T
 

@@ -35,8 +35,9 @@ TWO_MODES = {"model.flexible_modes": 2, "model.basis": "analytical"}
 @pytest.mark.parametrize("params", [params_from_mapping(TWO_MODES), params_from_mapping({**WHEELS, **TWO_MODES})],
                          ids=["paper2", "wheels2"])
 @pytest.mark.parametrize("chunk", [1, 7, 250, 1000, 1333, 4096, 10_000])
-def test_chunked_equals_one_shot(params, chunk):
-    dm = discretize(build_model(params), 1e-3)
+@pytest.mark.parametrize("mode", ["mean", "instant"])
+def test_chunked_equals_one_shot(params, chunk, mode):
+    dm = discretize(build_model(params), 1e-3, acceleration_output=mode)
     u = _road(4000)
     whole = simulate_batch(dm, u)
     parts = list(iter_simulate(dm, u, chunk))
@@ -52,11 +53,14 @@ def test_chunked_equals_one_shot(params, chunk):
     # every chunk restart converts the state (physical -> modal coordinates) once more, rounding at
     # ~cond(V) eps: with one-sample chunks (4000 restarts) that adds up to ~3e-11 of the state;
     # realistic chunks (a few restarts) stay below 1e-12
-    tol = 1e-10 if chunk == 1 else 1e-12
+    tol = np.full(len(worst), 1e-10 if chunk == 1 else 1e-12)
+    # a step-mean acceleration differences two velocities and divides by dt: the restart's rounding of
+    # the velocities (~1e-14 of their scale) grows by v / (a dt), ~300 for the wheeled body here
+    tol[list(dm.mean_rows)] *= 5
     assert np.all(worst <= tol), dict(zip(whole.names, worst))
     np.testing.assert_allclose(np.concatenate([p.time for p in parts]), whole.time, rtol=0, atol=1e-12)
     np.testing.assert_allclose(parts[-1].final_state, whole.final_state, rtol=0,
-                               atol=tol * np.abs(whole.final_state).max())
+                               atol=tol.min() * np.abs(whole.final_state).max())
 
 
 @pytest.mark.parametrize("params", [load_preset("paper"), params_from_mapping(WHEELS)], ids=["paper", "wheels"])
@@ -141,7 +145,9 @@ def test_simulate_outputs_and_formats_agree(tmp_path):
     dm = discretize(model, 1 / 800.0)
     src = make_road_source("iso8608", road_class="C", speed=20.0, seed=4, length=400.0, wheelbase=model.wheelbase)
     u = np.column_stack(src.sample(np.arange(n) / 800.0))
-    ref = simulate_batch(dm, u)
+    # the road sampled at the CLI's times k dt (the step-mean accelerations see the road's last-digit
+    # differences between k / rate and k dt through the damper feed-through, ~1e-11 of their peak)
+    ref = simulate_batch(dm, np.column_stack(src.sample(np.arange(n) * dm.dt)))
     for name in ("bounce", "accel_cg", "susp_defl_front"):
         np.testing.assert_allclose(pa_cols[name], ref[name], rtol=0, atol=1e-12 * np.abs(ref[name]).max())
     # the CLI samples at k dt, the reference at k / rate: the same times to rounding

@@ -435,6 +435,7 @@ def sine_response(model, amplitude_m: float, omega_rad_s: float, duration_s: flo
     duration_s : length (s); must leave ``n_periods`` periods after the last input starts.
         The transient must have decayed by then (check ``fit_residual``).
     dt : sample time (s); ``w dt`` small (say < 0.1) for the FOH road to follow the sine.
+        Accelerations are instantaneous samples here (``acceleration_output="instant"``).
 
     Accuracy: the FOH road's fundamental has gain ``1 - (w dt)^2 / 12``, while the sampled
     ``u_k`` enters the outputs through the feed-through ``Ds`` unfiltered: an error of about
@@ -458,7 +459,7 @@ def sine_response(model, amplitude_m: float, omega_rad_s: float, duration_s: flo
     n_periods = int(n_periods)
     if n_periods < 1:
         raise ValueError("n_periods must be >= 1")
-    dm = discretize(system, outputs, dt)
+    dm = discretize(system, outputs, dt, acceleration_output="instant")   # the sample values the notes describe
     N = int(round(float(duration_s) / dm.dt)) + 1
     t = np.arange(N) * dm.dt
     window = n_periods * 2.0 * math.pi / w

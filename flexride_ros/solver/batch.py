@@ -374,7 +374,14 @@ def simulate_batch(dm: DiscreteModel, u, z0=None, *, t0: float = 0.0,
     Y[0] = dm.Cz[rows] @ zt0 + dm.Ds[rows] @ u[0]      # instantaneous, zero road velocity
     if mean_cols:
         P = np.empty((XT.shape[1] + 1, len(mean_cols)))   # row 0: p at the sample before the chunk
-        P[0] = Pz @ zt0 + Pu @ u[0]
+        # p at t_0 through the same product as the later samples (the large feed-through parts of
+        # Pz z~ and Pu u cancel; the same rounding path keeps their difference consistent)
+        if used == "modal":
+            w0 = md.W @ zt0
+            s0 = np.concatenate([w0[:md.n_real].real, w0[md.n_real:].real, w0[md.n_real:].imag])
+        else:
+            s0 = zt0
+        P[0] = np.concatenate([s0, u[0]]) @ Gp
         inv_dt = 1.0 / dm.dt
     s_last = None
     for k0, k1 in gen:

@@ -62,7 +62,7 @@ __all__ = ["DiscreteModel", "discretize", "continuous_state_space", "ACCELERATIO
 
 #: values of ``acceleration_output`` (module docstring); the first is the default.
 ACCELERATION_OUTPUTS = ("mean", "instant")
-DEFAULT_ACCELERATION_OUTPUT = "instant"   # TEMP: switched to "mean" once the tests pass
+DEFAULT_ACCELERATION_OUTPUT = ACCELERATION_OUTPUTS[0]
 
 
 @dataclass(frozen=True, eq=False)

@@ -122,7 +122,7 @@ class ModelOptions:
     flexible_modes: int = 16           # bending modes kept (docs/convergence.md; the paper kept 2)
     structural_damping: float = 0.0    # modal damping ratio of the bending modes
     basis: str = "augmented"           # "analytical" | "augmented" | "fem" (see SOLVER_KEYS)
-    acceleration_output: str = "instant"  # TEMP "mean" (over the step ending at t_k) | "instant" (see SOLVER_KEYS)
+    acceleration_output: str = "mean"  # "mean" (over the step ending at t_k) | "instant" (see SOLVER_KEYS)
 
 
 @dataclass(frozen=True)
@@ -228,7 +228,7 @@ SOLVER_KEYS: tuple[KeySpec, ...] = (
             "bending basis: analytical bending eigenmodes (n+2 DOF), augmented (adds the chordless parts of "
             "the two rigid-like modes: n+4 DOF, exact first n+2 frequencies) or FEM bending modes",
             choices=("analytical", "augmented", "fem")),
-    KeySpec("model.acceleration_output", "str", "instant", "",
+    KeySpec("model.acceleration_output", "str", "mean", "",
             "acceleration outputs at t_k: mean = exact mean over the step (t_k - dt, t_k] (an anti-alias "
             "against the kHz bending modes; delay dt/2), instant = the sample at t_k (aliases them at 1-4 kHz; "
             "docs/measurements_accel.md)", choices=("mean", "instant")),
