@@ -60,8 +60,12 @@ def listening(port: int) -> list[str]:
 
 async def connect(url: str, subscribe: list[str]):
     """Connect, read serverInfo + advertise, subscribe to ``subscribe`` (topic names).
-    Returns ``(ws, {topic: channel}, {subscription id: topic})``."""
-    ws = await websockets.connect(url, subprotocols=[SUBPROTOCOL], max_size=None)
+    Returns ``(ws, {topic: channel}, {subscription id: topic})``.
+
+    ``close_timeout`` 1 s: a server that is still streaming (the node's, the child's) does not
+    answer the client's close frame, so ``ws.close()`` waits out the timeout (websockets'
+    default 10 s) whatever the test checked; nothing here is about the closing handshake."""
+    ws = await websockets.connect(url, subprotocols=[SUBPROTOCOL], max_size=None, close_timeout=1.0)
     assert ws.subprotocol == SUBPROTOCOL
     info = json.loads(await asyncio.wait_for(ws.recv(), 5))
     assert info["op"] == "serverInfo" and "time" in info["capabilities"]
