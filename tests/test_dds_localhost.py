@@ -65,10 +65,15 @@ def _profile_env(domain: int, discovery: str, **extra: str) -> dict[str, str]:
     return env
 
 
-def _probe(env: dict[str, str]) -> list[tuple[str, int]]:
-    r = subprocess.run([PYTHON, "-c", _PROBE], env=env, capture_output=True, text=True, timeout=60)
-    assert r.returncode == 0, r.stdout + r.stderr
-    return [tuple(s) for s in json.loads(r.stdout.strip().splitlines()[-1])]
+def _probe_start(env: dict[str, str]) -> subprocess.Popen:
+    return subprocess.Popen([PYTHON, "-c", _PROBE], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+
+
+def _probe_result(p: subprocess.Popen) -> list[tuple[str, int]]:
+    out, err = p.communicate(timeout=60)
+    assert p.returncode == 0, out + err
+    return [tuple(s) for s in json.loads(out.strip().splitlines()[-1])]
 
 
 def _off_loopback(socks) -> list[tuple[str, int]]:
@@ -78,37 +83,56 @@ def _off_loopback(socks) -> list[tuple[str, int]]:
 
 
 @pytest.fixture(scope="module")
-def profile_loads():
+def probes():
+    """The sockets of three probe participants, run at the same time (each sleeps 1 s):
+    ``profile_off`` (the profile, discovery OFF), ``default_off`` (no profile, discovery OFF:
+    nothing is sent) and ``profile_localhost`` (the profile, LOCALHOST range)."""
     assert PROFILE.is_file()
-    socks = _probe(_profile_env(domain_id(), "OFF"))
+    default_off = ros_env(domain_id(), {"ROS_AUTOMATIC_DISCOVERY_RANGE": "OFF"})
+    for var in ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE"):
+        default_off.pop(var, None)
+    default_off["SKIP_DEFAULT_XML_FILE"] = "1"
+    envs = {"profile_off": _profile_env(domain_id(), "OFF"), "default_off": default_off,
+            "profile_localhost": _profile_env(domain_id(), "LOCALHOST")}
+    procs = {name: _probe_start(env) for name, env in envs.items()}
+    try:
+        return {name: _probe_result(p) for name, p in procs.items()}
+    finally:
+        for p in procs.values():
+            if p.poll() is None:
+                p.kill()
+                p.communicate(timeout=10)
+
+
+@pytest.fixture(scope="module")
+def profile_loads(probes):
+    socks = probes["profile_off"]
     assert socks and not _off_loopback(socks), socks
     return socks
 
 
-def test_without_the_profile_fast_dds_binds_every_interface():
+def test_without_the_profile_fast_dds_binds_every_interface(probes):
     """The reason for the profile: the default transports bind 0.0.0.0 (discovery OFF, so
     nothing is sent)."""
-    env = ros_env(domain_id(), {"ROS_AUTOMATIC_DISCOVERY_RANGE": "OFF"})
-    for var in ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE"):
-        env.pop(var, None)
-    env["SKIP_DEFAULT_XML_FILE"] = "1"
-    assert ("0.0.0.0" in {ip for ip, _ in _probe(env)})
+    assert ("0.0.0.0" in {ip for ip, _ in probes["default_off"]})
 
 
-def test_localhost_discovery_range_adds_sockets_on_all_interfaces(profile_loads):
+def test_localhost_discovery_range_adds_sockets_on_all_interfaces(probes, profile_loads):
     """Why the README says to leave the range at its default with the profile."""
-    socks = _probe(_profile_env(domain_id(), "LOCALHOST"))
+    socks = probes["profile_localhost"]
     assert _off_loopback(socks), socks
 
 
 def test_node_and_subscriber_communicate_on_loopback_only(profile_loads):
+    """A 5 s run: its first message reaches the subscriber 1-3 s after the node's start-up
+    line (measured with others' suites running, load 7); the subscriber needs 200 (0.2 s)."""
     import psutil
     dom = domain_id()
     env = _profile_env(dom, "SUBNET")
     sub = subprocess.Popen([PYTHON, "-c", _SUBSCRIBER, "40", "200"], env=env, cwd=REPO,
                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     node = subprocess.Popen([PYTHON, "-m", "flexride_ros.ros.sim_node"]
-                            + ros_args({"duration": 8.0, "comfort.rate_hz": 0.0}),
+                            + ros_args({"duration": 5.0, "comfort.rate_hz": 0.0}),
                             env=env, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             text=True)
     socks: set[tuple[str, int]] = set()
