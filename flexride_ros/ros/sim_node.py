@@ -39,7 +39,13 @@ body_velocity          std_msgs/Float64MultiArray           [front, rear] absolu
 =====================  ===================================  ======================================
 
 The MCAP recording then also holds ``actuator/front``, ``actuator/rear``: the forces each step
-used.
+used, and ``body_velocity``.
+
+Recording (``record.path``, ``record.topics``; default every topic above): the per-step
+topics from the ring rows of the output child; ``beam_marker``, ``comfort`` and
+``/diagnostics`` as the CDR bytes published, ``log_time`` = the stamp of the latest step
+(:mod:`flexride_ros.runtime.message_tap`; drops, never a wait: ``record_messages_dropped``
+in /diagnostics). Not recorded: ``/rosout``, ``/parameter_events``.
 
 Input policy (documented contract; ``tests/test_node_faults.py`` checks it):
 
@@ -91,7 +97,8 @@ Time: step ``k`` computes the state at sim time ``t_k = k / rate_hz`` (the run s
 no drift).  Stamps (header stamps, ``/clock``, ``/diagnostics``, the recording's
 ``log_time``) are on the node's ROS clock: the step's deadline in ROS (system) time, or the
 latest ``/clock`` time when the node runs with ``use_sim_time`` (then ``publish_clock`` must
-be false).  The sim time of a recorded step is its message ``sequence`` / ``rate_hz``
+be false; the node logs "use_sim_time: waiting for /clock" and takes its first step two
+periods after the first ``/clock``, so no step is stamped 0).  The sim time of a recorded step is its message ``sequence`` / ``rate_hz``
 (``flexride.recording`` metadata). Every step uses the nominal dt. *Lateness* is the time from a step's deadline to
 the end of its work (inputs sampled, stepped, recorded, published); a step whose lateness
 exceeds one period is an *overrun* (it finished after the next step was due). Overruns are
