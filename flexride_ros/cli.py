@@ -83,7 +83,7 @@ def natural_frequencies(params, count: int, method: str = "analytical", elements
 
 
 def cmd_modes(args: argparse.Namespace) -> int:
-    params = load_params_from_args(args)
+    params = load_params_from_args(args, flexible_modes=args.flexible_modes)
     omega = natural_frequencies(params, args.count, args.method, args.elements)
     freq = omega / (2 * np.pi)
     if args.json:
@@ -337,6 +337,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--method", choices=("analytical", "fem", "system"), default="analytical",
                    help="analytical determinant, FEM beam, or the coupled modal system (default analytical)")
     p.add_argument("--elements", type=int, default=400, help="FEM elements (default 400)")
+    p.add_argument("--flexible-modes", type=int, metavar="N",
+                   help="override model.flexible_modes (the coupled model of --method system; 1-20)")
     p.add_argument("--json", action="store_true", help="print only JSON on stdout")
     p.add_argument("--plot", metavar="DIR", help="also write mode-shape figures to DIR")
     p.set_defaults(func=cmd_modes)

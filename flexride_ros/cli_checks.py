@@ -56,7 +56,8 @@ OMEGA_MAX_RAD_S = 1e9
 _MAX_DOF = 26
 
 OPTION_RULES: dict[str, dict[str, Rule]] = {
-    "modes": {"count": Rule(1, 40, integer=True), "elements": Rule(2, 5000, integer=True)},
+    "modes": {"count": Rule(1, 40, integer=True), "elements": Rule(2, 5000, integer=True),
+              "flexible_modes": Rule(1, 20, integer=True)},
     "simulate": {"rate": Rule(maximum=1e7, unit="Hz", **_POS), "duration": Rule(unit="s", **_POS),
                  "flexible_modes": Rule(1, 20, integer=True)},
     "ss": {"flexible_modes": Rule(1, 20, integer=True)},
@@ -68,12 +69,14 @@ OPTION_RULES: dict[str, dict[str, Rule]] = {
     "comfort": {"discard": Rule(0.0, unit="s")},
     "frf": {"points": Rule(2, 10**9, integer=True), "speed": Rule(maximum=1e3, unit="m/s", **_POS),
             "omega_min": Rule(maximum=OMEGA_MAX_RAD_S, unit="rad/s", **_POS),
-            "omega_max": Rule(maximum=OMEGA_MAX_RAD_S, unit="rad/s", **_POS)},
+            "omega_max": Rule(maximum=OMEGA_MAX_RAD_S, unit="rad/s", **_POS),
+            "flexible_modes": Rule(1, 20, integer=True)},
     "compare": {"dt": Rule(maximum=1.0, unit="s", **_POS), "duration": Rule(maximum=1e7, unit="s", **_POS),
                 "speed": Rule(maximum=1e3, unit="m/s", **_POS),
                 "amplitude": Rule(-ROAD_MAX_ABS_M, ROAD_MAX_ABS_M, unit="m"),
                 "omega": Rule(maximum=OMEGA_MAX_RAD_S, unit="rad/s", **_POS),
-                "seed": Rule(0, 2**32 - 1, integer=True), "fem_elements": Rule(0, 2000, integer=True)},
+                "seed": Rule(0, 2**32 - 1, integer=True), "fem_elements": Rule(0, 2000, integer=True),
+                "flexible_modes": Rule(1, 20, integer=True)},
     "spectral": {"speed": Rule(maximum=1e3, unit="m/s", **_POS), "n_min": Rule(unit="cycles/m", **_POS),
                  "n_max": Rule(maximum=1e3, unit="cycles/m", **_POS), "flexible_modes": Rule(1, 20, integer=True)},
     "sweep": {"workers": Rule(0, 1024, integer=True), "flush_every": Rule(0.0, 1e6, unit="s")},
@@ -96,7 +99,13 @@ def _option(dest: str) -> str:
 
 def _memory_checks(command: str, args: argparse.Namespace) -> None:
     if command == "frf":
-        check_array(args.points, BYTES_PER_FRF_POINT, f"frf --points {args.points}")
+        from flexride_ros.studies import FRF_POINTS
+
+        if getattr(args, "frequencies_hz", None):
+            n = len(number_list(args.frequencies_hz, "--frequencies-hz"))
+            check_array(n, BYTES_PER_FRF_POINT, f"frf --frequencies-hz ({n} frequencies)")
+        else:
+            check_array(args.points or FRF_POINTS, BYTES_PER_FRF_POINT, f"frf --points {args.points or FRF_POINTS}")
     elif command == "compare":
         duration = args.duration or _DEFAULT_DURATION.get(args.excitation, 30.0)
         check_array(duration / args.dt, BYTES_PER_COMPARE_STEP,
@@ -121,14 +130,39 @@ def validate_options(command: str, args: argparse.Namespace) -> None:
         if rule is not None and value is not None:
             check_number(_option(dest), value, rule.minimum, rule.maximum, integer=rule.integer,
                          exclusive_min=rule.exclusive_min, unit=rule.unit)
-    if command == "frf" and args.omega_max is not None and not args.omega_max > args.omega_min:
-        raise ValidationError(f"--omega-max {args.omega_max:g} must be > --omega-min {args.omega_min:g} rad/s")
+    if command == "frf" and getattr(args, "frequencies_hz", None) is not None:
+        number_list(args.frequencies_hz, "--frequencies-hz", maximum=OMEGA_MAX_RAD_S / (2 * math.pi), unit="Hz")
+        given = [o for o in ("omega_min", "omega_max", "points") if getattr(args, o) is not None]
+        if given:
+            raise ValidationError(f"--frequencies-hz gives the frequencies itself; drop {_option(given[0])}")
+    from flexride_ros.studies import FRF_OMEGA_MIN_RAD_S
+
+    omega_min = getattr(args, "omega_min", None) or FRF_OMEGA_MIN_RAD_S
+    if command == "frf" and args.omega_max is not None and not args.omega_max > omega_min:
+        raise ValidationError(f"--omega-max {args.omega_max:g} must be > --omega-min {omega_min:g} rad/s")
     if command == "road" and args.n_max is not None and not args.n_max > args.n_min:
         raise ValidationError(f"--n-max {args.n_max:g} must be > --n-min {args.n_min:g} cycles/m")
     if command == "compare" and args.omega is not None and not args.omega < math.pi / args.dt:
         raise ValidationError(f"--omega {args.omega:g} rad/s is at or above the Nyquist frequency pi / --dt = "
                               f"{math.pi / args.dt:.6g} rad/s of --dt {args.dt:g} s: lower it or the time step")
     _memory_checks(command, args)
+
+
+def number_list(text: str, option: str, *, maximum: float | None = None, unit: str = "") -> list[float]:
+    """``"a,b,c"`` as floats, each finite and > 0 (and <= ``maximum``), else ValidationError
+    naming ``option`` and the bad item."""
+    items = [x.strip() for x in str(text).split(",")]
+    if not any(items):
+        raise ValidationError(f"{option}: expected a comma-separated list of numbers, got {text!r}")
+    values = []
+    for x in items:
+        try:
+            v = float(x)
+        except ValueError:
+            raise ValidationError(f"{option}: {x!r} is not a number (expected e.g. 1.5,10,38.8)") from None
+        check_number(option, v, 0.0, maximum, exclusive_min=True, unit=unit)
+        values.append(v)
+    return values
 
 
 # ------------------------------------------------------------------------------ paths
@@ -146,6 +180,15 @@ def _paths(command: str, args: argparse.Namespace) -> tuple[dict[str, str], dict
         inputs["--in"] = ns["input"]
     files = {_option(d): ns[d] for d in FILE_OUTPUTS.get(command, ()) if ns.get(d)}
     dirs = {_option(d): ns[d] for d in DIR_OUTPUTS.get(command, ()) if ns.get(d)}
+    if command == "frf" and ns.get("out"):     # --out FILE.csv (not a folder): the CSV, PNG beside it
+        from flexride_ros.studies import frf_out_paths
+
+        csv, png = frf_out_paths(ns["out"])
+        if csv.parent != Path(ns["out"]):
+            dirs.pop("--out")
+            files["--out"] = str(csv)
+            if ns.get("plot"):
+                files["--out (figure)"] = str(png)
     return inputs, files, dirs
 
 

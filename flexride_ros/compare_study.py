@@ -141,7 +141,8 @@ def compare_study(params, excitation: str, out_dir, *, dt: float = 1e-3, duratio
     if fem_elements:
         keys.append("fem")
     ys: dict[str, _Run] = {}
-    summary: dict[str, Any] = {"excitation": excitation, "duration_s": T, "dt_s": dt}
+    summary: dict[str, Any] = {"excitation": excitation, "duration_s": T, "dt_s": dt,
+                               "acceleration_output": getattr(params.model, "acceleration_output", "instant")}
     N = int(round(T / dt)) + 1
     t = np.arange(N) * dt
     u = None
@@ -326,7 +327,8 @@ def _psd_plot(cols, keys, labels, acc, summary, excitation):
     df = float(cols["frequency_hz"][1])
     title = (f"Acceleration spectra, {_time_title(excitation, summary).split(': ', 1)[1]}\n"
              f"Welch, Hann, {summary['psd_segment_samples']} samples per segment (Δf = {df:.3g} Hz), 50 % overlap, "
-             f"first {summary['psd_discard_s']:g} s left out")
+             f"first {summary['psd_discard_s']:g} s left out\naccelerations as output at dt = {summary['dt_s']:g} s "
+             f"(model.acceleration_output: {summary['acceleration_output']})")
     return psd_figure(cols["frequency_hz"], psds, labels,
                       [(acc, "Wk", "m/s²"), ("pitch_acceleration", "We", "rad/s²")], title=title, a_w=a_w)
 

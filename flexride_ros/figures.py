@@ -174,10 +174,6 @@ def frf_figure(freq_hz: np.ndarray, curves: Mapping[str, Mapping[str, np.ndarray
         if above.any():
             axm.axvline(xc, color="0.35", lw=0.9, ls=(0, (2, 2)), zorder=5)
             axp.axvspan(xc, x[-1], color="0.5", alpha=0.08, lw=0)
-            axm.annotate(f"above {xc:.3g} {unit}: |H_f| + |H_r| →", (xc, 0.02), xycoords=axm.get_xaxis_transform(),
-                         xytext=(4, 0), textcoords="offset points", fontsize=7, color="0.3", va="bottom")
-            axp.text(0.99, 0.5, "phase set by the wheelbase delay\n(comb finer than the plot)",
-                     transform=axp.transAxes, ha="right", va="center", fontsize=7, color="0.3")
         name, yunit = output_titles.get(o, (o, ""))
         axm.set_xscale("log")
         axm.set_yscale("log")
@@ -208,8 +204,12 @@ def frf_figure(freq_hz: np.ndarray, curves: Mapping[str, Mapping[str, np.ndarray
     labs.append(f"natural frequencies of the flexible model (undamped; values in {unit} above the top panels)")
     if above.any():
         handles.append(Line2D([], [], color="0.35", lw=0.9, ls=(0, (2, 2))))
-        labs.append(f"right of {xc:.3g} {unit} one comb period (V/L) is under {6:d} px: each model drawn as its upper "
-                    "bound |H_f| + |H_r|")
+        labs.append(f"right of {xc:.3g} {unit} one comb period is under 6 px: each model drawn as its upper bound "
+                    "|H_f| + |H_r|")
+        from matplotlib.patches import Patch
+
+        handles.append(Patch(color="0.5", alpha=0.16))
+        labs.append("grey: phase left out there (the wheelbase delay turns it faster than the plot can show)")
     _legend_below(fig, handles, labs, ncol=2)
     fig.suptitle(title, fontsize=10)
     return fig
@@ -280,7 +280,7 @@ def time_figure(t: np.ndarray, u: np.ndarray | None, runs: Mapping[str, Mapping[
                 if y is None or (key in ("rigid", "paper_rigid") and o == "deflection_mid"):
                     continue
                 st = _style(key, dashed=key == "flexible" and o in runs.get("fem", {}))
-                if key == "rigid" and "fem" not in keys and o not in runs.get("fem", {}):
+                if key == "rigid" and o.startswith("accel"):
                     st["zorder"] = 5        # small next to the bending-driven flexible curve: drawn on top
                 ax.plot(t, y * k, label=labels[key], gid=key, **st)
                 drawn.append(key)

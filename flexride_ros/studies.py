@@ -48,6 +48,7 @@ __all__ = [
     "comfort_of_file",
     "plot_modes",
     "frf_study",
+    "frf_out_paths",
     "compare_study",
     "fem_check",
 ]
@@ -309,8 +310,23 @@ def frf_grid(wmin: float, wmax: float, points: int, *, systems: Sequence = (), d
     return np.unique(np.concatenate(omega)), limit
 
 
-def frf_study(params, out_dir, *, omega_min: float = 1.0, omega_max: float | None = None,
-              points: int = 1500, frequencies_hz: Sequence[float] | None = None, input: str = "front",
+#: frf's grid defaults (the CLI options default to None so that --frequencies-hz can refuse them)
+FRF_OMEGA_MIN_RAD_S = 1.0
+FRF_POINTS = 1500
+
+
+def frf_out_paths(out: str | os.PathLike) -> tuple[Path, Path]:
+    """``(csv, png)`` of ``frf --out``: a path ending in ``.csv`` that is not an existing folder
+    names the CSV (the PNG beside it, same stem); anything else is a folder holding
+    ``frf.csv`` and ``frf.png``."""
+    p = Path(out)
+    if p.suffix.lower() == ".csv" and not p.is_dir():
+        return p, p.with_suffix(".png")
+    return p / "frf.csv", p / "frf.png"
+
+
+def frf_study(params, out_dir, *, omega_min: float = FRF_OMEGA_MIN_RAD_S, omega_max: float | None = None,
+              points: int = FRF_POINTS, frequencies_hz: Sequence[float] | None = None, input: str = "front",
               speed: float | None = None, paper: bool = False, paper_modes: int = PAPER_MODES, plot: bool = True,
               name: str = "frf", axis: str = "hz", keep_figures: bool = False) -> Study:
     """FRFs of bounce, pitch, mid-span deflection and body acceleration, rigid vs flexible.
