@@ -154,6 +154,7 @@ def test_bad_road_samples_rejected_held_counted(tsim):
 
 
 @pytest.mark.ros
+@pytest.mark.serial
 def test_burst_of_thousands_keeps_the_rate(tsim):
     k0 = tsim.latest_k()
     n = 5000
@@ -206,6 +207,7 @@ def test_rejected_parameters_leave_value_and_model_unchanged(tsim):
 
 
 @pytest.mark.ros
+@pytest.mark.serial
 def test_publisher_stop_restart_and_second_publisher(tsim):
     from std_msgs.msg import Float64
     # stop: no message for > road.timeout -> stale warning; the last sample is held; fixed rate
@@ -416,6 +418,7 @@ def test_comfort_snapshots_equal_the_offline_meter(tmp_path):
 
 
 @pytest.mark.ros
+@pytest.mark.serial
 def test_cpu_hog_overruns_counted_no_drift_sigint_finishes(tmp_path):
     """Busy loops on every core, and one certain stall: the node process stopped (SIGSTOP) for
     0.2 s.  The ~200 steps due meanwhile finish more than a period late: they must be counted
@@ -609,3 +612,134 @@ def test_output_process_killed_recording_disabled_stepping_continues(tmp_path):
     assert rc == 1 and _summary_numbers(out)["steps"] == 6000, out[-2000:]
     b = np.array(_times(path, ["bounce"])["bounce"])          # readable up to its last flush
     assert b.size >= n_before and np.array_equal(b - b[0], np.arange(b.size, dtype=np.int64) * 1_000_000)
+
+
+# ----------------------------------------------------------------------------------------
+# a file reported as written is verified finished; a failed sink is reported when it fails
+# (issue 13, item 9)
+# ----------------------------------------------------------------------------------------
+
+
+def _summary_line(out: str) -> str:
+    return next(ln for ln in out.splitlines() if ln.startswith("flexride_sim: ") and " steps " in ln)
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory):
+    """One short node run recording a bag directory and an .rrd: (bag dir, .rrd, output)."""
+    d = tmp_path_factory.mktemp("recorded")
+    bag, rrd = d / "bag", d / "run.rrd"
+    proc = NodeProcess("flexride_ros.ros.sim_node", {
+        "record.path": str(bag), "rerun.mode": "save", "rerun.path": str(rrd), "duration": 1.0,
+        "diagnostics.period": 0.25}, domain_id())
+    rc = proc.wait(timeout=90)
+    out = proc.text()
+    assert rc == 0, out
+    return bag, rrd, out
+
+
+@pytest.mark.ros
+def test_files_listed_as_written_are_verified_finished(recorded, tmp_path):
+    """The summary lists the bag and the .rrd, and each passes the checks the node made
+    before listing it: a copy broken in each way the checks know is refused, with its reason."""
+    import shutil
+
+    from flexride_ros.runtime import outputs as O
+    bag, rrd, out = recorded
+    assert f"files written: {bag}, {rrd}." in _summary_line(out), out
+    mcap = bag / "bag_0.mcap"
+    assert O.verify_record(str(bag), None) is None and O.verify_rrd(str(rrd)) is None
+    from mcap.reader import make_reader
+    with open(mcap, "rb") as f:
+        s = make_reader(f).get_summary()
+    counts = {s.channels[c].topic: n for c, n in s.statistics.channel_message_counts.items()}
+    assert counts["/bounce"] == 1001 and O.verify_mcap(str(mcap), counts) is None  # step 0 + 1000 steps
+    assert "holds 1001 messages, 1002 were written" in O.verify_mcap(str(mcap), {**counts, "/bounce": 1002})
+    # a truncated MCAP (a killed writer: no summary, no footer)
+    data = mcap.read_bytes()
+    (tmp_path / "cut.mcap").write_bytes(data[: len(data) // 2])
+    assert "not a finished MCAP file" in O.verify_mcap(str(tmp_path / "cut.mcap"))
+    # a bag whose metadata.yaml is missing, unparsable or counts other messages
+    for name, meta in (("nometa", None), ("badyaml", "rosbag2_bagfile_information: [\n"),
+                       ("count", (bag / "metadata.yaml").read_text().replace(
+                           f"message_count: {s.statistics.message_count}\n", "message_count: 7\n", 1))):
+        b = tmp_path / name
+        shutil.copytree(bag, b)
+        if meta is None:
+            (b / "metadata.yaml").unlink()
+        else:
+            (b / "metadata.yaml").write_text(meta)
+        why = O.verify_record(str(b), None)
+        assert why is not None and "metadata.yaml" in why, (name, why)
+    assert "its files hold" in O.verify_record(str(tmp_path / "count"), None)
+    # a truncated .rrd (no footer): rerun rrd verify refuses it
+    cut = tmp_path / "cut.rrd"
+    cut.write_bytes(rrd.read_bytes()[: rrd.stat().st_size // 2])
+    assert O.verify_rrd(str(cut)).startswith("rerun rrd verify failed: ")
+
+
+def _tmpfs(path, size: str):
+    """A tmpfs of ``size`` at ``path`` (root only; the test skips where mounting is refused)."""
+    path.mkdir(parents=True, exist_ok=True)
+    res = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(path)], capture_output=True)
+    if res.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {res.stderr.decode(errors='replace').strip()}")
+
+    @contextlib.contextmanager
+    def mounted():
+        try:
+            yield path
+        finally:
+            subprocess.run(["umount", "-l", str(path)], capture_output=True)
+    return mounted()
+
+
+@pytest.mark.ros
+def test_rerun_disk_full_reported_when_it_happens_and_the_rrd_not_listed(tmp_path):
+    """rerun's file writer only logs a full disk (its first write, a few s into the run or
+    later when the output child is behind, fills the 256 kB); the node sees it while running
+    (log line, /diagnostics ERROR), stepping goes on, and after SIGINT the summary names the
+    .rrd as failed, exit code 1."""
+    with _tmpfs(tmp_path / "fs", "256k") as fs:
+        rrd = fs / "run.rrd"
+        dom = domain_id()
+        proc = NodeProcess("flexride_ros.ros.sim_node", {
+            "rerun.mode": "save", "rerun.path": str(rrd), "duration": 120.0, "diagnostics.period": 0.25}, dom)
+        with _running_with_diagnostics(proc, dom) as (client, diag):
+            ok = client.wait_for(lambda: any(d[0] == 2 and "rerun disabled" in d[1] for d in diag), 90)
+            assert client.wait_for(lambda: len(diag) >= 3 and diag[-1][0] == 2, 10)    # stepping goes on
+            rc = proc.stop(signal.SIGINT)
+        out = proc.text()
+    assert ok, (diag[-1:], out[-3000:])
+    d = next(d for d in diag if d[0] == 2 and "rerun disabled" in d[1])
+    assert "No space left on device" in d[1], d
+    assert "rerun (save) failed and is disabled, stepping continues: No space left on device" in out, out
+    summary = _summary_line(out)
+    assert rc == 1 and _summary_numbers(out)["steps"] > int(d[2]["steps"]), out[-3000:]  # reported before the end
+    assert "files written: none." in summary and f"{rrd} failed: No space left on device" in summary, summary
+
+
+@pytest.mark.ros
+def test_rerun_serve_on_a_busy_port_reported_at_start(tmp_path):
+    """rerun's gRPC server reports a busy port only in its own log: the node refuses it at
+    open (one error line, /diagnostics ERROR from the first report), steps on, exit code 1."""
+    import socket
+    with socket.socket() as squatter:
+        squatter.bind(("127.0.0.1", 0))
+        squatter.listen(1)
+        port = squatter.getsockname()[1]
+        dom = domain_id()
+        proc = NodeProcess("flexride_ros.ros.sim_node", {
+            "rerun.mode": "serve", "rerun.url": f"rerun+http://127.0.0.1:{port}/proxy", "duration": 1.5,
+            "diagnostics.period": 0.25}, dom)
+        with _running_with_diagnostics(proc, dom) as (client, diag):
+            ok = client.wait_for(lambda: bool(diag), 30)
+            rc = proc.wait(timeout=60)
+        out = proc.text()
+    assert ok, out
+    why = f"cannot serve on 127.0.0.1:{port}: Address already in use"
+    assert all(d[0] == 2 and why in d[1] for d in diag), diag[:2]
+    assert f"rerun.mode = serve: {why}; rerun is disabled, stepping continues" in out, out
+    assert out.index(why) < out.index("flexible model"), out        # at open, before stepping
+    assert rc == 1 and _summary_numbers(out)["steps"] == 1500, out
+    assert f"ERROR: rerun disabled: rerun.mode = serve: {why}" in _summary_line(out)

@@ -8,6 +8,16 @@ puts each step's ``(t_ns, u, y)`` (``t_ns``: the step's stamp on the node's ROS 
 (``put`` never raises).  An output that fails at open or while running is *disabled* and
 reported (``log_error``), listed in :attr:`NodeOutputs.errors`, and removed from
 :attr:`NodeOutputs.files`; stepping goes on.  Why a child process: docs/measurements.md.
+
+Failures no sink raises are watched for while running, so that they are reported when they
+happen (log line, /diagnostics ERROR) and not only at exit: a ``rerun.mode: serve`` port
+already in use (rerun's gRPC server fails in a thread of its own) is refused at open; a full
+file system or a reached file size limit under an output file (rerun's file writer only logs
+that) is seen by a watch thread within :data:`WATCH_PERIOD_S`.
+
+A file is listed in :attr:`NodeOutputs.files` only once :meth:`NodeOutputs.close` has
+verified it finished (:func:`verify_mcap`, :func:`verify_bag_metadata`, :func:`verify_rrd`);
+one that fails is named with the reason in the error (exit code 1).
 """
 from __future__ import annotations
 
@@ -17,6 +27,132 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from ..paths import output_path
+
+#: period of the watch thread's file-system checks (s)
+WATCH_PERIOD_S = 0.25
+#: longest a ``rerun rrd verify`` may take at close (s)
+RRD_VERIFY_TIMEOUT_S = 120.0
+
+
+def port_in_use(host: str, port: int) -> str | None:
+    """Why ``host:port`` cannot be listened on (e.g. "Address already in use"), or None."""
+    import socket
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)   # as servers bind: TIME_WAIT is no conflict
+        try:
+            sock.bind((host, int(port)))
+        except OSError as e:
+            return e.strerror or str(e)
+    return None
+
+
+def file_system_problem(path: str) -> str | None:
+    """Why writing more to ``path`` must fail now, or None: no free block on its file system
+    (the reserved ones count for root, who may use them), or its size at this process's
+    RLIMIT_FSIZE."""
+    import resource
+    d = os.path.dirname(os.path.abspath(path))
+    try:
+        st = os.statvfs(d)
+    except OSError:
+        return None
+    free = st.f_bfree if os.geteuid() == 0 else st.f_bavail
+    if st.f_blocks and free == 0:
+        return f"No space left on device ({d} is full)"
+    limit = resource.getrlimit(resource.RLIMIT_FSIZE)[0]
+    if limit != resource.RLIM_INFINITY:
+        try:
+            if os.path.getsize(path) >= limit:
+                return f"File too large (RLIMIT_FSIZE {limit} bytes reached)"
+        except OSError:
+            pass
+    return None
+
+
+def verify_mcap(path: str, expected: Mapping[str, int] | None = None) -> str | None:
+    """Why the MCAP file ``path`` is not a finished recording, or None: it must end in a
+    footer with a summary holding statistics, and each channel whose topic is in
+    ``expected`` (``{topic: messages written}``) must hold that many messages."""
+    try:
+        from mcap.reader import make_reader
+        with open(path, "rb") as f:
+            summary = make_reader(f).get_summary()
+    except Exception as e:      # noqa: BLE001 - mcap raises assorted errors for a truncated file
+        return f"not a finished MCAP file ({type(e).__name__}: {e})"
+    if summary is None or summary.statistics is None:
+        return "not a finished MCAP file (no summary section)"
+    counts = {summary.channels[cid].topic: n for cid, n in summary.statistics.channel_message_counts.items()}
+    for topic, n in (expected or {}).items():
+        if counts.get(topic, 0) != n:
+            return f"{topic} holds {counts.get(topic, 0)} messages, {n} were written"
+    return None
+
+
+def verify_bag_metadata(bag_dir: str) -> str | None:
+    """Why the rosbag2 directory ``bag_dir`` is not complete, or None: ``metadata.yaml``
+    parses, names files that exist, and its message count is that of those files."""
+    import yaml
+    meta = os.path.join(bag_dir, "metadata.yaml")
+    try:
+        with open(meta, encoding="utf-8") as fh:
+            info = (yaml.safe_load(fh) or {})["rosbag2_bagfile_information"]
+        files = list(info["relative_file_paths"])
+        declared = int(info["message_count"])
+    except (OSError, ValueError, KeyError, TypeError, yaml.YAMLError) as e:
+        return f"{meta}: not a rosbag2 metadata file ({type(e).__name__}: {e})"
+    total = 0
+    from mcap.reader import make_reader
+    for name in files:
+        f = os.path.join(bag_dir, name)
+        why = verify_mcap(f)
+        if why is not None:
+            return f"{f}: {why}"
+        with open(f, "rb") as fh:
+            total += make_reader(fh).get_summary().statistics.message_count
+    if total != declared:
+        return f"{meta}: message_count {declared}, its files hold {total}"
+    return None
+
+
+def rerun_binary() -> str | None:
+    """The ``rerun`` command line tool of this environment (beside the interpreter, else on PATH)."""
+    import shutil
+    import sys
+    here = os.path.join(os.path.dirname(sys.executable), "rerun")
+    return here if os.access(here, os.X_OK) else shutil.which("rerun")
+
+
+def verify_rrd(path: str) -> str | None:
+    """Why the .rrd file ``path`` is not finished, or None (``rerun rrd verify``: it decodes
+    every message and checks the footers)."""
+    import subprocess
+    exe = rerun_binary()
+    if exe is None:
+        return "cannot verify: no rerun command line tool"
+    try:
+        res = subprocess.run([exe, "rrd", "verify", path], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                             text=True, timeout=RRD_VERIFY_TIMEOUT_S, stdin=subprocess.DEVNULL)
+    except (OSError, subprocess.TimeoutExpired) as e:
+        return f"cannot verify: {e}"
+    if res.returncode != 0:
+        lines = [ln.strip() for ln in res.stdout.splitlines() if ln.strip() and "Verification failed" not in ln]
+        detail = "; ".join(lines).replace(f'"{path}": ', "")
+        return f"rerun rrd verify failed: {detail or f'exit code {res.returncode}'}"
+    return None
+
+
+def verify_record(path: str, expected: Mapping[str, int] | None) -> str | None:
+    """:func:`verify_mcap` for a ``.mcap`` file; for a rosbag2 directory
+    :func:`verify_bag_metadata` and the counts of its one MCAP file."""
+    if not os.path.isdir(path):
+        return verify_mcap(path, expected)
+    why = verify_bag_metadata(path)
+    if why is None:
+        import glob
+        mcaps = sorted(glob.glob(os.path.join(glob.escape(path), "*.mcap")))
+        if len(mcaps) == 1:
+            why = verify_mcap(mcaps[0], expected)
+    return why
 
 
 def selected_record_topics(values: Mapping[str, Any], topics: Mapping[str, Any]) -> list[str]:
@@ -116,6 +252,11 @@ class NodeOutputs:
         self.writers: tuple[Any, ...] = ()    # what each step is put into
         self._sinks: dict[str, Callable] = {}
         self._closers: dict[str, Callable] = {}
+        #: the files that were to be written and are not, or were found not finished at
+        #: close: {path: reason}
+        self.failed_files: dict[str, str] = {}
+        self._watch: Any = None                # threading.Thread of :meth:`_watch_main`
+        self._watch_stop: Any = None
         self._comfort = comfort
         v = values
         if v["record.path"]:
@@ -129,7 +270,16 @@ class NodeOutputs:
                 self.rerun = rerun_spec(v, model, dm)
                 if v["rerun.mode"] == "save":
                     self.files.append(v["rerun.path"])
+                elif v["rerun.mode"] == "serve":
+                    # rerun's gRPC server reports a busy port only in its own thread's log
+                    from ..recording.rerun_stream import SERVE_HOST, RerunStreamer
+                    port = RerunStreamer._port_from_url(self.rerun["url"])
+                    why = port_in_use(SERVE_HOST, port)
+                    if why is not None:
+                        self.rerun = None
+                        self._failed_at_open("rerun", f"cannot serve on {SERVE_HOST}:{port}: {why}")
             except (OSError, ValueError) as e:
+                self.rerun = None
                 self._failed_at_open("rerun", str(e))
         from ..recording.foxglove_live import foxglove_spec
         self.foxglove: dict[str, Any] | None = None
@@ -176,6 +326,29 @@ class NodeOutputs:
         self.writers = tuple(w for w in (self.process, self.worker) if w is not None)
         for w in self.writers:
             w.put(int(t0_ns), u0, y0)
+        if self._watched() and self._watch is None:
+            import threading
+            self._watch_stop = threading.Event()
+            self._watch = threading.Thread(target=self._watch_main, daemon=True, name="flexride-outputs-watch")
+            self._watch.start()
+
+    def _watched(self) -> dict[str, str]:
+        """``{output name: file path}`` of the file outputs still running."""
+        out = {}
+        if self.record is not None and "record" not in self.errors:
+            out["record"] = str(self.record["path"])
+        if self.rerun is not None and self.rerun["mode"] == "save" and "rerun" not in self.errors:
+            out["rerun"] = str(self.rerun["path"])
+        return out
+
+    def _watch_main(self) -> None:
+        """Every WATCH_PERIOD_S: a full file system or a reached size limit under a running
+        file output fails that output now (its writer may only notice at close)."""
+        while not self._watch_stop.wait(WATCH_PERIOD_S):
+            for name, path in self._watched().items():
+                why = file_system_problem(path)
+                if why is not None:
+                    self.failed(name, why)
 
     def _comfort_sink(self, publish: Callable[[np.ndarray], Any]) -> Callable[[int, list, np.ndarray], None]:
         from ..solver.comfort import RunningComfort
@@ -227,6 +400,7 @@ class NodeOutputs:
         path = v["record.path"] if name == "record" else v["rerun.path"]
         if path in self.files:
             self.files.remove(path)
+            self.failed_files[path] = message
 
     def failed(self, name: str, message: str, at_open: bool = False) -> None:
         """An output failed (reader / worker thread): disable it, report, go on."""
@@ -234,16 +408,25 @@ class NodeOutputs:
             self._failed_at_open(name, message)
             return
         v = self._v
+        if name in self.errors:         # said once (the watch thread and the writer may both see it)
+            return
         what = {"record": f"MCAP recording {v['record.path']!r}",
                 "rerun": f"rerun ({v['rerun.mode']})", "comfort": "comfort metrics",
                 "foxglove": "Foxglove live view"}[name]
         self.errors[name] = message
-        if name == "record" and v["record.path"] in self.files:
-            self.files.remove(v["record.path"])
+        path = {"record": v["record.path"], "rerun": v["rerun.path"]}.get(name)
+        if path in self.files:
+            self.files.remove(path)
+            self.failed_files[path] = message
         self._log_error(f"{what} failed and is disabled, stepping continues: {message}")
 
     def close(self) -> str:
-        """Drain and finish every output; the first error of the run ('' if none)."""
+        """Drain and finish every output, then verify each file of :attr:`files` (a file
+        that fails is moved to :attr:`failed_files`); the first error of the run followed by
+        every failed verification ('' if none)."""
+        if self._watch is not None:
+            self._watch_stop.set()
+            self._watch.join(timeout=5.0)
         error = ""
         for w in (self.worker, self.process):
             if w is not None:
@@ -262,4 +445,31 @@ class NodeOutputs:
                 error = error or f"{name}: {msg}"
         for name, msg in dict(self.errors).items():
             error = error or f"{name} disabled: {msg}"
-        return error
+        self._verify_files()
+        failed = [f"{p} failed: {why}" for p, why in self.failed_files.items()]
+        return "; ".join(([error] if error else []) + failed)
+
+    def _expected_counts(self) -> dict[str, int] | None:
+        """``{topic: messages}`` the output child says it wrote into the MCAP (None: not known,
+        e.g. the in-process fallback)."""
+        rep = self.process.closed_report if self.process is not None else {}
+        if not rep or self.record is None or "topic_names" not in self.record:
+            return None
+        from ..recording.mcap_recorder import MESSAGE_TOPICS
+        rows, messages = int(rep.get("consumed", 0)), dict(rep.get("messages") or {})
+        return {name: (int(messages.get(key, 0)) if key in MESSAGE_TOPICS else rows)
+                for key, name in self.record["topic_names"].items()}
+
+    def _verify_files(self) -> None:
+        v = self._v
+        for path in list(self.files):
+            if path == v["record.path"] and self.record is not None:
+                why = verify_record(str(self.record["path"]), self._expected_counts())
+            elif path == v["rerun.path"] and self.rerun is not None:
+                why = verify_rrd(str(self.rerun["path"]))
+            else:
+                continue
+            if why is not None:
+                self.files.remove(path)
+                self.failed_files[path] = why
+                self._log_error(f"{path}: not a finished file: {why}")
