@@ -73,9 +73,10 @@ def model(request):
     return MODELS[request.param]()
 
 
-#: Time-domain checks run at 2-4 kHz; a model's bending modes must then lie well below Nyquist, or
-#: the road's sample-to-sample kinks excite modes above it whose sampled accelerations alias into
-#: the Wk band (the 16-mode default: a_w +28 % at 4 kHz, -0.2 % at 8 kHz). 4 bending modes: <= 0.4 kHz.
+#: Time-domain checks of the harmonic sum and of every output run at 2-4 kHz with 4 bending modes
+#: (<= 0.4 kHz, below Nyquist). The default 16-mode model has modes up to ~8 kHz, which the road's
+#: sample-to-sample kinks excite: their sampled accelerations alias into the Wk band (instantaneous
+#: samples: a_w +28 % at 4 kHz); its step-mean accelerations are checked at the end of this file.
 TD_MODES = 4
 
 
@@ -271,6 +272,45 @@ def test_seeded_roads_statistical_agreement_bounce_pitch(td_model):
     """Narrow-band outputs (bounce: about 7 % standard error per 100 s): 16 seeds x 400 s."""
     _seeded_check(model, ["bounce", "pitch", "susp_defl_front", "susp_defl_rear"], n_seeds=16, T=400.0,
                   length=40_000.0)
+
+
+# ------------------------------------------------- accelerations of the default 16-mode model
+# Step-mean accelerations (model.acceleration_output: mean, the default): an integrate-and-dump
+# anti-alias against the kHz bending modes (solver/discrete.py; docs/measurements_accel.md,
+# python -m bench.aliasing). 4 seeds x 100 s: standard error of the mean 0.72 % of a_w.
+
+@pytest.fixture(scope="module")
+def default_models():
+    return {"paper": build_model(load_preset("paper")), "wheels": build_model(params_from_mapping(WHEELS))}
+
+
+@pytest.mark.parametrize("vehicle, rate", [("paper", 4000.0), ("wheels", 1000.0)])
+def test_default_model_mean_acceleration_a_w_equals_spectral(default_models, vehicle, rate):
+    """Within 3 standard errors plus the FOH allowance of _seeded_check; with instantaneous samples
+    the paper car is at +28 % at 4 kHz (bench.aliasing), far outside."""
+    model = default_models[vehicle]
+    assert model.params.model.acceleration_output == "mean" and model.system.n_dof >= 20
+    _seeded_check(model, ["a_w"], n_seeds=4, T=100.0, rate=rate)
+
+
+def test_default_model_mean_acceleration_a_w_at_1khz_is_the_predicted_alias(default_models):
+    """The paper car at 1 kHz keeps a residual: its bending mode at 959.6 Hz folds onto 40.4 Hz, where the
+    first bending mode (38.8 Hz) carries over half of the Wk mean square without tyres, and the step
+    mean's |sinc(0.96)| = 0.042 does not cancel a resonance of Q ~ 185. The time domain must equal the
+    exact expectation of the sampled pipeline (discrete transfer function x digital Wk, bench.aliasing)
+    within 3 standard errors, and that expectation lies between spectral and the instantaneous samples."""
+    from bench.aliasing import expected_a_w, relative_standard_error, time_domain_a_w
+
+    model = default_models["paper"]
+    T, n = 100.0, 4
+    expected = expected_a_w(model, 1000.0, "mean")
+    td = np.mean([time_domain_a_w(model, 1000.0, "mean", seed, T) for seed in range(n)])
+    se = relative_standard_error(model, T) / math.sqrt(n)
+    assert abs(td / expected - 1) < 3 * se, (td, expected, se)
+    spectral = spectral_response(model, "C", 20.0).a_w
+    instant = expected_a_w(model, 1000.0, "instant")
+    assert spectral < expected < instant
+    assert expected / spectral - 1 < 0.035                       # +2.6 % (docs/measurements_accel.md)
 
 
 # ------------------------------------------------------------------------- CLI

@@ -1,0 +1,162 @@
+"""Measurement: time-domain a_w with instantaneous vs step-mean accelerations against the spectral a_w.
+
+``python -m bench.aliasing`` (``--seeds``, ``--seconds``, ``--rates``) prints, for the paper
+preset (default model: augmented basis, 16 bending modes, no tyres) and the same vehicle with
+wheels, on ISO 8608 class C at 20 m/s:
+
+* ``spectral``: :func:`flexride_ros.solver.spectral.spectral_response` a_w (continuous, validated
+  against quad and seeded roads in tests/test_spectral.py);
+* ``instant`` / ``mean``: time-domain a_w of ``accel_cg`` (``model.acceleration_output``), the
+  mean over ``--seeds`` seeded roads of ``--seconds`` s (plus 20 s warm-up), with the standard
+  error of that mean (from the PSD, as in tests/test_spectral.py);
+* ``expected``: the exact ensemble value of the same sampled pipeline, computed in the frequency
+  domain (:func:`expected_a_w`): the discrete transfer function of the FOH model from the road
+  samples to the output samples, times the digital Wk filter of ``flexride comfort``, integrated
+  against the road PSD. It contains every alias the sampling produces, and no statistics.
+
+``--folds``: for each rate, the bending modes whose alias ``|f - k rate|`` falls in the Wk band
+(< 100 Hz), with the step mean's attenuation ``|sinc(f / rate)|`` there.
+
+Road samples: ``dx = V / rate`` (every simulation sample is a road sample, as in
+tests/test_spectral.py); the rear input is the front one delayed by wheelbase / V, which falls
+between road samples and is linearly interpolated; :func:`expected_a_w` includes that too.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import warnings
+
+import numpy as np
+import scipy.integrate
+import scipy.signal
+
+WHEELS = {"wheels.front.mass": 45.0, "wheels.front.tyre_stiffness": 2.0e5, "wheels.front.tyre_damping": 150.0,
+          "wheels.rear.mass": 38.0, "wheels.rear.tyre_stiffness": 1.8e5, "wheels.rear.tyre_damping": 120.0}
+SPEED_MPS = 20.0
+ROAD_CLASS = "C"
+OUTPUT = "accel_cg"
+
+
+def vehicles():
+    from flexride_ros.solver import load_preset, params_from_mapping
+    return {"paper": load_preset("paper"), "wheels": params_from_mapping(WHEELS)}
+
+
+def discrete_frequency_response(dm, f_hz: np.ndarray, row: int) -> np.ndarray:
+    """(nf, m) response of output ``row`` at ``t_k`` to the input samples ``u_k`` at ``z = e^{j 2 pi f dt}``.
+
+    From the step of :class:`~flexride_ros.solver.discrete.DiscreteModel`:
+    ``z~ = (z I - Phi)^-1 (G0 + z G1) u``, ``y = Sz z~ + Su u + Sdu (1 - 1/z) u / dt`` plus, for a
+    step-mean row, ``(Pz z~ + Pu u) (1 - 1/z) / dt``.
+    """
+    lam, V = np.linalg.eig(dm.Phi)
+    Vi = np.linalg.inv(V)
+    z = np.exp(2j * np.pi * np.asarray(f_hz) * dm.dt)
+    G0, G1 = Vi @ dm.G0, Vi @ dm.G1
+    d = (1.0 - 1.0 / z)[:, None] / dm.dt
+
+    def through(c):                      # c (nz,) row on z~ -> (nf, m)
+        cv = c @ V
+        return np.einsum("j,fjm->fm", cv, (G0[None] + z[:, None, None] * G1[None]) / (z[:, None, None] - lam[None, :, None]))
+
+    H = through(dm.Sz[row]) + dm.Su[row][None] + dm.Sdu[row][None] * d
+    if row in dm.mean_rows:
+        i = dm.mean_rows.index(row)
+        H = H + (through(dm.Pz[i]) + dm.Pu[i][None]) * d
+    return H
+
+
+def expected_a_w(model, rate_hz: float, acceleration_output: str, speed_mps: float = SPEED_MPS,
+                 road_class: str = ROAD_CLASS, n_freq: int = 100_001) -> float:
+    """Exact expected Wk a_w of ``OUTPUT`` from the sampled time-domain pipeline (module docstring)."""
+    from flexride_ros.solver import discretize
+    from flexride_ros.solver.road import iso8608_psd
+    from flexride_ros.solver.spectral import spectral_response
+    from flexride_ros.solver.weighting import design_sos
+
+    sp = spectral_response(model, road_class, speed_mps)
+    lo, hi = sp.band_hz
+    f = np.unique(np.concatenate([np.linspace(lo, hi, n_freq), sp.freq_hz]))
+    dm = discretize(model, 1.0 / rate_hz, acceleration_output=acceleration_output)
+    H = discrete_frequency_response(dm, f, dm.index(OUTPUT))
+    dt, w = dm.dt, 2 * np.pi * f
+    alpha = (-model.wheelbase / (speed_mps * dt)) % 1.0          # rear sample between road samples
+    rear = np.exp(-1j * w * model.wheelbase / speed_mps) * (
+        (1 - alpha) * np.exp(-1j * w * alpha * dt) + alpha * np.exp(1j * w * (1 - alpha) * dt))
+    _, Wd = scipy.signal.sosfreqz(design_sos("Wk", rate_hz), worN=f, fs=rate_hz)
+    S = np.abs(Wd) ** 2 * np.abs(H[:, 0] + H[:, 1] * rear) ** 2 * iso8608_psd(f / speed_mps, road_class) / speed_mps
+    return math.sqrt(scipy.integrate.trapezoid(S, f))
+
+
+def relative_standard_error(model, seconds: float, speed_mps: float = SPEED_MPS, road_class: str = ROAD_CLASS) -> float:
+    """Relative standard error of a_w over one record of ``seconds`` (tests/test_spectral.py)."""
+    from flexride_ros.solver import weighting_response
+    from flexride_ros.solver.spectral import spectral_response
+    sp = spectral_response(model, road_class, speed_mps)
+    S = sp[OUTPUT] * np.abs(weighting_response("Wk", sp.freq_hz)) ** 2
+    return 0.5 * math.sqrt(scipy.integrate.trapezoid(S ** 2, sp.freq_hz) / seconds) / scipy.integrate.trapezoid(S, sp.freq_hz)
+
+
+def time_domain_a_w(model, rate_hz: float, acceleration_output: str, seed: int, seconds: float,
+                    warm_s: float = 20.0, speed_mps: float = SPEED_MPS, road_class: str = ROAD_CLASS) -> float:
+    """a_w of one seeded road (``flexride simulate`` + ``flexride comfort``)."""
+    from flexride_ros.solver import comfort_metrics, discretize, make_road_source, simulate_batch
+    dm = discretize(model, 1.0 / rate_hz, acceleration_output=acceleration_output)
+    src = make_road_source("iso8608", road_class=road_class, seed=seed, speed=speed_mps, wheelbase=model.wheelbase,
+                           dx=speed_mps / rate_hz)
+    n = int(round((seconds + warm_s) * rate_hz)) + 1
+    u = np.column_stack(src.sample(np.arange(n) * dm.dt))
+    acc = simulate_batch(dm, u, names=[OUTPUT])[OUTPUT]
+    return comfort_metrics(acc, rate_hz, "Wk", discard_s=warm_s).a_w
+
+
+def folds(model, rate_hz: float, band_hz: float = 100.0) -> list[tuple[float, float, float]]:
+    """(mode frequency, alias frequency, |sinc(f / rate)|) of the bending modes aliasing below ``band_hz``."""
+    out = []
+    for f in model.system.undamped_frequencies()[2:] / (2 * np.pi):
+        k = round(f / rate_hz)
+        alias = abs(f - k * rate_hz)
+        if k >= 1 and alias < band_hz:
+            out.append((float(f), float(alias), float(abs(np.sinc(f / rate_hz)))))
+    return out
+
+
+def main(argv=None) -> int:
+    from flexride_ros.solver import build_model
+    from flexride_ros.solver.spectral import spectral_response
+
+    ap = argparse.ArgumentParser(prog="python -m bench.aliasing", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--seeds", type=int, default=4, help="seeded roads per case (default 4)")
+    ap.add_argument("--seconds", type=float, default=100.0, help="record length per seed (s, default 100)")
+    ap.add_argument("--rates", default="1000,2000,4000,8000", help="sample rates (Hz), comma separated")
+    ap.add_argument("--folds", action="store_true", help="list the bending modes that alias into the Wk band")
+    args = ap.parse_args(argv)
+    warnings.simplefilter("ignore", RuntimeWarning)
+    rates = [float(r) for r in args.rates.split(",")]
+    print(f"a_w (Wk, {OUTPUT}) on ISO 8608 {ROAD_CLASS} at {SPEED_MPS:g} m/s; time domain: {args.seeds} seeds x "
+          f"{args.seconds:g} s (+20 s warm-up); deviations relative to spectral")
+    print(f"{'vehicle':<7} {'rate Hz':>7} {'spectral':>8} | {'instant':>16} {'expected':>8} | {'mean':>16} "
+          f"{'expected':>8} | {'1 s.e.':>6}")
+    for label, params in vehicles().items():
+        model = build_model(params)
+        ref = spectral_response(model, ROAD_CLASS, SPEED_MPS).a_w
+        se = relative_standard_error(model, args.seconds) / math.sqrt(args.seeds)
+        for rate in rates:
+            row = []
+            for mode in ("instant", "mean"):
+                td = np.mean([time_domain_a_w(model, rate, mode, seed, args.seconds) for seed in range(args.seeds)])
+                ex = expected_a_w(model, rate, mode)
+                row.append(f"{td:>7.4g} ({td / ref - 1:>+6.2%}) {ex / ref - 1:>+8.2%}")
+            print(f"{label:<7} {rate:>7g} {ref:>8.4g} | {row[0]} | {row[1]} | {se:>6.2%}", flush=True)
+        if args.folds:
+            for rate in rates:
+                for f, alias, att in folds(model, rate):
+                    print(f"        {rate:>7g} Hz: bending mode {f:8.1f} Hz aliases to {alias:5.1f} Hz; "
+                          f"step mean |sinc| {att:.3f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
