@@ -1,4 +1,4 @@
-"""The README's tables and commands match the code."""
+"""The README and the parameter reference it links (docs/parameters.md) match the code."""
 import re
 from pathlib import Path
 
@@ -6,22 +6,44 @@ from flexride_ros.cli import build_parser
 from flexride_ros.node_params import NODE_PARAMS
 from flexride_ros.solver.params import SOLVER_KEYS
 
-README = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+ROOT = Path(__file__).resolve().parents[1]
+README = (ROOT / "README.md").read_text(encoding="utf-8")
+PARAMETERS_DOC = ROOT / "docs" / "parameters.md"
+PARAMETERS = PARAMETERS_DOC.read_text(encoding="utf-8")
+
+
+def _table_names(text: str) -> set[str]:
+    """Names in the first column of the Markdown tables (``| `name` | ...``)."""
+    return set(re.findall(r"^\| `([a-z_][a-z0-9_.]*)` \|", text, flags=re.M))
 
 
 def test_every_parameter_is_documented():
-    missing = [k.name for k in SOLVER_KEYS if f"`{k.name}`" not in README]
-    missing += [p.name for p in NODE_PARAMS if f"`{p.name}`" not in README]
-    assert not missing, f"README lacks parameters: {missing}"
+    """Every solver key and node parameter has a row of its own in docs/parameters.md."""
+    rows = _table_names(PARAMETERS)
+    missing = [k.name for k in SOLVER_KEYS if k.name not in rows]
+    missing += [p.name for p in NODE_PARAMS if p.name not in rows]
+    assert not missing, f"{PARAMETERS_DOC.name} lacks parameters: {missing}"
 
 
 def test_documented_parameters_exist():
     known = {k.name for k in SOLVER_KEYS} | {p.name for p in NODE_PARAMS}
-    table_names = set(re.findall(r"^\| `([a-z_][a-z0-9_.]*)` \|", README, flags=re.M))
-    # the topic table rows are topics, not parameters: keep names with a dot or a known key
-    params = {n for n in table_names if "." in n or n in known}
-    stale = sorted(n for n in params if n not in known and not n.startswith(("skyhook.",)))
-    assert not stale, f"README documents unknown parameters: {stale}"
+    stale = sorted(_table_names(PARAMETERS) - known)
+    assert not stale, f"{PARAMETERS_DOC.name} documents unknown parameters: {stale}"
+
+
+def test_readme_links_the_parameter_reference():
+    assert "(docs/parameters.md)" in README and "(docs/stepping.md)" in README
+    assert (ROOT / "docs" / "stepping.md").is_file()
+
+
+def test_parameters_named_in_the_readme_exist():
+    """Parameter-like names the README shows as `-p NAME:=` or in a table row are real."""
+    known = {k.name for k in SOLVER_KEYS} | {p.name for p in NODE_PARAMS}
+    given = set(re.findall(r"-p ([a-z_][a-z0-9_.]*):=", README))
+    # the topic table's rows are topics, not parameters: keep names with a dot or a known key
+    given |= {n for n in _table_names(README) if "." in n or n in known}
+    stale = sorted(n for n in given if n not in known)
+    assert not stale, f"README names unknown parameters: {stale}"
 
 
 def test_every_cli_command_is_in_the_readme():
@@ -32,5 +54,15 @@ def test_every_cli_command_is_in_the_readme():
 
 
 def test_placeholders_filled_and_quickstart_present():
-    assert "PARAMETER_TABLES" not in README and "BENCH_FIGURES" not in README
+    for text in (README, PARAMETERS):
+        assert "PARAMETER_TABLES" not in text and "BENCH_FIGURES" not in text and "TOPIC_ROWS" not in text
     assert "make run" in README and "make test" in README
+
+
+def test_readme_order():
+    """What it is, the two commands, the CLI tour, viewing, ROS, the model, then reference."""
+    heads = [h for h in re.findall(r"^## (.+)$", README, flags=re.M)]
+    want = ["Two commands", "A CLI tour", "Viewing runs", "The ROS way", "The model and its assumptions",
+            "Reference"]
+    assert [h for h in heads if h in want] == want, heads
+    assert "no tyres and no unsprung mass" in README.lower()
