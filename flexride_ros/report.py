@@ -145,7 +145,10 @@ def build_report(params, out_dir, *, preset: str | None = "paper", quick: bool =
     step("impulse")
     sine = studies.compare_study(params, "sine", fig_dir, paper=True, name="fig7_sine")
     step("sine")
-    frf = studies.frf_study(params, fig_dir, paper=True, points=300 if quick else 1500, name="fig8_frf")
+    # up to 3x the 4th natural frequency (the paper's four modes): the kHz modes of a 16-mode model
+    # would crowd the ride range into a corner of the figure
+    frf = studies.frf_study(params, fig_dir, paper=True, points=300 if quick else 1500, name="fig8_frf",
+                            omega_max=3.0 * float(w_an[N_TABLE_MODES - 1]))
     step("frf")
     bump = studies.compare_study(params, "bump", fig_dir, paper=True, fem_elements=30 if quick else 60,
                                  name="bump")

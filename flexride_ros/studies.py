@@ -201,7 +201,7 @@ def plot_modes(params, out_dir, count: int = 6, elements: int = 400) -> list[Pat
     H = hermite_matrix(L, elements, x)
     cols: dict[str, np.ndarray] = {"x": x}
     plt = pyplot()
-    fig, (ax, axd) = plt.subplots(2, 1, figsize=(8, 7.5), sharex=True,
+    fig, (ax, axd) = plt.subplots(2, 1, figsize=(9, 9.0), sharex=True, layout="constrained",
                                   gridspec_kw={"height_ratios": [3, 1.2]})
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     max_diff = 0.0
@@ -215,7 +215,8 @@ def plot_modes(params, out_dir, count: int = 6, elements: int = 400) -> list[Pat
         c = colors[i % len(colors)]
         kind = "rigid-like" if i < 2 else "bending"
         ax.plot(x, Wa, color=c, lw=1.8,
-                label=f"mode {i + 1} ({kind}): analytical {md.omega:.4f} rad/s, FEM {w_fem[i]:.4f} rad/s")
+                label=f"mode {i + 1} ({kind}): {md.omega:.4f} rad/s = {md.omega / (2 * np.pi):.4g} Hz "
+                      f"(FEM {w_fem[i]:.4f})")
         ax.plot(x[::16], Wf[::16], "o", color=c, ms=4, mfc="none")
         axd.plot(x, Wf - Wa, color=c, lw=1.2, label=f"mode {i + 1}")
         max_diff = max(max_diff, float(np.max(np.abs(Wf - Wa))))
@@ -224,13 +225,12 @@ def plot_modes(params, out_dir, count: int = 6, elements: int = 400) -> list[Pat
     ax.axhline(0.0, color="0.6", lw=0.6)
     ax.set_ylabel("shape function W(x) (dimensionless, mean W² = 1)")
     ax.set_title(f"Mode shapes W(x) of the beam on end springs (cf. paper Fig. 5), L = {L:g} m")
-    ax.legend(fontsize=7, loc="best")
+    fig.legend(*ax.get_legend_handles_labels(), loc="outside lower center", ncol=2, fontsize=7.5, frameon=False)
     ax.grid(alpha=0.3)
     axd.set_xlabel("position along the beam x from the front end (m)")
     axd.set_ylabel("W_FEM − W_analytical (–)")
     axd.ticklabel_format(axis="y", style="sci", scilimits=(-3, 3))
     axd.grid(alpha=0.3)
-    fig.tight_layout()
     return [save_figure(fig, out / "modes.png"), write_csv(out / "modes.csv", cols)]
 
 
