@@ -295,10 +295,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     from flexride_ros.ros.sim_node import main as sim_main
 
     if args.params:   # the same loader and errors as every CLI command, before the node starts (issue 13)
-        from flexride_ros.cli_checks import require_ros_params_file
-
-        load_params_from_args(args)
-        require_ros_params_file(args.params, "--params")
+        load_params_from_args(args)     # a plain mapping too: the node hands it to rcl as a ROS params file
     out = Path(args.out_dir)
     out.mkdir(parents=True, exist_ok=True)
     stamp = time.strftime("%Y%m%d-%H%M%S")
@@ -417,8 +414,7 @@ def _one_line_warnings(command: str) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     # one validator for options, paths and errors: flexride_ros.cli_checks (issue 13)
-    from flexride_ros.cli_checks import (guarded, reject_passthrough_extras, require_ros_params_file,
-                                         split_global_options)
+    from flexride_ros.cli_checks import guarded, reject_passthrough_extras, split_global_options
     from flexride_ros.solver.checks import ValidationError
 
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -440,7 +436,6 @@ def main(argv: Sequence[str] | None = None) -> int:
                 for i, a in enumerate(rest[:-1]):
                     if a == "--params-file":
                         load_params_from_args(argparse.Namespace(params=rest[i + 1]))
-                        require_ros_params_file(rest[i + 1])
             return func(argparse.Namespace(), rest)
 
         return guarded(argv[0], None, call, extra_errors=_expected_errors())

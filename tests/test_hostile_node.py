@@ -207,6 +207,11 @@ def test_plain_and_ros_params_files_give_the_node_and_the_cli_the_same_parameter
         assert recorded[name] == {**recorded["ros.yaml"], "record.path": recorded[name]["record.path"]}, name
         assert cli[name] == cli["ros.yaml"], name
     assert cli["plain.yaml"].vehicle.mass == 1300.0 and cli["plain.yaml"].suspension.front.damping == 2500.0
+    # and through the CLI's node command, which checks the file with the CLI's loader first
+    res = subprocess.run([PYTHON, "-m", "flexride_ros.cli", "sim", "--ros-args", "--params-file",
+                          str(tmp_path / "plain.yaml")], cwd=str(REPO), env=ros_env(domain_id()),
+                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, timeout=60)
+    assert res.returncode == 0 and "flexride_sim: 100 steps" in res.stdout, res.stdout
 
 
 @pytest.mark.slow
