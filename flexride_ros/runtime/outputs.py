@@ -30,8 +30,11 @@ from ..paths import output_path
 
 #: period of the watch thread's file-system checks (s)
 WATCH_PERIOD_S = 0.25
-#: longest a ``rerun rrd verify`` may take at close (s)
-RRD_VERIFY_TIMEOUT_S = 120.0
+#: longest a ``rerun rrd verify`` may take at close: this many s plus 1 s per
+#: :data:`RRD_VERIFY_BYTES_PER_S` bytes of file (it decodes every message: ~80 MB/s after
+#: 0.15 s of start-up here, docs/measurements_flood.md)
+RRD_VERIFY_TIMEOUT_S = 60.0
+RRD_VERIFY_BYTES_PER_S = 10e6
 
 
 def port_in_use(host: str, port: int) -> str | None:
@@ -130,8 +133,9 @@ def verify_rrd(path: str) -> str | None:
     if exe is None:
         return "cannot verify: no rerun command line tool"
     try:
+        timeout = RRD_VERIFY_TIMEOUT_S + os.path.getsize(path) / RRD_VERIFY_BYTES_PER_S
         res = subprocess.run([exe, "rrd", "verify", path], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                             text=True, timeout=RRD_VERIFY_TIMEOUT_S, stdin=subprocess.DEVNULL)
+                             text=True, timeout=timeout, stdin=subprocess.DEVNULL)
     except (OSError, subprocess.TimeoutExpired) as e:
         return f"cannot verify: {e}"
     if res.returncode != 0:
