@@ -129,9 +129,10 @@ def frf_figure(freq_hz: np.ndarray, curves: Mapping[str, Mapping[str, np.ndarray
     plt = pyplot()
     scale = 1.0 if axis == "hz" else 2 * np.pi
     x = np.asarray(freq_hz, dtype=float) * scale
+    few = x.size < 60              # given frequencies: markers only (a line would suggest values between them)
+    xlim = (x[0], x[-1]) if x.size > 1 and not few else ((x[0] / 1.25, x[-1] * 1.25) if x.size else (1.0, 10.0))
     xn = np.asarray(natural_hz, dtype=float) * scale
-    xn = xn[(xn >= x[0]) & (xn <= x[-1])] if x.size else xn
-    few = x.size < 60
+    xn = xn[(xn >= xlim[0]) & (xn <= xlim[1])]
     unit = "Hz" if axis == "hz" else "rad/s"
     xc = None if (bounds is None or comb_to_hz is None) else comb_to_hz * scale
     above = np.zeros(x.shape, bool) if xc is None else x > xc
@@ -164,7 +165,7 @@ def frf_figure(freq_hz: np.ndarray, curves: Mapping[str, Mapping[str, np.ndarray
                 continue                       # e.g. the rigid model has no bending deflection
             st = _style(key)
             if few:
-                st.update(marker="o", ms=3.5)
+                st.update(marker="o", ms=8 if key == "rigid" else 4.5, ls="none")
             axm.plot(x, np.where(above, np.nan, mag), label=labels[key], gid=key, **st)
             xp, pp = wrapped_phase_deg(x, np.where(above, np.nan, h[o]))
             axp.plot(xp, pp, gid=key, **st)
@@ -188,8 +189,7 @@ def frf_figure(freq_hz: np.ndarray, curves: Mapping[str, Mapping[str, np.ndarray
             ax.grid(True, which="major", color="0.85", lw=0.6)
             ax.grid(True, which="minor", color="0.93", lw=0.4)
         axm.tick_params(labelbottom=False)
-    if x.size > 1:
-        ref.set_xlim(x[0], x[-1])
+    ref.set_xlim(*xlim)
     for i, o in enumerate(outputs):
         _natural_markers(all_axes[2 * i], xn, label=i < 2)
         _natural_markers(all_axes[2 * i + 1], xn, label=False)
