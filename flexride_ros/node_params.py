@@ -26,10 +26,12 @@ ROAD_SOURCES: tuple[str, ...] = ("topic", "iso8608", "bump", "sine", "csv", "mca
 #: Rerun modes (``off`` disables streaming).
 RERUN_MODES: tuple[str, ...] = ("off", "save", "spawn", "connect", "serve")
 #: Topics the sim node can record (``record.topics``), as the node names them: per step,
-#: then those published at their own rates (beam_marker, comfort, /diagnostics).
+#: then those published at their own rates (beam_marker, comfort, /diagnostics, and the
+#: node's own messages on /rosout and /parameter_events).
 RECORD_TOPICS: tuple[str, ...] = ("road/front", "road/rear", "bounce", "pitch", "state", "deflection",
                                   "body_acceleration", "road/used", "/clock", "actuator/front",
-                                  "actuator/rear", "body_velocity", "beam_marker", "comfort", "/diagnostics")
+                                  "actuator/rear", "body_velocity", "beam_marker", "comfort", "/diagnostics",
+                                  "/rosout", "/parameter_events")
 #: ISO 8608 road classes.
 ISO8608_CLASSES: tuple[str, ...] = tuple("ABCDEFGH")
 #: Stepping designs (``thread``: dedicated thread with absolute-deadline sleeps;
@@ -245,7 +247,8 @@ NODE_PARAMS: tuple[NodeParam, ...] = (
               "'' is off.", read_only=True),
     NodeParam("record.topics", "str_array", list(RECORD_TOPICS),
               "Topics recorded (names as the node uses them, before namespace and remaps): "
-              "per step, and beam_marker, comfort, /diagnostics as published; the default "
+              "per step, and beam_marker, comfort, /diagnostics, the node's /rosout and "
+              "/parameter_events messages as published; the default "
               "records all of them that this node has (actuator/* and body_velocity with "
               "actuators, /clock with publish_clock, comfort with comfort.rate_hz > 0).",
               read_only=True, choices=RECORD_TOPICS),

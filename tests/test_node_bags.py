@@ -50,14 +50,15 @@ def _check_bag_dir(bag: Path) -> dict[str, int]:
     return counts
 
 
-def _graph_names(client: TestClient, proc: NodeProcess | subprocess.Popen, want: int) -> set[str]:
-    """Topic names in the live graph (the test client's view) while ``proc`` runs."""
+def _graph_names(client: TestClient, proc: NodeProcess | subprocess.Popen, want: set[str]) -> set[str]:
+    """Topic names in the live graph (the test client's view) while ``proc`` runs, until
+    all of ``want`` were seen (or the process ended, or 60 s)."""
     seen: set[str] = set()
     end = time.monotonic() + 60
     poll = proc.proc.poll if isinstance(proc, NodeProcess) else proc.poll
     while time.monotonic() < end and poll() is None:
         seen |= {n for n, _ in client.node.get_topic_names_and_types()}
-        if len(seen) >= want:
+        if want <= seen:
             break
         time.sleep(0.1)
     return seen
@@ -83,6 +84,7 @@ def make_run(tmp_path_factory):
     """One `flexride run --duration 2` (what `make run` runs), a live subscriber watching the
     graph and /diagnostics, /comfort, /beam_marker as serialized bytes."""
     from diagnostic_msgs.msg import DiagnosticArray
+    from rcl_interfaces.msg import Log, ParameterEvent
     from std_msgs.msg import Float64MultiArray
     from visualization_msgs.msg import Marker
     tmp_path = tmp_path_factory.mktemp("make_run")
@@ -90,13 +92,15 @@ def make_run(tmp_path_factory):
     client = TestClient(dom)
     live = {"/diagnostics": _watch_raw(client, DiagnosticArray, "/diagnostics"),
             "/comfort": _watch_raw(client, Float64MultiArray, "comfort"),
-            "/beam_marker": _watch_raw(client, Marker, "beam_marker")}
+            "/beam_marker": _watch_raw(client, Marker, "beam_marker"),
+            "/rosout": _watch_raw(client, Log, "/rosout"),
+            "/parameter_events": _watch_raw(client, ParameterEvent, "/parameter_events")}
     t_launch = time.time_ns()
     proc = subprocess.Popen([PYTHON, "-m", "flexride_ros.cli", "run", "--duration", "2", "--out-dir", str(tmp_path)],
                             cwd=str(REPO), env=ros_env(dom), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             text=True)
     try:
-        graph = _graph_names(client, proc, 13)
+        graph = _graph_names(client, proc, PER_STEP | AT_OWN_RATE)
         out, _ = proc.communicate(timeout=120)
         time.sleep(0.2)                     # the last messages reach the live subscriber
     finally:
@@ -106,12 +110,23 @@ def make_run(tmp_path_factory):
     assert proc.returncode == 0, out
     bags = [p for p in tmp_path.iterdir() if p.is_dir()]
     assert len(bags) == 1 and (tmp_path / f"{bags[0].name}.rrd").is_file(), list(tmp_path.iterdir())
-    return {"bag": bags[0], "out": out, "graph": graph, "live": {k: list(v) for k, v in live.items()},
+    return {"bag": bags[0], "out": out, "graph": graph,
+            "live": {k: [x for x in v if _mine(k, x)] for k, v in live.items()},
             "t_launch": t_launch, "t_end": time.time_ns()}
 
 
 PER_STEP = {"/bounce", "/pitch", "/state", "/deflection", "/body_acceleration", "/road/used"}
-AT_OWN_RATE = {"/beam_marker", "/comfort", "/diagnostics"}
+AT_OWN_RATE = {"/beam_marker", "/comfort", "/diagnostics", "/rosout", "/parameter_events"}
+
+
+def _mine(topic: str, raw: bytes) -> bool:
+    """A live message the sim node published (the graph's /rosout and /parameter_events
+    carry every node's; the node records its own)."""
+    if topic == "/rosout":
+        return _typestore().deserialize_cdr(raw, "rcl_interfaces/msg/Log").name == "flexride_sim"
+    if topic == "/parameter_events":
+        return _typestore().deserialize_cdr(raw, "rcl_interfaces/msg/ParameterEvent").node == "/flexride_sim"
+    return True
 
 
 def test_make_run_bag_opens_with_rosbags_and_stamps_are_wall_time(make_run):
@@ -141,8 +156,9 @@ def _stamp(m) -> int:
 
 
 def test_message_topics_are_recorded_as_published(make_run):
-    """beam_marker, comfort and /diagnostics, which are not one per step, are in the bag as
-    `ros2 bag record -a` would catch them: every message the live subscriber received is in
+    """beam_marker, comfort, /diagnostics and the node's own /rosout and /parameter_events,
+    which are not one per step, are in the bag as `ros2 bag record -a` would catch them
+    (the node's share of them): every message the live subscriber received is in
     the bag byte for byte (up to the transport's padding to 4 bytes); none is missing (beam_marker: every 33rd step, at that step's
     stamp; /diagnostics: report_seq 1, 2, ... without a gap); log_time is the stamp of the
     latest step at publication (the header stamp where there is one)."""
@@ -156,8 +172,9 @@ def test_message_topics_are_recorded_as_published(make_run):
     for topic in AT_OWN_RATE:
         got = {d for _, d, _ in raw.get(topic, [])}
         # comfort comes from the output child's first reports, after its ~2 s start with
-        # rerun: maybe none in this 2 s run (the namespaced run below counts it)
-        assert live[topic] or topic == "/comfort", topic
+        # rerun: maybe none in this 2 s run (the namespaced run below counts it); the
+        # node's parameter events are all at its start, before the live client matched
+        assert live[topic] or topic in ("/comfort", "/parameter_events"), topic
         # the DDS transport pads what it delivers to a multiple of 4 bytes (what rosbag2
         # would store); the bag holds the bytes as published
         padded = {d + bytes(-len(d) % 4) for d in got}
@@ -172,6 +189,10 @@ def test_message_topics_are_recorded_as_published(make_run):
     assert seq == list(range(1, len(seq) + 1)) and len(seq) >= 1
     assert all(t == _stamp(m) and t in steps for t, _, m in diag)
     assert all({kv.key: kv.value for kv in m.status[0].values}["record_messages_dropped"] == "0" for _, _, m in diag)
+    logs = [m for _, _, m in raw["/rosout"]]
+    assert any("model," in m.msg for m in logs) and all(m.name == "flexride_sim" for m in logs)   # start-up line
+    events = [m for _, _, m in raw["/parameter_events"]]     # the declaration's (not rclpy's own use_sim_time)
+    assert {p.name for m in events for p in m.new_parameters} >= {"rate_hz", "record.topics", "suspension.front.stiffness"}
     comfort = raw.get("/comfort", [])
     assert all(t in steps and m.layout.dim[0].label == "a_w,mtvv,vdv" for t, _, m in comfort)
 
@@ -204,6 +225,12 @@ def test_node_bag_passes_doctor_and_mcap_ros2_decodes_the_same(make_run):
         assert t == t2 and [(v.key, v.value) for v in a.status[0].values] == [(v.key, v.value) for v in b.status[0].values]
 
 
+NAMESPACED = {"/car/body/bounce", "/car/pitch", "/car/state", "/car/deflection", "/car/body_acceleration",
+              "/car/road/used", "/car/body_velocity", "/car/beam_marker", "/car/comfort", "/diagnostics",
+              "/rosout", "/parameter_events",
+              "/car/road/front", "/car/road/rear", "/car/actuator/front", "/car/actuator/rear"}   # + the inputs
+
+
 def test_namespaced_remapped_node_records_the_names_it_publishes(tmp_path):
     """__ns:=/car, bounce:=/car/body/bounce and actuators: the bag's names equal the live
     graph's (the message topics and body_velocity included), the inputs as the node's
@@ -215,29 +242,26 @@ def test_namespaced_remapped_node_records_the_names_it_publishes(tmp_path):
     proc = NodeProcess("", {"road.source": "topic", "duration": 1.5, "record.path": str(bag),
                             "actuators.enabled": True, "diagnostics.period": 0.5}, dom, cmd=cmd)
     try:
-        graph = _graph_names(client, proc, 16)
+        graph = _graph_names(client, proc, NAMESPACED)
         assert proc.wait(timeout=90) == 0, proc.text()
     finally:
         client.close()
         proc.stop()
     counts = _check_bag_dir(bag)
-    published = {"/car/body/bounce", "/car/pitch", "/car/state", "/car/deflection", "/car/body_acceleration",
-                 "/car/road/used", "/car/body_velocity", "/car/beam_marker", "/car/comfort", "/diagnostics"}
-    inputs = {"/car/road/front", "/car/road/rear", "/car/actuator/front", "/car/actuator/rear"}
-    assert set(counts) == published | inputs, counts
-    assert published | inputs <= graph, (published - graph, sorted(graph))
+    assert set(counts) == NAMESPACED, counts
+    assert NAMESPACED <= graph, (NAMESPACED - graph, sorted(graph))
     assert counts["/car/body_velocity"] == 1501 and counts["/diagnostics"] >= 2, counts
     _read_bag(bag)                                                   # every message deserializes
 
     sel = tmp_path / "sel"
-    topics = ["bounce", "/clock", "body_velocity", "beam_marker", "comfort", "/diagnostics"]
+    topics = ["bounce", "/clock", "body_velocity", "beam_marker", "comfort", "/diagnostics", "/parameter_events"]
     proc = NodeProcess("", {"duration": 1.2, "record.path": str(sel), "record.topics": repr(topics).replace("'", ""),
                             "publish_clock": True, "actuators.enabled": True, "diagnostics.period": 0.5},
                        domain_id(), cmd=cmd)
     assert proc.wait(timeout=90) == 0, proc.text()
     counts = _check_bag_dir(sel)
     assert set(counts) == {"/car/body/bounce", "/clock", "/car/body_velocity", "/car/beam_marker", "/car/comfort",
-                           "/diagnostics"}, counts
+                           "/diagnostics", "/parameter_events"}, counts
     assert all(n > 0 for n in counts.values()), counts
     clk = _read_bag(sel)["/clock"]
     assert all(m.clock.sec * 1_000_000_000 + m.clock.nanosec == t for t, m in clk)
@@ -415,3 +439,25 @@ def test_road_node_plays_a_bag_into_a_live_sim(tmp_path):
     i = np.clip(np.searchsorted(rec_front, fronts), 1, len(rec_front) - 1)
     near = np.minimum(np.abs(rec_front[i] - fronts), np.abs(rec_front[i - 1] - fronts))
     assert near.max() < 1e-9 and max(fronts) > 0.5 * rec_front.max() > 0
+
+
+def test_own_rosout_filter_reads_the_logger_name_from_the_cdr():
+    """The /rosout echo keeps this node's logger and its children, nothing else (the name
+    read from the serialized Log; big-endian CDR decoded instead)."""
+    from rcl_interfaces.msg import Log
+    from rclpy.serialization import serialize_message
+
+    from flexride_ros.ros.own_topics import OwnTopics
+    own = OwnTopics.__new__(OwnTopics)
+    own._logger = b"car.flexride_sim"
+
+    def raw(name: str) -> bytes:
+        m = Log()
+        m.level, m.name, m.msg = 20, name, "x"
+        return bytes(serialize_message(m))
+
+    assert own._my_log(raw("car.flexride_sim")) and own._my_log(raw("car.flexride_sim.rt"))
+    assert not any(own._my_log(raw(n)) for n in ("car.flexride_sim2", "flexride_sim", "car", "", "road"))
+    be = _typestore().serialize_cdr(_typestore().deserialize_cdr(raw("car.flexride_sim"), "rcl_interfaces/msg/Log"),
+                                    "rcl_interfaces/msg/Log", little_endian=False)
+    assert bytes(be)[1] == 0 and own._my_log(bytes(be))

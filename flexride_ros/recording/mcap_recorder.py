@@ -26,8 +26,8 @@ up), hold the actuator forces each step used (``forces`` of :meth:`McapRecorder.
 
 Selected with ``topics``: the per-step :data:`EXTRA_TOPICS` (``body_acceleration``,
 ``road/used``, ``/clock``, ``body_velocity``) and the :data:`MESSAGE_TOPICS`
-(``beam_marker``, ``comfort``, ``/diagnostics``: not one per step; the caller hands their
-serialized bytes to :meth:`McapRecorder.record_message`).
+(``beam_marker``, ``comfort``, ``/diagnostics``, ``/rosout``, ``/parameter_events``: not
+one per step; the caller hands their serialized bytes to :meth:`McapRecorder.record_message`).
 
 The file uses profile ``ros2``, ``ros2msg`` schemas holding the complete concatenated
 definition (as ``ros2 bag record`` writes them), lz4 (or zstd) compressed chunks with
@@ -105,6 +105,8 @@ MESSAGE_TOPICS: dict[str, str] = {
     "beam_marker": "visualization_msgs/msg/Marker",
     "comfort": "std_msgs/msg/Float64MultiArray",
     "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
+    "/rosout": "rcl_interfaces/msg/Log",
+    "/parameter_events": "rcl_interfaces/msg/ParameterEvent",
 }
 
 #: topic -> ROS 2 message type of the channels the recorder writes by default

@@ -45,7 +45,8 @@ Recording (``record.path``, ``record.topics``; default every topic above): the p
 topics from the ring rows of the output child; ``beam_marker``, ``comfort`` and
 ``/diagnostics`` as the CDR bytes published, ``log_time`` = the stamp of the latest step
 (:mod:`flexride_ros.runtime.message_tap`; drops, never a wait: ``record_messages_dropped``
-in /diagnostics). Not recorded: ``/rosout``, ``/parameter_events``.
+in /diagnostics), and this node's own ``/rosout`` and ``/parameter_events`` messages
+(:mod:`flexride_ros.ros.own_topics`).
 
 Input policy (documented contract; ``tests/test_node_faults.py`` checks it):
 
@@ -163,6 +164,7 @@ from . import messages as M
 from . import parameters as P
 from .node_main import run_node, with_message_info
 from .checked_parameters import CheckedParameters
+from .own_topics import OwnTopics
 from .step_publisher import RecordedPublisher, StepPublisher
 
 NODE_NAME = "flexride_sim"
@@ -184,6 +186,7 @@ class SimNode(CheckedParameters, Node):
     def __init__(self, *, parameter_overrides: Sequence[Parameter] | None = None,
                  on_progress: Callable[[str], None] | None = None, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, parameter_overrides=list(parameter_overrides or []), **kwargs)
+        self._own = OwnTopics(self)          # /parameter_events subscribed before declaring
         self._table = {d.name: d for d in P.sim_decls()}
         self._values: dict[str, Any] = P.declare(self, self._table.values())
         v = self._values
@@ -235,6 +238,7 @@ class SimNode(CheckedParameters, Node):
         for rp in (self._pub.marker, self._p_diag, self._p_comfort):
             if rp is not None:
                 rp.tap = self._tap.sender(rp.key)
+        self._own.attach(self._tap.sender, lambda: self._stamp_ns)
         if self._out.child_meters_comfort:     # the child meters; the executor publishes its snapshot
             self.create_timer(1.0 / float(v["comfort.rate_hz"]), self._publish_comfort)
         self._outs: tuple[Any, ...] = ()       # what each step is put into (set at start)
@@ -270,9 +274,9 @@ class SimNode(CheckedParameters, Node):
                  f"record {v['record.path'] or 'off'}, rerun {v['rerun.mode']}")
 
     def _record_topics(self) -> dict[str, tuple[str, Any]]:
-        """The per-step topics a recording may hold; ConfigError for a record.topics name
-        this node does not have (exit 2)."""
-        topics = self._pub.record_topics(self, self._actuated, (self._p_diag, self._p_comfort))
+        """The topics a recording may hold; ConfigError for a record.topics name it lacks (exit 2)."""
+        topics = {**self._pub.record_topics(self, self._actuated, (self._p_diag, self._p_comfort)),
+                  **self._own.record_topics()}
         try:
             selected_record_topics(self._values, topics)
         except ValueError as e:
