@@ -339,7 +339,9 @@ class McapRecorder:
                 "deflection_layout": "std_msgs/Float64MultiArray data[i] = v(station_positions_m[i]) (m)",
                 "rate_hz": rate_hz,
                 "time": "log_time = publish_time = header stamp = the step's stamp on the node's "
-                        "clock (ns); sequence = step index k; sim time = k / rate_hz (s)",
+                        "clock (ns); sequence = step index k; sim time = k / rate_hz (s); message "
+                        "topics (not one per step): log_time = publish_time = the latest step's stamp "
+                        "when published, sequence = their count",
                 "topics": {k: st.name for k, st in self._stats.items()},
             })
             for name, d in (metadata or {}).items():
