@@ -9,8 +9,12 @@ taken as the free-free beam modes (``cos lam cosh lam = 1``, ``W(0) = 2``, ``W(L
 ``W^2`` = 1: at these indices the springs barely change them), each a damped oscillator
 (``m eta'' + c_j eta' + (m w_j^2 + k_j) eta = W_j(0) F_f + W_j(L) F_r`` with ``c_j, k_j`` the end
 dampers and springs seen by the mode) driven by the model's own suspension forces on the body
-(``susp_force_front/rear``, zero-order hold over each step, which is exact for the FOH road's
-damper term). Their summed contribution to bounce, pitch and deflection_mid, relative to the
+(``susp_force_front/rear``). The force is split in two: the damper's road-velocity term
+``c u'`` at a corner without a wheel, constant over each step under the FOH road (zero-order
+hold, exact), and the rest, continuous in time (first-order hold). A zero-order hold of the whole
+force would add a step at every sample; on an undamped vehicle (the ``rig`` preset) the omitted
+modes then ring without decay and the estimate ran 60x the FEM error at 16 modes (a false alarm).
+Their summed contribution to bounce, pitch and deflection_mid, relative to the
 model's outputs, estimates the error on the two canonical roads of ``bench/convergence.py``. For
 the ``augmented`` basis the quasi-static part of that response is removed (the chordless
 rigid-like shapes already carry the inertia-relief deflection). Checked against the FEM in
@@ -52,24 +56,57 @@ def _free_free(j: np.ndarray):
     return lam, np.where(low, direct, np.cos(h) - np.sin(h))
 
 
+def _transition(a0: float, a1: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(expm(A DT_S), A)`` for ``A = [[0, 1], [-a0, -a1]]``: ``expm(A dt) = c0 I + c1 A`` (Cayley-Hamilton).
+
+    Eigenvalues ``lam +- r/2`` (``lam = -a1/2``, ``r = sqrt(a1^2 - 4 a0)``): ``c1 = (e1 - e2) / r``,
+    ``c0 = (l1 e2 - l2 e1) / r``; near critical damping (``|r dt| < 1e-3``) the same in the
+    cancellation-free form ``c1 = e^{lam dt} dt sinh(x)/x``, ``c0 = e^{lam dt} (cosh x - lam dt sinh(x)/x)``,
+    ``x = r dt / 2``, by series.
+    """
+    r = np.sqrt(complex(a1 * a1 - 4.0 * a0))
+    A = np.array([[0.0, 1.0], [-a0, -a1]])
+    if abs(r) * DT_S >= 1e-3:
+        l1, l2 = (-a1 + r) / 2, (-a1 - r) / 2
+        e1, e2 = np.exp(l1 * DT_S), np.exp(l2 * DT_S)
+        c1 = (e1 - e2) / (l1 - l2)
+        c0 = (l1 * e2 - l2 * e1) / (l1 - l2)
+    else:
+        lam, x2 = -a1 / 2, (r * DT_S / 2) ** 2
+        shc, ch = 1 + x2 / 6 + x2 * x2 / 120, 1 + x2 / 2 + x2 * x2 / 24
+        e = np.exp(lam * DT_S)
+        c1, c0 = e * DT_S * shc, e * (ch - lam * DT_S * shc)
+    return np.real(c0 * np.eye(2) + c1 * A), A
+
+
 def _zoh_filter(a0: float, a1: float, gain: float) -> tuple[np.ndarray, np.ndarray]:
     """Exact zero-order-hold discretization (step DT_S) of ``x'' + a1 x' + a0 x = gain f``, as lfilter (b, a).
 
-    ``expm(A dt) = c0 I + c1 A`` (Cayley-Hamilton, eigenvalues l1 != l2 of ``A = [[0, 1], [-a0, -a1]]``),
     ``Bd = A^-1 (Ad - I) B``; ``H(z) = ((z - Ad11) Bd0 + Ad01 Bd1) / (z^2 - tr Ad z + det Ad)``.
     """
-    disc = complex(a1 * a1 - 4.0 * a0)
-    r = np.sqrt(disc)
-    if abs(r) < 1e-9 * max(1.0, abs(a1)):          # critically damped: nudge apart
-        r = 1e-9 * max(1.0, abs(a1))
-    l1, l2 = (-a1 + r) / 2, (-a1 - r) / 2
-    e1, e2 = np.exp(l1 * DT_S), np.exp(l2 * DT_S)
-    c1 = (e1 - e2) / (l1 - l2)
-    c0 = (l1 * e2 - l2 * e1) / (l1 - l2)
-    A = np.array([[0.0, 1.0], [-a0, -a1]])
-    Ad = np.real(c0 * np.eye(2) + c1 * A)
+    Ad, A = _transition(a0, a1)
     Bd = np.linalg.solve(A, (Ad - np.eye(2)) @ np.array([0.0, gain]))
     b = np.array([0.0, Bd[0], Ad[0, 1] * Bd[1] - Ad[1, 1] * Bd[0]])
+    a = np.array([1.0, -np.trace(Ad), np.linalg.det(Ad)])
+    return b, a
+
+
+def _foh_filter(a0: float, a1: float, gain: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact first-order-hold discretization (step DT_S) of ``x'' + a1 x' + a0 x = gain f``, as lfilter (b, a):
+    ``x(t_k)`` from the samples ``f_0 .. f_k`` of a force linear between them.
+
+    ``x_{k+1} = Ad x_k + G0 f_k + G1 f_{k+1}`` with ``Z = A^-1 (Ad - I) B`` (the ZOH input),
+    ``J = int_0^dt s e^{As} ds B = A^-1 (dt Ad B - Z)``, ``G1 = Z - J / dt``, ``G0 = Z - G1``; first
+    row of ``(z I - Ad)^-1 (G0 + z G1)`` (tests/test_accuracy_estimate.py: the same as the exponential
+    of the augmented FOH matrix to 2e-11).
+    """
+    Ad, A = _transition(a0, a1)
+    B = np.array([0.0, gain])
+    Z = np.linalg.solve(A, (Ad - np.eye(2)) @ B)
+    J = np.linalg.solve(A, DT_S * Ad @ B - Z)
+    G1 = Z - J / DT_S
+    G0 = Z - G1
+    b = np.array([G1[0], G0[0] - Ad[1, 1] * G1[0] + Ad[0, 1] * G1[1], Ad[0, 1] * G0[1] - Ad[1, 1] * G0[0]])
     a = np.array([1.0, -np.trace(Ad), np.linalg.det(Ad)])
     return b, a
 
@@ -123,17 +160,26 @@ def _estimate(p, model) -> dict[str, float]:
     dm = discretize(model.system, model.outputs, DT_S)
     names = _NAMES + ("susp_force_front", "susp_force_rear")
     worst = np.zeros(3)
+    # damper road-velocity coefficient of each corner whose damper stands on the road (no wheel)
+    c_road = np.array([0.0 if getattr(p.wheels, c).present else getattr(s, c).damping for c in ("front", "rear")])
     for spec in ROADS:
         u = _road(spec, float(model.wheelbase))
         y = simulate_batch(dm, u, names=names, method="blocked").outputs
         F = y[:, 3:5] - y[0, 3:5]
+        F_jump = np.zeros_like(F)                 # c u' on step (t_{k-1}, t_k], constant under FOH
+        F_jump[1:] = np.diff(u[:, :2], axis=0) / DT_S * c_road
+        F_cont = F - F_jump                       # continuous in time
         resp = np.zeros((len(u), 3))
         for i in range(len(j)):
-            b, a = _zoh_filter(omega[i] ** 2 + k_mode[i] / m, c_mode[i] / m, 1.0 / m)
-            f = w0[i] * F[:, 0] + w1[i] * F[:, 1]
-            eta = scipy.signal.lfilter(b, a, np.r_[f[1:], f[-1:]])    # eta(t_k) from the force over (t_{k-1}, t_k]
+            a0, a1 = omega[i] ** 2 + k_mode[i] / m, c_mode[i] / m
+            f_jump = w0[i] * F_jump[:, 0] + w1[i] * F_jump[:, 1]
+            f_cont = w0[i] * F_cont[:, 0] + w1[i] * F_cont[:, 1]
+            b, a = _zoh_filter(a0, a1, 1.0 / m)
+            eta = scipy.signal.lfilter(b, a, np.r_[f_jump[1:], f_jump[-1:]])   # from f_jump over (t_{k-1}, t_k]
+            b, a = _foh_filter(a0, a1, 1.0 / m)
+            eta += scipy.signal.lfilter(b, a, f_cont)
             if quasi_static_done:
-                eta = eta - f / (m * omega[i] ** 2 + k_mode[i])
+                eta = eta - (f_cont + f_jump) / (m * omega[i] ** 2 + k_mode[i])
             resp += np.outer(eta, coef[i])
         ref = np.linalg.norm(y[:, :3], axis=0)
         worst = np.maximum(worst, np.linalg.norm(resp, axis=0) / np.where(ref > 0, ref, np.inf))
