@@ -7,8 +7,10 @@ vehicle with wheels) on ISO 8608 class C at several speeds, two ways, in this pr
   one case = one speed), and the spectral case including ``build_model`` (what a sweep over
   vehicle parameters pays);
 * time domain: one seeded road (``make_road_source``), ``simulate_batch`` of ``accel_cg`` at
-  8 kHz (the default models' bending modes reach several kHz; at 1-4 kHz their sampled
-  accelerations alias into the Wk band: a_w +7 % at 1 kHz, +28 % at 4 kHz) over ``--seconds`` (default 200 s, plus 20 s warm-up), the Wk filter and a_w
+  8 kHz (the default models' bending modes reach several kHz; with instantaneous samples they
+  alias into the Wk band at 1-4 kHz, +7 % at 1 kHz and +28 % at 4 kHz; the default step means
+  leave +2.6 % at 1 kHz and < 0.1 % from 2 kHz: ``python -m bench.aliasing``) over ``--seconds``
+  (default 200 s, plus 20 s warm-up), the Wk filter and a_w
   (``comfort_metrics``), i.e. what ``flexride simulate`` + ``flexride comfort`` compute. Its
   statistical standard error for that duration (from the PSD, as in tests/test_spectral.py) is
   printed, with the observed deviation from the spectral value.
