@@ -603,7 +603,8 @@ def test_output_process_killed_recording_disabled_stepping_continues(tmp_path):
         children = _children(proc.proc.pid)
         assert len(children) == 1, children
         os.kill(children[0], signal.SIGKILL)
-        ok = client.wait_for(lambda: _recording_disabled(diag) is not None, 10)
+        # 30 s: the TestClient, also subscribed to 4 k msg/s, can lag seconds under load (test_flood)
+        ok = client.wait_for(lambda: _recording_disabled(diag) is not None, 30)
         rc = proc.wait(timeout=30)
     out = proc.text()
     assert ok, (diag[-1:], out[-2000:])
