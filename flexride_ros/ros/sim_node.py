@@ -234,10 +234,8 @@ class SimNode(CheckedParameters, Node):
                                 rate_hz=self.rate_hz, comfort=self._p_comfort is not None,
                                 log_error=log.error, log_warning=log.warning,
                                 record_topics=self._record_topics())
-        self._tap = MessageTap(self._out)      # beam_marker, comfort, /diagnostics as published
-        for rp in (self._pub.marker, self._p_diag, self._p_comfort):
-            if rp is not None:
-                rp.tap = self._tap.sender(rp.key)
+        # beam_marker, comfort, /diagnostics as published, into the recording
+        self._tap = MessageTap(self._out).attach(self._pub.marker, self._p_diag, self._p_comfort)
         self._own.attach(self._tap.sender, lambda: self._stamp_ns)
         if self._out.child_meters_comfort:     # the child meters; the executor publishes its snapshot
             self.create_timer(1.0 / float(v["comfort.rate_hz"]), self._publish_comfort)

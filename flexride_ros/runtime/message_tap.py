@@ -28,6 +28,15 @@ class MessageTap:
         #: the recorded keys among :data:`MESSAGE_TOPICS`
         self.topics: tuple[str, ...] = tuple(k for k in spec.get("topics") or () if k in MESSAGE_TOPICS)
 
+    def attach(self, *publishers: Any) -> "MessageTap":
+        """Set ``tap`` = :meth:`sender` of its ``key`` on each publisher given (objects with
+        ``key`` and ``tap`` attributes, e.g. ``ros.step_publisher.RecordedPublisher``; None
+        entries skipped); returns self."""
+        for p in publishers:
+            if p is not None:
+                p.tap = self.sender(p.key)
+        return self
+
     def sender(self, key: str) -> Callable[[str, int, bytes], None] | None:
         """``send(key, t_ns, data)`` for a recorded ``key`` (any thread, never blocks), or None."""
         if key not in self.topics:
