@@ -146,6 +146,7 @@ def _sent(procs: list[subprocess.Popen], timeout: float) -> tuple[float, float, 
     return n / dur, last, cpu
 
 
+@pytest.mark.serial
 def test_flood_keeps_diagnostics_stepping_and_stale_detection():
     dom = domain_id()
     monitor = NodeProcess("", {}, dom, cmd=[PYTHON, "-c", MONITOR])
@@ -197,9 +198,12 @@ def test_flood_keeps_diagnostics_stepping_and_stale_detection():
     rx = [int(kv["road_front_messages"]) for _, _, kv in flood]
     rx_rate = (rx[-1] - rx[0]) / (made[-1] - made[0])
     queue_ms = max(float(kv["road_front_queue_max_ms"]) for _, _, kv in flood)
+    late_p99_ms = max(float(kv["lateness_p99_ms"]) for _, _, kv in flood)    # worst window
+    on_time = float(flood[-1][2]["on_time_pct"])                              # since the start
     print(f"\nflood ({FLOOD_PROCS} process(es) per topic, aim {FLOOD_HZ} msg/s): published road/front "
           f"{rate_front:.0f} msg/s, road/rear {rate_rear:.0f} msg/s; node handled road/front {rx_rate:.0f} msg/s, "
-          f"receive-to-handling max {queue_ms:.1f} ms; stepping {step_rate:.1f} Hz; {made_count} reports made in "
+          f"receive-to-handling max {queue_ms:.1f} ms; stepping {step_rate:.1f} Hz (lateness p99 <= {late_p99_ms:.2f} ms, "
+          f"{on_time:.1f} % on time); {made_count} reports made in "
           f"{span:.2f} s (mean gap {span / made_count:.3f} s, max {max(made_gaps):.3f} s), {len(flood) - 1} received, "
           f"{lost} lost; monitor gaps max {max(gaps):.3f} s (callback), {max(rx_gaps):.3f} s (DDS receive), period "
           f"{PERIOD_S} s; stale made {stale_made:.3f} s, seen {stale_seen:.3f} s after the last rear message "

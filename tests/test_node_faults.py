@@ -744,3 +744,19 @@ def test_rerun_serve_on_a_busy_port_reported_at_start(tmp_path):
     assert out.index(why) < out.index("flexible model"), out        # at open, before stepping
     assert rc == 1 and _summary_numbers(out)["steps"] == 1500, out
     assert f"ERROR: rerun disabled: rerun.mode = serve: {why}" in _summary_line(out)
+
+
+def test_with_message_info_gets_msg_and_info_under_both_executor_conventions():
+    """rclpy chooses the two-argument form from the signature; the SingleThreadedExecutor
+    calls ``cb(msg, info)``, rclpy 7.1's EventsExecutor ``cb((msg, info))``: both arrive."""
+    from rclpy.subscription import Subscription
+
+    from flexride_ros.ros.node_main import with_message_info
+    got = []
+    cb = with_message_info(lambda m, info: got.append((m, info["received_timestamp"])))
+    sub = Subscription.__new__(Subscription)
+    sub.callback = cb                       # rclpy's own signature inspection
+    assert sub._callback_type is Subscription.CallbackType.WithMessageInfo
+    cb("a", {"received_timestamp": 1})
+    cb(("b", {"received_timestamp": 2}))
+    assert got == [("a", 1), ("b", 2)]
