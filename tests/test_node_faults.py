@@ -590,12 +590,13 @@ def test_dev_full_record_path_reported_and_stepping_continues():
 @pytest.mark.ros
 def test_output_process_killed_recording_disabled_stepping_continues(tmp_path):
     """The node's output child dies mid-run (SIGKILL): recording is reported disabled (log,
-    /diagnostics ERROR, exit code 1), stepping goes on to the end, and the MCAP written so far
-    stays readable."""
-    path = tmp_path / "dead.mcap"
+    /diagnostics ERROR, exit code 1), stepping goes on to the end, the MCAP written so far
+    stays readable, and the summary lists neither it nor the .rrd as written (both unfinished)."""
+    path, rrd = tmp_path / "dead.mcap", tmp_path / "dead.rrd"
     dom = domain_id()
     proc = NodeProcess("flexride_ros.ros.sim_node", {
-        "record.path": str(path), "duration": 6.0, "diagnostics.period": 0.25}, dom)
+        "record.path": str(path), "rerun.mode": "save", "rerun.path": str(rrd), "duration": 6.0,
+        "diagnostics.period": 0.25}, dom)
     with _running_with_diagnostics(proc, dom) as (client, diag):
         # the child needs a few s to start (more on a fresh clone: .pyc compilation)
         assert client.wait_for(lambda: _flushed_bounce(path) > 200, 40), (diag[-1:], proc.text()[-2000:])
@@ -613,6 +614,11 @@ def test_output_process_killed_recording_disabled_stepping_continues(tmp_path):
     assert rc == 1 and _summary_numbers(out)["steps"] == 6000, out[-2000:]
     b = np.array(_times(path, ["bounce"])["bounce"])          # readable up to its last flush
     assert b.size >= n_before and np.array_equal(b - b[0], np.arange(b.size, dtype=np.int64) * 1_000_000)
+    from flexride_ros.runtime.outputs import verify_mcap, verify_rrd
+    summary = _summary_line(out)
+    assert "files written: none." in summary and f"{path} failed: output process died" in summary, summary
+    assert f"{rrd} failed: output process died" in summary, summary
+    assert verify_mcap(str(path)) is not None and (not rrd.exists() or verify_rrd(str(rrd)) is not None)
 
 
 # ----------------------------------------------------------------------------------------
