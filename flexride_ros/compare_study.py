@@ -149,7 +149,7 @@ def compare_study(params, excitation: str, out_dir, *, dt: float = 1e-3, duratio
     with progress(len(keys), f"compare {excitation}") as bar:
         if excitation == "impulse":
             kw = dict(input=inp, wheelbase_m=L, speed_mps=V)
-            summary.update(input=inp, speed_mps=V)
+            summary.update(input=inp, speed_mps=V, rear_delay_s=L / V if (inp == "both" and V) else 0.0)
             for key in keys:
                 if key == "flexible":
                     r = analysis.impulse_response(flex, T, dt, **kw)
@@ -276,8 +276,9 @@ def compare_study(params, excitation: str, out_dir, *, dt: float = 1e-3, duratio
             window = TIME_WINDOW_S
             title += (f"\nfirst {TIME_WINDOW_S:g} s of the {T:g} s run shown (all of it in the CSV"
                       + (" and the PSD figure)" if psd_cols is not None else ")"))
+        times = [0.0] + ([summary["rear_delay_s"]] if summary.get("rear_delay_s") and inp == "both" else [])
         emit("time", time_figure(t, u, runs, labels, shown, title=title, impulse=excitation == "impulse",
-                                 settle_s=SETTLE_S, window_s=window), out / f"{name}.png")
+                                 settle_s=SETTLE_S, window_s=window, impulse_times_s=times), out / f"{name}.png")
         if psd_cols is not None:
             emit("psd", _psd_plot(psd_cols, keys, labels, acc, summary, excitation), out / f"{name}_psd.png")
     paths.append(write_csv(out / f"{name}.csv", cols))
@@ -334,7 +335,10 @@ def _psd_plot(cols, keys, labels, acc, summary, excitation):
 
 
 def _time_title(excitation: str, summary) -> str:
-    what = {"impulse": f"unit road impulse at the {summary.get('input')} wheel(s) (cf. paper Fig. 6)",
+    where = {"front": "under the front wheel", "rear": "under the rear wheel",
+             "both": (f"under both wheels, the rear {summary.get('rear_delay_s', 0):.3g} s later"
+                      if summary.get("rear_delay_s") else "under both wheels at once")}
+    what = {"impulse": f"unit road impulse {where.get(summary.get('input'), '')} (cf. paper Fig. 6)",
             "sine": (f"road sine {summary.get('amplitude_m', 0) * 1e3:g} mm at {summary.get('omega_rad_s', 0):.3g} "
                      f"rad/s, rear delayed by {summary.get('rear_delay_s', 0):.3g} s (cf. paper Fig. 7)"),
             "bump": (f"half-sine bump {summary.get('bump_height_m', 0) * 1e3:g} mm x "

@@ -231,13 +231,14 @@ TIME_TITLES = {"bounce": "CG bounce", "pitch": "pitch (positive nose-down, REP 1
 
 def time_figure(t: np.ndarray, u: np.ndarray | None, runs: Mapping[str, Mapping[str, np.ndarray]],
                 labels: Mapping[str, str], outputs: Sequence[str], *, title: str, impulse: bool = False,
-                settle_s: float = 0.0, window_s: float | None = None):
+                settle_s: float = 0.0, window_s: float | None = None, impulse_times_s: Sequence[float] = (0.0,)):
     """One row per output (and the road input last): the correct models (FEM reference,
     coupled flexible, rigid) on the left; with the paper's method in ``runs``, its curves on
     a right-hand column with their own y axes (the coupled flexible model drawn thin grey
     there for reference), so they do not flatten the others. ``runs[model][output]``: arrays
     on ``t``. For an impulse the y axes of bounce and pitch are scaled on the response after
-    ``settle_s`` (the Dirac's jump at t = 0+ is off scale and printed instead). ``window_s``:
+    ``settle_s`` of each impulse at ``impulse_times_s`` (the Dirac excites every bending mode: the
+    peaks just after it are off scale and printed instead). ``window_s``:
     draw only the first ``window_s`` seconds (a long run at 1 kHz is a solid band)."""
     plt = pyplot()
     if window_s is not None and t.size and t[-1] - t[0] > window_s:
@@ -295,16 +296,20 @@ def time_figure(t: np.ndarray, u: np.ndarray | None, runs: Mapping[str, Mapping[
                 ax.text(0.99, 0.04, "rigid model: no bending deflection", transform=ax.transAxes, ha="right",
                         fontsize=7, color="#b2182b")
             if impulse and o in ("bounce", "pitch"):
-                late = t >= settle_s
+                late = np.ones(t.shape, bool)
+                for ti in impulse_times_s:
+                    late &= ~((t >= ti) & (t < ti + settle_s))
                 vals = [runs[key][o] for key in drawn if o in runs[key]]
-                lim = max((float(np.max(np.abs(v[late]))) for v in vals), default=0.0)
+                lim = max((float(np.max(np.abs(v[late]))) for v in vals if late.any()), default=0.0)
                 if lim > 0:
                     ax.set_ylim(-1.35 * lim * k, 1.35 * lim * k)
-                    off = ", ".join(f"{key} {runs[key][o][0]:.3g}" for key in drawn
-                                    if abs(runs[key][o][0]) > 1.35 * lim)
+                    off = ", ".join(f"{key} {np.max(np.abs(runs[key][o][~late])):.3g}" for key in drawn
+                                    if np.max(np.abs(runs[key][o][~late])) > 1.35 * lim)
+                    at = " and ".join(f"{ti:.3g} s" for ti in impulse_times_s)
                     if off:
-                        ax.text(0.99, 0.04, f"off scale at t = 0+: {off}", transform=ax.transAxes, ha="right",
-                                fontsize=7, color="0.3")
+                        ax.text(0.99, 0.04, f"off scale within {settle_s:g} s after the impulse at {at}: peak {off}",
+                                transform=ax.transAxes, ha="right", fontsize=7, color="0.3", zorder=10,
+                                bbox=dict(facecolor="white", edgecolor="none", alpha=0.85, pad=1.5))
     for ax in axes:
         ax.tick_params(labelbottom=False)
     bottom = [ax for ax in axes if ax.get_label() == "road"] or axes[-ncol:]

@@ -391,3 +391,22 @@ def test_bad_option_in_a_real_process_has_no_traceback(tmp_path):
     assert res.stderr.count("\n") == 1 and "Traceback" not in res.stderr and "'abc'" in res.stderr
     res = flexride("frf", "--frequencies-hz", "1", "--out", tmp_path / "nodir" / "deeper" / "f.csv", check=False)
     assert res.returncode == 0, res.stderr        # the CSV's folder is created, like the folder form
+
+
+def test_impulse_under_both_wheels_title_and_scale(tmp_path):
+    """Both wheels: the title names them properly, and the y axis is scaled on the response
+    outside the 0.3 s after EACH impulse (front at 0, rear at L/V), so the rigid curve is readable."""
+    from flexride_ros.studies import SETTLE_S, compare_study
+    from flexride_ros.study_support import pyplot
+
+    st = compare_study(paper(2), "impulse", tmp_path, duration=1.5, input="both", speed=10.0, keep_figures=True)
+    fig = st.figures["time"]
+    title = fig._suptitle.get_text()
+    assert "the both" not in title and "under both wheels" in title
+    tau = st.summary["rear_delay_s"]
+    ax = _axes(fig, "time:bounce")
+    t = np.asarray(_line(ax, "rigid").get_xdata())
+    quiet = ~(((t >= 0) & (t < SETTLE_S)) | ((t >= tau) & (t < tau + SETTLE_S)))
+    peak = max(np.max(np.abs(np.asarray(_line(ax, g).get_ydata())[quiet])) for g in ("rigid", "flexible"))
+    assert ax.get_ylim()[1] == pytest.approx(1.35 * peak, rel=1e-9)
+    pyplot().close(fig)
