@@ -13,6 +13,7 @@ Inputs (chosen by the path):
   ``/body_acceleration`` or ``/<namespace>/body_acceleration``. Time is each message's
   ``log_time``: the node stamps step ``k`` at its deadline ``t_0 + k / rate_hz``, so a complete
   recording is uniform to the nanosecond; a missing or repeated step is an error.
+  :func:`recorded_comfort` reads the node's own running figure, the last ``comfort`` message.
 
 Every failure is a :class:`flexride_ros.studies.StudyError` whose text is one line naming the
 file (the CLI prints it and exits 2).
@@ -20,14 +21,18 @@ file (the CLI prints it and exits 2).
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["read_signal", "comfort_of_input", "BAG_TOPIC", "bag_columns"]
+__all__ = ["read_signal", "comfort_of_input", "BAG_TOPIC", "COMFORT_TOPIC", "bag_columns", "RecordedComfort",
+           "recorded_comfort"]
 
 #: the recorded topic whose points are the bag's comfort columns
 BAG_TOPIC = "body_acceleration"
+#: the node's running ISO 2631-1 meter of accel_cg: Float64MultiArray [a_w, mtvv, vdv]
+COMFORT_TOPIC = "comfort"
 
 # a uniform table: every step within this fraction of the mean step (as read_uniform_signal)
 _REL_TOL = 1e-6
@@ -93,16 +98,16 @@ def bag_columns(points: int) -> list[str]:
     return ["accel_cg"] + [f"accel_seat_{i}" for i in range(points - 1)]
 
 
-def _pick_topic(p: Path, topics: dict[str, str]) -> str:
-    exact = "/" + BAG_TOPIC
+def _pick_topic(p: Path, topics: dict[str, str], name: str = BAG_TOPIC) -> str:
+    exact = "/" + name
     if exact in topics:
         return exact
-    ends = [t for t in topics if t.endswith("/" + BAG_TOPIC)]
+    ends = [t for t in topics if t.endswith("/" + name)]
     if len(ends) == 1:
         return ends[0]
     have = ", ".join(sorted(topics)) or "none"
     why = "several topics" if ends else "no topic"
-    raise _error(f"{p}: {why} named {exact} (or /<namespace>/{BAG_TOPIC}); topics in the recording: {have}")
+    raise _error(f"{p}: {why} named {exact} (or /<namespace>/{name}); topics in the recording: {have}")
 
 
 def _read_bag(p: Path, column: str) -> tuple[float, np.ndarray]:
@@ -140,6 +145,55 @@ def _read_bag(p: Path, column: str) -> tuple[float, np.ndarray]:
     t = (ns[order] - ns[order[0]]) / 1e9
     y = np.stack(rows)[order, names.index(column.lower())]
     return _uniform(p, t, y, column, abs_tol_s=_STAMP_TOL_NS * 1e-9), y
+
+
+@dataclass(frozen=True)
+class RecordedComfort:
+    """The last message of a recording's ``comfort`` topic: the node's running meter of
+    ``accel_cg`` from its first step (a_w, MTVV in m/s^2, VDV in m/s^1.75), ``time_s`` its
+    ``log_time`` from the first ``body_acceleration`` message (the value lags that stamp by the
+    output process's latency, a few tens of ms), ``messages`` how many the topic holds."""
+
+    a_w: float
+    mtvv: float
+    vdv: float
+    time_s: float
+    messages: int
+
+
+def recorded_comfort(path: str | os.PathLike[str]) -> RecordedComfort | None:
+    """The node's own ``comfort`` figure in a recording (see :class:`RecordedComfort`); None if
+    the recording has no such topic or no message on it, or is not a recording."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    p = Path(path)
+    if p.suffix.lower() in (".csv", ".npz", ".parquet") or not p.exists() or not _is_bag(p):
+        return None
+    try:
+        with AnyReader([p], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+            topics = {c.topic: c.msgtype for c in reader.connections}
+            try:
+                topic = _pick_topic(p, topics, COMFORT_TOPIC)
+                accel = _pick_topic(p, topics, BAG_TOPIC)
+            except Exception:  # noqa: BLE001 - no such topic: nothing to report
+                return None
+            if topics[topic] != "std_msgs/msg/Float64MultiArray":
+                return None
+            first, last, count = None, None, 0
+            for conn, t_ns, raw in reader.messages(connections=[c for c in reader.connections
+                                                                if c.topic in (topic, accel)]):
+                if conn.topic == accel:
+                    first = t_ns if first is None else min(first, t_ns)
+                else:
+                    count += 1
+                    last = (t_ns, reader.deserialize(raw, conn.msgtype).data)
+    except Exception:  # noqa: BLE001 - an unreadable recording is reported by read_signal
+        return None
+    if last is None or len(last[1]) < 3:
+        return None
+    t_ns, (a_w, mtvv, vdv) = last[0], last[1][:3]
+    return RecordedComfort(float(a_w), float(mtvv), float(vdv), (t_ns - (first or t_ns)) / 1e9, count)
 
 
 def read_signal(path: str | os.PathLike[str], column: str) -> tuple[float, np.ndarray]:
