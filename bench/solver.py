@@ -66,9 +66,10 @@ class BenchRow:
 def ride_discrete_model(modes: int, dt: float = DT) -> tuple[DiscreteModel, float, str]:
     """Discrete ride model with ``modes`` analytical bending modes (``build_model(RideParams(...))``,
     the paper vehicle; the basis pinned so that the figures stay comparable across default
-    changes); returns (dm, wheelbase, source)."""
+    changes, and the instantaneous accelerations that its lsim reference computes); returns
+    (dm, wheelbase, source)."""
     rm = build_model(RideParams(model=ModelOptions(flexible_modes=modes, basis="analytical")))
-    return rm.discretize(dt), float(rm.wheelbase), "build_model(RideParams)"
+    return rm.discretize(dt, acceleration_output="instant"), float(rm.wheelbase), "build_model(RideParams)"
 
 
 def random_road(N: int, dt: float, wheelbase: float, seed: int = 0) -> np.ndarray:
@@ -250,7 +251,7 @@ def dropped_e(duration_s: float = 10.0, speed_mps: float = 20.0, road_class: str
     src = SpatialSource(Iso8608Profile(road_class, length=max(100.0, speed_mps * duration_s + 20.0), dx=0.05,
                                        seed=seed), speed_mps, model.wheelbase)
     u = np.column_stack(src.sample(t))
-    dm = model.discretize(dt)
+    dm = model.discretize(dt, acceleration_output="instant")   # sample values, as the export
     res = simulate_batch(dm, u)
     _, y, _ = scipy.signal.lsim(drop, u, t, X0=ss.initial_state(dm.static_state(u[0]), u[0]))
     rough = ", ".join(f"{n} {100 * _rel_rms(y[:, res.index(n)], res[n]):.1f} %" for n in names)
@@ -270,7 +271,7 @@ def dropped_e(duration_s: float = 10.0, speed_mps: float = 20.0, road_class: str
 
     u = np.column_stack([road(t), road(t - tau)])
     du = np.column_stack([road(t, True), road(t - tau, True)])
-    res = simulate_batch(model.discretize(dt), u)
+    res = simulate_batch(model.discretize(dt, acceleration_output="instant"), u)
     left = np.vstack([np.zeros((1, 2)), np.diff(u, axis=0) / dt])
     ref = res.outputs + (du - left) @ ss.E.T         # the batch run with the exact road velocity
     _, y_drop, _ = scipy.signal.lsim(drop, u, t)

@@ -100,9 +100,10 @@ class RideModel:
                 f"inputs=[{', '.join(self.system.input_names)}], outputs={names_summary(self.outputs.names)}, "
                 f"wheelbase={self.wheelbase:g} m)")
 
-    def discretize(self, dt: float) -> DiscreteModel:
-        """Exact FOH discretization with sample time ``dt`` (s): ``discretize(self, dt)``."""
-        return discretize(self, dt)
+    def discretize(self, dt: float, *, acceleration_output: str | None = None) -> DiscreteModel:
+        """Exact FOH discretization with sample time ``dt`` (s): ``discretize(self, dt, ...)``;
+        ``acceleration_output`` None: this model's ``model.acceleration_output``."""
+        return discretize(self, dt, acceleration_output=acceleration_output)
 
     @property
     def is_rigid(self) -> bool:
