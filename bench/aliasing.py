@@ -14,6 +14,10 @@ wheels, on ISO 8608 class C at 20 m/s:
   samples to the output samples, times the digital Wk filter of ``flexride comfort``, integrated
   against the road PSD. It contains every alias the sampling produces, and no statistics.
 
+``--cost``: instead, the CPU cost of the two conventions on the default model at 1 kHz, in this
+process: ``Stepper.step`` (the same one matrix-vector product) and ``simulate_batch`` of all
+outputs and of ``accel_cg`` alone (a second product for the velocities), best of 5.
+
 ``--folds``: for each rate, the bending modes whose alias ``|f - k rate|`` falls in the Wk band
 (< 100 Hz), with the step mean's attenuation ``|sinc(f / rate)|`` there.
 
@@ -123,6 +127,43 @@ def folds(model, rate_hz: float, band_hz: float = 100.0) -> list[tuple[float, fl
     return out
 
 
+def cost() -> int:
+    import time
+
+    from flexride_ros.solver import Stepper, build_model, discretize, make_road_source, simulate_batch
+
+    model = build_model(vehicles()["paper"])
+    src = make_road_source("iso8608", road_class=ROAD_CLASS, seed=0, speed=SPEED_MPS, wheelbase=model.wheelbase,
+                           dx=SPEED_MPS / 1000.0)
+    u = np.column_stack(src.sample(np.arange(60_001) * 1e-3))
+
+    def best(fn, repeats=5):
+        out = []
+        for _ in range(repeats):
+            t = time.process_time()
+            fn()
+            out.append(time.process_time() - t)
+        return min(out)
+
+    print(f"default model ({model.system.n_dof} DOF, {model.outputs.Cq.shape[0]} outputs) at 1 kHz, CPU s, best of 5")
+    res = {}
+    for mode in ("instant", "mean"):
+        dm = discretize(model, 1e-3, acceleration_output=mode)
+        st = Stepper(dm, u0=u[0])
+        fr, rr = [float(x) for x in u[:20_000, 0]], [float(x) for x in u[:20_000, 1]]
+
+        def steps():
+            for a, b in zip(fr, rr):
+                st.step(a, b)
+        res[mode] = (best(steps) / 20_000 * 1e6, best(lambda: simulate_batch(dm, u)),
+                     best(lambda: simulate_batch(dm, u, names=[OUTPUT])))
+        print(f"  {mode:<8} Stepper.step {res[mode][0]:6.2f} us   simulate_batch 60 s all outputs {res[mode][1]:6.3f} s"
+              f"   {OUTPUT} only {res[mode][2]:6.3f} s")
+    r = [m / i for m, i in zip(res["mean"], res["instant"])]
+    print(f"  ratio mean / instant: step {r[0]:.2f}, batch all {r[1]:.2f}, batch {OUTPUT} {r[2]:.2f}")
+    return 0
+
+
 def main(argv=None) -> int:
     from flexride_ros.solver import build_model
     from flexride_ros.solver.spectral import spectral_response
@@ -132,8 +173,11 @@ def main(argv=None) -> int:
     ap.add_argument("--seconds", type=float, default=100.0, help="record length per seed (s, default 100)")
     ap.add_argument("--rates", default="1000,2000,4000,8000", help="sample rates (Hz), comma separated")
     ap.add_argument("--folds", action="store_true", help="list the bending modes that alias into the Wk band")
+    ap.add_argument("--cost", action="store_true", help="CPU cost of mean vs instant instead")
     args = ap.parse_args(argv)
     warnings.simplefilter("ignore", RuntimeWarning)
+    if args.cost:
+        return cost()
     rates = [float(r) for r in args.rates.split(",")]
     print(f"a_w (Wk, {OUTPUT}) on ISO 8608 {ROAD_CLASS} at {SPEED_MPS:g} m/s; time domain: {args.seeds} seeds x "
           f"{args.seconds:g} s (+20 s warm-up); deviations relative to spectral")
