@@ -63,7 +63,12 @@ def child(kind: str, duration_s: float, out: str) -> None:
     t = np.arange(n) * dm.dt
     U = np.column_stack(src.sample(t))
     rows = [dm.index(o) for o in OUTPUTS]
-    Cz, Ds, Dd = dm.Cz[rows], dm.Ds[rows], dm.Dd[rows] / dm.dt
+    # the same outputs as flexride simulate: sample parts, plus for step-mean accelerations
+    # (model.acceleration_output: mean) the velocities p = Pz z~ + Pu u, differenced below
+    mean = [(j, dm.mean_rows.index(r)) for j, r in enumerate(rows) if r in dm.mean_rows]
+    Cz = np.vstack([dm.Sz[rows]] + [dm.Pz[i][None] for _, i in mean])
+    Ds = np.vstack([dm.Su[rows]] + [dm.Pu[i][None] for _, i in mean])
+    Dd = np.vstack([dm.Sdu[rows] / dm.dt] + [np.zeros((1, dm.n_inputs)) for _ in mean])
     z0 = dm.static_state(U[0])
     zt0 = z0 - dm.B1 @ U[0]
     du = np.zeros_like(U)
@@ -78,15 +83,19 @@ def child(kind: str, duration_s: float, out: str) -> None:
         Dk = Cz @ dm.G1 + Ds
         y = U @ Dk.T + du @ Dd.T         # feed-through incl. the left difference
         for j in range(U.shape[1]):
-            num, den = scipy.signal.ss2tf(dm.Phi, Bd, Cz, np.zeros((len(rows), U.shape[1])), input=j)
+            num, den = scipy.signal.ss2tf(dm.Phi, Bd, Cz, np.zeros((Cz.shape[0], U.shape[1])), input=j)
             zi0 = scipy.signal.lfilter_zi(1.0, den)
-            for i in range(len(rows)):
+            for i in range(Cz.shape[0]):
                 # start at the static state for u[0]: steady state of this TF for a constant input
                 zi = scipy.signal.lfilter_zi(num[i], den) * U[0, j] if np.any(num[i]) else zi0 * 0.0
                 y[:, i] += scipy.signal.lfilter(num[i], den, U[:, j], zi=zi)[0]
     else:
         raise SystemExit(f"unknown child {kind}")
-    _write_parquet(out, t, y)
+    for k, (j, _) in enumerate(mean):
+        p = y[:, len(rows) + k]
+        y[1:, j] += np.diff(p) / dm.dt
+        y[0, j] = dm.Cz[rows[j]] @ zt0 + dm.Ds[rows[j]] @ U[0]     # t_0: instantaneous, zero road velocity
+    _write_parquet(out, t, y[:, :len(rows)])
 
 
 def _run(cmd: list[str]) -> tuple[float, float, float]:
