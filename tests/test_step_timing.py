@@ -82,3 +82,11 @@ def test_run_summary_text_carries_every_figure():
                  "longest 20 steps (99.860 % on time)", "CPU 20.0 %", "output process 5.5 %",
                  "files written: a.mcap.", "ERROR: x"):
         assert part in txt, (part, txt)
+
+
+def test_summary_of_a_run_without_steps_prints_no_nan():
+    """A run stopped before its first step has nothing to measure: the line says n/a, never nan."""
+    from flexride_ros.runtime.timing import RunSummary
+    text = RunSummary(steps=0, sim_time_s=0.0, wall_time_s=0.0, rate_hz=1000.0).text()
+    assert "nan" not in text.lower() and "n/a" in text
+    assert "lateness p50 n/a" in text

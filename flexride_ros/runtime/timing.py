@@ -103,18 +103,25 @@ class RunSummary:
     error: str = ""
 
     def text(self) -> str:
+        """One line for the log; a figure with nothing to measure (no step ran) reads ``n/a``."""
         files = ", ".join(self.files) if self.files else "none"
+        f = _figure
         return (
             f"flexride_sim: {self.steps} steps ({self.sim_time_s:.3f} s sim time) in "
-            f"{self.wall_time_s:.3f} s wall, achieved {self.achieved_rate_hz:.1f} Hz of "
-            f"{self.rate_hz:g} Hz; lateness p50 {self.late_p50_ms:.3f} ms, p99 "
-            f"{self.late_p99_ms:.3f} ms, max {self.late_max_ms:.3f} ms; overruns "
+            f"{self.wall_time_s:.3f} s wall, achieved {f(self.achieved_rate_hz, '.1f', ' Hz')} of "
+            f"{self.rate_hz:g} Hz; lateness p50 {f(self.late_p50_ms, '.3f', ' ms')}, p99 "
+            f"{f(self.late_p99_ms, '.3f', ' ms')}, max {f(self.late_max_ms, '.3f', ' ms')}; overruns "
             f"{self.overruns} in {self.overrun_episodes} episodes, longest {self.longest_overrun_steps} "
-            f"steps ({self.on_time_pct:.3f} % on time); CPU {self.cpu_pct:.1f} % of "
-            f"one core (stepping threads {self.step_thread_cpu_pct:.1f} %, output process "
-            f"{self.output_process_cpu_pct:.1f} %); files written: {files}."
+            f"steps ({f(self.on_time_pct, '.3f', ' %')} on time); CPU {f(self.cpu_pct, '.1f', ' %')} of "
+            f"one core (stepping threads {f(self.step_thread_cpu_pct, '.1f', ' %')}, output process "
+            f"{f(self.output_process_cpu_pct, '.1f', ' %')}); files written: {files}."
             + (f" ERROR: {self.error}" if self.error else "")
         )
+
+
+def _figure(value: float, spec: str, unit: str) -> str:
+    """``value`` formatted with ``spec`` and ``unit``, or ``n/a`` when it is not finite."""
+    return f"{value:{spec}}{unit}" if math.isfinite(value) else "n/a"
 
 
 class RunMeter:
