@@ -65,8 +65,9 @@ Input policy (documented contract; ``tests/test_node_faults.py`` checks it):
   on it.  A restart simply resumes (info log).  The check runs in the diagnostics thread
   (its own thread, not an executor timer, so that a flood of road messages cannot delay
   it), so the warning comes within ``road.timeout + diagnostics.period`` after the last
-  message the executor handled; under a flood that can be later than the publisher's last
-  message (queued road events; tests/test_flood.py measures it).
+  message's middleware receive time (``MessageInfo.received_timestamp``), not after the
+  executor handled it: queued road events under a flood cannot make a stopped publisher look
+  alive (``road_<side>_queue_max_ms`` reports that backlog; tests/test_flood.py).
 * Publisher count changes on an input topic (``count_publishers`` in the diagnostics thread)
   are warned; with more than one publisher /diagnostics stays WARN: their samples
   interleave and the last one received wins (no arbitration).
@@ -409,7 +410,7 @@ class SimNode(CheckedParameters, Node):
         problems = self._health.report(vals, publishers, (self._feed.topic_front, self._feed.topic_rear))
         self._diag_seq += 1         # lets a monitor tell lost reports from late ones
         vals["report_seq"] = self._diag_seq
-        vals["report_monotonic_s"] = round(time.monotonic(), 6)
+        vals["report_monotonic_s"] = f"{time.monotonic():.6f}"   # a string: %g formatting would keep 0.1 s
         out = self._out
         if self._tap.topics:
             vals["record_messages_dropped"] = self._tap.dropped
