@@ -371,3 +371,36 @@ def test_other_nodes_same_one_line_errors(module, arg, needle):
     p = subprocess.run([PYTHON, "-m", module, "--ros-args", "-p", arg], cwd=str(REPO), env=ros_env(domain_id()),
                        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, timeout=60)
     _assert_one_line_error(p.returncode, p.stdout, needle)
+
+
+# ---- road files held to road.max_abs, as road topics are --------------------------------------
+def test_road_file_beyond_road_max_abs_is_refused_at_start(tmp_path):
+    """A road file with a 1e300 m sample (or over a lowered road.max_abs) is one line, exit 2,
+    naming the file, the line and the bound: nothing steps, nothing is recorded."""
+    road = tmp_path / "road.csv"
+    _road_csv(road)
+    lines = road.read_text().splitlines()
+    lines[5] = "0.04,1e300,0.0"
+    road.write_text("\n".join(lines) + "\n")
+    bag = tmp_path / "bag"
+    rc, out = _run(["-p", "road.source:=csv", "-p", f"road.file:={road}", "-p", "duration:=0.5",
+                    "-p", f"record.path:={bag}"])
+    line = _assert_one_line_error(rc, out, "road.source = csv", str(road), "line 6", "road.max_abs = 1 m")
+    assert "1e+300" in line
+    assert not bag.exists()
+
+
+def test_road_file_bound_follows_road_max_abs(tmp_path):
+    """The file bound is the node's road.max_abs (ROS-free: the road source the node builds)."""
+    from flexride_ros.node_params import ConfigError
+    from flexride_ros.runtime.road_feed import road_source
+
+    road = tmp_path / "road.csv"
+    road.write_text("time,front,rear\n0,0,0\n1,0.2,0\n2,0,0\n")
+    profile = tmp_path / "profile.csv"
+    profile.write_text("x,z\n0,0\n1,0.2\n2,0\n")
+    for path in (road, profile):
+        values = {"road.source": "csv", "road.file": str(path), "road.speed": 20.0}
+        assert road_source({**values, "road.max_abs": 1.0}, 3.0) is not None
+        with pytest.raises(ConfigError, match=r"exceeds road.max_abs = 0.1 m"):
+            road_source({**values, "road.max_abs": 0.1}, 3.0)

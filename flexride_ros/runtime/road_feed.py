@@ -40,12 +40,14 @@ def road_source(values: Mapping[str, Any], wheelbase: float) -> Any:
         if kind == "sine":
             return make_road_source("sine", amplitude=float(v["road.sine.amplitude"]),
                                     wavelength=float(v["road.sine.wavelength"]), **common)
+        # a file road is held to the same road.max_abs as road topics (None where not declared)
+        bound = dict(max_abs=float(v["road.max_abs"])) if v.get("road.max_abs") is not None else {}
         if kind == "csv":
-            return make_road_source("csv", path=input_path(v["road.file"], "road.file"), **common)
+            return make_road_source("csv", path=input_path(v["road.file"], "road.file"), **bound, **common)
         if kind == "mcap":
             return make_road_source("mcap", path=input_path(v["road.file"], "road.file"),
                                     front_topic=v["road.mcap.front_topic"],
-                                    rear_topic=v["road.mcap.rear_topic"], **common)
+                                    rear_topic=v["road.mcap.rear_topic"], **bound, **common)
     except (RoadConfigError, ValueError, OSError) as e:
         raise ConfigError(f"road.source = {kind}: {e}") from e
     raise ConfigError(f"road.source = {kind!r} is not a road source")

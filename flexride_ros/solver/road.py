@@ -451,9 +451,9 @@ ROAD_KINDS: dict[str, tuple[str, ...]] = {
     "step": ("height", "ramp_length", "start"),
     "sine": ("amplitude", "wavelength", "frequency", "phase", "rear_delay"),
     "chirp": ("amplitude", "domain", "method", "f_start", "f_end", "sweep", "start", "rear_delay"),
-    "csv": ("path",),
-    "npz": ("path",),
-    "mcap": ("path", "front_topic", "rear_topic"),
+    "csv": ("path", "max_abs"),
+    "npz": ("path", "max_abs"),
+    "mcap": ("path", "front_topic", "rear_topic", "max_abs"),
     "table": ("time", "front", "rear"),
 }
 
@@ -641,11 +641,20 @@ def make_road_source(kind: str, *, strict: bool = True, **settings: Any) -> Road
     suffix = {"csv": ".csv", "npz": ".npz", "mcap": ".mcap"}[kind]
     if not path.lower().endswith(suffix):
         raise RoadConfigError(f"road.path {path!r} does not end in {suffix} for road kind {kind!r}")
+    max_abs_m = s.number("max_abs", positive=True) if s.has("max_abs") else None   # m; None: no bound
     if kind == "csv" and _csv_is_profile(path):
         x, z = roadio.read_profile_csv(path)
+        if max_abs_m is not None:
+            from .checks import ValidationError, check_road_values
+
+            try:   # the same bound as road topics (the node's road.max_abs)
+                check_road_values(path, {"z": z}, max_abs_m, where=lambda i: f"profile sample {i}")
+            except ValidationError as exc:
+                raise roadio.RoadFileError(str(exc)) from None
         return spatial(SampledProfile(x, z))
     table = roadio.read_road_file(
-        path, front_topic=s.text("front_topic", "road/front"), rear_topic=s.text("rear_topic", "road/rear")
+        path, front_topic=s.text("front_topic", "road/front"), rear_topic=s.text("rear_topic", "road/rear"),
+        max_abs_m=max_abs_m,
     )
     return _with_duration(TableSource(table.time, table.front, table.rear), duration)
 
