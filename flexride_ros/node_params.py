@@ -122,7 +122,8 @@ INF = math.inf
 
 NODE_PARAMS: tuple[NodeParam, ...] = (
     # --- stepping -------------------------------------------------------------------------
-    NodeParam("rate_hz", "int", 1000, "Step rate; every step uses dt = 1 / rate_hz.", "Hz",
+    NodeParam("rate_hz", "int", 1000, "Step rate; every step uses dt = 1 / rate_hz. It must divide 1e9 (the period is a whole "
+              "number of ns: e.g. 1, 2, 5, 10, 50, 100, 200, 250, 500, 1000, 2000; 60 is refused).", "Hz",
               read_only=True, range=(1, 10000)),
     NodeParam("duration", "float", 0.0,
               "Sim time after which the node stops and prints a summary; 0 runs until shutdown.",
