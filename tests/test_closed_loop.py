@@ -18,10 +18,13 @@ the same sim-time window of both runs (the first ``DISCARD_S`` s left out: DDS d
 ~0.13 s into the run as the forces show; the Wk filter starts at rest with the body).
 
 Record length: ``DURATION`` 5 s, a 4 s comfort window.  Over 40 road seeds (offline, same
-window) the skyhook/passive a_w ratio has a standard deviation of 0.018 (passive a_w 6.8 %)
-around 0.75 / 0.77 / 0.79 for a loop delay of 1 / 2 / 3 steps (worst seed 0.82): the
-asserted ratio (below ``MARGIN`` = 0.92) is > 7 standard errors away even at 3 steps, and a
-longer record only narrows what is already resolved (docs/measurements_test-infra.md).
+window, step-mean accelerations) the skyhook/passive a_w ratio has a standard deviation of
+0.017 (passive a_w 6.8 %) around 0.82 / 0.83 / 0.85 for a loop delay of 1 / 2 / 3 steps: the
+reduction is ~9 standard errors from zero and ``MARGIN`` = 0.92 is 5.2 of them away at the
+1-2 steps of a node that gets its CPU (3.7 at 3 steps; a 12 s window: 6.8).  On this test's
+road (seed 7) the ratio is 0.84 / 0.85 / 0.88 / 0.91 at 1 / 2 / 3 / 4 steps for 4 s and
+0.83 / 0.84 / 0.86 / 0.89 for 12 s: what decides the test is the loop delay (hence
+``serial``), not the record length (docs/measurements_test-infra.md).
 
 ``model.structural_damping = 0.02``: the paper's beam has no structural damping, so its first
 bending mode (38.8 Hz) would be damped only by the suspension dampers at the beam ends.
@@ -64,7 +67,7 @@ C_SKY = 2000.0             # N s/m
 F_MAX = 2000.0             # N
 SEED = 7
 ZETA = 0.02
-MARGIN = 0.92              # skyhook a_w < MARGIN * passive a_w (offline ratio 0.77-0.81 at 1-3 steps)
+MARGIN = 0.92              # skyhook a_w < MARGIN * passive a_w (offline 0.84-0.88 at 1-3 steps, seed 7)
 
 SIM_PARAMS = {
     "road.source": "iso8608", "road.iso8608.class": "C", "road.iso8608.seed": SEED,
