@@ -116,3 +116,14 @@ def test_presets_load_and_are_labelled():
     assert v.pitch_inertia == pytest.approx(v.mass * v.length**2 / 3, rel=1e-5)
     with pytest.raises(ParamsError, match="did you mean 'paper'"):
         load_preset("papr")
+
+
+@pytest.mark.parametrize("key", ["output.stations", "output.seats"])
+def test_output_points_are_bounded(key):
+    """200 k stations would be 200 k output rows every step: refused in one line naming the key;
+    the bound itself (1000) is accepted."""
+    from flexride_ros.solver.params import MAX_OUTPUT_POINTS
+
+    assert params_from_mapping({key: [1.0] * MAX_OUTPUT_POINTS})
+    with pytest.raises(ParamsError, match=rf"{key}: 200000 points, at most {MAX_OUTPUT_POINTS}"):
+        params_from_mapping({key: [1.0] * 200_000})

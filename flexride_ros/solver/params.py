@@ -116,6 +116,9 @@ class Actuators:
     enabled: bool = False          # adds the inputs force_front, force_rear (N, body up)
 
 
+#: most deflection stations / seats a model may have (``output.stations``, ``output.seats``)
+MAX_OUTPUT_POINTS = 1000
+
 @dataclass(frozen=True)
 class ModelOptions:
     type: str = "flexible"             # "flexible" | "rigid"
@@ -378,6 +381,10 @@ def params_from_mapping(
             f"{_where(source, lines.get('vehicle.cg_position'))}: vehicle.cg_position: must lie between the springs "
             f"(0 < x < vehicle.length = {length:g} m), got {vehicle.cg_position:g}")
     for key in ("output.stations", "output.seats"):
+        if len(get(key)) > MAX_OUTPUT_POINTS:   # each point is an output row every step
+            raise ParamsError(
+                f"{_where(source, lines.get(key))}: {key}: {len(get(key))} points, at most {MAX_OUTPUT_POINTS} "
+                f"(each is an output row computed and published every step)")
         for x in get(key):
             if not 0.0 <= x <= length:
                 raise ParamsError(
