@@ -35,6 +35,8 @@ import sys
 import tempfile
 from typing import Any, Sequence
 
+from bench.options import positive_float, positive_int
+
 GOAL_ON_TIME_PCT = 99.9
 GOAL_CPU_PCT = 25.0
 
@@ -225,10 +227,10 @@ def cpu_floor(rate_hz: float, duration_s: float, priority: int = 10) -> dict[str
 
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m bench.node", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--duration", type=float, default=60.0, help="sim time to run (s), default 60")
-    ap.add_argument("--rate", type=int, default=1000, help="step rate (Hz), default 1000")
+    ap.add_argument("--duration", type=positive_float, default=60.0, help="sim time to run (s), default 60")
+    ap.add_argument("--rate", type=positive_int, default=1000, help="step rate (Hz), default 1000")
     ap.add_argument("--scheduler", choices=("thread", "timer"), default="thread")
-    ap.add_argument("--substeps", type=int, default=10, help="steps per timer callback (timer)")
+    ap.add_argument("--substeps", type=positive_int, default=10, help="steps per timer callback (timer)")
     ap.add_argument("--priority", type=int, default=10,
                     help="SCHED_FIFO priority of the stepping thread (0 = normal), default 10")
     ap.add_argument("--wakers", type=int, default=2,
@@ -237,7 +239,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                     help="rclpy executor of the node (executor parameter), default events")
     ap.add_argument("--no-lock-memory", action="store_true",
                     help="do not mlockall the node's memory (realtime.lock_memory false)")
-    ap.add_argument("--decimation", type=int, default=1,
+    ap.add_argument("--decimation", type=positive_int, default=1,
                     help="publish the output topics every N-th step (1 = every step)")
     ap.add_argument("--no-record", action="store_true", help="no MCAP recording")
     ap.add_argument("--no-rerun", action="store_true", help="no rerun .rrd")

@@ -30,6 +30,7 @@ from typing import Sequence
 import numpy as np
 import scipy.signal
 
+from bench.options import positive_int
 from flexride_ros.solver.batch import modal_decomposition, simulate_batch
 from flexride_ros.solver.discrete import DiscreteModel
 from flexride_ros.solver.model import build_model
@@ -286,11 +287,11 @@ def dropped_e(duration_s: float = 10.0, speed_mps: float = 20.0, road_class: str
 
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m bench.solver", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--steps", type=int, default=3_600_000, help="batch length N (default 3.6e6 = 1 h at 1 kHz)")
+    ap.add_argument("--steps", type=positive_int, default=3_600_000, help="batch length N (default 3.6e6 = 1 h at 1 kHz)")
     ap.add_argument("--quick", action="store_true", help="N = 100000 and fewer repeats (seconds)")
-    ap.add_argument("--modes", type=int, nargs="+", default=[2, 6], help="bending modes (default 2 6)")
-    ap.add_argument("--repeats", type=int, default=None, help="batch and lsim repeats (best of)")
-    ap.add_argument("--lsim-steps", type=int, default=None, help="lsim prefix length (default 200000)")
+    ap.add_argument("--modes", type=positive_int, nargs="+", default=[2, 6], help="bending modes (default 2 6)")
+    ap.add_argument("--repeats", type=positive_int, default=None, help="batch and lsim repeats (best of)")
+    ap.add_argument("--lsim-steps", type=positive_int, default=None, help="lsim prefix length (default 200000)")
     ap.add_argument("--blas", action="store_true", help="only the BLAS block-size measurement (one GEMM vs blocks)")
     ap.add_argument("--statespace", action="store_true",
                     help="only the state-space form measurement (E u' dropped vs velocity inputs)")

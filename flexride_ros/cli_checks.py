@@ -345,16 +345,3 @@ def split_global_options(argv: list[str]) -> list[str]:
             raise ValidationError("--memory-limit-gb: expected a number of GB")
         set_memory_limit_gb(value)
     return argv
-
-
-def require_ros_params_file(path: str, what: str = "--params-file") -> None:
-    """Refuse a plain mapping given to a node: rcl reads only ROS 2 params files
-    (``<node or /**>: {ros__parameters: ...}``); call after the shared loader accepted it."""
-    import yaml
-
-    with open(path, encoding="utf-8") as fh:
-        doc = yaml.safe_load(fh)
-    if isinstance(doc, dict) and doc and not any(isinstance(v, dict) and "ros__parameters" in v
-                                                 for v in doc.values()):
-        raise ValidationError(f"{what} {path}: a plain mapping of parameters; the node reads ROS 2 params files "
-                              "only (put the keys under '/**:' and 'ros__parameters:', as config/paper.yaml)")
