@@ -31,10 +31,11 @@ Figures (printed, and written as JSON with ``--json``):
   ``drift_slope_s_per_h`` its trend (least squares);
 * ``overruns`` (steps finished more than one period late; reported, not judged: they depend
   on the machine's load) and ``error`` (the node's step / recording error, if any);
-* ``mcap_messages`` per topic, checked equal to ``steps + 1`` (step 0 is recorded too).
+* ``mcap_messages`` per topic; each per-step topic is checked equal to ``steps + 1`` (step 0 is
+  recorded too); the message topics (marker, comfort, diagnostics, rosout, parameter events) are not.
 
 Verdict (exit code 1 with the reasons, 0 if all hold): the node exited with code 0 and no
-error, ``steps == expected_steps``, every MCAP topic holds ``steps + 1`` messages,
+error, ``steps == expected_steps``, every per-step MCAP topic holds ``steps + 1`` messages,
 ``rss_slope_mb_per_h <= --max-rss-slope`` and ``drift_max_s <= --max-drift``.  Exit code 2:
 bad arguments.
 
@@ -219,7 +220,8 @@ def verdict(res: SoakResult, *, max_slope_mb_h: float, max_drift_s: float) -> li
     elif res.drift_max_s > max_drift_s:
         out.append(f"drift {res.drift_max_s:.3f} s > {max_drift_s:g} s")
     if res.mcap_path:
-        bad = {k: v for k, v in res.mcap_messages.items() if v != res.steps + 1}
+        per_step = {k: v for k, v in res.mcap_messages.items() if not _message_topic(k)}
+        bad = {k: v for k, v in per_step.items() if v != res.steps + 1}
         if not res.mcap_messages:
             out.append("MCAP recording has no messages / unreadable summary")
         elif bad:
@@ -250,6 +252,14 @@ def mcap_chunks(path: str) -> int:
         return 0 if summary is None else len(summary.chunk_indexes)
     except Exception:
         return 0
+
+
+def _message_topic(topic: str) -> bool:
+    """True for a topic recorded at its own rate (beam_marker, comfort, /diagnostics, /rosout,
+    /parameter_events: ``MESSAGE_TOPICS``), not once per step; ``topic`` is fully qualified."""
+    from flexride_ros.recording.mcap_recorder import MESSAGE_TOPICS
+
+    return topic.rsplit("/", 1)[-1] in {k.rsplit("/", 1)[-1] for k in MESSAGE_TOPICS}
 
 
 def mcap_counts(path: str) -> dict[str, int]:

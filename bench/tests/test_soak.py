@@ -70,8 +70,9 @@ def test_drift_constant_lag_vs_losing_time():
 def test_verdict_names_each_failure():
     ok = soak.SoakResult(duration_s=10, rate_hz=1000, exit_code=0, steps=10000, expected_steps=10000,
                          rss_slope_mb_per_h=1.0, drift_max_s=0.01, mcap_path="x.mcap",
-                         mcap_messages={"bounce": 10001, "pitch": 10001})
-    assert soak.verdict(ok, max_slope_mb_h=10, max_drift_s=0.5) == []
+                         mcap_messages={"/bounce": 10001, "/pitch": 10001, "/beam_marker": 334,
+                                        "/diagnostics": 20, "/rosout": 3, "/car/comfort": 21})
+    assert soak.verdict(ok, max_slope_mb_h=10, max_drift_s=0.5) == []   # message topics: own rates
     cases = {
         "exit code": dict(exit_code=1),
         "step error": dict(error="RuntimeError: boom"),
@@ -148,5 +149,7 @@ def test_short_soak(tmp_path):
     assert 0.0 <= d["drift_max_s"] < CI_MAX_DRIFT_S, d["drift_max_s"]
     assert d["rss_samples"] >= 8 and math.isfinite(d["rss_slope_mb_per_h"])
     assert d["rss_slope_mb_per_h"] < CI_MAX_SLOPE_MB_H, d["rss_trace"]
-    assert d["mcap_messages"] and set(d["mcap_messages"].values()) == {expected + 1}, d["mcap_messages"]
+    per_step = {k: v for k, v in d["mcap_messages"].items() if not soak._message_topic(k)}
+    assert per_step and set(per_step.values()) == {expected + 1}, d["mcap_messages"]
+    assert len(per_step) < len(d["mcap_messages"])        # the message topics are in the bag too
     assert d["ok"] and res.returncode == 0, res.stdout + res.stderr
