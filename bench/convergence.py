@@ -451,9 +451,9 @@ def _doc(results, summ, cost, elapsed, a) -> str:
         "the rest is the warning's job: build_model estimates the truncation error "
         "(`flexride_ros/solver/accuracy.py`: the omitted free-free modes driven by the model's own "
         "suspension forces on the same two roads) and warns when 1.5x the estimate exceeds a "
-        "tolerance. On these 33 vehicles it fires for r10 at 16 modes (estimate 3.0x, measured 3.8x) and "
-        "is silent for the other 32 except the undamped rig (c = 0: estimate 1.9x, measured 0.02x, "
-        "a false alarm on the conservative side).",
+        "tolerance. The `warning right` column above says on how many vehicles it fired exactly when "
+        "the measured error was outside a tolerance (the damper's c u' steps held, the rest of the "
+        "suspension force linear between samples: the undamped rig no longer rings the omitted modes).",
         "* Cost: the Stepper's step grows with the state (8 -> 40 states, 27 -> 59 outputs); the "
         "table below stays within the 10 us per step goal of the solver bench (README), measured on "
         "a machine loaded by other jobs (the unloaded figure for analytical 2 is 1.56 us); there the per-step figures vary by +-50 % between runs and the 40-state step is within that noise of the old 8-state one (one small matrix-vector product plus the Python call). The first build_model of a new vehicle costs more (18 instead of 4 mode roots, and the estimate: ~0.3 s of it here); it runs once at start and on parameter changes, not per step.",
