@@ -127,6 +127,7 @@ def tsim():
 
 
 @pytest.mark.ros
+@pytest.mark.serial
 def test_bad_road_samples_rejected_held_counted(tsim):
     tsim.publish(0.01, -0.005)
     assert tsim.client.wait_for(lambda: any(u == (0.01, -0.005) for u in tsim.client.used.values()), 10)
