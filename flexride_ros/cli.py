@@ -16,6 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
+from flexride_ros.cli_params import add_params_args, load_params_from_args
+
 EXIT_USAGE = 2
 
 
@@ -24,38 +26,6 @@ class CliError(Exception):
 
 
 # ------------------------------------------------------------------------------- helpers
-
-def _node_keys() -> tuple[str, ...]:
-    from flexride_ros.node_params import node_parameter_names
-
-    return tuple(node_parameter_names())
-
-
-def add_params_args(p: argparse.ArgumentParser) -> None:
-    g = p.add_mutually_exclusive_group()
-    g.add_argument("--preset", help="built-in vehicle: paper (default), paper_rigid, rig")
-    g.add_argument("--params", metavar="FILE", help="YAML parameters file (ROS 2 params file or plain mapping)")
-
-
-def load_params_from_args(args: argparse.Namespace, **overrides):
-    """RideParams from --preset/--params, then the model overrides given on the command line."""
-    from dataclasses import replace
-
-    from flexride_ros.solver.params import load_params, load_preset
-
-    if getattr(args, "params", None):
-        params = load_params(args.params, allowed_extra=_node_keys())
-    else:
-        params = load_preset(getattr(args, "preset", None) or "paper", allowed_extra=_node_keys())
-    model_kw = {k: v for k, v in overrides.items() if v is not None}
-    if model_kw:
-        params = replace(params, model=replace(params.model, **model_kw))
-        # re-validate through the mapping path so overrides get the same checks
-        from flexride_ros.solver.params import params_from_mapping, params_to_flat
-
-        params = params_from_mapping(params_to_flat(params), source="command line")
-    return params
-
 
 def _progress(total: int, desc: str):
     """A tqdm progress bar on stderr (silent for short runs and when stderr is not a tty)."""

@@ -17,6 +17,8 @@ import sys
 from pathlib import Path
 from typing import Sequence
 
+from flexride_ros.cli_params import add_params_args
+
 EXIT_USAGE = 2
 
 __all__ = ["register", "build_parser", "main", "cmd_road", "cmd_comfort", "cmd_frf", "cmd_compare",
@@ -26,33 +28,27 @@ __all__ = ["register", "build_parser", "main", "cmd_road", "cmd_comfort", "cmd_f
 # ---------------------------------------------------------------------------- helpers
 
 
-def _add_params_args(p: argparse.ArgumentParser) -> None:
-    g = p.add_mutually_exclusive_group()
-    g.add_argument("--preset", help="built-in vehicle: paper (default), paper_rigid, rig")
-    g.add_argument("--params", metavar="FILE", help="YAML parameters file (ROS 2 params file or plain mapping)")
-
-
 def _load_params(args: argparse.Namespace):
-    from flexride_ros.solver.params import load_params, load_preset
+    """--preset/--params, then --flexible-modes where the command has it: the CLI's one loader
+    (:func:`flexride_ros.cli_params.load_params_from_args`, as ``simulate`` and ``ss``)."""
+    from flexride_ros.cli_params import load_params_from_args
 
-    try:
-        from flexride_ros.node_params import node_parameter_names
+    return load_params_from_args(args, flexible_modes=getattr(args, "flexible_modes", None))
 
-        extra = tuple(node_parameter_names())
-    except Exception:  # pragma: no cover - the node schema is optional for the studies
-        extra = ()
-    if getattr(args, "params", None):
-        return load_params(args.params, allowed_extra=extra)
-    return load_preset(getattr(args, "preset", None) or "paper", allowed_extra=extra)
+
+def _add_flexible_modes_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--flexible-modes", type=int, metavar="N",
+                   help="override model.flexible_modes (bending modes of the flexible model, 1-20)")
 
 
 def _errors() -> tuple[type[BaseException], ...]:
+    from flexride_ros.solver.checks import ValidationError
     from flexride_ros.solver.params import ParamsError
     from flexride_ros.solver.road import RoadConfigError
     from flexride_ros.solver.roadio import RoadFileError
     from flexride_ros.studies import StudyError
 
-    return (StudyError, ParamsError, RoadConfigError, RoadFileError)
+    return (StudyError, ParamsError, RoadConfigError, RoadFileError, ValidationError)
 
 
 def _guard(name: str, func):
@@ -108,13 +104,13 @@ def cmd_road(args: argparse.Namespace) -> int:
 
 
 def cmd_comfort(args: argparse.Namespace) -> int:
-    """ISO 2631-1 metrics of one column of a uniformly sampled time table."""
-    from flexride_ros.studies import comfort_of_file
+    """ISO 2631-1 metrics of one column of a uniformly sampled time table or a recorded run."""
+    from flexride_ros.comfort_input import comfort_of_input
 
     import numpy as np
 
     with np.errstate(over="ignore", invalid="ignore"):   # an overflow is reported below, as an error
-        m = comfort_of_file(args.input, args.column, args.weighting, discard_s=args.discard)
+        m = comfort_of_input(args.input, args.column, args.weighting, discard_s=args.discard)
     from flexride_ros.solver.checks import check_finite_result  # a non-finite metric is an error, never printed
 
     check_finite_result({k: getattr(m, k) for k in ("a_w", "vdv", "mtvv")}, f"{args.input}: column {args.column}",
@@ -122,13 +118,20 @@ def cmd_comfort(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(_json_safe(m.as_dict())))
         return 0
-    unit = "rad/s²" if m.weighting == "We" else "m/s²"
+    unit, vdv_unit = ("rad/s²", "rad/s^1.75") if m.weighting == "We" else ("m/s²", "m/s^1.75")
     print(f"{args.input}: column {args.column}, weighting {m.weighting}, fs {m.fs_hz:g} Hz, "
           f"{m.duration_s:.3f} s evaluated")
     print(f"  a_w          {m.a_w:.6g} {unit}  (weighted r.m.s.)")
-    print(f"  VDV          {m.vdv:.6g} {unit[:-2]}/s^1.75" if unit == "m/s²" else f"  VDV          {m.vdv:.6g} rad/s^1.75")
+    print(f"  VDV          {m.vdv:.6g} {vdv_unit}")
     print(f"  MTVV         {m.mtvv:.6g} {unit}  (max 1 s running r.m.s., at {m.mtvv_time_s:.3f} s)")
     print(f"  crest factor {m.crest_factor:.4g}")
+    from flexride_ros.comfort_input import recorded_comfort
+
+    node = recorded_comfort(args.input)   # a recording: the node's own running meter, as published
+    if node is not None:
+        print(f"  node's comfort topic (accel_cg, Wk, from its first step; last of {node.messages} messages, "
+              f"at {node.time_s:.3f} s): a_w {node.a_w:.6g} m/s², MTVV {node.mtvv:.6g} m/s², "
+              f"VDV {node.vdv:.6g} m/s^1.75")
     if m.crest_factor > 9 or m.mtvv_ratio > 1.5 or m.vdv_ratio > 1.75:
         print("  note: ISO 2631-1 6.2.1/6.3.3 thresholds exceeded (crest > 9, MTVV/a_w > 1.5 or "
               "VDV/(a_w T^0.25) > 1.75): report the additional methods (MTVV, VDV)")
@@ -137,19 +140,24 @@ def cmd_comfort(args: argparse.Namespace) -> int:
 
 def cmd_frf(args: argparse.Namespace) -> int:
     """FRFs rigid vs flexible (direct H(jw)); PNG (with --plot) and CSV."""
-    from flexride_ros.studies import frf_study
+    from flexride_ros.cli_checks import number_list
+    from flexride_ros.studies import FRF_OMEGA_MIN_RAD_S, FRF_POINTS, frf_out_paths, frf_study
 
     params = _load_params(args)
-    st = frf_study(params, args.out, omega_min=args.omega_min, omega_max=args.omega_max, points=args.points,
-                   input=args.input, speed=args.speed, paper=args.paper_method, plot=args.plot)
+    freqs = number_list(args.frequencies_hz, "--frequencies-hz") if args.frequencies_hz else None
+    csv, _png = frf_out_paths(args.out)
+    st = frf_study(params, csv.parent, omega_min=args.omega_min or FRF_OMEGA_MIN_RAD_S, omega_max=args.omega_max,
+                   points=args.points or FRF_POINTS, frequencies_hz=freqs, input=args.input, speed=args.speed,
+                   paper=args.paper_method, plot=args.plot, name=csv.stem, axis="rad_s" if args.rad_s else "hz")
     from flexride_ros.solver.checks import check_finite_result  # a non-finite result is an error, never printed
 
     check_finite_result(st.summary, "frf", cause="the frequency range or the parameters overflow the response")
     _report_paths(st.paths)
     s = st.summary
-    print(f"bounce FRF peak: flexible {s['flexible_bounce_peak']:.4g} m/m at {s['flexible_bounce_peak_omega_rad_s']:.4g} "
-          f"rad/s, rigid {s['rigid_bounce_peak']:.4g} m/m at {s['rigid_bounce_peak_omega_rad_s']:.4g} rad/s",
-          file=sys.stderr)
+    print(f"bounce FRF peak: flexible {s['flexible_bounce_peak']:.4g} m/m at {s['flexible_bounce_peak_hz']:.4g} Hz "
+          f"({s['flexible_bounce_peak_omega_rad_s']:.4g} rad/s), rigid {s['rigid_bounce_peak']:.4g} m/m at "
+          f"{s['rigid_bounce_peak_hz']:.4g} Hz ({s['rigid_bounce_peak_omega_rad_s']:.4g} rad/s), "
+          f"{s['points']} frequencies", file=sys.stderr)
     return 0
 
 
@@ -208,10 +216,10 @@ def _positive_float(text: str) -> float:
 
 def register(subparsers) -> None:
     """Add ``road``, ``comfort``, ``frf``, ``compare`` and ``report`` to ``subparsers``."""
-    from flexride_ros.studies import EXCITATIONS
+    from flexride_ros.studies import EXCITATIONS, FRF_OMEGA_MIN_RAD_S, FRF_POINTS
 
     p = subparsers.add_parser("road", help="write a seeded ISO 8608 road profile (x,z) or road file (time,front,rear)")
-    _add_params_args(p)
+    add_params_args(p)
     p.add_argument("--class", dest="road_class", default="C", type=str.upper,
                    choices=list("ABCDEFGH"), help="ISO 8608 class A-H (default C)")
     p.add_argument("--length", type=_positive_float, default=1000.0, help="road length in m (default 1000; >= 100)")
@@ -226,9 +234,10 @@ def register(subparsers) -> None:
     p.add_argument("--out", required=True, metavar="FILE", help="output .csv or .npz")
     p.set_defaults(func=_guard("road", cmd_road))
 
-    p = subparsers.add_parser("comfort", help="ISO 2631-1 comfort metrics of a column of a time table")
+    p = subparsers.add_parser("comfort", help="ISO 2631-1 comfort metrics of a column of a time table or a recorded run")
     p.add_argument("--in", dest="input", required=True, metavar="FILE",
-                   help=".csv/.npz with a uniformly sampled 'time' column (s)")
+                   help=".csv/.npz/.parquet with a uniformly sampled 'time' column (s), or a recorded run "
+                        "(bag directory, .mcap, .db3: columns accel_cg, accel_seat_<i> of body_acceleration)")
     p.add_argument("--column", required=True, help="signal column (m/s^2; rad/s^2 for We)")
     p.add_argument("--weighting", default="Wk", help="Wk (vertical, default), Wd (horizontal), We (rotational), Wf")
     p.add_argument("--discard", type=float, default=0.0, metavar="S",
@@ -238,23 +247,37 @@ def register(subparsers) -> None:
     p.set_defaults(func=_guard("comfort", cmd_comfort))
 
     p = subparsers.add_parser("frf", help="frequency responses rigid vs flexible (direct H(jw)), PNG + CSV")
-    _add_params_args(p)
-    p.add_argument("--plot", action="store_true", help="write the PNG figure (the CSV is always written)")
-    p.add_argument("--out", default="studies", metavar="DIR", help="output folder (default studies)")
+    add_params_args(p)
+    _add_flexible_modes_arg(p)
+    p.add_argument("--plot", action="store_true",
+                   help="write the PNG figure: magnitude over phase, natural frequencies marked (the CSV is always "
+                        "written)")
+    p.add_argument("--out", default="studies", metavar="DIR|FILE.csv",
+                   help="a path ending in .csv that is not an existing folder names the CSV (the PNG beside it, "
+                        "same name, .png); anything else is a folder for frf.csv and frf.png (default studies)")
+    p.add_argument("--rad-s", action="store_true", help="figure frequency axis in rad/s (default Hz; the CSV has both "
+                   "frequency_hz and omega_rad_s)")
     p.add_argument("--input", choices=("front", "rear", "both"), default="front",
                    help="road input: front wheel (default), rear wheel, or both (rear delayed by L/--speed)")
     p.add_argument("--speed", type=_positive_float, help="m/s, rear delay for --input both (default: in phase)")
-    p.add_argument("--omega-min", type=_positive_float, default=1.0, help="rad/s (default 1)")
+    p.add_argument("--frequencies-hz", metavar="F1,F2,...",
+                   help="compute exactly at these frequencies (Hz, comma-separated, each > 0; CSV rows in this "
+                        "order, nothing added); excludes --omega-min, --omega-max and --points")
+    p.add_argument("--omega-min", type=_positive_float, help=f"rad/s (default {FRF_OMEGA_MIN_RAD_S:g})")
     p.add_argument("--omega-max", type=_positive_float, help="rad/s (default 2x the highest natural frequency)")
-    p.add_argument("--points", type=int, default=1500, help="log-spaced frequencies (default 1500; plus resonances)")
+    p.add_argument("--points", type=int, help=f"log-spaced frequencies (default {FRF_POINTS}; plus points around "
+                   "the resonances and, for --input both with --speed, enough to draw the wheelbase comb)")
     p.add_argument("--paper-method", action="store_true",
                    help="overlay the paper's per-mode summation and Table 3 rigid inertia (labelled errors)")
     p.set_defaults(func=_guard("frf", cmd_frf))
 
     p = subparsers.add_parser("compare", help="time responses rigid vs flexible (impulse, sine, bump, ISO road)")
-    _add_params_args(p)
+    add_params_args(p)
+    _add_flexible_modes_arg(p)
     p.add_argument("--excitation", required=True, choices=EXCITATIONS)
-    p.add_argument("--plot", action="store_true", help="write the PNG figure (the CSV is always written)")
+    p.add_argument("--plot", action="store_true",
+                   help="write the PNG figure (the CSV is always written); for iso8608 and runs of 60 s or more also "
+                        "<name>_psd.png, Welch PSDs of the accelerations with the ISO 2631-1 band (and its CSV)")
     p.add_argument("--out", default="studies", metavar="DIR", help="output folder (default studies)")
     p.add_argument("--dt", type=_positive_float, default=1e-3, help="time step in s (default 0.001)")
     p.add_argument("--duration", type=_positive_float,
@@ -276,7 +299,7 @@ def register(subparsers) -> None:
     p.set_defaults(func=_guard("compare", cmd_compare))
 
     p = subparsers.add_parser("report", help="Markdown report reproducing the paper's Tables 1-2 and Figures 5-8")
-    _add_params_args(p)
+    add_params_args(p)
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (report.md, figures, CSV)")
     p.add_argument("--quick", action="store_true", help="coarser grids and shorter runs (for tests)")
     p.set_defaults(func=_guard("report", cmd_report))
