@@ -80,6 +80,7 @@ OPTION_RULES: dict[str, dict[str, Rule]] = {
     "spectral": {"speed": Rule(maximum=1e3, unit="m/s", **_POS), "n_min": Rule(unit="cycles/m", **_POS),
                  "n_max": Rule(maximum=1e3, unit="cycles/m", **_POS), "flexible_modes": Rule(1, 20, integer=True)},
     "sweep": {"workers": Rule(0, 1024, integer=True), "flush_every": Rule(0.0, 1e6, unit="s")},
+    "report": {"flexible_modes": Rule(1, 20, integer=True)},
 }
 
 #: bytes kept per sample / frequency point, upper bounds of what the studies allocate:

@@ -302,6 +302,7 @@ def register(subparsers) -> None:
     add_params_args(p)
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (report.md, figures, CSV)")
     p.add_argument("--quick", action="store_true", help="coarser grids and shorter runs (for tests)")
+    _add_flexible_modes_arg(p)
     p.set_defaults(func=_guard("report", cmd_report))
 
 

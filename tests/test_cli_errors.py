@@ -207,3 +207,15 @@ def test_simulate_unwritable_out(tmp_path, out):
     road = write(tmp_path / "road.csv", GOOD_CSV)
     res = flexride("simulate", "--road", road, "--rate", "100", "--out", tmp_path / out)
     assert_clean_error(res, tmp_path / out, r".")
+
+
+def test_report_takes_flexible_modes_like_every_model_building_command(capsys):
+    """``report --flexible-modes N`` reaches the model the report builds; a bad N is one line, exit 2."""
+    from flexride_ros.cli import build_parser, main
+
+    args = build_parser().parse_args(["report", "--out", "unused", "--flexible-modes", "4"])
+    from flexride_ros.cli_params import load_params_from_args
+    assert load_params_from_args(args, flexible_modes=args.flexible_modes).model.flexible_modes == 4
+    assert main(["report", "--out", "unused", "--flexible-modes", "0"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--flexible-modes" in err[0]
