@@ -368,15 +368,8 @@ def test_spec_from_node_parameters_and_a_child_process_sink():
     assert c.layout.dim[0].label == "a_w,mtvv,vdv" and list(c.data) == [0.0, 0.0, 0.0]  # accel 0
 
 
-def _wired() -> bool:
-    from flexride_ros import node_params as NP
-
-    return "foxglove.mode" in NP.node_parameter_names("sim")
-
-
 @pytest.mark.ros
 @pytest.mark.slow
-@pytest.mark.skipif(not _wired(), reason="foxglove.mode not wired into the sim node yet")
 def test_node_serves_bounce_to_a_loopback_client():
     """While the sim node runs (``foxglove.mode: serve``, port 0), a client on 127.0.0.1
     decodes ``/bounce`` for consecutive steps; the node's processes listen on 127.0.0.1 only

@@ -39,6 +39,23 @@ def _read_bag(path: Path) -> dict[str, list]:
     return out
 
 
+def _fields(msg):
+    """A decoded message (mcap_ros2's or rosbags') as plain nested lists / dicts of its fields."""
+    import dataclasses
+
+    import numpy as np
+    if isinstance(msg, (bool, int, float, str)) or msg is None:
+        return msg
+    if isinstance(msg, (bytes, bytearray, list, tuple, np.ndarray)):   # uint8[]: bytes in one, a list in the other
+        return [_fields(x) for x in msg]
+    if dataclasses.is_dataclass(msg):                                 # rosbags: fields, not the constants
+        names = [f.name for f in dataclasses.fields(msg)]
+    else:                                                             # mcap_ros2's dynamic classes
+        names = getattr(msg, "__slots__", None) or vars(msg)
+    # ROS 2 field names are lower case; upper-case names are constants (rosbags keeps them as fields)
+    return {n: _fields(getattr(msg, n)) for n in names if not n.startswith("_") and not n.isupper()}
+
+
 def _check_bag_dir(bag: Path) -> dict[str, int]:
     """A rosbag2 directory that rosbags' Reader opens with no extra file; ``{topic: count}``."""
     from rosbags.rosbag2 import Reader
@@ -208,7 +225,8 @@ def test_node_bag_passes_doctor_and_mcap_ros2_decodes_the_same(make_run):
     bag = make_run["bag"]
     mcap = bag / f"{bag.name}_0.mcap"
     exe = shutil.which("pymcap-cli", path=str(Path(sys.executable).parent)) or shutil.which("pymcap-cli")
-    if exe is not None:
+    assert exe is not None, "pymcap-cli (a test dependency in requirements.txt) is not installed"
+    if True:
         r = subprocess.run([exe, "doctor", "--format", "jsonl", str(mcap)], capture_output=True, text=True, timeout=120)
         found = [json.loads(x) for x in r.stdout.splitlines() if x.startswith("{")]
         summary = next(f for f in found if f.get("type") == "summary")
@@ -219,6 +237,9 @@ def test_node_bag_passes_doctor_and_mcap_ros2_decodes_the_same(make_run):
         ours.setdefault(topic, []).append((t, m))
     theirs = _read_bag(bag)
     assert {k: len(v) for k, v in ours.items()} == {k: len(v) for k, v in theirs.items()}
+    for topic in ours:      # every message of every topic: the same fields and values in both readers
+        for (t, a), (t2, b) in zip(ours[topic], theirs[topic]):
+            assert t == t2 and _fields(a) == _fields(b), (topic, t)
     for (t, a), (t2, b) in zip(ours["/beam_marker"], theirs["/beam_marker"]):
         assert t == t2 and [p.z for p in a.points] == [p.z for p in b.points] and a.header.frame_id == b.header.frame_id
     for (t, a), (t2, b) in zip(ours["/diagnostics"], theirs["/diagnostics"]):
