@@ -264,12 +264,43 @@ def test_namespaced_remapped_node_records_the_names_it_publishes(tmp_path):
                             "actuators.enabled": True, "diagnostics.period": 0.5}, dom, cmd=cmd)
     try:
         graph = _graph_names(client, proc, NAMESPACED)
+        # the QoS each of the node's publishers offers, as the live graph reports it
+        from flexride_ros.recording.rosbag2 import qos_from_rclpy
+        live_qos: dict = {}
+        end = time.monotonic() + 10
+        while proc.proc.poll() is None and time.monotonic() < end and len(live_qos) < len(NAMESPACED):
+            for name in NAMESPACED - set(live_qos):
+                infos = [i for i in client.node.get_publishers_info_by_topic(name) if i.node_namespace == "/car"]
+                if infos:
+                    live_qos[name] = qos_from_rclpy(infos[0].qos_profile)
+            time.sleep(0.05)
         assert proc.wait(timeout=90) == 0, proc.text()
     finally:
         client.close()
         proc.stop()
     counts = _check_bag_dir(bag)
     assert set(counts) == NAMESPACED, counts
+    # the recorded offered_qos_profiles are the publishers' real QoS; the graph reports no
+    # history or depth (rmw gives 'unknown', 0), so those two are not compared
+    import yaml
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    recorded = {t["topic_metadata"]["name"]: t["topic_metadata"]["offered_qos_profiles"]
+                for t in meta["topics_with_message_count"]}
+    assert {"/car/body/bounce", "/car/beam_marker", "/diagnostics"} <= set(live_qos), sorted(live_qos)
+    for name, live in live_qos.items():
+        rec = recorded[name]
+        rec = yaml.safe_load(rec) if isinstance(rec, str) else rec
+        assert len(rec) == 1, (name, rec)
+        for key in ("reliability", "durability"):
+            assert rec[0][key] == live[key], (name, key, rec[0][key], live[key])
+        # liveliness 'system_default' is what Fast DDS resolves to 'automatic' in the graph
+        assert rec[0]["liveliness"] in (live["liveliness"], "system_default"), (name, rec[0], live)
+        assert live["liveliness"] == "automatic" or rec[0]["liveliness"] == live["liveliness"], (name, live)
+        for key in ("deadline", "lifespan", "liveliness_lease_duration"):
+            # the publisher's 0 (rmw's "default") is infinite in Fast DDS, which the graph reports
+            assert rec[0][key] in (live[key], {"sec": 0, "nsec": 0}), (name, key, rec[0][key], live[key])
+            if rec[0][key] != live[key]:
+                assert live[key] == {"sec": 9223372036, "nsec": 854775807}, (name, key, live[key])
     assert NAMESPACED <= graph, (NAMESPACED - graph, sorted(graph))
     assert counts["/car/body_velocity"] == 1501 and counts["/diagnostics"] >= 2, counts
     _read_bag(bag)                                                   # every message deserializes
