@@ -309,3 +309,30 @@ def test_bag_comfort_equals_its_replay(readme_run):
     assert bag.duration_s == pytest.approx(replay.duration_s, abs=1.5 / bag.fs_hz)
     for k in ("a_w", "vdv", "mtvv"):
         assert getattr(bag, k) == pytest.approx(getattr(replay, k), rel=1e-7), k
+
+
+def test_node_comfort_topic_is_the_offline_meter(readme_run):
+    """The README: the bag's ``comfort`` topic is the node's running a_w, MTVV, VDV of accel_cg
+    since the start. Its last message equals the offline metrics of the recorded accel_cg over
+    the first n samples, for the n the meter had reached (it lags the message stamp by the
+    output process's latency: searched over the 0.5 s before it), to 1e-6 relative."""
+    import numpy as np
+
+    from flexride_ros.comfort_input import read_signal, recorded_comfort
+    from flexride_ros.solver.comfort import comfort_metrics
+
+    work, ran = readme_run
+    assert all(r.returncode == 0 for r in ran), "a README block failed"
+    bag = work / "runs" / "passive"
+    node = recorded_comfort(bag)
+    assert node is not None and node.messages >= 2, node
+    fs, y = read_signal(bag, "accel_cg")
+    k = int(round(node.time_s * fs)) + 1
+    errors = []
+    for n in range(max(int(fs), k - int(0.5 * fs)), min(k, y.size) + 1):
+        m = comfort_metrics(y[:n], fs, "Wk")
+        errors.append((max(abs(m.a_w / node.a_w - 1), abs(m.vdv / node.vdv - 1)), n))
+    best, n = min(errors)
+    assert best < 1e-6, (best, n, k, node)
+    mtvv = comfort_metrics(y[:n], fs, "Wk").mtvv
+    assert mtvv == pytest.approx(node.mtvv, rel=1e-6)
