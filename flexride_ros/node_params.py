@@ -347,14 +347,36 @@ def markdown_table(node: str | None = "sim", extra: Iterable[tuple[str, Any, str
             desc += f" Range [{_fmt(p.range[0])}, {_fmt(p.range[1])}]."
         default = f"`{p.default!r}`" if p.kind == "str" else f"`{p.default}`"
         rows.append(f"| `{p.name}` | {p.kind} | {default} | {p.unit} | "
-                    f"{'no' if p.read_only else 'yes'} | {desc} |")
+                    f"{'no' if p.read_only else 'yes'} | {_cell(desc)} |")
     for name, default, desc in extra:
         rows.append(f"| `{name}` | | `{default}` | | | {desc} |")
     return "\n".join(rows)
 
 
+def solver_markdown_table() -> str:
+    """A Markdown table of the solver keys (``SOLVER_KEYS``) as docs/parameters.md shows them:
+    defaults of the ``paper`` preset, ``dynamic in the node`` from :data:`DYNAMIC_SOLVER_KEYS`."""
+    from .solver.params import SOLVER_KEYS
+
+    rows = ["| parameter | type | default | unit | dynamic in the node | description |",
+            "|---|---|---|---|---|---|"]
+    for k in SOLVER_KEYS:
+        d = k.default
+        default = (str(d).lower() if isinstance(d, bool) else f"{d:g}" if isinstance(d, float)
+                   else repr(d) if isinstance(d, str) else str(d))
+        desc = k.doc + (" One of: " + ", ".join(f"`{c}`" for c in k.choices) + "." if k.choices else "")
+        rows.append(f"| `{k.name}` | {k.kind} | `{default}` | {k.unit} | "
+                    f"{'yes' if k.name in DYNAMIC_SOLVER_KEYS else 'no'} | {_cell(desc)} |")
+    return "\n".join(rows)
+
+
+def _cell(text: str) -> str:
+    """``text`` safe inside a Markdown table cell (``|`` escaped)."""
+    return text.replace("|", "\\|")
+
+
 __all__ = [
     "NodeParam", "NODE_PARAMS", "ROAD_SOURCES", "RERUN_MODES", "ISO8608_CLASSES", "SCHEDULERS", "EXECUTORS",
     "DYNAMIC_SOLVER_KEYS", "node_parameter_names", "node_params", "get", "defaults",
-    "validate", "markdown_table",
+    "validate", "markdown_table", "solver_markdown_table",
 ]

@@ -66,3 +66,16 @@ def test_readme_order():
             "Reference"]
     assert [h for h in heads if h in want] == want, heads
     assert "no tyres and no unsprung mass" in README.lower()
+
+
+def test_parameter_tables_are_the_code_s():
+    """docs/parameters.md holds each table exactly as the code generates it (names, types,
+    defaults, units, dynamic flags, ranges and descriptions), so no row can go stale."""
+    from flexride_ros.node_params import markdown_table, solver_markdown_table
+
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "parameters.md").read_text(encoding="utf-8")
+    for what, table in [("solver keys", solver_markdown_table()), ("sim node", markdown_table("sim")),
+                        ("road node", markdown_table("road")), ("skyhook node", markdown_table("skyhook"))]:
+        stale = [row for row in table.splitlines() if row not in doc.splitlines()]
+        assert table in doc, (f"docs/parameters.md: the {what} table differs from the code's; regenerate it with "
+                              f"flexride_ros.node_params.markdown_table / solver_markdown_table", stale[:3])
