@@ -322,3 +322,19 @@ def test_read_table_errors(tmp_path):
         read_table(p)
     with pytest.raises(RoadFileError, match="unsupported table file type"):
         read_table(tmp_path / "t.json")
+
+
+def test_write_table_csv_is_short_and_round_trips(tmp_path):
+    """Times like 3 * 0.001 print as 0.003 (not 0.0030000000000000001), and every value reads back
+    bit for bit, random doubles included."""
+    from flexride_ros.solver.roadio import read_road_file, write_table
+
+    rng = np.random.default_rng(3)
+    t = np.arange(500) * 1e-3
+    front, rear = rng.normal(size=500) * 1e-2, rng.standard_cauchy(size=500) * 1e-3
+    path = tmp_path / "r.csv"
+    write_table(path, {"time": t, "front": front, "rear": rear})
+    lines = path.read_text().splitlines()
+    assert lines[0] == "time,front,rear" and lines[4].split(",")[0] == "0.003"
+    back = read_road_file(path)
+    assert np.array_equal(back.time, t) and np.array_equal(back.front, front) and np.array_equal(back.rear, rear)

@@ -471,8 +471,10 @@ def resample(table: RoadTable, rate_hz: float) -> tuple[np.ndarray, np.ndarray]:
 def write_table(path: str | os.PathLike[str], columns: Mapping[str, np.ndarray]) -> None:
     """Write named equal-length 1-D columns to ``.csv`` or ``.npz``.
 
-    CSV: one header line with the names, then rows with ``%.17g`` (every
-    float64 round-trips exactly). NPZ: one array per name (``numpy.savez``).
+    CSV: one header line with the names, then rows of each value's shortest decimal form
+    that reads back as the same float64 (Python's ``repr``: ``0.003``, not
+    ``0.0030000000000000001``; every value round-trips exactly). NPZ: one array per name
+    (``numpy.savez``).
 
     Raises:
         ValueError: bad names (empty, containing ``,`` or ``#`` or blanks at the
@@ -499,8 +501,10 @@ def write_table(path: str | os.PathLike[str], columns: Mapping[str, np.ndarray])
         raise ValueError(f"write_table {p}: column names must be unique ignoring case: {list(arrays)}")
     suffix = p.suffix.lower()
     if suffix == ".csv":
-        data = np.column_stack(list(arrays.values()))
-        np.savetxt(p, data, fmt="%.17g", delimiter=",", header=",".join(arrays), comments="")
+        data = np.column_stack(list(arrays.values())).tolist()      # Python floats: repr is the shortest
+        with open(p, "w", encoding="utf-8", newline="\n") as fh:
+            fh.write(",".join(arrays) + "\n")
+            fh.writelines(",".join(map(repr, row)) + "\n" for row in data)
     elif suffix == ".npz":
         np.savez(p, **arrays)
     else:
