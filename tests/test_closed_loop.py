@@ -24,7 +24,7 @@ reduction is ~9 standard errors from zero and ``MARGIN`` = 0.92 is 5.2 of them a
 1-2 steps of a node that gets its CPU (3.7 at 3 steps; a 12 s window: 6.8).  On this test's
 road (seed 7) the ratio is 0.84 / 0.85 / 0.88 / 0.91 at 1 / 2 / 3 / 4 steps for 4 s and
 0.83 / 0.84 / 0.86 / 0.89 for 12 s: what decides the test is the loop delay (hence
-``serial``), not the record length (docs/measurements_test-infra.md).
+``serial``), not the record length (docs/measurements.md, "Test infrastructure: suite time and the length of the long tests").
 
 ``model.structural_damping = 0.02``: the paper's beam has no structural damping, so its first
 bending mode (38.8 Hz) would be damped only by the suspension dampers at the beam ends.
