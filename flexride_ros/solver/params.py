@@ -234,7 +234,7 @@ SOLVER_KEYS: tuple[KeySpec, ...] = (
     KeySpec("model.acceleration_output", "str", "mean", "",
             "acceleration outputs at t_k: mean = exact mean over the step (t_k - dt, t_k] (an anti-alias "
             "against the kHz bending modes; delay dt/2), instant = the sample at t_k (aliases them at 1-4 kHz; "
-            "docs/measurements.md, "Acceleration outputs: instantaneous samples vs step means (issue 14)")", choices=("mean", "instant")),
+            "docs/measurements.md, acceleration outputs)", choices=("mean", "instant")),
     KeySpec("output.stations", "floats", [], "m",
             "deflection stations from the front end; empty means 11 equally spaced over L"),
     KeySpec("output.seats", "floats", [], "m", "body points (e.g. seats) for vertical acceleration, from the front end"),
