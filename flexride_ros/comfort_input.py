@@ -54,21 +54,9 @@ def _is_bag(p: Path) -> bool:
 
 def _uniform(path: Path, t: np.ndarray, y: np.ndarray, column: str, abs_tol_s: float = 0.0) -> float:
     """Check ``t`` (s) is strictly increasing and uniform, ``y`` finite; return the rate in Hz."""
-    if t.size < 2:
-        raise _error(f"{path}: needs at least 2 samples, has {t.size}")
-    d = np.diff(t)
-    if np.any(~np.isfinite(d)) or np.any(d <= 0):
-        k = int(np.flatnonzero(~(d > 0))[0]) + 1
-        raise _error(f"{path}: time must be strictly increasing (row {k})")
-    mean = (t[-1] - t[0]) / (t.size - 1)
-    dev = np.abs(d - mean)
-    if np.max(dev) > _REL_TOL * mean + abs_tol_s:
-        k = int(np.argmax(dev)) + 1
-        raise _error(f"{path}: time is not uniformly sampled (step {d[k - 1]:.9g} s at row {k}, mean "
-                     f"{mean:.9g} s); comfort metrics need uniform sampling: resample the signal first")
-    if np.any(~np.isfinite(y)):
-        raise _error(f"{path}: column {column!r} holds non-finite values")
-    return 1.0 / mean
+    from flexride_ros.studies import uniform_rate_hz
+
+    return uniform_rate_hz(path, t, y, column, rel_tol=_REL_TOL, abs_tol_s=abs_tol_s)
 
 
 def _read_parquet(p: Path, column: str) -> tuple[float, np.ndarray]:

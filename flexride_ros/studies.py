@@ -45,7 +45,7 @@ __all__ = [
     "road_columns",
     "write_road",
     "read_uniform_signal",
-    "comfort_of_file",
+    "uniform_rate_hz",
     "plot_modes",
     "frf_study",
     "frf_out_paths",
@@ -137,6 +137,14 @@ def read_uniform_signal(path: str | os.PathLike, column: str, *,
         raise StudyError(f"{path}: no column {column!r} (columns: {', '.join(table)})")
     t = np.asarray(table[lower["time"]], dtype=float)
     y = np.asarray(table[lower[column.lower()]], dtype=float)
+    return uniform_rate_hz(path, t, y, column, rel_tol=rel_tol), t, y
+
+
+def uniform_rate_hz(path, t: np.ndarray, y: np.ndarray, column: str, *, rel_tol: float = 1e-6,
+                    abs_tol_s: float = 0.0) -> float:
+    """The sample rate (Hz) of a signal ``y`` sampled at times ``t`` (s), after checking that
+    ``t`` is strictly increasing and uniform (every step within ``rel_tol * mean + abs_tol_s`` of
+    the mean step) and ``y`` finite; else :class:`StudyError` naming ``path`` and the row."""
     if t.size < 2:
         raise StudyError(f"{path}: needs at least 2 samples, has {t.size}")
     d = np.diff(t)
@@ -144,30 +152,15 @@ def read_uniform_signal(path: str | os.PathLike, column: str, *,
         k = int(np.flatnonzero(~(d > 0))[0]) + 1
         raise StudyError(f"{path}: time must be strictly increasing (row {k})")
     mean = (t[-1] - t[0]) / (t.size - 1)
-    dev = np.max(np.abs(d - mean))
-    if dev > rel_tol * mean:
-        k = int(np.argmax(np.abs(d - mean))) + 1
+    dev = np.abs(d - mean)
+    if np.max(dev) > rel_tol * mean + abs_tol_s:
+        k = int(np.argmax(dev)) + 1
         raise StudyError(
             f"{path}: time is not uniformly sampled (step {d[k - 1]:.9g} s at row {k}, mean {mean:.9g} s); "
             "comfort metrics need uniform sampling: resample the signal first")
     if np.any(~np.isfinite(y)):
         raise StudyError(f"{path}: column {column!r} holds non-finite values")
-    return 1.0 / mean, t, y
-
-
-def comfort_of_file(path: str | os.PathLike, column: str, weighting: str = "Wk", *,
-                    discard_s: float = 0.0, integration_s: float = 1.0):
-    """ISO 2631-1 metrics (:func:`comfort.comfort_metrics`) of a column of a uniform time table."""
-    from flexride_ros.solver.comfort import comfort_metrics, weighting_names
-
-    names = {n.lower(): n for n in weighting_names()}
-    if weighting.lower() not in names:
-        raise StudyError(f"--weighting must be one of {', '.join(weighting_names())}, got {weighting!r}")
-    fs, _t, y = read_uniform_signal(path, column)
-    try:
-        return comfort_metrics(y, fs, names[weighting.lower()], discard_s=discard_s, integration_s=integration_s)
-    except ValueError as exc:
-        raise StudyError(str(exc)) from None
+    return 1.0 / mean
 
 
 # ---------------------------------------------------------------------------- mode shapes (Fig. 5)
