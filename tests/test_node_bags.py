@@ -481,7 +481,8 @@ def test_road_node_plays_a_bag_into_a_live_sim(tmp_path):
         ok = client.wait_for(lambda: sum(1 for f, _ in client.used.values() if abs(f) > 1e-6) > 100, 60)
         assert ok, road.text() + sim.text()
         assert "1000 Hz" in road.text(), road.text()                 # the recorded rate_hz
-        fronts = [f for f, _ in client.snapshot()[1].values() if abs(f) > 1e-6]
+        used = client.snapshot()[1]
+        fronts = [f for f, _ in used.values() if abs(f) > 1e-6]
     finally:
         client.close()
         if road is not None:
@@ -491,6 +492,19 @@ def test_road_node_plays_a_bag_into_a_live_sim(tmp_path):
     i = np.clip(np.searchsorted(rec_front, fronts), 1, len(rec_front) - 1)
     near = np.minimum(np.abs(rec_front[i] - fronts), np.abs(rec_front[i - 1] - fronts))
     assert near.max() < 1e-9 and max(fronts) > 0.5 * rec_front.max() > 0
+    # played at the recorded rate: each pass over the bump lasts about as many 1 kHz sim steps as
+    # the recording has bump samples (a 10x slow replay: 10x as many), and the sim sees most of
+    # those samples (a 10x fast one: 1 in 10)
+    n_bump = int(np.count_nonzero(np.abs(rec_front) > 1e-6))
+    stamps = sorted(used)                                            # step stamps (ns), 1 ms apart
+    on = np.array([abs(used[k][0]) > 1e-6 for k in stamps])
+    starts = [j for j in range(1, len(on)) if on[j] and not on[j - 1]]
+    ends = [j for j in range(1, len(on)) if not on[j] and on[j - 1]]
+    passes = [(stamps[next(e for e in ends if e > b)] - stamps[b]) / 1e6 for b in starts if any(e > b for e in ends)]
+    assert passes, (n_bump, len(stamps))
+    # (a stalled publisher stretches a pass - the sim holds the last sample - hence the slack above)
+    assert 0.7 * n_bump <= float(np.median(passes)) <= 3.0 * n_bump, (passes, n_bump)
+    assert len(set(fronts)) >= 0.8 * n_bump, (len(set(fronts)), n_bump)     # a 10x fast replay skips 9 in 10
 
 
 def test_own_rosout_filter_reads_the_logger_name_from_the_cdr():
