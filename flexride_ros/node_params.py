@@ -221,7 +221,8 @@ NODE_PARAMS: tuple[NodeParam, ...] = (
     NodeParam("road.max_abs", "float", 1.0,
               "Road topic samples with |z| above this (or NaN/Inf) are rejected: the last good "
               "sample is held, the rejection counted, warned (throttled) and reported in "
-              "/diagnostics. Dynamic.", "m", range=(1e-6, 1e3)),
+              "/diagnostics. A road file (csv, mcap) with such a sample is refused at start. "
+              "Dynamic.", "m", range=(1e-6, 1e3)),
     NodeParam("road.timeout", "float", 1.0,
               "Road topic: warn (throttled) and report 'stale' in /diagnostics when no valid "
               "message arrived on road/front or road/rear for this long; the last sample is "
