@@ -320,7 +320,7 @@ def test_road_node_replays_mcap_into_sim(recorded):
 
     The recording is 1 s of a 50 mm bump passing the front axle and then the rear one, 50 ms
     each at 10 m/s: with the sim at the recording's 1 kHz a loop gives ~50 nonzero samples per
-    axle, so > 100 of them take one to two loops (at 250 Hz, four: the test client's load per
+    axle, so > 40 on each axle take one to two loops (at 250 Hz, four: the test client's load per
     second is higher, per sample the same).  Both nodes start at once (what the road node
     sends before the sim listens comes again in the next loop)."""
     _, _, mcap_path, _ = recorded
@@ -334,10 +334,13 @@ def test_road_node_replays_mcap_into_sim(recorded):
     try:
         assert sim_p.wait_for_line("flexible model", 60), sim_p.text()
 
-        def n_nonzero() -> int:
-            return sum((abs(f) > 1e-6) + (abs(r) > 1e-6) for f, r in client.used.values())
+        def n_nonzero(i: int) -> int:
+            with client.lock:
+                used = list(client.used.values())
+            return sum(abs(u[i]) > 1e-6 for u in used)
 
-        ok = client.wait_for(lambda: n_nonzero() > 100, 60)
+        # both axles' bumps seen (a loop the sim missed part of comes again in the next one)
+        ok = client.wait_for(lambda: n_nonzero(0) > 40 and n_nonzero(1) > 40, 60)
         assert ok, road_p.text() + sim_p.text()
         _, used, _, _ = client.snapshot()
         for i, side in enumerate(("front", "rear")):
