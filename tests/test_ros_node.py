@@ -335,9 +335,7 @@ def test_road_node_replays_mcap_into_sim(recorded):
         assert sim_p.wait_for_line("flexible model", 60), sim_p.text()
 
         def n_nonzero(i: int) -> int:
-            with client.lock:
-                used = list(client.used.values())
-            return sum(abs(u[i]) > 1e-6 for u in used)
+            return sum(abs(u[i]) > 1e-6 for u in list(client.used.values()))   # wait_for holds client.lock
 
         # both axles' bumps seen (a loop the sim missed part of comes again in the next one)
         ok = client.wait_for(lambda: n_nonzero(0) > 40 and n_nonzero(1) > 40, 60)
