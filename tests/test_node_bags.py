@@ -191,7 +191,8 @@ def test_message_topics_are_recorded_as_published(make_run):
         # comfort comes from the output child's first reports, after its ~2 s start with
         # rerun: maybe none in this 2 s run (the namespaced run below counts it); the
         # node's parameter events are all at its start, before the live client matched
-        assert live[topic] or topic in ("/comfort", "/parameter_events"), topic
+        # (/rosout: its start-up lines may also all come before the live client matched)
+        assert live[topic] or topic in ("/comfort", "/parameter_events", "/rosout"), topic
         # the DDS transport pads what it delivers to a multiple of 4 bytes (what rosbag2
         # would store); the bag holds the bytes as published
         padded = {d + bytes(-len(d) % 4) for d in got}

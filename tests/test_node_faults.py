@@ -715,7 +715,9 @@ def test_rerun_disk_full_reported_when_it_happens_and_the_rrd_not_listed(tmp_pat
             "rerun.mode": "save", "rerun.path": str(rrd), "duration": 120.0, "diagnostics.period": 0.25}, dom)
         with _running_with_diagnostics(proc, dom) as (client, diag):
             ok = client.wait_for(lambda: any(d[0] == 2 and "rerun disabled" in d[1] for d in diag), 90)
-            assert client.wait_for(lambda: len(diag) >= 3 and diag[-1][0] == 2, 10)    # stepping goes on
+            first = next((int(d[2]["steps"]) for d in diag if d[0] == 2 and "rerun disabled" in d[1]), None)
+            # stepping goes on: a later ERROR report with more steps than the first one
+            assert client.wait_for(lambda: diag[-1][0] == 2 and int(diag[-1][2]["steps"]) > (first or 0), 10)
             rc = proc.stop(signal.SIGINT)
         out = proc.text()
     assert ok, (diag[-1:], out[-3000:])

@@ -109,10 +109,12 @@ def test_bench_node_command_reports_the_node_and_the_floor_beside_it(tmp_path, e
     text = out.stdout
     assert f"executor {executor}" in text and "steps            1000 in" in text
     assert "machine floor    during the run" in text and "the earliest of them" in text
-    # the floor's figures cover the node's stepping window: 1 s, about 1000 deadlines
+    # the floor's figures cover the node's stepping window: its wall time (1 s of steps, more
+    # when the node fell behind and caught up) at 1 kHz, about one deadline per ms
     import re
     n_floor = int(re.search(r"(\d+) deadlines: on time", text).group(1))
-    assert 900 <= n_floor <= 1100, text
+    wall_s = float(re.search(r"steps            1000 in ([\d.]+) s wall", text).group(1))
+    assert 0.9 * wall_s * 1000 <= n_floor <= 1.1 * wall_s * 1000 + 10, text
     assert (tmp_path / "bench.mcap").stat().st_size > 0
 
 
