@@ -740,7 +740,7 @@ def test_rerun_serve_on_a_busy_port_reported_at_start(tmp_path):
         port = squatter.getsockname()[1]
         dom = domain_id()
         proc = NodeProcess("flexride_ros.ros.sim_node", {
-            "rerun.mode": "serve", "rerun.url": f"rerun+http://127.0.0.1:{port}/proxy", "duration": 1.5,
+            "rerun.mode": "serve", "rerun.url": f"rerun+http://127.0.0.1:{port}/proxy", "duration": 3.0,
             "diagnostics.period": 0.25}, dom)
         with _running_with_diagnostics(proc, dom) as (client, diag):
             ok = client.wait_for(lambda: bool(diag), 30)
@@ -751,7 +751,7 @@ def test_rerun_serve_on_a_busy_port_reported_at_start(tmp_path):
     assert all(d[0] == 2 and why in d[1] for d in diag), diag[:2]
     assert f"rerun.mode = serve: {why}; rerun is disabled, stepping continues" in out, out
     assert out.index(why) < out.index("flexible model"), out        # at open, before stepping
-    assert rc == 1 and _summary_numbers(out)["steps"] == 1500, out
+    assert rc == 1 and _summary_numbers(out)["steps"] == 3000, out   # 3 s: the live client gets reports under load
     assert f"ERROR: rerun disabled: rerun.mode = serve: {why}" in _summary_line(out)
 
 
