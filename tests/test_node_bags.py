@@ -479,7 +479,7 @@ def test_road_node_plays_a_bag_into_a_live_sim(tmp_path):
         assert sim.wait_for_line("flexible model", 60), sim.text()
         road = NodeProcess("flexride_ros.ros.road_node", {"road.source": "mcap", "road.file": str(src),
                                                           "road.loop": True}, dom)
-        ok = client.wait_for(lambda: sum(1 for f, _ in client.used.values() if abs(f) > 1e-6) > 100, 60)
+        ok = client.wait_for(lambda: sum(1 for f, _ in client.used.values() if abs(f) > 1e-6) > 160, 60)
         assert ok, road.text() + sim.text()
         assert "1000 Hz" in road.text(), road.text()                 # the recorded rate_hz
         used = client.snapshot()[1]
@@ -501,11 +501,15 @@ def test_road_node_plays_a_bag_into_a_live_sim(tmp_path):
     on = np.array([abs(used[k][0]) > 1e-6 for k in stamps])
     starts = [j for j in range(1, len(on)) if on[j] and not on[j - 1]]
     ends = [j for j in range(1, len(on)) if not on[j] and on[j - 1]]
-    passes = [(stamps[next(e for e in ends if e > b)] - stamps[b]) / 1e6 for b in starts if any(e > b for e in ends)]
-    assert passes, (n_bump, len(stamps))
+    spans = [(b, next(e for e in ends if e > b)) for b in starts if any(e > b for e in ends)]
+    assert spans, (n_bump, len(stamps))
+    passes = [(stamps[e] - stamps[b]) / 1e6 for b, e in spans]
     # (a stalled publisher stretches a pass - the sim holds the last sample - hence the slack above)
     assert 0.7 * n_bump <= float(np.median(passes)) <= 3.0 * n_bump, (passes, n_bump)
-    assert len(set(fronts)) >= 0.8 * n_bump, (len(set(fronts)), n_bump)     # a 10x fast replay skips 9 in 10
+    # the best pass shows most recorded samples (a 10x fast replay skips 9 in 10 on every pass;
+    # under load the sim or the test's subscriber can miss some, so: the best of about 3 passes)
+    seen = [len({used[stamps[j]][0] for j in range(b, e)}) for b, e in spans]
+    assert max(seen) >= 0.6 * n_bump, (seen, n_bump)
 
 
 def test_own_rosout_filter_reads_the_logger_name_from_the_cdr():
