@@ -54,10 +54,9 @@ def _init(args: Sequence[str] | None, own_signals: bool) -> None:
         rclpy.init(args=None if args is None else list(args))
 
 
-def _ros_arg(args: Sequence[str], flags: tuple[str, ...]) -> list[str | None]:
-    """The values following ``flags`` inside ``--ros-args`` sections of ``args`` (None: the
-    flag is the last argument)."""
-    out: list[str | None] = []
+def _ros_flag_positions(args: Sequence[str], flags: tuple[str, ...]) -> list[int]:
+    """Indices in ``args`` of the ``flags`` inside ``--ros-args`` sections (a ``--`` ends one)."""
+    out: list[int] = []
     inside = False
     for i, a in enumerate(args):
         if a == "--ros-args":
@@ -65,8 +64,14 @@ def _ros_arg(args: Sequence[str], flags: tuple[str, ...]) -> list[str | None]:
         elif a == "--":
             inside = False
         elif inside and a in flags:
-            out.append(args[i + 1] if i + 1 < len(args) else None)
+            out.append(i)
     return out
+
+
+def _ros_arg(args: Sequence[str], flags: tuple[str, ...]) -> list[str | None]:
+    """The values following ``flags`` inside ``--ros-args`` sections of ``args`` (None: the
+    flag is the last argument)."""
+    return [args[i + 1] if i + 1 < len(args) else None for i in _ros_flag_positions(args, flags)]
 
 
 def check_params_files(args: Sequence[str] | None, node_name: str) -> list[tuple[str, dict]]:
@@ -132,13 +137,8 @@ def _with_ros_params_files(args: Sequence[str], plain: list[tuple[str, dict]], t
 
     out = list(args)
     files = dict(plain)
-    inside = False
-    for i, a in enumerate(out):
-        if a == "--ros-args":
-            inside = True
-        elif a == "--":
-            inside = False
-        elif inside and a == "--params-file" and i + 1 < len(out) and out[i + 1] in files:
+    for i in _ros_flag_positions(out, ("--params-file",)):
+        if i + 1 < len(out) and out[i + 1] in files:
             path = os.path.join(tmp_dir, f"params_{i}.yaml")
             with open(path, "w", encoding="utf-8") as fh:
                 fh.write(ros_params_text(files[out[i + 1]]))
