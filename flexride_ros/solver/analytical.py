@@ -279,19 +279,36 @@ def beam_frequencies(vehicle: Vehicle, suspension: Suspension, count: int) -> np
 # chordless modal basis used by the coupled model
 
 
+def _augmenting_transform(V: np.ndarray, wt: np.ndarray, L: float) -> np.ndarray:
+    """``T`` with ``V @ T`` = ``[R_1, R_2, V_3 .. V_m]``: the first two columns of the sampled
+    shapes ``V`` (quadrature weights ``wt``) minus their least-squares projection on the others,
+    orthonormalized (unit r.m.s. over ``L``, orthogonal); the other columns unchanged."""
+    sw = np.sqrt(wt)[:, None]
+    coef = np.linalg.lstsq(sw * V[:, 2:], sw * V[:, :2], rcond=None)[0]          # (m - 2, 2)
+    T = np.eye(V.shape[1])
+    T[2:, :2] = -coef
+    r = np.linalg.qr(sw * (V @ T[:, :2]), mode="r")
+    T[:, :2] = T[:, :2] @ np.linalg.inv(r) * np.sqrt(L) * np.sign(np.diag(r))
+    return T
+
+
 @functools.lru_cache(maxsize=64)
 def _chordless_cached(m, L, EI, k1, k2, n, augmented=False) -> ChordlessBasis:
     modes = _modes_cached(m, L, EI, k1, k2, n + 2)
     if not augmented:
         modes = modes[2:]
     x, wt = gauss_legendre(0.0, L, panels=int(np.ceil(modes[-1].lam / 3)) + 4)
-    # Augmented: the chordless parts of the rigid-like modes can be tiny (a nearly rigid
-    # beam); scale every shape to unit r.m.s. so M is not ill-conditioned by scaling alone.
-    scale = np.ones(len(modes))
+    # Augmented: the two added columns are the chordless parts of the rigid-like modes with
+    # their projection on the bending shapes removed (the same span), at unit r.m.s. and
+    # orthogonal to each other. The raw parts lie ever closer to the span of the bending
+    # shapes as n grows: cond(int_vv) 8e9 at n = 16 and 6e12 at n = 38 (the mass check refuses
+    # 1e12) against ~1e2 after. The residual is formed on samples, not from the Gram matrix, so
+    # its curvature integral does not lose the digits the Gram form would.
+    T = np.eye(len(modes))
     if augmented:
-        scale = np.array([1.0 / np.sqrt((wt @ md.v(x) ** 2) / L) for md in modes])
-    V = np.stack([md.v(x) for md in modes], axis=1) * scale
-    Vdd = np.stack([md.w_dd(x) for md in modes], axis=1) * scale
+        T = _augmenting_transform(np.stack([md.v(x) for md in modes], axis=1), wt, L)
+    V = np.stack([md.v(x) for md in modes], axis=1) @ T
+    Vdd = np.stack([md.w_dd(x) for md in modes], axis=1) @ T
     arrays = dict(
         int_v=wt @ V,
         int_xv=(wt * x) @ V,
@@ -303,7 +320,7 @@ def _chordless_cached(m, L, EI, k1, k2, n, augmented=False) -> ChordlessBasis:
         a.setflags(write=False)
 
     def shapes(xq: np.ndarray) -> np.ndarray:
-        return np.stack([md.v(xq) for md in modes], axis=1) * scale
+        return np.stack([md.v(xq) for md in modes], axis=1) @ T
 
     return ChordlessBasis(length=L, shape_function=shapes, source="augmented" if augmented else "analytical",
                           **arrays)
