@@ -1,7 +1,7 @@
 """Measurement: time-domain a_w with instantaneous vs step-mean accelerations against the spectral a_w.
 
 ``python -m bench.aliasing`` (``--seeds``, ``--seconds``, ``--rates``) prints, for the paper
-preset (default model: augmented basis, 16 bending modes, no tyres) and the same vehicle with
+preset (default model: augmented basis, automatic bending-mode count, no tyres) and the same vehicle with
 wheels, on ISO 8608 class C at 20 m/s:
 
 * ``spectral``: :func:`flexride_ros.solver.spectral.spectral_response` a_w (continuous, validated

@@ -40,8 +40,10 @@ from pathlib import Path
 
 import numpy as np
 
-from flexride_ros.solver.accuracy import SAFETY, truncation_error_estimate
+from flexride_ros.solver.accuracy import (AUTO_FALLBACK_MODES, AUTO_MARGIN, AUTO_MIN_MODES, AUTO_PROBE_MODES,
+                                          SAFETY, truncation_error_estimate)
 from flexride_ros.solver.fem import fem_modes
+from flexride_ros.solver.params import MAX_FLEXIBLE_MODES
 from flexride_ros.solver import (
     SecondOrderSystem, OutputMap, Stepper, build_model, discretize, fem_output_map, fem_system,
     load_params, make_road_source, params_from_mapping, simulate_batch,
@@ -54,11 +56,12 @@ DT = 1e-3                       # s: the node's 1 kHz
 OUTPUTS = ("bounce", "pitch", "deflection_mid")
 TOL = {"bounce": 1e-3, "pitch": 1e-3, "deflection_mid": 5e-3}
 BASES = ("analytical", "augmented", "fem")
-MODES = (2, 4, 6, 8, 12, 16, 20)
+MODES = (2, 4, 6, 8, 12, 16, 20, 24, 32)
+AUTO = 0                        # model.flexible_modes = 0: the count build_model picks per vehicle
 #: the FEM modal basis gives the analytical basis's shapes to ~1e-6: a few counts show it
 ESTIMATED = ("analytical", "augmented")   # bases whose warning is checked against the measurement
-BASIS_MODES = {"analytical": MODES, "augmented": MODES, "fem": (2, 6, 12)}
-DEFAULT = ("augmented", 16)       # the chosen default (model.basis, model.flexible_modes)
+BASIS_MODES = {"analytical": MODES, "augmented": MODES + (AUTO,), "fem": (2, 6, 12)}
+DEFAULT = ("augmented", AUTO)     # the chosen default (model.basis, model.flexible_modes)
 FEM_ELEMENTS = 96               # reference mesh; its convergence: 48 vs 96 (and 192 with --fem-192)
 COST_HEADING = "## Stepper cost (paper vehicle, 1 kHz; `python -m bench.convergence --cost`)"
 STEPPER_BUDGET_US = 10.0        # README / solver bench goal for one Stepper.step()
@@ -219,6 +222,8 @@ class Result:
     err: dict              # (basis, modes, road) -> (3,)
     n_state: dict          # (basis, modes) -> state size
     warned: dict = dataclasses.field(default_factory=dict)   # (basis, modes) -> build_model's warning fired
+    chosen: dict = dataclasses.field(default_factory=dict)   # (basis, modes) -> bending modes built (AUTO resolved)
+    estimate: dict = dataclasses.field(default_factory=dict)  # (basis, modes) -> (3,) build_model's estimate
 
 
 def beta_of(p) -> float:
@@ -248,19 +253,22 @@ def study_vehicle(v: Vehicle, seed: int, bases=BASES, modes=None, elements=FEM_E
         sys2, out2 = fem_reference(p0, 2 * elements)
         for r, u in roads.items():
             conv[r + "_2x"] = rel_l2(ref[r], simulate(sys2, out2, u))
-    err, nst, warned = {}, {}, {}
+    err, nst, warned, chosen, estimate = {}, {}, {}, {}, {}
     for b in bases:
         for n in (modes if modes is not None else BASIS_MODES[b]):
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 m = build_model(params_for(v, b, n))
             nst[(b, n)] = 2 * m.system.n_dof
+            chosen[(b, n)] = m.params.model.flexible_modes
             if b in ESTIMATED:
                 e = truncation_error_estimate(m)
                 warned[(b, n)] = e is not None and any(SAFETY * e[k] > TOL[k] for k in OUTPUTS)
+                if e is not None:
+                    estimate[(b, n)] = np.array([e[k] for k in OUTPUTS])
             for r, u in roads.items():
                 err[(b, n, r)] = rel_l2(simulate(m.system, m.outputs, u), ref[r])
-    return Result(v.name, beta_of(p0), bool(p0.wheels.any), conv, err, nst, warned)
+    return Result(v.name, beta_of(p0), bool(p0.wheels.any), conv, err, nst, warned, chosen, estimate)
 
 
 def run_study(vehicles, **kw) -> list[Result]:
@@ -314,7 +322,8 @@ def cost_table(configs, base_flat: dict) -> list[tuple]:
     rows = []
     for b, n in configs:
         p = params_from_mapping({**base_flat, "model.basis": b, "model.flexible_modes": n})
-        rows.append((b, n, *stepper_cost_us(p)))
+        label = str(n) if n != AUTO else f"auto ({build_model(p).params.model.flexible_modes})"
+        rows.append((b, label, *stepper_cost_us(p)))
     return rows
 
 
@@ -343,22 +352,62 @@ def summary_table(results: list[Result], bases=BASES) -> str:
                 right = [res.warned[(b, n)] == _outside(res, b, n) for res in results]
                 wrong = [res.vehicle for res, r in zip(results, right) if not r]
                 agree = f"{sum(right)}/{len(results)}" + (f" ({', '.join(wrong)})" if wrong else "")
-            lines.append(f"| {b} | {n} | {ns} | " + " | ".join(cells) + f" | {ok}/{len(results)} | {agree} |")
+            lines.append(f"| {b} | {_modes_cell(results, b, n)} | {ns} | " + " | ".join(cells)
+                         + f" | {ok}/{len(results)} | {agree} |")
     return "\n".join(lines)
+
+
+def _modes_cell(results: list[Result], b: str, n: int) -> str:
+    if n != AUTO:
+        return str(n)
+    picked = [res.chosen[(b, n)] for res in results]
+    return f"auto ({min(picked)}-{max(picked)})"
 
 
 def _outside(res: Result, b: str, n: int) -> bool:
     return any(np.any(res.err[(b, n, r)] > np.array([TOL[o] for o in OUTPUTS])) for r in ROADS)
 
 
+def estimator_table(results: list[Result], bases=ESTIMATED) -> str:
+    """How the estimate compares with the measured error (worst road) where it matters: on every
+    (vehicle, basis, modes, output) with a measured error above a tenth of its tolerance, the
+    smallest and the median of estimate / measured (below 1: the estimate is low)."""
+    lines = ["| basis | modes | cases | smallest estimate / error | median | case of the smallest |",
+             "|---|---|---|---|---|---|"]
+    for b in bases:
+        for n in BASIS_MODES[b]:
+            ratios = []
+            for res in results:
+                if (b, n) not in res.estimate:
+                    continue
+                meas = np.max([res.err[(b, n, r)] for r in ROADS], axis=0)
+                for k, o in enumerate(OUTPUTS):
+                    if meas[k] > 0.1 * TOL[o]:
+                        ratios.append((res.estimate[(b, n)][k] / meas[k], f"{res.vehicle} {o}"))
+            if not ratios:
+                continue
+            lo = min(ratios)
+            med = statistics.median(r for r, _ in ratios)
+            lines.append(f"| {b} | {_modes_cell(results, b, n)} | {len(ratios)} | {lo[0]:.2f} | {med:.2f} | {lo[1]} |")
+    return "\n".join(lines)
+
+
+def _worst_ratio(res: Result, b: str, n: int) -> float:
+    """Largest error / tolerance over both roads and the three outputs."""
+    tol = np.array([TOL[o] for o in OUTPUTS])
+    return float(max(np.max(res.err[(b, n, r)] / tol) for r in ROADS))
+
+
 def vehicle_table(results: list[Result], basis: str, modes: int) -> str:
-    lines = ["| vehicle | beta = k L^3/EI | wheels | FEM 2x diff (worst) | bump bounce | bump pitch | bump defl | "
-             "ISO bounce | ISO pitch | ISO defl |", "|---|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| vehicle | beta = k L^3/EI | wheels | modes | FEM 2x diff (worst) | bump bounce | bump pitch | "
+             "bump defl | ISO bounce | ISO pitch | ISO defl | worst / tolerance |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for res in results:
         fc = max(float(np.max(res.fem_conv[r])) for r in ROADS)
         cells = [_fmt(x) for r in ROADS for x in res.err[(basis, modes, r)]]
-        lines.append(f"| {res.vehicle} | {res.beta:.3g} | {'yes' if res.wheels else 'no'} | {_fmt(fc)} | "
-                     + " | ".join(cells) + " |")
+        lines.append(f"| {res.vehicle} | {res.beta:.3g} | {'yes' if res.wheels else 'no'} | "
+                     f"{res.chosen[(basis, modes)]} | {_fmt(fc)} | " + " | ".join(cells)
+                     + f" | {_worst_ratio(res, basis, modes):.2f} |")
     return "\n".join(lines)
 
 
@@ -371,7 +420,7 @@ def main(argv=None) -> int:
     ap.add_argument("--no-write", action="store_true", help="do not write docs/convergence.md")
     ap.add_argument("--write-cost", action="store_true", help="with --cost: replace the cost section of docs/convergence.md")
     a = ap.parse_args(argv)
-    cost_cfgs = [("analytical", 2)] + [("augmented", n) for n in MODES]
+    cost_cfgs = [("analytical", 2)] + [("augmented", n) for n in MODES + (MAX_FLEXIBLE_MODES, AUTO)]
     paper = _flat(load_params(ROOT / "config" / "paper.yaml"))
     paper = {k: v for k, v in paper.items() if not k.startswith("model.")}
     if a.cost:
@@ -388,6 +437,7 @@ def main(argv=None) -> int:
     elapsed = time.perf_counter() - t0
     summ = summary_table(results)
     print(summ)
+    print(estimator_table(results))
     if a.quick or a.no_write:
         return 0
     cost = _cost_md(cost_table(cost_cfgs, paper))
@@ -408,55 +458,76 @@ def _cost_md(rows) -> str:
 
 
 def _doc(results, summ, cost, elapsed, a) -> str:
+    n_all = len(results)
+    auto_ok = sum(not _outside(res, *DEFAULT) for res in results)
+    picked = {res.vehicle: res.chosen[DEFAULT] for res in results}
+    worst = max(results, key=lambda r: _worst_ratio(r, *DEFAULT))
+    fixed_all = [n for n in BASIS_MODES["augmented"]
+                 if n != AUTO and all(not _outside(r, "augmented", n) for r in results)]
+    wheeled = [r for r in results if r.wheels]
+    low = min(picked.values())
+    at_low = sum(1 for v in picked.values() if v == low)
+    top = max(picked, key=picked.get)
     return "\n".join([
         "# Convergence of the modal model against a full FEM",
         "",
         "Generated by `python -m bench.convergence` (`make convergence`); do not edit by hand.",
-        f"{len(results)} vehicles ({a.count} random, seed {a.seed}, plus the flexible presets), "
+        f"{n_all} vehicles ({a.count} random, seed {a.seed}, plus the flexible presets), "
         f"reference FEM {FEM_ELEMENTS} elements, dt = {DT * 1e3:g} ms, run time {elapsed:.0f} s.",
         "",
         "## Worst relative L2 error over all vehicles",
         "",
         f"Tolerances: bounce, pitch {TOL['bounce']:.0e}; deflection_mid {TOL['deflection_mid']:.0e}. "
-        "`state` is the largest state size (2 x DOF, with wheels). `warning right`: vehicles on which "
-        "build_model's truncation-error warning fired exactly when the measured error is outside a "
-        "tolerance (the vehicles where it did not are named).",
+        "`state` is the largest state size (2 x DOF, with wheels). `auto (a-b)`: "
+        "`model.flexible_modes: 0`, the count build_model picks per vehicle (from a to b here). "
+        "`warning right`: vehicles on which build_model's truncation-error warning fired exactly when "
+        "the measured error is outside a tolerance (the vehicles where it did not are named).",
         "",
         summ,
         "",
-        f"## Every vehicle with the default ({DEFAULT[0]}, {DEFAULT[1]} modes)",
+        f"## Every vehicle with the default ({DEFAULT[0]} basis, `model.flexible_modes: 0`: automatic)",
         "",
-        "`FEM 2x diff`: relative L2 difference of the reference FEM at half its elements "
-        f"({FEM_ELEMENTS // 2} vs {FEM_ELEMENTS}), worst output and road: the reference is converged "
-        "well below the tolerances.",
+        "`modes`: the count picked. `FEM 2x diff`: relative L2 difference of the reference FEM at half "
+        f"its elements ({FEM_ELEMENTS // 2} vs {FEM_ELEMENTS}), worst output and road. `worst / tolerance`: "
+        "the largest measured error over both roads and the three outputs, over its tolerance.",
         "",
         vehicle_table(results, *DEFAULT),
         "",
-        "## Decision: default `model.basis: augmented`, `model.flexible_modes: 16`",
+        "## The estimate against the measured error",
         "",
-        "* Vehicles WITH wheels converge fast (the tyre and the unsprung mass filter the road): "
-        "augmented 6 modes meet the tolerances on all of them, augmented 2 on most.",
-        "* Vehicles WITHOUT wheels (the paper's model and the presets: the road acts on the spring and "
-        "the damper directly) converge slowly, about as n^-3: every FOH step changes the damper force "
-        "`c u'` stepwise and so excites every bending mode, which rings undamped (no structural damping). "
-        "The needed count grows with beta = k L^3 / EI and is not set by a frequency cut-off: r06 "
-        "(beta 0.16) needs its modes up to 2.2 kHz, r04 (beta 10) up to 450 Hz, so no rule of the form "
-        "\"modes below f_c\" fits all.",
-        "* The plain `analytical` basis (and `fem`, the same shapes) also misses the bending content of "
-        "the rigid-like modes: 20 of them still fail on 2 vehicles (the rig: 4 % in bounce).",
-        "* `augmented` 16 meets the tolerances on 32 of the 33 vehicles with the worst of them at "
-        "0.51 of a tolerance (r28, beta 51); 20 modes do not rescue the last one (r10: beta 138, no "
-        "wheels, 1.5x the tolerance at 20 modes; it needs about 24), while costing 10 % more per step. "
-        "No fixed choice up to the 20-mode limit meets all 33, so the default is augmented 16 and "
-        "the rest is the warning's job: build_model estimates the truncation error "
-        "(`flexride_ros/solver/accuracy.py`: the omitted free-free modes driven by the model's own "
-        "suspension forces on the same two roads) and warns when 1.5x the estimate exceeds a "
-        "tolerance. The `warning right` column above says on how many vehicles it fired exactly when "
-        "the measured error was outside a tolerance (the damper's c u' steps held, the rest of the "
-        "suspension force linear between samples: the undamped rig no longer rings the omitted modes).",
-        "* Cost: the Stepper's step grows with the state (8 -> 40 states, 27 -> 59 outputs); the "
-        "table below stays within the 10 us per step goal of the solver bench (README), measured on "
-        "a machine loaded by other jobs (the unloaded figure for analytical 2 is 1.56 us); there the per-step figures vary by +-50 % between runs and the 40-state step is within that noise of the old 8-state one (one small matrix-vector product plus the Python call). The first build_model of a new vehicle costs more (18 instead of 4 mode roots, and the estimate: ~0.3 s of it here); it runs once at start and on parameter changes, not per step.",
+        "build_model's estimate (`flexride_ros/solver/accuracy.py`: the omitted free-free modes driven "
+        "by the model's own suspension forces on the same two roads) over the measured error, on every "
+        "vehicle and output whose measured error exceeds a tenth of its tolerance. The warning fires "
+        f"when {SAFETY:g} x the estimate exceeds a tolerance; the automatic count is the fewest from "
+        f"{AUTO_MIN_MODES} with {SAFETY:g} x the estimate within {AUTO_MARGIN:g} of every tolerance.",
+        "",
+        estimator_table(results),
+        "",
+        "## Decision: default `model.basis: augmented`, `model.flexible_modes: 0` (automatic)",
+        "",
+        f"* The automatic count meets the tolerances on {auto_ok} of the {n_all} vehicles; the closest "
+        f"is {worst.vehicle} (beta {worst.beta:.3g}, {picked[worst.vehicle]} modes) at "
+        f"{_worst_ratio(worst, *DEFAULT):.2f} of a tolerance. It picks {low} modes on {at_low} vehicles "
+        f"and at most {picked[top]} ({top}, beta {results[[r.vehicle for r in results].index(top)].beta:.3g}).",
+        "* A fixed count would have to serve the worst vehicle: among the counts studied, augmented "
+        + (", ".join(str(n) for n in fixed_all) if fixed_all else "none")
+        + f" meet{'s' if len(fixed_all) == 1 else ''} all {n_all}, on every vehicle at the cost of the "
+        "worst one; the automatic count spends modes only where the estimate says they are needed.",
+        f"* Vehicles WITH wheels ({len(wheeled)} here) converge fast: the tyre and the unsprung mass "
+        "filter the road. Vehicles WITHOUT wheels (the paper's model and the presets: the road acts on the "
+        "spring and the damper directly) converge slowly, about as n^-3: every FOH step changes the damper "
+        "force `c u'` stepwise and so excites every bending mode. The count needed grows with beta = "
+        "k L^3 / EI and is not set by a frequency cut-off.",
+        "* The plain `analytical` basis (and `fem`, the same shapes) also misses the bending content of the "
+        "rigid-like modes; on the undamped rig that shows as a frequency error that accumulates as phase, "
+        "which the estimate does not cover (its estimate/error ratio there is ~0): use `augmented`.",
+        "* With actuator inputs the automatic count is the passive vehicle's; where the estimate does "
+        "not apply (general chassis: offset springs, segments, lumped masses) it is "
+        f"{AUTO_FALLBACK_MODES}.",
+        "* Cost: the table below; the automatic search costs one more build at start (a "
+        f"{AUTO_PROBE_MODES}-mode probe whose suspension forces drive the estimate of every count) and runs "
+        "at start only: on parameter changes the running node keeps its count (the state size cannot "
+        "change while running).",
         "",
         COST_HEADING,
         "",

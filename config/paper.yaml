@@ -13,5 +13,5 @@
       rear: {stiffness: 32000.0, damping: 2480.0}
     model:
       type: flexible
-      # model.basis / model.flexible_modes: the defaults (augmented, 16; docs/convergence.md).
+      # model.basis / model.flexible_modes: the defaults (augmented, 0 = automatic; docs/convergence.md).
       # The paper's own model, its "first four modes": basis: analytical, flexible_modes: 2.

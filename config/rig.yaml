@@ -16,6 +16,7 @@
       # The rig's springs are stiff against its beam (k L^3 / E I ~ 130): the rigid-like
       # modes bend a lot, and the plain bending basis puts the first mode 16 % high.
       # The augmented basis adds their chordless shapes and is exact for the first 4 modes.
-      # The default 16 bending modes: against a 96-element FEM (bench/convergence.py roads) they
-      # leave 2e-5 in bounce and pitch; 2 modes left 6.6 % in bounce (build_model warned, rightly).
+      # The default (model.flexible_modes 0, automatic) keeps 8 bending modes here: against a
+      # 96-element FEM (bench/convergence.py roads) they leave 1.2e-4 in bounce and pitch (0.12 of
+      # the tolerance, docs/convergence.md); 2 modes left 6.6 % in bounce (build_model warned, rightly).
       basis: augmented

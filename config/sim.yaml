@@ -16,7 +16,7 @@ flexride_sim:
       rear: {stiffness: 32000.0, damping: 2480.0}
     model:
       type: flexible
-      flexible_modes: 16       # within the issue-14 tolerances (docs/convergence.md); the paper kept 2
+      flexible_modes: 0        # 0: automatic, the fewest within the issue-14 tolerances (docs/convergence.md); the paper kept 2
       structural_damping: 0.0  # modal damping ratio of the bending modes (dynamic)
       basis: augmented
     output:

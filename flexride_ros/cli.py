@@ -305,7 +305,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="analytical determinant, FEM beam, or the coupled modal system (default analytical)")
     p.add_argument("--elements", type=int, default=400, help="FEM elements (default 400)")
     p.add_argument("--flexible-modes", type=int, metavar="N",
-                   help="override model.flexible_modes (the coupled model of --method system; 1-20)")
+                   help="override model.flexible_modes (the coupled model of --method system; 1-38, 0 = automatic)")
     p.add_argument("--json", action="store_true", help="print only JSON on stdout")
     p.add_argument("--plot", metavar="DIR", help="also write mode-shape figures to DIR")
     p.set_defaults(func=cmd_modes)

@@ -23,6 +23,7 @@ from pathlib import Path
 
 from flexride_ros.solver.checks import ROAD_MAX_ABS_M, ValidationError, check_number
 from flexride_ros.solver.limits import check_array
+from flexride_ros.solver.params import MAX_FLEXIBLE_MODES
 
 EXIT_USAGE = 2
 
@@ -57,10 +58,10 @@ _MAX_DOF = 26
 
 OPTION_RULES: dict[str, dict[str, Rule]] = {
     "modes": {"count": Rule(1, 40, integer=True), "elements": Rule(2, 5000, integer=True),
-              "flexible_modes": Rule(1, 20, integer=True)},
+              "flexible_modes": Rule(0, MAX_FLEXIBLE_MODES, integer=True)},
     "simulate": {"rate": Rule(maximum=1e7, unit="Hz", **_POS), "duration": Rule(unit="s", **_POS),
-                 "flexible_modes": Rule(1, 20, integer=True)},
-    "ss": {"flexible_modes": Rule(1, 20, integer=True)},
+                 "flexible_modes": Rule(0, MAX_FLEXIBLE_MODES, integer=True)},
+    "ss": {"flexible_modes": Rule(0, MAX_FLEXIBLE_MODES, integer=True)},
     "run": {"duration": Rule(maximum=1e7, unit="s", **_POS)},
     "road": {"seed": Rule(0, 2**32 - 1, integer=True), "length": Rule(100.0, 1e7, unit="m"),
              "dx": Rule(maximum=100.0, unit="m", **_POS), "n_min": Rule(maximum=1e3, unit="cycles/m", **_POS),
@@ -70,17 +71,17 @@ OPTION_RULES: dict[str, dict[str, Rule]] = {
     "frf": {"points": Rule(2, 10**9, integer=True), "speed": Rule(maximum=1e3, unit="m/s", **_POS),
             "omega_min": Rule(maximum=OMEGA_MAX_RAD_S, unit="rad/s", **_POS),
             "omega_max": Rule(maximum=OMEGA_MAX_RAD_S, unit="rad/s", **_POS),
-            "flexible_modes": Rule(1, 20, integer=True)},
+            "flexible_modes": Rule(0, MAX_FLEXIBLE_MODES, integer=True)},
     "compare": {"dt": Rule(maximum=1.0, unit="s", **_POS), "duration": Rule(maximum=1e7, unit="s", **_POS),
                 "speed": Rule(maximum=1e3, unit="m/s", **_POS),
                 "amplitude": Rule(-ROAD_MAX_ABS_M, ROAD_MAX_ABS_M, unit="m"),
                 "omega": Rule(maximum=OMEGA_MAX_RAD_S, unit="rad/s", **_POS),
                 "seed": Rule(0, 2**32 - 1, integer=True), "fem_elements": Rule(0, 2000, integer=True),
-                "flexible_modes": Rule(1, 20, integer=True)},
+                "flexible_modes": Rule(0, MAX_FLEXIBLE_MODES, integer=True)},
     "spectral": {"speed": Rule(maximum=1e3, unit="m/s", **_POS), "n_min": Rule(unit="cycles/m", **_POS),
-                 "n_max": Rule(maximum=1e3, unit="cycles/m", **_POS), "flexible_modes": Rule(1, 20, integer=True)},
+                 "n_max": Rule(maximum=1e3, unit="cycles/m", **_POS), "flexible_modes": Rule(0, MAX_FLEXIBLE_MODES, integer=True)},
     "sweep": {"workers": Rule(0, 1024, integer=True), "flush_every": Rule(0.0, 1e6, unit="s")},
-    "report": {"flexible_modes": Rule(1, 20, integer=True)},
+    "report": {"flexible_modes": Rule(0, MAX_FLEXIBLE_MODES, integer=True)},
 }
 
 #: bytes kept per sample / frequency point, upper bounds of what the studies allocate:

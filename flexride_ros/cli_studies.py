@@ -38,7 +38,7 @@ def _load_params(args: argparse.Namespace):
 
 def _add_flexible_modes_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument("--flexible-modes", type=int, metavar="N",
-                   help="override model.flexible_modes (bending modes of the flexible model, 1-20)")
+                   help="override model.flexible_modes (bending modes of the flexible model, 1-38, 0 = automatic)")
 
 
 def _errors() -> tuple[type[BaseException], ...]:

@@ -93,7 +93,7 @@ def build_report(params, out_dir, *, preset: str | None = "paper", quick: bool =
     v, s = params.vehicle, params.suspension
     flex_p = studies.flexible_counterpart(params)
     flex = build_model(flex_p)
-    n_b = flex_p.model.flexible_modes
+    n_b = flex.params.model.flexible_modes
     w_an = natural_frequencies(flex, "analytical", N_TABLE_MODES)
     w_fem = natural_frequencies(flex, "fem", N_TABLE_MODES, elements=el_ref)
     w_fem100 = natural_frequencies(flex, "fem", N_TABLE_MODES, elements=100)

@@ -3,8 +3,8 @@
 The rig has no dampers: an omitted mode excited by a force that steps at every sample rings
 forever, so the estimate must not hold the (continuous) spring forces as steps. Reference: the
 full FEM of bench/convergence.py on its bump and ISO roads, at 48 elements (fast; on the rig it
-differs from 96 elements by 0.24 of the tolerance, while the 16-mode model differs from the
-96-element FEM by 0.02 of it: hence the bound 0.5 below). Expectations: the rig with the default 16 modes (config/rig.yaml)
+differs from 96 elements by 0.24 of the tolerance, while the automatic 8-mode model differs from
+the 96-element FEM by 0.12 of it: hence the bound 0.5 below). Expectations: the rig with the default (automatic) count (config/rig.yaml)
 is well within the issue-14 tolerances and builds silently; with 2 modes it is far outside and
 the warning fires. The soft-beam case the warning must keep flagging (r10) is in test_convergence.py.
 """
@@ -42,8 +42,8 @@ def _worst_error(model, fem):
 
 
 def test_rig_preset_is_the_default_mode_count_and_silent(fem):
-    assert load_preset("rig").model.flexible_modes == 16
-    model, fired = _build(16)
+    assert load_preset("rig").model.flexible_modes == 0          # automatic
+    model, fired = _build(0)
     assert not fired, fired[0].message
     assert model.params.suspension.front.damping == 0.0 == model.params.suspension.rear.damping
     assert _worst_error(model, fem) < 0.5          # 0.24 against this FEM (module docstring)

@@ -149,7 +149,7 @@ YAML_CASES = {
                                                               r"\(did you mean 'vehicle.length'\?\)"),
     "wrong_type": ("flexride_sim:\n  ros__parameters:\n    vehicle.mass: heavy\n",
                    r":3: vehicle.mass: expected a number, got 'heavy'"),
-    "out_of_range": ("model:\n  flexible_modes: 0\n", r":2: model.flexible_modes: must be >= 1"),
+    "out_of_range": ("model:\n  flexible_modes: -1\n", r":2: model.flexible_modes: must be >= 0"),
     "not_a_mapping": ("- 1\n- 2\n", r"expected a mapping"),
     "empty_float_tag": ("vehicle.mass: !!float\n", r"invalid YAML"),
     "binary": (b"\xff\xfe\x00\x01vehicle", r"not UTF-8"),
@@ -216,6 +216,6 @@ def test_report_takes_flexible_modes_like_every_model_building_command(capsys):
     args = build_parser().parse_args(["report", "--out", "unused", "--flexible-modes", "4"])
     from flexride_ros.cli_params import load_params_from_args
     assert load_params_from_args(args, flexible_modes=args.flexible_modes).model.flexible_modes == 4
-    assert main(["report", "--out", "unused", "--flexible-modes", "0"]) == 2
+    assert main(["report", "--out", "unused", "--flexible-modes", "-1"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--flexible-modes" in err[0]

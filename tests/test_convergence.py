@@ -3,9 +3,10 @@
 Vehicles come from the seeded family of ``bench/convergence.py`` (its FEM reference is built
 there from the physics, independently of build_model's wheel code). Tolerances: relative L2
 error 1e-3 in bounce and pitch, 5e-3 in mid-span deflection, on the bump and ISO roads at
-1 kHz. The reference FEM here has 48 elements (fast); in the study it differs from 96 elements
-by <= 4.3e-4 of the signal (2.5e-4 on r00, 3e-6 on r03), below the margins used: the default
-is at <= 0.1 of the tolerance on both vehicles checked, the failing settings at >= 3x.
+1 kHz. The reference FEM here has 48 elements (fast; 96 on r10, see the test); in the study it
+differs from 96 elements by 2.5e-4 on r00 and 3e-6 on r03, below the margins used: the automatic
+default is at <= 0.55 of the tolerance on every vehicle of docs/convergence.md (0.26 on r00, 0.06
+on r03, 0.53 on r10), the failing settings at >= 3x.
 """
 import warnings
 
@@ -42,15 +43,36 @@ def _worst_error(vehicle, model, elements):
 
 
 def test_default_is_the_studied_choice():
-    assert (ModelOptions().basis, ModelOptions().flexible_modes) == ("augmented", 16)
+    assert (ModelOptions().basis, ModelOptions().flexible_modes) == ("augmented", 0)     # 0: automatic
 
 
-@pytest.mark.parametrize("name", ["r00", "r03"])   # soft-ish beam without wheels; with wheels
+@pytest.mark.parametrize("name", ["r00", "r03", "r10"])
 def test_default_within_tolerance_and_silent(name):
+    """The automatic count on a soft-ish beam without wheels, one with wheels, and the stiffest
+    spring-to-beam vehicle without wheels (beta 138: no fixed count up to 20 met it)."""
     v = VEHICLES[name]
-    model, fired = _build(v, "augmented", 16)
+    model, fired = _build(v, "augmented", 0)
     assert not fired, fired[0].message
-    assert _worst_error(v, model, 48) <= 1.0
+    n = model.params.model.flexible_modes
+    wheels = 2 if "wheels.front.mass" in v.flat else 0
+    assert 8 <= n <= 38 and model.system.n_dof == n + 4 + wheels      # augmented: n + 2 + 2 DOF
+    # r10's 48-element FEM is itself 1.3e-3 off its 96-element one (above the bounce tolerance);
+    # 96 and 192 elements put the automatic model at the same 0.53 of a tolerance
+    assert _worst_error(v, model, 96 if name == "r10" else 48) <= 1.0
+
+
+def test_automatic_count_is_the_fewest_the_estimate_accepts():
+    """On r10 the automatic count is one the estimate accepts and the count below it is not
+    (the selection runs on a 16-mode probe; the check here on the built models themselves)."""
+    from flexride_ros.solver.accuracy import AUTO_MARGIN, SAFETY, TOLERANCES, truncation_error_estimate
+
+    v = VEHICLES["r10"]
+    n = _build(v, "augmented", 0)[0].params.model.flexible_modes
+    assert n > 16                       # the old fixed default was outside the tolerances here
+    for count, accepted in ((n, True), (n - 1, False)):
+        est = truncation_error_estimate(_build(v, "augmented", count)[0])
+        ok = all(SAFETY * e <= AUTO_MARGIN * TOLERANCES[k] for k, e in est.items())
+        assert ok == accepted, (count, est)
 
 
 @pytest.mark.parametrize("name, basis, modes", [

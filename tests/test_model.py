@@ -254,8 +254,8 @@ def test_structural_damping_definition():
 
 
 @pytest.mark.parametrize("key, change", [
-    ("model.flexible_modes", dict(model=ModelOptions(flexible_modes=0))),
-    ("model.flexible_modes", dict(model=ModelOptions(flexible_modes=21))),
+    ("model.flexible_modes", dict(model=ModelOptions(flexible_modes=-1))),
+    ("model.flexible_modes", dict(model=ModelOptions(flexible_modes=39))),
     ("model.flexible_modes", dict(model=ModelOptions(flexible_modes=2.5))),
     ("model.type", dict(model=ModelOptions(type="elastic"))),
     ("model.basis", dict(model=ModelOptions(basis="sine"))),

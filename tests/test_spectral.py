@@ -274,7 +274,7 @@ def test_seeded_roads_statistical_agreement_bounce_pitch(td_model):
                   length=40_000.0)
 
 
-# ------------------------------------------------- accelerations of the default 16-mode model
+# ------------------------------------------ accelerations of the default (automatic-count) model
 # Step-mean accelerations (model.acceleration_output: mean, the default): an integrate-and-dump
 # anti-alias against the kHz bending modes (solver/discrete.py; docs/measurements.md, "Acceleration outputs: instantaneous samples vs step means (issue 14)",
 # python -m bench.aliasing). 4 seeds x 100 s: standard error of the mean 0.72 % of a_w.
@@ -289,7 +289,7 @@ def test_default_model_mean_acceleration_a_w_equals_spectral(default_models, veh
     """Within 3 standard errors plus the FOH allowance of _seeded_check; with instantaneous samples
     the paper car is at +28 % at 4 kHz (bench.aliasing), far outside."""
     model = default_models[vehicle]
-    assert model.params.model.acceleration_output == "mean" and model.system.n_dof >= 20
+    assert model.params.model.acceleration_output == "mean" and model.params.model.flexible_modes >= 8
     _seeded_check(model, ["a_w"], n_seeds=4, T=100.0, rate=rate)
 
 
@@ -298,7 +298,8 @@ def test_default_model_mean_acceleration_a_w_at_1khz_is_the_predicted_alias(defa
     first bending mode (38.8 Hz) carries over half of the Wk mean square without tyres, and the step
     mean's |sinc(0.96)| = 0.042 does not cancel a resonance of Q ~ 185. The time domain must equal the
     exact expectation of the sampled pipeline (discrete transfer function x digital Wk, bench.aliasing)
-    within 3 standard errors, and that expectation lies between spectral and the instantaneous samples."""
+    within 3 standard errors, and that expectation lies closer to spectral than the instantaneous
+    samples' (their alias can fall either side: +7 % with 16 modes, -17 % with the automatic 8)."""
     from bench.aliasing import expected_a_w, relative_standard_error, time_domain_a_w
 
     model = default_models["paper"]
@@ -309,8 +310,8 @@ def test_default_model_mean_acceleration_a_w_at_1khz_is_the_predicted_alias(defa
     assert abs(td / expected - 1) < 3 * se, (td, expected, se)
     spectral = spectral_response(model, "C", 20.0).a_w
     instant = expected_a_w(model, 1000.0, "instant")
-    assert spectral < expected < instant
-    assert expected / spectral - 1 < 0.035                       # +2.6 % (docs/measurements.md, "Acceleration outputs: instantaneous samples vs step means (issue 14)")
+    assert abs(expected / spectral - 1) < 0.5 * abs(instant / spectral - 1)
+    assert abs(expected / spectral - 1) < 0.035                  # +2.2 % (docs/measurements.md, "Acceleration outputs: instantaneous samples vs step means (issue 14)")
 
 
 # ------------------------------------------------------------------------- CLI
@@ -339,7 +340,7 @@ def test_cli_json_and_table():
 @pytest.mark.parametrize("args, needle", [
     (["--speed", "nan"], "--speed"), (["--speed", "-3"], "--speed"), (["--road-class", "Q"], "--road-class"),
     (["--outputs", "nope"], "--outputs"), (["--n-min", "2", "--n-max", "1"], "--n-min"),
-    (["--weighting", "Wz"], "--weighting"), (["--flexible-modes", "0"], "flexible"),
+    (["--weighting", "Wz"], "--weighting"), (["--flexible-modes", "-1"], "flexible"),
 ])
 def test_cli_bad_input_one_line_exit_2(args, needle):
     res = _flexride("spectral", *args)

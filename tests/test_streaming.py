@@ -65,19 +65,21 @@ def test_chunked_equals_one_shot(params, chunk, mode):
 
 @pytest.mark.parametrize("params", [load_preset("paper"), params_from_mapping(WHEELS)], ids=["paper", "wheels"])
 def test_chunked_default_model_within_the_solvers_own_rounding(params):
-    """The default models (augmented basis, many modes, large stiffness terms in the accelerations): a restart
-    rounds the tiny high-mode coordinates relative to the state's norm and the accelerations amplify
-    it; the chunked run must stay within a few times the difference between the solver's own two
-    exact methods (modal, blocked) on one shot, which measures that rounding level."""
+    """The default models (augmented basis, large stiffness terms in the accelerations): each restart
+    converts the state to modal coordinates once more, rounding at ~cond(V) eps of the state, and a
+    step-mean acceleration divides a velocity difference by dt. The chunked run must stay within
+    10 cond(V) eps of each output's scale (its peak, floored at a tenth of the largest peak of the
+    same unit, as above: a modal coordinate with a tiny peak is not held to its own scale)."""
     dm = discretize(build_model(params), 1e-3)
     u = _road(4000)
-    modal, blocked = simulate_batch(dm, u, method="modal"), simulate_batch(dm, u, method="blocked")
-    scale = np.abs(modal.outputs).max(axis=0)
-    scale = np.where(scale > 0, scale, 1.0)
-    level = np.max(np.abs(modal.outputs - blocked.outputs) / scale)
+    modal = simulate_batch(dm, u, method="modal")
+    peak, units = np.abs(modal.outputs).max(axis=0), np.array(modal.units)
+    scale = np.array([max(p, 0.1 * peak[units == un].max(), 1e-300) for p, un in zip(peak, units)])
+    bound = 10 * np.linalg.cond(np.linalg.eig(dm.Phi)[1]) * np.finfo(float).eps
     for chunk in (1333, 4096):
         got = simulate_chunked(dm, u, chunk, method="modal").outputs
-        assert np.max(np.abs(got - modal.outputs) / scale) <= 5 * level + 1e-12, chunk
+        worst = np.abs(got - modal.outputs).max(axis=0) / scale
+        assert worst.max() <= bound, (chunk, modal.names[int(worst.argmax())], worst.max(), bound)
 
 
 def test_chunked_from_source_and_iterable_and_names():

@@ -176,6 +176,15 @@ COMFORT_LABEL = "a_w,mtvv,vdv"
 WARN_THROTTLE_S = H.WARN_THROTTLE_S
 
 
+
+def _modes_note(values, model) -> str:
+    """`` (augmented basis, 8 bending modes, automatic)`` for a flexible model, else ``""``."""
+    if values["model.type"] != "flexible":
+        return ""
+    m = model.params.model
+    auto = ", automatic" if values["model.flexible_modes"] == 0 else ""
+    return f" ({m.basis} basis, {m.flexible_modes} bending modes{auto})"
+
 class SimNode(CheckedParameters, Node):
     """The ``flexride_sim`` node (see the module docstring).
 
@@ -268,7 +277,7 @@ class SimNode(CheckedParameters, Node):
         self.add_pre_set_parameters_callback(self._coerce_parameters)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._on_parameters_set)
-        log.info(f"{v['model.type']} model, {self._model.system.n_dof} DOF, {self.rate_hz} Hz, "
+        log.info(f"{v['model.type']} model{_modes_note(v, self._model)}, {self._model.system.n_dof} DOF, {self.rate_hz} Hz, "
                  f"road {v['road.source']} at {v['road.speed']:g} m/s, scheduler {v['scheduler']}, "
                  f"record {v['record.path'] or 'off'}, rerun {v['rerun.mode']}")
 
@@ -322,7 +331,7 @@ class SimNode(CheckedParameters, Node):
         reasons = sim_config.validate(cand)
         if not reasons and any(p.name in sim_config.SOLVER_NAMES for p in params):
             try:
-                self._stashed = sim_config.rebuild(cand, self.dt, self._dm)
+                self._stashed = sim_config.rebuild(cand, self.dt, self._dm, self._model.params.model.flexible_modes)
             except ValueError as e:
                 reasons.append(str(e))
         if reasons:

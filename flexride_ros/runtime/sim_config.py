@@ -6,6 +6,8 @@ plain Python values (float arrays as lists).
 """
 from __future__ import annotations
 
+import dataclasses
+
 import math
 from typing import Any, Mapping
 
@@ -103,8 +105,13 @@ def build(values: Mapping[str, Any], dt_s: float) -> tuple[Any, Any, Any]:
         raise ConfigError(str(e)) from e
 
 
-def rebuild(values: Mapping[str, Any], dt_s: float, current: Any) -> tuple[Any, Any]:
+def rebuild(values: Mapping[str, Any], dt_s: float, current: Any, modes: int | None = None) -> tuple[Any, Any]:
     """``(RideModel, DiscreteModel)`` for changed solver ``values`` while running.
+
+    ``modes``: the bending-mode count of the running model. With ``model.flexible_modes = 0``
+    (automatic) that count is kept instead of choosing again: the state size cannot change while
+    running, and a damper change would otherwise move the choice (build_model still warns when
+    the kept count is outside the tolerances for the new values).
 
     Raises ValueError with the reason if the model cannot be built, fails the checks of
     :func:`checked_model` (non-finite or unstable poles, a non-finite or growing
@@ -112,7 +119,10 @@ def rebuild(values: Mapping[str, Any], dt_s: float, current: Any) -> tuple[Any, 
     DiscreteModel (that needs a restart).  The running model is not touched here.
     """
     try:
-        model, dm = checked_model(params_from_mapping(solver_mapping(values), source="parameters"), dt_s)
+        rp = params_from_mapping(solver_mapping(values), source="parameters")
+        if modes is not None and rp.model.flexible_modes == 0:
+            rp = dataclasses.replace(rp, model=dataclasses.replace(rp.model, flexible_modes=int(modes)))
+        model, dm = checked_model(rp, dt_s)
     except (ValueError, ParamsError, ValidationError, ArithmeticError) as e:
         raise ValueError(f"model rebuild failed: {e}") from e
     if dm.n_state != current.n_state or dm.output_names != current.output_names:

@@ -22,19 +22,26 @@ rigid-like shapes already carry the inertia-relief deflection). Checked against 
 """
 from __future__ import annotations
 
+import dataclasses
 import warnings
 
 import numpy as np
 import scipy.signal
 
-__all__ = ["TOLERANCES", "truncation_error_estimate", "warn_if_inaccurate"]
+__all__ = ["TOLERANCES", "truncation_error_estimate", "warn_if_inaccurate", "automatic_flexible_modes"]
 
 #: relative L2 tolerances of the issue-14 accuracy goal
 TOLERANCES = {"bounce": 1e-3, "pitch": 1e-3, "deflection_mid": 5e-3}
-#: the estimate is multiplied by this before the comparison (it ran 0.6-0.95x the FEM error)
-SAFETY = 1.5
+#: the estimate is multiplied by this before the comparison: over the 33 vehicles of
+#: docs/convergence.md it ran 0.37-1x the FEM error where the error mattered (pitch the lowest)
+SAFETY = 3.0
 DT_S = 1e-3              # the node's 1 kHz step
 EXTRA_MODES = 30         # omitted modes summed (their share falls as j^-4)
+AUTO_MIN_MODES = 8       # fewest modes model.flexible_modes = 0 picks (from 8 the warning was right on
+                         # every vehicle of docs/convergence.md)
+AUTO_MARGIN = 0.8        # the automatic count meets SAFETY x estimate <= 0.8 x tolerance
+AUTO_PROBE_MODES = 16    # modes of the model whose suspension forces drive the estimate of every count
+AUTO_FALLBACK_MODES = 16 # where the estimate does not apply
 ROADS = (dict(kind="bump", speed=10.0, height=0.05, length=0.5, start=0.5, seconds=3.0),
          dict(kind="iso8608", speed=20.0, road_class="C", length=200.0, seed=0, seconds=4.0))
 _NAMES = ("bounce", "pitch", "deflection_mid")
@@ -143,15 +150,16 @@ def truncation_error_estimate(model) -> dict[str, float] | None:
 _CACHE: dict = {}
 
 
-def _estimate(p, model) -> dict[str, float]:
+def _mode_responses(p, model, j: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Per road of :data:`ROADS`: ``(resp, ref)``, ``resp[i]`` (steps, 3) the contribution of
+    free-free mode ``j[i]`` to bounce, pitch, deflection_mid under the model's suspension forces,
+    ``ref`` (3,) the L2 norms of the model's own outputs."""
     from .batch import simulate_batch
     from .discrete import discretize
     v, s = p.vehicle, p.suspension
     m, L, EI = float(v.mass), float(v.length), float(v.bending_stiffness)
-    n = int(p.model.flexible_modes)
-    j = np.arange(n + 1, n + 1 + EXTRA_MODES, dtype=float)
-    lam, w_half = _free_free(j)
-    w0, w1 = 2.0 * np.ones_like(j), np.where(j % 2 == 1, 2.0, -2.0)
+    lam, w_half = _free_free(np.asarray(j, dtype=float))
+    w0, w1 = 2.0 * np.ones_like(lam), np.where(np.asarray(j) % 2 == 1, 2.0, -2.0)
     omega = np.sqrt(EI / (m / L)) * (lam / L) ** 2
     c_mode = s.front.damping * w0**2 + s.rear.damping * w1**2
     k_mode = s.front.stiffness * w0**2 + s.rear.stiffness * w1**2
@@ -159,9 +167,9 @@ def _estimate(p, model) -> dict[str, float]:
     quasi_static_done = p.model.basis == "augmented"
     dm = discretize(model.system, model.outputs, DT_S)
     names = _NAMES + ("susp_force_front", "susp_force_rear")
-    worst = np.zeros(3)
     # damper road-velocity coefficient of each corner whose damper stands on the road (no wheel)
     c_road = np.array([0.0 if getattr(p.wheels, c).present else getattr(s, c).damping for c in ("front", "rear")])
+    out = []
     for spec in ROADS:
         u = _road(spec, float(model.wheelbase))
         y = simulate_batch(dm, u, names=names, method="blocked").outputs
@@ -169,8 +177,8 @@ def _estimate(p, model) -> dict[str, float]:
         F_jump = np.zeros_like(F)                 # c u' on step (t_{k-1}, t_k], constant under FOH
         F_jump[1:] = np.diff(u[:, :2], axis=0) / DT_S * c_road
         F_cont = F - F_jump                       # continuous in time
-        resp = np.zeros((len(u), 3))
-        for i in range(len(j)):
+        resp = np.empty((len(lam), len(u), 3))
+        for i in range(len(lam)):
             a0, a1 = omega[i] ** 2 + k_mode[i] / m, c_mode[i] / m
             f_jump = w0[i] * F_jump[:, 0] + w1[i] * F_jump[:, 1]
             f_cont = w0[i] * F_cont[:, 0] + w1[i] * F_cont[:, 1]
@@ -180,24 +188,86 @@ def _estimate(p, model) -> dict[str, float]:
             eta += scipy.signal.lfilter(b, a, f_cont)
             if quasi_static_done:
                 eta = eta - (f_cont + f_jump) / (m * omega[i] ** 2 + k_mode[i])
-            resp += np.outer(eta, coef[i])
-        ref = np.linalg.norm(y[:, :3], axis=0)
-        worst = np.maximum(worst, np.linalg.norm(resp, axis=0) / np.where(ref > 0, ref, np.inf))
+            resp[i] = np.outer(eta, coef[i])
+        out.append((resp, np.linalg.norm(y[:, :3], axis=0)))
+    return out
+
+
+def _worst(per_road, first: int) -> dict[str, float]:
+    """Relative error of omitting modes ``first .. first + EXTRA_MODES - 1`` (indices into
+    :func:`_mode_responses`' ``j``), worst of the roads."""
+    worst = np.zeros(3)
+    for resp, ref in per_road:
+        tail = resp[first:first + EXTRA_MODES].sum(axis=0)
+        worst = np.maximum(worst, np.linalg.norm(tail, axis=0) / np.where(ref > 0, ref, np.inf))
     return dict(zip(_NAMES, (float(x) for x in worst)))
+
+
+def _estimate(p, model) -> dict[str, float]:
+    n = int(p.model.flexible_modes)
+    return _worst(_mode_responses(p, model, np.arange(n + 1, n + 1 + EXTRA_MODES)), 0)
+
+
+def _within(est: dict[str, float], margin: float = 1.0) -> bool:
+    return all(SAFETY * e <= margin * TOLERANCES[k] for k, e in est.items())
+
+
+def automatic_flexible_modes(params, build) -> int:
+    """The bending-mode count ``model.flexible_modes = 0`` stands for: the fewest from
+    :data:`AUTO_MIN_MODES` to ``MAX_FLEXIBLE_MODES`` whose estimated truncation error (times
+    :data:`SAFETY`) is within :data:`AUTO_MARGIN` of every tolerance; the maximum if none is.
+
+    The estimate for every count comes from one probe model (:data:`AUTO_PROBE_MODES` modes, built
+    with ``build``): the suspension forces that drive the omitted modes are converged long before
+    the deflections. With actuator inputs the count is that of the passive vehicle (the same model
+    with and without them). Where the estimate does not apply (general chassis: offset springs,
+    segments, lumped masses) the count is :data:`AUTO_FALLBACK_MODES`. Cached on the parameters.
+    """
+    from .params import MAX_FLEXIBLE_MODES
+    try:
+        hit = _AUTO_CACHE.get(params)
+    except TypeError:
+        hit = None
+    if hit is not None:
+        return hit
+    # the passive vehicle: actuator inputs (forces at the spring attachments) do not change the count
+    probe_p = dataclasses.replace(params, model=dataclasses.replace(params.model, flexible_modes=AUTO_PROBE_MODES),
+                                  actuators=dataclasses.replace(params.actuators, enabled=False))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)   # the probe's own accuracy is not the user's model
+        probe = build(probe_p)
+    if truncation_error_estimate(probe) is None:
+        n = AUTO_FALLBACK_MODES
+    else:
+        per_road = _mode_responses(probe_p, probe, np.arange(AUTO_MIN_MODES + 1, MAX_FLEXIBLE_MODES + EXTRA_MODES + 1))
+        n = next((c for c in range(AUTO_MIN_MODES, MAX_FLEXIBLE_MODES + 1)
+                  if _within(_worst(per_road, c - AUTO_MIN_MODES), AUTO_MARGIN)), MAX_FLEXIBLE_MODES)
+    try:
+        if len(_AUTO_CACHE) >= 64:
+            _AUTO_CACHE.pop(next(iter(_AUTO_CACHE)))
+        _AUTO_CACHE[params] = n
+    except TypeError:
+        pass
+    return n
+
+
+_AUTO_CACHE: dict = {}
 
 
 def warn_if_inaccurate(model, stacklevel: int = 3) -> dict[str, float] | None:
     """Warn (RuntimeWarning) when the estimate times :data:`SAFETY` exceeds a tolerance; returns the estimate."""
+    from .params import MAX_FLEXIBLE_MODES
     est = truncation_error_estimate(model)
     if est is None:
         return None
-    over = [k for k, e in est.items() if SAFETY * e > TOLERANCES[k]]
+    over = [k for k, e in est.items() if not _within({k: e})]
     if over:
         p = model.params.model
         detail = ", ".join(f"{k} ~{100 * est[k]:.2g} % (tolerance {100 * TOLERANCES[k]:g} %)" for k in over)
         warnings.warn(
             f"model.basis = {p.basis} with model.flexible_modes = {p.flexible_modes}: estimated truncation error "
-            f"against a converged FEM at 1 kHz: {detail}; raise model.flexible_modes (max 20)"
+            f"against a converged FEM at 1 kHz: {detail}; raise model.flexible_modes (max {MAX_FLEXIBLE_MODES}; "
+            "0 picks the count)"
             + ("" if p.basis == "augmented" else " or use model.basis: augmented"),
             RuntimeWarning, stacklevel=stacklevel)
     return est

@@ -75,6 +75,9 @@ def natural_frequencies(model, method: str = "system", count: int | None = None,
     if method == "system" or (rigid and method == "analytical" and wheels):
         built = build_model(params) if built is None else built
         return _first(built.system.undamped_frequencies(), count, f"the {params.model.type} model")
+    if count is None and not rigid and params.model.flexible_modes == 0:     # automatic: the count built
+        built = build_model(params) if built is None else built
+        params = built.params
     n = (2 if rigid else 2 + int(params.model.flexible_modes)) if count is None else int(count)
     if rigid:
         if method == "fem":

@@ -46,6 +46,8 @@ springs at x = 0 and x = L (wheelbase L), CG at ``vehicle.cg_position``
 """
 from __future__ import annotations
 
+import dataclasses
+
 import re
 import warnings
 from dataclasses import dataclass, field
@@ -57,19 +59,18 @@ from .analytical import beam_frequencies, chordless_basis
 from .beam import ChordlessBasis
 from .discrete import DiscreteModel, discretize
 from .fem import fem_chordless_basis
-from .accuracy import warn_if_inaccurate
+from .accuracy import automatic_flexible_modes, warn_if_inaccurate
 from .names import names_summary
 
 #: Bending bases: chordless analytical bending modes, the same plus the chordless parts
 #: of the two rigid-like modes (exact first n+2 free modes), or FEM bending modes.
 BASES = ("analytical", "augmented", "fem")
-from .params import RideParams
+from .params import AUTO_FLEXIBLE_MODES, MAX_FLEXIBLE_MODES, RideParams
 from .rigid import rigid_matrices
 from .system import OutputMap, SecondOrderSystem
 
 __all__ = ["RideModel", "build_model", "MAX_FLEXIBLE_MODES", "DEFAULT_STATIONS"]
 
-MAX_FLEXIBLE_MODES = 20
 DEFAULT_STATIONS = 11
 
 
@@ -201,8 +202,9 @@ def _validate(p: RideParams) -> None:
     if mo.basis not in BASES:
         raise ValueError(f"model.basis must be one of {', '.join(BASES)}, got {mo.basis!r}")
     n = mo.flexible_modes
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 1 <= n <= MAX_FLEXIBLE_MODES:
-        raise ValueError(f"model.flexible_modes must be an integer in 1..{MAX_FLEXIBLE_MODES}, got {n!r}")
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 0 <= n <= MAX_FLEXIBLE_MODES:
+        raise ValueError(f"model.flexible_modes must be an integer in 1..{MAX_FLEXIBLE_MODES} "
+                         f"or 0 (automatic), got {n!r}")
     _finite(mo.structural_damping, "model.structural_damping", 0.0)
     if v.pitch_inertia is not None:
         _finite(v.pitch_inertia, "vehicle.pitch_inertia", 0.0, lo_open=True)
@@ -462,9 +464,15 @@ def build_model(params: RideParams) -> RideModel:
     (``model.basis: augmented`` adds the chordless parts of the rigid-like modes there too).
     Wheels and actuator inputs are appended by :func:`_add_wheels_and_actuators`.
 
+    ``model.flexible_modes = 0`` is resolved first (:func:`.accuracy.automatic_flexible_modes`):
+    the returned model's ``params`` hold the count used.
+
     Raises ValueError naming the offending parameter key.
     """
     _validate(params)
+    if params.model.flexible_modes == AUTO_FLEXIBLE_MODES and params.model.type == "flexible":
+        n = automatic_flexible_modes(params, build_model)
+        params = dataclasses.replace(params, model=dataclasses.replace(params.model, flexible_modes=n))
     v, s = params.vehicle, params.suspension
     L = float(v.length)
     x1, x2 = float(s.front.position), L - float(s.rear.position)

@@ -122,7 +122,7 @@ MAX_OUTPUT_POINTS = 1000
 @dataclass(frozen=True)
 class ModelOptions:
     type: str = "flexible"             # "flexible" | "rigid"
-    flexible_modes: int = 16           # bending modes kept (docs/convergence.md; the paper kept 2)
+    flexible_modes: int = 0            # bending modes kept; 0 = automatic (accuracy.py; the paper kept 2)
     structural_damping: float = 0.0    # modal damping ratio of the bending modes
     basis: str = "augmented"           # "analytical" | "augmented" | "fem" (see SOLVER_KEYS)
     acceleration_output: str = "mean"  # "mean" (over the step ending at t_k) | "instant" (see SOLVER_KEYS)
@@ -177,7 +177,10 @@ class KeySpec:
 
 _POS = dict(minimum=0.0, exclusive_min=True)
 _NONNEG = dict(minimum=0.0)
-MAX_FLEXIBLE_MODES = 20
+#: most bending modes a model may keep (the analytical roots and shapes are validated to 40 free
+#: modes, and the augmented basis adds the two rigid-like ones); 0 asks for an automatic count
+MAX_FLEXIBLE_MODES = 38
+AUTO_FLEXIBLE_MODES = 0
 
 SOLVER_KEYS: tuple[KeySpec, ...] = (
     KeySpec("vehicle.mass", "float", 603.043, "kg", "total beam (sprung) mass m = rho A L", **_POS),
@@ -222,9 +225,10 @@ SOLVER_KEYS: tuple[KeySpec, ...] = (
             "add the actuator force inputs force_front, force_rear (N, pushing the body up)"),
     KeySpec("model.type", "str", "flexible", "", "flexible (beam, coupled modal) or rigid (2-DOF)",
             choices=("flexible", "rigid")),
-    KeySpec("model.flexible_modes", "int", 16, "", "bending modes kept (16: within the issue-14 tolerances, "
-            "docs/convergence.md; 2 with model.basis analytical gives the paper's four system modes)",
-            minimum=1, maximum=MAX_FLEXIBLE_MODES),
+    KeySpec("model.flexible_modes", "int", 0, "", "bending modes kept; 0 = automatic: the fewest from 8 whose "
+            "estimated truncation error meets the tolerances of docs/convergence.md for this vehicle (with or "
+            "without actuators; 16 for a general chassis); 2 with model.basis analytical gives the paper's four system modes",
+            minimum=0, maximum=MAX_FLEXIBLE_MODES),
     KeySpec("model.structural_damping", "float", 0.0, "", "modal damping ratio of the bending modes",
             minimum=0.0, maximum=0.999),
     KeySpec("model.basis", "str", "augmented", "",
