@@ -67,6 +67,7 @@ STARTUP = [
     ("record.path:=123", ("record.path", "string")),
     ("progress:=maybe", ("progress", "bool")),
     ("road.source:=nowhere", ("road.source",)),
+    ("rerun.mode:=on", ("rerun.mode", "string", "-p rerun.mode:=\"'off'\"")),  # YAML's true: no choice means it
 ]
 
 
@@ -87,6 +88,13 @@ def test_rate_hz_typed_as_a_float_is_accepted():
     rc, out = _run(["-p", "rate_hz:=500.0", "-p", "duration:=0.2"])
     assert rc == 0, out
     assert "500 Hz" in out and "flexride_sim: 100 steps" in out, out
+
+
+def test_yaml_false_for_a_choice_is_the_choice_meant():
+    """``-p rerun.mode:=off`` (rcl's YAML 1.1 reads off as false) selects the choice "off"."""
+    rc, out = _run(["-p", "rerun.mode:=off", "-p", "duration:=0.1"])
+    assert rc == 0, out
+    assert "rerun off" in out and "flexride_sim: 100 steps" in out, out
 
 
 # ---- start-up: params files --------------------------------------------------------------

@@ -99,13 +99,15 @@ _T = Parameter.Type
 _EXPECTED = {"bool": ("a bool", "true"), "int": ("an integer", None), "float": ("a number", None),
              "str": ("a string", "text"), "floats": ("a list of numbers", "[1.0, 2.5]"),
              "str_array": ("a list of strings", "['a', 'b']")}
+#: the words YAML 1.1 (rcl's params parser) turns into a bool
+_YAML_TRUE, _YAML_FALSE = ("on", "yes", "true", "y"), ("off", "no", "false", "n")
 _ARRAYS = (_T.BYTE_ARRAY, _T.BOOL_ARRAY, _T.INTEGER_ARRAY, _T.DOUBLE_ARRAY, _T.STRING_ARRAY)
 
 
 def _example(d: Decl) -> str:
     what, ex = _EXPECTED.get(d.kind, (d.kind, None))
     if d.choices and d.kind == "str":
-        ex = d.choices[0]
+        ex = d.choices[0] if d.choices[0].lower() not in _YAML_TRUE + _YAML_FALSE else f'"\'{d.choices[0]}\'"'
     elif ex is None:
         ex = str(int(d.default)) if d.kind == "int" else repr(float(d.default))
     return f"expected {what}, e.g. -p {d.name}:={ex}"
@@ -141,6 +143,9 @@ def coerce_override(d: Decl, p: Parameter) -> Parameter:
         out = p if t == _T.BOOL else None
     elif d.kind == "str":
         out = p if t == _T.STRING else None
+        if t == _T.BOOL and d.choices:      # YAML 1.1 read -p rerun.mode:=off as false: the choice meant
+            meant = [c for c in d.choices if c in (_YAML_TRUE if v else _YAML_FALSE)]
+            out = Parameter(d.name, _T.STRING, meant[0]) if len(meant) == 1 else None
     elif d.kind == "floats":
         if t == _T.DOUBLE_ARRAY:
             out = p
