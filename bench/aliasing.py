@@ -18,6 +18,9 @@ wheels, on ISO 8608 class C at 20 m/s:
 process: ``Stepper.step`` (the same one matrix-vector product) and ``simulate_batch`` of all
 outputs and of ``accel_cg`` alone (a second product for the velocities), best of 5.
 
+``--triangle``: instead, the expected a_w only, of the step mean and of a triangle kernel the
+solver does not offer (sinc^2, the second difference of the displacement samples), to show why.
+
 ``--folds``: for each rate, the bending modes whose alias ``|f - k rate|`` falls in the Wk band
 (< 100 Hz), with the step mean's attenuation ``|sinc(f / rate)|`` there.
 
@@ -48,7 +51,7 @@ def vehicles():
     return {"paper": load_preset("paper"), "wheels": params_from_mapping(WHEELS)}
 
 
-def discrete_frequency_response(dm, f_hz: np.ndarray, row: int) -> np.ndarray:
+def discrete_frequency_response(dm, f_hz: np.ndarray, row: int, triangle: bool = False) -> np.ndarray:
     """(nf, m) response of output ``row`` at ``t_k`` to the input samples ``u_k`` at ``z = e^{j 2 pi f dt}``.
 
     From the step of :class:`~flexride_ros.solver.discrete.DiscreteModel`:
@@ -68,13 +71,26 @@ def discrete_frequency_response(dm, f_hz: np.ndarray, row: int) -> np.ndarray:
     H = through(dm.Sz[row]) + dm.Su[row][None] + dm.Sdu[row][None] * d
     if row in dm.mean_rows:
         i = dm.mean_rows.index(row)
-        H = H + (through(dm.Pz[i]) + dm.Pu[i][None]) * d
+        if triangle:            # Ca (q_k - 2 q_{k-1} + q_{k-2}) / dt^2: the triangle-weighted mean, sinc^2
+            n = dm.system.n_dof
+            Qz = np.zeros(dm.n_state)
+            Qz[:n] = dm.Pz[i][n:]                     # Ca on q instead of q'
+            H = H + (through(Qz) + (Qz @ dm.B1)[None]) * d * d
+        else:
+            H = H + (through(dm.Pz[i]) + dm.Pu[i][None]) * d
     return H
 
 
 def expected_a_w(model, rate_hz: float, acceleration_output: str, speed_mps: float = SPEED_MPS,
                  road_class: str = ROAD_CLASS, n_freq: int = 100_001) -> float:
-    """Exact expected Wk a_w of ``OUTPUT`` from the sampled time-domain pipeline (module docstring)."""
+    """Exact expected Wk a_w of ``OUTPUT`` from the sampled time-domain pipeline (module docstring).
+
+    ``acceleration_output`` may also be ``"triangle"``, a kernel the solver does not offer (the
+    acceleration weighted by a triangle over the two steps ending at ``t_k``, i.e. the second
+    difference of the displacement samples over dt^2: response sinc^2, delay dt), for ``--triangle``."""
+    triangle = acceleration_output == "triangle"
+    if triangle:
+        acceleration_output = "mean"
     from flexride_ros.solver import discretize
     from flexride_ros.solver.road import iso8608_psd
     from flexride_ros.solver.spectral import spectral_response
@@ -84,7 +100,7 @@ def expected_a_w(model, rate_hz: float, acceleration_output: str, speed_mps: flo
     lo, hi = sp.band_hz
     f = np.unique(np.concatenate([np.linspace(lo, hi, n_freq), sp.freq_hz]))
     dm = discretize(model, 1.0 / rate_hz, acceleration_output=acceleration_output)
-    H = discrete_frequency_response(dm, f, dm.index(OUTPUT))
+    H = discrete_frequency_response(dm, f, dm.index(OUTPUT), triangle=triangle)
     dt, w = dm.dt, 2 * np.pi * f
     alpha = (-model.wheelbase / (speed_mps * dt)) % 1.0          # rear sample between road samples
     rear = np.exp(-1j * w * model.wheelbase / speed_mps) * (
@@ -164,6 +180,22 @@ def cost() -> int:
     return 0
 
 
+def triangle_table(rates) -> int:
+    """Expected a_w (relative to spectral) of the step mean and of a triangle kernel, per vehicle and rate."""
+    from flexride_ros.solver import build_model
+    from flexride_ros.solver.spectral import spectral_response
+
+    print(f"expected a_w (Wk, {OUTPUT}) on ISO 8608 {ROAD_CLASS} at {SPEED_MPS:g} m/s, relative to spectral")
+    print(f"{'vehicle':<7} {'modes':>5} {'rate Hz':>7} {'spectral':>8} {'mean':>8} {'triangle':>8}")
+    for label, params in vehicles().items():
+        model = build_model(params)
+        ref = spectral_response(model, ROAD_CLASS, SPEED_MPS).a_w
+        for rate in rates:
+            m, t = (expected_a_w(model, rate, k) / ref - 1 for k in ("mean", "triangle"))
+            print(f"{label:<7} {model.params.model.flexible_modes:>5} {rate:>7g} {ref:>8.4g} {m:>+8.2%} {t:>+8.2%}")
+    return 0
+
+
 def main(argv=None) -> int:
     from flexride_ros.solver import build_model
     from flexride_ros.solver.spectral import spectral_response
@@ -174,10 +206,14 @@ def main(argv=None) -> int:
     ap.add_argument("--rates", default="1000,2000,4000,8000", help="sample rates (Hz), comma separated")
     ap.add_argument("--folds", action="store_true", help="list the bending modes that alias into the Wk band")
     ap.add_argument("--cost", action="store_true", help="CPU cost of mean vs instant instead")
+    ap.add_argument("--triangle", action="store_true",
+                    help="instead: the expected a_w of the step mean against a triangle kernel (sinc^2), no simulation")
     args = ap.parse_args(argv)
     warnings.simplefilter("ignore", RuntimeWarning)
     if args.cost:
         return cost()
+    if args.triangle:
+        return triangle_table([float(r) for r in args.rates.split(",")])
     rates = [float(r) for r in args.rates.split(",")]
     print(f"a_w (Wk, {OUTPUT}) on ISO 8608 {ROAD_CLASS} at {SPEED_MPS:g} m/s; time domain: {args.seeds} seeds x "
           f"{args.seconds:g} s (+20 s warm-up); deviations relative to spectral")
