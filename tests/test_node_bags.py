@@ -96,9 +96,15 @@ def _watch_raw(client: TestClient, msg_type, topic: str) -> list[bytes]:
     return out
 
 
+#: the make_run run (s) and its steps at 1 kHz: 3 s, so that the live subscriber has matched the
+#: publishers for most of it (with 2 s it once received no beam_marker at all under load)
+RUN_S = 3
+RUN_STEPS = 1000 * RUN_S
+
+
 @pytest.fixture(scope="module")
 def make_run(tmp_path_factory):
-    """One `flexride run --duration 2` (what `make run` runs), a live subscriber watching the
+    """One `flexride run --duration 3` (what `make run` runs), a live subscriber watching the
     graph and /diagnostics, /comfort, /beam_marker as serialized bytes."""
     from diagnostic_msgs.msg import DiagnosticArray
     from rcl_interfaces.msg import Log, ParameterEvent
@@ -113,7 +119,7 @@ def make_run(tmp_path_factory):
             "/rosout": _watch_raw(client, Log, "/rosout"),
             "/parameter_events": _watch_raw(client, ParameterEvent, "/parameter_events")}
     t_launch = time.time_ns()
-    proc = subprocess.Popen([PYTHON, "-m", "flexride_ros.cli", "run", "--duration", "2", "--out-dir", str(tmp_path)],
+    proc = subprocess.Popen([PYTHON, "-m", "flexride_ros.cli", "run", "--duration", str(RUN_S), "--out-dir", str(tmp_path)],
                             cwd=str(REPO), env=ros_env(dom), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             text=True)
     try:
@@ -157,7 +163,7 @@ def test_make_run_bag_opens_with_rosbags_and_stamps_are_wall_time(make_run):
     published = PER_STEP | AT_OWN_RATE
     assert set(counts) == published | {"/road/front", "/road/rear"}, counts
     assert published <= graph, (published - graph, graph)          # names as the graph has them
-    assert all(counts[k] == 2001 for k in PER_STEP), counts      # step 0 + 2000 steps
+    assert all(counts[k] == RUN_STEPS + 1 for k in PER_STEP), counts      # step 0 + the steps
     t_launch = make_run["t_launch"]
     t = np.array([m[0] for m in msgs["/bounce"]], dtype=np.int64)
     assert np.all(np.diff(t) == NS_PER_MS)
@@ -189,7 +195,7 @@ def test_message_topics_are_recorded_as_published(make_run):
     for topic in AT_OWN_RATE:
         got = {d for _, d, _ in raw.get(topic, [])}
         # comfort comes from the output child's first reports, after its ~2 s start with
-        # rerun: maybe none in this 2 s run (the namespaced run below counts it); the
+        # rerun: maybe none in this short run (the namespaced run below counts it); the
         # node's parameter events are all at its start, before the live client matched
         # (/rosout: its start-up lines may also all come before the live client matched)
         assert live[topic] or topic in ("/comfort", "/parameter_events", "/rosout"), topic
@@ -200,7 +206,7 @@ def test_message_topics_are_recorded_as_published(make_run):
         assert not missing, (topic, len(missing), len(live[topic]), len(got))
     steps = [t for t, _, _ in raw["/bounce"]]
     marker = raw["/beam_marker"]
-    assert [steps.index(t) for t, _, _ in marker] == list(range(33, 2001, 33))    # marker.rate_hz 30
+    assert [steps.index(t) for t, _, _ in marker] == list(range(33, RUN_STEPS + 1, 33))    # marker.rate_hz 30
     assert all(t == _stamp(m) for t, _, m in marker)
     diag = raw["/diagnostics"]
     seq = [int({kv.key: kv.value for kv in m.status[0].values}["report_seq"]) for _, _, m in diag]
@@ -208,7 +214,7 @@ def test_message_topics_are_recorded_as_published(make_run):
     assert all(t == _stamp(m) and t in steps for t, _, m in diag)
     assert all({kv.key: kv.value for kv in m.status[0].values}["record_messages_dropped"] == "0" for _, _, m in diag)
     logs = [m for _, _, m in raw["/rosout"]]
-    assert any("model," in m.msg for m in logs) and all(m.name == "flexride_sim" for m in logs)   # start-up line
+    assert any(" model" in m.msg and " DOF, " in m.msg for m in logs) and all(m.name == "flexride_sim" for m in logs)   # start-up line
     events = [m for _, _, m in raw["/parameter_events"]]     # the declaration's (not rclpy's own use_sim_time)
     assert {p.name for m in events for p in m.new_parameters} >= {"rate_hz", "record.topics", "suspension.front.stiffness"}
     comfort = raw.get("/comfort", [])
@@ -281,8 +287,9 @@ def test_namespaced_remapped_node_records_the_names_it_publishes(tmp_path):
         proc.stop()
     counts = _check_bag_dir(bag)
     assert set(counts) == NAMESPACED, counts
-    # the recorded offered_qos_profiles are the publishers' real QoS; the graph reports no
-    # history or depth (rmw gives 'unknown', 0), so those two are not compared
+    # the recorded offered_qos_profiles are what the live graph reports for the node's
+    # publishers, as `ros2 bag record` stores them (history 'unknown', depth 0, the rmw's
+    # resolved durations and liveliness included)
     import yaml
     meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     recorded = {t["topic_metadata"]["name"]: t["topic_metadata"]["offered_qos_profiles"]
@@ -291,31 +298,23 @@ def test_namespaced_remapped_node_records_the_names_it_publishes(tmp_path):
     for name, live in live_qos.items():
         rec = recorded[name]
         rec = yaml.safe_load(rec) if isinstance(rec, str) else rec
-        assert len(rec) == 1, (name, rec)
-        for key in ("reliability", "durability"):
-            assert rec[0][key] == live[key], (name, key, rec[0][key], live[key])
-        # liveliness 'system_default' is what Fast DDS resolves to 'automatic' in the graph
-        assert rec[0]["liveliness"] in (live["liveliness"], "system_default"), (name, rec[0], live)
-        assert live["liveliness"] == "automatic" or rec[0]["liveliness"] == live["liveliness"], (name, live)
-        for key in ("deadline", "lifespan", "liveliness_lease_duration"):
-            # the publisher's 0 (rmw's "default") is infinite in Fast DDS, which the graph reports
-            assert rec[0][key] in (live[key], {"sec": 0, "nsec": 0}), (name, key, rec[0][key], live[key])
-            if rec[0][key] != live[key]:
-                assert live[key] == {"sec": 9223372036, "nsec": 854775807}, (name, key, live[key])
+        assert rec == [live], (name, rec, live)
     assert NAMESPACED <= graph, (NAMESPACED - graph, sorted(graph))
     assert counts["/car/body_velocity"] == 1501 and counts["/diagnostics"] >= 2, counts
     _read_bag(bag)                                                   # every message deserializes
 
     sel = tmp_path / "sel"
     topics = ["bounce", "/clock", "body_velocity", "beam_marker", "comfort", "/diagnostics", "/parameter_events"]
-    proc = NodeProcess("", {"duration": 1.2, "record.path": str(sel), "record.topics": repr(topics).replace("'", ""),
+    # 2.5 s: the first comfort report comes from the output child after its start-up, 1.2-1.8 s
+    # into a run on this machine (a 1.2 s run recorded none at times)
+    proc = NodeProcess("", {"duration": 2.5, "record.path": str(sel), "record.topics": repr(topics).replace("'", ""),
                             "publish_clock": True, "actuators.enabled": True, "diagnostics.period": 0.5},
                        domain_id(), cmd=cmd)
     assert proc.wait(timeout=90) == 0, proc.text()
     counts = _check_bag_dir(sel)
     assert set(counts) == {"/car/body/bounce", "/clock", "/car/body_velocity", "/car/beam_marker", "/car/comfort",
                            "/diagnostics", "/parameter_events"}, counts
-    assert all(n > 0 for n in counts.values()), counts
+    assert all(n > 0 for n in counts.values()), sorted(counts.items())
     clk = _read_bag(sel)["/clock"]
     assert all(m.clock.sec * 1_000_000_000 + m.clock.nanosec == t for t, m in clk)
 

@@ -50,18 +50,9 @@ class OwnTopics:
     def record_topics(self) -> dict[str, tuple[str, Any]]:
         """``{key: (name, offered QoS)}``: the QoS the graph reports for this node's publisher
         (as rosbag2 takes it), else rcl's / rclpy's defaults."""
-        from ..recording.rosbag2 import qos_from_rclpy
-        out = {}
-        for key, default in (("/rosout", ROSOUT_QOS), ("/parameter_events", qos_profile_parameter_events)):
-            qos = default
-            try:
-                for info in self._node.get_publishers_info_by_topic(key):
-                    if info.node_name == self._node.get_name() and info.node_namespace == self._node.get_namespace():
-                        qos = info.qos_profile
-            except Exception:       # noqa: BLE001 - a graph query that fails: the defaults
-                pass
-            out[key] = (key, qos_from_rclpy(qos))
-        return out
+        from .graph_qos import offered_qos
+        return {key: (key, offered_qos(self._node, key, default))
+                for key, default in (("/rosout", ROSOUT_QOS), ("/parameter_events", qos_profile_parameter_events))}
 
     def attach(self, sender: Callable[[str], Callable[[str, int, bytes], Any] | None],
                stamp_ns: Callable[[], int]) -> None:

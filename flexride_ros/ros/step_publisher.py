@@ -117,9 +117,9 @@ class StepPublisher:
         """``{key: (fully qualified name, offered QoS)}`` of the topics a recording may hold
         (keys of :data:`~flexride_ros.node_params.RECORD_TOPICS`): published ones (these and
         the node's ``others``, e.g. ``/diagnostics``) with their publisher's resolved name and
-        QoS; the inputs (``road/*``, ``actuator/*``: received, not published here) resolved
+        the QoS the graph reports for it (:mod:`.graph_qos`, as ``ros2 bag record`` stores); the inputs (``road/*``, ``actuator/*``: received, not published here) resolved
         as the node's subscriptions resolve them, with rosbag2's default QoS (None)."""
-        from ..recording.rosbag2 import qos_from_rclpy
+        from .graph_qos import offered_qos
         out: dict[str, tuple[str, Any]] = {}
         for key in ("road/front", "road/rear"):
             out[key] = (node.resolve_topic_name(key), None)
@@ -133,7 +133,7 @@ class StepPublisher:
             if rp is not None:
                 pubs[rp.key] = rp.pub
         for key, pub in pubs.items():
-            out[key] = (pub.topic_name, qos_from_rclpy(pub.qos_profile))
+            out[key] = (pub.topic_name, offered_qos(node, pub.topic_name, pub.qos_profile))
         if actuated:
             for key in ("actuator/front", "actuator/rear"):
                 out[key] = (node.resolve_topic_name(key), None)
