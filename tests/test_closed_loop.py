@@ -294,8 +294,12 @@ def test_recordings_complete_and_replay_exact(loops):
     # passive: the actuators carried exactly 0 N; skyhook: forces on most of the steps
     assert np.all(runs["passive"]["u"][:, 2:] == 0.0)
     f = runs["skyhook"]["u"][:, 2:]
-    live = np.mean(f[int(DISCARD_S * RATE):] != 0.0)
-    assert live > 0.95, f"actuator forces on only {live:.1%} of the steps after {DISCARD_S} s"
+    # from the first force on (the DDS match of the two nodes: ~0.13 s idle, 1.2 s seen under
+    # load): forces on nearly every step; the loop must be closed well within the run
+    first = int(np.flatnonzero(np.any(f != 0.0, axis=1))[0])
+    assert first < 2.5 * RATE, f"first actuator force only at {first / RATE:.3f} s"
+    live = np.mean(f[first:] != 0.0)
+    assert live > 0.95, f"actuator forces on only {live:.1%} of the steps after the first at {first / RATE:.3f} s"
     assert np.max(np.abs(f)) <= F_MAX
 
 

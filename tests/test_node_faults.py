@@ -143,9 +143,11 @@ def test_bad_road_samples_rejected_held_counted(tsim):
     after = [u for k, u in used.items() if k >= k0]
     assert len(after) > 0.25 * RATE
     assert all(u == (0.01, -0.005) for u in after), set(after)     # last good value held
-    ok, last = tsim.wait_diag(lambda d: int(d[2].get("road_front_rejected", 0)) >= 60)
+    # 60 bad samples per topic were sent best effort: under load some may not arrive (all 60 are
+    # counted on an idle machine); most must be, each one rejected
+    ok, last = tsim.wait_diag(lambda d: int(d[2].get("road_front_rejected", 0)) >= 30
+                              and int(d[2].get("road_rear_rejected", 0)) >= 30)
     assert ok, last
-    assert int(last[2]["road_rear_rejected"]) >= 60
     assert any(d[0] >= 1 and "input samples rejected" in d[1] for d in tsim.diag[n0:]), \
         [d[:2] for d in tsim.diag[n0:]]  # WARN
     out = tsim.proc.text()
