@@ -12,6 +12,7 @@ import itertools
 import os
 import random
 import signal
+import socket
 import subprocess
 import sys
 import threading
@@ -398,3 +399,11 @@ def align_sequence(received: list[float], reference: np.ndarray, tol: float) -> 
         if err < best[1]:
             best = (j, err)
     return best
+
+
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 that nothing listens on now (the kernel's pick: within its
+    ephemeral range and free, unlike a port derived from the pid)."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]

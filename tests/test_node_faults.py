@@ -19,7 +19,7 @@ import time
 import numpy as np
 import pytest
 
-from rosutil import (NodeProcess, TestClient, contiguous_steps, domain_id, first_deviation,
+from rosutil import (NodeProcess, TestClient, contiguous_steps, domain_id, first_deviation, free_port,
                      have_rclpy)
 
 pytestmark = pytest.mark.skipif(not have_rclpy(), reason="rclpy (ROS 2 Jazzy wheels) not installed")
@@ -297,7 +297,7 @@ def test_actuator_step_force_matches_batch_and_times_out(tmp_path):
     from flexride_ros.solver.batch import simulate_batch
     from flexride_ros.recording.mcap_recorder import read_messages
     path = tmp_path / "act.mcap"
-    port = 20000 + os.getpid() % 20000
+    port = free_port()
     dom = domain_id()
     timeout = 0.2
     proc = NodeProcess("flexride_ros.ros.sim_node", {

@@ -5,7 +5,6 @@ from __future__ import annotations
 import os
 import re
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -18,6 +17,7 @@ import pytest
 
 from flexride_ros.recording import RecordingError, RerunStreamer
 from flexride_ros.recording.rerun_stream import series_entity
+from rosutil import free_port
 
 RERUN = Path(sys.executable).with_name("rerun")
 STATIONS = np.linspace(0.0, 4.0, 9)
@@ -364,12 +364,6 @@ def test_spawn_without_display_is_clear(monkeypatch):
     assert time.monotonic() - t < 2.0
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def _listening(port: int, proc=None) -> list[str]:
     psutil = pytest.importorskip("psutil")
     p = psutil.Process() if proc is None else proc
@@ -388,7 +382,7 @@ def _wait(pred, timeout_s: float = 10.0) -> bool:
 
 @needs_rerun
 def test_serve_binds_loopback_only_and_connect(tmp_path):
-    port = _free_port()
+    port = free_port()
     server = make("serve", url=f"rerun+http://127.0.0.1:{port}/proxy")
     try:
         _wait(lambda: _listening(port), 5.0)
@@ -419,11 +413,11 @@ def test_headless_web_viewer_on_loopback(tmp_path):
     r = make("save", path=str(path))
     r.write_rows(*synthetic(500))
     r.close()
-    served = make("serve", url=f"rerun+http://127.0.0.1:{_free_port()}/proxy")
+    served = make("serve", url=f"rerun+http://127.0.0.1:{free_port()}/proxy")
     served.write_rows(*synthetic(300))
     served.flush()
     for args in ([str(path)], [], [served.server_uri]):  # a saved file; a live proxy; a served URL
-        web, grpc = _free_port(), _free_port()
+        web, grpc = free_port(), free_port()
         p = subprocess.Popen([str(RERUN), "--serve-web", "--bind", "127.0.0.1", "--web-viewer-port",
                               str(web), "--port", str(grpc), *args],
                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
