@@ -457,12 +457,17 @@ class SimNode(CheckedParameters, Node):
         if v["realtime.lock_memory"]:
             NT.lock_memory(log.info, log.warning)
         self._meter.start()
-        self._diag_thread = threading.Thread(target=self._diagnostics_main, daemon=True, name="flexride-diag")
-        self._diag_thread.start()
         thread = v["scheduler"] == "thread"
         cpus = RT.stepping_cpus(int(v["realtime.wakers"])) if thread else [None]
         if thread and int(v["realtime.wakers"]) > 1 and cpus == [None]:
             log.info(f"realtime.wakers: {v['realtime.wakers']} requested, 1 CPU available; one stepping thread")
+        # the start-up work first (the output worker, a full collection: 30-90 ms here), then
+        # the first deadline: fixed before them, they made the first 30-100 steps late
+        self._out.start(self._stepper.last_input, self._stepper.outputs,
+                        (lambda vals: self._p_comfort.publish(self._c_comfort.encode(vals), self._stamp_ns))
+                        if self._p_comfort is not None else None, on_worker, t0_ns=None)
+        self._outs = self._out.writers
+        RT.freeze_gc()
         m0 = time.monotonic_ns()
         ros_ns = self.get_clock().now().nanoseconds
         self._ros_offset_ns = ros_ns - (m0 + time.monotonic_ns()) // 2
@@ -470,11 +475,9 @@ class SimNode(CheckedParameters, Node):
                                   timing=self.timing, n_end=self.n_steps, stop=self._stop,
                                   finished=self.finished, on_error=self._step_failed, wakers=len(cpus))
         self._stamp_ns = self.stamp_ns(0)
-        self._out.start(self._stepper.last_input, self._stepper.outputs,
-                        (lambda vals: self._p_comfort.publish(self._c_comfort.encode(vals), self._stamp_ns))
-                        if self._p_comfort is not None else None, on_worker, t0_ns=self._stamp_ns)
-        self._outs = self._out.writers
-        RT.freeze_gc()
+        self._out.put_first(self._stamp_ns)
+        self._diag_thread = threading.Thread(target=self._diagnostics_main, daemon=True, name="flexride-diag")
+        self._diag_thread.start()
         if thread:
             if prio > 1:
                 # a preempted normal-priority GIL holder would stall the FIFO stepping thread

@@ -254,6 +254,7 @@ class NodeOutputs:
         self.worker: Any = None               # recording.output_worker.OutputWorker (fallback)
         self.meter: Any = None                # solver.comfort.RunningComfort (fallback)
         self.writers: tuple[Any, ...] = ()    # what each step is put into
+        self._first: tuple[np.ndarray, np.ndarray] | None = None   # step 0 until put_first
         self._sinks: dict[str, Callable] = {}
         self._closers: dict[str, Callable] = {}
         #: the files that were to be written and are not, or were found not finished at
@@ -315,11 +316,15 @@ class NodeOutputs:
         return self._comfort and self.process is not None
 
     def start(self, u0: np.ndarray, y0: np.ndarray, publish_comfort: Callable[[np.ndarray], Any] | None,
-              on_worker_start: Callable[[], Any] | None = None, t0_ns: int = 0) -> None:
+              on_worker_start: Callable[[], Any] | None = None, t0_ns: int | None = 0) -> None:
         """Before the first step: start the fallback worker if needed and put step 0 (stamped
         ``t0_ns`` on the node's ROS clock, the initial equilibrium, so that an offline replay
         from static equilibrium reproduces the recording exactly).  ``publish_comfort(values)`` publishes a fallback comfort
-        snapshot ``[a_w, MTVV, VDV]`` every ``comfort.rate_hz``."""
+        snapshot ``[a_w, MTVV, VDV]`` every ``comfort.rate_hz``.
+
+        ``t0_ns=None``: step 0 is put later by :meth:`put_first`, once its stamp is known (the
+        node fixes its first deadline after this start-up work, so that none of it makes the
+        first steps late)."""
         sinks = dict(self._sinks)
         if self._comfort and self.process is None and publish_comfort is not None:
             sinks["comfort"] = self._comfort_sink(publish_comfort)
@@ -328,13 +333,21 @@ class NodeOutputs:
             self.worker = OutputWorker(self._ny, sinks, n_inputs=self._n_in, on_thread_start=on_worker_start)
             self.worker.on_sink_error = lambda name, msg: self.failed(name, msg, False)
         self.writers = tuple(w for w in (self.process, self.worker) if w is not None)
-        for w in self.writers:
-            w.put(int(t0_ns), u0, y0)
+        self._first = (np.array(u0, dtype=float), np.array(y0, dtype=float))
+        if t0_ns is not None:
+            self.put_first(t0_ns)
         if self._watched() and self._watch is None:
             import threading
             self._watch_stop = threading.Event()
             self._watch = threading.Thread(target=self._watch_main, daemon=True, name="flexride-outputs-watch")
             self._watch.start()
+
+    def put_first(self, t0_ns: int) -> None:
+        """Put step 0 (the ``u0``, ``y0`` given to :meth:`start`) stamped ``t0_ns``, once."""
+        first, self._first = self._first, None
+        if first is not None:
+            for w in self.writers:
+                w.put(int(t0_ns), *first)
 
     def _watched(self) -> dict[str, str]:
         """``{output name: file path}`` of the file outputs still running."""
