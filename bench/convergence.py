@@ -524,10 +524,11 @@ def _doc(results, summ, cost, elapsed, a) -> str:
         "* With actuator inputs the automatic count is the passive vehicle's; where the estimate does "
         "not apply (general chassis: offset springs, segments, lumped masses) it is "
         f"{AUTO_FALLBACK_MODES}.",
-        "* Cost: the table below; the automatic search costs one more build at start (a "
-        f"{AUTO_PROBE_MODES}-mode probe whose suspension forces drive the estimate of every count) and runs "
-        "at start only: on parameter changes the running node keeps its count (the state size cannot "
-        "change while running).",
+        "* Cost: the table below. The automatic search builds a "
+        f"{AUTO_PROBE_MODES}-mode probe, whose suspension forces drive the estimate of every count, then "
+        "the model and its own estimate (the `first build_model` column: `auto` against the fixed count "
+        "it picks). It runs when a model is built: at the node's start, not on parameter changes, where "
+        "the running node keeps its count (the state size cannot change while running).",
         "",
         COST_HEADING,
         "",

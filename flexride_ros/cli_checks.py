@@ -53,8 +53,8 @@ _POS = dict(minimum=0.0, exclusive_min=True)
 #: the highest angular frequency an option may ask for (rad/s): 1e9 rad/s is far beyond any
 #: mode of a vehicle, and (1e9)^2 * M stays far from overflow
 OMEGA_MAX_RAD_S = 1e9
-#: largest upper bound of the model's DOF (20 bending modes + 4 + 2 wheels): for estimates
-_MAX_DOF = 26
+#: largest upper bound of the model's DOF (MAX_FLEXIBLE_MODES bending modes + 4 + 2 wheels): for estimates
+_MAX_DOF = MAX_FLEXIBLE_MODES + 6
 
 OPTION_RULES: dict[str, dict[str, Rule]] = {
     "modes": {"count": Rule(1, 40, integer=True), "elements": Rule(2, 5000, integer=True),

@@ -145,7 +145,7 @@ def build_report(params, out_dir, *, preset: str | None = "paper", quick: bool =
     step("impulse")
     sine = studies.compare_study(params, "sine", fig_dir, paper=True, name="fig7_sine")
     step("sine")
-    # up to 3x the 4th natural frequency (the paper's four modes): the kHz modes of a 16-mode model
+    # up to 3x the 4th natural frequency (the paper's four modes): the kHz modes of the default model
     # would crowd the ride range into a corner of the figure
     frf = studies.frf_study(params, fig_dir, paper=True, points=300 if quick else 1500, name="fig8_frf",
                             omega_max=3.0 * float(w_an[N_TABLE_MODES - 1]))

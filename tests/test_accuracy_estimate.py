@@ -75,3 +75,20 @@ def test_foh_filter_equals_the_augmented_exponential(a0, a1):
     b, a = _foh_filter(a0, a1, 0.5)
     _, h = scipy.signal.freqz(b, a, w)
     assert np.max(np.abs(h - ref) / np.abs(ref)) < 1e-9
+
+
+def test_actuated_model_has_the_passive_estimate_and_warns_the_same():
+    """Actuator inputs held at zero: the same suspension forces, so the same estimate (to
+    rounding) and the same warning as the passive vehicle at a count outside the tolerances."""
+    from flexride_ros.solver.accuracy import truncation_error_estimate
+
+    def build(**kw):
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            m = build_model(params_from_mapping({"model.flexible_modes": 2, **kw}))
+        return truncation_error_estimate(m), [w for w in caught if "estimated truncation error" in str(w.message)]
+
+    (passive, w_p), (actuated, w_a) = build(), build(**{"actuators.enabled": True})
+    assert passive.keys() == actuated.keys()
+    assert all(abs(actuated[k] / passive[k] - 1) < 1e-9 for k in passive), (passive, actuated)
+    assert len(w_p) == len(w_a) == 1 and str(w_p[0].message) == str(w_a[0].message)

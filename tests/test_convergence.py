@@ -61,6 +61,29 @@ def test_default_within_tolerance_and_silent(name):
     assert _worst_error(v, model, 96 if name == "r10" else 48) <= 1.0
 
 
+def test_automatic_count_where_it_is_defined_and_where_not():
+    """8 (the fewest) on a wheeled vehicle whose estimate is tiny (r03); the passive vehicle's
+    count with actuator inputs; 16 for a general chassis (offset spring); refused for the plain
+    bases (their estimate misses the rigid-like modes' bending); a rigid model ignores it."""
+    import dataclasses
+    v = VEHICLES["r03"]
+    assert _build(v, "augmented", 0)[0].params.model.flexible_modes == 8
+    p = params_for(VEHICLES["r02"], "augmented", 0)
+    act = dataclasses.replace(p, actuators=dataclasses.replace(p.actuators, enabled=True))
+    assert build_model(act).params.model.flexible_modes == build_model(p).params.model.flexible_modes > 8
+    offset = dataclasses.replace(p, suspension=dataclasses.replace(
+        p.suspension, front=dataclasses.replace(p.suspension.front, position=0.2)))
+    assert build_model(offset).params.model.flexible_modes == 16
+    for basis in ("analytical", "fem"):
+        with pytest.raises(ValueError, match=f"model.basis {basis} needs model.flexible_modes set"):
+            params_for(v, basis, 0)                          # a parameter file or mapping
+        plain = dataclasses.replace(p, model=dataclasses.replace(p.model, basis=basis))
+        with pytest.raises(ValueError, match=r"model.flexible_modes = 0 \(automatic\) needs model.basis: augmented"):
+            build_model(plain)                               # RideParams built in code
+    rigid = dataclasses.replace(p, model=dataclasses.replace(p.model, type="rigid"))
+    assert build_model(rigid).system.n_dof == 2
+
+
 def test_automatic_count_is_the_fewest_the_estimate_accepts():
     """On r10 the automatic count is one the estimate accepts and the count below it is not
     (the selection runs on a 16-mode probe; the check here on the built models themselves)."""

@@ -338,7 +338,7 @@ def test_flexible_modes_option_reaches_the_model(tmp_path):
     got = json.loads(res.stdout)["omega_rad_s"]
     np.testing.assert_allclose(got, natural_frequencies(build_model(paper(2)), "system")[:6], rtol=1e-12)
     default = natural_frequencies(build_model(paper(16)), "system")[:6]
-    assert got[4] > 1.05 * default[4]          # 2 bending modes (a Ritz upper bound), not the default 16
+    assert got[4] > 1.05 * default[4]          # 2 bending modes (a Ritz upper bound), not 16
     flexride("compare", "--excitation", "bump", "--duration", "0.5", "--flexible-modes", "2", "--out", tmp_path)
     cols = read_table(tmp_path / "compare_bump.csv")
     from flexride_ros.study_support import simulate

@@ -54,6 +54,7 @@ def test_exponent_without_dot_is_a_number(tmp_path):
     ("vehicle:\n  mass: heavy\n", "vehicle.mass: expected a number, got 'heavy'"),
     ("vehicle:\n  mass: true\n", "vehicle.mass: expected a number"),
     ("model:\n  flexible_modes: -1\n", "model.flexible_modes: must be >= 0"),
+    ("model:\n  basis: analytical\n", "model.basis: model.basis analytical needs model.flexible_modes set"),
     ("model:\n  flexible_modes: 99\n", "model.flexible_modes: must be <= 38"),
     ("model:\n  flexible_modes: 2.5\n", "model.flexible_modes: expected an integer"),
     ("model:\n  type: flexibel\n", "did you mean 'flexible'"),

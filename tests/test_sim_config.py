@@ -38,8 +38,27 @@ def test_build_equals_the_solver_and_rebuild_refuses_a_size_change():
     softer = _values(**{"suspension.front.damping": 0.5 * v["suspension.front.damping"]})
     m2, dm2 = sim_config.rebuild(softer, 1e-3, dm)
     assert dm2.n_state == dm.n_state and not np.array_equal(dm2.Phi, dm.Phi)
+    n = model.params.model.flexible_modes                    # the automatic count built
     with pytest.raises(ValueError, match="alters the model size; restart"):
-        sim_config.rebuild(_values(**{"model.flexible_modes": v["model.flexible_modes"] + 1}), 1e-3, dm)
+        sim_config.rebuild(_values(**{"model.flexible_modes": n + 1}), 1e-3, dm)
+
+
+def test_rebuild_keeps_the_running_automatic_count_and_warns_through_the_callback():
+    """r02 of the study family: tripled dampers move a fresh automatic choice (9 -> 12 modes);
+    a running node keeps its count (the state size), and the warnings reach ``warn``."""
+    from bench.convergence import random_vehicles
+    flat = {**{x.name: x for x in random_vehicles(30)}["r02"].flat, "output.stations": [], "output.seats": []}
+    _, model, dm = sim_config.build(_values(**flat), 1e-3)
+    n = model.params.model.flexible_modes
+    damped = _values(**{**flat, "suspension.front.damping": 3 * flat["suspension.front.damping"],
+                        "suspension.rear.damping": 3 * flat["suspension.rear.damping"]})
+    assert sim_config.build(damped, 1e-3)[1].params.model.flexible_modes != n
+    m2, dm2 = sim_config.rebuild(damped, 1e-3, dm, n)
+    assert m2.params.model.flexible_modes == n and dm2.n_state == dm.n_state
+    said: list[str] = []
+    sim_config.rebuild(_values(**{**flat, "model.flexible_modes": 2}), 1e-3,
+                       sim_config.build(_values(**{**flat, "model.flexible_modes": 2}), 1e-3)[2], None, said.append)
+    assert len(said) == 1 and "estimated truncation error" in said[0]
 
 
 def test_node_outputs_refuse_a_directory_and_start_nothing_when_all_are_off(tmp_path):

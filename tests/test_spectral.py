@@ -74,7 +74,7 @@ def model(request):
 
 
 #: Time-domain checks of the harmonic sum and of every output run at 2-4 kHz with 4 bending modes
-#: (<= 0.4 kHz, below Nyquist). The default 16-mode model has modes up to ~8 kHz, which the road's
+#: (<= 0.4 kHz, below Nyquist). A 16-mode model has modes up to ~8 kHz, which the road's
 #: sample-to-sample kinks excite: their sampled accelerations alias into the Wk band (instantaneous
 #: samples: a_w +28 % at 4 kHz); its step-mean accelerations are checked at the end of this file.
 TD_MODES = 4

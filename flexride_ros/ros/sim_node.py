@@ -213,7 +213,7 @@ class SimNode(CheckedParameters, Node):
         if NS_PER_S % self.rate_hz:
             raise ConfigError(f"rate_hz = {self.rate_hz} must divide 1e9 (integer ns period)")
         self.dt_ns = NS_PER_S // self.rate_hz
-        self._params, self._model, self._dm = sim_config.build(v, self.dt)
+        self._params, self._model, self._dm = sim_config.build(v, self.dt, self.get_logger().warning)
         wheelbase = float(self._model.wheelbase)
         self._feed = RoadFeed(road_source(v, wheelbase), dt=self.dt, wheelbase=wheelbase,
                               speed=float(v["road.speed"]), rear_from_front=bool(v["road.rear_from_front"]))
@@ -331,7 +331,8 @@ class SimNode(CheckedParameters, Node):
         reasons = sim_config.validate(cand)
         if not reasons and any(p.name in sim_config.SOLVER_NAMES for p in params):
             try:
-                self._stashed = sim_config.rebuild(cand, self.dt, self._dm, self._model.params.model.flexible_modes)
+                self._stashed = sim_config.rebuild(cand, self.dt, self._dm, self._model.params.model.flexible_modes,
+                                                   self.get_logger().warning)
             except ValueError as e:
                 reasons.append(str(e))
         if reasons:

@@ -200,7 +200,10 @@ def record_spec(values: Mapping[str, Any], model: Any, dm: Any, actuated: bool, 
         kw["rate_hz"] = float(rate_hz)
     s = model.system
     meta = {
-        "flexride.parameters": {k: values[k] for k in sorted(values)},
+        # model.flexible_modes as built (0, automatic, stored as the count it chose): a replay of
+        # the recording builds the same model whatever a later version would choose
+        "flexride.parameters": {k: (model.params.model.flexible_modes if k == "model.flexible_modes" else values[k])
+                                for k in sorted(values)},
         "flexride.model": {
             "dt_s": dm.dt, "dof_names": list(s.dof_names),
             "M": s.M.tolist(), "C": s.C.tolist(), "K": s.K.tolist(), "K_in": s.K_in.tolist(),

@@ -7,9 +7,9 @@ plain Python values (float arrays as lists).
 from __future__ import annotations
 
 import dataclasses
-
 import math
-from typing import Any, Mapping
+import warnings
+from typing import Any, Callable, Mapping
 
 from .. import node_params as NP
 from ..node_params import ConfigError
@@ -81,37 +81,48 @@ def distinct_paths(values: Mapping[str, Any]) -> str | None:
     return None
 
 
-def checked_model(rp: Any, dt_s: float) -> tuple[Any, Any]:
+def checked_model(rp: Any, dt_s: float, warn: Callable[[str], Any] | None = None) -> tuple[Any, Any]:
     """``(RideModel, DiscreteModel at dt_s)`` of ``rp``, both checked: poles finite and not
     unstable (:func:`~flexride_ros.solver.checks.check_model`), the discretization finite with
     spectral radius <= 1 (:func:`~flexride_ros.solver.checks.check_discrete`): the model the
     node steps cannot produce non-finite or growing outputs from bounded inputs.
-    Raises ValueError (ValidationError) with the reason."""
-    model = build_model(rp)
+    ``warn(text)``: where build_model's RuntimeWarnings go (the node's logger), instead of
+    Python's warnings. Raises ValueError (ValidationError) with the reason."""
+    if warn is None:
+        model = build_model(rp)
+    else:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", RuntimeWarning)
+            model = build_model(rp)
+        for w in caught:
+            warn(str(w.message))
     check_model(model)
     dm = discretize(model, dt_s)        # the RideModel: model.acceleration_output applies
     check_discrete(dm)
     return model, dm
 
 
-def build(values: Mapping[str, Any], dt_s: float) -> tuple[Any, Any, Any]:
-    """``(RideParams, RideModel, DiscreteModel at dt_s)`` (checked as :func:`checked_model`);
-    raises ConfigError / ParamsError."""
+def build(values: Mapping[str, Any], dt_s: float,
+          warn: Callable[[str], Any] | None = None) -> tuple[Any, Any, Any]:
+    """``(RideParams, RideModel, DiscreteModel at dt_s)`` (checked as :func:`checked_model`,
+    ``warn`` as there); raises ConfigError / ParamsError."""
     rp = params_from_mapping(solver_mapping(values), source="parameters")
     try:
-        model, dm = checked_model(rp, dt_s)
+        model, dm = checked_model(rp, dt_s, warn)
         return rp, model, dm
     except (ValueError, FloatingPointError, ArithmeticError) as e:
         raise ConfigError(str(e)) from e
 
 
-def rebuild(values: Mapping[str, Any], dt_s: float, current: Any, modes: int | None = None) -> tuple[Any, Any]:
+def rebuild(values: Mapping[str, Any], dt_s: float, current: Any, modes: int | None = None,
+            warn: Callable[[str], Any] | None = None) -> tuple[Any, Any]:
     """``(RideModel, DiscreteModel)`` for changed solver ``values`` while running.
 
     ``modes``: the bending-mode count of the running model. With ``model.flexible_modes = 0``
     (automatic) that count is kept instead of choosing again: the state size cannot change while
     running, and a damper change would otherwise move the choice (build_model still warns when
-    the kept count is outside the tolerances for the new values).
+    the kept count is outside the tolerances for the new values: to ``warn`` as in
+    :func:`checked_model`).
 
     Raises ValueError with the reason if the model cannot be built, fails the checks of
     :func:`checked_model` (non-finite or unstable poles, a non-finite or growing
@@ -122,7 +133,7 @@ def rebuild(values: Mapping[str, Any], dt_s: float, current: Any, modes: int | N
         rp = params_from_mapping(solver_mapping(values), source="parameters")
         if modes is not None and rp.model.flexible_modes == 0:
             rp = dataclasses.replace(rp, model=dataclasses.replace(rp.model, flexible_modes=int(modes)))
-        model, dm = checked_model(rp, dt_s)
+        model, dm = checked_model(rp, dt_s, warn)
     except (ValueError, ParamsError, ValidationError, ArithmeticError) as e:
         raise ValueError(f"model rebuild failed: {e}") from e
     if dm.n_state != current.n_state or dm.output_names != current.output_names:

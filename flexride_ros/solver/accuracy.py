@@ -22,6 +22,8 @@ rigid-like shapes already carry the inertia-relief deflection). Checked against 
 """
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import dataclasses
 import warnings
 
@@ -37,8 +39,8 @@ TOLERANCES = {"bounce": 1e-3, "pitch": 1e-3, "deflection_mid": 5e-3}
 SAFETY = 3.0
 DT_S = 1e-3              # the node's 1 kHz step
 EXTRA_MODES = 30         # omitted modes summed (their share falls as j^-4)
-AUTO_MIN_MODES = 8       # fewest modes model.flexible_modes = 0 picks (from 8 the warning was right on
-                         # every vehicle of docs/convergence.md)
+AUTO_MIN_MODES = 8       # fewest modes model.flexible_modes = 0 picks (from 8 no vehicle of
+                         # docs/convergence.md outside a tolerance went unwarned)
 AUTO_MARGIN = 0.8        # the automatic count meets SAFETY x estimate <= 0.8 x tolerance
 AUTO_PROBE_MODES = 16    # modes of the model whose suspension forces drive the estimate of every count
 AUTO_FALLBACK_MODES = 16 # where the estimate does not apply
@@ -131,10 +133,11 @@ def _road(spec: dict, wheelbase: float) -> np.ndarray:
 def truncation_error_estimate(model) -> dict[str, float] | None:
     """Estimated relative L2 truncation error of bounce, pitch, deflection_mid (worst of the two roads).
 
-    None for models it does not cover (rigid, general chassis, actuator inputs).
+    None for models it does not cover (rigid, general chassis). With actuator inputs: the
+    estimate with the forces held at zero (that of the passive vehicle).
     """
     p = model.params
-    if model.is_rigid or p.general_chassis or p.actuators.enabled:
+    if model.is_rigid or p.general_chassis:
         return None
     try:
         hit = _CACHE.get(p)
@@ -172,6 +175,8 @@ def _mode_responses(p, model, j: np.ndarray) -> list[tuple[np.ndarray, np.ndarra
     out = []
     for spec in ROADS:
         u = _road(spec, float(model.wheelbase))
+        if dm.n_inputs > 2:                       # actuator forces held at zero
+            u = np.hstack([u, np.zeros((len(u), dm.n_inputs - 2))])
         y = simulate_batch(dm, u, names=names, method="blocked").outputs
         F = y[:, 3:5] - y[0, 3:5]
         F_jump = np.zeros_like(F)                 # c u' on step (t_{k-1}, t_k], constant under FOH
@@ -233,12 +238,11 @@ def automatic_flexible_modes(params, build) -> int:
     # the passive vehicle: actuator inputs (forces at the spring attachments) do not change the count
     probe_p = dataclasses.replace(params, model=dataclasses.replace(params.model, flexible_modes=AUTO_PROBE_MODES),
                                   actuators=dataclasses.replace(params.actuators, enabled=False))
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)   # the probe's own accuracy is not the user's model
-        probe = build(probe_p)
-    if truncation_error_estimate(probe) is None:
+    if params.general_chassis:
         n = AUTO_FALLBACK_MODES
     else:
+        with _quiet():          # the probe's own accuracy is not the user's model: no estimate of it
+            probe = build(probe_p)
         per_road = _mode_responses(probe_p, probe, np.arange(AUTO_MIN_MODES + 1, MAX_FLEXIBLE_MODES + EXTRA_MODES + 1))
         n = next((c for c in range(AUTO_MIN_MODES, MAX_FLEXIBLE_MODES + 1)
                   if _within(_worst(per_road, c - AUTO_MIN_MODES), AUTO_MARGIN)), MAX_FLEXIBLE_MODES)
@@ -254,9 +258,25 @@ def automatic_flexible_modes(params, build) -> int:
 _AUTO_CACHE: dict = {}
 
 
+_QUIET: contextvars.ContextVar[bool] = contextvars.ContextVar("flexride_accuracy_quiet", default=False)
+
+
+@contextlib.contextmanager
+def _quiet():
+    """Models built inside: no estimate and no warning (internal probes and counterparts)."""
+    token = _QUIET.set(True)
+    try:
+        yield
+    finally:
+        _QUIET.reset(token)
+
+
 def warn_if_inaccurate(model, stacklevel: int = 3) -> dict[str, float] | None:
-    """Warn (RuntimeWarning) when the estimate times :data:`SAFETY` exceeds a tolerance; returns the estimate."""
+    """Warn (RuntimeWarning) when the estimate times :data:`SAFETY` exceeds a tolerance; returns the
+    estimate (None inside :func:`_quiet`: nothing is estimated there)."""
     from .params import MAX_FLEXIBLE_MODES
+    if _QUIET.get():
+        return None
     est = truncation_error_estimate(model)
     if est is None:
         return None
@@ -266,8 +286,10 @@ def warn_if_inaccurate(model, stacklevel: int = 3) -> dict[str, float] | None:
         detail = ", ".join(f"{k} ~{100 * est[k]:.2g} % (tolerance {100 * TOLERANCES[k]:g} %)" for k in over)
         warnings.warn(
             f"model.basis = {p.basis} with model.flexible_modes = {p.flexible_modes}: estimated truncation error "
-            f"against a converged FEM at 1 kHz: {detail}; raise model.flexible_modes (max {MAX_FLEXIBLE_MODES}; "
-            "0 picks the count)"
-            + ("" if p.basis == "augmented" else " or use model.basis: augmented"),
+            f"against a converged FEM at 1 kHz: {detail}; "
+            + (f"no count up to {MAX_FLEXIBLE_MODES} meets them here" if p.flexible_modes >= MAX_FLEXIBLE_MODES
+               else f"raise model.flexible_modes (max {MAX_FLEXIBLE_MODES})"
+               + (" or set it to 0 (automatic)" if p.basis == "augmented"
+                  else " or use model.basis: augmented (with model.flexible_modes 0: automatic)")),
             RuntimeWarning, stacklevel=stacklevel)
     return est

@@ -303,7 +303,9 @@ def _chordless_cached(m, L, EI, k1, k2, n, augmented=False) -> ChordlessBasis:
     # orthogonal to each other. The raw parts lie ever closer to the span of the bending
     # shapes as n grows: cond(int_vv) 8e9 at n = 16 and 6e12 at n = 38 (the mass check refuses
     # 1e12) against ~1e2 after. The residual is formed on samples, not from the Gram matrix, so
-    # its curvature integral does not lose the digits the Gram form would.
+    # its curvature integral does not lose the digits the Gram form would (the first n + 2
+    # frequencies stay exact to ~1e-11 on the study's vehicles; with springs of ~1 N/m the
+    # residual is tiny and they drift to ~1e-6 at 20-38 modes).
     T = np.eye(len(modes))
     if augmented:
         T = _augmenting_transform(np.stack([md.v(x) for md in modes], axis=1), wt, L)

@@ -229,14 +229,21 @@ def _basis_cached(params: RideParams, n: int, augmented: bool, elements: int | N
     V = P - R @ P[[i1, i2]]
     V[[i1, i2]] = 0.0     # exact (it is already, to rounding)
     if augmented:
-        # the chordless parts of the two rigid-like modes are small (~ the beam's compliance
-        # against the springs): scaled like the bending ones (V^T M V = total mass) so that the
-        # modal mass matrix is not ill-conditioned by scale alone (same subspace, same response)
-        mass = float(np.sum(fem.M[0::2, 0::2]))
-        for j in range(2):
-            mj = float(V[:, j] @ fem.M @ V[:, j])
-            if mj > 0.0:
-                V[:, j] *= np.sqrt(mass / mj)
+        # the chordless parts of the two rigid-like modes lie ever closer to the span of the
+        # bending ones as n grows (cond(M) 1.2e11 at 16 modes, refused from ~26): they are
+        # replaced by what is left of them after the M-projection on the bending shapes, made
+        # M-orthogonal and scaled like the bending ones (V^T M V = total mass): the same span,
+        # so the same response
+        M = fem.M
+        mass = float(np.sum(M[0::2, 0::2]))
+        Va, Vb = V[:, :2], V[:, 2:]
+        if Vb.shape[1]:
+            Va = Va - Vb @ np.linalg.solve(Vb.T @ M @ Vb, Vb.T @ M @ Va)
+        G = Va.T @ M @ Va
+        if np.all(np.isfinite(G)) and np.all(np.linalg.eigvalsh(G) > 0.0):
+            Va = Va @ np.linalg.inv(np.linalg.cholesky(G)).T * np.sqrt(mass)
+        V = np.hstack([Va, Vb])
+        V[[i1, i2]] = 0.0
     for a in (V, w):
         a.setflags(write=False)
     return FemModalBasis(fem=fem, V=V, omegas=w[first:], exact_omegas=w)

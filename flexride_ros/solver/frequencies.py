@@ -39,10 +39,11 @@ def natural_frequencies(model, method: str = "system", count: int | None = None,
     Parameters
     ----------
     model : a ``RideModel``, its ``RideParams`` (the model is built only when ``method`` needs
-        it), or a ``SecondOrderSystem`` / ``(system, outputs)`` pair (``method="system"`` only).
+        it, or to resolve ``model.flexible_modes = 0``, automatic), or a ``SecondOrderSystem`` /
+        ``(system, outputs)`` pair (``method="system"`` only).
     method : ``"system"`` (default), ``"analytical"`` or ``"fem"`` (module docstring).
     count : how many; default all of the system's (``n_dof``) or, for a
-        ``RideParams``, ``2 + model.flexible_modes``.
+        ``RideParams``, ``2 + model.flexible_modes`` (the count built when 0).
     elements : FEM elements for ``method="fem"``.
 
     Raises

@@ -471,6 +471,11 @@ def build_model(params: RideParams) -> RideModel:
     """
     _validate(params)
     if params.model.flexible_modes == AUTO_FLEXIBLE_MODES and params.model.type == "flexible":
+        if params.model.basis != "augmented":
+            raise ValueError(f"model.flexible_modes = 0 (automatic) needs model.basis: augmented; with "
+                             f"model.basis: {params.model.basis} set the count (1..{MAX_FLEXIBLE_MODES}): "
+                             "its truncation estimate does not see the bending the plain basis misses in "
+                             "the rigid-like modes")
         n = automatic_flexible_modes(params, build_model)
         params = dataclasses.replace(params, model=dataclasses.replace(params.model, flexible_modes=n))
     v, s = params.vehicle, params.suspension

@@ -225,7 +225,7 @@ SOLVER_KEYS: tuple[KeySpec, ...] = (
             "add the actuator force inputs force_front, force_rear (N, pushing the body up)"),
     KeySpec("model.type", "str", "flexible", "", "flexible (beam, coupled modal) or rigid (2-DOF)",
             choices=("flexible", "rigid")),
-    KeySpec("model.flexible_modes", "int", 0, "", "bending modes kept; 0 = automatic: the fewest from 8 whose "
+    KeySpec("model.flexible_modes", "int", 0, "", "bending modes kept; 0 = automatic (model.basis augmented): the fewest from 8 whose "
             "estimated truncation error meets the tolerances of docs/convergence.md for this vehicle (with or "
             "without actuators; 16 for a general chassis); 2 with model.basis analytical gives the paper's four system modes",
             minimum=0, maximum=MAX_FLEXIBLE_MODES),
@@ -452,6 +452,12 @@ def params_from_mapping(
             if get(key):
                 fail(key, "is computed from chassis.segment_* / chassis.lumped_* in the rigid model; "
                      "remove one of them")
+    if get("model.type") == "flexible" and get("model.flexible_modes") == AUTO_FLEXIBLE_MODES \
+            and get("model.basis") != "augmented":
+        fail("model.basis" if "model.basis" in values else "model.flexible_modes",
+             f"model.basis {get('model.basis')} needs model.flexible_modes set (1..{MAX_FLEXIBLE_MODES}): the "
+             "automatic count (0, the default) is for model.basis augmented only (its truncation estimate "
+             "does not see the bending the plain basis misses in the rigid-like modes)")
     params = RideParams(
         vehicle=vehicle,
         suspension=Suspension(
