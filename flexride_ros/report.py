@@ -153,7 +153,8 @@ def build_report(params, out_dir, *, preset: str | None = "paper", quick: bool =
     bump = studies.compare_study(params, "bump", fig_dir, paper=True, fem_elements=30 if quick else 60,
                                  name="bump")
     step("bump")
-    iso = studies.compare_study(params, "iso8608", fig_dir, duration=4.0 if quick else 20.0, name="iso8608")
+    # quick: 12 s (11 s after the comfort cut) so that the PSD resolves the body modes (0.5 Hz bins)
+    iso = studies.compare_study(params, "iso8608", fig_dir, duration=12.0 if quick else 20.0, name="iso8608")
     step("iso8608")
     for key, st in (("impulse", imp), ("sine", sine), ("frf", frf), ("bump", bump), ("iso8608", iso)):
         numbers[key] = st.summary
