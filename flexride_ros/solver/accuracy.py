@@ -139,18 +139,24 @@ def truncation_error_estimate(model) -> dict[str, float] | None:
     p = model.params
     if model.is_rigid or p.general_chassis:
         return None
-    try:
-        hit = _CACHE.get(p)
-    except TypeError:          # unhashable parameters: no cache
-        return _estimate(p, model)
-    if hit is None:
-        if len(_CACHE) >= 64:
-            _CACHE.pop(next(iter(_CACHE)))
-        hit = _CACHE[p] = _estimate(p, model)
-    return dict(hit)
+    return dict(_memo(_CACHE, p, lambda: _estimate(p, model)))
 
 
 _CACHE: dict = {}
+
+
+def _memo(cache: dict, key, compute):
+    """``cache[key]``, computed by ``compute()`` on a miss; at most 64 entries (the oldest goes);
+    an unhashable ``key`` is computed every time."""
+    try:
+        hit = cache.get(key)
+    except TypeError:
+        return compute()
+    if hit is None:
+        if len(cache) >= 64:
+            cache.pop(next(iter(cache)))
+        hit = cache[key] = compute()
+    return hit
 
 
 def _mode_responses(p, model, j: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -228,31 +234,21 @@ def automatic_flexible_modes(params, build) -> int:
     with and without them). Where the estimate does not apply (general chassis: offset springs,
     segments, lumped masses) the count is :data:`AUTO_FALLBACK_MODES`. Cached on the parameters.
     """
+    return _memo(_AUTO_CACHE, params, lambda: _choose_count(params, build))
+
+
+def _choose_count(params, build) -> int:
     from .params import MAX_FLEXIBLE_MODES
-    try:
-        hit = _AUTO_CACHE.get(params)
-    except TypeError:
-        hit = None
-    if hit is not None:
-        return hit
+    if params.general_chassis:
+        return AUTO_FALLBACK_MODES
     # the passive vehicle: actuator inputs (forces at the spring attachments) do not change the count
     probe_p = dataclasses.replace(params, model=dataclasses.replace(params.model, flexible_modes=AUTO_PROBE_MODES),
                                   actuators=dataclasses.replace(params.actuators, enabled=False))
-    if params.general_chassis:
-        n = AUTO_FALLBACK_MODES
-    else:
-        with _quiet():          # the probe's own accuracy is not the user's model: no estimate of it
-            probe = build(probe_p)
-        per_road = _mode_responses(probe_p, probe, np.arange(AUTO_MIN_MODES + 1, MAX_FLEXIBLE_MODES + EXTRA_MODES + 1))
-        n = next((c for c in range(AUTO_MIN_MODES, MAX_FLEXIBLE_MODES + 1)
-                  if _within(_worst(per_road, c - AUTO_MIN_MODES), AUTO_MARGIN)), MAX_FLEXIBLE_MODES)
-    try:
-        if len(_AUTO_CACHE) >= 64:
-            _AUTO_CACHE.pop(next(iter(_AUTO_CACHE)))
-        _AUTO_CACHE[params] = n
-    except TypeError:
-        pass
-    return n
+    with _quiet():          # the probe's own accuracy is not the user's model: no estimate of it
+        probe = build(probe_p)
+    per_road = _mode_responses(probe_p, probe, np.arange(AUTO_MIN_MODES + 1, MAX_FLEXIBLE_MODES + EXTRA_MODES + 1))
+    return next((c for c in range(AUTO_MIN_MODES, MAX_FLEXIBLE_MODES + 1)
+                 if _within(_worst(per_road, c - AUTO_MIN_MODES), AUTO_MARGIN)), MAX_FLEXIBLE_MODES)
 
 
 _AUTO_CACHE: dict = {}
