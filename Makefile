@@ -62,7 +62,7 @@ bench-node: setup
 soak: setup
 	$(VPY) -m bench.soak $(ARGS)
 
-# Convergence study of the modal model against a full FEM (docs/convergence.md; ~15 min).
+# Convergence study of the modal model against a full FEM (docs/convergence.md; ~2 min here).
 convergence: setup
 	$(VPY) -m bench.convergence $(ARGS)
 
