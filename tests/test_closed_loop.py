@@ -171,10 +171,17 @@ def offline_closed_loop(dm, road: np.ndarray, c: float, limit: float, delay: int
     return out
 
 
-def wk_rms(accel_cg: np.ndarray) -> float:
+def wk_rms(accel_cg: np.ndarray, discard_s: float = DISCARD_S) -> float:
     from flexride_ros.solver.comfort import comfort_metrics
-    # row 0 is t_0 (at rest); the window starts DISCARD_S s into the run in every case
-    return comfort_metrics(accel_cg[1:], RATE, "Wk", discard_s=DISCARD_S).a_w
+    # row 0 is t_0 (at rest); the window starts discard_s into the run (DISCARD_S unless given)
+    return comfort_metrics(accel_cg[1:], RATE, "Wk", discard_s=discard_s).a_w
+
+
+def comfort_start_s(runs) -> float:
+    """Start of the comfort window of the ROS runs: DISCARD_S, or 0.5 s after the first actuator
+    force when the two nodes matched late (once ~1.9 s into a run under load), so that the
+    skyhook run's window holds the closed loop only; every a_w compared uses the same window."""
+    return max(DISCARD_S, runs["skyhook"]["first_force_s"] + 0.5)
 
 
 def loop_delays(forces: np.ndarray, v_body: np.ndarray, max_delay: int = 300) -> np.ndarray:
@@ -322,7 +329,11 @@ def test_forces_are_the_skyhook_law_with_a_causal_delay(loops):
           + f", >5: {100 * np.mean(d > 5):.1f} %, unmatched {100 * np.mean(d < 0):.2f} %, "
           f"median {np.median(d[d >= 0]):.0f}, p99 {np.percentile(d[d >= 0], 99):.0f}; "
           f"saturated {100 * sat:.2f} % of the steps")
-    assert d.size > 0.8 * 2 * DURATION * RATE * (1 - DISCARD_S / DURATION)
+    # forces on most steps from the first one on (the DDS match of the two nodes: ~0.13 s idle,
+    # up to ~1.9 s seen when the four nodes of both loops start together under load)
+    first_s = r["first_force_s"]
+    assert first_s < 2.5, f"first actuator force only at {first_s:.3f} s"
+    assert d.size > 0.8 * 2 * (DURATION - first_s) * RATE, (d.size, first_s)
     assert np.mean(d < 0) < 0.001, "forces that are no skyhook response to a published velocity"
     assert not np.any(d == 0), "a force computed from the same step's velocity (acausal)"
     assert np.median(d[d >= 0]) <= 10, "the loop delay is not the one of an event-driven node"
@@ -336,10 +347,11 @@ def test_skyhook_lowers_weighted_body_acceleration(loops):
     """The must-show figure: Wk a_w of the CG acceleration, skyhook vs passive."""
     dm, runs = loops
     ia = dm.index("accel_cg")
-    a_p = wk_rms(runs["passive"]["y"][:, ia])
-    a_s = wk_rms(runs["skyhook"]["y"][:, ia])
+    t0 = comfort_start_s(runs)
+    a_p = wk_rms(runs["passive"]["y"][:, ia], t0)
+    a_s = wk_rms(runs["skyhook"]["y"][:, ia], t0)
     print(f"\nclosed loop over DDS, ISO 8608 C at 20 m/s, seed {SEED}, zeta {ZETA}, "
-          f"{DURATION - DISCARD_S:g} s window: Wk a_w passive {a_p:.4f} m/s^2, skyhook "
+          f"{DURATION - t0:g} s window: Wk a_w passive {a_p:.4f} m/s^2, skyhook "
           f"{a_s:.4f} m/s^2, ratio {a_s / a_p:.4f} ({100 * (1 - a_s / a_p):.1f} % lower)")
     assert a_p > 0.5                       # the road really excites the body
     assert a_s < MARGIN * a_p, (a_p, a_s)
@@ -358,10 +370,11 @@ def test_offline_closed_loop_gives_a_comparable_reduction(loops):
     y_sky2 = offline_closed_loop(dm, road, C_SKY, F_MAX, delay=2)
     # the offline passive run is the ROS passive run (the recorded inputs ARE the road)
     np.testing.assert_allclose(y_pas[:, ia], runs["passive"]["y"][:, ia], rtol=0, atol=1e-9)
-    a_p = wk_rms(y_pas[:, ia])
-    red_off = 1 - wk_rms(y_sky[:, ia]) / a_p
-    red_off2 = 1 - wk_rms(y_sky2[:, ia]) / a_p
-    red_ros = 1 - wk_rms(runs["skyhook"]["y"][:, ia]) / wk_rms(runs["passive"]["y"][:, ia])
+    t0 = comfort_start_s(runs)
+    a_p = wk_rms(y_pas[:, ia], t0)
+    red_off = 1 - wk_rms(y_sky[:, ia], t0) / a_p
+    red_off2 = 1 - wk_rms(y_sky2[:, ia], t0) / a_p
+    red_ros = 1 - wk_rms(runs["skyhook"]["y"][:, ia], t0) / wk_rms(runs["passive"]["y"][:, ia], t0)
     print(f"\nWk a_w reduction: offline delay 1 step {100 * red_off:.1f} %, delay 2 steps "
           f"{100 * red_off2:.1f} %, ROS graph {100 * red_ros:.1f} %")
     assert red_off > 1 - MARGIN            # the physics alone gives the margin
