@@ -267,7 +267,9 @@ def test_namespaced_remapped_node_records_the_names_it_publishes(tmp_path):
     bag = tmp_path / "car"
     cmd = SIM + ["--ros-args", "-r", "__ns:=/car", "-r", "bounce:=/car/body/bounce"]
     client = TestClient(dom)
-    proc = NodeProcess("", {"road.source": "topic", "duration": 1.5, "record.path": str(bag),
+    # 3 s: the live client's graph query must see the publishers while the node runs (under load
+    # it saw none within a 1.5 s run once)
+    proc = NodeProcess("", {"road.source": "topic", "duration": 3.0, "record.path": str(bag),
                             "actuators.enabled": True, "diagnostics.period": 0.5}, dom, cmd=cmd)
     try:
         graph = _graph_names(client, proc, NAMESPACED)
@@ -300,7 +302,7 @@ def test_namespaced_remapped_node_records_the_names_it_publishes(tmp_path):
         rec = yaml.safe_load(rec) if isinstance(rec, str) else rec
         assert rec == [live], (name, rec, live)
     assert NAMESPACED <= graph, (NAMESPACED - graph, sorted(graph))
-    assert counts["/car/body_velocity"] == 1501 and counts["/diagnostics"] >= 2, counts
+    assert counts["/car/body_velocity"] == 3001 and counts["/diagnostics"] >= 2, counts
     _read_bag(bag)                                                   # every message deserializes
 
     sel = tmp_path / "sel"

@@ -590,6 +590,11 @@ def test_dev_full_record_path_reported_and_stepping_continues():
     assert _summary_numbers(out)["steps"] == 1000, out
 
 
+#: the run whose output child is killed: long enough that the kill falls mid-run even when the
+#: child took most of 6 s to flush its first 200 rows (a fresh clone under load once did)
+KILL_RUN_S = 12.0
+
+
 @pytest.mark.ros
 def test_output_process_killed_recording_disabled_stepping_continues(tmp_path):
     """The node's output child dies mid-run (SIGKILL): recording is reported disabled (log,
@@ -598,7 +603,7 @@ def test_output_process_killed_recording_disabled_stepping_continues(tmp_path):
     path, rrd = tmp_path / "dead.mcap", tmp_path / "dead.rrd"
     dom = domain_id()
     proc = NodeProcess("flexride_ros.ros.sim_node", {
-        "record.path": str(path), "rerun.mode": "save", "rerun.path": str(rrd), "duration": 6.0,
+        "record.path": str(path), "rerun.mode": "save", "rerun.path": str(rrd), "duration": KILL_RUN_S,
         "diagnostics.period": 0.25}, dom)
     with _running_with_diagnostics(proc, dom) as (client, diag):
         # the child needs a few s to start (more on a fresh clone: .pyc compilation)
@@ -614,7 +619,7 @@ def test_output_process_killed_recording_disabled_stepping_continues(tmp_path):
     assert ok, (diag[-1:], out[-2000:])
     d = _recording_disabled(diag)
     assert d[0] == 2 and "output process died" in d[2]["recording"], d
-    assert rc == 1 and _summary_numbers(out)["steps"] == 6000, out[-2000:]
+    assert rc == 1 and _summary_numbers(out)["steps"] == int(KILL_RUN_S * 1000), out[-2000:]
     b = np.array(_times(path, ["bounce"])["bounce"])          # readable up to its last flush
     assert b.size >= n_before and np.array_equal(b - b[0], np.arange(b.size, dtype=np.int64) * 1_000_000)
     from flexride_ros.runtime.outputs import verify_mcap, verify_rrd
