@@ -38,7 +38,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import brentq
 
-from .beam import MAX_MODES, ChordlessBasis, beam_key, check_count, gauss_legendre, spring_beam_eig
+from .beam import (MAX_MODES, ChordlessBasis, augmenting_transform, beam_key, check_count, gauss_legendre,
+                   spring_beam_eig)
 from .params import Suspension, Vehicle
 
 __all__ = [
@@ -279,19 +280,6 @@ def beam_frequencies(vehicle: Vehicle, suspension: Suspension, count: int) -> np
 # chordless modal basis used by the coupled model
 
 
-def _augmenting_transform(V: np.ndarray, wt: np.ndarray, L: float) -> np.ndarray:
-    """``T`` with ``V @ T`` = ``[R_1, R_2, V_3 .. V_m]``: the first two columns of the sampled
-    shapes ``V`` (quadrature weights ``wt``) minus their least-squares projection on the others,
-    orthonormalized (unit r.m.s. over ``L``, orthogonal); the other columns unchanged."""
-    sw = np.sqrt(wt)[:, None]
-    coef = np.linalg.lstsq(sw * V[:, 2:], sw * V[:, :2], rcond=None)[0]          # (m - 2, 2)
-    T = np.eye(V.shape[1])
-    T[2:, :2] = -coef
-    r = np.linalg.qr(sw * (V @ T[:, :2]), mode="r")
-    T[:, :2] = T[:, :2] @ np.linalg.inv(r) * np.sqrt(L) * np.sign(np.diag(r))
-    return T
-
-
 @functools.lru_cache(maxsize=64)
 def _chordless_cached(m, L, EI, k1, k2, n, augmented=False) -> ChordlessBasis:
     modes = _modes_cached(m, L, EI, k1, k2, n + 2)
@@ -308,7 +296,8 @@ def _chordless_cached(m, L, EI, k1, k2, n, augmented=False) -> ChordlessBasis:
     # residual is tiny and they drift to ~1e-6 at 20-38 modes).
     T = np.eye(len(modes))
     if augmented:
-        T = _augmenting_transform(np.stack([md.v(x) for md in modes], axis=1), wt, L)
+        T = augmenting_transform(np.sqrt(wt)[:, None] * np.stack([md.v(x) for md in modes], axis=1))
+        T[:, :2] *= np.sqrt(L)                  # unit r.m.s. over the beam, like the bending shapes
     V = np.stack([md.v(x) for md in modes], axis=1) @ T
     Vdd = np.stack([md.w_dd(x) for md in modes], axis=1) @ T
     arrays = dict(

@@ -33,6 +33,7 @@ __all__ = [
     "hermite_matrix_nodes",
     "chord_split_eig",
     "spring_beam_eig",
+    "augmenting_transform",
 ]
 
 MAX_MODES = 40  # beyond this the analytical scan grid and quadrature have not been validated
@@ -105,6 +106,22 @@ def gauss_legendre(a: float, b: float, panels: int, order: int = 20) -> tuple[np
     x = (mid[:, None] + half[:, None] * t[None, :]).ravel()
     wt = (half[:, None] * w[None, :]).ravel()
     return x, wt
+
+
+def augmenting_transform(Y: np.ndarray, lead: int = 2) -> np.ndarray:
+    """``T`` (m, m) such that the first ``lead`` columns of ``Y @ T`` are those of ``Y`` minus their
+    least-squares projection on the others, orthonormal; the other columns unchanged.
+
+    ``Y`` is the shapes under a factor of the inner product wanted (``sqrt(w) V`` on quadrature
+    samples, ``Lm^T V`` with ``M = Lm Lm^T``): the augmented bases' added columns made
+    independent of the bending ones without changing the span. Formed on ``Y`` itself, not on
+    its Gram matrix, whose condition number squares."""
+    coef = np.linalg.lstsq(Y[:, lead:], Y[:, :lead], rcond=None)[0]          # (m - lead, lead)
+    T = np.eye(Y.shape[1])
+    T[lead:, :lead] = -coef
+    r = np.linalg.qr(Y @ T[:, :lead], mode="r")
+    T[:, :lead] = T[:, :lead] @ np.linalg.inv(r) * np.sign(np.diag(r))
+    return T
 
 
 # ---------------------------------------------------------------------------

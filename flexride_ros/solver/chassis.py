@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .beam import beam_matrices_nodes, chord_split_eig, hermite_matrix_nodes
+from .beam import augmenting_transform, beam_matrices_nodes, chord_split_eig, hermite_matrix_nodes
 from .params import RideParams
 
 __all__ = ["ChassisFEM", "FemModalBasis", "chassis_fem", "chassis_free_modes", "chassis_basis",
@@ -234,15 +234,10 @@ def _basis_cached(params: RideParams, n: int, augmented: bool, elements: int | N
         # replaced by what is left of them after the M-projection on the bending shapes, made
         # M-orthogonal and scaled like the bending ones (V^T M V = total mass): the same span,
         # so the same response
-        M = fem.M
-        mass = float(np.sum(M[0::2, 0::2]))
-        Va, Vb = V[:, :2], V[:, 2:]
-        if Vb.shape[1]:
-            Va = Va - Vb @ np.linalg.solve(Vb.T @ M @ Vb, Vb.T @ M @ Va)
-        G = Va.T @ M @ Va
-        if np.all(np.isfinite(G)) and np.all(np.linalg.eigvalsh(G) > 0.0):
-            Va = Va @ np.linalg.inv(np.linalg.cholesky(G)).T * np.sqrt(mass)
-        V = np.hstack([Va, Vb])
+        mass = float(np.sum(fem.M[0::2, 0::2]))
+        T = augmenting_transform(np.linalg.cholesky(fem.M).T @ V)
+        T[:, :2] *= np.sqrt(mass)
+        V = V @ T
         V[[i1, i2]] = 0.0
     for a in (V, w):
         a.setflags(write=False)
