@@ -159,7 +159,7 @@ from ..runtime.outputs import NodeOutputs, selected_record_topics
 from ..runtime.road_feed import RoadFeed, road_source
 from ..runtime.timing import RunMeter, RunSummary, StepTiming
 from ..solver.comfort import low_rate_reason
-from ..solver.params import ParamsError
+from ..solver.params import AUTO_FLEXIBLE_MODES, ParamsError
 from ..solver.stepper import Stepper
 from . import messages as M
 from . import parameters as P
@@ -176,14 +176,14 @@ COMFORT_LABEL = "a_w,mtvv,vdv"
 WARN_THROTTLE_S = H.WARN_THROTTLE_S
 
 
-
 def _modes_note(values, model) -> str:
     """`` (augmented basis, 8 bending modes, automatic)`` for a flexible model, else ``""``."""
     if values["model.type"] != "flexible":
         return ""
     m = model.params.model
-    auto = ", automatic" if values["model.flexible_modes"] == 0 else ""
+    auto = ", automatic" if values["model.flexible_modes"] == AUTO_FLEXIBLE_MODES else ""
     return f" ({m.basis} basis, {m.flexible_modes} bending modes{auto})"
+
 
 class SimNode(CheckedParameters, Node):
     """The ``flexride_sim`` node (see the module docstring).

@@ -17,7 +17,7 @@ from ..paths import check_distinct
 from ..solver.checks import ValidationError, check_discrete, check_model
 from ..solver.discrete import discretize
 from ..solver.model import build_model
-from ..solver.params import SOLVER_KEYS, ParamsError, params_from_mapping
+from ..solver.params import AUTO_FLEXIBLE_MODES, SOLVER_KEYS, ParamsError, params_from_mapping
 
 #: longest ``duration`` (s): ``k * dt_ns`` stays far inside int64 ns at 10 kHz (1e18 ns)
 MAX_DURATION_S = 1e9
@@ -131,7 +131,7 @@ def rebuild(values: Mapping[str, Any], dt_s: float, current: Any, modes: int | N
     """
     try:
         rp = params_from_mapping(solver_mapping(values), source="parameters")
-        if modes is not None and rp.model.flexible_modes == 0:
+        if modes is not None and rp.model.flexible_modes == AUTO_FLEXIBLE_MODES:
             rp = dataclasses.replace(rp, model=dataclasses.replace(rp.model, flexible_modes=int(modes)))
         model, dm = checked_model(rp, dt_s, warn)
     except (ValueError, ParamsError, ValidationError, ArithmeticError) as e:

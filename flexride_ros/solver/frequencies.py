@@ -23,7 +23,7 @@ import numpy as np
 from .analytical import beam_frequencies
 from .fem import fem_frequencies
 from .model import RideModel, build_model
-from .params import RideParams
+from .params import AUTO_FLEXIBLE_MODES, RideParams
 from .rigid import rigid_frequencies
 from .system import SecondOrderSystem
 
@@ -76,7 +76,7 @@ def natural_frequencies(model, method: str = "system", count: int | None = None,
     if method == "system" or (rigid and method == "analytical" and wheels):
         built = build_model(params) if built is None else built
         return _first(built.system.undamped_frequencies(), count, f"the {params.model.type} model")
-    if count is None and not rigid and params.model.flexible_modes == 0:     # automatic: the count built
+    if count is None and not rigid and params.model.flexible_modes == AUTO_FLEXIBLE_MODES:   # the count built
         built = build_model(params) if built is None else built
         params = built.params
     n = (2 if rigid else 2 + int(params.model.flexible_modes)) if count is None else int(count)

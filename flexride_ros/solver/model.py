@@ -47,7 +47,6 @@ springs at x = 0 and x = L (wheelbase L), CG at ``vehicle.cg_position``
 from __future__ import annotations
 
 import dataclasses
-
 import re
 import warnings
 from dataclasses import dataclass, field
@@ -65,7 +64,7 @@ from .names import names_summary
 #: Bending bases: chordless analytical bending modes, the same plus the chordless parts
 #: of the two rigid-like modes (exact first n+2 free modes), or FEM bending modes.
 BASES = ("analytical", "augmented", "fem")
-from .params import AUTO_FLEXIBLE_MODES, MAX_FLEXIBLE_MODES, RideParams
+from .params import AUTO_FLEXIBLE_MODES, AUTO_NEEDS_AUGMENTED, MAX_FLEXIBLE_MODES, RideParams
 from .rigid import rigid_matrices
 from .system import OutputMap, SecondOrderSystem
 
@@ -205,6 +204,9 @@ def _validate(p: RideParams) -> None:
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 0 <= n <= MAX_FLEXIBLE_MODES:
         raise ValueError(f"model.flexible_modes must be an integer in 1..{MAX_FLEXIBLE_MODES} "
                          f"or 0 (automatic), got {n!r}")
+    if n == AUTO_FLEXIBLE_MODES and mo.type == "flexible" and mo.basis != "augmented":
+        raise ValueError(f"model.flexible_modes = 0 (automatic) needs model.basis: augmented; with model.basis: "
+                         f"{mo.basis} set the count (1..{MAX_FLEXIBLE_MODES}): {AUTO_NEEDS_AUGMENTED}")
     _finite(mo.structural_damping, "model.structural_damping", 0.0)
     if v.pitch_inertia is not None:
         _finite(v.pitch_inertia, "vehicle.pitch_inertia", 0.0, lo_open=True)
@@ -471,11 +473,6 @@ def build_model(params: RideParams) -> RideModel:
     """
     _validate(params)
     if params.model.flexible_modes == AUTO_FLEXIBLE_MODES and params.model.type == "flexible":
-        if params.model.basis != "augmented":
-            raise ValueError(f"model.flexible_modes = 0 (automatic) needs model.basis: augmented; with "
-                             f"model.basis: {params.model.basis} set the count (1..{MAX_FLEXIBLE_MODES}): "
-                             "its truncation estimate does not see the bending the plain basis misses in "
-                             "the rigid-like modes")
         n = automatic_flexible_modes(params, build_model)
         params = dataclasses.replace(params, model=dataclasses.replace(params.model, flexible_modes=n))
     v, s = params.vehicle, params.suspension

@@ -181,6 +181,9 @@ _NONNEG = dict(minimum=0.0)
 #: modes, and the augmented basis adds the two rigid-like ones); 0 asks for an automatic count
 MAX_FLEXIBLE_MODES = 38
 AUTO_FLEXIBLE_MODES = 0
+#: why the automatic count is refused for the plain bases (parameters and build_model)
+AUTO_NEEDS_AUGMENTED = ("the automatic count (0, the default) is for model.basis augmented only: its truncation "
+                        "estimate does not see the bending the plain basis misses in the rigid-like modes")
 
 SOLVER_KEYS: tuple[KeySpec, ...] = (
     KeySpec("vehicle.mass", "float", 603.043, "kg", "total beam (sprung) mass m = rho A L", **_POS),
@@ -455,9 +458,8 @@ def params_from_mapping(
     if get("model.type") == "flexible" and get("model.flexible_modes") == AUTO_FLEXIBLE_MODES \
             and get("model.basis") != "augmented":
         fail("model.basis" if "model.basis" in values else "model.flexible_modes",
-             f"model.basis {get('model.basis')} needs model.flexible_modes set (1..{MAX_FLEXIBLE_MODES}): the "
-             "automatic count (0, the default) is for model.basis augmented only (its truncation estimate "
-             "does not see the bending the plain basis misses in the rigid-like modes)")
+             f"model.basis {get('model.basis')} needs model.flexible_modes set (1..{MAX_FLEXIBLE_MODES}): "
+             + AUTO_NEEDS_AUGMENTED)
     params = RideParams(
         vehicle=vehicle,
         suspension=Suspension(
