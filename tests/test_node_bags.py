@@ -505,8 +505,10 @@ def test_road_node_plays_a_bag_into_a_live_sim(tmp_path):
     spans = [(b, next(e for e in ends if e > b)) for b in starts if any(e > b for e in ends)]
     assert spans, (n_bump, len(stamps))
     passes = [(stamps[e] - stamps[b]) / 1e6 for b, e in spans]
-    # (a stalled publisher stretches a pass - the sim holds the last sample - hence the slack above)
-    assert 0.7 * n_bump <= float(np.median(passes)) <= 3.0 * n_bump, (passes, n_bump)
+    # (a stalled publisher stretches a pass - the sim holds the last sample - hence the slack above;
+    # under load a pass can also come in pieces: [57, 49, 17, 15] ms for 49 samples once, so at
+    # least one pass, not the median, must last as long as the recording's bump)
+    assert any(0.7 * n_bump <= x <= 3.0 * n_bump for x in passes), (passes, n_bump)
     # the best pass shows most recorded samples (a 10x fast replay skips 9 in 10 on every pass;
     # under load the sim or the test's subscriber can miss some, so: the best of about 3 passes)
     seen = [len({used[stamps[j]][0] for j in range(b, e)}) for b, e in spans]
