@@ -257,7 +257,7 @@ def mcap_chunks(path: str) -> int:
 def _message_topic(topic: str) -> bool:
     """True for a topic recorded at its own rate (beam_marker, comfort, /diagnostics, /rosout,
     /parameter_events: ``MESSAGE_TOPICS``), not once per step; ``topic`` is fully qualified."""
-    from flexride_ros.recording.mcap_recorder import MESSAGE_TOPICS
+    from flexride_ros.recording.step_messages import MESSAGE_TOPICS
 
     return topic.rsplit("/", 1)[-1] in {k.rsplit("/", 1)[-1] for k in MESSAGE_TOPICS}
 

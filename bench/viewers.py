@@ -123,7 +123,7 @@ def compare(mcap_path: str, rrd_path: str) -> int:
     from mcap.reader import make_reader
     from rerun.chunk import RrdReader
 
-    from flexride_ros.recording.mcap_recorder import read_messages
+    from flexride_ros.recording.mcap_reader import read_messages
 
     with open(mcap_path, "rb") as f:
         meta = {m.name: m.metadata for m in make_reader(f).iter_metadata()}

@@ -127,7 +127,7 @@ def _dm():
 
 def read_inputs(path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(sim times ns, inputs (N, 4) = road front, rear, force front, rear, recorded bounce)."""
-    from flexride_ros.recording.mcap_recorder import read_messages
+    from flexride_ros.recording.mcap_reader import read_messages
     col = {t: i for i, t in enumerate(TOPICS)}
     rows: dict[int, list[float]] = {}
     for topic, t_ns, raw in read_messages(path, ["/" + t for t in TOPICS], decode=False):

@@ -49,7 +49,7 @@ def _summary_numbers(out: str) -> dict[str, float]:
 
 
 def _times(path, topics=None):
-    from flexride_ros.recording.mcap_recorder import read_messages
+    from flexride_ros.recording.mcap_reader import read_messages
     # recorded names are fully qualified (/bounce): asked for and keyed by the relative name
     want = None if topics is None else ["/" + t.lstrip("/") for t in topics]
     out: dict[str, list[int]] = {}
@@ -295,7 +295,7 @@ def _listening_tcp(pid: int) -> list[str]:
 def test_actuator_step_force_matches_batch_and_times_out(tmp_path):
     from std_msgs.msg import Float64, Float64MultiArray
     from flexride_ros.solver.batch import simulate_batch
-    from flexride_ros.recording.mcap_recorder import read_messages
+    from flexride_ros.recording.mcap_reader import read_messages
     path = tmp_path / "act.mcap"
     port = free_port()
     dom = domain_id()
@@ -382,7 +382,7 @@ def test_comfort_snapshots_equal_the_offline_meter(tmp_path):
     in the output process: each equals RunningComfort offline after some step of the recorded
     run (1 kHz: the Wk meter needs >= 413 Hz)."""
     from std_msgs.msg import Float64MultiArray
-    from flexride_ros.recording.mcap_recorder import read_messages
+    from flexride_ros.recording.mcap_reader import read_messages
     from flexride_ros.solver.batch import simulate_batch
     from flexride_ros.solver.comfort import RunningComfort
     path = tmp_path / "comfort.mcap"

@@ -37,30 +37,29 @@ metadata of :mod:`.rosbag2`; with ``bag=True``
 a rosbag2 bag directory (``NAME/NAME_0.mcap`` + ``metadata.yaml``).
 Every ``flush_interval_s`` of wall time the open chunk is closed and written to the OS,
 so a killed process leaves a file that a stream reader reads up to the last flush
-(see :func:`read_messages`).
+(see :func:`~flexride_ros.recording.mcap_reader.read_messages`).
 
-The CDR payloads are produced by precomputed fixed layouts (the message shapes never
-change during a recording); ``tests/test_mcap_recorder.py`` checks them byte for byte
-against the ``mcap_ros2`` encoder and decode for decode with its decoder.
+The per-step payloads come from :class:`~flexride_ros.recording.step_messages.StepEncoder`
+(precomputed fixed layouts; the topic tables live there too).
 ``mcap`` is imported lazily so that this module imports without it.
 """
 from __future__ import annotations
 
 import json
-import math
 import os
-import struct
 import threading
 import time
 from pathlib import Path
-from typing import Any, Callable, Iterator, Mapping, Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from ..solver.model import state_joint_names
-from .cdr import CDR_HEADER, CdrLayouts
-from .mcap_prefix import LimitedReader, complete_prefix_length
+from .cdr import CdrLayouts
+from .mcap_prefix import complete_prefix_length
+from .mcap_reader import read_messages
 from .ros2msg import ros2msg_definition
+from .step_messages import (ACTUATOR_TOPICS, EXTRA_TOPICS, MESSAGE_TOPICS, TOPIC_TYPES, StepEncoder,
+                            known_topics)
 
 __all__ = [
     "RecordingError",
@@ -80,46 +79,6 @@ class RecordingError(RuntimeError):
     """A recording (MCAP or rerun) cannot be written; the message names the path."""
 
 
-#: channels added with ``actuator_topics=True``
-ACTUATOR_TOPICS: dict[str, str] = {
-    "actuator/front": "std_msgs/msg/Float64",
-    "actuator/rear": "std_msgs/msg/Float64",
-}
-
-#: more per-step channels, recorded when selected with ``topics`` (what the sim node also
-#: publishes each step: body_acceleration = accel_cg, accel_seat_0.. (m/s^2, dim "point");
-#: road/used = JointState front, rear: position = road input (m), velocity = its backward
-#: difference times ``rate_hz`` (m/s, 0 before the first step); /clock = the step stamp;
-#: body_velocity = outputs body_velocity_front, body_velocity_rear (m/s, dim "point"))
-EXTRA_TOPICS: dict[str, str] = {
-    "body_acceleration": "std_msgs/msg/Float64MultiArray",
-    "road/used": "sensor_msgs/msg/JointState",
-    "/clock": "rosgraph_msgs/msg/Clock",
-    "body_velocity": "std_msgs/msg/Float64MultiArray",
-}
-
-#: channels of messages that are not one per step, recorded when selected with ``topics``:
-#: written as the serialized CDR bytes the node published, at the ``log_time`` it gives
-#: (:meth:`McapRecorder.record_message`)
-MESSAGE_TOPICS: dict[str, str] = {
-    "beam_marker": "visualization_msgs/msg/Marker",
-    "comfort": "std_msgs/msg/Float64MultiArray",
-    "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
-    "/rosout": "rcl_interfaces/msg/Log",
-    "/parameter_events": "rcl_interfaces/msg/ParameterEvent",
-}
-
-#: topic -> ROS 2 message type of the channels the recorder writes by default
-TOPIC_TYPES: dict[str, str] = {
-    "road/front": "std_msgs/msg/Float64",
-    "road/rear": "std_msgs/msg/Float64",
-    "bounce": "std_msgs/msg/Float64",
-    "pitch": "std_msgs/msg/Float64",
-    "state": "sensor_msgs/msg/JointState",
-    "deflection": "std_msgs/msg/Float64MultiArray",
-}
-
-_CDR_HEADER = CDR_HEADER
 
 
 # ---------------------------------------------------------------------------
@@ -232,56 +191,23 @@ class McapRecorder:
         self.last_flush_t_ns: int | None = None  # stamp of the last message handed to the OS
 
         names = list(output_names)
-        index = {n: i for i, n in enumerate(names)}
-        for req in ("bounce", "pitch"):
-            if req not in index:
-                raise ValueError(f"output_names lacks {req!r}")
-        self.joint_names: tuple[str, ...] = state_joint_names(names)
-        self.station_positions = tuple(float(x) for x in station_positions)
-        S = len(self.station_positions)
-        defl = [f"deflection_{i}" for i in range(S)]
-        missing = [d for d in defl if d not in index]
-        if missing and any(n.startswith("deflection_") and n != "deflection_mid" for n in names):
-            raise ValueError(f"output_names lacks {missing[0]!r} for {S} stations")
-
-        # One gather of y per step: [bounce, pitch, positions..., velocities..., deflections...]
-        # Missing entries (rigid model deflections, eta velocities) read a constant slot.
-        vel_names = [f"{j}_velocity" for j in self.joint_names]
-        self.missing_velocities = tuple(v for v in vel_names if v not in index)
-        ny = len(names)
-        self._nan_slot, self._zero_slot = ny, ny + 1
-        self._ybuf = np.empty(ny + 2)
-        self._ybuf[self._nan_slot] = math.nan
-        self._ybuf[self._zero_slot] = 0.0
-        pos_idx = [index[n] for n in self.joint_names]
-        vel_idx = [index.get(v, self._nan_slot) for v in vel_names]
-        defl_idx = [index.get(d, self._zero_slot) for d in defl]
-        self._gather = np.array(pos_idx + vel_idx + defl_idx, dtype=np.intp)
-        nj = len(self.joint_names)
-        self._sl_pos = slice(0, nj)
-        self._sl_vel = slice(nj, 2 * nj)
-        self._sl_defl = slice(2 * nj, 2 * nj + S)
-        self._ny = ny
-        self._cdr = CdrLayouts(self.joint_names, S, frame_id)
 
         self._flush_interval = float(flush_interval_s)
         self._next_flush = time.monotonic() + self._flush_interval
         self._do_fsync = bool(fsync)
         self._fsync_event = threading.Event()
 
-        known = dict(TOPIC_TYPES)
-        if self.actuator_topics:
-            known.update(ACTUATOR_TOPICS)
-        known.update(EXTRA_TOPICS)
-        known.update(MESSAGE_TOPICS)
+        known = known_topics(self.actuator_topics)
         names_given = dict(topic_names or {})
         for key in list(names_given) + list(qos or {}) + list(topics or []):
             if key not in known:
                 raise ValueError(f"unknown recorded topic {key!r} (known: {', '.join(known)})")
         default = [k for k in known if k not in EXTRA_TOPICS and k not in MESSAGE_TOPICS]
         selected = [k for k in known if (k in default if topics is None else k in set(topics))]
-        if "road/used" in selected and not rate_hz:
-            raise ValueError("recording road/used needs rate_hz (its velocity is a difference)")
+        self._encoder = StepEncoder(names, station_positions, selected, frame_id=frame_id, rate_hz=rate_hz)
+        self.joint_names = self._encoder.joint_names
+        self.station_positions = self._encoder.station_positions
+        self.missing_velocities = self._encoder.missing_velocities
         self._stats: dict[str, Any] = {}
         for key in selected:
             q = (qos or {}).get(key, rb.DEFAULT_QOS)
@@ -351,36 +277,8 @@ class McapRecorder:
             self._fail()
             raise RecordingError(f"cannot write MCAP recording {self.path!r}: {e.strerror or e}") from e
 
-        self._ch = tuple(self._channels.get(t) for t in TOPIC_TYPES)
-        self._ch_act = (tuple(self._channels.get(t) for t in ACTUATOR_TOPICS)
-                        if self.actuator_topics else None)
-        self._rate_hz = float(rate_hz or 0.0)
-        self._u_prev = (0.0, 0.0)
-        self._ch_acc = self._channels.get("body_acceleration")
-        self._ch_used = self._channels.get("road/used")
-        self._ch_clock = self._channels.get("/clock")
-        self._ch_bvel = self._channels.get("body_velocity")
-        if self._ch_bvel is not None:
-            missing = [n for n in ("body_velocity_front", "body_velocity_rear") if n not in index]
-            if missing:
-                raise ValueError(f"recording body_velocity needs the {missing[0]} output")
-            self._i_bvel = np.array([index["body_velocity_front"], index["body_velocity_rear"]], dtype=np.intp)
-            self._cdr_bvel = CdrLayouts((), 2, label="point")
         #: keys of the channels written by :meth:`record_message` -> [channel id, next sequence]
         self._msg_ch = {k: [self._channels[k], 0] for k in MESSAGE_TOPICS if k in self._channels}
-        self._clock = struct.Struct("<4siI")
-        if self._ch_acc is not None:
-            if "accel_cg" not in index:
-                raise ValueError("recording body_acceleration needs the accel_cg output")
-            ia = index["accel_cg"]
-            n_pt = 1
-            while f"accel_seat_{n_pt - 1}" in index and index[f"accel_seat_{n_pt - 1}"] == ia + n_pt:
-                n_pt += 1
-            self._sl_acc = slice(ia, ia + n_pt)
-            self._cdr_acc = CdrLayouts((), n_pt, label="point")
-        if self._ch_used is not None:
-            self._cdr_used = CdrLayouts(("front", "rear"), 0, frame_id)
-
         if self._do_fsync:
             self._fsync_thread = threading.Thread(target=self._fsync_loop, name="mcap-fsync", daemon=True)
             self._fsync_thread.start()
@@ -422,46 +320,13 @@ class McapRecorder:
         """
         if self._closed:
             self._check_open()
-        buf = self._ybuf
-        buf[: self._ny] = y
-        v = buf.take(self._gather).tolist()
-        cdr = self._cdr
-        f64 = cdr.float64
-        sec, nsec = divmod(t_ns, 1_000_000_000)
-        c_front, c_rear, c_bounce, c_pitch, c_state, c_defl = self._ch
+        payloads = self._encoder.encode(t_ns, front, rear, y, forces)
+        ch = self._channels
         seq = self.steps
         add = self._writer.add_message
         try:
-            if c_front is not None:
-                add(c_front, t_ns, f64(front), t_ns, seq)
-            if c_rear is not None:
-                add(c_rear, t_ns, f64(rear), t_ns, seq)
-            if c_bounce is not None:
-                add(c_bounce, t_ns, f64(v[0]), t_ns, seq)
-            if c_pitch is not None:
-                add(c_pitch, t_ns, f64(v[1]), t_ns, seq)
-            if c_state is not None:
-                add(c_state, t_ns, cdr.joint_state(sec, nsec, v[self._sl_pos], v[self._sl_vel]), t_ns, seq)
-            if c_defl is not None:
-                add(c_defl, t_ns, cdr.float64_multi_array(v[self._sl_defl]), t_ns, seq)
-            if self._ch_act is not None:
-                ff, fr = (0.0, 0.0) if forces is None else forces
-                if self._ch_act[0] is not None:
-                    add(self._ch_act[0], t_ns, f64(float(ff)), t_ns, seq)
-                if self._ch_act[1] is not None:
-                    add(self._ch_act[1], t_ns, f64(float(fr)), t_ns, seq)
-            if self._ch_acc is not None:
-                add(self._ch_acc, t_ns, self._cdr_acc.float64_multi_array(y[self._sl_acc].tolist()), t_ns, seq)
-            if self._ch_used is not None:
-                f0, r0 = self._u_prev
-                rate = self._rate_hz
-                add(self._ch_used, t_ns, self._cdr_used.joint_state(
-                    sec, nsec, (front, rear), ((front - f0) * rate, (rear - r0) * rate)), t_ns, seq)
-                self._u_prev = (front, rear)
-            if self._ch_clock is not None:
-                add(self._ch_clock, t_ns, self._clock.pack(_CDR_HEADER, sec, nsec), t_ns, seq)
-            if self._ch_bvel is not None:
-                add(self._ch_bvel, t_ns, self._cdr_bvel.float64_multi_array(y.take(self._i_bvel).tolist()), t_ns, seq)
+            for key, data in payloads:
+                add(ch[key], t_ns, data, t_ns, seq)
             self.steps = seq + 1
             if self.first_t_ns is None:
                 self.first_t_ns = t_ns
@@ -655,60 +520,3 @@ class McapRecorder:
                 self.close()
         except Exception:
             pass
-
-
-# ---------------------------------------------------------------------------
-# Reading back (also truncated files)
-# ---------------------------------------------------------------------------
-
-
-def read_messages(
-    path: str | os.PathLike[str],
-    topics: Sequence[str] | None = None,
-    *,
-    decode: bool = True,
-) -> Iterator[tuple[str, int, Any]]:
-    """Yield ``(topic, log_time_ns, message)`` in file order, decoded with mcap_ros2.
-
-    Reads the file sequentially with :class:`mcap.stream_reader.StreamReader`, so it also
-    reads a file whose writer was killed (no summary, possibly a torn last record): it
-    stops at the end of the last complete record. With ``decode=False`` the message is
-    the raw CDR bytes.
-    """
-    from mcap.exceptions import EndOfFile
-    from mcap.records import Channel, Message, Schema
-    from mcap.stream_reader import StreamReader
-
-    decoder_for: Callable[[str, Any], Any] | None = None
-    if decode:
-        from mcap_ros2.decoder import DecoderFactory
-
-        decoder_for = DecoderFactory().decoder_for
-    want = None if topics is None else set(topics)
-    schemas: dict[int, Any] = {}
-    channels: dict[int, Any] = {}
-    decoders: dict[int, Any] = {}
-    with open(path, "rb") as f:
-        limited = LimitedReader(f, complete_prefix_length(f))
-        records = StreamReader(limited, record_size_limit=None).records  # type: ignore[arg-type]
-        while True:
-            try:
-                rec = next(records)
-            except (StopIteration, EndOfFile):
-                return
-            if isinstance(rec, Schema):
-                schemas[rec.id] = rec
-            elif isinstance(rec, Channel):
-                channels[rec.id] = rec
-            elif isinstance(rec, Message):
-                ch = channels[rec.channel_id]
-                if want is not None and ch.topic not in want:
-                    continue
-                if decoder_for is None:
-                    yield ch.topic, rec.log_time, rec.data
-                    continue
-                dec = decoders.get(ch.id)
-                if dec is None:
-                    dec = decoder_for(ch.message_encoding, schemas.get(ch.schema_id))
-                    decoders[ch.id] = dec
-                yield ch.topic, rec.log_time, dec(rec.data)

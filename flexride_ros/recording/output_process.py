@@ -31,7 +31,7 @@ Protocol (all of it in this module):
     parent thus loses no row it had put.
 
 * Messages that are not one per step (``record`` topics among
-  :data:`~flexride_ros.recording.mcap_recorder.MESSAGE_TOPICS`: ``beam_marker``,
+  :data:`~flexride_ros.recording.step_messages.MESSAGE_TOPICS`: ``beam_marker``,
   ``comfort``, ``/diagnostics``) go as their published CDR bytes through a
   :class:`~flexride_ros.recording.message_channel.MessageChannel` (bounded, never blocks,
   drops counted per topic: :meth:`OutputProcess.put_message`); the child writes them with
@@ -213,7 +213,7 @@ class OutputProcess:
         self._bell: Doorbell | None = None
         self._msgs: Any = None
         try:
-            from .mcap_recorder import MESSAGE_TOPICS
+            from .step_messages import MESSAGE_TOPICS
             keys = [k for k in (record or {}).get("topics") or () if k in MESSAGE_TOPICS]
             if keys:
                 from .message_channel import MessageChannel

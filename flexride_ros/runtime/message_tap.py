@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from typing import Any, Callable
 
-from ..recording.mcap_recorder import MESSAGE_TOPICS
+from ..recording.step_messages import MESSAGE_TOPICS
 
 __all__ = ["MessageTap", "MESSAGE_TOPICS"]
 

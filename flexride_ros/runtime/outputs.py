@@ -475,7 +475,7 @@ class NodeOutputs:
         rep = self.process.closed_report if self.process is not None else {}
         if not rep or self.record is None or "topic_names" not in self.record:
             return None
-        from ..recording.mcap_recorder import MESSAGE_TOPICS
+        from ..recording.step_messages import MESSAGE_TOPICS
         rows, messages = int(rep.get("consumed", 0)), dict(rep.get("messages") or {})
         return {name: (int(messages.get(key, 0)) if key in MESSAGE_TOPICS else rows)
                 for key, name in self.record["topic_names"].items()}
