@@ -307,9 +307,10 @@ def test_namespaced_remapped_node_records_the_names_it_publishes(tmp_path):
 
     sel = tmp_path / "sel"
     topics = ["bounce", "/clock", "body_velocity", "beam_marker", "comfort", "/diagnostics", "/parameter_events"]
-    # 2.5 s: the first comfort report comes from the output child after its start-up, 1.2-1.8 s
-    # into a run on this machine (a 1.2 s run recorded none at times)
-    proc = NodeProcess("", {"duration": 2.5, "record.path": str(sel), "record.topics": repr(topics).replace("'", ""),
+    # 4 s: the first comfort report comes from the output child after its start-up, 1.2-1.8 s
+    # into a run on an idle machine (a 1.2 s run recorded none at times; a 2.5 s run none in a
+    # fresh clone's suite beside two other jobs)
+    proc = NodeProcess("", {"duration": 4.0, "record.path": str(sel), "record.topics": repr(topics).replace("'", ""),
                             "publish_clock": True, "actuators.enabled": True, "diagnostics.period": 0.5},
                        domain_id(), cmd=cmd)
     assert proc.wait(timeout=90) == 0, proc.text()

@@ -215,8 +215,11 @@ def test_batch_names_time_and_row0():
     r_all = simulate_batch(dm, u, t0=0.5)
     r = simulate_batch(dm, u, names=["f2", "x1"], t0=0.5)
     assert r.names == ("f2", "x1") and r.units == ("N", "m")
-    np.testing.assert_array_equal(r.get("x1"), r_all["x1"])
-    np.testing.assert_array_equal(r.outputs[:, 0], r_all.get("f2"))
+    # a subset of the output rows is another matrix product (BLAS may sum in another order,
+    # and its kernels depend on the arrays' alignment): equal to a few ulps of the column scale
+    for name, col in (("x1", r.get("x1")), ("f2", r.outputs[:, 0])):
+        ref = r_all.get(name)
+        np.testing.assert_allclose(col, ref, rtol=0, atol=1e-13 * np.abs(ref).max(), err_msg=name)
     np.testing.assert_allclose(r.time, 0.5 + 2e-3 * np.arange(50), rtol=0, atol=1e-15)
     y0 = Stepper(dm, u0=u[0]).outputs
     np.testing.assert_allclose(r_all.outputs[0], y0, rtol=0, atol=1e-13 * np.abs(y0).max())

@@ -112,5 +112,20 @@ def test_same_results_in_process_on_a_local_cluster_and_on_an_external_scheduler
     assert len(inproc_workers) == 1
     assert not inproc_workers & local_workers and not local_workers & external_workers
 
-    assert local == inproc          # bit for bit: every case carries its own road seed
-    assert external == inproc
+    # the same cases with the same results: every case carries its own road seed. Floats to
+    # 1e-9 relative, not bit for bit: a worker process runs BLAS on one thread (distributed
+    # sets OPENBLAS_NUM_THREADS=1) and its kernels depend on the arrays' alignment, so sums
+    # may round differently in the last bits; a wrong seed or parameter is O(1) off.
+    same_results(local, inproc)
+    same_results(external, inproc)
+
+
+def same_results(got: list[dict], want: list[dict]) -> None:
+    assert len(got) == len(want)
+    for g, w in zip(got, want):
+        assert g.keys() == w.keys(), (g, w)
+        for k, v in w.items():
+            if isinstance(v, float) and isinstance(g[k], float):
+                assert g[k] == pytest.approx(v, rel=1e-9, abs=1e-300), (k, g, w)
+            else:
+                assert g[k] == v, (k, g, w)
