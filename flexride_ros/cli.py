@@ -124,7 +124,9 @@ def _simulate_params(args: argparse.Namespace, run, notes: list[str]):
 
     recorded = recorded_ride_params(run, source=args.road)
     rate = run.parameters.get("rate_hz")
-    if rate is not None and float(rate) != float(args.rate):
+    if args.rate is None:
+        args.rate = 1000.0 if rate is None else float(rate)   # replay at the recorded step rate
+    elif rate is not None and float(rate) != float(args.rate):
         notes.append(f"flexride simulate: {args.road} was recorded at rate_hz {rate}; replaying at --rate {args.rate:g}")
     if recorded is None or args.params or args.preset:
         params = load_params_from_args(args, **model_kw)
@@ -170,6 +172,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
                 # a single MCAP that rosbags cannot open (torn, not ros2): the project's own MCAP
                 # reader reads what it can, or names what is wrong with the file
     params = _simulate_params(args, run, notes)
+    if args.rate is None:
+        args.rate = 1000.0
     if not (math.isfinite(args.rate) and 0 < args.rate <= 1e7):
         raise CliError(f"--rate must be a finite number in (0, 1e7] Hz, got {args.rate:g}")
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
@@ -322,7 +326,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, help="s to simulate (required for an unbounded generated road)")
     p.add_argument("--outputs", metavar="NAME,NAME,...",
                    help="columns to write after time (road_front, road_rear, model outputs; default all)")
-    p.add_argument("--rate", type=float, default=1000.0, help="step rate in Hz (default 1000)")
+    p.add_argument("--rate", type=float, help="step rate in Hz (default: a recording's rate_hz, else 1000)")
     p.add_argument("--model", choices=("flexible", "rigid"), help="override model.type")
     p.add_argument("--flexible-modes", type=int, help="override model.flexible_modes")
     p.add_argument("--front-topic", default="road/front", help="MCAP topic of the front input (default road/front)")

@@ -122,8 +122,9 @@ INF = math.inf
 
 NODE_PARAMS: tuple[NodeParam, ...] = (
     # --- stepping -------------------------------------------------------------------------
-    NodeParam("rate_hz", "int", 1000, "Step rate; every step uses dt = 1 / rate_hz. It must divide 1e9 (the period is a whole "
-              "number of ns: e.g. 1, 2, 5, 10, 50, 100, 200, 250, 500, 1000, 2000; 60 is refused).", "Hz",
+    NodeParam("rate_hz", "int", 1000, "Step rate; every step uses dt = 1 / rate_hz. Step k is due and stamped "
+              "floor(k * 1e9 / rate_hz) ns after the first (exact for any rate, 60 Hz included; no drift); "
+              "-p rate_hz:=1000.0 is accepted as 1000.", "Hz",
               read_only=True, range=(1, 10000)),
     NodeParam("duration", "float", 0.0,
               "Sim time after which the node stops and prints a summary; 0 runs until shutdown.",

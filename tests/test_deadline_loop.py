@@ -116,3 +116,34 @@ def test_run_due_runs_every_passed_deadline_and_nothing_early():
     assert loop.k == 50 and loop.finished.is_set()
     loop.run_due()
     assert len(rec.calls) == 50                  # finished: nothing more
+
+
+@pytest.mark.parametrize("rate_hz", [3, 60, 600, 3000, 7919])
+def test_a_period_that_is_not_whole_ns_gives_exact_deadlines_without_drift(rate_hz):
+    """``period_ns = Fraction(1e9, rate_hz)``: deadline k is origin + floor(k * 1e9 / rate_hz)
+    (so consecutive deadlines are floor or ceil of the period and step N lands on the exact
+    time N / rate_hz to the ns below), and the loop runs every step at or after it."""
+    from fractions import Fraction
+    period = Fraction(1_000_000_000, rate_hz)
+    origin = time.monotonic_ns() + 1_000_000
+    rec = Recorder(None)
+    n = min(3 * rate_hz // 100 + 3, 200)                 # a few steps, at most ~0.2 s of wall time
+    loop = DeadlineLoop(period, origin, rec, timing=StepTiming(round(period), window=8), n_end=n)
+    assert loop.period_ns == period
+    for k in (0, 1, 2, rate_hz, 10**6 * rate_hz + 1):
+        assert loop.deadline_ns(k) == origin + (k * 1_000_000_000) // rate_hz
+    assert loop.deadline_ns(10**6 * rate_hz) == origin + 10**15      # 1e6 s later, to the ns
+    gaps = {loop.deadline_ns(k + 1) - loop.deadline_ns(k) for k in range(3 * rate_hz)}
+    assert gaps <= {int(period), int(period) + 1}
+    loop.run_waker()
+    assert [c[0] for c in rec.calls] == list(range(1, n + 1))
+    assert all(t >= loop.deadline_ns(k) for k, t, _ in rec.calls)
+
+
+def test_a_whole_ns_period_stays_an_int_and_a_bad_one_is_refused():
+    from fractions import Fraction
+    assert DeadlineLoop(Fraction(10**9, 500), 0, lambda k: None, timing=StepTiming(1, 1)).period_ns == 2_000_000
+    assert type(DeadlineLoop(Fraction(10**9, 500), 0, lambda k: None, timing=StepTiming(1, 1)).period_ns) is int
+    for bad in (0, -1, Fraction(-1, 3)):
+        with pytest.raises(ValueError, match="period_ns"):
+            DeadlineLoop(bad, 0, lambda k: None, timing=StepTiming(1, 1))

@@ -51,7 +51,6 @@ STARTUP = [
     ("rate_hz:=0", ("rate_hz", "range")),
     ("rate_hz:=-1", ("rate_hz", "range")),
     ("rate_hz:=10001", ("rate_hz", "range")),
-    ("rate_hz:=3", ("rate_hz", "1e9")),                 # period not a whole number of ns
     ("duration:=-1", ("duration", "range")),
     ("duration:=nan", ("duration", "finite")),
     ("duration:=inf", ("duration", "finite")),
@@ -84,7 +83,7 @@ def test_startup_parameter_mistake_is_one_line_exit_2(arg, needles):
 
 def test_rate_hz_typed_as_a_float_is_accepted():
     """``-p rate_hz:=1000.0`` (what ROS users type) runs at 1000 Hz; the parameter stays an
-    integer (the step period must be a whole number of ns)."""
+    integer."""
     rc, out = _run(["-p", "rate_hz:=500.0", "-p", "duration:=0.2"])
     assert rc == 0, out
     assert "500 Hz" in out and "flexride_sim: 100 steps" in out, out

@@ -1,9 +1,11 @@
-"""The sim node at the lowest documented step rates (``rate_hz`` 1, 2, 5, 10; range [1, 10000]).
+"""The sim node at the lowest documented step rates (``rate_hz`` 1, 2, 5, 10; range [1, 10000]),
+and at rates whose period is not a whole number of ns (3 and 60 Hz: step ``k`` is due and
+stamped at ``floor(k * 1e9 / rate_hz)`` ns from the first, so the stamps never drift).
 
 At these rates the ISO 2631-1 Wk comfort meter cannot be built (its 0.5-80 Hz band does not
 fit below the Nyquist frequency; see :func:`flexride_ros.solver.comfort.low_rate_reason`):
 it used to raise in the output child, which aborted and recorded nothing.  Here the node must
-run its duration, exit 0, record every step in the MCAP (log time ``k / rate_hz``), and the
+run its duration, exit 0, record every step in the MCAP (log time ``floor(k * 1e9 / rate_hz)`` ns), and the
 recording must read back and replay: the batch solver at ``dt = 1 / rate_hz`` over the
 recorded road inputs gives the recorded bounce.  The four runs start at once (module fixture
 ``runs``, one DDS domain each): at these rates a node steps a few times in seconds of wall time.
@@ -22,7 +24,7 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow,
 
 TOL = 1e-9                  # m: replay of the recorded inputs, same discretisation, rounding only
 #: duration (s) per rate: at least 4 steps, a few seconds of wall time
-DURATION_S = {1: 4.0, 2: 3.0, 5: 2.0, 10: 2.0}
+DURATION_S = {1: 4.0, 2: 3.0, 3: 2.0, 5: 2.0, 10: 2.0, 60: 1.0}
 TOPICS = ("road/front", "road/rear", "bounce", "pitch", "state", "deflection")
 
 
@@ -94,7 +96,6 @@ def test_low_rate_has_no_comfort_topic_and_nothing_non_finite(runs):
 def test_low_rate_runs_and_records(runs, rate_hz):
     duration = DURATION_S[rate_hz]
     n_steps = int(round(duration * rate_hz))
-    dt_ns = 1_000_000_000 // rate_hz
     p, mcap_path = runs[rate_hz]
     rc = p.wait(timeout=60 + 2 * duration)
     out = p.text()
@@ -108,7 +109,8 @@ def test_low_rate_runs_and_records(runs, rate_hz):
     msgs = _read_mcap(mcap_path)
     for topic in TOPICS:
         times = [t for t, _ in msgs[topic]]
-        assert [t - times[0] for t in times] == [k * dt_ns for k in range(n_steps + 1)], (topic, times)
+        assert [t - times[0] for t in times] == [k * 1_000_000_000 // rate_hz for k in range(n_steps + 1)], \
+            (topic, times)
 
     from flexride_ros.solver.batch import simulate_batch
     from flexride_ros.solver.discrete import discretize
@@ -124,3 +126,27 @@ def test_low_rate_runs_and_records(runs, rate_hz):
     res = simulate_batch(dm, u)
     np.testing.assert_allclose(res.outputs[:, dm.index("bounce")], bounce, rtol=0, atol=TOL)
     np.testing.assert_allclose(res.outputs[:, dm.index("pitch")], pitch, rtol=0, atol=TOL)
+
+
+@pytest.mark.parametrize("rate_hz", [3, 60])
+def test_a_recording_at_a_rate_that_is_not_whole_ns_replays_at_its_rate(runs, rate_hz, tmp_path):
+    """``flexride simulate --road REC`` without ``--rate`` steps at the recorded ``rate_hz``
+    (its stamps are floor(k * 1e9 / rate_hz) ns apart, 1 ns jitter) and reproduces the
+    recorded bounce to rounding; ``--rate 1000`` replays at 1 kHz and says so."""
+    import subprocess
+    import sys
+    p, mcap_path = runs[rate_hz]
+    assert p.wait(timeout=60 + 2 * DURATION_S[rate_hz]) == 0, p.text()
+    bounce = np.array([m.data for _, m in _read_mcap(mcap_path)["bounce"]])
+    out = tmp_path / "replay.npz"
+    cmd = [sys.executable, "-m", "flexride_ros.cli", "simulate", "--road", str(mcap_path), "--outputs", "bounce"]
+    r = subprocess.run(cmd + ["--out", str(out)], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert f"at {rate_hz} Hz" in r.stderr and "replaying at" not in r.stderr, r.stderr
+    replay = np.load(out)
+    np.testing.assert_allclose(replay["bounce"], bounce, rtol=0, atol=TOL)
+    np.testing.assert_allclose(np.diff(replay["time"]), 1.0 / rate_hz, rtol=1e-12)
+    r = subprocess.run(cmd + ["--rate", "1000", "--out", str(tmp_path / "r1k.npz")], capture_output=True, text=True,
+                       timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert f"was recorded at rate_hz {rate_hz}; replaying at --rate 1000" in r.stderr, r.stderr

@@ -124,7 +124,7 @@ def coerce_override(d: Decl, p: Parameter) -> Parameter:
 
     Accepted conversions: an integer for a float (``-p vehicle.mass:=600``), an integral
     float for an integer (``-p rate_hz:=1000.0``, what ROS users type: the parameter stays an
-    integer, as the step period must be a whole number of ns dividing 1 s), an empty list of
+    integer, a whole number of steps per second), an empty list of
     any type for an array.  Numbers must be finite and within the declared range.
     """
     t, v = p.type_, p.value

@@ -25,6 +25,7 @@ from __future__ import annotations
 import sys
 import threading
 import time
+from fractions import Fraction
 from typing import Any, Sequence
 
 from rcl_interfaces.msg import SetParametersResult
@@ -73,7 +74,9 @@ class RoadNode(Node):
                 self.rate_hz = float(recorded_rate)
         else:
             src = road_source(v, wheelbase)
-        self.period_ns = int(round(NS_PER_S / self.rate_hz))
+        # exact deadlines for a rate that does not divide 1 s (60 Hz: floor(k * 1e9 / 60) ns)
+        period_ns = NS_PER_S / Fraction(self.rate_hz).limit_denominator(1_000_000)
+        self.period_ns = int(period_ns) if period_ns.denominator == 1 else period_ns
         self.source = src
         self.file_duration = src.duration_s if kind in ("csv", "mcap") else None
         dur = float(v["road.duration"])
@@ -90,7 +93,7 @@ class RoadNode(Node):
         self._stop = threading.Event()
         self.context.on_shutdown(self._stop.set)
         self.published = 0
-        self.timing = StepTiming(self.period_ns, window=16)
+        self.timing = StepTiming(round(self.period_ns), window=16)
         self._thread = threading.Thread(target=self._run, name="flexride-road", daemon=True)
         self.get_logger().info(f"road {kind} at {self.rate_hz:g} Hz"
                                + (f", {self.duration:g} s" if self.duration else ", until shutdown"))

@@ -135,6 +135,7 @@ import math
 import sys
 import threading
 import time
+from fractions import Fraction
 from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
@@ -210,9 +211,10 @@ class SimNode(CheckedParameters, Node):
         #: which rclpy executor :func:`run` spins this node with (``executor`` parameter)
         self.executor_kind = str(v["executor"])
         self.dt = 1.0 / self.rate_hz
-        if NS_PER_S % self.rate_hz:
-            raise ConfigError(f"rate_hz = {self.rate_hz} must divide 1e9 (integer ns period)")
-        self.dt_ns = NS_PER_S // self.rate_hz
+        #: the step period (ns): an int, or a Fraction when rate_hz does not divide 1e9 (60 Hz:
+        #: deadlines and stamps at floor(k * 1e9 / 60) ns, no drift)
+        period_ns = Fraction(NS_PER_S, self.rate_hz)
+        self.dt_ns = int(period_ns) if period_ns.denominator == 1 else period_ns
         self._params, self._model, self._dm = sim_config.build(v, self.dt, self.get_logger().warning)
         wheelbase = float(self._model.wheelbase)
         self._feed = RoadFeed(road_source(v, wheelbase), dt=self.dt, wheelbase=wheelbase,
@@ -264,7 +266,7 @@ class SimNode(CheckedParameters, Node):
         self._ros_offset_ns = 0          # ROS time - monotonic time (wall/ROS clock), set at start
         dur = float(v["duration"])
         self.n_steps = int(round(dur * self.rate_hz)) if dur > 0 else 0
-        self.timing = StepTiming(self.dt_ns, window=int(self.rate_hz * float(v["diagnostics.period"])) + 1)
+        self.timing = StepTiming(round(self.dt_ns), window=int(self.rate_hz * float(v["diagnostics.period"])) + 1)
         self._meter = RunMeter(self._out.child_cpu_s)
         self._rates = H.RateWindow()
         self._loop: DeadlineLoop | None = None
@@ -472,7 +474,7 @@ class SimNode(CheckedParameters, Node):
         m0 = time.monotonic_ns()
         ros_ns = self.get_clock().now().nanoseconds
         self._ros_offset_ns = ros_ns - (m0 + time.monotonic_ns()) // 2
-        self._loop = DeadlineLoop(self.dt_ns, time.monotonic_ns() + 2 * self.dt_ns, self._step,
+        self._loop = DeadlineLoop(self.dt_ns, time.monotonic_ns() + 2 * round(self.dt_ns), self._step,
                                   timing=self.timing, n_end=self.n_steps, stop=self._stop,
                                   finished=self.finished, on_error=self._step_failed, wakers=len(cpus))
         self._stamp_ns = self.stamp_ns(0)
@@ -497,7 +499,7 @@ class SimNode(CheckedParameters, Node):
         clock = self.get_clock()
         if clock.ros_time_is_active:
             return clock.now().nanoseconds
-        return self._loop.origin_ns + k * self.dt_ns + self._ros_offset_ns
+        return self._loop.deadline_ns(k) + self._ros_offset_ns
 
     def _thread_main(self, index: int, cpu: int | None) -> None:
         """Stepping thread ``index``: real-time settings, then the deadline loop's waker."""
@@ -537,7 +539,7 @@ class SimNode(CheckedParameters, Node):
         u[0] = front
         u[1] = rear
         if self._actuated:
-            t_wall = self._loop.origin_ns + k * self.dt_ns     # the step's deadline
+            t_wall = self._loop.deadline_ns(k)     # the step's deadline
             u[2] = self._health.force(0, t_wall)
             u[3] = self._health.force(1, t_wall)
             y = self._stepper.step_inputs(u)

@@ -1,4 +1,4 @@
-"""The deadline loop: steps ``k = 1, 2, ...`` due at ``origin_ns + k * period_ns`` (ROS-free).
+"""The deadline loop: steps ``k = 1, 2, ...`` due at ``origin_ns + floor(k * period_ns)`` (ROS-free).
 
 One loop for every periodic job of the project: the sim node's stepping threads
 (:meth:`DeadlineLoop.run_waker`) and its timer scheduler (:meth:`DeadlineLoop.run_due`),
@@ -7,6 +7,9 @@ the road node's publishing thread and the benchmarks' empty sleep loops.
 Contract:
 
 * Deadlines are absolute on the monotonic clock (``time.monotonic_ns``): no drift.
+  ``period_ns`` may be a :class:`fractions.Fraction` (``Fraction(10**9, rate_hz)`` for a rate
+  that does not divide 1 s, e.g. 60 Hz): deadline ``k`` is then exact to the ns below, so
+  consecutive deadlines differ by ``floor`` or ``ceil`` of the period and never drift.
 * Every step runs exactly once, in order, whatever thread runs it: a late step is still
   run (catch-up), and a step is never run before its deadline.
 * After each step ``timing.add(done_ns - deadline_ns)`` (its lateness, ns) is called and
@@ -22,6 +25,7 @@ from __future__ import annotations
 
 import threading
 import time
+from fractions import Fraction
 from typing import Any, Callable, Protocol
 
 
@@ -33,10 +37,15 @@ class DeadlineLoop:
     """See the module docstring.  ``stop`` and ``finished`` are ``threading.Event``-like
     (``is_set()``; ``finished`` also ``set()``); new Events when not given."""
 
-    def __init__(self, period_ns: int, origin_ns: int, step: Callable[[int], Any], *,
+    def __init__(self, period_ns: int | Fraction, origin_ns: int, step: Callable[[int], Any], *,
                  timing: LatenessSink, n_end: int = 0, stop: Any = None, finished: Any = None,
                  on_error: Callable[[Exception], Any] | None = None, wakers: int = 1) -> None:
-        self.period_ns = int(period_ns)
+        period = Fraction(period_ns)
+        if period <= 0:
+            raise ValueError(f"period_ns must be positive, got {period_ns!r}")
+        #: the period (ns): an int, or a Fraction when it is not a whole number of ns
+        self.period_ns = int(period) if period.denominator == 1 else period
+        self._num, self._den = period.numerator, period.denominator
         self.origin_ns = int(origin_ns)
         self.step = step
         self.timing = timing
@@ -53,7 +62,8 @@ class DeadlineLoop:
         self._step_lock = threading.Lock()
 
     def deadline_ns(self, k: int) -> int:
-        return self.origin_ns + k * self.period_ns
+        """Deadline of step ``k`` (monotonic ns): ``origin_ns + floor(k * period_ns)``."""
+        return self.origin_ns + k * self._num // self._den
 
     def achieved_rate_hz(self, steps: int) -> float:
         """``steps`` per second of wall time from the origin to the end of the last step."""
@@ -63,11 +73,11 @@ class DeadlineLoop:
     def _run_due_steps(self, index: int) -> bool:
         """Every step whose deadline has passed (caller holds the step lock); True when the
         last step (``n_end``) is done."""
-        period, origin, n_end = self.period_ns, self.origin_ns, self.n_end
+        num, den, origin, n_end = self._num, self._den, self.origin_ns, self.n_end
         step, add, stop, mono = self.step, self.timing.add, self.stop, time.monotonic_ns
         while not stop.is_set():
             k = self.k + 1
-            deadline = origin + k * period
+            deadline = origin + k * num // den
             if deadline > mono() or (n_end and k > n_end):
                 return False
             step(k)
@@ -95,7 +105,7 @@ class DeadlineLoop:
     def run_waker(self, index: int = 0, delay_ns: int = 0) -> None:
         """A stepping thread: sleep to the next due step (+ ``delay_ns``), run every due step;
         return on ``stop``, an error, or with the last step done (then ``finished`` is set)."""
-        period, origin, n_end = self.period_ns, self.origin_ns, self.n_end
+        num, den, origin, n_end = self._num, self._den, self.origin_ns, self.n_end
         mono, sleep = time.monotonic_ns, time.sleep
         step_lock, stop = self._step_lock, self.stop
         target = 1
@@ -107,7 +117,7 @@ class DeadlineLoop:
                 last = bool(n_end) and k_next >= n_end
                 if last:
                     k_next = n_end                 # never aim past the end while steps remain
-                wake = origin + k_next * period + delay_ns
+                wake = origin + k_next * num // den + delay_ns
                 now = mono()
                 if wake > now:
                     sleep((wake - now) * 1e-9)
