@@ -305,6 +305,32 @@ def _read_mcap(path) -> dict[str, list]:
     return out
 
 
+def test_an_accepted_change_that_warns_says_so_in_its_result():
+    """A valid runtime change whose model build warns (here: 2 bending modes, outside the
+    accuracy tolerances) is applied, and the warning is both logged and in the
+    SetParameters result's reason, so a client that changed it sees it."""
+    dom = domain_id()
+    client = TestClient(dom)
+    p = NodeProcess(MODULE, {"duration": 60.0, "model.flexible_modes": 2, "rerun.mode": "off",
+                             "diagnostics.period": 0.5}, dom)
+    try:
+        assert p.wait_for_line("flexible model", 60), p.text()
+        diags = client.watch_diagnostics()
+        assert client.wait_for(lambda: len(diags) >= 1, 15.0), p.text()
+        res = client.set_parameters(NODE, {"model.structural_damping": 0.03})
+        assert len(res) == 1 and res[0].successful, res[0].reason
+        assert res[0].reason.startswith("accepted with a warning: ") and "estimated truncation error" in res[0].reason
+        assert client.get_parameters(NODE, ["model.structural_damping"]) == [0.03]
+        res = client.set_parameters(NODE, {"road.speed": 15.0})         # no model build: no warning
+        assert res[0].successful and res[0].reason == "", res[0].reason
+    finally:
+        rc = p.stop()
+        client.close()
+    out = p.text()
+    assert rc == 0, out
+    assert out.count("estimated truncation error") == 2, out            # at start and at the change
+
+
 RUNTIME_REJECTED = [
     # (parameter, value, what the reason must name)
     ("suspension.front.damping", 1e300, "suspension.front.damping"),

@@ -5,7 +5,8 @@
 start-up (``damping := 3000`` is the float 3000.0; an integral float for an integer
 parameter), and a ``set_parameters_atomically`` whose rejection reason always names the
 parameter and the expected type with an example (rclpy's own says only "Wrong parameter
-type ...").
+type ..."); an accepted change keeps the note the node's callback left in
+``self._accepted_note`` (e.g. a model build warning) as its reason, which rclpy would drop.
 """
 from __future__ import annotations
 
@@ -23,6 +24,7 @@ class CheckedParameters:
     ``add_pre_set_parameters_callback``."""
 
     _table: dict[str, Any]
+    _accepted_note: str = ""
 
     def _coerce_parameters(self, params: list[Parameter]) -> list[Parameter]:
         """Pre-set callback: integral values coerced as at start-up; anything else unchanged
@@ -37,8 +39,13 @@ class CheckedParameters:
         return out
 
     def set_parameters_atomically(self, parameter_list: list[Parameter]) -> SetParametersResult:
-        """rclpy's, with a rejection reason naming the parameter and its expected type."""
+        """rclpy's, with a rejection reason naming the parameter and its expected type, and an
+        accepted change's note (``_accepted_note``) as its reason."""
+        self._accepted_note = ""
         result = super().set_parameters_atomically(parameter_list)      # type: ignore[misc]
+        if result.successful:
+            result.reason, self._accepted_note = self._accepted_note, ""
+            return result
         if not result.successful and not any(p.name in result.reason for p in parameter_list):
             if len(parameter_list) == 1 and parameter_list[0].name in self._table:
                 p = parameter_list[0]

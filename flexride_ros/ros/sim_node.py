@@ -331,17 +331,22 @@ class SimNode(CheckedParameters, Node):
             d = self._table.get(p.name)
             cand[p.name] = P.plain(p.value, d.kind) if d else p.value
         reasons = sim_config.validate(cand)
+        warnings: list[str] = []        # build warnings of an accepted change: logged and in its reason
         if not reasons and any(p.name in sim_config.SOLVER_NAMES for p in params):
             try:
                 self._stashed = sim_config.rebuild(cand, self.dt, self._dm, self._model.params.model.flexible_modes,
-                                                   self.get_logger().warning)
+                                                   warnings.append)
             except ValueError as e:
                 reasons.append(str(e))
         if reasons:
             reason = "; ".join(reasons)
             self.get_logger().warning(f"rejected parameter change: {reason}")
             return SetParametersResult(successful=False, reason=reason)
-        return SetParametersResult(successful=True, reason="")
+        for w in warnings:
+            self.get_logger().warning(w)
+        # rclpy drops the reason of a successful callback result: CheckedParameters returns it
+        self._accepted_note = "; ".join(f"accepted with a warning: {w}" for w in warnings)
+        return SetParametersResult(successful=True, reason=self._accepted_note)
 
     def _on_parameters_set(self, params: list[Parameter]) -> None:
         """Apply an accepted change (speed, damping, structural damping, marker, limits)."""
