@@ -580,3 +580,35 @@ def test_doctor_only_warns_of_the_two_rosbag2_records(msg_bag):
     assert [w["code"] for w in warnings] == ["METADATA_NAME_DUPLICATE"], warnings
     with open(d / "msgs_0.mcap", "rb") as f:
         assert sum(m.name == "rosbag2" for m in make_reader(f).iter_metadata()) == 2
+
+
+def _steps_only_bag(path: Path, steps: int = 5) -> None:
+    """Steps recorded but no message written: only a message topic (comfort) selected and
+    nothing handed to record_message."""
+    names = output_names()
+    u, y = synthetic(steps, names)
+    with McapRecorder(path, output_names=names, dof_names=["y"], station_positions=STATIONS, bag=True,
+                      topics=["comfort"], metadata={"flexride.parameters": PARAMS}) as rec:
+        for k in range(steps):
+            rec.record_step(T0_NS + k * 1_000_000, u[k, 0], u[k, 1], y[k])
+        assert rec.steps == steps
+
+
+def test_steps_without_any_message_are_a_valid_mcap(tmp_path):
+    """Steps but no message in the file (no per-step channel selected, no message arrived):
+    doctor finds no error (the schema and channel are kept outside chunks, as for a
+    recording without steps), rosbags opens the bag and lists the channel."""
+    d = tmp_path / "empty_bag"
+    _steps_only_bag(d)
+    found = _doctor_findings(d / "empty_bag_0.mcap")
+    summary = next(f for f in found if f.get("type") == "summary")
+    assert summary["errors"] == 0, [f for f in found if f.get("severity") == "error"]
+    with Reader(d) as r:
+        assert r.message_count == 0 and [c.topic for c in r.connections] == ["comfort"]
+        assert list(r.messages()) == []
+    with AnyReader([d], default_typestore=TS) as r:
+        assert r.message_count == 0 and list(r.messages()) == []
+    with open(d / "empty_bag_0.mcap", "rb") as f:
+        assert {m.name for m in make_reader(f).iter_metadata()} >= {"rosbag2", "flexride.recording",
+                                                                    "flexride.parameters"}
+

@@ -342,6 +342,13 @@ class McapRecorder:
         """The keys of :data:`MESSAGE_TOPICS` this recorder writes (:meth:`record_message`)."""
         return tuple(self._msg_ch)
 
+    @property
+    def messages_written(self) -> int:
+        """Messages written so far: one per step on each per-step channel, plus those given
+        to :meth:`record_message`."""
+        per_step = len(self._channels) - len(self._msg_ch)
+        return self.steps * per_step + sum(n for _, n in self._msg_ch.values())
+
     def record_message(self, key: str, t_ns: int, data: bytes) -> None:
         """Write one message of ``key`` (a selected key of :data:`MESSAGE_TOPICS`): ``data`` is
         its serialized CDR exactly as published, ``t_ns`` its ``log_time`` = ``publish_time``
@@ -438,8 +445,10 @@ class McapRecorder:
                                ros_distro=self._ros_distro)
 
     def _rewrite_unchunked(self, f: Any) -> None:
-        """A recording without messages: the mcap writer drops a chunk without messages, and
-        the schema and channel records with it; write them again outside chunks."""
+        """A recording without messages (none at all: no step, or steps but no per-step
+        channel selected and no message given): the mcap writer drops a chunk without
+        messages, and the schema and channel records with it; write them again outside
+        chunks."""
         import mcap.writer as mw
         f.seek(0)
         f.truncate()
@@ -485,7 +494,7 @@ class McapRecorder:
         self._closed = True
         f, self._file = self._file, None
         try:
-            if self.steps == 0 and not any(n for _, n in self._msg_ch.values()):
+            if self.messages_written == 0:
                 self._rewrite_unchunked(f)
             self._write_bag_record()
             self._writer.finish()
