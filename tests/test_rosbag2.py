@@ -612,3 +612,27 @@ def test_steps_without_any_message_are_a_valid_mcap(tmp_path):
         assert {m.name for m in make_reader(f).iter_metadata()} >= {"rosbag2", "flexride.recording",
                                                                     "flexride.parameters"}
 
+
+def test_a_bag_without_messages_has_rosbag2s_empty_metadata(tmp_path):
+    """No message written: metadata.yaml (and the closing rosbag2 record) hold what Jazzy's
+    SequentialWriter leaves then (init_metadata, never updated by a write): the starting
+    times at std::chrono::nanoseconds::max(), durations 0; rosbags still opens it; reindex
+    rebuilds the same."""
+    d = tmp_path / "empty_bag"
+    _steps_only_bag(d)
+    with Reader(d) as r:
+        assert r.message_count == 0 and r.duration == 0
+    info = yaml.safe_load((d / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert info["starting_time"] == {"nanoseconds_since_epoch": 2 ** 63 - 1}
+    assert info["duration"] == {"nanoseconds": 0} and info["message_count"] == 0
+    assert info["files"] == [{"path": "empty_bag_0.mcap", "starting_time": {"nanoseconds_since_epoch": 2 ** 63 - 1},
+                              "duration": {"nanoseconds": 0}, "message_count": 0}]
+    with open(d / "empty_bag_0.mcap", "rb") as f:
+        rec = [m for m in make_reader(f).iter_metadata() if m.name == "rosbag2"][-1]
+    assert yaml.safe_load(rec.metadata["serialized_metadata"]) == info
+    # reindex rebuilds the same metadata (no torn file, nothing else left in the directory)
+    (d / "metadata.yaml").rename(tmp_path / "metadata.orig")
+    rb.reindex(d)
+    assert yaml.safe_load((d / "metadata.yaml").read_text()) == yaml.safe_load((tmp_path / "metadata.orig").read_text())
+    assert sorted(p.name for p in d.iterdir()) == ["empty_bag_0.mcap", "metadata.yaml"]
+

@@ -8,6 +8,13 @@ rosbag2_storage_mcap writes it: a ``rosbag2`` metadata record ``{"serialized_met
 profiles, version-9 spelling: policies as strings, durations as ``{sec, nsec}``) and
 ``topic_type_hash`` (``RIHS01_...``).
 
+A bag without any message (closed before the first step, or steps recorded with only
+message topics selected and none arriving) gets, like Jazzy's rosbag2, the values
+``SequentialWriter::init_metadata`` sets and no write updates: ``starting_time`` (of the
+bag and of its file) ``std::chrono::nanoseconds::max()`` = 9223372036854775807 ns,
+``duration`` 0, ``message_count`` 0. rosbags' Reader opens such a bag (it reports
+``start_time`` 2**63 - 1 and ``end_time`` 0 for an empty bag whatever the file says).
+
 QoS profiles are dicts in that rosbag2 form; :func:`qos_profile` builds one from rclpy-like
 fields (durations in ns). Type hashes come from the type description files the installed
 message packages ship (``share/<pkg>/msg/<Type>.json``, ``type_hashes``), see
@@ -53,6 +60,8 @@ _HISTORY = {"system_default", "keep_last", "keep_all", "unknown"}
 _RELIABILITY = {"system_default", "reliable", "best_effort", "unknown", "best_available"}
 _DURABILITY = {"system_default", "transient_local", "volatile", "unknown", "best_available"}
 _LIVELINESS = {"system_default", "automatic", "manual_by_topic", "unknown", "best_available"}
+#: rosbag2's starting time before the first message (``std::chrono::nanoseconds::max()``)
+_TIME_MAX_NS = 2 ** 63 - 1
 
 
 class _Dumper(yaml.SafeDumper):
@@ -175,11 +184,13 @@ def bag_file_name(bag_dir: str | os.PathLike[str], index: int = 0) -> str:
 def bag_metadata(topics: Iterable[TopicStats], relative_file: str, *, custom_data: Mapping[str, str] | None = None,
                  ros_distro: str | None = None, compression_format: str = "",
                  compression_mode: str = "") -> dict[str, Any]:
-    """The ``rosbag2_bagfile_information`` mapping of a one-file bag (version 9)."""
+    """The ``rosbag2_bagfile_information`` mapping of a one-file bag (version 9). Without
+    any message the starting times are ``2**63 - 1`` ns and the durations 0, as rosbag2
+    leaves them then (see the module docstring)."""
     topics = list(topics)
     firsts = [t.first_ns for t in topics if t.first_ns is not None]
     lasts = [t.last_ns for t in topics if t.last_ns is not None]
-    start = min(firsts) if firsts else 0
+    start = min(firsts) if firsts else _TIME_MAX_NS      # as rosbag2 leaves it without a message
     duration = (max(lasts) - start) if lasts else 0
     count = sum(t.count for t in topics)
     return {"rosbag2_bagfile_information": {
@@ -200,10 +211,6 @@ def bag_metadata(topics: Iterable[TopicStats], relative_file: str, *, custom_dat
         "custom_data": dict(custom_data or {}),
         "ros_distro": ros_distro or os.environ.get("ROS_DISTRO") or "jazzy",
     }}
-
-
-#: rosbag2's starting time before the first message (``std::chrono::nanoseconds::max()``)
-_TIME_MAX_NS = 2 ** 63 - 1
 
 
 def opening_metadata(meta: Mapping[str, Any]) -> dict[str, Any]:
