@@ -201,7 +201,18 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             else:
                 table = read_road_file(args.road, front_topic=args.front_topic, rear_topic=args.rear_topic,
                                        max_abs_m=ROAD_MAX_ABS_M)
-            source, t0 = TableSource(table.time, table.front, table.rear), float(table.time[0])
+            forces = None
+            if run is not None and run.forces is not None:
+                if dm.n_inputs == 4:
+                    f = run.forces        # the forces the node used: replayed as the model's force inputs
+                    forces = (f.time, f.front, f.rear)   # on the road table's time axis
+                    notes.append(f"flexride simulate: replaying the actuator forces recorded in {args.road}")
+                else:
+                    notes.append(f"flexride simulate: {args.road} holds actuator forces but the model has no "
+                                 "actuator inputs (actuators.enabled false): they are not applied")
+            elif dm.n_inputs == 4:
+                notes.append(f"flexride simulate: {args.road} holds no actuator forces; replaying with 0 N")
+            source, t0 = TableSource(table.time, table.front, table.rear, forces), float(table.time[0])
         else:
             opts = _road_options(args.road_opt)
             opts.setdefault("wheelbase", model.wheelbase)

@@ -245,7 +245,7 @@ class _Pair:
               f"(process wall {wall:.1f} s)")
         print(f"[{self.name}] {[ln for ln in sky_text.splitlines() if 'answered' in ln]}")
         ts, u, bounce = read_inputs(self.path)
-        return {"ts": ts, "u": u, "bounce": bounce, "sim_text": sim_text, "sky_text": sky_text}
+        return {"ts": ts, "u": u, "bounce": bounce, "sim_text": sim_text, "sky_text": sky_text, "path": self.path}
 
     def kill(self) -> None:
         for p in (self.sim, self.sky):
@@ -337,6 +337,31 @@ def test_forces_are_the_skyhook_law_with_a_causal_delay(loops):
     assert np.mean(d < 0) < 0.001, "forces that are no skyhook response to a published velocity"
     assert not np.any(d == 0), "a force computed from the same step's velocity (acausal)"
     assert np.median(d[d >= 0]) <= 10, "the loop delay is not the one of an event-driven node"
+
+
+@ros
+@pytest.mark.slow
+@pytest.mark.serial
+@pytest.mark.ros
+def test_flexride_simulate_replays_the_skyhook_recording_with_its_forces(loops, tmp_path):
+    """``flexride simulate --road <skyhook recording>`` applies the recorded actuator forces
+    (the model is actuated from the recorded parameters) and reproduces the recorded bounce;
+    without them the replay would be off by millimetres (checked on the same inputs)."""
+    import subprocess
+    import sys
+    dm, runs = loops
+    r = runs["skyhook"]
+    out = tmp_path / "replay.npz"
+    res = subprocess.run([sys.executable, "-m", "flexride_ros.cli", "simulate", "--road", str(r["path"]),
+                          "--outputs", "bounce", "--out", str(out)], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+    assert "replaying the actuator forces recorded in" in res.stderr, res.stderr
+    got = np.load(out)["bounce"]
+    assert got.shape == r["bounce"].shape
+    np.testing.assert_allclose(got, r["bounce"], rtol=0, atol=1e-9)
+    u0 = r["u"].copy()
+    u0[:, 2:] = 0.0
+    assert np.max(np.abs(replay(dm, u0)[:, dm.index("bounce")] - r["bounce"])) > 1e-4     # the forces matter
 
 
 @ros

@@ -7,6 +7,8 @@ sqlite3 ``.db3`` file. Messages are deserialized with the Jazzy typestore.
 The road inputs are the ``std_msgs/msg/Float64`` topics ``road/front`` and ``road/rear``
 (matched as fully qualified names: ``/road/front`` or any ``/<namespace>/road/front`` if
 exactly one topic ends so). Times are ``log_time`` from the first road message, in s.
+The actuator forces the node used (``actuator/front``, ``actuator/rear``, Float64, N), when
+the bag holds them, are read the same way, on the same time origin.
 
 The parameters are the node parameters recorded as ``flexride.parameters``: from the bag's
 ``custom_data`` (``metadata.yaml`` or the MCAP ``rosbag2`` record), else from the MCAP
@@ -38,12 +40,15 @@ class RecordedRun:
         parameters: ``{name: value}`` recorded by the node (``{}`` if none).
         topics: ``{fully qualified name: type}`` of every topic in the bag.
         start_ns: ``log_time`` of the first road message (ns on the recording's clock).
+        forces: the actuator forces as used, a RoadTable (time from the road's origin, s;
+            ``front``, ``rear`` in N), or None when the bag has no actuator topics.
     """
 
     road: RoadTable
     parameters: dict[str, Any] = field(default_factory=dict)
     topics: dict[str, str] = field(default_factory=dict)
     start_ns: int = 0
+    forces: RoadTable | None = None
 
 
 def is_bag(path: str | os.PathLike[str]) -> bool:
@@ -121,14 +126,24 @@ def read_bag(path: str | os.PathLike[str], front_topic: str = "road/front",
     p = Path(path)
     if not p.exists():
         raise RoadFileError(f"{p}: file not found")
-    stamps: dict[str, list[int]] = {"front": [], "rear": []}
-    values: dict[str, list[float]] = {"front": [], "rear": []}
+    # the names the node recorded its inputs under (namespace and remaps), unless given
+    recorded = _recorded_topic_names(p)
+    front_topic = recorded.get("road/front", front_topic) if front_topic == "road/front" else front_topic
+    rear_topic = recorded.get("road/rear", rear_topic) if rear_topic == "road/rear" else rear_topic
+    wanted = {"front": front_topic, "rear": rear_topic, "force_front": recorded.get("actuator/front", "actuator/front"),
+              "force_rear": recorded.get("actuator/rear", "actuator/rear")}
+    stamps: dict[str, list[int]] = {w: [] for w in wanted}
+    values: dict[str, list[float]] = {w: [] for w in wanted}
     try:
         with AnyReader([p], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
             topics = {c.topic: c.msgtype for c in reader.connections}
             which = {_pick(p, topics, front_topic): "front", _pick(p, topics, rear_topic): "rear"}
             if len(which) != 2:
                 raise RoadFileError(f"{p}: front and rear topic are the same ({front_topic!r})")
+            forces = {_find(topics, wanted[w]): w for w in ("force_front", "force_rear")}
+            if (None not in forces and len(forces) == 2 and not set(forces) & set(which)
+                    and all(topics[t] == "std_msgs/msg/Float64" for t in forces)):
+                which.update(forces)
             conns = [c for c in reader.connections if c.topic in which]
             for c in conns:
                 if c.msgtype != "std_msgs/msg/Float64":
@@ -146,17 +161,56 @@ def read_bag(path: str | os.PathLike[str], front_topic: str = "road/front",
         if len(stamps[w]) < 2:
             raise RoadFileError(f"{p}: topic {w} has {len(stamps[w])} messages, need at least 2")
     first = min(stamps["front"][0], stamps["rear"][0])
+    road = _table(p, stamps, values, ("front", "rear"), first)
+    force_table = None
+    if all(len(stamps[w]) >= 2 for w in ("force_front", "force_rear")):
+        force_table = _table(p, stamps, values, ("force_front", "force_rear"), first)
+    storage = files or ([p] if p.is_file() else sorted(p.glob("*.mcap")))
+    return RecordedRun(road=road, parameters=_parameters(p, storage), topics=topics, start_ns=first,
+                       forces=force_table)
+
+
+def _recorded_topic_names(p: Path) -> dict[str, str]:
+    """``{key: fully qualified name}`` the node recorded (``topics`` of its MCAP metadata
+    record ``flexride.recording``: e.g. ``road/front`` -> ``/x/rf`` after a remap); ``{}``
+    for a bag without it (another recorder, .db3) or one that cannot be read here."""
+    from mcap.reader import make_reader
+
+    files = [p] if p.is_file() else sorted(p.glob("*.mcap")) if p.is_dir() else []
+    for f in files:
+        if f.suffix.lower() != ".mcap":
+            continue
+        try:
+            with open(f, "rb") as fh:
+                for rec in make_reader(fh).iter_metadata():
+                    if rec.name == "flexride.recording" and "topics" in rec.metadata:
+                        names = json.loads(rec.metadata["topics"])
+                        return {str(k): str(v) for k, v in names.items()} if isinstance(names, dict) else {}
+        except Exception:  # noqa: BLE001 - a torn or foreign file: the reader below names what is wrong
+            return {}
+    return {}
+
+
+def _find(topics: dict[str, str], key: str) -> str | None:
+    """The topic :func:`_pick` would take for ``key``, or None if there is not exactly one."""
+    try:
+        return _pick(Path(), topics, key)
+    except RoadFileError:
+        return None
+
+
+def _table(p: Path, stamps: dict[str, list[int]], values: dict[str, list[float]], pair: tuple[str, str],
+           first: int) -> RoadTable:
+    """Two series on the union of their times (s from ``first``), each linearly interpolated."""
     series = {}
-    for w in ("front", "rear"):
+    for w in pair:
         order = np.argsort(np.array(stamps[w], dtype=np.int64), kind="stable")
         t = (np.array(stamps[w], dtype=np.int64)[order] - first) / 1e9
         if np.any(np.diff(t) <= 0):
             raise RoadFileError(f"{p}: topic {w}: repeated log_time; time must be strictly increasing")
         series[w] = (t, np.array(values[w], dtype=float)[order])
-    time = np.union1d(series["front"][0], series["rear"][0])
-    road = RoadTable(time, np.interp(time, *series["front"]), np.interp(time, *series["rear"]))
-    storage = files or ([p] if p.is_file() else sorted(p.glob("*.mcap")))
-    return RecordedRun(road=road, parameters=_parameters(p, storage), topics=topics, start_ns=first)
+    time = np.union1d(series[pair[0]][0], series[pair[1]][0])
+    return RoadTable(time, np.interp(time, *series[pair[0]]), np.interp(time, *series[pair[1]]))
 
 
 def recorded_ride_params(run: RecordedRun, source: str = "<bag>") -> Any:

@@ -396,9 +396,14 @@ class TableSource:
     Table time is taken relative to its first sample (run time 0 = ``time[0]``),
     as for MCAP files. Before 0 and after the end the end values are held.
     ``duration_s = time[-1] - time[0]``.
+
+    ``forces``: optional ``(time, front, rear)`` actuator forces (s on the same time axis as
+    ``time``, N), sampled likewise by :meth:`sample_forces` (a recorded run of an actuated
+    model); without it :meth:`sample_forces` is None.
     """
 
-    def __init__(self, time: np.ndarray, front: np.ndarray, rear: np.ndarray) -> None:
+    def __init__(self, time: np.ndarray, front: np.ndarray, rear: np.ndarray,
+                 forces: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> None:
         time, front, rear = (np.array(a, dtype=float) for a in (time, front, rear))
         if time.ndim != 1 or time.size < 2 or front.shape != time.shape or rear.shape != time.shape:
             raise RoadConfigError(
@@ -413,12 +418,37 @@ class TableSource:
         if bad.size:
             raise RoadConfigError(f"road table: time must be strictly increasing (time[{bad[0] + 1}])")
         _check_slopes("road table", time, {"front": front, "rear": rear})
-        self.time, self.front, self.rear = time - time[0], front, rear
+        t_first = time[0]
+        self.time, self.front, self.rear = time - t_first, front, rear
         self.duration_s = float(self.time[-1])
+        self._forces = None
+        if forces is not None:
+            ft, ff, fr = (np.array(a, dtype=float) for a in forces)
+            if ft.ndim != 1 or ft.size < 2 or ff.shape != ft.shape or fr.shape != ft.shape:
+                raise RoadConfigError("road table: forces time, front, rear must be 1-D of equal length >= 2")
+            for name, a in (("forces time", ft), ("force front", ff), ("force rear", fr)):
+                bad = np.flatnonzero(~np.isfinite(a))
+                if bad.size:
+                    raise RoadConfigError(f"road table: {name}[{bad[0]}] is not finite")
+            if np.any(np.diff(ft) <= 0):
+                raise RoadConfigError("road table: forces time must be strictly increasing")
+            self._forces = (ft - t_first, ff, fr)
 
     def sample(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         t = np.asarray(t, dtype=float)
         return np.interp(t, self.time, self.front), np.interp(t, self.time, self.rear)
+
+    @property
+    def has_forces(self) -> bool:
+        return self._forces is not None
+
+    def sample_forces(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """Actuator forces (N) at run times ``t`` (s), or None without ``forces``."""
+        if self._forces is None:
+            return None
+        ft, ff, fr = self._forces
+        t = np.asarray(t, dtype=float)
+        return np.interp(t, ft, ff), np.interp(t, ft, fr)
 
 
 # ------------------------------------------------------------------ factory

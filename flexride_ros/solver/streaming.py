@@ -56,13 +56,20 @@ def road_chunks(source: RoadSource, dt: float, n_steps: int, chunk_steps: int = 
                 n_inputs: int = 2) -> Iterator[np.ndarray]:
     """``(n, n_inputs)`` input chunks of ``source`` at run times ``k dt``, k = 0 .. n_steps - 1.
 
-    Columns ``[front, rear, 0 ...]``: inputs beyond the road (actuator forces) are 0.
+    Columns ``[front, rear, 0 ...]``: inputs beyond the road (actuator forces) are 0, or with
+    ``n_inputs`` 4 the forces of a source that has them (``sample_forces``, e.g. a
+    recorded run's :class:`~flexride_ros.solver.road.TableSource`).
     """
+    sample_forces = getattr(source, "sample_forces", None) if n_inputs >= 4 else None
     for k0 in range(0, n_steps, chunk_steps):
         k1 = min(n_steps, k0 + chunk_steps)
-        front, rear = source.sample(np.arange(k0, k1) * dt)
+        t = np.arange(k0, k1) * dt
+        front, rear = source.sample(t)
         u = np.zeros((k1 - k0, n_inputs))
         u[:, 0], u[:, 1] = front, rear
+        forces = sample_forces(t) if sample_forces is not None else None
+        if forces is not None:
+            u[:, 2], u[:, 3] = forces
         yield u
 
 
