@@ -297,18 +297,19 @@ def test_every_named_output_is_written(readme_run):
 def test_bag_comfort_equals_its_replay(readme_run):
     """`flexride comfort --in runs/passive` (the node's recorded accel_cg) and the comfort of
     `flexride simulate --road runs/passive` (the solver on the recorded road, with the recorded
-    parameters) agree: the node's acceleration is the model's, to the replay's rounding
+    parameters; for runs/skyhook with the recorded forces too) agree: the node's acceleration is the model's, to the replay's rounding
     (relative 1e-7; the replay reproduces the recorded bounce to 1e-9 of its peak)."""
     from flexride_ros.comfort_input import comfort_of_input
 
     work, ran = readme_run
     assert all(r.returncode == 0 for r in ran), "a README block failed"
-    bag = comfort_of_input(work / "runs" / "passive", "accel_cg", "Wk", discard_s=1.0)
-    replay = comfort_of_input(work / "passive_replay.parquet", "accel_cg", "Wk", discard_s=1.0)
-    assert bag.fs_hz == pytest.approx(replay.fs_hz, rel=1e-9)
-    assert bag.duration_s == pytest.approx(replay.duration_s, abs=1.5 / bag.fs_hz)
-    for k in ("a_w", "vdv", "mtvv"):
-        assert getattr(bag, k) == pytest.approx(getattr(replay, k), rel=1e-7), k
+    for name in ("passive", "skyhook"):          # the skyhook replay applies the recorded forces
+        bag = comfort_of_input(work / "runs" / name, "accel_cg", "Wk", discard_s=1.0)
+        replay = comfort_of_input(work / f"{name}_replay.parquet", "accel_cg", "Wk", discard_s=1.0)
+        assert bag.fs_hz == pytest.approx(replay.fs_hz, rel=1e-9), name
+        assert bag.duration_s == pytest.approx(replay.duration_s, abs=1.5 / bag.fs_hz), name
+        for k in ("a_w", "vdv", "mtvv"):
+            assert getattr(bag, k) == pytest.approx(getattr(replay, k), rel=1e-7), (name, k)
 
 
 def test_node_comfort_topic_is_the_offline_meter(readme_run):
