@@ -346,7 +346,8 @@ def test_writer_killed_bag_without_metadata_is_recovered_by_reindex(tmp_path):
     assert info["message_count"] == len(readable)
     assert info["starting_time"]["nanoseconds_since_epoch"] == T0_NS
     assert info["duration"]["nanoseconds"] == max(ts for _, ts in readable) - T0_NS
-    assert (d / "torn_0.mcap.torn").exists() and _doctor_errors(_doctor_out(d / "torn_0.mcap")) == 0
+    assert sorted(p.name for p in d.iterdir()) == ["metadata.yaml", "torn_0.mcap"]
+    assert (tmp_path / "torn.torn" / "torn_0.mcap").exists() and _doctor_errors(_doctor_out(d / "torn_0.mcap")) == 0
     with Reader(d) as r:
         assert r.message_count == len(readable)
     assert [(t_, ts) for t_, ts, _ in read_messages(d / "torn_0.mcap", decode=False)] == readable
@@ -636,3 +637,94 @@ def test_a_bag_without_messages_has_rosbag2s_empty_metadata(tmp_path):
     assert yaml.safe_load((d / "metadata.yaml").read_text()) == yaml.safe_load((tmp_path / "metadata.orig").read_text())
     assert sorted(p.name for p in d.iterdir()) == ["empty_bag_0.mcap", "metadata.yaml"]
 
+
+def test_reindex_takes_the_mcap_files_whatever_their_names(bag, tmp_path):
+    """``cp -r bag bag_copy``: the storage file keeps its name (run_2025_0.mcap), reindex takes
+    it as ``ros2 bag reindex`` does (every <name>_<N>.mcap, ordered by N), and writes it in
+    relative_file_paths / files."""
+    d, _, _ = bag
+    copy = tmp_path / "bag_copy"
+    shutil.copytree(d, copy)
+    (copy / "metadata.yaml").unlink()
+    (copy / "notes.txt").write_text("not a storage file")
+    r = subprocess.run([sys.executable, "-m", "flexride_ros.recording.rosbag2", "reindex", str(copy)],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert yaml.safe_load((copy / "metadata.yaml").read_text()) == yaml.safe_load((d / "metadata.yaml").read_text())
+    with Reader(copy) as rd:
+        assert rd.message_count == 6 * N
+    # a storage file that is not an MCAP: one line naming it, nothing written
+    (copy / "metadata.yaml").unlink()
+    for junk in (b"", b"garbage\n"):
+        (copy / "junk_7.mcap").write_bytes(junk)
+        r = subprocess.run([sys.executable, "-m", "flexride_ros.recording.rosbag2", "reindex", str(copy)],
+                           capture_output=True, text=True, timeout=120)
+        assert r.returncode == 2 and r.stderr.count("\n") == 1 and "junk_7.mcap: not an MCAP file" in r.stderr, r.stderr
+        assert sorted(p.name for p in copy.iterdir()) == ["junk_7.mcap", "notes.txt", "run_2025_0.mcap"]
+    # no storage file at all: one line naming the bag
+    empty = tmp_path / "no_storage"
+    empty.mkdir()
+    (empty / "x.mcap").write_bytes(b"")
+    r = subprocess.run([sys.executable, "-m", "flexride_ros.recording.rosbag2", "reindex", str(empty)],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "no_storage" in r.stderr, r.stderr
+
+
+def test_reindex_of_split_files_orders_them_by_index(tmp_path):
+    """Several storage files (as a split recording leaves them, named after another bag):
+    ordered by their index suffix (10 after 2, not before), counts and times from all."""
+    import mcap.writer as mw
+    d = tmp_path / "split"
+    d.mkdir()
+    spans = {"old_0.mcap": (100, 3), "old_2.mcap": (300, 2), "old_10.mcap": (500, 4)}
+    for name, (t0, n) in spans.items():
+        with open(d / name, "wb") as f:
+            w = mw.Writer(f, index_types=mw.IndexType.CHUNK | mw.IndexType.MESSAGE | mw.IndexType.METADATA)
+            w.start(profile="ros2", library="test")
+            ch = w.register_channel("/x", "cdr", w.register_schema("std_msgs/msg/Float64", "ros2msg",
+                                                                   b"float64 data\n"),
+                                    {"offered_qos_profiles": rb.qos_yaml([rb.DEFAULT_QOS]), "topic_type_hash": ""})
+            for i in range(n):
+                w.add_message(ch, t0 + i, b"\0\1\0\0" + bytes(8), t0 + i, i)
+            w.finish()
+    info = yaml.safe_load(rb.reindex(d).read_text())["rosbag2_bagfile_information"]
+    assert info["relative_file_paths"] == ["old_0.mcap", "old_2.mcap", "old_10.mcap"]
+    assert [(f["path"], f["starting_time"]["nanoseconds_since_epoch"], f["duration"]["nanoseconds"],
+             f["message_count"]) for f in info["files"]] == [
+        ("old_0.mcap", 100, 2, 3), ("old_2.mcap", 300, 1, 2), ("old_10.mcap", 500, 3, 4)]
+    assert info["message_count"] == 9 and info["topics_with_message_count"][0]["message_count"] == 9
+    assert info["starting_time"]["nanoseconds_since_epoch"] == 100 and info["duration"]["nanoseconds"] == 403
+    with Reader(d) as r:
+        assert r.message_count == 9 and [t for _, t, _ in r.messages()] == [100, 101, 102, 300, 301,
+                                                                            500, 501, 502, 503]
+
+
+def test_reindex_keeps_torn_originals_beside_the_bag_and_never_overwrites_them(tmp_path):
+    """A torn storage file is repaired in place; its original bytes go to the sibling
+    directory NAME.torn/ (not into the bag directory, whose listing is then the bag's own
+    files only). A second reindex run changes nothing; a second torn original of the same
+    name is kept beside the first (suffix .1), not written over it."""
+    d = tmp_path / "whole"
+    _record(d, chunk_size=4096)                 # many chunks: a cut keeps some of them
+    src = d / "whole_0.mcap"
+    size = src.stat().st_size
+    copy = tmp_path / "bags" / "cut"
+    copy.mkdir(parents=True)
+    originals = []
+    for cut in (size // 2, size // 3):
+        data = src.read_bytes()[:cut]
+        originals.append(data)
+        (copy / "cut_0.mcap").write_bytes(data)
+        info = yaml.safe_load(rb.reindex(copy).read_text())["rosbag2_bagfile_information"]
+        assert sorted(p.name for p in copy.iterdir()) == ["cut_0.mcap", "metadata.yaml"]
+        assert 0 < info["message_count"] < 6 * N and info["relative_file_paths"] == ["cut_0.mcap"]
+        assert _doctor_errors(_doctor_out(copy / "cut_0.mcap")) == 0
+        with Reader(copy) as r:
+            assert r.message_count == info["message_count"]
+    kept = tmp_path / "bags" / "cut.torn"
+    assert sorted(p.name for p in kept.iterdir()) == ["cut_0.mcap", "cut_0.mcap.1"]
+    assert [(kept / n).read_bytes() for n in ("cut_0.mcap", "cut_0.mcap.1")] == originals
+    before = (copy / "cut_0.mcap").read_bytes(), (copy / "metadata.yaml").read_text()
+    rb.reindex(copy)           # not torn any more: nothing moved, the same metadata
+    assert ((copy / "cut_0.mcap").read_bytes(), (copy / "metadata.yaml").read_text()) == before
+    assert sorted(p.name for p in kept.iterdir()) == ["cut_0.mcap", "cut_0.mcap.1"]

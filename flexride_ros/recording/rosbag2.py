@@ -22,13 +22,16 @@ message packages ship (``share/<pkg>/msg/<Type>.json``, ``type_hashes``), see
 
 A bag whose ``metadata.yaml`` is missing (its writer was killed before it finished) is
 recovered with :func:`reindex` (``python -m flexride_ros.recording.rosbag2 reindex BAG``),
-which rebuilds the file from the MCAP's records the way ``ros2 bag reindex`` does, and
-first finishes a torn MCAP (complete records kept, the original renamed ``*.torn``).
+which rebuilds the file from the records of the storage files (every ``<name>_<N>.mcap``
+in the directory, whatever ``<name>``) the way ``ros2 bag reindex`` does, and first
+finishes a torn MCAP in place (its complete records kept; the original bytes moved out of
+the bag to ``NAME.torn/`` beside it, see :func:`torn_dir`).
 """
 from __future__ import annotations
 
 import json
 import os
+import re
 import sys
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
@@ -50,6 +53,8 @@ __all__ = [
     "opening_metadata",
     "write_metadata_yaml",
     "bag_file_name",
+    "storage_files",
+    "torn_dir",
     "reindex",
 ]
 
@@ -181,10 +186,24 @@ def bag_file_name(bag_dir: str | os.PathLike[str], index: int = 0) -> str:
     return f"{Path(bag_dir).name}_{index}.mcap"
 
 
-def bag_metadata(topics: Iterable[TopicStats], relative_file: str, *, custom_data: Mapping[str, str] | None = None,
+#: ``(path, message_count, first_ns, last_ns)`` of one storage file (times None: no message)
+FileStats = tuple[str, int, int | None, int | None]
+
+
+def _file_info(path: str, count: int, first_ns: int | None, last_ns: int | None) -> dict[str, Any]:
+    start = _TIME_MAX_NS if first_ns is None else int(first_ns)
+    duration = 0 if first_ns is None or last_ns is None else int(last_ns) - int(first_ns)
+    return {"path": path, "starting_time": {"nanoseconds_since_epoch": start},
+            "duration": {"nanoseconds": duration}, "message_count": int(count)}
+
+
+def bag_metadata(topics: Iterable[TopicStats], relative_file: str | Sequence[FileStats], *,
+                 custom_data: Mapping[str, str] | None = None,
                  ros_distro: str | None = None, compression_format: str = "",
                  compression_mode: str = "") -> dict[str, Any]:
-    """The ``rosbag2_bagfile_information`` mapping of a one-file bag (version 9). Without
+    """The ``rosbag2_bagfile_information`` mapping of a bag (version 9). ``relative_file``:
+    the name of its one storage file (holding every message of ``topics``), or
+    ``[(path, message_count, first_ns, last_ns)]`` of its storage files in order. Without
     any message the starting times are ``2**63 - 1`` ns and the durations 0, as rosbag2
     leaves them then (see the module docstring)."""
     topics = list(topics)
@@ -193,6 +212,11 @@ def bag_metadata(topics: Iterable[TopicStats], relative_file: str, *, custom_dat
     start = min(firsts) if firsts else _TIME_MAX_NS      # as rosbag2 leaves it without a message
     duration = (max(lasts) - start) if lasts else 0
     count = sum(t.count for t in topics)
+    if isinstance(relative_file, (str, os.PathLike)):
+        file_list = [(os.fspath(relative_file), count, min(firsts) if firsts else None,
+                      max(lasts) if lasts else None)]
+    else:
+        file_list = list(relative_file)
     return {"rosbag2_bagfile_information": {
         "version": METADATA_VERSION,
         "storage_identifier": "mcap",
@@ -205,9 +229,8 @@ def bag_metadata(topics: Iterable[TopicStats], relative_file: str, *, custom_dat
              "message_count": int(t.count)} for t in topics],
         "compression_format": compression_format,
         "compression_mode": compression_mode,
-        "relative_file_paths": [relative_file],
-        "files": [{"path": relative_file, "starting_time": {"nanoseconds_since_epoch": int(start)},
-                   "duration": {"nanoseconds": int(duration)}, "message_count": int(count)}],
+        "relative_file_paths": [f[0] for f in file_list],
+        "files": [_file_info(*f) for f in file_list],
         "custom_data": dict(custom_data or {}),
         "ros_distro": ros_distro or os.environ.get("ROS_DISTRO") or "jazzy",
     }}
@@ -254,95 +277,206 @@ def _finished(path: Path) -> bool:
         return False
 
 
-def reindex(bag_dir: str | os.PathLike[str]) -> Path:
-    """Rebuild ``metadata.yaml`` of a bag from its ``NAME_<i>.mcap``, as ``ros2 bag reindex``
-    does; returns its path. A torn MCAP (its writer was killed: no summary, maybe a partial
-    last record) is first rewritten as a finished file holding its complete records (the
-    original is kept as ``NAME_<i>.mcap.torn``), so that every reader opens it.
+#: a storage file of a bag as Jazzy's reindexer finds it (``Reindexer::get_bag_files``,
+#: ``regex_bag_pattern_`` = ``.+_(\d+)\.([a-zA-Z0-9])+``), here with the mcap extension
+_STORAGE_FILE = re.compile(r".+_(\d+)\.mcap")
 
-    Topics, QoS and type hashes come from the channel records, counts and times from the
-    messages, ``custom_data`` and ``ros_distro`` from the last ``rosbag2`` metadata record.
-    """
-    from mcap.exceptions import EndOfFile
+
+def storage_files(bag_dir: str | os.PathLike[str]) -> list[Path]:
+    """The storage files of a bag directory as ``ros2 bag reindex`` takes them: every file
+    named ``<anything>_<N>.mcap`` (not only ``NAME_<N>.mcap``: a copied or renamed bag keeps
+    its files' names), ordered by ``N`` (then by name)."""
+    found = []
+    for p in Path(bag_dir).iterdir():
+        m = _STORAGE_FILE.fullmatch(p.name)
+        if m and p.is_file():
+            found.append((int(m.group(1)), p.name, p))
+    return [p for _, _, p in sorted(found)]
+
+
+def torn_dir(bag_dir: str | os.PathLike[str]) -> Path:
+    """Where :func:`reindex` keeps the original bytes of the torn storage files it repairs:
+    the directory ``NAME.torn`` beside the bag directory ``NAME`` (outside the bag, so that
+    neither ``ros2 bag`` nor a second reindex takes them for storage files)."""
+    d = Path(bag_dir).resolve()
+    return d.with_name(d.name + ".torn")
+
+
+def _keep_original(src: Path, keep: Path) -> Path:
+    """Move ``src`` into ``keep`` under its own name, or ``name.1``, ``name.2``... if taken
+    (a file kept there before is never written over)."""
+    import shutil
+    dst, i = keep / src.name, 0
+    while os.path.lexists(dst):
+        i += 1
+        dst = keep / f"{src.name}.{i}"
+    shutil.move(os.fspath(src), os.fspath(dst))     # a rename, or copy + unlink across devices
+    return dst
+
+
+class _Repair:
+    """The finished copy ``NAME_<i>.mcap.tmp`` of a torn storage file, being written."""
+
+    def __init__(self, src: Path, header: Any) -> None:
+        import mcap.writer as mw
+        self.src, self.tmp = src, src.with_name(src.name + ".tmp")
+        self.out = open(self.tmp, "wb")
+        self.ids: dict[tuple[str, int], int] = {}
+        self.writer = mw.Writer(self.out, compression=mw.CompressionType.ZSTD if mw.zstandard
+                                else mw.CompressionType.LZ4,
+                                index_types=mw.IndexType.CHUNK | mw.IndexType.MESSAGE | mw.IndexType.METADATA)
+        self.writer.start(profile=header.profile, library=header.library)
+
+    def finish(self, meta: Mapping[str, Any]) -> None:
+        self.writer.add_metadata("rosbag2", {"serialized_metadata": serialized_metadata(meta)})
+        self.writer.finish()
+        self.out.flush()
+        os.fsync(self.out.fileno())
+        self.out.close()
+
+    def discard(self) -> None:
+        self.out.close()
+        self.tmp.unlink(missing_ok=True)
+
+
+def _scan(src: Path, topics: dict[str, TopicStats], repairs: list[_Repair]) -> tuple[FileStats, dict[str, Any]]:
+    """Read the complete records of one storage file: topics merged into ``topics`` (by
+    name, as the reindexer merges them), its :data:`FileStats` and its last ``rosbag2``
+    record. A torn file also gets a :class:`_Repair` (appended to ``repairs``)."""
+    from mcap.exceptions import EndOfFile, McapError
     from mcap.records import Channel, Header, Message, Metadata, Schema
     from mcap.stream_reader import StreamReader
-    import mcap.writer as mw
+
+    torn = not _finished(src)
+    header = False
+    schemas: dict[int, str] = {}
+    channels: dict[int, TopicStats] = {}
+    previous: dict[str, Any] = {}
+    count, first, last = 0, None, None
+    repair = None
+    with open(src, "rb") as f:
+        records = StreamReader(LimitedReader(f, complete_prefix_length(f)),  # type: ignore[arg-type]
+                               record_size_limit=None).records
+        while True:
+            try:
+                rec = next(records)
+            except (StopIteration, EndOfFile):
+                break
+            except McapError as e:
+                raise ValueError(f"{src.name}: not an MCAP file ({e})") from None
+            if isinstance(rec, Header):
+                header = True
+                if torn and repair is None:
+                    repair = _Repair(src, rec)
+                    repairs.append(repair)
+            elif isinstance(rec, Schema):
+                schemas[rec.id] = rec.name
+                if repair is not None and ("s", rec.id) not in repair.ids:
+                    repair.ids[("s", rec.id)] = repair.writer.register_schema(rec.name, rec.encoding, rec.data)
+            elif isinstance(rec, Channel) and rec.id not in channels:
+                qos = yaml.safe_load(rec.metadata.get("offered_qos_profiles", "") or "[]") or []
+                st = topics.get(rec.topic)
+                if st is None:
+                    st = topics[rec.topic] = TopicStats(rec.topic, schemas.get(rec.schema_id, ""), qos,
+                                                        rec.metadata.get("topic_type_hash", ""))
+                elif qos:                       # the reindexer keeps the latest non-empty profiles
+                    st.qos = [_check_qos(q) for q in qos]
+                channels[rec.id] = st
+                if repair is not None:
+                    repair.ids[("c", rec.id)] = repair.writer.register_channel(
+                        rec.topic, rec.message_encoding, repair.ids.get(("s", rec.schema_id), 0),
+                        dict(rec.metadata))
+            elif isinstance(rec, Message):
+                st = channels.get(rec.channel_id)
+                if st is None:
+                    raise ValueError(f"{src.name}: a message on channel {rec.channel_id}, which has no "
+                                     "channel record before it")
+                st.add(rec.log_time)
+                count += 1
+                first = rec.log_time if first is None else min(first, rec.log_time)
+                last = rec.log_time if last is None else max(last, rec.log_time)
+                if repair is not None:
+                    repair.writer.add_message(repair.ids[("c", rec.channel_id)], rec.log_time, rec.data,
+                                              rec.publish_time, rec.sequence)
+            elif isinstance(rec, Metadata):
+                if rec.name == "rosbag2":
+                    previous = yaml.safe_load(rec.metadata.get("serialized_metadata", "")) or {}
+                elif repair is not None:
+                    repair.writer.add_metadata(rec.name, dict(rec.metadata))
+    if not header:
+        raise ValueError(f"{src.name}: not an MCAP file (no complete header record)")
+    return (src.name, count, first, last), previous
 
 
+def reindex(bag_dir: str | os.PathLike[str]) -> Path:
+    """Rebuild ``metadata.yaml`` of a bag from its storage files, as ``ros2 bag reindex``
+    does; returns its path. The storage files are those :func:`storage_files` finds (every
+    ``<anything>_<N>.mcap``, ordered by ``N``), listed in ``relative_file_paths`` and
+    ``files`` under their own names.
+
+    A torn storage file (its writer was killed: no summary, maybe a partial last record) is
+    first rewritten as a finished file of the same name holding its complete records, so
+    that every reader opens it; its original bytes are moved to :func:`torn_dir`
+    (``NAME.torn/`` beside the bag directory ``NAME``, under the file's name, or
+    ``name.1``, ``name.2``... when an earlier one is there: never written over). The bag
+    directory is left with its storage files and ``metadata.yaml`` only, and a second
+    reindex finds nothing torn and moves nothing.
+
+    Topics (merged by name across files), QoS and type hashes come from the channel
+    records, counts and times from the messages (the bag's duration spans its first to its
+    last message, as the writer's metadata does; ``ros2 bag reindex`` adds up the files'
+    durations), ``custom_data`` and ``ros_distro`` from the last ``rosbag2`` metadata record
+    of the last file that has them. A bag without messages gets the writer's empty values
+    (see the module docstring; ``ros2 bag reindex`` writes the MCAP statistics' 0 there).
+    """
     d = Path(bag_dir)
     if not d.is_dir():
         raise ValueError("not a bag directory")
-    files = sorted(p for p in d.glob(f"{d.name}_*.mcap") if p.stem.rsplit("_", 1)[1].isdigit())
-    if len(files) != 1:
-        raise ValueError(f"expected one {d.name}_<N>.mcap in it, found {len(files)}")
-    src = files[0]
-    torn = not _finished(src)
-    schemas: dict[int, str] = {}
-    stats: dict[int, TopicStats] = {}
-    previous: dict[str, Any] = {}
-    tmp = src.with_name(src.name + ".tmp")
-    out = open(tmp, "wb") if torn else None
-    writer = None
-    ids: dict[tuple[str, int], int] = {}
+    files = storage_files(d)
+    if not files:
+        unnumbered = sorted(p.name for p in d.glob("*.mcap"))
+        raise ValueError("no storage file <name>_<N>.mcap in it"
+                         + (f" ({', '.join(unnumbered)}: no _<N> index, not taken)" if unnumbered else ""))
+    topics: dict[str, TopicStats] = {}
+    per_file: list[FileStats] = []
+    repairs: list[_Repair] = []
+    custom: Mapping[str, str] = {}
+    distro = None
     try:
-        with open(src, "rb") as f:
-            records = StreamReader(LimitedReader(f, complete_prefix_length(f)),  # type: ignore[arg-type]
-                                   record_size_limit=None).records
-            while True:
-                try:
-                    rec = next(records)
-                except (StopIteration, EndOfFile):
-                    break
-                if isinstance(rec, Header) and out is not None:
-                    writer = mw.Writer(out, compression=mw.CompressionType.ZSTD if mw.zstandard
-                                       else mw.CompressionType.LZ4,
-                                       index_types=mw.IndexType.CHUNK | mw.IndexType.MESSAGE
-                                       | mw.IndexType.METADATA)
-                    writer.start(profile=rec.profile, library=rec.library)
-                elif isinstance(rec, Schema):
-                    schemas[rec.id] = rec.name
-                    if writer is not None and ("s", rec.id) not in ids:
-                        ids[("s", rec.id)] = writer.register_schema(rec.name, rec.encoding, rec.data)
-                elif isinstance(rec, Channel) and rec.id not in stats:
-                    qos = yaml.safe_load(rec.metadata.get("offered_qos_profiles", "") or "[]") or []
-                    stats[rec.id] = TopicStats(rec.topic, schemas.get(rec.schema_id, ""), qos,
-                                               rec.metadata.get("topic_type_hash", ""))
-                    if writer is not None:
-                        ids[("c", rec.id)] = writer.register_channel(
-                            rec.topic, rec.message_encoding, ids.get(("s", rec.schema_id), 0), dict(rec.metadata))
-                elif isinstance(rec, Message):
-                    stats[rec.channel_id].add(rec.log_time)
-                    if writer is not None:
-                        writer.add_message(ids[("c", rec.channel_id)], rec.log_time, rec.data,
-                                           rec.publish_time, rec.sequence)
-                elif isinstance(rec, Metadata):
-                    if rec.name == "rosbag2":
-                        previous = yaml.safe_load(rec.metadata.get("serialized_metadata", "")) or {}
-                    elif writer is not None:
-                        writer.add_metadata(rec.name, dict(rec.metadata))
-        meta = bag_metadata(stats.values(), src.name, custom_data=previous.get("custom_data") or {},
-                            ros_distro=previous.get("ros_distro"))
-        if writer is not None and out is not None:
-            writer.add_metadata("rosbag2", {"serialized_metadata":
-                                            serialized_metadata(meta["rosbag2_bagfile_information"])})
-            writer.finish()
-            out.flush()
-            os.fsync(out.fileno())
-    finally:
-        if out is not None:
-            out.close()
-    if torn:
-        os.replace(src, src.with_name(src.name + ".torn"))
-        os.replace(tmp, src)
+        for src in files:
+            info, previous = _scan(src, topics, repairs)
+            per_file.append(info)
+            custom = previous.get("custom_data") or custom
+            distro = previous.get("ros_distro") or distro
+        meta = bag_metadata(topics.values(), per_file, custom_data=custom, ros_distro=distro)
+        for r in repairs:
+            r.finish(meta["rosbag2_bagfile_information"])
+        if repairs:
+            keep = torn_dir(d)
+            if os.path.lexists(keep) and not keep.is_dir():
+                raise ValueError(f"cannot keep the torn originals in {os.fspath(keep)!r}: not a directory")
+            keep.mkdir(exist_ok=True)
+    except BaseException:
+        for r in repairs:
+            r.discard()
+        raise
+    for i, r in enumerate(repairs):
+        try:
+            _keep_original(r.src, keep)
+        except BaseException:
+            for r2 in repairs[i:]:      # those not moved yet: their files as they were
+                r2.discard()
+            raise
+        os.replace(r.tmp, r.src)
     return write_metadata_yaml(d, meta)
 
 
 def _main(argv: list[str] | None = None) -> int:
     import argparse
     ap = argparse.ArgumentParser(prog="python -m flexride_ros.recording.rosbag2",
-                                 description="Rebuild metadata.yaml of a bag from its MCAP file.")
+                                 description="Rebuild metadata.yaml of a bag from its MCAP storage files.")
     ap.add_argument("command", choices=["reindex"])
-    ap.add_argument("bag", help="bag directory NAME holding NAME_0.mcap")
+    ap.add_argument("bag", help="bag directory holding its storage files <name>_<N>.mcap")
     a = ap.parse_args(argv)
     try:
         print(reindex(a.bag))
