@@ -11,6 +11,9 @@ import os
 def output_path(value: str, what: str) -> str:
     """Path of an output file from a parameter: ``~`` expanded, a directory refused.
 
+    ``record.path`` not ending in ``.mcap`` names a rosbag2 bag directory to be created:
+    an existing directory there is refused as an existing bag directory.
+
     Missing parent directories are created by the writers (McapRecorder, rerun save); a
     parent that exists but is not a directory is refused here.
     """
@@ -19,6 +22,11 @@ def output_path(value: str, what: str) -> str:
     if "\x00" in value:
         raise ValueError(f"{what}: NUL character in the path")
     path = os.path.expanduser(value)
+    if (what == "record.path" and os.path.isdir(path) and not path.lower().endswith(".mcap")):
+        # record.path not ending in .mcap names the bag directory the recorder creates; like
+        # ros2 bag record, an existing one is refused (it holds another recording)
+        raise ValueError(f"{what} = {value!r}: that bag directory already exists; "
+                         "give a new name or remove it")
     if path.endswith(os.sep) or os.path.isdir(path):
         raise ValueError(f"{what} = {value!r} is a directory; give a file name")
     parent = os.path.dirname(os.path.abspath(path))

@@ -9,8 +9,17 @@ from flexride_ros.paths import input_path, output_path
 def test_output_and_input_paths(tmp_path, monkeypatch):
     monkeypatch.setenv("HOME", str(tmp_path))
     assert output_path("~/runs/a.mcap", "record.path") == str(tmp_path / "runs" / "a.mcap")
-    with pytest.raises(ValueError, match="record.path .* is a directory"):
-        output_path(str(tmp_path), "record.path")
+    # record.path names a bag directory to create: an existing one is refused as such (ros2 bag
+    # record refuses it too), in one line naming record.path
+    with pytest.raises(ValueError, match=r"^record.path = '.*ow_bag': that bag directory already exists; "
+                                         r"give a new name or remove it$"):
+        (tmp_path / "ow_bag").mkdir()
+        output_path(str(tmp_path / "ow_bag"), "record.path")
+    with pytest.raises(ValueError, match="record.path .* is a directory; give a file name"):
+        (tmp_path / "d.mcap").mkdir()
+        output_path(str(tmp_path / "d.mcap"), "record.path")          # an MCAP file name
+    with pytest.raises(ValueError, match="rerun.path .* is a directory; give a file name"):
+        output_path(str(tmp_path), "rerun.path")
     with pytest.raises(ValueError, match="is a directory"):
         output_path(str(tmp_path) + "/sub/", "record.path")
     (tmp_path / "f.txt").write_text("x")
