@@ -147,3 +147,21 @@ def test_a_whole_ns_period_stays_an_int_and_a_bad_one_is_refused():
     for bad in (0, -1, Fraction(-1, 3)):
         with pytest.raises(ValueError, match="period_ns"):
             DeadlineLoop(bad, 0, lambda k: None, timing=StepTiming(1, 1))
+
+
+def test_another_clock_drives_run_due_and_run_waker_refuses_it():
+    """``now_ns`` = a sim clock advanced by hand (as /clock would): run_due runs exactly the
+    steps whose deadline the clock has passed, each once, lateness on that clock."""
+    now = [5_000]
+    rec = Recorder(None)
+    timing = StepTiming(1_000, window=16)
+    loop = DeadlineLoop(1_000, 5_000, rec, timing=timing, n_end=25, now_ns=lambda: now[0])
+    loop.run_due()
+    assert rec.calls == []                               # nothing due at the origin
+    for t, k_done in ((5_999, 0), (6_000, 1), (9_500, 4), (9_500, 4), (40_000, 25)):
+        now[0] = t
+        loop.run_due()
+        assert [c[0] for c in rec.calls] == list(range(1, k_done + 1)), t
+    assert loop.finished.is_set() and timing.count == 25
+    with pytest.raises(ValueError, match="run_due"):
+        DeadlineLoop(1_000, 0, rec, timing=timing, now_ns=lambda: 0).run_waker()

@@ -343,6 +343,7 @@ RUNTIME_REJECTED = [
     ("model.structural_damping", float("nan"), "model.structural_damping"),
     ("road.speed", 0.0, "road.speed"),
     ("rate_hz", 500, "rate_hz"),                 # read-only
+    ("use_sim_time", True, "use_sim_time"),     # the steps follow one clock from the start
     ("marker.frame_id", "", "marker.frame_id"),
 ]
 

@@ -334,8 +334,10 @@ def test_unknown_record_topic_is_one_line_exit_2(tmp_path, topics, why):
 
 def test_sim_time_waits_for_clock_then_stamps_follow_it(tmp_path):
     """use_sim_time: the node says once that it waits for /clock and does not step before
-    it (no step stamped 0); then each step is stamped with the /clock time it last received,
-    and every step of `duration` is recorded."""
+    it (no step stamped 0); then its steps follow /clock: step k is due and stamped at the
+    first /clock time received + k dt (a 10 ms /clock drives 1 ms steps: ten per tick, each
+    with its own stamp), every step of `duration` is recorded, no step is stamped after the
+    /clock time that made it due, and the bag replays through `flexride simulate`."""
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from rosgraph_msgs.msg import Clock
     dom = domain_id()
@@ -377,9 +379,15 @@ def test_sim_time_waits_for_clock_then_stamps_follow_it(tmp_path):
     msgs = _read_bag(bag)
     t = np.array([m[0] for m in msgs["/bounce"]], dtype=np.int64)
     assert t.size == 1501 and t[0] >= base, (t.size, t[:3])        # step 0 + every step of duration
-    assert set(t.tolist()) <= set(sent)                              # every stamp a /clock time sent
-    assert np.all(np.diff(t) >= 0)
-    assert all(_stamp(m) in set(sent) for _, m in msgs["/diagnostics"])
+    assert t[0] in set(sent)                                         # the origin: a /clock time received
+    np.testing.assert_array_equal(t - t[0], np.arange(1501) * NS_PER_MS)   # on /clock: exact, no repeats
+    assert t[-1] <= max(sent)                                        # never ahead of /clock
+    stamps = set(t.tolist())
+    assert all(_stamp(m) in stamps for _, m in msgs["/diagnostics"])
+    r = _simulate("--road", str(bag), "--outputs", "bounce", "--out", str(tmp_path / "replay.npz"))
+    assert r.returncode == 0, r.stderr
+    np.testing.assert_allclose(np.load(tmp_path / "replay.npz")["bounce"], [m[1].data for m in msgs["/bounce"]],
+                               rtol=0, atol=1e-9)
 
 
 def test_publish_clock_with_use_sim_time_is_refused():

@@ -69,6 +69,16 @@ _F64 = struct.Struct("<4sd")
 _STAMP = struct.Struct("<iI")
 
 
+_STAMP_BE = struct.Struct(">iI")
+
+
+def clock_ns(raw: bytes) -> int:
+    """Nanoseconds of a serialized ``rosgraph_msgs/Clock`` (CDR: encapsulation header, then
+    ``int32 sec``, ``uint32 nanosec``, little or big endian as the header says)."""
+    sec, nsec = (_STAMP if raw[1:2] == b"\x01" else _STAMP_BE).unpack_from(raw, 4)
+    return sec * NS_PER_S + nsec
+
+
 def float64_cdr(value: float) -> bytes:
     """Serialized ``std_msgs/Float64``."""
     return _F64.pack(CDR_HEADER, value)
@@ -272,7 +282,7 @@ def float_list(values: Iterable[float]) -> list[float]:
 
 __all__ = [
     "NS_PER_S", "CDR_HEADER", "float64_cdr", "MultiArrayCdr", "JointStateCdr",
-    "time_from_ns", "ns_from_time", "StateProjection", "BeamShape",
+    "time_from_ns", "ns_from_time", "clock_ns", "StateProjection", "BeamShape",
     "beam_marker_message", "fill_beam_marker", "BeamMarkerCdr", "diagnostic_array", "diagnostic_values",
     "float_list",
 ]

@@ -97,10 +97,12 @@ sim time keeps running (it never jumps back).
 Time: step ``k`` computes the state at sim time ``t_k = k / rate_hz`` (the run starts at
 ``t_0 = 0``) and is due at wall time ``t_start + t_k`` (absolute deadlines, monotonic clock:
 no drift).  Stamps (header stamps, ``/clock``, ``/diagnostics``, the recording's
-``log_time``) are on the node's ROS clock: the step's deadline in ROS (system) time, or the
-latest ``/clock`` time when the node runs with ``use_sim_time`` (then ``publish_clock`` must
-be false; the node logs "use_sim_time: waiting for /clock" and takes its first step two
-periods after the first ``/clock``, so no step is stamped 0).  The sim time of a recorded step is its message ``sequence`` / ``rate_hz``
+``log_time``) are on the node's ROS clock: the step's deadline in ROS (system) time.  With
+``use_sim_time`` the steps follow ``/clock`` (then ``publish_clock`` must be false): the
+node logs "use_sim_time: waiting for /clock", takes the first ``/clock`` time as ``t_start``,
+and runs step ``k`` once a ``/clock`` at or past ``t_start + t_k`` has arrived, stamped
+``t_start + t_k`` (so no step is stamped 0 and a ``/clock`` coarser than dt still gives one
+stamp per step; a paused ``/clock`` pauses stepping; lateness is then in sim time).  The sim time of a recorded step is its message ``sequence`` / ``rate_hz``
 (``flexride.recording`` metadata). Every step uses the nominal dt. *Lateness* is the time from a step's deadline to
 the end of its work (inputs sampled, stepped, recorded, published); a step whose lateness
 exceeds one period is an *overrun* (it finished after the next step was due). Overruns are
@@ -141,11 +143,12 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.clock import Clock, ClockType
+from rclpy.clock import Clock as RosClock, ClockType
 from rclpy.executors import Executor, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import qos_profile_sensor_data
+from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 
@@ -264,6 +267,9 @@ class SimNode(CheckedParameters, Node):
         self._k = 0                      # the last step computed
         self._stamp_ns = 0               # its stamp on the node's ROS clock (ns)
         self._ros_offset_ns = 0          # ROS time - monotonic time (wall/ROS clock), set at start
+        self._sim_time = False           # stepping on /clock (use_sim_time), set at start
+        self._clock_ns = 0               # the latest /clock time received (ns; use_sim_time)
+        self._clock_sub = None
         dur = float(v["duration"])
         self.n_steps = int(round(dur * self.rate_hz)) if dur > 0 else 0
         self.timing = StepTiming(round(self.dt_ns), window=int(self.rate_hz * float(v["diagnostics.period"])) + 1)
@@ -331,6 +337,9 @@ class SimNode(CheckedParameters, Node):
             d = self._table.get(p.name)
             cand[p.name] = P.plain(p.value, d.kind) if d else p.value
         reasons = sim_config.validate(cand)
+        if any(p.name == "use_sim_time" for p in params):
+            reasons.append("use_sim_time cannot change while the node runs (its steps follow one clock "
+                           "from the start): restart the node with -p use_sim_time:=...")
         warnings: list[str] = []        # build warnings of an accepted change: logged and in its reason
         if not reasons and any(p.name in sim_config.SOLVER_NAMES for p in params):
             try:
@@ -443,17 +452,33 @@ class SimNode(CheckedParameters, Node):
 
     # ---- stepping ------------------------------------------------------------------------
     def start(self) -> None:
-        """Start stepping: the first deadline is two periods from now; with ``use_sim_time``
-        two periods after the first ``/clock`` (an executor timer on the steady clock waits
-        for it: before it the ROS time is 0, and so would every stamp be)."""
+        """Start stepping: the first deadline is two periods from now. With ``use_sim_time``
+        the steps follow ``/clock`` instead: the node waits for the first ``/clock`` (before
+        it the ROS time is 0, and so would every stamp be), takes that time as the origin of
+        its deadlines, and runs each step once ``/clock`` has passed its deadline (on the
+        executor thread, from its own ``/clock`` subscription)."""
         clock = self.get_clock()
         if not clock.ros_time_is_active:
             return self._start_stepping()
-        wait = NT.ClockStart(lambda: clock.now().nanoseconds, self._start_stepping)
+        if self._clock_sub is None:
+            self._clock_sub = self.create_subscription(
+                Clock, "/clock", self._on_clock, QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT),
+                raw=True)
+        wait = NT.ClockStart(lambda: self._clock_ns, self._start_stepping)
         if self._clock_timer is None and not wait.poll():
             self.get_logger().info("use_sim_time: waiting for /clock")
             self._clock_timer = self.create_timer(0.005, lambda: wait.poll() and self._clock_timer.cancel(),
-                                                  clock=Clock(clock_type=ClockType.STEADY_TIME))
+                                                  clock=RosClock(clock_type=ClockType.STEADY_TIME))
+
+    def _on_clock(self, raw: bytes) -> None:
+        """A ``/clock`` message (serialized; use_sim_time): the latest sim time, then every step
+        it made due."""
+        t_ns = M.clock_ns(raw)
+        if t_ns > self._clock_ns:
+            self._clock_ns = t_ns
+        loop = self._loop
+        if loop is not None and self._sim_time:
+            loop.run_due()
 
     def _start_stepping(self) -> None:
         if self._started or self._stop.is_set():
@@ -476,17 +501,26 @@ class SimNode(CheckedParameters, Node):
                         if self._p_comfort is not None else None, on_worker, t0_ns=None)
         self._outs = self._out.writers
         RT.freeze_gc()
-        m0 = time.monotonic_ns()
-        ros_ns = self.get_clock().now().nanoseconds
-        self._ros_offset_ns = ros_ns - (m0 + time.monotonic_ns()) // 2
-        self._loop = DeadlineLoop(self.dt_ns, time.monotonic_ns() + 2 * round(self.dt_ns), self._step,
-                                  timing=self.timing, n_end=self.n_steps, stop=self._stop,
-                                  finished=self.finished, on_error=self._step_failed, wakers=len(cpus))
-        self._stamp_ns = self.stamp_ns(0)
+        self._sim_time = self.get_clock().ros_time_is_active
+        if self._sim_time:        # deadlines on /clock: step k due at the first /clock time + k dt
+            loop = DeadlineLoop(self.dt_ns, self._clock_ns, self._step, timing=self.timing, n_end=self.n_steps,
+                                stop=self._stop, finished=self.finished, on_error=self._step_failed,
+                                now_ns=lambda: self._clock_ns)
+        else:
+            m0 = time.monotonic_ns()
+            ros_ns = self.get_clock().now().nanoseconds
+            self._ros_offset_ns = ros_ns - (m0 + time.monotonic_ns()) // 2
+            loop = DeadlineLoop(self.dt_ns, time.monotonic_ns() + 2 * round(self.dt_ns), self._step,
+                                timing=self.timing, n_end=self.n_steps, stop=self._stop,
+                                finished=self.finished, on_error=self._step_failed, wakers=len(cpus))
+        self._stamp_ns = loop.deadline_ns(0) + self._ros_offset_ns
         self._out.put_first(self._stamp_ns)
         self._diag_thread = threading.Thread(target=self._diagnostics_main, daemon=True, name="flexride-diag")
         self._diag_thread.start()
-        if thread:
+        self._loop = loop
+        if self._sim_time:
+            loop.run_due()                     # whatever the latest /clock already made due
+        elif thread:
             if prio > 1:
                 # a preempted normal-priority GIL holder would stall the FIFO stepping thread
                 # (priority inversion): the executor thread runs FIFO one level below it
@@ -499,11 +533,8 @@ class SimNode(CheckedParameters, Node):
             self._timer = self.create_timer(int(v["timer.substeps"]) * self.dt, self._loop.run_due)
 
     def stamp_ns(self, k: int) -> int:
-        """Stamp of step ``k`` on the node's ROS clock (ns): its deadline (wall/ROS time), or
-        the latest ``/clock`` time when the node runs on sim time (``use_sim_time``)."""
-        clock = self.get_clock()
-        if clock.ros_time_is_active:
-            return clock.now().nanoseconds
+        """Stamp of step ``k`` on the node's ROS clock (ns): its deadline, in wall/ROS time, or
+        on ``/clock`` when the node runs on sim time (``use_sim_time``)."""
         return self._loop.deadline_ns(k) + self._ros_offset_ns
 
     def _thread_main(self, index: int, cpu: int | None) -> None:
@@ -544,7 +575,8 @@ class SimNode(CheckedParameters, Node):
         u[0] = front
         u[1] = rear
         if self._actuated:
-            t_wall = self._loop.deadline_ns(k)     # the step's deadline
+            # force freshness is on the monotonic clock: the step's deadline, or now on sim time
+            t_wall = time.monotonic_ns() if self._sim_time else self._loop.deadline_ns(k)
             u[2] = self._health.force(0, t_wall)
             u[3] = self._health.force(1, t_wall)
             y = self._stepper.step_inputs(u)

@@ -17,6 +17,9 @@ Contract:
 * With ``n_end`` > 0 the loop ends after step ``n_end`` and sets ``finished``; it also ends
   when ``stop`` is set (between steps).  An exception from ``step`` ends the loop: it is
   passed to ``on_error`` and ``stop`` is set.
+* ``now_ns`` (default ``time.monotonic_ns``) is the clock the deadlines are on. Another one
+  (e.g. the latest ``/clock`` time of a node on sim time) is for :meth:`run_due` only, called
+  whenever that clock advances; lateness is then measured on that clock.
 * Several wakers (:meth:`run_waker` on several threads, waker ``i`` waking ``i x delay``
   after each deadline) share a step lock: the first to get it runs every due step, the
   others go back to sleep.  Why several wakers: docs/measurements.md.
@@ -39,7 +42,8 @@ class DeadlineLoop:
 
     def __init__(self, period_ns: int | Fraction, origin_ns: int, step: Callable[[int], Any], *,
                  timing: LatenessSink, n_end: int = 0, stop: Any = None, finished: Any = None,
-                 on_error: Callable[[Exception], Any] | None = None, wakers: int = 1) -> None:
+                 on_error: Callable[[Exception], Any] | None = None, wakers: int = 1,
+                 now_ns: Callable[[], int] | None = None) -> None:
         period = Fraction(period_ns)
         if period <= 0:
             raise ValueError(f"period_ns must be positive, got {period_ns!r}")
@@ -47,6 +51,7 @@ class DeadlineLoop:
         self.period_ns = int(period) if period.denominator == 1 else period
         self._num, self._den = period.numerator, period.denominator
         self.origin_ns = int(origin_ns)
+        self.now_ns = time.monotonic_ns if now_ns is None else now_ns
         self.step = step
         self.timing = timing
         self.n_end = int(n_end)
@@ -74,7 +79,7 @@ class DeadlineLoop:
         """Every step whose deadline has passed (caller holds the step lock); True when the
         last step (``n_end``) is done."""
         num, den, origin, n_end = self._num, self._den, self.origin_ns, self.n_end
-        step, add, stop, mono = self.step, self.timing.add, self.stop, time.monotonic_ns
+        step, add, stop, mono = self.step, self.timing.add, self.stop, self.now_ns
         while not stop.is_set():
             k = self.k + 1
             deadline = origin + k * num // den
@@ -104,7 +109,10 @@ class DeadlineLoop:
 
     def run_waker(self, index: int = 0, delay_ns: int = 0) -> None:
         """A stepping thread: sleep to the next due step (+ ``delay_ns``), run every due step;
-        return on ``stop``, an error, or with the last step done (then ``finished`` is set)."""
+        return on ``stop``, an error, or with the last step done (then ``finished`` is set).
+        The deadlines must be on the monotonic clock (the default ``now_ns``)."""
+        if self.now_ns is not time.monotonic_ns:
+            raise ValueError("run_waker sleeps on the monotonic clock; with another now_ns call run_due")
         num, den, origin, n_end = self._num, self._den, self.origin_ns, self.n_end
         mono, sleep = time.monotonic_ns, time.sleep
         step_lock, stop = self._step_lock, self.stop
