@@ -63,7 +63,7 @@ OPTION_RULES: dict[str, dict[str, Rule]] = {
                  "flexible_modes": Rule(0, MAX_FLEXIBLE_MODES, integer=True)},
     "ss": {"flexible_modes": Rule(0, MAX_FLEXIBLE_MODES, integer=True)},
     "run": {"duration": Rule(maximum=1e7, unit="s", **_POS)},
-    "road": {"seed": Rule(0, 2**32 - 1, integer=True), "length": Rule(100.0, 1e7, unit="m"),
+    "road": {"seed": Rule(0, 2**32 - 1, integer=True), "length": Rule(10.0, 1e7, unit="m"),
              "dx": Rule(maximum=100.0, unit="m", **_POS), "n_min": Rule(maximum=1e3, unit="cycles/m", **_POS),
              "n_max": Rule(maximum=1e3, unit="cycles/m", **_POS), "speed": Rule(maximum=1e3, unit="m/s", **_POS),
              "rate": Rule(maximum=1e7, unit="Hz", **_POS), "duration": Rule(maximum=1e9, unit="s", **_POS)},
@@ -119,6 +119,12 @@ def _memory_checks(command: str, args: argparse.Namespace) -> None:
                         f"road: {duration:g} s at --rate {args.rate:g} ({duration * args.rate:.3g} samples)")
         check_array(args.length / args.dx, BYTES_PER_ROAD_SAMPLE,
                     f"road: --length {args.length:g} at --dx {args.dx:g} ({args.length / args.dx:.3g} samples)")
+        from flexride_ros.solver.road import MAX_ISO_SAMPLES
+
+        if args.length / args.dx > MAX_ISO_SAMPLES:
+            raise ValidationError(f"--length {args.length:g} m at --dx {args.dx:g} m is {args.length / args.dx:.3g} "
+                                  f"samples, more than the {MAX_ISO_SAMPLES} an ISO 8608 road is synthesized with: "
+                                  f"raise --dx to >= {args.length / MAX_ISO_SAMPLES:.3g} m or shorten --length")
 
 
 def validate_options(command: str, args: argparse.Namespace) -> None:

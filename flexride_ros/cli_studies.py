@@ -222,7 +222,7 @@ def register(subparsers) -> None:
     add_params_args(p)
     p.add_argument("--class", dest="road_class", default="C", type=str.upper,
                    choices=list("ABCDEFGH"), help="ISO 8608 class A-H (default C)")
-    p.add_argument("--length", type=_positive_float, default=1000.0, help="road length in m (default 1000; >= 100)")
+    p.add_argument("--length", type=_positive_float, default=1000.0, help="road length in m, the period it repeats with (default 1000; 10 .. 1e7; below 1 / --n-min the band starts at 1 / length)")
     p.add_argument("--dx", type=_positive_float, default=0.05, help="sample spacing in m (default 0.05)")
     p.add_argument("--seed", type=int, default=1, help="random seed (default 1)")
     p.add_argument("--n-min", type=_positive_float, default=0.01, help="lowest spatial frequency, cycles/m (default 0.01)")

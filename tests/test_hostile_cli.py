@@ -144,6 +144,9 @@ OPTION_CASES = {
     "road_samples": (["road", "--rate", "1e7", "--speed", "0.001", "--out", "r.csv"],
                      r"this would need .* GB \(limit 4 GB; raise it with --memory-limit-gb or FLEXRIDE_MEMORY_LIMIT_GB\)"),
     "road_dx": (["road", "--length", "1e7", "--dx", "1e-6", "--out", "r.csv"], r"this would need"),
+    "road_length_min": (["road", "--length", "5", "--out", "r.csv"], r"--length: must be >= 10 and <= 1e\+07 m"),
+    "road_iso_samples": (["--memory-limit-gb", "100", "road", "--length", "1e7", "--out", "r.csv"],
+                         r"--length 1e\+07 m at --dx 0\.05 m is 2e\+08 samples, more than the 33554432 .* raise --dx"),
     "compare_amp_nan": (["compare", "--excitation", "sine", "--amplitude", "nan"], r"--amplitude: must be finite"),
     "compare_amp_huge": (["compare", "--excitation", "sine", "--amplitude", "1e300"], r"--amplitude: must be"),
     "compare_omega_huge": (["compare", "--excitation", "sine", "--omega", "1e300"], r"--omega"),
@@ -185,6 +188,14 @@ def test_bad_option_values(case_dir, case):
         limits.set_memory_limit_gb(None)
     assert_one_line_error(rc, out, err, fragment)
     assert snapshot(case_dir) == before     # nothing written, not even the output folder's files
+
+
+def test_road_length_documented_minimum_works(case_dir):
+    """--length 10 (the node's road.iso8608.length minimum) gives a road; it was refused naming
+    road.n_min, which is not an option of this command."""
+    rc, out, err = run_cli("road", "--length", "10", "--out", "r10.csv", cwd=case_dir)
+    assert rc == 0, err
+    assert len((case_dir / "r10.csv").read_text().splitlines()) == 201
 
 
 # ------------------------------------------------------------------------- results (item 8)

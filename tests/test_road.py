@@ -110,7 +110,7 @@ def test_iso_periodic_wrap_and_unbounded_source():
     "kwargs, setting",
     [
         (dict(n_max=11.0, dx=0.05), "road.n_max"),
-        (dict(length=50.0, n_min=0.01), "road.length"),
+        (dict(length=0.05, dx=0.01), r"road\.length \(0\.05 m\) must be > 1/road\.n_max"),
         (dict(n_min=2.0, n_max=1.0), "road.n_min"),
         (dict(road_class="I"), "road.road_class"),
         (dict(dx=0.0), "road.dx"),
@@ -364,3 +364,19 @@ def test_solver_road_modules_import_no_ros_and_no_mcap():
         "assert not bad, bad\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True, timeout=60)
+
+
+@pytest.mark.parametrize("length", [10.0, 600_000.0, 1e6])
+def test_iso_documented_length_range_works(length):
+    """road.iso8608.length is documented [10, 1e6] m (dx 0.05 m): both ends and 600 km work.
+    Above 524288 m the positions j dx rounded to a spread of 2e-9 dx and the uniform-grid
+    check refused the road ('a periodic profile needs a uniform grid'); below 1/n_min = 100 m
+    it was refused naming road.n_min, no node parameter. A road repeating after 10 m starts
+    at its lowest harmonic 1/length."""
+    src = make_road_source("iso8608", speed=20.0, wheelbase=4.25, length=length, road_class="C", seed=1)
+    p = src.profile
+    assert p.period == pytest.approx(length, rel=1e-12)
+    f, _ = src.sample(np.array([0.0, 0.5 * length / 20.0]))
+    assert np.all(np.isfinite(f)) and p.z.std() > 1e-3
+    spec = np.abs(np.fft.rfft(p.z))
+    assert spec[1] > 0 and spec[0] < 1e-6 * spec.max()    # the lowest harmonic 1/length is there, no mean

@@ -25,7 +25,8 @@ cycles/m), not the angular form (Omega in rad/m, Omega0 = 1 rad/m):
 ``Gd(n) = Gd(n0) (n / n0)^-2`` (waviness w = 2), one-sided, in m^3 =
 m^2 / (cycles/m). Gd(n0) is the class's **geometric mean** (A: 16e-6 ...
 H: 262144e-6 m^3), not a class bound. The road is a seeded sum of harmonics
-at the FFT frequencies ``n_k = k / length`` inside ``[n_min, n_max]`` with
+at the FFT frequencies ``n_k = k / length`` inside ``[n_min, n_max]`` (k >= 1: a
+road shorter than ``1 / n_min`` starts at its lowest harmonic ``1 / length``) with
 deterministic amplitudes ``sqrt(2 Gd(n_k) dn)`` and uniform random phases from
 ``numpy.random.default_rng(seed)``, synthesized by an inverse real FFT on the
 grid ``x = j dx``. The result is exactly periodic with period ``length``; a
@@ -131,7 +132,10 @@ class SampledProfile(Profile):
         self.s, self.z, self.periodic = s, z, bool(periodic)
         if periodic:
             step = s[1] - s[0]
-            if not np.allclose(np.diff(s), step, rtol=1e-9, atol=0):
+            # positions x_j = j dx are rounded to the float grid: their differences scatter by
+            # about eps |x_max| (2e-9 dx at 1.2e7 samples), which is no non-uniformity
+            rounding = 4 * np.finfo(float).eps * max(abs(s[0]), abs(s[-1]))
+            if not np.allclose(np.diff(s), step, rtol=1e-9, atol=rounding):
                 raise ValueError("SampledProfile: a periodic profile needs a uniform grid")
             self.period = step * s.size
         else:
@@ -148,7 +152,8 @@ class Iso8608Profile(SampledProfile):
 
     Args:
         road_class: "A" .. "H".
-        length: m, period of the road; must be >= 1 / n_min.
+        length: m, period of the road. A road repeating after ``length`` holds no wavelength
+            above it: the band kept starts at ``max(n_min, 1 / length)`` (the lowest harmonic).
         dx: m, sample spacing; n_max <= 1 / (2 dx).
         n_min, n_max: cycles/m, spatial band kept (0 < n_min < n_max).
         seed: seed for ``numpy.random.default_rng``.
@@ -169,7 +174,8 @@ class Iso8608Profile(SampledProfile):
         _require(dx > 0, "road.dx must be > 0")
         _require(0 < n_min < n_max, "road.n_min and road.n_max must satisfy 0 < n_min < n_max")
         _require(n_max <= 0.5 / dx * (1 + 1e-12), f"road.n_max ({n_max}) must be <= 1/(2 road.dx) = {0.5 / dx:g}")
-        _require(length * n_min >= 1.0, f"road.length ({length}) must be >= 1/road.n_min = {1 / n_min:g} m")
+        _require(length * n_max > 1.0, f"road.length ({length:g} m) must be > 1/road.n_max = {1 / n_max:g} m "
+                 "(no harmonic of the road would be inside the band)")
         ratio = length / dx
         _require(math.isfinite(ratio) and ratio <= MAX_ISO_SAMPLES,
                  f"road.length / road.dx ({ratio:g}) must be <= {MAX_ISO_SAMPLES} samples")
