@@ -123,8 +123,12 @@ def cmd_comfort(args: argparse.Namespace) -> int:
           f"{m.duration_s:.3f} s evaluated")
     print(f"  a_w          {m.a_w:.6g} {unit}  (weighted r.m.s.)")
     print(f"  VDV          {m.vdv:.6g} {vdv_unit}")
-    print(f"  MTVV         {m.mtvv:.6g} {unit}  (max 1 s running r.m.s., at {m.mtvv_time_s:.3f} s)")
-    print(f"  crest factor {m.crest_factor:.4g}")
+    if m.a_w > 0.0:
+        print(f"  MTVV         {m.mtvv:.6g} {unit}  (max 1 s running r.m.s., at {m.mtvv_time_s:.3f} s)")
+        print(f"  crest factor {m.crest_factor:.4g}")
+    else:   # peak / a_w is 0/0, and a maximum of a zero running r.m.s. has no time
+        print(f"  MTVV         {m.mtvv:.6g} {unit}  (max 1 s running r.m.s.)")
+        print("  crest factor n/a (the weighted signal is zero)")
     from flexride_ros.comfort_input import recorded_comfort
 
     node = recorded_comfort(args.input)   # a recording: the node's own running meter, as published
@@ -243,7 +247,8 @@ def register(subparsers) -> None:
     p.add_argument("--discard", type=float, default=0.0, metavar="S",
                    help="leave the first S seconds (filter start-up) out of the metrics (default 0)")
     p.add_argument("--json", action="store_true",
-                   help='print only {"a_w", "vdv", "mtvv", "crest_factor"} as JSON on stdout')
+                   help='print only {"a_w", "vdv", "mtvv", "crest_factor"} as JSON on stdout '
+                        '(crest_factor null when the weighted signal is zero: 0/0)')
     p.set_defaults(func=_guard("comfort", cmd_comfort))
 
     p = subparsers.add_parser("frf", help="frequency responses rigid vs flexible (direct H(jw)), PNG + CSV")

@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import io
+import json
 import math
 import os
 import re
@@ -211,6 +212,20 @@ def test_comfort_on_overflowing_values_is_an_error(case_dir):
     assert_one_line_error(rc, out, err, r"a_w")
     assert out == ""
     assert snapshot(case_dir) == before
+
+
+def test_comfort_of_a_zero_signal_prints_no_nan(case_dir):
+    """An all-zero signal: a_w, VDV, MTVV 0; the crest factor peak / a_w = 0/0 is said to be
+    undefined with the reason (it printed 'crest factor nan', rc 0); JSON gives null."""
+    (case_dir / "zero.csv").write_text("time,accel_cg\n" + "".join(f"{k * 1e-3!r},0\n" for k in range(2000)))
+    rc, out, err = run_cli("comfort", "--in", "zero.csv", "--column", "accel_cg", cwd=case_dir)
+    assert rc == 0, err
+    assert not NONFINITE.search(out), out
+    assert "crest factor n/a (the weighted signal is zero)" in out
+    assert re.search(r"MTVV +0 m/s²  \(max 1 s running r\.m\.s\.\)\n", out), out
+    rc, out, err = run_cli("comfort", "--in", "zero.csv", "--column", "accel_cg", "--json", cwd=case_dir)
+    assert rc == 0 and not NONFINITE.search(out), out
+    assert json.loads(out) == {"a_w": 0.0, "vdv": 0.0, "mtvv": 0.0, "crest_factor": None}
 
 
 @pytest.mark.parametrize("kind", ["csv", "npz", "mcap"])
