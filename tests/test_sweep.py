@@ -538,3 +538,29 @@ def test_parts_merge_keeps_first_row_per_case_and_cleans_up(tmp_path):
     store.parts_dir(out).mkdir()
     (store.parts_dir(out) / "part-y-000001.parquet.tmp").write_bytes(b"")
     assert store.consolidate(out, spec) == 3 and not store.parts_dir(out).exists()
+
+
+def test_spec_duplicate_key_is_refused_naming_both_lines():
+    """A key given twice (PyYAML keeps the last silently; the spec ran): refused like in params files."""
+    text = ("method: spectral\nparameters:\n  suspension.front.damping: [1000, 2000]\n"
+            "  suspension.front.damping: [3000, 4000]\n")
+    with pytest.raises(SpecError, match=r"^s\.yaml:4: duplicate key parameters\.suspension\.front\.damping "
+                                        r"\(first at line 3\)$"):
+        parse_spec(text, "s.yaml")
+    with pytest.raises(SpecError, match=r"^s\.yaml:3: duplicate key method \(first at line 1\)$"):
+        parse_spec("method: spectral\nparameters: {}\nmethod: time\n", "s.yaml")
+
+
+def test_spec_alias_bomb_is_refused_before_expanding(tmp_path):
+    """8 levels of x10 aliases (1e9 items): 'out of memory ()' naming no file; now one line naming
+    the file, in well under the time and memory an expansion would take."""
+    lines = ["a0: &a0 [1, 1, 1, 1, 1, 1, 1, 1, 1, 1]"]
+    lines += [f"a{i}: &a{i} [{', '.join([f'*a{i - 1}'] * 10)}]" for i in range(1, 9)]
+    (tmp_path / "bomb.yaml").write_text("\n".join(lines) + "\nmethod: spectral\n")
+    with pytest.raises(SpecError, match=r"bomb\.yaml: more than 10000 keys and list items once its YAML aliases "
+                                        r"are expanded"):
+        load_spec(tmp_path / "bomb.yaml")
+    # a few aliases reusing a list are fine
+    spec = parse_spec("method: time\nparameters:\n  suspension.front.damping: &d [1000, 2000]\n"
+                      "  suspension.rear.damping: *d\n")
+    assert len(spec.cases) >= 4

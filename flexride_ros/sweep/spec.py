@@ -114,20 +114,47 @@ class SweepSpec:
 # ------------------------------------------------------------------------------ YAML lines
 
 
-def _lines(node: yaml.Node, path: tuple = (), out: dict | None = None) -> dict[tuple, int]:
-    """1-based line of every mapping key and sequence item of a composed YAML node, by path."""
+def _lines(node: yaml.Node, source: str = "<spec>", path: tuple = (), out: dict | None = None) -> dict[tuple, int]:
+    """1-based line of every mapping key and sequence item of a composed YAML node, by path.
+
+    Refuses, as params files are refused (:mod:`flexride_ros.solver.params`), a key given twice
+    in a mapping (PyYAML keeps the last silently), a document whose aliases expand to more than
+    ``MAX_KEYS`` keys and items (a "billion laughs" file: counted while walking, before anything
+    is expanded) and nesting deeper than ``MAX_DEPTH``.
+    """
+    from flexride_ros.solver.params import MAX_DEPTH, MAX_KEYS
+
     out = {} if out is None else out
+    if len(path) > MAX_DEPTH:
+        raise SpecError(f"{source}: nested deeper than {MAX_DEPTH} levels (at {'.'.join(map(str, path))})")
     if isinstance(node, yaml.MappingNode):
+        seen: dict[object, int] = {}
         for knode, vnode in node.value:
+            line = knode.start_mark.line + 1
+            if isinstance(knode, yaml.ScalarNode) and knode.tag != "tag:yaml.org,2002:merge":
+                if knode.value in seen:
+                    name = ".".join(str(p) for p in path + (knode.value,) if not isinstance(p, int))
+                    raise SpecError(f"{source}:{line}: duplicate key {name} (first at line {seen[knode.value]})")
+                seen[knode.value] = line
             p = path + (knode.value,)
-            out.setdefault(p, knode.start_mark.line + 1)
-            _lines(vnode, p, out)
+            _count(out, source, MAX_KEYS)
+            out.setdefault(p, line)
+            _lines(vnode, source, p, out)
     elif isinstance(node, yaml.SequenceNode):
         for i, item in enumerate(node.value):
             p = path + (i,)
+            _count(out, source, MAX_KEYS)
             out.setdefault(p, item.start_mark.line + 1)
-            _lines(item, p, out)
+            _lines(item, source, p, out)
     return out
+
+
+def _count(out: dict, source: str, limit: int) -> None:
+    n = out.get("#visited", 0) + 1     # visits, aliased nodes once per use (out's paths are unique)
+    if n > limit:
+        raise SpecError(f"{source}: more than {limit} keys and list items once its YAML aliases are expanded "
+                        "(an alias bomb?); write the values out")
+    out["#visited"] = n
 
 
 class _Doc:
@@ -138,7 +165,8 @@ class _Doc:
         from flexride_ros.solver.params import parse_yaml
 
         self.data, root = parse_yaml(text, source, SpecError)
-        self.lines = _lines(root) if root is not None else {}
+        self.lines = _lines(root, source) if root is not None else {}
+        self.lines.pop("#visited", None)
 
     def line(self, path: tuple) -> int | None:
         while path:
