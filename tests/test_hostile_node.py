@@ -67,6 +67,8 @@ STARTUP = [
     ("progress:=maybe", ("progress", "bool")),
     ("road.source:=nowhere", ("road.source",)),
     ("rerun.mode:=on", ("rerun.mode", "string", "-p rerun.mode:=\"'off'\"")),  # YAML's true: no choice means it
+    ("duration:=1e-9", ("duration", "shorter than one step")),       # rounded to 0 steps it ran forever
+    ("vehicle.masss:=1.0", ("vehicle.masss", "did you mean vehicle.mass?")),   # a typo was ignored
 ]
 
 
@@ -79,6 +81,35 @@ FAST = ("rate_hz:=abc", "duration:=nan", "output.stations:=[abc]", "vehicle.mass
 def test_startup_parameter_mistake_is_one_line_exit_2(arg, needles):
     rc, out = _run(["-p", arg])
     _assert_one_line_error(rc, out, *needles)
+
+
+def test_argument_mistakes_are_one_line_on_stderr_exit_2(tmp_path):
+    """Unknown ROS arguments (rclpy's UnknownROSArgsError traceback before), a parameter given
+    twice (rcl kept one silently), an existing bag directory or a params file as an output
+    (the run went on without its recording, or overwrote the params file): one line on
+    stderr, nothing on stdout, exit 2, the params file unchanged."""
+    params = tmp_path / "p.yaml"
+    params.write_text("flexride_sim:\n  ros__parameters:\n    duration: 0.5\n")
+    before = params.read_bytes()
+    (tmp_path / "old_bag").mkdir()
+    cases = [
+        (["--bogus"], ("unknown ROS arguments", "--bogus")),
+        (["-p", "duration:=1.0", "-p", "duration:=abc"], ("-p duration: given twice",)),
+        (["--params-file", str(params), "-p", f"record.path:={params}"], ("record.path", "same file", "--params-file")),
+        (["--params-file", str(params), "-p", "rerun.mode:=save", "-p", f"rerun.path:={params}"],
+         ("rerun.path", "same file")),
+        (["-p", f"record.path:={tmp_path / 'old_bag'}"], ("record.path", "bag directory already exists")),
+    ]
+    for args, needles in cases:
+        p = subprocess.run([PYTHON, "-m", MODULE, "--ros-args", *args], cwd=str(REPO), env=ros_env(domain_id()),
+                           capture_output=True, text=True, timeout=60)
+        assert p.returncode == 2 and p.stdout == "", (args, p.returncode, p.stdout, p.stderr)
+        lines = p.stderr.strip().splitlines()
+        assert len(lines) == 1 and "Traceback" not in p.stderr, (args, p.stderr)
+        for n in needles:
+            assert n in lines[0], (args, n, lines[0])
+    assert params.read_bytes() == before
+    assert list((tmp_path / "old_bag").iterdir()) == []
 
 
 def test_rate_hz_typed_as_a_float_is_accepted():

@@ -68,7 +68,7 @@ def test_node_outputs_refuse_a_directory_and_start_nothing_when_all_are_off(tmp_
     out = NodeOutputs(v, model, dm, n_inputs=2, actuated=False, rate_hz=1000, comfort=False,
                       log_error=errors.append, log_warning=errors.append)
     assert out.process is None and out.files == [] and "bag directory already exists" in out.errors["record"]
-    assert len(errors) == 1 and errors[0].startswith("record.path: ") and "recording is disabled" in errors[0]
+    assert len(errors) == 1 and errors[0].startswith("record.path = ") and "recording is disabled" in errors[0]
     out.start(np.zeros(2), np.zeros(dm.n_outputs), None)
     assert out.writers == () and out.comfort_now() is None and out.backlog is None
     assert out.close() == f"record disabled: {out.errors['record']}"

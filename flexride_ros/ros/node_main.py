@@ -13,6 +13,7 @@ context alive (the skyhook node publishes a last 0 N with it).
 """
 from __future__ import annotations
 
+import contextvars
 import signal
 import sys
 from typing import Any, Callable, Sequence
@@ -72,6 +73,34 @@ def _ros_arg(args: Sequence[str], flags: tuple[str, ...]) -> list[str | None]:
     """The values following ``flags`` inside ``--ros-args`` sections of ``args`` (None: the
     flag is the last argument)."""
     return [args[i + 1] if i + 1 < len(args) else None for i in _ros_flag_positions(args, flags)]
+
+
+def check_param_args(args: Sequence[str] | None) -> None:
+    """Refuse a parameter given twice with ``-p`` (rcl would keep one value silently: with
+    ``-p duration:=1.0 -p duration:=abc`` the mistake went unseen). Raises ParamsError."""
+    from ..solver.params import ParamsError
+
+    seen: dict[str, str] = {}
+    for item in _ros_arg(list(args or ()), ("-p", "--param")):
+        if item is None:
+            raise ParamsError("-p: no NAME:=VALUE given")
+        name, sep, value = item.partition(":=")
+        name = name.split(":")[-1]           # node:name:=value applies to that node
+        if not sep:
+            raise ParamsError(f"-p {item!r}: expected NAME:=VALUE")
+        if name in seen:
+            raise ParamsError(f"-p {name}: given twice ({seen[name]!r}, then {value!r}); give it once")
+        seen[name] = value
+
+
+#: the ``--params-file`` paths of the last :func:`run_node` (the node's input files: outputs
+#: must not overwrite them, :func:`params_file_paths`)
+_PARAMS_FILES: contextvars.ContextVar[tuple[str, ...]] = contextvars.ContextVar("params_files", default=())
+
+
+def params_file_paths() -> tuple[str, ...]:
+    """The ``--params-file`` paths given to the node being made by :func:`run_node`."""
+    return _PARAMS_FILES.get()
 
 
 def check_params_files(args: Sequence[str] | None, node_name: str) -> list[tuple[str, dict]]:
@@ -153,14 +182,17 @@ def run_node(make_node: Callable[[], Any], *, name: str, args: Sequence[str] | N
     """Run a node until it finishes or is shut down; returns ``(exit code, node or None)``.
 
     See the module docstring.  ``make_executor(node)`` defaults to a SingleThreadedExecutor
-    on the node's context.  ``stream``: where the invalid-parameters line goes (stderr).
+    on the node's context.  The one line of an invalid parameter or argument goes to stderr
+    whatever ``stream`` is (kept for the callers' other output).
     """
-    stream = sys.stderr if stream is None else stream
-    from rclpy._rclpy_pybind11 import RCLError
+    stream = sys.stderr
+    from rclpy._rclpy_pybind11 import RCLError, UnknownROSArgsError
 
     from ..solver.params import ParamsError
     try:
+        check_param_args(args)
         plain = check_params_files(args, name)
+        _PARAMS_FILES.set(tuple(p for p in _ros_arg(list(args or ()), ("--params-file",)) if p))
     except (ParamsError, ValueError) as e:
         print(f"{name}: invalid parameters: {e}", file=stream, flush=True)
         return 2, None
@@ -171,6 +203,11 @@ def run_node(make_node: Callable[[], Any], *, name: str, args: Sequence[str] | N
                 _init(_with_ros_params_files(list(args or ()), plain, tmp), own_signals)
         else:
             _init(args, own_signals)
+    except UnknownROSArgsError as e:      # rcl's list of what it did not understand: one line
+        print(f"{name}: invalid arguments: unknown ROS arguments {str(e).strip() or '?'} (after --ros-args: "
+              "-p NAME:=VALUE, -r FROM:=TO, --params-file FILE, --log-level LEVEL, --enclave E)",
+              file=stream, flush=True)
+        return 2, None
     except RCLError as e:       # what rcl refuses beyond the checks above (bad --ros-args): one line
         print(f"{name}: invalid arguments: {str(e).splitlines()[0] if str(e) else 'RCLError'}", file=stream,
               flush=True)
@@ -194,6 +231,7 @@ def run_node(make_node: Callable[[], Any], *, name: str, args: Sequence[str] | N
     except invalid as e:
         print(f"{name}: invalid parameters: {e}", file=stream, flush=True)
         code = 2
+
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

@@ -8,6 +8,7 @@ visible to ``ros2 param describe``) and returns the plain values (:func:`plain`)
 """
 from __future__ import annotations
 
+import difflib
 import math
 import sys
 from dataclasses import dataclass
@@ -19,6 +20,9 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from .. import node_params as NP
+
+#: parameters rclpy declares itself on every node (their overrides are not ours to refuse)
+RCLPY_PARAMETERS = frozenset({"use_sim_time", "start_type_description_service"})
 from ..node_params import ConfigError
 from ..solver.params import SOLVER_KEYS, params_from_mapping, params_to_flat
 
@@ -184,6 +188,16 @@ def declare(node: Node, decls: Iterable[Decl]) -> dict[str, Any]:
     table = {d.name: d for d in decls}
     overrides = getattr(node, "_parameter_overrides", None)
     problems = []
+    if isinstance(overrides, dict):     # -p NAME:=VALUE (or a file's) for no parameter of any node here: a typo
+        from ..solver.params import SOLVER_KEYS     # another node's, from a params file shared by the nodes
+        shared = set(NP.node_parameter_names()) | {k.name for k in SOLVER_KEYS}
+        for name in sorted(set(overrides) - set(table)):
+            if name in RCLPY_PARAMETERS or name in shared or name.startswith("qos_overrides."):
+                continue
+            hint = difflib.get_close_matches(name, list(table), n=1)
+            problems.append(f"{name}: not a parameter of this node"
+                            + (f" (did you mean {hint[0]}?)" if hint else "")
+                            + "; its parameters are in docs/parameters.md")
     for name, d in table.items():
         if isinstance(overrides, dict) and name in overrides:
             try:

@@ -167,7 +167,7 @@ from ..solver.params import AUTO_FLEXIBLE_MODES, ParamsError
 from ..solver.stepper import Stepper
 from . import messages as M
 from . import parameters as P
-from .node_main import run_node, with_message_info
+from .node_main import params_file_paths, run_node, with_message_info
 from .checked_parameters import CheckedParameters
 from .own_topics import OwnTopics
 from .step_publisher import RecordedPublisher, StepPublisher
@@ -204,7 +204,7 @@ class SimNode(CheckedParameters, Node):
         self._table = {d.name: d for d in P.sim_decls()}
         self._values: dict[str, Any] = P.declare(self, self._table.values())
         v = self._values
-        reasons = sim_config.validate(v)
+        reasons = sim_config.validate(v, params_file_paths()) or sim_config.output_paths(v)
         if reasons:
             raise ConfigError("; ".join(reasons))
         self._on_progress = on_progress

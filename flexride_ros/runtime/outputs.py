@@ -409,7 +409,8 @@ class NodeOutputs:
         v = self._v
         if name == "record":
             self.errors["record"] = message
-            self._log_error(f"record.path: {message}; recording is disabled, stepping continues")
+            where = "" if message.startswith("record.path") else "record.path: "
+            self._log_error(f"{where}{message}; recording is disabled, stepping continues")
         elif name == "foxglove":
             self.errors["foxglove"] = message
             self._log_error(f"{message}; the Foxglove live view is disabled, stepping continues")

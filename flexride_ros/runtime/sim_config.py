@@ -9,11 +9,11 @@ from __future__ import annotations
 import dataclasses
 import math
 import warnings
-from typing import Any, Callable, Mapping
+from typing import Any, Callable, Mapping, Sequence
 
 from .. import node_params as NP
 from ..node_params import ConfigError
-from ..paths import check_distinct
+from ..paths import check_distinct, output_path
 from ..solver.checks import ValidationError, check_discrete, check_model
 from ..solver.discrete import discretize
 from ..solver.model import build_model
@@ -36,14 +36,19 @@ def solver_mapping(values: Mapping[str, Any]) -> dict[str, Any]:
             for k in SOLVER_NAMES if k in values}
 
 
-def validate(values: Mapping[str, Any]) -> list[str]:
+def validate(values: Mapping[str, Any], input_files: Sequence[str] = ()) -> list[str]:
     """Reasons why ``values`` (all parameters) are rejected, each naming its parameter;
-    builds nothing."""
+    builds nothing. ``input_files``: the node's ``--params-file`` paths (no output may be one)."""
     reasons = NP.validate({k: v for k, v in values.items() if k not in SOLVER_NAMES})
     dur = values.get("duration", 0.0)
     if isinstance(dur, (int, float)) and math.isfinite(dur) and dur > MAX_DURATION_S:
         reasons.append(f"duration = {dur!r} s is longer than {MAX_DURATION_S:g} s (sim time in ns must fit "
                        "64 bits); use 0 to run until shutdown")
+    rate = values.get("rate_hz", 1000)
+    if (isinstance(dur, (int, float)) and isinstance(rate, (int, float)) and math.isfinite(dur)
+            and rate > 0 and 0 < dur < 1.0 and round(dur * rate) < 1):
+        reasons.append(f"duration = {dur!r} s is shorter than one step (1 / rate_hz = {1.0 / rate:g} s): "
+                       "give at least one step, or 0 to run until shutdown")
     fid = values.get("marker.frame_id", "x")
     if not fid or fid.startswith("/") or any(c.isspace() for c in fid):
         reasons.append(f"marker.frame_id = {fid!r} must be a non-empty frame name without "
@@ -54,7 +59,7 @@ def validate(values: Mapping[str, Any]) -> list[str]:
         except (TypeError, ValueError):
             reasons.append(f"{key} must be a list of numbers, got {values.get(key)!r}")
     if not reasons:
-        why = distinct_paths(values)
+        why = distinct_paths(values, input_files)
         if why:
             reasons.append(why)
     if not reasons:
@@ -66,11 +71,30 @@ def validate(values: Mapping[str, Any]) -> list[str]:
     return reasons
 
 
-def distinct_paths(values: Mapping[str, Any]) -> str | None:
-    """Why the node's output files would clobber its input or each other (``record.path``,
-    ``rerun.path`` with ``rerun.mode = save``, ``road.file`` with a file road), also through
-    symlinks and hard links (:func:`flexride_ros.paths.check_distinct`); None if they do not."""
+def output_paths(values: Mapping[str, Any]) -> list[str]:
+    """Start-up only: why ``record.path`` / ``rerun.path`` (with ``rerun.mode = save``) cannot
+    be created (an existing bag directory, a directory, a parent that is a file), so the node
+    refuses them before anything starts rather than running without them. (Not for runtime
+    changes: the running recorder has created its bag directory by then.)"""
+    reasons = []
+    for key in ("record.path", "rerun.path"):
+        value = values.get(key, "")
+        if value and (key == "record.path" or values.get("rerun.mode") == "save"):
+            try:
+                output_path(value, key)
+            except ValueError as e:
+                reasons.append(str(e))
+    return reasons
+
+
+def distinct_paths(values: Mapping[str, Any], input_files: Sequence[str] = ()) -> str | None:
+    """Why the node's output files would clobber its inputs or each other (``record.path``,
+    ``rerun.path`` with ``rerun.mode = save``; inputs ``road.file`` with a file road and the
+    ``input_files``, its params files), also through symlinks and hard links
+    (:func:`flexride_ros.paths.check_distinct`); None if they do not."""
     inputs = {"road.file": values.get("road.file", "")} if values.get("road.source") in ("csv", "mcap") else {}
+    for i, path in enumerate(input_files):
+        inputs["--params-file" + (f" ({i + 1})" if len(input_files) > 1 else "")] = path
     outputs = {"record.path": values.get("record.path", "")}
     if values.get("rerun.mode") == "save":
         outputs["rerun.path"] = values.get("rerun.path", "")
