@@ -16,6 +16,8 @@ import argparse
 import errno
 import math
 import os
+import signal
+import stat
 import sys
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -226,8 +228,18 @@ class _Outputs:
     def __init__(self, files: Mapping[str, str], dirs: Mapping[str, str]):
         self.files = [Path(p) for p in files.values()]
         self.dirs = [Path(p) for p in dirs.values()]
-        self.before = {p for p in self.files if os.path.lexists(p)}
+        self.before = {p: self._signature(p) for p in self.files if os.path.lexists(p)}
         self.dir_before = {d: self._listing(d) for d in self.dirs}
+
+    @staticmethod
+    def _signature(p: Path) -> tuple | None:
+        """What tells whether a file existing before was written to: (inode, size, mtime) of a
+        regular file; None for a device, a fifo, ... (nothing 'incomplete' to say about them)."""
+        try:
+            st = os.stat(p)
+        except OSError:
+            return None
+        return (st.st_ino, st.st_size, st.st_mtime_ns) if stat.S_ISREG(st.st_mode) else None
 
     @staticmethod
     def _listing(d: Path) -> set[Path] | None:
@@ -244,8 +256,12 @@ class _Outputs:
         """Remove what this run created; a note for the error line ('' if nothing)."""
         removed, kept = [], []
         for p in self.files:
-            if os.path.lexists(p):
-                (kept if p in self.before else removed).append(p)
+            if not os.path.lexists(p):
+                continue
+            if p not in self.before:
+                removed.append(p)
+            elif self.before[p] is not None and self._signature(p) != self.before[p]:
+                kept.append(p)      # the user's file, overwritten in part: said, not removed
         for d, before in self.dir_before.items():
             after = self._listing(d) or set()
             removed += sorted(after - (before or set()))
@@ -297,6 +313,7 @@ def guarded(command: str, args: argparse.Namespace | None, call: Callable[[], in
     to one line on stderr and exit code 2 (see the module docstring)."""
     prefix = f"flexride {command}: error: "
     outputs = None
+    previous = None if args is None or command in NODE_COMMANDS else _catch_sigterm()
     try:
         if args is not None:
             validate_options(command, args)
@@ -304,11 +321,16 @@ def guarded(command: str, args: argparse.Namespace | None, call: Callable[[], in
             _, files, dirs = _paths(command, args)
             outputs = _Outputs(files, dirs)
         return call()
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, Terminated) as exc:
+        # SIGINT / SIGTERM: what this run created is removed (simulate writes a hidden partial
+        # file renamed only at the end), one line says so; exit 128 + the signal number
+        signum = exc.signum if isinstance(exc, Terminated) else signal.SIGINT
         note = outputs.cleanup() if outputs else ""
-        if note:
-            print(f"flexride {command}: interrupted; {note}", file=sys.stderr)
-        return 130
+        if not note and outputs and (outputs.files or outputs.dirs):
+            note = "nothing written to " + ", ".join(map(str, outputs.files + outputs.dirs))
+        print(f"flexride {command}: interrupted by {signal.Signals(signum).name}" + (f"; {note}" if note else ""),
+              file=sys.stderr)
+        return 128 + int(signum)
     except (*known_errors(), *extra_errors, OSError) as exc:
         if isinstance(exc, OSError):
             if not (exc.errno in _FS_ERRNOS or exc.filename is not None):
@@ -322,6 +344,37 @@ def guarded(command: str, args: argparse.Namespace | None, call: Callable[[], in
         note = outputs.cleanup() if outputs else ""
         print(prefix + _one_line(msg) + (f" ({note})" if note else ""), file=sys.stderr)
         return EXIT_USAGE
+    finally:
+        _restore_sigterm(previous)
+
+
+#: commands running a ROS node: rclpy and the node handle SIGTERM themselves (closing the bag)
+NODE_COMMANDS = ("sim", "skyhook", "run")
+
+
+class Terminated(BaseException):
+    """SIGTERM received (raised by the handler :func:`guarded` installs), like KeyboardInterrupt."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(f"signal {signum}")
+        self.signum = signum
+
+
+def _raise_terminated(signum, frame):
+    raise Terminated(signum)
+
+
+def _catch_sigterm():
+    """Turn SIGTERM into :class:`Terminated` (main thread only); the previous handler, or None."""
+    try:
+        return signal.signal(signal.SIGTERM, _raise_terminated)
+    except ValueError:          # not the main thread: signals cannot be handled here
+        return None
+
+
+def _restore_sigterm(previous) -> None:
+    if previous is not None:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def reject_passthrough_extras(command: str, rest: list[str]) -> None:

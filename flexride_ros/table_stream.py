@@ -125,7 +125,10 @@ class _NpzWriter:
 
 
 class TableWriter:
-    """Context manager around one format writer; on an exception the partial file is removed."""
+    """Context manager around one format writer, writing to ``.<name>.partial-<pid>`` beside
+    ``path`` and renaming it to ``path`` when closed: an interrupted or failed run (an exception,
+    SIGINT / SIGTERM turned into one by the CLI) removes the partial file and never leaves
+    anything under the final name; a file already there stays untouched until the rename."""
 
     def __init__(self, path, names: Sequence[str], units: Sequence[str] | None = None,
                  digits: int = 9, time_digits: int = 12) -> None:
@@ -135,13 +138,18 @@ class TableWriter:
             raise ValueError(f"{self.path}: unsupported suffix {self.path.suffix!r} (expected "
                              f"{', '.join(SUFFIXES)})")
         self.names = tuple(names)
-        if suffix == ".csv":
-            self._w = _CsvWriter(self.path, self.names,
-                                 [time_digits if n == "time" else digits for n in self.names])
-        elif suffix == ".parquet":
-            self._w = _ParquetWriter(self.path, self.names, units)
-        else:
-            self._w = _NpzWriter(self.path, self.names)
+        self.partial = self.path.with_name(f".{self.path.name}.partial-{os.getpid()}")
+        try:
+            if suffix == ".csv":
+                self._w = _CsvWriter(self.partial, self.names,
+                                     [time_digits if n == "time" else digits for n in self.names])
+            elif suffix == ".parquet":
+                self._w = _ParquetWriter(self.partial, self.names, units)
+            else:
+                self._w = _NpzWriter(self.partial, self.names)
+        except BaseException:
+            self.partial.unlink(missing_ok=True)
+            raise
         self.rows = 0
 
     def write(self, block: np.ndarray) -> None:
@@ -152,7 +160,12 @@ class TableWriter:
         self.rows += len(block)
 
     def close(self) -> None:
-        self._w.close()
+        try:
+            self._w.close()
+            os.replace(self.partial, self.path)
+        except BaseException:
+            self.partial.unlink(missing_ok=True)
+            raise
 
     def __enter__(self) -> "TableWriter":
         return self
@@ -167,7 +180,7 @@ class TableWriter:
             else:
                 self._w.close()
         finally:
-            self.path.unlink(missing_ok=True)
+            self.partial.unlink(missing_ok=True)
 
 
 def open_table_writer(path, names: Sequence[str], units: Sequence[str] | None = None, **kwargs) -> TableWriter:

@@ -360,6 +360,48 @@ def test_disk_full_is_one_line_and_the_partial_file_removed(case_dir, argv, writ
         assert not p.is_file(), p
 
 
+@pytest.mark.parametrize("signum", [15, 2])
+def test_interrupted_simulate_leaves_no_output_under_its_name(case_dir, signum):
+    """SIGTERM / SIGINT a few seconds into a long simulate: it left a 351 MB partial kill.csv under
+    the final name and printed nothing. Now the rows go to a hidden partial file renamed at the
+    end: the signal removes it, one line says so, exit 128 + the signal; a kill.csv there before
+    is left untouched."""
+    import signal
+    import time
+
+    (case_dir / "old.csv").write_text("the user's earlier result\n")
+    before = snapshot(case_dir)
+    proc = subprocess.Popen([sys.executable, "-m", "flexride_ros.cli", "simulate", "--road-kind", "sine",
+                             "--road-opt", "wavelength=5,speed=10", "--rate", "100000", "--duration", "100",
+                             "--out", "old.csv"], cwd=case_dir, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline and not list(case_dir.glob(".old.csv.partial-*")):
+        time.sleep(0.05)
+    assert list(case_dir.glob(".old.csv.partial-*")), "the run never started writing"
+    time.sleep(0.5)
+    proc.send_signal(signum)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 128 + signum, (proc.returncode, err)
+    assert "Traceback" not in err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert lines == [f"flexride simulate: interrupted by {signal.Signals(signum).name}; nothing written to old.csv"]
+    assert snapshot(case_dir) == before           # old.csv as it was, no partial file left
+
+
+@pytest.mark.parametrize("out", ["loop1", "/dev/full", "/dev/null"])
+def test_refused_output_is_not_said_to_be_incomplete(case_dir, out):
+    """An --out refused before anything was written ('unsupported suffix') is not said to 'may be
+    incomplete' (it was for an existing loop1, /dev/full, /dev/null)."""
+    (case_dir / "loop1").write_text("kept\n")
+    before = snapshot(case_dir)
+    rc, so, err = run_cli("simulate", "--road-kind", "sine", "--road-opt", "wavelength=5,speed=10",
+                          "--duration", "1", "--out", out, cwd=case_dir)
+    line = assert_one_line_error(rc, so, err, rf"--out {re.escape(out)}: unsupported suffix")
+    assert "incomplete" not in line and "removed" not in line, line
+    assert snapshot(case_dir) == before
+
+
 def test_subprocess_stderr_is_one_line_with_warnings_on(case_dir):
     """The real process (warnings at their default) prints one line: no RuntimeWarning first."""
     (case_dir / "p.yaml").write_text("vehicle:\n  mass: 1.0e-300\n")
