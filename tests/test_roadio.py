@@ -215,7 +215,7 @@ def test_mcap_nan_and_repeated_stamp(tmp_path):
     expect_error(p, r"topic road/front, message 1 .*non-finite value nan")
     p = tmp_path / "dup.mcap"
     write_mcap(p, {"/road/front": [(T0, 0.0), (T0 + 10, 0.0)], "/road/rear": [(T0, 0.0), (T0, 1.0)]})
-    expect_error(p, r"topic road/rear, message 1: log_time .* repeats")
+    expect_error(p, r"topic road/rear, message 1 \(in file order\): log_time .* repeats")
 
 
 def test_mcap_truncated_corrupt_and_empty(tmp_path):
@@ -338,3 +338,18 @@ def test_write_table_csv_is_short_and_round_trips(tmp_path):
     assert lines[0] == "time,front,rear" and lines[4].split(",")[0] == "0.003"
     back = read_road_file(path)
     assert np.array_equal(back.time, t) and np.array_equal(back.front, front) and np.array_equal(back.rear, rear)
+
+
+def test_mcap_out_of_order_message_is_named_by_its_own_index(tmp_path):
+    """One front message (index 500) stamped back at the start: it was reported as 'message 1:
+    log_time ... repeats the previous message' (the index after sorting by log_time). Now the
+    message's own index in the file, its time and the previous one's; a message merely earlier
+    than its predecessor is refused too (it was sorted in silently, moving a value 5 s)."""
+    stamps = [T0 + k * 10_000_000 for k in range(1000)]
+    for bad_stamp, how in ((stamps[499], "repeats the previous message's"), (T0, r"is 4\.99 s before")):
+        front = [(s, 0.001 * k) for k, s in enumerate(stamps)]
+        front[500] = (bad_stamp, 0.5)
+        p = tmp_path / "ooo.mcap"
+        write_mcap(p, {"/road/front": front, "/road/rear": [(s, 0.0) for s in stamps]})
+        expect_error(p, rf"topic road/front, message 500 \(in file order\): log_time {bad_stamp} ns {how}.* "
+                        rf"\({stamps[499]} ns, message 499\); log_time must be strictly increasing")

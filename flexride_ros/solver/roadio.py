@@ -302,8 +302,9 @@ def _read_mcap(path: Path, front_topic: str, rear_topic: str) -> RoadTable:
         with open(path, "rb") as stream:
             # CRC validation turns silent chunk corruption into an error.
             reader = make_reader(stream, validate_crcs=True)
-            # Raw records in log-time order; only messages on the wanted topics are decoded.
-            for schema, channel, message in reader.iter_messages(log_time_order=True):
+            # Raw records in file order (a message out of log-time order is then named by its
+            # own index, not by where sorting put it); only the wanted topics are decoded.
+            for schema, channel, message in reader.iter_messages(log_time_order=False):
                 topics_seen.add(channel.topic)
                 which = wanted.get(_topic_key(channel.topic))
                 if which is None:
@@ -335,6 +336,17 @@ def _read_mcap(path: Path, front_topic: str, rear_topic: str) -> RoadTable:
             raise RoadFileError(
                 f"{path}: topic {label[which]} ({which}) has no messages; topics in the file: {have}"
             )
+    for which in ("front", "rear"):
+        ns = np.array(stamps[which], dtype=np.int64)
+        bad = np.flatnonzero(np.diff(ns) <= 0)
+        if bad.size:
+            i = int(bad[0]) + 1
+            how = ("repeats the previous message's" if ns[i] == ns[i - 1] else
+                   f"is {(ns[i - 1] - ns[i]) / 1e9:.9g} s before the previous message's")
+            raise RoadFileError(
+                f"{path}: topic {label[which]}, message {i} (in file order): log_time {ns[i]} ns {how} "
+                f"({ns[i - 1]} ns, message {i - 1}); log_time must be strictly increasing"
+            )
     first = min(stamps["front"][0], stamps["rear"][0])
     series = {}
     for which in ("front", "rear"):
@@ -346,13 +358,11 @@ def _read_mcap(path: Path, front_topic: str, rear_topic: str) -> RoadTable:
         if bad.size:
             i = int(bad[0])
             raise RoadFileError(f"{path}: topic {topic}, message {i} (t = {t[i]:.9f} s): non-finite value {float(v[i])!r}")
-        dup = np.flatnonzero(np.diff(t) <= 0)
-        if dup.size:
-            i = int(dup[0]) + 1
-            raise RoadFileError(
-                f"{path}: topic {topic}, message {i}: log_time {stamps[which][i]} ns repeats the previous "
-                f"message; time must be strictly increasing"
-            )
+        close = np.flatnonzero(np.diff(t) <= 0)
+        if close.size:      # distinct ns, equal as float seconds: a span of more than ~100 days
+            i = int(close[0]) + 1
+            raise RoadFileError(f"{path}: topic {topic}, message {i}: log_time {stamps[which][i]} ns is not "
+                                f"after the previous one at float-second precision (t = {t[i]:.9g} s)")
         series[which] = (t, v)
     time = np.union1d(series["front"][0], series["rear"][0])
     if time.size < 2:
