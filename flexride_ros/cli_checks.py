@@ -315,6 +315,11 @@ def guarded(command: str, args: argparse.Namespace | None, call: Callable[[], in
     outputs = None
     previous = None if args is None or command in NODE_COMMANDS else _catch_sigterm()
     try:
+        # the memory limit in force (--memory-limit-gb, else FLEXRIDE_MEMORY_LIMIT_GB) is checked
+        # by every command, not only by those that estimate a size (modes took -5 silently)
+        from flexride_ros.solver.limits import memory_limit_bytes
+
+        memory_limit_bytes()
         if args is not None:
             validate_options(command, args)
             check_paths(command, args)

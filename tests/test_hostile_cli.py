@@ -199,6 +199,19 @@ def test_road_length_documented_minimum_works(case_dir):
     assert len((case_dir / "r10.csv").read_text().splitlines()) == 201
 
 
+@pytest.mark.parametrize("command", [["modes"], ["frf"], ["comfort", "--in", "road.csv", "--column", "front"],
+                                     ["road", "--out", "r.csv"], ["sim"]])
+@pytest.mark.parametrize("value", ["-5", "0", "lots", "nan"])
+def test_invalid_memory_limit_env_is_refused_by_every_command(case_dir, monkeypatch, command, value):
+    """FLEXRIDE_MEMORY_LIMIT_GB=-5: modes ran (rc 0) while frf refused it; now every command
+    refuses it the same way, before running."""
+    monkeypatch.setenv(limits.ENV_VAR, value)
+    before = snapshot(case_dir)
+    rc, out, err = run_cli(*command, cwd=case_dir)
+    assert_one_line_error(rc, out, err, rf"^flexride {command[0]}: error: FLEXRIDE_MEMORY_LIMIT_GB: .*{value}")
+    assert snapshot(case_dir) == before
+
+
 # ------------------------------------------------------------------------- results (item 8)
 
 def test_comfort_on_overflowing_values_is_an_error(case_dir):
