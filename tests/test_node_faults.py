@@ -366,7 +366,7 @@ def test_actuator_step_force_matches_batch_and_times_out(tmp_path):
     i0 = max(0, -j)
     m_ = min(len(got), len(ref) - j)
     assert np.max(np.abs(got[i0:m_, 1] - ref[i0 + j:m_ + j, 1])) < TOL
-    assert np.ptp(got[:, 0]) > 1e-3
+    assert np.ptp(got[:, 0]) > 1e-3, (len(got), n, j, on[0])
 
 
 #: the paper vehicle's 2 analytical bending modes (4 DOF): the node's stepper and the batch
