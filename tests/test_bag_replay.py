@@ -91,3 +91,15 @@ def test_an_explicit_front_topic_still_wins(tmp_path, given):
     assert r.returncode == 0, r.stderr
     r = _simulate(tmp_path / "run", tmp_path / "replay2.npz", "--front-topic", "/nowhere")
     assert r.returncode == 2 and "no topic named /nowhere" in r.stderr, r.stderr
+
+
+def test_a_bag_directory_without_metadata_points_to_reindex(tmp_path):
+    _recording(tmp_path / "run")
+    (tmp_path / "run" / "metadata.yaml").unlink()
+    r = _simulate(tmp_path / "run", tmp_path / "replay.npz")
+    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "no metadata.yaml" in lines[0] and "rosbag2 reindex" in lines[0], r.stderr
+    (tmp_path / "empty").mkdir()
+    r = _simulate(tmp_path / "empty", tmp_path / "replay.npz")
+    assert r.returncode == 2 and "not a road file or a rosbag2 bag" in r.stderr, r.stderr

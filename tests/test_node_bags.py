@@ -483,7 +483,9 @@ def test_road_node_plays_a_bag_into_a_live_sim(tmp_path):
     rec_front = np.sort([m[1].data for m in _read_bag(src)["/road/front"]])
     dom = domain_id()
     client = TestClient(dom)
-    sim = NodeProcess("flexride_ros.ros.sim_node", {"road.source": "topic", "rate_hz": 1000}, dom)
+    live = tmp_path / "live"
+    sim = NodeProcess("flexride_ros.ros.sim_node", {"road.source": "topic", "rate_hz": 1000,
+                                                    "record.path": str(live)}, dom)
     road = None
     try:
         assert sim.wait_for_line("flexible model", 60), sim.text()
@@ -492,13 +494,15 @@ def test_road_node_plays_a_bag_into_a_live_sim(tmp_path):
         ok = client.wait_for(lambda: sum(1 for f, _ in client.used.values() if abs(f) > 1e-6) > 160, 60)
         assert ok, road.text() + sim.text()
         assert "1000 Hz" in road.text(), road.text()                 # the recorded rate_hz
-        used = client.snapshot()[1]
-        fronts = [f for f, _ in used.values() if abs(f) > 1e-6]
     finally:
         client.close()
         if road is not None:
             assert road.stop() == 0, road.text()
         sim.stop()
+    # what the sim used at every step, from its own bag (the test's live subscriber loses
+    # messages under load: passes then came in pieces that the sim did not see)
+    used = {t: (float(m.position[0]), float(m.position[1])) for t, m in _read_bag(live)["/road/used"]}
+    fronts = [f for f, _ in used.values() if abs(f) > 1e-6]
     # the recorded samples (the replay runs at the recorded rate: the samples themselves)
     i = np.clip(np.searchsorted(rec_front, fronts), 1, len(rec_front) - 1)
     near = np.minimum(np.abs(rec_front[i] - fronts), np.abs(rec_front[i - 1] - fronts))
@@ -519,7 +523,7 @@ def test_road_node_plays_a_bag_into_a_live_sim(tmp_path):
     # least one pass, not the median, must last as long as the recording's bump)
     assert any(0.7 * n_bump <= x <= 3.0 * n_bump for x in passes), (passes, n_bump)
     # the best pass shows most recorded samples (a 10x fast replay skips 9 in 10 on every pass;
-    # under load the sim or the test's subscriber can miss some, so: the best of about 3 passes)
+    # under load the sim can miss some, so: the best of about 3 passes)
     seen = [len({used[stamps[j]][0] for j in range(b, e)}) for b, e in spans]
     assert max(seen) >= 0.6 * n_bump, (seen, n_bump)
 

@@ -106,7 +106,7 @@ def test_road_bad_input_is_one_line_error(tmp_path):
     res = flexride("road", "--speed", "10", "--out", tmp_path / "r.csv", check=False)
     assert res.returncode == 2
     assert "--rate" in res.stderr and len(res.stderr.strip().splitlines()) == 1
-    res = flexride("road", "--length", "20", "--out", tmp_path / "r.csv", check=False)
+    res = flexride("road", "--length", "5", "--out", tmp_path / "r.csv", check=False)   # below the 10 m minimum
     assert res.returncode == 2 and "length" in res.stderr
 
 

@@ -418,8 +418,14 @@ def read_road_file(
     elif suffix == ".mcap":
         table = _read_mcap(p, front_topic, rear_topic)
         time, front, rear = table.time, table.front, table.rear
+    elif p.is_dir():
+        why = ("holds no metadata.yaml; a bag whose recorder was killed gets it back with "
+               f"'python -m flexride_ros.recording.rosbag2 reindex {p}'" if any(p.glob("*.mcap"))
+               else "is a directory, not a road file or a rosbag2 bag (no metadata.yaml)")
+        raise RoadFileError(f"{p}: {why}")
     else:
-        raise RoadFileError(f"{p}: unsupported road file type {p.suffix!r} (expected .csv, .npz or .mcap)")
+        raise RoadFileError(f"{p}: unsupported road file type {p.suffix!r} (expected .csv, .npz, .mcap, "
+                            "a rosbag2 bag directory or a .db3)")
     if max_abs_m is not None:
         from .checks import ValidationError, check_road_values
 
