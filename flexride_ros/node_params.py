@@ -253,7 +253,8 @@ NODE_PARAMS: tuple[NodeParam, ...] = (
               "per step, and beam_marker, comfort, /diagnostics, the node's /rosout and "
               "/parameter_events messages as published; the default "
               "records all of them that this node has (actuator/* and body_velocity with "
-              "actuators, /clock with publish_clock, comfort with comfort.rate_hz > 0).",
+              "actuators, /clock with publish_clock or, with use_sim_time, the /clock received, comfort "
+              "with comfort.rate_hz > 0).",
               read_only=True, choices=RECORD_TOPICS),
     NodeParam("record.flush_interval", "float", 0.5, "MCAP flush period.", "s",
               read_only=True, range=(0.01, 60.0)),

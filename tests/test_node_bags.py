@@ -384,6 +384,10 @@ def test_sim_time_waits_for_clock_then_stamps_follow_it(tmp_path):
     assert t[-1] <= max(sent)                                        # never ahead of /clock
     stamps = set(t.tolist())
     assert all(_stamp(m) in stamps for _, m in msgs["/diagnostics"])
+    # the /clock the node stepped on, recorded as received (what `ros2 bag record -a` catches)
+    clk = [(lt, m.clock.sec * 1_000_000_000 + m.clock.nanosec) for lt, m in msgs["/clock"]]
+    assert len(clk) >= 100 and all(lt == c for lt, c in clk) and {c for _, c in clk} <= set(sent), clk[:3]
+    assert all(b > a for (a, _), (b, _) in zip(clk, clk[1:]))
     r = _simulate("--road", str(bag), "--outputs", "bounce", "--out", str(tmp_path / "replay.npz"))
     assert r.returncode == 0, r.stderr
     np.testing.assert_allclose(np.load(tmp_path / "replay.npz")["bounce"], [m[1].data for m in msgs["/bounce"]],

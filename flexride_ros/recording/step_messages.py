@@ -28,8 +28,8 @@ import numpy as np
 from ..solver.model import state_joint_names
 from .cdr import CDR_HEADER, CdrLayouts
 
-__all__ = ["TOPIC_TYPES", "ACTUATOR_TOPICS", "EXTRA_TOPICS", "MESSAGE_TOPICS", "known_topics",
-           "StepEncoder"]
+__all__ = ["TOPIC_TYPES", "ACTUATOR_TOPICS", "EXTRA_TOPICS", "MESSAGE_TOPICS", "CLOCK_RECEIVED",
+           "known_topics", "StepEncoder"]
 
 #: topic key -> ROS 2 message type of the channels recorded by default
 TOPIC_TYPES: dict[str, str] = {
@@ -68,7 +68,13 @@ MESSAGE_TOPICS: dict[str, str] = {
     "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
     "/rosout": "rcl_interfaces/msg/Log",
     "/parameter_events": "rcl_interfaces/msg/ParameterEvent",
+    # the /clock a node on sim time receives (use_sim_time), as received; recorded under
+    # the name /clock (record.topics '/clock' selects it on such a node)
+    "/clock (received)": "rosgraph_msgs/msg/Clock",
 }
+
+#: the key of the received /clock in :data:`MESSAGE_TOPICS`
+CLOCK_RECEIVED = "/clock (received)"
 
 
 def known_topics(actuator_topics: bool) -> dict[str, str]:

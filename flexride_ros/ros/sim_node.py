@@ -159,6 +159,7 @@ from ..runtime import realtime as RT
 from ..runtime import sim_config
 from ..runtime.loop import DeadlineLoop
 from ..runtime.message_tap import MessageTap
+from ..recording.step_messages import CLOCK_RECEIVED
 from ..runtime.outputs import NodeOutputs, selected_record_topics
 from ..runtime.road_feed import RoadFeed, road_source
 from ..runtime.timing import RunMeter, RunSummary, StepTiming
@@ -270,6 +271,7 @@ class SimNode(CheckedParameters, Node):
         self._sim_time = False           # stepping on /clock (use_sim_time), set at start
         self._clock_ns = 0               # the latest /clock time received (ns; use_sim_time)
         self._clock_sub = None
+        self._clock_send = None          # records the received /clock (MessageTap sender) or None
         dur = float(v["duration"])
         self.n_steps = int(round(dur * self.rate_hz)) if dur > 0 else 0
         self.timing = StepTiming(round(self.dt_ns), window=int(self.rate_hz * float(v["diagnostics.period"])) + 1)
@@ -293,6 +295,8 @@ class SimNode(CheckedParameters, Node):
         """The topics a recording may hold; ConfigError for a record.topics name it lacks (exit 2)."""
         topics = {**self._pub.record_topics(self, self._actuated, (self._p_diag, self._p_comfort)),
                   **self._own.record_topics()}
+        if self.get_clock().ros_time_is_active:        # the /clock it steps on, as received
+            topics[CLOCK_RECEIVED] = ("/clock", None)
         try:
             selected_record_topics(self._values, topics)
         except ValueError as e:
@@ -477,6 +481,8 @@ class SimNode(CheckedParameters, Node):
         if t_ns > self._clock_ns:
             self._clock_ns = t_ns
         loop = self._loop
+        if loop is not None and self._clock_send is not None:
+            self._clock_send(CLOCK_RECEIVED, t_ns, bytes(raw))     # recorded at its own time
         if loop is not None and self._sim_time:
             loop.run_due()
 
@@ -519,6 +525,7 @@ class SimNode(CheckedParameters, Node):
         self._diag_thread.start()
         self._loop = loop
         if self._sim_time:
+            self._clock_send = self._tap.sender(CLOCK_RECEIVED)
             loop.run_due()                     # whatever the latest /clock already made due
         elif thread:
             if prio > 1:

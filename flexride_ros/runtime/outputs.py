@@ -163,8 +163,12 @@ def selected_record_topics(values: Mapping[str, Any], topics: Mapping[str, Any])
     """The keys ``record.topics`` selects among the node's ``topics`` (its default: all of
     them); ValueError naming ``record.topics`` for a name this node does not have."""
     from ..node_params import get as node_param
+    from ..recording.step_messages import CLOCK_RECEIVED
     default = list(node_param("record.topics").default)
     wanted = list(values.get("record.topics", default))
+    if CLOCK_RECEIVED in topics:        # on sim time '/clock' is the clock the node receives
+        default = [CLOCK_RECEIVED if k == "/clock" else k for k in default]
+        wanted = [CLOCK_RECEIVED if k == "/clock" else k for k in wanted]
     if wanted == default:
         return [k for k in wanted if k in topics]
     missing = [k for k in wanted if k not in topics]
