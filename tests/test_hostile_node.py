@@ -220,7 +220,28 @@ def test_a_plain_mapping_reaches_rcl_as_the_same_values(tmp_path):
     from flexride_ros.ros.node_main import ros_params_text
     (tmp_path / "translated.yaml").write_text(ros_params_text(section))
     assert overrides(tmp_path / "translated.yaml") == ros
-    assert check_params_files(["--ros-args", "--params-file", str(tmp_path / "named.yaml")], NODE) == []
+    # a ROS 2 params file is re-emitted too (its section for this node), to the same overrides
+    (path, section), = check_params_files(["--ros-args", "--params-file", str(tmp_path / "named.yaml")], NODE)
+    (tmp_path / "named_translated.yaml").write_text(ros_params_text(section))
+    assert overrides(tmp_path / "named_translated.yaml") == ros
+    # a list rcl refuses as written: [1, 2.5] ("Sequence should be of same type")
+    f = tmp_path / "lists.yaml"
+    f.write_text("flexride_sim:\n  ros__parameters:\n    output.stations: [1, 2.5]\n")
+    (_, section), = check_params_files(["--ros-args", "--params-file", str(f)], NODE)
+    (tmp_path / "lists_translated.yaml").write_text(ros_params_text(section))
+    assert list(overrides(tmp_path / "lists_translated.yaml")["output.stations"]) == [1.0, 2.5]
+
+
+def test_a_params_file_with_mixed_or_empty_lists_runs_the_node(tmp_path):
+    """``output.stations: [1, 2.5]`` (rcl refused the file) and ``[]`` (rcl reads no value:
+    the node said "got nothing"), read by the CLI as lists, run the node with those stations."""
+    for stations, want in (("[1, 2.5]", [1.0, 2.5]), ("[]", [])):
+        f = tmp_path / "lists.yaml"
+        f.write_text(f"flexride_sim:\n  ros__parameters:\n    duration: 0.1\n    output.stations: {stations}\n")
+        out_mcap = tmp_path / "lists.mcap"
+        rc, out = _run(["--params-file", str(f), "-p", f"record.path:={out_mcap}", "-p", "rerun.mode:=off"])
+        assert rc == 0, (stations, out)
+        assert _recorded_parameters(out_mcap)["output.stations"] == want, stations
 
 
 @pytest.mark.slow

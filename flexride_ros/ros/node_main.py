@@ -110,12 +110,11 @@ def check_params_files(args: Sequence[str] | None, node_name: str) -> list[tuple
     duplicate keys, a ROS 2 params file without a section for this node, non-UTF-8, a
     directory or a missing file).  Raises ParamsError (one line naming the file).
 
-    Returns ``(path, parameters)`` of each file that is a plain mapping (no
-    ``<node>: ros__parameters:`` sections), which the CLI reads too but rcl does not:
-    :func:`run_node` hands those to rcl as ROS 2 params files (:func:`ros_params_text`).
+    Returns ``(path, parameters)`` of every file: the parameters this node reads from it
+    (a plain mapping, or its sections of a ROS 2 params file), as the CLI reads them.
+    :func:`run_node` hands them to rcl as ROS 2 params files (:func:`ros_params_text`), so
+    rcl never parses the user's YAML itself (it refuses plain mappings and mixed-type lists).
     """
-    import yaml
-
     from .. import node_params as NP
     from ..solver.params import ParamsError, load_params, read_params_file
 
@@ -129,10 +128,10 @@ def check_params_files(args: Sequence[str] | None, node_name: str) -> list[tuple
             raise ParamsError("--params-file: no file name given")
         load_params(path, allowed_extra=NP.node_parameter_names(), node_name=name)
         section, _, _ = read_params_file(path, name)
-        with open(path, encoding="utf-8") as fh:
-            doc = yaml.safe_load(fh) or {}
-        if doc and not any(isinstance(v, dict) and "ros__parameters" in v for v in doc.values()):
-            plain.append((path, dict(section)))
+        # every file goes to rcl as the section this node reads, re-emitted: a plain mapping
+        # (rcl reads only ROS 2 params files) and a ROS one alike, so that rcl gets the values
+        # the CLI reads (a list [1, 2.5] made rcl refuse the whole file)
+        plain.append((path, dict(section)))
     return plain
 
 
@@ -149,6 +148,9 @@ def ros_params_text(parameters: dict) -> str:
             for k, v in value.items():
                 put(f"{prefix}.{k}" if prefix else str(k), v)
             return
+        if (isinstance(value, list) and any(isinstance(x, float) for x in value)
+                and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in value)):
+            value = [float(x) for x in value]      # rcl refuses [1, 2.5]: "Sequence should be of same type"
         *parents, leaf = prefix.split(".")
         d = nested
         for p in parents:

@@ -129,7 +129,7 @@ def coerce_override(d: Decl, p: Parameter) -> Parameter:
     Accepted conversions: an integer for a float (``-p vehicle.mass:=600``), an integral
     float for an integer (``-p rate_hz:=1000.0``, what ROS users type: the parameter stays an
     integer, a whole number of steps per second), an empty list of
-    any type for an array.  Numbers must be finite and within the declared range.
+    any type (or no value: rcl's reading of ``[]``) for an array.  Numbers must be finite and within the declared range.
     """
     t, v = p.type_, p.value
     out: Parameter | None = None
@@ -155,10 +155,12 @@ def coerce_override(d: Decl, p: Parameter) -> Parameter:
             out = p
         elif t == _T.INTEGER_ARRAY or (t in _ARRAYS and len(v) == 0):
             out = Parameter(d.name, _T.DOUBLE_ARRAY, [float(x) for x in v])
+        elif t == _T.NOT_SET:             # rcl reads an empty YAML list ([]) as no value
+            out = Parameter(d.name, _T.DOUBLE_ARRAY, [])
     elif d.kind == "str_array":
         if t == _T.STRING_ARRAY:
             out = p
-        elif t in _ARRAYS and len(v) == 0:
+        elif (t in _ARRAYS and len(v) == 0) or t == _T.NOT_SET:
             out = Parameter(d.name, _T.STRING_ARRAY, [])
     else:
         out = p
