@@ -397,6 +397,8 @@ RUNTIME_REJECTED = [
     ("rate_hz", 500, "rate_hz"),                 # read-only
     ("use_sim_time", True, "use_sim_time"),     # the steps follow one clock from the start
     ("marker.frame_id", "", "marker.frame_id"),
+    ("suspension.front.dampingg", 3000.0, "did you mean suspension.front.damping?"),   # undeclared
+    ("", 1.0, "not a parameter of this node"),   # rclpy accepted an empty name
 ]
 
 

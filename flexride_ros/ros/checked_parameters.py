@@ -10,6 +10,7 @@ type ..."); an accepted change keeps the note the node's callback left in
 """
 from __future__ import annotations
 
+import difflib
 from typing import Any
 
 from rcl_interfaces.msg import SetParametersResult
@@ -42,6 +43,14 @@ class CheckedParameters:
         """rclpy's, with a rejection reason naming the parameter and its expected type, and an
         accepted change's note (``_accepted_note``) as its reason."""
         self._accepted_note = ""
+        undeclared = [p.name for p in parameter_list if not self.has_parameter(p.name)]  # type: ignore[attr-defined]
+        if undeclared:      # rclpy's reason names none of them ("undeclared parameter(s): []")
+            name = undeclared[0]
+            hint = difflib.get_close_matches(name, list(self._table), n=1)
+            reason = (f"{name!r}: not a parameter of this node" + (f" (did you mean {hint[0]}?)" if hint else "")
+                      + "; its parameters are in docs/parameters.md")
+            self.get_logger().warning(f"rejected parameter change: {reason}")   # type: ignore[attr-defined]
+            return SetParametersResult(successful=False, reason=reason)
         result = super().set_parameters_atomically(parameter_list)      # type: ignore[misc]
         if result.successful:
             result.reason, self._accepted_note = self._accepted_note, ""
