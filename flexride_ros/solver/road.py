@@ -32,7 +32,8 @@ deterministic amplitudes ``sqrt(2 Gd(n_k) dn)`` and uniform random phases from
 grid ``x = j dx``. The result is exactly periodic with period ``length``; a
 source built from it wraps periodically, so its duration is unbounded.
 
-This module is part of the pure solver package and never imports ROS.
+The profile classes and the ISO 8608 synthesis live in :mod:`.road_profiles` (re-exported
+here). This module is part of the pure solver package and never imports ROS.
 """
 from __future__ import annotations
 
@@ -41,7 +42,13 @@ import os
 from typing import Any, Mapping, Protocol, runtime_checkable
 
 import numpy as np
-import scipy.signal
+
+from .road_profiles import (ISO8608_GD0, ISO8608_N0, MAX_ISO_SAMPLES, MAX_SETTING, MIN_POSITIVE, Chirp,
+                            HalfSineBump, Iso8608Profile, Pothole, Profile, RoadConfigError, SampledProfile, Sine,
+                            SmoothedStep, iso8608_psd)
+from .road_profiles import check_interpolable as _check_slopes
+from .road_profiles import require as _require
+
 
 __all__ = [
     "RoadConfigError",
@@ -63,256 +70,6 @@ __all__ = [
     "make_road_source",
     "ROAD_KINDS",
 ]
-
-#: ISO 8608 reference spatial frequency, cycles/m.
-ISO8608_N0 = 0.1
-#: Bounds of every numeric road setting (SI units): beyond them the signals overflow.
-MAX_SETTING = 1e12
-MIN_POSITIVE = 1e-12
-#: Largest ISO 8608 road synthesized (samples, ~0.8 GB of working memory).
-MAX_ISO_SAMPLES = 2**25
-#: ISO 8608 geometric-mean Gd(n0) per class, m^3.
-ISO8608_GD0 = {c: 16e-6 * 4**i for i, c in enumerate("ABCDEFGH")}
-
-
-class RoadConfigError(ValueError):
-    """Invalid road setting; the one-line message names the setting (``road.<name>``)."""
-
-
-def iso8608_psd(n: np.ndarray | float, road_class: str) -> np.ndarray:
-    """ISO 8608 one-sided displacement PSD Gd(n) in m^3 at spatial frequency n (cycles/m)."""
-    cls = str(road_class).upper()
-    if cls not in ISO8608_GD0:
-        raise RoadConfigError(f"road.road_class must be one of A-H, got {road_class!r}")
-    n = np.asarray(n, dtype=float)
-    return ISO8608_GD0[cls] * (n / ISO8608_N0) ** -2.0
-
-
-# ------------------------------------------------------------------ profiles
-
-
-class Profile:
-    """Road elevation z(s) in m with hold outside ``[s_start, s_end]``.
-
-    Subclasses implement :meth:`_eval` for s inside the domain (vectorized).
-    """
-
-    s_start: float = -math.inf
-    s_end: float = math.inf
-
-    def _eval(self, s: np.ndarray) -> np.ndarray:
-        raise NotImplementedError
-
-    def __call__(self, s: np.ndarray | float) -> np.ndarray:
-        """Elevation (m) at s (m or s), vectorized; held outside the domain."""
-        s = np.clip(np.asarray(s, dtype=float), self.s_start, self.s_end)
-        return self._eval(s)
-
-
-class SampledProfile(Profile):
-    """Piecewise-linear profile through samples ``(s_i, z_i)``.
-
-    Args:
-        s: (N,) strictly increasing sample positions (m or s), N >= 2.
-        z: (N,) elevations (m).
-        periodic: wrap with period ``N * (s[1] - s[0])`` (uniform grid required;
-            the segment from the last sample back to the first is linear).
-    """
-
-    def __init__(self, s: np.ndarray, z: np.ndarray, periodic: bool = False) -> None:
-        s = np.array(s, dtype=float)
-        z = np.array(z, dtype=float)
-        if s.ndim != 1 or s.shape != z.shape or s.size < 2:
-            raise ValueError(f"SampledProfile: need equal 1-D arrays of >= 2 samples, got {s.shape} and {z.shape}")
-        if not (np.all(np.isfinite(s)) and np.all(np.isfinite(z))):
-            raise ValueError("SampledProfile: samples must be finite")
-        if np.any(np.diff(s) <= 0):
-            raise ValueError("SampledProfile: positions must be strictly increasing")
-        _check_slopes("road profile", s, {"z": z})
-        self.s, self.z, self.periodic = s, z, bool(periodic)
-        if periodic:
-            step = s[1] - s[0]
-            # positions x_j = j dx are rounded to the float grid: their differences scatter by
-            # about eps |x_max| (2e-9 dx at 1.2e7 samples), which is no non-uniformity
-            rounding = 4 * np.finfo(float).eps * max(abs(s[0]), abs(s[-1]))
-            if not np.allclose(np.diff(s), step, rtol=1e-9, atol=rounding):
-                raise ValueError("SampledProfile: a periodic profile needs a uniform grid")
-            self.period = step * s.size
-        else:
-            self.s_start, self.s_end = float(s[0]), float(s[-1])
-            self.period = None
-
-    def _eval(self, s: np.ndarray) -> np.ndarray:
-        # np.interp holds end values, and wraps when given a period.
-        return np.interp(s, self.s, self.z, period=self.period)
-
-
-class Iso8608Profile(SampledProfile):
-    """Seeded ISO 8608 random road (see the module docstring), periodic in x.
-
-    Args:
-        road_class: "A" .. "H".
-        length: m, period of the road. A road repeating after ``length`` holds no wavelength
-            above it: the band kept starts at ``max(n_min, 1 / length)`` (the lowest harmonic).
-        dx: m, sample spacing; n_max <= 1 / (2 dx).
-        n_min, n_max: cycles/m, spatial band kept (0 < n_min < n_max).
-        seed: seed for ``numpy.random.default_rng``.
-    """
-
-    def __init__(
-        self,
-        road_class: str = "C",
-        length: float = 10_000.0,
-        dx: float = 0.05,
-        n_min: float = 0.01,
-        n_max: float = 10.0,
-        seed: int | None = 0,
-    ) -> None:
-        cls = str(road_class).upper()
-        if cls not in ISO8608_GD0:
-            raise RoadConfigError(f"road.road_class must be one of A-H, got {road_class!r}")
-        _require(dx > 0, "road.dx must be > 0")
-        _require(0 < n_min < n_max, "road.n_min and road.n_max must satisfy 0 < n_min < n_max")
-        _require(n_max <= 0.5 / dx * (1 + 1e-12), f"road.n_max ({n_max}) must be <= 1/(2 road.dx) = {0.5 / dx:g}")
-        _require(length * n_max > 1.0, f"road.length ({length:g} m) must be > 1/road.n_max = {1 / n_max:g} m "
-                 "(no harmonic of the road would be inside the band)")
-        ratio = length / dx
-        _require(math.isfinite(ratio) and ratio <= MAX_ISO_SAMPLES,
-                 f"road.length / road.dx ({ratio:g}) must be <= {MAX_ISO_SAMPLES} samples")
-        n_samples = int(round(ratio))
-        _require(n_samples >= 4, "road.length must be at least 4 road.dx")
-        self.road_class, self.seed = cls, seed
-        self.n_min, self.n_max = float(n_min), float(n_max)
-        self.dx = float(dx)
-        dn = 1.0 / (n_samples * dx)
-        k = np.arange(n_samples // 2 + 1)
-        n = k * dn
-        # Nyquist bin excluded: irfft treats it as real and halves its power.
-        band = (n >= n_min * (1 - 1e-12)) & (n <= n_max * (1 + 1e-12)) & (k > 0) & (2 * k < n_samples)
-        rng = np.random.default_rng(seed)
-        phase = rng.uniform(0.0, 2.0 * np.pi, size=k.size)
-        amp = np.zeros(k.size)
-        amp[band] = np.sqrt(2.0 * iso8608_psd(n[band], cls) * dn)
-        # irfft(c)_j = sum_k A_k cos(2 pi k j / N + phi_k) when c_k = N/2 A_k e^{i phi_k}.
-        spectrum = 0.5 * n_samples * amp * np.exp(1j * phase)
-        z = np.fft.irfft(spectrum, n=n_samples)
-        super().__init__(np.arange(n_samples) * dx, z, periodic=True)
-
-
-class HalfSineBump(Profile):
-    """Half-sine bump ``height * sin(pi (s - start) / length)`` on ``[start, start + length]``, 0 elsewhere.
-
-    height m (negative gives a dip), length and start in m (or s).
-    """
-
-    def __init__(self, height: float = 0.05, length: float = 0.5, start: float = 1.0) -> None:
-        _require(length > 0, "road.length must be > 0")
-        self.height, self.length, self.start = float(height), float(length), float(start)
-
-    def _eval(self, s: np.ndarray) -> np.ndarray:
-        xi = (s - self.start) / self.length
-        inside = (xi >= 0) & (xi <= 1)
-        return np.where(inside, self.height * np.sin(np.pi * np.clip(xi, 0, 1)), 0.0)
-
-
-class Pothole(Profile):
-    """Pothole of ``depth`` m (> 0, goes down) and ``length`` m starting at ``start``.
-
-    shape "rounded" (default): raised cosine ``-depth (1 - cos(2 pi xi)) / 2``,
-    zero slope at both edges; "half_sine": ``-depth sin(pi xi)`` (sharp edges),
-    with ``xi = (s - start) / length`` in [0, 1]; 0 elsewhere.
-    """
-
-    SHAPES = ("rounded", "half_sine")
-
-    def __init__(self, depth: float = 0.05, length: float = 0.5, start: float = 1.0, shape: str = "rounded") -> None:
-        _require(depth > 0, "road.depth must be > 0 (the pothole goes down by depth)")
-        _require(length > 0, "road.length must be > 0")
-        _require(shape in self.SHAPES, f"road.shape must be one of {', '.join(self.SHAPES)}, got {shape!r}")
-        self.depth, self.length, self.start, self.shape = float(depth), float(length), float(start), shape
-
-    def _eval(self, s: np.ndarray) -> np.ndarray:
-        xi = (s - self.start) / self.length
-        inside = (xi >= 0) & (xi <= 1)
-        xi = np.clip(xi, 0, 1)
-        if self.shape == "rounded":
-            dip = 0.5 * (1.0 - np.cos(2.0 * np.pi * xi))
-        else:
-            dip = np.sin(np.pi * xi)
-        return np.where(inside, -self.depth * dip, 0.0)
-
-
-class SmoothedStep(Profile):
-    """Step of ``height`` m with a raised-cosine ramp over ``[start, start + ramp_length]``.
-
-    ``z = height (1 - cos(pi xi)) / 2``, ``xi = (s - start) / ramp_length``; 0 before,
-    ``height`` after (zero slope at both ends of the ramp).
-    """
-
-    def __init__(self, height: float = 0.05, ramp_length: float = 0.5, start: float = 1.0) -> None:
-        _require(ramp_length > 0, "road.ramp_length must be > 0")
-        self.height, self.ramp_length, self.start = float(height), float(ramp_length), float(start)
-
-    def _eval(self, s: np.ndarray) -> np.ndarray:
-        xi = np.clip((s - self.start) / self.ramp_length, 0.0, 1.0)
-        return self.height * 0.5 * (1.0 - np.cos(np.pi * xi))
-
-
-class Sine(Profile):
-    """``amplitude * sin(2 pi (s - start) / period + phase)`` for s >= start, held before.
-
-    amplitude m; period = wavelength (m) in space or 1 / frequency (s) in time;
-    phase rad; start m (or s).
-    """
-
-    def __init__(self, amplitude: float = 0.01, period: float = 1.0, phase: float = 0.0, start: float = 0.0) -> None:
-        _require(period > 0, "road.wavelength (or 1/road.frequency) must be > 0")
-        self.amplitude, self.period, self.phase = float(amplitude), float(period), float(phase)
-        self.start = self.s_start = float(start)
-
-    def _eval(self, s: np.ndarray) -> np.ndarray:
-        return self.amplitude * np.sin(2.0 * np.pi * (s - self.start) / self.period + self.phase)
-
-
-class Chirp(Profile):
-    """Swept sine ``amplitude * sin(phi(s))`` from ``f_start`` to ``f_end`` over ``[start, start + sweep]``.
-
-    Frequencies in cycles/m (space) or Hz (time); sweep in m or s. method "linear"
-    (frequency linear in s) or "log" (exponential/logarithmic sweep, both
-    frequencies > 0). phi(start) = 0, so z starts at 0; held before start and
-    after the sweep ends. Phase from ``scipy.signal.chirp`` (cos, shifted by -90 deg).
-    """
-
-    METHODS = {"linear": "linear", "log": "logarithmic", "logarithmic": "logarithmic"}
-
-    def __init__(
-        self,
-        amplitude: float = 0.01,
-        f_start: float = 0.1,
-        f_end: float = 2.0,
-        sweep: float = 100.0,
-        method: str = "linear",
-        start: float = 0.0,
-    ) -> None:
-        _require(method in self.METHODS, f"road.method must be linear or log, got {method!r}")
-        _require(sweep > 0, "road.sweep must be > 0")
-        _require(f_start >= 0 and f_end >= 0, "road.f_start and road.f_end must be >= 0")
-        if self.METHODS[method] == "logarithmic":
-            _require(f_start > 0 and f_end > 0, "road.f_start and road.f_end must be > 0 for a log chirp")
-            _require(max(f_start, f_end) <= 1e12 * min(f_start, f_end),
-                     "road.f_end / road.f_start must lie within 1e-12 .. 1e12 for a log chirp")
-        self.amplitude, self.f_start, self.f_end = float(amplitude), float(f_start), float(f_end)
-        self.sweep, self.method = float(sweep), self.METHODS[method]
-        self.s_start, self.s_end = float(start), float(start) + float(sweep)
-
-    def _eval(self, s: np.ndarray) -> np.ndarray:
-        if self.f_start == self.f_end:
-            # scipy's log chirp divides by log(f1/f0); a constant frequency is a plain sine.
-            return self.amplitude * np.sin(2 * np.pi * self.f_start * (s - self.s_start))
-        return self.amplitude * scipy.signal.chirp(
-            s - self.s_start, f0=self.f_start, t1=self.sweep, f1=self.f_end, method=self.method, phi=-90.0
-        )
-
 
 # ------------------------------------------------------------------ sources
 
@@ -458,24 +215,6 @@ class TableSource:
 
 
 # ------------------------------------------------------------------ factory
-
-
-def _check_slopes(what: str, s: np.ndarray, columns: Mapping[str, np.ndarray]) -> None:
-    """Linear interpolation must stay finite: every step and slope within the float range."""
-    ds = np.diff(s)
-    for name, z in columns.items():
-        with np.errstate(over="ignore", invalid="ignore"):
-            slope = np.diff(z) / ds
-        bad = np.flatnonzero(~np.isfinite(slope))
-        if bad.size or not np.isfinite(s[-1] - s[0]):
-            i = int(bad[0]) if bad.size else 0
-            raise RoadConfigError(f"{what}: {name} between samples {i} and {i + 1} changes too fast to interpolate "
-                                  f"(slope beyond the float range)")
-
-
-def _require(ok: Any, message: str) -> None:
-    if not ok:
-        raise RoadConfigError(message)
 
 
 _COMMON = ("speed", "wheelbase", "x0", "duration")
