@@ -495,8 +495,12 @@ def test_road_node_plays_a_bag_into_a_live_sim(tmp_path):
         assert sim.wait_for_line("flexible model", 60), sim.text()
         road = NodeProcess("flexride_ros.ros.road_node", {"road.source": "mcap", "road.file": str(src),
                                                           "road.loop": True}, dom)
-        ok = client.wait_for(lambda: sum(1 for f, _ in client.used.values() if abs(f) > 1e-6) > 160, 60)
+        # the chain works once the sim uses a bump sample; then about 3 more passes of the 1 s bag
+        # (the pass checks below read the sim's own bag: the test's subscriber loses samples under
+        # load, and waiting for 160 of them took 48 s in a loaded suite)
+        ok = client.wait_for(lambda: any(abs(f) > 1e-6 for f, _ in client.used.values()), 60)
         assert ok, road.text() + sim.text()
+        time.sleep(3.5)
         assert "1000 Hz" in road.text(), road.text()                 # the recorded rate_hz
     finally:
         client.close()
