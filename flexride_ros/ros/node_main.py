@@ -178,14 +178,13 @@ def _with_ros_params_files(args: Sequence[str], plain: list[tuple[str, dict]], t
 
 
 def run_node(make_node: Callable[[], Any], *, name: str, args: Sequence[str] | None,
-             invalid: tuple[type[BaseException], ...], stream: Any = None,
+             invalid: tuple[type[BaseException], ...],
              make_executor: Callable[[Any], Executor] | None = None,
              on_exit: Callable[[Any], int | None] | None = None, own_signals: bool = False) -> tuple[int, Any]:
     """Run a node until it finishes or is shut down; returns ``(exit code, node or None)``.
 
     See the module docstring.  ``make_executor(node)`` defaults to a SingleThreadedExecutor
-    on the node's context.  The one line of an invalid parameter or argument goes to stderr
-    whatever ``stream`` is (kept for the callers' other output).
+    on the node's context.  The one line of an invalid parameter or argument goes to stderr.
     """
     stream = sys.stderr
     from rclpy._rclpy_pybind11 import RCLError, UnknownROSArgsError

@@ -156,10 +156,10 @@ from ..node_params import ConfigError
 from ..runtime import health as H
 from ..runtime import node_tasks as NT
 from ..runtime import realtime as RT
+from ..recording.step_messages import CLOCK_RECEIVED
 from ..runtime import sim_config
 from ..runtime.loop import DeadlineLoop
 from ..runtime.message_tap import MessageTap
-from ..recording.step_messages import CLOCK_RECEIVED
 from ..runtime.outputs import NodeOutputs, selected_record_topics
 from ..runtime.road_feed import RoadFeed, road_source
 from ..runtime.timing import RunMeter, RunSummary, StepTiming
@@ -519,11 +519,11 @@ class SimNode(CheckedParameters, Node):
             loop = DeadlineLoop(self.dt_ns, time.monotonic_ns() + 2 * round(self.dt_ns), self._step,
                                 timing=self.timing, n_end=self.n_steps, stop=self._stop,
                                 finished=self.finished, on_error=self._step_failed, wakers=len(cpus))
+        self._loop = loop
         self._stamp_ns = loop.deadline_ns(0) + self._ros_offset_ns
         self._out.put_first(self._stamp_ns)
         self._diag_thread = threading.Thread(target=self._diagnostics_main, daemon=True, name="flexride-diag")
         self._diag_thread.start()
-        self._loop = loop
         if self._sim_time:
             self._clock_send = self._tap.sender(CLOCK_RECEIVED)
             loop.run_due()                     # whatever the latest /clock already made due
@@ -674,7 +674,7 @@ def run(argv: Sequence[str] | None = None, *, overrides: Mapping[str, Any] | Non
 
     on_progress = (lambda line: print(line, file=stream, flush=True)) if progress else None
     code, _ = run_node(lambda: SimNode(parameter_overrides=P.overrides(overrides), on_progress=on_progress),
-                       name=NODE_NAME, args=argv, invalid=(ConfigError, ParamsError), stream=stream,
+                       name=NODE_NAME, args=argv, invalid=(ConfigError, ParamsError),
                        make_executor=make_executor, on_exit=finish)
     return code, (summaries[0] if summaries else None)
 
