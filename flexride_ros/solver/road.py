@@ -153,6 +153,26 @@ class TimeSource:
         return self.signal(t), self.signal(t - self.delay_s)
 
 
+def _checked_series(what: str, time: Any, front: Any, rear: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(time, front, rear)`` as float arrays: 1-D, equal length >= 2, finite, time strictly
+    increasing, linearly interpolable; RoadConfigError naming ``what`` and the sample."""
+    time, front, rear = (np.array(a, dtype=float) for a in (time, front, rear))
+    if time.ndim != 1 or time.size < 2 or front.shape != time.shape or rear.shape != time.shape:
+        raise RoadConfigError(
+            f"{what}: time, front, rear must be 1-D of equal length >= 2, got "
+            f"{time.shape}, {front.shape}, {rear.shape}"
+        )
+    for name, a in (("time", time), ("front", front), ("rear", rear)):
+        bad = np.flatnonzero(~np.isfinite(a))
+        if bad.size:
+            raise RoadConfigError(f"{what}: {name}[{bad[0]}] is not finite")
+    bad = np.flatnonzero(np.diff(time) <= 0)
+    if bad.size:
+        raise RoadConfigError(f"{what}: time must be strictly increasing (time[{bad[0] + 1}])")
+    _check_slopes(what, time, {"front": front, "rear": rear})
+    return time, front, rear
+
+
 class TableSource:
     """Road input from sampled ``(time, front, rear)``, linearly interpolated.
 
@@ -167,34 +187,13 @@ class TableSource:
 
     def __init__(self, time: np.ndarray, front: np.ndarray, rear: np.ndarray,
                  forces: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> None:
-        time, front, rear = (np.array(a, dtype=float) for a in (time, front, rear))
-        if time.ndim != 1 or time.size < 2 or front.shape != time.shape or rear.shape != time.shape:
-            raise RoadConfigError(
-                f"road table: time, front, rear must be 1-D of equal length >= 2, got "
-                f"{time.shape}, {front.shape}, {rear.shape}"
-            )
-        for name, a in (("time", time), ("front", front), ("rear", rear)):
-            bad = np.flatnonzero(~np.isfinite(a))
-            if bad.size:
-                raise RoadConfigError(f"road table: {name}[{bad[0]}] is not finite")
-        bad = np.flatnonzero(np.diff(time) <= 0)
-        if bad.size:
-            raise RoadConfigError(f"road table: time must be strictly increasing (time[{bad[0] + 1}])")
-        _check_slopes("road table", time, {"front": front, "rear": rear})
+        time, front, rear = _checked_series("road table", time, front, rear)
         t_first = time[0]
         self.time, self.front, self.rear = time - t_first, front, rear
         self.duration_s = float(self.time[-1])
         self._forces = None
         if forces is not None:
-            ft, ff, fr = (np.array(a, dtype=float) for a in forces)
-            if ft.ndim != 1 or ft.size < 2 or ff.shape != ft.shape or fr.shape != ft.shape:
-                raise RoadConfigError("road table: forces time, front, rear must be 1-D of equal length >= 2")
-            for name, a in (("forces time", ft), ("force front", ff), ("force rear", fr)):
-                bad = np.flatnonzero(~np.isfinite(a))
-                if bad.size:
-                    raise RoadConfigError(f"road table: {name}[{bad[0]}] is not finite")
-            if np.any(np.diff(ft) <= 0):
-                raise RoadConfigError("road table: forces time must be strictly increasing")
+            ft, ff, fr = _checked_series("road table forces", *forces)
             self._forces = (ft - t_first, ff, fr)
 
     def sample(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
