@@ -493,6 +493,8 @@ def test_road_node_plays_a_bag_into_a_live_sim(tmp_path):
     road = None
     try:
         assert sim.wait_for_line("flexible model", 60), sim.text()
+        from std_msgs.msg import Float64
+        heard = client.watch(Float64, "road/front", reliable=False, convert=lambda m: m.data)
         road = NodeProcess("flexride_ros.ros.road_node", {"road.source": "mcap", "road.file": str(src),
                                                           "road.loop": True}, dom)
         # the chain works once the sim uses a bump sample; then about 3 more passes of the 1 s bag
@@ -500,13 +502,19 @@ def test_road_node_plays_a_bag_into_a_live_sim(tmp_path):
         # load, and waiting for 160 of them took 48 s in a loaded suite)
         ok = client.wait_for(lambda: any(abs(f) > 1e-6 for f, _ in client.used.values()), 60)
         assert ok, road.text() + sim.text()
+        n0, t0 = len(heard), time.monotonic()
         time.sleep(3.5)
+        n1, t1 = len(heard), time.monotonic()
         assert "1000 Hz" in road.text(), road.text()                 # the recorded rate_hz
     finally:
         client.close()
         if road is not None:
             assert road.stop() == 0, road.text()
         sim.stop()
+    # the road node publishes at the recorded rate: 1000 samples/s heard by a deep-queue
+    # subscriber (a 10x fast or slow replay, or one that skips 9 samples in 10, is 10x off;
+    # the bounds leave room for a subscriber that lags under load)
+    assert 600 <= (n1 - n0) / (t1 - t0) <= 1600, ((n1 - n0) / (t1 - t0))
     # what the sim used at every step, from its own bag (the test's live subscriber loses
     # messages under load: passes then came in pieces that the sim did not see)
     used = {t: (float(m.position[0]), float(m.position[1])) for t, m in _read_bag(live)["/road/used"]}
@@ -515,25 +523,23 @@ def test_road_node_plays_a_bag_into_a_live_sim(tmp_path):
     i = np.clip(np.searchsorted(rec_front, fronts), 1, len(rec_front) - 1)
     near = np.minimum(np.abs(rec_front[i] - fronts), np.abs(rec_front[i - 1] - fronts))
     assert near.max() < 1e-9 and max(fronts) > 0.5 * rec_front.max() > 0
-    # played at the recorded rate: each pass over the bump lasts about as many 1 kHz sim steps as
-    # the recording has bump samples (a 10x slow replay: 10x as many), and the sim sees most of
-    # those samples (a 10x fast one: 1 in 10)
+    # the passes over the bump, in sim step stamps (1 ms apart): the sim's bump steps, split where
+    # they stop for over 300 ms (under load one pass comes in pieces, [57, 49, 17, 15] ms once:
+    # the sim holds the last sample through a stall and misses samples published in a burst)
     n_bump = int(np.count_nonzero(np.abs(rec_front) > 1e-6))
-    stamps = sorted(used)                                            # step stamps (ns), 1 ms apart
-    on = np.array([abs(used[k][0]) > 1e-6 for k in stamps])
-    starts = [j for j in range(1, len(on)) if on[j] and not on[j - 1]]
-    ends = [j for j in range(1, len(on)) if not on[j] and on[j - 1]]
-    spans = [(b, next(e for e in ends if e > b)) for b in starts if any(e > b for e in ends)]
-    assert spans, (n_bump, len(stamps))
-    passes = [(stamps[e] - stamps[b]) / 1e6 for b, e in spans]
-    # (a stalled publisher stretches a pass - the sim holds the last sample - hence the slack above;
-    # under load a pass can also come in pieces: [57, 49, 17, 15] ms for 49 samples once, so at
-    # least one pass, not the median, must last as long as the recording's bump)
-    assert any(0.7 * n_bump <= x <= 3.0 * n_bump for x in passes), (passes, n_bump)
-    # the best pass shows most recorded samples (a 10x fast replay skips 9 in 10 on every pass;
-    # under load the sim can miss some, so: the best of about 3 passes)
-    seen = [len({used[stamps[j]][0] for j in range(b, e)}) for b, e in spans]
-    assert max(seen) >= 0.6 * n_bump, (seen, n_bump)
+    stamps = np.array(sorted(used))
+    on = stamps[[abs(used[k][0]) > 1e-6 for k in stamps]]
+    cut = np.flatnonzero(np.diff(on) > 300e6) + 1
+    groups = np.split(on, cut)
+    # the bag loops every len(rec_front) samples (1.001 s at 1 kHz): the passes start that far
+    # apart (a 10x fast replay: 0.1 s, its passes merge into one; a 10x slow one: one pass in 10 s)
+    loop_s = len(rec_front) / 1000.0
+    periods = np.diff([g[0] for g in groups]) / 1e9
+    assert len(periods) >= 2 and 0.8 * loop_s <= np.median(periods) <= 1.25 * loop_s, (periods, loop_s)
+    # and a pass lasts about as many sim steps as the recording has bump samples (a stalled
+    # publisher stretches one, hence the slack)
+    spans = [(g[-1] - g[0]) / 1e6 + 1 for g in groups]
+    assert any(0.7 * n_bump <= x <= 3.0 * n_bump for x in spans), (spans, n_bump)
 
 
 def test_own_rosout_filter_reads_the_logger_name_from_the_cdr():
