@@ -32,7 +32,7 @@ TEST_WORKERS ?= 2
 PYTEST := $(VPY) -m pytest -q
 # $(call two_phase,MARKER EXPRESSION OR EMPTY,PATHS,ALLOW EMPTY SERIAL PHASE)
 define two_phase
-	$(PYTEST) -n $(TEST_WORKERS) --dist loadfile -m "$(if $(1),($(1)) and )not serial" $(2); a=$$?; \
+	$(PYTEST) -n $(TEST_WORKERS) --dist loadfile --durations=30 -m "$(if $(1),($(1)) and )not serial" $(2); a=$$?; \
 	$(PYTEST) -m "$(if $(1),($(1)) and )serial" $(2); b=$$?; \
 	if [ -n "$(3)" ] && [ $$b -eq 5 ]; then b=0; fi; \
 	[ $$a -eq 0 ] && [ $$b -eq 0 ]
