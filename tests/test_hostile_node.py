@@ -284,6 +284,9 @@ def test_params_file_errors_are_the_same_line_for_the_cli_and_the_node(tmp_path)
         "latin1_ros.yaml": b"/**:\n  ros__parameters:\n    marker.frame_id: '\xe9'\n",
         "latin1_plain.yaml": b"marker.frame_id: '\xe9'\n",
         "unknown_plain.yaml": b"vehicle:\n  mas: 1200.0\n",
+        # a quoted number and YAML 1.1's 1_200.0 are strings to rcl (PyYAML: a string, 1200.0)
+        "quoted_ros.yaml": b"/**:\n  ros__parameters:\n    vehicle.mass: '1200'\n",
+        "underscore_plain.yaml": b"vehicle.mass: 1_200.0\n",
     }
     for name, data in files.items():
         f = tmp_path / name

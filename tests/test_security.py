@@ -27,7 +27,21 @@ from flexride_ros.solver.roadio import RoadFileError, read_profile_csv, read_roa
 
 PACKAGE = Path(__file__).resolve().parents[1] / "flexride_ros"
 
-SAFE_YAML_LOADERS = {"SafeLoader", "CSafeLoader", "BaseLoader", "CBaseLoader"}
+#: RclLoader: the params-file loader (flexride_ros.solver.rcl_yaml), a SafeLoader subclass
+#: (test_rcl_loader_is_a_safe_loader)
+SAFE_YAML_LOADERS = {"SafeLoader", "CSafeLoader", "BaseLoader", "CBaseLoader", "RclLoader"}
+
+
+def test_rcl_loader_is_a_safe_loader():
+    """The loader the AST scan trusts by name constructs no Python objects."""
+    import yaml
+
+    from flexride_ros.solver.rcl_yaml import RclLoader
+    assert issubclass(RclLoader, yaml.SafeLoader)
+    for text in ("a: !!python/object/apply:os.system ['true']", "a: !!python/name:os.system",
+                 "!!python/object:collections.OrderedDict {}"):
+        with pytest.raises(yaml.constructor.ConstructorError):
+            yaml.load(text, Loader=RclLoader)
 
 
 # =================================================================== AST scan

@@ -17,6 +17,8 @@ from pathlib import Path
 
 import yaml
 
+from .rcl_yaml import is_number_text
+
 
 @dataclass(frozen=True)
 class Vehicle:
@@ -256,6 +258,11 @@ def _where(source: str, line: int | None) -> str:
     return f"{source}:{line}" if line else source
 
 
+def _short(v: str, n: int = 40) -> str:
+    """``repr(v)``, cut to about ``n`` characters (an error line stays one readable line)."""
+    return repr(v) if len(v) <= n else repr(v[:n]) + f"... ({len(v)} characters)"
+
+
 def _coerce(spec: KeySpec, value: object, where: str) -> object:
     """Convert ``value`` to the spec's kind, raising ParamsError naming the key."""
     key = spec.name
@@ -269,11 +276,12 @@ def _coerce(spec: KeySpec, value: object, where: str) -> object:
             except OverflowError:  # a YAML integer beyond the float range
                 raise ParamsError(f"{where}: {key}: must be finite, got an integer of {len(str(v))} digits") from None
         elif isinstance(v, str):
-            # PyYAML reads '4e-06' (no dot) as a string: accept any float literal.
-            try:
-                f = float(v.strip())
-            except ValueError:
-                raise ParamsError(f"{where}: {key}: expected a number, got {v!r}") from None
+            # the loader (rcl_yaml) types numbers as ROS 2 does ('4e-06' too): a string here is
+            # quoted, not a number to ROS either ('6_00.0'), or beyond the double range
+            if is_number_text(v):
+                raise ParamsError(f"{where}: {key}: must be finite, got a number beyond the double range "
+                                  f"({_short(v)})")
+            raise ParamsError(f"{where}: {key}: expected a number, got {_short(v)}")
         else:
             raise ParamsError(f"{where}: {key}: expected a number, got {type(v).__name__} {v!r}")
         if not math.isfinite(f):
@@ -590,10 +598,13 @@ def _ros_section(doc: Mapping, source: str, node_name: str | None) -> tuple[Mapp
 
 
 def parse_yaml(text: str, source: str, error: type[Exception] = ParamsError) -> tuple[object, object]:
-    """``(data, node tree)`` of a YAML text (safe loader; the tree gives line numbers), or
-    ``error`` with one line: ``SOURCE[:LINE]: invalid YAML: ...`` (params files, sweep specs)."""
+    """``(data, node tree)`` of a YAML text (the tree gives line numbers), or ``error`` with
+    one line: ``SOURCE[:LINE]: invalid YAML: ...`` (params files, sweep specs).  Scalars are
+    typed as ROS 2 types parameter values (:class:`~flexride_ros.solver.rcl_yaml.RclLoader`,
+    a safe loader), so that a file means the same to the CLI and to a node."""
+    from .rcl_yaml import RclLoader
     try:
-        return yaml.safe_load(text), yaml.compose(text, Loader=yaml.SafeLoader)
+        return yaml.load(text, Loader=RclLoader), yaml.compose(text, Loader=RclLoader)
     except RecursionError:
         raise error(f"{source}: invalid YAML: nested too deeply") from None
     except yaml.YAMLError as exc:

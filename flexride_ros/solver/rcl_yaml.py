@@ -1,0 +1,135 @@
+"""A YAML loader that types scalars the way ROS 2 types parameter values.
+
+ROS 2 reads parameter files with ``rcl_yaml_param_parser`` (``get_value`` in its
+``parse.c``), not with YAML 1.1's resolver, so the same file means different values to
+PyYAML and to a node.  Examples (PyYAML, then ROS 2):
+
+* ``4e-06``: a string / a double (``strtod``);
+* ``6_00.0``, ``1_000``, ``1:30``: 600.0, 1000, 90 / strings;
+* ``"600"``, ``'true'``: strings in both (quoted scalars are never numbers or booleans);
+* ``y``, ``N``: strings / booleans;
+* ``null``, ``~``: None / strings;
+* ``!!float 5``: 5.0 / the integer 5 (ROS 2 honours only the ``!!str`` tag).
+
+:class:`RclLoader` gives Python the values ROS 2 gives a node.  A plain scalar without a
+tag (or with ``!!bool``, ``!!int``, ``!!float``, ``!!null``) is typed in rcl's order:
+
+1. a boolean word (``Y y yes Yes YES true True TRUE on On ON`` and the false ones);
+2. an integer as ``strtol(value, base 0)`` reads the whole of it (``0x1f``, ``017``
+   octal), within int64;
+3. a double as ``strtod`` reads the whole of it without over- or underflow (``1e5``,
+   ``.5``, ``inf``, ``nan``, hex floats), or one of YAML's ``.inf``/``.nan`` spellings
+   that rcl lists;
+4. else a string.
+
+An empty plain scalar is None (rcl: "No value"; the callers refuse it).  Quoted scalars
+and ``!!str`` are strings, and so are mapping keys.  Merge keys (``<<``) keep PyYAML's meaning (rcl has none; our
+callers flatten them before ROS sees the values).  Other tags construct as in
+``yaml.SafeLoader``.
+"""
+from __future__ import annotations
+
+import math
+import re
+import sys
+
+import yaml
+
+_TRUE = frozenset("Y y yes Yes YES true True TRUE on On ON".split())
+_FALSE = frozenset("N n no No NO false False FALSE off Off OFF".split())
+#: what strtol(base 0) reads in full: hex, octal (a leading 0), decimal
+_INT = re.compile(r"[-+]?(?:0[xX][0-9a-fA-F]+|0[0-7]*|[1-9][0-9]*)")
+#: what strtod reads in full: decimal, hex, inf/infinity, nan(...)
+_FLOAT = re.compile(r"[-+]?(?:(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][-+]?[0-9]+)?"
+                    r"|0[xX](?:[0-9a-fA-F]+\.?[0-9a-fA-F]*|\.[0-9a-fA-F]+)(?:[pP][-+]?[0-9]+)?"
+                    r"|(?i:inf(?:inity)?|nan(?:\([0-9A-Za-z_]*\))?))")
+#: YAML's spellings that rcl_yaml_param_parser reads as doubles too
+_YAML_SPECIAL = {f"{s}.{w}": float(f"{s}{w.lower()}") for s in ("", "+", "-")
+                 for w in ("inf", "Inf", "INF")}
+_YAML_SPECIAL.update({f".{w}": math.nan for w in ("nan", "NaN", "NAN")})
+_INT64 = (-2**63, 2**63 - 1)
+_PLAIN_TAG = "tag:flexride,2026:rcl-plain"
+
+
+def rcl_scalar(text: str) -> bool | int | float | str | None:
+    """The value ROS 2 reads from the plain (unquoted) YAML scalar ``text``."""
+    if text == "":
+        return None
+    if text in _TRUE:
+        return True
+    if text in _FALSE:
+        return False
+    if _INT.fullmatch(text):
+        sign, digits = (text[0], text[1:]) if text[0] in "+-" else ("", text)
+        if digits[:2] in ("0x", "0X"):
+            v = int(digits, 16)
+        elif digits.startswith("0") and len(digits) > 1:
+            v = int(digits, 8)
+        else:
+            v = int(digits)
+        v = -v if sign == "-" else v
+        if _INT64[0] <= v <= _INT64[1]:
+            return v
+        # out of int64 (strtol: ERANGE): strtod reads it next
+    if text in _YAML_SPECIAL:
+        return _YAML_SPECIAL[text]
+    if _FLOAT.fullmatch(text):
+        body = text.lstrip("+-")
+        word = body[:3].lower()
+        if word in ("inf", "nan"):
+            return math.copysign(math.inf, -1.0 if text[0] == "-" else 1.0) if word == "inf" else math.nan
+        hexa = body[:2] in ("0x", "0X")
+        v = float.fromhex(text) if hexa else float(text)
+        mantissa = re.split(r"[pP]" if hexa else r"[eE]", body[2:] if hexa else body)[0]
+        if math.isinf(v) or (v != 0 and abs(v) < sys.float_info.min) \
+                or (v == 0 and mantissa.strip("0.")):
+            return text                      # over- or underflow: strtod's ERANGE, a string
+        return v
+    return text
+
+
+def is_number_text(text: str) -> bool:
+    """Whether ``text`` is spelled as a number that :func:`rcl_scalar` leaves a string only
+    for being out of range (``1e400``, 400 nines)."""
+    return bool(_INT.fullmatch(text) or _FLOAT.fullmatch(text)) and isinstance(rcl_scalar(text), str)
+
+
+class RclLoader(yaml.SafeLoader):
+    """``yaml.SafeLoader`` with the scalar typing of ROS 2 parameter files (module doc)."""
+
+    def resolve(self, kind, value, implicit):  # noqa: D102 - yaml.resolver.BaseResolver API
+        if kind is yaml.ScalarNode and implicit[0]:        # plain, no tag
+            if value == "<<":
+                return "tag:yaml.org,2002:merge"
+            return _PLAIN_TAG
+        return super().resolve(kind, value, implicit)
+
+    def construct_mapping(self, node, deep=False):
+        """As SafeLoader's, but scalar keys stay strings (``n:``, ``on:``, ``1:``), as rcl
+        reads parameter names."""
+        if not isinstance(node, yaml.MappingNode):
+            return super().construct_mapping(node, deep)
+        self.flatten_mapping(node)
+        mapping = {}
+        for key_node, value_node in node.value:
+            if isinstance(key_node, yaml.ScalarNode):
+                key = self.construct_scalar(key_node)
+            else:
+                key = self.construct_object(key_node, deep=deep)
+                if not isinstance(key, (str, int, float, bool, tuple)) and key is not None:
+                    raise yaml.constructor.ConstructorError(
+                        "while constructing a mapping", node.start_mark,
+                        "found an unhashable key", key_node.start_mark)
+            mapping[key] = self.construct_object(value_node, deep=deep)
+        return mapping
+
+
+def _construct_plain(loader: yaml.SafeLoader, node: yaml.ScalarNode):
+    if node.style in ("'", '"'):     # quoted with an explicit !!int etc.: rcl reads a string
+        return loader.construct_scalar(node)
+    return rcl_scalar(loader.construct_scalar(node))
+
+
+for _tag in (_PLAIN_TAG, "tag:yaml.org,2002:bool", "tag:yaml.org,2002:int",
+             "tag:yaml.org,2002:float", "tag:yaml.org,2002:null"):
+    RclLoader.add_constructor(_tag, _construct_plain)

@@ -1,0 +1,90 @@
+"""The params-file loader types scalars as ROS 2 does: checked against rcl itself (a node's
+parameters from ``--params-file``, parsed by rcl_yaml_param_parser)."""
+from __future__ import annotations
+
+import math
+import random
+
+import pytest
+import yaml
+
+from rosutil import domain_id, have_rclpy
+
+from flexride_ros.solver.rcl_yaml import RclLoader, rcl_scalar
+
+#: spellings where YAML 1.1 (PyYAML) and ROS 2 disagree, and their neighbours
+HAND = ["4e-06", "1e5", "1E+3", "1.e5", ".5", "6_00.0", "1_000", "1:30", "2001-12-14", "y", "Y", "n",
+        "N", "yes", "Off", "ON", "null", "~", "0x1f", "-0x10", "017", "08", "00", "0x", "0x1p3",
+        "0x.8p1", ".inf", "-.inf", "+.INF", ".NaN", "inf", "-Infinity", "nan", "NaN", "1e400",
+        "-1e400", "1e-400", "1e-310", "0e5", "0.000", "99999999999999999999", "9223372036854775807",
+        "9223372036854775808", "-9223372036854775808", "-9223372036854775809", "+5", "-0", "1e",
+        "e5", "--1", "0b101", "0o17", "1.5.2", "abc", "True", "tRUE", "1,5"]
+
+
+def _generated(n: int, seed: int = 7) -> list[str]:
+    """Random plain scalars over the characters numbers are made of, kept when PyYAML sees
+    one plain scalar of that text (so the file is valid YAML either way)."""
+    rng = random.Random(seed)
+    alphabet = "0123456789+-.eExXpP_:infaINFyYon"
+    out: list[str] = []
+    while len(out) < n:
+        s = "".join(rng.choice(alphabet) for _ in range(rng.randint(1, 7)))
+        try:
+            node = yaml.compose(f"k: {s}\n", Loader=yaml.SafeLoader)
+        except yaml.YAMLError:
+            continue
+        v = node.value[0][1]
+        if isinstance(v, yaml.ScalarNode) and v.style is None and v.value == s and s != "<<":
+            out.append(s)
+    return out
+
+
+def _rcl_parameters(text: str) -> dict:
+    """The parameters rcl gives a node from the params file ``text``."""
+    import tempfile
+
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.node import Node
+
+    with tempfile.NamedTemporaryFile("w", suffix=".yaml") as fh:
+        fh.write(text)
+        fh.flush()
+        ctx = Context()
+        rclpy.init(context=ctx, args=["--ros-args", "--params-file", fh.name], domain_id=domain_id())
+        try:
+            node = Node("rcl_yaml_probe", context=ctx, allow_undeclared_parameters=True,
+                        automatically_declare_parameters_from_overrides=True)
+            got = {name: p.value for name, p in node._parameters.items()}
+            node.destroy_node()
+        finally:
+            rclpy.shutdown(context=ctx)
+    return got
+
+
+def _same(a, b) -> bool:
+    if isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b):
+        return True
+    return type(a) is type(b) and a == b and (not isinstance(a, float) or math.copysign(1, a) == math.copysign(1, b))
+
+
+@pytest.mark.ros
+@pytest.mark.skipif(not have_rclpy(), reason="rclpy not installed")
+def test_scalars_are_typed_as_rcl_types_them():
+    values = list(dict.fromkeys(HAND + _generated(600)))
+    body = "".join(f"    p{i}: {v}\n" for i, v in enumerate(values))
+    quoted = "".join(f"    q{i}: '{v}'\n" for i, v in enumerate(values[:40]))
+    tagged = "    t0: !!str 5\n    t1: !!float 5\n    t2: !!int 0x10\n    t3: !!str 1e5\n"
+    text = "/**:\n  ros__parameters:\n" + body + quoted + tagged
+    rcl = _rcl_parameters(text)
+    ours = yaml.load(text, Loader=RclLoader)["/**"]["ros__parameters"]
+    wrong = [(k, ours[k], rcl[k]) for k in ours if not _same(ours[k], rcl[k])]
+    assert not wrong, wrong[:20]
+    # the disagreements with PyYAML that made the CLI accept what a node refuses
+    assert rcl_scalar("4e-06") == 4e-06 and rcl_scalar("6_00.0") == "6_00.0" and ours["q0"] == HAND[0]
+
+
+def test_keys_stay_strings_and_merges_work():
+    doc = yaml.load("n: 1\non: 2\n1: 3\nb: {<<: {x: 1}, y: 2}\n", Loader=RclLoader)
+    assert doc == {"n": 1, "on": 2, "1": 3, "b": {"x": 1, "y": 2}}
+    assert yaml.load("k:\n", Loader=RclLoader) == {"k": None}
