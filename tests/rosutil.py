@@ -160,12 +160,13 @@ class TestClient:
     """An rclpy node in the test process (own context, spun by a background thread).
 
     Records every ``state``, ``road/used``, ``bounce`` and ``pitch`` message of the sim node
-    (reliable, deep history so that none is lost) and can publish road inputs.
+    (reliable, deep history so that none is lost; not with ``sim_topics=False``) and can
+    publish road inputs.
     """
 
     __test__ = False   # not a pytest class
 
-    def __init__(self, domain: int, name: str = "flexride_test_client") -> None:
+    def __init__(self, domain: int, name: str = "flexride_test_client", sim_topics: bool = True) -> None:
         os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
         import rclpy
         from rclpy.context import Context
@@ -186,10 +187,11 @@ class TestClient:
         self.bounce: list[float] = []
         self.pitch: list[float] = []
         self.state_names: tuple[str, ...] = ()
-        self.node.create_subscription(JointState, "state", self._on_state, deep)
-        self.node.create_subscription(JointState, "road/used", self._on_used, deep)
-        self.node.create_subscription(Float64, "bounce", lambda m: self._append(self.bounce, m.data), deep)
-        self.node.create_subscription(Float64, "pitch", lambda m: self._append(self.pitch, m.data), deep)
+        if sim_topics:      # off: a client that keeps up under load with a few topics of its own
+            self.node.create_subscription(JointState, "state", self._on_state, deep)
+            self.node.create_subscription(JointState, "road/used", self._on_used, deep)
+            self.node.create_subscription(Float64, "bounce", lambda m: self._append(self.bounce, m.data), deep)
+            self.node.create_subscription(Float64, "pitch", lambda m: self._append(self.pitch, m.data), deep)
         self.pub_front = self.node.create_publisher(Float64, "road/front", 10)
         self.pub_rear = self.node.create_publisher(Float64, "road/rear", 10)
         self._road: Callable[[float], tuple[float, float]] | None = None

@@ -206,7 +206,7 @@ def test_message_topics_are_recorded_as_published(make_run):
         assert not missing, (topic, len(missing), len(live[topic]), len(got))
     steps = [t for t, _, _ in raw["/bounce"]]
     marker = raw["/beam_marker"]
-    assert [steps.index(t) for t, _, _ in marker] == list(range(33, RUN_STEPS + 1, 33))    # marker.rate_hz 30
+    assert [steps.index(t) for t, _, _ in marker] == list(range(0, RUN_STEPS + 1, 33))     # marker.rate_hz 30, from step 0
     assert all(t == _stamp(m) for t, _, m in marker)
     diag = raw["/diagnostics"]
     seq = [int({kv.key: kv.value for kv in m.status[0].values}["report_seq"]) for _, _, m in diag]
@@ -306,7 +306,9 @@ def test_namespaced_remapped_node_records_the_names_it_publishes(tmp_path):
     _read_bag(bag)                                                   # every message deserializes
 
     sel = tmp_path / "sel"
-    topics = ["bounce", "/clock", "body_velocity", "beam_marker", "comfort", "/diagnostics", "/parameter_events"]
+    # names as the node uses them, and as resolved (the remap's target, the namespaced marker)
+    topics = ["/car/body/bounce", "/clock", "body_velocity", "/car/beam_marker", "comfort", "/diagnostics",
+              "/parameter_events"]
     # 4 s: the first comfort report comes from the output child after its start-up, 1.2-1.8 s
     # into a run on an idle machine (a 1.2 s run recorded none at times; a 2.5 s run none in a
     # fresh clone's suite beside two other jobs)
@@ -323,7 +325,8 @@ def test_namespaced_remapped_node_records_the_names_it_publishes(tmp_path):
 
 
 @pytest.mark.parametrize("topics, why", [("[bounce, bogus]", "'bogus'"),
-                                         ("[actuator/front]", "not a topic of this node")])
+                                         ("[actuator/front]", "not a topic of this node"),
+                                         ("[/car/bounce]", "or as resolved: /road/front")])
 def test_unknown_record_topic_is_one_line_exit_2(tmp_path, topics, why):
     proc = NodeProcess("flexride_ros.ros.sim_node", {"duration": 0.2, "record.path": str(tmp_path / "x"),
                                                      "record.topics": topics}, domain_id())
@@ -382,6 +385,8 @@ def test_sim_time_waits_for_clock_then_stamps_follow_it(tmp_path):
     assert t[0] in set(sent)                                         # the origin: a /clock time received
     np.testing.assert_array_equal(t - t[0], np.arange(1501) * NS_PER_MS)   # on /clock: exact, no repeats
     assert t[-1] <= max(sent)                                        # never ahead of /clock
+    states, used = client.snapshot()[:2]
+    assert t[0] in states and t[0] in used, (t[0], min(states, default=None))   # step 0 published too
     stamps = set(t.tolist())
     assert all(_stamp(m) in stamps for _, m in msgs["/diagnostics"])
     # the /clock the node stepped on, recorded as received (what `ros2 bag record -a` catches)
@@ -484,58 +489,64 @@ def test_road_node_plays_a_bag_into_a_live_sim(tmp_path):
                                                      "road.bump.start": 0.2, "duration": 1.0,
                                                      "record.path": str(src)}, domain_id())
     assert proc.wait(timeout=90) == 0, proc.text()
-    rec_front = np.sort([m[1].data for m in _read_bag(src)["/road/front"]])
+    rec_series = [m[1].data for m in _read_bag(src)["/road/front"]]
+    rec_front = np.sort(rec_series)
+    n_bump = int(np.count_nonzero(np.abs(rec_front) > 1e-6))
     dom = domain_id()
-    client = TestClient(dom)
+    # a client of road/front only (best effort as published, deep): with the sim's four 1 kHz
+    # topics as well it fell seconds behind under load and lost samples to its history depth
+    client = TestClient(dom, sim_topics=False)
+    from std_msgs.msg import Float64
+    heard = client.watch(Float64, "road/front", depth=20000, reliable=False, convert=lambda m: m.data)
     live = tmp_path / "live"
     sim = NodeProcess("flexride_ros.ros.sim_node", {"road.source": "topic", "rate_hz": 1000,
                                                     "record.path": str(live)}, dom)
     road = None
     try:
         assert sim.wait_for_line("flexible model", 60), sim.text()
-        from std_msgs.msg import Float64
-        heard = client.watch(Float64, "road/front", reliable=False, convert=lambda m: m.data)
         road = NodeProcess("flexride_ros.ros.road_node", {"road.source": "mcap", "road.file": str(src),
                                                           "road.loop": True}, dom)
-        # the chain works once the sim uses a bump sample; then about 3 more passes of the 1 s bag
-        # (the pass checks below read the sim's own bag: the test's subscriber loses samples under
-        # load, and waiting for 160 of them took 48 s in a loaded suite)
-        ok = client.wait_for(lambda: any(abs(f) > 1e-6 for f, _ in client.used.values()), 60)
+        # once the bump is on the wire, about 4 more passes of the 1 s bag (the sim may match
+        # the road node later than the client did: in a loaded suite its bag held only 2)
+        ok = client.wait_for(lambda: any(abs(f) > 1e-6 for f in heard), 60)
         assert ok, road.text() + sim.text()
-        n0, t0 = len(heard), time.monotonic()
-        time.sleep(3.5)
-        n1, t1 = len(heard), time.monotonic()
+        time.sleep(4.5)
         assert "1000 Hz" in road.text(), road.text()                 # the recorded rate_hz
     finally:
         client.close()
         if road is not None:
             assert road.stop() == 0, road.text()
         sim.stop()
-    # the road node publishes at the recorded rate: 1000 samples/s heard by a deep-queue
-    # subscriber (a 10x fast or slow replay, or one that skips 9 samples in 10, is 10x off;
-    # the bounds leave room for a subscriber that lags under load)
-    assert 600 <= (n1 - n0) / (t1 - t0) <= 1600, ((n1 - n0) / (t1 - t0))
-    # what the sim used at every step, from its own bag (the test's live subscriber loses
-    # messages under load: passes then came in pieces that the sim did not see)
+    # on the wire: each pass over the bump is the recording's bump samples, each once, in
+    # order (a 10x fast replay: 1 in 10 of them; a 10x slow one: each 10 times); a pass is a
+    # run of non-zero samples, and under load the client can lose some, so: the best pass
+    runs, cur = [], []
+    for x in list(heard) + [0.0]:
+        if abs(x) > 1e-6:
+            cur.append(x)
+        elif cur:
+            runs, cur = runs + [cur], []
+    rec_bump = [x for x in rec_series if abs(x) > 1e-6]
+    assert any(len(r) == n_bump and np.allclose(r, rec_bump, rtol=0, atol=1e-9) for r in runs), \
+        ([len(r) for r in runs], n_bump)
+    # what the sim used at every step, from its own bag: recorded samples, and passes one bag
+    # loop apart in sim step stamps
     used = {t: (float(m.position[0]), float(m.position[1])) for t, m in _read_bag(live)["/road/used"]}
     fronts = [f for f, _ in used.values() if abs(f) > 1e-6]
-    # the recorded samples (the replay runs at the recorded rate: the samples themselves)
     i = np.clip(np.searchsorted(rec_front, fronts), 1, len(rec_front) - 1)
     near = np.minimum(np.abs(rec_front[i] - fronts), np.abs(rec_front[i - 1] - fronts))
     assert near.max() < 1e-9 and max(fronts) > 0.5 * rec_front.max() > 0
-    # the passes over the bump, in sim step stamps (1 ms apart): the sim's bump steps, split where
-    # they stop for over 300 ms (under load one pass comes in pieces, [57, 49, 17, 15] ms once:
-    # the sim holds the last sample through a stall and misses samples published in a burst)
-    n_bump = int(np.count_nonzero(np.abs(rec_front) > 1e-6))
+    # the sim's bump steps (1 ms apart), split where they stop for over 300 ms (under load one
+    # pass comes in pieces, [57, 49, 17, 15] ms once: the sim holds the last sample through a
+    # stall and misses samples that arrive in a burst)
     stamps = np.array(sorted(used))
     on = stamps[[abs(used[k][0]) > 1e-6 for k in stamps]]
-    cut = np.flatnonzero(np.diff(on) > 300e6) + 1
-    groups = np.split(on, cut)
-    # the bag loops every len(rec_front) samples (1.001 s at 1 kHz): the passes start that far
-    # apart (a 10x fast replay: 0.1 s, its passes merge into one; a 10x slow one: one pass in 10 s)
-    loop_s = len(rec_front) / 1000.0
+    groups = np.split(on, np.flatnonzero(np.diff(on) > 300e6) + 1)
+    # the bag loops every len(rec_series) samples (1.001 s at 1 kHz): the passes start that far
+    # apart (a 10x fast replay: 0.1 s, its passes merge into one; a 10x slow one: one in 10 s)
+    loop_s = len(rec_series) / 1000.0
     periods = np.diff([g[0] for g in groups]) / 1e9
-    assert len(periods) >= 2 and 0.8 * loop_s <= np.median(periods) <= 1.25 * loop_s, (periods, loop_s)
+    assert len(periods) >= 1 and 0.8 * loop_s <= np.median(periods) <= 1.25 * loop_s, (periods, loop_s)
     # and a pass lasts about as many sim steps as the recording has bump samples (a stalled
     # publisher stretches one, hence the slack)
     spans = [(g[-1] - g[0]) / 1e6 + 1 for g in groups]
