@@ -56,7 +56,9 @@ class NodeParam:
     ``kind`` is one of ``bool``, ``int``, ``float``, ``str``, ``float_array``, ``str_array``
     (``choices`` then lists the allowed elements).
     ``range`` is an inclusive ``(low, high)`` for numbers (``math.inf`` allowed);
-    ``choices`` lists the allowed values of a string parameter (empty: any string).
+    ``choices`` lists the allowed values of a string parameter (empty: any string);
+    ``absolute_ok``: a ``str_array`` element may also be a fully qualified name (``/...``),
+    checked by the node against what it has (``record.topics``: a topic as resolved).
     """
 
     name: str
@@ -68,6 +70,7 @@ class NodeParam:
     range: tuple[float, float] | None = None
     choices: tuple[str, ...] = ()
     nodes: tuple[str, ...] = ("sim",)   # which nodes declare it: "sim", "road", "skyhook"
+    absolute_ok: bool = False
 
     def check(self, value: Any) -> str | None:
         """Return a reason string if ``value`` is not acceptable, else ``None``."""
@@ -105,7 +108,8 @@ class NodeParam:
         if self.kind == "str_array":
             if isinstance(value, str) or not all(isinstance(v, str) for v in value):
                 return f"{self.name} must be a list of strings, got {value!r}"
-            bad = [v for v in value if self.choices and v not in self.choices]
+            bad = [v for v in value if self.choices and v not in self.choices
+                   and not (self.absolute_ok and v.startswith("/"))]
             if bad:
                 return f"{self.name}: unknown name {bad[0]!r} (valid: {', '.join(self.choices)})"
             return None
@@ -249,13 +253,14 @@ NODE_PARAMS: tuple[NodeParam, ...] = (
               "names an existing file; "
               "'' is off.", read_only=True),
     NodeParam("record.topics", "str_array", list(RECORD_TOPICS),
-              "Topics recorded (names as the node uses them, before namespace and remaps): "
+              "Topics recorded: names as the node uses them (before namespace and remaps), or "
+              "as resolved (fully qualified, e.g. /car/bounce or a remap's target): "
               "per step, and beam_marker, comfort, /diagnostics, the node's /rosout and "
               "/parameter_events messages as published; the default "
               "records all of them that this node has (actuator/* and body_velocity with "
               "actuators, /clock with publish_clock or, with use_sim_time, the /clock received, comfort "
               "with comfort.rate_hz > 0).",
-              read_only=True, choices=RECORD_TOPICS),
+              read_only=True, choices=RECORD_TOPICS, absolute_ok=True),
     NodeParam("record.flush_interval", "float", 0.5, "MCAP flush period.", "s",
               read_only=True, range=(0.01, 60.0)),
     NodeParam("rerun.mode", "str", "off", "Rerun streaming: off, save (.rrd), spawn, connect, "

@@ -96,7 +96,7 @@ class _ParquetWriter:
 class _NpzWriter:
     def __init__(self, path: Path, names: Sequence[str]) -> None:
         self._path, self._names, self._rows = path, list(names), 0
-        self._tmp = tempfile.mkdtemp(prefix=".npz-", dir=path.parent)
+        self._tmp = tempfile.mkdtemp(prefix=f"{path.name}.npz-", dir=path.parent)
         self._files = [open(os.path.join(self._tmp, f"{i}.raw"), "wb") for i in range(len(names))]
 
     def write(self, block: np.ndarray) -> None:
@@ -124,11 +124,45 @@ class _NpzWriter:
         shutil.rmtree(self._tmp, ignore_errors=True)
 
 
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError, ValueError):
+        return True         # another user's process (or not a pid we can judge): leave it
+    return True
+
+
+def _remove_stale_partials(path: Path) -> None:
+    """Remove what a killed (SIGKILL) writer of ``path`` left beside it: ``.<name>.partial-<pid>``
+    files and their ``.npz-*`` scratch directories whose process is gone."""
+    prefix = f".{path.name}.partial-"
+    try:
+        entries = list(path.parent.iterdir())
+    except OSError:
+        return
+    for e in entries:
+        if not e.name.startswith(prefix):
+            continue
+        pid = e.name[len(prefix):].split(".", 1)[0]
+        if not pid.isdigit() or int(pid) == os.getpid() or _pid_alive(int(pid)):
+            continue
+        if e.is_dir() and not e.is_symlink():
+            shutil.rmtree(e, ignore_errors=True)
+        else:
+            try:
+                e.unlink()
+            except OSError:
+                pass
+
+
 class TableWriter:
     """Context manager around one format writer, writing to ``.<name>.partial-<pid>`` beside
     ``path`` and renaming it to ``path`` when closed: an interrupted or failed run (an exception,
     SIGINT / SIGTERM turned into one by the CLI) removes the partial file and never leaves
-    anything under the final name; a file already there stays untouched until the rename."""
+    anything under the final name; a file already there stays untouched until the rename.
+    What a SIGKILLed writer of the same path left (its process gone) is removed on open."""
 
     def __init__(self, path, names: Sequence[str], units: Sequence[str] | None = None,
                  digits: int = 9, time_digits: int = 12) -> None:
@@ -139,6 +173,7 @@ class TableWriter:
                              f"{', '.join(SUFFIXES)})")
         self.names = tuple(names)
         self.partial = self.path.with_name(f".{self.path.name}.partial-{os.getpid()}")
+        _remove_stale_partials(self.path)
         try:
             if suffix == ".csv":
                 self._w = _CsvWriter(self.partial, self.names,

@@ -402,6 +402,35 @@ def test_interrupted_simulate_leaves_no_output_under_its_name(case_dir, signum):
     assert snapshot(case_dir) == before           # old.csv as it was, no partial file left
 
 
+@pytest.mark.parametrize("name", ["k.csv", "k.npz"])
+def test_what_a_sigkilled_simulate_left_is_removed_by_the_next_run(case_dir, name):
+    """SIGKILL cannot be caught: the partial file (and an .npz's scratch directory) stays. The
+    next run writing the same output removes what a dead process left, and keeps a partial
+    file of a process still alive (here: this test's own pid)."""
+    import os
+    import time
+
+    alive = case_dir / f".{name}.partial-{os.getpid()}"
+    alive.write_text("another writer's rows\n")
+    argv = [sys.executable, "-m", "flexride_ros.cli", "simulate", "--road-kind", "sine", "--road-opt",
+            "wavelength=5,speed=10", "--rate", "100000", "--duration", "100", "--out", name]
+    proc = subprocess.Popen(argv, cwd=case_dir, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    mine = f".{name}.partial-{proc.pid}"
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline and not any(e.name.startswith(mine) for e in case_dir.iterdir()):
+        time.sleep(0.05)
+    time.sleep(0.5)
+    proc.kill()
+    proc.wait(timeout=30)
+    left = sorted(e.name for e in case_dir.iterdir() if e.name.startswith(mine))
+    assert left, "the killed run left nothing to clean up"
+    r = subprocess.run(argv[:-6] + ["--rate", "100", "--duration", "1", "--out", name], cwd=case_dir,
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert not [e.name for e in case_dir.iterdir() if e.name.startswith(mine)], left
+    assert alive.read_text() == "another writer's rows\n" and (case_dir / name).is_file()
+
+
 @pytest.mark.parametrize("out", ["loop1", "/dev/full", "/dev/null"])
 def test_refused_output_is_not_said_to_be_incomplete(case_dir, out):
     """An --out refused before anything was written ('unsupported suffix') is not said to 'may be

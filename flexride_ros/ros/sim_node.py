@@ -522,6 +522,10 @@ class SimNode(CheckedParameters, Node):
         self._loop = loop
         self._stamp_ns = loop.deadline_ns(0) + self._ros_offset_ns
         self._out.put_first(self._stamp_ns)
+        # step 0 (the initial state) goes on the wire as it is recorded, stamped its deadline
+        u0 = self._stepper.last_input
+        self._pub.publish(self._stamp_ns, float(u0[0]), float(u0[1]), self._stepper.outputs)
+        self._pub.publish_marker(self._stamp_ns)
         self._diag_thread = threading.Thread(target=self._diagnostics_main, daemon=True, name="flexride-diag")
         self._diag_thread.start()
         if self._sim_time:

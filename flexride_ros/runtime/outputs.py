@@ -160,8 +160,10 @@ def verify_record(path: str, expected: Mapping[str, int] | None) -> str | None:
 
 
 def selected_record_topics(values: Mapping[str, Any], topics: Mapping[str, Any]) -> list[str]:
-    """The keys ``record.topics`` selects among the node's ``topics`` (its default: all of
-    them); ValueError naming ``record.topics`` for a name this node does not have."""
+    """The keys ``record.topics`` selects among the node's ``topics`` (``{key: (fully
+    qualified name, ...)}``; its default: all of them).  A name given is a key (``bounce``)
+    or the fully qualified name a key resolves to (``/car/bounce``, a remap's target).
+    ValueError naming ``record.topics`` for a name this node does not have."""
     from ..node_params import get as node_param
     from ..recording.step_messages import CLOCK_RECEIVED
     default = list(node_param("record.topics").default)
@@ -171,10 +173,13 @@ def selected_record_topics(values: Mapping[str, Any], topics: Mapping[str, Any])
         wanted = [CLOCK_RECEIVED if k == "/clock" else k for k in wanted]
     if wanted == default:
         return [k for k in wanted if k in topics]
+    resolved = {v[0]: k for k, v in topics.items()}
+    wanted = list(dict.fromkeys(k if k in topics else resolved.get(k, k) for k in wanted))
     missing = [k for k in wanted if k not in topics]
     if missing:
         raise ValueError(f"record.topics: {missing[0]!r} is not a topic of this node "
-                         f"(valid here: {', '.join(topics)})")
+                         f"(valid here: {', '.join(topics)}; or as resolved: "
+                         f"{', '.join(dict.fromkeys(v[0] for v in topics.values()))})")
     return wanted
 
 
