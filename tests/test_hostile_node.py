@@ -94,6 +94,10 @@ def test_argument_mistakes_are_one_line_on_stderr_exit_2(tmp_path):
     (tmp_path / "old_bag").mkdir()
     cases = [
         (["--bogus"], ("unknown ROS arguments", "--bogus")),
+        # what rcl refuses itself: its own "[ERROR] [rcl]: Failed to parse global arguments"
+        # line is held back, and its C source locations cut from the reason
+        (["-r", "foo"], ("invalid arguments", "Couldn't parse remap rule: '-r foo'")),
+        (["--log-level", "bogus"], ("invalid arguments", "log level")),
         (["-p", "duration:=1.0", "-p", "duration:=abc"], ("-p duration: given twice",)),
         (["--params-file", str(params), "-p", f"record.path:={params}"], ("record.path", "same file", "--params-file")),
         (["--params-file", str(params), "-p", "rerun.mode:=save", "-p", f"rerun.path:={params}"],
@@ -105,7 +109,7 @@ def test_argument_mistakes_are_one_line_on_stderr_exit_2(tmp_path):
                            capture_output=True, text=True, timeout=60)
         assert p.returncode == 2 and p.stdout == "", (args, p.returncode, p.stdout, p.stderr)
         lines = p.stderr.strip().splitlines()
-        assert len(lines) == 1 and "Traceback" not in p.stderr, (args, p.stderr)
+        assert len(lines) == 1 and "Traceback" not in p.stderr and ".c:" not in p.stderr, (args, p.stderr)
         for n in needles:
             assert n in lines[0], (args, n, lines[0])
     assert params.read_bytes() == before
@@ -456,6 +460,8 @@ def test_runtime_changes_rejected_with_reason_and_nothing_non_finite(tmp_path):
     ("flexride_ros.ros.road_node", "road.rate_hz:=abc", "road.rate_hz"),
     ("flexride_ros.ros.skyhook_node", "skyhook.coefficient:=abc", "skyhook.coefficient"),
     ("flexride_ros.ros.road_node", "road.speed:=0.0", "road.speed"),
+    # the wheelbase taken from vehicle.length (road.wheelbase 0): the message names what was given
+    ("flexride_ros.ros.road_node", "vehicle.length:=1e20", "vehicle.length = 1e+20 m"),
 ])
 def test_other_nodes_same_one_line_errors(module, arg, needle):
     """The road and skyhook nodes declare through the same ros/parameters.declare."""

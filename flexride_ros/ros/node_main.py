@@ -48,11 +48,39 @@ def _raise_interrupt(signum: int, frame: Any) -> None:
 
 
 def _init(args: Sequence[str] | None, own_signals: bool) -> None:
+    """``rclpy.init``; what rcl writes to stderr meanwhile is held back and written after a
+    successful init, dropped after a failure (rcl logs "[ERROR] [rcl]: Failed to parse global
+    arguments" before raising: the caller's one line says why)."""
+    import os
+    import tempfile
+
+    kw = {}
     if own_signals:
         from rclpy.signals import SignalHandlerOptions
-        rclpy.init(args=None if args is None else list(args), signal_handler_options=SignalHandlerOptions.NO)
-    else:
-        rclpy.init(args=None if args is None else list(args))
+        kw["signal_handler_options"] = SignalHandlerOptions.NO
+    sys.stderr.flush()
+    with tempfile.TemporaryFile() as held:
+        saved = os.dup(2)
+        os.dup2(held.fileno(), 2)
+        ok = False
+        try:
+            rclpy.init(args=None if args is None else list(args), **kw)
+            ok = True
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            if ok:
+                held.seek(0)
+                text = held.read()
+                if text:
+                    os.write(2, text)
+
+
+def _rcl_reason(e: Exception) -> str:
+    """The first line of an rcl error without its source locations (``, at /.../x.c:380``)."""
+    import re
+    line = str(e).splitlines()[0] if str(e) else type(e).__name__
+    return re.sub(r",? at /\S+?\.c:\d+", "", line).strip()
 
 
 def _ros_flag_positions(args: Sequence[str], flags: tuple[str, ...]) -> list[int]:
@@ -210,8 +238,7 @@ def run_node(make_node: Callable[[], Any], *, name: str, args: Sequence[str] | N
               file=stream, flush=True)
         return 2, None
     except RCLError as e:       # what rcl refuses beyond the checks above (bad --ros-args): one line
-        print(f"{name}: invalid arguments: {str(e).splitlines()[0] if str(e) else 'RCLError'}", file=stream,
-              flush=True)
+        print(f"{name}: invalid arguments: {_rcl_reason(e)}", file=stream, flush=True)
         return 2, None
     if own_signals:
         old = {sig: signal.signal(sig, _raise_interrupt) for sig in (signal.SIGINT, signal.SIGTERM)}

@@ -68,6 +68,10 @@ class RoadNode(Node):
                               "source or mcap")
         self.rate_hz = float(v["road.rate_hz"])
         wheelbase = float(v["road.wheelbase"]) or float(v["vehicle.length"])
+        lo, hi = NP.get("road.wheelbase").range
+        if not float(v["road.wheelbase"]) and not 0.0 < wheelbase <= hi:
+            raise ConfigError(f"vehicle.length = {wheelbase:g} m is the wheelbase here (road.wheelbase 0): "
+                              f"it must be within (0, {hi:g}] m; or set road.wheelbase")
         if kind == "mcap":
             src, recorded_rate = _recorded_source(v)
             if recorded_rate and v["road.rate_hz"] == NP.get("road.rate_hz").default:
