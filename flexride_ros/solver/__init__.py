@@ -21,21 +21,55 @@ equations), ``discrete``, ``stepper`` and ``batch`` (exact FOH stepping), ``freq
 (natural frequencies), ``analysis`` (FRF, impulse, sine, the paper's method), ``statespace``
 (export), ``road`` and ``roadio`` (road inputs and files), ``comfort`` (ISO 2631-1).
 """
-from .analysis import frf, impulse_response, paper_per_mode_response, sine_response
-from .analytical import beam_frequencies, mode_shapes
-from .batch import BatchResult, simulate_batch
-from .comfort import RunningComfort, comfort_metrics, weighting_filter, weighting_response
-from .discrete import DiscreteModel, discretize
-from .fem import fem_frequencies, fem_output_map, fem_system
-from .frequencies import natural_frequencies
-from .model import RideModel, build_model
-from .params import ParamsError, RideParams, load_params, load_preset, params_from_mapping
-from .rigid import rigid_frequencies, rigid_system
-from .road import RoadConfigError, RoadSource, iso8608_psd, make_road_source
-from .roadio import RoadFileError, RoadTable, read_road_file, read_table, resample, write_table
-from .statespace import RideStateSpace, export_state_space, state_space
-from .stepper import Stepper
-from .system import OutputMap, SecondOrderSystem
+import importlib
+
+#: public name -> the module that defines it; imported on first use (PEP 562), so that
+#: ``from flexride_ros.solver.params import ...`` does not load scipy.signal and the rest
+_EXPORTS = {
+    'BatchResult': 'batch',
+    'DiscreteModel': 'discrete',
+    'OutputMap': 'system',
+    'ParamsError': 'params',
+    'RideModel': 'model',
+    'RideParams': 'params',
+    'RideStateSpace': 'statespace',
+    'RoadConfigError': 'road',
+    'RoadFileError': 'roadio',
+    'RoadSource': 'road',
+    'RoadTable': 'roadio',
+    'RunningComfort': 'comfort',
+    'SecondOrderSystem': 'system',
+    'Stepper': 'stepper',
+    'beam_frequencies': 'analytical',
+    'build_model': 'model',
+    'comfort_metrics': 'comfort',
+    'discretize': 'discrete',
+    'export_state_space': 'statespace',
+    'fem_frequencies': 'fem',
+    'fem_output_map': 'fem',
+    'fem_system': 'fem',
+    'frf': 'analysis',
+    'impulse_response': 'analysis',
+    'iso8608_psd': 'road',
+    'load_params': 'params',
+    'load_preset': 'params',
+    'make_road_source': 'road',
+    'mode_shapes': 'analytical',
+    'natural_frequencies': 'frequencies',
+    'paper_per_mode_response': 'analysis',
+    'params_from_mapping': 'params',
+    'read_road_file': 'roadio',
+    'read_table': 'roadio',
+    'resample': 'roadio',
+    'rigid_frequencies': 'rigid',
+    'rigid_system': 'rigid',
+    'simulate_batch': 'batch',
+    'sine_response': 'analysis',
+    'state_space': 'statespace',
+    'weighting_filter': 'comfort',
+    'weighting_response': 'comfort',
+    'write_table': 'roadio',
+}
 
 __all__ = [
     "BatchResult", "DiscreteModel", "OutputMap", "ParamsError", "RideModel", "RideParams",
@@ -48,3 +82,16 @@ __all__ = [
     "rigid_system", "simulate_batch", "sine_response", "state_space", "weighting_filter",
     "weighting_response", "write_table",
 ]
+
+
+def __getattr__(name: str):
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f".{module}", __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_EXPORTS))

@@ -28,7 +28,6 @@ import dataclasses
 import warnings
 
 import numpy as np
-import scipy.signal
 
 __all__ = ["TOLERANCES", "truncation_error_estimate", "warn_if_inaccurate", "automatic_flexible_modes"]
 
@@ -163,6 +162,7 @@ def _mode_responses(p, model, j: np.ndarray) -> list[tuple[np.ndarray, np.ndarra
     """Per road of :data:`ROADS`: ``(resp, ref)``, ``resp[i]`` (steps, 3) the contribution of
     free-free mode ``j[i]`` to bounce, pitch, deflection_mid under the model's suspension forces,
     ``ref`` (3,) the L2 norms of the model's own outputs."""
+    import scipy.signal  # deferred: importing scipy.signal takes ~0.6 s
     from .batch import simulate_batch
     from .discrete import discretize
     v, s = p.vehicle, p.suspension

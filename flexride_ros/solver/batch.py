@@ -41,7 +41,6 @@ from typing import Iterator, Sequence
 
 import numpy as np
 import scipy.linalg
-import scipy.signal
 
 from .discrete import DiscreteModel
 from .names import NamedColumns, names_summary
@@ -198,6 +197,7 @@ def _fill_inputs(XT: np.ndarray, u: np.ndarray, k0: int, k1: int, nz: int) -> No
 
 def _modal_states(md: ModalDecomposition, dm: DiscreteModel, u: np.ndarray, zt0: np.ndarray,
                   XT: np.ndarray) -> Iterator[tuple[int, int]]:
+    import scipy.signal  # deferred: importing scipy.signal takes ~0.6 s
     nr, npair = md.n_real, md.n_pair
     nz = dm.n_state
     chunk = XT.shape[1]
@@ -276,6 +276,7 @@ def _blocked_states(dm: DiscreteModel, u: np.ndarray, zt0: np.ndarray,
 def _dlsim_states(dm: DiscreteModel, u: np.ndarray, zt0: np.ndarray,
                   XT: np.ndarray) -> Iterator[tuple[int, int]]:
     # Standard form: xi_k = z~_k - G1 u_k  ->  xi_{k+1} = Phi xi_k + (G0 + Phi G1) u_k.
+    import scipy.signal  # deferred: importing scipy.signal takes ~0.6 s
     nz, m = dm.n_state, dm.n_inputs
     if len(u) < 2:
         return

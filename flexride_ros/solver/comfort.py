@@ -31,7 +31,6 @@ from typing import Literal
 
 import numpy as np
 import scipy.linalg
-import scipy.signal
 
 from .weighting import (EVALUATION_BAND_HZ, WEIGHTING_TOLERANCE, WEIGHTINGS, WeightingParameters,
                         apply_weighting, check_rate_hz, check_signal, design_sos, low_rate_reason, min_rate_hz,
@@ -127,6 +126,7 @@ def running_rms(a_w, fs_hz: float, integration_s: float = 1.0,
     being zero before its first sample.  ``"exponential"``: first-order smoothing of
     ``a_w^2`` with time constant ``integration_s``, starting from 0.
     """
+    import scipy.signal  # deferred: importing scipy.signal takes ~0.6 s
     x = check_signal(a_w, "a_w")
     fs = check_rate_hz(fs_hz)
     running, tau = _check_running(running, integration_s)
@@ -184,6 +184,7 @@ def comfort_metrics(accel, fs_hz: float, weighting: str | None = "Wk", *,
     Raises ValueError naming ``fs_hz`` when ``weighting`` cannot be metered at ``fs_hz``
     (:func:`low_rate_reason`: the band does not fit, or the filter misses the tolerance).
     """
+    import scipy.signal  # deferred: importing scipy.signal takes ~0.6 s
     x = check_signal(accel)
     fs = check_rate_hz(fs_hz)
     running, tau = _check_running(running, integration_s)
@@ -320,6 +321,7 @@ class RunningComfort:
 
     # -- block path ------------------------------------------------------------------
     def _block(self, x: np.ndarray) -> None:
+        import scipy.signal  # deferred: importing scipy.signal takes ~0.6 s
         if self._sos is None:
             y = x.copy()
         else:

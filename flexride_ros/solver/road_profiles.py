@@ -10,7 +10,6 @@ import math
 from typing import Any, Mapping
 
 import numpy as np
-import scipy.signal
 
 __all__ = [
     "RoadConfigError", "ISO8608_GD0", "ISO8608_N0", "MAX_SETTING", "MIN_POSITIVE", "MAX_ISO_SAMPLES",
@@ -260,6 +259,7 @@ class Chirp(Profile):
         self.s_start, self.s_end = float(start), float(start) + float(sweep)
 
     def _eval(self, s: np.ndarray) -> np.ndarray:
+        import scipy.signal  # deferred: importing scipy.signal takes ~0.6 s
         if self.f_start == self.f_end:
             # scipy's log chirp divides by log(f1/f0); a constant frequency is a plain sine.
             return self.amplitude * np.sin(2 * np.pi * self.f_start * (s - self.s_start))

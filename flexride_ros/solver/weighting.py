@@ -92,7 +92,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
-import scipy.signal
 
 __all__ = [
     "WeightingParameters",
@@ -242,6 +241,7 @@ def weighting_response(weighting: str, f_hz: float | Sequence[float] | np.ndarra
 # --------------------------------------------------------------------------- digital
 def _bilinear_prewarped(zpk, f_warp_hz: float, fs: float):
     """Bilinear transform of an analog zpk, prewarped so ``f_warp_hz`` maps exactly."""
+    import scipy.signal  # deferred: importing scipy.signal takes ~0.6 s
     z, p, k = zpk
     if f_warp_hz >= fs / 2.0:
         raise ValueError(
@@ -259,6 +259,7 @@ def _bilinear_prewarped(zpk, f_warp_hz: float, fs: float):
 
 def _impulse_invariant(zpk, fs: float):
     """Impulse-invariant discretisation (h_d[n] = T h(nT)) of a strictly proper zpk."""
+    import scipy.signal  # deferred: importing scipy.signal takes ~0.6 s
     z, p, k = zpk
     a, b, c, d = scipy.signal.zpk2ss(z, p, k)
     ad, bd, cd, dd, _ = scipy.signal.cont2discrete((a, b, c, d), 1.0 / fs, method="impulse")
@@ -279,6 +280,7 @@ def _impulse_invariant(zpk, fs: float):
 
 @functools.lru_cache(maxsize=64)
 def design_sos(name: str, fs: float) -> np.ndarray:
+    import scipy.signal  # deferred: importing scipy.signal takes ~0.6 s
     p = WEIGHTINGS[name]
     hh, lp, hs = _analog_factors(p)
     sections = [scipy.signal.zpk2sos(*_bilinear_prewarped(hh, p.f1, fs))]
@@ -301,6 +303,7 @@ _ERROR_GRID_POINTS = 400      # log-spaced frequencies over the band for weighti
 
 @functools.lru_cache(maxsize=256)
 def _weighting_error(name: str, fs: float) -> float:
+    import scipy.signal  # deferred: importing scipy.signal takes ~0.6 s
     lo, hi = EVALUATION_BAND_HZ[name]
     if fs / 2.0 <= hi:
         return math.inf
@@ -374,6 +377,7 @@ def weighting_filter(weighting: str, fs_hz: float) -> np.ndarray:
     invariance for the roll-off); magnitude within 0.05 % of
     :func:`weighting_response` from 0.5 to 80 Hz at 1 kHz.
     """
+    import scipy.signal  # deferred: importing scipy.signal takes ~0.6 s
     p = weighting_parameters(weighting)
     fs = check_rate_hz(fs_hz)
     return design_sos(p.name, fs).copy()
@@ -392,5 +396,6 @@ def check_signal(accel, name: str = "accel") -> np.ndarray:
 
 def apply_weighting(accel, fs_hz: float, weighting: str) -> np.ndarray:
     """Weighted signal ``a_w(t)`` (same unit as ``accel``), filter starting at rest."""
+    import scipy.signal  # deferred: importing scipy.signal takes ~0.6 s
     x = check_signal(accel)
     return scipy.signal.sosfilt(weighting_filter(weighting, fs_hz), x)
