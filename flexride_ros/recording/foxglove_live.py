@@ -61,7 +61,7 @@ import numpy as np
 
 from .cdr import CdrLayout
 from .mcap_recorder import CdrLayouts, RecordingError, ros2msg_definition
-from ..solver.model import state_joint_names
+from ..solver.names import state_joint_names
 
 __all__ = ["FOXGLOVE_MODES", "FoxgloveLive", "DEFAULT_HOST", "DEFAULT_PORT", "SUBPROTOCOL",
            "foxglove_spec", "open_foxglove"]

@@ -25,7 +25,7 @@ from typing import Collection, Sequence
 
 import numpy as np
 
-from ..solver.model import state_joint_names
+from ..solver.names import state_joint_names
 from .cdr import CDR_HEADER, CdrLayouts
 
 __all__ = ["TOPIC_TYPES", "ACTUATOR_TOPICS", "EXTRA_TOPICS", "MESSAGE_TOPICS", "CLOCK_RECEIVED",

@@ -35,7 +35,7 @@ from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker
 
 from ..recording.cdr import CDR_HEADER, CdrLayout
-from ..solver.model import state_joint_names
+from ..solver.names import state_joint_names
 
 NS_PER_S = 1_000_000_000
 

@@ -47,7 +47,6 @@ springs at x = 0 and x = L (wheelbase L), CG at ``vehicle.cg_position``
 from __future__ import annotations
 
 import dataclasses
-import re
 import warnings
 from dataclasses import dataclass, field
 
@@ -59,7 +58,7 @@ from .beam import ChordlessBasis
 from .discrete import DiscreteModel, discretize
 from .fem import fem_chordless_basis
 from .accuracy import automatic_flexible_modes, warn_if_inaccurate
-from .names import names_summary
+from .names import names_summary, state_joint_names  # noqa: F401 - state_joint_names: public here too
 
 #: Bending bases: chordless analytical bending modes, the same plus the chordless parts
 #: of the two rigid-like modes (exact first n+2 free modes), or FEM bending modes.
@@ -356,18 +355,6 @@ def _output_map(model: RideModel) -> OutputMap:
             add(f"susp_velocity_{corner}", "m/s", cv=cq, ddu=du)
     mats = [np.array([r[k] for r in rows]) for k in range(5)]
     return OutputMap(tuple(names), *mats, units=tuple(units))
-
-
-def state_joint_names(output_names) -> tuple[str, ...]:
-    """Outputs that together describe the generalized displacements one to one.
-
-    ``bounce, pitch, eta_1 .. eta_n`` and, with wheels, ``wheel_front, wheel_rear``: the
-    names of the ``state`` JointState (each has a ``<name>_velocity`` output too).
-    """
-    names = list(output_names)
-    eta = sorted((n for n in names if re.fullmatch(r"eta_\d+", n)), key=lambda n: int(n[4:]))
-    wheels = [n for n in ("wheel_front", "wheel_rear") if n in names]
-    return ("bounce", "pitch", *eta, *wheels)
 
 
 #: Relative error of the two rigid-like frequencies above which build_model warns.

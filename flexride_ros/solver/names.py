@@ -8,6 +8,7 @@ use the mixins as they are.
 """
 from __future__ import annotations
 
+import re
 from typing import ClassVar, Sequence
 
 __all__ = ["NamedIndex", "NamedColumns", "unknown_name", "names_summary"]
@@ -73,3 +74,15 @@ class NamedColumns(NamedIndex):
 
     def __getitem__(self, name: str):
         return self.get(name)
+
+
+def state_joint_names(output_names) -> tuple[str, ...]:
+    """Outputs that together describe the generalized displacements one to one.
+
+    ``bounce, pitch, eta_1 .. eta_n`` and, with wheels, ``wheel_front, wheel_rear``: the
+    names of the ``state`` JointState (each has a ``<name>_velocity`` output too).
+    """
+    names = list(output_names)
+    eta = sorted((n for n in names if re.fullmatch(r"eta_\d+", n)), key=lambda n: int(n[4:]))
+    wheels = [n for n in ("wheel_front", "wheel_rear") if n in names]
+    return ("bounce", "pitch", *eta, *wheels)
