@@ -138,15 +138,17 @@ def truncation_error_estimate(model) -> dict[str, float] | None:
     p = model.params
     if model.is_rigid or p.general_chassis:
         return None
-    return dict(_memo(_CACHE, p, lambda: _estimate(p, model)))
+    return dict(_memo(_CACHE, p, lambda: _estimate(p, model), "truncation-error", _is_estimate))
 
 
 _CACHE: dict = {}
 
 
-def _memo(cache: dict, key, compute):
-    """``cache[key]``, computed by ``compute()`` on a miss; at most 64 entries (the oldest goes);
+def _memo(cache: dict, key, compute, kind: str, valid):
+    """``cache[key]``; on a miss what an earlier process kept (:mod:`.disk_memo`, as ``kind``,
+    accepted by ``valid``) or ``compute()``; at most 64 entries in ``cache`` (the oldest goes);
     an unhashable ``key`` is computed every time."""
+    from .disk_memo import remembered
     try:
         hit = cache.get(key)
     except TypeError:
@@ -154,8 +156,18 @@ def _memo(cache: dict, key, compute):
     if hit is None:
         if len(cache) >= 64:
             cache.pop(next(iter(cache)))
-        hit = cache[key] = compute()
+        hit = cache[key] = remembered(kind, key, compute, valid)
     return hit
+
+
+def _is_estimate(v) -> bool:
+    return (isinstance(v, dict) and set(v) == set(TOLERANCES)
+            and all(isinstance(x, (int, float)) and not isinstance(x, bool) and x >= 0 for x in v.values()))
+
+
+def _is_count(v) -> bool:
+    from .params import MAX_FLEXIBLE_MODES
+    return isinstance(v, int) and not isinstance(v, bool) and 1 <= v <= MAX_FLEXIBLE_MODES
 
 
 def _mode_responses(p, model, j: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -232,9 +244,10 @@ def automatic_flexible_modes(params, build) -> int:
     with ``build``): the suspension forces that drive the omitted modes are converged long before
     the deflections. With actuator inputs the count is that of the passive vehicle (the same model
     with and without them). Where the estimate does not apply (general chassis: offset springs,
-    segments, lumped masses) the count is :data:`AUTO_FALLBACK_MODES`. Cached on the parameters.
+    segments, lumped masses) the count is :data:`AUTO_FALLBACK_MODES`. Cached on the parameters,
+    in the process and between processes (:mod:`.disk_memo`).
     """
-    return _memo(_AUTO_CACHE, params, lambda: _choose_count(params, build))
+    return _memo(_AUTO_CACHE, params, lambda: _choose_count(params, build), "auto-modes", _is_count)
 
 
 def _choose_count(params, build) -> int:
