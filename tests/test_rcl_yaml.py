@@ -3,6 +3,7 @@ parameters from ``--params-file``, parsed by rcl_yaml_param_parser)."""
 from __future__ import annotations
 
 import math
+import os
 import random
 
 import pytest
@@ -18,7 +19,10 @@ HAND = ["4e-06", "1e5", "1E+3", "1.e5", ".5", "6_00.0", "1_000", "1:30", "2001-1
         "0x.8p1", ".inf", "-.inf", "+.INF", ".NaN", "inf", "-Infinity", "nan", "NaN", "1e400",
         "-1e400", "1e-400", "1e-310", "0e5", "0.000", "99999999999999999999", "9223372036854775807",
         "9223372036854775808", "-9223372036854775808", "-9223372036854775809", "+5", "-0", "1e",
-        "e5", "--1", "0b101", "0o17", "1.5.2", "abc", "True", "tRUE", "1,5"]
+        "e5", "--1", "0b101", "0o17", "1.5.2", "abc", "True", "tRUE", "1,5",
+        # exact subnormals are numbers, inexact ones and overflows strings (strtod's ERANGE)
+        "0x1p-1074", "0x1p-1030", "0x1p1024", "0x1.fffffffffffff8p1023", "4.9406564584124654e-324",
+        "2.2250738585072014e-308", "0x0p0", "-0x1.8p3"]
 
 
 def _generated(n: int, seed: int = 7) -> list[str]:
@@ -47,6 +51,7 @@ def _rcl_parameters(text: str) -> dict:
     from rclpy.context import Context
     from rclpy.node import Node
 
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     with tempfile.NamedTemporaryFile("w", suffix=".yaml") as fh:
         fh.write(text)
         fh.flush()
@@ -74,7 +79,11 @@ def test_scalars_are_typed_as_rcl_types_them():
     values = list(dict.fromkeys(HAND + _generated(600)))
     body = "".join(f"    p{i}: {v}\n" for i, v in enumerate(values))
     quoted = "".join(f"    q{i}: '{v}'\n" for i, v in enumerate(values[:40]))
-    tagged = "    t0: !!str 5\n    t1: !!float 5\n    t2: !!int 0x10\n    t3: !!str 1e5\n"
+    tagged = ("    t0: !!str 5\n    t1: !!float 5\n    t2: !!int 0x10\n    t3: !!str 1e5\n"
+              "    t4: !foo 5\n    t5: !!timestamp 2001-12-14\n    t6: !!binary aGVsbG8=\n    t7: ! 5\n"
+              "    t8: !bar [1, 2]\n    t9: '1_0'\n"
+              # block scalars: typed by content (|- strips the newline; | keeps it: a string)
+              "    b0: |-\n      5\n    b1: >-\n      true\n    b2: |\n      5\n    b3: |-\n      4e-06\n")
     text = "/**:\n  ros__parameters:\n" + body + quoted + tagged
     rcl = _rcl_parameters(text)
     ours = yaml.load(text, Loader=RclLoader)["/**"]["ros__parameters"]

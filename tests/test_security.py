@@ -27,21 +27,23 @@ from flexride_ros.solver.roadio import RoadFileError, read_profile_csv, read_roa
 
 PACKAGE = Path(__file__).resolve().parents[1] / "flexride_ros"
 
-#: RclLoader: the params-file loader (flexride_ros.solver.rcl_yaml), a SafeLoader subclass
-#: (test_rcl_loader_is_a_safe_loader)
-SAFE_YAML_LOADERS = {"SafeLoader", "CSafeLoader", "BaseLoader", "CBaseLoader", "RclLoader"}
+#: RclLoader, SpecLoader: the params-file and sweep-spec loaders (flexride_ros.solver.rcl_yaml),
+#: SafeLoader subclasses (test_rcl_loader_is_a_safe_loader)
+SAFE_YAML_LOADERS = {"SafeLoader", "CSafeLoader", "BaseLoader", "CBaseLoader", "RclLoader", "SpecLoader"}
 
 
 def test_rcl_loader_is_a_safe_loader():
     """The loader the AST scan trusts by name constructs no Python objects."""
     import yaml
 
-    from flexride_ros.solver.rcl_yaml import RclLoader
-    assert issubclass(RclLoader, yaml.SafeLoader)
+    from flexride_ros.solver.rcl_yaml import RclLoader, SpecLoader
+    assert issubclass(RclLoader, yaml.SafeLoader) and issubclass(SpecLoader, RclLoader)
     for text in ("a: !!python/object/apply:os.system ['true']", "a: !!python/name:os.system",
                  "!!python/object:collections.OrderedDict {}"):
         with pytest.raises(yaml.constructor.ConstructorError):
             yaml.load(text, Loader=RclLoader)
+        with pytest.raises(yaml.constructor.ConstructorError):
+            yaml.load(text, Loader=SpecLoader)
 
 
 # =================================================================== AST scan

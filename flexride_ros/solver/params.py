@@ -258,9 +258,24 @@ def _where(source: str, line: int | None) -> str:
     return f"{source}:{line}" if line else source
 
 
-def _short(v: str, n: int = 40) -> str:
+def _short(v: object, n: int = 60) -> str:
     """``repr(v)``, cut to about ``n`` characters (an error line stays one readable line)."""
-    return repr(v) if len(v) <= n else repr(v[:n]) + f"... ({len(v)} characters)"
+    r = repr(v)
+    if len(r) <= n:
+        return r
+    size = f"{len(v)} characters" if isinstance(v, str) else (
+        f"{len(v)} items" if isinstance(v, (list, tuple, dict)) else f"{len(r)} characters")
+    return f"{r[:n]}... ({size})"
+
+
+def _looks_numeric(v: str) -> bool:
+    """A string Python would read as a number ('600', '1_200.0'): quoted, or in YAML 1.1's
+    spelling, which ROS 2 does not read as a number."""
+    try:
+        float(v.replace(":", ""))
+    except ValueError:
+        return False
+    return True
 
 
 def _coerce(spec: KeySpec, value: object, where: str) -> object:
@@ -269,7 +284,7 @@ def _coerce(spec: KeySpec, value: object, where: str) -> object:
 
     def number(v: object) -> float:
         if isinstance(v, bool) or v is None:
-            raise ParamsError(f"{where}: {key}: expected a number, got {v!r}")
+            raise ParamsError(f"{where}: {key}: expected a number, got {_short(v)}")
         if isinstance(v, (int, float)):
             try:
                 f = float(v)
@@ -281,11 +296,12 @@ def _coerce(spec: KeySpec, value: object, where: str) -> object:
             if is_number_text(v):
                 raise ParamsError(f"{where}: {key}: must be finite, got a number beyond the double range "
                                   f"({_short(v)})")
-            raise ParamsError(f"{where}: {key}: expected a number, got {_short(v)}")
+            hint = " (a string: a number is written without quotes, _ or :)" if _looks_numeric(v) else ""
+            raise ParamsError(f"{where}: {key}: expected a number, got {_short(v)}{hint}")
         else:
-            raise ParamsError(f"{where}: {key}: expected a number, got {type(v).__name__} {v!r}")
+            raise ParamsError(f"{where}: {key}: expected a number, got {type(v).__name__} {_short(v)}")
         if not math.isfinite(f):
-            raise ParamsError(f"{where}: {key}: must be finite, got {v!r}")
+            raise ParamsError(f"{where}: {key}: must be finite, got {_short(v)}")
         return f
 
     def check_range(f: float) -> None:
@@ -304,24 +320,24 @@ def _coerce(spec: KeySpec, value: object, where: str) -> object:
     if spec.kind == "int":
         f = number(value)
         if f != int(f):
-            raise ParamsError(f"{where}: {key}: expected an integer, got {value!r}")
+            raise ParamsError(f"{where}: {key}: expected an integer, got {_short(value)}")
         check_range(f)
         return int(f)
     if spec.kind == "str":
         if not isinstance(value, str):
-            raise ParamsError(f"{where}: {key}: expected one of {', '.join(spec.choices)}, got {value!r}")
+            raise ParamsError(f"{where}: {key}: expected one of {', '.join(spec.choices)}, got {_short(value)}")
         if spec.choices and value not in spec.choices:
             hint = difflib.get_close_matches(value, spec.choices, n=1)
             more = f" (did you mean {hint[0]!r}?)" if hint else ""
-            raise ParamsError(f"{where}: {key}: expected one of {', '.join(spec.choices)}, got {value!r}{more}")
+            raise ParamsError(f"{where}: {key}: expected one of {', '.join(spec.choices)}, got {_short(value)}{more}")
         return value
     if spec.kind == "bool":
         if not isinstance(value, bool):
-            raise ParamsError(f"{where}: {key}: expected true or false, got {value!r}")
+            raise ParamsError(f"{where}: {key}: expected true or false, got {_short(value)}")
         return value
     if spec.kind == "floats":
         if isinstance(value, (str, bytes)) or not isinstance(value, (list, tuple)):
-            raise ParamsError(f"{where}: {key}: expected a list of numbers, got {value!r}")
+            raise ParamsError(f"{where}: {key}: expected a list of numbers, got {_short(value)}")
         return [number(v) for v in value]
     raise AssertionError(spec.kind)  # pragma: no cover
 
@@ -597,13 +613,17 @@ def _ros_section(doc: Mapping, source: str, node_name: str | None) -> tuple[Mapp
     return params, f"{name}.ros__parameters."
 
 
-def parse_yaml(text: str, source: str, error: type[Exception] = ParamsError) -> tuple[object, object]:
+def parse_yaml(text: str, source: str, error: type[Exception] = ParamsError,
+               spec: bool = False) -> tuple[object, object]:
     """``(data, node tree)`` of a YAML text (the tree gives line numbers), or ``error`` with
     one line: ``SOURCE[:LINE]: invalid YAML: ...`` (params files, sweep specs).  Scalars are
     typed as ROS 2 types parameter values (:class:`~flexride_ros.solver.rcl_yaml.RclLoader`,
-    a safe loader), so that a file means the same to the CLI and to a node."""
-    from .rcl_yaml import RclLoader
+    a safe loader), so that a file means the same to the CLI and to a node; ``spec``: a file
+    ROS never reads (a sweep spec: :class:`~flexride_ros.solver.rcl_yaml.SpecLoader`)."""
+    from .rcl_yaml import RclLoader, SpecLoader
     try:
+        if spec:
+            return yaml.load(text, Loader=SpecLoader), yaml.compose(text, Loader=SpecLoader)
         return yaml.load(text, Loader=RclLoader), yaml.compose(text, Loader=RclLoader)
     except RecursionError:
         raise error(f"{source}: invalid YAML: nested too deeply") from None
@@ -667,7 +687,22 @@ def read_params_file(path: str | os.PathLike, node_name: str | None = None
         raise ParamsError(f"{source}: expected a mapping of parameters at the top level")
     section, prefix = _ros_section(doc, source, node_name)
     lines = {k[len(prefix):]: v for k, v in _key_lines(root, source=source).items() if k.startswith(prefix)}
+    _refuse_empty(section, lines, source)
     return section, lines, source
+
+
+def _refuse_empty(section: Mapping, lines: Mapping[str, int], source: str, prefix: str = "",
+                  _depth: int = 0) -> None:
+    """A key without a value (``record.path:``) is an error, as rcl has it ("No value"): it
+    must not reach a node as the string 'null' or a parameter as None."""
+    if _depth > MAX_DEPTH:
+        return
+    for k, v in section.items():
+        name = f"{prefix}{k}"
+        if v is None:
+            raise ParamsError(f"{_where(source, lines.get(name))}: {name}: no value (give one, or leave the key out)")
+        if isinstance(v, Mapping):
+            _refuse_empty(v, lines, source, name + ".", _depth + 1)
 
 
 # --------------------------------------------------------------------------------------

@@ -9,7 +9,8 @@ PyYAML and to a node.  Examples (PyYAML, then ROS 2):
 * ``"600"``, ``'true'``: strings in both (quoted scalars are never numbers or booleans);
 * ``y``, ``N``: strings / booleans;
 * ``null``, ``~``: None / strings;
-* ``!!float 5``: 5.0 / the integer 5 (ROS 2 honours only the ``!!str`` tag).
+* ``!!float 5``: 5.0 / the integer 5 (ROS 2 honours only the ``!!str`` tag);
+* a block scalar (``|-`` then ``5``): the string '5' / the integer 5.
 
 :class:`RclLoader` gives Python the values ROS 2 gives a node.  A plain scalar without a
 tag (or with ``!!bool``, ``!!int``, ``!!float``, ``!!null``) is typed in rcl's order:
@@ -22,16 +23,17 @@ tag (or with ``!!bool``, ``!!int``, ``!!float``, ``!!null``) is typed in rcl's o
    that rcl lists;
 4. else a string.
 
-An empty plain scalar is None (rcl: "No value"; the callers refuse it).  Quoted scalars
-and ``!!str`` are strings, and so are mapping keys.  Merge keys (``<<``) keep PyYAML's meaning (rcl has none; our
-callers flatten them before ROS sees the values).  Other tags construct as in
-``yaml.SafeLoader``.
+Block scalars (``|``, ``>``) and any other tag are typed by content the same way (a
+Python tag is refused).  An empty plain scalar is None (rcl: "No value"; the callers refuse
+it).  Quoted scalars and ``!!str`` are strings, and so are mapping keys.  Merge keys (``<<``)
+keep PyYAML's meaning (rcl has none; our callers flatten them before ROS sees the values).
 """
 from __future__ import annotations
 
 import math
 import re
 import sys
+from fractions import Fraction
 
 import yaml
 
@@ -79,13 +81,27 @@ def rcl_scalar(text: str) -> bool | int | float | str | None:
         if word in ("inf", "nan"):
             return math.copysign(math.inf, -1.0 if text[0] == "-" else 1.0) if word == "inf" else math.nan
         hexa = body[:2] in ("0x", "0X")
-        v = float.fromhex(text) if hexa else float(text)
-        mantissa = re.split(r"[pP]" if hexa else r"[eE]", body[2:] if hexa else body)[0]
-        if math.isinf(v) or (v != 0 and abs(v) < sys.float_info.min) \
-                or (v == 0 and mantissa.strip("0.")):
-            return text                      # over- or underflow: strtod's ERANGE, a string
+        try:
+            v = float.fromhex(text) if hexa else float(text)
+        except OverflowError:
+            return text                      # overflow: strtod's ERANGE, a string
+        if math.isinf(v):
+            return text
+        if (v == 0 or abs(v) < sys.float_info.min) and Fraction(v) != _exact(text, hexa):
+            return text                      # underflow (tiny and inexact): ERANGE
         return v
     return text
+
+
+def _exact(text: str, hexa: bool) -> Fraction:
+    """The exact rational value of a decimal or hex float literal."""
+    if not hexa:
+        return Fraction(text)
+    sign = -1 if text[0] == "-" else 1
+    m = re.fullmatch(r"([0-9a-fA-F]*)(?:\.([0-9a-fA-F]*))?(?:[pP]([-+]?[0-9]+))?", text.lstrip("+-")[2:])
+    assert m is not None, text           # _FLOAT matched it
+    whole, frac, exp = m.group(1), m.group(2) or "", m.group(3) or "0"
+    return sign * Fraction(int(whole + frac or "0", 16), 16 ** len(frac)) * Fraction(2) ** int(exp)
 
 
 def is_number_text(text: str) -> bool:
@@ -103,6 +119,16 @@ class RclLoader(yaml.SafeLoader):
                 return "tag:yaml.org,2002:merge"
             return _PLAIN_TAG
         return super().resolve(kind, value, implicit)
+
+    def compose_scalar_node(self, anchor):  # noqa: D102 - yaml.composer.Composer API
+        # rcl types block scalars (| and >) and the non-specific tag ! by content, as plain
+        # ones: only quotes make a string
+        event = self.peek_event()
+        by_content = event.tag == "!" or (event.tag is None and event.style in ("|", ">"))
+        node = super().compose_scalar_node(anchor)
+        if by_content:
+            node.tag = _PLAIN_TAG
+        return node
 
     def construct_mapping(self, node, deep=False):
         """As SafeLoader's, but scalar keys stay strings (``n:``, ``on:``, ``1:``), as rcl
@@ -130,6 +156,37 @@ def _construct_plain(loader: yaml.SafeLoader, node: yaml.ScalarNode):
     return rcl_scalar(loader.construct_scalar(node))
 
 
-for _tag in (_PLAIN_TAG, "tag:yaml.org,2002:bool", "tag:yaml.org,2002:int",
-             "tag:yaml.org,2002:float", "tag:yaml.org,2002:null"):
+def _construct_other(loader: yaml.SafeLoader, suffix: str, node: yaml.Node):
+    """Any other tag: rcl ignores it (the value by content); Python's tags are refused."""
+    if node.tag.startswith("tag:yaml.org,2002:python/"):
+        raise yaml.constructor.ConstructorError(None, None, f"tag {node.tag!r} is not allowed", node.start_mark)
+    if isinstance(node, yaml.ScalarNode):
+        return _construct_plain(loader, node)
+    if isinstance(node, yaml.SequenceNode):
+        return loader.construct_sequence(node, deep=True)
+    return loader.construct_mapping(node, deep=True)
+
+
+for _tag in (_PLAIN_TAG, "tag:yaml.org,2002:bool", "tag:yaml.org,2002:int", "tag:yaml.org,2002:float",
+             "tag:yaml.org,2002:null", "tag:yaml.org,2002:timestamp", "tag:yaml.org,2002:binary"):
     RclLoader.add_constructor(_tag, _construct_plain)
+RclLoader.add_multi_constructor("", _construct_other)
+
+
+class SpecLoader(RclLoader):
+    """For files ROS never reads (sweep specs): numbers as :class:`RclLoader` reads them
+    (``4e-06``), and what rcl leaves a plain string read as YAML 1.1 reads it: ``null``,
+    ``~`` and an empty value are None, ``1_500`` is 1500."""
+
+
+def _construct_spec_plain(loader: yaml.SafeLoader, node: yaml.ScalarNode):
+    value = _construct_plain(loader, node)
+    if isinstance(value, str) and node.style is None:
+        tag = yaml.SafeLoader.resolve(loader, yaml.ScalarNode, value, (True, False))
+        if tag != "tag:yaml.org,2002:str":
+            return yaml.SafeLoader.yaml_constructors[tag](loader, yaml.ScalarNode(tag, value))
+    return value
+
+
+SpecLoader.add_constructor(_PLAIN_TAG, _construct_spec_plain)
+

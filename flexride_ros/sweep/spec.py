@@ -164,7 +164,7 @@ class _Doc:
         self.source = source
         from flexride_ros.solver.params import parse_yaml
 
-        self.data, root = parse_yaml(text, source, SpecError)
+        self.data, root = parse_yaml(text, source, SpecError, spec=True)
         self.lines = _lines(root, source) if root is not None else {}
         self.lines.pop("#visited", None)
 
@@ -208,7 +208,8 @@ def _show(v) -> str:
 
 
 def _number(doc: _Doc, path: tuple, v, *, positive=False, nonneg=False, integer=False) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float, str)):
+    # the loader reads numbers (4e-06, 1_500 included): a string here is quoted or not a number
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
         doc.fail(path, f"expected a number, got {_show(v)}")
     try:
         f = float(v)
