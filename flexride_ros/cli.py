@@ -417,10 +417,10 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         def call() -> int:
             reject_passthrough_extras(argv[0], rest)
-            if argv[0] == "sim":   # its --params-file through the CLI's loader: the same errors
-                for i, a in enumerate(rest[:-1]):
-                    if a == "--params-file":
-                        load_params_from_args(argparse.Namespace(params=rest[i + 1]))
+            if argv[0] == "sim":   # its --params-file as the node checks it (its __node remap too)
+                from flexride_ros.ros.node_main import check_params_files
+                from flexride_ros.ros.sim_node import NODE_NAME
+                check_params_files(rest, NODE_NAME)
             return func(argparse.Namespace(), rest)
 
         return guarded(argv[0], None, call, extra_errors=_expected_errors())

@@ -234,6 +234,32 @@ def test_a_plain_mapping_reaches_rcl_as_the_same_values(tmp_path):
     (_, section), = check_params_files(["--ros-args", "--params-file", str(f)], NODE)
     (tmp_path / "lists_translated.yaml").write_text(ros_params_text(section))
     assert list(overrides(tmp_path / "lists_translated.yaml")["output.stations"]) == [1.0, 2.5]
+    # strings stay strings, whatever YAML 1.1 would make of them unquoted (the re-emission used
+    # yaml.safe_dump, which left 'n', '08', '1e5' plain: rcl then read False, 8.0, 100000.0)
+    tricky = ["n", "Y", "08", "1e5", "4e-06", "inf", "0x1p3", "null", "", "on"]
+    section = {**{f"s{i}": v for i, v in enumerate(tricky)}, "sl": ["n", "08"]}
+    (tmp_path / "strings_translated.yaml").write_text(ros_params_text(section))
+    got = overrides(tmp_path / "strings_translated.yaml")
+    assert [got[f"s{i}"] for i in range(len(tricky))] == tricky and list(got["sl"]) == ["n", "08"], got
+
+
+def test_node_runs_with_stderr_closed_or_a_broken_pipe(tmp_path):
+    """rclpy.init's stderr is held back and written after a successful init: with fd 2 closed,
+    or a pipe nobody reads (rcl warns at init with ROS_LOCALHOST_ONLY), the node still runs."""
+    import os
+    argv = [PYTHON, "-m", "flexride_ros.ros.road_node", "--ros-args", "-p", "road.source:=bump",
+            "-p", "road.duration:=0.2"]
+    closed = subprocess.run(argv, cwd=str(REPO), env=ros_env(domain_id()), stdout=subprocess.PIPE,
+                            preexec_fn=lambda: os.close(2), text=True, timeout=60)
+    assert closed.returncode == 0 and "published 201 samples" in closed.stdout, closed.stdout
+    r, w = os.pipe()
+    os.close(r)                                 # nobody reads: writes get EPIPE
+    try:
+        broken = subprocess.run(argv, cwd=str(REPO), env={**ros_env(domain_id()), "ROS_LOCALHOST_ONLY": "1"},
+                                stdout=subprocess.PIPE, stderr=w, text=True, timeout=60)
+    finally:
+        os.close(w)
+    assert broken.returncode == 0 and "published 201 samples" in broken.stdout, broken.stdout
 
 
 def test_a_params_file_with_mixed_or_empty_lists_runs_the_node(tmp_path):
@@ -501,3 +527,14 @@ def test_road_file_bound_follows_road_max_abs(tmp_path):
         assert road_source({**values, "road.max_abs": 1.0}, 3.0) is not None
         with pytest.raises(ConfigError, match=r"exceeds road.max_abs = 0.1 m"):
             road_source({**values, "road.max_abs": 0.1}, 3.0)
+
+
+def test_flexride_sim_reads_the_section_of_the_renamed_node(tmp_path):
+    """``flexride sim`` checks a params file as the node does: with ``-r __node:=car`` the
+    ``car:`` section applies (the CLI's check wanted flexride_sim's and refused the file)."""
+    f = tmp_path / "car.yaml"
+    f.write_text("car:\n  ros__parameters:\n    duration: 0.05\n")
+    res = subprocess.run([PYTHON, "-m", "flexride_ros.cli", "sim", "--ros-args", "-r", "__node:=car",
+                          "--params-file", str(f)], cwd=str(REPO), env=ros_env(domain_id()),
+                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, timeout=60)
+    assert res.returncode == 0 and "50 steps" in res.stdout, res.stdout

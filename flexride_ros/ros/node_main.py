@@ -50,7 +50,8 @@ def _raise_interrupt(signum: int, frame: Any) -> None:
 def _init(args: Sequence[str] | None, own_signals: bool) -> None:
     """``rclpy.init``; what rcl writes to stderr meanwhile is held back and written after a
     successful init, dropped after a failure (rcl logs "[ERROR] [rcl]: Failed to parse global
-    arguments" before raising: the caller's one line says why)."""
+    arguments" before raising: the caller's one line says why).  With stderr closed or not
+    writable, rcl writes where it would have."""
     import os
     import tempfile
 
@@ -58,13 +59,18 @@ def _init(args: Sequence[str] | None, own_signals: bool) -> None:
     if own_signals:
         from rclpy.signals import SignalHandlerOptions
         kw["signal_handler_options"] = SignalHandlerOptions.NO
-    sys.stderr.flush()
-    with tempfile.TemporaryFile() as held:
+    init = lambda: rclpy.init(args=None if args is None else list(args), **kw)  # noqa: E731
+    try:
+        if sys.stderr is not None:
+            sys.stderr.flush()
         saved = os.dup(2)
+    except (OSError, ValueError):        # no fd 2 (closed), or a broken stderr object
+        return init()
+    with tempfile.TemporaryFile() as held:
         os.dup2(held.fileno(), 2)
         ok = False
         try:
-            rclpy.init(args=None if args is None else list(args), **kw)
+            init()
             ok = True
         finally:
             os.dup2(saved, 2)
@@ -72,15 +78,18 @@ def _init(args: Sequence[str] | None, own_signals: bool) -> None:
             if ok:
                 held.seek(0)
                 text = held.read()
-                if text:
-                    os.write(2, text)
+                try:
+                    if text:
+                        os.write(2, text)
+                except OSError:          # a closed pipe: nobody reads what rcl had to say
+                    pass
 
 
 def _rcl_reason(e: Exception) -> str:
     """The first line of an rcl error without its source locations (``, at /.../x.c:380``)."""
     import re
     line = str(e).splitlines()[0] if str(e) else type(e).__name__
-    return re.sub(r",? at /\S+?\.c:\d+", "", line).strip()
+    return re.sub(r",? at /\S+?\.(?:c|cc|cpp|cxx|h|hpp):\d+", "", line).strip()
 
 
 def _ros_flag_positions(args: Sequence[str], flags: tuple[str, ...]) -> list[int]:
@@ -167,7 +176,7 @@ def ros_params_text(parameters: dict) -> str:
     """A ROS 2 params file (``/**: ros__parameters:``, nested) holding the plain mapping
     ``parameters`` (nested or dotted keys, as :func:`~flexride_ros.solver.params.load_params`
     reads them): rcl then gives the node exactly the values the CLI reads."""
-    import yaml
+    import json
 
     nested: dict = {}
 
@@ -186,7 +195,10 @@ def ros_params_text(parameters: dict) -> str:
         d[leaf] = value
 
     put("", parameters)
-    return yaml.safe_dump({"/**": {"ros__parameters": nested}}, sort_keys=False)
+    # JSON, which is YAML: every string double-quoted, so that rcl reads it as the string it is
+    # (yaml.safe_dump quotes by YAML 1.1's rules and left 'n', '08', '1e5' plain: rcl then read
+    # a bool and numbers)
+    return json.dumps({"/**": {"ros__parameters": nested}}, indent=1) + "\n"
 
 
 def _with_ros_params_files(args: Sequence[str], plain: list[tuple[str, dict]], tmp_dir: str) -> list[str]:
@@ -238,8 +250,16 @@ def run_node(make_node: Callable[[], Any], *, name: str, args: Sequence[str] | N
               file=stream, flush=True)
         return 2, None
     except RCLError as e:       # what rcl refuses beyond the checks above (bad --ros-args): one line
-        print(f"{name}: invalid arguments: {_rcl_reason(e)}", file=stream, flush=True)
+        reason = _rcl_reason(e)
+        # rcl's arguments, or its environment (log directory, security keystore, RMW)
+        what = ("invalid arguments" if any(w in reason for w in ("argument", "parse", "remap", "log level",
+                                                                   "Enclave", "params"))
+                else "cannot start ROS")
+        print(f"{name}: {what}: {reason}", file=stream, flush=True)
         return 2, None
+    except KeyboardInterrupt:   # Ctrl-C before the node exists
+        print(f"{name}: interrupted during start-up", file=stream, flush=True)
+        return 130, None
     if own_signals:
         old = {sig: signal.signal(sig, _raise_interrupt) for sig in (signal.SIGINT, signal.SIGTERM)}
     else:
@@ -259,7 +279,12 @@ def run_node(make_node: Callable[[], Any], *, name: str, args: Sequence[str] | N
     except invalid as e:
         print(f"{name}: invalid parameters: {e}", file=stream, flush=True)
         code = 2
-
+    except RCLError as e:
+        if rclpy.ok():
+            raise
+        # the context shut down under the node being made (rclpy's SIGINT handler): a stop
+        print(f"{name}: interrupted during start-up", file=stream, flush=True)
+        code = 130
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
@@ -276,3 +301,17 @@ def run_node(make_node: Callable[[], Any], *, name: str, args: Sequence[str] | N
             node.destroy_node()
         rclpy.try_shutdown()
     return code, node
+
+
+def make_executor(node: Any, kind: str) -> Executor:
+    """The executor for ``node``: ``events`` (rclpy's EventsExecutor, falling back to
+    ``single`` with a warning if this rclpy has none) or ``single`` (SingleThreadedExecutor)."""
+    if kind == "events":
+        try:
+            from rclpy.experimental import EventsExecutor
+        except ImportError as e:
+            node.get_logger().warning(f"executor: 'events' is not available in this rclpy ({e}); "
+                                      "using 'single' (SingleThreadedExecutor)")
+        else:
+            return EventsExecutor(context=node.context)
+    return SingleThreadedExecutor(context=node.context)
