@@ -111,7 +111,8 @@ class NodeParam:
             bad = [v for v in value if self.choices and v not in self.choices
                    and not (self.absolute_ok and v.startswith("/"))]
             if bad:
-                return f"{self.name}: unknown name {bad[0]!r} (valid: {', '.join(self.choices)})"
+                also = "; or a fully qualified name as resolved, /..." if self.absolute_ok else ""
+                return f"{self.name}: unknown name {bad[0]!r} (valid: {', '.join(self.choices)}{also})"
             return None
         return f"{self.name}: unknown kind {self.kind}"
 

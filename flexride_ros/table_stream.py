@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import tempfile
 import zipfile
@@ -135,26 +136,27 @@ def _pid_alive(pid: int) -> bool:
 
 
 def _remove_stale_partials(path: Path) -> None:
-    """Remove what a killed (SIGKILL) writer of ``path`` left beside it: ``.<name>.partial-<pid>``
-    files and their ``.npz-*`` scratch directories whose process is gone."""
-    prefix = f".{path.name}.partial-"
+    """Remove what a killed (SIGKILL) writer of ``path`` left beside it: exactly
+    ``.<name>.partial-<pid>`` files and their ``.<name>.partial-<pid>.npz-XXXXXXXX`` scratch
+    directories whose process is gone (called before this writer makes its own)."""
+    pattern = re.compile(rf"\.{re.escape(path.name)}\.partial-([0-9]+)(\.npz-[A-Za-z0-9_]{{8}})?")
     try:
         entries = list(path.parent.iterdir())
     except OSError:
         return
     for e in entries:
-        if not e.name.startswith(prefix):
+        m = pattern.fullmatch(e.name)
+        pid = int(m.group(1)) if m else 0
+        # this process's own pid: left by an earlier process that had it (pid reuse)
+        if m is None or (pid != os.getpid() and _pid_alive(pid)):
             continue
-        pid = e.name[len(prefix):].split(".", 1)[0]
-        if not pid.isdigit() or int(pid) == os.getpid() or _pid_alive(int(pid)):
-            continue
-        if e.is_dir() and not e.is_symlink():
-            shutil.rmtree(e, ignore_errors=True)
-        else:
-            try:
+        try:
+            if m.group(2) and e.is_dir() and not e.is_symlink():
+                shutil.rmtree(e)
+            elif not m.group(2) and not e.is_dir():
                 e.unlink()
-            except OSError:
-                pass
+        except OSError:
+            pass
 
 
 class TableWriter:

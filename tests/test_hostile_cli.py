@@ -431,6 +431,32 @@ def test_what_a_sigkilled_simulate_left_is_removed_by_the_next_run(case_dir, nam
     assert alive.read_text() == "another writer's rows\n" and (case_dir / name).is_file()
 
 
+def test_stale_partial_cleanup_removes_exactly_the_dead_writers_files(tmp_path):
+    """Only ``.<name>.partial-<dead pid>`` and its ``.npz-XXXXXXXX`` scratch directory go; a user's
+    ``.bak`` or folder named alike, another output's partial file, a live pid's file and a
+    symlinked directory's target stay."""
+    import os
+
+    from flexride_ros.table_stream import _remove_stale_partials
+    dead = 2 ** 22 + 12345        # above the kernel's pid_max default: no such process
+    gone = [f".out.npz.partial-{dead}", f".out.npz.partial-{dead}.npz-abcd_123"]
+    (tmp_path / gone[0]).write_text("rows")
+    (tmp_path / gone[1]).mkdir()
+    (tmp_path / gone[1] / "bounce.npy").write_bytes(b"x")
+    kept = [f".out.npz.partial-{dead}.bak", f".out.npz.partial-{dead}.keep",
+            f".out.npz.partial-15168.npz.partial-{dead}", f".out.npz.partial-{os.getppid()}"]
+    for k in kept:
+        (tmp_path / k).write_text("mine")
+    target = tmp_path / "elsewhere"
+    target.mkdir()
+    (target / "f").write_text("keep")
+    (tmp_path / f".out.npz.partial-{dead + 1}.npz-zzzzzzzz").symlink_to(target, target_is_directory=True)
+    _remove_stale_partials(tmp_path / "out.npz")
+    left = {e.name for e in tmp_path.iterdir()}
+    assert not set(gone) & left and set(kept) <= left, sorted(left)
+    assert (target / "f").read_text() == "keep"
+
+
 @pytest.mark.parametrize("out", ["loop1", "/dev/full", "/dev/null"])
 def test_refused_output_is_not_said_to_be_incomplete(case_dir, out):
     """An --out refused before anything was written ('unsupported suffix') is not said to 'may be

@@ -335,6 +335,28 @@ def test_unknown_record_topic_is_one_line_exit_2(tmp_path, topics, why):
     assert rc == 2 and why in text and "valid" in text and "Traceback" not in text, text
 
 
+def test_record_topics_follow_remaps_of_inputs_and_clock(tmp_path):
+    """Both road inputs remapped onto one topic: a bag holds a topic once, so the node refuses
+    to record both (one line, exit 2) and records the one chosen by name; on sim time a
+    remapped /clock is selected by its resolved name (it was refused)."""
+    cmd = SIM + ["--ros-args", "-r", "road/rear:=road/front"]
+    both = NodeProcess("", {"road.source": "topic", "duration": 0.2, "record.path": str(tmp_path / "b")},
+                       domain_id(), cmd=cmd)
+    rc, text = both.wait(timeout=60), both.text()
+    assert rc == 2 and "road/front and road/rear both resolve to /road/front" in text and "Traceback" not in text, text
+    one = NodeProcess("", {"road.source": "topic", "duration": 0.3, "record.path": str(tmp_path / "one"),
+                           "record.topics": "[road/rear, bounce]"}, domain_id(), cmd=cmd)
+    assert one.wait(timeout=60) == 0, one.text()
+    assert set(_check_bag_dir(tmp_path / "one")) == {"/road/front", "/bounce"}
+    clk = NodeProcess("", {"use_sim_time": True, "duration": 0.2, "record.path": str(tmp_path / "c"),
+                           "record.topics": "[bounce, /sim_clock]"}, domain_id(),
+                      cmd=SIM + ["--ros-args", "-r", "/clock:=/sim_clock"])
+    try:
+        assert clk.wait_for_line("waiting for /clock", 60), clk.text()     # accepted: it waits
+    finally:
+        clk.stop()
+
+
 def test_sim_time_waits_for_clock_then_stamps_follow_it(tmp_path):
     """use_sim_time: the node says once that it waits for /clock and does not step before
     it (no step stamped 0); then its steps follow /clock: step k is due and stamped at the
@@ -489,8 +511,10 @@ def test_road_node_plays_a_bag_into_a_live_sim(tmp_path):
                                                      "road.bump.start": 0.2, "duration": 1.0,
                                                      "record.path": str(src)}, domain_id())
     assert proc.wait(timeout=90) == 0, proc.text()
-    rec_series = [m[1].data for m in _read_bag(src)["/road/front"]]
+    rec_bag = _read_bag(src)
+    rec_series = [m[1].data for m in rec_bag["/road/front"]]
     rec_front = np.sort(rec_series)
+    rec_rear = np.sort([m[1].data for m in rec_bag["/road/rear"]])
     n_bump = int(np.count_nonzero(np.abs(rec_front) > 1e-6))
     dom = domain_id()
     # a client of road/front only (best effort as published, deep): with the sim's four 1 kHz
@@ -532,10 +556,11 @@ def test_road_node_plays_a_bag_into_a_live_sim(tmp_path):
     # what the sim used at every step, from its own bag: recorded samples, and passes one bag
     # loop apart in sim step stamps
     used = {t: (float(m.position[0]), float(m.position[1])) for t, m in _read_bag(live)["/road/used"]}
-    fronts = [f for f, _ in used.values() if abs(f) > 1e-6]
-    i = np.clip(np.searchsorted(rec_front, fronts), 1, len(rec_front) - 1)
-    near = np.minimum(np.abs(rec_front[i] - fronts), np.abs(rec_front[i - 1] - fronts))
-    assert near.max() < 1e-9 and max(fronts) > 0.5 * rec_front.max() > 0
+    for side, rec in ((0, rec_front), (1, rec_rear)):       # both wheels: the recorded samples
+        vals = [u[side] for u in used.values() if abs(u[side]) > 1e-6]
+        i = np.clip(np.searchsorted(rec, vals), 1, len(rec) - 1)
+        near = np.minimum(np.abs(rec[i] - vals), np.abs(rec[i - 1] - vals))
+        assert near.max() < 1e-9 and max(vals) > 0.5 * rec.max() > 0, side
     # the sim's bump steps (1 ms apart), split where they stop for over 300 ms (under load one
     # pass comes in pieces, [57, 49, 17, 15] ms once: the sim holds the last sample through a
     # stall and misses samples that arrive in a burst)
@@ -543,10 +568,11 @@ def test_road_node_plays_a_bag_into_a_live_sim(tmp_path):
     on = stamps[[abs(used[k][0]) > 1e-6 for k in stamps]]
     groups = np.split(on, np.flatnonzero(np.diff(on) > 300e6) + 1)
     # the bag loops every len(rec_series) samples (1.001 s at 1 kHz): the passes start that far
-    # apart (a 10x fast replay: 0.1 s, its passes merge into one; a 10x slow one: one in 10 s)
+    # apart, to within a stall of 150 ms (a 10x fast replay: 0.1 s, its passes merge into one; a
+    # 10x slow one: one in 10 s; 1.2x fast or slow: 0.83 s, 1.2 s)
     loop_s = len(rec_series) / 1000.0
     periods = np.diff([g[0] for g in groups]) / 1e9
-    assert len(periods) >= 1 and 0.8 * loop_s <= np.median(periods) <= 1.25 * loop_s, (periods, loop_s)
+    assert len(periods) >= 1 and 0.85 * loop_s <= np.median(periods) <= 1.15 * loop_s, (periods, loop_s)
     # and a pass lasts about as many sim steps as the recording has bump samples (a stalled
     # publisher stretches one, hence the slack)
     spans = [(g[-1] - g[0]) / 1e6 + 1 for g in groups]

@@ -507,15 +507,15 @@ def test_make_executor_events_single_and_the_fallback_when_events_is_missing(mon
             n = S.SimNode(parameter_overrides=P.overrides({"executor": kind, "comfort.rate_hz": 0.0}))
             nodes.append(n)
             return n
-        ex = S.make_executor(node("events"))
+        ex = S.make_executor(node("events"), "events")
         assert type(ex).__name__ == "EventsExecutor"
         ex.shutdown()
-        assert isinstance(S.make_executor(node("single")), SingleThreadedExecutor)
+        assert isinstance(S.make_executor(node("single"), "single"), SingleThreadedExecutor)
         warnings = []
         n = node("events")
         monkeypatch.setattr(n, "get_logger", lambda: type("L", (), {"warning": staticmethod(warnings.append)})())
         monkeypatch.setitem(_sys.modules, "rclpy.experimental", None)     # import fails
-        assert isinstance(S.make_executor(n), SingleThreadedExecutor)
+        assert isinstance(S.make_executor(n, n.executor_kind), SingleThreadedExecutor)
         assert len(warnings) == 1 and "'events' is not available" in warnings[0]
     finally:
         for n in nodes:

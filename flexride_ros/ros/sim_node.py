@@ -144,7 +144,6 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock as RosClock, ClockType
-from rclpy.executors import Executor, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
@@ -164,11 +163,11 @@ from ..runtime.outputs import NodeOutputs, selected_record_topics
 from ..runtime.road_feed import RoadFeed, road_source
 from ..runtime.timing import RunMeter, RunSummary, StepTiming
 from ..solver.comfort import low_rate_reason
-from ..solver.params import AUTO_FLEXIBLE_MODES, ParamsError
+from ..solver.params import ParamsError
 from ..solver.stepper import Stepper
 from . import messages as M
 from . import parameters as P
-from .node_main import params_file_paths, run_node, with_message_info
+from .node_main import make_executor, params_file_paths, run_node, with_message_info
 from .checked_parameters import CheckedParameters
 from .own_topics import OwnTopics
 from .step_publisher import RecordedPublisher, StepPublisher
@@ -179,15 +178,6 @@ NS_PER_S = 1_000_000_000
 COMFORT_LABEL = "a_w,mtvv,vdv"
 #: minimum period of repeated warnings of one kind (s)
 WARN_THROTTLE_S = H.WARN_THROTTLE_S
-
-
-def _modes_note(values, model) -> str:
-    """`` (augmented basis, 8 bending modes, automatic)`` for a flexible model, else ``""``."""
-    if values["model.type"] != "flexible":
-        return ""
-    m = model.params.model
-    auto = ", automatic" if values["model.flexible_modes"] == AUTO_FLEXIBLE_MODES else ""
-    return f" ({m.basis} basis, {m.flexible_modes} bending modes{auto})"
 
 
 class SimNode(CheckedParameters, Node):
@@ -281,13 +271,14 @@ class SimNode(CheckedParameters, Node):
         self._threads: list[threading.Thread] = []
         self._timer = self._clock_timer = None
         self._started = False
+        self._step0_due = False           # step 0 recorded, still to be published (wall time)
         self._closed = False
 
         self.context.on_shutdown(self._stop.set)
         self.add_pre_set_parameters_callback(self._coerce_parameters)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._on_parameters_set)
-        log.info(f"{v['model.type']} model{_modes_note(v, self._model)}, {self._model.system.n_dof} DOF, {self.rate_hz} Hz, "
+        log.info(f"{v['model.type']} model{sim_config.modes_note(v, self._model)}, {self._model.system.n_dof} DOF, {self.rate_hz} Hz, "
                  f"road {v['road.source']} at {v['road.speed']:g} m/s, scheduler {v['scheduler']}, "
                  f"record {v['record.path'] or 'off'}, rerun {v['rerun.mode']}")
 
@@ -296,7 +287,7 @@ class SimNode(CheckedParameters, Node):
         topics = {**self._pub.record_topics(self, self._actuated, (self._p_diag, self._p_comfort)),
                   **self._own.record_topics()}
         if self.get_clock().ros_time_is_active:        # the /clock it steps on, as received
-            topics[CLOCK_RECEIVED] = ("/clock", None)
+            topics[CLOCK_RECEIVED] = (self.resolve_topic_name("/clock"), None)   # remapped too
         try:
             selected_record_topics(self._values, topics)
         except ValueError as e:
@@ -522,10 +513,12 @@ class SimNode(CheckedParameters, Node):
         self._loop = loop
         self._stamp_ns = loop.deadline_ns(0) + self._ros_offset_ns
         self._out.put_first(self._stamp_ns)
-        # step 0 (the initial state) goes on the wire as it is recorded, stamped its deadline
-        u0 = self._stepper.last_input
-        self._pub.publish(self._stamp_ns, float(u0[0]), float(u0[1]), self._stepper.outputs)
-        self._pub.publish_marker(self._stamp_ns)
+        # step 0 (the initial state) goes on the wire as it is recorded, stamped its deadline, and
+        # not before it: on sim time now (its deadline is the /clock time received), on wall
+        # time just before step 1 (its deadline is two periods ahead)
+        self._step0_due = True
+        if self._sim_time:
+            self._publish_step0()
         self._diag_thread = threading.Thread(target=self._diagnostics_main, daemon=True, name="flexride-diag")
         self._diag_thread.start()
         if self._sim_time:
@@ -569,8 +562,16 @@ class SimNode(CheckedParameters, Node):
                            f"road front {u[0]:+.6f} m, rear {u[1]:+.6f} m")
         self.get_logger().info(self._reset_msg)
 
+    def _publish_step0(self) -> None:
+        self._step0_due = False
+        u0, t0 = self._stepper.last_input, self._loop.deadline_ns(0) + self._ros_offset_ns
+        self._pub.publish(t0, float(u0[0]), float(u0[1]), self._stepper.outputs)
+        self._pub.publish_marker(t0)
+
     def _step(self, k: int) -> None:
         """One step to sim time ``k dt``: sample, step, record, publish (stepping thread)."""
+        if self._step0_due:
+            self._publish_step0()
         if self._pending_dm is not None or self._reset_req is not None:
             with self._lock:
                 dm, self._pending_dm = self._pending_dm, None
@@ -644,20 +645,6 @@ class SimNode(CheckedParameters, Node):
 # ----------------------------------------------------------------------------------------
 
 
-def make_executor(node: SimNode) -> Executor:
-    """The executor for ``node`` as its ``executor`` parameter says (``events``: rclpy's
-    EventsExecutor, falling back to ``single`` with a warning if this rclpy has none)."""
-    if node.executor_kind == "events":
-        try:
-            from rclpy.experimental import EventsExecutor
-        except ImportError as e:
-            node.get_logger().warning(f"executor: 'events' is not available in this rclpy ({e}); "
-                                      "using 'single' (SingleThreadedExecutor)")
-        else:
-            return EventsExecutor(context=node.context)
-    return SingleThreadedExecutor(context=node.context)
-
-
 def run(argv: Sequence[str] | None = None, *, overrides: Mapping[str, Any] | None = None,
         progress: bool = True, stream=None) -> tuple[int, RunSummary | None]:
     """Run the node until ``duration`` (or SIGINT/SIGTERM) and print a summary.
@@ -679,7 +666,7 @@ def run(argv: Sequence[str] | None = None, *, overrides: Mapping[str, Any] | Non
     on_progress = (lambda line: print(line, file=stream, flush=True)) if progress else None
     code, _ = run_node(lambda: SimNode(parameter_overrides=P.overrides(overrides), on_progress=on_progress),
                        name=NODE_NAME, args=argv, invalid=(ConfigError, ParamsError),
-                       make_executor=make_executor, on_exit=finish)
+                       make_executor=lambda n: make_executor(n, n.executor_kind), on_exit=finish)
     return code, (summaries[0] if summaries else None)
 
 

@@ -161,9 +161,11 @@ def verify_record(path: str, expected: Mapping[str, int] | None) -> str | None:
 
 def selected_record_topics(values: Mapping[str, Any], topics: Mapping[str, Any]) -> list[str]:
     """The keys ``record.topics`` selects among the node's ``topics`` (``{key: (fully
-    qualified name, ...)}``; its default: all of them).  A name given is a key (``bounce``)
-    or the fully qualified name a key resolves to (``/car/bounce``, a remap's target).
-    ValueError naming ``record.topics`` for a name this node does not have."""
+    qualified name, ...)}``; its default, or every name of it in any order: all of them).  A
+    name given is a key (``bounce``) or the fully qualified name a key resolves to
+    (``/car/bounce``, a remap's target).  ValueError naming ``record.topics`` for a name this
+    node does not have, and for two selected topics that resolve to one name (a bag holds a
+    topic once: ``-r road/rear:=road/front`` needs one of them chosen)."""
     from ..node_params import get as node_param
     from ..recording.step_messages import CLOCK_RECEIVED
     default = list(node_param("record.topics").default)
@@ -171,16 +173,33 @@ def selected_record_topics(values: Mapping[str, Any], topics: Mapping[str, Any])
     if CLOCK_RECEIVED in topics:        # on sim time '/clock' is the clock the node receives
         default = [CLOCK_RECEIVED if k == "/clock" else k for k in default]
         wanted = [CLOCK_RECEIVED if k == "/clock" else k for k in wanted]
-    if wanted == default:
-        return [k for k in wanted if k in topics]
-    resolved = {v[0]: k for k, v in topics.items()}
-    wanted = list(dict.fromkeys(k if k in topics else resolved.get(k, k) for k in wanted))
-    missing = [k for k in wanted if k not in topics]
-    if missing:
-        raise ValueError(f"record.topics: {missing[0]!r} is not a topic of this node "
-                         f"(valid here: {', '.join(topics)}; or as resolved: "
-                         f"{', '.join(dict.fromkeys(v[0] for v in topics.values()))})")
-    return wanted
+    shown = lambda k: "/clock" if k == CLOCK_RECEIVED else k  # noqa: E731 - the key as users write it
+    if sorted(wanted) == sorted(default):
+        chosen = [k for k in default if k in topics]
+    else:
+        resolved: dict[str, list[str]] = {}
+        for k, v in topics.items():
+            resolved.setdefault(v[0], []).append(k)
+        chosen = []
+        for k in wanted:
+            keys = [k] if k in topics else resolved.get(k, [])
+            if not keys:
+                raise ValueError(f"record.topics: {k!r} is not a topic of this node "
+                                 f"(valid here: {', '.join(shown(t) for t in topics)}; or as resolved: "
+                                 f"{', '.join(resolved)})")
+            if len(keys) > 1:
+                raise ValueError(f"record.topics: {k!r} is where {' and '.join(keys)} both resolve: "
+                                 "give the one to record by its own name")
+            if keys[0] not in chosen:
+                chosen.append(keys[0])
+    names: dict[str, str] = {}
+    for k in chosen:
+        name = topics[k][0]
+        if name in names:
+            raise ValueError(f"record.topics: {shown(names[name])} and {shown(k)} both resolve to {name}, and a bag "
+                             "holds a topic once: choose one in record.topics")
+        names[name] = k
+    return chosen
 
 
 def record_spec(values: Mapping[str, Any], model: Any, dm: Any, actuated: bool, *,

@@ -163,3 +163,12 @@ def rebuild(values: Mapping[str, Any], dt_s: float, current: Any, modes: int | N
     if dm.n_state != current.n_state or dm.output_names != current.output_names:
         raise ValueError("the change alters the model size; restart the node")
     return model, dm
+
+
+def modes_note(values, model) -> str:
+    """`` (augmented basis, 8 bending modes, automatic)`` for a flexible model, else ``""``."""
+    if values["model.type"] != "flexible":
+        return ""
+    m = model.params.model
+    auto = ", automatic" if values["model.flexible_modes"] == AUTO_FLEXIBLE_MODES else ""
+    return f" ({m.basis} basis, {m.flexible_modes} bending modes{auto})"

@@ -11,7 +11,7 @@ from __future__ import annotations
 import re
 from typing import ClassVar, Sequence
 
-__all__ = ["NamedIndex", "NamedColumns", "unknown_name", "names_summary"]
+__all__ = ["NamedIndex", "NamedColumns", "unknown_name", "names_summary", "state_joint_names"]
 
 
 def unknown_name(name, names: Sequence[str], kind: str = "output") -> KeyError:
