@@ -5,7 +5,7 @@ inside the classes, so this package imports without them.  The names below resol
 use (PEP 562): the output child imports ``recording.output_process`` without the recorder's
 and the viewer's modules.
 """
-import importlib
+from ..solver.lazy_names import lazy_names
 
 _EXPORTS = {
     "McapRecorder": "mcap_recorder",
@@ -26,14 +26,4 @@ __all__ = [
 ]
 
 
-def __getattr__(name: str):
-    module = _EXPORTS.get(name)
-    if module is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(f".{module}", __name__), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_EXPORTS))
+__getattr__, __dir__ = lazy_names(__name__, globals(), _EXPORTS)

@@ -21,7 +21,7 @@ equations), ``discrete``, ``stepper`` and ``batch`` (exact FOH stepping), ``freq
 (natural frequencies), ``analysis`` (FRF, impulse, sine, the paper's method), ``statespace``
 (export), ``road`` and ``roadio`` (road inputs and files), ``comfort`` (ISO 2631-1).
 """
-import importlib
+from .lazy_names import lazy_names
 
 #: public name -> the module that defines it; imported on first use (PEP 562), so that
 #: ``from flexride_ros.solver.params import ...`` does not load scipy.signal and the rest
@@ -84,14 +84,4 @@ __all__ = [
 ]
 
 
-def __getattr__(name: str):
-    module = _EXPORTS.get(name)
-    if module is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(f".{module}", __name__), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_EXPORTS))
+__getattr__, __dir__ = lazy_names(__name__, globals(), _EXPORTS)
