@@ -173,11 +173,14 @@ def test_burst_of_thousands_keeps_the_rate(tsim):
     _, used, _, _ = tsim.client.snapshot()
     k_last = max(used)
     assert used[k_last] == (0.02, -0.01)                 # the newest sample is the one held
-    # in between: samples of the burst (front and rear arrive independently)
-    bf, br = {round(0.02 * i / n, 12) for i in range(n)}, {round(-0.01 * i / n, 12) for i in range(n)}
+    # in between: samples of the burst, or the final ones (front and rear arrive independently:
+    # a step can hold the final front with a burst rear, which failed this check once)
+    bf = {round(0.02 * i / n, 12) for i in range(n)} | {0.02}
+    br = {round(-0.01 * i / n, 12) for i in range(n)} | {-0.01}
     mid = [u for k, u in used.items() if k > k0 and u != (0.02, -0.01)]
-    assert all((round(a, 12) in bf or a == used[k0][0]) and (round(b, 12) in br or b == used[k0][1])
-               for a, b in mid)
+    bad = [(a, b) for a, b in mid if not ((round(a, 12) in bf or a == used[k0][0])
+                                          and (round(b, 12) in br or b == used[k0][1]))]
+    assert not bad, (bad[:5], used[k0])
     states, used, _, _ = tsim.client.snapshot()
     steps = contiguous_steps(states, used, DT_NS, k_from=k0)
     assert (steps[-1] - steps[0]) // DT_NS + 1 == len(steps) > 0.5 * RATE
