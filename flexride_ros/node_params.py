@@ -152,7 +152,8 @@ NODE_PARAMS: tuple[NodeParam, ...] = (
               "(1 = every step). Recording always covers every step.",
               read_only=True, range=(1, 10000)),
     NodeParam("publish_clock", "bool", False,
-              "Publish /clock (rosgraph_msgs/Clock) with the sim time every published step.",
+              "Publish /clock (rosgraph_msgs/Clock) every published step, with that step's stamp (its "
+              "deadline on the node's ROS clock, the stamp of its messages and bag records).",
               read_only=True),
     NodeParam("realtime.priority", "int", 0,
               "SCHED_FIFO priority of the stepping thread (1..99; 0 = normal scheduling). "
@@ -260,7 +261,8 @@ NODE_PARAMS: tuple[NodeParam, ...] = (
               "/parameter_events messages as published; the default "
               "records all of them that this node has (actuator/* and body_velocity with "
               "actuators, /clock with publish_clock or, with use_sim_time, the /clock received, comfort "
-              "with comfort.rate_hz > 0).",
+              "with comfort.rate_hz > 0), each resolved name once (road/rear remapped to road/front: "
+              "the one /road/front topic); two names given that resolve to one are refused.",
               read_only=True, choices=RECORD_TOPICS, absolute_ok=True),
     NodeParam("record.flush_interval", "float", 0.5, "MCAP flush period.", "s",
               read_only=True, range=(0.01, 60.0)),
@@ -351,7 +353,8 @@ def markdown_table(node: str | None = "sim", extra: Iterable[tuple[str, Any, str
     for p in node_params(node):
         desc = p.description
         if p.choices:
-            desc += " One of: " + ", ".join(f"`{c}`" for c in p.choices) + "."
+            desc += ((" Each one of: " if p.kind.endswith("_array") else " One of: ") + ", ".join(f"`{c}`" for c in p.choices)
+                     + (", or the fully qualified name one resolves to" if p.absolute_ok else "") + ".")
         if p.range is not None:
             desc += f" Range [{_fmt(p.range[0])}, {_fmt(p.range[1])}]."
         default = f"`{p.default!r}`" if p.kind == "str" else f"`{p.default}`"

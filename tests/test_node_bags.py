@@ -336,14 +336,27 @@ def test_unknown_record_topic_is_one_line_exit_2(tmp_path, topics, why):
 
 
 def test_record_topics_follow_remaps_of_inputs_and_clock(tmp_path):
-    """Both road inputs remapped onto one topic: a bag holds a topic once, so the node refuses
-    to record both (one line, exit 2) and records the one chosen by name; on sim time a
-    remapped /clock is selected by its resolved name (it was refused)."""
+    """Both road inputs remapped onto one topic: the default records that topic once, as
+    ``ros2 bag record -a`` would, and names both inputs after it for replays; both given by
+    name are refused (a bag holds a topic once: one line, exit 2), but only when recording;
+    the one chosen by name is recorded; on sim time a remapped /clock is selected by its
+    resolved name (it was refused)."""
+    from flexride_ros.recording.bag_reader import _recorded_topic_names
     cmd = SIM + ["--ros-args", "-r", "road/rear:=road/front"]
-    both = NodeProcess("", {"road.source": "topic", "duration": 0.2, "record.path": str(tmp_path / "b")},
+    dflt = NodeProcess("", {"road.source": "topic", "duration": 0.2, "record.path": str(tmp_path / "d")},
                        domain_id(), cmd=cmd)
+    assert dflt.wait(timeout=60) == 0, dflt.text()
+    topics = _check_bag_dir(tmp_path / "d")
+    assert "/road/front" in topics and "/road/rear" not in topics and "/bounce" in topics, topics
+    names = _recorded_topic_names(tmp_path / "d")
+    assert names["road/front"] == names["road/rear"] == "/road/front", names
+    given = {"road.source": "topic", "duration": 0.2, "record.topics": "[road/front, road/rear, bounce]"}
+    both = NodeProcess("", {**given, "record.path": str(tmp_path / "b")}, domain_id(), cmd=cmd)
     rc, text = both.wait(timeout=60), both.text()
     assert rc == 2 and "road/front and road/rear both resolve to /road/front" in text and "Traceback" not in text, text
+    assert not (tmp_path / "b").exists()
+    unrecorded = NodeProcess("", {**given, "record.path": ""}, domain_id(), cmd=cmd)
+    assert unrecorded.wait(timeout=60) == 0, unrecorded.text()
     one = NodeProcess("", {"road.source": "topic", "duration": 0.3, "record.path": str(tmp_path / "one"),
                            "record.topics": "[road/rear, bounce]"}, domain_id(), cmd=cmd)
     assert one.wait(timeout=60) == 0, one.text()
@@ -434,7 +447,7 @@ def _simulate(*args: str) -> subprocess.CompletedProcess:
 
 def test_replay_uses_the_recorded_parameters(tmp_path):
     """A bag recorded with suspension.front.stiffness 60000 replays to 1e-9 without --params
-    (the preset alone differs by far more); --params names the differing key."""
+    (the preset alone differs by far more); --params and --preset name the differing key."""
     bag = tmp_path / "stiff"
     proc = NodeProcess("flexride_ros.ros.sim_node", {
         "road.source": "bump", "road.speed": 10.0, "road.bump.start": 0.2, "duration": 1.0,
@@ -454,6 +467,12 @@ def test_replay_uses_the_recorded_parameters(tmp_path):
     assert "suspension.front.stiffness (recorded 60000.0, given 35000.0)" in res.stderr, res.stderr
     b = np.load(tmp_path / "b.npz")
     assert np.max(np.abs(b["bounce"] - rec["bounce"])) > 1e-5     # the stiffness matters
+    # --preset overrides as well, and says so the same way
+    res = _simulate("--road", str(bag), "--preset", "paper", "--out", str(tmp_path / "c.npz"))
+    assert res.returncode == 0, res.stderr
+    assert "--preset paper differs from the parameters recorded" in res.stderr, res.stderr
+    assert "suspension.front.stiffness (recorded 60000.0, given 35000.0)" in res.stderr, res.stderr
+    assert np.array_equal(np.load(tmp_path / "c.npz")["bounce"], b["bounce"])    # the same parameters
 
 
 def test_sqlite3_bag_replays_through_simulate(tmp_path):
@@ -572,7 +591,9 @@ def test_road_node_plays_a_bag_into_a_live_sim(tmp_path):
     # 10x slow one: one in 10 s; 1.2x fast or slow: 0.83 s, 1.2 s)
     loop_s = len(rec_series) / 1000.0
     periods = np.diff([g[0] for g in groups]) / 1e9
-    assert len(periods) >= 1 and 0.85 * loop_s <= np.median(periods) <= 1.15 * loop_s, (periods, loop_s)
+    # (the mean period, first to last pass start: a start found late in a stall moves it by
+    # that stall over the number of periods, not by the whole stall as a median of two could)
+    assert len(periods) >= 1 and 0.85 * loop_s <= periods.mean() <= 1.15 * loop_s, (periods, loop_s)
     # and a pass lasts about as many sim steps as the recording has bump samples (a stalled
     # publisher stretches one, hence the slack)
     spans = [(g[-1] - g[0]) / 1e6 + 1 for g in groups]

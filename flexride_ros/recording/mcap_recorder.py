@@ -135,7 +135,9 @@ class McapRecorder:
         that carries the same records inside (for Foxglove drag-and-drop).
     topic_names : ``{key: name}`` for keys of :data:`TOPIC_TYPES` / :data:`ACTUATOR_TOPICS`:
         the fully qualified name the node's publisher resolved (namespace, remaps), stored
-        as is.
+        as is; a key not recorded may be named too (it resolves to a recorded topic's name,
+        e.g. ``road/rear`` remapped to ``road/front``): it is listed in the
+        ``flexride.recording`` ``topics`` for replays.
     qos : ``{key: profile or [profiles]}``: the publisher's offered QoS in
         :func:`~flexride_ros.recording.rosbag2.qos_profile` form (or its keyword
         arguments); default :data:`~flexride_ros.recording.rosbag2.DEFAULT_QOS`.
@@ -268,7 +270,8 @@ class McapRecorder:
                         "clock (ns); sequence = step index k; sim time = k / rate_hz (s); message "
                         "topics (not one per step): log_time = publish_time = the latest step's stamp "
                         "when published, sequence = their count",
-                "topics": {k: st.name for k, st in self._stats.items()},
+                # every key named (a key not recorded may name a recorded topic: an alias)
+                "topics": {**names_given, **{k: st.name for k, st in self._stats.items()}},
             })
             for name, d in (metadata or {}).items():
                 self.add_metadata(name, d)

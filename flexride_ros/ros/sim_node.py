@@ -289,7 +289,8 @@ class SimNode(CheckedParameters, Node):
         if self.get_clock().ros_time_is_active:        # the /clock it steps on, as received
             topics[CLOCK_RECEIVED] = (self.resolve_topic_name("/clock"), None)   # remapped too
         try:
-            selected_record_topics(self._values, topics)
+            if self._values.get("record.path"):     # what is not recorded is not checked
+                selected_record_topics(self._values, topics)
         except ValueError as e:
             raise ConfigError(str(e)) from None
         return topics

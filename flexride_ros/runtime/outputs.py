@@ -161,11 +161,12 @@ def verify_record(path: str, expected: Mapping[str, int] | None) -> str | None:
 
 def selected_record_topics(values: Mapping[str, Any], topics: Mapping[str, Any]) -> list[str]:
     """The keys ``record.topics`` selects among the node's ``topics`` (``{key: (fully
-    qualified name, ...)}``; its default, or every name of it in any order: all of them).  A
-    name given is a key (``bounce``) or the fully qualified name a key resolves to
-    (``/car/bounce``, a remap's target).  ValueError naming ``record.topics`` for a name this
-    node does not have, and for two selected topics that resolve to one name (a bag holds a
-    topic once: ``-r road/rear:=road/front`` needs one of them chosen)."""
+    qualified name, ...)}``; its default, or every name of it in any order: all of them, each
+    resolved name once, as ``ros2 bag record -a`` records it: with ``-r road/rear:=road/front``
+    ``road/front`` is recorded, ``road/rear`` is the same topic).  A name given is a key
+    (``bounce``) or the fully qualified name a key resolves to (``/car/bounce``, a remap's
+    target).  ValueError naming ``record.topics`` for a name this node does not have, and for
+    two keys given that resolve to one name (a bag holds a topic once: choose one)."""
     from ..node_params import get as node_param
     from ..recording.step_messages import CLOCK_RECEIVED
     default = list(node_param("record.topics").default)
@@ -175,7 +176,11 @@ def selected_record_topics(values: Mapping[str, Any], topics: Mapping[str, Any])
         wanted = [CLOCK_RECEIVED if k == "/clock" else k for k in wanted]
     shown = lambda k: "/clock" if k == CLOCK_RECEIVED else k  # noqa: E731 - the key as users write it
     if sorted(wanted) == sorted(default):
-        chosen = [k for k in default if k in topics]
+        first: dict[str, str] = {}
+        for k in default:
+            if k in topics:
+                first.setdefault(topics[k][0], k)
+        return list(first.values())
     else:
         resolved: dict[str, list[str]] = {}
         for k, v in topics.items():
@@ -222,7 +227,10 @@ def record_spec(values: Mapping[str, Any], model: Any, dm: Any, actuated: bool, 
     kw: dict[str, Any] = {"bag": bag}
     if topics is not None:
         wanted = selected_record_topics(values, topics)
-        kw.update(topics=wanted, topic_names={k: topics[k][0] for k in wanted},
+        # keys not recorded that resolve to a recorded topic's name are named too (e.g.
+        # road/rear remapped to road/front), so a replay finds both inputs
+        names = {topics[k][0] for k in wanted}
+        kw.update(topics=wanted, topic_names={k: v[0] for k, v in topics.items() if v[0] in names},
                   qos={k: topics[k][1] for k in wanted if topics[k][1] is not None})
     if rate_hz is not None:
         kw["rate_hz"] = float(rate_hz)
