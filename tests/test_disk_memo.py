@@ -1,6 +1,7 @@
 """The automatic mode count and the truncation estimate kept between processes
 (solver/disk_memo.py): a kept result equals the computed one, a bad file is recomputed,
-a cache that cannot be written costs nothing but time, other code versions are removed."""
+a cache that cannot be written costs nothing but time, other code versions beyond the
+newest few are removed and nothing that is not the cache's."""
 from __future__ import annotations
 
 import json
@@ -62,14 +63,33 @@ def test_an_unwritable_cache_costs_only_time(tmp_path):
     assert blocker.read_text() == "not a directory\n"
 
 
-def test_other_code_versions_are_removed_and_the_key_is_in_the_file(tmp_path):
+def test_other_code_versions_beyond_the_newest_are_removed_and_nothing_else(tmp_path):
+    """Version directories of this module beyond KEEP_VERSIONS (newest kept, by mtime) are
+    removed; a user's v-* folder, one holding a foreign file and a symlink are not touched."""
+    from flexride_ros.solver.disk_memo import KEEP_VERSIONS, code_version
     cache = tmp_path / "cache"
-    old = cache / "v-0000000000000000"
-    old.mkdir(parents=True)
-    (old / "auto-modes-x.json").write_text("{}")
+    ours = []
+    for j in range(KEEP_VERSIONS + 1):
+        d = cache / f"v-{j:016x}"
+        d.mkdir(parents=True)
+        (d / f"auto-modes-{j:032x}.json").write_text("{}")
+        os.utime(d, (1e9 + j, 1e9 + j))            # v-...0 the oldest
+        ours.append(d)
+    user = cache / "v-2.1-release"
+    user.mkdir()
+    (user / "notes.txt").write_text("precious\n")
+    mixed = cache / f"v-{'ab' * 8}"
+    mixed.mkdir()
+    (mixed / "auto-modes-" f"{0:032x}.json").write_text("{}")
+    (mixed / "thesis.tex").write_text("mine\n")
+    os.utime(mixed, (1.0, 1.0))
+    link = cache / f"v-{'cd' * 8}"
+    link.symlink_to(user)
     _probe(cache)
-    assert not old.exists()
-    from flexride_ros.solver.disk_memo import code_version
-    (current,) = cache.glob("v-*")
-    assert current.name == f"v-{code_version()}"
-    assert all("RideParams(" in json.loads(f.read_text())["key"] for f in _entries(cache))
+    kept = [d for d in ours if d.exists()]
+    assert kept == ours[-(KEEP_VERSIONS - 1):], kept      # with the current one: KEEP_VERSIONS
+    assert (user / "notes.txt").read_text() == "precious\n" and (mixed / "thesis.tex").exists()
+    assert link.is_symlink()
+    current = cache / f"v-{code_version()}"
+    assert current.is_dir()
+    assert all("RideParams(" in json.loads(f.read_text())["key"] for f in current.glob("*.json"))

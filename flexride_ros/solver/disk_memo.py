@@ -8,8 +8,10 @@ on the code, so they are kept as small JSON files:
 * directory: ``$FLEXRIDE_CACHE_DIR``, else ``$XDG_CACHE_HOME/flexride_ros``, else
   ``~/.cache/flexride_ros``; ``FLEXRIDE_CACHE_DIR=off`` (or empty) keeps nothing on disk;
 * one subdirectory per code version: a hash of every ``flexride_ros/solver/*.py`` file and
-  the numpy and scipy versions, so that any change of the solver recomputes (older versions'
-  subdirectories are removed when a new one is made);
+  the numpy and scipy versions, so that any change of the solver recomputes (when a new
+  one is made, older ones beyond the :data:`KEEP_VERSIONS` newest are removed: only
+  directories named ``v-<16 hex digits>`` that hold nothing but this module's files, so a
+  ``FLEXRIDE_CACHE_DIR`` shared with other things loses nothing of theirs);
 * one file per result: ``<kind>-<sha256 of the key's repr>.json``, written to a temporary
   file and renamed (concurrent processes never see a partial file).
 
@@ -22,12 +24,18 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import re
 import shutil
 import tempfile
 from pathlib import Path
 from typing import Any, Callable
 
 MAX_ENTRIES = 20_000
+#: code versions kept side by side (two checkouts or venvs sharing a cache do not evict
+#: each other's results on every write)
+KEEP_VERSIONS = 4
+_VERSION_DIR = re.compile(r"v-[0-9a-f]{16}")
+_OWN_FILE = re.compile(r"(?:[a-z0-9_-]+-[0-9a-f]{32}|\.tmp-[^/]*)\.json")
 _VERSION: list[str] = []
 
 
@@ -86,9 +94,7 @@ def _store(path: Path, data: dict) -> None:
     try:
         if not d.is_dir():
             d.mkdir(parents=True, exist_ok=True)
-            for old in d.parent.glob("v-*"):        # results of older code: never read again
-                if old != d and old.is_dir() and not old.is_symlink():
-                    shutil.rmtree(old, ignore_errors=True)
+            _remove_old_versions(d)
         if sum(1 for _ in d.iterdir()) >= MAX_ENTRIES:
             return
         fd, tmp = tempfile.mkstemp(dir=d, prefix=".tmp-", suffix=".json")
@@ -101,3 +107,20 @@ def _store(path: Path, data: dict) -> None:
             raise
     except (OSError, TypeError, ValueError):
         pass        # the cache only saves time
+
+
+def _remove_old_versions(current: Path) -> None:
+    """Remove version directories beside ``current`` beyond the :data:`KEEP_VERSIONS`
+    newest (by modification time), only those that are this module's (name and content)."""
+    ours = []
+    for old in current.parent.iterdir():
+        if old == current or not _VERSION_DIR.fullmatch(old.name) or old.is_symlink() or not old.is_dir():
+            continue
+        try:
+            if all(_OWN_FILE.fullmatch(f.name) and f.is_file() and not f.is_symlink() for f in old.iterdir()):
+                ours.append((old.stat().st_mtime, old))
+        except OSError:
+            continue
+    ours.sort(reverse=True)
+    for _, old in ours[KEEP_VERSIONS - 1:]:      # current is the newest
+        shutil.rmtree(old, ignore_errors=True)
