@@ -152,6 +152,7 @@ YAML_CASES = {
     "out_of_range": ("model:\n  flexible_modes: -1\n", r":2: model.flexible_modes: must be >= 0"),
     "not_a_mapping": ("- 1\n- 2\n", r"expected a mapping"),
     "empty_float_tag": ("vehicle.mass: !!float\n", r":1: vehicle.mass: no value"),
+    "empty_list_item": ("output:\n  stations:\n    - 1.0\n    -\n", r":2: output.stations: item 2 has no value"),
     "binary": (b"\xff\xfe\x00\x01vehicle", r"not UTF-8"),
 }
 

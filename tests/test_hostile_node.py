@@ -538,3 +538,43 @@ def test_flexride_sim_reads_the_section_of_the_renamed_node(tmp_path):
                           "--params-file", str(f)], cwd=str(REPO), env=ros_env(domain_id()),
                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, timeout=60)
     assert res.returncode == 0 and "50 steps" in res.stdout, res.stdout
+
+
+#: a node whose construction is interrupted (Ctrl-C, or SIGTERM under the node's own handlers)
+INTERRUPTED_MAKE = r"""
+import os, signal, sys
+from flexride_ros.ros.node_main import run_node
+own = sys.argv[1] == "own"
+def make():
+    os.kill(os.getpid(), signal.SIGTERM if own else signal.SIGINT)
+    import time; time.sleep(5)
+    raise SystemExit("the signal did not stop the start-up")
+code, node = run_node(make, name="probe", args=[], invalid=(ValueError,), own_signals=own)
+print("node", node)
+sys.exit(code)
+"""
+
+
+@pytest.mark.parametrize("signals", ["rclpy", "own"])
+def test_interrupt_while_the_node_is_made_is_one_line_exit_130(signals):
+    """A stop during the node's construction is not a finished run: one line, exit 130 (it
+    was exit 0 and nothing said); with rclpy's handler (SIGINT) and the node's own (SIGTERM)."""
+    p = subprocess.run([PYTHON, "-c", INTERRUPTED_MAKE, signals], cwd=str(REPO), env=ros_env(domain_id()),
+                       capture_output=True, text=True, timeout=60)
+    assert p.returncode == 130, (p.returncode, p.stdout, p.stderr)
+    assert p.stderr.strip() == "probe: interrupted during start-up", p.stderr
+    assert "node None" in p.stdout
+
+
+def test_a_namespaced_node_reads_the_sections_rcl_gives_it(tmp_path):
+    """With ``-r __ns:=/car`` the node is /car/flexride_sim: a ``/car/flexride_sim:`` or
+    ``/**/flexride_sim:`` section applies (it was refused: 'no section for node'), a bare
+    ``flexride_sim:`` one does not (rcl ignores it for a namespaced node): one line, exit 2."""
+    for section in ("/car/flexride_sim", "/**/flexride_sim"):
+        path = tmp_path / "ns.yaml"
+        path.write_text(f"{section}:\n  ros__parameters:\n    duration: 0.1\n    vehicle.mass: 1300.0\n")
+        rc, out = _run(["-r", "__ns:=/car", "--params-file", str(path)], timeout=90)   # ends: duration read
+        assert rc == 0 and "Traceback" not in out, (section, out)
+    path.write_text("flexride_sim:\n  ros__parameters:\n    duration: 0.1\n")
+    rc, out = _run(["-r", "__ns:=/car", "--params-file", str(path)])
+    _assert_one_line_error(rc, out, "no section for node '/car/flexride_sim'", "ns.yaml")

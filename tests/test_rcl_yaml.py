@@ -83,7 +83,11 @@ def test_scalars_are_typed_as_rcl_types_them():
               "    t4: !foo 5\n    t5: !!timestamp 2001-12-14\n    t6: !!binary aGVsbG8=\n    t7: ! 5\n"
               "    t8: !bar [1, 2]\n    t9: '1_0'\n"
               # block scalars: typed by content (|- strips the newline; | keeps it: a string)
-              "    b0: |-\n      5\n    b1: >-\n      true\n    b2: |\n      5\n    b3: |-\n      4e-06\n")
+              "    b0: |-\n      5\n    b1: >-\n      true\n    b2: |\n      5\n    b3: |-\n      4e-06\n"
+              # ... with leading spaces kept by an indentation indicator (strtol/strtod skip
+              # them; a boolean word is compared whole)
+              "    b4: |2-\n        1200\n    b5: |2-\n        4e-06\n    b6: |2-\n        true\n"
+              "    b7: >2-\n        0x10\n    b8: |2-\n        \n    b9: |2-\n        .inf\n")
     text = "/**:\n  ros__parameters:\n" + body + quoted + tagged
     rcl = _rcl_parameters(text)
     ours = yaml.load(text, Loader=RclLoader)["/**"]["ros__parameters"]
@@ -97,3 +101,54 @@ def test_keys_stay_strings_and_merges_work():
     doc = yaml.load("n: 1\non: 2\n1: 3\nb: {<<: {x: 1}, y: 2}\n", Loader=RclLoader)
     assert doc == {"n": 1, "on": 2, "1": 3, "b": {"x": 1, "y": 2}}
     assert yaml.load("k:\n", Loader=RclLoader) == {"k": None}
+
+
+def test_spec_loader_reads_what_rcl_leaves_a_string_as_yaml_1_1():
+    """Sweep specs: numbers as rcl reads them, the rest as YAML 1.1 (null, 1_500), and a
+    plain '=' (YAML 1.1's value key, which PyYAML cannot construct) a string, not a KeyError."""
+    from flexride_ros.solver.rcl_yaml import SpecLoader
+    got = yaml.load("a: =\nb: null\nc: 1_500\nd: 4e-06\ne: '5'\nf:\n", Loader=SpecLoader)
+    assert got == {"a": "=", "b": None, "c": 1500, "d": 4e-06, "e": "5", "f": None}, got
+
+
+def _rcl_applies(section: str, namespace: str, name: str = "flexride_sim") -> bool:
+    """Whether rcl gives a node ``namespace/name`` the section ``section`` of a params file."""
+    import tempfile
+
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.node import Node
+
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    with tempfile.NamedTemporaryFile("w", suffix=".yaml") as fh:
+        fh.write(f"{section}:\n  ros__parameters:\n    probe_value: 5\n")
+        fh.flush()
+        ctx = Context()
+        rclpy.init(context=ctx, args=["--ros-args", "-r", f"__ns:={namespace}", "--params-file", fh.name],
+                   domain_id=domain_id())
+        try:
+            node = Node(name, context=ctx, allow_undeclared_parameters=True,
+                        automatically_declare_parameters_from_overrides=True)
+            got = "probe_value" in node._parameters
+            node.destroy_node()
+        finally:
+            rclpy.shutdown(context=ctx)
+    return got
+
+
+@pytest.mark.ros
+@pytest.mark.skipif(not have_rclpy(), reason="rclpy not installed")
+def test_params_file_sections_apply_to_a_node_as_rcl_applies_them():
+    """solver.params.section_applies (which section of a ROS 2 params file the CLI and the
+    node's pre-check read) against rcl's own choice, in the root namespace and in /car."""
+    from flexride_ros.solver.params import section_applies
+    sections = ["flexride_sim", "/flexride_sim", "/**", "/*", "/car/flexride_sim", "car/flexride_sim",
+                "/**/flexride_sim", "/*/flexride_sim", "/car/*", "/car/**", "/**/car/flexride_sim",
+                "/other/flexride_sim", "/car/other", "/a/car/flexride_sim"]
+    wrong = []
+    for ns in ("/", "/car"):
+        fqn = "/flexride_sim" if ns == "/" else f"{ns}/flexride_sim"
+        for sec in sections:
+            if section_applies(sec, fqn) != _rcl_applies(sec, ns):
+                wrong.append((ns, sec, section_applies(sec, fqn)))
+    assert not wrong, wrong

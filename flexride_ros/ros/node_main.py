@@ -63,10 +63,15 @@ def _init(args: Sequence[str] | None, own_signals: bool) -> None:
     try:
         if sys.stderr is not None:
             sys.stderr.flush()
-        saved = os.dup(2)
-    except (OSError, ValueError):        # no fd 2 (closed), or a broken stderr object
+        held = tempfile.TemporaryFile()  # before the dup: nothing to undo if it fails
+    except (OSError, ValueError):        # a broken stderr object, no writable temp dir
         return init()
-    with tempfile.TemporaryFile() as held:
+    try:
+        saved = os.dup(2)
+    except OSError:                      # no fd 2 (closed)
+        held.close()
+        return init()
+    with held:
         os.dup2(held.fileno(), 2)
         ok = False
         try:
@@ -155,10 +160,15 @@ def check_params_files(args: Sequence[str] | None, node_name: str) -> list[tuple
     from .. import node_params as NP
     from ..solver.params import ParamsError, load_params, read_params_file
 
-    name = node_name
+    name, ns = node_name, "/"
     for remap in _ros_arg(list(args or ()), ("-r", "--remap")):
-        if remap and remap.split(":=")[0].split(":")[-1] == "__node":
+        target = remap.split(":=")[0].split(":")[-1] if remap else ""
+        if target == "__node":
             name = remap.split(":=", 1)[-1]
+        elif target == "__ns":
+            ns = "/" + remap.split(":=", 1)[-1].strip("/")
+    if ns != "/":       # the sections rcl applies to a node in a namespace (its full name)
+        name = f"{ns}/{name}"
     plain: list[tuple[str, dict]] = []
     for path in _ros_arg(list(args or ()), ("--params-file",)):
         if path is None:
@@ -286,7 +296,9 @@ def run_node(make_node: Callable[[], Any], *, name: str, args: Sequence[str] | N
         print(f"{name}: interrupted during start-up", file=stream, flush=True)
         code = 130
     except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        if node is None:        # a stop before the node existed: not a run that ended
+            print(f"{name}: interrupted during start-up", file=stream, flush=True)
+            code = 130
     finally:
         for sig, h in old.items():
             signal.signal(sig, h)

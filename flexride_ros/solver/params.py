@@ -587,6 +587,20 @@ def _key_lines(node: yaml.Node, prefix: str = "", source: str = "<parameters>",
 DEFAULT_NODE_NAME = "flexride_sim"
 
 
+def section_applies(section: str, node: str) -> bool:
+    """Whether rcl gives the node ``node`` (its name, or fully qualified ``/ns/name``; a bare
+    name is in the root namespace) the parameters of the params-file section ``section``:
+    both read with a leading '/', compared segment by segment, where ``*`` is any one segment
+    and ``**`` any number of them (``/**``: every node; ``/*``: a node in the root namespace;
+    ``/car/*``, ``/**/flexride_sim``).  A node in a namespace does not read a section
+    ``flexride_sim:`` (checked against rclpy)."""
+    import re
+    fqn = node if node.startswith("/") else "/" + node
+    parts = [p for p in (section if section.startswith("/") else "/" + section).split("/")[1:]]
+    pattern = "".join("(?:/[^/]+)*" if p == "**" else "/[^/]+" if p == "*" else "/" + re.escape(p) for p in parts)
+    return re.fullmatch(pattern, fqn) is not None
+
+
 def _ros_section(doc: Mapping, source: str, node_name: str | None) -> tuple[Mapping, str]:
     """Return (parameters, key prefix) of a ROS 2 params file, or (doc, '') for a plain mapping."""
     ros_nodes = {k: v for k, v in doc.items() if isinstance(v, Mapping) and "ros__parameters" in v}
@@ -595,10 +609,10 @@ def _ros_section(doc: Mapping, source: str, node_name: str | None) -> tuple[Mapp
     if len(ros_nodes) != len(doc):
         odd = sorted(set(doc) - set(ros_nodes))
         raise ParamsError(f"{source}: mixes ROS node sections with plain keys {odd}")
-    # the sections rcl applies to the node (wildcards and its name, with or without the leading
-    # '/'): a file with none of them is refused, as the node would ignore it (issue 13, item 10)
+    # the sections rcl applies to the node (section_applies): a file with none of them is
+    # refused, as the node would ignore it (issue 13, item 10)
     node = node_name or DEFAULT_NODE_NAME
-    matching = [n for n in ros_nodes if n in ("/**", "/*", "**", node, "/" + node.lstrip("/"))]
+    matching = [n for n in ros_nodes if section_applies(str(n), node)]
     if not matching:
         raise ParamsError(f"{source}: no section for node {node!r} (sections: {', '.join(map(str, ros_nodes))}); "
                           f"name it '/**' or '{node}'")
@@ -644,8 +658,9 @@ def load_params(
     """Load :class:`RideParams` from a YAML file.
 
     The file is either a ROS 2 parameters file (``<node>: {ros__parameters: {...}}``;
-    the one section that applies to ``node_name`` (default ``flexride_sim``): ``/**``,
-    ``/*``, the name or ``/name``; none or several is an error) or a plain mapping of the
+    the one section that applies to ``node_name`` (default ``flexride_sim``; ``/ns/name``
+    for a node in a namespace), as rcl matches sections (:func:`section_applies`: ``/**``,
+    ``/*``, the name, ``/ns/*``, ``/**/name``...); none or several is an error) or a plain mapping of the
     same keys, nested or dotted. Duplicate keys are an error. Errors raise
     :class:`ParamsError` naming the file, the line and the key.
     """
@@ -703,6 +718,10 @@ def _refuse_empty(section: Mapping, lines: Mapping[str, int], source: str, prefi
             raise ParamsError(f"{_where(source, lines.get(name))}: {name}: no value (give one, or leave the key out)")
         if isinstance(v, Mapping):
             _refuse_empty(v, lines, source, name + ".", _depth + 1)
+        elif isinstance(v, list) and any(x is None for x in v):       # '-' with nothing after it
+            i = next(i for i, x in enumerate(v) if x is None)
+            raise ParamsError(f"{_where(source, lines.get(name))}: {name}: item {i + 1} has no value "
+                              "(give one, or leave the item out)")
 
 
 # --------------------------------------------------------------------------------------

@@ -24,7 +24,8 @@ tag (or with ``!!bool``, ``!!int``, ``!!float``, ``!!null``) is typed in rcl's o
 4. else a string.
 
 Block scalars (``|``, ``>``) and any other tag are typed by content the same way (a
-Python tag is refused).  An empty plain scalar is None (rcl: "No value"; the callers refuse
+Python tag is refused); leading white space, which only those can hold, is skipped before a
+number as strtol and strtod skip it (``|2-`` then ``  1200`` is 1200; ``  true`` a string).  An empty plain scalar is None (rcl: "No value"; the callers refuse
 it).  Quoted scalars and ``!!str`` are strings, and so are mapping keys.  Merge keys (``<<``)
 keep PyYAML's meaning (rcl has none; our callers flatten them before ROS sees the values).
 """
@@ -50,6 +51,8 @@ _YAML_SPECIAL = {f"{s}.{w}": float(f"{s}{w.lower()}") for s in ("", "+", "-")
                  for w in ("inf", "Inf", "INF")}
 _YAML_SPECIAL.update({f".{w}": math.nan for w in ("nan", "NaN", "NAN")})
 _INT64 = (-2**63, 2**63 - 1)
+#: C's isspace in the "C" locale
+_C_SPACE = " \t\n\v\f\r"
 _PLAIN_TAG = "tag:flexride,2026:rcl-plain"
 
 
@@ -61,6 +64,10 @@ def rcl_scalar(text: str) -> bool | int | float | str | None:
         return True
     if text in _FALSE:
         return False
+    if text[:1] in _C_SPACE:       # strtol and strtod skip leading white space (block scalars)
+        stripped = text.lstrip(_C_SPACE)
+        value = rcl_scalar(stripped) if stripped and stripped not in _YAML_SPECIAL else text
+        return value if isinstance(value, (int, float)) and not isinstance(value, bool) else text
     if _INT.fullmatch(text):
         sign, digits = (text[0], text[1:]) if text[0] in "+-" else ("", text)
         if digits[:2] in ("0x", "0X"):
@@ -176,14 +183,15 @@ RclLoader.add_multi_constructor("", _construct_other)
 class SpecLoader(RclLoader):
     """For files ROS never reads (sweep specs): numbers as :class:`RclLoader` reads them
     (``4e-06``), and what rcl leaves a plain string read as YAML 1.1 reads it: ``null``,
-    ``~`` and an empty value are None, ``1_500`` is 1500."""
+    ``~`` and an empty value are None, ``1_500`` is 1500, ``1:30`` is 90, ``2001-12-14`` a
+    date (which no sweep key accepts); ``=`` stays a string."""
 
 
 def _construct_spec_plain(loader: yaml.SafeLoader, node: yaml.ScalarNode):
     value = _construct_plain(loader, node)
     if isinstance(value, str) and node.style is None:
         tag = yaml.SafeLoader.resolve(loader, yaml.ScalarNode, value, (True, False))
-        if tag != "tag:yaml.org,2002:str":
+        if tag != "tag:yaml.org,2002:str" and tag in yaml.SafeLoader.yaml_constructors:   # '=': no
             return yaml.SafeLoader.yaml_constructors[tag](loader, yaml.ScalarNode(tag, value))
     return value
 
