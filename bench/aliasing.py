@@ -30,7 +30,6 @@ between road samples and is linearly interpolated; :func:`expected_a_w` includes
 """
 from __future__ import annotations
 
-import argparse
 import math
 import sys
 import warnings
@@ -38,6 +37,8 @@ import warnings
 import numpy as np
 import scipy.integrate
 import scipy.signal
+
+from flexride_ros.cli_checks import OneLineParser
 
 WHEELS = {"wheels.front.mass": 45.0, "wheels.front.tyre_stiffness": 2.0e5, "wheels.front.tyre_damping": 150.0,
           "wheels.rear.mass": 38.0, "wheels.rear.tyre_stiffness": 1.8e5, "wheels.rear.tyre_damping": 120.0}
@@ -200,7 +201,7 @@ def main(argv=None) -> int:
     from flexride_ros.solver import build_model
     from flexride_ros.solver.spectral import spectral_response
 
-    ap = argparse.ArgumentParser(prog="python -m bench.aliasing", description=__doc__.split("\n\n")[0])
+    ap = OneLineParser(prog="python -m bench.aliasing", description=__doc__.split("\n\n")[0])
     ap.add_argument("--seeds", type=int, default=4, help="seeded roads per case (default 4)")
     ap.add_argument("--seconds", type=float, default=100.0, help="record length per seed (s, default 100)")
     ap.add_argument("--rates", default="1000,2000,4000,8000", help="sample rates (Hz), comma separated")

@@ -27,7 +27,6 @@ Metric: relative L2 error ``||y - y_ref|| / ||y_ref||`` of bounce, pitch and def
 """
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import glob
 import os
@@ -40,6 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
+from flexride_ros.cli_checks import OneLineParser
 from flexride_ros.solver.accuracy import (AUTO_FALLBACK_MODES, AUTO_MARGIN, AUTO_MIN_MODES, AUTO_PROBE_MODES,
                                           SAFETY, truncation_error_estimate)
 from flexride_ros.solver.fem import fem_modes
@@ -412,7 +412,7 @@ def vehicle_table(results: list[Result], basis: str, modes: int) -> str:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m bench.convergence", description=__doc__.split("\n")[0])
+    ap = OneLineParser(prog="python -m bench.convergence", description=__doc__.split("\n")[0])
     ap.add_argument("--count", type=int, default=30, help="random vehicles (default 30)")
     ap.add_argument("--seed", type=int, default=14)
     ap.add_argument("--quick", action="store_true", help="4 random vehicles, no file written")

@@ -18,13 +18,13 @@ node (a back-to-back loop of sends measures ~1 us each instead).
 """
 from __future__ import annotations
 
-import argparse
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
+from flexride_ros.cli_checks import OneLineParser
 from flexride_ros.recording.output_process import OutputProcess
 
 
@@ -35,7 +35,7 @@ def _figures(ns: list[int]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m bench.message_channel", description=__doc__.splitlines()[0])
+    ap = OneLineParser(prog="python -m bench.message_channel", description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=5.0, help="paced run length (s of 1 kHz steps)")
     ap.add_argument("--marker-points", type=int, default=21, help="beam_marker LINE_STRIP points (marker.points)")
     a = ap.parse_args(argv)

@@ -28,7 +28,6 @@ Every loop here is :class:`flexride_ros.runtime.loop.DeadlineLoop`, the node's o
 """
 from __future__ import annotations
 
-import argparse
 import os
 import shutil
 import sys
@@ -36,6 +35,7 @@ import tempfile
 from typing import Any, Sequence
 
 from bench.options import positive_float, positive_int
+from flexride_ros.cli_checks import OneLineParser
 
 GOAL_ON_TIME_PCT = 99.9
 GOAL_CPU_PCT = 25.0
@@ -226,7 +226,7 @@ def cpu_floor(rate_hz: float, duration_s: float, priority: int = 10) -> dict[str
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m bench.node", description=__doc__.split("\n\n")[0])
+    ap = OneLineParser(prog="python -m bench.node", description=__doc__.split("\n\n")[0])
     ap.add_argument("--duration", type=positive_float, default=60.0, help="sim time to run (s), default 60")
     ap.add_argument("--rate", type=positive_int, default=1000, help="step rate (Hz), default 1000")
     ap.add_argument("--scheduler", choices=("thread", "timer"), default="thread")
@@ -275,8 +275,15 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     from flexride_ros.ros.sim_node import run   # imports rclpy: keep --help fast and ROS-free
 
-    out = a.out or tempfile.mkdtemp(prefix="flexride-bench-")
-    os.makedirs(out, exist_ok=True)
+    try:
+        out = a.out or tempfile.mkdtemp(prefix="flexride-bench-")
+        os.makedirs(out, exist_ok=True)
+        if not os.access(out, os.W_OK | os.X_OK):
+            raise PermissionError(f"cannot write in {out!r}")
+    except OSError as e:      # an existing file, no permission, a read-only file system
+        print(f"bench-node: --out {a.out or '(temp)'}: not a directory this can write to "
+              f"({e.strerror or e})", file=sys.stderr)
+        return 2
     overrides = {"duration": float(a.duration), "rate_hz": int(a.rate), "scheduler": a.scheduler,
                  "timer.substeps": int(a.substeps), "realtime.priority": int(a.priority),
                  "realtime.wakers": int(a.wakers), "realtime.lock_memory": not a.no_lock_memory,

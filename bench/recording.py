@@ -33,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from flexride_ros.cli_checks import OneLineParser
 from flexride_ros.recording import output_process
 from flexride_ros.recording.mcap_recorder import McapRecorder, ros2msg_definition, TOPIC_TYPES
 from flexride_ros.recording.rerun_stream import RerunStreamer
@@ -235,7 +236,7 @@ def bench_ring(rows: int, seconds: float, rounds: int) -> None:
 
 
 def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = OneLineParser(prog="python -m bench.recording", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--steps", type=int, default=20000, help="steps per run (1 ms of sim time each)")
     ap.add_argument("--dir", default=None, help="output directory (default: a temporary one)")
     ap.add_argument("--ring-rows", type=int, default=200_000, help="rows per ring throughput run")

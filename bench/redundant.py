@@ -17,7 +17,6 @@ The result (it did not beat the node): docs/measurements.md.
 """
 from __future__ import annotations
 
-import argparse
 import os
 import struct
 import sys
@@ -25,6 +24,8 @@ import time
 from typing import Any, Sequence
 
 import numpy as np
+
+from flexride_ros.cli_checks import OneLineParser
 
 
 def road_m(k: int, rate_hz: int) -> tuple[float, float]:
@@ -169,7 +170,7 @@ def run_redundant(duration_s: float, rate_hz: int = 1000, priority: int = 10,
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m bench.redundant",
+    ap = OneLineParser(prog="python -m bench.redundant",
                                  description=__doc__.split("\n\n")[0])
     ap.add_argument("--duration", type=float, default=60.0, help="s of stepping, default 60")
     ap.add_argument("--rate", type=int, default=1000, help="step rate (Hz), default 1000")

@@ -32,6 +32,8 @@ from pathlib import Path
 
 import numpy as np
 
+from flexride_ros.cli_checks import OneLineParser
+
 OUTPUTS = ("bounce", "pitch", "accel_cg", "susp_defl_front")
 ROAD = dict(road_class="C", speed=20.0, seed=1)
 RATE = 1000.0
@@ -146,7 +148,7 @@ def _csv_writers(rows: int) -> tuple[float, float]:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m bench.simulate", description=__doc__.split("\n\n")[0])
+    ap = OneLineParser(prog="python -m bench.simulate", description=__doc__.split("\n\n")[0])
     ap.add_argument("--hours", type=float, default=1.0, help="duration of the comparison job (default 1 h)")
     ap.add_argument("--no-10h", action="store_true", help="skip the 10 h peak-RSS run")
     ap.add_argument("--child", choices=("lsim", "lfilter"), help=argparse.SUPPRESS)

@@ -69,6 +69,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from flexride_ros.cli_checks import OneLineParser
+
 DEFAULT_MAX_SLOPE_MB_H = 10.0
 DEFAULT_MAX_DRIFT_S = 0.5
 #: heap kept per MCAP chunk by the mcap writer until close (ChunkIndex + offsets dict; measured)
@@ -464,7 +466,7 @@ def run_soak(*, duration_s: float = 3600.0, rate_hz: int = 1000, record: str | N
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = OneLineParser(
         prog="python -m bench.soak",
         description="Run the flexride_sim node for a long time with recording on and check "
                     "memory growth (RSS slope), drift (steps vs elapsed time x rate) and step errors.")

@@ -21,7 +21,6 @@ rear, rear delayed by wheelbase / speed):
 """
 from __future__ import annotations
 
-import argparse
 import statistics
 import time
 from dataclasses import dataclass
@@ -31,6 +30,7 @@ import numpy as np
 import scipy.signal
 
 from bench.options import positive_int
+from flexride_ros.cli_checks import OneLineParser
 from flexride_ros.solver.batch import modal_decomposition, simulate_batch
 from flexride_ros.solver.discrete import DiscreteModel
 from flexride_ros.solver.model import build_model
@@ -286,7 +286,7 @@ def dropped_e(duration_s: float = 10.0, speed_mps: float = 20.0, road_class: str
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m bench.solver", description=__doc__.split("\n\n")[0])
+    ap = OneLineParser(prog="python -m bench.solver", description=__doc__.split("\n\n")[0])
     ap.add_argument("--steps", type=positive_int, default=3_600_000, help="batch length N (default 3.6e6 = 1 h at 1 kHz)")
     ap.add_argument("--quick", action="store_true", help="N = 100000 and fewer repeats (seconds)")
     ap.add_argument("--modes", type=positive_int, nargs="+", default=[2, 6], help="bending modes (default 2 6)")

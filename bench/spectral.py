@@ -23,7 +23,6 @@ does not count the time other processes hold the cores) and the ratio, measured 
 """
 from __future__ import annotations
 
-import argparse
 import math
 import sys
 import time
@@ -31,6 +30,8 @@ import warnings
 
 import numpy as np
 import scipy.integrate
+
+from flexride_ros.cli_checks import OneLineParser
 
 WHEELS = {"wheels.front.mass": 45.0, "wheels.front.tyre_stiffness": 2.0e5, "wheels.front.tyre_damping": 150.0,
           "wheels.rear.mass": 38.0, "wheels.rear.tyre_stiffness": 1.8e5, "wheels.rear.tyre_damping": 120.0}
@@ -41,7 +42,7 @@ def main(argv=None) -> int:
                                      params_from_mapping, simulate_batch, weighting_response)
     from flexride_ros.solver.spectral import spectral_response
 
-    ap = argparse.ArgumentParser(prog="python -m bench.spectral", description=__doc__.split("\n\n")[0])
+    ap = OneLineParser(prog="python -m bench.spectral", description=__doc__.split("\n\n")[0])
     ap.add_argument("--seconds", type=float, default=200.0, help="time-domain road duration per case (s)")
     ap.add_argument("--rate", type=float, default=8000.0, help="time-domain rate (Hz, default 8000)")
     ap.add_argument("--repeat", type=int, default=20, help="spectral repetitions per speed")

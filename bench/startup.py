@@ -10,12 +10,13 @@ the paper preset.  The interpreter is this one (the project's venv).
 """
 from __future__ import annotations
 
-import argparse
 import statistics
 import subprocess
 import sys
 import time
 from pathlib import Path
+
+from flexride_ros.cli_checks import OneLineParser
 
 CASES = {
     "modes --params /nonexistent (an error)": ["modes", "--params", "/nonexistent"],
@@ -36,7 +37,7 @@ def median_start_s(tree: Path, args: list[str], runs: int) -> float:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m bench.startup", description=__doc__.splitlines()[0])
+    ap = OneLineParser(prog="python -m bench.startup", description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=7, help="runs per command and tree (default 7)")
     ap.add_argument("trees", nargs="*", type=Path, help="source trees (default: this one)")
     a = ap.parse_args(argv)

@@ -19,7 +19,6 @@ workers get).
 """
 from __future__ import annotations
 
-import argparse
 import logging
 import os
 import shutil
@@ -27,6 +26,8 @@ import tempfile
 import textwrap
 import time
 from pathlib import Path
+
+from flexride_ros.cli_checks import OneLineParser
 
 SPEC = """
     base: paper
@@ -122,7 +123,7 @@ def _worker_cpu(client) -> float:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m bench.sweep", description=__doc__.splitlines()[0])
+    ap = OneLineParser(prog="python -m bench.sweep", description=__doc__.splitlines()[0])
     ap.add_argument("--cases", type=int, default=48, help="design points per method (default 48)")
     ap.add_argument("--length", type=float, default=500.0, help="time-method road length, m (default 500)")
     ap.add_argument("--repeat", type=int, default=1, help="rounds of all configurations (default 1)")

@@ -30,7 +30,6 @@ count and time steps, and the spectral peak above 5 Hz of each (and of 30 Hz poi
 """
 from __future__ import annotations
 
-import argparse
 import importlib.util
 import os
 import subprocess
@@ -40,6 +39,8 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+from flexride_ros.cli_checks import OneLineParser
 
 REPO = Path(__file__).resolve().parents[1]
 BASELINE = "46ca013"   # rerun_stream.py before "every step" (30 Hz point samples)
@@ -190,7 +191,7 @@ def serve_memory(limit: str, seconds: float) -> int:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap = OneLineParser(prog="python -m bench.viewers", description=__doc__.split("\n\n")[0])
     ap.add_argument("--seconds", type=float, default=20.0)
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--compare", nargs=2, metavar=("MCAP", "RRD"))
