@@ -13,6 +13,7 @@ recorded road inputs gives the recorded bounce.  The four runs start at once (mo
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -111,6 +112,19 @@ def test_low_rate_runs_and_records(runs, rate_hz):
         times = [t for t, _ in msgs[topic]]
         assert [t - times[0] for t in times] == [k * 1_000_000_000 // rate_hz for k in range(n_steps + 1)], \
             (topic, times)
+    # the sim time of each step is recoverable: the message sequence is k, rate_hz recorded
+    import json
+
+    from mcap.reader import make_reader
+    with open(mcap_path, "rb") as f:
+        reader = make_reader(f)
+        seqs: dict[str, list[int]] = {}
+        for _, channel, message in reader.iter_messages():
+            seqs.setdefault(channel.topic.lstrip("/"), []).append(message.sequence)
+        f.seek(0)
+        meta = {m.name: m.metadata for m in make_reader(f).iter_metadata()}
+    assert all(seqs[topic] == list(range(n_steps + 1)) for topic in TOPICS), {t: seqs[t][:5] for t in TOPICS}
+    assert json.loads(meta["flexride.recording"]["rate_hz"]) == rate_hz
 
     from flexride_ros.solver.batch import simulate_batch
     from flexride_ros.solver.discrete import discretize
@@ -150,3 +164,16 @@ def test_a_recording_at_a_rate_that_is_not_whole_ns_replays_at_its_rate(runs, ra
                        timeout=120)
     assert r.returncode == 0, r.stderr
     assert f"was recorded at rate_hz {rate_hz}; replaying at --rate 1000" in r.stderr, r.stderr
+
+
+def test_the_road_node_plays_a_recording_at_its_recorded_rate(runs):
+    """The road node given the 60 Hz recording and no road.rate_hz publishes at 60 Hz (the
+    recorded rate_hz; its default is 1000 Hz): about 60 samples in 1 s of road, not 1000."""
+    p, mcap_path = runs[60]
+    assert p.wait(timeout=60 + 2 * DURATION_S[60]) == 0, p.text()
+    road = NodeProcess("flexride_ros.ros.road_node", {"road.source": "mcap", "road.file": str(mcap_path),
+                                                      "road.duration": 1.0}, domain_id())
+    assert road.wait(timeout=60) == 0, road.text()
+    assert "road mcap at 60 Hz, 1 s" in road.text(), road.text()
+    n = int(re.search(r"published (\d+) samples per topic", road.text()).group(1))
+    assert 55 <= n <= 62, road.text()

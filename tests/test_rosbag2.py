@@ -201,6 +201,35 @@ def test_pymcap_cli_doctor_reports_no_error(bag, tmp_path):
     assert _doctor_errors(r.stdout + r.stderr) >= 1, r.stdout
 
 
+def test_a_single_mcap_file_carries_the_same_records(bag, tmp_path):
+    """record.path ending in .mcap (for Foxglove drag-and-drop): one file, and inside it what
+    the bag's storage file holds: the rosbag2 record at open and at close, each channel's
+    offered QoS and RIHS01 type hash, the same messages; pymcap-cli doctor finds no error."""
+    d, _, _ = bag
+    single = tmp_path / "single.mcap"
+    _record(single, bag=False)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["single.mcap"]
+
+    def contents(path):
+        with open(path, "rb") as f:
+            reader = make_reader(f)
+            summary = reader.get_summary()
+            records = [m for m in reader.iter_metadata() if m.name == "rosbag2"]
+            chans = {ch.topic: dict(ch.metadata) for ch in summary.channels.values()}
+            f.seek(0)
+            msgs = [(ch.topic, m.log_time, m.sequence, m.data) for _, ch, m in make_reader(f).iter_messages()]
+        return records, chans, msgs
+
+    records, chans, msgs = contents(single)
+    b_records, b_chans, b_msgs = contents(d / "run_2025_0.mcap")
+    assert len(records) == 2 and chans == b_chans and msgs == b_msgs
+    closing = yaml.safe_load(records[-1].metadata["serialized_metadata"])
+    assert closing["message_count"] == 6 * N and closing["starting_time"] == {"nanoseconds_since_epoch": T0_NS}
+    assert all(set(m) >= {"offered_qos_profiles", "topic_type_hash"} for m in chans.values()), chans
+    r = _doctor(single)
+    assert _doctor_errors(r.stdout + r.stderr) == 0, r.stdout
+
+
 def test_reindex_rebuilds_the_same_metadata(bag, tmp_path):
     d, _, _ = bag
     copy = tmp_path / d.name
