@@ -138,7 +138,10 @@ def _pid_alive(pid: int) -> bool:
 def _remove_stale_partials(path: Path) -> None:
     """Remove what a killed (SIGKILL) writer of ``path`` left beside it: exactly
     ``.<name>.partial-<pid>`` files and their ``.<name>.partial-<pid>.npz-XXXXXXXX`` scratch
-    directories whose process is gone (called before this writer makes its own)."""
+    directories whose process is gone (called before this writer makes its own).  Whether it
+    is gone is judged on this machine (``kill(pid, 0)``): two hosts or containers with their
+    own pid namespaces writing the same output name into one shared directory are not
+    supported (one may take the other's live partial for a dead one's)."""
     pattern = re.compile(rf"\.{re.escape(path.name)}\.partial-([0-9]+)(\.npz-[A-Za-z0-9_]{{8}})?")
     try:
         entries = list(path.parent.iterdir())
