@@ -93,8 +93,11 @@ def simulate_road(params, t: np.ndarray, u: np.ndarray, rate_hz: float, chunk: i
 
 
 def _road_options(items: Sequence[str]) -> dict:
-    """``--road-opt KEY=VALUE[,KEY=VALUE]`` (repeatable) as typed values (YAML scalars)."""
-    import yaml
+    """``--road-opt KEY=VALUE[,KEY=VALUE]`` (repeatable), each value typed as ROS 2 types a
+    ``-p`` value or a params-file scalar (:func:`~flexride_ros.solver.rcl_yaml.rcl_scalar`:
+    ``20`` an int, ``4e-06`` a float, ``1_0`` and ``'20'`` strings), so the road settings
+    mean the same here as in a params file."""
+    from .solver.rcl_yaml import rcl_scalar
 
     opts = {}
     for item in items or ():
@@ -102,10 +105,11 @@ def _road_options(items: Sequence[str]) -> dict:
             key, sep, value = part.partition("=")
             if not sep or not key.strip():
                 raise CliError(f"--road-opt {part!r}: expected KEY=VALUE (e.g. road_class=C,speed=20)")
-            try:
-                opts[key.strip()] = yaml.safe_load(value)
-            except yaml.YAMLError:
-                opts[key.strip()] = value
+            value = value.strip()
+            if not value:
+                raise CliError(f"--road-opt {part!r}: no value (e.g. {key.strip()}=20)")
+            quoted = len(value) >= 2 and value[0] == value[-1] and value[0] in "'\""
+            opts[key.strip()] = value[1:-1] if quoted else rcl_scalar(value)
     return opts
 
 
@@ -333,7 +337,8 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--road-kind", metavar="KIND", help="generated road (road.kind: iso8608, bump, sine, ...), "
                    "sampled chunk by chunk; settings with --road-opt")
     p.add_argument("--road-opt", action="append", metavar="KEY=VALUE[,...]",
-                   help="road.* setting of --road-kind, e.g. road_class=C,speed=20,seed=1 (wheelbase: the model's)")
+                   help="road.* setting of --road-kind, e.g. road_class=C,speed=20,seed=1 (wheelbase: the model's); "
+                        "values typed as in a params file (4e1 a number, 1_0 and '20' strings)")
     p.add_argument("--duration", type=float, help="s to simulate (required for an unbounded generated road)")
     p.add_argument("--outputs", metavar="NAME,NAME,...",
                    help="columns to write after time (road_front, road_rear, model outputs; default all)")

@@ -202,6 +202,34 @@ def test_simulate_unbounded_road_without_duration_and_bad_road_opt(tmp_path):
     assert res.returncode == 2 and "KEY=VALUE" in res.stderr
 
 
+@pytest.mark.parametrize("opt,needle", [
+    ("speed=1_0", "road.speed must be a number, got '1_0'"),      # YAML 1.1 read 10; ROS 2 a string
+    ("speed='20'", "road.speed must be a number, got '20'"),      # quoted: a string, as in a params file
+    ("speed=", "--road-opt 'speed=': no value"),
+])
+def test_road_opt_values_are_typed_as_ros_2_types_them(tmp_path, opt, needle):
+    """--road-opt values mean what the same text means in a -p or a params file (rcl's typing):
+    one line naming the setting, exit 2, nothing written; 4e1 and 0x10 are numbers."""
+    res = flexride("simulate", "--road-kind", "iso8608", "--road-opt", opt, "--duration", "0.2",
+                   "--out", tmp_path / "x.csv", check=False)
+    assert res.returncode == 2 and needle in res.stderr and res.stderr.count("\n") == 1, res.stderr
+    assert not (tmp_path / "x.csv").exists()
+
+
+def test_road_opt_numbers_as_ros_2_reads_them(tmp_path):
+    """4e1 (a string to YAML 1.1) and 0x10 are numbers, as rcl reads them: the same run as
+    speed=40.0 and speed=16.0."""
+    def bounce(text: str) -> np.ndarray:
+        out = tmp_path / f"{text}.csv"
+        res = flexride("simulate", "--road-kind", "bump", "--road-opt", f"speed={text}", "--duration", "0.3",
+                       "--outputs", "bounce", "--out", out, check=False)
+        assert res.returncode == 0, (text, res.stderr)
+        return np.loadtxt(out, delimiter=",", skiprows=1)[:, 1]
+    b40, b16 = bounce("40.0"), bounce("16.0")
+    assert np.max(np.abs(b40 - b16)) > 1e-4                       # the speed matters here
+    assert np.array_equal(bounce("4e1"), b40) and np.array_equal(bounce("0x10"), b16)
+
+
 def test_writer_removes_partial_file_on_error(tmp_path):
     path = tmp_path / "p.parquet"
     with pytest.raises(RuntimeError):

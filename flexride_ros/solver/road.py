@@ -257,7 +257,7 @@ class _Settings:
             return float(default)
         raw = self.values[name]
         try:
-            if isinstance(raw, bool):
+            if isinstance(raw, (bool, str)):    # '1_0' or '20' would pass float(): not a number
                 raise TypeError
             value = float(raw)
         except OverflowError:  # an integer beyond the float range
