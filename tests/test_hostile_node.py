@@ -578,3 +578,70 @@ def test_a_namespaced_node_reads_the_sections_rcl_gives_it(tmp_path):
     path.write_text("flexride_sim:\n  ros__parameters:\n    duration: 0.1\n")
     rc, out = _run(["-r", "__ns:=/car", "--params-file", str(path)])
     _assert_one_line_error(rc, out, "no section for node '/car/flexride_sim'", "ns.yaml")
+
+
+def test_generated_runtime_changes_are_applied_in_range_or_refused_with_a_reason(tmp_path):
+    """Hypothesis-generated SetParameters on one running node: every dynamic parameter (and a
+    few read-only and unknown names) with floats (NaN, inf, subnormal, huge), integers,
+    booleans and strings.  Each change is either applied, and reads back as the value given
+    within the parameter's range, or refused with a one-line reason naming the parameter and
+    the value read back unchanged; the node keeps stepping and records nothing non-finite."""
+    from hypothesis import HealthCheck, given, settings
+    from hypothesis import strategies as st
+    from std_msgs.msg import Float64
+
+    from flexride_ros import node_params as NP
+    dynamic = sorted([p.name for p in NP.node_params("sim") if not p.read_only] + list(NP.DYNAMIC_SOLVER_KEYS))
+    names = st.sampled_from(dynamic + ["rate_hz", "vehicle.mass", "road.speedd"])
+    values = st.one_of(st.floats(allow_nan=True, allow_infinity=True),
+                       st.floats(min_value=-10.0, max_value=1e7), st.integers(-10**15, 10**15),
+                       st.booleans(), st.text(max_size=6))
+    mcap_path = tmp_path / "gen.mcap"
+    dom = domain_id()
+    client = TestClient(dom)
+    bounce = client.watch(Float64, "bounce", convert=lambda m: m.data)
+    p = NodeProcess(MODULE, {"rate_hz": 500, "duration": 120.0, "record.path": str(mcap_path)}, dom)
+    seen = {"applied": 0, "refused": 0}
+    try:
+        assert p.wait_for_line("flexible model", 60), p.text()
+
+        @settings(max_examples=60, deadline=None, database=None, derandomize=True,
+                  suppress_health_check=list(HealthCheck))
+        @given(name=names, value=values)
+        def change(name, value):
+            declared = name in dynamic or name in ("rate_hz", "vehicle.mass")
+            before = client.get_parameters(NODE, [name])[0] if declared else None
+            (res,) = client.set_parameters(NODE, {name: value})
+            after = client.get_parameters(NODE, [name])[0] if declared else None
+            if res.successful:
+                seen["applied"] += 1
+                spec = NP.get(name) if name not in NP.DYNAMIC_SOLVER_KEYS else None
+                if isinstance(value, str):
+                    assert after == value, (name, value, after)
+                else:
+                    assert not isinstance(value, bool) and math.isfinite(value), (name, value, res.reason)
+                    assert after == float(value), (name, value, after)
+                    if spec is not None and spec.range is not None:
+                        assert spec.range[0] <= after <= spec.range[1], (name, value)
+            else:
+                seen["refused"] += 1
+                reason = res.reason.strip()
+                assert reason and "\n" not in reason and "Traceback" not in reason, (name, value, res.reason)
+                assert name.rstrip("d") in reason or "did you mean" in reason, (name, value, reason)
+                assert after == before or (isinstance(after, float) and math.isnan(after) and math.isnan(before)), \
+                    (name, value, before, after)
+
+        change()
+        n0 = len(bounce)
+        assert client.wait_for(lambda: len(bounce) > n0 + 250, 20.0), p.text()   # still stepping
+        assert p.proc.poll() is None, p.text()
+    finally:
+        rc = p.stop()
+        client.close()
+    out = p.text()
+    assert rc == 0 and "Traceback" not in out and "stepping stopped" not in out, out
+    print(f"\ngenerated SetParameters: {seen}")
+    assert seen["applied"] >= 5 and seen["refused"] >= 5, seen          # both kinds were tried
+    rec = _read_mcap(mcap_path)
+    state = np.array([list(m.position) + list(m.velocity) for m in rec["state"]])
+    assert len(state) > 500 and np.all(np.isfinite(state))
