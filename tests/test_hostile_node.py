@@ -645,3 +645,25 @@ def test_generated_runtime_changes_are_applied_in_range_or_refused_with_a_reason
     rec = _read_mcap(mcap_path)
     state = np.array([list(m.position) + list(m.velocity) for m in rec["state"]])
     assert len(state) > 500 and np.all(np.isfinite(state))
+
+
+@pytest.mark.parametrize("module,node,text,needles", [
+    # more output stations than the limit, from a params file (200 k: the same check, 14 s of YAML)
+    (MODULE, "flexride_sim", "output.stations: [" + ", ".join(f"{i * 1e-3:.3f}" for i in range(5000)) + "]",
+     ("output.stations: 5000 points, at most 1000",)),
+    ("flexride_ros.ros.road_node", "flexride_road", "road.rate_hz: [1", ("invalid YAML",)),
+    ("flexride_ros.ros.road_node", "flexride_road", "road.speed: 1_0", ("road.speed", "expected a number")),
+    ("flexride_ros.ros.skyhook_node", "flexride_skyhook", "skyhook.coefficient: abc",
+     ("skyhook.coefficient", "expected a number")),
+])
+def test_params_file_mistakes_of_every_node_are_one_line_exit_2(tmp_path, module, node, text, needles):
+    """The road and skyhook nodes read params files through the same checks as the sim node;
+    a list beyond its size limit is refused before anything is allocated."""
+    path = tmp_path / "p.yaml"
+    path.write_text(f"{node}:\n  ros__parameters:\n    {text}\n")
+    before = path.read_bytes()
+    p = subprocess.run([PYTHON, "-m", module, "--ros-args", "--params-file", str(path)], cwd=str(REPO),
+                       env=ros_env(domain_id()), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                       timeout=90)
+    _assert_one_line_error(p.returncode, p.stdout, *needles)
+    assert path.read_bytes() == before and sorted(x.name for x in tmp_path.iterdir()) == ["p.yaml"]
