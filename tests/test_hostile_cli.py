@@ -513,17 +513,25 @@ def test_check_model_rejects_an_unstable_system():
 
 
 def test_params_loader_same_result_for_every_form(tmp_path):
-    """ROS section '/**', the node's name, '/flexride_sim' and a plain mapping: the same values."""
+    """ROS section '/**', the node's name, '/flexride_sim' and a plain mapping: the same values;
+    several sections merged."""
     body = "    vehicle:\n      mass: 610.0\n"
     for name in ("/**", "flexride_sim", "/flexride_sim"):
         p = tmp_path / "f.yaml"
         p.write_text(f"{name!r}:\n  ros__parameters:\n{body}" if name.startswith("/") else
                      f"{name}:\n  ros__parameters:\n{body}")
         assert load_params(p).vehicle.mass == 610.0
+    # several sections that apply are merged in file order, as rcl merges them (checked
+    # against rclpy in test_rcl_yaml): the later value wins, the other keys stay
     (tmp_path / "two.yaml").write_text("/**:\n  ros__parameters:\n    vehicle:\n      mass: 1.0\n"
+                                       "      length: 3.0\n"
                                        "flexride_sim:\n  ros__parameters:\n    vehicle:\n      mass: 2.0\n")
-    with pytest.raises(ParamsError, match=r"several sections apply to node 'flexride_sim'"):
-        load_params(tmp_path / "two.yaml")
+    two = load_params(tmp_path / "two.yaml")
+    assert (two.vehicle.mass, two.vehicle.length) == (2.0, 3.0)
+    (tmp_path / "bad.yaml").write_text("/**:\n  ros__parameters:\n    vehicle.mass: 1.0\n"
+                                       "flexride_sim:\n  ros__parameters:\n    vehicle.mass: heavy\n")
+    with pytest.raises(ParamsError, match=r"bad\.yaml:6: vehicle\.mass: expected a number"):
+        load_params(tmp_path / "bad.yaml")
     (tmp_path / "other.yaml").write_text("flexride_skyhook:\n  ros__parameters:\n    vehicle:\n      mass: 1.0\n")
     with pytest.raises(ParamsError, match=r"no section for node 'flexride_sim'"):
         load_params(tmp_path / "other.yaml")

@@ -152,3 +152,32 @@ def test_params_file_sections_apply_to_a_node_as_rcl_applies_them():
             if section_applies(sec, fqn) != _rcl_applies(sec, ns):
                 wrong.append((ns, sec, section_applies(sec, fqn)))
     assert not wrong, wrong
+
+
+@pytest.mark.ros
+@pytest.mark.skipif(not have_rclpy(), reason="rclpy not installed")
+def test_several_sections_that_apply_are_merged_as_rcl_merges_them(tmp_path):
+    """A launch-style file (/** for every node, then the node's own section, or the other way
+    round): the values read equal rcl's, parameter by parameter, the later section winning."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.node import Node
+
+    from flexride_ros.solver.params import _flatten, read_params_file
+    wild = "/**:\n  ros__parameters:\n    pa: 1\n    pb: 1\n    grp:\n      pc: 1\n"
+    own = "/car/flexride_sim:\n  ros__parameters:\n    pa: 2\n    grp:\n      pd: 2\n"
+    for text in (wild + own, own + wild):
+        path = tmp_path / "merge.yaml"
+        path.write_text(text)
+        section, _, _ = read_params_file(path, "/car/flexride_sim")
+        ctx = Context()
+        rclpy.init(context=ctx, args=["--ros-args", "-r", "__ns:=/car", "--params-file", str(path)],
+                   domain_id=domain_id())
+        try:
+            node = Node("flexride_sim", context=ctx, allow_undeclared_parameters=True,
+                        automatically_declare_parameters_from_overrides=True)
+            rcl = {k: p.value for k, p in node._parameters.items() if k.startswith(("p", "grp"))}
+            node.destroy_node()
+        finally:
+            rclpy.shutdown(context=ctx)
+        assert _flatten(section) == rcl, (text, section, rcl)

@@ -601,11 +601,13 @@ def section_applies(section: str, node: str) -> bool:
     return re.fullmatch(pattern, fqn) is not None
 
 
-def _ros_section(doc: Mapping, source: str, node_name: str | None) -> tuple[Mapping, str]:
-    """Return (parameters, key prefix) of a ROS 2 params file, or (doc, '') for a plain mapping."""
+def _ros_section(doc: Mapping, source: str, node_name: str | None) -> tuple[Mapping, list[str]]:
+    """Return (parameters, key prefixes of the sections read) of a ROS 2 params file, or
+    (doc, ['']) for a plain mapping.  Several sections that apply are merged as rcl merges
+    them: parameter by parameter, a later section's value replacing an earlier one's."""
     ros_nodes = {k: v for k, v in doc.items() if isinstance(v, Mapping) and "ros__parameters" in v}
     if not ros_nodes:
-        return doc, ""
+        return doc, [""]
     if len(ros_nodes) != len(doc):
         odd = sorted(set(doc) - set(ros_nodes))
         raise ParamsError(f"{source}: mixes ROS node sections with plain keys {odd}")
@@ -616,15 +618,20 @@ def _ros_section(doc: Mapping, source: str, node_name: str | None) -> tuple[Mapp
     if not matching:
         raise ParamsError(f"{source}: no section for node {node!r} (sections: {', '.join(map(str, ros_nodes))}); "
                           f"name it '/**' or '{node}'")
-    if len(matching) > 1:
-        raise ParamsError(f"{source}: several sections apply to node {node!r} ({', '.join(matching)}); keep one")
-    name = matching[0]
-    params = ros_nodes[name]["ros__parameters"]
-    if params is None:
-        params = {}
-    if not isinstance(params, Mapping):
-        raise ParamsError(f"{source}: {name}.ros__parameters must be a mapping")
-    return params, f"{name}.ros__parameters."
+    sections = []
+    for name in matching:
+        params = ros_nodes[name]["ros__parameters"]
+        if params is None:
+            params = {}
+        if not isinstance(params, Mapping):
+            raise ParamsError(f"{source}: {name}.ros__parameters must be a mapping")
+        sections.append(params)
+    if len(sections) == 1:
+        return sections[0], [f"{matching[0]}.ros__parameters."]
+    merged: dict[str, object] = {}
+    for params in sections:             # in file order: the later value of a parameter wins
+        merged.update(_flatten(params, source=source))
+    return merged, [f"{name}.ros__parameters." for name in matching]
 
 
 def parse_yaml(text: str, source: str, error: type[Exception] = ParamsError,
@@ -660,7 +667,8 @@ def load_params(
     The file is either a ROS 2 parameters file (``<node>: {ros__parameters: {...}}``;
     the one section that applies to ``node_name`` (default ``flexride_sim``; ``/ns/name``
     for a node in a namespace), as rcl matches sections (:func:`section_applies`: ``/**``,
-    ``/*``, the name, ``/ns/*``, ``/**/name``...); none or several is an error) or a plain mapping of the
+    ``/*``, the name, ``/ns/*``, ``/**/name``...; several are merged in file order, a later
+    value replacing an earlier one, as rcl does; none is an error) or a plain mapping of the
     same keys, nested or dotted. Duplicate keys are an error. Errors raise
     :class:`ParamsError` naming the file, the line and the key.
     """
@@ -700,8 +708,11 @@ def read_params_file(path: str | os.PathLike, node_name: str | None = None
         doc = {}
     if not isinstance(doc, Mapping):
         raise ParamsError(f"{source}: expected a mapping of parameters at the top level")
-    section, prefix = _ros_section(doc, source, node_name)
-    lines = {k[len(prefix):]: v for k, v in _key_lines(root, source=source).items() if k.startswith(prefix)}
+    section, prefixes = _ros_section(doc, source, node_name)
+    all_lines = _key_lines(root, source=source)
+    lines: dict[str, int] = {}
+    for prefix in prefixes:             # a key's line: where the value read was given
+        lines.update({k[len(prefix):]: v for k, v in all_lines.items() if k.startswith(prefix)})
     _refuse_empty(section, lines, source)
     return section, lines, source
 
