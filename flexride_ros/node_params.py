@@ -128,7 +128,7 @@ INF = math.inf
 NODE_PARAMS: tuple[NodeParam, ...] = (
     # --- stepping -------------------------------------------------------------------------
     NodeParam("rate_hz", "int", 1000, "Step rate; every step uses dt = 1 / rate_hz. Step k is due and stamped "
-              "floor(k * 1e9 / rate_hz) ns after the first (exact for any rate, 60 Hz included; no drift); "
+              "floor(k * 1e9 / rate_hz) ns after the first (exact for any rate, 60 Hz included; no drift). "
               "An integer, so that deadlines, stamps, the recorded rate and replays share one exact "
               "rate: -p rate_hz:=1000.0 is accepted as 1000, 1000.5 is refused.", "Hz",
               read_only=True, range=(1, 10000)),
