@@ -667,3 +667,36 @@ def test_params_file_mistakes_of_every_node_are_one_line_exit_2(tmp_path, module
                        timeout=90)
     _assert_one_line_error(p.returncode, p.stdout, *needles)
     assert path.read_bytes() == before and sorted(x.name for x in tmp_path.iterdir()) == ["p.yaml"]
+
+
+@pytest.mark.parametrize("remaps,applies", [
+    (["-r", "__ns:=/car"], True),
+    (["-r", "flexride_sim:__ns:=/car"], True),            # a rule for this node
+    (["-r", "other:__ns:=/car"], False),                 # another node's rule: this one stays in /
+    (["-r", "__ns:=/car", "-r", "__ns:=/bus"], True),     # rcl takes the first rule
+    (["-r", "__node:=x", "-r", "__ns:=/car"], False),     # /car/x
+])
+def test_the_node_name_for_params_file_sections_follows_rcl_remap_rules(tmp_path, remaps, applies):
+    """check_params_files names the node as rcl will (checked with rclpy: the first global or
+    own __ns/__node rule), so a /car/flexride_sim: section is read exactly when rcl reads it."""
+    from flexride_ros.ros.node_main import check_params_files
+    from flexride_ros.solver.params import ParamsError
+    path = tmp_path / "ns.yaml"
+    path.write_text("/car/flexride_sim:\n  ros__parameters:\n    duration: 0.1\n")
+    args = ["--ros-args", *remaps, "--params-file", str(path)]
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.node import Node
+    ctx = Context()                 # rcl's own answer: the node's full name after these remaps
+    rclpy.init(args=["--ros-args", *remaps], context=ctx, domain_id=domain_id())
+    try:
+        node = Node(NODE, context=ctx)
+        assert (node.get_fully_qualified_name() == "/car/flexride_sim") is applies, node.get_fully_qualified_name()
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=ctx)
+    if applies:
+        assert check_params_files(args, NODE) == [(str(path), {"duration": 0.1})]
+    else:
+        with pytest.raises(ParamsError, match="no section for node"):
+            check_params_files(args, NODE)

@@ -160,13 +160,16 @@ def check_params_files(args: Sequence[str] | None, node_name: str) -> list[tuple
     from .. import node_params as NP
     from ..solver.params import ParamsError, load_params, read_params_file
 
-    name, ns = node_name, "/"
+    # the node's name and namespace after remaps, as rcl takes them: the first rule for
+    # __node / __ns that is global or names this node (``flexride_sim:__ns:=/car``)
+    found: dict[str, str] = {}
     for remap in _ros_arg(list(args or ()), ("-r", "--remap")):
-        target = remap.split(":=")[0].split(":")[-1] if remap else ""
-        if target == "__node":
-            name = remap.split(":=", 1)[-1]
-        elif target == "__ns":
-            ns = "/" + remap.split(":=", 1)[-1].strip("/")
+        rule, sep, value = (remap or "").partition(":=")
+        prefix, _, target = rule.rpartition(":")
+        if sep and target in ("__node", "__ns") and prefix in ("", node_name):
+            found.setdefault(target, value)
+    name = found.get("__node", node_name)
+    ns = "/" + found.get("__ns", "/").strip("/")
     if ns != "/":       # the sections rcl applies to a node in a namespace (its full name)
         name = f"{ns}/{name}"
     plain: list[tuple[str, dict]] = []
