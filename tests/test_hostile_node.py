@@ -595,12 +595,17 @@ def test_generated_runtime_changes_are_applied_in_range_or_refused_with_a_reason
     names = st.sampled_from(dynamic + ["rate_hz", "vehicle.mass", "road.speedd"])
     values = st.one_of(st.floats(allow_nan=True, allow_infinity=True),
                        st.floats(min_value=-10.0, max_value=1e7), st.integers(-10**15, 10**15),
-                       st.booleans(), st.text(max_size=6))
+                       st.booleans(),
+                       # no NUL (a ROS string parameter ends at one: rclpy reads back 'a' for 'a\x00b')
+                       # and no lone surrogate (not UTF-8: the client cannot send it)
+                       st.text(st.characters(blacklist_categories=("Cs",), blacklist_characters="\x00"),
+                               max_size=6))
     mcap_path = tmp_path / "gen.mcap"
     dom = domain_id()
     client = TestClient(dom)
     bounce = client.watch(Float64, "bounce", convert=lambda m: m.data)
-    p = NodeProcess(MODULE, {"rate_hz": 500, "duration": 120.0, "record.path": str(mcap_path)}, dom)
+    # duration 0: it runs until the test stops it (a slow DDS service under load cannot outlast it)
+    p = NodeProcess(MODULE, {"rate_hz": 500, "duration": 0.0, "record.path": str(mcap_path)}, dom)
     seen = {"applied": 0, "refused": 0}
     try:
         assert p.wait_for_line("flexible model", 60), p.text()
