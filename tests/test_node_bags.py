@@ -350,6 +350,8 @@ def test_record_topics_follow_remaps_of_inputs_and_clock(tmp_path):
     assert "/road/front" in topics and "/road/rear" not in topics and "/bounce" in topics, topics
     names = _recorded_topic_names(tmp_path / "d")
     assert names["road/front"] == names["road/rear"] == "/road/front", names
+    res = _simulate("--road", str(tmp_path / "d"), "--out", str(tmp_path / "d.npz"))     # it replays
+    assert res.returncode == 0 and "using the parameters recorded" in res.stderr, res.stderr
     given = {"road.source": "topic", "duration": 0.2, "record.topics": "[road/front, road/rear, bounce]"}
     both = NodeProcess("", {**given, "record.path": str(tmp_path / "b")}, domain_id(), cmd=cmd)
     rc, text = both.wait(timeout=60), both.text()

@@ -230,6 +230,27 @@ def test_a_single_mcap_file_carries_the_same_records(bag, tmp_path):
     assert _doctor_errors(r.stdout + r.stderr) == 0, r.stdout
 
 
+def test_a_bag_with_both_inputs_on_one_topic_replays_it_for_both_wheels(bag, tmp_path):
+    """The node with road/rear remapped onto road/front records /road/front once and names
+    both inputs after it: read_bag gives that series to both wheels; a hand-given pair of one
+    topic is still refused."""
+    from flexride_ros.solver.roadio import RoadFileError
+    names = output_names()
+    u, y = synthetic(N, names)
+    path = tmp_path / "one"
+    with McapRecorder(path, output_names=names, dof_names=["y", "theta", "eta_1", "eta_2"],
+                      station_positions=STATIONS, bag=True, topics=["road/front", "bounce"],
+                      topic_names={"road/front": "/road/front", "road/rear": "/road/front", "bounce": "/bounce"},
+                      rate_hz=1000.0, metadata={"flexride.parameters": PARAMS}) as rec:
+        for k in range(N):
+            rec.record_step(T0_NS + k * 1_000_000, u[k, 0], u[k, 1], y[k])
+    run = read_bag(path)
+    assert len(run.road.time) == N and np.array_equal(run.road.front, u[:, 0])
+    assert np.array_equal(run.road.rear, run.road.front)
+    with pytest.raises(RoadFileError, match="front and rear topic are the same"):
+        read_bag(bag[0], rear_topic=NAMES["road/front"])       # two topics recorded: one given twice
+
+
 def test_reindex_rebuilds_the_same_metadata(bag, tmp_path):
     d, _, _ = bag
     copy = tmp_path / d.name

@@ -6,7 +6,9 @@ sqlite3 ``.db3`` file. Messages are deserialized with the Jazzy typestore.
 
 The road inputs are the ``std_msgs/msg/Float64`` topics ``road/front`` and ``road/rear``
 (matched as fully qualified names: ``/road/front`` or any ``/<namespace>/road/front`` if
-exactly one topic ends so). Times are ``log_time`` from the first road message, in s.
+exactly one topic ends so), under the names the recording's ``flexride.recording`` record
+gives them; where it names both after one topic (the node's inputs remapped onto one), that
+topic is both wheels' road. Times are ``log_time`` from the first road message, in s.
 The actuator forces the node used (``actuator/front``, ``actuator/rear``, Float64, N), when
 the bag holds them, are read the same way, on the same time origin.
 
@@ -137,9 +139,13 @@ def read_bag(path: str | os.PathLike[str], front_topic: str = "road/front",
     try:
         with AnyReader([p], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
             topics = {c.topic: c.msgtype for c in reader.connections}
-            which = {_pick(p, topics, front_topic): "front", _pick(p, topics, rear_topic): "rear"}
-            if len(which) != 2:
+            front_name, rear_name = _pick(p, topics, front_topic), _pick(p, topics, rear_topic)
+            # one topic for both wheels only where the node had both inputs remapped onto it
+            # (its recording names both after it); given by hand, it is a mistake
+            one_topic = front_name == rear_name
+            if one_topic and not (recorded.get("road/front") == recorded.get("road/rear") == front_topic == rear_topic):
                 raise RoadFileError(f"{p}: front and rear topic are the same ({front_topic!r})")
+            which = {front_name: "front"} if one_topic else {front_name: "front", rear_name: "rear"}
             forces = {_find(topics, wanted[w]): w for w in ("force_front", "force_rear")}
             if (None not in forces and len(forces) == 2 and not set(forces) & set(which)
                     and all(topics[t] == "std_msgs/msg/Float64" for t in forces)):
@@ -153,6 +159,8 @@ def read_bag(path: str | os.PathLike[str], front_topic: str = "road/front",
                 stamps[w].append(int(t_ns))
                 values[w].append(float(reader.deserialize(raw, conn.msgtype).data))
             files = [Path(x) for x in getattr(reader.readers[0], "paths", [])] if reader.readers else []
+            if one_topic:       # the rear wheel used what the front one did (the one topic)
+                stamps["rear"], values["rear"] = list(stamps["front"]), list(values["front"])
     except RoadFileError:
         raise
     except Exception as exc:  # noqa: BLE001 - rosbags raises assorted errors on damaged input
