@@ -403,6 +403,22 @@ def align_sequence(received: list[float], reference: np.ndarray, tol: float) -> 
     return best
 
 
+def unmatched_in_order(received: np.ndarray, reference: np.ndarray, tol: float) -> int | None:
+    """Index of the first row of ``received`` that equals (within ``tol``, every column) no row
+    of ``reference`` after the one the previous received row matched; None if every row
+    does.  For a live subscriber that may lose messages (a reliable publisher's keep-last
+    history overwritten under load): what arrived must be the reference's rows, in order."""
+    rec, ref = np.atleast_2d(np.asarray(received, float)), np.atleast_2d(np.asarray(reference, float))
+    p = 0
+    for i, row in enumerate(rec):
+        while p < len(ref) and np.max(np.abs(ref[p] - row)) > tol:
+            p += 1
+        if p == len(ref):
+            return i
+        p += 1
+    return None
+
+
 def free_port() -> int:
     """A TCP port on 127.0.0.1 that nothing listens on now (the kernel's pick: within its
     ephemeral range and free, unlike a port derived from the pid)."""

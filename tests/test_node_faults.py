@@ -333,6 +333,8 @@ def test_actuator_step_force_matches_batch_and_times_out(tmp_path):
         assert client.wait_for(lambda: any(d[2].get("actuator_front_active") == "False"
                                            and d[2].get("actuator_front_force_n") == "0" for d in diag), 5)
         time.sleep(max(0.0, t_last + 0.5 - time.monotonic()))
+        # the client has caught up with the steps under the force (it lags under load)
+        assert client.wait_for(lambda: any(abs(d[0]) > 1e-3 for _, _, d in bvel), 20), len(bvel)
     finally:
         client.close()
         rc = proc.stop(signal.SIGINT)
@@ -360,16 +362,15 @@ def test_actuator_step_force_matches_batch_and_times_out(tmp_path):
     assert np.max(np.abs(res.outputs[:, ib] - bounce)) < TOL
     assert np.ptp(bounce[on[0]:]) > 1e-3                     # the force moved the body
     # the published body_velocity = the batch outputs (aligned on the sequence)
-    from rosutil import align_sequence
+    from rosutil import unmatched_in_order
     assert {(lab, sz) for lab, sz, _ in bvel} == {("point", 2)}
     ref = res.outputs[:, [dm.index("body_velocity_front"), dm.index("body_velocity_rear")]]
     got = np.array([d for _, _, d in bvel])
-    j, err = align_sequence(list(got[:, 0]), ref[:, 0], TOL)
-    assert err < TOL, (j, err)
-    i0 = max(0, -j)
-    m_ = min(len(got), len(ref) - j)
-    assert np.max(np.abs(got[i0:m_, 1] - ref[i0 + j:m_ + j, 1])) < TOL
-    assert np.ptp(got[:, 0]) > 1e-3, (len(got), n, j, on[0])
+    # every message received is a step's pair, in step order (the client may lose some under
+    # load: a contiguous alignment failed in a fresh clone's suite), and they show the force
+    bad = unmatched_in_order(got, ref, TOL)
+    assert bad is None, (bad, len(got), n, got[bad] if bad is not None else None)
+    assert len(got) >= 20 and np.ptp(got[:, 0]) > 1e-3, (len(got), n, on[0])
 
 
 #: the paper vehicle's 2 analytical bending modes (4 DOF): the node's stepper and the batch
