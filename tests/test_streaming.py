@@ -54,9 +54,13 @@ def test_chunked_equals_one_shot(params, chunk, mode):
     # ~cond(V) eps: with one-sample chunks (4000 restarts) that adds up to ~3e-11 of the state;
     # realistic chunks (a few restarts) stay below 1e-12
     tol = np.full(len(worst), 1e-10 if chunk == 1 else 1e-12)
-    # a step-mean acceleration differences two velocities and divides by dt: the restart's rounding of
-    # the velocities (~1e-14 of their scale) grows by v / (a dt), ~300 for the wheeled body here
-    tol[list(dm.mean_rows)] *= 5
+    # an acceleration amplifies the restart's rounding of the state: a step-mean one differences two
+    # velocities and divides by dt (the rounding grows by v / (a dt), ~300 for the wheeled body
+    # here); an instantaneous one is C x + D u with C entries of order omega^2 of the stiffest mode,
+    # whose terms cancel to a small a (pitch_acceleration of the wheeled body: 4e-13 with numpy 2.4 /
+    # scipy 1.17, 1.6e-12 with numpy 2.5 / scipy 1.18 on Python 3.12)
+    accel = [j for j, unit in enumerate(whole.units) if unit.endswith("/s^2")]
+    tol[sorted(set(accel) | set(dm.mean_rows))] *= 5
     assert np.all(worst <= tol), dict(zip(whole.names, worst))
     np.testing.assert_allclose(np.concatenate([p.time for p in parts]), whole.time, rtol=0, atol=1e-12)
     np.testing.assert_allclose(parts[-1].final_state, whole.final_state, rtol=0,
