@@ -674,34 +674,64 @@ def test_params_file_mistakes_of_every_node_are_one_line_exit_2(tmp_path, module
     assert path.read_bytes() == before and sorted(x.name for x in tmp_path.iterdir()) == ["p.yaml"]
 
 
-@pytest.mark.parametrize("remaps,applies", [
-    (["-r", "__ns:=/car"], True),
-    (["-r", "flexride_sim:__ns:=/car"], True),            # a rule for this node
-    (["-r", "other:__ns:=/car"], False),                 # another node's rule: this one stays in /
-    (["-r", "__ns:=/car", "-r", "__ns:=/bus"], True),     # rcl takes the first rule
-    (["-r", "__node:=x", "-r", "__ns:=/car"], False),     # /car/x
-])
-def test_the_node_name_for_params_file_sections_follows_rcl_remap_rules(tmp_path, remaps, applies):
-    """check_params_files names the node as rcl will (checked with rclpy: the first global or
-    own __ns/__node rule), so a /car/flexride_sim: section is read exactly when rcl reads it."""
-    from flexride_ros.ros.node_main import check_params_files
-    from flexride_ros.solver.params import ParamsError
-    path = tmp_path / "ns.yaml"
-    path.write_text("/car/flexride_sim:\n  ros__parameters:\n    duration: 0.1\n")
-    args = ["--ros-args", *remaps, "--params-file", str(path)]
+def _rcl_full_name(remaps: list[str]) -> str:
+    """rcl's full name of the node flexride_sim after ``remaps`` (RCLError if rcl refuses them)."""
     import rclpy
     from rclpy.context import Context
     from rclpy.node import Node
-    ctx = Context()                 # rcl's own answer: the node's full name after these remaps
+    ctx = Context()
     rclpy.init(args=["--ros-args", *remaps], context=ctx, domain_id=domain_id())
     try:
         node = Node(NODE, context=ctx)
-        assert (node.get_fully_qualified_name() == "/car/flexride_sim") is applies, node.get_fully_qualified_name()
+        name = node.get_fully_qualified_name()
         node.destroy_node()
+        return name
     finally:
         rclpy.shutdown(context=ctx)
-    if applies:
-        assert check_params_files(args, NODE) == [(str(path), {"duration": 0.1})]
-    else:
-        with pytest.raises(ParamsError, match="no section for node"):
-            check_params_files(args, NODE)
+
+
+@pytest.mark.parametrize("remaps", [
+    ["-r", "__ns:=/car"],
+    ["-r", "flexride_sim:__ns:=/car"],                    # a rule for this node
+    ["-r", "other:__ns:=/car"],                          # another node's rule: this one stays in /
+    ["-r", "__ns:=/car", "-r", "__ns:=/bus"],             # rcl takes the first rule
+    ["-r", "__node:=x", "-r", "__ns:=/car"],
+    ["-r", "__name:=x"],                                 # __name is __node
+    ["-r", "__node:=x", "-r", "x:__ns:=/car"],            # the __ns rule for the new name
+    ["-r", "__node:=x", "-r", "flexride_sim:__ns:=/car"],  # ... not for the old one
+    ["-r", "flexride_sim:__node:=x", "-r", "x:__node:=y"],
+    ["-r", "__ns:=/"],
+], ids=lambda r: " ".join(r[1::2]))
+def test_the_node_name_for_params_file_sections_follows_rcl_remap_rules(tmp_path, remaps):
+    """check_params_files names the node as rcl does after the remaps (rclpy asked in each
+    case): a file whose one section is rcl's full name of the node is read, one whose section
+    is any other of the names these remaps could give is refused."""
+    from flexride_ros.ros.node_main import check_params_files
+    from flexride_ros.solver.params import ParamsError
+    full = _rcl_full_name(remaps)
+    for section in {full, "/flexride_sim", "/car/flexride_sim", "/bus/flexride_sim", "/x", "/car/x", "/y"}:
+        path = tmp_path / "ns.yaml"
+        path.write_text(f"{section}:\n  ros__parameters:\n    duration: 0.1\n")
+        args = ["--ros-args", *remaps, "--params-file", str(path)]
+        if section == full:
+            assert check_params_files(args, NODE) == [(str(path), {"duration": 0.1})], (remaps, full)
+        else:
+            with pytest.raises(ParamsError, match="no section for node"):
+                check_params_files(args, NODE)
+
+
+@pytest.mark.parametrize("ns", ["car", "/car/", "", "//car"])
+def test_a_namespace_rcl_refuses_is_one_line_before_the_params_files(tmp_path, ns):
+    """-r __ns:=car (relative), /car/, empty or //car: rcl refuses them (rclpy asked), and
+    check_params_files says so instead of reading the file's sections for a name rcl would
+    not give the node."""
+    from rclpy._rclpy_pybind11 import RCLError
+
+    from flexride_ros.ros.node_main import check_params_files
+    from flexride_ros.solver.params import ParamsError
+    with pytest.raises(RCLError):
+        _rcl_full_name(["-r", f"__ns:={ns}"])
+    path = tmp_path / "ns.yaml"
+    path.write_text("/**:\n  ros__parameters:\n    duration: 0.1\n")
+    with pytest.raises(ParamsError, match=r"__ns:=.*a namespace is absolute"):
+        check_params_files(["--ros-args", "-r", f"__ns:={ns}", "--params-file", str(path)], NODE)

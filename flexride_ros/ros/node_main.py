@@ -160,16 +160,26 @@ def check_params_files(args: Sequence[str] | None, node_name: str) -> list[tuple
     from .. import node_params as NP
     from ..solver.params import ParamsError, load_params, read_params_file
 
-    # the node's name and namespace after remaps, as rcl takes them: the first rule for
-    # __node / __ns that is global or names this node (``flexride_sim:__ns:=/car``)
-    found: dict[str, str] = {}
+    # the node's name and namespace after remaps, as rcl takes them: the first __node (or
+    # __name) rule that is global or names this node, then the first __ns rule that is global
+    # or names the node under its new name (``-r __node:=x -r x:__ns:=/car`` is /car/x)
+    rules = []
     for remap in _ros_arg(list(args or ()), ("-r", "--remap")):
         rule, sep, value = (remap or "").partition(":=")
         prefix, _, target = rule.rpartition(":")
-        if sep and target in ("__node", "__ns") and prefix in ("", node_name):
-            found.setdefault(target, value)
-    name = found.get("__node", node_name)
-    ns = "/" + found.get("__ns", "/").strip("/")
+        if sep:
+            rules.append((prefix, target, value))
+
+    def first(targets: tuple[str, ...], node: str, default: str) -> str:
+        return next((v for p, t, v in rules if t in targets and p in ("", node)), default)
+
+    name = first(("__node", "__name"), node_name, node_name)
+    ns = first(("__ns",), name, "/")
+    if ns != "/" and (not ns.startswith("/") or ns.endswith("/") or "//" in ns):
+        # rcl refuses these too, after the params files: say it before reading them for a
+        # name that rcl would not give the node
+        raise ParamsError(f"-r __ns:={ns}: a namespace is absolute, with no empty part and no "
+                          "trailing '/' (e.g. __ns:=/car)")
     if ns != "/":       # the sections rcl applies to a node in a namespace (its full name)
         name = f"{ns}/{name}"
     plain: list[tuple[str, dict]] = []
