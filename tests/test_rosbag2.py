@@ -247,6 +247,15 @@ def test_a_bag_with_both_inputs_on_one_topic_replays_it_for_both_wheels(bag, tmp
     run = read_bag(path)
     assert len(run.road.time) == N and np.array_equal(run.road.front, u[:, 0])
     assert np.array_equal(run.road.rear, run.road.front)
+    # only the rear input named after the topic (road/front left relative): the same
+    with McapRecorder(tmp_path / "rear", output_names=names, dof_names=["y", "theta", "eta_1", "eta_2"],
+                      station_positions=STATIONS, bag=True, topics=["road/front", "bounce"],
+                      topic_names={"road/rear": "/road/front", "bounce": "/bounce"},
+                      rate_hz=1000.0, metadata={"flexride.parameters": PARAMS}) as rec:
+        for k in range(N):
+            rec.record_step(T0_NS + k * 1_000_000, u[k, 0], u[k, 1], y[k])
+    rear = read_bag(tmp_path / "rear")
+    assert np.array_equal(rear.road.front, u[:, 0]) and np.array_equal(rear.road.rear, rear.road.front)
     with pytest.raises(RoadFileError, match="front and rear topic are the same"):
         read_bag(bag[0], rear_topic=NAMES["road/front"])       # two topics recorded: one given twice
 

@@ -130,6 +130,9 @@ def read_bag(path: str | os.PathLike[str], front_topic: str = "road/front",
         raise RoadFileError(f"{p}: file not found")
     # the names the node recorded its inputs under (namespace and remaps), unless given
     recorded = _recorded_topic_names(p)
+    # both wheels' names left to the recording, which names an input after the topic it came in on
+    from_recording = (front_topic, rear_topic) == ("road/front", "road/rear") and bool(
+        {"road/front", "road/rear"} & set(recorded))
     front_topic = recorded.get("road/front", front_topic) if front_topic == "road/front" else front_topic
     rear_topic = recorded.get("road/rear", rear_topic) if rear_topic == "road/rear" else rear_topic
     wanted = {"front": front_topic, "rear": rear_topic, "force_front": recorded.get("actuator/front", "actuator/front"),
@@ -143,7 +146,7 @@ def read_bag(path: str | os.PathLike[str], front_topic: str = "road/front",
             # one topic for both wheels only where the node had both inputs remapped onto it
             # (its recording names both after it); given by hand, it is a mistake
             one_topic = front_name == rear_name
-            if one_topic and not (recorded.get("road/front") == recorded.get("road/rear") == front_topic == rear_topic):
+            if one_topic and not from_recording:
                 raise RoadFileError(f"{p}: front and rear topic are the same ({front_topic!r})")
             which = {front_name: "front"} if one_topic else {front_name: "front", rear_name: "rear"}
             forces = {_find(topics, wanted[w]): w for w in ("force_front", "force_rear")}
