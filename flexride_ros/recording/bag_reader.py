@@ -7,8 +7,8 @@ sqlite3 ``.db3`` file. Messages are deserialized with the Jazzy typestore.
 The road inputs are the ``std_msgs/msg/Float64`` topics ``road/front`` and ``road/rear``
 (matched as fully qualified names: ``/road/front`` or any ``/<namespace>/road/front`` if
 exactly one topic ends so), under the names the recording's ``flexride.recording`` record
-gives them; where it names both after one topic (the node's inputs remapped onto one), that
-topic is both wheels' road. Times are ``log_time`` from the first road message, in s.
+gives them; where they resolve to one topic (the node's inputs remapped onto one, named so by
+the recording) and no name was given by hand, that topic is both wheels' road. Times are ``log_time`` from the first road message, in s.
 The actuator forces the node used (``actuator/front``, ``actuator/rear``, Float64, N), when
 the bag holds them, are read the same way, on the same time origin.
 
