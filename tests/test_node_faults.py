@@ -384,7 +384,9 @@ PAPER_MODES = {"model.flexible_modes": 2, "model.basis": "analytical"}
 def test_comfort_snapshots_equal_the_offline_meter(tmp_path):
     """``comfort`` (2 Hz): snapshots of the running Wk metrics of accel_cg from step 0, metered
     in the output process: each equals RunningComfort offline after some step of the recorded
-    run (1 kHz: the Wk meter needs >= 413 Hz)."""
+    run (1 kHz: the Wk meter needs >= 413 Hz), those a live subscriber receives and those the
+    bag holds.  The node runs until the subscriber has seen the bump's (a 10 s run once ended
+    before a loaded suite's subscriber had matched: 0 of 11 received)."""
     from std_msgs.msg import Float64MultiArray
     from flexride_ros.recording.mcap_reader import read_messages
     from flexride_ros.solver.batch import simulate_batch
@@ -392,16 +394,18 @@ def test_comfort_snapshots_equal_the_offline_meter(tmp_path):
     path = tmp_path / "comfort.mcap"
     dom = domain_id()
     proc = NodeProcess("flexride_ros.ros.sim_node", {
-        "road.source": "bump", "road.speed": 10.0, "road.bump.start": 40.0, "duration": 10.0,
+        "road.source": "bump", "road.speed": 10.0, "road.bump.start": 40.0, "duration": 0.0,
         "rate_hz": 1000, "record.path": str(path), "comfort.rate_hz": 2.0, **PAPER_MODES}, dom)
     client = TestClient(dom)
     comfort = client.watch(Float64MultiArray, "comfort", convert=lambda m: (
         m.layout.dim[0].label, tuple(m.data)))
     try:
-        rc = proc.wait(timeout=90)
+        seen = client.wait_for(lambda: len(comfort) >= 3 and any(c[0] > 0.01 for _, c in comfort), 120)
     finally:
         client.close()
+        rc = proc.stop(signal.SIGINT)
     assert rc == 0, proc.text()[-2000:]
+    assert seen, (comfort, proc.text()[-2000:])
     msgs: dict[str, list] = {}
     for topic, t, m in read_messages(path, ["/road/front", "/road/rear"]):
         msgs.setdefault(topic.lstrip("/"), []).append(m.data)
@@ -413,10 +417,12 @@ def test_comfort_snapshots_equal_the_offline_meter(tmp_path):
         rc_.update(float(a))
         ref.append((rc_.a_w, rc_.mtvv, rc_.vdv))
     ref = np.array(ref)
-    assert len(comfort) >= 3 and {lab for lab, _ in comfort} == {"a_w,mtvv,vdv"}, comfort
-    for _, c in comfort:
-        assert np.min(np.max(np.abs(ref - np.array(c)), axis=1)) < 1e-9 * max(1.0, max(c)), c
-    assert max(c[0] for _, c in comfort) > 0.01          # the bump shook the body
+    recorded = [(m.layout.dim[0].label, tuple(m.data)) for _, _, m in read_messages(path, ["/comfort"])]
+    for snapshots in (comfort, recorded):
+        assert len(snapshots) >= 3 and {lab for lab, _ in snapshots} == {"a_w,mtvv,vdv"}, snapshots
+        for _, c in snapshots:
+            assert np.min(np.max(np.abs(ref - np.array(c)), axis=1)) < 1e-9 * max(1.0, max(c)), c
+        assert max(c[0] for _, c in snapshots) > 0.01          # the bump shook the body
 
 
 # ----------------------------------------------------------------------------------------
