@@ -320,9 +320,9 @@ def test_road_node_replays_mcap_into_sim(recorded):
 
     The recording is 1 s of a 50 mm bump passing the front axle and then the rear one, 50 ms
     each at 10 m/s: with the sim at the recording's 1 kHz a loop gives ~50 nonzero samples per
-    axle, so > 40 on each axle take one to two loops (at 250 Hz, four: the test client's load per
-    second is higher, per sample the same).  Both nodes start at once (what the road node
-    sends before the sim listens comes again in the next loop)."""
+    axle; the test waits (up to 120 s, a loop a second) until the sim has used more than 20
+    distinct ones on each axle, the bump's top (> 40 mm) among them.  Both nodes start at once
+    (what the road node sends before the sim listens comes again in the next loop)."""
     _, _, mcap_path, _ = recorded
     _, msgs = _read_mcap(mcap_path)
     rec = {side: np.sort([m[2].data for m in msgs[f"road/{side}"]]) for side in ("front", "rear")}
@@ -334,22 +334,24 @@ def test_road_node_replays_mcap_into_sim(recorded):
     try:
         assert sim_p.wait_for_line("flexible model", 60), sim_p.text()
 
-        def n_nonzero(i: int) -> int:
-            return sum(abs(u[i]) > 1e-6 for u in list(client.used.values()))   # wait_for holds client.lock
+        def bump_seen(i: int) -> bool:
+            vals = {u[i] for u in list(client.used.values()) if abs(u[i]) > 1e-6}   # wait_for holds client.lock
+            return len(vals) > 20 and max(vals) > 0.04
 
-        # both axles' bumps seen (a loop the sim missed part of comes again in the next one)
-        ok = client.wait_for(lambda: n_nonzero(0) > 40 and n_nonzero(1) > 40, 60)
-        assert ok, road_p.text() + sim_p.text()
+        # both axles' bumps seen, the top included: distinct values, since a sample the road node
+        # sent late is held by the sim for many steps; a loop the sim or this client missed part
+        # of (a loaded machine) comes again in the next one
+        ok = client.wait_for(lambda: bump_seen(0) and bump_seen(1), 120)
         _, used, _, _ = client.snapshot()
+        assert ok, ([max([abs(u[i]) for u in used.values()], default=0) for i in (0, 1)],
+                    road_p.text() + sim_p.text())
         for i, side in enumerate(("front", "rear")):
             vals = [u[i] for u in used.values() if abs(u[i]) > 1e-6]
-            assert vals, side
             # the recorded samples (to interpolation rounding: replay resamples at its rate)
             r = rec[side]
             j = np.clip(np.searchsorted(r, vals), 1, len(r) - 1)
             near = np.minimum(np.abs(r[j] - vals), np.abs(r[j - 1] - vals))
             assert near.max() < 1e-9, (side, near.max())
-            assert max(vals) > 0.04, side                        # the bump's top came through
     finally:
         client.close()
         assert road_p.stop(signal.SIGINT) == 0, road_p.text()
