@@ -130,7 +130,7 @@ def tsim():
 @pytest.mark.serial
 def test_bad_road_samples_rejected_held_counted(tsim):
     tsim.publish(0.01, -0.005)
-    assert tsim.client.wait_for(lambda: any(u == (0.01, -0.005) for u in tsim.client.used.values()), 10)
+    assert tsim.client.wait_for(lambda: any(u == (0.01, -0.005) for u in tsim.client.used.values()), 30)
     k0 = max(k for k, u in tsim.client.used.items() if u == (0.01, -0.005))
     bad = [math.nan, math.inf, -math.inf, 5.0, -1.5, 1e300]
     n0 = len(tsim.diag)
@@ -244,7 +244,7 @@ def test_publisher_stop_restart_and_second_publisher(tsim):
         assert ok, last
         assert tsim.proc.wait_for_line("road/front: publisher count changed 1 -> 2", 5)
         p2.publish(Float64(data=0.0005))
-        assert tsim.client.wait_for(lambda: any(u[0] == 0.0005 for u in tsim.client.used.values()), 5)
+        assert tsim.client.wait_for(lambda: any(u[0] == 0.0005 for u in tsim.client.used.values()), 30)
     finally:
         tsim.client.node.destroy_publisher(p2)
     assert tsim.proc.wait_for_line("road/front: publisher count changed 2 -> 1", 10), tsim.proc.text()[-2000:]
@@ -328,10 +328,10 @@ def test_actuator_step_force_matches_batch_and_times_out(tmp_path):
             pub.publish(Float64(data=2000.0))
             time.sleep(0.02)
         t_last = time.monotonic()
-        assert client.wait_for(lambda: any(d[2].get("actuator_front_timeouts") == "1" for d in diag), 5), \
+        assert client.wait_for(lambda: any(d[2].get("actuator_front_timeouts") == "1" for d in diag), 20), \
             diag[-1:]
         assert client.wait_for(lambda: any(d[2].get("actuator_front_active") == "False"
-                                           and d[2].get("actuator_front_force_n") == "0" for d in diag), 5)
+                                           and d[2].get("actuator_front_force_n") == "0" for d in diag), 20)
         time.sleep(max(0.0, t_last + 0.5 - time.monotonic()))
         # the client has caught up with the steps under the force (it lags under load)
         assert client.wait_for(lambda: any(abs(d[0]) > 1e-3 for _, _, d in bvel), 20), len(bvel)

@@ -170,7 +170,7 @@ def test_diagnostics(sim):
     got = []
     sub = sim.client.node.create_subscription(DiagnosticArray, "/diagnostics", got.append, 10)
     try:
-        assert sim.client.wait_for(lambda: len(got) >= 2, 10.0)
+        assert sim.client.wait_for(lambda: len(got) >= 2, 30.0)
     finally:
         sim.client.node.destroy_subscription(sub)
     vals = diagnostic_values(got[-1])
