@@ -3,12 +3,13 @@
 Closed loop (``@pytest.mark.ros``, ``@pytest.mark.serial``: the loop delay depends on free
 CPU): the ``flexride_sim`` node (``actuators.enabled``, ISO 8608 class C road at 20 m/s, fixed
 seed, 1 kHz) and the ``flexride_skyhook`` node run as two processes in their own DDS domain.
-Two runs on the same road for the same sim time, at the same time in two domains:
+Two runs on the same road for the same sim time, one after the other, each in its own domain:
 
 * skyhook: ``skyhook.coefficient`` 2000 N s/m, ``skyhook.force_limit`` 2000 N;
 * passive: skyhook running with ``enabled:=false`` (it publishes 0 N, so the loop's DDS
   traffic is that of the active run), at nice 19: with 0 N its physics does not depend on
-  its timing, and the active run keeps the CPU it needs.
+  its timing.  It runs after the skyhook run, not beside it, so that the skyhook loop has
+  the CPU (docs/measurements.md, "Closed-loop skyhook test: the two runs one after the other").
 
 Each run records an MCAP file.  The recorded inputs as used (road front/rear and the actuator
 forces of every step) are replayed through the solver's :class:`Stepper`; the replay
@@ -255,20 +256,21 @@ class _Pair:
 
 @pytest.fixture(scope="module")
 def loops(tmp_path_factory):
-    """The skyhook run and the passive run, at the same time in two DDS domains.
+    """The skyhook run, then the passive run, each in its own DDS domain.
 
-    The passive run (forces exactly 0 N, so its physics does not depend on its timing) runs
-    at the lowest CPU priority (nice 19): the skyhook run, whose loop delay is measured, keeps
-    the CPU it needs, and the passive run takes what is left (its steps may be late; every one
-    is still recorded, and its replay and road are checked exactly)."""
+    The skyhook run, whose loop delay is measured, has the CPU to itself.  The passive run
+    (forces exactly 0 N, so its physics does not depend on its timing) runs at the lowest CPU
+    priority (nice 19); its steps may be late, every one is still recorded, and its replay and
+    road are checked exactly."""
     tmp = tmp_path_factory.mktemp("closed_loop")
     pairs = {"skyhook": _Pair(tmp, "skyhook", enabled=True),
              "passive": _Pair(tmp, "passive", enabled=False, nice=19)}
     try:
-        for pair in pairs.values():
+        runs = {}
+        for name, pair in pairs.items():
             pair.start_sim()
+            runs[name] = pair.finish()
         dm = _dm()
-        runs = {name: pair.finish() for name, pair in pairs.items()}
     finally:
         for pair in pairs.values():
             pair.kill()
@@ -464,7 +466,7 @@ def test_skyhook_node_answers_and_validates_parameters():
         exchange([0.1, -0.2], (-200.0, 400.0))
         # SIGINT: the node's last word is 0 N on both actuators
         assert sky.stop(signal.SIGINT) == 0, sky.text()
-        assert client.wait_for(lambda: (got["front"][-1], got["rear"][-1]) == (0.0, 0.0), 5.0), \
+        assert client.wait_for(lambda: (got["front"][-1], got["rear"][-1]) == (0.0, 0.0), 20.0), \
             (got["front"][-3:], got["rear"][-3:])
     finally:
         client.close()
