@@ -181,22 +181,21 @@ def selected_record_topics(values: Mapping[str, Any], topics: Mapping[str, Any])
             if k in topics:
                 first.setdefault(topics[k][0], k)
         return list(first.values())
-    else:
-        resolved: dict[str, list[str]] = {}
-        for k, v in topics.items():
-            resolved.setdefault(v[0], []).append(k)
-        chosen = []
-        for k in wanted:
-            keys = [k] if k in topics else resolved.get(k, [])
-            if not keys:
-                raise ValueError(f"record.topics: {k!r} is not a topic of this node "
-                                 f"(valid here: {', '.join(shown(t) for t in topics)}; or as resolved: "
-                                 f"{', '.join(resolved)})")
-            if len(keys) > 1:
-                raise ValueError(f"record.topics: {k!r} is where {' and '.join(keys)} both resolve: "
-                                 "give the one to record by its own name")
-            if keys[0] not in chosen:
-                chosen.append(keys[0])
+    resolved: dict[str, list[str]] = {}
+    for k, v in topics.items():
+        resolved.setdefault(v[0], []).append(k)
+    chosen = []
+    for k in wanted:
+        keys = [k] if k in topics else resolved.get(k, [])
+        if not keys:
+            raise ValueError(f"record.topics: {k!r} is not a topic of this node "
+                             f"(valid here: {', '.join(shown(t) for t in topics)}; or as resolved: "
+                             f"{', '.join(resolved)})")
+        if len(keys) > 1:
+            raise ValueError(f"record.topics: {k!r} is where {' and '.join(keys)} both resolve: "
+                             "give the one to record by its own name")
+        if keys[0] not in chosen:
+            chosen.append(keys[0])
     names: dict[str, str] = {}
     for k in chosen:
         name = topics[k][0]

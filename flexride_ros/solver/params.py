@@ -665,7 +665,7 @@ def load_params(
     """Load :class:`RideParams` from a YAML file.
 
     The file is either a ROS 2 parameters file (``<node>: {ros__parameters: {...}}``;
-    the one section that applies to ``node_name`` (default ``flexride_sim``; ``/ns/name``
+    the sections that apply to ``node_name`` (default ``flexride_sim``; ``/ns/name``
     for a node in a namespace), as rcl matches sections (:func:`section_applies`: ``/**``,
     ``/*``, the name, ``/ns/*``, ``/**/name``...; several are merged in file order, a later
     value replacing an earlier one, as rcl does; none is an error) or a plain mapping of the
