@@ -16,6 +16,7 @@ from flexride_ros.recording.mcap_recorder import ros2msg_definition
 
 foxglove = pytest.importorskip("foxglove")
 websockets = pytest.importorskip("websockets")
+import websockets.exceptions  # noqa: E402  (websockets 17 imports its submodules lazily)
 psutil = pytest.importorskip("psutil")
 
 
@@ -170,8 +171,10 @@ def test_client_on_loopback_receives_and_decodes_every_step():
     np.testing.assert_array_equal(used.position, u[k, :2])
     np.testing.assert_allclose(used.velocity, (u[k, :2] - u[k - 1, :2]) / 1e-3, rtol=1e-9)
     assert [m.data for _, m in msgs("/actuator/rear")] == u[:, 3].tolist()
-    np.testing.assert_array_equal(msgs("/body_velocity")[k][1].data,
-                                  [col["body_velocity_front"][k], col["body_velocity_rear"][k]])
+    bv = msgs("/body_velocity")[k][1]
+    assert list(bv.name) == ["front", "rear"] and len(bv.position) == 0 and len(bv.effort) == 0
+    assert (bv.header.stamp.sec, bv.header.stamp.nanosec) == divmod(msgs("/body_velocity")[k][0], 10**9)
+    np.testing.assert_array_equal(bv.velocity, [col["body_velocity_front"][k], col["body_velocity_rear"][k]])
     assert [m.data for _, m in msgs("/road/front")] == u[:, 0].tolist()
     # comfort at 10 Hz of sim time: the running ISO meter on accel_cg up to that step
     from flexride_ros.solver.comfort import comfort_metrics
