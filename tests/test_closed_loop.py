@@ -58,8 +58,9 @@ import time
 import numpy as np
 import pytest
 
+from bench.closed_loop import matched_delays, node_delay_figures
 from flexride_ros.ros.skyhook_node import check_parameter, skyhook_force
-from rosutil import NodeProcess, TestClient, domain_id, have_rclpy
+from rosutil import REPO, NodeProcess, TestClient, domain_id, have_rclpy
 
 RATE = 1000                # Hz
 DURATION = 5.0             # s of sim time per run (a 4 s comfort window: module docstring)
@@ -185,25 +186,6 @@ def comfort_start_s(runs) -> float:
     return max(DISCARD_S, runs["skyhook"]["first_force_s"] + 0.5)
 
 
-def loop_delays(forces: np.ndarray, v_body: np.ndarray, max_delay: int = 300) -> np.ndarray:
-    """For each step with a nonzero, unsaturated recorded force, the smallest d >= 0 such that
-    the force equals the skyhook law applied to the body velocity of step k - d (-1: none
-    found).  Saturated forces (|F| = F_MAX) are left out: they match any saturated step."""
-    law = np.array([skyhook_force(v, C_SKY, F_MAX) for v in v_body])
-    n = forces.shape[0]
-    d_of = np.full(n, -1)
-    sel = (forces != 0.0) & (np.abs(forces) < F_MAX)
-    todo = np.flatnonzero(sel)
-    for d in range(0, max_delay + 1):
-        if todo.size == 0:
-            break
-        k = todo[todo >= d]
-        hit = k[np.abs(forces[k] - law[k - d]) <= 1e-9 * max(1.0, F_MAX)]
-        d_of[hit] = d
-        todo = todo[d_of[todo] < 0]
-    return d_of[sel]
-
-
 # ----------------------------------------------------------------------------------------
 # the two runs in a real ROS graph
 # ----------------------------------------------------------------------------------------
@@ -322,8 +304,8 @@ def test_forces_are_the_skyhook_law_with_a_causal_delay(loops):
     dm, runs = loops
     r = runs["skyhook"]
     ivf, ivr = dm.index("body_velocity_front"), dm.index("body_velocity_rear")
-    d_f = loop_delays(r["u"][:, 2], r["y"][:, ivf])
-    d_r = loop_delays(r["u"][:, 3], r["y"][:, ivr])
+    d_f = matched_delays(r["u"][:, 2], r["y"][:, ivf], C_SKY, F_MAX)
+    d_r = matched_delays(r["u"][:, 3], r["y"][:, ivr], C_SKY, F_MAX)
     d = np.concatenate([d_f, d_r])
     sat = np.mean(np.abs(r["u"][:, 2:]) >= F_MAX)
     hist = {k: float(np.mean(d == k)) for k in range(0, 6)}
@@ -339,6 +321,63 @@ def test_forces_are_the_skyhook_law_with_a_causal_delay(loops):
     assert np.mean(d < 0) < 0.001, "forces that are no skyhook response to a published velocity"
     assert not np.any(d == 0), "a force computed from the same step's velocity (acausal)"
     assert np.median(d[d >= 0]) <= 10, "the loop delay is not the one of an event-driven node"
+    # the node's own figure (from the stamps the skyhook echoes) is the one matched here
+    node = node_delay_figures(node_loop_delay(r["sim_text"]))
+    ok = d[d >= 0]
+    assert node is not None, r["sim_text"][-600:]
+    assert node[0] == int(np.median(ok)), (node, np.median(ok))
+    assert abs(node[1] - int(np.percentile(ok, 99, method="inverted_cdf"))) <= 1, node
+
+
+def node_loop_delay(sim_text: str) -> str:
+    """The ``loop delay ...`` figures of the sim's summary line ('' if none)."""
+    line = [ln for ln in sim_text.splitlines() if ln.startswith("flexride_sim:")][-1]
+    return line.split("loop delay ", 1)[1].split(";", 1)[0] if "loop delay " in line else ""
+
+
+@ros
+@pytest.mark.slow
+@pytest.mark.serial
+@pytest.mark.ros
+def test_a_user_written_controller_closes_the_loop(tmp_path):
+    """examples/skyhook_controller.py (plain rclpy, rclpy.spin, message objects) in the loop:
+    every force is the skyhook law of an earlier step's velocity, the node measures the loop
+    delay from the stamps it echoes, and that figure is the one matched in the recording."""
+    from flexride_ros.recording.mcap_reader import read_messages
+    domain = domain_id()
+    path = tmp_path / "user.mcap"
+    ctl = NodeProcess("", {"skyhook.coefficient": C_SKY, "skyhook.force_limit": F_MAX}, domain,
+                      cmd=[sys.executable, str(REPO / "examples" / "skyhook_controller.py")])
+    sim = None
+    try:
+        time.sleep(1.0)
+        assert ctl.proc.poll() is None, ctl.text()
+        sim = NodeProcess("flexride_ros.ros.sim_node", {**SIM_PARAMS, "duration": 3.0, "record.path": str(path)},
+                          domain)
+        assert sim.wait(timeout=90) == 0, sim.text()
+    finally:
+        rc = ctl.stop(signal.SIGINT)
+        if sim is not None and sim.proc.poll() is None:
+            sim.stop()
+    assert rc == 0, ctl.text()
+    from flexride_ros.recording.cdr import read_joint_state
+    rows: dict[int, list] = {}
+    for topic, t_ns, raw in read_messages(path, ["/body_velocity", "/actuator/front", "/actuator/rear"],
+                                          decode=False):
+        val = read_joint_state(raw).velocity if topic == "/body_velocity" else struct.unpack_from("<d", raw, 4)
+        rows.setdefault(t_ns, {})[topic] = val
+    ts = sorted(rows)
+    v = np.array([rows[t]["/body_velocity"] for t in ts])
+    f = np.array([[rows[t]["/actuator/front"][0], rows[t]["/actuator/rear"][0]] for t in ts])
+    d = np.concatenate([matched_delays(f[:, j], v[:, j], C_SKY, F_MAX) for j in (0, 1)])
+    ok = d[d >= 0]
+    print(f"\nuser controller: {sim.text().splitlines()[-1]}\nmatched delay: median {np.median(ok):.0f}, "
+          f"p99 {np.percentile(ok, 99):.0f}, {d.size} forces, {np.sum(d < 0)} unmatched")
+    assert d.size > 0.5 * 2 * len(ts), (d.size, len(ts))         # the loop was closed most of the run
+    assert np.mean(d < 0) < 0.001 and not np.any(d == 0)          # the law, causally
+    node = node_delay_figures(node_loop_delay(sim.text()))
+    assert node is not None and node[0] == int(np.median(ok)), (node, np.median(ok))
+    assert abs(node[1] - int(np.percentile(ok, 99, method="inverted_cdf"))) <= 1, node
 
 
 @ros
@@ -417,28 +456,34 @@ def test_offline_closed_loop_gives_a_comparable_reduction(loops):
 @ros
 @pytest.mark.ros
 def test_skyhook_node_answers_and_validates_parameters():
-    from std_msgs.msg import Float64, Float64MultiArray
+    """body_velocity in, one actuator/command out per message: effort = the law in name order
+    front, rear, stamped with the velocity's stamp; bad messages ignored and counted."""
+    from sensor_msgs.msg import JointState
     domain = domain_id()
     sky = NodeProcess("flexride_ros.ros.skyhook_node", {"skyhook.coefficient": 1000, "skyhook.force_limit": 300.0},
                       domain)
     client = TestClient(domain, name="skyhook_test_client")
-    got: dict[str, list[float]] = {"front": [], "rear": []}
+    got: list[tuple[tuple[str, ...], tuple[int, int], tuple[float, ...]]] = []
+    seq = iter(range(1, 10**6))
     try:
         assert sky.wait_for_line("skyhook c = 1000", 60), sky.text()   # an int accepted for a double
-        for side in got:
-            client.node.create_subscription(Float64, f"actuator/{side}",
-                                            lambda m, s=side: client._append(got[s], m.data), 10)
-        pub = client.node.create_publisher(Float64MultiArray, "body_velocity", 10)
+        client.node.create_subscription(JointState, "actuator/command", lambda m: client._append(
+            got, (tuple(m.name), (m.header.stamp.sec, m.header.stamp.nanosec), tuple(m.effort))), 10)
+        pub = client.node.create_publisher(JointState, "body_velocity", 10)
+
+        def velocity(v, names=("front", "rear")) -> tuple[int, int]:
+            msg = JointState(name=list(names), velocity=list(v))
+            msg.header.stamp.sec, msg.header.stamp.nanosec = 1_700_000_000, next(seq)
+            pub.publish(msg)
+            return msg.header.stamp.sec, msg.header.stamp.nanosec
 
         def exchange(v: list[float], expect: tuple[float, float], timeout: float = 15.0) -> None:
             end = time.monotonic() + timeout
             while time.monotonic() < end:
-                pub.publish(Float64MultiArray(data=v))
-                if client.wait_for(lambda: got["front"] and got["rear"] and
-                                   (got["front"][-1], got["rear"][-1]) == expect, 0.2):
+                stamp = velocity(v)
+                if client.wait_for(lambda: any(g == (("front", "rear"), stamp, expect) for g in got[-5:]), 0.2):
                     return
-            raise AssertionError(f"no {expect} for {v}: got {got['front'][-3:]}, {got['rear'][-3:]}\n"
-                                 + sky.text())
+            raise AssertionError(f"no {expect} for {v}: got {got[-3:]}\n" + sky.text())
 
         exchange([0.1, -0.2], (-100.0, 200.0))
         exchange([1.0, -1.0], (-300.0, 300.0))                       # saturated
@@ -452,22 +497,21 @@ def test_skyhook_node_answers_and_validates_parameters():
         res = client.set_parameters("flexride_skyhook", {"skyhook.coefficient": 2000.0, "skyhook.force_limit": 1e4})
         assert all(r.successful for r in res), [r.reason for r in res]
         exchange([0.1, -0.2], (-200.0, 400.0))
-        n_before = len(got["front"])
-        pub.publish(Float64MultiArray(data=[math.nan, 0.1]))        # ignored, counted
+        n_before = len(got)
+        velocity([math.nan, 0.1])                                    # ignored, counted
         time.sleep(0.5)                  # the node keeps only the newest message (depth 1)
         exchange([0.1, -0.2], (-200.0, 400.0))
-        pub.publish(Float64MultiArray(data=[0.1]))                   # too short: ignored
+        velocity([0.1])                                              # too short: ignored
         time.sleep(0.5)
         res = client.set_parameters("flexride_skyhook", {"enabled": False})
         assert res[0].successful, res[0].reason
         exchange([0.1, -0.2], (0.0, 0.0))                            # disabled: 0 N, still alive
-        assert all(math.isfinite(x) for x in got["front"][n_before:])
+        assert all(math.isfinite(x) for _, _, e in got[n_before:] for x in e)
         assert client.set_parameters("flexride_skyhook", {"enabled": True})[0].successful
         exchange([0.1, -0.2], (-200.0, 400.0))
-        # SIGINT: the node's last word is 0 N on both actuators
+        # SIGINT: the node's last word is 0 N on both actuators, unstamped
         assert sky.stop(signal.SIGINT) == 0, sky.text()
-        assert client.wait_for(lambda: (got["front"][-1], got["rear"][-1]) == (0.0, 0.0), 20.0), \
-            (got["front"][-3:], got["rear"][-3:])
+        assert client.wait_for(lambda: got[-1] == (("front", "rear"), (0, 0), (0.0, 0.0)), 20.0), got[-3:]
     finally:
         client.close()
         rc = sky.stop()

@@ -73,20 +73,22 @@ def test_cdr_layouts_match_mcap_ros2(joints, n_st):
 
 
 def test_body_velocity_bytes_equal_mcap_ros2(tmp_path):
-    """The recorded body_velocity (outputs body_velocity_front, _rear; dim "point", size 2)
-    byte for byte as mcap_ros2 encodes the same values, every step."""
+    """The recorded body_velocity (a JointState: names front, rear, velocity = outputs
+    body_velocity_front, _rear, position and effort empty, stamped) byte for byte as mcap_ros2
+    encodes the same values, every step."""
     names = output_names() + ["body_velocity_front", "body_velocity_rear"]
     u, y = synthetic(20, names)
-    typ = "std_msgs/msg/Float64MultiArray"
+    typ = "sensor_msgs/msg/JointState"
     enc = serialize_dynamic(typ, mr.ros2msg_definition(typ))[typ]
     with mr.McapRecorder(tmp_path / "bv.mcap", output_names=names, dof_names=["y"], station_positions=STATIONS,
                          topics=["body_velocity"]) as rec:
         for k in range(20):
-            rec.record_step(k * 1_000_000, u[k, 0], u[k, 1], y[k])
+            rec.record_step(1_700_000_000_000_000_000 + k * 1_000_000, u[k, 0], u[k, 1], y[k])
     got = [raw for _, _, raw in mr.read_messages(tmp_path / "bv.mcap", decode=False)]
     i = [names.index("body_velocity_front"), names.index("body_velocity_rear")]
-    assert got == [enc({"layout": {"dim": [{"label": "point", "size": 2, "stride": 2}], "data_offset": 0},
-                        "data": y[k, i].tolist()}) for k in range(20)]
+    assert got == [enc({"header": {"stamp": {"sec": 1_700_000_000, "nanosec": k * 1_000_000}, "frame_id": ""},
+                        "name": ["front", "rear"], "position": [], "velocity": y[k, i].tolist(), "effort": []})
+                   for k in range(20)]
     with pytest.raises(ValueError, match="body_velocity_front"):
         mr.McapRecorder(tmp_path / "x.mcap", output_names=output_names(), dof_names=["y"],
                         station_positions=STATIONS, topics=["body_velocity"])

@@ -296,7 +296,8 @@ def _listening_tcp(pid: int) -> list[str]:
 
 @pytest.mark.ros
 def test_actuator_step_force_matches_batch_and_times_out(tmp_path):
-    from std_msgs.msg import Float64, Float64MultiArray
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64
     from flexride_ros.solver.batch import simulate_batch
     from flexride_ros.recording.mcap_reader import read_messages
     path = tmp_path / "act.mcap"
@@ -309,8 +310,8 @@ def test_actuator_step_force_matches_batch_and_times_out(tmp_path):
         "comfort.rate_hz": 0.0,      # below 413 Hz the Wk meter is off: comfort has its own test
         "rerun.mode": "serve", "rerun.url": f"rerun+http://127.0.0.1:{port}/proxy"}, dom)
     client = TestClient(dom)
-    bvel = client.watch(Float64MultiArray, "body_velocity", convert=lambda m: (
-        m.layout.dim[0].label, m.layout.dim[0].size, tuple(m.data)))
+    bvel = client.watch(JointState, "body_velocity", convert=lambda m: (
+        tuple(m.name), (m.header.stamp.sec, m.header.stamp.nanosec), tuple(m.velocity)))
     diag = client.watch_diagnostics()
     try:
         assert proc.wait_for_line("flexible model", 60), proc.text()
@@ -363,7 +364,9 @@ def test_actuator_step_force_matches_batch_and_times_out(tmp_path):
     assert np.ptp(bounce[on[0]:]) > 1e-3                     # the force moved the body
     # the published body_velocity = the batch outputs (aligned on the sequence)
     from rosutil import unmatched_in_order
-    assert {(lab, sz) for lab, sz, _ in bvel} == {("point", 2)}
+    assert {names for names, _, _ in bvel} == {("front", "rear")}
+    stamps = [sec * 10**9 + ns for _, (sec, ns), _ in bvel]
+    assert all(b > a for a, b in zip(stamps, stamps[1:])) and stamps[0] > 0     # the steps' stamps
     ref = res.outputs[:, [dm.index("body_velocity_front"), dm.index("body_velocity_rear")]]
     got = np.array([d for _, _, d in bvel])
     # every message received is a step's pair, in step order (the client may lose some under

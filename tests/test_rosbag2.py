@@ -617,8 +617,9 @@ def test_message_topics_and_body_velocity_in_a_bag(msg_bag):
             msg = r.deserialize(raw, conn.msgtype)
             got.setdefault(conn.topic, []).append((t, bytes(raw), msg))
     for k, (t, _, m) in enumerate(got["body_velocity"]):
-        assert t == T0_NS + k * 1_000_000 and m.layout.dim[0].label == "point" and m.layout.dim[0].size == 2
-        np.testing.assert_array_equal(m.data, y[k, i_bv])
+        assert t == T0_NS + k * 1_000_000 and list(m.name) == ["front", "rear"] and len(m.position) == 0
+        assert m.header.stamp.sec * 10**9 + m.header.stamp.nanosec == t
+        np.testing.assert_array_equal(m.velocity, y[k, i_bv])
     for key, name in (("beam_marker", "/veh1/beam_marker"), ("comfort", "/veh1/comfort"),
                       ("/diagnostics", "/diagnostics")):
         assert [(t, raw) for t, raw, _ in got[name]] == sent[key], key

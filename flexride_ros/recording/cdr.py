@@ -144,3 +144,152 @@ class CdrLayouts:
     def float64_multi_array(self, data: Sequence[float]) -> bytes:
         """std_msgs/msg/Float64MultiArray with the fixed one-dimension layout."""
         return CDR_HEADER + self._fma.pack(self._fma_head, *data)
+
+
+class JointStateFields:
+    """Serialized ``sensor_msgs/JointState`` with fixed names and a chosen set of arrays.
+
+    ``fields``: which of ``position``, ``velocity``, ``effort`` carry ``len(names)`` values
+    (the others are empty).  :meth:`encode` takes the stamp (s, ns) and the values of the
+    chosen fields in message order, and returns the message with its encapsulation header.
+    """
+
+    FIELDS = ("position", "velocity", "effort")
+
+    def __init__(self, names: Sequence[str], fields: Sequence[str], frame_id: str = "") -> None:
+        unknown = [f for f in fields if f not in self.FIELDS]
+        if unknown:
+            raise ValueError(f"JointState has no field {unknown[0]!r}")
+        n = len(names)
+        t = CdrLayout()
+        t.var(8, 4)
+        t.string(frame_id)
+        t.u32(n)
+        for name in names:
+            t.string(name)
+        chosen = [f for f in self.FIELDS if f in fields] if n else []
+        for f in self.FIELDS:
+            t.u32(n if f in chosen else 0)
+            if f in chosen:
+                t.var(8 * n, 8)
+        self._segments = t.segments()
+        self._values = struct.Struct(f"<{n}d")
+        self.names = tuple(names)
+        self.fields = tuple(chosen)
+
+    def encode(self, sec: int, nanosec: int, *values: Sequence[float]) -> bytes:
+        """The message stamped ``sec``, ``nanosec`` with ``values`` = one sequence per chosen
+        field (in ``position, velocity, effort`` order)."""
+        if len(values) != len(self.fields):
+            raise ValueError(f"{len(values)} value arrays for the fields {self.fields}")
+        seg = self._segments
+        parts = [seg[0], _STAMP.pack(sec, nanosec), seg[1]]
+        pack = self._values.pack
+        for i, vals in enumerate(values):
+            parts.append(pack(*vals))
+            parts.append(seg[i + 2])
+        return b"".join(parts)
+
+
+class JointStateView:
+    """The fields of one serialized ``sensor_msgs/JointState`` (see :func:`read_joint_state`)."""
+
+    __slots__ = ("sec", "nanosec", "frame_id", "names", "position", "velocity", "effort", "offsets")
+
+    def __init__(self, sec: int, nanosec: int, frame_id: str, names: tuple[str, ...],
+                 position: tuple[float, ...], velocity: tuple[float, ...], effort: tuple[float, ...],
+                 offsets: tuple[int, int, int] = (0, 0, 0)) -> None:
+        self.sec, self.nanosec, self.frame_id, self.names = sec, nanosec, frame_id, names
+        self.position, self.velocity, self.effort = position, velocity, effort
+        #: byte offsets in the serialized message (header included) of the first position,
+        #: velocity and effort value (0 where the array is empty)
+        self.offsets = offsets
+
+    @property
+    def stamp_ns(self) -> int:
+        """The header stamp in ns."""
+        return self.sec * 1_000_000_000 + self.nanosec
+
+
+_U32 = struct.Struct("<I")
+_STAMP = struct.Struct("<iI")
+#: the most names or values a JointState read here may hold (a hostile count is refused
+#: before anything is allocated)
+MAX_JOINTS = 64
+
+
+def read_joint_state(data: bytes) -> JointStateView:
+    """Parse a serialized ``sensor_msgs/JointState`` (CDR little endian, as rmw_fastrtps
+    writes it).  ValueError naming what is wrong for a truncated, big-endian or oversized
+    message (more than :data:`MAX_JOINTS` names or values)."""
+    mv = memoryview(data)
+    if len(mv) < 12 or bytes(mv[:2]) != CDR_HEADER[:2]:
+        raise ValueError("not a little-endian CDR message")
+    body = mv[4:]
+    end = len(body)
+
+    def u32(off: int) -> tuple[int, int]:
+        off += (-off) % 4
+        if off + 4 > end:
+            raise ValueError("truncated")
+        return _U32.unpack_from(body, off)[0], off + 4
+
+    def string(off: int) -> tuple[str, int]:
+        n, off = u32(off)
+        if n == 0 or off + n > end:
+            raise ValueError("bad string")
+        return bytes(body[off:off + n - 1]).decode("utf-8", "replace"), off + n
+
+    sec, nanosec = _STAMP.unpack_from(body, 0)
+    frame_id, off = string(8)
+    n, off = u32(off)
+    if n > MAX_JOINTS:
+        raise ValueError(f"{n} names (at most {MAX_JOINTS})")
+    names = []
+    for _ in range(n):
+        s, off = string(off)
+        names.append(s)
+    arrays, offsets = [], []
+    for _ in range(3):
+        m, off = u32(off)
+        if m > MAX_JOINTS:
+            raise ValueError(f"{m} values (at most {MAX_JOINTS})")
+        if m:
+            off += (-off) % 8
+            if off + 8 * m > end:
+                raise ValueError("truncated")
+            arrays.append(struct.unpack_from(f"<{m}d", body, off))
+            offsets.append(4 + off)
+            off += 8 * m
+        else:
+            arrays.append(())
+            offsets.append(0)
+    return JointStateView(sec, nanosec, frame_id, tuple(names), *arrays, offsets=tuple(offsets))
+
+
+class JointStateReader:
+    """Reads one array (``position``, ``velocity`` or ``effort``) of a stream of serialized
+    JointStates: a message of the same shape as the previous one (same length, and the same
+    bytes outside the stamp and that array) is read with two unpacks; any other is parsed
+    whole (:func:`read_joint_state`).  :meth:`read` returns ``(sec, nanosec, names, values)``
+    or raises ValueError for a malformed message."""
+
+    def __init__(self, field: str) -> None:
+        self._field = JointStateFields.FIELDS.index(field)
+        self._shape: tuple[int, int, int, bytes, bytes, tuple[str, ...], struct.Struct] | None = None
+
+    def read(self, raw: bytes) -> tuple[int, int, tuple[str, ...], tuple[float, ...]]:
+        s = self._shape
+        if s is not None and len(raw) == s[0]:
+            off, end = s[1], s[2]
+            if raw[12:off] == s[3] and raw[end:] == s[4]:
+                sec, nanosec = _STAMP.unpack_from(raw, 4)
+                return sec, nanosec, s[5], s[6].unpack_from(raw, off)
+        js = read_joint_state(raw)
+        values = (js.position, js.velocity, js.effort)[self._field]
+        off = js.offsets[self._field]
+        if values:
+            end = off + 8 * len(values)
+            self._shape = (len(raw), off, end, bytes(raw[12:off]), bytes(raw[end:]), js.names,
+                           struct.Struct(f"<{len(values)}d"))
+        return js.sec, js.nanosec, js.names, values

@@ -25,8 +25,8 @@ channel             type                            content (every step unless n
                                                     rate (m/s; 0 at the first step)
 /actuator/front,    std_msgs/msg/Float64            actuator forces used (N), ``n_inputs`` = 4
 /actuator/rear
-/body_velocity      std_msgs/msg/Float64MultiArray  body_velocity_front, _rear (m/s), dim
-                                                    "point" (outputs of actuated models)
+/body_velocity      sensor_msgs/msg/JointState      front, rear: velocity = body_velocity_front,
+                                                    _rear (m/s) (outputs of actuated models)
 /comfort            std_msgs/msg/Float64MultiArray  running ISO 2631-1 Wk a_w, MTVV (m/s^2), VDV
                                                     (m/s^1.75) of accel_cg, dim "a_w,mtvv,vdv",
                                                     at ``comfort_rate_hz`` (``comfort_fs_hz`` > 0)
@@ -59,7 +59,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from .cdr import CdrLayout
+from .cdr import CdrLayout, JointStateFields
 from .mcap_recorder import CdrLayouts, RecordingError, ros2msg_definition
 from ..solver.names import state_joint_names
 
@@ -201,7 +201,7 @@ class FoxgloveLive:
         self._cdr = CdrLayouts(joints, S, frame_id)
         self._cdr_used = CdrLayouts(("front", "rear"), 0, frame_id)
         self._acc = _MultiArray("point", len(acc)) if acc else None
-        self._bvel = _MultiArray("point", len(bvel)) if bvel else None
+        self._bvel = JointStateFields(("front", "rear"), ("velocity",)) if len(bvel) == 2 else None
         self._comfort_arr = _MultiArray(COMFORT_LABEL, 3)
         self._prev_u: tuple[float, float] | None = None
         self._prev_t = 0
@@ -222,8 +222,8 @@ class FoxgloveLive:
         self.topics["road/used"] = _JS
         if self._m == 4:
             self.topics.update({"actuator/front": _F64, "actuator/rear": _F64})
-        if bvel:
-            self.topics["body_velocity"] = _FMA
+        if self._bvel is not None:
+            self.topics["body_velocity"] = _JS
         if self._comfort is not None:
             self.topics["comfort"] = _FMA
         self.topic_prefix = topic_prefix
@@ -316,7 +316,7 @@ class FoxgloveLive:
             if ch["actuator/rear"].has_sinks():
                 ch["actuator/rear"].log(f64(float(u[3])), log_time=t_ns)
         if self._bvel is not None and ch["body_velocity"].has_sinks():
-            ch["body_velocity"].log(self._bvel.encode(v[self._sl_bvel]), log_time=t_ns)
+            ch["body_velocity"].log(self._bvel.encode(sec, nsec, v[self._sl_bvel].tolist()), log_time=t_ns)
         if went_back:                      # sim time went back (a replay): restart the throttle
             self._comfort_next = -math.inf
         if self._comfort is not None and t_ns >= self._comfort_next:

@@ -26,7 +26,7 @@ from typing import Collection, Sequence
 import numpy as np
 
 from ..solver.names import state_joint_names
-from .cdr import CDR_HEADER, CdrLayouts
+from .cdr import CDR_HEADER, CdrLayouts, JointStateFields
 
 __all__ = ["TOPIC_TYPES", "ACTUATOR_TOPICS", "EXTRA_TOPICS", "MESSAGE_TOPICS", "CLOCK_RECEIVED",
            "known_topics", "StepEncoder"]
@@ -52,12 +52,13 @@ ACTUATOR_TOPICS: dict[str, str] = {
 #: step: body_acceleration = accel_cg, accel_seat_0.. (m/s^2, dim "point"); road/used =
 #: JointState front, rear: position = road input (m), velocity = its backward difference
 #: times ``rate_hz`` (m/s, 0 before the first step); /clock = the step stamp;
-#: body_velocity = outputs body_velocity_front, body_velocity_rear (m/s, dim "point"))
+#: body_velocity = JointState front, rear: velocity = outputs body_velocity_front,
+#: body_velocity_rear (m/s), position and effort empty)
 EXTRA_TOPICS: dict[str, str] = {
     "body_acceleration": "std_msgs/msg/Float64MultiArray",
     "road/used": "sensor_msgs/msg/JointState",
     "/clock": "rosgraph_msgs/msg/Clock",
-    "body_velocity": "std_msgs/msg/Float64MultiArray",
+    "body_velocity": "sensor_msgs/msg/JointState",
 }
 
 #: channels of messages that are not one per step: written as the serialized CDR bytes the
@@ -157,7 +158,7 @@ class StepEncoder:
                 raise ValueError(f"recording body_velocity needs the {lack[0]} output")
             self._i_bvel = np.array([index["body_velocity_front"], index["body_velocity_rear"]],
                                     dtype=np.intp)
-            self._cdr_bvel = CdrLayouts((), 2, label="point")
+            self._cdr_bvel = JointStateFields(("front", "rear"), ("velocity",))
         if "body_acceleration" in sel:
             if "accel_cg" not in index:
                 raise ValueError("recording body_acceleration needs the accel_cg output")
@@ -213,5 +214,5 @@ class StepEncoder:
         if want("/clock"):
             add(("/clock", self._clock.pack(CDR_HEADER, sec, nsec)))
         if want("body_velocity"):
-            add(("body_velocity", self._cdr_bvel.float64_multi_array(y.take(self._i_bvel).tolist())))
+            add(("body_velocity", self._cdr_bvel.encode(sec, nsec, y.take(self._i_bvel).tolist())))
         return out

@@ -29,14 +29,27 @@ comfort                std_msgs/Float64MultiArray           running ISO 2631-1 W
 With ``actuators.enabled: true`` (model inputs ``front, rear, force_front, force_rear``):
 
 =====================  ===================================  ======================================
-actuator/front, /rear  std_msgs/Float64 (subscribed,        actuator force (N, positive pushing the
-                       sensor-data QoS)                     body up, reaction on the wheel or road);
-                                                            last value held, zero after
-                                                            actuators.timeout s without a message
-body_velocity          std_msgs/Float64MultiArray           [front, rear] absolute vertical body
-                                                            velocity at the suspension attachment
-                                                            points (m/s), dim "point" size 2
+body_velocity          sensor_msgs/JointState (published    names front, rear; velocity = absolute
+                       every step, first, before the        vertical body velocity at the
+                       other topics)                        suspension attachment points (m/s);
+                                                            header stamp = the step's stamp
+actuator/command       sensor_msgs/JointState (subscribed,  effort = forces (N, positive pushing
+                       best effort, depth 1)                the body up, reaction on the wheel or
+                                                            road) in name order (front, rear; no
+                                                            names: front, rear); header stamp =
+                                                            the body_velocity stamp it answers
+                                                            (0: unstamped)
+actuator/front, /rear  std_msgs/Float64 (subscribed, best   one force each (N), no stamp
+                       effort, depth 1)
 =====================  ===================================  ======================================
+
+The stepping thread takes the newest actuator message of each topic at the start of every
+step (:mod:`.polled_inputs`; no executor callback); the last accepted force is held, zero
+after ``actuators.timeout`` s without a message.  While a stamped command is in force each step has a
+*loop delay*: the step minus the step whose ``body_velocity`` that command answers (1 step
+for a controller that answers every state within one period); its median, p99 and max are
+in /diagnostics (``loop_delay_steps_*``, per window) and in the summary line (whole run)
+(:mod:`flexride_ros.runtime.actuator_input`).
 
 The MCAP recording then also holds ``actuator/front``, ``actuator/rear``: the forces each step
 used, and ``body_velocity``.
@@ -148,6 +161,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 
@@ -157,6 +171,7 @@ from ..runtime import node_tasks as NT
 from ..runtime import realtime as RT
 from ..recording.step_messages import CLOCK_RECEIVED
 from ..runtime import sim_config
+from ..runtime.actuator_input import ActuatorInput
 from ..runtime.loop import DeadlineLoop
 from ..runtime.message_tap import MessageTap
 from ..runtime.outputs import NodeOutputs, selected_record_topics
@@ -170,12 +185,18 @@ from . import parameters as P
 from .node_main import make_executor, params_file_paths, run_node, with_message_info
 from .checked_parameters import CheckedParameters
 from .own_topics import OwnTopics
+from .polled_inputs import PolledInputs
 from .step_publisher import RecordedPublisher, StepPublisher
 
 NODE_NAME = "flexride_sim"
 NS_PER_S = 1_000_000_000
 #: ``comfort`` Float64MultiArray: dim[0].label (the order of the three values)
 COMFORT_LABEL = "a_w,mtvv,vdv"
+#: every this many steps the stepping thread notes which topics have a subscription (only
+#: those are published: StepPublisher.refresh_matched)
+MATCH_CHECK_STEPS = 16
+#: the actuator topics the stepping thread reads (PolledInputs order: ActuatorInput's)
+ACTUATOR_INPUTS = (("actuator/command", JointState), ("actuator/front", Float64), ("actuator/rear", Float64))
 #: minimum period of repeated warnings of one kind (s)
 WARN_THROTTLE_S = H.WARN_THROTTLE_S
 
@@ -305,11 +326,13 @@ class SimNode(CheckedParameters, Node):
                                                with_message_info(lambda m, info, j=j: self._on_road(j, m, info)),
                                                qos_profile_sensor_data)
                 self._input_subs.append((f"road/{side}", sub))
-        if self._actuated:
-            for j, side in enumerate(("front", "rear")):
-                sub = self.create_subscription(Float64, f"actuator/{side}",
-                                               lambda m, j=j: self._on_actuator(j, m), qos_profile_sensor_data)
-                self._input_subs.append((f"actuator/{side}", sub))
+        self._act_in: ActuatorInput | None = None
+        self._polled: PolledInputs | None = None
+        if self._actuated:     # read by the stepping thread at each step, not by the executor
+            self._act_in = ActuatorInput(self._health, self.stamp_ns, self.rate_hz, self._health.warn_throttled)
+            self._polled = PolledInputs(self, [(name, t) for name, t in ACTUATOR_INPUTS])
+            for (name, _), sub in zip(ACTUATOR_INPUTS, self._polled.subscriptions):
+                self._input_subs.append((name, sub))
         comfort_on = float(v["comfort.rate_hz"]) > 0
         low_rate = low_rate_reason("Wk", float(self.rate_hz)) if comfort_on else None
         if low_rate is not None:      # no topic, no meter (child or in-process): said once
@@ -383,10 +406,6 @@ class SimNode(CheckedParameters, Node):
             else:
                 feed.topic_rear = msg.data
 
-    def _on_actuator(self, j: int, msg: Float64) -> None:
-        """actuator/front (j = 0) or actuator/rear (j = 1): force (N), held until actuators.timeout."""
-        self._health.accept_force(j, msg.data)
-
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         ev = threading.Event()
         if self._started and not self.finished.is_set():
@@ -430,6 +449,8 @@ class SimNode(CheckedParameters, Node):
             except Exception:   # graph query failed (shutdown): skip this round
                 continue
         problems = self._health.report(vals, publishers, (self._feed.topic_front, self._feed.topic_rear))
+        if self._act_in is not None:
+            self._act_in.report(vals)
         self._diag_seq += 1         # lets a monitor tell lost reports from late ones
         vals["report_seq"] = self._diag_seq
         vals["report_monotonic_s"] = f"{time.monotonic():.6f}"   # a string: %g formatting would keep 0.1 s
@@ -484,7 +505,8 @@ class SimNode(CheckedParameters, Node):
         self._started = True
         v, log = self._values, self.get_logger()
         prio = int(v["realtime.priority"])
-        on_worker = (lambda: RT.sched_fifo(prio - 2)) if prio > 2 else None   # below the executor
+        self._fifo = NT.FifoRequest(log.warning)
+        on_worker = (lambda: self._fifo.apply(prio - 2, "output thread")) if prio > 2 else None   # below the executor
         if v["realtime.lock_memory"]:
             NT.lock_memory(log.info, log.warning)
         self._meter.start()
@@ -529,7 +551,7 @@ class SimNode(CheckedParameters, Node):
             if prio > 1:
                 # a preempted normal-priority GIL holder would stall the FIFO stepping thread
                 # (priority inversion): the executor thread runs FIFO one level below it
-                NT.fifo_refused(RT.sched_fifo(prio - 1), prio - 1, "executor thread", log.warning)
+                self._fifo.apply(prio - 1, "executor thread")
             self._threads = [threading.Thread(target=self._thread_main, args=(i, c), daemon=True,
                                               name=f"flexride-step{i}") for i, c in enumerate(cpus)]
             for t in self._threads:
@@ -544,7 +566,7 @@ class SimNode(CheckedParameters, Node):
 
     def _thread_main(self, index: int, cpu: int | None) -> None:
         """Stepping thread ``index``: real-time settings, then the deadline loop's waker."""
-        NT.realtime_thread(int(self._values["realtime.priority"]), cpu, self.get_logger().warning)
+        NT.realtime_thread(int(self._values["realtime.priority"]), cpu, self._fifo, self.get_logger().warning)
         delay = int(round(index * float(self._values["realtime.backup_delay"]) * 1e9))
         self._loop.run_waker(index, delay)
 
@@ -588,10 +610,13 @@ class SimNode(CheckedParameters, Node):
         u[0] = front
         u[1] = rear
         if self._actuated:
+            self._take_actuators(k)
             # force freshness is on the monotonic clock: the step's deadline, or now on sim time
             t_wall = time.monotonic_ns() if self._sim_time else self._loop.deadline_ns(k)
-            u[2] = self._health.force(0, t_wall)
-            u[3] = self._health.force(1, t_wall)
+            health = self._health
+            u[2] = health.force(0, t_wall)
+            u[3] = health.force(1, t_wall)
+            self._act_in.applied(k, health.act_live[0] or health.act_live[1])
             y = self._stepper.step_inputs(u)
         else:
             y = self._stepper.step(front, rear)
@@ -600,6 +625,12 @@ class SimNode(CheckedParameters, Node):
         t_ns = self.stamp_ns(k)        # ROS clock; sim time stays k * dt (the recorded sequence)
         self._stamp_ns = t_ns
         self._k = k
+        if k % MATCH_CHECK_STEPS == 0:
+            self._pub.refresh_matched()
+            if self._polled is not None:
+                self._polled.refresh_matched()
+        if self._actuated:      # the controller's input first: the loop delay starts here
+            self._pub.publish_feedback(t_ns, y)
         for w in self._outs:
             w.put(t_ns, u, y)       # never raises: an output that falls behind is disabled
         if k % self._decim == 0:
@@ -608,6 +639,17 @@ class SimNode(CheckedParameters, Node):
             self._pub.u_prev = (front, rear)
         if k % self._marker_every == 0:
             self._pub.publish_marker(t_ns)
+
+    def _take_actuators(self, k: int) -> None:
+        """The newest actuator messages, taken for step ``k`` (stepping thread)."""
+        take, act = self._polled.take, self._act_in
+        raw = take(0)
+        if raw is not None:
+            act.command(raw, k)
+        for j in (0, 1):
+            raw = take(1 + j)
+            if raw is not None:
+                act.plain(j, raw)
 
     # ---- shutdown ------------------------------------------------------------------------
     def stop(self) -> None:
@@ -626,6 +668,8 @@ class SimNode(CheckedParameters, Node):
         self.stop()
         if not self._closed:
             self._closed = True
+            if self._polled is not None:
+                self._polled.destroy()
             self._meter.end()
             self.error = self.error or self._out.close()
             if self._tap.dropped:
@@ -638,7 +682,8 @@ class SimNode(CheckedParameters, Node):
             self.timing, steps_done=self._k, dt_s=self.dt, rate_hz=self.rate_hz,
             achieved_rate_hz=loop.achieved_rate_hz(self.timing.count) if loop is not None else 0.0,
             thread_cpu_s=loop.thread_cpu_s if loop is not None and self._threads else None,
-            has_child=self._out.process is not None, files=self._out.files, error=self.error)
+            has_child=self._out.process is not None, files=self._out.files, error=self.error,
+            loop_delay=self._act_in.delay.run().text() if self._act_in is not None else "")
 
 
 # ----------------------------------------------------------------------------------------

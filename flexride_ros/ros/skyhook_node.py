@@ -2,24 +2,30 @@
 
 Closed loop (two processes, one DDS hop each way)::
 
-    flexride_sim --body_velocity [v_front, v_rear]--> flexride_skyhook
-    flexride_sim <--actuator/front, actuator/rear (N)-- flexride_skyhook
+    flexride_sim --body_velocity (JointState, stamped)--> flexride_skyhook
+    flexride_sim <--actuator/command (JointState: effort, the same stamp)-- flexride_skyhook
 
-The sim node (``actuators.enabled: true``) publishes ``body_velocity``
-(``std_msgs/Float64MultiArray``, ``[front, rear]``: absolute vertical velocity of the body at
-the suspension attachment points, m/s, up positive) every step.  For each such message this
-node publishes, from the subscription callback itself (event-driven, no timer: the loop
-delay is one DDS hop each way plus the sim's step quantisation)::
+The sim node (``actuators.enabled: true``) publishes ``body_velocity`` every step: names
+``front, rear``, ``velocity`` = the absolute vertical velocity of the body at the suspension
+attachment points (m/s, up positive), header stamp = the step's stamp.  For each such message
+this node publishes, from the subscription callback itself (event-driven, no timer: the loop
+delay is one DDS hop each way plus the sim's step quantisation), one ``actuator/command``::
 
     F_i = clip(-c_sky * v_i, -force_limit, +force_limit)      (N, positive pushes the body up)
 
-on ``actuator/front`` and ``actuator/rear`` (``std_msgs/Float64``).  A force that opposes the
-absolute body velocity is the "damper to the sky" of Karnopp et al. (1974); the passive
-suspension dampers stay in place, so the skyhook adds body damping without stiffening the
-wheel-to-body transmission at high frequency.
+as ``effort`` (names ``front, rear``) with the header stamp of the velocity it answers, so
+the sim measures the loop delay.  A force that opposes the absolute body velocity is the
+"damper to the sky" of Karnopp et al. (1974); the passive suspension dampers stay in place,
+so the skyhook adds body damping without stiffening the wheel-to-body transmission at high
+frequency.
 
-Parameters (``node_params("skyhook")``; all dynamic, validated before they are stored; a
-rejected change leaves the node's state unchanged and returns the reason):
+The node takes the messages serialized and packs its answer into a precomputed CDR layout
+(:mod:`flexride_ros.recording.cdr`): per message, one executor callback, one parse and one
+publish, no message objects.
+
+Parameters (``node_params("skyhook")``; all but ``realtime.priority`` dynamic, validated
+before they are stored; a rejected change leaves the node's state unchanged and returns the
+reason):
 
 =========================  ======  =======  =================================================
 name                       type    default  meaning
@@ -28,10 +34,13 @@ name                       type    default  meaning
 ``skyhook.force_limit``    double  2000.0   saturation |F| (N), 0 .. 1e6 (0: no force)
 ``enabled``                bool    true     false: publishes 0 N (the actuators stay alive,
                                             i.e. the sim does not fall back to its timeout)
+``realtime.priority``      int     50       SCHED_FIFO priority of every thread of the node
+                                            (read only; 0 = normal scheduling; refused: one
+                                            warning, normal scheduling with a short time slice)
 =========================  ======  =======  =================================================
 
-Bad input: a ``body_velocity`` message with fewer than two values or a non-finite value is
-ignored (counted, warned with throttling); the last forces stay in force on the sim side
+Bad input: a ``body_velocity`` message that is malformed, has fewer than two velocities or a
+non-finite one is ignored (counted, warned with throttling); the last forces stay in force on the sim side
 until its ``actuators.timeout``.  When the node stops (SIGINT/SIGTERM) it publishes 0 N
 once, so the plant is not left with a stale force.
 
@@ -87,8 +96,10 @@ try:
     from rclpy.node import Node
     from rclpy.parameter import Parameter
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-    from std_msgs.msg import Float64, Float64MultiArray
+    from sensor_msgs.msg import JointState
 
+    from ..recording.cdr import JointStateFields, JointStateReader
+    from ..runtime import node_tasks as NT
     from . import parameters as P
 except ImportError as _e:          # pragma: no cover - exercised by a Python without ROS
     _ROS_IMPORT_ERROR: ImportError | None = _e
@@ -107,6 +118,8 @@ class SkyhookNode(Node):
         reasons = [r for r in (check_parameter(n, val) for n, val in values.items()) if r]
         if reasons:
             raise ValueError("; ".join(reasons))
+        # the controller's latency is the loop's: every thread real time (DDS's included)
+        NT.realtime_process(int(values["realtime.priority"]), NT.FifoRequest(self.get_logger().warning))
         self._c = float(values["skyhook.coefficient"])
         self._limit = float(values["skyhook.force_limit"])
         self._enabled = bool(values["enabled"])
@@ -114,16 +127,16 @@ class SkyhookNode(Node):
 
         self.received = 0
         self.rejected = 0
-        self._m_front, self._m_rear = Float64(), Float64()
+        self._cmd = JointStateFields(("front", "rear"), ("effort",))
+        self._reader = JointStateReader("velocity")
         # Depth 1 everywhere: only the newest velocity / force matters (the sim holds the last
         # force).  The subscription is best effort (no retransmission of stale samples; it
-        # matches reliable and best-effort publishers), the publishers reliable (they match
-        # the sim's sensor-data subscriptions and reliable recorders alike).
-        self._p_front = self.create_publisher(Float64, "actuator/front", 1)
-        self._p_rear = self.create_publisher(Float64, "actuator/rear", 1)
+        # matches reliable and best-effort publishers), the publisher reliable (it matches
+        # the sim's best-effort subscription and reliable recorders alike).
+        self._p_cmd = self.create_publisher(JointState, "actuator/command", 1)
         latest = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
                             reliability=ReliabilityPolicy.BEST_EFFORT)
-        self.create_subscription(Float64MultiArray, "body_velocity", self._on_velocity, latest)
+        self.create_subscription(JointState, "body_velocity", self._on_velocity, latest, raw=True)
         self.get_logger().info(
             f"skyhook c = {self._c:g} N s/m, force limit {self._limit:g} N, "
             f"{'enabled' if self._enabled else 'disabled (0 N)'}")
@@ -145,31 +158,30 @@ class SkyhookNode(Node):
         return SetParametersResult(successful=True, reason="")
 
     # ---- control -------------------------------------------------------------------------
-    def _on_velocity(self, msg: Float64MultiArray) -> None:
-        d = msg.data
-        if len(d) < 2 or not (math.isfinite(d[0]) and math.isfinite(d[1])):
+    def _on_velocity(self, raw: bytes) -> None:
+        try:
+            sec, nanosec, _, d = self._reader.read(raw)
+        except ValueError as e:
+            why = f"malformed ({e})"
+        else:
+            why = None if len(d) >= 2 and math.isfinite(d[0]) and math.isfinite(d[1]) else \
+                f"{list(d)[:4]!r} (need 2 finite velocities)"
+        if why is not None:
             self.rejected += 1
-            self.get_logger().warning(
-                f"ignoring body_velocity {list(d)[:4]!r} (need 2 finite values); "
-                f"{self.rejected} ignored so far", throttle_duration_sec=5.0)
+            self.get_logger().warning(f"ignoring body_velocity {why}; {self.rejected} ignored so far",
+                                      throttle_duration_sec=5.0)
             return
         self.received += 1
         if self._enabled:
             c, lim = self._c, self._limit
-            self._m_front.data = skyhook_force(d[0], c, lim)
-            self._m_rear.data = skyhook_force(d[1], c, lim)
+            forces = (skyhook_force(d[0], c, lim), skyhook_force(d[1], c, lim))
         else:
-            self._m_front.data = 0.0
-            self._m_rear.data = 0.0
-        self._p_front.publish(self._m_front)
-        self._p_rear.publish(self._m_rear)
+            forces = (0.0, 0.0)
+        self._p_cmd.publish(self._cmd.encode(sec, nanosec, forces))
 
     def publish_zero(self) -> None:
-        """Publish 0 N on both actuators (on shutdown)."""
-        self._m_front.data = 0.0
-        self._m_rear.data = 0.0
-        self._p_front.publish(self._m_front)
-        self._p_rear.publish(self._m_rear)
+        """Publish 0 N on both actuators, unstamped (on shutdown)."""
+        self._p_cmd.publish(self._cmd.encode(0, 0, (0.0, 0.0)))
 
 
 def _finish(node: SkyhookNode) -> None:
@@ -194,9 +206,9 @@ def main(args: Sequence[str] | None = None) -> int:
     if _ROS_IMPORT_ERROR is not None:
         print(f"{NODE_NAME}: needs ROS 2 (rclpy): {_ROS_IMPORT_ERROR}", file=sys.stderr)
         return 2
-    from .node_main import run_node
+    from .node_main import make_executor, run_node
     code, _ = run_node(SkyhookNode, name=NODE_NAME, args=args, invalid=(ValueError, ParameterException),
-                       on_exit=_finish, own_signals=True)
+                       make_executor=lambda n: make_executor(n, "events"), on_exit=_finish, own_signals=True)
     return code
 
 

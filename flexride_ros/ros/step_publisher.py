@@ -2,7 +2,8 @@
 
 :class:`StepPublisher` creates the publishers of ``bounce``, ``pitch``, ``deflection``,
 ``state``, ``body_acceleration``, ``road/used``, ``beam_marker``, ``body_velocity`` (actuated
-models) and ``/clock`` (``publish_clock``), and the fixed-shape encoders of their messages.
+models: :meth:`StepPublisher.publish_feedback`, every step) and ``/clock``
+(``publish_clock``), and the fixed-shape encoders of their messages.
 Header stamps and ``/clock`` are the step's stamp on the node's ROS clock (the same stamps
 as the recording's ``log_time``).
 :meth:`StepPublisher.publish` runs on the stepping thread and allocates only the bytes it
@@ -26,6 +27,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 from visualization_msgs.msg import Marker
 
+from ..recording.cdr import JointStateFields
 from . import messages as M
 
 NS_PER_S = 1_000_000_000
@@ -105,12 +107,16 @@ class StepPublisher:
         self._p_clock = (node.create_publisher(
             Clock, "/clock", QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
             if bool(v["publish_clock"]) else None)
+        #: the per-step publishers, and whether each had a subscription at the last
+        #: :meth:`refresh_matched` (a message nobody has subscribed to is not published)
+        self._step_pubs = (self._p_bounce, self._p_pitch, self._p_defl, self._p_acc, self._p_state, self._p_used)
+        self._live = [True] * len(self._step_pubs)
+        self._bvel_live = True
         self._p_bvel = None
         if actuated:
             self._i_bvel = np.array([idx["body_velocity_front"], idx["body_velocity_rear"]], dtype=np.intp)
-            self._v_bvel = np.zeros(2)
-            self._c_bvel = M.MultiArrayCdr("point", 2)
-            self._p_bvel = node.create_publisher(Float64MultiArray, "body_velocity", q)
+            self._c_bvel = JointStateFields(("front", "rear"), ("velocity",))
+            self._p_bvel = node.create_publisher(JointState, "body_velocity", q)
 
     def record_topics(self, node: Node, actuated: bool,
                       others: Iterable[RecordedPublisher | None] = ()) -> dict[str, tuple[str, Any]]:
@@ -143,38 +149,60 @@ class StepPublisher:
         """New ``marker.frame_id`` (encoded here, off the stepping thread; it swaps a reference)."""
         self._c_marker = M.BeamMarkerCdr(self._beam.x_marker, frame_id)
 
+    def refresh_matched(self) -> None:
+        """Note which per-step topics have a subscription now (the stepping thread calls this
+        every few steps; a subscription that matches in between misses at most those steps,
+        as DDS discovery itself is asynchronous)."""
+        live = self._live
+        for i, pub in enumerate(self._step_pubs):
+            live[i] = pub.get_subscription_count() > 0
+        if self._p_bvel is not None:
+            self._bvel_live = self._p_bvel.get_subscription_count() > 0
+
     def publish(self, t_ns: int, front: float, rear: float, y: np.ndarray) -> None:
         """Publish the outputs ``y`` of the step stamped ``t_ns`` (ns on the node's ROS clock:
-        the header stamps and ``/clock``; inputs front, rear in m)."""
+        the header stamps and ``/clock``; inputs front, rear in m) on the topics that have a
+        subscription (:meth:`refresh_matched`)."""
+        live = self._live
         hdr_f64 = _F64.pack
-        self._p_bounce.publish(hdr_f64(M.CDR_HEADER, y.item(self.i_bounce)))
-        self._p_pitch.publish(hdr_f64(M.CDR_HEADER, y.item(self._i_pitch)))
-        self._p_defl.publish(self._c_defl.encode(y[self._sl_defl]))
-        self._p_acc.publish(self._c_acc.encode(y[self._sl_acc]))
+        if live[0]:
+            self._p_bounce.publish(hdr_f64(M.CDR_HEADER, y.item(self.i_bounce)))
+        if live[1]:
+            self._p_pitch.publish(hdr_f64(M.CDR_HEADER, y.item(self._i_pitch)))
+        if live[2]:
+            self._p_defl.publish(self._c_defl.encode(y[self._sl_defl]))
+        if live[3]:
+            self._p_acc.publish(self._c_acc.encode(y[self._sl_acc]))
         sec, nsec = divmod(t_ns, NS_PER_S)
-        pos, vel = self._v_pos, self._v_vel
-        if self._i_vel is not None:
-            y.take(self._i_pos, out=pos)
-            y.take(self._i_vel, out=vel)
-        else:
-            self._proj.fill(self._stepper.state, pos, vel)
-        self._p_state.publish(self._c_state.encode(sec, nsec, pos, vel))
+        if live[4]:
+            pos, vel = self._v_pos, self._v_vel
+            if self._i_vel is not None:
+                y.take(self._i_pos, out=pos)
+                y.take(self._i_vel, out=vel)
+            else:
+                self._proj.fill(self._stepper.state, pos, vel)
+            self._p_state.publish(self._c_state.encode(sec, nsec, pos, vel))
         f0, r0 = self.u_prev
-        up, uv = self._v_upos, self._v_uvel
-        up[0] = front
-        up[1] = rear
-        uv[0] = (front - f0) * self.rate_hz
-        uv[1] = (rear - r0) * self.rate_hz
-        self._p_used.publish(self._c_used.encode(sec, nsec, up, uv))
+        if live[5]:
+            up, uv = self._v_upos, self._v_uvel
+            up[0] = front
+            up[1] = rear
+            uv[0] = (front - f0) * self.rate_hz
+            uv[1] = (rear - r0) * self.rate_hz
+            self._p_used.publish(self._c_used.encode(sec, nsec, up, uv))
         self.u_prev = (front, rear)
-        if self._p_bvel is not None:
-            y.take(self._i_bvel, out=self._v_bvel)
-            self._p_bvel.publish(self._c_bvel.encode(self._v_bvel))
         if self._p_clock is not None:
             clk = self._m_clock.clock
             clk.sec = sec
             clk.nanosec = nsec
             self._p_clock.publish(self._m_clock)
+
+    def publish_feedback(self, t_ns: int, y: np.ndarray) -> None:
+        """``body_velocity`` of the step stamped ``t_ns`` (every step, whatever the
+        ``publish_decimation``: a controller's input; actuated models only)."""
+        if self._bvel_live:
+            sec, nsec = divmod(t_ns, NS_PER_S)
+            self._p_bvel.publish(self._c_bvel.encode(sec, nsec, y.take(self._i_bvel).tolist()))
 
     def publish_marker(self, t_ns: int) -> None:
         """``beam_marker`` of the model state (generalized coordinates first), stamped ``t_ns``."""

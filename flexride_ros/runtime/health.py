@@ -43,7 +43,8 @@ class Throttle:
 class InputHealth:
     """Input bookkeeping of the sim node; index ``j`` is 0 for front, 1 for rear.
 
-    Thread model: :meth:`accept_road` and :meth:`accept_force` run on the executor thread,
+    Thread model: :meth:`accept_road` runs on the executor thread, :meth:`accept_force` on
+    the stepping thread (:class:`~flexride_ros.runtime.actuator_input.ActuatorInput`),
     :meth:`report` on the diagnostics thread, :meth:`force` on the stepping thread (an
     accepted force is stored as one ``(N, ns)`` tuple: a single reference assignment).  The
     limits (``road_max_m``, ``road_timeout_s``, ``force_max_n``, ``force_timeout_ns``) may be
@@ -87,7 +88,7 @@ class InputHealth:
         self._counts_prev: tuple[int, ...] = (0, 0, 0, 0)
         self._t_init_ns = clock_ns()
 
-    def _warn_throttled(self, kind: str, message: str) -> None:
+    def warn_throttled(self, kind: str, message: str) -> None:
         if self._throttle.ready(kind):
             self._warn(message)
 
@@ -98,7 +99,7 @@ class InputHealth:
         (CLOCK_REALTIME ns; None: now)."""
         if not abs(z) <= self.road_max_m:           # also False for NaN
             self.road_rejected[j] += 1
-            self._warn_throttled("road_rejected", (
+            self.warn_throttled("road_rejected", (
                 f"road/{SIDES[j]}: rejected sample {z!r} (NaN, Inf or |z| > road.max_abs = "
                 f"{self.road_max_m:g} m); holding the last good value {held:+.6g} m "
                 f"({self.road_rejected[j]} rejected so far)"))
@@ -117,7 +118,7 @@ class InputHealth:
         """An actuator/<side> force ``f`` (N): True if accepted (held until the timeout)."""
         if not abs(f) <= self.force_max_n:
             self.act_rejected[j] += 1
-            self._warn_throttled("actuator_rejected", (
+            self.warn_throttled("actuator_rejected", (
                 f"actuator/{SIDES[j]}: rejected force {f!r} (NaN, Inf or |F| > "
                 f"actuators.max_force = {self.force_max_n:g} N); holding the last good value"))
             return False
@@ -135,7 +136,7 @@ class InputHealth:
             if self.act_live[j]:
                 self.act_live[j] = False
                 self.act_timeouts[j] += 1
-                self._warn_throttled("actuator_timeout", (
+                self.warn_throttled("actuator_timeout", (
                     f"actuator/{SIDES[j]}: no message for {(t_wall_ns - a[1]) * 1e-9:.3f} s > "
                     f"actuators.timeout: force set to zero ({self.act_timeouts[j]} timeouts)"))
             return 0.0

@@ -101,6 +101,8 @@ class RunSummary:
     monotonic_end_s: float = math.nan
     files: list[str] = field(default_factory=list)
     error: str = ""
+    #: the closed loop (actuated models): the run's loop delay (``DelayStats.text()``), or ""
+    loop_delay: str = ""
 
     def text(self) -> str:
         """One line for the log; a figure with nothing to measure (no step ran) reads ``n/a``."""
@@ -114,7 +116,9 @@ class RunSummary:
             f"{self.overruns} in {self.overrun_episodes} episodes, longest {self.longest_overrun_steps} "
             f"steps ({f(self.on_time_pct, '.3f', ' %')} on time); CPU {f(self.cpu_pct, '.1f', ' %')} of "
             f"one core (stepping threads {f(self.step_thread_cpu_pct, '.1f', ' %')}, output process "
-            f"{f(self.output_process_cpu_pct, '.1f', ' %')}); files written: {files}."
+            f"{f(self.output_process_cpu_pct, '.1f', ' %')}); "
+            + (f"loop delay {self.loop_delay}; " if self.loop_delay else "")
+            + f"files written: {files}."
             + (f" ERROR: {self.error}" if self.error else "")
         )
 
@@ -154,7 +158,7 @@ class RunMeter:
 
     def summary(self, timing: StepTiming, *, steps_done: int, dt_s: float, rate_hz: float,
                 achieved_rate_hz: float, thread_cpu_s: Sequence[float] | None, has_child: bool,
-                files: Sequence[str], error: str) -> RunSummary:
+                files: Sequence[str], error: str, loop_delay: str = "") -> RunSummary:
         """The :class:`RunSummary` so far (final once :meth:`end` was called)."""
         t = timing
         end = self.wall1 if self.wall1 is not None else time.monotonic()
@@ -172,4 +176,4 @@ class RunMeter:
             cpu_pct=100.0 * (cpu_end - self.cpu0) / wall if wall else math.nan,
             step_thread_cpu_pct=100.0 * sum(thread_cpu_s) / wall if wall and thread_cpu_s else math.nan,
             output_process_cpu_pct=100.0 * self.child_cpu_s() / wall if wall and has_child else math.nan,
-            files=list(files), error=error)
+            files=list(files), error=error, loop_delay=loop_delay)
