@@ -156,10 +156,12 @@ NODE_PARAMS: tuple[NodeParam, ...] = (
               "Publish /clock (rosgraph_msgs/Clock) every published step, with that step's stamp (its "
               "deadline on the node's ROS clock, the stamp of its messages and bag records).",
               read_only=True),
-    NodeParam("realtime.priority", "int", 0,
-              "SCHED_FIFO priority of the stepping thread (1..99; 0 = normal scheduling). "
-              "Needs CAP_SYS_NICE; if refused the node warns and keeps normal scheduling.",
-              read_only=True, range=(0, 99)),
+    NodeParam("realtime.priority", "int", 50,
+              "SCHED_FIFO priority (1..99; 0 = normal scheduling) of the node's real-time threads: the sim's "
+              "stepping threads (its executor thread one below), every thread of the skyhook controller. "
+              "Tried by default; it needs an rtprio limit or CAP_SYS_NICE: if refused the node warns once "
+              "and runs with normal scheduling, each real-time thread asking for a short time slice.",
+              read_only=True, range=(0, 99), nodes=("sim", "skyhook")),
     NodeParam("realtime.wakers", "int", 2,
               "Stepping threads (scheduler = thread), pinned to distinct CPUs; the first free one "
               "runs each due step, so a stall of one CPU does not delay the step. Capped at the "

@@ -95,3 +95,112 @@ def test_gil_switch_interval_and_gc_freeze():
         assert gc.get_freeze_count() > 0
     finally:
         gc.unfreeze()
+
+
+def test_fifo_request_warns_once_and_counts(monkeypatch):
+    from flexride_ros.runtime import node_tasks as NT
+    warned: list[str] = []
+    answers = iter(["Operation not permitted", "Operation not permitted", None])
+    monkeypatch.setattr(RT, "sched_fifo", lambda prio, tid=0: next(answers))
+    req = NT.FifoRequest(warned.append)
+    assert req.apply(49, "executor thread") is False
+    assert req.apply(50, "stepping thread") is False
+    assert req.apply(50, "stepping thread") is True
+    assert req.refusals == 2 and len(warned) == 1
+    assert "SCHED_FIFO 49 refused for the executor thread" in warned[0]
+    assert "rtprio" in warned[0] and "CAP_SYS_NICE" in warned[0] and "realtime.priority:=0" in warned[0]
+
+
+@linux
+def test_fair_slice_is_per_thread_keeps_nice_and_is_undone_by_zero():
+    if RT.thread_slice_ns() is None:
+        pytest.skip("no sched_getattr here")
+
+    def attempt():
+        os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), 3)
+        before = RT.thread_slice_ns()
+        why = RT.fair_slice(RT.SHORT_SLICE_NS)
+        short = RT.thread_slice_ns()
+        nice = os.getpriority(os.PRIO_PROCESS, threading.get_native_id())
+        RT.fair_slice(0)
+        return before, why, short, nice, RT.thread_slice_ns(), os.sched_getscheduler(0)
+    main_before = RT.thread_slice_ns()
+    before, why, short, nice, after, policy = _in_thread(attempt)
+    if why is not None:
+        pytest.skip(f"this kernel takes no slice request: {why}")
+    assert short == RT.SHORT_SLICE_NS and nice == 3 and policy == os.SCHED_OTHER
+    assert after == before != RT.SHORT_SLICE_NS
+    assert RT.thread_slice_ns() == main_before                 # the main thread untouched
+
+
+@linux
+def test_process_threads_lists_this_process_threads():
+    ev = threading.Event()
+    box = {}
+
+    def hold():
+        box["tid"] = threading.get_native_id()
+        ev.wait(10)
+    t = threading.Thread(target=hold)
+    t.start()
+    try:
+        while "tid" not in box:
+            pass
+        tids = RT.process_threads()
+        assert threading.get_native_id() in tids and box["tid"] in tids
+    finally:
+        ev.set()
+        t.join()
+
+
+def _thread_classes(pid: int) -> list[tuple[str, str]]:
+    """``(scheduling class, rt priority)`` of each thread of ``pid`` (``ps -L``)."""
+    out = subprocess.run(["ps", "-L", "-o", "cls=,rtprio=", "-p", str(pid)], capture_output=True, text=True).stdout
+    return [tuple(ln.split()) for ln in out.splitlines() if ln.strip()]
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize("module, params, ready, fifo", [
+    ("flexride_ros.ros.sim_node", {"duration": 4.0, "actuators.enabled": True}, "flexible model", {"50", "49"}),
+    ("flexride_ros.ros.skyhook_node", {}, "skyhook c =", {"50"}),
+])
+def test_nodes_try_sched_fifo_by_default_and_warn_once_when_refused(module, params, ready, fifo):
+    """As root the default realtime.priority 50 is granted (the sim's stepping threads at 50,
+    its executor at 49; every thread of the skyhook); without the right (no CAP_SYS_NICE,
+    rtprio limit 0) the node says so once and runs with normal scheduling."""
+    import shlex
+    import shutil
+    import signal
+    import time
+    from rosutil import NodeProcess, domain_id, have_rclpy, ros_args, ros_env
+    if not have_rclpy():
+        pytest.skip("rclpy not installed")
+    if os.geteuid() != 0 or not (shutil.which("capsh") and shutil.which("prlimit")):
+        pytest.skip("needs root, capsh and prlimit to run a node with and without the right")
+    granted = NodeProcess(module, params, domain_id())
+    try:
+        assert granted.wait_for_line(ready, 60), granted.text()
+        time.sleep(1.5)                        # stepping (the sim starts its threads after the log line)
+        classes = _thread_classes(granted.proc.pid)
+    finally:
+        rc = granted.stop()
+    assert rc == 0, granted.text()
+    assert {p for c, p in classes if c == "FF"} == fifo, classes
+    assert "refused" not in granted.text()
+    if module.endswith("skyhook_node"):
+        assert all(c == "FF" for c, _ in classes), classes          # DDS threads included
+    cmd = ["prlimit", "--rtprio=0", "capsh", "--drop=cap_sys_nice", "--", "-c",
+           "exec " + shlex.join([sys.executable, "-m", module, *ros_args(params)])]
+    proc = subprocess.Popen(cmd, env=ros_env(domain_id()), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True)
+    try:
+        if module.endswith("skyhook_node"):     # it runs until stopped
+            time.sleep(4.0)
+            proc.send_signal(signal.SIGINT)
+        text, _ = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, text
+    warnings = [ln for ln in text.splitlines() if "SCHED_FIFO" in ln]
+    assert len(warnings) == 1 and "refused" in warnings[0] and "rtprio" in warnings[0], text

@@ -57,18 +57,50 @@ def apply_input_settings(values: Mapping[str, Any], names: Collection[str], feed
         health.force_max_n = float(v["actuators.max_force"])
 
 
-def fifo_refused(why: str | None, prio: int, what: str, warn: Callable[[str], Any]) -> None:
-    """Warn that SCHED_FIFO ``prio`` was refused for ``what`` (``why``: the reason, None = granted)."""
-    if why is not None:
-        warn(f"realtime.priority: SCHED_FIFO {prio} refused for the {what} ({why}); normal scheduling")
+class FifoRequest:
+    """SCHED_FIFO for the threads of one node; the first refusal is warned once, with how to
+    grant the right, later ones are only counted (``refusals``)."""
+
+    def __init__(self, warn: Callable[[str], Any]) -> None:
+        self._warn = warn
+        self._lock = threading.Lock()
+        self.refusals = 0
+
+    def apply(self, prio: int, what: str) -> bool:
+        """SCHED_FIFO ``prio`` for the calling thread (``what`` names it); True if granted."""
+        why = RT.sched_fifo(prio)
+        if why is None:
+            return True
+        with self._lock:
+            self.refusals += 1
+            first = self.refusals == 1
+        if first:
+            self._warn(f"realtime.priority: SCHED_FIFO {prio} refused for the {what} ({why}); this node runs "
+                       "with normal scheduling. To grant it: an rtprio limit (/etc/security/limits.conf: "
+                       "'<user> - rtprio 98', then log in again) or CAP_SYS_NICE; -p realtime.priority:=0 "
+                       "does not ask")
+        return False
 
 
-def realtime_thread(prio: int, cpu: int | None, warn: Callable[[str], Any]) -> None:
-    """On a stepping thread: the GIL switch interval, SCHED_FIFO ``prio`` (if > 0), pinned
-    to ``cpu`` (if given); refusals warned."""
+def realtime_process(prio: int, fifo: FifoRequest) -> bool:
+    """Every thread of this process (those started later inherit it): SCHED_FIFO ``prio`` if
+    > 0 and granted, else normal scheduling with a short time slice.  True if FIFO."""
+    tids = RT.process_threads()
+    if prio > 0 and fifo.apply(prio, "controller's threads"):
+        for tid in tids:
+            RT.sched_fifo(prio, tid)
+        return True
+    for tid in tids:
+        RT.fair_slice(tid=tid)
+    return False
+
+
+def realtime_thread(prio: int, cpu: int | None, fifo: FifoRequest, warn: Callable[[str], Any]) -> None:
+    """On a stepping thread: the GIL switch interval, SCHED_FIFO ``prio`` (if > 0, through
+    ``fifo``), pinned to ``cpu`` (if given); a refused pinning warned."""
     RT.set_gil_switch_interval()
-    if prio > 0:
-        fifo_refused(RT.sched_fifo(prio), prio, "stepping thread", warn)
+    if not (prio > 0 and fifo.apply(prio, "stepping thread")):
+        RT.fair_slice()              # normal scheduling: picked sooner on each wake-up
     if cpu is not None:
         why = RT.pin_to_cpu(cpu)
         if why is not None:

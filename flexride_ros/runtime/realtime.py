@@ -16,13 +16,21 @@ import sys
 GIL_SWITCH_INTERVAL_S = 0.0005
 
 
-def sched_fifo(priority: int) -> str | None:
-    """SCHED_FIFO at ``priority`` (1..99) for the calling thread (Linux: pid 0 = this thread)."""
+def sched_fifo(priority: int, tid: int = 0) -> str | None:
+    """SCHED_FIFO at ``priority`` (1..99) for thread ``tid`` (0: the calling thread)."""
     try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(priority)))
+        os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(int(priority)))
         return None
     except (OSError, AttributeError) as e:
         return str(e)
+
+
+def process_threads() -> list[int]:
+    """The kernel ids of this process's threads (``/proc/self/task``; [0] where not readable)."""
+    try:
+        return sorted(int(t) for t in os.listdir("/proc/self/task"))
+    except OSError:
+        return [0]
 
 
 def pin_to_cpu(cpu: int) -> str | None:
@@ -102,3 +110,70 @@ def lock_memory() -> str | None:
         return f"mlockall refused ({os.strerror(ctypes.get_errno())})"
     except (OSError, AttributeError) as e:
         return f"mlockall refused ({e})"
+
+
+#: the time slice a latency-sensitive thread asks for under normal scheduling (ns)
+SHORT_SLICE_NS = 100_000
+#: sched_setattr / sched_getattr system call numbers by machine (Linux)
+_SCHED_ATTR_SYSCALLS = {"x86_64": (314, 315), "aarch64": (274, 275), "armv7l": (380, 381),
+                        "i686": (351, 352), "ppc64le": (355, 356), "riscv64": (274, 275), "s390x": (345, 346)}
+
+
+def _sched_attr_type():
+    import ctypes
+
+    class SchedAttr(ctypes.Structure):
+        _fields_ = [("size", ctypes.c_uint32), ("sched_policy", ctypes.c_uint32),
+                    ("sched_flags", ctypes.c_uint64), ("sched_nice", ctypes.c_int32),
+                    ("sched_priority", ctypes.c_uint32), ("sched_runtime", ctypes.c_uint64),
+                    ("sched_deadline", ctypes.c_uint64), ("sched_period", ctypes.c_uint64),
+                    ("sched_util_min", ctypes.c_uint32), ("sched_util_max", ctypes.c_uint32)]
+    return SchedAttr
+
+
+def fair_slice(slice_ns: int = SHORT_SLICE_NS, tid: int = 0) -> str | None:
+    """Ask for a ``slice_ns`` time slice under normal scheduling (SCHED_OTHER) for thread
+    ``tid`` (0: the calling thread), its nice value kept; 0 restores the default.  Threads and
+    processes started from it later inherit the request.
+
+    Linux >= 6.12 (EEVDF) honours it, and needs no privilege: a thread with a shorter slice
+    gets an earlier virtual deadline, so it is picked, and preempts a CPU-bound thread, sooner
+    when it wakes.  Returns None when set, else the reason (an older kernel: EINVAL ignored as
+    "not supported").
+    """
+    import ctypes
+    numbers = _SCHED_ATTR_SYSCALLS.get(os.uname().machine)
+    if numbers is None:
+        return f"sched_setattr: unknown system call number on {os.uname().machine}"
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        attr_t = _sched_attr_type()
+        attr = attr_t(size=ctypes.sizeof(attr_t), sched_policy=0,
+                      sched_nice=os.getpriority(os.PRIO_PROCESS, tid or threading_native_id()),
+                      sched_runtime=int(slice_ns))
+        if libc.syscall(numbers[0], int(tid), ctypes.byref(attr), 0) == 0:
+            return None
+        return f"sched_setattr refused ({os.strerror(ctypes.get_errno())})"
+    except (OSError, AttributeError) as e:
+        return f"sched_setattr refused ({e})"
+
+
+def thread_slice_ns(tid: int = 0) -> int | None:
+    """Thread ``tid``'s time slice (ns; the kernel's default if none was asked for), or None
+    where sched_getattr is not available."""
+    import ctypes
+    numbers = _SCHED_ATTR_SYSCALLS.get(os.uname().machine)
+    if numbers is None:
+        return None
+    libc = ctypes.CDLL(None, use_errno=True)
+    attr_t = _sched_attr_type()
+    attr = attr_t()
+    if libc.syscall(numbers[1], int(tid), ctypes.byref(attr), ctypes.sizeof(attr), 0) != 0:
+        return None
+    return int(attr.sched_runtime)
+
+
+def threading_native_id() -> int:
+    """The calling thread's kernel id (its nice value is per thread on Linux)."""
+    import threading
+    return threading.get_native_id()
