@@ -436,6 +436,53 @@ def test_sim_time_waits_for_clock_then_stamps_follow_it(tmp_path):
                                rtol=0, atol=1e-9)
 
 
+def test_a_negative_clock_from_another_participant_is_refused_and_counted(tmp_path):
+    """A /clock with a negative time (which rclpy's own /clock subscription cannot hold: it
+    raised in the executor and ended the node) from a second participant, among the good
+    ones: dropped and counted, the node steps on the good clock to the end, exits 0."""
+    from rosgraph_msgs.msg import Clock
+    dom = domain_id()
+    client = TestClient(dom, sim_topics=False)
+    good = client.node.create_publisher(Clock, "/clock", 10)
+    evil = client.node.create_publisher(Clock, "/clock", 10)
+    stop = threading.Event()
+
+    def clock_loop():
+        n = 0
+        while not stop.is_set():
+            m = Clock()
+            m.clock.sec, m.clock.nanosec = divmod(1_000_000_000 + n * 10 * NS_PER_MS, 1_000_000_000)
+            good.publish(m)
+            if n % 5 == 0:
+                bad = Clock()
+                bad.clock.sec, bad.clock.nanosec = -7, 5
+                evil.publish(bad)
+            n += 1
+            time.sleep(0.01)
+
+    th = threading.Thread(target=clock_loop, daemon=True)
+    bag = tmp_path / "sim"
+    proc = NodeProcess("flexride_ros.ros.sim_node", {"duration": 1.0, "record.path": str(bag),
+                                                     "use_sim_time": True, "diagnostics.period": 0.2}, dom)
+    try:
+        assert proc.wait_for_line("waiting for /clock", 60), proc.text()
+        th.start()
+        assert proc.wait(timeout=90) == 0, proc.text()
+    finally:
+        stop.set()
+        if th.is_alive():
+            th.join()
+        client.close()
+        proc.stop()
+    out = proc.text()
+    assert "Traceback" not in out and "ignoring -7.000000005 s" in out, out[-3000:]
+    msgs = _read_bag(bag)
+    assert len(msgs["/bounce"]) == 1001
+    refused = [int(v) for _, m in msgs["/diagnostics"] for kv in m.status[0].values
+               if kv.key == "clock_refused" for v in [kv.value]]
+    assert refused and max(refused) > 0, refused
+
+
 def test_publish_clock_with_use_sim_time_is_refused():
     proc = NodeProcess("flexride_ros.ros.sim_node", {"publish_clock": True, "use_sim_time": True}, domain_id())
     assert proc.wait(timeout=60) == 2

@@ -44,7 +44,7 @@ def test_sched_fifo_applies_to_the_thread_or_gives_the_reason():
         return why, os.sched_getscheduler(0)
     why, policy = _in_thread(attempt)
     if why is None:
-        assert policy == os.SCHED_FIFO
+        assert policy & ~getattr(os, "SCHED_RESET_ON_FORK", 0) == os.SCHED_FIFO
     else:
         assert policy == os.SCHED_OTHER and why      # refused (no CAP_SYS_NICE): a reason
     assert os.sched_getscheduler(0) == os.SCHED_OTHER
@@ -204,3 +204,24 @@ def test_nodes_try_sched_fifo_by_default_and_warn_once_when_refused(module, para
     assert proc.returncode == 0, text
     warnings = [ln for ln in text.splitlines() if "SCHED_FIFO" in ln]
     assert len(warnings) == 1 and "refused" in warnings[0] and "rtprio" in warnings[0], text
+
+
+@linux
+def test_fifo_is_not_inherited_and_thread_scheduling_restores_the_caller():
+    """A FIFO thread's later threads and processes get normal scheduling (a node run in a
+    test or a CLI process must not make what that process starts afterwards real time), and
+    ThreadScheduling puts the caller's policy and slice back."""
+    def attempt():
+        saved = RT.ThreadScheduling()
+        if RT.sched_fifo(5) is not None:
+            return None
+        child = _in_thread(lambda: os.sched_getscheduler(0))
+        proc = subprocess.run([sys.executable, "-c", "import os; print(os.sched_getscheduler(0))"],
+                              capture_output=True, text=True, timeout=60).stdout.strip()
+        RT.fair_slice(RT.SHORT_SLICE_NS)
+        saved.restore()
+        return child, int(proc), os.sched_getscheduler(0), RT.thread_slice_ns() == saved.slice_ns
+    got = _in_thread(attempt)
+    if got is None:
+        pytest.skip("SCHED_FIFO refused here")
+    assert got == (os.SCHED_OTHER, os.SCHED_OTHER, os.SCHED_OTHER, True)

@@ -16,10 +16,13 @@ from __future__ import annotations
 import contextvars
 import signal
 import sys
+import time
 from typing import Any, Callable, Sequence
 
 import rclpy
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+
+from ..runtime import realtime as RT
 
 
 def with_message_info(callback: Callable[[Any, dict], Any]) -> Callable[..., Any]:
@@ -240,6 +243,27 @@ def _with_ros_params_files(args: Sequence[str], plain: list[tuple[str, dict]], t
     return out
 
 
+class CallbackFailures:
+    """Exceptions raised by a callback of the spinning executor (rclpy's own ``/clock``
+    subscription raises on a negative time from any participant): each is counted and logged,
+    at most one line every ``period_s``, and the node goes on."""
+
+    def __init__(self, logger: Any, period_s: float = 2.0) -> None:
+        self._logger = logger
+        self._period_s = period_s
+        self._next = 0.0
+        self.count = 0
+
+    def add(self, e: BaseException) -> None:
+        self.count += 1
+        now = time.monotonic()
+        if now >= self._next:
+            self._next = now + self._period_s
+            text = f"{type(e).__name__}: {e}"
+            self._logger.warning(f"a callback failed and its message was dropped ({text[:300]}); "
+                                 f"{self.count} so far; the node goes on")
+
+
 def run_node(make_node: Callable[[], Any], *, name: str, args: Sequence[str] | None,
              invalid: tuple[type[BaseException], ...],
              make_executor: Callable[[Any], Executor] | None = None,
@@ -290,6 +314,7 @@ def run_node(make_node: Callable[[], Any], *, name: str, args: Sequence[str] | N
     node = None
     executor: Executor | None = None
     code = 0
+    scheduling = RT.ThreadScheduling()     # the node may make this (executor) thread real time
     try:
         node = make_node()
         executor = (make_executor or (lambda n: SingleThreadedExecutor(context=n.context)))(node)
@@ -297,8 +322,16 @@ def run_node(make_node: Callable[[], Any], *, name: str, args: Sequence[str] | N
         if hasattr(node, "start"):
             node.start()
         finished = getattr(node, "finished", None)
+        failures = CallbackFailures(node.get_logger())
         while rclpy.ok() and not (finished is not None and finished.is_set()):
-            executor.spin_once(timeout_sec=0.1)
+            try:
+                executor.spin_once(timeout_sec=0.1)
+            except (KeyboardInterrupt, ExternalShutdownException):
+                raise
+            except Exception as e:      # noqa: BLE001 - a callback raised on what arrived: refused, counted
+                if not rclpy.ok():
+                    break
+                failures.add(e)
     except invalid as e:
         print(f"{name}: invalid parameters: {e}", file=stream, flush=True)
         code = 2
@@ -325,6 +358,7 @@ def run_node(make_node: Callable[[], Any], *, name: str, args: Sequence[str] | N
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+        scheduling.restore()
     return code, node
 
 
@@ -340,3 +374,21 @@ def make_executor(node: Any, kind: str) -> Executor:
         else:
             return EventsExecutor(context=node.context)
     return SingleThreadedExecutor(context=node.context)
+
+
+def guard_clock_subscription(node: Any, on_refused: Callable[[int, int], Any]) -> bool:
+    """Put a check in front of rclpy's own ``/clock`` subscription of ``node`` (use_sim_time):
+    a time it cannot hold (negative seconds, sent by any participant) is dropped and handed to
+    ``on_refused(sec, nanosec)`` instead of raising in the executor.  True if it was there."""
+    from rclpy.time_source import TimeSource
+    for sub in node.subscriptions:
+        cb = sub.callback
+        if getattr(cb, "__func__", None) is TimeSource.clock_callback:
+            def checked(msg: Any, cb: Callable[[Any], Any] = cb) -> None:
+                if msg.clock.sec < 0:
+                    on_refused(msg.clock.sec, msg.clock.nanosec)
+                    return
+                cb(msg)
+            sub.callback = checked
+            return True
+    return False

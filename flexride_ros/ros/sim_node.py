@@ -182,7 +182,7 @@ from ..solver.params import ParamsError
 from ..solver.stepper import Stepper
 from . import messages as M
 from . import parameters as P
-from .node_main import make_executor, params_file_paths, run_node, with_message_info
+from .node_main import guard_clock_subscription, make_executor, params_file_paths, run_node, with_message_info
 from .checked_parameters import CheckedParameters
 from .own_topics import OwnTopics
 from .polled_inputs import PolledInputs
@@ -213,6 +213,8 @@ class SimNode(CheckedParameters, Node):
                  on_progress: Callable[[str], None] | None = None, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, parameter_overrides=list(parameter_overrides or []), **kwargs)
         self._own = OwnTopics(self)          # /parameter_events subscribed before declaring
+        self.clock_refused = 0               # /clock messages with a time no clock can hold
+        guard_clock_subscription(self, self._on_bad_clock)
         self._table = {d.name: d for d in P.sim_decls()}
         self._values: dict[str, Any] = P.declare(self, self._table.values())
         v = self._values
@@ -451,6 +453,8 @@ class SimNode(CheckedParameters, Node):
         problems = self._health.report(vals, publishers, (self._feed.topic_front, self._feed.topic_rear))
         if self._act_in is not None:
             self._act_in.report(vals)
+        if self._sim_time:
+            vals["clock_refused"] = self.clock_refused
         self._diag_seq += 1         # lets a monitor tell lost reports from late ones
         vals["report_seq"] = self._diag_seq
         vals["report_monotonic_s"] = f"{time.monotonic():.6f}"   # a string: %g formatting would keep 0.1 s
@@ -487,10 +491,18 @@ class SimNode(CheckedParameters, Node):
             self._clock_timer = self.create_timer(0.005, lambda: wait.poll() and self._clock_timer.cancel(),
                                                   clock=RosClock(clock_type=ClockType.STEADY_TIME))
 
+    def _on_bad_clock(self, sec: int, nanosec: int) -> None:
+        """A /clock from some participant that is no time (negative): dropped, counted."""
+        self.clock_refused += 1
+        self._health.warn_throttled("clock", f"/clock: ignoring {sec}.{nanosec:09d} s (negative: no time); "
+                                             f"{self.clock_refused} ignored so far")
+
     def _on_clock(self, raw: bytes) -> None:
         """A ``/clock`` message (serialized; use_sim_time): the latest sim time, then every step
         it made due."""
         t_ns = M.clock_ns(raw)
+        if t_ns < 0:             # dropped and counted by _on_bad_clock (rclpy's subscription)
+            return
         if t_ns > self._clock_ns:
             self._clock_ns = t_ns
         loop = self._loop

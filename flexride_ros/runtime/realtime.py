@@ -17,12 +17,37 @@ GIL_SWITCH_INTERVAL_S = 0.0005
 
 
 def sched_fifo(priority: int, tid: int = 0) -> str | None:
-    """SCHED_FIFO at ``priority`` (1..99) for thread ``tid`` (0: the calling thread)."""
+    """SCHED_FIFO at ``priority`` (1..99) for thread ``tid`` (0: the calling thread), with
+    SCHED_RESET_ON_FORK: threads and processes it starts later get normal scheduling."""
     try:
-        os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(int(priority)))
+        os.sched_setscheduler(tid, os.SCHED_FIFO | getattr(os, "SCHED_RESET_ON_FORK", 0),
+                              os.sched_param(int(priority)))
         return None
     except (OSError, AttributeError) as e:
         return str(e)
+
+
+class ThreadScheduling:
+    """The calling thread's scheduling policy, priority and time slice when made;
+    :meth:`restore` puts them back (a node run in-process leaves its caller as it found it)."""
+
+    def __init__(self) -> None:
+        try:
+            self.policy = os.sched_getscheduler(0)
+            self.param = os.sched_getparam(0)
+        except (OSError, AttributeError):
+            self.policy = self.param = None
+        self.slice_ns = thread_slice_ns()
+
+    def restore(self) -> None:
+        if self.policy is not None:
+            try:
+                if os.sched_getscheduler(0) != self.policy or os.sched_getparam(0) != self.param:
+                    os.sched_setscheduler(0, self.policy, self.param)
+            except (OSError, AttributeError):
+                pass
+        if self.slice_ns is not None and thread_slice_ns() != self.slice_ns:
+            fair_slice(0)
 
 
 def process_threads() -> list[int]:
