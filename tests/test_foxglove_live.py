@@ -227,9 +227,12 @@ def test_same_cdr_bytes_as_the_mcap_recording(tmp_path):
         assert got[sid] == mcap[topic], topic
 
 
+@pytest.mark.serial
 def test_slow_client_loses_the_oldest_messages_not_the_newest(caplog):
     """What the SDK does with a client that does not read: per-client queue of
-    ``message_backlog_size``; the oldest data messages are dropped, the newest arrive, in order."""
+    ``message_backlog_size``; the oldest data messages are dropped, the newest arrive, in order.
+    Serial: beside the parallel phase's load the 100 000 writes take long enough that the SDK
+    closes the silent client (1005) instead."""
     names = ["bounce", "pitch", "deflection_mid"]
     live = FoxgloveLive("serve", port=0, output_names=names, station_positions=[], message_backlog_size=64)
     N = 100_000
