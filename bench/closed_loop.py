@@ -8,6 +8,9 @@ graph) and each scheduling (``default``: the node's ``realtime.priority`` defaul
 - the sim with the controller (default: the project's skyhook node; ``--controller FILE``:
   any script started as ``python FILE --ros-args ...``, e.g. ``examples/skyhook_controller.py``).
 
+``normal`` gives both nodes ``realtime.priority:=0`` (a user without the right to SCHED_FIFO
+has it for neither).
+
 Each sim records ``body_velocity`` and the forces each step used; the loop delay is matched
 in that bag (each force is the skyhook law applied to the velocity of step ``k - d``: the
 smallest such ``d``) and printed beside the figure the node reports.  Printed per pair: the
@@ -132,8 +135,9 @@ def run_once(*, duration_s: float, rate_hz: int, priority: int | None, controlle
     ctl = None
     try:
         if controller is not None:
+            prio_args = ["-p", f"realtime.priority:={priority}"] if priority is not None else []
             ctl = subprocess.Popen([*controller, "--ros-args", "-p", f"skyhook.coefficient:={C_SKY}",
-                                    "-p", f"skyhook.force_limit:={F_MAX}"], env=env,
+                                    "-p", f"skyhook.force_limit:={F_MAX}", *prio_args], env=env,
                                    stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
             time.sleep(1.0)                       # its subscription exists before the sim steps
             if ctl.poll() is not None:
