@@ -441,3 +441,11 @@ def test_node_serves_bounce_to_a_loopback_client():
     assert any(v != 0.0 for _, v in msgs)
     assert rc == 0, proc.text()
     assert not re.search(r"foxglove.*(failed|disabled)", proc.text(), re.I), proc.text()
+
+
+@pytest.mark.parametrize("host, beyond", [("127.0.0.1", False), ("127.5.0.9", False), ("localhost", False),
+                                          ("::1", False), ("[::1]", False), ("0.0.0.0", True), ("::", True),
+                                          ("192.0.2.7", True), ("myhost.example", True)])
+def test_a_bind_beyond_loopback_is_recognised(host, beyond):
+    from flexride_ros.recording.foxglove_live import beyond_loopback
+    assert beyond_loopback(host) is beyond

@@ -372,6 +372,15 @@ def test_record_topics_follow_remaps_of_inputs_and_clock(tmp_path):
         clk.stop()
 
 
+def _end_clock_run(stop: threading.Event, clock_thread: threading.Thread, client, proc) -> None:
+    """Stop a test's /clock publishing thread, its client and the node."""
+    stop.set()
+    if clock_thread.is_alive():
+        clock_thread.join()
+    client.close()
+    proc.stop()
+
+
 def test_sim_time_waits_for_clock_then_stamps_follow_it(tmp_path):
     """use_sim_time: the node says once that it waits for /clock and does not step before
     it (no step stamped 0); then its steps follow /clock: step k is due and stamped at the
@@ -410,11 +419,7 @@ def test_sim_time_waits_for_clock_then_stamps_follow_it(tmp_path):
         th.start()
         assert proc.wait(timeout=90) == 0, proc.text()
     finally:
-        stop.set()
-        if th.is_alive():
-            th.join()
-        client.close()
-        proc.stop()
+        _end_clock_run(stop, th, client, proc)
     assert proc.text().count("waiting for /clock") == 1, proc.text()
     msgs = _read_bag(bag)
     t = np.array([m[0] for m in msgs["/bounce"]], dtype=np.int64)
@@ -469,11 +474,7 @@ def test_a_negative_clock_from_another_participant_is_refused_and_counted(tmp_pa
         th.start()
         assert proc.wait(timeout=90) == 0, proc.text()
     finally:
-        stop.set()
-        if th.is_alive():
-            th.join()
-        client.close()
-        proc.stop()
+        _end_clock_run(stop, th, client, proc)
     out = proc.text()
     assert "Traceback" not in out and "ignoring -7.000000005 s" in out, out[-3000:]
     msgs = _read_bag(bag)

@@ -90,3 +90,17 @@ def test_summary_of_a_run_without_steps_prints_no_nan():
     text = RunSummary(steps=0, sim_time_s=0.0, wall_time_s=0.0, rate_hz=1000.0).text()
     assert "nan" not in text.lower() and "n/a" in text
     assert "lateness p50 n/a" in text
+
+
+def test_a_percentile_beyond_the_histogram_top_is_not_reported_as_its_bound():
+    """Steps 300 ms late sit in the histogram's last bin: p99 is 'beyond 199.99 ms', not an
+    exact 200.000 ms; the max stays exact."""
+    t = StepTiming(1_000_000, window=100)
+    for _ in range(10):
+        t.add(100_000)
+    for _ in range(90):
+        t.add(300_000_000)
+    assert t.run_percentile_ms(99) == math.inf and t.run_percentile_ms(5) == pytest.approx(0.11)
+    s = RunSummary(steps=100, late_p50_ms=t.run_percentile_ms(50), late_p99_ms=t.run_percentile_ms(99),
+                   late_max_ms=t.max_ns / 1e6)
+    assert "p50 > 199.990 ms, p99 > 199.990 ms, max 300.000 ms" in s.text()

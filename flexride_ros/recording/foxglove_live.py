@@ -64,7 +64,7 @@ from .mcap_recorder import CdrLayouts, RecordingError, ros2msg_definition
 from ..solver.names import state_joint_names
 
 __all__ = ["FOXGLOVE_MODES", "FoxgloveLive", "DEFAULT_HOST", "DEFAULT_PORT", "SUBPROTOCOL",
-           "foxglove_spec", "open_foxglove"]
+           "beyond_loopback", "foxglove_spec", "open_foxglove"]
 
 FOXGLOVE_MODES = ("off", "serve")
 DEFAULT_HOST = "127.0.0.1"
@@ -372,6 +372,18 @@ class FoxgloveLive:
 # ---------------------------------------------------------------------------
 # Wiring helpers (node parameters -> JSON-able keyword arguments -> output-process sink)
 # ---------------------------------------------------------------------------
+
+
+def beyond_loopback(host: str) -> bool:
+    """Whether binding ``host`` reaches beyond this machine: anything but ``localhost`` and a
+    loopback address (``0.0.0.0`` / ``::`` bind every interface; a name may resolve anywhere)."""
+    import ipaddress
+    if host.strip().lower() == "localhost":
+        return False
+    try:
+        return not ipaddress.ip_address(host.strip("[]")).is_loopback
+    except ValueError:
+        return True
 
 
 def foxglove_spec(values: Mapping[str, Any], output_names: Sequence[str], stations_m: Sequence[float],

@@ -324,13 +324,17 @@ class NodeOutputs:
             except (OSError, ValueError) as e:
                 self.rerun = None
                 self._failed_at_open("rerun", str(e))
-        from ..recording.foxglove_live import foxglove_spec
+        from ..recording.foxglove_live import beyond_loopback, foxglove_spec
         self.foxglove: dict[str, Any] | None = None
         try:
             self.foxglove = foxglove_spec(v, dm.output_names, model.stations.tolist(),
                                           n_inputs=self._n_in, rate_hz=float(rate_hz))
         except ValueError as e:
             self._failed_at_open("foxglove", str(e))
+        if self.foxglove is not None and beyond_loopback(self.foxglove["host"]):
+            self._log_warning(f"foxglove.host {self.foxglove['host']!r}: the live view is served beyond this "
+                              "machine's loopback, to anyone who can reach that address (the Foxglove WebSocket "
+                              "protocol has no authentication)")
         comfort_kw = {"fs_hz": float(rate_hz), "index": self._i_acc} if comfort else None
         if self.record or self.rerun or comfort_kw or self.foxglove:
             from ..recording.output_process import OutputProcess, open_sinks

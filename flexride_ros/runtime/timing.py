@@ -68,13 +68,18 @@ class StepTiming:
         """Share of the steps so far that were not overruns (%; 100 before the first step)."""
         return 100.0 * (1.0 - self.overruns / self.count) if self.count else 100.0
 
+    #: the lateness (ms) from which the run's histogram only counts: a percentile there is
+    #: reported as infinite ("> 199.99 ms"), not as that bound
+    TOP_MS = (NBINS - 1) * BIN_NS / 1e6
+
     def run_percentile_ms(self, q: float) -> float:
-        """Percentile ``q`` (0-100) of the whole run (upper edge of the 10 us bin)."""
+        """Percentile ``q`` (0-100) of the whole run (upper edge of the 10 us bin); ``inf``
+        when it lies in the top bin (lateness of :attr:`TOP_MS` or more)."""
         total = int(self.hist.sum())
         if total == 0:
             return math.nan
         i = int(np.searchsorted(np.cumsum(self.hist), math.ceil(q / 100.0 * total)))
-        return (i + 1) * self.BIN_NS / 1e6
+        return math.inf if i >= self.NBINS - 1 else (i + 1) * self.BIN_NS / 1e6
 
 
 @dataclass
@@ -111,8 +116,8 @@ class RunSummary:
         return (
             f"flexride_sim: {self.steps} steps ({self.sim_time_s:.3f} s sim time) in "
             f"{self.wall_time_s:.3f} s wall, achieved {f(self.achieved_rate_hz, '.1f', ' Hz')} of "
-            f"{self.rate_hz:g} Hz; lateness p50 {f(self.late_p50_ms, '.3f', ' ms')}, p99 "
-            f"{f(self.late_p99_ms, '.3f', ' ms')}, max {f(self.late_max_ms, '.3f', ' ms')}; overruns "
+            f"{self.rate_hz:g} Hz; lateness p50 {_late(self.late_p50_ms)}, p99 "
+            f"{_late(self.late_p99_ms)}, max {f(self.late_max_ms, '.3f', ' ms')}; overruns "
             f"{self.overruns} in {self.overrun_episodes} episodes, longest {self.longest_overrun_steps} "
             f"steps ({f(self.on_time_pct, '.3f', ' %')} on time); CPU {f(self.cpu_pct, '.1f', ' %')} of "
             f"one core (stepping threads {f(self.step_thread_cpu_pct, '.1f', ' %')}, output process "
@@ -121,6 +126,11 @@ class RunSummary:
             + f"files written: {files}."
             + (f" ERROR: {self.error}" if self.error else "")
         )
+
+
+def _late(value_ms: float) -> str:
+    """A run percentile of lateness: ``> 199.990 ms`` beyond the histogram's top."""
+    return f"> {StepTiming.TOP_MS:.3f} ms" if value_ms == math.inf else _figure(value_ms, ".3f", " ms")
 
 
 def _figure(value: float, spec: str, unit: str) -> str:
