@@ -564,3 +564,24 @@ def test_spec_alias_bomb_is_refused_before_expanding(tmp_path):
     spec = parse_spec("method: time\nparameters:\n  suspension.front.damping: &d [1000, 2000]\n"
                       "  suspension.rear.damping: *d\n")
     assert len(spec.cases) >= 4
+
+
+def test_a_huge_grid_num_is_refused_before_any_value_is_made():
+    """num: 1e9 was expanded into a billion values (24 GB, then the OOM killer) before the case
+    limit was checked; it is refused at once, naming num, in bounded memory."""
+    import subprocess
+    import sys
+    code = ("import resource, time\n"
+            "from flexride_ros.sweep.spec import parse_spec, SpecError\n"
+            "t = time.monotonic()\n"
+            "try:\n"
+            "    parse_spec('design: grid\\nparameters:\\n  vehicle.mass: {min: 100, max: 200, num: 1000000000}\\n')\n"
+            "except SpecError as e:\n"
+            "    print(e)\n"
+            "print(time.monotonic() - t, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)\n")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert res.returncode == 0, res.stderr
+    msg, figures = res.stdout.strip().splitlines()
+    seconds, rss_kb = map(float, figures.split())
+    assert "num" in msg and "1000000000" in msg and "more than" in msg, msg
+    assert seconds < 2.0 and rss_kb < 200 * 1024, (seconds, rss_kb)
