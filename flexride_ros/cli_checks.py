@@ -58,6 +58,12 @@ OMEGA_MAX_RAD_S = 1e9
 #: largest upper bound of the model's DOF (MAX_FLEXIBLE_MODES bending modes + 4 + 2 wheels): for estimates
 _MAX_DOF = MAX_FLEXIBLE_MODES + 6
 
+#: the slowest vehicle speed an option may give (m/s): below it the road's temporal
+#: frequencies n v underflow (1e-320 m/s overflowed a grid size, 5e-324 made a zero frequency)
+SPEED_MIN_MPS = 1e-3
+#: the lowest spatial frequency an option may give (cycles/m): a wavelength of 1000 km
+N_MIN_CYCLES_PER_M = 1e-6
+
 OPTION_RULES: dict[str, dict[str, Rule]] = {
     "modes": {"count": Rule(1, 40, integer=True), "elements": Rule(2, 5000, integer=True),
               "flexible_modes": Rule(0, MAX_FLEXIBLE_MODES, integer=True)},
@@ -66,22 +72,22 @@ OPTION_RULES: dict[str, dict[str, Rule]] = {
     "ss": {"flexible_modes": Rule(0, MAX_FLEXIBLE_MODES, integer=True)},
     "run": {"duration": Rule(maximum=1e7, unit="s", **_POS)},
     "road": {"seed": Rule(0, 2**32 - 1, integer=True), "length": Rule(10.0, 1e7, unit="m"),
-             "dx": Rule(maximum=100.0, unit="m", **_POS), "n_min": Rule(maximum=1e3, unit="cycles/m", **_POS),
-             "n_max": Rule(maximum=1e3, unit="cycles/m", **_POS), "speed": Rule(maximum=1e3, unit="m/s", **_POS),
+             "dx": Rule(maximum=100.0, unit="m", **_POS), "n_min": Rule(N_MIN_CYCLES_PER_M, 1e3, unit="cycles/m"),
+             "n_max": Rule(N_MIN_CYCLES_PER_M, 1e3, unit="cycles/m"), "speed": Rule(SPEED_MIN_MPS, 1e3, unit="m/s"),
              "rate": Rule(maximum=1e7, unit="Hz", **_POS), "duration": Rule(maximum=1e9, unit="s", **_POS)},
     "comfort": {"discard": Rule(0.0, unit="s")},
-    "frf": {"points": Rule(2, 10**9, integer=True), "speed": Rule(maximum=1e3, unit="m/s", **_POS),
+    "frf": {"points": Rule(2, 10**9, integer=True), "speed": Rule(SPEED_MIN_MPS, 1e3, unit="m/s"),
             "omega_min": Rule(maximum=OMEGA_MAX_RAD_S, unit="rad/s", **_POS),
             "omega_max": Rule(maximum=OMEGA_MAX_RAD_S, unit="rad/s", **_POS),
             "flexible_modes": Rule(0, MAX_FLEXIBLE_MODES, integer=True)},
     "compare": {"dt": Rule(maximum=1.0, unit="s", **_POS), "duration": Rule(maximum=1e7, unit="s", **_POS),
-                "speed": Rule(maximum=1e3, unit="m/s", **_POS),
+                "speed": Rule(SPEED_MIN_MPS, 1e3, unit="m/s"),
                 "amplitude": Rule(-ROAD_MAX_ABS_M, ROAD_MAX_ABS_M, unit="m"),
                 "omega": Rule(maximum=OMEGA_MAX_RAD_S, unit="rad/s", **_POS),
                 "seed": Rule(0, 2**32 - 1, integer=True), "fem_elements": Rule(0, 2000, integer=True),
                 "flexible_modes": Rule(0, MAX_FLEXIBLE_MODES, integer=True)},
-    "spectral": {"speed": Rule(maximum=1e3, unit="m/s", **_POS), "n_min": Rule(unit="cycles/m", **_POS),
-                 "n_max": Rule(maximum=1e3, unit="cycles/m", **_POS), "flexible_modes": Rule(0, MAX_FLEXIBLE_MODES, integer=True)},
+    "spectral": {"speed": Rule(SPEED_MIN_MPS, 1e3, unit="m/s"), "n_min": Rule(N_MIN_CYCLES_PER_M, 1e3, unit="cycles/m"),
+                 "n_max": Rule(N_MIN_CYCLES_PER_M, 1e3, unit="cycles/m"), "flexible_modes": Rule(0, MAX_FLEXIBLE_MODES, integer=True)},
     "sweep": {"workers": Rule(0, 1024, integer=True), "flush_every": Rule(0.0, 1e6, unit="s")},
     "report": {"flexible_modes": Rule(0, MAX_FLEXIBLE_MODES, integer=True)},
 }

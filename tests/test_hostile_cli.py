@@ -687,3 +687,15 @@ def test_generated_option_values_are_validated_before_running(points, omega, amp
             assert 1.0 < omega <= 1e9
         else:
             assert 0 < dt <= 1 and abs(amplitude) <= 1 and 0 < omega < math.pi / dt
+
+
+@pytest.mark.parametrize("args, option", [(["--speed", "1e-320"], "--speed"), (["--speed", "5e-324"], "--speed"),
+                                          (["--n-min", "1e-300"], "--n-min"), (["--n-max", "1e-12"], "--n-max")])
+def test_spectral_speeds_and_frequencies_that_underflow_are_one_line_naming_the_option(args, option):
+    """1e-320 m/s overflowed the frequency grid's size (a traceback), 5e-324 m/s and --n-min
+    1e-300 gave messages that named no option."""
+    res = subprocess.run([sys.executable, "-m", "flexride_ros.cli", "spectral", *args], capture_output=True,
+                         text=True, timeout=120)
+    lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
+    assert res.returncode == 2 and len(lines) == 1 and lines[0].startswith(f"flexride spectral: error: {option}:"), \
+        res.stderr
