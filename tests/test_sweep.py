@@ -585,3 +585,48 @@ def test_a_huge_grid_num_is_refused_before_any_value_is_made():
     seconds, rss_kb = map(float, figures.split())
     assert "num" in msg and "1000000000" in msg and "more than" in msg, msg
     assert seconds < 2.0 and rss_kb < 200 * 1024, (seconds, rss_kb)
+
+
+@pytest.mark.parametrize("reply", [b"", b"HTTP/1.1 200 OK\r\nContent-Length: 2\r\n\r\nhi"])
+def test_a_scheduler_address_that_is_no_dask_scheduler_is_one_line_in_bounded_time(tmp_path, reply):
+    """--scheduler at a listener that never answers, or answers HTTP: distributed's connect
+    timeout does not cover the handshake, and the sweep waited for good. Now one line naming
+    --scheduler, exit 2, within CONNECT_TIMEOUT_S and a margin."""
+    import socket
+    import subprocess
+    import sys
+    import threading
+    import time
+    from flexride_ros.sweep.execute import CONNECT_TIMEOUT_S
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(8)
+    port = srv.getsockname()[1]
+    held = []
+
+    def serve():
+        while True:
+            try:
+                c, _ = srv.accept()
+            except OSError:
+                return
+            held.append(c)
+            if reply:
+                c.sendall(reply)
+    threading.Thread(target=serve, daemon=True).start()
+    spec = write(tmp_path, "method: spectral\n")
+    t0 = time.monotonic()
+    try:
+        r = subprocess.run([sys.executable, "-m", "flexride_ros.cli", "sweep", str(spec), "--out",
+                            str(tmp_path / "r.parquet"), "--scheduler", f"tcp://127.0.0.1:{port}"],
+                           capture_output=True, text=True, timeout=CONNECT_TIMEOUT_S + 60)
+    finally:
+        srv.close()
+        for c in held:
+            c.close()
+    took = time.monotonic() - t0
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip() and not ln.startswith("flexride sweep: 1 cases")]
+    assert r.returncode == 2 and len(lines) == 1, r.stderr
+    assert lines[0].startswith(f"flexride sweep: error: --scheduler tcp://127.0.0.1:{port}: "), r.stderr
+    assert took < CONNECT_TIMEOUT_S + 30, took
+    assert not (tmp_path / "r.parquet").exists()

@@ -48,6 +48,38 @@ def _progress(total: int, quiet: bool):
                 leave=False, dynamic_ncols=True)
 
 
+#: how long a --scheduler address may take to answer as a Dask scheduler (s)
+CONNECT_TIMEOUT_S = 15.0
+
+
+def _connect(client_type, scheduler: str):
+    """A client of the Dask scheduler at ``scheduler``, or SweepRunError within
+    :data:`CONNECT_TIMEOUT_S`: distributed bounds the TCP connect but not the handshake, so a
+    listener that is no Dask scheduler (an HTTP server, a silent port) held it for good."""
+    import threading
+
+    box: dict = {}
+
+    def connect() -> None:
+        try:
+            box["client"] = client_type(scheduler, timeout=f"{CONNECT_TIMEOUT_S:g}s")
+        except Exception as exc:      # noqa: BLE001 - reported below in one line
+            box["error"] = exc
+
+    t = threading.Thread(target=connect, daemon=True, name="flexride-sweep-connect")
+    t.start()
+    t.join(CONNECT_TIMEOUT_S + 1.0)
+    if "client" in box:
+        return box["client"]
+    exc = box.get("error")
+    if exc is None:
+        raise SweepRunError(f"--scheduler {scheduler}: no answer as a Dask scheduler within "
+                            f"{CONNECT_TIMEOUT_S:g} s (is it one?)")
+    kind = "the reply is no Dask scheduler's" if isinstance(exc, MemoryError) else type(exc).__name__
+    raise SweepRunError(f"--scheduler {scheduler}: cannot connect ({kind}: "
+                        f"{' '.join(str(exc).split())[:200]})") from None
+
+
 def _client(scheduler: str | None, workers: int):
     """(client, cluster or None, number of workers)."""
     import logging
@@ -55,10 +87,7 @@ def _client(scheduler: str | None, workers: int):
     from distributed import Client, LocalCluster
 
     if scheduler:
-        try:
-            client = Client(scheduler, timeout="10s")
-        except (OSError, TimeoutError, ValueError) as exc:
-            raise SweepRunError(f"--scheduler {scheduler}: cannot connect: {' '.join(str(exc).split())}") from None
+        client = _connect(Client, scheduler)
         n = len(client.scheduler_info().get("workers", {}))
         if n == 0:
             try:
