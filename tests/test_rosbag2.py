@@ -788,3 +788,50 @@ def test_reindex_keeps_torn_originals_beside_the_bag_and_never_overwrites_them(t
     rb.reindex(copy)           # not torn any more: nothing moved, the same metadata
     assert ((copy / "cut_0.mcap").read_bytes(), (copy / "metadata.yaml").read_text()) == before
     assert sorted(p.name for p in kept.iterdir()) == ["cut_0.mcap", "cut_0.mcap.1"]
+
+
+def _cut_bag(tmp_path, name="cut"):
+    """A bag directory whose one storage file was cut in half (its writer killed)."""
+    d = tmp_path / "whole"
+    if not d.exists():
+        _record(d, chunk_size=4096)
+    data = (d / "whole_0.mcap").read_bytes()
+    bag_dir = tmp_path / "bags" / name
+    bag_dir.mkdir(parents=True)
+    (bag_dir / f"{name}_0.mcap").write_bytes(data[: len(data) // 2])
+    return bag_dir
+
+
+def test_reindex_never_writes_through_a_planted_link(tmp_path):
+    """Links planted at the temporary names reindex used to write (.metadata.yaml.tmp,
+    NAME_0.mcap.tmp) and at metadata.yaml itself: the files they point at are unchanged."""
+    victim = tmp_path / "victim.txt"
+    victim.write_text("the user's file\n")
+    d = _cut_bag(tmp_path)
+    for n in (".metadata.yaml.tmp", "cut_0.mcap.tmp"):
+        (d / n).symlink_to(victim)
+    info = yaml.safe_load(rb.reindex(d).read_text())["rosbag2_bagfile_information"]
+    assert info["relative_file_paths"] == ["cut_0.mcap"] and victim.read_text() == "the user's file\n"
+    assert not [p for p in d.iterdir() if p.name.endswith(".tmp") and not p.is_symlink()]
+    (d / "metadata.yaml").unlink()
+    (d / "metadata.yaml").symlink_to(victim)
+    with pytest.raises(ValueError, match="metadata.yaml is a symbolic link; nothing changed"):
+        rb.reindex(d)
+    assert victim.read_text() == "the user's file\n"
+
+
+def test_reindex_changes_nothing_when_metadata_is_a_directory_or_the_bag_is_sqlite(tmp_path):
+    d = _cut_bag(tmp_path)
+    before = (d / "cut_0.mcap").read_bytes()
+    (d / "metadata.yaml").mkdir()
+    with pytest.raises(ValueError, match="metadata.yaml is a directory; nothing changed"):
+        rb.reindex(d)
+    assert (d / "cut_0.mcap").read_bytes() == before and not (tmp_path / "bags" / "cut.torn").exists()
+    s = _cut_bag(tmp_path, "lite")
+    (s / "lite_0.db3").write_bytes(b"SQLite format 3\x00")
+    (s / "metadata.yaml").write_text("rosbag2_bagfile_information: {storage_identifier: sqlite3}\n")
+    stray = (s / "lite_0.mcap").read_bytes()
+    with pytest.raises(ValueError, match="a sqlite3 bag .*lite_0.db3.*nothing changed"):
+        rb.reindex(s)
+    assert (s / "metadata.yaml").read_text().startswith("rosbag2_bagfile_information: {storage_identifier: sqlite3")
+    assert (s / "lite_0.mcap").read_bytes() == stray and (s / "lite_0.db3").exists()

@@ -255,15 +255,47 @@ def serialized_metadata(meta: Mapping[str, Any]) -> str:
     return _dump(dict(meta))
 
 
+def temp_beside(path: Path) -> tuple[int, Path]:
+    """A new, exclusively created file in ``path``'s directory under an unpredictable hidden
+    name (``O_EXCL``: a link planted at any name is never followed): ``(fd, its path)``."""
+    import tempfile
+    fd, name = tempfile.mkstemp(dir=os.fspath(path.parent), prefix=f".{path.name}.", suffix=".tmp")
+    return fd, Path(name)
+
+
+def replaceable(path: Path) -> str | None:
+    """Why ``path`` must not be replaced by a new file (a link, directory, FIFO, device), or
+    None when it is absent or a regular file."""
+    import stat
+    try:
+        st = os.lstat(path)
+    except FileNotFoundError:
+        return None
+    if stat.S_ISREG(st.st_mode):
+        return None
+    kind = ("a symbolic link" if stat.S_ISLNK(st.st_mode) else "a directory" if stat.S_ISDIR(st.st_mode)
+            else "a FIFO" if stat.S_ISFIFO(st.st_mode) else "not a regular file")
+    return f"{path.name} is {kind}"
+
+
 def write_metadata_yaml(bag_dir: str | os.PathLike[str], meta: Mapping[str, Any]) -> Path:
-    """Write ``bag_dir/metadata.yaml`` atomically (a temp file renamed over it)."""
+    """Write ``bag_dir/metadata.yaml`` atomically: a new file of an unpredictable name
+    (:func:`temp_beside`) renamed over it; ValueError if ``metadata.yaml`` is a link, a
+    directory or anything but a regular file (never written through or replaced)."""
     path = Path(bag_dir) / "metadata.yaml"
-    tmp = path.with_name(".metadata.yaml.tmp")
-    with open(tmp, "w") as f:
-        f.write(serialized_metadata(meta))
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    why = replaceable(path)
+    if why is not None:
+        raise ValueError(f"{why}; not replaced")
+    fd, tmp = temp_beside(path)
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(serialized_metadata(meta))
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
     return path
 
 
@@ -315,12 +347,13 @@ def _keep_original(src: Path, keep: Path) -> Path:
 
 
 class _Repair:
-    """The finished copy ``NAME_<i>.mcap.tmp`` of a torn storage file, being written."""
+    """The finished copy of a torn storage file, being written (a hidden new file beside it)."""
 
     def __init__(self, src: Path, header: Any) -> None:
         import mcap.writer as mw
-        self.src, self.tmp = src, src.with_name(src.name + ".tmp")
-        self.out = open(self.tmp, "wb")
+        self.src = src
+        fd, self.tmp = temp_beside(src)
+        self.out = os.fdopen(fd, "wb")
         self.ids: dict[tuple[str, int], int] = {}
         self.writer = mw.Writer(self.out, compression=mw.CompressionType.ZSTD if mw.zstandard
                                 else mw.CompressionType.LZ4,
@@ -432,6 +465,14 @@ def reindex(bag_dir: str | os.PathLike[str]) -> Path:
     d = Path(bag_dir)
     if not d.is_dir():
         raise ValueError("not a bag directory")
+    # what would make it fail after it changed anything, or touch a bag of another storage
+    why = replaceable(d / "metadata.yaml")
+    if why is not None:
+        raise ValueError(f"{why}; nothing changed")
+    other = sorted(p.name for p in d.iterdir() if p.suffix in (".db3", ".sqlite3"))
+    if other:
+        raise ValueError(f"a sqlite3 bag ({', '.join(other[:3])}): reindex rebuilds MCAP bags only; "
+                         "nothing changed")
     files = storage_files(d)
     if not files:
         unnumbered = sorted(p.name for p in d.glob("*.mcap"))
