@@ -178,6 +178,20 @@ def _stamp(m) -> int:
     return m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
 
 
+#: the parameters rclpy's Node declares itself, before the node's own /parameter_events
+#: subscription exists (so never in its recording)
+RCLPY_OWN_PARAMETERS = {"use_sim_time", "start_type_description_service"}
+
+
+def _rclpy_own_declaration(data: bytes) -> bool:
+    """A serialized ParameterEvent that only declares rclpy's own parameters."""
+    from rclpy.serialization import deserialize_message
+    from rcl_interfaces.msg import ParameterEvent
+    m = deserialize_message(data, ParameterEvent)
+    names = {p.name for p in m.new_parameters}
+    return bool(names) and names <= RCLPY_OWN_PARAMETERS and not m.changed_parameters and not m.deleted_parameters
+
+
 def test_message_topics_are_recorded_as_published(make_run):
     """beam_marker, comfort, /diagnostics and the node's own /rosout and /parameter_events,
     which are not one per step, are in the bag as `ros2 bag record -a` would catch them
@@ -203,6 +217,8 @@ def test_message_topics_are_recorded_as_published(make_run):
         # would store); the bag holds the bytes as published
         padded = {d + bytes(-len(d) % 4) for d in got}
         missing = [x for x in live[topic] if x not in got and x not in padded]
+        if topic == "/parameter_events":     # rclpy's own declarations precede the node's subscription
+            missing = [x for x in missing if not _rclpy_own_declaration(x)]
         assert not missing, (topic, len(missing), len(live[topic]), len(got))
     steps = [t for t, _, _ in raw["/bounce"]]
     marker = raw["/beam_marker"]

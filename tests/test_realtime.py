@@ -225,3 +225,31 @@ def test_fifo_is_not_inherited_and_thread_scheduling_restores_the_caller():
     if got is None:
         pytest.skip("SCHED_FIFO refused here")
     assert got == (os.SCHED_OTHER, os.SCHED_OTHER, os.SCHED_OTHER, True)
+
+
+@pytest.mark.ros
+def test_an_in_process_skyhook_node_gives_the_threads_their_scheduling_back():
+    """The skyhook node makes every thread of its process real time; built inside a larger
+    process (a test, a launcher) it gives each thread its scheduling back when destroyed."""
+    from rosutil import domain_id, have_rclpy
+    if not have_rclpy():
+        pytest.skip("rclpy not installed")
+    import rclpy
+    from rclpy.context import Context
+    from flexride_ros.ros.skyhook_node import SkyhookNode
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+
+    def sched(tid):
+        return os.sched_getscheduler(tid), RT.thread_slice_ns(tid)
+    before = {tid: sched(tid) for tid in RT.process_threads()}
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=domain_id())
+    try:
+        node = SkyhookNode(context=ctx)
+        during = sched(threading.get_native_id())
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=ctx)
+    assert during != before[threading.get_native_id()]           # it did change this thread
+    still = set(RT.process_threads()) & set(before)
+    assert {tid: sched(tid) for tid in still} == {tid: before[tid] for tid in still}

@@ -296,6 +296,7 @@ class SimNode(CheckedParameters, Node):
         self._started = False
         self._step0_due = False           # step 0 recorded, still to be published (wall time)
         self._closed = False
+        self._executor_scheduling: RT.ThreadScheduling | None = None   # the executor thread's, before FIFO
 
         self.context.on_shutdown(self._stop.set)
         self.add_pre_set_parameters_callback(self._coerce_parameters)
@@ -563,6 +564,7 @@ class SimNode(CheckedParameters, Node):
             if prio > 1:
                 # a preempted normal-priority GIL holder would stall the FIFO stepping thread
                 # (priority inversion): the executor thread runs FIFO one level below it
+                self._executor_scheduling = RT.ThreadScheduling()     # given back in close()
                 self._fifo.apply(prio - 1, "executor thread")
             self._threads = [threading.Thread(target=self._thread_main, args=(i, c), daemon=True,
                                               name=f"flexride-step{i}") for i, c in enumerate(cpus)]
@@ -682,6 +684,8 @@ class SimNode(CheckedParameters, Node):
             self._closed = True
             if self._polled is not None:
                 self._polled.destroy()
+            if self._executor_scheduling is not None:
+                self._executor_scheduling.restore()
             self._meter.end()
             self.error = self.error or self._out.close()
             if self._tap.dropped:

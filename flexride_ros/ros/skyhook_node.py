@@ -119,7 +119,8 @@ class SkyhookNode(Node):
         if reasons:
             raise ValueError("; ".join(reasons))
         # the controller's latency is the loop's: every thread real time (DDS's included)
-        NT.realtime_process(int(values["realtime.priority"]), NT.FifoRequest(self.get_logger().warning))
+        self._scheduling = NT.realtime_process(int(values["realtime.priority"]),
+                                               NT.FifoRequest(self.get_logger().warning))
         self._c = float(values["skyhook.coefficient"])
         self._limit = float(values["skyhook.force_limit"])
         self._enabled = bool(values["enabled"])
@@ -178,6 +179,12 @@ class SkyhookNode(Node):
         else:
             forces = (0.0, 0.0)
         self._p_cmd.publish(self._cmd.encode(sec, nanosec, forces))
+
+    def destroy_node(self) -> None:
+        """Destroy the node and give the process's threads back their scheduling."""
+        super().destroy_node()
+        for s in self._scheduling:
+            s.restore()
 
     def publish_zero(self) -> None:
         """Publish 0 N on both actuators, unstamped (on shutdown)."""

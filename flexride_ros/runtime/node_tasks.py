@@ -82,17 +82,18 @@ class FifoRequest:
         return False
 
 
-def realtime_process(prio: int, fifo: FifoRequest) -> bool:
-    """Every thread of this process (those started later inherit it): SCHED_FIFO ``prio`` if
-    > 0 and granted, else normal scheduling with a short time slice.  True if FIFO."""
-    tids = RT.process_threads()
+def realtime_process(prio: int, fifo: FifoRequest) -> list[RT.ThreadScheduling]:
+    """Every thread of this process now: SCHED_FIFO ``prio`` if > 0 and granted, else normal
+    scheduling with a short time slice.  Returns what each thread had (restore them when the
+    node ends: it may run inside a larger process)."""
+    saved = [RT.ThreadScheduling(tid) for tid in RT.process_threads()]
     if prio > 0 and fifo.apply(prio, "controller's threads"):
-        for tid in tids:
-            RT.sched_fifo(prio, tid)
-        return True
-    for tid in tids:
-        RT.fair_slice(tid=tid)
-    return False
+        for s in saved:
+            RT.sched_fifo(prio, s.tid)
+    else:
+        for s in saved:
+            RT.fair_slice(tid=s.tid)
+    return saved
 
 
 def realtime_thread(prio: int, cpu: int | None, fifo: FifoRequest, warn: Callable[[str], Any]) -> None:

@@ -28,26 +28,29 @@ def sched_fifo(priority: int, tid: int = 0) -> str | None:
 
 
 class ThreadScheduling:
-    """The calling thread's scheduling policy, priority and time slice when made;
-    :meth:`restore` puts them back (a node run in-process leaves its caller as it found it)."""
+    """Thread ``tid``'s scheduling policy, priority and time slice when made (0: the calling
+    thread); :meth:`restore` puts them back, from any thread of the process (a node run
+    in-process leaves its caller's threads as it found them)."""
 
-    def __init__(self) -> None:
+    def __init__(self, tid: int = 0) -> None:
+        self.tid = int(tid) or threading_native_id()
         try:
-            self.policy = os.sched_getscheduler(0)
-            self.param = os.sched_getparam(0)
+            self.policy = os.sched_getscheduler(self.tid)
+            self.param = os.sched_getparam(self.tid)
         except (OSError, AttributeError):
             self.policy = self.param = None
-        self.slice_ns = thread_slice_ns()
+        self.slice_ns = thread_slice_ns(self.tid)
 
     def restore(self) -> None:
-        if self.policy is not None:
-            try:
-                if os.sched_getscheduler(0) != self.policy or os.sched_getparam(0) != self.param:
-                    os.sched_setscheduler(0, self.policy, self.param)
-            except (OSError, AttributeError):
-                pass
-        if self.slice_ns is not None and thread_slice_ns() != self.slice_ns:
-            fair_slice(0)
+        tid = self.tid
+        try:
+            if self.policy is not None and (os.sched_getscheduler(tid) != self.policy
+                                            or os.sched_getparam(tid) != self.param):
+                os.sched_setscheduler(tid, self.policy, self.param)
+            if self.slice_ns is not None and thread_slice_ns(tid) != self.slice_ns:
+                fair_slice(0, tid=tid)
+        except (OSError, AttributeError):
+            pass             # the thread has ended, or the setting cannot be undone: nothing to restore
 
 
 def process_threads() -> list[int]:
