@@ -568,17 +568,20 @@ def test_spec_alias_bomb_is_refused_before_expanding(tmp_path):
 
 def test_a_huge_grid_num_is_refused_before_any_value_is_made():
     """num: 1e9 was expanded into a billion values (24 GB, then the OOM killer) before the case
-    limit was checked; it is refused at once, naming num, in bounded memory."""
+    limit was checked; it is refused at once, naming num, in bounded memory (a peak resident
+    size below 200 MB, imports included)."""
     import subprocess
     import sys
-    code = ("import resource, time\n"
+    # VmHWM: this process's peak resident size (ru_maxrss would carry the forking parent's)
+    code = ("import time\n"
             "from flexride_ros.sweep.spec import parse_spec, SpecError\n"
             "t = time.monotonic()\n"
             "try:\n"
             "    parse_spec('design: grid\\nparameters:\\n  vehicle.mass: {min: 100, max: 200, num: 1000000000}\\n')\n"
             "except SpecError as e:\n"
             "    print(e)\n"
-            "print(time.monotonic() - t, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)\n")
+            "hwm = [ln.split()[1] for ln in open('/proc/self/status') if ln.startswith('VmHWM:')][0]\n"
+            "print(time.monotonic() - t, hwm)\n")
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert res.returncode == 0, res.stderr
     msg, figures = res.stdout.strip().splitlines()
