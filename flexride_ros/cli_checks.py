@@ -58,8 +58,8 @@ OMEGA_MAX_RAD_S = 1e9
 #: largest upper bound of the model's DOF (MAX_FLEXIBLE_MODES bending modes + 4 + 2 wheels): for estimates
 _MAX_DOF = MAX_FLEXIBLE_MODES + 6
 
-#: the slowest vehicle speed an option may give (m/s): below it the road's temporal
-#: frequencies n v underflow (1e-320 m/s overflowed a grid size, 5e-324 made a zero frequency)
+#: the slowest vehicle speed an option may give (m/s): far below it the road's temporal
+#: frequencies n v underflow to zero and the frequency grids cannot be built
 SPEED_MIN_MPS = 1e-3
 #: the lowest spatial frequency an option may give (cycles/m): a wavelength of 1000 km
 N_MIN_CYCLES_PER_M = 1e-6

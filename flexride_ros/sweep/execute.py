@@ -55,7 +55,7 @@ CONNECT_TIMEOUT_S = 15.0
 def _connect(client_type, scheduler: str):
     """A client of the Dask scheduler at ``scheduler``, or SweepRunError within
     :data:`CONNECT_TIMEOUT_S`: distributed bounds the TCP connect but not the handshake, so a
-    listener that is no Dask scheduler (an HTTP server, a silent port) held it for good."""
+    listener that is no Dask scheduler (an HTTP server, a silent port) would hold it for good."""
     import threading
 
     box: dict = {}

@@ -342,7 +342,7 @@ def _axis(doc: _Doc, design: str, key: str, spec) -> dict:
             num = _number(doc, path + ("num",), spec["num"], integer=True)
             if not num >= 2:
                 doc.fail(path + ("num",), f"bad range: num must be >= 2, got {num}")
-            if num > MAX_CASES:          # before any value is made: 1e9 of them is 24 GB
+            if num > MAX_CASES:          # checked before any value is made (24 bytes each)
                 doc.fail(path + ("num",), f"num {num} gives more than {MAX_CASES} cases")
             values = (np.geomspace(lo, hi, num) if log else np.linspace(lo, hi, num)).tolist()
             if kind == "int":
