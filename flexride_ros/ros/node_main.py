@@ -16,13 +16,13 @@ from __future__ import annotations
 import contextvars
 import signal
 import sys
-import time
 from typing import Any, Callable, Sequence
 
 import rclpy
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 
 from ..runtime import realtime as RT
+from ..runtime.health import Throttle
 
 
 def with_message_info(callback: Callable[[Any, dict], Any]) -> Callable[..., Any]:
@@ -250,15 +250,12 @@ class CallbackFailures:
 
     def __init__(self, logger: Any, period_s: float = 2.0) -> None:
         self._logger = logger
-        self._period_s = period_s
-        self._next = 0.0
+        self._throttle = Throttle(period_s)
         self.count = 0
 
     def add(self, e: BaseException) -> None:
         self.count += 1
-        now = time.monotonic()
-        if now >= self._next:
-            self._next = now + self._period_s
+        if self._throttle.ready("callback"):
             text = f"{type(e).__name__}: {e}"
             self._logger.warning(f"a callback failed and its message was dropped ({text[:300]}); "
                                  f"{self.count} so far; the node goes on")

@@ -333,7 +333,7 @@ class SimNode(CheckedParameters, Node):
         self._polled: PolledInputs | None = None
         if self._actuated:     # read by the stepping thread at each step, not by the executor
             self._act_in = ActuatorInput(self._health, self.stamp_ns, self.rate_hz, self._health.warn_throttled)
-            self._polled = PolledInputs(self, [(name, t) for name, t in ACTUATOR_INPUTS])
+            self._polled = PolledInputs(self, ACTUATOR_INPUTS)
             for (name, _), sub in zip(ACTUATOR_INPUTS, self._polled.subscriptions):
                 self._input_subs.append((name, sub))
         comfort_on = float(v["comfort.rate_hz"]) > 0

@@ -56,7 +56,7 @@ class DelayStats:
             self.p50 = self.p99 = self.max = None
             return
         c = np.cumsum(hist)
-        # the smallest delay d with at least the share q of the commands at or below it
+        # the smallest delay d with at least the share q of the steps at or below it
         self.p50 = int(np.searchsorted(c, 0.5 * n))
         self.p99 = int(np.searchsorted(c, 0.99 * n))
         self.max = int(np.flatnonzero(hist)[-1])

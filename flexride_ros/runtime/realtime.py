@@ -11,6 +11,7 @@ import gc
 import math
 import os
 import sys
+import threading
 
 #: GIL switch interval while stepping (s): a GIL holder yields within 0.5 ms (default 5 ms).
 GIL_SWITCH_INTERVAL_S = 0.0005
@@ -33,7 +34,7 @@ class ThreadScheduling:
     in-process leaves its caller's threads as it found them)."""
 
     def __init__(self, tid: int = 0) -> None:
-        self.tid = int(tid) or threading_native_id()
+        self.tid = int(tid) or threading.get_native_id()
         try:
             self.policy = os.sched_getscheduler(self.tid)
             self.param = os.sched_getparam(self.tid)
@@ -177,7 +178,7 @@ def fair_slice(slice_ns: int = SHORT_SLICE_NS, tid: int = 0) -> str | None:
         libc = ctypes.CDLL(None, use_errno=True)
         attr_t = _sched_attr_type()
         attr = attr_t(size=ctypes.sizeof(attr_t), sched_policy=0,
-                      sched_nice=os.getpriority(os.PRIO_PROCESS, tid or threading_native_id()),
+                      sched_nice=os.getpriority(os.PRIO_PROCESS, tid or threading.get_native_id()),
                       sched_runtime=int(slice_ns))
         if libc.syscall(numbers[0], int(tid), ctypes.byref(attr), 0) == 0:
             return None
@@ -200,8 +201,3 @@ def thread_slice_ns(tid: int = 0) -> int | None:
         return None
     return int(attr.sched_runtime)
 
-
-def threading_native_id() -> int:
-    """The calling thread's kernel id (its nice value is per thread on Linux)."""
-    import threading
-    return threading.get_native_id()
