@@ -63,7 +63,10 @@ from flexride_ros.ros.skyhook_node import check_parameter, skyhook_force
 from rosutil import REPO, NodeProcess, TestClient, domain_id, have_rclpy
 
 RATE = 1000                # Hz
-DURATION = 5.0             # s of sim time per run (a 4 s comfort window: module docstring)
+DURATION = 6.0             # s of sim time per run (a 5 s comfort window when the loop closes at once, 2 s at FIRST_FORCE_S)
+#: the latest sim time of the first actuator force: DDS discovery between the two nodes took
+#: up to 2.8 s here (idle, serial phase); before it the loop is open and the forces are 0
+FIRST_FORCE_S = 3.5
 DISCARD_S = 1.0            # s left out of the comfort window (discovery: forces from ~0.13 s)
 C_SKY = 2000.0             # N s/m
 F_MAX = 2000.0             # N
@@ -288,7 +291,7 @@ def test_recordings_complete_and_replay_exact(loops):
     # from the first force on (the DDS match of the two nodes: ~0.13 s idle, 1.2 s seen under
     # load): forces on nearly every step; the loop must be closed well within the run
     first = int(np.flatnonzero(np.any(f != 0.0, axis=1))[0])
-    assert first < 2.5 * RATE, f"first actuator force only at {first / RATE:.3f} s"
+    assert first < FIRST_FORCE_S * RATE, f"first actuator force only at {first / RATE:.3f} s"
     live = np.mean(f[first:] != 0.0)
     assert live > 0.95, f"actuator forces on only {live:.1%} of the steps after the first at {first / RATE:.3f} s"
     assert np.max(np.abs(f)) <= F_MAX
@@ -316,7 +319,7 @@ def test_forces_are_the_skyhook_law_with_a_causal_delay(loops):
     # forces on most steps from the first one on (the DDS match of the two nodes: ~0.13 s idle,
     # up to ~1.9 s seen when the four nodes of both loops start together under load)
     first_s = r["first_force_s"]
-    assert first_s < 2.5, f"first actuator force only at {first_s:.3f} s"
+    assert first_s < FIRST_FORCE_S, f"first actuator force only at {first_s:.3f} s"
     assert d.size > 0.8 * 2 * (DURATION - first_s) * RATE, (d.size, first_s)
     assert np.mean(d < 0) < 0.001, "forces that are no skyhook response to a published velocity"
     assert not np.any(d == 0), "a force computed from the same step's velocity (acausal)"
@@ -352,7 +355,7 @@ def test_a_user_written_controller_closes_the_loop(tmp_path):
     try:
         time.sleep(1.0)
         assert ctl.proc.poll() is None, ctl.text()
-        sim = NodeProcess("flexride_ros.ros.sim_node", {**SIM_PARAMS, "duration": 3.0, "record.path": str(path)},
+        sim = NodeProcess("flexride_ros.ros.sim_node", {**SIM_PARAMS, "duration": 5.0, "record.path": str(path)},
                           domain)
         assert sim.wait(timeout=90) == 0, sim.text()
     finally:
@@ -373,7 +376,9 @@ def test_a_user_written_controller_closes_the_loop(tmp_path):
     ok = d[d >= 0]
     print(f"\nuser controller: {sim.text().splitlines()[-1]}\nmatched delay: median {np.median(ok):.0f}, "
           f"p99 {np.percentile(ok, 99):.0f}, {d.size} forces, {np.sum(d < 0)} unmatched")
-    assert d.size > 0.5 * 2 * len(ts), (d.size, len(ts))         # the loop was closed most of the run
+    on = np.flatnonzero(np.any(f != 0.0, axis=1))
+    assert on.size and on[0] < FIRST_FORCE_S * RATE, on[:1]        # the loop closed (DDS discovery)
+    assert d.size > 0.9 * 2 * (len(ts) - on[0]), (d.size, len(ts), on[0])   # and stayed closed
     assert np.mean(d < 0) < 0.001 and not np.any(d == 0)          # the law, causally
     node = node_delay_figures(node_loop_delay(sim.text()))
     assert node is not None and node[0] == int(np.median(ok)), (node, np.median(ok))
