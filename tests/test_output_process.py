@@ -477,3 +477,31 @@ def test_message_channel_without_a_reader_drops():
     with pytest.raises(ValueError, match="'c' is not carried"):
         ch.send("c", 1, b"x")
     ch.close()
+
+
+def test_child_runs_below_the_node_from_its_first_instruction(tmp_path):
+    """The child's start-up imports take a CPU for about a second: the parent lowers its
+    priority at once (nice CHILD_NICE), before the child could do it itself, and every thread
+    the child starts later has it too."""
+    from flexride_ros.recording.output_process import CHILD_NICE
+
+    names = output_names()
+    t0 = time.monotonic()
+    out = OutputProcess(len(names), 2, record=_record_spec(tmp_path / "n.mcap", names))
+    try:
+        nice_now = os.getpriority(os.PRIO_PROCESS, out.pid)
+        started = time.monotonic() - t0
+        threads = os.listdir(f"/proc/{out.pid}/task")
+        assert nice_now >= CHILD_NICE, (nice_now, started)
+        for _ in range(100):                  # its threads, once it has opened the recording
+            threads = os.listdir(f"/proc/{out.pid}/task")
+            if len(threads) > 1:
+                break
+            time.sleep(0.05)
+        nices = [os.getpriority(os.PRIO_PROCESS, int(t)) for t in threads]
+        assert len(threads) > 1 and min(nices) >= CHILD_NICE, nices
+        if os.getpriority(os.PRIO_PROCESS, 0) < CHILD_NICE:    # never lowered further than asked
+            assert max(nices) == CHILD_NICE, nices
+    finally:
+        out.close()
+    assert out.error == "" and out.sink_errors == {}

@@ -71,6 +71,7 @@ _HEADER_WORDS = 16         # int64; only word 0 is used (room for alignment / la
 _PRODUCED = 0              # rows written by the parent; read by the child only after EOF
 _REPORT_PERIOD_S = 0.1     # the child's ``stats`` reports, at most this often (s) ...
 _REPORT_FRACTION = 16      # ... or whenever a sixteenth of the ring was consumed
+CHILD_NICE = 10           #: the child's nice value (at least; see lower_priority)
 
 
 def _layout(capacity: int, n_inputs: int, ny: int) -> tuple[int, int, int, int]:
@@ -293,6 +294,7 @@ class OutputProcess:
             pass_fds=tuple(fds | {w_fd}), env=env,
             close_fds=True, start_new_session=True)   # a terminal's Ctrl-C reaches the node only
         os.close(w_fd)
+        lower_priority(self._proc.pid)     # before its imports, which take a CPU for a second
         if self._msgs is not None:
             self._msgs.close_receiver()       # the child's copy is the only reader now
         assert self._proc.stdin is not None
@@ -567,16 +569,24 @@ def open_sinks(record: Mapping[str, Any] | None, rerun: Mapping[str, Any] | None
     return sinks, closers
 
 
+def lower_priority(pid: int = 0) -> None:
+    """Give process ``pid`` (0: this one) at least nice :data:`CHILD_NICE`.  Its writing can
+    wait (the ring holds seconds); the node's normal-priority threads (the stepping threads
+    when SCHED_FIFO is refused, DDS, whose mutexes the publishing stepping thread takes)
+    should not wait for it.  Applied to the child's only thread, it holds for every thread
+    the child starts later."""
+    try:
+        if os.getpriority(os.PRIO_PROCESS, pid) < CHILD_NICE:
+            os.setpriority(os.PRIO_PROCESS, pid, CHILD_NICE)
+    except OSError:
+        pass
+
+
 def child_main() -> int:
     """Entry point of the child (``python -m flexride_ros.recording.output_process``)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
-    try:
-        # the writing can wait (the ring holds seconds); the node's normal-priority threads
-        # (DDS, whose mutexes the publishing stepping thread takes) should not wait for it
-        os.nice(10)
-    except OSError:
-        pass
+    lower_priority()      # again, in case the parent could not (it does so at once)
     spec = json.loads(sys.stdin.buffer.readline() or b"{}")
     bell = Doorbell.from_fds(spec["doorbell"])
     for fd in {int(spec["fd"]), int(spec["report_fd"]), *bell.fds}:
