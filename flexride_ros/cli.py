@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from flexride_ros.cli_params import add_params_args, load_params_from_args
+from flexride_ros.cli_params import REPLACE_HELP, add_params_args, load_params_from_args
 
 EXIT_USAGE = 2
 
@@ -348,6 +348,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--front-topic", default="road/front", help="MCAP topic of the front input (default road/front)")
     p.add_argument("--rear-topic", default="road/rear", help="MCAP topic of the rear input (default road/rear)")
     p.add_argument("--out", required=True, metavar="FILE", help="result file (.csv, .npz or .parquet)")
+    p.add_argument("--replace", action="store_true", help=REPLACE_HELP)
     p.set_defaults(func=cmd_simulate)
 
     p = sub.add_parser("ss", help="export the continuous state space (A, B, C, D, E and names)")
@@ -355,6 +356,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--model", choices=("flexible", "rigid"), help="override model.type")
     p.add_argument("--flexible-modes", type=int, help="override model.flexible_modes")
     p.add_argument("--out", required=True, metavar="FILE", help="model.npz or model.json")
+    p.add_argument("--replace", action="store_true", help=REPLACE_HELP)
     p.set_defaults(func=cmd_ss)
 
     p = sub.add_parser("sim", help="run the ROS 2 sim node (accepts --ros-args ...)", add_help=False)

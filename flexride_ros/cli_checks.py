@@ -211,12 +211,15 @@ def _paths(command: str, args: argparse.Namespace) -> tuple[dict[str, str], dict
 def check_paths(command: str, args: argparse.Namespace) -> None:
     """Refuse (ValueError naming both options) an output that is an input or another output,
     an output file that is a directory, an output folder that is a file."""
-    from flexride_ros.paths import check_distinct, output_path
+    from flexride_ros.paths import REPLACE_HINT, check_distinct, output_path
 
     inputs, files, dirs = _paths(command, args)
     try:
+        check_distinct(inputs, {**files, **dirs})     # the more precise word first
         for what, value in files.items():
-            output_path(value, what)
+            resumed = command == "sweep" and what == "--out"     # a results file is resumed
+            output_path(value, what, replace=bool(vars(args).get("replace")) or resumed,
+                        hint=REPLACE_HINT["cli"])
         for what, value in dirs.items():
             if os.path.exists(value) and not os.path.isdir(value):
                 raise ValidationError(f"{what} = {value!r} exists and is not a directory")

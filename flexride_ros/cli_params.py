@@ -17,6 +17,11 @@ def node_keys() -> tuple[str, ...]:
     return tuple(node_parameter_names())
 
 
+#: help of ``--replace`` (every command that writes output files)
+REPLACE_HELP = ("replace existing output files; without it an existing file is refused (a link, FIFO, "
+                "device or folder never is replaced)")
+
+
 def add_params_args(p: argparse.ArgumentParser) -> None:
     """``--preset NAME`` or ``--params FILE`` (mutually exclusive)."""
     g = p.add_mutually_exclusive_group()

@@ -17,7 +17,7 @@ import sys
 from pathlib import Path
 from typing import Sequence
 
-from flexride_ros.cli_params import add_params_args
+from flexride_ros.cli_params import REPLACE_HELP, add_params_args
 
 EXIT_USAGE = 2
 
@@ -236,6 +236,7 @@ def register(subparsers) -> None:
     p.add_argument("--rate", type=_positive_float, help="Hz: sample rate of the time-domain road (needs --speed)")
     p.add_argument("--duration", type=_positive_float, help="s, time-domain length (default length / speed)")
     p.add_argument("--out", required=True, metavar="FILE", help="output .csv or .npz")
+    p.add_argument("--replace", action="store_true", help=REPLACE_HELP)
     p.set_defaults(func=_guard("road", cmd_road))
 
     p = subparsers.add_parser("comfort", help="ISO 2631-1 comfort metrics of a column of a time table or a recorded run")
@@ -260,6 +261,7 @@ def register(subparsers) -> None:
     p.add_argument("--out", default="studies", metavar="DIR|FILE.csv",
                    help="a path ending in .csv that is not an existing folder names the CSV (the PNG beside it, "
                         "same name, .png); anything else is a folder for frf.csv and frf.png (default studies)")
+    p.add_argument("--replace", action="store_true", help=REPLACE_HELP)
     p.add_argument("--rad-s", action="store_true", help="figure frequency axis in rad/s (default Hz; the CSV has both "
                    "frequency_hz and omega_rad_s)")
     p.add_argument("--input", choices=("front", "rear", "both"), default="front",

@@ -89,6 +89,8 @@ def register(sub) -> None:
     p.add_argument("--workers", type=int, metavar="N",
                    help="worker processes of the local cluster (default: the number of CPUs; 0 = in this process)")
     p.add_argument("--plot", metavar="FILE.png", help="also plot the results (Pareto front or heat map)")
+    p.add_argument("--replace", action="store_true", help="replace an existing --plot file (a link, FIFO, device "
+                   "or folder never is; --out is resumed, never replaced)")
     p.add_argument("--flush-every", type=float, default=1.0, metavar="SECONDS",
                    help="write finished rows to the output at most this often (default 1 s; 0 = every batch)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -255,7 +255,7 @@ NODE_PARAMS: tuple[NodeParam, ...] = (
               "Recording of every step (inputs as used and outputs), stamped on the node's ROS "
               "clock: a rosbag2 bag directory (NAME/metadata.yaml + NAME/NAME_0.mcap, as "
               "`ros2 bag record -o NAME -s mcap`), or one .mcap file if the path ends in .mcap or "
-              "names an existing file; "
+              "names an existing file (replaced with replace = true; refused without it); "
               "'' is off.", read_only=True),
     NodeParam("record.topics", "str_array", list(RECORD_TOPICS),
               "Topics recorded: names as the node uses them (before namespace and remaps), or "
@@ -271,6 +271,10 @@ NODE_PARAMS: tuple[NodeParam, ...] = (
               read_only=True, range=(0.01, 60.0)),
     NodeParam("rerun.mode", "str", "off", "Rerun streaming: off, save (.rrd), spawn, connect, "
               "serve (gRPC server on localhost).", read_only=True, choices=RERUN_MODES),
+    NodeParam("replace", "bool", False,
+              "Replace an existing file at record.path (then one .mcap file) or rerun.path; without "
+              "it an existing file is refused. A symbolic link, FIFO, device or directory is never "
+              "written through or replaced.", read_only=True),
     NodeParam("rerun.path", "str", "", "Output .rrd for rerun.mode = save.", read_only=True),
     NodeParam("rerun.url", "str", "rerun+http://127.0.0.1:9876/proxy",
               "Viewer URL for rerun.mode = connect.", read_only=True),

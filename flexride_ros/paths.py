@@ -6,13 +6,62 @@ parameter (``what``), so that a node can report it as invalid configuration.
 from __future__ import annotations
 
 import os
+import stat
 
 
-def output_path(value: str, what: str) -> str:
+#: how each front end asks to replace an existing output file (named in the refusal)
+REPLACE_HINT = {"node": "-p replace:=true", "cli": "--replace"}
+
+
+def not_replaceable(path: str | os.PathLike[str]) -> str | None:
+    """Why ``path`` must never be written through or replaced by a new regular file (it is a
+    symbolic link, a directory, a FIFO, a device or a socket), or None when it is absent or
+    a regular file.  The link itself is examined (``lstat``), never its target."""
+    try:
+        st = os.lstat(path)
+    except (FileNotFoundError, NotADirectoryError):
+        return None
+    if stat.S_ISREG(st.st_mode):
+        return None
+    return ("is a symbolic link (not followed)" if stat.S_ISLNK(st.st_mode)
+            else "is a directory" if stat.S_ISDIR(st.st_mode)
+            else "is a FIFO" if stat.S_ISFIFO(st.st_mode)
+            else "is a device" if stat.S_ISCHR(st.st_mode) or stat.S_ISBLK(st.st_mode)
+            else "is not a regular file")
+
+
+def claim_new_file(path: str | os.PathLike[str], what: str, replace: bool = False,
+                   hint: str = REPLACE_HINT["node"]) -> None:
+    """Create ``path`` as a new empty regular file, exclusively (``O_EXCL | O_NOFOLLOW``: a
+    link planted there is never followed, a file that appeared since the checks is never
+    clobbered).  With ``replace`` a regular file there is removed first; a link, FIFO,
+    device or directory never is.  ValueError naming ``what`` otherwise.  The writer then
+    opens the file it owns."""
+    why = not_replaceable(path)
+    if why is not None:
+        raise ValueError(f"{what} = {os.fspath(path)!r} {why}; give a regular file's name")
+    if replace:
+        try:
+            os.unlink(path)
+        except FileNotFoundError:
+            pass
+    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_CLOEXEC", 0)
+    try:
+        os.close(os.open(path, flags, 0o666))
+    except FileExistsError:
+        raise ValueError(f"{what} = {os.fspath(path)!r} exists; give a new name, or {hint} "
+                         "to replace it") from None
+
+
+def output_path(value: str, what: str, replace: bool = False, hint: str = REPLACE_HINT["node"]) -> str:
     """Path of an output file from a parameter: ``~`` expanded, a directory refused.
 
     ``record.path`` not ending in ``.mcap`` names a rosbag2 bag directory to be created:
     an existing directory there is refused as an existing bag directory.
+
+    An existing file is refused unless ``replace`` (``hint`` says how to ask for that); a
+    symbolic link, FIFO or device at the name always is (:func:`not_replaceable`): outputs
+    are never written through a link nor turned into regular files.
 
     Missing parent directories are created by the writers (McapRecorder, rerun save); a
     parent that exists but is not a directory is refused here.
@@ -29,6 +78,11 @@ def output_path(value: str, what: str) -> str:
                          "give a new name or remove it")
     if path.endswith(os.sep) or os.path.isdir(path):
         raise ValueError(f"{what} = {value!r} is a directory; give a file name")
+    why = not_replaceable(path)
+    if why is not None:
+        raise ValueError(f"{what} = {value!r} {why}; give a regular file's name")
+    if not replace and os.path.lexists(path):
+        raise ValueError(f"{what} = {value!r} exists; give a new name, or {hint} to replace it")
     parent = os.path.dirname(os.path.abspath(path))
     probe = parent
     while probe and not os.path.exists(probe):

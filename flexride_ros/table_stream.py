@@ -26,6 +26,8 @@ from typing import Sequence
 
 import numpy as np
 
+from flexride_ros.paths import claim_new_file, not_replaceable
+
 __all__ = ["SUFFIXES", "open_table_writer", "round_significant"]
 
 SUFFIXES = (".csv", ".npz", ".parquet")
@@ -179,6 +181,7 @@ class TableWriter:
         self.names = tuple(names)
         self.partial = self.path.with_name(f".{self.path.name}.partial-{os.getpid()}")
         _remove_stale_partials(self.path)
+        claim_new_file(self.partial, f"{self.path}: its partial file")   # never a planted link
         try:
             if suffix == ".csv":
                 self._w = _CsvWriter(self.partial, self.names,
@@ -202,6 +205,9 @@ class TableWriter:
     def close(self) -> None:
         try:
             self._w.close()
+            why = not_replaceable(self.path)     # it may have appeared while the rows were written
+            if why is not None:
+                raise ValueError(f"{self.path} {why}; not replaced (the result is not written)")
             os.replace(self.partial, self.path)
         except BaseException:
             self.partial.unlink(missing_ok=True)

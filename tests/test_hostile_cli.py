@@ -386,7 +386,7 @@ def test_interrupted_simulate_leaves_no_output_under_its_name(case_dir, signum):
     before = snapshot(case_dir)
     proc = subprocess.Popen([sys.executable, "-m", "flexride_ros.cli", "simulate", "--road-kind", "sine",
                              "--road-opt", "wavelength=5,speed=10", "--rate", "100000", "--duration", "100",
-                             "--out", "old.csv"], cwd=case_dir, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                             "--out", "old.csv", "--replace"], cwd=case_dir, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)
     deadline = time.monotonic() + 30
     while time.monotonic() < deadline and not list(case_dir.glob(".old.csv.partial-*")):
@@ -465,7 +465,8 @@ def test_refused_output_is_not_said_to_be_incomplete(case_dir, out):
     before = snapshot(case_dir)
     rc, so, err = run_cli("simulate", "--road-kind", "sine", "--road-opt", "wavelength=5,speed=10",
                           "--duration", "1", "--out", out, cwd=case_dir)
-    line = assert_one_line_error(rc, so, err, rf"--out {re.escape(out)}: unsupported suffix")
+    line = assert_one_line_error(rc, so, err, rf"--out (= '{re.escape(out)}' (exists|is a device)|"
+                                              rf"{re.escape(out)}: unsupported suffix)")
     assert "incomplete" not in line and "removed" not in line, line
     assert snapshot(case_dir) == before
 

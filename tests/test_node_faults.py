@@ -593,14 +593,16 @@ def test_disk_full_mid_run_disables_recording_stepping_continues(tmp_path):
 
 
 @pytest.mark.ros
-def test_dev_full_record_path_reported_and_stepping_continues():
+def test_device_record_path_is_refused_at_start():
+    """A device (here /dev/full) is never taken for the recording file: one line, exit 2.
+    (A write failure while running is reported and stepping continues: the output child's
+    death below, and the recorder's own ENOSPC test on /dev/full.)"""
     proc = NodeProcess("flexride_ros.ros.sim_node", {"record.path": "/dev/full", "duration": 1.0},
                        domain_id())
     rc = proc.wait(timeout=60)
     out = proc.text()
-    assert rc == 1, out
-    assert "No space left on device; recording is disabled, stepping continues" in out, out
-    assert _summary_numbers(out)["steps"] == 1000, out
+    assert rc == 2, out
+    assert "record.path = '/dev/full' is a device; give a regular file's name" in out, out
 
 
 #: the run whose output child is killed: long enough that the kill falls mid-run even when the

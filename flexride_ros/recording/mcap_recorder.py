@@ -229,7 +229,9 @@ class McapRecorder:
             if self.bag_dir is not None:   # a stale one would describe another recording
                 Path(self.bag_dir, "metadata.yaml").unlink(missing_ok=True)
             # unbuffered-ish: the writer batches whole records itself
-            self._file = open(self.path, "wb", buffering=256 * 1024)
+            # never through a link: the node has created the file itself (paths.claim_new_file)
+            fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | getattr(os, "O_NOFOLLOW", 0), 0o666)
+            self._file = open(fd, "wb", buffering=256 * 1024)
         except OSError as e:
             raise RecordingError(f"cannot open MCAP recording {self.path!r}: {e.strerror or e}") from e
         try:

@@ -313,8 +313,9 @@ class RerunStreamer:
             try:
                 d = os.path.dirname(os.path.abspath(self.path))
                 os.makedirs(d, exist_ok=True)
-                with open(self.path, "ab"):  # fail here, clearly, rather than in a rerun thread
-                    pass
+                # fail here, clearly, rather than in a rerun thread; never through a link
+                os.close(os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_APPEND | getattr(os, "O_NOFOLLOW", 0),
+                                 0o666))
                 s.save(self.path, default_blueprint=blueprint)
             except OSError as e:
                 raise RecordingError(

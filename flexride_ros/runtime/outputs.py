@@ -26,7 +26,7 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from ..paths import output_path
+from ..paths import claim_new_file, output_path
 
 #: period of the watch thread's file-system checks (s)
 WATCH_PERIOD_S = 0.25
@@ -220,9 +220,10 @@ def record_spec(values: Mapping[str, Any], model: Any, dm: Any, actuated: bool, 
     that this node does not have raises ValueError naming ``record.topics``.
     """
     from ..solver.statespace import state_space
-    path = output_path(values["record.path"], "record.path")
+    replace = bool(values.get("replace", False))
+    path = output_path(values["record.path"], "record.path", replace=replace)
     bag = not (str(values["record.path"]).lower().endswith(".mcap")
-               or (os.path.exists(path) and not os.path.isdir(path)))    # e.g. /dev/full: that file
+               or (os.path.exists(path) and not os.path.isdir(path)))    # replaced: that file
     kw: dict[str, Any] = {"bag": bag}
     if topics is not None:
         wanted = selected_record_topics(values, topics)
@@ -258,7 +259,8 @@ def record_spec(values: Mapping[str, Any], model: Any, dm: Any, actuated: bool, 
 def rerun_spec(values: Mapping[str, Any], model: Any, dm: Any) -> dict[str, Any]:
     """RerunStreamer keyword arguments for ``rerun.*`` (raises ValueError naming rerun.path)."""
     mode = values["rerun.mode"]
-    path = output_path(values["rerun.path"], "rerun.path") if mode == "save" else values["rerun.path"]
+    path = (output_path(values["rerun.path"], "rerun.path", replace=bool(values.get("replace", False)))
+            if mode == "save" else values["rerun.path"])
     return dict(mode=mode, path=path, url=values["rerun.url"], rate_hz=float(values["rerun.rate_hz"]),
                 output_names=list(dm.output_names), stations_m=model.stations.tolist(),
                 length_m=model.wheelbase, exaggeration=float(values["marker.exaggeration"]),
@@ -305,6 +307,8 @@ class NodeOutputs:
         if v["record.path"]:
             try:
                 self.record = record_spec(v, model, dm, actuated, topics=record_topics, rate_hz=rate_hz)
+                if not self.record["bag"]:       # a bag's directory is created new by the recorder
+                    claim_new_file(self.record["path"], "record.path", bool(v["replace"]))
                 self.files.append(v["record.path"])
             except (OSError, ValueError) as e:
                 self._failed_at_open("record", str(e))
@@ -312,6 +316,7 @@ class NodeOutputs:
             try:
                 self.rerun = rerun_spec(v, model, dm)
                 if v["rerun.mode"] == "save":
+                    claim_new_file(self.rerun["path"], "rerun.path", bool(v["replace"]))
                     self.files.append(v["rerun.path"])
                 elif v["rerun.mode"] == "serve":
                     # rerun's gRPC server reports a busy port only in its own thread's log

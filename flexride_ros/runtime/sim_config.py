@@ -81,7 +81,7 @@ def output_paths(values: Mapping[str, Any]) -> list[str]:
         value = values.get(key, "")
         if value and (key == "record.path" or values.get("rerun.mode") == "save"):
             try:
-                output_path(value, key)
+                output_path(value, key, replace=bool(values.get("replace", False)))
             except ValueError as e:
                 reasons.append(str(e))
     return reasons

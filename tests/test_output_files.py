@@ -1,0 +1,182 @@
+"""Output files are created new: an existing file is refused unless the user asks to replace
+it (``--replace`` in the CLI, ``-p replace:=true`` in the node), and a symbolic link, FIFO or
+device at an output name is never written through nor turned into a regular file.
+
+Real CLI runs (in-process and as a subprocess), real sim node processes, files hashed before
+and after.
+"""
+from __future__ import annotations
+
+import hashlib
+import os
+import stat
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from flexride_ros.paths import claim_new_file, not_replaceable, output_path
+from flexride_ros.table_stream import open_table_writer
+
+from test_hostile_cli import assert_one_line_error, run_cli
+
+REPO = Path(__file__).resolve().parents[1]
+
+#: the CLI's commands that write one output file, and a quick way to run each
+CLI_WRITERS = {
+    "road": ["road", "--class", "C", "--length", "20", "--seed", "1"],
+    "simulate": ["simulate", "--road-kind", "sine", "--road-opt", "wavelength=5,speed=10", "--duration", "0.2"],
+    "ss": ["ss", "--preset", "paper"],
+    "frf": ["frf", "--frequencies-hz", "1,2"],
+}
+SUFFIX = {"road": ".csv", "simulate": ".csv", "ss": ".npz", "frf": ".csv"}
+
+
+def digest(p: Path) -> str:
+    return hashlib.sha256(p.read_bytes()).hexdigest()
+
+
+@pytest.mark.parametrize("command", sorted(CLI_WRITERS))
+def test_cli_refuses_an_existing_output_and_replaces_it_when_asked(tmp_path, command):
+    out = tmp_path / f"earlier{SUFFIX[command]}"
+    out.write_text("the user's earlier result\n")
+    rc, so, err = run_cli(*CLI_WRITERS[command], "--out", out.name, cwd=tmp_path)
+    assert_one_line_error(rc, so, err, rf"--out = '{out.name}' exists; give a new name, or --replace")
+    assert out.read_text() == "the user's earlier result\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == [out.name]        # nothing beside it
+    rc, so, err = run_cli(*CLI_WRITERS[command], "--out", out.name, "--replace", cwd=tmp_path)
+    assert rc == 0, err
+    assert out.read_bytes() != b"the user's earlier result\n" and not out.is_symlink()
+
+
+@pytest.mark.parametrize("command", sorted(CLI_WRITERS))
+@pytest.mark.parametrize("replace", [False, True])
+def test_cli_never_writes_through_a_link(tmp_path, command, replace):
+    """A link at --out, to a file or dangling: refused with or without --replace; the target
+    unchanged (or still absent), the link still a link."""
+    target = tmp_path / "notes.txt"
+    target.write_text("keep\n")
+    for name, to in ((f"to_file{SUFFIX[command]}", target), (f"dangling{SUFFIX[command]}", tmp_path / "absent")):
+        link = tmp_path / name
+        link.symlink_to(to)
+        rc, so, err = run_cli(*CLI_WRITERS[command], "--out", name, *(["--replace"] if replace else []),
+                              cwd=tmp_path)
+        assert_one_line_error(rc, so, err, rf"--out = '{name}' is a symbolic link \(not followed\)")
+        assert link.is_symlink() and os.readlink(link) == str(to)
+    assert target.read_text() == "keep\n" and not (tmp_path / "absent").exists()
+
+
+def test_cli_fifo_output_refused_at_once_and_kept(tmp_path):
+    """A FIFO at --out: one line, exit 2, at once (no reader is waited for), the FIFO kept."""
+    fifo = tmp_path / "pipe.csv"
+    os.mkfifo(fifo)
+    res = subprocess.run([sys.executable, "-m", "flexride_ros.cli", *CLI_WRITERS["simulate"], "--out", fifo.name,
+                          "--replace"], cwd=tmp_path, capture_output=True, text=True, timeout=60)
+    assert_one_line_error(res.returncode, res.stdout, res.stderr, r"--out = 'pipe.csv' is a FIFO")
+    assert stat.S_ISFIFO(os.lstat(fifo).st_mode)
+
+
+def test_claim_new_file_is_exclusive_and_never_follows(tmp_path):
+    p = tmp_path / "a.mcap"
+    claim_new_file(p, "record.path")
+    assert p.is_file() and p.stat().st_size == 0
+    with pytest.raises(ValueError, match=r"^record.path = '.*a.mcap' exists; give a new name, or "
+                                         r"-p replace:=true to replace it$"):
+        claim_new_file(p, "record.path")
+    p.write_text("old")
+    claim_new_file(p, "record.path", replace=True)
+    assert p.read_text() == ""
+    link = tmp_path / "l.mcap"
+    link.symlink_to(tmp_path / "elsewhere.mcap")
+    for replace in (False, True):
+        with pytest.raises(ValueError, match="is a symbolic link"):
+            claim_new_file(link, "record.path", replace=replace)
+    assert not (tmp_path / "elsewhere.mcap").exists() and link.is_symlink()
+    assert not_replaceable(tmp_path) == "is a directory"
+    assert not_replaceable("/dev/null") == "is a device"
+    assert not_replaceable(tmp_path / "none") is None and not_replaceable(p) is None
+    with pytest.raises(ValueError, match="exists; give a new name, or --replace"):
+        output_path(str(p), "--out", hint="--replace")
+    assert output_path(str(p), "--out", replace=True) == str(p)
+
+
+def test_table_writer_never_follows_a_link_planted_at_its_partial_name(tmp_path):
+    """The partial file's name is predictable (it carries the pid, so that a killed writer's
+    leftovers can be removed): a link planted there is removed, never written through."""
+    victim = tmp_path / "victim.txt"
+    victim.write_text("keep\n")
+    out = tmp_path / "r.csv"
+    (tmp_path / f".r.csv.partial-{os.getpid()}").symlink_to(victim)
+    with open_table_writer(out, ["time", "x"], ["s", "m"]) as w:
+        w.write([[0.0, 1.0], [1.0, 2.0]])
+    assert victim.read_text() == "keep\n"
+    assert out.read_text().splitlines()[0].startswith("time")
+
+
+def test_table_writer_refuses_a_fifo_that_appeared_at_its_name(tmp_path):
+    out = tmp_path / "r.csv"
+    w = open_table_writer(out, ["time", "x"], ["s", "m"])
+    w.write([[0.0, 1.0]])
+    os.mkfifo(out)
+    with pytest.raises(ValueError, match=r"r.csv is a FIFO; not replaced"):
+        w.close()
+    assert stat.S_ISFIFO(os.lstat(out).st_mode)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r.csv"]       # the partial removed
+
+
+# ------------------------------------------------------------------------------ the node
+
+ros = pytest.mark.ros
+
+
+def _node(params: dict, cwd: Path) -> tuple[int, str]:
+    from rosutil import NodeProcess, domain_id, have_rclpy
+    if not have_rclpy():
+        pytest.skip("rclpy (ROS 2 Jazzy wheels) not installed")
+    proc = NodeProcess("flexride_ros.ros.sim_node", {"duration": 0.3, **params}, domain_id(), cwd=cwd)
+    rc = proc.wait(timeout=90)
+    return rc, proc.text()
+
+
+@ros
+@pytest.mark.parametrize("key,extra", [("record.path", {}), ("rerun.path", {"rerun.mode": "save"})])
+def test_node_refuses_existing_files_and_links_at_its_outputs(tmp_path, key, extra):
+    suffix = ".mcap" if key == "record.path" else ".rrd"
+    notes = tmp_path / "notes.txt"
+    notes.write_text("the user's notes\n")
+    earlier = tmp_path / f"earlier{suffix}"
+    earlier.write_bytes(b"a previous run")
+    (tmp_path / f"to_notes{suffix}").symlink_to(notes)
+    (tmp_path / f"dangling{suffix}").symlink_to(tmp_path / f"created{suffix}")
+    cases = [("notes.txt", False, "exists; give a new name, or -p replace:=true to replace it"),
+             (earlier.name, False, "exists; give a new name, or -p replace:=true to replace it"),
+             (f"to_notes{suffix}", True, r"is a symbolic link \(not followed\)"),
+             (f"dangling{suffix}", True, r"is a symbolic link \(not followed\)")]
+    for name, replace, why in cases:
+        rc, out = _node({key: str(tmp_path / name), "replace": replace, **extra}, tmp_path)
+        assert rc == 2, out
+        lines = [ln for ln in out.splitlines() if ln.strip()]
+        assert len(lines) == 1 and f"{key} = '{tmp_path / name}' " in lines[0], out
+        import re
+        assert re.search(why, lines[0]), out
+    assert notes.read_text() == "the user's notes\n" and earlier.read_bytes() == b"a previous run"
+    assert not (tmp_path / f"created{suffix}").exists()
+    assert (tmp_path / f"to_notes{suffix}").is_symlink() and (tmp_path / f"dangling{suffix}").is_symlink()
+
+
+@ros
+def test_node_replaces_a_regular_file_when_asked(tmp_path):
+    """replace:=true: the earlier .mcap becomes this run's recording, read back by rosbags."""
+    from rosbags.highlevel import AnyReader
+
+    path = tmp_path / "run.mcap"
+    path.write_bytes(b"a previous run")
+    rc, out = _node({"record.path": str(path), "replace": True}, tmp_path)
+    assert rc == 0, out
+    bag = tmp_path / "bag"
+    bag.mkdir()
+    os.link(path, bag / "run.mcap")
+    with AnyReader([bag / "run.mcap"]) as r:           # one MCAP file, read without metadata.yaml
+        n = sum(1 for c in r.connections if c.topic.endswith("bounce") for _ in r.messages([c]))
+    assert n == 301, out
