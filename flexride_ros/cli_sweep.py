@@ -57,6 +57,12 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             sweep_plot.plot_kind(spec)
         except ValueError as exc:
             return _fail(f"--plot {args.plot}: {spec.path}: {exc}")
+    from flexride_ros.sweep import store
+    try:          # refused before anything is said or run (run_sweep checks again, under the lock)
+        with store.OutLock(out):
+            store.check_compatible(out, spec)
+    except StoreError as exc:
+        return _fail(str(exc))
     workers = (os.cpu_count() or 1) if args.workers is None else args.workers
     where = args.scheduler or ("this process" if workers == 0 else f"a local Dask cluster of {workers} workers")
     print(f"flexride sweep: {len(spec.cases)} cases ({spec.method}, {spec.design} over "

@@ -633,3 +633,84 @@ def test_a_scheduler_address_that_is_no_dask_scheduler_is_one_line_in_bounded_ti
     assert lines[0].startswith(f"flexride sweep: error: --scheduler tcp://127.0.0.1:{port}: "), r.stderr
     assert took < CONNECT_TIMEOUT_S + 30, took
     assert not (tmp_path / "r.parquet").exists()
+
+
+SPEC_A = """
+    method: time
+    parameters: {suspension.front.damping: [1500, 2500, 3500]}
+    road: {classes: [C], speeds_mps: [20], seeds: [1], length_m: 120}
+    time: {rate_hz: 500, discard_s: 1}
+    metrics: [a_w]
+    """
+
+
+def test_a_results_file_belongs_to_one_spec(tmp_path, capsys):
+    """Spec B (other cases, same metrics) onto A's --out is refused with one line and A's file
+    is unchanged; the same spec with another comment resumes; a spec that extends A
+    (a superset of its cases) extends the file, whose metadata then names that spec."""
+    from flexride_ros.sweep.store import META_SPEC_HASH, spec_hash
+
+    spec_a = write(tmp_path, SPEC_A, "a.yaml")
+    out = tmp_path / "r.parquet"
+    assert run_cli(capsys, spec_a, "--out", out, "--workers", "0", "--quiet")[0] == 0
+    before = out.read_bytes()
+    assert pq.read_schema(out).metadata[META_SPEC_HASH].decode() == spec_hash(load_spec(spec_a))
+    spec_b = write(tmp_path, SPEC_A.replace("[1500, 2500, 3500]", "[1000, 2500]"), "b.yaml")
+    rc, err = run_cli(capsys, spec_b, "--out", out, "--workers", "0", "--quiet")
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert rc == 2 and len(lines) == 1, err
+    assert "holds 2 of its 3 cases from another sweep spec" in lines[0] and "choose another --out" in lines[0]
+    assert out.read_bytes() == before and not parts_dir(out).exists()
+    commented = write(tmp_path, "# the same sweep\n" + textwrap.dedent(SPEC_A), "a2.yaml")
+    rc, err = run_cli(capsys, commented, "--out", out, "--workers", "0", "--quiet")
+    assert rc == 0 and "3 of 3 cases already in" in err, err
+    wider = write(tmp_path, SPEC_A.replace("[1500, 2500, 3500]", "[1500, 2500, 3500, 4500]"), "c.yaml")
+    rc, err = run_cli(capsys, wider, "--out", out, "--workers", "0", "--quiet")
+    assert rc == 0 and "ran 1 cases" in err, err
+    assert pq.read_schema(out).metadata[META_SPEC_HASH].decode() == spec_hash(load_spec(wider))
+    assert sorted(pq.read_table(out).column("case_id").to_pylist()) == sorted(load_spec(wider).case_ids)
+
+
+def test_a_second_sweep_on_the_same_out_is_refused_at_once(tmp_path):
+    """While one sweep runs on --out, another (any spec) is refused within seconds with one line,
+    before it runs a case; the first finishes with all its rows."""
+    spec_a = write(tmp_path, SPEC_A.replace("[1500, 2500, 3500]", "{min: 1000, max: 4000, num: 40}"), "a.yaml")
+    spec_b = write(tmp_path, SPEC_A.replace("[1500, 2500, 3500]", "[1000, 2500]"), "b.yaml")
+    out = tmp_path / "r.parquet"
+    flexride = str(ROOT / ".venv/bin/flexride")
+    first = subprocess.Popen([flexride, "sweep", str(spec_a), "--out", str(out), "--workers", "0", "--quiet"],
+                             stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 60
+        while not (tmp_path / ".r.parquet.lock").exists():
+            assert first.poll() is None and time.monotonic() < deadline, first.stderr.read()
+            time.sleep(0.02)
+        for spec in (spec_b, spec_a):
+            t0 = time.monotonic()
+            r = subprocess.run([flexride, "sweep", str(spec), "--out", str(out), "--workers", "0", "--quiet"],
+                               capture_output=True, text=True, timeout=60)
+            lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+            assert r.returncode == 2 and "another flexride sweep is writing it" in lines[-1], r.stderr
+            assert "ran " not in r.stderr and time.monotonic() - t0 < 30
+        assert first.wait(timeout=300) == 0, first.stderr.read()
+    finally:
+        if first.poll() is None:
+            first.kill()
+    assert sorted(pq.read_table(out).column("case_id").to_pylist()) == sorted(load_spec(spec_a).case_ids)
+    assert not (tmp_path / ".r.parquet.lock").exists()
+
+
+def test_read_only_out_folder_is_refused_before_any_case(tmp_path, capsys):
+    """A folder --out cannot be written in: one line before any case runs (as root, whom a
+    read-only mode does not stop, /proc: nobody creates files there)."""
+    spec = write(tmp_path, SPEC_A)
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o555)
+    folder = Path("/proc") if os.geteuid() == 0 else ro
+    try:
+        rc, err = run_cli(capsys, spec, "--out", folder / "r.parquet", "--workers", "0", "--quiet")
+    finally:
+        ro.chmod(0o755)
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert rc == 2 and len(lines) == 1 and "is the folder writable?" in lines[0], err

@@ -116,6 +116,13 @@ def run_sweep(spec, out: str | Path, *, workers: int = 2, scheduler: str | None 
     """
     log = log or (lambda msg: print(msg, file=sys.stderr))
     out = Path(out)
+    with store.OutLock(out):
+        return _run_locked(spec, out, workers=workers, scheduler=scheduler, batch_size=batch_size,
+                           flush_s=flush_s, quiet=quiet, log=log)
+
+
+def _run_locked(spec, out: Path, *, workers: int, scheduler: str | None, batch_size: int | None,
+                flush_s: float, quiet: bool, log: Callable[[str], None]) -> SweepSummary:
     t_start = time.perf_counter()
     store.check_compatible(out, spec)
     store.consolidate(out, spec)            # fold parts left by an interrupted run into the file

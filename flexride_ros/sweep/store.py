@@ -29,6 +29,7 @@ META_SPEC = b"flexride.sweep.spec"
 META_VERSIONS = b"flexride.sweep.versions"
 META_METRICS = b"flexride.sweep.metrics"
 META_METHOD = b"flexride.sweep.method"
+META_SPEC_HASH = b"flexride.sweep.spec_hash"
 _ARROW = {"float": "float64", "int": "int64", "str": "string", "bool": "bool"}
 
 
@@ -67,9 +68,20 @@ def schema(spec, metadata: Mapping[bytes, bytes] | None = None):
     return pa.schema(fields, metadata=metadata)
 
 
+def spec_hash(spec) -> str:
+    """What makes two specs the same sweep: the set of their cases (each ``case_id`` a hash of
+    everything that determines its result), the metrics and the method; comments, key order
+    and formatting of the YAML do not count.  SHA-256, hex."""
+    import hashlib
+
+    ident = {"cases": sorted(spec.case_ids), "metrics": list(spec.metrics), "method": spec.method}
+    return hashlib.sha256(json.dumps(ident, sort_keys=True).encode()).hexdigest()
+
+
 def metadata(spec) -> dict[bytes, bytes]:
     return {META_SPEC: spec.text.encode(), META_VERSIONS: json.dumps(versions()).encode(),
-            META_METRICS: json.dumps(list(spec.metrics)).encode(), META_METHOD: spec.method.encode()}
+            META_METRICS: json.dumps(list(spec.metrics)).encode(), META_METHOD: spec.method.encode(),
+            META_SPEC_HASH: spec_hash(spec).encode()}
 
 
 def _part_files(out: Path) -> list[Path]:
@@ -87,9 +99,14 @@ def _read_one(path: Path):
 
 
 def check_compatible(out: Path, spec) -> None:
-    """Raise :class:`StoreError` unless ``out`` (if present) is a sweep file with the spec's metrics."""
+    """Raise :class:`StoreError` unless ``out`` (if present) and its parts hold results of this
+    spec only: a results file belongs to one spec and never mixes the rows of two.  The same
+    spec (:func:`spec_hash` in the metadata) resumes; a spec with the same metrics and method
+    whose cases include every case stored (an extended grid, more seeds) extends the file,
+    which then belongs to it; any other is refused."""
     import pyarrow.parquet as pq
 
+    want = spec_hash(spec)
     for path in ([out] if out.exists() else []) + _part_files(out):
         try:
             meta = pq.read_schema(path).metadata or {}
@@ -104,6 +121,68 @@ def check_compatible(out: Path, spec) -> None:
         if metrics != list(spec.metrics) or method != spec.method:
             raise StoreError(f"{path}: holds method {method} with metrics {', '.join(metrics)}; the spec asks for "
                              f"method {spec.method} with {', '.join(spec.metrics)}: choose another --out")
+        if meta.get(META_SPEC_HASH, b"").decode() == want:
+            continue
+        ids = set(pq.read_table(path, columns=["case_id"]).column("case_id").to_pylist())
+        foreign = ids - set(spec.case_ids)
+        if foreign:
+            raise StoreError(f"{path}: holds {len(foreign)} of its {len(ids)} cases from another sweep spec, "
+                             "cases this spec does not have; resume it with the spec it was started with (or one "
+                             "that extends it), or choose another --out")
+
+
+class OutLock:
+    """An exclusive lock on the results file ``out`` for one sweep run (``flock`` on a hidden
+    ``.NAME.lock`` beside it, never through a link): a second run on the same ``out`` is
+    refused at once (:class:`StoreError`) instead of both writing.  Creating the lock file
+    also proves the folder writable before any case runs.  The lock goes with the process
+    (a killed run holds nothing); the lock file is removed on release."""
+
+    def __init__(self, out: Path) -> None:
+        self.path = out.with_name(f".{out.name}.lock")
+        self.out = out
+        self._fd: int | None = None
+
+    def acquire(self) -> "OutLock":
+        import fcntl
+
+        flags = os.O_RDWR | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_CLOEXEC", 0)
+        for _ in range(10):
+            try:
+                fd = os.open(self.path, flags, 0o644)
+            except OSError as exc:
+                raise StoreError(f"--out {self.out}: cannot create {self.path.name} in its folder "
+                                 f"({exc.strerror or exc}): is the folder writable?") from None
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                os.close(fd)
+                raise StoreError(f"--out {self.out}: another flexride sweep is writing it (lock "
+                                 f"{self.path.name}); wait for it to end, or choose another --out") from None
+            try:
+                same = os.fstat(fd).st_ino == os.stat(self.path, follow_symlinks=False).st_ino
+            except OSError:
+                same = False
+            if same:             # not a lock file its holder removed while we opened it
+                self._fd = fd
+                return self
+            os.close(fd)
+        raise StoreError(f"--out {self.out}: could not lock it (its lock file keeps changing)")
+
+    def release(self) -> None:
+        if self._fd is not None:
+            try:
+                os.unlink(self.path)
+            except OSError:
+                pass
+            os.close(self._fd)
+            self._fd = None
+
+    def __enter__(self) -> "OutLock":
+        return self.acquire()
+
+    def __exit__(self, *exc: Any) -> None:
+        self.release()
 
 
 def read_results(out: str | os.PathLike):
