@@ -212,9 +212,14 @@ def check_paths(command: str, args: argparse.Namespace) -> None:
     """Refuse (ValueError naming both options) an output that is an input or another output,
     an output file that is a directory, an output folder that is a file."""
     from flexride_ros.paths import REPLACE_HINT, check_distinct, output_path
+    from flexride_ros.solver.roadio import not_a_file_to_read
 
     inputs, files, dirs = _paths(command, args)
     try:
+        for what, value in inputs.items():
+            why = not_a_file_to_read(os.path.expanduser(value))
+            if why is not None:
+                raise ValidationError(f"{what} {value!r} {why}")
         check_distinct(inputs, {**files, **dirs})     # the more precise word first
         for what, value in files.items():
             resumed = command == "sweep" and what == "--out"     # a results file is resumed

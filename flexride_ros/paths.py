@@ -8,6 +8,8 @@ from __future__ import annotations
 import os
 import stat
 
+from flexride_ros.solver.roadio import not_a_file_to_read
+
 
 #: how each front end asks to replace an existing output file (named in the refusal)
 REPLACE_HINT = {"node": "-p replace:=true", "cli": "--replace"}
@@ -101,6 +103,9 @@ def input_path(value: str, what: str) -> str:
         raise ValueError(f"{what} = {value!r} is a directory; give a file name")
     if not os.path.exists(path):
         raise ValueError(f"{what} = {value!r}: no such file")
+    why = not_a_file_to_read(path)
+    if why is not None:
+        raise ValueError(f"{what} = {value!r} {why}")
     return path
 
 

@@ -8,6 +8,7 @@ and after.
 from __future__ import annotations
 
 import hashlib
+import re
 import os
 import stat
 import subprocess
@@ -180,3 +181,50 @@ def test_node_replaces_a_regular_file_when_asked(tmp_path):
     with AnyReader([bag / "run.mcap"]) as r:           # one MCAP file, read without metadata.yaml
         n = sum(1 for c in r.connections if c.topic.endswith("bounce") for _ in r.messages([c]))
     assert n == 301, out
+
+
+# ------------------------------------------------------------------------------ FIFO inputs
+
+def _fifo_bag(d: Path) -> Path:
+    bag = d / "bag"
+    bag.mkdir()
+    (bag / "metadata.yaml").write_text("rosbag2_bagfile_information:\n  version: 9\n  storage_identifier: mcap\n"
+                                       "  relative_file_paths: [bag_0.mcap]\n")
+    os.mkfifo(bag / "bag_0.mcap")
+    return bag
+
+
+@pytest.mark.parametrize("argv,what", [
+    (["simulate", "--road", "{fifo}", "--out", "o.csv"], "--road"),
+    (["simulate", "--road", "{bag}", "--out", "o.csv"], "bag_0.mcap"),
+    (["comfort", "--in", "{fifo}", "--column", "front"], "--in"),
+    (["modes", "--params", "{fifo}"], "--params"),
+    (["sweep", "{fifo}", "--out", "r.parquet", "--workers", "0"], "SPEC"),
+])
+def test_cli_fifo_inputs_refused_at_once(tmp_path, argv, what):
+    """A FIFO (or a bag whose storage file is one) as an input: one line naming it, exit 2, in
+    a subprocess that would otherwise wait for a writer for ever."""
+    os.mkfifo(tmp_path / "in.csv")
+    bag = _fifo_bag(tmp_path)
+    args = [a.format(fifo="in.csv", bag=str(bag)) for a in argv]
+    res = subprocess.run([sys.executable, "-m", "flexride_ros.cli", *args], cwd=tmp_path, capture_output=True,
+                         text=True, timeout=60)
+    assert_one_line_error(res.returncode, res.stdout, res.stderr, rf"{re.escape(what)}.* is a FIFO, not a regular file")
+
+
+@ros
+@pytest.mark.parametrize("module,params", [
+    ("flexride_ros.ros.sim_node", {"road.source": "csv", "road.file": "in.csv"}),
+    ("flexride_ros.ros.road_node", {"road.source": "mcap", "road.file": "bag"}),
+    ("flexride_ros.ros.road_node", {"road.source": "mcap", "road.file": "bag/bag_0.mcap"}),
+])
+def test_node_fifo_road_file_refused_at_once(tmp_path, module, params):
+    from rosutil import NodeProcess, domain_id
+
+    os.mkfifo(tmp_path / "in.csv")
+    _fifo_bag(tmp_path)
+    proc = NodeProcess(module, {"duration": 0.3, **params}, domain_id(), cwd=tmp_path)
+    rc = proc.wait(timeout=60)
+    out = proc.text()
+    lines = [ln for ln in out.splitlines() if ln.strip()]
+    assert rc == 2 and len(lines) == 1 and "is a FIFO, not a regular file" in lines[0], out

@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from ..solver.roadio import RoadFileError, RoadTable
+from ..solver.roadio import RoadFileError, RoadTable, not_a_file_to_read
 
 __all__ = ["RecordedRun", "read_bag", "is_bag", "recorded_ride_params", "differing_parameters"]
 
@@ -128,6 +128,10 @@ def read_bag(path: str | os.PathLike[str], front_topic: str = "road/front",
     p = Path(path)
     if not p.exists():
         raise RoadFileError(f"{p}: file not found")
+    for f in [p, *(sorted(p.iterdir()) if p.is_dir() else [])]:     # nothing that blocks a read
+        why = not_a_file_to_read(f)
+        if why is not None:
+            raise RoadFileError(f"{f}: {why}")
     # the names the node recorded its inputs under (namespace and remaps), unless given
     recorded = _recorded_topic_names(p)
     # both wheels' names left to the recording, which names an input after the topic it came in on

@@ -166,10 +166,13 @@ def _recorded_source(v: dict) -> tuple[Any, float | None]:
 
     from ..recording.bag_reader import is_bag, read_bag
     from ..solver.road import TableSource
-    from ..solver.roadio import RoadFileError
+    from ..solver.roadio import RoadFileError, not_a_file_to_read
     path = os.path.expanduser(str(v["road.file"]))
     if not v["road.file"] or not os.path.exists(path):
         raise ConfigError(f"road.source = mcap: road.file = {v['road.file']!r}: no such file")
+    why = not_a_file_to_read(path)
+    if why is not None:
+        raise ConfigError(f"road.source = mcap: road.file = {v['road.file']!r} {why}")
     if not is_bag(path):
         raise ConfigError(f"road.source = mcap: road.file = {v['road.file']!r} is not a bag directory "
                           "(metadata.yaml), .mcap or .db3")

@@ -382,6 +382,20 @@ def _read_mcap(path: Path, front_topic: str, rear_topic: str) -> RoadTable:
 # ---------------------------------------------------------------- public API
 
 
+def not_a_file_to_read(path: str | os.PathLike[str]) -> str | None:
+    """Why ``path`` cannot be read as an input file: a FIFO, socket or device (reading would
+    wait for a writer, or never end); None for a regular file, a directory or a missing path
+    (their own checks say what is wrong).  Links are followed: an input may be one."""
+    try:
+        mode = os.stat(path).st_mode
+    except OSError:
+        return None
+    if stat.S_ISREG(mode) or stat.S_ISDIR(mode):
+        return None
+    kind = "a FIFO" if stat.S_ISFIFO(mode) else "a socket" if stat.S_ISSOCK(mode) else "a device"
+    return f"is {kind}, not a regular file (reading it could wait for ever); give a file"
+
+
 def read_road_file(
     path: str | os.PathLike[str],
     front_topic: str = "road/front",
@@ -405,6 +419,9 @@ def read_road_file(
         RoadFileError: naming the file and the line/column, index or topic.
     """
     p = Path(path)
+    why = not_a_file_to_read(p)
+    if why is not None:
+        raise RoadFileError(f"{p}: {why}")
     suffix = p.suffix.lower()
     where = _index_locator
     if suffix == ".csv":
