@@ -268,7 +268,7 @@ def test_a_params_file_with_mixed_or_empty_lists_runs_the_node(tmp_path):
     for stations, want in (("[1, 2.5]", [1.0, 2.5]), ("[]", [])):
         f = tmp_path / "lists.yaml"
         f.write_text(f"flexride_sim:\n  ros__parameters:\n    duration: 0.1\n    output.stations: {stations}\n")
-        out_mcap = tmp_path / "lists.mcap"
+        out_mcap = tmp_path / f"lists{len(want)}.mcap"
         rc, out = _run(["--params-file", str(f), "-p", f"record.path:={out_mcap}", "-p", "rerun.mode:=off"])
         assert rc == 0, (stations, out)
         assert _recorded_parameters(out_mcap)["output.stations"] == want, stations

@@ -457,10 +457,11 @@ def test_sim_time_waits_for_clock_then_stamps_follow_it(tmp_path):
                                rtol=0, atol=1e-9)
 
 
-def test_a_negative_clock_from_another_participant_is_refused_and_counted(tmp_path):
+def test_a_negative_or_far_future_clock_from_another_participant_is_refused_and_counted(tmp_path):
     """A /clock with a negative time (which rclpy's own /clock subscription cannot hold: it
-    raised in the executor and ended the node) from a second participant, among the good
-    ones: dropped and counted, the node steps on the good clock to the end, exits 0."""
+    raised in the executor and ended the node) or one ~2e9 s ahead (it made every step up to
+    it due at once) from a second participant, among the good ones: dropped and counted, the
+    node steps on the good clock to the end, stamps on it, exits 0."""
     from rosgraph_msgs.msg import Clock
     dom = domain_id()
     client = TestClient(dom, sim_topics=False)
@@ -476,7 +477,7 @@ def test_a_negative_clock_from_another_participant_is_refused_and_counted(tmp_pa
             good.publish(m)
             if n % 5 == 0:
                 bad = Clock()
-                bad.clock.sec, bad.clock.nanosec = -7, 5
+                bad.clock.sec, bad.clock.nanosec = (2_000_000_000, 0) if n % 10 == 5 else (-7, 5)
                 evil.publish(bad)
             n += 1
             time.sleep(0.01)
@@ -487,14 +488,21 @@ def test_a_negative_clock_from_another_participant_is_refused_and_counted(tmp_pa
                                                      "use_sim_time": True, "diagnostics.period": 0.2}, dom)
     try:
         assert proc.wait_for_line("waiting for /clock", 60), proc.text()
+        deadline = time.monotonic() + 30      # both matched: the first time taken is a good one
+        while min(good.get_subscription_count(), evil.get_subscription_count()) < 1:
+            assert time.monotonic() < deadline, "the node's /clock subscription never matched"
+            time.sleep(0.01)
         th.start()
         assert proc.wait(timeout=90) == 0, proc.text()
     finally:
         _end_clock_run(stop, th, client, proc)
     out = proc.text()
-    assert "Traceback" not in out and "ignoring -7.000000005 s" in out, out[-3000:]
+    assert "Traceback" not in out and "ignoring -7.000000005 s (negative: no time)" in out, out[-3000:]
+    assert re.search(r"ignoring 2000000000\.000000000 s \(2e\+09 s ahead of the last /clock taken", out), out[-3000:]
     msgs = _read_bag(bag)
     assert len(msgs["/bounce"]) == 1001
+    stamps = np.array([t for t, _ in msgs["/bounce"]])
+    assert stamps[-1] - stamps[0] == 1000 * NS_PER_MS and stamps[-1] < 100 * 1_000_000_000, stamps[[0, -1]]
     refused = [int(v) for _, m in msgs["/diagnostics"] for kv in m.status[0].values
                if kv.key == "clock_refused" for v in [kv.value]]
     assert refused and max(refused) > 0, refused

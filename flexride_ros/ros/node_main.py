@@ -373,17 +373,21 @@ def make_executor(node: Any, kind: str) -> Executor:
     return SingleThreadedExecutor(context=node.context)
 
 
-def guard_clock_subscription(node: Any, on_refused: Callable[[int, int], Any]) -> bool:
+def guard_clock_subscription(node: Any, on_refused: Callable[[int, int, str], Any],
+                             why: Callable[[int, int], str | None] | None = None) -> bool:
     """Put a check in front of rclpy's own ``/clock`` subscription of ``node`` (use_sim_time):
-    a time it cannot hold (negative seconds, sent by any participant) is dropped and handed to
-    ``on_refused(sec, nanosec)`` instead of raising in the executor.  True if it was there."""
+    a time it cannot hold (negative seconds, sent by any participant), or one ``why(sec,
+    nanosec)`` gives a reason for, is dropped and handed to ``on_refused(sec, nanosec,
+    reason)`` instead of reaching the node's clock.  True if it was there."""
     from rclpy.time_source import TimeSource
     for sub in node.subscriptions:
         cb = sub.callback
         if getattr(cb, "__func__", None) is TimeSource.clock_callback:
             def checked(msg: Any, cb: Callable[[Any], Any] = cb) -> None:
-                if msg.clock.sec < 0:
-                    on_refused(msg.clock.sec, msg.clock.nanosec)
+                sec, nanosec = msg.clock.sec, msg.clock.nanosec
+                reason = "negative: no time" if sec < 0 else why(sec, nanosec) if why is not None else None
+                if reason is not None:
+                    on_refused(sec, nanosec, reason)
                     return
                 cb(msg)
             sub.callback = checked

@@ -213,8 +213,9 @@ class SimNode(CheckedParameters, Node):
                  on_progress: Callable[[str], None] | None = None, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, parameter_overrides=list(parameter_overrides or []), **kwargs)
         self._own = OwnTopics(self)          # /parameter_events subscribed before declaring
-        self.clock_refused = 0               # /clock messages with a time no clock can hold
-        guard_clock_subscription(self, self._on_bad_clock)
+        self.clock_refused = 0               # /clock messages refused (NT.ClockGuard)
+        self._clock_guard = NT.ClockGuard()
+        guard_clock_subscription(self, self._on_bad_clock, self._clock_guard.why)
         self._table = {d.name: d for d in P.sim_decls()}
         self._values: dict[str, Any] = P.declare(self, self._table.values())
         v = self._values
@@ -492,17 +493,18 @@ class SimNode(CheckedParameters, Node):
             self._clock_timer = self.create_timer(0.005, lambda: wait.poll() and self._clock_timer.cancel(),
                                                   clock=RosClock(clock_type=ClockType.STEADY_TIME))
 
-    def _on_bad_clock(self, sec: int, nanosec: int) -> None:
-        """A /clock from some participant that is no time (negative): dropped, counted."""
+    def _on_bad_clock(self, sec: int, nanosec: int, why: str) -> None:
+        """A /clock from some participant that the node does not take: dropped, counted."""
         self.clock_refused += 1
-        self._health.warn_throttled("clock", f"/clock: ignoring {sec}.{nanosec:09d} s (negative: no time); "
+        self._health.warn_throttled("clock" if sec < 0 else "clock_jump", f"/clock: ignoring {sec}.{nanosec:09d} s ({why}); "
                                              f"{self.clock_refused} ignored so far")
 
     def _on_clock(self, raw: bytes) -> None:
         """A ``/clock`` message (serialized; use_sim_time): the latest sim time, then every step
         it made due."""
         t_ns = M.clock_ns(raw)
-        if t_ns < 0:             # dropped and counted by _on_bad_clock (rclpy's subscription)
+        # dropped and counted by _on_bad_clock (rclpy's subscription) when the guard refuses it
+        if t_ns < 0 or self._clock_guard.why(t_ns // 10**9, t_ns % 10**9) is not None:
             return
         if t_ns > self._clock_ns:
             self._clock_ns = t_ns

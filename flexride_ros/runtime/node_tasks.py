@@ -117,6 +117,30 @@ def lock_memory(info: Callable[[str], Any], warn: Callable[[str], Any]) -> None:
         warn(f"realtime.lock_memory: {why}; memory stays pageable")
 
 
+class ClockGuard:
+    """Which ``/clock`` times a node on sim time takes (any participant on the domain may
+    publish one).  Refused: a negative time, and a jump more than ``max_jump_ns`` ahead of the
+    last time taken (a far-future time would make every step up to it due at once: a burst of
+    billions of steps, or no end).  The first time taken sets no bound.  ``why(sec, nanosec)``
+    is None for a time taken (and remembers it), else the reason; it may be asked twice for
+    one message (the ROS clock's subscription and the node's own), with the same answer."""
+
+    def __init__(self, max_jump_ns: int = 60 * 10**9) -> None:
+        self.max_jump_ns = int(max_jump_ns)
+        self.last_ns: int | None = None
+
+    def why(self, sec: int, nanosec: int) -> str | None:
+        if sec < 0:
+            return "negative: no time"
+        t_ns = int(sec) * 10**9 + int(nanosec)
+        if self.last_ns is not None and t_ns - self.last_ns > self.max_jump_ns:
+            return (f"{(t_ns - self.last_ns) * 1e-9:.6g} s ahead of the last /clock taken (more than "
+                    f"{self.max_jump_ns * 1e-9:g} s in one message)")
+        if self.last_ns is None or t_ns > self.last_ns:
+            self.last_ns = t_ns
+        return None
+
+
 class ClockStart:
     """Waits for a node's clock to start before stepping: with ``use_sim_time`` the ROS time
     is 0 until the first ``/clock`` message (rclcpp's ``Clock::wait_until_started`` uses the
