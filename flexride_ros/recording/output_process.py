@@ -675,12 +675,17 @@ def child_main() -> int:
         if stopping:
             break
         stop.wait(period)
+    stuck = False
     for name, close in closers.items():
         try:
             close()
         except Exception as e:
             errors.setdefault(name, str(e) or type(e).__name__)
+            stuck = stuck or type(e).__name__ == "ViewerTimeout"
     stats(consumed, event="closed", force=True, errors=errors, messages=written)
+    if stuck:        # every file is finished: leave without waiting for the viewer's thread
+        out.flush()
+        os._exit(0)
     return 0
 
 

@@ -103,6 +103,12 @@ def series_entity(name: str) -> str:
     return "other"
 
 
+class ViewerTimeout(RecordingError):
+    """The viewer did not take the stream's end in time.  The rerun SDK's sending thread then
+    also blocks the interpreter's exit: a process that got this should leave with
+    ``os._exit`` once its other files are finished."""
+
+
 class RerunStreamer:
     """Stream every simulation step to rerun (scalars every step, beam at ``rate_hz``).
 
@@ -497,7 +503,11 @@ class RerunStreamer:
         return self._closed
 
     def close(self, timeout_s: float = 5.0) -> None:
-        """Flush pending data (at most ``timeout_s``) and disconnect; finishes a saved .rrd. Idempotent."""
+        """Flush pending data (at most ``timeout_s``) and disconnect; finishes a saved .rrd.
+        Idempotent.  A viewer that does not take the data (``connect`` to a listener that never
+        answers) is given ``timeout_s``: then :class:`ViewerTimeout` is raised and the SDK's
+        sending thread is left behind (it would hold the process's exit too: see
+        :class:`ViewerTimeout`)."""
         if self._closed:
             return
         try:
@@ -506,10 +516,21 @@ class RerunStreamer:
             self._closed = True
             s, self._stream = self._stream, None
             if s is not None:      # finish the .rrd even if the last batch failed
-                try:
-                    s.flush(timeout_sec=timeout_s)
-                finally:
-                    s.disconnect()
+                def finish() -> None:
+                    try:
+                        s.flush(timeout_sec=timeout_s)
+                    finally:
+                        s.disconnect()
+                if self.mode == "save":
+                    finish()
+                else:
+                    import threading
+                    th = threading.Thread(target=finish, name="rerun-close", daemon=True)
+                    th.start()
+                    th.join(timeout_s + 1.0)
+                    if th.is_alive():
+                        raise ViewerTimeout(f"rerun.mode {self.mode!r}: the viewer at {self.url!r} did not take "
+                                            f"the last data within {timeout_s:g} s; it may miss the end of the run")
 
     def __enter__(self) -> "RerunStreamer":
         return self

@@ -1,6 +1,8 @@
-"""Output files are created new: an existing file is refused unless the user asks to replace
-it (``--replace`` in the CLI, ``-p replace:=true`` in the node), and a symbolic link, FIFO or
-device at an output name is never written through nor turned into a regular file.
+"""Files and peers that would lose data or hang: output files are created new (an existing
+file is refused unless the user asks to replace it: ``--replace`` in the CLI, ``-p
+replace:=true`` in the node; a symbolic link, FIFO or device at an output name is never
+written through nor turned into a regular file), a FIFO input is refused at once, and a
+viewer that never answers holds the node's exit for a bounded time.
 
 Real CLI runs (in-process and as a subprocess), real sim node processes, files hashed before
 and after.
@@ -228,3 +230,26 @@ def test_node_fifo_road_file_refused_at_once(tmp_path, module, params):
     out = proc.text()
     lines = [ln for ln in out.splitlines() if ln.strip()]
     assert rc == 2 and len(lines) == 1 and "is a FIFO, not a regular file" in lines[0], out
+
+
+# ------------------------------------------------------------------------------ bounded waits
+
+@ros
+def test_a_silent_rerun_viewer_holds_the_exit_a_bounded_time(tmp_path):
+    """rerun.mode connect to a TCP listener that accepts and never answers: the node ends
+    within 30 s (it took ~60 s, then killed its output child), with one line naming the URL."""
+    import socket
+    import time
+
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(8)
+    url = f"rerun+http://127.0.0.1:{srv.getsockname()[1]}/proxy"
+    t0 = time.monotonic()
+    try:
+        rc, out = _node({"duration": 1.0, "rerun.mode": "connect", "rerun.url": url}, tmp_path)
+    finally:
+        srv.close()
+    assert time.monotonic() - t0 < 30, out
+    assert rc == 1 and f"the viewer at '{url}' did not take the last data within 5 s" in out, out
+    assert "did not finish within" not in out and "Traceback" not in out, out
