@@ -253,3 +253,71 @@ def test_a_silent_rerun_viewer_holds_the_exit_a_bounded_time(tmp_path):
     assert time.monotonic() - t0 < 30, out
     assert rc == 1 and f"the viewer at '{url}' did not take the last data within 5 s" in out, out
     assert "did not finish within" not in out and "Traceback" not in out, out
+
+
+# ------------------------------------------------------------------------------ bag metadata
+
+@pytest.fixture(scope="module")
+def recorded_bag(tmp_path_factory):
+    """One real bag of the sim node (0.3 s, bump road), copied by each case."""
+    from rosutil import NodeProcess, domain_id, have_rclpy
+    if not have_rclpy():
+        pytest.skip("rclpy (ROS 2 Jazzy wheels) not installed")
+    d = tmp_path_factory.mktemp("bag")
+    proc = NodeProcess("flexride_ros.ros.sim_node", {"duration": 0.3, "road.source": "bump",
+                                                     "record.path": str(d / "run")}, domain_id())
+    assert proc.wait(timeout=90) == 0, proc.text()
+    return d / "run"
+
+
+def _tampered(src: Path, dst: Path, parameters_text) -> Path:
+    import shutil
+
+    import yaml
+    shutil.copytree(src, dst)
+    meta = yaml.safe_load((dst / "metadata.yaml").read_text())
+    meta["rosbag2_bagfile_information"].setdefault("custom_data", {})["flexride.parameters"] = parameters_text
+    (dst / "metadata.yaml").write_text(yaml.safe_dump(meta))
+    return dst
+
+
+BAD_PARAMETERS = {
+    "not JSON": ("{rate_hz: 1000", r"flexride.parameters is not valid JSON"),
+    "a list": ("[1, 2]", r"flexride.parameters is a JSON list, not an object"),
+    "deep": ("[" * 100_000 + "]" * 100_000, r"flexride.parameters is (nested too deeply to read|not valid JSON)"),
+    "5000 digits": ('{"rate_hz": 1' + "0" * 5000 + "}", r"flexride.parameters is not valid JSON"),
+    "rate abc": ('{"rate_hz": "abc"}', r"flexride.parameters rate_hz = 'abc' is not a step rate"),
+    "rate true": ('{"rate_hz": true}', r"flexride.parameters rate_hz = 'True' is not a step rate"),
+    "rate 0": ('{"rate_hz": 0}', r"flexride.parameters rate_hz = '0' is not a step rate"),
+    "rate -5": ('{"rate_hz": -5}', r"flexride.parameters rate_hz = '-5' is not a step rate"),
+    "not text": (12, r"flexride.parameters is int, not JSON text"),
+}
+
+
+@ros
+@pytest.mark.parametrize("case", sorted(BAD_PARAMETERS))
+def test_bad_recorded_parameters_are_one_line_naming_the_record(tmp_path, recorded_bag, case):
+    text, why = BAD_PARAMETERS[case]
+    bag = _tampered(recorded_bag, tmp_path / "bag", text)
+    rc, so, err = run_cli("simulate", "--road", str(bag), "--out", "o.csv", cwd=tmp_path)
+    assert_one_line_error(rc, so, err, rf"metadata.yaml: custom_data: {why}")
+    assert not (tmp_path / "o.csv").exists()
+
+
+@ros
+def test_only_the_listed_storage_files_are_read(tmp_path, recorded_bag):
+    """An empty stray .mcap (or any file) beside the listed one is no part of the bag: the
+    replay is the same as without it."""
+    import shutil
+    import numpy as np
+    clean = tmp_path / "clean"
+    shutil.copytree(recorded_bag, clean)
+    stray = tmp_path / "stray"
+    shutil.copytree(recorded_bag, stray)
+    (stray / "aaa_0.mcap").write_bytes(b"")
+    (stray / "zzz_9.mcap").write_bytes(b"\x89MCAP0\r\n")
+    for bag in (clean, stray):
+        rc, so, err = run_cli("simulate", "--road", str(bag), "--out", f"{bag.name}.npz", cwd=tmp_path)
+        assert rc == 0, err
+    a, b = np.load(tmp_path / "clean.npz"), np.load(tmp_path / "stray.npz")
+    assert a.files == b.files and all(np.array_equal(a[k], b[k]) for k in a.files)

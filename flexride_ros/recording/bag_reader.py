@@ -72,11 +72,72 @@ def _pick(path: Path, topics: dict[str, str], key: str) -> str:
     raise RoadFileError(f"{path}: {why} topic named {exact} (or /<namespace>/{key}); topics in the bag: {have}")
 
 
-def _parameters_from_custom(meta: Any) -> dict[str, Any] | None:
-    custom = (meta or {}).get("custom_data") or {}
-    if PARAMETERS_KEY in custom:
-        return dict(json.loads(custom[PARAMETERS_KEY]))
+#: the largest recorded rate_hz taken (Hz); the node's own limit is far below
+MAX_RECORDED_RATE_HZ = 1e6
+
+
+def _json_object(text: Any, where: str) -> dict[str, Any]:
+    """``text`` (a recording's ``flexride.parameters``) as a JSON object, else RoadFileError
+    naming ``where``: not text, not JSON, too deep, a number too long to read, not an object."""
+    if not isinstance(text, (str, bytes)):
+        raise RoadFileError(f"{where}: {PARAMETERS_KEY} is {type(text).__name__}, not JSON text")
+    try:
+        value = json.loads(text)
+    except RecursionError:
+        raise RoadFileError(f"{where}: {PARAMETERS_KEY} is nested too deeply to read") from None
+    except ValueError as e:     # JSONDecodeError, or an integer beyond Python's digit limit
+        raise RoadFileError(f"{where}: {PARAMETERS_KEY} is not valid JSON ({str(e)[:120]})") from None
+    if not isinstance(value, dict):
+        raise RoadFileError(f"{where}: {PARAMETERS_KEY} is a JSON {type(value).__name__}, not an object of "
+                            "parameter names and values")
+    return value
+
+
+def _check_parameters(params: dict[str, Any], where: str) -> dict[str, Any]:
+    """The recorded values a replay takes as they are (``rate_hz``: the replay's step rate);
+    RoadFileError naming the record and key when one cannot be."""
+    if "rate_hz" in params:
+        r = params["rate_hz"]
+        ok = isinstance(r, (int, float)) and not isinstance(r, bool) and 0 < float(r) <= MAX_RECORDED_RATE_HZ
+        if not ok:
+            raise RoadFileError(f"{where}: {PARAMETERS_KEY} rate_hz = {str(r)[:40]!r} is not a step rate "
+                                f"(a number > 0 and <= {MAX_RECORDED_RATE_HZ:g} Hz)")
+    return params
+
+
+def _parameters_from_custom(meta: Any, where: str) -> dict[str, Any] | None:
+    custom = (meta or {}).get("custom_data") if isinstance(meta, dict) else None
+    if isinstance(custom, dict) and PARAMETERS_KEY in custom:
+        return _json_object(custom[PARAMETERS_KEY], where)
     return None
+
+
+def storage_files(p: Path) -> list[Path]:
+    """The storage files of bag ``p``: the file itself, or the ``relative_file_paths`` its
+    ``metadata.yaml`` lists (not every ``*.mcap`` in the folder: a stray one is no part of
+    it); RoadFileError for a listed name that leaves the folder or is missing."""
+    if not p.is_dir():
+        return [p]
+    import yaml
+    meta_file = p / "metadata.yaml"
+    if not meta_file.is_file():
+        return sorted(p.glob("*.mcap"))
+    try:
+        info = (yaml.safe_load(meta_file.read_text()) or {}).get("rosbag2_bagfile_information", {})
+        names = info.get("relative_file_paths") or []
+    except (yaml.YAMLError, UnicodeDecodeError, AttributeError, RecursionError) as e:
+        raise RoadFileError(f"{meta_file}: not a rosbag2 metadata file ({type(e).__name__})") from None
+    if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+        raise RoadFileError(f"{meta_file}: relative_file_paths is not a list of file names")
+    files = []
+    for n in names:
+        f = p / n
+        if os.path.isabs(n) or ".." in Path(n).parts:
+            raise RoadFileError(f"{meta_file}: relative_file_paths names {n!r}, outside the bag")
+        if not f.exists():
+            raise RoadFileError(f"{meta_file}: relative_file_paths names {n!r}, which is missing")
+        files.append(f)
+    return files
 
 
 def _mcap_parameters(path: Path) -> dict[str, Any]:
@@ -85,15 +146,20 @@ def _mcap_parameters(path: Path) -> dict[str, Any]:
     from mcap.reader import make_reader
 
     found: dict[str, Any] = {}
+    where = f"{path}: MCAP metadata record"
     with open(path, "rb") as f:
         for rec in make_reader(f).iter_metadata():
             if rec.name == "rosbag2":
-                got = _parameters_from_custom(yaml.safe_load(rec.metadata.get("serialized_metadata", "")))
+                try:
+                    meta = yaml.safe_load(rec.metadata.get("serialized_metadata", ""))
+                except (yaml.YAMLError, RecursionError) as e:
+                    raise RoadFileError(f"{where} rosbag2: not YAML ({type(e).__name__})") from None
+                got = _parameters_from_custom(meta, f"{where} rosbag2 custom_data")
                 if got is not None:
                     return got
             elif rec.name == PARAMETERS_KEY:
-                found = {k: json.loads(v) if v[:1] in "[{0123456789-tfn\"" else v
-                         for k, v in rec.metadata.items()}
+                found = {k: _json_object(f'{{"v": {v}}}', f"{where} {PARAMETERS_KEY} {k}")["v"]
+                         if v[:1] in "[{0123456789-tfn\"" else v for k, v in rec.metadata.items()}
     return found
 
 
@@ -102,16 +168,20 @@ def _parameters(path: Path, storage_files: list[Path]) -> dict[str, Any]:
 
     meta_file = path / "metadata.yaml" if path.is_dir() else path.parent / "metadata.yaml"
     if meta_file.is_file():
-        info = (yaml.safe_load(meta_file.read_text()) or {}).get("rosbag2_bagfile_information", {})
-        if path.is_dir() or path.name in info.get("relative_file_paths", []):
-            got = _parameters_from_custom(info)
+        try:
+            info = (yaml.safe_load(meta_file.read_text()) or {}).get("rosbag2_bagfile_information", {})
+        except (yaml.YAMLError, UnicodeDecodeError, AttributeError, RecursionError) as e:
+            raise RoadFileError(f"{meta_file}: not a rosbag2 metadata file ({type(e).__name__})") from None
+        listed = info.get("relative_file_paths", []) if isinstance(info, dict) else []
+        if path.is_dir() or (isinstance(listed, list) and path.name in listed):
+            got = _parameters_from_custom(info, f"{meta_file}: custom_data")
             if got is not None:
-                return got
+                return _check_parameters(got, f"{meta_file}: custom_data")
     for f in storage_files:
         if f.suffix == ".mcap":
             got = _mcap_parameters(f)
             if got:
-                return got
+                return _check_parameters(got, f"{f}: MCAP metadata")
     return {}
 
 
@@ -128,7 +198,12 @@ def read_bag(path: str | os.PathLike[str], front_topic: str = "road/front",
     p = Path(path)
     if not p.exists():
         raise RoadFileError(f"{p}: file not found")
-    for f in [p, *(sorted(p.iterdir()) if p.is_dir() else [])]:     # nothing that blocks a read
+    for f in [p / "metadata.yaml"] if p.is_dir() else [p]:      # nothing that blocks a read
+        why = not_a_file_to_read(f)
+        if why is not None:
+            raise RoadFileError(f"{f}: {why}")
+    listed = storage_files(p)
+    for f in listed:
         why = not_a_file_to_read(f)
         if why is not None:
             raise RoadFileError(f"{f}: {why}")
@@ -180,7 +255,7 @@ def read_bag(path: str | os.PathLike[str], front_topic: str = "road/front",
     force_table = None
     if all(len(stamps[w]) >= 2 for w in ("force_front", "force_rear")):
         force_table = _table(p, stamps, values, ("force_front", "force_rear"), first)
-    storage = files or ([p] if p.is_file() else sorted(p.glob("*.mcap")))
+    storage = files or listed
     return RecordedRun(road=road, parameters=_parameters(p, storage), topics=topics, start_ns=first,
                        forces=force_table)
 
@@ -191,7 +266,10 @@ def _recorded_topic_names(p: Path) -> dict[str, str]:
     for a bag without it (another recorder, .db3) or one that cannot be read here."""
     from mcap.reader import make_reader
 
-    files = [p] if p.is_file() else sorted(p.glob("*.mcap")) if p.is_dir() else []
+    try:
+        files = storage_files(p)
+    except RoadFileError:
+        return {}
     for f in files:
         if f.suffix.lower() != ".mcap":
             continue
