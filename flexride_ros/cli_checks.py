@@ -327,6 +327,7 @@ def guarded(command: str, args: argparse.Namespace | None, call: Callable[[], in
     to one line on stderr and exit code 2 (see the module docstring)."""
     prefix = f"flexride {command}: error: "
     outputs = None
+    resumable = None
     previous = None if args is None or command in NODE_COMMANDS else _catch_sigterm()
     try:
         # the memory limit in force (--memory-limit-gb, else FLEXRIDE_MEMORY_LIMIT_GB) is checked
@@ -338,6 +339,7 @@ def guarded(command: str, args: argparse.Namespace | None, call: Callable[[], in
             validate_options(command, args)
             check_paths(command, args)
             _, files, dirs = _paths(command, args)
+            resumable = files.pop("--out") if command == "sweep" and "--out" in files else None
             outputs = _Outputs(files, dirs)
         return call()
     except (KeyboardInterrupt, Terminated) as exc:
@@ -347,6 +349,8 @@ def guarded(command: str, args: argparse.Namespace | None, call: Callable[[], in
         note = outputs.cleanup() if outputs else ""
         if not note and outputs and (outputs.files or outputs.dirs):
             note = "nothing written to " + ", ".join(map(str, outputs.files + outputs.dirs))
+        if resumable:        # a sweep's results are kept: run it again to resume
+            note = "; ".join(x for x in (note, f"the cases done are kept in {resumable} (run again to resume)") if x)
         print(f"flexride {command}: interrupted by {signal.Signals(signum).name}" + (f"; {note}" if note else ""),
               file=sys.stderr)
         return 128 + int(signum)

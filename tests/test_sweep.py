@@ -673,16 +673,16 @@ def test_a_results_file_belongs_to_one_spec(tmp_path, capsys):
 
 def test_a_second_sweep_on_the_same_out_is_refused_at_once(tmp_path):
     """While one sweep runs on --out, another (any spec) is refused within seconds with one line,
-    before it runs a case; the first finishes with all its rows."""
-    spec_a = write(tmp_path, SPEC_A.replace("[1500, 2500, 3500]", "{min: 1000, max: 4000, num: 40}"), "a.yaml")
+    before it runs a case; the first goes on, and the file holds only its cases."""
+    spec_a = write(tmp_path, SPEC_A.replace("[1500, 2500, 3500]", "{min: 1000, max: 4000, num: 2000}"), "a.yaml")
     spec_b = write(tmp_path, SPEC_A.replace("[1500, 2500, 3500]", "[1000, 2500]"), "b.yaml")
     out = tmp_path / "r.parquet"
     flexride = str(ROOT / ".venv/bin/flexride")
-    first = subprocess.Popen([flexride, "sweep", str(spec_a), "--out", str(out), "--workers", "0", "--quiet"],
-                             stderr=subprocess.PIPE, text=True)
+    first = subprocess.Popen([flexride, "sweep", str(spec_a), "--out", str(out), "--workers", "0", "--quiet",
+                              "--flush-every", "0"], stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
         deadline = time.monotonic() + 60
-        while not (tmp_path / ".r.parquet.lock").exists():
+        while not (parts_dir(out).is_dir() and list(parts_dir(out).glob("*.parquet"))):
             assert first.poll() is None and time.monotonic() < deadline, first.stderr.read()
             time.sleep(0.02)
         for spec in (spec_b, spec_a):
@@ -690,14 +690,16 @@ def test_a_second_sweep_on_the_same_out_is_refused_at_once(tmp_path):
             r = subprocess.run([flexride, "sweep", str(spec), "--out", str(out), "--workers", "0", "--quiet"],
                                capture_output=True, text=True, timeout=60)
             lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
-            assert r.returncode == 2 and "another flexride sweep is writing it" in lines[-1], r.stderr
-            assert "ran " not in r.stderr and time.monotonic() - t0 < 30
-        assert first.wait(timeout=300) == 0, first.stderr.read()
+            assert r.returncode == 2 and len(lines) == 1 and "another flexride sweep is writing it" in lines[0], r.stderr
+            assert time.monotonic() - t0 < 30
+            assert first.poll() is None, "the first sweep ended: the test did not overlap the two"
     finally:
-        if first.poll() is None:
-            first.kill()
-    assert sorted(pq.read_table(out).column("case_id").to_pylist()) == sorted(load_spec(spec_a).case_ids)
-    assert not (tmp_path / ".r.parquet.lock").exists()
+        first.send_signal(signal.SIGINT)
+        first.wait(timeout=60)
+    # Ctrl-C keeps the cases done (it removed the whole results file): a rerun resumes
+    assert first.returncode == 130 and "the cases done are kept in" in first.stderr.read()
+    ids = set(read_results(out).column("case_id").to_pylist())
+    assert ids and ids <= set(load_spec(spec_a).case_ids)
 
 
 def test_read_only_out_folder_is_refused_before_any_case(tmp_path, capsys):

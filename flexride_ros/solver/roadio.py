@@ -388,7 +388,7 @@ def not_a_file_to_read(path: str | os.PathLike[str]) -> str | None:
     (their own checks say what is wrong).  Links are followed: an input may be one."""
     try:
         mode = os.stat(path).st_mode
-    except OSError:
+    except (OSError, ValueError):      # ValueError: a NUL in the path (its own check names it)
         return None
     if stat.S_ISREG(mode) or stat.S_ISDIR(mode):
         return None
