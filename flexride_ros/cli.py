@@ -96,7 +96,8 @@ def _road_options(items: Sequence[str]) -> dict:
     """``--road-opt KEY=VALUE[,KEY=VALUE]`` (repeatable), each value typed as ROS 2 types a
     ``-p`` value or a params-file scalar (:func:`~flexride_ros.solver.rcl_yaml.rcl_scalar`:
     ``20`` an int, ``4e-06`` a float, ``1_0`` and ``'20'`` strings), so the road settings
-    mean the same here as in a params file."""
+    mean the same here as in a params file.  A key may carry the node's ``road.`` prefix
+    (``road.speed=10``), as the errors name the settings."""
     from .solver.rcl_yaml import rcl_scalar
 
     opts = {}
@@ -109,7 +110,8 @@ def _road_options(items: Sequence[str]) -> dict:
             if not value:
                 raise CliError(f"--road-opt {part!r}: no value (e.g. {key.strip()}=20)")
             quoted = len(value) >= 2 and value[0] == value[-1] and value[0] in "'\""
-            opts[key.strip()] = value[1:-1] if quoted else rcl_scalar(value)
+            key = key.strip()
+            opts[key[len("road."):] if key.startswith("road.") else key] = value[1:-1] if quoted else rcl_scalar(value)
     return opts
 
 

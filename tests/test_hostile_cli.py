@@ -700,3 +700,16 @@ def test_spectral_speeds_and_frequencies_that_underflow_are_one_line_naming_the_
     lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
     assert res.returncode == 2 and len(lines) == 1 and lines[0].startswith(f"flexride spectral: error: {option}:"), \
         res.stderr
+
+
+def test_road_opt_takes_the_names_its_errors_use(case_dir):
+    """The errors name road settings as the node does (road.wavelength); --road-opt takes that
+    name too, with the same result as the short one (it was refused as road.road.speed)."""
+    rc, so, err = run_cli("simulate", "--road-kind", "sine", "--road-opt", "speed=10", "--duration", "0.2",
+                          "--out", "a.csv", cwd=case_dir)
+    assert_one_line_error(rc, so, err, r"needs exactly one of road\.wavelength \(m\) or road\.frequency")
+    for name, opts in (("short.csv", "speed=10,wavelength=5"), ("long.csv", "road.speed=10,road.wavelength=5")):
+        rc, so, err = run_cli("simulate", "--road-kind", "sine", "--road-opt", opts, "--duration", "0.2",
+                              "--out", name, cwd=case_dir)
+        assert rc == 0, err
+    assert (case_dir / "short.csv").read_text() == (case_dir / "long.csv").read_text()
