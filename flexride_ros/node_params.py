@@ -17,6 +17,12 @@ from dataclasses import dataclass
 from typing import Any, Iterable, Mapping
 
 
+def shown_name(name: str, limit: int = 80) -> str:
+    """A parameter name as a message shows it: whole up to ``limit`` characters, else its
+    start and its length (a hostile 100 kB name is not logged in full)."""
+    return name if len(name) <= limit else f"{name[:limit - 20]}... ({len(name)} characters)"
+
+
 class ConfigError(ValueError):
     """A node's parameters are invalid (the message names the parameter)."""
 

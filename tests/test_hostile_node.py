@@ -735,3 +735,10 @@ def test_a_namespace_rcl_refuses_is_one_line_before_the_params_files(tmp_path, n
     path.write_text("/**:\n  ros__parameters:\n    duration: 0.1\n")
     with pytest.raises(ParamsError, match=r"__ns:=.*a namespace is absolute"):
         check_params_files(["--ros-args", "-r", f"__ns:={ns}", "--params-file", str(path)], NODE)
+
+
+def test_a_huge_unknown_parameter_name_is_not_logged_in_full():
+    """A 100 kB -p name for no parameter: one line that shows its start and its length."""
+    rc, out = _run(["-p", "duration:=0.2", "-p", "x" * 100_000 + ":=1"])
+    line = _assert_one_line_error(rc, out, "... (100000 characters): not a parameter of this node")
+    assert len(line) < 400, len(line)

@@ -16,7 +16,7 @@ from typing import Any
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.parameter import Parameter
 
-from ..node_params import ConfigError
+from ..node_params import ConfigError, shown_name
 from . import parameters as P
 
 
@@ -46,8 +46,8 @@ class CheckedParameters:
         undeclared = [p.name for p in parameter_list if not self.has_parameter(p.name)]  # type: ignore[attr-defined]
         if undeclared:      # rclpy's reason names none of them ("undeclared parameter(s): []")
             name = undeclared[0]
-            hint = difflib.get_close_matches(name, list(self._table), n=1)
-            reason = (f"{name!r}: not a parameter of this node" + (f" (did you mean {hint[0]}?)" if hint else "")
+            hint = difflib.get_close_matches(name, list(self._table), n=1) if len(name) <= 200 else []
+            reason = (f"{shown_name(name)!r}: not a parameter of this node" + (f" (did you mean {hint[0]}?)" if hint else "")
                       + "; its parameters are in docs/parameters.md")
             self.get_logger().warning(f"rejected parameter change: {reason}")   # type: ignore[attr-defined]
             return SetParametersResult(successful=False, reason=reason)

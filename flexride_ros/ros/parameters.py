@@ -196,8 +196,8 @@ def declare(node: Node, decls: Iterable[Decl]) -> dict[str, Any]:
         for name in sorted(set(overrides) - set(table)):
             if name in RCLPY_PARAMETERS or name in shared or name.startswith("qos_overrides."):
                 continue
-            hint = difflib.get_close_matches(name, list(table), n=1)
-            problems.append(f"{name}: not a parameter of this node"
+            hint = difflib.get_close_matches(name, list(table), n=1) if len(name) <= 200 else []
+            problems.append(f"{NP.shown_name(name)}: not a parameter of this node"
                             + (f" (did you mean {hint[0]}?)" if hint else "")
                             + "; its parameters are in docs/parameters.md")
     for name, d in table.items():
