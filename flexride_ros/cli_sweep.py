@@ -29,7 +29,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         return _fail(f"--workers must be between 0 and 256, got {args.workers}")
     if args.scheduler and args.workers is not None:
         return _fail("--workers applies to the local cluster; an existing cluster (--scheduler) has its own")
-    if args.scheduler and not args.scheduler.startswith(("tcp://", "tls://", "inproc://", "ucx://")):
+    if args.scheduler and args.scheduler.startswith("tls://"):
+        return _fail(f"--scheduler {args.scheduler}: a TLS scheduler needs certificates (a Dask security "
+                     "configuration) that flexride sweep does not take; use tcp:// (e.g. through an SSH tunnel)")
+    if args.scheduler and not args.scheduler.startswith(("tcp://", "inproc://", "ucx://")):
         return _fail(f"--scheduler {args.scheduler}: expected an address like tcp://HOST:PORT")
     if not 0 <= args.flush_every <= 3600:
         return _fail(f"--flush-every must be between 0 and 3600 s, got {args.flush_every:g}")

@@ -835,3 +835,17 @@ def test_reindex_changes_nothing_when_metadata_is_a_directory_or_the_bag_is_sqli
         rb.reindex(s)
     assert (s / "metadata.yaml").read_text().startswith("rosbag2_bagfile_information: {storage_identifier: sqlite3")
     assert (s / "lite_0.mcap").read_bytes() == stray and (s / "lite_0.db3").exists()
+
+
+@pytest.mark.parametrize("content", [b"", b"abc", b"\x89MCA"])
+def test_reindex_of_a_storage_file_shorter_than_the_magic_is_one_line(tmp_path, content):
+    """A storage file of fewer than 8 bytes (it raised struct.error): one line, exit 2, the
+    file and the folder as they were."""
+    d = tmp_path / "tiny"
+    d.mkdir()
+    (d / "tiny_0.mcap").write_bytes(content)
+    r = subprocess.run([sys.executable, "-m", "flexride_ros.recording.rosbag2", "reindex", str(d)],
+                       capture_output=True, text=True, timeout=60)
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert r.returncode == 2 and len(lines) == 1 and "not an MCAP file" in lines[0], r.stderr
+    assert sorted(p.name for p in d.iterdir()) == ["tiny_0.mcap"] and (d / "tiny_0.mcap").read_bytes() == content

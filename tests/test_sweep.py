@@ -716,3 +716,11 @@ def test_read_only_out_folder_is_refused_before_any_case(tmp_path, capsys):
         ro.chmod(0o755)
     lines = [ln for ln in err.splitlines() if ln.strip()]
     assert rc == 2 and len(lines) == 1 and "is the folder writable?" in lines[0], err
+
+
+def test_a_tls_scheduler_is_one_line_before_anything_runs(tmp_path, capsys):
+    spec = write(tmp_path, SPEC_A)
+    rc, err = run_cli(capsys, spec, "--out", tmp_path / "r.parquet", "--scheduler", "tls://127.0.0.1:1")
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert rc == 2 and len(lines) == 1 and "a TLS scheduler needs certificates" in lines[0], err
+    assert not (tmp_path / "r.parquet").exists()
