@@ -321,3 +321,34 @@ def test_only_the_listed_storage_files_are_read(tmp_path, recorded_bag):
         assert rc == 0, err
     a, b = np.load(tmp_path / "clean.npz"), np.load(tmp_path / "stray.npz")
     assert a.files == b.files and all(np.array_equal(a[k], b[k]) for k in a.files)
+
+
+def _two_topic_bag(path: Path, rear_offset_s: float, n: int = 200, rate_hz: float = 100.0) -> Path:
+    """A rosbag2 bag (written by rosbags) of /road/front and /road/rear, Float64 at rate_hz,
+    the rear one starting ``rear_offset_s`` later."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    F64 = ts.types["std_msgs/msg/Float64"]
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        conns = {side: w.add_connection(f"/road/{side}", "std_msgs/msg/Float64", typestore=ts)
+                 for side in ("front", "rear")}
+        t0 = 1_700_000_000_000_000_000
+        for k in range(n):
+            for side, off in (("front", 0.0), ("rear", rear_offset_s)):
+                w.write(conns[side], t0 + int((k / rate_hz + off) * 1e9),
+                        ts.serialize_cdr(F64(data=0.001 * k), "std_msgs/msg/Float64"))
+    return path
+
+
+def test_road_topics_far_apart_are_refused_not_extrapolated(tmp_path):
+    """/road/rear starting 1e4 s after /road/front: the replay held one for the other's whole
+    start (a 7.6 GB CSV); now one line naming both, nothing written. 0.5 s apart still replays."""
+    far = _two_topic_bag(tmp_path / "far", 1e4)
+    rc, so, err = run_cli("simulate", "--road", str(far), "--out", "o.csv", cwd=tmp_path)
+    assert_one_line_error(rc, so, err, r"topic rear starts 10000 s after front")
+    assert not (tmp_path / "o.csv").exists()
+    near = _two_topic_bag(tmp_path / "near", 0.5)
+    rc, so, err = run_cli("simulate", "--road", str(near), "--out", "n.csv", "--rate", "100", cwd=tmp_path)
+    assert rc == 0, err

@@ -72,6 +72,8 @@ def _pick(path: Path, topics: dict[str, str], key: str) -> str:
     raise RoadFileError(f"{path}: {why} topic named {exact} (or /<namespace>/{key}); topics in the bag: {have}")
 
 
+#: the largest gap (s) between the first samples of the two road topics (or the two forces)
+MAX_START_GAP_S = 10.0
 #: the largest recorded rate_hz taken (Hz); the node's own limit is far below
 MAX_RECORDED_RATE_HZ = 1e6
 
@@ -302,7 +304,14 @@ def _table(p: Path, stamps: dict[str, list[int]], values: dict[str, list[float]]
         if np.any(np.diff(t) <= 0):
             raise RoadFileError(f"{p}: topic {w}: repeated log_time; time must be strictly increasing")
         series[w] = (t, np.array(values[w], dtype=float)[order])
-    time = np.union1d(series[pair[0]][0], series[pair[1]][0])
+    (ta, _), (tb, _) = series[pair[0]], series[pair[1]]
+    gap = abs(ta[0] - tb[0])
+    if gap > MAX_START_GAP_S or ta[0] > tb[-1] or tb[0] > ta[-1]:
+        late, early = (pair[1], pair[0]) if tb[0] > ta[0] else (pair[0], pair[1])
+        raise RoadFileError(f"{p}: topic {late} starts {gap:.6g} s after {early} (they are two inputs of one "
+                            f"run: at most {MAX_START_GAP_S:g} s apart, and overlapping); the one would be "
+                            "held for the other's whole start")
+    time = np.union1d(ta, tb)
     return RoadTable(time, np.interp(time, *series[pair[0]]), np.interp(time, *series[pair[1]]))
 
 
