@@ -388,7 +388,7 @@ def _scan(src: Path, topics: dict[str, TopicStats], repairs: list[_Repair]) -> t
     count, first, last = 0, None, None
     repair = None
     if src.stat().st_size < 8:        # shorter than the MCAP magic
-        raise ValueError(f"{src.name}: {src.stat().st_size} bytes, not an MCAP file (no MCAP magic)")
+        raise ValueError(f"{src.name}: not an MCAP file ({src.stat().st_size} bytes: shorter than the MCAP magic)")
     with open(src, "rb") as f:
         records = StreamReader(LimitedReader(f, complete_prefix_length(f)),  # type: ignore[arg-type]
                                record_size_limit=None).records
