@@ -17,6 +17,10 @@ from dataclasses import dataclass
 from typing import Any, Iterable, Mapping
 
 
+#: the longest string parameter value taken (characters)
+MAX_STR_CHARS = 4096
+
+
 def shown_name(name: str, limit: int = 80) -> str:
     """A parameter name as a message shows it: whole up to ``limit`` characters, else its
     start and its length (a hostile 100 kB name is not logged in full)."""
@@ -100,6 +104,8 @@ class NodeParam:
         if self.kind == "str":
             if not isinstance(value, str):
                 return f"{self.name} must be a string, got {value!r}"
+            if len(value) > MAX_STR_CHARS:      # a path (PATH_MAX), a URL, a frame id: all far shorter
+                return f"{self.name} must be at most {MAX_STR_CHARS} characters, got {len(value)}"
             if self.choices and value not in self.choices:
                 return f"{self.name} = {value!r} is not one of {', '.join(self.choices)}"
             return None

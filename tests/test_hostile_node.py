@@ -742,3 +742,13 @@ def test_a_huge_unknown_parameter_name_is_not_logged_in_full():
     rc, out = _run(["-p", "duration:=0.2", "-p", "x" * 100_000 + ":=1"])
     line = _assert_one_line_error(rc, out, "... (100000 characters): not a parameter of this node")
     assert len(line) < 400, len(line)
+
+
+def test_a_megabyte_frame_id_from_a_params_file_is_refused(tmp_path):
+    """A 1 MB marker.frame_id (from a params file: too long for a command line) was accepted
+    and published with every marker: one line naming it and its length, exit 2."""
+    f = tmp_path / "p.yaml"
+    f.write_text("flexride_sim:\n  ros__parameters:\n    duration: 0.2\n    marker.frame_id: " + "f" * 1_000_000 + "\n")
+    rc, out = _run(["--params-file", str(f)])
+    line = _assert_one_line_error(rc, out, "marker.frame_id must be at most 4096 characters, got 1000000")
+    assert len(line) < 400, len(line)
