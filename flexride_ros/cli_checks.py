@@ -88,7 +88,7 @@ OPTION_RULES: dict[str, dict[str, Rule]] = {
                 "flexible_modes": Rule(0, MAX_FLEXIBLE_MODES, integer=True)},
     "spectral": {"speed": Rule(SPEED_MIN_MPS, 1e3, unit="m/s"), "n_min": Rule(N_MIN_CYCLES_PER_M, 1e3, unit="cycles/m"),
                  "n_max": Rule(N_MIN_CYCLES_PER_M, 1e3, unit="cycles/m"), "flexible_modes": Rule(0, MAX_FLEXIBLE_MODES, integer=True)},
-    "sweep": {"workers": Rule(0, 1024, integer=True), "flush_every": Rule(0.0, 1e6, unit="s")},
+    "sweep": {"workers": Rule(0, 256, integer=True), "flush_every": Rule(0.0, 1e6, unit="s")},
     "report": {"flexible_modes": Rule(0, MAX_FLEXIBLE_MODES, integer=True)},
 }
 

@@ -25,8 +25,6 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.suffix.lower() != ".parquet":
         return _fail(f"--out {args.out}: expected a .parquet file")
-    if args.workers is not None and not 0 <= args.workers <= 256:
-        return _fail(f"--workers must be between 0 and 256, got {args.workers}")
     if args.scheduler and args.workers is not None:
         return _fail("--workers applies to the local cluster; an existing cluster (--scheduler) has its own")
     if args.scheduler and args.scheduler.startswith("tls://"):

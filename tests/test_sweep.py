@@ -724,3 +724,12 @@ def test_a_tls_scheduler_is_one_line_before_anything_runs(tmp_path, capsys):
     lines = [ln for ln in err.splitlines() if ln.strip()]
     assert rc == 2 and len(lines) == 1 and "a TLS scheduler needs certificates" in lines[0], err
     assert not (tmp_path / "r.parquet").exists()
+
+
+@pytest.mark.parametrize("workers", ["-1", "257", "300", "100000"])
+def test_one_workers_limit_in_one_message(tmp_path, capsys, workers):
+    """--workers had two limits (1024 in the option check, 256 in the sweep): one now."""
+    spec = write(tmp_path, SPEC_A)
+    rc, err = run_cli(capsys, spec, "--out", tmp_path / "r.parquet", "--workers", workers)
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert rc == 2 and len(lines) == 1 and f"--workers: must be >= 0 and <= 256, got {workers}" in lines[0], err
