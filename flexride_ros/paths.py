@@ -15,21 +15,28 @@ from flexride_ros.solver.roadio import not_a_file_to_read
 REPLACE_HINT = {"node": "-p replace:=true", "cli": "--replace"}
 
 
-def not_replaceable(path: str | os.PathLike[str]) -> str | None:
-    """Why ``path`` must never be written through or replaced by a new regular file (it is a
-    symbolic link, a directory, a FIFO, a device or a socket), or None when it is absent or
-    a regular file.  The link itself is examined (``lstat``), never its target."""
+def special_kind(path: str | os.PathLike[str]) -> str | None:
+    """What stands at ``path`` when it is not a regular file: "a symbolic link", "a directory",
+    "a FIFO", "a device" or "not a regular file" (a socket); None when it is absent or a
+    regular file.  The link itself is examined (``lstat``), never its target."""
     try:
         st = os.lstat(path)
     except (FileNotFoundError, NotADirectoryError):
         return None
     if stat.S_ISREG(st.st_mode):
         return None
-    return ("is a symbolic link (not followed)" if stat.S_ISLNK(st.st_mode)
-            else "is a directory" if stat.S_ISDIR(st.st_mode)
-            else "is a FIFO" if stat.S_ISFIFO(st.st_mode)
-            else "is a device" if stat.S_ISCHR(st.st_mode) or stat.S_ISBLK(st.st_mode)
-            else "is not a regular file")
+    return ("a symbolic link" if stat.S_ISLNK(st.st_mode)
+            else "a directory" if stat.S_ISDIR(st.st_mode)
+            else "a FIFO" if stat.S_ISFIFO(st.st_mode)
+            else "a device" if stat.S_ISCHR(st.st_mode) or stat.S_ISBLK(st.st_mode)
+            else "not a regular file")
+
+
+def not_replaceable(path: str | os.PathLike[str]) -> str | None:
+    """Why ``path`` must never be written through or replaced by a new regular file
+    (:func:`special_kind`), or None when it is absent or a regular file."""
+    kind = special_kind(path)
+    return None if kind is None else "is a symbolic link (not followed)" if kind == "a symbolic link" else f"is {kind}"
 
 
 def claim_new_file(path: str | os.PathLike[str], what: str, replace: bool = False,

@@ -38,6 +38,7 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import yaml
 
+from ..paths import special_kind
 from .ament_share import share_dirs
 from .mcap_prefix import LimitedReader, complete_prefix_length
 
@@ -266,16 +267,8 @@ def temp_beside(path: Path) -> tuple[int, Path]:
 def replaceable(path: Path) -> str | None:
     """Why ``path`` must not be replaced by a new file (a link, directory, FIFO, device), or
     None when it is absent or a regular file."""
-    import stat
-    try:
-        st = os.lstat(path)
-    except FileNotFoundError:
-        return None
-    if stat.S_ISREG(st.st_mode):
-        return None
-    kind = ("a symbolic link" if stat.S_ISLNK(st.st_mode) else "a directory" if stat.S_ISDIR(st.st_mode)
-            else "a FIFO" if stat.S_ISFIFO(st.st_mode) else "not a regular file")
-    return f"{path.name} is {kind}"
+    kind = special_kind(path)
+    return None if kind is None else f"{path.name} is {kind}"
 
 
 def write_metadata_yaml(bag_dir: str | os.PathLike[str], meta: Mapping[str, Any]) -> Path:
