@@ -114,21 +114,27 @@ def _parameters_from_custom(meta: Any, where: str) -> dict[str, Any] | None:
     return None
 
 
+def _bag_info(meta_file: Path) -> dict[str, Any]:
+    """``rosbag2_bagfile_information`` of a ``metadata.yaml`` ({} if it has none); RoadFileError
+    naming the file when it is no rosbag2 metadata file."""
+    import yaml
+    try:
+        info = (yaml.safe_load(meta_file.read_text()) or {}).get("rosbag2_bagfile_information", {})
+    except (yaml.YAMLError, UnicodeDecodeError, AttributeError, RecursionError) as e:
+        raise RoadFileError(f"{meta_file}: not a rosbag2 metadata file ({type(e).__name__})") from None
+    return info if isinstance(info, dict) else {}
+
+
 def storage_files(p: Path) -> list[Path]:
     """The storage files of bag ``p``: the file itself, or the ``relative_file_paths`` its
     ``metadata.yaml`` lists (not every ``*.mcap`` in the folder: a stray one is no part of
     it); RoadFileError for a listed name that leaves the folder or is missing."""
     if not p.is_dir():
         return [p]
-    import yaml
     meta_file = p / "metadata.yaml"
     if not meta_file.is_file():
         return sorted(p.glob("*.mcap"))
-    try:
-        info = (yaml.safe_load(meta_file.read_text()) or {}).get("rosbag2_bagfile_information", {})
-        names = info.get("relative_file_paths") or []
-    except (yaml.YAMLError, UnicodeDecodeError, AttributeError, RecursionError) as e:
-        raise RoadFileError(f"{meta_file}: not a rosbag2 metadata file ({type(e).__name__})") from None
+    names = _bag_info(meta_file).get("relative_file_paths") or []
     if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
         raise RoadFileError(f"{meta_file}: relative_file_paths is not a list of file names")
     files = []
@@ -166,15 +172,10 @@ def _mcap_parameters(path: Path) -> dict[str, Any]:
 
 
 def _parameters(path: Path, storage_files: list[Path]) -> dict[str, Any]:
-    import yaml
-
     meta_file = path / "metadata.yaml" if path.is_dir() else path.parent / "metadata.yaml"
     if meta_file.is_file():
-        try:
-            info = (yaml.safe_load(meta_file.read_text()) or {}).get("rosbag2_bagfile_information", {})
-        except (yaml.YAMLError, UnicodeDecodeError, AttributeError, RecursionError) as e:
-            raise RoadFileError(f"{meta_file}: not a rosbag2 metadata file ({type(e).__name__})") from None
-        listed = info.get("relative_file_paths", []) if isinstance(info, dict) else []
+        info = _bag_info(meta_file)
+        listed = info.get("relative_file_paths", [])
         if path.is_dir() or (isinstance(listed, list) and path.name in listed):
             got = _parameters_from_custom(info, f"{meta_file}: custom_data")
             if got is not None:
@@ -185,6 +186,13 @@ def _parameters(path: Path, storage_files: list[Path]) -> dict[str, Any]:
             if got:
                 return _check_parameters(got, f"{f}: MCAP metadata")
     return {}
+
+
+def _readable(f: Path) -> None:
+    """RoadFileError if reading ``f`` could block (a FIFO, socket or device)."""
+    why = not_a_file_to_read(f)
+    if why is not None:
+        raise RoadFileError(f"{f}: {why}")
 
 
 def read_bag(path: str | os.PathLike[str], front_topic: str = "road/front",
@@ -200,15 +208,10 @@ def read_bag(path: str | os.PathLike[str], front_topic: str = "road/front",
     p = Path(path)
     if not p.exists():
         raise RoadFileError(f"{p}: file not found")
-    for f in [p / "metadata.yaml"] if p.is_dir() else [p]:      # nothing that blocks a read
-        why = not_a_file_to_read(f)
-        if why is not None:
-            raise RoadFileError(f"{f}: {why}")
+    _readable(p / "metadata.yaml")          # before it is read for the storage files' names
     listed = storage_files(p)
-    for f in listed:
-        why = not_a_file_to_read(f)
-        if why is not None:
-            raise RoadFileError(f"{f}: {why}")
+    for f in listed:                        # nothing that blocks a read
+        _readable(f)
     # the names the node recorded its inputs under (namespace and remaps), unless given
     recorded = _recorded_topic_names(p)
     # both wheels' names left to the recording, which names an input after the topic it came in on
