@@ -58,19 +58,15 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             sweep_plot.plot_kind(spec)
         except ValueError as exc:
             return _fail(f"--plot {args.plot}: {spec.path}: {exc}")
-    from flexride_ros.sweep import store
-    try:          # refused before anything is said or run (run_sweep checks again, under the lock)
-        with store.OutLock(out):
-            store.check_compatible(out, spec)
-    except StoreError as exc:
-        return _fail(str(exc))
     workers = (os.cpu_count() or 1) if args.workers is None else args.workers
     where = args.scheduler or ("this process" if workers == 0 else f"a local Dask cluster of {workers} workers")
-    print(f"flexride sweep: {len(spec.cases)} cases ({spec.method}, {spec.design} over "
-          f"{', '.join(spec.keys) or 'no keys'}) on {where} -> {out}", file=sys.stderr)
+
+    def banner() -> None:       # once --out is locked and found to hold this spec's results
+        print(f"flexride sweep: {len(spec.cases)} cases ({spec.method}, {spec.design} over "
+              f"{', '.join(spec.keys) or 'no keys'}) on {where} -> {out}", file=sys.stderr)
     try:
         summary = run_sweep(spec, out, workers=workers, scheduler=args.scheduler, quiet=args.quiet,
-                            flush_s=args.flush_every)
+                            flush_s=args.flush_every, on_start=banner)
     except (StoreError, SweepRunError) as exc:
         return _fail(str(exc))
     rate = summary.ran / summary.elapsed_s if summary.elapsed_s > 0 else float("nan")

@@ -16,7 +16,7 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
+from typing import Any, Callable
 
 from . import store
 from .metrics import evaluate_cases
@@ -108,23 +108,31 @@ def _client(scheduler: str | None, workers: int):
 
 def run_sweep(spec, out: str | Path, *, workers: int = 2, scheduler: str | None = None,
               batch_size: int | None = None, flush_s: float = 1.0, quiet: bool = False,
-              log: Callable[[str], None] | None = None) -> SweepSummary:
+              log: Callable[[str], None] | None = None,
+              on_start: Callable[[], Any] | None = None) -> SweepSummary:
     """Evaluate the cases of ``spec`` missing from ``out``; returns a :class:`SweepSummary`.
 
-    Raises :class:`store.StoreError` when ``out`` is not compatible with the spec and
-    :class:`SweepRunError` when the cluster cannot be used; a failing *case* is recorded.
+    ``out`` is locked for the run (:class:`store.OutLock`); ``on_start()`` is called once it
+    is locked and found to hold this spec's results, before any case runs.
+
+    Raises :class:`store.StoreError` when ``out`` is locked by another run or not compatible
+    with the spec, and :class:`SweepRunError` when the cluster cannot be used; a failing
+    *case* is recorded.
     """
     log = log or (lambda msg: print(msg, file=sys.stderr))
     out = Path(out)
     with store.OutLock(out):
         return _run_locked(spec, out, workers=workers, scheduler=scheduler, batch_size=batch_size,
-                           flush_s=flush_s, quiet=quiet, log=log)
+                           flush_s=flush_s, quiet=quiet, log=log, on_start=on_start)
 
 
 def _run_locked(spec, out: Path, *, workers: int, scheduler: str | None, batch_size: int | None,
-                flush_s: float, quiet: bool, log: Callable[[str], None]) -> SweepSummary:
+                flush_s: float, quiet: bool, log: Callable[[str], None],
+                on_start: Callable[[], Any] | None) -> SweepSummary:
     t_start = time.perf_counter()
     store.check_compatible(out, spec)
+    if on_start is not None:
+        on_start()
     store.consolidate(out, spec)            # fold parts left by an interrupted run into the file
     done = store.done_ids(out)
     todo = [c for c in spec.cases if c.case_id not in done]
