@@ -10,8 +10,8 @@ and after.
 from __future__ import annotations
 
 import hashlib
-import re
 import os
+import re
 import stat
 import subprocess
 import sys
@@ -161,7 +161,6 @@ def test_node_refuses_existing_files_and_links_at_its_outputs(tmp_path, key, ext
         assert rc == 2, out
         lines = [ln for ln in out.splitlines() if ln.strip()]
         assert len(lines) == 1 and f"{key} = '{tmp_path / name}' " in lines[0], out
-        import re
         assert re.search(why, lines[0]), out
     assert notes.read_text() == "the user's notes\n" and earlier.read_bytes() == b"a previous run"
     assert not (tmp_path / f"created{suffix}").exists()

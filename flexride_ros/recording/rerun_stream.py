@@ -67,6 +67,7 @@ import math
 import os
 import re
 import sys
+import threading
 from typing import Any, Sequence
 from urllib.parse import urlparse
 
@@ -524,7 +525,6 @@ class RerunStreamer:
                 if self.mode == "save":
                     finish()
                 else:
-                    import threading
                     th = threading.Thread(target=finish, name="rerun-close", daemon=True)
                     th.start()
                     th.join(timeout_s + 1.0)

@@ -504,7 +504,7 @@ class SimNode(CheckedParameters, Node):
         it made due."""
         t_ns = M.clock_ns(raw)
         # dropped and counted by _on_bad_clock (rclpy's subscription) when the guard refuses it
-        if t_ns < 0 or self._clock_guard.why(t_ns // 10**9, t_ns % 10**9) is not None:
+        if self._clock_guard.why(t_ns // 10**9, t_ns % 10**9) is not None:
             return
         if t_ns > self._clock_ns:
             self._clock_ns = t_ns
