@@ -117,6 +117,20 @@ def test_table_writer_never_follows_a_link_planted_at_its_partial_name(tmp_path)
     assert out.read_text().splitlines()[0].startswith("time")
 
 
+def test_table_writer_refuses_a_link_planted_after_its_cleanup(tmp_path, monkeypatch):
+    """A link that appears at the partial name between the cleanup of stale partials and the
+    writer's open (a race) is refused by the exclusive create, never written through."""
+    import flexride_ros.table_stream as T
+
+    victim = tmp_path / "victim.txt"
+    victim.write_text("keep\n")
+    partial = tmp_path / f".r.csv.partial-{os.getpid()}"
+    monkeypatch.setattr(T, "_remove_stale_partials", lambda path: partial.symlink_to(victim))
+    with pytest.raises(ValueError, match=r"its partial file = .* is a symbolic link \(not followed\)"):
+        open_table_writer(tmp_path / "r.csv", ["time", "x"], ["s", "m"])
+    assert victim.read_text() == "keep\n" and partial.is_symlink()
+
+
 def test_table_writer_refuses_a_fifo_that_appeared_at_its_name(tmp_path):
     out = tmp_path / "r.csv"
     w = open_table_writer(out, ["time", "x"], ["s", "m"])
