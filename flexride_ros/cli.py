@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from flexride_ros.cli_params import REPLACE_HELP, add_params_args, load_params_from_args
+from flexride_ros.paths import NewOutput, OutputRefused
 
 EXIT_USAGE = 2
 
@@ -66,7 +67,8 @@ def cmd_modes(args: argparse.Namespace) -> int:
     if getattr(args, "plot", None):
         from flexride_ros.studies import plot_modes
 
-        for path in plot_modes(params, out_dir=Path(args.plot), count=args.count, elements=args.elements):
+        for path in plot_modes(params, out_dir=Path(args.plot), count=args.count, elements=args.elements,
+                                replace=args.replace):
             print(f"wrote {path}", file=sys.stderr)
     return 0
 
@@ -260,7 +262,8 @@ def cmd_ss(args: argparse.Namespace) -> int:
     params = load_params_from_args(args, type=args.model, flexible_modes=args.flexible_modes)
     model = build_model(params)
     try:
-        export_state_space(model, out)
+        with NewOutput(out, "--out", replace=args.replace) as fh:
+            export_state_space(model, out, file=fh)
     except OSError as exc:
         raise CliError(f"{out}: cannot write: {exc.strerror or exc}") from None
     n = 2 * model.system.n_dof
@@ -329,6 +332,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="override model.flexible_modes (the coupled model of --method system; 1-38, 0 = automatic)")
     p.add_argument("--json", action="store_true", help="print only JSON on stdout")
     p.add_argument("--plot", metavar="DIR", help="also write mode-shape figures to DIR")
+    p.add_argument("--replace", action="store_true", help=REPLACE_HELP)
     p.set_defaults(func=cmd_modes)
 
     p = sub.add_parser("simulate", help="run the model over a road file or a generated road, streaming to a file")
@@ -385,7 +389,7 @@ def build_parser() -> argparse.ArgumentParser:
 def _expected_errors() -> tuple[type[BaseException], ...]:
     from flexride_ros.solver.params import ParamsError
 
-    errors: list[type[BaseException]] = [CliError, ParamsError]
+    errors: list[type[BaseException]] = [CliError, ParamsError, OutputRefused]
     try:
         from flexride_ros.solver.roadio import RoadFileError
 

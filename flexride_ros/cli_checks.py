@@ -288,7 +288,7 @@ class _Outputs:
                 kept.append(p)
         notes = []
         if done:
-            notes.append(f"removed the partly written {', '.join(map(str, done[:3]))}"
+            notes.append(f"removed what this run wrote: {', '.join(map(str, done[:3]))}"
                          + (f" and {len(done) - 3} more" if len(done) > 3 else ""))
         if kept:
             notes.append(f"{', '.join(map(str, kept[:3]))} may be incomplete")
@@ -305,10 +305,11 @@ def known_errors() -> tuple[type[BaseException], ...]:
     from flexride_ros.solver.params import ParamsError
     from flexride_ros.solver.road import RoadConfigError
     from flexride_ros.solver.roadio import RoadFileError
+    from flexride_ros.paths import OutputRefused
     from flexride_ros.studies import StudyError
 
     errors: list[type[BaseException]] = [ValidationError, ParamsError, RoadFileError, RoadConfigError, StudyError,
-                                         MemoryError]
+                                         OutputRefused, MemoryError]
     try:
         from flexride_ros.node_params import ConfigError
         errors.append(ConfigError)

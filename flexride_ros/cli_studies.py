@@ -1,12 +1,11 @@
 """``flexride`` subcommands of the ride analysis toolkit: road, comfort, frf, compare, report.
 
-``register(subparsers)`` adds the five subcommands to the ``flexride`` parser (the lead's
-:mod:`flexride_ros.cli` calls it in ``build_parser``); each sets ``func`` to a handler
-``handler(args) -> int``. Handlers report bad input as one line on stderr and return 2
-themselves (they do not depend on the CLI's exception types). Diagnostics go to stderr;
-stdout carries only the requested data (``comfort --json`` prints nothing but the JSON).
-
-Standalone (for tests before wiring): ``python -m flexride_ros.cli_studies road ...``.
+``register(subparsers)`` adds the five subcommands to the ``flexride`` parser
+(:mod:`flexride_ros.cli` calls it in ``build_parser``); each sets ``func`` to a handler
+``handler(args) -> int``.  Handlers raise the package's error types; the CLI's guard
+(:func:`flexride_ros.cli_checks.guarded`) prints them as one line, exit code 2, and removes
+what the failed run created.  Diagnostics go to stderr; stdout carries only the requested
+data (``comfort --json`` prints nothing but the JSON).
 """
 from __future__ import annotations
 
@@ -14,14 +13,10 @@ import argparse
 import json
 import math
 import sys
-from pathlib import Path
-from typing import Sequence
 
 from flexride_ros.cli_params import REPLACE_HELP, add_params_args
 
-EXIT_USAGE = 2
-
-__all__ = ["register", "build_parser", "main", "cmd_road", "cmd_comfort", "cmd_frf", "cmd_compare",
+__all__ = ["register", "cmd_road", "cmd_comfort", "cmd_frf", "cmd_compare",
            "cmd_report"]
 
 
@@ -39,32 +34,6 @@ def _load_params(args: argparse.Namespace):
 def _add_flexible_modes_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument("--flexible-modes", type=int, metavar="N",
                    help="override model.flexible_modes (bending modes of the flexible model, 1-38, 0 = automatic)")
-
-
-def _errors() -> tuple[type[BaseException], ...]:
-    from flexride_ros.solver.checks import ValidationError
-    from flexride_ros.solver.params import ParamsError
-    from flexride_ros.solver.road import RoadConfigError
-    from flexride_ros.solver.roadio import RoadFileError
-    from flexride_ros.studies import StudyError
-
-    return (StudyError, ParamsError, RoadConfigError, RoadFileError, ValidationError)
-
-
-def _guard(name: str, func):
-    """Wrap a handler: expected errors -> one line on stderr, exit code 2."""
-
-    def handler(args: argparse.Namespace) -> int:
-        try:
-            return func(args)
-        except _errors() as exc:
-            msg = " ".join(str(exc).split())
-            print(f"flexride {name}: error: {msg}", file=sys.stderr)
-            return EXIT_USAGE
-
-    handler.__name__ = func.__name__
-    handler.__doc__ = func.__doc__
-    return handler
 
 
 def _report_paths(paths) -> None:
@@ -90,7 +59,7 @@ def cmd_road(args: argparse.Namespace) -> int:
         wheelbase = build_model(_load_params(args)).wheelbase
     path, cols = write_road(args.out, road_class=args.road_class, length=args.length, dx=args.dx, seed=args.seed,
                             speed=args.speed, rate=args.rate, wheelbase=wheelbase, duration=args.duration,
-                            n_min=args.n_min, n_max=args.n_max)
+                            n_min=args.n_min, n_max=args.n_max, replace=args.replace)
     if "time" in cols:
         print(f"ISO 8608 class {args.road_class.upper()} road, seed {args.seed}: {len(cols['time'])} samples, "
               f"{cols['time'][-1]:.3f} s at {args.rate:g} Hz, V = {args.speed:g} m/s, rear delayed by "
@@ -152,7 +121,8 @@ def cmd_frf(args: argparse.Namespace) -> int:
     csv, _png = frf_out_paths(args.out)
     st = frf_study(params, csv.parent, omega_min=args.omega_min or FRF_OMEGA_MIN_RAD_S, omega_max=args.omega_max,
                    points=args.points or FRF_POINTS, frequencies_hz=freqs, input=args.input, speed=args.speed,
-                   paper=args.paper_method, plot=args.plot, name=csv.stem, axis="rad_s" if args.rad_s else "hz")
+                   paper=args.paper_method, plot=args.plot, name=csv.stem, axis="rad_s" if args.rad_s else "hz",
+                   replace=args.replace)
     from flexride_ros.solver.checks import check_finite_result  # a non-finite result is an error, never printed
 
     check_finite_result(st.summary, "frf", cause="the frequency range or the parameters overflow the response")
@@ -171,7 +141,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
     params = _load_params(args)
     kw = dict(dt=args.dt, duration=args.duration, speed=args.speed, input=args.input, road_class=args.road_class,
-              seed=args.seed, paper=args.paper_method, fem_elements=args.fem_elements, plot=args.plot)
+              seed=args.seed, paper=args.paper_method, fem_elements=args.fem_elements, plot=args.plot,
+              replace=args.replace)
     if args.amplitude is not None:
         kw["amplitude"] = args.amplitude
     if args.omega is not None:
@@ -200,7 +171,7 @@ def cmd_report(args: argparse.Namespace) -> int:
 
     params = _load_params(args)
     path = build_report(params, args.out, preset=None if args.params else (args.preset or "paper"),
-                        quick=args.quick)
+                        quick=args.quick, replace=args.replace)
     print(f"wrote {path}", file=sys.stderr)
     return 0
 
@@ -237,7 +208,7 @@ def register(subparsers) -> None:
     p.add_argument("--duration", type=_positive_float, help="s, time-domain length (default length / speed)")
     p.add_argument("--out", required=True, metavar="FILE", help="output .csv or .npz")
     p.add_argument("--replace", action="store_true", help=REPLACE_HELP)
-    p.set_defaults(func=_guard("road", cmd_road))
+    p.set_defaults(func=cmd_road)
 
     p = subparsers.add_parser("comfort", help="ISO 2631-1 comfort metrics of a column of a time table or a recorded run")
     p.add_argument("--in", dest="input", required=True, metavar="FILE",
@@ -250,7 +221,7 @@ def register(subparsers) -> None:
     p.add_argument("--json", action="store_true",
                    help='print only {"a_w", "vdv", "mtvv", "crest_factor"} as JSON on stdout '
                         '(crest_factor null when the weighted signal is zero: 0/0)')
-    p.set_defaults(func=_guard("comfort", cmd_comfort))
+    p.set_defaults(func=cmd_comfort)
 
     p = subparsers.add_parser("frf", help="frequency responses rigid vs flexible (direct H(jw)), PNG + CSV")
     add_params_args(p)
@@ -276,7 +247,7 @@ def register(subparsers) -> None:
                    "the resonances and, for --input both with --speed, enough to draw the wheelbase comb)")
     p.add_argument("--paper-method", action="store_true",
                    help="overlay the paper's per-mode summation and Table 3 rigid inertia (labelled errors)")
-    p.set_defaults(func=_guard("frf", cmd_frf))
+    p.set_defaults(func=cmd_frf)
 
     p = subparsers.add_parser("compare", help="time responses rigid vs flexible (impulse, sine, bump, ISO road)")
     add_params_args(p)
@@ -286,6 +257,7 @@ def register(subparsers) -> None:
                    help="write the PNG figure (the CSV is always written); for iso8608 and runs of 60 s or more also "
                         "<name>_psd.png, Welch PSDs of the accelerations with the ISO 2631-1 band (and its CSV)")
     p.add_argument("--out", default="studies", metavar="DIR", help="output folder (default studies)")
+    p.add_argument("--replace", action="store_true", help=REPLACE_HELP)
     p.add_argument("--dt", type=_positive_float, default=1e-3, help="time step in s (default 0.001)")
     p.add_argument("--duration", type=_positive_float,
                    help="s (default impulse 5, sine 30, bump 3, iso8608 10)")
@@ -303,31 +275,12 @@ def register(subparsers) -> None:
     p.add_argument("--fem-elements", type=int, default=0,
                    help="also run the full FEM beam with this many elements (validation; default off)")
     p.add_argument("--json", action="store_true", help="print the key numbers as JSON on stdout")
-    p.set_defaults(func=_guard("compare", cmd_compare))
+    p.set_defaults(func=cmd_compare)
 
     p = subparsers.add_parser("report", help="Markdown report reproducing the paper's Tables 1-2 and Figures 5-8")
     add_params_args(p)
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (report.md, figures, CSV)")
+    p.add_argument("--replace", action="store_true", help=REPLACE_HELP)
     p.add_argument("--quick", action="store_true", help="coarser grids and shorter runs (for tests)")
     _add_flexible_modes_arg(p)
-    p.set_defaults(func=_guard("report", cmd_report))
-
-
-def build_parser() -> argparse.ArgumentParser:
-    """A stand-alone parser with only these subcommands (the real CLI is :mod:`flexride_ros.cli`)."""
-    parser = argparse.ArgumentParser(prog="flexride", description="flexride ride analysis toolkit")
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    register(sub)
-    return parser
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(list(sys.argv[1:] if argv is None else argv))
-    try:
-        return args.func(args)
-    except KeyboardInterrupt:
-        return 130
-
-
-if __name__ == "__main__":
-    sys.exit(main())
+    p.set_defaults(func=cmd_report)

@@ -11,6 +11,8 @@ import os
 import sys
 from pathlib import Path
 
+from flexride_ros.paths import OutputRefused
+
 EXIT_USAGE = 2
 
 
@@ -74,7 +76,9 @@ def cmd_sweep(args: argparse.Namespace) -> int:
           f"in {summary.elapsed_s:.1f} s ({rate:.1f} cases/s); {summary.rows} rows in {out}", file=sys.stderr)
     if args.plot:
         try:
-            path = sweep_plot.plot_results(out, args.plot, spec)
+            path = sweep_plot.plot_results(out, args.plot, spec, replace=args.replace)
+        except OutputRefused as exc:
+            return _fail(str(exc))
         except (StoreError, ValueError) as exc:
             return _fail(f"--plot {args.plot}: {exc}")
         print(f"wrote {path}", file=sys.stderr)

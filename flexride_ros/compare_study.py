@@ -79,7 +79,7 @@ def compare_study(params, excitation: str, out_dir, *, dt: float = 1e-3, duratio
                   omega: float = math.pi / 2, road_class: str = "C", seed: int = 1,
                   bump_height: float = 0.05, bump_length: float = 0.5, paper: bool = False,
                   paper_modes: int = PAPER_MODES, fem_elements: int = 0, plot: bool = True,
-                  name: str | None = None, keep_figures: bool = False) -> Study:
+                  name: str | None = None, keep_figures: bool = False, replace: bool = False) -> Study:
     """Time responses, rigid vs flexible (cf. the paper's Fig. 6-7).
 
     Excitations (defaults in brackets):
@@ -105,7 +105,8 @@ def compare_study(params, excitation: str, out_dir, *, dt: float = 1e-3, duratio
     :data:`PSD_MIN_DURATION_S` (not the impulse) also ``<name>_psd.csv`` and, with ``plot``,
     ``<name>_psd.png``: Welch PSDs of the body and pitch accelerations with the ISO 2631-1
     band (:func:`figures.psd_figure`). ``keep_figures`` puts the open Figures in
-    ``Study.figures`` (``"time"``, ``"psd"``).
+    ``Study.figures`` (``"time"``, ``"psd"``). An existing output file is refused unless
+    ``replace``.
     """
     from flexride_ros.solver import analysis
     from flexride_ros.solver.comfort import comfort_metrics
@@ -257,11 +258,8 @@ def compare_study(params, excitation: str, out_dir, *, dt: float = 1e-3, duratio
 
     def emit(key: str, fig, path: Path) -> None:
         if keep_figures:
-            fig.savefig(path, dpi=DPI)
             figs[key] = fig
-            paths.append(path)
-        else:
-            paths.append(save_figure(fig, path))
+        paths.append(save_figure(fig, path, replace, close=not keep_figures))
 
     psd_wanted = excitation == "iso8608" or T >= PSD_MIN_DURATION_S
     psd_cols = _psd_columns(t, col, keys, acc, summary, excitation) if psd_wanted and excitation != "impulse" else None
@@ -281,9 +279,9 @@ def compare_study(params, excitation: str, out_dir, *, dt: float = 1e-3, duratio
                                  settle_s=SETTLE_S, window_s=window, impulse_times_s=times), out / f"{name}.png")
         if psd_cols is not None:
             emit("psd", _psd_plot(psd_cols, keys, labels, acc, summary, excitation), out / f"{name}_psd.png")
-    paths.append(write_csv(out / f"{name}.csv", cols))
+    paths.append(write_csv(out / f"{name}.csv", cols, replace))
     if psd_cols is not None:
-        paths.append(write_csv(out / f"{name}_psd.csv", psd_cols))
+        paths.append(write_csv(out / f"{name}_psd.csv", psd_cols, replace))
     return Study(paths, summary, figs)
 
 

@@ -1,18 +1,30 @@
-"""File paths given as parameters: checks shared by the nodes (ROS-free).
+"""File paths given as parameters, and the one way outputs are written (ROS-free).
 
-Both functions expand ``~`` and raise :class:`ValueError` with a message naming the
-parameter (``what``), so that a node can report it as invalid configuration.
+The checks expand ``~`` and raise :class:`ValueError` with a message naming the parameter
+or option (``what``), so that a node can report it as invalid configuration and the CLI as
+one line.  :class:`NewOutput` writes a file so that nothing existing is lost: into a new
+temporary file of an unpredictable name beside the target, published only when complete.
 """
 from __future__ import annotations
 
+import errno
+import io
 import os
+import secrets
 import stat
+from typing import IO
 
 from flexride_ros.solver.roadio import not_a_file_to_read
 
 
 #: how each front end asks to replace an existing output file (named in the refusal)
 REPLACE_HINT = {"node": "-p replace:=true", "cli": "--replace"}
+
+#: flags of every file this package creates: exclusively, never through a link
+NEW_FILE_FLAGS = (os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0)
+                  | getattr(os, "O_CLOEXEC", 0))
+#: ``os.open`` flag that refuses a symbolic link at the last component (0 where none exists)
+NOFOLLOW = getattr(os, "O_NOFOLLOW", 0)
 
 
 def special_kind(path: str | os.PathLike[str]) -> str | None:
@@ -54,12 +66,101 @@ def claim_new_file(path: str | os.PathLike[str], what: str, replace: bool = Fals
             os.unlink(path)
         except FileNotFoundError:
             pass
-    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_CLOEXEC", 0)
     try:
-        os.close(os.open(path, flags, 0o666))
+        os.close(os.open(path, NEW_FILE_FLAGS, 0o666))
     except FileExistsError:
         raise ValueError(f"{what} = {os.fspath(path)!r} exists; give a new name, or {hint} "
                          "to replace it") from None
+
+
+class OutputRefused(ValueError):
+    """An output that may not be written (it exists, or a link, FIFO, device or folder stands at
+    its name): the message names the option or parameter."""
+
+
+def check_new_output(path: str | os.PathLike[str], what: str, replace: bool = False,
+                     hint: str = REPLACE_HINT["cli"]) -> None:
+    """ValueError naming ``what`` if :class:`NewOutput` would refuse ``path`` now: a link, FIFO,
+    device or folder there, or an existing file without ``replace``.  For a check before long
+    work; the writer checks again."""
+    why = not_replaceable(path)
+    if why is not None:
+        raise OutputRefused(f"{what} = {os.fspath(path)!r} {why}; give a regular file's name")
+    if not replace and os.path.lexists(path):
+        raise OutputRefused(f"{what} = {os.fspath(path)!r} exists; give a new name, or {hint} to replace it")
+
+
+class NewOutput:
+    """Write the file ``path`` so that nothing existing is lost (a context manager).
+
+    ``__enter__`` refuses at once what may not be written (a link, FIFO, device or folder at
+    ``path``; an existing file unless ``replace``; ``hint`` says how to ask for that), then
+    creates ``.NAME.<random>.partial`` beside it exclusively (``O_EXCL | O_NOFOLLOW``) and
+    returns it open (binary, or text in UTF-8 with ``text``).  On a clean exit the complete
+    file is published at ``path``: without ``replace`` by a hard link, which fails rather
+    than clobber a file that appeared meanwhile (where the file system has none, by an
+    exclusive create and a rename); with ``replace`` by an atomic rename over the regular
+    file there.  On an exception, or a refusal at publication, the temporary file is removed
+    and ``path`` is as it was.  Refusals are :class:`OutputRefused` naming ``what``.
+    """
+
+    def __init__(self, path: str | os.PathLike[str], what: str, *, replace: bool = False,
+                 hint: str = REPLACE_HINT["cli"], text: bool = False) -> None:
+        self.path = os.fspath(path)
+        self.what = what
+        self.replace = bool(replace)
+        self.hint = hint
+        self.text = bool(text)
+        self.partial: str | None = None
+        self._file: IO | None = None
+        self._ino: int | None = None
+
+    def __enter__(self) -> IO:
+        self._refuse_now()
+        folder, name = os.path.split(os.path.abspath(self.path))
+        os.makedirs(folder, exist_ok=True)
+        self.partial = os.path.join(folder, f".{name}.{secrets.token_hex(6)}.partial")
+        fd = os.open(self.partial, NEW_FILE_FLAGS, 0o666)
+        self._ino = os.fstat(fd).st_ino
+        raw = os.fdopen(fd, "wb")
+        self._file = io.TextIOWrapper(raw, encoding="utf-8", newline="\n") if self.text else raw
+        return self._file
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        assert self._file is not None and self.partial is not None
+        try:
+            self._file.close()
+            if exc_type is None:
+                self._publish()
+        finally:
+            try:
+                os.unlink(self.partial)
+            except FileNotFoundError:
+                pass
+
+    def _refuse_now(self) -> None:
+        check_new_output(self.path, self.what, self.replace, self.hint)
+
+    def _publish(self) -> None:
+        st = os.lstat(self.partial)
+        if not stat.S_ISREG(st.st_mode) or st.st_ino != self._ino:
+            raise OutputRefused(f"{self.what} = {self.path!r}: its temporary file {self.partial!r} was "
+                             "replaced while it was written; nothing published")
+        if self.replace:
+            self._refuse_now()
+            os.replace(self.partial, self.path)
+            return
+        try:
+            os.link(self.partial, self.path, follow_symlinks=False)
+        except FileExistsError:
+            raise OutputRefused(f"{self.what} = {self.path!r} exists (it appeared while this file was "
+                             f"written); give a new name, or {self.hint} to replace it") from None
+        except OSError as e:
+            if e.errno not in (errno.EPERM, errno.ENOTSUP, errno.EOPNOTSUPP, errno.EXDEV, errno.EMLINK,
+                               errno.ENOSYS):
+                raise
+            claim_new_file(self.path, self.what, hint=self.hint)     # no hard links here
+            os.replace(self.partial, self.path)
 
 
 def output_path(value: str, what: str, replace: bool = False, hint: str = REPLACE_HINT["node"]) -> str:

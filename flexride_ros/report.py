@@ -25,6 +25,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from . import studies
+from .paths import NewOutput, check_new_output
 
 __all__ = ["build_report", "PAPER_TABLE1", "PAPER_TABLE2"]
 
@@ -64,11 +65,14 @@ def _img(path: Path, out: Path, alt: str) -> str:
     return f"![{alt}]({path.relative_to(out).as_posix()})"
 
 
-def build_report(params, out_dir, *, preset: str | None = "paper", quick: bool = False) -> Path:
+def build_report(params, out_dir, *, preset: str | None = "paper", quick: bool = False,
+                 replace: bool = False) -> Path:
     """Write the report for ``params`` to ``out_dir``; returns the path of ``report.md``.
 
     ``preset`` only names the vehicle on the page. ``quick=True`` uses coarser FEM meshes,
-    fewer FRF points and a shorter ISO road run (for tests); the tables are the same.
+    fewer FRF points and a shorter ISO road run (for tests); the tables are the same.  An
+    existing ``report.md`` or ``report.json`` is refused before any work, an existing figure
+    or CSV when it would be written, unless ``replace``.
     """
     from tqdm import tqdm
 
@@ -78,6 +82,9 @@ def build_report(params, out_dir, *, preset: str | None = "paper", quick: bool =
     from flexride_ros.solver.analysis import paper_rigid_model
 
     out = Path(out_dir)
+    page = out / "report.md"
+    for path in (page, out / "report.json"):
+        check_new_output(path, "--out", replace)
     out.mkdir(parents=True, exist_ok=True)
     fig_dir = out / "figures"
     el_ref = 100 if quick else 400
@@ -139,22 +146,23 @@ def build_report(params, out_dir, *, preset: str | None = "paper", quick: bool =
     step("tables")
 
     # ------------------------------------------------------------------ figures
-    fig5 = studies.plot_modes(params, fig_dir, count=6, elements=el_ref)
+    fig5 = studies.plot_modes(params, fig_dir, count=6, elements=el_ref, replace=replace)
     step("modes")
-    imp = studies.compare_study(params, "impulse", fig_dir, paper=True, name="fig6_impulse")
+    imp = studies.compare_study(params, "impulse", fig_dir, paper=True, name="fig6_impulse", replace=replace)
     step("impulse")
-    sine = studies.compare_study(params, "sine", fig_dir, paper=True, name="fig7_sine")
+    sine = studies.compare_study(params, "sine", fig_dir, paper=True, name="fig7_sine", replace=replace)
     step("sine")
     # up to 3x the 4th natural frequency (the paper's four modes): the kHz modes of the default model
     # would crowd the ride range into a corner of the figure
     frf = studies.frf_study(params, fig_dir, paper=True, points=300 if quick else 1500, name="fig8_frf",
-                            omega_max=3.0 * float(w_an[N_TABLE_MODES - 1]))
+                            omega_max=3.0 * float(w_an[N_TABLE_MODES - 1]), replace=replace)
     step("frf")
     bump = studies.compare_study(params, "bump", fig_dir, paper=True, fem_elements=30 if quick else 60,
-                                 name="bump")
+                                 name="bump", replace=replace)
     step("bump")
     # quick: 12 s (11 s after the comfort cut) so that the PSD resolves the body modes (0.5 Hz bins)
-    iso = studies.compare_study(params, "iso8608", fig_dir, duration=12.0 if quick else 20.0, name="iso8608")
+    iso = studies.compare_study(params, "iso8608", fig_dir, duration=12.0 if quick else 20.0, name="iso8608",
+                                replace=replace)
     step("iso8608")
     for key, st in (("impulse", imp), ("sine", sine), ("frf", frf), ("bump", bump), ("iso8608", iso)):
         numbers[key] = st.summary
@@ -314,9 +322,10 @@ def build_report(params, out_dir, *, preset: str | None = "paper", quick: bool =
     files = [p for st in (imp, sine, frf, bump, iso) for p in st.paths] + list(fig5)
     add("\n".join(f"* `{p.relative_to(out).as_posix()}`" for p in files) + "\n* `report.json` (key numbers)\n")
 
-    page = out / "report.md"
-    page.write_text("\n".join(md) + "\n", encoding="utf-8")
-    (out / "report.json").write_text(json.dumps(_jsonable(numbers), indent=1), encoding="utf-8")
+    with NewOutput(page, "--out", replace=replace, text=True) as fh:
+        fh.write("\n".join(md) + "\n")
+    with NewOutput(out / "report.json", "--out", replace=replace, text=True) as fh:
+        fh.write(json.dumps(_jsonable(numbers), indent=1))
     step("write")
     bar.close()
     return page

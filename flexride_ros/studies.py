@@ -100,14 +100,15 @@ def road_columns(road_class: str = "C", length: float = 1000.0, dx: float = 0.05
         raise StudyError(str(exc)) from None
 
 
-def write_road(out: str | os.PathLike, **kwargs) -> tuple[Path, dict[str, np.ndarray]]:
-    """:func:`road_columns` written to ``out`` (.csv or .npz); returns ``(path, columns)``."""
+def write_road(out: str | os.PathLike, replace: bool = False, **kwargs) -> tuple[Path, dict[str, np.ndarray]]:
+    """:func:`road_columns` written to ``out`` (.csv or .npz; an existing file is refused
+    unless ``replace``); returns ``(path, columns)``."""
     cols = road_columns(**kwargs)
     path = Path(out)
     if path.parent and not path.parent.exists():
         path.parent.mkdir(parents=True, exist_ok=True)
     try:
-        write_csv(path, cols)
+        write_csv(path, cols, replace)
     except ValueError as exc:
         raise StudyError(str(exc)) from None
     return path, cols
@@ -166,7 +167,7 @@ def uniform_rate_hz(path, t: np.ndarray, y: np.ndarray, column: str, *, rel_tol:
 # ---------------------------------------------------------------------------- mode shapes (Fig. 5)
 
 
-def plot_modes(params, out_dir, count: int = 6, elements: int = 400) -> list[Path]:
+def plot_modes(params, out_dir, count: int = 6, elements: int = 400, replace: bool = False) -> list[Path]:
     """Mode shapes ``W(x)`` of the free beam on its end springs, analytical and FEM overlaid.
 
     Like the paper's Fig. 5: ``W_i(x)`` over the beam (x from the front end, m), normalized
@@ -224,7 +225,8 @@ def plot_modes(params, out_dir, count: int = 6, elements: int = 400) -> list[Pat
     axd.set_ylabel("W_FEM − W_analytical (–)")
     axd.ticklabel_format(axis="y", style="sci", scilimits=(-3, 3))
     axd.grid(alpha=0.3)
-    return [save_figure(fig, out / "modes.png"), write_csv(out / "modes.csv", cols)]
+    return [save_figure(fig, out / "modes.png", replace, what="--plot"),
+            write_csv(out / "modes.csv", cols, replace, what="--plot")]
 
 
 # ---------------------------------------------------------------------------- FRF (Fig. 8)
@@ -321,7 +323,8 @@ def frf_out_paths(out: str | os.PathLike) -> tuple[Path, Path]:
 def frf_study(params, out_dir, *, omega_min: float = FRF_OMEGA_MIN_RAD_S, omega_max: float | None = None,
               points: int = FRF_POINTS, frequencies_hz: Sequence[float] | None = None, input: str = "front",
               speed: float | None = None, paper: bool = False, paper_modes: int = PAPER_MODES, plot: bool = True,
-              name: str = "frf", axis: str = "hz", keep_figures: bool = False) -> Study:
+              name: str = "frf", axis: str = "hz", keep_figures: bool = False,
+              replace: bool = False) -> Study:
     """FRFs of bounce, pitch, mid-span deflection and body acceleration, rigid vs flexible.
 
     Computed directly from ``H(jw) = (K - w^2 M + j w C)^-1 (K_in + j w C_in)``
@@ -340,7 +343,8 @@ def frf_study(params, out_dir, *, omega_min: float = FRF_OMEGA_MIN_RAD_S, omega_
     ``||H_f| - |H_r||`` and ``|H_f| + |H_r|`` between which ``|H|`` oscillates with the delay.
     With ``plot``, ``<name>.png`` (:func:`figures.frf_figure`: magnitude over phase, Hz axis, or
     rad/s with ``axis="rad_s"``; a two-wheel |H| is drawn itself where the figure can show its
-    comb, above that as its bounds). ``keep_figures`` puts the open Figure in ``Study.figures["frf"]``.
+    comb, above that as its bounds). ``keep_figures`` puts the open Figure in
+    ``Study.figures["frf"]``. An existing output file is refused unless ``replace``.
     """
     from flexride_ros.solver import analysis
     from flexride_ros.solver.model import build_model
@@ -431,10 +435,7 @@ def frf_study(params, out_dir, *, omega_min: float = FRF_OMEGA_MIN_RAD_S, omega_
                                   for k, b in bounds.items()} if tau and frequencies_hz is None else None),
                          comb_to_hz=None if comb_limit is None else comb_limit / (2 * np.pi))
         if keep_figures:
-            fig.savefig(out / f"{name}.png", dpi=DPI)
             figs["frf"] = fig
-            paths.append(out / f"{name}.png")
-        else:
-            paths.append(save_figure(fig, out / f"{name}.png"))
-    paths.append(write_csv(out / f"{name}.csv", cols))
+        paths.append(save_figure(fig, out / f"{name}.png", replace, close=not keep_figures))
+    paths.append(write_csv(out / f"{name}.csv", cols, replace))
     return Study(paths, summary, figs)

@@ -10,6 +10,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from flexride_ros.paths import NewOutput
+
 EXCITATIONS = ("impulse", "sine", "bump", "iso8608")
 PAPER_MODES = 4          # the paper sums one 3-DOF system for each of its "first four modes"
 SETTLE_S = 0.3           # s: impulse responses are compared after the bending modes have rung out
@@ -48,16 +50,24 @@ def out_dir_path(out_dir: str | os.PathLike) -> Path:
     return p
 
 
-def write_csv(path: Path, columns: Mapping[str, np.ndarray]) -> Path:
+def write_csv(path: Path, columns: Mapping[str, np.ndarray], replace: bool = False,
+              what: str = "--out") -> Path:
+    """``columns`` written to ``path`` (.csv or .npz) as a new file (:class:`NewOutput`: an
+    existing one is refused unless ``replace``; ``what`` is the option named in a refusal)."""
     from flexride_ros.solver.roadio import write_table
 
-    write_table(path, columns)
+    with NewOutput(path, what, replace=replace) as fh:
+        write_table(path, columns, file=fh)
     return path
 
 
-def save_figure(fig, path: Path) -> Path:
-    fig.savefig(path, dpi=DPI)
-    pyplot().close(fig)
+def save_figure(fig, path: Path, replace: bool = False, close: bool = True, what: str = "--out") -> Path:
+    """``fig`` saved to ``path`` (the format from its suffix) as a new file (:class:`NewOutput`),
+    then closed unless ``close`` is false."""
+    with NewOutput(path, what, replace=replace) as fh:
+        fig.savefig(fh, dpi=DPI, format=Path(path).suffix.lstrip(".").lower() or "png")
+    if close:
+        pyplot().close(fig)
     return path
 
 

@@ -358,14 +358,15 @@ def _limited(max_bytes: int):
 ])
 def test_disk_full_is_one_line_and_the_partial_file_removed(case_dir, argv, written):
     """A write failing with EFBIG (RLIMIT_FSIZE: what a full disk does to the writer) is one
-    line naming the path; the partly written file is removed, never reported as written."""
+    line naming the path; the partly written file is removed, never reported as written, and
+    no temporary file is left."""
     before = snapshot(case_dir)
     res = subprocess.run([sys.executable, "-m", "flexride_ros.cli", *argv], cwd=case_dir, capture_output=True,
                          text=True, timeout=120, preexec_fn=_limited(4096),
                          env=dict(os.environ, PYTHONWARNINGS="default"))
-    line = assert_one_line_error(res.returncode, res.stdout, res.stderr, r"File too large|No space left")
-    # the guard removes what the run created; simulate's streaming writer removes its own file first
-    assert "removed the partly written" in line or argv[0] == "simulate", line
+    assert_one_line_error(res.returncode, res.stdout, res.stderr, r"File too large|No space left")
+    # every writer fills a hidden temporary file and publishes it only when complete: the
+    # failed one is removed by its writer, nothing was ever under the output's name
     assert "wrote " not in res.stderr
     assert snapshot(case_dir) == before
     for w in written:

@@ -1,8 +1,7 @@
 """Ride analysis toolkit: road, comfort, modes --plot, frf, compare and report commands.
 
-Every command runs in a real subprocess on small sizes and writes its files. The commands
-are taken from ``flexride_ros.cli`` once the lead has wired them in, else from the stand-alone
-``flexride_ros.cli_studies`` entry point (same parser code).
+Every command runs in a real subprocess of ``python -m flexride_ros.cli`` on small sizes and
+writes its files.
 """
 import json
 import re
@@ -16,17 +15,7 @@ import pytest
 REPO = Path(__file__).resolve().parents[1]
 
 
-def _wired() -> bool:
-    from flexride_ros import cli
-
-    parser = cli.build_parser()
-    for action in parser._subparsers._group_actions:          # noqa: SLF001 (test introspection)
-        if "road" in getattr(action, "choices", {}):
-            return True
-    return False
-
-
-STUDIES_MODULE = "flexride_ros.cli" if _wired() else "flexride_ros.cli_studies"
+STUDIES_MODULE = "flexride_ros.cli"
 
 
 def run(module, *args, check=True):

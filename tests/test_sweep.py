@@ -528,7 +528,7 @@ def test_parts_merge_keeps_first_row_per_case_and_cleans_up(tmp_path):
     w1.write(rows[:1])
     w2 = store.PartWriter(out, spec, run_id="second")
     w2.write([dict(rows[0], a_w=99.0), rows[1]])        # case 0 again (a crash between replace and unlink)
-    (store.parts_dir(out) / "part-x-000009.parquet.tmp").write_bytes(b"half a part")   # an interrupted write
+    (store.parts_dir(out) / ".part-x-000009.parquet.0a1b2c3d4e5f.partial").write_bytes(b"half a part")   # an interrupted write
     assert sorted(store.done_ids(out)) == sorted(spec.case_ids)
     assert store.consolidate(out, spec) == 3
     table = pq.read_table(out).to_pydict()
@@ -536,7 +536,7 @@ def test_parts_merge_keeps_first_row_per_case_and_cleans_up(tmp_path):
     assert table["a_w"] == [0.0, 1.0, 2.0] and table["run_id"] == ["first", "second", "first"]
     assert not store.parts_dir(out).exists()
     store.parts_dir(out).mkdir()
-    (store.parts_dir(out) / "part-y-000001.parquet.tmp").write_bytes(b"")
+    (store.parts_dir(out) / ".part-y-000001.parquet.0a1b2c3d4e5f.partial").write_bytes(b"")
     assert store.consolidate(out, spec) == 3 and not store.parts_dir(out).exists()
 
 

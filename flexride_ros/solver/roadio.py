@@ -38,11 +38,13 @@ and ``mcap_ros2`` are imported lazily inside the MCAP reader.
 """
 from __future__ import annotations
 
+import io
 import os
 import stat
+from contextlib import nullcontext
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, ClassVar, Mapping
+from typing import BinaryIO, Callable, ClassVar, Mapping
 
 import numpy as np
 
@@ -501,8 +503,12 @@ def resample(table: RoadTable, rate_hz: float) -> tuple[np.ndarray, np.ndarray]:
     return t, u
 
 
-def write_table(path: str | os.PathLike[str], columns: Mapping[str, np.ndarray]) -> None:
+def write_table(path: str | os.PathLike[str], columns: Mapping[str, np.ndarray],
+                file: BinaryIO | None = None) -> None:
     """Write named equal-length 1-D columns to ``.csv`` or ``.npz``.
+
+    ``path``'s suffix chooses the format; the bytes go to ``file`` (an open binary file)
+    when given, else to ``path`` itself.
 
     CSV: one header line with the names, then rows of each value's shortest decimal form
     that reads back as the same float64 (Python's ``repr``: ``0.003``, not
@@ -535,11 +541,14 @@ def write_table(path: str | os.PathLike[str], columns: Mapping[str, np.ndarray])
     suffix = p.suffix.lower()
     if suffix == ".csv":
         data = np.column_stack(list(arrays.values())).tolist()      # Python floats: repr is the shortest
-        with open(p, "w", encoding="utf-8", newline="\n") as fh:
+        with (open(p, "wb") if file is None else nullcontext(file)) as raw:
+            fh = io.TextIOWrapper(raw, encoding="utf-8", newline="\n", write_through=True)
             fh.write(",".join(arrays) + "\n")
             fh.writelines(",".join(map(repr, row)) + "\n" for row in data)
+            fh.flush()
+            fh.detach()
     elif suffix == ".npz":
-        np.savez(p, **arrays)
+        np.savez(p if file is None else file, **arrays)
     else:
         raise ValueError(f"write_table {p}: unsupported suffix {p.suffix!r} (expected .csv or .npz)")
 

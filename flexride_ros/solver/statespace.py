@@ -41,6 +41,7 @@ import json
 import os
 from dataclasses import dataclass, fields
 from pathlib import Path
+from typing import BinaryIO
 
 import numpy as np
 
@@ -200,20 +201,26 @@ def state_space(model, *, velocity_inputs: bool = False) -> RideStateSpace:
     return ss.velocity_inputs() if velocity_inputs else ss
 
 
-def export_state_space(model, path: str | os.PathLike) -> Path:
+def export_state_space(model, path: str | os.PathLike, file: BinaryIO | None = None) -> Path:
     """Write the shifted-form state space of ``model`` to ``path`` (``.npz`` or ``.json``); returns the path.
 
-    State names ending in ``~`` are shifted (``x_i = z_i - (B1 u)_i``, non-zero rows of B1).
+    ``path``'s suffix chooses the format; the bytes go to ``file`` (an open binary file) when
+    given, else to ``path`` itself.  State names ending in ``~`` are shifted
+    (``x_i = z_i - (B1 u)_i``, non-zero rows of B1).
     """
     path = Path(path)
     ss = state_space(model)
     suffix = path.suffix.lower()
     if suffix == ".npz":
-        np.savez(path, **{k: ss[k] for k in _ARRAYS}, **{k: np.array(ss[k], dtype=str) for k in _NAMES},
+        np.savez(path if file is None else file, **{k: ss[k] for k in _ARRAYS}, **{k: np.array(ss[k], dtype=str) for k in _NAMES},
                  format=np.array(FORMAT), convention=np.array(CONVENTION))
     elif suffix == ".json":
         doc = {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in ss.as_dict().items()}
-        path.write_text(json.dumps(doc, indent=1), encoding="utf-8")
+        text = json.dumps(doc, indent=1).encode("utf-8")
+        if file is None:
+            path.write_bytes(text)
+        else:
+            file.write(text)
     else:
         raise ValueError(f"{path}: unknown state-space format {suffix!r}; use .npz or .json")
     return path

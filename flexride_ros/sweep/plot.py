@@ -12,6 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
+from flexride_ros.paths import NewOutput
+
 from .metrics import metric_unit
 
 
@@ -70,8 +72,9 @@ def plot_kind(spec) -> str:
     return kind
 
 
-def plot_results(results_path, out_png, spec) -> Path:
-    """Draw the spec's plot (``spec.plot``, default pareto or else a heat map) into ``out_png``."""
+def plot_results(results_path, out_png, spec, replace: bool = False) -> Path:
+    """Draw the spec's plot (``spec.plot``, default pareto or else a heat map) into ``out_png``,
+    a new file (an existing one is refused unless ``replace``: :class:`~flexride_ros.paths.NewOutput`)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -98,7 +101,8 @@ def plot_results(results_path, out_png, spec) -> Path:
     title = f"{Path(spec.path).name}: {table.num_rows} cases, method {spec.method}"
     ax.set_title(title + (f" ({n_fail} failed, not shown)" if n_fail else ""), fontsize=10)
     out = Path(out_png)
-    fig.savefig(out, dpi=130)
+    with NewOutput(out, "--plot", replace=replace) as fh:
+        fig.savefig(fh, dpi=130, format=out.suffix.lstrip(".").lower())
     plt.close(fig)
     return out
 

@@ -1,10 +1,10 @@
 """Sweep results in Parquet: one row per case, written in parts so that a kill keeps the work.
 
 Layout: the results file ``OUT.parquet`` and, while a sweep runs, a folder
-``OUT.parquet.parts/`` of part files (each written to a ``.tmp`` name and renamed, so a
-part is either complete or absent). At the end of a run (and at the start of a resumed
-one) the file and the parts are merged into a new file that replaces ``OUT.parquet``
-atomically (``os.replace``); only then are the merged parts deleted. A reader
+``OUT.parquet.parts/`` of part files (each written as a new file through
+:class:`~flexride_ros.paths.NewOutput`, so a part is either complete or absent). At the end
+of a run (and at the start of a resumed one) the file and the parts are merged into a new
+file that replaces ``OUT.parquet`` atomically; only then are the merged parts deleted. A reader
 (:func:`read_results`) takes the file and any parts, keeping the first row of each
 ``case_id``, so every state a kill can leave reads as the cases done so far.
 
@@ -24,6 +24,8 @@ import os
 import uuid
 from pathlib import Path
 from typing import Any, Mapping, Sequence
+
+from flexride_ros.paths import NewOutput
 
 META_SPEC = b"flexride.sweep.spec"
 META_VERSIONS = b"flexride.sweep.versions"
@@ -240,9 +242,8 @@ class PartWriter:
         self.dir.mkdir(parents=True, exist_ok=True)
         self.count += 1
         path = self.dir / f"part-{self.run_id}-{self.count:06d}.parquet"
-        tmp = path.with_suffix(".parquet.tmp")
-        pq.write_table(self._table(rows), tmp)
-        os.replace(tmp, path)
+        with NewOutput(path, "--out (part)") as fh:
+            pq.write_table(self._table(rows), fh)
         return path
 
 
@@ -265,13 +266,8 @@ def consolidate(out: Path, spec) -> int:
     idx = sorted(range(len(ids)), key=lambda i: (order.get(ids[i], len(order)), i))
     table = table.take(pa.array(idx, type=pa.int64()))
     table = table.replace_schema_metadata(metadata(spec))
-    tmp = out.with_name(f".{out.name}.{uuid.uuid4().hex[:8]}.tmp")
-    try:
-        pq.write_table(table, tmp)
-        os.replace(tmp, out)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+    with NewOutput(out, "--out", replace=True) as fh:     # the results of this spec, merged
+        pq.write_table(table, fh)
     _remove_parts_dir(out, parts)
     return table.num_rows
 
@@ -281,7 +277,7 @@ def _remove_parts_dir(out: Path, parts: list[Path]) -> None:
     d = parts_dir(out)
     if not d.is_dir():
         return
-    for p in [*parts, *d.glob("*.tmp")]:
+    for p in [*parts, *d.glob(".*.partial")]:
         p.unlink(missing_ok=True)
     try:
         d.rmdir()
