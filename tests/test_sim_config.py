@@ -72,3 +72,23 @@ def test_node_outputs_refuse_a_directory_and_start_nothing_when_all_are_off(tmp_
     out.start(np.zeros(2), np.zeros(dm.n_outputs), None)
     assert out.writers == () and out.comfort_now() is None and out.backlog is None
     assert out.close() == f"record disabled: {out.errors['record']}"
+
+
+@pytest.mark.parametrize("url,warned", [("rerun+http://0.0.0.0:0/proxy", True),
+                                        ("rerun+http://192.0.2.7:0/proxy", True),
+                                        ("rerun+http://127.0.0.1:0/proxy", False),
+                                        ("rerun+http://localhost:0/proxy", False)])
+def test_rerun_serve_says_when_the_host_it_was_given_is_not_used(url, warned):
+    """rerun.mode serve binds the loopback only: a wider host in rerun.url is said, not used."""
+    v = _values(**{"record.path": "", "rerun.mode": "serve", "rerun.url": url})
+    _, model, dm = sim_config.build(v, 1e-3)
+    warnings: list[str] = []
+    out = NodeOutputs(v, model, dm, n_inputs=2, actuated=False, rate_hz=1000, comfort=False,
+                      log_error=warnings.append, log_warning=warnings.append)
+    try:
+        said = [w for w in warnings if "is not used" in w]
+        assert bool(said) == warned, warnings
+        if warned:
+            assert said[0].startswith(f"rerun.url {url!r}: rerun.mode 'serve' binds 127.0.0.1 only")
+    finally:
+        out.close()

@@ -22,11 +22,14 @@ one that fails is named with the reason in the error (exit code 1).
 from __future__ import annotations
 
 import os
+import re
 from typing import Any, Callable, Mapping
+from urllib.parse import urlparse
 
 import numpy as np
 
 from ..paths import claim_new_file, output_path
+from ..recording.foxglove_live import beyond_loopback, foxglove_spec
 
 #: period of the watch thread's file-system checks (s)
 WATCH_PERIOD_S = 0.25
@@ -322,6 +325,11 @@ class NodeOutputs:
                     # rerun's gRPC server reports a busy port only in its own thread's log
                     from ..recording.rerun_stream import SERVE_HOST, RerunStreamer
                     port = RerunStreamer._port_from_url(self.rerun["url"])
+                    host = urlparse(re.sub(r"^rerun\+", "", self.rerun["url"])).hostname
+                    if host and beyond_loopback(host):
+                        self._log_warning(f"rerun.url {self.rerun['url']!r}: rerun.mode 'serve' binds "
+                                          f"{SERVE_HOST} only (its host {host!r} is not used); a viewer on "
+                                          "another machine reaches it through an SSH tunnel")
                     why = port_in_use(SERVE_HOST, port)
                     if why is not None:
                         self.rerun = None
@@ -329,7 +337,6 @@ class NodeOutputs:
             except (OSError, ValueError) as e:
                 self.rerun = None
                 self._failed_at_open("rerun", str(e))
-        from ..recording.foxglove_live import beyond_loopback, foxglove_spec
         self.foxglove: dict[str, Any] | None = None
         try:
             self.foxglove = foxglove_spec(v, dm.output_names, model.stations.tolist(),
