@@ -210,12 +210,19 @@ def _paths(command: str, args: argparse.Namespace) -> tuple[dict[str, str], dict
 
 def check_paths(command: str, args: argparse.Namespace) -> None:
     """Refuse (ValueError naming both options) an output that is an input or another output,
-    an output file that is a directory, an output folder that is a file."""
+    an output file that is a directory, an output folder that is a file, a name that is not
+    valid UTF-8."""
     from flexride_ros.paths import REPLACE_HINT, check_distinct, output_path
     from flexride_ros.solver.roadio import not_a_file_to_read
 
     inputs, files, dirs = _paths(command, args)
     try:
+        for what, value in {**inputs, **files, **dirs}.items():
+            try:
+                value.encode("utf-8")
+            except UnicodeEncodeError:
+                raise ValidationError(f"{what} {repr(os.fsencode(value))[1:]}: the name is not valid UTF-8; "
+                                      "give a UTF-8 name (Parquet, MCAP and ROS 2 take only those)") from None
         for what, value in inputs.items():
             why = not_a_file_to_read(os.path.expanduser(value))
             if why is not None:

@@ -365,3 +365,22 @@ def test_road_topics_far_apart_are_refused_not_extrapolated(tmp_path):
     near = _two_topic_bag(tmp_path / "near", 0.5)
     rc, so, err = run_cli("simulate", "--road", str(near), "--out", "n.csv", "--rate", "100", cwd=tmp_path)
     assert rc == 0, err
+
+
+@pytest.mark.parametrize("argv", [
+    ["sweep", "s.yaml", "--out", "r\udcff.parquet", "--workers", "0"],
+    ["simulate", "--road-kind", "sine", "--road-opt", "wavelength=5,speed=10", "--duration", "0.1",
+     "--out", "o\udcff.parquet"],
+    ["comfort", "--in", "i\udcff.csv", "--column", "accel_cg"],
+    ["frf", "--frequencies-hz", "1", "--out", "d\udcff"],
+])
+def test_names_that_are_not_utf8_are_one_line_and_create_nothing(tmp_path, argv):
+    """A name with a byte that is not UTF-8 (b'\\xff', as the shell passes it): Parquet and
+    MCAP cannot take it (a UnicodeEncodeError and an empty ``.parts`` folder before)."""
+    (tmp_path / "s.yaml").write_text("method: spectral\nparameters:\n  suspension.front.damping: [1000, 2000]\n"
+                                     "road: {classes: [C], speeds_mps: [20]}\nmetrics: [a_w]\n")
+    (tmp_path / os.fsdecode(b"i\xff.csv")).write_text("time,accel_cg\n0,0\n")
+    before = sorted(os.listdir(tmp_path))
+    rc, so, err = run_cli(*argv, cwd=tmp_path)
+    assert_one_line_error(rc, so, err, r"'[a-z]\\xff[^']*': the name is not valid UTF-8; give a UTF-8 name")
+    assert sorted(os.listdir(tmp_path)) == before
