@@ -226,7 +226,8 @@ NODE_PARAMS: tuple[NodeParam, ...] = (
               read_only=True, range=(0.0, 1.0), nodes=("sim", "road")),
     NodeParam("road.sine.wavelength", "float", 5.0, "Sine road wavelength.", "m",
               read_only=True, range=(0.01, 1e4), nodes=("sim", "road")),
-    NodeParam("road.file", "str", "", "Road file for road.source = csv or mcap.",
+    NodeParam("road.file", "str", "", "Road file for road.source = csv (.csv) or mcap (a rosbag2 "
+              "bag directory, .mcap or .db3).",
               read_only=True, nodes=("sim", "road")),
     NodeParam("road.mcap.front_topic", "str", "/road/front",
               "Front road topic read from the MCAP file.", read_only=True, nodes=("sim", "road")),

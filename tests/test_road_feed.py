@@ -64,12 +64,47 @@ def test_road_source_topic_is_none_and_builtins_equal_make_road_source():
 def test_road_source_errors_name_the_parameter(tmp_path):
     with pytest.raises(ConfigError, match=r"road.source = csv: road.file = .* no such file"):
         road_source(_values(**{"road.source": "csv", "road.file": str(tmp_path / "none.csv")}), 4.25)
-    with pytest.raises(ConfigError, match=r"road.source = mcap: road.file = .* is a directory"):
+    with pytest.raises(ConfigError, match=r"road.source = mcap: road.file = .* is not a bag directory"):
         road_source(_values(**{"road.source": "mcap", "road.file": str(tmp_path)}), 4.25)
     with pytest.raises(ConfigError, match=r"road.source = iso8608: .*road_class"):
         road_source(_values(**{"road.source": "iso8608", "road.iso8608.class": "Z"}), 4.25)
     with pytest.raises(ConfigError, match="not a road source"):
         road_source(_values(**{"road.source": "gravel"}), 4.25)
+
+
+def _bag(path, front, rear, rate_hz=200):
+    """A rosbag2 bag directory holding road/front and road/rear, written as the node writes."""
+    from flexride_ros.recording.mcap_recorder import McapRecorder
+    from flexride_ros.solver.model import build_model
+    from flexride_ros.solver.params import params_from_mapping
+
+    model = build_model(params_from_mapping({"model.flexible_modes": 2}))
+    dm = model.discretize(1.0 / rate_hz)
+    y = np.zeros(dm.n_outputs)
+    with McapRecorder(path, output_names=dm.output_names, dof_names=list(model.system.dof_names), station_positions=[],
+                      bag=True, topics=["road/front", "road/rear"], rate_hz=rate_hz) as rec:
+        for k, (f, r) in enumerate(zip(front, rear)):
+            rec.record_step(1_700_000_000_000_000_000 + k * (10**9 // rate_hz), f, r, y)
+
+
+def test_a_bag_directory_road_file_gives_the_recorded_samples_and_its_bound(tmp_path):
+    """road.file = a bag directory (what the road node and simulate take) in the sim node's
+    road source: the recorded samples at their recorded times; road.max_abs holds for it."""
+    rng = np.random.default_rng(3)
+    front, rear = np.cumsum(rng.normal(scale=1e-3, size=(2, 300)), axis=1)
+    _bag(tmp_path / "bag", front, rear)
+    v = _values(**{"road.source": "mcap", "road.file": str(tmp_path / "bag")})
+    src = road_source(v, 3.0)
+    t = np.arange(300) / 200.0
+    got_f, got_r = src.sample(t)
+    np.testing.assert_allclose(got_f, front, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(got_r, rear, rtol=0, atol=1e-15)
+    ref = road_source(_values(**{"road.source": "mcap", "road.file": str(tmp_path / "bag" / "bag_0.mcap")}), 3.0)
+    np.testing.assert_array_equal(np.asarray(ref.sample(t)), np.asarray(src.sample(t)))
+    low = float(np.max(np.abs(np.r_[front, rear]))) / 2
+    with pytest.raises(ConfigError, match=rf"road.source = mcap: road.file = .*: sample \d+, column (front|rear): "
+                                          rf".* exceeds road.max_abs = {low:g} m"):
+        road_source(_values(**{"road.source": "mcap", "road.file": str(tmp_path / "bag"), "road.max_abs": low}), 3.0)
 
 
 def test_road_feed_time_source_rear_from_front_is_the_front_delayed():

@@ -37,7 +37,7 @@ from std_msgs.msg import Float64
 from .. import node_params as NP
 from ..node_params import ConfigError
 from ..runtime.loop import DeadlineLoop
-from ..runtime.road_feed import RoadFeed, road_source
+from ..runtime.road_feed import RoadFeed, recorded_road, road_source
 from ..runtime.timing import StepTiming
 from . import parameters as P
 from .node_main import run_node
@@ -73,7 +73,7 @@ class RoadNode(Node):
             raise ConfigError(f"vehicle.length = {wheelbase:g} m is the wheelbase here (road.wheelbase 0): "
                               f"it must be within (0, {hi:g}] m; or set road.wheelbase")
         if kind == "mcap":
-            src, recorded_rate = _recorded_source(v)
+            src, recorded_rate = recorded_road(v)
             if recorded_rate and v["road.rate_hz"] == NP.get("road.rate_hz").default:
                 self.rate_hz = float(recorded_rate)
         else:
@@ -157,32 +157,6 @@ class RoadNode(Node):
         self._stop.set()
         if self._thread.is_alive():
             self._thread.join(timeout=5.0)
-
-
-def _recorded_source(v: dict) -> tuple[Any, float | None]:
-    """``(TableSource, recorded rate_hz or None)`` of ``road.file`` (bag directory, .mcap,
-    .db3); ConfigError naming road.file."""
-    import os
-
-    from ..recording.bag_reader import is_bag, read_bag
-    from ..solver.road import TableSource
-    from ..solver.roadio import RoadFileError, not_a_file_to_read
-    path = os.path.expanduser(str(v["road.file"]))
-    if not v["road.file"] or not os.path.exists(path):
-        raise ConfigError(f"road.source = mcap: road.file = {v['road.file']!r}: no such file")
-    why = not_a_file_to_read(path)
-    if why is not None:
-        raise ConfigError(f"road.source = mcap: road.file = {v['road.file']!r} {why}")
-    if not is_bag(path):
-        raise ConfigError(f"road.source = mcap: road.file = {v['road.file']!r} is not a bag directory "
-                          "(metadata.yaml), .mcap or .db3")
-    try:
-        run = read_bag(path, front_topic=v["road.mcap.front_topic"], rear_topic=v["road.mcap.rear_topic"])
-    except RoadFileError as e:
-        raise ConfigError(f"road.source = mcap: road.file: {e}") from e
-    t = run.road
-    rate = run.parameters.get("rate_hz")
-    return TableSource(t.time, t.front, t.rear), (float(rate) if rate else None)
 
 
 def _finish(node: RoadNode) -> None:

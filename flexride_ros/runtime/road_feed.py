@@ -7,13 +7,16 @@ road node; :class:`RoadFeed` samples it (or the last road-topic values) step by 
 from __future__ import annotations
 
 import math
+import os
 from typing import Any, Callable, Mapping
 
 import numpy as np
 
 from ..node_params import ConfigError
 from ..paths import input_path
-from ..solver.road import RoadConfigError, SampledProfile, SpatialSource, make_road_source
+from ..solver.checks import ValidationError, check_road_values
+from ..solver.road import RoadConfigError, SampledProfile, SpatialSource, TableSource, make_road_source
+from ..solver.roadio import RoadFileError, not_a_file_to_read
 
 
 def road_source(values: Mapping[str, Any], wheelbase: float) -> Any:
@@ -44,13 +47,51 @@ def road_source(values: Mapping[str, Any], wheelbase: float) -> Any:
         bound = dict(max_abs=float(v["road.max_abs"])) if v.get("road.max_abs") is not None else {}
         if kind == "csv":
             return make_road_source("csv", path=input_path(v["road.file"], "road.file"), **bound, **common)
+        if kind == "mcap" and _is_bag_storage(v["road.file"]):
+            table, _ = recorded_road(v)
+            if bound:
+                check_road_values(f"road.file = {v['road.file']!r}", {"front": table.front, "rear": table.rear},
+                                  bound["max_abs"], where=lambda i: f"sample {i}")
+            return table
         if kind == "mcap":
             return make_road_source("mcap", path=input_path(v["road.file"], "road.file"),
                                     front_topic=v["road.mcap.front_topic"],
                                     rear_topic=v["road.mcap.rear_topic"], **bound, **common)
-    except (RoadConfigError, ValueError, OSError) as e:
+    except ConfigError:
+        raise
+    except (RoadConfigError, ValidationError, ValueError, OSError) as e:
         raise ConfigError(f"road.source = {kind}: {e}") from e
     raise ConfigError(f"road.source = {kind!r} is not a road source")
+
+
+def _is_bag_storage(value: str) -> bool:
+    """Whether ``road.file`` names a rosbag2 bag directory or a ``.db3`` file (read through
+    :mod:`flexride_ros.recording.bag_reader`; a single ``.mcap`` is read by the solver)."""
+    path = os.path.expanduser(str(value))
+    return os.path.isdir(path) or path.lower().endswith(".db3")
+
+
+def recorded_road(v: Mapping[str, Any]) -> tuple[TableSource, float | None]:
+    """``(TableSource, recorded rate_hz or None)`` of ``road.file`` (a bag directory, .mcap or
+    .db3, topics ``road.mcap.front_topic`` / ``rear_topic``); ConfigError naming road.file."""
+    from ..recording.bag_reader import is_bag, read_bag      # rosbags: only when a bag is read
+
+    path = os.path.expanduser(str(v["road.file"]))
+    if not v["road.file"] or not os.path.exists(path):
+        raise ConfigError(f"road.source = mcap: road.file = {v['road.file']!r}: no such file")
+    why = not_a_file_to_read(path)
+    if why is not None:
+        raise ConfigError(f"road.source = mcap: road.file = {v['road.file']!r} {why}")
+    if not is_bag(path):
+        raise ConfigError(f"road.source = mcap: road.file = {v['road.file']!r} is not a bag directory "
+                          "(metadata.yaml), .mcap or .db3")
+    try:
+        run = read_bag(path, front_topic=v["road.mcap.front_topic"], rear_topic=v["road.mcap.rear_topic"])
+    except RoadFileError as e:
+        raise ConfigError(f"road.source = mcap: road.file: {e}") from e
+    t = run.road
+    rate = run.parameters.get("rate_hz")
+    return TableSource(t.time, t.front, t.rear), (float(rate) if rate else None)
 
 
 class DelayLine:
