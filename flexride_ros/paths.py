@@ -20,11 +20,10 @@ from flexride_ros.solver.roadio import not_a_file_to_read
 #: how each front end asks to replace an existing output file (named in the refusal)
 REPLACE_HINT = {"node": "-p replace:=true", "cli": "--replace"}
 
-#: flags of every file this package creates: exclusively, never through a link
-NEW_FILE_FLAGS = (os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0)
-                  | getattr(os, "O_CLOEXEC", 0))
 #: ``os.open`` flag that refuses a symbolic link at the last component (0 where none exists)
 NOFOLLOW = getattr(os, "O_NOFOLLOW", 0)
+#: flags of every file this package creates: exclusively, never through a link
+NEW_FILE_FLAGS = os.O_WRONLY | os.O_CREAT | os.O_EXCL | NOFOLLOW | getattr(os, "O_CLOEXEC", 0)
 
 
 def special_kind(path: str | os.PathLike[str]) -> str | None:

@@ -54,6 +54,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from ..paths import NOFOLLOW
 from .cdr import CdrLayouts
 from .mcap_prefix import complete_prefix_length
 from .mcap_reader import read_messages
@@ -230,7 +231,7 @@ class McapRecorder:
                 Path(self.bag_dir, "metadata.yaml").unlink(missing_ok=True)
             # unbuffered-ish: the writer batches whole records itself
             # never through a link: the node has created the file itself (paths.claim_new_file)
-            fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | getattr(os, "O_NOFOLLOW", 0), 0o666)
+            fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | NOFOLLOW, 0o666)
             self._file = open(fd, "wb", buffering=256 * 1024)
         except OSError as e:
             raise RecordingError(f"cannot open MCAP recording {self.path!r}: {e.strerror or e}") from e

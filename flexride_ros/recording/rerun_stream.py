@@ -73,6 +73,7 @@ from urllib.parse import urlparse
 
 import numpy as np
 
+from ..paths import NOFOLLOW
 from .mcap_recorder import RecordingError
 
 __all__ = ["RERUN_MODES", "RerunStreamer", "DEFAULT_URL", "series_entity"]
@@ -321,7 +322,7 @@ class RerunStreamer:
                 d = os.path.dirname(os.path.abspath(self.path))
                 os.makedirs(d, exist_ok=True)
                 # fail here, clearly, rather than in a rerun thread; never through a link
-                os.close(os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_APPEND | getattr(os, "O_NOFOLLOW", 0),
+                os.close(os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_APPEND | NOFOLLOW,
                                  0o666))
                 s.save(self.path, default_blueprint=blueprint)
             except OSError as e:

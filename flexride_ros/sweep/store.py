@@ -25,7 +25,7 @@ import uuid
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
-from flexride_ros.paths import NewOutput
+from flexride_ros.paths import NOFOLLOW, NewOutput
 
 META_SPEC = b"flexride.sweep.spec"
 META_VERSIONS = b"flexride.sweep.versions"
@@ -148,7 +148,7 @@ class OutLock:
     def acquire(self) -> "OutLock":
         import fcntl
 
-        flags = os.O_RDWR | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_CLOEXEC", 0)
+        flags = os.O_RDWR | os.O_CREAT | NOFOLLOW | getattr(os, "O_CLOEXEC", 0)
         for _ in range(10):
             try:
                 fd = os.open(self.path, flags, 0o644)
