@@ -24,7 +24,7 @@ setup(
     tests_require=["pytest"],
     entry_points={
         "console_scripts": [
-            "flexride = flexride_ros.cli:main",
+            "flexride = flexride_ros.cli.commands:main",
             "sim = flexride_ros.ros.sim_node:main",
             "road = flexride_ros.ros.road_node:main",
             "skyhook = flexride_ros.ros.skyhook_node:main",

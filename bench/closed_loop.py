@@ -41,7 +41,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from bench.options import positive_float, positive_int
-from flexride_ros.cli_checks import OneLineParser
+from flexride_ros.cli.checks import OneLineParser
 
 C_SKY = 2000.0            # N s/m (the skyhook node's default)
 F_MAX = 2000.0            # N

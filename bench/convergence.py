@@ -39,7 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
-from flexride_ros.cli_checks import OneLineParser
+from flexride_ros.cli.checks import OneLineParser
 from flexride_ros.solver.accuracy import (AUTO_FALLBACK_MODES, AUTO_MARGIN, AUTO_MIN_MODES, AUTO_PROBE_MODES,
                                           SAFETY, truncation_error_estimate)
 from flexride_ros.solver.fem import fem_modes
@@ -129,7 +129,7 @@ def preset_vehicles() -> list[Vehicle]:
 
 def _node_keys() -> tuple[str, ...]:
     """Node parameter names (a node params file such as config/sim.yaml carries them)."""
-    from flexride_ros import node_params
+    from flexride_ros.config import node_params
     return tuple(node_params.node_parameter_names())
 
 

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from flexride_ros.cli_checks import OneLineParser
+from flexride_ros.cli.checks import OneLineParser
 from flexride_ros.recording.output_process import OutputProcess
 
 

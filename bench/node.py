@@ -35,7 +35,7 @@ import tempfile
 from typing import Any, Sequence
 
 from bench.options import positive_float, positive_int
-from flexride_ros.cli_checks import OneLineParser
+from flexride_ros.cli.checks import OneLineParser
 
 GOAL_ON_TIME_PCT = 99.9
 GOAL_CPU_PCT = 25.0

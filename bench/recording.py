@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from flexride_ros.cli_checks import OneLineParser
+from flexride_ros.cli.checks import OneLineParser
 from flexride_ros.recording import output_process
 from flexride_ros.recording.mcap_recorder import McapRecorder, ros2msg_definition, TOPIC_TYPES
 from flexride_ros.recording.rerun_stream import RerunStreamer

@@ -25,7 +25,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from flexride_ros.cli_checks import OneLineParser
+from flexride_ros.cli.checks import OneLineParser
 
 
 def road_m(k: int, rate_hz: int) -> tuple[float, float]:

@@ -69,7 +69,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from flexride_ros.cli_checks import OneLineParser
+from flexride_ros.cli.checks import OneLineParser
 
 DEFAULT_MAX_SLOPE_MB_H = 10.0
 DEFAULT_MAX_DRIFT_S = 0.5

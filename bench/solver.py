@@ -30,7 +30,7 @@ import numpy as np
 import scipy.signal
 
 from bench.options import positive_int
-from flexride_ros.cli_checks import OneLineParser
+from flexride_ros.cli.checks import OneLineParser
 from flexride_ros.solver.batch import modal_decomposition, simulate_batch
 from flexride_ros.solver.discrete import DiscreteModel
 from flexride_ros.solver.model import build_model

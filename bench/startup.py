@@ -16,7 +16,7 @@ import sys
 import time
 from pathlib import Path
 
-from flexride_ros.cli_checks import OneLineParser
+from flexride_ros.cli.checks import OneLineParser
 
 CASES = {
     "modes --params /nonexistent (an error)": ["modes", "--params", "/nonexistent"],
@@ -45,8 +45,8 @@ def main(argv: list[str] | None = None) -> int:
         ap.error("--runs must be >= 1")
     trees = a.trees or [Path(__file__).resolve().parents[1]]
     for tree in trees:
-        if not (tree / "flexride_ros" / "cli.py").is_file():
-            ap.error(f"{tree}: not a flexride_ros source tree (no flexride_ros/cli.py)")
+        if not any((tree / "flexride_ros" / f).is_file() for f in ("cli.py", "cli/__main__.py")):
+            ap.error(f"{tree}: not a flexride_ros source tree (no flexride_ros/cli.py nor cli/__main__.py)")
     for tree in trees:
         for name, args in CASES.items():
             print(f"{str(tree):24s} {name:40s} median {median_start_s(tree, args, a.runs):.3f} s "

@@ -27,7 +27,7 @@ import textwrap
 import time
 from pathlib import Path
 
-from flexride_ros.cli_checks import OneLineParser
+from flexride_ros.cli.checks import OneLineParser
 
 SPEC = """
     base: paper

@@ -40,7 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
-from flexride_ros.cli_checks import OneLineParser
+from flexride_ros.cli.checks import OneLineParser
 
 REPO = Path(__file__).resolve().parents[1]
 BASELINE = "46ca013"   # rerun_stream.py before "every step" (30 Hz point samples)

@@ -146,7 +146,7 @@ def test_simulate_actuator_model_runs_passive(tmp_path):
 
 def test_simulate_road_chunks_join_exactly():
     """The CLI runs long roads in chunks (for the progress bar): the joins must be exact."""
-    from flexride_ros.cli import simulate_road
+    from flexride_ros.cli.commands import simulate_road
     from flexride_ros.solver.params import load_preset
 
     rng = np.random.default_rng(11)

@@ -212,10 +212,10 @@ def test_simulate_unwritable_out(tmp_path, out):
 
 def test_report_takes_flexible_modes_like_every_model_building_command(capsys):
     """``report --flexible-modes N`` reaches the model the report builds; a bad N is one line, exit 2."""
-    from flexride_ros.cli import build_parser, main
+    from flexride_ros.cli.commands import build_parser, main
 
     args = build_parser().parse_args(["report", "--out", "unused", "--flexible-modes", "4"])
-    from flexride_ros.cli_params import load_params_from_args
+    from flexride_ros.cli.params import load_params_from_args
     assert load_params_from_args(args, flexible_modes=args.flexible_modes).model.flexible_modes == 4
     assert main(["report", "--out", "unused", "--flexible-modes", "-1"]) == 2
     err = capsys.readouterr().err.strip().splitlines()

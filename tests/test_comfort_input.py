@@ -14,9 +14,9 @@ import subprocess
 import numpy as np
 import pytest
 
-from flexride_ros.comfort_input import comfort_of_input, read_signal
+from flexride_ros.studies.comfort_input import comfort_of_input, read_signal
 from flexride_ros.solver.comfort import comfort_metrics
-from flexride_ros.studies import StudyError
+from flexride_ros.studies.toolkit import StudyError
 
 FS = 1000.0
 
@@ -66,7 +66,7 @@ def _stamps(n: int, fs: float = FS, t0_ns: int = 1_797_000_000_123_456_789) -> n
 @pytest.fixture
 def flexride(capsys):
     """``flexride ARGS`` in this process (the CLI's ``main``): ``(returncode, stdout, stderr)``."""
-    from flexride_ros.cli import main
+    from flexride_ros.cli.commands import main
 
     def run(*args):
         capsys.readouterr()
@@ -222,7 +222,7 @@ def test_cli_prints_si_units_and_json_from_a_bag(tmp_path, flexride):
 
 
 def test_recorded_comfort_topic_is_read_and_printed(tmp_path, flexride):
-    from flexride_ros.comfort_input import recorded_comfort
+    from flexride_ros.studies.comfort_input import recorded_comfort
 
     y = _signal()
     stamps = _stamps(y.size)

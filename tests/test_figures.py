@@ -4,7 +4,7 @@ Numbers in the CSVs and on the figures are checked against independent computati
 ``H(jw) = (K - w^2 M + j w C)^-1 (K_in + j w C_in)`` solved frequency by frequency with
 scipy from the model matrices; ``np.angle`` of it for the phase panel; Parseval for the Welch
 PSD. Figures are read back through the ``gid`` of each line and the ``label`` of each axes
-(:mod:`flexride_ros.figures`).
+(:mod:`flexride_ros.studies.figures`).
 """
 from __future__ import annotations
 
@@ -83,7 +83,7 @@ def frf_at_given(tmp_path_factory):
 
 def test_frf_at_given_frequencies_equals_direct_solve(frf_at_given):
     from flexride_ros.solver.model import build_model
-    from flexride_ros.study_support import rigid_counterpart
+    from flexride_ros.studies.support import rigid_counterpart
 
     d, freqs, _ = frf_at_given
     cols = read_table(d / "given.csv")
@@ -116,8 +116,8 @@ def test_frf_out_directory_form_still_works(tmp_path):
 
 @pytest.fixture(scope="module")
 def frf_fig(tmp_path_factory):
-    from flexride_ros.studies import frf_study
-    from flexride_ros.study_support import pyplot
+    from flexride_ros.studies.toolkit import frf_study
+    from flexride_ros.studies.support import pyplot
 
     d = tmp_path_factory.mktemp("frf_fig")
     st = frf_study(paper(4), d, omega_max=3000.0, points=300, keep_figures=True)
@@ -160,7 +160,7 @@ def test_frf_phase_panel_is_np_angle_and_magnitude_is_h(frf_fig):
 
 
 def test_frf_natural_frequency_markers_are_not_grid_lines(frf_fig):
-    from flexride_ros.figures import NATURAL_FREQUENCY_COLOR
+    from flexride_ros.studies.figures import NATURAL_FREQUENCY_COLOR
     from flexride_ros.solver.analysis import natural_frequencies
     from flexride_ros.solver.model import build_model
 
@@ -179,8 +179,8 @@ def test_frf_natural_frequency_markers_are_not_grid_lines(frf_fig):
 
 
 def test_frf_rad_s_axis_option(tmp_path):
-    from flexride_ros.studies import frf_study
-    from flexride_ros.study_support import pyplot
+    from flexride_ros.studies.toolkit import frf_study
+    from flexride_ros.studies.support import pyplot
 
     st = frf_study(paper(2), tmp_path, omega_max=500.0, points=50, axis="rad_s", keep_figures=True)
     fig = st.figures["frf"]
@@ -193,8 +193,8 @@ def test_frf_rad_s_axis_option(tmp_path):
 
 def test_frf_both_wheels_equals_delayed_sum_and_is_bounded(tmp_path):
     from flexride_ros.solver.model import build_model
-    from flexride_ros.studies import COMB_POINTS_PER_PERIOD, frf_study
-    from flexride_ros.study_support import pyplot
+    from flexride_ros.studies.toolkit import COMB_POINTS_PER_PERIOD, frf_study
+    from flexride_ros.studies.support import pyplot
 
     V = 20.0
     st = frf_study(paper(2), tmp_path, omega_max=2000.0, points=200, input="both", speed=V, keep_figures=True)
@@ -229,8 +229,8 @@ def test_frf_both_wheels_equals_delayed_sum_and_is_bounded(tmp_path):
 
 @pytest.fixture(scope="module")
 def bump_fig(tmp_path_factory):
-    from flexride_ros.studies import compare_study
-    from flexride_ros.study_support import pyplot
+    from flexride_ros.studies.toolkit import compare_study
+    from flexride_ros.studies.support import pyplot
 
     d = tmp_path_factory.mktemp("bump")
     st = compare_study(paper(4), "bump", d, duration=1.5, paper=True, fem_elements=24, keep_figures=True)
@@ -267,8 +267,8 @@ def test_bump_figure_shows_every_curve_on_its_own_scale(bump_fig):
 
 @pytest.fixture(scope="module")
 def iso_run(tmp_path_factory):
-    from flexride_ros.studies import compare_study
-    from flexride_ros.study_support import pyplot
+    from flexride_ros.studies.toolkit import compare_study
+    from flexride_ros.studies.support import pyplot
 
     d = tmp_path_factory.mktemp("iso")
     st = compare_study(paper(4), "iso8608", d, duration=12.0, dt=2e-3, keep_figures=True)
@@ -341,7 +341,7 @@ def test_flexible_modes_option_reaches_the_model(tmp_path):
     assert got[4] > 1.05 * default[4]          # 2 bending modes (a Ritz upper bound), not 16
     flexride("compare", "--excitation", "bump", "--duration", "0.5", "--flexible-modes", "2", "--out", tmp_path)
     cols = read_table(tmp_path / "compare_bump.csv")
-    from flexride_ros.study_support import simulate
+    from flexride_ros.studies.support import simulate
 
     _n, _u, y = simulate(paper(2), np.column_stack([cols["road_front"], cols["road_rear"]]), 1e-3)
     np.testing.assert_allclose(cols["flexible_bounce"], y[:, 0], rtol=1e-9, atol=1e-15)
@@ -371,7 +371,7 @@ def test_flexible_modes_option_reaches_the_model(tmp_path):
     (["frf", "--rad-s", "3"], "unrecognized"),
 ])
 def test_bad_new_options_are_one_line_exit_2(argv, fragment, capsys, tmp_path, monkeypatch):
-    from flexride_ros import cli
+    from flexride_ros.cli import commands as cli
 
     monkeypatch.chdir(tmp_path)
     try:
@@ -396,8 +396,8 @@ def test_bad_option_in_a_real_process_has_no_traceback(tmp_path):
 def test_impulse_under_both_wheels_title_and_scale(tmp_path):
     """Both wheels: the title names them properly, and the y axis is scaled on the response
     outside the 0.3 s after EACH impulse (front at 0, rear at L/V), so the rigid curve is readable."""
-    from flexride_ros.studies import SETTLE_S, compare_study
-    from flexride_ros.study_support import pyplot
+    from flexride_ros.studies.toolkit import SETTLE_S, compare_study
+    from flexride_ros.studies.support import pyplot
 
     st = compare_study(paper(2), "impulse", tmp_path, duration=1.5, input="both", speed=10.0, keep_figures=True)
     fig = st.figures["time"]

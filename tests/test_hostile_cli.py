@@ -24,8 +24,8 @@ import pytest
 
 from mcaputil import mcap_bytes
 
-from flexride_ros.cli import main
-from flexride_ros.paths import check_distinct, same_file
+from flexride_ros.cli.commands import main
+from flexride_ros.recording.paths import check_distinct, same_file
 from flexride_ros.solver import limits
 from flexride_ros.solver.checks import ValidationError, check_discrete, check_model, check_number
 from flexride_ros.solver.params import ParamsError, load_params, load_preset
@@ -438,7 +438,7 @@ def test_stale_partial_cleanup_removes_exactly_the_dead_writers_files(tmp_path):
     symlinked directory's target stay."""
     import os
 
-    from flexride_ros.table_stream import _remove_stale_partials
+    from flexride_ros.recording.table_stream import _remove_stale_partials
     dead = 2 ** 22 + 12345        # above the kernel's pid_max default: no such process
     gone = [f".out.npz.partial-{dead}", f".out.npz.partial-{dead}.npz-abcd_123"]
     (tmp_path / gone[0]).write_text("rows")
@@ -670,7 +670,7 @@ def test_generated_option_values_are_validated_before_running(points, omega, amp
     (finite, in range, within the memory budget)."""
     import argparse
 
-    from flexride_ros.cli_checks import validate_options
+    from flexride_ros.cli.checks import validate_options
     from flexride_ros.solver.limits import memory_limit_bytes
 
     frf = argparse.Namespace(points=points, omega_min=1.0, omega_max=omega, speed=None, input="front")

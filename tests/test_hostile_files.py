@@ -19,8 +19,8 @@ from pathlib import Path
 
 import pytest
 
-from flexride_ros.paths import claim_new_file, not_replaceable, output_path
-from flexride_ros.table_stream import open_table_writer
+from flexride_ros.recording.paths import claim_new_file, not_replaceable, output_path
+from flexride_ros.recording.table_stream import open_table_writer
 
 from test_hostile_cli import assert_one_line_error, run_cli
 
@@ -120,7 +120,7 @@ def test_table_writer_never_follows_a_link_planted_at_its_partial_name(tmp_path)
 def test_table_writer_refuses_a_link_planted_after_its_cleanup(tmp_path, monkeypatch):
     """A link that appears at the partial name between the cleanup of stale partials and the
     writer's open (a race) is refused by the exclusive create, never written through."""
-    import flexride_ros.table_stream as T
+    import flexride_ros.recording.table_stream as T
 
     victim = tmp_path / "victim.txt"
     victim.write_text("keep\n")

@@ -278,7 +278,7 @@ def test_a_params_file_with_mixed_or_empty_lists_runs_the_node(tmp_path):
 def test_plain_and_ros_params_files_give_the_node_and_the_cli_the_same_parameters(tmp_path):
     """The node reads a plain mapping as the CLI does (issue 13, item 10): every form of the same
     values gives the node the same parameters (as it records them) and the CLI the same model."""
-    from flexride_ros import node_params as NP
+    from flexride_ros.config import node_params as NP
     from flexride_ros.solver.params import load_params
     recorded, cli = {}, {}
     for name, text in PARAMS_FORMS.items():
@@ -515,7 +515,7 @@ def test_road_file_beyond_road_max_abs_is_refused_at_start(tmp_path):
 
 def test_road_file_bound_follows_road_max_abs(tmp_path):
     """The file bound is the node's road.max_abs (ROS-free: the road source the node builds)."""
-    from flexride_ros.node_params import ConfigError
+    from flexride_ros.config.node_params import ConfigError
     from flexride_ros.runtime.road_feed import road_source
 
     road = tmp_path / "road.csv"
@@ -590,7 +590,7 @@ def test_generated_runtime_changes_are_applied_in_range_or_refused_with_a_reason
     from hypothesis import strategies as st
     from std_msgs.msg import Float64
 
-    from flexride_ros import node_params as NP
+    from flexride_ros.config import node_params as NP
     dynamic = sorted([p.name for p in NP.node_params("sim") if not p.read_only] + list(NP.DYNAMIC_SOLVER_KEYS))
     names = st.sampled_from(dynamic + ["rate_hz", "vehicle.mass", "road.speedd"])
     values = st.one_of(st.floats(allow_nan=True, allow_infinity=True),

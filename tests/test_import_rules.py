@@ -99,9 +99,8 @@ def test_solver_imports_only_solver_and_no_ros():
     assert not bad, "\n".join(bad)
 
 
-@pytest.mark.parametrize("layer", ["flexride_ros.recording", "flexride_ros.runtime", "flexride_ros.paths",
-                                   "flexride_ros.node_params", "flexride_ros.cli", "flexride_ros.studies",
-                                   "flexride_ros.report"])
+@pytest.mark.parametrize("layer", ["flexride_ros.recording", "flexride_ros.runtime", "flexride_ros.config",
+                                   "flexride_ros.cli", "flexride_ros.studies", "flexride_ros.sweep"])
 def test_ros_free_layers_import_no_rclpy(layer):
     mods = [m for m in MODULES if m == layer or m.startswith(layer + ".")]
     if not mods:
@@ -159,3 +158,12 @@ def test_no_benchmark_or_soak_module_in_the_package():
     bad = [m for m in MODULES if any(part.startswith(("bench", "soak")) for part in m.split("."))]
     assert not bad, bad
     assert (REPO / "bench").is_dir()
+
+
+def test_the_top_level_holds_packages_only():
+    """Folders are the layers: nothing but packages (and ``__init__.py``) directly in the package."""
+    loose = sorted(p.name for p in PKG.iterdir()
+                   if p.suffix == ".py" and p.name != "__init__.py")
+    not_packages = sorted(p.name for p in PKG.iterdir()
+                          if p.is_dir() and p.name != "__pycache__" and not (p / "__init__.py").is_file())
+    assert not loose and not not_packages, (loose, not_packages)

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from flexride_ros.paths import NewOutput, OutputRefused
+from flexride_ros.recording.paths import NewOutput, OutputRefused
 
 from test_hostile_cli import assert_one_line_error, run_cli
 

@@ -1,9 +1,9 @@
-"""Output / input path checks of the node parameters (flexride_ros.paths); no ROS."""
+"""Output / input path checks of the node parameters (flexride_ros.recording.paths); no ROS."""
 from __future__ import annotations
 
 import pytest
 
-from flexride_ros.paths import input_path, output_path
+from flexride_ros.recording.paths import input_path, output_path
 
 
 def test_output_and_input_paths(tmp_path, monkeypatch):

@@ -2,8 +2,8 @@
 import re
 from pathlib import Path
 
-from flexride_ros.cli import build_parser
-from flexride_ros.node_params import NODE_PARAMS
+from flexride_ros.cli.commands import build_parser
+from flexride_ros.config.node_params import NODE_PARAMS
 from flexride_ros.solver.params import SOLVER_KEYS
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -71,11 +71,11 @@ def test_readme_order():
 def test_parameter_tables_are_the_code_s():
     """docs/parameters.md holds each table exactly as the code generates it (names, types,
     defaults, units, dynamic flags, ranges and descriptions), so no row can go stale."""
-    from flexride_ros.node_params import markdown_table, solver_markdown_table
+    from flexride_ros.config.node_params import markdown_table, solver_markdown_table
 
     doc = (Path(__file__).resolve().parents[1] / "docs" / "parameters.md").read_text(encoding="utf-8")
     for what, table in [("solver keys", solver_markdown_table()), ("sim node", markdown_table("sim")),
                         ("road node", markdown_table("road")), ("skyhook node", markdown_table("skyhook"))]:
         stale = [row for row in table.splitlines() if row not in doc.splitlines()]
         assert table in doc, (f"docs/parameters.md: the {what} table differs from the code's; regenerate it with "
-                              f"flexride_ros.node_params.markdown_table / solver_markdown_table", stale[:3])
+                              f"flexride_ros.config.node_params.markdown_table / solver_markdown_table", stale[:3])

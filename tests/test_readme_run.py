@@ -299,7 +299,7 @@ def test_bag_comfort_equals_its_replay(readme_run):
     `flexride simulate --road runs/passive` (the solver on the recorded road, with the recorded
     parameters; for runs/skyhook with the recorded forces too) agree: the node's acceleration is the model's, to the replay's rounding
     (relative 1e-7; the replay reproduces the recorded bounce to 1e-9 of its peak)."""
-    from flexride_ros.comfort_input import comfort_of_input
+    from flexride_ros.studies.comfort_input import comfort_of_input
 
     work, ran = readme_run
     assert all(r.returncode == 0 for r in ran), "a README block failed"
@@ -319,7 +319,7 @@ def test_node_comfort_topic_is_the_offline_meter(readme_run):
     output process's latency: searched over the 0.5 s before it), to 1e-6 relative."""
     import numpy as np
 
-    from flexride_ros.comfort_input import read_signal, recorded_comfort
+    from flexride_ros.studies.comfort_input import read_signal, recorded_comfort
     from flexride_ros.solver.comfort import comfort_metrics
 
     work, ran = readme_run

@@ -2,7 +2,7 @@
 resolved names, the default each resolved name once, two names given for one topic refused."""
 import pytest
 
-from flexride_ros.node_params import get
+from flexride_ros.config.node_params import get
 from flexride_ros.runtime.outputs import selected_record_topics
 
 DEFAULT = list(get("record.topics").default)

@@ -4,8 +4,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from flexride_ros import node_params as NP
-from flexride_ros.node_params import ConfigError
+from flexride_ros.config import node_params as NP
+from flexride_ros.config.node_params import ConfigError
 from flexride_ros.runtime.road_feed import RoadFeed, road_source
 from flexride_ros.solver.road import make_road_source
 

@@ -364,7 +364,7 @@ def test_road_node_replays_mcap_into_sim(recorded):
 
 
 def test_node_parameter_table():
-    from flexride_ros import node_params as NP
+    from flexride_ros.config import node_params as NP
     names = NP.node_parameter_names()
     for key in ("rate_hz", "duration", "publish_clock", "road.source", "road.speed", "road.rear_from_front",
                 "road.iso8608.class", "road.iso8608.seed", "road.bump.height", "road.bump.length",

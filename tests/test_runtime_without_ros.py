@@ -10,7 +10,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 
 #: the ROS-free modules of the node side
-MODULES = ("flexride_ros.node_params", "flexride_ros.paths", "flexride_ros.recording.output_worker")
+MODULES = ("flexride_ros.config.node_params", "flexride_ros.recording.paths", "flexride_ros.recording.output_worker")
 #: their test files (tests/<name>.py)
 TEST_FILES = ("test_road_feed", "test_step_timing", "test_deadline_loop", "test_realtime", "test_health",
               "test_paths", "test_output_worker", "test_sim_config")

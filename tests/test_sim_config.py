@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from flexride_ros import node_params as NP
+from flexride_ros.config import node_params as NP
 from flexride_ros.runtime import sim_config
 from flexride_ros.runtime.outputs import NodeOutputs
 from flexride_ros.solver.discrete import discretize

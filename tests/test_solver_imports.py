@@ -31,7 +31,7 @@ def _target(node: ast.ImportFrom, current: str, is_pkg: bool) -> str:
 
 
 #: The solver and the modules built directly on it (the CLI's analysis side, studies, report).
-SOLVER_SIDE = [PKG / "solver", PKG / "studies.py", PKG / "report.py", PKG / "cli.py", PKG / "cli_studies.py"]
+SOLVER_SIDE = [PKG / "solver", PKG / "studies", PKG / "cli"]
 
 
 def private_imports(roots=None) -> list[str]:

@@ -16,7 +16,7 @@ import pytest
 from flexride_ros.solver import (build_model, discretize, load_preset, make_road_source, params_from_mapping,
                                  simulate_batch)
 from flexride_ros.solver.streaming import iter_simulate, road_steps, simulate_chunked
-from flexride_ros.table_stream import open_table_writer, round_significant
+from flexride_ros.recording.table_stream import open_table_writer, round_significant
 
 WHEELS = {"wheels.front.mass": 45.0, "wheels.front.tyre_stiffness": 2.0e5, "wheels.front.tyre_damping": 150.0,
           "wheels.rear.mass": 38.0, "wheels.rear.tyre_stiffness": 1.8e5, "wheels.rear.tyre_damping": 120.0}

@@ -46,7 +46,7 @@ def test_road_profile_is_written_and_reproducible(tmp_path):
     assert list(cols) == ["x", "z"]
     assert len(cols["x"]) == 4000
     np.testing.assert_allclose(np.diff(cols["x"]), 0.05, rtol=1e-9)
-    from flexride_ros.studies import road_columns
+    from flexride_ros.studies.toolkit import road_columns
 
     again = road_columns("C", 200.0, 0.05, 1)
     np.testing.assert_array_equal(cols["z"], again["z"])          # %.17g round-trips exactly
@@ -77,7 +77,7 @@ def test_road_time_domain_rear_is_delayed_front_and_simulate_reads_it(tmp_path):
     assert np.max(np.abs(rear[late] - expected)) < 2e-3 * np.max(np.abs(front))
     assert np.corrcoef(rear[late], expected)[0, 1] > 0.99999
     # the same road, on a grid that puts every sample on a road knot, is exact
-    from flexride_ros.studies import road_columns
+    from flexride_ros.studies.toolkit import road_columns
 
     c = road_columns("D", 200.0, 0.05, 3, speed=V, rate=V / 0.05, wheelbase=L, duration=3.0)
     k = int(round(tau * V / 0.05))
@@ -147,7 +147,7 @@ def test_comfort_rejects_non_uniform_time(tmp_path):
 def test_plot_modes_overlays_analytical_and_fem(tmp_path):
     from flexride_ros.solver.analytical import mode_shapes
     from flexride_ros.solver.params import load_preset
-    from flexride_ros.studies import plot_modes
+    from flexride_ros.studies.toolkit import plot_modes
 
     p = load_preset("paper")
     paths = plot_modes(p, tmp_path, count=4, elements=60)
@@ -217,7 +217,7 @@ def test_sine_steady_state_matches_frf():
     from flexride_ros.solver.analysis import frf
     from flexride_ros.solver.model import build_model
     from flexride_ros.solver.params import load_preset
-    from flexride_ros.studies import compare_study
+    from flexride_ros.studies.toolkit import compare_study
     import tempfile
 
     p = load_preset("paper")
@@ -233,7 +233,7 @@ def test_paper_per_mode_sine_is_four_times_the_road():
     import tempfile
 
     from flexride_ros.solver.params import load_preset
-    from flexride_ros.studies import compare_study
+    from flexride_ros.studies.toolkit import compare_study
 
     with tempfile.TemporaryDirectory() as d:
         st = compare_study(load_preset("paper"), "sine", d, paper=True, plot=False)

@@ -18,7 +18,7 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from flexride_ros.cli import main as cli_main
+from flexride_ros.cli.commands import main as cli_main
 from flexride_ros.sweep import evaluate_case, load_spec, parse_spec
 from flexride_ros.sweep.spec import SpecError
 from flexride_ros.sweep.store import META_SPEC, META_VERSIONS, parts_dir, read_results

@@ -329,7 +329,7 @@ def recorded_ride_params(run: RecordedRun, source: str = "<bag>") -> Any:
         return None
     solver_keys = set(params_to_flat(load_preset("paper")))
     prefixes = {k.split(".", 1)[0] + "." for k in solver_keys}
-    from ..node_params import node_parameter_names
+    from ..config.node_params import node_parameter_names
     node_keys = set(node_parameter_names())       # e.g. actuators.max_force: a node key under a solver prefix
     flat = {k: v for k, v in run.parameters.items()
             if any(k.startswith(p) for p in prefixes) and k not in node_keys}

@@ -54,7 +54,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from ..paths import NOFOLLOW
+from .paths import NOFOLLOW
 from .cdr import CdrLayouts
 from .mcap_prefix import complete_prefix_length
 from .mcap_reader import read_messages

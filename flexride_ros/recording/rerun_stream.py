@@ -73,7 +73,7 @@ from urllib.parse import urlparse
 
 import numpy as np
 
-from ..paths import NOFOLLOW
+from .paths import NOFOLLOW
 from .mcap_recorder import RecordingError
 
 __all__ = ["RERUN_MODES", "RerunStreamer", "DEFAULT_URL", "series_entity"]

@@ -38,7 +38,7 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import yaml
 
-from ..paths import special_kind
+from .paths import special_kind
 from .ament_share import share_dirs
 from .mcap_prefix import LimitedReader, complete_prefix_length
 

@@ -3,7 +3,7 @@
 
 This subpackage is the only place that imports rclpy and ROS message packages; the solver
 (:mod:`flexride_ros.solver`), the node runtime (:mod:`flexride_ros.runtime`) and
-:mod:`flexride_ros.node_params` stay ROS-free.  The nodes declare, wire and hold their
+:mod:`flexride_ros.config.node_params` stay ROS-free.  The nodes declare, wire and hold their
 callbacks: parameters through :mod:`.parameters`, the main loop through :mod:`.node_main`.
 Importing this package itself is cheap: the node modules are imported on use.
 """

@@ -16,7 +16,7 @@ from typing import Any
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.parameter import Parameter
 
-from ..node_params import ConfigError, shown_name
+from ..config.node_params import ConfigError, shown_name
 from . import parameters as P
 
 

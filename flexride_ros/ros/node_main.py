@@ -160,7 +160,7 @@ def check_params_files(args: Sequence[str] | None, node_name: str) -> list[tuple
     :func:`run_node` hands them to rcl as ROS 2 params files (:func:`ros_params_text`), so
     rcl never parses the user's YAML itself (it refuses plain mappings and mixed-type lists).
     """
-    from .. import node_params as NP
+    from ..config import node_params as NP
     from ..solver.params import ParamsError, load_params, read_params_file
 
     # the node's name and namespace after remaps, as rcl takes them: the first __node (or

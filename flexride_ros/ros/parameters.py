@@ -1,7 +1,7 @@
 """Declaring a node's ROS parameters from the ROS-free schemas (used by all three nodes).
 
 A :class:`Decl` is one parameter (name, kind, default, description, read-only, range,
-choices).  :func:`node_decls` makes them from :mod:`flexride_ros.node_params`,
+choices).  :func:`node_decls` makes them from :mod:`flexride_ros.config.node_params`,
 :func:`sim_decls` adds the solver keys of :mod:`flexride_ros.solver.params` for the sim node;
 :func:`declare` declares them on a node with a :func:`descriptor` each (ranges and choices
 visible to ``ros2 param describe``) and returns the plain values (:func:`plain`).
@@ -19,11 +19,11 @@ from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from .. import node_params as NP
+from ..config import node_params as NP
 
 #: parameters rclpy declares itself on every node (their overrides are not ours to refuse)
 RCLPY_PARAMETERS = frozenset({"use_sim_time", "start_type_description_service"})
-from ..node_params import ConfigError
+from ..config.node_params import ConfigError
 from ..solver.params import SOLVER_KEYS, params_from_mapping, params_to_flat
 
 _BIG = sys.float_info.max
@@ -44,7 +44,7 @@ class Decl:
 
 
 def node_decls(node: str) -> tuple[Decl, ...]:
-    """The :mod:`~flexride_ros.node_params` parameters of ``node`` ("sim", "road")."""
+    """The :mod:`~flexride_ros.config.node_params` parameters of ``node`` ("sim", "road")."""
     out = []
     for p in NP.node_params(node):
         lo, hi = p.range if p.range is not None else (None, None)

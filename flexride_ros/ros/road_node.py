@@ -34,8 +34,8 @@ from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data
 from std_msgs.msg import Float64
 
-from .. import node_params as NP
-from ..node_params import ConfigError
+from ..config import node_params as NP
+from ..config.node_params import ConfigError
 from ..runtime.loop import DeadlineLoop
 from ..runtime.road_feed import RoadFeed, recorded_road, road_source
 from ..runtime.timing import StepTiming

@@ -165,7 +165,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 
-from ..node_params import ConfigError
+from ..config.node_params import ConfigError
 from ..runtime import health as H
 from ..runtime import node_tasks as NT
 from ..runtime import realtime as RT

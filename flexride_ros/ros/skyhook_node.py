@@ -53,7 +53,7 @@ import sys
 import time
 from typing import Any, Sequence
 
-from .. import node_params as NP
+from ..config import node_params as NP
 
 NODE_NAME = "flexride_skyhook"
 _PARAMS = {p.name: p for p in NP.node_params("skyhook")}

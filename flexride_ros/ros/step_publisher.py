@@ -121,7 +121,7 @@ class StepPublisher:
     def record_topics(self, node: Node, actuated: bool,
                       others: Iterable[RecordedPublisher | None] = ()) -> dict[str, tuple[str, Any]]:
         """``{key: (fully qualified name, offered QoS)}`` of the topics a recording may hold
-        (keys of :data:`~flexride_ros.node_params.RECORD_TOPICS`): published ones (these and
+        (keys of :data:`~flexride_ros.config.node_params.RECORD_TOPICS`): published ones (these and
         the node's ``others``, e.g. ``/diagnostics``) with their publisher's resolved name and
         the QoS the graph reports for it (:mod:`.graph_qos`, as ``ros2 bag record`` stores); the inputs (``road/*``, ``actuator/*``: received, not published here) resolved
         as the node's subscriptions resolve them, with rosbag2's default QoS (None)."""

@@ -28,7 +28,7 @@ from urllib.parse import urlparse
 
 import numpy as np
 
-from ..paths import claim_new_file, output_path
+from ..recording.paths import claim_new_file, output_path
 from ..recording.foxglove_live import beyond_loopback, foxglove_spec
 
 #: period of the watch thread's file-system checks (s)
@@ -170,7 +170,7 @@ def selected_record_topics(values: Mapping[str, Any], topics: Mapping[str, Any])
     (``bounce``) or the fully qualified name a key resolves to (``/car/bounce``, a remap's
     target).  ValueError naming ``record.topics`` for a name this node does not have, and for
     two keys given that resolve to one name (a bag holds a topic once: choose one)."""
-    from ..node_params import get as node_param
+    from ..config.node_params import get as node_param
     from ..recording.step_messages import CLOCK_RECEIVED
     default = list(node_param("record.topics").default)
     wanted = list(values.get("record.topics", default))
@@ -217,7 +217,7 @@ def record_spec(values: Mapping[str, Any], model: Any, dm: Any, actuated: bool, 
     ``record.path`` ending in ``.mcap`` (or naming an existing file) is one MCAP file,
     anything else a rosbag2 bag directory (``bag=True``). ``topics``: ``{key: (fully qualified name, offered QoS or
     None)}`` of every per-step topic this node has (keys of
-    :data:`~flexride_ros.node_params.RECORD_TOPICS`; QoS in
+    :data:`~flexride_ros.config.node_params.RECORD_TOPICS`; QoS in
     :func:`~flexride_ros.recording.rosbag2.qos_profile` form, None = rosbag2's default).
     ``record.topics`` selects among them: its default records all of them; a name given
     that this node does not have raises ValueError naming ``record.topics``.

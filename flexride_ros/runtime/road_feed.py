@@ -12,8 +12,8 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from ..node_params import ConfigError
-from ..paths import input_path
+from ..config.node_params import ConfigError
+from ..recording.paths import input_path
 from ..solver.checks import ValidationError, check_road_values
 from ..solver.road import RoadConfigError, SampledProfile, SpatialSource, TableSource, make_road_source
 from ..solver.roadio import RoadFileError, not_a_file_to_read
@@ -23,7 +23,7 @@ def road_source(values: Mapping[str, Any], wheelbase: float) -> Any:
     """The road source the ``road.*`` parameter ``values`` select; ``None`` for ``topic``.
 
     ``wheelbase`` (m) is the distance from the front to the rear wheel. Raises
-    :class:`~flexride_ros.node_params.ConfigError` naming ``road.source`` (and ``road.file``
+    :class:`~flexride_ros.config.node_params.ConfigError` naming ``road.source`` (and ``road.file``
     when that is the problem).
     """
     kind = values["road.source"]

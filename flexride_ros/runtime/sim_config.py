@@ -1,7 +1,7 @@
 """The sim node's parameter values -> validated solver model (ROS-free).
 
 ``values`` is the mapping of every parameter the sim node declares (solver keys of
-:mod:`flexride_ros.solver.params` and node keys of :mod:`flexride_ros.node_params`) to
+:mod:`flexride_ros.solver.params` and node keys of :mod:`flexride_ros.config.node_params`) to
 plain Python values (float arrays as lists).
 """
 from __future__ import annotations
@@ -11,9 +11,9 @@ import math
 import warnings
 from typing import Any, Callable, Mapping, Sequence
 
-from .. import node_params as NP
-from ..node_params import ConfigError
-from ..paths import check_distinct, output_path
+from ..config import node_params as NP
+from ..config.node_params import ConfigError
+from ..recording.paths import check_distinct, output_path
 from ..solver.checks import ValidationError, check_discrete, check_model
 from ..solver.discrete import discretize
 from ..solver.model import build_model
@@ -91,7 +91,7 @@ def distinct_paths(values: Mapping[str, Any], input_files: Sequence[str] = ()) -
     """Why the node's output files would clobber its inputs or each other (``record.path``,
     ``rerun.path`` with ``rerun.mode = save``; inputs ``road.file`` with a file road and the
     ``input_files``, its params files), also through symlinks and hard links
-    (:func:`flexride_ros.paths.check_distinct`); None if they do not."""
+    (:func:`flexride_ros.recording.paths.check_distinct`); None if they do not."""
     inputs = {"road.file": values.get("road.file", "")} if values.get("road.source") in ("csv", "mcap") else {}
     for i, path in enumerate(input_files):
         inputs["--params-file" + (f" ({i + 1})" if len(input_files) > 1 else "")] = path

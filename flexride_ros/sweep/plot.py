@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from flexride_ros.paths import NewOutput
+from flexride_ros.recording.paths import NewOutput
 
 from .metrics import metric_unit
 
@@ -74,7 +74,7 @@ def plot_kind(spec) -> str:
 
 def plot_results(results_path, out_png, spec, replace: bool = False) -> Path:
     """Draw the spec's plot (``spec.plot``, default pareto or else a heat map) into ``out_png``,
-    a new file (an existing one is refused unless ``replace``: :class:`~flexride_ros.paths.NewOutput`)."""
+    a new file (an existing one is refused unless ``replace``: :class:`~flexride_ros.recording.paths.NewOutput`)."""
     import matplotlib
 
     matplotlib.use("Agg")

@@ -293,7 +293,7 @@ def _base_flat(doc: _Doc, data: Mapping) -> dict:
 
 def _node_keys() -> tuple[str, ...]:
     try:
-        from flexride_ros.node_params import node_parameter_names
+        from flexride_ros.config.node_params import node_parameter_names
 
         return tuple(node_parameter_names())
     except Exception:  # pragma: no cover - the node schema is optional here

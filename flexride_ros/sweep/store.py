@@ -2,7 +2,7 @@
 
 Layout: the results file ``OUT.parquet`` and, while a sweep runs, a folder
 ``OUT.parquet.parts/`` of part files (each written as a new file through
-:class:`~flexride_ros.paths.NewOutput`, so a part is either complete or absent). At the end
+:class:`~flexride_ros.recording.paths.NewOutput`, so a part is either complete or absent). At the end
 of a run (and at the start of a resumed one) the file and the parts are merged into a new
 file that replaces ``OUT.parquet`` atomically; only then are the merged parts deleted. A reader
 (:func:`read_results`) takes the file and any parts, keeping the first row of each
@@ -25,7 +25,7 @@ import uuid
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
-from flexride_ros.paths import NOFOLLOW, NewOutput
+from flexride_ros.recording.paths import NOFOLLOW, NewOutput
 
 META_SPEC = b"flexride.sweep.spec"
 META_VERSIONS = b"flexride.sweep.versions"

@@ -1,6 +1,6 @@
 """The report page: the paper's Tables 1-2 and Figures 5-8 reproduced with the correct model.
 
-:func:`build_report` runs the studies of :mod:`flexride_ros.studies` and writes to one folder:
+:func:`build_report` runs the studies of :mod:`flexride_ros.studies.toolkit` and writes to one folder:
 
 * ``report.md`` -- one Markdown page: parameters, Table 1 (natural frequencies of the vehicle:
   analytical, FEM, the coupled model, the paper's printed values), Table 2 (the experimental
@@ -24,8 +24,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from . import studies
-from .paths import NewOutput, check_new_output
+from . import toolkit as studies
+from ..recording.paths import NewOutput, check_new_output
 
 __all__ = ["build_report", "PAPER_TABLE1", "PAPER_TABLE2"]
 

@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from flexride_ros.cli_params import REPLACE_HELP, add_params_args, load_params_from_args
-from flexride_ros.paths import NewOutput, OutputRefused
+from flexride_ros.cli.params import REPLACE_HELP, add_params_args, load_params_from_args
+from flexride_ros.recording.paths import NewOutput, OutputRefused
 
 EXIT_USAGE = 2
 
@@ -65,7 +65,7 @@ def cmd_modes(args: argparse.Namespace) -> int:
         for i, (w, f) in enumerate(zip(omega, freq), 1):
             print(f"{i:>4}  {w:>14.6f}  {f:>10.5f}")
     if getattr(args, "plot", None):
-        from flexride_ros.studies import plot_modes
+        from flexride_ros.studies.toolkit import plot_modes
 
         for path in plot_modes(params, out_dir=Path(args.plot), count=args.count, elements=args.elements,
                                 replace=args.replace):
@@ -79,7 +79,7 @@ def simulate_road(params, t: np.ndarray, u: np.ndarray, rate_hz: float, chunk: i
     """Simulate ``params`` on the road ``u`` (N, 2) sampled at ``rate_hz``, ``chunk`` samples at a time.
 
     Returns ``(names, units, y)`` (all outputs in memory: for short runs; ``flexride simulate``
-    streams instead, :mod:`flexride_ros.simulate_file`).
+    streams instead, :mod:`flexride_ros.studies.simulate_file`).
     """
     from flexride_ros.solver.discrete import discretize
     from flexride_ros.solver.model import build_model
@@ -100,7 +100,7 @@ def _road_options(items: Sequence[str]) -> dict:
     ``20`` an int, ``4e-06`` a float, ``1_0`` and ``'20'`` strings), so the road settings
     mean the same here as in a params file.  A key may carry the node's ``road.`` prefix
     (``road.speed=10``), as the errors name the settings."""
-    from .solver.rcl_yaml import rcl_scalar
+    from ..solver.rcl_yaml import rcl_scalar
 
     opts = {}
     for item in items or ():
@@ -157,14 +157,14 @@ def _simulate_params(args: argparse.Namespace, run, notes: list[str]):
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
-    """Stream the model over a road file or a generated road into --out (:mod:`flexride_ros.simulate_file`)."""
-    from flexride_ros.simulate_file import select_columns, simulate_to_file
+    """Stream the model over a road file or a generated road into --out (:mod:`flexride_ros.studies.simulate_file`)."""
+    from flexride_ros.studies.simulate_file import select_columns, simulate_to_file
     from flexride_ros.solver.discrete import discretize
     from flexride_ros.solver.model import build_model
     from flexride_ros.solver.road import RoadConfigError, TableSource, make_road_source
     from flexride_ros.solver.roadio import read_road_file
     from flexride_ros.solver.streaming import road_steps
-    from flexride_ros.table_stream import SUFFIXES
+    from flexride_ros.recording.table_stream import SUFFIXES
 
     run, notes = None, []
     if args.road and not args.road_opt:
@@ -313,7 +313,7 @@ def cmd_skyhook(args: argparse.Namespace, rest: Sequence[str]) -> int:
 # ------------------------------------------------------------------------------- parser
 
 def build_parser() -> argparse.ArgumentParser:
-    from flexride_ros.cli_checks import OneLineParser
+    from flexride_ros.cli.checks import OneLineParser
 
     parser = OneLineParser(
         prog="flexride", description="Flexible half-car ride model: solver, analyses and ROS 2 node.")
@@ -374,13 +374,13 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("skyhook", help="run the ROS 2 skyhook controller node (accepts --ros-args ...)",
                        add_help=False)
 
-    from flexride_ros.cli_studies import register as register_studies
+    from flexride_ros.cli.studies import register as register_studies
 
     register_studies(sub)   # road, comfort, frf, compare, report
-    from flexride_ros.cli_spectral import register as register_spectral
+    from flexride_ros.cli.spectral import register as register_spectral
 
     register_spectral(sub)  # spectral
-    from flexride_ros.cli_sweep import register as register_sweep
+    from flexride_ros.cli.sweep import register as register_sweep
 
     register_sweep(sub)     # sweep
     return parser
@@ -411,8 +411,8 @@ def _one_line_warnings(command: str) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    # one validator for options, paths and errors: flexride_ros.cli_checks (issue 13)
-    from flexride_ros.cli_checks import guarded, reject_passthrough_extras, split_global_options
+    # one validator for options, paths and errors: flexride_ros.cli.checks (issue 13)
+    from flexride_ros.cli.checks import guarded, reject_passthrough_extras, split_global_options
     from flexride_ros.solver.checks import ValidationError
 
     argv = list(sys.argv[1:] if argv is None else argv)

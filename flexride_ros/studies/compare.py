@@ -1,7 +1,7 @@
 """Time responses of the ride models compared (the paper's Figures 6-7): impulse, sine, bump
 and ISO 8608 roads, with the FEM check and the paper's method as labelled options.
 
-Models and units as in :mod:`flexride_ros.studies`.
+Models and units as in :mod:`flexride_ros.studies.toolkit`.
 """
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from flexride_ros.solver.names import NamedColumns
-from flexride_ros.study_support import (DPI, EXCITATIONS, PAPER_MODES, SETTLE_S, Study, StudyError,
+from flexride_ros.studies.support import (DPI, EXCITATIONS, PAPER_MODES, SETTLE_S, Study, StudyError,
                                         accel_output, flexible_counterpart, model_labels, out_dir_path,
                                         paper_method_quietly, progress, pyplot, rigid_counterpart, save_figure,
                                         simulate,
@@ -264,7 +264,7 @@ def compare_study(params, excitation: str, out_dir, *, dt: float = 1e-3, duratio
     psd_wanted = excitation == "iso8608" or T >= PSD_MIN_DURATION_S
     psd_cols = _psd_columns(t, col, keys, acc, summary, excitation) if psd_wanted and excitation != "impulse" else None
     if plot:
-        from flexride_ros.figures import time_figure
+        from flexride_ros.studies.figures import time_figure
 
         shown = outs[:3] if excitation == "impulse" else outs[:4]
         runs = {key: {o: col(key, o) for o in shown if col(key, o) is not None} for key in keys}
@@ -296,7 +296,7 @@ def _psd_columns(t, col, keys, acc, summary, excitation) -> dict[str, np.ndarray
     """Welch PSDs (:func:`figures.welch_psd`) of the body and pitch accelerations of each model
     after ``comfort_discard_s`` (the comfort metrics' start-up cut): ``frequency_hz`` and
     ``<model>_<output>_psd`` ((m/s²)²/Hz, (rad/s²)²/Hz)."""
-    from flexride_ros.figures import welch_psd
+    from flexride_ros.studies.figures import welch_psd
 
     dt = float(t[1] - t[0])
     discard = summary.get("comfort_discard_s", min(1.0, 0.2 * float(t[-1])))
@@ -317,7 +317,7 @@ def _psd_columns(t, col, keys, acc, summary, excitation) -> dict[str, np.ndarray
 
 
 def _psd_plot(cols, keys, labels, acc, summary, excitation):
-    from flexride_ros.figures import psd_figure
+    from flexride_ros.studies.figures import psd_figure
 
     psds = {key: {o: cols[f"{key}_{o}_psd"] for o in (acc, "pitch_acceleration") if f"{key}_{o}_psd" in cols}
             for key in keys if key != "fem"}

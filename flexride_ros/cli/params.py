@@ -1,6 +1,6 @@
 """The CLI's one way to get vehicle parameters: ``--preset`` / ``--params``, then overrides.
 
-Shared by every ``flexride`` command that builds a model (``cli.py``, ``cli_studies.py``), so a
+Shared by every ``flexride`` command that builds a model (:mod:`.commands`, :mod:`.studies`), so a
 file or preset is read, checked and overridden the same way everywhere.
 """
 from __future__ import annotations
@@ -12,7 +12,7 @@ __all__ = ["node_keys", "add_params_args", "load_params_from_args"]
 
 def node_keys() -> tuple[str, ...]:
     """Node parameter names a params file may also hold (ignored by the solver)."""
-    from flexride_ros.node_params import node_parameter_names
+    from flexride_ros.config.node_params import node_parameter_names
 
     return tuple(node_parameter_names())
 

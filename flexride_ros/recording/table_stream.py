@@ -26,7 +26,7 @@ from typing import Sequence
 
 import numpy as np
 
-from flexride_ros.paths import claim_new_file, not_replaceable
+from flexride_ros.recording.paths import claim_new_file, not_replaceable
 
 __all__ = ["SUFFIXES", "open_table_writer", "round_significant"]
 

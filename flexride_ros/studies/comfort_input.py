@@ -41,7 +41,7 @@ _STAMP_TOL_NS = 1.0
 
 
 def _error(message: str):
-    from flexride_ros.studies import StudyError
+    from flexride_ros.studies.toolkit import StudyError
 
     return StudyError(message)
 
@@ -54,7 +54,7 @@ def _is_bag(p: Path) -> bool:
 
 def _uniform(path: Path, t: np.ndarray, y: np.ndarray, column: str, abs_tol_s: float = 0.0) -> float:
     """Check ``t`` (s) is strictly increasing and uniform, ``y`` finite; return the rate in Hz."""
-    from flexride_ros.studies import uniform_rate_hz
+    from flexride_ros.studies.toolkit import uniform_rate_hz
 
     return uniform_rate_hz(path, t, y, column, rel_tol=_REL_TOL, abs_tol_s=abs_tol_s)
 
@@ -115,7 +115,7 @@ def _read_bag(p: Path, column: str) -> tuple[float, np.ndarray]:
                 stamps.append(int(t_ns))
                 rows.append(np.asarray(reader.deserialize(raw, conn.msgtype).data, dtype=float))
     except Exception as exc:  # noqa: BLE001 - rosbags raises assorted errors on damaged input
-        from flexride_ros.studies import StudyError
+        from flexride_ros.studies.toolkit import StudyError
 
         if isinstance(exc, StudyError):
             raise
@@ -189,7 +189,7 @@ def read_signal(path: str | os.PathLike[str], column: str) -> tuple[float, np.nd
     p = Path(path)
     suffix = p.suffix.lower()
     if suffix in (".csv", ".npz"):
-        from flexride_ros.studies import read_uniform_signal
+        from flexride_ros.studies.toolkit import read_uniform_signal
 
         fs, _t, y = read_uniform_signal(p, column)
         return fs, y

@@ -1,5 +1,5 @@
-"""Shared pieces of the ride studies (studies.py, compare_study.py, report.py): the result
-type, the models compared, figure and CSV output, batch simulation. ROS-free."""
+"""Shared pieces of the ride studies (toolkit, compare, report): the result type, the models
+compared, figure and CSV output, batch simulation. ROS-free."""
 from __future__ import annotations
 
 import dataclasses
@@ -10,7 +10,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from flexride_ros.paths import NewOutput
+from flexride_ros.recording.paths import NewOutput
 
 EXCITATIONS = ("impulse", "sine", "bump", "iso8608")
 PAPER_MODES = 4          # the paper sums one 3-DOF system for each of its "first four modes"

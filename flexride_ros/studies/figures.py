@@ -3,7 +3,7 @@ responses with the paper's method on panels of its own, Welch PSDs of accelerati
 ISO 2631-1 band marked.
 
 Each ``*_figure`` function draws data it is given (the same arrays the studies write to CSV)
-and returns the Figure; the caller saves it (:func:`study_support.save_figure`). Every curve
+and returns the Figure; the caller saves it (:func:`support.save_figure`). Every curve
 is a ``Line2D`` whose ``gid`` is ``"<model>"`` (``"<model>:front"`` / ``":rear"`` for the
 single-wheel parts of a two-wheel FRF) on axes whose ``label`` is ``"<kind>:<output>"``
 (``mag``, ``phase``, ``time``, ``paper``, ``psd``, ``weighting``), so that tests read the plotted
@@ -19,7 +19,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from flexride_ros.study_support import pyplot
+from flexride_ros.studies.support import pyplot
 
 __all__ = ["STYLES", "NATURAL_FREQUENCY_COLOR", "wrapped_phase_deg", "welch_psd", "frf_figure",
            "time_figure", "psd_figure"]

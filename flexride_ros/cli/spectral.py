@@ -24,7 +24,7 @@ class _SpectralError(Exception):
 def _load_params(args: argparse.Namespace):
     from dataclasses import replace
 
-    from flexride_ros.node_params import node_parameter_names
+    from flexride_ros.config.node_params import node_parameter_names
     from flexride_ros.solver.params import load_params, load_preset, params_from_mapping, params_to_flat
 
     extra = tuple(node_parameter_names())

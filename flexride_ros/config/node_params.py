@@ -388,7 +388,7 @@ def markdown_table(node: str | None = "sim", extra: Iterable[tuple[str, Any, str
 def solver_markdown_table() -> str:
     """A Markdown table of the solver keys (``SOLVER_KEYS``) as docs/parameters.md shows them:
     defaults of the ``paper`` preset, ``dynamic in the node`` from :data:`DYNAMIC_SOLVER_KEYS`."""
-    from .solver.params import SOLVER_KEYS
+    from ..solver.params import SOLVER_KEYS
 
     rows = ["| parameter | type | default | unit | dynamic in the node | description |",
             "|---|---|---|---|---|---|"]

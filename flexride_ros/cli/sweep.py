@@ -11,7 +11,7 @@ import os
 import sys
 from pathlib import Path
 
-from flexride_ros.paths import OutputRefused
+from flexride_ros.recording.paths import OutputRefused
 
 EXIT_USAGE = 2
 

@@ -3,7 +3,7 @@
 :func:`guarded` runs a subcommand after :func:`validate_options` (every number option
 finite and in the range of :data:`OPTION_RULES`; sizes checked against the memory budget,
 :mod:`flexride_ros.solver.limits`) and :func:`check_paths` (no output is an input or
-another output, also through symlinks and hard links: :func:`flexride_ros.paths.check_distinct`).
+another output, also through symlinks and hard links: :func:`flexride_ros.recording.paths.check_distinct`).
 Known error types (:data:`KNOWN_ERRORS`, and OSError on the user's paths) become one line
 ``flexride <command>: error: ...`` and exit code 2; files this run created before it failed
 are removed and said so. Any other exception keeps its traceback: it is a bug.
@@ -109,7 +109,7 @@ def _option(dest: str) -> str:
 
 def _memory_checks(command: str, args: argparse.Namespace) -> None:
     if command == "frf":
-        from flexride_ros.studies import FRF_POINTS
+        from flexride_ros.studies.toolkit import FRF_POINTS
 
         if getattr(args, "frequencies_hz", None):
             n = len(number_list(args.frequencies_hz, "--frequencies-hz"))
@@ -151,7 +151,7 @@ def validate_options(command: str, args: argparse.Namespace) -> None:
         given = [o for o in ("omega_min", "omega_max", "points") if getattr(args, o) is not None]
         if given:
             raise ValidationError(f"--frequencies-hz gives the frequencies itself; drop {_option(given[0])}")
-    from flexride_ros.studies import FRF_OMEGA_MIN_RAD_S
+    from flexride_ros.studies.toolkit import FRF_OMEGA_MIN_RAD_S
 
     omega_min = getattr(args, "omega_min", None) or FRF_OMEGA_MIN_RAD_S
     if command == "frf" and args.omega_max is not None and not args.omega_max > omega_min:
@@ -197,7 +197,7 @@ def _paths(command: str, args: argparse.Namespace) -> tuple[dict[str, str], dict
     files = {_option(d): ns[d] for d in FILE_OUTPUTS.get(command, ()) if ns.get(d)}
     dirs = {_option(d): ns[d] for d in DIR_OUTPUTS.get(command, ()) if ns.get(d)}
     if command == "frf" and ns.get("out"):     # --out FILE.csv (not a folder): the CSV, PNG beside it
-        from flexride_ros.studies import frf_out_paths
+        from flexride_ros.studies.toolkit import frf_out_paths
 
         csv, png = frf_out_paths(ns["out"])
         if csv.parent != Path(ns["out"]):
@@ -212,7 +212,7 @@ def check_paths(command: str, args: argparse.Namespace) -> None:
     """Refuse (ValueError naming both options) an output that is an input or another output,
     an output file that is a directory, an output folder that is a file, a name that is not
     valid UTF-8."""
-    from flexride_ros.paths import REPLACE_HINT, check_distinct, output_path
+    from flexride_ros.recording.paths import REPLACE_HINT, check_distinct, output_path
     from flexride_ros.solver.roadio import not_a_file_to_read
 
     inputs, files, dirs = _paths(command, args)
@@ -236,7 +236,7 @@ def check_paths(command: str, args: argparse.Namespace) -> None:
             if os.path.exists(value) and not os.path.isdir(value):
                 raise ValidationError(f"{what} = {value!r} exists and is not a directory")
         check_distinct(inputs, {**files, **dirs})
-    except ValueError as exc:   # paths.py raises ValueError (the node reports it as configuration)
+    except ValueError as exc:   # recording.paths raises ValueError (the node reports it as configuration)
         raise ValidationError(str(exc)) from None
 
 
@@ -312,13 +312,13 @@ def known_errors() -> tuple[type[BaseException], ...]:
     from flexride_ros.solver.params import ParamsError
     from flexride_ros.solver.road import RoadConfigError
     from flexride_ros.solver.roadio import RoadFileError
-    from flexride_ros.paths import OutputRefused
-    from flexride_ros.studies import StudyError
+    from flexride_ros.recording.paths import OutputRefused
+    from flexride_ros.studies.toolkit import StudyError
 
     errors: list[type[BaseException]] = [ValidationError, ParamsError, RoadFileError, RoadConfigError, StudyError,
                                          OutputRefused, MemoryError]
     try:
-        from flexride_ros.node_params import ConfigError
+        from flexride_ros.config.node_params import ConfigError
         errors.append(ConfigError)
     except ImportError:  # pragma: no cover
         pass

@@ -1,9 +1,9 @@
 """``flexride`` subcommands of the ride analysis toolkit: road, comfort, frf, compare, report.
 
 ``register(subparsers)`` adds the five subcommands to the ``flexride`` parser
-(:mod:`flexride_ros.cli` calls it in ``build_parser``); each sets ``func`` to a handler
+(:mod:`flexride_ros.cli.commands` calls it in ``build_parser``); each sets ``func`` to a handler
 ``handler(args) -> int``.  Handlers raise the package's error types; the CLI's guard
-(:func:`flexride_ros.cli_checks.guarded`) prints them as one line, exit code 2, and removes
+(:func:`flexride_ros.cli.checks.guarded`) prints them as one line, exit code 2, and removes
 what the failed run created.  Diagnostics go to stderr; stdout carries only the requested
 data (``comfort --json`` prints nothing but the JSON).
 """
@@ -14,7 +14,7 @@ import json
 import math
 import sys
 
-from flexride_ros.cli_params import REPLACE_HELP, add_params_args
+from flexride_ros.cli.params import REPLACE_HELP, add_params_args
 
 __all__ = ["register", "cmd_road", "cmd_comfort", "cmd_frf", "cmd_compare",
            "cmd_report"]
@@ -25,8 +25,8 @@ __all__ = ["register", "cmd_road", "cmd_comfort", "cmd_frf", "cmd_compare",
 
 def _load_params(args: argparse.Namespace):
     """--preset/--params, then --flexible-modes where the command has it: the CLI's one loader
-    (:func:`flexride_ros.cli_params.load_params_from_args`, as ``simulate`` and ``ss``)."""
-    from flexride_ros.cli_params import load_params_from_args
+    (:func:`flexride_ros.cli.params.load_params_from_args`, as ``simulate`` and ``ss``)."""
+    from flexride_ros.cli.params import load_params_from_args
 
     return load_params_from_args(args, flexible_modes=getattr(args, "flexible_modes", None))
 
@@ -50,7 +50,7 @@ def _json_safe(d: dict) -> dict:
 
 def cmd_road(args: argparse.Namespace) -> int:
     """Write a seeded ISO 8608 road: ``x,z`` or, with --speed and --rate, ``time,front,rear``."""
-    from flexride_ros.studies import write_road
+    from flexride_ros.studies.toolkit import write_road
 
     wheelbase = None
     if args.speed is not None or args.rate is not None:
@@ -74,7 +74,7 @@ def cmd_road(args: argparse.Namespace) -> int:
 
 def cmd_comfort(args: argparse.Namespace) -> int:
     """ISO 2631-1 metrics of one column of a uniformly sampled time table or a recorded run."""
-    from flexride_ros.comfort_input import comfort_of_input
+    from flexride_ros.studies.comfort_input import comfort_of_input
 
     import numpy as np
 
@@ -98,7 +98,7 @@ def cmd_comfort(args: argparse.Namespace) -> int:
     else:   # peak / a_w is 0/0, and a maximum of a zero running r.m.s. has no time
         print(f"  MTVV         {m.mtvv:.6g} {unit}  (max 1 s running r.m.s.)")
         print("  crest factor n/a (the weighted signal is zero)")
-    from flexride_ros.comfort_input import recorded_comfort
+    from flexride_ros.studies.comfort_input import recorded_comfort
 
     node = recorded_comfort(args.input)   # a recording: the node's own running meter, as published
     if node is not None:
@@ -113,8 +113,8 @@ def cmd_comfort(args: argparse.Namespace) -> int:
 
 def cmd_frf(args: argparse.Namespace) -> int:
     """FRFs rigid vs flexible (direct H(jw)); PNG (with --plot) and CSV."""
-    from flexride_ros.cli_checks import number_list
-    from flexride_ros.studies import FRF_OMEGA_MIN_RAD_S, FRF_POINTS, frf_out_paths, frf_study
+    from flexride_ros.cli.checks import number_list
+    from flexride_ros.studies.toolkit import FRF_OMEGA_MIN_RAD_S, FRF_POINTS, frf_out_paths, frf_study
 
     params = _load_params(args)
     freqs = number_list(args.frequencies_hz, "--frequencies-hz") if args.frequencies_hz else None
@@ -137,7 +137,7 @@ def cmd_frf(args: argparse.Namespace) -> int:
 
 def cmd_compare(args: argparse.Namespace) -> int:
     """Time responses rigid vs flexible under one excitation; PNG (with --plot) and CSV."""
-    from flexride_ros.studies import compare_study
+    from flexride_ros.studies.toolkit import compare_study
 
     params = _load_params(args)
     kw = dict(dt=args.dt, duration=args.duration, speed=args.speed, input=args.input, road_class=args.road_class,
@@ -167,7 +167,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 def cmd_report(args: argparse.Namespace) -> int:
     """The report page (Markdown) reproducing the paper's Tables 1-2 and Figures 5-8."""
-    from flexride_ros.report import build_report
+    from flexride_ros.studies.report import build_report
 
     params = _load_params(args)
     path = build_report(params, args.out, preset=None if args.params else (args.preset or "paper"),
@@ -191,7 +191,7 @@ def _positive_float(text: str) -> float:
 
 def register(subparsers) -> None:
     """Add ``road``, ``comfort``, ``frf``, ``compare`` and ``report`` to ``subparsers``."""
-    from flexride_ros.studies import EXCITATIONS, FRF_OMEGA_MIN_RAD_S, FRF_POINTS
+    from flexride_ros.studies.toolkit import EXCITATIONS, FRF_OMEGA_MIN_RAD_S, FRF_POINTS
 
     p = subparsers.add_parser("road", help="write a seeded ISO 8608 road profile (x,z) or road file (time,front,rear)")
     add_params_args(p)

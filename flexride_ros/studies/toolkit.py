@@ -2,8 +2,8 @@
 
 Every study writes a Matplotlib PNG (Agg backend, no display) and a CSV of the plotted data
 to an output folder and returns a :class:`Study` (the written paths plus a dict of the key
-numbers). The CLI front end is :mod:`flexride_ros.cli_studies`; the report page that puts
-the studies together is :mod:`flexride_ros.report`.
+numbers). The CLI front end is :mod:`flexride_ros.cli.studies`; the report page that puts
+the studies together is :mod:`flexride_ros.studies.report`.
 
 Models compared (model.md):
 
@@ -30,8 +30,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from flexride_ros.compare_study import compare_study, fem_check  # noqa: F401 (re-exported)
-from flexride_ros.study_support import (DPI, EXCITATIONS, PAPER_MODES, SETTLE_S, Study,  # noqa: F401 (report.py)
+from flexride_ros.studies.compare import compare_study, fem_check  # noqa: F401 (re-exported)
+from flexride_ros.studies.support import (DPI, EXCITATIONS, PAPER_MODES, SETTLE_S, Study,  # noqa: F401 (report)
                                         StudyError, accel_output, flexible_counterpart, model_labels,
                                         out_dir_path, paper_method_quietly, pyplot, rigid_counterpart,
                                         save_figure, write_csv)
@@ -420,7 +420,7 @@ def frf_study(params, out_dir, *, omega_min: float = FRF_OMEGA_MIN_RAD_S, omega_
     out = out_dir_path(out_dir)
     paths, figs = [], {}
     if plot:
-        from flexride_ros.figures import frf_figure
+        from flexride_ros.studies.figures import frf_figure
 
         order = np.argsort(omega, kind="stable")
         where = {"front": "under the front wheel only", "rear": "under the rear wheel only",

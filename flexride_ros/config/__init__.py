@@ -1,0 +1,1 @@
+"""Configuration: the nodes' parameter schema (:mod:`.node_params`)."""
