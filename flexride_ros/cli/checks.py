@@ -27,10 +27,15 @@ from flexride_ros.solver.checks import ROAD_MAX_ABS_M, ValidationError, check_nu
 from flexride_ros.solver.limits import check_array
 from flexride_ros.solver.params import MAX_FLEXIBLE_MODES
 
+#: exit code of every refused command line or input (argparse's, too)
 EXIT_USAGE = 2
 
-__all__ = ["OneLineParser", "Rule", "OPTION_RULES", "validate_options", "check_paths", "guarded",
+__all__ = ["CliError", "EXIT_USAGE", "OneLineParser", "Rule", "OPTION_RULES", "validate_options", "check_paths", "guarded",
            "reject_passthrough_extras"]
+
+
+class CliError(Exception):
+    """An expected user error found by a command: printed as one line, exit code 2."""
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -314,9 +319,13 @@ def known_errors() -> tuple[type[BaseException], ...]:
     from flexride_ros.solver.roadio import RoadFileError
     from flexride_ros.recording.paths import OutputRefused
     from flexride_ros.studies.toolkit import StudyError
+    from flexride_ros.sweep.execute import SweepRunError
+    from flexride_ros.sweep.spec import SpecError
+    from flexride_ros.sweep.store import StoreError
 
-    errors: list[type[BaseException]] = [ValidationError, ParamsError, RoadFileError, RoadConfigError, StudyError,
-                                         OutputRefused, MemoryError]
+    errors: list[type[BaseException]] = [CliError, ValidationError, ParamsError, RoadFileError, RoadConfigError,
+                                         StudyError, OutputRefused, SpecError, StoreError, SweepRunError,
+                                         MemoryError]
     try:
         from flexride_ros.config.node_params import ConfigError
         errors.append(ConfigError)
@@ -329,8 +338,7 @@ def _one_line(text: str) -> str:
     return " ".join(str(text).split())
 
 
-def guarded(command: str, args: argparse.Namespace | None, call: Callable[[], int],
-            extra_errors: tuple[type[BaseException], ...] = ()) -> int:
+def guarded(command: str, args: argparse.Namespace | None, call: Callable[[], int]) -> int:
     """Validate ``args`` (None: a pass-through command), run ``call`` and map the known errors
     to one line on stderr and exit code 2 (see the module docstring)."""
     prefix = f"flexride {command}: error: "
@@ -362,7 +370,7 @@ def guarded(command: str, args: argparse.Namespace | None, call: Callable[[], in
         print(f"flexride {command}: interrupted by {signal.Signals(signum).name}" + (f"; {note}" if note else ""),
               file=sys.stderr)
         return 128 + int(signum)
-    except (*known_errors(), *extra_errors, OSError) as exc:
+    except (*known_errors(), OSError) as exc:
         if isinstance(exc, OSError):
             if not (exc.errno in _FS_ERRNOS or exc.filename is not None):
                 raise

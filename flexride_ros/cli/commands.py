@@ -16,15 +16,10 @@ from pathlib import Path
 
 import numpy as np
 
+from flexride_ros.cli.checks import (EXIT_USAGE, CliError, OneLineParser, guarded, reject_passthrough_extras,
+                                     split_global_options)
 from flexride_ros.cli.params import REPLACE_HELP, add_params_args, load_params_from_args
-from flexride_ros.recording.paths import NewOutput, OutputRefused
-
-EXIT_USAGE = 2
-
-
-class CliError(Exception):
-    """An expected user error: printed as one line, exit code 2."""
-
+from flexride_ros.recording.paths import NewOutput
 
 # ------------------------------------------------------------------------------- helpers
 
@@ -313,8 +308,6 @@ def cmd_skyhook(args: argparse.Namespace, rest: Sequence[str]) -> int:
 # ------------------------------------------------------------------------------- parser
 
 def build_parser() -> argparse.ArgumentParser:
-    from flexride_ros.cli.checks import OneLineParser
-
     parser = OneLineParser(
         prog="flexride", description="Flexible half-car ride model: solver, analyses and ROS 2 node.")
     parser.add_argument("--memory-limit-gb", type=float, metavar="GB",
@@ -386,19 +379,6 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _expected_errors() -> tuple[type[BaseException], ...]:
-    from flexride_ros.solver.params import ParamsError
-
-    errors: list[type[BaseException]] = [CliError, ParamsError, OutputRefused]
-    try:
-        from flexride_ros.solver.roadio import RoadFileError
-
-        errors.append(RoadFileError)
-    except ImportError:  # pragma: no cover - during development only
-        pass
-    return tuple(errors)
-
-
 def _one_line_warnings(command: str) -> None:
     """Show warnings (e.g. build_model's accuracy estimate) as ``flexride CMD: warning: ...``,
     one line each, instead of Python's two-line form with a source line."""
@@ -411,8 +391,6 @@ def _one_line_warnings(command: str) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    # one validator for options, paths and errors: flexride_ros.cli.checks (issue 13)
-    from flexride_ros.cli.checks import guarded, reject_passthrough_extras, split_global_options
     from flexride_ros.solver.checks import ValidationError
 
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -436,10 +414,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                 check_params_files(rest, NODE_NAME)
             return func(argparse.Namespace(), rest)
 
-        return guarded(argv[0], None, call, extra_errors=_expected_errors())
+        return guarded(argv[0], None, call)
     args = parser.parse_args(argv)
     _one_line_warnings(args.command)
-    return guarded(args.command, args, lambda: args.func(args), extra_errors=_expected_errors())
+    return guarded(args.command, args, lambda: args.func(args))
 
 
 if __name__ == "__main__":

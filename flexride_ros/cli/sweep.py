@@ -1,6 +1,6 @@
 """``flexride sweep SPEC.yaml --out results.parquet``: a design study on Dask.
 
-``register(subparsers)`` adds the subcommand (called from :func:`flexride_ros.cli.build_parser`).
+``register(subparsers)`` adds the subcommand (called from :func:`flexride_ros.cli.commands.build_parser`).
 Bad input (spec, options, an incompatible output file, an unreachable scheduler) is one
 line on stderr and exit code 2; the spec is fully checked before any case runs.
 """
@@ -11,76 +11,69 @@ import os
 import sys
 from pathlib import Path
 
+from flexride_ros.cli.checks import CliError
 from flexride_ros.recording.paths import OutputRefused
 
-EXIT_USAGE = 2
-
-
-def _fail(msg: str) -> int:
-    print(f"flexride sweep: error: {' '.join(str(msg).split())}", file=sys.stderr)
-    return EXIT_USAGE
+def _check_args(args: argparse.Namespace, out: Path) -> None:
+    """The sweep's options that the option table cannot check: CliError naming the option."""
+    if out.suffix.lower() != ".parquet":
+        raise CliError(f"--out {args.out}: expected a .parquet file")
+    if args.scheduler and args.workers is not None:
+        raise CliError("--workers applies to the local cluster; an existing cluster (--scheduler) has its own")
+    if args.scheduler and args.scheduler.startswith("tls://"):
+        raise CliError(f"--scheduler {args.scheduler}: a TLS scheduler needs certificates (a Dask security "
+                       "configuration) that flexride sweep does not take; use tcp:// (e.g. through an SSH tunnel)")
+    if args.scheduler and not args.scheduler.startswith(("tcp://", "inproc://", "ucx://")):
+        raise CliError(f"--scheduler {args.scheduler}: expected an address like tcp://HOST:PORT")
+    if not 0 <= args.flush_every <= 3600:
+        raise CliError(f"--flush-every must be between 0 and 3600 s, got {args.flush_every:g}")
+    if args.plot and Path(args.plot).suffix.lower() not in (".png", ".pdf", ".svg"):
+        raise CliError(f"--plot {args.plot}: expected a .png, .pdf or .svg file")
+    spec_path = Path(args.spec).resolve()
+    for what, path in (("--out", out), ("--plot", Path(args.plot) if args.plot else None)):
+        if path is not None and path.resolve() == spec_path:
+            raise CliError(f"{what} {path} is the spec file itself")
+    if out.exists() and out.is_dir():
+        raise CliError(f"--out {args.out}: is a directory")
+    if not out.resolve().parent.is_dir():
+        raise CliError(f"--out {args.out}: the folder {out.resolve().parent} does not exist")
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from flexride_ros.sweep.spec import SpecError, load_spec
-
-    out = Path(args.out)
-    if out.suffix.lower() != ".parquet":
-        return _fail(f"--out {args.out}: expected a .parquet file")
-    if args.scheduler and args.workers is not None:
-        return _fail("--workers applies to the local cluster; an existing cluster (--scheduler) has its own")
-    if args.scheduler and args.scheduler.startswith("tls://"):
-        return _fail(f"--scheduler {args.scheduler}: a TLS scheduler needs certificates (a Dask security "
-                     "configuration) that flexride sweep does not take; use tcp:// (e.g. through an SSH tunnel)")
-    if args.scheduler and not args.scheduler.startswith(("tcp://", "inproc://", "ucx://")):
-        return _fail(f"--scheduler {args.scheduler}: expected an address like tcp://HOST:PORT")
-    if not 0 <= args.flush_every <= 3600:
-        return _fail(f"--flush-every must be between 0 and 3600 s, got {args.flush_every:g}")
-    if args.plot and Path(args.plot).suffix.lower() not in (".png", ".pdf", ".svg"):
-        return _fail(f"--plot {args.plot}: expected a .png, .pdf or .svg file")
-    try:
-        spec_path = Path(args.spec).resolve()
-        for what, path in (("--out", out), ("--plot", Path(args.plot) if args.plot else None)):
-            if path is not None and path.resolve() == spec_path:
-                return _fail(f"{what} {path} is the spec file itself")
-        if out.exists() and out.is_dir():
-            return _fail(f"--out {args.out}: is a directory")
-        if not out.resolve().parent.is_dir():
-            return _fail(f"--out {args.out}: the folder {out.resolve().parent} does not exist")
-        spec = load_spec(args.spec)
-    except SpecError as exc:
-        return _fail(str(exc))
-
+    """Run the spec's cases not yet in ``--out`` (on this process, a local cluster or
+    ``--scheduler``), then merge the results and plot them with ``--plot``."""
     from flexride_ros.sweep import plot as sweep_plot
-    from flexride_ros.sweep.execute import SweepRunError, run_sweep
+    from flexride_ros.sweep.execute import run_sweep
+    from flexride_ros.sweep.spec import load_spec
     from flexride_ros.sweep.store import StoreError
 
+    out = Path(args.out)
+    _check_args(args, out)
+    spec = load_spec(args.spec)
     if args.plot:
         try:
             sweep_plot.plot_kind(spec)
         except ValueError as exc:
-            return _fail(f"--plot {args.plot}: {spec.path}: {exc}")
+            raise CliError(f"--plot {args.plot}: {spec.path}: {exc}") from None
     workers = (os.cpu_count() or 1) if args.workers is None else args.workers
     where = args.scheduler or ("this process" if workers == 0 else f"a local Dask cluster of {workers} workers")
 
     def banner() -> None:       # once --out is locked and found to hold this spec's results
         print(f"flexride sweep: {len(spec.cases)} cases ({spec.method}, {spec.design} over "
               f"{', '.join(spec.keys) or 'no keys'}) on {where} -> {out}", file=sys.stderr)
-    try:
-        summary = run_sweep(spec, out, workers=workers, scheduler=args.scheduler, quiet=args.quiet,
-                            flush_s=args.flush_every, on_start=banner)
-    except (StoreError, SweepRunError) as exc:
-        return _fail(str(exc))
+
+    summary = run_sweep(spec, out, workers=workers, scheduler=args.scheduler, quiet=args.quiet,
+                        flush_s=args.flush_every, on_start=banner)
     rate = summary.ran / summary.elapsed_s if summary.elapsed_s > 0 else float("nan")
     print(f"flexride sweep: ran {summary.ran} cases ({summary.failed} failed), skipped {summary.skipped}, "
           f"in {summary.elapsed_s:.1f} s ({rate:.1f} cases/s); {summary.rows} rows in {out}", file=sys.stderr)
     if args.plot:
         try:
             path = sweep_plot.plot_results(out, args.plot, spec, replace=args.replace)
-        except OutputRefused as exc:
-            return _fail(str(exc))
+        except OutputRefused:       # a ValueError whose message names --plot already
+            raise
         except (StoreError, ValueError) as exc:
-            return _fail(f"--plot {args.plot}: {exc}")
+            raise CliError(f"--plot {args.plot}: {exc}") from None
         print(f"wrote {path}", file=sys.stderr)
     return 0
 
@@ -102,14 +95,3 @@ def register(sub) -> None:
                    help="write finished rows to the output at most this often (default 1 s; 0 = every batch)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_sweep)
-
-
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="flexride")
-    register(parser.add_subparsers(dest="command", required=True))
-    args = parser.parse_args(argv)
-    return args.func(args)
-
-
-if __name__ == "__main__":
-    sys.exit(main())
