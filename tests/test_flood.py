@@ -12,7 +12,7 @@ diagnostics.period`` (sim_node module docstring), measured from the rear publish
 publish (CLOCK_MONOTONIC is shared by processes).
 
 The achieved publish rates are printed (``pytest -s``; figures in
-docs/measurements.md, "Road-topic flood and output checks (issue 13, items 4 and 9)").  A flood short of ``FLOOD_HZ`` because other processes took the
+docs/measurements.md, "Road-topic flood and output checks").  A flood short of ``FLOOD_HZ`` because other processes took the
 publishers' CPU (2 shared cores) makes the test xfail with the figures, after every
 assertion on the node has passed; a publisher too slow with a whole core fails it.
 """
@@ -41,7 +41,7 @@ TIMEOUT_S = 1.0             # road.timeout
 #: was descheduled in favour of other processes (starved), not too slow
 STARVED_CPU = 0.9
 #: allowed on top of the stale bound: the diagnostics thread's wake-up jitter and the report's
-#: delivery to the monitor (both a few ms when nothing is starved; docs/measurements.md, "Road-topic flood and output checks (issue 13, items 4 and 9)")
+#: delivery to the monitor (both a few ms when nothing is starved; docs/measurements.md, "Road-topic flood and output checks")
 JITTER_S = 0.1
 
 #: ``python -c`` publisher: argv topic, rate (msg/s), duration (s), start (CLOCK_MONOTONIC s);

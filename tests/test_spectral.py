@@ -276,7 +276,7 @@ def test_seeded_roads_statistical_agreement_bounce_pitch(td_model):
 
 # ------------------------------------------ accelerations of the default (automatic-count) model
 # Step-mean accelerations (model.acceleration_output: mean, the default): an integrate-and-dump
-# anti-alias against the kHz bending modes (solver/discrete.py; docs/measurements.md, "Acceleration outputs: instantaneous samples vs step means (issue 14)",
+# anti-alias against the kHz bending modes (solver/discrete.py; docs/measurements.md, "Acceleration outputs: instantaneous samples vs step means",
 # python -m bench.aliasing). 4 seeds x 100 s: standard error of the mean 0.72 % of a_w.
 
 @pytest.fixture(scope="module")
@@ -311,7 +311,7 @@ def test_default_model_mean_acceleration_a_w_at_1khz_is_the_predicted_alias(defa
     spectral = spectral_response(model, "C", 20.0).a_w
     instant = expected_a_w(model, 1000.0, "instant")
     assert abs(expected / spectral - 1) < 0.5 * abs(instant / spectral - 1)
-    assert abs(expected / spectral - 1) < 0.035                  # +2.2 % (docs/measurements.md, "Acceleration outputs: instantaneous samples vs step means (issue 14)")
+    assert abs(expected / spectral - 1) < 0.035                  # +2.2 % (docs/measurements.md, "Acceleration outputs: instantaneous samples vs step means")
 
 
 # ------------------------------------------------------------------------- CLI

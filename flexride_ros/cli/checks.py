@@ -347,7 +347,7 @@ def guarded(command: str, args: argparse.Namespace | None, call: Callable[[], in
     previous = None if args is None or command in NODE_COMMANDS else _catch_sigterm()
     try:
         # the memory limit in force (--memory-limit-gb, else FLEXRIDE_MEMORY_LIMIT_GB) is checked
-        # by every command, not only by those that estimate a size (modes took -5 silently)
+        # by every command, not only by those that estimate a size
         from flexride_ros.solver.limits import memory_limit_bytes
 
         memory_limit_bytes()

@@ -283,7 +283,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     from flexride_ros.ros.sim_node import main as sim_main
 
-    if args.params:   # the same loader and errors as every CLI command, before the node starts (issue 13)
+    if args.params:   # the same loader and errors as every CLI command, before the node starts
         load_params_from_args(args)     # a plain mapping too: the node hands it to rcl as a ROS params file
     out = Path(args.out_dir)
     out.mkdir(parents=True, exist_ok=True)

@@ -35,7 +35,7 @@ from ..recording.foxglove_live import beyond_loopback, foxglove_spec
 WATCH_PERIOD_S = 0.25
 #: longest a ``rerun rrd verify`` may take at close: this many s plus 1 s per
 #: :data:`RRD_VERIFY_BYTES_PER_S` bytes of file (it decodes every message: ~80 MB/s after
-#: 0.15 s of start-up here, docs/measurements.md, "Road-topic flood and output checks (issue 13, items 4 and 9)")
+#: 0.15 s of start-up here, docs/measurements.md, "Road-topic flood and output checks")
 RRD_VERIFY_TIMEOUT_S = 60.0
 RRD_VERIFY_BYTES_PER_S = 10e6
 

@@ -1,6 +1,6 @@
 """Cheap estimate of the modal truncation error of a built model, and the warning build_model emits.
 
-Tolerances (issue 14; relative L2 error against a converged full FEM on a bump and an ISO 8608
+Tolerances (relative L2 error against a converged full FEM on a bump and an ISO 8608
 road at 1 kHz): bounce and pitch 1e-3, mid-span deflection 5e-3 (:data:`TOLERANCES`).
 
 Estimate (uniform flexible beam, springs at the ends). The model keeps the first

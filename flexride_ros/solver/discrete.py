@@ -36,7 +36,7 @@ Acceleration outputs (``acceleration_output``, solver key ``model.acceleration_o
     comfort band loses < 1.1 % at <= 80 Hz for rates >= 1 kHz. Other terms of the same row
     (displacement, velocity, road) stay sample values. Without it the kHz bending modes of
     the default model (no tyres), excited by the FOH road's slope kinks, alias into the ISO 2631
-    band (docs/measurements.md, "Acceleration outputs: instantaneous samples vs step means (issue 14)").
+    band (docs/measurements.md, "Acceleration outputs: instantaneous samples vs step means").
 ``"instant"``
     The sample ``y_k`` above (left road derivative).
 
