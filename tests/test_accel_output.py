@@ -21,7 +21,7 @@ from flexride_ros.solver.params import ParamsError, RideParams
 from flexride_ros.solver.stepper import Stepper
 from flexride_ros.solver.streaming import simulate_chunked
 
-from conftest import random_system, two_mass_system
+from support import random_system, two_mass_system
 
 
 def _rough_road(N, m, seed, scale=1e-3):

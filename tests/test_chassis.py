@@ -17,7 +17,7 @@ from flexride_ros.solver.discrete import discretize
 from flexride_ros.solver.model import build_model
 from flexride_ros.solver.params import ParamsError, params_from_mapping
 
-from conftest import bump_and_random_road, lsim_second_order, rel_l2
+from support import bump_and_random_road, lsim_second_order, rel_l2
 
 CAR = {
     "vehicle.length": 4.0,

@@ -18,7 +18,7 @@ from flexride_ros.solver.discrete import DiscreteModel, discretize
 from flexride_ros.solver.stepper import Stepper
 from flexride_ros.solver.system import OutputMap, SecondOrderSystem
 
-from conftest import random_system, two_mass_system  # noqa: E402
+from support import random_system, two_mass_system  # noqa: E402
 
 
 # ---- test systems -------------------------------------------------------------------------

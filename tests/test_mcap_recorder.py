@@ -24,7 +24,7 @@ from mcap_ros2.decoder import DecoderFactory  # noqa: E402
 from flexride_ros.recording import mcap_recorder as mr  # noqa: E402
 from flexride_ros.recording import McapRecorder, RecordingError, read_messages  # noqa: E402
 
-from conftest import (  # noqa: E402
+from support import (  # noqa: E402
     RECORDER_STATIONS as STATIONS,
     RECORDER_TOPICS as TOPICS,
     recorder_output_names as output_names,

@@ -21,7 +21,7 @@ pytest.importorskip("mcap_ros2")
 from flexride_ros.recording import McapRecorder, read_messages  # noqa: E402
 from flexride_ros.recording.output_process import OutputProcess  # noqa: E402
 
-from conftest import (  # noqa: E402
+from support import (  # noqa: E402
     RECORDER_STATIONS as STATIONS,
     recorder_output_names as output_names,
     recorder_synthetic as synthetic,
@@ -121,7 +121,7 @@ def test_rerun_sink_writes_a_verified_rrd(tmp_path):
 _PARENT = textwrap.dedent("""
     import sys, time, numpy as np
     sys.path.insert(0, {tests!r})
-    from conftest import (
+    from support import (
         RECORDER_STATIONS as STATIONS,
         recorder_output_names as output_names,
         recorder_synthetic as synthetic,
@@ -182,7 +182,7 @@ def test_parent_killed_the_child_still_finishes_the_file(tmp_path, bag):
 _FULL = textwrap.dedent("""
     import json, resource, sys, time, numpy as np
     sys.path.insert(0, {tests!r})
-    from conftest import (
+    from support import (
         RECORDER_STATIONS as STATIONS,
         recorder_output_names as output_names,
         recorder_synthetic as synthetic,

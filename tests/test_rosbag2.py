@@ -26,7 +26,7 @@ from flexride_ros.recording import McapRecorder, read_messages  # noqa: E402
 from flexride_ros.recording import rosbag2 as rb  # noqa: E402
 from flexride_ros.recording.bag_reader import read_bag  # noqa: E402
 
-from conftest import (  # noqa: E402
+from support import (  # noqa: E402
     RECORDER_STATIONS as STATIONS,
     RECORDER_TOPICS as TOPICS,
     recorder_output_names as output_names,
@@ -370,7 +370,7 @@ def test_extra_per_step_topics_decode_to_what_the_node_publishes(tmp_path):
 _KILLED = """
 import sys, time, numpy as np
 sys.path.insert(0, {tests!r})
-from conftest import RECORDER_STATIONS as STATIONS, recorder_output_names as output_names
+from support import RECORDER_STATIONS as STATIONS, recorder_output_names as output_names
 from flexride_ros.recording import McapRecorder
 names = output_names()
 rec = McapRecorder(sys.argv[1], output_names=names, dof_names=["y"], station_positions=STATIONS,

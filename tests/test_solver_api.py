@@ -15,7 +15,7 @@ from flexride_ros.solver import (
 
 from flexride_ros.solver.params import ModelOptions
 
-from conftest import WHEELS
+from support import WHEELS
 
 DT = 1e-3
 

@@ -14,7 +14,7 @@ from flexride_ros.solver.model import build_model
 from flexride_ros.solver.params import params_from_mapping
 from flexride_ros.solver.statespace import export_state_space, load_state_space, state_space
 
-from conftest import WHEELS
+from support import WHEELS
 
 
 def lsim_exported(ss, t, u, z0=None):

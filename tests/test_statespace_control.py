@@ -142,7 +142,7 @@ def test_lsim_of_the_velocity_form_equals_python_control(model):
 
 def test_velocity_form_of_an_actuated_model_keeps_the_force_inputs():
     from flexride_ros.solver import params_from_mapping
-    from conftest import WHEELS
+    from support import WHEELS
 
     m = build_model(params_from_mapping({**WHEELS, "actuators.enabled": True}))
     ssv = state_space(m, velocity_inputs=True)

@@ -17,7 +17,7 @@ from flexride_ros.solver.discrete import discretize
 from flexride_ros.solver.stepper import Stepper
 from flexride_ros.solver.system import OutputMap, SecondOrderSystem
 
-from conftest import random_system, two_mass_system
+from support import random_system, two_mass_system
 
 
 def stepper_outputs(dm, u, z0=None):

@@ -22,7 +22,7 @@ from flexride_ros.solver.params import ParamsError, params_from_mapping
 from flexride_ros.solver.rigid import rigid_frequencies
 from flexride_ros.solver.stepper import Stepper
 
-from conftest import WHEELS, lsim_second_order, bump_and_random_road, rel_l2  # noqa: E402
+from support import WHEELS, lsim_second_order, bump_and_random_road, rel_l2  # noqa: E402
 
 
 def P(**kw):

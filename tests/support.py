@@ -1,4 +1,4 @@
-"""Helpers shared by several test files (import them with ``from conftest import ...``).
+"""Helpers shared by several test files: reference solutions, synthetic systems, recorder data.
 
 Independent references (second-order lsim, random and two-mass test systems), the standard
 wheel set, the bump + random road used by the wheel / chassis checks, and the synthetic
