@@ -48,7 +48,8 @@ OUTPUT = "accel_cg"
 
 
 def vehicles():
-    from flexride_ros.solver import load_preset, params_from_mapping
+    from flexride_ros.solver import params_from_mapping
+    from flexride_ros.config import load_preset
     return {"paper": load_preset("paper"), "wheels": params_from_mapping(WHEELS)}
 
 

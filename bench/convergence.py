@@ -46,8 +46,8 @@ from flexride_ros.solver.fem import fem_modes
 from flexride_ros.solver.params import MAX_FLEXIBLE_MODES
 from flexride_ros.solver import (
     SecondOrderSystem, OutputMap, Stepper, build_model, discretize, fem_output_map, fem_system,
-    load_params, make_road_source, params_from_mapping, simulate_batch,
-)
+    make_road_source, params_from_mapping, simulate_batch)
+from flexride_ros.config import load_params
 
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "convergence.md"

@@ -234,7 +234,7 @@ def dropped_e(duration_s: float = 10.0, speed_mps: float = 20.0, road_class: str
     2. a smooth road (two sines, 1.1 and 3.7 Hz, smooth start, 10 m/s, 1 s at 10 kHz) with its
        exact derivative: the same dropped-E error, and the velocity-input form's error.
     """
-    from flexride_ros.solver.params import load_preset
+    from flexride_ros.config import load_preset
     from flexride_ros.solver.road import Iso8608Profile, SpatialSource
     from flexride_ros.solver.statespace import state_space
 

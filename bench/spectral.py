@@ -38,8 +38,10 @@ WHEELS = {"wheels.front.mass": 45.0, "wheels.front.tyre_stiffness": 2.0e5, "whee
 
 
 def main(argv=None) -> int:
-    from flexride_ros.solver import (build_model, comfort_metrics, discretize, load_preset, make_road_source,
-                                     params_from_mapping, simulate_batch, weighting_response)
+    from flexride_ros.solver import (
+        build_model, comfort_metrics, discretize, make_road_source, params_from_mapping,
+        simulate_batch, weighting_response)
+    from flexride_ros.config import load_preset
     from flexride_ros.solver.spectral import spectral_response
 
     ap = OneLineParser(prog="python -m bench.spectral", description=__doc__.split("\n\n")[0])
@@ -95,7 +97,8 @@ def main(argv=None) -> int:
 
 
 def accuracy() -> int:
-    from flexride_ros.solver import build_model, frf, iso8608_psd, load_preset, params_from_mapping
+    from flexride_ros.solver import build_model, frf, iso8608_psd, params_from_mapping
+    from flexride_ros.config import load_preset
     from flexride_ros.solver.spectral import model_poles, spectral_response
 
     vehicles = {"paper": load_preset("paper"), "wheels": params_from_mapping(WHEELS)}

@@ -14,7 +14,8 @@ import numpy as np
 import pytest
 
 from bench.convergence import OUTPUTS, ROADS, TOL, fem_reference, rel_l2, road, simulate
-from flexride_ros.solver import build_model, load_preset, params_from_mapping
+from flexride_ros.solver import build_model, params_from_mapping
+from flexride_ros.config import load_preset
 from flexride_ros.solver.params import params_to_flat
 
 TOL_VEC = np.array([TOL[o] for o in OUTPUTS])

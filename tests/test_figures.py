@@ -34,7 +34,7 @@ def flexride(*args, check=True):
 
 
 def paper(modes: int = 4):
-    from flexride_ros.solver.params import load_preset
+    from flexride_ros.config import load_preset
 
     p = load_preset("paper")
     return dataclasses.replace(p, model=dataclasses.replace(p.model, flexible_modes=modes))

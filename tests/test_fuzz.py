@@ -36,7 +36,9 @@ from hypothesis.errors import HypothesisException
 from flexride_ros.solver import params as params_mod
 from flexride_ros.solver import road as road_mod
 from flexride_ros.solver import roadio
-from flexride_ros.solver.params import SOLVER_KEY_NAMES, ParamsError, RideParams, load_params, params_from_mapping
+from flexride_ros.solver.params import (
+    SOLVER_KEY_NAMES, ParamsError, RideParams, params_from_mapping)
+from flexride_ros.config import load_params
 from flexride_ros.solver.road import ROAD_KINDS, RoadConfigError, make_road_source
 from flexride_ros.solver.roadio import RoadFileError, read_profile_csv, read_road_file, read_table
 from mcaputil import mcap_bytes

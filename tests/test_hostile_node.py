@@ -279,7 +279,7 @@ def test_plain_and_ros_params_files_give_the_node_and_the_cli_the_same_parameter
     """The node reads a plain mapping as the CLI does (issue 13, item 10): every form of the same
     values gives the node the same parameters (as it records them) and the CLI the same model."""
     from flexride_ros.config import node_params as NP
-    from flexride_ros.solver.params import load_params
+    from flexride_ros.config import load_params
     recorded, cli = {}, {}
     for name, text in PARAMS_FORMS.items():
         f = tmp_path / name

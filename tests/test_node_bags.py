@@ -557,7 +557,7 @@ def test_sqlite3_bag_replays_through_simulate(tmp_path):
     from flexride_ros.solver.batch import simulate_batch
     from flexride_ros.solver.discrete import discretize
     from flexride_ros.solver.model import build_model
-    from flexride_ros.solver.params import load_preset
+    from flexride_ros.config import load_preset
     ts = _typestore()
     Float64 = ts.types["std_msgs/msg/Float64"]
     rate, n = 1000, 800

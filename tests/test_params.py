@@ -4,9 +4,8 @@ import textwrap
 import pytest
 
 from flexride_ros.solver.params import (
-    PRESETS, ParamsError, RideParams, load_params, load_preset, params_from_mapping,
-    params_to_flat, station_positions,
-)
+    PRESETS, ParamsError, RideParams, params_from_mapping, params_to_flat, station_positions)
+from flexride_ros.config import load_params, load_preset
 
 
 def write(tmp_path, text, name="p.yaml"):

@@ -11,7 +11,7 @@ import yaml
 
 from rosutil import domain_id, have_rclpy
 
-from flexride_ros.solver.rcl_yaml import RclLoader, rcl_scalar
+from flexride_ros.config.rcl_yaml import RclLoader, rcl_scalar
 
 #: spellings where YAML 1.1 (PyYAML) and ROS 2 disagree, and their neighbours
 HAND = ["4e-06", "1e5", "1E+3", "1.e5", ".5", "6_00.0", "1_000", "1:30", "2001-12-14", "y", "Y", "n",
@@ -106,7 +106,7 @@ def test_keys_stay_strings_and_merges_work():
 def test_spec_loader_reads_what_rcl_leaves_a_string_as_yaml_1_1():
     """Sweep specs: numbers as rcl reads them, the rest as YAML 1.1 (null, 1_500), and a
     plain '=' (YAML 1.1's value key, which PyYAML cannot construct) a string, not a KeyError."""
-    from flexride_ros.solver.rcl_yaml import SpecLoader
+    from flexride_ros.config.rcl_yaml import SpecLoader
     got = yaml.load("a: =\nb: null\nc: 1_500\nd: 4e-06\ne: '5'\nf:\n", Loader=SpecLoader)
     assert got == {"a": "=", "b": None, "c": 1500, "d": 4e-06, "e": "5", "f": None}, got
 
@@ -141,7 +141,7 @@ def _rcl_applies(section: str, namespace: str, name: str = "flexride_sim") -> bo
 def test_params_file_sections_apply_to_a_node_as_rcl_applies_them():
     """solver.params.section_applies (which section of a ROS 2 params file the CLI and the
     node's pre-check read) against rcl's own choice, in the root namespace and in /car."""
-    from flexride_ros.solver.params import section_applies
+    from flexride_ros.config.params_file import section_applies
     sections = ["flexride_sim", "/flexride_sim", "/**", "/*", "/car/flexride_sim", "car/flexride_sim",
                 "/**/flexride_sim", "/*/flexride_sim", "/car/*", "/car/**", "/**/car/flexride_sim",
                 "/other/flexride_sim", "/car/other", "/a/car/flexride_sim"]
@@ -163,7 +163,8 @@ def test_several_sections_that_apply_are_merged_as_rcl_merges_them(tmp_path):
     from rclpy.context import Context
     from rclpy.node import Node
 
-    from flexride_ros.solver.params import _flatten, read_params_file
+    from flexride_ros.solver.params import flatten_params as _flatten
+    from flexride_ros.config import read_params_file
     wild = "/**:\n  ros__parameters:\n    pa: 1\n    pb: 1\n    grp:\n      pc: 1\n"
     own = "/car/flexride_sim:\n  ros__parameters:\n    pa: 2\n    grp:\n      pd: 2\n"
     for text in (wild + own, own + wild):

@@ -178,7 +178,8 @@ def _full_model(tmp_path):
     """Paper vehicle with wheels, two seats and actuators: every kind of output."""
     from flexride_ros.solver.discrete import discretize
     from flexride_ros.solver.model import build_model
-    from flexride_ros.solver.params import load_preset, params_from_mapping, params_to_flat
+    from flexride_ros.solver.params import params_from_mapping, params_to_flat
+    from flexride_ros.config import load_preset
 
     flat = params_to_flat(load_preset("paper"))
     for c in ("front", "rear"):
@@ -245,7 +246,7 @@ def test_rrd_and_mcap_of_one_run_agree(tmp_path):
     from flexride_ros.solver.batch import simulate_batch
     from flexride_ros.solver.discrete import discretize
     from flexride_ros.solver.model import build_model
-    from flexride_ros.solver.params import load_preset
+    from flexride_ros.config import load_preset
 
     model = build_model(load_preset("paper"))
     dm = discretize(model.system, model.outputs, 1e-3)

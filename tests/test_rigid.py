@@ -9,7 +9,8 @@ import scipy.signal
 from flexride_ros.solver.batch import simulate_batch
 from flexride_ros.solver.discrete import discretize
 from flexride_ros.solver.model import build_model
-from flexride_ros.solver.params import Corner, ModelOptions, RideParams, Suspension, Vehicle, load_preset
+from flexride_ros.solver.params import Corner, ModelOptions, RideParams, Suspension, Vehicle
+from flexride_ros.config import load_preset
 from flexride_ros.solver.rigid import rigid_frequencies
 
 CASES = {

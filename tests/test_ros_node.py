@@ -380,7 +380,7 @@ def test_node_parameter_table():
     table = NP.markdown_table()
     assert "| `road.speed` | float | `20.0` | m/s | yes |" in table
     # the shared YAML loads with the solver's loader when the node keys are allowed
-    from flexride_ros.solver.params import load_params
+    from flexride_ros.config import load_params
     p = load_params(str(__import__("rosutil").REPO / "config" / "sim.yaml"), allowed_extra=names)
     assert p.vehicle.mass == 603.043 and p.output.seats == (1.5, 2.8)
 

@@ -418,7 +418,8 @@ def test_recorded_ride_params_and_their_differences(tmp_path):
     """The solver keys of a bag's parameters build the RideParams the run used; the node's
     own keys are ignored; the differences to a preset are exactly the changed keys."""
     from flexride_ros.recording.bag_reader import differing_parameters, recorded_ride_params
-    from flexride_ros.solver.params import load_preset, params_to_flat
+    from flexride_ros.solver.params import params_to_flat
+    from flexride_ros.config import load_preset
     preset = load_preset("paper")
     flat = dict(params_to_flat(preset))
     flat["suspension.front.stiffness"] = 60000.0
@@ -442,7 +443,8 @@ def test_replay_with_the_recorded_parameters_reproduces_the_run(tmp_path):
     from flexride_ros.solver.batch import simulate_batch
     from flexride_ros.solver.discrete import discretize
     from flexride_ros.solver.model import build_model
-    from flexride_ros.solver.params import load_preset, params_from_mapping, params_to_flat
+    from flexride_ros.solver.params import params_from_mapping, params_to_flat
+    from flexride_ros.config import load_preset
 
     preset = load_preset("paper")
     flat = dict(params_to_flat(preset))

@@ -21,7 +21,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from flexride_ros.solver.params import ParamsError, load_params
+from flexride_ros.solver.params import ParamsError
+from flexride_ros.config import load_params
 from flexride_ros.solver.road import RoadConfigError, make_road_source
 from flexride_ros.solver.roadio import RoadFileError, read_profile_csv, read_road_file, read_table
 
@@ -36,7 +37,7 @@ def test_rcl_loader_is_a_safe_loader():
     """The loader the AST scan trusts by name constructs no Python objects."""
     import yaml
 
-    from flexride_ros.solver.rcl_yaml import RclLoader, SpecLoader
+    from flexride_ros.config.rcl_yaml import RclLoader, SpecLoader
     assert issubclass(RclLoader, yaml.SafeLoader) and issubclass(SpecLoader, RclLoader)
     for text in ("a: !!python/object/apply:os.system ['true']", "a: !!python/name:os.system",
                  "!!python/object:collections.OrderedDict {}"):

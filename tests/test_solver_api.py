@@ -9,9 +9,10 @@ import numpy as np
 import pytest
 
 from flexride_ros.solver import (
-    BatchResult, DiscreteModel, OutputMap, RideModel, RideStateSpace, RoadTable, SecondOrderSystem, Stepper,
-    analysis, build_model, discretize, frf, impulse_response, load_preset, natural_frequencies, params_from_mapping,
-    rigid_frequencies, simulate_batch, sine_response, state_space)
+    BatchResult, DiscreteModel, OutputMap, RideModel, RideStateSpace, RoadTable, SecondOrderSystem,
+    Stepper, analysis, build_model, discretize, frf, impulse_response, natural_frequencies,
+    params_from_mapping, rigid_frequencies, simulate_batch, sine_response, state_space)
+from flexride_ros.config import load_preset
 
 from flexride_ros.solver.params import ModelOptions
 

@@ -31,8 +31,10 @@ import numpy as np
 import pytest
 import scipy.integrate
 
-from flexride_ros.solver import (build_model, comfort_metrics, discretize, frf, iso8608_psd, load_preset,
-                                 make_road_source, params_from_mapping, simulate_batch)
+from flexride_ros.solver import (
+    build_model, comfort_metrics, discretize, frf, iso8608_psd, make_road_source,
+    params_from_mapping, simulate_batch)
+from flexride_ros.config import load_preset
 from flexride_ros.solver.spectral import SpectralResult, spectral_response
 
 WHEELS = {"wheels.front.mass": 45.0, "wheels.front.tyre_stiffness": 2.0e5, "wheels.front.tyre_damping": 150.0,

@@ -17,7 +17,8 @@ import scipy.signal
 
 control = pytest.importorskip("control")
 
-from flexride_ros.solver import build_model, discretize, load_preset, simulate_batch, state_space  # noqa: E402
+from flexride_ros.solver import build_model, discretize, simulate_batch, state_space  # noqa: E402
+from flexride_ros.config import load_preset  # noqa: E402
 from flexride_ros.solver.params import ModelOptions  # noqa: E402
 
 W1, W2 = 2 * np.pi * 1.1, 2 * np.pi * 3.7     # rad/s, road harmonics

@@ -13,8 +13,9 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from flexride_ros.solver import (build_model, discretize, load_preset, make_road_source, params_from_mapping,
-                                 simulate_batch)
+from flexride_ros.solver import (
+    build_model, discretize, make_road_source, params_from_mapping, simulate_batch)
+from flexride_ros.config import load_preset
 from flexride_ros.solver.streaming import iter_simulate, road_steps, simulate_chunked
 from flexride_ros.recording.table_stream import open_table_writer, round_significant
 

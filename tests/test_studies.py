@@ -58,7 +58,7 @@ def test_road_profile_is_written_and_reproducible(tmp_path):
 
 def test_road_time_domain_rear_is_delayed_front_and_simulate_reads_it(tmp_path):
     from flexride_ros.solver.model import build_model
-    from flexride_ros.solver.params import load_preset
+    from flexride_ros.config import load_preset
 
     out = tmp_path / "road_t.csv"
     V, rate = 10.0, 1000.0
@@ -146,7 +146,7 @@ def test_comfort_rejects_non_uniform_time(tmp_path):
 
 def test_plot_modes_overlays_analytical_and_fem(tmp_path):
     from flexride_ros.solver.analytical import mode_shapes
-    from flexride_ros.solver.params import load_preset
+    from flexride_ros.config import load_preset
     from flexride_ros.studies.toolkit import plot_modes
 
     p = load_preset("paper")
@@ -171,7 +171,7 @@ def test_modes_cli_plot(tmp_path):
 def test_frf_cli_writes_direct_h(tmp_path):
     from flexride_ros.solver.analysis import frf
     from flexride_ros.solver.model import build_model
-    from flexride_ros.solver.params import load_preset
+    from flexride_ros.config import load_preset
 
     flexride("frf", "--plot", "--preset", "paper", "--points", "60", "--paper-method", "--out", tmp_path)
     assert (tmp_path / "frf.png").stat().st_size > 0
@@ -216,7 +216,7 @@ def test_sine_steady_state_matches_frf():
     """Time stepping and the direct H(jw) agree on the steady-state amplitude (within 1 %)."""
     from flexride_ros.solver.analysis import frf
     from flexride_ros.solver.model import build_model
-    from flexride_ros.solver.params import load_preset
+    from flexride_ros.config import load_preset
     from flexride_ros.studies.toolkit import compare_study
     import tempfile
 
@@ -232,7 +232,7 @@ def test_sine_steady_state_matches_frf():
 def test_paper_per_mode_sine_is_four_times_the_road():
     import tempfile
 
-    from flexride_ros.solver.params import load_preset
+    from flexride_ros.config import load_preset
     from flexride_ros.studies.toolkit import compare_study
 
     with tempfile.TemporaryDirectory() as d:
@@ -253,7 +253,7 @@ def _table_rows(md: str, title: str) -> list[list[str]]:
 
 def test_report_tables_agree_with_analytical(tmp_path):
     from flexride_ros.solver.analytical import beam_frequencies as natural_frequencies
-    from flexride_ros.solver.params import load_preset
+    from flexride_ros.config import load_preset
 
     flexride("report", "--preset", "paper", "--out", tmp_path, "--quick")
     md = (tmp_path / "report.md").read_text()

@@ -100,7 +100,7 @@ def _road_options(items: Sequence[str]) -> dict:
     ``20`` an int, ``4e-06`` a float, ``1_0`` and ``'20'`` strings), so the road settings
     mean the same here as in a params file.  A key may carry the node's ``road.`` prefix
     (``road.speed=10``), as the errors name the settings."""
-    from ..solver.rcl_yaml import rcl_scalar
+    from ..config.rcl_yaml import rcl_scalar
 
     opts = {}
     for item in items or ():

@@ -25,7 +25,8 @@ def _load_params(args: argparse.Namespace):
     from dataclasses import replace
 
     from flexride_ros.config.node_params import node_parameter_names
-    from flexride_ros.solver.params import load_params, load_preset, params_from_mapping, params_to_flat
+    from flexride_ros.solver.params import params_from_mapping, params_to_flat
+    from flexride_ros.config.params_file import load_params, load_preset
 
     extra = tuple(node_parameter_names())
     if args.params:

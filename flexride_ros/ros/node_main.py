@@ -161,7 +161,8 @@ def check_params_files(args: Sequence[str] | None, node_name: str) -> list[tuple
     rcl never parses the user's YAML itself (it refuses plain mappings and mixed-type lists).
     """
     from ..config import node_params as NP
-    from ..solver.params import ParamsError, load_params, read_params_file
+    from ..solver.params import ParamsError
+    from ..config.params_file import load_params, read_params_file
 
     # the node's name and namespace after remaps, as rcl takes them: the first __node (or
     # __name) rule that is global or names this node, then the first __ns rule that is global

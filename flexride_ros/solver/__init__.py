@@ -2,7 +2,8 @@
 
 Typical use::
 
-    from flexride_ros.solver import load_preset, build_model, Stepper, simulate_batch, state_space
+    from flexride_ros.config import load_preset      # presets and params files: the config layer
+    from flexride_ros.solver import build_model, Stepper, simulate_batch, state_space
 
     model = build_model(load_preset("paper"))
     dm = model.discretize(1e-3)                 # = discretize(model, 1e-3)
@@ -14,7 +15,8 @@ Typical use::
 Every analysis entry point takes the model first: a ``RideModel``, a ``(system, outputs)``
 pair, or ``system, outputs`` as two arguments (the older spelling).
 
-Modules: ``params`` (YAML parameters), ``system`` (linear-system types), ``names`` (named
+Modules: ``params`` (typed parameters, their schema and validation), ``number_text`` (C's
+number spellings), ``system`` (linear-system types), ``names`` (named
 columns), ``beam`` (shared beam helpers), ``analytical``, ``fem``, ``chassis`` and ``rigid``
 (physics), ``model`` (the coupled modal model), ``continuous`` (first-order form, output
 equations), ``discrete``, ``stepper`` and ``batch`` (exact FOH stepping), ``frequencies``
@@ -51,8 +53,6 @@ _EXPORTS = {
     'frf': 'analysis',
     'impulse_response': 'analysis',
     'iso8608_psd': 'road',
-    'load_params': 'params',
-    'load_preset': 'params',
     'make_road_source': 'road',
     'mode_shapes': 'analytical',
     'natural_frequencies': 'frequencies',
@@ -76,7 +76,7 @@ __all__ = [
     "RideStateSpace", "RoadConfigError", "RoadFileError", "RoadSource", "RoadTable",
     "RunningComfort", "SecondOrderSystem", "Stepper", "beam_frequencies", "build_model",
     "comfort_metrics", "discretize", "export_state_space", "fem_frequencies", "fem_output_map",
-    "fem_system", "frf", "impulse_response", "iso8608_psd", "load_params", "load_preset",
+    "fem_system", "frf", "impulse_response", "iso8608_psd",
     "make_road_source", "mode_shapes", "natural_frequencies", "paper_per_mode_response",
     "params_from_mapping", "read_road_file", "read_table", "resample", "rigid_frequencies",
     "rigid_system", "simulate_batch", "sine_response", "state_space", "weighting_filter",

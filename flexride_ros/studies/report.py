@@ -78,7 +78,7 @@ def build_report(params, out_dir, *, preset: str | None = "paper", quick: bool =
 
     from flexride_ros.solver.frequencies import natural_frequencies
     from flexride_ros.solver.model import build_model
-    from flexride_ros.solver.params import load_preset
+    from flexride_ros.config.params_file import load_preset
     from flexride_ros.solver.analysis import paper_rigid_model
 
     out = Path(out_dir)

@@ -40,7 +40,8 @@ from typing import Any, Mapping
 import numpy as np
 import yaml
 
-from flexride_ros.solver import ParamsError, comfort_metrics, load_params, load_preset, params_from_mapping
+from flexride_ros.solver import ParamsError, comfort_metrics, params_from_mapping
+from flexride_ros.config.params_file import load_params, load_preset
 from flexride_ros.solver.params import PRESETS, SOLVER_KEYS, params_to_flat
 
 from .metrics import METRICS, check_metrics
@@ -162,7 +163,7 @@ class _Doc:
 
     def __init__(self, source: str, text: str) -> None:
         self.source = source
-        from flexride_ros.solver.params import parse_yaml
+        from flexride_ros.config.params_file import parse_yaml
 
         self.data, root = parse_yaml(text, source, SpecError, spec=True)
         self.lines = _lines(root, source) if root is not None else {}

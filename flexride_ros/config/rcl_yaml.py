@@ -23,34 +23,29 @@ tag (or with ``!!bool``, ``!!int``, ``!!float``, ``!!null``) is typed in rcl's o
    that rcl lists;
 4. else a string.
 
+The numbers are :func:`flexride_ros.solver.number_text.c_number`'s (C's spellings and ranges).
+
 Block scalars (``|``, ``>``) and any other tag are typed by content the same way (a
 Python tag is refused); leading white space, which only those can hold, is skipped before a
-number as strtol and strtod skip it (``|2-`` then ``  1200`` is 1200; ``  true`` a string).  An empty plain scalar is None (rcl: "No value"; the callers refuse
-it).  Quoted scalars and ``!!str`` are strings, and so are mapping keys.  Merge keys (``<<``)
-keep PyYAML's meaning (rcl has none; our callers flatten them before ROS sees the values).
+number as strtol and strtod skip it (``|2-`` then ``  1200`` is 1200; ``  true`` a string).
+An empty plain scalar is None (rcl: "No value"; the callers refuse it).  Quoted scalars and
+``!!str`` are strings, and so are mapping keys.  Merge keys (``<<``) keep PyYAML's meaning
+(rcl has none; our callers flatten them before ROS sees the values).
 """
 from __future__ import annotations
 
 import math
-import re
-import sys
-from fractions import Fraction
 
 import yaml
 
+from flexride_ros.solver.number_text import c_number
+
 _TRUE = frozenset("Y y yes Yes YES true True TRUE on On ON".split())
 _FALSE = frozenset("N n no No NO false False FALSE off Off OFF".split())
-#: what strtol(base 0) reads in full: hex, octal (a leading 0), decimal
-_INT = re.compile(r"[-+]?(?:0[xX][0-9a-fA-F]+|0[0-7]*|[1-9][0-9]*)")
-#: what strtod reads in full: decimal, hex, inf/infinity, nan(...)
-_FLOAT = re.compile(r"[-+]?(?:(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][-+]?[0-9]+)?"
-                    r"|0[xX](?:[0-9a-fA-F]+\.?[0-9a-fA-F]*|\.[0-9a-fA-F]+)(?:[pP][-+]?[0-9]+)?"
-                    r"|(?i:inf(?:inity)?|nan(?:\([0-9A-Za-z_]*\))?))")
 #: YAML's spellings that rcl_yaml_param_parser reads as doubles too
 _YAML_SPECIAL = {f"{s}.{w}": float(f"{s}{w.lower()}") for s in ("", "+", "-")
                  for w in ("inf", "Inf", "INF")}
 _YAML_SPECIAL.update({f".{w}": math.nan for w in ("nan", "NaN", "NAN")})
-_INT64 = (-2**63, 2**63 - 1)
 #: C's isspace in the "C" locale
 _C_SPACE = " \t\n\v\f\r"
 _PLAIN_TAG = "tag:flexride,2026:rcl-plain"
@@ -68,53 +63,10 @@ def rcl_scalar(text: str) -> bool | int | float | str | None:
         stripped = text.lstrip(_C_SPACE)
         value = rcl_scalar(stripped) if stripped and stripped not in _YAML_SPECIAL else text
         return value if isinstance(value, (int, float)) and not isinstance(value, bool) else text
-    if _INT.fullmatch(text):
-        sign, digits = (text[0], text[1:]) if text[0] in "+-" else ("", text)
-        if digits[:2] in ("0x", "0X"):
-            v = int(digits, 16)
-        elif digits.startswith("0") and len(digits) > 1:
-            v = int(digits, 8)
-        else:
-            v = int(digits)
-        v = -v if sign == "-" else v
-        if _INT64[0] <= v <= _INT64[1]:
-            return v
-        # out of int64 (strtol: ERANGE): strtod reads it next
     if text in _YAML_SPECIAL:
         return _YAML_SPECIAL[text]
-    if _FLOAT.fullmatch(text):
-        body = text.lstrip("+-")
-        word = body[:3].lower()
-        if word in ("inf", "nan"):
-            return math.copysign(math.inf, -1.0 if text[0] == "-" else 1.0) if word == "inf" else math.nan
-        hexa = body[:2] in ("0x", "0X")
-        try:
-            v = float.fromhex(text) if hexa else float(text)
-        except OverflowError:
-            return text                      # overflow: strtod's ERANGE, a string
-        if math.isinf(v):
-            return text
-        if (v == 0 or abs(v) < sys.float_info.min) and Fraction(v) != _exact(text, hexa):
-            return text                      # underflow (tiny and inexact): ERANGE
-        return v
-    return text
-
-
-def _exact(text: str, hexa: bool) -> Fraction:
-    """The exact rational value of a decimal or hex float literal."""
-    if not hexa:
-        return Fraction(text)
-    sign = -1 if text[0] == "-" else 1
-    m = re.fullmatch(r"([0-9a-fA-F]*)(?:\.([0-9a-fA-F]*))?(?:[pP]([-+]?[0-9]+))?", text.lstrip("+-")[2:])
-    assert m is not None, text           # _FLOAT matched it
-    whole, frac, exp = m.group(1), m.group(2) or "", m.group(3) or "0"
-    return sign * Fraction(int(whole + frac or "0", 16), 16 ** len(frac)) * Fraction(2) ** int(exp)
-
-
-def is_number_text(text: str) -> bool:
-    """Whether ``text`` is spelled as a number that :func:`rcl_scalar` leaves a string only
-    for being out of range (``1e400``, 400 nines)."""
-    return bool(_INT.fullmatch(text) or _FLOAT.fullmatch(text)) and isinstance(rcl_scalar(text), str)
+    value = c_number(text)          # strtol, then strtod; out of range (ERANGE): a string
+    return text if value is None else value
 
 
 class RclLoader(yaml.SafeLoader):
