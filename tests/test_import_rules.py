@@ -1,6 +1,7 @@
 """The import rules of docs/architecture.md, checked on the source with ``ast``.
 
-- ``solver`` imports nothing of ours outside ``solver`` and no ROS module;
+- ``solver`` imports nothing of ours outside ``solver`` and no ROS module, and its text names
+  no ROS node, params-file layout or rcl rule (reading params files is ``config``'s);
 - ``recording``, ``runtime`` and the other ROS-free modules import no rclpy / ROS message
   package and nothing of ``flexride_ros.ros``;
 - only ``flexride_ros.ros`` imports rclpy;
@@ -167,3 +168,25 @@ def test_the_top_level_holds_packages_only():
     not_packages = sorted(p.name for p in PKG.iterdir()
                           if p.is_dir() and p.name != "__pycache__" and not (p / "__init__.py").is_file())
     assert not loose and not not_packages, (loose, not_packages)
+
+
+#: what only a reader of ROS 2 params files knows: the file layout, the sim node's name, rcl's
+#: section rules and YAML typing, rclpy
+ROS_WORDS = ("ros__parameters", "flexride_sim", "rclpy", "rcl ", "rcl_", "/**", "section_applies",
+             "DEFAULT_NODE_NAME")
+
+
+def ros_words_in(solver_dir: Path) -> list[str]:
+    """``file:line: word`` for every :data:`ROS_WORDS` word in the modules of ``solver_dir``."""
+    bad = []
+    for path in sorted(solver_dir.rglob("*.py")):
+        for i, line in enumerate(path.read_text().splitlines(), 1):
+            bad += [f"{path.name}:{i}: {w!r}" for w in ROS_WORDS if w in line]
+    return bad
+
+
+def test_the_solver_knows_no_ros_node_names_or_params_file_rules():
+    """The solver is physics: no ROS node names, params-file layout or rcl rules (code,
+    comments and docstrings alike); reading params files is ``flexride_ros.config``'s."""
+    bad = ros_words_in(PKG / "solver")
+    assert not bad, "\n".join(bad)
