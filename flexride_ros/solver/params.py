@@ -12,7 +12,9 @@ import sys
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import NoReturn
 
+from .checks import ValidationError, check_physics
 from .number_text import is_number_text
 
 
@@ -345,7 +347,11 @@ MAX_DEPTH = 32
 
 
 def flatten_params(mapping: Mapping, prefix: str = "", source: str = "<parameters>",
-             _flat: dict[str, object] | None = None, _depth: int = 0) -> dict[str, object]:
+                   _flat: dict[str, object] | None = None, _depth: int = 0) -> dict[str, object]:
+    """``mapping`` with nested mappings joined into dotted keys (``{"a": {"b": 1}}`` ->
+    ``{"a.b": 1}``; a later key replaces an earlier one of the same name), each prefixed by
+    ``prefix``.  More than MAX_KEYS values or nesting deeper than MAX_DEPTH raises
+    :class:`ParamsError` naming ``source``."""
     flat: dict[str, object] = {} if _flat is None else _flat
     if _depth > MAX_DEPTH:
         raise ParamsError(f"{source}: parameters nested deeper than {MAX_DEPTH} levels (at {prefix.rstrip('.')!r})")
@@ -358,6 +364,182 @@ def flatten_params(mapping: Mapping, prefix: str = "", source: str = "<parameter
                 raise ParamsError(f"{source}: more than {MAX_KEYS} parameters (YAML alias expansion?)")
             flat[name] = v
     return flat
+
+
+class _Values:
+    """The validated values of a mapping's solver keys, and the errors that name a key."""
+
+    def __init__(self, values: dict[str, object], source: str, lines: Mapping[str, int]):
+        self.values, self.source, self.lines = values, source, lines
+
+    def get(self, key: str) -> object:
+        """The value of ``key``: the one given, else the schema's default."""
+        return self.values.get(key, _SPECS[key].default)
+
+    def given(self, key: str) -> bool:
+        return key in self.values
+
+    def fail(self, key: str, reason: str) -> NoReturn:
+        """Raise :class:`ParamsError` ``SOURCE[:LINE]: KEY: REASON``."""
+        raise ParamsError(f"{_where(self.source, self.lines.get(key))}: {key}: {reason}")
+
+
+def _schema_values(mapping: Mapping, source: str, allowed_extra: Iterable[str],
+                   lines: Mapping[str, int]) -> dict[str, object]:
+    """The solver keys of ``mapping`` (flattened), each converted to its kind; an unknown key
+    (not a solver key, not in ``allowed_extra`` or ROS_STANDARD_KEYS) raises ParamsError with a
+    "did you mean" hint."""
+    flat = flatten_params(mapping, source=source)
+    extra = set(allowed_extra) | set(ROS_STANDARD_KEYS)
+    known = list(SOLVER_KEY_NAMES) + sorted(extra)
+    values: dict[str, object] = {}
+    for key, value in flat.items():
+        where = _where(source, lines.get(key))
+        if key in _SPECS:
+            values[key] = _coerce(_SPECS[key], value, where)
+        elif key not in extra:
+            hint = difflib.get_close_matches(key, known, n=1, cutoff=0.6)
+            more = f" (did you mean {hint[0]!r}?)" if hint else ""
+            raise ParamsError(f"{where}: unknown parameter {key!r}{more}")
+    return values
+
+
+def _vehicle(v: _Values) -> Vehicle:
+    """The beam; a rigid model's CG must lie between the springs."""
+    vehicle = Vehicle(
+        mass=v.get("vehicle.mass"),
+        length=v.get("vehicle.length"),
+        youngs_modulus=v.get("vehicle.youngs_modulus"),
+        area_moment=v.get("vehicle.area_moment"),
+        density=v.get("vehicle.density"),
+        pitch_inertia=v.get("vehicle.pitch_inertia") or None,
+        cg_position=v.get("vehicle.cg_position") or None,
+    )
+    if vehicle.cg_position is not None and not vehicle.cg_position < vehicle.length:
+        v.fail("vehicle.cg_position", f"must lie between the springs (0 < x < vehicle.length = "
+               f"{vehicle.length:g} m), got {vehicle.cg_position:g}")
+    return vehicle
+
+
+def _check_output_points(v: _Values, length: float) -> None:
+    """Stations and seats: at most MAX_OUTPUT_POINTS each, all on the beam."""
+    for key in ("output.stations", "output.seats"):
+        if len(v.get(key)) > MAX_OUTPUT_POINTS:   # each point is an output row every step
+            v.fail(key, f"{len(v.get(key))} points, at most {MAX_OUTPUT_POINTS} "
+                   f"(each is an output row computed and published every step)")
+        for x in v.get(key):
+            if not 0.0 <= x <= length:
+                v.fail(key, f"{x:g} m lies outside the beam [0, {length:g}] m")
+
+
+def _suspension(v: _Values, length: float) -> Suspension:
+    """The two corners; their attachments must not overlap."""
+    p1, p2 = v.get("suspension.front.position"), v.get("suspension.rear.position")
+    if not p1 + p2 < length:
+        rear_given = v.given("suspension.rear.position")
+        v.fail("suspension.rear.position" if rear_given else "suspension.front.position",
+               f"the attachments overlap: front {p1:g} m + rear {p2:g} m from the ends must be < "
+               f"vehicle.length = {length:g} m")
+    return Suspension(
+        front=Corner(v.get("suspension.front.stiffness"), v.get("suspension.front.damping"), p1),
+        rear=Corner(v.get("suspension.rear.stiffness"), v.get("suspension.rear.damping"), p2),
+    )
+
+
+def _wheels(v: _Values) -> Wheels:
+    """The unsprung masses: a wheel needs a tyre, a tyre needs a wheel."""
+    wheels = {}
+    for corner in ("front", "rear"):
+        w = Wheel(v.get(f"wheels.{corner}.mass"), v.get(f"wheels.{corner}.tyre_stiffness"),
+                  v.get(f"wheels.{corner}.tyre_damping"))
+        if w.mass > 0 and not w.tyre_stiffness > 0:
+            v.fail(f"wheels.{corner}.tyre_stiffness", f"must be > 0 N/m with a wheel "
+                   f"(wheels.{corner}.mass = {w.mass:g} kg)")
+        if w.mass == 0 and (w.tyre_stiffness > 0 or w.tyre_damping > 0):
+            v.fail(f"wheels.{corner}.mass", "must be > 0 kg when a tyre is given (a massless tyre "
+                   "in series with the spring is not modelled)")
+        wheels[corner] = w
+    return Wheels(**wheels)
+
+
+def _check_segments(v: _Values, length: float) -> None:
+    """One EI and one mass per length per segment, all > 0; ends increasing up to the length."""
+    ends = v.get("chassis.segment_ends")
+    seg_ei = v.get("chassis.segment_bending_stiffness")
+    seg_mu = v.get("chassis.segment_mass_per_length")
+    if not (ends or seg_ei or seg_mu):
+        return
+    for key, arr in (("chassis.segment_bending_stiffness", seg_ei),
+                     ("chassis.segment_mass_per_length", seg_mu)):
+        if len(arr) != len(ends):
+            v.fail(key, f"needs one value per segment ({len(ends)} in chassis.segment_ends), "
+                   f"got {len(arr)}")
+        if any(not a > 0 for a in arr):
+            v.fail(key, f"every value must be > 0, got {arr}")
+    prev = 0.0
+    for e in ends:
+        if not e > prev:
+            v.fail("chassis.segment_ends", f"must increase strictly from 0, got {ends}")
+        prev = e
+    if abs(ends[-1] - length) > 1e-9 * length:
+        v.fail("chassis.segment_ends", f"the last segment must end at vehicle.length = "
+               f"{length:g} m, got {ends[-1]:g}")
+
+
+def _check_lumped(v: _Values, length: float) -> None:
+    """One mass (> 0) per position on the beam, and one inertia (>= 0) per position or none."""
+    lp, lm = v.get("chassis.lumped_positions"), v.get("chassis.lumped_masses")
+    lj = v.get("chassis.lumped_inertias")
+    if not (lp or lm or lj):
+        return
+    if len(lm) != len(lp):
+        v.fail("chassis.lumped_masses", f"needs one value per position ({len(lp)} in "
+               f"chassis.lumped_positions), got {len(lm)}")
+    if lj and len(lj) != len(lp):
+        v.fail("chassis.lumped_inertias", f"needs one value per position ({len(lp)}) or none, "
+               f"got {len(lj)}")
+    for x in lp:
+        if not 0.0 <= x <= length:
+            v.fail("chassis.lumped_positions", f"{x:g} m lies outside the beam [0, {length:g}] m")
+    if any(not a > 0 for a in lm):
+        v.fail("chassis.lumped_masses", f"every mass must be > 0 kg, got {lm}")
+    if any(not a >= 0 for a in lj):
+        v.fail("chassis.lumped_inertias", f"every inertia must be >= 0 kg m^2, got {lj}")
+
+
+def _chassis(v: _Values, length: float) -> Chassis:
+    """Segments and lumped masses, checked (no inertias given: zero for each mass)."""
+    _check_segments(v, length)
+    _check_lumped(v, length)
+    lj = v.get("chassis.lumped_inertias")
+    return Chassis(tuple(v.get("chassis.segment_ends")),
+                   tuple(v.get("chassis.segment_bending_stiffness")),
+                   tuple(v.get("chassis.segment_mass_per_length")),
+                   tuple(v.get("chassis.lumped_positions")), tuple(v.get("chassis.lumped_masses")),
+                   tuple(lj) if lj else tuple(0.0 for _ in v.get("chassis.lumped_positions")),
+                   v.get("chassis.fem_elements"))
+
+
+def _model_options(v: _Values, chassis: Chassis) -> ModelOptions:
+    """The model options; a rigid general chassis computes its own pitch inertia and CG, and
+    the automatic mode count needs the augmented basis."""
+    if (chassis.segmented or chassis.lumped) and v.get("model.type") == "rigid":
+        for key in ("vehicle.pitch_inertia", "vehicle.cg_position"):
+            if v.get(key):
+                v.fail(key, "is computed from chassis.segment_* / chassis.lumped_* in the rigid "
+                       "model; remove one of them")
+    if v.get("model.type") == "flexible" and v.get("model.flexible_modes") == AUTO_FLEXIBLE_MODES \
+            and v.get("model.basis") != "augmented":
+        v.fail("model.basis" if v.given("model.basis") else "model.flexible_modes",
+               f"model.basis {v.get('model.basis')} needs model.flexible_modes set "
+               f"(1..{MAX_FLEXIBLE_MODES}): " + AUTO_NEEDS_AUGMENTED)
+    return ModelOptions(
+        type=v.get("model.type"),
+        flexible_modes=v.get("model.flexible_modes"),
+        structural_damping=v.get("model.structural_damping"),
+        basis=v.get("model.basis"),
+        acceleration_output=v.get("model.acceleration_output"),
+    )
 
 
 def params_from_mapping(
@@ -375,134 +557,29 @@ def params_from_mapping(
     ``lines`` (key -> line number) only make the messages precise.
     """
     if not isinstance(mapping, Mapping):
-        raise ParamsError(f"{source}: expected a mapping of parameters, got {type(mapping).__name__}")
+        raise ParamsError(f"{source}: expected a mapping of parameters, "
+                          f"got {type(mapping).__name__}")
     lines = lines or {}
-    flat = flatten_params(mapping, source=source)
-    extra = set(allowed_extra) | set(ROS_STANDARD_KEYS)
-    known = list(SOLVER_KEY_NAMES) + sorted(extra)
-    values: dict[str, object] = {}
-    for key, value in flat.items():
-        where = _where(source, lines.get(key))
-        if key in _SPECS:
-            values[key] = _coerce(_SPECS[key], value, where)
-        elif key not in extra:
-            hint = difflib.get_close_matches(key, known, n=1, cutoff=0.6)
-            more = f" (did you mean {hint[0]!r}?)" if hint else ""
-            raise ParamsError(f"{where}: unknown parameter {key!r}{more}")
-
-    def get(key: str) -> object:
-        return values.get(key, _SPECS[key].default)
-
-    vehicle = Vehicle(
-        mass=get("vehicle.mass"),
-        length=get("vehicle.length"),
-        youngs_modulus=get("vehicle.youngs_modulus"),
-        area_moment=get("vehicle.area_moment"),
-        density=get("vehicle.density"),
-        pitch_inertia=get("vehicle.pitch_inertia") or None,
-        cg_position=get("vehicle.cg_position") or None,
-    )
+    v = _Values(_schema_values(mapping, source, allowed_extra, lines), source, lines)
+    vehicle = _vehicle(v)
     length = vehicle.length
-    if vehicle.cg_position is not None and not vehicle.cg_position < length:
-        raise ParamsError(
-            f"{_where(source, lines.get('vehicle.cg_position'))}: vehicle.cg_position: must lie between the springs "
-            f"(0 < x < vehicle.length = {length:g} m), got {vehicle.cg_position:g}")
-    for key in ("output.stations", "output.seats"):
-        if len(get(key)) > MAX_OUTPUT_POINTS:   # each point is an output row every step
-            raise ParamsError(
-                f"{_where(source, lines.get(key))}: {key}: {len(get(key))} points, at most {MAX_OUTPUT_POINTS} "
-                f"(each is an output row computed and published every step)")
-        for x in get(key):
-            if not 0.0 <= x <= length:
-                raise ParamsError(
-                    f"{_where(source, lines.get(key))}: {key}: {x:g} m lies outside the beam [0, {length:g}] m")
-    stations = get("output.stations")
-
-    def fail(key: str, reason: str):
-        raise ParamsError(f"{_where(source, lines.get(key))}: {key}: {reason}")
-
-    p1, p2 = get("suspension.front.position"), get("suspension.rear.position")
-    if not p1 + p2 < length:
-        fail("suspension.rear.position" if "suspension.rear.position" in values else "suspension.front.position",
-             f"the attachments overlap: front {p1:g} m + rear {p2:g} m from the ends must be < "
-             f"vehicle.length = {length:g} m")
-    wheels = {}
-    for corner in ("front", "rear"):
-        w = Wheel(get(f"wheels.{corner}.mass"), get(f"wheels.{corner}.tyre_stiffness"),
-                  get(f"wheels.{corner}.tyre_damping"))
-        if w.mass > 0 and not w.tyre_stiffness > 0:
-            fail(f"wheels.{corner}.tyre_stiffness", f"must be > 0 N/m with a wheel (wheels.{corner}.mass = "
-                 f"{w.mass:g} kg)")
-        if w.mass == 0 and (w.tyre_stiffness > 0 or w.tyre_damping > 0):
-            fail(f"wheels.{corner}.mass", "must be > 0 kg when a tyre is given (a massless tyre in series "
-                 "with the spring is not modelled)")
-        wheels[corner] = w
-    ends = get("chassis.segment_ends")
-    seg_ei = get("chassis.segment_bending_stiffness")
-    seg_mu = get("chassis.segment_mass_per_length")
-    if ends or seg_ei or seg_mu:
-        for key, arr in (("chassis.segment_bending_stiffness", seg_ei), ("chassis.segment_mass_per_length", seg_mu)):
-            if len(arr) != len(ends):
-                fail(key, f"needs one value per segment ({len(ends)} in chassis.segment_ends), got {len(arr)}")
-            if any(not a > 0 for a in arr):
-                fail(key, f"every value must be > 0, got {arr}")
-        prev = 0.0
-        for e in ends:
-            if not e > prev:
-                fail("chassis.segment_ends", f"must increase strictly from 0, got {ends}")
-            prev = e
-        if abs(ends[-1] - length) > 1e-9 * length:
-            fail("chassis.segment_ends", f"the last segment must end at vehicle.length = {length:g} m, "
-                 f"got {ends[-1]:g}")
-    lp, lm, lj = get("chassis.lumped_positions"), get("chassis.lumped_masses"), get("chassis.lumped_inertias")
-    if lp or lm or lj:
-        if len(lm) != len(lp):
-            fail("chassis.lumped_masses", f"needs one value per position ({len(lp)} in chassis.lumped_positions), "
-                 f"got {len(lm)}")
-        if lj and len(lj) != len(lp):
-            fail("chassis.lumped_inertias", f"needs one value per position ({len(lp)}) or none, got {len(lj)}")
-        for x in lp:
-            if not 0.0 <= x <= length:
-                fail("chassis.lumped_positions", f"{x:g} m lies outside the beam [0, {length:g}] m")
-        if any(not a > 0 for a in lm):
-            fail("chassis.lumped_masses", f"every mass must be > 0 kg, got {lm}")
-        if any(not a >= 0 for a in lj):
-            fail("chassis.lumped_inertias", f"every inertia must be >= 0 kg m^2, got {lj}")
-    chassis = Chassis(tuple(ends), tuple(seg_ei), tuple(seg_mu), tuple(lp), tuple(lm),
-                      tuple(lj) if lj else tuple(0.0 for _ in lp), get("chassis.fem_elements"))
-    if (chassis.segmented or chassis.lumped) and get("model.type") == "rigid":
-        for key in ("vehicle.pitch_inertia", "vehicle.cg_position"):
-            if get(key):
-                fail(key, "is computed from chassis.segment_* / chassis.lumped_* in the rigid model; "
-                     "remove one of them")
-    if get("model.type") == "flexible" and get("model.flexible_modes") == AUTO_FLEXIBLE_MODES \
-            and get("model.basis") != "augmented":
-        fail("model.basis" if "model.basis" in values else "model.flexible_modes",
-             f"model.basis {get('model.basis')} needs model.flexible_modes set (1..{MAX_FLEXIBLE_MODES}): "
-             + AUTO_NEEDS_AUGMENTED)
+    _check_output_points(v, length)
+    suspension = _suspension(v, length)
+    wheels = _wheels(v)
+    chassis = _chassis(v, length)
+    stations = v.get("output.stations")
     params = RideParams(
         vehicle=vehicle,
-        suspension=Suspension(
-            front=Corner(get("suspension.front.stiffness"), get("suspension.front.damping"), p1),
-            rear=Corner(get("suspension.rear.stiffness"), get("suspension.rear.damping"), p2),
-        ),
-        wheels=Wheels(**wheels),
+        suspension=suspension,
+        wheels=wheels,
         chassis=chassis,
-        actuators=Actuators(bool(get("actuators.enabled"))),
-        model=ModelOptions(
-            type=get("model.type"),
-            flexible_modes=get("model.flexible_modes"),
-            structural_damping=get("model.structural_damping"),
-            basis=get("model.basis"),
-            acceleration_output=get("model.acceleration_output"),
-        ),
+        actuators=Actuators(bool(v.get("actuators.enabled"))),
+        model=_model_options(v, chassis),
         output=OutputOptions(
             stations=tuple(stations) if stations else None,
-            seats=tuple(get("output.seats")),
+            seats=tuple(v.get("output.seats")),
         ),
     )
-    from .checks import ValidationError, check_physics   # the physical ranges (one validator, checks.py)
-
     try:
         check_physics(params)
     except ValidationError as exc:
