@@ -43,6 +43,8 @@ from typing import Any, Mapping, Protocol, runtime_checkable
 
 import numpy as np
 
+from . import roadio
+from .checks import ValidationError, check_road_values
 from .road_profiles import (ISO8608_GD0, ISO8608_N0, MAX_ISO_SAMPLES, MAX_SETTING, MIN_POSITIVE, Chirp,
                             HalfSineBump, Iso8608Profile, Pothole, Profile, RoadConfigError, SampledProfile, Sine,
                             SmoothedStep, iso8608_psd)
@@ -339,21 +341,35 @@ def make_road_source(kind: str, *, strict: bool = True, **settings: Any) -> Road
         raise RoadConfigError(f"road.kind must be one of {', '.join(ROAD_KINDS)}, got {kind!r}")
     s = _Settings(kind, settings, strict)
     duration = s.duration()
+    if kind in ("iso8608", "bump", "pothole", "step"):
+        return _spatial(s, _shape_profile(kind, s), duration)
+    if kind == "sine":
+        return _sine_source(s, duration)
+    if kind == "chirp":
+        return _chirp_source(s, duration)
+    if kind == "table":
+        return _table_source(s, duration)
+    return _file_source(kind, s, duration)
 
-    def spatial(profile: Profile) -> SpatialSource:
-        return SpatialSource(
-            profile,
-            speed_mps=s.number("speed", positive=True),
-            wheelbase_m=s.number("wheelbase", nonneg=True),
-            x0=s.number("x0", 0.0),
-            duration_s=duration,
-        )
 
+def _spatial(s: _Settings, profile: Profile, duration: float | None) -> SpatialSource:
+    """``profile`` driven at ``road.speed`` over ``road.wheelbase`` from ``road.x0``."""
+    return SpatialSource(
+        profile,
+        speed_mps=s.number("speed", positive=True),
+        wheelbase_m=s.number("wheelbase", nonneg=True),
+        x0=s.number("x0", 0.0),
+        duration_s=duration,
+    )
+
+
+def _shape_profile(kind: str, s: _Settings) -> Profile:
+    """The profile of the kinds ``iso8608``, ``bump``, ``pothole`` and ``step``."""
     if kind == "iso8608":
         cls = s.text("road_class", "C")
         if cls.upper() not in ISO8608_GD0:
             raise RoadConfigError(f"road.road_class must be one of A-H, got {cls!r}")
-        profile = Iso8608Profile(
+        return Iso8608Profile(
             road_class=cls,
             length=s.number("length", 10_000.0, positive=True),
             dx=s.number("dx", 0.05, positive=True),
@@ -361,74 +377,87 @@ def make_road_source(kind: str, *, strict: bool = True, **settings: Any) -> Road
             n_max=s.number("n_max", 10.0, positive=True),
             seed=s.integer("seed", 0),
         )
-        return spatial(profile)
     if kind == "bump":
-        return spatial(HalfSineBump(s.number("height", 0.05), s.number("length", 0.5, positive=True),
-                                    s.number("start", 1.0)))
+        return HalfSineBump(s.number("height", 0.05), s.number("length", 0.5, positive=True),
+                            s.number("start", 1.0))
     if kind == "pothole":
-        return spatial(Pothole(s.number("depth", 0.05, positive=True), s.number("length", 0.5, positive=True),
-                               s.number("start", 1.0), s.text("shape", "rounded", Pothole.SHAPES)))
-    if kind == "step":
-        return spatial(SmoothedStep(s.number("height", 0.05), s.number("ramp_length", 0.5, positive=True),
-                                    s.number("start", 1.0)))
-    if kind == "sine":
-        if s.has("wavelength") == s.has("frequency"):
-            raise RoadConfigError("road kind 'sine' needs exactly one of road.wavelength (m) or road.frequency (Hz)")
-        amplitude, phase = s.number("amplitude", 0.01), s.number("phase", 0.0)
-        if s.has("wavelength"):
-            if s.has("rear_delay"):
-                raise RoadConfigError("road.rear_delay applies to a time-domain sine; a spatial one uses wheelbase/speed")
-            return spatial(Sine(amplitude, s.number("wavelength", positive=True), phase))
-        signal = Sine(amplitude, 1.0 / s.number("frequency", positive=True), phase)
-        return TimeSource(signal, s.number("rear_delay", 0.0, nonneg=True), duration)
-    if kind == "chirp":
-        domain = s.text("domain", "space", ("space", "time"))
-        signal = Chirp(
-            amplitude=s.number("amplitude", 0.01),
-            f_start=s.number("f_start", 0.1, nonneg=True),
-            f_end=s.number("f_end", 2.0, nonneg=True),
-            sweep=s.number("sweep", 100.0 if domain == "space" else 20.0, positive=True),
-            method=s.text("method", "linear", ("linear", "log", "logarithmic")),
-            start=s.number("start", 0.0),
-        )
-        if domain == "space":
-            if s.has("rear_delay"):
-                raise RoadConfigError("road.rear_delay applies to a time-domain chirp; a spatial one uses wheelbase/speed")
-            return spatial(signal)
-        return TimeSource(signal, s.number("rear_delay", 0.0, nonneg=True), duration)
-    if kind == "table":
-        for name in ("time", "front", "rear"):
-            if not s.has(name):
-                raise RoadConfigError(f"road.{name} is required for road kind 'table'")
-        try:
-            table = TableSource(s.values["time"], s.values["front"], s.values["rear"])
-        except RoadConfigError:
-            raise
-        except (TypeError, ValueError, OverflowError) as exc:  # not convertible to float arrays
-            raise RoadConfigError(f"road.time, road.front, road.rear must be arrays of numbers ({exc})") from None
-        return _with_duration(table, duration)
+        return Pothole(s.number("depth", 0.05, positive=True),
+                       s.number("length", 0.5, positive=True),
+                       s.number("start", 1.0), s.text("shape", "rounded", Pothole.SHAPES))
+    return SmoothedStep(s.number("height", 0.05), s.number("ramp_length", 0.5, positive=True),
+                        s.number("start", 1.0))
 
-    # File kinds.
-    from . import roadio
 
+def _sine_source(s: _Settings, duration: float | None) -> RoadSource:
+    """Kind ``sine``: spatial with ``road.wavelength``, in time with ``road.frequency``."""
+    if s.has("wavelength") == s.has("frequency"):
+        raise RoadConfigError("road kind 'sine' needs exactly one of road.wavelength (m) or "
+                              "road.frequency (Hz)")
+    amplitude, phase = s.number("amplitude", 0.01), s.number("phase", 0.0)
+    if s.has("wavelength"):
+        if s.has("rear_delay"):
+            raise RoadConfigError("road.rear_delay applies to a time-domain sine; a spatial one "
+                                  "uses wheelbase/speed")
+        return _spatial(s, Sine(amplitude, s.number("wavelength", positive=True), phase), duration)
+    signal = Sine(amplitude, 1.0 / s.number("frequency", positive=True), phase)
+    return TimeSource(signal, s.number("rear_delay", 0.0, nonneg=True), duration)
+
+
+def _chirp_source(s: _Settings, duration: float | None) -> RoadSource:
+    """Kind ``chirp``: spatial (``road.domain`` space, the default) or in time."""
+    domain = s.text("domain", "space", ("space", "time"))
+    signal = Chirp(
+        amplitude=s.number("amplitude", 0.01),
+        f_start=s.number("f_start", 0.1, nonneg=True),
+        f_end=s.number("f_end", 2.0, nonneg=True),
+        sweep=s.number("sweep", 100.0 if domain == "space" else 20.0, positive=True),
+        method=s.text("method", "linear", ("linear", "log", "logarithmic")),
+        start=s.number("start", 0.0),
+    )
+    if domain == "space":
+        if s.has("rear_delay"):
+            raise RoadConfigError("road.rear_delay applies to a time-domain chirp; a spatial one "
+                                  "uses wheelbase/speed")
+        return _spatial(s, signal, duration)
+    return TimeSource(signal, s.number("rear_delay", 0.0, nonneg=True), duration)
+
+
+def _table_source(s: _Settings, duration: float | None) -> TableSource:
+    """Kind ``table``: the arrays ``road.time``, ``road.front``, ``road.rear``."""
+    for name in ("time", "front", "rear"):
+        if not s.has(name):
+            raise RoadConfigError(f"road.{name} is required for road kind 'table'")
+    try:
+        table = TableSource(s.values["time"], s.values["front"], s.values["rear"])
+    except RoadConfigError:
+        raise
+    except (TypeError, ValueError, OverflowError) as exc:  # not convertible to float arrays
+        raise RoadConfigError(f"road.time, road.front, road.rear must be arrays of numbers "
+                              f"({exc})") from None
+    return _with_duration(table, duration)
+
+
+def _file_source(kind: str, s: _Settings, duration: float | None) -> RoadSource:
+    """The file kinds ``csv`` (a spatial ``x,z`` profile or a road file), ``npz``, ``mcap``:
+    ``road.path`` with the kind's suffix, samples bounded by ``road.max_abs`` when given."""
     path = s.text("path", None)
     suffix = {"csv": ".csv", "npz": ".npz", "mcap": ".mcap"}[kind]
     if not path.lower().endswith(suffix):
-        raise RoadConfigError(f"road.path {path!r} does not end in {suffix} for road kind {kind!r}")
-    max_abs_m = s.number("max_abs", positive=True) if s.has("max_abs") else None   # m; None: no bound
+        raise RoadConfigError(f"road.path {path!r} does not end in {suffix} for road kind "
+                              f"{kind!r}")
+    # m; None: no bound
+    max_abs_m = s.number("max_abs", positive=True) if s.has("max_abs") else None
     if kind == "csv" and _csv_is_profile(path):
         x, z = roadio.read_profile_csv(path)
         if max_abs_m is not None:
-            from .checks import ValidationError, check_road_values
-
             try:   # the same bound as road topics (the node's road.max_abs)
                 check_road_values(path, {"z": z}, max_abs_m, where=lambda i: f"profile sample {i}")
             except ValidationError as exc:
                 raise roadio.RoadFileError(str(exc)) from None
-        return spatial(SampledProfile(x, z))
+        return _spatial(s, SampledProfile(x, z), duration)
     table = roadio.read_road_file(
-        path, front_topic=s.text("front_topic", "road/front"), rear_topic=s.text("rear_topic", "road/rear"),
-        max_abs_m=max_abs_m,
+        path, front_topic=s.text("front_topic", "road/front"),
+        rear_topic=s.text("rear_topic", "road/rear"), max_abs_m=max_abs_m,
     )
     return _with_duration(TableSource(table.time, table.front, table.rear), duration)
 
