@@ -292,6 +292,55 @@ def _dlsim_states(dm: DiscreteModel, u: np.ndarray, zt0: np.ndarray,
 
 # ---- public entry point -----------------------------------------------------------------
 
+def _check_arguments(dm: DiscreteModel, method: str, chunk) -> int:
+    """``chunk`` as an int, after checking ``dm``, ``method`` and ``chunk`` (TypeError,
+    ValueError)."""
+    if not isinstance(dm, DiscreteModel):
+        raise TypeError(f"dm must be a DiscreteModel, got {type(dm).__name__}")
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    if int(chunk) != chunk or chunk < 16:
+        raise ValueError(f"chunk must be an integer >= 16, got {chunk!r}")
+    return int(chunk)
+
+
+def _choose_method(dm: DiscreteModel, method: str, cond_limit: float
+                   ) -> tuple[str, ModalDecomposition | None]:
+    """``(method used, modal decomposition or None)``: ``"auto"`` is ``"modal"`` while
+    ``cond(V) <= cond_limit``, else ``"blocked"``; an explicit ``"modal"`` over the limit
+    raises ValueError."""
+    if method not in ("auto", "modal"):
+        return method, None
+    md = modal_decomposition(dm.Phi)
+    if md.cond <= cond_limit:
+        return "modal", md
+    if method == "modal":
+        raise ValueError(f"method='modal': eigenvector matrix of Phi is ill-conditioned "
+                         f"(cond {md.cond:.3g} > cond_limit {cond_limit:.3g}); use 'blocked'")
+    return "blocked", md
+
+
+def _output_array(out: np.ndarray | None, N: int, ny: int) -> np.ndarray:
+    """A fresh (N, ny) array, or ``out`` when it is a writeable C-contiguous float64 array of
+    that shape (else ValueError)."""
+    if out is None:
+        return np.empty((N, ny))
+    if (not isinstance(out, np.ndarray) or out.shape != (N, ny) or out.dtype != np.float64
+            or not out.flags.c_contiguous or not out.flags.writeable):
+        raise ValueError(f"out must be a writeable C-contiguous float64 array of shape "
+                         f"({N}, {ny}), got {getattr(out, 'shape', type(out))}")
+    return out
+
+
+def _stepped_state(md: ModalDecomposition | None, zt: np.ndarray) -> np.ndarray:
+    """The state ``zt`` as the stepping generators carry it: real modal coordinates (real
+    modes, then the real and imaginary parts of the complex ones) with ``md``, else ``zt``."""
+    if md is None:
+        return zt
+    w = md.W @ zt
+    return np.concatenate([w[:md.n_real].real, w[md.n_real:].real, w[md.n_real:].imag])
+
+
 def simulate_batch(dm: DiscreteModel, u, z0=None, *, t0: float = 0.0,
                    names: Sequence[str] | None = None, method: str = "auto",
                    chunk: int = 1 << 16, cond_limit: float = 1e6,
@@ -317,13 +366,7 @@ def simulate_batch(dm: DiscreteModel, u, z0=None, *, t0: float = 0.0,
     BatchResult with ``outputs`` (N, ny): row 0 the output at ``t0`` (u' = 0), rows 1..
     equal to the Stepper's outputs for ``u[1..]``.
     """
-    if not isinstance(dm, DiscreteModel):
-        raise TypeError(f"dm must be a DiscreteModel, got {type(dm).__name__}")
-    if method not in METHODS:
-        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
-    if int(chunk) != chunk or chunk < 16:
-        raise ValueError(f"chunk must be an integer >= 16, got {chunk!r}")
-    chunk = int(chunk)
+    chunk = _check_arguments(dm, method, chunk)
     u = _check_u(dm, u)
     N, m = u.shape
     z0 = dm.static_state(u[0]) if z0 is None else dm.check_state(z0, "z0")
@@ -339,17 +382,7 @@ def simulate_batch(dm: DiscreteModel, u, z0=None, *, t0: float = 0.0,
     Pz = dm.Pz[[mean_pos[rows[j]] for j in mean_cols]]
     Pu = dm.Pu[[mean_pos[rows[j]] for j in mean_cols]]
 
-    if method in ("auto", "modal"):
-        md = modal_decomposition(dm.Phi)
-        if md.cond <= cond_limit:
-            used = "modal"
-        elif method == "modal":
-            raise ValueError(f"method='modal': eigenvector matrix of Phi is ill-conditioned "
-                             f"(cond {md.cond:.3g} > cond_limit {cond_limit:.3g}); use 'blocked'")
-        else:
-            used = "blocked"
-    else:
-        used = method
+    used, md = _choose_method(dm, method, cond_limit)
 
     nz = dm.n_state
     XT = np.empty((nz + 2 * m, min(chunk, max(N - 1, 1))))   # [s_k; u_k; u_{k-1}]
@@ -364,25 +397,13 @@ def simulate_batch(dm: DiscreteModel, u, z0=None, *, t0: float = 0.0,
     # the velocities p_k = [s_k; u_k]^T Gp, whose differences / dt are added.
     G = np.vstack([(Sz @ R).T, (Su + Sdu).T, (-Sdu).T])
     Gp = np.vstack([(Pz @ R).T, Pu.T]) if mean_cols else None
-    if out is None:
-        Y = np.empty((N, len(rows)))
-    else:
-        Y = out
-        if (not isinstance(Y, np.ndarray) or Y.shape != (N, len(rows)) or Y.dtype != np.float64
-                or not Y.flags.c_contiguous or not Y.flags.writeable):
-            raise ValueError(f"out must be a writeable C-contiguous float64 array of shape "
-                             f"({N}, {len(rows)}), got {getattr(Y, 'shape', type(Y))}")
+    Y = _output_array(out, N, len(rows))
     Y[0] = dm.Cz[rows] @ zt0 + dm.Ds[rows] @ u[0]      # instantaneous, zero road velocity
     if mean_cols:
         P = np.empty((XT.shape[1] + 1, len(mean_cols)))   # row 0: p at the sample before the chunk
         # p at t_0 through the same product as the later samples (the large feed-through parts of
         # Pz z~ and Pu u cancel; the same rounding path keeps their difference consistent)
-        if used == "modal":
-            w0 = md.W @ zt0
-            s0 = np.concatenate([w0[:md.n_real].real, w0[md.n_real:].real, w0[md.n_real:].imag])
-        else:
-            s0 = zt0
-        P[0] = np.concatenate([s0, u[0]]) @ Gp
+        P[0] = np.concatenate([_stepped_state(md if used == "modal" else None, zt0), u[0]]) @ Gp
         inv_dt = 1.0 / dm.dt
     s_last = None
     for k0, k1 in gen:
