@@ -139,7 +139,7 @@ def _rcl_applies(section: str, namespace: str, name: str = "flexride_sim") -> bo
 @pytest.mark.ros
 @pytest.mark.skipif(not have_rclpy(), reason="rclpy not installed")
 def test_params_file_sections_apply_to_a_node_as_rcl_applies_them():
-    """solver.params.section_applies (which section of a ROS 2 params file the CLI and the
+    """config.params_file.section_applies (which section of a ROS 2 params file the CLI and the
     node's pre-check read) against rcl's own choice, in the root namespace and in /car."""
     from flexride_ros.config.params_file import section_applies
     sections = ["flexride_sim", "/flexride_sim", "/**", "/*", "/car/flexride_sim", "car/flexride_sim",

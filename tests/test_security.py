@@ -28,7 +28,7 @@ from flexride_ros.solver.roadio import RoadFileError, read_profile_csv, read_roa
 
 PACKAGE = Path(__file__).resolve().parents[1] / "flexride_ros"
 
-#: RclLoader, SpecLoader: the params-file and sweep-spec loaders (flexride_ros.solver.rcl_yaml),
+#: RclLoader, SpecLoader: the params-file and sweep-spec loaders (flexride_ros.config.rcl_yaml),
 #: SafeLoader subclasses (test_rcl_loader_is_a_safe_loader)
 SAFE_YAML_LOADERS = {"SafeLoader", "CSafeLoader", "BaseLoader", "CBaseLoader", "RclLoader", "SpecLoader"}
 

@@ -96,7 +96,7 @@ def simulate_road(params, t: np.ndarray, u: np.ndarray, rate_hz: float, chunk: i
 
 def _road_options(items: Sequence[str]) -> dict:
     """``--road-opt KEY=VALUE[,KEY=VALUE]`` (repeatable), each value typed as ROS 2 types a
-    ``-p`` value or a params-file scalar (:func:`~flexride_ros.solver.rcl_yaml.rcl_scalar`:
+    ``-p`` value or a params-file scalar (:func:`~flexride_ros.config.rcl_yaml.rcl_scalar`:
     ``20`` an int, ``4e-06`` a float, ``1_0`` and ``'20'`` strings), so the road settings
     mean the same here as in a params file.  A key may carry the node's ``road.`` prefix
     (``road.speed=10``), as the errors name the settings."""

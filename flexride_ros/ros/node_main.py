@@ -151,8 +151,8 @@ def params_file_paths() -> tuple[str, ...]:
 def check_params_files(args: Sequence[str] | None, node_name: str) -> list[tuple[str, dict]]:
     """Check every ``--params-file`` in ``args`` before rcl parses it (rcl's only report is
     ``RCLError: failed to initialize rcl: Couldn't parse params file``) with the same loader
-    as the CLI (:func:`flexride_ros.solver.params.load_params`: YAML errors with their line,
-    duplicate keys, a ROS 2 params file without a section for this node, non-UTF-8, a
+    as the CLI (:func:`flexride_ros.config.params_file.load_params`: YAML errors with their
+    line, duplicate keys, a ROS 2 params file without a section for this node, non-UTF-8, a
     directory or a missing file).  Raises ParamsError (one line naming the file).
 
     Returns ``(path, parameters)`` of every file: the parameters this node reads from it
@@ -201,8 +201,8 @@ def check_params_files(args: Sequence[str] | None, node_name: str) -> list[tuple
 
 def ros_params_text(parameters: dict) -> str:
     """A ROS 2 params file (``/**: ros__parameters:``, nested) holding the plain mapping
-    ``parameters`` (nested or dotted keys, as :func:`~flexride_ros.solver.params.load_params`
-    reads them): rcl then gives the node exactly the values the CLI reads."""
+    ``parameters`` (nested or dotted keys, as
+    :func:`~flexride_ros.config.params_file.load_params` reads them): rcl then gives the node exactly the values the CLI reads."""
     import json
 
     nested: dict = {}
