@@ -127,3 +127,15 @@ def test_output_points_are_bounded(key):
     assert params_from_mapping({key: [1.0] * MAX_OUTPUT_POINTS})
     with pytest.raises(ParamsError, match=rf"{key}: 200000 points, at most {MAX_OUTPUT_POINTS}"):
         params_from_mapping({key: [1.0] * 200_000})
+
+
+def test_params_files_and_presets_are_read_by_config_not_by_the_solver():
+    """``load_params`` / ``load_preset`` / ``read_params_file`` are ``flexride_ros.config``'s
+    (they know the ROS 2 params-file layout); the solver offers only mappings."""
+    import flexride_ros.config as config
+    import flexride_ros.solver as solver
+    from flexride_ros.config import params_file
+
+    for name in ("load_params", "load_preset", "read_params_file"):
+        assert getattr(config, name) is getattr(params_file, name) and name in config.__all__
+        assert name not in solver.__all__ and not hasattr(solver, name)
