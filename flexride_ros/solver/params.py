@@ -1,23 +1,21 @@
-"""Typed parameter set of the ride model (SI units), loaded from YAML.
+"""Typed parameter set of the ride model (SI units): the key schema, a mapping of keys
+validated into :class:`RideParams`, and where the presets are.
 
-One YAML file serves the node and the CLI: it is either a ROS 2 parameters file
-(``flexride_sim: {ros__parameters: {...}}`` or ``/**: ...``) or a plain mapping of
-the same keys. Keys are dotted (``vehicle.mass``) or nested (``vehicle: {mass: ..}``).
+Keys are dotted (``vehicle.mass``) or nested (``vehicle: {mass: ..}``).  Reading them from
+a file is :mod:`flexride_ros.config.params_file`'s work (files and presets).
 """
 from __future__ import annotations
 
 import difflib
 import math
-import os
-import stat
 import sys
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import NoReturn
 
-import yaml
-
-from .rcl_yaml import is_number_text
+from .checks import ValidationError, check_physics
+from .number_text import is_number_text
 
 
 @dataclass(frozen=True)
@@ -270,7 +268,7 @@ def _short(v: object, n: int = 60) -> str:
 
 def _looks_numeric(v: str) -> bool:
     """A string Python would read as a number ('600', '1_200.0'): quoted, or in YAML 1.1's
-    spelling, which ROS 2 does not read as a number."""
+    spelling, which C's strtod does not read as a number."""
     try:
         float(v.replace(":", ""))
     except ValueError:
@@ -291,8 +289,8 @@ def _coerce(spec: KeySpec, value: object, where: str) -> object:
             except OverflowError:  # a YAML integer beyond the float range
                 raise ParamsError(f"{where}: {key}: must be finite, got an integer of {len(str(v))} digits") from None
         elif isinstance(v, str):
-            # the loader (rcl_yaml) types numbers as ROS 2 does ('4e-06' too): a string here is
-            # quoted, not a number to ROS either ('6_00.0'), or beyond the double range
+            # file loaders type numbers as C's strtol / strtod read them ('4e-06' too): a
+            # string here is quoted, not such a number ('6_00.0'), or beyond the double range
             if is_number_text(v):
                 raise ParamsError(f"{where}: {key}: must be finite, got a number beyond the double range "
                                   f"({_short(v)})")
@@ -348,20 +346,200 @@ MAX_KEYS = 10_000
 MAX_DEPTH = 32
 
 
-def _flatten(mapping: Mapping, prefix: str = "", source: str = "<parameters>",
-             _flat: dict[str, object] | None = None, _depth: int = 0) -> dict[str, object]:
+def flatten_params(mapping: Mapping, prefix: str = "", source: str = "<parameters>",
+                   _flat: dict[str, object] | None = None, _depth: int = 0) -> dict[str, object]:
+    """``mapping`` with nested mappings joined into dotted keys (``{"a": {"b": 1}}`` ->
+    ``{"a.b": 1}``; a later key replaces an earlier one of the same name), each prefixed by
+    ``prefix``.  More than MAX_KEYS values or nesting deeper than MAX_DEPTH raises
+    :class:`ParamsError` naming ``source``."""
     flat: dict[str, object] = {} if _flat is None else _flat
     if _depth > MAX_DEPTH:
         raise ParamsError(f"{source}: parameters nested deeper than {MAX_DEPTH} levels (at {prefix.rstrip('.')!r})")
     for k, v in mapping.items():
         name = f"{prefix}{k}"
         if isinstance(v, Mapping):
-            _flatten(v, name + ".", source, flat, _depth + 1)
+            flatten_params(v, name + ".", source, flat, _depth + 1)
         else:
             if len(flat) >= MAX_KEYS:
                 raise ParamsError(f"{source}: more than {MAX_KEYS} parameters (YAML alias expansion?)")
             flat[name] = v
     return flat
+
+
+class _Values:
+    """The validated values of a mapping's solver keys, and the errors that name a key."""
+
+    def __init__(self, values: dict[str, object], source: str, lines: Mapping[str, int]):
+        self.values, self.source, self.lines = values, source, lines
+
+    def get(self, key: str) -> object:
+        """The value of ``key``: the one given, else the schema's default."""
+        return self.values.get(key, _SPECS[key].default)
+
+    def given(self, key: str) -> bool:
+        return key in self.values
+
+    def fail(self, key: str, reason: str) -> NoReturn:
+        """Raise :class:`ParamsError` ``SOURCE[:LINE]: KEY: REASON``."""
+        raise ParamsError(f"{_where(self.source, self.lines.get(key))}: {key}: {reason}")
+
+
+def _schema_values(mapping: Mapping, source: str, allowed_extra: Iterable[str],
+                   lines: Mapping[str, int]) -> dict[str, object]:
+    """The solver keys of ``mapping`` (flattened), each converted to its kind; an unknown key
+    (not a solver key, not in ``allowed_extra`` or ROS_STANDARD_KEYS) raises ParamsError with a
+    "did you mean" hint."""
+    flat = flatten_params(mapping, source=source)
+    extra = set(allowed_extra) | set(ROS_STANDARD_KEYS)
+    known = list(SOLVER_KEY_NAMES) + sorted(extra)
+    values: dict[str, object] = {}
+    for key, value in flat.items():
+        where = _where(source, lines.get(key))
+        if key in _SPECS:
+            values[key] = _coerce(_SPECS[key], value, where)
+        elif key not in extra:
+            hint = difflib.get_close_matches(key, known, n=1, cutoff=0.6)
+            more = f" (did you mean {hint[0]!r}?)" if hint else ""
+            raise ParamsError(f"{where}: unknown parameter {key!r}{more}")
+    return values
+
+
+def _vehicle(v: _Values) -> Vehicle:
+    """The beam; a rigid model's CG must lie between the springs."""
+    vehicle = Vehicle(
+        mass=v.get("vehicle.mass"),
+        length=v.get("vehicle.length"),
+        youngs_modulus=v.get("vehicle.youngs_modulus"),
+        area_moment=v.get("vehicle.area_moment"),
+        density=v.get("vehicle.density"),
+        pitch_inertia=v.get("vehicle.pitch_inertia") or None,
+        cg_position=v.get("vehicle.cg_position") or None,
+    )
+    if vehicle.cg_position is not None and not vehicle.cg_position < vehicle.length:
+        v.fail("vehicle.cg_position", f"must lie between the springs (0 < x < vehicle.length = "
+               f"{vehicle.length:g} m), got {vehicle.cg_position:g}")
+    return vehicle
+
+
+def _check_output_points(v: _Values, length: float) -> None:
+    """Stations and seats: at most MAX_OUTPUT_POINTS each, all on the beam."""
+    for key in ("output.stations", "output.seats"):
+        if len(v.get(key)) > MAX_OUTPUT_POINTS:   # each point is an output row every step
+            v.fail(key, f"{len(v.get(key))} points, at most {MAX_OUTPUT_POINTS} "
+                   f"(each is an output row computed and published every step)")
+        for x in v.get(key):
+            if not 0.0 <= x <= length:
+                v.fail(key, f"{x:g} m lies outside the beam [0, {length:g}] m")
+
+
+def _suspension(v: _Values, length: float) -> Suspension:
+    """The two corners; their attachments must not overlap."""
+    p1, p2 = v.get("suspension.front.position"), v.get("suspension.rear.position")
+    if not p1 + p2 < length:
+        rear_given = v.given("suspension.rear.position")
+        v.fail("suspension.rear.position" if rear_given else "suspension.front.position",
+               f"the attachments overlap: front {p1:g} m + rear {p2:g} m from the ends must be < "
+               f"vehicle.length = {length:g} m")
+    return Suspension(
+        front=Corner(v.get("suspension.front.stiffness"), v.get("suspension.front.damping"), p1),
+        rear=Corner(v.get("suspension.rear.stiffness"), v.get("suspension.rear.damping"), p2),
+    )
+
+
+def _wheels(v: _Values) -> Wheels:
+    """The unsprung masses: a wheel needs a tyre, a tyre needs a wheel."""
+    wheels = {}
+    for corner in ("front", "rear"):
+        w = Wheel(v.get(f"wheels.{corner}.mass"), v.get(f"wheels.{corner}.tyre_stiffness"),
+                  v.get(f"wheels.{corner}.tyre_damping"))
+        if w.mass > 0 and not w.tyre_stiffness > 0:
+            v.fail(f"wheels.{corner}.tyre_stiffness", f"must be > 0 N/m with a wheel "
+                   f"(wheels.{corner}.mass = {w.mass:g} kg)")
+        if w.mass == 0 and (w.tyre_stiffness > 0 or w.tyre_damping > 0):
+            v.fail(f"wheels.{corner}.mass", "must be > 0 kg when a tyre is given (a massless tyre "
+                   "in series with the spring is not modelled)")
+        wheels[corner] = w
+    return Wheels(**wheels)
+
+
+def _check_segments(v: _Values, length: float) -> None:
+    """One EI and one mass per length per segment, all > 0; ends increasing up to the length."""
+    ends = v.get("chassis.segment_ends")
+    seg_ei = v.get("chassis.segment_bending_stiffness")
+    seg_mu = v.get("chassis.segment_mass_per_length")
+    if not (ends or seg_ei or seg_mu):
+        return
+    for key, arr in (("chassis.segment_bending_stiffness", seg_ei),
+                     ("chassis.segment_mass_per_length", seg_mu)):
+        if len(arr) != len(ends):
+            v.fail(key, f"needs one value per segment ({len(ends)} in chassis.segment_ends), "
+                   f"got {len(arr)}")
+        if any(not a > 0 for a in arr):
+            v.fail(key, f"every value must be > 0, got {arr}")
+    prev = 0.0
+    for e in ends:
+        if not e > prev:
+            v.fail("chassis.segment_ends", f"must increase strictly from 0, got {ends}")
+        prev = e
+    if abs(ends[-1] - length) > 1e-9 * length:
+        v.fail("chassis.segment_ends", f"the last segment must end at vehicle.length = "
+               f"{length:g} m, got {ends[-1]:g}")
+
+
+def _check_lumped(v: _Values, length: float) -> None:
+    """One mass (> 0) per position on the beam, and one inertia (>= 0) per position or none."""
+    lp, lm = v.get("chassis.lumped_positions"), v.get("chassis.lumped_masses")
+    lj = v.get("chassis.lumped_inertias")
+    if not (lp or lm or lj):
+        return
+    if len(lm) != len(lp):
+        v.fail("chassis.lumped_masses", f"needs one value per position ({len(lp)} in "
+               f"chassis.lumped_positions), got {len(lm)}")
+    if lj and len(lj) != len(lp):
+        v.fail("chassis.lumped_inertias", f"needs one value per position ({len(lp)}) or none, "
+               f"got {len(lj)}")
+    for x in lp:
+        if not 0.0 <= x <= length:
+            v.fail("chassis.lumped_positions", f"{x:g} m lies outside the beam [0, {length:g}] m")
+    if any(not a > 0 for a in lm):
+        v.fail("chassis.lumped_masses", f"every mass must be > 0 kg, got {lm}")
+    if any(not a >= 0 for a in lj):
+        v.fail("chassis.lumped_inertias", f"every inertia must be >= 0 kg m^2, got {lj}")
+
+
+def _chassis(v: _Values, length: float) -> Chassis:
+    """Segments and lumped masses, checked (no inertias given: zero for each mass)."""
+    _check_segments(v, length)
+    _check_lumped(v, length)
+    lj = v.get("chassis.lumped_inertias")
+    return Chassis(tuple(v.get("chassis.segment_ends")),
+                   tuple(v.get("chassis.segment_bending_stiffness")),
+                   tuple(v.get("chassis.segment_mass_per_length")),
+                   tuple(v.get("chassis.lumped_positions")), tuple(v.get("chassis.lumped_masses")),
+                   tuple(lj) if lj else tuple(0.0 for _ in v.get("chassis.lumped_positions")),
+                   v.get("chassis.fem_elements"))
+
+
+def _model_options(v: _Values, chassis: Chassis) -> ModelOptions:
+    """The model options; a rigid general chassis computes its own pitch inertia and CG, and
+    the automatic mode count needs the augmented basis."""
+    if (chassis.segmented or chassis.lumped) and v.get("model.type") == "rigid":
+        for key in ("vehicle.pitch_inertia", "vehicle.cg_position"):
+            if v.get(key):
+                v.fail(key, "is computed from chassis.segment_* / chassis.lumped_* in the rigid "
+                       "model; remove one of them")
+    if v.get("model.type") == "flexible" and v.get("model.flexible_modes") == AUTO_FLEXIBLE_MODES \
+            and v.get("model.basis") != "augmented":
+        v.fail("model.basis" if v.given("model.basis") else "model.flexible_modes",
+               f"model.basis {v.get('model.basis')} needs model.flexible_modes set "
+               f"(1..{MAX_FLEXIBLE_MODES}): " + AUTO_NEEDS_AUGMENTED)
+    return ModelOptions(
+        type=v.get("model.type"),
+        flexible_modes=v.get("model.flexible_modes"),
+        structural_damping=v.get("model.structural_damping"),
+        basis=v.get("model.basis"),
+        acceleration_output=v.get("model.acceleration_output"),
+    )
 
 
 def params_from_mapping(
@@ -379,134 +557,29 @@ def params_from_mapping(
     ``lines`` (key -> line number) only make the messages precise.
     """
     if not isinstance(mapping, Mapping):
-        raise ParamsError(f"{source}: expected a mapping of parameters, got {type(mapping).__name__}")
+        raise ParamsError(f"{source}: expected a mapping of parameters, "
+                          f"got {type(mapping).__name__}")
     lines = lines or {}
-    flat = _flatten(mapping, source=source)
-    extra = set(allowed_extra) | set(ROS_STANDARD_KEYS)
-    known = list(SOLVER_KEY_NAMES) + sorted(extra)
-    values: dict[str, object] = {}
-    for key, value in flat.items():
-        where = _where(source, lines.get(key))
-        if key in _SPECS:
-            values[key] = _coerce(_SPECS[key], value, where)
-        elif key not in extra:
-            hint = difflib.get_close_matches(key, known, n=1, cutoff=0.6)
-            more = f" (did you mean {hint[0]!r}?)" if hint else ""
-            raise ParamsError(f"{where}: unknown parameter {key!r}{more}")
-
-    def get(key: str) -> object:
-        return values.get(key, _SPECS[key].default)
-
-    vehicle = Vehicle(
-        mass=get("vehicle.mass"),
-        length=get("vehicle.length"),
-        youngs_modulus=get("vehicle.youngs_modulus"),
-        area_moment=get("vehicle.area_moment"),
-        density=get("vehicle.density"),
-        pitch_inertia=get("vehicle.pitch_inertia") or None,
-        cg_position=get("vehicle.cg_position") or None,
-    )
+    v = _Values(_schema_values(mapping, source, allowed_extra, lines), source, lines)
+    vehicle = _vehicle(v)
     length = vehicle.length
-    if vehicle.cg_position is not None and not vehicle.cg_position < length:
-        raise ParamsError(
-            f"{_where(source, lines.get('vehicle.cg_position'))}: vehicle.cg_position: must lie between the springs "
-            f"(0 < x < vehicle.length = {length:g} m), got {vehicle.cg_position:g}")
-    for key in ("output.stations", "output.seats"):
-        if len(get(key)) > MAX_OUTPUT_POINTS:   # each point is an output row every step
-            raise ParamsError(
-                f"{_where(source, lines.get(key))}: {key}: {len(get(key))} points, at most {MAX_OUTPUT_POINTS} "
-                f"(each is an output row computed and published every step)")
-        for x in get(key):
-            if not 0.0 <= x <= length:
-                raise ParamsError(
-                    f"{_where(source, lines.get(key))}: {key}: {x:g} m lies outside the beam [0, {length:g}] m")
-    stations = get("output.stations")
-
-    def fail(key: str, reason: str):
-        raise ParamsError(f"{_where(source, lines.get(key))}: {key}: {reason}")
-
-    p1, p2 = get("suspension.front.position"), get("suspension.rear.position")
-    if not p1 + p2 < length:
-        fail("suspension.rear.position" if "suspension.rear.position" in values else "suspension.front.position",
-             f"the attachments overlap: front {p1:g} m + rear {p2:g} m from the ends must be < "
-             f"vehicle.length = {length:g} m")
-    wheels = {}
-    for corner in ("front", "rear"):
-        w = Wheel(get(f"wheels.{corner}.mass"), get(f"wheels.{corner}.tyre_stiffness"),
-                  get(f"wheels.{corner}.tyre_damping"))
-        if w.mass > 0 and not w.tyre_stiffness > 0:
-            fail(f"wheels.{corner}.tyre_stiffness", f"must be > 0 N/m with a wheel (wheels.{corner}.mass = "
-                 f"{w.mass:g} kg)")
-        if w.mass == 0 and (w.tyre_stiffness > 0 or w.tyre_damping > 0):
-            fail(f"wheels.{corner}.mass", "must be > 0 kg when a tyre is given (a massless tyre in series "
-                 "with the spring is not modelled)")
-        wheels[corner] = w
-    ends = get("chassis.segment_ends")
-    seg_ei = get("chassis.segment_bending_stiffness")
-    seg_mu = get("chassis.segment_mass_per_length")
-    if ends or seg_ei or seg_mu:
-        for key, arr in (("chassis.segment_bending_stiffness", seg_ei), ("chassis.segment_mass_per_length", seg_mu)):
-            if len(arr) != len(ends):
-                fail(key, f"needs one value per segment ({len(ends)} in chassis.segment_ends), got {len(arr)}")
-            if any(not a > 0 for a in arr):
-                fail(key, f"every value must be > 0, got {arr}")
-        prev = 0.0
-        for e in ends:
-            if not e > prev:
-                fail("chassis.segment_ends", f"must increase strictly from 0, got {ends}")
-            prev = e
-        if abs(ends[-1] - length) > 1e-9 * length:
-            fail("chassis.segment_ends", f"the last segment must end at vehicle.length = {length:g} m, "
-                 f"got {ends[-1]:g}")
-    lp, lm, lj = get("chassis.lumped_positions"), get("chassis.lumped_masses"), get("chassis.lumped_inertias")
-    if lp or lm or lj:
-        if len(lm) != len(lp):
-            fail("chassis.lumped_masses", f"needs one value per position ({len(lp)} in chassis.lumped_positions), "
-                 f"got {len(lm)}")
-        if lj and len(lj) != len(lp):
-            fail("chassis.lumped_inertias", f"needs one value per position ({len(lp)}) or none, got {len(lj)}")
-        for x in lp:
-            if not 0.0 <= x <= length:
-                fail("chassis.lumped_positions", f"{x:g} m lies outside the beam [0, {length:g}] m")
-        if any(not a > 0 for a in lm):
-            fail("chassis.lumped_masses", f"every mass must be > 0 kg, got {lm}")
-        if any(not a >= 0 for a in lj):
-            fail("chassis.lumped_inertias", f"every inertia must be >= 0 kg m^2, got {lj}")
-    chassis = Chassis(tuple(ends), tuple(seg_ei), tuple(seg_mu), tuple(lp), tuple(lm),
-                      tuple(lj) if lj else tuple(0.0 for _ in lp), get("chassis.fem_elements"))
-    if (chassis.segmented or chassis.lumped) and get("model.type") == "rigid":
-        for key in ("vehicle.pitch_inertia", "vehicle.cg_position"):
-            if get(key):
-                fail(key, "is computed from chassis.segment_* / chassis.lumped_* in the rigid model; "
-                     "remove one of them")
-    if get("model.type") == "flexible" and get("model.flexible_modes") == AUTO_FLEXIBLE_MODES \
-            and get("model.basis") != "augmented":
-        fail("model.basis" if "model.basis" in values else "model.flexible_modes",
-             f"model.basis {get('model.basis')} needs model.flexible_modes set (1..{MAX_FLEXIBLE_MODES}): "
-             + AUTO_NEEDS_AUGMENTED)
+    _check_output_points(v, length)
+    suspension = _suspension(v, length)
+    wheels = _wheels(v)
+    chassis = _chassis(v, length)
+    stations = v.get("output.stations")
     params = RideParams(
         vehicle=vehicle,
-        suspension=Suspension(
-            front=Corner(get("suspension.front.stiffness"), get("suspension.front.damping"), p1),
-            rear=Corner(get("suspension.rear.stiffness"), get("suspension.rear.damping"), p2),
-        ),
-        wheels=Wheels(**wheels),
+        suspension=suspension,
+        wheels=wheels,
         chassis=chassis,
-        actuators=Actuators(bool(get("actuators.enabled"))),
-        model=ModelOptions(
-            type=get("model.type"),
-            flexible_modes=get("model.flexible_modes"),
-            structural_damping=get("model.structural_damping"),
-            basis=get("model.basis"),
-            acceleration_output=get("model.acceleration_output"),
-        ),
+        actuators=Actuators(bool(v.get("actuators.enabled"))),
+        model=_model_options(v, chassis),
         output=OutputOptions(
             stations=tuple(stations) if stations else None,
-            seats=tuple(get("output.seats")),
+            seats=tuple(v.get("output.seats")),
         ),
     )
-    from .checks import ValidationError, check_physics   # the physical ranges (one validator, checks.py)
-
     try:
         check_physics(params)
     except ValidationError as exc:
@@ -561,180 +634,6 @@ def station_positions(params: RideParams) -> tuple[float, ...]:
     return tuple(length * i / 10.0 for i in range(11))
 
 
-def _key_lines(node: yaml.Node, prefix: str = "", source: str = "<parameters>",
-               _out: dict[str, int] | None = None, _depth: int = 0) -> dict[str, int]:
-    """Map each dotted key of a composed YAML mapping to its 1-based line."""
-    out: dict[str, int] = {} if _out is None else _out
-    if _depth > MAX_DEPTH:
-        raise ParamsError(f"{source}: parameters nested deeper than {MAX_DEPTH} levels (at {prefix.rstrip('.')!r})")
-    if isinstance(node, yaml.MappingNode):
-        seen: dict[object, int] = {}
-        for knode, vnode in node.value:
-            if isinstance(knode, yaml.ScalarNode) and knode.tag != "tag:yaml.org,2002:merge":
-                if knode.value in seen:   # PyYAML keeps the last silently; ROS and the CLI refuse it
-                    raise ParamsError(f"{source}:{knode.start_mark.line + 1}: duplicate key "
-                                      f"{prefix}{knode.value!s} (first at line {seen[knode.value]})")
-                seen[knode.value] = knode.start_mark.line + 1
-            if len(out) >= MAX_KEYS:
-                raise ParamsError(f"{source}: more than {MAX_KEYS} parameters (YAML alias expansion?)")
-            name = f"{prefix}{knode.value}"
-            out[name] = knode.start_mark.line + 1
-            _key_lines(vnode, name + ".", source, out, _depth + 1)
-    return out
-
-
-#: the node whose section of a ROS 2 params file the CLI reads (the sim node's name)
-DEFAULT_NODE_NAME = "flexride_sim"
-
-
-def section_applies(section: str, node: str) -> bool:
-    """Whether rcl gives the node ``node`` (its name, or fully qualified ``/ns/name``; a bare
-    name is in the root namespace) the parameters of the params-file section ``section``:
-    both read with a leading '/', compared segment by segment, where ``*`` is any one segment
-    and ``**`` any number of them (``/**``: every node; ``/*``: a node in the root namespace;
-    ``/car/*``, ``/**/flexride_sim``).  A node in a namespace does not read a section
-    ``flexride_sim:`` (checked against rclpy)."""
-    import re
-    fqn = node if node.startswith("/") else "/" + node
-    parts = [p for p in (section if section.startswith("/") else "/" + section).split("/")[1:]]
-    pattern = "".join("(?:/[^/]+)*" if p == "**" else "/[^/]+" if p == "*" else "/" + re.escape(p) for p in parts)
-    return re.fullmatch(pattern, fqn) is not None
-
-
-def _ros_section(doc: Mapping, source: str, node_name: str | None) -> tuple[Mapping, list[str]]:
-    """Return (parameters, key prefixes of the sections read) of a ROS 2 params file, or
-    (doc, ['']) for a plain mapping.  Several sections that apply are merged as rcl merges
-    them: parameter by parameter, a later section's value replacing an earlier one's."""
-    ros_nodes = {k: v for k, v in doc.items() if isinstance(v, Mapping) and "ros__parameters" in v}
-    if not ros_nodes:
-        return doc, [""]
-    if len(ros_nodes) != len(doc):
-        odd = sorted(set(doc) - set(ros_nodes))
-        raise ParamsError(f"{source}: mixes ROS node sections with plain keys {odd}")
-    # the sections rcl applies to the node (section_applies): a file with none of them is
-    # refused, as the node would ignore it (issue 13, item 10)
-    node = node_name or DEFAULT_NODE_NAME
-    matching = [n for n in ros_nodes if section_applies(str(n), node)]
-    if not matching:
-        raise ParamsError(f"{source}: no section for node {node!r} (sections: {', '.join(map(str, ros_nodes))}); "
-                          f"name it '/**' or '{node}'")
-    sections = []
-    for name in matching:
-        params = ros_nodes[name]["ros__parameters"]
-        if params is None:
-            params = {}
-        if not isinstance(params, Mapping):
-            raise ParamsError(f"{source}: {name}.ros__parameters must be a mapping")
-        sections.append(params)
-    if len(sections) == 1:
-        return sections[0], [f"{matching[0]}.ros__parameters."]
-    merged: dict[str, object] = {}
-    for params in sections:             # in file order: the later value of a parameter wins
-        merged.update(_flatten(params, source=source))
-    return merged, [f"{name}.ros__parameters." for name in matching]
-
-
-def parse_yaml(text: str, source: str, error: type[Exception] = ParamsError,
-               spec: bool = False) -> tuple[object, object]:
-    """``(data, node tree)`` of a YAML text (the tree gives line numbers), or ``error`` with
-    one line: ``SOURCE[:LINE]: invalid YAML: ...`` (params files, sweep specs).  Scalars are
-    typed as ROS 2 types parameter values (:class:`~flexride_ros.solver.rcl_yaml.RclLoader`,
-    a safe loader), so that a file means the same to the CLI and to a node; ``spec``: a file
-    ROS never reads (a sweep spec: :class:`~flexride_ros.solver.rcl_yaml.SpecLoader`)."""
-    from .rcl_yaml import RclLoader, SpecLoader
-    try:
-        if spec:
-            return yaml.load(text, Loader=SpecLoader), yaml.compose(text, Loader=SpecLoader)
-        return yaml.load(text, Loader=RclLoader), yaml.compose(text, Loader=RclLoader)
-    except RecursionError:
-        raise error(f"{source}: invalid YAML: nested too deeply") from None
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        line = f":{mark.line + 1}" if mark is not None else ""
-        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise error(f"{source}{line}: invalid YAML: {problem}") from None
-    except Exception as exc:  # noqa: BLE001 - PyYAML's constructors leak e.g. IndexError for '!!float '
-        raise error(f"{source}: invalid YAML: cannot construct a value ({type(exc).__name__}: {exc})") from None
-
-
-def load_params(
-    path: str | os.PathLike,
-    allowed_extra: Iterable[str] = (),
-    node_name: str | None = None,
-) -> RideParams:
-    """Load :class:`RideParams` from a YAML file.
-
-    The file is either a ROS 2 parameters file (``<node>: {ros__parameters: {...}}``;
-    the sections that apply to ``node_name`` (default ``flexride_sim``; ``/ns/name``
-    for a node in a namespace), as rcl matches sections (:func:`section_applies`: ``/**``,
-    ``/*``, the name, ``/ns/*``, ``/**/name``...; several are merged in file order, a later
-    value replacing an earlier one, as rcl does; none is an error) or a plain mapping of the
-    same keys, nested or dotted. Duplicate keys are an error. Errors raise
-    :class:`ParamsError` naming the file, the line and the key.
-    """
-    section, lines, source = read_params_file(path, node_name)
-    return params_from_mapping(section, source=source, allowed_extra=allowed_extra, lines=lines)
-
-
-def read_params_file(path: str | os.PathLike, node_name: str | None = None
-                     ) -> tuple[Mapping, dict[str, int], str]:
-    """``(parameters, key -> line, source)`` of a params file, as :func:`load_params` reads it
-    (the same checks and errors; nothing validated against the schema yet).
-
-    The node calls this before ``rclpy.init`` on its ``--params-file`` so that the CLI and
-    the node accept and refuse the same files with the same messages; ``parameters`` holds
-    the node's own keys too (nested; flatten with dotted names).
-    """
-    source = os.fspath(path)
-    try:
-        mode = os.stat(source).st_mode
-        if stat.S_ISDIR(mode):
-            raise ParamsError(f"{source}: cannot read parameters file: is a directory")
-        if not stat.S_ISREG(mode):  # a fifo or a device would block or never end
-            raise ParamsError(f"{source}: cannot read parameters file: not a regular file")
-        with open(source, encoding="utf-8") as fh:
-            text = fh.read()
-    except ParamsError:
-        raise
-    except OSError as exc:
-        raise ParamsError(f"{source}: cannot read parameters file: {exc.strerror or exc}") from None
-    except ValueError as exc:  # UnicodeDecodeError, or a NUL byte in the path
-        if isinstance(exc, UnicodeDecodeError):
-            raise ParamsError(f"{source}: cannot read parameters file: not UTF-8 text ({exc.reason} at byte "
-                              f"{exc.start})") from None
-        raise ParamsError(f"{source!r}: cannot read parameters file: {exc}") from None
-    doc, root = parse_yaml(text, source)
-    if doc is None:
-        doc = {}
-    if not isinstance(doc, Mapping):
-        raise ParamsError(f"{source}: expected a mapping of parameters at the top level")
-    section, prefixes = _ros_section(doc, source, node_name)
-    all_lines = _key_lines(root, source=source)
-    lines: dict[str, int] = {}
-    for prefix in prefixes:             # a key's line: where the value read was given
-        lines.update({k[len(prefix):]: v for k, v in all_lines.items() if k.startswith(prefix)})
-    _refuse_empty(section, lines, source)
-    return section, lines, source
-
-
-def _refuse_empty(section: Mapping, lines: Mapping[str, int], source: str, prefix: str = "",
-                  _depth: int = 0) -> None:
-    """A key without a value (``record.path:``) is an error, as rcl has it ("No value"): it
-    must not reach a node as the string 'null' or a parameter as None."""
-    if _depth > MAX_DEPTH:
-        return
-    for k, v in section.items():
-        name = f"{prefix}{k}"
-        if v is None:
-            raise ParamsError(f"{_where(source, lines.get(name))}: {name}: no value (give one, or leave the key out)")
-        if isinstance(v, Mapping):
-            _refuse_empty(v, lines, source, name + ".", _depth + 1)
-        elif isinstance(v, list) and any(x is None for x in v):       # '-' with nothing after it
-            i = next(i for i, x in enumerate(v) if x is None)
-            raise ParamsError(f"{_where(source, lines.get(name))}: {name}: item {i + 1} has no value "
-                              "(give one, or leave the item out)")
-
-
 # --------------------------------------------------------------------------------------
 # Presets (config/*.yaml)
 # --------------------------------------------------------------------------------------
@@ -765,8 +664,3 @@ def preset_path(name: str) -> Path:
         more = f" (did you mean {hint[0]!r}?)" if hint else ""
         raise ParamsError(f"unknown preset {name!r}{more}; presets: {', '.join(PRESETS)}")
     return config_dir() / PRESETS[name]
-
-
-def load_preset(name: str, allowed_extra: Iterable[str] = ()) -> RideParams:
-    """Load a built-in preset by name."""
-    return load_params(preset_path(name), allowed_extra=allowed_extra)
