@@ -150,6 +150,7 @@ this module declares the parameters, converts messages (``diagnostic_msgs``, ``/
 """
 from __future__ import annotations
 
+import functools
 import sys
 import threading
 from typing import Any, Callable, Mapping, Sequence
@@ -195,6 +196,7 @@ ACTUATOR_INPUTS = (("actuator/command", JointState), ("actuator/front", Float64)
 #: minimum period of repeated warnings of one kind (s)
 WARN_THROTTLE_S = H.WARN_THROTTLE_S
 
+
 class SimNode(CheckedParameters, Node):
     """The ``flexride_sim`` node (see the module docstring).
 
@@ -217,7 +219,7 @@ class SimNode(CheckedParameters, Node):
         if reasons:
             raise ConfigError("; ".join(reasons))
         if on_progress is None and v["progress"]:
-            on_progress = lambda line: print(line, file=sys.stderr, flush=True)  # noqa: E731
+            on_progress = functools.partial(print, file=sys.stderr, flush=True)
         #: which rclpy executor :func:`run` spins this node with (``executor`` parameter)
         self.executor_kind = str(v["executor"])
         self.runtime = rt = SimRuntime(v, info=log.info, warn=log.warning, error=log.error)
