@@ -53,7 +53,7 @@ def _names(n_eta: int = 2, n_st: int = 11) -> list[str]:
 def bench_recorder(path: str, steps: int, y: np.ndarray, names: list[str], st: np.ndarray) -> dict:
     lat = np.empty(steps)
     rec = McapRecorder(path, output_names=names, dof_names=["y", "theta", "eta_1", "eta_2"],
-                       station_positions=st, metadata={"params": {"a": "1"}})
+                       station_positions=st, metadata={"params": {"a": "1"}}).open()
     c0 = time.process_time()
     w0 = time.perf_counter()
     pc = time.perf_counter

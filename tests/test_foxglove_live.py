@@ -198,7 +198,7 @@ def test_same_cdr_bytes_as_the_mcap_recording(tmp_path):
     t_ns, u, y = run_rows(dm, 40)
     names = list(dm.output_names)
     rec = McapRecorder(tmp_path / "r.mcap", output_names=names, dof_names=list(model.system.dof_names),
-                       station_positions=model.stations.tolist(), actuator_topics=True)
+                       station_positions=model.stations.tolist(), actuator_topics=True).open()
     for k in range(len(t_ns)):
         rec.record_step(int(t_ns[k]), u[k, 0], u[k, 1], y[k], (u[k, 2], u[k, 3]))
     rec.close()

@@ -225,7 +225,8 @@ def test_unwritable_path_raises_recording_error(tmp_path):
     blocker.write_text("x")
     bad = blocker / "sub" / "run.mcap"  # parent is a regular file
     with pytest.raises(RecordingError, match=str(bad).replace(".", r"\.")):
-        McapRecorder(bad, output_names=output_names(), dof_names=["y"], station_positions=STATIONS)
+        McapRecorder(bad, output_names=output_names(), dof_names=["y"],
+                     station_positions=STATIONS).open()
 
 
 @pytest.mark.skipif(not os.path.exists("/dev/full"), reason="needs /dev/full")
@@ -233,7 +234,7 @@ def test_disk_full_raises_recording_error():
     # /dev/full fails every write with ENOSPC; the first flush (at open) hits it
     with pytest.raises(RecordingError, match="/dev/full.*No space"):
         McapRecorder("/dev/full", output_names=output_names(), dof_names=["y"],
-                     station_positions=STATIONS)
+                     station_positions=STATIONS).open()
 
 
 def test_write_error_mid_recording(tmp_path, monkeypatch):
@@ -241,7 +242,7 @@ def test_write_error_mid_recording(tmp_path, monkeypatch):
     names = output_names()
     y = np.zeros(len(names))
     rec = McapRecorder(tmp_path / "a.mcap", output_names=names, dof_names=["y"],
-                       station_positions=STATIONS, flush_interval_s=0.0, fsync=False)
+                       station_positions=STATIONS, flush_interval_s=0.0, fsync=False).open()
 
     def enospc(*a, **k):
         raise OSError(28, "No space left on device")
@@ -263,7 +264,7 @@ _CHILD = textwrap.dedent("""
     from flexride_ros.recording import McapRecorder
     names = {names!r}
     rec = McapRecorder(sys.argv[1], output_names=names, dof_names=["y", "theta"],
-                       station_positions={stations!r}, flush_interval_s=0.2, fsync=False)
+                       station_positions={stations!r}, flush_interval_s=0.2, fsync=False).open()
     y = np.zeros(len(names))
     start = time.monotonic()
     print(repr(start), flush=True)

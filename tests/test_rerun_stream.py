@@ -256,7 +256,8 @@ def test_rrd_and_mcap_of_one_run_agree(tmp_path):
     mid = int(np.argmin(abs(model.stations - model.wheelbase / 2)))
     assert model.stations[mid] == pytest.approx(model.wheelbase / 2)
     rec = McapRecorder(tmp_path / "run.mcap", output_names=dm.output_names,
-                       dof_names=list(model.system.dof_names), station_positions=model.stations.tolist())
+                       dof_names=list(model.system.dof_names),
+                       station_positions=model.stations.tolist()).open()
     rr_ = RerunStreamer("save", path=str(tmp_path / "run.rrd"), output_names=dm.output_names,
                         stations_m=model.stations.tolist(), length_m=model.wheelbase)
     for k in range(N):
@@ -460,7 +461,8 @@ def test_package_imports_without_mcap_rerun_rclpy():
         "r = rec.RerunStreamer('off', output_names=['bounce', 'pitch'], stations_m=[0.0, 1.0], length_m=1.0)\n"
         "assert not r.log(0.0, 0.0, 0.0, [0.0, 0.0]); r.close()\n"
         "try:\n"
-        "    rec.McapRecorder('/tmp/x.mcap', output_names=['bounce', 'pitch'], dof_names=[], station_positions=[])\n"
+        "    rec.McapRecorder('/tmp/x.mcap', output_names=['bounce', 'pitch'], dof_names=[],\n"
+        "                     station_positions=[]).open()\n"
         "except rec.RecordingError as e:\n"
         "    assert 'mcap' in str(e)\n"
         "else:\n"

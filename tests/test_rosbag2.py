@@ -374,7 +374,7 @@ from conftest import RECORDER_STATIONS as STATIONS, recorder_output_names as out
 from flexride_ros.recording import McapRecorder
 names = output_names()
 rec = McapRecorder(sys.argv[1], output_names=names, dof_names=["y"], station_positions=STATIONS,
-                   bag=True, flush_interval_s=0.05, fsync=False)
+                   bag=True, flush_interval_s=0.05, fsync=False).open()
 y = np.zeros(len(names))
 for k in range(100000):
     y[0] = k

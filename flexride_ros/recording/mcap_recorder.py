@@ -103,8 +103,118 @@ def _as_str_dict(name: str, d: Mapping[str, Any]) -> dict[str, str]:
     return out
 
 
+def _select_topics(known: Mapping[str, str], names_given: Mapping[str, str],
+                   qos: Mapping[str, Any], topics: Sequence[str] | None) -> list[str]:
+    """The keys to record, in the order of ``known`` (default: the per-step
+    :data:`TOPIC_TYPES` / :data:`ACTUATOR_TOPICS`). Raises ValueError for an unknown key."""
+    for key in list(names_given) + list(qos) + list(topics or []):
+        if key not in known:
+            raise ValueError(f"unknown recorded topic {key!r} (known: {', '.join(known)})")
+    default = [k for k in known if k not in EXTRA_TOPICS and k not in MESSAGE_TOPICS]
+    return [k for k in known if (k in default if topics is None else k in set(topics))]
+
+
+def _topic_stats(known: Mapping[str, str], selected: Sequence[str], names_given: Mapping[str, str],
+                 qos: Mapping[str, Any], topic_prefix: str) -> dict[str, Any]:
+    """``{key: rosbag2.TopicStats}`` of the selected topics: name, type, offered QoS, hash."""
+    from . import rosbag2 as rb
+    stats: dict[str, Any] = {}
+    for key in selected:
+        q = qos.get(key, rb.DEFAULT_QOS)
+        default_name = key if key.startswith("/") else topic_prefix + key
+        stats[key] = rb.TopicStats(names_given.get(key, default_name), known[key],
+                                   [q] if isinstance(q, Mapping) else list(q),
+                                   rb.type_description_hash(known[key]))
+    return stats
+
+
+def _pick_compression(mw: Any, compression: str) -> Any:
+    """The mcap writer's compression type for ``compression`` (auto: zstd, else lz4, else none)."""
+    ct = mw.CompressionType
+    have = {"zstd": mw.zstandard is not None, "lz4": mw.lz4 is not None, "none": True}
+    if compression == "auto":
+        compression = next(c for c in ("zstd", "lz4", "none") if have[c])
+    if compression not in have:
+        raise ValueError(f"compression must be auto, zstd, lz4 or none, got {compression!r}")
+    if not have[compression]:
+        raise ValueError(f"compression {compression!r} is not available (package missing)")
+    return {"zstd": ct.ZSTD, "lz4": ct.LZ4, "none": ct.NONE}[compression]
+
+
+def _library_name(mw: Any) -> str:
+    """The MCAP header's ``library``: the mcap writer, this package, mcap_ros2 if installed."""
+    try:
+        from mcap_ros2 import __version__ as ros2_ver
+    except ImportError:  # mcap_ros2 is only needed for reading back
+        ros2_ver = None
+    library = f"{mw.LIBRARY_IDENTIFIER} flexride_ros"
+    if ros2_ver:
+        library += f" mcap-ros2-support/{ros2_ver}"
+    return library
+
+
+def _channel_metadata(st: Any) -> dict[str, str]:
+    from .rosbag2 import qos_yaml
+    return {"offered_qos_profiles": qos_yaml(st.qos), "topic_type_hash": st.type_hash}
+
+
+def _register_channels(writer: Any, stats: Mapping[str, Any]) -> dict[str, int]:
+    """Register one ``ros2msg`` schema per type and one ``cdr`` channel per topic:
+    ``{key: channel id}``."""
+    channels: dict[str, int] = {}
+    schema_ids: dict[str, int] = {}
+    for key, st in stats.items():
+        if st.type not in schema_ids:
+            schema_ids[st.type] = writer.register_schema(
+                st.type, "ros2msg", ros2msg_definition(st.type).encode())
+        channels[key] = writer.register_channel(st.name, "cdr", schema_ids[st.type],
+                                                _channel_metadata(st))
+    return channels
+
+
+def _rewrite_unchunked(f: Any, library: str, stats: Mapping[str, Any],
+                       metadata: Sequence[tuple[str, dict[str, str]]]) -> Any:
+    """A recording without messages (none at all: no step, or steps but no per-step
+    channel selected and no message given): the mcap writer drops a chunk without
+    messages, and the schema and channel records with it; write them again outside
+    chunks, with the ``metadata`` records written so far, into ``f``. Returns the writer
+    (not finished)."""
+    import mcap.writer as mw
+    f.seek(0)
+    f.truncate()
+    w = mw.Writer(f, use_chunking=False, index_types=mw.IndexType.METADATA)
+    w.start(profile="ros2", library=library)
+    _register_channels(w, stats)
+    for name, rec in metadata:
+        w.add_metadata(name, rec)
+    return w
+
+
+def _recording_metadata(rec: "McapRecorder") -> dict[str, Any]:
+    """The ``flexride.recording`` metadata record of ``rec``: names, stations, time base."""
+    return {
+        "output_names": list(rec.output_names),
+        "dof_names": list(rec.dof_names),
+        "station_positions_m": list(rec.station_positions),
+        "joint_names": list(rec.joint_names),
+        "missing_velocities": list(rec.missing_velocities),
+        "deflection_layout": "std_msgs/Float64MultiArray data[i] = v(station_positions_m[i]) (m)",
+        "rate_hz": rec.rate_hz,
+        "time": "log_time = publish_time = header stamp = the step's stamp on the node's "
+                "clock (ns); sequence = step index k; sim time = k / rate_hz (s); message "
+                "topics (not one per step): log_time = publish_time = the latest step's stamp "
+                "when published, sequence = their count",
+        # every key named (a key not recorded may name a recorded topic: an alias)
+        "topics": {**rec._names_given, **{k: st.name for k, st in rec._stats.items()}},
+    }
+
+
 class McapRecorder:
     """Record every simulation step to an MCAP file (ROS 2 CDR, profile ``ros2``).
+
+    The constructor stores and checks its arguments; :meth:`open` creates the file and writes
+    the header, schemas, channels and metadata (``with McapRecorder(...) as rec`` opens it);
+    :meth:`close` finishes it.
 
     Parameters
     ----------
@@ -176,55 +286,79 @@ class McapRecorder:
         rate_hz: float | None = None,
         ros_distro: str | None = None,
     ) -> None:
-        from . import rosbag2 as rb
+        from .rosbag2 import bag_file_name
 
         self.bag_dir = str(path) if bag else None
-        self.path = (os.path.join(self.bag_dir, rb.bag_file_name(self.bag_dir)) if self.bag_dir
+        self.path = (os.path.join(self.bag_dir, bag_file_name(self.bag_dir)) if self.bag_dir
                      else str(path))
-        self._ros_distro = ros_distro
+        self.output_names = list(output_names)
+        self.dof_names = list(dof_names)
+        self.rate_hz = rate_hz
         self.actuator_topics = bool(actuator_topics)
+        self._metadata = dict(metadata or {})
+        self._chunk_size = int(chunk_size)
+        self._compression = compression
+        self._ros_distro = ros_distro
+        self._flush_interval = float(flush_interval_s)
+        self._do_fsync = bool(fsync)
         self._closed = False
         self._failed = False
-        self._file = None
-        self._writer = None
+        self._file: Any = None
+        self._writer: Any = None
         self._fsync_thread: threading.Thread | None = None
+        self._fsync_event = threading.Event()
+        self._channels: dict[str, int] = {}
+        #: keys of the channels written by :meth:`record_message` -> [channel id, next sequence]
+        self._msg_ch: dict[str, list[int]] = {}
+        self._metadata_written: list[tuple[str, dict[str, str]]] = []
         self.steps = 0
         self.first_t_ns: int | None = None    # stamps of the first / last recorded step (ns)
         self.last_t_ns: int | None = None
         self.last_flush_t_ns: int | None = None  # stamp of the last message handed to the OS
 
-        names = list(output_names)
-
-        self._flush_interval = float(flush_interval_s)
-        self._next_flush = time.monotonic() + self._flush_interval
-        self._do_fsync = bool(fsync)
-        self._fsync_event = threading.Event()
-
         known = known_topics(self.actuator_topics)
-        names_given = dict(topic_names or {})
-        for key in list(names_given) + list(qos or {}) + list(topics or []):
-            if key not in known:
-                raise ValueError(f"unknown recorded topic {key!r} (known: {', '.join(known)})")
-        default = [k for k in known if k not in EXTRA_TOPICS and k not in MESSAGE_TOPICS]
-        selected = [k for k in known if (k in default if topics is None else k in set(topics))]
-        self._encoder = StepEncoder(names, station_positions, selected, frame_id=frame_id, rate_hz=rate_hz)
+        self._names_given = dict(topic_names or {})
+        selected = _select_topics(known, self._names_given, qos or {}, topics)
+        self._encoder = StepEncoder(self.output_names, station_positions, selected,
+                                    frame_id=frame_id, rate_hz=rate_hz)
         self.joint_names = self._encoder.joint_names
         self.station_positions = self._encoder.station_positions
         self.missing_velocities = self._encoder.missing_velocities
-        self._stats: dict[str, Any] = {}
-        for key in selected:
-            q = (qos or {}).get(key, rb.DEFAULT_QOS)
-            default_name = key if key.startswith("/") else topic_prefix + key
-            self._stats[key] = rb.TopicStats(names_given.get(key, default_name), known[key],
-                                             [q] if isinstance(q, Mapping) else list(q),
-                                             rb.type_description_hash(known[key]))
-        self._parameters = dict((metadata or {}).get("flexride.parameters", {}))
+        self._stats = _topic_stats(known, selected, self._names_given, qos or {},
+                                        topic_prefix)
+        self._parameters = dict(self._metadata.get("flexride.parameters", {}))
+
+    def open(self) -> "McapRecorder":
+        """Create the file and write the header, schemas, channels and metadata records;
+        start the fsync thread. Returns the recorder.
+
+        Raises :class:`RecordingError` naming the path if the file cannot be created or
+        written (or ``mcap`` is not installed), ValueError for an unavailable compression.
+        """
+        if self._writer is not None or self._closed:
+            raise RecordingError(f"MCAP recording {self.path!r} was opened already")
         try:
             import mcap.writer as mw
         except ImportError as e:  # pragma: no cover - depends on the install
-            raise RecordingError(f"cannot record {self.path!r}: the 'mcap' package is not installed") from e
-        comp = self._pick_compression(mw, compression)
+            raise RecordingError(
+                f"cannot record {self.path!r}: the 'mcap' package is not installed") from e
+        comp = _pick_compression(mw, self._compression)
+        self._open_file()
+        try:
+            self._start_writer(mw, comp)
+        except OSError as e:
+            self._fail()
+            raise RecordingError(
+                f"cannot write MCAP recording {self.path!r}: {e.strerror or e}") from e
+        self._msg_ch = {k: [self._channels[k], 0] for k in MESSAGE_TOPICS if k in self._channels}
+        self._next_flush = time.monotonic() + self._flush_interval
+        if self._do_fsync:
+            self._fsync_thread = threading.Thread(target=self._fsync_loop, name="mcap-fsync",
+                                                  daemon=True)
+            self._fsync_thread.start()
+        return self
 
+    def _open_file(self) -> None:
         try:
             Path(self.path).parent.mkdir(parents=True, exist_ok=True)
             if self.bag_dir is not None:   # a stale one would describe another recording
@@ -234,72 +368,24 @@ class McapRecorder:
             fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | NOFOLLOW, 0o666)
             self._file = open(fd, "wb", buffering=256 * 1024)
         except OSError as e:
-            raise RecordingError(f"cannot open MCAP recording {self.path!r}: {e.strerror or e}") from e
-        try:
-            from mcap_ros2 import __version__ as ros2_ver
-        except ImportError:  # mcap_ros2 is only needed for reading back
-            ros2_ver = None
-        library = f"{mw.LIBRARY_IDENTIFIER} flexride_ros"
-        if ros2_ver:
-            library += f" mcap-ros2-support/{ros2_ver}"
-        try:
-            # no attachments: an empty attachment index group would get a SummaryOffset
-            # pointing at nothing (what rosbag2's C++ writer never writes)
-            index_types = mw.IndexType.CHUNK | mw.IndexType.MESSAGE | mw.IndexType.METADATA
-            self._library = library
-            self._metadata_written: list[tuple[str, dict[str, str]]] = []
-            self._writer = mw.Writer(self._file, chunk_size=int(chunk_size), compression=comp,
-                                     index_types=index_types)
-            self._writer.start(profile="ros2", library=library)
-            self._channels: dict[str, int] = {}
-            schema_ids: dict[str, int] = {}
-            for key, st in self._stats.items():
-                typ = st.type
-                if typ not in schema_ids:
-                    schema_ids[typ] = self._writer.register_schema(
-                        typ, "ros2msg", ros2msg_definition(typ).encode())
-                self._channels[key] = self._writer.register_channel(
-                    st.name, "cdr", schema_ids[typ], self._channel_metadata(st))
-            self._write_bag_record(at_open=True)
-            self.add_metadata("flexride.recording", {
-                "output_names": names,
-                "dof_names": list(dof_names),
-                "station_positions_m": list(self.station_positions),
-                "joint_names": list(self.joint_names),
-                "missing_velocities": list(self.missing_velocities),
-                "deflection_layout": "std_msgs/Float64MultiArray data[i] = v(station_positions_m[i]) (m)",
-                "rate_hz": rate_hz,
-                "time": "log_time = publish_time = header stamp = the step's stamp on the node's "
-                        "clock (ns); sequence = step index k; sim time = k / rate_hz (s); message "
-                        "topics (not one per step): log_time = publish_time = the latest step's stamp "
-                        "when published, sequence = their count",
-                # every key named (a key not recorded may name a recorded topic: an alias)
-                "topics": {**names_given, **{k: st.name for k, st in self._stats.items()}},
-            })
-            for name, d in (metadata or {}).items():
-                self.add_metadata(name, d)
-            self._writer.flush()
-        except OSError as e:
-            self._fail()
-            raise RecordingError(f"cannot write MCAP recording {self.path!r}: {e.strerror or e}") from e
+            raise RecordingError(
+                f"cannot open MCAP recording {self.path!r}: {e.strerror or e}") from e
 
-        #: keys of the channels written by :meth:`record_message` -> [channel id, next sequence]
-        self._msg_ch = {k: [self._channels[k], 0] for k in MESSAGE_TOPICS if k in self._channels}
-        if self._do_fsync:
-            self._fsync_thread = threading.Thread(target=self._fsync_loop, name="mcap-fsync", daemon=True)
-            self._fsync_thread.start()
-
-    @staticmethod
-    def _pick_compression(mw: Any, compression: str) -> Any:
-        ct = mw.CompressionType
-        have = {"zstd": mw.zstandard is not None, "lz4": mw.lz4 is not None, "none": True}
-        if compression == "auto":
-            compression = next(c for c in ("zstd", "lz4", "none") if have[c])
-        if compression not in have:
-            raise ValueError(f"compression must be auto, zstd, lz4 or none, got {compression!r}")
-        if not have[compression]:
-            raise ValueError(f"compression {compression!r} is not available (package missing)")
-        return {"zstd": ct.ZSTD, "lz4": ct.LZ4, "none": ct.NONE}[compression]
+    def _start_writer(self, mw: Any, comp: Any) -> None:
+        """Header, schemas, channels, the opening ``rosbag2`` record and the metadata."""
+        # no attachments: an empty attachment index group would get a SummaryOffset
+        # pointing at nothing (what rosbag2's C++ writer never writes)
+        index_types = mw.IndexType.CHUNK | mw.IndexType.MESSAGE | mw.IndexType.METADATA
+        self._library = _library_name(mw)
+        self._writer = mw.Writer(self._file, chunk_size=self._chunk_size, compression=comp,
+                                 index_types=index_types)
+        self._writer.start(profile="ros2", library=self._library)
+        self._channels = _register_channels(self._writer, self._stats)
+        self._write_bag_record(at_open=True)
+        self.add_metadata("flexride.recording", _recording_metadata(self))
+        for name, d in self._metadata.items():
+            self.add_metadata(name, d)
+        self._writer.flush()
 
     # -- writing -------------------------------------------------------------
 
@@ -324,7 +410,7 @@ class McapRecorder:
         ``t_ns`` should increase from call to call. Raises :class:`RecordingError` on an
         I/O error (the recorder is then unusable; :meth:`close` still releases the file).
         """
-        if self._closed:
+        if self._closed or self._writer is None:
             self._check_open()
         payloads = self._encoder.encode(t_ns, front, rear, y, forces)
         ch = self._channels
@@ -346,7 +432,7 @@ class McapRecorder:
     @property
     def message_topics(self) -> tuple[str, ...]:
         """The keys of :data:`MESSAGE_TOPICS` this recorder writes (:meth:`record_message`)."""
-        return tuple(self._msg_ch)
+        return tuple(k for k in MESSAGE_TOPICS if k in self._stats)
 
     @property
     def messages_written(self) -> int:
@@ -362,7 +448,7 @@ class McapRecorder:
 
         Raises ValueError for a key that has no channel here, :class:`RecordingError` on an
         I/O error (as :meth:`record_step`)."""
-        if self._closed:
+        if self._closed or self._writer is None:
             self._check_open()
         ch = self._msg_ch.get(key)
         if ch is None:
@@ -413,6 +499,8 @@ class McapRecorder:
             raise RecordingError(f"MCAP recording {self.path!r} failed earlier and is closed")
         if self._closed:
             raise RecordingError(f"MCAP recording {self.path!r} is closed")
+        if self._writer is None:
+            raise RecordingError(f"MCAP recording {self.path!r} is not open (call open())")
 
     def _stop_fsync_thread(self) -> None:
         t = self._fsync_thread
@@ -450,29 +538,6 @@ class McapRecorder:
         return rb.bag_metadata(self._stats.values(), os.path.basename(self.path), custom_data=custom,
                                ros_distro=self._ros_distro)
 
-    def _rewrite_unchunked(self, f: Any) -> None:
-        """A recording without messages (none at all: no step, or steps but no per-step
-        channel selected and no message given): the mcap writer drops a chunk without
-        messages, and the schema and channel records with it; write them again outside
-        chunks."""
-        import mcap.writer as mw
-        f.seek(0)
-        f.truncate()
-        self._writer = w = mw.Writer(f, use_chunking=False, index_types=mw.IndexType.METADATA)
-        w.start(profile="ros2", library=self._library)
-        schema_ids: dict[str, int] = {}
-        for key, st in self._stats.items():
-            if st.type not in schema_ids:
-                schema_ids[st.type] = w.register_schema(st.type, "ros2msg", ros2msg_definition(st.type).encode())
-            w.register_channel(st.name, "cdr", schema_ids[st.type], self._channel_metadata(st))
-        for name, rec in self._metadata_written:
-            w.add_metadata(name, rec)
-
-    @staticmethod
-    def _channel_metadata(st: Any) -> dict[str, str]:
-        from .rosbag2 import qos_yaml
-        return {"offered_qos_profiles": qos_yaml(st.qos), "topic_type_hash": st.type_hash}
-
     def _write_bag_record(self, at_open: bool = False) -> None:
         """The MCAP ``rosbag2`` metadata record, written as Jazzy's rosbag2 writes it: once at
         open (``SequentialWriter::open`` -> ``update_metadata``: no topics yet, no messages,
@@ -492,16 +557,20 @@ class McapRecorder:
         """Finish the file (last chunk, summary, chunk and metadata indexes, footer). Idempotent.
 
         Raises :class:`RecordingError` if the finish fails (e.g. disk full); a recorder that
-        already failed closes silently.
+        already failed, or was never opened, closes silently.
         """
         if self._closed:
+            return
+        if self._writer is None:        # never opened, or its file could not be created
+            self._closed = True
             return
         self._stop_fsync_thread()
         self._closed = True
         f, self._file = self._file, None
         try:
             if self.messages_written == 0:
-                self._rewrite_unchunked(f)
+                self._writer = _rewrite_unchunked(f, self._library, self._stats,
+                                                  self._metadata_written)
             self._write_bag_record()
             self._writer.finish()
             f.flush()
@@ -524,7 +593,7 @@ class McapRecorder:
                                      f"{e.strerror or e}") from e
 
     def __enter__(self) -> "McapRecorder":
-        return self
+        return self.open()
 
     def __exit__(self, *exc: object) -> None:
         self.close()

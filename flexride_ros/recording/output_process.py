@@ -543,7 +543,7 @@ def open_sinks(record: Mapping[str, Any] | None, rerun: Mapping[str, Any] | None
         try:
             from .mcap_recorder import McapRecorder
             kw = dict(record)
-            rec = McapRecorder(kw.pop("path"), **kw)
+            rec = McapRecorder(kw.pop("path"), **kw).open()
             sinks["record"] = _record_sink(rec)
             closers["record"] = rec.close
         except Exception as e:
