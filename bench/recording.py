@@ -103,7 +103,8 @@ def bench_mcap_ros2(path: str, steps: int, y: np.ndarray, names: list[str], st: 
 
 
 def bench_rerun(path: str, steps: int, y: np.ndarray, names: list[str], st: np.ndarray) -> dict:
-    r = RerunStreamer("save", path=path, output_names=names, stations_m=st, length_m=float(st[-1]))
+    r = RerunStreamer("save", path=path, output_names=names, stations_m=st,
+                      length_m=float(st[-1])).open()
     c0 = time.process_time()
     for k in range(steps):
         r.log(k * 1e-3, 0.01, 0.02, y)

@@ -173,7 +173,7 @@ def serve_memory(limit: str, seconds: float) -> int:
         port = s.getsockname()[1]
     r = RerunStreamer("serve", url=f"rerun+http://127.0.0.1:{port}/proxy", output_names=list(dm.output_names),
                       stations_m=model.stations.tolist(), length_m=model.wheelbase, comfort_fs_hz=1000.0,
-                      server_memory_limit=limit)
+                      server_memory_limit=limit).open()
     p = psutil.Process()
     r.write_rows(t_ns[:1000], u[:1000], y[:1000])
     r.flush()
@@ -222,11 +222,11 @@ def _bench(a, model, dm, t_ns, u, y, Old, tmp: str) -> int:
             us = cpu_per_step(lambda: ([s.log(t_ns[k] * 1e-9, u[k, 0], u[k, 1], y[k]) for k in range(n)], s.close()), n)
             print(f"round {r}: rerun old (30 Hz)      {us:6.1f} us/step  {os.path.getsize(p) / a.seconds / 1e3:7.1f} kB/s sim")
         p = os.path.join(tmp, f"new{r}.rrd")
-        s = RerunStreamer("save", path=p, comfort_fs_hz=1000.0, **kw)
+        s = RerunStreamer("save", path=p, comfort_fs_hz=1000.0, **kw).open()
         us = cpu_per_step(lambda: ([s.write(int(t_ns[k]), u[k], y[k]) for k in range(n)], s.close()), n)
         print(f"round {r}: rerun every step write {us:6.1f} us/step  {os.path.getsize(p) / a.seconds / 1e3:7.1f} kB/s sim")
         p = os.path.join(tmp, f"rows{r}.rrd")
-        s = RerunStreamer("save", path=p, comfort_fs_hz=1000.0, **kw)
+        s = RerunStreamer("save", path=p, comfort_fs_hz=1000.0, **kw).open()
         us = cpu_per_step(lambda: ([s.write_rows(t_ns[i:j], u[i:j], y[i:j]) for i, j in rows], s.close()), n)
         print(f"round {r}: rerun every step rows  {us:6.1f} us/step")
         f = FoxgloveLive("serve", port=0, output_names=list(dm.output_names),

@@ -36,7 +36,7 @@ def make(mode: str, **kw) -> RerunStreamer:
     kw.setdefault("output_names", NAMES)
     kw.setdefault("stations_m", STATIONS)
     kw.setdefault("length_m", 4.0)
-    return RerunStreamer(mode, **kw)
+    return RerunStreamer(mode, **kw).open()
 
 
 def synthetic(n: int, dt_s: float = 1e-3, f_hz: float = 38.8) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -206,7 +206,7 @@ def test_all_kinds_and_comfort_every_step(tmp_path):
     path = tmp_path / "full.rrd"
     r = RerunStreamer("save", path=str(path), output_names=dm.output_names,
                       stations_m=model.stations.tolist(), length_m=model.wheelbase,
-                      n_inputs=4, comfort_fs_hz=1000.0)
+                      n_inputs=4, comfort_fs_hz=1000.0).open()
     r.write_rows(t_ns, u, y)
     r.close()
     rrd = read_rrd(path)
@@ -259,7 +259,7 @@ def test_rrd_and_mcap_of_one_run_agree(tmp_path):
                        dof_names=list(model.system.dof_names),
                        station_positions=model.stations.tolist()).open()
     rr_ = RerunStreamer("save", path=str(tmp_path / "run.rrd"), output_names=dm.output_names,
-                        stations_m=model.stations.tolist(), length_m=model.wheelbase)
+                        stations_m=model.stations.tolist(), length_m=model.wheelbase).open()
     for k in range(N):
         t = k * 1_000_000
         rec.record_step(t, u[k, 0], u[k, 1], y[k])
@@ -308,7 +308,7 @@ def test_blueprint_groups_by_kind(tmp_path):
     model, dm = _full_model(tmp_path)
     r = RerunStreamer("save", path=str(tmp_path / "full.rrd"), output_names=dm.output_names,
                       stations_m=model.stations.tolist(), length_m=model.wheelbase, n_inputs=4,
-                      comfort_fs_hz=1000.0)
+                      comfort_fs_hz=1000.0).open()
     r.close()
     views = blueprint_views(tmp_path / "full.rrd")
     for o in ("/comfort", "/tyre/load", "/tyre/deflection", "/actuator"):

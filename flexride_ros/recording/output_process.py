@@ -552,7 +552,7 @@ def open_sinks(record: Mapping[str, Any] | None, rerun: Mapping[str, Any] | None
         try:
             from .rerun_stream import RerunStreamer
             kw = dict(rerun)
-            rr = RerunStreamer(kw.pop("mode"), **kw)
+            rr = RerunStreamer(kw.pop("mode"), **kw).open()
             first_ns: list[int] = []
 
             def rerun_sink(t, u, y):

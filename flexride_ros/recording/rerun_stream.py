@@ -68,7 +68,7 @@ import os
 import re
 import sys
 import threading
-from typing import Any, Sequence
+from typing import Any, Mapping, Sequence
 from urllib.parse import urlparse
 
 import numpy as np
@@ -103,6 +103,114 @@ def series_entity(name: str) -> str:
         if rx.fullmatch(name):
             return entity
     return "other"
+
+
+def _blueprint(groups: Mapping[str, Any], length_m: float) -> Any:
+    """The rerun blueprint of a run with these series ``groups`` (entity -> names) and beam
+    length: the ride at a glance (time series by kind, the beam view)."""
+    import rerun.blueprint as rrb
+
+    L = length_m
+
+    def has(entity: str) -> bool:
+        return entity in groups
+
+    def ts(origin: str, name: str, contents: Any = "$origin/**") -> Any:
+        return rrb.TimeSeriesView(origin="/" + origin, name=name, contents=contents)
+
+    left = [ts("displacement", "displacements (m, pitch rad)"),
+            ts("acceleration", "accelerations (m/s², pitch rad/s²)"),
+            rrb.Horizontal(ts("suspension/deflection", "suspension deflection (m)"),
+                           ts("suspension/force", "suspension force (N)")),
+            ts("bending", "bending: mid-span deflection, modal coordinates (m)",
+               contents=["+ $origin/**", "- $origin/stations/**"])]
+    tabs = [ts("road", "road (m)")]
+    for origin, name in (("comfort", "comfort Wk (a_w, MTVV m/s², VDV m/s^1.75)"),
+                         ("tyre/load", "tyre load (N)"),
+                         ("tyre/deflection", "tyre deflection (m)"),
+                         ("velocity", "velocities (m/s, rad/s)"),
+                         ("actuator", "actuator force (N)"),
+                         ("bending/stations", "deflection at the stations (m)"),
+                         ("other", "other")):
+        if has(origin):
+            tabs.append(ts(origin, name))
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Vertical(*left, row_shares=[1, 1, 1, 1]),
+            rrb.Vertical(
+                rrb.Spatial2DView(
+                    origin="/beam", name="beam (bending exaggerated)",
+                    visual_bounds=rrb.VisualBounds2D(
+                        x_range=[-0.1 * L, 1.1 * L], y_range=[-0.3 * L, 0.3 * L])),
+                rrb.Tabs(*tabs),
+                row_shares=[1, 1]),
+            column_shares=[3, 2],
+        ),
+        rrb.TimePanel(timeline=TIMELINE),
+        collapse_panels=True,
+    )
+
+
+
+def _port_from_url(url: str) -> int:
+    """The port of a rerun URL (default 9876); ValueError naming rerun.url if bad."""
+    u = urlparse(re.sub(r"^rerun\+", "", url))
+    try:
+        port = u.port
+    except ValueError as e:
+        raise ValueError(f"rerun.url {url!r}: bad port") from e
+    return 9876 if port is None else port
+
+
+
+def _open_sink(rr: Any, s: Any, mode: str, blueprint: Any, path: str, url: str,
+               server_memory_limit: str) -> str | None:
+    """Give recording stream ``s`` the sink of ``mode`` (save to ``path``, serve, connect to
+    ``url``, spawn a viewer) with ``blueprint``; returns the URI served (``serve``) or None.
+    Raises :class:`RecordingError` naming the parameter."""
+    if mode == "save":
+        try:
+            d = os.path.dirname(os.path.abspath(path))
+            os.makedirs(d, exist_ok=True)
+            # fail here, clearly, rather than in a rerun thread; never through a link
+            os.close(os.open(path, os.O_WRONLY | os.O_CREAT | os.O_APPEND | NOFOLLOW,
+                             0o666))
+            s.save(path, default_blueprint=blueprint)
+        except OSError as e:
+            raise RecordingError(
+                f"rerun.mode 'save': cannot write rerun.path {path!r}: {e.strerror or e}") from e
+        except Exception as e:
+            raise RecordingError(
+                f"rerun.mode 'save': cannot write rerun.path {path!r}: {e}") from e
+    elif mode == "serve":
+        port = _port_from_url(url)
+        try:
+            sink = rr.GrpcServerSink(bind_ip=SERVE_HOST, port=port,
+                                     server_memory_limit=server_memory_limit)
+            s.set_sinks(sink, default_blueprint=blueprint)
+        except Exception as e:
+            raise RecordingError(
+                f"rerun.mode 'serve': cannot serve on {SERVE_HOST}:{port}: {e}") from e
+        return f"rerun+http://{SERVE_HOST}:{port}/proxy"
+    elif mode == "connect":
+        try:
+            s.connect_grpc(url, default_blueprint=blueprint)
+        except Exception as e:
+            raise RecordingError(
+                f"rerun.mode 'connect': cannot connect to rerun.url {url!r}: {e}") from e
+    elif mode == "spawn":
+        # Without a display the viewer dies at once and the SDK only warns after ~10 s.
+        if sys.platform.startswith("linux") and not (
+                os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+            raise RecordingError(
+                "rerun.mode 'spawn' needs a display (DISPLAY / WAYLAND_DISPLAY unset); "
+                "use rerun.mode 'save' or 'serve' instead")
+        port = _port_from_url(url)
+        try:
+            s.spawn(port=port, default_blueprint=blueprint)
+        except Exception as e:
+            raise RecordingError(f"rerun.mode 'spawn': cannot start the rerun viewer: {e}") from e
+    return None
 
 
 class ViewerTimeout(RecordingError):
@@ -183,12 +291,15 @@ class RerunStreamer:
         self.url = url or DEFAULT_URL
         self.server_memory_limit = str(server_memory_limit)
         self.rate_hz = float(rate_hz)
+        self._application_id = application_id
+        self._recording_id = recording_id
         self._period_ns = 1e9 / self.rate_hz
         self._next_t = -math.inf      # next beam frame due (ns)
         self._last_t = -math.inf
         self.steps = 0                # steps written (every one is logged)
         self.logged = 0               # beam frames drawn
-        self._closed = mode == "off"
+        self._opened = False
+        self._closed = True           # until open() (mode off: always)
         self._stream: Any = None
         self.server_uri: str | None = None
 
@@ -199,9 +310,8 @@ class RerunStreamer:
                 raise ValueError(f"output_names lacks {req!r}")
         self.output_names = tuple(names)
         self.length_m = float(length_m)
-        x = np.asarray(stations_m, dtype=float)
-        S = len(x)
-        self._ny = ny = len(names)
+        self._x = np.asarray(stations_m, dtype=float)
+        self._ny = len(names)
         self._m = int(n_inputs)
         #: output name -> entity of its kind
         self.series: dict[str, str] = {n: series_entity(n) for n in names}
@@ -211,22 +321,14 @@ class RerunStreamer:
         self._out_groups = [(e, np.array(ix, dtype=np.intp)) for e, ix in groups.items()]
         self._in_groups = [("road", np.array([0, 1], dtype=np.intp))] + (
             [("actuator", np.array([2, 3], dtype=np.intp))] if self._m == 4 else [])
-        # beam drawing: screen y = A @ [bounce, pitch, v_0..v_{S-1}]
-        zero = ny  # slot holding 0.0 for missing deflections (rigid model)
-        self._ybuf = np.zeros(ny + 1)
-        self._gather = np.array([index["bounce"], index["pitch"]]
-                                + [index.get(f"deflection_{i}", zero) for i in range(S)], dtype=np.intp)
-        self._A = np.empty((S, 2 + S))
-        self._A[:, 0] = -rigid_scale
-        self._A[:, 1] = -rigid_scale * (x - self.length_m / 2)
-        self._A[:, 2:] = -exaggeration * np.eye(S)
-        self._rigid_scale = float(rigid_scale)
+        self._beam_layout(index, float(exaggeration), float(rigid_scale))
 
         self._comfort: Any = None
         if comfort_fs_hz > 0 and "accel_cg" in index:
             from ..solver.comfort import RunningComfort
 
-            self._comfort = RunningComfort.if_meterable(float(comfort_fs_hz), "Wk")   # None below ~413 Hz
+            # None below ~413 Hz
+            self._comfort = RunningComfort.if_meterable(float(comfort_fs_hz), "Wk")
             self._i_acc = index["accel_cg"]
         #: entity -> names of its series, in the order of the scalars of each row
         self.groups: dict[str, tuple[str, ...]] = {
@@ -236,136 +338,91 @@ class RerunStreamer:
             self.groups["actuator"] = ("front", "rear")
         if self._comfort is not None:
             self.groups["comfort"] = COMFORT_NAMES
-        # column buffers: ``batch`` steps, sent when full or ``batch_s`` of sim time old
-        B = self.batch = int(batch)
+        # column buffers (open()): ``batch`` steps, sent when full or ``batch_s`` of sim time old
+        self.batch = int(batch)
         if batch_s is None:
             batch_s = 0.5 if mode == "save" else 0.1
         self._batch_ns = float(batch_s) * 1e9
+        if mode == "save" and not self.path:
+            raise ValueError("rerun.mode 'save' needs rerun.path (the .rrd file)")
+
+    def _beam_layout(self, index: Mapping[str, int], exaggeration: float,
+                     rigid_scale: float) -> None:
+        """The beam drawing's screen y = ``A @ [bounce, pitch, v_0..v_{S-1}]``, gathered
+        from the row ``y`` (a slot holding 0.0 for missing deflections: rigid model)."""
+        x, ny = self._x, self._ny
+        S = len(x)
+        self._ybuf = np.zeros(ny + 1)
+        self._gather = np.array([index["bounce"], index["pitch"]]
+                                + [index.get(f"deflection_{i}", ny) for i in range(S)],
+                                dtype=np.intp)
+        self._A = np.empty((S, 2 + S))
+        self._A[:, 0] = -rigid_scale
+        self._A[:, 1] = -rigid_scale * (x - self.length_m / 2)
+        self._A[:, 2:] = -exaggeration * np.eye(S)
+        self._rigid_scale = rigid_scale
+
+    def _allocate_buffers(self) -> None:
+        """The column buffers of one batch: steps and beam frames (at most one per step)."""
+        B, S = self.batch, len(self._x)
         self._bt = np.zeros(B, dtype=np.int64)
         self._bu = np.zeros((B, self._m))
-        self._by = np.zeros((B, ny))
+        self._by = np.zeros((B, self._ny))
         self._bc = np.zeros((B, 3))
         self._bn = 0
-        self._kt = np.zeros(B, dtype=np.int64)  # beam frames (at most one per step)
+        self._kt = np.zeros(B, dtype=np.int64)
         self._kshape = np.zeros((B, S, 2))
-        self._kshape[:, :, 0] = x
+        self._kshape[:, :, 0] = self._x
         self._kroad = np.zeros((B, 2, 2))
         self._kroad[:, 1, 0] = self.length_m
         self._kn = 0
 
-        if mode == "off":
-            return
-        if mode == "save" and not self.path:
-            raise ValueError("rerun.mode 'save' needs rerun.path (the .rrd file)")
+    def open(self) -> "RerunStreamer":
+        """Open the sink of the mode (create the .rrd, start the server or viewer, connect),
+        send the blueprint and the static entities. Mode ``off``: nothing. Returns the
+        streamer.
+
+        Raises :class:`RecordingError` naming the parameter (``rerun.path``, ``rerun.url``,
+        ...) if the sink cannot be opened, or if ``rerun-sdk`` is not installed.
+        """
+        if self._opened:
+            raise RecordingError(f"rerun.mode {self.mode!r}: the streamer was opened already")
+        self._opened = True
+        if self.mode == "off":
+            return self
         try:
             import rerun as rr
         except ImportError as e:  # pragma: no cover - depends on the install
-            raise RecordingError(f"rerun.mode {mode!r}: the 'rerun-sdk' package is not installed") from e
+            raise RecordingError(
+                f"rerun.mode {self.mode!r}: the 'rerun-sdk' package is not installed") from e
+        self._allocate_buffers()
         self._rr = rr
-        self._stream = rr.RecordingStream(application_id, recording_id=recording_id)
-        blueprint = self.blueprint()
+        self._stream = rr.RecordingStream(self._application_id, recording_id=self._recording_id)
         try:
-            self._open_sink(mode, blueprint)
+            self.server_uri = _open_sink(rr, self._stream, self.mode, self.blueprint(), self.path,
+                                         self.url, self.server_memory_limit)
         except RecordingError:
             self._stream = None
-            self._closed = True
             raise
         self._closed = False
-        self._log_static(x)
+        self._log_static(self._x)
+        return self
+
+    def _not_open(self) -> bool:
+        """What a write does while the streamer is not writing: nothing (False) when off or
+        closed; RecordingError before :meth:`open`."""
+        if not self._opened and self.mode != "off":
+            raise RecordingError(
+                f"rerun.mode {self.mode!r}: the streamer is not open (call open())")
+        return False
 
     # -- setup ---------------------------------------------------------------
 
     def blueprint(self) -> Any:
         """The rerun blueprint: the ride at a glance (time series by kind, the beam view)."""
-        import rerun.blueprint as rrb
+        return _blueprint(self.groups, self.length_m)
 
-        L = self.length_m
-        def has(entity: str) -> bool:
-            return entity in self.groups
-
-        def ts(origin: str, name: str, contents: Any = "$origin/**") -> Any:
-            return rrb.TimeSeriesView(origin="/" + origin, name=name, contents=contents)
-
-        left = [ts("displacement", "displacements (m, pitch rad)"),
-                ts("acceleration", "accelerations (m/s², pitch rad/s²)"),
-                rrb.Horizontal(ts("suspension/deflection", "suspension deflection (m)"),
-                               ts("suspension/force", "suspension force (N)")),
-                ts("bending", "bending: mid-span deflection, modal coordinates (m)",
-                   contents=["+ $origin/**", "- $origin/stations/**"])]
-        tabs = [ts("road", "road (m)")]
-        for origin, name in (("comfort", "comfort Wk (a_w, MTVV m/s², VDV m/s^1.75)"),
-                             ("tyre/load", "tyre load (N)"), ("tyre/deflection", "tyre deflection (m)"),
-                             ("velocity", "velocities (m/s, rad/s)"), ("actuator", "actuator force (N)"),
-                             ("bending/stations", "deflection at the stations (m)"), ("other", "other")):
-            if has(origin):
-                tabs.append(ts(origin, name))
-        return rrb.Blueprint(
-            rrb.Horizontal(
-                rrb.Vertical(*left, row_shares=[1, 1, 1, 1]),
-                rrb.Vertical(
-                    rrb.Spatial2DView(
-                        origin="/beam", name="beam (bending exaggerated)",
-                        visual_bounds=rrb.VisualBounds2D(
-                            x_range=[-0.1 * L, 1.1 * L], y_range=[-0.3 * L, 0.3 * L])),
-                    rrb.Tabs(*tabs),
-                    row_shares=[1, 1]),
-                column_shares=[3, 2],
-            ),
-            rrb.TimePanel(timeline=TIMELINE),
-            collapse_panels=True,
-        )
-
-    def _open_sink(self, mode: str, blueprint: Any) -> None:
-        rr, s = self._rr, self._stream
-        if mode == "save":
-            try:
-                d = os.path.dirname(os.path.abspath(self.path))
-                os.makedirs(d, exist_ok=True)
-                # fail here, clearly, rather than in a rerun thread; never through a link
-                os.close(os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_APPEND | NOFOLLOW,
-                                 0o666))
-                s.save(self.path, default_blueprint=blueprint)
-            except OSError as e:
-                raise RecordingError(
-                    f"rerun.mode 'save': cannot write rerun.path {self.path!r}: {e.strerror or e}") from e
-            except Exception as e:
-                raise RecordingError(f"rerun.mode 'save': cannot write rerun.path {self.path!r}: {e}") from e
-        elif mode == "serve":
-            port = self._port_from_url(self.url)
-            try:
-                sink = rr.GrpcServerSink(bind_ip=SERVE_HOST, port=port,
-                                         server_memory_limit=self.server_memory_limit)
-                s.set_sinks(sink, default_blueprint=blueprint)
-            except Exception as e:
-                raise RecordingError(
-                    f"rerun.mode 'serve': cannot serve on {SERVE_HOST}:{port}: {e}") from e
-            self.server_uri = f"rerun+http://{SERVE_HOST}:{port}/proxy"
-        elif mode == "connect":
-            try:
-                s.connect_grpc(self.url, default_blueprint=blueprint)
-            except Exception as e:
-                raise RecordingError(f"rerun.mode 'connect': cannot connect to rerun.url {self.url!r}: {e}") from e
-        elif mode == "spawn":
-            # Without a display the viewer dies at once and the SDK only warns after ~10 s.
-            if sys.platform.startswith("linux") and not (
-                    os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
-                raise RecordingError(
-                    "rerun.mode 'spawn' needs a display (DISPLAY / WAYLAND_DISPLAY unset); "
-                    "use rerun.mode 'save' or 'serve' instead")
-            port = self._port_from_url(self.url)
-            try:
-                s.spawn(port=port, default_blueprint=blueprint)
-            except Exception as e:
-                raise RecordingError(f"rerun.mode 'spawn': cannot start the rerun viewer: {e}") from e
-
-    @staticmethod
-    def _port_from_url(url: str) -> int:
-        u = urlparse(re.sub(r"^rerun\+", "", url))
-        try:
-            port = u.port
-        except ValueError as e:
-            raise ValueError(f"rerun.url {url!r}: bad port") from e
-        return 9876 if port is None else port
+    _port_from_url = staticmethod(_port_from_url)
 
     def _log_static(self, x: np.ndarray) -> None:
         rr, s = self._rr, self._stream
@@ -390,7 +447,7 @@ class RerunStreamer:
         outputs ``y`` (``output_names``). Every scalar is logged; returns True if a beam
         frame was drawn too (at most ``rate_hz`` per second of sim time)."""
         if self._closed:
-            return False
+            return self._not_open()
         i = self._bn
         self._bt[i] = t_ns
         self._bu[i] = u[: self._m]
@@ -411,6 +468,8 @@ class RerunStreamer:
     def write_rows(self, t_ns: np.ndarray, u: np.ndarray, y: np.ndarray) -> int:
         """Many steps: ``t_ns`` (N,) ns, ``u`` (N, n_inputs), ``y`` (N, ny). Returns the beam
         frames drawn. Same result as N calls of :meth:`write`."""
+        if self._closed:
+            return int(self._not_open())
         t_ns = np.asarray(t_ns, dtype=np.int64)
         u = np.asarray(u, dtype=float).reshape(len(t_ns), -1)
         y = np.asarray(y, dtype=float).reshape(len(t_ns), self._ny)
@@ -534,7 +593,7 @@ class RerunStreamer:
                                             f"the last data within {timeout_s:g} s; it may miss the end of the run")
 
     def __enter__(self) -> "RerunStreamer":
-        return self
+        return self.open()
 
     def __exit__(self, *exc: object) -> None:
         self.close()
