@@ -230,12 +230,12 @@ def _bench(a, model, dm, t_ns, u, y, Old, tmp: str) -> int:
         us = cpu_per_step(lambda: ([s.write_rows(t_ns[i:j], u[i:j], y[i:j]) for i, j in rows], s.close()), n)
         print(f"round {r}: rerun every step rows  {us:6.1f} us/step")
         f = FoxgloveLive("serve", port=0, output_names=list(dm.output_names),
-                         station_positions=model.stations.tolist(), comfort_fs_hz=1000.0)
+                         station_positions=model.stations.tolist(), comfort_fs_hz=1000.0).open()
         us = cpu_per_step(lambda: [f.write_rows(t_ns[i:j], u[i:j], y[i:j]) for i, j in rows], n)
         print(f"round {r}: foxglove, no client     {us:6.1f} us/step")
         f.close()
         f = FoxgloveLive("serve", port=0, output_names=list(dm.output_names),
-                         station_positions=model.stations.tolist(), comfort_fs_hz=1000.0)
+                         station_positions=model.stations.tolist(), comfort_fs_hz=1000.0).open()
         c = subprocess.Popen([sys.executable, "-c", _CLIENT, f.url, str(a.seconds + 5)],
                              stdout=subprocess.PIPE, text=True)
         assert c.stdout is not None

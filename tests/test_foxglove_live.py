@@ -111,7 +111,7 @@ def test_client_on_loopback_receives_and_decodes_every_step():
     t_ns, u, y = run_rows(dm, N)
     names = list(dm.output_names)
     live = FoxgloveLive("serve", port=0, output_names=names, station_positions=model.stations.tolist(),
-                        n_inputs=4, comfort_fs_hz=1000.0, comfort_rate_hz=10.0)
+                        n_inputs=4, comfort_fs_hz=1000.0, comfort_rate_hz=10.0).open()
     try:
         assert live.port and live.url == f"ws://127.0.0.1:{live.port}"
         assert listening(live.port) == ["127.0.0.1"]                       # nothing else
@@ -206,7 +206,7 @@ def test_same_cdr_bytes_as_the_mcap_recording(tmp_path):
     for topic, t, data in read_messages(tmp_path / "r.mcap", decode=False):
         mcap.setdefault("/" + topic, []).append((t, bytes(data)))
     live = FoxgloveLive("serve", port=0, output_names=names, station_positions=model.stations.tolist(),
-                        n_inputs=4)
+                        n_inputs=4).open()
     topics = sorted(mcap)
     assert set(topics) <= {"/" + t for t in live.topics}
     try:
@@ -234,7 +234,8 @@ def test_slow_client_loses_the_oldest_messages_not_the_newest(caplog):
     Serial: beside the parallel phase's load the 100 000 writes take long enough that the SDK
     closes the silent client (1005) instead."""
     names = ["bounce", "pitch", "deflection_mid"]
-    live = FoxgloveLive("serve", port=0, output_names=names, station_positions=[], message_backlog_size=64)
+    live = FoxgloveLive("serve", port=0, output_names=names, station_positions=[],
+                        message_backlog_size=64).open()
     N = 100_000
     try:
         async def client():
@@ -262,7 +263,8 @@ def test_slow_client_loses_the_oldest_messages_not_the_newest(caplog):
 
 
 def test_old_subprotocol_name_is_refused_by_this_sdk():
-    live = FoxgloveLive("serve", port=0, output_names=["bounce", "pitch"], station_positions=[])
+    live = FoxgloveLive("serve", port=0, output_names=["bounce", "pitch"],
+                        station_positions=[]).open()
     try:
         async def old():
             async with websockets.connect(live.url, subprotocols=["foxglove.websocket.v1"]):
@@ -282,10 +284,10 @@ def test_errors_name_the_parameter():
         FoxgloveLive("serve", port=70000, **kw)
     with pytest.raises(ValueError, match="foxglove.host"):
         FoxgloveLive("serve", host="", **kw)
-    first = FoxgloveLive("serve", port=0, **kw)
+    first = FoxgloveLive("serve", port=0, **kw).open()
     try:
         with pytest.raises(RecordingError, match=f"foxglove.port {first.port}"):
-            FoxgloveLive("serve", port=first.port, **kw)                # in use
+            FoxgloveLive("serve", port=first.port, **kw).open()         # in use
     finally:
         first.close()
     acc = dict(output_names=["bounce", "pitch", "accel_cg"], station_positions=[])

@@ -1,8 +1,9 @@
 """Live view for Foxglove: the node's topics served over the Foxglove WebSocket protocol.
 
 A sink of the output process (same row interface as the MCAP recorder and the rerun
-streamer: keyword arguments from a JSON config, :meth:`FoxgloveLive.write` /
-:meth:`~FoxgloveLive.write_rows` with ``(t_ns, u, y)`` rows, :meth:`~FoxgloveLive.close`),
+streamer: keyword arguments from a JSON config, :meth:`FoxgloveLive.open`,
+:meth:`~FoxgloveLive.write` / :meth:`~FoxgloveLive.write_rows` with ``(t_ns, u, y)`` rows,
+:meth:`~FoxgloveLive.close`),
 built on Foxglove's own SDK (``foxglove-sdk``, a Rust server; imported lazily).  No ROS
 install is needed: the messages are ROS 2 CDR with ``ros2msg`` schemas, made by the MCAP
 recorder's code (:func:`~flexride_ros.recording.mcap_recorder.ros2msg_definition`,
@@ -139,8 +140,9 @@ class FoxgloveLive:
     time_every : rows of :meth:`write` between two time broadcasts.
     name : server name shown by the app.
 
-    Raises :class:`RecordingError` (naming ``foxglove.host`` / ``foxglove.port``) if the
-    server cannot be started, ``ValueError`` for bad arguments.
+    The constructor stores and checks the arguments (``ValueError`` for bad ones);
+    :meth:`open` starts the server, raising :class:`RecordingError` (naming
+    ``foxglove.host`` / ``foxglove.port``) if it cannot be started.
 
     Attributes: :attr:`port` (bound port), :attr:`url`, :attr:`steps` (rows written),
     :attr:`slow_client_reports` (the SDK's "outbox full" reports seen; the SDK throttles
@@ -164,9 +166,13 @@ class FoxgloveLive:
             raise ValueError(f"comfort_rate_hz must be > 0, got {comfort_rate_hz!r}")
         self.mode = mode
         self.host = host
+        self._port = int(port)
+        self._name = name
         self.steps = 0
-        self._closed = mode == "off"
+        self._opened = False
+        self._closed = True           # until open() (mode off: always)
         self._server: Any = None
+        self._ch: dict[str, Any] = {}
         self._m = int(n_inputs)
         self._time_every = max(1, int(time_every))
         self.message_backlog_size = int(message_backlog_size)
@@ -178,8 +184,40 @@ class FoxgloveLive:
         for req in ("bounce", "pitch"):
             if req not in index:
                 raise ValueError(f"output_names lacks {req!r}")
-        self._ny = ny = len(names)
-        S = len(station_positions)
+        self._ny = len(names)
+        self._layout(names, index, len(station_positions), frame_id)
+        self._prev_u: tuple[float, float] | None = None
+        self._prev_t = 0
+        self._comfort: Any = None
+        self._comfort_period_ns = 1e9 / float(comfort_rate_hz)
+        self._comfort_next = -math.inf
+        if comfort_fs_hz > 0 and "accel_cg" in index:
+            from ..solver.comfort import RunningComfort
+
+            # None below ~413 Hz
+            self._comfort = RunningComfort.if_meterable(float(comfort_fs_hz), "Wk")
+            self._i_acc = index["accel_cg"]
+
+        #: channel name (without prefix) -> ROS 2 type, in the order they are advertised
+        self.topics: dict[str, str] = {"road/front": _F64, "road/rear": _F64, "bounce": _F64,
+                                       "pitch": _F64, "state": _JS, "deflection": _FMA}
+        if self._acc is not None:
+            self.topics["body_acceleration"] = _FMA
+        self.topics["road/used"] = _JS
+        if self._m == 4:
+            self.topics.update({"actuator/front": _F64, "actuator/rear": _F64})
+        if self._bvel is not None:
+            self.topics["body_velocity"] = _JS
+        if self._comfort is not None:
+            self.topics["comfort"] = _FMA
+        self.topic_prefix = topic_prefix
+        self.port: int | None = None
+
+    def _layout(self, names: Sequence[str], index: Mapping[str, int], S: int,
+                frame_id: str) -> None:
+        """Where each message's values are in the row ``y`` (one gather, then slices) and
+        the fixed CDR layouts of the messages."""
+        ny = self._ny
         joints = state_joint_names(names)
         nan_slot, zero_slot = ny, ny + 1
         self._ybuf = np.zeros(ny + 2)
@@ -189,7 +227,8 @@ class FoxgloveLive:
                                     key=lambda n: int(n[11:]))
         acc = [n for n in acc if n in index]
         bvel = [n for n in ("body_velocity_front", "body_velocity_rear") if n in index]
-        gather = ([index[j] for j in joints] + [index.get(f"{j}_velocity", nan_slot) for j in joints]
+        gather = ([index[j] for j in joints]
+                  + [index.get(f"{j}_velocity", nan_slot) for j in joints]
                   + [index.get(f"deflection_{i}", zero_slot) for i in range(S)]
                   + [index[n] for n in acc] + [index[n] for n in bvel])
         self._gather = np.array(gather, dtype=np.intp)
@@ -203,54 +242,42 @@ class FoxgloveLive:
         self._acc = _MultiArray("point", len(acc)) if acc else None
         self._bvel = JointStateFields(("front", "rear"), ("velocity",)) if len(bvel) == 2 else None
         self._comfort_arr = _MultiArray(COMFORT_LABEL, 3)
-        self._prev_u: tuple[float, float] | None = None
-        self._prev_t = 0
-        self._comfort: Any = None
-        self._comfort_period_ns = 1e9 / float(comfort_rate_hz)
-        self._comfort_next = -math.inf
-        if comfort_fs_hz > 0 and "accel_cg" in index:
-            from ..solver.comfort import RunningComfort
 
-            self._comfort = RunningComfort.if_meterable(float(comfort_fs_hz), "Wk")   # None below ~413 Hz
-            self._i_acc = index["accel_cg"]
+    def open(self) -> "FoxgloveLive":
+        """Advertise the channels and start the server (mode ``off``: nothing). Returns the
+        server; :attr:`port` is then the bound port.
 
-        #: channel name (without prefix) -> ROS 2 type, in the order they are advertised
-        self.topics: dict[str, str] = {"road/front": _F64, "road/rear": _F64, "bounce": _F64,
-                                       "pitch": _F64, "state": _JS, "deflection": _FMA}
-        if acc:
-            self.topics["body_acceleration"] = _FMA
-        self.topics["road/used"] = _JS
-        if self._m == 4:
-            self.topics.update({"actuator/front": _F64, "actuator/rear": _F64})
-        if self._bvel is not None:
-            self.topics["body_velocity"] = _JS
-        if self._comfort is not None:
-            self.topics["comfort"] = _FMA
-        self.topic_prefix = topic_prefix
-        self.port: int | None = None
-        if mode == "off":
-            return
+        Raises :class:`RecordingError` naming ``foxglove.host`` / ``foxglove.port`` if the
+        server cannot be started, or if ``foxglove-sdk`` is not installed.
+        """
+        if self._opened:
+            raise RecordingError(f"foxglove.mode {self.mode!r}: the server was opened already")
+        self._opened = True
+        if self.mode == "off":
+            return self
         try:
             import foxglove
             from foxglove.websocket import Capability
         except ImportError as e:  # pragma: no cover - depends on the install
-            raise RecordingError("foxglove.mode 'serve': the 'foxglove-sdk' package is not installed") from e
+            raise RecordingError(
+                "foxglove.mode 'serve': the 'foxglove-sdk' package is not installed") from e
         self._ctx = foxglove.Context()
-        schemas = {t: foxglove.Schema(name=t, encoding="ros2msg", data=ros2msg_definition(t).encode())
+        schemas = {t: foxglove.Schema(name=t, encoding="ros2msg",
+                                      data=ros2msg_definition(t).encode())
                    for t in set(self.topics.values())}
-        self._ch = {n: foxglove.Channel(topic_prefix + n, message_encoding="cdr", schema=schemas[t],
-                                        context=self._ctx)
+        self._ch = {n: foxglove.Channel(self.topic_prefix + n, message_encoding="cdr",
+                                        schema=schemas[t], context=self._ctx)
                     for n, t in self.topics.items()}
         try:
             self._server = foxglove.start_server(
-                name=name, host=host, port=int(port), context=self._ctx,
-                capabilities=[Capability.Time], message_backlog_size=int(message_backlog_size))
+                name=self._name, host=self.host, port=self._port, context=self._ctx,
+                capabilities=[Capability.Time], message_backlog_size=self.message_backlog_size)
         except Exception as e:   # the SDK raises RuntimeError on bind errors
             for ch in self._ch.values():
                 ch.close()
-            self._closed = True
             raise RecordingError(
-                f"foxglove.mode 'serve': cannot serve on foxglove.host {host!r} foxglove.port {port}: {e}") from e
+                f"foxglove.mode 'serve': cannot serve on foxglove.host {self.host!r} "
+                f"foxglove.port {self._port}: {e}") from e
         self.port = int(self._server.port)
         self._closed = False
         sdk_log = logging.getLogger(SDK_LOSSY_LOGGER)
@@ -258,6 +285,14 @@ class FoxgloveLive:
             sdk_log.setLevel(logging.INFO)
         self._log_handler = _SlowClientLog(self)
         sdk_log.addHandler(self._log_handler)
+        return self
+
+    def _not_open(self) -> None:
+        """A write while not serving: nothing when off or closed; RecordingError before
+        :meth:`open`."""
+        if not self._opened and self.mode != "off":
+            raise RecordingError(
+                f"foxglove.mode {self.mode!r}: the server is not open (call open())")
 
     # -- writing -------------------------------------------------------------
 
@@ -273,7 +308,7 @@ class FoxgloveLive:
         """One step: sim time ``t_ns`` (ns), inputs ``u`` (m, m[, N, N]), outputs ``y``.
         Encodes and sends only the channels some client subscribes to."""
         if self._closed:
-            return
+            return self._not_open()
         t_ns = int(t_ns)
         ch = self._ch
         front, rear = float(u[0]), float(u[1])
@@ -332,7 +367,7 @@ class FoxgloveLive:
     def write_rows(self, t_ns: np.ndarray, u: np.ndarray, y: np.ndarray) -> None:
         """Many steps: ``t_ns`` (N,), ``u`` (N, n_inputs), ``y`` (N, ny); then one time broadcast."""
         if self._closed:
-            return
+            return self._not_open()
         t_ns = np.asarray(t_ns, dtype=np.int64)
         u = np.asarray(u, dtype=float).reshape(len(t_ns), -1)
         y = np.asarray(y, dtype=float).reshape(len(t_ns), self._ny)
@@ -362,7 +397,7 @@ class FoxgloveLive:
             self._log_handler = None
 
     def __enter__(self) -> "FoxgloveLive":
-        return self
+        return self.open()
 
     def __exit__(self, *exc: object) -> None:
         self.close()
@@ -421,7 +456,7 @@ def open_foxglove(spec: Mapping[str, Any] | None, sinks: dict[str, Callable], cl
         return None
     try:
         kw = dict(spec)
-        live = FoxgloveLive(kw.pop("mode", "serve"), **kw)
+        live = FoxgloveLive(kw.pop("mode", "serve"), **kw).open()
     except Exception as e:   # the SDK raises assorted errors
         on_open_failed("foxglove", str(e) or type(e).__name__)
         return None

@@ -249,6 +249,8 @@ class RerunStreamer:
         connected viewer has already received it). A 1 kHz run takes ~0.9 MB/s there, so the
         default keeps the last ~5 min (docs/measurements.md).
 
+    The constructor stores and checks the arguments (ValueError naming the parameter);
+    :meth:`open` opens the mode's sink (``with RerunStreamer(...) as r`` opens it).
     Feeding: :meth:`write` (one ``(t_ns, u, y)`` row, the output process's row interface),
     :meth:`write_rows` (arrays of rows), or :meth:`log` (``t_s, front, rear, y``). ``t_ns``
     should increase; a sim time going back (reset) restarts the beam's display throttle.
