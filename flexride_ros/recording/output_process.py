@@ -582,109 +582,150 @@ def lower_priority(pid: int = 0) -> None:
         pass
 
 
-def child_main() -> int:
-    """Entry point of the child (``python -m flexride_ros.recording.output_process``)."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_IGN)
-    lower_priority()      # again, in case the parent could not (it does so at once)
-    spec = json.loads(sys.stdin.buffer.readline() or b"{}")
-    bell = Doorbell.from_fds(spec["doorbell"])
-    for fd in {int(spec["fd"]), int(spec["report_fd"]), *bell.fds}:
-        os.set_inheritable(fd, False)     # not into a rerun viewer this child may spawn
-    out = os.fdopen(int(spec["report_fd"]), "w", buffering=1)
-    lock = threading.Lock()
+class _OutputChild:
+    """The output child's side of the protocol: the ring, the sinks, the report pipe.
 
-    def report(**ev: Any) -> None:
-        with lock:
+    Built from the configuration line; :meth:`open` takes the pipes, maps the ring and opens
+    the sinks, :meth:`run` drains rows and messages until EOF on stdin, :meth:`finish`
+    closes the sinks and sends the ``closed`` report.
+    """
+
+    def __init__(self, spec: Mapping[str, Any]) -> None:
+        self.spec = spec
+        self._lock = threading.Lock()
+        self.stop = threading.Event()
+        self.cap = int(spec["capacity"])
+        self.step = max(1, self.cap // _REPORT_FRACTION)
+        self.sinks: dict[str, Callable[[int, list, np.ndarray], Any]] = {}
+        self.closers: dict[str, Callable[[], Any]] = {}
+        self.errors: dict[str, str] = {}
+        self.written: dict[str, int] = {}
+        self.meter: Any = None
+        self.reader: Any = None
+        self._sent_n = 0
+        self._sent_at = 0.0
+        self._cpu0 = 0
+
+    def report(self, **ev: Any) -> None:
+        """One JSON line on the report pipe (from any thread)."""
+        with self._lock:
             try:
-                out.write(json.dumps(ev) + "\n")
+                self.out.write(json.dumps(ev) + "\n")
             except OSError:
                 pass
 
-    stop = threading.Event()
-
-    def wait_eof() -> None:
+    def _wait_eof(self) -> None:
         try:
             while sys.stdin.buffer.read(4096):
                 pass
         except OSError:
             pass
-        stop.set()
+        self.stop.set()
 
-    threading.Thread(target=wait_eof, name="stdin-eof", daemon=True).start()
-    cap, m, ny = int(spec["capacity"]), int(spec["n_inputs"]), int(spec["ny"])
-    size = _layout(cap, m, ny)[3]
-    mm = mmap.mmap(int(spec["fd"]), size)
-    hdr, t, u, y = _views(mm, cap, m, ny)
-    _ = int(t.sum()) + float(u.sum()) + float(y.sum())   # map every page now (flat RSS)
-    open_failed = lambda name, msg: report(event="open_failed", name=name, message=msg)  # noqa: E731
-    sinks, closers = open_sinks(spec.get("record"), spec.get("rerun"), open_failed)
-    if spec.get("foxglove"):
-        from .foxglove_live import open_foxglove
-        open_foxglove(spec["foxglove"], sinks, closers, open_failed)
-    errors: dict[str, str] = {}
+    def open_failed(self, name: str, msg: str) -> None:
+        self.report(event="open_failed", name=name, message=msg)
 
-    def failed(name: str, msg: str) -> None:
-        errors[name] = msg
-        report(event="sink_failed", name=name, message=msg)
+    def failed(self, name: str, msg: str) -> None:
+        self.errors[name] = msg
+        self.report(event="sink_failed", name=name, message=msg)
 
-    rc = None
-    if spec.get("comfort"):
-        from ..solver.comfort import RunningComfort
-        rc = RunningComfort(float(spec["comfort"]["fs_hz"]), "Wk")
-        i_acc = int(spec["comfort"]["index"])
-        sinks["comfort"] = lambda tn, ui, yi: rc.update(yi.item(i_acc))
-    cpu0 = time.process_time_ns()       # report the running cost, not the start-up imports
-    step = max(1, cap // _REPORT_FRACTION)
-    sent = {"n": 0, "at": time.monotonic()}
+    def open(self) -> None:
+        """Take the doorbell and the report pipe, watch stdin for EOF, map the ring, open the
+        sinks and the message reader."""
+        spec = self.spec
+        self.bell = Doorbell.from_fds(spec["doorbell"])
+        for fd in {int(spec["fd"]), int(spec["report_fd"]), *self.bell.fds}:
+            os.set_inheritable(fd, False)     # not into a rerun viewer this child may spawn
+        self.out = os.fdopen(int(spec["report_fd"]), "w", buffering=1)
+        threading.Thread(target=self._wait_eof, name="stdin-eof", daemon=True).start()
+        m, ny = int(spec["n_inputs"]), int(spec["ny"])
+        size = _layout(self.cap, m, ny)[3]
+        self._mm = mmap.mmap(int(spec["fd"]), size)
+        self.hdr, self.t, self.u, self.y = _views(self._mm, self.cap, m, ny)
+        _ = int(self.t.sum()) + float(self.u.sum()) + float(self.y.sum())   # map every page now
+        self.sinks, self.closers = open_sinks(spec.get("record"), spec.get("rerun"),
+                                              self.open_failed)
+        if spec.get("foxglove"):
+            from .foxglove_live import open_foxglove
+            open_foxglove(spec["foxglove"], self.sinks, self.closers, self.open_failed)
+        if spec.get("comfort"):
+            from ..solver.comfort import RunningComfort
+            self.meter = RunningComfort(float(spec["comfort"]["fs_hz"]), "Wk")
+            self._i_acc = int(spec["comfort"]["index"])
+            self.sinks["comfort"] = self._meter_row
+        self._cpu0 = time.process_time_ns()   # report the running cost, not the start-up imports
+        self._sent_at = time.monotonic()
+        if spec.get("messages"):
+            from .message_channel import MessageReader
+            self.reader = MessageReader(spec["messages"]["fd"], spec["messages"]["topics"])
+            os.set_inheritable(int(spec["messages"]["fd"]), False)
 
-    def stats(n: int, event: str = "stats", force: bool = False, **extra: Any) -> None:
+    def _meter_row(self, tn: int, ui: list, yi: np.ndarray) -> None:
+        self.meter.update(yi.item(self._i_acc))
+
+    def stats(self, n: int, event: str = "stats", force: bool = False, **extra: Any) -> None:
         """Tell the parent rows ``< n`` are consumed (their slots are free again): sent after
         the rows were handed over, through a pipe (ordered, see the module docstring)."""
         now = time.monotonic()
-        if not force and n - sent["n"] < step and now - sent["at"] < _REPORT_PERIOD_S:
+        if not force and n - self._sent_n < self.step and now - self._sent_at < _REPORT_PERIOD_S:
             return
-        sent["n"], sent["at"] = n, now
-        comfort = ([rc.a_w, rc.mtvv, rc.vdv] if rc is not None and "comfort" in sinks and n else None)
-        report(event=event, consumed=n, cpu_ns=time.process_time_ns() - cpu0, comfort=comfort, **extra)
+        self._sent_n, self._sent_at = n, now
+        rc = self.meter
+        comfort = ([rc.a_w, rc.mtvv, rc.vdv] if rc is not None and "comfort" in self.sinks and n
+                   else None)
+        self.report(event=event, consumed=n, cpu_ns=time.process_time_ns() - self._cpu0,
+                    comfort=comfort, **extra)
 
-    reader = None
-    written: dict[str, int] = {}
-    if spec.get("messages"):
-        from .message_channel import MessageReader
-        reader = MessageReader(spec["messages"]["fd"], spec["messages"]["topics"])
-        os.set_inheritable(int(spec["messages"]["fd"]), False)
+    def on_message(self, key: str, t_ns: int, data: bytes) -> None:
+        if deliver_message(self.sinks, key, t_ns, data, self.failed):
+            self.written[key] = self.written.get(key, 0) + 1
 
-    def on_message(key: str, t_ns: int, data: bytes) -> None:
-        if deliver_message(sinks, key, t_ns, data, failed):
-            written[key] = written.get(key, 0) + 1
+    def run(self) -> int:
+        """Drain the rows as the doorbell counts them (and the messages) until EOF on stdin,
+        then the rest; returns the rows consumed."""
+        period = float(self.spec["period_s"])
+        consumed = published = 0
+        while True:
+            stopping = self.stop.is_set()
+            published += self.bell.take()
+            if stopping:
+                # EOF on stdin: the parent closed it or died, after all its stores; the rows
+                # written but not yet published count too
+                published = max(published, int(self.hdr[_PRODUCED]))
+            consumed = drain_rows(self.t, self.u, self.y, consumed, published, self.sinks,
+                                  self.failed, progress=self.stats, every=min(256, self.step))
+            if self.reader is not None:
+                # after EOF: everything the parent sent, it sent before
+                self.reader.read(self.on_message)
+            if stopping:
+                return consumed
+            self.stop.wait(period)
 
-    period = float(spec["period_s"])
-    consumed = published = 0
-    while True:
-        stopping = stop.is_set()
-        published += bell.take()
-        if stopping:
-            # EOF on stdin: the parent closed it or died, after all its stores; the rows
-            # written but not yet published count too
-            published = max(published, int(hdr[_PRODUCED]))
-        consumed = drain_rows(t, u, y, consumed, published, sinks, failed,
-                              progress=stats, every=min(256, step))
-        if reader is not None:
-            reader.read(on_message)     # after EOF: everything the parent sent, it sent before
-        if stopping:
-            break
-        stop.wait(period)
-    stuck = False
-    for name, close in closers.items():
-        try:
-            close()
-        except Exception as e:
-            errors.setdefault(name, str(e) or type(e).__name__)
-            stuck = stuck or type(e).__name__ == "ViewerTimeout"
-    stats(consumed, event="closed", force=True, errors=errors, messages=written)
-    if stuck:        # every file is finished: leave without waiting for the viewer's thread
-        out.flush()
+    def finish(self, consumed: int) -> bool:
+        """Close every sink and send the ``closed`` report; True if a viewer did not take
+        the stream's end (the SDK's thread would then hold the exit)."""
+        stuck = False
+        for name, close in self.closers.items():
+            try:
+                close()
+            except Exception as e:
+                self.errors.setdefault(name, str(e) or type(e).__name__)
+                stuck = stuck or type(e).__name__ == "ViewerTimeout"
+        self.stats(consumed, event="closed", force=True, errors=self.errors,
+                   messages=self.written)
+        return stuck
+
+
+def child_main() -> int:
+    """Entry point of the child (``python -m flexride_ros.recording.output_process``)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    lower_priority()      # again, in case the parent could not (it does so at once)
+    child = _OutputChild(json.loads(sys.stdin.buffer.readline() or b"{}"))
+    child.open()
+    consumed = child.run()
+    if child.finish(consumed):   # every file is finished: leave without waiting for the viewer
+        child.out.flush()
         os._exit(0)
     return 0
 
