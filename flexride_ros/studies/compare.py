@@ -6,8 +6,9 @@ Models and units as in :mod:`flexride_ros.studies.toolkit`.
 from __future__ import annotations
 
 import math
-from pathlib import Path
 from dataclasses import dataclass
+from functools import partial
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -74,44 +75,10 @@ class _Run(NamedColumns):
     _values_field = "y"
 
 
-def compare_study(params, excitation: str, out_dir, *, dt: float = 1e-3, duration: float | None = None,
-                  speed: float | None = None, input: str | None = None, amplitude: float = 0.01,
-                  omega: float = math.pi / 2, road_class: str = "C", seed: int = 1,
-                  bump_height: float = 0.05, bump_length: float = 0.5, paper: bool = False,
-                  paper_modes: int = PAPER_MODES, fem_elements: int = 0, plot: bool = True,
-                  name: str | None = None, keep_figures: bool = False, replace: bool = False) -> Study:
-    """Time responses, rigid vs flexible (cf. the paper's Fig. 6-7).
-
-    Excitations (defaults in brackets):
-
-    * ``impulse``: exact response to a unit road impulse (1 m s) [under the front wheel],
-      :func:`analysis.impulse_response` [5 s] (the paper's Fig. 6). ``input`` front, rear or
-      both (rear delayed by wheelbase / ``speed``).
-    * ``sine``: ``amplitude`` [0.01 m] sine of ``omega`` [pi/2 = 1.57 rad/s] starting at
-      t = 0, rear delayed by wheelbase / ``speed`` [1 m/s] [30 s] (the paper's Fig. 7). The
-      steady-state amplitudes (least-squares fit over the last 4 periods) go in the summary.
-    * ``bump``: half-sine bump [0.05 m high, 0.5 m long, 1 m ahead of the front wheel] at
-      ``speed`` [10 m/s] [3 s]; peaks in the summary.
-    * ``iso8608``: ISO 8608 road [class C, seed 1, dx 0.05 m] at [20 m/s] [10 s]; the
-      ISO 2631-1 comfort metrics (Wk of the body acceleration, We of the pitch acceleration;
-      first 1 s discarded) in the summary.
-
-    Models: flexible (coupled), rigid; with ``paper=True`` also the paper's per-mode sum
-    and Table 3 rigid (labelled as errors); with ``fem_elements > 0`` also the FEM beam and
-    the relative L2 differences of bounce, pitch and mid-span deflection to it.
-    Writes ``<name>.csv`` (``time``, ``road_front``, ``road_rear``, ``<model>_<output>``) and,
-    with ``plot``, ``<name>.png`` (:func:`figures.time_figure`: the paper's method on panels of
-    its own); default name ``compare_<excitation>``. For ``iso8608`` and runs of at least
-    :data:`PSD_MIN_DURATION_S` (not the impulse) also ``<name>_psd.csv`` and, with ``plot``,
-    ``<name>_psd.png``: Welch PSDs of the body and pitch accelerations with the ISO 2631-1
-    band (:func:`figures.psd_figure`). ``keep_figures`` puts the open Figures in
-    ``Study.figures`` (``"time"``, ``"psd"``). An existing output file is refused unless
-    ``replace``.
-    """
-    from flexride_ros.solver import analysis
-    from flexride_ros.solver.comfort import comfort_metrics
-    from flexride_ros.solver.model import build_model
-
+def _time_args(excitation: str, dt: float, duration: float | None, speed: float | None,
+               input: str | None, amplitude: float, omega: float) -> tuple[float, Any, str]:
+    """``(duration, speed, input)`` of a comparison, defaults filled in; StudyError naming
+    the option for a bad one."""
     if excitation not in EXCITATIONS:
         raise StudyError(f"--excitation must be one of {', '.join(EXCITATIONS)}, got {excitation!r}")
     d = _TIME_DEFAULTS[excitation]
@@ -127,80 +94,86 @@ def compare_study(params, excitation: str, out_dir, *, dt: float = 1e-3, duratio
     if inp not in ("front", "rear", "both"):
         raise StudyError(f"--input must be front, rear or both, got {inp!r}")
     if excitation != "impulse" and inp != "both":
-        raise StudyError(f"--input applies to the impulse only; a road ({excitation}) reaches both wheels")
+        raise StudyError(
+            f"--input applies to the impulse only; a road ({excitation}) reaches both wheels")
     if excitation == "sine" and not (omega > 0 and amplitude != 0):
         raise StudyError("the sine needs --omega > 0 and a nonzero --amplitude")
-    pflex = flexible_counterpart(params)
-    flex = build_model(pflex)
-    rig = build_model(rigid_counterpart(params))
-    L = flex.wheelbase
-    acc = accel_output(flex)
-    outs = ["bounce", "pitch", "deflection_mid", acc, "pitch_acceleration"]
-    labels = model_labels(params, int(paper_modes))
-    labels["fem"] = f"FEM beam, {int(fem_elements)} Hermite elements (reference)"
-    keys = ["flexible", "rigid"] + (["paper_per_mode", "paper_rigid"] if paper else [])
-    if fem_elements:
-        keys.append("fem")
+    return T, V, inp
+
+
+def _impulse_runs(params, pflex, flex, rig, keys: list[str], T: float, dt: float, kw: dict,
+                  paper_modes: int, fem_elements: int, bar: Any) -> tuple[dict[str, _Run], np.ndarray]:
+    """The exact impulse response of each model of ``keys``: ``(runs, t)``."""
+    from flexride_ros.solver import analysis
+
     ys: dict[str, _Run] = {}
-    summary: dict[str, Any] = {"excitation": excitation, "duration_s": T, "dt_s": dt,
-                               "acceleration_output": getattr(params.model, "acceleration_output", "instant")}
-    N = int(round(T / dt)) + 1
-    t = np.arange(N) * dt
-    u = None
-    with progress(len(keys), f"compare {excitation}") as bar:
-        if excitation == "impulse":
-            kw = dict(input=inp, wheelbase_m=L, speed_mps=V)
-            summary.update(input=inp, speed_mps=V, rear_delay_s=L / V if (inp == "both" and V) else 0.0)
-            for key in keys:
-                if key == "flexible":
-                    r = analysis.impulse_response(flex, T, dt, **kw)
-                    ys[key] = _Run(r.output_names, np.asarray(r.y))
-                elif key == "rigid":
-                    r = analysis.impulse_response(rig, T, dt, **kw)
-                    ys[key] = _Run(r.output_names, np.asarray(r.y))
-                elif key == "paper_per_mode":
-                    acc_y = None
-                    for sub, om in paper_method_quietly(analysis.paper_per_mode_systems, pflex, int(paper_modes)):
-                        r = analysis.impulse_response((sub, om), T, dt, **kw)
-                        acc_y = np.asarray(r.y) if acc_y is None else acc_y + r.y
-                    ys[key] = _Run(r.output_names, acc_y)
-                elif key == "paper_rigid":
-                    m = analysis.paper_rigid_model(params)
-                    r = analysis.impulse_response(m, T, dt, **kw)
-                    ys[key] = _Run(r.output_names, np.asarray(r.y))
-                elif key == "fem":
-                    from flexride_ros.solver.fem import fem_output_map, fem_system
+    for key in keys:
+        if key == "flexible":
+            r = analysis.impulse_response(flex, T, dt, **kw)
+            ys[key] = _Run(r.output_names, np.asarray(r.y))
+        elif key == "rigid":
+            r = analysis.impulse_response(rig, T, dt, **kw)
+            ys[key] = _Run(r.output_names, np.asarray(r.y))
+        elif key == "paper_per_mode":
+            acc_y = None
+            for sub, om in paper_method_quietly(analysis.paper_per_mode_systems, pflex,
+                                                paper_modes):
+                r = analysis.impulse_response((sub, om), T, dt, **kw)
+                acc_y = np.asarray(r.y) if acc_y is None else acc_y + r.y
+            ys[key] = _Run(r.output_names, acc_y)
+        elif key == "paper_rigid":
+            m = analysis.paper_rigid_model(params)
+            r = analysis.impulse_response(m, T, dt, **kw)
+            ys[key] = _Run(r.output_names, np.asarray(r.y))
+        elif key == "fem":
+            from flexride_ros.solver.fem import fem_output_map, fem_system
 
-                    sysm = fem_system(params.vehicle, params.suspension, int(fem_elements))
-                    om = fem_output_map(params.vehicle, int(fem_elements))
-                    r = analysis.impulse_response((sysm, om), T, dt, **kw)
-                    ys[key] = _Run(r.output_names, np.asarray(r.y))
-                bar.update()
-            t = np.asarray(r.t)
+            sysm = fem_system(params.vehicle, params.suspension, fem_elements)
+            om = fem_output_map(params.vehicle, fem_elements)
+            r = analysis.impulse_response((sysm, om), T, dt, **kw)
+            ys[key] = _Run(r.output_names, np.asarray(r.y))
+        bar.update()
+    return ys, np.asarray(r.t)
+
+
+def _road_runs(params, pflex, flex, rig, keys: list[str], u: np.ndarray, dt: float,
+               paper_modes: int, fem_elements: int, bar: Any) -> dict[str, _Run]:
+    """The response of each model of ``keys`` to the road rows ``u`` (front, rear)."""
+    from flexride_ros.solver import analysis
+
+    ys: dict[str, _Run] = {}
+    for key in keys:
+        if key == "flexible":
+            names, _, y = simulate(flex, u, dt)
+        elif key == "rigid":
+            names, _, y = simulate(rig, u, dt)
+        elif key == "paper_per_mode":
+            r = paper_method_quietly(analysis.paper_per_mode_response, pflex, u, dt, paper_modes)
+            names, y = r.output_names, np.asarray(r.y)
+        elif key == "paper_rigid":
+            names, _, y = simulate(analysis.paper_rigid_model(params), u, dt)
         else:
-            u, info = _road_input(excitation, t, L, V, amplitude=amplitude, omega=omega, road_class=road_class,
-                                  seed=seed, bump_height=bump_height, bump_length=bump_length)
-            summary.update(info)
-            for key in keys:
-                if key == "flexible":
-                    names, _, y = simulate(flex, u, dt)
-                elif key == "rigid":
-                    names, _, y = simulate(rig, u, dt)
-                elif key == "paper_per_mode":
-                    r = paper_method_quietly(analysis.paper_per_mode_response, pflex, u, dt, int(paper_modes))
-                    names, y = r.output_names, np.asarray(r.y)
-                elif key == "paper_rigid":
-                    names, _, y = simulate(analysis.paper_rigid_model(params), u, dt)
-                else:
-                    names, y = fem_check(params, u, dt, int(fem_elements))
-                ys[key] = _Run(tuple(names), y)
-                bar.update()
+            names, y = fem_check(params, u, dt, fem_elements)
+        ys[key] = _Run(tuple(names), y)
+        bar.update()
+    return ys
 
-    def col(key: str, o: str) -> np.ndarray | None:
-        run = ys[key]
-        return run[o] if o in run else None
 
-    # ---- key numbers
+def _col(ys: dict[str, _Run], key: str, o: str) -> np.ndarray | None:
+    """Output ``o`` of model ``key``, None if that model has no such output."""
+    run = ys[key]
+    return run[o] if o in run else None
+
+
+def _key_numbers(summary: dict[str, Any], ys: dict[str, _Run], keys: list[str], outs: list[str],
+                 t: np.ndarray, excitation: str, *, omega: float, L: float, V: Any, acc: str,
+                 T: float, dt: float) -> None:
+    """Add the peaks, the impulse's jumps and settled peaks, the sine's steady amplitudes,
+    the ISO road's comfort metrics and the FEM differences to ``summary``."""
+    from flexride_ros.solver import analysis
+    from flexride_ros.solver.comfort import comfort_metrics
+
+    col = partial(_col, ys)
     for key in keys:
         for o in outs:
             c = col(key, o)
@@ -241,11 +214,91 @@ def compare_study(params, excitation: str, out_dir, *, dt: float = 1e-3, duratio
     if "fem" in ys:
         for o in ("bounce", "pitch", "deflection_mid"):
             ref, c = col("fem", o), col("flexible", o)
-            summary[f"flexible_vs_fem_{o}_rel_l2"] = float(np.linalg.norm(c - ref) / np.linalg.norm(ref))
+            summary[f"flexible_vs_fem_{o}_rel_l2"] = float(np.linalg.norm(c - ref)
+                                                           / np.linalg.norm(ref))
 
-    # ---- files
-    out = out_dir_path(out_dir)
-    name = name or f"compare_{excitation}"
+
+def compare_study(params, excitation: str, out_dir, *, dt: float = 1e-3, duration: float | None = None,
+                  speed: float | None = None, input: str | None = None, amplitude: float = 0.01,
+                  omega: float = math.pi / 2, road_class: str = "C", seed: int = 1,
+                  bump_height: float = 0.05, bump_length: float = 0.5, paper: bool = False,
+                  paper_modes: int = PAPER_MODES, fem_elements: int = 0, plot: bool = True,
+                  name: str | None = None, keep_figures: bool = False, replace: bool = False) -> Study:
+    """Time responses, rigid vs flexible (cf. the paper's Fig. 6-7).
+
+    Excitations (defaults in brackets):
+
+    * ``impulse``: exact response to a unit road impulse (1 m s) [under the front wheel],
+      :func:`analysis.impulse_response` [5 s] (the paper's Fig. 6). ``input`` front, rear or
+      both (rear delayed by wheelbase / ``speed``).
+    * ``sine``: ``amplitude`` [0.01 m] sine of ``omega`` [pi/2 = 1.57 rad/s] starting at
+      t = 0, rear delayed by wheelbase / ``speed`` [1 m/s] [30 s] (the paper's Fig. 7). The
+      steady-state amplitudes (least-squares fit over the last 4 periods) go in the summary.
+    * ``bump``: half-sine bump [0.05 m high, 0.5 m long, 1 m ahead of the front wheel] at
+      ``speed`` [10 m/s] [3 s]; peaks in the summary.
+    * ``iso8608``: ISO 8608 road [class C, seed 1, dx 0.05 m] at [20 m/s] [10 s]; the
+      ISO 2631-1 comfort metrics (Wk of the body acceleration, We of the pitch acceleration;
+      first 1 s discarded) in the summary.
+
+    Models: flexible (coupled), rigid; with ``paper=True`` also the paper's per-mode sum
+    and Table 3 rigid (labelled as errors); with ``fem_elements > 0`` also the FEM beam and
+    the relative L2 differences of bounce, pitch and mid-span deflection to it.
+    Writes ``<name>.csv`` (``time``, ``road_front``, ``road_rear``, ``<model>_<output>``) and,
+    with ``plot``, ``<name>.png`` (:func:`figures.time_figure`: the paper's method on panels of
+    its own); default name ``compare_<excitation>``. For ``iso8608`` and runs of at least
+    :data:`PSD_MIN_DURATION_S` (not the impulse) also ``<name>_psd.csv`` and, with ``plot``,
+    ``<name>_psd.png``: Welch PSDs of the body and pitch accelerations with the ISO 2631-1
+    band (:func:`figures.psd_figure`). ``keep_figures`` puts the open Figures in
+    ``Study.figures`` (``"time"``, ``"psd"``). An existing output file is refused unless
+    ``replace``.
+    """
+    from flexride_ros.solver.model import build_model
+
+    T, V, inp = _time_args(excitation, dt, duration, speed, input, amplitude, omega)
+    pflex = flexible_counterpart(params)
+    flex = build_model(pflex)
+    rig = build_model(rigid_counterpart(params))
+    L = flex.wheelbase
+    acc = accel_output(flex)
+    outs = ["bounce", "pitch", "deflection_mid", acc, "pitch_acceleration"]
+    labels = model_labels(params, int(paper_modes))
+    labels["fem"] = f"FEM beam, {int(fem_elements)} Hermite elements (reference)"
+    keys = ["flexible", "rigid"] + (["paper_per_mode", "paper_rigid"] if paper else [])
+    if fem_elements:
+        keys.append("fem")
+    summary: dict[str, Any] = {"excitation": excitation, "duration_s": T, "dt_s": dt,
+                               "acceleration_output": getattr(params.model, "acceleration_output",
+                                                              "instant")}
+    N = int(round(T / dt)) + 1
+    t = np.arange(N) * dt
+    u = None
+    models = (params, pflex, flex, rig, keys)
+    with progress(len(keys), f"compare {excitation}") as bar:
+        if excitation == "impulse":
+            kw = dict(input=inp, wheelbase_m=L, speed_mps=V)
+            summary.update(input=inp, speed_mps=V,
+                           rear_delay_s=L / V if (inp == "both" and V) else 0.0)
+            ys, t = _impulse_runs(*models, T, dt, kw, int(paper_modes), int(fem_elements), bar)
+        else:
+            u, info = _road_input(excitation, t, L, V, amplitude=amplitude, omega=omega,
+                                  road_class=road_class, seed=seed, bump_height=bump_height,
+                                  bump_length=bump_length)
+            summary.update(info)
+            ys = _road_runs(*models, u, dt, int(paper_modes), int(fem_elements), bar)
+    _key_numbers(summary, ys, keys, outs, t, excitation, omega=omega, L=L, V=V, acc=acc, T=T,
+                 dt=dt)
+    return _write_comparison(out_dir_path(out_dir), name or f"compare_{excitation}", t, u, ys,
+                             keys, outs, labels, summary, excitation=excitation, acc=acc, T=T,
+                             inp=inp, plot=plot, keep_figures=keep_figures, replace=replace)
+
+
+def _write_comparison(out: Path, name: str, t: np.ndarray, u: np.ndarray | None,
+                      ys: dict[str, _Run], keys: list[str], outs: list[str],
+                      labels: dict[str, str], summary: dict[str, Any], *, excitation: str,
+                      acc: str, T: float, inp: str, plot: bool, keep_figures: bool,
+                      replace: bool) -> Study:
+    """Write the comparison's CSV and figures (and the PSDs of a long run) into ``out``."""
+    col = partial(_col, ys)
     cols: dict[str, np.ndarray] = {"time": t}
     if u is not None:
         cols["road_front"], cols["road_rear"] = u[:, 0], u[:, 1]
@@ -262,7 +315,8 @@ def compare_study(params, excitation: str, out_dir, *, dt: float = 1e-3, duratio
         paths.append(save_figure(fig, path, replace, close=not keep_figures))
 
     psd_wanted = excitation == "iso8608" or T >= PSD_MIN_DURATION_S
-    psd_cols = _psd_columns(t, col, keys, acc, summary, excitation) if psd_wanted and excitation != "impulse" else None
+    psd_cols = (_psd_columns(t, col, keys, acc, summary, excitation)
+                if psd_wanted and excitation != "impulse" else None)
     if plot:
         from flexride_ros.studies.figures import time_figure
 
@@ -274,11 +328,14 @@ def compare_study(params, excitation: str, out_dir, *, dt: float = 1e-3, duratio
             window = TIME_WINDOW_S
             title += (f"\nfirst {TIME_WINDOW_S:g} s of the {T:g} s run shown (all of it in the CSV"
                       + (" and the PSD figure)" if psd_cols is not None else ")"))
-        times = [0.0] + ([summary["rear_delay_s"]] if summary.get("rear_delay_s") and inp == "both" else [])
-        emit("time", time_figure(t, u, runs, labels, shown, title=title, impulse=excitation == "impulse",
-                                 settle_s=SETTLE_S, window_s=window, impulse_times_s=times), out / f"{name}.png")
+        times = [0.0] + ([summary["rear_delay_s"]]
+                         if summary.get("rear_delay_s") and inp == "both" else [])
+        emit("time", time_figure(t, u, runs, labels, shown, title=title,
+                                 impulse=excitation == "impulse", settle_s=SETTLE_S,
+                                 window_s=window, impulse_times_s=times), out / f"{name}.png")
         if psd_cols is not None:
-            emit("psd", _psd_plot(psd_cols, keys, labels, acc, summary, excitation), out / f"{name}_psd.png")
+            emit("psd", _psd_plot(psd_cols, keys, labels, acc, summary, excitation),
+                 out / f"{name}_psd.png")
     paths.append(write_csv(out / f"{name}.csv", cols, replace))
     if psd_cols is not None:
         paths.append(write_csv(out / f"{name}_psd.csv", psd_cols, replace))
