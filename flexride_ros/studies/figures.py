@@ -112,6 +112,27 @@ def _natural_markers(ax, xn: np.ndarray, *, label: bool) -> None:
                     rotation=90, ha="center", va="bottom", fontsize=7, color=NATURAL_FREQUENCY_COLOR)
 
 
+def _frf_legend(fig, all_axes: Sequence[Any], unit: str, xc: float | None) -> None:
+    """The FRF figure's legend below the panels: the models, the natural frequency carets
+    and, with a comb limit ``xc``, what is drawn right of it."""
+    from matplotlib.lines import Line2D
+
+    handles, labs = _collect_legend(all_axes)
+    handles.append(Line2D([], [], marker=7, ms=7, ls="none", color=NATURAL_FREQUENCY_COLOR))
+    labs.append(f"natural frequencies of the flexible model (undamped; values in {unit} above the "
+                "top panels)")
+    if xc is not None:
+        handles.append(Line2D([], [], color="0.35", lw=0.9, ls=(0, (2, 2))))
+        labs.append(f"right of {xc:.3g} {unit} one comb period is under 6 px: each model drawn as "
+                    "its upper bound |H_f| + |H_r|")
+        from matplotlib.patches import Patch
+
+        handles.append(Patch(color="0.5", alpha=0.16))
+        labs.append("grey: phase left out there (the wheelbase delay turns it faster than the plot "
+                    "can show)")
+    _legend_below(fig, handles, labs, ncol=2)
+
+
 def frf_figure(freq_hz: np.ndarray, curves: Mapping[str, Mapping[str, np.ndarray]], outputs: Sequence[str],
                labels: Mapping[str, str], natural_hz: np.ndarray, *, title: str,
                output_titles: Mapping[str, tuple[str, str]], axis: str = "hz",
@@ -197,20 +218,7 @@ def frf_figure(freq_hz: np.ndarray, curves: Mapping[str, Mapping[str, np.ndarray
     for ax in all_axes[-4:]:
         if ax.get_label().startswith("phase"):
             ax.set_xlabel(xlabel)
-    handles, labs = _collect_legend(all_axes)
-    from matplotlib.lines import Line2D
-
-    handles.append(Line2D([], [], marker=7, ms=7, ls="none", color=NATURAL_FREQUENCY_COLOR))
-    labs.append(f"natural frequencies of the flexible model (undamped; values in {unit} above the top panels)")
-    if above.any():
-        handles.append(Line2D([], [], color="0.35", lw=0.9, ls=(0, (2, 2))))
-        labs.append(f"right of {xc:.3g} {unit} one comb period is under 6 px: each model drawn as its upper bound "
-                    "|H_f| + |H_r|")
-        from matplotlib.patches import Patch
-
-        handles.append(Patch(color="0.5", alpha=0.16))
-        labs.append("grey: phase left out there (the wheelbase delay turns it faster than the plot can show)")
-    _legend_below(fig, handles, labs, ncol=2)
+    _frf_legend(fig, all_axes, unit, xc if above.any() else None)
     fig.suptitle(title, fontsize=10)
     return fig
 

@@ -320,6 +320,71 @@ def frf_out_paths(out: str | os.PathLike) -> tuple[Path, Path]:
     return p / "frf.csv", p / "frf.png"
 
 
+def _frf_omega(frequencies_hz, omega_min, omega_max, points, w_nat, systems, tau):
+    """``(omega, f_hz, comb_limit)``: the given frequencies, else :func:`frf_grid`."""
+    comb_limit = None
+    if frequencies_hz is not None:
+        f_given = np.asarray(frequencies_hz, dtype=float).ravel()
+        if f_given.size == 0 or not np.all(np.isfinite(f_given) & (f_given > 0)):
+            raise StudyError("--frequencies-hz: every frequency must be a finite number > 0 Hz")
+        return 2 * np.pi * f_given, f_given, comb_limit
+    wmax = float(omega_max) if omega_max is not None else max(2.0 * float(w_nat[-1]), 100.0)
+    wmin = float(omega_min)
+    if not (0 < wmin < wmax):
+        raise StudyError(f"need 0 < omega_min < omega_max, got {wmin:g}, {wmax:g} rad/s")
+    if int(points) < 2:
+        raise StudyError(f"points must be >= 2, got {points}")
+    omega, comb_limit = frf_grid(wmin, wmax, int(points), systems=systems, delay_s=tau)
+    return omega, omega / (2 * np.pi), comb_limit
+
+
+def _frf_evaluate(evaluators, omega: np.ndarray, input: str, tau: float):
+    """``(results, bounds)``: H of each model on ``omega`` (``{model: {output: H}}``) and, for
+    ``both``, the bounds of |H| over the delay."""
+    bounds: dict[str, dict[str, tuple[np.ndarray, np.ndarray]]] = {}
+    try:
+        if input == "both":
+            # H = H_front + H_rear exp(-j w tau) (analysis.frf's formula), from the two
+            # single-wheel responses, which also give the bounds of |H| over the delay
+            delay = np.exp(-1j * omega * tau)
+            results = {}
+            for key, ev in evaluators.items():
+                hf = _frf_chunked(lambda w, e=ev: e(w, "front"), omega)
+                hr = _frf_chunked(lambda w, e=ev: e(w, "rear"), omega)
+                results[key] = {o: hf[o] + hr[o] * delay for o in hf}
+                bounds[key] = {o: (np.abs(np.abs(hf[o]) - np.abs(hr[o])),
+                                   np.abs(hf[o]) + np.abs(hr[o])) for o in hf}
+        else:
+            results = {key: _frf_chunked(lambda w, e=ev: e(w, input), omega)
+                       for key, ev in evaluators.items()}
+    except np.linalg.LinAlgError:
+        raise StudyError("a frequency asked for is at an undamped resonance of the model (the "
+                         "dynamic stiffness is singular there): move it or add damping") from None
+    return results, bounds
+
+
+def _frf_plot(f_given, omega, results, bounds, outs, labels, w_nat, *, input, tau, speed, axis,
+              comb_limit, given: bool):
+    """The FRF figure (:func:`figures.frf_figure`) of the results, in ascending frequency."""
+    from flexride_ros.studies.figures import frf_figure
+
+    order = np.argsort(omega, kind="stable")
+    where = {"front": "under the front wheel only", "rear": "under the rear wheel only",
+             "both": ("under both wheels in phase (no wheelbase delay)" if not tau else
+                      f"under both wheels, the rear delayed by L/V = {tau:.3g} s (V = {speed:g} m/s)")}
+    title = (f"Frequency response to a unit road displacement {where[input]}\n"
+             "H(jω) = (K − ω²M + jωC)⁻¹(K_in + jωC_in) evaluated directly (cf. paper Fig. 8)")
+
+    def sel(d):
+        return {o: d[o][order] for o in outs if o in d}
+
+    return frf_figure(f_given[order], {k: sel(h) for k, h in results.items()}, outs, labels,
+                      w_nat / (2 * np.pi), title=title, output_titles=_FRF_LABELS, axis=axis,
+                      bounds=({k: {o: (b[o][0][order], b[o][1][order]) for o in outs if o in b}
+                               for k, b in bounds.items()} if tau and not given else None),
+                      comb_to_hz=None if comb_limit is None else comb_limit / (2 * np.pi))
+
+
 def frf_study(params, out_dir, *, omega_min: float = FRF_OMEGA_MIN_RAD_S, omega_max: float | None = None,
               points: int = FRF_POINTS, frequencies_hz: Sequence[float] | None = None, input: str = "front",
               speed: float | None = None, paper: bool = False, paper_modes: int = PAPER_MODES, plot: bool = True,
@@ -357,47 +422,18 @@ def frf_study(params, out_dir, *, omega_min: float = FRF_OMEGA_MIN_RAD_S, omega_
     rig = build_model(rigid_counterpart(params))
     w_nat = np.asarray(analysis.natural_frequencies(flex), dtype=float)
     tau = flex.wheelbase / speed if (input == "both" and speed) else 0.0
-    comb_limit = None
-    if frequencies_hz is not None:
-        f_given = np.asarray(frequencies_hz, dtype=float).ravel()
-        if f_given.size == 0 or not np.all(np.isfinite(f_given) & (f_given > 0)):
-            raise StudyError("--frequencies-hz: every frequency must be a finite number > 0 Hz")
-        omega = 2 * np.pi * f_given
-    else:
-        wmax = float(omega_max) if omega_max is not None else max(2.0 * float(w_nat[-1]), 100.0)
-        wmin = float(omega_min)
-        if not (0 < wmin < wmax):
-            raise StudyError(f"need 0 < omega_min < omega_max, got {wmin:g}, {wmax:g} rad/s")
-        if int(points) < 2:
-            raise StudyError(f"points must be >= 2, got {points}")
-        omega, comb_limit = frf_grid(wmin, wmax, int(points), systems=[flex.system, rig.system], delay_s=tau)
-        f_given = omega / (2 * np.pi)
+    omega, f_given, comb_limit = _frf_omega(frequencies_hz, omega_min, omega_max, points, w_nat,
+                                            [flex.system, rig.system], tau)
     acc = accel_output(flex)
     outs = ["bounce", "pitch", "deflection_mid", acc]
     evaluators = {"flexible": lambda w, i: analysis.frf(flex, w, input=i),
                   "rigid": lambda w, i: analysis.frf(rig, w, input=i)}
     if paper:
         pflex, prig = flexible_counterpart(params), analysis.paper_rigid_model(params)
-        evaluators["paper_per_mode"] = lambda w, i: paper_method_quietly(analysis.paper_per_mode_frf, pflex, w,
-                                                                          int(paper_modes), input=i)
+        evaluators["paper_per_mode"] = lambda w, i: paper_method_quietly(
+            analysis.paper_per_mode_frf, pflex, w, int(paper_modes), input=i)
         evaluators["paper_rigid"] = lambda w, i: analysis.frf(prig, w, input=i)
-    bounds: dict[str, dict[str, tuple[np.ndarray, np.ndarray]]] = {}
-    try:
-        if input == "both":
-            # H = H_front + H_rear exp(-j w tau) (analysis.frf's formula), from the two single-wheel
-            # responses, which also give the bounds of |H| over the delay
-            delay = np.exp(-1j * omega * tau)
-            results = {}
-            for key, ev in evaluators.items():
-                hf = _frf_chunked(lambda w, e=ev: e(w, "front"), omega)
-                hr = _frf_chunked(lambda w, e=ev: e(w, "rear"), omega)
-                results[key] = {o: hf[o] + hr[o] * delay for o in hf}
-                bounds[key] = {o: (np.abs(np.abs(hf[o]) - np.abs(hr[o])), np.abs(hf[o]) + np.abs(hr[o])) for o in hf}
-        else:
-            results = {key: _frf_chunked(lambda w, e=ev: e(w, input), omega) for key, ev in evaluators.items()}
-    except np.linalg.LinAlgError:
-        raise StudyError("a frequency asked for is at an undamped resonance of the model (the dynamic "
-                         "stiffness is singular there): move it or add damping") from None
+    results, bounds = _frf_evaluate(evaluators, omega, input, tau)
     labels = model_labels(params, int(paper_modes))
     cols: dict[str, np.ndarray] = {"frequency_hz": f_given, "omega_rad_s": omega}
     summary: dict[str, Any] = {"input": input, "speed_mps": speed, "rear_delay_s": tau,
@@ -420,20 +456,9 @@ def frf_study(params, out_dir, *, omega_min: float = FRF_OMEGA_MIN_RAD_S, omega_
     out = out_dir_path(out_dir)
     paths, figs = [], {}
     if plot:
-        from flexride_ros.studies.figures import frf_figure
-
-        order = np.argsort(omega, kind="stable")
-        where = {"front": "under the front wheel only", "rear": "under the rear wheel only",
-                 "both": ("under both wheels in phase (no wheelbase delay)" if not tau else
-                          f"under both wheels, the rear delayed by L/V = {tau:.3g} s (V = {speed:g} m/s)")}
-        title = (f"Frequency response to a unit road displacement {where[input]}\n"
-                 "H(jω) = (K − ω²M + jωC)⁻¹(K_in + jωC_in) evaluated directly (cf. paper Fig. 8)")
-        sel = lambda d: {o: d[o][order] for o in outs if o in d}  # noqa: E731
-        fig = frf_figure(f_given[order], {k: sel(h) for k, h in results.items()}, outs, labels,
-                         w_nat / (2 * np.pi), title=title, output_titles=_FRF_LABELS, axis=axis,
-                         bounds=({k: {o: (b[o][0][order], b[o][1][order]) for o in outs if o in b}
-                                  for k, b in bounds.items()} if tau and frequencies_hz is None else None),
-                         comb_to_hz=None if comb_limit is None else comb_limit / (2 * np.pi))
+        fig = _frf_plot(f_given, omega, results, bounds, outs, labels, w_nat, input=input,
+                        tau=tau, speed=speed, axis=axis, comb_limit=comb_limit,
+                        given=frequencies_hz is not None)
         if keep_figures:
             figs["frf"] = fig
         paths.append(save_figure(fig, out / f"{name}.png", replace, close=not keep_figures))
