@@ -35,7 +35,7 @@ import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 import yaml
@@ -430,7 +430,39 @@ def parse_spec(text: str, source: str = "<spec>") -> SweepSpec:
     for k in data:
         if k not in TOP_KEYS:
             _unknown(doc, (), k, TOP_KEYS)
+    method, design = _method_design(doc, data)
+    context, fixed, fixed_lines = _context(doc, data, source)
+    params_raw = _mapping(doc, ("parameters",), data.get("parameters"))
+    axes = {key: _swept_axis(doc, design, key, spec, fixed, fixed_lines)
+            for key, spec in params_raw.items()}
+    points = _checked_points(doc, data, design, context, axes, source)
+    classes, speeds, seeds, length, rate, discard = _road_and_time(doc, data, method)
+    points = [{k: _normalize(k, v) for k, v in p.items()} for p in points]
+    flats = [{**context, **p} for p in points]
+    metrics = _metrics(doc, data, method, flats, rate)
+    plot = _plot(doc, data, axes, metrics)
+    total = len(points) * len(classes) * len(speeds) * len(seeds)
+    if total > MAX_CASES:
+        doc.fail(("parameters",), f"the spec generates {total} cases (more than {MAX_CASES})")
+    cases = []
+    for point, flat in zip(points, flats):
+        error = _validation_error(flat)
+        for cls, speed, seed in itertools.product(classes, speeds, seeds):
+            ident = {"flat": flat, "method": method, "road_class": cls, "speed_mps": speed}
+            if method == "time":
+                ident |= {"seed": seed, "length_m": length, "rate_hz": rate, "discard_s": discard}
+            cases.append(Case(_digest(ident), len(cases), method, flat, point, cls, speed, seed,
+                              length, rate, discard, error))
+    ids = [c.case_id for c in cases]
+    if len(set(ids)) != len(ids):
+        doc.fail(("parameters",), "the spec generates the same case more than once")
+    return SweepSpec(path=source, text=text, method=method, design=design, keys=tuple(axes),
+                     key_kinds={k: _KEYSPECS[k].kind for k in axes}, metrics=tuple(metrics),
+                     cases=tuple(cases), plot=plot)
 
+
+def _method_design(doc: _Doc, data: Mapping) -> tuple[str, str]:
+    """``method`` and ``design``, checked (and no lhs keys with a grid)."""
     method = data.get("method", "spectral")
     if method not in METHODS:
         doc.fail(("method",), f"expected one of {', '.join(METHODS)}, got {_show(method)}")
@@ -441,8 +473,12 @@ def parse_spec(text: str, source: str = "<spec>") -> SweepSpec:
         for k in ("samples", "seed"):
             if k in data:
                 doc.fail((k,), "applies to design lhs only (design is grid)")
+    return method, design
 
-    # base + fixed
+
+def _context(doc: _Doc, data: Mapping, source: str) -> tuple[dict, dict, dict]:
+    """``(context, fixed, fixed_lines)``: base + fixed as normalized flat parameters (checked),
+    the fixed keys and their lines."""
     base = _base_flat(doc, data)
     fixed_raw = _mapping(doc, ("fixed",), data.get("fixed"))
     fixed, fixed_lines = _flatten(doc, ("fixed",), fixed_raw)
@@ -454,30 +490,38 @@ def parse_spec(text: str, source: str = "<spec>") -> SweepSpec:
     context = {**base, **fixed}
     _check_params(doc, context, fixed_lines)
     context = {k: _normalize(k, v) for k, v in context.items()}
+    return context, fixed, fixed_lines
 
-    # swept parameters
-    params_raw = _mapping(doc, ("parameters",), data.get("parameters"))
-    axes: dict[str, dict] = {}
-    for key, spec in params_raw.items():
-        path = ("parameters", key)
-        if not isinstance(key, str) or key not in _KEYSPECS:
-            hint = difflib.get_close_matches(str(key), list(_KEYSPECS), n=1, cutoff=0.6)
-            more = f" (did you mean {hint[0]!r}?)" if hint else ""
-            doc.fail(path, f"unknown solver parameter{more}")
-        if not key.startswith(SWEEPABLE_PREFIXES):
-            doc.fail(path, f"cannot be swept: only {', '.join(p + '*' for p in SWEEPABLE_PREFIXES)} keys can")
-        if _KEYSPECS[key].kind == "floats":
-            doc.fail(path, "list-valued keys cannot be swept")
-        if key in fixed:
-            doc.fail(path, f"is also set in fixed (line {fixed_lines[key]})")
-        axes[key] = _axis(doc, design, key, spec)
 
-    # every value (or range end) through the params validation, on top of base + fixed
+def _swept_axis(doc: _Doc, design: str, key: Any, spec: Any, fixed: Mapping,
+                fixed_lines: Mapping) -> dict:
+    """The axis of swept parameter ``key`` (a sweepable scalar key not in ``fixed``)."""
+    path = ("parameters", key)
+    if not isinstance(key, str) or key not in _KEYSPECS:
+        hint = difflib.get_close_matches(str(key), list(_KEYSPECS), n=1, cutoff=0.6)
+        more = f" (did you mean {hint[0]!r}?)" if hint else ""
+        doc.fail(path, f"unknown solver parameter{more}")
+    if not key.startswith(SWEEPABLE_PREFIXES):
+        doc.fail(path, "cannot be swept: only "
+                       f"{', '.join(p + '*' for p in SWEEPABLE_PREFIXES)} keys can")
+    if _KEYSPECS[key].kind == "floats":
+        doc.fail(path, "list-valued keys cannot be swept")
+    if key in fixed:
+        doc.fail(path, f"is also set in fixed (line {fixed_lines[key]})")
+    return _axis(doc, design, key, spec)
+
+
+def _checked_points(doc: _Doc, data: Mapping, design: str, context: Mapping, axes: Mapping,
+                    source: str) -> list[dict]:
+    """The design's points, every value (or range end) checked through the params validation
+    on top of base + fixed: a value bad on its own is refused unless some combination
+    makes it valid (a bad range end always is)."""
     bad: dict[tuple[str, Any], str] = {}
     for key, ax in axes.items():
         for v, vpath in ax["paths"].items():
             try:
-                params_from_mapping({**context, key: v}, source=source, lines={key: doc.line(vpath)})
+                params_from_mapping({**context, key: v}, source=source,
+                                    lines={key: doc.line(vpath)})
             except ParamsError as exc:
                 bad[(key, v)] = (" ".join(str(exc).split()), vpath)
     for (key, v), (msg, vpath) in bad.items():
@@ -490,15 +534,22 @@ def parse_spec(text: str, source: str = "<spec>") -> SweepSpec:
         with_v = [p for p in points if p.get(key) == v]
         if not any(_valid({**context, **p}) for p in with_v):
             raise SpecError(msg)
+    return points
 
-    # road
+
+def _road_and_time(doc: _Doc, data: Mapping, method: str) -> tuple[list, list, list, float,
+                                                                    float, float]:
+    """``(classes, speeds, seeds, length, rate, discard)`` of ``road`` and ``time`` (the
+    spectral method takes no seeds, length or time: ``[None]`` and NaN)."""
     road = _mapping(doc, ("road",), data.get("road"), ROAD_KEYS)
-    classes = [str(c).upper() for c in _list(doc, ("road", "classes"), road.get("classes", ["C"]), "road classes")]
+    classes = [str(c).upper() for c in _list(doc, ("road", "classes"), road.get("classes", ["C"]),
+                                             "road classes")]
     for i, c in enumerate(classes):
         if c not in ROAD_CLASSES:
             doc.fail(("road", "classes", i), f"ISO 8608 road classes are A-H, got {c!r}")
     speeds = [_number(doc, ("road", "speeds_mps", i), v, positive=True)
-              for i, v in enumerate(_list(doc, ("road", "speeds_mps"), road.get("speeds_mps", [20.0]), "speeds"))]
+              for i, v in enumerate(_list(doc, ("road", "speeds_mps"),
+                                          road.get("speeds_mps", [20.0]), "speeds"))]
     seeds_given = "seeds" in road
     seeds = [_number(doc, ("road", "seeds", i), v, integer=True, nonneg=True)
              for i, v in enumerate(_list(doc, ("road", "seeds"), road.get("seeds", [1]), "seeds"))]
@@ -509,29 +560,33 @@ def parse_spec(text: str, source: str = "<spec>") -> SweepSpec:
     if method == "spectral":
         for k, given in (("seeds", seeds_given), ("length_m", "length_m" in road)):
             if given:
-                doc.fail(("road", k), "applies to method time only (the spectral method needs no road sample)")
+                doc.fail(("road", k), "applies to method time only (the spectral method needs no "
+                                      "road sample)")
         if time_cfg:
             doc.fail(("time",), "applies to method time only")
-        seeds, length, rate, discard = [None], math.nan, math.nan, math.nan
-    else:
-        if length < 100.0:
-            doc.fail(("road", "length_m"), f"must be >= 100 m (one period of the road's lowest spatial frequency, "
-                                          f"0.01 cycles/m), got {length:g}")
-        if rate > 1e6:
-            doc.fail(("time", "rate_hz"), f"must be <= 1e6 Hz, got {rate:g}")
-        for i, v in enumerate(speeds):
-            duration = length / v
-            if duration * rate > 2**25:
-                doc.fail(("road", "speeds_mps", i), f"{v:g} m/s over {length:g} m at {rate:g} Hz gives "
-                                                    f"{duration * rate:.3g} samples (more than 2^25)")
-            if not discard < 0.5 * duration:
-                doc.fail(("time", "discard_s"), f"must be < half the run ({duration:g} s at {v:g} m/s over "
-                                                f"{length:g} m), got {discard:g}")
+        return classes, speeds, [None], math.nan, math.nan, math.nan
+    if length < 100.0:
+        doc.fail(("road", "length_m"), "must be >= 100 m (one period of the road's lowest spatial "
+                                       f"frequency, 0.01 cycles/m), got {length:g}")
+    if rate > 1e6:
+        doc.fail(("time", "rate_hz"), f"must be <= 1e6 Hz, got {rate:g}")
+    for i, v in enumerate(speeds):
+        duration = length / v
+        if duration * rate > 2**25:
+            doc.fail(("road", "speeds_mps", i), f"{v:g} m/s over {length:g} m at {rate:g} Hz "
+                                                f"gives {duration * rate:.3g} samples (more than "
+                                                "2^25)")
+        if not discard < 0.5 * duration:
+            doc.fail(("time", "discard_s"), f"must be < half the run ({duration:g} s at {v:g} m/s "
+                                            f"over {length:g} m), got {discard:g}")
+    return classes, speeds, seeds, length, rate, discard
 
+
+def _metrics(doc: _Doc, data: Mapping, method: str, flats: Sequence[Mapping],
+             rate: float) -> list[str]:
+    """The metric names, checked for the method and the cases (and the comfort filter's rate)."""
     metrics_raw = data.get("metrics", ["a_w", "susp_travel_rms"])
     metrics = _list(doc, ("metrics",), metrics_raw, "metric names")
-    points = [{k: _normalize(k, v) for k, v in p.items()} for p in points]
-    flats = [{**context, **p} for p in points]
     try:
         metrics = check_metrics(metrics, method, flats)
     except ValueError as exc:
@@ -543,7 +598,11 @@ def parse_spec(text: str, source: str = "<spec>") -> SweepSpec:
             comfort_metrics(np.zeros(64), rate, "Wk")
         except ValueError as exc:
             doc.fail(("time", "rate_hz"), f"too low for the comfort metrics: {exc}")
+    return metrics
 
+
+def _plot(doc: _Doc, data: Mapping, axes: Mapping, metrics: Sequence[str]) -> dict:
+    """The ``plot`` mapping, checked (a heat map needs two swept keys and a known metric)."""
     plot = _mapping(doc, ("plot",), data.get("plot"), PLOT_KEYS)
     if plot:
         kind = plot.get("kind", "pareto")
@@ -552,7 +611,8 @@ def parse_spec(text: str, source: str = "<spec>") -> SweepSpec:
         if kind == "heatmap":
             for k in ("x", "y"):
                 if plot.get(k) not in axes:
-                    doc.fail(("plot", k), f"a heat map needs two swept keys ({', '.join(axes) or 'none swept'}), "
+                    doc.fail(("plot", k), "a heat map needs two swept keys "
+                                          f"({', '.join(axes) or 'none swept'}), "
                                           f"got {_show(plot.get(k))}")
             if plot["x"] == plot["y"]:
                 doc.fail(("plot", "y"), "must differ from plot.x")
@@ -560,25 +620,7 @@ def parse_spec(text: str, source: str = "<spec>") -> SweepSpec:
                 doc.fail(("plot", "metric"), f"expected one of the metrics ({', '.join(metrics)})")
         elif "x" in plot or "y" in plot:
             doc.fail(("plot",), "x and y apply to kind heatmap")
-
-    total = len(points) * len(classes) * len(speeds) * len(seeds)
-    if total > MAX_CASES:
-        doc.fail(("parameters",), f"the spec generates {total} cases (more than {MAX_CASES})")
-    cases = []
-    for point, flat in zip(points, flats):
-        error = _validation_error(flat)
-        for cls, speed, seed in itertools.product(classes, speeds, seeds):
-            ident = {"flat": flat, "method": method, "road_class": cls, "speed_mps": speed}
-            if method == "time":
-                ident |= {"seed": seed, "length_m": length, "rate_hz": rate, "discard_s": discard}
-            cases.append(Case(_digest(ident), len(cases), method, flat, point, cls, speed, seed, length, rate,
-                              discard, error))
-    ids = [c.case_id for c in cases]
-    if len(set(ids)) != len(ids):
-        doc.fail(("parameters",), "the spec generates the same case more than once")
-    return SweepSpec(path=source, text=text, method=method, design=design, keys=tuple(axes),
-                     key_kinds={k: _KEYSPECS[k].kind for k in axes}, metrics=tuple(metrics),
-                     cases=tuple(cases), plot=plot)
+    return plot
 
 
 def _valid(flat: Mapping) -> bool:
