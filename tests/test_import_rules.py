@@ -6,7 +6,9 @@
 - only ``flexride_ros.ros`` imports rclpy;
 - no import cycle between our modules (function-level imports included);
 - no module imports another module's private (underscore) names;
-- nothing installed is a benchmark or soak tool (those live in the top-level ``bench/``).
+- nothing installed is a benchmark or soak tool (those live in the top-level ``bench/``);
+- no function or method is over 100 lines, no class over 400 (``end_lineno - lineno + 1``),
+  except those named in :data:`LONG_DEFINITIONS_ALLOWED`.
 
 Every import statement is counted, also the ones inside functions: a lazy import is still a
 dependency, and a cycle through one is still a cycle.
@@ -167,3 +169,43 @@ def test_the_top_level_holds_packages_only():
     not_packages = sorted(p.name for p in PKG.iterdir()
                           if p.is_dir() and p.name != "__pycache__" and not (p / "__init__.py").is_file())
     assert not loose and not not_packages, (loose, not_packages)
+
+
+MAX_FUNCTION_LINES = 100
+MAX_CLASS_LINES = 400
+#: definitions still over the limits (qualified names), each being split on another branch;
+#: the list is emptied when those are merged
+LONG_DEFINITIONS_ALLOWED = frozenset({
+    "flexride_ros.ros.sim_node.SimNode",
+    "flexride_ros.solver.batch.simulate_batch",
+    "flexride_ros.solver.params.params_from_mapping",
+    "flexride_ros.solver.road.make_road_source",
+})
+
+
+def _long_definitions() -> list[str]:
+    """``"name: N lines"`` of every function, method and class over its limit (nested ones
+    included, named ``module.Class.method`` / ``module.function.inner``)."""
+    found = []
+
+    def walk(node: ast.AST, prefix: str) -> None:
+        for child in ast.iter_child_nodes(node):
+            if isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+                name = f"{prefix}.{child.name}"
+                n = child.end_lineno - child.lineno + 1
+                limit = MAX_CLASS_LINES if isinstance(child, ast.ClassDef) else MAX_FUNCTION_LINES
+                if n > limit:
+                    found.append((name, n))
+                walk(child, name)
+            else:
+                walk(child, prefix)
+
+    for name, path in MODULES.items():
+        walk(ast.parse(path.read_text(), str(path)), name)
+    return [f"{name}: {n} lines" for name, n in found if name not in LONG_DEFINITIONS_ALLOWED]
+
+
+def test_no_function_over_100_lines_and_no_class_over_400():
+    long = _long_definitions()
+    assert not long, ("over the limit (split them; functions <= 100 lines, classes <= 400):\n"
+                      + "\n".join(long))
