@@ -102,7 +102,8 @@ def _time_args(excitation: str, dt: float, duration: float | None, speed: float 
 
 
 def _impulse_runs(params, pflex, flex, rig, keys: list[str], T: float, dt: float, kw: dict,
-                  paper_modes: int, fem_elements: int, bar: Any) -> tuple[dict[str, _Run], np.ndarray]:
+                  paper_modes: int, fem_elements: int,
+                  bar: Any) -> tuple[dict[str, _Run], np.ndarray]:
     """The exact impulse response of each model of ``keys``: ``(runs, t)``."""
     from flexride_ros.solver import analysis
 
@@ -218,12 +219,13 @@ def _key_numbers(summary: dict[str, Any], ys: dict[str, _Run], keys: list[str], 
                                                            / np.linalg.norm(ref))
 
 
-def compare_study(params, excitation: str, out_dir, *, dt: float = 1e-3, duration: float | None = None,
-                  speed: float | None = None, input: str | None = None, amplitude: float = 0.01,
-                  omega: float = math.pi / 2, road_class: str = "C", seed: int = 1,
-                  bump_height: float = 0.05, bump_length: float = 0.5, paper: bool = False,
-                  paper_modes: int = PAPER_MODES, fem_elements: int = 0, plot: bool = True,
-                  name: str | None = None, keep_figures: bool = False, replace: bool = False) -> Study:
+def compare_study(params, excitation: str, out_dir, *, dt: float = 1e-3,
+                  duration: float | None = None, speed: float | None = None,
+                  input: str | None = None, amplitude: float = 0.01, omega: float = math.pi / 2,
+                  road_class: str = "C", seed: int = 1, bump_height: float = 0.05,
+                  bump_length: float = 0.5, paper: bool = False, paper_modes: int = PAPER_MODES,
+                  fem_elements: int = 0, plot: bool = True, name: str | None = None,
+                  keep_figures: bool = False, replace: bool = False) -> Study:
     """Time responses, rigid vs flexible (cf. the paper's Fig. 6-7).
 
     Excitations (defaults in brackets):

@@ -128,8 +128,8 @@ def _frf_legend(fig, all_axes: Sequence[Any], unit: str, xc: float | None) -> No
         from matplotlib.patches import Patch
 
         handles.append(Patch(color="0.5", alpha=0.16))
-        labs.append("grey: phase left out there (the wheelbase delay turns it faster than the plot "
-                    "can show)")
+        labs.append("grey: phase left out there (the wheelbase delay turns it faster than the "
+                    "plot can show)")
     _legend_below(fig, handles, labs, ncol=2)
 
 

@@ -371,7 +371,8 @@ def _frf_plot(f_given, omega, results, bounds, outs, labels, w_nat, *, input, ta
     order = np.argsort(omega, kind="stable")
     where = {"front": "under the front wheel only", "rear": "under the rear wheel only",
              "both": ("under both wheels in phase (no wheelbase delay)" if not tau else
-                      f"under both wheels, the rear delayed by L/V = {tau:.3g} s (V = {speed:g} m/s)")}
+                      f"under both wheels, the rear delayed by L/V = {tau:.3g} s "
+                      f"(V = {speed:g} m/s)")}
     title = (f"Frequency response to a unit road displacement {where[input]}\n"
              "H(jω) = (K − ω²M + jωC)⁻¹(K_in + jωC_in) evaluated directly (cf. paper Fig. 8)")
 
