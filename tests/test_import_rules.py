@@ -7,7 +7,9 @@
 - only ``flexride_ros.ros`` imports rclpy;
 - no import cycle between our modules (function-level imports included);
 - no module imports another module's private (underscore) names;
-- nothing installed is a benchmark or soak tool (those live in the top-level ``bench/``).
+- nothing installed is a benchmark or soak tool (those live in the top-level ``bench/``);
+- no function or method is over 100 lines, no class over 400 (``end_lineno - lineno + 1``),
+  except those named in :data:`LONG_DEFINITIONS_ALLOWED`.
 
 Every import statement is counted, also the ones inside functions: a lazy import is still a
 dependency, and a cycle through one is still a cycle.
@@ -190,3 +192,43 @@ def test_the_solver_knows_no_ros_node_names_or_params_file_rules():
     comments and docstrings alike); reading params files is ``flexride_ros.config``'s."""
     bad = ros_words_in(PKG / "solver")
     assert not bad, "\n".join(bad)
+
+
+MAX_FUNCTION_LINES = 100
+MAX_CLASS_LINES = 400
+#: the node class wires (parameters, messages, a SimRuntime): at most this many lines
+MAX_SIM_NODE_LINES = 300
+
+
+def _long_definitions() -> list[str]:
+    """``"name: N lines"`` of every function, method and class over its limit (nested ones
+    included, named ``module.Class.method`` / ``module.function.inner``)."""
+    found = []
+
+    def walk(node: ast.AST, prefix: str) -> None:
+        for child in ast.iter_child_nodes(node):
+            if isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+                name = f"{prefix}.{child.name}"
+                n = child.end_lineno - child.lineno + 1
+                limit = MAX_CLASS_LINES if isinstance(child, ast.ClassDef) else MAX_FUNCTION_LINES
+                if n > limit:
+                    found.append((name, n))
+                walk(child, name)
+            else:
+                walk(child, prefix)
+
+    for name, path in MODULES.items():
+        walk(ast.parse(path.read_text(), str(path)), name)
+    return [f"{name}: {n} lines" for name, n in found]
+
+
+def test_no_function_over_100_lines_and_no_class_over_400():
+    long = _long_definitions()
+    assert not long, ("over the limit (split them; functions <= 100 lines, classes <= 400):\n"
+                      + "\n".join(long))
+
+
+def test_the_sim_node_class_only_wires():
+    tree = ast.parse(MODULES["flexride_ros.ros.sim_node"].read_text())
+    (node,) = [c for c in tree.body if isinstance(c, ast.ClassDef) and c.name == "SimNode"]
+    assert node.end_lineno - node.lineno + 1 <= MAX_SIM_NODE_LINES
