@@ -1,4 +1,5 @@
 """ament_python / setuptools packaging for flexride_ros."""
+
 from glob import glob
 
 from setuptools import find_packages, setup
@@ -8,7 +9,9 @@ PACKAGE = "flexride_ros"
 setup(
     name=PACKAGE,
     version="0.1.0",
-    packages=find_packages(exclude=["tests", "tests.*", "bench", "bench.*"]),  # bench/: measurement, not installed
+    packages=find_packages(
+        exclude=["tests", "tests.*", "bench", "bench.*"]
+    ),  # bench/: measurement, not installed
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),

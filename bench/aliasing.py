@@ -28,6 +28,7 @@ Road samples: ``dx = V / rate`` (every simulation sample is a road sample, as in
 tests/test_spectral.py); the rear input is the front one delayed by wheelbase / V, which falls
 between road samples and is linearly interpolated; :func:`expected_a_w` includes that too.
 """
+
 from __future__ import annotations
 
 import math
@@ -40,8 +41,14 @@ import scipy.signal
 
 from flexride_ros.cli.checks import OneLineParser
 
-WHEELS = {"wheels.front.mass": 45.0, "wheels.front.tyre_stiffness": 2.0e5, "wheels.front.tyre_damping": 150.0,
-          "wheels.rear.mass": 38.0, "wheels.rear.tyre_stiffness": 1.8e5, "wheels.rear.tyre_damping": 120.0}
+WHEELS = {
+    "wheels.front.mass": 45.0,
+    "wheels.front.tyre_stiffness": 2.0e5,
+    "wheels.front.tyre_damping": 150.0,
+    "wheels.rear.mass": 38.0,
+    "wheels.rear.tyre_stiffness": 1.8e5,
+    "wheels.rear.tyre_damping": 120.0,
+}
 SPEED_MPS = 20.0
 ROAD_CLASS = "C"
 OUTPUT = "accel_cg"
@@ -50,10 +57,13 @@ OUTPUT = "accel_cg"
 def vehicles():
     from flexride_ros.solver import params_from_mapping
     from flexride_ros.config import load_preset
+
     return {"paper": load_preset("paper"), "wheels": params_from_mapping(WHEELS)}
 
 
-def discrete_frequency_response(dm, f_hz: np.ndarray, row: int, triangle: bool = False) -> np.ndarray:
+def discrete_frequency_response(
+    dm, f_hz: np.ndarray, row: int, triangle: bool = False
+) -> np.ndarray:
     """(nf, m) response of output ``row`` at ``t_k`` to the input samples ``u_k`` at ``z = e^{j 2 pi f dt}``.
 
     From the step of :class:`~flexride_ros.solver.discrete.DiscreteModel`:
@@ -66,25 +76,35 @@ def discrete_frequency_response(dm, f_hz: np.ndarray, row: int, triangle: bool =
     G0, G1 = Vi @ dm.G0, Vi @ dm.G1
     d = (1.0 - 1.0 / z)[:, None] / dm.dt
 
-    def through(c):                      # c (nz,) row on z~ -> (nf, m)
+    def through(c):  # c (nz,) row on z~ -> (nf, m)
         cv = c @ V
-        return np.einsum("j,fjm->fm", cv, (G0[None] + z[:, None, None] * G1[None]) / (z[:, None, None] - lam[None, :, None]))
+        return np.einsum(
+            "j,fjm->fm",
+            cv,
+            (G0[None] + z[:, None, None] * G1[None]) / (z[:, None, None] - lam[None, :, None]),
+        )
 
     H = through(dm.Sz[row]) + dm.Su[row][None] + dm.Sdu[row][None] * d
     if row in dm.mean_rows:
         i = dm.mean_rows.index(row)
-        if triangle:            # Ca (q_k - 2 q_{k-1} + q_{k-2}) / dt^2: the triangle-weighted mean, sinc^2
+        if triangle:  # Ca (q_k - 2 q_{k-1} + q_{k-2}) / dt^2: the triangle-weighted mean, sinc^2
             n = dm.system.n_dof
             Qz = np.zeros(dm.n_state)
-            Qz[:n] = dm.Pz[i][n:]                     # Ca on q instead of q'
+            Qz[:n] = dm.Pz[i][n:]  # Ca on q instead of q'
             H = H + (through(Qz) + (Qz @ dm.B1)[None]) * d * d
         else:
             H = H + (through(dm.Pz[i]) + dm.Pu[i][None]) * d
     return H
 
 
-def expected_a_w(model, rate_hz: float, acceleration_output: str, speed_mps: float = SPEED_MPS,
-                 road_class: str = ROAD_CLASS, n_freq: int = 100_001) -> float:
+def expected_a_w(
+    model,
+    rate_hz: float,
+    acceleration_output: str,
+    speed_mps: float = SPEED_MPS,
+    road_class: str = ROAD_CLASS,
+    n_freq: int = 100_001,
+) -> float:
     """Exact expected Wk a_w of ``OUTPUT`` from the sampled time-domain pipeline (module docstring).
 
     ``acceleration_output`` may also be ``"triangle"``, a kernel the solver does not offer (the
@@ -104,30 +124,58 @@ def expected_a_w(model, rate_hz: float, acceleration_output: str, speed_mps: flo
     dm = discretize(model, 1.0 / rate_hz, acceleration_output=acceleration_output)
     H = discrete_frequency_response(dm, f, dm.index(OUTPUT), triangle=triangle)
     dt, w = dm.dt, 2 * np.pi * f
-    alpha = (-model.wheelbase / (speed_mps * dt)) % 1.0          # rear sample between road samples
+    alpha = (-model.wheelbase / (speed_mps * dt)) % 1.0  # rear sample between road samples
     rear = np.exp(-1j * w * model.wheelbase / speed_mps) * (
-        (1 - alpha) * np.exp(-1j * w * alpha * dt) + alpha * np.exp(1j * w * (1 - alpha) * dt))
+        (1 - alpha) * np.exp(-1j * w * alpha * dt) + alpha * np.exp(1j * w * (1 - alpha) * dt)
+    )
     _, Wd = scipy.signal.sosfreqz(design_sos("Wk", rate_hz), worN=f, fs=rate_hz)
-    S = np.abs(Wd) ** 2 * np.abs(H[:, 0] + H[:, 1] * rear) ** 2 * iso8608_psd(f / speed_mps, road_class) / speed_mps
+    S = (
+        np.abs(Wd) ** 2
+        * np.abs(H[:, 0] + H[:, 1] * rear) ** 2
+        * iso8608_psd(f / speed_mps, road_class)
+        / speed_mps
+    )
     return math.sqrt(scipy.integrate.trapezoid(S, f))
 
 
-def relative_standard_error(model, seconds: float, speed_mps: float = SPEED_MPS, road_class: str = ROAD_CLASS) -> float:
+def relative_standard_error(
+    model, seconds: float, speed_mps: float = SPEED_MPS, road_class: str = ROAD_CLASS
+) -> float:
     """Relative standard error of a_w over one record of ``seconds`` (tests/test_spectral.py)."""
     from flexride_ros.solver import weighting_response
     from flexride_ros.solver.spectral import spectral_response
+
     sp = spectral_response(model, road_class, speed_mps)
     S = sp[OUTPUT] * np.abs(weighting_response("Wk", sp.freq_hz)) ** 2
-    return 0.5 * math.sqrt(scipy.integrate.trapezoid(S ** 2, sp.freq_hz) / seconds) / scipy.integrate.trapezoid(S, sp.freq_hz)
+    return (
+        0.5
+        * math.sqrt(scipy.integrate.trapezoid(S**2, sp.freq_hz) / seconds)
+        / scipy.integrate.trapezoid(S, sp.freq_hz)
+    )
 
 
-def time_domain_a_w(model, rate_hz: float, acceleration_output: str, seed: int, seconds: float,
-                    warm_s: float = 20.0, speed_mps: float = SPEED_MPS, road_class: str = ROAD_CLASS) -> float:
+def time_domain_a_w(
+    model,
+    rate_hz: float,
+    acceleration_output: str,
+    seed: int,
+    seconds: float,
+    warm_s: float = 20.0,
+    speed_mps: float = SPEED_MPS,
+    road_class: str = ROAD_CLASS,
+) -> float:
     """a_w of one seeded road (``flexride simulate`` + ``flexride comfort``)."""
     from flexride_ros.solver import comfort_metrics, discretize, make_road_source, simulate_batch
+
     dm = discretize(model, 1.0 / rate_hz, acceleration_output=acceleration_output)
-    src = make_road_source("iso8608", road_class=road_class, seed=seed, speed=speed_mps, wheelbase=model.wheelbase,
-                           dx=speed_mps / rate_hz)
+    src = make_road_source(
+        "iso8608",
+        road_class=road_class,
+        seed=seed,
+        speed=speed_mps,
+        wheelbase=model.wheelbase,
+        dx=speed_mps / rate_hz,
+    )
     n = int(round((seconds + warm_s) * rate_hz)) + 1
     u = np.column_stack(src.sample(np.arange(n) * dm.dt))
     acc = simulate_batch(dm, u, names=[OUTPUT])[OUTPUT]
@@ -148,11 +196,23 @@ def folds(model, rate_hz: float, band_hz: float = 100.0) -> list[tuple[float, fl
 def cost() -> int:
     import time
 
-    from flexride_ros.solver import Stepper, build_model, discretize, make_road_source, simulate_batch
+    from flexride_ros.solver import (
+        Stepper,
+        build_model,
+        discretize,
+        make_road_source,
+        simulate_batch,
+    )
 
     model = build_model(vehicles()["paper"])
-    src = make_road_source("iso8608", road_class=ROAD_CLASS, seed=0, speed=SPEED_MPS, wheelbase=model.wheelbase,
-                           dx=SPEED_MPS / 1000.0)
+    src = make_road_source(
+        "iso8608",
+        road_class=ROAD_CLASS,
+        seed=0,
+        speed=SPEED_MPS,
+        wheelbase=model.wheelbase,
+        dx=SPEED_MPS / 1000.0,
+    )
     u = np.column_stack(src.sample(np.arange(60_001) * 1e-3))
 
     def best(fn, repeats=5):
@@ -163,7 +223,9 @@ def cost() -> int:
             out.append(time.process_time() - t)
         return min(out)
 
-    print(f"default model ({model.system.n_dof} DOF, {model.outputs.Cq.shape[0]} outputs) at 1 kHz, CPU s, best of 5")
+    print(
+        f"default model ({model.system.n_dof} DOF, {model.outputs.Cq.shape[0]} outputs) at 1 kHz, CPU s, best of 5"
+    )
     res = {}
     for mode in ("instant", "mean"):
         dm = discretize(model, 1e-3, acceleration_output=mode)
@@ -173,12 +235,20 @@ def cost() -> int:
         def steps():
             for a, b in zip(fr, rr):
                 st.step(a, b)
-        res[mode] = (best(steps) / 20_000 * 1e6, best(lambda: simulate_batch(dm, u)),
-                     best(lambda: simulate_batch(dm, u, names=[OUTPUT])))
-        print(f"  {mode:<8} Stepper.step {res[mode][0]:6.2f} us   simulate_batch 60 s all outputs {res[mode][1]:6.3f} s"
-              f"   {OUTPUT} only {res[mode][2]:6.3f} s")
+
+        res[mode] = (
+            best(steps) / 20_000 * 1e6,
+            best(lambda: simulate_batch(dm, u)),
+            best(lambda: simulate_batch(dm, u, names=[OUTPUT])),
+        )
+        print(
+            f"  {mode:<8} Stepper.step {res[mode][0]:6.2f} us   simulate_batch 60 s all outputs {res[mode][1]:6.3f} s"
+            f"   {OUTPUT} only {res[mode][2]:6.3f} s"
+        )
     r = [m / i for m, i in zip(res["mean"], res["instant"])]
-    print(f"  ratio mean / instant: step {r[0]:.2f}, batch all {r[1]:.2f}, batch {OUTPUT} {r[2]:.2f}")
+    print(
+        f"  ratio mean / instant: step {r[0]:.2f}, batch all {r[1]:.2f}, batch {OUTPUT} {r[2]:.2f}"
+    )
     return 0
 
 
@@ -187,14 +257,20 @@ def triangle_table(rates) -> int:
     from flexride_ros.solver import build_model
     from flexride_ros.solver.spectral import spectral_response
 
-    print(f"expected a_w (Wk, {OUTPUT}) on ISO 8608 {ROAD_CLASS} at {SPEED_MPS:g} m/s, relative to spectral")
-    print(f"{'vehicle':<7} {'modes':>5} {'rate Hz':>7} {'spectral':>8} {'mean':>8} {'triangle':>8}")
+    print(
+        f"expected a_w (Wk, {OUTPUT}) on ISO 8608 {ROAD_CLASS} at {SPEED_MPS:g} m/s, relative to spectral"
+    )
+    print(
+        f"{'vehicle':<7} {'modes':>5} {'rate Hz':>7} {'spectral':>8} {'mean':>8} {'triangle':>8}"
+    )
     for label, params in vehicles().items():
         model = build_model(params)
         ref = spectral_response(model, ROAD_CLASS, SPEED_MPS).a_w
         for rate in rates:
             m, t = (expected_a_w(model, rate, k) / ref - 1 for k in ("mean", "triangle"))
-            print(f"{label:<7} {model.params.model.flexible_modes:>5} {rate:>7g} {ref:>8.4g} {m:>+8.2%} {t:>+8.2%}")
+            print(
+                f"{label:<7} {model.params.model.flexible_modes:>5} {rate:>7g} {ref:>8.4g} {m:>+8.2%} {t:>+8.2%}"
+            )
     return 0
 
 
@@ -204,12 +280,21 @@ def main(argv=None) -> int:
 
     ap = OneLineParser(prog="python -m bench.aliasing", description=__doc__.split("\n\n")[0])
     ap.add_argument("--seeds", type=int, default=4, help="seeded roads per case (default 4)")
-    ap.add_argument("--seconds", type=float, default=100.0, help="record length per seed (s, default 100)")
-    ap.add_argument("--rates", default="1000,2000,4000,8000", help="sample rates (Hz), comma separated")
-    ap.add_argument("--folds", action="store_true", help="list the bending modes that alias into the Wk band")
+    ap.add_argument(
+        "--seconds", type=float, default=100.0, help="record length per seed (s, default 100)"
+    )
+    ap.add_argument(
+        "--rates", default="1000,2000,4000,8000", help="sample rates (Hz), comma separated"
+    )
+    ap.add_argument(
+        "--folds", action="store_true", help="list the bending modes that alias into the Wk band"
+    )
     ap.add_argument("--cost", action="store_true", help="CPU cost of mean vs instant instead")
-    ap.add_argument("--triangle", action="store_true",
-                    help="instead: the expected a_w of the step mean against a triangle kernel (sinc^2), no simulation")
+    ap.add_argument(
+        "--triangle",
+        action="store_true",
+        help="instead: the expected a_w of the step mean against a triangle kernel (sinc^2), no simulation",
+    )
     args = ap.parse_args(argv)
     warnings.simplefilter("ignore", RuntimeWarning)
     if args.cost:
@@ -217,10 +302,14 @@ def main(argv=None) -> int:
     if args.triangle:
         return triangle_table([float(r) for r in args.rates.split(",")])
     rates = [float(r) for r in args.rates.split(",")]
-    print(f"a_w (Wk, {OUTPUT}) on ISO 8608 {ROAD_CLASS} at {SPEED_MPS:g} m/s; time domain: {args.seeds} seeds x "
-          f"{args.seconds:g} s (+20 s warm-up); deviations relative to spectral")
-    print(f"{'vehicle':<7} {'rate Hz':>7} {'spectral':>8} | {'instant':>16} {'expected':>8} | {'mean':>16} "
-          f"{'expected':>8} | {'1 s.e.':>6}")
+    print(
+        f"a_w (Wk, {OUTPUT}) on ISO 8608 {ROAD_CLASS} at {SPEED_MPS:g} m/s; time domain: {args.seeds} seeds x "
+        f"{args.seconds:g} s (+20 s warm-up); deviations relative to spectral"
+    )
+    print(
+        f"{'vehicle':<7} {'rate Hz':>7} {'spectral':>8} | {'instant':>16} {'expected':>8} | {'mean':>16} "
+        f"{'expected':>8} | {'1 s.e.':>6}"
+    )
     for label, params in vehicles().items():
         model = build_model(params)
         ref = spectral_response(model, ROAD_CLASS, SPEED_MPS).a_w
@@ -228,15 +317,24 @@ def main(argv=None) -> int:
         for rate in rates:
             row = []
             for mode in ("instant", "mean"):
-                td = np.mean([time_domain_a_w(model, rate, mode, seed, args.seconds) for seed in range(args.seeds)])
+                td = np.mean(
+                    [
+                        time_domain_a_w(model, rate, mode, seed, args.seconds)
+                        for seed in range(args.seeds)
+                    ]
+                )
                 ex = expected_a_w(model, rate, mode)
                 row.append(f"{td:>7.4g} ({td / ref - 1:>+6.2%}) {ex / ref - 1:>+8.2%}")
-            print(f"{label:<7} {rate:>7g} {ref:>8.4g} | {row[0]} | {row[1]} | {se:>6.2%}", flush=True)
+            print(
+                f"{label:<7} {rate:>7g} {ref:>8.4g} | {row[0]} | {row[1]} | {se:>6.2%}", flush=True
+            )
         if args.folds:
             for rate in rates:
                 for f, alias, att in folds(model, rate):
-                    print(f"        {rate:>7g} Hz: bending mode {f:8.1f} Hz aliases to {alias:5.1f} Hz; "
-                          f"step mean |sinc| {att:.3f}")
+                    print(
+                        f"        {rate:>7g} Hz: bending mode {f:8.1f} Hz aliases to {alias:5.1f} Hz; "
+                        f"step mean |sinc| {att:.3f}"
+                    )
     return 0
 
 

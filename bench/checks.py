@@ -5,6 +5,7 @@
 (which runs ``check_discrete``), and the two checks alone; it prints their ratio to the
 build (the checks are a fraction of what a node restart or a sweep case pays anyway).
 """
+
 from __future__ import annotations
 
 import time
@@ -30,11 +31,13 @@ def main() -> None:
     params = load_preset("paper")
     model = build_model(params)
     dm = discretize(model, 1e-3)
-    rows = [("build_model (paper preset, checks included)", _best(lambda: build_model(params))),
-            ("discretize at 1 kHz (check included)", _best(lambda: discretize(model, 1e-3))),
-            ("check_physics", _best(lambda: check_physics(params))),
-            ("check_model (poles)", _best(lambda: check_model(model))),
-            ("check_discrete", _best(lambda: check_discrete(dm)))]
+    rows = [
+        ("build_model (paper preset, checks included)", _best(lambda: build_model(params))),
+        ("discretize at 1 kHz (check included)", _best(lambda: discretize(model, 1e-3))),
+        ("check_physics", _best(lambda: check_physics(params))),
+        ("check_model (poles)", _best(lambda: check_model(model))),
+        ("check_discrete", _best(lambda: check_discrete(dm))),
+    ]
     build = rows[0][1] + rows[1][1]
     print(f"{'step':<46} {'best of 30 (ms)':>16} {'of build+discretize':>20}")
     for name, t in rows:

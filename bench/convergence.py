@@ -25,6 +25,7 @@ Roads: a 50 mm x 0.5 m half-sine bump at 10 m/s (3 s) and an ISO 8608 class C ro
 (4 s, seed = vehicle index), rear input delayed by wheelbase / speed, dt = 1 ms.
 Metric: relative L2 error ``||y - y_ref|| / ||y_ref||`` of bounce, pitch and deflection_mid.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -40,31 +41,46 @@ from pathlib import Path
 import numpy as np
 
 from flexride_ros.cli.checks import OneLineParser
-from flexride_ros.solver.accuracy import (AUTO_FALLBACK_MODES, AUTO_MARGIN, AUTO_MIN_MODES, AUTO_PROBE_MODES,
-                                          SAFETY, truncation_error_estimate)
+from flexride_ros.solver.accuracy import (
+    AUTO_FALLBACK_MODES,
+    AUTO_MARGIN,
+    AUTO_MIN_MODES,
+    AUTO_PROBE_MODES,
+    SAFETY,
+    truncation_error_estimate,
+)
 from flexride_ros.solver.fem import fem_modes
 from flexride_ros.solver.params import MAX_FLEXIBLE_MODES
 from flexride_ros.solver import (
-    SecondOrderSystem, OutputMap, Stepper, build_model, discretize, fem_output_map, fem_system,
-    make_road_source, params_from_mapping, simulate_batch)
+    SecondOrderSystem,
+    OutputMap,
+    Stepper,
+    build_model,
+    discretize,
+    fem_output_map,
+    fem_system,
+    make_road_source,
+    params_from_mapping,
+    simulate_batch,
+)
 from flexride_ros.config import load_params
 
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "convergence.md"
 
-DT = 1e-3                       # s: the node's 1 kHz
+DT = 1e-3  # s: the node's 1 kHz
 OUTPUTS = ("bounce", "pitch", "deflection_mid")
 TOL = {"bounce": 1e-3, "pitch": 1e-3, "deflection_mid": 5e-3}
 BASES = ("analytical", "augmented", "fem")
 MODES = (2, 4, 6, 8, 12, 16, 20, 24, 32)
-AUTO = 0                        # model.flexible_modes = 0: the count build_model picks per vehicle
+AUTO = 0  # model.flexible_modes = 0: the count build_model picks per vehicle
 #: the FEM modal basis gives the analytical basis's shapes to ~1e-6: a few counts show it
-ESTIMATED = ("analytical", "augmented")   # bases whose warning is checked against the measurement
+ESTIMATED = ("analytical", "augmented")  # bases whose warning is checked against the measurement
 BASIS_MODES = {"analytical": MODES, "augmented": MODES + (AUTO,), "fem": (2, 6, 12)}
-DEFAULT = ("augmented", AUTO)     # the chosen default (model.basis, model.flexible_modes)
-FEM_ELEMENTS = 96               # reference mesh; its convergence: 48 vs 96 (and 192 with --fem-192)
+DEFAULT = ("augmented", AUTO)  # the chosen default (model.basis, model.flexible_modes)
+FEM_ELEMENTS = 96  # reference mesh; its convergence: 48 vs 96 (and 192 with --fem-192)
 COST_HEADING = "## Stepper cost (paper vehicle, 1 kHz; `python -m bench.convergence --cost`)"
-STEPPER_BUDGET_US = 10.0        # README / solver bench goal for one Stepper.step()
+STEPPER_BUDGET_US = 10.0  # README / solver bench goal for one Stepper.step()
 BUMP = dict(kind="bump", speed=10.0, height=0.05, length=0.5, start=0.5, seconds=3.0)
 ISO = dict(kind="iso8608", speed=20.0, road_class="C", length=200.0, seconds=4.0)
 ROADS = ("bump", "iso")
@@ -73,14 +89,16 @@ ROADS = ("bump", "iso")
 @dataclass
 class Vehicle:
     name: str
-    flat: dict            # solver keys (dotted) without model.*
+    flat: dict  # solver keys (dotted) without model.*
 
 
 def _wheel_keys(rng, m_corner: float, k: float, corner: str) -> dict:
     mw = m_corner * rng.uniform(0.06, 0.25)
-    return {f"wheels.{corner}.mass": mw,
-            f"wheels.{corner}.tyre_stiffness": k * rng.uniform(5.0, 12.0),
-            f"wheels.{corner}.tyre_damping": rng.uniform(0.0, 150.0)}
+    return {
+        f"wheels.{corner}.mass": mw,
+        f"wheels.{corner}.tyre_stiffness": k * rng.uniform(5.0, 12.0),
+        f"wheels.{corner}.tyre_damping": rng.uniform(0.0, 150.0),
+    }
 
 
 def random_vehicles(count: int = 30, seed: int = 14) -> list[Vehicle]:
@@ -92,17 +110,24 @@ def random_vehicles(count: int = 30, seed: int = 14) -> list[Vehicle]:
         m = float(np.exp(rng.uniform(np.log(150.0), np.log(2500.0))))
         fb = rng.uniform(0.9, 2.2)
         ksum = m * (2 * np.pi * fb) ** 2
-        r = float(np.exp(rng.uniform(np.log(0.6), np.log(1.6))))       # k2 / k1
+        r = float(np.exp(rng.uniform(np.log(0.6), np.log(1.6))))  # k2 / k1
         k1, k2 = ksum / (1 + r), ksum * r / (1 + r)
         beta = float(np.exp(rng.uniform(np.log(0.05), np.log(150.0))))
         EI = 0.5 * ksum * L**3 / beta
         E = 210e9
         c1 = 2 * rng.uniform(0.1, 0.5) * np.sqrt(k1 * m / 2)
         c2 = 2 * rng.uniform(0.1, 0.5) * np.sqrt(k2 * m / 2)
-        flat = {"vehicle.mass": m, "vehicle.length": L, "vehicle.youngs_modulus": E,
-                "vehicle.area_moment": EI / E, "vehicle.density": 7850.0,
-                "suspension.front.stiffness": k1, "suspension.front.damping": c1,
-                "suspension.rear.stiffness": k2, "suspension.rear.damping": c2}
+        flat = {
+            "vehicle.mass": m,
+            "vehicle.length": L,
+            "vehicle.youngs_modulus": E,
+            "vehicle.area_moment": EI / E,
+            "vehicle.density": 7850.0,
+            "suspension.front.stiffness": k1,
+            "suspension.front.damping": c1,
+            "suspension.rear.stiffness": k2,
+            "suspension.rear.damping": c2,
+        }
         if i % 2:
             flat.update(_wheel_keys(rng, m / 2, k1, "front"))
             flat.update(_wheel_keys(rng, m / 2, k2, "rear"))
@@ -112,12 +137,15 @@ def random_vehicles(count: int = 30, seed: int = 14) -> list[Vehicle]:
 
 def preset_vehicles() -> list[Vehicle]:
     """Flexible uniform-beam presets (rigid ones have no basis to choose)."""
-    files = sorted(glob.glob(str(ROOT / "config" / "*.yaml")) + glob.glob(str(ROOT / "flexride_ros" / "presets" / "*.yaml")))
+    files = sorted(
+        glob.glob(str(ROOT / "config" / "*.yaml"))
+        + glob.glob(str(ROOT / "flexride_ros" / "presets" / "*.yaml"))
+    )
     out = []
     for f in files:
         try:
             p = load_params(f, allowed_extra=_node_keys())
-        except Exception as exc:          # a node file with keys the solver does not know
+        except Exception as exc:  # a node file with keys the solver does not know
             print(f"# skipped {f}: {exc}", file=sys.stderr)
             continue
         if p.model.type != "flexible" or p.general_chassis:
@@ -130,19 +158,24 @@ def preset_vehicles() -> list[Vehicle]:
 def _node_keys() -> tuple[str, ...]:
     """Node parameter names (a node params file such as config/sim.yaml carries them)."""
     from flexride_ros.config import node_params
+
     return tuple(node_params.node_parameter_names())
 
 
 def _flat(p):
     from flexride_ros.solver.params import params_to_flat
+
     return params_to_flat(p)
 
 
 def params_for(v: Vehicle, basis: str, modes: int):
-    return params_from_mapping({**v.flat, "model.basis": basis, "model.flexible_modes": int(modes)}, source=v.name)
+    return params_from_mapping(
+        {**v.flat, "model.basis": basis, "model.flexible_modes": int(modes)}, source=v.name
+    )
 
 
 # ---------------------------------------------------------------------------- reference
+
 
 def fem_reference(params, elements: int) -> tuple[SecondOrderSystem, OutputMap]:
     """Full FEM of the vehicle (beam DOFs, then one DOF per wheel) and its 3 outputs.
@@ -164,10 +197,13 @@ def fem_reference(params, elements: int) -> tuple[SecondOrderSystem, OutputMap]:
     K_in, C_in = np.pad(s0.K_in, ((0, N - nb), (0, 0))), np.pad(s0.C_in, ((0, N - nb), (0, 0)))
     for i, c in enumerate(corners):
         j = ("front", "rear").index(c)
-        a = 0 if c == "front" else nb - 2          # beam end displacement DOF
+        a = 0 if c == "front" else nb - 2  # beam end displacement DOF
         w = nb + i
         wh, sp = getattr(params.wheels, c), getattr(params.suspension, c)
-        for mat, kk, kt in ((K, sp.stiffness, wh.tyre_stiffness), (C, sp.damping, wh.tyre_damping)):
+        for mat, kk, kt in (
+            (K, sp.stiffness, wh.tyre_stiffness),
+            (C, sp.damping, wh.tyre_damping),
+        ):
             mat[a, w] -= kk
             mat[w, a] -= kk
             mat[w, w] += kk + kt
@@ -178,7 +214,7 @@ def fem_reference(params, elements: int) -> tuple[SecondOrderSystem, OutputMap]:
         C_in[w, j] = wh.tyre_damping
     _, Phi = fem_modes(params.vehicle, params.suspension, elements, nb)
     T = np.eye(N)
-    T[:nb, :nb] = Phi / np.sqrt(params.vehicle.mass)       # Phi^T M Phi = m I -> I
+    T[:nb, :nb] = Phi / np.sqrt(params.vehicle.mass)  # Phi^T M Phi = m I -> I
     tr = lambda A: T.T @ A @ T
     names = tuple(f"xi_{i}" for i in range(nb)) + tuple(f"z_wheel_{c}" for c in corners)
     sysm = SecondOrderSystem(tr(M), tr(C), tr(K), T.T @ K_in, T.T @ C_in, names)
@@ -213,26 +249,39 @@ def rel_l2(y: np.ndarray, ref: np.ndarray) -> np.ndarray:
 
 # ---------------------------------------------------------------------------- study
 
+
 @dataclass
 class Result:
     vehicle: str
     beta: float
     wheels: bool
-    fem_conv: dict         # road -> (3,) rel. difference FEM N vs 2N
-    err: dict              # (basis, modes, road) -> (3,)
-    n_state: dict          # (basis, modes) -> state size
-    warned: dict = dataclasses.field(default_factory=dict)   # (basis, modes) -> build_model's warning fired
-    chosen: dict = dataclasses.field(default_factory=dict)   # (basis, modes) -> bending modes built (AUTO resolved)
-    estimate: dict = dataclasses.field(default_factory=dict)  # (basis, modes) -> (3,) build_model's estimate
+    fem_conv: dict  # road -> (3,) rel. difference FEM N vs 2N
+    err: dict  # (basis, modes, road) -> (3,)
+    n_state: dict  # (basis, modes) -> state size
+    warned: dict = dataclasses.field(
+        default_factory=dict
+    )  # (basis, modes) -> build_model's warning fired
+    chosen: dict = dataclasses.field(
+        default_factory=dict
+    )  # (basis, modes) -> bending modes built (AUTO resolved)
+    estimate: dict = dataclasses.field(
+        default_factory=dict
+    )  # (basis, modes) -> (3,) build_model's estimate
 
 
 def beta_of(p) -> float:
     v, s = p.vehicle, p.suspension
-    return 0.5 * (s.front.stiffness + s.rear.stiffness) * v.length**3 / (v.youngs_modulus * v.area_moment)
+    return (
+        0.5
+        * (s.front.stiffness + s.rear.stiffness)
+        * v.length**3
+        / (v.youngs_modulus * v.area_moment)
+    )
 
 
-def study_vehicle(v: Vehicle, seed: int, bases=BASES, modes=None, elements=FEM_ELEMENTS,
-                  fem_fine: bool = False) -> Result:
+def study_vehicle(
+    v: Vehicle, seed: int, bases=BASES, modes=None, elements=FEM_ELEMENTS, fem_fine: bool = False
+) -> Result:
     """Errors of every (basis, modes) against the FEM of ``elements`` on both roads.
 
     FEM convergence: ``fem_conv[road]`` = difference between ``elements // 2`` and
@@ -255,7 +304,7 @@ def study_vehicle(v: Vehicle, seed: int, bases=BASES, modes=None, elements=FEM_E
             conv[r + "_2x"] = rel_l2(ref[r], simulate(sys2, out2, u))
     err, nst, warned, chosen, estimate = {}, {}, {}, {}, {}
     for b in bases:
-        for n in (modes if modes is not None else BASIS_MODES[b]):
+        for n in modes if modes is not None else BASIS_MODES[b]:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 m = build_model(params_for(v, b, n))
@@ -268,7 +317,9 @@ def study_vehicle(v: Vehicle, seed: int, bases=BASES, modes=None, elements=FEM_E
                     estimate[(b, n)] = np.array([e[k] for k in OUTPUTS])
             for r, u in roads.items():
                 err[(b, n, r)] = rel_l2(simulate(m.system, m.outputs, u), ref[r])
-    return Result(v.name, beta_of(p0), bool(p0.wheels.any), conv, err, nst, warned, chosen, estimate)
+    return Result(
+        v.name, beta_of(p0), bool(p0.wheels.any), conv, err, nst, warned, chosen, estimate
+    )
 
 
 def run_study(vehicles, **kw) -> list[Result]:
@@ -276,14 +327,20 @@ def run_study(vehicles, **kw) -> list[Result]:
     for i, v in enumerate(vehicles):
         t = time.perf_counter()
         out.append(study_vehicle(v, seed=i, **kw))
-        print(f"# {v.name}: beta {out[-1].beta:.3g}, wheels {out[-1].wheels}, {time.perf_counter() - t:.1f} s",
-              file=sys.stderr, flush=True)
+        print(
+            f"# {v.name}: beta {out[-1].beta:.3g}, wheels {out[-1].wheels}, {time.perf_counter() - t:.1f} s",
+            file=sys.stderr,
+            flush=True,
+        )
     return out
 
 
 # ---------------------------------------------------------------------------- cost
 
-def stepper_cost_us(params, steps: int = 10000, repeats: int = 15) -> tuple[int, int, float, float]:
+
+def stepper_cost_us(
+    params, steps: int = 10000, repeats: int = 15
+) -> tuple[int, int, float, float]:
     """(state size, outputs, us per Stepper.step at 1 kHz, ms of the first build_model).
 
     The step cost is the minimum over ``repeats`` blocks of ``steps`` steps: on a machine shared
@@ -292,8 +349,12 @@ def stepper_cost_us(params, steps: int = 10000, repeats: int = 15) -> tuple[int,
     The build time is for a vehicle no cache has seen (mass nudged by 1e-9): mode roots,
     basis integrals and the truncation-error estimate included.
     """
-    fresh = dataclasses.replace(params, vehicle=dataclasses.replace(
-        params.vehicle, mass=params.vehicle.mass * (1 + 1e-9 * (1 + len(_SEEN)))))
+    fresh = dataclasses.replace(
+        params,
+        vehicle=dataclasses.replace(
+            params.vehicle, mass=params.vehicle.mass * (1 + 1e-9 * (1 + len(_SEEN)))
+        ),
+    )
     _SEEN.append(1)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -329,31 +390,44 @@ def cost_table(configs, base_flat: dict) -> list[tuple]:
 
 # ---------------------------------------------------------------------------- tables
 
+
 def _fmt(x: float) -> str:
     return f"{x:.1e}"
 
 
 def summary_table(results: list[Result], bases=BASES) -> str:
     """Worst case over all vehicles per (basis, modes, road, output); 'ok' = all within TOL."""
-    lines = ["| basis | modes | state | bump bounce | bump pitch | bump defl_mid | ISO bounce | ISO pitch | "
-             "ISO defl_mid | vehicles within tol | warning right |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| basis | modes | state | bump bounce | bump pitch | bump defl_mid | ISO bounce | ISO pitch | "
+        "ISO defl_mid | vehicles within tol | warning right |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for b in bases:
         for n in BASIS_MODES[b]:
             cells = []
             for r in ROADS:
                 e = np.array([res.err[(b, n, r)] for res in results])
                 cells += [_fmt(x) for x in e.max(axis=0)]
-            ok = sum(all(np.all(res.err[(b, n, r)] <= np.array([TOL[o] for o in OUTPUTS])) for r in ROADS)
-                     for res in results)
+            ok = sum(
+                all(
+                    np.all(res.err[(b, n, r)] <= np.array([TOL[o] for o in OUTPUTS]))
+                    for r in ROADS
+                )
+                for res in results
+            )
             ns = max(res.n_state[(b, n)] for res in results)
             agree = "-"
             if all((b, n) in res.warned for res in results):
                 right = [res.warned[(b, n)] == _outside(res, b, n) for res in results]
                 wrong = [res.vehicle for res, r in zip(results, right) if not r]
-                agree = f"{sum(right)}/{len(results)}" + (f" ({', '.join(wrong)})" if wrong else "")
-            lines.append(f"| {b} | {_modes_cell(results, b, n)} | {ns} | " + " | ".join(cells)
-                         + f" | {ok}/{len(results)} | {agree} |")
+                agree = f"{sum(right)}/{len(results)}" + (
+                    f" ({', '.join(wrong)})" if wrong else ""
+                )
+            lines.append(
+                f"| {b} | {_modes_cell(results, b, n)} | {ns} | "
+                + " | ".join(cells)
+                + f" | {ok}/{len(results)} | {agree} |"
+            )
     return "\n".join(lines)
 
 
@@ -372,8 +446,10 @@ def estimator_table(results: list[Result], bases=ESTIMATED) -> str:
     """How the estimate compares with the measured error (worst road) where it matters: on every
     (vehicle, basis, modes, output) with a measured error above a tenth of its tolerance, the
     smallest and the median of estimate / measured (below 1: the estimate is low)."""
-    lines = ["| basis | modes | cases | smallest estimate / error | median | case of the smallest |",
-             "|---|---|---|---|---|---|"]
+    lines = [
+        "| basis | modes | cases | smallest estimate / error | median | case of the smallest |",
+        "|---|---|---|---|---|---|",
+    ]
     for b in bases:
         for n in BASIS_MODES[b]:
             ratios = []
@@ -388,7 +464,9 @@ def estimator_table(results: list[Result], bases=ESTIMATED) -> str:
                 continue
             lo = min(ratios)
             med = statistics.median(r for r, _ in ratios)
-            lines.append(f"| {b} | {_modes_cell(results, b, n)} | {len(ratios)} | {lo[0]:.2f} | {med:.2f} | {lo[1]} |")
+            lines.append(
+                f"| {b} | {_modes_cell(results, b, n)} | {len(ratios)} | {lo[0]:.2f} | {med:.2f} | {lo[1]} |"
+            )
     return "\n".join(lines)
 
 
@@ -399,15 +477,20 @@ def _worst_ratio(res: Result, b: str, n: int) -> float:
 
 
 def vehicle_table(results: list[Result], basis: str, modes: int) -> str:
-    lines = ["| vehicle | beta = k L^3/EI | wheels | modes | FEM 2x diff (worst) | bump bounce | bump pitch | "
-             "bump defl | ISO bounce | ISO pitch | ISO defl | worst / tolerance |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| vehicle | beta = k L^3/EI | wheels | modes | FEM 2x diff (worst) | bump bounce | bump pitch | "
+        "bump defl | ISO bounce | ISO pitch | ISO defl | worst / tolerance |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for res in results:
         fc = max(float(np.max(res.fem_conv[r])) for r in ROADS)
         cells = [_fmt(x) for r in ROADS for x in res.err[(basis, modes, r)]]
-        lines.append(f"| {res.vehicle} | {res.beta:.3g} | {'yes' if res.wheels else 'no'} | "
-                     f"{res.chosen[(basis, modes)]} | {_fmt(fc)} | " + " | ".join(cells)
-                     + f" | {_worst_ratio(res, basis, modes):.2f} |")
+        lines.append(
+            f"| {res.vehicle} | {res.beta:.3g} | {'yes' if res.wheels else 'no'} | "
+            f"{res.chosen[(basis, modes)]} | {_fmt(fc)} | "
+            + " | ".join(cells)
+            + f" | {_worst_ratio(res, basis, modes):.2f} |"
+        )
     return "\n".join(lines)
 
 
@@ -416,17 +499,25 @@ def main(argv=None) -> int:
     ap.add_argument("--count", type=int, default=30, help="random vehicles (default 30)")
     ap.add_argument("--seed", type=int, default=14)
     ap.add_argument("--quick", action="store_true", help="4 random vehicles, no file written")
-    ap.add_argument("--cost", action="store_true", help="only the Stepper cost per step (old vs new default)")
+    ap.add_argument(
+        "--cost", action="store_true", help="only the Stepper cost per step (old vs new default)"
+    )
     ap.add_argument("--no-write", action="store_true", help="do not write docs/convergence.md")
-    ap.add_argument("--write-cost", action="store_true", help="with --cost: replace the cost section of docs/convergence.md")
+    ap.add_argument(
+        "--write-cost",
+        action="store_true",
+        help="with --cost: replace the cost section of docs/convergence.md",
+    )
     a = ap.parse_args(argv)
-    cost_cfgs = [("analytical", 2)] + [("augmented", n) for n in MODES + (MAX_FLEXIBLE_MODES, AUTO)]
+    cost_cfgs = [("analytical", 2)] + [
+        ("augmented", n) for n in MODES + (MAX_FLEXIBLE_MODES, AUTO)
+    ]
     paper = _flat(load_params(ROOT / "config" / "paper.yaml"))
     paper = {k: v for k, v in paper.items() if not k.startswith("model.")}
     if a.cost:
         cost = _cost_md(cost_table(cost_cfgs, paper))
         print(cost)
-        if a.write_cost and DOC.exists():     # replace the cost section of the study's page
+        if a.write_cost and DOC.exists():  # replace the cost section of the study's page
             head = DOC.read_text().split(COST_HEADING)[0]
             DOC.write_text(head + COST_HEADING + "\n\n" + cost + "\n")
             print(f"updated the cost section of {DOC.relative_to(ROOT)}")
@@ -449,11 +540,16 @@ def main(argv=None) -> int:
 
 def _cost_md(rows) -> str:
     base = rows[0][4]
-    lines = [f"| basis | modes | state size | outputs | Stepper.step (us) | vs analytical 2 | budget {STEPPER_BUDGET_US:g} us "
-             "| first build_model (ms) |", "|---|---|---|---|---|---|---|---|"]
+    lines = [
+        f"| basis | modes | state size | outputs | Stepper.step (us) | vs analytical 2 | budget {STEPPER_BUDGET_US:g} us "
+        "| first build_model (ms) |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for b, n, ns, ny, us, build_ms in rows:
-        lines.append(f"| {b} | {n} | {ns} | {ny} | {us:.2f} | {us / base:.2f}x | "
-                     f"{'ok' if us <= STEPPER_BUDGET_US else 'OVER'} | {build_ms:.0f} |")
+        lines.append(
+            f"| {b} | {n} | {ns} | {ny} | {us:.2f} | {us / base:.2f}x | "
+            f"{'ok' if us <= STEPPER_BUDGET_US else 'OVER'} | {build_ms:.0f} |"
+        )
     return "\n".join(lines)
 
 
@@ -462,79 +558,84 @@ def _doc(results, summ, cost, elapsed, a) -> str:
     auto_ok = sum(not _outside(res, *DEFAULT) for res in results)
     picked = {res.vehicle: res.chosen[DEFAULT] for res in results}
     worst = max(results, key=lambda r: _worst_ratio(r, *DEFAULT))
-    fixed_all = [n for n in BASIS_MODES["augmented"]
-                 if n != AUTO and all(not _outside(r, "augmented", n) for r in results)]
+    fixed_all = [
+        n
+        for n in BASIS_MODES["augmented"]
+        if n != AUTO and all(not _outside(r, "augmented", n) for r in results)
+    ]
     wheeled = [r for r in results if r.wheels]
     low = min(picked.values())
     at_low = sum(1 for v in picked.values() if v == low)
     top = max(picked, key=picked.get)
-    return "\n".join([
-        "# Convergence of the modal model against a full FEM",
-        "",
-        "Generated by `python -m bench.convergence` (`make convergence`); do not edit by hand.",
-        f"{n_all} vehicles ({a.count} random, seed {a.seed}, plus the flexible presets), "
-        f"reference FEM {FEM_ELEMENTS} elements, dt = {DT * 1e3:g} ms, run time {elapsed:.0f} s.",
-        "",
-        "## Worst relative L2 error over all vehicles",
-        "",
-        f"Tolerances: bounce, pitch {TOL['bounce']:.0e}; deflection_mid {TOL['deflection_mid']:.0e}. "
-        "`state` is the largest state size (2 x DOF, with wheels). `auto (a-b)`: "
-        "`model.flexible_modes: 0`, the count build_model picks per vehicle (from a to b here). "
-        "`warning right`: vehicles on which build_model's truncation-error warning fired exactly when "
-        "the measured error is outside a tolerance (the vehicles where it did not are named).",
-        "",
-        summ,
-        "",
-        f"## Every vehicle with the default ({DEFAULT[0]} basis, `model.flexible_modes: 0`: automatic)",
-        "",
-        "`modes`: the count picked. `FEM 2x diff`: relative L2 difference of the reference FEM at half "
-        f"its elements ({FEM_ELEMENTS // 2} vs {FEM_ELEMENTS}), worst output and road. `worst / tolerance`: "
-        "the largest measured error over both roads and the three outputs, over its tolerance.",
-        "",
-        vehicle_table(results, *DEFAULT),
-        "",
-        "## The estimate against the measured error",
-        "",
-        "build_model's estimate (`flexride_ros/solver/accuracy.py`: the omitted free-free modes driven "
-        "by the model's own suspension forces on the same two roads) over the measured error, on every "
-        "vehicle and output whose measured error exceeds a tenth of its tolerance. The warning fires "
-        f"when {SAFETY:g} x the estimate exceeds a tolerance; the automatic count is the fewest from "
-        f"{AUTO_MIN_MODES} with {SAFETY:g} x the estimate within {AUTO_MARGIN:g} of every tolerance.",
-        "",
-        estimator_table(results),
-        "",
-        "## Decision: default `model.basis: augmented`, `model.flexible_modes: 0` (automatic)",
-        "",
-        f"* The automatic count meets the tolerances on {auto_ok} of the {n_all} vehicles; the closest "
-        f"is {worst.vehicle} (beta {worst.beta:.3g}, {picked[worst.vehicle]} modes) at "
-        f"{_worst_ratio(worst, *DEFAULT):.2f} of a tolerance. It picks {low} modes on {at_low} vehicles "
-        f"and at most {picked[top]} ({top}, beta {results[[r.vehicle for r in results].index(top)].beta:.3g}).",
-        "* A fixed count would have to serve the worst vehicle: among the counts studied, augmented "
-        + (", ".join(str(n) for n in fixed_all) if fixed_all else "none")
-        + f" meet{'s' if len(fixed_all) == 1 else ''} all {n_all}, on every vehicle at the cost of the "
-        "worst one; the automatic count spends modes only where the estimate says they are needed.",
-        f"* Vehicles WITH wheels ({len(wheeled)} here) converge fast: the tyre and the unsprung mass "
-        "filter the road. Vehicles WITHOUT wheels (the paper's model and the presets: the road acts on the "
-        "spring and the damper directly) converge slowly, about as n^-3: every FOH step changes the damper "
-        "force `c u'` stepwise and so excites every bending mode. The count needed grows with beta = "
-        "k L^3 / EI and is not set by a frequency cut-off.",
-        "* The plain `analytical` basis (and `fem`, the same shapes) also misses the bending content of the "
-        "rigid-like modes; on the undamped rig that shows as a frequency error that accumulates as phase, "
-        "which the estimate does not cover (its estimate/error ratio there is ~0): use `augmented`.",
-        "* With actuator inputs the automatic count is the passive vehicle's; where the estimate does "
-        "not apply (general chassis: offset springs, segments, lumped masses) it is "
-        f"{AUTO_FALLBACK_MODES}.",
-        "* Cost: the table below. The automatic search builds a "
-        f"{AUTO_PROBE_MODES}-mode probe, whose suspension forces drive the estimate of every count, then "
-        "the model and its own estimate (the `first build_model` column: `auto` against the fixed count "
-        "it picks). It runs when a model is built: at the node's start, not on parameter changes, where "
-        "the running node keeps its count (the state size cannot change while running).",
-        "",
-        COST_HEADING,
-        "",
-        cost,
-        "",
-    ])
+    return "\n".join(
+        [
+            "# Convergence of the modal model against a full FEM",
+            "",
+            "Generated by `python -m bench.convergence` (`make convergence`); do not edit by hand.",
+            f"{n_all} vehicles ({a.count} random, seed {a.seed}, plus the flexible presets), "
+            f"reference FEM {FEM_ELEMENTS} elements, dt = {DT * 1e3:g} ms, run time {elapsed:.0f} s.",
+            "",
+            "## Worst relative L2 error over all vehicles",
+            "",
+            f"Tolerances: bounce, pitch {TOL['bounce']:.0e}; deflection_mid {TOL['deflection_mid']:.0e}. "
+            "`state` is the largest state size (2 x DOF, with wheels). `auto (a-b)`: "
+            "`model.flexible_modes: 0`, the count build_model picks per vehicle (from a to b here). "
+            "`warning right`: vehicles on which build_model's truncation-error warning fired exactly when "
+            "the measured error is outside a tolerance (the vehicles where it did not are named).",
+            "",
+            summ,
+            "",
+            f"## Every vehicle with the default ({DEFAULT[0]} basis, `model.flexible_modes: 0`: automatic)",
+            "",
+            "`modes`: the count picked. `FEM 2x diff`: relative L2 difference of the reference FEM at half "
+            f"its elements ({FEM_ELEMENTS // 2} vs {FEM_ELEMENTS}), worst output and road. `worst / tolerance`: "
+            "the largest measured error over both roads and the three outputs, over its tolerance.",
+            "",
+            vehicle_table(results, *DEFAULT),
+            "",
+            "## The estimate against the measured error",
+            "",
+            "build_model's estimate (`flexride_ros/solver/accuracy.py`: the omitted free-free modes driven "
+            "by the model's own suspension forces on the same two roads) over the measured error, on every "
+            "vehicle and output whose measured error exceeds a tenth of its tolerance. The warning fires "
+            f"when {SAFETY:g} x the estimate exceeds a tolerance; the automatic count is the fewest from "
+            f"{AUTO_MIN_MODES} with {SAFETY:g} x the estimate within {AUTO_MARGIN:g} of every tolerance.",
+            "",
+            estimator_table(results),
+            "",
+            "## Decision: default `model.basis: augmented`, `model.flexible_modes: 0` (automatic)",
+            "",
+            f"* The automatic count meets the tolerances on {auto_ok} of the {n_all} vehicles; the closest "
+            f"is {worst.vehicle} (beta {worst.beta:.3g}, {picked[worst.vehicle]} modes) at "
+            f"{_worst_ratio(worst, *DEFAULT):.2f} of a tolerance. It picks {low} modes on {at_low} vehicles "
+            f"and at most {picked[top]} ({top}, beta {results[[r.vehicle for r in results].index(top)].beta:.3g}).",
+            "* A fixed count would have to serve the worst vehicle: among the counts studied, augmented "
+            + (", ".join(str(n) for n in fixed_all) if fixed_all else "none")
+            + f" meet{'s' if len(fixed_all) == 1 else ''} all {n_all}, on every vehicle at the cost of the "
+            "worst one; the automatic count spends modes only where the estimate says they are needed.",
+            f"* Vehicles WITH wheels ({len(wheeled)} here) converge fast: the tyre and the unsprung mass "
+            "filter the road. Vehicles WITHOUT wheels (the paper's model and the presets: the road acts on the "
+            "spring and the damper directly) converge slowly, about as n^-3: every FOH step changes the damper "
+            "force `c u'` stepwise and so excites every bending mode. The count needed grows with beta = "
+            "k L^3 / EI and is not set by a frequency cut-off.",
+            "* The plain `analytical` basis (and `fem`, the same shapes) also misses the bending content of the "
+            "rigid-like modes; on the undamped rig that shows as a frequency error that accumulates as phase, "
+            "which the estimate does not cover (its estimate/error ratio there is ~0): use `augmented`.",
+            "* With actuator inputs the automatic count is the passive vehicle's; where the estimate does "
+            "not apply (general chassis: offset springs, segments, lumped masses) it is "
+            f"{AUTO_FALLBACK_MODES}.",
+            "* Cost: the table below. The automatic search builds a "
+            f"{AUTO_PROBE_MODES}-mode probe, whose suspension forces drive the estimate of every count, then "
+            "the model and its own estimate (the `first build_model` column: `auto` against the fixed count "
+            "it picks). It runs when a model is built: at the node's start, not on parameter changes, where "
+            "the running node keeps its count (the state size cannot change while running).",
+            "",
+            COST_HEADING,
+            "",
+            cost,
+            "",
+        ]
+    )
 
 
 if __name__ == "__main__":

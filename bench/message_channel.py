@@ -16,6 +16,7 @@ kernel's bound on the channel (bytes) and the messages dropped (expected 0) and 
 Each call comes after up to 33 ms of other work, so it runs with cold caches, as in the
 node (a back-to-back loop of sends measures ~1 us each instead).
 """
+
 from __future__ import annotations
 
 import tempfile
@@ -30,38 +31,75 @@ from flexride_ros.recording.output_process import OutputProcess
 
 def _figures(ns: list[int]) -> str:
     a = np.asarray(ns, dtype=float) * 1e-3
-    return (f"mean {a.mean():7.2f} us  p50 {np.percentile(a, 50):7.2f}  p99 {np.percentile(a, 99):7.2f}  "
-            f"max {a.max():8.2f}  (n = {a.size})")
+    return (
+        f"mean {a.mean():7.2f} us  p50 {np.percentile(a, 50):7.2f}  p99 {np.percentile(a, 99):7.2f}  "
+        f"max {a.max():8.2f}  (n = {a.size})"
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = OneLineParser(prog="python -m bench.message_channel", description=__doc__.splitlines()[0])
-    ap.add_argument("--seconds", type=float, default=5.0, help="paced run length (s of 1 kHz steps)")
-    ap.add_argument("--marker-points", type=int, default=21, help="beam_marker LINE_STRIP points (marker.points)")
+    ap.add_argument(
+        "--seconds", type=float, default=5.0, help="paced run length (s of 1 kHz steps)"
+    )
+    ap.add_argument(
+        "--marker-points",
+        type=int,
+        default=21,
+        help="beam_marker LINE_STRIP points (marker.points)",
+    )
     a = ap.parse_args(argv)
-    names = ["bounce", "pitch", "bounce_velocity", "pitch_velocity", "bounce_acceleration", "pitch_acceleration",
-             "eta_1", "eta_2", "deflection_mid"] + [f"deflection_{i}" for i in range(11)] + ["accel_cg"]
+    names = (
+        [
+            "bounce",
+            "pitch",
+            "bounce_velocity",
+            "pitch_velocity",
+            "bounce_acceleration",
+            "pitch_acceleration",
+            "eta_1",
+            "eta_2",
+            "deflection_mid",
+        ]
+        + [f"deflection_{i}" for i in range(11)]
+        + ["accel_cg"]
+    )
     pub = enc = None
     try:
         import rclpy
         from visualization_msgs.msg import Marker
 
         from flexride_ros.ros.messages import BeamMarkerCdr
+
         rclpy.init()
         node = rclpy.create_node("bench_message_channel")
         pub = node.create_publisher(Marker, "beam_marker", 10)
         enc = BeamMarkerCdr(list(np.linspace(-2.5, 2.5, a.marker_points)), "base_link")
         marker = len(enc.encode(0, np.zeros(a.marker_points)))
     except ImportError:
-        marker = 250 + 24 * a.marker_points + 40          # about the size of the node's Marker CDR
+        marker = 250 + 24 * a.marker_points + 40  # about the size of the node's Marker CDR
     diag = bytes(2048)
     with tempfile.TemporaryDirectory() as d:
-        rec = {"path": str(Path(d) / "bench"), "output_names": names, "dof_names": ["y", "theta", "eta_1", "eta_2"],
-               "station_positions": np.linspace(0.0, 5.0, 11).tolist(), "bag": True, "rate_hz": 1000.0,
-               "topics": ["road/front", "road/rear", "bounce", "pitch", "state", "deflection", "beam_marker",
-                          "/diagnostics"]}
+        rec = {
+            "path": str(Path(d) / "bench"),
+            "output_names": names,
+            "dof_names": ["y", "theta", "eta_1", "eta_2"],
+            "station_positions": np.linspace(0.0, 5.0, 11).tolist(),
+            "bag": True,
+            "rate_hz": 1000.0,
+            "topics": [
+                "road/front",
+                "road/rear",
+                "bounce",
+                "pitch",
+                "state",
+                "deflection",
+                "beam_marker",
+                "/diagnostics",
+            ],
+        }
         out = OutputProcess(len(names), 2, record=rec)
-        time.sleep(2.5)                                    # the child's imports
+        time.sleep(2.5)  # the child's imports
         u, y = np.zeros(2), np.zeros(len(names))
         t_put, t_marker, t_diag, t_pub = [], [], [], []
         n = int(a.seconds * 1000)
@@ -91,7 +129,7 @@ def main(argv: list[str] | None = None) -> int:
                 t0 = clock()
                 out.put_message("/diagnostics", k * 1_000_000, diag)
                 t_diag.append(clock() - t0)
-        bound = out._msgs.buffer_bytes if out._msgs is not None else 0      # noqa: SLF001 - a figure
+        bound = out._msgs.buffer_bytes if out._msgs is not None else 0  # noqa: SLF001 - a figure
         out.close()
         print(f"row put (baseline)        : {_figures(t_put)}")
         if t_pub:
@@ -100,10 +138,14 @@ def main(argv: list[str] | None = None) -> int:
         print(f"/diagnostics put_message  : {_figures(t_diag)}  ({len(diag)} B)")
         print(f"marker send / row put     : {np.mean(t_marker) / np.mean(t_put):.2f} (means)")
         if t_pub:
-            print(f"marker send / marker publish: {np.mean(t_marker) / np.mean(t_pub):.2f} (means)")
+            print(
+                f"marker send / marker publish: {np.mean(t_marker) / np.mean(t_pub):.2f} (means)"
+            )
         print(f"channel bound             : {bound} B (SO_SNDBUF as set by the kernel)")
-        print(f"dropped {out.messages_dropped}, written {out.closed_report.get('messages')}, "
-              f"errors {out.error or out.sink_errors or 'none'}")
+        print(
+            f"dropped {out.messages_dropped}, written {out.closed_report.get('messages')}, "
+            f"errors {out.error or out.sink_errors or 'none'}"
+        )
     if pub is not None:
         node.destroy_node()
         rclpy.try_shutdown()

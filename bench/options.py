@@ -1,4 +1,5 @@
 """argparse types for the benchmark commands: a bad value is argparse's one-line error, exit 2."""
+
 from __future__ import annotations
 
 import argparse

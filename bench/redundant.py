@@ -15,6 +15,7 @@ Nothing is recorded (the node's MCAP/rerun child adds ~6 % of a core); compare w
 
 The result (it did not beat the node): docs/measurements.md.
 """
+
 from __future__ import annotations
 
 import os
@@ -34,13 +35,29 @@ def road_m(k: int, rate_hz: int) -> tuple[float, float]:
     return 0.01 * float(np.sin(w_t)), 0.01 * float(np.sin(w_t - 1.0))
 
 
-def _stepper_process(index: int, cpu: int, origin: Any, ready: Any, n: int, rate_hz: int, priority: int,
-                     backup_delay_s: float, domain: int, x_sh: Any, k_sh: Any, lock: Any,
-                     late_sh: Any, who_sh: Any, cpu_sh: Any, stop: Any) -> None:
+def _stepper_process(
+    index: int,
+    cpu: int,
+    origin: Any,
+    ready: Any,
+    n: int,
+    rate_hz: int,
+    priority: int,
+    backup_delay_s: float,
+    domain: int,
+    x_sh: Any,
+    k_sh: Any,
+    lock: Any,
+    late_sh: Any,
+    who_sh: Any,
+    cpu_sh: Any,
+    stop: Any,
+) -> None:
     """One of the redundant stepping processes (spawned by :func:`run_redundant`)."""
     import gc
 
     from bench.node import pin_child_process
+
     pin_child_process(cpu, priority)
     sys.setswitchinterval(0.0005)
     import rclpy
@@ -52,6 +69,7 @@ def _stepper_process(index: int, cpu: int, origin: Any, ready: Any, n: int, rate
     from flexride_ros.solver.model import build_model
     from flexride_ros.solver.params import params_from_mapping
     from flexride_ros.solver.stepper import Stepper
+
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=domain)
     node = rclpy.create_node(f"flexride_redundant_{index}", context=context)
@@ -67,7 +85,11 @@ def _stepper_process(index: int, cpu: int, origin: Any, ready: Any, n: int, rate
     i_b, i_p = dm.index("bounce"), dm.index("pitch")
     names = [nm for nm in dm.output_names if nm.startswith("deflection")]
     sl_defl = [dm.index(nm) for nm in names]
-    c_defl, c_acc, c_used = M.MultiArrayCdr("station", len(sl_defl)), M.MultiArrayCdr("point", 3), M.MultiArrayCdr("point", 4)
+    c_defl, c_acc, c_used = (
+        M.MultiArrayCdr("station", len(sl_defl)),
+        M.MultiArrayCdr("point", 3),
+        M.MultiArrayCdr("point", 4),
+    )
     n_dof = st.state.shape[0] // 2
     c_state = M.JointStateCdr([f"q{j}" for j in range(n_dof)])
     x = np.frombuffer(x_sh, dtype=np.float64)[: st._x.shape[0]]
@@ -81,7 +103,7 @@ def _stepper_process(index: int, cpu: int, origin: Any, ready: Any, n: int, rate
     zeros3, zeros4 = np.zeros(3), np.zeros(4)
     gc.collect()
     gc.freeze()
-    ready[index] = 1                               # set up: wait for the common origin
+    ready[index] = 1  # set up: wait for the common origin
     while origin.value == 0 and not stop.value:
         time.sleep(0.001)
     origin_ns = origin.value
@@ -95,7 +117,7 @@ def _stepper_process(index: int, cpu: int, origin: Any, ready: Any, n: int, rate
         now = mono()
         if wake > now:
             sleep((wake - now) * 1e-9)
-        if delay and k_sh.value >= k_next:         # done by the other process: the usual case
+        if delay and k_sh.value >= k_next:  # done by the other process: the usual case
             target = k_next + 1
             continue
         if not lock.acquire(False):
@@ -107,7 +129,7 @@ def _stepper_process(index: int, cpu: int, origin: Any, ready: Any, n: int, rate
                 d = origin_ns + k * period
                 if k > n or d > mono():
                     break
-                np.copyto(st._x, x)                # the state lives in shared memory
+                np.copyto(st._x, x)  # the state lives in shared memory
                 y = st.step(*road_m(k, rate_hz))
                 np.copyto(x, st._x)
                 p_bounce.publish(f64(hdr, y.item(i_b)))
@@ -128,12 +150,18 @@ def _stepper_process(index: int, cpu: int, origin: Any, ready: Any, n: int, rate
     rclpy.try_shutdown(context=context)
 
 
-def run_redundant(duration_s: float, rate_hz: int = 1000, priority: int = 10,
-                  backup_delay_s: float = 0.0003, domain: int | None = None) -> dict[str, Any]:
+def run_redundant(
+    duration_s: float,
+    rate_hz: int = 1000,
+    priority: int = 10,
+    backup_delay_s: float = 0.0003,
+    domain: int | None = None,
+) -> dict[str, Any]:
     """Run the two redundant stepping processes for ``duration_s``; per-step lateness (ns),
     which process did each step, each process's CPU (s, stepping loop only) and the shared
     stepper state at the end (``x``, the leading entries; the rest is zero)."""
     import multiprocessing as mp
+
     ctx = mp.get_context("spawn")
     n = max(1, int(round(duration_s * rate_hz)))
     cpus = sorted(os.sched_getaffinity(0))
@@ -145,12 +173,34 @@ def run_redundant(duration_s: float, rate_hz: int = 1000, priority: int = 10,
     np.frombuffer(late_sh, dtype=np.int64)[:] = -1
     cpu_sh, stop = ctx.RawArray("d", 2), ctx.RawValue("b", 0)
     origin, ready = ctx.RawValue("q", 0), ctx.RawArray("b", 2)
-    procs = [ctx.Process(target=_stepper_process, daemon=True,
-                         args=(i, cpus[i], origin, ready, n, rate_hz, priority, backup_delay_s, domain,
-                               x_sh, k_sh, lock, late_sh, who_sh, cpu_sh, stop)) for i in range(2)]
+    procs = [
+        ctx.Process(
+            target=_stepper_process,
+            daemon=True,
+            args=(
+                i,
+                cpus[i],
+                origin,
+                ready,
+                n,
+                rate_hz,
+                priority,
+                backup_delay_s,
+                domain,
+                x_sh,
+                k_sh,
+                lock,
+                late_sh,
+                who_sh,
+                cpu_sh,
+                stop,
+            ),
+        )
+        for i in range(2)
+    ]
     for p in procs:
         p.start()
-    t_give_up = time.monotonic() + 120.0           # rclpy and the model load first (seconds)
+    t_give_up = time.monotonic() + 120.0  # rclpy and the model load first (seconds)
     while not all(ready) and time.monotonic() < t_give_up and all(p.is_alive() for p in procs):
         time.sleep(0.005)
     origin.value = time.monotonic_ns() + 20_000_000  # the processes poll every 1 ms
@@ -164,14 +214,18 @@ def run_redundant(duration_s: float, rate_hz: int = 1000, priority: int = 10,
             if p.is_alive():
                 p.terminate()
     late = np.frombuffer(late_sh, dtype=np.int64).copy()
-    return {"steps": int(k_sh.value), "n": n, "late_ns": late,
-            "who": np.frombuffer(who_sh, dtype=np.int8).copy(), "cpu_s": list(cpu_sh),
-            "x": np.frombuffer(x_sh, dtype=np.float64).copy()}
+    return {
+        "steps": int(k_sh.value),
+        "n": n,
+        "late_ns": late,
+        "who": np.frombuffer(who_sh, dtype=np.int8).copy(),
+        "cpu_s": list(cpu_sh),
+        "x": np.frombuffer(x_sh, dtype=np.float64).copy(),
+    }
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    ap = OneLineParser(prog="python -m bench.redundant",
-                                 description=__doc__.split("\n\n")[0])
+    ap = OneLineParser(prog="python -m bench.redundant", description=__doc__.split("\n\n")[0])
     ap.add_argument("--duration", type=float, default=60.0, help="s of stepping, default 60")
     ap.add_argument("--rate", type=int, default=1000, help="step rate (Hz), default 1000")
     ap.add_argument("--priority", type=int, default=10, help="SCHED_FIFO priority (0 = normal)")
@@ -183,10 +237,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     period = 1e9 / a.rate
     on = 100.0 * float(np.mean(late[done] <= period)) if done.any() else 0.0
     cpu = [100.0 * c / a.duration for c in r["cpu_s"]]
-    print(f"redundant stepping processes: {r['steps']} of {r['n']} steps at {a.rate} Hz, on time {on:.3f} %, "
-          f"lateness p50 {np.median(late[done]) / 1e6:.3f} ms p99 {np.percentile(late[done], 99) / 1e6:.3f} ms "
-          f"max {late[done].max() / 1e6:.3f} ms; steps by the backup process {int(np.sum(r['who'][done] == 1))}; "
-          f"CPU {cpu[0]:.1f} + {cpu[1]:.1f} = {sum(cpu):.1f} % of one core (no recording)", flush=True)
+    print(
+        f"redundant stepping processes: {r['steps']} of {r['n']} steps at {a.rate} Hz, on time {on:.3f} %, "
+        f"lateness p50 {np.median(late[done]) / 1e6:.3f} ms p99 {np.percentile(late[done], 99) / 1e6:.3f} ms "
+        f"max {late[done].max() / 1e6:.3f} ms; steps by the backup process {int(np.sum(r['who'][done] == 1))}; "
+        f"CPU {cpu[0]:.1f} + {cpu[1]:.1f} = {sum(cpu):.1f} % of one core (no recording)",
+        flush=True,
+    )
     return 0 if r["steps"] == r["n"] else 1
 
 

@@ -19,6 +19,7 @@ Ratios are of whole-process CPU times (user + system, from ``wait4``; the machin
 wall times include other processes' load; both are printed) measured in the same run. ``--hours H`` changes the
 1 h job (e.g. 0.1 for a smoke run).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -54,7 +55,7 @@ def _write_parquet(path: str, t: np.ndarray, y: np.ndarray) -> None:
     import pyarrow.parquet as pq
 
     cols = {"time": t} | {n: np.ascontiguousarray(y[:, i]) for i, n in enumerate(OUTPUTS)}
-    pq.write_table(pa.table(cols), path, use_dictionary=False)   # the options of flexride's writer
+    pq.write_table(pa.table(cols), path, use_dictionary=False)  # the options of flexride's writer
 
 
 def child(kind: str, duration_s: float, out: str) -> None:
@@ -75,7 +76,7 @@ def child(kind: str, duration_s: float, out: str) -> None:
     z0 = dm.static_state(U[0])
     zt0 = z0 - dm.B1 @ U[0]
     du = np.zeros_like(U)
-    du[1:] = U[1:] - U[:-1]          # left difference times dt: the FOH road velocity at the samples
+    du[1:] = U[1:] - U[:-1]  # left difference times dt: the FOH road velocity at the samples
     if kind == "lsim":
         _, y, _ = scipy.signal.lsim((dm.A, dm.B, Cz, Ds), U, t, X0=zt0, interp=True)
         y = y + du @ Dd.T
@@ -84,21 +85,27 @@ def child(kind: str, duration_s: float, out: str) -> None:
         # y_k = Cz xi_k + (Cz G1 + Ds + Dd/dt) u_k - (Dd/dt) u_{k-1}
         Bd = dm.G0 + dm.Phi @ dm.G1
         Dk = Cz @ dm.G1 + Ds
-        y = U @ Dk.T + du @ Dd.T         # feed-through incl. the left difference
+        y = U @ Dk.T + du @ Dd.T  # feed-through incl. the left difference
         for j in range(U.shape[1]):
-            num, den = scipy.signal.ss2tf(dm.Phi, Bd, Cz, np.zeros((Cz.shape[0], U.shape[1])), input=j)
+            num, den = scipy.signal.ss2tf(
+                dm.Phi, Bd, Cz, np.zeros((Cz.shape[0], U.shape[1])), input=j
+            )
             zi0 = scipy.signal.lfilter_zi(1.0, den)
             for i in range(Cz.shape[0]):
                 # start at the static state for u[0]: steady state of this TF for a constant input
-                zi = scipy.signal.lfilter_zi(num[i], den) * U[0, j] if np.any(num[i]) else zi0 * 0.0
+                zi = (
+                    scipy.signal.lfilter_zi(num[i], den) * U[0, j] if np.any(num[i]) else zi0 * 0.0
+                )
                 y[:, i] += scipy.signal.lfilter(num[i], den, U[:, j], zi=zi)[0]
     else:
         raise SystemExit(f"unknown child {kind}")
     for k, (j, _) in enumerate(mean):
         p = y[:, len(rows) + k]
         y[1:, j] += np.diff(p) / dm.dt
-        y[0, j] = dm.Cz[rows[j]] @ zt0 + dm.Ds[rows[j]] @ U[0]     # t_0: instantaneous, zero road velocity
-    _write_parquet(out, t, y[:, :len(rows)])
+        y[0, j] = (
+            dm.Cz[rows[j]] @ zt0 + dm.Ds[rows[j]] @ U[0]
+        )  # t_0: instantaneous, zero road velocity
+    _write_parquet(out, t, y[:, : len(rows)])
 
 
 def _run(cmd: list[str]) -> tuple[float, float, float]:
@@ -116,9 +123,26 @@ def _run(cmd: list[str]) -> tuple[float, float, float]:
 
 def _flexride_cmd(duration_s: float, out: str) -> list[str]:
     opt = ",".join(f"{k}={v}" for k, v in ROAD.items())
-    return [sys.executable, "-m", "flexride_ros.cli", "simulate", "--preset", "paper", "--road-kind", "iso8608",
-            "--road-opt", opt, "--duration", str(duration_s), "--rate", str(RATE), "--outputs", ",".join(OUTPUTS),
-            "--out", out]
+    return [
+        sys.executable,
+        "-m",
+        "flexride_ros.cli",
+        "simulate",
+        "--preset",
+        "paper",
+        "--road-kind",
+        "iso8608",
+        "--road-opt",
+        opt,
+        "--duration",
+        str(duration_s),
+        "--rate",
+        str(RATE),
+        "--outputs",
+        ",".join(OUTPUTS),
+        "--out",
+        out,
+    ]
 
 
 def _read(path: str) -> dict[str, np.ndarray]:
@@ -133,13 +157,15 @@ def _csv_writers(rows: int) -> tuple[float, float]:
     from flexride_ros.recording.table_stream import open_table_writer
 
     rng = np.random.default_rng(0)
-    data = np.column_stack([np.arange(rows) / RATE, rng.standard_normal((rows, 4)) * [1e-2, 1e-3, 3.0, 5e-3]])
+    data = np.column_stack(
+        [np.arange(rows) / RATE, rng.standard_normal((rows, 4)) * [1e-2, 1e-3, 3.0, 5e-3]]
+    )
     with tempfile.TemporaryDirectory() as d:
         path = Path(d) / "w.csv"
         t0 = time.process_time()
         with open_table_writer(path, ["time", *OUTPUTS]) as w:
             for k in range(0, rows, 1 << 18):
-                w.write(data[k:k + (1 << 18)])
+                w.write(data[k : k + (1 << 18)])
         new = path.stat().st_size / 1e6 / (time.process_time() - t0)
         buf = io.BytesIO()
         t0 = time.process_time()
@@ -150,7 +176,9 @@ def _csv_writers(rows: int) -> tuple[float, float]:
 
 def main(argv=None) -> int:
     ap = OneLineParser(prog="python -m bench.simulate", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--hours", type=float, default=1.0, help="duration of the comparison job (default 1 h)")
+    ap.add_argument(
+        "--hours", type=float, default=1.0, help="duration of the comparison job (default 1 h)"
+    )
     ap.add_argument("--no-10h", action="store_true", help="skip the 10 h peak-RSS run")
     ap.add_argument("--child", choices=("lsim", "lfilter"), help=argparse.SUPPRESS)
     ap.add_argument("--duration", type=float, help=argparse.SUPPRESS)
@@ -161,17 +189,43 @@ def main(argv=None) -> int:
         return 0
     D = 3600.0 * args.hours
     n = int(D * RATE) + 1
-    print(f"job: paper preset, ISO 8608 C at 20 m/s, {D:g} s at {RATE:g} Hz ({n} steps), outputs "
-          f"{', '.join(OUTPUTS)}; whole processes (python start, imports, road, simulation, file)")
+    print(
+        f"job: paper preset, ISO 8608 C at 20 m/s, {D:g} s at {RATE:g} Hz ({n} steps), outputs "
+        f"{', '.join(OUTPUTS)}; whole processes (python start, imports, road, simulation, file)"
+    )
     with tempfile.TemporaryDirectory(dir=".") as d:
         res, wall_of = {}, {}
         for name, cmd in (
             ("flexride simulate -> .parquet", _flexride_cmd(D, f"{d}/f.parquet")),
             ("flexride simulate -> .csv", _flexride_cmd(D, f"{d}/f.csv")),
-            ("scipy.signal.lsim -> .parquet", [sys.executable, "-m", "bench.simulate", "--child", "lsim",
-                                               "--duration", str(D), "--out", f"{d}/l.parquet"]),
-            ("lfilter floor -> .parquet", [sys.executable, "-m", "bench.simulate", "--child", "lfilter",
-                                           "--duration", str(D), "--out", f"{d}/b.parquet"]),
+            (
+                "scipy.signal.lsim -> .parquet",
+                [
+                    sys.executable,
+                    "-m",
+                    "bench.simulate",
+                    "--child",
+                    "lsim",
+                    "--duration",
+                    str(D),
+                    "--out",
+                    f"{d}/l.parquet",
+                ],
+            ),
+            (
+                "lfilter floor -> .parquet",
+                [
+                    sys.executable,
+                    "-m",
+                    "bench.simulate",
+                    "--child",
+                    "lfilter",
+                    "--duration",
+                    str(D),
+                    "--out",
+                    f"{d}/b.parquet",
+                ],
+            ),
         ):
             wall, rss, cpu = _run(cmd)
             res[name] = cpu
@@ -179,41 +233,85 @@ def main(argv=None) -> int:
             print(f"  {name:<32} CPU {cpu:8.2f} s  wall {wall:8.2f} s  peak RSS {rss:7.1f} MB")
         # start-up (python, imports, model, discretization, file open) of each job: a 10 ms run
         start = {}
-        for name, cmd in (("flexride", _flexride_cmd(0.01, f"{d}/s.parquet")),
-                          ("lsim", [sys.executable, "-m", "bench.simulate", "--child", "lsim", "--duration", "0.01",
-                                    "--out", f"{d}/s2.parquet"]),
-                          ("lfilter", [sys.executable, "-m", "bench.simulate", "--child", "lfilter", "--duration",
-                                       "0.01", "--out", f"{d}/s3.parquet"])):
+        for name, cmd in (
+            ("flexride", _flexride_cmd(0.01, f"{d}/s.parquet")),
+            (
+                "lsim",
+                [
+                    sys.executable,
+                    "-m",
+                    "bench.simulate",
+                    "--child",
+                    "lsim",
+                    "--duration",
+                    "0.01",
+                    "--out",
+                    f"{d}/s2.parquet",
+                ],
+            ),
+            (
+                "lfilter",
+                [
+                    sys.executable,
+                    "-m",
+                    "bench.simulate",
+                    "--child",
+                    "lfilter",
+                    "--duration",
+                    "0.01",
+                    "--out",
+                    f"{d}/s3.parquet",
+                ],
+            ),
+        ):
             start[name] = _run(cmd)[2]
-        print(f"  start-up CPU (10 ms jobs): flexride {start['flexride']:.2f} s, lsim {start['lsim']:.2f} s, "
-              f"lfilter {start['lfilter']:.2f} s")
+        print(
+            f"  start-up CPU (10 ms jobs): flexride {start['flexride']:.2f} s, lsim {start['lsim']:.2f} s, "
+            f"lfilter {start['lfilter']:.2f} s"
+        )
         if not args.no_10h:
             # before this process reads the result tables: a forked child's peak RSS (wait4) starts
             # from the parent's RSS at the fork (measured: 795 MB when run after _read, 273 MB before)
             wall, rss, cpu = _run(_flexride_cmd(36000.0, f"{d}/ten.parquet"))
-            print(f"  flexride simulate 10 h -> .parquet  CPU {cpu:8.2f} s  wall {wall:8.2f} s  peak RSS {rss:7.1f} MB"
-                  f"  (goal < 500 MB)")
+            print(
+                f"  flexride simulate 10 h -> .parquet  CPU {cpu:8.2f} s  wall {wall:8.2f} s  peak RSS {rss:7.1f} MB"
+                f"  (goal < 500 MB)"
+            )
         csv_mb = os.path.getsize(f"{d}/f.csv") / 1e6
         f, ls, lf = _read(f"{d}/f.parquet"), _read(f"{d}/l.parquet"), _read(f"{d}/b.parquet")
         for label, other in (("lsim", ls), ("lfilter", lf)):
-            err = max(float(np.max(np.abs(other[o] - f[o])) / np.max(np.abs(f[o]))) for o in OUTPUTS)
+            err = max(
+                float(np.max(np.abs(other[o] - f[o])) / np.max(np.abs(f[o]))) for o in OUTPUTS
+            )
             print(f"  max |{label} - flexride| / peak over the 4 outputs: {err:.2g}")
         t_f = res["flexride simulate -> .parquet"]
         w_f = wall_of["flexride simulate -> .parquet"]
-        for label, key, goal in (("lsim", "scipy.signal.lsim -> .parquet", "<= 0.1"),
-                                 ("lfilter", "lfilter floor -> .parquet", "<= 2")):
-            print(f"  ratio flexride(.parquet) / {label:<8} CPU {t_f / res[key]:.3f}  wall {w_f / wall_of[key]:.3f}"
-                  f"  (goal {goal})")
+        for label, key, goal in (
+            ("lsim", "scipy.signal.lsim -> .parquet", "<= 0.1"),
+            ("lfilter", "lfilter floor -> .parquet", "<= 2"),
+        ):
+            print(
+                f"  ratio flexride(.parquet) / {label:<8} CPU {t_f / res[key]:.3f}  wall {w_f / wall_of[key]:.3f}"
+                f"  (goal {goal})"
+            )
         run_f = t_f - start["flexride"]
-        for label, key, short in (("lsim", "scipy.signal.lsim -> .parquet", "lsim"),
-                                  ("lfilter", "lfilter floor -> .parquet", "lfilter")):
-            print(f"  ratio without start-up, flexride / {label:<8} CPU {run_f / (res[key] - start[short]):.3f}")
+        for label, key, short in (
+            ("lsim", "scipy.signal.lsim -> .parquet", "lsim"),
+            ("lfilter", "lfilter floor -> .parquet", "lfilter"),
+        ):
+            print(
+                f"  ratio without start-up, flexride / {label:<8} CPU {run_f / (res[key] - start[short]):.3f}"
+            )
         key = "flexride simulate -> .csv"
-        print(f"  ratio flexride(.csv) / lfilter   CPU {res[key] / res['lfilter floor -> .parquet']:.3f}"
-              f"  (CSV {csv_mb:.0f} MB, {csv_mb / res[key]:.0f} MB per CPU s, whole process)")
+        print(
+            f"  ratio flexride(.csv) / lfilter   CPU {res[key] / res['lfilter floor -> .parquet']:.3f}"
+            f"  (CSV {csv_mb:.0f} MB, {csv_mb / res[key]:.0f} MB per CPU s, whole process)"
+        )
     new, old = _csv_writers(min(n, 720_000))
-    print(f"CSV writer, 5 columns: streaming 9 digits {new:.0f} MB per CPU s, numpy.savetxt %.17g {old:.0f} MB per CPU s "
-          f"({new / old:.1f}x)")
+    print(
+        f"CSV writer, 5 columns: streaming 9 digits {new:.0f} MB per CPU s, numpy.savetxt %.17g {old:.0f} MB per CPU s "
+        f"({new / old:.1f}x)"
+    )
     return 0
 
 

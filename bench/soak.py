@@ -50,6 +50,7 @@ measured slope.  The default threshold (10 MB/h) is NOT widened for it: a run of
 file rotation in the recorder would bound it), not noise.  A leak of one small object per
 step at 1 kHz (>= 50 bytes) would be >= 180 MB/h.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -78,7 +79,8 @@ MCAP_INDEX_BYTES_PER_CHUNK = 900.0
 
 _SUMMARY_RE = re.compile(
     r"flexride_sim: (?P<steps>\d+) steps \((?P<sim>[\d.]+) s sim time\) in (?P<wall>[\d.]+) s wall, "
-    r"achieved (?P<rate>[\d.]+) Hz.*?overruns (?P<overruns>\d+)")
+    r"achieved (?P<rate>[\d.]+) Hz.*?overruns (?P<overruns>\d+)"
+)
 
 
 @dataclass
@@ -104,14 +106,16 @@ class SoakResult:
     drift_last_s: float = math.nan
     drift_slope_s_per_h: float = math.nan
     diagnostics_reports: int = 0
-    foreign_reports: int = 0        # /diagnostics of other sim nodes on the domain (ignored)
+    foreign_reports: int = 0  # /diagnostics of other sim nodes on the domain (ignored)
     mcap_path: str = ""
     mcap_bytes: int = 0
     mcap_messages: dict[str, int] = field(default_factory=dict)
     mcap_chunks: int = 0
-    mcap_index_mb_per_h: float = math.nan   # expected RSS growth from the writer's chunk index
+    mcap_index_mb_per_h: float = math.nan  # expected RSS growth from the writer's chunk index
     failures: list[str] = field(default_factory=list)
-    rss_trace: list[tuple[float, float]] = field(default_factory=list)   # (s since stepping start, MB)
+    rss_trace: list[tuple[float, float]] = field(
+        default_factory=list
+    )  # (s since stepping start, MB)
 
     @property
     def ok(self) -> bool:
@@ -131,14 +135,20 @@ class SoakResult:
             f"  drift (lag of steps behind wall time x rate): max {1e3 * self.drift_max_s:.1f} ms, "
             f"last {1e3 * self.drift_last_s:.1f} ms, trend {1e3 * self.drift_slope_s_per_h:+.1f} ms/h "
             f"({self.diagnostics_reports} reports"
-            + (f"; {self.foreign_reports} of other sim nodes ignored)" if self.foreign_reports else ")"),
+            + (
+                f"; {self.foreign_reports} of other sim nodes ignored)"
+                if self.foreign_reports
+                else ")"
+            ),
         ]
         if self.mcap_path:
             counts = sorted(set(self.mcap_messages.values()))
-            lines.append(f"  MCAP {self.mcap_bytes / 1e6:.1f} MB, {len(self.mcap_messages)} topics x "
-                         f"{'/'.join(str(c) for c in counts) or '?'} messages, {self.mcap_chunks} chunks "
-                         f"(the writer's in-memory chunk index: ~{self.mcap_index_mb_per_h:.1f} MB/h of "
-                         f"the RSS slope)")
+            lines.append(
+                f"  MCAP {self.mcap_bytes / 1e6:.1f} MB, {len(self.mcap_messages)} topics x "
+                f"{'/'.join(str(c) for c in counts) or '?'} messages, {self.mcap_chunks} chunks "
+                f"(the writer's in-memory chunk index: ~{self.mcap_index_mb_per_h:.1f} MB/h of "
+                f"the RSS slope)"
+            )
         else:
             lines.append("  recording off")
         lines.append("  verdict: " + ("PASS" if self.ok else "FAIL: " + "; ".join(self.failures)))
@@ -150,7 +160,9 @@ class SoakResult:
 # ----------------------------------------------------------------------------------------
 
 
-def rss_slope(t_s: Sequence[float], rss_mb: Sequence[float], warmup_s: float) -> tuple[float, float, int]:
+def rss_slope(
+    t_s: Sequence[float], rss_mb: Sequence[float], warmup_s: float
+) -> tuple[float, float, int]:
     """Least-squares RSS slope (MB/h) over the samples with ``t >= warmup_s``.
 
     Returns ``(slope, fit window s, samples used)``; nan slope with fewer than 3 samples.
@@ -165,7 +177,9 @@ def rss_slope(t_s: Sequence[float], rss_mb: Sequence[float], warmup_s: float) ->
     return float(slope * 3600.0), float(np.ptp(t)), int(t.size)
 
 
-def drift(t_wall: Sequence[float], steps: Sequence[int], rate_hz: float) -> tuple[float, float, float]:
+def drift(
+    t_wall: Sequence[float], steps: Sequence[int], rate_hz: float
+) -> tuple[float, float, float]:
     """Lag of ``steps`` behind ``rate * (t_wall - t_origin)`` (s): ``(max, last, trend s/h)``.
 
     ``t_origin`` is estimated as ``min(t_wall - steps / rate)`` (reports arrive late, never
@@ -175,7 +189,7 @@ def drift(t_wall: Sequence[float], steps: Sequence[int], rate_hz: float) -> tupl
     k = np.asarray(steps, float)
     if t.size == 0:
         return math.nan, math.nan, math.nan
-    lag = (t - k / rate_hz)
+    lag = t - k / rate_hz
     lag = lag - lag.min()
     trend = float(np.polyfit(t, lag, 1)[0] * 3600.0) if t.size >= 3 and np.ptp(t) > 0 else math.nan
     return float(lag.max()), float(lag[-1]), trend
@@ -186,6 +200,7 @@ def ring_steps() -> int:
     try:
         import inspect
         from flexride_ros.recording.output_worker import OutputWorker
+
         return int(inspect.signature(OutputWorker).parameters["capacity"].default)
     except Exception:
         return 1 << 14
@@ -239,16 +254,23 @@ def parse_summary(text: str) -> dict[str, Any] | None:
     if m is None:
         return None
     line_end = text.find("\n", m.start())
-    line = text[m.start(): line_end if line_end >= 0 else len(text)]
+    line = text[m.start() : line_end if line_end >= 0 else len(text)]
     err = line.split(" ERROR: ", 1)[1].strip() if " ERROR: " in line else ""
-    return {"steps": int(m["steps"]), "sim_time_s": float(m["sim"]), "wall_s": float(m["wall"]),
-            "achieved_rate_hz": float(m["rate"]), "overruns": int(m["overruns"]), "error": err}
+    return {
+        "steps": int(m["steps"]),
+        "sim_time_s": float(m["sim"]),
+        "wall_s": float(m["wall"]),
+        "achieved_rate_hz": float(m["rate"]),
+        "overruns": int(m["overruns"]),
+        "error": err,
+    }
 
 
 def mcap_chunks(path: str) -> int:
     """Number of chunks in the MCAP summary (0 if unreadable)."""
     try:
         from mcap.reader import make_reader
+
         with open(path, "rb") as f:
             summary = make_reader(f).get_summary()
         return 0 if summary is None else len(summary.chunk_indexes)
@@ -268,6 +290,7 @@ def mcap_counts(path: str) -> dict[str, int]:
     """Message count per topic from the MCAP summary (``{}`` if unreadable)."""
     try:
         from mcap.reader import make_reader
+
         with open(path, "rb") as f:
             summary = make_reader(f).get_summary()
         if summary is None or summary.statistics is None:
@@ -292,9 +315,9 @@ class _DiagListener:
         from rclpy.executors import SingleThreadedExecutor
         from diagnostic_msgs.msg import DiagnosticArray
 
-        self.reports: list[tuple[float, int, int]] = []   # (monotonic, steps, overruns)
-        self.hardware_id = hardware_id      # the node's fully qualified name: other sim nodes
-        self.foreign = 0                    # on the same domain report on /diagnostics too
+        self.reports: list[tuple[float, int, int]] = []  # (monotonic, steps, overruns)
+        self.hardware_id = hardware_id  # the node's fully qualified name: other sim nodes
+        self.foreign = 0  # on the same domain report on /diagnostics too
         self._rclpy = rclpy
         self.context = Context()
         kw = {} if domain is None else {"domain_id": domain}
@@ -337,17 +360,31 @@ class _DiagListener:
         self._thread.join(timeout=2.0)
 
 
-def run_soak(*, duration_s: float = 3600.0, rate_hz: int = 1000, record: str | None = None,
-             keep_record: bool = False, no_record: bool = False, warmup_s: float | None = None, sample_period_s: float = 1.0,
-             domain: int | None = None, params_file: str | None = None,
-             extra_params: Sequence[str] = (), max_slope_mb_h: float = DEFAULT_MAX_SLOPE_MB_H,
-             max_drift_s: float = DEFAULT_MAX_DRIFT_S, log=None) -> SoakResult:
+def run_soak(
+    *,
+    duration_s: float = 3600.0,
+    rate_hz: int = 1000,
+    record: str | None = None,
+    keep_record: bool = False,
+    no_record: bool = False,
+    warmup_s: float | None = None,
+    sample_period_s: float = 1.0,
+    domain: int | None = None,
+    params_file: str | None = None,
+    extra_params: Sequence[str] = (),
+    max_slope_mb_h: float = DEFAULT_MAX_SLOPE_MB_H,
+    max_drift_s: float = DEFAULT_MAX_DRIFT_S,
+    log=None,
+) -> SoakResult:
     """Run the soak (blocking) and return its :class:`SoakResult` (``failures`` filled)."""
     import psutil
 
     log = log or (lambda s: print(s, file=sys.stderr, flush=True))
-    res = SoakResult(duration_s=float(duration_s), rate_hz=int(rate_hz),
-                     expected_steps=int(round(duration_s * rate_hz)))
+    res = SoakResult(
+        duration_s=float(duration_s),
+        rate_hz=int(rate_hz),
+        expected_steps=int(round(duration_s * rate_hz)),
+    )
     if warmup_s is None:
         warmup_s = default_warmup(duration_s, rate_hz)
     tmpdir = None
@@ -361,29 +398,52 @@ def run_soak(*, duration_s: float = 3600.0, rate_hz: int = 1000, record: str | N
     # a namespace of its own: its /diagnostics reports are told apart from any other sim
     # node on the same domain by their hardware_id (the node's fully qualified name)
     namespace = f"flexride_soak_{os.getpid()}"
-    cmd = [sys.executable, "-m", "flexride_ros.ros.sim_node", "--ros-args", "-r", f"__ns:=/{namespace}"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "flexride_ros.ros.sim_node",
+        "--ros-args",
+        "-r",
+        f"__ns:=/{namespace}",
+    ]
     if params_file:
         cmd += ["--params-file", params_file]
-    for kv in (f"duration:={float(duration_s)!r}", f"rate_hz:={int(rate_hz)}",
-               *([f"record.path:={record}"] if record else []), "diagnostics.period:=1.0", *extra_params):
+    for kv in (
+        f"duration:={float(duration_s)!r}",
+        f"rate_hz:={int(rate_hz)}",
+        *([f"record.path:={record}"] if record else []),
+        "diagnostics.period:=1.0",
+        *extra_params,
+    ):
         cmd += ["-p", kv]
     env = dict(os.environ)
     if domain is not None:
         env["ROS_DOMAIN_ID"] = str(domain)
     env["PYTHONUNBUFFERED"] = "1"
 
-    listener = _DiagListener(domain if domain is not None else
-                             (int(env["ROS_DOMAIN_ID"]) if env.get("ROS_DOMAIN_ID", "").isdigit() else None),
-                             f"/{namespace}/flexride_sim")
+    listener = _DiagListener(
+        domain
+        if domain is not None
+        else (int(env["ROS_DOMAIN_ID"]) if env.get("ROS_DOMAIN_ID", "").isdigit() else None),
+        f"/{namespace}/flexride_sim",
+    )
     lines: list[str] = []
     t0 = time.monotonic()
-    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                            text=True, start_new_session=True)
+    proc = subprocess.Popen(
+        cmd,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        start_new_session=True,
+    )
     reader = threading.Thread(target=lambda: lines.extend(proc.stdout), daemon=True)  # type: ignore[arg-type]
     reader.start()
     ps = psutil.Process(proc.pid)
-    samples: list[tuple[float, float]] = []     # (monotonic, MB)
-    log(f"soak: sim node pid {proc.pid}, {duration_s:g} s at {rate_hz} Hz, recording {record or 'off'}")
+    samples: list[tuple[float, float]] = []  # (monotonic, MB)
+    log(
+        f"soak: sim node pid {proc.pid}, {duration_s:g} s at {rate_hz} Hz, recording {record or 'off'}"
+    )
     next_log = t0 + 60.0
     try:
         nxt = time.monotonic()
@@ -392,7 +452,7 @@ def run_soak(*, duration_s: float = 3600.0, rate_hz: int = 1000, record: str | N
                 rss = ps.memory_info().rss
             except psutil.Error:
                 break
-            try:      # + the output child process (MCAP / rerun); the shared ring counts twice
+            try:  # + the output child process (MCAP / rerun); the shared ring counts twice
                 rss += sum(c.memory_info().rss for c in ps.children(recursive=True))
             except psutil.Error:
                 pass
@@ -400,7 +460,9 @@ def run_soak(*, duration_s: float = 3600.0, rate_hz: int = 1000, record: str | N
             now = time.monotonic()
             if now >= next_log and listener.reports:
                 _, k, ov = listener.reports[-1]
-                log(f"soak: {now - t0:7.0f} s wall, step {k}, overruns {ov}, RSS {samples[-1][1]:.1f} MB")
+                log(
+                    f"soak: {now - t0:7.0f} s wall, step {k}, overruns {ov}, RSS {samples[-1][1]:.1f} MB"
+                )
                 next_log += 60.0
             nxt += sample_period_s
             time.sleep(max(0.0, nxt - time.monotonic()))
@@ -434,7 +496,8 @@ def run_soak(*, duration_s: float = 3600.0, rate_hz: int = 1000, record: str | N
     if reps:
         t_step0 = min(t - k / rate_hz for t, k, _ in reps)
         res.drift_max_s, res.drift_last_s, res.drift_slope_s_per_h = drift(
-            [r[0] for r in reps], [r[1] for r in reps], rate_hz)
+            [r[0] for r in reps], [r[1] for r in reps], rate_hz
+        )
     else:
         t_step0 = t0
     trace = [(t - t_step0, mb) for t, mb in samples if t >= t_step0]
@@ -443,13 +506,15 @@ def run_soak(*, duration_s: float = 3600.0, rate_hz: int = 1000, record: str | N
         res.rss_start_mb, res.rss_end_mb = trace[0][1], trace[-1][1]
         res.rss_peak_mb = max(mb for _, mb in trace)
         res.rss_slope_mb_per_h, res.rss_fit_window_s, res.rss_samples = rss_slope(
-            [t for t, _ in trace], [mb for _, mb in trace], warmup_s)
+            [t for t, _ in trace], [mb for _, mb in trace], warmup_s
+        )
 
     if record and os.path.exists(record):
         res.mcap_chunks = mcap_chunks(record)
         if res.duration_s > 0:
-            res.mcap_index_mb_per_h = (res.mcap_chunks * MCAP_INDEX_BYTES_PER_CHUNK / 1e6
-                                       * 3600.0 / res.duration_s)
+            res.mcap_index_mb_per_h = (
+                res.mcap_chunks * MCAP_INDEX_BYTES_PER_CHUNK / 1e6 * 3600.0 / res.duration_s
+            )
         res.mcap_bytes = os.path.getsize(record)
         res.mcap_messages = mcap_counts(record)
     res.failures += verdict(res, max_slope_mb_h=max_slope_mb_h, max_drift_s=max_drift_s)
@@ -469,23 +534,49 @@ def build_parser() -> argparse.ArgumentParser:
     p = OneLineParser(
         prog="python -m bench.soak",
         description="Run the flexride_sim node for a long time with recording on and check "
-                    "memory growth (RSS slope), drift (steps vs elapsed time x rate) and step errors.")
+        "memory growth (RSS slope), drift (steps vs elapsed time x rate) and step errors.",
+    )
     p.add_argument("--duration", type=float, default=3600.0, help="sim time to run (s) [3600]")
     p.add_argument("--rate-hz", type=int, default=1000, help="step rate (Hz) [1000]")
-    p.add_argument("--record", metavar="PATH", help="MCAP file to record to [a temporary file, deleted]")
+    p.add_argument(
+        "--record", metavar="PATH", help="MCAP file to record to [a temporary file, deleted]"
+    )
     p.add_argument("--keep-record", action="store_true", help="keep the temporary MCAP file")
-    p.add_argument("--no-record", action="store_true",
-                   help="run without recording (separates the node's memory from the MCAP writer's)")
-    p.add_argument("--warmup", type=float, help="seconds excluded from the RSS fit [max(min(60, duration/4), ring fill + 2 s)]")
+    p.add_argument(
+        "--no-record",
+        action="store_true",
+        help="run without recording (separates the node's memory from the MCAP writer's)",
+    )
+    p.add_argument(
+        "--warmup",
+        type=float,
+        help="seconds excluded from the RSS fit [max(min(60, duration/4), ring fill + 2 s)]",
+    )
     p.add_argument("--sample-period", type=float, default=1.0, help="RSS sampling period (s) [1]")
-    p.add_argument("--max-rss-slope", type=float, default=DEFAULT_MAX_SLOPE_MB_H,
-                   help=f"fail above this RSS slope (MB/h) [{DEFAULT_MAX_SLOPE_MB_H:g}]")
-    p.add_argument("--max-drift", type=float, default=DEFAULT_MAX_DRIFT_S,
-                   help=f"fail above this lag of steps behind wall time (s) [{DEFAULT_MAX_DRIFT_S:g}]")
-    p.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID for the node and the listener [environment]")
+    p.add_argument(
+        "--max-rss-slope",
+        type=float,
+        default=DEFAULT_MAX_SLOPE_MB_H,
+        help=f"fail above this RSS slope (MB/h) [{DEFAULT_MAX_SLOPE_MB_H:g}]",
+    )
+    p.add_argument(
+        "--max-drift",
+        type=float,
+        default=DEFAULT_MAX_DRIFT_S,
+        help=f"fail above this lag of steps behind wall time (s) [{DEFAULT_MAX_DRIFT_S:g}]",
+    )
+    p.add_argument(
+        "--domain-id", type=int, help="ROS_DOMAIN_ID for the node and the listener [environment]"
+    )
     p.add_argument("--params-file", help="ROS 2 params file for the sim node")
-    p.add_argument("-p", "--param", action="append", default=[], metavar="NAME:=VALUE",
-                   help="extra sim node parameter (repeatable)")
+    p.add_argument(
+        "-p",
+        "--param",
+        action="append",
+        default=[],
+        metavar="NAME:=VALUE",
+        help="extra sim node parameter (repeatable)",
+    )
     p.add_argument("--json", metavar="PATH", help="write the figures (and the RSS trace) as JSON")
     return p
 
@@ -516,11 +607,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     if a.no_record and a.record:
         print("soak: --no-record and --record exclude each other", file=sys.stderr)
         return 2
-    res = run_soak(duration_s=a.duration, rate_hz=a.rate_hz, record=a.record, keep_record=a.keep_record,
-                   no_record=a.no_record,
-                   warmup_s=a.warmup, sample_period_s=a.sample_period, domain=a.domain_id,
-                   params_file=a.params_file, extra_params=a.param,
-                   max_slope_mb_h=a.max_rss_slope, max_drift_s=a.max_drift)
+    res = run_soak(
+        duration_s=a.duration,
+        rate_hz=a.rate_hz,
+        record=a.record,
+        keep_record=a.keep_record,
+        no_record=a.no_record,
+        warmup_s=a.warmup,
+        sample_period_s=a.sample_period,
+        domain=a.domain_id,
+        params_file=a.params_file,
+        extra_params=a.param,
+        max_slope_mb_h=a.max_rss_slope,
+        max_drift_s=a.max_drift,
+    )
     print(res.text(), flush=True)
     if a.json:
         d = asdict(res)

@@ -8,6 +8,7 @@ For each source tree (default: this one; give an older checkout, e.g. ``git work
 ``sys.path``), for: an error found before any model is built, ``--help``, and ``modes`` on
 the paper preset.  The interpreter is this one (the project's venv).
 """
+
 from __future__ import annotations
 
 import statistics
@@ -30,8 +31,13 @@ def median_start_s(tree: Path, args: list[str], runs: int) -> float:
     times = []
     for _ in range(runs):
         t0 = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "flexride_ros.cli", *args], cwd=tree, stdout=subprocess.DEVNULL,
-                       stderr=subprocess.DEVNULL, check=False)
+        subprocess.run(
+            [sys.executable, "-m", "flexride_ros.cli", *args],
+            cwd=tree,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+            check=False,
+        )
         times.append(time.perf_counter() - t0)
     return statistics.median(times)
 
@@ -46,11 +52,16 @@ def main(argv: list[str] | None = None) -> int:
     trees = a.trees or [Path(__file__).resolve().parents[1]]
     for tree in trees:
         if not any((tree / "flexride_ros" / f).is_file() for f in ("cli.py", "cli/__main__.py")):
-            ap.error(f"{tree}: not a flexride_ros source tree (no flexride_ros/cli.py nor cli/__main__.py)")
+            ap.error(
+                f"{tree}: not a flexride_ros source tree (no flexride_ros/cli.py nor cli/__main__.py)"
+            )
     for tree in trees:
         for name, args in CASES.items():
-            print(f"{str(tree):24s} {name:40s} median {median_start_s(tree, args, a.runs):.3f} s "
-                  f"of {a.runs}", flush=True)
+            print(
+                f"{str(tree):24s} {name:40s} median {median_start_s(tree, args, a.runs):.3f} s "
+                f"of {a.runs}",
+                flush=True,
+            )
     return 0
 
 

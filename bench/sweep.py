@@ -17,6 +17,7 @@ how busy the workers were (sum of the cases' wall times / (workers x sweep wall 
 100 % means the dispatch keeps every worker fed and the throughput is set by the CPU the
 workers get).
 """
+
 from __future__ import annotations
 
 import logging
@@ -54,7 +55,9 @@ def spec_text(method: str, cases: int, length_m: float, seed: int) -> str:
         tcfg = "time: {rate_hz: 1000, discard_s: 2}"
     else:
         road, tcfg = "{classes: [C], speeds_mps: [20]}", ""
-    return textwrap.dedent(SPEC.format(method=method, cases=cases, seed=seed, road=road, time=tcfg)).lstrip()
+    return textwrap.dedent(
+        SPEC.format(method=method, cases=cases, seed=seed, road=road, time=tcfg)
+    ).lstrip()
 
 
 def _warm(n_workers: int):
@@ -66,9 +69,17 @@ def _warm(n_workers: int):
     import dask
 
     t0 = time.perf_counter()
-    with dask.config.set({"distributed.worker.profile.enabled": False}):   # as run_sweep's LocalCluster
-        cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                               dashboard_address=None, silence_logs=logging.ERROR)
+    with dask.config.set(
+        {"distributed.worker.profile.enabled": False}
+    ):  # as run_sweep's LocalCluster
+        cluster = LocalCluster(
+            n_workers=n_workers,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address=None,
+            silence_logs=logging.ERROR,
+        )
     client = Client(cluster)
     tasks = []
     for method in ("spectral", "time"):
@@ -86,7 +97,7 @@ def run(method: str, workers: int, cases: int, length_m: float, seed: int, tmp: 
     from flexride_ros.sweep.spec import parse_spec
 
     spec = parse_spec(spec_text(method, cases, length_m, seed), f"bench-{method}.yaml")
-    if not workers:     # the same warm-up in this process
+    if not workers:  # the same warm-up in this process
         warm = parse_spec(spec_text(method, 1, 100, 999))
         evaluate_cases([warm.cases[0].task(warm.metrics)])
     out = tmp / f"{method}-{workers}-{seed}.parquet"
@@ -97,9 +108,14 @@ def run(method: str, workers: int, cases: int, length_m: float, seed: int, tmp: 
     try:
         cpu0 = _worker_cpu(client) + time.process_time()
         t0 = time.perf_counter()
-        summary = run_sweep(spec, out, workers=0 if not workers else workers,
-                            scheduler=cluster.scheduler_address if cluster else None, quiet=True,
-                            log=lambda _msg: None)
+        summary = run_sweep(
+            spec,
+            out,
+            workers=0 if not workers else workers,
+            scheduler=cluster.scheduler_address if cluster else None,
+            quiet=True,
+            log=lambda _msg: None,
+        )
         wall = time.perf_counter() - t0
         cpu = _worker_cpu(client) + time.process_time() - cpu0
     finally:
@@ -110,9 +126,16 @@ def run(method: str, workers: int, cases: int, length_m: float, seed: int, tmp: 
     import pyarrow.parquet as pq
 
     busy = sum(pq.read_table(out, columns=["elapsed_s"]).column("elapsed_s").to_pylist())
-    return {"method": method, "workers": workers, "cases": summary.ran, "wall_s": wall,
-            "cases_per_s": summary.ran / wall, "startup_s": startup, "cpu_s": cpu,
-            "busy": busy / (max(workers, 1) * wall)}
+    return {
+        "method": method,
+        "workers": workers,
+        "cases": summary.ran,
+        "wall_s": wall,
+        "cases_per_s": summary.ran / wall,
+        "startup_s": startup,
+        "cpu_s": cpu,
+        "busy": busy / (max(workers, 1) * wall),
+    }
 
 
 def _worker_cpu(client) -> float:
@@ -125,8 +148,12 @@ def _worker_cpu(client) -> float:
 def main(argv=None) -> int:
     ap = OneLineParser(prog="python -m bench.sweep", description=__doc__.splitlines()[0])
     ap.add_argument("--cases", type=int, default=48, help="design points per method (default 48)")
-    ap.add_argument("--length", type=float, default=500.0, help="time-method road length, m (default 500)")
-    ap.add_argument("--repeat", type=int, default=1, help="rounds of all configurations (default 1)")
+    ap.add_argument(
+        "--length", type=float, default=500.0, help="time-method road length, m (default 500)"
+    )
+    ap.add_argument(
+        "--repeat", type=int, default=1, help="rounds of all configurations (default 1)"
+    )
     args = ap.parse_args(argv)
     tmp = Path(tempfile.mkdtemp(prefix="bench-sweep-"))
     rows = []
@@ -136,25 +163,36 @@ def main(argv=None) -> int:
                 for workers in (0, 1, 2):
                     rows.append(run(method, workers, args.cases, args.length, 100 + r, tmp))
                     x = rows[-1]
-                    print(f"  {method:<8} workers {workers}: {x['cases']} cases in {x['wall_s']:.2f} s = "
-                          f"{x['cases_per_s']:.1f} cases/s, {x['cases'] / x['cpu_s']:.1f} cases per CPU-s, workers "
-                          f"busy {100 * x['busy']:.0f} % (cluster start + warm-up {x['startup_s']:.1f} s)", flush=True)
+                    print(
+                        f"  {method:<8} workers {workers}: {x['cases']} cases in {x['wall_s']:.2f} s = "
+                        f"{x['cases_per_s']:.1f} cases/s, {x['cases'] / x['cpu_s']:.1f} cases per CPU-s, workers "
+                        f"busy {100 * x['busy']:.0f} % (cluster start + warm-up {x['startup_s']:.1f} s)",
+                        flush=True,
+                    )
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     load = os.getloadavg()
-    print(f"\nsweep throughput ({os.cpu_count()} CPUs, load average {load[0]:.1f} {load[1]:.1f} {load[2]:.1f}; "
-          f"best of {args.repeat})")
-    print("| method | in-process (cases/s) | 1 worker (cases/s) | 2 workers (cases/s) | 2 w / 1 w | 1 w / in-process "
-          "| cases per CPU-s: in-process, 1 w, 2 w | workers busy: 1 w, 2 w |")
+    print(
+        f"\nsweep throughput ({os.cpu_count()} CPUs, load average {load[0]:.1f} {load[1]:.1f} {load[2]:.1f}; "
+        f"best of {args.repeat})"
+    )
+    print(
+        "| method | in-process (cases/s) | 1 worker (cases/s) | 2 workers (cases/s) | 2 w / 1 w | 1 w / in-process "
+        "| cases per CPU-s: in-process, 1 w, 2 w | workers busy: 1 w, 2 w |"
+    )
     print("|---|---|---|---|---|---|---|---|")
     for method in ("spectral", "time"):
-        sel = {w: [x for x in rows if x["method"] == method and x["workers"] == w] for w in (0, 1, 2)}
+        sel = {
+            w: [x for x in rows if x["method"] == method and x["workers"] == w] for w in (0, 1, 2)
+        }
         best = {w: max(x["cases_per_s"] for x in sel[w]) for w in sel}
         eff = {w: max(x["cases"] / x["cpu_s"] for x in sel[w]) for w in sel}
         busy = {w: max(x["busy"] for x in sel[w]) for w in sel}
-        print(f"| {method} | {best[0]:.1f} | {best[1]:.1f} | {best[2]:.1f} | {best[2] / best[1]:.2f} | "
-              f"{best[1] / best[0]:.2f} | {eff[0]:.1f}, {eff[1]:.1f}, {eff[2]:.1f} | "
-              f"{100 * busy[1]:.0f} %, {100 * busy[2]:.0f} % |")
+        print(
+            f"| {method} | {best[0]:.1f} | {best[1]:.1f} | {best[2]:.1f} | {best[2] / best[1]:.2f} | "
+            f"{best[1] / best[0]:.2f} | {eff[0]:.1f}, {eff[1]:.1f}, {eff[2]:.1f} | "
+            f"{100 * busy[1]:.0f} %, {100 * busy[2]:.0f} % |"
+        )
     return 0
 
 

@@ -28,6 +28,7 @@ samples (MCAP ``deflection`` at the station at L/2, .rrd series ``deflection_mid
 entity ``bending``), their
 count and time steps, and the spectral peak above 5 Hz of each (and of 30 Hz point samples).
 """
+
 from __future__ import annotations
 
 import importlib.util
@@ -43,7 +44,7 @@ import numpy as np
 from flexride_ros.cli.checks import OneLineParser
 
 REPO = Path(__file__).resolve().parents[1]
-BASELINE = "46ca013"   # rerun_stream.py before "every step" (30 Hz point samples)
+BASELINE = "46ca013"  # rerun_stream.py before "every step" (30 Hz point samples)
 
 _CLIENT = r"""
 import asyncio, json, sys, time, websockets
@@ -90,15 +91,22 @@ def run_data(seconds: float):
 def baseline_streamer():
     """The RerunStreamer class of commit BASELINE, or None without git."""
     try:
-        src = subprocess.run(["git", "show", f"{BASELINE}:flexride_ros/recording/rerun_stream.py"],
-                             cwd=REPO, capture_output=True, check=True, text=True).stdout
+        src = subprocess.run(
+            ["git", "show", f"{BASELINE}:flexride_ros/recording/rerun_stream.py"],
+            cwd=REPO,
+            capture_output=True,
+            check=True,
+            text=True,
+        ).stdout
     except (OSError, subprocess.CalledProcessError):
         return None
     with tempfile.TemporaryDirectory() as d:
         f = Path(d) / "rerun_stream_baseline.py"
         f.write_text(src)
         # named inside the package so that its relative import (.mcap_recorder) resolves
-        spec = importlib.util.spec_from_file_location("flexride_ros.recording._rerun_stream_baseline", f)
+        spec = importlib.util.spec_from_file_location(
+            "flexride_ros.recording._rerun_stream_baseline", f
+        )
         mod = importlib.util.module_from_spec(spec)
         spec.loader.exec_module(mod)
     return mod.RerunStreamer
@@ -130,7 +138,9 @@ def compare(mcap_path: str, rrd_path: str) -> int:
         meta = {m.name: m.metadata for m in make_reader(f).iter_metadata()}
     st = np.array(json.loads(meta["flexride.recording"]["station_positions_m"]))
     mid = int(np.argmin(abs(st - st[-1] / 2)))
-    mc = [(t, m.data[mid]) for _, t, m in read_messages(mcap_path, ["deflection", "/deflection"])]   # the node records /deflection
+    mc = [
+        (t, m.data[mid]) for _, t, m in read_messages(mcap_path, ["deflection", "/deflection"])
+    ]  # the node records /deflection
     t_m, v_m = np.array([t for t, _ in mc]), np.array([v for _, v in mc])
     rows, chunks, labels = [], [], []
     for chunk in RrdReader(rrd_path).stream():
@@ -147,16 +157,20 @@ def compare(mcap_path: str, rrd_path: str) -> int:
         rows += list(zip(t.tolist(), (v[j] for v in rb.column("Scalars:scalars").to_pylist())))
     rows.sort()
     t_r, v_r = np.array([t for t, _ in rows]), np.array([v for _, v in rows])
-    t_m = t_m - t_m[0]          # the MCAP holds ROS-clock stamps, the .rrd the time since the first step
+    t_m = t_m - t_m[0]  # the MCAP holds ROS-clock stamps, the .rrd the time since the first step
     t_r = t_r - t_r[0]
     fs = 1e9 / float(np.median(np.diff(t_m)))
     print(f"station {mid} at {st[mid]:.4f} m of L = {st[-1]:.4f} m; step rate {fs:.1f} Hz")
-    print(f"MCAP samples {len(t_m)}, .rrd samples {len(t_r)}, same times: {np.array_equal(t_m, t_r)}, "
-          f"max |difference| {np.max(abs(v_m - v_r)) if np.array_equal(t_m, t_r) else float('nan'):.3g} m")
+    print(
+        f"MCAP samples {len(t_m)}, .rrd samples {len(t_r)}, same times: {np.array_equal(t_m, t_r)}, "
+        f"max |difference| {np.max(abs(v_m - v_r)) if np.array_equal(t_m, t_r) else float('nan'):.3g} m"
+    )
     f_m, f_r = peak_hz(v_m, fs), peak_hz(v_r, fs)
     dec = int(round(fs / 30))
-    print(f"peak above 5 Hz: MCAP {f_m:.3f} Hz, .rrd {f_r:.3f} Hz ({100 * (f_r - f_m) / f_m:+.3f} %); "
-          f"30 Hz point samples of the same: {peak_hz(v_m[::dec], fs / dec):.3f} Hz")
+    print(
+        f"peak above 5 Hz: MCAP {f_m:.3f} Hz, .rrd {f_r:.3f} Hz ({100 * (f_r - f_m) / f_m:+.3f} %); "
+        f"30 Hz point samples of the same: {peak_hz(v_m[::dec], fs / dec):.3f} Hz"
+    )
     return 0
 
 
@@ -171,22 +185,30 @@ def serve_memory(limit: str, seconds: float) -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    r = RerunStreamer("serve", url=f"rerun+http://127.0.0.1:{port}/proxy", output_names=list(dm.output_names),
-                      stations_m=model.stations.tolist(), length_m=model.wheelbase, comfort_fs_hz=1000.0,
-                      server_memory_limit=limit).open()
+    r = RerunStreamer(
+        "serve",
+        url=f"rerun+http://127.0.0.1:{port}/proxy",
+        output_names=list(dm.output_names),
+        stations_m=model.stations.tolist(),
+        length_m=model.wheelbase,
+        comfort_fs_hz=1000.0,
+        server_memory_limit=limit,
+    ).open()
     p = psutil.Process()
     r.write_rows(t_ns[:1000], u[:1000], y[:1000])
     r.flush()
     time.sleep(1.0)
     rss0 = p.memory_info().rss
     for i in range(1000, len(t_ns), 50):
-        r.write_rows(t_ns[i:i + 50], u[i:i + 50], y[i:i + 50])
+        r.write_rows(t_ns[i : i + 50], u[i : i + 50], y[i : i + 50])
     r.flush()
     time.sleep(2.0)
     grow = p.memory_info().rss - rss0
     r.close()
-    print(f"server_memory_limit {limit}: RSS growth {grow / 1e6:.1f} MB over {seconds:g} s of sim time "
-          f"({grow / seconds / 1e3:.0f} kB/s)")
+    print(
+        f"server_memory_limit {limit}: RSS growth {grow / 1e6:.1f} MB over {seconds:g} s of sim time "
+        f"({grow / seconds / 1e3:.0f} kB/s)"
+    )
     return 0
 
 
@@ -212,32 +234,63 @@ def _bench(a, model, dm, t_ns, u, y, Old, tmp: str) -> int:
     from flexride_ros.recording.rerun_stream import RerunStreamer
 
     n = len(t_ns)
-    kw = dict(output_names=list(dm.output_names), stations_m=model.stations.tolist(), length_m=model.wheelbase)
+    kw = dict(
+        output_names=list(dm.output_names),
+        stations_m=model.stations.tolist(),
+        length_m=model.wheelbase,
+    )
     rows = [(k, min(k + 50, n)) for k in range(0, n, 50)]
     print(f"{n} steps of {len(dm.output_names)} outputs; CPU us/step (1 kHz: /10 = % of a core)")
     for r in range(a.rounds):
         if Old is not None:
             p = os.path.join(tmp, f"old{r}.rrd")
             s = Old("save", path=p, **kw)
-            us = cpu_per_step(lambda: ([s.log(t_ns[k] * 1e-9, u[k, 0], u[k, 1], y[k]) for k in range(n)], s.close()), n)
-            print(f"round {r}: rerun old (30 Hz)      {us:6.1f} us/step  {os.path.getsize(p) / a.seconds / 1e3:7.1f} kB/s sim")
+            us = cpu_per_step(
+                lambda: (
+                    [s.log(t_ns[k] * 1e-9, u[k, 0], u[k, 1], y[k]) for k in range(n)],
+                    s.close(),
+                ),
+                n,
+            )
+            print(
+                f"round {r}: rerun old (30 Hz)      {us:6.1f} us/step  {os.path.getsize(p) / a.seconds / 1e3:7.1f} kB/s sim"
+            )
         p = os.path.join(tmp, f"new{r}.rrd")
         s = RerunStreamer("save", path=p, comfort_fs_hz=1000.0, **kw).open()
-        us = cpu_per_step(lambda: ([s.write(int(t_ns[k]), u[k], y[k]) for k in range(n)], s.close()), n)
-        print(f"round {r}: rerun every step write {us:6.1f} us/step  {os.path.getsize(p) / a.seconds / 1e3:7.1f} kB/s sim")
+        us = cpu_per_step(
+            lambda: ([s.write(int(t_ns[k]), u[k], y[k]) for k in range(n)], s.close()), n
+        )
+        print(
+            f"round {r}: rerun every step write {us:6.1f} us/step  {os.path.getsize(p) / a.seconds / 1e3:7.1f} kB/s sim"
+        )
         p = os.path.join(tmp, f"rows{r}.rrd")
         s = RerunStreamer("save", path=p, comfort_fs_hz=1000.0, **kw).open()
-        us = cpu_per_step(lambda: ([s.write_rows(t_ns[i:j], u[i:j], y[i:j]) for i, j in rows], s.close()), n)
+        us = cpu_per_step(
+            lambda: ([s.write_rows(t_ns[i:j], u[i:j], y[i:j]) for i, j in rows], s.close()), n
+        )
         print(f"round {r}: rerun every step rows  {us:6.1f} us/step")
-        f = FoxgloveLive("serve", port=0, output_names=list(dm.output_names),
-                         station_positions=model.stations.tolist(), comfort_fs_hz=1000.0).open()
+        f = FoxgloveLive(
+            "serve",
+            port=0,
+            output_names=list(dm.output_names),
+            station_positions=model.stations.tolist(),
+            comfort_fs_hz=1000.0,
+        ).open()
         us = cpu_per_step(lambda: [f.write_rows(t_ns[i:j], u[i:j], y[i:j]) for i, j in rows], n)
         print(f"round {r}: foxglove, no client     {us:6.1f} us/step")
         f.close()
-        f = FoxgloveLive("serve", port=0, output_names=list(dm.output_names),
-                         station_positions=model.stations.tolist(), comfort_fs_hz=1000.0).open()
-        c = subprocess.Popen([sys.executable, "-c", _CLIENT, f.url, str(a.seconds + 5)],
-                             stdout=subprocess.PIPE, text=True)
+        f = FoxgloveLive(
+            "serve",
+            port=0,
+            output_names=list(dm.output_names),
+            station_positions=model.stations.tolist(),
+            comfort_fs_hz=1000.0,
+        ).open()
+        c = subprocess.Popen(
+            [sys.executable, "-c", _CLIENT, f.url, str(a.seconds + 5)],
+            stdout=subprocess.PIPE,
+            text=True,
+        )
         assert c.stdout is not None
         line = c.stdout.readline().strip()
         deadline = time.monotonic() + 10
@@ -247,17 +300,19 @@ def _bench(a, model, dm, t_ns, u, y, Old, tmp: str) -> int:
 
         def paced():
             w0 = time.monotonic()
-            for m, (i, j) in enumerate(rows):     # 50 rows every 50 ms of wall time, as the child
+            for m, (i, j) in enumerate(rows):  # 50 rows every 50 ms of wall time, as the child
                 f.write_rows(t_ns[i:j], u[i:j], y[i:j])
                 time.sleep(max(0.0, w0 + (m + 1) * period - time.monotonic()))
 
         us = cpu_per_step(paced, n)
-        time.sleep(1.0)                           # let the client drain before the stop
+        time.sleep(1.0)  # let the client drain before the stop
         f.close()
         got = c.communicate(timeout=a.seconds + 30)[0].strip()
         sent = n * (len(f.topics) - 1) + int(a.seconds * 2)
-        print(f"round {r}: foxglove, 1 client      {us:6.1f} us/step  ({line}; {got} of {sent} sent; "
-              f"outbox-full reports {f.slow_client_reports})")
+        print(
+            f"round {r}: foxglove, 1 client      {us:6.1f} us/step  ({line}; {got} of {sent} sent; "
+            f"outbox-full reports {f.slow_client_reports})"
+        )
     return 0
 
 

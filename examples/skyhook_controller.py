@@ -3,6 +3,7 @@
 Run it beside ``ros2 run flexride_ros sim --ros-args -p actuators.enabled:=true``:
 ``python examples/skyhook_controller.py [--ros-args -p skyhook.coefficient:=2000.0]``.
 """
+
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -13,15 +14,15 @@ from sensor_msgs.msg import JointState
 class Skyhook(Node):
     def __init__(self):
         super().__init__("skyhook_controller")
-        self.c = self.declare_parameter("skyhook.coefficient", 2000.0).value       # N s/m
-        self.limit = self.declare_parameter("skyhook.force_limit", 2000.0).value   # N
+        self.c = self.declare_parameter("skyhook.coefficient", 2000.0).value  # N s/m
+        self.limit = self.declare_parameter("skyhook.force_limit", 2000.0).value  # N
         latest = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
         self.pub = self.create_publisher(JointState, "actuator/command", 1)
         self.create_subscription(JointState, "body_velocity", self.on_velocity, latest)
 
     def on_velocity(self, msg):
         cmd = JointState(name=["front", "rear"])
-        cmd.header.stamp = msg.header.stamp           # the state this command answers
+        cmd.header.stamp = msg.header.stamp  # the state this command answers
         cmd.effort = [max(-self.limit, min(self.limit, -self.c * v)) for v in msg.velocity]
         self.pub.publish(cmd)
 

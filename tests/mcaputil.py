@@ -1,12 +1,17 @@
 """Build small ROS 2 MCAP files in memory for the road-file tests (test_cli_errors, test_fuzz)."""
+
 from __future__ import annotations
 
 import io
 from typing import Mapping, Sequence
 
 
-def mcap_bytes(streams: Mapping[str, Sequence[tuple[int, object]]], schemas: Mapping[str, tuple[str, str]] | None = None,
-               compression: str = "zstd", chunk_size: int = 1 << 20) -> bytes:
+def mcap_bytes(
+    streams: Mapping[str, Sequence[tuple[int, object]]],
+    schemas: Mapping[str, tuple[str, str]] | None = None,
+    compression: str = "zstd",
+    chunk_size: int = 1 << 20,
+) -> bytes:
     """An MCAP (profile ros2) holding ``streams`` = ``{topic: [(log_time_ns, data), ...]}``.
 
     Each message is ``{"data": value}`` of the topic's schema ``schemas[topic] = (name,
@@ -17,7 +22,9 @@ def mcap_bytes(streams: Mapping[str, Sequence[tuple[int, object]]], schemas: Map
     from mcap_ros2.writer import Writer
 
     buf = io.BytesIO()
-    writer = Writer(buf, chunk_size=chunk_size, compression=getattr(CompressionType, compression.upper()))
+    writer = Writer(
+        buf, chunk_size=chunk_size, compression=getattr(CompressionType, compression.upper())
+    )
     registered = {}
     for topic, msgs in streams.items():
         name, text = (schemas or {}).get(topic, ("std_msgs/msg/Float64", "float64 data"))

@@ -6,6 +6,7 @@ its own slice, so concurrent workers never share one) and
 ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` so that parallel runs on one machine do not see
 each other.
 """
+
 from __future__ import annotations
 
 import itertools
@@ -29,12 +30,13 @@ PYTHON = sys.executable
 def have_rclpy() -> bool:
     try:
         import rclpy  # noqa: F401
+
         return True
     except Exception:
         return False
 
 
-_DOMAIN_LO, _DOMAIN_N = 100, 101          # domains 100..200 (0..232 are valid for Fast DDS)
+_DOMAIN_LO, _DOMAIN_N = 100, 101  # domains 100..200 (0..232 are valid for Fast DDS)
 
 
 def _domain_slice() -> tuple[int, int]:
@@ -102,13 +104,26 @@ def ros_args(params: Mapping[str, Any]) -> list[str]:
 class NodeProcess:
     """A node started as ``python -m <module> --ros-args -p ...`` in its own process group."""
 
-    def __init__(self, module: str, params: Mapping[str, Any], domain: int,
-                 cmd: list[str] | None = None, cwd: Path | str | None = None,
-                 preexec_fn: Callable[[], Any] | None = None) -> None:
+    def __init__(
+        self,
+        module: str,
+        params: Mapping[str, Any],
+        domain: int,
+        cmd: list[str] | None = None,
+        cwd: Path | str | None = None,
+        preexec_fn: Callable[[], Any] | None = None,
+    ) -> None:
         self.cmd = (cmd or [PYTHON, "-m", module]) + ros_args(params)
-        self.proc = subprocess.Popen(self.cmd, cwd=str(cwd or REPO), env=ros_env(domain),
-                                     stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                                     start_new_session=True, preexec_fn=preexec_fn)
+        self.proc = subprocess.Popen(
+            self.cmd,
+            cwd=str(cwd or REPO),
+            env=ros_env(domain),
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+            start_new_session=True,
+            preexec_fn=preexec_fn,
+        )
         self.output = ""
         self._lines: list[str] = []
         self._reader = threading.Thread(target=self._read, daemon=True)
@@ -164,9 +179,11 @@ class TestClient:
     publish road inputs.
     """
 
-    __test__ = False   # not a pytest class
+    __test__ = False  # not a pytest class
 
-    def __init__(self, domain: int, name: str = "flexride_test_client", sim_topics: bool = True) -> None:
+    def __init__(
+        self, domain: int, name: str = "flexride_test_client", sim_topics: bool = True
+    ) -> None:
         os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
         import rclpy
         from rclpy.context import Context
@@ -179,19 +196,24 @@ class TestClient:
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain)
         self.node = rclpy.create_node(name, context=self.context)
-        deep = QoSProfile(depth=5000, history=HistoryPolicy.KEEP_LAST,
-                          reliability=ReliabilityPolicy.RELIABLE)
+        deep = QoSProfile(
+            depth=5000, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE
+        )
         self.lock = threading.Lock()
         self.states: dict[int, tuple[tuple[float, ...], tuple[float, ...]]] = {}
         self.used: dict[int, tuple[float, float]] = {}
         self.bounce: list[float] = []
         self.pitch: list[float] = []
         self.state_names: tuple[str, ...] = ()
-        if sim_topics:      # off: a client that keeps up under load with a few topics of its own
+        if sim_topics:  # off: a client that keeps up under load with a few topics of its own
             self.node.create_subscription(JointState, "state", self._on_state, deep)
             self.node.create_subscription(JointState, "road/used", self._on_used, deep)
-            self.node.create_subscription(Float64, "bounce", lambda m: self._append(self.bounce, m.data), deep)
-            self.node.create_subscription(Float64, "pitch", lambda m: self._append(self.pitch, m.data), deep)
+            self.node.create_subscription(
+                Float64, "bounce", lambda m: self._append(self.bounce, m.data), deep
+            )
+            self.node.create_subscription(
+                Float64, "pitch", lambda m: self._append(self.pitch, m.data), deep
+            )
         self.pub_front = self.node.create_publisher(Float64, "road/front", 10)
         self.pub_rear = self.node.create_publisher(Float64, "road/rear", 10)
         self._road: Callable[[float], tuple[float, float]] | None = None
@@ -208,18 +230,19 @@ class TestClient:
             lst.append(v)
 
     def _on_state(self, m) -> None:
-        k = (m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec)
+        k = m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
         with self.lock:
             self.state_names = tuple(m.name)
             self.states[k] = (tuple(m.position), tuple(m.velocity))
 
     def _on_used(self, m) -> None:
-        k = (m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec)
+        k = m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
         with self.lock:
             self.used[k] = (m.position[0], m.position[1])
 
     def _spin_loop(self) -> None:
         from rclpy.executors import ExternalShutdownException
+
         try:
             while self.context.ok():
                 self.executor.spin_once(timeout_sec=0.05)
@@ -230,12 +253,22 @@ class TestClient:
                 print(f"TestClient spin stopped: {type(e).__name__}: {e}", file=sys.stderr)
 
     # -- generic subscriptions
-    def watch(self, msg_type, topic: str, depth: int = 5000, reliable: bool = True,
-              convert: Callable[[Any], Any] | None = None) -> list:
+    def watch(
+        self,
+        msg_type,
+        topic: str,
+        depth: int = 5000,
+        reliable: bool = True,
+        convert: Callable[[Any], Any] | None = None,
+    ) -> list:
         """Append every message on ``topic`` (converted by ``convert``) to the returned list."""
         from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-        qos = QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST,
-                         reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT)
+
+        qos = QoSProfile(
+            depth=depth,
+            history=HistoryPolicy.KEEP_LAST,
+            reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        )
         out: list = []
         conv = convert or (lambda m: m)
         self.node.create_subscription(msg_type, topic, lambda m: self._append(out, conv(m)), qos)
@@ -247,8 +280,13 @@ class TestClient:
 
         def conv(m):
             st = m.status[0]
-            return int.from_bytes(st.level, "little") if isinstance(st.level, bytes) else int(st.level), \
-                st.message, {kv.key: kv.value for kv in st.values}
+            return (
+                int.from_bytes(st.level, "little")
+                if isinstance(st.level, bytes)
+                else int(st.level),
+                st.message,
+                {kv.key: kv.value for kv in st.values},
+            )
 
         return self.watch(DiagnosticArray, "/diagnostics", depth=100, convert=conv)
 
@@ -256,6 +294,7 @@ class TestClient:
     def drive(self, road: Callable[[float], tuple[float, float]], rate_hz: float = 100.0) -> None:
         """Publish ``road(t)`` (t = s since this call) on road/front, road/rear at ``rate_hz``."""
         from std_msgs.msg import Float64
+
         self._road, self._road_t0 = road, time.monotonic()
         mf, mr = Float64(), Float64()
 
@@ -301,28 +340,35 @@ class TestClient:
         """SetParameters on ``node_name``; returns the list of SetParametersResult."""
         from rcl_interfaces.srv import SetParameters
         from rclpy.parameter import Parameter
+
         req = SetParameters.Request()
         req.parameters = [Parameter(k, value=v).to_parameter_msg() for k, v in values.items()]
         return self.call(SetParameters, f"/{node_name}/set_parameters", req, timeout).results
 
-    def set_parameters_atomically(self, node_name: str, values: Mapping[str, Any], timeout: float = 10.0):
+    def set_parameters_atomically(
+        self, node_name: str, values: Mapping[str, Any], timeout: float = 10.0
+    ):
         """SetParametersAtomically on ``node_name``; returns one SetParametersResult."""
         from rcl_interfaces.srv import SetParametersAtomically
         from rclpy.parameter import Parameter
+
         req = SetParametersAtomically.Request()
         req.parameters = [Parameter(k, value=v).to_parameter_msg() for k, v in values.items()]
-        return self.call(SetParametersAtomically, f"/{node_name}/set_parameters_atomically", req,
-                         timeout).result
+        return self.call(
+            SetParametersAtomically, f"/{node_name}/set_parameters_atomically", req, timeout
+        ).result
 
     def get_parameters(self, node_name: str, names: list[str], timeout: float = 10.0) -> list[Any]:
         from rcl_interfaces.srv import GetParameters
         from rclpy.parameter import Parameter
+
         req = GetParameters.Request()
         req.names = list(names)
         res = self.call(GetParameters, f"/{node_name}/get_parameters", req, timeout)
         out = []
         for name, pv in zip(names, res.values):
             from rcl_interfaces.msg import Parameter as PMsg
+
             out.append(Parameter.from_parameter_msg(PMsg(name=name, value=pv)).value)
         return out
 
@@ -344,8 +390,9 @@ class TestClient:
 # ----------------------------------------------------------------------------------------
 
 
-def contiguous_steps(states: Mapping[int, Any], used: Mapping[int, Any], dt_ns: int,
-                     k_from: int | None = None) -> list[int]:
+def contiguous_steps(
+    states: Mapping[int, Any], used: Mapping[int, Any], dt_ns: int, k_from: int | None = None
+) -> list[int]:
     """Longest run of consecutive step times (ns) present in both ``states`` and ``used``."""
     ks = sorted(k for k in states if k in used and (k_from is None or k >= k_from))
     best: list[int] = []
@@ -362,6 +409,7 @@ def contiguous_steps(states: Mapping[int, Any], used: Mapping[int, Any], dt_ns: 
 def batch_from_state(dm, proj, states, used, steps: list[int], z0=None):
     """simulate_batch over ``used`` at ``steps`` starting from the published state at steps[0]."""
     from flexride_ros.solver.batch import simulate_batch
+
     u = np.array([used[k] for k in steps])
     if z0 is None:
         pos, vel = states[steps[0]]
@@ -397,7 +445,7 @@ def align_sequence(received: list[float], reference: np.ndarray, tol: float) -> 
             continue
         if abs(rec[i0] - reference[i0 + j]) > tol:
             continue
-        err = float(np.max(np.abs(rec[i0:i1] - reference[i0 + j:i1 + j])))
+        err = float(np.max(np.abs(rec[i0:i1] - reference[i0 + j : i1 + j])))
         if err < best[1]:
             best = (j, err)
     return best
@@ -408,7 +456,10 @@ def unmatched_in_order(received: np.ndarray, reference: np.ndarray, tol: float) 
     of ``reference`` after the one the previous received row matched; None if every row
     does.  For a live subscriber that may lose messages (a reliable publisher's keep-last
     history overwritten under load): what arrived must be the reference's rows, in order."""
-    rec, ref = np.atleast_2d(np.asarray(received, float)), np.atleast_2d(np.asarray(reference, float))
+    rec, ref = (
+        np.atleast_2d(np.asarray(received, float)),
+        np.atleast_2d(np.asarray(reference, float)),
+    )
     p = 0
     for i, row in enumerate(rec):
         while p < len(ref) and np.max(np.abs(ref[p] - row)) > tol:

@@ -4,6 +4,7 @@ Independent references (second-order lsim, random and two-mass test systems), th
 wheel set, the bump + random road used by the wheel / chassis checks, and the synthetic
 recorder run of the MCAP, output-process and rosbag2 tests.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -13,8 +14,14 @@ from flexride_ros.solver.system import OutputMap, SecondOrderSystem
 
 
 # ---- vehicles and roads
-WHEELS = {"wheels.front.mass": 45.0, "wheels.front.tyre_stiffness": 2.0e5, "wheels.front.tyre_damping": 150.0,
-          "wheels.rear.mass": 38.0, "wheels.rear.tyre_stiffness": 1.8e5, "wheels.rear.tyre_damping": 120.0}
+WHEELS = {
+    "wheels.front.mass": 45.0,
+    "wheels.front.tyre_stiffness": 2.0e5,
+    "wheels.front.tyre_damping": 150.0,
+    "wheels.rear.mass": 38.0,
+    "wheels.rear.tyre_stiffness": 1.8e5,
+    "wheels.rear.tyre_damping": 120.0,
+}
 
 
 # ---- independent references
@@ -40,7 +47,9 @@ def bump_and_random_road(L, speed=10.0, dt=1e-3, T=2.5, seed=3):
     t = np.arange(0.0, T, dt)
     rng = np.random.default_rng(seed)
     xs = np.arange(-10.0, speed * T + 10.0, 0.05)
-    rough = np.convolve(rng.normal(size=xs.size), np.hanning(15) / np.hanning(15).sum(), "same") * 4e-3
+    rough = (
+        np.convolve(rng.normal(size=xs.size), np.hanning(15) / np.hanning(15).sum(), "same") * 4e-3
+    )
 
     def profile(x):
         b = np.where((x > 1.0) & (x < 1.5), 0.05 * np.sin(np.pi * (x - 1.0) / 0.5), 0.0)
@@ -62,13 +71,26 @@ def random_system(seed: int, n: int = 3, m: int = 2, ny: int = 7):
     M = X @ X.T + n * np.eye(n)
     X = rng.normal(size=(n, n))
     K = (X @ X.T + n * np.eye(n)) * 50.0
-    X = rng.normal(size=(n, n - 1))           # rank n-1: one undamped direction is allowed
+    X = rng.normal(size=(n, n - 1))  # rank n-1: one undamped direction is allowed
     C = X @ X.T * 0.3
-    sys_ = SecondOrderSystem(M, C, K, rng.normal(size=(n, m)) * 30.0, rng.normal(size=(n, m)),
-                             tuple(f"q{i}" for i in range(n)), tuple(f"u{j}" for j in range(m)))
-    out = OutputMap(tuple(f"y{i}" for i in range(ny)), rng.normal(size=(ny, n)),
-                    rng.normal(size=(ny, n)), rng.normal(size=(ny, n)), rng.normal(size=(ny, m)),
-                    rng.normal(size=(ny, m)), ("-",) * ny)
+    sys_ = SecondOrderSystem(
+        M,
+        C,
+        K,
+        rng.normal(size=(n, m)) * 30.0,
+        rng.normal(size=(n, m)),
+        tuple(f"q{i}" for i in range(n)),
+        tuple(f"u{j}" for j in range(m)),
+    )
+    out = OutputMap(
+        tuple(f"y{i}" for i in range(ny)),
+        rng.normal(size=(ny, n)),
+        rng.normal(size=(ny, n)),
+        rng.normal(size=(ny, n)),
+        rng.normal(size=(ny, m)),
+        rng.normal(size=(ny, m)),
+        ("-",) * ny,
+    )
     return sys_, out
 
 
@@ -93,7 +115,9 @@ def two_mass_system(c1: float = 400.0, c2: float = 300.0, c3: float = 250.0):
     Ca = np.vstack([Z2, Z2, I2, Z2])
     Du = np.vstack([Z2, Z2, Z2, np.diag([k1, k3])])
     Ddu = np.vstack([Z2, Z2, Z2, np.diag([c1, c3])])
-    out = OutputMap(names, Cq, Cv, Ca, Du, Ddu, ("m", "m", "m/s", "m/s", "m/s^2", "m/s^2", "N", "N"))
+    out = OutputMap(
+        names, Cq, Cv, Ca, Du, Ddu, ("m", "m", "m/s", "m/s", "m/s^2", "m/s^2", "N", "N")
+    )
     return sys_, out
 
 
@@ -112,8 +136,14 @@ RECORDER_TOPICS = {
 
 
 def recorder_output_names(n_eta: int = 2, n_st: int = 11, eta_vel: bool = False) -> list[str]:
-    names = ["bounce", "pitch", "bounce_velocity", "pitch_velocity",
-             "bounce_acceleration", "pitch_acceleration"]
+    names = [
+        "bounce",
+        "pitch",
+        "bounce_velocity",
+        "pitch_velocity",
+        "bounce_acceleration",
+        "pitch_acceleration",
+    ]
     names += [f"eta_{i + 1}" for i in range(n_eta)]
     if eta_vel:
         names += [f"eta_{i + 1}_velocity" for i in range(n_eta)]

@@ -9,6 +9,7 @@ whose velocities at the samples are differenced here. Tolerance: lsim's velociti
 slowest content, so 1e-8 of each column's peak leaves orders of margin and still catches a
 wrong interval (the instantaneous value differs by > 1e-2 of the peak on these roads).
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -32,8 +33,9 @@ def _rough_road(N, m, seed, scale=1e-3):
 def _lsim_reference(s, o, u, dt, z0):
     """Mean-convention outputs from lsim velocities (module docstring)."""
     n, m = s.n_dof, s.n_inputs
-    A = np.block([[np.zeros((n, n)), np.eye(n)],
-                  [-np.linalg.solve(s.M, s.K), -np.linalg.solve(s.M, s.C)]])
+    A = np.block(
+        [[np.zeros((n, n)), np.eye(n)], [-np.linalg.solve(s.M, s.K), -np.linalg.solve(s.M, s.C)]]
+    )
     B0 = np.vstack([np.zeros((n, m)), np.linalg.solve(s.M, s.K_in)])
     B1 = np.vstack([np.zeros((n, m)), np.linalg.solve(s.M, s.C_in)])
     # shifted state z~ = z - B1 u removes u' (model.md §7); z = z~ + B1 u
@@ -62,7 +64,7 @@ def test_mean_equals_lsim_velocity_difference(case):
         s, o = two_mass_system()
         dt, z0 = 2e-3, None
     else:
-        s, o = random_system(int(case[-1]) + 30, n=4, ny=8)   # rows mix Ca with every other term
+        s, o = random_system(int(case[-1]) + 30, n=4, ny=8)  # rows mix Ca with every other term
         dt, z0 = 5e-3, np.random.default_rng(3).normal(size=8) * 1e-3
     u = _rough_road(400, 2, 4, scale=1e-2)
     dm = discretize(s, o, dt, acceleration_output="mean")
@@ -89,19 +91,27 @@ def test_mean_rows_and_untouched_rows():
     u = _rough_road(300, 2, 5)
     y_m, y_i = simulate_batch(dm_m, u).outputs, simulate_batch(dm_i, u).outputs
     other = [j for j in range(len(o.names)) if j not in dm_m.mean_rows]
-    np.testing.assert_array_equal(y_m[:, other], y_i[:, other])          # same GEMM columns
-    np.testing.assert_array_equal(y_m[0], y_i[0])                        # row 0: instantaneous
+    np.testing.assert_array_equal(y_m[:, other], y_i[:, other])  # same GEMM columns
+    np.testing.assert_array_equal(y_m[0], y_i[0])  # row 0: instantaneous
     # the step mean of a1 is the velocity difference of v1 over the step
     v1, a1 = o.names.index("v1"), o.names.index("a1")
-    np.testing.assert_allclose(y_m[1:, a1], np.diff(y_m[:, v1]) / 1e-3, rtol=0,
-                               atol=1e-9 * np.abs(y_m[:, a1]).max())
+    np.testing.assert_allclose(
+        y_m[1:, a1], np.diff(y_m[:, v1]) / 1e-3, rtol=0, atol=1e-9 * np.abs(y_m[:, a1]).max()
+    )
 
 
 @pytest.mark.parametrize("mode", ["mean", "instant"])
 def test_ride_model_stepper_batch_streaming_agree(mode):
     # analytical basis: the models whose solver rounding is below 1e-10 (test_stepper_batch.py)
-    rm = build_model(params_from_mapping({"model.flexible_modes": 4, "model.basis": "analytical",
-                                          "model.acceleration_output": mode}))
+    rm = build_model(
+        params_from_mapping(
+            {
+                "model.flexible_modes": 4,
+                "model.basis": "analytical",
+                "model.acceleration_output": mode,
+            }
+        )
+    )
     dm = rm.discretize(1e-3)
     assert dm.acceleration_output == mode
     u = _rough_road(3000, 2, 6, scale=1e-4)
@@ -114,7 +124,7 @@ def test_ride_model_stepper_batch_streaming_agree(mode):
     ch = simulate_chunked(dm, u, 777)
     assert np.all(np.abs(ch.outputs - Y) <= 1e-10 * scale)
     cols = [dm.index("accel_cg"), dm.index("bounce")]
-    sub = simulate_batch(dm, u, names=["accel_cg", "bounce"])          # a subset keeps its mean rows
+    sub = simulate_batch(dm, u, names=["accel_cg", "bounce"])  # a subset keeps its mean rows
     assert np.all(np.abs(sub.outputs - Y[:, cols]) <= 1e-10 * scale[cols])
 
 
@@ -122,8 +132,15 @@ def test_key_default_and_errors():
     assert DEFAULT_ACCELERATION_OUTPUT == RideParams().model.acceleration_output
     s, o = two_mass_system()
     assert discretize(s, o, 1e-3).acceleration_output == DEFAULT_ACCELERATION_OUTPUT
-    rm = build_model(params_from_mapping({"model.flexible_modes": 2, "model.basis": "analytical",
-                                          "model.acceleration_output": "instant"}))
+    rm = build_model(
+        params_from_mapping(
+            {
+                "model.flexible_modes": 2,
+                "model.basis": "analytical",
+                "model.acceleration_output": "instant",
+            }
+        )
+    )
     assert discretize(rm, 1e-3).acceleration_output == "instant"
     assert discretize(rm, 1e-3, acceleration_output="mean").acceleration_output == "mean"
     with pytest.raises(ValueError, match="acceleration_output"):

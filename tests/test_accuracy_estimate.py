@@ -8,6 +8,7 @@ the 96-element FEM by 0.12 of it: hence the bound 0.5 below). Expectations: the 
 is well within the issue-14 tolerances and builds silently; with 2 modes it is far outside and
 the warning fires. The soft-beam case the warning must keep flagging (r10) is in test_convergence.py.
 """
+
 import warnings
 
 import numpy as np
@@ -39,21 +40,24 @@ def fem():
 
 
 def _worst_error(model, fem):
-    return max(float(np.max(rel_l2(simulate(model.system, model.outputs, u), y) / TOL_VEC)) for u, y in fem)
+    return max(
+        float(np.max(rel_l2(simulate(model.system, model.outputs, u), y) / TOL_VEC))
+        for u, y in fem
+    )
 
 
 def test_rig_preset_is_the_default_mode_count_and_silent(fem):
-    assert load_preset("rig").model.flexible_modes == 0          # automatic
+    assert load_preset("rig").model.flexible_modes == 0  # automatic
     model, fired = _build(0)
     assert not fired, fired[0].message
     assert model.params.suspension.front.damping == 0.0 == model.params.suspension.rear.damping
-    assert _worst_error(model, fem) < 0.5          # 0.24 against this FEM (module docstring)
+    assert _worst_error(model, fem) < 0.5  # 0.24 against this FEM (module docstring)
 
 
 def test_rig_with_two_modes_warns_rightly(fem):
     model, fired = _build(2)
     assert fired, "no truncation-error warning"
-    assert _worst_error(model, fem) > 10.0         # measured 66x the bounce tolerance
+    assert _worst_error(model, fem) > 10.0  # measured 66x the bounce tolerance
 
 
 @pytest.mark.parametrize("a0, a1", [(400.0, 0.0), (4e4, 12.0), (3.9e9, 800.0), (2500.0, 100.0)])
@@ -72,7 +76,9 @@ def test_foh_filter_equals_the_augmented_exponential(a0, a1):
     E = scipy.linalg.expm(aug)
     Ad, G0, G1 = E[:2, :2], E[:2, 2] - E[:2, 3], E[:2, 3]
     w = np.linspace(0.01, np.pi - 0.01, 200)
-    ref = np.array([np.linalg.solve(np.exp(1j * x) * np.eye(2) - Ad, G0 + np.exp(1j * x) * G1)[0] for x in w])
+    ref = np.array(
+        [np.linalg.solve(np.exp(1j * x) * np.eye(2) - Ad, G0 + np.exp(1j * x) * G1)[0] for x in w]
+    )
     b, a = _foh_filter(a0, a1, 0.5)
     _, h = scipy.signal.freqz(b, a, w)
     assert np.max(np.abs(h - ref) / np.abs(ref)) < 1e-9
@@ -87,7 +93,9 @@ def test_actuated_model_has_the_passive_estimate_and_warns_the_same():
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             m = build_model(params_from_mapping({"model.flexible_modes": 2, **kw}))
-        return truncation_error_estimate(m), [w for w in caught if "estimated truncation error" in str(w.message)]
+        return truncation_error_estimate(m), [
+            w for w in caught if "estimated truncation error" in str(w.message)
+        ]
 
     (passive, w_p), (actuated, w_a) = build(), build(**{"actuators.enabled": True})
     assert passive.keys() == actuated.keys()

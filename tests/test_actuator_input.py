@@ -3,6 +3,7 @@
 The serialized messages are checked against an independent encoder (mcap_ros2's dynamic
 serializer from the message definition), not against the module's own encoder alone.
 """
+
 from __future__ import annotations
 
 import math
@@ -13,7 +14,12 @@ import pytest
 
 from flexride_ros.recording.cdr import JointStateFields, JointStateReader, read_joint_state
 from flexride_ros.recording.mcap_recorder import ros2msg_definition
-from flexride_ros.runtime.actuator_input import MAX_DELAY_STEPS, ActuatorInput, DelayStats, LoopDelay
+from flexride_ros.runtime.actuator_input import (
+    MAX_DELAY_STEPS,
+    ActuatorInput,
+    DelayStats,
+    LoopDelay,
+)
 from flexride_ros.runtime.health import InputHealth
 
 serialize_dynamic = pytest.importorskip("mcap_ros2._dynamic").serialize_dynamic
@@ -22,13 +28,21 @@ ENC = serialize_dynamic(JS, ros2msg_definition(JS))[JS]
 
 
 def js_bytes(sec=0, nanosec=0, frame_id="", name=(), position=(), velocity=(), effort=()) -> bytes:
-    return ENC({"header": {"stamp": {"sec": sec, "nanosec": nanosec}, "frame_id": frame_id},
-                "name": list(name), "position": list(position), "velocity": list(velocity),
-                "effort": list(effort)})
+    return ENC(
+        {
+            "header": {"stamp": {"sec": sec, "nanosec": nanosec}, "frame_id": frame_id},
+            "name": list(name),
+            "position": list(position),
+            "velocity": list(velocity),
+            "effort": list(effort),
+        }
+    )
 
 
-@pytest.mark.parametrize("fields", [("velocity",), ("effort",), ("position", "effort"),
-                                    ("position", "velocity", "effort"), ()])
+@pytest.mark.parametrize(
+    "fields",
+    [("velocity",), ("effort",), ("position", "effort"), ("position", "velocity", "effort"), ()],
+)
 def test_joint_state_fields_equal_the_reference_encoder(fields):
     enc = JointStateFields(("front", "rear"), fields, frame_id="body")
     vals = {f: (0.25 * (i + 1), -1.5e3 * (i + 1)) for i, f in enumerate(fields)}
@@ -45,12 +59,16 @@ def test_read_joint_state_reads_any_shape():
     assert struct.unpack_from("<d", raw, js.offsets[2])[0] == 4.0
 
 
-@pytest.mark.parametrize("raw, what", [
-    (b"", "CDR"), (b"\x01\x01\x00\x00" + bytes(20), "CDR"),             # big endian
-    (js_bytes(effort=(1.0, 2.0))[:-4], "truncated"),
-    (b"\x00\x01\x00\x00" + struct.pack("<iII", 0, 0, 10**9), "string"),   # a 1 GB frame_id
-    (b"\x00\x01\x00\x00" + struct.pack("<iIIBxxxI", 0, 0, 1, 0, 10**6), "names"),
-])
+@pytest.mark.parametrize(
+    "raw, what",
+    [
+        (b"", "CDR"),
+        (b"\x01\x01\x00\x00" + bytes(20), "CDR"),  # big endian
+        (js_bytes(effort=(1.0, 2.0))[:-4], "truncated"),
+        (b"\x00\x01\x00\x00" + struct.pack("<iII", 0, 0, 10**9), "string"),  # a 1 GB frame_id
+        (b"\x00\x01\x00\x00" + struct.pack("<iIIBxxxI", 0, 0, 1, 0, 10**6), "names"),
+    ],
+)
 def test_read_joint_state_refuses_malformed_messages(raw, what):
     with pytest.raises(ValueError, match=what):
         read_joint_state(raw)
@@ -59,28 +77,52 @@ def test_read_joint_state_refuses_malformed_messages(raw, what):
 def test_reader_fast_path_equals_the_full_parse_and_follows_shape_changes():
     r = JointStateReader("effort")
     rng = np.random.default_rng(1)
-    shapes = [dict(name=("front", "rear")), dict(name=("rear", "front"), frame_id="x"),
-              dict(name=(), position=(0.5,)), dict(name=("front", "rear"))]
+    shapes = [
+        dict(name=("front", "rear")),
+        dict(name=("rear", "front"), frame_id="x"),
+        dict(name=(), position=(0.5,)),
+        dict(name=("front", "rear")),
+    ]
     for shape in shapes:
         for _ in range(5):
             e = tuple(rng.normal(size=2) * 1e3)
-            raw = js_bytes(int(rng.integers(1, 2**31)), int(rng.integers(0, 10**9)), effort=e, **shape)
+            raw = js_bytes(
+                int(rng.integers(1, 2**31)), int(rng.integers(0, 10**9)), effort=e, **shape
+            )
             sec, ns, names, effort = r.read(raw)
             full = read_joint_state(raw)
-            assert (sec, ns, names, effort) == (full.sec, full.nanosec, full.names, full.effort) and effort == e
+            assert (sec, ns, names, effort) == (
+                full.sec,
+                full.nanosec,
+                full.names,
+                full.effort,
+            ) and effort == e
 
 
 class _Health(InputHealth):
     def __init__(self, warned):
-        super().__init__(road_topics=False, actuated=True, road_max_m=1.0, road_timeout_s=1.0,
-                         force_max_n=5000.0, force_timeout_s=0.1, warn=warned.append, info=lambda s: None)
+        super().__init__(
+            road_topics=False,
+            actuated=True,
+            road_max_m=1.0,
+            road_timeout_s=1.0,
+            force_max_n=5000.0,
+            force_timeout_s=0.1,
+            warn=warned.append,
+            info=lambda s: None,
+        )
 
 
 def _input(rate_hz=1000, origin_ns=1_700_000_000_000_000_000):
     warned: list[str] = []
     health = _Health(warned)
-    stamp_of = lambda k: origin_ns + k * (10**9 // rate_hz)          # noqa: E731
-    return ActuatorInput(health, stamp_of, rate_hz, lambda kind, text: warned.append(text)), health, stamp_of, warned
+    stamp_of = lambda k: origin_ns + k * (10**9 // rate_hz)  # noqa: E731
+    return (
+        ActuatorInput(health, stamp_of, rate_hz, lambda kind, text: warned.append(text)),
+        health,
+        stamp_of,
+        warned,
+    )
 
 
 def test_each_step_under_a_stamped_command_has_its_delay():
@@ -92,7 +134,9 @@ def test_each_step_under_a_stamped_command_has_its_delay():
     for k in range(11, 23):
         if k in arrivals:
             sec, ns = divmod(stamp_of(arrivals[k]), 10**9)
-            assert act.command(js_bytes(sec, ns, name=("front", "rear"), effort=(100.0 + k, -50.0)), k)
+            assert act.command(
+                js_bytes(sec, ns, name=("front", "rear"), effort=(100.0 + k, -50.0)), k
+            )
         act.applied(k, in_force=k != 22)
     assert health.act[0][0] == 121.0 and health.act[1][0] == -50.0
     got = act.delay.hist[:12].tolist()
@@ -113,7 +157,7 @@ def test_an_unstamped_force_ends_the_delay_accounting():
     act.applied(5, True)
     act.plain(0, struct.pack("<4sd", b"\x00\x01\x00\x00", 3.0))
     act.applied(6, True)
-    act.command(js_bytes(effort=(1.0, 2.0)), 7)          # stamp 0
+    act.command(js_bytes(effort=(1.0, 2.0)), 7)  # stamp 0
     act.applied(7, True)
     assert act.delay.run().count == 1 and act.unstamped == 1
 
@@ -127,11 +171,14 @@ def test_names_in_either_order_or_none_map_to_front_rear():
     assert act.unstamped == 2 and act.delay.run().count == 0
 
 
-@pytest.mark.parametrize("kwargs, reason", [
-    (dict(name=("left", "right"), effort=(1.0, 2.0)), "names"),
-    (dict(name=("front", "rear"), effort=(1.0,)), "effort values"),
-    (dict(name=("front", "rear", "mid"), effort=(1.0, 2.0, 3.0)), "names"),
-])
+@pytest.mark.parametrize(
+    "kwargs, reason",
+    [
+        (dict(name=("left", "right"), effort=(1.0, 2.0)), "names"),
+        (dict(name=("front", "rear"), effort=(1.0,)), "effort values"),
+        (dict(name=("front", "rear", "mid"), effort=(1.0, 2.0, 3.0)), "names"),
+    ],
+)
 def test_bad_commands_are_refused_whole_and_counted(kwargs, reason):
     act, health, _, warned = _input()
     assert not act.command(js_bytes(**kwargs), 5)
@@ -142,13 +189,17 @@ def test_bad_commands_are_refused_whole_and_counted(kwargs, reason):
 
 def test_non_finite_and_oversized_forces_follow_the_force_policy():
     act, health, _, _ = _input()
-    act.command(js_bytes(effort=(math.nan, 6000.0)), 3)      # both refused by InputHealth
+    act.command(js_bytes(effort=(math.nan, 6000.0)), 3)  # both refused by InputHealth
     assert health.act == [None, None] and health.act_rejected == [1, 1]
 
 
 def test_a_stamp_of_no_earlier_step_is_counted_not_timed():
     act, health, stamp_of, warned = _input()
-    for stamp in (stamp_of(50), stamp_of(3) + 1, stamp_of(0) - 10**6):     # future, between steps, before 0
+    for stamp in (
+        stamp_of(50),
+        stamp_of(3) + 1,
+        stamp_of(0) - 10**6,
+    ):  # future, between steps, before 0
         sec, ns = divmod(stamp, 10**9)
         assert act.command(js_bytes(sec, ns, effort=(1.0, 1.0)), 10)
         act.applied(10, True)
@@ -159,7 +210,7 @@ def test_a_stamp_of_no_earlier_step_is_counted_not_timed():
 def test_step_of_stamp_inverts_fractional_periods():
     """60 Hz: the period is 16 666 666.67 ns, stamps floor(k * 1e9 / 60)."""
     origin = 1_700_000_000_000_000_000
-    stamp_of = lambda k: origin + k * 10**9 // 60           # noqa: E731
+    stamp_of = lambda k: origin + k * 10**9 // 60  # noqa: E731
     act = ActuatorInput(_Health([]), stamp_of, 60, lambda *a: None)
     for k in range(0, 5000, 7):
         assert act.step_of_stamp(stamp_of(k), k + 1) == k
@@ -197,7 +248,9 @@ def test_overflowing_delays_say_so():
     ld.add(5)
     ld.add(10**7)
     s = ld.run()
-    assert s.max == MAX_DELAY_STEPS and s.max_is_lower_bound and f">= {MAX_DELAY_STEPS}" in s.text()
+    assert (
+        s.max == MAX_DELAY_STEPS and s.max_is_lower_bound and f">= {MAX_DELAY_STEPS}" in s.text()
+    )
     assert DelayStats(np.zeros(3, dtype=np.int64)).p50 is None
 
 

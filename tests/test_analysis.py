@@ -4,6 +4,7 @@ Every number is checked against an independent computation (closed form, a diffe
 numerical route, or the reference values of docs/model.md) with a tolerance justified next
 to the assertion.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -21,8 +22,9 @@ build_model = pytest.importorskip("flexride_ros.solver.model").build_model
 
 # The paper vehicle (model.md §5, Table 4), spelled out rather than relying on defaults.
 PAPER = RideParams(
-    vehicle=Vehicle(mass=603.043, length=4.25, youngs_modulus=210e9, area_moment=2.6e-5,
-                    density=7850.0),
+    vehicle=Vehicle(
+        mass=603.043, length=4.25, youngs_modulus=210e9, area_moment=2.6e-5, density=7850.0
+    ),
     suspension=Suspension(front=Corner(35000.0, 2570.0), rear=Corner(32000.0, 2480.0)),
     model=ModelOptions(type="flexible", flexible_modes=2, basis="analytical"),
 )
@@ -55,6 +57,7 @@ def _paper_sine_road(t, amp=0.01, w=1.57, speed=1.0):
 
     def s(tt):
         return np.where(tt >= 0, amp * np.sin(w * tt), 0.0)
+
     return np.column_stack([s(t), s(t - tau)])
 
 
@@ -62,14 +65,23 @@ def test_paper_erratum_per_mode_summation_four_times_bounce(flex):
     w, amp, dt, T = 1.57, 0.01, 5e-3, 30.0
     t = np.arange(int(round(T / dt)) + 1) * dt
     u = _paper_sine_road(t, amp, w)
-    last = t >= T - 4 * 2 * math.pi / w            # last 4 whole periods (settled after ~5 s)
+    last = t >= T - 4 * 2 * math.pi / w  # last 4 whole periods (settled after ~5 s)
 
     paper = an.paper_per_mode_response(PAPER, u, dt, n_modes=4)
     ib = paper.index("bounce")
     amp_paper = an.fit_sinusoid(t[last], paper.y[last, ib], w)[0][0]
 
-    coupled = an.sine_response(flex.system, flex.outputs, amp, w, T, dt, input="both",
-                               wheelbase_m=flex.wheelbase, speed_mps=1.0)
+    coupled = an.sine_response(
+        flex.system,
+        flex.outputs,
+        amp,
+        w,
+        T,
+        dt,
+        input="both",
+        wheelbase_m=flex.wheelbase,
+        speed_mps=1.0,
+    )
     amp_coupled = coupled.amplitude[coupled.index("bounce")]
 
     # model.md §8.3 quotes 0.0401 m and 0.0100 m (3 significant digits: +-5e-5 rounding);
@@ -123,25 +135,27 @@ def test_paper_rigid_inertia_halves_pitch_frequency():
     m, k1, k2 = PAPER.vehicle.mass, 35000.0, 32000.0
     paper_rigid = an.paper_rigid_model(PAPER)
     correct_rigid = build_model(with_model(PAPER, type="rigid"))
-    assert paper_rigid.params.vehicle.pitch_inertia == pytest.approx(3630.84, rel=1e-5)  # Table 3 (6 digits)
+    assert paper_rigid.params.vehicle.pitch_inertia == pytest.approx(
+        3630.84, rel=1e-5
+    )  # Table 3 (6 digits)
 
     def closed_form(J):
         # CG at L/2: K = [[k1+k2, (k2-k1) L/2], [., (k1+k2) L^2/4]], M = diag(m, J)
-        a, b, d = k1 + k2, (k2 - k1) * L / 2, (k1 + k2) * L ** 2 / 4
+        a, b, d = k1 + k2, (k2 - k1) * L / 2, (k1 + k2) * L**2 / 4
         p, q = a / m + d / J, (a * d - b * b) / (m * J)
         r = math.sqrt(p * p / 4 - q)
         return np.sqrt([p / 2 - r, p / 2 + r])
 
     f_paper = an.natural_frequencies(paper_rigid, "system")
     f_right = an.natural_frequencies(correct_rigid, "system")
-    np.testing.assert_allclose(f_paper, closed_form(m * L ** 2 / 3), rtol=1e-10)
-    np.testing.assert_allclose(f_right, closed_form(m * L ** 2 / 12), rtol=1e-10)
+    np.testing.assert_allclose(f_paper, closed_form(m * L**2 / 3), rtol=1e-10)
+    np.testing.assert_allclose(f_right, closed_form(m * L**2 / 12), rtol=1e-10)
     # model.md quotes the pitch branch as 18.26 -> 9.13 rad/s: the UNCOUPLED pitch frequency
     # sqrt(k_theta / J) (2 decimals). With k1 != k2 the coupled pair for J = m L^2/3 is
     # (9.09, 10.59): the lowered pitch mode now sits below the bounce mode.
-    k_theta = (k1 + k2) * L ** 2 / 4
-    assert math.sqrt(k_theta / (m * L ** 2 / 12)) == pytest.approx(18.26, abs=0.01)
-    assert math.sqrt(k_theta / (m * L ** 2 / 3)) == pytest.approx(9.13, abs=0.005)
+    k_theta = (k1 + k2) * L**2 / 4
+    assert math.sqrt(k_theta / (m * L**2 / 12)) == pytest.approx(18.26, abs=0.01)
+    assert math.sqrt(k_theta / (m * L**2 / 3)) == pytest.approx(9.13, abs=0.005)
     assert f_right[1] == pytest.approx(18.27, abs=0.01)
     assert f_paper[0] == pytest.approx(9.09, abs=0.01)
     assert f_paper[0] < math.sqrt((k1 + k2) / m) < f_paper[1]
@@ -187,26 +201,33 @@ def test_both_with_delay_is_front_plus_delayed_rear(flex):
     expected = front + rear * np.exp(-1j * w * tau)[:, None]
     np.testing.assert_allclose(both.H, expected, rtol=1e-12, atol=1e-12 * np.abs(expected).max())
     # no speed: both wheels in phase
-    np.testing.assert_allclose(an.frf(S, O, w, input="both").H, front + rear, rtol=1e-12,
-                               atol=1e-12 * np.abs(front + rear).max())
+    np.testing.assert_allclose(
+        an.frf(S, O, w, input="both").H,
+        front + rear,
+        rtol=1e-12,
+        atol=1e-12 * np.abs(front + rear).max(),
+    )
 
 
 def test_frf_equals_rigid_closed_form():
     """Rigid 2-DOF, general CG and inertia: Cramer's rule on the 2x2 dynamic stiffness."""
-    p = dataclasses.replace(PAPER, vehicle=dataclasses.replace(
-        PAPER.vehicle, pitch_inertia=777.0, cg_position=0.45 * L), model=ModelOptions(type="rigid"))
+    p = dataclasses.replace(
+        PAPER,
+        vehicle=dataclasses.replace(PAPER.vehicle, pitch_inertia=777.0, cg_position=0.45 * L),
+        model=ModelOptions(type="rigid"),
+    )
     model = build_model(p)
     m, J, l1 = p.vehicle.mass, 777.0, 0.45 * L
     l2 = L - l1
     k1, k2, c1, c2 = 35000.0, 32000.0, 2570.0, 2480.0
     w = np.linspace(0.0, 60.0, 241)
     s = 1j * w
-    f1, f2 = k1 + c1 * s, k2 + c2 * s                       # complex corner impedances
+    f1, f2 = k1 + c1 * s, k2 + c2 * s  # complex corner impedances
     # z + x theta at the corners: front z - l1 th, rear z + l2 th
-    a11 = m * s ** 2 + f1 + f2
+    a11 = m * s**2 + f1 + f2
     a12 = f2 * l2 - f1 * l1
-    a22 = J * s ** 2 + f1 * l1 ** 2 + f2 * l2 ** 2
-    det = a11 * a22 - a12 ** 2
+    a22 = J * s**2 + f1 * l1**2 + f2 * l2**2
+    det = a11 * a22 - a12**2
     # right-hand side for a front road: [f1, -f1 l1]; rear: [f2, f2 l2]
     z_f, th_f = (f1 * a22 + f1 * l1 * a12) / det, (-a11 * f1 * l1 - a12 * f1) / det
     z_r, th_r = (f2 * a22 - f2 * l2 * a12) / det, (a11 * f2 * l2 - a12 * f2) / det
@@ -218,13 +239,14 @@ def test_frf_equals_rigid_closed_form():
     b_f, b_r = z_f, z_r
     np.testing.assert_allclose(front["bounce"], b_f, rtol=1e-10)
     np.testing.assert_allclose(rear["bounce"], b_r, rtol=1e-10)
-    np.testing.assert_allclose(front["bounce_acceleration"], -w ** 2 * b_f, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(front["bounce_acceleration"], -(w**2) * b_f, rtol=1e-10, atol=1e-12)
 
 
 def test_modal_frf_converges_to_fem_frf():
     """Independent discretization: full Hermite FEM beam (fem.fem_system, 60 elements) vs
     the coupled modal model; the modal truncation error must shrink as modes are added."""
     from flexride_ros.solver.fem import fem_output_map, fem_system
+
     v, s = PAPER.vehicle, PAPER.suspension
     Sf, Of = fem_system(v, s, 60), fem_output_map(v, 60)
     w = np.array([1.0, 5.0, 10.5, 18.0, 60.0, 200.0, 243.9, 300.0])
@@ -274,7 +296,7 @@ def test_frf_equals_fourier_transform_of_impulse_response(flex, inp, j):
     J0 = np.abs(res.y[0])
     J1 = np.abs(res.y[1] - res.y[0]) / dt
     wb = w[band, None]
-    alias = 2 * (np.pi ** 2 / 3) * (J0 * wb + J1) / Om ** 2
+    alias = 2 * (np.pi**2 / 3) * (J0 * wb + J1) / Om**2
     err = np.abs(Y[band] - H[band])
     bad = err > 1e-2 * np.abs(H[band]) + alias
     assert not bad.any(), [res.output_names[k] for k in np.unique(np.nonzero(bad)[1])]
@@ -288,7 +310,7 @@ def test_frf_equals_fourier_transform_of_impulse_response(flex, inp, j):
     n = np.arange(-200, 201)
     wa = (wk[:, None] + n[None, :] * Om).ravel()
     Ha = an.frf(flex.system, flex.outputs, np.abs(wa), input=inp).H
-    Ha = np.where(wa[:, None] < 0, Ha.conj(), Ha)             # H(-w) = conj(H(w))
+    Ha = np.where(wa[:, None] < 0, Ha.conj(), Ha)  # H(-w) = conj(H(w))
     Ha = Ha - res.direct[:, j] - 1j * wa[:, None] * res.direct_derivative[:, j]
     alias_sum = Ha.reshape(len(wk), len(n), -1).sum(axis=1)
     Yreg = Y[sel] - res.direct[:, j] - 1j * wk[:, None] * res.direct_derivative[:, j]
@@ -300,26 +322,29 @@ def test_frf_equals_fourier_transform_of_impulse_response(flex, inp, j):
 def test_delayed_impulse_is_exact_off_grid(flex):
     """'both': y = h_front(t) + h_rear(t - tau), checked with a direct expm at a few times."""
     S, O = flex.system, flex.outputs
-    dt, speed = 1e-3, 9.7                         # tau = 0.43814.. s, not on the grid
-    res = an.impulse_response(S, O, 1.0, dt, input="both", wheelbase_m=flex.wheelbase,
-                              speed_mps=speed)
+    dt, speed = 1e-3, 9.7  # tau = 0.43814.. s, not on the grid
+    res = an.impulse_response(
+        S, O, 1.0, dt, input="both", wheelbase_m=flex.wheelbase, speed_mps=speed
+    )
     front = an.impulse_response(S, O, 1.0, dt, input="front")
     tau = flex.wheelbase / speed
     A, B0, B1 = continuous_state_space(S)
     dm = discretize(S, O, dt)
     for k in (439, 500, 777, 1000):
         h_rear = dm.Cz @ scipy.linalg.expm(A * (k * dt - tau)) @ (B0 + A @ B1)[:, 1]
-        np.testing.assert_allclose(res.y[k] - front.y[k], h_rear, rtol=1e-9,
-                                   atol=1e-9 * np.abs(h_rear).max())
-    np.testing.assert_array_equal(res.y[:438], front.y[:438])    # before the rear impulse
+        np.testing.assert_allclose(
+            res.y[k] - front.y[k], h_rear, rtol=1e-9, atol=1e-9 * np.abs(h_rear).max()
+        )
+    np.testing.assert_array_equal(res.y[:438], front.y[:438])  # before the rear impulse
 
 
 # ---------------------------------------------------------------------------
 # sine response (time stepping) vs FRF
 
 
-@pytest.mark.parametrize("w, dt, T", [(1.0, 2e-3, 40.0), (10.5, 1e-3, 10.0),
-                                      (18.3, 1e-3, 10.0), (243.9, 1e-4, 4.0)])
+@pytest.mark.parametrize(
+    "w, dt, T", [(1.0, 2e-3, 40.0), (10.5, 1e-3, 10.0), (18.3, 1e-3, 10.0), (243.9, 1e-4, 4.0)]
+)
 def test_sine_response_steady_state_equals_frf(flex, w, dt, T):
     S, O = flex.system, flex.outputs
     res = an.sine_response(S, O, 0.02, w, T, dt, input="front", n_periods=3)
@@ -345,8 +370,9 @@ def test_sine_response_steady_state_equals_frf(flex, w, dt, T):
 def test_sine_response_both_with_delay_equals_frf(flex):
     S, O = flex.system, flex.outputs
     w, speed = 6.0, 3.0
-    res = an.sine_response(S, O, 0.01, w, 12.0, 1e-3, input="both", wheelbase_m=flex.wheelbase,
-                           speed_mps=speed)
+    res = an.sine_response(
+        S, O, 0.01, w, 12.0, 1e-3, input="both", wheelbase_m=flex.wheelbase, speed_mps=speed
+    )
     H = an.frf(S, O, [w], input="both", wheelbase_m=flex.wheelbase, speed_mps=speed)
     for name in ("bounce", "pitch", "deflection_mid", "susp_defl_rear"):
         k = res.index(name)
@@ -368,9 +394,9 @@ def test_fit_sinusoid_recovers_known_sine():
 
 
 def test_natural_frequencies(flex):
-    ref = np.array([10.48375, 18.25535, 243.8931, 670.1126])       # model.md §5 table
+    ref = np.array([10.48375, 18.25535, 243.8931, 670.1126])  # model.md §5 table
     ana = an.natural_frequencies(flex, "analytical")
-    np.testing.assert_allclose(ana, ref, rtol=1e-6)                   # 7 digits quoted
+    np.testing.assert_allclose(ana, ref, rtol=1e-6)  # 7 digits quoted
     sysf = an.natural_frequencies(flex, "system")
     # Ritz with the exact bending shapes: the bending frequencies are reproduced exactly,
     # the rigid-like ones are upper bounds (their shapes are not in the span), close.
@@ -378,7 +404,7 @@ def test_natural_frequencies(flex):
     assert np.all(sysf[:2] >= ana[:2] * (1 - 1e-12))
     np.testing.assert_allclose(sysf[:2], ana[:2], rtol=1e-3)
     fem = an.natural_frequencies(flex, "fem", elements=100)
-    np.testing.assert_allclose(fem, ana, rtol=1e-5)                   # model.md §6: ~1e-6
+    np.testing.assert_allclose(fem, ana, rtol=1e-5)  # model.md §6: ~1e-6
 
 
 def test_input_validation(flex):
@@ -386,16 +412,19 @@ def test_input_validation(flex):
     with pytest.raises(ValueError):
         an.frf(S, O, [1.0], input="middle")
     with pytest.raises(ValueError):
-        an.frf(S, O, [1.0], input="both", speed_mps=3.0)        # no wheelbase
+        an.frf(S, O, [1.0], input="both", speed_mps=3.0)  # no wheelbase
     with pytest.raises(ValueError):
-        an.sine_response(S, O, 0.01, 1.0, 5.0, 1e-2, n_periods=4)   # window > duration
+        an.sine_response(S, O, 0.01, 1.0, 5.0, 1e-2, n_periods=4)  # window > duration
 
 
 def test_natural_frequencies_rigid_closed_form_matches_system():
     p = with_model(PAPER, type="rigid")
     model = build_model(p)
-    np.testing.assert_allclose(an.natural_frequencies(model, "analytical"),
-                               an.natural_frequencies(model, "system"), rtol=1e-10)
+    np.testing.assert_allclose(
+        an.natural_frequencies(model, "analytical"),
+        an.natural_frequencies(model, "system"),
+        rtol=1e-10,
+    )
     with pytest.raises(ValueError):
         an.natural_frequencies(model, "fem")
 
@@ -408,13 +437,17 @@ def test_actuator_force_frf_matches_time_domain_and_statics():
     from flexride_ros.solver.model import build_model
     from flexride_ros.solver.params import params_from_mapping
 
-    md = build_model(params_from_mapping({"actuators.enabled": True, "model.structural_damping": 0.02}))
+    md = build_model(
+        params_from_mapping({"actuators.enabled": True, "model.structural_damping": 0.02})
+    )
     sys_, out = md.system, md.outputs
     assert sys_.input_names == ("front", "rear", "force_front", "force_rear")
     # statics: a constant 1 N at the front
     q_static = np.linalg.solve(sys_.K, sys_.K_in[:, 2])
     H0 = an.frf(sys_, out, [1e-6], input="force_front")
-    np.testing.assert_allclose(H0["bounce"].real, (out.Cq @ q_static)[out.index("bounce")], rtol=1e-6)
+    np.testing.assert_allclose(
+        H0["bounce"].real, (out.Cq @ q_static)[out.index("bounce")], rtol=1e-6
+    )
     # dynamics: 200 N at 7 rad/s and 250 rad/s (near the first bending mode)
     dt = 2e-4
     for omega, amp in ((7.0, 200.0), (250.0, 200.0)):
@@ -423,13 +456,25 @@ def test_actuator_force_frf_matches_time_domain_and_statics():
         u = np.zeros((len(t), 4))
         u[:, 2] = amp * np.sin(omega * t)
         y = simulate_batch(discretize(sys_, out, dt), u)["bounce"]
-        last = t > t[-1] - 4 * 2 * np.pi / omega          # whole periods at the end
-        a, b = np.linalg.lstsq(np.column_stack([np.sin(omega * t[last]), np.cos(omega * t[last]),
-                                                np.ones(last.sum())]), y[last], rcond=None)[0][:2]
+        last = t > t[-1] - 4 * 2 * np.pi / omega  # whole periods at the end
+        a, b = np.linalg.lstsq(
+            np.column_stack(
+                [np.sin(omega * t[last]), np.cos(omega * t[last]), np.ones(last.sum())]
+            ),
+            y[last],
+            rcond=None,
+        )[0][:2]
         H = an.frf(sys_, out, [omega], input="force_front")["bounce"][0]
-        assert abs(np.hypot(a, b) / amp - abs(H)) <= 0.01 * abs(H), (omega, np.hypot(a, b) / amp, abs(H))
+        assert abs(np.hypot(a, b) / amp - abs(H)) <= 0.01 * abs(H), (
+            omega,
+            np.hypot(a, b) / amp,
+            abs(H),
+        )
     # the road FRF of a 4-input model equals the 2-input model's (forces held at zero)
     plain = build_model(params_from_mapping({"model.structural_damping": 0.02}))
     w = np.array([3.0, 30.0, 300.0])
-    np.testing.assert_allclose(an.frf(sys_, out, w, input="front")["bounce"],
-                               an.frf(plain.system, plain.outputs, w, input="front")["bounce"], rtol=1e-9)
+    np.testing.assert_allclose(
+        an.frf(sys_, out, w, input="front")["bounce"],
+        an.frf(plain.system, plain.outputs, w, input="front")["bounce"],
+        rtol=1e-9,
+    )

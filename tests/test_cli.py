@@ -1,4 +1,5 @@
 """The `flexride` CLI as a user runs it: a real subprocess, real files."""
+
 import json
 import subprocess
 import sys
@@ -11,8 +12,13 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 def flexride(*args, check=True):
-    res = subprocess.run([sys.executable, "-m", "flexride_ros.cli", *map(str, args)],
-                         cwd=REPO, capture_output=True, text=True, timeout=300)
+    res = subprocess.run(
+        [sys.executable, "-m", "flexride_ros.cli", *map(str, args)],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     if check:
         assert res.returncode == 0, res.stderr[-3000:]
     return res
@@ -31,8 +37,20 @@ def test_modes_json_is_pure_and_matches_reference():
 
 def test_modes_fem_agrees_with_analytical():
     a = json.loads(flexride("modes", "--preset", "rig", "--count", "6", "--json").stdout)
-    f = json.loads(flexride("modes", "--preset", "rig", "--count", "6", "--json",
-                            "--method", "fem", "--elements", "200").stdout)
+    f = json.loads(
+        flexride(
+            "modes",
+            "--preset",
+            "rig",
+            "--count",
+            "6",
+            "--json",
+            "--method",
+            "fem",
+            "--elements",
+            "200",
+        ).stdout
+    )
     np.testing.assert_allclose(f["omega_rad_s"], a["omega_rad_s"], rtol=1e-5)
 
 
@@ -43,7 +61,13 @@ def test_rigid_modes_use_the_closed_form():
 
 
 def _write_road(path, t, front, rear):
-    np.savetxt(path, np.column_stack([t, front, rear]), delimiter=",", header="time,front,rear", comments="")
+    np.savetxt(
+        path,
+        np.column_stack([t, front, rear]),
+        delimiter=",",
+        header="time,front,rear",
+        comments="",
+    )
 
 
 def test_simulate_csv_roundtrip_matches_batch(tmp_path):
@@ -63,7 +87,15 @@ def test_simulate_csv_roundtrip_matches_batch(tmp_path):
     out = tmp_path / "out.csv"
     flexride("simulate", "--preset", "paper", "--road", road, "--out", out, "--rate", 500)
     data = np.genfromtxt(out, delimiter=",", names=True)
-    for col in ("time", "bounce", "pitch", "deflection_mid", "accel_cg", "susp_force_front", "eta_1"):
+    for col in (
+        "time",
+        "bounce",
+        "pitch",
+        "deflection_mid",
+        "accel_cg",
+        "susp_force_front",
+        "eta_1",
+    ):
         assert col in data.dtype.names
     tt = np.arange(len(data)) / 500.0
     np.testing.assert_allclose(data["time"], tt, atol=1e-12)
@@ -73,26 +105,46 @@ def test_simulate_csv_roundtrip_matches_batch(tmp_path):
     ref = simulate_batch(discretize(model.system, model.outputs, 1 / 500), u)
     for name in ("bounce", "pitch", "deflection_mid"):
         # the CSV carries 9 significant digits (half a unit of the 9th: <= 5e-9 relative)
-        np.testing.assert_allclose(data[name], ref.outputs[:, ref.names.index(name)], rtol=5.1e-9, atol=0)
+        np.testing.assert_allclose(
+            data[name], ref.outputs[:, ref.names.index(name)], rtol=5.1e-9, atol=0
+        )
 
 
 def test_simulate_npz_and_overrides(tmp_path):
     t = np.linspace(0, 1, 101)
     np.savez(tmp_path / "road.npz", time=t, front=0.01 * t, rear=0.0 * t)
-    flexride("simulate", "--road", tmp_path / "road.npz", "--out", tmp_path / "o.npz",
-             "--model", "rigid")
+    flexride(
+        "simulate",
+        "--road",
+        tmp_path / "road.npz",
+        "--out",
+        tmp_path / "o.npz",
+        "--model",
+        "rigid",
+    )
     data = np.load(tmp_path / "o.npz")
     assert "eta_1" not in data.files and len(data["time"]) == 1001
-    flexride("simulate", "--road", tmp_path / "road.npz", "--out", tmp_path / "o6.npz", "--flexible-modes", 6)
+    flexride(
+        "simulate",
+        "--road",
+        tmp_path / "road.npz",
+        "--out",
+        tmp_path / "o6.npz",
+        "--flexible-modes",
+        6,
+    )
     assert "eta_6" in np.load(tmp_path / "o6.npz").files
 
 
-@pytest.mark.parametrize("content, needle", [
-    ("time,front\n0,0\n1,0\n", "rear"),
-    ("time,front,rear\n0,0,0\n0,0,0\n", "line 3"),
-    ("time,front,rear\n0,0,0\n1,nan,0\n", "line 3"),
-    ("", "empty"),
-])
+@pytest.mark.parametrize(
+    "content, needle",
+    [
+        ("time,front\n0,0\n1,0\n", "rear"),
+        ("time,front,rear\n0,0,0\n0,0,0\n", "line 3"),
+        ("time,front,rear\n0,0,0\n1,nan,0\n", "line 3"),
+        ("", "empty"),
+    ],
+)
 def test_simulate_bad_road_is_one_line_exit_2(tmp_path, content, needle):
     road = tmp_path / "bad.csv"
     road.write_text(content)
@@ -120,7 +172,8 @@ def test_ss_export_json_and_npz(tmp_path):
     ss = load_state_space(tmp_path / "m.json")
     from flexride_ros.solver import build_model
     from flexride_ros.config import load_preset
-    nz = 2 * build_model(load_preset("paper")).system.n_dof          # [q, q'] of the preset's model
+
+    nz = 2 * build_model(load_preset("paper")).system.n_dof  # [q, q'] of the preset's model
     assert np.asarray(ss["A"]).shape == (nz, nz) and ss["input_names"] == ["front", "rear"]
     # the poles of A are those of the second-order model: |lambda| of the undamped pair ~ omega_n
     poles = scipy.linalg.eigvals(np.asarray(ss["A"]))
@@ -137,12 +190,16 @@ def test_simulate_actuator_model_runs_passive(tmp_path):
     np.savez(tmp_path / "road.npz", time=t, front=0.01 * np.sin(8 * t), rear=0.0 * t)
     p = tmp_path / "act.yaml"
     p.write_text("actuators:\n  enabled: true\n")
-    flexride("simulate", "--params", p, "--road", tmp_path / "road.npz", "--out", tmp_path / "a.npz")
+    flexride(
+        "simulate", "--params", p, "--road", tmp_path / "road.npz", "--out", tmp_path / "a.npz"
+    )
     flexride("simulate", "--road", tmp_path / "road.npz", "--out", tmp_path / "b.npz")
     a, b = np.load(tmp_path / "a.npz"), np.load(tmp_path / "b.npz")
     # same physics; only the rounding of the larger expm differs (the default's stiffest retained
     # mode, ~15 kHz, has w dt ~ 100 at 1 ms: rounding ~2e-8 of the peak, 1e-13 with 2 modes)
-    np.testing.assert_allclose(a["bounce"], b["bounce"], rtol=0, atol=1e-7 * np.max(np.abs(b["bounce"])))
+    np.testing.assert_allclose(
+        a["bounce"], b["bounce"], rtol=0, atol=1e-7 * np.max(np.abs(b["bounce"]))
+    )
 
 
 def test_simulate_road_chunks_join_exactly():

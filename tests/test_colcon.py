@@ -11,6 +11,7 @@ the lookup ``ros2 run`` does, so the installed ``lib/flexride_ros/sim`` is what 
 ``colcon`` is the one next to this test's Python (the venv's, or the system's on a Jazzy
 machine); nothing here names a Python version (Jazzy on Ubuntu has 3.12, this machine 3.11).
 """
+
 from __future__ import annotations
 
 import os
@@ -24,8 +25,11 @@ import pytest
 
 from rosutil import REPO, domain_id, have_rclpy, ros_env
 
-pytestmark = [pytest.mark.ros, pytest.mark.slow,
-              pytest.mark.skipif(not have_rclpy(), reason="rclpy (ROS 2 Jazzy wheels) not installed")]
+pytestmark = [
+    pytest.mark.ros,
+    pytest.mark.slow,
+    pytest.mark.skipif(not have_rclpy(), reason="rclpy (ROS 2 Jazzy wheels) not installed"),
+]
 
 # what the README block must contain (the test runs whatever else it holds, too)
 BUILD_LINE = "colcon build --packages-select flexride_ros"
@@ -54,8 +58,19 @@ echo "PROBE prefix=$(python3 -c 'import ament_index_python as a; print(a.get_pac
 echo "PROBE module=$(python3 -c 'import flexride_ros; print(flexride_ros.__file__)')"
 '''
 
-_COPY_IGNORE = shutil.ignore_patterns(".git", ".venv", "build", "install", "log", "runs", "report",
-                                      "__pycache__", "*.egg-info", ".hypothesis", ".pytest_cache")
+_COPY_IGNORE = shutil.ignore_patterns(
+    ".git",
+    ".venv",
+    "build",
+    "install",
+    "log",
+    "runs",
+    "report",
+    "__pycache__",
+    "*.egg-info",
+    ".hypothesis",
+    ".pytest_cache",
+)
 
 OTHER_PKG = {
     "package.xml": """<?xml version="1.0"?>
@@ -88,8 +103,14 @@ def readme_colcon_block() -> str:
 
 
 def _have_colcon() -> bool:
-    r = subprocess.run([sys.executable, "-c", "import colcon_core, colcon_ros, colcon_bash, "
-                        "colcon_package_selection"], capture_output=True)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            "import colcon_core, colcon_ros, colcon_bash, colcon_package_selection",
+        ],
+        capture_output=True,
+    )
     return r.returncode == 0
 
 
@@ -112,14 +133,22 @@ def _shell_env(domain: int) -> dict[str, str]:
 
 
 def _bash(script: str, ws: Path, env: dict[str, str], timeout: float = 300):
-    return subprocess.run(["bash", "-e", "-c", script], cwd=ws, env=env, capture_output=True,
-                          text=True, timeout=timeout)
+    return subprocess.run(
+        ["bash", "-e", "-c", script],
+        cwd=ws,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
 
 
 def _require_colcon() -> None:
     # requirements-ros.txt installs it: missing is a broken setup, not a reason to skip
-    assert _have_colcon(), ("colcon-common-extensions (colcon-core, -ros, -bash, "
-                            "-package-selection) is not installed: pip install -r requirements-ros.txt")
+    assert _have_colcon(), (
+        "colcon-common-extensions (colcon-core, -ros, -bash, "
+        "-package-selection) is not installed: pip install -r requirements-ros.txt"
+    )
 
 
 @pytest.fixture(scope="module")
@@ -142,17 +171,19 @@ def test_readme_block_runs_as_written(readme_run):
     out = r.stdout + r.stderr
     assert r.returncode == 0, block + "\n----\n" + out
     assert "Finished <<< flexride_ros" in out, out
-    assert "some_other_pkg" not in out, out                 # --packages-select left it out
+    assert "some_other_pkg" not in out, out  # --packages-select left it out
     assert not (ws / "install" / "some_other_pkg").exists()
     assert not (ws / "build" / "some_other_pkg").exists()
     # `ros2 run` ran the installed executable of this workspace
     if "ros2 run -> " in out:
         exe = out.split("ros2 run -> ", 1)[1].splitlines()[0]
-        assert Path(exe).resolve() == (ws / "install" / "flexride_ros" / "lib" / "flexride_ros"
-                                       / "sim").resolve(), exe
+        assert (
+            Path(exe).resolve()
+            == (ws / "install" / "flexride_ros" / "lib" / "flexride_ros" / "sim").resolve()
+        ), exe
     m = re.search(r"-p duration:=([0-9.]+)", block)
     assert m, block
-    steps = int(round(float(m.group(1)) * 1000))            # config/sim.yaml: rate_hz 1000
+    steps = int(round(float(m.group(1)) * 1000))  # config/sim.yaml: rate_hz 1000
     assert f"flexride_sim: {steps} steps" in out, out
 
 
@@ -161,8 +192,11 @@ def test_setup_bash_puts_this_install_first(readme_run):
     workspace's install space (not the source tree, not the venv's editable install)."""
     ws, _block, r = readme_run
     assert r.returncode == 0, r.stdout + r.stderr
-    probes = dict(ln[len("PROBE "):].split("=", 1) for ln in r.stdout.splitlines()
-                  if ln.startswith("PROBE "))
+    probes = dict(
+        ln[len("PROBE ") :].split("=", 1)
+        for ln in r.stdout.splitlines()
+        if ln.startswith("PROBE ")
+    )
     install = (ws / "install").resolve()
     assert Path(probes["prefix"]).resolve() == install / "flexride_ros", probes
     assert Path(probes["module"]).resolve().is_relative_to(install / "flexride_ros"), probes
@@ -172,7 +206,9 @@ def test_install_layout(readme_run):
     ws, _block, r = readme_run
     assert r.returncode == 0, r.stdout + r.stderr
     prefix = ws / "install" / "flexride_ros"
-    assert (prefix / "share" / "ament_index" / "resource_index" / "packages" / "flexride_ros").is_file()
+    assert (
+        prefix / "share" / "ament_index" / "resource_index" / "packages" / "flexride_ros"
+    ).is_file()
     assert (prefix / "share" / "flexride_ros" / "package.xml").is_file()
     assert (prefix / "share" / "flexride_ros" / "config" / "sim.yaml").is_file()
     assert (prefix / "share" / "flexride_ros" / "config" / "fastdds_localhost.xml").is_file()
@@ -182,8 +218,9 @@ def test_install_layout(readme_run):
         assert (ws / "install" / script).is_file(), script
 
 
-@pytest.mark.parametrize("selected, built", [("some_other_pkg", ["some_other_pkg"]),
-                                             ("no_such_pkg", [])])
+@pytest.mark.parametrize(
+    "selected, built", [("some_other_pkg", ["some_other_pkg"]), ("no_such_pkg", [])]
+)
 def test_packages_select_another_package_builds_nothing_of_flexride_ros(tmp_path, selected, built):
     _require_colcon()
     ws = _make_workspace(tmp_path)
@@ -191,7 +228,10 @@ def test_packages_select_another_package_builds_nothing_of_flexride_ros(tmp_path
     out = r.stdout + r.stderr
     assert r.returncode == 0, out
     assert "flexride_ros" not in out, out
-    assert not (ws / "install" / "flexride_ros").exists() and not (ws / "build" / "flexride_ros").exists()
+    assert (
+        not (ws / "install" / "flexride_ros").exists()
+        and not (ws / "build" / "flexride_ros").exists()
+    )
     assert f"Summary: {len(built)} package{'' if len(built) == 1 else 's'} finished" in out, out
     for pkg in built:
         assert f"Finished <<< {pkg}" in out and (ws / "install" / pkg).is_dir(), out

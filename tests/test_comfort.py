@@ -18,7 +18,7 @@ from hypothesis import strategies as st
 from flexride_ros.solver import comfort as cf
 
 NAMES = ("Wk", "Wd", "We", "Wf")
-F_BAND = np.logspace(np.log10(0.5), np.log10(80.0), 600)   # 0.5-80 Hz, dense log grid
+F_BAND = np.logspace(np.log10(0.5), np.log10(80.0), 600)  # 0.5-80 Hz, dense log grid
 
 
 # --------------------------------------------------------------------------- analytic
@@ -64,20 +64,84 @@ def test_analytic_response_matches_independent_polynomial_form(name):
 # 2631-1 Tables 3 and 4"); the Wk and Wd rows 0.5-80 Hz agree with a second, independent
 # transcription (a C# meter: wk = {418, 459, ..., 132}, wd = {853, 944, ..., 21.1}).
 # Kept as strings: the number of decimals gives the table's rounding.
-_F_TAB = (0.1, 0.125, 0.16, 0.2, 0.25, 0.315, 0.4, 0.5, 0.63, 0.8, 1.0, 1.25, 1.6, 2.0,
-          2.5, 3.15, 4.0, 5.0, 6.3, 8.0, 10.0, 12.5, 16.0, 20.0, 25.0, 31.5, 40.0, 50.0,
-          63.0, 80.0)
+_F_TAB = (
+    0.1,
+    0.125,
+    0.16,
+    0.2,
+    0.25,
+    0.315,
+    0.4,
+    0.5,
+    0.63,
+    0.8,
+    1.0,
+    1.25,
+    1.6,
+    2.0,
+    2.5,
+    3.15,
+    4.0,
+    5.0,
+    6.3,
+    8.0,
+    10.0,
+    12.5,
+    16.0,
+    20.0,
+    25.0,
+    31.5,
+    40.0,
+    50.0,
+    63.0,
+    80.0,
+)
 ISO_TABLE = {
-    "Wk": (_F_TAB, "31.2 48.6 79.0 121 182 263 352 418 459 477 482 484 494 531 631 804 967 "
-                   "1039 1054 1036 988 902 768 636 513 405 314 246 186 132"),
-    "Wd": (_F_TAB, "62.4 97.3 158 243 365 530 713 853 944 992 1011 1008 968 890 776 642 512 "
-                   "409 323 253 212 161 125 100 80.0 63.2 49.4 38.8 29.5 21.1"),
-    "We": (_F_TAB, "62.5 97.5 159 245 368 536 723 862 939 941 880 772 632 512 409 323 253 "
-                   "202 160 125 100 80.1 62.5 50.0 39.9 31.6 24.7 19.4 14.8 10.5"),
-    "Wf": ((0.02, 0.025, 0.0315, 0.04, 0.05, 0.063, 0.08, 0.1, 0.125, 0.16, 0.2, 0.25,
-            0.315, 0.4, 0.5, 0.63, 0.8, 1.0, 1.25, 1.6, 2.0, 2.5, 3.15, 4.0),
-           "24.2 37.7 59.7 97.1 157 267 461 695 895 1006 992 854 619 384 224 116 53.0 "
-           "23.5 9.98 3.77 1.55 0.64 0.25 0.097"),
+    "Wk": (
+        _F_TAB,
+        "31.2 48.6 79.0 121 182 263 352 418 459 477 482 484 494 531 631 804 967 "
+        "1039 1054 1036 988 902 768 636 513 405 314 246 186 132",
+    ),
+    "Wd": (
+        _F_TAB,
+        "62.4 97.3 158 243 365 530 713 853 944 992 1011 1008 968 890 776 642 512 "
+        "409 323 253 212 161 125 100 80.0 63.2 49.4 38.8 29.5 21.1",
+    ),
+    "We": (
+        _F_TAB,
+        "62.5 97.5 159 245 368 536 723 862 939 941 880 772 632 512 409 323 253 "
+        "202 160 125 100 80.1 62.5 50.0 39.9 31.6 24.7 19.4 14.8 10.5",
+    ),
+    "Wf": (
+        (
+            0.02,
+            0.025,
+            0.0315,
+            0.04,
+            0.05,
+            0.063,
+            0.08,
+            0.1,
+            0.125,
+            0.16,
+            0.2,
+            0.25,
+            0.315,
+            0.4,
+            0.5,
+            0.63,
+            0.8,
+            1.0,
+            1.25,
+            1.6,
+            2.0,
+            2.5,
+            3.15,
+            4.0,
+        ),
+        "24.2 37.7 59.7 97.1 157 267 461 695 895 1006 992 854 619 384 224 116 53.0 "
+        "23.5 9.98 3.77 1.55 0.64 0.25 0.097",
+    ),
 }
 # Wd at 10 Hz: both transcriptions read 212, but the standard's own Annex A transfer
 # function gives 201.7 and the log-log mean of its neighbours sqrt(253*161) = 201.8
@@ -105,13 +169,13 @@ def test_weightings_match_iso_2631_table(name):
     for f, v, half_unit in _table(name):
         analytic = 1000.0 * abs(cf.weighting_response(name, f))
         if (name, f) in MISPRINTS:
-            assert abs(analytic - v) / v > 0.04                       # clearly off ...
+            assert abs(analytic - v) / v > 0.04  # clearly off ...
             lo, hi = [v2 for f2, v2, _ in _table(name) if f2 in (8.0, 12.5)]
             assert analytic == pytest.approx(math.sqrt(lo * hi), rel=0.005)  # ... smooth
             continue
         tol = half_unit + 1e-3 * v
         assert abs(analytic - v) <= tol, (name, f, analytic, v)
-        if 0.5 <= f <= 80.0:   # the digital filter too (its own error < 0.05 %)
+        if 0.5 <= f <= 80.0:  # the digital filter too (its own error < 0.05 %)
             _, h = sg.sosfreqz(sos, worN=[f], fs=fs)
             assert abs(1000.0 * abs(h[0]) - v) <= tol + 5e-4 * v, (name, f)
         checked += 1
@@ -129,8 +193,9 @@ def test_filter_magnitude_within_2_percent_at_1khz(name):
     assert np.max(np.abs(err)) < 0.02
 
 
-@pytest.mark.parametrize("fs, bound", [(500.0, 0.01), (1000.0, 1e-3), (2000.0, 1e-4),
-                                       (10000.0, 1e-5), (48000.0, 1e-5)])
+@pytest.mark.parametrize(
+    "fs, bound", [(500.0, 0.01), (1000.0, 1e-3), (2000.0, 1e-4), (10000.0, 1e-5), (48000.0, 1e-5)]
+)
 @pytest.mark.parametrize("name", NAMES)
 def test_filter_design_accuracy_over_sample_rates(name, fs, bound):
     """Documented accuracy of the design (impulse-invariant roll-off, aliasing
@@ -154,14 +219,25 @@ def test_plain_bilinear_would_fail_wf_so_the_design_matters():
     f^-4 slope), while the shipped filter does not."""
     w = lambda f: 2 * np.pi * f
     sections = []
-    for z, p, k, fc in [([0, 0], np.roots([1, w(0.08) * 2**0.5, w(0.08) ** 2]), 1, 0.08),
-                        ([], np.roots([1, w(0.63) * 2**0.5, w(0.63) ** 2]), w(0.63) ** 2, 0.63),
-                        ([], np.roots([1, w(0.25) / 0.86, w(0.25) ** 2]), w(0.25) ** 2, 0.25),
-                        (np.roots([1, w(0.0625) / 0.8, w(0.0625) ** 2]),
-                         np.roots([1, w(0.1) / 0.8, w(0.1) ** 2]), 1, 0.08)]:
+    for z, p, k, fc in [
+        ([0, 0], np.roots([1, w(0.08) * 2**0.5, w(0.08) ** 2]), 1, 0.08),
+        ([], np.roots([1, w(0.63) * 2**0.5, w(0.63) ** 2]), w(0.63) ** 2, 0.63),
+        ([], np.roots([1, w(0.25) / 0.86, w(0.25) ** 2]), w(0.25) ** 2, 0.25),
+        (
+            np.roots([1, w(0.0625) / 0.8, w(0.0625) ** 2]),
+            np.roots([1, w(0.1) / 0.8, w(0.1) ** 2]),
+            1,
+            0.08,
+        ),
+    ]:
         a = 2000.0 * np.tan(np.pi * fc / 1000.0) / w(fc)
-        sections.append(sg.zpk2sos(*sg.bilinear_zpk(np.asarray(z) * a, np.asarray(p) * a,
-                                                    k * a ** (len(p) - len(z)), 1000.0)))
+        sections.append(
+            sg.zpk2sos(
+                *sg.bilinear_zpk(
+                    np.asarray(z) * a, np.asarray(p) * a, k * a ** (len(p) - len(z)), 1000.0
+                )
+            )
+        )
     _, hb = sg.sosfreqz(np.vstack(sections), worN=[80.0], fs=1000.0)
     _, hd = sg.sosfreqz(cf.weighting_filter("Wf", 1000.0), worN=[80.0], fs=1000.0)
     ref = abs(_poly_response("Wf", np.array([80.0]))[0])
@@ -238,7 +314,7 @@ def test_running_rms_linear_is_a_one_second_moving_window():
     fs = 200.0
     x = np.random.default_rng(3).normal(size=1234)
     n = int(fs)
-    brute = np.sqrt(np.convolve(x**2, np.ones(n))[: x.size] / n)   # zero before start
+    brute = np.sqrt(np.convolve(x**2, np.ones(n))[: x.size] / n)  # zero before start
     np.testing.assert_allclose(cf.running_rms(x, fs), brute, rtol=1e-9, atol=1e-12)
 
 
@@ -259,12 +335,12 @@ def _feed_mixed(rc: cf.RunningComfort, x: np.ndarray, rng) -> None:
     i = 0
     while i < x.size:
         if rng.random() < 0.3:
-            for v in x[i:i + 50]:
+            for v in x[i : i + 50]:
                 rc.update(float(v))
             i += 50
         else:
             n = int(rng.integers(1, 3000))
-            rc.update(x[i:i + n])
+            rc.update(x[i : i + n])
             i += n
 
 
@@ -278,8 +354,17 @@ def test_running_comfort_agrees_with_batch(name, running):
     rc = cf.RunningComfort(fs, name, running=running, discard_s=2.0)
     _feed_mixed(rc, x, rng)
     live = rc.metrics()
-    for field in ("a_w", "vdv", "mtvv", "peak", "crest_factor", "mtvv_ratio", "vdv_ratio",
-                  "duration_s", "mtvv_time_s"):
+    for field in (
+        "a_w",
+        "vdv",
+        "mtvv",
+        "peak",
+        "crest_factor",
+        "mtvv_ratio",
+        "vdv_ratio",
+        "duration_s",
+        "mtvv_time_s",
+    ):
         assert getattr(live, field) == pytest.approx(getattr(batch, field), rel=1e-9), field
     assert live.n_samples == batch.n_samples
     # the last running r.m.s. and weighted sample match the batch signals
@@ -325,6 +410,7 @@ def test_metrics_scale_linearly_with_amplitude(scale, seed):
 def test_we_documented_as_rotational():
     assert cf.WEIGHTINGS["We"].unit == "rad/s^2"
     from flexride_ros.solver import weighting
+
     assert "rad/s^2" in weighting.__doc__ and "pitch" in weighting.__doc__
 
 
@@ -332,27 +418,33 @@ def test_we_documented_as_rotational():
 @pytest.mark.parametrize("fs", [0.0, -1.0, float("nan"), float("inf"), "fast", None])
 def test_bad_sample_rate_names_fs_hz(fs):
     x = np.ones(100)
-    for call in (lambda: cf.weighting_filter("Wk", fs),
-                 lambda: cf.comfort_metrics(x, fs, "Wk"),
-                 lambda: cf.RunningComfort(fs, "Wk"),
-                 lambda: cf.running_rms(x, fs)):
+    for call in (
+        lambda: cf.weighting_filter("Wk", fs),
+        lambda: cf.comfort_metrics(x, fs, "Wk"),
+        lambda: cf.RunningComfort(fs, "Wk"),
+        lambda: cf.running_rms(x, fs),
+    ):
         with pytest.raises(ValueError, match="fs_hz"):
             call()
 
 
 def test_sample_rate_too_low_for_the_design_names_fs_hz():
     with pytest.raises(ValueError, match="fs_hz"):
-        cf.weighting_filter("Wk", 1.0)      # Nyquist 0.5 Hz < prewarp 2.8 Hz
+        cf.weighting_filter("Wk", 1.0)  # Nyquist 0.5 Hz < prewarp 2.8 Hz
 
 
 @pytest.mark.parametrize("bad", ["Wz", "", "W k", 3, None])
 def test_unknown_weighting_names_weighting(bad):
-    calls = [lambda: cf.weighting_response(bad, 1.0),
-             lambda: cf.weighting_filter(bad, 1000.0),
-             lambda: cf.weighting_parameters(bad)]
-    if bad is not None:    # None means "already weighted" for the metrics
-        calls += [lambda: cf.comfort_metrics(np.ones(10), 1000.0, bad),
-                  lambda: cf.RunningComfort(1000.0, bad)]
+    calls = [
+        lambda: cf.weighting_response(bad, 1.0),
+        lambda: cf.weighting_filter(bad, 1000.0),
+        lambda: cf.weighting_parameters(bad),
+    ]
+    if bad is not None:  # None means "already weighted" for the metrics
+        calls += [
+            lambda: cf.comfort_metrics(np.ones(10), 1000.0, bad),
+            lambda: cf.RunningComfort(1000.0, bad),
+        ]
     for call in calls:
         with pytest.raises(ValueError, match="weighting"):
             call()
@@ -360,8 +452,9 @@ def test_unknown_weighting_names_weighting(bad):
 
 def test_weighting_name_is_case_insensitive():
     assert cf.weighting_parameters("wk").name == "Wk"
-    np.testing.assert_array_equal(cf.weighting_filter("WE", 1000.0),
-                                  cf.weighting_filter("We", 1000.0))
+    np.testing.assert_array_equal(
+        cf.weighting_filter("WE", 1000.0), cf.weighting_filter("We", 1000.0)
+    )
 
 
 @pytest.mark.parametrize("accel", [np.ones((10, 2)), np.array([]), np.array([1.0, np.nan])])
@@ -409,8 +502,12 @@ def _independent_error(name: str, fs: float) -> float:
 def test_evaluation_bands_are_iso_2631_ranges():
     # ISO 2631-1 clauses 6-9: 0.5-80 Hz for health, comfort and perception, 0.1-0.5 Hz
     # for motion sickness
-    assert cf.EVALUATION_BAND_HZ == {"Wk": (0.5, 80.0), "Wd": (0.5, 80.0), "We": (0.5, 80.0),
-                                     "Wf": (0.1, 0.5)}
+    assert cf.EVALUATION_BAND_HZ == {
+        "Wk": (0.5, 80.0),
+        "Wd": (0.5, 80.0),
+        "We": (0.5, 80.0),
+        "Wf": (0.1, 0.5),
+    }
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -438,15 +535,19 @@ def test_wk_min_rate_and_an_inaccurate_rate_that_used_to_be_accepted():
     assert 400.0 <= cf.min_rate_hz("Wk") <= 420.0
     assert _independent_error("Wk", 300.0) > 0.05
     assert math.isinf(cf.weighting_error("Wk", 100.0))
-    assert cf.weighting_error("Wk", 300.0) == pytest.approx(_independent_error("Wk", 300.0),
-                                                            rel=0.05)
+    assert cf.weighting_error("Wk", 300.0) == pytest.approx(
+        _independent_error("Wk", 300.0), rel=0.05
+    )
 
 
 @pytest.mark.parametrize("fs", [1.0, 2.0, 4.0, 5.0, 10.0, 100.0, 300.0])
 def test_comfort_metrics_refuses_a_rate_that_cannot_be_metered(fs):
     x = np.sin(np.arange(200) * 0.3)
-    with pytest.raises(ValueError, match=rf"^fs_hz: sample rate {fs:g} Hz is too low for Wk "
-                                         r".*0\.5-80 Hz.*needs at least 4\d\d Hz$"):
+    with pytest.raises(
+        ValueError,
+        match=rf"^fs_hz: sample rate {fs:g} Hz is too low for Wk "
+        r".*0\.5-80 Hz.*needs at least 4\d\d Hz$",
+    ):
         cf.comfort_metrics(x, fs, "Wk")
     # an already weighted signal has no band to check
     assert cf.comfort_metrics(x, fs, None).a_w == pytest.approx(np.sqrt(np.mean(x * x)))
@@ -458,6 +559,7 @@ def test_running_meter_at_a_low_rate_is_disabled_with_one_warning(fs):
     names the rate and the reason, NaN values (no number rather than a wrong one), input
     still checked and counted."""
     import warnings
+
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         rc = cf.RunningComfort(fs, "Wk")
@@ -477,6 +579,7 @@ def test_running_meter_at_a_low_rate_is_disabled_with_one_warning(fs):
 
 def test_running_meter_at_a_meterable_rate_warns_nothing():
     import warnings
+
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         rc = cf.RunningComfort(cf.min_rate_hz("Wk"), "Wk")

@@ -6,6 +6,7 @@ are compared with :func:`comfort_metrics` on the very array that was written (th
 path must hand over the samples and the rate unchanged).  The CLI's printed units are checked
 too (VDV is m/s^1.75).
 """
+
 from __future__ import annotations
 
 import json
@@ -27,9 +28,15 @@ def _signal(n: int = 4000, fs: float = FS, seed: int = 3) -> np.ndarray:
     return np.sin(2 * np.pi * 5.0 * t) + 0.3 * rng.standard_normal((n,))
 
 
-def _write_bag(path, rows: np.ndarray, stamps_ns: np.ndarray, storage: str = "mcap",
-               topic: str = "/body_acceleration", extra_float_topic: str | None = "/bounce",
-               comfort: list[tuple[int, list[float]]] = ()) -> None:
+def _write_bag(
+    path,
+    rows: np.ndarray,
+    stamps_ns: np.ndarray,
+    storage: str = "mcap",
+    topic: str = "/body_acceleration",
+    extra_float_topic: str | None = "/bounce",
+    comfort: list[tuple[int, list[float]]] = (),
+) -> None:
     """A rosbag2 bag (directory) with ``topic`` = Float64MultiArray rows, dim 'point', and
     ``comfort`` = ``[(log_time_ns, [a_w, mtvv, vdv]), ...]`` on ``/comfort``."""
     from rosbags.rosbag2 import StoragePlugin, Writer
@@ -43,19 +50,35 @@ def _write_bag(path, rows: np.ndarray, stamps_ns: np.ndarray, storage: str = "mc
     plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
     with Writer(path, version=8, storage_plugin=plugin) as w:
         conn = w.add_connection(topic, FMA.__msgtype__, typestore=ts)
-        other = w.add_connection(extra_float_topic, F64.__msgtype__, typestore=ts) if extra_float_topic else None
-        layout = Layout(dim=[Dim(label="point", size=rows.shape[1], stride=rows.shape[1])], data_offset=0)
+        other = (
+            w.add_connection(extra_float_topic, F64.__msgtype__, typestore=ts)
+            if extra_float_topic
+            else None
+        )
+        layout = Layout(
+            dim=[Dim(label="point", size=rows.shape[1], stride=rows.shape[1])], data_offset=0
+        )
         for t_ns, row in zip(stamps_ns, rows):
-            w.write(conn, int(t_ns), ts.serialize_cdr(FMA(layout=layout, data=np.asarray(row, float)),
-                                                      FMA.__msgtype__))
+            w.write(
+                conn,
+                int(t_ns),
+                ts.serialize_cdr(FMA(layout=layout, data=np.asarray(row, float)), FMA.__msgtype__),
+            )
             if other is not None:
-                w.write(other, int(t_ns), ts.serialize_cdr(F64(data=float(row[0])), F64.__msgtype__))
+                w.write(
+                    other, int(t_ns), ts.serialize_cdr(F64(data=float(row[0])), F64.__msgtype__)
+                )
         if comfort:
             cc = w.add_connection("/comfort", FMA.__msgtype__, typestore=ts)
             cl = Layout(dim=[Dim(label="a_w,mtvv,vdv", size=3, stride=3)], data_offset=0)
             for t_ns, values in comfort:
-                w.write(cc, int(t_ns), ts.serialize_cdr(FMA(layout=cl, data=np.asarray(values, float)),
-                                                        FMA.__msgtype__))
+                w.write(
+                    cc,
+                    int(t_ns),
+                    ts.serialize_cdr(
+                        FMA(layout=cl, data=np.asarray(values, float)), FMA.__msgtype__
+                    ),
+                )
 
 
 def _stamps(n: int, fs: float = FS, t0_ns: int = 1_797_000_000_123_456_789) -> np.ndarray:
@@ -87,10 +110,18 @@ def test_parquet_equals_csv_and_the_metrics_of_the_array(tmp_path):
     y = _signal()
     t = np.arange(y.size) / FS
     pq.write_table(pa.table({"time": t, "Accel_CG": y, "other": -y}), tmp_path / "a.parquet")
-    np.savetxt(tmp_path / "a.csv", np.column_stack([t, y]), delimiter=",", header="time,accel_cg",
-               comments="", fmt="%.17g")
+    np.savetxt(
+        tmp_path / "a.csv",
+        np.column_stack([t, y]),
+        delimiter=",",
+        header="time,accel_cg",
+        comments="",
+        fmt="%.17g",
+    )
     ref = comfort_metrics(y, FS, "Wk", discard_s=0.5)
-    got_pq = comfort_of_input(tmp_path / "a.parquet", "accel_cg", "Wk", discard_s=0.5)   # names case-insensitive
+    got_pq = comfort_of_input(
+        tmp_path / "a.parquet", "accel_cg", "Wk", discard_s=0.5
+    )  # names case-insensitive
     got_csv = comfort_of_input(tmp_path / "a.csv", "accel_cg", "Wk", discard_s=0.5)
     assert got_pq.fs_hz == pytest.approx(FS, rel=1e-12)
     for k in ("a_w", "vdv", "mtvv", "crest_factor"):
@@ -98,14 +129,17 @@ def test_parquet_equals_csv_and_the_metrics_of_the_array(tmp_path):
         assert getattr(got_csv, k) == pytest.approx(getattr(ref, k), rel=1e-12), k
 
 
-@pytest.mark.parametrize("case, fragment", [
-    ("no_time", "no 'time' column"),
-    ("no_column", "no column 'accel_cg'"),
-    ("nonuniform", "not uniformly sampled"),
-    ("decreasing", "strictly increasing"),
-    ("nan", "non-finite"),
-    ("damaged", "cannot read Parquet"),
-])
+@pytest.mark.parametrize(
+    "case, fragment",
+    [
+        ("no_time", "no 'time' column"),
+        ("no_column", "no column 'accel_cg'"),
+        ("nonuniform", "not uniformly sampled"),
+        ("decreasing", "strictly increasing"),
+        ("nan", "non-finite"),
+        ("damaged", "cannot read Parquet"),
+    ],
+)
 def test_parquet_bad_input_is_one_line_exit_2(tmp_path, flexride, case, fragment):
     import pyarrow as pa
     import pyarrow.parquet as pq
@@ -135,7 +169,9 @@ def test_parquet_bad_input_is_one_line_exit_2(tmp_path, flexride, case, fragment
         read_signal(path, "accel_cg")
     r = flexride("comfort", "--in", path, "--column", "accel_cg")
     assert r.returncode == 2, r.stderr
-    assert r.stderr.count("\n") == 1 and fragment in r.stderr and "Traceback" not in r.stderr, r.stderr
+    assert r.stderr.count("\n") == 1 and fragment in r.stderr and "Traceback" not in r.stderr, (
+        r.stderr
+    )
 
 
 # ------------------------------------------------------------------------- recordings
@@ -170,18 +206,26 @@ def test_bag_rate_from_integer_ns_stamps_at_3_khz(tmp_path):
 
 def test_bag_namespaced_topic(tmp_path):
     y = _signal(1000)
-    _write_bag(tmp_path / "run", y[:, None], _stamps(y.size), topic="/car/body_acceleration",
-               extra_float_topic="/car/bounce")
+    _write_bag(
+        tmp_path / "run",
+        y[:, None],
+        _stamps(y.size),
+        topic="/car/body_acceleration",
+        extra_float_topic="/car/bounce",
+    )
     np.testing.assert_array_equal(read_signal(tmp_path / "run", "accel_cg")[1], y)
 
 
-@pytest.mark.parametrize("case, fragment", [
-    ("missing_step", "not uniformly sampled"),
-    ("no_topic", "no topic named /body_acceleration"),
-    ("no_seat", "no column 'accel_seat_0' (columns from /body_acceleration: accel_cg)"),
-    ("not_found", "file not found"),
-    ("damaged", "cannot read the recording"),
-])
+@pytest.mark.parametrize(
+    "case, fragment",
+    [
+        ("missing_step", "not uniformly sampled"),
+        ("no_topic", "no topic named /body_acceleration"),
+        ("no_seat", "no column 'accel_seat_0' (columns from /body_acceleration: accel_cg)"),
+        ("not_found", "file not found"),
+        ("damaged", "cannot read the recording"),
+    ],
+)
 def test_bag_bad_input_is_one_line_exit_2(tmp_path, flexride, case, fragment):
     y = _signal(1000)
     stamps = _stamps(y.size)
@@ -203,7 +247,9 @@ def test_bag_bad_input_is_one_line_exit_2(tmp_path, flexride, case, fragment):
         read_signal(path, column)
     r = flexride("comfort", "--in", path, "--column", column)
     assert r.returncode == 2, r.stderr
-    assert r.stderr.count("\n") == 1 and fragment in r.stderr and "Traceback" not in r.stderr, r.stderr
+    assert r.stderr.count("\n") == 1 and fragment in r.stderr and "Traceback" not in r.stderr, (
+        r.stderr
+    )
 
 
 def test_cli_prints_si_units_and_json_from_a_bag(tmp_path, flexride):
@@ -216,7 +262,9 @@ def test_cli_prints_si_units_and_json_from_a_bag(tmp_path, flexride):
     assert lines["VDV"].split()[1:3] == [f"{ref.vdv:.6g}", "m/s^1.75"], r.stdout
     assert lines["a_w"].split()[1:3] == [f"{ref.a_w:.6g}", "m/s²"], r.stdout
     assert "//" not in r.stdout
-    r = flexride("comfort", "--in", tmp_path / "run", "--column", "accel_cg", "--discard", "0.5", "--json")
+    r = flexride(
+        "comfort", "--in", tmp_path / "run", "--column", "accel_cg", "--discard", "0.5", "--json"
+    )
     assert r.returncode == 0, r.stderr
     assert json.loads(r.stdout)["a_w"] == pytest.approx(ref.a_w, rel=1e-12)
 
@@ -226,8 +274,12 @@ def test_recorded_comfort_topic_is_read_and_printed(tmp_path, flexride):
 
     y = _signal()
     stamps = _stamps(y.size)
-    _write_bag(tmp_path / "run", y[:, None], stamps,
-               comfort=[(stamps[1000], [1.0, 2.0, 3.0]), (stamps[3500], [1.25, 2.5, 3.75])])
+    _write_bag(
+        tmp_path / "run",
+        y[:, None],
+        stamps,
+        comfort=[(stamps[1000], [1.0, 2.0, 3.0]), (stamps[3500], [1.25, 2.5, 3.75])],
+    )
     rec = recorded_comfort(tmp_path / "run")
     assert (rec.a_w, rec.mtvv, rec.vdv, rec.messages) == (1.25, 2.5, 3.75, 2)
     assert rec.time_s == pytest.approx(3.5, abs=1e-9)

@@ -8,13 +8,23 @@ differs from 96 elements by 2.5e-4 on r00 and 3e-6 on r03, below the margins use
 default is at <= 0.55 of the tolerance on every vehicle of docs/convergence.md (0.26 on r00, 0.06
 on r03, 0.53 on r10), the failing settings at >= 3x.
 """
+
 import warnings
 
 import numpy as np
 import pytest
 
-from bench.convergence import (ROADS, TOL, OUTPUTS, fem_reference, params_for, random_vehicles, rel_l2, road,
-                               simulate)
+from bench.convergence import (
+    ROADS,
+    TOL,
+    OUTPUTS,
+    fem_reference,
+    params_for,
+    random_vehicles,
+    rel_l2,
+    road,
+    simulate,
+)
 from flexride_ros.solver import build_model
 from flexride_ros.solver.params import ModelOptions
 
@@ -43,7 +53,10 @@ def _worst_error(vehicle, model, elements):
 
 
 def test_default_is_the_studied_choice():
-    assert (ModelOptions().basis, ModelOptions().flexible_modes) == ("augmented", 0)     # 0: automatic
+    assert (ModelOptions().basis, ModelOptions().flexible_modes) == (
+        "augmented",
+        0,
+    )  # 0: automatic
 
 
 @pytest.mark.parametrize("name", ["r00", "r03", "r10"])
@@ -55,7 +68,7 @@ def test_default_within_tolerance_and_silent(name):
     assert not fired, fired[0].message
     n = model.params.model.flexible_modes
     wheels = 2 if "wheels.front.mass" in v.flat else 0
-    assert 8 <= n <= 38 and model.system.n_dof == n + 4 + wheels      # augmented: n + 2 + 2 DOF
+    assert 8 <= n <= 38 and model.system.n_dof == n + 4 + wheels  # augmented: n + 2 + 2 DOF
     # r10's 48-element FEM is itself 1.3e-3 off its 96-element one (above the bounce tolerance);
     # 96 and 192 elements put the automatic model at the same 0.53 of a tolerance
     assert _worst_error(v, model, 96 if name == "r10" else 48) <= 1.0
@@ -66,20 +79,34 @@ def test_automatic_count_where_it_is_defined_and_where_not():
     count with actuator inputs; 16 for a general chassis (offset spring); refused for the plain
     bases (their estimate misses the rigid-like modes' bending); a rigid model ignores it."""
     import dataclasses
+
     v = VEHICLES["r03"]
     assert _build(v, "augmented", 0)[0].params.model.flexible_modes == 8
     p = params_for(VEHICLES["r02"], "augmented", 0)
     act = dataclasses.replace(p, actuators=dataclasses.replace(p.actuators, enabled=True))
-    assert build_model(act).params.model.flexible_modes == build_model(p).params.model.flexible_modes > 8
-    offset = dataclasses.replace(p, suspension=dataclasses.replace(
-        p.suspension, front=dataclasses.replace(p.suspension.front, position=0.2)))
+    assert (
+        build_model(act).params.model.flexible_modes
+        == build_model(p).params.model.flexible_modes
+        > 8
+    )
+    offset = dataclasses.replace(
+        p,
+        suspension=dataclasses.replace(
+            p.suspension, front=dataclasses.replace(p.suspension.front, position=0.2)
+        ),
+    )
     assert build_model(offset).params.model.flexible_modes == 16
     for basis in ("analytical", "fem"):
-        with pytest.raises(ValueError, match=f"model.basis {basis} needs model.flexible_modes set"):
-            params_for(v, basis, 0)                          # a parameter file or mapping
+        with pytest.raises(
+            ValueError, match=f"model.basis {basis} needs model.flexible_modes set"
+        ):
+            params_for(v, basis, 0)  # a parameter file or mapping
         plain = dataclasses.replace(p, model=dataclasses.replace(p.model, basis=basis))
-        with pytest.raises(ValueError, match=r"model.flexible_modes = 0 \(automatic\) needs model.basis: augmented"):
-            build_model(plain)                               # RideParams built in code
+        with pytest.raises(
+            ValueError,
+            match=r"model.flexible_modes = 0 \(automatic\) needs model.basis: augmented",
+        ):
+            build_model(plain)  # RideParams built in code
     rigid = dataclasses.replace(p, model=dataclasses.replace(p.model, type="rigid"))
     assert build_model(rigid).system.n_dof == 2
 
@@ -87,24 +114,34 @@ def test_automatic_count_where_it_is_defined_and_where_not():
 def test_automatic_count_is_the_fewest_the_estimate_accepts():
     """On r10 the automatic count is one the estimate accepts and the count below it is not
     (the selection runs on a 16-mode probe; the check here on the built models themselves)."""
-    from flexride_ros.solver.accuracy import AUTO_MARGIN, SAFETY, TOLERANCES, truncation_error_estimate
+    from flexride_ros.solver.accuracy import (
+        AUTO_MARGIN,
+        SAFETY,
+        TOLERANCES,
+        truncation_error_estimate,
+    )
 
     v = VEHICLES["r10"]
     n = _build(v, "augmented", 0)[0].params.model.flexible_modes
-    assert n > 16                       # the old fixed default was outside the tolerances here
+    assert n > 16  # the old fixed default was outside the tolerances here
     for count, accepted in ((n, True), (n - 1, False)):
         est = truncation_error_estimate(_build(v, "augmented", count)[0])
         ok = all(SAFETY * e <= AUTO_MARGIN * TOLERANCES[k] for k, e in est.items())
         assert ok == accepted, (count, est)
 
 
-@pytest.mark.parametrize("name, basis, modes", [
-    ("r10", "augmented", 16),      # soft beam on stiff springs, no wheels: 16 modes are not enough
-    ("r00", "analytical", 2),      # the old default
-])
+@pytest.mark.parametrize(
+    "name, basis, modes",
+    [
+        ("r10", "augmented", 16),  # soft beam on stiff springs, no wheels: 16 modes are not enough
+        ("r00", "analytical", 2),  # the old default
+    ],
+)
 def test_warning_fires_when_outside_tolerance(name, basis, modes):
     v = VEHICLES[name]
     model, fired = _build(v, basis, modes)
     assert fired, "no truncation-error warning"
     assert "model.flexible_modes" in str(fired[0].message)
-    assert _worst_error(v, model, 48) > 1.0      # margin >= 3x: the FEM's 48-element error cannot flip it
+    assert (
+        _worst_error(v, model, 48) > 1.0
+    )  # margin >= 3x: the FEM's 48-element error cannot flip it

@@ -6,6 +6,7 @@ Python's ``float()`` reads ``"1_0"`` as 10 and ``"\\u0661\\u0662"`` (Arabic-Indi
 Excel and Windows tools write UTF-8 CSV with a leading BOM, which used to become part of
 the first column name (``"\\ufefftime"``), so ``time`` was "missing".
 """
+
 from __future__ import annotations
 
 import os
@@ -39,13 +40,23 @@ def test_python_only_number_forms_are_non_numeric(tmp_path, cell):
         read_table(path)
 
 
-@pytest.mark.parametrize("cell, value", [("1", 1.0), ("-1.5", -1.5), ("+2e-3", 2e-3), (".5", 0.5),
-                                         ("5.", 5.0), ("1E3", 1000.0), ("-0", 0.0),
-                                         ("7.25e+01", 72.5)])
+@pytest.mark.parametrize(
+    "cell, value",
+    [
+        ("1", 1.0),
+        ("-1.5", -1.5),
+        ("+2e-3", 2e-3),
+        (".5", 0.5),
+        ("5.", 5.0),
+        ("1E3", 1000.0),
+        ("-0", 0.0),
+        ("7.25e+01", 72.5),
+    ],
+)
 def test_plain_decimal_forms_still_read(tmp_path, cell, value):
     path = _csv(tmp_path, f"time,front,rear\n0,0,0\n0.1,{cell},{cell}\n")
     t = read_road_file(path)
-    assert t.front[1] == value and t.rear[1] == value        # exact: the same decimal text
+    assert t.front[1] == value and t.rear[1] == value  # exact: the same decimal text
 
 
 def test_nan_still_parses_and_is_refused_as_non_finite(tmp_path):
@@ -83,10 +94,25 @@ def test_a_bom_inside_the_file_is_still_an_error(tmp_path):
 
 def test_cli_reports_1_0_in_one_line_with_exit_2(tmp_path):
     path = _csv(tmp_path, "time,front,rear\n0,0,0\n0.001,1_0,0\n0.002,0,0\n")
-    res = subprocess.run([sys.executable, "-m", "flexride_ros.cli", "simulate", "--road", str(path),
-                          "--out", str(tmp_path / "out.csv")],
-                         cwd=REPO, capture_output=True, text=True, timeout=120)
+    res = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "flexride_ros.cli",
+            "simulate",
+            "--road",
+            str(path),
+            "--out",
+            str(tmp_path / "out.csv"),
+        ],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert res.returncode == 2, res.stderr
     lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1 and "Traceback" not in res.stderr, res.stderr
-    assert str(path) in lines[0] and "line 3, column 2 (front): non-numeric value '1_0'" in lines[0]
+    assert (
+        str(path) in lines[0] and "line 3, column 2 (front): non-numeric value '1_0'" in lines[0]
+    )

@@ -9,6 +9,7 @@ is left at ROS's default (SUBNET): the profile itself confines the traffic to 12
 a participant with the profile and discovery OFF proves that the profile loads and binds
 only loopback, so a broken profile never sends discovery traffic to the LAN.
 """
+
 from __future__ import annotations
 
 import ipaddress
@@ -21,8 +22,11 @@ import pytest
 
 from rosutil import PYTHON, REPO, domain_id, have_rclpy, ros_args, ros_env
 
-pytestmark = [pytest.mark.ros, pytest.mark.slow,
-              pytest.mark.skipif(not have_rclpy(), reason="rclpy (ROS 2 Jazzy wheels) not installed")]
+pytestmark = [
+    pytest.mark.ros,
+    pytest.mark.slow,
+    pytest.mark.skipif(not have_rclpy(), reason="rclpy (ROS 2 Jazzy wheels) not installed"),
+]
 
 PROFILE = REPO / "config" / "fastdds_localhost.xml"
 
@@ -58,16 +62,23 @@ rclpy.shutdown()
 
 
 def _profile_env(domain: int, discovery: str, **extra: str) -> dict[str, str]:
-    env = ros_env(domain, {"ROS_AUTOMATIC_DISCOVERY_RANGE": discovery,
-                           "FASTRTPS_DEFAULT_PROFILES_FILE": str(PROFILE),
-                           "FASTDDS_DEFAULT_PROFILES_FILE": str(PROFILE), **extra})
-    env.pop("RMW_IMPLEMENTATION", None)           # the default, rmw_fastrtps_cpp
+    env = ros_env(
+        domain,
+        {
+            "ROS_AUTOMATIC_DISCOVERY_RANGE": discovery,
+            "FASTRTPS_DEFAULT_PROFILES_FILE": str(PROFILE),
+            "FASTDDS_DEFAULT_PROFILES_FILE": str(PROFILE),
+            **extra,
+        },
+    )
+    env.pop("RMW_IMPLEMENTATION", None)  # the default, rmw_fastrtps_cpp
     return env
 
 
 def _probe_start(env: dict[str, str]) -> subprocess.Popen:
-    return subprocess.Popen([PYTHON, "-c", _PROBE], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
+    return subprocess.Popen(
+        [PYTHON, "-c", _PROBE], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
 
 
 def _probe_result(p: subprocess.Popen) -> list[tuple[str, int]]:
@@ -78,8 +89,11 @@ def _probe_result(p: subprocess.Popen) -> list[tuple[str, int]]:
 
 def _off_loopback(socks) -> list[tuple[str, int]]:
     """Sockets bound to an address that is neither loopback nor the multicast group."""
-    return [(ip, port) for ip, port in socks
-            if not (ipaddress.ip_address(ip).is_loopback or ipaddress.ip_address(ip).is_multicast)]
+    return [
+        (ip, port)
+        for ip, port in socks
+        if not (ipaddress.ip_address(ip).is_loopback or ipaddress.ip_address(ip).is_multicast)
+    ]
 
 
 @pytest.fixture(scope="module")
@@ -92,8 +106,11 @@ def probes():
     for var in ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE"):
         default_off.pop(var, None)
     default_off["SKIP_DEFAULT_XML_FILE"] = "1"
-    envs = {"profile_off": _profile_env(domain_id(), "OFF"), "default_off": default_off,
-            "profile_localhost": _profile_env(domain_id(), "LOCALHOST")}
+    envs = {
+        "profile_off": _profile_env(domain_id(), "OFF"),
+        "default_off": default_off,
+        "profile_localhost": _profile_env(domain_id(), "LOCALHOST"),
+    }
     procs = {name: _probe_start(env) for name, env in envs.items()}
     try:
         return {name: _probe_result(p) for name, p in procs.items()}
@@ -114,7 +131,7 @@ def profile_loads(probes):
 def test_without_the_profile_fast_dds_binds_every_interface(probes):
     """The reason for the profile: the default transports bind 0.0.0.0 (discovery OFF, so
     nothing is sent)."""
-    assert ("0.0.0.0" in {ip for ip, _ in probes["default_off"]})
+    assert "0.0.0.0" in {ip for ip, _ in probes["default_off"]}
 
 
 def test_localhost_discovery_range_adds_sockets_on_all_interfaces(probes, profile_loads):
@@ -127,14 +144,26 @@ def test_node_and_subscriber_communicate_on_loopback_only(profile_loads):
     """A 5 s run: its first message reaches the subscriber 1-3 s after the node's start-up
     line (measured with others' suites running, load 7); the subscriber needs 200 (0.2 s)."""
     import psutil
+
     dom = domain_id()
     env = _profile_env(dom, "SUBNET")
-    sub = subprocess.Popen([PYTHON, "-c", _SUBSCRIBER, "40", "200"], env=env, cwd=REPO,
-                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    node = subprocess.Popen([PYTHON, "-m", "flexride_ros.ros.sim_node"]
-                            + ros_args({"duration": 5.0, "comfort.rate_hz": 0.0}),
-                            env=env, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                            text=True)
+    sub = subprocess.Popen(
+        [PYTHON, "-c", _SUBSCRIBER, "40", "200"],
+        env=env,
+        cwd=REPO,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    node = subprocess.Popen(
+        [PYTHON, "-m", "flexride_ros.ros.sim_node"]
+        + ros_args({"duration": 5.0, "comfort.rate_hz": 0.0}),
+        env=env,
+        cwd=REPO,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
     socks: set[tuple[str, int]] = set()
     try:
         proc = psutil.Process(node.pid)
@@ -155,7 +184,7 @@ def test_node_and_subscriber_communicate_on_loopback_only(profile_loads):
                 p.wait(timeout=10)
     assert node.returncode == 0, out_node
     assert sub.returncode == 0, out_sub
-    assert int(out_sub.strip().splitlines()[-1]) >= 200, (out_sub, out_node)   # they communicate
+    assert int(out_sub.strip().splitlines()[-1]) >= 200, (out_sub, out_node)  # they communicate
     assert socks, "no UDP socket of the node seen"
     assert not _off_loopback(socks), sorted(socks)
     assert all(ip != "0.0.0.0" for ip, _ in socks)

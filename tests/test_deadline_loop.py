@@ -3,6 +3,7 @@
 Asserted: every step once, in order, never before its deadline; the end, stop and error
 paths; several wakers sharing the steps; the timer form catching up.  No timing figures.
 """
+
 from __future__ import annotations
 
 import threading
@@ -13,13 +14,13 @@ import pytest
 from flexride_ros.runtime.loop import DeadlineLoop
 from flexride_ros.runtime.timing import StepTiming
 
-PERIOD = 1_000_000          # 1 ms
+PERIOD = 1_000_000  # 1 ms
 
 
 class Recorder:
     def __init__(self, loop_ref):
         self.loop_ref = loop_ref
-        self.calls: list[tuple[int, int, str]] = []    # (k, monotonic ns at start, thread)
+        self.calls: list[tuple[int, int, str]] = []  # (k, monotonic ns at start, thread)
 
     def __call__(self, k: int) -> None:
         self.calls.append((k, time.monotonic_ns(), threading.current_thread().name))
@@ -28,7 +29,9 @@ class Recorder:
 def _loop(n, step=None, **kw):
     rec = Recorder(None)
     timing = StepTiming(PERIOD, window=64)
-    loop = DeadlineLoop(PERIOD, time.monotonic_ns() + 2 * PERIOD, step or rec, timing=timing, n_end=n, **kw)
+    loop = DeadlineLoop(
+        PERIOD, time.monotonic_ns() + 2 * PERIOD, step or rec, timing=timing, n_end=n, **kw
+    )
     return loop, rec, timing
 
 
@@ -45,7 +48,8 @@ def test_every_step_once_in_order_never_early_and_finished():
 def test_a_stall_is_caught_up_and_counted_as_one_episode():
     def step(k):
         if k == 50:
-            time.sleep(0.02)            # 20 periods
+            time.sleep(0.02)  # 20 periods
+
     loop, _, timing = _loop(120, step=step)
     loop.run_waker()
     assert loop.k == 120 and timing.count == 120
@@ -54,7 +58,7 @@ def test_a_stall_is_caught_up_and_counted_as_one_episode():
 
 def test_stop_ends_the_loop_between_steps():
     stop = threading.Event()
-    loop, rec, _ = _loop(0, stop=stop)         # no end: until stopped
+    loop, rec, _ = _loop(0, stop=stop)  # no end: until stopped
     th = threading.Thread(target=loop.run_waker)
     th.start()
     time.sleep(0.05)
@@ -71,6 +75,7 @@ def test_an_error_goes_to_on_error_and_stops_every_waker():
     def step(k):
         if k == 30:
             raise RuntimeError("boom")
+
     loop, _, _ = _loop(0, step=step, on_error=errors.append, wakers=2)
     ths = [threading.Thread(target=loop.run_waker, args=(i, i * 300_000)) for i in range(2)]
     for t in ths:
@@ -91,8 +96,12 @@ def test_two_wakers_share_the_steps_and_the_backup_takes_over_a_stall(stall_at):
         calls.append((k, threading.current_thread().name))
         if k == stall_at:
             time.sleep(0.01)
+
     loop, _, timing = _loop(100, step=step, wakers=2)
-    ths = [threading.Thread(target=loop.run_waker, args=(i, i * 300_000), name=f"w{i}") for i in range(2)]
+    ths = [
+        threading.Thread(target=loop.run_waker, args=(i, i * 300_000), name=f"w{i}")
+        for i in range(2)
+    ]
     for t in ths:
         t.start()
     for t in ths:
@@ -104,7 +113,7 @@ def test_two_wakers_share_the_steps_and_the_backup_takes_over_a_stall(stall_at):
 def test_run_due_runs_every_passed_deadline_and_nothing_early():
     loop, rec, _ = _loop(50)
     loop.run_due()
-    assert rec.calls == []                       # the first deadline is 2 periods ahead
+    assert rec.calls == []  # the first deadline is 2 periods ahead
     time.sleep(0.02)
     t_call = time.monotonic_ns()
     loop.run_due()
@@ -115,7 +124,7 @@ def test_run_due_runs_every_passed_deadline_and_nothing_early():
     loop.run_due()
     assert loop.k == 50 and loop.finished.is_set()
     loop.run_due()
-    assert len(rec.calls) == 50                  # finished: nothing more
+    assert len(rec.calls) == 50  # finished: nothing more
 
 
 @pytest.mark.parametrize("rate_hz", [3, 60, 600, 3000, 7919])
@@ -124,15 +133,16 @@ def test_a_period_that_is_not_whole_ns_gives_exact_deadlines_without_drift(rate_
     (so consecutive deadlines are floor or ceil of the period and step N lands on the exact
     time N / rate_hz to the ns below), and the loop runs every step at or after it."""
     from fractions import Fraction
+
     period = Fraction(1_000_000_000, rate_hz)
     origin = time.monotonic_ns() + 1_000_000
     rec = Recorder(None)
-    n = min(3 * rate_hz // 100 + 3, 200)                 # a few steps, at most ~0.2 s of wall time
+    n = min(3 * rate_hz // 100 + 3, 200)  # a few steps, at most ~0.2 s of wall time
     loop = DeadlineLoop(period, origin, rec, timing=StepTiming(round(period), window=8), n_end=n)
     assert loop.period_ns == period
     for k in (0, 1, 2, rate_hz, 10**6 * rate_hz + 1):
         assert loop.deadline_ns(k) == origin + (k * 1_000_000_000) // rate_hz
-    assert loop.deadline_ns(10**6 * rate_hz) == origin + 10**15      # 1e6 s later, to the ns
+    assert loop.deadline_ns(10**6 * rate_hz) == origin + 10**15  # 1e6 s later, to the ns
     gaps = {loop.deadline_ns(k + 1) - loop.deadline_ns(k) for k in range(3 * rate_hz)}
     assert gaps <= {int(period), int(period) + 1}
     loop.run_waker()
@@ -142,8 +152,19 @@ def test_a_period_that_is_not_whole_ns_gives_exact_deadlines_without_drift(rate_
 
 def test_a_whole_ns_period_stays_an_int_and_a_bad_one_is_refused():
     from fractions import Fraction
-    assert DeadlineLoop(Fraction(10**9, 500), 0, lambda k: None, timing=StepTiming(1, 1)).period_ns == 2_000_000
-    assert type(DeadlineLoop(Fraction(10**9, 500), 0, lambda k: None, timing=StepTiming(1, 1)).period_ns) is int
+
+    assert (
+        DeadlineLoop(Fraction(10**9, 500), 0, lambda k: None, timing=StepTiming(1, 1)).period_ns
+        == 2_000_000
+    )
+    assert (
+        type(
+            DeadlineLoop(
+                Fraction(10**9, 500), 0, lambda k: None, timing=StepTiming(1, 1)
+            ).period_ns
+        )
+        is int
+    )
     for bad in (0, -1, Fraction(-1, 3)):
         with pytest.raises(ValueError, match="period_ns"):
             DeadlineLoop(bad, 0, lambda k: None, timing=StepTiming(1, 1))
@@ -157,7 +178,7 @@ def test_another_clock_drives_run_due_and_run_waker_refuses_it():
     timing = StepTiming(1_000, window=16)
     loop = DeadlineLoop(1_000, 5_000, rec, timing=timing, n_end=25, now_ns=lambda: now[0])
     loop.run_due()
-    assert rec.calls == []                               # nothing due at the origin
+    assert rec.calls == []  # nothing due at the origin
     for t, k_done in ((5_999, 0), (6_000, 1), (9_500, 4), (9_500, 4), (40_000, 25)):
         now[0] = t
         loop.run_due()

@@ -5,6 +5,7 @@ Independent references: the continuous system is rebuilt here from M, C, K with
 restarted at every sample so the integrator never steps over the kinks of the piecewise
 linear road), or solved in closed form for constant / linear inputs with ``expm(A t)``.
 """
+
 from __future__ import annotations
 
 import math
@@ -27,8 +28,9 @@ from support import random_system, two_mass_system  # noqa: E402
 def ref_matrices(s: SecondOrderSystem):
     """Independent ``z' = A z + B0 u + B1 u'``."""
     n, m = s.n_dof, s.n_inputs
-    A = np.block([[np.zeros((n, n)), np.eye(n)],
-                  [-np.linalg.solve(s.M, s.K), -np.linalg.solve(s.M, s.C)]])
+    A = np.block(
+        [[np.zeros((n, n)), np.eye(n)], [-np.linalg.solve(s.M, s.K), -np.linalg.solve(s.M, s.C)]]
+    )
     B0 = np.vstack([np.zeros((n, m)), np.linalg.solve(s.M, s.K_in)])
     B1 = np.vstack([np.zeros((n, m)), np.linalg.solve(s.M, s.C_in)])
     return A, B0, B1
@@ -52,7 +54,9 @@ def run_stepper(dm: DiscreteModel, u: np.ndarray, z0=None):
     return np.array(Z), np.array(Y)
 
 
-def ivp_reference(s: SecondOrderSystem, o: OutputMap, u: np.ndarray, dt: float, z0, mode: str = "instant"):
+def ivp_reference(
+    s: SecondOrderSystem, o: OutputMap, u: np.ndarray, dt: float, z0, mode: str = "instant"
+):
     """solve_ivp over each FOH interval (u' constant on it), outputs with the left slope;
     ``mode="mean"``: the acceleration terms as ``Ca (q'_k - q'_{k-1}) / dt`` (step means)."""
     A, B0, B1 = ref_matrices(s)
@@ -62,8 +66,10 @@ def ivp_reference(s: SecondOrderSystem, o: OutputMap, u: np.ndarray, dt: float, 
     scale = max(1e-300, np.abs(u).max())
     for k in range(1, len(u)):
         du = (u[k] - u[k - 1]) / dt
+
         def f(t, x, uk=u[k - 1], du=du):
             return A @ x + B0 @ (uk + du * t) + B1 @ du
+
         sol = solve_ivp(f, (0.0, dt), z, method="DOP853", rtol=1e-13, atol=1e-15 * scale)
         z_prev, z = z, sol.y[:, -1]
         Z.append(z.copy())
@@ -77,13 +83,14 @@ def ivp_reference(s: SecondOrderSystem, o: OutputMap, u: np.ndarray, dt: float, 
 
 # ---- FOH against the continuous system ----------------------------------------------------
 
+
 @pytest.mark.parametrize("seed", [0, 1, 2])
 @pytest.mark.parametrize("mode", ["instant", "mean"])
 def test_foh_matches_solve_ivp_random_system(seed, mode):
     s, o = random_system(seed)
     dt = 0.013
     rng = np.random.default_rng(100 + seed)
-    u = np.cumsum(rng.normal(size=(40, 2)), axis=0) * 1e-2      # rough piecewise-linear road
+    u = np.cumsum(rng.normal(size=(40, 2)), axis=0) * 1e-2  # rough piecewise-linear road
     z0 = rng.normal(size=2 * s.n_dof) * 1e-2
     dm = discretize(s, o, dt, acceleration_output=mode)
     Z, Y = run_stepper(dm, u, z0)
@@ -97,11 +104,13 @@ def test_foh_matches_solve_ivp_two_mass():
     s, o = two_mass_system()
     dt = 2e-3
     t = np.arange(120) * dt
-    u = np.column_stack([0.05 * np.sin(2 * np.pi * 3.0 * t), 0.03 * np.sign(np.sin(2 * np.pi * 5.0 * t))])
+    u = np.column_stack(
+        [0.05 * np.sin(2 * np.pi * 3.0 * t), 0.03 * np.sign(np.sin(2 * np.pi * 5.0 * t))]
+    )
     dm = discretize(s, o, dt, acceleration_output="instant")
     Z, Y = run_stepper(dm, u)
     Zr, Yr = ivp_reference(s, o, u, dt, dm.static_state(u[0]))
-    for j in range(Y.shape[1]):      # per output: each has its own scale (m, m/s^2, N)
+    for j in range(Y.shape[1]):  # per output: each has its own scale (m, m/s^2, N)
         assert np.abs(Y[:, j] - Yr[:, j]).max() <= 1e-9 * np.abs(Yr[:, j]).max(), o.names[j]
     assert np.abs(Z - Zr).max() <= 1e-9 * np.abs(Zr).max()
 
@@ -134,8 +143,8 @@ def test_linear_input_is_exact(seed):
     a, b = rng.normal(size=2) * 0.05, rng.normal(size=2) * 0.3
     z0 = rng.normal(size=8) * 0.01
     Kinv = np.linalg.inv(s.K)
-    qp1 = Kinv @ s.K_in @ b                                   # q_p' (constant)
-    qp0 = Kinv @ (s.K_in @ a + s.C_in @ b - s.C @ qp1)        # q_p(0)
+    qp1 = Kinv @ s.K_in @ b  # q_p' (constant)
+    qp0 = Kinv @ (s.K_in @ a + s.C_in @ b - s.C @ qp1)  # q_p(0)
     zp = lambda t: np.concatenate([qp0 + qp1 * t, qp1])
     t = np.arange(60) * dt
     u = a + np.outer(t, b)
@@ -172,6 +181,7 @@ def test_transition_is_matrix_exponential():
 
 # ---- equilibria, conversions, outputs -----------------------------------------------------
 
+
 def test_static_state_is_fixed_point_and_attractor():
     s, o = two_mass_system()
     dm = discretize(s, o, 5e-3)
@@ -187,7 +197,7 @@ def test_static_state_is_fixed_point_and_attractor():
     A, _, _ = ref_matrices(s)
     sigma = -np.linalg.eigvals(A).real.max()
     n_steps = int(np.ceil(30.0 / (sigma * dm.dt)))
-    assert n_steps < 20000                      # keeps the test fast
+    assert n_steps < 20000  # keeps the test fast
     st = Stepper(dm, u0=np.zeros(2))
     for _ in range(n_steps):
         st.step(*u0)
@@ -201,7 +211,7 @@ def test_static_force_balance():
     u0 = np.array([0.03, 0.07])
     y = dm.output(dm.static_state(u0), u0, np.zeros(2))
     f1, f2 = y[o.index("f1")], y[o.index("f2")]
-    assert abs(f1) > 100.0                      # non-trivial load path through both bodies
+    assert abs(f1) > 100.0  # non-trivial load path through both bodies
     assert abs(f1 + f2) <= 1e-9 * abs(f1)
 
 
@@ -214,7 +224,9 @@ def test_shift_roundtrip_and_output_forms_agree():
     np.testing.assert_allclose(dm.to_physical(zt, u), z, rtol=1e-15, atol=1e-15)
     y = ref_output(s, o, z, u, du)
     np.testing.assert_allclose(dm.output(z, u, du), y, rtol=1e-12, atol=1e-12 * np.abs(y).max())
-    np.testing.assert_allclose(dm.output_shifted(zt, u, du), y, rtol=1e-12, atol=1e-12 * np.abs(y).max())
+    np.testing.assert_allclose(
+        dm.output_shifted(zt, u, du), y, rtol=1e-12, atol=1e-12 * np.abs(y).max()
+    )
     assert dm.state_names == ("q0", "q1", "q2", "q0_dot", "q1_dot", "q2_dot")
     assert dm.output_names == o.names and dm.input_names == ("u0", "u1")
     assert dm.index("y3") == 3
@@ -226,8 +238,15 @@ def test_stiff_mode_large_step_is_stable_and_exact():
     K = np.diag([100.0, (2 * np.pi * 5000.0) ** 2])
     C = np.diag([2.0, 2 * 0.02 * 2 * np.pi * 5000.0])
     s = SecondOrderSystem(M, C, K, np.diag([100.0, 1.0]), np.zeros((2, 2)), ("a", "b"))
-    o = OutputMap(("a", "b"), np.eye(2), np.zeros((2, 2)), np.zeros((2, 2)), np.zeros((2, 2)),
-                  np.zeros((2, 2)), ("m", "m"))
+    o = OutputMap(
+        ("a", "b"),
+        np.eye(2),
+        np.zeros((2, 2)),
+        np.zeros((2, 2)),
+        np.zeros((2, 2)),
+        np.zeros((2, 2)),
+        ("m", "m"),
+    )
     dm = discretize(s, o, 0.01)
     assert max(abs(np.linalg.eigvals(dm.Phi))) < 1.0
     A, _, _ = ref_matrices(s)
@@ -237,6 +256,7 @@ def test_stiff_mode_large_step_is_stable_and_exact():
 
 
 # ---- errors -------------------------------------------------------------------------------
+
 
 @pytest.mark.parametrize("dt", [0.0, -1e-3, math.nan, math.inf, "abc", None])
 def test_bad_dt_raises(dt):

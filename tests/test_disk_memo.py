@@ -2,6 +2,7 @@
 (solver/disk_memo.py): a kept result equals the computed one, a bad file is recomputed,
 a cache that cannot be written costs nothing but time, other code versions beyond the
 newest few are removed and nothing that is not the cache's."""
+
 from __future__ import annotations
 
 import json
@@ -26,8 +27,14 @@ print(json.dumps([m.params.model.flexible_modes, truncation_error_estimate(m)]))
 
 def _probe(cache) -> list:
     env = {**os.environ, "FLEXRIDE_CACHE_DIR": str(cache)}
-    r = subprocess.run([sys.executable, "-c", PROBE], cwd=REPO, env=env, capture_output=True, text=True,
-                       timeout=120)
+    r = subprocess.run(
+        [sys.executable, "-c", PROBE],
+        cwd=REPO,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert r.returncode == 0, r.stderr
     return json.loads(r.stdout)
 
@@ -40,18 +47,23 @@ def test_kept_results_equal_computed_ones_and_bad_files_are_recomputed(tmp_path)
     computed = _probe("off")
     assert computed[0] >= 8 and set(computed[1]) == {"bounce", "pitch", "deflection_mid"}
     cache = tmp_path / "cache"
-    assert _probe(cache) == computed                      # computed, then written
+    assert _probe(cache) == computed  # computed, then written
     files = _entries(cache)
     assert [f.name.split("-")[0] for f in files] == ["auto", "truncation"], files
-    assert _probe(cache) == computed                      # read back: the same to the last digit
+    assert _probe(cache) == computed  # read back: the same to the last digit
     # a value that is kept is used: poison it in a valid form and the process reports it
     auto = next(f for f in files if f.name.startswith("auto"))
     data = json.loads(auto.read_text())
     auto.write_text(json.dumps({**data, "value": computed[0] + 1}))
     assert _probe(cache)[0] == computed[0] + 1
     # what does not parse, holds the wrong type or another key's repr is recomputed
-    for bad in ("{not json", json.dumps({**data, "value": "8"}), json.dumps({**data, "value": True}),
-                json.dumps({**data, "key": "RideParams(other)"}), json.dumps([1, 2])):
+    for bad in (
+        "{not json",
+        json.dumps({**data, "value": "8"}),
+        json.dumps({**data, "value": True}),
+        json.dumps({**data, "key": "RideParams(other)"}),
+        json.dumps([1, 2]),
+    ):
         auto.write_text(bad)
         assert _probe(cache) == computed, bad
 
@@ -67,27 +79,28 @@ def test_other_code_versions_beyond_the_newest_are_removed_and_nothing_else(tmp_
     """Version directories of this module beyond KEEP_VERSIONS (newest kept, by mtime) are
     removed; a user's v-* folder, one holding a foreign file and a symlink are not touched."""
     from flexride_ros.solver.disk_memo import KEEP_VERSIONS, code_version
+
     cache = tmp_path / "cache"
     ours = []
     for j in range(KEEP_VERSIONS + 1):
         d = cache / f"v-{j:016x}"
         d.mkdir(parents=True)
         (d / f"auto-modes-{j:032x}.json").write_text("{}")
-        os.utime(d, (1e9 + j, 1e9 + j))            # v-...0 the oldest
+        os.utime(d, (1e9 + j, 1e9 + j))  # v-...0 the oldest
         ours.append(d)
     user = cache / "v-2.1-release"
     user.mkdir()
     (user / "notes.txt").write_text("precious\n")
     mixed = cache / f"v-{'ab' * 8}"
     mixed.mkdir()
-    (mixed / "auto-modes-" f"{0:032x}.json").write_text("{}")
+    (mixed / f"auto-modes-{0:032x}.json").write_text("{}")
     (mixed / "thesis.tex").write_text("mine\n")
     os.utime(mixed, (1.0, 1.0))
     link = cache / f"v-{'cd' * 8}"
     link.symlink_to(user)
     _probe(cache)
     kept = [d for d in ours if d.exists()]
-    assert kept == ours[-(KEEP_VERSIONS - 1):], kept      # with the current one: KEEP_VERSIONS
+    assert kept == ours[-(KEEP_VERSIONS - 1) :], kept  # with the current one: KEEP_VERSIONS
     assert (user / "notes.txt").read_text() == "precious\n" and (mixed / "thesis.tex").exists()
     assert link.is_symlink()
     current = cache / f"v-{code_version()}"

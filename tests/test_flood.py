@@ -16,6 +16,7 @@ docs/measurements.md, "Road-topic flood and output checks").  A flood short of `
 publishers' CPU (2 shared cores) makes the test xfail with the figures, after every
 assertion on the node has passed; a publisher too slow with a whole core fails it.
 """
+
 from __future__ import annotations
 
 import os
@@ -26,17 +27,20 @@ import pytest
 
 from rosutil import PYTHON, REPO, NodeProcess, domain_id, have_rclpy, ros_env
 
-pytestmark = [pytest.mark.ros, pytest.mark.slow,
-              pytest.mark.skipif(not have_rclpy(), reason="rclpy (ROS 2 Jazzy wheels) not installed")]
+pytestmark = [
+    pytest.mark.ros,
+    pytest.mark.slow,
+    pytest.mark.skipif(not have_rclpy(), reason="rclpy (ROS 2 Jazzy wheels) not installed"),
+]
 
-FLOOD_HZ = 20_000           # per topic (issue 13: 20 k msg/s on both road topics)
-FLOOD_PROCS = int(os.environ.get("FLEXRIDE_FLOOD_PROCS", "1"))     # publisher processes per topic
+FLOOD_HZ = 20_000  # per topic (issue 13: 20 k msg/s on both road topics)
+FLOOD_PROCS = int(os.environ.get("FLEXRIDE_FLOOD_PROCS", "1"))  # publisher processes per topic
 #: what the test needs to call it a flood at all (5 x the node's rate); whether FLOOD_HZ was
 #: reached is judged at the end (see STARVED_CPU)
 MIN_FLOOD_HZ = 5_000
 FLOOD_S = 10.0
-PERIOD_S = 0.5              # diagnostics.period
-TIMEOUT_S = 1.0             # road.timeout
+PERIOD_S = 0.5  # diagnostics.period
+TIMEOUT_S = 1.0  # road.timeout
 #: a publisher behind its schedule publishes flat out; below this CPU share (of one core) it
 #: was descheduled in favour of other processes (starved), not too slow
 STARVED_CPU = 0.9
@@ -126,10 +130,25 @@ def _wait(predicate, timeout_s: float) -> bool:
 
 
 def _floods(topic: str, duration_s: float, start: float, domain: int) -> list[subprocess.Popen]:
-    return [subprocess.Popen([PYTHON, "-c", FLOOD_PUB, topic, str(FLOOD_HZ / FLOOD_PROCS), str(duration_s),
-                              str(start)], cwd=str(REPO), env=ros_env(domain), stdout=subprocess.PIPE,
-                             stderr=subprocess.STDOUT, text=True)
-            for _ in range(FLOOD_PROCS)]
+    return [
+        subprocess.Popen(
+            [
+                PYTHON,
+                "-c",
+                FLOOD_PUB,
+                topic,
+                str(FLOOD_HZ / FLOOD_PROCS),
+                str(duration_s),
+                str(start),
+            ],
+            cwd=str(REPO),
+            env=ros_env(domain),
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
+        for _ in range(FLOOD_PROCS)
+    ]
 
 
 def _sent(procs: list[subprocess.Popen], timeout: float) -> tuple[float, float, float]:
@@ -150,19 +169,34 @@ def _sent(procs: list[subprocess.Popen], timeout: float) -> tuple[float, float, 
 def test_flood_keeps_diagnostics_stepping_and_stale_detection():
     dom = domain_id()
     monitor = NodeProcess("", {}, dom, cmd=[PYTHON, "-c", MONITOR])
-    node = NodeProcess("flexride_ros.ros.sim_node",
-                       {"road.source": "topic", "rate_hz": 1000, "duration": 60.0, "diagnostics.period": PERIOD_S,
-                        "road.timeout": TIMEOUT_S}, dom)
+    node = NodeProcess(
+        "flexride_ros.ros.sim_node",
+        {
+            "road.source": "topic",
+            "rate_hz": 1000,
+            "duration": 60.0,
+            "diagnostics.period": PERIOD_S,
+            "road.timeout": TIMEOUT_S,
+        },
+        dom,
+    )
     floods: list[subprocess.Popen] = []
 
     def rear_stale_seen() -> bool:
-        return any(kv.get("road_rear_stale") == "True" for t, _, kv in _arrivals(monitor.text()) if t > t_rear_last)
+        return any(
+            kv.get("road_rear_stale") == "True"
+            for t, _, kv in _arrivals(monitor.text())
+            if t > t_rear_last
+        )
 
     try:
         assert monitor.wait_for_line("monitor ready", 30), monitor.text()
         assert node.wait_for_line("flexible model", 60), node.text()
-        assert _wait(lambda: len(_arrivals(monitor.text())) >= 2, 15.0), (node.text(), monitor.text())
-        start = time.monotonic() + 1.5          # publishers' start-up and discovery
+        assert _wait(lambda: len(_arrivals(monitor.text())) >= 2, 15.0), (
+            node.text(),
+            monitor.text(),
+        )
+        start = time.monotonic() + 1.5  # publishers' start-up and discovery
         front = _floods("road/front", FLOOD_S + 3.0, start, dom)
         rear = _floods("road/rear", FLOOD_S, start, dom)
         floods = front + rear
@@ -180,7 +214,7 @@ def test_flood_keeps_diagnostics_stepping_and_stale_detection():
         monitor.stop()
     diag = _arrivals(monitor.text())
     load1 = os.getloadavg()[0]
-    flood = [a for a in diag if start + 1.0 < a[0] <= t_rear_last]       # both floods running
+    flood = [a for a in diag if start + 1.0 < a[0] <= t_rear_last]  # both floods running
     gaps = [b[0] - a[0] for a, b in zip(flood, flood[1:])]
     rx_gaps = [b[1] - a[1] for a, b in zip(flood, flood[1:])]
     # node side: each report carries its sequence number and CLOCK_MONOTONIC when made
@@ -189,7 +223,9 @@ def test_flood_keeps_diagnostics_stepping_and_stale_detection():
     made_count, span = seq[-1] - seq[0], made[-1] - made[0]
     made_gaps = [(b - a) / (sb - sa) for a, b, sa, sb in zip(made, made[1:], seq, seq[1:])]
     lost = made_count - (len(flood) - 1)
-    first_stale = next((t, kv) for t, _, kv in diag if t > t_rear_last and kv.get("road_rear_stale") == "True")
+    first_stale = next(
+        (t, kv) for t, _, kv in diag if t > t_rear_last and kv.get("road_rear_stale") == "True"
+    )
     stale_made = float(first_stale[1]["report_monotonic_s"]) - t_rear_last
     stale_seen = first_stale[0] - t_rear_last
     # stepping keeps real time over the flood (late steps are caught up, none is skipped)
@@ -198,21 +234,26 @@ def test_flood_keeps_diagnostics_stepping_and_stale_detection():
     rx = [int(kv["road_front_messages"]) for _, _, kv in flood]
     rx_rate = (rx[-1] - rx[0]) / (made[-1] - made[0])
     queue_ms = max(float(kv["road_front_queue_max_ms"]) for _, _, kv in flood)
-    late_p99_ms = max(float(kv["lateness_p99_ms"]) for _, _, kv in flood)    # worst window
-    on_time = float(flood[-1][2]["on_time_pct"])                              # since the start
-    print(f"\nflood ({FLOOD_PROCS} process(es) per topic, aim {FLOOD_HZ} msg/s): published road/front "
-          f"{rate_front:.0f} msg/s, road/rear {rate_rear:.0f} msg/s; node handled road/front {rx_rate:.0f} msg/s, "
-          f"receive-to-handling max {queue_ms:.1f} ms; stepping {step_rate:.1f} Hz (lateness p99 <= {late_p99_ms:.2f} ms, "
-          f"{on_time:.1f} % on time); {made_count} reports made in "
-          f"{span:.2f} s (mean gap {span / made_count:.3f} s, max {max(made_gaps):.3f} s), {len(flood) - 1} received, "
-          f"{lost} lost; monitor gaps max {max(gaps):.3f} s (callback), {max(rx_gaps):.3f} s (DDS receive), period "
-          f"{PERIOD_S} s; stale made {stale_made:.3f} s, seen {stale_seen:.3f} s after the last rear message "
-          f"(bound {TIMEOUT_S + PERIOD_S} s); publishers' CPU {cpu_front:.0%} / {cpu_rear:.0%} of a core, "
-          f"load average {load1:.1f}")
+    late_p99_ms = max(float(kv["lateness_p99_ms"]) for _, _, kv in flood)  # worst window
+    on_time = float(flood[-1][2]["on_time_pct"])  # since the start
+    print(
+        f"\nflood ({FLOOD_PROCS} process(es) per topic, aim {FLOOD_HZ} msg/s): published road/front "
+        f"{rate_front:.0f} msg/s, road/rear {rate_rear:.0f} msg/s; node handled road/front {rx_rate:.0f} msg/s, "
+        f"receive-to-handling max {queue_ms:.1f} ms; stepping {step_rate:.1f} Hz (lateness p99 <= {late_p99_ms:.2f} ms, "
+        f"{on_time:.1f} % on time); {made_count} reports made in "
+        f"{span:.2f} s (mean gap {span / made_count:.3f} s, max {max(made_gaps):.3f} s), {len(flood) - 1} received, "
+        f"{lost} lost; monitor gaps max {max(gaps):.3f} s (callback), {max(rx_gaps):.3f} s (DDS receive), period "
+        f"{PERIOD_S} s; stale made {stale_made:.3f} s, seen {stale_seen:.3f} s after the last rear message "
+        f"(bound {TIMEOUT_S + PERIOD_S} s); publishers' CPU {cpu_front:.0%} / {cpu_rear:.0%} of a core, "
+        f"load average {load1:.1f}"
+    )
     assert rate_front >= MIN_FLOOD_HZ and rate_rear >= MIN_FLOOD_HZ, (rate_front, rate_rear)
     assert abs(step_rate - 1000) <= 0.02 * 1000, step_rate
     # the node: a report every period, none delayed (the diagnostics thread is not starved) ...
-    assert abs(span / made_count - PERIOD_S) <= 0.02 * PERIOD_S, (span, made_count)   # absolute deadlines
+    assert abs(span / made_count - PERIOD_S) <= 0.02 * PERIOD_S, (
+        span,
+        made_count,
+    )  # absolute deadlines
     assert max(made_gaps) <= 2 * PERIOD_S, made_gaps
     # ... the monitor gets every one of them, at the period (within 2x) ...
     assert lost == 0, (lost, seq)
@@ -223,10 +264,18 @@ def test_flood_keeps_diagnostics_stepping_and_stale_detection():
     # the issue's 20 k msg/s per topic: a publisher that fell short while it had a whole core
     # is too slow (fail); one that fell short with less was starved by other processes on the
     # 2 shared cores, which the project cannot help: said, not hidden (xfail with the figures)
-    short = [(topic, rate, cpu) for topic, rate, cpu in (("road/front", rate_front, cpu_front),
-                                                         ("road/rear", rate_rear, cpu_rear))
-             if rate < 0.95 * FLOOD_HZ]
+    short = [
+        (topic, rate, cpu)
+        for topic, rate, cpu in (
+            ("road/front", rate_front, cpu_front),
+            ("road/rear", rate_rear, cpu_rear),
+        )
+        if rate < 0.95 * FLOOD_HZ
+    ]
     assert all(cpu < STARVED_CPU for _, _, cpu in short), f"publisher too slow: {short}"
     if short:
-        pytest.xfail("flood short of 20 k msg/s because its publishers were starved of CPU: " + ", ".join(
-            f"{t} {r:.0f} msg/s with {c:.0%} of a core" for t, r, c in short) + f" (load average {load1:.1f})")
+        pytest.xfail(
+            "flood short of 20 k msg/s because its publishers were starved of CPU: "
+            + ", ".join(f"{t} {r:.0f} msg/s with {c:.0%} of a core" for t, r, c in short)
+            + f" (load average {load1:.1f})"
+        )

@@ -4,6 +4,7 @@ Independent checks: model.md §5 reference values, the FEM (a different
 discretization of the same physics), the rigid-beam limit, mode orthogonality
 and the boundary conditions evaluated on the returned mode objects.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -17,20 +18,30 @@ from flexride_ros.solver.params import Corner, Suspension, Vehicle
 from flexride_ros.solver.rigid import rigid_frequencies, rigid_matrices, rigid_system
 
 PAPER = (Vehicle(), Suspension())
-RIG = (Vehicle(mass=1.7786, length=1.025, area_moment=5.57e-10),
-       Suspension(front=Corner(13757.0, 0.0), rear=Corner(13757.0, 0.0)))
+RIG = (
+    Vehicle(mass=1.7786, length=1.025, area_moment=5.57e-10),
+    Suspension(front=Corner(13757.0, 0.0), rear=Corner(13757.0, 0.0)),
+)
 # asymmetric aluminium-like chassis, rear spring 3x the front
-ASYM = (Vehicle(mass=400.0, length=3.0, youngs_modulus=70e9, area_moment=1e-5, density=2700.0),
-        Suspension(front=Corner(20000.0, 1000.0), rear=Corner(60000.0, 1500.0)))
+ASYM = (
+    Vehicle(mass=400.0, length=3.0, youngs_modulus=70e9, area_moment=1e-5, density=2700.0),
+    Suspension(front=Corner(20000.0, 1000.0), rear=Corner(60000.0, 1500.0)),
+)
 # soft beam on stiff springs (k L^3 / EI ~ 1e3: nearly pinned ends)
-SOFT = (Vehicle(mass=800.0, length=5.0, area_moment=1e-7),
-        Suspension(front=Corner(2e5, 0.0), rear=Corner(1.5e5, 0.0)))
+SOFT = (
+    Vehicle(mass=800.0, length=5.0, area_moment=1e-7),
+    Suspension(front=Corner(2e5, 0.0), rear=Corner(1.5e5, 0.0)),
+)
 # very stiff beam on soft springs (k L / (E I)... k L^3/EI ~ 5e-6: lam ~ 0.05, nearly rigid)
-STIFF = (Vehicle(youngs_modulus=210e9 * 1e5), Suspension(front=Corner(35000.0, 0.0), rear=Corner(20000.0, 0.0)))
+STIFF = (
+    Vehicle(youngs_modulus=210e9 * 1e5),
+    Suspension(front=Corner(35000.0, 0.0), rear=Corner(20000.0, 0.0)),
+)
 CASES = {"paper": PAPER, "rig": RIG, "asym": ASYM, "soft": SOFT, "stiff": STIFF}
 
 
 # --- reference values (model.md §5) ------------------------------------------
+
 
 def test_paper_vehicle_reference_frequencies():
     w = an.beam_frequencies(*PAPER, 4)
@@ -45,6 +56,7 @@ def test_rig_reference_frequencies():
 
 
 # --- analytical vs FEM ---------------------------------------------------------
+
 
 @pytest.mark.parametrize("case", list(CASES))
 def test_analytical_matches_fem_400_elements(case):
@@ -88,12 +100,15 @@ def test_rigid_beam_limit():
     v, s = STIFF
     w = an.beam_frequencies(v, s, 3)
     L = v.length
-    wr = rigid_frequencies(v.mass, v.mass * L**2 / 12, L / 2, L / 2, s.front.stiffness, s.rear.stiffness)
+    wr = rigid_frequencies(
+        v.mass, v.mass * L**2 / 12, L / 2, L / 2, s.front.stiffness, s.rear.stiffness
+    )
     # the correction is O((w_rigid / w_bending)^2) ~ 1e-10 here
     np.testing.assert_allclose(w[:2], wr, rtol=1e-7)
 
 
 # --- mode shapes -------------------------------------------------------------
+
 
 @pytest.mark.parametrize("case", ["paper", "asym", "soft", "rig"])
 def test_mode_shapes_boundary_conditions_and_orthogonality(case):
@@ -132,7 +147,7 @@ def test_mode_shapes_match_fem_vectors():
     w, Phi = fem.fem_modes(v, s, 200, 8)
     x = np.linspace(0.0, v.length, 201)
     for i, md in enumerate(modes):
-        np.testing.assert_allclose(Phi[0::2, i], md.w(x), atol=1e-6)   # same normalization and sign
+        np.testing.assert_allclose(Phi[0::2, i], md.w(x), atol=1e-6)  # same normalization and sign
         np.testing.assert_allclose(Phi[1::2, i], md.w(x, 1), atol=1e-5 * md.lam / v.length)
 
 
@@ -143,8 +158,12 @@ def test_chordless_integrals_quadrature_and_fem():
     # adaptive quadrature, independent of the composite Gauss-Legendre rule
     modes = an.mode_shapes(v, s, 8)[2:]
     for i, md in enumerate(modes):
-        iv = scipy.integrate.quad(lambda x: md.v(np.array([x]))[0], 0, L, epsabs=1e-13, epsrel=1e-12, limit=200)[0]
-        ixv = scipy.integrate.quad(lambda x: x * md.v(np.array([x]))[0], 0, L, epsabs=1e-13, epsrel=1e-12, limit=200)[0]
+        iv = scipy.integrate.quad(
+            lambda x: md.v(np.array([x]))[0], 0, L, epsabs=1e-13, epsrel=1e-12, limit=200
+        )[0]
+        ixv = scipy.integrate.quad(
+            lambda x: x * md.v(np.array([x]))[0], 0, L, epsabs=1e-13, epsrel=1e-12, limit=200
+        )[0]
         assert abs(b.int_v[i] - iv) < 1e-12 * L
         assert abs(b.int_xv[i] - ixv) < 1e-12 * L**2
     # FEM chordless basis (exact integrals of Hermite shapes) converges to the same integrals
@@ -152,7 +171,9 @@ def test_chordless_integrals_quadrature_and_fem():
     np.testing.assert_allclose(bf.int_v, b.int_v, atol=1e-6 * L)
     np.testing.assert_allclose(bf.int_xv, b.int_xv, atol=1e-6 * L**2)
     np.testing.assert_allclose(bf.int_vv, b.int_vv, atol=1e-6 * L)
-    np.testing.assert_allclose(bf.int_ddvv, b.int_ddvv, rtol=1e-5, atol=1e-6 * np.abs(b.int_ddvv).max())
+    np.testing.assert_allclose(
+        bf.int_ddvv, b.int_ddvv, rtol=1e-5, atol=1e-6 * np.abs(b.int_ddvv).max()
+    )
     np.testing.assert_allclose(b.evaluate([0.0, L]), 0.0, atol=1e-13)
 
 
@@ -168,6 +189,7 @@ def test_bad_input_raises_naming_parameter():
 
 
 # --- rigid half car ----------------------------------------------------------
+
 
 def test_rigid_closed_form_matches_eigvals():
     rng = np.random.default_rng(7)
@@ -191,7 +213,7 @@ def test_rigid_paper_vehicle_pitch_frequency():
     k1, k2 = s.front.stiffness, s.rear.stiffness
     for J, ref, idx in ((m * L**2 / 12, 18.26, 1), (m * L**2 / 3, 9.13, 0)):
         M, _, K, _, _ = rigid_matrices(m, J, L / 2, L / 2, k1, k2)
-        assert abs(np.sqrt(K[1, 1] / J) - ref) < 0.005          # model.md quotes 2 decimals
+        assert abs(np.sqrt(K[1, 1] / J) - ref) < 0.005  # model.md quotes 2 decimals
         w = rigid_frequencies(m, J, L / 2, L / 2, k1, k2)
         # with m L^2/3 the pitch mode falls below bounce, hence idx
         assert abs(w[idx] / np.sqrt(K[1, 1] / J) - 1) < 5e-3

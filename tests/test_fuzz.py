@@ -16,6 +16,7 @@ reader must fail, so none of these tests can pass vacuously.
 
 Sized for CI: derandomized (reproducible), no example database, ~4000 cases in total.
 """
+
 from __future__ import annotations
 
 import io
@@ -37,7 +38,11 @@ from flexride_ros.solver import params as params_mod
 from flexride_ros.solver import road as road_mod
 from flexride_ros.solver import roadio
 from flexride_ros.solver.params import (
-    SOLVER_KEY_NAMES, ParamsError, RideParams, params_from_mapping)
+    SOLVER_KEY_NAMES,
+    ParamsError,
+    RideParams,
+    params_from_mapping,
+)
 from flexride_ros.config import load_params
 from flexride_ros.solver.road import ROAD_KINDS, RoadConfigError, make_road_source
 from flexride_ros.solver.roadio import RoadFileError, read_profile_csv, read_road_file, read_table
@@ -49,9 +54,13 @@ SCALE = float(os.environ.get("FLEXRIDE_FUZZ_SCALE", "1"))
 COMMON = dict(
     deadline=None,
     derandomize=os.environ.get("FLEXRIDE_FUZZ_RANDOM", "") in ("", "0"),  # reproducible in CI
-    database=None,             # no .hypothesis/ state between runs
-    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large, HealthCheck.filter_too_much,
-                           HealthCheck.function_scoped_fixture],
+    database=None,  # no .hypothesis/ state between runs
+    suppress_health_check=[
+        HealthCheck.too_slow,
+        HealthCheck.data_too_large,
+        HealthCheck.filter_too_much,
+        HealthCheck.function_scoped_fixture,
+    ],
 )
 
 
@@ -83,27 +92,58 @@ def expect_mutant_caught(test, monkeypatch, target, name, broken):
 # =================================================================== params loader
 
 KEYS = list(SOLVER_KEY_NAMES)
-NEAR_KEYS = ["vehicle.mas", "vehicle", "suspension.front", "model.types", "output", "use_sim_time",
-             "vehicle.mass.x", "ros__parameters", "/**", "flexride_sim", "", "1", "model.basis"]
+NEAR_KEYS = [
+    "vehicle.mas",
+    "vehicle",
+    "suspension.front",
+    "model.types",
+    "output",
+    "use_sim_time",
+    "vehicle.mass.x",
+    "ros__parameters",
+    "/**",
+    "flexride_sim",
+    "",
+    "1",
+    "model.basis",
+]
 
 scalars = st.one_of(
     st.none(),
     st.booleans(),
-    st.integers(min_value=-10**6, max_value=10**6),
-    st.integers(min_value=10**300, max_value=10**400),      # beyond the float range
+    st.integers(min_value=-(10**6), max_value=10**6),
+    st.integers(min_value=10**300, max_value=10**400),  # beyond the float range
     st.floats(allow_nan=True, allow_infinity=True),
-    st.floats(min_value=1e-3, max_value=1e12),              # plausible values (reach the success path)
-    st.sampled_from(["flexible", "rigid", "analytical", "fem", "augmented", "4e-06", "nan", "inf", "1e400",
-                     "", "  7 ", "rigd"]),
+    st.floats(min_value=1e-3, max_value=1e12),  # plausible values (reach the success path)
+    st.sampled_from(
+        [
+            "flexible",
+            "rigid",
+            "analytical",
+            "fem",
+            "augmented",
+            "4e-06",
+            "nan",
+            "inf",
+            "1e400",
+            "",
+            "  7 ",
+            "rigd",
+        ]
+    ),
     st.text(max_size=8),
 )
 values = st.recursive(
     scalars,
-    lambda inner: st.one_of(st.lists(inner, max_size=4),
-                            st.dictionaries(st.sampled_from(KEYS + NEAR_KEYS) | st.text(max_size=5), inner,
-                                            max_size=4)),
+    lambda inner: st.one_of(
+        st.lists(inner, max_size=4),
+        st.dictionaries(
+            st.sampled_from(KEYS + NEAR_KEYS) | st.text(max_size=5), inner, max_size=4
+        ),
+    ),
     max_leaves=12,
 )
+
 
 def plausible(key: str):
     """Mostly valid values of a solver key, so that the success path is exercised too."""
@@ -125,7 +165,9 @@ def plausible(key: str):
 key_values = st.sampled_from(KEYS).flatmap(lambda k: st.tuples(st.just(k), plausible(k) | values))
 flat_docs = st.one_of(
     st.dictionaries(st.sampled_from(KEYS + NEAR_KEYS), values, max_size=8),
-    st.lists(st.sampled_from(KEYS).flatmap(lambda k: st.tuples(st.just(k), plausible(k))), max_size=8).map(dict),
+    st.lists(
+        st.sampled_from(KEYS).flatmap(lambda k: st.tuples(st.just(k), plausible(k))), max_size=8
+    ).map(dict),
     st.lists(key_values, max_size=8).map(dict),
 )
 
@@ -159,9 +201,44 @@ def yaml_documents(draw) -> str:
     return yaml.safe_dump(doc, default_flow_style=draw(st.booleans()), allow_unicode=True)
 
 
-YAML_TOKENS = ["vehicle:", "  mass: ", "mass", ": ", "- ", "[", "]", "{", "}", ",", "&a ", "*a", "!!python/object ",
-               "!!float ", "? ", "'", '"', "\n", "  ", "\t", "#", "1e3", ".nan", "~", "|", ">", "%YAML 1.1\n", "---\n",
-               "...\n", "<<: *a", "ros__parameters:", "/**:", "\x00", "\ufeff", "é", "vehicle.mass: 1\n"]
+YAML_TOKENS = [
+    "vehicle:",
+    "  mass: ",
+    "mass",
+    ": ",
+    "- ",
+    "[",
+    "]",
+    "{",
+    "}",
+    ",",
+    "&a ",
+    "*a",
+    "!!python/object ",
+    "!!float ",
+    "? ",
+    "'",
+    '"',
+    "\n",
+    "  ",
+    "\t",
+    "#",
+    "1e3",
+    ".nan",
+    "~",
+    "|",
+    ">",
+    "%YAML 1.1\n",
+    "---\n",
+    "...\n",
+    "<<: *a",
+    "ros__parameters:",
+    "/**:",
+    "\x00",
+    "\ufeff",
+    "é",
+    "vehicle.mass: 1\n",
+]
 yaml_texts = st.one_of(
     st.lists(st.sampled_from(YAML_TOKENS), max_size=25).map("".join),
     st.text(max_size=80),
@@ -200,8 +277,14 @@ def test_params_random_bytes(data):
 
 
 @fuzz(500)
-@given(mapping=st.one_of(flat_docs, flat_docs.map(nest), values,
-                         st.dictionaries(st.integers() | st.none() | st.booleans(), values, max_size=3)))
+@given(
+    mapping=st.one_of(
+        flat_docs,
+        flat_docs.map(nest),
+        values,
+        st.dictionaries(st.integers() | st.none() | st.booleans(), values, max_size=3),
+    )
+)
 def test_params_from_mapping_random(mapping):
     try:
         result = params_from_mapping(mapping, source="fuzz.yaml")
@@ -215,7 +298,9 @@ def test_params_from_mapping_random(mapping):
 
 def test_params_pathological_yaml_is_a_clean_error():
     # billion laughs through aliases (exponential if expanded), deep nesting, huge integers, binary.
-    laughs = ["l0: &l0 {x: 1, y: 1}"] + [f"l{i}: &l{i} {{a: *l{i - 1}, b: *l{i - 1}}}" for i in range(1, 40)]
+    laughs = ["l0: &l0 {x: 1, y: 1}"] + [
+        f"l{i}: &l{i} {{a: *l{i - 1}, b: *l{i - 1}}}" for i in range(1, 40)
+    ]
     cases = {
         "laughs.yaml": ("\n".join(laughs), "more than"),
         "deep.yaml": ("[" * 5000 + "]" * 5000, "nested too deeply"),
@@ -238,8 +323,13 @@ def test_params_mutant_is_caught(monkeypatch):
             return float(value)  # TypeError on lists / None, OverflowError on huge ints ...
         return original(spec, value, where)
 
-    run = MUTANT(given(text=yaml_texts)(lambda text: check_params_loader(scratch("m.yaml", text.encode(
-        "utf-8", "surrogatepass")))))
+    run = MUTANT(
+        given(text=yaml_texts)(
+            lambda text: check_params_loader(
+                scratch("m.yaml", text.encode("utf-8", "surrogatepass"))
+            )
+        )
+    )
     expect_mutant_caught(run, monkeypatch, params_mod, "_coerce", naive_coerce)
 
 
@@ -299,7 +389,7 @@ def mutations(draw, base: bytes, max_ops: int = 4) -> bytes:
         elif op == "set":
             data[i] = draw(st.sampled_from(b",\n#.-e0123456789 naif\x00\xff\r\x0c"))
         elif op == "delete":
-            del data[i:i + draw(st.integers(1, 16))]
+            del data[i : i + draw(st.integers(1, 16))]
         elif op == "insert":
             data[i:i] = draw(st.binary(min_size=1, max_size=8))
         elif op == "dup":
@@ -331,8 +421,11 @@ def read_profile_csv_table(path):
     return roadio.RoadTable(x, z, z)
 
 
-cell_floats = st.one_of(st.floats(allow_nan=True, allow_infinity=True),
-                        st.floats(min_value=-1e3, max_value=1e3), st.integers(-5, 5).map(float))
+cell_floats = st.one_of(
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.floats(min_value=-1e3, max_value=1e3),
+    st.integers(-5, 5).map(float),
+)
 
 
 @st.composite
@@ -361,8 +454,12 @@ def oracle_valid(cols: dict) -> bool:
     if not all(k in cols for k in ("time", "front", "rear")):
         return False
     t = cols["time"]
-    return (t.size >= 2 and all(np.all(np.isfinite(cols[k])) for k in ("time", "front", "rear"))
-            and bool(np.all(np.diff(t) > 0)) and bool(np.isfinite(t[-1] - t[0])))
+    return (
+        t.size >= 2
+        and all(np.all(np.isfinite(cols[k])) for k in ("time", "front", "rear"))
+        and bool(np.all(np.diff(t) > 0))
+        and bool(np.isfinite(t[-1] - t[0]))
+    )
 
 
 def check_numeric_csv(cols, fmt, reader=None):
@@ -397,8 +494,11 @@ def test_csv_mutant_leaking_decode_errors_is_caught(monkeypatch):
         return original(path)
 
     original = roadio._parse_csv
-    run = MUTANT(given(data=st.binary(min_size=1, max_size=300))(
-        lambda data: read_checked(scratch("leak.csv", data))))
+    run = MUTANT(
+        given(data=st.binary(min_size=1, max_size=300))(
+            lambda data: read_checked(scratch("leak.csv", data))
+        )
+    )
     expect_mutant_caught(run, monkeypatch, roadio, "_parse_csv", leaky_parse)
 
 
@@ -415,21 +515,32 @@ VALID_NPZ = npz_bytes({"time": _t, "front": np.sin(_t), "rear": np.cos(_t)})
 
 npz_arrays = st.one_of(
     st.lists(cell_floats, max_size=6).map(lambda v: np.array(v, dtype=float)),
-    st.lists(st.floats(0, 10), min_size=2, max_size=6).map(lambda v: np.cumsum(np.array(v) + 1e-3)),
+    st.lists(st.floats(0, 10), min_size=2, max_size=6).map(
+        lambda v: np.cumsum(np.array(v) + 1e-3)
+    ),
     st.lists(st.integers(-3, 3), max_size=5).map(lambda v: np.array(v, dtype=np.int64)),
-    st.lists(st.integers(-3, 3), max_size=4).map(lambda v: np.array(v, dtype=np.int64).reshape(-1, 1)),
-    st.floats().map(np.float64).map(np.asarray),                                   # 0-d
+    st.lists(st.integers(-3, 3), max_size=4).map(
+        lambda v: np.array(v, dtype=np.int64).reshape(-1, 1)
+    ),
+    st.floats().map(np.float64).map(np.asarray),  # 0-d
     st.lists(st.text(max_size=3), max_size=4).map(lambda v: np.array(v, dtype=str)),
     st.lists(st.booleans(), max_size=4).map(np.array),
-    st.lists(st.complex_numbers(max_magnitude=10), max_size=4).map(lambda v: np.array(v, dtype=complex)),
+    st.lists(st.complex_numbers(max_magnitude=10), max_size=4).map(
+        lambda v: np.array(v, dtype=complex)
+    ),
     st.just(np.array([{"a": 1}, None], dtype=object)),
     st.just(np.zeros(3, dtype=[("a", "f8"), ("b", "i4")])),
 )
 
 
 @fuzz(300)
-@given(arrays=st.dictionaries(st.sampled_from(["time", "front", "rear", "other", "Time"]), npz_arrays, max_size=4),
-       mutated=st.none() | mutations(VALID_NPZ), junk=st.none() | st.binary(max_size=120))
+@given(
+    arrays=st.dictionaries(
+        st.sampled_from(["time", "front", "rear", "other", "Time"]), npz_arrays, max_size=4
+    ),
+    mutated=st.none() | mutations(VALID_NPZ),
+    junk=st.none() | st.binary(max_size=120),
+)
 def test_npz_random_arrays_bytes_and_mutations(arrays, mutated, junk):
     for data in (npz_bytes(arrays), mutated, junk):
         if data is None:
@@ -450,8 +561,13 @@ def test_npz_mutant_without_shape_check_is_caught(monkeypatch):
     def unchecked(path, arrays, wanted):
         return [np.asarray(arrays[w]) for w in wanted]
 
-    run = MUTANT(given(arrays=st.fixed_dictionaries({"time": npz_arrays, "front": npz_arrays, "rear": npz_arrays}))(
-        lambda arrays: read_checked(scratch("mut.npz", npz_bytes(arrays)))))
+    run = MUTANT(
+        given(
+            arrays=st.fixed_dictionaries(
+                {"time": npz_arrays, "front": npz_arrays, "rear": npz_arrays}
+            )
+        )(lambda arrays: read_checked(scratch("mut.npz", npz_bytes(arrays))))
+    )
     expect_mutant_caught(run, monkeypatch, roadio, "_npz_columns", unchecked)
 
 
@@ -460,12 +576,16 @@ def test_npz_mutant_without_shape_check_is_caught(monkeypatch):
 
 T0 = 1_700_000_000_000_000_000
 _stamps = [T0 + k * 10_000_000 for k in range(20)]
-_road = {"/road/front": [(s, 0.01 * k) for k, s in enumerate(_stamps)],
-         "/road/rear": [(s, -0.01 * k) for k, s in enumerate(_stamps)],
-         "/imu": [(s, 1.0) for s in _stamps[:3]]}
+_road = {
+    "/road/front": [(s, 0.01 * k) for k, s in enumerate(_stamps)],
+    "/road/rear": [(s, -0.01 * k) for k, s in enumerate(_stamps)],
+    "/imu": [(s, 1.0) for s in _stamps[:3]],
+}
 VALID_MCAPS = [
-    mcap_bytes(_road),                                     # one zstd chunk
-    mcap_bytes(_road, compression="none", chunk_size=200),  # many uncompressed chunks: mutations reach CDR
+    mcap_bytes(_road),  # one zstd chunk
+    mcap_bytes(
+        _road, compression="none", chunk_size=200
+    ),  # many uncompressed chunks: mutations reach CDR
     mcap_bytes(_road, compression="lz4", chunk_size=500),
 ]
 
@@ -477,7 +597,7 @@ def mcap_inputs(draw) -> bytes:
     if kind == "mutate":
         return draw(mutations(base, max_ops=3))
     if kind == "truncate":
-        return base[:draw(st.integers(0, len(base) - 1))]
+        return base[: draw(st.integers(0, len(base) - 1))]
     if kind == "magic":  # the MCAP magic, then garbage
         return base[:8] + draw(st.binary(max_size=200))
     return draw(st.binary(max_size=200))
@@ -494,17 +614,25 @@ def mcap_streams(draw):
     """Random topics, stamps (repeats, disorder), values (NaN) and schemas."""
     streams, schemas = {}, {}
     topics = ["/road/front", "road/rear"] if draw(st.booleans()) else []
-    topics += draw(st.lists(st.sampled_from(["/road/front", "road/rear", "/road/rear", "/imu", "road/front "]),
-                            min_size=0, max_size=3, unique=True))
+    topics += draw(
+        st.lists(
+            st.sampled_from(["/road/front", "road/rear", "/road/rear", "/imu", "road/front "]),
+            min_size=0,
+            max_size=3,
+            unique=True,
+        )
+    )
     for topic in dict.fromkeys(topics):
         n = draw(st.integers(0, 6))
         offs = draw(st.lists(st.integers(0, 10**9), min_size=n, max_size=n))
         if draw(st.integers(0, 3)):
             offs = sorted(set(offs))
-        streams[topic] = [(T0 + o, v) for o, v in zip(offs, draw(st.lists(cell_floats, min_size=n, max_size=n)))]
+        streams[topic] = [
+            (T0 + o, v) for o, v in zip(offs, draw(st.lists(cell_floats, min_size=n, max_size=n)))
+        ]
         if draw(st.integers(0, 5)) == 0:
             schemas[topic] = ("std_msgs/msg/Float32", "float32 data")
-            streams[topic] = [(t, 1.0) for t, _ in streams[topic]]   # any representable value
+            streams[topic] = [(t, 1.0) for t, _ in streams[topic]]  # any representable value
     return streams, schemas
 
 
@@ -513,7 +641,9 @@ def check_mcap_streams(drawn, reader=None):
     p = scratch("gen.mcap", mcap_bytes(streams, schemas=schemas))
     table = read_checked(p, reader)
     if table is not None:  # a road topic with messages of another schema must have been refused
-        assert not any(k.strip("/ ") in ("road/front", "road/rear") and streams[k] for k in schemas), drawn
+        assert not any(
+            k.strip("/ ") in ("road/front", "road/rear") and streams[k] for k in schemas
+        ), drawn
 
 
 @fuzz(250)
@@ -533,13 +663,19 @@ def test_mcap_mutant_without_checks_is_caught(monkeypatch):
         try:
             out = {"front": ([], []), "rear": ([], [])}
             with open(path, "rb") as fh:
-                for _s, ch, m, msg in make_reader(fh, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
-                    which = {"road/front": "front", "road/rear": "rear"}.get(ch.topic.strip().lstrip("/"))
+                for _s, ch, m, msg in make_reader(
+                    fh, decoder_factories=[DecoderFactory()]
+                ).iter_decoded_messages():
+                    which = {"road/front": "front", "road/rear": "rear"}.get(
+                        ch.topic.strip().lstrip("/")
+                    )
                     if which:
                         out[which][0].append(m.log_time / 1e9)
                         out[which][1].append(float(msg.data))
             t = np.array(out["front"][0])
-            return roadio.RoadTable(t, np.array(out["front"][1]), np.interp(t, *map(np.array, out["rear"])))
+            return roadio.RoadTable(
+                t, np.array(out["front"][1]), np.interp(t, *map(np.array, out["rear"]))
+            )
         except Exception as exc:
             raise RoadFileError(f"{path}: {exc}") from None
 
@@ -561,12 +697,33 @@ FILES.mkdir(exist_ok=True)
 (FILES / "dir.csv").mkdir(exist_ok=True)
 if hasattr(os, "mkfifo") and not (FILES / "fifo.csv").exists():
     os.mkfifo(FILES / "fifo.csv")
-PATHS = [str(p) for p in sorted(FILES.iterdir())] + [str(FILES / "missing.mcap"), "", "a\x00b.csv", "no_suffix"]
+PATHS = [str(p) for p in sorted(FILES.iterdir())] + [
+    str(FILES / "missing.mcap"),
+    "",
+    "a\x00b.csv",
+    "no_suffix",
+]
 
-SETTING_NAMES = sorted({n for names in ROAD_KINDS.values() for n in names} | {"speed", "wheelbase", "x0", "duration"})
+SETTING_NAMES = sorted(
+    {n for names in ROAD_KINDS.values() for n in names} | {"speed", "wheelbase", "x0", "duration"}
+)
 
-extreme_numbers = st.sampled_from([5e-324, 1e-300, 1e-13, 1e-12, 1e12, 1e13, 1e300, 1.7976931348623157e308,
-                                   -1e300, -1e12, 0.0, -0.0])
+extreme_numbers = st.sampled_from(
+    [
+        5e-324,
+        1e-300,
+        1e-13,
+        1e-12,
+        1e12,
+        1e13,
+        1e300,
+        1.7976931348623157e308,
+        -1e300,
+        -1e12,
+        0.0,
+        -0.0,
+    ]
+)
 setting_values = st.one_of(
     st.none(),
     st.booleans(),
@@ -575,20 +732,47 @@ setting_values = st.one_of(
     st.floats(allow_nan=True, allow_infinity=True),
     st.floats(min_value=-1e4, max_value=1e4),
     st.floats(min_value=1e-3, max_value=1e3),
-    st.sampled_from([5e-324, 1e-300, 1e-13, 1e-12, 1e12, 1e13, 1e300, 1.7976931348623157e308, -1e300, -1e12]),
-    st.sampled_from(["A", "h", "Z", "rounded", "half_sine", "linear", "log", "space", "time", "road/front", "",
-                     "1.5", "nan"]),
+    st.sampled_from(
+        [5e-324, 1e-300, 1e-13, 1e-12, 1e12, 1e13, 1e300, 1.7976931348623157e308, -1e300, -1e12]
+    ),
+    st.sampled_from(
+        [
+            "A",
+            "h",
+            "Z",
+            "rounded",
+            "half_sine",
+            "linear",
+            "log",
+            "space",
+            "time",
+            "road/front",
+            "",
+            "1.5",
+            "nan",
+        ]
+    ),
     st.sampled_from(PATHS),
-    st.lists(st.floats(allow_nan=True) | st.floats(0, 10) | st.sampled_from([5e-324, 1.7e308, -1.7e308]),
-             max_size=5),
-    st.lists(st.floats(0, 10), min_size=2, max_size=5).map(lambda v: list(np.cumsum(np.array(v) + 0.1))),
+    st.lists(
+        st.floats(allow_nan=True)
+        | st.floats(0, 10)
+        | st.sampled_from([5e-324, 1.7e308, -1.7e308]),
+        max_size=5,
+    ),
+    st.lists(st.floats(0, 10), min_size=2, max_size=5).map(
+        lambda v: list(np.cumsum(np.array(v) + 0.1))
+    ),
     st.dictionaries(st.text(max_size=2), st.integers(), max_size=1),
 )
 
 
 GOOD_TEXT = {
-    "road_class": list("ABCDEFGHabc"), "shape": ["rounded", "half_sine"], "method": ["linear", "log"],
-    "domain": ["space", "time"], "front_topic": ["road/front", "/road/front"], "rear_topic": ["/road/rear"],
+    "road_class": list("ABCDEFGHabc"),
+    "shape": ["rounded", "half_sine"],
+    "method": ["linear", "log"],
+    "domain": ["space", "time"],
+    "front_topic": ["road/front", "/road/front"],
+    "rear_topic": ["/road/rear"],
 }
 GOOD_PATHS = {"csv": ["good.csv", "profile.csv"], "npz": ["good.npz"], "mcap": ["good.mcap"]}
 
@@ -601,7 +785,9 @@ def good_value(kind: str, name: str):
     if name == "seed":
         return st.integers(0, 2**40)
     if name in ("time", "front", "rear"):
-        return st.lists(st.floats(0.01, 1.0), min_size=2, max_size=6).map(lambda v: list(np.cumsum(v)))
+        return st.lists(st.floats(0.01, 1.0), min_size=2, max_size=6).map(
+            lambda v: list(np.cumsum(v))
+        )
     return st.floats(1e-2, 1e2)
 
 
@@ -629,7 +815,9 @@ def road_settings(draw):
         settings_.setdefault("speed", draw(st.floats(0.5, 40)))
         settings_.setdefault("wheelbase", draw(st.floats(0, 5)))
     if kind == "iso8608" and draw(st.booleans()):  # keep the synthesized road small (CI time)
-        settings_["length"], settings_["dx"] = draw(st.sampled_from([(200.0, 0.5), (100.0, 0.1), (1e6, 1e-4)]))
+        settings_["length"], settings_["dx"] = draw(
+            st.sampled_from([(200.0, 0.5), (100.0, 0.1), (1e6, 1e-4)])
+        )
     return kind, settings_, draw(st.booleans())
 
 
@@ -639,7 +827,9 @@ def check_road_source(kind, settings_, strict, factory=None):
     except RoadFileError as exc:
         msg = str(exc)
         assert "\n" not in msg
-        assert any(str(v) in msg or repr(str(v)) in msg for v in settings_.values() if isinstance(v, str)), msg
+        assert any(
+            str(v) in msg or repr(str(v)) in msg for v in settings_.values() if isinstance(v, str)
+        ), msg
         event("rejected (file)")
         return
     except RoadConfigError as exc:
@@ -661,22 +851,34 @@ def check_road_source(kind, settings_, strict, factory=None):
 # Found by this fuzzer (before the fixes in road.py): finite but absurd settings whose signal
 # overflows to NaN/inf, values beyond the float range, and inputs that crashed with TypeError.
 ABSURD = [
-    ("sine", {"frequency": 1.7976931348623157e308}),                    # sin(inf)
+    ("sine", {"frequency": 1.7976931348623157e308}),  # sin(inf)
     ("sine", {"wavelength": 5e-324, "speed": 10.0, "wheelbase": 1.0}),  # s / wavelength = inf
-    ("chirp", {"domain": "time", "method": "log", "f_start": 1e-300, "f_end": 1e300}),  # log(f1/f0) = inf
-    ("iso8608", {"speed": 1.0, "wheelbase": 1.0, "length": 1e300, "dx": 1e-300}),      # round(inf)
-    ("bump", {"speed": 5e-324, "wheelbase": 1.0}),                     # delay wheelbase / speed = inf
-    ("bump", {"speed": 10**400, "wheelbase": 1.0}),                    # OverflowError in float()
-    ("table", {"time": [0.0, 5e-324], "front": [-1.7e308, 1.7e308], "rear": [0.0, 0.0]}),  # slope = inf
-    ("table", {"time": {}, "front": [1, 2], "rear": [1, 2]}),          # TypeError
-    ("csv", {"path": "a\x00b.csv"}),                                   # ValueError: embedded null byte
+    (
+        "chirp",
+        {"domain": "time", "method": "log", "f_start": 1e-300, "f_end": 1e300},
+    ),  # log(f1/f0) = inf
+    ("iso8608", {"speed": 1.0, "wheelbase": 1.0, "length": 1e300, "dx": 1e-300}),  # round(inf)
+    ("bump", {"speed": 5e-324, "wheelbase": 1.0}),  # delay wheelbase / speed = inf
+    ("bump", {"speed": 10**400, "wheelbase": 1.0}),  # OverflowError in float()
+    (
+        "table",
+        {"time": [0.0, 5e-324], "front": [-1.7e308, 1.7e308], "rear": [0.0, 0.0]},
+    ),  # slope = inf
+    ("table", {"time": {}, "front": [1, 2], "rear": [1, 2]}),  # TypeError
+    ("csv", {"path": "a\x00b.csv"}),  # ValueError: embedded null byte
 ]
 
 
 @fuzz(1000)
 @given(drawn=road_settings())
 @example(drawn=("sine", {"frequency": 1.7976931348623157e308}, True))
-@example(drawn=("table", {"time": [0.0, 5e-324], "front": [-1.7e308, 1.7e308], "rear": [0.0, 0.0]}, True))
+@example(
+    drawn=(
+        "table",
+        {"time": [0.0, 5e-324], "front": [-1.7e308, 1.7e308], "rear": [0.0, 0.0]},
+        True,
+    )
+)
 def test_make_road_source_random_settings(drawn):
     check_road_source(*drawn)
 

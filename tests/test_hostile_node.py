@@ -7,6 +7,7 @@ changed that the user did not ask to write; nothing non-finite published or reco
 The start-up failures are fast (the node stops before rclpy.init or before stepping); the
 runtime cases share one node run.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -19,8 +20,10 @@ import pytest
 
 from rosutil import PYTHON, REPO, NodeProcess, TestClient, domain_id, have_rclpy, ros_env
 
-pytestmark = [pytest.mark.ros,
-              pytest.mark.skipif(not have_rclpy(), reason="rclpy (ROS 2 Jazzy wheels) not installed")]
+pytestmark = [
+    pytest.mark.ros,
+    pytest.mark.skipif(not have_rclpy(), reason="rclpy (ROS 2 Jazzy wheels) not installed"),
+]
 
 NODE = "flexride_sim"
 MODULE = "flexride_ros.ros.sim_node"
@@ -28,8 +31,15 @@ MODULE = "flexride_ros.ros.sim_node"
 
 def _run(args: list[str], timeout: float = 60.0) -> tuple[int, str]:
     """The node with raw ``--ros-args`` ``args`` (as a user types them); (rc, stdout + stderr)."""
-    p = subprocess.run([PYTHON, "-m", MODULE, "--ros-args", *args], cwd=str(REPO), env=ros_env(domain_id()),
-                       stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, timeout=timeout)
+    p = subprocess.run(
+        [PYTHON, "-m", MODULE, "--ros-args", *args],
+        cwd=str(REPO),
+        env=ros_env(domain_id()),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        timeout=timeout,
+    )
     return p.returncode, p.stdout
 
 
@@ -66,9 +76,12 @@ STARTUP = [
     ("record.path:=123", ("record.path", "string")),
     ("progress:=maybe", ("progress", "bool")),
     ("road.source:=nowhere", ("road.source",)),
-    ("rerun.mode:=on", ("rerun.mode", "string", "-p rerun.mode:=\"'off'\"")),  # YAML's true: no choice means it
-    ("duration:=1e-9", ("duration", "shorter than one step")),       # rounded to 0 steps it ran forever
-    ("vehicle.masss:=1.0", ("vehicle.masss", "did you mean vehicle.mass?")),   # a typo was ignored
+    (
+        "rerun.mode:=on",
+        ("rerun.mode", "string", "-p rerun.mode:=\"'off'\""),
+    ),  # YAML's true: no choice means it
+    ("duration:=1e-9", ("duration", "shorter than one step")),  # rounded to 0 steps it ran forever
+    ("vehicle.masss:=1.0", ("vehicle.masss", "did you mean vehicle.mass?")),  # a typo was ignored
 ]
 
 
@@ -76,8 +89,10 @@ STARTUP = [
 FAST = ("rate_hz:=abc", "duration:=nan", "output.stations:=[abc]", "vehicle.mass:=-1.0")
 
 
-@pytest.mark.parametrize("arg,needles", [pytest.param(a, n, id=a, marks=() if a in FAST else pytest.mark.slow)
-                                         for a, n in STARTUP])
+@pytest.mark.parametrize(
+    "arg,needles",
+    [pytest.param(a, n, id=a, marks=() if a in FAST else pytest.mark.slow) for a, n in STARTUP],
+)
 def test_startup_parameter_mistake_is_one_line_exit_2(arg, needles):
     rc, out = _run(["-p", arg])
     _assert_one_line_error(rc, out, *needles)
@@ -99,17 +114,41 @@ def test_argument_mistakes_are_one_line_on_stderr_exit_2(tmp_path):
         (["-r", "foo"], ("invalid arguments", "Couldn't parse remap rule: '-r foo'")),
         (["--log-level", "bogus"], ("invalid arguments", "log level")),
         (["-p", "duration:=1.0", "-p", "duration:=abc"], ("-p duration: given twice",)),
-        (["--params-file", str(params), "-p", f"record.path:={params}"], ("record.path", "same file", "--params-file")),
-        (["--params-file", str(params), "-p", "rerun.mode:=save", "-p", f"rerun.path:={params}"],
-         ("rerun.path", "same file")),
-        (["-p", f"record.path:={tmp_path / 'old_bag'}"], ("record.path", "bag directory already exists")),
+        (
+            ["--params-file", str(params), "-p", f"record.path:={params}"],
+            ("record.path", "same file", "--params-file"),
+        ),
+        (
+            [
+                "--params-file",
+                str(params),
+                "-p",
+                "rerun.mode:=save",
+                "-p",
+                f"rerun.path:={params}",
+            ],
+            ("rerun.path", "same file"),
+        ),
+        (
+            ["-p", f"record.path:={tmp_path / 'old_bag'}"],
+            ("record.path", "bag directory already exists"),
+        ),
     ]
     for args, needles in cases:
-        p = subprocess.run([PYTHON, "-m", MODULE, "--ros-args", *args], cwd=str(REPO), env=ros_env(domain_id()),
-                           capture_output=True, text=True, timeout=60)
+        p = subprocess.run(
+            [PYTHON, "-m", MODULE, "--ros-args", *args],
+            cwd=str(REPO),
+            env=ros_env(domain_id()),
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
         assert p.returncode == 2 and p.stdout == "", (args, p.returncode, p.stdout, p.stderr)
         lines = p.stderr.strip().splitlines()
-        assert len(lines) == 1 and "Traceback" not in p.stderr and ".c:" not in p.stderr, (args, p.stderr)
+        assert len(lines) == 1 and "Traceback" not in p.stderr and ".c:" not in p.stderr, (
+            args,
+            p.stderr,
+        )
         for n in needles:
             assert n in lines[0], (args, n, lines[0])
     assert params.read_bytes() == before
@@ -140,9 +179,11 @@ def _params_files(tmp_path):
     (d / "wrong.yaml").write_text("wrong_node:\n  ros__parameters:\n    rate_hz: 100\n")
     (d / "latin1.yaml").write_bytes(b"/**:\n  ros__parameters:\n    marker.frame_id: '\xe9'\n")
     (d / "typed.yaml").write_text("/**:\n  ros__parameters:\n    rate_hz: fast\n")
-    (d / "physics.yaml").write_text("flexride_sim:\n  ros__parameters:\n    vehicle.mass: 1.0e-300\n")
+    (d / "physics.yaml").write_text(
+        "flexride_sim:\n  ros__parameters:\n    vehicle.mass: 1.0e-300\n"
+    )
     return {
-        "bad.yaml": ("bad.yaml:4", "YAML"),         # where YAML noticed: the stream end
+        "bad.yaml": ("bad.yaml:4", "YAML"),  # where YAML noticed: the stream end
         "dir.yaml": ("dir.yaml", "directory"),
         "missing.yaml": ("missing.yaml", "No such file"),
         "dup.yaml": ("dup.yaml:4", "duplicate", "rate_hz"),
@@ -162,18 +203,24 @@ def test_params_file_mistakes_are_one_line_exit_2(tmp_path):
 
 
 # ---- the same params file gives the CLI and the node the same parameters and errors ----------
-SAME_PARAMS = {"rate_hz": 500, "duration": 0.2, "suspension.front.damping": 2500.0, "vehicle.mass": 1300.0,
-               "marker.frame_id": "plain_frame", "output.stations": [0.5, 1.5]}
+SAME_PARAMS = {
+    "rate_hz": 500,
+    "duration": 0.2,
+    "suspension.front.damping": 2500.0,
+    "vehicle.mass": 1300.0,
+    "marker.frame_id": "plain_frame",
+    "output.stations": [0.5, 1.5],
+}
 PARAMS_FORMS = {
     # a plain mapping, nested and dotted keys mixed
     "plain.yaml": "rate_hz: 500\nduration: 0.2\nsuspension:\n  front:\n    damping: 2500.0\nvehicle.mass: 1300.0\n"
-                  "marker.frame_id: plain_frame\noutput.stations: [0.5, 1.5]\n",
+    "marker.frame_id: plain_frame\noutput.stations: [0.5, 1.5]\n",
     # the ROS 2 form, wildcard section and the node's own name
     "ros.yaml": "/**:\n  ros__parameters:\n    rate_hz: 500\n    duration: 0.2\n    suspension.front.damping: 2500.0\n"
-                "    vehicle:\n      mass: 1300.0\n    marker.frame_id: plain_frame\n    output.stations: [0.5, 1.5]\n",
+    "    vehicle:\n      mass: 1300.0\n    marker.frame_id: plain_frame\n    output.stations: [0.5, 1.5]\n",
     "named.yaml": "flexride_sim:\n  ros__parameters:\n    rate_hz: 500\n    duration: 0.2\n    suspension:\n"
-                  "      front: {damping: 2500.0}\n    vehicle.mass: 1300.0\n    marker.frame_id: plain_frame\n"
-                  "    output.stations: [0.5, 1.5]\n",
+    "      front: {damping: 2500.0}\n    vehicle.mass: 1300.0\n    marker.frame_id: plain_frame\n"
+    "    output.stations: [0.5, 1.5]\n",
 }
 
 
@@ -181,9 +228,11 @@ def _recorded_parameters(mcap_path) -> dict:
     import json
 
     from mcap.reader import make_reader
+
     with open(mcap_path, "rb") as f:
         meta = {m.name: m.metadata for m in make_reader(f).iter_metadata()}
-    def value(v: str):          # non-string values are stored as JSON, strings as they are
+
+    def value(v: str):  # non-string values are stored as JSON, strings as they are
         try:
             return json.loads(v)
         except ValueError:
@@ -203,13 +252,19 @@ def test_a_plain_mapping_reaches_rcl_as_the_same_values(tmp_path):
 
     def overrides(path) -> dict:
         ctx = Context()
-        rclpy.init(args=["--ros-args", "--params-file", str(path)], context=ctx, domain_id=domain_id())
+        rclpy.init(
+            args=["--ros-args", "--params-file", str(path)], context=ctx, domain_id=domain_id()
+        )
         try:
-            node = rclpy.create_node("flexride_sim", context=ctx,
-                                     automatically_declare_parameters_from_overrides=True)
+            node = rclpy.create_node(
+                "flexride_sim", context=ctx, automatically_declare_parameters_from_overrides=True
+            )
             try:
-                return {n: p.value for n, p in node._parameters.items()
-                        if n not in ("use_sim_time", "start_type_description_service")}
+                return {
+                    n: p.value
+                    for n, p in node._parameters.items()
+                    if n not in ("use_sim_time", "start_type_description_service")
+                }
             finally:
                 node.destroy_node()
         finally:
@@ -219,19 +274,24 @@ def test_a_plain_mapping_reaches_rcl_as_the_same_values(tmp_path):
         (tmp_path / name).write_text(PARAMS_FORMS[name])
     ros = overrides(tmp_path / "ros.yaml")
     assert {k: (list(v) if k == "output.stations" else v) for k, v in ros.items()} == SAME_PARAMS
-    (path, section), = check_params_files(["--ros-args", "--params-file", str(tmp_path / "plain.yaml")], NODE)
+    ((path, section),) = check_params_files(
+        ["--ros-args", "--params-file", str(tmp_path / "plain.yaml")], NODE
+    )
     assert path == str(tmp_path / "plain.yaml")
     from flexride_ros.ros.node_main import ros_params_text
+
     (tmp_path / "translated.yaml").write_text(ros_params_text(section))
     assert overrides(tmp_path / "translated.yaml") == ros
     # a ROS 2 params file is re-emitted too (its section for this node), to the same overrides
-    (path, section), = check_params_files(["--ros-args", "--params-file", str(tmp_path / "named.yaml")], NODE)
+    ((path, section),) = check_params_files(
+        ["--ros-args", "--params-file", str(tmp_path / "named.yaml")], NODE
+    )
     (tmp_path / "named_translated.yaml").write_text(ros_params_text(section))
     assert overrides(tmp_path / "named_translated.yaml") == ros
     # a list rcl refuses as written: [1, 2.5] ("Sequence should be of same type")
     f = tmp_path / "lists.yaml"
     f.write_text("flexride_sim:\n  ros__parameters:\n    output.stations: [1, 2.5]\n")
-    (_, section), = check_params_files(["--ros-args", "--params-file", str(f)], NODE)
+    ((_, section),) = check_params_files(["--ros-args", "--params-file", str(f)], NODE)
     (tmp_path / "lists_translated.yaml").write_text(ros_params_text(section))
     assert list(overrides(tmp_path / "lists_translated.yaml")["output.stations"]) == [1.0, 2.5]
     # strings stay strings, whatever YAML 1.1 would make of them unquoted (the re-emission used
@@ -240,23 +300,49 @@ def test_a_plain_mapping_reaches_rcl_as_the_same_values(tmp_path):
     section = {**{f"s{i}": v for i, v in enumerate(tricky)}, "sl": ["n", "08"]}
     (tmp_path / "strings_translated.yaml").write_text(ros_params_text(section))
     got = overrides(tmp_path / "strings_translated.yaml")
-    assert [got[f"s{i}"] for i in range(len(tricky))] == tricky and list(got["sl"]) == ["n", "08"], got
+    assert [got[f"s{i}"] for i in range(len(tricky))] == tricky and list(got["sl"]) == [
+        "n",
+        "08",
+    ], got
 
 
 def test_node_runs_with_stderr_closed_or_a_broken_pipe(tmp_path):
     """rclpy.init's stderr is held back and written after a successful init: with fd 2 closed,
     or a pipe nobody reads (rcl warns at init with ROS_LOCALHOST_ONLY), the node still runs."""
     import os
-    argv = [PYTHON, "-m", "flexride_ros.ros.road_node", "--ros-args", "-p", "road.source:=bump",
-            "-p", "road.duration:=0.2"]
-    closed = subprocess.run(argv, cwd=str(REPO), env=ros_env(domain_id()), stdout=subprocess.PIPE,
-                            preexec_fn=lambda: os.close(2), text=True, timeout=60)
+
+    argv = [
+        PYTHON,
+        "-m",
+        "flexride_ros.ros.road_node",
+        "--ros-args",
+        "-p",
+        "road.source:=bump",
+        "-p",
+        "road.duration:=0.2",
+    ]
+    closed = subprocess.run(
+        argv,
+        cwd=str(REPO),
+        env=ros_env(domain_id()),
+        stdout=subprocess.PIPE,
+        preexec_fn=lambda: os.close(2),
+        text=True,
+        timeout=60,
+    )
     assert closed.returncode == 0 and "published 201 samples" in closed.stdout, closed.stdout
     r, w = os.pipe()
-    os.close(r)                                 # nobody reads: writes get EPIPE
+    os.close(r)  # nobody reads: writes get EPIPE
     try:
-        broken = subprocess.run(argv, cwd=str(REPO), env={**ros_env(domain_id()), "ROS_LOCALHOST_ONLY": "1"},
-                                stdout=subprocess.PIPE, stderr=w, text=True, timeout=60)
+        broken = subprocess.run(
+            argv,
+            cwd=str(REPO),
+            env={**ros_env(domain_id()), "ROS_LOCALHOST_ONLY": "1"},
+            stdout=subprocess.PIPE,
+            stderr=w,
+            text=True,
+            timeout=60,
+        )
     finally:
         os.close(w)
     assert broken.returncode == 0 and "published 201 samples" in broken.stdout, broken.stdout
@@ -267,9 +353,13 @@ def test_a_params_file_with_mixed_or_empty_lists_runs_the_node(tmp_path):
     the node said "got nothing"), read by the CLI as lists, run the node with those stations."""
     for stations, want in (("[1, 2.5]", [1.0, 2.5]), ("[]", [])):
         f = tmp_path / "lists.yaml"
-        f.write_text(f"flexride_sim:\n  ros__parameters:\n    duration: 0.1\n    output.stations: {stations}\n")
+        f.write_text(
+            f"flexride_sim:\n  ros__parameters:\n    duration: 0.1\n    output.stations: {stations}\n"
+        )
         out_mcap = tmp_path / f"lists{len(want)}.mcap"
-        rc, out = _run(["--params-file", str(f), "-p", f"record.path:={out_mcap}", "-p", "rerun.mode:=off"])
+        rc, out = _run(
+            ["--params-file", str(f), "-p", f"record.path:={out_mcap}", "-p", "rerun.mode:=off"]
+        )
         assert rc == 0, (stations, out)
         assert _recorded_parameters(out_mcap)["output.stations"] == want, stations
 
@@ -280,6 +370,7 @@ def test_plain_and_ros_params_files_give_the_node_and_the_cli_the_same_parameter
     values gives the node the same parameters (as it records them) and the CLI the same model."""
     from flexride_ros.config import node_params as NP
     from flexride_ros.config import load_params
+
     recorded, cli = {}, {}
     for name, text in PARAMS_FORMS.items():
         f = tmp_path / name
@@ -293,13 +384,33 @@ def test_plain_and_ros_params_files_give_the_node_and_the_cli_the_same_parameter
     for name in PARAMS_FORMS:
         got = {k: recorded[name][k] for k in SAME_PARAMS}
         assert got == SAME_PARAMS, (name, got)
-        assert recorded[name] == {**recorded["ros.yaml"], "record.path": recorded[name]["record.path"]}, name
+        assert recorded[name] == {
+            **recorded["ros.yaml"],
+            "record.path": recorded[name]["record.path"],
+        }, name
         assert cli[name] == cli["ros.yaml"], name
-    assert cli["plain.yaml"].vehicle.mass == 1300.0 and cli["plain.yaml"].suspension.front.damping == 2500.0
+    assert (
+        cli["plain.yaml"].vehicle.mass == 1300.0
+        and cli["plain.yaml"].suspension.front.damping == 2500.0
+    )
     # and through the CLI's node command, which checks the file with the CLI's loader first
-    res = subprocess.run([PYTHON, "-m", "flexride_ros.cli", "sim", "--ros-args", "--params-file",
-                          str(tmp_path / "plain.yaml")], cwd=str(REPO), env=ros_env(domain_id()),
-                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, timeout=60)
+    res = subprocess.run(
+        [
+            PYTHON,
+            "-m",
+            "flexride_ros.cli",
+            "sim",
+            "--ros-args",
+            "--params-file",
+            str(tmp_path / "plain.yaml"),
+        ],
+        cwd=str(REPO),
+        env=ros_env(domain_id()),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        timeout=60,
+    )
     assert res.returncode == 0 and "flexride_sim: 100 steps" in res.stdout, res.stdout
 
 
@@ -323,8 +434,14 @@ def test_params_file_errors_are_the_same_line_for_the_cli_and_the_node(tmp_path)
         f.write_bytes(data)
         rc, out = _run(["--params-file", str(f)])
         node_line = _assert_one_line_error(rc, out, name)
-        cli = subprocess.run([PYTHON, "-m", "flexride_ros.cli", "modes", "--params", str(f)], cwd=str(REPO),
-                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, timeout=60)
+        cli = subprocess.run(
+            [PYTHON, "-m", "flexride_ros.cli", "modes", "--params", str(f)],
+            cwd=str(REPO),
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+            timeout=60,
+        )
         assert cli.returncode == 2 and "Traceback" not in cli.stdout, (name, cli.stdout)
         cli_line = cli.stdout.strip().splitlines()[-1]
         # "flexride_sim: invalid parameters: <reason>" and "flexride modes: error: <reason>"
@@ -351,16 +468,32 @@ def test_outputs_that_are_inputs_or_each_other_are_refused(tmp_path):
         "record = road.file via hard link": ["-p", f"record.path:={tmp_path / 'road_hard.mcap'}"],
     }
     for what, args in cases.items():
-        rc, out = _run(["-p", "road.source:=csv", "-p", f"road.file:={road}", "-p", "duration:=0.5", *args])
+        rc, out = _run(
+            ["-p", "road.source:=csv", "-p", f"road.file:={road}", "-p", "duration:=0.5", *args]
+        )
         _assert_one_line_error(rc, out, "record.path", "road.file", "same file")
-        assert road.read_bytes() == content, what                    # the input is untouched
+        assert road.read_bytes() == content, what  # the input is untouched
     same = tmp_path / "run.mcap"
     for rerun_path in (same, tmp_path / "." / "run.mcap"):
-        rc, out = _run(["-p", "duration:=0.5", "-p", f"record.path:={same}", "-p", "rerun.mode:=save",
-                        "-p", f"rerun.path:={rerun_path}"])
+        rc, out = _run(
+            [
+                "-p",
+                "duration:=0.5",
+                "-p",
+                f"record.path:={same}",
+                "-p",
+                "rerun.mode:=save",
+                "-p",
+                f"rerun.path:={rerun_path}",
+            ]
+        )
         _assert_one_line_error(rc, out, "record.path", "rerun.path", "same file")
-        assert not same.exists()                                     # nothing started, nothing written
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["road.csv", "road_hard.mcap", "road_link.mcap"]
+        assert not same.exists()  # nothing started, nothing written
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "road.csv",
+        "road_hard.mcap",
+        "road_link.mcap",
+    ]
 
 
 # ---- the checks behind a runtime change (ROS-free) -------------------------------------------
@@ -369,24 +502,28 @@ def test_checked_model_rejects_what_the_ranges_would_let_through():
     ranges (damping 1e300) fails the pole / discretization checks."""
     from flexride_ros.runtime import sim_config
     from flexride_ros.solver.params import params_from_mapping
+
     rp = params_from_mapping({"model.type": "rigid"})
     model, dm = sim_config.checked_model(rp, 1e-3)
-    sus = dataclasses.replace(rp.suspension, front=dataclasses.replace(rp.suspension.front, damping=1e300))
+    sus = dataclasses.replace(
+        rp.suspension, front=dataclasses.replace(rp.suspension.front, damping=1e300)
+    )
     with pytest.raises(ValueError, match="pole|non-finite|spectral|singular"):
         sim_config.checked_model(dataclasses.replace(rp, suspension=sus), 1e-3)
-    assert np.all(np.isfinite(dm.Phi))        # the unmodified model passes
+    assert np.all(np.isfinite(dm.Phi))  # the unmodified model passes
 
 
 # ---- runtime: SetParameters, one node run ----------------------------------------------------
 def _read_mcap(path) -> dict[str, list]:
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
+
     out: dict[str, list] = {}
     with open(path, "rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
         assert reader.get_summary() is not None, "MCAP without summary (not finished)"
         for _schema, channel, message, ros in reader.iter_decoded_messages():
-            out.setdefault(channel.topic.lstrip("/"), []).append(ros)   # "bounce" or "/bounce"
+            out.setdefault(channel.topic.lstrip("/"), []).append(ros)  # "bounce" or "/bounce"
     return out
 
 
@@ -396,24 +533,35 @@ def test_an_accepted_change_that_warns_says_so_in_its_result():
     SetParameters result's reason, so a client that changed it sees it."""
     dom = domain_id()
     client = TestClient(dom)
-    p = NodeProcess(MODULE, {"duration": 60.0, "model.flexible_modes": 2, "rerun.mode": "off",
-                             "diagnostics.period": 0.5}, dom)
+    p = NodeProcess(
+        MODULE,
+        {
+            "duration": 60.0,
+            "model.flexible_modes": 2,
+            "rerun.mode": "off",
+            "diagnostics.period": 0.5,
+        },
+        dom,
+    )
     try:
         assert p.wait_for_line("flexible model", 60), p.text()
         diags = client.watch_diagnostics()
         assert client.wait_for(lambda: len(diags) >= 1, 15.0), p.text()
         res = client.set_parameters(NODE, {"model.structural_damping": 0.03})
         assert len(res) == 1 and res[0].successful, res[0].reason
-        assert res[0].reason.startswith("accepted with a warning: ") and "estimated truncation error" in res[0].reason
+        assert (
+            res[0].reason.startswith("accepted with a warning: ")
+            and "estimated truncation error" in res[0].reason
+        )
         assert client.get_parameters(NODE, ["model.structural_damping"]) == [0.03]
-        res = client.set_parameters(NODE, {"road.speed": 15.0})         # no model build: no warning
+        res = client.set_parameters(NODE, {"road.speed": 15.0})  # no model build: no warning
         assert res[0].successful and res[0].reason == "", res[0].reason
     finally:
         rc = p.stop()
         client.close()
     out = p.text()
     assert rc == 0, out
-    assert out.count("estimated truncation error") == 2, out            # at start and at the change
+    assert out.count("estimated truncation error") == 2, out  # at start and at the change
 
 
 RUNTIME_REJECTED = [
@@ -427,40 +575,62 @@ RUNTIME_REJECTED = [
     ("model.structural_damping", -0.5, "model.structural_damping"),
     ("model.structural_damping", float("nan"), "model.structural_damping"),
     ("road.speed", 0.0, "road.speed"),
-    ("rate_hz", 500, "rate_hz"),                 # read-only
-    ("use_sim_time", True, "use_sim_time"),     # the steps follow one clock from the start
+    ("rate_hz", 500, "rate_hz"),  # read-only
+    ("use_sim_time", True, "use_sim_time"),  # the steps follow one clock from the start
     ("marker.frame_id", "", "marker.frame_id"),
-    ("suspension.front.dampingg", 3000.0, "did you mean suspension.front.damping?"),   # undeclared
-    ("", 1.0, "not a parameter of this node"),   # rclpy accepted an empty name
+    ("suspension.front.dampingg", 3000.0, "did you mean suspension.front.damping?"),  # undeclared
+    ("", 1.0, "not a parameter of this node"),  # rclpy accepted an empty name
 ]
 
 
 def test_runtime_changes_rejected_with_reason_and_nothing_non_finite(tmp_path):
     from std_msgs.msg import Float64
+
     mcap_path = tmp_path / "run.mcap"
     dom = domain_id()
     client = TestClient(dom)
     bounce = client.watch(Float64, "bounce", convert=lambda m: m.data)
     diags = client.watch_diagnostics()
-    p = NodeProcess(MODULE, {"rate_hz": 500, "duration": 60.0, "record.path": str(mcap_path),
-                             "diagnostics.period": 0.5}, dom)
+    p = NodeProcess(
+        MODULE,
+        {
+            "rate_hz": 500,
+            "duration": 60.0,
+            "record.path": str(mcap_path),
+            "diagnostics.period": 0.5,
+        },
+        dom,
+    )
     try:
         assert p.wait_for_line("flexible model", 60), p.text()
         assert client.wait_for(lambda: len(diags) >= 1, 15.0), p.text()
-        before = client.get_parameters(NODE, ["suspension.front.damping", "suspension.rear.damping",
-                                              "model.structural_damping"])
+        before = client.get_parameters(
+            NODE,
+            ["suspension.front.damping", "suspension.rear.damping", "model.structural_damping"],
+        )
         for name, value, needle in RUNTIME_REJECTED:
             res = client.set_parameters(NODE, {name: value})
             assert len(res) == 1 and not res[0].successful, (name, value)
             assert needle in res[0].reason, (name, value, res[0].reason)
             assert "\n" not in res[0].reason.strip(), res[0].reason
         # the running model untouched: the values read back are the old ones
-        assert client.get_parameters(NODE, ["suspension.front.damping", "suspension.rear.damping",
-                                            "model.structural_damping"]) == before
+        assert (
+            client.get_parameters(
+                NODE,
+                [
+                    "suspension.front.damping",
+                    "suspension.rear.damping",
+                    "model.structural_damping",
+                ],
+            )
+            == before
+        )
         # a valid change afterwards is applied (the rejected ones left nothing pending)
         res = client.set_parameters(NODE, {"model.structural_damping": 0.05})
         assert res[0].successful, res[0].reason
-        res = client.set_parameters(NODE, {"suspension.front.damping": 3000})     # an integer: as 3000.0
+        res = client.set_parameters(
+            NODE, {"suspension.front.damping": 3000}
+        )  # an integer: as 3000.0
         assert res[0].successful, res[0].reason
         assert client.get_parameters(NODE, ["suspension.front.damping"]) == [3000.0]
         n0 = len(bounce)
@@ -482,17 +652,27 @@ def test_runtime_changes_rejected_with_reason_and_nothing_non_finite(tmp_path):
     assert np.all(np.isfinite(state))
 
 
-@pytest.mark.parametrize("module,arg,needle", [
-    ("flexride_ros.ros.road_node", "road.rate_hz:=abc", "road.rate_hz"),
-    ("flexride_ros.ros.skyhook_node", "skyhook.coefficient:=abc", "skyhook.coefficient"),
-    ("flexride_ros.ros.road_node", "road.speed:=0.0", "road.speed"),
-    # the wheelbase taken from vehicle.length (road.wheelbase 0): the message names what was given
-    ("flexride_ros.ros.road_node", "vehicle.length:=1e20", "vehicle.length = 1e+20 m"),
-])
+@pytest.mark.parametrize(
+    "module,arg,needle",
+    [
+        ("flexride_ros.ros.road_node", "road.rate_hz:=abc", "road.rate_hz"),
+        ("flexride_ros.ros.skyhook_node", "skyhook.coefficient:=abc", "skyhook.coefficient"),
+        ("flexride_ros.ros.road_node", "road.speed:=0.0", "road.speed"),
+        # the wheelbase taken from vehicle.length (road.wheelbase 0): the message names what was given
+        ("flexride_ros.ros.road_node", "vehicle.length:=1e20", "vehicle.length = 1e+20 m"),
+    ],
+)
 def test_other_nodes_same_one_line_errors(module, arg, needle):
     """The road and skyhook nodes declare through the same ros/parameters.declare."""
-    p = subprocess.run([PYTHON, "-m", module, "--ros-args", "-p", arg], cwd=str(REPO), env=ros_env(domain_id()),
-                       stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, timeout=60)
+    p = subprocess.run(
+        [PYTHON, "-m", module, "--ros-args", "-p", arg],
+        cwd=str(REPO),
+        env=ros_env(domain_id()),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        timeout=60,
+    )
     _assert_one_line_error(p.returncode, p.stdout, needle)
 
 
@@ -506,9 +686,21 @@ def test_road_file_beyond_road_max_abs_is_refused_at_start(tmp_path):
     lines[5] = "0.04,1e300,0.0"
     road.write_text("\n".join(lines) + "\n")
     bag = tmp_path / "bag"
-    rc, out = _run(["-p", "road.source:=csv", "-p", f"road.file:={road}", "-p", "duration:=0.5",
-                    "-p", f"record.path:={bag}"])
-    line = _assert_one_line_error(rc, out, "road.source = csv", str(road), "line 6", "road.max_abs = 1 m")
+    rc, out = _run(
+        [
+            "-p",
+            "road.source:=csv",
+            "-p",
+            f"road.file:={road}",
+            "-p",
+            "duration:=0.5",
+            "-p",
+            f"record.path:={bag}",
+        ]
+    )
+    line = _assert_one_line_error(
+        rc, out, "road.source = csv", str(road), "line 6", "road.max_abs = 1 m"
+    )
     assert "1e+300" in line
     assert not bag.exists()
 
@@ -534,9 +726,25 @@ def test_flexride_sim_reads_the_section_of_the_renamed_node(tmp_path):
     ``car:`` section applies (the CLI's check wanted flexride_sim's and refused the file)."""
     f = tmp_path / "car.yaml"
     f.write_text("car:\n  ros__parameters:\n    duration: 0.05\n")
-    res = subprocess.run([PYTHON, "-m", "flexride_ros.cli", "sim", "--ros-args", "-r", "__node:=car",
-                          "--params-file", str(f)], cwd=str(REPO), env=ros_env(domain_id()),
-                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, timeout=60)
+    res = subprocess.run(
+        [
+            PYTHON,
+            "-m",
+            "flexride_ros.cli",
+            "sim",
+            "--ros-args",
+            "-r",
+            "__node:=car",
+            "--params-file",
+            str(f),
+        ],
+        cwd=str(REPO),
+        env=ros_env(domain_id()),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        timeout=60,
+    )
     assert res.returncode == 0 and "50 steps" in res.stdout, res.stdout
 
 
@@ -559,8 +767,14 @@ sys.exit(code)
 def test_interrupt_while_the_node_is_made_is_one_line_exit_130(signals):
     """A stop during the node's construction is not a finished run: one line, exit 130 (it
     was exit 0 and nothing said); with rclpy's handler (SIGINT) and the node's own (SIGTERM)."""
-    p = subprocess.run([PYTHON, "-c", INTERRUPTED_MAKE, signals], cwd=str(REPO), env=ros_env(domain_id()),
-                       capture_output=True, text=True, timeout=60)
+    p = subprocess.run(
+        [PYTHON, "-c", INTERRUPTED_MAKE, signals],
+        cwd=str(REPO),
+        env=ros_env(domain_id()),
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert p.returncode == 130, (p.returncode, p.stdout, p.stderr)
     assert p.stderr.strip() == "probe: interrupted during start-up", p.stderr
     assert "node None" in p.stdout
@@ -572,8 +786,12 @@ def test_a_namespaced_node_reads_the_sections_rcl_gives_it(tmp_path):
     ``flexride_sim:`` one does not (rcl ignores it for a namespaced node): one line, exit 2."""
     for section in ("/car/flexride_sim", "/**/flexride_sim"):
         path = tmp_path / "ns.yaml"
-        path.write_text(f"{section}:\n  ros__parameters:\n    duration: 0.1\n    vehicle.mass: 1300.0\n")
-        rc, out = _run(["-r", "__ns:=/car", "--params-file", str(path)], timeout=90)   # ends: duration read
+        path.write_text(
+            f"{section}:\n  ros__parameters:\n    duration: 0.1\n    vehicle.mass: 1300.0\n"
+        )
+        rc, out = _run(
+            ["-r", "__ns:=/car", "--params-file", str(path)], timeout=90
+        )  # ends: duration read
         assert rc == 0 and "Traceback" not in out, (section, out)
     path.write_text("flexride_sim:\n  ros__parameters:\n    duration: 0.1\n")
     rc, out = _run(["-r", "__ns:=/car", "--params-file", str(path)])
@@ -591,15 +809,22 @@ def test_generated_runtime_changes_are_applied_in_range_or_refused_with_a_reason
     from std_msgs.msg import Float64
 
     from flexride_ros.config import node_params as NP
-    dynamic = sorted([p.name for p in NP.node_params("sim") if not p.read_only] + list(NP.DYNAMIC_SOLVER_KEYS))
+
+    dynamic = sorted(
+        [p.name for p in NP.node_params("sim") if not p.read_only] + list(NP.DYNAMIC_SOLVER_KEYS)
+    )
     names = st.sampled_from(dynamic + ["rate_hz", "vehicle.mass", "road.speedd"])
-    values = st.one_of(st.floats(allow_nan=True, allow_infinity=True),
-                       st.floats(min_value=-10.0, max_value=1e7), st.integers(-10**15, 10**15),
-                       st.booleans(),
-                       # no NUL (a ROS string parameter ends at one: rclpy reads back 'a' for 'a\x00b')
-                       # and no lone surrogate (not UTF-8: the client cannot send it)
-                       st.text(st.characters(blacklist_categories=("Cs",), blacklist_characters="\x00"),
-                               max_size=6))
+    values = st.one_of(
+        st.floats(allow_nan=True, allow_infinity=True),
+        st.floats(min_value=-10.0, max_value=1e7),
+        st.integers(-(10**15), 10**15),
+        st.booleans(),
+        # no NUL (a ROS string parameter ends at one: rclpy reads back 'a' for 'a\x00b')
+        # and no lone surrogate (not UTF-8: the client cannot send it)
+        st.text(
+            st.characters(blacklist_categories=("Cs",), blacklist_characters="\x00"), max_size=6
+        ),
+    )
     mcap_path = tmp_path / "gen.mcap"
     dom = domain_id()
     client = TestClient(dom)
@@ -610,8 +835,13 @@ def test_generated_runtime_changes_are_applied_in_range_or_refused_with_a_reason
     try:
         assert p.wait_for_line("flexible model", 60), p.text()
 
-        @settings(max_examples=60, deadline=None, database=None, derandomize=True,
-                  suppress_health_check=list(HealthCheck))
+        @settings(
+            max_examples=60,
+            deadline=None,
+            database=None,
+            derandomize=True,
+            suppress_health_check=list(HealthCheck),
+        )
         @given(name=names, value=values)
         def change(name, value):
             declared = name in dynamic or name in ("rate_hz", "vehicle.mass")
@@ -624,21 +854,34 @@ def test_generated_runtime_changes_are_applied_in_range_or_refused_with_a_reason
                 if isinstance(value, str):
                     assert after == value, (name, value, after)
                 else:
-                    assert not isinstance(value, bool) and math.isfinite(value), (name, value, res.reason)
+                    assert not isinstance(value, bool) and math.isfinite(value), (
+                        name,
+                        value,
+                        res.reason,
+                    )
                     assert after == float(value), (name, value, after)
                     if spec is not None and spec.range is not None:
                         assert spec.range[0] <= after <= spec.range[1], (name, value)
             else:
                 seen["refused"] += 1
                 reason = res.reason.strip()
-                assert reason and "\n" not in reason and "Traceback" not in reason, (name, value, res.reason)
-                assert name.rstrip("d") in reason or "did you mean" in reason, (name, value, reason)
-                assert after == before or (isinstance(after, float) and math.isnan(after) and math.isnan(before)), \
-                    (name, value, before, after)
+                assert reason and "\n" not in reason and "Traceback" not in reason, (
+                    name,
+                    value,
+                    res.reason,
+                )
+                assert name.rstrip("d") in reason or "did you mean" in reason, (
+                    name,
+                    value,
+                    reason,
+                )
+                assert after == before or (
+                    isinstance(after, float) and math.isnan(after) and math.isnan(before)
+                ), (name, value, before, after)
 
         change()
         n0 = len(bounce)
-        assert client.wait_for(lambda: len(bounce) > n0 + 250, 20.0), p.text()   # still stepping
+        assert client.wait_for(lambda: len(bounce) > n0 + 250, 20.0), p.text()  # still stepping
         assert p.proc.poll() is None, p.text()
     finally:
         rc = p.stop()
@@ -646,30 +889,54 @@ def test_generated_runtime_changes_are_applied_in_range_or_refused_with_a_reason
     out = p.text()
     assert rc == 0 and "Traceback" not in out and "stepping stopped" not in out, out
     print(f"\ngenerated SetParameters: {seen}")
-    assert seen["applied"] >= 5 and seen["refused"] >= 5, seen          # both kinds were tried
+    assert seen["applied"] >= 5 and seen["refused"] >= 5, seen  # both kinds were tried
     rec = _read_mcap(mcap_path)
     state = np.array([list(m.position) + list(m.velocity) for m in rec["state"]])
     assert len(state) > 500 and np.all(np.isfinite(state))
 
 
-@pytest.mark.parametrize("module,node,text,needles", [
-    # more output stations than the limit, from a params file (200 k: the same check, 14 s of YAML)
-    (MODULE, "flexride_sim", "output.stations: [" + ", ".join(f"{i * 1e-3:.3f}" for i in range(5000)) + "]",
-     ("output.stations: 5000 points, at most 1000",)),
-    ("flexride_ros.ros.road_node", "flexride_road", "road.rate_hz: [1", ("invalid YAML",)),
-    ("flexride_ros.ros.road_node", "flexride_road", "road.speed: 1_0", ("road.speed", "expected a number")),
-    ("flexride_ros.ros.skyhook_node", "flexride_skyhook", "skyhook.coefficient: abc",
-     ("skyhook.coefficient", "expected a number")),
-])
-def test_params_file_mistakes_of_every_node_are_one_line_exit_2(tmp_path, module, node, text, needles):
+@pytest.mark.parametrize(
+    "module,node,text,needles",
+    [
+        # more output stations than the limit, from a params file (200 k: the same check, 14 s of YAML)
+        (
+            MODULE,
+            "flexride_sim",
+            "output.stations: [" + ", ".join(f"{i * 1e-3:.3f}" for i in range(5000)) + "]",
+            ("output.stations: 5000 points, at most 1000",),
+        ),
+        ("flexride_ros.ros.road_node", "flexride_road", "road.rate_hz: [1", ("invalid YAML",)),
+        (
+            "flexride_ros.ros.road_node",
+            "flexride_road",
+            "road.speed: 1_0",
+            ("road.speed", "expected a number"),
+        ),
+        (
+            "flexride_ros.ros.skyhook_node",
+            "flexride_skyhook",
+            "skyhook.coefficient: abc",
+            ("skyhook.coefficient", "expected a number"),
+        ),
+    ],
+)
+def test_params_file_mistakes_of_every_node_are_one_line_exit_2(
+    tmp_path, module, node, text, needles
+):
     """The road and skyhook nodes read params files through the same checks as the sim node;
     a list beyond its size limit is refused before anything is allocated."""
     path = tmp_path / "p.yaml"
     path.write_text(f"{node}:\n  ros__parameters:\n    {text}\n")
     before = path.read_bytes()
-    p = subprocess.run([PYTHON, "-m", module, "--ros-args", "--params-file", str(path)], cwd=str(REPO),
-                       env=ros_env(domain_id()), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                       timeout=90)
+    p = subprocess.run(
+        [PYTHON, "-m", module, "--ros-args", "--params-file", str(path)],
+        cwd=str(REPO),
+        env=ros_env(domain_id()),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        timeout=90,
+    )
     _assert_one_line_error(p.returncode, p.stdout, *needles)
     assert path.read_bytes() == before and sorted(x.name for x in tmp_path.iterdir()) == ["p.yaml"]
 
@@ -679,6 +946,7 @@ def _rcl_full_name(remaps: list[str]) -> str:
     import rclpy
     from rclpy.context import Context
     from rclpy.node import Node
+
     ctx = Context()
     rclpy.init(args=["--ros-args", *remaps], context=ctx, domain_id=domain_id())
     try:
@@ -690,31 +958,47 @@ def _rcl_full_name(remaps: list[str]) -> str:
         rclpy.shutdown(context=ctx)
 
 
-@pytest.mark.parametrize("remaps", [
-    ["-r", "__ns:=/car"],
-    ["-r", "flexride_sim:__ns:=/car"],                    # a rule for this node
-    ["-r", "other:__ns:=/car"],                          # another node's rule: this one stays in /
-    ["-r", "__ns:=/car", "-r", "__ns:=/bus"],             # rcl takes the first rule
-    ["-r", "__node:=x", "-r", "__ns:=/car"],
-    ["-r", "__name:=x"],                                 # __name is __node
-    ["-r", "__node:=x", "-r", "x:__ns:=/car"],            # the __ns rule for the new name
-    ["-r", "__node:=x", "-r", "flexride_sim:__ns:=/car"],  # ... not for the old one
-    ["-r", "flexride_sim:__node:=x", "-r", "x:__node:=y"],
-    ["-r", "__ns:=/"],
-], ids=lambda r: " ".join(r[1::2]))
+@pytest.mark.parametrize(
+    "remaps",
+    [
+        ["-r", "__ns:=/car"],
+        ["-r", "flexride_sim:__ns:=/car"],  # a rule for this node
+        ["-r", "other:__ns:=/car"],  # another node's rule: this one stays in /
+        ["-r", "__ns:=/car", "-r", "__ns:=/bus"],  # rcl takes the first rule
+        ["-r", "__node:=x", "-r", "__ns:=/car"],
+        ["-r", "__name:=x"],  # __name is __node
+        ["-r", "__node:=x", "-r", "x:__ns:=/car"],  # the __ns rule for the new name
+        ["-r", "__node:=x", "-r", "flexride_sim:__ns:=/car"],  # ... not for the old one
+        ["-r", "flexride_sim:__node:=x", "-r", "x:__node:=y"],
+        ["-r", "__ns:=/"],
+    ],
+    ids=lambda r: " ".join(r[1::2]),
+)
 def test_the_node_name_for_params_file_sections_follows_rcl_remap_rules(tmp_path, remaps):
     """check_params_files names the node as rcl does after the remaps (rclpy asked in each
     case): a file whose one section is rcl's full name of the node is read, one whose section
     is any other of the names these remaps could give is refused."""
     from flexride_ros.ros.node_main import check_params_files
     from flexride_ros.solver.params import ParamsError
+
     full = _rcl_full_name(remaps)
-    for section in {full, "/flexride_sim", "/car/flexride_sim", "/bus/flexride_sim", "/x", "/car/x", "/y"}:
+    for section in {
+        full,
+        "/flexride_sim",
+        "/car/flexride_sim",
+        "/bus/flexride_sim",
+        "/x",
+        "/car/x",
+        "/y",
+    }:
         path = tmp_path / "ns.yaml"
         path.write_text(f"{section}:\n  ros__parameters:\n    duration: 0.1\n")
         args = ["--ros-args", *remaps, "--params-file", str(path)]
         if section == full:
-            assert check_params_files(args, NODE) == [(str(path), {"duration": 0.1})], (remaps, full)
+            assert check_params_files(args, NODE) == [(str(path), {"duration": 0.1})], (
+                remaps,
+                full,
+            )
         else:
             with pytest.raises(ParamsError, match="no section for node"):
                 check_params_files(args, NODE)
@@ -729,6 +1013,7 @@ def test_a_namespace_rcl_refuses_is_one_line_before_the_params_files(tmp_path, n
 
     from flexride_ros.ros.node_main import check_params_files
     from flexride_ros.solver.params import ParamsError
+
     with pytest.raises(RCLError):
         _rcl_full_name(["-r", f"__ns:={ns}"])
     path = tmp_path / "ns.yaml"
@@ -748,7 +1033,13 @@ def test_a_megabyte_frame_id_from_a_params_file_is_refused(tmp_path):
     """A 1 MB marker.frame_id (from a params file: too long for a command line) was accepted
     and published with every marker: one line naming it and its length, exit 2."""
     f = tmp_path / "p.yaml"
-    f.write_text("flexride_sim:\n  ros__parameters:\n    duration: 0.2\n    marker.frame_id: " + "f" * 1_000_000 + "\n")
+    f.write_text(
+        "flexride_sim:\n  ros__parameters:\n    duration: 0.2\n    marker.frame_id: "
+        + "f" * 1_000_000
+        + "\n"
+    )
     rc, out = _run(["--params-file", str(f)])
-    line = _assert_one_line_error(rc, out, "marker.frame_id must be at most 4096 characters, got 1000000")
+    line = _assert_one_line_error(
+        rc, out, "marker.frame_id must be at most 4096 characters, got 1000000"
+    )
     assert len(line) < 400, len(line)

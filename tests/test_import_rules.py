@@ -14,6 +14,7 @@
 Every import statement is counted, also the ones inside functions: a lazy import is still a
 dependency, and a cycle through one is still a cycle.
 """
+
 from __future__ import annotations
 
 import ast
@@ -23,9 +24,22 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 PKG = REPO / "flexride_ros"
-ROS_TOP = {"rclpy", "rcl_interfaces", "rosgraph_msgs", "std_msgs", "std_srvs", "sensor_msgs",
-           "geometry_msgs", "visualization_msgs", "diagnostic_msgs", "builtin_interfaces",
-           "ament_index_python", "rosidl_runtime_py", "rmw", "launch"}
+ROS_TOP = {
+    "rclpy",
+    "rcl_interfaces",
+    "rosgraph_msgs",
+    "std_msgs",
+    "std_srvs",
+    "sensor_msgs",
+    "geometry_msgs",
+    "visualization_msgs",
+    "diagnostic_msgs",
+    "builtin_interfaces",
+    "ament_index_python",
+    "rosidl_runtime_py",
+    "rmw",
+    "launch",
+}
 
 
 def _module_name(path: Path) -> str:
@@ -84,7 +98,9 @@ def _ours(target: str, names: tuple[str, ...]) -> list[str]:
 
 
 def _edges() -> dict[str, set[str]]:
-    return {m: {d for t, names, _ in _imports(m) for d in _ours(t, names) if d != m} for m in MODULES}
+    return {
+        m: {d for t, names, _ in _imports(m) for d in _ours(t, names) if d != m} for m in MODULES
+    }
 
 
 def test_solver_imports_only_solver_and_no_ros():
@@ -102,8 +118,17 @@ def test_solver_imports_only_solver_and_no_ros():
     assert not bad, "\n".join(bad)
 
 
-@pytest.mark.parametrize("layer", ["flexride_ros.recording", "flexride_ros.runtime", "flexride_ros.config",
-                                   "flexride_ros.cli", "flexride_ros.studies", "flexride_ros.sweep"])
+@pytest.mark.parametrize(
+    "layer",
+    [
+        "flexride_ros.recording",
+        "flexride_ros.runtime",
+        "flexride_ros.config",
+        "flexride_ros.cli",
+        "flexride_ros.studies",
+        "flexride_ros.sweep",
+    ],
+)
 def test_ros_free_layers_import_no_rclpy(layer):
     mods = [m for m in MODULES if m == layer or m.startswith(layer + ".")]
     if not mods:
@@ -115,8 +140,11 @@ def test_ros_free_layers_import_no_rclpy(layer):
                 bad.append(f"{m}:{line} imports {target}")
             # the CLI may start a node (lazily, in the subcommand that runs it); nothing else may
             if layer != "flexride_ros.cli":
-                bad += [f"{m}:{line} imports {d}" for d in _ours(target, names)
-                        if d.startswith("flexride_ros.ros")]
+                bad += [
+                    f"{m}:{line} imports {d}"
+                    for d in _ours(target, names)
+                    if d.startswith("flexride_ros.ros")
+                ]
     assert not bad, "\n".join(bad)
 
 
@@ -134,7 +162,7 @@ def test_no_import_cycle():
             # a package's own __init__ importing its submodules is how re-exports work; a
             # submodule importing its package back is a cycle and is reported
             if state.get(d) == 1:
-                cycles.append(stack[stack.index(d):] + [d])
+                cycles.append(stack[stack.index(d) :] + [d])
             elif d not in state:
                 visit(d)
         stack.pop()
@@ -152,8 +180,11 @@ def test_no_private_names_imported_from_another_module():
         for target, names, line in _imports(m):
             if not target.startswith("flexride_ros") or target == m:
                 continue
-            bad += [f"{m}:{line} imports {target}.{n}" for n in names
-                    if n.startswith("_") and not n.startswith("__")]
+            bad += [
+                f"{m}:{line} imports {target}.{n}"
+                for n in names
+                if n.startswith("_") and not n.startswith("__")
+            ]
     assert not bad, "\n".join(bad)
 
 
@@ -165,17 +196,27 @@ def test_no_benchmark_or_soak_module_in_the_package():
 
 def test_the_top_level_holds_packages_only():
     """Folders are the layers: nothing but packages (and ``__init__.py``) directly in the package."""
-    loose = sorted(p.name for p in PKG.iterdir()
-                   if p.suffix == ".py" and p.name != "__init__.py")
-    not_packages = sorted(p.name for p in PKG.iterdir()
-                          if p.is_dir() and p.name != "__pycache__" and not (p / "__init__.py").is_file())
+    loose = sorted(p.name for p in PKG.iterdir() if p.suffix == ".py" and p.name != "__init__.py")
+    not_packages = sorted(
+        p.name
+        for p in PKG.iterdir()
+        if p.is_dir() and p.name != "__pycache__" and not (p / "__init__.py").is_file()
+    )
     assert not loose and not not_packages, (loose, not_packages)
 
 
 #: what only a reader of ROS 2 params files knows: the file layout, the sim node's name, rcl's
 #: section rules and YAML typing, rclpy
-ROS_WORDS = ("ros__parameters", "flexride_sim", "rclpy", "rcl ", "rcl_", "/**", "section_applies",
-             "DEFAULT_NODE_NAME")
+ROS_WORDS = (
+    "ros__parameters",
+    "flexride_sim",
+    "rclpy",
+    "rcl ",
+    "rcl_",
+    "/**",
+    "section_applies",
+    "DEFAULT_NODE_NAME",
+)
 
 
 def ros_words_in(solver_dir: Path) -> list[str]:
@@ -224,8 +265,9 @@ def _long_definitions() -> list[str]:
 
 def test_no_function_over_100_lines_and_no_class_over_400():
     long = _long_definitions()
-    assert not long, ("over the limit (split them; functions <= 100 lines, classes <= 400):\n"
-                      + "\n".join(long))
+    assert not long, (
+        "over the limit (split them; functions <= 100 lines, classes <= 400):\n" + "\n".join(long)
+    )
 
 
 def test_the_sim_node_class_only_wires():

@@ -1,4 +1,5 @@
 """McapRecorder: real MCAP files written and read back with mcap + mcap_ros2."""
+
 from __future__ import annotations
 
 import json
@@ -37,9 +38,14 @@ REPO = Path(__file__).resolve().parents[1]
 # -- CDR layouts against mcap_ros2 ------------------------------------------------------
 
 
-@pytest.mark.parametrize("joints, n_st", [(["bounce", "pitch"], 11),
-                                          (["bounce", "pitch", "eta_1", "eta_2", "eta_3"], 7),
-                                          (["bounce", "pitch", "eta_1"], 0)])
+@pytest.mark.parametrize(
+    "joints, n_st",
+    [
+        (["bounce", "pitch"], 11),
+        (["bounce", "pitch", "eta_1", "eta_2", "eta_3"], 7),
+        (["bounce", "pitch", "eta_1"], 0),
+    ],
+)
 def test_cdr_layouts_match_mcap_ros2(joints, n_st):
     lay = mr.CdrLayouts(joints, n_st)
     rng = np.random.default_rng(1)
@@ -52,10 +58,20 @@ def test_cdr_layouts_match_mcap_ros2(joints, n_st):
             mine, ref = lay.float64(v), enc({"data": v})
             assert dec(mine).data == v
         elif typ.endswith("JointState"):
-            p, w = rng.standard_normal(len(joints)).tolist(), rng.standard_normal(len(joints)).tolist()
+            p, w = (
+                rng.standard_normal(len(joints)).tolist(),
+                rng.standard_normal(len(joints)).tolist(),
+            )
             mine = lay.joint_state(12, 345_678_901, p, w)
-            ref = enc({"header": {"stamp": {"sec": 12, "nanosec": 345_678_901}, "frame_id": ""},
-                       "name": joints, "position": p, "velocity": w, "effort": []})
+            ref = enc(
+                {
+                    "header": {"stamp": {"sec": 12, "nanosec": 345_678_901}, "frame_id": ""},
+                    "name": joints,
+                    "position": p,
+                    "velocity": w,
+                    "effort": [],
+                }
+            )
             m = dec(mine)
             assert (m.header.stamp.sec, m.header.stamp.nanosec) == (12, 345_678_901)
             assert list(m.name) == joints and list(m.position) == p and list(m.velocity) == w
@@ -63,8 +79,15 @@ def test_cdr_layouts_match_mcap_ros2(joints, n_st):
         else:
             d = rng.standard_normal(n_st).tolist()
             mine = lay.float64_multi_array(d)
-            ref = enc({"layout": {"dim": [{"label": "station", "size": n_st, "stride": n_st}],
-                                  "data_offset": 0}, "data": d})
+            ref = enc(
+                {
+                    "layout": {
+                        "dim": [{"label": "station", "size": n_st, "stride": n_st}],
+                        "data_offset": 0,
+                    },
+                    "data": d,
+                }
+            )
             m = dec(mine)
             assert m.layout.dim[0].label == "station" and m.layout.dim[0].size == n_st
             assert m.layout.dim[0].stride == n_st and m.layout.data_offset == 0
@@ -80,18 +103,40 @@ def test_body_velocity_bytes_equal_mcap_ros2(tmp_path):
     u, y = synthetic(20, names)
     typ = "sensor_msgs/msg/JointState"
     enc = serialize_dynamic(typ, mr.ros2msg_definition(typ))[typ]
-    with mr.McapRecorder(tmp_path / "bv.mcap", output_names=names, dof_names=["y"], station_positions=STATIONS,
-                         topics=["body_velocity"]) as rec:
+    with mr.McapRecorder(
+        tmp_path / "bv.mcap",
+        output_names=names,
+        dof_names=["y"],
+        station_positions=STATIONS,
+        topics=["body_velocity"],
+    ) as rec:
         for k in range(20):
             rec.record_step(1_700_000_000_000_000_000 + k * 1_000_000, u[k, 0], u[k, 1], y[k])
     got = [raw for _, _, raw in mr.read_messages(tmp_path / "bv.mcap", decode=False)]
     i = [names.index("body_velocity_front"), names.index("body_velocity_rear")]
-    assert got == [enc({"header": {"stamp": {"sec": 1_700_000_000, "nanosec": k * 1_000_000}, "frame_id": ""},
-                        "name": ["front", "rear"], "position": [], "velocity": y[k, i].tolist(), "effort": []})
-                   for k in range(20)]
+    assert got == [
+        enc(
+            {
+                "header": {
+                    "stamp": {"sec": 1_700_000_000, "nanosec": k * 1_000_000},
+                    "frame_id": "",
+                },
+                "name": ["front", "rear"],
+                "position": [],
+                "velocity": y[k, i].tolist(),
+                "effort": [],
+            }
+        )
+        for k in range(20)
+    ]
     with pytest.raises(ValueError, match="body_velocity_front"):
-        mr.McapRecorder(tmp_path / "x.mcap", output_names=output_names(), dof_names=["y"],
-                        station_positions=STATIONS, topics=["body_velocity"])
+        mr.McapRecorder(
+            tmp_path / "x.mcap",
+            output_names=output_names(),
+            dof_names=["y"],
+            station_positions=STATIONS,
+            topics=["body_velocity"],
+        )
 
 
 def test_msg_definitions_are_complete_and_fallback_equivalent(monkeypatch):
@@ -102,11 +147,14 @@ def test_msg_definitions_are_complete_and_fallback_equivalent(monkeypatch):
     assert sep + "std_msgs/MultiArrayLayout\n" in fma
     assert sep + "std_msgs/MultiArrayDimension\n" in fma
     # depth first: the dimension follows the layout that uses it
-    assert fma.index("MSG: std_msgs/MultiArrayLayout") < fma.index("MSG: std_msgs/MultiArrayDimension")
+    assert fma.index("MSG: std_msgs/MultiArrayLayout") < fma.index(
+        "MSG: std_msgs/MultiArrayDimension"
+    )
     # without any share directory the field-only fallbacks encode identically
     lay = mr.CdrLayouts(["bounce", "pitch", "eta_1"], 5)
     installed = {t: mr.ros2msg_definition(t) for t in set(TOPICS.values())}
     from flexride_ros.recording import ros2msg
+
     monkeypatch.setattr(ros2msg, "_share_dirs", lambda: [])
     monkeypatch.setattr(ros2msg, "_MSG_TEXT_CACHE", {})
     for t in set(TOPICS.values()):
@@ -117,13 +165,22 @@ def test_msg_definitions_are_complete_and_fallback_equivalent(monkeypatch):
         if t.endswith("Float64"):
             msg = {"data": 0.5}
         elif t.endswith("JointState"):
-            msg = {"header": {"stamp": {"sec": 1, "nanosec": 2}, "frame_id": ""},
-                   "name": ["bounce", "pitch", "eta_1"], "position": [1.0, 2.0, 3.0],
-                   "velocity": [4.0, 5.0, 6.0], "effort": []}
+            msg = {
+                "header": {"stamp": {"sec": 1, "nanosec": 2}, "frame_id": ""},
+                "name": ["bounce", "pitch", "eta_1"],
+                "position": [1.0, 2.0, 3.0],
+                "velocity": [4.0, 5.0, 6.0],
+                "effort": [],
+            }
             assert enc(msg) == lay.joint_state(1, 2, [1.0, 2.0, 3.0], [4.0, 5.0, 6.0])
         else:
-            msg = {"layout": {"dim": [{"label": "station", "size": 5, "stride": 5}],
-                              "data_offset": 0}, "data": [1.0] * 5}
+            msg = {
+                "layout": {
+                    "dim": [{"label": "station", "size": 5, "stride": 5}],
+                    "data_offset": 0,
+                },
+                "data": [1.0] * 5,
+            }
         assert enc(msg) == enc_inst(msg)
 
 
@@ -138,10 +195,18 @@ def test_record_and_read_back(tmp_path, eta_vel):
     u, Y = synthetic(N, names)
     t0 = 1_000_000_000 - 3_000_000  # crosses a second boundary: sec/nanosec split
     path = tmp_path / "run.mcap"
-    meta = {"params": {"vehicle.mass": 1200.0, "model.type": "flexible"},
-            "model": {"M": np.eye(2), "dof_names": "y,theta"}}
-    with McapRecorder(path, output_names=names, dof_names=["y", "theta", "eta_1", "eta_2"],
-                      station_positions=STATIONS, metadata=meta, chunk_size=16 * 1024) as rec:
+    meta = {
+        "params": {"vehicle.mass": 1200.0, "model.type": "flexible"},
+        "model": {"M": np.eye(2), "dof_names": "y,theta"},
+    }
+    with McapRecorder(
+        path,
+        output_names=names,
+        dof_names=["y", "theta", "eta_1", "eta_2"],
+        station_positions=STATIONS,
+        metadata=meta,
+        chunk_size=16 * 1024,
+    ) as rec:
         for k in range(N):
             rec.record_step(t0 + k * 1_000_000, u[k, 0], u[k, 1], Y[k])
     assert rec.closed
@@ -207,8 +272,13 @@ def test_record_and_read_back(tmp_path, eta_vel):
 def test_rigid_outputs_without_station_outputs(tmp_path):
     """Rigid model: no eta_*; deflection outputs may be absent -> zeros."""
     names = ["bounce", "pitch", "bounce_velocity", "pitch_velocity", "deflection_mid"]
-    with McapRecorder(tmp_path / "r.mcap", output_names=names, dof_names=["z_cg", "theta"],
-                      station_positions=[0.0, 2.5, 5.0], topic_prefix="/") as rec:
+    with McapRecorder(
+        tmp_path / "r.mcap",
+        output_names=names,
+        dof_names=["z_cg", "theta"],
+        station_positions=[0.0, 2.5, 5.0],
+        topic_prefix="/",
+    ) as rec:
         rec.record_step(5, 0.0, 0.0, np.array([1.0, 2.0, 3.0, 4.0, 0.0]))
     msgs = {t.lstrip("/"): m for t, _, m in read_messages(tmp_path / "r.mcap")}
     assert {t for t, _, _ in read_messages(tmp_path / "r.mcap")} == {"/" + t for t in TOPICS}
@@ -225,24 +295,32 @@ def test_unwritable_path_raises_recording_error(tmp_path):
     blocker.write_text("x")
     bad = blocker / "sub" / "run.mcap"  # parent is a regular file
     with pytest.raises(RecordingError, match=str(bad).replace(".", r"\.")):
-        McapRecorder(bad, output_names=output_names(), dof_names=["y"],
-                     station_positions=STATIONS).open()
+        McapRecorder(
+            bad, output_names=output_names(), dof_names=["y"], station_positions=STATIONS
+        ).open()
 
 
 @pytest.mark.skipif(not os.path.exists("/dev/full"), reason="needs /dev/full")
 def test_disk_full_raises_recording_error():
     # /dev/full fails every write with ENOSPC; the first flush (at open) hits it
     with pytest.raises(RecordingError, match="/dev/full.*No space"):
-        McapRecorder("/dev/full", output_names=output_names(), dof_names=["y"],
-                     station_positions=STATIONS).open()
+        McapRecorder(
+            "/dev/full", output_names=output_names(), dof_names=["y"], station_positions=STATIONS
+        ).open()
 
 
 def test_write_error_mid_recording(tmp_path, monkeypatch):
     """An I/O error during stepping raises RecordingError once; the recorder is then dead."""
     names = output_names()
     y = np.zeros(len(names))
-    rec = McapRecorder(tmp_path / "a.mcap", output_names=names, dof_names=["y"],
-                       station_positions=STATIONS, flush_interval_s=0.0, fsync=False).open()
+    rec = McapRecorder(
+        tmp_path / "a.mcap",
+        output_names=names,
+        dof_names=["y"],
+        station_positions=STATIONS,
+        flush_interval_s=0.0,
+        fsync=False,
+    ).open()
 
     def enospc(*a, **k):
         raise OSError(28, "No space left on device")
@@ -283,8 +361,13 @@ def test_sigkill_leaves_readable_file(tmp_path):
     path = tmp_path / "killed.mcap"
     code = _CHILD.format(names=output_names(), stations=STATIONS.tolist())
     env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    p = subprocess.Popen([sys.executable, "-c", code, str(path)], stdout=subprocess.PIPE,
-                         stderr=subprocess.PIPE, text=True, env=env)
+    p = subprocess.Popen(
+        [sys.executable, "-c", code, str(path)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
     try:
         start = float(p.stdout.readline())
         time.sleep(1.1)

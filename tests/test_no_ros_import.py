@@ -1,4 +1,5 @@
 """The solver imports and runs in a Python without ROS."""
+
 import subprocess
 import sys
 import textwrap
@@ -31,7 +32,9 @@ SCRIPT = textwrap.dedent("""
 
 
 def test_solver_imports_without_ros():
-    res = subprocess.run([sys.executable, "-c", SCRIPT], cwd=REPO, capture_output=True, text=True, timeout=120)
+    res = subprocess.run(
+        [sys.executable, "-c", SCRIPT], cwd=REPO, capture_output=True, text=True, timeout=120
+    )
     assert res.returncode == 0, res.stderr[-3000:]
     n = int(res.stdout.split()[-1])
     assert n >= 2
@@ -39,16 +42,28 @@ def test_solver_imports_without_ros():
 
 def test_solver_does_not_pull_rclpy_into_a_normal_python():
     res = subprocess.run(
-        [sys.executable, "-c",
-         "import sys, flexride_ros.solver, flexride_ros.solver.params, flexride_ros.solver.system;"
-         "print('rclpy' in sys.modules)"],
-        cwd=REPO, capture_output=True, text=True, timeout=60)
+        [
+            sys.executable,
+            "-c",
+            "import sys, flexride_ros.solver, flexride_ros.solver.params, flexride_ros.solver.system;"
+            "print('rclpy' in sys.modules)",
+        ],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert res.returncode == 0, res.stderr
     assert res.stdout.strip() == "False"
 
 
 def test_the_blocker_really_blocks():
     # Guard against a test that cannot fail: importing rclpy under the hook must fail.
-    script = SCRIPT.replace("import flexride_ros.solver as solver", "import rclpy\nimport flexride_ros.solver as solver")
-    res = subprocess.run([sys.executable, "-c", script], cwd=REPO, capture_output=True, text=True, timeout=60)
+    script = SCRIPT.replace(
+        "import flexride_ros.solver as solver",
+        "import rclpy\nimport flexride_ros.solver as solver",
+    )
+    res = subprocess.run(
+        [sys.executable, "-c", script], cwd=REPO, capture_output=True, text=True, timeout=60
+    )
     assert res.returncode != 0 and "blocked for this test: rclpy" in res.stderr

@@ -1,4 +1,5 @@
 """The in-process output fallback (flexride_ros.recording.output_worker); no ROS."""
+
 from __future__ import annotations
 
 import threading
@@ -15,8 +16,12 @@ def test_output_worker_disables_a_failing_sink_only():
         if t >= 5:
             raise OSError(28, "No space left on device")
 
-    w = OutputWorker(3, {"record": bad, "comfort": lambda t, u, y: got.append((t, u, y.tolist()))},
-                     period_s=0.001, n_inputs=4)
+    w = OutputWorker(
+        3,
+        {"record": bad, "comfort": lambda t, u, y: got.append((t, u, y.tolist()))},
+        period_s=0.001,
+        n_inputs=4,
+    )
     w.on_sink_error = lambda name, msg: errors.append((name, msg))
     for k in range(20):
         w.put(k, np.array([k, -k, 2.0 * k, 0.0]), np.array([k, k + 1.0, k + 2.0]))
@@ -31,7 +36,7 @@ def test_output_worker_overflow_stops_every_sink_and_keeps_a_complete_prefix():
     got = []
 
     def slow(t, u, y):
-        gate.wait(5.0)                 # the worker is stuck until the ring has overflowed
+        gate.wait(5.0)  # the worker is stuck until the ring has overflowed
         got.append(t)
 
     failed = []
@@ -42,11 +47,17 @@ def test_output_worker_overflow_stops_every_sink_and_keeps_a_complete_prefix():
     assert "fell 16 steps behind" in w.error and failed == ["record"]
     gate.set()
     w.close()
-    assert got == list(range(len(got))) and len(got) <= 16     # a prefix, in order, nothing after the gap
+    assert (
+        got == list(range(len(got))) and len(got) <= 16
+    )  # a prefix, in order, nothing after the gap
 
 
 def test_output_worker_runs_on_thread_start_on_its_own_thread():
     seen = []
-    w = OutputWorker(1, {"a": lambda t, u, y: None}, on_thread_start=lambda: seen.append(threading.current_thread().name))
+    w = OutputWorker(
+        1,
+        {"a": lambda t, u, y: None},
+        on_thread_start=lambda: seen.append(threading.current_thread().name),
+    )
     w.close()
     assert seen == ["flexride-output"]

@@ -1,10 +1,17 @@
 """Parameter loading and validation: one YAML for node and CLI, clear errors."""
+
 import textwrap
 
 import pytest
 
 from flexride_ros.solver.params import (
-    PRESETS, ParamsError, RideParams, params_from_mapping, params_to_flat, station_positions)
+    PRESETS,
+    ParamsError,
+    RideParams,
+    params_from_mapping,
+    params_to_flat,
+    station_positions,
+)
 from flexride_ros.config import load_params, load_preset
 
 
@@ -15,19 +22,27 @@ def write(tmp_path, text, name="p.yaml"):
 
 
 def test_ros_params_file_and_plain_mapping_agree(tmp_path):
-    ros = write(tmp_path, """
+    ros = write(
+        tmp_path,
+        """
         flexride_sim:
           ros__parameters:
             vehicle: {mass: 500.0, length: 3.0}
             suspension.front.stiffness: 30000.0
             rate_hz: 500
-        """, "ros.yaml")
-    plain = write(tmp_path, """
+        """,
+        "ros.yaml",
+    )
+    plain = write(
+        tmp_path,
+        """
         vehicle.mass: 500
         vehicle:
           length: 3
         suspension: {front: {stiffness: 3.0e4}}
-        """, "plain.yaml")
+        """,
+        "plain.yaml",
+    )
     a = load_params(ros, allowed_extra=["rate_hz"])
     b = load_params(plain)
     assert a == b
@@ -41,25 +56,31 @@ def test_exponent_without_dot_is_a_number(tmp_path):
     assert load_params(p).vehicle.area_moment == pytest.approx(4e-6, rel=0, abs=0)
 
 
-@pytest.mark.parametrize("text, needle", [
-    ("vehicle:\n  mas: 3.0\n", "did you mean 'vehicle.mass'"),
-    ("vehicle:\n  mass: -1.0\n", "vehicle.mass: must be > 0"),
-    ("vehicle:\n  length: 0\n", "vehicle.length: must be > 0"),
-    ("vehicle:\n  youngs_modulus: 0.0\n", "vehicle.youngs_modulus"),
-    ("vehicle:\n  area_moment: -2.0e-5\n", "vehicle.area_moment"),
-    ("vehicle:\n  density: 0\n", "vehicle.density"),
-    ("suspension:\n  rear:\n    stiffness: 0\n", "suspension.rear.stiffness: must be > 0"),
-    ("suspension:\n  front:\n    damping: -5\n", "suspension.front.damping: must be >= 0"),
-    ("vehicle:\n  mass: heavy\n", "vehicle.mass: expected a number, got 'heavy'"),
-    ("vehicle:\n  mass: true\n", "vehicle.mass: expected a number"),
-    ("model:\n  flexible_modes: -1\n", "model.flexible_modes: must be >= 0"),
-    ("model:\n  basis: analytical\n", "model.basis: model.basis analytical needs model.flexible_modes set"),
-    ("model:\n  flexible_modes: 99\n", "model.flexible_modes: must be <= 38"),
-    ("model:\n  flexible_modes: 2.5\n", "model.flexible_modes: expected an integer"),
-    ("model:\n  type: flexibel\n", "did you mean 'flexible'"),
-    ("output:\n  stations: [0.0, 9.0]\n", "output.stations: 9 m lies outside"),
-    ("vehicle:\n  mass: .nan\n", "vehicle.mass: must be finite"),
-])
+@pytest.mark.parametrize(
+    "text, needle",
+    [
+        ("vehicle:\n  mas: 3.0\n", "did you mean 'vehicle.mass'"),
+        ("vehicle:\n  mass: -1.0\n", "vehicle.mass: must be > 0"),
+        ("vehicle:\n  length: 0\n", "vehicle.length: must be > 0"),
+        ("vehicle:\n  youngs_modulus: 0.0\n", "vehicle.youngs_modulus"),
+        ("vehicle:\n  area_moment: -2.0e-5\n", "vehicle.area_moment"),
+        ("vehicle:\n  density: 0\n", "vehicle.density"),
+        ("suspension:\n  rear:\n    stiffness: 0\n", "suspension.rear.stiffness: must be > 0"),
+        ("suspension:\n  front:\n    damping: -5\n", "suspension.front.damping: must be >= 0"),
+        ("vehicle:\n  mass: heavy\n", "vehicle.mass: expected a number, got 'heavy'"),
+        ("vehicle:\n  mass: true\n", "vehicle.mass: expected a number"),
+        ("model:\n  flexible_modes: -1\n", "model.flexible_modes: must be >= 0"),
+        (
+            "model:\n  basis: analytical\n",
+            "model.basis: model.basis analytical needs model.flexible_modes set",
+        ),
+        ("model:\n  flexible_modes: 99\n", "model.flexible_modes: must be <= 38"),
+        ("model:\n  flexible_modes: 2.5\n", "model.flexible_modes: expected an integer"),
+        ("model:\n  type: flexibel\n", "did you mean 'flexible'"),
+        ("output:\n  stations: [0.0, 9.0]\n", "output.stations: 9 m lies outside"),
+        ("vehicle:\n  mass: .nan\n", "vehicle.mass: must be finite"),
+    ],
+)
 def test_bad_values_name_key_file_and_line(tmp_path, text, needle):
     p = write(tmp_path, text)
     with pytest.raises(ParamsError) as err:

@@ -1,4 +1,5 @@
 """Output / input path checks of the node parameters (flexride_ros.recording.paths); no ROS."""
+
 from __future__ import annotations
 
 import pytest
@@ -11,13 +12,16 @@ def test_output_and_input_paths(tmp_path, monkeypatch):
     assert output_path("~/runs/a.mcap", "record.path") == str(tmp_path / "runs" / "a.mcap")
     # record.path names a bag directory to create: an existing one is refused as such (ros2 bag
     # record refuses it too), in one line naming record.path
-    with pytest.raises(ValueError, match=r"^record.path = '.*ow_bag': that bag directory already exists; "
-                                         r"give a new name or remove it$"):
+    with pytest.raises(
+        ValueError,
+        match=r"^record.path = '.*ow_bag': that bag directory already exists; "
+        r"give a new name or remove it$",
+    ):
         (tmp_path / "ow_bag").mkdir()
         output_path(str(tmp_path / "ow_bag"), "record.path")
     with pytest.raises(ValueError, match="record.path .* is a directory; give a file name"):
         (tmp_path / "d.mcap").mkdir()
-        output_path(str(tmp_path / "d.mcap"), "record.path")          # an MCAP file name
+        output_path(str(tmp_path / "d.mcap"), "record.path")  # an MCAP file name
     with pytest.raises(ValueError, match="rerun.path .* is a directory; give a file name"):
         output_path(str(tmp_path), "rerun.path")
     with pytest.raises(ValueError, match="is a directory"):

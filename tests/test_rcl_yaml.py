@@ -1,5 +1,6 @@
 """The params-file loader types scalars as ROS 2 does: checked against rcl itself (a node's
 parameters from ``--params-file``, parsed by rcl_yaml_param_parser)."""
+
 from __future__ import annotations
 
 import math
@@ -14,15 +15,74 @@ from rosutil import domain_id, have_rclpy
 from flexride_ros.config.rcl_yaml import RclLoader, rcl_scalar
 
 #: spellings where YAML 1.1 (PyYAML) and ROS 2 disagree, and their neighbours
-HAND = ["4e-06", "1e5", "1E+3", "1.e5", ".5", "6_00.0", "1_000", "1:30", "2001-12-14", "y", "Y", "n",
-        "N", "yes", "Off", "ON", "null", "~", "0x1f", "-0x10", "017", "08", "00", "0x", "0x1p3",
-        "0x.8p1", ".inf", "-.inf", "+.INF", ".NaN", "inf", "-Infinity", "nan", "NaN", "1e400",
-        "-1e400", "1e-400", "1e-310", "0e5", "0.000", "99999999999999999999", "9223372036854775807",
-        "9223372036854775808", "-9223372036854775808", "-9223372036854775809", "+5", "-0", "1e",
-        "e5", "--1", "0b101", "0o17", "1.5.2", "abc", "True", "tRUE", "1,5",
-        # exact subnormals are numbers, inexact ones and overflows strings (strtod's ERANGE)
-        "0x1p-1074", "0x1p-1030", "0x1p1024", "0x1.fffffffffffff8p1023", "4.9406564584124654e-324",
-        "2.2250738585072014e-308", "0x0p0", "-0x1.8p3"]
+HAND = [
+    "4e-06",
+    "1e5",
+    "1E+3",
+    "1.e5",
+    ".5",
+    "6_00.0",
+    "1_000",
+    "1:30",
+    "2001-12-14",
+    "y",
+    "Y",
+    "n",
+    "N",
+    "yes",
+    "Off",
+    "ON",
+    "null",
+    "~",
+    "0x1f",
+    "-0x10",
+    "017",
+    "08",
+    "00",
+    "0x",
+    "0x1p3",
+    "0x.8p1",
+    ".inf",
+    "-.inf",
+    "+.INF",
+    ".NaN",
+    "inf",
+    "-Infinity",
+    "nan",
+    "NaN",
+    "1e400",
+    "-1e400",
+    "1e-400",
+    "1e-310",
+    "0e5",
+    "0.000",
+    "99999999999999999999",
+    "9223372036854775807",
+    "9223372036854775808",
+    "-9223372036854775808",
+    "-9223372036854775809",
+    "+5",
+    "-0",
+    "1e",
+    "e5",
+    "--1",
+    "0b101",
+    "0o17",
+    "1.5.2",
+    "abc",
+    "True",
+    "tRUE",
+    "1,5",
+    # exact subnormals are numbers, inexact ones and overflows strings (strtod's ERANGE)
+    "0x1p-1074",
+    "0x1p-1030",
+    "0x1p1024",
+    "0x1.fffffffffffff8p1023",
+    "4.9406564584124654e-324",
+    "2.2250738585072014e-308",
+    "0x0p0",
+    "-0x1.8p3",
+]
 
 
 def _generated(n: int, seed: int = 7) -> list[str]:
@@ -56,10 +116,16 @@ def _rcl_parameters(text: str) -> dict:
         fh.write(text)
         fh.flush()
         ctx = Context()
-        rclpy.init(context=ctx, args=["--ros-args", "--params-file", fh.name], domain_id=domain_id())
+        rclpy.init(
+            context=ctx, args=["--ros-args", "--params-file", fh.name], domain_id=domain_id()
+        )
         try:
-            node = Node("rcl_yaml_probe", context=ctx, allow_undeclared_parameters=True,
-                        automatically_declare_parameters_from_overrides=True)
+            node = Node(
+                "rcl_yaml_probe",
+                context=ctx,
+                allow_undeclared_parameters=True,
+                automatically_declare_parameters_from_overrides=True,
+            )
             got = {name: p.value for name, p in node._parameters.items()}
             node.destroy_node()
         finally:
@@ -70,7 +136,11 @@ def _rcl_parameters(text: str) -> dict:
 def _same(a, b) -> bool:
     if isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b):
         return True
-    return type(a) is type(b) and a == b and (not isinstance(a, float) or math.copysign(1, a) == math.copysign(1, b))
+    return (
+        type(a) is type(b)
+        and a == b
+        and (not isinstance(a, float) or math.copysign(1, a) == math.copysign(1, b))
+    )
 
 
 @pytest.mark.ros
@@ -79,22 +149,26 @@ def test_scalars_are_typed_as_rcl_types_them():
     values = list(dict.fromkeys(HAND + _generated(600)))
     body = "".join(f"    p{i}: {v}\n" for i, v in enumerate(values))
     quoted = "".join(f"    q{i}: '{v}'\n" for i, v in enumerate(values[:40]))
-    tagged = ("    t0: !!str 5\n    t1: !!float 5\n    t2: !!int 0x10\n    t3: !!str 1e5\n"
-              "    t4: !foo 5\n    t5: !!timestamp 2001-12-14\n    t6: !!binary aGVsbG8=\n    t7: ! 5\n"
-              "    t8: !bar [1, 2]\n    t9: '1_0'\n"
-              # block scalars: typed by content (|- strips the newline; | keeps it: a string)
-              "    b0: |-\n      5\n    b1: >-\n      true\n    b2: |\n      5\n    b3: |-\n      4e-06\n"
-              # ... with leading spaces kept by an indentation indicator (strtol/strtod skip
-              # them; a boolean word is compared whole)
-              "    b4: |2-\n        1200\n    b5: |2-\n        4e-06\n    b6: |2-\n        true\n"
-              "    b7: >2-\n        0x10\n    b8: |2-\n        \n    b9: |2-\n        .inf\n")
+    tagged = (
+        "    t0: !!str 5\n    t1: !!float 5\n    t2: !!int 0x10\n    t3: !!str 1e5\n"
+        "    t4: !foo 5\n    t5: !!timestamp 2001-12-14\n    t6: !!binary aGVsbG8=\n    t7: ! 5\n"
+        "    t8: !bar [1, 2]\n    t9: '1_0'\n"
+        # block scalars: typed by content (|- strips the newline; | keeps it: a string)
+        "    b0: |-\n      5\n    b1: >-\n      true\n    b2: |\n      5\n    b3: |-\n      4e-06\n"
+        # ... with leading spaces kept by an indentation indicator (strtol/strtod skip
+        # them; a boolean word is compared whole)
+        "    b4: |2-\n        1200\n    b5: |2-\n        4e-06\n    b6: |2-\n        true\n"
+        "    b7: >2-\n        0x10\n    b8: |2-\n        \n    b9: |2-\n        .inf\n"
+    )
     text = "/**:\n  ros__parameters:\n" + body + quoted + tagged
     rcl = _rcl_parameters(text)
     ours = yaml.load(text, Loader=RclLoader)["/**"]["ros__parameters"]
     wrong = [(k, ours[k], rcl[k]) for k in ours if not _same(ours[k], rcl[k])]
     assert not wrong, wrong[:20]
     # the disagreements with PyYAML that made the CLI accept what a node refuses
-    assert rcl_scalar("4e-06") == 4e-06 and rcl_scalar("6_00.0") == "6_00.0" and ours["q0"] == HAND[0]
+    assert (
+        rcl_scalar("4e-06") == 4e-06 and rcl_scalar("6_00.0") == "6_00.0" and ours["q0"] == HAND[0]
+    )
 
 
 def test_keys_stay_strings_and_merges_work():
@@ -107,6 +181,7 @@ def test_spec_loader_reads_what_rcl_leaves_a_string_as_yaml_1_1():
     """Sweep specs: numbers as rcl reads them, the rest as YAML 1.1 (null, 1_500), and a
     plain '=' (YAML 1.1's value key, which PyYAML cannot construct) a string, not a KeyError."""
     from flexride_ros.config.rcl_yaml import SpecLoader
+
     got = yaml.load("a: =\nb: null\nc: 1_500\nd: 4e-06\ne: '5'\nf:\n", Loader=SpecLoader)
     assert got == {"a": "=", "b": None, "c": 1500, "d": 4e-06, "e": "5", "f": None}, got
 
@@ -124,11 +199,18 @@ def _rcl_applies(section: str, namespace: str, name: str = "flexride_sim") -> bo
         fh.write(f"{section}:\n  ros__parameters:\n    probe_value: 5\n")
         fh.flush()
         ctx = Context()
-        rclpy.init(context=ctx, args=["--ros-args", "-r", f"__ns:={namespace}", "--params-file", fh.name],
-                   domain_id=domain_id())
+        rclpy.init(
+            context=ctx,
+            args=["--ros-args", "-r", f"__ns:={namespace}", "--params-file", fh.name],
+            domain_id=domain_id(),
+        )
         try:
-            node = Node(name, context=ctx, allow_undeclared_parameters=True,
-                        automatically_declare_parameters_from_overrides=True)
+            node = Node(
+                name,
+                context=ctx,
+                allow_undeclared_parameters=True,
+                automatically_declare_parameters_from_overrides=True,
+            )
             got = "probe_value" in node._parameters
             node.destroy_node()
         finally:
@@ -142,9 +224,23 @@ def test_params_file_sections_apply_to_a_node_as_rcl_applies_them():
     """config.params_file.section_applies (which section of a ROS 2 params file the CLI and the
     node's pre-check read) against rcl's own choice, in the root namespace and in /car."""
     from flexride_ros.config.params_file import section_applies
-    sections = ["flexride_sim", "/flexride_sim", "/**", "/*", "/car/flexride_sim", "car/flexride_sim",
-                "/**/flexride_sim", "/*/flexride_sim", "/car/*", "/car/**", "/**/car/flexride_sim",
-                "/other/flexride_sim", "/car/other", "/a/car/flexride_sim"]
+
+    sections = [
+        "flexride_sim",
+        "/flexride_sim",
+        "/**",
+        "/*",
+        "/car/flexride_sim",
+        "car/flexride_sim",
+        "/**/flexride_sim",
+        "/*/flexride_sim",
+        "/car/*",
+        "/car/**",
+        "/**/car/flexride_sim",
+        "/other/flexride_sim",
+        "/car/other",
+        "/a/car/flexride_sim",
+    ]
     wrong = []
     for ns in ("/", "/car"):
         fqn = "/flexride_sim" if ns == "/" else f"{ns}/flexride_sim"
@@ -165,6 +261,7 @@ def test_several_sections_that_apply_are_merged_as_rcl_merges_them(tmp_path):
 
     from flexride_ros.solver.params import flatten_params as _flatten
     from flexride_ros.config import read_params_file
+
     wild = "/**:\n  ros__parameters:\n    pa: 1\n    pb: 1\n    grp:\n      pc: 1\n"
     own = "/car/flexride_sim:\n  ros__parameters:\n    pa: 2\n    grp:\n      pd: 2\n"
     for text in (wild + own, own + wild):
@@ -172,11 +269,18 @@ def test_several_sections_that_apply_are_merged_as_rcl_merges_them(tmp_path):
         path.write_text(text)
         section, _, _ = read_params_file(path, "/car/flexride_sim")
         ctx = Context()
-        rclpy.init(context=ctx, args=["--ros-args", "-r", "__ns:=/car", "--params-file", str(path)],
-                   domain_id=domain_id())
+        rclpy.init(
+            context=ctx,
+            args=["--ros-args", "-r", "__ns:=/car", "--params-file", str(path)],
+            domain_id=domain_id(),
+        )
         try:
-            node = Node("flexride_sim", context=ctx, allow_undeclared_parameters=True,
-                        automatically_declare_parameters_from_overrides=True)
+            node = Node(
+                "flexride_sim",
+                context=ctx,
+                allow_undeclared_parameters=True,
+                automatically_declare_parameters_from_overrides=True,
+            )
             rcl = {k: p.value for k, p in node._parameters.items() if k.startswith(("p", "grp"))}
             node.destroy_node()
         finally:

@@ -1,4 +1,5 @@
 """The README and the parameter reference it links (docs/parameters.md) match the code."""
+
 import re
 from pathlib import Path
 
@@ -49,21 +50,35 @@ def test_parameters_named_in_the_readme_exist():
 def test_every_cli_command_is_in_the_readme():
     parser = build_parser()
     sub = next(a for a in parser._actions if a.dest == "command")
-    missing = [name for name in sub.choices if f"flexride {name}" not in README and f"`{name}`" not in README]
+    missing = [
+        name
+        for name in sub.choices
+        if f"flexride {name}" not in README and f"`{name}`" not in README
+    ]
     assert not missing, f"README lacks CLI commands: {missing}"
 
 
 def test_placeholders_filled_and_quickstart_present():
     for text in (README, PARAMETERS):
-        assert "PARAMETER_TABLES" not in text and "BENCH_FIGURES" not in text and "TOPIC_ROWS" not in text
+        assert (
+            "PARAMETER_TABLES" not in text
+            and "BENCH_FIGURES" not in text
+            and "TOPIC_ROWS" not in text
+        )
     assert "make run" in README and "make test" in README
 
 
 def test_readme_order():
     """What it is, the two commands, the CLI tour, viewing, ROS, the model, then reference."""
     heads = [h for h in re.findall(r"^## (.+)$", README, flags=re.M)]
-    want = ["Two commands", "A CLI tour", "Viewing runs", "The ROS way", "The model and its assumptions",
-            "Reference"]
+    want = [
+        "Two commands",
+        "A CLI tour",
+        "Viewing runs",
+        "The ROS way",
+        "The model and its assumptions",
+        "Reference",
+    ]
     assert [h for h in heads if h in want] == want, heads
     assert "no tyres and no unsprung mass" in README.lower()
 
@@ -73,9 +88,18 @@ def test_parameter_tables_are_the_code_s():
     defaults, units, dynamic flags, ranges and descriptions), so no row can go stale."""
     from flexride_ros.config.node_params import markdown_table, solver_markdown_table
 
-    doc = (Path(__file__).resolve().parents[1] / "docs" / "parameters.md").read_text(encoding="utf-8")
-    for what, table in [("solver keys", solver_markdown_table()), ("sim node", markdown_table("sim")),
-                        ("road node", markdown_table("road")), ("skyhook node", markdown_table("skyhook"))]:
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "parameters.md").read_text(
+        encoding="utf-8"
+    )
+    for what, table in [
+        ("solver keys", solver_markdown_table()),
+        ("sim node", markdown_table("sim")),
+        ("road node", markdown_table("road")),
+        ("skyhook node", markdown_table("skyhook")),
+    ]:
         stale = [row for row in table.splitlines() if row not in doc.splitlines()]
-        assert table in doc, (f"docs/parameters.md: the {what} table differs from the code's; regenerate it with "
-                              f"flexride_ros.config.node_params.markdown_table / solver_markdown_table", stale[:3])
+        assert table in doc, (
+            f"docs/parameters.md: the {what} table differs from the code's; regenerate it with "
+            f"flexride_ros.config.node_params.markdown_table / solver_markdown_table",
+            stale[:3],
+        )

@@ -24,6 +24,7 @@ One cross-check the README states: the comfort read from the passive run's bag e
 comfort of its offline replay (the bag's ``body_acceleration`` against the solver's
 ``accel_cg`` on the recorded road).
 """
+
 from __future__ import annotations
 
 import os
@@ -40,8 +41,11 @@ import pytest
 
 from rosutil import REPO, domain_id, have_rclpy, ros_env
 
-pytestmark = [pytest.mark.ros, pytest.mark.slow,
-              pytest.mark.skipif(not have_rclpy(), reason="rclpy (ROS 2 Jazzy wheels) not installed")]
+pytestmark = [
+    pytest.mark.ros,
+    pytest.mark.slow,
+    pytest.mark.skipif(not have_rclpy(), reason="rclpy (ROS 2 Jazzy wheels) not installed"),
+]
 
 README = REPO / "README.md"
 MARKER = "Not run by the README test"
@@ -70,7 +74,9 @@ make() { command make -o .venv/.setup-stamp "$@"; }
 
 def in_venv(block: str) -> str:
     """``block`` with ``ros2 run flexride_ros EXE`` replaced by its in-venv equivalent."""
-    return re.sub(r"\bros2 run flexride_ros (\w+)\b", lambda m: ROS2_RUN.get(m.group(1), m.group(0)), block)
+    return re.sub(
+        r"\bros2 run flexride_ros (\w+)\b", lambda m: ROS2_RUN.get(m.group(1), m.group(0)), block
+    )
 
 
 @dataclass
@@ -78,7 +84,7 @@ class Block:
     index: int
     lang: str
     text: str
-    line: int                         # line of the opening fence in README.md
+    line: int  # line of the opening fence in README.md
     skipped: bool
 
     @property
@@ -102,10 +108,13 @@ def readme_blocks(text: str | None = None) -> list[Block]:
     text = README.read_text(encoding="utf-8") if text is None else text
     blocks, last_end = [], 0
     for i, m in enumerate(re.finditer(r"^```(sh|python)\n(.*?)^```$", text, flags=re.S | re.M)):
-        before = text[last_end:m.start()].strip()
+        before = text[last_end : m.start()].strip()
         paragraph = before.split("\n\n")[-1] if before else ""
-        blocks.append(Block(i, m.group(1), m.group(2), text.count("\n", 0, m.start()) + 1,
-                            MARKER in paragraph))
+        blocks.append(
+            Block(
+                i, m.group(1), m.group(2), text.count("\n", 0, m.start()) + 1, MARKER in paragraph
+            )
+        )
         last_end = m.end()
     return blocks
 
@@ -134,8 +143,13 @@ def _command_lines(block: str) -> list[str]:
     return lines
 
 
-_OUTPUT_PATTERNS = (r"--out (\S+)", r"--plot (\S+\.png)", r"record\.path:=(\S+)", r"rerun\.path:=(\S+)",
-                    r"^cat > (\S+)")
+_OUTPUT_PATTERNS = (
+    r"--out (\S+)",
+    r"--plot (\S+\.png)",
+    r"record\.path:=(\S+)",
+    r"rerun\.path:=(\S+)",
+    r"^cat > (\S+)",
+)
 
 
 def written_files(block: str) -> list[str]:
@@ -157,11 +171,19 @@ def _exists(work: Path, path: str) -> bool:
 
 
 def _copy_checkout(dest: Path) -> None:
-    files = subprocess.run(["git", "ls-files", "-z", "--cached", "--others", "--exclude-standard"], cwd=REPO,
-                           capture_output=True, check=True).stdout.decode().split("\0")
+    files = (
+        subprocess.run(
+            ["git", "ls-files", "-z", "--cached", "--others", "--exclude-standard"],
+            cwd=REPO,
+            capture_output=True,
+            check=True,
+        )
+        .stdout.decode()
+        .split("\0")
+    )
     for rel in filter(None, files):
         src = REPO / rel
-        if not src.is_file():          # deleted in the working tree, not yet committed
+        if not src.is_file():  # deleted in the working tree, not yet committed
             continue
         dst = dest / rel
         dst.parent.mkdir(parents=True, exist_ok=True)
@@ -190,8 +212,15 @@ def _run(block: Block, work: Path, env: dict[str, str]) -> Ran:
     log = work / f".readme_block_{block.index}.log"
     t0 = time.monotonic()
     with open(log, "w") as f:
-        proc = subprocess.Popen(argv, cwd=work, env=env, stdout=f, stderr=subprocess.STDOUT, text=True,
-                                start_new_session=True)
+        proc = subprocess.Popen(
+            argv,
+            cwd=work,
+            env=env,
+            stdout=f,
+            stderr=subprocess.STDOUT,
+            text=True,
+            start_new_session=True,
+        )
         try:
             proc.wait(timeout=BLOCK_TIMEOUT_S)
             timed_out = False
@@ -268,13 +297,22 @@ def test_skipped_blocks_are_exactly_the_pinned_set():
 
 
 def test_output_parsing():
-    block = ("flexride road --out road.csv   # writes road.csv\n"
-             "ros2 run flexride_ros sim --ros-args -p a:=1 \\\n    -p record.path:=runs/x\n"
-             "cat > spec.yaml <<'EOF'\nkey: --out not_a_file\nEOF\n"
-             "flexride sweep spec.yaml --out s.parquet --plot s.png\nflexride frf --plot --out studies\n"
-             "DURATION=2 make run\n")
-    assert written_files(block) == ["road.csv", "runs/x", "spec.yaml", "s.parquet", "s.png", "studies",
-                                    "runs/<stamp>"]
+    block = (
+        "flexride road --out road.csv   # writes road.csv\n"
+        "ros2 run flexride_ros sim --ros-args -p a:=1 \\\n    -p record.path:=runs/x\n"
+        "cat > spec.yaml <<'EOF'\nkey: --out not_a_file\nEOF\n"
+        "flexride sweep spec.yaml --out s.parquet --plot s.png\nflexride frf --plot --out studies\n"
+        "DURATION=2 make run\n"
+    )
+    assert written_files(block) == [
+        "road.csv",
+        "runs/x",
+        "spec.yaml",
+        "s.parquet",
+        "s.png",
+        "studies",
+        "runs/<stamp>",
+    ]
 
 
 def test_every_block_runs(readme_run):
@@ -291,7 +329,9 @@ def test_every_named_output_is_written(readme_run):
     assert not missing, f"outputs named by README blocks but not written: {missing}"
     named = {p for r in ran for p in r.outputs}
     # the tour's chain: the road simulate reads, the bags comfort reads, the make-run bag
-    assert {"road.csv", "result.csv", "runs/passive", "runs/skyhook", "runs/<stamp>"} <= named, named
+    assert {"road.csv", "result.csv", "runs/passive", "runs/skyhook", "runs/<stamp>"} <= named, (
+        named
+    )
 
 
 def test_bag_comfort_equals_its_replay(readme_run):
@@ -303,7 +343,7 @@ def test_bag_comfort_equals_its_replay(readme_run):
 
     work, ran = readme_run
     assert all(r.returncode == 0 for r in ran), "a README block failed"
-    for name in ("passive", "skyhook"):          # the skyhook replay applies the recorded forces
+    for name in ("passive", "skyhook"):  # the skyhook replay applies the recorded forces
         bag = comfort_of_input(work / "runs" / name, "accel_cg", "Wk", discard_s=1.0)
         replay = comfort_of_input(work / f"{name}_replay.parquet", "accel_cg", "Wk", discard_s=1.0)
         assert bag.fs_hz == pytest.approx(replay.fs_hz, rel=1e-9), name

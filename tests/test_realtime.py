@@ -2,6 +2,7 @@
 
 Each function must apply its setting to the calling thread only, or return a reason.
 """
+
 from __future__ import annotations
 
 import os
@@ -21,6 +22,7 @@ def _in_thread(fn):
 
     def run():
         out["result"] = fn()
+
     t = threading.Thread(target=run)
     t.start()
     t.join()
@@ -33,8 +35,8 @@ def test_pin_to_cpu_pins_the_calling_thread_only():
     before = os.sched_getaffinity(0)
     why, after = _in_thread(lambda: (RT.pin_to_cpu(cpus[-1]), os.sched_getaffinity(0)))
     assert why is None and after == {cpus[-1]}
-    assert os.sched_getaffinity(0) == before           # the main thread untouched
-    assert RT.pin_to_cpu(10_000) is not None           # no such CPU: a reason, no exception
+    assert os.sched_getaffinity(0) == before  # the main thread untouched
+    assert RT.pin_to_cpu(10_000) is not None  # no such CPU: a reason, no exception
 
 
 @linux
@@ -42,11 +44,12 @@ def test_sched_fifo_applies_to_the_thread_or_gives_the_reason():
     def attempt():
         why = RT.sched_fifo(5)
         return why, os.sched_getscheduler(0)
+
     why, policy = _in_thread(attempt)
     if why is None:
         assert policy & ~getattr(os, "SCHED_RESET_ON_FORK", 0) == os.SCHED_FIFO
     else:
-        assert policy == os.SCHED_OTHER and why      # refused (no CAP_SYS_NICE): a reason
+        assert policy == os.SCHED_OTHER and why  # refused (no CAP_SYS_NICE): a reason
     assert os.sched_getscheduler(0) == os.SCHED_OTHER
 
 
@@ -61,25 +64,27 @@ def test_stepping_cpus():
 def test_lock_memory_refuses_a_finite_memlock_limit_up_front():
     """With a finite RLIMIT_MEMLOCK (not root) it refuses without calling mlockall; as root it
     locks (VmLck > 0).  Run in a child process so that this one's memory stays as it is."""
-    code = ("import resource, os\n"
-            "resource.setrlimit(resource.RLIMIT_MEMLOCK, (65536, resource.getrlimit(resource.RLIMIT_MEMLOCK)[1]))\n"
-            "from flexride_ros.runtime.realtime import lock_memory, status_kb\n"
-            "why = lock_memory()\n"
-            "print(os.geteuid() == 0, why, status_kb('VmLck'))\n")
+    code = (
+        "import resource, os\n"
+        "resource.setrlimit(resource.RLIMIT_MEMLOCK, (65536, resource.getrlimit(resource.RLIMIT_MEMLOCK)[1]))\n"
+        "from flexride_ros.runtime.realtime import lock_memory, status_kb\n"
+        "why = lock_memory()\n"
+        "print(os.geteuid() == 0, why, status_kb('VmLck'))\n"
+    )
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert res.returncode == 0, res.stderr
     root, *rest = res.stdout.split()
     if root == "False":
         assert "RLIMIT_MEMLOCK is 64 KiB, not unlimited" in res.stdout
-        assert float(rest[-1]) == 0.0                   # nothing locked
-    else:                                               # root may lock beyond the limit: it does
+        assert float(rest[-1]) == 0.0  # nothing locked
+    else:  # root may lock beyond the limit: it does
         assert rest[0] == "None" and float(rest[-1]) > 0.0, res.stdout
 
 
 def test_status_kb_reads_proc_status():
     rss = RT.status_kb("VmRSS")
     assert rss > 1000 or (rss != rss and not os.path.exists("/proc/self/status"))
-    assert RT.status_kb("NoSuchKey") != RT.status_kb("NoSuchKey")        # nan
+    assert RT.status_kb("NoSuchKey") != RT.status_kb("NoSuchKey")  # nan
 
 
 def test_gil_switch_interval_and_gc_freeze():
@@ -90,6 +95,7 @@ def test_gil_switch_interval_and_gc_freeze():
     finally:
         sys.setswitchinterval(old)
     import gc
+
     RT.freeze_gc()
     try:
         assert gc.get_freeze_count() > 0
@@ -99,6 +105,7 @@ def test_gil_switch_interval_and_gc_freeze():
 
 def test_fifo_request_warns_once_and_counts(monkeypatch):
     from flexride_ros.runtime import node_tasks as NT
+
     warned: list[str] = []
     answers = iter(["Operation not permitted", "Operation not permitted", None])
     monkeypatch.setattr(RT, "sched_fifo", lambda prio, tid=0: next(answers))
@@ -108,7 +115,11 @@ def test_fifo_request_warns_once_and_counts(monkeypatch):
     assert req.apply(50, "stepping thread") is True
     assert req.refusals == 2 and len(warned) == 1
     assert "SCHED_FIFO 49 refused for the executor thread" in warned[0]
-    assert "rtprio" in warned[0] and "CAP_SYS_NICE" in warned[0] and "realtime.priority:=0" in warned[0]
+    assert (
+        "rtprio" in warned[0]
+        and "CAP_SYS_NICE" in warned[0]
+        and "realtime.priority:=0" in warned[0]
+    )
 
 
 @linux
@@ -124,13 +135,14 @@ def test_fair_slice_is_per_thread_keeps_nice_and_is_undone_by_zero():
         nice = os.getpriority(os.PRIO_PROCESS, threading.get_native_id())
         RT.fair_slice(0)
         return before, why, short, nice, RT.thread_slice_ns(), os.sched_getscheduler(0)
+
     main_before = RT.thread_slice_ns()
     before, why, short, nice, after, policy = _in_thread(attempt)
     if why is not None:
         pytest.skip(f"this kernel takes no slice request: {why}")
     assert short == RT.SHORT_SLICE_NS and nice == 3 and policy == os.SCHED_OTHER
     assert after == before != RT.SHORT_SLICE_NS
-    assert RT.thread_slice_ns() == main_before                 # the main thread untouched
+    assert RT.thread_slice_ns() == main_before  # the main thread untouched
 
 
 @linux
@@ -141,6 +153,7 @@ def test_process_threads_lists_this_process_threads():
     def hold():
         box["tid"] = threading.get_native_id()
         ev.wait(10)
+
     t = threading.Thread(target=hold)
     t.start()
     try:
@@ -155,15 +168,25 @@ def test_process_threads_lists_this_process_threads():
 
 def _thread_classes(pid: int) -> list[tuple[str, str]]:
     """``(scheduling class, rt priority)`` of each thread of ``pid`` (``ps -L``)."""
-    out = subprocess.run(["ps", "-L", "-o", "cls=,rtprio=", "-p", str(pid)], capture_output=True, text=True).stdout
+    out = subprocess.run(
+        ["ps", "-L", "-o", "cls=,rtprio=", "-p", str(pid)], capture_output=True, text=True
+    ).stdout
     return [tuple(ln.split()) for ln in out.splitlines() if ln.strip()]
 
 
 @pytest.mark.ros
-@pytest.mark.parametrize("module, params, ready, fifo", [
-    ("flexride_ros.ros.sim_node", {"duration": 4.0, "actuators.enabled": True}, "flexible model", {"50", "49"}),
-    ("flexride_ros.ros.skyhook_node", {}, "skyhook c =", {"50"}),
-])
+@pytest.mark.parametrize(
+    "module, params, ready, fifo",
+    [
+        (
+            "flexride_ros.ros.sim_node",
+            {"duration": 4.0, "actuators.enabled": True},
+            "flexible model",
+            {"50", "49"},
+        ),
+        ("flexride_ros.ros.skyhook_node", {}, "skyhook c =", {"50"}),
+    ],
+)
 def test_nodes_try_sched_fifo_by_default_and_warn_once_when_refused(module, params, ready, fifo):
     """As root the default realtime.priority 50 is granted (the sim's stepping threads at 50,
     its executor at 49; every thread of the skyhook); without the right (no CAP_SYS_NICE,
@@ -173,6 +196,7 @@ def test_nodes_try_sched_fifo_by_default_and_warn_once_when_refused(module, para
     import signal
     import time
     from rosutil import NodeProcess, domain_id, have_rclpy, ros_args, ros_env
+
     if not have_rclpy():
         pytest.skip("rclpy not installed")
     if os.geteuid() != 0 or not (shutil.which("capsh") and shutil.which("prlimit")):
@@ -180,7 +204,7 @@ def test_nodes_try_sched_fifo_by_default_and_warn_once_when_refused(module, para
     granted = NodeProcess(module, params, domain_id())
     try:
         assert granted.wait_for_line(ready, 60), granted.text()
-        time.sleep(1.5)                        # stepping (the sim starts its threads after the log line)
+        time.sleep(1.5)  # stepping (the sim starts its threads after the log line)
         classes = _thread_classes(granted.proc.pid)
     finally:
         rc = granted.stop()
@@ -188,13 +212,21 @@ def test_nodes_try_sched_fifo_by_default_and_warn_once_when_refused(module, para
     assert {p for c, p in classes if c == "FF"} == fifo, classes
     assert "refused" not in granted.text()
     if module.endswith("skyhook_node"):
-        assert all(c == "FF" for c, _ in classes), classes          # DDS threads included
-    cmd = ["prlimit", "--rtprio=0", "capsh", "--drop=cap_sys_nice", "--", "-c",
-           "exec " + shlex.join([sys.executable, "-m", module, *ros_args(params)])]
-    proc = subprocess.Popen(cmd, env=ros_env(domain_id()), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                            text=True)
+        assert all(c == "FF" for c, _ in classes), classes  # DDS threads included
+    cmd = [
+        "prlimit",
+        "--rtprio=0",
+        "capsh",
+        "--drop=cap_sys_nice",
+        "--",
+        "-c",
+        "exec " + shlex.join([sys.executable, "-m", module, *ros_args(params)]),
+    ]
+    proc = subprocess.Popen(
+        cmd, env=ros_env(domain_id()), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+    )
     try:
-        if module.endswith("skyhook_node"):     # it runs until stopped
+        if module.endswith("skyhook_node"):  # it runs until stopped
             time.sleep(4.0)
             proc.send_signal(signal.SIGINT)
         text, _ = proc.communicate(timeout=60)
@@ -211,16 +243,22 @@ def test_fifo_is_not_inherited_and_thread_scheduling_restores_the_caller():
     """A FIFO thread's later threads and processes get normal scheduling (a node run in a
     test or a CLI process must not make what that process starts afterwards real time), and
     ThreadScheduling puts the caller's policy and slice back."""
+
     def attempt():
         saved = RT.ThreadScheduling()
         if RT.sched_fifo(5) is not None:
             return None
         child = _in_thread(lambda: os.sched_getscheduler(0))
-        proc = subprocess.run([sys.executable, "-c", "import os; print(os.sched_getscheduler(0))"],
-                              capture_output=True, text=True, timeout=60).stdout.strip()
+        proc = subprocess.run(
+            [sys.executable, "-c", "import os; print(os.sched_getscheduler(0))"],
+            capture_output=True,
+            text=True,
+            timeout=60,
+        ).stdout.strip()
         RT.fair_slice(RT.SHORT_SLICE_NS)
         saved.restore()
         return child, int(proc), os.sched_getscheduler(0), RT.thread_slice_ns() == saved.slice_ns
+
     got = _in_thread(attempt)
     if got is None:
         pytest.skip("SCHED_FIFO refused here")
@@ -232,15 +270,18 @@ def test_an_in_process_skyhook_node_gives_the_threads_their_scheduling_back():
     """The skyhook node makes every thread of its process real time; built inside a larger
     process (a test, a launcher) it gives each thread its scheduling back when destroyed."""
     from rosutil import domain_id, have_rclpy
+
     if not have_rclpy():
         pytest.skip("rclpy not installed")
     import rclpy
     from rclpy.context import Context
     from flexride_ros.ros.skyhook_node import SkyhookNode
+
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
     def sched(tid):
         return os.sched_getscheduler(tid), RT.thread_slice_ns(tid)
+
     before = {tid: sched(tid) for tid in RT.process_threads()}
     ctx = Context()
     rclpy.init(context=ctx, domain_id=domain_id())
@@ -250,6 +291,6 @@ def test_an_in_process_skyhook_node_gives_the_threads_their_scheduling_back():
         node.destroy_node()
     finally:
         rclpy.shutdown(context=ctx)
-    assert during != before[threading.get_native_id()]           # it did change this thread
+    assert during != before[threading.get_native_id()]  # it did change this thread
     still = set(RT.process_threads()) & set(before)
     assert {tid: sched(tid) for tid in still} == {tid: before[tid] for tid in still}

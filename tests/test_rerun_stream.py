@@ -1,5 +1,6 @@
 """RerunStreamer: every step's scalars in real .rrd files, read back with rerun's own reader
 (``rerun.chunk.RrdReader``) and checked with the rerun CLI; headless viewing on loopback only."""
+
 from __future__ import annotations
 
 import os
@@ -21,12 +22,20 @@ from rosutil import free_port
 
 RERUN = Path(sys.executable).with_name("rerun")
 STATIONS = np.linspace(0.0, 4.0, 9)
-NAMES = (["bounce", "pitch", "bounce_velocity", "pitch_velocity", "eta_1", "eta_2", "deflection_mid"]
-         + [f"deflection_{i}" for i in range(len(STATIONS))])
+NAMES = [
+    "bounce",
+    "pitch",
+    "bounce_velocity",
+    "pitch_velocity",
+    "eta_1",
+    "eta_2",
+    "deflection_mid",
+] + [f"deflection_{i}" for i in range(len(STATIONS))]
 try:
     import rerun  # noqa: F401
+
     HAVE_RERUN = True
-except ImportError:          # the solver installs without it (requirements.txt)
+except ImportError:  # the solver installs without it (requirements.txt)
     HAVE_RERUN = False
 needs_rerun = pytest.mark.skipif(not HAVE_RERUN, reason="rerun-sdk not installed")
 needs_cli = pytest.mark.skipif(not RERUN.exists(), reason="rerun CLI not installed")
@@ -39,7 +48,9 @@ def make(mode: str, **kw) -> RerunStreamer:
     return RerunStreamer(mode, **kw).open()
 
 
-def synthetic(n: int, dt_s: float = 1e-3, f_hz: float = 38.8) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def synthetic(
+    n: int, dt_s: float = 1e-3, f_hz: float = 38.8
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(t_ns, u, y)`` of ``n`` steps: a ``f_hz`` sine in deflection_mid and the stations."""
     t_ns = np.arange(n, dtype=np.int64) * int(round(dt_s * 1e9))
     t = t_ns * 1e-9
@@ -76,7 +87,9 @@ def read_rrd(path: Path) -> dict[str, dict[str, tuple[np.ndarray, list]]]:
     return out
 
 
-def series(rrd: dict, r: RerunStreamer, name: str, entity: str | None = None) -> tuple[np.ndarray, np.ndarray]:
+def series(
+    rrd: dict, r: RerunStreamer, name: str, entity: str | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """``(sim_time ns, values)`` of series ``name`` (an output, or an input / comfort name
     with its ``entity``): its column in the rows of the kind's entity."""
     entity = r.series[name] if entity is None else entity
@@ -107,7 +120,9 @@ def peak_hz(x: np.ndarray, fs_hz: float, above_hz: float = 0.0, pad: int = 1 << 
 
 
 def verify(path: Path) -> None:
-    v = subprocess.run([str(RERUN), "rrd", "verify", str(path)], capture_output=True, text=True, timeout=120)
+    v = subprocess.run(
+        [str(RERUN), "rrd", "verify", str(path)], capture_output=True, text=True, timeout=120
+    )
     assert v.returncode == 0, v.stderr
 
 
@@ -124,14 +139,14 @@ def test_every_step_logged_and_the_spectrum_is_true(tmp_path):
     r.close()
     r.close()  # idempotent
     assert r.steps == len(t_ns)
-    assert abs(frames - 30 * 5) <= 1 and frames == r.logged       # the beam at its display rate
+    assert abs(frames - 30 * 5) <= 1 and frames == r.logged  # the beam at its display rate
     verify(path)
     rrd = read_rrd(path)
     tt, v = series(rrd, r, "deflection_mid")
-    np.testing.assert_array_equal(tt, t_ns)                         # every step, exact times
-    np.testing.assert_array_equal(v, y[:, 6])                       # and exact values
+    np.testing.assert_array_equal(tt, t_ns)  # every step, exact times
+    np.testing.assert_array_equal(v, y[:, 6])  # and exact values
     assert abs(peak_hz(v, 1000.0) - 38.8) <= 0.01 * 38.8
-    for j, name in enumerate(NAMES):                                # every output, every step
+    for j, name in enumerate(NAMES):  # every output, every step
         tt, v = series(rrd, r, name)
         np.testing.assert_array_equal(tt, t_ns, err_msg=name)
         np.testing.assert_array_equal(v, y[:, j], err_msg=name)
@@ -144,7 +159,9 @@ def test_every_step_logged_and_the_spectrum_is_true(tmp_path):
     # the drawing: screen y = -(bounce + pitch (x - L/2) + 50 v) at the stations
     k = int(np.searchsorted(t_ns, bt[10]))
     want = -(y[k, 0] + y[k, 1] * (STATIONS - 2.0) + 50.0 * y[k, 7:])
-    np.testing.assert_allclose(np.array(shapes[10][0])[:, 1], want, rtol=1e-6, atol=1e-9)  # float32
+    np.testing.assert_allclose(
+        np.array(shapes[10][0])[:, 1], want, rtol=1e-6, atol=1e-9
+    )  # float32
 
 
 @needs_rerun
@@ -183,8 +200,13 @@ def _full_model(tmp_path):
 
     flat = params_to_flat(load_preset("paper"))
     for c in ("front", "rear"):
-        flat.update({f"wheels.{c}.mass": 40.0, f"wheels.{c}.tyre_stiffness": 2.0e5,
-                     f"wheels.{c}.tyre_damping": 100.0})
+        flat.update(
+            {
+                f"wheels.{c}.mass": 40.0,
+                f"wheels.{c}.tyre_stiffness": 2.0e5,
+                f"wheels.{c}.tyre_damping": 100.0,
+            }
+        )
     flat.update({"output.seats": [1.0, 3.0], "actuators.enabled": True})
     model = build_model(params_from_mapping(flat))
     return model, discretize(model.system, model.outputs, 1e-3)
@@ -205,21 +227,33 @@ def test_all_kinds_and_comfort_every_step(tmp_path):
     y = simulate_batch(dm, u).outputs
     t_ns = np.arange(N, dtype=np.int64) * 1_000_000
     path = tmp_path / "full.rrd"
-    r = RerunStreamer("save", path=str(path), output_names=dm.output_names,
-                      stations_m=model.stations.tolist(), length_m=model.wheelbase,
-                      n_inputs=4, comfort_fs_hz=1000.0).open()
+    r = RerunStreamer(
+        "save",
+        path=str(path),
+        output_names=dm.output_names,
+        stations_m=model.stations.tolist(),
+        length_m=model.wheelbase,
+        n_inputs=4,
+        comfort_fs_hz=1000.0,
+    ).open()
     r.write_rows(t_ns, u, y)
     r.close()
     rrd = read_rrd(path)
     kinds = {e.split("/")[0] for e in r.groups}
     assert {"displacement", "velocity", "acceleration", "suspension", "tyre", "bending"} <= kinds
     assert "other" not in kinds
-    for name, kind in (("accel_cg", "acceleration"), ("accel_seat_1", "acceleration"),
-                       ("pitch_acceleration", "acceleration"), ("susp_force_rear", "suspension/force"),
-                       ("susp_defl_front", "suspension/deflection"), ("tyre_load_front", "tyre/load"),
-                       ("wheel_rear", "displacement"), ("body_velocity_front", "velocity")):
+    for name, kind in (
+        ("accel_cg", "acceleration"),
+        ("accel_seat_1", "acceleration"),
+        ("pitch_acceleration", "acceleration"),
+        ("susp_force_rear", "suspension/force"),
+        ("susp_defl_front", "suspension/deflection"),
+        ("tyre_load_front", "tyre/load"),
+        ("wheel_rear", "displacement"),
+        ("body_velocity_front", "velocity"),
+    ):
         assert name in r.groups[kind]
-    names = static_names(path)                                     # the legend: output names
+    names = static_names(path)  # the legend: output names
     for entity, labels in r.groups.items():
         assert names["/" + entity] == list(labels), entity
     for j, name in enumerate(dm.output_names):
@@ -234,7 +268,7 @@ def test_all_kinds_and_comfort_every_step(tmp_path):
         tt, v = series(rrd, r, name, "comfort")
         np.testing.assert_array_equal(tt, t_ns)
         assert v[-1] == pytest.approx(want, rel=1e-9), name
-    assert np.all(np.diff(series(rrd, r, "mtvv", "comfort")[1]) >= 0)    # a running maximum
+    assert np.all(np.diff(series(rrd, r, "mtvv", "comfort")[1]) >= 0)  # a running maximum
 
 
 @needs_rerun
@@ -256,11 +290,19 @@ def test_rrd_and_mcap_of_one_run_agree(tmp_path):
     y = simulate_batch(dm, u).outputs
     mid = int(np.argmin(abs(model.stations - model.wheelbase / 2)))
     assert model.stations[mid] == pytest.approx(model.wheelbase / 2)
-    rec = McapRecorder(tmp_path / "run.mcap", output_names=dm.output_names,
-                       dof_names=list(model.system.dof_names),
-                       station_positions=model.stations.tolist()).open()
-    rr_ = RerunStreamer("save", path=str(tmp_path / "run.rrd"), output_names=dm.output_names,
-                        stations_m=model.stations.tolist(), length_m=model.wheelbase).open()
+    rec = McapRecorder(
+        tmp_path / "run.mcap",
+        output_names=dm.output_names,
+        dof_names=list(model.system.dof_names),
+        station_positions=model.stations.tolist(),
+    ).open()
+    rr_ = RerunStreamer(
+        "save",
+        path=str(tmp_path / "run.rrd"),
+        output_names=dm.output_names,
+        stations_m=model.stations.tolist(),
+        length_m=model.wheelbase,
+    ).open()
     for k in range(N):
         t = k * 1_000_000
         rec.record_step(t, u[k, 0], u[k, 1], y[k])
@@ -276,8 +318,8 @@ def test_rrd_and_mcap_of_one_run_agree(tmp_path):
     np.testing.assert_allclose(v_rrd, v_mcap, rtol=0, atol=1e-15)
     f_mcap, f_rrd = peak_hz(v_mcap, 1000.0, above_hz=5.0), peak_hz(v_rrd, 1000.0, above_hz=5.0)
     assert abs(f_rrd - f_mcap) <= 0.01 * f_mcap
-    f_bend = 243.89 / (2 * np.pi)                         # first bending mode, 38.8 Hz
-    assert 30.0 < f_mcap < 50.0, (f_mcap, f_bend)         # the bending peak, not an alias
+    f_bend = 243.89 / (2 * np.pi)  # first bending mode, 38.8 Hz
+    assert 30.0 < f_mcap < 50.0, (f_mcap, f_bend)  # the bending peak, not an alias
     # what 30 Hz point samples showed: a false peak far from it
     assert abs(peak_hz(v_mcap[::33], 1000.0 / 33, above_hz=5.0) - f_mcap) > 10.0
 
@@ -292,7 +334,9 @@ def blueprint_views(path: Path) -> dict[str, str]:
     for chunk in rd.stream(store=bp):
         d = chunk.to_record_batch().to_pydict()
         if "ViewBlueprint:space_origin" in d:
-            views[d["ViewBlueprint:space_origin"][0][0]] = d["ViewBlueprint:class_identifier"][0][0]
+            views[d["ViewBlueprint:space_origin"][0][0]] = d["ViewBlueprint:class_identifier"][0][
+                0
+            ]
     return views
 
 
@@ -301,15 +345,29 @@ def test_blueprint_groups_by_kind(tmp_path):
     r = make("save", path=str(tmp_path / "bp.rrd"))
     r.close()
     views = blueprint_views(tmp_path / "bp.rrd")
-    for o in ("/displacement", "/acceleration", "/suspension/deflection", "/suspension/force",
-              "/bending", "/road", "/velocity", "/bending/stations"):
+    for o in (
+        "/displacement",
+        "/acceleration",
+        "/suspension/deflection",
+        "/suspension/force",
+        "/bending",
+        "/road",
+        "/velocity",
+        "/bending/stations",
+    ):
         assert views.get(o) == "TimeSeries", o
     assert views["/beam"] == "2D"
-    assert "/comfort" not in views and "/tyre/load" not in views   # nothing to show: no tab
+    assert "/comfort" not in views and "/tyre/load" not in views  # nothing to show: no tab
     model, dm = _full_model(tmp_path)
-    r = RerunStreamer("save", path=str(tmp_path / "full.rrd"), output_names=dm.output_names,
-                      stations_m=model.stations.tolist(), length_m=model.wheelbase, n_inputs=4,
-                      comfort_fs_hz=1000.0).open()
+    r = RerunStreamer(
+        "save",
+        path=str(tmp_path / "full.rrd"),
+        output_names=dm.output_names,
+        stations_m=model.stations.tolist(),
+        length_m=model.wheelbase,
+        n_inputs=4,
+        comfort_fs_hz=1000.0,
+    ).open()
     r.close()
     views = blueprint_views(tmp_path / "full.rrd")
     for o in ("/comfort", "/tyre/load", "/tyre/deflection", "/actuator"):
@@ -317,13 +375,21 @@ def test_blueprint_groups_by_kind(tmp_path):
 
 
 def test_series_entity_map():
-    for name, kind in (("bounce", "displacement"), ("wheel_front", "displacement"),
-                       ("wheel_front_velocity", "velocity"), ("eta_2", "bending"),
-                       ("eta_2_velocity", "velocity"), ("deflection_mid", "bending"),
-                       ("deflection_10", "bending/stations"), ("accel_seat_3", "acceleration"),
-                       ("bounce_acceleration", "acceleration"), ("susp_force_rear", "suspension/force"),
-                       ("tyre_load_front", "tyre/load"), ("susp_velocity_rear", "velocity"),
-                       ("something_new", "other")):
+    for name, kind in (
+        ("bounce", "displacement"),
+        ("wheel_front", "displacement"),
+        ("wheel_front_velocity", "velocity"),
+        ("eta_2", "bending"),
+        ("eta_2_velocity", "velocity"),
+        ("deflection_mid", "bending"),
+        ("deflection_10", "bending/stations"),
+        ("accel_seat_3", "acceleration"),
+        ("bounce_acceleration", "acceleration"),
+        ("susp_force_rear", "suspension/force"),
+        ("tyre_load_front", "tyre/load"),
+        ("susp_velocity_rear", "velocity"),
+        ("something_new", "other"),
+    ):
         assert series_entity(name) == kind, name
 
 
@@ -336,7 +402,9 @@ def test_mode_validation_and_off():
         make("off", n_inputs=3)
     with_acc = NAMES + ["accel_cg"]
     assert "comfort" in make("off", output_names=with_acc, comfort_fs_hz=1000.0).groups
-    assert "comfort" not in make("off", output_names=with_acc, comfort_fs_hz=200.0).groups  # Wk disabled
+    assert (
+        "comfort" not in make("off", output_names=with_acc, comfort_fs_hz=200.0).groups
+    )  # Wk disabled
     assert "comfort" not in make("off", output_names=with_acc).groups
     r = make("off")
     assert not r.log(0.0, 0.0, 0.0, np.zeros(len(NAMES)))
@@ -369,8 +437,11 @@ def test_spawn_without_display_is_clear(monkeypatch):
 def _listening(port: int, proc=None) -> list[str]:
     psutil = pytest.importorskip("psutil")
     p = psutil.Process() if proc is None else proc
-    return [c.laddr.ip for c in p.net_connections("tcp")
-            if c.status == psutil.CONN_LISTEN and (port is None or c.laddr.port == port)]
+    return [
+        c.laddr.ip
+        for c in p.net_connections("tcp")
+        if c.status == psutil.CONN_LISTEN and (port is None or c.laddr.port == port)
+    ]
 
 
 def _wait(pred, timeout_s: float = 10.0) -> bool:
@@ -420,10 +491,22 @@ def test_headless_web_viewer_on_loopback(tmp_path):
     served.flush()
     for args in ([str(path)], [], [served.server_uri]):  # a saved file; a live proxy; a served URL
         web, grpc = free_port(), free_port()
-        p = subprocess.Popen([str(RERUN), "--serve-web", "--bind", "127.0.0.1", "--web-viewer-port",
-                              str(web), "--port", str(grpc), *args],
-                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                             start_new_session=True)   # the viewer forks a server: end the group
+        p = subprocess.Popen(
+            [
+                str(RERUN),
+                "--serve-web",
+                "--bind",
+                "127.0.0.1",
+                "--web-viewer-port",
+                str(web),
+                "--port",
+                str(grpc),
+                *args,
+            ],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+            start_new_session=True,
+        )  # the viewer forks a server: end the group
         try:
             proc = psutil.Process(p.pid)
 
@@ -436,11 +519,13 @@ def test_headless_web_viewer_on_loopback(tmp_path):
                         pass
                 return out
 
-            assert _wait(lambda: len(addrs()) >= (1 if args and args[0].startswith("rerun+") else 2)), addrs()
+            assert _wait(
+                lambda: len(addrs()) >= (1 if args and args[0].startswith("rerun+") else 2)
+            ), addrs()
             with urllib.request.urlopen(f"http://127.0.0.1:{web}/", timeout=10) as resp:
                 assert resp.status == 200 and b"<html" in resp.read(4096).lower()
             assert set(addrs()) == {"127.0.0.1"}, addrs()
-            if not args:                                  # live: a node-like streamer connects
+            if not args:  # live: a node-like streamer connects
                 c = make("connect", url=f"rerun+http://127.0.0.1:{grpc}/proxy")
                 c.write_rows(*synthetic(300))
                 c.close(timeout_s=5.0)
@@ -470,5 +555,7 @@ def test_package_imports_without_mcap_rerun_rclpy():
         "    raise SystemExit('expected RecordingError')\n"
     )
     root = Path(__file__).resolve().parents[1]
-    p = subprocess.run([sys.executable, "-c", code], cwd=root, capture_output=True, text=True, timeout=60)
+    p = subprocess.run(
+        [sys.executable, "-c", code], cwd=root, capture_output=True, text=True, timeout=60
+    )
     assert p.returncode == 0, p.stderr

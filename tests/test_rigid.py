@@ -1,4 +1,5 @@
 """Rigid 2-DOF half car: against scipy.signal.lsim on the same matrices and the closed form."""
+
 import dataclasses
 
 import numpy as np
@@ -15,9 +16,11 @@ from flexride_ros.solver.rigid import rigid_frequencies
 
 CASES = {
     "paper_rigid_table3": load_preset("paper_rigid"),
-    "offset_cg": RideParams(vehicle=Vehicle(mass=1200.0, length=2.7, pitch_inertia=1500.0, cg_position=1.1),
-                            suspension=Suspension(front=Corner(28000.0, 2100.0), rear=Corner(22000.0, 1700.0)),
-                            model=ModelOptions(type="rigid")),
+    "offset_cg": RideParams(
+        vehicle=Vehicle(mass=1200.0, length=2.7, pitch_inertia=1500.0, cg_position=1.1),
+        suspension=Suspension(front=Corner(28000.0, 2100.0), rear=Corner(22000.0, 1700.0)),
+        model=ModelOptions(type="rigid"),
+    ),
 }
 
 
@@ -35,7 +38,9 @@ def lsim_reference(system, u: np.ndarray, dt: float) -> np.ndarray:
     q0 = np.linalg.solve(system.K, system.K_in @ u[0])
     x0 = np.concatenate([q0, np.zeros(n)]) - B1 @ u[0]
     t = np.arange(len(u)) * dt
-    _, y, _ = scipy.signal.lsim(scipy.signal.StateSpace(A, B, C, np.zeros((n, 2))), u, t, X0=x0, interp=True)
+    _, y, _ = scipy.signal.lsim(
+        scipy.signal.StateSpace(A, B, C, np.zeros((n, 2))), u, t, X0=x0, interp=True
+    )
     return y
 
 
@@ -67,7 +72,10 @@ def test_rigid_frequencies_closed_form(name):
     a = v.cg_position or L / 2
     J = v.pitch_inertia or v.mass * L**2 / 12
     np.testing.assert_allclose(
-        np.sort(rigid_frequencies(v.mass, J, a, L - a, s.front.stiffness, s.rear.stiffness)), w_eig, rtol=1e-12)
+        np.sort(rigid_frequencies(v.mass, J, a, L - a, s.front.stiffness, s.rear.stiffness)),
+        w_eig,
+        rtol=1e-12,
+    )
     # and by hand: det(K - w^2 M) = 0 is a quadratic in w^2 (bounce z, pitch theta about the CG)
     k1, k2, m = s.front.stiffness, s.rear.stiffness, v.mass
     kzz, kzt, ktt = k1 + k2, k2 * (L - a) - k1 * a, k1 * a**2 + k2 * (L - a) ** 2
@@ -77,7 +85,9 @@ def test_rigid_frequencies_closed_form(name):
 
 
 def test_rigid_pitch_sign_rear_up_is_positive():
-    model = build_model(dataclasses.replace(load_preset("paper"), model=ModelOptions(type="rigid")))
-    q = model.system.static_displacement([0.0, 0.01])      # lift the rear road 10 mm
+    model = build_model(
+        dataclasses.replace(load_preset("paper"), model=ModelOptions(type="rigid"))
+    )
+    q = model.system.static_displacement([0.0, 0.01])  # lift the rear road 10 mm
     y = model.outputs.Cq @ q
     assert y[model.outputs.index("pitch")] > 0

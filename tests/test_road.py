@@ -1,4 +1,5 @@
 """Tests of flexride_ros.solver.road: ISO 8608 statistics, profiles, sources, factory."""
+
 from __future__ import annotations
 
 import subprocess
@@ -98,7 +99,9 @@ def test_iso_periodic_wrap_and_unbounded_source():
     np.testing.assert_allclose(p(x - 1000.0), p(x), rtol=0, atol=1e-12)
     # On the grid the profile returns the samples themselves.
     np.testing.assert_array_equal(p(np.arange(10) * 0.05), p.z[:10])
-    src = make_road_source("iso8608", speed=20.0, wheelbase=4.25, length=500.0, road_class="C", seed=1)
+    src = make_road_source(
+        "iso8608", speed=20.0, wheelbase=4.25, length=500.0, road_class="C", seed=1
+    )
     assert src.duration_s is None
     t = np.array([0.0, 10.0, 25.0 + 1 / 3])  # 25.33 s at 20 m/s is past one period
     f, r = src.sample(t)
@@ -240,7 +243,9 @@ def test_time_source_sine_and_delay():
     front, rear = src.sample(t)
     np.testing.assert_allclose(front, a * np.sin(2 * np.pi * fr * t + ph), atol=1e-15)
     late = t >= d
-    np.testing.assert_allclose(rear[late], a * np.sin(2 * np.pi * fr * (t[late] - d) + ph), atol=1e-15)
+    np.testing.assert_allclose(
+        rear[late], a * np.sin(2 * np.pi * fr * (t[late] - d) + ph), atol=1e-15
+    )
     np.testing.assert_allclose(rear[~late], a * np.sin(ph), atol=1e-15)  # held first value
     assert src.duration_s is None
     # default: in phase
@@ -249,7 +254,9 @@ def test_time_source_sine_and_delay():
 
 
 def test_time_chirp_source():
-    src = make_road_source("chirp", domain="time", f_start=0.5, f_end=5.0, sweep=10.0, method="log", amplitude=0.02)
+    src = make_road_source(
+        "chirp", domain="time", f_start=0.5, f_end=5.0, sweep=10.0, method="log", amplitude=0.02
+    )
     assert src.duration_s == pytest.approx(10.0)
     t = np.linspace(0, 10, 101)
     k = 10.0
@@ -307,7 +314,11 @@ def test_sources_are_vectorized_over_any_shape_and_satisfy_protocol():
         ("bump", dict(speed=10.0, wheelbase=4.0, hieght=0.1), "road.hieght is not a setting"),
         ("bump", dict(speed=10.0, wheelbase=4.0, duration=0.0), "road.duration must be > 0"),
         ("sine", dict(speed=10.0, wheelbase=4.0), "exactly one of road.wavelength"),
-        ("sine", dict(wavelength=2.0, frequency=1.0, speed=10.0, wheelbase=4.0), "exactly one of road.wavelength"),
+        (
+            "sine",
+            dict(wavelength=2.0, frequency=1.0, speed=10.0, wheelbase=4.0),
+            "exactly one of road.wavelength",
+        ),
         ("sine", dict(frequency=-1.0), "road.frequency must be > 0"),
         ("sine", dict(frequency=1.0, rear_delay=-0.1), "road.rear_delay must be >= 0"),
         ("chirp", dict(domain="time", method="cubic"), "road.method"),
@@ -329,7 +340,9 @@ def test_factory_errors_name_the_setting(kind, settings, fragment):
 
 
 def test_factory_non_strict_ignores_other_kinds_settings_and_none():
-    src = make_road_source("bump", strict=False, speed=10.0, wheelbase=4.0, wavelength=3.0, path=None)
+    src = make_road_source(
+        "bump", strict=False, speed=10.0, wheelbase=4.0, wavelength=3.0, path=None
+    )
     assert isinstance(src, SpatialSource)
     # None means "not set" even in strict mode.
     make_road_source("bump", speed=10.0, wheelbase=4.0, height=None)
@@ -349,7 +362,7 @@ def test_factory_csv_profile_and_time_table(tmp_path):
     assert isinstance(src, SpatialSource)
     f, r = src.sample(np.array([0.25, 1.0]))
     np.testing.assert_allclose(f, [0.005, 0.005], atol=1e-15)  # x = 0.5 and x = 2
-    np.testing.assert_allclose(r, [0.0, 0.01], atol=1e-15)     # x = -0.5 (held) and x = 1
+    np.testing.assert_allclose(r, [0.0, 0.01], atol=1e-15)  # x = -0.5 (held) and x = 1
     table = tmp_path / "table.csv"
     table.write_text("time,front,rear\n0,0,0\n1,0.1,0.2\n")
     src = make_road_source("csv", path=str(table))
@@ -373,10 +386,14 @@ def test_iso_documented_length_range_works(length):
     check refused the road ('a periodic profile needs a uniform grid'); below 1/n_min = 100 m
     it was refused naming road.n_min, no node parameter. A road repeating after 10 m starts
     at its lowest harmonic 1/length."""
-    src = make_road_source("iso8608", speed=20.0, wheelbase=4.25, length=length, road_class="C", seed=1)
+    src = make_road_source(
+        "iso8608", speed=20.0, wheelbase=4.25, length=length, road_class="C", seed=1
+    )
     p = src.profile
     assert p.period == pytest.approx(length, rel=1e-12)
     f, _ = src.sample(np.array([0.0, 0.5 * length / 20.0]))
     assert np.all(np.isfinite(f)) and p.z.std() > 1e-3
     spec = np.abs(np.fft.rfft(p.z))
-    assert spec[1] > 0 and spec[0] < 1e-6 * spec.max()    # the lowest harmonic 1/length is there, no mean
+    assert (
+        spec[1] > 0 and spec[0] < 1e-6 * spec.max()
+    )  # the lowest harmonic 1/length is there, no mean

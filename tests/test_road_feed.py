@@ -1,4 +1,5 @@
 """RoadFeed and the one road-source selection (flexride_ros.runtime.road_feed); no ROS."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -11,7 +12,9 @@ from flexride_ros.solver.road import make_road_source
 
 
 def test_road_feed_fast_periodic_profile_and_speed_change():
-    src = make_road_source("iso8608", road_class="C", seed=3, length=500.0, speed=20.0, wheelbase=4.25)
+    src = make_road_source(
+        "iso8608", road_class="C", seed=3, length=500.0, speed=20.0, wheelbase=4.25
+    )
     feed = RoadFeed(src, dt=1e-3, wheelbase=4.25, speed=20.0, rear_from_front=False)
     x = np.linspace(-10.0, 1200.0, 5000)
     assert np.max(np.abs(feed._fast_eval(x) - src.profile(x))) < 1e-12
@@ -30,7 +33,9 @@ def test_road_feed_fast_periodic_profile_and_speed_change():
 
 
 def test_road_feed_topic_rear_from_front_delay():
-    feed = RoadFeed(None, dt=0.01, wheelbase=1.0, speed=10.0, rear_from_front=True)   # delay 10 steps
+    feed = RoadFeed(
+        None, dt=0.01, wheelbase=1.0, speed=10.0, rear_from_front=True
+    )  # delay 10 steps
     feed.initial()
     out = []
     for k in range(1, 40):
@@ -38,7 +43,7 @@ def test_road_feed_topic_rear_from_front_delay():
         out.append(feed.sample(k))
     out = np.array(out)
     assert out[20, 0] == pytest.approx(0.021) and out[20, 1] == pytest.approx(0.011)
-    assert out[3, 1] == 0.0          # before the delay has elapsed: the first front value (0) is held
+    assert out[3, 1] == 0.0  # before the delay has elapsed: the first front value (0) is held
 
 
 def _values(**kw):
@@ -49,12 +54,16 @@ def _values(**kw):
 
 def test_road_source_topic_is_none_and_builtins_equal_make_road_source():
     assert road_source(_values(**{"road.source": "topic"}), 4.25) is None
-    for kind, kw in [("bump", dict(height=0.05, length=0.5, start=2.0)),
-                     ("sine", dict(amplitude=0.01, wavelength=7.0)),
-                     ("iso8608", dict(road_class="B", seed=11, length=300.0))]:
+    for kind, kw in [
+        ("bump", dict(height=0.05, length=0.5, start=2.0)),
+        ("sine", dict(amplitude=0.01, wavelength=7.0)),
+        ("iso8608", dict(road_class="B", seed=11, length=300.0)),
+    ]:
         keys = {"road_class": "road.iso8608.class"}
-        v = _values(**{"road.source": kind, "road.speed": 15.0},
-                    **{keys.get(k, f"road.{kind}.{k}"): x for k, x in kw.items()})
+        v = _values(
+            **{"road.source": kind, "road.speed": 15.0},
+            **{keys.get(k, f"road.{kind}.{k}"): x for k, x in kw.items()},
+        )
         got = road_source(v, 3.0)
         ref = make_road_source(kind, speed=15.0, wheelbase=3.0, **kw)
         t = np.linspace(0.0, 2.0, 801)
@@ -63,8 +72,12 @@ def test_road_source_topic_is_none_and_builtins_equal_make_road_source():
 
 def test_road_source_errors_name_the_parameter(tmp_path):
     with pytest.raises(ConfigError, match=r"road.source = csv: road.file = .* no such file"):
-        road_source(_values(**{"road.source": "csv", "road.file": str(tmp_path / "none.csv")}), 4.25)
-    with pytest.raises(ConfigError, match=r"road.source = mcap: road.file = .* is not a bag directory"):
+        road_source(
+            _values(**{"road.source": "csv", "road.file": str(tmp_path / "none.csv")}), 4.25
+        )
+    with pytest.raises(
+        ConfigError, match=r"road.source = mcap: road.file = .* is not a bag directory"
+    ):
         road_source(_values(**{"road.source": "mcap", "road.file": str(tmp_path)}), 4.25)
     with pytest.raises(ConfigError, match=r"road.source = iso8608: .*road_class"):
         road_source(_values(**{"road.source": "iso8608", "road.iso8608.class": "Z"}), 4.25)
@@ -81,8 +94,15 @@ def _bag(path, front, rear, rate_hz=200):
     model = build_model(params_from_mapping({"model.flexible_modes": 2}))
     dm = model.discretize(1.0 / rate_hz)
     y = np.zeros(dm.n_outputs)
-    with McapRecorder(path, output_names=dm.output_names, dof_names=list(model.system.dof_names), station_positions=[],
-                      bag=True, topics=["road/front", "road/rear"], rate_hz=rate_hz) as rec:
+    with McapRecorder(
+        path,
+        output_names=dm.output_names,
+        dof_names=list(model.system.dof_names),
+        station_positions=[],
+        bag=True,
+        topics=["road/front", "road/rear"],
+        rate_hz=rate_hz,
+    ) as rec:
         for k, (f, r) in enumerate(zip(front, rear)):
             rec.record_step(1_700_000_000_000_000_000 + k * (10**9 // rate_hz), f, r, y)
 
@@ -99,19 +119,29 @@ def test_a_bag_directory_road_file_gives_the_recorded_samples_and_its_bound(tmp_
     got_f, got_r = src.sample(t)
     np.testing.assert_allclose(got_f, front, rtol=0, atol=1e-15)
     np.testing.assert_allclose(got_r, rear, rtol=0, atol=1e-15)
-    ref = road_source(_values(**{"road.source": "mcap", "road.file": str(tmp_path / "bag" / "bag_0.mcap")}), 3.0)
+    ref = road_source(
+        _values(**{"road.source": "mcap", "road.file": str(tmp_path / "bag" / "bag_0.mcap")}), 3.0
+    )
     np.testing.assert_array_equal(np.asarray(ref.sample(t)), np.asarray(src.sample(t)))
     low = float(np.max(np.abs(np.r_[front, rear]))) / 2
-    with pytest.raises(ConfigError, match=rf"road.source = mcap: road.file = .*: sample \d+, column (front|rear): "
-                                          rf".* exceeds road.max_abs = {low:g} m"):
-        road_source(_values(**{"road.source": "mcap", "road.file": str(tmp_path / "bag"), "road.max_abs": low}), 3.0)
+    with pytest.raises(
+        ConfigError,
+        match=rf"road.source = mcap: road.file = .*: sample \d+, column (front|rear): "
+        rf".* exceeds road.max_abs = {low:g} m",
+    ):
+        road_source(
+            _values(
+                **{"road.source": "mcap", "road.file": str(tmp_path / "bag"), "road.max_abs": low}
+            ),
+            3.0,
+        )
 
 
 def test_road_feed_time_source_rear_from_front_is_the_front_delayed():
     """A time source (csv): with rear_from_front the rear is the front wheelbase / speed earlier."""
     src = make_road_source("sine", amplitude=0.01, wavelength=5.0, speed=10.0, wheelbase=2.0)
 
-    class TimeOnly:                       # the time interface of a file road, from the sine
+    class TimeOnly:  # the time interface of a file road, from the sine
         def sample(self, t):
             return src.sample(np.asarray(t, float))
 

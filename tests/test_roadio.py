@@ -1,4 +1,5 @@
 """Tests of flexride_ros.solver.roadio with real files written in tmp_path."""
+
 from __future__ import annotations
 
 import re
@@ -56,12 +57,18 @@ def test_csv_any_order_extra_columns_comments(tmp_path):
     "text, fragment",
     [
         ("time,front\n0,1\n1,2\n", r"missing column\(s\) rear"),
-        ("time,front,rear\n0,0,0\n0.1,abc,0\n", r"line 3, column 2 \(front\): non-numeric value 'abc'"),
+        (
+            "time,front,rear\n0,0,0\n0.1,abc,0\n",
+            r"line 3, column 2 \(front\): non-numeric value 'abc'",
+        ),
         ("time,front,rear\n0,0,0\n0.1,0,\n", r"line 3, column 3 \(rear\): non-numeric value ''"),
         ("time,front,rear\n0,0,0\n0.1,0\n", r"line 3: expected 3 fields"),
         ("#c\ntime,front,rear\n0,0,0\n0.1,nan,0\n", r"line 4, column front: non-finite value nan"),
         ("time,front,rear\n0,0,0\n0.1,0,inf\n", r"line 3, column rear: non-finite"),
-        ("time,front,rear\n0,0,0\n0.2,0,0\n# gap\n0.1,0,0\n", r"line 5: time 0.1 is not greater .*line 3"),
+        (
+            "time,front,rear\n0,0,0\n0.2,0,0\n# gap\n0.1,0,0\n",
+            r"line 5: time 0.1 is not greater .*line 3",
+        ),
         ("time,front,rear\n0,0,0\n0,0,0\n", r"line 3: time 0.0 is not greater"),
         ("", r"empty file"),
         ("# only comments\n\n", r"empty file"),
@@ -105,7 +112,13 @@ def test_profile_csv(tmp_path):
 def test_npz_roundtrip(tmp_path):
     p = tmp_path / "road.npz"
     time = np.array([0.0, 0.01, 0.05])
-    np.savez(p, time=time, front=np.array([1.0, 2.0, 3.0]), rear=np.array([-1.0, 0.5, 0.0]), extra=np.zeros(2))
+    np.savez(
+        p,
+        time=time,
+        front=np.array([1.0, 2.0, 3.0]),
+        rear=np.array([-1.0, 0.5, 0.0]),
+        extra=np.zeros(2),
+    )
     t = read_road_file(p)
     np.testing.assert_array_equal(t.time, time)
     np.testing.assert_array_equal(t.front, [1.0, 2.0, 3.0])
@@ -116,8 +129,14 @@ def test_npz_roundtrip(tmp_path):
     "arrays, fragment",
     [
         (dict(time=[0, 1.0], front=[0, 1.0]), r"missing array\(s\) rear"),
-        (dict(time=[0, 1.0], front=[0, np.nan], rear=[0, 0.0]), r"index 1, column front: non-finite"),
-        (dict(time=[0, 1.0, 0.5], front=[0, 0, 0.0], rear=[0, 0, 0.0]), r"index 2: time 0.5 is not greater"),
+        (
+            dict(time=[0, 1.0], front=[0, np.nan], rear=[0, 0.0]),
+            r"index 1, column front: non-finite",
+        ),
+        (
+            dict(time=[0, 1.0, 0.5], front=[0, 0, 0.0], rear=[0, 0, 0.0]),
+            r"index 2: time 0.5 is not greater",
+        ),
         (dict(time=[0, 1.0], front=[0, 1.0, 2.0], rear=[0, 0.0]), r"array front has 3 elements"),
         (dict(time=[[0, 1.0]], front=[0, 1.0], rear=[0, 0.0]), r"array time must be 1-D"),
     ],
@@ -163,11 +182,14 @@ def test_mcap_same_stamps_roundtrip(tmp_path):
     stamps = [T0 + k * 1_000_000 for k in range(n)]  # 1 kHz
     front = np.sin(np.arange(n) * 0.1) * 0.01
     rear = np.cos(np.arange(n) * 0.1) * 0.01
-    write_mcap(p, {
-        "/road/front": list(zip(stamps, front.tolist())),
-        "/road/rear": list(zip(stamps, rear.tolist())),
-        "/other": [(T0, 1.0)],
-    })
+    write_mcap(
+        p,
+        {
+            "/road/front": list(zip(stamps, front.tolist())),
+            "/road/rear": list(zip(stamps, rear.tolist())),
+            "/other": [(T0, 1.0)],
+        },
+    )
     t = read_road_file(p)  # default topics match with or without the leading '/'
     np.testing.assert_allclose(t.time, np.arange(n) * 1e-3, rtol=0, atol=1e-15)
     np.testing.assert_array_equal(t.front, front)
@@ -181,10 +203,13 @@ def test_mcap_different_stamps_linear_merge_and_custom_topics(tmp_path):
     p = tmp_path / "road.mcap"
     ft = np.array([0, 10, 20, 30, 40]) * 1_000_000
     rt = np.array([5, 15, 25, 35, 45, 55]) * 1_000_000
-    write_mcap(p, {
-        "wheel_f": [(T0 + int(s), 1 + 2 * s / 1e9) for s in ft],
-        "wheel_r": [(T0 + int(s), -3 * s / 1e9) for s in rt],
-    })
+    write_mcap(
+        p,
+        {
+            "wheel_f": [(T0 + int(s), 1 + 2 * s / 1e9) for s in ft],
+            "wheel_r": [(T0 + int(s), -3 * s / 1e9) for s in rt],
+        },
+    )
     t = read_road_file(p, front_topic="wheel_f", rear_topic="/wheel_r")
     expected_time = np.union1d(ft, rt) / 1e9
     np.testing.assert_allclose(t.time, expected_time, rtol=0, atol=1e-15)
@@ -206,22 +231,34 @@ def test_mcap_wrong_schema(tmp_path):
         {"/road/front": [(T0, "x"), (T0 + 1, "y")], "/road/rear": [(T0, 0.0), (T0 + 1, 0.0)]},
         schemas={"/road/front": ("std_msgs/msg/String", "string data")},
     )
-    expect_error(p, r"topic /road/front: schema 'std_msgs/msg/String'.*expected std_msgs/msg/Float64")
+    expect_error(
+        p, r"topic /road/front: schema 'std_msgs/msg/String'.*expected std_msgs/msg/Float64"
+    )
 
 
 def test_mcap_nan_and_repeated_stamp(tmp_path):
     p = tmp_path / "nan.mcap"
-    write_mcap(p, {"/road/front": [(T0, 0.0), (T0 + 10, float("nan"))], "/road/rear": [(T0, 0.0), (T0 + 10, 0.0)]})
+    write_mcap(
+        p,
+        {
+            "/road/front": [(T0, 0.0), (T0 + 10, float("nan"))],
+            "/road/rear": [(T0, 0.0), (T0 + 10, 0.0)],
+        },
+    )
     expect_error(p, r"topic road/front, message 1 .*non-finite value nan")
     p = tmp_path / "dup.mcap"
-    write_mcap(p, {"/road/front": [(T0, 0.0), (T0 + 10, 0.0)], "/road/rear": [(T0, 0.0), (T0, 1.0)]})
+    write_mcap(
+        p, {"/road/front": [(T0, 0.0), (T0 + 10, 0.0)], "/road/rear": [(T0, 0.0), (T0, 1.0)]}
+    )
     expect_error(p, r"topic road/rear, message 1 \(in file order\): log_time .* repeats")
 
 
 def test_mcap_truncated_corrupt_and_empty(tmp_path):
     good = tmp_path / "good.mcap"
     stamps = [T0 + k * 1_000_000 for k in range(200)]
-    write_mcap(good, {"/road/front": [(s, 0.1) for s in stamps], "/road/rear": [(s, 0.2) for s in stamps]})
+    write_mcap(
+        good, {"/road/front": [(s, 0.1) for s in stamps], "/road/rear": [(s, 0.2) for s in stamps]}
+    )
     data = good.read_bytes()
     assert read_road_file(good).time.size == 200
     for cut in (len(data) // 2, len(data) - 20, 12):
@@ -252,8 +289,13 @@ def test_mcap_through_factory(tmp_path):
 
     p = tmp_path / "road.mcap"
     stamps = [T0 + k * 100_000_000 for k in range(11)]  # 10 Hz for 1 s
-    write_mcap(p, {"/road/front": [(s, k * 0.01) for k, s in enumerate(stamps)],
-                   "/road/rear": [(s, -k * 0.01) for k, s in enumerate(stamps)]})
+    write_mcap(
+        p,
+        {
+            "/road/front": [(s, k * 0.01) for k, s in enumerate(stamps)],
+            "/road/rear": [(s, -k * 0.01) for k, s in enumerate(stamps)],
+        },
+    )
     src = make_road_source("mcap", path=str(p))
     assert src.duration_s == pytest.approx(1.0, abs=1e-12)
     f, r = src.sample(np.array([0.05, 0.95, 2.0]))
@@ -267,7 +309,9 @@ def test_mcap_through_factory(tmp_path):
 
 
 def test_resample_grid_and_values():
-    table = RoadTable(np.array([0.5, 0.8, 2.0]), np.array([0.0, 0.3, -0.9]), np.array([1.0, 1.0, 0.0]))
+    table = RoadTable(
+        np.array([0.5, 0.8, 2.0]), np.array([0.0, 0.3, -0.9]), np.array([1.0, 1.0, 0.0])
+    )
     t, u = resample(table, 10.0)
     # From 0.5 to 2.0 at 0.1 s: 16 samples, the last exactly on 2.0 (slack absorbs rounding).
     assert t.size == 16 and u.shape == (16, 2)
@@ -290,7 +334,7 @@ def test_resample_grid_and_values():
 def test_write_read_table_roundtrip_exact(tmp_path, suffix):
     rng = np.random.default_rng(0)
     cols = {
-        "time": np.arange(7) / 3.0,                  # repeating binary fractions
+        "time": np.arange(7) / 3.0,  # repeating binary fractions
         "bounce": rng.normal(size=7) * 1e-3,
         "tiny": np.array([5e-324, 1e-300, -2.2250738585072014e-308, 0.0, -0.0, 1e300, np.pi]),
     }
@@ -337,7 +381,11 @@ def test_write_table_csv_is_short_and_round_trips(tmp_path):
     lines = path.read_text().splitlines()
     assert lines[0] == "time,front,rear" and lines[4].split(",")[0] == "0.003"
     back = read_road_file(path)
-    assert np.array_equal(back.time, t) and np.array_equal(back.front, front) and np.array_equal(back.rear, rear)
+    assert (
+        np.array_equal(back.time, t)
+        and np.array_equal(back.front, front)
+        and np.array_equal(back.rear, rear)
+    )
 
 
 def test_mcap_out_of_order_message_is_named_by_its_own_index(tmp_path):
@@ -346,10 +394,16 @@ def test_mcap_out_of_order_message_is_named_by_its_own_index(tmp_path):
     message's own index in the file, its time and the previous one's; a message merely earlier
     than its predecessor is refused too (it was sorted in silently, moving a value 5 s)."""
     stamps = [T0 + k * 10_000_000 for k in range(1000)]
-    for bad_stamp, how in ((stamps[499], "repeats the previous message's"), (T0, r"is 4\.99 s before")):
+    for bad_stamp, how in (
+        (stamps[499], "repeats the previous message's"),
+        (T0, r"is 4\.99 s before"),
+    ):
         front = [(s, 0.001 * k) for k, s in enumerate(stamps)]
         front[500] = (bad_stamp, 0.5)
         p = tmp_path / "ooo.mcap"
         write_mcap(p, {"/road/front": front, "/road/rear": [(s, 0.0) for s in stamps]})
-        expect_error(p, rf"topic road/front, message 500 \(in file order\): log_time {bad_stamp} ns {how}.* "
-                        rf"\({stamps[499]} ns, message 499\); log_time must be strictly increasing")
+        expect_error(
+            p,
+            rf"topic road/front, message 500 \(in file order\): log_time {bad_stamp} ns {how}.* "
+            rf"\({stamps[499]} ns, message 499\); log_time must be strictly increasing",
+        )

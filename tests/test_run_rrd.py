@@ -5,6 +5,7 @@ mode (about 38 Hz) to a false low frequency in the viewer. Here the node's own b
 ``rosbags`` (independent of our recorder) and the .rrd with rerun's own reader, and the
 mid-span deflection must agree sample for sample, so its spectral peak is the same.
 """
+
 from __future__ import annotations
 
 import json
@@ -33,8 +34,23 @@ def test_run_rrd_has_every_step_and_the_bags_spectrum(tmp_path):
     rosbags = pytest.importorskip("rosbags.highlevel")
     chunk_mod = pytest.importorskip("rerun.chunk")
     out = tmp_path / "runs"
-    p = subprocess.run([sys.executable, "-m", "flexride_ros.cli", "run", "--duration", "3", "--out-dir", str(out)],
-                       cwd=REPO, env=ros_env(domain_id()), capture_output=True, text=True, timeout=180)
+    p = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "flexride_ros.cli",
+            "run",
+            "--duration",
+            "3",
+            "--out-dir",
+            str(out),
+        ],
+        cwd=REPO,
+        env=ros_env(domain_id()),
+        capture_output=True,
+        text=True,
+        timeout=180,
+    )
     assert p.returncode == 0, p.stderr[-2000:]
     bags = [d for d in out.iterdir() if d.is_dir()]
     rrds = list(out.glob("*.rrd"))
@@ -54,6 +70,7 @@ def test_run_rrd_has_every_step_and_the_bags_spectrum(tmp_path):
             v_bag.append(np.asarray(msg.data))
     mcap = next(bags[0].glob("*.mcap"))
     from mcap.reader import make_reader
+
     with open(mcap, "rb") as f:
         meta = {m.name: m.metadata for m in make_reader(f).iter_metadata()}
     st = np.array(json.loads(meta["flexride.recording"]["station_positions_m"]))
@@ -81,7 +98,7 @@ def test_run_rrd_has_every_step_and_the_bags_spectrum(tmp_path):
     t_rrd = np.array([t for t, _ in rows]) - rows[0][0]
     v_rrd = np.array([v for _, v in rows])
 
-    assert len(t_bag) == 3001 and len(t_rrd) == len(t_bag)        # every step, step 0 included
+    assert len(t_bag) == 3001 and len(t_rrd) == len(t_bag)  # every step, step 0 included
     np.testing.assert_array_equal(t_rrd, t_bag)
     # st[mid] is x = L/2 for the default 11 stations, so the station value is deflection_mid
     assert st[mid] == pytest.approx(st[-1] / 2)
@@ -90,4 +107,4 @@ def test_run_rrd_has_every_step_and_the_bags_spectrum(tmp_path):
     fs = 1e9 / float(np.median(np.diff(t_bag)))
     f_bag, f_rrd = _peak_hz(v_bag, fs), _peak_hz(v_rrd, fs)
     assert f_rrd == pytest.approx(f_bag, rel=0.01)
-    assert f_bag > 20.0        # the bending mode, not an alias (30 Hz point samples put it at ~7 Hz)
+    assert f_bag > 20.0  # the bending mode, not an alias (30 Hz point samples put it at ~7 Hz)

@@ -1,5 +1,6 @@
 """The nodes' ROS-free modules import with every ROS module blocked, as in a Python without ROS,
 and so do their test files (so those tests run without rclpy)."""
+
 from __future__ import annotations
 
 import subprocess
@@ -10,12 +11,25 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 
 #: the ROS-free modules of the node side
-MODULES = ("flexride_ros.config.node_params", "flexride_ros.recording.paths", "flexride_ros.recording.output_worker")
+MODULES = (
+    "flexride_ros.config.node_params",
+    "flexride_ros.recording.paths",
+    "flexride_ros.recording.output_worker",
+)
 #: their test files (tests/<name>.py)
-TEST_FILES = ("test_road_feed", "test_step_timing", "test_deadline_loop", "test_realtime", "test_health",
-              "test_paths", "test_output_worker", "test_sim_config")
+TEST_FILES = (
+    "test_road_feed",
+    "test_step_timing",
+    "test_deadline_loop",
+    "test_realtime",
+    "test_health",
+    "test_paths",
+    "test_output_worker",
+    "test_sim_config",
+)
 
-SCRIPT = textwrap.dedent("""
+SCRIPT = (
+    textwrap.dedent("""
     import importlib, pkgutil, sys
     BLOCKED = ("rclpy", "rosidl", "rmw", "rcl", "rcl_interfaces", "std_msgs", "sensor_msgs",
                "geometry_msgs", "visualization_msgs", "diagnostic_msgs", "rosgraph_msgs", "std_srvs",
@@ -45,18 +59,26 @@ SCRIPT = textwrap.dedent("""
     bad = sorted(m for m in sys.modules if m.split(".")[0] in BLOCKED)
     assert not bad, bad
     print("ok", len(names))
-""").replace("MODULES", repr(list(MODULES))).replace("TEST_FILES", repr(list(TEST_FILES)))
+""")
+    .replace("MODULES", repr(list(MODULES)))
+    .replace("TEST_FILES", repr(list(TEST_FILES)))
+)
 
 
 def _run(prelude: str = "") -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-c", SCRIPT.replace("PRELUDE", prelude)], cwd=REPO,
-                          capture_output=True, text=True, timeout=120)
+    return subprocess.run(
+        [sys.executable, "-c", SCRIPT.replace("PRELUDE", prelude)],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
 
 
 def test_runtime_modules_and_their_tests_import_with_ros_blocked():
     res = _run()
     assert res.returncode == 0, res.stderr[-3000:]
-    assert int(res.stdout.split()[-1]) >= 8        # runtime has its 8 modules + the 3 others
+    assert int(res.stdout.split()[-1]) >= 8  # runtime has its 8 modules + the 3 others
 
 
 def test_the_blocker_really_blocks():

@@ -10,6 +10,7 @@
   a nonexistent path or contain a NUL byte give a clean one-line error and never block.
 * The rerun server binds only to loopback.
 """
+
 from __future__ import annotations
 
 import ast
@@ -30,7 +31,14 @@ PACKAGE = Path(__file__).resolve().parents[1] / "flexride_ros"
 
 #: RclLoader, SpecLoader: the params-file and sweep-spec loaders (flexride_ros.config.rcl_yaml),
 #: SafeLoader subclasses (test_rcl_loader_is_a_safe_loader)
-SAFE_YAML_LOADERS = {"SafeLoader", "CSafeLoader", "BaseLoader", "CBaseLoader", "RclLoader", "SpecLoader"}
+SAFE_YAML_LOADERS = {
+    "SafeLoader",
+    "CSafeLoader",
+    "BaseLoader",
+    "CBaseLoader",
+    "RclLoader",
+    "SpecLoader",
+}
 
 
 def test_rcl_loader_is_a_safe_loader():
@@ -38,9 +46,13 @@ def test_rcl_loader_is_a_safe_loader():
     import yaml
 
     from flexride_ros.config.rcl_yaml import RclLoader, SpecLoader
+
     assert issubclass(RclLoader, yaml.SafeLoader) and issubclass(SpecLoader, RclLoader)
-    for text in ("a: !!python/object/apply:os.system ['true']", "a: !!python/name:os.system",
-                 "!!python/object:collections.OrderedDict {}"):
+    for text in (
+        "a: !!python/object/apply:os.system ['true']",
+        "a: !!python/name:os.system",
+        "!!python/object:collections.OrderedDict {}",
+    ):
         with pytest.raises(yaml.constructor.ConstructorError):
             yaml.load(text, Loader=RclLoader)
         with pytest.raises(yaml.constructor.ConstructorError):
@@ -97,10 +109,26 @@ def scan_source(source: str, filename: str = "<snippet>") -> list[str]:
         where = f"{filename}:{node.lineno}"
         if full in ("eval", "exec", "builtins.eval", "builtins.exec"):
             problems.append(f"{where}: {full}()")
-        elif full in ("pickle.load", "pickle.loads", "pickle.Unpickler", "cPickle.load", "cPickle.loads",
-                      "marshal.load", "marshal.loads", "shelve.open", "dill.load", "dill.loads",
-                      "joblib.load", "yaml.unsafe_load", "yaml.full_load", "yaml.load_all", "yaml.unsafe_load_all",
-                      "os.system", "os.popen", "torch.load"):
+        elif full in (
+            "pickle.load",
+            "pickle.loads",
+            "pickle.Unpickler",
+            "cPickle.load",
+            "cPickle.loads",
+            "marshal.load",
+            "marshal.loads",
+            "shelve.open",
+            "dill.load",
+            "dill.loads",
+            "joblib.load",
+            "yaml.unsafe_load",
+            "yaml.full_load",
+            "yaml.load_all",
+            "yaml.unsafe_load_all",
+            "os.system",
+            "os.popen",
+            "torch.load",
+        ):
             problems.append(f"{where}: {full}()")
         elif full == "yaml.load":
             loader = _kw(node, "Loader") or (node.args[1] if len(node.args) > 1 else None)
@@ -110,7 +138,11 @@ def scan_source(source: str, filename: str = "<snippet>") -> list[str]:
         elif full == "numpy.load":
             if not _is_const(_kw(node, "allow_pickle"), False):
                 problems.append(f"{where}: numpy.load() without allow_pickle=False")
-        elif full.startswith(("subprocess.", "asyncio.create_subprocess")) or full in ("Popen", "run", "call"):
+        elif full.startswith(("subprocess.", "asyncio.create_subprocess")) or full in (
+            "Popen",
+            "run",
+            "call",
+        ):
             shell = _kw(node, "shell")
             if shell is not None and not _is_const(shell, False):
                 problems.append(f"{where}: {full}(shell=...)")
@@ -186,9 +218,14 @@ def _pickled_npz(path: Path, marker: Path) -> Path:
 def test_pickled_object_array_in_npz_is_refused_not_executed(tmp_path):
     marker = tmp_path / "pwned"
     path = _pickled_npz(tmp_path / "evil.npz", marker)
-    for call in (lambda: read_road_file(path), lambda: read_table(path),
-                 lambda: make_road_source("npz", path=str(path))):
-        with pytest.raises(RoadFileError, match=r"evil\.npz: not a readable \.npz archive.*pickle"):
+    for call in (
+        lambda: read_road_file(path),
+        lambda: read_table(path),
+        lambda: make_road_source("npz", path=str(path)),
+    ):
+        with pytest.raises(
+            RoadFileError, match=r"evil\.npz: not a readable \.npz archive.*pickle"
+        ):
             call()
         assert not marker.exists(), "the pickle payload ran"
     # The payload is live: loading with pickles allowed would have executed it.
@@ -254,7 +291,12 @@ def _bad_paths(tmp_path: Path, suffix: str) -> dict[str, tuple[Path, str]]:
 
 
 READERS = {
-    ".csv": [read_road_file, read_table, read_profile_csv, lambda p: make_road_source("csv", path=str(p))],
+    ".csv": [
+        read_road_file,
+        read_table,
+        read_profile_csv,
+        lambda p: make_road_source("csv", path=str(p)),
+    ],
     ".npz": [read_road_file, read_table, lambda p: make_road_source("npz", path=str(p))],
     ".mcap": [read_road_file, lambda p: make_road_source("mcap", path=str(p))],
 }
@@ -293,8 +335,10 @@ def test_params_file_paths_give_clean_errors(tmp_path):
 def test_yaml_python_tags_are_not_executed(tmp_path):
     marker = tmp_path / "pwned"
     path = tmp_path / "evil.yaml"
-    path.write_text(f"vehicle.mass: !!python/object/apply:pathlib.Path.touch [!!python/object/apply:pathlib.Path "
-                    f"['{marker}']]\n")
+    path.write_text(
+        f"vehicle.mass: !!python/object/apply:pathlib.Path.touch [!!python/object/apply:pathlib.Path "
+        f"['{marker}']]\n"
+    )
     with pytest.raises(ParamsError, match="invalid YAML"):
         load_params(path)
     assert not marker.exists()

@@ -1,6 +1,7 @@
 """The sim node's run without ROS (flexride_ros.runtime.sim_runtime, .diagnostics): sim-time
 and wall-time stepping, the reset handshake and the model hot-swap, each checked against a
 Stepper run by hand on the same road samples."""
+
 from __future__ import annotations
 
 import struct
@@ -20,14 +21,21 @@ from flexride_ros.solver.stepper import Stepper
 
 RATE = 1000
 DT_NS = 1_000_000
-T0_NS = 5_000_000_000          # the first /clock time (ns)
+T0_NS = 5_000_000_000  # the first /clock time (ns)
 
 
 def _values(**kw):
     v = dict(params_to_flat(params_from_mapping({})))
     v.update(NP.defaults("sim"))
-    v.update({"road.source": "sine", "road.sine.amplitude": 0.01, "road.sine.wavelength": 5.0,
-              "model.flexible_modes": 8, "rate_hz": RATE})
+    v.update(
+        {
+            "road.source": "sine",
+            "road.sine.amplitude": 0.01,
+            "road.sine.wavelength": 5.0,
+            "model.flexible_modes": 8,
+            "rate_hz": RATE,
+        }
+    )
     v.update(kw)
     return v
 
@@ -37,7 +45,7 @@ class Sink:
 
     def __init__(self):
         self.u_prev = (0.0, 0.0)
-        self.steps = []          # (t_ns, front, rear, y copy, u_prev at the call)
+        self.steps = []  # (t_ns, front, rear, y copy, u_prev at the call)
         self.feedback = []
         self.markers = []
         self.refreshed = 0
@@ -79,7 +87,7 @@ def _on_sim_time(values, **connect):
     rt = SimRuntime(values, **log.kw())
     sink, w, first = Sink(), Writer(), []
     rt.connect(sink, **connect)
-    rt.on_clock(T0_NS)                       # taken before the start: the origin
+    rt.on_clock(T0_NS)  # taken before the start: the origin
     rt.begin(sim_time=True, ros_now_ns=lambda: 0, writers=[w], put_first=first.append)
     return rt, sink, w, log, first
 
@@ -88,8 +96,13 @@ def _hand(values):
     """An independent feed and Stepper of the same values."""
     _, model, dm = sim_config.build(values, 1.0 / RATE)
     wb = float(model.wheelbase)
-    feed = RoadFeed(road_source(values, wb), dt=1.0 / RATE, wheelbase=wb,
-                    speed=float(values["road.speed"]), rear_from_front=False)
+    feed = RoadFeed(
+        road_source(values, wb),
+        dt=1.0 / RATE,
+        wheelbase=wb,
+        speed=float(values["road.speed"]),
+        rear_from_front=False,
+    )
     u0 = np.zeros(dm.n_inputs)
     u0[:2] = feed.initial()
     return feed, dm, Stepper(dm, u0=u0)
@@ -99,12 +112,12 @@ def test_sim_time_steps_follow_clock_and_equal_a_stepper_run_by_hand():
     v = _values()
     rt, sink, w, log, first = _on_sim_time(v)
     assert first == [T0_NS] and rt.loop.origin_ns == T0_NS
-    assert len(sink.steps) == 1 and sink.steps[0][0] == T0_NS      # step 0 published at once
-    rt.on_clock(T0_NS + 3 * DT_NS + DT_NS // 2)                     # steps 1..3 due
+    assert len(sink.steps) == 1 and sink.steps[0][0] == T0_NS  # step 0 published at once
+    rt.on_clock(T0_NS + 3 * DT_NS + DT_NS // 2)  # steps 1..3 due
     assert rt.k == 3 and rt.stamp_ns == T0_NS + 3 * DT_NS and rt.timing.count == 3
-    rt.on_clock(T0_NS + 3 * DT_NS + DT_NS // 2)                     # a paused /clock: no step
+    rt.on_clock(T0_NS + 3 * DT_NS + DT_NS // 2)  # a paused /clock: no step
     assert rt.k == 3
-    rt.on_clock(T0_NS + 120 * 10**9)                                # a jump of 2 min: refused
+    rt.on_clock(T0_NS + 120 * 10**9)  # a jump of 2 min: refused
     assert rt.k == 3 and rt.clock_ns == T0_NS + 3 * DT_NS + DT_NS // 2
     rt.on_clock(T0_NS + 40 * DT_NS)
     assert rt.k == 40
@@ -115,12 +128,12 @@ def test_sim_time_steps_follow_clock_and_equal_a_stepper_run_by_hand():
         front, rear = feed.sample(k)
         np.testing.assert_array_equal(u, [front, rear])
         np.testing.assert_array_equal(y, st.step(front, rear))
-    assert abs(w.rows[-1][2][ib]) > 0             # the sine road moved the body
+    assert abs(w.rows[-1][2][ib]) > 0  # the sine road moved the body
     # published each step (decimation 1) with the previous step's road as u_prev
     assert [s[0] for s in sink.steps] == [T0_NS + k * DT_NS for k in range(41)]
     assert sink.steps[2][4] == (sink.steps[1][1], sink.steps[1][2])
     assert sink.refreshed == 40 // 16 and sink.feedback == []
-    assert sink.markers[0] == T0_NS and sink.markers[1] == T0_NS + 33 * DT_NS   # 30 Hz marker
+    assert sink.markers[0] == T0_NS and sink.markers[1] == T0_NS + 33 * DT_NS  # 30 Hz marker
     assert log.error == [] and rt.error == ""
 
 
@@ -138,8 +151,12 @@ def test_wall_time_stamps_are_deadlines_plus_the_ros_offset():
     sink, w, first = Sink(), Writer(), []
     rt.connect(sink)
     offset = 1_700_000_000 * 10**9
-    loop = rt.begin(sim_time=False, ros_now_ns=lambda: time.monotonic_ns() + offset, writers=[w],
-                    put_first=first.append)
+    loop = rt.begin(
+        sim_time=False,
+        ros_now_ns=lambda: time.monotonic_ns() + offset,
+        writers=[w],
+        put_first=first.append,
+    )
     assert abs(rt.ros_offset_ns - offset) < 10**6
     assert first == [loop.deadline_ns(0) + rt.ros_offset_ns] and sink.steps == []  # step 0 later
     loop.run_waker()
@@ -165,7 +182,7 @@ def _reset_while_stepping(rt, clock_ns):
     got = []
     t = threading.Thread(target=lambda: got.append(rt.reset()))
     t.start()
-    for _ in range(200):                  # the request is handed over under the lock
+    for _ in range(200):  # the request is handed over under the lock
         if rt._reset_req is not None:
             break
         time.sleep(0.005)
@@ -186,13 +203,14 @@ def test_reset_handshake_restarts_at_the_static_equilibrium_of_the_last_input():
         st.step(*feed.sample(k))
     u30 = feed.sample(30)
     assert f"road front {u30[0]:+.6f} m, rear {u30[1]:+.6f} m" in msg
-    fresh = Stepper(dm, u0=np.array(u30))        # static equilibrium for the last input
+    fresh = Stepper(dm, u0=np.array(u30))  # static equilibrium for the last input
     for k in range(31, 61):
-        np.testing.assert_allclose(w.rows[k - 1][2], fresh.step(*feed.sample(k)), rtol=0,
-                                   atol=1e-12)
+        np.testing.assert_allclose(
+            w.rows[k - 1][2], fresh.step(*feed.sample(k)), rtol=0, atol=1e-12
+        )
     # the first step after the reset has the last input as its previous road sample
     assert sink.steps[31][4] == (float(u30[0]), float(u30[1]))
-    assert rt.stepper.time_s == pytest.approx(60 / RATE)       # sim time never jumps back
+    assert rt.stepper.time_s == pytest.approx(60 / RATE)  # sim time never jumps back
 
 
 def test_reset_before_the_start_at_once_and_a_stalled_one_refused():
@@ -202,7 +220,7 @@ def test_reset_before_the_start_at_once_and_a_stalled_one_refused():
     assert rt.reset() == (True, rt.reset_message) and "step 0" in rt.reset_message
     rt, *_ = _on_sim_time(_values())
     t = time.monotonic()
-    assert rt.reset() == (False, RESET_STALLED)          # nobody steps: max(1 s, 20 dt)
+    assert rt.reset() == (False, RESET_STALLED)  # nobody steps: max(1 s, 20 dt)
     assert 0.9 < time.monotonic() - t < 3.0
 
 
@@ -210,25 +228,28 @@ def test_hot_swap_keeps_the_physical_state_and_the_last_input():
     v = _values()
     rt, sink, w, log, _ = _on_sim_time(v)
     rt.on_clock(T0_NS + 25 * DT_NS)
-    change = {"suspension.front.damping": 0.5 * v["suspension.front.damping"],
-              "model.structural_damping": 0.02}
+    change = {
+        "suspension.front.damping": 0.5 * v["suspension.front.damping"],
+        "model.structural_damping": 0.02,
+    }
     new = {**v, **change}
     assert rt.check_change(new, change)[0] == []
-    assert rt.stepper._dm is not rt._candidate[1]        # built, not installed yet
+    assert rt.stepper._dm is not rt._candidate[1]  # built, not installed yet
     rt.apply_change(new, change)
     assert "re-discretizing for model.structural_damping, suspension.front.damping" in log.info
     rt.on_clock(T0_NS + 50 * DT_NS)
     feed, dm_old, st = _hand(v)
     for k in range(1, 26):
         st.step(*feed.sample(k))
-    _, _, dm_new = sim_config.build(new, 1.0 / RATE)       # the same model, built independently
+    _, _, dm_new = sim_config.build(new, 1.0 / RATE)  # the same model, built independently
     np.testing.assert_array_equal(rt.dm.Phi, dm_new.Phi)
     u25 = np.array(feed.sample(25))
-    after = Stepper(dm_new, u0=u25, z0=st.state)     # the state at step 25 under the new model
+    after = Stepper(dm_new, u0=u25, z0=st.state)  # the state at step 25 under the new model
     for k in range(26, 51):
-        np.testing.assert_allclose(w.rows[k - 1][2], after.step(*feed.sample(k)), rtol=0,
-                                   atol=1e-12)
-    assert not np.allclose(w.rows[-1][2], st.step(*feed.sample(26)))   # the change is visible
+        np.testing.assert_allclose(
+            w.rows[k - 1][2], after.step(*feed.sample(k)), rtol=0, atol=1e-12
+        )
+    assert not np.allclose(w.rows[-1][2], st.step(*feed.sample(26)))  # the change is visible
 
 
 def test_refused_changes_leave_the_running_model():
@@ -248,12 +269,13 @@ def test_refused_changes_leave_the_running_model():
 
 def test_actuated_steps_take_the_forces_and_publish_feedback_first():
     v = _values(**{"actuators.enabled": True, "actuators.timeout": 10.0})
-    msgs = {2: struct.pack("<4sd", b"\x00\x01\x00\x00", 250.0)}      # actuator/rear, once
+    msgs = {2: struct.pack("<4sd", b"\x00\x01\x00\x00", 250.0)}  # actuator/rear, once
     taken = []
 
     def take(i):
         taken.append(i)
         return msgs.pop(i, None)
+
     rt, sink, w, log, _ = _on_sim_time(v, take=take, refresh_inputs=lambda: None)
     rt.on_clock(T0_NS + 3 * DT_NS)
     assert taken == [0, 1, 2] * 3
@@ -279,13 +301,21 @@ class Tap:
 
 def test_diagnostics_report_computes_the_values_the_node_publishes():
     rt, *_ = _on_sim_time(_values())
-    for k in range(1, 101):                  # each step on time: /clock at its deadline
+    for k in range(1, 101):  # each step on time: /clock at its deadline
         rt.on_clock(T0_NS + k * DT_NS)
     published, lines = [], []
-    rep = DiagnosticsReporter(rt, Outputs(), Tap(), period_s=1.0, publishers=lambda: [],
-                              publish=lambda *a: published.append(a), progress=lines.append,
-                              i_bounce=rt.stepper.index("bounce"), error=lambda text: None)
-    assert rep.report() is None and published == []     # the first call starts the window
+    rep = DiagnosticsReporter(
+        rt,
+        Outputs(),
+        Tap(),
+        period_s=1.0,
+        publishers=lambda: [],
+        publish=lambda *a: published.append(a),
+        progress=lines.append,
+        i_bounce=rt.stepper.index("bounce"),
+        error=lambda text: None,
+    )
+    assert rep.report() is None and published == []  # the first call starts the window
     for k in range(101, 151):
         rt.on_clock(T0_NS + k * DT_NS)
     level, msg, vals = rep.report()
@@ -296,9 +326,17 @@ def test_diagnostics_report_computes_the_values_the_node_publishes():
     assert lines and lines[0].startswith("[flexride_sim] t =     0.15 s  rate")
     bounce = rt.stepper.outputs[rt.stepper.index("bounce")]
     assert f"bounce {bounce * 1e3:+.2f} mm" in lines[0]
-    rep2 = DiagnosticsReporter(rt, Outputs({"record": "disk full"}), Tap(), period_s=1.0,
-                               publishers=lambda: [("road/front", 2)], publish=lambda *a: None,
-                               progress=None, i_bounce=0, error=lambda text: None)
+    rep2 = DiagnosticsReporter(
+        rt,
+        Outputs({"record": "disk full"}),
+        Tap(),
+        period_s=1.0,
+        publishers=lambda: [("road/front", 2)],
+        publish=lambda *a: None,
+        progress=None,
+        i_bounce=0,
+        error=lambda text: None,
+    )
     rep2.report()
     level, msg, vals = rep2.report()
     assert level == 2 and msg.startswith("record disabled: disk full")

@@ -1,6 +1,7 @@
 """The uniform solver API: a RideModel is accepted wherever (system, outputs) is, with equal
 results; short reprs; one named-column lookup with a clear KeyError; BatchResult.to_pandas;
 one natural-frequency routine whose three methods agree where they describe the same body."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -9,9 +10,26 @@ import numpy as np
 import pytest
 
 from flexride_ros.solver import (
-    BatchResult, DiscreteModel, OutputMap, RideModel, RideStateSpace, RoadTable, SecondOrderSystem,
-    Stepper, analysis, build_model, discretize, frf, impulse_response, natural_frequencies,
-    params_from_mapping, rigid_frequencies, simulate_batch, sine_response, state_space)
+    BatchResult,
+    DiscreteModel,
+    OutputMap,
+    RideModel,
+    RideStateSpace,
+    RoadTable,
+    SecondOrderSystem,
+    Stepper,
+    analysis,
+    build_model,
+    discretize,
+    frf,
+    impulse_response,
+    natural_frequencies,
+    params_from_mapping,
+    rigid_frequencies,
+    simulate_batch,
+    sine_response,
+    state_space,
+)
 from flexride_ros.config import load_preset
 
 from flexride_ros.solver.params import ModelOptions
@@ -24,16 +42,27 @@ DT = 1e-3
 @pytest.fixture(scope="module")
 def model() -> RideModel:
     # pinned: the paper vehicle with its 2 analytical bending modes (the project defaults may change)
-    return build_model(dataclasses.replace(load_preset("paper"), model=ModelOptions(flexible_modes=2,
-                                                                                   basis="analytical")))
+    return build_model(
+        dataclasses.replace(
+            load_preset("paper"), model=ModelOptions(flexible_modes=2, basis="analytical")
+        )
+    )
 
 
 @pytest.fixture(scope="module")
 def big() -> RideModel:
     """A large model: 20 bending modes, wheels, actuators, seats, many stations."""
-    return build_model(params_from_mapping({**WHEELS, "actuators.enabled": True, "model.flexible_modes": 20,
-                                            "output.seats": [0.5, 1.0, 2.0, 3.0],
-                                            "output.stations": list(np.linspace(0.0, 4.25, 31))}))
+    return build_model(
+        params_from_mapping(
+            {
+                **WHEELS,
+                "actuators.enabled": True,
+                "model.flexible_modes": 20,
+                "output.seats": [0.5, 1.0, 2.0, 3.0],
+                "output.stations": list(np.linspace(0.0, 4.25, 31)),
+            }
+        )
+    )
 
 
 def _road(n=400, m=2, seed=0):
@@ -44,29 +73,46 @@ def _road(n=400, m=2, seed=0):
 
 # ---- reprs ------------------------------------------------------------------------------
 
+
 def test_reprs_are_one_short_line_for_any_model_size(model, big):
     for m in (model, big):
         dm = m.discretize(DT)
         res = simulate_batch(dm, _road(m=dm.n_inputs))
-        objs = (m, m.system, m.outputs, dm, res, state_space(m), state_space(m, velocity_inputs=True))
+        objs = (
+            m,
+            m.system,
+            m.outputs,
+            dm,
+            res,
+            state_space(m),
+            state_space(m, velocity_inputs=True),
+        )
         for obj in objs:
             r = repr(obj)
             assert "\n" not in r and len(r) <= 240, (type(obj).__name__, len(r), r)
             assert r.startswith(type(obj).__name__ + "(")
     r = repr(big.discretize(DT))
     assert "dt=0.001 s" in r and f"outputs={len(big.outputs.names)} [bounce, pitch" in r
-    assert f"states={2 * big.system.n_dof}" in r and "inputs=[front, rear, force_front, force_rear]" in r
+    assert (
+        f"states={2 * big.system.n_dof}" in r
+        and "inputs=[front, rear, force_front, force_rear]" in r
+    )
     r = repr(simulate_batch(model.discretize(DT), _road(10)))
     assert "samples=10" in r and "dt=0.001 s" in r and "t=0..0.009 s" in r and "method=" in r
 
 
 # ---- RideModel accepted everywhere --------------------------------------------------------
 
+
 def test_discretize_accepts_the_model_and_the_pair_with_equal_results(model):
     ref = discretize(model.system, model.outputs, DT)
-    for dm in (discretize(model, DT), discretize(model, dt=DT), model.discretize(DT),
-               discretize((model.system, model.outputs), DT), discretize(system=model.system,
-                                                                          outputs=model.outputs, dt=DT)):
+    for dm in (
+        discretize(model, DT),
+        discretize(model, dt=DT),
+        model.discretize(DT),
+        discretize((model.system, model.outputs), DT),
+        discretize(system=model.system, outputs=model.outputs, dt=DT),
+    ):
         assert isinstance(dm, DiscreteModel)
         for k in ("Phi", "G0", "G1", "B1", "Cz", "D", "Ds", "Dd", "A", "B"):
             np.testing.assert_array_equal(getattr(dm, k), getattr(ref, k))
@@ -86,7 +132,9 @@ def test_analyses_accept_the_model_and_equal_the_pair_form(model):
     b = sine_response(model.system, model.outputs, 0.01, 6.0, 6.0, DT)
     np.testing.assert_array_equal(a.y, b.y)
     np.testing.assert_array_equal(natural_frequencies(model), natural_frequencies(model.system))
-    np.testing.assert_array_equal(natural_frequencies(model), natural_frequencies((model.system, model.outputs)))
+    np.testing.assert_array_equal(
+        natural_frequencies(model), natural_frequencies((model.system, model.outputs))
+    )
     a, b = state_space(model), state_space(system=model.system, outputs=model.outputs)
     c = state_space(model.system, model.outputs)
     for k in ("A", "B", "C", "D", "E", "B1"):
@@ -113,10 +161,11 @@ def test_state_space_keeps_item_access_and_is_a_named_result(model):
     with pytest.raises(KeyError, match="known: format, convention, A"):
         ss["F"]
     with pytest.raises(AttributeError):
-        ss.A = None                                          # frozen
+        ss.A = None  # frozen
 
 
 # ---- named columns -----------------------------------------------------------------------
+
 
 def test_one_named_column_lookup_everywhere(model):
     dm = model.discretize(DT)
@@ -129,10 +178,12 @@ def test_one_named_column_lookup_everywhere(model):
     i = model.outputs.names.index("pitch")
     for obj in (model.outputs, dm, res, st, fr, imp):
         assert obj.index("pitch") == i and "pitch" in obj and "nope" not in obj
-        with pytest.raises(KeyError, match=r"unknown output 'nope'; known: bounce, pitch, bounce_velocity"):
+        with pytest.raises(
+            KeyError, match=r"unknown output 'nope'; known: bounce, pitch, bounce_velocity"
+        ):
             obj.index("nope")
     np.testing.assert_array_equal(res["pitch"], res.outputs[:, i])
-    assert res.get("pitch").base is not None                # a view, not a copy
+    assert res.get("pitch").base is not None  # a view, not a copy
     np.testing.assert_array_equal(fr["pitch"], fr.H[:, i])
     np.testing.assert_array_equal(imp["pitch"], imp.y[:, i])
     assert st.get("pitch") == y[i]
@@ -151,15 +202,19 @@ def test_to_pandas(model):
     assert df.index.name == "time_s"
     np.testing.assert_array_equal(df.index.to_numpy(), res.time)
     np.testing.assert_array_equal(df.to_numpy(), res.outputs)
-    assert df.attrs["units"]["accel_cg"] == "m/s^2" or df.attrs["units"]["accel_cg"] == res.units[res.index("accel_cg")]
-    df.iloc[0, 0] = 99.0                                     # the frame owns its data
+    assert (
+        df.attrs["units"]["accel_cg"] == "m/s^2"
+        or df.attrs["units"]["accel_cg"] == res.units[res.index("accel_cg")]
+    )
+    df.iloc[0, 0] = 99.0  # the frame owns its data
     assert res.outputs[0, 0] != 99.0
 
 
 # ---- natural frequencies -----------------------------------------------------------------
 
+
 def test_natural_frequencies_three_methods_agree(model):
-    w_sys = natural_frequencies(model)                       # Ritz upper bounds of the exact ones
+    w_sys = natural_frequencies(model)  # Ritz upper bounds of the exact ones
     w_an = natural_frequencies(model, "analytical", 4)
     w_fem = natural_frequencies(model, "fem", 4, elements=200)
     w_par = natural_frequencies(model.params, "analytical", 4)
@@ -178,13 +233,26 @@ def test_natural_frequencies_three_methods_agree(model):
 def test_rigid_closed_form_uses_the_models_own_body():
     """Offset springs and an off-centre CG: the closed form on the model's mass, inertia and
     spring positions equals the eigenvalues of its matrices (two independent computations)."""
-    p = params_from_mapping({"model.type": "rigid", "vehicle.cg_position": 1.9, "vehicle.pitch_inertia": 1700.0,
-                             "suspension.front.position": 0.3, "suspension.rear.position": 0.4})
+    p = params_from_mapping(
+        {
+            "model.type": "rigid",
+            "vehicle.cg_position": 1.9,
+            "vehicle.pitch_inertia": 1700.0,
+            "suspension.front.position": 0.3,
+            "suspension.rear.position": 0.4,
+        }
+    )
     m = build_model(p)
     w = natural_frequencies(m, "analytical")
     x1, x2 = 0.3, p.vehicle.length - 0.4
-    ref = rigid_frequencies(p.vehicle.mass, 1700.0, 1.9 - x1, x2 - 1.9, p.suspension.front.stiffness,
-                            p.suspension.rear.stiffness)
+    ref = rigid_frequencies(
+        p.vehicle.mass,
+        1700.0,
+        1.9 - x1,
+        x2 - 1.9,
+        p.suspension.front.stiffness,
+        p.suspension.rear.stiffness,
+    )
     np.testing.assert_allclose(w, ref, rtol=1e-12)
     np.testing.assert_allclose(w, natural_frequencies(m, "system"), rtol=1e-10)
     with pytest.raises(ValueError, match="rigid"):
@@ -192,8 +260,14 @@ def test_rigid_closed_form_uses_the_models_own_body():
 
 
 def test_general_chassis_frequencies_fem_not_the_uniform_formula():
-    p = params_from_mapping({"suspension.front.position": 0.4, "suspension.rear.position": 0.5,
-                             "model.flexible_modes": 6, "model.basis": "augmented"})
+    p = params_from_mapping(
+        {
+            "suspension.front.position": 0.4,
+            "suspension.rear.position": 0.5,
+            "model.flexible_modes": 6,
+            "model.basis": "augmented",
+        }
+    )
     m = build_model(p)
     with pytest.raises(ValueError, match="uniform beam"):
         natural_frequencies(m, "analytical")
@@ -206,4 +280,5 @@ def test_general_chassis_frequencies_fem_not_the_uniform_formula():
 
 def test_analysis_reexports_the_one_routine():
     from flexride_ros.solver import frequencies
+
     assert analysis.natural_frequencies is frequencies.natural_frequencies

@@ -3,6 +3,7 @@ the package ``__init__`` importing everything first (an import cycle then fails 
 initialised module), and no solver-side module imports another module's private
 (underscore) names (checked on the source with ``ast``; tests/test_import_rules.py applies
 the same rule to the whole package)."""
+
 from __future__ import annotations
 
 import ast
@@ -48,11 +49,15 @@ def private_imports(roots=None) -> list[str]:
                     continue
                 for alias in node.names:
                     if alias.name.startswith("_") and not alias.name.startswith("__"):
-                        bad.append(f"{path.relative_to(REPO)}:{node.lineno}: from {target} import {alias.name}")
+                        bad.append(
+                            f"{path.relative_to(REPO)}:{node.lineno}: from {target} import {alias.name}"
+                        )
             elif isinstance(node, ast.Import):
                 for alias in node.names:
                     if alias.name.startswith("flexride_ros") and any(
-                            part.startswith("_") and not part.startswith("__") for part in alias.name.split(".")):
+                        part.startswith("_") and not part.startswith("__")
+                        for part in alias.name.split(".")
+                    ):
                         bad.append(f"{path.relative_to(REPO)}:{node.lineno}: import {alias.name}")
     return bad
 
@@ -63,7 +68,9 @@ def test_the_checker_sees_a_private_import(tmp_path):
     pkg.mkdir(parents=True)
     (pkg / "__init__.py").write_text("")
     (pkg / "a.py").write_text("def _hidden():\n    pass\n")
-    (pkg / "b.py").write_text("def f():\n    from .a import _hidden\n    from flexride_ros.solver.a import _hidden as h\n")
+    (pkg / "b.py").write_text(
+        "def f():\n    from .a import _hidden\n    from flexride_ros.solver.a import _hidden as h\n"
+    )
     global REPO
     saved, REPO = REPO, tmp_path
     try:
@@ -93,9 +100,13 @@ print(" ".join(loaded))
 @pytest.mark.parametrize("name", SOLVER_MODULES)
 def test_each_solver_module_imports_alone(name):
     code = ALONE.format(path=str(PKG / "solver"), name=name)
-    res = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=120)
+    res = subprocess.run(
+        [sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=120
+    )
     assert res.returncode == 0, res.stderr[-2000:]
     loaded = res.stdout.split()
     assert f"flexride_ros.solver.{name}" in loaded
-    if name in ("names", "params", "beam", "system"):       # the bottom layers pull in nothing above
-        assert not {"flexride_ros.solver.model", "flexride_ros.solver.analysis"} & set(loaded), loaded
+    if name in ("names", "params", "beam", "system"):  # the bottom layers pull in nothing above
+        assert not {"flexride_ros.solver.model", "flexride_ros.solver.analysis"} & set(loaded), (
+            loaded
+        )

@@ -23,6 +23,7 @@ FOH road equals the generator's linear interpolation; at 4 kHz the hold's attenu
 ``sinc^2(f / rate)`` is below 1.7 % in power at the band top (200 Hz) and far less where the
 outputs checked have their power.
 """
+
 from __future__ import annotations
 
 import math
@@ -32,35 +33,53 @@ import pytest
 import scipy.integrate
 
 from flexride_ros.solver import (
-    build_model, comfort_metrics, discretize, frf, iso8608_psd, make_road_source,
-    params_from_mapping, simulate_batch)
+    build_model,
+    comfort_metrics,
+    discretize,
+    frf,
+    iso8608_psd,
+    make_road_source,
+    params_from_mapping,
+    simulate_batch,
+)
 from flexride_ros.config import load_preset
 from flexride_ros.solver.spectral import SpectralResult, spectral_response
 
-WHEELS = {"wheels.front.mass": 45.0, "wheels.front.tyre_stiffness": 2.0e5, "wheels.front.tyre_damping": 150.0,
-          "wheels.rear.mass": 38.0, "wheels.rear.tyre_stiffness": 1.8e5, "wheels.rear.tyre_damping": 120.0}
+WHEELS = {
+    "wheels.front.mass": 45.0,
+    "wheels.front.tyre_stiffness": 2.0e5,
+    "wheels.front.tyre_damping": 150.0,
+    "wheels.rear.mass": 38.0,
+    "wheels.rear.tyre_stiffness": 1.8e5,
+    "wheels.rear.tyre_damping": 120.0,
+}
 
 
 def random_asymmetric_params(seed: int = 7):
     """A random vehicle, front and rear different, offset attachments (general FEM chassis path)."""
     rng = np.random.default_rng(seed)
     L = float(rng.uniform(3.5, 5.0))
-    return params_from_mapping({
-        "vehicle.mass": float(rng.uniform(400, 900)), "vehicle.length": L,
-        "vehicle.area_moment": float(rng.uniform(1.5e-5, 4e-5)),
-        "suspension.front.stiffness": float(rng.uniform(2e4, 5e4)),
-        "suspension.rear.stiffness": float(rng.uniform(2e4, 5e4)),
-        "suspension.front.damping": float(rng.uniform(1500, 3500)),
-        "suspension.rear.damping": float(rng.uniform(1500, 3500)),
-        "suspension.front.position": float(rng.uniform(0.2, 0.6)),
-        "suspension.rear.position": float(rng.uniform(0.3, 0.8)),
-        "model.structural_damping": 0.02,
-        # 4 bending modes: from 6 on, the augmented general-chassis basis of this vehicle gives a
-        # mass matrix of condition 6e12 .. 3e15 (build_model refuses it; reported to the solver)
-        "model.flexible_modes": 4,
-        "wheels.front.mass": float(rng.uniform(30, 50)), "wheels.front.tyre_stiffness": 1.9e5,
-        "wheels.rear.mass": float(rng.uniform(30, 50)), "wheels.rear.tyre_stiffness": 2.1e5,
-    })
+    return params_from_mapping(
+        {
+            "vehicle.mass": float(rng.uniform(400, 900)),
+            "vehicle.length": L,
+            "vehicle.area_moment": float(rng.uniform(1.5e-5, 4e-5)),
+            "suspension.front.stiffness": float(rng.uniform(2e4, 5e4)),
+            "suspension.rear.stiffness": float(rng.uniform(2e4, 5e4)),
+            "suspension.front.damping": float(rng.uniform(1500, 3500)),
+            "suspension.rear.damping": float(rng.uniform(1500, 3500)),
+            "suspension.front.position": float(rng.uniform(0.2, 0.6)),
+            "suspension.rear.position": float(rng.uniform(0.3, 0.8)),
+            "model.structural_damping": 0.02,
+            # 4 bending modes: from 6 on, the augmented general-chassis basis of this vehicle gives a
+            # mass matrix of condition 6e12 .. 3e15 (build_model refuses it; reported to the solver)
+            "model.flexible_modes": 4,
+            "wheels.front.mass": float(rng.uniform(30, 50)),
+            "wheels.front.tyre_stiffness": 1.9e5,
+            "wheels.rear.mass": float(rng.uniform(30, 50)),
+            "wheels.rear.tyre_stiffness": 2.1e5,
+        }
+    )
 
 
 MODELS = {
@@ -86,18 +105,35 @@ def _with_modes(params, n):
     from dataclasses import replace
 
     from flexride_ros.solver.params import params_to_flat
-    return params_from_mapping({**params_to_flat(replace(params, model=replace(params.model, flexible_modes=n)))})
+
+    return params_from_mapping(
+        {**params_to_flat(replace(params, model=replace(params.model, flexible_modes=n)))}
+    )
 
 
 @pytest.fixture(scope="module", params=list(MODELS))
 def td_model(request):
-    params = {"paper": lambda: load_preset("paper"), "wheels": lambda: params_from_mapping(WHEELS),
-              "asymmetric": random_asymmetric_params}[request.param]()
+    params = {
+        "paper": lambda: load_preset("paper"),
+        "wheels": lambda: params_from_mapping(WHEELS),
+        "asymmetric": random_asymmetric_params,
+    }[request.param]()
     m = build_model(_with_modes(params, TD_MODES))
-    f_max = max(p.imag for p in np.linalg.eigvals(np.block([
-        [np.zeros((m.system.n_dof,) * 2), np.eye(m.system.n_dof)],
-        [-np.linalg.solve(m.system.M, m.system.K), -np.linalg.solve(m.system.M, m.system.C)]]))) / (2 * np.pi)
-    assert f_max < 1000.0, f_max          # below the 2 kHz runs' Nyquist
+    f_max = max(
+        p.imag
+        for p in np.linalg.eigvals(
+            np.block(
+                [
+                    [np.zeros((m.system.n_dof,) * 2), np.eye(m.system.n_dof)],
+                    [
+                        -np.linalg.solve(m.system.M, m.system.K),
+                        -np.linalg.solve(m.system.M, m.system.C),
+                    ],
+                ]
+            )
+        )
+    ) / (2 * np.pi)
+    assert f_max < 1000.0, f_max  # below the 2 kHz runs' Nyquist
     return m
 
 
@@ -105,26 +141,46 @@ def _psd_point(model, name, V, road_class="C"):
     j = model.outputs.names.index(name)
 
     def g(f):
-        H = frf(model, [2 * np.pi * f], input="both", wheelbase_m=model.wheelbase,
-                speed_mps=V).H[0, j]
+        H = frf(model, [2 * np.pi * f], input="both", wheelbase_m=model.wheelbase, speed_mps=V).H[
+            0, j
+        ]
         return abs(H) ** 2 * float(iso8608_psd(f / V, road_class)) / V
+
     return g
 
 
 # ------------------------------------------------------------------------- numeric integration
 
+
 @pytest.mark.parametrize("V", [8.0, 25.0])
 def test_rms_equals_adaptive_quadrature(model, V):
     res = spectral_response(model, "C", V)
-    poles = np.linalg.eigvals(np.block([[np.zeros((model.system.n_dof,) * 2), np.eye(model.system.n_dof)],
-                                        [-np.linalg.solve(model.system.M, model.system.K),
-                                         -np.linalg.solve(model.system.M, model.system.C)]]))
+    poles = np.linalg.eigvals(
+        np.block(
+            [
+                [np.zeros((model.system.n_dof,) * 2), np.eye(model.system.n_dof)],
+                [
+                    -np.linalg.solve(model.system.M, model.system.K),
+                    -np.linalg.solve(model.system.M, model.system.C),
+                ],
+            ]
+        )
+    )
     lo, hi = 0.01 * V, 10.0 * V
     pts = sorted({p.imag / (2 * np.pi) for p in poles if lo < p.imag / (2 * np.pi) < hi})
-    names = ["bounce", "accel_cg", "susp_defl_rear"] + [n for n in model.outputs.names if n.startswith("tyre_load")]
+    names = ["bounce", "accel_cg", "susp_defl_rear"] + [
+        n for n in model.outputs.names if n.startswith("tyre_load")
+    ]
     for name in names:
-        q, err = scipy.integrate.quad(_psd_point(model, name, V), lo, hi, points=pts or None, limit=4000,
-                                      epsabs=0.0, epsrel=1e-10)
+        q, err = scipy.integrate.quad(
+            _psd_point(model, name, V),
+            lo,
+            hi,
+            points=pts or None,
+            limit=4000,
+            epsabs=0.0,
+            epsrel=1e-10,
+        )
         assert err < 1e-8 * q
         # the grid's trapezoid error is < 5e-4 of the mean square (measured <= 2e-4 on these cases);
         # the coarse-grid estimate is of that order (an indication, not a bound)
@@ -132,10 +188,18 @@ def test_rms_equals_adaptive_quadrature(model, V):
         assert res.rel_error[name] < 2e-3, name
     # Wk-weighted a_w against quad of |W|^2 S_acc
     from flexride_ros.solver import weighting_response
+
     g = _psd_point(model, "accel_cg", V)
-    q, _ = scipy.integrate.quad(lambda f: g(f) * abs(weighting_response("Wk", f)) ** 2, lo, hi, points=pts or None,
-                                limit=4000, epsabs=0.0, epsrel=1e-10)
-    assert res.a_w ** 2 == pytest.approx(q, rel=5e-4)
+    q, _ = scipy.integrate.quad(
+        lambda f: g(f) * abs(weighting_response("Wk", f)) ** 2,
+        lo,
+        hi,
+        points=pts or None,
+        limit=4000,
+        epsabs=0.0,
+        epsrel=1e-10,
+    )
+    assert res.a_w**2 == pytest.approx(q, rel=5e-4)
     assert res.weighted_rms["Wk"] == res.a_w
 
 
@@ -164,11 +228,19 @@ def test_result_api_and_json():
     np.testing.assert_array_equal(res["bounce"], res.psd[:, 0])
 
 
-@pytest.mark.parametrize("kwargs, word", [
-    ({"speed_mps": -1.0}, "speed_mps"), ({"speed_mps": math.nan}, "speed_mps"), ({"road_class": "Z"}, "road_class"),
-    ({"n_min": 1.0, "n_max": 0.5}, "n_min"), ({"outputs": ["nope"]}, "outputs"), ({"weighting": "Wx"}, "weighting"),
-    ({"road_psd": lambda n: -n}, "road_psd"), ({"n_freq": 3}, "n_freq"),
-])
+@pytest.mark.parametrize(
+    "kwargs, word",
+    [
+        ({"speed_mps": -1.0}, "speed_mps"),
+        ({"speed_mps": math.nan}, "speed_mps"),
+        ({"road_class": "Z"}, "road_class"),
+        ({"n_min": 1.0, "n_max": 0.5}, "n_min"),
+        ({"outputs": ["nope"]}, "outputs"),
+        ({"weighting": "Wx"}, "weighting"),
+        ({"road_psd": lambda n: -n}, "road_psd"),
+        ({"n_freq": 3}, "n_freq"),
+    ],
+)
 def test_bad_input_names_the_parameter(kwargs, word):
     with pytest.raises(ValueError, match=word):
         spectral_response(MODELS["paper"](), **kwargs)
@@ -176,10 +248,18 @@ def test_bad_input_names_the_parameter(kwargs, word):
 
 # ------------------------------------------------------------------------- time domain
 
+
 def _simulate_road(model, V, rate, length, seed, t_start, n):
     dm = discretize(model, 1.0 / rate)
-    src = make_road_source("iso8608", road_class="C", seed=seed, length=length, dx=V / rate, speed=V,
-                           wheelbase=model.wheelbase)
+    src = make_road_source(
+        "iso8608",
+        road_class="C",
+        seed=seed,
+        length=length,
+        dx=V / rate,
+        speed=V,
+        wheelbase=model.wheelbase,
+    )
     front, rear = src.sample(t_start + np.arange(n) / rate)
     return simulate_batch(dm, np.column_stack([front, rear]))
 
@@ -197,9 +277,10 @@ def test_full_period_time_domain_equals_harmonic_sum_and_spectral(td_model):
     dn = 1.0 / length
     k = np.arange(int(round(0.01 * length)), int(round(10.0 * length)) + 1)
     n_k = k * dn
-    H = frf(model, 2 * np.pi * V * n_k, input="both", wheelbase_m=model.wheelbase,
-            speed_mps=V).H
-    names = FULL_PERIOD_OUTPUTS + tuple(n for n in model.outputs.names if n.startswith("tyre_load"))
+    H = frf(model, 2 * np.pi * V * n_k, input="both", wheelbase_m=model.wheelbase, speed_mps=V).H
+    names = FULL_PERIOD_OUTPUTS + tuple(
+        n for n in model.outputs.names if n.startswith("tyre_load")
+    )
     for name in names:
         j = model.outputs.names.index(name)
         y = res.outputs[warm:, j]
@@ -214,7 +295,7 @@ def test_full_period_time_domain_equals_harmonic_sum_and_spectral(td_model):
         assert ms_sum == pytest.approx(sp.rms[name] ** 2, rel=0.035), name
     # a_w: the Wk filter of flexride comfort on accel_cg over the same period
     acc = res.outputs[:, model.outputs.names.index("accel_cg")]
-    cm = comfort_metrics(acc[warm - int(20 * rate):], rate, "Wk", discard_s=20.0)
+    cm = comfort_metrics(acc[warm - int(20 * rate) :], rate, "Wk", discard_s=20.0)
     assert cm.a_w == pytest.approx(sp.a_w, rel=0.01)
 
 
@@ -234,24 +315,37 @@ def _seeded_check(model, names, n_seeds, T, rate=2000.0, length=10_000.0):
     cols = [n_ for n_ in names if n_ != "a_w"] + ["accel_cg"]
     est = {name: [] for name in names}
     for seed in range(n_seeds):
-        src = make_road_source("iso8608", road_class="C", seed=seed, length=length, dx=V / rate, speed=V,
-                               wheelbase=model.wheelbase)
+        src = make_road_source(
+            "iso8608",
+            road_class="C",
+            seed=seed,
+            length=length,
+            dx=V / rate,
+            speed=V,
+            wheelbase=model.wheelbase,
+        )
         front, rear = src.sample(0.37 * length / V * (seed % 3) + np.arange(warm + n) / rate)
         res = simulate_batch(dm, np.column_stack([front, rear]), names=cols)
         for name in names:
             if name == "a_w":
-                est[name].append(comfort_metrics(res["accel_cg"], rate, "Wk", discard_s=warm / rate).a_w)
+                est[name].append(
+                    comfort_metrics(res["accel_cg"], rate, "Wk", discard_s=warm / rate).a_w
+                )
             else:
                 est[name].append(math.sqrt(float(np.mean(res[name][warm:] ** 2))))
     for name, values in est.items():
-        S = sp["accel_cg"] * np.abs(weighting_response("Wk", sp.freq_hz)) ** 2 if name == "a_w" else sp[name]
+        S = (
+            sp["accel_cg"] * np.abs(weighting_response("Wk", sp.freq_hz)) ** 2
+            if name == "a_w"
+            else sp[name]
+        )
         ms = scipy.integrate.trapezoid(S, sp.freq_hz)
-        se_one = 0.5 * math.sqrt(scipy.integrate.trapezoid(S ** 2, sp.freq_hz) / T) / ms
+        se_one = 0.5 * math.sqrt(scipy.integrate.trapezoid(S**2, sp.freq_hz) / T) / ms
         se_mean = se_one / math.sqrt(n_seeds)
         ref = sp.a_w if name == "a_w" else sp.rms[name]
         rel = np.mean(values) / ref - 1
         bias = 0.008 if name == "a_w" else 0.002
-        assert 3 * se_mean + bias < 0.03, (name, se_mean)     # the check is sharp enough for 3 %
+        assert 3 * se_mean + bias < 0.03, (name, se_mean)  # the check is sharp enough for 3 %
         assert abs(rel) < 3 * se_mean + bias, (name, rel, se_mean)
         # the scatter across seeds does not exceed the estimate (sd of n_seeds - 1 dof: < 1.8 se with
         # probability > 0.999). It may be smaller: a window of 20 % of the road period sees a good part
@@ -264,7 +358,8 @@ def test_seeded_roads_statistical_agreement(td_model):
     model = td_model
     """Broad-band outputs and a_w: 8 seeds x 100 s (relative standard error of the mean <= 0.6 %)."""
     names = ["a_w", "deflection_mid"] + [
-        n_ for n_ in model.outputs.names if n_.startswith("tyre_load")]
+        n_ for n_ in model.outputs.names if n_.startswith("tyre_load")
+    ]
     _seeded_check(model, names, n_seeds=8, T=100.0)
 
 
@@ -272,8 +367,13 @@ def test_seeded_roads_statistical_agreement(td_model):
 def test_seeded_roads_statistical_agreement_bounce_pitch(td_model):
     model = td_model
     """Narrow-band outputs (bounce: about 7 % standard error per 100 s): 16 seeds x 400 s."""
-    _seeded_check(model, ["bounce", "pitch", "susp_defl_front", "susp_defl_rear"], n_seeds=16, T=400.0,
-                  length=40_000.0)
+    _seeded_check(
+        model,
+        ["bounce", "pitch", "susp_defl_front", "susp_defl_rear"],
+        n_seeds=16,
+        T=400.0,
+        length=40_000.0,
+    )
 
 
 # ------------------------------------------ accelerations of the default (automatic-count) model
@@ -281,9 +381,13 @@ def test_seeded_roads_statistical_agreement_bounce_pitch(td_model):
 # anti-alias against the kHz bending modes (solver/discrete.py; docs/measurements.md, "Acceleration outputs: instantaneous samples vs step means",
 # python -m bench.aliasing). 4 seeds x 100 s: standard error of the mean 0.72 % of a_w.
 
+
 @pytest.fixture(scope="module")
 def default_models():
-    return {"paper": build_model(load_preset("paper")), "wheels": build_model(params_from_mapping(WHEELS))}
+    return {
+        "paper": build_model(load_preset("paper")),
+        "wheels": build_model(params_from_mapping(WHEELS)),
+    }
 
 
 @pytest.mark.parametrize("vehicle, rate", [("paper", 4000.0), ("wheels", 1000.0)])
@@ -291,7 +395,9 @@ def test_default_model_mean_acceleration_a_w_equals_spectral(default_models, veh
     """Within 3 standard errors plus the FOH allowance of _seeded_check; with instantaneous samples
     the paper car is at +28 % at 4 kHz (bench.aliasing), far outside."""
     model = default_models[vehicle]
-    assert model.params.model.acceleration_output == "mean" and model.params.model.flexible_modes >= 8
+    assert (
+        model.params.model.acceleration_output == "mean" and model.params.model.flexible_modes >= 8
+    )
     _seeded_check(model, ["a_w"], n_seeds=4, T=100.0, rate=rate)
 
 
@@ -313,23 +419,39 @@ def test_default_model_mean_acceleration_a_w_at_1khz_is_the_predicted_alias(defa
     spectral = spectral_response(model, "C", 20.0).a_w
     instant = expected_a_w(model, 1000.0, "instant")
     assert abs(expected / spectral - 1) < 0.5 * abs(instant / spectral - 1)
-    assert abs(expected / spectral - 1) < 0.035                  # +2.2 % (docs/measurements.md, "Acceleration outputs: instantaneous samples vs step means")
+    assert (
+        abs(expected / spectral - 1) < 0.035
+    )  # +2.2 % (docs/measurements.md, "Acceleration outputs: instantaneous samples vs step means")
 
 
 # ------------------------------------------------------------------------- CLI
+
 
 def _flexride(*args):
     import subprocess
     import sys
 
-    return subprocess.run([sys.executable, "-W", "ignore::RuntimeWarning", "-m", "flexride_ros.cli", *map(str, args)], capture_output=True,
-                          text=True, timeout=120)
+    return subprocess.run(
+        [
+            sys.executable,
+            "-W",
+            "ignore::RuntimeWarning",
+            "-m",
+            "flexride_ros.cli",
+            *map(str, args),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
 
 
 def test_cli_json_and_table():
     import json
 
-    res = _flexride("spectral", "--preset", "paper", "--road-class", "D", "--speed", "12", "--json")
+    res = _flexride(
+        "spectral", "--preset", "paper", "--road-class", "D", "--speed", "12", "--json"
+    )
     assert res.returncode == 0, res.stderr
     d = json.loads(res.stdout)
     ref = spectral_response(MODELS["paper"](), "D", 12.0)
@@ -339,11 +461,18 @@ def test_cli_json_and_table():
     assert res.returncode == 0 and "a_w (Wk, accel_cg)" in res.stdout and "pitch" in res.stdout
 
 
-@pytest.mark.parametrize("args, needle", [
-    (["--speed", "nan"], "--speed"), (["--speed", "-3"], "--speed"), (["--road-class", "Q"], "--road-class"),
-    (["--outputs", "nope"], "--outputs"), (["--n-min", "2", "--n-max", "1"], "--n-min"),
-    (["--weighting", "Wz"], "--weighting"), (["--flexible-modes", "-1"], "flexible"),
-])
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["--speed", "nan"], "--speed"),
+        (["--speed", "-3"], "--speed"),
+        (["--road-class", "Q"], "--road-class"),
+        (["--outputs", "nope"], "--outputs"),
+        (["--n-min", "2", "--n-max", "1"], "--n-min"),
+        (["--weighting", "Wz"], "--weighting"),
+        (["--flexible-modes", "-1"], "flexible"),
+    ],
+)
 def test_cli_bad_input_one_line_exit_2(args, needle):
     res = _flexride("spectral", *args)
     lines = [ln for ln in res.stderr.splitlines() if ln.strip()]

@@ -1,5 +1,6 @@
 """State-space export (issue 5, item 4): files round-trip, and the exported (A, B, C, D, E)
 simulated with scipy.signal.lsim equals simulate_batch."""
+
 from __future__ import annotations
 
 import json
@@ -20,7 +21,9 @@ from support import WHEELS
 def lsim_exported(ss, t, u, z0=None):
     """y = lsim(A, B, C, D) + E u' (left difference of u, the solver's convention)."""
     x0 = np.zeros(len(ss["A"])) if z0 is None else z0 - ss["B1"] @ u[0]
-    _, y, _ = scipy.signal.lsim(scipy.signal.StateSpace(ss["A"], ss["B"], ss["C"], ss["D"]), u, t, X0=x0)
+    _, y, _ = scipy.signal.lsim(
+        scipy.signal.StateSpace(ss["A"], ss["B"], ss["C"], ss["D"]), u, t, X0=x0
+    )
     du = np.vstack([np.zeros((1, u.shape[1])), np.diff(u, axis=0) / (t[1] - t[0])])
     return y + du @ ss["E"].T
 
@@ -30,11 +33,25 @@ def lsim_exported(ss, t, u, z0=None):
 _SMALL = {"model.basis": "analytical", "model.flexible_modes": 2}
 
 
-@pytest.mark.parametrize("mapping", [
-    _SMALL,
-    {**_SMALL, **WHEELS, "actuators.enabled": True, "output.seats": [1.0, 3.0], "model.structural_damping": 0.02},
-    {"model.type": "rigid", "wheels.front.mass": 40.0, "wheels.front.tyre_stiffness": 2e5, "actuators.enabled": True},
-])
+@pytest.mark.parametrize(
+    "mapping",
+    [
+        _SMALL,
+        {
+            **_SMALL,
+            **WHEELS,
+            "actuators.enabled": True,
+            "output.seats": [1.0, 3.0],
+            "model.structural_damping": 0.02,
+        },
+        {
+            "model.type": "rigid",
+            "wheels.front.mass": 40.0,
+            "wheels.front.tyre_stiffness": 2e5,
+            "actuators.enabled": True,
+        },
+    ],
+)
 def test_lsim_of_export_equals_simulate_batch(mapping, tmp_path):
     model = build_model(params_from_mapping(mapping))
     dt = 1e-3
@@ -47,12 +64,16 @@ def test_lsim_of_export_equals_simulate_batch(mapping, tmp_path):
         u[:, 2:] = 300.0 * rng.normal(size=(len(t), 2))
         u[0, 2:] = 0.0
     ss = load_state_space(export_state_space(model, tmp_path / "m.npz"))
-    res = simulate_batch(discretize(model.system, model.outputs, dt, acceleration_output="instant"), u)
+    res = simulate_batch(
+        discretize(model.system, model.outputs, dt, acceleration_output="instant"), u
+    )
     y = lsim_exported(ss, t, u)
     scale = np.maximum(np.abs(res.outputs).max(axis=0), 1e-300)
     err = np.max(np.abs(y - res.outputs) / scale)
     assert err < 1e-8, err
-    assert ss["output_names"] == list(res.names) and ss["input_names"] == list(model.system.input_names)
+    assert ss["output_names"] == list(res.names) and ss["input_names"] == list(
+        model.system.input_names
+    )
 
 
 def test_json_and_npz_agree_and_are_documented(tmp_path):

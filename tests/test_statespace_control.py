@@ -7,6 +7,7 @@
   is what the velocity form is for), and ``to_scipy()`` refuses those outputs.
 * ``scipy.signal.lsim`` of ``to_scipy()`` equals ``simulate_batch`` where it applies.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -21,35 +22,38 @@ from flexride_ros.solver import build_model, discretize, simulate_batch, state_s
 from flexride_ros.config import load_preset  # noqa: E402
 from flexride_ros.solver.params import ModelOptions  # noqa: E402
 
-W1, W2 = 2 * np.pi * 1.1, 2 * np.pi * 3.7     # rad/s, road harmonics
-T_RAMP = 0.3                                  # s, smooth start (the road and its slope start at 0)
+W1, W2 = 2 * np.pi * 1.1, 2 * np.pi * 3.7  # rad/s, road harmonics
+T_RAMP = 0.3  # s, smooth start (the road and its slope start at 0)
 
 
 def road(t):
     s = np.clip(t, 0.0, None)
-    ramp = 1.0 - np.exp(-(s / T_RAMP) ** 2)
+    ramp = 1.0 - np.exp(-((s / T_RAMP) ** 2))
     return (0.01 * np.sin(W1 * s) + 0.004 * np.sin(W2 * s + 0.3)) * ramp
 
 
 def road_velocity(t):
     """The exact derivative of :func:`road` (m/s), written out (not a finite difference)."""
     s = np.clip(t, 0.0, None)
-    g = np.exp(-(s / T_RAMP) ** 2)
+    g = np.exp(-((s / T_RAMP) ** 2))
     f = 0.01 * np.sin(W1 * s) + 0.004 * np.sin(W2 * s + 0.3)
     df = 0.01 * W1 * np.cos(W1 * s) + 0.004 * W2 * np.cos(W2 * s + 0.3)
-    return np.where(t > 0.0, df * (1.0 - g) + f * 2.0 * s / T_RAMP ** 2 * g, 0.0)
+    return np.where(t > 0.0, df * (1.0 - g) + f * 2.0 * s / T_RAMP**2 * g, 0.0)
 
 
 @pytest.fixture(scope="module")
 def model():
     # pinned: the paper vehicle with its 2 analytical bending modes (the project defaults may change)
-    return build_model(dataclasses.replace(load_preset("paper"), model=ModelOptions(flexible_modes=2,
-                                                                                   basis="analytical")))
+    return build_model(
+        dataclasses.replace(
+            load_preset("paper"), model=ModelOptions(flexible_modes=2, basis="analytical")
+        )
+    )
 
 
 def _roads(model, dt, duration_s=1.0):
     t = np.arange(0.0, duration_s + dt / 2, dt)
-    tau = model.wheelbase / 10.0                       # 10 m/s: rear = front delayed
+    tau = model.wheelbase / 10.0  # 10 m/s: rear = front delayed
     u = np.column_stack([road(t), road(t - tau)])
     du = np.column_stack([road_velocity(t), road_velocity(t - tau)])
     return t, u, du
@@ -62,7 +66,9 @@ def _batch_with_exact_velocity(model, dt, t, u, du):
     ``E u'`` term uses the left slope (u_k - u_{k-1}) / dt, an O(dt) convention. Replacing it
     by the exact derivative makes both sides describe the same smooth road.
     """
-    res = simulate_batch(discretize(model, dt, acceleration_output="instant"), u)   # sample values, as lsim
+    res = simulate_batch(
+        discretize(model, dt, acceleration_output="instant"), u
+    )  # sample values, as lsim
     left = np.vstack([np.zeros((1, u.shape[1])), np.diff(u, axis=0) / dt])
     return res, res.outputs + (du - left) @ state_space(model).E.T
 
@@ -77,12 +83,14 @@ def test_velocity_form_in_python_control_equals_simulate_batch(model):
     ssv = state_space(model, velocity_inputs=True)
     assert ssv.input_names == ("front", "rear", "front_velocity", "rear_velocity")
     assert not np.any(ssv.E) and not np.any(ssv.B1)
-    sysv = control.ss(ssv.A, ssv.B, ssv.C, ssv.D)        # taken as is: proper, no E
+    sysv = control.ss(ssv.A, ssv.B, ssv.C, ssv.D)  # taken as is: proper, no E
     worst = {}
     for dt in (2e-4, 1e-4):
         t, u, du = _roads(model, dt)
         res, ref = _batch_with_exact_velocity(model, dt, t, u, du)
-        y = control.forced_response(sysv, T=t, U=np.hstack([u, du]).T, X0=np.zeros(len(ssv.A))).outputs.T
+        y = control.forced_response(
+            sysv, T=t, U=np.hstack([u, du]).T, X0=np.zeros(len(ssv.A))
+        ).outputs.T
         err = _rel_err(y, ref)
         worst[dt] = err
         # The two discretizations differ only inside each sample: the batch drives the state
@@ -104,8 +112,9 @@ def test_shifted_abcd_alone_drops_e_and_to_scipy_refuses_those_outputs(model):
     t, u, du = _roads(model, dt)
     ss = state_space(model)
     res, ref = _batch_with_exact_velocity(model, dt, t, u, du)
-    y = control.forced_response(control.ss(ss.A, ss.B, ss.C, ss.D), T=t, U=u.T,
-                                X0=np.zeros(len(ss.A))).outputs.T
+    y = control.forced_response(
+        control.ss(ss.A, ss.B, ss.C, ss.D), T=t, U=u.T, X0=np.zeros(len(ss.A))
+    ).outputs.T
     i = res.index("accel_cg")
     # without E u' the CG acceleration is off by the order of itself on this road
     assert np.abs(y[:, i] - ref[:, i]).max() > 0.2 * np.abs(ref[:, i]).max()
@@ -147,7 +156,14 @@ def test_velocity_form_of_an_actuated_model_keeps_the_force_inputs():
 
     m = build_model(params_from_mapping({**WHEELS, "actuators.enabled": True}))
     ssv = state_space(m, velocity_inputs=True)
-    assert ssv.input_names == ("front", "rear", "force_front", "force_rear", "front_velocity", "rear_velocity")
+    assert ssv.input_names == (
+        "front",
+        "rear",
+        "force_front",
+        "force_rear",
+        "front_velocity",
+        "rear_velocity",
+    )
     assert ssv.input_units == ("m", "m", "N", "N", "m/s", "m/s")
     # the same frequency response as the shifted form with u' = j w u (forces have no u' term)
     ss = state_space(m)

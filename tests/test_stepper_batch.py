@@ -4,6 +4,7 @@ The stepper is checked against the allocating reference step of the DiscreteMode
 validated against solve_ivp / closed forms in test_discrete.py); the batch run against the
 stepper, for every method, across chunk boundaries.
 """
+
 from __future__ import annotations
 
 import sys
@@ -37,15 +38,22 @@ def critically_damped_system():
     """Two identical critically damped 1-DOF oscillators: defective (Jordan) poles of Phi."""
     M = np.eye(2)
     K = np.diag([400.0, 400.0])
-    C = np.diag([40.0, 40.0])                   # c = 2 sqrt(k m): double pole at -20
+    C = np.diag([40.0, 40.0])  # c = 2 sqrt(k m): double pole at -20
     s = SecondOrderSystem(M, C, K, np.diag([400.0, 400.0]), np.diag([40.0, 0.0]), ("a", "b"))
-    o = OutputMap(("a", "b", "acc_a"), np.array([[1.0, 0], [0, 1.0], [0, 0]]), np.zeros((3, 2)),
-                  np.array([[0, 0], [0, 0], [1.0, 0]]), np.zeros((3, 2)), np.zeros((3, 2)),
-                  ("m", "m", "m/s^2"))
+    o = OutputMap(
+        ("a", "b", "acc_a"),
+        np.array([[1.0, 0], [0, 1.0], [0, 0]]),
+        np.zeros((3, 2)),
+        np.array([[0, 0], [0, 0], [1.0, 0]]),
+        np.zeros((3, 2)),
+        np.zeros((3, 2)),
+        ("m", "m", "m/s^2"),
+    )
     return s, o
 
 
 # ---- stepper ------------------------------------------------------------------------------
+
 
 @pytest.mark.parametrize("mode", ["instant", "mean"])
 def test_stepper_matches_reference_step_and_fast_path(mode):
@@ -60,8 +68,12 @@ def test_stepper_matches_reference_step_and_fast_path(mode):
         zt_prev, zt = zt, dm.step_shifted(zt, u[k - 1], u[k])
         y_ref = dm.output_after_step(zt_prev, u[k - 1], zt, u[k])
         if mode == "instant":
-            np.testing.assert_allclose(y_ref, dm.output_shifted(zt, u[k], (u[k] - u[k - 1]) / dm.dt),
-                                       rtol=0, atol=1e-14 * np.abs(y_ref).max())
+            np.testing.assert_allclose(
+                y_ref,
+                dm.output_shifted(zt, u[k], (u[k] - u[k - 1]) / dm.dt),
+                rtol=0,
+                atol=1e-14 * np.abs(y_ref).max(),
+            )
         y_fast = st_fast.step(u[k, 0], u[k, 1])
         y_gen = st_gen.step_inputs(u[k])
         np.testing.assert_allclose(y_fast, y_ref, rtol=0, atol=1e-12 * np.abs(y_ref).max())
@@ -78,7 +90,7 @@ def test_initial_outputs_time_and_count():
     np.testing.assert_allclose(st.outputs, dm.output(dm.static_state(u0), u0, np.zeros(2)))
     assert st.time_s == 1.5 and st.step_count == 0
     y = st.step(0.02, -0.01)
-    assert y is st.step(0.02, -0.01)            # the documented reused buffer
+    assert y is st.step(0.02, -0.01)  # the documented reused buffer
     assert st.step_count == 2 and st.time_s == pytest.approx(1.504, abs=1e-15)
     assert st.get("x1") == y[0] and st.output_names == o.names
     with pytest.raises(KeyError, match="x1"):
@@ -147,9 +159,11 @@ def test_generic_inputs_and_shape_errors():
     st = Stepper(dm)
     u = rough_road(30, 3, 4)
     Y, _ = stepper_outputs(dm, u)
-    np.testing.assert_allclose(Y, simulate_batch(dm, u).outputs, rtol=0, atol=1e-10 * np.abs(Y).max())
+    np.testing.assert_allclose(
+        Y, simulate_batch(dm, u).outputs, rtol=0, atol=1e-10 * np.abs(Y).max()
+    )
     with pytest.raises(TypeError, match="step_inputs"):
-        st.step(0.0, 0.0)                       # 3-input model: the 2-input fast path refuses
+        st.step(0.0, 0.0)  # 3-input model: the 2-input fast path refuses
     before = st.state
     with pytest.raises(ValueError, match=r"shape \(3,\)"):
         st.step_inputs([1.0, 2.0])
@@ -170,7 +184,7 @@ def test_step_allocates_nothing(mode):
     st = Stepper(discretize(s, o, 1e-3, acceleration_output=mode))
     road = [float(x) for x in np.linspace(0, 0.01, 1000)]
     for _ in range(100):
-        st.step(0.001, 0.002)                   # warm up (lazy internals)
+        st.step(0.001, 0.002)  # warm up (lazy internals)
     tracemalloc.start()
     try:
         blocks0 = sys.getallocatedblocks()
@@ -184,12 +198,13 @@ def test_step_allocates_nothing(mode):
     finally:
         tracemalloc.stop()
     # One (30,) output array would be >= 240 bytes of data plus a ~100-byte header.
-    assert peak - cur0 < 200, (peak - cur0)
+    assert peak - cur0 < 200, peak - cur0
     assert cur1 - cur0 < 100
     assert abs(blocks1 - blocks0) <= 5
 
 
 # ---- batch --------------------------------------------------------------------------------
+
 
 @pytest.mark.parametrize("method", ["auto", "modal", "blocked", "dlsim"])
 @pytest.mark.parametrize("seed", [21, 22])
@@ -200,10 +215,12 @@ def test_batch_equals_stepper(method, seed, mode):
     u = rough_road(700, 2, seed)
     z0 = np.random.default_rng(seed).normal(size=8) * 1e-3
     Y, st = stepper_outputs(dm, u, z0)
-    r = simulate_batch(dm, u, z0, method=method, chunk=97)       # many chunk boundaries
+    r = simulate_batch(dm, u, z0, method=method, chunk=97)  # many chunk boundaries
     scale = np.abs(Y).max(axis=0)
     assert np.all(np.abs(r.outputs - Y) <= 1e-10 * scale)
-    np.testing.assert_allclose(r.final_state, st.state, rtol=0, atol=1e-10 * np.abs(st.state).max())
+    np.testing.assert_allclose(
+        r.final_state, st.state, rtol=0, atol=1e-10 * np.abs(st.state).max()
+    )
     np.testing.assert_array_equal(r.final_input, u[-1])
     assert r.method == ("modal" if method == "auto" else method)
 
@@ -234,7 +251,7 @@ def test_batch_defective_poles_fall_back_to_blocked():
     s, o = critically_damped_system()
     dm = discretize(s, o, 1e-3)
     md = modal_decomposition(dm.Phi)
-    assert md.cond > 1e6                        # the eigenvector matrix is (nearly) singular
+    assert md.cond > 1e6  # the eigenvector matrix is (nearly) singular
     u = rough_road(400, 2, 6)
     Y, _ = stepper_outputs(dm, u)
     r = simulate_batch(dm, u, chunk=64)
@@ -272,19 +289,25 @@ def test_batch_bad_input_raises():
 
 # ---- with the real ride model (when the physics module is present) -----------------------
 
+
 @pytest.mark.parametrize("modes", [2, 6])
 def test_ride_model_batch_equals_stepper(modes):
     model = pytest.importorskip("flexride_ros.solver.model")
     from flexride_ros.solver.params import ModelOptions, RideParams
+
     # the analytical basis: the models this 1e-10 agreement was set for (the augmented default's
     # modes up to ~15 kHz make the modal decomposition's rounding ~3e-9)
-    rm = model.build_model(RideParams(model=ModelOptions(flexible_modes=modes, basis="analytical")))
+    rm = model.build_model(
+        RideParams(model=ModelOptions(flexible_modes=modes, basis="analytical"))
+    )
     dm = discretize(rm.system, rm.outputs, 1e-3)
     # 50 mm x 0.5 m half-sine bump at 10 m/s, rear delayed by wheelbase / speed.
     t = np.arange(800) * 1e-3
+
     def bump(tt):
         x = 10.0 * tt - 0.2
         return np.where((x > 0) & (x < 0.5), 0.05 * np.sin(np.pi * np.clip(x, 0, 0.5) / 0.5), 0.0)
+
     u = np.column_stack([bump(t), bump(t - rm.wheelbase / 10.0)])
     Y, st = stepper_outputs(dm, u)
     r = simulate_batch(dm, u, chunk=300)
@@ -294,13 +317,14 @@ def test_ride_model_batch_equals_stepper(modes):
     assert np.all(np.abs(r.outputs - Y) <= 1e-10 * scale)
     # Before the bump the car rests at its static equilibrium: every output is 0 there.
     assert np.abs(Y[:10]).max() == 0.0
-    assert np.abs(r["bounce"]).max() > 1e-3       # and the bump does move it (mm scale)
+    assert np.abs(r["bounce"]).max() > 1e-3  # and the bump does move it (mm scale)
 
 
 def test_batch_matches_scipy_lsim():
     """scipy.signal.lsim (interp=True) on the continuous shifted system, u' term added: the
     instantaneous outputs (the step means: tests/test_accel_output.py)."""
     import scipy.signal
+
     s, o = two_mass_system()
     dm = discretize(s, o, 2e-3, acceleration_output="instant")
     u = rough_road(300, 2, 8) * 10
@@ -329,9 +353,15 @@ from hypothesis import given, settings, strategies as st_
 
 
 @settings(max_examples=15, deadline=None)
-@given(n=st_.integers(1, 5), m=st_.integers(1, 3), ny=st_.integers(1, 6),
-       seed=st_.integers(0, 2**31 - 1), dt=st_.sampled_from([1e-4, 1e-3, 1e-2, 0.1]),
-       N=st_.integers(1, 150), chunk=st_.integers(16, 64))
+@given(
+    n=st_.integers(1, 5),
+    m=st_.integers(1, 3),
+    ny=st_.integers(1, 6),
+    seed=st_.integers(0, 2**31 - 1),
+    dt=st_.sampled_from([1e-4, 1e-3, 1e-2, 0.1]),
+    N=st_.integers(1, 150),
+    chunk=st_.integers(16, 64),
+)
 def test_batch_equals_stepper_property(n, m, ny, seed, dt, N, chunk):
     s, o = random_system(seed, n=n, m=m, ny=ny)
     dm = discretize(s, o, dt)
@@ -340,4 +370,6 @@ def test_batch_equals_stepper_property(n, m, ny, seed, dt, N, chunk):
     r = simulate_batch(dm, u, chunk=chunk)
     scale = np.abs(Y).max(axis=0) + 1e-300
     assert np.all(np.abs(r.outputs - Y) <= 1e-10 * scale)
-    np.testing.assert_allclose(r.final_state, stp.state, rtol=0, atol=1e-10 * (np.abs(stp.state).max() + 1e-300))
+    np.testing.assert_allclose(
+        r.final_state, stp.state, rtol=0, atol=1e-10 * (np.abs(stp.state).max() + 1e-300)
+    )

@@ -4,6 +4,7 @@ Reference: one ``simulate_batch`` call over the whole road (itself tested agains
 and lsim elsewhere). The chunked run must give the same rows to 1e-12 of the output scale for
 chunk sizes that divide N, that do not, of one sample, and larger than N; with wheels too.
 """
+
 from __future__ import annotations
 
 import subprocess
@@ -14,13 +15,24 @@ import pyarrow.parquet as pq
 import pytest
 
 from flexride_ros.solver import (
-    build_model, discretize, make_road_source, params_from_mapping, simulate_batch)
+    build_model,
+    discretize,
+    make_road_source,
+    params_from_mapping,
+    simulate_batch,
+)
 from flexride_ros.config import load_preset
 from flexride_ros.solver.streaming import iter_simulate, road_steps, simulate_chunked
 from flexride_ros.recording.table_stream import open_table_writer, round_significant
 
-WHEELS = {"wheels.front.mass": 45.0, "wheels.front.tyre_stiffness": 2.0e5, "wheels.front.tyre_damping": 150.0,
-          "wheels.rear.mass": 38.0, "wheels.rear.tyre_stiffness": 1.8e5, "wheels.rear.tyre_damping": 120.0}
+WHEELS = {
+    "wheels.front.mass": 45.0,
+    "wheels.front.tyre_stiffness": 2.0e5,
+    "wheels.front.tyre_damping": 150.0,
+    "wheels.rear.mass": 38.0,
+    "wheels.rear.tyre_stiffness": 1.8e5,
+    "wheels.rear.tyre_damping": 120.0,
+}
 
 
 def _road(n, seed=5):
@@ -33,8 +45,11 @@ def _road(n, seed=5):
 TWO_MODES = {"model.flexible_modes": 2, "model.basis": "analytical"}
 
 
-@pytest.mark.parametrize("params", [params_from_mapping(TWO_MODES), params_from_mapping({**WHEELS, **TWO_MODES})],
-                         ids=["paper2", "wheels2"])
+@pytest.mark.parametrize(
+    "params",
+    [params_from_mapping(TWO_MODES), params_from_mapping({**WHEELS, **TWO_MODES})],
+    ids=["paper2", "wheels2"],
+)
 @pytest.mark.parametrize("chunk", [1, 7, 250, 1000, 1333, 4096, 10_000])
 @pytest.mark.parametrize("mode", ["mean", "instant"])
 def test_chunked_equals_one_shot(params, chunk, mode):
@@ -63,12 +78,20 @@ def test_chunked_equals_one_shot(params, chunk, mode):
     accel = [j for j, unit in enumerate(whole.units) if unit.endswith("/s^2")]
     tol[sorted(set(accel) | set(dm.mean_rows))] *= 5
     assert np.all(worst <= tol), dict(zip(whole.names, worst))
-    np.testing.assert_allclose(np.concatenate([p.time for p in parts]), whole.time, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(parts[-1].final_state, whole.final_state, rtol=0,
-                               atol=tol.min() * np.abs(whole.final_state).max())
+    np.testing.assert_allclose(
+        np.concatenate([p.time for p in parts]), whole.time, rtol=0, atol=1e-12
+    )
+    np.testing.assert_allclose(
+        parts[-1].final_state,
+        whole.final_state,
+        rtol=0,
+        atol=tol.min() * np.abs(whole.final_state).max(),
+    )
 
 
-@pytest.mark.parametrize("params", [load_preset("paper"), params_from_mapping(WHEELS)], ids=["paper", "wheels"])
+@pytest.mark.parametrize(
+    "params", [load_preset("paper"), params_from_mapping(WHEELS)], ids=["paper", "wheels"]
+)
 def test_chunked_default_model_within_the_solvers_own_rounding(params):
     """The default models (augmented basis, large stiffness terms in the accelerations): each restart
     converts the state to modal coordinates once more, rounding at ~cond(V) eps of the state, and a
@@ -90,16 +113,22 @@ def test_chunked_default_model_within_the_solvers_own_rounding(params):
 def test_chunked_from_source_and_iterable_and_names():
     model = build_model(params_from_mapping(WHEELS))
     dm = discretize(model, 1e-3)
-    src = make_road_source("iso8608", road_class="D", seed=2, length=500.0, speed=15.0, wheelbase=model.wheelbase)
+    src = make_road_source(
+        "iso8608", road_class="D", seed=2, length=500.0, speed=15.0, wheelbase=model.wheelbase
+    )
     n = 3333
     t = np.arange(n) * dm.dt
     u = np.column_stack(src.sample(t))
     whole = simulate_batch(dm, u, names=["bounce", "tyre_load_rear"])
     a = simulate_chunked(dm, src, 1000, n_steps=n, names=["bounce", "tyre_load_rear"])
-    b = simulate_chunked(dm, (u[i:i + 777] for i in range(0, n, 777)), names=["bounce", "tyre_load_rear"])
+    b = simulate_chunked(
+        dm, (u[i : i + 777] for i in range(0, n, 777)), names=["bounce", "tyre_load_rear"]
+    )
     for res in (a, b):
         assert res.names == ("bounce", "tyre_load_rear")
-        np.testing.assert_allclose(res.outputs, whole.outputs, rtol=0, atol=1e-12 * np.abs(whole.outputs).max())
+        np.testing.assert_allclose(
+            res.outputs, whole.outputs, rtol=0, atol=1e-12 * np.abs(whole.outputs).max()
+        )
     # the chunk sizes are honoured
     sizes = [len(r.outputs) for r in iter_simulate(dm, src, 1000, n_steps=n)]
     assert sizes == [1000, 1000, 1000, 333]
@@ -124,10 +153,22 @@ def test_round_significant_prints_short():
 
 # ------------------------------------------------------------------------- CLI
 
+
 def flexride(*args, check=True):
     """The CLI in a child; build_model's accuracy RuntimeWarning (a second stderr line) is silenced."""
-    res = subprocess.run([sys.executable, "-W", "ignore::RuntimeWarning", "-m", "flexride_ros.cli", *map(str, args)], capture_output=True,
-                         text=True, timeout=300)
+    res = subprocess.run(
+        [
+            sys.executable,
+            "-W",
+            "ignore::RuntimeWarning",
+            "-m",
+            "flexride_ros.cli",
+            *map(str, args),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     if check:
         assert res.returncode == 0, res.stderr
     return res
@@ -136,8 +177,23 @@ def flexride(*args, check=True):
 def test_simulate_outputs_and_formats_agree(tmp_path):
     """--road-kind: the same job to .parquet, .csv and .npz; the chosen columns only; values = batch."""
     cols = "bounce,accel_cg,road_rear,susp_defl_front"
-    common = ["simulate", "--preset", "paper", "--road-kind", "iso8608", "--road-opt", "road_class=C,speed=20,seed=4",
-              "--road-opt", "length=400", "--duration", "12.5", "--rate", "800", "--outputs", cols]
+    common = [
+        "simulate",
+        "--preset",
+        "paper",
+        "--road-kind",
+        "iso8608",
+        "--road-opt",
+        "road_class=C,speed=20,seed=4",
+        "--road-opt",
+        "length=400",
+        "--duration",
+        "12.5",
+        "--rate",
+        "800",
+        "--outputs",
+        cols,
+    ]
     for ext in ("parquet", "csv", "npz"):
         flexride(*common, "--out", tmp_path / f"o.{ext}")
     table = pq.read_table(tmp_path / "o.parquet")
@@ -150,13 +206,17 @@ def test_simulate_outputs_and_formats_agree(tmp_path):
     # reference: the road source sampled in one go, one batch run
     model = build_model(load_preset("paper"))
     dm = discretize(model, 1 / 800.0)
-    src = make_road_source("iso8608", road_class="C", speed=20.0, seed=4, length=400.0, wheelbase=model.wheelbase)
+    src = make_road_source(
+        "iso8608", road_class="C", speed=20.0, seed=4, length=400.0, wheelbase=model.wheelbase
+    )
     u = np.column_stack(src.sample(np.arange(n) / 800.0))
     # the road sampled at the CLI's times k dt (the step-mean accelerations see the road's last-digit
     # differences between k / rate and k dt through the damper feed-through, ~1e-11 of their peak)
     ref = simulate_batch(dm, np.column_stack(src.sample(np.arange(n) * dm.dt)))
     for name in ("bounce", "accel_cg", "susp_defl_front"):
-        np.testing.assert_allclose(pa_cols[name], ref[name], rtol=0, atol=1e-12 * np.abs(ref[name]).max())
+        np.testing.assert_allclose(
+            pa_cols[name], ref[name], rtol=0, atol=1e-12 * np.abs(ref[name]).max()
+        )
     # the CLI samples at k dt, the reference at k / rate: the same times to rounding
     np.testing.assert_allclose(pa_cols["road_rear"], u[:, 1], rtol=0, atol=1e-13 * np.abs(u).max())
     csv = np.genfromtxt(tmp_path / "o.csv", delimiter=",", names=True)
@@ -164,29 +224,59 @@ def test_simulate_outputs_and_formats_agree(tmp_path):
     assert list(csv.dtype.names) == table.column_names == npz.files
     for name in table.column_names:
         np.testing.assert_array_equal(npz[name], pa_cols[name])
-        np.testing.assert_allclose(csv[name], pa_cols[name], rtol=5.1e-9 if name != "time" else 1e-12, atol=0)
+        np.testing.assert_allclose(
+            csv[name], pa_cols[name], rtol=5.1e-9 if name != "time" else 1e-12, atol=0
+        )
     # CSV text is short: at most 10 significant digits per value
     line = (tmp_path / "o.csv").read_text().splitlines()[500]
-    assert all(len(v.split("e")[0].replace("-", "").replace(".", "").lstrip("0")) <= 10 for v in line.split(","))
+    assert all(
+        len(v.split("e")[0].replace("-", "").replace(".", "").lstrip("0")) <= 10
+        for v in line.split(",")
+    )
 
 
 def test_simulate_road_file_parquet_roundtrip(tmp_path):
     t = np.linspace(0.0, 2.0, 401)
-    np.savez(tmp_path / "road.npz", time=t, front=0.01 * np.sin(5 * t), rear=0.01 * np.sin(5 * (t - 0.2)))
-    flexride("simulate", "--road", tmp_path / "road.npz", "--out", tmp_path / "r.parquet", "--outputs", "pitch")
+    np.savez(
+        tmp_path / "road.npz",
+        time=t,
+        front=0.01 * np.sin(5 * t),
+        rear=0.01 * np.sin(5 * (t - 0.2)),
+    )
+    flexride(
+        "simulate",
+        "--road",
+        tmp_path / "road.npz",
+        "--out",
+        tmp_path / "r.parquet",
+        "--outputs",
+        "pitch",
+    )
     table = pq.read_table(tmp_path / "r.parquet")
     assert table.column_names == ["time", "pitch"] and table.num_rows == 2001
 
 
-@pytest.mark.parametrize("args, needle", [
-    (["--outputs", "bounce,nope"], "'nope'"),
-    (["--outputs", ","], "--outputs"),
-    (["--duration", "nan"], "--duration"),
-    (["--duration", "-3"], "--duration"),
-])
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["--outputs", "bounce,nope"], "'nope'"),
+        (["--outputs", ","], "--outputs"),
+        (["--duration", "nan"], "--duration"),
+        (["--duration", "-3"], "--duration"),
+    ],
+)
 def test_simulate_bad_options_one_line_exit_2(tmp_path, args, needle):
-    res = flexride("simulate", "--road-kind", "iso8608", "--road-opt", "speed=20", "--out", tmp_path / "x.parquet",
-                   *args, check=False)
+    res = flexride(
+        "simulate",
+        "--road-kind",
+        "iso8608",
+        "--road-opt",
+        "speed=20",
+        "--out",
+        tmp_path / "x.parquet",
+        *args,
+        check=False,
+    )
     lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
     assert res.returncode == 2 and len(lines) == 1 and needle in lines[0], res.stderr
     assert "Traceback" not in res.stderr
@@ -196,27 +286,74 @@ def test_simulate_bad_options_one_line_exit_2(tmp_path, args, needle):
 
 
 def test_simulate_unbounded_road_without_duration_and_bad_road_opt(tmp_path):
-    res = flexride("simulate", "--road-kind", "iso8608", "--road-opt", "speed=20", "--out", tmp_path / "x.csv",
-                   check=False)
+    res = flexride(
+        "simulate",
+        "--road-kind",
+        "iso8608",
+        "--road-opt",
+        "speed=20",
+        "--out",
+        tmp_path / "x.csv",
+        check=False,
+    )
     assert res.returncode == 2 and "--duration" in res.stderr and "Traceback" not in res.stderr
-    res = flexride("simulate", "--road-kind", "iso8608", "--road-opt", "speed=-1", "--duration", "1",
-                   "--out", tmp_path / "x.csv", check=False)
+    res = flexride(
+        "simulate",
+        "--road-kind",
+        "iso8608",
+        "--road-opt",
+        "speed=-1",
+        "--duration",
+        "1",
+        "--out",
+        tmp_path / "x.csv",
+        check=False,
+    )
     assert res.returncode == 2 and "road.speed" in res.stderr and "Traceback" not in res.stderr
-    res = flexride("simulate", "--road-kind", "iso8608", "--road-opt", "speed", "--duration", "1",
-                   "--out", tmp_path / "x.csv", check=False)
+    res = flexride(
+        "simulate",
+        "--road-kind",
+        "iso8608",
+        "--road-opt",
+        "speed",
+        "--duration",
+        "1",
+        "--out",
+        tmp_path / "x.csv",
+        check=False,
+    )
     assert res.returncode == 2 and "KEY=VALUE" in res.stderr
 
 
-@pytest.mark.parametrize("opt,needle", [
-    ("speed=1_0", "road.speed must be a number, got '1_0'"),      # YAML 1.1 read 10; ROS 2 a string
-    ("speed='20'", "road.speed must be a number, got '20'"),      # quoted: a string, as in a params file
-    ("speed=", "--road-opt 'speed=': no value"),
-])
+@pytest.mark.parametrize(
+    "opt,needle",
+    [
+        (
+            "speed=1_0",
+            "road.speed must be a number, got '1_0'",
+        ),  # YAML 1.1 read 10; ROS 2 a string
+        (
+            "speed='20'",
+            "road.speed must be a number, got '20'",
+        ),  # quoted: a string, as in a params file
+        ("speed=", "--road-opt 'speed=': no value"),
+    ],
+)
 def test_road_opt_values_are_typed_as_ros_2_types_them(tmp_path, opt, needle):
     """--road-opt values mean what the same text means in a -p or a params file (rcl's typing):
     one line naming the setting, exit 2, nothing written; 4e1 and 0x10 are numbers."""
-    res = flexride("simulate", "--road-kind", "iso8608", "--road-opt", opt, "--duration", "0.2",
-                   "--out", tmp_path / "x.csv", check=False)
+    res = flexride(
+        "simulate",
+        "--road-kind",
+        "iso8608",
+        "--road-opt",
+        opt,
+        "--duration",
+        "0.2",
+        "--out",
+        tmp_path / "x.csv",
+        check=False,
+    )
     assert res.returncode == 2 and needle in res.stderr and res.stderr.count("\n") == 1, res.stderr
     assert not (tmp_path / "x.csv").exists()
 
@@ -224,14 +361,28 @@ def test_road_opt_values_are_typed_as_ros_2_types_them(tmp_path, opt, needle):
 def test_road_opt_numbers_as_ros_2_reads_them(tmp_path):
     """4e1 (a string to YAML 1.1) and 0x10 are numbers, as rcl reads them: the same run as
     speed=40.0 and speed=16.0."""
+
     def bounce(text: str) -> np.ndarray:
         out = tmp_path / f"{text}.csv"
-        res = flexride("simulate", "--road-kind", "bump", "--road-opt", f"speed={text}", "--duration", "0.3",
-                       "--outputs", "bounce", "--out", out, check=False)
+        res = flexride(
+            "simulate",
+            "--road-kind",
+            "bump",
+            "--road-opt",
+            f"speed={text}",
+            "--duration",
+            "0.3",
+            "--outputs",
+            "bounce",
+            "--out",
+            out,
+            check=False,
+        )
         assert res.returncode == 0, (text, res.stderr)
         return np.loadtxt(out, delimiter=",", skiprows=1)[:, 1]
+
     b40, b16 = bounce("40.0"), bounce("16.0")
-    assert np.max(np.abs(b40 - b16)) > 1e-4                       # the speed matters here
+    assert np.max(np.abs(b40 - b16)) > 1e-4  # the speed matters here
     assert np.array_equal(bounce("4e1"), b40) and np.array_equal(bounce("0x10"), b16)
 
 

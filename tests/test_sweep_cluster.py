@@ -1,5 +1,6 @@
 """flexride sweep on real Dask clusters: a LocalCluster of 2 worker processes and a scheduler and
 two workers started as separate processes on 127.0.0.1 give the same results as in-process."""
+
 from __future__ import annotations
 
 import json
@@ -39,8 +40,12 @@ pytestmark = pytest.mark.slow
 
 
 def sweep(spec: Path, out: Path, *options: str) -> subprocess.CompletedProcess:
-    r = subprocess.run([str(BIN / "flexride"), "sweep", str(spec), "--out", str(out), "--quiet", *options],
-                       capture_output=True, text=True, timeout=300)
+    r = subprocess.run(
+        [str(BIN / "flexride"), "sweep", str(spec), "--out", str(out), "--quiet", *options],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert r.returncode == 0, r.stderr
     return r
 
@@ -48,7 +53,9 @@ def sweep(spec: Path, out: Path, *options: str) -> subprocess.CompletedProcess:
 def results(out: Path) -> tuple[list[dict], set[str]]:
     rows = pq.read_table(out).to_pylist()
     assert len(rows) == CASES and all(r["error"] is None for r in rows)
-    return [{k: v for k, v in r.items() if k not in VOLATILE} for r in rows], {r["worker"] for r in rows}
+    return [{k: v for k, v in r.items() if k not in VOLATILE} for r in rows], {
+        r["worker"] for r in rows
+    }
 
 
 @pytest.fixture
@@ -56,19 +63,54 @@ def external_cluster(tmp_path):
     """`dask scheduler` and two `dask worker` processes on 127.0.0.1; yields the scheduler address."""
     sched_file = tmp_path / "scheduler.json"
     env = dict(os.environ, DASK_DISTRIBUTED__WORKER__DAEMON="False")
-    procs = [subprocess.Popen([str(BIN / "dask"), "scheduler", "--host", "127.0.0.1", "--port", "0",
-                               "--no-dashboard", "--scheduler-file", str(sched_file)],
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True, env=env)]
+    procs = [
+        subprocess.Popen(
+            [
+                str(BIN / "dask"),
+                "scheduler",
+                "--host",
+                "127.0.0.1",
+                "--port",
+                "0",
+                "--no-dashboard",
+                "--scheduler-file",
+                str(sched_file),
+            ],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+            start_new_session=True,
+            env=env,
+        )
+    ]
     try:
         deadline = time.monotonic() + 90
         while not sched_file.exists():
-            assert procs[0].poll() is None and time.monotonic() < deadline, "dask scheduler did not start"
+            assert procs[0].poll() is None and time.monotonic() < deadline, (
+                "dask scheduler did not start"
+            )
             time.sleep(0.1)
         for _ in range(2):
-            procs.append(subprocess.Popen(
-                [str(BIN / "dask"), "worker", "--scheduler-file", str(sched_file), "--host", "127.0.0.1",
-                 "--nworkers", "1", "--nthreads", "1", "--no-dashboard"],
-                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True, env=env))
+            procs.append(
+                subprocess.Popen(
+                    [
+                        str(BIN / "dask"),
+                        "worker",
+                        "--scheduler-file",
+                        str(sched_file),
+                        "--host",
+                        "127.0.0.1",
+                        "--nworkers",
+                        "1",
+                        "--nthreads",
+                        "1",
+                        "--no-dashboard",
+                    ],
+                    stdout=subprocess.DEVNULL,
+                    stderr=subprocess.DEVNULL,
+                    start_new_session=True,
+                    env=env,
+                )
+            )
         address = json.loads(sched_file.read_text())["address"]
         from distributed import Client
 
@@ -90,7 +132,9 @@ def external_cluster(tmp_path):
                 p.wait(timeout=10)
 
 
-def test_same_results_in_process_on_a_local_cluster_and_on_an_external_scheduler(tmp_path, external_cluster):
+def test_same_results_in_process_on_a_local_cluster_and_on_an_external_scheduler(
+    tmp_path, external_cluster
+):
     spec = tmp_path / "spec.yaml"
     spec.write_text(textwrap.dedent(SPEC).lstrip())
     local, local_workers = None, None
@@ -98,7 +142,7 @@ def test_same_results_in_process_on_a_local_cluster_and_on_an_external_scheduler
     r = sweep(spec, tmp_path / "local.parquet", "--workers", "2")
     assert "a local Dask cluster of 2 workers" in r.stderr
     local, local_workers = results(tmp_path / "local.parquet")
-    assert len(local_workers) == 2                          # both worker processes did cases
+    assert len(local_workers) == 2  # both worker processes did cases
 
     address, worker_pids = external_cluster
     r = sweep(spec, tmp_path / "external.parquet", "--scheduler", address)

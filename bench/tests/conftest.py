@@ -1,4 +1,5 @@
 """The benchmark tools' tests share the ROS test helpers of tests/ (``rosutil``)."""
+
 import sys
 from pathlib import Path
 

@@ -1,4 +1,5 @@
 """The message-channel benchmark runs and prints its figures (not a timing test)."""
+
 from __future__ import annotations
 
 import re
@@ -17,8 +18,14 @@ REPO = Path(__file__).resolve().parents[2]
 
 @pytest.mark.slow
 def test_message_channel_bench_prints_the_sends_and_their_baselines():
-    r = subprocess.run([sys.executable, "-m", "bench.message_channel", "--seconds", "0.5"], cwd=REPO,
-                       capture_output=True, text=True, timeout=120, env=ros_env(domain_id()))
+    r = subprocess.run(
+        [sys.executable, "-m", "bench.message_channel", "--seconds", "0.5"],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=ros_env(domain_id()),
+    )
     assert r.returncode == 0, r.stderr
     out = r.stdout
     assert re.search(r"row put \(baseline\)\s*: mean\s+[\d.]+ us", out), out

@@ -5,6 +5,7 @@ Timing figures are not asserted (they measure the machine); the bookkeeping is: 
 statistics on synthetic lateness, one loop per CPU that never runs a deadline early and
 takes its full duration, and the windowing over a run.
 """
+
 from __future__ import annotations
 
 import os
@@ -27,14 +28,14 @@ def test_floor_stats_on_synthetic_lateness():
     late = np.full((2, 10), 100_000, dtype=np.int64)
     late[0, [1, 2]] = [3_000_000, 2_000_000]
     late[1, [2, 3]] = [1_500_000, 4_000_000]
-    late[:, 9] = -1                                    # deadline 9 not reached: left out
+    late[:, 9] = -1  # deadline 9 not reached: left out
     f = floor_stats(late, origin_ns=0, period_ns=per, cpus=[0, 1])
     assert f["steps"] == 9
     assert f["on_time_pct"] == pytest.approx([100 * 7 / 9, 100 * 7 / 9])
     assert f["max_ms"] == pytest.approx([3.0, 4.0])
     assert f["earliest_on_time_pct"] == pytest.approx(100 * 8 / 9)
     assert f["earliest_max_ms"] == pytest.approx(1.5)
-    w = floor_stats(late, 0, per, [0, 1], t0_ns=3 * per, t1_ns=5 * per)     # deadlines 3, 4, 5
+    w = floor_stats(late, 0, per, [0, 1], t0_ns=3 * per, t1_ns=5 * per)  # deadlines 3, 4, 5
     assert w["steps"] == 3 and w["on_time_pct"] == pytest.approx([100.0, 100 * 2 / 3])
     assert w["earliest_on_time_pct"] == 100.0
     with pytest.raises(ValueError, match="window"):
@@ -72,10 +73,10 @@ def test_sleep_loop_baseline_runs_every_deadline_for_its_duration():
 def test_cpu_floor_beside_a_run_stops_when_told_and_reports_only_the_window():
     t_made = time.monotonic_ns()
     f = CpuFloor(1000.0, 60.0, priority=0)
-    assert f.origin_ns > t_made          # the origin is set once every loop runs
+    assert f.origin_ns > t_made  # the origin is set once every loop runs
     try:
         t_give_up = time.monotonic() + 30.0
-        while time.monotonic() < t_give_up:        # until every loop has passed 300 deadlines
+        while time.monotonic() < t_give_up:  # until every loop has passed 300 deadlines
             try:
                 if f.stats()["steps"] >= 300:
                     break
@@ -85,26 +86,46 @@ def test_cpu_floor_beside_a_run_stops_when_told_and_reports_only_the_window():
     finally:
         f.stop()
     whole = f.stats()
-    assert 300 <= whole["steps"] < 60_000            # stopped long before its 60 s
+    assert 300 <= whole["steps"] < 60_000  # stopped long before its 60 s
     d0 = f.origin_ns + 100 * f.period_ns
-    win = f.stats(d0, d0 + 99 * f.period_ns)           # exactly deadlines 100..199
+    win = f.stats(d0, d0 + 99 * f.period_ns)  # exactly deadlines 100..199
     assert win["steps"] == 100 and win["cpus"] == whole["cpus"]
     with pytest.raises(ValueError, match="window"):
         f.stats(0, f.origin_ns - 1)
 
 
 @pytest.mark.slow
-@pytest.mark.serial      # the floor's deadline count spans the node's stepping window
+@pytest.mark.serial  # the floor's deadline count spans the node's stepping window
 @pytest.mark.ros
 @pytest.mark.skipif(not have_rclpy(), reason="rclpy (ROS 2 Jazzy wheels) not installed")
 @pytest.mark.skipif(not hasattr(os, "sched_getaffinity"), reason="Linux affinity API")
 @pytest.mark.parametrize("executor", ["events", "single"])
 def test_bench_node_command_reports_the_node_and_the_floor_beside_it(tmp_path, executor):
     out = subprocess.run(
-        [sys.executable, "-m", "bench.node", "--duration", "1", "--baseline", "0",
-         "--priority", "0", "--no-rerun", "--executor", executor, "--floor-during", "--quiet",
-         "--out", str(tmp_path)],
-        cwd=REPO, env=ros_env(domain_id()), capture_output=True, text=True, timeout=120)
+        [
+            sys.executable,
+            "-m",
+            "bench.node",
+            "--duration",
+            "1",
+            "--baseline",
+            "0",
+            "--priority",
+            "0",
+            "--no-rerun",
+            "--executor",
+            executor,
+            "--floor-during",
+            "--quiet",
+            "--out",
+            str(tmp_path),
+        ],
+        cwd=REPO,
+        env=ros_env(domain_id()),
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert out.returncode == 0, out.stdout + out.stderr
     text = out.stdout
     assert f"executor {executor}" in text and "steps            1000 in" in text
@@ -112,6 +133,7 @@ def test_bench_node_command_reports_the_node_and_the_floor_beside_it(tmp_path, e
     # the floor's figures cover the node's stepping window: its wall time (1 s of steps, more
     # when the node fell behind and caught up) at 1 kHz, about one deadline per ms
     import re
+
     n_floor = int(re.search(r"(\d+) deadlines: on time", text).group(1))
     wall_s = float(re.search(r"steps            1000 in ([\d.]+) s wall", text).group(1))
     assert 0.9 * wall_s * 1000 <= n_floor <= 1.1 * wall_s * 1000 + 10, text
@@ -119,11 +141,12 @@ def test_bench_node_command_reports_the_node_and_the_floor_beside_it(tmp_path, e
 
 
 @pytest.mark.slow
-@pytest.mark.serial      # both processes must get a CPU at the deadlines to both step
+@pytest.mark.serial  # both processes must get a CPU at the deadlines to both step
 @pytest.mark.ros
 @pytest.mark.skipif(not have_rclpy(), reason="rclpy (ROS 2 Jazzy wheels) not installed")
-@pytest.mark.skipif(not hasattr(os, "sched_getaffinity") or len(os.sched_getaffinity(0)) < 2,
-                    reason="needs 2 CPUs")
+@pytest.mark.skipif(
+    not hasattr(os, "sched_getaffinity") or len(os.sched_getaffinity(0)) < 2, reason="needs 2 CPUs"
+)
 def test_redundant_stepping_processes_run_each_step_once_in_order():
     """The alternative design measured by bench.redundant: two processes sharing the state.
     Each step is done exactly once, in order: the shared state at the end equals one stepper
@@ -134,6 +157,7 @@ def test_redundant_stepping_processes_run_each_step_once_in_order():
     from flexride_ros.solver.model import build_model
     from flexride_ros.solver.params import params_from_mapping
     from flexride_ros.solver.stepper import Stepper
+
     # no backup delay: both processes wake at each deadline and race for the claim, so both
     # step (measured: 180-320 steps each of 500) and the state must cross between them
     r = run_redundant(0.5, 1000, priority=0, backup_delay_s=0.0, domain=domain_id())
@@ -145,4 +169,4 @@ def test_redundant_stepping_processes_run_each_step_once_in_order():
         st.step(*road_m(k, 1000))
     n = st._x.shape[0]
     assert np.max(np.abs(r["x"][:n] - st._x)) <= 1e-12 * max(1.0, np.max(np.abs(st._x)))
-    assert np.max(np.abs(st._x)) > 1e-4          # the road moved the model
+    assert np.max(np.abs(st._x)) > 1e-4  # the road moved the model

@@ -1,4 +1,5 @@
 """Bad values of the benchmark commands' options: one line (no usage block), exit 2, no traceback."""
+
 import subprocess
 import sys
 from pathlib import Path
@@ -8,19 +9,30 @@ import pytest
 REPO = Path(__file__).resolve().parents[2]
 
 
-@pytest.mark.parametrize("argv,needle", [
-    (["bench.node", "--rate", "0"], "--rate: must be >= 1"),
-    (["bench.node", "--duration", "nan"], "--duration: must be a finite number > 0"),
-    (["bench.solver", "--modes", "0"], "--modes: must be >= 1"),
-    (["bench.solver", "--steps", "abc"], "--steps: expected an integer >= 1"),
-    (["bench.recording", "--bogus"], "python -m bench.recording: error: unrecognized arguments: --bogus"),
-    (["bench.soak", "--bogus"], "python -m bench.soak: error: unrecognized arguments: --bogus"),
-])
+@pytest.mark.parametrize(
+    "argv,needle",
+    [
+        (["bench.node", "--rate", "0"], "--rate: must be >= 1"),
+        (["bench.node", "--duration", "nan"], "--duration: must be a finite number > 0"),
+        (["bench.solver", "--modes", "0"], "--modes: must be >= 1"),
+        (["bench.solver", "--steps", "abc"], "--steps: expected an integer >= 1"),
+        (
+            ["bench.recording", "--bogus"],
+            "python -m bench.recording: error: unrecognized arguments: --bogus",
+        ),
+        (
+            ["bench.soak", "--bogus"],
+            "python -m bench.soak: error: unrecognized arguments: --bogus",
+        ),
+    ],
+)
 def test_bad_option_is_one_line_exit_2(argv, needle):
-    p = subprocess.run([sys.executable, "-m", *argv], cwd=str(REPO), capture_output=True, text=True, timeout=60)
+    p = subprocess.run(
+        [sys.executable, "-m", *argv], cwd=str(REPO), capture_output=True, text=True, timeout=60
+    )
     assert p.returncode == 2, p.stderr
     assert needle in p.stderr and "Traceback" not in p.stderr
-    assert len(p.stderr.strip().splitlines()) == 1, p.stderr   # no usage block: one line
+    assert len(p.stderr.strip().splitlines()) == 1, p.stderr  # no usage block: one line
 
 
 def test_bench_node_out_that_is_not_a_writable_directory_is_one_line_exit_2(tmp_path):
@@ -29,8 +41,13 @@ def test_bench_node_out_that_is_not_a_writable_directory_is_one_line_exit_2(tmp_
     f = tmp_path / "taken"
     f.write_text("mine\n")
     for out in (f, f / "sub"):
-        p = subprocess.run([sys.executable, "-m", "bench.node", "--duration", "1", "--out", str(out)],
-                           cwd=str(REPO), capture_output=True, text=True, timeout=120)
+        p = subprocess.run(
+            [sys.executable, "-m", "bench.node", "--duration", "1", "--out", str(out)],
+            cwd=str(REPO),
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
         assert p.returncode == 2, (p.stdout, p.stderr)
         lines = p.stderr.strip().splitlines()
         assert len(lines) == 1 and lines[0].startswith(f"bench-node: --out {out}:"), p.stderr

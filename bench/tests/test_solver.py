@@ -1,6 +1,7 @@
 """``python -m bench.solver`` (``make bench``): runs end to end on a tiny N, and its lsim
 cross-check agrees with simulate_batch (the figures it prints are not asserted: speed is
 measured by the benchmark, never in a test)."""
+
 from __future__ import annotations
 
 import pytest
@@ -11,13 +12,23 @@ pytestmark = pytest.mark.slow
 
 
 def test_solver_bench_runs_and_its_lsim_cross_check_agrees(capsys):
-    rows = bench.run_benchmark(steps=2000, modes=(2,), repeats=1, lsim_steps=1000,
-                               stepper_block=500, stepper_repeats=1, dlsim_steps=1000)
+    rows = bench.run_benchmark(
+        steps=2000,
+        modes=(2,),
+        repeats=1,
+        lsim_steps=1000,
+        stepper_block=500,
+        stepper_repeats=1,
+        dlsim_steps=1000,
+    )
     # lsim (interp=True) and the exact FOH batch solve the same piecewise-linear road exactly:
     # they differ by rounding only (measured 5e-13 relative), far below 1e-9.
     assert rows[0].lsim_maxrel < 1e-9
     assert rows[0].stepper_us > 0 and rows[0].batch_rate("modal") > 0
-    assert bench.main(["--steps", "2000", "--lsim-steps", "1000", "--repeats", "1", "--modes", "2"]) == 0
+    assert (
+        bench.main(["--steps", "2000", "--lsim-steps", "1000", "--repeats", "1", "--modes", "2"])
+        == 0
+    )
     out = capsys.readouterr().out
     assert "batch/lsim" in out and "scaled linearly" in out
 

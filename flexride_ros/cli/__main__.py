@@ -1,4 +1,5 @@
 """``python -m flexride_ros.cli``: the ``flexride`` command."""
+
 import sys
 
 from flexride_ros.cli.commands import main

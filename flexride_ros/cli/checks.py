@@ -10,6 +10,7 @@ are removed and said so. Any other exception keeps its traceback: it is a bug.
 
 :class:`OneLineParser` makes argparse's own errors one line too (no usage block).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -30,8 +31,17 @@ from flexride_ros.solver.params import MAX_FLEXIBLE_MODES
 #: exit code of every refused command line or input (argparse's, too)
 EXIT_USAGE = 2
 
-__all__ = ["CliError", "EXIT_USAGE", "OneLineParser", "Rule", "OPTION_RULES", "validate_options", "check_paths", "guarded",
-           "reject_passthrough_extras"]
+__all__ = [
+    "CliError",
+    "EXIT_USAGE",
+    "OneLineParser",
+    "Rule",
+    "OPTION_RULES",
+    "validate_options",
+    "check_paths",
+    "guarded",
+    "reject_passthrough_extras",
+]
 
 
 class CliError(Exception):
@@ -70,29 +80,52 @@ SPEED_MIN_MPS = 1e-3
 N_MIN_CYCLES_PER_M = 1e-6
 
 OPTION_RULES: dict[str, dict[str, Rule]] = {
-    "modes": {"count": Rule(1, 40, integer=True), "elements": Rule(2, 5000, integer=True),
-              "flexible_modes": Rule(0, MAX_FLEXIBLE_MODES, integer=True)},
-    "simulate": {"rate": Rule(maximum=1e7, unit="Hz", **_POS), "duration": Rule(unit="s", **_POS),
-                 "flexible_modes": Rule(0, MAX_FLEXIBLE_MODES, integer=True)},
+    "modes": {
+        "count": Rule(1, 40, integer=True),
+        "elements": Rule(2, 5000, integer=True),
+        "flexible_modes": Rule(0, MAX_FLEXIBLE_MODES, integer=True),
+    },
+    "simulate": {
+        "rate": Rule(maximum=1e7, unit="Hz", **_POS),
+        "duration": Rule(unit="s", **_POS),
+        "flexible_modes": Rule(0, MAX_FLEXIBLE_MODES, integer=True),
+    },
     "ss": {"flexible_modes": Rule(0, MAX_FLEXIBLE_MODES, integer=True)},
     "run": {"duration": Rule(maximum=1e7, unit="s", **_POS)},
-    "road": {"seed": Rule(0, 2**32 - 1, integer=True), "length": Rule(10.0, 1e7, unit="m"),
-             "dx": Rule(maximum=100.0, unit="m", **_POS), "n_min": Rule(N_MIN_CYCLES_PER_M, 1e3, unit="cycles/m"),
-             "n_max": Rule(N_MIN_CYCLES_PER_M, 1e3, unit="cycles/m"), "speed": Rule(SPEED_MIN_MPS, 1e3, unit="m/s"),
-             "rate": Rule(maximum=1e7, unit="Hz", **_POS), "duration": Rule(maximum=1e9, unit="s", **_POS)},
+    "road": {
+        "seed": Rule(0, 2**32 - 1, integer=True),
+        "length": Rule(10.0, 1e7, unit="m"),
+        "dx": Rule(maximum=100.0, unit="m", **_POS),
+        "n_min": Rule(N_MIN_CYCLES_PER_M, 1e3, unit="cycles/m"),
+        "n_max": Rule(N_MIN_CYCLES_PER_M, 1e3, unit="cycles/m"),
+        "speed": Rule(SPEED_MIN_MPS, 1e3, unit="m/s"),
+        "rate": Rule(maximum=1e7, unit="Hz", **_POS),
+        "duration": Rule(maximum=1e9, unit="s", **_POS),
+    },
     "comfort": {"discard": Rule(0.0, unit="s")},
-    "frf": {"points": Rule(2, 10**9, integer=True), "speed": Rule(SPEED_MIN_MPS, 1e3, unit="m/s"),
-            "omega_min": Rule(maximum=OMEGA_MAX_RAD_S, unit="rad/s", **_POS),
-            "omega_max": Rule(maximum=OMEGA_MAX_RAD_S, unit="rad/s", **_POS),
-            "flexible_modes": Rule(0, MAX_FLEXIBLE_MODES, integer=True)},
-    "compare": {"dt": Rule(maximum=1.0, unit="s", **_POS), "duration": Rule(maximum=1e7, unit="s", **_POS),
-                "speed": Rule(SPEED_MIN_MPS, 1e3, unit="m/s"),
-                "amplitude": Rule(-ROAD_MAX_ABS_M, ROAD_MAX_ABS_M, unit="m"),
-                "omega": Rule(maximum=OMEGA_MAX_RAD_S, unit="rad/s", **_POS),
-                "seed": Rule(0, 2**32 - 1, integer=True), "fem_elements": Rule(0, 2000, integer=True),
-                "flexible_modes": Rule(0, MAX_FLEXIBLE_MODES, integer=True)},
-    "spectral": {"speed": Rule(SPEED_MIN_MPS, 1e3, unit="m/s"), "n_min": Rule(N_MIN_CYCLES_PER_M, 1e3, unit="cycles/m"),
-                 "n_max": Rule(N_MIN_CYCLES_PER_M, 1e3, unit="cycles/m"), "flexible_modes": Rule(0, MAX_FLEXIBLE_MODES, integer=True)},
+    "frf": {
+        "points": Rule(2, 10**9, integer=True),
+        "speed": Rule(SPEED_MIN_MPS, 1e3, unit="m/s"),
+        "omega_min": Rule(maximum=OMEGA_MAX_RAD_S, unit="rad/s", **_POS),
+        "omega_max": Rule(maximum=OMEGA_MAX_RAD_S, unit="rad/s", **_POS),
+        "flexible_modes": Rule(0, MAX_FLEXIBLE_MODES, integer=True),
+    },
+    "compare": {
+        "dt": Rule(maximum=1.0, unit="s", **_POS),
+        "duration": Rule(maximum=1e7, unit="s", **_POS),
+        "speed": Rule(SPEED_MIN_MPS, 1e3, unit="m/s"),
+        "amplitude": Rule(-ROAD_MAX_ABS_M, ROAD_MAX_ABS_M, unit="m"),
+        "omega": Rule(maximum=OMEGA_MAX_RAD_S, unit="rad/s", **_POS),
+        "seed": Rule(0, 2**32 - 1, integer=True),
+        "fem_elements": Rule(0, 2000, integer=True),
+        "flexible_modes": Rule(0, MAX_FLEXIBLE_MODES, integer=True),
+    },
+    "spectral": {
+        "speed": Rule(SPEED_MIN_MPS, 1e3, unit="m/s"),
+        "n_min": Rule(N_MIN_CYCLES_PER_M, 1e3, unit="cycles/m"),
+        "n_max": Rule(N_MIN_CYCLES_PER_M, 1e3, unit="cycles/m"),
+        "flexible_modes": Rule(0, MAX_FLEXIBLE_MODES, integer=True),
+    },
     "sweep": {"workers": Rule(0, 256, integer=True), "flush_every": Rule(0.0, 1e6, unit="s")},
     "report": {"flexible_modes": Rule(0, MAX_FLEXIBLE_MODES, integer=True)},
 }
@@ -120,24 +153,39 @@ def _memory_checks(command: str, args: argparse.Namespace) -> None:
             n = len(number_list(args.frequencies_hz, "--frequencies-hz"))
             check_array(n, BYTES_PER_FRF_POINT, f"frf --frequencies-hz ({n} frequencies)")
         else:
-            check_array(args.points or FRF_POINTS, BYTES_PER_FRF_POINT, f"frf --points {args.points or FRF_POINTS}")
+            check_array(
+                args.points or FRF_POINTS,
+                BYTES_PER_FRF_POINT,
+                f"frf --points {args.points or FRF_POINTS}",
+            )
     elif command == "compare":
         duration = args.duration or _DEFAULT_DURATION.get(args.excitation, 30.0)
-        check_array(duration / args.dt, BYTES_PER_COMPARE_STEP,
-                    f"compare: {duration:g} s at --dt {args.dt:g} ({duration / args.dt:.3g} steps)")
+        check_array(
+            duration / args.dt,
+            BYTES_PER_COMPARE_STEP,
+            f"compare: {duration:g} s at --dt {args.dt:g} ({duration / args.dt:.3g} steps)",
+        )
     elif command == "road":
         if args.rate is not None and args.speed is not None:
             duration = args.duration or args.length / args.speed
-            check_array(duration * args.rate, BYTES_PER_ROAD_SAMPLE,
-                        f"road: {duration:g} s at --rate {args.rate:g} ({duration * args.rate:.3g} samples)")
-        check_array(args.length / args.dx, BYTES_PER_ROAD_SAMPLE,
-                    f"road: --length {args.length:g} at --dx {args.dx:g} ({args.length / args.dx:.3g} samples)")
+            check_array(
+                duration * args.rate,
+                BYTES_PER_ROAD_SAMPLE,
+                f"road: {duration:g} s at --rate {args.rate:g} ({duration * args.rate:.3g} samples)",
+            )
+        check_array(
+            args.length / args.dx,
+            BYTES_PER_ROAD_SAMPLE,
+            f"road: --length {args.length:g} at --dx {args.dx:g} ({args.length / args.dx:.3g} samples)",
+        )
         from flexride_ros.solver.road import MAX_ISO_SAMPLES
 
         if args.length / args.dx > MAX_ISO_SAMPLES:
-            raise ValidationError(f"--length {args.length:g} m at --dx {args.dx:g} m is {args.length / args.dx:.3g} "
-                                  f"samples, more than the {MAX_ISO_SAMPLES} an ISO 8608 road is synthesized with: "
-                                  f"raise --dx to >= {args.length / MAX_ISO_SAMPLES:.3g} m or shorten --length")
+            raise ValidationError(
+                f"--length {args.length:g} m at --dx {args.dx:g} m is {args.length / args.dx:.3g} "
+                f"samples, more than the {MAX_ISO_SAMPLES} an ISO 8608 road is synthesized with: "
+                f"raise --dx to >= {args.length / MAX_ISO_SAMPLES:.3g} m or shorten --length"
+            )
 
 
 def validate_options(command: str, args: argparse.Namespace) -> None:
@@ -149,38 +197,62 @@ def validate_options(command: str, args: argparse.Namespace) -> None:
             raise ValidationError(f"{_option(dest)}: must be finite, got {value!r}")
         rule = rules.get(dest)
         if rule is not None and value is not None:
-            check_number(_option(dest), value, rule.minimum, rule.maximum, integer=rule.integer,
-                         exclusive_min=rule.exclusive_min, unit=rule.unit)
+            check_number(
+                _option(dest),
+                value,
+                rule.minimum,
+                rule.maximum,
+                integer=rule.integer,
+                exclusive_min=rule.exclusive_min,
+                unit=rule.unit,
+            )
     if command == "frf" and getattr(args, "frequencies_hz", None) is not None:
-        number_list(args.frequencies_hz, "--frequencies-hz", maximum=OMEGA_MAX_RAD_S / (2 * math.pi), unit="Hz")
+        number_list(
+            args.frequencies_hz,
+            "--frequencies-hz",
+            maximum=OMEGA_MAX_RAD_S / (2 * math.pi),
+            unit="Hz",
+        )
         given = [o for o in ("omega_min", "omega_max", "points") if getattr(args, o) is not None]
         if given:
-            raise ValidationError(f"--frequencies-hz gives the frequencies itself; drop {_option(given[0])}")
+            raise ValidationError(
+                f"--frequencies-hz gives the frequencies itself; drop {_option(given[0])}"
+            )
     from flexride_ros.studies.toolkit import FRF_OMEGA_MIN_RAD_S
 
     omega_min = getattr(args, "omega_min", None) or FRF_OMEGA_MIN_RAD_S
     if command == "frf" and args.omega_max is not None and not args.omega_max > omega_min:
-        raise ValidationError(f"--omega-max {args.omega_max:g} must be > --omega-min {omega_min:g} rad/s")
+        raise ValidationError(
+            f"--omega-max {args.omega_max:g} must be > --omega-min {omega_min:g} rad/s"
+        )
     if command == "road" and args.n_max is not None and not args.n_max > args.n_min:
         raise ValidationError(f"--n-max {args.n_max:g} must be > --n-min {args.n_min:g} cycles/m")
     if command == "compare" and args.omega is not None and not args.omega < math.pi / args.dt:
-        raise ValidationError(f"--omega {args.omega:g} rad/s is at or above the Nyquist frequency pi / --dt = "
-                              f"{math.pi / args.dt:.6g} rad/s of --dt {args.dt:g} s: lower it or the time step")
+        raise ValidationError(
+            f"--omega {args.omega:g} rad/s is at or above the Nyquist frequency pi / --dt = "
+            f"{math.pi / args.dt:.6g} rad/s of --dt {args.dt:g} s: lower it or the time step"
+        )
     _memory_checks(command, args)
 
 
-def number_list(text: str, option: str, *, maximum: float | None = None, unit: str = "") -> list[float]:
+def number_list(
+    text: str, option: str, *, maximum: float | None = None, unit: str = ""
+) -> list[float]:
     """``"a,b,c"`` as floats, each finite and > 0 (and <= ``maximum``), else ValidationError
     naming ``option`` and the bad item."""
     items = [x.strip() for x in str(text).split(",")]
     if not any(items):
-        raise ValidationError(f"{option}: expected a comma-separated list of numbers, got {text!r}")
+        raise ValidationError(
+            f"{option}: expected a comma-separated list of numbers, got {text!r}"
+        )
     values = []
     for x in items:
         try:
             v = float(x)
         except ValueError:
-            raise ValidationError(f"{option}: {x!r} is not a number (expected e.g. 1.5,10,38.8)") from None
+            raise ValidationError(
+                f"{option}: {x!r} is not a number (expected e.g. 1.5,10,38.8)"
+            ) from None
         check_number(option, v, 0.0, maximum, exclusive_min=True, unit=unit)
         values.append(v)
     return values
@@ -191,17 +263,25 @@ def number_list(text: str, option: str, *, maximum: float | None = None, unit: s
 #: (dest, what) of the options that name input files / output files / output folders
 INPUTS = {"params": "--params", "road": "--road", "spec": "SPEC"}
 FILE_OUTPUTS = {"simulate": ("out",), "ss": ("out",), "road": ("out",), "sweep": ("out", "plot")}
-DIR_OUTPUTS = {"frf": ("out",), "compare": ("out",), "report": ("out",), "modes": ("plot",), "run": ("out_dir",)}
+DIR_OUTPUTS = {
+    "frf": ("out",),
+    "compare": ("out",),
+    "report": ("out",),
+    "modes": ("plot",),
+    "run": ("out_dir",),
+}
 
 
-def _paths(command: str, args: argparse.Namespace) -> tuple[dict[str, str], dict[str, str], dict[str, str]]:
+def _paths(
+    command: str, args: argparse.Namespace
+) -> tuple[dict[str, str], dict[str, str], dict[str, str]]:
     ns = vars(args)
     inputs = {what: ns[d] for d, what in INPUTS.items() if isinstance(ns.get(d), str)}
     if command == "comfort" and ns.get("input"):
         inputs["--in"] = ns["input"]
     files = {_option(d): ns[d] for d in FILE_OUTPUTS.get(command, ()) if ns.get(d)}
     dirs = {_option(d): ns[d] for d in DIR_OUTPUTS.get(command, ()) if ns.get(d)}
-    if command == "frf" and ns.get("out"):     # --out FILE.csv (not a folder): the CSV, PNG beside it
+    if command == "frf" and ns.get("out"):  # --out FILE.csv (not a folder): the CSV, PNG beside it
         from flexride_ros.studies.toolkit import frf_out_paths
 
         csv, png = frf_out_paths(ns["out"])
@@ -226,26 +306,35 @@ def check_paths(command: str, args: argparse.Namespace) -> None:
             try:
                 value.encode("utf-8")
             except UnicodeEncodeError:
-                raise ValidationError(f"{what} {repr(os.fsencode(value))[1:]}: the name is not valid UTF-8; "
-                                      "give a UTF-8 name (Parquet, MCAP and ROS 2 take only those)") from None
+                raise ValidationError(
+                    f"{what} {repr(os.fsencode(value))[1:]}: the name is not valid UTF-8; "
+                    "give a UTF-8 name (Parquet, MCAP and ROS 2 take only those)"
+                ) from None
         for what, value in inputs.items():
             why = not_a_file_to_read(os.path.expanduser(value))
             if why is not None:
                 raise ValidationError(f"{what} {value!r} {why}")
-        check_distinct(inputs, {**files, **dirs})     # the more precise word first
+        check_distinct(inputs, {**files, **dirs})  # the more precise word first
         for what, value in files.items():
-            resumed = command == "sweep" and what == "--out"     # a results file is resumed
-            output_path(value, what, replace=bool(vars(args).get("replace")) or resumed,
-                        hint=REPLACE_HINT["cli"])
+            resumed = command == "sweep" and what == "--out"  # a results file is resumed
+            output_path(
+                value,
+                what,
+                replace=bool(vars(args).get("replace")) or resumed,
+                hint=REPLACE_HINT["cli"],
+            )
         for what, value in dirs.items():
             if os.path.exists(value) and not os.path.isdir(value):
                 raise ValidationError(f"{what} = {value!r} exists and is not a directory")
         check_distinct(inputs, {**files, **dirs})
-    except ValueError as exc:   # recording.paths raises ValueError (the node reports it as configuration)
+    except (
+        ValueError
+    ) as exc:  # recording.paths raises ValueError (the node reports it as configuration)
         raise ValidationError(str(exc)) from None
 
 
 # ------------------------------------------------------------------------------ outputs
+
 
 class _Outputs:
     """What this run may create: the files and folders existing before, to remove the new ones
@@ -287,7 +376,7 @@ class _Outputs:
             if p not in self.before:
                 removed.append(p)
             elif self.before[p] is not None and self._signature(p) != self.before[p]:
-                kept.append(p)      # the user's file, overwritten in part: said, not removed
+                kept.append(p)  # the user's file, overwritten in part: said, not removed
         for d, before in self.dir_before.items():
             after = self._listing(d) or set()
             removed += sorted(after - (before or set()))
@@ -300,16 +389,32 @@ class _Outputs:
                 kept.append(p)
         notes = []
         if done:
-            notes.append(f"removed what this run wrote: {', '.join(map(str, done[:3]))}"
-                         + (f" and {len(done) - 3} more" if len(done) > 3 else ""))
+            notes.append(
+                f"removed what this run wrote: {', '.join(map(str, done[:3]))}"
+                + (f" and {len(done) - 3} more" if len(done) > 3 else "")
+            )
         if kept:
             notes.append(f"{', '.join(map(str, kept[:3]))} may be incomplete")
         return "; ".join(notes)
 
 
-_FS_ERRNOS = {errno.ENOSPC, errno.EFBIG, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM, errno.EIO,
-              errno.ENOENT, errno.ENOTDIR, errno.EISDIR, errno.EEXIST, errno.ENAMETOOLONG, errno.ELOOP,
-              errno.ETXTBSY, errno.EBUSY}
+_FS_ERRNOS = {
+    errno.ENOSPC,
+    errno.EFBIG,
+    errno.EDQUOT,
+    errno.EROFS,
+    errno.EACCES,
+    errno.EPERM,
+    errno.EIO,
+    errno.ENOENT,
+    errno.ENOTDIR,
+    errno.EISDIR,
+    errno.EEXIST,
+    errno.ENAMETOOLONG,
+    errno.ELOOP,
+    errno.ETXTBSY,
+    errno.EBUSY,
+}
 
 
 def known_errors() -> tuple[type[BaseException], ...]:
@@ -323,11 +428,22 @@ def known_errors() -> tuple[type[BaseException], ...]:
     from flexride_ros.sweep.spec import SpecError
     from flexride_ros.sweep.store import StoreError
 
-    errors: list[type[BaseException]] = [CliError, ValidationError, ParamsError, RoadFileError, RoadConfigError,
-                                         StudyError, OutputRefused, SpecError, StoreError, SweepRunError,
-                                         MemoryError]
+    errors: list[type[BaseException]] = [
+        CliError,
+        ValidationError,
+        ParamsError,
+        RoadFileError,
+        RoadConfigError,
+        StudyError,
+        OutputRefused,
+        SpecError,
+        StoreError,
+        SweepRunError,
+        MemoryError,
+    ]
     try:
         from flexride_ros.config.node_params import ConfigError
+
         errors.append(ConfigError)
     except ImportError:  # pragma: no cover
         pass
@@ -365,19 +481,32 @@ def guarded(command: str, args: argparse.Namespace | None, call: Callable[[], in
         note = outputs.cleanup() if outputs else ""
         if not note and outputs and (outputs.files or outputs.dirs):
             note = "nothing written to " + ", ".join(map(str, outputs.files + outputs.dirs))
-        if resumable:        # a sweep's results are kept: run it again to resume
-            note = "; ".join(x for x in (note, f"the cases done are kept in {resumable} (run again to resume)") if x)
-        print(f"flexride {command}: interrupted by {signal.Signals(signum).name}" + (f"; {note}" if note else ""),
-              file=sys.stderr)
+        if resumable:  # a sweep's results are kept: run it again to resume
+            note = "; ".join(
+                x
+                for x in (note, f"the cases done are kept in {resumable} (run again to resume)")
+                if x
+            )
+        print(
+            f"flexride {command}: interrupted by {signal.Signals(signum).name}"
+            + (f"; {note}" if note else ""),
+            file=sys.stderr,
+        )
         return 128 + int(signum)
     except (*known_errors(), OSError) as exc:
         if isinstance(exc, OSError):
             if not (exc.errno in _FS_ERRNOS or exc.filename is not None):
                 raise
-            where = exc.filename or ", ".join(map(str, (outputs.files + outputs.dirs) if outputs else ())) or "output"
+            where = (
+                exc.filename
+                or ", ".join(map(str, (outputs.files + outputs.dirs) if outputs else ()))
+                or "output"
+            )
             msg = f"{where}: {exc.strerror or exc}"
         elif isinstance(exc, MemoryError):
-            msg = f"out of memory ({exc or 'allocation failed'}); lower the sizes or durations given"
+            msg = (
+                f"out of memory ({exc or 'allocation failed'}); lower the sizes or durations given"
+            )
         else:
             msg = str(exc)
         note = outputs.cleanup() if outputs else ""
@@ -407,7 +536,7 @@ def _catch_sigterm():
     """Turn SIGTERM into :class:`Terminated` (main thread only); the previous handler, or None."""
     try:
         return signal.signal(signal.SIGTERM, _raise_terminated)
-    except ValueError:          # not the main thread: signals cannot be handled here
+    except ValueError:  # not the main thread: signals cannot be handled here
         return None
 
 
@@ -426,8 +555,10 @@ def reject_passthrough_extras(command: str, rest: list[str]) -> None:
         head.append(a)
     extras = [a for a in head if a not in ("-h", "--help")]
     if extras:
-        raise ValidationError(f"unrecognized arguments: {' '.join(extras)} (the node takes ROS arguments after "
-                              f"--ros-args, e.g. flexride {command} --ros-args -p duration:=10.0)")
+        raise ValidationError(
+            f"unrecognized arguments: {' '.join(extras)} (the node takes ROS arguments after "
+            f"--ros-args, e.g. flexride {command} --ros-args -p duration:=10.0)"
+        )
 
 
 def split_global_options(argv: list[str]) -> list[str]:

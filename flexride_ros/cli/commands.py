@@ -5,6 +5,7 @@ ROS is imported only by the subcommands that run nodes (``sim``, ``run``, ``skyh
 The node benchmark and the soak are measurement tools, not product: ``make bench-node``,
 ``make soak`` (top-level ``bench/``).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -16,24 +17,41 @@ from pathlib import Path
 
 import numpy as np
 
-from flexride_ros.cli.checks import (EXIT_USAGE, CliError, OneLineParser, guarded, reject_passthrough_extras,
-                                     split_global_options)
+from flexride_ros.cli.checks import (
+    EXIT_USAGE,
+    CliError,
+    OneLineParser,
+    guarded,
+    reject_passthrough_extras,
+    split_global_options,
+)
 from flexride_ros.cli.params import REPLACE_HELP, add_params_args, load_params_from_args
 from flexride_ros.recording.paths import NewOutput
 
 # ------------------------------------------------------------------------------- helpers
 
+
 def _progress(total: int, desc: str):
     """A tqdm progress bar on stderr (silent for short runs and when stderr is not a tty)."""
     from tqdm import tqdm
 
-    return tqdm(total=total, desc=desc, unit="step", unit_scale=True, file=sys.stderr,
-                disable=None if total > 200_000 else True, leave=False)
+    return tqdm(
+        total=total,
+        desc=desc,
+        unit="step",
+        unit_scale=True,
+        file=sys.stderr,
+        disable=None if total > 200_000 else True,
+        leave=False,
+    )
 
 
 # ------------------------------------------------------------------------------- modes
 
-def natural_frequencies(params, count: int, method: str = "analytical", elements: int = 400) -> np.ndarray:
+
+def natural_frequencies(
+    params, count: int, method: str = "analytical", elements: int = 400
+) -> np.ndarray:
     """Natural frequencies (rad/s, ascending) of ``params`` by ``method``:
     :func:`flexride_ros.solver.frequencies.natural_frequencies` with the options' names in its errors."""
     from flexride_ros.solver.frequencies import natural_frequencies as solver_frequencies
@@ -62,13 +80,19 @@ def cmd_modes(args: argparse.Namespace) -> int:
     if getattr(args, "plot", None):
         from flexride_ros.studies.toolkit import plot_modes
 
-        for path in plot_modes(params, out_dir=Path(args.plot), count=args.count, elements=args.elements,
-                                replace=args.replace):
+        for path in plot_modes(
+            params,
+            out_dir=Path(args.plot),
+            count=args.count,
+            elements=args.elements,
+            replace=args.replace,
+        ):
             print(f"wrote {path}", file=sys.stderr)
     return 0
 
 
 # ------------------------------------------------------------------------------- simulate
+
 
 def simulate_road(params, t: np.ndarray, u: np.ndarray, rate_hz: float, chunk: int = 500_000):
     """Simulate ``params`` on the road ``u`` (N, 2) sampled at ``rate_hz``, ``chunk`` samples at a time.
@@ -102,13 +126,17 @@ def _road_options(items: Sequence[str]) -> dict:
         for part in item.split(","):
             key, sep, value = part.partition("=")
             if not sep or not key.strip():
-                raise CliError(f"--road-opt {part!r}: expected KEY=VALUE (e.g. road_class=C,speed=20)")
+                raise CliError(
+                    f"--road-opt {part!r}: expected KEY=VALUE (e.g. road_class=C,speed=20)"
+                )
             value = value.strip()
             if not value:
                 raise CliError(f"--road-opt {part!r}: no value (e.g. {key.strip()}=20)")
             quoted = len(value) >= 2 and value[0] == value[-1] and value[0] in "'\""
             key = key.strip()
-            opts[key[len("road."):] if key.startswith("road.") else key] = value[1:-1] if quoted else rcl_scalar(value)
+            opts[key[len("road.") :] if key.startswith("road.") else key] = (
+                value[1:-1] if quoted else rcl_scalar(value)
+            )
     return opts
 
 
@@ -119,7 +147,11 @@ def _simulate_params(args: argparse.Namespace, run, notes: list[str]):
     ``notes``, printed once the run succeeded (an error stays the only line on stderr)."""
     from dataclasses import replace
 
-    model_kw = {k: v for k, v in (("type", args.model), ("flexible_modes", args.flexible_modes)) if v is not None}
+    model_kw = {
+        k: v
+        for k, v in (("type", args.model), ("flexible_modes", args.flexible_modes))
+        if v is not None
+    }
     if run is None:
         return load_params_from_args(args, **model_kw)
     from flexride_ros.recording.bag_reader import differing_parameters, recorded_ride_params
@@ -128,26 +160,37 @@ def _simulate_params(args: argparse.Namespace, run, notes: list[str]):
     recorded = recorded_ride_params(run, source=args.road)
     rate = run.parameters.get("rate_hz")
     if args.rate is None:
-        args.rate = 1000.0 if rate is None else float(rate)   # replay at the recorded step rate
+        args.rate = 1000.0 if rate is None else float(rate)  # replay at the recorded step rate
     elif rate is not None and float(rate) != float(args.rate):
-        notes.append(f"flexride simulate: {args.road} was recorded at rate_hz {rate}; replaying at --rate {args.rate:g}")
+        notes.append(
+            f"flexride simulate: {args.road} was recorded at rate_hz {rate}; replaying at --rate {args.rate:g}"
+        )
     if recorded is None or args.params or args.preset:
         params = load_params_from_args(args, **model_kw)
         given = f"--params {args.params}" if args.params else f"--preset {args.preset or 'paper'}"
         if recorded is None:
-            notes.append(f"flexride simulate: {args.road} holds no recorded parameters; using {given}")
+            notes.append(
+                f"flexride simulate: {args.road} holds no recorded parameters; using {given}"
+            )
             return params
         diff = differing_parameters(recorded, params)
         if diff:
-            notes.append(f"flexride simulate: {given} differs from the parameters recorded in {args.road} in "
-                  f"{len(diff)} keys: " + ", ".join(f"{k} (recorded {a!r}, given {b!r})" for k, (a, b) in diff.items()))
+            notes.append(
+                f"flexride simulate: {given} differs from the parameters recorded in {args.road} in "
+                f"{len(diff)} keys: "
+                + ", ".join(f"{k} (recorded {a!r}, given {b!r})" for k, (a, b) in diff.items())
+            )
         else:
-            notes.append(f"flexride simulate: {given} equals the parameters recorded in {args.road}")
+            notes.append(
+                f"flexride simulate: {given} equals the parameters recorded in {args.road}"
+            )
         return params
     notes.append(f"flexride simulate: using the parameters recorded in {args.road}")
     if model_kw:
-        recorded = params_from_mapping(params_to_flat(replace(recorded, model=replace(recorded.model, **model_kw))),
-                                       source="command line")
+        recorded = params_from_mapping(
+            params_to_flat(replace(recorded, model=replace(recorded.model, **model_kw))),
+            source="command line",
+        )
     return recorded
 
 
@@ -163,7 +206,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
     run, notes = None, []
     if args.road and not args.road_opt:
-        from flexride_ros.recording.bag_reader import is_bag, read_bag   # not in solver/roadio: no recording there
+        from flexride_ros.recording.bag_reader import (
+            is_bag,
+            read_bag,
+        )  # not in solver/roadio: no recording there
         from flexride_ros.solver.roadio import RoadFileError
 
         if is_bag(args.road):
@@ -193,29 +239,52 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         if args.road:
             if args.road_opt:
                 raise CliError("--road-opt applies to --road-kind, not to a road file")
-            from flexride_ros.solver.checks import ROAD_MAX_ABS_M   # the node's road.max_abs default
+            from flexride_ros.solver.checks import (
+                ROAD_MAX_ABS_M,
+            )  # the node's road.max_abs default
 
             if run is not None:
                 from flexride_ros.solver.checks import check_road_values
 
-                table = run.road          # the same bound as every road file (roadio) and the node's topics
-                check_road_values(str(args.road), {"front": table.front, "rear": table.rear}, ROAD_MAX_ABS_M,
-                                  where=lambda i: f"sample {i} (t = {table.time[i]:.9g} s)")
+                table = (
+                    run.road
+                )  # the same bound as every road file (roadio) and the node's topics
+                check_road_values(
+                    str(args.road),
+                    {"front": table.front, "rear": table.rear},
+                    ROAD_MAX_ABS_M,
+                    where=lambda i: f"sample {i} (t = {table.time[i]:.9g} s)",
+                )
             else:
-                table = read_road_file(args.road, front_topic=args.front_topic, rear_topic=args.rear_topic,
-                                       max_abs_m=ROAD_MAX_ABS_M)
+                table = read_road_file(
+                    args.road,
+                    front_topic=args.front_topic,
+                    rear_topic=args.rear_topic,
+                    max_abs_m=ROAD_MAX_ABS_M,
+                )
             forces = None
             if run is not None and run.forces is not None:
                 if dm.n_inputs == 4:
-                    f = run.forces        # the forces the node used: replayed as the model's force inputs
-                    forces = (f.time, f.front, f.rear)   # on the road table's time axis
-                    notes.append(f"flexride simulate: replaying the actuator forces recorded in {args.road}")
+                    f = (
+                        run.forces
+                    )  # the forces the node used: replayed as the model's force inputs
+                    forces = (f.time, f.front, f.rear)  # on the road table's time axis
+                    notes.append(
+                        f"flexride simulate: replaying the actuator forces recorded in {args.road}"
+                    )
                 else:
-                    notes.append(f"flexride simulate: {args.road} holds actuator forces but the model has no "
-                                 "actuator inputs (actuators.enabled false): they are not applied")
+                    notes.append(
+                        f"flexride simulate: {args.road} holds actuator forces but the model has no "
+                        "actuator inputs (actuators.enabled false): they are not applied"
+                    )
             elif dm.n_inputs == 4:
-                notes.append(f"flexride simulate: {args.road} holds no actuator forces; replaying with 0 N")
-            source, t0 = TableSource(table.time, table.front, table.rear, forces), float(table.time[0])
+                notes.append(
+                    f"flexride simulate: {args.road} holds no actuator forces; replaying with 0 N"
+                )
+            source, t0 = (
+                TableSource(table.time, table.front, table.rear, forces),
+                float(table.time[0]),
+            )
         else:
             opts = _road_options(args.road_opt)
             opts.setdefault("wheelbase", model.wheelbase)
@@ -224,28 +293,39 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         raise CliError(f"{args.road or '--road-opt'}: {exc}") from None
     try:
         n = road_steps(source, dm.dt, args.duration)
-    except ValueError as exc:          # an unbounded road without --duration, or too many samples
+    except ValueError as exc:  # an unbounded road without --duration, or too many samples
         raise CliError(f"--duration: {exc}") from None
-    from flexride_ros.solver.limits import check_disk   # before writing: a road spanning 1e6 s is 1e9 rows
+    from flexride_ros.solver.limits import (
+        check_disk,
+    )  # before writing: a road spanning 1e6 s is 1e9 rows
 
     per_value = 17 if Path(args.out).suffix.lower() == ".csv" else 8
-    check_disk(float(n) * (len(columns) + 1) * per_value, args.out,
-               f"{n:.4g} steps x {len(columns) + 1} columns ({n / args.rate:.4g} s at {args.rate:g} Hz)")
+    check_disk(
+        float(n) * (len(columns) + 1) * per_value,
+        args.out,
+        f"{n:.4g} steps x {len(columns) + 1} columns ({n / args.rate:.4g} s at {args.rate:g} Hz)",
+    )
     try:
         with _progress(n, "simulate") as bar:
-            summary = simulate_to_file(dm, source, n, args.out, columns, t0=t0, progress=bar.update)
+            summary = simulate_to_file(
+                dm, source, n, args.out, columns, t0=t0, progress=bar.update
+            )
     except OSError as exc:
         raise CliError(f"cannot write {args.out}: {exc}") from None
     for note in notes:
         print(note, file=sys.stderr)
     peaks = summary.peaks
-    print(f"simulated {summary.n_steps} steps ({summary.duration_s:.3f} s at {args.rate:g} Hz, model "
-          f"{params.model.type}); peak |bounce| {peaks.get('bounce', math.nan) * 1e3:.3f} mm, peak |pitch| "
-          f"{peaks.get('pitch', math.nan) * 1e3:.3f} mrad; {len(columns)} columns -> {args.out}", file=sys.stderr)
+    print(
+        f"simulated {summary.n_steps} steps ({summary.duration_s:.3f} s at {args.rate:g} Hz, model "
+        f"{params.model.type}); peak |bounce| {peaks.get('bounce', math.nan) * 1e3:.3f} mm, peak |pitch| "
+        f"{peaks.get('pitch', math.nan) * 1e3:.3f} mrad; {len(columns)} columns -> {args.out}",
+        file=sys.stderr,
+    )
     return 0
 
 
 # ------------------------------------------------------------------------------- state space
+
 
 def cmd_ss(args: argparse.Namespace) -> int:
     from flexride_ros.solver.model import build_model
@@ -262,13 +342,16 @@ def cmd_ss(args: argparse.Namespace) -> int:
     except OSError as exc:
         raise CliError(f"{out}: cannot write: {exc.strerror or exc}") from None
     n = 2 * model.system.n_dof
-    print(f"wrote {out}: {n} states, {model.system.n_inputs} inputs ({', '.join(model.system.input_names)}), "
-          f"{len(model.outputs.names)} outputs; x = z - B1 u, x' = A x + B u, y = C x + D u + E u'",
-          file=sys.stderr)
+    print(
+        f"wrote {out}: {n} states, {model.system.n_inputs} inputs ({', '.join(model.system.input_names)}), "
+        f"{len(model.outputs.names)} outputs; x = z - B1 u, x' = A x + B u, y = C x + D u + E u'",
+        file=sys.stderr,
+    )
     return 0
 
 
 # ------------------------------------------------------------------------------- ROS-side commands
+
 
 def cmd_sim(args: argparse.Namespace, rest: Sequence[str]) -> int:
     from flexride_ros.ros.sim_node import main as sim_main
@@ -283,19 +366,37 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     from flexride_ros.ros.sim_node import main as sim_main
 
-    if args.params:   # the same loader and errors as every CLI command, before the node starts
-        load_params_from_args(args)     # a plain mapping too: the node hands it to rcl as a ROS params file
+    if args.params:  # the same loader and errors as every CLI command, before the node starts
+        load_params_from_args(
+            args
+        )  # a plain mapping too: the node hands it to rcl as a ROS params file
     out = Path(args.out_dir)
     out.mkdir(parents=True, exist_ok=True)
     stamp = time.strftime("%Y%m%d-%H%M%S")
     bag_path, rrd_path = out / stamp, out / f"{stamp}.rrd"
-    ros_args = ["--ros-args", "-p", f"duration:={args.duration}", "-p", f"record.path:={bag_path}",
-                "-p", "rerun.mode:=save", "-p", f"rerun.path:={rrd_path}", "-p", "progress:=true",
-                "-p", "realtime.priority:=10", "-p", "realtime.lock_memory:=true"]
+    ros_args = [
+        "--ros-args",
+        "-p",
+        f"duration:={args.duration}",
+        "-p",
+        f"record.path:={bag_path}",
+        "-p",
+        "rerun.mode:=save",
+        "-p",
+        f"rerun.path:={rrd_path}",
+        "-p",
+        "progress:=true",
+        "-p",
+        "realtime.priority:=10",
+        "-p",
+        "realtime.lock_memory:=true",
+    ]
     if args.params:
         ros_args += ["--params-file", args.params]
-    print(f"flexride run: {args.duration:g} s of the sim node on its default road -> bag {bag_path}/, {rrd_path}",
-          file=sys.stderr)
+    print(
+        f"flexride run: {args.duration:g} s of the sim node on its default road -> bag {bag_path}/, {rrd_path}",
+        file=sys.stderr,
+    )
     return sim_main(["flexride-sim", *ros_args]) or 0
 
 
@@ -307,46 +408,92 @@ def cmd_skyhook(args: argparse.Namespace, rest: Sequence[str]) -> int:
 
 # ------------------------------------------------------------------------------- parser
 
+
 def build_parser() -> argparse.ArgumentParser:
     parser = OneLineParser(
-        prog="flexride", description="Flexible half-car ride model: solver, analyses and ROS 2 node.")
-    parser.add_argument("--memory-limit-gb", type=float, metavar="GB",
-                        help="memory budget of one command (default 4, or FLEXRIDE_MEMORY_LIMIT_GB); "
-                             "give it before the command")
+        prog="flexride",
+        description="Flexible half-car ride model: solver, analyses and ROS 2 node.",
+    )
+    parser.add_argument(
+        "--memory-limit-gb",
+        type=float,
+        metavar="GB",
+        help="memory budget of one command (default 4, or FLEXRIDE_MEMORY_LIMIT_GB); "
+        "give it before the command",
+    )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     p = sub.add_parser("modes", help="natural frequencies (analytical or FEM)")
     add_params_args(p)
     p.add_argument("--count", type=int, default=6, help="number of modes (default 6)")
-    p.add_argument("--method", choices=("analytical", "fem", "system"), default="analytical",
-                   help="analytical determinant, FEM beam, or the coupled modal system (default analytical)")
+    p.add_argument(
+        "--method",
+        choices=("analytical", "fem", "system"),
+        default="analytical",
+        help="analytical determinant, FEM beam, or the coupled modal system (default analytical)",
+    )
     p.add_argument("--elements", type=int, default=400, help="FEM elements (default 400)")
-    p.add_argument("--flexible-modes", type=int, metavar="N",
-                   help="override model.flexible_modes (the coupled model of --method system; 1-38, 0 = automatic)")
+    p.add_argument(
+        "--flexible-modes",
+        type=int,
+        metavar="N",
+        help="override model.flexible_modes (the coupled model of --method system; 1-38, 0 = automatic)",
+    )
     p.add_argument("--json", action="store_true", help="print only JSON on stdout")
     p.add_argument("--plot", metavar="DIR", help="also write mode-shape figures to DIR")
     p.add_argument("--replace", action="store_true", help=REPLACE_HELP)
     p.set_defaults(func=cmd_modes)
 
-    p = sub.add_parser("simulate", help="run the model over a road file or a generated road, streaming to a file")
+    p = sub.add_parser(
+        "simulate", help="run the model over a road file or a generated road, streaming to a file"
+    )
     add_params_args(p)
     g = p.add_mutually_exclusive_group(required=True)
-    g.add_argument("--road", metavar="FILE", help="road: .csv/.npz with time,front,rear, or a recording: rosbag2 "
-                   "bag directory, .mcap or .db3 (its recorded parameters unless --params/--preset)")
-    g.add_argument("--road-kind", metavar="KIND", help="generated road (road.kind: iso8608, bump, sine, ...), "
-                   "sampled chunk by chunk; settings with --road-opt")
-    p.add_argument("--road-opt", action="append", metavar="KEY=VALUE[,...]",
-                   help="road.* setting of --road-kind, e.g. road_class=C,speed=20,seed=1 (wheelbase: the model's); "
-                        "values typed as in a params file (4e1 a number, 1_0 and '20' strings)")
-    p.add_argument("--duration", type=float, help="s to simulate (required for an unbounded generated road)")
-    p.add_argument("--outputs", metavar="NAME,NAME,...",
-                   help="columns to write after time (road_front, road_rear, model outputs; default all)")
-    p.add_argument("--rate", type=float, help="step rate in Hz (default: a recording's rate_hz, else 1000)")
+    g.add_argument(
+        "--road",
+        metavar="FILE",
+        help="road: .csv/.npz with time,front,rear, or a recording: rosbag2 "
+        "bag directory, .mcap or .db3 (its recorded parameters unless --params/--preset)",
+    )
+    g.add_argument(
+        "--road-kind",
+        metavar="KIND",
+        help="generated road (road.kind: iso8608, bump, sine, ...), "
+        "sampled chunk by chunk; settings with --road-opt",
+    )
+    p.add_argument(
+        "--road-opt",
+        action="append",
+        metavar="KEY=VALUE[,...]",
+        help="road.* setting of --road-kind, e.g. road_class=C,speed=20,seed=1 (wheelbase: the model's); "
+        "values typed as in a params file (4e1 a number, 1_0 and '20' strings)",
+    )
+    p.add_argument(
+        "--duration", type=float, help="s to simulate (required for an unbounded generated road)"
+    )
+    p.add_argument(
+        "--outputs",
+        metavar="NAME,NAME,...",
+        help="columns to write after time (road_front, road_rear, model outputs; default all)",
+    )
+    p.add_argument(
+        "--rate", type=float, help="step rate in Hz (default: a recording's rate_hz, else 1000)"
+    )
     p.add_argument("--model", choices=("flexible", "rigid"), help="override model.type")
     p.add_argument("--flexible-modes", type=int, help="override model.flexible_modes")
-    p.add_argument("--front-topic", default="road/front", help="MCAP topic of the front input (default road/front)")
-    p.add_argument("--rear-topic", default="road/rear", help="MCAP topic of the rear input (default road/rear)")
-    p.add_argument("--out", required=True, metavar="FILE", help="result file (.csv, .npz or .parquet)")
+    p.add_argument(
+        "--front-topic",
+        default="road/front",
+        help="MCAP topic of the front input (default road/front)",
+    )
+    p.add_argument(
+        "--rear-topic",
+        default="road/rear",
+        help="MCAP topic of the rear input (default road/rear)",
+    )
+    p.add_argument(
+        "--out", required=True, metavar="FILE", help="result file (.csv, .npz or .parquet)"
+    )
     p.add_argument("--replace", action="store_true", help=REPLACE_HELP)
     p.set_defaults(func=cmd_simulate)
 
@@ -358,24 +505,35 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--replace", action="store_true", help=REPLACE_HELP)
     p.set_defaults(func=cmd_ss)
 
-    p = sub.add_parser("sim", help="run the ROS 2 sim node (accepts --ros-args ...)", add_help=False)
-    p = sub.add_parser("run", help="the default job of `make run`: the node for DURATION s, recording")
+    p = sub.add_parser(
+        "sim", help="run the ROS 2 sim node (accepts --ros-args ...)", add_help=False
+    )
+    p = sub.add_parser(
+        "run", help="the default job of `make run`: the node for DURATION s, recording"
+    )
     p.add_argument("--duration", type=float, default=30.0, help="sim time in s (default 30)")
-    p.add_argument("--out-dir", default="runs", help="where the bag runs/<stamp>/ and runs/<stamp>.rrd go (default runs)")
+    p.add_argument(
+        "--out-dir",
+        default="runs",
+        help="where the bag runs/<stamp>/ and runs/<stamp>.rrd go (default runs)",
+    )
     p.add_argument("--params", metavar="FILE", help="ROS 2 params file for the node")
     p.set_defaults(func=cmd_run)
-    p = sub.add_parser("skyhook", help="run the ROS 2 skyhook controller node (accepts --ros-args ...)",
-                       add_help=False)
+    p = sub.add_parser(
+        "skyhook",
+        help="run the ROS 2 skyhook controller node (accepts --ros-args ...)",
+        add_help=False,
+    )
 
     from flexride_ros.cli.studies import register as register_studies
 
-    register_studies(sub)   # road, comfort, frf, compare, report
+    register_studies(sub)  # road, comfort, frf, compare, report
     from flexride_ros.cli.spectral import register as register_spectral
 
     register_spectral(sub)  # spectral
     from flexride_ros.cli.sweep import register as register_sweep
 
-    register_sweep(sub)     # sweep
+    register_sweep(sub)  # sweep
     return parser
 
 
@@ -395,7 +553,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
-        argv = split_global_options(argv)      # --memory-limit-gb GB
+        argv = split_global_options(argv)  # --memory-limit-gb GB
     except ValidationError as exc:
         print(f"flexride: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
@@ -408,9 +566,10 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         def call() -> int:
             reject_passthrough_extras(argv[0], rest)
-            if argv[0] == "sim":   # its --params-file as the node checks it (its __node remap too)
+            if argv[0] == "sim":  # its --params-file as the node checks it (its __node remap too)
                 from flexride_ros.ros.node_main import check_params_files
                 from flexride_ros.ros.sim_node import NODE_NAME
+
                 check_params_files(rest, NODE_NAME)
             return func(argparse.Namespace(), rest)
 

@@ -3,6 +3,7 @@
 Shared by every ``flexride`` command that builds a model (:mod:`.commands`, :mod:`.studies`), so a
 file or preset is read, checked and overridden the same way everywhere.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -18,15 +19,21 @@ def node_keys() -> tuple[str, ...]:
 
 
 #: help of ``--replace`` (every command that writes output files)
-REPLACE_HELP = ("replace existing output files; without it an existing file is refused (a link, FIFO, "
-                "device or folder never is replaced)")
+REPLACE_HELP = (
+    "replace existing output files; without it an existing file is refused (a link, FIFO, "
+    "device or folder never is replaced)"
+)
 
 
 def add_params_args(p: argparse.ArgumentParser) -> None:
     """``--preset NAME`` or ``--params FILE`` (mutually exclusive)."""
     g = p.add_mutually_exclusive_group()
     g.add_argument("--preset", help="built-in vehicle: paper (default), paper_rigid, rig")
-    g.add_argument("--params", metavar="FILE", help="YAML parameters file (ROS 2 params file or plain mapping)")
+    g.add_argument(
+        "--params",
+        metavar="FILE",
+        help="YAML parameters file (ROS 2 params file or plain mapping)",
+    )
 
 
 def load_params_from_args(args: argparse.Namespace, **overrides):

@@ -4,6 +4,7 @@ presets read as ROS 2 reads them (:mod:`.params_file`, :mod:`.rcl_yaml`).
 ``load_params``, ``load_preset`` and ``read_params_file`` are offered here, imported on
 first use, so that ``from flexride_ros.config.node_params import ...`` loads no YAML reader.
 """
+
 from flexride_ros.solver.lazy_names import lazy_names
 
 #: public name -> the module that defines it; imported on first use (PEP 562)

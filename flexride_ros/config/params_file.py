@@ -9,6 +9,7 @@ a node; the keys are then validated by
 :func:`~flexride_ros.solver.params.params_from_mapping`.  The presets (``config/*.yaml``) are
 such files, read by :func:`load_preset`.
 """
+
 from __future__ import annotations
 
 import os
@@ -19,7 +20,14 @@ from collections.abc import Iterable, Mapping
 import yaml
 
 from flexride_ros.solver.params import (
-    MAX_DEPTH, MAX_KEYS, ParamsError, RideParams, flatten_params, params_from_mapping, preset_path)
+    MAX_DEPTH,
+    MAX_KEYS,
+    ParamsError,
+    RideParams,
+    flatten_params,
+    params_from_mapping,
+    preset_path,
+)
 
 from .rcl_yaml import RclLoader, SpecLoader
 
@@ -28,22 +36,35 @@ def _where(source: str, line: int | None) -> str:
     return f"{source}:{line}" if line else source
 
 
-def _key_lines(node: yaml.Node, prefix: str = "", source: str = "<parameters>",
-               _out: dict[str, int] | None = None, _depth: int = 0) -> dict[str, int]:
+def _key_lines(
+    node: yaml.Node,
+    prefix: str = "",
+    source: str = "<parameters>",
+    _out: dict[str, int] | None = None,
+    _depth: int = 0,
+) -> dict[str, int]:
     """Map each dotted key of a composed YAML mapping to its 1-based line."""
     out: dict[str, int] = {} if _out is None else _out
     if _depth > MAX_DEPTH:
-        raise ParamsError(f"{source}: parameters nested deeper than {MAX_DEPTH} levels (at {prefix.rstrip('.')!r})")
+        raise ParamsError(
+            f"{source}: parameters nested deeper than {MAX_DEPTH} levels (at {prefix.rstrip('.')!r})"
+        )
     if isinstance(node, yaml.MappingNode):
         seen: dict[object, int] = {}
         for knode, vnode in node.value:
             if isinstance(knode, yaml.ScalarNode) and knode.tag != "tag:yaml.org,2002:merge":
-                if knode.value in seen:   # PyYAML keeps the last silently; ROS and the CLI refuse it
-                    raise ParamsError(f"{source}:{knode.start_mark.line + 1}: duplicate key "
-                                      f"{prefix}{knode.value!s} (first at line {seen[knode.value]})")
+                if (
+                    knode.value in seen
+                ):  # PyYAML keeps the last silently; ROS and the CLI refuse it
+                    raise ParamsError(
+                        f"{source}:{knode.start_mark.line + 1}: duplicate key "
+                        f"{prefix}{knode.value!s} (first at line {seen[knode.value]})"
+                    )
                 seen[knode.value] = knode.start_mark.line + 1
             if len(out) >= MAX_KEYS:
-                raise ParamsError(f"{source}: more than {MAX_KEYS} parameters (YAML alias expansion?)")
+                raise ParamsError(
+                    f"{source}: more than {MAX_KEYS} parameters (YAML alias expansion?)"
+                )
             name = f"{prefix}{knode.value}"
             out[name] = knode.start_mark.line + 1
             _key_lines(vnode, name + ".", source, out, _depth + 1)
@@ -63,7 +84,9 @@ def section_applies(section: str, node: str) -> bool:
     ``flexride_sim:`` (checked against rclpy)."""
     fqn = node if node.startswith("/") else "/" + node
     parts = [p for p in (section if section.startswith("/") else "/" + section).split("/")[1:]]
-    pattern = "".join("(?:/[^/]+)*" if p == "**" else "/[^/]+" if p == "*" else "/" + re.escape(p) for p in parts)
+    pattern = "".join(
+        "(?:/[^/]+)*" if p == "**" else "/[^/]+" if p == "*" else "/" + re.escape(p) for p in parts
+    )
     return re.fullmatch(pattern, fqn) is not None
 
 
@@ -82,8 +105,10 @@ def _ros_section(doc: Mapping, source: str, node_name: str | None) -> tuple[Mapp
     node = node_name or DEFAULT_NODE_NAME
     matching = [n for n in ros_nodes if section_applies(str(n), node)]
     if not matching:
-        raise ParamsError(f"{source}: no section for node {node!r} (sections: {', '.join(map(str, ros_nodes))}); "
-                          f"name it '/**' or '{node}'")
+        raise ParamsError(
+            f"{source}: no section for node {node!r} (sections: {', '.join(map(str, ros_nodes))}); "
+            f"name it '/**' or '{node}'"
+        )
     sections = []
     for name in matching:
         params = ros_nodes[name]["ros__parameters"]
@@ -95,13 +120,14 @@ def _ros_section(doc: Mapping, source: str, node_name: str | None) -> tuple[Mapp
     if len(sections) == 1:
         return sections[0], [f"{matching[0]}.ros__parameters."]
     merged: dict[str, object] = {}
-    for params in sections:             # in file order: the later value of a parameter wins
+    for params in sections:  # in file order: the later value of a parameter wins
         merged.update(flatten_params(params, source=source))
     return merged, [f"{name}.ros__parameters." for name in matching]
 
 
-def parse_yaml(text: str, source: str, error: type[Exception] = ParamsError,
-               spec: bool = False) -> tuple[object, object]:
+def parse_yaml(
+    text: str, source: str, error: type[Exception] = ParamsError, spec: bool = False
+) -> tuple[object, object]:
     """``(data, node tree)`` of a YAML text (the tree gives line numbers), or ``error`` with
     one line: ``SOURCE[:LINE]: invalid YAML: ...`` (params files, sweep specs).  Scalars are
     typed as ROS 2 types parameter values (:class:`~flexride_ros.config.rcl_yaml.RclLoader`,
@@ -119,7 +145,9 @@ def parse_yaml(text: str, source: str, error: type[Exception] = ParamsError,
         problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
         raise error(f"{source}{line}: invalid YAML: {problem}") from None
     except Exception as exc:  # noqa: BLE001 - PyYAML's constructors leak e.g. IndexError for '!!float '
-        raise error(f"{source}: invalid YAML: cannot construct a value ({type(exc).__name__}: {exc})") from None
+        raise error(
+            f"{source}: invalid YAML: cannot construct a value ({type(exc).__name__}: {exc})"
+        ) from None
 
 
 def load_params(
@@ -141,8 +169,9 @@ def load_params(
     return params_from_mapping(section, source=source, allowed_extra=allowed_extra, lines=lines)
 
 
-def read_params_file(path: str | os.PathLike, node_name: str | None = None
-                     ) -> tuple[Mapping, dict[str, int], str]:
+def read_params_file(
+    path: str | os.PathLike, node_name: str | None = None
+) -> tuple[Mapping, dict[str, int], str]:
     """``(parameters, key -> line, source)`` of a params file, as :func:`load_params` reads it
     (the same checks and errors; nothing validated against the schema yet).
 
@@ -162,11 +191,15 @@ def read_params_file(path: str | os.PathLike, node_name: str | None = None
     except ParamsError:
         raise
     except OSError as exc:
-        raise ParamsError(f"{source}: cannot read parameters file: {exc.strerror or exc}") from None
+        raise ParamsError(
+            f"{source}: cannot read parameters file: {exc.strerror or exc}"
+        ) from None
     except ValueError as exc:  # UnicodeDecodeError, or a NUL byte in the path
         if isinstance(exc, UnicodeDecodeError):
-            raise ParamsError(f"{source}: cannot read parameters file: not UTF-8 text ({exc.reason} at byte "
-                              f"{exc.start})") from None
+            raise ParamsError(
+                f"{source}: cannot read parameters file: not UTF-8 text ({exc.reason} at byte "
+                f"{exc.start})"
+            ) from None
         raise ParamsError(f"{source!r}: cannot read parameters file: {exc}") from None
     doc, root = parse_yaml(text, source)
     if doc is None:
@@ -176,14 +209,15 @@ def read_params_file(path: str | os.PathLike, node_name: str | None = None
     section, prefixes = _ros_section(doc, source, node_name)
     all_lines = _key_lines(root, source=source)
     lines: dict[str, int] = {}
-    for prefix in prefixes:             # a key's line: where the value read was given
-        lines.update({k[len(prefix):]: v for k, v in all_lines.items() if k.startswith(prefix)})
+    for prefix in prefixes:  # a key's line: where the value read was given
+        lines.update({k[len(prefix) :]: v for k, v in all_lines.items() if k.startswith(prefix)})
     _refuse_empty(section, lines, source)
     return section, lines, source
 
 
-def _refuse_empty(section: Mapping, lines: Mapping[str, int], source: str, prefix: str = "",
-                  _depth: int = 0) -> None:
+def _refuse_empty(
+    section: Mapping, lines: Mapping[str, int], source: str, prefix: str = "", _depth: int = 0
+) -> None:
     """A key without a value (``record.path:``) is an error, as rcl has it ("No value"): it
     must not reach a node as the string 'null' or a parameter as None."""
     if _depth > MAX_DEPTH:
@@ -191,13 +225,17 @@ def _refuse_empty(section: Mapping, lines: Mapping[str, int], source: str, prefi
     for k, v in section.items():
         name = f"{prefix}{k}"
         if v is None:
-            raise ParamsError(f"{_where(source, lines.get(name))}: {name}: no value (give one, or leave the key out)")
+            raise ParamsError(
+                f"{_where(source, lines.get(name))}: {name}: no value (give one, or leave the key out)"
+            )
         if isinstance(v, Mapping):
             _refuse_empty(v, lines, source, name + ".", _depth + 1)
-        elif isinstance(v, list) and any(x is None for x in v):       # '-' with nothing after it
+        elif isinstance(v, list) and any(x is None for x in v):  # '-' with nothing after it
             i = next(i for i, x in enumerate(v) if x is None)
-            raise ParamsError(f"{_where(source, lines.get(name))}: {name}: item {i + 1} has no value "
-                              "(give one, or leave the item out)")
+            raise ParamsError(
+                f"{_where(source, lines.get(name))}: {name}: item {i + 1} has no value "
+                "(give one, or leave the item out)"
+            )
 
 
 def load_preset(name: str, allowed_extra: Iterable[str] = ()) -> RideParams:

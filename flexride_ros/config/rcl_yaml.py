@@ -32,6 +32,7 @@ An empty plain scalar is None (rcl: "No value"; the callers refuse it).  Quoted 
 ``!!str`` are strings, and so are mapping keys.  Merge keys (``<<``) keep PyYAML's meaning
 (rcl has none; our callers flatten them before ROS sees the values).
 """
+
 from __future__ import annotations
 
 import math
@@ -43,8 +44,9 @@ from flexride_ros.solver.number_text import c_number
 _TRUE = frozenset("Y y yes Yes YES true True TRUE on On ON".split())
 _FALSE = frozenset("N n no No NO false False FALSE off Off OFF".split())
 #: YAML's spellings that rcl_yaml_param_parser reads as doubles too
-_YAML_SPECIAL = {f"{s}.{w}": float(f"{s}{w.lower()}") for s in ("", "+", "-")
-                 for w in ("inf", "Inf", "INF")}
+_YAML_SPECIAL = {
+    f"{s}.{w}": float(f"{s}{w.lower()}") for s in ("", "+", "-") for w in ("inf", "Inf", "INF")
+}
 _YAML_SPECIAL.update({f".{w}": math.nan for w in ("nan", "NaN", "NAN")})
 #: C's isspace in the "C" locale
 _C_SPACE = " \t\n\v\f\r"
@@ -59,13 +61,13 @@ def rcl_scalar(text: str) -> bool | int | float | str | None:
         return True
     if text in _FALSE:
         return False
-    if text[:1] in _C_SPACE:       # strtol and strtod skip leading white space (block scalars)
+    if text[:1] in _C_SPACE:  # strtol and strtod skip leading white space (block scalars)
         stripped = text.lstrip(_C_SPACE)
         value = rcl_scalar(stripped) if stripped and stripped not in _YAML_SPECIAL else text
         return value if isinstance(value, (int, float)) and not isinstance(value, bool) else text
     if text in _YAML_SPECIAL:
         return _YAML_SPECIAL[text]
-    value = c_number(text)          # strtol, then strtod; out of range (ERANGE): a string
+    value = c_number(text)  # strtol, then strtod; out of range (ERANGE): a string
     return text if value is None else value
 
 
@@ -73,7 +75,7 @@ class RclLoader(yaml.SafeLoader):
     """``yaml.SafeLoader`` with the scalar typing of ROS 2 parameter files (module doc)."""
 
     def resolve(self, kind, value, implicit):  # noqa: D102 - yaml.resolver.BaseResolver API
-        if kind is yaml.ScalarNode and implicit[0]:        # plain, no tag
+        if kind is yaml.ScalarNode and implicit[0]:  # plain, no tag
             if value == "<<":
                 return "tag:yaml.org,2002:merge"
             return _PLAIN_TAG
@@ -103,14 +105,17 @@ class RclLoader(yaml.SafeLoader):
                 key = self.construct_object(key_node, deep=deep)
                 if not isinstance(key, (str, int, float, bool, tuple)) and key is not None:
                     raise yaml.constructor.ConstructorError(
-                        "while constructing a mapping", node.start_mark,
-                        "found an unhashable key", key_node.start_mark)
+                        "while constructing a mapping",
+                        node.start_mark,
+                        "found an unhashable key",
+                        key_node.start_mark,
+                    )
             mapping[key] = self.construct_object(value_node, deep=deep)
         return mapping
 
 
 def _construct_plain(loader: yaml.SafeLoader, node: yaml.ScalarNode):
-    if node.style in ("'", '"'):     # quoted with an explicit !!int etc.: rcl reads a string
+    if node.style in ("'", '"'):  # quoted with an explicit !!int etc.: rcl reads a string
         return loader.construct_scalar(node)
     return rcl_scalar(loader.construct_scalar(node))
 
@@ -118,7 +123,9 @@ def _construct_plain(loader: yaml.SafeLoader, node: yaml.ScalarNode):
 def _construct_other(loader: yaml.SafeLoader, suffix: str, node: yaml.Node):
     """Any other tag: rcl ignores it (the value by content); Python's tags are refused."""
     if node.tag.startswith("tag:yaml.org,2002:python/"):
-        raise yaml.constructor.ConstructorError(None, None, f"tag {node.tag!r} is not allowed", node.start_mark)
+        raise yaml.constructor.ConstructorError(
+            None, None, f"tag {node.tag!r} is not allowed", node.start_mark
+        )
     if isinstance(node, yaml.ScalarNode):
         return _construct_plain(loader, node)
     if isinstance(node, yaml.SequenceNode):
@@ -126,8 +133,15 @@ def _construct_other(loader: yaml.SafeLoader, suffix: str, node: yaml.Node):
     return loader.construct_mapping(node, deep=True)
 
 
-for _tag in (_PLAIN_TAG, "tag:yaml.org,2002:bool", "tag:yaml.org,2002:int", "tag:yaml.org,2002:float",
-             "tag:yaml.org,2002:null", "tag:yaml.org,2002:timestamp", "tag:yaml.org,2002:binary"):
+for _tag in (
+    _PLAIN_TAG,
+    "tag:yaml.org,2002:bool",
+    "tag:yaml.org,2002:int",
+    "tag:yaml.org,2002:float",
+    "tag:yaml.org,2002:null",
+    "tag:yaml.org,2002:timestamp",
+    "tag:yaml.org,2002:binary",
+):
     RclLoader.add_constructor(_tag, _construct_plain)
 RclLoader.add_multi_constructor("", _construct_other)
 
@@ -143,10 +157,9 @@ def _construct_spec_plain(loader: yaml.SafeLoader, node: yaml.ScalarNode):
     value = _construct_plain(loader, node)
     if isinstance(value, str) and node.style is None:
         tag = yaml.SafeLoader.resolve(loader, yaml.ScalarNode, value, (True, False))
-        if tag != "tag:yaml.org,2002:str" and tag in yaml.SafeLoader.yaml_constructors:   # '=': no
+        if tag != "tag:yaml.org,2002:str" and tag in yaml.SafeLoader.yaml_constructors:  # '=': no
             return yaml.SafeLoader.yaml_constructors[tag](loader, yaml.ScalarNode(tag, value))
     return value
 
 
 SpecLoader.add_constructor(_PLAIN_TAG, _construct_spec_plain)
-

@@ -5,6 +5,7 @@ inside the classes, so this package imports without them.  The names below resol
 use (PEP 562): the output child imports ``recording.output_process`` without the recorder's
 and the viewer's modules.
 """
+
 from ..solver.lazy_names import lazy_names
 
 _EXPORTS = {

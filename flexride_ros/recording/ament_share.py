@@ -1,5 +1,6 @@
 """Where installed ROS interface files are: ``<prefix>/share/<pkg>/msg/<Type>.{msg,json}``
 (no ROS import; the ros-jazzy wheels install them under this Python's prefix)."""
+
 from __future__ import annotations
 
 import os

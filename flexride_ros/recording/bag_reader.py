@@ -16,6 +16,7 @@ The parameters are the node parameters recorded as ``flexride.parameters``: from
 ``custom_data`` (``metadata.yaml`` or the MCAP ``rosbag2`` record), else from the MCAP
 metadata record of that name; ``{}`` if the recording has none.
 """
+
 from __future__ import annotations
 
 import json
@@ -56,7 +57,10 @@ class RecordedRun:
 def is_bag(path: str | os.PathLike[str]) -> bool:
     """True for what :func:`read_bag` opens: a directory with ``metadata.yaml``, ``.mcap``, ``.db3``."""
     p = Path(path)
-    return (p.is_dir() and (p / "metadata.yaml").is_file()) or p.suffix.lower() in (".mcap", ".db3")
+    return (p.is_dir() and (p / "metadata.yaml").is_file()) or p.suffix.lower() in (
+        ".mcap",
+        ".db3",
+    )
 
 
 def _pick(path: Path, topics: dict[str, str], key: str) -> str:
@@ -69,7 +73,9 @@ def _pick(path: Path, topics: dict[str, str], key: str) -> str:
         return ends[0]
     have = ", ".join(sorted(topics)) or "none"
     why = "several" if ends else "no"
-    raise RoadFileError(f"{path}: {why} topic named {exact} (or /<namespace>/{key}); topics in the bag: {have}")
+    raise RoadFileError(
+        f"{path}: {why} topic named {exact} (or /<namespace>/{key}); topics in the bag: {have}"
+    )
 
 
 #: the largest gap (s) between the first samples of the two road topics (or the two forces)
@@ -87,11 +93,15 @@ def _json_object(text: Any, where: str) -> dict[str, Any]:
         value = json.loads(text)
     except RecursionError:
         raise RoadFileError(f"{where}: {PARAMETERS_KEY} is nested too deeply to read") from None
-    except ValueError as e:     # JSONDecodeError, or an integer beyond Python's digit limit
-        raise RoadFileError(f"{where}: {PARAMETERS_KEY} is not valid JSON ({str(e)[:120]})") from None
+    except ValueError as e:  # JSONDecodeError, or an integer beyond Python's digit limit
+        raise RoadFileError(
+            f"{where}: {PARAMETERS_KEY} is not valid JSON ({str(e)[:120]})"
+        ) from None
     if not isinstance(value, dict):
-        raise RoadFileError(f"{where}: {PARAMETERS_KEY} is a JSON {type(value).__name__}, not an object of "
-                            "parameter names and values")
+        raise RoadFileError(
+            f"{where}: {PARAMETERS_KEY} is a JSON {type(value).__name__}, not an object of "
+            "parameter names and values"
+        )
     return value
 
 
@@ -100,10 +110,16 @@ def _check_parameters(params: dict[str, Any], where: str) -> dict[str, Any]:
     RoadFileError naming the record and key when one cannot be."""
     if "rate_hz" in params:
         r = params["rate_hz"]
-        ok = isinstance(r, (int, float)) and not isinstance(r, bool) and 0 < float(r) <= MAX_RECORDED_RATE_HZ
+        ok = (
+            isinstance(r, (int, float))
+            and not isinstance(r, bool)
+            and 0 < float(r) <= MAX_RECORDED_RATE_HZ
+        )
         if not ok:
-            raise RoadFileError(f"{where}: {PARAMETERS_KEY} rate_hz = {str(r)[:40]!r} is not a step rate "
-                                f"(a number > 0 and <= {MAX_RECORDED_RATE_HZ:g} Hz)")
+            raise RoadFileError(
+                f"{where}: {PARAMETERS_KEY} rate_hz = {str(r)[:40]!r} is not a step rate "
+                f"(a number > 0 and <= {MAX_RECORDED_RATE_HZ:g} Hz)"
+            )
     return params
 
 
@@ -118,10 +134,13 @@ def _bag_info(meta_file: Path) -> dict[str, Any]:
     """``rosbag2_bagfile_information`` of a ``metadata.yaml`` ({} if it has none); RoadFileError
     naming the file when it is no rosbag2 metadata file."""
     import yaml
+
     try:
         info = (yaml.safe_load(meta_file.read_text()) or {}).get("rosbag2_bagfile_information", {})
     except (yaml.YAMLError, UnicodeDecodeError, AttributeError, RecursionError) as e:
-        raise RoadFileError(f"{meta_file}: not a rosbag2 metadata file ({type(e).__name__})") from None
+        raise RoadFileError(
+            f"{meta_file}: not a rosbag2 metadata file ({type(e).__name__})"
+        ) from None
     return info if isinstance(info, dict) else {}
 
 
@@ -161,13 +180,19 @@ def _mcap_parameters(path: Path) -> dict[str, Any]:
                 try:
                     meta = yaml.safe_load(rec.metadata.get("serialized_metadata", ""))
                 except (yaml.YAMLError, RecursionError) as e:
-                    raise RoadFileError(f"{where} rosbag2: not YAML ({type(e).__name__})") from None
+                    raise RoadFileError(
+                        f"{where} rosbag2: not YAML ({type(e).__name__})"
+                    ) from None
                 got = _parameters_from_custom(meta, f"{where} rosbag2 custom_data")
                 if got is not None:
                     return got
             elif rec.name == PARAMETERS_KEY:
-                found = {k: _json_object(f'{{"v": {v}}}', f"{where} {PARAMETERS_KEY} {k}")["v"]
-                         if v[:1] in "[{0123456789-tfn\"" else v for k, v in rec.metadata.items()}
+                found = {
+                    k: _json_object(f'{{"v": {v}}}', f"{where} {PARAMETERS_KEY} {k}")["v"]
+                    if v[:1] in "[{0123456789-tfn\""
+                    else v
+                    for k, v in rec.metadata.items()
+                }
     return found
 
 
@@ -195,8 +220,9 @@ def _readable(f: Path) -> None:
         raise RoadFileError(f"{f}: {why}")
 
 
-def read_bag(path: str | os.PathLike[str], front_topic: str = "road/front",
-             rear_topic: str = "road/rear") -> RecordedRun:
+def read_bag(
+    path: str | os.PathLike[str], front_topic: str = "road/front", rear_topic: str = "road/rear"
+) -> RecordedRun:
     """Road inputs and parameters of a recorded run (see the module docstring).
 
     Raises :class:`~flexride_ros.solver.roadio.RoadFileError` (one line naming the file)
@@ -208,19 +234,26 @@ def read_bag(path: str | os.PathLike[str], front_topic: str = "road/front",
     p = Path(path)
     if not p.exists():
         raise RoadFileError(f"{p}: file not found")
-    _readable(p / "metadata.yaml")          # before it is read for the storage files' names
+    _readable(p / "metadata.yaml")  # before it is read for the storage files' names
     listed = storage_files(p)
-    for f in listed:                        # nothing that blocks a read
+    for f in listed:  # nothing that blocks a read
         _readable(f)
     # the names the node recorded its inputs under (namespace and remaps), unless given
     recorded = _recorded_topic_names(p)
     # both wheels' names left to the recording, which names an input after the topic it came in on
     from_recording = (front_topic, rear_topic) == ("road/front", "road/rear") and bool(
-        {"road/front", "road/rear"} & set(recorded))
-    front_topic = recorded.get("road/front", front_topic) if front_topic == "road/front" else front_topic
+        {"road/front", "road/rear"} & set(recorded)
+    )
+    front_topic = (
+        recorded.get("road/front", front_topic) if front_topic == "road/front" else front_topic
+    )
     rear_topic = recorded.get("road/rear", rear_topic) if rear_topic == "road/rear" else rear_topic
-    wanted = {"front": front_topic, "rear": rear_topic, "force_front": recorded.get("actuator/front", "actuator/front"),
-              "force_rear": recorded.get("actuator/rear", "actuator/rear")}
+    wanted = {
+        "front": front_topic,
+        "rear": rear_topic,
+        "force_front": recorded.get("actuator/front", "actuator/front"),
+        "force_rear": recorded.get("actuator/rear", "actuator/rear"),
+    }
     stamps: dict[str, list[int]] = {w: [] for w in wanted}
     values: dict[str, list[float]] = {w: [] for w in wanted}
     try:
@@ -232,21 +265,33 @@ def read_bag(path: str | os.PathLike[str], front_topic: str = "road/front",
             one_topic = front_name == rear_name
             if one_topic and not from_recording:
                 raise RoadFileError(f"{p}: front and rear topic are the same ({front_topic!r})")
-            which = {front_name: "front"} if one_topic else {front_name: "front", rear_name: "rear"}
+            which = (
+                {front_name: "front"} if one_topic else {front_name: "front", rear_name: "rear"}
+            )
             forces = {_find(topics, wanted[w]): w for w in ("force_front", "force_rear")}
-            if (None not in forces and len(forces) == 2 and not set(forces) & set(which)
-                    and all(topics[t] == "std_msgs/msg/Float64" for t in forces)):
+            if (
+                None not in forces
+                and len(forces) == 2
+                and not set(forces) & set(which)
+                and all(topics[t] == "std_msgs/msg/Float64" for t in forces)
+            ):
                 which.update(forces)
             conns = [c for c in reader.connections if c.topic in which]
             for c in conns:
                 if c.msgtype != "std_msgs/msg/Float64":
-                    raise RoadFileError(f"{p}: topic {c.topic} has type {c.msgtype}, expected std_msgs/msg/Float64")
+                    raise RoadFileError(
+                        f"{p}: topic {c.topic} has type {c.msgtype}, expected std_msgs/msg/Float64"
+                    )
             for conn, t_ns, raw in reader.messages(connections=conns):
                 w = which[conn.topic]
                 stamps[w].append(int(t_ns))
                 values[w].append(float(reader.deserialize(raw, conn.msgtype).data))
-            files = [Path(x) for x in getattr(reader.readers[0], "paths", [])] if reader.readers else []
-            if one_topic:       # the rear wheel used what the front one did (the one topic)
+            files = (
+                [Path(x) for x in getattr(reader.readers[0], "paths", [])]
+                if reader.readers
+                else []
+            )
+            if one_topic:  # the rear wheel used what the front one did (the one topic)
                 stamps["rear"], values["rear"] = list(stamps["front"]), list(values["front"])
     except RoadFileError:
         raise
@@ -261,8 +306,13 @@ def read_bag(path: str | os.PathLike[str], front_topic: str = "road/front",
     if all(len(stamps[w]) >= 2 for w in ("force_front", "force_rear")):
         force_table = _table(p, stamps, values, ("force_front", "force_rear"), first)
     storage = files or listed
-    return RecordedRun(road=road, parameters=_parameters(p, storage), topics=topics, start_ns=first,
-                       forces=force_table)
+    return RecordedRun(
+        road=road,
+        parameters=_parameters(p, storage),
+        topics=topics,
+        start_ns=first,
+        forces=force_table,
+    )
 
 
 def _recorded_topic_names(p: Path) -> dict[str, str]:
@@ -283,7 +333,11 @@ def _recorded_topic_names(p: Path) -> dict[str, str]:
                 for rec in make_reader(fh).iter_metadata():
                     if rec.name == "flexride.recording" and "topics" in rec.metadata:
                         names = json.loads(rec.metadata["topics"])
-                        return {str(k): str(v) for k, v in names.items()} if isinstance(names, dict) else {}
+                        return (
+                            {str(k): str(v) for k, v in names.items()}
+                            if isinstance(names, dict)
+                            else {}
+                        )
         except Exception:  # noqa: BLE001 - a torn or foreign file: the reader below names what is wrong
             return {}
     return {}
@@ -297,23 +351,32 @@ def _find(topics: dict[str, str], key: str) -> str | None:
         return None
 
 
-def _table(p: Path, stamps: dict[str, list[int]], values: dict[str, list[float]], pair: tuple[str, str],
-           first: int) -> RoadTable:
+def _table(
+    p: Path,
+    stamps: dict[str, list[int]],
+    values: dict[str, list[float]],
+    pair: tuple[str, str],
+    first: int,
+) -> RoadTable:
     """Two series on the union of their times (s from ``first``), each linearly interpolated."""
     series = {}
     for w in pair:
         order = np.argsort(np.array(stamps[w], dtype=np.int64), kind="stable")
         t = (np.array(stamps[w], dtype=np.int64)[order] - first) / 1e9
         if np.any(np.diff(t) <= 0):
-            raise RoadFileError(f"{p}: topic {w}: repeated log_time; time must be strictly increasing")
+            raise RoadFileError(
+                f"{p}: topic {w}: repeated log_time; time must be strictly increasing"
+            )
         series[w] = (t, np.array(values[w], dtype=float)[order])
     (ta, _), (tb, _) = series[pair[0]], series[pair[1]]
     gap = abs(ta[0] - tb[0])
     if gap > MAX_START_GAP_S or ta[0] > tb[-1] or tb[0] > ta[-1]:
         late, early = (pair[1], pair[0]) if tb[0] > ta[0] else (pair[0], pair[1])
-        raise RoadFileError(f"{p}: topic {late} starts {gap:.6g} s after {early} (they are two inputs of one "
-                            f"run: at most {MAX_START_GAP_S:g} s apart, and overlapping); the one would be "
-                            "held for the other's whole start")
+        raise RoadFileError(
+            f"{p}: topic {late} starts {gap:.6g} s after {early} (they are two inputs of one "
+            f"run: at most {MAX_START_GAP_S:g} s apart, and overlapping); the one would be "
+            "held for the other's whole start"
+        )
     time = np.union1d(ta, tb)
     return RoadTable(time, np.interp(time, *series[pair[0]]), np.interp(time, *series[pair[1]]))
 
@@ -331,9 +394,15 @@ def recorded_ride_params(run: RecordedRun, source: str = "<bag>") -> Any:
     solver_keys = set(params_to_flat(load_preset("paper")))
     prefixes = {k.split(".", 1)[0] + "." for k in solver_keys}
     from ..config.node_params import node_parameter_names
-    node_keys = set(node_parameter_names())       # e.g. actuators.max_force: a node key under a solver prefix
-    flat = {k: v for k, v in run.parameters.items()
-            if any(k.startswith(p) for p in prefixes) and k not in node_keys}
+
+    node_keys = set(
+        node_parameter_names()
+    )  # e.g. actuators.max_force: a node key under a solver prefix
+    flat = {
+        k: v
+        for k, v in run.parameters.items()
+        if any(k.startswith(p) for p in prefixes) and k not in node_keys
+    }
     return params_from_mapping(flat, source=source)
 
 

@@ -6,6 +6,7 @@ such a body once; encoding is then joining constant byte strings with the packed
 CDR here is XCDR1 little endian as rmw_fastrtps writes it: a 4-byte encapsulation header,
 then primitives aligned to their size relative to the body start.
 """
+
 from __future__ import annotations
 
 import struct
@@ -75,6 +76,7 @@ class CdrLayout:
 # Precomputed CDR layouts
 # ---------------------------------------------------------------------------
 
+
 class CdrLayouts:
     """Fixed-shape CDR encoders for the recorded messages.
 
@@ -89,8 +91,13 @@ class CdrLayouts:
     followed by the body), ready to be MCAP Message data.
     """
 
-    def __init__(self, joint_names: Sequence[str], n_stations: int, frame_id: str = "",
-                 label: str = "station") -> None:
+    def __init__(
+        self,
+        joint_names: Sequence[str],
+        n_stations: int,
+        frame_id: str = "",
+        label: str = "station",
+    ) -> None:
         self.n_joints = n = len(joint_names)
         self.n_stations = S = int(n_stations)
         self._float64 = struct.Struct("<4sd")
@@ -133,13 +140,15 @@ class CdrLayouts:
         """std_msgs/msg/Float64 (``data`` = value)."""
         return self._float64.pack(CDR_HEADER, value)
 
-    def joint_state(self, sec: int, nanosec: int, position: Sequence[float],
-                    velocity: Sequence[float]) -> bytes:
+    def joint_state(
+        self, sec: int, nanosec: int, position: Sequence[float], velocity: Sequence[float]
+    ) -> bytes:
         """sensor_msgs/msg/JointState with the fixed names; stamp (s, ns); m, rad, /s."""
         if not self.n_joints:
             return CDR_HEADER + self._js.pack(sec, nanosec, self._js_head)
         return CDR_HEADER + self._js.pack(
-            sec, nanosec, self._js_head, *position, self._js_mid, *velocity, self._js_tail)
+            sec, nanosec, self._js_head, *position, self._js_mid, *velocity, self._js_tail
+        )
 
     def float64_multi_array(self, data: Sequence[float]) -> bytes:
         """std_msgs/msg/Float64MultiArray with the fixed one-dimension layout."""
@@ -194,11 +203,28 @@ class JointStateFields:
 class JointStateView:
     """The fields of one serialized ``sensor_msgs/JointState`` (see :func:`read_joint_state`)."""
 
-    __slots__ = ("sec", "nanosec", "frame_id", "names", "position", "velocity", "effort", "offsets")
+    __slots__ = (
+        "sec",
+        "nanosec",
+        "frame_id",
+        "names",
+        "position",
+        "velocity",
+        "effort",
+        "offsets",
+    )
 
-    def __init__(self, sec: int, nanosec: int, frame_id: str, names: tuple[str, ...],
-                 position: tuple[float, ...], velocity: tuple[float, ...], effort: tuple[float, ...],
-                 offsets: tuple[int, int, int] = (0, 0, 0)) -> None:
+    def __init__(
+        self,
+        sec: int,
+        nanosec: int,
+        frame_id: str,
+        names: tuple[str, ...],
+        position: tuple[float, ...],
+        velocity: tuple[float, ...],
+        effort: tuple[float, ...],
+        offsets: tuple[int, int, int] = (0, 0, 0),
+    ) -> None:
         self.sec, self.nanosec, self.frame_id, self.names = sec, nanosec, frame_id, names
         self.position, self.velocity, self.effort = position, velocity, effort
         #: byte offsets in the serialized message (header included) of the first position,
@@ -238,7 +264,7 @@ def read_joint_state(data: bytes) -> JointStateView:
         n, off = u32(off)
         if n == 0 or off + n > end:
             raise ValueError("bad string")
-        return bytes(body[off:off + n - 1]).decode("utf-8", "replace"), off + n
+        return bytes(body[off : off + n - 1]).decode("utf-8", "replace"), off + n
 
     sec, nanosec = _STAMP.unpack_from(body, 0)
     frame_id, off = string(8)
@@ -276,7 +302,9 @@ class JointStateReader:
 
     def __init__(self, field: str) -> None:
         self._field = JointStateFields.FIELDS.index(field)
-        self._shape: tuple[int, int, int, bytes, bytes, tuple[str, ...], struct.Struct] | None = None
+        self._shape: tuple[int, int, int, bytes, bytes, tuple[str, ...], struct.Struct] | None = (
+            None
+        )
 
     def read(self, raw: bytes) -> tuple[int, int, tuple[str, ...], tuple[float, ...]]:
         s = self._shape
@@ -290,6 +318,13 @@ class JointStateReader:
         off = js.offsets[self._field]
         if values:
             end = off + 8 * len(values)
-            self._shape = (len(raw), off, end, bytes(raw[12:off]), bytes(raw[end:]), js.names,
-                           struct.Struct(f"<{len(values)}d"))
+            self._shape = (
+                len(raw),
+                off,
+                end,
+                bytes(raw[12:off]),
+                bytes(raw[end:]),
+                js.names,
+                struct.Struct(f"<{len(values)}d"),
+            )
         return js.sec, js.nanosec, js.names, values

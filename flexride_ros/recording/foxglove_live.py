@@ -51,6 +51,7 @@ if the control queue (same size) fills, the client is disconnected.  Nothing is 
 here: every step is offered to every subscribed channel; a channel nobody subscribes to
 costs one ``has_sinks`` check per step (no encoding).
 """
+
 from __future__ import annotations
 
 import logging
@@ -64,8 +65,16 @@ from .cdr import CdrLayout, JointStateFields
 from .mcap_recorder import CdrLayouts, RecordingError, ros2msg_definition
 from ..solver.names import state_joint_names
 
-__all__ = ["FOXGLOVE_MODES", "FoxgloveLive", "DEFAULT_HOST", "DEFAULT_PORT", "SUBPROTOCOL",
-           "beyond_loopback", "foxglove_spec", "open_foxglove"]
+__all__ = [
+    "FOXGLOVE_MODES",
+    "FoxgloveLive",
+    "DEFAULT_HOST",
+    "DEFAULT_PORT",
+    "SUBPROTOCOL",
+    "beyond_loopback",
+    "foxglove_spec",
+    "open_foxglove",
+]
 
 FOXGLOVE_MODES = ("off", "serve")
 DEFAULT_HOST = "127.0.0.1"
@@ -116,8 +125,12 @@ class _SlowClientLog(logging.Handler):
             return
         if "full" in msg:
             self._owner.slow_client_reports += 1
-            log.warning("foxglove: %s; the SDK drops that client's oldest messages (queue of %d, "
-                        "foxglove message_backlog_size)", msg, self._owner.message_backlog_size)
+            log.warning(
+                "foxglove: %s; the SDK drops that client's oldest messages (queue of %d, "
+                "foxglove message_backlog_size)",
+                msg,
+                self._owner.message_backlog_size,
+            )
 
 
 class FoxgloveLive:
@@ -149,13 +162,27 @@ class FoxgloveLive:
     them, so this counts episodes of loss, not messages; each is also logged as a WARNING).
     """
 
-    def __init__(self, mode: str = "serve", *, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT,
-                 output_names: Sequence[str], station_positions: Sequence[float], n_inputs: int = 2,
-                 topic_prefix: str = "/", frame_id: str = "", comfort_fs_hz: float = 0.0,
-                 comfort_rate_hz: float = 2.0, message_backlog_size: int = 8192,
-                 time_every: int = 50, name: str = "flexride") -> None:
+    def __init__(
+        self,
+        mode: str = "serve",
+        *,
+        host: str = DEFAULT_HOST,
+        port: int = DEFAULT_PORT,
+        output_names: Sequence[str],
+        station_positions: Sequence[float],
+        n_inputs: int = 2,
+        topic_prefix: str = "/",
+        frame_id: str = "",
+        comfort_fs_hz: float = 0.0,
+        comfort_rate_hz: float = 2.0,
+        message_backlog_size: int = 8192,
+        time_every: int = 50,
+        name: str = "flexride",
+    ) -> None:
         if mode not in FOXGLOVE_MODES:
-            raise ValueError(f"foxglove.mode must be one of {', '.join(FOXGLOVE_MODES)}; got {mode!r}")
+            raise ValueError(
+                f"foxglove.mode must be one of {', '.join(FOXGLOVE_MODES)}; got {mode!r}"
+            )
         if not (isinstance(port, int) and 0 <= port <= 65535):
             raise ValueError(f"foxglove.port must be an integer 0..65535, got {port!r}")
         if not isinstance(host, str) or not host:
@@ -170,7 +197,7 @@ class FoxgloveLive:
         self._name = name
         self.steps = 0
         self._opened = False
-        self._closed = True           # until open() (mode off: always)
+        self._closed = True  # until open() (mode off: always)
         self._server: Any = None
         self._ch: dict[str, Any] = {}
         self._m = int(n_inputs)
@@ -199,8 +226,14 @@ class FoxgloveLive:
             self._i_acc = index["accel_cg"]
 
         #: channel name (without prefix) -> ROS 2 type, in the order they are advertised
-        self.topics: dict[str, str] = {"road/front": _F64, "road/rear": _F64, "bounce": _F64,
-                                       "pitch": _F64, "state": _JS, "deflection": _FMA}
+        self.topics: dict[str, str] = {
+            "road/front": _F64,
+            "road/rear": _F64,
+            "bounce": _F64,
+            "pitch": _F64,
+            "state": _JS,
+            "deflection": _FMA,
+        }
         if self._acc is not None:
             self.topics["body_acceleration"] = _FMA
         self.topics["road/used"] = _JS
@@ -213,8 +246,9 @@ class FoxgloveLive:
         self.topic_prefix = topic_prefix
         self.port: int | None = None
 
-    def _layout(self, names: Sequence[str], index: Mapping[str, int], S: int,
-                frame_id: str) -> None:
+    def _layout(
+        self, names: Sequence[str], index: Mapping[str, int], S: int, frame_id: str
+    ) -> None:
         """Where each message's values are in the row ``y`` (one gather, then slices) and
         the fixed CDR layouts of the messages."""
         ny = self._ny
@@ -223,14 +257,18 @@ class FoxgloveLive:
         self._ybuf = np.zeros(ny + 2)
         self._ybuf[nan_slot] = math.nan
         nj = len(joints)
-        acc = ["accel_cg"] + sorted((n for n in names if re.fullmatch(r"accel_seat_\d+", n)),
-                                    key=lambda n: int(n[11:]))
+        acc = ["accel_cg"] + sorted(
+            (n for n in names if re.fullmatch(r"accel_seat_\d+", n)), key=lambda n: int(n[11:])
+        )
         acc = [n for n in acc if n in index]
         bvel = [n for n in ("body_velocity_front", "body_velocity_rear") if n in index]
-        gather = ([index[j] for j in joints]
-                  + [index.get(f"{j}_velocity", nan_slot) for j in joints]
-                  + [index.get(f"deflection_{i}", zero_slot) for i in range(S)]
-                  + [index[n] for n in acc] + [index[n] for n in bvel])
+        gather = (
+            [index[j] for j in joints]
+            + [index.get(f"{j}_velocity", nan_slot) for j in joints]
+            + [index.get(f"deflection_{i}", zero_slot) for i in range(S)]
+            + [index[n] for n in acc]
+            + [index[n] for n in bvel]
+        )
         self._gather = np.array(gather, dtype=np.intp)
         self._sl_pos = slice(0, nj)
         self._sl_vel = slice(nj, 2 * nj)
@@ -260,24 +298,35 @@ class FoxgloveLive:
             from foxglove.websocket import Capability
         except ImportError as e:  # pragma: no cover - depends on the install
             raise RecordingError(
-                "foxglove.mode 'serve': the 'foxglove-sdk' package is not installed") from e
+                "foxglove.mode 'serve': the 'foxglove-sdk' package is not installed"
+            ) from e
         self._ctx = foxglove.Context()
-        schemas = {t: foxglove.Schema(name=t, encoding="ros2msg",
-                                      data=ros2msg_definition(t).encode())
-                   for t in set(self.topics.values())}
-        self._ch = {n: foxglove.Channel(self.topic_prefix + n, message_encoding="cdr",
-                                        schema=schemas[t], context=self._ctx)
-                    for n, t in self.topics.items()}
+        schemas = {
+            t: foxglove.Schema(name=t, encoding="ros2msg", data=ros2msg_definition(t).encode())
+            for t in set(self.topics.values())
+        }
+        self._ch = {
+            n: foxglove.Channel(
+                self.topic_prefix + n, message_encoding="cdr", schema=schemas[t], context=self._ctx
+            )
+            for n, t in self.topics.items()
+        }
         try:
             self._server = foxglove.start_server(
-                name=self._name, host=self.host, port=self._port, context=self._ctx,
-                capabilities=[Capability.Time], message_backlog_size=self.message_backlog_size)
-        except Exception as e:   # the SDK raises RuntimeError on bind errors
+                name=self._name,
+                host=self.host,
+                port=self._port,
+                context=self._ctx,
+                capabilities=[Capability.Time],
+                message_backlog_size=self.message_backlog_size,
+            )
+        except Exception as e:  # the SDK raises RuntimeError on bind errors
             for ch in self._ch.values():
                 ch.close()
             raise RecordingError(
                 f"foxglove.mode 'serve': cannot serve on foxglove.host {self.host!r} "
-                f"foxglove.port {self._port}: {e}") from e
+                f"foxglove.port {self._port}: {e}"
+            ) from e
         self.port = int(self._server.port)
         self._closed = False
         sdk_log = logging.getLogger(SDK_LOSSY_LOGGER)
@@ -292,7 +341,8 @@ class FoxgloveLive:
         :meth:`open`."""
         if not self._opened and self.mode != "off":
             raise RecordingError(
-                f"foxglove.mode {self.mode!r}: the server is not open (call open())")
+                f"foxglove.mode {self.mode!r}: the server is not open (call open())"
+            )
 
     # -- writing -------------------------------------------------------------
 
@@ -329,8 +379,10 @@ class FoxgloveLive:
             ch["pitch"].log(f64(float(v[1])), log_time=t_ns)
         sec, nsec = divmod(t_ns, 1_000_000_000)
         if ch["state"].has_sinks():
-            ch["state"].log(cdr.joint_state(sec, nsec, v[self._sl_pos].tolist(), v[self._sl_vel].tolist()),
-                            log_time=t_ns)
+            ch["state"].log(
+                cdr.joint_state(sec, nsec, v[self._sl_pos].tolist(), v[self._sl_vel].tolist()),
+                log_time=t_ns,
+            )
         if ch["deflection"].has_sinks():
             ch["deflection"].log(cdr.float64_multi_array(v[self._sl_defl].tolist()), log_time=t_ns)
         if self._acc is not None and ch["body_acceleration"].has_sinks():
@@ -344,22 +396,32 @@ class FoxgloveLive:
             rate = ((front - prev[0]) / dt, (rear - prev[1]) / dt)
         self._prev_u, self._prev_t = (front, rear), t_ns
         if ch["road/used"].has_sinks():
-            ch["road/used"].log(self._cdr_used.joint_state(sec, nsec, (front, rear), rate), log_time=t_ns)
+            ch["road/used"].log(
+                self._cdr_used.joint_state(sec, nsec, (front, rear), rate), log_time=t_ns
+            )
         if self._m == 4:
             if ch["actuator/front"].has_sinks():
                 ch["actuator/front"].log(f64(float(u[2])), log_time=t_ns)
             if ch["actuator/rear"].has_sinks():
                 ch["actuator/rear"].log(f64(float(u[3])), log_time=t_ns)
         if self._bvel is not None and ch["body_velocity"].has_sinks():
-            ch["body_velocity"].log(self._bvel.encode(sec, nsec, v[self._sl_bvel].tolist()), log_time=t_ns)
-        if went_back:                      # sim time went back (a replay): restart the throttle
+            ch["body_velocity"].log(
+                self._bvel.encode(sec, nsec, v[self._sl_bvel].tolist()), log_time=t_ns
+            )
+        if went_back:  # sim time went back (a replay): restart the throttle
             self._comfort_next = -math.inf
         if self._comfort is not None and t_ns >= self._comfort_next:
             nxt = self._comfort_next + self._comfort_period_ns
-            self._comfort_next = nxt if t_ns < nxt < t_ns + self._comfort_period_ns else t_ns + self._comfort_period_ns
+            self._comfort_next = (
+                nxt
+                if t_ns < nxt < t_ns + self._comfort_period_ns
+                else t_ns + self._comfort_period_ns
+            )
             if ch["comfort"].has_sinks():
                 c = self._comfort
-                ch["comfort"].log(self._comfort_arr.encode(np.array([c.a_w, c.mtvv, c.vdv])), log_time=t_ns)
+                ch["comfort"].log(
+                    self._comfort_arr.encode(np.array([c.a_w, c.mtvv, c.vdv])), log_time=t_ns
+                )
         self.steps += 1
         if self.steps % self._time_every == 0:
             self._server.broadcast_time(t_ns)
@@ -403,7 +465,6 @@ class FoxgloveLive:
         self.close()
 
 
-
 # ---------------------------------------------------------------------------
 # Wiring helpers (node parameters -> JSON-able keyword arguments -> output-process sink)
 # ---------------------------------------------------------------------------
@@ -413,6 +474,7 @@ def beyond_loopback(host: str) -> bool:
     """Whether binding ``host`` reaches beyond this machine: anything but ``localhost`` and a
     loopback address (``0.0.0.0`` / ``::`` bind every interface; a name may resolve anywhere)."""
     import ipaddress
+
     if host.strip().lower() == "localhost":
         return False
     try:
@@ -421,8 +483,14 @@ def beyond_loopback(host: str) -> bool:
         return True
 
 
-def foxglove_spec(values: Mapping[str, Any], output_names: Sequence[str], stations_m: Sequence[float],
-                  *, n_inputs: int, rate_hz: float) -> dict[str, Any] | None:
+def foxglove_spec(
+    values: Mapping[str, Any],
+    output_names: Sequence[str],
+    stations_m: Sequence[float],
+    *,
+    n_inputs: int,
+    rate_hz: float,
+) -> dict[str, Any] | None:
     """:class:`FoxgloveLive` keyword arguments (JSON-serializable) from the node parameters
     ``foxglove.mode`` (off | serve), ``foxglove.host``, ``foxglove.port`` and, if present,
     ``comfort.rate_hz`` (0 = no ``/comfort``); None when the mode is ``off``.
@@ -441,14 +509,24 @@ def foxglove_spec(values: Mapping[str, Any], output_names: Sequence[str], statio
     if not isinstance(host, str) or not host:
         raise ValueError(f"foxglove.host must be an address, got {host!r}")
     comfort_hz = float(values.get("comfort.rate_hz", 0.0) or 0.0)
-    return dict(mode=mode, host=host, port=int(port), output_names=list(output_names),
-                station_positions=[float(x) for x in stations_m], n_inputs=int(n_inputs),
-                comfort_fs_hz=float(rate_hz) if comfort_hz > 0 else 0.0,
-                comfort_rate_hz=comfort_hz if comfort_hz > 0 else 2.0)
+    return dict(
+        mode=mode,
+        host=host,
+        port=int(port),
+        output_names=list(output_names),
+        station_positions=[float(x) for x in stations_m],
+        n_inputs=int(n_inputs),
+        comfort_fs_hz=float(rate_hz) if comfort_hz > 0 else 0.0,
+        comfort_rate_hz=comfort_hz if comfort_hz > 0 else 2.0,
+    )
 
 
-def open_foxglove(spec: Mapping[str, Any] | None, sinks: dict[str, Callable], closers: dict[str, Callable],
-                  on_open_failed: Callable[[str, str], Any]) -> FoxgloveLive | None:
+def open_foxglove(
+    spec: Mapping[str, Any] | None,
+    sinks: dict[str, Callable],
+    closers: dict[str, Callable],
+    on_open_failed: Callable[[str, str], Any],
+) -> FoxgloveLive | None:
     """Open sink ``foxglove`` from :func:`foxglove_spec` keyword arguments into the output
     process's ``sinks`` (``f(t_ns, u_list, y_row)``) and ``closers``; an open failure is
     reported as ``on_open_failed("foxglove", message)``. Returns the sink (None if not opened)."""
@@ -457,7 +535,7 @@ def open_foxglove(spec: Mapping[str, Any] | None, sinks: dict[str, Callable], cl
     try:
         kw = dict(spec)
         live = FoxgloveLive(kw.pop("mode", "serve"), **kw).open()
-    except Exception as e:   # the SDK raises assorted errors
+    except Exception as e:  # the SDK raises assorted errors
         on_open_failed("foxglove", str(e) or type(e).__name__)
         return None
     sinks["foxglove"] = live.write

@@ -2,6 +2,7 @@
 torn last record): :func:`complete_prefix_length` and a :class:`LimitedReader` over it, for
 ``mcap.stream_reader.StreamReader``. Nothing here imports mcap or ROS.
 """
+
 from __future__ import annotations
 
 import os

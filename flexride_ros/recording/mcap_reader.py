@@ -5,6 +5,7 @@ the complete prefix of the file (:mod:`.mcap_prefix`), so a file without a summa
 torn last record is read up to its last whole record. ``mcap`` and ``mcap_ros2`` are
 imported when called.
 """
+
 from __future__ import annotations
 
 import os

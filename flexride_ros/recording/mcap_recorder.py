@@ -43,6 +43,7 @@ The per-step payloads come from :class:`~flexride_ros.recording.step_messages.St
 (precomputed fixed layouts; the topic tables live there too).
 ``mcap`` is imported lazily so that this module imports without it.
 """
+
 from __future__ import annotations
 
 import json
@@ -59,8 +60,14 @@ from .cdr import CdrLayouts
 from .mcap_prefix import complete_prefix_length
 from .mcap_reader import read_messages
 from .ros2msg import ros2msg_definition
-from .step_messages import (ACTUATOR_TOPICS, EXTRA_TOPICS, MESSAGE_TOPICS, TOPIC_TYPES, StepEncoder,
-                            known_topics)
+from .step_messages import (
+    ACTUATOR_TOPICS,
+    EXTRA_TOPICS,
+    MESSAGE_TOPICS,
+    TOPIC_TYPES,
+    StepEncoder,
+    known_topics,
+)
 
 __all__ = [
     "RecordingError",
@@ -80,8 +87,6 @@ class RecordingError(RuntimeError):
     """A recording (MCAP or rerun) cannot be written; the message names the path."""
 
 
-
-
 # ---------------------------------------------------------------------------
 # Recorder
 # ---------------------------------------------------------------------------
@@ -99,12 +104,18 @@ def _as_str_dict(name: str, d: Mapping[str, Any]) -> dict[str, str]:
             try:
                 out[str(k)] = json.dumps(v)
             except TypeError as e:
-                raise ValueError(f"metadata {name!r} key {k!r}: value not JSON-serializable") from e
+                raise ValueError(
+                    f"metadata {name!r} key {k!r}: value not JSON-serializable"
+                ) from e
     return out
 
 
-def _select_topics(known: Mapping[str, str], names_given: Mapping[str, str],
-                   qos: Mapping[str, Any], topics: Sequence[str] | None) -> list[str]:
+def _select_topics(
+    known: Mapping[str, str],
+    names_given: Mapping[str, str],
+    qos: Mapping[str, Any],
+    topics: Sequence[str] | None,
+) -> list[str]:
     """The keys to record, in the order of ``known`` (default: the per-step
     :data:`TOPIC_TYPES` / :data:`ACTUATOR_TOPICS`). Raises ValueError for an unknown key."""
     for key in list(names_given) + list(qos) + list(topics or []):
@@ -114,17 +125,26 @@ def _select_topics(known: Mapping[str, str], names_given: Mapping[str, str],
     return [k for k in known if (k in default if topics is None else k in set(topics))]
 
 
-def _topic_stats(known: Mapping[str, str], selected: Sequence[str], names_given: Mapping[str, str],
-                 qos: Mapping[str, Any], topic_prefix: str) -> dict[str, Any]:
+def _topic_stats(
+    known: Mapping[str, str],
+    selected: Sequence[str],
+    names_given: Mapping[str, str],
+    qos: Mapping[str, Any],
+    topic_prefix: str,
+) -> dict[str, Any]:
     """``{key: rosbag2.TopicStats}`` of the selected topics: name, type, offered QoS, hash."""
     from . import rosbag2 as rb
+
     stats: dict[str, Any] = {}
     for key in selected:
         q = qos.get(key, rb.DEFAULT_QOS)
         default_name = key if key.startswith("/") else topic_prefix + key
-        stats[key] = rb.TopicStats(names_given.get(key, default_name), known[key],
-                                   [q] if isinstance(q, Mapping) else list(q),
-                                   rb.type_description_hash(known[key]))
+        stats[key] = rb.TopicStats(
+            names_given.get(key, default_name),
+            known[key],
+            [q] if isinstance(q, Mapping) else list(q),
+            rb.type_description_hash(known[key]),
+        )
     return stats
 
 
@@ -155,6 +175,7 @@ def _library_name(mw: Any) -> str:
 
 def _channel_metadata(st: Any) -> dict[str, str]:
     from .rosbag2 import qos_yaml
+
     return {"offered_qos_profiles": qos_yaml(st.qos), "topic_type_hash": st.type_hash}
 
 
@@ -166,20 +187,24 @@ def _register_channels(writer: Any, stats: Mapping[str, Any]) -> dict[str, int]:
     for key, st in stats.items():
         if st.type not in schema_ids:
             schema_ids[st.type] = writer.register_schema(
-                st.type, "ros2msg", ros2msg_definition(st.type).encode())
-        channels[key] = writer.register_channel(st.name, "cdr", schema_ids[st.type],
-                                                _channel_metadata(st))
+                st.type, "ros2msg", ros2msg_definition(st.type).encode()
+            )
+        channels[key] = writer.register_channel(
+            st.name, "cdr", schema_ids[st.type], _channel_metadata(st)
+        )
     return channels
 
 
-def _rewrite_unchunked(f: Any, library: str, stats: Mapping[str, Any],
-                       metadata: Sequence[tuple[str, dict[str, str]]]) -> Any:
+def _rewrite_unchunked(
+    f: Any, library: str, stats: Mapping[str, Any], metadata: Sequence[tuple[str, dict[str, str]]]
+) -> Any:
     """A recording without messages (none at all: no step, or steps but no per-step
     channel selected and no message given): the mcap writer drops a chunk without
     messages, and the schema and channel records with it; write them again outside
     chunks, with the ``metadata`` records written so far, into ``f``. Returns the writer
     (not finished)."""
     import mcap.writer as mw
+
     f.seek(0)
     f.truncate()
     w = mw.Writer(f, use_chunking=False, index_types=mw.IndexType.METADATA)
@@ -201,9 +226,9 @@ def _recording_metadata(rec: "McapRecorder") -> dict[str, Any]:
         "deflection_layout": "std_msgs/Float64MultiArray data[i] = v(station_positions_m[i]) (m)",
         "rate_hz": rec.rate_hz,
         "time": "log_time = publish_time = header stamp = the step's stamp on the node's "
-                "clock (ns); sequence = step index k; sim time = k / rate_hz (s); message "
-                "topics (not one per step): log_time = publish_time = the latest step's stamp "
-                "when published, sequence = their count",
+        "clock (ns); sequence = step index k; sim time = k / rate_hz (s); message "
+        "topics (not one per step): log_time = publish_time = the latest step's stamp "
+        "when published, sequence = their count",
         # every key named (a key not recorded may name a recorded topic: an alias)
         "topics": {**rec._names_given, **{k: st.name for k, st in rec._stats.items()}},
     }
@@ -289,8 +314,9 @@ class McapRecorder:
         from .rosbag2 import bag_file_name
 
         self.bag_dir = str(path) if bag else None
-        self.path = (os.path.join(self.bag_dir, bag_file_name(self.bag_dir)) if self.bag_dir
-                     else str(path))
+        self.path = (
+            os.path.join(self.bag_dir, bag_file_name(self.bag_dir)) if self.bag_dir else str(path)
+        )
         self.output_names = list(output_names)
         self.dof_names = list(dof_names)
         self.rate_hz = rate_hz
@@ -312,20 +338,20 @@ class McapRecorder:
         self._msg_ch: dict[str, list[int]] = {}
         self._metadata_written: list[tuple[str, dict[str, str]]] = []
         self.steps = 0
-        self.first_t_ns: int | None = None    # stamps of the first / last recorded step (ns)
+        self.first_t_ns: int | None = None  # stamps of the first / last recorded step (ns)
         self.last_t_ns: int | None = None
         self.last_flush_t_ns: int | None = None  # stamp of the last message handed to the OS
 
         known = known_topics(self.actuator_topics)
         self._names_given = dict(topic_names or {})
         selected = _select_topics(known, self._names_given, qos or {}, topics)
-        self._encoder = StepEncoder(self.output_names, station_positions, selected,
-                                    frame_id=frame_id, rate_hz=rate_hz)
+        self._encoder = StepEncoder(
+            self.output_names, station_positions, selected, frame_id=frame_id, rate_hz=rate_hz
+        )
         self.joint_names = self._encoder.joint_names
         self.station_positions = self._encoder.station_positions
         self.missing_velocities = self._encoder.missing_velocities
-        self._stats = _topic_stats(known, selected, self._names_given, qos or {},
-                                        topic_prefix)
+        self._stats = _topic_stats(known, selected, self._names_given, qos or {}, topic_prefix)
         self._parameters = dict(self._metadata.get("flexride.parameters", {}))
 
     def open(self) -> "McapRecorder":
@@ -341,7 +367,8 @@ class McapRecorder:
             import mcap.writer as mw
         except ImportError as e:  # pragma: no cover - depends on the install
             raise RecordingError(
-                f"cannot record {self.path!r}: the 'mcap' package is not installed") from e
+                f"cannot record {self.path!r}: the 'mcap' package is not installed"
+            ) from e
         comp = _pick_compression(mw, self._compression)
         self._open_file()
         try:
@@ -349,19 +376,21 @@ class McapRecorder:
         except OSError as e:
             self._fail()
             raise RecordingError(
-                f"cannot write MCAP recording {self.path!r}: {e.strerror or e}") from e
+                f"cannot write MCAP recording {self.path!r}: {e.strerror or e}"
+            ) from e
         self._msg_ch = {k: [self._channels[k], 0] for k in MESSAGE_TOPICS if k in self._channels}
         self._next_flush = time.monotonic() + self._flush_interval
         if self._do_fsync:
-            self._fsync_thread = threading.Thread(target=self._fsync_loop, name="mcap-fsync",
-                                                  daemon=True)
+            self._fsync_thread = threading.Thread(
+                target=self._fsync_loop, name="mcap-fsync", daemon=True
+            )
             self._fsync_thread.start()
         return self
 
     def _open_file(self) -> None:
         try:
             Path(self.path).parent.mkdir(parents=True, exist_ok=True)
-            if self.bag_dir is not None:   # a stale one would describe another recording
+            if self.bag_dir is not None:  # a stale one would describe another recording
                 Path(self.bag_dir, "metadata.yaml").unlink(missing_ok=True)
             # unbuffered-ish: the writer batches whole records itself
             # never through a link: the node has created the file itself (paths.claim_new_file)
@@ -369,7 +398,8 @@ class McapRecorder:
             self._file = open(fd, "wb", buffering=256 * 1024)
         except OSError as e:
             raise RecordingError(
-                f"cannot open MCAP recording {self.path!r}: {e.strerror or e}") from e
+                f"cannot open MCAP recording {self.path!r}: {e.strerror or e}"
+            ) from e
 
     def _start_writer(self, mw: Any, comp: Any) -> None:
         """Header, schemas, channels, the opening ``rosbag2`` record and the metadata."""
@@ -377,8 +407,9 @@ class McapRecorder:
         # pointing at nothing (what rosbag2's C++ writer never writes)
         index_types = mw.IndexType.CHUNK | mw.IndexType.MESSAGE | mw.IndexType.METADATA
         self._library = _library_name(mw)
-        self._writer = mw.Writer(self._file, chunk_size=self._chunk_size, compression=comp,
-                                 index_types=index_types)
+        self._writer = mw.Writer(
+            self._file, chunk_size=self._chunk_size, compression=comp, index_types=index_types
+        )
         self._writer.start(profile="ros2", library=self._library)
         self._channels = _register_channels(self._writer, self._stats)
         self._write_bag_record(at_open=True)
@@ -398,10 +429,18 @@ class McapRecorder:
             self._metadata_written.append((name, rec))
         except OSError as e:
             self._fail()
-            raise RecordingError(f"cannot write MCAP recording {self.path!r}: {e.strerror or e}") from e
+            raise RecordingError(
+                f"cannot write MCAP recording {self.path!r}: {e.strerror or e}"
+            ) from e
 
-    def record_step(self, t_ns: int, front: float, rear: float, y: np.ndarray,
-                    forces: Sequence[float] | None = None) -> None:
+    def record_step(
+        self,
+        t_ns: int,
+        front: float,
+        rear: float,
+        y: np.ndarray,
+        forces: Sequence[float] | None = None,
+    ) -> None:
         """Record one step: road inputs as used (m) and outputs ``y``, stamped ``t_ns`` (ns).
 
         ``forces`` = ``(front, rear)`` actuator forces (N) as used, written when the recorder
@@ -427,7 +466,9 @@ class McapRecorder:
                 self._periodic_flush(t_ns)
         except OSError as e:
             self._fail()
-            raise RecordingError(f"cannot write MCAP recording {self.path!r}: {e.strerror or e}") from e
+            raise RecordingError(
+                f"cannot write MCAP recording {self.path!r}: {e.strerror or e}"
+            ) from e
 
     @property
     def message_topics(self) -> tuple[str, ...]:
@@ -452,7 +493,9 @@ class McapRecorder:
             self._check_open()
         ch = self._msg_ch.get(key)
         if ch is None:
-            raise ValueError(f"no recorded channel {key!r} (recording: {', '.join(self._msg_ch) or 'none'})")
+            raise ValueError(
+                f"no recorded channel {key!r} (recording: {', '.join(self._msg_ch) or 'none'})"
+            )
         try:
             self._writer.add_message(ch[0], t_ns, data, t_ns, ch[1])
             ch[1] += 1
@@ -461,7 +504,9 @@ class McapRecorder:
                 self._periodic_flush(self.last_t_ns if self.last_t_ns is not None else t_ns)
         except OSError as e:
             self._fail()
-            raise RecordingError(f"cannot write MCAP recording {self.path!r}: {e.strerror or e}") from e
+            raise RecordingError(
+                f"cannot write MCAP recording {self.path!r}: {e.strerror or e}"
+            ) from e
 
     def _periodic_flush(self, t_ns: int) -> None:
         self._writer.flush()  # closes the chunk and writes it to the OS
@@ -478,7 +523,9 @@ class McapRecorder:
             self._file.flush()
         except OSError as e:
             self._fail()
-            raise RecordingError(f"cannot write MCAP recording {self.path!r}: {e.strerror or e}") from e
+            raise RecordingError(
+                f"cannot write MCAP recording {self.path!r}: {e.strerror or e}"
+            ) from e
 
     def _fsync_loop(self) -> None:
         # a daemon thread: fsync can block for tens of ms, the stepping thread must not
@@ -531,12 +578,21 @@ class McapRecorder:
         topic has one message per step, at the step's stamp; a :data:`MESSAGE_TOPICS` one
         those given to :meth:`record_message`)."""
         from . import rosbag2 as rb
+
         for key, st in self._stats.items():
             if key not in MESSAGE_TOPICS:
                 st.count, st.first_ns, st.last_ns = self.steps, self.first_t_ns, self.last_t_ns
-        custom = {"flexride.parameters": json.dumps(self._parameters, sort_keys=True)} if self._parameters else {}
-        return rb.bag_metadata(self._stats.values(), os.path.basename(self.path), custom_data=custom,
-                               ros_distro=self._ros_distro)
+        custom = (
+            {"flexride.parameters": json.dumps(self._parameters, sort_keys=True)}
+            if self._parameters
+            else {}
+        )
+        return rb.bag_metadata(
+            self._stats.values(),
+            os.path.basename(self.path),
+            custom_data=custom,
+            ros_distro=self._ros_distro,
+        )
 
     def _write_bag_record(self, at_open: bool = False) -> None:
         """The MCAP ``rosbag2`` metadata record, written as Jazzy's rosbag2 writes it: once at
@@ -545,13 +601,14 @@ class McapRecorder:
         records named ``rosbag2`` (pymcap-cli doctor's METADATA_NAME_DUPLICATE warning holds
         for rosbag2's own files too; readers take the last one)."""
         from .rosbag2 import opening_metadata, serialized_metadata
+
         inner = self.bag_metadata()["rosbag2_bagfile_information"]
         if at_open:
             inner = opening_metadata(inner)
         rec = {"serialized_metadata": serialized_metadata(inner)}
         self._writer.add_metadata("rosbag2", rec)
         if at_open:
-            self._metadata_written.append(("rosbag2", rec))     # kept by _rewrite_unchunked
+            self._metadata_written.append(("rosbag2", rec))  # kept by _rewrite_unchunked
 
     def close(self) -> None:
         """Finish the file (last chunk, summary, chunk and metadata indexes, footer). Idempotent.
@@ -561,7 +618,7 @@ class McapRecorder:
         """
         if self._closed:
             return
-        if self._writer is None:        # never opened, or its file could not be created
+        if self._writer is None:  # never opened, or its file could not be created
             self._closed = True
             return
         self._stop_fsync_thread()
@@ -569,15 +626,18 @@ class McapRecorder:
         f, self._file = self._file, None
         try:
             if self.messages_written == 0:
-                self._writer = _rewrite_unchunked(f, self._library, self._stats,
-                                                  self._metadata_written)
+                self._writer = _rewrite_unchunked(
+                    f, self._library, self._stats, self._metadata_written
+                )
             self._write_bag_record()
             self._writer.finish()
             f.flush()
             os.fsync(f.fileno())
         except OSError as e:
             self._failed = True
-            raise RecordingError(f"cannot finish MCAP recording {self.path!r}: {e.strerror or e}") from e
+            raise RecordingError(
+                f"cannot finish MCAP recording {self.path!r}: {e.strerror or e}"
+            ) from e
         finally:
             try:
                 f.close()
@@ -585,12 +645,15 @@ class McapRecorder:
                 pass
         if self.bag_dir is not None:
             from .rosbag2 import write_metadata_yaml
+
             try:
                 write_metadata_yaml(self.bag_dir, self.bag_metadata())
             except OSError as e:
                 self._failed = True
-                raise RecordingError(f"cannot write {os.path.join(self.bag_dir, 'metadata.yaml')!r}: "
-                                     f"{e.strerror or e}") from e
+                raise RecordingError(
+                    f"cannot write {os.path.join(self.bag_dir, 'metadata.yaml')!r}: "
+                    f"{e.strerror or e}"
+                ) from e
 
     def __enter__(self) -> "McapRecorder":
         return self.open()

@@ -17,6 +17,7 @@ log_time: int64 ns, serialized CDR bytes)`` per message on a local socket pair
 
 No ROS import.
 """
+
 from __future__ import annotations
 
 import os
@@ -35,7 +36,11 @@ _RECV_BYTES = 8 << 20
 
 
 def _socket_type() -> int:
-    return getattr(socket, "SOCK_SEQPACKET", socket.SOCK_DGRAM) if os.name == "posix" else socket.SOCK_DGRAM
+    return (
+        getattr(socket, "SOCK_SEQPACKET", socket.SOCK_DGRAM)
+        if os.name == "posix"
+        else socket.SOCK_DGRAM
+    )
 
 
 class MessageChannel:
@@ -50,12 +55,12 @@ class MessageChannel:
         self._index = {k: i for i, k in enumerate(self.topics)}
         try:
             self._tx, self._rx = socket.socketpair(socket.AF_UNIX, _socket_type())
-        except OSError:     # pragma: no cover - a kernel without SEQPACKET for AF_UNIX
+        except OSError:  # pragma: no cover - a kernel without SEQPACKET for AF_UNIX
             self._tx, self._rx = socket.socketpair(socket.AF_UNIX, socket.SOCK_DGRAM)
         self._tx.setblocking(False)
         try:
             self._tx.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, SNDBUF_BYTES)
-        except OSError:     # pragma: no cover
+        except OSError:  # pragma: no cover
             pass
         #: messages dropped per topic index (queue full, too large or no reader)
         self.dropped = [0] * len(self.topics)
@@ -80,10 +85,12 @@ class MessageChannel:
         key the channel does not carry. One thread per topic (the counters are per topic)."""
         i = self._index.get(key)
         if i is None:
-            raise ValueError(f"message topic {key!r} is not carried (carried: {', '.join(self.topics) or 'none'})")
+            raise ValueError(
+                f"message topic {key!r} is not carried (carried: {', '.join(self.topics) or 'none'})"
+            )
         try:
             self._tx.sendmsg((HEADER.pack(i, int(t_ns)), data))
-        except OSError:     # EAGAIN (full), EMSGSIZE (too large), EPIPE / ECONNREFUSED (no reader)
+        except OSError:  # EAGAIN (full), EMSGSIZE (too large), EPIPE / ECONNREFUSED (no reader)
             self.dropped[i] += 1
             return False
         self.sent[i] += 1
@@ -127,7 +134,7 @@ class MessageReader:
             except OSError:
                 return n
             if nbytes == 0 and not flags:
-                return n        # SOCK_SEQPACKET: the sender closed its end and all was read
+                return n  # SOCK_SEQPACKET: the sender closed its end and all was read
             if flags & getattr(socket, "MSG_TRUNC", 0) or nbytes < hs:
                 self.truncated += 1
                 continue

@@ -51,6 +51,7 @@ arguments, and ``comfort`` (a running ISO 2631-1 Wk meter on one output column w
 latest ``(a_w, MTVV, VDV)`` comes back in the ``stats`` reports; the node publishes it from
 its executor). Nothing here imports ROS.
 """
+
 from __future__ import annotations
 
 import json
@@ -67,11 +68,11 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-_HEADER_WORDS = 16         # int64; only word 0 is used (room for alignment / later fields)
-_PRODUCED = 0              # rows written by the parent; read by the child only after EOF
-_REPORT_PERIOD_S = 0.1     # the child's ``stats`` reports, at most this often (s) ...
-_REPORT_FRACTION = 16      # ... or whenever a sixteenth of the ring was consumed
-CHILD_NICE = 10           #: the child's nice value (at least; see lower_priority)
+_HEADER_WORDS = 16  # int64; only word 0 is used (room for alignment / later fields)
+_PRODUCED = 0  # rows written by the parent; read by the child only after EOF
+_REPORT_PERIOD_S = 0.1  # the child's ``stats`` reports, at most this often (s) ...
+_REPORT_FRACTION = 16  # ... or whenever a sixteenth of the ring was consumed
+CHILD_NICE = 10  #: the child's nice value (at least; see lower_priority)
 
 
 def _layout(capacity: int, n_inputs: int, ny: int) -> tuple[int, int, int, int]:
@@ -86,7 +87,9 @@ def _views(buf: Any, capacity: int, n_inputs: int, ny: int) -> tuple[np.ndarray,
     o_t, o_u, o_y, _ = _layout(capacity, n_inputs, ny)
     hdr = np.frombuffer(buf, dtype=np.int64, count=_HEADER_WORDS, offset=0)
     t = np.frombuffer(buf, dtype=np.int64, count=capacity, offset=o_t)
-    u = np.frombuffer(buf, dtype=np.float64, count=capacity * n_inputs, offset=o_u).reshape(capacity, n_inputs)
+    u = np.frombuffer(buf, dtype=np.float64, count=capacity * n_inputs, offset=o_u).reshape(
+        capacity, n_inputs
+    )
     y = np.frombuffer(buf, dtype=np.float64, count=capacity * ny, offset=o_y).reshape(capacity, ny)
     return hdr, t, u, y
 
@@ -96,7 +99,7 @@ def _shared_fd(size: int) -> int:
     if hasattr(os, "memfd_create"):
         # close-on-exec: only the output child gets it (pass_fds), no other program we start
         fd = os.memfd_create("flexride-output-ring", os.MFD_CLOEXEC)
-    else:   # pragma: no cover - non-Linux POSIX
+    else:  # pragma: no cover - non-Linux POSIX
         f = tempfile.TemporaryFile(dir="/dev/shm" if os.path.isdir("/dev/shm") else None)
         fd = os.dup(f.fileno())
         f.close()
@@ -122,7 +125,7 @@ class Doorbell:
             self.rfd, self.wfd = fds
         elif hasattr(os, "eventfd"):
             self.rfd = self.wfd = os.eventfd(0, os.EFD_CLOEXEC | os.EFD_NONBLOCK)
-        else:   # pragma: no cover - non-Linux POSIX
+        else:  # pragma: no cover - non-Linux POSIX
             self.rfd, self.wfd = os.pipe()
             os.set_blocking(self.rfd, False)
             os.set_blocking(self.wfd, False)
@@ -145,7 +148,7 @@ class Doorbell:
             if self.eventfd:
                 os.eventfd_write(self.wfd, n)
             else:
-                os.write(self.wfd, self._COUNT.pack(n))   # 8 bytes < PIPE_BUF: never torn
+                os.write(self.wfd, self._COUNT.pack(n))  # 8 bytes < PIPE_BUF: never torn
         except BlockingIOError:
             return False
         return True
@@ -202,10 +205,20 @@ class OutputProcess:
         of the run; :meth:`put` never raises.
     """
 
-    def __init__(self, ny: int, n_inputs: int, *, record: Mapping[str, Any] | None = None,
-                 rerun: Mapping[str, Any] | None = None, comfort: Mapping[str, Any] | None = None,
-                 capacity: int = 1 << 15, period_s: float = 0.05, publish_rows: int = 64,
-                 publish_period_s: float = 0.002, foxglove: Mapping[str, Any] | None = None) -> None:
+    def __init__(
+        self,
+        ny: int,
+        n_inputs: int,
+        *,
+        record: Mapping[str, Any] | None = None,
+        rerun: Mapping[str, Any] | None = None,
+        comfort: Mapping[str, Any] | None = None,
+        capacity: int = 1 << 15,
+        period_s: float = 0.05,
+        publish_rows: int = 64,
+        publish_period_s: float = 0.002,
+        foxglove: Mapping[str, Any] | None = None,
+    ) -> None:
         self._cap, self._m, self._ny = int(capacity), int(n_inputs), int(ny)
         self._publish_rows = max(1, min(int(publish_rows), self._cap // 4))
         self._publish_period_ns = max(0, int(publish_period_s * 1e9))
@@ -215,9 +228,11 @@ class OutputProcess:
         self._msgs: Any = None
         try:
             from .step_messages import MESSAGE_TOPICS
+
             keys = [k for k in (record or {}).get("topics") or () if k in MESSAGE_TOPICS]
             if keys:
                 from .message_channel import MessageChannel
+
                 self._msgs = MessageChannel(keys)
             self._bell = Doorbell()
             self._mm = mmap.mmap(self._fd, size)
@@ -251,32 +266,52 @@ class OutputProcess:
             self._msgs.close()
         os.close(self._fd)
 
-    def _start(self, record: Mapping[str, Any] | None, rerun: Mapping[str, Any] | None,
-               comfort: Mapping[str, Any] | None, period_s: float,
-               foxglove: Mapping[str, Any] | None = None) -> None:
+    def _start(
+        self,
+        record: Mapping[str, Any] | None,
+        rerun: Mapping[str, Any] | None,
+        comfort: Mapping[str, Any] | None,
+        period_s: float,
+        foxglove: Mapping[str, Any] | None = None,
+    ) -> None:
         self._hdr, self._t, self._u, self._y = _views(self._mm, self._cap, self._m, self._ny)
-        for a in (self._t, self._u, self._y):   # fault every page in now: a flat RSS from the
-            a.fill(0)                           # start, no page faults on the stepping thread
+        for a in (self._t, self._u, self._y):  # fault every page in now: a flat RSS from the
+            a.fill(0)  # start, no page faults on the stepping thread
         self.produced = 0
         self._published = 0
         self._next_publish_ns = 0
-        self._consumed = 0          # as last reported by the child (a slot is reused only after)
+        self._consumed = 0  # as last reported by the child (a slot is reused only after)
         self._child_cpu_ns = 0
         self.error = ""
         self.sink_errors: dict[str, str] = {}
         self.on_sink_error: Callable[[str, str, bool], Any] | None = None
         self.closed_report: dict[str, Any] = {}
         self._last_comfort: tuple[float, float, float] | None = None
-        self._stopped = False       # overflow or child death: put() writes no more
+        self._stopped = False  # overflow or child death: put() writes no more
         self._closing = False
-        self._sinks = [name for name, spec in (("record", record), ("rerun", rerun), ("comfort", comfort),
-                                               ("foxglove", foxglove)) if spec]
+        self._sinks = [
+            name
+            for name, spec in (
+                ("record", record),
+                ("rerun", rerun),
+                ("comfort", comfort),
+                ("foxglove", foxglove),
+            )
+            if spec
+        ]
         assert self._bell is not None
-        spec = {"fd": self._fd, "doorbell": list(self._bell.fds), "capacity": self._cap,
-                "n_inputs": self._m, "ny": self._ny, "period_s": float(period_s),
-                "record": dict(record) if record else None,
-                "rerun": dict(rerun) if rerun else None, "comfort": dict(comfort) if comfort else None,
-                "foxglove": dict(foxglove) if foxglove else None}
+        spec = {
+            "fd": self._fd,
+            "doorbell": list(self._bell.fds),
+            "capacity": self._cap,
+            "n_inputs": self._m,
+            "ny": self._ny,
+            "period_s": float(period_s),
+            "record": dict(record) if record else None,
+            "rerun": dict(rerun) if rerun else None,
+            "comfort": dict(comfort) if comfort else None,
+            "foxglove": dict(foxglove) if foxglove else None,
+        }
         fds = {self._fd, *self._bell.fds}
         if self._msgs is not None:
             spec["messages"] = {"fd": self._msgs.receiver_fd, "topics": list(self._msgs.topics)}
@@ -287,20 +322,28 @@ class OutputProcess:
         env = dict(os.environ)
         # the child imports this package from wherever the parent did (venv, colcon install)
         root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-        env["PYTHONPATH"] = os.pathsep.join([root] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
+        env["PYTHONPATH"] = os.pathsep.join(
+            [root] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p]
+        )
         self._proc = subprocess.Popen(
             [sys.executable, "-m", "flexride_ros.recording.output_process"],
-            stdin=subprocess.PIPE, stdout=subprocess.DEVNULL,
-            pass_fds=tuple(fds | {w_fd}), env=env,
-            close_fds=True, start_new_session=True)   # a terminal's Ctrl-C reaches the node only
+            stdin=subprocess.PIPE,
+            stdout=subprocess.DEVNULL,
+            pass_fds=tuple(fds | {w_fd}),
+            env=env,
+            close_fds=True,
+            start_new_session=True,
+        )  # a terminal's Ctrl-C reaches the node only
         os.close(w_fd)
-        lower_priority(self._proc.pid)     # before its imports, which take a CPU for a second
+        lower_priority(self._proc.pid)  # before its imports, which take a CPU for a second
         if self._msgs is not None:
-            self._msgs.close_receiver()       # the child's copy is the only reader now
+            self._msgs.close_receiver()  # the child's copy is the only reader now
         assert self._proc.stdin is not None
         self._proc.stdin.write((json.dumps(spec) + "\n").encode())
         self._proc.stdin.flush()
-        self._reader = threading.Thread(target=self._read_reports, name="flexride-output-reports", daemon=True)
+        self._reader = threading.Thread(
+            target=self._read_reports, name="flexride-output-reports", daemon=True
+        )
         self._reader.start()
 
     # ---- stepping thread -----------------------------------------------------------------
@@ -310,8 +353,10 @@ class OutputProcess:
             return
         n = self.produced
         if n - self._consumed >= self._cap:
-            self._stop_all(f"output process fell {self._cap} steps behind; recording stopped at "
-                           f"t = {t_ns * 1e-9:.3f} s (the files end there)")
+            self._stop_all(
+                f"output process fell {self._cap} steps behind; recording stopped at "
+                f"t = {t_ns * 1e-9:.3f} s (the files end there)"
+            )
             return
         i = n % self._cap
         self._t[i] = t_ns
@@ -319,8 +364,11 @@ class OutputProcess:
         self._y[i] = y
         n += 1
         self.produced = n
-        self._hdr[_PRODUCED] = n     # read by the child only after EOF (module docstring)
-        if n - self._published >= self._publish_rows or time.monotonic_ns() >= self._next_publish_ns:
+        self._hdr[_PRODUCED] = n  # read by the child only after EOF (module docstring)
+        if (
+            n - self._published >= self._publish_rows
+            or time.monotonic_ns() >= self._next_publish_ns
+        ):
             self._publish(n)
 
     def put_message(self, key: str, t_ns: int, data: bytes) -> bool:
@@ -346,7 +394,7 @@ class OutputProcess:
 
     def _publish(self, n: int) -> None:
         assert self._bell is not None
-        if self._bell.ring(n - self._published):      # the rows before n are complete
+        if self._bell.ring(n - self._published):  # the rows before n are complete
             self._published = n
             self._next_publish_ns = time.monotonic_ns() + self._publish_period_ns
 
@@ -415,7 +463,9 @@ class OutputProcess:
                 if kind == "closed":
                     self.closed_report = ev
             elif kind in ("open_failed", "sink_failed"):
-                self._sink_failed(str(ev.get("name")), str(ev.get("message")), kind == "open_failed")
+                self._sink_failed(
+                    str(ev.get("name")), str(ev.get("message")), kind == "open_failed"
+                )
         # the report pipe ended: the child exited. Before close() asked it to, that is a death.
         if not self._closing and not self.closed_report:
             rc = self._proc.wait()
@@ -426,7 +476,7 @@ class OutputProcess:
         self._closing = True
         if self._proc.stdin is not None and not self._proc.stdin.closed:
             try:
-                self._proc.stdin.close()           # EOF: drain, finish, exit
+                self._proc.stdin.close()  # EOF: drain, finish, exit
             except OSError:
                 pass
         try:
@@ -434,7 +484,9 @@ class OutputProcess:
         except subprocess.TimeoutExpired:
             self._proc.kill()
             rc = self._proc.wait()
-            self.error = self.error or f"output process did not finish within {timeout_s:g} s (killed)"
+            self.error = (
+                self.error or f"output process did not finish within {timeout_s:g} s (killed)"
+            )
         self._reader.join(timeout=5.0)
         try:
             self._reports.close()
@@ -445,7 +497,7 @@ class OutputProcess:
         if not self.closed_report and not self.error:
             self.error = "output process ended without its closing report"
         if self._mm is not None:
-            self._hdr = self._t = self._u = self._y = None      # type: ignore[assignment]
+            self._hdr = self._t = self._u = self._y = None  # type: ignore[assignment]
             self._mm.close()
             self._mm = None
             os.close(self._fd)
@@ -461,10 +513,17 @@ class OutputProcess:
 # ---------------------------------------------------------------------------------------
 
 
-def drain_rows(t: np.ndarray, u: np.ndarray, y: np.ndarray, start: int, end: int,
-               sinks: dict[str, Callable[[int, list, np.ndarray], Any]],
-               on_failed: Callable[[str, str], Any],
-               progress: Callable[[int], Any] | None = None, every: int = 256) -> int:
+def drain_rows(
+    t: np.ndarray,
+    u: np.ndarray,
+    y: np.ndarray,
+    start: int,
+    end: int,
+    sinks: dict[str, Callable[[int, list, np.ndarray], Any]],
+    on_failed: Callable[[str, str], Any],
+    progress: Callable[[int], Any] | None = None,
+    every: int = 256,
+) -> int:
     """Hand the ring rows ``start .. end-1`` (row ``n`` at index ``n % len(t)``), in order, to
     every sink as ``sinks[name](t_ns, u_list, y_row)``. ``y_row`` is a view of the ring,
     valid only during the call (a sink copies what it keeps).
@@ -493,14 +552,17 @@ def drain_rows(t: np.ndarray, u: np.ndarray, y: np.ndarray, start: int, end: int
     return end
 
 
-def fail_sink(sinks: dict[str, Any], name: str, message: str, on_failed: Callable[[str, str], Any]) -> None:
+def fail_sink(
+    sinks: dict[str, Any], name: str, message: str, on_failed: Callable[[str, str], Any]
+) -> None:
     """Remove sink ``name`` and report it once (``on_failed`` must not raise)."""
     if sinks.pop(name, None) is not None:
         on_failed(name, message)
 
 
-def deliver_message(sinks: dict[str, Any], key: str, t_ns: int, data: bytes,
-                    on_failed: Callable[[str, str], Any]) -> bool:
+def deliver_message(
+    sinks: dict[str, Any], key: str, t_ns: int, data: bytes, on_failed: Callable[[str, str], Any]
+) -> bool:
     """Write one published message into the ``record`` sink (its ``message`` method:
     :meth:`McapRecorder.record_message`); False if there is none (disabled). A sink that
     raises is failed as in :func:`drain_rows`."""
@@ -519,17 +581,23 @@ def deliver_message(sinks: dict[str, Any], key: str, t_ns: int, data: bytes,
 def _record_sink(rec: Any) -> Callable[[int, list, np.ndarray], None]:
     """The ``record`` sink of a McapRecorder: a step per call; ``.message`` writes a message."""
     if rec.actuator_topics:
+
         def sink(t, u, y):
             rec.record_step(t, u[0], u[1], y, (u[2], u[3]))
     else:
+
         def sink(t, u, y):
             rec.record_step(t, u[0], u[1], y)
-    sink.message = rec.record_message       # type: ignore[attr-defined]
+
+    sink.message = rec.record_message  # type: ignore[attr-defined]
     return sink
 
 
-def open_sinks(record: Mapping[str, Any] | None, rerun: Mapping[str, Any] | None,
-               on_open_failed: Callable[[str, str], Any]) -> tuple[dict[str, Callable], dict[str, Callable]]:
+def open_sinks(
+    record: Mapping[str, Any] | None,
+    rerun: Mapping[str, Any] | None,
+    on_open_failed: Callable[[str, str], Any],
+) -> tuple[dict[str, Callable], dict[str, Callable]]:
     """Open the ``record`` / ``rerun`` sinks from their keyword arguments.
 
     Returns ``(sinks, closers)``: ``sinks[name](t_ns, u_list, y_row)`` writes one step,
@@ -542,6 +610,7 @@ def open_sinks(record: Mapping[str, Any] | None, rerun: Mapping[str, Any] | None
     if record:
         try:
             from .mcap_recorder import McapRecorder
+
             kw = dict(record)
             rec = McapRecorder(kw.pop("path"), **kw).open()
             sinks["record"] = _record_sink(rec)
@@ -551,6 +620,7 @@ def open_sinks(record: Mapping[str, Any] | None, rerun: Mapping[str, Any] | None
     if rerun:
         try:
             from .rerun_stream import RerunStreamer
+
             kw = dict(rerun)
             rr = RerunStreamer(kw.pop("mode"), **kw).open()
             first_ns: list[int] = []
@@ -564,7 +634,7 @@ def open_sinks(record: Mapping[str, Any] | None, rerun: Mapping[str, Any] | None
 
             sinks["rerun"] = rerun_sink
             closers["rerun"] = rr.close
-        except Exception as e:   # rerun raises assorted errors (ImportError, RuntimeError...)
+        except Exception as e:  # rerun raises assorted errors (ImportError, RuntimeError...)
             on_open_failed("rerun", str(e) or type(e).__name__)
     return sinks, closers
 
@@ -635,28 +705,32 @@ class _OutputChild:
         spec = self.spec
         self.bell = Doorbell.from_fds(spec["doorbell"])
         for fd in {int(spec["fd"]), int(spec["report_fd"]), *self.bell.fds}:
-            os.set_inheritable(fd, False)     # not into a rerun viewer this child may spawn
+            os.set_inheritable(fd, False)  # not into a rerun viewer this child may spawn
         self.out = os.fdopen(int(spec["report_fd"]), "w", buffering=1)
         threading.Thread(target=self._wait_eof, name="stdin-eof", daemon=True).start()
         m, ny = int(spec["n_inputs"]), int(spec["ny"])
         size = _layout(self.cap, m, ny)[3]
         self._mm = mmap.mmap(int(spec["fd"]), size)
         self.hdr, self.t, self.u, self.y = _views(self._mm, self.cap, m, ny)
-        _ = int(self.t.sum()) + float(self.u.sum()) + float(self.y.sum())   # map every page now
-        self.sinks, self.closers = open_sinks(spec.get("record"), spec.get("rerun"),
-                                              self.open_failed)
+        _ = int(self.t.sum()) + float(self.u.sum()) + float(self.y.sum())  # map every page now
+        self.sinks, self.closers = open_sinks(
+            spec.get("record"), spec.get("rerun"), self.open_failed
+        )
         if spec.get("foxglove"):
             from .foxglove_live import open_foxglove
+
             open_foxglove(spec["foxglove"], self.sinks, self.closers, self.open_failed)
         if spec.get("comfort"):
             from ..solver.comfort import RunningComfort
+
             self.meter = RunningComfort(float(spec["comfort"]["fs_hz"]), "Wk")
             self._i_acc = int(spec["comfort"]["index"])
             self.sinks["comfort"] = self._meter_row
-        self._cpu0 = time.process_time_ns()   # report the running cost, not the start-up imports
+        self._cpu0 = time.process_time_ns()  # report the running cost, not the start-up imports
         self._sent_at = time.monotonic()
         if spec.get("messages"):
             from .message_channel import MessageReader
+
             self.reader = MessageReader(spec["messages"]["fd"], spec["messages"]["topics"])
             os.set_inheritable(int(spec["messages"]["fd"]), False)
 
@@ -671,10 +745,16 @@ class _OutputChild:
             return
         self._sent_n, self._sent_at = n, now
         rc = self.meter
-        comfort = ([rc.a_w, rc.mtvv, rc.vdv] if rc is not None and "comfort" in self.sinks and n
-                   else None)
-        self.report(event=event, consumed=n, cpu_ns=time.process_time_ns() - self._cpu0,
-                    comfort=comfort, **extra)
+        comfort = (
+            [rc.a_w, rc.mtvv, rc.vdv] if rc is not None and "comfort" in self.sinks and n else None
+        )
+        self.report(
+            event=event,
+            consumed=n,
+            cpu_ns=time.process_time_ns() - self._cpu0,
+            comfort=comfort,
+            **extra,
+        )
 
     def on_message(self, key: str, t_ns: int, data: bytes) -> None:
         if deliver_message(self.sinks, key, t_ns, data, self.failed):
@@ -692,8 +772,17 @@ class _OutputChild:
                 # EOF on stdin: the parent closed it or died, after all its stores; the rows
                 # written but not yet published count too
                 published = max(published, int(self.hdr[_PRODUCED]))
-            consumed = drain_rows(self.t, self.u, self.y, consumed, published, self.sinks,
-                                  self.failed, progress=self.stats, every=min(256, self.step))
+            consumed = drain_rows(
+                self.t,
+                self.u,
+                self.y,
+                consumed,
+                published,
+                self.sinks,
+                self.failed,
+                progress=self.stats,
+                every=min(256, self.step),
+            )
             if self.reader is not None:
                 # after EOF: everything the parent sent, it sent before
                 self.reader.read(self.on_message)
@@ -711,8 +800,7 @@ class _OutputChild:
             except Exception as e:
                 self.errors.setdefault(name, str(e) or type(e).__name__)
                 stuck = stuck or type(e).__name__ == "ViewerTimeout"
-        self.stats(consumed, event="closed", force=True, errors=self.errors,
-                   messages=self.written)
+        self.stats(consumed, event="closed", force=True, errors=self.errors, messages=self.written)
         return stuck
 
 
@@ -720,11 +808,11 @@ def child_main() -> int:
     """Entry point of the child (``python -m flexride_ros.recording.output_process``)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
-    lower_priority()      # again, in case the parent could not (it does so at once)
+    lower_priority()  # again, in case the parent could not (it does so at once)
     child = _OutputChild(json.loads(sys.stdin.buffer.readline() or b"{}"))
     child.open()
     consumed = child.run()
-    if child.finish(consumed):   # every file is finished: leave without waiting for the viewer
+    if child.finish(consumed):  # every file is finished: leave without waiting for the viewer
         child.out.flush()
         os._exit(0)
     return 0

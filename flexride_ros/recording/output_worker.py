@@ -4,6 +4,7 @@ Used by the sim node only when no output child process
 (:mod:`flexride_ros.recording.output_process`) can be started; the same row-draining loop
 (:func:`~flexride_ros.recording.output_process.drain_rows`) feeds the same sinks.
 """
+
 from __future__ import annotations
 
 import collections
@@ -39,15 +40,22 @@ class OutputWorker:
     blocks) and from the worker thread into the ``record`` sink, as in the output child.
     """
 
-    def __init__(self, ny: int, sinks: Mapping[str, Callable[[int, list, np.ndarray], Any]],
-                 capacity: int = 1 << 14, period_s: float = 0.01, n_inputs: int = 2,
-                 on_thread_start: Callable[[], Any] | None = None, message_capacity: int = 1024) -> None:
+    def __init__(
+        self,
+        ny: int,
+        sinks: Mapping[str, Callable[[int, list, np.ndarray], Any]],
+        capacity: int = 1 << 14,
+        period_s: float = 0.01,
+        n_inputs: int = 2,
+        on_thread_start: Callable[[], Any] | None = None,
+        message_capacity: int = 1024,
+    ) -> None:
         self._cap = int(capacity)
         self._m = int(n_inputs)
         self._t = np.zeros(self._cap, dtype=np.int64)
         self._u = np.zeros((self._cap, self._m))
         self._y = np.zeros((self._cap, ny))
-        for arr in (self._t, self._u, self._y):    # map the pages now, not on the stepping thread
+        for arr in (self._t, self._u, self._y):  # map the pages now, not on the stepping thread
             arr.fill(0)
         self._sinks = dict(sinks)
         self._period = float(period_s)
@@ -90,7 +98,7 @@ class OutputWorker:
         if len(self._msgs) >= self._msg_cap:
             self.message_drops[key] = self.message_drops.get(key, 0) + 1
             return False
-        self._msgs.append((key, t_ns, data))        # deque.append: atomic
+        self._msgs.append((key, t_ns, data))  # deque.append: atomic
         return True
 
     @property
@@ -98,8 +106,16 @@ class OutputWorker:
         return sum(self.message_drops.values())
 
     def _drain(self) -> None:
-        drain_rows(self._t, self._u, self._y, self.consumed, self.produced, self._sinks, self._failed,
-                   progress=self._set_consumed)
+        drain_rows(
+            self._t,
+            self._u,
+            self._y,
+            self.consumed,
+            self.produced,
+            self._sinks,
+            self._failed,
+            progress=self._set_consumed,
+        )
         q = self._msgs
         while q:
             key, t_ns, data = q.popleft()
@@ -124,7 +140,7 @@ class OutputWorker:
             while not self._stop.wait(self._period):
                 self._drain()
             self._drain()
-        except Exception as e:   # pragma: no cover - sinks are guarded individually
+        except Exception as e:  # pragma: no cover - sinks are guarded individually
             self.error = f"{type(e).__name__}: {e}"
 
     @property

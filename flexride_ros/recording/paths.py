@@ -5,6 +5,7 @@ or option (``what``), so that a node can report it as invalid configuration and 
 one line.  :class:`NewOutput` writes a file so that nothing existing is lost: into a new
 temporary file of an unpredictable name beside the target, published only when complete.
 """
+
 from __future__ import annotations
 
 import errno
@@ -36,22 +37,38 @@ def special_kind(path: str | os.PathLike[str]) -> str | None:
         return None
     if stat.S_ISREG(st.st_mode):
         return None
-    return ("a symbolic link" if stat.S_ISLNK(st.st_mode)
-            else "a directory" if stat.S_ISDIR(st.st_mode)
-            else "a FIFO" if stat.S_ISFIFO(st.st_mode)
-            else "a device" if stat.S_ISCHR(st.st_mode) or stat.S_ISBLK(st.st_mode)
-            else "not a regular file")
+    return (
+        "a symbolic link"
+        if stat.S_ISLNK(st.st_mode)
+        else "a directory"
+        if stat.S_ISDIR(st.st_mode)
+        else "a FIFO"
+        if stat.S_ISFIFO(st.st_mode)
+        else "a device"
+        if stat.S_ISCHR(st.st_mode) or stat.S_ISBLK(st.st_mode)
+        else "not a regular file"
+    )
 
 
 def not_replaceable(path: str | os.PathLike[str]) -> str | None:
     """Why ``path`` must never be written through or replaced by a new regular file
     (:func:`special_kind`), or None when it is absent or a regular file."""
     kind = special_kind(path)
-    return None if kind is None else "is a symbolic link (not followed)" if kind == "a symbolic link" else f"is {kind}"
+    return (
+        None
+        if kind is None
+        else "is a symbolic link (not followed)"
+        if kind == "a symbolic link"
+        else f"is {kind}"
+    )
 
 
-def claim_new_file(path: str | os.PathLike[str], what: str, replace: bool = False,
-                   hint: str = REPLACE_HINT["node"]) -> None:
+def claim_new_file(
+    path: str | os.PathLike[str],
+    what: str,
+    replace: bool = False,
+    hint: str = REPLACE_HINT["node"],
+) -> None:
     """Create ``path`` as a new empty regular file, exclusively (``O_EXCL | O_NOFOLLOW``: a
     link planted there is never followed, a file that appeared since the checks is never
     clobbered).  With ``replace`` a regular file there is removed first; a link, FIFO,
@@ -68,8 +85,9 @@ def claim_new_file(path: str | os.PathLike[str], what: str, replace: bool = Fals
     try:
         os.close(os.open(path, NEW_FILE_FLAGS, 0o666))
     except FileExistsError:
-        raise ValueError(f"{what} = {os.fspath(path)!r} exists; give a new name, or {hint} "
-                         "to replace it") from None
+        raise ValueError(
+            f"{what} = {os.fspath(path)!r} exists; give a new name, or {hint} to replace it"
+        ) from None
 
 
 class OutputRefused(ValueError):
@@ -77,8 +95,9 @@ class OutputRefused(ValueError):
     its name): the message names the option or parameter."""
 
 
-def check_new_output(path: str | os.PathLike[str], what: str, replace: bool = False,
-                     hint: str = REPLACE_HINT["cli"]) -> None:
+def check_new_output(
+    path: str | os.PathLike[str], what: str, replace: bool = False, hint: str = REPLACE_HINT["cli"]
+) -> None:
     """ValueError naming ``what`` if :class:`NewOutput` would refuse ``path`` now: a link, FIFO,
     device or folder there, or an existing file without ``replace``.  For a check before long
     work; the writer checks again."""
@@ -86,7 +105,9 @@ def check_new_output(path: str | os.PathLike[str], what: str, replace: bool = Fa
     if why is not None:
         raise OutputRefused(f"{what} = {os.fspath(path)!r} {why}; give a regular file's name")
     if not replace and os.path.lexists(path):
-        raise OutputRefused(f"{what} = {os.fspath(path)!r} exists; give a new name, or {hint} to replace it")
+        raise OutputRefused(
+            f"{what} = {os.fspath(path)!r} exists; give a new name, or {hint} to replace it"
+        )
 
 
 class NewOutput:
@@ -103,8 +124,15 @@ class NewOutput:
     and ``path`` is as it was.  Refusals are :class:`OutputRefused` naming ``what``.
     """
 
-    def __init__(self, path: str | os.PathLike[str], what: str, *, replace: bool = False,
-                 hint: str = REPLACE_HINT["cli"], text: bool = False) -> None:
+    def __init__(
+        self,
+        path: str | os.PathLike[str],
+        what: str,
+        *,
+        replace: bool = False,
+        hint: str = REPLACE_HINT["cli"],
+        text: bool = False,
+    ) -> None:
         self.path = os.fspath(path)
         self.what = what
         self.replace = bool(replace)
@@ -143,8 +171,10 @@ class NewOutput:
     def _publish(self) -> None:
         st = os.lstat(self.partial)
         if not stat.S_ISREG(st.st_mode) or st.st_ino != self._ino:
-            raise OutputRefused(f"{self.what} = {self.path!r}: its temporary file {self.partial!r} was "
-                             "replaced while it was written; nothing published")
+            raise OutputRefused(
+                f"{self.what} = {self.path!r}: its temporary file {self.partial!r} was "
+                "replaced while it was written; nothing published"
+            )
         if self.replace:
             self._refuse_now()
             os.replace(self.partial, self.path)
@@ -152,17 +182,27 @@ class NewOutput:
         try:
             os.link(self.partial, self.path, follow_symlinks=False)
         except FileExistsError:
-            raise OutputRefused(f"{self.what} = {self.path!r} exists (it appeared while this file was "
-                             f"written); give a new name, or {self.hint} to replace it") from None
+            raise OutputRefused(
+                f"{self.what} = {self.path!r} exists (it appeared while this file was "
+                f"written); give a new name, or {self.hint} to replace it"
+            ) from None
         except OSError as e:
-            if e.errno not in (errno.EPERM, errno.ENOTSUP, errno.EOPNOTSUPP, errno.EXDEV, errno.EMLINK,
-                               errno.ENOSYS):
+            if e.errno not in (
+                errno.EPERM,
+                errno.ENOTSUP,
+                errno.EOPNOTSUPP,
+                errno.EXDEV,
+                errno.EMLINK,
+                errno.ENOSYS,
+            ):
                 raise
-            claim_new_file(self.path, self.what, hint=self.hint)     # no hard links here
+            claim_new_file(self.path, self.what, hint=self.hint)  # no hard links here
             os.replace(self.partial, self.path)
 
 
-def output_path(value: str, what: str, replace: bool = False, hint: str = REPLACE_HINT["node"]) -> str:
+def output_path(
+    value: str, what: str, replace: bool = False, hint: str = REPLACE_HINT["node"]
+) -> str:
     """Path of an output file from a parameter: ``~`` expanded, a directory refused.
 
     ``record.path`` not ending in ``.mcap`` names a rosbag2 bag directory to be created:
@@ -180,11 +220,12 @@ def output_path(value: str, what: str, replace: bool = False, hint: str = REPLAC
     if "\x00" in value:
         raise ValueError(f"{what}: NUL character in the path")
     path = os.path.expanduser(value)
-    if (what == "record.path" and os.path.isdir(path) and not path.lower().endswith(".mcap")):
+    if what == "record.path" and os.path.isdir(path) and not path.lower().endswith(".mcap"):
         # record.path not ending in .mcap names the bag directory the recorder creates; like
         # ros2 bag record, an existing one is refused (it holds another recording)
-        raise ValueError(f"{what} = {value!r}: that bag directory already exists; "
-                         "give a new name or remove it")
+        raise ValueError(
+            f"{what} = {value!r}: that bag directory already exists; give a new name or remove it"
+        )
     if path.endswith(os.sep) or os.path.isdir(path):
         raise ValueError(f"{what} = {value!r} is a directory; give a file name")
     why = not_replaceable(path)
@@ -241,8 +282,12 @@ def check_distinct(inputs: dict[str, str], outputs: dict[str, str]) -> None:
     for i, (ko, vo) in enumerate(outs):
         for ki, vi in ins:
             if same_file(vo, vi):
-                raise ValueError(f"{ko} = {vo!r} is the same file as the input {ki} = {vi!r}; "
-                                 "give the output another name")
-        for ko2, vo2 in outs[i + 1:]:
+                raise ValueError(
+                    f"{ko} = {vo!r} is the same file as the input {ki} = {vi!r}; "
+                    "give the output another name"
+                )
+        for ko2, vo2 in outs[i + 1 :]:
             if same_file(vo, vo2):
-                raise ValueError(f"{ko} = {vo!r} and {ko2} = {vo2!r} are the same file; give each output its own")
+                raise ValueError(
+                    f"{ko} = {vo!r} and {ko2} = {vo2!r} are the same file; give each output its own"
+                )

@@ -61,6 +61,7 @@ Headless use (no display; ``rerun file.rrd`` needs one and fails without):
 
 ``rerun`` is imported lazily; mode ``off`` works without it.
 """
+
 from __future__ import annotations
 
 import math
@@ -118,20 +119,29 @@ def _blueprint(groups: Mapping[str, Any], length_m: float) -> Any:
     def ts(origin: str, name: str, contents: Any = "$origin/**") -> Any:
         return rrb.TimeSeriesView(origin="/" + origin, name=name, contents=contents)
 
-    left = [ts("displacement", "displacements (m, pitch rad)"),
-            ts("acceleration", "accelerations (m/s², pitch rad/s²)"),
-            rrb.Horizontal(ts("suspension/deflection", "suspension deflection (m)"),
-                           ts("suspension/force", "suspension force (N)")),
-            ts("bending", "bending: mid-span deflection, modal coordinates (m)",
-               contents=["+ $origin/**", "- $origin/stations/**"])]
+    left = [
+        ts("displacement", "displacements (m, pitch rad)"),
+        ts("acceleration", "accelerations (m/s², pitch rad/s²)"),
+        rrb.Horizontal(
+            ts("suspension/deflection", "suspension deflection (m)"),
+            ts("suspension/force", "suspension force (N)"),
+        ),
+        ts(
+            "bending",
+            "bending: mid-span deflection, modal coordinates (m)",
+            contents=["+ $origin/**", "- $origin/stations/**"],
+        ),
+    ]
     tabs = [ts("road", "road (m)")]
-    for origin, name in (("comfort", "comfort Wk (a_w, MTVV m/s², VDV m/s^1.75)"),
-                         ("tyre/load", "tyre load (N)"),
-                         ("tyre/deflection", "tyre deflection (m)"),
-                         ("velocity", "velocities (m/s, rad/s)"),
-                         ("actuator", "actuator force (N)"),
-                         ("bending/stations", "deflection at the stations (m)"),
-                         ("other", "other")):
+    for origin, name in (
+        ("comfort", "comfort Wk (a_w, MTVV m/s², VDV m/s^1.75)"),
+        ("tyre/load", "tyre load (N)"),
+        ("tyre/deflection", "tyre deflection (m)"),
+        ("velocity", "velocities (m/s, rad/s)"),
+        ("actuator", "actuator force (N)"),
+        ("bending/stations", "deflection at the stations (m)"),
+        ("other", "other"),
+    ):
         if has(origin):
             tabs.append(ts(origin, name))
     return rrb.Blueprint(
@@ -139,17 +149,20 @@ def _blueprint(groups: Mapping[str, Any], length_m: float) -> Any:
             rrb.Vertical(*left, row_shares=[1, 1, 1, 1]),
             rrb.Vertical(
                 rrb.Spatial2DView(
-                    origin="/beam", name="beam (bending exaggerated)",
+                    origin="/beam",
+                    name="beam (bending exaggerated)",
                     visual_bounds=rrb.VisualBounds2D(
-                        x_range=[-0.1 * L, 1.1 * L], y_range=[-0.3 * L, 0.3 * L])),
+                        x_range=[-0.1 * L, 1.1 * L], y_range=[-0.3 * L, 0.3 * L]
+                    ),
+                ),
                 rrb.Tabs(*tabs),
-                row_shares=[1, 1]),
+                row_shares=[1, 1],
+            ),
             column_shares=[3, 2],
         ),
         rrb.TimePanel(timeline=TIMELINE),
         collapse_panels=True,
     )
-
 
 
 def _port_from_url(url: str) -> int:
@@ -162,9 +175,9 @@ def _port_from_url(url: str) -> int:
     return 9876 if port is None else port
 
 
-
-def _open_sink(rr: Any, s: Any, mode: str, blueprint: Any, path: str, url: str,
-               server_memory_limit: str) -> str | None:
+def _open_sink(
+    rr: Any, s: Any, mode: str, blueprint: Any, path: str, url: str, server_memory_limit: str
+) -> str | None:
     """Give recording stream ``s`` the sink of ``mode`` (save to ``path``, serve, connect to
     ``url``, spawn a viewer) with ``blueprint``; returns the URI served (``serve``) or None.
     Raises :class:`RecordingError` naming the parameter."""
@@ -173,38 +186,44 @@ def _open_sink(rr: Any, s: Any, mode: str, blueprint: Any, path: str, url: str,
             d = os.path.dirname(os.path.abspath(path))
             os.makedirs(d, exist_ok=True)
             # fail here, clearly, rather than in a rerun thread; never through a link
-            os.close(os.open(path, os.O_WRONLY | os.O_CREAT | os.O_APPEND | NOFOLLOW,
-                             0o666))
+            os.close(os.open(path, os.O_WRONLY | os.O_CREAT | os.O_APPEND | NOFOLLOW, 0o666))
             s.save(path, default_blueprint=blueprint)
         except OSError as e:
             raise RecordingError(
-                f"rerun.mode 'save': cannot write rerun.path {path!r}: {e.strerror or e}") from e
+                f"rerun.mode 'save': cannot write rerun.path {path!r}: {e.strerror or e}"
+            ) from e
         except Exception as e:
             raise RecordingError(
-                f"rerun.mode 'save': cannot write rerun.path {path!r}: {e}") from e
+                f"rerun.mode 'save': cannot write rerun.path {path!r}: {e}"
+            ) from e
     elif mode == "serve":
         port = _port_from_url(url)
         try:
-            sink = rr.GrpcServerSink(bind_ip=SERVE_HOST, port=port,
-                                     server_memory_limit=server_memory_limit)
+            sink = rr.GrpcServerSink(
+                bind_ip=SERVE_HOST, port=port, server_memory_limit=server_memory_limit
+            )
             s.set_sinks(sink, default_blueprint=blueprint)
         except Exception as e:
             raise RecordingError(
-                f"rerun.mode 'serve': cannot serve on {SERVE_HOST}:{port}: {e}") from e
+                f"rerun.mode 'serve': cannot serve on {SERVE_HOST}:{port}: {e}"
+            ) from e
         return f"rerun+http://{SERVE_HOST}:{port}/proxy"
     elif mode == "connect":
         try:
             s.connect_grpc(url, default_blueprint=blueprint)
         except Exception as e:
             raise RecordingError(
-                f"rerun.mode 'connect': cannot connect to rerun.url {url!r}: {e}") from e
+                f"rerun.mode 'connect': cannot connect to rerun.url {url!r}: {e}"
+            ) from e
     elif mode == "spawn":
         # Without a display the viewer dies at once and the SDK only warns after ~10 s.
         if sys.platform.startswith("linux") and not (
-                os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+            os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
+        ):
             raise RecordingError(
                 "rerun.mode 'spawn' needs a display (DISPLAY / WAYLAND_DISPLAY unset); "
-                "use rerun.mode 'save' or 'serve' instead")
+                "use rerun.mode 'save' or 'serve' instead"
+            )
         port = _port_from_url(url)
         try:
             s.spawn(port=port, default_blueprint=blueprint)
@@ -296,12 +315,12 @@ class RerunStreamer:
         self._application_id = application_id
         self._recording_id = recording_id
         self._period_ns = 1e9 / self.rate_hz
-        self._next_t = -math.inf      # next beam frame due (ns)
+        self._next_t = -math.inf  # next beam frame due (ns)
         self._last_t = -math.inf
-        self.steps = 0                # steps written (every one is logged)
-        self.logged = 0               # beam frames drawn
+        self.steps = 0  # steps written (every one is logged)
+        self.logged = 0  # beam frames drawn
         self._opened = False
-        self._closed = True           # until open() (mode off: always)
+        self._closed = True  # until open() (mode off: always)
         self._stream: Any = None
         self.server_uri: str | None = None
 
@@ -322,7 +341,8 @@ class RerunStreamer:
             groups.setdefault(self.series[n], []).append(j)
         self._out_groups = [(e, np.array(ix, dtype=np.intp)) for e, ix in groups.items()]
         self._in_groups = [("road", np.array([0, 1], dtype=np.intp))] + (
-            [("actuator", np.array([2, 3], dtype=np.intp))] if self._m == 4 else [])
+            [("actuator", np.array([2, 3], dtype=np.intp))] if self._m == 4 else []
+        )
         self._beam_layout(index, float(exaggeration), float(rigid_scale))
 
         self._comfort: Any = None
@@ -334,7 +354,8 @@ class RerunStreamer:
             self._i_acc = index["accel_cg"]
         #: entity -> names of its series, in the order of the scalars of each row
         self.groups: dict[str, tuple[str, ...]] = {
-            e: tuple(names[j] for j in ix) for e, ix in self._out_groups}
+            e: tuple(names[j] for j in ix) for e, ix in self._out_groups
+        }
         self.groups["road"] = ("front", "rear")
         if self._m == 4:
             self.groups["actuator"] = ("front", "rear")
@@ -348,16 +369,19 @@ class RerunStreamer:
         if mode == "save" and not self.path:
             raise ValueError("rerun.mode 'save' needs rerun.path (the .rrd file)")
 
-    def _beam_layout(self, index: Mapping[str, int], exaggeration: float,
-                     rigid_scale: float) -> None:
+    def _beam_layout(
+        self, index: Mapping[str, int], exaggeration: float, rigid_scale: float
+    ) -> None:
         """The beam drawing's screen y = ``A @ [bounce, pitch, v_0..v_{S-1}]``, gathered
         from the row ``y`` (a slot holding 0.0 for missing deflections: rigid model)."""
         x, ny = self._x, self._ny
         S = len(x)
         self._ybuf = np.zeros(ny + 1)
-        self._gather = np.array([index["bounce"], index["pitch"]]
-                                + [index.get(f"deflection_{i}", ny) for i in range(S)],
-                                dtype=np.intp)
+        self._gather = np.array(
+            [index["bounce"], index["pitch"]]
+            + [index.get(f"deflection_{i}", ny) for i in range(S)],
+            dtype=np.intp,
+        )
         self._A = np.empty((S, 2 + S))
         self._A[:, 0] = -rigid_scale
         self._A[:, 1] = -rigid_scale * (x - self.length_m / 2)
@@ -396,13 +420,21 @@ class RerunStreamer:
             import rerun as rr
         except ImportError as e:  # pragma: no cover - depends on the install
             raise RecordingError(
-                f"rerun.mode {self.mode!r}: the 'rerun-sdk' package is not installed") from e
+                f"rerun.mode {self.mode!r}: the 'rerun-sdk' package is not installed"
+            ) from e
         self._allocate_buffers()
         self._rr = rr
         self._stream = rr.RecordingStream(self._application_id, recording_id=self._recording_id)
         try:
-            self.server_uri = _open_sink(rr, self._stream, self.mode, self.blueprint(), self.path,
-                                         self.url, self.server_memory_limit)
+            self.server_uri = _open_sink(
+                rr,
+                self._stream,
+                self.mode,
+                self.blueprint(),
+                self.path,
+                self.url,
+                self.server_memory_limit,
+            )
         except RecordingError:
             self._stream = None
             raise
@@ -415,7 +447,8 @@ class RerunStreamer:
         closed; RecordingError before :meth:`open`."""
         if not self._opened and self.mode != "off":
             raise RecordingError(
-                f"rerun.mode {self.mode!r}: the streamer is not open (call open())")
+                f"rerun.mode {self.mode!r}: the streamer is not open (call open())"
+            )
         return False
 
     # -- setup ---------------------------------------------------------------
@@ -429,12 +462,27 @@ class RerunStreamer:
     def _log_static(self, x: np.ndarray) -> None:
         rr, s = self._rr, self._stream
         ref = np.column_stack([x, np.zeros_like(x)])
-        s.log("beam/reference", rr.LineStrips2D([ref], colors=[[128, 128, 128]], radii=0.005), static=True)
-        s.log("beam/shape", rr.LineStrips2D.from_fields(colors=[[255, 140, 0]], radii=0.02), static=True)
-        s.log("beam/road", rr.Points2D.from_fields(colors=[[40, 120, 255]], radii=0.04,
-                                                   labels=["front", "rear"]), static=True)
+        s.log(
+            "beam/reference",
+            rr.LineStrips2D([ref], colors=[[128, 128, 128]], radii=0.005),
+            static=True,
+        )
+        s.log(
+            "beam/shape",
+            rr.LineStrips2D.from_fields(colors=[[255, 140, 0]], radii=0.02),
+            static=True,
+        )
+        s.log(
+            "beam/road",
+            rr.Points2D.from_fields(colors=[[40, 120, 255]], radii=0.04, labels=["front", "rear"]),
+            static=True,
+        )
         for entity, labels in self.groups.items():
-            s.log(entity, rr.SeriesLines(names=list(labels), aggregation_policy="minmax"), static=True)
+            s.log(
+                entity,
+                rr.SeriesLines(names=list(labels), aggregation_policy="minmax"),
+                static=True,
+            )
 
     # -- logging -------------------------------------------------------------
 
@@ -482,11 +530,11 @@ class RerunStreamer:
             n = min(N - k, self.batch - i)
             # rows up to the one that makes the batch sim-time full (as write() does)
             limit = (self._bt[0] if i else t_ns[k]) + self._batch_ns
-            n = min(n, int(np.searchsorted(t_ns[k:k + n], limit, side="left")) + 1)
+            n = min(n, int(np.searchsorted(t_ns[k : k + n], limit, side="left")) + 1)
             sl = slice(k, k + n)
-            self._bt[i:i + n] = t_ns[sl]
-            self._bu[i:i + n] = u[sl, : self._m]
-            self._by[i:i + n] = y[sl]
+            self._bt[i : i + n] = t_ns[sl]
+            self._bu[i : i + n] = u[sl, : self._m]
+            self._by[i : i + n] = y[sl]
             if self._comfort is not None:
                 c, out = self._comfort, self._bc
                 for j, a in enumerate(y[sl, self._i_acc].tolist()):
@@ -515,7 +563,7 @@ class RerunStreamer:
         return True
 
     def _draw_beam(self, t_ns: int, u: np.ndarray, y: np.ndarray) -> None:
-        if self._kn == self.batch:     # more frames than steps per batch cannot happen; be safe
+        if self._kn == self.batch:  # more frames than steps per batch cannot happen; be safe
             self._send_batch()
         buf = self._ybuf
         buf[: self._ny] = y
@@ -543,16 +591,26 @@ class RerunStreamer:
             if self._comfort is not None:
                 sends.append(("comfort", self._bc[:n], np.arange(3)))
             for entity, block, ix in sends:
-                cols = block.take(ix, axis=1)          # (n, g), a copy
-                s.send_columns(entity, indexes=idx, columns=rr.Scalars.columns(
-                    scalars=cols.reshape(-1)).partition([len(ix)] * n))
+                cols = block.take(ix, axis=1)  # (n, g), a copy
+                s.send_columns(
+                    entity,
+                    indexes=idx,
+                    columns=rr.Scalars.columns(scalars=cols.reshape(-1)).partition([len(ix)] * n),
+                )
         if k:
             idx = [rr.TimeColumn(TIMELINE, duration=self._kt[:k].astype("timedelta64[ns]"))]
-            s.send_columns("beam/shape", indexes=idx,
-                           columns=rr.LineStrips2D.columns(strips=list(self._kshape[:k].copy())))
-            s.send_columns("beam/road", indexes=idx,
-                           columns=rr.Points2D.columns(
-                               positions=self._kroad[:k].reshape(-1, 2).copy()).partition([2] * k))
+            s.send_columns(
+                "beam/shape",
+                indexes=idx,
+                columns=rr.LineStrips2D.columns(strips=list(self._kshape[:k].copy())),
+            )
+            s.send_columns(
+                "beam/road",
+                indexes=idx,
+                columns=rr.Points2D.columns(
+                    positions=self._kroad[:k].reshape(-1, 2).copy()
+                ).partition([2] * k),
+            )
 
     def flush(self) -> None:
         """Send the steps buffered so far (a live viewer then shows them)."""
@@ -578,12 +636,14 @@ class RerunStreamer:
         finally:
             self._closed = True
             s, self._stream = self._stream, None
-            if s is not None:      # finish the .rrd even if the last batch failed
+            if s is not None:  # finish the .rrd even if the last batch failed
+
                 def finish() -> None:
                     try:
                         s.flush(timeout_sec=timeout_s)
                     finally:
                         s.disconnect()
+
                 if self.mode == "save":
                     finish()
                 else:
@@ -591,8 +651,10 @@ class RerunStreamer:
                     th.start()
                     th.join(timeout_s + 1.0)
                     if th.is_alive():
-                        raise ViewerTimeout(f"rerun.mode {self.mode!r}: the viewer at {self.url!r} did not take "
-                                            f"the last data within {timeout_s:g} s; it may miss the end of the run")
+                        raise ViewerTimeout(
+                            f"rerun.mode {self.mode!r}: the viewer at {self.url!r} did not take "
+                            f"the last data within {timeout_s:g} s; it may miss the end of the run"
+                        )
 
     def __enter__(self) -> "RerunStreamer":
         return self.open()

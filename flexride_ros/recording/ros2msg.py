@@ -5,6 +5,7 @@
 definition source does; field-only fallbacks cover the recorder's types when no ROS
 interface files are installed. No ROS import.
 """
+
 from __future__ import annotations
 
 import re

@@ -27,6 +27,7 @@ in the directory, whatever ``<name>``) the way ``ros2 bag reindex`` does, and fi
 finishes a torn MCAP in place (its complete records kept; the original bytes moved out of
 the bag to ``NAME.torn/`` beside it, see :func:`torn_dir`).
 """
+
 from __future__ import annotations
 
 import json
@@ -67,7 +68,7 @@ _RELIABILITY = {"system_default", "reliable", "best_effort", "unknown", "best_av
 _DURABILITY = {"system_default", "transient_local", "volatile", "unknown", "best_available"}
 _LIVELINESS = {"system_default", "automatic", "manual_by_topic", "unknown", "best_available"}
 #: rosbag2's starting time before the first message (``std::chrono::nanoseconds::max()``)
-_TIME_MAX_NS = 2 ** 63 - 1
+_TIME_MAX_NS = 2**63 - 1
 
 
 class _Dumper(yaml.SafeDumper):
@@ -89,22 +90,39 @@ def _duration(ns: int) -> dict[str, int]:
     return {"sec": sec, "nsec": nsec}
 
 
-def qos_profile(history: str = "keep_last", depth: int = 10, reliability: str = "reliable",
-                durability: str = "volatile", deadline_ns: int = 0, lifespan_ns: int = 0,
-                liveliness: str = "system_default", liveliness_lease_duration_ns: int = 0,
-                avoid_ros_namespace_conventions: bool = False) -> dict[str, Any]:
+def qos_profile(
+    history: str = "keep_last",
+    depth: int = 10,
+    reliability: str = "reliable",
+    durability: str = "volatile",
+    deadline_ns: int = 0,
+    lifespan_ns: int = 0,
+    liveliness: str = "system_default",
+    liveliness_lease_duration_ns: int = 0,
+    avoid_ros_namespace_conventions: bool = False,
+) -> dict[str, Any]:
     """One QoS profile in rosbag2's version-9 form. Policies by their rmw names
     (``keep_last``, ``reliable``, ``transient_local``...); durations in ns, 0 = unset
     (rclpy's default). Defaults: rclpy's ``QoSProfile(depth=10)``."""
-    for name, value, allowed in (("history", history, _HISTORY), ("reliability", reliability, _RELIABILITY),
-                                 ("durability", durability, _DURABILITY),
-                                 ("liveliness", liveliness, _LIVELINESS)):
+    for name, value, allowed in (
+        ("history", history, _HISTORY),
+        ("reliability", reliability, _RELIABILITY),
+        ("durability", durability, _DURABILITY),
+        ("liveliness", liveliness, _LIVELINESS),
+    ):
         if value not in allowed:
             raise ValueError(f"QoS {name} must be one of {sorted(allowed)}, got {value!r}")
-    return {"history": history, "depth": int(depth), "reliability": reliability, "durability": durability,
-            "deadline": _duration(deadline_ns), "lifespan": _duration(lifespan_ns),
-            "liveliness": liveliness, "liveliness_lease_duration": _duration(liveliness_lease_duration_ns),
-            "avoid_ros_namespace_conventions": bool(avoid_ros_namespace_conventions)}
+    return {
+        "history": history,
+        "depth": int(depth),
+        "reliability": reliability,
+        "durability": durability,
+        "deadline": _duration(deadline_ns),
+        "lifespan": _duration(lifespan_ns),
+        "liveliness": liveliness,
+        "liveliness_lease_duration": _duration(liveliness_lease_duration_ns),
+        "avoid_ros_namespace_conventions": bool(avoid_ros_namespace_conventions),
+    }
 
 
 #: rclpy's default publisher profile (``QoSProfile(depth=10)``), used when none is given
@@ -115,11 +133,16 @@ def qos_from_rclpy(q: Any) -> dict[str, Any]:
     """The profile of an ``rclpy.qos.QoSProfile`` (e.g. ``publisher.qos_profile``), read by
     attribute only (no rclpy import here): policy enum names lowercased, durations in ns."""
     return qos_profile(
-        history=q.history.name.lower(), depth=int(q.depth), reliability=q.reliability.name.lower(),
-        durability=q.durability.name.lower(), deadline_ns=q.deadline.nanoseconds,
-        lifespan_ns=q.lifespan.nanoseconds, liveliness=q.liveliness.name.lower(),
+        history=q.history.name.lower(),
+        depth=int(q.depth),
+        reliability=q.reliability.name.lower(),
+        durability=q.durability.name.lower(),
+        deadline_ns=q.deadline.nanoseconds,
+        lifespan_ns=q.lifespan.nanoseconds,
+        liveliness=q.liveliness.name.lower(),
         liveliness_lease_duration_ns=q.liveliness_lease_duration.nanoseconds,
-        avoid_ros_namespace_conventions=bool(q.avoid_ros_namespace_conventions))
+        avoid_ros_namespace_conventions=bool(q.avoid_ros_namespace_conventions),
+    )
 
 
 def _check_qos(q: Mapping[str, Any]) -> dict[str, Any]:
@@ -169,7 +192,9 @@ class TopicStats:
 
     __slots__ = ("name", "type", "qos", "type_hash", "count", "first_ns", "last_ns")
 
-    def __init__(self, name: str, type_name: str, qos: Sequence[Mapping[str, Any]], type_hash: str) -> None:
+    def __init__(
+        self, name: str, type_name: str, qos: Sequence[Mapping[str, Any]], type_hash: str
+    ) -> None:
         self.name, self.type, self.type_hash = name, type_name, type_hash
         self.qos = [_check_qos(q) for q in qos]
         self.count, self.first_ns, self.last_ns = 0, None, None
@@ -194,14 +219,23 @@ FileStats = tuple[str, int, int | None, int | None]
 def _file_info(path: str, count: int, first_ns: int | None, last_ns: int | None) -> dict[str, Any]:
     start = _TIME_MAX_NS if first_ns is None else int(first_ns)
     duration = 0 if first_ns is None or last_ns is None else int(last_ns) - int(first_ns)
-    return {"path": path, "starting_time": {"nanoseconds_since_epoch": start},
-            "duration": {"nanoseconds": duration}, "message_count": int(count)}
+    return {
+        "path": path,
+        "starting_time": {"nanoseconds_since_epoch": start},
+        "duration": {"nanoseconds": duration},
+        "message_count": int(count),
+    }
 
 
-def bag_metadata(topics: Iterable[TopicStats], relative_file: str | Sequence[FileStats], *,
-                 custom_data: Mapping[str, str] | None = None,
-                 ros_distro: str | None = None, compression_format: str = "",
-                 compression_mode: str = "") -> dict[str, Any]:
+def bag_metadata(
+    topics: Iterable[TopicStats],
+    relative_file: str | Sequence[FileStats],
+    *,
+    custom_data: Mapping[str, str] | None = None,
+    ros_distro: str | None = None,
+    compression_format: str = "",
+    compression_mode: str = "",
+) -> dict[str, Any]:
     """The ``rosbag2_bagfile_information`` mapping of a bag (version 9). ``relative_file``:
     the name of its one storage file (holding every message of ``topics``), or
     ``[(path, message_count, first_ns, last_ns)]`` of its storage files in order. Without
@@ -210,31 +244,48 @@ def bag_metadata(topics: Iterable[TopicStats], relative_file: str | Sequence[Fil
     topics = list(topics)
     firsts = [t.first_ns for t in topics if t.first_ns is not None]
     lasts = [t.last_ns for t in topics if t.last_ns is not None]
-    start = min(firsts) if firsts else _TIME_MAX_NS      # as rosbag2 leaves it without a message
+    start = min(firsts) if firsts else _TIME_MAX_NS  # as rosbag2 leaves it without a message
     duration = (max(lasts) - start) if lasts else 0
     count = sum(t.count for t in topics)
     if isinstance(relative_file, (str, os.PathLike)):
-        file_list = [(os.fspath(relative_file), count, min(firsts) if firsts else None,
-                      max(lasts) if lasts else None)]
+        file_list = [
+            (
+                os.fspath(relative_file),
+                count,
+                min(firsts) if firsts else None,
+                max(lasts) if lasts else None,
+            )
+        ]
     else:
         file_list = list(relative_file)
-    return {"rosbag2_bagfile_information": {
-        "version": METADATA_VERSION,
-        "storage_identifier": "mcap",
-        "duration": {"nanoseconds": int(duration)},
-        "starting_time": {"nanoseconds_since_epoch": int(start)},
-        "message_count": int(count),
-        "topics_with_message_count": [
-            {"topic_metadata": {"name": t.name, "type": t.type, "serialization_format": "cdr",
-                                "offered_qos_profiles": t.qos, "type_description_hash": t.type_hash},
-             "message_count": int(t.count)} for t in topics],
-        "compression_format": compression_format,
-        "compression_mode": compression_mode,
-        "relative_file_paths": [f[0] for f in file_list],
-        "files": [_file_info(*f) for f in file_list],
-        "custom_data": dict(custom_data or {}),
-        "ros_distro": ros_distro or os.environ.get("ROS_DISTRO") or "jazzy",
-    }}
+    return {
+        "rosbag2_bagfile_information": {
+            "version": METADATA_VERSION,
+            "storage_identifier": "mcap",
+            "duration": {"nanoseconds": int(duration)},
+            "starting_time": {"nanoseconds_since_epoch": int(start)},
+            "message_count": int(count),
+            "topics_with_message_count": [
+                {
+                    "topic_metadata": {
+                        "name": t.name,
+                        "type": t.type,
+                        "serialization_format": "cdr",
+                        "offered_qos_profiles": t.qos,
+                        "type_description_hash": t.type_hash,
+                    },
+                    "message_count": int(t.count),
+                }
+                for t in topics
+            ],
+            "compression_format": compression_format,
+            "compression_mode": compression_mode,
+            "relative_file_paths": [f[0] for f in file_list],
+            "files": [_file_info(*f) for f in file_list],
+            "custom_data": dict(custom_data or {}),
+            "ros_distro": ros_distro or os.environ.get("ROS_DISTRO") or "jazzy",
+        }
+    }
 
 
 def opening_metadata(meta: Mapping[str, Any]) -> dict[str, Any]:
@@ -244,9 +295,21 @@ def opening_metadata(meta: Mapping[str, Any]) -> dict[str, Any]:
     messages and the starting times at the largest time point."""
     out = dict(meta)
     start = {"nanoseconds_since_epoch": _TIME_MAX_NS}
-    out.update(duration={"nanoseconds": 0}, starting_time=start, message_count=0, topics_with_message_count=[])
-    out["files"] = [{"path": f["path"], "starting_time": start, "duration": {"nanoseconds": 0}, "message_count": 0}
-                    for f in meta.get("files", [])]
+    out.update(
+        duration={"nanoseconds": 0},
+        starting_time=start,
+        message_count=0,
+        topics_with_message_count=[],
+    )
+    out["files"] = [
+        {
+            "path": f["path"],
+            "starting_time": start,
+            "duration": {"nanoseconds": 0},
+            "message_count": 0,
+        }
+        for f in meta.get("files", [])
+    ]
     return out
 
 
@@ -260,6 +323,7 @@ def temp_beside(path: Path) -> tuple[int, Path]:
     """A new, exclusively created file in ``path``'s directory under an unpredictable hidden
     name (``O_EXCL``: a link planted at any name is never followed): ``(fd, its path)``."""
     import tempfile
+
     fd, name = tempfile.mkstemp(dir=os.fspath(path.parent), prefix=f".{path.name}.", suffix=".tmp")
     return fd, Path(name)
 
@@ -295,6 +359,7 @@ def write_metadata_yaml(bag_dir: str | os.PathLike[str], meta: Mapping[str, Any]
 def _finished(path: Path) -> bool:
     """True if the MCAP has its summary and footer (its writer closed it)."""
     from mcap.reader import make_reader
+
     try:
         with open(path, "rb") as f:
             return make_reader(f).get_summary() is not None
@@ -331,11 +396,12 @@ def _keep_original(src: Path, keep: Path) -> Path:
     """Move ``src`` into ``keep`` under its own name, or ``name.1``, ``name.2``... if taken
     (a file kept there before is never written over)."""
     import shutil
+
     dst, i = keep / src.name, 0
     while os.path.lexists(dst):
         i += 1
         dst = keep / f"{src.name}.{i}"
-    shutil.move(os.fspath(src), os.fspath(dst))     # a rename, or copy + unlink across devices
+    shutil.move(os.fspath(src), os.fspath(dst))  # a rename, or copy + unlink across devices
     return dst
 
 
@@ -344,13 +410,16 @@ class _Repair:
 
     def __init__(self, src: Path, header: Any) -> None:
         import mcap.writer as mw
+
         self.src = src
         fd, self.tmp = temp_beside(src)
         self.out = os.fdopen(fd, "wb")
         self.ids: dict[tuple[str, int], int] = {}
-        self.writer = mw.Writer(self.out, compression=mw.CompressionType.ZSTD if mw.zstandard
-                                else mw.CompressionType.LZ4,
-                                index_types=mw.IndexType.CHUNK | mw.IndexType.MESSAGE | mw.IndexType.METADATA)
+        self.writer = mw.Writer(
+            self.out,
+            compression=mw.CompressionType.ZSTD if mw.zstandard else mw.CompressionType.LZ4,
+            index_types=mw.IndexType.CHUNK | mw.IndexType.MESSAGE | mw.IndexType.METADATA,
+        )
         self.writer.start(profile=header.profile, library=header.library)
 
     def finish(self, meta: Mapping[str, Any]) -> None:
@@ -365,7 +434,9 @@ class _Repair:
         self.tmp.unlink(missing_ok=True)
 
 
-def _scan(src: Path, topics: dict[str, TopicStats], repairs: list[_Repair]) -> tuple[FileStats, dict[str, Any]]:
+def _scan(
+    src: Path, topics: dict[str, TopicStats], repairs: list[_Repair]
+) -> tuple[FileStats, dict[str, Any]]:
     """Read the complete records of one storage file: topics merged into ``topics`` (by
     name, as the reindexer merges them), its :data:`FileStats` and its last ``rosbag2``
     record. A torn file also gets a :class:`_Repair` (appended to ``repairs``)."""
@@ -380,11 +451,15 @@ def _scan(src: Path, topics: dict[str, TopicStats], repairs: list[_Repair]) -> t
     previous: dict[str, Any] = {}
     count, first, last = 0, None, None
     repair = None
-    if src.stat().st_size < 8:        # shorter than the MCAP magic
-        raise ValueError(f"{src.name}: not an MCAP file ({src.stat().st_size} bytes: shorter than the MCAP magic)")
+    if src.stat().st_size < 8:  # shorter than the MCAP magic
+        raise ValueError(
+            f"{src.name}: not an MCAP file ({src.stat().st_size} bytes: shorter than the MCAP magic)"
+        )
     with open(src, "rb") as f:
-        records = StreamReader(LimitedReader(f, complete_prefix_length(f)),  # type: ignore[arg-type]
-                               record_size_limit=None).records
+        records = StreamReader(
+            LimitedReader(f, complete_prefix_length(f)),  # type: ignore[arg-type]
+            record_size_limit=None,
+        ).records
         while True:
             try:
                 rec = next(records)
@@ -400,32 +475,48 @@ def _scan(src: Path, topics: dict[str, TopicStats], repairs: list[_Repair]) -> t
             elif isinstance(rec, Schema):
                 schemas[rec.id] = rec.name
                 if repair is not None and ("s", rec.id) not in repair.ids:
-                    repair.ids[("s", rec.id)] = repair.writer.register_schema(rec.name, rec.encoding, rec.data)
+                    repair.ids[("s", rec.id)] = repair.writer.register_schema(
+                        rec.name, rec.encoding, rec.data
+                    )
             elif isinstance(rec, Channel) and rec.id not in channels:
                 qos = yaml.safe_load(rec.metadata.get("offered_qos_profiles", "") or "[]") or []
                 st = topics.get(rec.topic)
                 if st is None:
-                    st = topics[rec.topic] = TopicStats(rec.topic, schemas.get(rec.schema_id, ""), qos,
-                                                        rec.metadata.get("topic_type_hash", ""))
-                elif qos:                       # the reindexer keeps the latest non-empty profiles
+                    st = topics[rec.topic] = TopicStats(
+                        rec.topic,
+                        schemas.get(rec.schema_id, ""),
+                        qos,
+                        rec.metadata.get("topic_type_hash", ""),
+                    )
+                elif qos:  # the reindexer keeps the latest non-empty profiles
                     st.qos = [_check_qos(q) for q in qos]
                 channels[rec.id] = st
                 if repair is not None:
                     repair.ids[("c", rec.id)] = repair.writer.register_channel(
-                        rec.topic, rec.message_encoding, repair.ids.get(("s", rec.schema_id), 0),
-                        dict(rec.metadata))
+                        rec.topic,
+                        rec.message_encoding,
+                        repair.ids.get(("s", rec.schema_id), 0),
+                        dict(rec.metadata),
+                    )
             elif isinstance(rec, Message):
                 st = channels.get(rec.channel_id)
                 if st is None:
-                    raise ValueError(f"{src.name}: a message on channel {rec.channel_id}, which has no "
-                                     "channel record before it")
+                    raise ValueError(
+                        f"{src.name}: a message on channel {rec.channel_id}, which has no "
+                        "channel record before it"
+                    )
                 st.add(rec.log_time)
                 count += 1
                 first = rec.log_time if first is None else min(first, rec.log_time)
                 last = rec.log_time if last is None else max(last, rec.log_time)
                 if repair is not None:
-                    repair.writer.add_message(repair.ids[("c", rec.channel_id)], rec.log_time, rec.data,
-                                              rec.publish_time, rec.sequence)
+                    repair.writer.add_message(
+                        repair.ids[("c", rec.channel_id)],
+                        rec.log_time,
+                        rec.data,
+                        rec.publish_time,
+                        rec.sequence,
+                    )
             elif isinstance(rec, Metadata):
                 if rec.name == "rosbag2":
                     previous = yaml.safe_load(rec.metadata.get("serialized_metadata", "")) or {}
@@ -466,13 +557,17 @@ def reindex(bag_dir: str | os.PathLike[str]) -> Path:
         raise ValueError(f"{why}; nothing changed")
     other = sorted(p.name for p in d.iterdir() if p.suffix in (".db3", ".sqlite3"))
     if other:
-        raise ValueError(f"a sqlite3 bag ({', '.join(other[:3])}): reindex rebuilds MCAP bags only; "
-                         "nothing changed")
+        raise ValueError(
+            f"a sqlite3 bag ({', '.join(other[:3])}): reindex rebuilds MCAP bags only; "
+            "nothing changed"
+        )
     files = storage_files(d)
     if not files:
         unnumbered = sorted(p.name for p in d.glob("*.mcap"))
-        raise ValueError("no storage file <name>_<N>.mcap in it"
-                         + (f" ({', '.join(unnumbered)}: no _<N> index, not taken)" if unnumbered else ""))
+        raise ValueError(
+            "no storage file <name>_<N>.mcap in it"
+            + (f" ({', '.join(unnumbered)}: no _<N> index, not taken)" if unnumbered else "")
+        )
     topics: dict[str, TopicStats] = {}
     per_file: list[FileStats] = []
     repairs: list[_Repair] = []
@@ -490,7 +585,9 @@ def reindex(bag_dir: str | os.PathLike[str]) -> Path:
         if repairs:
             keep = torn_dir(d)
             if os.path.lexists(keep) and not keep.is_dir():
-                raise ValueError(f"cannot keep the torn originals in {os.fspath(keep)!r}: not a directory")
+                raise ValueError(
+                    f"cannot keep the torn originals in {os.fspath(keep)!r}: not a directory"
+                )
             keep.mkdir(exist_ok=True)
     except BaseException:
         for r in repairs:
@@ -500,7 +597,7 @@ def reindex(bag_dir: str | os.PathLike[str]) -> Path:
         try:
             _keep_original(r.src, keep)
         except BaseException:
-            for r2 in repairs[i:]:      # those not moved yet: their files as they were
+            for r2 in repairs[i:]:  # those not moved yet: their files as they were
                 r2.discard()
             raise
         os.replace(r.tmp, r.src)
@@ -509,8 +606,11 @@ def reindex(bag_dir: str | os.PathLike[str]) -> Path:
 
 def _main(argv: list[str] | None = None) -> int:
     import argparse
-    ap = argparse.ArgumentParser(prog="python -m flexride_ros.recording.rosbag2",
-                                 description="Rebuild metadata.yaml of a bag from its MCAP storage files.")
+
+    ap = argparse.ArgumentParser(
+        prog="python -m flexride_ros.recording.rosbag2",
+        description="Rebuild metadata.yaml of a bag from its MCAP storage files.",
+    )
     ap.add_argument("command", choices=["reindex"])
     ap.add_argument("bag", help="bag directory holding its storage files <name>_<N>.mcap")
     a = ap.parse_args(argv)

@@ -17,6 +17,7 @@ shapes never change during a recording, so it gathers ``y`` once per step and pa
 precomputed layouts (:class:`~flexride_ros.recording.cdr.CdrLayouts`);
 ``tests/test_mcap_recorder.py`` checks the payloads byte for byte against mcap_ros2.
 """
+
 from __future__ import annotations
 
 import math
@@ -28,8 +29,15 @@ import numpy as np
 from ..solver.names import state_joint_names
 from .cdr import CDR_HEADER, CdrLayouts, JointStateFields
 
-__all__ = ["TOPIC_TYPES", "ACTUATOR_TOPICS", "EXTRA_TOPICS", "MESSAGE_TOPICS", "CLOCK_RECEIVED",
-           "known_topics", "StepEncoder"]
+__all__ = [
+    "TOPIC_TYPES",
+    "ACTUATOR_TOPICS",
+    "EXTRA_TOPICS",
+    "MESSAGE_TOPICS",
+    "CLOCK_RECEIVED",
+    "known_topics",
+    "StepEncoder",
+]
 
 #: topic key -> ROS 2 message type of the channels recorded by default
 TOPIC_TYPES: dict[str, str] = {
@@ -108,9 +116,15 @@ class StepEncoder:
     Raises ValueError naming what is missing.
     """
 
-    def __init__(self, output_names: Sequence[str], station_positions: Sequence[float],
-                 selected: Collection[str], *, frame_id: str = "",
-                 rate_hz: float | None = None) -> None:
+    def __init__(
+        self,
+        output_names: Sequence[str],
+        station_positions: Sequence[float],
+        selected: Collection[str],
+        *,
+        frame_id: str = "",
+        rate_hz: float | None = None,
+    ) -> None:
         names = list(output_names)
         index = {n: i for i, n in enumerate(names)}
         for req in ("bounce", "pitch"):
@@ -156,23 +170,32 @@ class StepEncoder:
             lack = [n for n in ("body_velocity_front", "body_velocity_rear") if n not in index]
             if lack:
                 raise ValueError(f"recording body_velocity needs the {lack[0]} output")
-            self._i_bvel = np.array([index["body_velocity_front"], index["body_velocity_rear"]],
-                                    dtype=np.intp)
+            self._i_bvel = np.array(
+                [index["body_velocity_front"], index["body_velocity_rear"]], dtype=np.intp
+            )
             self._cdr_bvel = JointStateFields(("front", "rear"), ("velocity",))
         if "body_acceleration" in sel:
             if "accel_cg" not in index:
                 raise ValueError("recording body_acceleration needs the accel_cg output")
             ia = index["accel_cg"]
             n_pt = 1
-            while f"accel_seat_{n_pt - 1}" in index and index[f"accel_seat_{n_pt - 1}"] == ia + n_pt:
+            while (
+                f"accel_seat_{n_pt - 1}" in index and index[f"accel_seat_{n_pt - 1}"] == ia + n_pt
+            ):
                 n_pt += 1
             self._sl_acc = slice(ia, ia + n_pt)
             self._cdr_acc = CdrLayouts((), n_pt, label="point")
         if "road/used" in sel:
             self._cdr_used = CdrLayouts(("front", "rear"), 0, frame_id)
 
-    def encode(self, t_ns: int, front: float, rear: float, y: np.ndarray,
-               forces: Sequence[float] | None = None) -> list[tuple[str, bytes]]:
+    def encode(
+        self,
+        t_ns: int,
+        front: float,
+        rear: float,
+        y: np.ndarray,
+        forces: Sequence[float] | None = None,
+    ) -> list[tuple[str, bytes]]:
         """``[(key, payload)]`` of step stamped ``t_ns`` (ns), in :attr:`keys` order: road
         inputs as used (m), outputs ``y``, ``forces`` = (front, rear) actuator forces (N,
         0 if not given). Steps must be encoded in order (``road/used`` differences them)."""
@@ -208,8 +231,14 @@ class StepEncoder:
         if want("road/used"):
             f0, r0 = self._u_prev
             rate = self._rate_hz
-            add(("road/used", self._cdr_used.joint_state(
-                sec, nsec, (front, rear), ((front - f0) * rate, (rear - r0) * rate))))
+            add(
+                (
+                    "road/used",
+                    self._cdr_used.joint_state(
+                        sec, nsec, (front, rear), ((front - f0) * rate, (rear - r0) * rate)
+                    ),
+                )
+            )
             self._u_prev = (front, rear)
         if want("/clock"):
             add(("/clock", self._clock.pack(CDR_HEADER, sec, nsec)))

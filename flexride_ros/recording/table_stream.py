@@ -13,6 +13,7 @@ block whatever the number of rows.
 * ``.parquet``: ``pyarrow.parquet`` (snappy, no dictionary encoding) with one row group per
   block, the units in the schema metadata (``units`` JSON) and the column order kept.
 """
+
 from __future__ import annotations
 
 import json
@@ -31,7 +32,7 @@ from flexride_ros.recording.paths import claim_new_file, not_replaceable
 __all__ = ["SUFFIXES", "open_table_writer", "round_significant"]
 
 SUFFIXES = (".csv", ".npz", ".parquet")
-_POW10 = 10.0 ** np.arange(-300, 301, dtype=float)   # exact for |k| <= 22
+_POW10 = 10.0 ** np.arange(-300, 301, dtype=float)  # exact for |k| <= 22
 _LOG10_2 = 0.30102999566398120
 
 
@@ -43,7 +44,7 @@ def round_significant(a: np.ndarray, digits: int = 9) -> np.ndarray:
     """
     a = np.asarray(a, dtype=float)
     _, be = np.frexp(a)
-    k = (digits - 1) - np.floor((be - 1) * _LOG10_2).astype(np.int64)   # decimals to keep
+    k = (digits - 1) - np.floor((be - 1) * _LOG10_2).astype(np.int64)  # decimals to keep
     np.clip(k, -300, 300, out=k)
     scale = _POW10[k + 300]
     # k >= 0: round(a * 10^k) / 10^k is the correctly rounded quotient of an exact integer by an
@@ -64,11 +65,18 @@ class _CsvWriter:
         self._fh = open(path, "wb")
         self._fh.write((",".join(names) + "\n").encode())
         schema = pa.schema([(n, pa.float64()) for n in names])
-        self._writer = pacsv.CSVWriter(self._fh, schema, write_options=pacsv.WriteOptions(
-            include_header=False, quoting_style="none", batch_size=1 << 16))
+        self._writer = pacsv.CSVWriter(
+            self._fh,
+            schema,
+            write_options=pacsv.WriteOptions(
+                include_header=False, quoting_style="none", batch_size=1 << 16
+            ),
+        )
 
     def write(self, block: np.ndarray) -> None:
-        arrays = [self._pa.array(round_significant(block[:, i], d)) for i, d in enumerate(self._digits)]
+        arrays = [
+            self._pa.array(round_significant(block[:, i], d)) for i, d in enumerate(self._digits)
+        ]
         self._writer.write_batch(self._pa.record_batch(arrays, names=self._names))
 
     def close(self) -> None:
@@ -112,10 +120,14 @@ class _NpzWriter:
             for fh in self._files:
                 fh.close()
             header = {"descr": "<f8", "fortran_order": False, "shape": (self._rows,)}
-            with zipfile.ZipFile(self._path, "w", compression=zipfile.ZIP_STORED, allowZip64=True) as zf:
+            with zipfile.ZipFile(
+                self._path, "w", compression=zipfile.ZIP_STORED, allowZip64=True
+            ) as zf:
                 for i, name in enumerate(self._names):
-                    with zf.open(f"{name}.npy", "w", force_zip64=True) as out, \
-                            open(os.path.join(self._tmp, f"{i}.raw"), "rb") as src:
+                    with (
+                        zf.open(f"{name}.npy", "w", force_zip64=True) as out,
+                        open(os.path.join(self._tmp, f"{i}.raw"), "rb") as src,
+                    ):
                         np.lib.format.write_array_header_1_0(out, header)
                         shutil.copyfileobj(src, out, 1 << 22)
         finally:
@@ -133,7 +145,7 @@ def _pid_alive(pid: int) -> bool:
     except ProcessLookupError:
         return False
     except (PermissionError, OverflowError, ValueError):
-        return True         # another user's process (or not a pid we can judge): leave it
+        return True  # another user's process (or not a pid we can judge): leave it
     return True
 
 
@@ -171,21 +183,32 @@ class TableWriter:
     anything under the final name; a file already there stays untouched until the rename.
     What a SIGKILLed writer of the same path left (its process gone) is removed on open."""
 
-    def __init__(self, path, names: Sequence[str], units: Sequence[str] | None = None,
-                 digits: int = 9, time_digits: int = 12) -> None:
+    def __init__(
+        self,
+        path,
+        names: Sequence[str],
+        units: Sequence[str] | None = None,
+        digits: int = 9,
+        time_digits: int = 12,
+    ) -> None:
         self.path = Path(path)
         suffix = self.path.suffix.lower()
         if suffix not in SUFFIXES:
-            raise ValueError(f"{self.path}: unsupported suffix {self.path.suffix!r} (expected "
-                             f"{', '.join(SUFFIXES)})")
+            raise ValueError(
+                f"{self.path}: unsupported suffix {self.path.suffix!r} (expected "
+                f"{', '.join(SUFFIXES)})"
+            )
         self.names = tuple(names)
         self.partial = self.path.with_name(f".{self.path.name}.partial-{os.getpid()}")
         _remove_stale_partials(self.path)
-        claim_new_file(self.partial, f"{self.path}: its partial file")   # never a planted link
+        claim_new_file(self.partial, f"{self.path}: its partial file")  # never a planted link
         try:
             if suffix == ".csv":
-                self._w = _CsvWriter(self.partial, self.names,
-                                     [time_digits if n == "time" else digits for n in self.names])
+                self._w = _CsvWriter(
+                    self.partial,
+                    self.names,
+                    [time_digits if n == "time" else digits for n in self.names],
+                )
             elif suffix == ".parquet":
                 self._w = _ParquetWriter(self.partial, self.names, units)
             else:
@@ -205,7 +228,7 @@ class TableWriter:
     def close(self) -> None:
         try:
             self._w.close()
-            why = not_replaceable(self.path)     # it may have appeared while the rows were written
+            why = not_replaceable(self.path)  # it may have appeared while the rows were written
             if why is not None:
                 raise ValueError(f"{self.path} {why}; not replaced (the result is not written)")
             os.replace(self.partial, self.path)
@@ -229,6 +252,8 @@ class TableWriter:
             self.partial.unlink(missing_ok=True)
 
 
-def open_table_writer(path, names: Sequence[str], units: Sequence[str] | None = None, **kwargs) -> TableWriter:
+def open_table_writer(
+    path, names: Sequence[str], units: Sequence[str] | None = None, **kwargs
+) -> TableWriter:
     """A :class:`TableWriter` for ``path`` (format by suffix: ``.csv``, ``.npz``, ``.parquet``)."""
     return TableWriter(path, names, units, **kwargs)

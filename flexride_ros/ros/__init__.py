@@ -7,4 +7,13 @@ This subpackage is the only place that imports rclpy and ROS message packages; t
 callbacks: parameters through :mod:`.parameters`, the main loop through :mod:`.node_main`.
 Importing this package itself is cheap: the node modules are imported on use.
 """
-__all__ = ["sim_node", "road_node", "skyhook_node", "messages", "parameters", "node_main", "step_publisher"]
+
+__all__ = [
+    "sim_node",
+    "road_node",
+    "skyhook_node",
+    "messages",
+    "parameters",
+    "node_main",
+    "step_publisher",
+]

@@ -8,6 +8,7 @@ parameter and the expected type with an example (rclpy's own says only "Wrong pa
 type ..."); an accepted change keeps the note the node's callback left in
 ``self._accepted_note`` (e.g. a model build warning) as its reason, which rclpy would drop.
 """
+
 from __future__ import annotations
 
 import difflib
@@ -44,14 +45,19 @@ class CheckedParameters:
         accepted change's note (``_accepted_note``) as its reason."""
         self._accepted_note = ""
         undeclared = [p.name for p in parameter_list if not self.has_parameter(p.name)]  # type: ignore[attr-defined]
-        if undeclared:      # rclpy's reason names none of them ("undeclared parameter(s): []")
+        if undeclared:  # rclpy's reason names none of them ("undeclared parameter(s): []")
             name = undeclared[0]
-            hint = difflib.get_close_matches(name, list(self._table), n=1) if len(name) <= 200 else []
-            reason = (f"{shown_name(name)!r}: not a parameter of this node" + (f" (did you mean {hint[0]}?)" if hint else "")
-                      + "; its parameters are in docs/parameters.md")
-            self.get_logger().warning(f"rejected parameter change: {reason}")   # type: ignore[attr-defined]
+            hint = (
+                difflib.get_close_matches(name, list(self._table), n=1) if len(name) <= 200 else []
+            )
+            reason = (
+                f"{shown_name(name)!r}: not a parameter of this node"
+                + (f" (did you mean {hint[0]}?)" if hint else "")
+                + "; its parameters are in docs/parameters.md"
+            )
+            self.get_logger().warning(f"rejected parameter change: {reason}")  # type: ignore[attr-defined]
             return SetParametersResult(successful=False, reason=reason)
-        result = super().set_parameters_atomically(parameter_list)      # type: ignore[misc]
+        result = super().set_parameters_atomically(parameter_list)  # type: ignore[misc]
         if result.successful:
             result.reason, self._accepted_note = self._accepted_note, ""
             return result
@@ -64,5 +70,5 @@ class CheckedParameters:
                     result.reason = str(e)
             if not any(p.name in result.reason for p in parameter_list):
                 result.reason = f"{', '.join(p.name for p in parameter_list)}: {result.reason}"
-            self.get_logger().warning(f"rejected parameter change: {result.reason}")   # type: ignore[attr-defined]
+            self.get_logger().warning(f"rejected parameter change: {result.reason}")  # type: ignore[attr-defined]
         return result

@@ -6,6 +6,7 @@ resolved values (Fast DDS: infinite deadline, lifespan and lease instead of rmw'
 liveliness ``automatic`` instead of ``system_default``) and history ``unknown``, depth 0,
 which the graph does not carry. The node's recording stores the same.
 """
+
 from __future__ import annotations
 
 from typing import Any
@@ -26,6 +27,6 @@ def offered_qos(node: Node, topic: str, requested: Any) -> dict[str, Any]:
             if info.node_name == node.get_name() and info.node_namespace == node.get_namespace():
                 qos = info.qos_profile
                 break
-    except Exception:       # noqa: BLE001 - a graph query that fails: what the publisher asked for
+    except Exception:  # noqa: BLE001 - a graph query that fails: what the publisher asked for
         pass
     return qos_from_rclpy(qos)

@@ -21,6 +21,7 @@ Conventions (SI units, architecture.md):
 
 Only this module and the nodes import ROS message packages.
 """
+
 from __future__ import annotations
 
 import math
@@ -89,12 +90,12 @@ class MultiArrayCdr:
 
     def __init__(self, label: str, size: int) -> None:
         c = CdrLayout()
-        c.u32(1)                  # layout.dim: one MultiArrayDimension
+        c.u32(1)  # layout.dim: one MultiArrayDimension
         c.string(label)
-        c.u32(size)               # size
-        c.u32(size)               # stride
-        c.u32(0)                  # data_offset
-        c.u32(size)               # data length
+        c.u32(size)  # size
+        c.u32(size)  # stride
+        c.u32(0)  # data_offset
+        c.u32(size)  # data length
         c.var(8 * size, 8)
         self._prefix, self._suffix = c.segments()
         self.size = int(size)
@@ -110,22 +111,31 @@ class JointStateCdr:
     def __init__(self, names: Sequence[str], frame_id: str = "") -> None:
         n = len(names)
         c = CdrLayout()
-        c.var(8, 4)               # header.stamp (int32 sec, uint32 nanosec)
+        c.var(8, 4)  # header.stamp (int32 sec, uint32 nanosec)
         c.string(frame_id)
         c.u32(n)
         for name in names:
             c.string(name)
         c.u32(n)
-        c.var(8 * n, 8)           # position
+        c.var(8 * n, 8)  # position
         c.u32(n)
-        c.var(8 * n, 8)           # velocity
-        c.u32(0)                  # effort: empty
+        c.var(8 * n, 8)  # velocity
+        c.u32(0)  # effort: empty
         self._c0, self._c1, self._c2, self._c3 = c.segments()
         self.n = n
 
     def encode(self, sec: int, nanosec: int, position: np.ndarray, velocity: np.ndarray) -> bytes:
-        return b"".join((self._c0, _STAMP.pack(sec, nanosec), self._c1, position.tobytes(),
-                         self._c2, velocity.tobytes(), self._c3))
+        return b"".join(
+            (
+                self._c0,
+                _STAMP.pack(sec, nanosec),
+                self._c1,
+                position.tobytes(),
+                self._c2,
+                velocity.tobytes(),
+                self._c3,
+            )
+        )
 
 
 class StateProjection:
@@ -174,7 +184,9 @@ class BeamShape:
     ``z = (S - D) q + exaggeration * D q``.
     """
 
-    def __init__(self, shape: np.ndarray, deflection: np.ndarray, x_m: np.ndarray, length_m: float) -> None:
+    def __init__(
+        self, shape: np.ndarray, deflection: np.ndarray, x_m: np.ndarray, length_m: float
+    ) -> None:
         self.rigid = np.asarray(shape, float) - np.asarray(deflection, float)
         self.bend = np.asarray(deflection, float)
         self.x_marker = (length_m / 2.0 - np.asarray(x_m, float)).tolist()
@@ -198,7 +210,9 @@ def beam_marker_message(n_points: int, ns: str = "flexride_beam") -> Marker:
     return m
 
 
-def fill_beam_marker(m: Marker, x: Sequence[float], z: Sequence[float], frame_id: str, t_ns: int) -> Marker:
+def fill_beam_marker(
+    m: Marker, x: Sequence[float], z: Sequence[float], frame_id: str, t_ns: int
+) -> Marker:
     """Fill points, frame and stamp of a marker made by :func:`beam_marker_message`."""
     m.header.frame_id = frame_id
     time_from_ns(t_ns, m.header.stamp)
@@ -231,8 +245,14 @@ class BeamMarkerCdr:
         raw = bytearray(serialize_message(m))
         rec = np.array([[xi, 0.0, zi] for xi, zi in zip(x, sentinel_z)], dtype="<f8").tobytes()
         off = raw.find(rec)
-        if off < 0 or raw.find(rec, off + 1) >= 0 or raw[4:12] != struct.pack("<iI", 0x5A5A5A5A, 0x1234567):
-            raise RuntimeError("beam marker CDR template: layout not recognized")  # pragma: no cover
+        if (
+            off < 0
+            or raw.find(rec, off + 1) >= 0
+            or raw[4:12] != struct.pack("<iI", 0x5A5A5A5A, 0x1234567)
+        ):
+            raise RuntimeError(
+                "beam marker CDR template: layout not recognized"
+            )  # pragma: no cover
         self.frame_id = frame_id
         self._buf = raw
         self._pts = np.frombuffer(raw, dtype="<f8", count=3 * n, offset=off).reshape(n, 3)
@@ -246,8 +266,14 @@ class BeamMarkerCdr:
         return bytes(self._buf)
 
 
-def diagnostic_array(t_ns: int, name: str, hardware_id: str, level: bytes, message: str,
-                     values: Mapping[str, object]) -> DiagnosticArray:
+def diagnostic_array(
+    t_ns: int,
+    name: str,
+    hardware_id: str,
+    level: bytes,
+    message: str,
+    values: Mapping[str, object],
+) -> DiagnosticArray:
     """A ``DiagnosticArray`` with one status (``level``: ``DiagnosticStatus.OK/WARN/ERROR``).
 
     Values are formatted with ``str`` (floats ``%.6g``).
@@ -281,8 +307,20 @@ def float_list(values: Iterable[float]) -> list[float]:
 
 
 __all__ = [
-    "NS_PER_S", "CDR_HEADER", "float64_cdr", "MultiArrayCdr", "JointStateCdr",
-    "time_from_ns", "ns_from_time", "clock_ns", "StateProjection", "BeamShape",
-    "beam_marker_message", "fill_beam_marker", "BeamMarkerCdr", "diagnostic_array", "diagnostic_values",
+    "NS_PER_S",
+    "CDR_HEADER",
+    "float64_cdr",
+    "MultiArrayCdr",
+    "JointStateCdr",
+    "time_from_ns",
+    "ns_from_time",
+    "clock_ns",
+    "StateProjection",
+    "BeamShape",
+    "beam_marker_message",
+    "fill_beam_marker",
+    "BeamMarkerCdr",
+    "diagnostic_array",
+    "diagnostic_values",
     "float_list",
 ]

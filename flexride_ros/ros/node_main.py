@@ -11,6 +11,7 @@ With ``own_signals`` rclpy installs no signal handlers; SIGINT / SIGTERM raise
 KeyboardInterrupt in the spin loop instead, so that ``on_exit`` still runs with the
 context alive (the skyhook node publishes a last 0 N with it).
 """
+
 from __future__ import annotations
 
 import contextvars
@@ -41,8 +42,9 @@ def with_message_info(callback: Callable[[Any, dict], Any]) -> Callable[..., Any
         return callback(msg, info)
 
     kind = inspect.Parameter.POSITIONAL_ONLY
-    on_message.__signature__ = inspect.Signature(       # type: ignore[attr-defined]
-        [inspect.Parameter("msg", kind), inspect.Parameter("info", kind)])
+    on_message.__signature__ = inspect.Signature(  # type: ignore[attr-defined]
+        [inspect.Parameter("msg", kind), inspect.Parameter("info", kind)]
+    )
     return on_message
 
 
@@ -61,17 +63,18 @@ def _init(args: Sequence[str] | None, own_signals: bool) -> None:
     kw = {}
     if own_signals:
         from rclpy.signals import SignalHandlerOptions
+
         kw["signal_handler_options"] = SignalHandlerOptions.NO
     init = lambda: rclpy.init(args=None if args is None else list(args), **kw)  # noqa: E731
     try:
         if sys.stderr is not None:
             sys.stderr.flush()
         held = tempfile.TemporaryFile()  # before the dup: nothing to undo if it fails
-    except (OSError, ValueError):        # a broken stderr object, no writable temp dir
+    except (OSError, ValueError):  # a broken stderr object, no writable temp dir
         return init()
     try:
         saved = os.dup(2)
-    except OSError:                      # no fd 2 (closed)
+    except OSError:  # no fd 2 (closed)
         held.close()
         return init()
     with held:
@@ -89,13 +92,14 @@ def _init(args: Sequence[str] | None, own_signals: bool) -> None:
                 try:
                     if text:
                         os.write(2, text)
-                except OSError:          # a closed pipe: nobody reads what rcl had to say
+                except OSError:  # a closed pipe: nobody reads what rcl had to say
                     pass
 
 
 def _rcl_reason(e: Exception) -> str:
     """The first line of an rcl error without its source locations (``, at /.../x.c:380``)."""
     import re
+
     line = str(e).splitlines()[0] if str(e) else type(e).__name__
     return re.sub(r",? at /\S+?\.(?:c|cc|cpp|cxx|h|hpp):\d+", "", line).strip()
 
@@ -130,17 +134,21 @@ def check_param_args(args: Sequence[str] | None) -> None:
         if item is None:
             raise ParamsError("-p: no NAME:=VALUE given")
         name, sep, value = item.partition(":=")
-        name = name.split(":")[-1]           # node:name:=value applies to that node
+        name = name.split(":")[-1]  # node:name:=value applies to that node
         if not sep:
             raise ParamsError(f"-p {item!r}: expected NAME:=VALUE")
         if name in seen:
-            raise ParamsError(f"-p {name}: given twice ({seen[name]!r}, then {value!r}); give it once")
+            raise ParamsError(
+                f"-p {name}: given twice ({seen[name]!r}, then {value!r}); give it once"
+            )
         seen[name] = value
 
 
 #: the ``--params-file`` paths of the last :func:`run_node` (the node's input files: outputs
 #: must not overwrite them, :func:`params_file_paths`)
-_PARAMS_FILES: contextvars.ContextVar[tuple[str, ...]] = contextvars.ContextVar("params_files", default=())
+_PARAMS_FILES: contextvars.ContextVar[tuple[str, ...]] = contextvars.ContextVar(
+    "params_files", default=()
+)
 
 
 def params_file_paths() -> tuple[str, ...]:
@@ -182,9 +190,11 @@ def check_params_files(args: Sequence[str] | None, node_name: str) -> list[tuple
     if ns != "/" and (not ns.startswith("/") or ns.endswith("/") or "//" in ns):
         # rcl refuses these too, after the params files: say it before reading them for a
         # name that rcl would not give the node
-        raise ParamsError(f"-r __ns:={ns}: a namespace is absolute, with no empty part and no "
-                          "trailing '/' (e.g. __ns:=/car)")
-    if ns != "/":       # the sections rcl applies to a node in a namespace (its full name)
+        raise ParamsError(
+            f"-r __ns:={ns}: a namespace is absolute, with no empty part and no "
+            "trailing '/' (e.g. __ns:=/car)"
+        )
+    if ns != "/":  # the sections rcl applies to a node in a namespace (its full name)
         name = f"{ns}/{name}"
     plain: list[tuple[str, dict]] = []
     for path in _ros_arg(list(args or ()), ("--params-file",)):
@@ -212,9 +222,14 @@ def ros_params_text(parameters: dict) -> str:
             for k, v in value.items():
                 put(f"{prefix}.{k}" if prefix else str(k), v)
             return
-        if (isinstance(value, list) and any(isinstance(x, float) for x in value)
-                and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in value)):
-            value = [float(x) for x in value]      # rcl refuses [1, 2.5]: "Sequence should be of same type"
+        if (
+            isinstance(value, list)
+            and any(isinstance(x, float) for x in value)
+            and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in value)
+        ):
+            value = [
+                float(x) for x in value
+            ]  # rcl refuses [1, 2.5]: "Sequence should be of same type"
         *parents, leaf = prefix.split(".")
         d = nested
         for p in parents:
@@ -228,7 +243,9 @@ def ros_params_text(parameters: dict) -> str:
     return json.dumps({"/**": {"ros__parameters": nested}}, indent=1) + "\n"
 
 
-def _with_ros_params_files(args: Sequence[str], plain: list[tuple[str, dict]], tmp_dir: str) -> list[str]:
+def _with_ros_params_files(
+    args: Sequence[str], plain: list[tuple[str, dict]], tmp_dir: str
+) -> list[str]:
     """``args`` with each plain-mapping ``--params-file`` replaced by a ROS 2 params file
     written into ``tmp_dir``."""
     import os
@@ -258,14 +275,22 @@ class CallbackFailures:
         self.count += 1
         if self._throttle.ready("callback"):
             text = f"{type(e).__name__}: {e}"
-            self._logger.warning(f"a callback failed and its message was dropped ({text[:300]}); "
-                                 f"{self.count} so far; the node goes on")
+            self._logger.warning(
+                f"a callback failed and its message was dropped ({text[:300]}); "
+                f"{self.count} so far; the node goes on"
+            )
 
 
-def run_node(make_node: Callable[[], Any], *, name: str, args: Sequence[str] | None,
-             invalid: tuple[type[BaseException], ...],
-             make_executor: Callable[[Any], Executor] | None = None,
-             on_exit: Callable[[Any], int | None] | None = None, own_signals: bool = False) -> tuple[int, Any]:
+def run_node(
+    make_node: Callable[[], Any],
+    *,
+    name: str,
+    args: Sequence[str] | None,
+    invalid: tuple[type[BaseException], ...],
+    make_executor: Callable[[Any], Executor] | None = None,
+    on_exit: Callable[[Any], int | None] | None = None,
+    own_signals: bool = False,
+) -> tuple[int, Any]:
     """Run a node until it finishes or is shut down; returns ``(exit code, node or None)``.
 
     See the module docstring.  ``make_executor(node)`` defaults to a SingleThreadedExecutor
@@ -275,6 +300,7 @@ def run_node(make_node: Callable[[], Any], *, name: str, args: Sequence[str] | N
     from rclpy._rclpy_pybind11 import RCLError, UnknownROSArgsError
 
     from ..solver.params import ParamsError
+
     try:
         check_param_args(args)
         plain = check_params_files(args, name)
@@ -283,36 +309,47 @@ def run_node(make_node: Callable[[], Any], *, name: str, args: Sequence[str] | N
         print(f"{name}: invalid parameters: {e}", file=stream, flush=True)
         return 2, None
     try:
-        if plain:       # rcl reads its params files in rcl_init, so the copies live only until then
+        if plain:  # rcl reads its params files in rcl_init, so the copies live only until then
             import tempfile
+
             with tempfile.TemporaryDirectory(prefix="flexride_params_") as tmp:
                 _init(_with_ros_params_files(list(args or ()), plain, tmp), own_signals)
         else:
             _init(args, own_signals)
-    except UnknownROSArgsError as e:      # rcl's list of what it did not understand: one line
-        print(f"{name}: invalid arguments: unknown ROS arguments {str(e).strip() or '?'} (after --ros-args: "
-              "-p NAME:=VALUE, -r FROM:=TO, --params-file FILE, --log-level LEVEL, --enclave E)",
-              file=stream, flush=True)
+    except UnknownROSArgsError as e:  # rcl's list of what it did not understand: one line
+        print(
+            f"{name}: invalid arguments: unknown ROS arguments {str(e).strip() or '?'} (after --ros-args: "
+            "-p NAME:=VALUE, -r FROM:=TO, --params-file FILE, --log-level LEVEL, --enclave E)",
+            file=stream,
+            flush=True,
+        )
         return 2, None
-    except RCLError as e:       # what rcl refuses beyond the checks above (bad --ros-args): one line
+    except RCLError as e:  # what rcl refuses beyond the checks above (bad --ros-args): one line
         reason = _rcl_reason(e)
         # rcl's arguments, or its environment (log directory, security keystore, RMW)
-        what = ("invalid arguments" if any(w in reason for w in ("argument", "parse", "remap", "log level",
-                                                                   "Enclave", "params"))
-                else "cannot start ROS")
+        what = (
+            "invalid arguments"
+            if any(
+                w in reason
+                for w in ("argument", "parse", "remap", "log level", "Enclave", "params")
+            )
+            else "cannot start ROS"
+        )
         print(f"{name}: {what}: {reason}", file=stream, flush=True)
         return 2, None
-    except KeyboardInterrupt:   # Ctrl-C before the node exists
+    except KeyboardInterrupt:  # Ctrl-C before the node exists
         print(f"{name}: interrupted during start-up", file=stream, flush=True)
         return 130, None
     if own_signals:
-        old = {sig: signal.signal(sig, _raise_interrupt) for sig in (signal.SIGINT, signal.SIGTERM)}
+        old = {
+            sig: signal.signal(sig, _raise_interrupt) for sig in (signal.SIGINT, signal.SIGTERM)
+        }
     else:
         old = {}
     node = None
     executor: Executor | None = None
     code = 0
-    scheduling = RT.ThreadScheduling()     # the node may make this (executor) thread real time
+    scheduling = RT.ThreadScheduling()  # the node may make this (executor) thread real time
     try:
         node = make_node()
         executor = (make_executor or (lambda n: SingleThreadedExecutor(context=n.context)))(node)
@@ -326,7 +363,7 @@ def run_node(make_node: Callable[[], Any], *, name: str, args: Sequence[str] | N
                 executor.spin_once(timeout_sec=0.1)
             except (KeyboardInterrupt, ExternalShutdownException):
                 raise
-            except Exception as e:      # noqa: BLE001 - a callback raised on what arrived: refused, counted
+            except Exception as e:  # noqa: BLE001 - a callback raised on what arrived: refused, counted
                 if not rclpy.ok():
                     break
                 failures.add(e)
@@ -340,7 +377,7 @@ def run_node(make_node: Callable[[], Any], *, name: str, args: Sequence[str] | N
         print(f"{name}: interrupted during start-up", file=stream, flush=True)
         code = 130
     except (KeyboardInterrupt, ExternalShutdownException):
-        if node is None:        # a stop before the node existed: not a run that ended
+        if node is None:  # a stop before the node existed: not a run that ended
             print(f"{name}: interrupted during start-up", file=stream, flush=True)
             code = 130
     finally:
@@ -350,9 +387,11 @@ def run_node(make_node: Callable[[], Any], *, name: str, args: Sequence[str] | N
             code = on_exit(node) or code
         if executor is not None:
             try:
-                executor.shutdown()         # before the node is destroyed: it holds the node's handles
-            except Exception as e:          # noqa: BLE001 - the run's result is already out
-                print(f"{name}: executor shutdown: {type(e).__name__}: {e}", file=stream, flush=True)
+                executor.shutdown()  # before the node is destroyed: it holds the node's handles
+            except Exception as e:  # noqa: BLE001 - the run's result is already out
+                print(
+                    f"{name}: executor shutdown: {type(e).__name__}: {e}", file=stream, flush=True
+                )
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
@@ -367,30 +406,44 @@ def make_executor(node: Any, kind: str) -> Executor:
         try:
             from rclpy.experimental import EventsExecutor
         except ImportError as e:
-            node.get_logger().warning(f"executor: 'events' is not available in this rclpy ({e}); "
-                                      "using 'single' (SingleThreadedExecutor)")
+            node.get_logger().warning(
+                f"executor: 'events' is not available in this rclpy ({e}); "
+                "using 'single' (SingleThreadedExecutor)"
+            )
         else:
             return EventsExecutor(context=node.context)
     return SingleThreadedExecutor(context=node.context)
 
 
-def guard_clock_subscription(node: Any, on_refused: Callable[[int, int, str], Any],
-                             why: Callable[[int, int], str | None] | None = None) -> bool:
+def guard_clock_subscription(
+    node: Any,
+    on_refused: Callable[[int, int, str], Any],
+    why: Callable[[int, int], str | None] | None = None,
+) -> bool:
     """Put a check in front of rclpy's own ``/clock`` subscription of ``node`` (use_sim_time):
     a time it cannot hold (negative seconds, sent by any participant), or one ``why(sec,
     nanosec)`` gives a reason for, is dropped and handed to ``on_refused(sec, nanosec,
     reason)`` instead of reaching the node's clock.  True if it was there."""
     from rclpy.time_source import TimeSource
+
     for sub in node.subscriptions:
         cb = sub.callback
         if getattr(cb, "__func__", None) is TimeSource.clock_callback:
+
             def checked(msg: Any, cb: Callable[[Any], Any] = cb) -> None:
                 sec, nanosec = msg.clock.sec, msg.clock.nanosec
-                reason = "negative: no time" if sec < 0 else why(sec, nanosec) if why is not None else None
+                reason = (
+                    "negative: no time"
+                    if sec < 0
+                    else why(sec, nanosec)
+                    if why is not None
+                    else None
+                )
                 if reason is not None:
                     on_refused(sec, nanosec, reason)
                     return
                 cb(msg)
+
             sub.callback = checked
             return True
     return False

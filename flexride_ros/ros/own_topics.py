@@ -15,6 +15,7 @@ carries every node's log lines, so it is subscribed only when recorded, transien
 Messages received before stepping starts (or while the node waits for ``/clock``) are not
 recorded: the recording starts with the first step.
 """
+
 from __future__ import annotations
 
 import struct
@@ -27,8 +28,12 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profi
 from rclpy.serialization import deserialize_message
 
 #: rcl's ``rcl_qos_profile_rosout_default`` (logging_rosout.h): the publisher's QoS
-ROSOUT_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.TRANSIENT_LOCAL, lifespan=Duration(seconds=10))
+ROSOUT_QOS = QoSProfile(
+    depth=1000,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+    lifespan=Duration(seconds=10),
+)
 
 
 class OwnTopics:
@@ -43,35 +48,57 @@ class OwnTopics:
         self._stamp_ns: Callable[[], int] = lambda: 0
         self._logger = node.get_logger().name.encode()
         self._fq = node.get_fully_qualified_name()
-        node.create_subscription(ParameterEvent, "/parameter_events", lambda raw: self._on(
-            "/parameter_events", raw, lambda b: deserialize_message(b, ParameterEvent).node == self._fq),
-            qos_profile_parameter_events, raw=True)
+        node.create_subscription(
+            ParameterEvent,
+            "/parameter_events",
+            lambda raw: self._on(
+                "/parameter_events",
+                raw,
+                lambda b: deserialize_message(b, ParameterEvent).node == self._fq,
+            ),
+            qos_profile_parameter_events,
+            raw=True,
+        )
 
     def record_topics(self) -> dict[str, tuple[str, Any]]:
         """``{key: (name, offered QoS)}``: the QoS the graph reports for this node's publisher
         (as rosbag2 takes it), else rcl's / rclpy's defaults."""
         from .graph_qos import offered_qos
-        return {key: (key, offered_qos(self._node, key, default))
-                for key, default in (("/rosout", ROSOUT_QOS), ("/parameter_events", qos_profile_parameter_events))}
 
-    def attach(self, sender: Callable[[str], Callable[[str, int, bytes], Any] | None],
-               stamp_ns: Callable[[], int]) -> None:
+        return {
+            key: (key, offered_qos(self._node, key, default))
+            for key, default in (
+                ("/rosout", ROSOUT_QOS),
+                ("/parameter_events", qos_profile_parameter_events),
+            )
+        }
+
+    def attach(
+        self,
+        sender: Callable[[str], Callable[[str, int, bytes], Any] | None],
+        stamp_ns: Callable[[], int],
+    ) -> None:
         """``sender(key)``: :meth:`~flexride_ros.runtime.message_tap.MessageTap.sender`;
         ``stamp_ns()``: the latest step's stamp (ns, the node's ROS clock)."""
         self._stamp_ns = stamp_ns
         self._send = {k: s for k in self.KEYS if (s := sender(k)) is not None}
         if "/rosout" in self._send:
-            self._node.create_subscription(Log, "/rosout", lambda raw: self._on("/rosout", raw, self._my_log),
-                                           ROSOUT_QOS, raw=True)
+            self._node.create_subscription(
+                Log,
+                "/rosout",
+                lambda raw: self._on("/rosout", raw, self._my_log),
+                ROSOUT_QOS,
+                raw=True,
+            )
 
     def _my_log(self, raw: bytes) -> bool:
         """A Log of this node's logger (or a child of it): ``name`` read from the CDR
         (encapsulation 4, stamp 8, level 1 + 3 padding, then uint32 length incl. NUL)."""
-        if raw[1:2] != b"\x01" or len(raw) < 20:      # not little-endian CDR: decode it
+        if raw[1:2] != b"\x01" or len(raw) < 20:  # not little-endian CDR: decode it
             name = deserialize_message(raw, Log).name.encode()
         else:
             (n,) = struct.unpack_from("<I", raw, 16)
-            name = raw[20:20 + n - 1]
+            name = raw[20 : 20 + n - 1]
         return name == self._logger or name.startswith(self._logger + b".")
 
     def _on(self, key: str, raw: bytes, mine: Callable[[bytes], bool]) -> None:

@@ -6,6 +6,7 @@ choices).  :func:`node_decls` makes them from :mod:`flexride_ros.config.node_par
 :func:`declare` declares them on a node with a :func:`descriptor` each (ranges and choices
 visible to ``ros2 param describe``) and returns the plain values (:func:`plain`).
 """
+
 from __future__ import annotations
 
 import difflib
@@ -49,8 +50,18 @@ def node_decls(node: str) -> tuple[Decl, ...]:
     for p in NP.node_params(node):
         lo, hi = p.range if p.range is not None else (None, None)
         desc = f"{p.description} ({p.unit})" if p.unit else p.description
-        out.append(Decl(p.name, "floats" if p.kind == "float_array" else p.kind, p.default, desc,
-                        p.read_only, lo, hi, p.choices))
+        out.append(
+            Decl(
+                p.name,
+                "floats" if p.kind == "float_array" else p.kind,
+                p.default,
+                desc,
+                p.read_only,
+                lo,
+                hi,
+                p.choices,
+            )
+        )
     return tuple(out)
 
 
@@ -64,8 +75,18 @@ def sim_decls() -> tuple[Decl, ...]:
         desc = f"{spec.doc} ({spec.unit})" if spec.unit else spec.doc
         if spec.choices:
             desc += "; one of " + ", ".join(spec.choices)
-        out.append(Decl(spec.name, kind, default, desc, spec.name not in NP.DYNAMIC_SOLVER_KEYS,
-                        spec.minimum, spec.maximum, spec.choices))
+        out.append(
+            Decl(
+                spec.name,
+                kind,
+                default,
+                desc,
+                spec.name not in NP.DYNAMIC_SOLVER_KEYS,
+                spec.minimum,
+                spec.maximum,
+                spec.choices,
+            )
+        )
     return tuple(out) + node_decls("sim")
 
 
@@ -79,13 +100,21 @@ def descriptor(d: Decl) -> ParameterDescriptor:
     if d.choices:
         desc.additional_constraints = "one of: " + ", ".join(d.choices)
     if d.kind == "float" and (d.lo is not None or d.hi is not None):
-        desc.floating_point_range = [FloatingPointRange(
-            from_value=float(d.lo if d.lo is not None else -_BIG),
-            to_value=float(d.hi if d.hi is not None and math.isfinite(d.hi) else _BIG), step=0.0)]
+        desc.floating_point_range = [
+            FloatingPointRange(
+                from_value=float(d.lo if d.lo is not None else -_BIG),
+                to_value=float(d.hi if d.hi is not None and math.isfinite(d.hi) else _BIG),
+                step=0.0,
+            )
+        ]
     if d.kind == "int" and (d.lo is not None or d.hi is not None):
-        desc.integer_range = [IntegerRange(
-            from_value=int(d.lo if d.lo is not None else -2**63),
-            to_value=int(d.hi if d.hi is not None else 2**63 - 1), step=1)]
+        desc.integer_range = [
+            IntegerRange(
+                from_value=int(d.lo if d.lo is not None else -(2**63)),
+                to_value=int(d.hi if d.hi is not None else 2**63 - 1),
+                step=1,
+            )
+        ]
     return desc
 
 
@@ -100,9 +129,14 @@ def plain(value: Any, kind: str) -> Any:
 
 _T = Parameter.Type
 #: what each kind expects, and an example ``-p`` value
-_EXPECTED = {"bool": ("a bool", "true"), "int": ("an integer", None), "float": ("a number", None),
-             "str": ("a string", "text"), "floats": ("a list of numbers", "[1.0, 2.5]"),
-             "str_array": ("a list of strings", "['a', 'b']")}
+_EXPECTED = {
+    "bool": ("a bool", "true"),
+    "int": ("an integer", None),
+    "float": ("a number", None),
+    "str": ("a string", "text"),
+    "floats": ("a list of numbers", "[1.0, 2.5]"),
+    "str_array": ("a list of strings", "['a', 'b']"),
+}
 #: the words YAML 1.1 (rcl's params parser) turns into a bool
 _YAML_TRUE, _YAML_FALSE = ("on", "yes", "true", "y"), ("off", "no", "false", "n")
 _ARRAYS = (_T.BYTE_ARRAY, _T.BOOL_ARRAY, _T.INTEGER_ARRAY, _T.DOUBLE_ARRAY, _T.STRING_ARRAY)
@@ -111,7 +145,11 @@ _ARRAYS = (_T.BYTE_ARRAY, _T.BOOL_ARRAY, _T.INTEGER_ARRAY, _T.DOUBLE_ARRAY, _T.S
 def _example(d: Decl) -> str:
     what, ex = _EXPECTED.get(d.kind, (d.kind, None))
     if d.choices and d.kind == "str":
-        ex = d.choices[0] if d.choices[0].lower() not in _YAML_TRUE + _YAML_FALSE else f'"\'{d.choices[0]}\'"'
+        ex = (
+            d.choices[0]
+            if d.choices[0].lower() not in _YAML_TRUE + _YAML_FALSE
+            else f'"\'{d.choices[0]}\'"'
+        )
     elif ex is None:
         ex = str(int(d.default)) if d.kind == "int" else repr(float(d.default))
     return f"expected {what}, e.g. -p {d.name}:={ex}"
@@ -141,13 +179,15 @@ def coerce_override(d: Decl, p: Parameter) -> Parameter:
     elif d.kind == "int":
         if t == _T.INTEGER:
             out = p
-        elif t == _T.DOUBLE and math.isfinite(v) and float(v).is_integer() and abs(v) < 2 ** 63:
+        elif t == _T.DOUBLE and math.isfinite(v) and float(v).is_integer() and abs(v) < 2**63:
             out = Parameter(d.name, _T.INTEGER, int(v))
     elif d.kind == "bool":
         out = p if t == _T.BOOL else None
     elif d.kind == "str":
         out = p if t == _T.STRING else None
-        if t == _T.BOOL and d.choices:      # YAML 1.1 read -p rerun.mode:=off as false: the choice meant
+        if (
+            t == _T.BOOL and d.choices
+        ):  # YAML 1.1 read -p rerun.mode:=off as false: the choice meant
             meant = [c for c in d.choices if c in (_YAML_TRUE if v else _YAML_FALSE)]
             out = Parameter(d.name, _T.STRING, meant[0]) if len(meant) == 1 else None
     elif d.kind == "floats":
@@ -155,7 +195,7 @@ def coerce_override(d: Decl, p: Parameter) -> Parameter:
             out = p
         elif t == _T.INTEGER_ARRAY or (t in _ARRAYS and len(v) == 0):
             out = Parameter(d.name, _T.DOUBLE_ARRAY, [float(x) for x in v])
-        elif t == _T.NOT_SET:             # rcl reads an empty YAML list ([]) as no value
+        elif t == _T.NOT_SET:  # rcl reads an empty YAML list ([]) as no value
             out = Parameter(d.name, _T.DOUBLE_ARRAY, [])
     elif d.kind == "str_array":
         if t == _T.STRING_ARRAY:
@@ -167,7 +207,9 @@ def coerce_override(d: Decl, p: Parameter) -> Parameter:
     if out is None:
         given = "nothing" if t == _T.NOT_SET else f"{v!r} ({_type_name(p)})"
         raise ConfigError(f"{d.name}: {_example(d)}; got {given}")
-    values = [out.value] if d.kind in ("int", "float") else (out.value if d.kind == "floats" else [])
+    values = (
+        [out.value] if d.kind in ("int", "float") else (out.value if d.kind == "floats" else [])
+    )
     for x in values:
         if not math.isfinite(float(x)):
             raise ConfigError(f"{d.name}: must be finite, got {x!r}")
@@ -190,16 +232,23 @@ def declare(node: Node, decls: Iterable[Decl]) -> dict[str, Any]:
     table = {d.name: d for d in decls}
     overrides = getattr(node, "_parameter_overrides", None)
     problems = []
-    if isinstance(overrides, dict):     # -p NAME:=VALUE (or a file's) for no parameter of any node here: a typo
-        from ..solver.params import SOLVER_KEYS     # another node's, from a params file shared by the nodes
+    if isinstance(
+        overrides, dict
+    ):  # -p NAME:=VALUE (or a file's) for no parameter of any node here: a typo
+        from ..solver.params import (
+            SOLVER_KEYS,
+        )  # another node's, from a params file shared by the nodes
+
         shared = set(NP.node_parameter_names()) | {k.name for k in SOLVER_KEYS}
         for name in sorted(set(overrides) - set(table)):
             if name in RCLPY_PARAMETERS or name in shared or name.startswith("qos_overrides."):
                 continue
             hint = difflib.get_close_matches(name, list(table), n=1) if len(name) <= 200 else []
-            problems.append(f"{NP.shown_name(name)}: not a parameter of this node"
-                            + (f" (did you mean {hint[0]}?)" if hint else "")
-                            + "; its parameters are in docs/parameters.md")
+            problems.append(
+                f"{NP.shown_name(name)}: not a parameter of this node"
+                + (f" (did you mean {hint[0]}?)" if hint else "")
+                + "; its parameters are in docs/parameters.md"
+            )
     for name, d in table.items():
         if isinstance(overrides, dict) and name in overrides:
             try:
@@ -214,7 +263,10 @@ def declare(node: Node, decls: Iterable[Decl]) -> dict[str, Any]:
             default = [float(x) for x in default] if default else []
         try:
             node.declare_parameter(name, default, descriptor(d))
-        except (ParameterException, TypeError) as e:    # a case coerce_override missed: still one line
+        except (
+            ParameterException,
+            TypeError,
+        ) as e:  # a case coerce_override missed: still one line
             raise ConfigError(f"{name}: {_example(d)}; {e}") from None
     return {n: plain(node.get_parameter(n).value, d.kind) for n, d in table.items()}
 

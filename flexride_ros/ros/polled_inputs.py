@@ -13,6 +13,7 @@ from ``ros2 node list``, in the sim node's namespace, without parameters service
 own subscriptions.  Each topic is best effort with a history of depth 1: only the newest
 sample is kept, a stale command is never delivered late.
 """
+
 from __future__ import annotations
 
 from typing import Any, Sequence
@@ -21,7 +22,9 @@ from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 #: the QoS of every polled subscription: the newest sample only
-POLLED_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.BEST_EFFORT)
+POLLED_QOS = QoSProfile(
+    depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.BEST_EFFORT
+)
 
 
 class PolledInputs:
@@ -32,12 +35,20 @@ class PolledInputs:
     """
 
     def __init__(self, node: Node, topics: Sequence[tuple[str, Any]]) -> None:
-        self._node = Node(f"_{node.get_name()}_inputs", namespace=node.get_namespace(), context=node.context,
-                          use_global_arguments=False, enable_rosout=False, start_parameter_services=False)
+        self._node = Node(
+            f"_{node.get_name()}_inputs",
+            namespace=node.get_namespace(),
+            context=node.context,
+            use_global_arguments=False,
+            enable_rosout=False,
+            start_parameter_services=False,
+        )
         self.subscriptions = [
-            self._node.create_subscription(msg_type, node.resolve_topic_name(name), _never_called,
-                                           POLLED_QOS, raw=True)
-            for name, msg_type in topics]
+            self._node.create_subscription(
+                msg_type, node.resolve_topic_name(name), _never_called, POLLED_QOS, raw=True
+            )
+            for name, msg_type in topics
+        ]
         self._handles = [(s.handle, s.msg_type) for s in self.subscriptions]
         #: whether topic ``i`` had a publisher at the last :meth:`refresh_matched`
         self.live = [True] * len(self.subscriptions)
@@ -62,5 +73,5 @@ class PolledInputs:
         self._node.destroy_node()
 
 
-def _never_called(msg: Any) -> None:       # pragma: no cover - no executor spins the helper node
+def _never_called(msg: Any) -> None:  # pragma: no cover - no executor spins the helper node
     raise AssertionError("a polled subscription's callback ran")

@@ -20,6 +20,7 @@ File roads end at their last sample (``road.duration`` = 0) unless ``road.loop``
 ``road.duration`` > 0 stops after that time.  QoS: sensor data (best effort, depth 5),
 matching the sim node's subscriptions.
 """
+
 from __future__ import annotations
 
 import sys
@@ -48,14 +49,25 @@ NS_PER_S = 1_000_000_000
 
 def decls() -> tuple[P.Decl, ...]:
     """The road node's parameters: its node_params plus ``vehicle.length``."""
-    return P.node_decls("road") + (P.Decl("vehicle.length", "float", 4.25,
-                                          "wheelbase used when road.wheelbase = 0 (m)", True, 0.0, None),)
+    return P.node_decls("road") + (
+        P.Decl(
+            "vehicle.length",
+            "float",
+            4.25,
+            "wheelbase used when road.wheelbase = 0 (m)",
+            True,
+            0.0,
+            None,
+        ),
+    )
 
 
 class RoadNode(Node):
     """Publishes the road of a built-in source or an MCAP log in real time."""
 
-    def __init__(self, *, parameter_overrides: Sequence[Parameter] | None = None, **kwargs: Any) -> None:
+    def __init__(
+        self, *, parameter_overrides: Sequence[Parameter] | None = None, **kwargs: Any
+    ) -> None:
         super().__init__(NODE_NAME, parameter_overrides=list(parameter_overrides or []), **kwargs)
         v = P.declare(self, decls())
         reasons = NP.validate(v)
@@ -64,14 +76,18 @@ class RoadNode(Node):
         self.values = v
         kind = v["road.source"]
         if kind == "topic":
-            raise ConfigError("road.source = topic makes no sense for the road node; pick a built-in "
-                              "source or mcap")
+            raise ConfigError(
+                "road.source = topic makes no sense for the road node; pick a built-in "
+                "source or mcap"
+            )
         self.rate_hz = float(v["road.rate_hz"])
         wheelbase = float(v["road.wheelbase"]) or float(v["vehicle.length"])
         lo, hi = NP.get("road.wheelbase").range
         if not float(v["road.wheelbase"]) and not 0.0 < wheelbase <= hi:
-            raise ConfigError(f"vehicle.length = {wheelbase:g} m is the wheelbase here (road.wheelbase 0): "
-                              f"it must be within (0, {hi:g}] m; or set road.wheelbase")
+            raise ConfigError(
+                f"vehicle.length = {wheelbase:g} m is the wheelbase here (road.wheelbase 0): "
+                f"it must be within (0, {hi:g}] m; or set road.wheelbase"
+            )
         if kind == "mcap":
             src, recorded_rate = recorded_road(v)
             if recorded_rate and v["road.rate_hz"] == NP.get("road.rate_hz").default:
@@ -85,10 +101,18 @@ class RoadNode(Node):
         self.file_duration = src.duration_s if kind in ("csv", "mcap") else None
         dur = float(v["road.duration"])
         self.duration = dur if dur > 0 else (None if v["road.loop"] else self.file_duration)
-        self._feed = RoadFeed(src, dt=1.0 / self.rate_hz, wheelbase=wheelbase,
-                              speed=float(v["road.speed"]), rear_from_front=bool(v["road.rear_from_front"]))
-        self._loop_steps = (int(round(self.file_duration * self.rate_hz)) + 1
-                            if v["road.loop"] and self.file_duration else 0)
+        self._feed = RoadFeed(
+            src,
+            dt=1.0 / self.rate_hz,
+            wheelbase=wheelbase,
+            speed=float(v["road.speed"]),
+            rear_from_front=bool(v["road.rear_from_front"]),
+        )
+        self._loop_steps = (
+            int(round(self.file_duration * self.rate_hz)) + 1
+            if v["road.loop"] and self.file_duration
+            else 0
+        )
         self._p_front = self.create_publisher(Float64, "road/front", qos_profile_sensor_data)
         self._p_rear = self.create_publisher(Float64, "road/rear", qos_profile_sensor_data)
         self._m_front, self._m_rear = Float64(), Float64()
@@ -99,8 +123,10 @@ class RoadNode(Node):
         self.published = 0
         self.timing = StepTiming(round(self.period_ns), window=16)
         self._thread = threading.Thread(target=self._run, name="flexride-road", daemon=True)
-        self.get_logger().info(f"road {kind} at {self.rate_hz:g} Hz"
-                               + (f", {self.duration:g} s" if self.duration else ", until shutdown"))
+        self.get_logger().info(
+            f"road {kind} at {self.rate_hz:g} Hz"
+            + (f", {self.duration:g} s" if self.duration else ", until shutdown")
+        )
 
     @property
     def late_steps(self) -> int:
@@ -129,8 +155,13 @@ class RoadNode(Node):
         else:
             kk = k % self._loop_steps if self._loop_steps else k
             if self._loop_steps and kk == 0:
-                self._feed = RoadFeed(self.source, dt=self._feed.dt, wheelbase=self._feed.wheelbase,
-                                      speed=self._feed.speed, rear_from_front=self._feed.rear_from_front)
+                self._feed = RoadFeed(
+                    self.source,
+                    dt=self._feed.dt,
+                    wheelbase=self._feed.wheelbase,
+                    speed=self._feed.speed,
+                    rear_from_front=self._feed.rear_from_front,
+                )
                 f, r = self._feed.initial()
             else:
                 f, r = self._feed.sample(kk)
@@ -148,8 +179,15 @@ class RoadNode(Node):
     def _run(self) -> None:
         # loop step j publishes sample k = j - 1: sample 0 is due one period from now
         n_end = int(round(self.duration * self.rate_hz)) + 1 if self.duration else 0
-        loop = DeadlineLoop(self.period_ns, time.monotonic_ns(), lambda j: self._publish(j - 1),
-                            timing=self.timing, n_end=n_end, stop=self._stop, on_error=self._failed)
+        loop = DeadlineLoop(
+            self.period_ns,
+            time.monotonic_ns(),
+            lambda j: self._publish(j - 1),
+            timing=self.timing,
+            n_end=n_end,
+            stop=self._stop,
+            on_error=self._failed,
+        )
         loop.run_waker()
         self.finished.set()
 
@@ -161,13 +199,21 @@ class RoadNode(Node):
 
 def _finish(node: RoadNode) -> None:
     node.stop()
-    print(f"flexride_road: published {node.published} samples per topic ({node.late_steps} late)", flush=True)
+    print(
+        f"flexride_road: published {node.published} samples per topic ({node.late_steps} late)",
+        flush=True,
+    )
 
 
 def main(args: Sequence[str] | None = None) -> int:
     """Console script ``road`` (``ros2 run flexride_ros road --ros-args -p road.source:=mcap ...``)."""
-    code, _ = run_node(RoadNode, name=NODE_NAME, args=sys.argv if args is None else list(args),
-                       invalid=(ConfigError,), on_exit=_finish)
+    code, _ = run_node(
+        RoadNode,
+        name=NODE_NAME,
+        args=sys.argv if args is None else list(args),
+        invalid=(ConfigError,),
+        on_exit=_finish,
+    )
     return code
 
 

@@ -148,6 +148,7 @@ loop, timing, real-time settings, input health, outputs and parameter validation
 this module declares the parameters, converts messages (``diagnostic_msgs``, ``/clock``,
 ``std_srvs/Trigger``, the per-step topics) and wires them.
 """
+
 from __future__ import annotations
 
 import functools
@@ -182,7 +183,13 @@ from ..solver.comfort import low_rate_reason
 from ..solver.params import ParamsError
 from . import messages as M
 from . import parameters as P
-from .node_main import guard_clock_subscription, make_executor, params_file_paths, run_node, with_message_info
+from .node_main import (
+    guard_clock_subscription,
+    make_executor,
+    params_file_paths,
+    run_node,
+    with_message_info,
+)
 from .checked_parameters import CheckedParameters
 from .own_topics import OwnTopics
 from .polled_inputs import PolledInputs
@@ -192,7 +199,11 @@ NODE_NAME = "flexride_sim"
 #: ``comfort`` Float64MultiArray: dim[0].label (the order of the three values)
 COMFORT_LABEL = "a_w,mtvv,vdv"
 #: the actuator topics the stepping thread reads (PolledInputs order: ActuatorInput's)
-ACTUATOR_INPUTS = (("actuator/command", JointState), ("actuator/front", Float64), ("actuator/rear", Float64))
+ACTUATOR_INPUTS = (
+    ("actuator/command", JointState),
+    ("actuator/front", Float64),
+    ("actuator/rear", Float64),
+)
 #: minimum period of repeated warnings of one kind (s)
 WARN_THROTTLE_S = H.WARN_THROTTLE_S
 
@@ -208,10 +219,15 @@ class SimNode(CheckedParameters, Node):
     :class:`~flexride_ros.runtime.diagnostics.DiagnosticsReporter`.
     """
 
-    def __init__(self, *, parameter_overrides: Sequence[Parameter] | None = None,
-                 on_progress: Callable[[str], None] | None = None, **kwargs: Any) -> None:
+    def __init__(
+        self,
+        *,
+        parameter_overrides: Sequence[Parameter] | None = None,
+        on_progress: Callable[[str], None] | None = None,
+        **kwargs: Any,
+    ) -> None:
         super().__init__(NODE_NAME, parameter_overrides=list(parameter_overrides or []), **kwargs)
-        self._own = OwnTopics(self)          # /parameter_events subscribed before declaring
+        self._own = OwnTopics(self)  # /parameter_events subscribed before declaring
         self._table = {d.name: d for d in P.sim_decls()}
         self._values: dict[str, Any] = P.declare(self, self._table.values())
         v, log = self._values, self.get_logger()
@@ -227,44 +243,71 @@ class SimNode(CheckedParameters, Node):
         self.rate_hz, self.dt, self.finished = rt.rate_hz, rt.dt, rt.finished
         #: the deadline loop's step (looked up when stepping starts)
         self._step = rt.step
-        self._pub = StepPublisher(self, rt.model, rt.dm, v, rate_hz=rt.rate_hz,
-                                  actuated=rt.actuated, stepper=rt.stepper)
+        self._pub = StepPublisher(
+            self, rt.model, rt.dm, v, rate_hz=rt.rate_hz, actuated=rt.actuated, stepper=rt.stepper
+        )
         if bool(v["publish_clock"]) and self.get_clock().ros_time_is_active:
-            raise ConfigError("publish_clock = true with use_sim_time = true: the node would stamp "
-                              "its steps with the /clock it publishes itself")
+            raise ConfigError(
+                "publish_clock = true with use_sim_time = true: the node would stamp "
+                "its steps with the /clock it publishes itself"
+            )
         self._make_interfaces(v)
-        self._out = NodeOutputs(v, rt.model, rt.dm, n_inputs=rt.n_inputs, actuated=rt.actuated,
-                                rate_hz=rt.rate_hz, comfort=self._p_comfort is not None,
-                                log_error=log.error, log_warning=log.warning,
-                                record_topics=self._record_topics())
+        self._out = NodeOutputs(
+            v,
+            rt.model,
+            rt.dm,
+            n_inputs=rt.n_inputs,
+            actuated=rt.actuated,
+            rate_hz=rt.rate_hz,
+            comfort=self._p_comfort is not None,
+            log_error=log.error,
+            log_warning=log.warning,
+            record_topics=self._record_topics(),
+        )
         polled = self._polled
-        rt.connect(self._pub, take=polled.take if polled else None,
-                   refresh_inputs=polled.refresh_matched if polled else None,
-                   child_cpu_s=self._out.child_cpu_s, ok=self.context.ok)
+        rt.connect(
+            self._pub,
+            take=polled.take if polled else None,
+            refresh_inputs=polled.refresh_matched if polled else None,
+            child_cpu_s=self._out.child_cpu_s,
+            ok=self.context.ok,
+        )
         # beam_marker, comfort, /diagnostics as published, into the recording
         self._tap = MessageTap(self._out).attach(self._pub.marker, self._p_diag, self._p_comfort)
         self._own.attach(self._tap.sender, lambda: rt.stamp_ns)
-        if self._out.child_meters_comfort:     # the child meters; the executor publishes its snapshot
+        if self._out.child_meters_comfort:  # the child meters; the executor publishes its snapshot
             self.create_timer(1.0 / float(v["comfort.rate_hz"]), self._publish_comfort)
         self._diag = DiagnosticsReporter(
-            rt, self._out, self._tap, period_s=float(v["diagnostics.period"]),
-            publishers=self._publisher_counts, publish=self._publish_diagnostics,
-            progress=on_progress, i_bounce=self._pub.i_bounce, error=log.error, ok=self.context.ok)
+            rt,
+            self._out,
+            self._tap,
+            period_s=float(v["diagnostics.period"]),
+            publishers=self._publisher_counts,
+            publish=self._publish_diagnostics,
+            progress=on_progress,
+            i_bounce=self._pub.i_bounce,
+            error=log.error,
+            ok=self.context.ok,
+        )
         self._clock_sub = None
         self._threads: list[threading.Thread] = []
         self._timer = self._clock_timer = None
         self._started = False
         self._closed = False
-        self._executor_scheduling: RT.ThreadScheduling | None = None   # the executor thread's, before FIFO
+        self._executor_scheduling: RT.ThreadScheduling | None = (
+            None  # the executor thread's, before FIFO
+        )
 
         self.context.on_shutdown(rt.stop.set)
         self.add_pre_set_parameters_callback(self._coerce_parameters)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._on_parameters_set)
-        log.info(f"{v['model.type']} model{sim_config.modes_note(v, rt.model)}, "
-                 f"{rt.model.system.n_dof} DOF, {rt.rate_hz} Hz, road {v['road.source']} at "
-                 f"{v['road.speed']:g} m/s, scheduler {v['scheduler']}, "
-                 f"record {v['record.path'] or 'off'}, rerun {v['rerun.mode']}")
+        log.info(
+            f"{v['model.type']} model{sim_config.modes_note(v, rt.model)}, "
+            f"{rt.model.system.n_dof} DOF, {rt.rate_hz} Hz, road {v['road.source']} at "
+            f"{v['road.speed']:g} m/s, scheduler {v['scheduler']}, "
+            f"record {v['record.path'] or 'off'}, rerun {v['rerun.mode']}"
+        )
 
     @property
     def _k(self) -> int:
@@ -274,12 +317,14 @@ class SimNode(CheckedParameters, Node):
     def _record_topics(self) -> dict[str, tuple[str, Any]]:
         """The topics a recording may hold; ConfigError for a record.topics name it lacks (exit 2)."""
         others = (self._p_diag, self._p_comfort)
-        topics = {**self._pub.record_topics(self, self.runtime.actuated, others),
-                  **self._own.record_topics()}
-        if self.get_clock().ros_time_is_active:        # the /clock it steps on, as received
-            topics[CLOCK_RECEIVED] = (self.resolve_topic_name("/clock"), None)   # remapped too
+        topics = {
+            **self._pub.record_topics(self, self.runtime.actuated, others),
+            **self._own.record_topics(),
+        }
+        if self.get_clock().ros_time_is_active:  # the /clock it steps on, as received
+            topics[CLOCK_RECEIVED] = (self.resolve_topic_name("/clock"), None)  # remapped too
         try:
-            if self._values.get("record.path"):     # what is not recorded is not checked
+            if self._values.get("record.path"):  # what is not recorded is not checked
                 selected_record_topics(self._values, topics)
         except ValueError as e:
             raise ConfigError(str(e)) from None
@@ -287,25 +332,35 @@ class SimNode(CheckedParameters, Node):
 
     def _make_interfaces(self, v: Mapping[str, Any]) -> None:
         q = 10
-        self._p_diag = RecordedPublisher(self.create_publisher(DiagnosticArray, "/diagnostics", q), "/diagnostics")
-        self._input_subs: list[tuple[str, Any]] = []     # (label, subscription) watched by diagnostics
+        self._p_diag = RecordedPublisher(
+            self.create_publisher(DiagnosticArray, "/diagnostics", q), "/diagnostics"
+        )
+        self._input_subs: list[
+            tuple[str, Any]
+        ] = []  # (label, subscription) watched by diagnostics
         if v["road.source"] == "topic":
             for j, side in enumerate(("front", "rear")):
-                sub = self.create_subscription(Float64, f"road/{side}",
-                                               with_message_info(lambda m, info, j=j: self._on_road(j, m, info)),
-                                               qos_profile_sensor_data)
+                sub = self.create_subscription(
+                    Float64,
+                    f"road/{side}",
+                    with_message_info(lambda m, info, j=j: self._on_road(j, m, info)),
+                    qos_profile_sensor_data,
+                )
                 self._input_subs.append((f"road/{side}", sub))
         self._polled: PolledInputs | None = None
-        if self.runtime.actuated:     # read by the stepping thread at each step, not the executor
+        if self.runtime.actuated:  # read by the stepping thread at each step, not the executor
             self._polled = PolledInputs(self, ACTUATOR_INPUTS)
             for (name, _), sub in zip(ACTUATOR_INPUTS, self._polled.subscriptions):
                 self._input_subs.append((name, sub))
         comfort_on = float(v["comfort.rate_hz"]) > 0
         low_rate = low_rate_reason("Wk", float(self.rate_hz)) if comfort_on else None
-        if low_rate is not None:      # no topic, no meter (child or in-process): said once
+        if low_rate is not None:  # no topic, no meter (child or in-process): said once
             self.get_logger().warning(f"comfort: off at rate_hz = {self.rate_hz}: {low_rate}")
-        self._p_comfort = (RecordedPublisher(self.create_publisher(Float64MultiArray, "comfort", q), "comfort")
-                           if comfort_on and low_rate is None else None)
+        self._p_comfort = (
+            RecordedPublisher(self.create_publisher(Float64MultiArray, "comfort", q), "comfort")
+            if comfort_on and low_rate is None
+            else None
+        )
         self._c_comfort = M.MultiArrayCdr(COMFORT_LABEL, 3)
         self.create_service(Trigger, "reset", self._on_reset)
 
@@ -313,8 +368,10 @@ class SimNode(CheckedParameters, Node):
     def _plain(self, params: list[Parameter]) -> dict[str, Any]:
         """``{name: plain value}`` of ``params``, typed as declared."""
         table = self._table
-        return {p.name: P.plain(p.value, table[p.name].kind) if p.name in table else p.value
-                for p in params}
+        return {
+            p.name: P.plain(p.value, table[p.name].kind) if p.name in table else p.value
+            for p in params
+        }
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         """Validate a parameter change (runs before the change is stored)."""
@@ -324,7 +381,7 @@ class SimNode(CheckedParameters, Node):
             reason = "; ".join(reasons)
             self.get_logger().warning(f"rejected parameter change: {reason}")
             return SetParametersResult(successful=False, reason=reason)
-        for w in warnings:          # build warnings of an accepted change: logged, in its reason
+        for w in warnings:  # build warnings of an accepted change: logged, in its reason
             self.get_logger().warning(w)
         # rclpy drops the reason of a successful callback result: CheckedParameters returns it
         self._accepted_note = "; ".join(f"accepted with a warning: {w}" for w in warnings)
@@ -371,13 +428,22 @@ class SimNode(CheckedParameters, Node):
         for label, sub in self._input_subs:
             try:
                 publishers.append((label, self.count_publishers(sub.topic_name)))
-            except Exception:   # graph query failed (shutdown): skip this round
+            except Exception:  # graph query failed (shutdown): skip this round
                 continue
         return publishers
 
     def _publish_diagnostics(self, stamp: int, level: int, msg: str, vals: dict[str, Any]) -> None:
-        self._p_diag.publish(M.diagnostic_array(stamp, "flexride_sim: stepping", self.get_fully_qualified_name(),
-                                                bytes([level]), msg, vals), stamp)
+        self._p_diag.publish(
+            M.diagnostic_array(
+                stamp,
+                "flexride_sim: stepping",
+                self.get_fully_qualified_name(),
+                bytes([level]),
+                msg,
+                vals,
+            ),
+            stamp,
+        )
 
     def _on_clock(self, raw: bytes) -> None:
         """A ``/clock`` message (serialized; use_sim_time): the latest sim time, then every step
@@ -396,13 +462,20 @@ class SimNode(CheckedParameters, Node):
             return self._start_stepping()
         if self._clock_sub is None:
             self._clock_sub = self.create_subscription(
-                Clock, "/clock", self._on_clock, QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT),
-                raw=True)
+                Clock,
+                "/clock",
+                self._on_clock,
+                QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT),
+                raw=True,
+            )
         wait = NT.ClockStart(lambda: self.runtime.clock_ns, self._start_stepping)
         if self._clock_timer is None and not wait.poll():
             self.get_logger().info("use_sim_time: waiting for /clock")
-            self._clock_timer = self.create_timer(0.005, lambda: wait.poll() and self._clock_timer.cancel(),
-                                                  clock=RosClock(clock_type=ClockType.STEADY_TIME))
+            self._clock_timer = self.create_timer(
+                0.005,
+                lambda: wait.poll() and self._clock_timer.cancel(),
+                clock=RosClock(clock_type=ClockType.STEADY_TIME),
+            )
 
     def _start_stepping(self) -> None:
         rt = self.runtime
@@ -412,36 +485,56 @@ class SimNode(CheckedParameters, Node):
         v, log = self._values, self.get_logger()
         prio = int(v["realtime.priority"])
         self._fifo = NT.FifoRequest(log.warning)
-        on_worker = (lambda: self._fifo.apply(prio - 2, "output thread")) if prio > 2 else None   # below the executor
+        on_worker = (
+            (lambda: self._fifo.apply(prio - 2, "output thread")) if prio > 2 else None
+        )  # below the executor
         if v["realtime.lock_memory"]:
             NT.lock_memory(log.info, log.warning)
         rt.meter.start()
         thread = v["scheduler"] == "thread"
         cpus = RT.stepping_cpus(int(v["realtime.wakers"])) if thread else [None]
         if thread and int(v["realtime.wakers"]) > 1 and cpus == [None]:
-            log.info(f"realtime.wakers: {v['realtime.wakers']} requested, 1 CPU available; one stepping thread")
+            log.info(
+                f"realtime.wakers: {v['realtime.wakers']} requested, 1 CPU available; one stepping thread"
+            )
         # the start-up work first (the output worker, a full collection: 30-90 ms here), then
         # the first deadline: fixed before them, they made the first 30-100 steps late
         comfort = self._p_comfort
-        self._out.start(rt.stepper.last_input, rt.stepper.outputs,
-                        (lambda vals: comfort.publish(self._c_comfort.encode(vals), rt.stamp_ns))
-                        if comfort is not None else None, on_worker, t0_ns=None)
+        self._out.start(
+            rt.stepper.last_input,
+            rt.stepper.outputs,
+            (lambda vals: comfort.publish(self._c_comfort.encode(vals), rt.stamp_ns))
+            if comfort is not None
+            else None,
+            on_worker,
+            t0_ns=None,
+        )
         RT.freeze_gc()
         sim_time = self.get_clock().ros_time_is_active
-        loop = rt.begin(sim_time=sim_time, ros_now_ns=lambda: self.get_clock().now().nanoseconds,
-                        writers=self._out.writers, put_first=self._out.put_first, wakers=len(cpus),
-                        step=self._step, clock_send=self._tap.sender(CLOCK_RECEIVED))
+        loop = rt.begin(
+            sim_time=sim_time,
+            ros_now_ns=lambda: self.get_clock().now().nanoseconds,
+            writers=self._out.writers,
+            put_first=self._out.put_first,
+            wakers=len(cpus),
+            step=self._step,
+            clock_send=self._tap.sender(CLOCK_RECEIVED),
+        )
         self._diag.start()
         if sim_time:
-            loop.run_due()                     # whatever the latest /clock already made due
+            loop.run_due()  # whatever the latest /clock already made due
         elif thread:
             if prio > 1:
                 # a preempted normal-priority GIL holder would stall the FIFO stepping thread
                 # (priority inversion): the executor thread runs FIFO one level below it
-                self._executor_scheduling = RT.ThreadScheduling()     # given back in close()
+                self._executor_scheduling = RT.ThreadScheduling()  # given back in close()
                 self._fifo.apply(prio - 1, "executor thread")
-            self._threads = [threading.Thread(target=self._thread_main, args=(i, c), daemon=True,
-                                              name=f"flexride-step{i}") for i, c in enumerate(cpus)]
+            self._threads = [
+                threading.Thread(
+                    target=self._thread_main, args=(i, c), daemon=True, name=f"flexride-step{i}"
+                )
+                for i, c in enumerate(cpus)
+            ]
             for t in self._threads:
                 t.start()
         else:
@@ -449,7 +542,9 @@ class SimNode(CheckedParameters, Node):
 
     def _thread_main(self, index: int, cpu: int | None) -> None:
         """Stepping thread ``index``: real-time settings, then the deadline loop's waker."""
-        NT.realtime_thread(int(self._values["realtime.priority"]), cpu, self._fifo, self.get_logger().warning)
+        NT.realtime_thread(
+            int(self._values["realtime.priority"]), cpu, self._fifo, self.get_logger().warning
+        )
         delay = int(round(index * float(self._values["realtime.backup_delay"]) * 1e9))
         self.runtime.loop.run_waker(index, delay)
 
@@ -479,12 +574,17 @@ class SimNode(CheckedParameters, Node):
             rt.meter.end()
             rt.error = rt.error or self._out.close()
             if self._tap.dropped:
-                self.get_logger().warning(f"recording: messages dropped (channel full): {self._tap.drops()}")
+                self.get_logger().warning(
+                    f"recording: messages dropped (channel full): {self._tap.drops()}"
+                )
         return self.summary()
 
     def summary(self) -> RunSummary:
-        return self.runtime.summary(threads=bool(self._threads),
-                                    has_child=self._out.process is not None, files=self._out.files)
+        return self.runtime.summary(
+            threads=bool(self._threads),
+            has_child=self._out.process is not None,
+            files=self._out.files,
+        )
 
 
 # ----------------------------------------------------------------------------------------
@@ -492,8 +592,13 @@ class SimNode(CheckedParameters, Node):
 # ----------------------------------------------------------------------------------------
 
 
-def run(argv: Sequence[str] | None = None, *, overrides: Mapping[str, Any] | None = None,
-        progress: bool = True, stream=None) -> tuple[int, RunSummary | None]:
+def run(
+    argv: Sequence[str] | None = None,
+    *,
+    overrides: Mapping[str, Any] | None = None,
+    progress: bool = True,
+    stream=None,
+) -> tuple[int, RunSummary | None]:
     """Run the node until ``duration`` (or SIGINT/SIGTERM) and print a summary.
 
     ``argv``: ROS arguments (``["--ros-args", "-p", "duration:=30", "--params-file", F]``);
@@ -506,14 +611,19 @@ def run(argv: Sequence[str] | None = None, *, overrides: Mapping[str, Any] | Non
     summaries: list[RunSummary] = []
 
     def finish(node: SimNode) -> int:
-        summaries.append(node.close())          # first: stepping stopped, files finished
+        summaries.append(node.close())  # first: stepping stopped, files finished
         print(summaries[0].text(), file=stream, flush=True)
         return 1 if summaries[0].error else 0
 
     on_progress = (lambda line: print(line, file=stream, flush=True)) if progress else None
-    code, _ = run_node(lambda: SimNode(parameter_overrides=P.overrides(overrides), on_progress=on_progress),
-                       name=NODE_NAME, args=argv, invalid=(ConfigError, ParamsError),
-                       make_executor=lambda n: make_executor(n, n.executor_kind), on_exit=finish)
+    code, _ = run_node(
+        lambda: SimNode(parameter_overrides=P.overrides(overrides), on_progress=on_progress),
+        name=NODE_NAME,
+        args=argv,
+        invalid=(ConfigError, ParamsError),
+        make_executor=lambda n: make_executor(n, n.executor_kind),
+        on_exit=finish,
+    )
     return code, (summaries[0] if summaries else None)
 
 

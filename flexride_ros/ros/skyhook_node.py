@@ -46,6 +46,7 @@ once, so the plant is not left with a stale force.
 
 :func:`skyhook_force` is the ROS-free control law (tested with plain pytest).
 """
+
 from __future__ import annotations
 
 import math
@@ -57,6 +58,7 @@ from ..config import node_params as NP
 
 NODE_NAME = "flexride_skyhook"
 _PARAMS = {p.name: p for p in NP.node_params("skyhook")}
+
 
 def skyhook_force(v: float, c: float, limit: float) -> float:
     """Skyhook force (N) for the absolute body velocity ``v`` (m/s, up positive).
@@ -71,7 +73,7 @@ def skyhook_force(v: float, c: float, limit: float) -> float:
         return float(limit)
     if f < -limit:
         return -float(limit)
-    return f + 0.0          # -0.0 -> 0.0
+    return f + 0.0  # -0.0 -> 0.0
 
 
 def check_parameter(name: str, value: Any) -> str | None:
@@ -101,9 +103,9 @@ try:
     from ..recording.cdr import JointStateFields, JointStateReader
     from ..runtime import node_tasks as NT
     from . import parameters as P
-except ImportError as _e:          # pragma: no cover - exercised by a Python without ROS
+except ImportError as _e:  # pragma: no cover - exercised by a Python without ROS
     _ROS_IMPORT_ERROR: ImportError | None = _e
-    Node = object                  # type: ignore[assignment,misc]
+    Node = object  # type: ignore[assignment,misc]
 else:
     _ROS_IMPORT_ERROR = None
 
@@ -113,14 +115,17 @@ class SkyhookNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
-        values = P.declare(self, P.node_decls("skyhook"))   # "-p skyhook.coefficient:=3000" (an int) accepted
+        values = P.declare(
+            self, P.node_decls("skyhook")
+        )  # "-p skyhook.coefficient:=3000" (an int) accepted
         # values given at start-up (-p / params file) go through the same checks
         reasons = [r for r in (check_parameter(n, val) for n, val in values.items()) if r]
         if reasons:
             raise ValueError("; ".join(reasons))
         # the controller's latency is the loop's: every thread real time (DDS's included)
-        self._scheduling = NT.realtime_process(int(values["realtime.priority"]),
-                                               NT.FifoRequest(self.get_logger().warning))
+        self._scheduling = NT.realtime_process(
+            int(values["realtime.priority"]), NT.FifoRequest(self.get_logger().warning)
+        )
         self._c = float(values["skyhook.coefficient"])
         self._limit = float(values["skyhook.force_limit"])
         self._enabled = bool(values["enabled"])
@@ -135,12 +140,14 @@ class SkyhookNode(Node):
         # matches reliable and best-effort publishers), the publisher reliable (it matches
         # the sim's best-effort subscription and reliable recorders alike).
         self._p_cmd = self.create_publisher(JointState, "actuator/command", 1)
-        latest = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
-                            reliability=ReliabilityPolicy.BEST_EFFORT)
+        latest = QoSProfile(
+            depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.BEST_EFFORT
+        )
         self.create_subscription(JointState, "body_velocity", self._on_velocity, latest, raw=True)
         self.get_logger().info(
             f"skyhook c = {self._c:g} N s/m, force limit {self._limit:g} N, "
-            f"{'enabled' if self._enabled else 'disabled (0 N)'}")
+            f"{'enabled' if self._enabled else 'disabled (0 N)'}"
+        )
 
     # ---- parameters ----------------------------------------------------------------------
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
@@ -149,7 +156,7 @@ class SkyhookNode(Node):
             reason = "; ".join(reasons)
             self.get_logger().warning(f"rejected parameter change: {reason}")
             return SetParametersResult(successful=False, reason=reason)
-        for p in params:          # all accepted: apply together (atomic sets stay atomic)
+        for p in params:  # all accepted: apply together (atomic sets stay atomic)
             if p.name == "skyhook.coefficient":
                 self._c = float(p.value)
             elif p.name == "skyhook.force_limit":
@@ -165,12 +172,17 @@ class SkyhookNode(Node):
         except ValueError as e:
             why = f"malformed ({e})"
         else:
-            why = None if len(d) >= 2 and math.isfinite(d[0]) and math.isfinite(d[1]) else \
-                f"{list(d)[:4]!r} (need 2 finite velocities)"
+            why = (
+                None
+                if len(d) >= 2 and math.isfinite(d[0]) and math.isfinite(d[1])
+                else f"{list(d)[:4]!r} (need 2 finite velocities)"
+            )
         if why is not None:
             self.rejected += 1
-            self.get_logger().warning(f"ignoring body_velocity {why}; {self.rejected} ignored so far",
-                                      throttle_duration_sec=5.0)
+            self.get_logger().warning(
+                f"ignoring body_velocity {why}; {self.rejected} ignored so far",
+                throttle_duration_sec=5.0,
+            )
             return
         self.received += 1
         if self._enabled:
@@ -195,11 +207,13 @@ def _finish(node: SkyhookNode) -> None:
     if node.context.ok():
         try:
             node.publish_zero()
-            time.sleep(0.05)        # let DDS hand the last sample over
+            time.sleep(0.05)  # let DDS hand the last sample over
         except Exception:
             pass
-    print(f"{NODE_NAME}: {node.received} body_velocity messages answered, "
-          f"{node.rejected} ignored", flush=True)
+    print(
+        f"{NODE_NAME}: {node.received} body_velocity messages answered, {node.rejected} ignored",
+        flush=True,
+    )
 
 
 def main(args: Sequence[str] | None = None) -> int:
@@ -214,8 +228,16 @@ def main(args: Sequence[str] | None = None) -> int:
         print(f"{NODE_NAME}: needs ROS 2 (rclpy): {_ROS_IMPORT_ERROR}", file=sys.stderr)
         return 2
     from .node_main import make_executor, run_node
-    code, _ = run_node(SkyhookNode, name=NODE_NAME, args=args, invalid=(ValueError, ParameterException),
-                       make_executor=lambda n: make_executor(n, "events"), on_exit=_finish, own_signals=True)
+
+    code, _ = run_node(
+        SkyhookNode,
+        name=NODE_NAME,
+        args=args,
+        invalid=(ValueError, ParameterException),
+        make_executor=lambda n: make_executor(n, "events"),
+        on_exit=_finish,
+        own_signals=True,
+    )
     return code
 
 

@@ -13,6 +13,7 @@ publishes.  Why pre-serialized: docs/measurements.md.
 (``beam_marker``, ``comfort``, ``/diagnostics``): with a ``tap`` (the recording records
 that topic) it publishes the serialized bytes and hands the same bytes to the recording.
 """
+
 from __future__ import annotations
 
 import struct
@@ -59,8 +60,17 @@ class StepPublisher:
     """Per-step publishing of one sim node (``values``: its parameters; ``stepper``: its
     :class:`~flexride_ros.solver.stepper.Stepper`, read for the state only when needed)."""
 
-    def __init__(self, node: Node, model: Any, dm: Any, values: Mapping[str, Any], *, rate_hz: int,
-                 actuated: bool, stepper: Any) -> None:
+    def __init__(
+        self,
+        node: Node,
+        model: Any,
+        dm: Any,
+        values: Mapping[str, Any],
+        *,
+        rate_hz: int,
+        actuated: bool,
+        stepper: Any,
+    ) -> None:
         v = values
         self._stepper = stepper
         names = dm.output_names
@@ -77,8 +87,11 @@ class StepPublisher:
         # JointState straight from the outputs when the model has every velocity output
         vel_names = [f"{n}_velocity" for n in self._proj.names]
         self._i_pos = np.array([idx[n] for n in self._proj.names], dtype=np.intp)
-        self._i_vel = (np.array([idx[n] for n in vel_names], dtype=np.intp)
-                       if all(n in idx for n in vel_names) else None)
+        self._i_vel = (
+            np.array([idx[n] for n in vel_names], dtype=np.intp)
+            if all(n in idx for n in vel_names)
+            else None
+        )
         self._c_defl = M.MultiArrayCdr("station", S)
         self._c_acc = M.MultiArrayCdr("point", 1 + nseat)
         self._c_state = M.JointStateCdr(self._proj.names)
@@ -89,7 +102,9 @@ class StepPublisher:
         self._m_clock = Clock()
         npts = int(v["marker.points"])
         xs = np.linspace(0.0, model.wheelbase, npts)
-        self._beam = M.BeamShape(model.shape_matrix(xs), model.deflection_matrix(xs), xs, model.wheelbase)
+        self._beam = M.BeamShape(
+            model.shape_matrix(xs), model.deflection_matrix(xs), xs, model.wheelbase
+        )
         self.exaggeration = float(v["marker.exaggeration"])
         self._c_marker = M.BeamMarkerCdr(self._beam.x_marker, str(v["marker.frame_id"]))
         self._nq = model.system.n_dof
@@ -103,34 +118,57 @@ class StepPublisher:
         self._p_acc = node.create_publisher(Float64MultiArray, "body_acceleration", q)
         self._p_used = node.create_publisher(JointState, "road/used", q)
         #: ``beam_marker`` (recorded as published when its ``tap`` is set)
-        self.marker = RecordedPublisher(node.create_publisher(Marker, "beam_marker", q), "beam_marker")
-        self._p_clock = (node.create_publisher(
-            Clock, "/clock", QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
-            if bool(v["publish_clock"]) else None)
+        self.marker = RecordedPublisher(
+            node.create_publisher(Marker, "beam_marker", q), "beam_marker"
+        )
+        self._p_clock = (
+            node.create_publisher(
+                Clock, "/clock", QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+            )
+            if bool(v["publish_clock"])
+            else None
+        )
         #: the per-step publishers, and whether each had a subscription at the last
         #: :meth:`refresh_matched` (a message nobody has subscribed to is not published)
-        self._step_pubs = (self._p_bounce, self._p_pitch, self._p_defl, self._p_acc, self._p_state, self._p_used)
+        self._step_pubs = (
+            self._p_bounce,
+            self._p_pitch,
+            self._p_defl,
+            self._p_acc,
+            self._p_state,
+            self._p_used,
+        )
         self._live = [True] * len(self._step_pubs)
         self._bvel_live = True
         self._p_bvel = None
         if actuated:
-            self._i_bvel = np.array([idx["body_velocity_front"], idx["body_velocity_rear"]], dtype=np.intp)
+            self._i_bvel = np.array(
+                [idx["body_velocity_front"], idx["body_velocity_rear"]], dtype=np.intp
+            )
             self._c_bvel = JointStateFields(("front", "rear"), ("velocity",))
             self._p_bvel = node.create_publisher(JointState, "body_velocity", q)
 
-    def record_topics(self, node: Node, actuated: bool,
-                      others: Iterable[RecordedPublisher | None] = ()) -> dict[str, tuple[str, Any]]:
+    def record_topics(
+        self, node: Node, actuated: bool, others: Iterable[RecordedPublisher | None] = ()
+    ) -> dict[str, tuple[str, Any]]:
         """``{key: (fully qualified name, offered QoS)}`` of the topics a recording may hold
         (keys of :data:`~flexride_ros.config.node_params.RECORD_TOPICS`): published ones (these and
         the node's ``others``, e.g. ``/diagnostics``) with their publisher's resolved name and
         the QoS the graph reports for it (:mod:`.graph_qos`, as ``ros2 bag record`` stores); the inputs (``road/*``, ``actuator/*``: received, not published here) resolved
         as the node's subscriptions resolve them, with rosbag2's default QoS (None)."""
         from .graph_qos import offered_qos
+
         out: dict[str, tuple[str, Any]] = {}
         for key in ("road/front", "road/rear"):
             out[key] = (node.resolve_topic_name(key), None)
-        pubs = {"bounce": self._p_bounce, "pitch": self._p_pitch, "state": self._p_state,
-                "deflection": self._p_defl, "body_acceleration": self._p_acc, "road/used": self._p_used}
+        pubs = {
+            "bounce": self._p_bounce,
+            "pitch": self._p_pitch,
+            "state": self._p_state,
+            "deflection": self._p_defl,
+            "body_acceleration": self._p_acc,
+            "road/used": self._p_used,
+        }
         if self._p_clock is not None:
             pubs["/clock"] = self._p_clock
         if self._p_bvel is not None:
@@ -207,4 +245,6 @@ class StepPublisher:
     def publish_marker(self, t_ns: int) -> None:
         """``beam_marker`` of the model state (generalized coordinates first), stamped ``t_ns``."""
         q = self._stepper.state[: self._nq]
-        self.marker.publish(self._c_marker.encode(t_ns, self._beam.heights(q, self.exaggeration)), t_ns)
+        self.marker.publish(
+            self._c_marker.encode(t_ns, self._beam.heights(q, self.exaggeration)), t_ns
+        )

@@ -23,6 +23,7 @@ show (each step's force is the control law of the state ``delay`` steps earlier)
 :class:`LoopDelay` keeps the delays in a histogram for the run and for each diagnostics
 window.
 """
+
 from __future__ import annotations
 
 import math
@@ -105,8 +106,13 @@ class ActuatorInput:
     (a stamp that is no earlier step's), ``unstamped``.
     """
 
-    def __init__(self, health: Any, stamp_of: Callable[[int], int], rate_hz: int,
-                 warn: Callable[[str, str], Any]) -> None:
+    def __init__(
+        self,
+        health: Any,
+        stamp_of: Callable[[int], int],
+        rate_hz: int,
+        warn: Callable[[str, str], Any],
+    ) -> None:
         self._health = health
         self._stamp_of = stamp_of
         self._rate_hz = int(rate_hz)
@@ -151,11 +157,14 @@ class ActuatorInput:
             return self._refuse(f"actuator/command: ignoring a malformed JointState ({e})")
         order = self._order_of(names)
         if order is None:
-            return self._refuse(f"actuator/command: ignoring names {list(names)[:4]!r} "
-                                "(need 'front' and 'rear', or no names)")
+            return self._refuse(
+                f"actuator/command: ignoring names {list(names)[:4]!r} "
+                "(need 'front' and 'rear', or no names)"
+            )
         if len(effort) != 2:
-            return self._refuse(f"actuator/command: ignoring {len(effort)} effort values "
-                                "(need 2 forces, N)")
+            return self._refuse(
+                f"actuator/command: ignoring {len(effort)} effort values (need 2 forces, N)"
+            )
         self.commands += 1
         health = self._health
         health.accept_force(0, effort[order[0]])
@@ -168,9 +177,13 @@ class ActuatorInput:
         self.answered = self.step_of_stamp(stamp, k)
         if self.answered is None:
             self.unmatched += 1
-            self._warn("actuator_stamp", (
-                f"actuator/command: stamp {sec}.{nanosec:09d} is no earlier step's "
-                f"({self.unmatched} so far); force applied, no loop delay measured"))
+            self._warn(
+                "actuator_stamp",
+                (
+                    f"actuator/command: stamp {sec}.{nanosec:09d} is no earlier step's "
+                    f"({self.unmatched} so far); force applied, no loop delay measured"
+                ),
+            )
         return True
 
     def applied(self, k: int, in_force: bool) -> None:
@@ -185,7 +198,7 @@ class ActuatorInput:
             self._refuse(f"actuator/{('front', 'rear')[j]}: ignoring a malformed Float64")
             return
         self._health.accept_force(j, _FLOAT64.unpack_from(raw)[1])
-        self.answered = None             # an unstamped force is in force now
+        self.answered = None  # an unstamped force is in force now
 
     def _refuse(self, text: str) -> bool:
         self.rejected += 1

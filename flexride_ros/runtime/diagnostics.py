@@ -11,6 +11,7 @@ and monotonic time, the recording state and comfort, and hands ``(stamp_ns, leve
 message, values)`` to an injected ``publish`` (the node converts them to
 ``diagnostic_msgs/DiagnosticArray``) and the one-line status to ``progress``.
 """
+
 from __future__ import annotations
 
 import threading
@@ -36,11 +37,20 @@ class DiagnosticsReporter:
     failure then is not said).
     """
 
-    def __init__(self, runtime: Any, outputs: Any, tap: Any, *, period_s: float,
-                 publishers: Callable[[], Sequence[tuple[str, int]]],
-                 publish: Callable[[int, int, str, dict[str, Any]], Any],
-                 progress: Callable[[str], Any] | None, i_bounce: int,
-                 error: Callable[[str], Any], ok: Callable[[], bool] = lambda: True) -> None:
+    def __init__(
+        self,
+        runtime: Any,
+        outputs: Any,
+        tap: Any,
+        *,
+        period_s: float,
+        publishers: Callable[[], Sequence[tuple[str, int]]],
+        publish: Callable[[int, int, str, dict[str, Any]], Any],
+        progress: Callable[[str], Any] | None,
+        i_bounce: int,
+        error: Callable[[str], Any],
+        ok: Callable[[], bool] = lambda: True,
+    ) -> None:
         self._rt, self._out, self._tap = runtime, outputs, tap
         self.period_s = float(period_s)
         self._publishers, self._publish, self._progress = publishers, publish, progress
@@ -62,9 +72,10 @@ class DiagnosticsReporter:
         rt = self._rt
         self._rates.update(time.monotonic(), rt.k, rt.meter.process_cpu_s())  # the first window
 
-        def failed(e: Exception) -> None:     # shutdown under a publish, or a bug: say it once
+        def failed(e: Exception) -> None:  # shutdown under a publish, or a bug: say it once
             if not rt.stop.is_set() and self._ok():
                 self._error(f"diagnostics stopped: {type(e).__name__}: {e}")
+
         NT.run_periodic(self.period_s, rt.stop, self.report, failed)
 
     def report(self) -> tuple[int, str, dict[str, Any]] | None:
@@ -77,8 +88,13 @@ class DiagnosticsReporter:
         if rates is None or not rt.started:
             return None
         rate, cpu_pct = rates
-        level, msg, vals = H.stepping_status(rt.timing, rate_hz=rt.rate_hz, achieved_rate_hz=rate,
-                                             cpu_pct=cpu_pct, sim_time_s=k * rt.dt)
+        level, msg, vals = H.stepping_status(
+            rt.timing,
+            rate_hz=rt.rate_hz,
+            achieved_rate_hz=rate,
+            cpu_pct=cpu_pct,
+            sim_time_s=k * rt.dt,
+        )
         feed = rt.feed
         problems = rt.health.report(vals, self._publishers(), (feed.topic_front, feed.topic_rear))
         if rt.act_in is not None:
@@ -92,13 +108,21 @@ class DiagnosticsReporter:
         out = self._out
         if self._tap.topics:
             vals["record_messages_dropped"] = self._tap.dropped
-        errors = H.outputs_values(vals, dict(out.errors), out.record is not None, out.backlog,
-                                  out.comfort_now())
+        errors = H.outputs_values(
+            vals, dict(out.errors), out.record is not None, out.backlog, out.comfort_now()
+        )
         level, msg = H.overall_status(level, msg, problems, errors)
         self._publish(rt.stamp_ns, level, msg, vals)
         if self._progress is not None:
-            self._progress(NT.progress_line(
-                t_s=k * rt.dt, total_s=rt.n_steps * rt.dt, rate_hz=rate, vals=vals,
-                overruns=rt.timing.overruns, cpu_pct=cpu_pct,
-                bounce_m=float(rt.stepper.outputs[self._i_bounce])))
+            self._progress(
+                NT.progress_line(
+                    t_s=k * rt.dt,
+                    total_s=rt.n_steps * rt.dt,
+                    rate_hz=rate,
+                    vals=vals,
+                    overruns=rt.timing.overruns,
+                    cpu_pct=cpu_pct,
+                    bounce_m=float(rt.stepper.outputs[self._i_bounce]),
+                )
+            )
         return level, msg, vals

@@ -10,6 +10,7 @@ callable, throttled here to one per kind every :data:`WARN_THROTTLE_S`.
 Levels are those of ``diagnostic_msgs/DiagnosticStatus``: :data:`OK`, :data:`WARN`,
 :data:`ERROR`.
 """
+
 from __future__ import annotations
 
 import math
@@ -26,7 +27,9 @@ SIDES = ("front", "rear")
 class Throttle:
     """At most one event per key every ``period_s`` of monotonic time."""
 
-    def __init__(self, period_s: float = WARN_THROTTLE_S, clock: Callable[[], float] = time.monotonic) -> None:
+    def __init__(
+        self, period_s: float = WARN_THROTTLE_S, clock: Callable[[], float] = time.monotonic
+    ) -> None:
         self.period_s = float(period_s)
         self._clock = clock
         self._last: dict[str, float] = {}
@@ -59,10 +62,21 @@ class InputHealth:
     receive-to-handling delay of each window is reported (``road_<side>_queue_max_ms``).
     """
 
-    def __init__(self, *, road_topics: bool, actuated: bool, road_max_m: float, road_timeout_s: float,
-                 force_max_n: float, force_timeout_s: float, warn: Callable[[str], Any],
-                 info: Callable[[str], Any], clock_ns: Callable[[], int] = time.monotonic_ns,
-                 wall_ns: Callable[[], int] = time.time_ns, throttle: Throttle | None = None) -> None:
+    def __init__(
+        self,
+        *,
+        road_topics: bool,
+        actuated: bool,
+        road_max_m: float,
+        road_timeout_s: float,
+        force_max_n: float,
+        force_timeout_s: float,
+        warn: Callable[[str], Any],
+        info: Callable[[str], Any],
+        clock_ns: Callable[[], int] = time.monotonic_ns,
+        wall_ns: Callable[[], int] = time.time_ns,
+        throttle: Throttle | None = None,
+    ) -> None:
         self.road_topics = bool(road_topics)
         self.actuated = bool(actuated)
         self.road_max_m = float(road_max_m)
@@ -79,7 +93,7 @@ class InputHealth:
         self.road_rejected = [0, 0]
         self.road_stale = [False, False]
         self.road_stale_events = [0, 0]
-        self.act: list[tuple[float, int] | None] = [None, None]   # (force N, rx ns)
+        self.act: list[tuple[float, int] | None] = [None, None]  # (force N, rx ns)
         self.act_live = [False, False]
         self.act_msgs = [0, 0]
         self.act_rejected = [0, 0]
@@ -97,12 +111,16 @@ class InputHealth:
         """A road/<side> sample ``z`` (m): True if accepted; else counted and warned
         (``held``: the value kept instead).  ``received_ns``: when the middleware received it
         (CLOCK_REALTIME ns; None: now)."""
-        if not abs(z) <= self.road_max_m:           # also False for NaN
+        if not abs(z) <= self.road_max_m:  # also False for NaN
             self.road_rejected[j] += 1
-            self.warn_throttled("road_rejected", (
-                f"road/{SIDES[j]}: rejected sample {z!r} (NaN, Inf or |z| > road.max_abs = "
-                f"{self.road_max_m:g} m); holding the last good value {held:+.6g} m "
-                f"({self.road_rejected[j]} rejected so far)"))
+            self.warn_throttled(
+                "road_rejected",
+                (
+                    f"road/{SIDES[j]}: rejected sample {z!r} (NaN, Inf or |z| > road.max_abs = "
+                    f"{self.road_max_m:g} m); holding the last good value {held:+.6g} m "
+                    f"({self.road_rejected[j]} rejected so far)"
+                ),
+            )
             return False
         now = self._clock_ns()
         lag = 0 if received_ns is None else min(max(0, self._wall_ns() - int(received_ns)), now)
@@ -118,9 +136,13 @@ class InputHealth:
         """An actuator/<side> force ``f`` (N): True if accepted (held until the timeout)."""
         if not abs(f) <= self.force_max_n:
             self.act_rejected[j] += 1
-            self.warn_throttled("actuator_rejected", (
-                f"actuator/{SIDES[j]}: rejected force {f!r} (NaN, Inf or |F| > "
-                f"actuators.max_force = {self.force_max_n:g} N); holding the last good value"))
+            self.warn_throttled(
+                "actuator_rejected",
+                (
+                    f"actuator/{SIDES[j]}: rejected force {f!r} (NaN, Inf or |F| > "
+                    f"actuators.max_force = {self.force_max_n:g} N); holding the last good value"
+                ),
+            )
             return False
         self.act[j] = (f, self._clock_ns())
         self.act_msgs[j] += 1
@@ -136,16 +158,24 @@ class InputHealth:
             if self.act_live[j]:
                 self.act_live[j] = False
                 self.act_timeouts[j] += 1
-                self.warn_throttled("actuator_timeout", (
-                    f"actuator/{SIDES[j]}: no message for {(t_wall_ns - a[1]) * 1e-9:.3f} s > "
-                    f"actuators.timeout: force set to zero ({self.act_timeouts[j]} timeouts)"))
+                self.warn_throttled(
+                    "actuator_timeout",
+                    (
+                        f"actuator/{SIDES[j]}: no message for {(t_wall_ns - a[1]) * 1e-9:.3f} s > "
+                        f"actuators.timeout: force set to zero ({self.act_timeouts[j]} timeouts)"
+                    ),
+                )
             return 0.0
         self.act_live[j] = True
         return a[0]
 
     # ---- diagnostics ---------------------------------------------------------------------
-    def report(self, vals: dict[str, Any], publishers: Sequence[tuple[str, int]],
-               held: tuple[float, float]) -> list[str]:
+    def report(
+        self,
+        vals: dict[str, Any],
+        publishers: Sequence[tuple[str, int]],
+        held: tuple[float, float],
+    ) -> list[str]:
         """Add the input keys to ``vals``; return the warnings (empty: inputs healthy).
 
         ``publishers``: ``(topic label, publisher count)`` of each watched input topic;
@@ -158,9 +188,14 @@ class InputHealth:
             old = self.pub_counts.get(label)
             self.pub_counts[label] = n
             if old is not None and n != old:
-                self._warn(f"{label}: publisher count changed {old} -> {n}"
-                           + ("; messages of all publishers interleave (the last one received wins)"
-                              if n > 1 else ""))
+                self._warn(
+                    f"{label}: publisher count changed {old} -> {n}"
+                    + (
+                        "; messages of all publishers interleave (the last one received wins)"
+                        if n > 1
+                        else ""
+                    )
+                )
             if n > 1:
                 problems.append(f"{n} publishers on {label}")
         prev = self._counts_prev
@@ -179,8 +214,10 @@ class InputHealth:
                 stale = age > self.road_timeout_s
                 if stale and not self.road_stale[j]:
                     self.road_stale_events[j] += 1
-                    self._warn(f"road/{side}: no valid message for {age:.2f} s (road.timeout = "
-                               f"{self.road_timeout_s:g} s); holding the last sample {held[j]:+.6g} m")
+                    self._warn(
+                        f"road/{side}: no valid message for {age:.2f} s (road.timeout = "
+                        f"{self.road_timeout_s:g} s); holding the last sample {held[j]:+.6g} m"
+                    )
                 elif not stale and self.road_stale[j]:
                     self._info(f"road/{side}: messages again")
                 self.road_stale[j] = stale
@@ -198,7 +235,9 @@ class InputHealth:
                 vals[f"actuator_{side}_timeouts"] = self.act_timeouts[j]
                 vals[f"actuator_{side}_active"] = live
         if cur != prev:
-            problems.append(f"{sum(cur) - sum(prev)} input samples rejected (NaN, Inf or out of range)")
+            problems.append(
+                f"{sum(cur) - sum(prev)} input samples rejected (NaN, Inf or out of range)"
+            )
         return problems
 
 
@@ -219,8 +258,9 @@ class RateWindow:
         return (steps - prev[1]) / wall, 100.0 * (cpu_s - prev[2]) / wall
 
 
-def stepping_status(timing: Any, *, rate_hz: float, achieved_rate_hz: float, cpu_pct: float,
-                    sim_time_s: float) -> tuple[int, str, dict[str, Any]]:
+def stepping_status(
+    timing: Any, *, rate_hz: float, achieved_rate_hz: float, cpu_pct: float, sim_time_s: float
+) -> tuple[int, str, dict[str, Any]]:
     """Level, message and values of the stepping part of the diagnostics.
 
     ``timing`` is a :class:`~flexride_ros.runtime.timing.StepTiming`; WARN when the last
@@ -232,16 +272,25 @@ def stepping_status(timing: Any, *, rate_hz: float, achieved_rate_hz: float, cpu
     if t.overruns and ws["max_ms"] > 1e3 / rate_hz:
         level, msg = WARN, "overruns in the last window"
     vals = {
-        "rate_hz": float(rate_hz), "achieved_rate_hz": achieved_rate_hz,
-        "lateness_p50_ms": ws["p50_ms"], "lateness_p99_ms": ws["p99_ms"],
-        "lateness_max_ms": ws["max_ms"], "overruns": t.overruns, "steps": t.count,
-        "overrun_episodes": t.episodes, "longest_overrun_steps": t.longest_episode,
-        "on_time_pct": t.on_time_pct(), "cpu_pct_one_core": cpu_pct, "sim_time_s": sim_time_s,
+        "rate_hz": float(rate_hz),
+        "achieved_rate_hz": achieved_rate_hz,
+        "lateness_p50_ms": ws["p50_ms"],
+        "lateness_p99_ms": ws["p99_ms"],
+        "lateness_max_ms": ws["max_ms"],
+        "overruns": t.overruns,
+        "steps": t.count,
+        "overrun_episodes": t.episodes,
+        "longest_overrun_steps": t.longest_episode,
+        "on_time_pct": t.on_time_pct(),
+        "cpu_pct_one_core": cpu_pct,
+        "sim_time_s": sim_time_s,
     }
     return level, msg, vals
 
 
-def overall_status(level: int, msg: str, problems: Sequence[str], errors: Sequence[str]) -> tuple[int, str]:
+def overall_status(
+    level: int, msg: str, problems: Sequence[str], errors: Sequence[str]
+) -> tuple[int, str]:
     """Combine the stepping status with input warnings and output errors: any error makes
     the level ERROR, any warning at least WARN; the message lists them."""
     if errors:
@@ -251,15 +300,28 @@ def overall_status(level: int, msg: str, problems: Sequence[str], errors: Sequen
     return level, msg
 
 
-def outputs_values(vals: dict[str, Any], output_errors: dict[str, str], recording_on: bool,
-                   backlog: int | None, comfort: tuple[float, float, float] | None) -> list[str]:
+def outputs_values(
+    vals: dict[str, Any],
+    output_errors: dict[str, str],
+    recording_on: bool,
+    backlog: int | None,
+    comfort: tuple[float, float, float] | None,
+) -> list[str]:
     """Add the output keys (recording state, backlog, comfort) to ``vals``; return the errors."""
     errors = [f"{name} disabled: {m}" for name, m in output_errors.items()]
-    vals["recording"] = ("disabled: " + output_errors["record"] if "record" in output_errors
-                         else ("on" if recording_on else "off"))
+    vals["recording"] = (
+        "disabled: " + output_errors["record"]
+        if "record" in output_errors
+        else ("on" if recording_on else "off")
+    )
     if backlog is not None:
         vals["output_backlog_steps"] = backlog
     if comfort is not None:
-        vals.update({"comfort_a_w_m_s2": comfort[0], "comfort_mtvv_m_s2": comfort[1],
-                     "comfort_vdv_m_s175": comfort[2]})
+        vals.update(
+            {
+                "comfort_a_w_m_s2": comfort[0],
+                "comfort_mtvv_m_s2": comfort[1],
+                "comfort_vdv_m_s175": comfort[2],
+            }
+        )
     return errors

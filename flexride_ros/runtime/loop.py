@@ -24,6 +24,7 @@ Contract:
   after each deadline) share a step lock: the first to get it runs every due step, the
   others go back to sleep.  Why several wakers: docs/measurements.md.
 """
+
 from __future__ import annotations
 
 import threading
@@ -40,10 +41,20 @@ class DeadlineLoop:
     """See the module docstring.  ``stop`` and ``finished`` are ``threading.Event``-like
     (``is_set()``; ``finished`` also ``set()``); new Events when not given."""
 
-    def __init__(self, period_ns: int | Fraction, origin_ns: int, step: Callable[[int], Any], *,
-                 timing: LatenessSink, n_end: int = 0, stop: Any = None, finished: Any = None,
-                 on_error: Callable[[Exception], Any] | None = None, wakers: int = 1,
-                 now_ns: Callable[[], int] | None = None) -> None:
+    def __init__(
+        self,
+        period_ns: int | Fraction,
+        origin_ns: int,
+        step: Callable[[int], Any],
+        *,
+        timing: LatenessSink,
+        n_end: int = 0,
+        stop: Any = None,
+        finished: Any = None,
+        on_error: Callable[[Exception], Any] | None = None,
+        wakers: int = 1,
+        now_ns: Callable[[], int] | None = None,
+    ) -> None:
         period = Fraction(period_ns)
         if period <= 0:
             raise ValueError(f"period_ns must be positive, got {period_ns!r}")
@@ -112,7 +123,9 @@ class DeadlineLoop:
         return on ``stop``, an error, or with the last step done (then ``finished`` is set).
         The deadlines must be on the monotonic clock (the default ``now_ns``)."""
         if self.now_ns is not time.monotonic_ns:
-            raise ValueError("run_waker sleeps on the monotonic clock; with another now_ns call run_due")
+            raise ValueError(
+                "run_waker sleeps on the monotonic clock; with another now_ns call run_due"
+            )
         num, den, origin, n_end = self._num, self._den, self.origin_ns, self.n_end
         mono, sleep = time.monotonic_ns, time.sleep
         step_lock, stop = self._step_lock, self.stop
@@ -124,7 +137,7 @@ class DeadlineLoop:
                 k_next = max(self.k + 1, target)
                 last = bool(n_end) and k_next >= n_end
                 if last:
-                    k_next = n_end                 # never aim past the end while steps remain
+                    k_next = n_end  # never aim past the end while steps remain
                 wake = origin + k_next * num // den + delay_ns
                 now = mono()
                 if wake > now:
@@ -133,7 +146,9 @@ class DeadlineLoop:
                     break
                 # another waker is stepping: aim at the next step, or (for the last one) wait
                 # for it, so that no waker ends the run while steps remain
-                if not (step_lock.acquire(timeout=0.05) if last else step_lock.acquire(blocking=False)):
+                if not (
+                    step_lock.acquire(timeout=0.05) if last else step_lock.acquire(blocking=False)
+                ):
                     target = k_next + 1
                     continue
                 try:
@@ -145,10 +160,10 @@ class DeadlineLoop:
         except Exception as e:  # surfaced by on_error
             self._failed(e)
         self.thread_cpu_s[index] = time.thread_time()
-        self.finished.set()   # a waker ends only on stop, an error, or with the last step done
+        self.finished.set()  # a waker ends only on stop, an error, or with the last step done
 
     def _failed(self, e: Exception) -> None:
         if self.on_error is not None:
             self.on_error(e)
         if hasattr(self.stop, "set"):
-            self.stop.set()                   # the other wakers stop too
+            self.stop.set()  # the other wakers stop too

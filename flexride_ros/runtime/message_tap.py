@@ -9,6 +9,7 @@ node's ROS clock; the header stamp of ``beam_marker`` and ``/diagnostics``). A
 it) that puts the message into every output writer (the output child's channel or the
 in-process worker's queue: bounded, never blocking, drops counted). No ROS import.
 """
+
 from __future__ import annotations
 
 from typing import Any, Callable
@@ -26,7 +27,9 @@ class MessageTap:
         self._out = outputs
         spec = outputs.record or {}
         #: the recorded keys among :data:`MESSAGE_TOPICS`
-        self.topics: tuple[str, ...] = tuple(k for k in spec.get("topics") or () if k in MESSAGE_TOPICS)
+        self.topics: tuple[str, ...] = tuple(
+            k for k in spec.get("topics") or () if k in MESSAGE_TOPICS
+        )
 
     def attach(self, *publishers: Any) -> "MessageTap":
         """Set ``tap`` = :meth:`sender` of its ``key`` on each publisher given (objects with
@@ -48,6 +51,7 @@ class MessageTap:
                 put = getattr(w, "put_message", None)
                 if put is not None:
                     put(k, t_ns, data)
+
         return send
 
     def drops(self) -> dict[str, int]:

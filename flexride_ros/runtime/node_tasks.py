@@ -2,6 +2,7 @@
 the input settings a parameter change updates at run time, the real-time settings of its
 threads (reported through ``info`` / ``warn`` callables) and the wait for a started clock.
 """
+
 from __future__ import annotations
 
 import threading
@@ -13,8 +14,12 @@ from . import realtime as RT
 NS_PER_S = 1_000_000_000
 
 
-def run_periodic(period_s: float, stop: threading.Event, tick: Callable[[], Any],
-                 on_error: Callable[[Exception], Any]) -> None:
+def run_periodic(
+    period_s: float,
+    stop: threading.Event,
+    tick: Callable[[], Any],
+    on_error: Callable[[Exception], Any],
+) -> None:
     """Call ``tick()`` every ``period_s`` (s) on absolute monotonic deadlines (no drift) until
     ``stop`` is set; an exception from ``tick`` is given to ``on_error`` and ends the loop."""
     due = time.monotonic()
@@ -24,23 +29,35 @@ def run_periodic(period_s: float, stop: threading.Event, tick: Callable[[], Any]
             return
         try:
             tick()
-        except Exception as e:      # noqa: BLE001 - the caller says it once
+        except Exception as e:  # noqa: BLE001 - the caller says it once
             on_error(e)
             return
 
 
-def progress_line(*, t_s: float, total_s: float, rate_hz: float, vals: Mapping[str, Any], overruns: int,
-                  cpu_pct: float, bounce_m: float) -> str:
+def progress_line(
+    *,
+    t_s: float,
+    total_s: float,
+    rate_hz: float,
+    vals: Mapping[str, Any],
+    overruns: int,
+    cpu_pct: float,
+    bounce_m: float,
+) -> str:
     """The ``[flexride_sim]`` status line of ``diagnostics.period`` (``vals``: the
     /diagnostics values with the ``lateness_*_ms`` figures; ``total_s`` 0 = no duration)."""
     total = f" / {total_s:g} s" if total_s else ""
-    return (f"[flexride_sim] t = {t_s:8.2f} s{total}  rate {rate_hz:7.1f} Hz  "
-            f"late p50 {vals['lateness_p50_ms']:.3f} p99 {vals['lateness_p99_ms']:.3f} max "
-            f"{vals['lateness_max_ms']:.3f} ms  overruns {overruns}  cpu {cpu_pct:.1f} %  "
-            f"bounce {bounce_m * 1e3:+.2f} mm")
+    return (
+        f"[flexride_sim] t = {t_s:8.2f} s{total}  rate {rate_hz:7.1f} Hz  "
+        f"late p50 {vals['lateness_p50_ms']:.3f} p99 {vals['lateness_p99_ms']:.3f} max "
+        f"{vals['lateness_max_ms']:.3f} ms  overruns {overruns}  cpu {cpu_pct:.1f} %  "
+        f"bounce {bounce_m * 1e3:+.2f} mm"
+    )
 
 
-def apply_input_settings(values: Mapping[str, Any], names: Collection[str], feed: Any, health: Any) -> None:
+def apply_input_settings(
+    values: Mapping[str, Any], names: Collection[str], feed: Any, health: Any
+) -> None:
     """The run-time changes of ``road.speed`` (``feed``: a RoadFeed), ``road.max_abs``,
     ``road.timeout``, ``actuators.timeout`` and ``actuators.max_force`` (``health``: an
     InputHealth) among the changed parameter ``names``."""
@@ -75,10 +92,12 @@ class FifoRequest:
             self.refusals += 1
             first = self.refusals == 1
         if first:
-            self._warn(f"realtime.priority: SCHED_FIFO {prio} refused for the {what} ({why}); this node runs "
-                       "with normal scheduling. To grant it: an rtprio limit (/etc/security/limits.conf: "
-                       "'<user> - rtprio 98', then log in again) or CAP_SYS_NICE; -p realtime.priority:=0 "
-                       "does not ask")
+            self._warn(
+                f"realtime.priority: SCHED_FIFO {prio} refused for the {what} ({why}); this node runs "
+                "with normal scheduling. To grant it: an rtprio limit (/etc/security/limits.conf: "
+                "'<user> - rtprio 98', then log in again) or CAP_SYS_NICE; -p realtime.priority:=0 "
+                "does not ask"
+            )
         return False
 
 
@@ -96,12 +115,14 @@ def realtime_process(prio: int, fifo: FifoRequest) -> list[RT.ThreadScheduling]:
     return saved
 
 
-def realtime_thread(prio: int, cpu: int | None, fifo: FifoRequest, warn: Callable[[str], Any]) -> None:
+def realtime_thread(
+    prio: int, cpu: int | None, fifo: FifoRequest, warn: Callable[[str], Any]
+) -> None:
     """On a stepping thread: the GIL switch interval, SCHED_FIFO ``prio`` (if > 0, through
     ``fifo``), pinned to ``cpu`` (if given); a refused pinning warned."""
     RT.set_gil_switch_interval()
     if not (prio > 0 and fifo.apply(prio, "stepping thread")):
-        RT.fair_slice()              # normal scheduling: picked sooner on each wake-up
+        RT.fair_slice()  # normal scheduling: picked sooner on each wake-up
     if cpu is not None:
         why = RT.pin_to_cpu(cpu)
         if why is not None:
@@ -112,7 +133,9 @@ def lock_memory(info: Callable[[str], Any], warn: Callable[[str], Any]) -> None:
     """``realtime.lock_memory``: mlockall, said in one line either way."""
     why = RT.lock_memory()
     if why is None:
-        info(f"realtime.lock_memory: memory locked (resident {RT.status_kb('VmRSS') / 1024:.0f} MB)")
+        info(
+            f"realtime.lock_memory: memory locked (resident {RT.status_kb('VmRSS') / 1024:.0f} MB)"
+        )
     else:
         warn(f"realtime.lock_memory: {why}; memory stays pageable")
 
@@ -134,8 +157,10 @@ class ClockGuard:
             return "negative: no time"
         t_ns = int(sec) * 10**9 + int(nanosec)
         if self.last_ns is not None and t_ns - self.last_ns > self.max_jump_ns:
-            return (f"{(t_ns - self.last_ns) * 1e-9:.6g} s ahead of the last /clock taken (more than "
-                    f"{self.max_jump_ns * 1e-9:g} s in one message)")
+            return (
+                f"{(t_ns - self.last_ns) * 1e-9:.6g} s ahead of the last /clock taken (more than "
+                f"{self.max_jump_ns * 1e-9:g} s in one message)"
+            )
         if self.last_ns is None or t_ns > self.last_ns:
             self.last_ns = t_ns
         return None

@@ -19,6 +19,7 @@ A file is listed in :attr:`NodeOutputs.files` only once :meth:`NodeOutputs.close
 verified it finished (:func:`verify_mcap`, :func:`verify_bag_metadata`, :func:`verify_rrd`);
 one that fails is named with the reason in the error (exit code 1).
 """
+
 from __future__ import annotations
 
 import os
@@ -43,8 +44,11 @@ RRD_VERIFY_BYTES_PER_S = 10e6
 def port_in_use(host: str, port: int) -> str | None:
     """Why ``host:port`` cannot be listened on (e.g. "Address already in use"), or None."""
     import socket
+
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
-        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)   # as servers bind: TIME_WAIT is no conflict
+        sock.setsockopt(
+            socket.SOL_SOCKET, socket.SO_REUSEADDR, 1
+        )  # as servers bind: TIME_WAIT is no conflict
         try:
             sock.bind((host, int(port)))
         except OSError as e:
@@ -57,6 +61,7 @@ def file_system_problem(path: str) -> str | None:
     (the reserved ones count for root, who may use them), or its size at this process's
     RLIMIT_FSIZE."""
     import resource
+
     d = os.path.dirname(os.path.abspath(path))
     try:
         st = os.statvfs(d)
@@ -81,13 +86,17 @@ def verify_mcap(path: str, expected: Mapping[str, int] | None = None) -> str | N
     ``expected`` (``{topic: messages written}``) must hold that many messages."""
     try:
         from mcap.reader import make_reader
+
         with open(path, "rb") as f:
             summary = make_reader(f).get_summary()
-    except Exception as e:      # noqa: BLE001 - mcap raises assorted errors for a truncated file
+    except Exception as e:  # noqa: BLE001 - mcap raises assorted errors for a truncated file
         return f"not a finished MCAP file ({type(e).__name__}: {e})"
     if summary is None or summary.statistics is None:
         return "not a finished MCAP file (no summary section)"
-    counts = {summary.channels[cid].topic: n for cid, n in summary.statistics.channel_message_counts.items()}
+    counts = {
+        summary.channels[cid].topic: n
+        for cid, n in summary.statistics.channel_message_counts.items()
+    }
     for topic, n in (expected or {}).items():
         if counts.get(topic, 0) != n:
             return f"{topic} holds {counts.get(topic, 0)} messages, {n} were written"
@@ -98,6 +107,7 @@ def verify_bag_metadata(bag_dir: str) -> str | None:
     """Why the rosbag2 directory ``bag_dir`` is not complete, or None: ``metadata.yaml``
     parses, names files that exist, and its message count is that of those files."""
     import yaml
+
     meta = os.path.join(bag_dir, "metadata.yaml")
     try:
         with open(meta, encoding="utf-8") as fh:
@@ -108,6 +118,7 @@ def verify_bag_metadata(bag_dir: str) -> str | None:
         return f"{meta}: not a rosbag2 metadata file ({type(e).__name__}: {e})"
     total = 0
     from mcap.reader import make_reader
+
     for name in files:
         f = os.path.join(bag_dir, name)
         why = verify_mcap(f)
@@ -124,6 +135,7 @@ def rerun_binary() -> str | None:
     """The ``rerun`` command line tool of this environment (beside the interpreter, else on PATH)."""
     import shutil
     import sys
+
     here = os.path.join(os.path.dirname(sys.executable), "rerun")
     return here if os.access(here, os.X_OK) else shutil.which("rerun")
 
@@ -132,17 +144,28 @@ def verify_rrd(path: str) -> str | None:
     """Why the .rrd file ``path`` is not finished, or None (``rerun rrd verify``: it decodes
     every message and checks the footers)."""
     import subprocess
+
     exe = rerun_binary()
     if exe is None:
         return "cannot verify: no rerun command line tool"
     try:
         timeout = RRD_VERIFY_TIMEOUT_S + os.path.getsize(path) / RRD_VERIFY_BYTES_PER_S
-        res = subprocess.run([exe, "rrd", "verify", path], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                             text=True, timeout=timeout, stdin=subprocess.DEVNULL)
+        res = subprocess.run(
+            [exe, "rrd", "verify", path],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+            timeout=timeout,
+            stdin=subprocess.DEVNULL,
+        )
     except (OSError, subprocess.TimeoutExpired) as e:
         return f"cannot verify: {e}"
     if res.returncode != 0:
-        lines = [ln.strip() for ln in res.stdout.splitlines() if ln.strip() and "Verification failed" not in ln]
+        lines = [
+            ln.strip()
+            for ln in res.stdout.splitlines()
+            if ln.strip() and "Verification failed" not in ln
+        ]
         detail = "; ".join(lines).replace(f'"{path}": ', "")
         return f"rerun rrd verify failed: {detail or f'exit code {res.returncode}'}"
     return None
@@ -156,6 +179,7 @@ def verify_record(path: str, expected: Mapping[str, int] | None) -> str | None:
     why = verify_bag_metadata(path)
     if why is None:
         import glob
+
         mcaps = sorted(glob.glob(os.path.join(glob.escape(path), "*.mcap")))
         if len(mcaps) == 1:
             why = verify_mcap(mcaps[0], expected)
@@ -172,9 +196,10 @@ def selected_record_topics(values: Mapping[str, Any], topics: Mapping[str, Any])
     two keys given that resolve to one name (a bag holds a topic once: choose one)."""
     from ..config.node_params import get as node_param
     from ..recording.step_messages import CLOCK_RECEIVED
+
     default = list(node_param("record.topics").default)
     wanted = list(values.get("record.topics", default))
-    if CLOCK_RECEIVED in topics:        # on sim time '/clock' is the clock the node receives
+    if CLOCK_RECEIVED in topics:  # on sim time '/clock' is the clock the node receives
         default = [CLOCK_RECEIVED if k == "/clock" else k for k in default]
         wanted = [CLOCK_RECEIVED if k == "/clock" else k for k in wanted]
     shown = lambda k: "/clock" if k == CLOCK_RECEIVED else k  # noqa: E731 - the key as users write it
@@ -191,27 +216,39 @@ def selected_record_topics(values: Mapping[str, Any], topics: Mapping[str, Any])
     for k in wanted:
         keys = [k] if k in topics else resolved.get(k, [])
         if not keys:
-            raise ValueError(f"record.topics: {k!r} is not a topic of this node "
-                             f"(valid here: {', '.join(shown(t) for t in topics)}; or as resolved: "
-                             f"{', '.join(resolved)})")
+            raise ValueError(
+                f"record.topics: {k!r} is not a topic of this node "
+                f"(valid here: {', '.join(shown(t) for t in topics)}; or as resolved: "
+                f"{', '.join(resolved)})"
+            )
         if len(keys) > 1:
-            raise ValueError(f"record.topics: {k!r} is where {' and '.join(keys)} both resolve: "
-                             "give the one to record by its own name")
+            raise ValueError(
+                f"record.topics: {k!r} is where {' and '.join(keys)} both resolve: "
+                "give the one to record by its own name"
+            )
         if keys[0] not in chosen:
             chosen.append(keys[0])
     names: dict[str, str] = {}
     for k in chosen:
         name = topics[k][0]
         if name in names:
-            raise ValueError(f"record.topics: {shown(names[name])} and {shown(k)} both resolve to {name}, and a bag "
-                             "holds a topic once: choose one in record.topics")
+            raise ValueError(
+                f"record.topics: {shown(names[name])} and {shown(k)} both resolve to {name}, and a bag "
+                "holds a topic once: choose one in record.topics"
+            )
         names[name] = k
     return chosen
 
 
-def record_spec(values: Mapping[str, Any], model: Any, dm: Any, actuated: bool, *,
-                topics: Mapping[str, tuple[str, Any]] | None = None,
-                rate_hz: float | None = None) -> dict[str, Any]:
+def record_spec(
+    values: Mapping[str, Any],
+    model: Any,
+    dm: Any,
+    actuated: bool,
+    *,
+    topics: Mapping[str, tuple[str, Any]] | None = None,
+    rate_hz: float | None = None,
+) -> dict[str, Any]:
     """McapRecorder keyword arguments for ``record.path`` (raises ValueError naming it).
 
     ``record.path`` ending in ``.mcap`` (or naming an existing file) is one MCAP file,
@@ -223,51 +260,84 @@ def record_spec(values: Mapping[str, Any], model: Any, dm: Any, actuated: bool, 
     that this node does not have raises ValueError naming ``record.topics``.
     """
     from ..solver.statespace import state_space
+
     replace = bool(values.get("replace", False))
     path = output_path(values["record.path"], "record.path", replace=replace)
-    bag = not (str(values["record.path"]).lower().endswith(".mcap")
-               or (os.path.exists(path) and not os.path.isdir(path)))    # replaced: that file
+    bag = not (
+        str(values["record.path"]).lower().endswith(".mcap")
+        or (os.path.exists(path) and not os.path.isdir(path))
+    )  # replaced: that file
     kw: dict[str, Any] = {"bag": bag}
     if topics is not None:
         wanted = selected_record_topics(values, topics)
         # keys not recorded that resolve to a recorded topic's name are named too (e.g.
         # road/rear remapped to road/front), so a replay finds both inputs
         names = {topics[k][0] for k in wanted}
-        kw.update(topics=wanted, topic_names={k: v[0] for k, v in topics.items() if v[0] in names},
-                  qos={k: topics[k][1] for k in wanted if topics[k][1] is not None})
+        kw.update(
+            topics=wanted,
+            topic_names={k: v[0] for k, v in topics.items() if v[0] in names},
+            qos={k: topics[k][1] for k in wanted if topics[k][1] is not None},
+        )
     if rate_hz is not None:
         kw["rate_hz"] = float(rate_hz)
     s = model.system
     meta = {
         # model.flexible_modes as built (0, automatic, stored as the count it chose): a replay of
         # the recording builds the same model whatever a later version would choose
-        "flexride.parameters": {k: (model.params.model.flexible_modes if k == "model.flexible_modes" else values[k])
-                                for k in sorted(values)},
+        "flexride.parameters": {
+            k: (model.params.model.flexible_modes if k == "model.flexible_modes" else values[k])
+            for k in sorted(values)
+        },
         "flexride.model": {
-            "dt_s": dm.dt, "dof_names": list(s.dof_names),
-            "M": s.M.tolist(), "C": s.C.tolist(), "K": s.K.tolist(), "K_in": s.K_in.tolist(),
-            "C_in": s.C_in.tolist(), "wheelbase_m": model.wheelbase,
-            "stations_m": model.stations.tolist(), "seats_m": model.seats.tolist(),
+            "dt_s": dm.dt,
+            "dof_names": list(s.dof_names),
+            "M": s.M.tolist(),
+            "C": s.C.tolist(),
+            "K": s.K.tolist(),
+            "K_in": s.K_in.tolist(),
+            "C_in": s.C_in.tolist(),
+            "wheelbase_m": model.wheelbase,
+            "stations_m": model.stations.tolist(),
+            "seats_m": model.seats.tolist(),
         },
         # continuous state space for control design (the same as `flexride ss`)
-        "flexride.state_space": {k: (a.tolist() if isinstance(a, np.ndarray) else a)
-                                 for k, a in state_space(model).items()},
+        "flexride.state_space": {
+            k: (a.tolist() if isinstance(a, np.ndarray) else a)
+            for k, a in state_space(model).items()
+        },
     }
-    return dict(path=path, output_names=list(dm.output_names),
-                dof_names=list(s.dof_names), station_positions=model.stations.tolist(),
-                metadata=meta, flush_interval_s=float(values["record.flush_interval"]),
-                actuator_topics=actuated, **kw)
+    return dict(
+        path=path,
+        output_names=list(dm.output_names),
+        dof_names=list(s.dof_names),
+        station_positions=model.stations.tolist(),
+        metadata=meta,
+        flush_interval_s=float(values["record.flush_interval"]),
+        actuator_topics=actuated,
+        **kw,
+    )
 
 
 def rerun_spec(values: Mapping[str, Any], model: Any, dm: Any) -> dict[str, Any]:
     """RerunStreamer keyword arguments for ``rerun.*`` (raises ValueError naming rerun.path)."""
     mode = values["rerun.mode"]
-    path = (output_path(values["rerun.path"], "rerun.path", replace=bool(values.get("replace", False)))
-            if mode == "save" else values["rerun.path"])
-    return dict(mode=mode, path=path, url=values["rerun.url"], rate_hz=float(values["rerun.rate_hz"]),
-                output_names=list(dm.output_names), stations_m=model.stations.tolist(),
-                length_m=model.wheelbase, exaggeration=float(values["marker.exaggeration"]),
-                n_inputs=int(dm.n_inputs), comfort_fs_hz=1.0 / float(dm.dt))
+    path = (
+        output_path(values["rerun.path"], "rerun.path", replace=bool(values.get("replace", False)))
+        if mode == "save"
+        else values["rerun.path"]
+    )
+    return dict(
+        mode=mode,
+        path=path,
+        url=values["rerun.url"],
+        rate_hz=float(values["rerun.rate_hz"]),
+        output_names=list(dm.output_names),
+        stations_m=model.stations.tolist(),
+        length_m=model.wheelbase,
+        exaggeration=float(values["marker.exaggeration"]),
+        n_inputs=int(dm.n_inputs),
+        comfort_fs_hz=1.0 / float(dm.dt),
+    )
 
 
 class NodeOutputs:
@@ -279,10 +349,20 @@ class NodeOutputs:
     ``log_error`` / ``log_warning``: one-line reports (called from any thread).
     """
 
-    def __init__(self, values: Mapping[str, Any], model: Any, dm: Any, *, n_inputs: int, actuated: bool,
-                 rate_hz: int, comfort: bool, log_error: Callable[[str], Any],
-                 log_warning: Callable[[str], Any],
-                 record_topics: Mapping[str, tuple[str, Any]] | None = None) -> None:
+    def __init__(
+        self,
+        values: Mapping[str, Any],
+        model: Any,
+        dm: Any,
+        *,
+        n_inputs: int,
+        actuated: bool,
+        rate_hz: int,
+        comfort: bool,
+        log_error: Callable[[str], Any],
+        log_warning: Callable[[str], Any],
+        record_topics: Mapping[str, tuple[str, Any]] | None = None,
+    ) -> None:
         self._v = values
         self._n_in = int(n_inputs)
         self._ny = dm.n_outputs
@@ -293,24 +373,26 @@ class NodeOutputs:
         self.errors: dict[str, str] = {}
         self.record: dict[str, Any] | None = None
         self.rerun: dict[str, Any] | None = None
-        self.process: Any = None              # recording.output_process.OutputProcess
-        self.worker: Any = None               # recording.output_worker.OutputWorker (fallback)
-        self.meter: Any = None                # solver.comfort.RunningComfort (fallback)
-        self.writers: tuple[Any, ...] = ()    # what each step is put into
-        self._first: tuple[np.ndarray, np.ndarray] | None = None   # step 0 until put_first
+        self.process: Any = None  # recording.output_process.OutputProcess
+        self.worker: Any = None  # recording.output_worker.OutputWorker (fallback)
+        self.meter: Any = None  # solver.comfort.RunningComfort (fallback)
+        self.writers: tuple[Any, ...] = ()  # what each step is put into
+        self._first: tuple[np.ndarray, np.ndarray] | None = None  # step 0 until put_first
         self._sinks: dict[str, Callable] = {}
         self._closers: dict[str, Callable] = {}
         #: the files that were to be written and are not, or were found not finished at
         #: close: {path: reason}
         self.failed_files: dict[str, str] = {}
-        self._watch: Any = None                # threading.Thread of :meth:`_watch_main`
+        self._watch: Any = None  # threading.Thread of :meth:`_watch_main`
         self._watch_stop: Any = None
         self._comfort = comfort
         v = values
         if v["record.path"]:
             try:
-                self.record = record_spec(v, model, dm, actuated, topics=record_topics, rate_hz=rate_hz)
-                if not self.record["bag"]:       # a bag's directory is created new by the recorder
+                self.record = record_spec(
+                    v, model, dm, actuated, topics=record_topics, rate_hz=rate_hz
+                )
+                if not self.record["bag"]:  # a bag's directory is created new by the recorder
                     claim_new_file(self.record["path"], "record.path", bool(v["replace"]))
                 self.files.append(v["record.path"])
             except (OSError, ValueError) as e:
@@ -324,44 +406,68 @@ class NodeOutputs:
                 elif v["rerun.mode"] == "serve":
                     # rerun's gRPC server reports a busy port only in its own thread's log
                     from ..recording.rerun_stream import SERVE_HOST, RerunStreamer
+
                     port = RerunStreamer._port_from_url(self.rerun["url"])
                     host = urlparse(re.sub(r"^rerun\+", "", self.rerun["url"])).hostname
                     if host and beyond_loopback(host):
-                        self._log_warning(f"rerun.url {self.rerun['url']!r}: rerun.mode 'serve' binds "
-                                          f"{SERVE_HOST} only (its host {host!r} is not used); a viewer on "
-                                          "another machine reaches it through an SSH tunnel")
+                        self._log_warning(
+                            f"rerun.url {self.rerun['url']!r}: rerun.mode 'serve' binds "
+                            f"{SERVE_HOST} only (its host {host!r} is not used); a viewer on "
+                            "another machine reaches it through an SSH tunnel"
+                        )
                     why = port_in_use(SERVE_HOST, port)
                     if why is not None:
                         self.rerun = None
-                        self._failed_at_open("rerun", f"cannot serve on {SERVE_HOST}:{port}: {why}")
+                        self._failed_at_open(
+                            "rerun", f"cannot serve on {SERVE_HOST}:{port}: {why}"
+                        )
             except (OSError, ValueError) as e:
                 self.rerun = None
                 self._failed_at_open("rerun", str(e))
         self.foxglove: dict[str, Any] | None = None
         try:
-            self.foxglove = foxglove_spec(v, dm.output_names, model.stations.tolist(),
-                                          n_inputs=self._n_in, rate_hz=float(rate_hz))
+            self.foxglove = foxglove_spec(
+                v,
+                dm.output_names,
+                model.stations.tolist(),
+                n_inputs=self._n_in,
+                rate_hz=float(rate_hz),
+            )
         except ValueError as e:
             self._failed_at_open("foxglove", str(e))
         if self.foxglove is not None and beyond_loopback(self.foxglove["host"]):
-            self._log_warning(f"foxglove.host {self.foxglove['host']!r}: the live view is served beyond this "
-                              "machine's loopback, to anyone who can reach that address (the Foxglove WebSocket "
-                              "protocol has no authentication)")
+            self._log_warning(
+                f"foxglove.host {self.foxglove['host']!r}: the live view is served beyond this "
+                "machine's loopback, to anyone who can reach that address (the Foxglove WebSocket "
+                "protocol has no authentication)"
+            )
         comfort_kw = {"fs_hz": float(rate_hz), "index": self._i_acc} if comfort else None
         if self.record or self.rerun or comfort_kw or self.foxglove:
             from ..recording.output_process import OutputProcess, open_sinks
+
             try:
                 # started now: its ~2 s of imports overlap the rest of the node's start
-                self.process = OutputProcess(dm.n_outputs, self._n_in, record=self.record,
-                                             rerun=self.rerun, comfort=comfort_kw, foxglove=self.foxglove)
+                self.process = OutputProcess(
+                    dm.n_outputs,
+                    self._n_in,
+                    record=self.record,
+                    rerun=self.rerun,
+                    comfort=comfort_kw,
+                    foxglove=self.foxglove,
+                )
                 self.process.on_sink_error = self.failed
             except OSError as e:
                 # e.g. RLIMIT_FSIZE below the ring's size, or no fork/exec allowed: same outputs,
                 # written by a thread of this process (more GIL contention with the stepping)
-                log_warning(f"output process unavailable ({e}); MCAP / rerun are "
-                            "written by a thread of this process")
-                self._sinks, self._closers = open_sinks(self.record, self.rerun, self._failed_at_open)
+                log_warning(
+                    f"output process unavailable ({e}); MCAP / rerun are "
+                    "written by a thread of this process"
+                )
+                self._sinks, self._closers = open_sinks(
+                    self.record, self.rerun, self._failed_at_open
+                )
                 from ..recording.foxglove_live import open_foxglove
+
                 open_foxglove(self.foxglove, self._sinks, self._closers, self._failed_at_open)
 
     @property
@@ -369,8 +475,14 @@ class NodeOutputs:
         """True if the child process meters comfort (the node then publishes its snapshot)."""
         return self._comfort and self.process is not None
 
-    def start(self, u0: np.ndarray, y0: np.ndarray, publish_comfort: Callable[[np.ndarray], Any] | None,
-              on_worker_start: Callable[[], Any] | None = None, t0_ns: int | None = 0) -> None:
+    def start(
+        self,
+        u0: np.ndarray,
+        y0: np.ndarray,
+        publish_comfort: Callable[[np.ndarray], Any] | None,
+        on_worker_start: Callable[[], Any] | None = None,
+        t0_ns: int | None = 0,
+    ) -> None:
         """Before the first step: start the fallback worker if needed and put step 0 (stamped
         ``t0_ns`` on the node's ROS clock, the initial equilibrium, so that an offline replay
         from static equilibrium reproduces the recording exactly).  ``publish_comfort(values)`` publishes a fallback comfort
@@ -384,7 +496,10 @@ class NodeOutputs:
             sinks["comfort"] = self._comfort_sink(publish_comfort)
         if sinks:
             from ..recording.output_worker import OutputWorker
-            self.worker = OutputWorker(self._ny, sinks, n_inputs=self._n_in, on_thread_start=on_worker_start)
+
+            self.worker = OutputWorker(
+                self._ny, sinks, n_inputs=self._n_in, on_thread_start=on_worker_start
+            )
             self.worker.on_sink_error = lambda name, msg: self.failed(name, msg, False)
         self.writers = tuple(w for w in (self.process, self.worker) if w is not None)
         self._first = (np.array(u0, dtype=float), np.array(y0, dtype=float))
@@ -392,8 +507,11 @@ class NodeOutputs:
             self.put_first(t0_ns)
         if self._watched() and self._watch is None:
             import threading
+
             self._watch_stop = threading.Event()
-            self._watch = threading.Thread(target=self._watch_main, daemon=True, name="flexride-outputs-watch")
+            self._watch = threading.Thread(
+                target=self._watch_main, daemon=True, name="flexride-outputs-watch"
+            )
             self._watch.start()
 
     def put_first(self, t0_ns: int) -> None:
@@ -421,13 +539,16 @@ class NodeOutputs:
                 if why is not None:
                     self.failed(name, why)
 
-    def _comfort_sink(self, publish: Callable[[np.ndarray], Any]) -> Callable[[int, list, np.ndarray], None]:
+    def _comfort_sink(
+        self, publish: Callable[[np.ndarray], Any]
+    ) -> Callable[[int, list, np.ndarray], None]:
         from ..solver.comfort import RunningComfort
+
         self.meter = rc = RunningComfort(float(self._rate_hz), "Wk")
         i_acc = self._i_acc
         every = max(1, int(round(self._rate_hz / float(self._v["comfort.rate_hz"]))))
         vals = np.zeros(3)
-        steps = [0]          # t_ns is a ROS-clock stamp: count the steps instead
+        steps = [0]  # t_ns is a ROS-clock stamp: count the steps instead
 
         def comfort_sink(t_ns: int, u: list, y: np.ndarray) -> None:
             rc.update(y.item(i_acc))
@@ -468,7 +589,9 @@ class NodeOutputs:
             return
         else:
             self.errors["rerun"] = f"rerun.mode = {v['rerun.mode']}: {message}"
-            self._log_error(f"rerun.mode = {v['rerun.mode']}: {message}; rerun is disabled, stepping continues")
+            self._log_error(
+                f"rerun.mode = {v['rerun.mode']}: {message}; rerun is disabled, stepping continues"
+            )
         path = v["record.path"] if name == "record" else v["rerun.path"]
         if path in self.files:
             self.files.remove(path)
@@ -480,11 +603,14 @@ class NodeOutputs:
             self._failed_at_open(name, message)
             return
         v = self._v
-        if name in self.errors:         # said once (the watch thread and the writer may both see it)
+        if name in self.errors:  # said once (the watch thread and the writer may both see it)
             return
-        what = {"record": f"MCAP recording {v['record.path']!r}",
-                "rerun": f"rerun ({v['rerun.mode']})", "comfort": "comfort metrics",
-                "foxglove": "Foxglove live view"}[name]
+        what = {
+            "record": f"MCAP recording {v['record.path']!r}",
+            "rerun": f"rerun ({v['rerun.mode']})",
+            "comfort": "comfort metrics",
+            "foxglove": "Foxglove live view",
+        }[name]
         self.errors[name] = message
         path = {"record": v["record.path"], "rerun": v["rerun.path"]}.get(name)
         if path in self.files:
@@ -528,9 +654,12 @@ class NodeOutputs:
         if not rep or self.record is None or "topic_names" not in self.record:
             return None
         from ..recording.step_messages import MESSAGE_TOPICS
+
         rows, messages = int(rep.get("consumed", 0)), dict(rep.get("messages") or {})
-        return {name: (int(messages.get(key, 0)) if key in MESSAGE_TOPICS else rows)
-                for key, name in self.record["topic_names"].items()}
+        return {
+            name: (int(messages.get(key, 0)) if key in MESSAGE_TOPICS else rows)
+            for key, name in self.record["topic_names"].items()
+        }
 
     def _verify_files(self) -> None:
         v = self._v

@@ -5,6 +5,7 @@ to the calling thread or process and returns ``None`` on success or a one-line r
 failure, so the caller decides how to report it (the nodes log a warning and go on with
 normal scheduling).  Why each setting is there: docs/measurements.md.
 """
+
 from __future__ import annotations
 
 import gc
@@ -21,8 +22,11 @@ def sched_fifo(priority: int, tid: int = 0) -> str | None:
     """SCHED_FIFO at ``priority`` (1..99) for thread ``tid`` (0: the calling thread), with
     SCHED_RESET_ON_FORK: threads and processes it starts later get normal scheduling."""
     try:
-        os.sched_setscheduler(tid, os.SCHED_FIFO | getattr(os, "SCHED_RESET_ON_FORK", 0),
-                              os.sched_param(int(priority)))
+        os.sched_setscheduler(
+            tid,
+            os.SCHED_FIFO | getattr(os, "SCHED_RESET_ON_FORK", 0),
+            os.sched_param(int(priority)),
+        )
         return None
     except (OSError, AttributeError) as e:
         return str(e)
@@ -45,13 +49,14 @@ class ThreadScheduling:
     def restore(self) -> None:
         tid = self.tid
         try:
-            if self.policy is not None and (os.sched_getscheduler(tid) != self.policy
-                                            or os.sched_getparam(tid) != self.param):
+            if self.policy is not None and (
+                os.sched_getscheduler(tid) != self.policy or os.sched_getparam(tid) != self.param
+            ):
                 os.sched_setscheduler(tid, self.policy, self.param)
             if self.slice_ns is not None and thread_slice_ns(tid) != self.slice_ns:
                 fair_slice(0, tid=tid)
         except (OSError, AttributeError):
-            pass             # the thread has ended, or the setting cannot be undone: nothing to restore
+            pass  # the thread has ended, or the setting cannot be undone: nothing to restore
 
 
 def process_threads() -> list[int]:
@@ -127,6 +132,7 @@ def lock_memory() -> str | None:
     """
     import ctypes
     import resource
+
     soft, _ = resource.getrlimit(resource.RLIMIT_MEMLOCK)
     if soft != resource.RLIM_INFINITY and os.geteuid() != 0:
         return f"RLIMIT_MEMLOCK is {soft // 1024} KiB, not unlimited"
@@ -144,19 +150,34 @@ def lock_memory() -> str | None:
 #: the time slice a latency-sensitive thread asks for under normal scheduling (ns)
 SHORT_SLICE_NS = 100_000
 #: sched_setattr / sched_getattr system call numbers by machine (Linux)
-_SCHED_ATTR_SYSCALLS = {"x86_64": (314, 315), "aarch64": (274, 275), "armv7l": (380, 381),
-                        "i686": (351, 352), "ppc64le": (355, 356), "riscv64": (274, 275), "s390x": (345, 346)}
+_SCHED_ATTR_SYSCALLS = {
+    "x86_64": (314, 315),
+    "aarch64": (274, 275),
+    "armv7l": (380, 381),
+    "i686": (351, 352),
+    "ppc64le": (355, 356),
+    "riscv64": (274, 275),
+    "s390x": (345, 346),
+}
 
 
 def _sched_attr_type():
     import ctypes
 
     class SchedAttr(ctypes.Structure):
-        _fields_ = [("size", ctypes.c_uint32), ("sched_policy", ctypes.c_uint32),
-                    ("sched_flags", ctypes.c_uint64), ("sched_nice", ctypes.c_int32),
-                    ("sched_priority", ctypes.c_uint32), ("sched_runtime", ctypes.c_uint64),
-                    ("sched_deadline", ctypes.c_uint64), ("sched_period", ctypes.c_uint64),
-                    ("sched_util_min", ctypes.c_uint32), ("sched_util_max", ctypes.c_uint32)]
+        _fields_ = [
+            ("size", ctypes.c_uint32),
+            ("sched_policy", ctypes.c_uint32),
+            ("sched_flags", ctypes.c_uint64),
+            ("sched_nice", ctypes.c_int32),
+            ("sched_priority", ctypes.c_uint32),
+            ("sched_runtime", ctypes.c_uint64),
+            ("sched_deadline", ctypes.c_uint64),
+            ("sched_period", ctypes.c_uint64),
+            ("sched_util_min", ctypes.c_uint32),
+            ("sched_util_max", ctypes.c_uint32),
+        ]
+
     return SchedAttr
 
 
@@ -171,15 +192,19 @@ def fair_slice(slice_ns: int = SHORT_SLICE_NS, tid: int = 0) -> str | None:
     "not supported").
     """
     import ctypes
+
     numbers = _SCHED_ATTR_SYSCALLS.get(os.uname().machine)
     if numbers is None:
         return f"sched_setattr: unknown system call number on {os.uname().machine}"
     try:
         libc = ctypes.CDLL(None, use_errno=True)
         attr_t = _sched_attr_type()
-        attr = attr_t(size=ctypes.sizeof(attr_t), sched_policy=0,
-                      sched_nice=os.getpriority(os.PRIO_PROCESS, tid or threading.get_native_id()),
-                      sched_runtime=int(slice_ns))
+        attr = attr_t(
+            size=ctypes.sizeof(attr_t),
+            sched_policy=0,
+            sched_nice=os.getpriority(os.PRIO_PROCESS, tid or threading.get_native_id()),
+            sched_runtime=int(slice_ns),
+        )
         if libc.syscall(numbers[0], int(tid), ctypes.byref(attr), 0) == 0:
             return None
         return f"sched_setattr refused ({os.strerror(ctypes.get_errno())})"
@@ -191,6 +216,7 @@ def thread_slice_ns(tid: int = 0) -> int | None:
     """Thread ``tid``'s time slice (ns; the kernel's default if none was asked for), or None
     where sched_getattr is not available."""
     import ctypes
+
     numbers = _SCHED_ATTR_SYSCALLS.get(os.uname().machine)
     if numbers is None:
         return None
@@ -200,4 +226,3 @@ def thread_slice_ns(tid: int = 0) -> int | None:
     if libc.syscall(numbers[1], int(tid), ctypes.byref(attr), ctypes.sizeof(attr), 0) != 0:
         return None
     return int(attr.sched_runtime)
-

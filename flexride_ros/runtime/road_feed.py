@@ -4,6 +4,7 @@
 road source (:func:`flexride_ros.solver.road.make_road_source`), used by the sim node and the
 road node; :class:`RoadFeed` samples it (or the last road-topic values) step by step.
 """
+
 from __future__ import annotations
 
 import math
@@ -15,7 +16,13 @@ import numpy as np
 from ..config.node_params import ConfigError
 from ..recording.paths import input_path
 from ..solver.checks import ValidationError, check_road_values
-from ..solver.road import RoadConfigError, SampledProfile, SpatialSource, TableSource, make_road_source
+from ..solver.road import (
+    RoadConfigError,
+    SampledProfile,
+    SpatialSource,
+    TableSource,
+    make_road_source,
+)
 from ..solver.roadio import RoadFileError, not_a_file_to_read
 
 
@@ -33,30 +40,53 @@ def road_source(values: Mapping[str, Any], wheelbase: float) -> Any:
     common = dict(speed=float(v["road.speed"]), wheelbase=float(wheelbase))
     try:
         if kind == "iso8608":
-            return make_road_source("iso8608", road_class=v["road.iso8608.class"],
-                                    seed=int(v["road.iso8608.seed"]),
-                                    length=float(v["road.iso8608.length"]), **common)
+            return make_road_source(
+                "iso8608",
+                road_class=v["road.iso8608.class"],
+                seed=int(v["road.iso8608.seed"]),
+                length=float(v["road.iso8608.length"]),
+                **common,
+            )
         if kind == "bump":
-            return make_road_source("bump", height=float(v["road.bump.height"]),
-                                    length=float(v["road.bump.length"]),
-                                    start=float(v["road.bump.start"]), **common)
+            return make_road_source(
+                "bump",
+                height=float(v["road.bump.height"]),
+                length=float(v["road.bump.length"]),
+                start=float(v["road.bump.start"]),
+                **common,
+            )
         if kind == "sine":
-            return make_road_source("sine", amplitude=float(v["road.sine.amplitude"]),
-                                    wavelength=float(v["road.sine.wavelength"]), **common)
+            return make_road_source(
+                "sine",
+                amplitude=float(v["road.sine.amplitude"]),
+                wavelength=float(v["road.sine.wavelength"]),
+                **common,
+            )
         # a file road is held to the same road.max_abs as road topics (None where not declared)
         bound = dict(max_abs=float(v["road.max_abs"])) if v.get("road.max_abs") is not None else {}
         if kind == "csv":
-            return make_road_source("csv", path=input_path(v["road.file"], "road.file"), **bound, **common)
+            return make_road_source(
+                "csv", path=input_path(v["road.file"], "road.file"), **bound, **common
+            )
         if kind == "mcap" and _is_bag_storage(v["road.file"]):
             table, _ = recorded_road(v)
             if bound:
-                check_road_values(f"road.file = {v['road.file']!r}", {"front": table.front, "rear": table.rear},
-                                  bound["max_abs"], where=lambda i: f"sample {i}")
+                check_road_values(
+                    f"road.file = {v['road.file']!r}",
+                    {"front": table.front, "rear": table.rear},
+                    bound["max_abs"],
+                    where=lambda i: f"sample {i}",
+                )
             return table
         if kind == "mcap":
-            return make_road_source("mcap", path=input_path(v["road.file"], "road.file"),
-                                    front_topic=v["road.mcap.front_topic"],
-                                    rear_topic=v["road.mcap.rear_topic"], **bound, **common)
+            return make_road_source(
+                "mcap",
+                path=input_path(v["road.file"], "road.file"),
+                front_topic=v["road.mcap.front_topic"],
+                rear_topic=v["road.mcap.rear_topic"],
+                **bound,
+                **common,
+            )
     except ConfigError:
         raise
     except (RoadConfigError, ValidationError, ValueError, OSError) as e:
@@ -74,7 +104,7 @@ def _is_bag_storage(value: str) -> bool:
 def recorded_road(v: Mapping[str, Any]) -> tuple[TableSource, float | None]:
     """``(TableSource, recorded rate_hz or None)`` of ``road.file`` (a bag directory, .mcap or
     .db3, topics ``road.mcap.front_topic`` / ``rear_topic``); ConfigError naming road.file."""
-    from ..recording.bag_reader import is_bag, read_bag      # rosbags: only when a bag is read
+    from ..recording.bag_reader import is_bag, read_bag  # rosbags: only when a bag is read
 
     path = os.path.expanduser(str(v["road.file"]))
     if not v["road.file"] or not os.path.exists(path):
@@ -83,10 +113,14 @@ def recorded_road(v: Mapping[str, Any]) -> tuple[TableSource, float | None]:
     if why is not None:
         raise ConfigError(f"road.source = mcap: road.file = {v['road.file']!r} {why}")
     if not is_bag(path):
-        raise ConfigError(f"road.source = mcap: road.file = {v['road.file']!r} is not a bag directory "
-                          "(metadata.yaml), .mcap or .db3")
+        raise ConfigError(
+            f"road.source = mcap: road.file = {v['road.file']!r} is not a bag directory "
+            "(metadata.yaml), .mcap or .db3"
+        )
     try:
-        run = read_bag(path, front_topic=v["road.mcap.front_topic"], rear_topic=v["road.mcap.rear_topic"])
+        run = read_bag(
+            path, front_topic=v["road.mcap.front_topic"], rear_topic=v["road.mcap.rear_topic"]
+        )
     except RoadFileError as e:
         raise ConfigError(f"road.source = mcap: road.file: {e}") from e
     t = run.road
@@ -137,8 +171,16 @@ class RoadFeed:
     runs on the stepping thread, :meth:`set_speed` and the topic setters on another.
     """
 
-    def __init__(self, source: Any, *, dt: float, wheelbase: float, speed: float,
-                 rear_from_front: bool, block: int = 100) -> None:
+    def __init__(
+        self,
+        source: Any,
+        *,
+        dt: float,
+        wheelbase: float,
+        speed: float,
+        rear_from_front: bool,
+        block: int = 100,
+    ) -> None:
         self.source = source
         self.dt = float(dt)
         self.wheelbase = float(wheelbase)
@@ -152,8 +194,10 @@ class RoadFeed:
         self._fast_eval = self._periodic_evaluator(source.profile) if self.spatial else None
         self._delay: DelayLine | None = None
         if source is None and self.rear_from_front:
-            self._delay = DelayLine(int(math.ceil(self.wheelbase / 0.1 / self.dt)))  # slowest speed 0.1 m/s
-        self._x = source.x0 if self.spatial else 0.0    # front position at the last sampled step
+            self._delay = DelayLine(
+                int(math.ceil(self.wheelbase / 0.1 / self.dt))
+            )  # slowest speed 0.1 m/s
+        self._x = source.x0 if self.spatial else 0.0  # front position at the last sampled step
         self._blk_k0 = 0
         self._blk_front = np.zeros(0)
         self._blk_rear = np.zeros(0)
@@ -187,7 +231,7 @@ class RoadFeed:
             self._speed = self._new_speed
             self._new_speed = None
             if src is not None:
-                self._cut(k)           # recompute the rest of the block with the new speed
+                self._cut(k)  # recompute the rest of the block with the new speed
         if src is None:
             if self._delay is not None:
                 front = self.topic_front

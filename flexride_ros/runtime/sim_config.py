@@ -4,6 +4,7 @@
 :mod:`flexride_ros.solver.params` and node keys of :mod:`flexride_ros.config.node_params`) to
 plain Python values (float arrays as lists).
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -32,8 +33,11 @@ def float_list(value: Any) -> list[float]:
 
 def solver_mapping(values: Mapping[str, Any]) -> dict[str, Any]:
     """The solver keys of ``values`` (what ``params_from_mapping`` takes)."""
-    return {k: (float_list(values[k]) if k.startswith("output.") else values[k])
-            for k in SOLVER_NAMES if k in values}
+    return {
+        k: (float_list(values[k]) if k.startswith("output.") else values[k])
+        for k in SOLVER_NAMES
+        if k in values
+    }
 
 
 def validate(values: Mapping[str, Any], input_files: Sequence[str] = ()) -> list[str]:
@@ -42,17 +46,29 @@ def validate(values: Mapping[str, Any], input_files: Sequence[str] = ()) -> list
     reasons = NP.validate({k: v for k, v in values.items() if k not in SOLVER_NAMES})
     dur = values.get("duration", 0.0)
     if isinstance(dur, (int, float)) and math.isfinite(dur) and dur > MAX_DURATION_S:
-        reasons.append(f"duration = {dur!r} s is longer than {MAX_DURATION_S:g} s (sim time in ns must fit "
-                       "64 bits); use 0 to run until shutdown")
+        reasons.append(
+            f"duration = {dur!r} s is longer than {MAX_DURATION_S:g} s (sim time in ns must fit "
+            "64 bits); use 0 to run until shutdown"
+        )
     rate = values.get("rate_hz", 1000)
-    if (isinstance(dur, (int, float)) and isinstance(rate, (int, float)) and math.isfinite(dur)
-            and rate > 0 and 0 < dur < 1.0 and round(dur * rate) < 1):
-        reasons.append(f"duration = {dur!r} s is shorter than one step (1 / rate_hz = {1.0 / rate:g} s): "
-                       "give at least one step, or 0 to run until shutdown")
+    if (
+        isinstance(dur, (int, float))
+        and isinstance(rate, (int, float))
+        and math.isfinite(dur)
+        and rate > 0
+        and 0 < dur < 1.0
+        and round(dur * rate) < 1
+    ):
+        reasons.append(
+            f"duration = {dur!r} s is shorter than one step (1 / rate_hz = {1.0 / rate:g} s): "
+            "give at least one step, or 0 to run until shutdown"
+        )
     fid = values.get("marker.frame_id", "x")
     if not fid or fid.startswith("/") or any(c.isspace() for c in fid):
-        reasons.append(f"marker.frame_id = {fid!r} must be a non-empty frame name without "
-                       "a leading '/' or spaces")
+        reasons.append(
+            f"marker.frame_id = {fid!r} must be a non-empty frame name without "
+            "a leading '/' or spaces"
+        )
     for key in ("output.stations", "output.seats"):
         try:
             float_list(values.get(key, []))
@@ -64,8 +80,11 @@ def validate(values: Mapping[str, Any], input_files: Sequence[str] = ()) -> list
             reasons.append(why)
     if not reasons:
         try:
-            params_from_mapping(solver_mapping(values), source="parameters",
-                                allowed_extra=NP.node_parameter_names())
+            params_from_mapping(
+                solver_mapping(values),
+                source="parameters",
+                allowed_extra=NP.node_parameter_names(),
+            )
         except ParamsError as e:
             reasons.append(str(e))
     return reasons
@@ -92,7 +111,11 @@ def distinct_paths(values: Mapping[str, Any], input_files: Sequence[str] = ()) -
     ``rerun.path`` with ``rerun.mode = save``; inputs ``road.file`` with a file road and the
     ``input_files``, its params files), also through symlinks and hard links
     (:func:`flexride_ros.recording.paths.check_distinct`); None if they do not."""
-    inputs = {"road.file": values.get("road.file", "")} if values.get("road.source") in ("csv", "mcap") else {}
+    inputs = (
+        {"road.file": values.get("road.file", "")}
+        if values.get("road.source") in ("csv", "mcap")
+        else {}
+    )
     for i, path in enumerate(input_files):
         inputs["--params-file" + (f" ({i + 1})" if len(input_files) > 1 else "")] = path
     outputs = {"record.path": values.get("record.path", "")}
@@ -105,7 +128,9 @@ def distinct_paths(values: Mapping[str, Any], input_files: Sequence[str] = ()) -
     return None
 
 
-def checked_model(rp: Any, dt_s: float, warn: Callable[[str], Any] | None = None) -> tuple[Any, Any]:
+def checked_model(
+    rp: Any, dt_s: float, warn: Callable[[str], Any] | None = None
+) -> tuple[Any, Any]:
     """``(RideModel, DiscreteModel at dt_s)`` of ``rp``, both checked: poles finite and not
     unstable (:func:`~flexride_ros.solver.checks.check_model`), the discretization finite with
     spectral radius <= 1 (:func:`~flexride_ros.solver.checks.check_discrete`): the model the
@@ -121,13 +146,14 @@ def checked_model(rp: Any, dt_s: float, warn: Callable[[str], Any] | None = None
         for w in caught:
             warn(str(w.message))
     check_model(model)
-    dm = discretize(model, dt_s)        # the RideModel: model.acceleration_output applies
+    dm = discretize(model, dt_s)  # the RideModel: model.acceleration_output applies
     check_discrete(dm)
     return model, dm
 
 
-def build(values: Mapping[str, Any], dt_s: float,
-          warn: Callable[[str], Any] | None = None) -> tuple[Any, Any, Any]:
+def build(
+    values: Mapping[str, Any], dt_s: float, warn: Callable[[str], Any] | None = None
+) -> tuple[Any, Any, Any]:
     """``(RideParams, RideModel, DiscreteModel at dt_s)`` (checked as :func:`checked_model`,
     ``warn`` as there); raises ConfigError / ParamsError."""
     rp = params_from_mapping(solver_mapping(values), source="parameters")
@@ -138,8 +164,13 @@ def build(values: Mapping[str, Any], dt_s: float,
         raise ConfigError(str(e)) from e
 
 
-def rebuild(values: Mapping[str, Any], dt_s: float, current: Any, modes: int | None = None,
-            warn: Callable[[str], Any] | None = None) -> tuple[Any, Any]:
+def rebuild(
+    values: Mapping[str, Any],
+    dt_s: float,
+    current: Any,
+    modes: int | None = None,
+    warn: Callable[[str], Any] | None = None,
+) -> tuple[Any, Any]:
     """``(RideModel, DiscreteModel)`` for changed solver ``values`` while running.
 
     ``modes``: the bending-mode count of the running model. With ``model.flexible_modes = 0``
@@ -156,7 +187,9 @@ def rebuild(values: Mapping[str, Any], dt_s: float, current: Any, modes: int | N
     try:
         rp = params_from_mapping(solver_mapping(values), source="parameters")
         if modes is not None and rp.model.flexible_modes == AUTO_FLEXIBLE_MODES:
-            rp = dataclasses.replace(rp, model=dataclasses.replace(rp.model, flexible_modes=int(modes)))
+            rp = dataclasses.replace(
+                rp, model=dataclasses.replace(rp.model, flexible_modes=int(modes))
+            )
         model, dm = checked_model(rp, dt_s, warn)
     except (ValueError, ParamsError, ValidationError, ArithmeticError) as e:
         raise ValueError(f"model rebuild failed: {e}") from e

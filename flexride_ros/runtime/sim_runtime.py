@@ -36,6 +36,7 @@ a change of solver parameters is validated and its model built off the stepping 
 the stepping thread installs it before its next step with ``Stepper.set_model`` (physical
 state and last input kept, no jump).  A change of the model's size is refused.
 """
+
 from __future__ import annotations
 
 import math
@@ -64,8 +65,10 @@ MATCH_CHECK_STEPS = 16
 #: what a reset answers when the stepping thread did not apply it in time
 RESET_STALLED = "reset not applied in time (stepping stalled)"
 #: the reason a change of ``use_sim_time`` is refused
-SIM_TIME_FIXED = ("use_sim_time cannot change while the node runs (its steps follow one clock "
-                  "from the start): restart the node with -p use_sim_time:=...")
+SIM_TIME_FIXED = (
+    "use_sim_time cannot change while the node runs (its steps follow one clock "
+    "from the start): restart the node with -p use_sim_time:=..."
+)
 
 
 class StepSink(Protocol):
@@ -95,8 +98,14 @@ class SimRuntime:
     ns on the node's ROS clock), :attr:`stepper` (its outputs), :attr:`timing`.
     """
 
-    def __init__(self, values: Mapping[str, Any], *, info: Callable[[str], Any],
-                 warn: Callable[[str], Any], error: Callable[[str], Any]) -> None:
+    def __init__(
+        self,
+        values: Mapping[str, Any],
+        *,
+        info: Callable[[str], Any],
+        warn: Callable[[str], Any],
+        error: Callable[[str], Any],
+    ) -> None:
         v = values
         self._info, self._warn, self._error = info, warn, error
         self.rate_hz = int(v["rate_hz"])
@@ -107,53 +116,66 @@ class SimRuntime:
         self.dt_ns = int(period_ns) if period_ns.denominator == 1 else period_ns
         self.params, self.model, self.dm = sim_config.build(v, self.dt, warn)
         wheelbase = float(self.model.wheelbase)
-        self.feed = RoadFeed(road_source(v, wheelbase), dt=self.dt, wheelbase=wheelbase,
-                             speed=float(v["road.speed"]),
-                             rear_from_front=bool(v["road.rear_from_front"]))
+        self.feed = RoadFeed(
+            road_source(v, wheelbase),
+            dt=self.dt,
+            wheelbase=wheelbase,
+            speed=float(v["road.speed"]),
+            rear_from_front=bool(v["road.rear_from_front"]),
+        )
         names = tuple(self.dm.input_names)
         #: the number of model inputs: 2 (front, rear) or 4 (and the two actuator forces)
         self.n_inputs = len(names)
         self.actuated = names[2:] == ("force_front", "force_rear")
         if self.n_inputs not in (2, 4) or (self.n_inputs == 4 and not self.actuated):
             raise ConfigError(f"model inputs {names} are not supported by the node")
-        self._u = np.zeros(self.n_inputs)                  # the step's inputs (preallocated)
+        self._u = np.zeros(self.n_inputs)  # the step's inputs (preallocated)
         self._u[0], self._u[1] = self.feed.initial()
         self.health = H.InputHealth(
-            road_topics=v["road.source"] == "topic", actuated=self.actuated,
-            road_max_m=float(v["road.max_abs"]), road_timeout_s=float(v["road.timeout"]),
+            road_topics=v["road.source"] == "topic",
+            actuated=self.actuated,
+            road_max_m=float(v["road.max_abs"]),
+            road_timeout_s=float(v["road.timeout"]),
             force_max_n=float(v["actuators.max_force"]),
-            force_timeout_s=float(v["actuators.timeout"]), warn=warn, info=info)
+            force_timeout_s=float(v["actuators.timeout"]),
+            warn=warn,
+            info=info,
+        )
         self.stepper = Stepper(self.dm, u0=self._u)
         #: the actuator messages (actuated models), read on the stepping thread
-        self.act_in = (ActuatorInput(self.health, self.stamp_of, self.rate_hz,
-                                     self.health.warn_throttled) if self.actuated else None)
+        self.act_in = (
+            ActuatorInput(self.health, self.stamp_of, self.rate_hz, self.health.warn_throttled)
+            if self.actuated
+            else None
+        )
         self.marker_every = max(1, int(round(self.rate_hz / float(v["marker.rate_hz"]))))
         self.decimation = int(v["publish_decimation"])
         dur = float(v["duration"])
         #: the last step of the run (0: until stopped)
         self.n_steps = int(round(dur * self.rate_hz)) if dur > 0 else 0
-        self.timing = StepTiming(round(self.dt_ns),
-                                 window=int(self.rate_hz * float(v["diagnostics.period"])) + 1)
+        self.timing = StepTiming(
+            round(self.dt_ns), window=int(self.rate_hz * float(v["diagnostics.period"])) + 1
+        )
         self.stop = threading.Event()
         self.finished = threading.Event()
         self.meter = RunMeter()
         #: why stepping stopped ("" while it has not failed)
         self.error = ""
-        self.k = 0                      # the last step computed
-        self.stamp_ns = 0               # its stamp on the node's ROS clock (ns)
-        self.ros_offset_ns = 0          # ROS time - monotonic time (wall/ROS clock), set at start
-        self.sim_time = False           # stepping on /clock (use_sim_time), set at start
-        self.clock_ns = 0               # the latest /clock time taken (ns; use_sim_time)
-        self.clock_refused = 0          # /clock times refused (ClockGuard)
+        self.k = 0  # the last step computed
+        self.stamp_ns = 0  # its stamp on the node's ROS clock (ns)
+        self.ros_offset_ns = 0  # ROS time - monotonic time (wall/ROS clock), set at start
+        self.sim_time = False  # stepping on /clock (use_sim_time), set at start
+        self.clock_ns = 0  # the latest /clock time taken (ns; use_sim_time)
+        self.clock_refused = 0  # /clock times refused (ClockGuard)
         self.clock_guard = NT.ClockGuard()
         self.loop: DeadlineLoop | None = None
         self.reset_message = ""
         self._clock_send: Callable[[str, int, bytes], Any] | None = None
-        self._candidate: tuple[Any, Any] | None = None    # (model, dm) of a change accepted
-        self._pending_dm = None          # set by apply_change, installed by the stepping thread
+        self._candidate: tuple[Any, Any] | None = None  # (model, dm) of a change accepted
+        self._pending_dm = None  # set by apply_change, installed by the stepping thread
         self._reset_req: threading.Event | None = None
         self._lock = threading.Lock()
-        self._step0_due = False          # step 0 recorded, still to be published (wall time)
+        self._step0_due = False  # step 0 recorded, still to be published (wall time)
         self._sink: Any = None
         self._writers: tuple[Any, ...] = ()
         self._take: Callable[[int], bytes | None] | None = None
@@ -161,10 +183,15 @@ class SimRuntime:
         self._ok: Callable[[], bool] = lambda: True
 
     # ---- wiring --------------------------------------------------------------------------
-    def connect(self, sink: StepSink, *, take: Callable[[int], bytes | None] | None = None,
-                refresh_inputs: Callable[[], Any] | None = None,
-                child_cpu_s: Callable[[], float] | None = None,
-                ok: Callable[[], bool] | None = None) -> None:
+    def connect(
+        self,
+        sink: StepSink,
+        *,
+        take: Callable[[int], bytes | None] | None = None,
+        refresh_inputs: Callable[[], Any] | None = None,
+        child_cpu_s: Callable[[], float] | None = None,
+        ok: Callable[[], bool] | None = None,
+    ) -> None:
         """The sink the steps publish to; ``take(i)``: the newest serialized message of
         actuator input ``i`` (0 ``actuator/command``, 1 ``actuator/front``, 2 ``actuator/rear``)
         or None, and ``refresh_inputs()`` (both needed for actuated models);
@@ -183,10 +210,17 @@ class SimRuntime:
         """True once :meth:`begin` made the deadline loop."""
         return self.loop is not None
 
-    def begin(self, *, sim_time: bool, ros_now_ns: Callable[[], int], writers: Collection[Any],
-              put_first: Callable[[int], Any], wakers: int = 1,
-              step: Callable[[int], Any] | None = None,
-              clock_send: Callable[[str, int, bytes], Any] | None = None) -> DeadlineLoop:
+    def begin(
+        self,
+        *,
+        sim_time: bool,
+        ros_now_ns: Callable[[], int],
+        writers: Collection[Any],
+        put_first: Callable[[int], Any],
+        wakers: int = 1,
+        step: Callable[[int], Any] | None = None,
+        clock_send: Callable[[str, int, bytes], Any] | None = None,
+    ) -> DeadlineLoop:
         """Make the deadline loop; step 0 (the initial state) is handed to ``put_first(t_ns)``.
 
         Wall time: the first deadline is two periods from now, the stamps are the deadlines
@@ -200,18 +234,33 @@ class SimRuntime:
         self.sim_time = bool(sim_time)
         self._writers = tuple(writers)
         step = self.step if step is None else step
-        if self.sim_time:        # deadlines on /clock: step k due at the first /clock time + k dt
-            loop = DeadlineLoop(self.dt_ns, self.clock_ns, step, timing=self.timing,
-                                n_end=self.n_steps, stop=self.stop, finished=self.finished,
-                                on_error=self.step_failed, now_ns=lambda: self.clock_ns)
+        if self.sim_time:  # deadlines on /clock: step k due at the first /clock time + k dt
+            loop = DeadlineLoop(
+                self.dt_ns,
+                self.clock_ns,
+                step,
+                timing=self.timing,
+                n_end=self.n_steps,
+                stop=self.stop,
+                finished=self.finished,
+                on_error=self.step_failed,
+                now_ns=lambda: self.clock_ns,
+            )
         else:
             m0 = time.monotonic_ns()
             ros_ns = ros_now_ns()
             self.ros_offset_ns = ros_ns - (m0 + time.monotonic_ns()) // 2
-            loop = DeadlineLoop(self.dt_ns, time.monotonic_ns() + 2 * round(self.dt_ns), step,
-                                timing=self.timing, n_end=self.n_steps, stop=self.stop,
-                                finished=self.finished, on_error=self.step_failed,
-                                wakers=wakers)
+            loop = DeadlineLoop(
+                self.dt_ns,
+                time.monotonic_ns() + 2 * round(self.dt_ns),
+                step,
+                timing=self.timing,
+                n_end=self.n_steps,
+                stop=self.stop,
+                finished=self.finished,
+                on_error=self.step_failed,
+                wakers=wakers,
+            )
         self.loop = loop
         self.stamp_ns = loop.deadline_ns(0) + self.ros_offset_ns
         put_first(self.stamp_ns)
@@ -240,16 +289,17 @@ class SimRuntime:
             self.clock_ns = t_ns
         loop = self.loop
         if loop is not None and self._clock_send is not None:
-            self._clock_send(CLOCK_RECEIVED, t_ns, bytes(raw))     # recorded at its own time
+            self._clock_send(CLOCK_RECEIVED, t_ns, bytes(raw))  # recorded at its own time
         if loop is not None and self.sim_time:
             loop.run_due()
 
     def refuse_clock(self, sec: int, nanosec: int, why: str) -> None:
         """A /clock from some participant that the node does not take: dropped, counted."""
         self.clock_refused += 1
-        self.health.warn_throttled("clock" if sec < 0 else "clock_jump",
-                                   f"/clock: ignoring {sec}.{nanosec:09d} s ({why}); "
-                                   f"{self.clock_refused} ignored so far")
+        self.health.warn_throttled(
+            "clock" if sec < 0 else "clock_jump",
+            f"/clock: ignoring {sec}.{nanosec:09d} s ({why}); {self.clock_refused} ignored so far",
+        )
 
     # ---- reset (executor thread) ----------------------------------------------------------
     def reset(self) -> tuple[bool, str]:
@@ -269,13 +319,16 @@ class SimRuntime:
         u = st.last_input
         st.reset(u0=u, t0=st.time_s)
         self._sink.u_prev = (float(u[0]), float(u[1]))
-        self.reset_message = (f"reset to static equilibrium at t = {self.k * self.dt:.6f} s "
-                              f"(step {self.k}), road front {u[0]:+.6f} m, rear {u[1]:+.6f} m")
+        self.reset_message = (
+            f"reset to static equilibrium at t = {self.k * self.dt:.6f} s "
+            f"(step {self.k}), road front {u[0]:+.6f} m, rear {u[1]:+.6f} m"
+        )
         self._info(self.reset_message)
 
     # ---- parameter changes (executor thread) ----------------------------------------------
-    def check_change(self, candidate: Mapping[str, Any],
-                     changed: Collection[str]) -> tuple[list[str], list[str]]:
+    def check_change(
+        self, candidate: Mapping[str, Any], changed: Collection[str]
+    ) -> tuple[list[str], list[str]]:
         """``(reasons, warnings)`` of a parameter change: ``candidate`` = every value after
         it, ``changed`` = the names it sets.  Reasons: it is refused.  When it changes solver
         parameters the new model is built here (its build warnings returned) and kept for
@@ -287,8 +340,12 @@ class SimRuntime:
         if not reasons and any(n in sim_config.SOLVER_NAMES for n in changed):
             try:
                 self._candidate = sim_config.rebuild(
-                    candidate, self.dt, self.dm, self.model.params.model.flexible_modes,
-                    warnings.append)
+                    candidate,
+                    self.dt,
+                    self.dm,
+                    self.model.params.model.flexible_modes,
+                    warnings.append,
+                )
             except ValueError as e:
                 reasons.append(str(e))
         return reasons, warnings
@@ -301,7 +358,7 @@ class SimRuntime:
         if solver_changed and self._candidate is not None:
             (self.model, dm), self._candidate = self._candidate, None
             with self._lock:
-                self._pending_dm = dm          # the stepping thread calls Stepper.set_model
+                self._pending_dm = dm  # the stepping thread calls Stepper.set_model
             self._info(f"re-discretizing for {', '.join(sorted(solver_changed))}")
         NT.apply_input_settings(values, changed, self.feed, self.health)
 
@@ -345,9 +402,10 @@ class SimRuntime:
             y = self.stepper.step_inputs(u)
         else:
             y = self.stepper.step(front, rear)
-        if not math.isfinite(float(y.sum())):      # never publish or record a non-finite value
-            raise FloatingPointError(f"non-finite outputs at step {k} (t = {k * self.dt:g} s); "
-                                     "stepping stopped")
+        if not math.isfinite(float(y.sum())):  # never publish or record a non-finite value
+            raise FloatingPointError(
+                f"non-finite outputs at step {k} (t = {k * self.dt:g} s); stepping stopped"
+            )
         # ROS clock; sim time stays k * dt (the recorded sequence)
         t_ns = self.loop.deadline_ns(k) + self.ros_offset_ns
         self.stamp_ns = t_ns
@@ -357,10 +415,10 @@ class SimRuntime:
             sink.refresh_matched()
             if self._refresh_inputs is not None:
                 self._refresh_inputs()
-        if self.actuated:      # the controller's input first: the loop delay starts here
+        if self.actuated:  # the controller's input first: the loop delay starts here
             sink.publish_feedback(t_ns, y)
         for w in self._writers:
-            w.put(t_ns, u, y)       # never raises: an output that falls behind is disabled
+            w.put(t_ns, u, y)  # never raises: an output that falls behind is disabled
         if k % self.decimation == 0:
             sink.publish(t_ns, front, rear, y)
         else:
@@ -394,8 +452,14 @@ class SimRuntime:
         files written)."""
         loop = self.loop
         return self.meter.summary(
-            self.timing, steps_done=self.k, dt_s=self.dt, rate_hz=self.rate_hz,
+            self.timing,
+            steps_done=self.k,
+            dt_s=self.dt,
+            rate_hz=self.rate_hz,
             achieved_rate_hz=loop.achieved_rate_hz(self.timing.count) if loop is not None else 0.0,
             thread_cpu_s=loop.thread_cpu_s if loop is not None and threads else None,
-            has_child=has_child, files=files, error=self.error,
-            loop_delay=self.act_in.delay.run().text() if self.act_in is not None else "")
+            has_child=has_child,
+            files=files,
+            error=self.error,
+            loop_delay=self.act_in.delay.run().text() if self.act_in is not None else "",
+        )

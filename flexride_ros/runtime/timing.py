@@ -3,6 +3,7 @@
 *Lateness* is the time from a step's deadline to the end of its work; a step whose lateness
 exceeds one period is an *overrun*.
 """
+
 from __future__ import annotations
 
 import math
@@ -24,7 +25,7 @@ class StepTiming:
     """
 
     BIN_NS = 10_000
-    NBINS = 20_000          # 200 ms
+    NBINS = 20_000  # 200 ms
 
     def __init__(self, period_ns: int, window: int) -> None:
         self.period_ns = int(period_ns)
@@ -33,7 +34,7 @@ class StepTiming:
         self.overruns = 0
         self.episodes = 0
         self.longest_episode = 0
-        self._run = 0               # overruns in a row so far
+        self._run = 0  # overruns in a row so far
         self.max_ns = 0
         self.hist = np.zeros(self.NBINS, dtype=np.int64)
 
@@ -92,7 +93,7 @@ class RunSummary:
     rate_hz: float = 0.0
     achieved_rate_hz: float = 0.0
     overruns: int = 0
-    overrun_episodes: int = 0       # runs of consecutive overruns
+    overrun_episodes: int = 0  # runs of consecutive overruns
     longest_overrun_steps: int = 0  # the longest such run
     on_time_pct: float = 100.0
     late_p50_ms: float = math.nan
@@ -100,7 +101,7 @@ class RunSummary:
     late_max_ms: float = math.nan
     cpu_pct: float = math.nan
     step_thread_cpu_pct: float = math.nan
-    output_process_cpu_pct: float = math.nan   # the MCAP / rerun child (included in cpu_pct)
+    output_process_cpu_pct: float = math.nan  # the MCAP / rerun child (included in cpu_pct)
     #: the stepping window on the monotonic clock (time.monotonic(), s): start and stop
     monotonic_start_s: float = math.nan
     monotonic_end_s: float = math.nan
@@ -130,7 +131,11 @@ class RunSummary:
 
 def _late(value_ms: float) -> str:
     """A run percentile of lateness: ``> 199.990 ms`` beyond the histogram's top."""
-    return f"> {StepTiming.TOP_MS:.3f} ms" if value_ms == math.inf else _figure(value_ms, ".3f", " ms")
+    return (
+        f"> {StepTiming.TOP_MS:.3f} ms"
+        if value_ms == math.inf
+        else _figure(value_ms, ".3f", " ms")
+    )
 
 
 def _figure(value: float, spec: str, unit: str) -> str:
@@ -164,26 +169,52 @@ class RunMeter:
         """The run is over (call once the stepping threads have stopped)."""
         if self.wall1 is None:
             self.wall1 = time.monotonic()
-            self.cpu1 = time.process_time()       # + the child's, read when summarizing
+            self.cpu1 = time.process_time()  # + the child's, read when summarizing
 
-    def summary(self, timing: StepTiming, *, steps_done: int, dt_s: float, rate_hz: float,
-                achieved_rate_hz: float, thread_cpu_s: Sequence[float] | None, has_child: bool,
-                files: Sequence[str], error: str, loop_delay: str = "") -> RunSummary:
+    def summary(
+        self,
+        timing: StepTiming,
+        *,
+        steps_done: int,
+        dt_s: float,
+        rate_hz: float,
+        achieved_rate_hz: float,
+        thread_cpu_s: Sequence[float] | None,
+        has_child: bool,
+        files: Sequence[str],
+        error: str,
+        loop_delay: str = "",
+    ) -> RunSummary:
         """The :class:`RunSummary` so far (final once :meth:`end` was called)."""
         t = timing
         end = self.wall1 if self.wall1 is not None else time.monotonic()
-        cpu_end = (self.cpu1 + self.child_cpu_s()) if self.wall1 is not None else self.process_cpu_s()
+        cpu_end = (
+            (self.cpu1 + self.child_cpu_s()) if self.wall1 is not None else self.process_cpu_s()
+        )
         wall = max(end - self.wall0, 1e-9) if self.started else 0.0
         return RunSummary(
-            steps=t.count, sim_time_s=steps_done * dt_s, wall_time_s=wall, rate_hz=rate_hz,
+            steps=t.count,
+            sim_time_s=steps_done * dt_s,
+            wall_time_s=wall,
+            rate_hz=rate_hz,
             monotonic_start_s=self.wall0 if self.started else math.nan,
             monotonic_end_s=end if self.started else math.nan,
-            achieved_rate_hz=achieved_rate_hz, overruns=t.overruns,
-            overrun_episodes=t.episodes, longest_overrun_steps=t.longest_episode,
+            achieved_rate_hz=achieved_rate_hz,
+            overruns=t.overruns,
+            overrun_episodes=t.episodes,
+            longest_overrun_steps=t.longest_episode,
             on_time_pct=t.on_time_pct(),
-            late_p50_ms=t.run_percentile_ms(50), late_p99_ms=t.run_percentile_ms(99),
+            late_p50_ms=t.run_percentile_ms(50),
+            late_p99_ms=t.run_percentile_ms(99),
             late_max_ms=t.max_ns / 1e6 if t.count else math.nan,
             cpu_pct=100.0 * (cpu_end - self.cpu0) / wall if wall else math.nan,
-            step_thread_cpu_pct=100.0 * sum(thread_cpu_s) / wall if wall and thread_cpu_s else math.nan,
-            output_process_cpu_pct=100.0 * self.child_cpu_s() / wall if wall and has_child else math.nan,
-            files=list(files), error=error, loop_delay=loop_delay)
+            step_thread_cpu_pct=100.0 * sum(thread_cpu_s) / wall
+            if wall and thread_cpu_s
+            else math.nan,
+            output_process_cpu_pct=100.0 * self.child_cpu_s() / wall
+            if wall and has_child
+            else math.nan,
+            files=list(files),
+            error=error,
+            loop_delay=loop_delay,
+        )

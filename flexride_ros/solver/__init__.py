@@ -23,6 +23,7 @@ equations), ``discrete``, ``stepper`` and ``batch`` (exact FOH stepping), ``freq
 (natural frequencies), ``analysis`` (FRF, impulse, sine, the paper's method), ``statespace``
 (export), ``road`` and ``roadio`` (road inputs and files), ``comfort`` (ISO 2631-1).
 """
+
 from .lazy_names import lazy_names
 
 #: public name -> the module that defines it; imported on first use (PEP 562), so that
@@ -72,15 +73,47 @@ _EXPORTS = {
 }
 
 __all__ = [
-    "BatchResult", "DiscreteModel", "OutputMap", "ParamsError", "RideModel", "RideParams",
-    "RideStateSpace", "RoadConfigError", "RoadFileError", "RoadSource", "RoadTable",
-    "RunningComfort", "SecondOrderSystem", "Stepper", "beam_frequencies", "build_model",
-    "comfort_metrics", "discretize", "export_state_space", "fem_frequencies", "fem_output_map",
-    "fem_system", "frf", "impulse_response", "iso8608_psd",
-    "make_road_source", "mode_shapes", "natural_frequencies", "paper_per_mode_response",
-    "params_from_mapping", "read_road_file", "read_table", "resample", "rigid_frequencies",
-    "rigid_system", "simulate_batch", "sine_response", "state_space", "weighting_filter",
-    "weighting_response", "write_table",
+    "BatchResult",
+    "DiscreteModel",
+    "OutputMap",
+    "ParamsError",
+    "RideModel",
+    "RideParams",
+    "RideStateSpace",
+    "RoadConfigError",
+    "RoadFileError",
+    "RoadSource",
+    "RoadTable",
+    "RunningComfort",
+    "SecondOrderSystem",
+    "Stepper",
+    "beam_frequencies",
+    "build_model",
+    "comfort_metrics",
+    "discretize",
+    "export_state_space",
+    "fem_frequencies",
+    "fem_output_map",
+    "fem_system",
+    "frf",
+    "impulse_response",
+    "iso8608_psd",
+    "make_road_source",
+    "mode_shapes",
+    "natural_frequencies",
+    "paper_per_mode_response",
+    "params_from_mapping",
+    "read_road_file",
+    "read_table",
+    "resample",
+    "rigid_frequencies",
+    "rigid_system",
+    "simulate_batch",
+    "sine_response",
+    "state_space",
+    "weighting_filter",
+    "weighting_response",
+    "write_table",
 ]
 
 

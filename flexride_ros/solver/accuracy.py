@@ -20,6 +20,7 @@ the ``augmented`` basis the quasi-static part of that response is removed (the c
 rigid-like shapes already carry the inertia-relief deflection). Checked against the FEM in
 ``tests/test_convergence.py``; the figures are in docs/convergence.md.
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -29,22 +30,31 @@ import warnings
 
 import numpy as np
 
-__all__ = ["TOLERANCES", "truncation_error_estimate", "warn_if_inaccurate", "automatic_flexible_modes"]
+__all__ = [
+    "TOLERANCES",
+    "truncation_error_estimate",
+    "warn_if_inaccurate",
+    "automatic_flexible_modes",
+]
 
 #: relative L2 tolerances of the issue-14 accuracy goal
 TOLERANCES = {"bounce": 1e-3, "pitch": 1e-3, "deflection_mid": 5e-3}
 #: the estimate is multiplied by this before the comparison: over the 33 vehicles of
 #: docs/convergence.md it ran 0.37-1x the FEM error where the error mattered (pitch the lowest)
 SAFETY = 3.0
-DT_S = 1e-3              # the node's 1 kHz step
-EXTRA_MODES = 30         # omitted modes summed (their share falls as j^-4)
-AUTO_MIN_MODES = 8       # fewest modes model.flexible_modes = 0 picks (from 8 no vehicle of
-                         # docs/convergence.md outside a tolerance went unwarned)
-AUTO_MARGIN = 0.8        # the automatic count meets SAFETY x estimate <= 0.8 x tolerance
-AUTO_PROBE_MODES = 16    # modes of the model whose suspension forces drive the estimate of every count
-AUTO_FALLBACK_MODES = 16 # where the estimate does not apply
-ROADS = (dict(kind="bump", speed=10.0, height=0.05, length=0.5, start=0.5, seconds=3.0),
-         dict(kind="iso8608", speed=20.0, road_class="C", length=200.0, seed=0, seconds=4.0))
+DT_S = 1e-3  # the node's 1 kHz step
+EXTRA_MODES = 30  # omitted modes summed (their share falls as j^-4)
+AUTO_MIN_MODES = 8  # fewest modes model.flexible_modes = 0 picks (from 8 no vehicle of
+# docs/convergence.md outside a tolerance went unwarned)
+AUTO_MARGIN = 0.8  # the automatic count meets SAFETY x estimate <= 0.8 x tolerance
+AUTO_PROBE_MODES = (
+    16  # modes of the model whose suspension forces drive the estimate of every count
+)
+AUTO_FALLBACK_MODES = 16  # where the estimate does not apply
+ROADS = (
+    dict(kind="bump", speed=10.0, height=0.05, length=0.5, start=0.5, seconds=3.0),
+    dict(kind="iso8608", speed=20.0, road_class="C", length=200.0, seed=0, seconds=4.0),
+)
 _NAMES = ("bounce", "pitch", "deflection_mid")
 
 
@@ -52,7 +62,7 @@ def _free_free(j: np.ndarray):
     """``(lam, W(L/2))`` of free-free elastic modes ``j`` (1-based); ``W(0) = 2``, ``W(L) = 2 (-1)^(j+1)``."""
     lam = (j + 0.5) * np.pi
     low = lam < 30.0
-    for _ in range(20):        # Newton on cos(l) cosh(l) = 1 (the asymptote is exact to e^-lam above 30)
+    for _ in range(20):  # Newton on cos(l) cosh(l) = 1 (the asymptote is exact to e^-lam above 30)
         lo = lam[low]
         f = np.cos(lo) * np.cosh(lo) - 1.0
         df = np.cos(lo) * np.sinh(lo) - np.sin(lo) * np.cosh(lo)
@@ -114,13 +124,16 @@ def _foh_filter(a0: float, a1: float, gain: float) -> tuple[np.ndarray, np.ndarr
     J = np.linalg.solve(A, DT_S * Ad @ B - Z)
     G1 = Z - J / DT_S
     G0 = Z - G1
-    b = np.array([G1[0], G0[0] - Ad[1, 1] * G1[0] + Ad[0, 1] * G1[1], Ad[0, 1] * G0[1] - Ad[1, 1] * G0[0]])
+    b = np.array(
+        [G1[0], G0[0] - Ad[1, 1] * G1[0] + Ad[0, 1] * G1[1], Ad[0, 1] * G0[1] - Ad[1, 1] * G0[0]]
+    )
     a = np.array([1.0, -np.trace(Ad), np.linalg.det(Ad)])
     return b, a
 
 
 def _road(spec: dict, wheelbase: float) -> np.ndarray:
     from .road import make_road_source
+
     spec = dict(spec)
     seconds = spec.pop("seconds")
     kind = spec.pop("kind")
@@ -149,6 +162,7 @@ def _memo(cache: dict, key, compute, kind: str, valid):
     accepted by ``valid``) or ``compute()``; at most 64 entries in ``cache`` (the oldest goes);
     an unhashable ``key`` is computed every time."""
     from .disk_memo import remembered
+
     try:
         hit = cache.get(key)
     except TypeError:
@@ -161,12 +175,18 @@ def _memo(cache: dict, key, compute, kind: str, valid):
 
 
 def _is_estimate(v) -> bool:
-    return (isinstance(v, dict) and set(v) == set(TOLERANCES)
-            and all(isinstance(x, (int, float)) and not isinstance(x, bool) and x >= 0 for x in v.values()))
+    return (
+        isinstance(v, dict)
+        and set(v) == set(TOLERANCES)
+        and all(
+            isinstance(x, (int, float)) and not isinstance(x, bool) and x >= 0 for x in v.values()
+        )
+    )
 
 
 def _is_count(v) -> bool:
     from .params import MAX_FLEXIBLE_MODES
+
     return isinstance(v, int) and not isinstance(v, bool) and 1 <= v <= MAX_FLEXIBLE_MODES
 
 
@@ -177,6 +197,7 @@ def _mode_responses(p, model, j: np.ndarray) -> list[tuple[np.ndarray, np.ndarra
     import scipy.signal  # deferred: importing scipy.signal takes ~0.6 s
     from .batch import simulate_batch
     from .discrete import discretize
+
     v, s = p.vehicle, p.suspension
     m, L, EI = float(v.mass), float(v.length), float(v.bending_stiffness)
     lam, w_half = _free_free(np.asarray(j, dtype=float))
@@ -184,29 +205,33 @@ def _mode_responses(p, model, j: np.ndarray) -> list[tuple[np.ndarray, np.ndarra
     omega = np.sqrt(EI / (m / L)) * (lam / L) ** 2
     c_mode = s.front.damping * w0**2 + s.rear.damping * w1**2
     k_mode = s.front.stiffness * w0**2 + s.rear.stiffness * w1**2
-    coef = np.column_stack([(w0 + w1) / 2, (w1 - w0) / L, w_half - (w0 + w1) / 2])   # (modes, 3)
+    coef = np.column_stack([(w0 + w1) / 2, (w1 - w0) / L, w_half - (w0 + w1) / 2])  # (modes, 3)
     quasi_static_done = p.model.basis == "augmented"
     dm = discretize(model.system, model.outputs, DT_S)
     names = _NAMES + ("susp_force_front", "susp_force_rear")
     # damper road-velocity coefficient of each corner whose damper stands on the road (no wheel)
-    c_road = np.array([0.0 if getattr(p.wheels, c).present else getattr(s, c).damping for c in ("front", "rear")])
+    c_road = np.array(
+        [0.0 if getattr(p.wheels, c).present else getattr(s, c).damping for c in ("front", "rear")]
+    )
     out = []
     for spec in ROADS:
         u = _road(spec, float(model.wheelbase))
-        if dm.n_inputs > 2:                       # actuator forces held at zero
+        if dm.n_inputs > 2:  # actuator forces held at zero
             u = np.hstack([u, np.zeros((len(u), dm.n_inputs - 2))])
         y = simulate_batch(dm, u, names=names, method="blocked").outputs
         F = y[:, 3:5] - y[0, 3:5]
-        F_jump = np.zeros_like(F)                 # c u' on step (t_{k-1}, t_k], constant under FOH
+        F_jump = np.zeros_like(F)  # c u' on step (t_{k-1}, t_k], constant under FOH
         F_jump[1:] = np.diff(u[:, :2], axis=0) / DT_S * c_road
-        F_cont = F - F_jump                       # continuous in time
+        F_cont = F - F_jump  # continuous in time
         resp = np.empty((len(lam), len(u), 3))
         for i in range(len(lam)):
             a0, a1 = omega[i] ** 2 + k_mode[i] / m, c_mode[i] / m
             f_jump = w0[i] * F_jump[:, 0] + w1[i] * F_jump[:, 1]
             f_cont = w0[i] * F_cont[:, 0] + w1[i] * F_cont[:, 1]
             b, a = _zoh_filter(a0, a1, 1.0 / m)
-            eta = scipy.signal.lfilter(b, a, np.r_[f_jump[1:], f_jump[-1:]])   # from f_jump over (t_{k-1}, t_k]
+            eta = scipy.signal.lfilter(
+                b, a, np.r_[f_jump[1:], f_jump[-1:]]
+            )  # from f_jump over (t_{k-1}, t_k]
             b, a = _foh_filter(a0, a1, 1.0 / m)
             eta += scipy.signal.lfilter(b, a, f_cont)
             if quasi_static_done:
@@ -221,7 +246,7 @@ def _worst(per_road, first: int) -> dict[str, float]:
     :func:`_mode_responses`' ``j``), worst of the roads."""
     worst = np.zeros(3)
     for resp, ref in per_road:
-        tail = resp[first:first + EXTRA_MODES].sum(axis=0)
+        tail = resp[first : first + EXTRA_MODES].sum(axis=0)
         worst = np.maximum(worst, np.linalg.norm(tail, axis=0) / np.where(ref > 0, ref, np.inf))
     return dict(zip(_NAMES, (float(x) for x in worst)))
 
@@ -247,27 +272,43 @@ def automatic_flexible_modes(params, build) -> int:
     segments, lumped masses) the count is :data:`AUTO_FALLBACK_MODES`. Cached on the parameters,
     in the process and between processes (:mod:`.disk_memo`).
     """
-    return _memo(_AUTO_CACHE, params, lambda: _choose_count(params, build), "auto-modes", _is_count)
+    return _memo(
+        _AUTO_CACHE, params, lambda: _choose_count(params, build), "auto-modes", _is_count
+    )
 
 
 def _choose_count(params, build) -> int:
     from .params import MAX_FLEXIBLE_MODES
+
     if params.general_chassis:
         return AUTO_FALLBACK_MODES
     # the passive vehicle: actuator inputs (forces at the spring attachments) do not change the count
-    probe_p = dataclasses.replace(params, model=dataclasses.replace(params.model, flexible_modes=AUTO_PROBE_MODES),
-                                  actuators=dataclasses.replace(params.actuators, enabled=False))
-    with _quiet():          # the probe's own accuracy is not the user's model: no estimate of it
+    probe_p = dataclasses.replace(
+        params,
+        model=dataclasses.replace(params.model, flexible_modes=AUTO_PROBE_MODES),
+        actuators=dataclasses.replace(params.actuators, enabled=False),
+    )
+    with _quiet():  # the probe's own accuracy is not the user's model: no estimate of it
         probe = build(probe_p)
-    per_road = _mode_responses(probe_p, probe, np.arange(AUTO_MIN_MODES + 1, MAX_FLEXIBLE_MODES + EXTRA_MODES + 1))
-    return next((c for c in range(AUTO_MIN_MODES, MAX_FLEXIBLE_MODES + 1)
-                 if _within(_worst(per_road, c - AUTO_MIN_MODES), AUTO_MARGIN)), MAX_FLEXIBLE_MODES)
+    per_road = _mode_responses(
+        probe_p, probe, np.arange(AUTO_MIN_MODES + 1, MAX_FLEXIBLE_MODES + EXTRA_MODES + 1)
+    )
+    return next(
+        (
+            c
+            for c in range(AUTO_MIN_MODES, MAX_FLEXIBLE_MODES + 1)
+            if _within(_worst(per_road, c - AUTO_MIN_MODES), AUTO_MARGIN)
+        ),
+        MAX_FLEXIBLE_MODES,
+    )
 
 
 _AUTO_CACHE: dict = {}
 
 
-_QUIET: contextvars.ContextVar[bool] = contextvars.ContextVar("flexride_accuracy_quiet", default=False)
+_QUIET: contextvars.ContextVar[bool] = contextvars.ContextVar(
+    "flexride_accuracy_quiet", default=False
+)
 
 
 @contextlib.contextmanager
@@ -284,6 +325,7 @@ def warn_if_inaccurate(model, stacklevel: int = 3) -> dict[str, float] | None:
     """Warn (RuntimeWarning) when the estimate times :data:`SAFETY` exceeds a tolerance; returns the
     estimate (None inside :func:`_quiet`: nothing is estimated there)."""
     from .params import MAX_FLEXIBLE_MODES
+
     if _QUIET.get():
         return None
     est = truncation_error_estimate(model)
@@ -292,13 +334,23 @@ def warn_if_inaccurate(model, stacklevel: int = 3) -> dict[str, float] | None:
     over = [k for k, e in est.items() if not _within({k: e})]
     if over:
         p = model.params.model
-        detail = ", ".join(f"{k} ~{100 * est[k]:.2g} % (tolerance {100 * TOLERANCES[k]:g} %)" for k in over)
+        detail = ", ".join(
+            f"{k} ~{100 * est[k]:.2g} % (tolerance {100 * TOLERANCES[k]:g} %)" for k in over
+        )
         warnings.warn(
             f"model.basis = {p.basis} with model.flexible_modes = {p.flexible_modes}: estimated truncation error "
             f"against a converged FEM at 1 kHz: {detail}; "
-            + (f"no count up to {MAX_FLEXIBLE_MODES} meets them here" if p.flexible_modes >= MAX_FLEXIBLE_MODES
-               else f"raise model.flexible_modes (max {MAX_FLEXIBLE_MODES})"
-               + (" or set it to 0 (automatic)" if p.basis == "augmented"
-                  else " or use model.basis: augmented (with model.flexible_modes 0: automatic)")),
-            RuntimeWarning, stacklevel=stacklevel)
+            + (
+                f"no count up to {MAX_FLEXIBLE_MODES} meets them here"
+                if p.flexible_modes >= MAX_FLEXIBLE_MODES
+                else f"raise model.flexible_modes (max {MAX_FLEXIBLE_MODES})"
+                + (
+                    " or set it to 0 (automatic)"
+                    if p.basis == "augmented"
+                    else " or use model.basis: augmented (with model.flexible_modes 0: automatic)"
+                )
+            ),
+            RuntimeWarning,
+            stacklevel=stacklevel,
+        )
     return est

@@ -38,6 +38,7 @@ Units: SI. Road elevation in m, ``omega`` in rad/s, time in s. Frequency respons
 (output unit) per metre of road elevation; impulse responses in (output unit) per (m s) of
 road impulse, i.e. (output unit)/s.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -128,11 +129,11 @@ def input_weights(omega_rad_s, input: InputSel = "front", delay_s: float = 0.0) 
 def _frf_matrix(system: SecondOrderSystem, outputs: OutputMap, w: np.ndarray) -> np.ndarray:
     """``H_y(jw)`` for every input column: complex array ``(n_omega, ny, m)``."""
     jw = 1j * w[:, None, None]
-    Z = system.K[None] - (w ** 2)[:, None, None] * system.M[None] + jw * system.C[None]
+    Z = system.K[None] - (w**2)[:, None, None] * system.M[None] + jw * system.C[None]
     F = system.K_in[None] + jw * system.C_in[None]
-    Hq = np.linalg.solve(Z, F)                                      # (nw, n, m)
-    Cy = outputs.Cq[None] + jw * outputs.Cv[None] - (w ** 2)[:, None, None] * outputs.Ca[None]
-    return Cy @ Hq + outputs.Du[None] + jw * outputs.Ddu[None]      # (nw, ny, m)
+    Hq = np.linalg.solve(Z, F)  # (nw, n, m)
+    Cy = outputs.Cq[None] + jw * outputs.Cv[None] - (w**2)[:, None, None] * outputs.Ca[None]
+    return Cy @ Hq + outputs.Du[None] + jw * outputs.Ddu[None]  # (nw, ny, m)
 
 
 # ---------------------------------------------------------------------------
@@ -162,7 +163,7 @@ class FrfResult(NamedColumns):
     delay_s: float
 
     _names_field = "output_names"
-    _values_field = "H"      # result["bounce"]: (n_omega,) complex
+    _values_field = "H"  # result["bounce"]: (n_omega,) complex
 
     @property
     def magnitude(self) -> np.ndarray:
@@ -176,8 +177,14 @@ class FrfResult(NamedColumns):
 
 
 @accepts_model
-def frf(model, omega_rad_s, *, input: InputSel = "front", wheelbase_m: float | None = None,
-        speed_mps: float | None = None) -> FrfResult:
+def frf(
+    model,
+    omega_rad_s,
+    *,
+    input: InputSel = "front",
+    wheelbase_m: float | None = None,
+    speed_mps: float | None = None,
+) -> FrfResult:
     """Frequency response ``H(jw)`` of all outputs, computed directly (no time stepping).
 
     Parameters
@@ -216,12 +223,18 @@ def frf(model, omega_rad_s, *, input: InputSel = "front", wheelbase_m: float | N
         tau = _delay(input, wheelbase_m, speed_mps)
         Hm = _frf_matrix(system, outputs, w)
         weights = np.zeros((w.size, system.n_inputs), dtype=complex)
-        weights[:, :2] = input_weights(w, input, tau)       # the other inputs (forces) at 0
+        weights[:, :2] = input_weights(w, input, tau)  # the other inputs (forces) at 0
         H = np.einsum("wym,wm->wy", Hm, weights)
     H.setflags(write=False)
     w.setflags(write=False)
-    return FrfResult(omega=w, H=H, output_names=outputs.names, output_units=outputs.units,
-                     input=input, delay_s=tau)
+    return FrfResult(
+        omega=w,
+        H=H,
+        output_names=outputs.names,
+        output_units=outputs.units,
+        input=input,
+        delay_s=tau,
+    )
 
 
 # ---------------------------------------------------------------------------
@@ -280,8 +293,15 @@ def _propagate(Phi: np.ndarray, z0: np.ndarray, n: int) -> np.ndarray:
 
 
 @accepts_model
-def impulse_response(model, duration_s: float, dt: float, *, input: InputSel = "front",
-                     wheelbase_m: float | None = None, speed_mps: float | None = None) -> ImpulseResult:
+def impulse_response(
+    model,
+    duration_s: float,
+    dt: float,
+    *,
+    input: InputSel = "front",
+    wheelbase_m: float | None = None,
+    speed_mps: float | None = None,
+) -> ImpulseResult:
     """Exact (sampled) response of all outputs to a unit road impulse.
 
     Method: with the shifted state ``z~ = z - B1 u`` of :mod:`.discrete`, a Dirac
@@ -315,27 +335,37 @@ def impulse_response(model, duration_s: float, dt: float, *, input: InputSel = "
     # (input column, impulse time): front at 0, rear at 0 alone or at tau behind the front
     hits = {"front": [(0, 0.0)], "rear": [(1, 0.0)], "both": [(0, 0.0), (1, tau)]}[input]
     for j, tj in hits:
-        k0 = int(math.ceil(tj / dm.dt - 1e-9))          # first sample at or after t_j
+        k0 = int(math.ceil(tj / dm.dt - 1e-9))  # first sample at or after t_j
         if k0 >= N:
             continue
         z0 = dm.B[:, j]
         offset = k0 * dm.dt - tj
         if offset > 0.0:
             z0 = scipy.linalg.expm(dm.A * offset) @ z0
-        Z = _propagate(dm.Phi, z0[:, None], N - k0)[..., 0]   # (N - k0, nz)
+        Z = _propagate(dm.Phi, z0[:, None], N - k0)[..., 0]  # (N - k0, nz)
         y[k0:] += Z @ dm.Cz.T
     for a in (t, y):
         a.setflags(write=False)
-    return ImpulseResult(t=t, y=y, direct=np.array(dm.Ds), direct_derivative=np.array(dm.Dd),
-                         output_names=outputs.names, output_units=outputs.units,
-                         input=input, delay_s=tau, dt=dm.dt)
+    return ImpulseResult(
+        t=t,
+        y=y,
+        direct=np.array(dm.Ds),
+        direct_derivative=np.array(dm.Dd),
+        output_names=outputs.names,
+        output_units=outputs.units,
+        input=input,
+        delay_s=tau,
+        dt=dm.dt,
+    )
 
 
 # ---------------------------------------------------------------------------
 # sine response
 
 
-def fit_sinusoid(t, y, omega_rad_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def fit_sinusoid(
+    t, y, omega_rad_s: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Least-squares fit ``y ~ a sin(w t + phi) + c`` of each column of ``y`` (N, ny).
 
     Returns ``(amplitude, phase_rad, offset, residual)`` (each (ny,)); ``residual`` is the RMS
@@ -352,7 +382,9 @@ def fit_sinusoid(t, y, omega_rad_s: float) -> tuple[np.ndarray, np.ndarray, np.n
     phase = np.arctan2(b, a)
     rms = np.sqrt(np.mean((y2 - X @ coef) ** 2, axis=0))
     with np.errstate(divide="ignore", invalid="ignore"):
-        resid = np.where(amp > 0, rms / np.where(amp > 0, amp, 1.0), np.where(rms > 0, np.inf, 0.0))
+        resid = np.where(
+            amp > 0, rms / np.where(amp > 0, amp, 1.0), np.where(rms > 0, np.inf, 0.0)
+        )
     return amp, phase, c, resid
 
 
@@ -398,8 +430,10 @@ class SineResult(NamedColumns):
 
 def _sine_road(t: np.ndarray, amplitude: float, w: float, input: str, tau: float) -> np.ndarray:
     """[front, rear] road for a sine that starts at t = 0 (zero before: the road is flat)."""
+
     def s(tt):
         return np.where(tt >= 0.0, amplitude * np.sin(w * tt), 0.0)
+
     u = np.zeros((len(t), 2))
     if input in ("front", "both"):
         u[:, 0] = s(t)
@@ -416,9 +450,18 @@ def _simulate(dm: DiscreteModel, u: np.ndarray) -> np.ndarray:
 
 
 @accepts_model
-def sine_response(model, amplitude_m: float, omega_rad_s: float, duration_s: float, dt: float, *,
-                  input: InputSel = "front", wheelbase_m: float | None = None,
-                  speed_mps: float | None = None, n_periods: int = 4) -> SineResult:
+def sine_response(
+    model,
+    amplitude_m: float,
+    omega_rad_s: float,
+    duration_s: float,
+    dt: float,
+    *,
+    input: InputSel = "front",
+    wheelbase_m: float | None = None,
+    speed_mps: float | None = None,
+    n_periods: int = 4,
+) -> SineResult:
     """Time response to a road sine with the discretized model, and its steady state.
 
     The road is ``A sin(w t)`` for ``t >= 0`` (0 before) at the front (``'front'``,
@@ -459,23 +502,41 @@ def sine_response(model, amplitude_m: float, omega_rad_s: float, duration_s: flo
     n_periods = int(n_periods)
     if n_periods < 1:
         raise ValueError("n_periods must be >= 1")
-    dm = discretize(system, outputs, dt, acceleration_output="instant")   # the sample values the notes describe
+    dm = discretize(
+        system, outputs, dt, acceleration_output="instant"
+    )  # the sample values the notes describe
     N = int(round(float(duration_s) / dm.dt)) + 1
     t = np.arange(N) * dm.dt
     window = n_periods * 2.0 * math.pi / w
     t_start = t[-1] - window
     if t_start < (tau if input == "both" else 0.0):
-        raise ValueError(f"duration_s = {duration_s} s leaves no {n_periods} steady periods "
-                         f"(window {window:.4g} s, rear delay {tau:.4g} s)")
+        raise ValueError(
+            f"duration_s = {duration_s} s leaves no {n_periods} steady periods "
+            f"(window {window:.4g} s, rear delay {tau:.4g} s)"
+        )
     u = _sine_road(t, A, w, input, tau)
     y = _simulate(dm, u)
     sel = t >= t_start - 1e-12
     amp, ph, off, res = fit_sinusoid(t[sel], y[sel], w)
     for a in (t, u, y, amp, ph, off, res):
         a.setflags(write=False)
-    return SineResult(t=t, u=u, y=y, output_names=outputs.names, output_units=outputs.units,
-                      omega=w, amplitude_in=A, amplitude=amp, phase_rad=ph, offset=off,
-                      fit_residual=res, input=input, delay_s=tau, n_periods=n_periods, dt=dm.dt)
+    return SineResult(
+        t=t,
+        u=u,
+        y=y,
+        output_names=outputs.names,
+        output_units=outputs.units,
+        omega=w,
+        amplitude_in=A,
+        amplitude=amp,
+        phase_rad=ph,
+        offset=off,
+        fit_residual=res,
+        input=input,
+        delay_s=tau,
+        n_periods=n_periods,
+        dt=dm.dt,
+    )
 
 
 # ---------------------------------------------------------------------------
@@ -490,24 +551,42 @@ def _flexible_params(params: RideParams, n_modes: int) -> RideParams:
     if n_modes < 1:
         raise ValueError(f"n_modes must be >= 1, got {n_modes}")
     basis = "fem" if params.model.basis == "fem" else "analytical"
-    return dataclasses.replace(params, model=dataclasses.replace(
-        params.model, type="flexible", flexible_modes=n_modes, basis=basis))
+    return dataclasses.replace(
+        params,
+        model=dataclasses.replace(
+            params.model, type="flexible", flexible_modes=n_modes, basis=basis
+        ),
+    )
 
 
-def _sub_system(system: SecondOrderSystem, outputs: OutputMap,
-                idx: Sequence[int]) -> tuple[SecondOrderSystem, OutputMap]:
+def _sub_system(
+    system: SecondOrderSystem, outputs: OutputMap, idx: Sequence[int]
+) -> tuple[SecondOrderSystem, OutputMap]:
     ix = np.asarray(idx)
     sub = SecondOrderSystem(
-        M=system.M[np.ix_(ix, ix)], C=system.C[np.ix_(ix, ix)], K=system.K[np.ix_(ix, ix)],
-        K_in=system.K_in[ix], C_in=system.C_in[ix],
-        dof_names=tuple(system.dof_names[i] for i in ix), input_names=system.input_names)
-    out = OutputMap(names=outputs.names, Cq=outputs.Cq[:, ix], Cv=outputs.Cv[:, ix],
-                    Ca=outputs.Ca[:, ix], Du=outputs.Du, Ddu=outputs.Ddu, units=outputs.units)
+        M=system.M[np.ix_(ix, ix)],
+        C=system.C[np.ix_(ix, ix)],
+        K=system.K[np.ix_(ix, ix)],
+        K_in=system.K_in[ix],
+        C_in=system.C_in[ix],
+        dof_names=tuple(system.dof_names[i] for i in ix),
+        input_names=system.input_names,
+    )
+    out = OutputMap(
+        names=outputs.names,
+        Cq=outputs.Cq[:, ix],
+        Cv=outputs.Cv[:, ix],
+        Ca=outputs.Ca[:, ix],
+        Du=outputs.Du,
+        Ddu=outputs.Ddu,
+        units=outputs.units,
+    )
     return sub, out
 
 
-def paper_per_mode_systems(params: RideParams, n_modes: int = 4
-                           ) -> tuple[tuple[SecondOrderSystem, OutputMap], ...]:
+def paper_per_mode_systems(
+    params: RideParams, n_modes: int = 4
+) -> tuple[tuple[SecondOrderSystem, OutputMap], ...]:
     """PAPER'S ERROR (eq. 32-37), not physics: the ``n_modes`` separate 3-DOF systems.
 
     System ``i`` is the ``[y, theta, eta_i]`` sub-block (rows and columns) of the coupled
@@ -550,8 +629,9 @@ class PaperPerModeResult(NamedColumns):
     _values_field = "y"
 
 
-def paper_per_mode_response(params: RideParams, u, dt: float, n_modes: int = 4
-                            ) -> PaperPerModeResult:
+def paper_per_mode_response(
+    params: RideParams, u, dt: float, n_modes: int = 4
+) -> PaperPerModeResult:
     """REPRODUCES THE PAPER'S ERROR (eq. 36-37, model.md §8.3), not physics.
 
     Solves one 3-DOF system ``[y, theta, eta_i]`` per bending mode
@@ -574,23 +654,38 @@ def paper_per_mode_response(params: RideParams, u, dt: float, n_modes: int = 4
     t = np.arange(u.shape[0]) * float(dt)
     for a in (t, y, per_mode):
         a.setflags(write=False)
-    return PaperPerModeResult(t=t, y=y, per_mode=per_mode, output_names=outm.names,
-                              output_units=outm.units)
+    return PaperPerModeResult(
+        t=t, y=y, per_mode=per_mode, output_names=outm.names, output_units=outm.units
+    )
 
 
-def paper_per_mode_frf(params: RideParams, omega_rad_s, n_modes: int = 4, *,
-                       input: InputSel = "front", wheelbase_m: float | None = None,
-                       speed_mps: float | None = None) -> FrfResult:
+def paper_per_mode_frf(
+    params: RideParams,
+    omega_rad_s,
+    n_modes: int = 4,
+    *,
+    input: InputSel = "front",
+    wheelbase_m: float | None = None,
+    speed_mps: float | None = None,
+) -> FrfResult:
     """REPRODUCES THE PAPER'S ERROR (model.md §8.3), not physics: the sum of the FRFs of the
     per-mode 3-DOF systems (the frequency-domain counterpart of
     :func:`paper_per_mode_response`; e.g. its bounce tends to ``n_modes`` at w -> 0)."""
-    res = [frf(s, o, omega_rad_s, input=input, wheelbase_m=wheelbase_m, speed_mps=speed_mps)
-           for s, o in paper_per_mode_systems(params, n_modes)]
+    res = [
+        frf(s, o, omega_rad_s, input=input, wheelbase_m=wheelbase_m, speed_mps=speed_mps)
+        for s, o in paper_per_mode_systems(params, n_modes)
+    ]
     H = sum(r.H for r in res)
     H.setflags(write=False)
     r0 = res[0]
-    return FrfResult(omega=r0.omega, H=H, output_names=r0.output_names,
-                     output_units=r0.output_units, input=input, delay_s=r0.delay_s)
+    return FrfResult(
+        omega=r0.omega,
+        H=H,
+        output_names=r0.output_names,
+        output_units=r0.output_units,
+        input=input,
+        delay_s=r0.delay_s,
+    )
 
 
 def paper_rigid_params(params: RideParams) -> RideParams:
@@ -602,11 +697,12 @@ def paper_rigid_params(params: RideParams) -> RideParams:
     vehicle (the paper's "sluggish rigid pitch").
     """
     v = params.vehicle
-    J_end = v.mass * v.length ** 2 / 3.0
+    J_end = v.mass * v.length**2 / 3.0
     return dataclasses.replace(
         params,
         vehicle=dataclasses.replace(v, pitch_inertia=J_end, cg_position=v.length / 2.0),
-        model=dataclasses.replace(params.model, type="rigid"))
+        model=dataclasses.replace(params.model, type="rigid"),
+    )
 
 
 def paper_rigid_model(params: RideParams):

@@ -30,6 +30,7 @@ the beam is 1, ``W`` dimensionless) with the sign chosen so that ``W(0) > 0``
 (or ``W'(0) > 0`` when ``W(0)`` is ~0). The chordless shape is
 ``V(x) = W(x) - W(0) - (W(L) - W(0)) x / L`` (model.md §2), ``V(0) = V(L) = 0``.
 """
+
 from __future__ import annotations
 
 import functools
@@ -38,8 +39,15 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import brentq
 
-from .beam import (MAX_MODES, ChordlessBasis, augmenting_transform, beam_key, check_count, gauss_legendre,
-                   spring_beam_eig)
+from .beam import (
+    MAX_MODES,
+    ChordlessBasis,
+    augmenting_transform,
+    beam_key,
+    check_count,
+    gauss_legendre,
+    spring_beam_eig,
+)
 from .params import Suspension, Vehicle
 
 __all__ = [
@@ -84,11 +92,12 @@ def _boundary_matrix(lam: float, beta1: float, beta2: float, end: str) -> np.nda
     xa = np.array([a])
     l3 = lam**3
     rows = [
-        _basis(lam, a, x0, 2)[0] / lam**2,                                   # W''(0) = 0
-        _basis(lam, a, x0, 3)[0] / l3 + beta1 / l3 * _basis(lam, a, x0, 0)[0],  # W'''(0) + beta1 W(0) = 0
+        _basis(lam, a, x0, 2)[0] / lam**2,  # W''(0) = 0
+        _basis(lam, a, x0, 3)[0] / l3
+        + beta1 / l3 * _basis(lam, a, x0, 0)[0],  # W'''(0) + beta1 W(0) = 0
     ]
     if end == "spring":
-        rows.append(_basis(lam, a, xa, 2)[0] / lam**2)                       # W''(1) = 0
+        rows.append(_basis(lam, a, xa, 2)[0] / lam**2)  # W''(1) = 0
         rows.append(_basis(lam, a, xa, 3)[0] / l3 - beta2 / l3 * _basis(lam, a, xa, 0)[0])
     elif end == "sym":
         rows.append(_basis(lam, a, xa, 1)[0] / lam)
@@ -102,7 +111,9 @@ def _boundary_matrix(lam: float, beta1: float, beta2: float, end: str) -> np.nda
     return D / np.max(np.abs(D), axis=1, keepdims=True)
 
 
-def characteristic_determinant(lam: float, beta1: float, beta2: float, end: str = "spring") -> float:
+def characteristic_determinant(
+    lam: float, beta1: float, beta2: float, end: str = "spring"
+) -> float:
     """Row-scaled characteristic determinant at ``lam = k L`` (dimensionless, O(1)).
 
     ``beta1 = k1 L^3 / (E I)``, ``beta2 = k2 L^3 / (E I)``. Zero exactly at the
@@ -140,7 +151,9 @@ def _roots_in(grid: np.ndarray, f) -> list[float]:
         if fa == 0.0:
             roots.append(a)
         elif fa * fb < 0.0:
-            roots.append(brentq(f, a, b, xtol=1e-15 * b, rtol=4 * np.finfo(float).eps, maxiter=200))
+            roots.append(
+                brentq(f, a, b, xtol=1e-15 * b, rtol=4 * np.finfo(float).eps, maxiter=200)
+            )
     return roots
 
 
@@ -151,7 +164,9 @@ def _fem_lambdas(m: float, L: float, EI: float, k1: float, k2: float, count: int
     return L * (m / L * w**2 / EI) ** 0.25
 
 
-def _lambdas(m: float, L: float, EI: float, k1: float, k2: float, count: int) -> list[tuple[float, str]]:
+def _lambdas(
+    m: float, L: float, EI: float, k1: float, k2: float, count: int
+) -> list[tuple[float, str]]:
     """First ``count`` eigenvalues lam (ascending) with the problem they solve."""
     b1, b2 = k1 * L**3 / EI, k2 * L**3 / EI
     lam_fem = _fem_lambdas(m, L, EI, k1, k2, count)
@@ -172,11 +187,15 @@ def _lambdas(m: float, L: float, EI: float, k1: float, k2: float, count: int) ->
                 found += [(r, end) for r in new if all(abs(r - q) > 1e-12 * r for q, _ in found)]
             found.sort()
     if len(found) < count:
-        raise RuntimeError(f"analytical root search found {len(found)} of {count} modes "
-                           f"(k1 L^3/EI = {b1:.3g}, k2 L^3/EI = {b2:.3g})")
+        raise RuntimeError(
+            f"analytical root search found {len(found)} of {count} modes "
+            f"(k1 L^3/EI = {b1:.3g}, k2 L^3/EI = {b2:.3g})"
+        )
     lams = np.array([r for r, _ in found[:count]])
     if np.any(np.diff(lams) <= 0) or not np.allclose(lams, lam_fem[:count], rtol=2e-2):
-        raise RuntimeError(f"analytical roots {lams} disagree with the FEM estimate {lam_fem[:count]}")
+        raise RuntimeError(
+            f"analytical roots {lams} disagree with the FEM estimate {lam_fem[:count]}"
+        )
     return found[:count]
 
 
@@ -250,11 +269,15 @@ def _make_mode(lam: float, end: str, b1: float, b2: float, L: float, omega: floa
 
 
 @functools.lru_cache(maxsize=64)
-def _modes_cached(m: float, L: float, EI: float, k1: float, k2: float, count: int) -> tuple[BeamMode, ...]:
+def _modes_cached(
+    m: float, L: float, EI: float, k1: float, k2: float, count: int
+) -> tuple[BeamMode, ...]:
     b1, b2 = k1 * L**3 / EI, k2 * L**3 / EI
     c = np.sqrt(EI / (m / L)) / L**2  # omega = c lam^2
-    return tuple(_make_mode(lam, end, b1, b2, L, c * lam**2)
-                 for lam, end in _lambdas(m, L, EI, k1, k2, count))
+    return tuple(
+        _make_mode(lam, end, b1, b2, L, c * lam**2)
+        for lam, end in _lambdas(m, L, EI, k1, k2, count)
+    )
 
 
 def mode_shapes(vehicle: Vehicle, suspension: Suspension, count: int) -> tuple[BeamMode, ...]:
@@ -296,8 +319,10 @@ def _chordless_cached(m, L, EI, k1, k2, n, augmented=False) -> ChordlessBasis:
     # residual is tiny and they drift to ~1e-6 at 20-38 modes).
     T = np.eye(len(modes))
     if augmented:
-        T = augmenting_transform(np.sqrt(wt)[:, None] * np.stack([md.v(x) for md in modes], axis=1))
-        T[:, :2] *= np.sqrt(L)                  # unit r.m.s. over the beam, like the bending shapes
+        T = augmenting_transform(
+            np.sqrt(wt)[:, None] * np.stack([md.v(x) for md in modes], axis=1)
+        )
+        T[:, :2] *= np.sqrt(L)  # unit r.m.s. over the beam, like the bending shapes
     V = np.stack([md.v(x) for md in modes], axis=1) @ T
     Vdd = np.stack([md.w_dd(x) for md in modes], axis=1) @ T
     arrays = dict(
@@ -313,11 +338,17 @@ def _chordless_cached(m, L, EI, k1, k2, n, augmented=False) -> ChordlessBasis:
     def shapes(xq: np.ndarray) -> np.ndarray:
         return np.stack([md.v(xq) for md in modes], axis=1) @ T
 
-    return ChordlessBasis(length=L, shape_function=shapes, source="augmented" if augmented else "analytical",
-                          **arrays)
+    return ChordlessBasis(
+        length=L,
+        shape_function=shapes,
+        source="augmented" if augmented else "analytical",
+        **arrays,
+    )
 
 
-def chordless_basis(vehicle: Vehicle, suspension: Suspension, n: int, augmented: bool = False) -> ChordlessBasis:
+def chordless_basis(
+    vehicle: Vehicle, suspension: Suspension, n: int, augmented: bool = False
+) -> ChordlessBasis:
     """Chordless shapes of the first ``n`` BENDING modes (free modes 3 .. n+2).
 
     With ``augmented`` the chordless parts of the two rigid-like modes are added in
@@ -330,5 +361,6 @@ def chordless_basis(vehicle: Vehicle, suspension: Suspension, n: int, augmented:
     Integrals by composite 20-point Gauss-Legendre (one panel per ~3 rad of
     ``k x``), accurate to ~1e-13 relative. Cached on (m, L, E I, k1, k2, n).
     """
-    return _chordless_cached(*beam_key(vehicle, suspension), check_count(n, "model.flexible_modes"),
-                             bool(augmented))
+    return _chordless_cached(
+        *beam_key(vehicle, suspension), check_count(n, "model.flexible_modes"), bool(augmented)
+    )

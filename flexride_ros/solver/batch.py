@@ -33,6 +33,7 @@ Products along the time axis are issued in BLAS-single-threaded blocks (see
 ``_BLAS_BLOCK_MNK``). ``"auto"`` prefers modal because it is the fastest of the methods on
 the ride models (docs/measurements.md, "Batch method"; ``make bench``).
 """
+
 from __future__ import annotations
 
 import math
@@ -78,8 +79,10 @@ class BatchResult(NamedColumns):
     def __repr__(self) -> str:
         n = len(self.time)
         span = f", t={self.time[0]:g}..{self.time[-1]:g} s" if n else ""
-        return (f"BatchResult(samples={n}, outputs={names_summary(self.names)}, dt={self.dt:g} s{span}, "
-                f"method={self.method})")
+        return (
+            f"BatchResult(samples={n}, outputs={names_summary(self.names)}, dt={self.dt:g} s{span}, "
+            f"method={self.method})"
+        )
 
     def to_pandas(self):
         """The outputs as a ``pandas.DataFrame``: one column per output, indexed by ``time_s``.
@@ -89,8 +92,11 @@ class BatchResult(NamedColumns):
         """
         import pandas as pd
 
-        frame = pd.DataFrame(np.array(self.outputs), columns=list(self.names),
-                             index=pd.Index(np.array(self.time), name="time_s"))
+        frame = pd.DataFrame(
+            np.array(self.outputs),
+            columns=list(self.names),
+            index=pd.Index(np.array(self.time), name="time_s"),
+        )
         frame.attrs["units"] = dict(zip(self.names, self.units))
         frame.attrs["dt_s"] = self.dt
         return frame
@@ -105,12 +111,12 @@ class ModalDecomposition:
     coordinate ``s = [w_real, Re w_pair, Im w_pair]`` the shifted state is ``z~ = R s``.
     """
 
-    lam: np.ndarray      # (n_real + n_pair,) complex, real poles first
-    W: np.ndarray        # (n_real + n_pair, nz) rows of V^-1 for the kept poles
-    R: np.ndarray        # (nz, nz) real reconstruction z~ = R s
+    lam: np.ndarray  # (n_real + n_pair,) complex, real poles first
+    W: np.ndarray  # (n_real + n_pair, nz) rows of V^-1 for the kept poles
+    R: np.ndarray  # (nz, nz) real reconstruction z~ = R s
     n_real: int
     n_pair: int
-    cond: float          # 2-norm condition number of the (balanced) eigenvector matrix
+    cond: float  # 2-norm condition number of the (balanced) eigenvector matrix
 
 
 def modal_decomposition(Phi: np.ndarray) -> ModalDecomposition:
@@ -145,8 +151,10 @@ def _check_u(dm: DiscreteModel, u) -> np.ndarray:
     if arr.ndim == 1 and m == 1:
         arr = arr[:, None]
     if arr.ndim != 2 or arr.shape[1] != m or arr.shape[0] < 1:
-        raise ValueError(f"u must have shape (N, {m}) [{', '.join(dm.input_names)}] with N >= 1, "
-                         f"got {arr.shape}")
+        raise ValueError(
+            f"u must have shape (N, {m}) [{', '.join(dm.input_names)}] with N >= 1, "
+            f"got {arr.shape}"
+        )
     if not np.all(np.isfinite(arr)):
         raise ValueError("u holds non-finite values")
     return np.ascontiguousarray(arr)
@@ -159,6 +167,7 @@ def _check_u(dm: DiscreteModel, u) -> np.ndarray:
 # caller; rows are contiguous, so the lfilter outputs are written without strides.  Other
 # large temporaries are preallocated once per run as well: first-touch page faults of fresh
 # arrays cost more than the arithmetic (docs/measurements.md, "Batch buffers").
+
 
 def _chunks(N: int, chunk: int) -> Iterator[tuple[int, int]]:
     for k0 in range(1, N, chunk):
@@ -178,7 +187,7 @@ def _mm_tall(A: np.ndarray, B: np.ndarray, out: np.ndarray) -> None:
     cost = A.shape[1] * B.shape[1] * (4 if np.iscomplexobj(A) or np.iscomplexobj(B) else 1)
     step = max(32, _BLAS_BLOCK_MNK // max(1, cost))
     for i in range(0, A.shape[0], step):
-        np.matmul(A[i:i + step], B, out=out[i:i + step])
+        np.matmul(A[i : i + step], B, out=out[i : i + step])
 
 
 def _mm_wide(A: np.ndarray, B: np.ndarray, out: np.ndarray) -> None:
@@ -186,25 +195,27 @@ def _mm_wide(A: np.ndarray, B: np.ndarray, out: np.ndarray) -> None:
     cost = A.shape[0] * A.shape[1] * (4 if np.iscomplexobj(A) or np.iscomplexobj(B) else 1)
     step = max(32, _BLAS_BLOCK_MNK // max(1, cost))
     for i in range(0, B.shape[1], step):
-        np.matmul(A, B[:, i:i + step], out=out[:, i:i + step])
+        np.matmul(A, B[:, i : i + step], out=out[:, i : i + step])
 
 
 def _fill_inputs(XT: np.ndarray, u: np.ndarray, k0: int, k1: int, nz: int) -> None:
     m = u.shape[1]
-    XT[nz:nz + m, :k1 - k0] = u[k0:k1].T
-    XT[nz + m:, :k1 - k0] = u[k0 - 1:k1 - 1].T
+    XT[nz : nz + m, : k1 - k0] = u[k0:k1].T
+    XT[nz + m :, : k1 - k0] = u[k0 - 1 : k1 - 1].T
 
 
-def _modal_states(md: ModalDecomposition, dm: DiscreteModel, u: np.ndarray, zt0: np.ndarray,
-                  XT: np.ndarray) -> Iterator[tuple[int, int]]:
+def _modal_states(
+    md: ModalDecomposition, dm: DiscreteModel, u: np.ndarray, zt0: np.ndarray, XT: np.ndarray
+) -> Iterator[tuple[int, int]]:
     import scipy.signal  # deferred: importing scipy.signal takes ~0.6 s
+
     nr, npair = md.n_real, md.n_pair
     nz = dm.n_state
     chunk = XT.shape[1]
     # Drive e_k = P1 u_k + P0 u_{k-1} = P [u_k; u_{k-1}], one product per chunk.
     P = np.hstack([md.W @ dm.G1, md.W @ dm.G0])
     e = np.empty((nr + npair, chunk), dtype=complex)
-    w = md.W @ zt0                     # modal state at the sample before the chunk
+    w = md.W @ zt0  # modal state at the sample before the chunk
     lam = md.lam
     a_real = [np.array([1.0, -lam[i].real]) for i in range(nr)]
     a_cplx = [np.array([1.0, -lam[i]]) for i in range(nr, nr + npair)]
@@ -214,7 +225,9 @@ def _modal_states(md: ModalDecomposition, dm: DiscreteModel, u: np.ndarray, zt0:
         _fill_inputs(XT, u, k0, k1, nz)
         _mm_wide(P, XT[nz:, :n], e[:, :n])
         for i in range(nr):
-            y, _ = scipy.signal.lfilter(one, a_real[i], e[i, :n].real, zi=[lam[i].real * w[i].real])
+            y, _ = scipy.signal.lfilter(
+                one, a_real[i], e[i, :n].real, zi=[lam[i].real * w[i].real]
+            )
             XT[i, :n] = y
             w[i] = y[-1]
         for j in range(npair):
@@ -235,13 +248,14 @@ def _matrix_powers(Phi: np.ndarray, L: int) -> np.ndarray:
     return P
 
 
-def _blocked_states(dm: DiscreteModel, u: np.ndarray, zt0: np.ndarray,
-                    XT: np.ndarray) -> Iterator[tuple[int, int]]:
+def _blocked_states(
+    dm: DiscreteModel, u: np.ndarray, zt0: np.ndarray, XT: np.ndarray
+) -> Iterator[tuple[int, int]]:
     Phi, nz = dm.Phi, dm.n_state
     chunk = XT.shape[1]
     L = max(8, int(math.sqrt(chunk)))
-    P = _matrix_powers(Phi, L)                    # P[j] = Phi^(j+1)
-    G = np.hstack([dm.G1, dm.G0])                 # drive d_k = G [u_k; u_{k-1}]
+    P = _matrix_powers(Phi, L)  # P[j] = Phi^(j+1)
+    G = np.hstack([dm.G1, dm.G0])  # drive d_k = G [u_k; u_{k-1}]
     nbmax = -(-chunk // L)
     # Column layout: d[:, b, j] is sample j of block b.
     d = np.empty((nz, nbmax * L))
@@ -253,8 +267,8 @@ def _blocked_states(dm: DiscreteModel, u: np.ndarray, zt0: np.ndarray,
         nb = -(-n // L)
         _fill_inputs(XT, u, k0, k1, nz)
         _mm_wide(G, XT[nz:, :n], d[:, :n])
-        d[:, n:nb * L] = 0.0
-        d3 = d[:, :nb * L].reshape(nz, nb, L)
+        d[:, n : nb * L] = 0.0
+        d3 = d[:, : nb * L].reshape(nz, nb, L)
         # Local zero-state response inside each block, all blocks at once (in place).
         for j in range(1, L):
             np.matmul(Phi, d3[:, :, j - 1], out=tmp[:, :nb])
@@ -273,10 +287,12 @@ def _blocked_states(dm: DiscreteModel, u: np.ndarray, zt0: np.ndarray,
         yield k0, k1
 
 
-def _dlsim_states(dm: DiscreteModel, u: np.ndarray, zt0: np.ndarray,
-                  XT: np.ndarray) -> Iterator[tuple[int, int]]:
+def _dlsim_states(
+    dm: DiscreteModel, u: np.ndarray, zt0: np.ndarray, XT: np.ndarray
+) -> Iterator[tuple[int, int]]:
     # Standard form: xi_k = z~_k - G1 u_k  ->  xi_{k+1} = Phi xi_k + (G0 + Phi G1) u_k.
     import scipy.signal  # deferred: importing scipy.signal takes ~0.6 s
+
     nz, m = dm.n_state, dm.n_inputs
     if len(u) < 2:
         return
@@ -286,11 +302,12 @@ def _dlsim_states(dm: DiscreteModel, u: np.ndarray, zt0: np.ndarray,
     zt = xi + u @ dm.G1.T
     for k0, k1 in _chunks(len(u), XT.shape[1]):
         _fill_inputs(XT, u, k0, k1, nz)
-        XT[:nz, :k1 - k0] = zt[k0:k1].T
+        XT[:nz, : k1 - k0] = zt[k0:k1].T
         yield k0, k1
 
 
 # ---- public entry point -----------------------------------------------------------------
+
 
 def _check_arguments(dm: DiscreteModel, method: str, chunk) -> int:
     """``chunk`` as an int, after checking ``dm``, ``method`` and ``chunk`` (TypeError,
@@ -304,8 +321,9 @@ def _check_arguments(dm: DiscreteModel, method: str, chunk) -> int:
     return int(chunk)
 
 
-def _choose_method(dm: DiscreteModel, method: str, cond_limit: float
-                   ) -> tuple[str, ModalDecomposition | None]:
+def _choose_method(
+    dm: DiscreteModel, method: str, cond_limit: float
+) -> tuple[str, ModalDecomposition | None]:
     """``(method used, modal decomposition or None)``: ``"auto"`` is ``"modal"`` while
     ``cond(V) <= cond_limit``, else ``"blocked"``; an explicit ``"modal"`` over the limit
     raises ValueError."""
@@ -315,8 +333,10 @@ def _choose_method(dm: DiscreteModel, method: str, cond_limit: float
     if md.cond <= cond_limit:
         return "modal", md
     if method == "modal":
-        raise ValueError(f"method='modal': eigenvector matrix of Phi is ill-conditioned "
-                         f"(cond {md.cond:.3g} > cond_limit {cond_limit:.3g}); use 'blocked'")
+        raise ValueError(
+            f"method='modal': eigenvector matrix of Phi is ill-conditioned "
+            f"(cond {md.cond:.3g} > cond_limit {cond_limit:.3g}); use 'blocked'"
+        )
     return "blocked", md
 
 
@@ -325,10 +345,17 @@ def _output_array(out: np.ndarray | None, N: int, ny: int) -> np.ndarray:
     that shape (else ValueError)."""
     if out is None:
         return np.empty((N, ny))
-    if (not isinstance(out, np.ndarray) or out.shape != (N, ny) or out.dtype != np.float64
-            or not out.flags.c_contiguous or not out.flags.writeable):
-        raise ValueError(f"out must be a writeable C-contiguous float64 array of shape "
-                         f"({N}, {ny}), got {getattr(out, 'shape', type(out))}")
+    if (
+        not isinstance(out, np.ndarray)
+        or out.shape != (N, ny)
+        or out.dtype != np.float64
+        or not out.flags.c_contiguous
+        or not out.flags.writeable
+    ):
+        raise ValueError(
+            f"out must be a writeable C-contiguous float64 array of shape "
+            f"({N}, {ny}), got {getattr(out, 'shape', type(out))}"
+        )
     return out
 
 
@@ -338,13 +365,21 @@ def _stepped_state(md: ModalDecomposition | None, zt: np.ndarray) -> np.ndarray:
     if md is None:
         return zt
     w = md.W @ zt
-    return np.concatenate([w[:md.n_real].real, w[md.n_real:].real, w[md.n_real:].imag])
+    return np.concatenate([w[: md.n_real].real, w[md.n_real :].real, w[md.n_real :].imag])
 
 
-def simulate_batch(dm: DiscreteModel, u, z0=None, *, t0: float = 0.0,
-                   names: Sequence[str] | None = None, method: str = "auto",
-                   chunk: int = 1 << 16, cond_limit: float = 1e6,
-                   out: np.ndarray | None = None) -> BatchResult:
+def simulate_batch(
+    dm: DiscreteModel,
+    u,
+    z0=None,
+    *,
+    t0: float = 0.0,
+    names: Sequence[str] | None = None,
+    method: str = "auto",
+    chunk: int = 1 << 16,
+    cond_limit: float = 1e6,
+    out: np.ndarray | None = None,
+) -> BatchResult:
     """Simulate ``dm`` over the road samples ``u`` (N, m) in metres.
 
     Parameters
@@ -385,7 +420,7 @@ def simulate_batch(dm: DiscreteModel, u, z0=None, *, t0: float = 0.0,
     used, md = _choose_method(dm, method, cond_limit)
 
     nz = dm.n_state
-    XT = np.empty((nz + 2 * m, min(chunk, max(N - 1, 1))))   # [s_k; u_k; u_{k-1}]
+    XT = np.empty((nz + 2 * m, min(chunk, max(N - 1, 1))))  # [s_k; u_k; u_{k-1}]
     if used == "modal":
         R = md.R
         gen = _modal_states(md, dm, u, zt0, XT)
@@ -398,9 +433,9 @@ def simulate_batch(dm: DiscreteModel, u, z0=None, *, t0: float = 0.0,
     G = np.vstack([(Sz @ R).T, (Su + Sdu).T, (-Sdu).T])
     Gp = np.vstack([(Pz @ R).T, Pu.T]) if mean_cols else None
     Y = _output_array(out, N, len(rows))
-    Y[0] = dm.Cz[rows] @ zt0 + dm.Ds[rows] @ u[0]      # instantaneous, zero road velocity
+    Y[0] = dm.Cz[rows] @ zt0 + dm.Ds[rows] @ u[0]  # instantaneous, zero road velocity
     if mean_cols:
-        P = np.empty((XT.shape[1] + 1, len(mean_cols)))   # row 0: p at the sample before the chunk
+        P = np.empty((XT.shape[1] + 1, len(mean_cols)))  # row 0: p at the sample before the chunk
         # p at t_0 through the same product as the later samples (the large feed-through parts of
         # Pz z~ and Pu u cancel; the same rounding path keeps their difference consistent)
         P[0] = np.concatenate([_stepped_state(md if used == "modal" else None, zt0), u[0]]) @ Gp
@@ -410,12 +445,20 @@ def simulate_batch(dm: DiscreteModel, u, z0=None, *, t0: float = 0.0,
         n = k1 - k0
         _mm_tall(XT[:, :n].T, G, Y[k0:k1])
         if mean_cols:
-            _mm_tall(XT[:nz + m, :n].T, Gp, P[1:n + 1])
-            Y[k0:k1, mean_cols] += (P[1:n + 1] - P[:n]) * inv_dt
+            _mm_tall(XT[: nz + m, :n].T, Gp, P[1 : n + 1])
+            Y[k0:k1, mean_cols] += (P[1 : n + 1] - P[:n]) * inv_dt
             P[0] = P[n]
         s_last = XT[:nz, n - 1].copy()
     zt_final = zt0 if s_last is None else R @ s_last
     z_final = zt_final + dm.B1 @ u[-1]
     time = t0 + dm.dt * np.arange(N)
-    return BatchResult(outputs=Y, names=out_names, units=units, dt=dm.dt, time=time,
-                       final_state=z_final, final_input=u[-1].copy(), method=used)
+    return BatchResult(
+        outputs=Y,
+        names=out_names,
+        units=units,
+        dt=dm.dt,
+        time=time,
+        final_state=z_final,
+        final_input=u[-1].copy(),
+        method=used,
+    )

@@ -8,6 +8,7 @@ here), :mod:`.fem` and :mod:`.chassis`. This module imports nothing of the solve
 Hermite DOF order: ``[w_0, r_0, w_1, r_1, ..., w_N, r_N]`` with nodal displacement ``w_j``
 (m, up positive) and rotation ``r_j = dw/dx`` (rad) at node ``x_j`` (m from the front).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -77,7 +78,9 @@ def check_nodes(nodes) -> np.ndarray:
     """Mesh node positions (m) as a strictly increasing float array of length >= 2."""
     x = np.asarray(nodes, dtype=float)
     if x.ndim != 1 or len(x) < 2 or not np.all(np.isfinite(x)) or np.any(np.diff(x) <= 0.0):
-        raise ValueError("nodes must be a strictly increasing 1-D array of at least 2 positions (m)")
+        raise ValueError(
+            "nodes must be a strictly increasing 1-D array of at least 2 positions (m)"
+        )
     return x
 
 
@@ -97,7 +100,9 @@ def beam_key(vehicle: Vehicle, suspension: Suspension) -> tuple[float, float, fl
 # quadrature
 
 
-def gauss_legendre(a: float, b: float, panels: int, order: int = 20) -> tuple[np.ndarray, np.ndarray]:
+def gauss_legendre(
+    a: float, b: float, panels: int, order: int = 20
+) -> tuple[np.ndarray, np.ndarray]:
     """Composite Gauss-Legendre nodes and weights on [a, b] (``panels`` equal panels)."""
     t, w = np.polynomial.legendre.leggauss(order)
     edges = np.linspace(a, b, panels + 1)
@@ -116,7 +121,7 @@ def augmenting_transform(Y: np.ndarray, lead: int = 2) -> np.ndarray:
     samples, ``Lm^T V`` with ``M = Lm Lm^T``): the augmented bases' added columns made
     independent of the bending ones without changing the span. Formed on ``Y`` itself, not on
     its Gram matrix, whose condition number squares."""
-    coef = np.linalg.lstsq(Y[:, lead:], Y[:, :lead], rcond=None)[0]          # (m - lead, lead)
+    coef = np.linalg.lstsq(Y[:, lead:], Y[:, :lead], rcond=None)[0]  # (m - lead, lead)
     T = np.eye(Y.shape[1])
     T[lead:, :lead] = -coef
     r = np.linalg.qr(Y @ T[:, :lead], mode="r")
@@ -169,16 +174,31 @@ class ChordlessBasis:
 
 def hermite_element(h: float, EI: float, rhoA: float) -> tuple[np.ndarray, np.ndarray]:
     """Consistent mass and bending stiffness (4x4) of one Hermite element of length ``h`` (m)."""
-    Me = rhoA * h / 420.0 * np.array([
-        [156, 22 * h, 54, -13 * h],
-        [22 * h, 4 * h * h, 13 * h, -3 * h * h],
-        [54, 13 * h, 156, -22 * h],
-        [-13 * h, -3 * h * h, -22 * h, 4 * h * h]])
-    Ke = EI / h**3 * np.array([
-        [12, 6 * h, -12, 6 * h],
-        [6 * h, 4 * h * h, -6 * h, 2 * h * h],
-        [-12, -6 * h, 12, -6 * h],
-        [6 * h, 2 * h * h, -6 * h, 4 * h * h]])
+    Me = (
+        rhoA
+        * h
+        / 420.0
+        * np.array(
+            [
+                [156, 22 * h, 54, -13 * h],
+                [22 * h, 4 * h * h, 13 * h, -3 * h * h],
+                [54, 13 * h, 156, -22 * h],
+                [-13 * h, -3 * h * h, -22 * h, 4 * h * h],
+            ]
+        )
+    )
+    Ke = (
+        EI
+        / h**3
+        * np.array(
+            [
+                [12, 6 * h, -12, 6 * h],
+                [6 * h, 4 * h * h, -6 * h, 2 * h * h],
+                [-12, -6 * h, 12, -6 * h],
+                [6 * h, 2 * h * h, -6 * h, 4 * h * h],
+            ]
+        )
+    )
     return Me, Ke
 
 
@@ -224,7 +244,12 @@ def hermite_matrix_nodes(nodes, x, deriv: int = 0) -> np.ndarray:
     h = xn[e + 1] - xn[e]
     s = np.clip((x - xn[e]) / h, 0.0, 1.0)
     if deriv == 0:
-        N = [1 - 3 * s**2 + 2 * s**3, h * (s - 2 * s**2 + s**3), 3 * s**2 - 2 * s**3, h * (-s**2 + s**3)]
+        N = [
+            1 - 3 * s**2 + 2 * s**3,
+            h * (s - 2 * s**2 + s**3),
+            3 * s**2 - 2 * s**3,
+            h * (-(s**2) + s**3),
+        ]
     elif deriv == 2:
         N = [(-6 + 12 * s) / h**2, (-4 + 6 * s) / h, (6 - 12 * s) / h**2, (-2 + 6 * s) / h]
     else:
@@ -240,8 +265,15 @@ def hermite_matrix_nodes(nodes, x, deriv: int = 0) -> np.ndarray:
 # FEM eigen-solve of the uniform beam on end springs
 
 
-def chord_split_eig(M: np.ndarray, Kb: np.ndarray, nodes, i_front: int, i_rear: int,
-                    k: tuple[float, float], count: int) -> tuple[np.ndarray, np.ndarray]:
+def chord_split_eig(
+    M: np.ndarray,
+    Kb: np.ndarray,
+    nodes,
+    i_front: int,
+    i_rear: int,
+    k: tuple[float, float],
+    count: int,
+) -> tuple[np.ndarray, np.ndarray]:
     """Lowest ``count`` (omega (rad/s), DOF vectors) of a free Hermite beam (``M``, bending
     stiffness ``Kb``) on two springs ``k = (k_front, k_rear)`` at the nodes ``i_front``, ``i_rear``.
 
@@ -277,8 +309,9 @@ def chord_split_eig(M: np.ndarray, Kb: np.ndarray, nodes, i_front: int, i_rear: 
     return np.sqrt(w2[order]), T @ z[:, order]
 
 
-def spring_beam_eig(m: float, L: float, EI: float, k1: float, k2: float, elements: int,
-                    count: int) -> tuple[np.ndarray, np.ndarray]:
+def spring_beam_eig(
+    m: float, L: float, EI: float, k1: float, k2: float, elements: int, count: int
+) -> tuple[np.ndarray, np.ndarray]:
     """Lowest ``count`` (omega (rad/s), DOF vectors) of the uniform Hermite beam (``elements``
     equal elements) on end springs ``k1`` (x = 0), ``k2`` (x = L): :func:`chord_split_eig`."""
     M, Kb = beam_matrices(m, L, EI, elements)

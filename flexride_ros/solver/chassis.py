@@ -25,6 +25,7 @@ exactly), so the ~1e10 stiffness ratio never mixes into the soft directions.
 The free modes are solved like :mod:`.fem`, by :func:`.beam.chord_split_eig` (chord split
 through the attachment points, inverse pencil, Rayleigh quotients).
 """
+
 from __future__ import annotations
 
 import functools
@@ -35,8 +36,15 @@ import numpy as np
 from .beam import augmenting_transform, beam_matrices_nodes, chord_split_eig, hermite_matrix_nodes
 from .params import RideParams
 
-__all__ = ["ChassisFEM", "FemModalBasis", "chassis_fem", "chassis_free_modes", "chassis_basis",
-           "chassis_matrices", "mass_properties"]
+__all__ = [
+    "ChassisFEM",
+    "FemModalBasis",
+    "chassis_fem",
+    "chassis_free_modes",
+    "chassis_basis",
+    "chassis_matrices",
+    "mass_properties",
+]
 
 
 @dataclass(frozen=True, eq=False)
@@ -90,7 +98,11 @@ def _distribution(params: RideParams):
         EI = np.array(ch.segment_bending_stiffness, float)
         mu = np.array(ch.segment_mass_per_length, float)
     else:
-        ends, EI, mu = np.array([L]), np.array([v.bending_stiffness]), np.array([v.mass_per_length])
+        ends, EI, mu = (
+            np.array([L]),
+            np.array([v.bending_stiffness]),
+            np.array([v.mass_per_length]),
+        )
     lx = np.array(ch.lumped_positions, float)
     lm = np.array(ch.lumped_masses, float)
     lj = np.array(ch.lumped_inertias, float) if len(ch.lumped_inertias) else np.zeros(len(lx))
@@ -109,7 +121,11 @@ def mass_properties(params: RideParams) -> tuple[float, float, float]:
     mid = 0.5 * (starts + ends)
     m = float(np.sum(mu * h) + np.sum(lm))
     x_cg = float((np.sum(mu * h * mid) + np.sum(lm * lx)) / m)
-    J = float(np.sum(mu * (h**3 / 12.0 + h * (mid - x_cg) ** 2)) + np.sum(lm * (lx - x_cg) ** 2) + np.sum(lj))
+    J = float(
+        np.sum(mu * (h**3 / 12.0 + h * (mid - x_cg) ** 2))
+        + np.sum(lm * (lx - x_cg) ** 2)
+        + np.sum(lj)
+    )
     return m, x_cg, J
 
 
@@ -129,8 +145,10 @@ def chassis_fem(params: RideParams, elements: int | None = None) -> ChassisFEM:
         raise ValueError(f"chassis.fem_elements must be a positive integer, got {elements}")
     x1, x2 = float(s.front.position), L - float(s.rear.position)
     if not 0.0 <= x1 < x2 <= L:
-        raise ValueError(f"suspension.front.position / suspension.rear.position: attachments x1 = {x1} m, "
-                         f"x2 = {x2} m must satisfy 0 <= x1 < x2 <= vehicle.length = {L} m")
+        raise ValueError(
+            f"suspension.front.position / suspension.rear.position: attachments x1 = {x1} m, "
+            f"x2 = {x2} m must satisfy 0 <= x1 < x2 <= vehicle.length = {L} m"
+        )
     ends, EI, mu, lx, lm, lj = _distribution(params)
     # breakpoints: merge points closer than 1e-9 L (they are the same node)
     pts = np.sort(np.concatenate([[0.0, L, x1, x2], ends, lx]))
@@ -159,10 +177,20 @@ def chassis_fem(params: RideParams, elements: int | None = None) -> ChassisFEM:
         M[2 * i, 2 * i] += m_
         M[2 * i + 1, 2 * i + 1] += j_
     m, x_cg, J = mass_properties(params)
-    return ChassisFEM(nodes=nodes, M=M, Kb=Kb, i_front=node_of(x1), i_rear=node_of(x2),
-                      x_front=float(nodes[node_of(x1)]), x_rear=float(nodes[node_of(x2)]),
-                      k=(float(s.front.stiffness), float(s.rear.stiffness)),
-                      c=(float(s.front.damping), float(s.rear.damping)), mass=m, x_cg=x_cg, J_cg=J)
+    return ChassisFEM(
+        nodes=nodes,
+        M=M,
+        Kb=Kb,
+        i_front=node_of(x1),
+        i_rear=node_of(x2),
+        x_front=float(nodes[node_of(x1)]),
+        x_rear=float(nodes[node_of(x2)]),
+        k=(float(s.front.stiffness), float(s.rear.stiffness)),
+        c=(float(s.front.damping), float(s.rear.damping)),
+        mass=m,
+        x_cg=x_cg,
+        J_cg=J,
+    )
 
 
 def chassis_free_modes(fem: ChassisFEM, count: int) -> tuple[np.ndarray, np.ndarray]:
@@ -206,8 +234,12 @@ class FemModalBasis:
         return hermite_matrix_nodes(self.fem.nodes, x) @ self.V
 
 
-def chassis_basis(params: RideParams, n: int | None = None, augmented: bool | None = None,
-                  elements: int | None = None) -> FemModalBasis:
+def chassis_basis(
+    params: RideParams,
+    n: int | None = None,
+    augmented: bool | None = None,
+    elements: int | None = None,
+) -> FemModalBasis:
     """Chordless basis of the first ``n`` bending modes (``+2`` rigid-like ones if ``augmented``)."""
     n = int(params.model.flexible_modes if n is None else n)
     augmented = params.model.basis == "augmented" if augmented is None else bool(augmented)
@@ -215,7 +247,9 @@ def chassis_basis(params: RideParams, n: int | None = None, augmented: bool | No
 
 
 @functools.lru_cache(maxsize=16)
-def _basis_cached(params: RideParams, n: int, augmented: bool, elements: int | None) -> FemModalBasis:
+def _basis_cached(
+    params: RideParams, n: int, augmented: bool, elements: int | None
+) -> FemModalBasis:
     fem = chassis_fem(params, elements)
     w, Phi = chassis_free_modes(fem, n + 2)
     first = 0 if augmented else 2
@@ -227,7 +261,7 @@ def _basis_cached(params: RideParams, n: int, augmented: bool, elements: int | N
     R[0::2, 0], R[1::2, 0] = (fem.x_rear - x) / d, -1.0 / d
     R[0::2, 1], R[1::2, 1] = (x - fem.x_front) / d, 1.0 / d
     V = P - R @ P[[i1, i2]]
-    V[[i1, i2]] = 0.0     # exact (it is already, to rounding)
+    V[[i1, i2]] = 0.0  # exact (it is already, to rounding)
     if augmented:
         # the chordless parts of the two rigid-like modes lie ever closer to the span of the
         # bending ones as n grows (cond(M) 1.2e11 at 16 modes, refused from ~26): they are

@@ -21,6 +21,7 @@ Also :func:`check_number` (one option or parameter: type, range, finite) and
 :func:`check_finite_result` (a result that is not finite is an error with its cause,
 never printed).
 """
+
 from __future__ import annotations
 
 import math
@@ -28,8 +29,18 @@ from collections.abc import Mapping
 
 import numpy as np
 
-__all__ = ["ValidationError", "PHYSICAL_RANGES", "SPRING_BEAM_RATIO", "ROAD_MAX_ABS_M", "check_number",
-           "check_physics", "check_model", "check_discrete", "check_finite_result", "check_road_values"]
+__all__ = [
+    "ValidationError",
+    "PHYSICAL_RANGES",
+    "SPRING_BEAM_RATIO",
+    "ROAD_MAX_ABS_M",
+    "check_number",
+    "check_physics",
+    "check_model",
+    "check_discrete",
+    "check_finite_result",
+    "check_road_values",
+]
 
 
 class ValidationError(ValueError):
@@ -79,8 +90,16 @@ _SEGMENT_RANGES = {
 }
 
 
-def check_number(name: str, value: object, minimum: float | None = None, maximum: float | None = None, *,
-                 integer: bool = False, exclusive_min: bool = False, unit: str = "") -> float | int:
+def check_number(
+    name: str,
+    value: object,
+    minimum: float | None = None,
+    maximum: float | None = None,
+    *,
+    integer: bool = False,
+    exclusive_min: bool = False,
+    unit: str = "",
+) -> float | int:
     """``value`` as a finite float (or int with ``integer``) in [minimum, maximum]; else
     :class:`ValidationError` ``"<name>: must be ..., got <value>"``."""
     kind = "an integer" if integer else "a number"
@@ -96,16 +115,26 @@ def check_number(name: str, value: object, minimum: float | None = None, maximum
         raise ValidationError(f"{name}: expected an integer, got {value!r}")
     u = f" {unit}" if unit else ""
     lo = "" if minimum is None else (f"> {minimum:g}" if exclusive_min else f">= {minimum:g}")
-    if minimum is not None and (f <= minimum if exclusive_min else f < minimum) or \
-            maximum is not None and f > maximum:
-        span = lo if maximum is None else (f"<= {maximum:g}" if minimum is None else f"{lo} and <= {maximum:g}")
+    if (
+        minimum is not None
+        and (f <= minimum if exclusive_min else f < minimum)
+        or maximum is not None
+        and f > maximum
+    ):
+        span = (
+            lo
+            if maximum is None
+            else (f"<= {maximum:g}" if minimum is None else f"{lo} and <= {maximum:g}")
+        )
         raise ValidationError(f"{name}: must be {span}{u}, got {value!r}")
     return int(f) if integer else f
 
 
 def _range_error(key: str, value: float, lo: float, hi: float, unit: str) -> ValidationError:
-    return ValidationError(f"{key}: {value:g} {unit} is outside the range the model is built for "
-                           f"[{lo:g}, {hi:g}] {unit}")
+    return ValidationError(
+        f"{key}: {value:g} {unit} is outside the range the model is built for "
+        f"[{lo:g}, {hi:g}] {unit}"
+    )
 
 
 def _flat(params) -> dict[str, object]:
@@ -113,8 +142,11 @@ def _flat(params) -> dict[str, object]:
     it imports this module)."""
     v, s, w, c = params.vehicle, params.suspension, params.wheels, params.chassis
     flat: dict[str, object] = {
-        "vehicle.mass": v.mass, "vehicle.length": v.length, "vehicle.youngs_modulus": v.youngs_modulus,
-        "vehicle.area_moment": v.area_moment, "vehicle.density": v.density,
+        "vehicle.mass": v.mass,
+        "vehicle.length": v.length,
+        "vehicle.youngs_modulus": v.youngs_modulus,
+        "vehicle.area_moment": v.area_moment,
+        "vehicle.density": v.density,
         "vehicle.pitch_inertia": v.pitch_inertia or 0.0,
     }
     for corner in ("front", "rear"):
@@ -122,8 +154,13 @@ def _flat(params) -> dict[str, object]:
         flat[f"suspension.{corner}.damping"] = getattr(s, corner).damping
         for k in ("mass", "tyre_stiffness", "tyre_damping"):
             flat[f"wheels.{corner}.{k}"] = getattr(getattr(w, corner), k)
-    for k in ("segment_ends", "segment_bending_stiffness", "segment_mass_per_length", "lumped_masses",
-              "lumped_inertias"):
+    for k in (
+        "segment_ends",
+        "segment_bending_stiffness",
+        "segment_mass_per_length",
+        "lumped_masses",
+        "lumped_inertias",
+    ):
         flat[f"chassis.{k}"] = list(getattr(c, k))
     return flat
 
@@ -144,32 +181,38 @@ def check_physics(params, where: str = "") -> None:
         if not lo <= v <= hi:
             raise ValidationError(pre + str(_range_error(key, v, lo, hi, unit)))
     mass, length = float(flat["vehicle.mass"]), float(flat["vehicle.length"])
-    refs = {"vehicle.mass * vehicle.length^2": mass * length ** 2, "vehicle.mass": mass}
+    refs = {"vehicle.mass * vehicle.length^2": mass * length**2, "vehicle.mass": mass}
     for key, (lo, hi, ref_name) in _RELATIVE.items():
         v = float(flat[key])
         if v == 0.0:
             continue
         r = v / refs[ref_name]
         if not lo <= r <= hi:
-            raise ValidationError(f"{pre}{key}: {v:g} is {r:.3g} x {ref_name}; the model needs "
-                                  f"{lo:g} .. {hi:g} x {ref_name}")
+            raise ValidationError(
+                f"{pre}{key}: {v:g} is {r:.3g} x {ref_name}; the model needs "
+                f"{lo:g} .. {hi:g} x {ref_name}"
+            )
     for key, (lo, hi, unit) in _SEGMENT_RANGES.items():
         for v in flat.get(key) or ():
             if (v != 0.0 or lo > 0.0) and not lo <= float(v) <= hi:
                 raise ValidationError(pre + str(_range_error(key, float(v), lo, hi, unit)))
     segmented = bool(flat.get("chassis.segment_ends"))
-    ei = (min(flat["chassis.segment_bending_stiffness"]) if segmented
-          else float(flat["vehicle.youngs_modulus"]) * float(flat["vehicle.area_moment"]))
+    ei = (
+        min(flat["chassis.segment_bending_stiffness"])
+        if segmented
+        else float(flat["vehicle.youngs_modulus"]) * float(flat["vehicle.area_moment"])
+    )
     if params.model.type == "flexible":
         lo, hi = SPRING_BEAM_RATIO
         for corner in ("front", "rear"):
             k = float(flat[f"suspension.{corner}.stiffness"])
-            ratio = k * length ** 3 / ei
+            ratio = k * length**3 / ei
             if not lo <= ratio <= hi:
                 raise ValidationError(
                     f"{pre}suspension.{corner}.stiffness: k L^3 / (E I) = {ratio:.3g} (k = {k:g} N/m, L = "
                     f"{length:g} m, E I = {ei:g} N m^2) is outside {lo:g} .. {hi:g}, where the flexible "
-                    "model's modes can be computed; use model.type rigid for a beam this stiff")
+                    "model's modes can be computed; use model.type rigid for a beam this stiff"
+                )
 
 
 def _poles(system) -> np.ndarray:
@@ -178,14 +221,20 @@ def _poles(system) -> np.ndarray:
     # condition of the diagonally scaled M: the DOFs mix units (m, rad, modal, wheel), which
     # alone gives cond(M) ~1e15 for valid models (wheels + a lumped mass without inertia)
     d = np.sqrt(np.abs(np.diag(M)))
-    cond = np.linalg.cond(M / np.outer(d, d)) if np.all(d > 0) and np.all(np.isfinite(d)) else np.inf
+    cond = (
+        np.linalg.cond(M / np.outer(d, d)) if np.all(d > 0) and np.all(np.isfinite(d)) else np.inf
+    )
     if not np.isfinite(cond) or cond > 1e12:
-        raise ValidationError(f"the mass matrix is singular or ill-conditioned (condition number {cond:.3g}): "
-                              "check vehicle.mass, vehicle.pitch_inertia, wheels.*.mass, chassis.lumped_*")
+        raise ValidationError(
+            f"the mass matrix is singular or ill-conditioned (condition number {cond:.3g}): "
+            "check vehicle.mass, vehicle.pitch_inertia, wheels.*.mass, chassis.lumped_*"
+        )
     Minv = np.linalg.inv(M)
     A = np.block([[np.zeros((n, n)), np.eye(n)], [-Minv @ K, -Minv @ C]])
     if not np.all(np.isfinite(A)):
-        raise ValidationError("the model's state matrix is not finite (stiffness / mass ratios overflow)")
+        raise ValidationError(
+            "the model's state matrix is not finite (stiffness / mass ratios overflow)"
+        )
     return np.linalg.eigvals(A)
 
 
@@ -196,13 +245,17 @@ def check_model(model) -> np.ndarray:
     system = getattr(model, "system", model)
     poles = _poles(system)
     if not np.all(np.isfinite(poles)):
-        raise ValidationError("the model has non-finite poles: check the stiffness and mass values")
+        raise ValidationError(
+            "the model has non-finite poles: check the stiffness and mass values"
+        )
     scale = max(float(np.max(np.abs(poles))), 1e-300)
     bad = poles.real > 1e-9 * scale + 1e-12
     if np.any(bad):
         s = poles[bad][0]
-        raise ValidationError(f"the model is unstable (pole {s.real:.4g}{s.imag:+.4g}j 1/s): check the stiffness "
-                              "and damping values (negative or inconsistent?)")
+        raise ValidationError(
+            f"the model is unstable (pole {s.real:.4g}{s.imag:+.4g}j 1/s): check the stiffness "
+            "and damping values (negative or inconsistent?)"
+        )
     return poles
 
 
@@ -212,11 +265,15 @@ def check_discrete(dm) -> None:
     for name in ("Phi", "G0", "G1", "B1", "Cz", "Ds", "Dd"):
         a = getattr(dm, name)
         if not np.all(np.isfinite(a)):
-            raise ValidationError(f"the model discretized at dt = {dm.dt:g} s has non-finite {name}: the time "
-                                  "step or the parameter values are out of range")
+            raise ValidationError(
+                f"the model discretized at dt = {dm.dt:g} s has non-finite {name}: the time "
+                "step or the parameter values are out of range"
+            )
     rho = float(np.max(np.abs(np.linalg.eigvals(dm.Phi)))) if dm.Phi.size else 0.0
     if rho > 1.0 + 1e-9:
-        raise ValidationError(f"the model discretized at dt = {dm.dt:g} s grows (spectral radius {rho:.6g} > 1)")
+        raise ValidationError(
+            f"the model discretized at dt = {dm.dt:g} s grows (spectral radius {rho:.6g} > 1)"
+        )
 
 
 def check_finite_result(values: Mapping[str, object], what: str, cause: str = "") -> None:
@@ -228,8 +285,9 @@ def check_finite_result(values: Mapping[str, object], what: str, cause: str = ""
             raise ValidationError(f"{what}: result {k} is {float(v)!r}{more}")
 
 
-def check_road_values(name: str, columns: Mapping[str, np.ndarray], max_abs_m: float = ROAD_MAX_ABS_M,
-                      where=None) -> None:
+def check_road_values(
+    name: str, columns: Mapping[str, np.ndarray], max_abs_m: float = ROAD_MAX_ABS_M, where=None
+) -> None:
     """Raise :class:`ValidationError` if a road height exceeds ``max_abs_m`` (the node's
     ``road.max_abs``); ``where(i)`` names sample i (e.g. ``line 7``)."""
     for col, values in columns.items():
@@ -238,5 +296,7 @@ def check_road_values(name: str, columns: Mapping[str, np.ndarray], max_abs_m: f
         if bad.size:
             i = int(bad[0])
             loc = f"{where(i)}, " if where else ""
-            raise ValidationError(f"{name}: {loc}column {col}: |{float(values[i])!r}| m exceeds road.max_abs = "
-                                  f"{max_abs_m:g} m")
+            raise ValidationError(
+                f"{name}: {loc}column {col}: |{float(values[i])!r}| m exceeds road.max_abs = "
+                f"{max_abs_m:g} m"
+            )

@@ -32,10 +32,23 @@ from typing import Literal
 import numpy as np
 import scipy.linalg
 
-from .weighting import (EVALUATION_BAND_HZ, WEIGHTING_TOLERANCE, WEIGHTINGS, WeightingParameters,
-                        apply_weighting, check_rate_hz, check_signal, design_sos, low_rate_reason, min_rate_hz,
-                        weighting_error, weighting_filter, weighting_names, weighting_parameters,
-                        weighting_response)
+from .weighting import (
+    EVALUATION_BAND_HZ,
+    WEIGHTING_TOLERANCE,
+    WEIGHTINGS,
+    WeightingParameters,
+    apply_weighting,
+    check_rate_hz,
+    check_signal,
+    design_sos,
+    low_rate_reason,
+    min_rate_hz,
+    weighting_error,
+    weighting_filter,
+    weighting_names,
+    weighting_parameters,
+    weighting_response,
+)
 
 __all__ = [
     "ComfortMetrics",
@@ -101,8 +114,12 @@ class ComfortMetrics:
 
     def as_dict(self) -> dict[str, float]:
         """The four headline numbers, ``{"a_w", "vdv", "mtvv", "crest_factor"}``."""
-        return {"a_w": self.a_w, "vdv": self.vdv, "mtvv": self.mtvv,
-                "crest_factor": self.crest_factor}
+        return {
+            "a_w": self.a_w,
+            "vdv": self.vdv,
+            "mtvv": self.mtvv,
+            "crest_factor": self.crest_factor,
+        }
 
 
 def _check_running(running: str, integration_s: float) -> tuple[str, float]:
@@ -118,8 +135,9 @@ def _window_samples(tau: float, fs: float) -> int:
     return max(1, int(round(tau * fs)))
 
 
-def running_rms(a_w, fs_hz: float, integration_s: float = 1.0,
-                running: RunningMode = "linear") -> np.ndarray:
+def running_rms(
+    a_w, fs_hz: float, integration_s: float = 1.0, running: RunningMode = "linear"
+) -> np.ndarray:
     """Running r.m.s. (ISO 2631-1 6.3.1) of an already weighted signal, per sample (u).
 
     ``"linear"``: moving window of ``round(integration_s * fs_hz)`` samples, the signal
@@ -127,6 +145,7 @@ def running_rms(a_w, fs_hz: float, integration_s: float = 1.0,
     ``a_w^2`` with time constant ``integration_s``, starting from 0.
     """
     import scipy.signal  # deferred: importing scipy.signal takes ~0.6 s
+
     x = check_signal(a_w, "a_w")
     fs = check_rate_hz(fs_hz)
     running, tau = _check_running(running, integration_s)
@@ -142,8 +161,9 @@ def running_rms(a_w, fs_hz: float, integration_s: float = 1.0,
     return np.sqrt(np.maximum(ms, 0.0))
 
 
-def _metrics_from(xw: np.ndarray, rr: np.ndarray, fs: float, weighting, tau, running,
-                  offset: int) -> ComfortMetrics:
+def _metrics_from(
+    xw: np.ndarray, rr: np.ndarray, fs: float, weighting, tau, running, offset: int
+) -> ComfortMetrics:
     n = xw.size
     t_total = n / fs
     a_w = math.sqrt(float(np.mean(xw * xw)))
@@ -153,16 +173,32 @@ def _metrics_from(xw: np.ndarray, rr: np.ndarray, fs: float, weighting, tau, run
     crest = peak / a_w if a_w > 0.0 else math.nan
     mtvv = float(rr[i_max])
     return ComfortMetrics(
-        weighting=weighting, fs_hz=fs, duration_s=t_total, n_samples=n, a_w=a_w, vdv=vdv,
-        mtvv=mtvv, mtvv_time_s=(offset + i_max) / fs, peak=peak, crest_factor=crest,
+        weighting=weighting,
+        fs_hz=fs,
+        duration_s=t_total,
+        n_samples=n,
+        a_w=a_w,
+        vdv=vdv,
+        mtvv=mtvv,
+        mtvv_time_s=(offset + i_max) / fs,
+        peak=peak,
+        crest_factor=crest,
         mtvv_ratio=mtvv / a_w if a_w > 0.0 else math.nan,
         vdv_ratio=vdv / (a_w * t_total**0.25) if a_w > 0.0 else math.nan,
-        integration_s=tau, running=running)
+        integration_s=tau,
+        running=running,
+    )
 
 
-def comfort_metrics(accel, fs_hz: float, weighting: str | None = "Wk", *,
-                    integration_s: float = 1.0, running: RunningMode = "linear",
-                    discard_s: float = 0.0) -> ComfortMetrics:
+def comfort_metrics(
+    accel,
+    fs_hz: float,
+    weighting: str | None = "Wk",
+    *,
+    integration_s: float = 1.0,
+    running: RunningMode = "linear",
+    discard_s: float = 0.0,
+) -> ComfortMetrics:
     """ISO 2631-1 comfort metrics of an acceleration time history.
 
     Parameters
@@ -185,6 +221,7 @@ def comfort_metrics(accel, fs_hz: float, weighting: str | None = "Wk", *,
     (:func:`low_rate_reason`: the band does not fit, or the filter misses the tolerance).
     """
     import scipy.signal  # deferred: importing scipy.signal takes ~0.6 s
+
     x = check_signal(accel)
     fs = check_rate_hz(fs_hz)
     running, tau = _check_running(running, integration_s)
@@ -194,7 +231,9 @@ def comfort_metrics(accel, fs_hz: float, weighting: str | None = "Wk", *,
         raise ValueError(f"discard_s: must be finite and >= 0 s, got {discard_s!r}")
     start = int(round(d * fs))
     if start >= x.size:
-        raise ValueError(f"discard_s: {discard_s} s leaves no samples of the {x.size / fs} s signal")
+        raise ValueError(
+            f"discard_s: {discard_s} s leaves no samples of the {x.size / fs} s signal"
+        )
     reason = None if name is None else low_rate_reason(name, fs)
     if reason is not None:
         raise ValueError(f"fs_hz: {reason}")
@@ -227,7 +266,9 @@ class RunningComfort:
     """
 
     @classmethod
-    def if_meterable(cls, fs_hz: float, weighting: str = "Wk", **kwargs) -> "RunningComfort | None":
+    def if_meterable(
+        cls, fs_hz: float, weighting: str = "Wk", **kwargs
+    ) -> "RunningComfort | None":
         """A meter at ``fs_hz``, or None (silently) where the rate is too low for ``weighting``
         (:func:`~flexride_ros.solver.weighting.low_rate_reason`): for viewers that leave the
         comfort series out rather than show non-values."""
@@ -235,9 +276,15 @@ class RunningComfort:
             return None
         return cls(fs_hz, weighting, **kwargs)
 
-    def __init__(self, fs_hz: float, weighting: str | None = "Wk", *,
-                 integration_s: float = 1.0, running: RunningMode = "linear",
-                 discard_s: float = 0.0) -> None:
+    def __init__(
+        self,
+        fs_hz: float,
+        weighting: str | None = "Wk",
+        *,
+        integration_s: float = 1.0,
+        running: RunningMode = "linear",
+        discard_s: float = 0.0,
+    ) -> None:
         self.fs_hz = check_rate_hz(fs_hz)
         self.weighting = None if weighting is None else weighting_parameters(weighting).name
         self.running, self.integration_s = _check_running(running, integration_s)
@@ -245,18 +292,28 @@ class RunningComfort:
         if not math.isfinite(d) or d < 0.0:
             raise ValueError(f"discard_s: must be finite and >= 0 s, got {discard_s!r}")
         self.discard_samples = int(round(d * self.fs_hz))
-        self.disabled_reason: str | None = (None if self.weighting is None
-                                            else low_rate_reason(self.weighting, self.fs_hz))
+        self.disabled_reason: str | None = (
+            None if self.weighting is None else low_rate_reason(self.weighting, self.fs_hz)
+        )
         self.enabled = self.disabled_reason is None
         if not self.enabled:
-            warnings.warn(f"comfort meter disabled: {self.disabled_reason}", RuntimeWarning,
-                          stacklevel=2)
-        self._sos = (None if self.weighting is None or not self.enabled
-                     else design_sos(self.weighting, self.fs_hz))
+            warnings.warn(
+                f"comfort meter disabled: {self.disabled_reason}", RuntimeWarning, stacklevel=2
+            )
+        self._sos = (
+            None
+            if self.weighting is None or not self.enabled
+            else design_sos(self.weighting, self.fs_hz)
+        )
         # Per-section coefficients as plain floats for the scalar path.
-        self._coef: tuple[tuple[float, float, float, float, float], ...] = () if self._sos is None else tuple(
-            (float(b0 / a0), float(b1 / a0), float(b2 / a0), float(a1 / a0), float(a2 / a0))
-            for b0, b1, b2, a0, a1, a2 in self._sos)
+        self._coef: tuple[tuple[float, float, float, float, float], ...] = (
+            ()
+            if self._sos is None
+            else tuple(
+                (float(b0 / a0), float(b1 / a0), float(b2 / a0), float(a1 / a0), float(a2 / a0))
+                for b0, b1, b2, a0, a1, a2 in self._sos
+            )
+        )
         self._n_win = _window_samples(self.integration_s, self.fs_hz)
         self._alpha = math.exp(-1.0 / (self.integration_s * self.fs_hz))
         self.reset()
@@ -264,11 +321,11 @@ class RunningComfort:
     def reset(self) -> None:
         """Forget all input (filter at rest, metrics zero)."""
         self._zi: list[list[float]] = [[0.0, 0.0] for _ in self._coef]
-        self._ring: list[float] = [0.0] * self._n_win   # last a_w^2 values (linear mode)
-        self._head = 0                                    # index of the oldest entry
+        self._ring: list[float] = [0.0] * self._n_win  # last a_w^2 values (linear mode)
+        self._head = 0  # index of the oldest entry
         self._win_sum = 0.0
         self._since_resum = 0
-        self._ms = 0.0                                    # exponential mean square
+        self._ms = 0.0  # exponential mean square
         self._n_seen = 0
         self._n_eval = 0
         self._sum2 = 0.0
@@ -296,7 +353,7 @@ class RunningComfort:
             self._ring[h] = sq
             self._head = h + 1 if h + 1 < self._n_win else 0
             self._since_resum += 1
-            if self._since_resum >= self._n_win:      # bound the running-sum drift
+            if self._since_resum >= self._n_win:  # bound the running-sum drift
                 self._win_sum = math.fsum(self._ring)
                 self._since_resum = 0
             ms = self._win_sum / self._n_win
@@ -322,6 +379,7 @@ class RunningComfort:
     # -- block path ------------------------------------------------------------------
     def _block(self, x: np.ndarray) -> None:
         import scipy.signal  # deferred: importing scipy.signal takes ~0.6 s
+
         if self._sos is None:
             y = x.copy()
         else:
@@ -333,18 +391,19 @@ class RunningComfort:
         if self.running == "linear":
             nw = self._n_win
             h = self._head
-            old = np.array(self._ring[h:] + self._ring[:h])           # oldest -> newest
+            old = np.array(self._ring[h:] + self._ring[:h])  # oldest -> newest
             full = np.concatenate((old, sq))
             c = np.concatenate(([0.0], np.cumsum(full)))
-            ms = (c[nw + 1:] - c[1:n + 1]) / nw                      # windows ending at each new sample
+            ms = (c[nw + 1 :] - c[1 : n + 1]) / nw  # windows ending at each new sample
             tail = full[-nw:]
             self._ring = tail.tolist()
             self._head = 0
             self._win_sum = math.fsum(self._ring)
             self._since_resum = 0
         else:
-            ms, zf = scipy.signal.lfilter([1.0 - self._alpha], [1.0, -self._alpha], sq,
-                                          zi=[self._alpha * self._ms])
+            ms, zf = scipy.signal.lfilter(
+                [1.0 - self._alpha], [1.0, -self._alpha], sq, zi=[self._alpha * self._ms]
+            )
             self._ms = float(ms[-1])
         rr = np.sqrt(np.maximum(ms, 0.0))
         first = self._n_seen
@@ -439,10 +498,18 @@ class RunningComfort:
         a, t = self.a_w, self.duration_s
         nan = math.nan
         return ComfortMetrics(
-            weighting=self.weighting, fs_hz=self.fs_hz, duration_s=t, n_samples=self._n_eval,
-            a_w=a, vdv=self.vdv, mtvv=self.mtvv,
+            weighting=self.weighting,
+            fs_hz=self.fs_hz,
+            duration_s=t,
+            n_samples=self._n_eval,
+            a_w=a,
+            vdv=self.vdv,
+            mtvv=self.mtvv,
             mtvv_time_s=self._value(self._mtvv_index / self.fs_hz),
-            peak=self.peak, crest_factor=self.crest_factor,
+            peak=self.peak,
+            crest_factor=self.crest_factor,
             mtvv_ratio=self._mtvv / a if a > 0.0 else nan,
             vdv_ratio=self.vdv / (a * t**0.25) if a > 0.0 else nan,
-            integration_s=self.integration_s, running=self.running)
+            integration_s=self.integration_s,
+            running=self.running,
+        )

@@ -13,6 +13,7 @@ equation of motion (the ``q''`` rows of ``A, B0, B1``)::
 This is the one place where the accelerations are eliminated: :mod:`.discrete` (the FOH
 stepping) and :mod:`.statespace` (the export) both start from :func:`output_equations`.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -37,8 +38,9 @@ def continuous_state_space(system: SecondOrderSystem) -> tuple[np.ndarray, np.nd
         raise ValueError(f"system.M is singular or ill-conditioned (cond = {cond:.3g})")
     # One factorization for all the M^-1 products.
     lu = scipy.linalg.lu_factor(M)
-    MiK, MiC, MiKin, MiCin = (scipy.linalg.lu_solve(lu, X)
-                              for X in (system.K, system.C, system.K_in, system.C_in))
+    MiK, MiC, MiKin, MiCin = (
+        scipy.linalg.lu_solve(lu, X) for X in (system.K, system.C, system.K_in, system.C_in)
+    )
     A = np.zeros((2 * n, 2 * n))
     A[:n, n:] = np.eye(n)
     A[n:, :n] = -MiK

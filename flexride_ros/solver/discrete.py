@@ -45,6 +45,7 @@ instantaneous value with zero road velocity (no step precedes it).
 
 Units: SI throughout; ``dt`` in s, ``u`` in m (road elevation), ``u'`` in m/s.
 """
+
 from __future__ import annotations
 
 import math
@@ -57,8 +58,13 @@ from .continuous import continuous_state_space, output_equations
 from .names import NamedIndex, names_summary
 from .system import OutputMap, SecondOrderSystem, accepts_model, model_parts, readonly
 
-__all__ = ["DiscreteModel", "discretize", "continuous_state_space", "ACCELERATION_OUTPUTS",
-           "DEFAULT_ACCELERATION_OUTPUT"]
+__all__ = [
+    "DiscreteModel",
+    "discretize",
+    "continuous_state_space",
+    "ACCELERATION_OUTPUTS",
+    "DEFAULT_ACCELERATION_OUTPUT",
+]
 
 #: values of ``acceleration_output`` (module docstring); the first is the default.
 ACCELERATION_OUTPUTS = ("mean", "instant")
@@ -125,9 +131,11 @@ class DiscreteModel(NamedIndex):
     _names_field = "output_names"
 
     def __repr__(self) -> str:
-        return (f"DiscreteModel(dt={self.dt:g} s, states={self.n_state}, "
-                f"inputs=[{', '.join(self.input_names)}], outputs={names_summary(self.output_names)}, "
-                f"acceleration_output={self.acceleration_output})")
+        return (
+            f"DiscreteModel(dt={self.dt:g} s, states={self.n_state}, "
+            f"inputs=[{', '.join(self.input_names)}], outputs={names_summary(self.output_names)}, "
+            f"acceleration_output={self.acceleration_output})"
+        )
 
     # ---- sizes and names -------------------------------------------------------------
     @property
@@ -166,8 +174,10 @@ class DiscreteModel(NamedIndex):
         """``u`` as a float vector of length m; ValueError naming ``name`` otherwise."""
         arr = np.asarray(u, dtype=float)
         if arr.shape != (self.n_inputs,):
-            raise ValueError(f"{name} must have shape ({self.n_inputs},) "
-                             f"[{', '.join(self.input_names)}], got {arr.shape}")
+            raise ValueError(
+                f"{name} must have shape ({self.n_inputs},) "
+                f"[{', '.join(self.input_names)}], got {arr.shape}"
+            )
         if not np.all(np.isfinite(arr)):
             raise ValueError(f"{name} holds non-finite values: {arr}")
         return arr
@@ -176,7 +186,9 @@ class DiscreteModel(NamedIndex):
         """``z`` as a float vector of length nz; ValueError naming ``name`` otherwise."""
         arr = np.asarray(z, dtype=float)
         if arr.shape != (self.n_state,):
-            raise ValueError(f"{name} must have shape ({self.n_state},) = [q, q'], got {arr.shape}")
+            raise ValueError(
+                f"{name} must have shape ({self.n_state},) = [q, q'], got {arr.shape}"
+            )
         if not np.all(np.isfinite(arr)):
             raise ValueError(f"{name} holds non-finite values")
         return arr
@@ -201,13 +213,19 @@ class DiscreteModel(NamedIndex):
     # ---- reference (allocating) evaluation: for tests, tools and the batch run ------
     def output(self, z, u, du) -> np.ndarray:
         """Instantaneous outputs for physical state ``z``, input ``u`` (m) and road velocity ``du`` (m/s)."""
-        return (self.Cz @ self.check_state(z) + self.D @ self.check_input(u)
-                + self.Dd @ self.check_input(du, "du"))
+        return (
+            self.Cz @ self.check_state(z)
+            + self.D @ self.check_input(u)
+            + self.Dd @ self.check_input(du, "du")
+        )
 
     def output_shifted(self, zt, u, du) -> np.ndarray:
         """Outputs for shifted state ``z~``, input ``u`` (m) and road velocity ``du`` (m/s)."""
-        return (self.Cz @ self.check_state(zt, "zt") + self.Ds @ self.check_input(u)
-                + self.Dd @ self.check_input(du, "du"))
+        return (
+            self.Cz @ self.check_state(zt, "zt")
+            + self.Ds @ self.check_input(u)
+            + self.Dd @ self.check_input(du, "du")
+        )
 
     def output_after_step(self, zt_prev, u_prev, zt, u) -> np.ndarray:
         """Outputs at ``t_k`` by this model's convention, from the shifted states and inputs at
@@ -216,13 +234,18 @@ class DiscreteModel(NamedIndex):
         u_prev, u = self.check_input(u_prev, "u_prev"), self.check_input(u, "u")
         y = self.Sz @ zt + self.Su @ u + self.Sdu @ (u - u_prev) / self.dt
         if self.mean_rows:
-            y[list(self.mean_rows)] += (self.Pz @ (zt - zt_prev) + self.Pu @ (u - u_prev)) / self.dt
+            y[list(self.mean_rows)] += (
+                self.Pz @ (zt - zt_prev) + self.Pu @ (u - u_prev)
+            ) / self.dt
         return y
 
     def step_shifted(self, zt, u_prev, u_new) -> np.ndarray:
         """One exact FOH step of the shifted state: ``Phi z~ + G0 u_prev + G1 u_new``."""
-        return (self.Phi @ self.check_state(zt, "zt") + self.G0 @ self.check_input(u_prev, "u_prev")
-                + self.G1 @ self.check_input(u_new, "u_new"))
+        return (
+            self.Phi @ self.check_state(zt, "zt")
+            + self.G0 @ self.check_input(u_prev, "u_prev")
+            + self.G1 @ self.check_input(u_new, "u_new")
+        )
 
     def step_matrix(self) -> np.ndarray:
         """Combined one-step matrix ``F`` (nz + ny, nz + 2 m)::
@@ -237,16 +260,16 @@ class DiscreteModel(NamedIndex):
         dd = self.Sdu / self.dt
         F = np.empty((nz + ny, nz + 2 * m))
         F[:nz, :nz] = self.Phi
-        F[:nz, nz:nz + m] = self.G0
-        F[:nz, nz + m:] = self.G1
+        F[:nz, nz : nz + m] = self.G0
+        F[:nz, nz + m :] = self.G1
         F[nz:, :nz] = self.Sz @ self.Phi
-        F[nz:, nz:nz + m] = self.Sz @ self.G0 - dd
-        F[nz:, nz + m:] = self.Sz @ self.G1 + self.Su + dd
+        F[nz:, nz : nz + m] = self.Sz @ self.G0 - dd
+        F[nz:, nz + m :] = self.Sz @ self.G1 + self.Su + dd
         if self.mean_rows:
             rows = nz + np.asarray(self.mean_rows)
             F[rows, :nz] += self.Pz @ (self.Phi - np.eye(nz)) / self.dt
-            F[rows, nz:nz + m] += (self.Pz @ self.G0 - self.Pu) / self.dt
-            F[rows, nz + m:] += (self.Pz @ self.G1 + self.Pu) / self.dt
+            F[rows, nz : nz + m] += (self.Pz @ self.G0 - self.Pu) / self.dt
+            F[rows, nz + m :] += (self.Pz @ self.G1 + self.Pu) / self.dt
         return F
 
 
@@ -262,11 +285,16 @@ def _check_dt(dt) -> float:
 
 def _acceleration_output(model, value) -> str:
     if value is None:
-        value = getattr(getattr(getattr(model, "params", None), "model", None), "acceleration_output",
-                        DEFAULT_ACCELERATION_OUTPUT)
+        value = getattr(
+            getattr(getattr(model, "params", None), "model", None),
+            "acceleration_output",
+            DEFAULT_ACCELERATION_OUTPUT,
+        )
     if value not in ACCELERATION_OUTPUTS:
-        raise ValueError(f"acceleration_output (model.acceleration_output) must be one of "
-                         f"{', '.join(ACCELERATION_OUTPUTS)}, got {value!r}")
+        raise ValueError(
+            f"acceleration_output (model.acceleration_output) must be one of "
+            f"{', '.join(ACCELERATION_OUTPUTS)}, got {value!r}"
+        )
     return value
 
 
@@ -303,19 +331,21 @@ def discretize(model, dt: float, *, acceleration_output: str | None = None) -> D
     # dz~/dtau = dt (A z~ + B u), du/dtau = w = u_{k+1} - u_k, dw/dtau = 0.
     aug = np.zeros((nz + 2 * m, nz + 2 * m))
     aug[:nz, :nz] = A * dt
-    aug[:nz, nz:nz + m] = B * dt
-    aug[nz:nz + m, nz + m:] = np.eye(m)
+    aug[:nz, nz : nz + m] = B * dt
+    aug[nz : nz + m, nz + m :] = np.eye(m)
     E = scipy.linalg.expm(aug)
     Phi = E[:nz, :nz]
-    Gu = E[:nz, nz:nz + m]    # response to a constant u_k over the step
-    Gw = E[:nz, nz + m:]      # response to the ramp (u_{k+1} - u_k) tau
+    Gu = E[:nz, nz : nz + m]  # response to a constant u_k over the step
+    Gw = E[:nz, nz + m :]  # response to the ramp (u_{k+1} - u_k) tau
     G0 = Gu - Gw
     G1 = Gw
     Ds = cf.D + cf.Cz @ B1
 
     # Step-mean rows: p = Ca q' = Ca [0 I] z = Pz z~ + Pu u; their sample part keeps the other terms.
     Ca = outputs.Ca
-    mean_rows = tuple(int(i) for i in np.flatnonzero(np.any(Ca != 0.0, axis=1))) if mode == "mean" else ()
+    mean_rows = (
+        tuple(int(i) for i in np.flatnonzero(np.any(Ca != 0.0, axis=1))) if mode == "mean" else ()
+    )
     r = list(mean_rows)
     Pz = np.zeros((len(r), nz))
     Pz[:, n:] = Ca[r]
@@ -327,12 +357,30 @@ def discretize(model, dt: float, *, acceleration_output: str | None = None) -> D
     Su = Sd + Sz @ B1
 
     dm = DiscreteModel(
-        dt=dt, Phi=readonly(Phi), G0=readonly(G0), G1=readonly(G1), B1=readonly(B1),
-        Cz=readonly(cf.Cz), D=readonly(cf.D), Ds=readonly(Ds), Dd=readonly(cf.Dd), A=readonly(A), B=readonly(B),
-        system=system, outputs=outputs, acceleration_output=mode, mean_rows=mean_rows,
-        Sz=readonly(Sz), Su=readonly(Su), Sdu=readonly(Sdu), Pz=readonly(Pz), Pu=readonly(Pu),
+        dt=dt,
+        Phi=readonly(Phi),
+        G0=readonly(G0),
+        G1=readonly(G1),
+        B1=readonly(B1),
+        Cz=readonly(cf.Cz),
+        D=readonly(cf.D),
+        Ds=readonly(Ds),
+        Dd=readonly(cf.Dd),
+        A=readonly(A),
+        B=readonly(B),
+        system=system,
+        outputs=outputs,
+        acceleration_output=mode,
+        mean_rows=mean_rows,
+        Sz=readonly(Sz),
+        Su=readonly(Su),
+        Sdu=readonly(Sdu),
+        Pz=readonly(Pz),
+        Pu=readonly(Pu),
     )
-    from .checks import check_discrete   # finite and not growing at dt (ValidationError, a ValueError)
+    from .checks import (
+        check_discrete,
+    )  # finite and not growing at dt (ValidationError, a ValueError)
 
     check_discrete(dm)
     return dm

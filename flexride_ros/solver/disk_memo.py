@@ -19,6 +19,7 @@ JSON only (never pickle); a file that does not parse or holds the wrong type is 
 recomputed; a cache that cannot be read or written (read-only home, full disk) only costs
 the time.  At most :data:`MAX_ENTRIES` files per version (then nothing more is written).
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -57,6 +58,7 @@ def code_version() -> str:
     if not _VERSION:
         import numpy
         import scipy
+
         h = hashlib.sha256(f"numpy {numpy.__version__} scipy {scipy.__version__}\n".encode())
         for p in sorted(Path(__file__).resolve().parent.glob("*.py")):
             h.update(p.name.encode() + b"\0" + p.read_bytes() + b"\0")
@@ -71,7 +73,9 @@ def _path(kind: str, key: Any) -> Path | None:
     return d / f"{kind}-{hashlib.sha256(repr(key).encode()).hexdigest()[:32]}.json"
 
 
-def remembered(kind: str, key: Any, compute: Callable[[], Any], valid: Callable[[Any], bool]) -> Any:
+def remembered(
+    kind: str, key: Any, compute: Callable[[], Any], valid: Callable[[Any], bool]
+) -> Any:
     """``compute()``, or what an earlier process stored for ``(kind, repr(key))`` if
     ``valid`` accepts it.  ``key``'s ``repr`` must determine the result (a frozen dataclass
     of parameters); the result must be JSON (an int, a dict of floats)."""
@@ -106,7 +110,7 @@ def _store(path: Path, data: dict) -> None:
             os.unlink(tmp)
             raise
     except (OSError, TypeError, ValueError):
-        pass        # the cache only saves time
+        pass  # the cache only saves time
 
 
 def _remove_old_versions(current: Path) -> None:
@@ -114,13 +118,21 @@ def _remove_old_versions(current: Path) -> None:
     newest (by modification time), only those that are this module's (name and content)."""
     ours = []
     for old in current.parent.iterdir():
-        if old == current or not _VERSION_DIR.fullmatch(old.name) or old.is_symlink() or not old.is_dir():
+        if (
+            old == current
+            or not _VERSION_DIR.fullmatch(old.name)
+            or old.is_symlink()
+            or not old.is_dir()
+        ):
             continue
         try:
-            if all(_OWN_FILE.fullmatch(f.name) and f.is_file() and not f.is_symlink() for f in old.iterdir()):
+            if all(
+                _OWN_FILE.fullmatch(f.name) and f.is_file() and not f.is_symlink()
+                for f in old.iterdir()
+            ):
                 ours.append((old.stat().st_mtime, old))
         except OSError:
             continue
     ours.sort(reverse=True)
-    for _, old in ours[KEEP_VERSIONS - 1:]:      # current is the newest
+    for _, old in ours[KEEP_VERSIONS - 1 :]:  # current is the newest
         shutil.rmtree(old, ignore_errors=True)

@@ -14,14 +14,25 @@ splitting off the chord (rigid) coordinates exactly, see :func:`.beam.spring_bea
 Mode normalization (same as :mod:`.analytical`): ``v^T M v = m`` (mean of W^2
 is 1) and ``w_0 > 0`` (else ``r_0 > 0``).
 """
+
 from __future__ import annotations
 
 import functools
 
 import numpy as np
 
-from .beam import (ChordlessBasis, beam_key, beam_matrices, beam_matrices_nodes, check_count,
-                   check_elements, hermite_matrix_nodes, non_negative, positive, spring_beam_eig)
+from .beam import (
+    ChordlessBasis,
+    beam_key,
+    beam_matrices,
+    beam_matrices_nodes,
+    check_count,
+    check_elements,
+    hermite_matrix_nodes,
+    non_negative,
+    positive,
+    spring_beam_eig,
+)
 from .params import Suspension, Vehicle
 from .system import OutputMap, SecondOrderSystem
 
@@ -54,7 +65,9 @@ def fem_matrices(vehicle: Vehicle, suspension: Suspension, elements: int):
     return M, C, K
 
 
-def fem_frequencies(vehicle: Vehicle, suspension: Suspension, elements: int, count: int) -> np.ndarray:
+def fem_frequencies(
+    vehicle: Vehicle, suspension: Suspension, elements: int, count: int
+) -> np.ndarray:
     """Lowest ``count`` natural frequencies (rad/s, ascending) of the FEM beam on its end springs."""
     return spring_beam_eig(*beam_key(vehicle, suspension), check_elements(elements), int(count))[0]
 
@@ -111,7 +124,9 @@ def fem_output_map(vehicle: Vehicle, elements: int, stations=()) -> OutputMap:
     chord = np.outer(1 - xs / L, ends[0]) + np.outer(xs / L, ends[1])
     defl = hermite_matrix(L, n, xs) - chord
     Cq = np.vstack([0.5 * (ends[0] + ends[1]), (ends[1] - ends[0]) / L, defl])
-    names = ("bounce", "pitch", "deflection_mid") + tuple(f"deflection_{i}" for i in range(len(xs) - 1))
+    names = ("bounce", "pitch", "deflection_mid") + tuple(
+        f"deflection_{i}" for i in range(len(xs) - 1)
+    )
     units = ("m", "rad") + ("m",) * len(xs)
     zq = np.zeros_like(Cq)
     zu = np.zeros((len(names), 2))
@@ -124,12 +139,12 @@ def _chordless_cached(m, L, EI, k1, k2, n, elements) -> ChordlessBasis:
     M, Kb = beam_matrices(m, L, EI, elements)
     xn = np.linspace(0.0, L, elements + 1)
     r1 = np.zeros(M.shape[0])
-    r1[0::2] = 1.0                      # the function 1
+    r1[0::2] = 1.0  # the function 1
     rx = np.zeros(M.shape[0])
-    rx[0::2], rx[1::2] = xn, 1.0        # the function x
+    rx[0::2], rx[1::2] = xn, 1.0  # the function x
     P = Phi[:, 2:]
     chord = np.outer(r1 - rx / L, P[0]) + np.outer(rx / L, P[-2])
-    V = P - chord                       # chordless, exactly representable (cubic minus linear)
+    V = P - chord  # chordless, exactly representable (cubic minus linear)
     rhoA = m / L
     arrays = dict(
         int_v=V.T @ M @ r1 / rhoA,
@@ -147,7 +162,9 @@ def _chordless_cached(m, L, EI, k1, k2, n, elements) -> ChordlessBasis:
     return ChordlessBasis(length=L, shape_function=shapes, source="fem", **arrays)
 
 
-def fem_chordless_basis(vehicle: Vehicle, suspension: Suspension, n: int, elements: int | None = None) -> ChordlessBasis:
+def fem_chordless_basis(
+    vehicle: Vehicle, suspension: Suspension, n: int, elements: int | None = None
+) -> ChordlessBasis:
     """Chordless shapes of the first ``n`` FEM bending modes (modes 3 .. n+2) and their integrals.
 
     Default mesh ``max(60, 8 (n + 2))`` elements, so the shapes match the

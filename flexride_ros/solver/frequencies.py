@@ -16,6 +16,7 @@ The analytical and FEM methods describe the body on its springs; with unsprung m
 (``wheels.*``) only ``"system"`` includes the wheel hop modes, and a rigid model with wheels
 falls back to ``"system"`` for ``"analytical"``.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -32,8 +33,9 @@ __all__ = ["natural_frequencies", "METHODS"]
 METHODS = ("system", "analytical", "fem")
 
 
-def natural_frequencies(model, method: str = "system", count: int | None = None, *,
-                        elements: int = 200) -> np.ndarray:
+def natural_frequencies(
+    model, method: str = "system", count: int | None = None, *, elements: int = 200
+) -> np.ndarray:
     """The first ``count`` undamped natural frequencies (rad/s, ascending) of ``model``.
 
     Parameters
@@ -63,38 +65,51 @@ def natural_frequencies(model, method: str = "system", count: int | None = None,
         model = model[0]
     if isinstance(model, SecondOrderSystem):
         if method != "system":
-            raise ValueError(f"method={method!r} needs a RideModel or RideParams, got a SecondOrderSystem")
+            raise ValueError(
+                f"method={method!r} needs a RideModel or RideParams, got a SecondOrderSystem"
+            )
         return _first(model.undamped_frequencies(), count, "the system")
     if isinstance(model, RideModel):
         params, built = model.params, model
     elif isinstance(model, RideParams):
         params, built = model, None
     else:
-        raise TypeError(f"model must be a RideModel, RideParams or SecondOrderSystem, got {type(model).__name__}")
+        raise TypeError(
+            f"model must be a RideModel, RideParams or SecondOrderSystem, got {type(model).__name__}"
+        )
     rigid = params.model.type == "rigid"
     wheels = params.wheels.front.present or params.wheels.rear.present
     if method == "system" or (rigid and method == "analytical" and wheels):
         built = build_model(params) if built is None else built
         return _first(built.system.undamped_frequencies(), count, f"the {params.model.type} model")
-    if count is None and not rigid and params.model.flexible_modes == AUTO_FLEXIBLE_MODES:   # the count built
+    if (
+        count is None and not rigid and params.model.flexible_modes == AUTO_FLEXIBLE_MODES
+    ):  # the count built
         built = build_model(params) if built is None else built
         params = built.params
     n = (2 if rigid else 2 + int(params.model.flexible_modes)) if count is None else int(count)
     if rigid:
         if method == "fem":
-            raise ValueError("method='fem' describes the flexible beam; the model is rigid (model.type)")
+            raise ValueError(
+                "method='fem' describes the flexible beam; the model is rigid (model.type)"
+            )
         built = build_model(params) if built is None else built
         M = built.system.M
         x1, x2 = built.attachments
         cg = built.cg_position
         s = params.suspension
-        w = rigid_frequencies(M[0, 0], M[1, 1], cg - x1, x2 - cg, s.front.stiffness, s.rear.stiffness)
+        w = rigid_frequencies(
+            M[0, 0], M[1, 1], cg - x1, x2 - cg, s.front.stiffness, s.rear.stiffness
+        )
         return _first(w, n, "the rigid body on its springs")
     if params.general_chassis:
         if method == "analytical":
-            raise ValueError("method='analytical' describes a uniform beam with springs at its ends; this chassis "
-                             "has offset springs, segments or lumped masses: use 'fem' or 'system'")
+            raise ValueError(
+                "method='analytical' describes a uniform beam with springs at its ends; this chassis "
+                "has offset springs, segments or lumped masses: use 'fem' or 'system'"
+            )
         from .chassis import chassis_fem, chassis_free_modes
+
         return np.asarray(chassis_free_modes(chassis_fem(params, int(elements)), n)[0][:n])
     if method == "fem":
         return np.asarray(fem_frequencies(params.vehicle, params.suspension, int(elements), n))

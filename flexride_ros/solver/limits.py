@@ -7,6 +7,7 @@ and how to raise the limit. The limit, in GB (10^9 bytes): :func:`set_memory_lim
 (the CLI's ``--memory-limit-gb``), else the environment variable ``FLEXRIDE_MEMORY_LIMIT_GB``,
 else :data:`DEFAULT_LIMIT_GB`.
 """
+
 from __future__ import annotations
 
 import math
@@ -14,8 +15,16 @@ import os
 
 from .checks import ValidationError
 
-__all__ = ["MemoryBudgetError", "DEFAULT_LIMIT_GB", "ENV_VAR", "memory_limit_bytes", "set_memory_limit_gb",
-           "check_bytes", "check_array", "check_disk"]
+__all__ = [
+    "MemoryBudgetError",
+    "DEFAULT_LIMIT_GB",
+    "ENV_VAR",
+    "memory_limit_bytes",
+    "set_memory_limit_gb",
+    "check_bytes",
+    "check_array",
+    "check_disk",
+]
 
 #: default budget of one allocation plan: below the RAM of a small laptop
 DEFAULT_LIMIT_GB = 4.0
@@ -59,8 +68,10 @@ def check_bytes(n_bytes: float, what: str) -> None:
     limit = memory_limit_bytes()
     if not n_bytes <= limit:  # also NaN / inf
         need = f"{n_bytes / 1e9:.3g} GB" if math.isfinite(n_bytes) else "unbounded memory"
-        raise MemoryBudgetError(f"{what}: this would need {need} (limit {limit / 1e9:g} GB; raise it with "
-                                f"--memory-limit-gb or {ENV_VAR})")
+        raise MemoryBudgetError(
+            f"{what}: this would need {need} (limit {limit / 1e9:g} GB; raise it with "
+            f"--memory-limit-gb or {ENV_VAR})"
+        )
 
 
 def check_array(n_items: float, bytes_per_item: float, what: str) -> int:
@@ -88,7 +99,9 @@ def check_disk(n_bytes: float, path: str | os.PathLike, what: str) -> None:
         return  # the writer reports an unreachable path itself
     if not n_bytes <= free:
         need = _size(n_bytes) if math.isfinite(n_bytes) else "unbounded space"
-        raise MemoryBudgetError(f"{what}: this would write {need} to {os.fspath(path)} ({_size(free)} free there)")
+        raise MemoryBudgetError(
+            f"{what}: this would write {need} to {os.fspath(path)} ({_size(free)} free there)"
+        )
 
 
 def _size(n_bytes: float) -> str:

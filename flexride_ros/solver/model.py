@@ -44,6 +44,7 @@ springs at x = 0 and x = L (wheelbase L), CG at ``vehicle.cg_position``
 ``suspension.*.position`` the springs sit at x1, x2; with chassis segments / lumped masses
 ``m``, the CG and ``J`` come from the distribution (:func:`.chassis.mass_properties`).
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -88,16 +89,18 @@ class RideModel:
     wheelbase: float
     stations: np.ndarray
     seats: np.ndarray
-    cg_position: float = 0.0                     # m from the front
+    cg_position: float = 0.0  # m from the front
     basis: ChordlessBasis | None = field(default=None, repr=False)
-    length: float | None = None                  # m, beam length (None: = wheelbase, springs at the ends)
-    front_position: float = 0.0                  # m from the front end: front spring attachment x1
+    length: float | None = None  # m, beam length (None: = wheelbase, springs at the ends)
+    front_position: float = 0.0  # m from the front end: front spring attachment x1
 
     def __repr__(self) -> str:
         kind = "rigid" if self.is_rigid else f"flexible, basis {self.basis.source}"
-        return (f"RideModel({kind}: dof={names_summary(self.system.dof_names)}, "
-                f"inputs=[{', '.join(self.system.input_names)}], outputs={names_summary(self.outputs.names)}, "
-                f"wheelbase={self.wheelbase:g} m)")
+        return (
+            f"RideModel({kind}: dof={names_summary(self.system.dof_names)}, "
+            f"inputs=[{', '.join(self.system.input_names)}], outputs={names_summary(self.outputs.names)}, "
+            f"wheelbase={self.wheelbase:g} m)"
+        )
 
     def discretize(self, dt: float, *, acceleration_output: str | None = None) -> DiscreteModel:
         """Exact FOH discretization with sample time ``dt`` (s): ``discretize(self, dt, ...)``;
@@ -132,7 +135,9 @@ class RideModel:
         x = self._stations(x)
         if self.basis is None:
             return self._pad(np.column_stack([np.ones_like(x), x - self.cg_position]))
-        return self._pad(np.column_stack([np.ones_like(x), x - self.front_position, self.basis.evaluate(x)]))
+        return self._pad(
+            np.column_stack([np.ones_like(x), x - self.front_position, self.basis.evaluate(x)])
+        )
 
     def deflection_matrix(self, x) -> np.ndarray:
         """``D`` (len(x), n_dof) with ``v(x) = D @ q``: bending deflection from the chord (m); zeros if rigid."""
@@ -181,7 +186,9 @@ def _points(values, name: str, L: float) -> np.ndarray:
     try:
         x = np.atleast_1d(np.asarray(values, dtype=float))
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a list of numbers (m from the front), got {values!r}") from None
+        raise ValueError(
+            f"{name} must be a list of numbers (m from the front), got {values!r}"
+        ) from None
     if x.ndim != 1 or np.any(~np.isfinite(x)) or np.any(x < 0.0) or np.any(x > L):
         raise ValueError(f"{name} must lie in [0, vehicle.length = {L}] m, got {values!r}")
     return x
@@ -200,12 +207,20 @@ def _validate(p: RideParams) -> None:
     if mo.basis not in BASES:
         raise ValueError(f"model.basis must be one of {', '.join(BASES)}, got {mo.basis!r}")
     n = mo.flexible_modes
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 0 <= n <= MAX_FLEXIBLE_MODES:
-        raise ValueError(f"model.flexible_modes must be an integer in 1..{MAX_FLEXIBLE_MODES} "
-                         f"or 0 (automatic), got {n!r}")
+    if (
+        isinstance(n, bool)
+        or not isinstance(n, (int, np.integer))
+        or not 0 <= n <= MAX_FLEXIBLE_MODES
+    ):
+        raise ValueError(
+            f"model.flexible_modes must be an integer in 1..{MAX_FLEXIBLE_MODES} "
+            f"or 0 (automatic), got {n!r}"
+        )
     if n == AUTO_FLEXIBLE_MODES and mo.type == "flexible" and mo.basis != "augmented":
-        raise ValueError(f"model.flexible_modes = 0 (automatic) needs model.basis: augmented; with model.basis: "
-                         f"{mo.basis} set the count (1..{MAX_FLEXIBLE_MODES}): {AUTO_NEEDS_AUGMENTED}")
+        raise ValueError(
+            f"model.flexible_modes = 0 (automatic) needs model.basis: augmented; with model.basis: "
+            f"{mo.basis} set the count (1..{MAX_FLEXIBLE_MODES}): {AUTO_NEEDS_AUGMENTED}"
+        )
     _finite(mo.structural_damping, "model.structural_damping", 0.0)
     if v.pitch_inertia is not None:
         _finite(v.pitch_inertia, "vehicle.pitch_inertia", 0.0, lo_open=True)
@@ -238,9 +253,12 @@ def _structural_damping(M: np.ndarray, K: np.ndarray, zeta: float) -> np.ndarray
 def _flexible_system(p: RideParams) -> tuple[SecondOrderSystem, ChordlessBasis]:
     v, s, mo = p.vehicle, p.suspension, p.model
     n = int(mo.flexible_modes)
-    basis = (fem_chordless_basis(v, s, n) if mo.basis == "fem"
-             else chordless_basis(v, s, n, augmented=mo.basis == "augmented"))
-    n = basis.n   # the augmented basis has two more shapes
+    basis = (
+        fem_chordless_basis(v, s, n)
+        if mo.basis == "fem"
+        else chordless_basis(v, s, n, augmented=mo.basis == "augmented")
+    )
+    n = basis.n  # the augmented basis has two more shapes
     m, L, EI, rhoA = v.mass, v.length, v.bending_stiffness, v.mass_per_length
     k1, k2 = s.front.stiffness, s.rear.stiffness
     c1, c2 = s.front.damping, s.rear.damping
@@ -274,7 +292,7 @@ def _output_map(model: RideModel) -> OutputMap:
     mi = sysm.n_inputs
     L = model.beam_length
     x1, x2 = model.attachments
-    nb = nq - len(model.wheel_corners)          # body DOFs
+    nb = nq - len(model.wheel_corners)  # body DOFs
     names, units, rows = [], [], []  # rows: (Cq, Cv, Ca, Du, Ddu)
     zq, zu = np.zeros(nq), np.zeros(mi)
 
@@ -286,9 +304,9 @@ def _output_map(model: RideModel) -> OutputMap:
     bounce, pitch = np.zeros(nq), np.zeros(nq)
     pitch[1] = 1.0
     if model.is_rigid:
-        bounce[0] = 1.0                                               # z_cg
+        bounce[0] = 1.0  # z_cg
     else:
-        bounce[:2] = [1.0, model.cg_position - x1]                   # chord at the CG (uniform: midpoint)
+        bounce[:2] = [1.0, model.cg_position - x1]  # chord at the CG (uniform: midpoint)
     add("bounce", "m", cq=bounce)
     add("pitch", "rad", cq=pitch)
     add("bounce_velocity", "m/s", cv=bounce)
@@ -301,7 +319,9 @@ def _output_map(model: RideModel) -> OutputMap:
         for i in range(nb - 2):
             add(f"eta_{i + 1}_velocity", "m/s", cv=np.eye(nq)[2 + i])
     add("deflection_mid", "m", cq=model.deflection_matrix([L / 2])[0])
-    for i, row in enumerate(model.deflection_matrix(model.stations) if len(model.stations) else []):
+    for i, row in enumerate(
+        model.deflection_matrix(model.stations) if len(model.stations) else []
+    ):
         add(f"deflection_{i}", "m", cq=row)
     add("accel_cg", "m/s^2", ca=model.shape_matrix([model.cg_position])[0])
     for i, row in enumerate(model.shape_matrix(model.seats) if len(model.seats) else []):
@@ -326,9 +346,15 @@ def _output_map(model: RideModel) -> OutputMap:
         cq, du = rel[j]
         du = c.stiffness * -du
         if actuated:
-            du = du + np.eye(mi)[2 + j]        # the actuator is part of the strut force on the body
-        add(f"susp_force_{corner}", "N", cq=-c.stiffness * cq, cv=-c.damping * cq,
-            du=du, ddu=-c.damping * rel[j][1])
+            du = du + np.eye(mi)[2 + j]  # the actuator is part of the strut force on the body
+        add(
+            f"susp_force_{corner}",
+            "N",
+            cq=-c.stiffness * cq,
+            cv=-c.damping * cq,
+            du=du,
+            ddu=-c.damping * rel[j][1],
+        )
     # unsprung masses and tyres (appended only when present)
     for kind in ("wheel", "wheel_velocity", "tyre_defl", "tyre_load"):
         for j, corner in enumerate(wheels and ("front", "rear")):
@@ -344,8 +370,14 @@ def _output_map(model: RideModel) -> OutputMap:
             elif kind == "tyre_defl":
                 add(f"tyre_defl_{corner}", "m", cq=zw, du=-e)
             else:
-                add(f"tyre_load_{corner}", "N", cq=-w.tyre_stiffness * zw, cv=-w.tyre_damping * zw,
-                    du=w.tyre_stiffness * e, ddu=w.tyre_damping * e)
+                add(
+                    f"tyre_load_{corner}",
+                    "N",
+                    cq=-w.tyre_stiffness * zw,
+                    cv=-w.tyre_damping * zw,
+                    du=w.tyre_stiffness * e,
+                    ddu=w.tyre_damping * e,
+                )
     # actuator feedback signals (appended only with actuators.enabled)
     if actuated:
         for j, corner in enumerate(("front", "rear")):
@@ -373,17 +405,21 @@ def rigid_like_frequency_error(params: RideParams, system: SecondOrderSystem) ->
 
 def _warn_if_rigid_like_modes_missed(params: RideParams, system: SecondOrderSystem) -> None:
     if params.model.basis == "augmented":
-        return   # exact by construction
+        return  # exact by construction
     err = rigid_like_frequency_error(params, system)
     if np.max(np.abs(err)) > RIGID_LIKE_WARN_REL:
         warnings.warn(
             f"model.basis = {params.model.basis} with model.flexible_modes = {params.model.flexible_modes} "
             f"misses the rigid-like frequencies by {100 * err[0]:.1f} % / {100 * err[1]:.1f} % (the suspension "
             "is stiff against the beam); use model.basis: augmented or more flexible modes",
-            RuntimeWarning, stacklevel=3)
+            RuntimeWarning,
+            stacklevel=3,
+        )
 
 
-def _add_wheels_and_actuators(system: SecondOrderSystem, attach: np.ndarray, params: RideParams) -> SecondOrderSystem:
+def _add_wheels_and_actuators(
+    system: SecondOrderSystem, attach: np.ndarray, params: RideParams
+) -> SecondOrderSystem:
     """Append the unsprung masses (``z_wheel_<corner>``) and the actuator inputs to a body system.
 
     ``attach`` (2, n) rows ``s_j`` with ``w(x_j) = s_j @ q``. The body system holds the
@@ -404,13 +440,13 @@ def _add_wheels_and_actuators(system: SecondOrderSystem, attach: np.ndarray, par
 
     def pad(A: np.ndarray, cols: int | None = None) -> np.ndarray:
         out = np.zeros((N, N if cols is None else cols))
-        out[:A.shape[0], :A.shape[1]] = A
+        out[: A.shape[0], : A.shape[1]] = A
         return out
 
     M, C, K = pad(system.M), pad(system.C), pad(system.K)
     K_in, C_in = pad(system.K_in, system.n_inputs), pad(system.C_in, system.n_inputs)
     S = np.hstack([attach, np.zeros((2, N - n0))])
-    lower = np.zeros((2, N))      # the body-suspension reaction point: wheel DOF (or none)
+    lower = np.zeros((2, N))  # the body-suspension reaction point: wheel DOF (or none)
     s_ = params.suspension
     for j, corner in enumerate(("front", "rear")):
         w = getattr(wheels, corner)
@@ -421,8 +457,12 @@ def _add_wheels_and_actuators(system: SecondOrderSystem, attach: np.ndarray, par
         lower[j] = e
         sj = S[j]
         k, c = getattr(s_, corner).stiffness, getattr(s_, corner).damping
-        K += k * (np.outer(e, e) - np.outer(sj, e) - np.outer(e, sj)) + w.tyre_stiffness * np.outer(e, e)
-        C += c * (np.outer(e, e) - np.outer(sj, e) - np.outer(e, sj)) + w.tyre_damping * np.outer(e, e)
+        K += k * (
+            np.outer(e, e) - np.outer(sj, e) - np.outer(e, sj)
+        ) + w.tyre_stiffness * np.outer(e, e)
+        C += c * (np.outer(e, e) - np.outer(sj, e) - np.outer(e, sj)) + w.tyre_damping * np.outer(
+            e, e
+        )
         M[i, i] = w.mass
         K_in[:, j] = w.tyre_stiffness * e
         C_in[:, j] = w.tyre_damping * e
@@ -438,6 +478,7 @@ def _add_wheels_and_actuators(system: SecondOrderSystem, attach: np.ndarray, par
 def _general_flexible_system(p: RideParams):
     """Body system of the general chassis (FEM modal basis, :mod:`.chassis`)."""
     from .chassis import chassis_basis, chassis_matrices
+
     basis = chassis_basis(p)
     M, C, K, K_in, C_in = chassis_matrices(p, basis)
     C[2:, 2:] = _structural_damping(M, K, float(p.model.structural_damping))
@@ -461,36 +502,57 @@ def build_model(params: RideParams) -> RideModel:
     _validate(params)
     if params.model.flexible_modes == AUTO_FLEXIBLE_MODES and params.model.type == "flexible":
         n = automatic_flexible_modes(params, build_model)
-        params = dataclasses.replace(params, model=dataclasses.replace(params.model, flexible_modes=n))
+        params = dataclasses.replace(
+            params, model=dataclasses.replace(params.model, flexible_modes=n)
+        )
     v, s = params.vehicle, params.suspension
     L = float(v.length)
     x1, x2 = float(s.front.position), L - float(s.rear.position)
     if not 0.0 <= x1 < x2 <= L:
-        raise ValueError(f"suspension.front.position / suspension.rear.position: attachments at {x1} m and "
-                         f"{x2} m from the front must satisfy 0 <= x1 < x2 <= vehicle.length = {L} m")
-    stations = (np.linspace(0.0, L, DEFAULT_STATIONS) if params.output.stations is None
-                else _points(params.output.stations, "output.stations", L))
-    seats = (np.zeros(0) if params.output.seats is None or len(params.output.seats) == 0
-             else _points(params.output.seats, "output.seats", L))
+        raise ValueError(
+            f"suspension.front.position / suspension.rear.position: attachments at {x1} m and "
+            f"{x2} m from the front must satisfy 0 <= x1 < x2 <= vehicle.length = {L} m"
+        )
+    stations = (
+        np.linspace(0.0, L, DEFAULT_STATIONS)
+        if params.output.stations is None
+        else _points(params.output.stations, "output.stations", L)
+    )
+    seats = (
+        np.zeros(0)
+        if params.output.seats is None or len(params.output.seats) == 0
+        else _points(params.output.seats, "output.seats", L)
+    )
     general = params.general_chassis
     if params.model.type == "rigid":
         if params.chassis.segmented or params.chassis.lumped:
             from .chassis import mass_properties
+
             mass, cg, J = mass_properties(params)
         else:
             mass = v.mass
             cg = L / 2 if v.cg_position is None else float(v.cg_position)
             J = v.mass * L**2 / 12 if v.pitch_inertia is None else float(v.pitch_inertia)
         if not x1 <= cg <= x2:
-            raise ValueError(f"vehicle.cg_position: the rigid model needs the CG ({cg:g} m) between the "
-                             f"springs [{x1:g}, {x2:g}] m")
-        M, C, K, K_in, C_in = rigid_matrices(mass, J, cg - x1, x2 - cg, s.front.stiffness, s.rear.stiffness,
-                                             s.front.damping, s.rear.damping)
+            raise ValueError(
+                f"vehicle.cg_position: the rigid model needs the CG ({cg:g} m) between the "
+                f"springs [{x1:g}, {x2:g}] m"
+            )
+        M, C, K, K_in, C_in = rigid_matrices(
+            mass,
+            J,
+            cg - x1,
+            x2 - cg,
+            s.front.stiffness,
+            s.rear.stiffness,
+            s.front.damping,
+            s.rear.damping,
+        )
         system, basis = SecondOrderSystem(M, C, K, K_in, C_in, ("z_cg", "theta")), None
     elif general:
         system, basis = _general_flexible_system(params)
         cg = basis.fem.x_cg
-        x1 = basis.fem.x_front           # the mesh node (the same point to 1e-9 L)
+        x1 = basis.fem.x_front  # the mesh node (the same point to 1e-9 L)
         x2 = basis.fem.x_rear
         if params.model.basis != "augmented":
             err = system.undamped_frequencies()[:2] / basis.exact_omegas[:2] - 1.0
@@ -498,21 +560,46 @@ def build_model(params: RideParams) -> RideModel:
                 warnings.warn(
                     f"general chassis with model.flexible_modes = {params.model.flexible_modes} misses the "
                     f"rigid-like frequencies by {100 * err[0]:.1f} % / {100 * err[1]:.1f} %; use model.basis: "
-                    "augmented or more flexible modes", RuntimeWarning, stacklevel=2)
+                    "augmented or more flexible modes",
+                    RuntimeWarning,
+                    stacklevel=2,
+                )
     else:
-        cg = L / 2   # uniform beam
+        cg = L / 2  # uniform beam
         system, basis = _flexible_system(params)
         _warn_if_rigid_like_modes_missed(params, system)
-    model = RideModel(params, system, None, x2 - x1, stations, seats, cg, basis,
-                      length=None if (x1 == 0.0 and x2 == L) else L, front_position=x1)
+    model = RideModel(
+        params,
+        system,
+        None,
+        x2 - x1,
+        stations,
+        seats,
+        cg,
+        basis,
+        length=None if (x1 == 0.0 and x2 == L) else L,
+        front_position=x1,
+    )
     system = _add_wheels_and_actuators(system, model.attachment_vectors(), params)
     for a in (stations, seats):
         a.setflags(write=False)
-    model = RideModel(params, system, None, x2 - x1, stations, seats, cg, basis,
-                      length=None if (x1 == 0.0 and x2 == L) else L, front_position=x1)
+    model = RideModel(
+        params,
+        system,
+        None,
+        x2 - x1,
+        stations,
+        seats,
+        cg,
+        basis,
+        length=None if (x1 == 0.0 and x2 == L) else L,
+        front_position=x1,
+    )
     object.__setattr__(model, "outputs", _output_map(model))
-    from .checks import check_model   # finite, not unstable poles (ValidationError, a ValueError)
+    from .checks import check_model  # finite, not unstable poles (ValidationError, a ValueError)
 
     check_model(model)
-    warn_if_inaccurate(model)      # estimated truncation error vs the issue-14 tolerances (accuracy.py)
+    warn_if_inaccurate(
+        model
+    )  # estimated truncation error vs the issue-14 tolerances (accuracy.py)
     return model

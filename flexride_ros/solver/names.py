@@ -6,6 +6,7 @@ An unknown name raises ``KeyError`` listing the known ones. The lookup scans the
 (a few dozen names: well under a microsecond); nothing is cached, so frozen dataclasses can
 use the mixins as they are.
 """
+
 from __future__ import annotations
 
 import re
@@ -25,7 +26,7 @@ def names_summary(names: Sequence[str], head: int = 3, tail: int = 1) -> str:
     if len(names) <= head + tail + 1:
         shown = ", ".join(names)
     else:
-        shown = ", ".join(names[:head]) + ", ..., " + ", ".join(names[len(names) - tail:])
+        shown = ", ".join(names[:head]) + ", ..., " + ", ".join(names[len(names) - tail :])
     return f"{len(names)} [{shown}]"
 
 

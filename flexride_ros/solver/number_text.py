@@ -7,6 +7,7 @@ floats) that neither overflows nor underflows inexactly; ``None`` otherwise.
 ``is_number_text`` tells a text spelled as a number but out of range (``1e400``) from one that
 is no number at all.  Leading white space is not skipped here.
 """
+
 from __future__ import annotations
 
 import math
@@ -17,10 +18,12 @@ from fractions import Fraction
 #: what strtol(base 0) reads in full: hex, octal (a leading 0), decimal
 _INT = re.compile(r"[-+]?(?:0[xX][0-9a-fA-F]+|0[0-7]*|[1-9][0-9]*)")
 #: what strtod reads in full: decimal, hex, inf/infinity, nan(...)
-_FLOAT = re.compile(r"[-+]?(?:(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][-+]?[0-9]+)?"
-                    r"|0[xX](?:[0-9a-fA-F]+\.?[0-9a-fA-F]*|\.[0-9a-fA-F]+)(?:[pP][-+]?[0-9]+)?"
-                    r"|(?i:inf(?:inity)?|nan(?:\([0-9A-Za-z_]*\))?))")
-_INT64 = (-2**63, 2**63 - 1)
+_FLOAT = re.compile(
+    r"[-+]?(?:(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][-+]?[0-9]+)?"
+    r"|0[xX](?:[0-9a-fA-F]+\.?[0-9a-fA-F]*|\.[0-9a-fA-F]+)(?:[pP][-+]?[0-9]+)?"
+    r"|(?i:inf(?:inity)?|nan(?:\([0-9A-Za-z_]*\))?))"
+)
+_INT64 = (-(2**63), 2**63 - 1)
 
 
 def c_number(text: str) -> int | float | None:
@@ -50,11 +53,11 @@ def c_number(text: str) -> int | float | None:
     try:
         v = float.fromhex(text) if hexa else float(text)
     except OverflowError:
-        return None                          # overflow: strtod's ERANGE
+        return None  # overflow: strtod's ERANGE
     if math.isinf(v):
         return None
     if (v == 0 or abs(v) < sys.float_info.min) and Fraction(v) != _exact(text, hexa):
-        return None                          # underflow (tiny and inexact): ERANGE
+        return None  # underflow (tiny and inexact): ERANGE
     return v
 
 
@@ -63,9 +66,10 @@ def _exact(text: str, hexa: bool) -> Fraction:
     if not hexa:
         return Fraction(text)
     sign = -1 if text[0] == "-" else 1
-    m = re.fullmatch(r"([0-9a-fA-F]*)(?:\.([0-9a-fA-F]*))?(?:[pP]([-+]?[0-9]+))?",
-                     text.lstrip("+-")[2:])
-    assert m is not None, text           # _FLOAT matched it
+    m = re.fullmatch(
+        r"([0-9a-fA-F]*)(?:\.([0-9a-fA-F]*))?(?:[pP]([-+]?[0-9]+))?", text.lstrip("+-")[2:]
+    )
+    assert m is not None, text  # _FLOAT matched it
     whole, frac, exp = m.group(1), m.group(2) or "", m.group(3) or "0"
     return sign * Fraction(int(whole + frac or "0", 16), 16 ** len(frac)) * Fraction(2) ** int(exp)
 

@@ -4,6 +4,7 @@ validated into :class:`RideParams`, and where the presets are.
 Keys are dotted (``vehicle.mass``) or nested (``vehicle: {mass: ..}``).  Reading them from
 a file is :mod:`flexride_ros.config.params_file`'s work (files and presets).
 """
+
 from __future__ import annotations
 
 import difflib
@@ -22,13 +23,15 @@ from .number_text import is_number_text
 class Vehicle:
     """Uniform Euler-Bernoulli beam chassis."""
 
-    mass: float = 603.043            # kg, total sprung (beam) mass m = rho A L
-    length: float = 4.25             # m, beam length = distance between the spring attachment points
-    youngs_modulus: float = 210e9    # Pa
-    area_moment: float = 2.6e-5      # m^4
-    density: float = 7850.0          # kg/m^3
-    pitch_inertia: float | None = None  # kg m^2 about the CG, rigid model only (default m L^2 / 12)
-    cg_position: float | None = None    # m from the front end, rigid model only (default L / 2)
+    mass: float = 603.043  # kg, total sprung (beam) mass m = rho A L
+    length: float = 4.25  # m, beam length = distance between the spring attachment points
+    youngs_modulus: float = 210e9  # Pa
+    area_moment: float = 2.6e-5  # m^4
+    density: float = 7850.0  # kg/m^3
+    pitch_inertia: float | None = (
+        None  # kg m^2 about the CG, rigid model only (default m L^2 / 12)
+    )
+    cg_position: float | None = None  # m from the front end, rigid model only (default L / 2)
 
     @property
     def area(self) -> float:
@@ -48,9 +51,11 @@ class Vehicle:
 
 @dataclass(frozen=True)
 class Corner:
-    stiffness: float   # N/m
-    damping: float     # N s/m
-    position: float = 0.0   # m: attachment distance from ITS end (front from x = 0, rear from x = L)
+    stiffness: float  # N/m
+    damping: float  # N s/m
+    position: float = (
+        0.0  # m: attachment distance from ITS end (front from x = 0, rear from x = L)
+    )
 
 
 @dataclass(frozen=True)
@@ -63,9 +68,9 @@ class Suspension:
 class Wheel:
     """Unsprung mass and tyre of one corner; ``mass = 0`` means no wheel (the paper's model)."""
 
-    mass: float = 0.0             # kg
-    tyre_stiffness: float = 0.0   # N/m
-    tyre_damping: float = 0.0     # N s/m
+    mass: float = 0.0  # kg
+    tyre_stiffness: float = 0.0  # N/m
+    tyre_damping: float = 0.0  # N s/m
 
     @property
     def present(self) -> bool:
@@ -100,7 +105,7 @@ class Chassis:
     lumped_positions: tuple[float, ...] = ()
     lumped_masses: tuple[float, ...] = ()
     lumped_inertias: tuple[float, ...] = ()
-    fem_elements: int = 0          # target elements of the FEM basis; 0 = automatic
+    fem_elements: int = 0  # target elements of the FEM basis; 0 = automatic
 
     @property
     def segmented(self) -> bool:
@@ -113,25 +118,28 @@ class Chassis:
 
 @dataclass(frozen=True)
 class Actuators:
-    enabled: bool = False          # adds the inputs force_front, force_rear (N, body up)
+    enabled: bool = False  # adds the inputs force_front, force_rear (N, body up)
 
 
 #: most deflection stations / seats a model may have (``output.stations``, ``output.seats``)
 MAX_OUTPUT_POINTS = 1000
 
+
 @dataclass(frozen=True)
 class ModelOptions:
-    type: str = "flexible"             # "flexible" | "rigid"
-    flexible_modes: int = 0            # bending modes kept; 0 = automatic (accuracy.py; the paper kept 2)
-    structural_damping: float = 0.0    # modal damping ratio of the bending modes
-    basis: str = "augmented"           # "analytical" | "augmented" | "fem" (see SOLVER_KEYS)
-    acceleration_output: str = "mean"  # "mean" (over the step ending at t_k) | "instant" (see SOLVER_KEYS)
+    type: str = "flexible"  # "flexible" | "rigid"
+    flexible_modes: int = 0  # bending modes kept; 0 = automatic (accuracy.py; the paper kept 2)
+    structural_damping: float = 0.0  # modal damping ratio of the bending modes
+    basis: str = "augmented"  # "analytical" | "augmented" | "fem" (see SOLVER_KEYS)
+    acceleration_output: str = (
+        "mean"  # "mean" (over the step ending at t_k) | "instant" (see SOLVER_KEYS)
+    )
 
 
 @dataclass(frozen=True)
 class OutputOptions:
-    stations: tuple[float, ...] | None = None   # m from the front; None -> 11 equally spaced over L
-    seats: tuple[float, ...] = ()               # m from the front
+    stations: tuple[float, ...] | None = None  # m from the front; None -> 11 equally spaced over L
+    seats: tuple[float, ...] = ()  # m from the front
 
 
 @dataclass(frozen=True)
@@ -148,7 +156,9 @@ class RideParams:
     def general_chassis(self) -> bool:
         """True when the beam needs the general FEM-mode path (offset springs, segments, lumped masses)."""
         s = self.suspension
-        return bool(s.front.position or s.rear.position or self.chassis.segmented or self.chassis.lumped)
+        return bool(
+            s.front.position or s.rear.position or self.chassis.segmented or self.chassis.lumped
+        )
 
 
 # --------------------------------------------------------------------------------------
@@ -165,11 +175,11 @@ class KeySpec:
     """One solver parameter: dotted name, kind, constraint, unit and description."""
 
     name: str
-    kind: str            # "float" | "int" | "str" | "floats" | "bool"
+    kind: str  # "float" | "int" | "str" | "floats" | "bool"
     default: object
     unit: str
     doc: str
-    minimum: float | None = None        # inclusive unless exclusive_min
+    minimum: float | None = None  # inclusive unless exclusive_min
     exclusive_min: bool = False
     maximum: float | None = None
     choices: tuple[str, ...] = ()
@@ -182,69 +192,206 @@ _NONNEG = dict(minimum=0.0)
 MAX_FLEXIBLE_MODES = 38
 AUTO_FLEXIBLE_MODES = 0
 #: why the automatic count is refused for the plain bases (parameters and build_model)
-AUTO_NEEDS_AUGMENTED = ("the automatic count (0, the default) is for model.basis augmented only: its truncation "
-                        "estimate does not see the bending the plain basis misses in the rigid-like modes")
+AUTO_NEEDS_AUGMENTED = (
+    "the automatic count (0, the default) is for model.basis augmented only: its truncation "
+    "estimate does not see the bending the plain basis misses in the rigid-like modes"
+)
 
 SOLVER_KEYS: tuple[KeySpec, ...] = (
-    KeySpec("vehicle.mass", "float", 603.043, "kg", "total beam (sprung) mass m = rho A L", **_POS),
-    KeySpec("vehicle.length", "float", 4.25, "m", "beam length = distance between the front and rear springs", **_POS),
+    KeySpec(
+        "vehicle.mass", "float", 603.043, "kg", "total beam (sprung) mass m = rho A L", **_POS
+    ),
+    KeySpec(
+        "vehicle.length",
+        "float",
+        4.25,
+        "m",
+        "beam length = distance between the front and rear springs",
+        **_POS,
+    ),
     KeySpec("vehicle.youngs_modulus", "float", 210e9, "Pa", "Young's modulus E", **_POS),
     KeySpec("vehicle.area_moment", "float", 2.6e-5, "m^4", "area moment of inertia I", **_POS),
-    KeySpec("vehicle.density", "float", 7850.0, "kg/m^3", "density rho (area A = m / (rho L))", **_POS),
-    KeySpec("vehicle.pitch_inertia", "float", 0.0, "kg m^2",
-            "rigid model only: pitch inertia about the CG; 0 means m L^2 / 12", **_NONNEG),
-    KeySpec("vehicle.cg_position", "float", 0.0, "m",
-            "rigid model only: CG distance from the front spring; 0 means L / 2", **_NONNEG),
-    KeySpec("suspension.front.stiffness", "float", 35000.0, "N/m", "front spring stiffness k1", **_POS),
+    KeySpec(
+        "vehicle.density", "float", 7850.0, "kg/m^3", "density rho (area A = m / (rho L))", **_POS
+    ),
+    KeySpec(
+        "vehicle.pitch_inertia",
+        "float",
+        0.0,
+        "kg m^2",
+        "rigid model only: pitch inertia about the CG; 0 means m L^2 / 12",
+        **_NONNEG,
+    ),
+    KeySpec(
+        "vehicle.cg_position",
+        "float",
+        0.0,
+        "m",
+        "rigid model only: CG distance from the front spring; 0 means L / 2",
+        **_NONNEG,
+    ),
+    KeySpec(
+        "suspension.front.stiffness", "float", 35000.0, "N/m", "front spring stiffness k1", **_POS
+    ),
     KeySpec("suspension.front.damping", "float", 2570.0, "N s/m", "front damper c1", **_NONNEG),
-    KeySpec("suspension.rear.stiffness", "float", 32000.0, "N/m", "rear spring stiffness k2", **_POS),
+    KeySpec(
+        "suspension.rear.stiffness", "float", 32000.0, "N/m", "rear spring stiffness k2", **_POS
+    ),
     KeySpec("suspension.rear.damping", "float", 2480.0, "N s/m", "rear damper c2", **_NONNEG),
-    KeySpec("suspension.front.position", "float", 0.0, "m",
-            "front spring attachment: distance from the front end (0 = at the end)", **_NONNEG),
-    KeySpec("suspension.rear.position", "float", 0.0, "m",
-            "rear spring attachment: distance from the rear end (0 = at the end)", **_NONNEG),
-    KeySpec("wheels.front.mass", "float", 0.0, "kg", "front unsprung mass; 0 = no wheel (road on the spring)",
-            **_NONNEG),
-    KeySpec("wheels.front.tyre_stiffness", "float", 0.0, "N/m", "front tyre stiffness (needed with a wheel)",
-            **_NONNEG),
+    KeySpec(
+        "suspension.front.position",
+        "float",
+        0.0,
+        "m",
+        "front spring attachment: distance from the front end (0 = at the end)",
+        **_NONNEG,
+    ),
+    KeySpec(
+        "suspension.rear.position",
+        "float",
+        0.0,
+        "m",
+        "rear spring attachment: distance from the rear end (0 = at the end)",
+        **_NONNEG,
+    ),
+    KeySpec(
+        "wheels.front.mass",
+        "float",
+        0.0,
+        "kg",
+        "front unsprung mass; 0 = no wheel (road on the spring)",
+        **_NONNEG,
+    ),
+    KeySpec(
+        "wheels.front.tyre_stiffness",
+        "float",
+        0.0,
+        "N/m",
+        "front tyre stiffness (needed with a wheel)",
+        **_NONNEG,
+    ),
     KeySpec("wheels.front.tyre_damping", "float", 0.0, "N s/m", "front tyre damping", **_NONNEG),
-    KeySpec("wheels.rear.mass", "float", 0.0, "kg", "rear unsprung mass; 0 = no wheel (road on the spring)",
-            **_NONNEG),
-    KeySpec("wheels.rear.tyre_stiffness", "float", 0.0, "N/m", "rear tyre stiffness (needed with a wheel)",
-            **_NONNEG),
+    KeySpec(
+        "wheels.rear.mass",
+        "float",
+        0.0,
+        "kg",
+        "rear unsprung mass; 0 = no wheel (road on the spring)",
+        **_NONNEG,
+    ),
+    KeySpec(
+        "wheels.rear.tyre_stiffness",
+        "float",
+        0.0,
+        "N/m",
+        "rear tyre stiffness (needed with a wheel)",
+        **_NONNEG,
+    ),
     KeySpec("wheels.rear.tyre_damping", "float", 0.0, "N s/m", "rear tyre damping", **_NONNEG),
-    KeySpec("chassis.segment_ends", "floats", [], "m",
-            "non-uniform beam: end of each segment from the front (increasing, last = vehicle.length); "
-            "empty = uniform vehicle beam"),
+    KeySpec(
+        "chassis.segment_ends",
+        "floats",
+        [],
+        "m",
+        "non-uniform beam: end of each segment from the front (increasing, last = vehicle.length); "
+        "empty = uniform vehicle beam",
+    ),
     KeySpec("chassis.segment_bending_stiffness", "floats", [], "N m^2", "E I of each segment"),
-    KeySpec("chassis.segment_mass_per_length", "floats", [], "kg/m", "mass per length of each segment"),
-    KeySpec("chassis.lumped_positions", "floats", [], "m", "lumped masses (engine, passengers): m from the front"),
+    KeySpec(
+        "chassis.segment_mass_per_length", "floats", [], "kg/m", "mass per length of each segment"
+    ),
+    KeySpec(
+        "chassis.lumped_positions",
+        "floats",
+        [],
+        "m",
+        "lumped masses (engine, passengers): m from the front",
+    ),
     KeySpec("chassis.lumped_masses", "floats", [], "kg", "lumped masses, one per position"),
-    KeySpec("chassis.lumped_inertias", "floats", [], "kg m^2",
-            "rotary inertia of each lumped mass about its centre; empty = none"),
-    KeySpec("chassis.fem_elements", "int", 0, "", "elements of the general-chassis FEM basis; 0 = automatic",
-            minimum=0, maximum=2000),
-    KeySpec("actuators.enabled", "bool", False, "",
-            "add the actuator force inputs force_front, force_rear (N, pushing the body up)"),
-    KeySpec("model.type", "str", "flexible", "", "flexible (beam, coupled modal) or rigid (2-DOF)",
-            choices=("flexible", "rigid")),
-    KeySpec("model.flexible_modes", "int", 0, "", "bending modes kept; 0 = automatic (model.basis augmented): the fewest from 8 whose "
-            "estimated truncation error meets the tolerances of docs/convergence.md for this vehicle (with or "
-            "without actuators; 16 for a general chassis); 2 with model.basis analytical gives the paper's four system modes",
-            minimum=0, maximum=MAX_FLEXIBLE_MODES),
-    KeySpec("model.structural_damping", "float", 0.0, "", "modal damping ratio of the bending modes",
-            minimum=0.0, maximum=0.999),
-    KeySpec("model.basis", "str", "augmented", "",
-            "bending basis: analytical bending eigenmodes (n+2 DOF), augmented (adds the chordless parts of "
-            "the two rigid-like modes: n+4 DOF, exact first n+2 frequencies) or FEM bending modes",
-            choices=("analytical", "augmented", "fem")),
-    KeySpec("model.acceleration_output", "str", "mean", "",
-            "acceleration outputs at t_k: mean = exact mean over the step (t_k - dt, t_k] (an anti-alias "
-            "against the kHz bending modes; delay dt/2), instant = the sample at t_k (aliases them at 1-4 kHz; "
-            "docs/measurements.md, acceleration outputs)", choices=("mean", "instant")),
-    KeySpec("output.stations", "floats", [], "m",
-            "deflection stations from the front end; empty means 11 equally spaced over L"),
-    KeySpec("output.seats", "floats", [], "m", "body points (e.g. seats) for vertical acceleration, from the front end"),
+    KeySpec(
+        "chassis.lumped_inertias",
+        "floats",
+        [],
+        "kg m^2",
+        "rotary inertia of each lumped mass about its centre; empty = none",
+    ),
+    KeySpec(
+        "chassis.fem_elements",
+        "int",
+        0,
+        "",
+        "elements of the general-chassis FEM basis; 0 = automatic",
+        minimum=0,
+        maximum=2000,
+    ),
+    KeySpec(
+        "actuators.enabled",
+        "bool",
+        False,
+        "",
+        "add the actuator force inputs force_front, force_rear (N, pushing the body up)",
+    ),
+    KeySpec(
+        "model.type",
+        "str",
+        "flexible",
+        "",
+        "flexible (beam, coupled modal) or rigid (2-DOF)",
+        choices=("flexible", "rigid"),
+    ),
+    KeySpec(
+        "model.flexible_modes",
+        "int",
+        0,
+        "",
+        "bending modes kept; 0 = automatic (model.basis augmented): the fewest from 8 whose "
+        "estimated truncation error meets the tolerances of docs/convergence.md for this vehicle (with or "
+        "without actuators; 16 for a general chassis); 2 with model.basis analytical gives the paper's four system modes",
+        minimum=0,
+        maximum=MAX_FLEXIBLE_MODES,
+    ),
+    KeySpec(
+        "model.structural_damping",
+        "float",
+        0.0,
+        "",
+        "modal damping ratio of the bending modes",
+        minimum=0.0,
+        maximum=0.999,
+    ),
+    KeySpec(
+        "model.basis",
+        "str",
+        "augmented",
+        "",
+        "bending basis: analytical bending eigenmodes (n+2 DOF), augmented (adds the chordless parts of "
+        "the two rigid-like modes: n+4 DOF, exact first n+2 frequencies) or FEM bending modes",
+        choices=("analytical", "augmented", "fem"),
+    ),
+    KeySpec(
+        "model.acceleration_output",
+        "str",
+        "mean",
+        "",
+        "acceleration outputs at t_k: mean = exact mean over the step (t_k - dt, t_k] (an anti-alias "
+        "against the kHz bending modes; delay dt/2), instant = the sample at t_k (aliases them at 1-4 kHz; "
+        "docs/measurements.md, acceleration outputs)",
+        choices=("mean", "instant"),
+    ),
+    KeySpec(
+        "output.stations",
+        "floats",
+        [],
+        "m",
+        "deflection stations from the front end; empty means 11 equally spaced over L",
+    ),
+    KeySpec(
+        "output.seats",
+        "floats",
+        [],
+        "m",
+        "body points (e.g. seats) for vertical acceleration, from the front end",
+    ),
 )
 SOLVER_KEY_NAMES: tuple[str, ...] = tuple(k.name for k in SOLVER_KEYS)
 _SPECS = {k.name: k for k in SOLVER_KEYS}
@@ -261,8 +408,11 @@ def _short(v: object, n: int = 60) -> str:
     r = repr(v)
     if len(r) <= n:
         return r
-    size = f"{len(v)} characters" if isinstance(v, str) else (
-        f"{len(v)} items" if isinstance(v, (list, tuple, dict)) else f"{len(r)} characters")
+    size = (
+        f"{len(v)} characters"
+        if isinstance(v, str)
+        else (f"{len(v)} items" if isinstance(v, (list, tuple, dict)) else f"{len(r)} characters")
+    )
     return f"{r[:n]}... ({size})"
 
 
@@ -287,17 +437,27 @@ def _coerce(spec: KeySpec, value: object, where: str) -> object:
             try:
                 f = float(v)
             except OverflowError:  # a YAML integer beyond the float range
-                raise ParamsError(f"{where}: {key}: must be finite, got an integer of {len(str(v))} digits") from None
+                raise ParamsError(
+                    f"{where}: {key}: must be finite, got an integer of {len(str(v))} digits"
+                ) from None
         elif isinstance(v, str):
             # file loaders type numbers as C's strtol / strtod read them ('4e-06' too): a
             # string here is quoted, not such a number ('6_00.0'), or beyond the double range
             if is_number_text(v):
-                raise ParamsError(f"{where}: {key}: must be finite, got a number beyond the double range "
-                                  f"({_short(v)})")
-            hint = " (a string: a number is written without quotes, _ or :)" if _looks_numeric(v) else ""
+                raise ParamsError(
+                    f"{where}: {key}: must be finite, got a number beyond the double range "
+                    f"({_short(v)})"
+                )
+            hint = (
+                " (a string: a number is written without quotes, _ or :)"
+                if _looks_numeric(v)
+                else ""
+            )
             raise ParamsError(f"{where}: {key}: expected a number, got {_short(v)}{hint}")
         else:
-            raise ParamsError(f"{where}: {key}: expected a number, got {type(v).__name__} {_short(v)}")
+            raise ParamsError(
+                f"{where}: {key}: expected a number, got {type(v).__name__} {_short(v)}"
+            )
         if not math.isfinite(f):
             raise ParamsError(f"{where}: {key}: must be finite, got {_short(v)}")
         return f
@@ -305,7 +465,10 @@ def _coerce(spec: KeySpec, value: object, where: str) -> object:
     def check_range(f: float) -> None:
         if spec.minimum is not None:
             if spec.exclusive_min and not f > spec.minimum:
-                raise ParamsError(f"{where}: {key}: must be > {spec.minimum:g} {spec.unit}".rstrip() + f", got {f:g}")
+                raise ParamsError(
+                    f"{where}: {key}: must be > {spec.minimum:g} {spec.unit}".rstrip()
+                    + f", got {f:g}"
+                )
             if not spec.exclusive_min and f < spec.minimum:
                 raise ParamsError(f"{where}: {key}: must be >= {spec.minimum:g}, got {f:g}")
         if spec.maximum is not None and f > spec.maximum:
@@ -323,11 +486,15 @@ def _coerce(spec: KeySpec, value: object, where: str) -> object:
         return int(f)
     if spec.kind == "str":
         if not isinstance(value, str):
-            raise ParamsError(f"{where}: {key}: expected one of {', '.join(spec.choices)}, got {_short(value)}")
+            raise ParamsError(
+                f"{where}: {key}: expected one of {', '.join(spec.choices)}, got {_short(value)}"
+            )
         if spec.choices and value not in spec.choices:
             hint = difflib.get_close_matches(value, spec.choices, n=1)
             more = f" (did you mean {hint[0]!r}?)" if hint else ""
-            raise ParamsError(f"{where}: {key}: expected one of {', '.join(spec.choices)}, got {_short(value)}{more}")
+            raise ParamsError(
+                f"{where}: {key}: expected one of {', '.join(spec.choices)}, got {_short(value)}{more}"
+            )
         return value
     if spec.kind == "bool":
         if not isinstance(value, bool):
@@ -346,22 +513,31 @@ MAX_KEYS = 10_000
 MAX_DEPTH = 32
 
 
-def flatten_params(mapping: Mapping, prefix: str = "", source: str = "<parameters>",
-                   _flat: dict[str, object] | None = None, _depth: int = 0) -> dict[str, object]:
+def flatten_params(
+    mapping: Mapping,
+    prefix: str = "",
+    source: str = "<parameters>",
+    _flat: dict[str, object] | None = None,
+    _depth: int = 0,
+) -> dict[str, object]:
     """``mapping`` with nested mappings joined into dotted keys (``{"a": {"b": 1}}`` ->
     ``{"a.b": 1}``; a later key replaces an earlier one of the same name), each prefixed by
     ``prefix``.  More than MAX_KEYS values or nesting deeper than MAX_DEPTH raises
     :class:`ParamsError` naming ``source``."""
     flat: dict[str, object] = {} if _flat is None else _flat
     if _depth > MAX_DEPTH:
-        raise ParamsError(f"{source}: parameters nested deeper than {MAX_DEPTH} levels (at {prefix.rstrip('.')!r})")
+        raise ParamsError(
+            f"{source}: parameters nested deeper than {MAX_DEPTH} levels (at {prefix.rstrip('.')!r})"
+        )
     for k, v in mapping.items():
         name = f"{prefix}{k}"
         if isinstance(v, Mapping):
             flatten_params(v, name + ".", source, flat, _depth + 1)
         else:
             if len(flat) >= MAX_KEYS:
-                raise ParamsError(f"{source}: more than {MAX_KEYS} parameters (YAML alias expansion?)")
+                raise ParamsError(
+                    f"{source}: more than {MAX_KEYS} parameters (YAML alias expansion?)"
+                )
             flat[name] = v
     return flat
 
@@ -384,8 +560,9 @@ class _Values:
         raise ParamsError(f"{_where(self.source, self.lines.get(key))}: {key}: {reason}")
 
 
-def _schema_values(mapping: Mapping, source: str, allowed_extra: Iterable[str],
-                   lines: Mapping[str, int]) -> dict[str, object]:
+def _schema_values(
+    mapping: Mapping, source: str, allowed_extra: Iterable[str], lines: Mapping[str, int]
+) -> dict[str, object]:
     """The solver keys of ``mapping`` (flattened), each converted to its kind; an unknown key
     (not a solver key, not in ``allowed_extra`` or ROS_STANDARD_KEYS) raises ParamsError with a
     "did you mean" hint."""
@@ -416,17 +593,23 @@ def _vehicle(v: _Values) -> Vehicle:
         cg_position=v.get("vehicle.cg_position") or None,
     )
     if vehicle.cg_position is not None and not vehicle.cg_position < vehicle.length:
-        v.fail("vehicle.cg_position", f"must lie between the springs (0 < x < vehicle.length = "
-               f"{vehicle.length:g} m), got {vehicle.cg_position:g}")
+        v.fail(
+            "vehicle.cg_position",
+            f"must lie between the springs (0 < x < vehicle.length = "
+            f"{vehicle.length:g} m), got {vehicle.cg_position:g}",
+        )
     return vehicle
 
 
 def _check_output_points(v: _Values, length: float) -> None:
     """Stations and seats: at most MAX_OUTPUT_POINTS each, all on the beam."""
     for key in ("output.stations", "output.seats"):
-        if len(v.get(key)) > MAX_OUTPUT_POINTS:   # each point is an output row every step
-            v.fail(key, f"{len(v.get(key))} points, at most {MAX_OUTPUT_POINTS} "
-                   f"(each is an output row computed and published every step)")
+        if len(v.get(key)) > MAX_OUTPUT_POINTS:  # each point is an output row every step
+            v.fail(
+                key,
+                f"{len(v.get(key))} points, at most {MAX_OUTPUT_POINTS} "
+                f"(each is an output row computed and published every step)",
+            )
         for x in v.get(key):
             if not 0.0 <= x <= length:
                 v.fail(key, f"{x:g} m lies outside the beam [0, {length:g}] m")
@@ -437,9 +620,11 @@ def _suspension(v: _Values, length: float) -> Suspension:
     p1, p2 = v.get("suspension.front.position"), v.get("suspension.rear.position")
     if not p1 + p2 < length:
         rear_given = v.given("suspension.rear.position")
-        v.fail("suspension.rear.position" if rear_given else "suspension.front.position",
-               f"the attachments overlap: front {p1:g} m + rear {p2:g} m from the ends must be < "
-               f"vehicle.length = {length:g} m")
+        v.fail(
+            "suspension.rear.position" if rear_given else "suspension.front.position",
+            f"the attachments overlap: front {p1:g} m + rear {p2:g} m from the ends must be < "
+            f"vehicle.length = {length:g} m",
+        )
     return Suspension(
         front=Corner(v.get("suspension.front.stiffness"), v.get("suspension.front.damping"), p1),
         rear=Corner(v.get("suspension.rear.stiffness"), v.get("suspension.rear.damping"), p2),
@@ -450,14 +635,22 @@ def _wheels(v: _Values) -> Wheels:
     """The unsprung masses: a wheel needs a tyre, a tyre needs a wheel."""
     wheels = {}
     for corner in ("front", "rear"):
-        w = Wheel(v.get(f"wheels.{corner}.mass"), v.get(f"wheels.{corner}.tyre_stiffness"),
-                  v.get(f"wheels.{corner}.tyre_damping"))
+        w = Wheel(
+            v.get(f"wheels.{corner}.mass"),
+            v.get(f"wheels.{corner}.tyre_stiffness"),
+            v.get(f"wheels.{corner}.tyre_damping"),
+        )
         if w.mass > 0 and not w.tyre_stiffness > 0:
-            v.fail(f"wheels.{corner}.tyre_stiffness", f"must be > 0 N/m with a wheel "
-                   f"(wheels.{corner}.mass = {w.mass:g} kg)")
+            v.fail(
+                f"wheels.{corner}.tyre_stiffness",
+                f"must be > 0 N/m with a wheel (wheels.{corner}.mass = {w.mass:g} kg)",
+            )
         if w.mass == 0 and (w.tyre_stiffness > 0 or w.tyre_damping > 0):
-            v.fail(f"wheels.{corner}.mass", "must be > 0 kg when a tyre is given (a massless tyre "
-                   "in series with the spring is not modelled)")
+            v.fail(
+                f"wheels.{corner}.mass",
+                "must be > 0 kg when a tyre is given (a massless tyre "
+                "in series with the spring is not modelled)",
+            )
         wheels[corner] = w
     return Wheels(**wheels)
 
@@ -469,11 +662,16 @@ def _check_segments(v: _Values, length: float) -> None:
     seg_mu = v.get("chassis.segment_mass_per_length")
     if not (ends or seg_ei or seg_mu):
         return
-    for key, arr in (("chassis.segment_bending_stiffness", seg_ei),
-                     ("chassis.segment_mass_per_length", seg_mu)):
+    for key, arr in (
+        ("chassis.segment_bending_stiffness", seg_ei),
+        ("chassis.segment_mass_per_length", seg_mu),
+    ):
         if len(arr) != len(ends):
-            v.fail(key, f"needs one value per segment ({len(ends)} in chassis.segment_ends), "
-                   f"got {len(arr)}")
+            v.fail(
+                key,
+                f"needs one value per segment ({len(ends)} in chassis.segment_ends), "
+                f"got {len(arr)}",
+            )
         if any(not a > 0 for a in arr):
             v.fail(key, f"every value must be > 0, got {arr}")
     prev = 0.0
@@ -482,8 +680,10 @@ def _check_segments(v: _Values, length: float) -> None:
             v.fail("chassis.segment_ends", f"must increase strictly from 0, got {ends}")
         prev = e
     if abs(ends[-1] - length) > 1e-9 * length:
-        v.fail("chassis.segment_ends", f"the last segment must end at vehicle.length = "
-               f"{length:g} m, got {ends[-1]:g}")
+        v.fail(
+            "chassis.segment_ends",
+            f"the last segment must end at vehicle.length = {length:g} m, got {ends[-1]:g}",
+        )
 
 
 def _check_lumped(v: _Values, length: float) -> None:
@@ -493,11 +693,15 @@ def _check_lumped(v: _Values, length: float) -> None:
     if not (lp or lm or lj):
         return
     if len(lm) != len(lp):
-        v.fail("chassis.lumped_masses", f"needs one value per position ({len(lp)} in "
-               f"chassis.lumped_positions), got {len(lm)}")
+        v.fail(
+            "chassis.lumped_masses",
+            f"needs one value per position ({len(lp)} in chassis.lumped_positions), got {len(lm)}",
+        )
     if lj and len(lj) != len(lp):
-        v.fail("chassis.lumped_inertias", f"needs one value per position ({len(lp)}) or none, "
-               f"got {len(lj)}")
+        v.fail(
+            "chassis.lumped_inertias",
+            f"needs one value per position ({len(lp)}) or none, got {len(lj)}",
+        )
     for x in lp:
         if not 0.0 <= x <= length:
             v.fail("chassis.lumped_positions", f"{x:g} m lies outside the beam [0, {length:g}] m")
@@ -512,12 +716,15 @@ def _chassis(v: _Values, length: float) -> Chassis:
     _check_segments(v, length)
     _check_lumped(v, length)
     lj = v.get("chassis.lumped_inertias")
-    return Chassis(tuple(v.get("chassis.segment_ends")),
-                   tuple(v.get("chassis.segment_bending_stiffness")),
-                   tuple(v.get("chassis.segment_mass_per_length")),
-                   tuple(v.get("chassis.lumped_positions")), tuple(v.get("chassis.lumped_masses")),
-                   tuple(lj) if lj else tuple(0.0 for _ in v.get("chassis.lumped_positions")),
-                   v.get("chassis.fem_elements"))
+    return Chassis(
+        tuple(v.get("chassis.segment_ends")),
+        tuple(v.get("chassis.segment_bending_stiffness")),
+        tuple(v.get("chassis.segment_mass_per_length")),
+        tuple(v.get("chassis.lumped_positions")),
+        tuple(v.get("chassis.lumped_masses")),
+        tuple(lj) if lj else tuple(0.0 for _ in v.get("chassis.lumped_positions")),
+        v.get("chassis.fem_elements"),
+    )
 
 
 def _model_options(v: _Values, chassis: Chassis) -> ModelOptions:
@@ -526,13 +733,21 @@ def _model_options(v: _Values, chassis: Chassis) -> ModelOptions:
     if (chassis.segmented or chassis.lumped) and v.get("model.type") == "rigid":
         for key in ("vehicle.pitch_inertia", "vehicle.cg_position"):
             if v.get(key):
-                v.fail(key, "is computed from chassis.segment_* / chassis.lumped_* in the rigid "
-                       "model; remove one of them")
-    if v.get("model.type") == "flexible" and v.get("model.flexible_modes") == AUTO_FLEXIBLE_MODES \
-            and v.get("model.basis") != "augmented":
-        v.fail("model.basis" if v.given("model.basis") else "model.flexible_modes",
-               f"model.basis {v.get('model.basis')} needs model.flexible_modes set "
-               f"(1..{MAX_FLEXIBLE_MODES}): " + AUTO_NEEDS_AUGMENTED)
+                v.fail(
+                    key,
+                    "is computed from chassis.segment_* / chassis.lumped_* in the rigid "
+                    "model; remove one of them",
+                )
+    if (
+        v.get("model.type") == "flexible"
+        and v.get("model.flexible_modes") == AUTO_FLEXIBLE_MODES
+        and v.get("model.basis") != "augmented"
+    ):
+        v.fail(
+            "model.basis" if v.given("model.basis") else "model.flexible_modes",
+            f"model.basis {v.get('model.basis')} needs model.flexible_modes set "
+            f"(1..{MAX_FLEXIBLE_MODES}): " + AUTO_NEEDS_AUGMENTED,
+        )
     return ModelOptions(
         type=v.get("model.type"),
         flexible_modes=v.get("model.flexible_modes"),
@@ -557,8 +772,9 @@ def params_from_mapping(
     ``lines`` (key -> line number) only make the messages precise.
     """
     if not isinstance(mapping, Mapping):
-        raise ParamsError(f"{source}: expected a mapping of parameters, "
-                          f"got {type(mapping).__name__}")
+        raise ParamsError(
+            f"{source}: expected a mapping of parameters, got {type(mapping).__name__}"
+        )
     lines = lines or {}
     v = _Values(_schema_values(mapping, source, allowed_extra, lines), source, lines)
     vehicle = _vehicle(v)
@@ -609,11 +825,22 @@ def params_to_flat(params: RideParams) -> dict[str, object]:
         "suspension.rear.damping": s.rear.damping,
         "suspension.front.position": s.front.position,
         "suspension.rear.position": s.rear.position,
-        **{f"wheels.{c}.{k}": float(getattr(getattr(params.wheels, c), k))
-           for c in ("front", "rear") for k in ("mass", "tyre_stiffness", "tyre_damping")},
-        **{f"chassis.{k}": [float(x) for x in getattr(params.chassis, k)]
-           for k in ("segment_ends", "segment_bending_stiffness", "segment_mass_per_length",
-                     "lumped_positions", "lumped_masses", "lumped_inertias")},
+        **{
+            f"wheels.{c}.{k}": float(getattr(getattr(params.wheels, c), k))
+            for c in ("front", "rear")
+            for k in ("mass", "tyre_stiffness", "tyre_damping")
+        },
+        **{
+            f"chassis.{k}": [float(x) for x in getattr(params.chassis, k)]
+            for k in (
+                "segment_ends",
+                "segment_bending_stiffness",
+                "segment_mass_per_length",
+                "lumped_positions",
+                "lumped_masses",
+                "lumped_inertias",
+            )
+        },
         "chassis.fem_elements": int(params.chassis.fem_elements),
         "actuators.enabled": bool(params.actuators.enabled),
         "model.type": m.type,
@@ -639,9 +866,9 @@ def station_positions(params: RideParams) -> tuple[float, ...]:
 # --------------------------------------------------------------------------------------
 
 PRESETS = {
-    "paper": "paper.yaml",              # the paper's Table 4 vehicle (flexible)
+    "paper": "paper.yaml",  # the paper's Table 4 vehicle (flexible)
     "paper_rigid": "paper_rigid.yaml",  # Table 3 rigid model as printed (J = m L^2/3, the END inertia)
-    "rig": "rig.yaml",                  # the paper's experimental rig (Table 5)
+    "rig": "rig.yaml",  # the paper's experimental rig (Table 5)
 }
 
 
@@ -654,7 +881,9 @@ def config_dir() -> Path:
     for c in candidates:
         if (c / PRESETS["paper"]).is_file():
             return c
-    raise ParamsError("cannot find the flexride_ros presets folder (config/); is the package installed?")
+    raise ParamsError(
+        "cannot find the flexride_ros presets folder (config/); is the package installed?"
+    )
 
 
 def preset_path(name: str) -> Path:

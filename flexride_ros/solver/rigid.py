@@ -11,6 +11,7 @@ moves ``w(x) = z_cg + (x - l1) theta``, so ``w_front = z - l1 theta`` and
     K = [[k1 + k2, k2 l2 - k1 l1], [k2 l2 - k1 l1, k1 l1^2 + k2 l2^2]]   (C likewise with c)
     K_in = [[k1, k2], [-k1 l1, k2 l2]]                                   (C_in likewise)
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -25,7 +26,16 @@ def _check(value: float, name: str, allow_zero: bool = False) -> float:
     return non_negative(value, name) if allow_zero else positive(value, name)
 
 
-def rigid_matrices(m: float, J: float, l1: float, l2: float, k1: float, k2: float, c1: float = 0.0, c2: float = 0.0):
+def rigid_matrices(
+    m: float,
+    J: float,
+    l1: float,
+    l2: float,
+    k1: float,
+    k2: float,
+    c1: float = 0.0,
+    c2: float = 0.0,
+):
     """``(M, C, K, K_in, C_in)`` of the rigid half car (SI units, see module docstring)."""
     m = _check(m, "vehicle.mass")
     J = _check(J, "vehicle.pitch_inertia")
@@ -39,7 +49,9 @@ def rigid_matrices(m: float, J: float, l1: float, l2: float, k1: float, k2: floa
     c2 = _check(c2, "suspension.rear.damping", allow_zero=True)
 
     def pair(a1: float, a2: float):
-        full = np.array([[a1 + a2, a2 * l2 - a1 * l1], [a2 * l2 - a1 * l1, a1 * l1**2 + a2 * l2**2]])
+        full = np.array(
+            [[a1 + a2, a2 * l2 - a1 * l1], [a2 * l2 - a1 * l1, a1 * l1**2 + a2 * l2**2]]
+        )
         inp = np.array([[a1, a2], [-a1 * l1, a2 * l2]])
         return full, inp
 
@@ -48,14 +60,24 @@ def rigid_matrices(m: float, J: float, l1: float, l2: float, k1: float, k2: floa
     return np.diag([m, J]), C, K, K_in, C_in
 
 
-def rigid_system(m: float, J: float, l1: float, l2: float, k1: float, k2: float,
-                 c1: float = 0.0, c2: float = 0.0) -> SecondOrderSystem:
+def rigid_system(
+    m: float,
+    J: float,
+    l1: float,
+    l2: float,
+    k1: float,
+    k2: float,
+    c1: float = 0.0,
+    c2: float = 0.0,
+) -> SecondOrderSystem:
     """The rigid half car as a :class:`SecondOrderSystem`, ``q = [z_cg, theta]``."""
     M, C, K, K_in, C_in = rigid_matrices(m, J, l1, l2, k1, k2, c1, c2)
     return SecondOrderSystem(M, C, K, K_in, C_in, ("z_cg", "theta"))
 
 
-def rigid_frequencies(m: float, J: float, l1: float, l2: float, k1: float, k2: float) -> np.ndarray:
+def rigid_frequencies(
+    m: float, J: float, l1: float, l2: float, k1: float, k2: float
+) -> np.ndarray:
     """Undamped natural frequencies (rad/s, ascending) in closed form.
 
     ``det(K - s M) = 0`` with ``s = w^2`` is the quadratic

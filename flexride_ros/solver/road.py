@@ -35,6 +35,7 @@ source built from it wraps periodically, so its duration is unbounded.
 The profile classes and the ISO 8608 synthesis live in :mod:`.road_profiles` (re-exported
 here). This module is part of the pure solver package and never imports ROS.
 """
+
 from __future__ import annotations
 
 import math
@@ -45,9 +46,23 @@ import numpy as np
 
 from . import roadio
 from .checks import ValidationError, check_road_values
-from .road_profiles import (ISO8608_GD0, ISO8608_N0, MAX_ISO_SAMPLES, MAX_SETTING, MIN_POSITIVE, Chirp,
-                            HalfSineBump, Iso8608Profile, Pothole, Profile, RoadConfigError, SampledProfile, Sine,
-                            SmoothedStep, iso8608_psd)
+from .road_profiles import (
+    ISO8608_GD0,
+    ISO8608_N0,
+    MAX_ISO_SAMPLES,
+    MAX_SETTING,
+    MIN_POSITIVE,
+    Chirp,
+    HalfSineBump,
+    Iso8608Profile,
+    Pothole,
+    Profile,
+    RoadConfigError,
+    SampledProfile,
+    Sine,
+    SmoothedStep,
+    iso8608_psd,
+)
 from .road_profiles import check_interpolable as _check_slopes
 from .road_profiles import require as _require
 
@@ -114,15 +129,24 @@ class SpatialSource:
     ) -> None:
         _require(np.isfinite(speed_mps) and speed_mps > 0, "road.speed must be > 0")
         _require(np.isfinite(wheelbase_m) and wheelbase_m >= 0, "road.wheelbase must be >= 0")
-        self.profile, self.speed, self.wheelbase, self.x0 = profile, float(speed_mps), float(wheelbase_m), float(x0)
+        self.profile, self.speed, self.wheelbase, self.x0 = (
+            profile,
+            float(speed_mps),
+            float(wheelbase_m),
+            float(x0),
+        )
         self.delay_s = self.wheelbase / self.speed
-        _require(math.isfinite(self.delay_s),
-                 f"road.wheelbase / road.speed (the rear delay) overflows: {self.wheelbase:g} / {self.speed:g}")
+        _require(
+            math.isfinite(self.delay_s),
+            f"road.wheelbase / road.speed (the rear delay) overflows: {self.wheelbase:g} / {self.speed:g}",
+        )
         periodic = getattr(profile, "periodic", False)
         if duration_s is None and np.isfinite(profile.s_end) and not periodic:
             duration_s = max(0.0, (profile.s_end + self.wheelbase - self.x0) / self.speed)
-            _require(math.isfinite(duration_s),
-                     f"road.speed ({self.speed:g} m/s) is too low: the run would never end; set road.duration")
+            _require(
+                math.isfinite(duration_s),
+                f"road.speed ({self.speed:g} m/s) is too low: the run would never end; set road.duration",
+            )
         self.duration_s = None if duration_s is None else float(duration_s)
 
     def front(self, t: np.ndarray) -> np.ndarray:
@@ -143,7 +167,9 @@ class TimeSource:
     (default) gives in-phase (pure bounce) excitation.
     """
 
-    def __init__(self, signal: Profile, rear_delay_s: float = 0.0, duration_s: float | None = None) -> None:
+    def __init__(
+        self, signal: Profile, rear_delay_s: float = 0.0, duration_s: float | None = None
+    ) -> None:
         _require(np.isfinite(rear_delay_s) and rear_delay_s >= 0, "road.rear_delay must be >= 0")
         self.signal, self.delay_s = signal, float(rear_delay_s)
         if duration_s is None and np.isfinite(signal.s_end):
@@ -155,7 +181,9 @@ class TimeSource:
         return self.signal(t), self.signal(t - self.delay_s)
 
 
-def _checked_series(what: str, time: Any, front: Any, rear: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _checked_series(
+    what: str, time: Any, front: Any, rear: Any
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(time, front, rear)`` as float arrays: 1-D, equal length >= 2, finite, time strictly
     increasing, linearly interpolable; RoadConfigError naming ``what`` and the sample."""
     time, front, rear = (np.array(a, dtype=float) for a in (time, front, rear))
@@ -187,8 +215,13 @@ class TableSource:
     model); without it :meth:`sample_forces` is None.
     """
 
-    def __init__(self, time: np.ndarray, front: np.ndarray, rear: np.ndarray,
-                 forces: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> None:
+    def __init__(
+        self,
+        time: np.ndarray,
+        front: np.ndarray,
+        rear: np.ndarray,
+        forces: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+    ) -> None:
         time, front, rear = _checked_series("road table", time, front, rear)
         t_first = time[0]
         self.time, self.front, self.rear = time - t_first, front, rear
@@ -251,19 +284,27 @@ class _Settings:
     def has(self, name: str) -> bool:
         return name in self.values
 
-    def number(self, name: str, default: float | None = None, *, positive: bool = False,
-               nonneg: bool = False) -> float:
+    def number(
+        self,
+        name: str,
+        default: float | None = None,
+        *,
+        positive: bool = False,
+        nonneg: bool = False,
+    ) -> float:
         if name not in self.values:
             if default is None:
                 raise RoadConfigError(f"road.{name} is required for road kind {self.kind!r}")
             return float(default)
         raw = self.values[name]
         try:
-            if isinstance(raw, (bool, str)):    # '1_0' or '20' would pass float(): not a number
+            if isinstance(raw, (bool, str)):  # '1_0' or '20' would pass float(): not a number
                 raise TypeError
             value = float(raw)
         except OverflowError:  # an integer beyond the float range
-            raise RoadConfigError(f"road.{name} must be finite, got an integer of {len(str(raw))} digits") from None
+            raise RoadConfigError(
+                f"road.{name} must be finite, got an integer of {len(str(raw))} digits"
+            ) from None
         except (TypeError, ValueError):
             raise RoadConfigError(f"road.{name} must be a number, got {raw!r}") from None
         if not math.isfinite(value):
@@ -272,7 +313,9 @@ class _Settings:
             raise RoadConfigError(f"road.{name} must be within +-{MAX_SETTING:g}, got {value:g}")
         if positive and value <= 0:
             raise RoadConfigError(f"road.{name} must be > 0, got {value:g}")
-        if positive and value < MIN_POSITIVE:  # e.g. 1 / road.frequency or s / road.wavelength would overflow
+        if (
+            positive and value < MIN_POSITIVE
+        ):  # e.g. 1 / road.frequency or s / road.wavelength would overflow
             raise RoadConfigError(f"road.{name} must be >= {MIN_POSITIVE:g}, got {value:g}")
         if nonneg and value < 0:
             raise RoadConfigError(f"road.{name} must be >= 0, got {value:g}")
@@ -378,26 +421,37 @@ def _shape_profile(kind: str, s: _Settings) -> Profile:
             seed=s.integer("seed", 0),
         )
     if kind == "bump":
-        return HalfSineBump(s.number("height", 0.05), s.number("length", 0.5, positive=True),
-                            s.number("start", 1.0))
+        return HalfSineBump(
+            s.number("height", 0.05),
+            s.number("length", 0.5, positive=True),
+            s.number("start", 1.0),
+        )
     if kind == "pothole":
-        return Pothole(s.number("depth", 0.05, positive=True),
-                       s.number("length", 0.5, positive=True),
-                       s.number("start", 1.0), s.text("shape", "rounded", Pothole.SHAPES))
-    return SmoothedStep(s.number("height", 0.05), s.number("ramp_length", 0.5, positive=True),
-                        s.number("start", 1.0))
+        return Pothole(
+            s.number("depth", 0.05, positive=True),
+            s.number("length", 0.5, positive=True),
+            s.number("start", 1.0),
+            s.text("shape", "rounded", Pothole.SHAPES),
+        )
+    return SmoothedStep(
+        s.number("height", 0.05),
+        s.number("ramp_length", 0.5, positive=True),
+        s.number("start", 1.0),
+    )
 
 
 def _sine_source(s: _Settings, duration: float | None) -> RoadSource:
     """Kind ``sine``: spatial with ``road.wavelength``, in time with ``road.frequency``."""
     if s.has("wavelength") == s.has("frequency"):
-        raise RoadConfigError("road kind 'sine' needs exactly one of road.wavelength (m) or "
-                              "road.frequency (Hz)")
+        raise RoadConfigError(
+            "road kind 'sine' needs exactly one of road.wavelength (m) or road.frequency (Hz)"
+        )
     amplitude, phase = s.number("amplitude", 0.01), s.number("phase", 0.0)
     if s.has("wavelength"):
         if s.has("rear_delay"):
-            raise RoadConfigError("road.rear_delay applies to a time-domain sine; a spatial one "
-                                  "uses wheelbase/speed")
+            raise RoadConfigError(
+                "road.rear_delay applies to a time-domain sine; a spatial one uses wheelbase/speed"
+            )
         return _spatial(s, Sine(amplitude, s.number("wavelength", positive=True), phase), duration)
     signal = Sine(amplitude, 1.0 / s.number("frequency", positive=True), phase)
     return TimeSource(signal, s.number("rear_delay", 0.0, nonneg=True), duration)
@@ -416,8 +470,10 @@ def _chirp_source(s: _Settings, duration: float | None) -> RoadSource:
     )
     if domain == "space":
         if s.has("rear_delay"):
-            raise RoadConfigError("road.rear_delay applies to a time-domain chirp; a spatial one "
-                                  "uses wheelbase/speed")
+            raise RoadConfigError(
+                "road.rear_delay applies to a time-domain chirp; a spatial one "
+                "uses wheelbase/speed"
+            )
         return _spatial(s, signal, duration)
     return TimeSource(signal, s.number("rear_delay", 0.0, nonneg=True), duration)
 
@@ -432,8 +488,9 @@ def _table_source(s: _Settings, duration: float | None) -> TableSource:
     except RoadConfigError:
         raise
     except (TypeError, ValueError, OverflowError) as exc:  # not convertible to float arrays
-        raise RoadConfigError(f"road.time, road.front, road.rear must be arrays of numbers "
-                              f"({exc})") from None
+        raise RoadConfigError(
+            f"road.time, road.front, road.rear must be arrays of numbers ({exc})"
+        ) from None
     return _with_duration(table, duration)
 
 
@@ -443,21 +500,24 @@ def _file_source(kind: str, s: _Settings, duration: float | None) -> RoadSource:
     path = s.text("path", None)
     suffix = {"csv": ".csv", "npz": ".npz", "mcap": ".mcap"}[kind]
     if not path.lower().endswith(suffix):
-        raise RoadConfigError(f"road.path {path!r} does not end in {suffix} for road kind "
-                              f"{kind!r}")
+        raise RoadConfigError(
+            f"road.path {path!r} does not end in {suffix} for road kind {kind!r}"
+        )
     # m; None: no bound
     max_abs_m = s.number("max_abs", positive=True) if s.has("max_abs") else None
     if kind == "csv" and _csv_is_profile(path):
         x, z = roadio.read_profile_csv(path)
         if max_abs_m is not None:
-            try:   # the same bound as road topics (the node's road.max_abs)
+            try:  # the same bound as road topics (the node's road.max_abs)
                 check_road_values(path, {"z": z}, max_abs_m, where=lambda i: f"profile sample {i}")
             except ValidationError as exc:
                 raise roadio.RoadFileError(str(exc)) from None
         return _spatial(s, SampledProfile(x, z), duration)
     table = roadio.read_road_file(
-        path, front_topic=s.text("front_topic", "road/front"),
-        rear_topic=s.text("rear_topic", "road/rear"), max_abs_m=max_abs_m,
+        path,
+        front_topic=s.text("front_topic", "road/front"),
+        rear_topic=s.text("rear_topic", "road/rear"),
+        max_abs_m=max_abs_m,
     )
     return _with_duration(TableSource(table.time, table.front, table.rear), duration)
 

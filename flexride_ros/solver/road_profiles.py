@@ -4,6 +4,7 @@ The conventions (units, held ends, the ISO 8608 synthesis) are those of
 :mod:`flexride_ros.solver.road`, which re-exports everything here and adds the road
 sources (time-domain inputs under the front and rear springs) and their factory.
 """
+
 from __future__ import annotations
 
 import math
@@ -12,9 +13,23 @@ from typing import Any, Mapping
 import numpy as np
 
 __all__ = [
-    "RoadConfigError", "ISO8608_GD0", "ISO8608_N0", "MAX_SETTING", "MIN_POSITIVE", "MAX_ISO_SAMPLES",
-    "iso8608_psd", "Profile", "SampledProfile", "Iso8608Profile", "HalfSineBump", "Pothole",
-    "SmoothedStep", "Sine", "Chirp", "check_interpolable", "require",
+    "RoadConfigError",
+    "ISO8608_GD0",
+    "ISO8608_N0",
+    "MAX_SETTING",
+    "MIN_POSITIVE",
+    "MAX_ISO_SAMPLES",
+    "iso8608_psd",
+    "Profile",
+    "SampledProfile",
+    "Iso8608Profile",
+    "HalfSineBump",
+    "Pothole",
+    "SmoothedStep",
+    "Sine",
+    "Chirp",
+    "check_interpolable",
+    "require",
 ]
 
 #: ISO 8608 reference spatial frequency, cycles/m.
@@ -76,7 +91,9 @@ class SampledProfile(Profile):
         s = np.array(s, dtype=float)
         z = np.array(z, dtype=float)
         if s.ndim != 1 or s.shape != z.shape or s.size < 2:
-            raise ValueError(f"SampledProfile: need equal 1-D arrays of >= 2 samples, got {s.shape} and {z.shape}")
+            raise ValueError(
+                f"SampledProfile: need equal 1-D arrays of >= 2 samples, got {s.shape} and {z.shape}"
+            )
         if not (np.all(np.isfinite(s)) and np.all(np.isfinite(z))):
             raise ValueError("SampledProfile: samples must be finite")
         if np.any(np.diff(s) <= 0):
@@ -126,12 +143,20 @@ class Iso8608Profile(SampledProfile):
             raise RoadConfigError(f"road.road_class must be one of A-H, got {road_class!r}")
         require(dx > 0, "road.dx must be > 0")
         require(0 < n_min < n_max, "road.n_min and road.n_max must satisfy 0 < n_min < n_max")
-        require(n_max <= 0.5 / dx * (1 + 1e-12), f"road.n_max ({n_max}) must be <= 1/(2 road.dx) = {0.5 / dx:g}")
-        require(length * n_max > 1.0, f"road.length ({length:g} m) must be > 1/road.n_max = {1 / n_max:g} m "
-                 "(no harmonic of the road would be inside the band)")
+        require(
+            n_max <= 0.5 / dx * (1 + 1e-12),
+            f"road.n_max ({n_max}) must be <= 1/(2 road.dx) = {0.5 / dx:g}",
+        )
+        require(
+            length * n_max > 1.0,
+            f"road.length ({length:g} m) must be > 1/road.n_max = {1 / n_max:g} m "
+            "(no harmonic of the road would be inside the band)",
+        )
         ratio = length / dx
-        require(math.isfinite(ratio) and ratio <= MAX_ISO_SAMPLES,
-                 f"road.length / road.dx ({ratio:g}) must be <= {MAX_ISO_SAMPLES} samples")
+        require(
+            math.isfinite(ratio) and ratio <= MAX_ISO_SAMPLES,
+            f"road.length / road.dx ({ratio:g}) must be <= {MAX_ISO_SAMPLES} samples",
+        )
         n_samples = int(round(ratio))
         require(n_samples >= 4, "road.length must be at least 4 road.dx")
         self.road_class, self.seed = cls, seed
@@ -141,7 +166,9 @@ class Iso8608Profile(SampledProfile):
         k = np.arange(n_samples // 2 + 1)
         n = k * dn
         # Nyquist bin excluded: irfft treats it as real and halves its power.
-        band = (n >= n_min * (1 - 1e-12)) & (n <= n_max * (1 + 1e-12)) & (k > 0) & (2 * k < n_samples)
+        band = (
+            (n >= n_min * (1 - 1e-12)) & (n <= n_max * (1 + 1e-12)) & (k > 0) & (2 * k < n_samples)
+        )
         rng = np.random.default_rng(seed)
         phase = rng.uniform(0.0, 2.0 * np.pi, size=k.size)
         amp = np.zeros(k.size)
@@ -178,11 +205,21 @@ class Pothole(Profile):
 
     SHAPES = ("rounded", "half_sine")
 
-    def __init__(self, depth: float = 0.05, length: float = 0.5, start: float = 1.0, shape: str = "rounded") -> None:
+    def __init__(
+        self, depth: float = 0.05, length: float = 0.5, start: float = 1.0, shape: str = "rounded"
+    ) -> None:
         require(depth > 0, "road.depth must be > 0 (the pothole goes down by depth)")
         require(length > 0, "road.length must be > 0")
-        require(shape in self.SHAPES, f"road.shape must be one of {', '.join(self.SHAPES)}, got {shape!r}")
-        self.depth, self.length, self.start, self.shape = float(depth), float(length), float(start), shape
+        require(
+            shape in self.SHAPES,
+            f"road.shape must be one of {', '.join(self.SHAPES)}, got {shape!r}",
+        )
+        self.depth, self.length, self.start, self.shape = (
+            float(depth),
+            float(length),
+            float(start),
+            shape,
+        )
 
     def _eval(self, s: np.ndarray) -> np.ndarray:
         xi = (s - self.start) / self.length
@@ -218,7 +255,9 @@ class Sine(Profile):
     phase rad; start m (or s).
     """
 
-    def __init__(self, amplitude: float = 0.01, period: float = 1.0, phase: float = 0.0, start: float = 0.0) -> None:
+    def __init__(
+        self, amplitude: float = 0.01, period: float = 1.0, phase: float = 0.0, start: float = 0.0
+    ) -> None:
         require(period > 0, "road.wavelength (or 1/road.frequency) must be > 0")
         self.amplitude, self.period, self.phase = float(amplitude), float(period), float(phase)
         self.start = self.s_start = float(start)
@@ -251,20 +290,31 @@ class Chirp(Profile):
         require(sweep > 0, "road.sweep must be > 0")
         require(f_start >= 0 and f_end >= 0, "road.f_start and road.f_end must be >= 0")
         if self.METHODS[method] == "logarithmic":
-            require(f_start > 0 and f_end > 0, "road.f_start and road.f_end must be > 0 for a log chirp")
-            require(max(f_start, f_end) <= 1e12 * min(f_start, f_end),
-                     "road.f_end / road.f_start must lie within 1e-12 .. 1e12 for a log chirp")
+            require(
+                f_start > 0 and f_end > 0,
+                "road.f_start and road.f_end must be > 0 for a log chirp",
+            )
+            require(
+                max(f_start, f_end) <= 1e12 * min(f_start, f_end),
+                "road.f_end / road.f_start must lie within 1e-12 .. 1e12 for a log chirp",
+            )
         self.amplitude, self.f_start, self.f_end = float(amplitude), float(f_start), float(f_end)
         self.sweep, self.method = float(sweep), self.METHODS[method]
         self.s_start, self.s_end = float(start), float(start) + float(sweep)
 
     def _eval(self, s: np.ndarray) -> np.ndarray:
         import scipy.signal  # deferred: importing scipy.signal takes ~0.6 s
+
         if self.f_start == self.f_end:
             # scipy's log chirp divides by log(f1/f0); a constant frequency is a plain sine.
             return self.amplitude * np.sin(2 * np.pi * self.f_start * (s - self.s_start))
         return self.amplitude * scipy.signal.chirp(
-            s - self.s_start, f0=self.f_start, t1=self.sweep, f1=self.f_end, method=self.method, phi=-90.0
+            s - self.s_start,
+            f0=self.f_start,
+            t1=self.sweep,
+            f1=self.f_end,
+            method=self.method,
+            phi=-90.0,
         )
 
 
@@ -277,8 +327,10 @@ def check_interpolable(what: str, s: np.ndarray, columns: Mapping[str, np.ndarra
         bad = np.flatnonzero(~np.isfinite(slope))
         if bad.size or not np.isfinite(s[-1] - s[0]):
             i = int(bad[0]) if bad.size else 0
-            raise RoadConfigError(f"{what}: {name} between samples {i} and {i + 1} changes too fast to interpolate "
-                                  f"(slope beyond the float range)")
+            raise RoadConfigError(
+                f"{what}: {name} between samples {i} and {i + 1} changes too fast to interpolate "
+                f"(slope beyond the float range)"
+            )
 
 
 def require(ok: Any, message: str) -> None:

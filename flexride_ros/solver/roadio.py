@@ -36,6 +36,7 @@ file and the line/column, array index or topic.
 This module is part of the pure solver package: it never imports ROS; ``mcap``
 and ``mcap_ros2`` are imported lazily inside the MCAP reader.
 """
+
 from __future__ import annotations
 
 import io
@@ -142,7 +143,7 @@ def _parse_csv(path: Path) -> tuple[list[str], np.ndarray, np.ndarray]:
     """
     _check_file(path)
     try:
-        text = path.read_text(encoding="utf-8-sig")   # a leading UTF-8 BOM is not the header
+        text = path.read_text(encoding="utf-8-sig")  # a leading UTF-8 BOM is not the header
     except FileNotFoundError:
         raise RoadFileError(f"{path}: file not found") from None
     except (OSError, UnicodeDecodeError) as exc:
@@ -163,10 +164,14 @@ def _parse_csv(path: Path) -> tuple[list[str], np.ndarray, np.ndarray]:
             header_line = lineno
             for col, name in enumerate(names, start=1):
                 if not name:
-                    raise RoadFileError(f"{path}: line {lineno}, column {col}: empty column name in header")
+                    raise RoadFileError(
+                        f"{path}: line {lineno}, column {col}: empty column name in header"
+                    )
             dup = sorted({n for n in names if names.count(n) > 1})
             if dup:
-                raise RoadFileError(f"{path}: line {lineno}: duplicate column name(s) {', '.join(dup)} in header")
+                raise RoadFileError(
+                    f"{path}: line {lineno}: duplicate column name(s) {', '.join(dup)} in header"
+                )
             continue
         if len(fields) != len(names):
             raise RoadFileError(
@@ -188,7 +193,9 @@ def _parse_csv(path: Path) -> tuple[list[str], np.ndarray, np.ndarray]:
     return names, data, np.array(lines, dtype=int)
 
 
-def _select_columns(path: Path, names: list[str], data: np.ndarray, wanted: tuple[str, ...]) -> list[np.ndarray]:
+def _select_columns(
+    path: Path, names: list[str], data: np.ndarray, wanted: tuple[str, ...]
+) -> list[np.ndarray]:
     missing = [w for w in wanted if w not in names]
     if missing:
         raise RoadFileError(
@@ -216,7 +223,9 @@ def _check_series(
         bad = np.flatnonzero(~np.isfinite(values))
         if bad.size:
             i = int(bad[0])
-            raise RoadFileError(f"{path}: {where(i)}, column {name}: non-finite value {float(values[i])!r}")
+            raise RoadFileError(
+                f"{path}: {where(i)}, column {name}: non-finite value {float(values[i])!r}"
+            )
     step = np.diff(axis)
     bad = np.flatnonzero(step <= 0)
     if bad.size:
@@ -252,10 +261,14 @@ def _load_npz(path: Path) -> dict[str, np.ndarray]:
     except FileNotFoundError:
         raise RoadFileError(f"{path}: file not found") from None
     except Exception as exc:  # zipfile / pickle / format errors: all mean "not a readable npz"
-        raise RoadFileError(f"{path}: not a readable .npz archive ({type(exc).__name__}: {exc})") from None
+        raise RoadFileError(
+            f"{path}: not a readable .npz archive ({type(exc).__name__}: {exc})"
+        ) from None
 
 
-def _npz_columns(path: Path, arrays: dict[str, np.ndarray], wanted: tuple[str, ...]) -> list[np.ndarray]:
+def _npz_columns(
+    path: Path, arrays: dict[str, np.ndarray], wanted: tuple[str, ...]
+) -> list[np.ndarray]:
     missing = [w for w in wanted if w not in arrays]
     if missing:
         raise RoadFileError(
@@ -267,7 +280,9 @@ def _npz_columns(path: Path, arrays: dict[str, np.ndarray], wanted: tuple[str, .
         a = arrays[w]
         if a.ndim != 1:
             raise RoadFileError(f"{path}: array {w} must be 1-D, has shape {a.shape}")
-        if a.dtype.kind not in "biuf":  # complex would silently lose its imaginary part; text, objects ...
+        if (
+            a.dtype.kind not in "biuf"
+        ):  # complex would silently lose its imaginary part; text, objects ...
             raise RoadFileError(f"{path}: array {w} is not real numeric (dtype {a.dtype})")
         a = a.astype(float)
         if n is not None and a.size != n:
@@ -311,7 +326,11 @@ def _read_mcap(path: Path, front_topic: str, rear_topic: str) -> RoadTable:
                 which = wanted.get(_topic_key(channel.topic))
                 if which is None:
                     continue
-                if schema is None or schema.name != FLOAT64_TYPE or channel.message_encoding != "cdr":
+                if (
+                    schema is None
+                    or schema.name != FLOAT64_TYPE
+                    or channel.message_encoding != "cdr"
+                ):
                     got = "no schema" if schema is None else f"schema {schema.name!r}"
                     raise RoadFileError(
                         f"{path}: topic {channel.topic}: {got} with encoding {channel.message_encoding!r}; "
@@ -331,7 +350,9 @@ def _read_mcap(path: Path, front_topic: str, rear_topic: str) -> RoadTable:
     except Exception as exc:  # noqa: BLE001
         # mcap raises a mix of its own, stdlib and decompressor errors on damaged input
         # (McapError, struct.error, OSError, zstd/lz4 errors ...): all mean a bad file.
-        raise RoadFileError(f"{path}: corrupt or truncated MCAP ({type(exc).__name__}: {exc})") from None
+        raise RoadFileError(
+            f"{path}: corrupt or truncated MCAP ({type(exc).__name__}: {exc})"
+        ) from None
     for which in ("front", "rear"):
         if not stamps[which]:
             have = ", ".join(sorted(topics_seen)) or "none"
@@ -343,8 +364,11 @@ def _read_mcap(path: Path, front_topic: str, rear_topic: str) -> RoadTable:
         bad = np.flatnonzero(np.diff(ns) <= 0)
         if bad.size:
             i = int(bad[0]) + 1
-            how = ("repeats the previous message's" if ns[i] == ns[i - 1] else
-                   f"is {(ns[i - 1] - ns[i]) / 1e9:.9g} s before the previous message's")
+            how = (
+                "repeats the previous message's"
+                if ns[i] == ns[i - 1]
+                else f"is {(ns[i - 1] - ns[i]) / 1e9:.9g} s before the previous message's"
+            )
             raise RoadFileError(
                 f"{path}: topic {label[which]}, message {i} (in file order): log_time {ns[i]} ns {how} "
                 f"({ns[i - 1]} ns, message {i - 1}); log_time must be strictly increasing"
@@ -359,12 +383,16 @@ def _read_mcap(path: Path, front_topic: str, rear_topic: str) -> RoadTable:
         bad = np.flatnonzero(~np.isfinite(v))
         if bad.size:
             i = int(bad[0])
-            raise RoadFileError(f"{path}: topic {topic}, message {i} (t = {t[i]:.9f} s): non-finite value {float(v[i])!r}")
+            raise RoadFileError(
+                f"{path}: topic {topic}, message {i} (t = {t[i]:.9f} s): non-finite value {float(v[i])!r}"
+            )
         close = np.flatnonzero(np.diff(t) <= 0)
-        if close.size:      # distinct ns, equal as float seconds: a span of more than ~100 days
+        if close.size:  # distinct ns, equal as float seconds: a span of more than ~100 days
             i = int(close[0]) + 1
-            raise RoadFileError(f"{path}: topic {topic}, message {i}: log_time {stamps[which][i]} ns is not "
-                                f"after the previous one at float-second precision (t = {t[i]:.9g} s)")
+            raise RoadFileError(
+                f"{path}: topic {topic}, message {i}: log_time {stamps[which][i]} ns is not "
+                f"after the previous one at float-second precision (t = {t[i]:.9g} s)"
+            )
         series[which] = (t, v)
     time = np.union1d(series["front"][0], series["rear"][0])
     if time.size < 2:
@@ -390,7 +418,7 @@ def not_a_file_to_read(path: str | os.PathLike[str]) -> str | None:
     (their own checks say what is wrong).  Links are followed: an input may be one."""
     try:
         mode = os.stat(path).st_mode
-    except (OSError, ValueError):      # ValueError: a NUL in the path (its own check names it)
+    except (OSError, ValueError):  # ValueError: a NUL in the path (its own check names it)
         return None
     if stat.S_ISREG(mode) or stat.S_ISDIR(mode):
         return None
@@ -438,17 +466,22 @@ def read_road_file(
         table = _read_mcap(p, front_topic, rear_topic)
         time, front, rear = table.time, table.front, table.rear
     elif p.is_dir():
-        why = ("holds no metadata.yaml; a bag whose recorder was killed gets it back with "
-               f"'python -m flexride_ros.recording.rosbag2 reindex {p}'" if any(p.glob("*.mcap"))
-               else "is a directory, not a road file or a rosbag2 bag (no metadata.yaml)")
+        why = (
+            "holds no metadata.yaml; a bag whose recorder was killed gets it back with "
+            f"'python -m flexride_ros.recording.rosbag2 reindex {p}'"
+            if any(p.glob("*.mcap"))
+            else "is a directory, not a road file or a rosbag2 bag (no metadata.yaml)"
+        )
         raise RoadFileError(f"{p}: {why}")
     else:
-        raise RoadFileError(f"{p}: unsupported road file type {p.suffix!r} (expected .csv, .npz, .mcap, "
-                            "a rosbag2 bag directory or a .db3)")
+        raise RoadFileError(
+            f"{p}: unsupported road file type {p.suffix!r} (expected .csv, .npz, .mcap, "
+            "a rosbag2 bag directory or a .db3)"
+        )
     if max_abs_m is not None:
         from .checks import ValidationError, check_road_values
 
-        try:   # the same bound as road topics (the node's road.max_abs)
+        try:  # the same bound as road topics (the node's road.max_abs)
             check_road_values(str(p), {"front": front, "rear": rear}, max_abs_m, where=where)
         except ValidationError as exc:
             raise RoadFileError(str(exc)) from None
@@ -493,7 +526,9 @@ def resample(table: RoadTable, rate_hz: float) -> tuple[np.ndarray, np.ndarray]:
         raise ValueError(f"resample: {t1 - t0:g} s at {rate:g} Hz is too many samples")
     n = int(np.floor(span * (1 + 1e-9) + 1e-9)) + 1
     t = t0 + np.arange(n) / rate
-    u = np.column_stack([np.interp(t, table.time, table.front), np.interp(t, table.time, table.rear)])
+    u = np.column_stack(
+        [np.interp(t, table.time, table.front), np.interp(t, table.time, table.rear)]
+    )
     bad = np.flatnonzero(~np.all(np.isfinite(u), axis=1))
     if bad.size:  # finite samples, but a slope beyond the float range
         raise RoadFileError(
@@ -503,8 +538,9 @@ def resample(table: RoadTable, rate_hz: float) -> tuple[np.ndarray, np.ndarray]:
     return t, u
 
 
-def write_table(path: str | os.PathLike[str], columns: Mapping[str, np.ndarray],
-                file: BinaryIO | None = None) -> None:
+def write_table(
+    path: str | os.PathLike[str], columns: Mapping[str, np.ndarray], file: BinaryIO | None = None
+) -> None:
     """Write named equal-length 1-D columns to ``.csv`` or ``.npz``.
 
     ``path``'s suffix chooses the format; the bytes go to ``file`` (an open binary file)
@@ -537,11 +573,15 @@ def write_table(path: str | os.PathLike[str], columns: Mapping[str, np.ndarray],
         arrays[name] = a
     lowered = [k.lower() for k in arrays]
     if len(set(lowered)) != len(lowered):
-        raise ValueError(f"write_table {p}: column names must be unique ignoring case: {list(arrays)}")
+        raise ValueError(
+            f"write_table {p}: column names must be unique ignoring case: {list(arrays)}"
+        )
     suffix = p.suffix.lower()
     if suffix == ".csv":
-        data = np.column_stack(list(arrays.values())).tolist()      # Python floats: repr is the shortest
-        with (open(p, "wb") if file is None else nullcontext(file)) as raw:
+        data = np.column_stack(
+            list(arrays.values())
+        ).tolist()  # Python floats: repr is the shortest
+        with open(p, "wb") if file is None else nullcontext(file) as raw:
             fh = io.TextIOWrapper(raw, encoding="utf-8", newline="\n", write_through=True)
             fh.write(",".join(arrays) + "\n")
             fh.writelines(",".join(map(repr, row)) + "\n" for row in data)
@@ -550,7 +590,9 @@ def write_table(path: str | os.PathLike[str], columns: Mapping[str, np.ndarray],
     elif suffix == ".npz":
         np.savez(p if file is None else file, **arrays)
     else:
-        raise ValueError(f"write_table {p}: unsupported suffix {p.suffix!r} (expected .csv or .npz)")
+        raise ValueError(
+            f"write_table {p}: unsupported suffix {p.suffix!r} (expected .csv or .npz)"
+        )
 
 
 def read_table(path: str | os.PathLike[str]) -> dict[str, np.ndarray]:

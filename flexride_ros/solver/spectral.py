@@ -35,6 +35,7 @@ the order of the error, not a bound. Against ``scipy.integrate.quad`` (epsrel 1e
 mean squares agree to <= 2.4e-4 (RMS 1.2e-4) for the presets, with wheels and a random asymmetric
 vehicle at 5-40 m/s (tests/test_spectral.py; ``python -m bench.spectral --accuracy``).
 """
+
 from __future__ import annotations
 
 import math
@@ -51,11 +52,22 @@ from .model import RideModel
 from .road import ISO8608_GD0, iso8608_psd
 from .system import OutputMap
 
-__all__ = ["SpectralResult", "spectral_response", "spectral_table", "frequency_grid", "model_poles",
-           "WEIGHTED_OUTPUT"]
+__all__ = [
+    "SpectralResult",
+    "spectral_response",
+    "spectral_table",
+    "frequency_grid",
+    "model_poles",
+    "WEIGHTED_OUTPUT",
+]
 
 #: Output each ISO 2631-1 weighting applies to (We: rotational, the body pitch acceleration).
-WEIGHTED_OUTPUT = {"Wk": "accel_cg", "Wd": "accel_cg", "Wf": "accel_cg", "We": "pitch_acceleration"}
+WEIGHTED_OUTPUT = {
+    "Wk": "accel_cg",
+    "Wd": "accel_cg",
+    "Wf": "accel_cg",
+    "We": "pitch_acceleration",
+}
 
 
 @dataclass(frozen=True, eq=False)
@@ -105,12 +117,16 @@ class SpectralResult:
     def to_dict(self) -> dict:
         """JSON-able summary: ``a_w``, ``rms``, ``weighted_rms`` and the road / band (no PSD arrays)."""
         return {
-            "a_w": float(self.a_w), "weighting": self.weighting,
+            "a_w": float(self.a_w),
+            "weighting": self.weighting,
             "rms": {k: float(v) for k, v in self.rms.items()},
             "weighted_rms": {k: float(v) for k, v in self.weighted_rms.items()},
             "units": dict(zip(self.names, self.units)),
-            "road_class": self.road_class, "speed_mps": self.speed_mps,
-            "n_min": self.n_min, "n_max": self.n_max, "band_hz": list(self.band_hz),
+            "road_class": self.road_class,
+            "speed_mps": self.speed_mps,
+            "n_min": self.n_min,
+            "n_max": self.n_max,
+            "band_hz": list(self.band_hz),
             "n_frequencies": int(self.freq_hz.size),
             "max_rel_error": float(max(self.rel_error.values(), default=0.0)),
         }
@@ -163,9 +179,15 @@ def _every_other(n: int) -> np.ndarray:
     return mask
 
 
-def frequency_grid(model: RideModel, f_lo_hz: float, f_hi_hz: float, n_freq: int = 401,
-                   points_per_mode: int = 97, delay_s: float = 0.0,
-                   points_per_delay_period: int = 25) -> tuple[np.ndarray, np.ndarray]:
+def frequency_grid(
+    model: RideModel,
+    f_lo_hz: float,
+    f_hi_hz: float,
+    n_freq: int = 401,
+    points_per_mode: int = 97,
+    delay_s: float = 0.0,
+    points_per_delay_period: int = 25,
+) -> tuple[np.ndarray, np.ndarray]:
     """Integration grid (Hz) on ``[f_lo_hz, f_hi_hz]`` and the mask of its coarse sub-grid.
 
     Union of ``n_freq`` log-spaced points, a uniform grid of ``points_per_delay_period``
@@ -210,11 +232,19 @@ def _mean_square(f: np.ndarray, S: np.ndarray, keep: np.ndarray) -> tuple[np.nda
     return full, rel
 
 
-def spectral_response(model: RideModel, road_class: str | None = "C", speed_mps: float = 20.0, *,
-                      n_min: float = 0.01, n_max: float = 10.0,
-                      road_psd: Callable[[np.ndarray], np.ndarray] | None = None,
-                      outputs: Sequence[str] | None = None, n_freq: int = 401,
-                      points_per_mode: int = 97, weighting: str = "Wk") -> SpectralResult:
+def spectral_response(
+    model: RideModel,
+    road_class: str | None = "C",
+    speed_mps: float = 20.0,
+    *,
+    n_min: float = 0.01,
+    n_max: float = 10.0,
+    road_psd: Callable[[np.ndarray], np.ndarray] | None = None,
+    outputs: Sequence[str] | None = None,
+    n_freq: int = 401,
+    points_per_mode: int = 97,
+    weighting: str = "Wk",
+) -> SpectralResult:
     """PSD and RMS of the outputs of ``model`` on a stationary random road at ``speed_mps``.
 
     Parameters
@@ -239,7 +269,11 @@ def spectral_response(model: RideModel, road_class: str | None = "C", speed_mps:
     if not n_lo < n_hi:
         raise ValueError(f"n_min ({n_lo:g}) must be < n_max ({n_hi:g}) cycles/m")
     for name, val, lo in (("n_freq", n_freq, 16), ("points_per_mode", points_per_mode, 8)):
-        if isinstance(val, bool) or not isinstance(val, (int, np.integer)) or not lo <= val <= 1_000_000:
+        if (
+            isinstance(val, bool)
+            or not isinstance(val, (int, np.integer))
+            or not lo <= val <= 1_000_000
+        ):
             raise ValueError(f"{name} must be an integer in {lo}..1000000, got {val!r}")
     wname = _weighting(weighting)
     if road_psd is None:
@@ -249,7 +283,9 @@ def spectral_response(model: RideModel, road_class: str | None = "C", speed_mps:
             return iso8608_psd(n, cls)
     else:
         if not callable(road_psd):
-            raise ValueError(f"road_psd must be a callable G_d(n) in m^3, got {type(road_psd).__name__}")
+            raise ValueError(
+                f"road_psd must be a callable G_d(n) in m^3, got {type(road_psd).__name__}"
+            )
         cls, gd = None, road_psd
     all_names = tuple(model.outputs.names)
     if outputs is None:
@@ -259,21 +295,36 @@ def spectral_response(model: RideModel, road_class: str | None = "C", speed_mps:
             outputs = [outputs]
         unknown = [o for o in outputs if o not in all_names]
         if unknown:
-            raise ValueError(f"outputs: unknown output {unknown[0]!r}; known: {', '.join(all_names)}")
+            raise ValueError(
+                f"outputs: unknown output {unknown[0]!r}; known: {', '.join(all_names)}"
+            )
         names = tuple(dict.fromkeys(outputs))
     f_lo, f_hi = V * n_lo, V * n_hi
-    f, coarse = frequency_grid(model, f_lo, f_hi, int(n_freq), int(points_per_mode), model.wheelbase / V)
+    f, coarse = frequency_grid(
+        model, f_lo, f_hi, int(n_freq), int(points_per_mode), model.wheelbase / V
+    )
     G = np.asarray(gd(f / V), dtype=float) / V
     if G.shape != f.shape or not np.all(np.isfinite(G)) or np.any(G < 0):
         raise ValueError("road_psd must return finite values >= 0 of the shape of n")
     # the FRF of the requested outputs and the weighted ones only (rows of the model's OutputMap)
-    need = tuple(dict.fromkeys(names + tuple(o for o in WEIGHTED_OUTPUT.values() if o in all_names)))
+    need = tuple(
+        dict.fromkeys(names + tuple(o for o in WEIGHTED_OUTPUT.values() if o in all_names))
+    )
     om = model.outputs
     rows = [all_names.index(n) for n in need]
-    sub = OutputMap(need, om.Cq[rows], om.Cv[rows], om.Ca[rows], om.Du[rows], om.Ddu[rows],
-                    tuple(om.units[i] for i in rows))
-    res = frf((model.system, sub), 2 * np.pi * f, input="both", wheelbase_m=model.wheelbase, speed_mps=V)
-    H2 = np.abs(res.H) ** 2                                   # (nf, len(need))
+    sub = OutputMap(
+        need,
+        om.Cq[rows],
+        om.Cv[rows],
+        om.Ca[rows],
+        om.Du[rows],
+        om.Ddu[rows],
+        tuple(om.units[i] for i in rows),
+    )
+    res = frf(
+        (model.system, sub), 2 * np.pi * f, input="both", wheelbase_m=model.wheelbase, speed_mps=V
+    )
+    H2 = np.abs(res.H) ** 2  # (nf, len(need))
     all_names = need
     cols = [need.index(n) for n in names]
     psd = H2[:, cols] * G[:, None]
@@ -291,19 +342,32 @@ def spectral_response(model: RideModel, road_class: str | None = "C", speed_mps:
     f.setflags(write=False)
     units = tuple(sub.units[i] for i in cols)
     rel_error = {n: float(r) for n, r in zip(names, rel)} | wrel
-    return SpectralResult(freq_hz=f, psd=psd, names=names, units=units,
-                          rms={n: math.sqrt(float(m)) for n, m in zip(names, ms)},
-                          a_w=weighted[wname], weighting=wname, weighted_rms=weighted,
-                          rel_error=rel_error, road_class=cls, speed_mps=V, n_min=n_lo, n_max=n_hi,
-                          band_hz=(f_lo, f_hi))
+    return SpectralResult(
+        freq_hz=f,
+        psd=psd,
+        names=names,
+        units=units,
+        rms={n: math.sqrt(float(m)) for n, m in zip(names, ms)},
+        a_w=weighted[wname],
+        weighting=wname,
+        weighted_rms=weighted,
+        rel_error=rel_error,
+        road_class=cls,
+        speed_mps=V,
+        n_min=n_lo,
+        n_max=n_hi,
+        band_hz=(f_lo, f_hi),
+    )
 
 
 def spectral_table(result: SpectralResult) -> list[str]:
     """Readable lines: the weighted values, then every output's RMS with its unit."""
-    lines = [f"road {result.road_class or 'user PSD'} at {result.speed_mps:g} m/s, "
-             f"band {result.band_hz[0]:g}-{result.band_hz[1]:g} Hz ({result.n_min:g}-{result.n_max:g} "
-             f"cycles/m), {result.freq_hz.size} frequencies",
-             f"  a_w ({result.weighting}, {WEIGHTED_OUTPUT[result.weighting]})  {result.a_w:.6g}"]
+    lines = [
+        f"road {result.road_class or 'user PSD'} at {result.speed_mps:g} m/s, "
+        f"band {result.band_hz[0]:g}-{result.band_hz[1]:g} Hz ({result.n_min:g}-{result.n_max:g} "
+        f"cycles/m), {result.freq_hz.size} frequencies",
+        f"  a_w ({result.weighting}, {WEIGHTED_OUTPUT[result.weighting]})  {result.a_w:.6g}",
+    ]
     for w, v in result.weighted_rms.items():
         unit = "rad/s^2" if w == "We" else "m/s^2"
         lines.append(f"  weighted {w:<3} ({WEIGHTED_OUTPUT[w]})  {v:.6g} {unit}")

@@ -35,6 +35,7 @@ derivative of the road, not a finite difference of its samples).
 arrays) or ``.json`` (nested lists + names + units + the convention); :func:`load_state_space`
 reads both back as a ``dict``.
 """
+
 from __future__ import annotations
 
 import json
@@ -49,14 +50,24 @@ from .continuous import output_equations
 from .names import names_summary, unknown_name
 from .system import accepts_model, model_parts, readonly
 
-__all__ = ["RideStateSpace", "state_space", "export_state_space", "load_state_space", "CONVENTION",
-           "VELOCITY_CONVENTION"]
+__all__ = [
+    "RideStateSpace",
+    "state_space",
+    "export_state_space",
+    "load_state_space",
+    "CONVENTION",
+    "VELOCITY_CONVENTION",
+]
 
 FORMAT = "flexride_state_space/1"
-CONVENTION = ("x' = A x + B u; y = C x + D u + E u'; x = z - B1 u (shifted state), z = [q, q'] physical; "
-              "E = derivative feedthrough of the inputs (road velocity terms)")
-VELOCITY_CONVENTION = ("z' = A z + B u; y = C z + D u; z = [q, q'] physical state; the road velocities are "
-                       "explicit inputs <name>_velocity (m/s) after the other inputs; E = 0, B1 = 0")
+CONVENTION = (
+    "x' = A x + B u; y = C x + D u + E u'; x = z - B1 u (shifted state), z = [q, q'] physical; "
+    "E = derivative feedthrough of the inputs (road velocity terms)"
+)
+VELOCITY_CONVENTION = (
+    "z' = A z + B u; y = C z + D u; z = [q, q'] physical state; the road velocities are "
+    "explicit inputs <name>_velocity (m/s) after the other inputs; E = 0, B1 = 0"
+)
 
 _ARRAYS = ("A", "B", "C", "D", "E", "B1")
 _NAMES = ("state_names", "input_names", "input_units", "output_names", "output_units")
@@ -99,8 +110,10 @@ class RideStateSpace:
 
     def __repr__(self) -> str:
         form = "velocity inputs" if self.velocity_form else "shifted state, E u' feedthrough"
-        return (f"RideStateSpace({form}: states={len(self.state_names)}, inputs=[{', '.join(self.input_names)}], "
-                f"outputs={names_summary(self.output_names)})")
+        return (
+            f"RideStateSpace({form}: states={len(self.state_names)}, inputs=[{', '.join(self.input_names)}], "
+            f"outputs={names_summary(self.output_names)})"
+        )
 
     # ---- mapping compatibility -----------------------------------------------------------
     def keys(self) -> tuple[str, ...]:
@@ -129,9 +142,13 @@ class RideStateSpace:
         """The same system with only the outputs ``outputs`` (names), in that order."""
         rows = [self.output_index(n) for n in outputs]
         kw = {f.name: getattr(self, f.name) for f in fields(self)}
-        kw.update(C=readonly(self.C[rows]), D=readonly(self.D[rows]), E=readonly(self.E[rows]),
-                  output_names=tuple(self.output_names[r] for r in rows),
-                  output_units=tuple(self.output_units[r] for r in rows))
+        kw.update(
+            C=readonly(self.C[rows]),
+            D=readonly(self.D[rows]),
+            E=readonly(self.E[rows]),
+            output_names=tuple(self.output_names[r] for r in rows),
+            output_units=tuple(self.output_units[r] for r in rows),
+        )
         return RideStateSpace(**kw)
 
     def velocity_inputs(self) -> "RideStateSpace":
@@ -141,8 +158,10 @@ class RideStateSpace:
         road = [j for j, unit in enumerate(self.input_units) if unit == "m"]
         other = [j for j in range(len(self.input_names)) if j not in road]
         if np.any(self.B1[:, other]) or np.any(self.E[:, other]):
-            raise ValueError("inputs other than road displacements have a derivative term; "
-                             "the velocity-input form needs it only on the road inputs")
+            raise ValueError(
+                "inputs other than road displacements have a derivative term; "
+                "the velocity-input form needs it only on the road inputs"
+            )
         # physical state: z = x + B1 u, so z' = A z + (B - A B1) u + B1 u', y = C z + (D - C B1) u + E u'
         B0 = self.B - self.A @ self.B1
         D0 = self.D - self.C @ self.B1
@@ -150,13 +169,19 @@ class RideStateSpace:
         n = len(self.state_names) // 2
         base = [s.rstrip("~") for s in self.state_names]
         return RideStateSpace(
-            A=self.A, B=readonly(np.hstack([B0, self.B1[:, road]])), C=self.C,
-            D=readonly(np.hstack([D0, self.E[:, road]])), E=readonly(np.zeros((len(self.output_names), len(self.input_names) + nv))),
+            A=self.A,
+            B=readonly(np.hstack([B0, self.B1[:, road]])),
+            C=self.C,
+            D=readonly(np.hstack([D0, self.E[:, road]])),
+            E=readonly(np.zeros((len(self.output_names), len(self.input_names) + nv))),
             B1=readonly(np.zeros((2 * n, len(self.input_names) + nv))),
             state_names=tuple(base),
             input_names=self.input_names + tuple(f"{self.input_names[j]}_velocity" for j in road),
             input_units=self.input_units + ("m/s",) * nv,
-            output_names=self.output_names, output_units=self.output_units, velocity_form=True)
+            output_names=self.output_names,
+            output_units=self.output_units,
+            velocity_form=True,
+        )
 
     def to_scipy(self, outputs=None):
         """``scipy.signal.StateSpace(A, B, C, D)`` of this form (optionally only ``outputs``).
@@ -171,9 +196,13 @@ class RideStateSpace:
         ss = self if outputs is None else self.select(outputs)
         bad = [n for n, row in zip(ss.output_names, ss.E) if np.any(row)]
         if bad:
-            raise ValueError(f"outputs with a road-velocity feedthrough E u' cannot be expressed by (A, B, C, D) "
-                             f"in the shifted form: {', '.join(bad)}; use .velocity_inputs().to_scipy()")
-        return scipy.signal.StateSpace(np.array(ss.A), np.array(ss.B), np.array(ss.C), np.array(ss.D))
+            raise ValueError(
+                f"outputs with a road-velocity feedthrough E u' cannot be expressed by (A, B, C, D) "
+                f"in the shifted form: {', '.join(bad)}; use .velocity_inputs().to_scipy()"
+            )
+        return scipy.signal.StateSpace(
+            np.array(ss.A), np.array(ss.B), np.array(ss.C), np.array(ss.D)
+        )
 
     def initial_state(self, z, u) -> np.ndarray:
         """The state of this form for the physical state ``z = [q, q']`` and input ``u``
@@ -192,12 +221,21 @@ def state_space(model, *, velocity_inputs: bool = False) -> RideStateSpace:
     A, B1 = cf.A, cf.B1
     d = system.dof_names
     ss = RideStateSpace(
-        A=readonly(A), B=readonly(cf.B0 + A @ B1), C=readonly(cf.Cz), D=readonly(cf.D + cf.Cz @ B1), E=readonly(cf.Dd), B1=readonly(B1),
+        A=readonly(A),
+        B=readonly(cf.B0 + A @ B1),
+        C=readonly(cf.Cz),
+        D=readonly(cf.D + cf.Cz @ B1),
+        E=readonly(cf.Dd),
+        B1=readonly(B1),
         state_names=tuple(f"{x}~" if np.any(B1[i]) else x for i, x in enumerate(d))
         + tuple(f"{x}_dot~" if np.any(B1[n + i]) else f"{x}_dot" for i, x in enumerate(d)),
         input_names=tuple(system.input_names),
-        input_units=tuple("N" if name.startswith("force_") else "m" for name in system.input_names),
-        output_names=tuple(outputs.names), output_units=tuple(outputs.units))
+        input_units=tuple(
+            "N" if name.startswith("force_") else "m" for name in system.input_names
+        ),
+        output_names=tuple(outputs.names),
+        output_units=tuple(outputs.units),
+    )
     return ss.velocity_inputs() if velocity_inputs else ss
 
 
@@ -212,10 +250,17 @@ def export_state_space(model, path: str | os.PathLike, file: BinaryIO | None = N
     ss = state_space(model)
     suffix = path.suffix.lower()
     if suffix == ".npz":
-        np.savez(path if file is None else file, **{k: ss[k] for k in _ARRAYS}, **{k: np.array(ss[k], dtype=str) for k in _NAMES},
-                 format=np.array(FORMAT), convention=np.array(CONVENTION))
+        np.savez(
+            path if file is None else file,
+            **{k: ss[k] for k in _ARRAYS},
+            **{k: np.array(ss[k], dtype=str) for k in _NAMES},
+            format=np.array(FORMAT),
+            convention=np.array(CONVENTION),
+        )
     elif suffix == ".json":
-        doc = {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in ss.as_dict().items()}
+        doc = {
+            k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in ss.as_dict().items()
+        }
         text = json.dumps(doc, indent=1).encode("utf-8")
         if file is None:
             path.write_bytes(text)

@@ -12,6 +12,7 @@ Hot path: the state lives in one preallocated vector ``x = [z~, u_prev, u_new]``
 step is ``np.dot(F, x, out=r)`` with ``r = [z~_new, y_new]``, followed by two ``copyto``
 between views created once.  No numpy array is allocated per step.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -38,7 +39,7 @@ class Stepper(NamedIndex):
     **overwritten by the next call** (and replaced by :meth:`set_model`); copy it to keep it.
     """
 
-    _names_field = "output_names"     # index(name): position in the step() output
+    _names_field = "output_names"  # index(name): position in the step() output
 
     def __init__(self, dm: DiscreteModel, u0=None, z0=None, t0: float = 0.0) -> None:
         if not isinstance(dm, DiscreteModel):
@@ -57,11 +58,11 @@ class Stepper(NamedIndex):
         self._r = np.zeros(nz + ny)
         # Views created once: slicing in the hot path would allocate view objects.
         self._zt = self._x[:nz]
-        self._u_prev = self._x[nz:nz + m]
-        self._u_new = self._x[nz + m:]
+        self._u_prev = self._x[nz : nz + m]
+        self._u_new = self._x[nz + m :]
         self._r_z = self._r[:nz]
         self._y = self._r[nz:]
-        self._i_front = nz + m        # index of u_new[0] in x (fast 2-input path)
+        self._i_front = nz + m  # index of u_new[0] in x (fast 2-input path)
         self._i_rear = nz + m + 1
         # The (front, rear) fast path is only meaningful for 2 inputs; shadow it otherwise.
         if m != 2:
@@ -105,8 +106,10 @@ class Stepper(NamedIndex):
         if not isinstance(dm, DiscreteModel):
             raise TypeError(f"dm must be a DiscreteModel, got {type(dm).__name__}")
         if dm.n_state != self._nz:
-            raise ValueError(f"set_model: new model has state size {dm.n_state}, current {self._nz}; "
-                             "a change of the number of modes needs a new Stepper (reset)")
+            raise ValueError(
+                f"set_model: new model has state size {dm.n_state}, current {self._nz}; "
+                "a change of the number of modes needs a new Stepper (reset)"
+            )
         if dm.n_inputs != self._m:
             raise ValueError(f"set_model: new model has {dm.n_inputs} inputs, current {self._m}")
         z = self.state
@@ -140,8 +143,10 @@ class Stepper(NamedIndex):
         return self._y
 
     def _step_wrong_arity(self, *args, **kwargs) -> np.ndarray:
-        raise TypeError(f"step(front, rear) needs a 2-input model; this model has {self._m} inputs "
-                        f"({', '.join(self._dm.input_names)}): use step_inputs(u)")
+        raise TypeError(
+            f"step(front, rear) needs a 2-input model; this model has {self._m} inputs "
+            f"({', '.join(self._dm.input_names)}): use step_inputs(u)"
+        )
 
     def step_inputs(self, u) -> np.ndarray:
         """Advance one ``dt`` to the input vector ``u`` (m, length ``n_inputs``), any m.
@@ -153,7 +158,7 @@ class Stepper(NamedIndex):
         try:
             np.copyto(self._u_new, u, casting="same_kind")
         except ValueError:
-            np.copyto(self._u_new, self._u_prev)   # leave the state untouched
+            np.copyto(self._u_new, self._u_prev)  # leave the state untouched
             raise ValueError(f"u must have shape ({self._m},), got {np.shape(u)}") from None
         np.dot(self._F, self._x, out=self._r)
         np.copyto(self._zt, self._r_z)

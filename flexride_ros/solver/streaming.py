@@ -18,6 +18,7 @@ Road argument (``road``):
   actuator force inputs get 0 N on them (passive);
 * any other iterable of ``(n_i, m)`` arrays: consecutive chunks as given.
 """
+
 from __future__ import annotations
 
 import math
@@ -47,13 +48,18 @@ def road_steps(source: RoadSource, dt: float, duration_s: float | None = None) -
     if not (math.isfinite(T) and T > 0.0):
         raise ValueError(f"duration must be a finite number of seconds > 0, got {T!r}")
     n = T / dt
-    if not n < 2.0 ** 53:
+    if not n < 2.0**53:
         raise ValueError(f"duration {T:g} s at dt {dt:g} s is too many samples")
     return int(math.floor(n * (1 + 1e-12) + 1e-9)) + 1
 
 
-def road_chunks(source: RoadSource, dt: float, n_steps: int, chunk_steps: int = DEFAULT_CHUNK_STEPS,
-                n_inputs: int = 2) -> Iterator[np.ndarray]:
+def road_chunks(
+    source: RoadSource,
+    dt: float,
+    n_steps: int,
+    chunk_steps: int = DEFAULT_CHUNK_STEPS,
+    n_inputs: int = 2,
+) -> Iterator[np.ndarray]:
     """``(n, n_inputs)`` input chunks of ``source`` at run times ``k dt``, k = 0 .. n_steps - 1.
 
     Columns ``[front, rear, 0 ...]``: inputs beyond the road (actuator forces) are 0, or with
@@ -75,12 +81,20 @@ def road_chunks(source: RoadSource, dt: float, n_steps: int, chunk_steps: int = 
 
 def _array_chunks(u: np.ndarray, chunk: int) -> Iterator[np.ndarray]:
     for k0 in range(0, len(u), chunk):
-        yield u[k0:k0 + chunk]
+        yield u[k0 : k0 + chunk]
 
 
-def iter_simulate(dm: DiscreteModel, road, chunk_steps: int = DEFAULT_CHUNK_STEPS, *,
-                  n_steps: int | None = None, z0=None, t0: float = 0.0,
-                  names: Sequence[str] | None = None, method: str = "auto") -> Iterator[BatchResult]:
+def iter_simulate(
+    dm: DiscreteModel,
+    road,
+    chunk_steps: int = DEFAULT_CHUNK_STEPS,
+    *,
+    n_steps: int | None = None,
+    z0=None,
+    t0: float = 0.0,
+    names: Sequence[str] | None = None,
+    method: str = "auto",
+) -> Iterator[BatchResult]:
     """Simulate ``dm`` over ``road`` chunk by chunk (module docstring); yields BatchResults.
 
     Each yielded result holds the rows of its chunk only: ``time`` the global sample times
@@ -90,7 +104,11 @@ def iter_simulate(dm: DiscreteModel, road, chunk_steps: int = DEFAULT_CHUNK_STEP
     """
     if not isinstance(dm, DiscreteModel):
         raise TypeError(f"dm must be a DiscreteModel, got {type(dm).__name__}")
-    if isinstance(chunk_steps, bool) or not isinstance(chunk_steps, (int, np.integer)) or chunk_steps < 1:
+    if (
+        isinstance(chunk_steps, bool)
+        or not isinstance(chunk_steps, (int, np.integer))
+        or chunk_steps < 1
+    ):
         raise ValueError(f"chunk_steps must be an integer >= 1, got {chunk_steps!r}")
     chunk = int(chunk_steps)
     if isinstance(road, np.ndarray):
@@ -113,21 +131,39 @@ def iter_simulate(dm: DiscreteModel, road, chunk_steps: int = DEFAULT_CHUNK_STEP
             res = simulate_batch(dm, u, z0=z, t0=t0, names=names, method=method)
             rows = res.outputs
         else:
-            res = simulate_batch(dm, np.concatenate([u_last[None], u]), z0=z, names=names, method=method)
+            res = simulate_batch(
+                dm, np.concatenate([u_last[None], u]), z0=z, names=names, method=method
+            )
             rows = res.outputs[1:]
         n = len(rows)
-        yield BatchResult(outputs=rows, names=res.names, units=res.units, dt=dm.dt,
-                          time=t0 + dm.dt * np.arange(k0, k0 + n), final_state=res.final_state,
-                          final_input=res.final_input, method=res.method)
+        yield BatchResult(
+            outputs=rows,
+            names=res.names,
+            units=res.units,
+            dt=dm.dt,
+            time=t0 + dm.dt * np.arange(k0, k0 + n),
+            final_state=res.final_state,
+            final_input=res.final_input,
+            method=res.method,
+        )
         z, u_last, k0 = res.final_state, res.final_input, k0 + n
 
 
-def simulate_chunked(dm: DiscreteModel, road, chunk_steps: int = DEFAULT_CHUNK_STEPS, **kwargs) -> BatchResult:
+def simulate_chunked(
+    dm: DiscreteModel, road, chunk_steps: int = DEFAULT_CHUNK_STEPS, **kwargs
+) -> BatchResult:
     """All chunks of :func:`iter_simulate` concatenated into one BatchResult (for tests and short runs)."""
     parts = list(iter_simulate(dm, road, chunk_steps, **kwargs))
     if not parts:
         raise ValueError("road: no samples")
     last = parts[-1]
-    return BatchResult(outputs=np.concatenate([p.outputs for p in parts]), names=last.names, units=last.units,
-                       dt=last.dt, time=np.concatenate([p.time for p in parts]), final_state=last.final_state,
-                       final_input=last.final_input, method=last.method)
+    return BatchResult(
+        outputs=np.concatenate([p.outputs for p in parts]),
+        names=last.names,
+        units=last.units,
+        dt=last.dt,
+        time=np.concatenate([p.time for p in parts]),
+        final_state=last.final_state,
+        final_input=last.final_input,
+        method=last.method,
+    )

@@ -16,6 +16,7 @@ Every analysis entry point takes the model as its first argument: a ``RideModel`
 ``(system, outputs)`` pair, or -- the older spelling, still accepted -- ``system`` and
 ``outputs`` as two positional arguments (:func:`accepts_model`, :func:`model_parts`).
 """
+
 from __future__ import annotations
 
 import functools
@@ -26,7 +27,14 @@ import scipy.linalg
 
 from .names import NamedIndex, names_summary
 
-__all__ = ["SecondOrderSystem", "OutputMap", "model_parts", "accepts_model", "check_sizes", "readonly"]
+__all__ = [
+    "SecondOrderSystem",
+    "OutputMap",
+    "model_parts",
+    "accepts_model",
+    "check_sizes",
+    "readonly",
+]
 
 
 def readonly(a) -> np.ndarray:
@@ -84,8 +92,10 @@ class SecondOrderSystem:
         object.__setattr__(self, "input_names", tuple(self.input_names))
 
     def __repr__(self) -> str:
-        return (f"SecondOrderSystem(dof={names_summary(self.dof_names)}, "
-                f"inputs=[{', '.join(self.input_names)}])")
+        return (
+            f"SecondOrderSystem(dof={names_summary(self.dof_names)}, "
+            f"inputs=[{', '.join(self.input_names)}])"
+        )
 
     @property
     def n_dof(self) -> int:
@@ -150,8 +160,11 @@ class OutputMap(NamedIndex):
         rows = [self.index(n) for n in names]
         return OutputMap(
             names=tuple(names),
-            Cq=self.Cq[rows], Cv=self.Cv[rows], Ca=self.Ca[rows],
-            Du=self.Du[rows], Ddu=self.Ddu[rows],
+            Cq=self.Cq[rows],
+            Cv=self.Cv[rows],
+            Ca=self.Ca[rows],
+            Du=self.Du[rows],
+            Ddu=self.Ddu[rows],
             units=tuple(self.units[r] for r in rows),
         )
 
@@ -160,7 +173,9 @@ def check_sizes(system: SecondOrderSystem, outputs: OutputMap) -> None:
     """ValueError unless ``outputs`` has one column per dof and per input of ``system``."""
     n, m = system.n_dof, system.n_inputs
     if outputs.Cq.shape[1] != n:
-        raise ValueError(f"outputs has {outputs.Cq.shape[1]} coordinate columns, system has {n} dofs")
+        raise ValueError(
+            f"outputs has {outputs.Cq.shape[1]} coordinate columns, system has {n} dofs"
+        )
     if outputs.Du.shape[1] != m:
         raise ValueError(f"outputs has {outputs.Du.shape[1]} input columns, system has {m} inputs")
 
@@ -173,8 +188,10 @@ def model_parts(model) -> tuple[SecondOrderSystem, OutputMap]:
     else:
         system, outputs = getattr(model, "system", None), getattr(model, "outputs", None)
     if not isinstance(system, SecondOrderSystem) or not isinstance(outputs, OutputMap):
-        raise TypeError("expected a RideModel or a (SecondOrderSystem, OutputMap) pair as the system, got "
-                        f"{type(model).__name__}")
+        raise TypeError(
+            "expected a RideModel or a (SecondOrderSystem, OutputMap) pair as the system, got "
+            f"{type(model).__name__}"
+        )
     return system, outputs
 
 
@@ -185,17 +202,22 @@ def accepts_model(func):
     folded into the pair ``(system, outputs)`` before ``func`` sees it; ``func`` then calls
     :func:`model_parts`.
     """
+
     @functools.wraps(func)
     def wrapper(*args, **kwargs):
         if "system" in kwargs:
             if args:
                 raise TypeError(f"{func.__name__}: system= given together with a positional model")
             args = ((kwargs.pop("system"), kwargs.pop("outputs", None)),)
-        elif len(args) >= 2 and (isinstance(args[0], SecondOrderSystem) or isinstance(args[1], OutputMap)):
+        elif len(args) >= 2 and (
+            isinstance(args[0], SecondOrderSystem) or isinstance(args[1], OutputMap)
+        ):
             if not isinstance(args[1], OutputMap):
-                raise TypeError(f"{func.__name__}(system, outputs, ...): outputs must be an OutputMap, got "
-                                f"{type(args[1]).__name__} (or pass a RideModel)")
-            args = ((args[0], args[1]),) + args[2:]      # model_parts checks the system
+                raise TypeError(
+                    f"{func.__name__}(system, outputs, ...): outputs must be an OutputMap, got "
+                    f"{type(args[1]).__name__} (or pass a RideModel)"
+                )
+            args = ((args[0], args[1]),) + args[2:]  # model_parts checks the system
         elif args and isinstance(args[0], SecondOrderSystem):
             if "outputs" in kwargs:
                 args = ((args[0], kwargs.pop("outputs")),)

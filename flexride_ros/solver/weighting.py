@@ -82,7 +82,6 @@ rate and the reason) so that a node running at a low rate keeps running.
 The metrics computed from the weighted signal are in :mod:`flexride_ros.solver.comfort`.
 """
 
-
 from __future__ import annotations
 
 import functools
@@ -142,14 +141,66 @@ class WeightingParameters:
 _INF = math.inf
 # ISO 8041 parameter table (see the module docstring for the source).
 WEIGHTINGS: dict[str, WeightingParameters] = {
-    "Wk": WeightingParameters("Wk", 0.4, 100.0, 12.5, 12.5, 0.63, 2.37, 0.91, 3.35, 0.91,
-                              1.0, "vertical (z) acceleration", "m/s^2"),
-    "Wd": WeightingParameters("Wd", 0.4, 100.0, 2.0, 2.0, 0.63, _INF, 1.0, _INF, 1.0,
-                              1.0, "horizontal (x, y) acceleration", "m/s^2"),
-    "We": WeightingParameters("We", 0.4, 100.0, 1.0, 1.0, 0.63, _INF, 1.0, _INF, 1.0,
-                              1.0, "rotational (roll, pitch, yaw) acceleration", "rad/s^2"),
-    "Wf": WeightingParameters("Wf", 0.08, 0.63, _INF, 0.25, 0.86, 0.0625, 0.80, 0.10, 0.80,
-                              1.0, "vertical acceleration, motion sickness", "m/s^2"),
+    "Wk": WeightingParameters(
+        "Wk",
+        0.4,
+        100.0,
+        12.5,
+        12.5,
+        0.63,
+        2.37,
+        0.91,
+        3.35,
+        0.91,
+        1.0,
+        "vertical (z) acceleration",
+        "m/s^2",
+    ),
+    "Wd": WeightingParameters(
+        "Wd",
+        0.4,
+        100.0,
+        2.0,
+        2.0,
+        0.63,
+        _INF,
+        1.0,
+        _INF,
+        1.0,
+        1.0,
+        "horizontal (x, y) acceleration",
+        "m/s^2",
+    ),
+    "We": WeightingParameters(
+        "We",
+        0.4,
+        100.0,
+        1.0,
+        1.0,
+        0.63,
+        _INF,
+        1.0,
+        _INF,
+        1.0,
+        1.0,
+        "rotational (roll, pitch, yaw) acceleration",
+        "rad/s^2",
+    ),
+    "Wf": WeightingParameters(
+        "Wf",
+        0.08,
+        0.63,
+        _INF,
+        0.25,
+        0.86,
+        0.0625,
+        0.80,
+        0.10,
+        0.80,
+        1.0,
+        "vertical acceleration, motion sickness",
+        "m/s^2",
+    ),
 }
 
 
@@ -233,8 +284,12 @@ def weighting_response(weighting: str, f_hz: float | Sequence[float] | np.ndarra
     h = h * num_t / (1.0 + s / (p.q4 * w4) + (s / w4) ** 2)
     if not (math.isinf(p.f5) and math.isinf(p.f6)):
         w5, w6 = _w(p.f5), _w(p.f6)
-        h = h * (w5 / w6) ** 2 * (1.0 + s / (p.q5 * w5) + (s / w5) ** 2) / (
-            1.0 + s / (p.q6 * w6) + (s / w6) ** 2)
+        h = (
+            h
+            * (w5 / w6) ** 2
+            * (1.0 + s / (p.q5 * w5) + (s / w5) ** 2)
+            / (1.0 + s / (p.q6 * w6) + (s / w6) ** 2)
+        )
     return complex(h) if h.ndim == 0 else h
 
 
@@ -242,6 +297,7 @@ def weighting_response(weighting: str, f_hz: float | Sequence[float] | np.ndarra
 def _bilinear_prewarped(zpk, f_warp_hz: float, fs: float):
     """Bilinear transform of an analog zpk, prewarped so ``f_warp_hz`` maps exactly."""
     import scipy.signal  # deferred: importing scipy.signal takes ~0.6 s
+
     z, p, k = zpk
     if f_warp_hz >= fs / 2.0:
         raise ValueError(
@@ -260,6 +316,7 @@ def _bilinear_prewarped(zpk, f_warp_hz: float, fs: float):
 def _impulse_invariant(zpk, fs: float):
     """Impulse-invariant discretisation (h_d[n] = T h(nT)) of a strictly proper zpk."""
     import scipy.signal  # deferred: importing scipy.signal takes ~0.6 s
+
     z, p, k = zpk
     a, b, c, d = scipy.signal.zpk2ss(z, p, k)
     ad, bd, cd, dd, _ = scipy.signal.cont2discrete((a, b, c, d), 1.0 / fs, method="impulse")
@@ -281,6 +338,7 @@ def _impulse_invariant(zpk, fs: float):
 @functools.lru_cache(maxsize=64)
 def design_sos(name: str, fs: float) -> np.ndarray:
     import scipy.signal  # deferred: importing scipy.signal takes ~0.6 s
+
     p = WEIGHTINGS[name]
     hh, lp, hs = _analog_factors(p)
     sections = [scipy.signal.zpk2sos(*_bilinear_prewarped(hh, p.f1, fs))]
@@ -295,21 +353,26 @@ def design_sos(name: str, fs: float) -> np.ndarray:
 #: ISO 2631-1 frequency range (Hz) over which each weighting's value is defined: 0.5-80 Hz
 #: for health, comfort and perception (Wk, Wd, We), 0.1-0.5 Hz for motion sickness (Wf).
 EVALUATION_BAND_HZ: dict[str, tuple[float, float]] = {
-    "Wk": (0.5, 80.0), "Wd": (0.5, 80.0), "We": (0.5, 80.0), "Wf": (0.1, 0.5)}
+    "Wk": (0.5, 80.0),
+    "Wd": (0.5, 80.0),
+    "We": (0.5, 80.0),
+    "Wf": (0.1, 0.5),
+}
 #: Largest relative magnitude error of the digital weighting over its band for a meterable rate.
 WEIGHTING_TOLERANCE = 0.02
-_ERROR_GRID_POINTS = 400      # log-spaced frequencies over the band for weighting_error
+_ERROR_GRID_POINTS = 400  # log-spaced frequencies over the band for weighting_error
 
 
 @functools.lru_cache(maxsize=256)
 def _weighting_error(name: str, fs: float) -> float:
     import scipy.signal  # deferred: importing scipy.signal takes ~0.6 s
+
     lo, hi = EVALUATION_BAND_HZ[name]
     if fs / 2.0 <= hi:
         return math.inf
     try:
         sos = design_sos(name, fs)
-    except ValueError:          # no design at this rate (Nyquist below a prewarp frequency)
+    except ValueError:  # no design at this rate (Nyquist below a prewarp frequency)
         return math.inf
     f = np.geomspace(lo, hi, _ERROR_GRID_POINTS)
     _, h = scipy.signal.sosfreqz(sos, worN=f, fs=fs)
@@ -362,10 +425,14 @@ def low_rate_reason(weighting: str, fs_hz: float) -> str | None:
     elif math.isinf(err):
         why = f"no {name} filter can be designed at this rate"
     else:
-        why = (f"the digital {name} filter deviates up to {100.0 * err:.3g} % from the "
-               f"standard's curve there (tolerance {100.0 * WEIGHTING_TOLERANCE:g} %)")
-    return (f"sample rate {fs:g} Hz is too low for {name} comfort metrics: {band} and "
-            f"{why}; {name} needs at least {_min_rate_hz(name):g} Hz")
+        why = (
+            f"the digital {name} filter deviates up to {100.0 * err:.3g} % from the "
+            f"standard's curve there (tolerance {100.0 * WEIGHTING_TOLERANCE:g} %)"
+        )
+    return (
+        f"sample rate {fs:g} Hz is too low for {name} comfort metrics: {band} and "
+        f"{why}; {name} needs at least {_min_rate_hz(name):g} Hz"
+    )
 
 
 def weighting_filter(weighting: str, fs_hz: float) -> np.ndarray:
@@ -378,6 +445,7 @@ def weighting_filter(weighting: str, fs_hz: float) -> np.ndarray:
     :func:`weighting_response` from 0.5 to 80 Hz at 1 kHz.
     """
     import scipy.signal  # deferred: importing scipy.signal takes ~0.6 s
+
     p = weighting_parameters(weighting)
     fs = check_rate_hz(fs_hz)
     return design_sos(p.name, fs).copy()
@@ -397,5 +465,6 @@ def check_signal(accel, name: str = "accel") -> np.ndarray:
 def apply_weighting(accel, fs_hz: float, weighting: str) -> np.ndarray:
     """Weighted signal ``a_w(t)`` (same unit as ``accel``), filter starting at rest."""
     import scipy.signal  # deferred: importing scipy.signal takes ~0.6 s
+
     x = check_signal(accel)
     return scipy.signal.sosfilt(weighting_filter(weighting, fs_hz), x)

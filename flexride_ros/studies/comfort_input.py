@@ -18,6 +18,7 @@ Inputs (chosen by the path):
 Every failure is a :class:`flexride_ros.studies.StudyError` whose text is one line naming the
 file (the CLI prints it and exits 2).
 """
+
 from __future__ import annotations
 
 import os
@@ -26,8 +27,15 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["read_signal", "comfort_of_input", "BAG_TOPIC", "COMFORT_TOPIC", "bag_columns", "RecordedComfort",
-           "recorded_comfort"]
+__all__ = [
+    "read_signal",
+    "comfort_of_input",
+    "BAG_TOPIC",
+    "COMFORT_TOPIC",
+    "bag_columns",
+    "RecordedComfort",
+    "recorded_comfort",
+]
 
 #: the recorded topic whose points are the bag's comfort columns
 BAG_TOPIC = "body_acceleration"
@@ -52,7 +60,9 @@ def _is_bag(p: Path) -> bool:
     return is_bag(p)
 
 
-def _uniform(path: Path, t: np.ndarray, y: np.ndarray, column: str, abs_tol_s: float = 0.0) -> float:
+def _uniform(
+    path: Path, t: np.ndarray, y: np.ndarray, column: str, abs_tol_s: float = 0.0
+) -> float:
     """Check ``t`` (s) is strictly increasing and uniform, ``y`` finite; return the rate in Hz."""
     from flexride_ros.studies.toolkit import uniform_rate_hz
 
@@ -65,7 +75,9 @@ def _read_parquet(p: Path, column: str) -> tuple[float, np.ndarray]:
     try:
         names = pq.read_schema(p).names
     except Exception as exc:  # noqa: BLE001 - pyarrow raises assorted errors on damaged files
-        raise _error(f"{p}: cannot read Parquet ({type(exc).__name__}: {' '.join(str(exc).split())})") from None
+        raise _error(
+            f"{p}: cannot read Parquet ({type(exc).__name__}: {' '.join(str(exc).split())})"
+        ) from None
     lower = {n.lower(): n for n in names}
     if "time" not in lower:
         raise _error(f"{p}: no 'time' column (columns: {', '.join(names)})")
@@ -76,8 +88,10 @@ def _read_parquet(p: Path, column: str) -> tuple[float, np.ndarray]:
         t = np.asarray(table.column(0).to_numpy(), dtype=float)
         y = np.asarray(table.column(1).to_numpy(), dtype=float)
     except Exception as exc:  # noqa: BLE001
-        raise _error(f"{p}: cannot read columns time, {column} ({type(exc).__name__}: "
-                     f"{' '.join(str(exc).split())})") from None
+        raise _error(
+            f"{p}: cannot read columns time, {column} ({type(exc).__name__}: "
+            f"{' '.join(str(exc).split())})"
+        ) from None
     return _uniform(p, t, y, column), y
 
 
@@ -95,7 +109,9 @@ def _pick_topic(p: Path, topics: dict[str, str], name: str = BAG_TOPIC) -> str:
         return ends[0]
     have = ", ".join(sorted(topics)) or "none"
     why = "several topics" if ends else "no topic"
-    raise _error(f"{p}: {why} named {exact} (or /<namespace>/{name}); topics in the recording: {have}")
+    raise _error(
+        f"{p}: {why} named {exact} (or /<namespace>/{name}); topics in the recording: {have}"
+    )
 
 
 def _read_bag(p: Path, column: str) -> tuple[float, np.ndarray]:
@@ -109,7 +125,9 @@ def _read_bag(p: Path, column: str) -> tuple[float, np.ndarray]:
             topics = {c.topic: c.msgtype for c in reader.connections}
             topic = _pick_topic(p, topics)
             if topics[topic] != "std_msgs/msg/Float64MultiArray":
-                raise _error(f"{p}: topic {topic} has type {topics[topic]}, expected std_msgs/msg/Float64MultiArray")
+                raise _error(
+                    f"{p}: topic {topic} has type {topics[topic]}, expected std_msgs/msg/Float64MultiArray"
+                )
             conns = [c for c in reader.connections if c.topic == topic]
             for conn, t_ns, raw in reader.messages(connections=conns):
                 stamps.append(int(t_ns))
@@ -119,12 +137,16 @@ def _read_bag(p: Path, column: str) -> tuple[float, np.ndarray]:
 
         if isinstance(exc, StudyError):
             raise
-        raise _error(f"{p}: cannot read the recording ({type(exc).__name__}: {' '.join(str(exc).split())})") from None
+        raise _error(
+            f"{p}: cannot read the recording ({type(exc).__name__}: {' '.join(str(exc).split())})"
+        ) from None
     if len(rows) < 2:
         raise _error(f"{p}: topic {topic} has {len(rows)} messages, need at least 2")
     sizes = {r.size for r in rows}
     if len(sizes) != 1:
-        raise _error(f"{p}: topic {topic}: messages of different lengths ({', '.join(map(str, sorted(sizes)))})")
+        raise _error(
+            f"{p}: topic {topic}: messages of different lengths ({', '.join(map(str, sorted(sizes)))})"
+        )
     names = bag_columns(sizes.pop())
     if column.lower() not in names:
         raise _error(f"{p}: no column {column!r} (columns from {topic}: {', '.join(names)})")
@@ -169,8 +191,9 @@ def recorded_comfort(path: str | os.PathLike[str]) -> RecordedComfort | None:
             if topics[topic] != "std_msgs/msg/Float64MultiArray":
                 return None
             first, last, count = None, None, 0
-            for conn, t_ns, raw in reader.messages(connections=[c for c in reader.connections
-                                                                if c.topic in (topic, accel)]):
+            for conn, t_ns, raw in reader.messages(
+                connections=[c for c in reader.connections if c.topic in (topic, accel)]
+            ):
                 if conn.topic == accel:
                     first = t_ns if first is None else min(first, t_ns)
                 else:
@@ -181,7 +204,9 @@ def recorded_comfort(path: str | os.PathLike[str]) -> RecordedComfort | None:
     if last is None or len(last[1]) < 3:
         return None
     t_ns, (a_w, mtvv, vdv) = last[0], last[1][:3]
-    return RecordedComfort(float(a_w), float(mtvv), float(vdv), (t_ns - (first or t_ns)) / 1e9, count)
+    return RecordedComfort(
+        float(a_w), float(mtvv), float(vdv), (t_ns - (first or t_ns)) / 1e9, count
+    )
 
 
 def read_signal(path: str | os.PathLike[str], column: str) -> tuple[float, np.ndarray]:
@@ -199,20 +224,32 @@ def read_signal(path: str | os.PathLike[str], column: str) -> tuple[float, np.nd
         return _read_parquet(p, column)
     if _is_bag(p):
         return _read_bag(p, column)
-    raise _error(f"{p}: unsupported input (expected .csv, .npz, .parquet, or a recording: "
-                 "a rosbag2 bag directory, .mcap or .db3)")
+    raise _error(
+        f"{p}: unsupported input (expected .csv, .npz, .parquet, or a recording: "
+        "a rosbag2 bag directory, .mcap or .db3)"
+    )
 
 
-def comfort_of_input(path: str | os.PathLike[str], column: str, weighting: str = "Wk", *,
-                     discard_s: float = 0.0, integration_s: float = 1.0):
+def comfort_of_input(
+    path: str | os.PathLike[str],
+    column: str,
+    weighting: str = "Wk",
+    *,
+    discard_s: float = 0.0,
+    integration_s: float = 1.0,
+):
     """ISO 2631-1 metrics (:func:`flexride_ros.solver.comfort.comfort_metrics`) of ``column`` in ``path``."""
     from flexride_ros.solver.comfort import comfort_metrics, weighting_names
 
     names = {n.lower(): n for n in weighting_names()}
     if weighting.lower() not in names:
-        raise _error(f"--weighting must be one of {', '.join(weighting_names())}, got {weighting!r}")
+        raise _error(
+            f"--weighting must be one of {', '.join(weighting_names())}, got {weighting!r}"
+        )
     fs, y = read_signal(path, column)
     try:
-        return comfort_metrics(y, fs, names[weighting.lower()], discard_s=discard_s, integration_s=integration_s)
+        return comfort_metrics(
+            y, fs, names[weighting.lower()], discard_s=discard_s, integration_s=integration_s
+        )
     except ValueError as exc:
         raise _error(f"{path}: {exc}") from None

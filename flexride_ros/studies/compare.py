@@ -3,6 +3,7 @@ and ISO 8608 roads, with the FEM check and the paper's method as labelled option
 
 Models and units as in :mod:`flexride_ros.studies.toolkit`.
 """
+
 from __future__ import annotations
 
 import math
@@ -14,11 +15,25 @@ from typing import Any
 import numpy as np
 
 from flexride_ros.solver.names import NamedColumns
-from flexride_ros.studies.support import (DPI, EXCITATIONS, PAPER_MODES, SETTLE_S, Study, StudyError,
-                                        accel_output, flexible_counterpart, model_labels, out_dir_path,
-                                        paper_method_quietly, progress, pyplot, rigid_counterpart, save_figure,
-                                        simulate,
-                                        write_csv)
+from flexride_ros.studies.support import (
+    DPI,
+    EXCITATIONS,
+    PAPER_MODES,
+    SETTLE_S,
+    Study,
+    StudyError,
+    accel_output,
+    flexible_counterpart,
+    model_labels,
+    out_dir_path,
+    paper_method_quietly,
+    progress,
+    pyplot,
+    rigid_counterpart,
+    save_figure,
+    simulate,
+    write_csv,
+)
 
 
 # ---------------------------------------------------------------------------- time responses (Fig. 6-7)
@@ -33,9 +48,26 @@ _TIME_DEFAULTS = {
 }
 
 
-def _road_input(excitation: str, t: np.ndarray, wheelbase: float, speed: float, *, amplitude, omega,
-                road_class, seed, bump_height, bump_length) -> tuple[np.ndarray, dict[str, Any]]:
-    from flexride_ros.solver.road import HalfSineBump, Iso8608Profile, SpatialSource, TimeSource, Sine
+def _road_input(
+    excitation: str,
+    t: np.ndarray,
+    wheelbase: float,
+    speed: float,
+    *,
+    amplitude,
+    omega,
+    road_class,
+    seed,
+    bump_height,
+    bump_length,
+) -> tuple[np.ndarray, dict[str, Any]]:
+    from flexride_ros.solver.road import (
+        HalfSineBump,
+        Iso8608Profile,
+        SpatialSource,
+        TimeSource,
+        Sine,
+    )
 
     info: dict[str, Any] = {"speed_mps": speed, "rear_delay_s": wheelbase / speed}
     if excitation == "sine":
@@ -46,7 +78,9 @@ def _road_input(excitation: str, t: np.ndarray, wheelbase: float, speed: float, 
         info.update(bump_height_m=bump_height, bump_length_m=bump_length, bump_start_m=1.0)
     else:
         length = max(100.0, math.ceil(speed * t[-1] + wheelbase + 1.0))
-        src = SpatialSource(Iso8608Profile(road_class, length=length, dx=0.05, seed=seed), speed, wheelbase)
+        src = SpatialSource(
+            Iso8608Profile(road_class, length=length, dx=0.05, seed=seed), speed, wheelbase
+        )
         info.update(road_class=road_class, seed=seed, road_length_m=length)
     front, rear = src.sample(t)
     return np.column_stack([front, rear]), info
@@ -75,12 +109,21 @@ class _Run(NamedColumns):
     _values_field = "y"
 
 
-def _time_args(excitation: str, dt: float, duration: float | None, speed: float | None,
-               input: str | None, amplitude: float, omega: float) -> tuple[float, Any, str]:
+def _time_args(
+    excitation: str,
+    dt: float,
+    duration: float | None,
+    speed: float | None,
+    input: str | None,
+    amplitude: float,
+    omega: float,
+) -> tuple[float, Any, str]:
     """``(duration, speed, input)`` of a comparison, defaults filled in; StudyError naming
     the option for a bad one."""
     if excitation not in EXCITATIONS:
-        raise StudyError(f"--excitation must be one of {', '.join(EXCITATIONS)}, got {excitation!r}")
+        raise StudyError(
+            f"--excitation must be one of {', '.join(EXCITATIONS)}, got {excitation!r}"
+        )
     d = _TIME_DEFAULTS[excitation]
     T = float(d["duration"] if duration is None else duration)
     V = d["speed"] if speed is None else float(speed)
@@ -95,15 +138,26 @@ def _time_args(excitation: str, dt: float, duration: float | None, speed: float 
         raise StudyError(f"--input must be front, rear or both, got {inp!r}")
     if excitation != "impulse" and inp != "both":
         raise StudyError(
-            f"--input applies to the impulse only; a road ({excitation}) reaches both wheels")
+            f"--input applies to the impulse only; a road ({excitation}) reaches both wheels"
+        )
     if excitation == "sine" and not (omega > 0 and amplitude != 0):
         raise StudyError("the sine needs --omega > 0 and a nonzero --amplitude")
     return T, V, inp
 
 
-def _impulse_runs(params, pflex, flex, rig, keys: list[str], T: float, dt: float, kw: dict,
-                  paper_modes: int, fem_elements: int,
-                  bar: Any) -> tuple[dict[str, _Run], np.ndarray]:
+def _impulse_runs(
+    params,
+    pflex,
+    flex,
+    rig,
+    keys: list[str],
+    T: float,
+    dt: float,
+    kw: dict,
+    paper_modes: int,
+    fem_elements: int,
+    bar: Any,
+) -> tuple[dict[str, _Run], np.ndarray]:
     """The exact impulse response of each model of ``keys``: ``(runs, t)``."""
     from flexride_ros.solver import analysis
 
@@ -117,8 +171,9 @@ def _impulse_runs(params, pflex, flex, rig, keys: list[str], T: float, dt: float
             ys[key] = _Run(r.output_names, np.asarray(r.y))
         elif key == "paper_per_mode":
             acc_y = None
-            for sub, om in paper_method_quietly(analysis.paper_per_mode_systems, pflex,
-                                                paper_modes):
+            for sub, om in paper_method_quietly(
+                analysis.paper_per_mode_systems, pflex, paper_modes
+            ):
                 r = analysis.impulse_response((sub, om), T, dt, **kw)
                 acc_y = np.asarray(r.y) if acc_y is None else acc_y + r.y
             ys[key] = _Run(r.output_names, acc_y)
@@ -137,8 +192,18 @@ def _impulse_runs(params, pflex, flex, rig, keys: list[str], T: float, dt: float
     return ys, np.asarray(r.t)
 
 
-def _road_runs(params, pflex, flex, rig, keys: list[str], u: np.ndarray, dt: float,
-               paper_modes: int, fem_elements: int, bar: Any) -> dict[str, _Run]:
+def _road_runs(
+    params,
+    pflex,
+    flex,
+    rig,
+    keys: list[str],
+    u: np.ndarray,
+    dt: float,
+    paper_modes: int,
+    fem_elements: int,
+    bar: Any,
+) -> dict[str, _Run]:
     """The response of each model of ``keys`` to the road rows ``u`` (front, rear)."""
     from flexride_ros.solver import analysis
 
@@ -166,9 +231,21 @@ def _col(ys: dict[str, _Run], key: str, o: str) -> np.ndarray | None:
     return run[o] if o in run else None
 
 
-def _key_numbers(summary: dict[str, Any], ys: dict[str, _Run], keys: list[str], outs: list[str],
-                 t: np.ndarray, excitation: str, *, omega: float, L: float, V: Any, acc: str,
-                 T: float, dt: float) -> None:
+def _key_numbers(
+    summary: dict[str, Any],
+    ys: dict[str, _Run],
+    keys: list[str],
+    outs: list[str],
+    t: np.ndarray,
+    excitation: str,
+    *,
+    omega: float,
+    L: float,
+    V: Any,
+    acc: str,
+    T: float,
+    dt: float,
+) -> None:
     """Add the peaks, the impulse's jumps and settled peaks, the sine's steady amplitudes,
     the ISO road's comfort metrics and the FEM differences to ``summary``."""
     from flexride_ros.solver import analysis
@@ -215,17 +292,34 @@ def _key_numbers(summary: dict[str, Any], ys: dict[str, _Run], keys: list[str], 
     if "fem" in ys:
         for o in ("bounce", "pitch", "deflection_mid"):
             ref, c = col("fem", o), col("flexible", o)
-            summary[f"flexible_vs_fem_{o}_rel_l2"] = float(np.linalg.norm(c - ref)
-                                                           / np.linalg.norm(ref))
+            summary[f"flexible_vs_fem_{o}_rel_l2"] = float(
+                np.linalg.norm(c - ref) / np.linalg.norm(ref)
+            )
 
 
-def compare_study(params, excitation: str, out_dir, *, dt: float = 1e-3,
-                  duration: float | None = None, speed: float | None = None,
-                  input: str | None = None, amplitude: float = 0.01, omega: float = math.pi / 2,
-                  road_class: str = "C", seed: int = 1, bump_height: float = 0.05,
-                  bump_length: float = 0.5, paper: bool = False, paper_modes: int = PAPER_MODES,
-                  fem_elements: int = 0, plot: bool = True, name: str | None = None,
-                  keep_figures: bool = False, replace: bool = False) -> Study:
+def compare_study(
+    params,
+    excitation: str,
+    out_dir,
+    *,
+    dt: float = 1e-3,
+    duration: float | None = None,
+    speed: float | None = None,
+    input: str | None = None,
+    amplitude: float = 0.01,
+    omega: float = math.pi / 2,
+    road_class: str = "C",
+    seed: int = 1,
+    bump_height: float = 0.05,
+    bump_length: float = 0.5,
+    paper: bool = False,
+    paper_modes: int = PAPER_MODES,
+    fem_elements: int = 0,
+    plot: bool = True,
+    name: str | None = None,
+    keep_figures: bool = False,
+    replace: bool = False,
+) -> Study:
     """Time responses, rigid vs flexible (cf. the paper's Fig. 6-7).
 
     Excitations (defaults in brackets):
@@ -268,9 +362,12 @@ def compare_study(params, excitation: str, out_dir, *, dt: float = 1e-3,
     keys = ["flexible", "rigid"] + (["paper_per_mode", "paper_rigid"] if paper else [])
     if fem_elements:
         keys.append("fem")
-    summary: dict[str, Any] = {"excitation": excitation, "duration_s": T, "dt_s": dt,
-                               "acceleration_output": getattr(params.model, "acceleration_output",
-                                                              "instant")}
+    summary: dict[str, Any] = {
+        "excitation": excitation,
+        "duration_s": T,
+        "dt_s": dt,
+        "acceleration_output": getattr(params.model, "acceleration_output", "instant"),
+    }
     N = int(round(T / dt)) + 1
     t = np.arange(N) * dt
     u = None
@@ -278,27 +375,67 @@ def compare_study(params, excitation: str, out_dir, *, dt: float = 1e-3,
     with progress(len(keys), f"compare {excitation}") as bar:
         if excitation == "impulse":
             kw = dict(input=inp, wheelbase_m=L, speed_mps=V)
-            summary.update(input=inp, speed_mps=V,
-                           rear_delay_s=L / V if (inp == "both" and V) else 0.0)
+            summary.update(
+                input=inp, speed_mps=V, rear_delay_s=L / V if (inp == "both" and V) else 0.0
+            )
             ys, t = _impulse_runs(*models, T, dt, kw, int(paper_modes), int(fem_elements), bar)
         else:
-            u, info = _road_input(excitation, t, L, V, amplitude=amplitude, omega=omega,
-                                  road_class=road_class, seed=seed, bump_height=bump_height,
-                                  bump_length=bump_length)
+            u, info = _road_input(
+                excitation,
+                t,
+                L,
+                V,
+                amplitude=amplitude,
+                omega=omega,
+                road_class=road_class,
+                seed=seed,
+                bump_height=bump_height,
+                bump_length=bump_length,
+            )
             summary.update(info)
             ys = _road_runs(*models, u, dt, int(paper_modes), int(fem_elements), bar)
-    _key_numbers(summary, ys, keys, outs, t, excitation, omega=omega, L=L, V=V, acc=acc, T=T,
-                 dt=dt)
-    return _write_comparison(out_dir_path(out_dir), name or f"compare_{excitation}", t, u, ys,
-                             keys, outs, labels, summary, excitation=excitation, acc=acc, T=T,
-                             inp=inp, plot=plot, keep_figures=keep_figures, replace=replace)
+    _key_numbers(
+        summary, ys, keys, outs, t, excitation, omega=omega, L=L, V=V, acc=acc, T=T, dt=dt
+    )
+    return _write_comparison(
+        out_dir_path(out_dir),
+        name or f"compare_{excitation}",
+        t,
+        u,
+        ys,
+        keys,
+        outs,
+        labels,
+        summary,
+        excitation=excitation,
+        acc=acc,
+        T=T,
+        inp=inp,
+        plot=plot,
+        keep_figures=keep_figures,
+        replace=replace,
+    )
 
 
-def _write_comparison(out: Path, name: str, t: np.ndarray, u: np.ndarray | None,
-                      ys: dict[str, _Run], keys: list[str], outs: list[str],
-                      labels: dict[str, str], summary: dict[str, Any], *, excitation: str,
-                      acc: str, T: float, inp: str, plot: bool, keep_figures: bool,
-                      replace: bool) -> Study:
+def _write_comparison(
+    out: Path,
+    name: str,
+    t: np.ndarray,
+    u: np.ndarray | None,
+    ys: dict[str, _Run],
+    keys: list[str],
+    outs: list[str],
+    labels: dict[str, str],
+    summary: dict[str, Any],
+    *,
+    excitation: str,
+    acc: str,
+    T: float,
+    inp: str,
+    plot: bool,
+    keep_figures: bool,
+    replace: bool,
+) -> Study:
     """Write the comparison's CSV and figures (and the PSDs of a long run) into ``out``."""
     col = partial(_col, ys)
     cols: dict[str, np.ndarray] = {"time": t}
@@ -317,8 +454,11 @@ def _write_comparison(out: Path, name: str, t: np.ndarray, u: np.ndarray | None,
         paths.append(save_figure(fig, path, replace, close=not keep_figures))
 
     psd_wanted = excitation == "iso8608" or T >= PSD_MIN_DURATION_S
-    psd_cols = (_psd_columns(t, col, keys, acc, summary, excitation)
-                if psd_wanted and excitation != "impulse" else None)
+    psd_cols = (
+        _psd_columns(t, col, keys, acc, summary, excitation)
+        if psd_wanted and excitation != "impulse"
+        else None
+    )
     if plot:
         from flexride_ros.studies.figures import time_figure
 
@@ -328,16 +468,35 @@ def _write_comparison(out: Path, name: str, t: np.ndarray, u: np.ndarray | None,
         window = None
         if psd_cols is not None and T > TIME_WINDOW_S:
             window = TIME_WINDOW_S
-            title += (f"\nfirst {TIME_WINDOW_S:g} s of the {T:g} s run shown (all of it in the CSV"
-                      + (" and the PSD figure)" if psd_cols is not None else ")"))
-        times = [0.0] + ([summary["rear_delay_s"]]
-                         if summary.get("rear_delay_s") and inp == "both" else [])
-        emit("time", time_figure(t, u, runs, labels, shown, title=title,
-                                 impulse=excitation == "impulse", settle_s=SETTLE_S,
-                                 window_s=window, impulse_times_s=times), out / f"{name}.png")
+            title += (
+                f"\nfirst {TIME_WINDOW_S:g} s of the {T:g} s run shown (all of it in the CSV"
+                + (" and the PSD figure)" if psd_cols is not None else ")")
+            )
+        times = [0.0] + (
+            [summary["rear_delay_s"]] if summary.get("rear_delay_s") and inp == "both" else []
+        )
+        emit(
+            "time",
+            time_figure(
+                t,
+                u,
+                runs,
+                labels,
+                shown,
+                title=title,
+                impulse=excitation == "impulse",
+                settle_s=SETTLE_S,
+                window_s=window,
+                impulse_times_s=times,
+            ),
+            out / f"{name}.png",
+        )
         if psd_cols is not None:
-            emit("psd", _psd_plot(psd_cols, keys, labels, acc, summary, excitation),
-                 out / f"{name}_psd.png")
+            emit(
+                "psd",
+                _psd_plot(psd_cols, keys, labels, acc, summary, excitation),
+                out / f"{name}_psd.png",
+            )
     paths.append(write_csv(out / f"{name}.csv", cols, replace))
     if psd_cols is not None:
         paths.append(write_csv(out / f"{name}_psd.csv", psd_cols, replace))
@@ -378,28 +537,63 @@ def _psd_columns(t, col, keys, acc, summary, excitation) -> dict[str, np.ndarray
 def _psd_plot(cols, keys, labels, acc, summary, excitation):
     from flexride_ros.studies.figures import psd_figure
 
-    psds = {key: {o: cols[f"{key}_{o}_psd"] for o in (acc, "pitch_acceleration") if f"{key}_{o}_psd" in cols}
-            for key in keys if key != "fem"}
-    a_w = {key: {o: summary[f"{key}_{o}_{w}_a_w"] for o, w in ((acc, "Wk"), ("pitch_acceleration", "We"))
-                 if f"{key}_{o}_{w}_a_w" in summary} for key in psds}
+    psds = {
+        key: {
+            o: cols[f"{key}_{o}_psd"]
+            for o in (acc, "pitch_acceleration")
+            if f"{key}_{o}_psd" in cols
+        }
+        for key in keys
+        if key != "fem"
+    }
+    a_w = {
+        key: {
+            o: summary[f"{key}_{o}_{w}_a_w"]
+            for o, w in ((acc, "Wk"), ("pitch_acceleration", "We"))
+            if f"{key}_{o}_{w}_a_w" in summary
+        }
+        for key in psds
+    }
     df = float(cols["frequency_hz"][1])
-    title = (f"Acceleration spectra, {_time_title(excitation, summary).split(': ', 1)[1]}\n"
-             f"Welch, Hann, {summary['psd_segment_samples']} samples per segment (Δf = {df:.3g} Hz), 50 % overlap, "
-             f"first {summary['psd_discard_s']:g} s left out\naccelerations as output at dt = {summary['dt_s']:g} s "
-             f"(model.acceleration_output: {summary['acceleration_output']})")
-    return psd_figure(cols["frequency_hz"], psds, labels,
-                      [(acc, "Wk", "m/s²"), ("pitch_acceleration", "We", "rad/s²")], title=title, a_w=a_w)
+    title = (
+        f"Acceleration spectra, {_time_title(excitation, summary).split(': ', 1)[1]}\n"
+        f"Welch, Hann, {summary['psd_segment_samples']} samples per segment (Δf = {df:.3g} Hz), 50 % overlap, "
+        f"first {summary['psd_discard_s']:g} s left out\naccelerations as output at dt = {summary['dt_s']:g} s "
+        f"(model.acceleration_output: {summary['acceleration_output']})"
+    )
+    return psd_figure(
+        cols["frequency_hz"],
+        psds,
+        labels,
+        [(acc, "Wk", "m/s²"), ("pitch_acceleration", "We", "rad/s²")],
+        title=title,
+        a_w=a_w,
+    )
 
 
 def _time_title(excitation: str, summary) -> str:
-    where = {"front": "under the front wheel", "rear": "under the rear wheel",
-             "both": (f"under both wheels, the rear {summary.get('rear_delay_s', 0):.3g} s later"
-                      if summary.get("rear_delay_s") else "under both wheels at once")}
-    what = {"impulse": f"unit road impulse {where.get(summary.get('input'), '')} (cf. paper Fig. 6)",
-            "sine": (f"road sine {summary.get('amplitude_m', 0) * 1e3:g} mm at {summary.get('omega_rad_s', 0):.3g} "
-                     f"rad/s, rear delayed by {summary.get('rear_delay_s', 0):.3g} s (cf. paper Fig. 7)"),
-            "bump": (f"half-sine bump {summary.get('bump_height_m', 0) * 1e3:g} mm x "
-                     f"{summary.get('bump_length_m', 0):g} m at {summary.get('speed_mps')} m/s"),
-            "iso8608": (f"ISO 8608 class {summary.get('road_class')} road (seed {summary.get('seed')}) "
-                        f"at {summary.get('speed_mps')} m/s")}[excitation]
+    where = {
+        "front": "under the front wheel",
+        "rear": "under the rear wheel",
+        "both": (
+            f"under both wheels, the rear {summary.get('rear_delay_s', 0):.3g} s later"
+            if summary.get("rear_delay_s")
+            else "under both wheels at once"
+        ),
+    }
+    what = {
+        "impulse": f"unit road impulse {where.get(summary.get('input'), '')} (cf. paper Fig. 6)",
+        "sine": (
+            f"road sine {summary.get('amplitude_m', 0) * 1e3:g} mm at {summary.get('omega_rad_s', 0):.3g} "
+            f"rad/s, rear delayed by {summary.get('rear_delay_s', 0):.3g} s (cf. paper Fig. 7)"
+        ),
+        "bump": (
+            f"half-sine bump {summary.get('bump_height_m', 0) * 1e3:g} mm x "
+            f"{summary.get('bump_length_m', 0):g} m at {summary.get('speed_mps')} m/s"
+        ),
+        "iso8608": (
+            f"ISO 8608 class {summary.get('road_class')} road (seed {summary.get('seed')}) "
+            f"at {summary.get('speed_mps')} m/s"
+        ),
+    }[excitation]
     return f"Time response, rigid vs flexible: {what}"

@@ -13,6 +13,7 @@ Conventions: FRF phase in degrees, wrapped to (-180, 180] (``np.angle``) with th
 at each wrap; FRF frequency axis in Hz unless ``axis="rad_s"``; PSDs one-sided, in
 (signal unit)^2 / Hz; legends sit outside the data area (below the panels).
 """
+
 from __future__ import annotations
 
 from typing import Any, Mapping, Sequence
@@ -21,8 +22,15 @@ import numpy as np
 
 from flexride_ros.studies.support import pyplot
 
-__all__ = ["STYLES", "NATURAL_FREQUENCY_COLOR", "wrapped_phase_deg", "welch_psd", "frf_figure",
-           "time_figure", "psd_figure"]
+__all__ = [
+    "STYLES",
+    "NATURAL_FREQUENCY_COLOR",
+    "wrapped_phase_deg",
+    "welch_psd",
+    "frf_figure",
+    "time_figure",
+    "psd_figure",
+]
 
 #: line styles: the FEM reference thick and light underneath, the coupled modal model thin and
 #: dark on top (dashed where the FEM is drawn, so both stay visible), the rigid model a wide light
@@ -36,7 +44,7 @@ STYLES: dict[str, dict[str, Any]] = {
 }
 NATURAL_FREQUENCY_COLOR = "#762a83"
 PAPER_KEYS = ("paper_per_mode", "paper_rigid")
-_PEAK_BAND_HZ = (4.0, 8.0)       # ISO 2631-1: Wk is largest (about 1) from about 4 to 8 Hz
+_PEAK_BAND_HZ = (4.0, 8.0)  # ISO 2631-1: Wk is largest (about 1) from about 4 to 8 Hz
 
 
 def _style(key: str, *, dashed: bool = False) -> dict[str, Any]:
@@ -69,8 +77,15 @@ def welch_psd(x: np.ndarray, fs_hz: float) -> tuple[np.ndarray, np.ndarray, int]
     n = x.size
     nper = 2 ** int(np.floor(np.log2(max(2 * n / 9, 16))))
     nper = int(min(nper, 2 ** int(round(np.log2(8 * fs_hz))), n))
-    f, p = scipy.signal.welch(x, fs=fs_hz, window="hann", nperseg=nper, noverlap=nper // 2,
-                              detrend="constant", scaling="density")
+    f, p = scipy.signal.welch(
+        x,
+        fs=fs_hz,
+        window="hann",
+        nperseg=nper,
+        noverlap=nper // 2,
+        detrend="constant",
+        scaling="density",
+    )
     return f, p, nper
 
 
@@ -97,8 +112,17 @@ def _natural_markers(ax, xn: np.ndarray, *, label: bool) -> None:
     if not xn.size:
         return
     tr = ax.get_xaxis_transform()
-    ax.plot(xn, np.ones_like(xn), transform=tr, marker=7, ms=7, ls="none", color=NATURAL_FREQUENCY_COLOR,
-            clip_on=False, zorder=6)
+    ax.plot(
+        xn,
+        np.ones_like(xn),
+        transform=tr,
+        marker=7,
+        ms=7,
+        ls="none",
+        color=NATURAL_FREQUENCY_COLOR,
+        clip_on=False,
+        zorder=6,
+    )
     if not label:
         return
     lo, hi = (np.log10(v) for v in ax.get_xlim())
@@ -108,8 +132,18 @@ def _natural_markers(ax, xn: np.ndarray, *, label: bool) -> None:
         if frac - last < 0.028:
             continue
         last = frac
-        ax.annotate(f"{v:.3g}" if v < 100 else f"{v:.0f}", (v, 1.0), xycoords=tr, xytext=(0, 7), textcoords="offset points",
-                    rotation=90, ha="center", va="bottom", fontsize=7, color=NATURAL_FREQUENCY_COLOR)
+        ax.annotate(
+            f"{v:.3g}" if v < 100 else f"{v:.0f}",
+            (v, 1.0),
+            xycoords=tr,
+            xytext=(0, 7),
+            textcoords="offset points",
+            rotation=90,
+            ha="center",
+            va="bottom",
+            fontsize=7,
+            color=NATURAL_FREQUENCY_COLOR,
+        )
 
 
 def _frf_legend(fig, all_axes: Sequence[Any], unit: str, xc: float | None) -> None:
@@ -119,25 +153,39 @@ def _frf_legend(fig, all_axes: Sequence[Any], unit: str, xc: float | None) -> No
 
     handles, labs = _collect_legend(all_axes)
     handles.append(Line2D([], [], marker=7, ms=7, ls="none", color=NATURAL_FREQUENCY_COLOR))
-    labs.append(f"natural frequencies of the flexible model (undamped; values in {unit} above the "
-                "top panels)")
+    labs.append(
+        f"natural frequencies of the flexible model (undamped; values in {unit} above the "
+        "top panels)"
+    )
     if xc is not None:
         handles.append(Line2D([], [], color="0.35", lw=0.9, ls=(0, (2, 2))))
-        labs.append(f"right of {xc:.3g} {unit} one comb period is under 6 px: each model drawn as "
-                    "its upper bound |H_f| + |H_r|")
+        labs.append(
+            f"right of {xc:.3g} {unit} one comb period is under 6 px: each model drawn as "
+            "its upper bound |H_f| + |H_r|"
+        )
         from matplotlib.patches import Patch
 
         handles.append(Patch(color="0.5", alpha=0.16))
-        labs.append("grey: phase left out there (the wheelbase delay turns it faster than the "
-                    "plot can show)")
+        labs.append(
+            "grey: phase left out there (the wheelbase delay turns it faster than the "
+            "plot can show)"
+        )
     _legend_below(fig, handles, labs, ncol=2)
 
 
-def frf_figure(freq_hz: np.ndarray, curves: Mapping[str, Mapping[str, np.ndarray]], outputs: Sequence[str],
-               labels: Mapping[str, str], natural_hz: np.ndarray, *, title: str,
-               output_titles: Mapping[str, tuple[str, str]], axis: str = "hz",
-               bounds: Mapping[str, Mapping[str, tuple[np.ndarray, np.ndarray]]] | None = None,
-               comb_to_hz: float | None = None):
+def frf_figure(
+    freq_hz: np.ndarray,
+    curves: Mapping[str, Mapping[str, np.ndarray]],
+    outputs: Sequence[str],
+    labels: Mapping[str, str],
+    natural_hz: np.ndarray,
+    *,
+    title: str,
+    output_titles: Mapping[str, tuple[str, str]],
+    axis: str = "hz",
+    bounds: Mapping[str, Mapping[str, tuple[np.ndarray, np.ndarray]]] | None = None,
+    comb_to_hz: float | None = None,
+):
     """Magnitude (log-log) over phase (degrees) for each output, 2 outputs per row.
 
     ``curves[model][output]``: complex H on ``freq_hz`` (ascending). ``bounds`` (a two-wheel
@@ -150,8 +198,12 @@ def frf_figure(freq_hz: np.ndarray, curves: Mapping[str, Mapping[str, np.ndarray
     plt = pyplot()
     scale = 1.0 if axis == "hz" else 2 * np.pi
     x = np.asarray(freq_hz, dtype=float) * scale
-    few = x.size < 60              # given frequencies: markers only (a line would suggest values between them)
-    xlim = (x[0], x[-1]) if x.size > 1 and not few else ((x[0] / 1.25, x[-1] * 1.25) if x.size else (1.0, 10.0))
+    few = x.size < 60  # given frequencies: markers only (a line would suggest values between them)
+    xlim = (
+        (x[0], x[-1])
+        if x.size > 1 and not few
+        else ((x[0] / 1.25, x[-1] * 1.25) if x.size else (1.0, 10.0))
+    )
     xn = np.asarray(natural_hz, dtype=float) * scale
     xn = xn[(xn >= xlim[0]) & (xn <= xlim[1])]
     unit = "Hz" if axis == "hz" else "rad/s"
@@ -171,19 +223,32 @@ def frf_figure(freq_hz: np.ndarray, curves: Mapping[str, Mapping[str, np.ndarray
         axp.set_label(f"phase:{o}")
         all_axes += [axm, axp]
         peak = max((float(np.max(np.abs(h[o]))) for h in curves.values() if o in h), default=0.0)
-        floor = min((float(np.min(np.abs(h[o])[np.abs(h[o]) > 1e-14 * peak])) for h in curves.values()
-                     if o in h and np.any(np.abs(h[o]) > 1e-14 * peak)), default=peak)
+        floor = min(
+            (
+                float(np.min(np.abs(h[o])[np.abs(h[o]) > 1e-14 * peak]))
+                for h in curves.values()
+                if o in h and np.any(np.abs(h[o]) > 1e-14 * peak)
+            ),
+            default=peak,
+        )
         if bounds is not None and o in bounds.get("flexible", {}):
             lo, hi = bounds["flexible"][o]
-            axm.fill_between(x, np.maximum(lo, 1e-9 * max(peak, 1e-300)), hi, color="#c6dbef", lw=0, zorder=0.5,
-                             label="flexible: range of |H| over the wheelbase delay, ||H_f| − |H_r|| to "
-                                   "|H_f| + |H_r| (H_f, H_r: one wheel alone)")
+            axm.fill_between(
+                x,
+                np.maximum(lo, 1e-9 * max(peak, 1e-300)),
+                hi,
+                color="#c6dbef",
+                lw=0,
+                zorder=0.5,
+                label="flexible: range of |H| over the wheelbase delay, ||H_f| − |H_r|| to "
+                "|H_f| + |H_r| (H_f, H_r: one wheel alone)",
+            )
         for key, h in curves.items():
             if o not in h:
                 continue
             mag = np.abs(h[o])
             if not np.any(mag > 1e-14 * max(1.0, peak)):
-                continue                       # e.g. the rigid model has no bending deflection
+                continue  # e.g. the rigid model has no bending deflection
             st = _style(key)
             if few:
                 st.update(marker="o", ms=8 if key == "rigid" else 4.5, ls="none")
@@ -200,7 +265,7 @@ def frf_figure(freq_hz: np.ndarray, curves: Mapping[str, Mapping[str, np.ndarray
         axm.set_xscale("log")
         axm.set_yscale("log")
         ymax = axm.get_ylim()[1]
-        if peak > 0:                 # the curves' own range (the band's deep notches may go below it)
+        if peak > 0:  # the curves' own range (the band's deep notches may go below it)
             axm.set_ylim(max(0.5 * floor, ymax * 1e-9), ymax)
         axm.set_ylabel(f"|{name}| ({yunit})", fontsize=9)
         axp.set_ylabel("phase (°)")
@@ -226,20 +291,42 @@ def frf_figure(freq_hz: np.ndarray, curves: Mapping[str, Mapping[str, np.ndarray
 # ------------------------------------------------------------------------------ time responses
 
 
-_TIME_SCALE = {"bounce": (1e3, "mm"), "pitch": (1e3, "mrad"), "deflection_mid": (1e3, "mm"),
-               "accel_cg": (1.0, "m/s²"), "accel_seat_0": (1.0, "m/s²"), "pitch_acceleration": (1.0, "rad/s²")}
-_IMPULSE_SCALE = {"bounce": (1.0, "1/s (m per m·s of road impulse)"), "pitch": (1.0, "rad/(m s)"),
-                  "deflection_mid": (1.0, "1/s (m per m·s)")}
-TIME_TITLES = {"bounce": "CG bounce", "pitch": "pitch (positive nose-down, REP 103)",
-               "deflection_mid": "mid-span bending deflection v(L/2)",
-               "accel_cg": "CG vertical acceleration (incl. bending)",
-               "accel_seat_0": "seat 0 vertical acceleration (incl. bending)",
-               "pitch_acceleration": "pitch acceleration"}
+_TIME_SCALE = {
+    "bounce": (1e3, "mm"),
+    "pitch": (1e3, "mrad"),
+    "deflection_mid": (1e3, "mm"),
+    "accel_cg": (1.0, "m/s²"),
+    "accel_seat_0": (1.0, "m/s²"),
+    "pitch_acceleration": (1.0, "rad/s²"),
+}
+_IMPULSE_SCALE = {
+    "bounce": (1.0, "1/s (m per m·s of road impulse)"),
+    "pitch": (1.0, "rad/(m s)"),
+    "deflection_mid": (1.0, "1/s (m per m·s)"),
+}
+TIME_TITLES = {
+    "bounce": "CG bounce",
+    "pitch": "pitch (positive nose-down, REP 103)",
+    "deflection_mid": "mid-span bending deflection v(L/2)",
+    "accel_cg": "CG vertical acceleration (incl. bending)",
+    "accel_seat_0": "seat 0 vertical acceleration (incl. bending)",
+    "pitch_acceleration": "pitch acceleration",
+}
 
 
-def time_figure(t: np.ndarray, u: np.ndarray | None, runs: Mapping[str, Mapping[str, np.ndarray]],
-                labels: Mapping[str, str], outputs: Sequence[str], *, title: str, impulse: bool = False,
-                settle_s: float = 0.0, window_s: float | None = None, impulse_times_s: Sequence[float] = (0.0,)):
+def time_figure(
+    t: np.ndarray,
+    u: np.ndarray | None,
+    runs: Mapping[str, Mapping[str, np.ndarray]],
+    labels: Mapping[str, str],
+    outputs: Sequence[str],
+    *,
+    title: str,
+    impulse: bool = False,
+    settle_s: float = 0.0,
+    window_s: float | None = None,
+    impulse_times_s: Sequence[float] = (0.0,),
+):
     """One row per output (and the road input last): the correct models (FEM reference,
     coupled flexible, rigid) on the left; with the paper's method in ``runs``, its curves on
     a right-hand column with their own y axes (the coupled flexible model drawn thin grey
@@ -257,7 +344,9 @@ def time_figure(t: np.ndarray, u: np.ndarray | None, runs: Mapping[str, Mapping[
     correct = [k for k in ("fem", "rigid", "flexible") if k in runs]
     ncol = 2 if paper else 1
     rows = list(outputs) + ([] if u is None else ["road"])
-    fig = plt.figure(figsize=(13.0 if paper else 9.0, 2.35 * len(rows) + 1.6), layout="constrained")
+    fig = plt.figure(
+        figsize=(13.0 if paper else 9.0, 2.35 * len(rows) + 1.6), layout="constrained"
+    )
     gs = fig.add_gridspec(len(rows), ncol)
     scales = _IMPULSE_SCALE if impulse else _TIME_SCALE
     ref = None
@@ -267,14 +356,23 @@ def time_figure(t: np.ndarray, u: np.ndarray | None, runs: Mapping[str, Mapping[
             ax = fig.add_subplot(gs[r, :], sharex=ref)
             ax.set_label("road")
             ax.plot(t, u[:, 0] * 1e3, color="0.25", lw=1.1, label="road under the front wheel")
-            ax.plot(t, u[:, 1] * 1e3, color="0.55", lw=1.1, ls="--", label="road under the rear wheel (delayed by L/V)")
+            ax.plot(
+                t,
+                u[:, 1] * 1e3,
+                color="0.55",
+                lw=1.1,
+                ls="--",
+                label="road under the rear wheel (delayed by L/V)",
+            )
             ax.set_title("road input", fontsize=10, loc="left")
             ax.set_ylabel("elevation (mm)")
             ax.grid(color="0.9", lw=0.6)
             axes.append(ax)
             continue
         k, unit = scales.get(o, (1.0, ""))
-        cols = [("time", correct, "correct models")] + ([("paper", paper, "the paper's method (errors)")] if paper else [])
+        cols = [("time", correct, "correct models")] + (
+            [("paper", paper, "the paper's method (errors)")] if paper else []
+        )
         for c, (kind, keys, what) in enumerate(cols):
             ax = fig.add_subplot(gs[r, c], sharex=ref)
             ref = ref or ax
@@ -282,42 +380,80 @@ def time_figure(t: np.ndarray, u: np.ndarray | None, runs: Mapping[str, Mapping[
             axes.append(ax)
             drawn = []
             if kind == "paper" and o in runs.get("flexible", {}):
-                ax.plot(t, runs["flexible"][o] * k, color="0.6", lw=0.8, zorder=1,
-                        label="coupled flexible model (reference, thin grey)", gid="flexible")
+                ax.plot(
+                    t,
+                    runs["flexible"][o] * k,
+                    color="0.6",
+                    lw=0.8,
+                    zorder=1,
+                    label="coupled flexible model (reference, thin grey)",
+                    gid="flexible",
+                )
             for key in keys:
                 y = runs[key].get(o)
                 if y is None or (key in ("rigid", "paper_rigid") and o == "deflection_mid"):
                     continue
                 st = _style(key, dashed=key == "flexible" and o in runs.get("fem", {}))
                 if key == "rigid" and o.startswith("accel"):
-                    st["zorder"] = 5        # small next to the bending-driven flexible curve: drawn on top
+                    st["zorder"] = (
+                        5  # small next to the bending-driven flexible curve: drawn on top
+                    )
                 ax.plot(t, y * k, label=labels[key], gid=key, **st)
                 drawn.append(key)
             if o.startswith("accel") and drawn:
                 peaks = ", ".join(f"{key} {np.max(np.abs(runs[key][o])) * k:.3g}" for key in drawn)
-                ax.text(0.99, 0.96, f"peak |a| ({unit}): {peaks}", transform=ax.transAxes, ha="right", va="top",
-                        fontsize=7, color="0.25", bbox=dict(facecolor="white", edgecolor="none", alpha=0.8, pad=1.5))
+                ax.text(
+                    0.99,
+                    0.96,
+                    f"peak |a| ({unit}): {peaks}",
+                    transform=ax.transAxes,
+                    ha="right",
+                    va="top",
+                    fontsize=7,
+                    color="0.25",
+                    bbox=dict(facecolor="white", edgecolor="none", alpha=0.8, pad=1.5),
+                )
             ax.set_title(f"{TIME_TITLES.get(o, o)}: {what}", fontsize=9.5, loc="left")
             ax.set_ylabel(unit, fontsize=9)
             ax.grid(color="0.9", lw=0.6)
             if o == "deflection_mid" and kind == "time" and "rigid" in keys:
-                ax.text(0.99, 0.04, "rigid model: no bending deflection", transform=ax.transAxes, ha="right",
-                        fontsize=7, color="#b2182b")
+                ax.text(
+                    0.99,
+                    0.04,
+                    "rigid model: no bending deflection",
+                    transform=ax.transAxes,
+                    ha="right",
+                    fontsize=7,
+                    color="#b2182b",
+                )
             if impulse and o in ("bounce", "pitch"):
                 late = np.ones(t.shape, bool)
                 for ti in impulse_times_s:
                     late &= ~((t >= ti) & (t < ti + settle_s))
                 vals = [runs[key][o] for key in drawn if o in runs[key]]
-                lim = max((float(np.max(np.abs(v[late]))) for v in vals if late.any()), default=0.0)
+                lim = max(
+                    (float(np.max(np.abs(v[late]))) for v in vals if late.any()), default=0.0
+                )
                 if lim > 0:
                     ax.set_ylim(-1.35 * lim * k, 1.35 * lim * k)
-                    off = ", ".join(f"{key} {np.max(np.abs(runs[key][o][~late])):.3g}" for key in drawn
-                                    if np.max(np.abs(runs[key][o][~late])) > 1.35 * lim)
+                    off = ", ".join(
+                        f"{key} {np.max(np.abs(runs[key][o][~late])):.3g}"
+                        for key in drawn
+                        if np.max(np.abs(runs[key][o][~late])) > 1.35 * lim
+                    )
                     at = " and ".join(f"{ti:.3g} s" for ti in impulse_times_s)
                     if off:
-                        ax.text(0.99, 0.04, f"off scale within {settle_s:g} s after the impulse at {at}: peak {off}",
-                                transform=ax.transAxes, ha="right", fontsize=7, color="0.3", zorder=10,
-                                bbox=dict(facecolor="white", edgecolor="none", alpha=0.85, pad=1.5))
+                        ax.text(
+                            0.99,
+                            0.04,
+                            f"off scale within {settle_s:g} s after the impulse at {at}: peak {off}",
+                            transform=ax.transAxes,
+                            ha="right",
+                            fontsize=7,
+                            color="0.3",
+                            zorder=10,
+                            bbox=dict(facecolor="white", edgecolor="none", alpha=0.85, pad=1.5),
+                        )
     for ax in axes:
         ax.tick_params(labelbottom=False)
     bottom = [ax for ax in axes if ax.get_label() == "road"] or axes[-ncol:]
@@ -335,8 +471,15 @@ def time_figure(t: np.ndarray, u: np.ndarray | None, runs: Mapping[str, Mapping[
 # ------------------------------------------------------------------------------ PSD
 
 
-def psd_figure(f_hz: np.ndarray, psds: Mapping[str, Mapping[str, np.ndarray]], labels: Mapping[str, str],
-               outputs: Sequence[tuple[str, str, str]], *, title: str, a_w: Mapping[str, Mapping[str, float]] | None = None):
+def psd_figure(
+    f_hz: np.ndarray,
+    psds: Mapping[str, Mapping[str, np.ndarray]],
+    labels: Mapping[str, str],
+    outputs: Sequence[tuple[str, str, str]],
+    *,
+    title: str,
+    a_w: Mapping[str, Mapping[str, float]] | None = None,
+):
     """Log-log Welch PSDs: a top panel with the ISO 2631-1 weightings' gains |W(f)| and one
     panel per ``(output, weighting, unit)`` in ``outputs`` with each model's PSD (solid) and its
     weighted PSD ``|W(f)|^2 S(f)`` (thin, same colour; its integral over 0.5-80 Hz is a_w^2).
@@ -355,9 +498,18 @@ def psd_figure(f_hz: np.ndarray, psds: Mapping[str, Mapping[str, np.ndarray]], l
     fw = np.geomspace(max(f[pos][0], 0.05), f[-1], 600)
     weights = list(dict.fromkeys(w for _, w, _ in outputs))
     for w, ls in zip(weights, ("-", "--", ":")):
-        axw.plot(fw, np.abs(weighting_response(w, fw)), color="k", lw=1.2, ls=ls, label=f"ISO 2631-1 {w} gain |{w}(f)|")
+        axw.plot(
+            fw,
+            np.abs(weighting_response(w, fw)),
+            color="k",
+            lw=1.2,
+            ls=ls,
+            label=f"ISO 2631-1 {w} gain |{w}(f)|",
+        )
     axw.set_ylabel("|W| (–)")
-    axw.set_title("ISO 2631-1 frequency weightings (solver/weighting.py)", fontsize=9.5, loc="left")
+    axw.set_title(
+        "ISO 2631-1 frequency weightings (solver/weighting.py)", fontsize=9.5, loc="left"
+    )
     axes = [axw]
     for i, (o, w, unit) in enumerate(outputs):
         ax = fig.add_subplot(gs[1 + i], sharex=axw)
@@ -372,12 +524,31 @@ def psd_figure(f_hz: np.ndarray, psds: Mapping[str, Mapping[str, np.ndarray]], l
             st.pop("alpha", None)
             aw = (a_w or {}).get(key, {}).get(o)
             lab = labels[key] + (f": a_w ({w}) = {aw:.3g} {unit}" if aw is not None else "")
-            ax.plot(f[pos], d[o][pos], label=lab, gid=key, **{**st, "lw": min(st["lw"], 1.6), "ls": "-"})
-            ax.plot(f[pos], W2 * d[o][pos], gid=f"{key}:weighted", color=st["color"], lw=0.8, ls=(0, (3, 1.5)),
-                    zorder=st.get("zorder", 2) + 1)
+            ax.plot(
+                f[pos],
+                d[o][pos],
+                label=lab,
+                gid=key,
+                **{**st, "lw": min(st["lw"], 1.6), "ls": "-"},
+            )
+            ax.plot(
+                f[pos],
+                W2 * d[o][pos],
+                gid=f"{key}:weighted",
+                color=st["color"],
+                lw=0.8,
+                ls=(0, (3, 1.5)),
+                zorder=st.get("zorder", 2) + 1,
+            )
             top = max(top, float(np.max(d[o][pos])))
-        ax.plot([], [], color="0.3", lw=0.8, ls=(0, (3, 1.5)), label=f"thin dashed: weighted PSD |{w}|² S "
-                "(integral over 0.5–80 Hz = a_w²)")
+        ax.plot(
+            [],
+            [],
+            color="0.3",
+            lw=0.8,
+            ls=(0, (3, 1.5)),
+            label=f"thin dashed: weighted PSD |{w}|² S (integral over 0.5–80 Hz = a_w²)",
+        )
         ax.set_xscale("log")
         ax.set_yscale("log")
         if top > 0:
@@ -397,8 +568,10 @@ def psd_figure(f_hz: np.ndarray, psds: Mapping[str, Mapping[str, np.ndarray]], l
     from matplotlib.patches import Patch
 
     handles += [Patch(color="#fee391", alpha=0.6), Patch(color="#fe9929", alpha=0.45)]
-    labs += [f"ISO 2631-1 evaluation band {band[0]:g}–{band[1]:g} Hz",
-             f"{_PEAK_BAND_HZ[0]:g}–{_PEAK_BAND_HZ[1]:g} Hz: Wk near its maximum (most sensitive to vertical vibration)"]
+    labs += [
+        f"ISO 2631-1 evaluation band {band[0]:g}–{band[1]:g} Hz",
+        f"{_PEAK_BAND_HZ[0]:g}–{_PEAK_BAND_HZ[1]:g} Hz: Wk near its maximum (most sensitive to vertical vibration)",
+    ]
     _legend_below(fig, handles, labs, ncol=2)
     fig.suptitle(title, fontsize=10)
     return fig

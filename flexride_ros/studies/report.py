@@ -16,6 +16,7 @@ it (:func:`render_report`) and writes to one folder:
 Every number in the page is computed here; only the paper's printed values (quoted for
 comparison) are constants.
 """
+
 from __future__ import annotations
 
 import json
@@ -49,10 +50,11 @@ N_TABLE_MODES = 4
 def _same_vehicle(a, b) -> bool:
     va, vb, sa, sb = a.vehicle, b.vehicle, a.suspension, b.suspension
     keys = ("mass", "length", "youngs_modulus", "area_moment", "density")
-    return (all(math.isclose(getattr(va, k), getattr(vb, k), rel_tol=1e-9) for k in keys)
-            and all(math.isclose(getattr(getattr(sa, c), q), getattr(getattr(sb, c), q),
-                                 rel_tol=1e-9)
-                    for c in ("front", "rear") for q in ("stiffness", "damping")))
+    return all(math.isclose(getattr(va, k), getattr(vb, k), rel_tol=1e-9) for k in keys) and all(
+        math.isclose(getattr(getattr(sa, c), q), getattr(getattr(sb, c), q), rel_tol=1e-9)
+        for c in ("front", "rear")
+        for q in ("stiffness", "damping")
+    )
 
 
 def _md_table(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
@@ -77,23 +79,23 @@ class ReportData:
     params: Any
     preset: str | None
     quick: bool
-    out: Path                 #: the report folder (paths on the page are relative to it)
-    el_ref: int               #: FEM elements of the reference mesh
-    n_b: int                  #: bending modes of the coupled model
-    seats: int                #: seats of the coupled model
-    is_paper: bool            #: the paper's vehicle: its printed values are quoted
-    w_an: np.ndarray          #: Table 1: analytical
-    w_fem: np.ndarray         #: Table 1: FEM, ``el_ref`` elements
-    w_fem100: np.ndarray      #: Table 1: FEM, 100 elements (the paper's mesh)
-    w_sys: np.ndarray         #: Table 1: the coupled model
-    r_an: np.ndarray          #: Table 2 (the rig): analytical
-    r_fem: np.ndarray         #: Table 2 (the rig): FEM
-    J_cg: float               #: rigid model's pitch inertia about the CG (kg m²)
-    J_end: float              #: the paper's Table 3 inertia, about the end (kg m²)
-    w_rig: np.ndarray         #: rigid model, J about the CG
-    w_rigp: np.ndarray        #: rigid model, the paper's J
-    fig5: Any = None          #: (figure, CSV) of the mode shapes
-    imp: Any = None           #: the studies of Figures 6-8, the bump and the ISO road
+    out: Path  #: the report folder (paths on the page are relative to it)
+    el_ref: int  #: FEM elements of the reference mesh
+    n_b: int  #: bending modes of the coupled model
+    seats: int  #: seats of the coupled model
+    is_paper: bool  #: the paper's vehicle: its printed values are quoted
+    w_an: np.ndarray  #: Table 1: analytical
+    w_fem: np.ndarray  #: Table 1: FEM, ``el_ref`` elements
+    w_fem100: np.ndarray  #: Table 1: FEM, 100 elements (the paper's mesh)
+    w_sys: np.ndarray  #: Table 1: the coupled model
+    r_an: np.ndarray  #: Table 2 (the rig): analytical
+    r_fem: np.ndarray  #: Table 2 (the rig): FEM
+    J_cg: float  #: rigid model's pitch inertia about the CG (kg m²)
+    J_end: float  #: the paper's Table 3 inertia, about the end (kg m²)
+    w_rig: np.ndarray  #: rigid model, J about the CG
+    w_rigp: np.ndarray  #: rigid model, the paper's J
+    fig5: Any = None  #: (figure, CSV) of the mode shapes
+    imp: Any = None  #: the studies of Figures 6-8, the bump and the ISO road
     sine: Any = None
     frf: Any = None
     bump: Any = None
@@ -107,25 +109,39 @@ class ReportData:
     def numbers(self) -> dict[str, Any]:
         """The key numbers of ``report.json``."""
         el = self.el_ref
-        return {"preset": self.preset, "quick": self.quick,
-                "table1": {"analytical_rad_s": self.w_an.tolist(),
-                           f"fem_{el}_rad_s": self.w_fem.tolist(),
-                           "fem_100_rad_s": self.w_fem100.tolist(),
-                           "coupled_model_rad_s": self.w_sys.tolist()},
-                "table2": {"analytical_rad_s": self.r_an.tolist(),
-                           f"fem_{el}_rad_s": self.r_fem.tolist()},
-                "rigid": {"J_cg": self.J_cg, "J_end": self.J_end,
-                          "omega_rad_s": self.w_rig.tolist(),
-                          "paper_omega_rad_s": self.w_rigp.tolist()},
-                **{key: st.summary for key, st in self._studies()}}
+        return {
+            "preset": self.preset,
+            "quick": self.quick,
+            "table1": {
+                "analytical_rad_s": self.w_an.tolist(),
+                f"fem_{el}_rad_s": self.w_fem.tolist(),
+                "fem_100_rad_s": self.w_fem100.tolist(),
+                "coupled_model_rad_s": self.w_sys.tolist(),
+            },
+            "table2": {
+                "analytical_rad_s": self.r_an.tolist(),
+                f"fem_{el}_rad_s": self.r_fem.tolist(),
+            },
+            "rigid": {
+                "J_cg": self.J_cg,
+                "J_end": self.J_end,
+                "omega_rad_s": self.w_rig.tolist(),
+                "paper_omega_rad_s": self.w_rigp.tolist(),
+            },
+            **{key: st.summary for key, st in self._studies()},
+        }
 
     def _studies(self) -> list[tuple[str, Any]]:
-        return [("impulse", self.imp), ("sine", self.sine), ("frf", self.frf),
-                ("bump", self.bump), ("iso8608", self.iso)]
+        return [
+            ("impulse", self.imp),
+            ("sine", self.sine),
+            ("frf", self.frf),
+            ("bump", self.bump),
+            ("iso8608", self.iso),
+        ]
 
 
-def compute_tables(params, el_ref: int, preset: str | None, quick: bool,
-                   out: Path) -> ReportData:
+def compute_tables(params, el_ref: int, preset: str | None, quick: bool, out: Path) -> ReportData:
     """Tables 1-2 and the rigid model's frequencies of ``params`` (no studies run yet)."""
     from flexride_ros.solver.frequencies import natural_frequencies
     from flexride_ros.solver.model import build_model
@@ -137,8 +153,13 @@ def compute_tables(params, el_ref: int, preset: str | None, quick: bool,
     rig_ok = build_model(studies.rigid_counterpart(params))
     rig_paper = paper_rigid_model(params)
     return ReportData(
-        params=params, preset=preset, quick=quick, out=out, el_ref=el_ref,
-        n_b=flex.params.model.flexible_modes, seats=len(flex.seats),
+        params=params,
+        preset=preset,
+        quick=quick,
+        out=out,
+        el_ref=el_ref,
+        n_b=flex.params.model.flexible_modes,
+        seats=len(flex.seats),
         is_paper=_same_vehicle(params, load_preset("paper")),
         w_an=natural_frequencies(flex, "analytical", N_TABLE_MODES),
         w_fem=natural_frequencies(flex, "fem", N_TABLE_MODES, elements=el_ref),
@@ -146,42 +167,65 @@ def compute_tables(params, el_ref: int, preset: str | None, quick: bool,
         w_sys=natural_frequencies(flex, "system")[:N_TABLE_MODES],
         r_an=natural_frequencies(rig, "analytical", N_TABLE_MODES),
         r_fem=natural_frequencies(rig, "fem", N_TABLE_MODES, elements=el_ref),
-        J_cg=float(rig_ok.system.M[1, 1]), J_end=float(rig_paper.system.M[1, 1]),
+        J_cg=float(rig_ok.system.M[1, 1]),
+        J_end=float(rig_paper.system.M[1, 1]),
         w_rig=natural_frequencies(rig_ok, "system"),
-        w_rigp=natural_frequencies(rig_paper, "system"))
+        w_rigp=natural_frequencies(rig_paper, "system"),
+    )
 
 
-def run_studies(d: ReportData, fig_dir: Path, replace: bool,
-                step: Callable[[str], Any]) -> None:
+def run_studies(d: ReportData, fig_dir: Path, replace: bool, step: Callable[[str], Any]) -> None:
     """Run the studies of Figures 5-8, the bump and the ISO road into ``d`` (their figures
     and CSVs go to ``fig_dir``); ``step(name)`` after each."""
     params, quick = d.params, d.quick
     d.fig5 = studies.plot_modes(params, fig_dir, count=6, elements=d.el_ref, replace=replace)
     step("modes")
-    d.imp = studies.compare_study(params, "impulse", fig_dir, paper=True, name="fig6_impulse",
-                                  replace=replace)
+    d.imp = studies.compare_study(
+        params, "impulse", fig_dir, paper=True, name="fig6_impulse", replace=replace
+    )
     step("impulse")
-    d.sine = studies.compare_study(params, "sine", fig_dir, paper=True, name="fig7_sine",
-                                   replace=replace)
+    d.sine = studies.compare_study(
+        params, "sine", fig_dir, paper=True, name="fig7_sine", replace=replace
+    )
     step("sine")
     # up to 3x the 4th natural frequency (the paper's four modes): the kHz modes of the
     # default model would crowd the ride range into a corner of the figure
-    d.frf = studies.frf_study(params, fig_dir, paper=True, points=300 if quick else 1500,
-                              name="fig8_frf", omega_max=3.0 * float(d.w_an[N_TABLE_MODES - 1]),
-                              replace=replace)
+    d.frf = studies.frf_study(
+        params,
+        fig_dir,
+        paper=True,
+        points=300 if quick else 1500,
+        name="fig8_frf",
+        omega_max=3.0 * float(d.w_an[N_TABLE_MODES - 1]),
+        replace=replace,
+    )
     step("frf")
-    d.bump = studies.compare_study(params, "bump", fig_dir, paper=True,
-                                   fem_elements=30 if quick else 60, name="bump", replace=replace)
+    d.bump = studies.compare_study(
+        params,
+        "bump",
+        fig_dir,
+        paper=True,
+        fem_elements=30 if quick else 60,
+        name="bump",
+        replace=replace,
+    )
     step("bump")
     # quick: 12 s (11 s after the comfort cut) so that the PSD resolves the body modes (0.5 Hz
     # bins)
-    d.iso = studies.compare_study(params, "iso8608", fig_dir, duration=12.0 if quick else 20.0,
-                                  name="iso8608", replace=replace)
+    d.iso = studies.compare_study(
+        params,
+        "iso8608",
+        fig_dir,
+        duration=12.0 if quick else 20.0,
+        name="iso8608",
+        replace=replace,
+    )
     step("iso8608")
 
 
-def build_report(params, out_dir, *, preset: str | None = "paper", quick: bool = False,
-                 replace: bool = False) -> Path:
+def build_report(
+    params, out_dir, *, preset: str | None = "paper", quick: bool = False, replace: bool = False
+) -> Path:
     """Write the report for ``params`` to ``out_dir``; returns the path of ``report.md``.
 
     ``preset`` only names the vehicle on the page. ``quick=True`` uses coarser FEM meshes,
@@ -220,8 +264,15 @@ def build_report(params, out_dir, *, preset: str | None = "paper", quick: bool =
 
 def render_report(d: ReportData) -> str:
     """The Markdown page of ``d``."""
-    md = (_render_intro(d) + _render_table1(d) + _render_table2_rigid(d) + _render_fig5_6(d)
-          + _render_fig7_8(d) + _render_bump_iso(d) + _render_errors(d))
+    md = (
+        _render_intro(d)
+        + _render_table1(d)
+        + _render_table2_rigid(d)
+        + _render_fig5_6(d)
+        + _render_fig7_8(d)
+        + _render_bump_iso(d)
+        + _render_errors(d)
+    )
     return "\n".join(md) + "\n"
 
 
@@ -237,12 +288,32 @@ def _render_intro(d: ReportData) -> list[str]:
         "inertia are drawn as a labelled option (dashed / dotted) beside the correct model: they "
         "reproduce the paper's figures, not physics.\n",
         "## Vehicle\n",
-        _md_table(["m (kg)", "L (m)", "E (Pa)", "I (m⁴)", "ρ (kg/m³)", "k1, k2 (N/m)",
-                   "c1, c2 (N s/m)", "bending modes kept"],
-                  [[f"{v.mass:g}", f"{v.length:g}", f"{v.youngs_modulus:.4g}",
-                    f"{v.area_moment:.4g}", f"{v.density:g}",
+        _md_table(
+            [
+                "m (kg)",
+                "L (m)",
+                "E (Pa)",
+                "I (m⁴)",
+                "ρ (kg/m³)",
+                "k1, k2 (N/m)",
+                "c1, c2 (N s/m)",
+                "bending modes kept",
+            ],
+            [
+                [
+                    f"{v.mass:g}",
+                    f"{v.length:g}",
+                    f"{v.youngs_modulus:.4g}",
+                    f"{v.area_moment:.4g}",
+                    f"{v.density:g}",
                     f"{s.front.stiffness:g}, {s.rear.stiffness:g}",
-                    f"{s.front.damping:g}, {s.rear.damping:g}", d.n_b]]) + "\n"]
+                    f"{s.front.damping:g}, {s.rear.damping:g}",
+                    d.n_b,
+                ]
+            ],
+        )
+        + "\n",
+    ]
 
 
 def _table1(d: ReportData) -> tuple[list[str], list[list[Any]]]:
@@ -251,14 +322,20 @@ def _table1(d: ReportData) -> tuple[list[str], list[list[Any]]]:
     fem_cols = [(f"FEM {d.el_ref} el. (rad/s)", d.w_fem)]
     if d.el_ref != 100:
         fem_cols.append(("FEM 100 el., the paper's mesh (rad/s)", d.w_fem100))
-    head = (["mode", "analytical (rad/s)"] + [h for h, _ in fem_cols]
-            + [f"coupled model, {d.n_b} bending modes (rad/s)", "f analytical (Hz)"])
+    head = (
+        ["mode", "analytical (rad/s)"]
+        + [h for h, _ in fem_cols]
+        + [f"coupled model, {d.n_b} bending modes (rad/s)", "f analytical (Hz)"]
+    )
     if d.is_paper:
         head += ["paper analytical (printed 'Hz', is rad/s)", "paper FEM (printed)"]
     rows = []
     for i in range(N_TABLE_MODES):
-        r = ([i + 1, f"{w_an[i]:.4f}"] + [f"{w[i]:.4f}" for _, w in fem_cols]
-             + [f"{w_sys[i]:.4f}" if i < len(w_sys) else "-", f"{w_an[i] / (2 * np.pi):.4f}"])
+        r = (
+            [i + 1, f"{w_an[i]:.4f}"]
+            + [f"{w[i]:.4f}" for _, w in fem_cols]
+            + [f"{w_sys[i]:.4f}" if i < len(w_sys) else "-", f"{w_an[i] / (2 * np.pi):.4f}"]
+        )
         if d.is_paper:
             r += [f"{PAPER_TABLE1['analytical'][i]:.4f}", f"{PAPER_TABLE1['fem'][i]:.4f}"]
         rows.append(r)
@@ -268,31 +345,43 @@ def _table1(d: ReportData) -> tuple[list[str], list[list[Any]]]:
 def _render_table1(d: ReportData) -> list[str]:
     v, s = d.params.vehicle, d.params.suspension
     w_an, w_sys, n_b = d.w_an, d.w_sys, d.n_b
-    md = ["## Table 1: natural frequencies of the vehicle (rad/s)\n",
-          _md_table(*_table1(d)) + "\n"]
+    md = [
+        "## Table 1: natural frequencies of the vehicle (rad/s)\n",
+        _md_table(*_table1(d)) + "\n",
+    ]
     add = md.append
-    add("* The paper's Table 1 is headed \"in Hz\", but its values are angular frequencies in "
+    add(
+        "* The paper's Table 1 is headed \"in Hz\", but its values are angular frequencies in "
         "rad/s (e.g. sqrt((k1 + k2) / m) = "
-        f"{math.sqrt((s.front.stiffness + s.rear.stiffness) / v.mass):.2f} rad/s).")
+        f"{math.sqrt((s.front.stiffness + s.rear.stiffness) / v.mass):.2f} rad/s)."
+    )
     fem_dev = float(np.max(np.abs(d.w_fem - w_an) / w_an))
-    add("* Analytical = roots of the 4x4 characteristic determinant of the free beam on its end "
+    add(
+        "* Analytical = roots of the 4x4 characteristic determinant of the free beam on its end "
         "springs; FEM = Hermite beam elements, solved as the inverse pencil so that the two soft "
         "modes are not lost to round-off (model.md §6). Largest relative difference FEM vs "
-        f"analytical: {fem_dev:.1e}.")
+        f"analytical: {fem_dev:.1e}."
+    )
     if d.is_paper:
-        add("* The paper's analytical column agrees with ours to 1e-4 rad/s in modes 1-2 and "
+        add(
+            "* The paper's analytical column agrees with ours to 1e-4 rad/s in modes 1-2 and "
             "2e-6 (relative) in modes 3-4 (its root-finding precision); its FEM column is off by "
             "up to 0.08 % in modes 1-2, the loss of precision of a plain eigen-solve with a "
-            "stiff beam on soft springs (model.md §6).")
-    trunc = float(np.max(np.abs(w_sys[:len(w_an)] - w_an[:len(w_sys)]) / w_an[:len(w_sys)]))
-    add(f"* The coupled model simulated in the figures keeps {n_b} bending modes; its own "
+            "stiff beam on soft springs (model.md §6)."
+        )
+    trunc = float(np.max(np.abs(w_sys[: len(w_an)] - w_an[: len(w_sys)]) / w_an[: len(w_sys)]))
+    add(
+        f"* The coupled model simulated in the figures keeps {n_b} bending modes; its own "
         "frequencies (column 'coupled model') are Ritz upper bounds of the exact ones, at most "
-        f"{trunc * 100:.2g} % above them.")
+        f"{trunc * 100:.2g} % above them."
+    )
     if trunc > 0.01:
-        add(f"* **Warning:** with {n_b} bending modes this vehicle's coupled model is "
+        add(
+            f"* **Warning:** with {n_b} bending modes this vehicle's coupled model is "
             f"{trunc * 100:.1f} % off in its lowest frequencies (the chordless basis converges "
             "slowly when the springs are stiff relative to the beam). Raise "
-            "`model.flexible_modes` before trusting the time responses.")
+            "`model.flexible_modes` before trusting the time responses."
+        )
     add("")
     return md
 
@@ -300,16 +389,37 @@ def _render_table1(d: ReportData) -> list[str]:
 def _render_table2_rigid(d: ReportData) -> list[str]:
     v = d.params.vehicle
     r_an, r_fem, w_rig, w_rigp, w_sys = d.r_an, d.r_fem, d.w_rig, d.w_rigp, d.w_sys
-    head2 = ["mode", "analytical (rad/s)", f"FEM {d.el_ref} el. (rad/s)", "paper analytical",
-             "paper FEM", "experiment", "analytical vs experiment"]
-    rows2 = [[i + 1, f"{r_an[i]:.3f}", f"{r_fem[i]:.3f}", f"{PAPER_TABLE2['analytical'][i]:.3f}",
-              f"{PAPER_TABLE2['fem'][i]:.4f}", f"{PAPER_TABLE2['experiment'][i]:.2f}",
-              _pct(r_an[i], PAPER_TABLE2['experiment'][i])] for i in range(N_TABLE_MODES)]
-    rows3 = [["rigid, J about the CG (correct)", f"{d.J_cg:.2f}", f"{w_rig[0]:.4f}",
-              f"{w_rig[1]:.4f}"],
-             ["rigid, paper Table 3 J = m L²/3 (about the end)", f"{d.J_end:.2f}",
-              f"{w_rigp[0]:.4f}", f"{w_rigp[1]:.4f}"],
-             ["flexible coupled model, modes 1-2", "-", f"{w_sys[0]:.4f}", f"{w_sys[1]:.4f}"]]
+    head2 = [
+        "mode",
+        "analytical (rad/s)",
+        f"FEM {d.el_ref} el. (rad/s)",
+        "paper analytical",
+        "paper FEM",
+        "experiment",
+        "analytical vs experiment",
+    ]
+    rows2 = [
+        [
+            i + 1,
+            f"{r_an[i]:.3f}",
+            f"{r_fem[i]:.3f}",
+            f"{PAPER_TABLE2['analytical'][i]:.3f}",
+            f"{PAPER_TABLE2['fem'][i]:.4f}",
+            f"{PAPER_TABLE2['experiment'][i]:.2f}",
+            _pct(r_an[i], PAPER_TABLE2['experiment'][i]),
+        ]
+        for i in range(N_TABLE_MODES)
+    ]
+    rows3 = [
+        ["rigid, J about the CG (correct)", f"{d.J_cg:.2f}", f"{w_rig[0]:.4f}", f"{w_rig[1]:.4f}"],
+        [
+            "rigid, paper Table 3 J = m L²/3 (about the end)",
+            f"{d.J_end:.2f}",
+            f"{w_rigp[0]:.4f}",
+            f"{w_rigp[1]:.4f}",
+        ],
+        ["flexible coupled model, modes 1-2", "-", f"{w_sys[0]:.4f}", f"{w_sys[1]:.4f}"],
+    ]
     return [
         "## Table 2: the experimental rig (rad/s)\n",
         _md_table(head2, rows2) + "\n",
@@ -321,11 +431,12 @@ def _render_table2_rigid(d: ReportData) -> list[str]:
         "## Rigid model and the paper's Table 3 inertia\n",
         _md_table(["model", "J (kg m²)", "ω1 (rad/s)", "ω2 (rad/s)"], rows3) + "\n",
         "The rigid counterpart of the uniform beam has J = m L²/12 = "
-        f"{v.mass * v.length ** 2 / 12:.1f} kg m² about the CG. The paper's Table 3 uses J = m "
+        f"{v.mass * v.length**2 / 12:.1f} kg m² about the CG. The paper's Table 3 uses J = m "
         f"L²/3 = {d.J_end:.2f} kg m², the inertia about the END of the beam (the frame origin of "
         "the flexible model's mass matrix), as if it were about the CG: that alone lowers the "
         f"rigid pitch frequency from {w_rig[1]:.2f} to about {w_rigp[0]:.2f} rad/s and makes the "
-        "paper's rigid pitch \"sluggish\".\n"]
+        "paper's rigid pitch \"sluggish\".\n",
+    ]
 
 
 def _render_fig5_6(d: ReportData) -> list[str]:
@@ -338,14 +449,26 @@ def _render_fig5_6(d: ReportData) -> list[str]:
         "shapes are identical to plotting accuracy (lower panel: their difference).\n",
         "## Figure 6: response to a unit road impulse (front wheel)\n",
         _img(imp.paths[0], out, "impulse response") + "\n",
-        _md_table(["model", "bounce at t = 0+ (1/s)",
-                   f"max abs bounce, t ≥ {studies.SETTLE_S:g} s (1/s)",
-                   "pitch at t = 0+ (rad/(m s))",
-                   f"max abs pitch, t ≥ {studies.SETTLE_S:g} s (rad/(m s))"],
-                  [[k, f"{Ii[f'{k}_bounce_at_0plus']:.3f}",
+        _md_table(
+            [
+                "model",
+                "bounce at t = 0+ (1/s)",
+                f"max abs bounce, t ≥ {studies.SETTLE_S:g} s (1/s)",
+                "pitch at t = 0+ (rad/(m s))",
+                f"max abs pitch, t ≥ {studies.SETTLE_S:g} s (rad/(m s))",
+            ],
+            [
+                [
+                    k,
+                    f"{Ii[f'{k}_bounce_at_0plus']:.3f}",
                     f"{Ii[f'{k}_bounce_peak_settled']:.3f}",
-                    f"{Ii[f'{k}_pitch_at_0plus']:.3f}", f"{Ii[f'{k}_pitch_peak_settled']:.3f}"]
-                   for k in ("flexible", "rigid", "paper_per_mode", "paper_rigid")]) + "\n",
+                    f"{Ii[f'{k}_pitch_at_0plus']:.3f}",
+                    f"{Ii[f'{k}_pitch_peak_settled']:.3f}",
+                ]
+                for k in ("flexible", "rigid", "paper_per_mode", "paper_rigid")
+            ],
+        )
+        + "\n",
         "A Dirac road impulse acts through the dampers as an infinitely short force pulse: the "
         "velocities jump at t = 0+ and every bending mode is excited. The ends of the beam move "
         "with the bending modes, so the bounce (mean of the end displacements) and the pitch "
@@ -356,7 +479,8 @@ def _render_fig5_6(d: ReportData) -> list[str]:
         f"{Ii['rigid_bounce_peak_settled']:.3f}). The paper's \"rigid under-predicts bounce by "
         "more than 50 %\" comes from the per-mode summation (dashed), and its sluggish rigid "
         "pitch from the Table 3 inertia (dotted). The bump below is a finite, mode-converged "
-        "input.\n"]
+        "input.\n",
+    ]
 
 
 def _render_fig7_8(d: ReportData) -> list[str]:
@@ -365,12 +489,24 @@ def _render_fig7_8(d: ReportData) -> list[str]:
     return [
         "## Figure 7: response to a road sine (0.01 m, π/2 rad/s, 1 m/s)\n",
         _img(sine.paths[0], out, "sine response") + "\n",
-        _md_table(["model", "steady bounce amplitude (mm)", "steady pitch amplitude (mrad)",
-                   "bounce / road amplitude"],
-                  [[k, f"{S[f'{k}_bounce_amplitude'] * 1e3:.3f}",
+        _md_table(
+            [
+                "model",
+                "steady bounce amplitude (mm)",
+                "steady pitch amplitude (mrad)",
+                "bounce / road amplitude",
+            ],
+            [
+                [
+                    k,
+                    f"{S[f'{k}_bounce_amplitude'] * 1e3:.3f}",
                     f"{S[f'{k}_pitch_amplitude'] * 1e3:.3f}",
-                    f"{S[f'{k}_bounce_amplitude'] / S['amplitude_m']:.3f}"]
-                   for k in ("flexible", "rigid", "paper_per_mode", "paper_rigid")]) + "\n",
+                    f"{S[f'{k}_bounce_amplitude'] / S['amplitude_m']:.3f}",
+                ]
+                for k in ("flexible", "rigid", "paper_per_mode", "paper_rigid")
+            ],
+        )
+        + "\n",
         f"At {S['omega_rad_s']:.3g} rad/s, far below the first resonance, the body follows the "
         "road: the coupled model's bounce amplitude is "
         f"{S['flexible_bounce_amplitude'] * 1e3:.2f} mm for a 10 mm road, like the rigid one. The "
@@ -393,7 +529,8 @@ def _render_fig7_8(d: ReportData) -> list[str]:
         "above them. The per-mode sum starts at "
         f"{F['paper_per_mode_bounce_gain_at_omega_min']:.2f} m/m at low frequency instead of the "
         f"coupled model's {F['flexible_bounce_gain_at_omega_min']:.2f} (a front wheel input alone "
-        "lifts the CG by half as much).\n"]
+        "lifts the CG by half as much).\n",
+    ]
 
 
 def _render_bump_iso(d: ReportData) -> list[str]:
@@ -402,19 +539,34 @@ def _render_bump_iso(d: ReportData) -> list[str]:
     md = [
         "## Bump (50 mm x 0.5 m half sine at 10 m/s) and validation against the FEM beam\n",
         _img(bump.paths[0], out, "bump response") + "\n",
-        _md_table(["model", "peak bounce (mm)", "peak pitch (mrad)",
-                   "peak mid-span deflection (mm)", f"peak {acc} (m/s²)"],
-                  [[k, f"{B[f'{k}_bounce_peak'] * 1e3:.3f}", f"{B[f'{k}_pitch_peak'] * 1e3:.3f}",
+        _md_table(
+            [
+                "model",
+                "peak bounce (mm)",
+                "peak pitch (mrad)",
+                "peak mid-span deflection (mm)",
+                f"peak {acc} (m/s²)",
+            ],
+            [
+                [
+                    k,
+                    f"{B[f'{k}_bounce_peak'] * 1e3:.3f}",
+                    f"{B[f'{k}_pitch_peak'] * 1e3:.3f}",
                     f"{B.get(f'{k}_deflection_mid_peak', float('nan')) * 1e3:.3f}",
-                    f"{B[f'{k}_{acc}_peak']:.3f}" if f"{k}_{acc}_peak" in B else "-"]
-                   for k in ("flexible", "rigid", "paper_per_mode", "paper_rigid", "fem")]) + "\n",
+                    f"{B[f'{k}_{acc}_peak']:.3f}" if f"{k}_{acc}_peak" in B else "-",
+                ]
+                for k in ("flexible", "rigid", "paper_per_mode", "paper_rigid", "fem")
+            ],
+        )
+        + "\n",
         f"Coupled modal model ({d.n_b} bending modes) vs the FEM beam: relative L2 difference of "
         f"bounce {B['flexible_vs_fem_bounce_rel_l2']:.2e}, pitch "
         f"{B['flexible_vs_fem_pitch_rel_l2']:.2e}, mid-span deflection "
         f"{B['flexible_vs_fem_deflection_mid_rel_l2']:.2e}.\n",
         f"## ISO 8608 class {I['road_class']} road at {I['speed_mps']:g} m/s and ISO 2631-1 "
         "comfort\n",
-        _img(iso.paths[0], out, "ISO 8608 road response") + "\n"]
+        _img(iso.paths[0], out, "ISO 8608 road response") + "\n",
+    ]
     psd_png = [p for p in iso.paths if p.name.endswith("_psd.png")]
     if psd_png:
         md.append(_img(psd_png[0], out, "acceleration PSDs with the ISO 2631-1 band") + "\n")
@@ -423,20 +575,38 @@ def _render_bump_iso(d: ReportData) -> list[str]:
             f"per segment, first {I['psd_discard_s']:g} s left out), with the ISO 2631-1 "
             "evaluation band 0.5-80 Hz shaded and Wk's most sensitive 4-8 Hz region darker; the "
             "thin dashed curves are the weighted PSDs |W|² S, whose integral is a_w². They show "
-            "at which frequencies each model's a_w arises.\n")
-    md.append(_md_table(["model", f"a_w Wk of {acc} (m/s²)", "VDV (m/s^1.75)", "MTVV (m/s²)",
-                         "crest factor", "a_w We of pitch acc. (rad/s²)"],
-                        [[k, f"{I[f'{k}_{acc}_Wk_a_w']:.4f}", f"{I[f'{k}_{acc}_Wk_vdv']:.4f}",
-                          f"{I[f'{k}_{acc}_Wk_mtvv']:.4f}",
-                          f"{I[f'{k}_{acc}_Wk_crest_factor']:.3f}",
-                          f"{I[f'{k}_pitch_acceleration_We_a_w']:.4f}"]
-                         for k in ("flexible", "rigid")])
-              + "\n")
+            "at which frequencies each model's a_w arises.\n"
+        )
+    md.append(
+        _md_table(
+            [
+                "model",
+                f"a_w Wk of {acc} (m/s²)",
+                "VDV (m/s^1.75)",
+                "MTVV (m/s²)",
+                "crest factor",
+                "a_w We of pitch acc. (rad/s²)",
+            ],
+            [
+                [
+                    k,
+                    f"{I[f'{k}_{acc}_Wk_a_w']:.4f}",
+                    f"{I[f'{k}_{acc}_Wk_vdv']:.4f}",
+                    f"{I[f'{k}_{acc}_Wk_mtvv']:.4f}",
+                    f"{I[f'{k}_{acc}_Wk_crest_factor']:.3f}",
+                    f"{I[f'{k}_pitch_acceleration_We_a_w']:.4f}",
+                ]
+                for k in ("flexible", "rigid")
+            ],
+        )
+        + "\n"
+    )
     md.append(
         f"Road seed {I['seed']}, {I['duration_s']:g} s; the first {I['comfort_discard_s']:g} s "
         "are left out of the metrics (filter start-up). No structural damping is assumed in the "
         "bending modes unless `model.structural_damping` is set; the flexible model's higher "
-        "weighted acceleration comes from the bending resonance within the Wk band.\n")
+        "weighted acceleration comes from the bending resonance within the Wk band.\n"
+    )
     return md
 
 
@@ -464,7 +634,8 @@ def _render_errors(d: ReportData) -> list[str]:
         "",
         "## Files\n",
         "\n".join(f"* `{p.relative_to(out).as_posix()}`" for p in files)
-        + "\n* `report.json` (key numbers)\n"]
+        + "\n* `report.json` (key numbers)\n",
+    ]
 
 
 def _jsonable(x):

@@ -9,6 +9,7 @@ duration (plus the road's own data, e.g. a road file's table).
 Columns: ``time`` (s) first, then the requested names among ``road_front``, ``road_rear`` (m)
 and the model's outputs, in the order given (default: all of them, as before streaming).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -38,7 +39,11 @@ def select_columns(dm: DiscreteModel, spec: str | Sequence[str] | None) -> tuple
     valid = available_columns(dm)
     if spec is None:
         return valid
-    names = [n.strip() for n in spec.split(",")] if isinstance(spec, str) else [str(n).strip() for n in spec]
+    names = (
+        [n.strip() for n in spec.split(",")]
+        if isinstance(spec, str)
+        else [str(n).strip() for n in spec]
+    )
     names = [n for n in names if n]
     if not names:
         raise ValueError(f"--outputs is empty; valid names: {', '.join(valid)}")
@@ -57,9 +62,18 @@ class RunSummary:
     peaks: dict[str, float] = field(default_factory=dict)
 
 
-def simulate_to_file(dm: DiscreteModel, source, n_steps: int, out, columns: Sequence[str], *,
-                     t0: float = 0.0, chunk_steps: int = 1 << 17, track: Sequence[str] = ("bounce", "pitch"),
-                     progress: Callable[[int], None] | None = None) -> RunSummary:
+def simulate_to_file(
+    dm: DiscreteModel,
+    source,
+    n_steps: int,
+    out,
+    columns: Sequence[str],
+    *,
+    t0: float = 0.0,
+    chunk_steps: int = 1 << 17,
+    track: Sequence[str] = ("bounce", "pitch"),
+    progress: Callable[[int], None] | None = None,
+) -> RunSummary:
     """Stream ``n_steps`` samples at ``dm.dt`` of the road ``source`` through ``dm`` into ``out``.
 
     ``source``: a :class:`.solver.road.RoadSource` sampled at run times ``k dt``; the ``time``
@@ -72,8 +86,11 @@ def simulate_to_file(dm: DiscreteModel, source, n_steps: int, out, columns: Sequ
     outs = [c for c in columns if c in dm.output_names]
     tracked = [t for t in track if t in dm.output_names]
     names = outs + [t for t in tracked if t not in outs]
-    units = {n: u for n, u in zip(dm.output_names, dm.output_units)} | {"time": "s", "road_front": "m",
-                                                                        "road_rear": "m"}
+    units = {n: u for n, u in zip(dm.output_names, dm.output_units)} | {
+        "time": "s",
+        "road_front": "m",
+        "road_rear": "m",
+    }
     peaks = dict.fromkeys(tracked, 0.0)
     current: dict[str, np.ndarray] = {}
 

@@ -1,5 +1,6 @@
 """Shared pieces of the ride studies (toolkit, compare, report): the result type, the models
 compared, figure and CSV output, batch simulation. ROS-free."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -13,8 +14,8 @@ import numpy as np
 from flexride_ros.recording.paths import NewOutput
 
 EXCITATIONS = ("impulse", "sine", "bump", "iso8608")
-PAPER_MODES = 4          # the paper sums one 3-DOF system for each of its "first four modes"
-SETTLE_S = 0.3           # s: impulse responses are compared after the bending modes have rung out
+PAPER_MODES = 4  # the paper sums one 3-DOF system for each of its "first four modes"
+SETTLE_S = 0.3  # s: impulse responses are compared after the bending modes have rung out
 DPI = 120
 
 
@@ -33,8 +34,6 @@ class Study:
     figures: dict[str, Any] = field(default_factory=dict)
 
 
-
-
 def pyplot():
     import matplotlib
 
@@ -50,8 +49,9 @@ def out_dir_path(out_dir: str | os.PathLike) -> Path:
     return p
 
 
-def write_csv(path: Path, columns: Mapping[str, np.ndarray], replace: bool = False,
-              what: str = "--out") -> Path:
+def write_csv(
+    path: Path, columns: Mapping[str, np.ndarray], replace: bool = False, what: str = "--out"
+) -> Path:
     """``columns`` written to ``path`` (.csv or .npz) as a new file (:class:`NewOutput`: an
     existing one is refused unless ``replace``; ``what`` is the option named in a refusal)."""
     from flexride_ros.solver.roadio import write_table
@@ -61,7 +61,9 @@ def write_csv(path: Path, columns: Mapping[str, np.ndarray], replace: bool = Fal
     return path
 
 
-def save_figure(fig, path: Path, replace: bool = False, close: bool = True, what: str = "--out") -> Path:
+def save_figure(
+    fig, path: Path, replace: bool = False, close: bool = True, what: str = "--out"
+) -> Path:
     """``fig`` saved to ``path`` (the format from its suffix) as a new file (:class:`NewOutput`),
     then closed unless ``close`` is false."""
     with NewOutput(path, what, replace=replace) as fh:
@@ -121,7 +123,9 @@ def simulate(params_or_model, u: np.ndarray, dt: float):
     from flexride_ros.solver.discrete import discretize
     from flexride_ros.solver.model import RideModel, build_model
 
-    model = params_or_model if isinstance(params_or_model, RideModel) else build_model(params_or_model)
+    model = (
+        params_or_model if isinstance(params_or_model, RideModel) else build_model(params_or_model)
+    )
     res = simulate_batch(discretize(model, dt), u)
     return tuple(res.names), tuple(res.units), np.asarray(res.outputs)
 
@@ -136,7 +140,9 @@ def model_labels(params, paper_modes: int) -> dict[str, str]:
         "flexible": f"flexible, coupled modal ({build_model(flex).params.model.flexible_modes} bending modes)",
         "rigid": f"rigid, J = {J:.1f} kg m² about the CG",
         "paper_per_mode": f"PAPER'S METHOD: sum of {paper_modes} per-mode 3-DOF systems (eq. 36-37, error)",
-        "paper_rigid": (f"PAPER'S rigid: Table 3 J = m L²/3 = "
-                        f"{params.vehicle.mass * params.vehicle.length ** 2 / 3:.1f} kg m² (error)"),
+        "paper_rigid": (
+            f"PAPER'S rigid: Table 3 J = m L²/3 = "
+            f"{params.vehicle.mass * params.vehicle.length**2 / 3:.1f} kg m² (error)"
+        ),
         "fem": "FEM beam (validation)",
     }

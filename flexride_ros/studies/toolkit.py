@@ -21,6 +21,7 @@ Models compared (model.md):
 Units: SI in all CSV files (m, rad, s, m/s^2, rad/s); figures show mm / mrad where stated
 on the axis.
 """
+
 from __future__ import annotations
 
 import math
@@ -31,10 +32,23 @@ from typing import Any, Sequence
 import numpy as np
 
 from flexride_ros.studies.compare import compare_study, fem_check  # noqa: F401 (re-exported)
-from flexride_ros.studies.support import (DPI, EXCITATIONS, PAPER_MODES, SETTLE_S, Study,  # noqa: F401 (report)
-                                        StudyError, accel_output, flexible_counterpart, model_labels,
-                                        out_dir_path, paper_method_quietly, pyplot, rigid_counterpart,
-                                        save_figure, write_csv)
+from flexride_ros.studies.support import (
+    DPI,
+    EXCITATIONS,
+    PAPER_MODES,
+    SETTLE_S,
+    Study,  # noqa: F401 (report)
+    StudyError,
+    accel_output,
+    flexible_counterpart,
+    model_labels,
+    out_dir_path,
+    paper_method_quietly,
+    pyplot,
+    rigid_counterpart,
+    save_figure,
+    write_csv,
+)
 
 __all__ = [
     "Study",
@@ -57,10 +71,19 @@ __all__ = [
 # ---------------------------------------------------------------------------- road
 
 
-def road_columns(road_class: str = "C", length: float = 1000.0, dx: float = 0.05, seed: int = 1, *,
-                 speed: float | None = None, rate: float | None = None, wheelbase: float | None = None,
-                 duration: float | None = None, n_min: float = 0.01,
-                 n_max: float | None = None) -> dict[str, np.ndarray]:
+def road_columns(
+    road_class: str = "C",
+    length: float = 1000.0,
+    dx: float = 0.05,
+    seed: int = 1,
+    *,
+    speed: float | None = None,
+    rate: float | None = None,
+    wheelbase: float | None = None,
+    duration: float | None = None,
+    n_min: float = 0.01,
+    n_max: float | None = None,
+) -> dict[str, np.ndarray]:
     """A seeded ISO 8608 road (:class:`road.Iso8608Profile`) as named columns.
 
     Without ``speed``: ``{"x": m, "z": m}``, the profile samples ``x = j dx``
@@ -77,8 +100,14 @@ def road_columns(road_class: str = "C", length: float = 1000.0, dx: float = 0.05
         if not (dx > 0 and math.isfinite(dx)):
             raise StudyError(f"--dx must be > 0 m, got {dx:g}")
         nmax = min(10.0, 0.5 / dx) if n_max is None else float(n_max)
-        profile = Iso8608Profile(road_class=road_class, length=float(length), dx=float(dx),
-                                 n_min=float(n_min), n_max=nmax, seed=int(seed))
+        profile = Iso8608Profile(
+            road_class=road_class,
+            length=float(length),
+            dx=float(dx),
+            n_min=float(n_min),
+            n_max=nmax,
+            seed=int(seed),
+        )
         if speed is None and rate is None:
             return {"x": profile.s.copy(), "z": profile.z.copy()}
         if speed is None or rate is None:
@@ -94,13 +123,17 @@ def road_columns(road_class: str = "C", length: float = 1000.0, dx: float = 0.05
             raise StudyError(f"--duration must be > 0 s, got {T:g}")
         n = int(math.floor(T * rate * (1 + 1e-12) + 1e-9)) + 1
         t = np.arange(n) / float(rate)
-        front, rear = SpatialSource(profile, speed_mps=float(speed), wheelbase_m=float(wheelbase)).sample(t)
+        front, rear = SpatialSource(
+            profile, speed_mps=float(speed), wheelbase_m=float(wheelbase)
+        ).sample(t)
         return {"time": t, "front": np.asarray(front), "rear": np.asarray(rear)}
     except RoadConfigError as exc:
         raise StudyError(str(exc)) from None
 
 
-def write_road(out: str | os.PathLike, replace: bool = False, **kwargs) -> tuple[Path, dict[str, np.ndarray]]:
+def write_road(
+    out: str | os.PathLike, replace: bool = False, **kwargs
+) -> tuple[Path, dict[str, np.ndarray]]:
     """:func:`road_columns` written to ``out`` (.csv or .npz; an existing file is refused
     unless ``replace``); returns ``(path, columns)``."""
     cols = road_columns(**kwargs)
@@ -117,8 +150,9 @@ def write_road(out: str | os.PathLike, replace: bool = False, **kwargs) -> tuple
 # ---------------------------------------------------------------------------- comfort
 
 
-def read_uniform_signal(path: str | os.PathLike, column: str, *,
-                        rel_tol: float = 1e-6) -> tuple[float, np.ndarray, np.ndarray]:
+def read_uniform_signal(
+    path: str | os.PathLike, column: str, *, rel_tol: float = 1e-6
+) -> tuple[float, np.ndarray, np.ndarray]:
     """Read ``time`` and ``column`` from a .csv/.npz table; returns ``(fs_hz, time, values)``.
 
     The sampling must be uniform: every step within ``rel_tol`` (relative) of the mean step,
@@ -141,8 +175,15 @@ def read_uniform_signal(path: str | os.PathLike, column: str, *,
     return uniform_rate_hz(path, t, y, column, rel_tol=rel_tol), t, y
 
 
-def uniform_rate_hz(path, t: np.ndarray, y: np.ndarray, column: str, *, rel_tol: float = 1e-6,
-                    abs_tol_s: float = 0.0) -> float:
+def uniform_rate_hz(
+    path,
+    t: np.ndarray,
+    y: np.ndarray,
+    column: str,
+    *,
+    rel_tol: float = 1e-6,
+    abs_tol_s: float = 0.0,
+) -> float:
     """The sample rate (Hz) of a signal ``y`` sampled at times ``t`` (s), after checking that
     ``t`` is strictly increasing and uniform (every step within ``rel_tol * mean + abs_tol_s`` of
     the mean step) and ``y`` finite; else :class:`StudyError` naming ``path`` and the row."""
@@ -158,7 +199,8 @@ def uniform_rate_hz(path, t: np.ndarray, y: np.ndarray, column: str, *, rel_tol:
         k = int(np.argmax(dev)) + 1
         raise StudyError(
             f"{path}: time is not uniformly sampled (step {d[k - 1]:.9g} s at row {k}, mean {mean:.9g} s); "
-            "comfort metrics need uniform sampling: resample the signal first")
+            "comfort metrics need uniform sampling: resample the signal first"
+        )
     if np.any(~np.isfinite(y)):
         raise StudyError(f"{path}: column {column!r} holds non-finite values")
     return 1.0 / mean
@@ -167,7 +209,9 @@ def uniform_rate_hz(path, t: np.ndarray, y: np.ndarray, column: str, *, rel_tol:
 # ---------------------------------------------------------------------------- mode shapes (Fig. 5)
 
 
-def plot_modes(params, out_dir, count: int = 6, elements: int = 400, replace: bool = False) -> list[Path]:
+def plot_modes(
+    params, out_dir, count: int = 6, elements: int = 400, replace: bool = False
+) -> list[Path]:
     """Mode shapes ``W(x)`` of the free beam on its end springs, analytical and FEM overlaid.
 
     Like the paper's Fig. 5: ``W_i(x)`` over the beam (x from the front end, m), normalized
@@ -195,8 +239,14 @@ def plot_modes(params, out_dir, count: int = 6, elements: int = 400, replace: bo
     H = hermite_matrix(L, elements, x)
     cols: dict[str, np.ndarray] = {"x": x}
     plt = pyplot()
-    fig, (ax, axd) = plt.subplots(2, 1, figsize=(9, 9.0), sharex=True, layout="constrained",
-                                  gridspec_kw={"height_ratios": [3, 1.2]})
+    fig, (ax, axd) = plt.subplots(
+        2,
+        1,
+        figsize=(9, 9.0),
+        sharex=True,
+        layout="constrained",
+        gridspec_kw={"height_ratios": [3, 1.2]},
+    )
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     max_diff = 0.0
     for i, md in enumerate(modes):
@@ -208,9 +258,14 @@ def plot_modes(params, out_dir, count: int = 6, elements: int = 400, replace: bo
         cols[f"W{i + 1}_fem"] = Wf
         c = colors[i % len(colors)]
         kind = "rigid-like" if i < 2 else "bending"
-        ax.plot(x, Wa, color=c, lw=1.8,
-                label=f"mode {i + 1} ({kind}): {md.omega:.4f} rad/s = {md.omega / (2 * np.pi):.4g} Hz "
-                      f"(FEM {w_fem[i]:.4f})")
+        ax.plot(
+            x,
+            Wa,
+            color=c,
+            lw=1.8,
+            label=f"mode {i + 1} ({kind}): {md.omega:.4f} rad/s = {md.omega / (2 * np.pi):.4g} Hz "
+            f"(FEM {w_fem[i]:.4f})",
+        )
         ax.plot(x[::16], Wf[::16], "o", color=c, ms=4, mfc="none")
         axd.plot(x, Wf - Wa, color=c, lw=1.2, label=f"mode {i + 1}")
         max_diff = max(max_diff, float(np.max(np.abs(Wf - Wa))))
@@ -219,14 +274,22 @@ def plot_modes(params, out_dir, count: int = 6, elements: int = 400, replace: bo
     ax.axhline(0.0, color="0.6", lw=0.6)
     ax.set_ylabel("shape function W(x) (dimensionless, mean W² = 1)")
     ax.set_title(f"Mode shapes W(x) of the beam on end springs (cf. paper Fig. 5), L = {L:g} m")
-    fig.legend(*ax.get_legend_handles_labels(), loc="outside lower center", ncol=2, fontsize=7.5, frameon=False)
+    fig.legend(
+        *ax.get_legend_handles_labels(),
+        loc="outside lower center",
+        ncol=2,
+        fontsize=7.5,
+        frameon=False,
+    )
     ax.grid(alpha=0.3)
     axd.set_xlabel("position along the beam x from the front end (m)")
     axd.set_ylabel("W_FEM − W_analytical (–)")
     axd.ticklabel_format(axis="y", style="sci", scilimits=(-3, 3))
     axd.grid(alpha=0.3)
-    return [save_figure(fig, out / "modes.png", replace, what="--plot"),
-            write_csv(out / "modes.csv", cols, replace, what="--plot")]
+    return [
+        save_figure(fig, out / "modes.png", replace, what="--plot"),
+        write_csv(out / "modes.csv", cols, replace, what="--plot"),
+    ]
 
 
 # ---------------------------------------------------------------------------- FRF (Fig. 8)
@@ -246,7 +309,7 @@ def _pole_grid(systems: Sequence, wmin: float, wmax: float) -> np.ndarray:
                 continue
             wn = abs(lam)
             zeta = max(-lam.real / wn, 0.0)
-            wpk = wn * math.sqrt(max(1.0 - 2.0 * zeta ** 2, 0.0)) or lam.imag
+            wpk = wn * math.sqrt(max(1.0 - 2.0 * zeta**2, 0.0)) or lam.imag
             spread = max(zeta, 1e-4)
             offsets = np.linspace(-6.0, 6.0, 49) * spread
             if zeta < 1e-9:
@@ -272,12 +335,12 @@ COMB_POINTS_PER_PERIOD = 12
 #: pixels of a panel (about 600 px over the frequency range), above it the bounds over the delay
 COMB_MIN_PIXELS = 6.0
 PANEL_WIDTH_PX = 600.0
-_FRF_CHUNK = 4096              # frequencies per batched solve (bounds the (n_w, n, n) work arrays)
+_FRF_CHUNK = 4096  # frequencies per batched solve (bounds the (n_w, n, n) work arrays)
 
 
 def _frf_chunked(evaluate, omega: np.ndarray) -> dict[str, np.ndarray]:
     """``evaluate(w) -> FrfResult`` over ``omega`` in chunks; ``{output: complex H}``."""
-    parts = [evaluate(omega[i:i + _FRF_CHUNK]) for i in range(0, omega.size, _FRF_CHUNK)]
+    parts = [evaluate(omega[i : i + _FRF_CHUNK]) for i in range(0, omega.size, _FRF_CHUNK)]
     return {o: np.concatenate([p[o] for p in parts]) for o in parts[0].output_names}
 
 
@@ -288,8 +351,9 @@ def comb_visible_limit(wmin: float, wmax: float, delay_s: float) -> float:
     return 2 * np.pi / delay_s * PANEL_WIDTH_PX / (COMB_MIN_PIXELS * math.log(10) * decades)
 
 
-def frf_grid(wmin: float, wmax: float, points: int, *, systems: Sequence = (), delay_s: float = 0.0
-             ) -> tuple[np.ndarray, float | None]:
+def frf_grid(
+    wmin: float, wmax: float, points: int, *, systems: Sequence = (), delay_s: float = 0.0
+) -> tuple[np.ndarray, float | None]:
     """The FRF grid (rad/s): ``points`` log-spaced frequencies, refined around every damped
     resonance of ``systems`` and, for a two-wheel input with a delay ``tau = delay_s``, a
     linear grid with :data:`COMB_POINTS_PER_PERIOD` points per comb period ``2 pi / tau``
@@ -352,45 +416,99 @@ def _frf_evaluate(evaluators, omega: np.ndarray, input: str, tau: float):
                 hf = _frf_chunked(lambda w, e=ev: e(w, "front"), omega)
                 hr = _frf_chunked(lambda w, e=ev: e(w, "rear"), omega)
                 results[key] = {o: hf[o] + hr[o] * delay for o in hf}
-                bounds[key] = {o: (np.abs(np.abs(hf[o]) - np.abs(hr[o])),
-                                   np.abs(hf[o]) + np.abs(hr[o])) for o in hf}
+                bounds[key] = {
+                    o: (np.abs(np.abs(hf[o]) - np.abs(hr[o])), np.abs(hf[o]) + np.abs(hr[o]))
+                    for o in hf
+                }
         else:
-            results = {key: _frf_chunked(lambda w, e=ev: e(w, input), omega)
-                       for key, ev in evaluators.items()}
+            results = {
+                key: _frf_chunked(lambda w, e=ev: e(w, input), omega)
+                for key, ev in evaluators.items()
+            }
     except np.linalg.LinAlgError:
-        raise StudyError("a frequency asked for is at an undamped resonance of the model (the "
-                         "dynamic stiffness is singular there): move it or add damping") from None
+        raise StudyError(
+            "a frequency asked for is at an undamped resonance of the model (the "
+            "dynamic stiffness is singular there): move it or add damping"
+        ) from None
     return results, bounds
 
 
-def _frf_plot(f_given, omega, results, bounds, outs, labels, w_nat, *, input, tau, speed, axis,
-              comb_limit, given: bool):
+def _frf_plot(
+    f_given,
+    omega,
+    results,
+    bounds,
+    outs,
+    labels,
+    w_nat,
+    *,
+    input,
+    tau,
+    speed,
+    axis,
+    comb_limit,
+    given: bool,
+):
     """The FRF figure (:func:`figures.frf_figure`) of the results, in ascending frequency."""
     from flexride_ros.studies.figures import frf_figure
 
     order = np.argsort(omega, kind="stable")
-    where = {"front": "under the front wheel only", "rear": "under the rear wheel only",
-             "both": ("under both wheels in phase (no wheelbase delay)" if not tau else
-                      f"under both wheels, the rear delayed by L/V = {tau:.3g} s "
-                      f"(V = {speed:g} m/s)")}
-    title = (f"Frequency response to a unit road displacement {where[input]}\n"
-             "H(jω) = (K − ω²M + jωC)⁻¹(K_in + jωC_in) evaluated directly (cf. paper Fig. 8)")
+    where = {
+        "front": "under the front wheel only",
+        "rear": "under the rear wheel only",
+        "both": (
+            "under both wheels in phase (no wheelbase delay)"
+            if not tau
+            else f"under both wheels, the rear delayed by L/V = {tau:.3g} s (V = {speed:g} m/s)"
+        ),
+    }
+    title = (
+        f"Frequency response to a unit road displacement {where[input]}\n"
+        "H(jω) = (K − ω²M + jωC)⁻¹(K_in + jωC_in) evaluated directly (cf. paper Fig. 8)"
+    )
 
     def sel(d):
         return {o: d[o][order] for o in outs if o in d}
 
-    return frf_figure(f_given[order], {k: sel(h) for k, h in results.items()}, outs, labels,
-                      w_nat / (2 * np.pi), title=title, output_titles=_FRF_LABELS, axis=axis,
-                      bounds=({k: {o: (b[o][0][order], b[o][1][order]) for o in outs if o in b}
-                               for k, b in bounds.items()} if tau and not given else None),
-                      comb_to_hz=None if comb_limit is None else comb_limit / (2 * np.pi))
+    return frf_figure(
+        f_given[order],
+        {k: sel(h) for k, h in results.items()},
+        outs,
+        labels,
+        w_nat / (2 * np.pi),
+        title=title,
+        output_titles=_FRF_LABELS,
+        axis=axis,
+        bounds=(
+            {
+                k: {o: (b[o][0][order], b[o][1][order]) for o in outs if o in b}
+                for k, b in bounds.items()
+            }
+            if tau and not given
+            else None
+        ),
+        comb_to_hz=None if comb_limit is None else comb_limit / (2 * np.pi),
+    )
 
 
-def frf_study(params, out_dir, *, omega_min: float = FRF_OMEGA_MIN_RAD_S, omega_max: float | None = None,
-              points: int = FRF_POINTS, frequencies_hz: Sequence[float] | None = None, input: str = "front",
-              speed: float | None = None, paper: bool = False, paper_modes: int = PAPER_MODES, plot: bool = True,
-              name: str = "frf", axis: str = "hz", keep_figures: bool = False,
-              replace: bool = False) -> Study:
+def frf_study(
+    params,
+    out_dir,
+    *,
+    omega_min: float = FRF_OMEGA_MIN_RAD_S,
+    omega_max: float | None = None,
+    points: int = FRF_POINTS,
+    frequencies_hz: Sequence[float] | None = None,
+    input: str = "front",
+    speed: float | None = None,
+    paper: bool = False,
+    paper_modes: int = PAPER_MODES,
+    plot: bool = True,
+    name: str = "frf",
+    axis: str = "hz",
+    keep_figures: bool = False,
+    replace: bool = False,
+) -> Study:
     """FRFs of bounce, pitch, mid-span deflection and body acceleration, rigid vs flexible.
 
     Computed directly from ``H(jw) = (K - w^2 M + j w C)^-1 (K_in + j w C_in)``
@@ -423,24 +541,33 @@ def frf_study(params, out_dir, *, omega_min: float = FRF_OMEGA_MIN_RAD_S, omega_
     rig = build_model(rigid_counterpart(params))
     w_nat = np.asarray(analysis.natural_frequencies(flex), dtype=float)
     tau = flex.wheelbase / speed if (input == "both" and speed) else 0.0
-    omega, f_given, comb_limit = _frf_omega(frequencies_hz, omega_min, omega_max, points, w_nat,
-                                            [flex.system, rig.system], tau)
+    omega, f_given, comb_limit = _frf_omega(
+        frequencies_hz, omega_min, omega_max, points, w_nat, [flex.system, rig.system], tau
+    )
     acc = accel_output(flex)
     outs = ["bounce", "pitch", "deflection_mid", acc]
-    evaluators = {"flexible": lambda w, i: analysis.frf(flex, w, input=i),
-                  "rigid": lambda w, i: analysis.frf(rig, w, input=i)}
+    evaluators = {
+        "flexible": lambda w, i: analysis.frf(flex, w, input=i),
+        "rigid": lambda w, i: analysis.frf(rig, w, input=i),
+    }
     if paper:
         pflex, prig = flexible_counterpart(params), analysis.paper_rigid_model(params)
         evaluators["paper_per_mode"] = lambda w, i: paper_method_quietly(
-            analysis.paper_per_mode_frf, pflex, w, int(paper_modes), input=i)
+            analysis.paper_per_mode_frf, pflex, w, int(paper_modes), input=i
+        )
         evaluators["paper_rigid"] = lambda w, i: analysis.frf(prig, w, input=i)
     results, bounds = _frf_evaluate(evaluators, omega, input, tau)
     labels = model_labels(params, int(paper_modes))
     cols: dict[str, np.ndarray] = {"frequency_hz": f_given, "omega_rad_s": omega}
-    summary: dict[str, Any] = {"input": input, "speed_mps": speed, "rear_delay_s": tau,
-                               "natural_frequencies_rad_s": [float(w) for w in w_nat],
-                               "natural_frequencies_hz": [float(w / (2 * np.pi)) for w in w_nat],
-                               "points": int(omega.size), "comb_drawn_to_rad_s": comb_limit}
+    summary: dict[str, Any] = {
+        "input": input,
+        "speed_mps": speed,
+        "rear_delay_s": tau,
+        "natural_frequencies_rad_s": [float(w) for w in w_nat],
+        "natural_frequencies_hz": [float(w / (2 * np.pi)) for w in w_nat],
+        "points": int(omega.size),
+        "comb_drawn_to_rad_s": comb_limit,
+    }
     for key, r in results.items():
         for o in outs:
             if o in r:
@@ -457,9 +584,21 @@ def frf_study(params, out_dir, *, omega_min: float = FRF_OMEGA_MIN_RAD_S, omega_
     out = out_dir_path(out_dir)
     paths, figs = [], {}
     if plot:
-        fig = _frf_plot(f_given, omega, results, bounds, outs, labels, w_nat, input=input,
-                        tau=tau, speed=speed, axis=axis, comb_limit=comb_limit,
-                        given=frequencies_hz is not None)
+        fig = _frf_plot(
+            f_given,
+            omega,
+            results,
+            bounds,
+            outs,
+            labels,
+            w_nat,
+            input=input,
+            tau=tau,
+            speed=speed,
+            axis=axis,
+            comb_limit=comb_limit,
+            given=frequencies_hz is not None,
+        )
         if keep_figures:
             figs["frf"] = fig
         paths.append(save_figure(fig, out / f"{name}.png", replace, close=not keep_figures))

@@ -9,11 +9,21 @@ suspension-travel Pareto front or a heat map.
 
 Only the solver is imported here; Dask, pyarrow and matplotlib are imported when used.
 """
+
 from .metrics import METRICS, evaluate_case, evaluate_cases
 from .spec import Case, SpecError, SweepSpec, load_spec, parse_spec
 
-__all__ = ["Case", "METRICS", "SpecError", "SweepSpec", "evaluate_case", "evaluate_cases", "load_spec",
-           "parse_spec", "run_sweep"]
+__all__ = [
+    "Case",
+    "METRICS",
+    "SpecError",
+    "SweepSpec",
+    "evaluate_case",
+    "evaluate_cases",
+    "load_spec",
+    "parse_spec",
+    "run_sweep",
+]
 
 
 def run_sweep(*args, **kwargs):

@@ -9,6 +9,7 @@ consecutive cases (which share their model), with a bounded number of tasks in f
 ``flush_s`` seconds. A case's result depends only on the case (the road seed is part of
 it), so every way of running gives the same numbers.
 """
+
 from __future__ import annotations
 
 import math
@@ -28,24 +29,31 @@ class SweepRunError(RuntimeError):
 
 @dataclass
 class SweepSummary:
-    total: int            # cases in the spec
-    skipped: int          # already in the output
-    ran: int              # evaluated now
-    failed: int           # of those, with an error
+    total: int  # cases in the spec
+    skipped: int  # already in the output
+    ran: int  # evaluated now
+    failed: int  # of those, with an error
     elapsed_s: float
     workers: int
-    rows: int             # rows in the output at the end
+    rows: int  # rows in the output at the end
 
 
 def _batches(tasks: list, size: int) -> list[list]:
-    return [tasks[i:i + size] for i in range(0, len(tasks), size)]
+    return [tasks[i : i + size] for i in range(0, len(tasks), size)]
 
 
 def _progress(total: int, quiet: bool):
     from tqdm import tqdm
 
-    return tqdm(total=total, desc="sweep", unit="case", file=sys.stderr, disable=True if quiet else None,
-                leave=False, dynamic_ncols=True)
+    return tqdm(
+        total=total,
+        desc="sweep",
+        unit="case",
+        file=sys.stderr,
+        disable=True if quiet else None,
+        leave=False,
+        dynamic_ncols=True,
+    )
 
 
 #: how long a --scheduler address may take to answer as a Dask scheduler (s)
@@ -63,7 +71,7 @@ def _connect(client_type, scheduler: str):
     def connect() -> None:
         try:
             box["client"] = client_type(scheduler, timeout=f"{CONNECT_TIMEOUT_S:g}s")
-        except Exception as exc:      # noqa: BLE001 - reported below in one line
+        except Exception as exc:  # noqa: BLE001 - reported below in one line
             box["error"] = exc
 
     t = threading.Thread(target=connect, daemon=True, name="flexride-sweep-connect")
@@ -73,11 +81,16 @@ def _connect(client_type, scheduler: str):
         return box["client"]
     exc = box.get("error")
     if exc is None:
-        raise SweepRunError(f"--scheduler {scheduler}: no answer as a Dask scheduler within "
-                            f"{CONNECT_TIMEOUT_S:g} s (is it one?)")
-    kind = "the reply is no Dask scheduler's" if isinstance(exc, MemoryError) else type(exc).__name__
-    raise SweepRunError(f"--scheduler {scheduler}: cannot connect ({kind}: "
-                        f"{' '.join(str(exc).split())[:200]})") from None
+        raise SweepRunError(
+            f"--scheduler {scheduler}: no answer as a Dask scheduler within "
+            f"{CONNECT_TIMEOUT_S:g} s (is it one?)"
+        )
+    kind = (
+        "the reply is no Dask scheduler's" if isinstance(exc, MemoryError) else type(exc).__name__
+    )
+    raise SweepRunError(
+        f"--scheduler {scheduler}: cannot connect ({kind}: {' '.join(str(exc).split())[:200]})"
+    ) from None
 
 
 def _client(scheduler: str | None, workers: int):
@@ -94,22 +107,38 @@ def _client(scheduler: str | None, workers: int):
                 client.wait_for_workers(1, timeout=30)
             except (TimeoutError, OSError):
                 client.close()
-                raise SweepRunError(f"--scheduler {scheduler}: no workers joined within 30 s") from None
+                raise SweepRunError(
+                    f"--scheduler {scheduler}: no workers joined within 30 s"
+                ) from None
             n = len(client.scheduler_info().get("workers", {}))
         return client, None, n
     import dask
 
     # no dashboard, so no use for the workers' statistical profiler (a sampling thread per worker)
     with dask.config.set({"distributed.worker.profile.enabled": False}):
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                               dashboard_address=None, silence_logs=logging.ERROR)
+        cluster = LocalCluster(
+            n_workers=workers,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address=None,
+            silence_logs=logging.ERROR,
+        )
     return Client(cluster), cluster, workers
 
 
-def run_sweep(spec, out: str | Path, *, workers: int = 2, scheduler: str | None = None,
-              batch_size: int | None = None, flush_s: float = 1.0, quiet: bool = False,
-              log: Callable[[str], None] | None = None,
-              on_start: Callable[[], Any] | None = None) -> SweepSummary:
+def run_sweep(
+    spec,
+    out: str | Path,
+    *,
+    workers: int = 2,
+    scheduler: str | None = None,
+    batch_size: int | None = None,
+    flush_s: float = 1.0,
+    quiet: bool = False,
+    log: Callable[[str], None] | None = None,
+    on_start: Callable[[], Any] | None = None,
+) -> SweepSummary:
     """Evaluate the cases of ``spec`` missing from ``out``; returns a :class:`SweepSummary`.
 
     ``out`` is locked for the run (:class:`store.OutLock`); ``on_start()`` is called once it
@@ -122,18 +151,36 @@ def run_sweep(spec, out: str | Path, *, workers: int = 2, scheduler: str | None 
     log = log or (lambda msg: print(msg, file=sys.stderr))
     out = Path(out)
     with store.OutLock(out):
-        return _run_locked(spec, out, workers=workers, scheduler=scheduler, batch_size=batch_size,
-                           flush_s=flush_s, quiet=quiet, log=log, on_start=on_start)
+        return _run_locked(
+            spec,
+            out,
+            workers=workers,
+            scheduler=scheduler,
+            batch_size=batch_size,
+            flush_s=flush_s,
+            quiet=quiet,
+            log=log,
+            on_start=on_start,
+        )
 
 
-def _run_locked(spec, out: Path, *, workers: int, scheduler: str | None, batch_size: int | None,
-                flush_s: float, quiet: bool, log: Callable[[str], None],
-                on_start: Callable[[], Any] | None) -> SweepSummary:
+def _run_locked(
+    spec,
+    out: Path,
+    *,
+    workers: int,
+    scheduler: str | None,
+    batch_size: int | None,
+    flush_s: float,
+    quiet: bool,
+    log: Callable[[str], None],
+    on_start: Callable[[], Any] | None,
+) -> SweepSummary:
     t_start = time.perf_counter()
     store.check_compatible(out, spec)
     if on_start is not None:
         on_start()
-    store.consolidate(out, spec)            # fold parts left by an interrupted run into the file
+    store.consolidate(out, spec)  # fold parts left by an interrupted run into the file
     done = store.done_ids(out)
     todo = [c for c in spec.cases if c.case_id not in done]
     skipped = len(spec.cases) - len(todo)
@@ -173,12 +220,20 @@ def _run_locked(spec, out: Path, *, workers: int, scheduler: str | None, batch_s
         writer.write(buffer)
         buffer.clear()
         rows = store.consolidate(out, spec)
-    return SweepSummary(total=len(spec.cases), skipped=skipped, ran=len(tasks), failed=failed,
-                        elapsed_s=time.perf_counter() - t_start, workers=0 if workers == 0 and not scheduler
-                        else n_workers, rows=rows)
+    return SweepSummary(
+        total=len(spec.cases),
+        skipped=skipped,
+        ran=len(tasks),
+        failed=failed,
+        elapsed_s=time.perf_counter() - t_start,
+        workers=0 if workers == 0 and not scheduler else n_workers,
+        rows=rows,
+    )
 
 
-def _run_dask(client, tasks: list, n_workers: int, batch_size: int | None, collect, quiet: bool) -> None:
+def _run_dask(
+    client, tasks: list, n_workers: int, batch_size: int | None, collect, quiet: bool
+) -> None:
     from distributed import as_completed
 
     # about eight tasks per worker, at most 32 cases each: small enough to balance and to
@@ -201,13 +256,23 @@ def _run_dask(client, tasks: list, n_workers: int, batch_size: int | None, colle
             try:
                 rows = fut.result()
             except (ImportError, ModuleNotFoundError) as exc:
-                raise SweepRunError(f"the Dask workers cannot import the sweep code ({exc}); start them with the "
-                                    f"Python environment that has flexride_ros installed") from None
+                raise SweepRunError(
+                    f"the Dask workers cannot import the sweep code ({exc}); start them with the "
+                    f"Python environment that has flexride_ros installed"
+                ) from None
             except Exception as exc:  # noqa: BLE001 - a worker died: record its cases as failed
                 msg = " ".join(f"{type(exc).__name__}: {exc}".split())[:500]
                 batch = owner.get(fut.key, [])
-                rows = [{"case_id": t["case_id"], **{m: math.nan for m in t["metrics"]}, "error": msg,
-                         "elapsed_s": math.nan, "worker": None} for t in batch]
+                rows = [
+                    {
+                        "case_id": t["case_id"],
+                        **{m: math.nan for m in t["metrics"]},
+                        "error": msg,
+                        "elapsed_s": math.nan,
+                        "worker": None,
+                    }
+                    for t in batch
+                ]
             owner.pop(fut.key, None)
             collect(rows, bar)
             nxt = next(pending, None)

@@ -15,6 +15,7 @@ values only, so peak, VDV and MTVV metrics are ``time``-only.
 RMS values are about zero (the road and the responses about static equilibrium have zero
 mean). Where a metric takes front and rear, it is the larger of the two.
 """
+
 from __future__ import annotations
 
 import json
@@ -35,8 +36,8 @@ class Metric:
     unit: str
     doc: str
     methods: tuple[str, ...]
-    outputs: tuple[str, ...] = ()        # model outputs it reads
-    kind: str = "rms"                    # rms | peak | comfort
+    outputs: tuple[str, ...] = ()  # model outputs it reads
+    kind: str = "rms"  # rms | peak | comfort
     needs_wheels: bool = False
 
 
@@ -45,25 +46,83 @@ _TIME = ("time",)
 _SUSP = ("susp_defl_front", "susp_defl_rear")
 _TYRE = ("tyre_load_front", "tyre_load_rear")
 
-METRICS: dict[str, Metric] = {m.name: m for m in (
-    Metric("a_w", "m/s^2", "ISO 2631-1 Wk-weighted RMS vertical acceleration at the CG (accel_cg)", _BOTH,
-           ("accel_cg",), "comfort"),
-    Metric("vdv", "m/s^1.75", "vibration dose value of the Wk-weighted accel_cg over the evaluated run", _TIME,
-           ("accel_cg",), "comfort"),
-    Metric("mtvv", "m/s^2", "maximum transient vibration value (max 1 s running RMS, Wk, accel_cg)", _TIME,
-           ("accel_cg",), "comfort"),
-    Metric("accel_cg_rms", "m/s^2", "unweighted RMS of accel_cg", _BOTH, ("accel_cg",)),
-    Metric("susp_travel_rms", "m", "RMS suspension deflection, the larger of front and rear", _BOTH, _SUSP),
-    Metric("susp_travel_peak", "m", "peak |suspension deflection|, the larger of front and rear", _TIME, _SUSP,
-           "peak"),
-    Metric("tyre_load_rms", "N", "RMS dynamic tyre load, the larger of the corners with a wheel", _BOTH, _TYRE,
-           needs_wheels=True),
-    Metric("tyre_load_peak", "N", "peak |dynamic tyre load|, the larger of the corners with a wheel", _TIME, _TYRE,
-           "peak", needs_wheels=True),
-    Metric("deflection_mid_rms", "m", "RMS mid-span bending deflection v(L/2)", _BOTH, ("deflection_mid",)),
-    Metric("deflection_mid_peak", "m", "peak |mid-span bending deflection v(L/2)|", _TIME, ("deflection_mid",),
-           "peak"),
-)}
+METRICS: dict[str, Metric] = {
+    m.name: m
+    for m in (
+        Metric(
+            "a_w",
+            "m/s^2",
+            "ISO 2631-1 Wk-weighted RMS vertical acceleration at the CG (accel_cg)",
+            _BOTH,
+            ("accel_cg",),
+            "comfort",
+        ),
+        Metric(
+            "vdv",
+            "m/s^1.75",
+            "vibration dose value of the Wk-weighted accel_cg over the evaluated run",
+            _TIME,
+            ("accel_cg",),
+            "comfort",
+        ),
+        Metric(
+            "mtvv",
+            "m/s^2",
+            "maximum transient vibration value (max 1 s running RMS, Wk, accel_cg)",
+            _TIME,
+            ("accel_cg",),
+            "comfort",
+        ),
+        Metric("accel_cg_rms", "m/s^2", "unweighted RMS of accel_cg", _BOTH, ("accel_cg",)),
+        Metric(
+            "susp_travel_rms",
+            "m",
+            "RMS suspension deflection, the larger of front and rear",
+            _BOTH,
+            _SUSP,
+        ),
+        Metric(
+            "susp_travel_peak",
+            "m",
+            "peak |suspension deflection|, the larger of front and rear",
+            _TIME,
+            _SUSP,
+            "peak",
+        ),
+        Metric(
+            "tyre_load_rms",
+            "N",
+            "RMS dynamic tyre load, the larger of the corners with a wheel",
+            _BOTH,
+            _TYRE,
+            needs_wheels=True,
+        ),
+        Metric(
+            "tyre_load_peak",
+            "N",
+            "peak |dynamic tyre load|, the larger of the corners with a wheel",
+            _TIME,
+            _TYRE,
+            "peak",
+            needs_wheels=True,
+        ),
+        Metric(
+            "deflection_mid_rms",
+            "m",
+            "RMS mid-span bending deflection v(L/2)",
+            _BOTH,
+            ("deflection_mid",),
+        ),
+        Metric(
+            "deflection_mid_peak",
+            "m",
+            "peak |mid-span bending deflection v(L/2)|",
+            _TIME,
+            ("deflection_mid",),
+            "peak",
+        ),
+    )
+}
 #: Generic metrics of any model output: ``rms:NAME`` (both methods), ``peak:NAME`` (time).
 GENERIC = {"rms": _BOTH, "peak": _TIME}
 
@@ -81,7 +140,9 @@ def _metric(name: str) -> Metric:
     return Metric(name, "", f"{kind} of {output}", GENERIC[kind], (output,), kind)
 
 
-def check_metrics(names: Sequence, method: str, flats: Sequence[Mapping[str, Any]]) -> tuple[str, ...]:
+def check_metrics(
+    names: Sequence, method: str, flats: Sequence[Mapping[str, Any]]
+) -> tuple[str, ...]:
     """Validate metric names for ``method``; raises ``ValueError(message, index)``."""
     import difflib
 
@@ -98,14 +159,22 @@ def check_metrics(names: Sequence, method: str, flats: Sequence[Mapping[str, Any
             raise ValueError(f"unknown metric {name!r}{more}; known: {', '.join(known)}", i)
         m = _metric(name)
         if method not in m.methods:
-            raise ValueError(f"metric {name!r} is not available for method {method} (only for "
-                             f"{', '.join(m.methods)}): {method} gives "
-                             + ("RMS values only" if method == "spectral" else "no such value"), i)
+            raise ValueError(
+                f"metric {name!r} is not available for method {method} (only for "
+                f"{', '.join(m.methods)}): {method} gives "
+                + ("RMS values only" if method == "spectral" else "no such value"),
+                i,
+            )
         if m.needs_wheels:
             for flat in flats:
-                if not (flat.get("wheels.front.mass", 0) > 0 or flat.get("wheels.rear.mass", 0) > 0):
-                    raise ValueError(f"metric {name!r} needs wheels (wheels.front.mass or wheels.rear.mass > 0, "
-                                     f"with a tyre) in every case", i)
+                if not (
+                    flat.get("wheels.front.mass", 0) > 0 or flat.get("wheels.rear.mass", 0) > 0
+                ):
+                    raise ValueError(
+                        f"metric {name!r} needs wheels (wheels.front.mass or wheels.rear.mass > 0, "
+                        f"with a tyre) in every case",
+                        i,
+                    )
         if sep:
             if output_names is None:
                 output_names = _output_names(flats)
@@ -135,6 +204,7 @@ def _output_names(flats) -> tuple[str, ...] | None:
 
 # ------------------------------------------------------------------------------ evaluation
 
+
 def _worker() -> str:
     return f"{socket.gethostname()}:{os.getpid()}"
 
@@ -145,7 +215,7 @@ def _one_line(exc: BaseException) -> str:
 
 def _one_line_text(text: str, limit: int = 500) -> str:
     text = " ".join(text.split())
-    return text if len(text) <= limit else text[:limit - 3] + "..."
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 class _ModelCache:
@@ -155,7 +225,7 @@ class _ModelCache:
         self.key = None
         self.model = None
         self.discrete: dict[float, Any] = {}
-        self.warnings: list[str] = []          # warnings of building the model
+        self.warnings: list[str] = []  # warnings of building the model
 
     def get(self, flat: Mapping[str, Any]):
         from flexride_ros.solver import build_model, params_from_mapping
@@ -175,7 +245,9 @@ class _ModelCache:
 
         model = self.get(flat)
         if rate_hz not in self.discrete:
-            self.discrete[rate_hz] = discretize(model, 1.0 / rate_hz)   # model.acceleration_output applies
+            self.discrete[rate_hz] = discretize(
+                model, 1.0 / rate_hz
+            )  # model.acceleration_output applies
         return model, self.discrete[rate_hz]
 
 
@@ -198,12 +270,18 @@ def _time_metrics(task: Mapping, cache: _ModelCache) -> dict[str, float]:
         got = _present(m.outputs, dm.output_names, m.name)
         per_metric[m.name] = got
         needed += [g for g in got if g not in needed]
-    source = make_road_source("iso8608", road_class=task["road_class"], seed=int(task["seed"]), length=length,
-                              speed=speed, wheelbase=model.wheelbase)
+    source = make_road_source(
+        "iso8608",
+        road_class=task["road_class"],
+        seed=int(task["seed"]),
+        length=length,
+        speed=speed,
+        wheelbase=model.wheelbase,
+    )
     n = int(round(length / speed * rate))
     t = np.arange(n) / rate
     u = np.column_stack(source.sample(t))
-    if dm.n_inputs > u.shape[1]:       # actuator force inputs: passive (0 N)
+    if dm.n_inputs > u.shape[1]:  # actuator force inputs: passive (0 N)
         u = np.hstack([u, np.zeros((n, dm.n_inputs - u.shape[1]))])
     res = simulate_batch(dm, u, names=needed)
     start = int(round(task["discard_s"] * rate))
@@ -218,7 +296,9 @@ def _time_metrics(task: Mapping, cache: _ModelCache) -> dict[str, float]:
         values = []
         for name in per_metric[m.name]:
             y = res[name][start:]
-            values.append(float(np.sqrt(np.mean(y * y))) if m.kind == "rms" else float(np.max(np.abs(y))))
+            values.append(
+                float(np.sqrt(np.mean(y * y))) if m.kind == "rms" else float(np.max(np.abs(y)))
+            )
         out[m.name] = max(values)
     return out
 
@@ -252,7 +332,7 @@ def evaluate_case(task: Mapping, cache: _ModelCache | None = None) -> dict[str, 
     t0 = _time.perf_counter()
     row: dict[str, Any] = {"case_id": task["case_id"], "warning": None}
     try:
-        if task.get("error"):      # the parameter combination did not validate (spec.Case.error)
+        if task.get("error"):  # the parameter combination did not validate (spec.Case.error)
             row.update({name: math.nan for name in task["metrics"]})
             row["error"] = task["error"]
             row["elapsed_s"] = 0.0
@@ -260,7 +340,9 @@ def evaluate_case(task: Mapping, cache: _ModelCache | None = None) -> dict[str, 
             return row
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
-            values = (_time_metrics if task["method"] == "time" else _spectral_metrics)(task, cache)
+            values = (_time_metrics if task["method"] == "time" else _spectral_metrics)(
+                task, cache
+            )
         messages = list(dict.fromkeys(cache.warnings + [str(w.message) for w in caught]))
         row["warning"] = _one_line_text("; ".join(messages)) if messages else None
         for name in task["metrics"]:

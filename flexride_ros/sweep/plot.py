@@ -6,6 +6,7 @@ non-dominated points (lower a_w and lower travel) joined per road condition.
 ``heatmap``: a metric over two swept keys (mean over the other dimensions); on a Latin
 hypercube the points are drawn as coloured markers instead of cells.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -68,7 +69,9 @@ def plot_kind(spec) -> str:
     if kind == "pareto" and not pareto_ok:
         raise ValueError("a Pareto plot needs the metrics a_w and susp_travel_rms")
     if kind == "heatmap" and not spec.plot and len(spec.keys) < 2:
-        raise ValueError("a heat map needs two swept keys (or the metrics a_w and susp_travel_rms for a Pareto plot)")
+        raise ValueError(
+            "a heat map needs two swept keys (or the metrics a_w and susp_travel_rms for a Pareto plot)"
+        )
     return kind
 
 
@@ -119,8 +122,17 @@ def _pareto(ax, frame, plt) -> None:
         ax.scatter(xs, ys, s=18, color=c, alpha=0.55, label=f"class {cls}, {v:g} m/s")
         front = pareto_mask(xs, ys)
         o = np.argsort(xs[front])
-        ax.plot(xs[front][o], ys[front][o], "-o", color=c, ms=6, mec="black", mew=0.8, lw=1.5,
-                label=f"Pareto front, class {cls}, {v:g} m/s")
+        ax.plot(
+            xs[front][o],
+            ys[front][o],
+            "-o",
+            color=c,
+            ms=6,
+            mec="black",
+            mew=0.8,
+            lw=1.5,
+            label=f"Pareto front, class {cls}, {v:g} m/s",
+        )
     ax.set_xlabel("RMS suspension travel, larger of front and rear (mm)")
     ax.set_ylabel("a_w: Wk-weighted RMS acceleration at the CG (m/s²)")
     ax.grid(True, alpha=0.3)
@@ -142,9 +154,16 @@ def _heatmap(ax, fig, frame, x: str, y: str, metric: str, design: str) -> None:
         mid = np.nanmean([np.nanmin(grid), np.nanmax(grid)])
         for i, vy in enumerate(uy):
             for j, vx in enumerate(ux):
-                if np.isfinite(grid[i, j]):     # dark text on the light (high) end of viridis
-                    ax.text(vx, vy, f"{grid[i, j]:.3g}", ha="center", va="center", fontsize=8,
-                            color="black" if grid[i, j] > mid else "white")
+                if np.isfinite(grid[i, j]):  # dark text on the light (high) end of viridis
+                    ax.text(
+                        vx,
+                        vy,
+                        f"{grid[i, j]:.3g}",
+                        ha="center",
+                        va="center",
+                        fontsize=8,
+                        color="black" if grid[i, j] > mid else "white",
+                    )
         if ux.size <= 12:
             ax.set_xticks(ux)
         if uy.size <= 12:

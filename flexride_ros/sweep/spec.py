@@ -25,6 +25,7 @@ error, while a case whose *combination* of values is invalid (e.g. overlapping s
 attachments) is a failing case, recorded in the results. Spec errors are
 :class:`SpecError` with one line ``FILE:LINE: KEY: reason``.
 """
+
 from __future__ import annotations
 
 import difflib
@@ -49,8 +50,20 @@ from .metrics import METRICS, check_metrics
 METHODS = ("spectral", "time")
 DESIGNS = ("grid", "lhs")
 SWEEPABLE_PREFIXES = ("vehicle.", "suspension.", "wheels.", "model.")
-TOP_KEYS = ("base", "fixed", "method", "design", "samples", "seed", "parameters", "road", "time", "metrics",
-            "plot", "description")
+TOP_KEYS = (
+    "base",
+    "fixed",
+    "method",
+    "design",
+    "samples",
+    "seed",
+    "parameters",
+    "road",
+    "time",
+    "metrics",
+    "plot",
+    "description",
+)
 ROAD_KEYS = ("classes", "speeds_mps", "seeds", "length_m")
 TIME_KEYS = ("rate_hz", "discard_s")
 PLOT_KEYS = ("kind", "x", "y", "metric")
@@ -89,10 +102,19 @@ class Case:
 
     def task(self, metrics: tuple[str, ...]) -> dict:
         """A plain picklable dict for :func:`flexride_ros.sweep.metrics.evaluate_case`."""
-        return {"case_id": self.case_id, "method": self.method, "flat": dict(self.flat),
-                "road_class": self.road_class, "speed_mps": self.speed_mps, "seed": self.seed,
-                "length_m": self.length_m, "rate_hz": self.rate_hz, "discard_s": self.discard_s,
-                "metrics": list(metrics), "error": self.error}
+        return {
+            "case_id": self.case_id,
+            "method": self.method,
+            "flat": dict(self.flat),
+            "road_class": self.road_class,
+            "speed_mps": self.speed_mps,
+            "seed": self.seed,
+            "length_m": self.length_m,
+            "rate_hz": self.rate_hz,
+            "discard_s": self.discard_s,
+            "metrics": list(metrics),
+            "error": self.error,
+        }
 
 
 @dataclass(frozen=True)
@@ -101,8 +123,8 @@ class SweepSpec:
     text: str
     method: str
     design: str
-    keys: tuple[str, ...]                 # swept solver keys, in spec order
-    key_kinds: Mapping[str, str]          # key -> KeySpec kind (float, int, str, bool)
+    keys: tuple[str, ...]  # swept solver keys, in spec order
+    key_kinds: Mapping[str, str]  # key -> KeySpec kind (float, int, str, bool)
     metrics: tuple[str, ...]
     cases: tuple[Case, ...]
     plot: Mapping[str, Any] = field(default_factory=dict)
@@ -115,7 +137,9 @@ class SweepSpec:
 # ------------------------------------------------------------------------------ YAML lines
 
 
-def _lines(node: yaml.Node, source: str = "<spec>", path: tuple = (), out: dict | None = None) -> dict[tuple, int]:
+def _lines(
+    node: yaml.Node, source: str = "<spec>", path: tuple = (), out: dict | None = None
+) -> dict[tuple, int]:
     """1-based line of every mapping key and sequence item of a composed YAML node, by path.
 
     Refuses, as params files are refused (:mod:`flexride_ros.solver.params`), a key given twice
@@ -127,15 +151,21 @@ def _lines(node: yaml.Node, source: str = "<spec>", path: tuple = (), out: dict 
 
     out = {} if out is None else out
     if len(path) > MAX_DEPTH:
-        raise SpecError(f"{source}: nested deeper than {MAX_DEPTH} levels (at {'.'.join(map(str, path))})")
+        raise SpecError(
+            f"{source}: nested deeper than {MAX_DEPTH} levels (at {'.'.join(map(str, path))})"
+        )
     if isinstance(node, yaml.MappingNode):
         seen: dict[object, int] = {}
         for knode, vnode in node.value:
             line = knode.start_mark.line + 1
             if isinstance(knode, yaml.ScalarNode) and knode.tag != "tag:yaml.org,2002:merge":
                 if knode.value in seen:
-                    name = ".".join(str(p) for p in path + (knode.value,) if not isinstance(p, int))
-                    raise SpecError(f"{source}:{line}: duplicate key {name} (first at line {seen[knode.value]})")
+                    name = ".".join(
+                        str(p) for p in path + (knode.value,) if not isinstance(p, int)
+                    )
+                    raise SpecError(
+                        f"{source}:{line}: duplicate key {name} (first at line {seen[knode.value]})"
+                    )
                 seen[knode.value] = line
             p = path + (knode.value,)
             _count(out, source, MAX_KEYS)
@@ -151,10 +181,12 @@ def _lines(node: yaml.Node, source: str = "<spec>", path: tuple = (), out: dict 
 
 
 def _count(out: dict, source: str, limit: int) -> None:
-    n = out.get("#visited", 0) + 1     # visits, aliased nodes once per use (out's paths are unique)
+    n = out.get("#visited", 0) + 1  # visits, aliased nodes once per use (out's paths are unique)
     if n > limit:
-        raise SpecError(f"{source}: more than {limit} keys and list items once its YAML aliases are expanded "
-                        "(an alias bomb?); write the values out")
+        raise SpecError(
+            f"{source}: more than {limit} keys and list items once its YAML aliases are expanded "
+            "(an alias bomb?); write the values out"
+        )
     out["#visited"] = n
 
 
@@ -273,7 +305,10 @@ def _base_flat(doc: _Doc, data: Mapping) -> dict:
     path = ("base",)
     try:
         if not isinstance(base, str) or not base:
-            doc.fail(path, f"expected a preset name ({', '.join(PRESETS)}) or a params file, got {_show(base)}")
+            doc.fail(
+                path,
+                f"expected a preset name ({', '.join(PRESETS)}) or a params file, got {_show(base)}",
+            )
         if base in PRESETS:
             params = load_preset(base)
         else:
@@ -281,14 +316,17 @@ def _base_flat(doc: _Doc, data: Mapping) -> dict:
             if not file.is_absolute():
                 file = Path(doc.source).resolve().parent / file
             if not file.is_file():
-                doc.fail(path, f"{base!r} is neither a preset ({', '.join(PRESETS)}) nor a params file "
-                               f"(looked for {file})")
+                doc.fail(
+                    path,
+                    f"{base!r} is neither a preset ({', '.join(PRESETS)}) nor a params file "
+                    f"(looked for {file})",
+                )
             params = load_params(file, allowed_extra=_node_keys())
     except ParamsError as exc:
         doc.fail(path, str(exc))
     flat = params_to_flat(params)
     if params.output.stations is None:
-        del flat["output.stations"]   # default stations follow vehicle.length when it is swept
+        del flat["output.stations"]  # default stations follow vehicle.length when it is swept
     return flat
 
 
@@ -320,7 +358,10 @@ def _axis(doc: _Doc, design: str, key: str, spec) -> dict:
         for k in spec:
             if k not in allowed:
                 if design == "lhs" and k == "num":
-                    doc.fail(path + (k,), "num applies to design grid; design lhs draws `samples` points")
+                    doc.fail(
+                        path + (k,),
+                        "num applies to design grid; design lhs draws `samples` points",
+                    )
                 _unknown(doc, path, k, allowed)
         if kind not in ("float", "int"):
             doc.fail(path, f"a {kind} key takes a list of values, not a range")
@@ -336,14 +377,19 @@ def _axis(doc: _Doc, design: str, key: str, spec) -> dict:
             doc.fail(path + ("log",), f"expected true or false, got {_show(log)}")
         if log and not lo > 0:
             doc.fail(path + ("min",), f"bad range: a log range needs min > 0, got {lo:g}")
-        axis = {"min": lo, "max": hi, "log": log, "paths": {lo: path + ("min",), hi: path + ("max",)}}
+        axis = {
+            "min": lo,
+            "max": hi,
+            "log": log,
+            "paths": {lo: path + ("min",), hi: path + ("max",)},
+        }
         if design == "grid":
             if "num" not in spec:
                 doc.fail(path, "a grid range needs num (the number of values)")
             num = _number(doc, path + ("num",), spec["num"], integer=True)
             if not num >= 2:
                 doc.fail(path + ("num",), f"bad range: num must be >= 2, got {num}")
-            if num > MAX_CASES:          # checked before any value is made (24 bytes each)
+            if num > MAX_CASES:  # checked before any value is made (24 bytes each)
                 doc.fail(path + ("num",), f"num {num} gives more than {MAX_CASES} cases")
             values = (np.geomspace(lo, hi, num) if log else np.linspace(lo, hi, num)).tolist()
             if kind == "int":
@@ -372,7 +418,10 @@ def _design_points(doc: _Doc, design: str, axes: Mapping[str, dict], data: Mappi
         total = math.prod(len(axes[k]["values"]) for k in keys)
         if total > MAX_CASES:
             doc.fail(("parameters",), f"the grid has {total} points (more than {MAX_CASES})")
-        return [dict(zip(keys, combo)) for combo in itertools.product(*(axes[k]["values"] for k in keys))]
+        return [
+            dict(zip(keys, combo))
+            for combo in itertools.product(*(axes[k]["values"] for k in keys))
+        ]
     from scipy.stats import qmc
 
     if "samples" not in data:
@@ -389,13 +438,16 @@ def _design_points(doc: _Doc, design: str, axes: Mapping[str, dict], data: Mappi
         point = {}
         for j, k in enumerate(keys):
             ax = axes[k]
-            if "values" in ax and "min" not in ax:      # choices: one stratum each
+            if "values" in ax and "min" not in ax:  # choices: one stratum each
                 choices = ax["values"]
                 point[k] = choices[min(int(row[j] * len(choices)), len(choices) - 1)]
             else:
                 lo, hi = ax["min"], ax["max"]
-                v = math.exp(math.log(lo) + row[j] * (math.log(hi) - math.log(lo))) if ax["log"] \
+                v = (
+                    math.exp(math.log(lo) + row[j] * (math.log(hi) - math.log(lo)))
+                    if ax["log"]
                     else lo + row[j] * (hi - lo)
+                )
                 point[k] = int(round(v)) if _KEYSPECS[k].kind == "int" else float(v)
         points.append(point)
     return points
@@ -418,7 +470,9 @@ def load_spec(path: str | os.PathLike) -> SweepSpec:
     except OSError as exc:
         raise SpecError(f"{source}: cannot read the sweep spec: {exc.strerror or exc}") from None
     except UnicodeDecodeError as exc:
-        raise SpecError(f"{source}: cannot read the sweep spec: not UTF-8 text ({exc.reason})") from None
+        raise SpecError(
+            f"{source}: cannot read the sweep spec: not UTF-8 text ({exc.reason})"
+        ) from None
     return parse_spec(text, source)
 
 
@@ -434,8 +488,10 @@ def parse_spec(text: str, source: str = "<spec>") -> SweepSpec:
     method, design = _method_design(doc, data)
     context, fixed, fixed_lines = _context(doc, data, source)
     params_raw = _mapping(doc, ("parameters",), data.get("parameters"))
-    axes = {key: _swept_axis(doc, design, key, spec, fixed, fixed_lines)
-            for key, spec in params_raw.items()}
+    axes = {
+        key: _swept_axis(doc, design, key, spec, fixed, fixed_lines)
+        for key, spec in params_raw.items()
+    }
     points = _checked_points(doc, data, design, context, axes, source)
     classes, speeds, seeds, length, rate, discard = _road_and_time(doc, data, method)
     points = [{k: _normalize(k, v) for k, v in p.items()} for p in points]
@@ -452,14 +508,36 @@ def parse_spec(text: str, source: str = "<spec>") -> SweepSpec:
             ident = {"flat": flat, "method": method, "road_class": cls, "speed_mps": speed}
             if method == "time":
                 ident |= {"seed": seed, "length_m": length, "rate_hz": rate, "discard_s": discard}
-            cases.append(Case(_digest(ident), len(cases), method, flat, point, cls, speed, seed,
-                              length, rate, discard, error))
+            cases.append(
+                Case(
+                    _digest(ident),
+                    len(cases),
+                    method,
+                    flat,
+                    point,
+                    cls,
+                    speed,
+                    seed,
+                    length,
+                    rate,
+                    discard,
+                    error,
+                )
+            )
     ids = [c.case_id for c in cases]
     if len(set(ids)) != len(ids):
         doc.fail(("parameters",), "the spec generates the same case more than once")
-    return SweepSpec(path=source, text=text, method=method, design=design, keys=tuple(axes),
-                     key_kinds={k: _KEYSPECS[k].kind for k in axes}, metrics=tuple(metrics),
-                     cases=tuple(cases), plot=plot)
+    return SweepSpec(
+        path=source,
+        text=text,
+        method=method,
+        design=design,
+        keys=tuple(axes),
+        key_kinds={k: _KEYSPECS[k].kind for k in axes},
+        metrics=tuple(metrics),
+        cases=tuple(cases),
+        plot=plot,
+    )
 
 
 def _method_design(doc: _Doc, data: Mapping) -> tuple[str, str]:
@@ -487,15 +565,18 @@ def _context(doc: _Doc, data: Mapping, source: str) -> tuple[dict, dict, dict]:
         if k not in _KEYSPECS:
             hint = difflib.get_close_matches(k, list(_KEYSPECS), n=1, cutoff=0.6)
             more = f" (did you mean {hint[0]!r}?)" if hint else ""
-            raise SpecError(f"{source}:{fixed_lines[k]}: fixed.{k}: unknown solver parameter{more}")
+            raise SpecError(
+                f"{source}:{fixed_lines[k]}: fixed.{k}: unknown solver parameter{more}"
+            )
     context = {**base, **fixed}
     _check_params(doc, context, fixed_lines)
     context = {k: _normalize(k, v) for k, v in context.items()}
     return context, fixed, fixed_lines
 
 
-def _swept_axis(doc: _Doc, design: str, key: Any, spec: Any, fixed: Mapping,
-                fixed_lines: Mapping) -> dict:
+def _swept_axis(
+    doc: _Doc, design: str, key: Any, spec: Any, fixed: Mapping, fixed_lines: Mapping
+) -> dict:
     """The axis of swept parameter ``key`` (a sweepable scalar key not in ``fixed``)."""
     path = ("parameters", key)
     if not isinstance(key, str) or key not in _KEYSPECS:
@@ -503,8 +584,10 @@ def _swept_axis(doc: _Doc, design: str, key: Any, spec: Any, fixed: Mapping,
         more = f" (did you mean {hint[0]!r}?)" if hint else ""
         doc.fail(path, f"unknown solver parameter{more}")
     if not key.startswith(SWEEPABLE_PREFIXES):
-        doc.fail(path, "cannot be swept: only "
-                       f"{', '.join(p + '*' for p in SWEEPABLE_PREFIXES)} keys can")
+        doc.fail(
+            path,
+            f"cannot be swept: only {', '.join(p + '*' for p in SWEEPABLE_PREFIXES)} keys can",
+        )
     if _KEYSPECS[key].kind == "floats":
         doc.fail(path, "list-valued keys cannot be swept")
     if key in fixed:
@@ -512,8 +595,9 @@ def _swept_axis(doc: _Doc, design: str, key: Any, spec: Any, fixed: Mapping,
     return _axis(doc, design, key, spec)
 
 
-def _checked_points(doc: _Doc, data: Mapping, design: str, context: Mapping, axes: Mapping,
-                    source: str) -> list[dict]:
+def _checked_points(
+    doc: _Doc, data: Mapping, design: str, context: Mapping, axes: Mapping, source: str
+) -> list[dict]:
     """The design's points, every value (or range end) checked through the params validation
     on top of base + fixed: a value bad on its own is refused unless some combination
     makes it valid (a bad range end always is)."""
@@ -521,13 +605,14 @@ def _checked_points(doc: _Doc, data: Mapping, design: str, context: Mapping, axe
     for key, ax in axes.items():
         for v, vpath in ax["paths"].items():
             try:
-                params_from_mapping({**context, key: v}, source=source,
-                                    lines={key: doc.line(vpath)})
+                params_from_mapping(
+                    {**context, key: v}, source=source, lines={key: doc.line(vpath)}
+                )
             except ParamsError as exc:
                 bad[(key, v)] = (" ".join(str(exc).split()), vpath)
     for (key, v), (msg, vpath) in bad.items():
         if "min" in axes[key]:
-            raise SpecError(msg)          # a range: the range itself is bad
+            raise SpecError(msg)  # a range: the range itself is bad
 
     points = _design_points(doc, design, axes, data)
     for (key, v), (msg, vpath) in bad.items():
@@ -538,22 +623,30 @@ def _checked_points(doc: _Doc, data: Mapping, design: str, context: Mapping, axe
     return points
 
 
-def _road_and_time(doc: _Doc, data: Mapping, method: str) -> tuple[list, list, list, float,
-                                                                    float, float]:
+def _road_and_time(
+    doc: _Doc, data: Mapping, method: str
+) -> tuple[list, list, list, float, float, float]:
     """``(classes, speeds, seeds, length, rate, discard)`` of ``road`` and ``time`` (the
     spectral method takes no seeds, length or time: ``[None]`` and NaN)."""
     road = _mapping(doc, ("road",), data.get("road"), ROAD_KEYS)
-    classes = [str(c).upper() for c in _list(doc, ("road", "classes"), road.get("classes", ["C"]),
-                                             "road classes")]
+    classes = [
+        str(c).upper()
+        for c in _list(doc, ("road", "classes"), road.get("classes", ["C"]), "road classes")
+    ]
     for i, c in enumerate(classes):
         if c not in ROAD_CLASSES:
             doc.fail(("road", "classes", i), f"ISO 8608 road classes are A-H, got {c!r}")
-    speeds = [_number(doc, ("road", "speeds_mps", i), v, positive=True)
-              for i, v in enumerate(_list(doc, ("road", "speeds_mps"),
-                                          road.get("speeds_mps", [20.0]), "speeds"))]
+    speeds = [
+        _number(doc, ("road", "speeds_mps", i), v, positive=True)
+        for i, v in enumerate(
+            _list(doc, ("road", "speeds_mps"), road.get("speeds_mps", [20.0]), "speeds")
+        )
+    ]
     seeds_given = "seeds" in road
-    seeds = [_number(doc, ("road", "seeds", i), v, integer=True, nonneg=True)
-             for i, v in enumerate(_list(doc, ("road", "seeds"), road.get("seeds", [1]), "seeds"))]
+    seeds = [
+        _number(doc, ("road", "seeds", i), v, integer=True, nonneg=True)
+        for i, v in enumerate(_list(doc, ("road", "seeds"), road.get("seeds", [1]), "seeds"))
+    ]
     length = _number(doc, ("road", "length_m"), road.get("length_m", 500.0), positive=True)
     time_cfg = _mapping(doc, ("time",), data.get("time"), TIME_KEYS)
     rate = _number(doc, ("time", "rate_hz"), time_cfg.get("rate_hz", 1000.0), positive=True)
@@ -561,30 +654,42 @@ def _road_and_time(doc: _Doc, data: Mapping, method: str) -> tuple[list, list, l
     if method == "spectral":
         for k, given in (("seeds", seeds_given), ("length_m", "length_m" in road)):
             if given:
-                doc.fail(("road", k), "applies to method time only (the spectral method needs no "
-                                      "road sample)")
+                doc.fail(
+                    ("road", k),
+                    "applies to method time only (the spectral method needs no road sample)",
+                )
         if time_cfg:
             doc.fail(("time",), "applies to method time only")
         return classes, speeds, [None], math.nan, math.nan, math.nan
     if length < 100.0:
-        doc.fail(("road", "length_m"), "must be >= 100 m (one period of the road's lowest spatial "
-                                       f"frequency, 0.01 cycles/m), got {length:g}")
+        doc.fail(
+            ("road", "length_m"),
+            "must be >= 100 m (one period of the road's lowest spatial "
+            f"frequency, 0.01 cycles/m), got {length:g}",
+        )
     if rate > 1e6:
         doc.fail(("time", "rate_hz"), f"must be <= 1e6 Hz, got {rate:g}")
     for i, v in enumerate(speeds):
         duration = length / v
         if duration * rate > 2**25:
-            doc.fail(("road", "speeds_mps", i), f"{v:g} m/s over {length:g} m at {rate:g} Hz "
-                                                f"gives {duration * rate:.3g} samples (more than "
-                                                "2^25)")
+            doc.fail(
+                ("road", "speeds_mps", i),
+                f"{v:g} m/s over {length:g} m at {rate:g} Hz "
+                f"gives {duration * rate:.3g} samples (more than "
+                "2^25)",
+            )
         if not discard < 0.5 * duration:
-            doc.fail(("time", "discard_s"), f"must be < half the run ({duration:g} s at {v:g} m/s "
-                                            f"over {length:g} m), got {discard:g}")
+            doc.fail(
+                ("time", "discard_s"),
+                f"must be < half the run ({duration:g} s at {v:g} m/s "
+                f"over {length:g} m), got {discard:g}",
+            )
     return classes, speeds, seeds, length, rate, discard
 
 
-def _metrics(doc: _Doc, data: Mapping, method: str, flats: Sequence[Mapping],
-             rate: float) -> list[str]:
+def _metrics(
+    doc: _Doc, data: Mapping, method: str, flats: Sequence[Mapping], rate: float
+) -> list[str]:
     """The metric names, checked for the method and the cases (and the comfort filter's rate)."""
     metrics_raw = data.get("metrics", ["a_w", "susp_travel_rms"])
     metrics = _list(doc, ("metrics",), metrics_raw, "metric names")
@@ -595,7 +700,7 @@ def _metrics(doc: _Doc, data: Mapping, method: str, flats: Sequence[Mapping],
         doc.fail(("metrics",) + ((i,) if i is not None else ()), exc.args[0])
 
     if method == "time" and any(METRICS[m].kind == "comfort" for m in metrics if m in METRICS):
-        try:      # the comfort module refuses rates at which its Wk filter is not accurate
+        try:  # the comfort module refuses rates at which its Wk filter is not accurate
             comfort_metrics(np.zeros(64), rate, "Wk")
         except ValueError as exc:
             doc.fail(("time", "rate_hz"), f"too low for the comfort metrics: {exc}")
@@ -612,9 +717,12 @@ def _plot(doc: _Doc, data: Mapping, axes: Mapping, metrics: Sequence[str]) -> di
         if kind == "heatmap":
             for k in ("x", "y"):
                 if plot.get(k) not in axes:
-                    doc.fail(("plot", k), "a heat map needs two swept keys "
-                                          f"({', '.join(axes) or 'none swept'}), "
-                                          f"got {_show(plot.get(k))}")
+                    doc.fail(
+                        ("plot", k),
+                        "a heat map needs two swept keys "
+                        f"({', '.join(axes) or 'none swept'}), "
+                        f"got {_show(plot.get(k))}",
+                    )
             if plot["x"] == plot["y"]:
                 doc.fail(("plot", "y"), "must differ from plot.x")
             if plot.get("metric", metrics[0]) not in metrics:

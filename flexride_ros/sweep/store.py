@@ -17,6 +17,7 @@ for the case in one line) and ``run_id`` (the invocation that computed the row).
 spec's YAML text), ``flexride.sweep.versions`` (JSON: flexride_ros, numpy, scipy, dask,
 distributed, pyarrow), ``flexride.sweep.metrics`` and ``flexride.sweep.method``.
 """
+
 from __future__ import annotations
 
 import json
@@ -52,8 +53,14 @@ def versions() -> dict[str, str]:
 
     import flexride_ros
 
-    return {"flexride_ros": flexride_ros.__version__, "numpy": numpy.__version__, "scipy": scipy.__version__,
-            "dask": dask.__version__, "distributed": distributed.__version__, "pyarrow": pyarrow.__version__}
+    return {
+        "flexride_ros": flexride_ros.__version__,
+        "numpy": numpy.__version__,
+        "scipy": scipy.__version__,
+        "dask": dask.__version__,
+        "distributed": distributed.__version__,
+        "pyarrow": pyarrow.__version__,
+    }
 
 
 def schema(spec, metadata: Mapping[bytes, bytes] | None = None):
@@ -61,12 +68,20 @@ def schema(spec, metadata: Mapping[bytes, bytes] | None = None):
 
     fields = [pa.field("case_id", pa.string(), nullable=False)]
     fields += [pa.field(k, pa.type_for_alias(_ARROW[spec.key_kinds[k]])) for k in spec.keys]
-    fields += [pa.field("method", pa.string()), pa.field("road_class", pa.string()),
-               pa.field("speed_mps", pa.float64()), pa.field("seed", pa.int64())]
+    fields += [
+        pa.field("method", pa.string()),
+        pa.field("road_class", pa.string()),
+        pa.field("speed_mps", pa.float64()),
+        pa.field("seed", pa.int64()),
+    ]
     fields += [pa.field(m, pa.float64()) for m in spec.metrics]
-    fields += [pa.field("error", pa.string()), pa.field("warning", pa.string()), pa.field("elapsed_s", pa.float64()),
-               pa.field("worker", pa.string()),
-               pa.field("run_id", pa.string())]
+    fields += [
+        pa.field("error", pa.string()),
+        pa.field("warning", pa.string()),
+        pa.field("elapsed_s", pa.float64()),
+        pa.field("worker", pa.string()),
+        pa.field("run_id", pa.string()),
+    ]
     return pa.schema(fields, metadata=metadata)
 
 
@@ -81,9 +96,13 @@ def spec_hash(spec) -> str:
 
 
 def metadata(spec) -> dict[bytes, bytes]:
-    return {META_SPEC: spec.text.encode(), META_VERSIONS: json.dumps(versions()).encode(),
-            META_METRICS: json.dumps(list(spec.metrics)).encode(), META_METHOD: spec.method.encode(),
-            META_SPEC_HASH: spec_hash(spec).encode()}
+    return {
+        META_SPEC: spec.text.encode(),
+        META_VERSIONS: json.dumps(versions()).encode(),
+        META_METRICS: json.dumps(list(spec.metrics)).encode(),
+        META_METHOD: spec.method.encode(),
+        META_SPEC_HASH: spec_hash(spec).encode(),
+    }
 
 
 def _part_files(out: Path) -> list[Path]:
@@ -96,8 +115,13 @@ def _read_one(path: Path):
 
     try:
         return pq.read_table(path)
-    except (OSError, ValueError) as exc:   # pyarrow raises ArrowInvalid (a ValueError) for a bad file
-        raise StoreError(f"{path}: cannot read the results: {' '.join(str(exc).split())}") from None
+    except (
+        OSError,
+        ValueError,
+    ) as exc:  # pyarrow raises ArrowInvalid (a ValueError) for a bad file
+        raise StoreError(
+            f"{path}: cannot read the results: {' '.join(str(exc).split())}"
+        ) from None
 
 
 def check_compatible(out: Path, spec) -> None:
@@ -113,24 +137,32 @@ def check_compatible(out: Path, spec) -> None:
         try:
             meta = pq.read_schema(path).metadata or {}
         except (OSError, ValueError) as exc:
-            raise StoreError(f"{path}: exists and is not a readable Parquet file ({' '.join(str(exc).split())}); "
-                             f"refusing to overwrite it: choose another --out") from None
+            raise StoreError(
+                f"{path}: exists and is not a readable Parquet file ({' '.join(str(exc).split())}); "
+                f"refusing to overwrite it: choose another --out"
+            ) from None
         if META_METRICS not in meta:
-            raise StoreError(f"{path}: exists and is not a flexride sweep results file; refusing to overwrite "
-                             f"it: choose another --out")
+            raise StoreError(
+                f"{path}: exists and is not a flexride sweep results file; refusing to overwrite "
+                f"it: choose another --out"
+            )
         metrics = json.loads(meta[META_METRICS])
         method = meta.get(META_METHOD, b"").decode()
         if metrics != list(spec.metrics) or method != spec.method:
-            raise StoreError(f"{path}: holds method {method} with metrics {', '.join(metrics)}; the spec asks for "
-                             f"method {spec.method} with {', '.join(spec.metrics)}: choose another --out")
+            raise StoreError(
+                f"{path}: holds method {method} with metrics {', '.join(metrics)}; the spec asks for "
+                f"method {spec.method} with {', '.join(spec.metrics)}: choose another --out"
+            )
         if meta.get(META_SPEC_HASH, b"").decode() == want:
             continue
         ids = set(pq.read_table(path, columns=["case_id"]).column("case_id").to_pylist())
         foreign = ids - set(spec.case_ids)
         if foreign:
-            raise StoreError(f"{path}: holds {len(foreign)} of its {len(ids)} cases from another sweep spec, "
-                             "cases this spec does not have; resume it with the spec it was started with (or one "
-                             "that extends it), or choose another --out")
+            raise StoreError(
+                f"{path}: holds {len(foreign)} of its {len(ids)} cases from another sweep spec, "
+                "cases this spec does not have; resume it with the spec it was started with (or one "
+                "that extends it), or choose another --out"
+            )
 
 
 class OutLock:
@@ -153,19 +185,23 @@ class OutLock:
             try:
                 fd = os.open(self.path, flags, 0o644)
             except OSError as exc:
-                raise StoreError(f"--out {self.out}: cannot create {self.path.name} in its folder "
-                                 f"({exc.strerror or exc}): is the folder writable?") from None
+                raise StoreError(
+                    f"--out {self.out}: cannot create {self.path.name} in its folder "
+                    f"({exc.strerror or exc}): is the folder writable?"
+                ) from None
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except OSError:
                 os.close(fd)
-                raise StoreError(f"--out {self.out}: another flexride sweep is writing it (lock "
-                                 f"{self.path.name}); wait for it to end, or choose another --out") from None
+                raise StoreError(
+                    f"--out {self.out}: another flexride sweep is writing it (lock "
+                    f"{self.path.name}); wait for it to end, or choose another --out"
+                ) from None
             try:
                 same = os.fstat(fd).st_ino == os.stat(self.path, follow_symlinks=False).st_ino
             except OSError:
                 same = False
-            if same:             # not a lock file its holder removed while we opened it
+            if same:  # not a lock file its holder removed while we opened it
                 self._fd = fd
                 return self
             os.close(fd)
@@ -197,7 +233,9 @@ def read_results(out: str | os.PathLike):
     if not tables:
         return None
     meta = tables[0].schema.metadata
-    table = pa.concat_tables([t.replace_schema_metadata(None) for t in tables], promote_options="default")
+    table = pa.concat_tables(
+        [t.replace_schema_metadata(None) for t in tables], promote_options="default"
+    )
     ids = table.column("case_id").to_pylist()
     seen: set[str] = set()
     keep = [not (i in seen or seen.add(i)) for i in ids]
@@ -228,8 +266,16 @@ class PartWriter:
         cols: dict[str, list] = {f.name: [] for f in self.schema}
         for r in rows:
             case = self._cases[r["case_id"]]
-            full = {"case_id": case.case_id, **case.point, "method": case.method, "road_class": case.road_class,
-                    "speed_mps": case.speed_mps, "seed": case.seed, "run_id": self.run_id, **r}
+            full = {
+                "case_id": case.case_id,
+                **case.point,
+                "method": case.method,
+                "road_class": case.road_class,
+                "speed_mps": case.speed_mps,
+                "seed": case.seed,
+                "run_id": self.run_id,
+                **r,
+            }
             for name in cols:
                 cols[name].append(full.get(name))
         return pa.Table.from_pydict(cols, schema=self.schema)
@@ -266,7 +312,7 @@ def consolidate(out: Path, spec) -> int:
     idx = sorted(range(len(ids)), key=lambda i: (order.get(ids[i], len(order)), i))
     table = table.take(pa.array(idx, type=pa.int64()))
     table = table.replace_schema_metadata(metadata(spec))
-    with NewOutput(out, "--out", replace=True) as fh:     # the results of this spec, merged
+    with NewOutput(out, "--out", replace=True) as fh:  # the results of this spec, merged
         pq.write_table(table, fh)
     _remove_parts_dir(out, parts)
     return table.num_rows
