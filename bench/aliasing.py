@@ -55,8 +55,8 @@ OUTPUT = "accel_cg"
 
 
 def vehicles():
-    from flexride_ros.solver import params_from_mapping
     from flexride_ros.config import load_preset
+    from flexride_ros.solver import params_from_mapping
 
     return {"paper": load_preset("paper"), "wheels": params_from_mapping(WHEELS)}
 

@@ -23,10 +23,10 @@ def _best(func, repeat: int = 30) -> float:
 
 def main() -> None:
     warnings.simplefilter("ignore", RuntimeWarning)
+    from flexride_ros.config import load_preset
     from flexride_ros.solver.checks import check_discrete, check_model, check_physics
     from flexride_ros.solver.discrete import discretize
     from flexride_ros.solver.model import build_model
-    from flexride_ros.config import load_preset
 
     params = load_preset("paper")
     model = build_model(params)

@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import dataclasses
 import glob
-import os
 import statistics
 import sys
 import time
@@ -41,6 +40,19 @@ from pathlib import Path
 import numpy as np
 
 from flexride_ros.cli.checks import OneLineParser
+from flexride_ros.config import load_params
+from flexride_ros.solver import (
+    OutputMap,
+    SecondOrderSystem,
+    Stepper,
+    build_model,
+    discretize,
+    fem_output_map,
+    fem_system,
+    make_road_source,
+    params_from_mapping,
+    simulate_batch,
+)
 from flexride_ros.solver.accuracy import (
     AUTO_FALLBACK_MODES,
     AUTO_MARGIN,
@@ -51,19 +63,6 @@ from flexride_ros.solver.accuracy import (
 )
 from flexride_ros.solver.fem import fem_modes
 from flexride_ros.solver.params import MAX_FLEXIBLE_MODES
-from flexride_ros.solver import (
-    SecondOrderSystem,
-    OutputMap,
-    Stepper,
-    build_model,
-    discretize,
-    fem_output_map,
-    fem_system,
-    make_road_source,
-    params_from_mapping,
-    simulate_batch,
-)
-from flexride_ros.config import load_params
 
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "convergence.md"

@@ -133,7 +133,9 @@ def _floor_loop(
     waits for the common origin, then writes its lateness per deadline into ``out`` until
     ``n`` deadlines or ``stop``."""
     import time
+
     import numpy as np
+
     from flexride_ros.runtime.loop import DeadlineLoop
 
     pin_child_process(cpu, priority)
@@ -166,6 +168,7 @@ class CpuFloor:
     ) -> None:
         import multiprocessing as mp
         import time
+
         import numpy as np
 
         self.cpus = sorted(os.sched_getaffinity(0))

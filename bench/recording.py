@@ -36,7 +36,7 @@ import numpy as np
 
 from flexride_ros.cli.checks import OneLineParser
 from flexride_ros.recording import output_process
-from flexride_ros.recording.mcap_recorder import McapRecorder, ros2msg_definition, TOPIC_TYPES
+from flexride_ros.recording.mcap_recorder import TOPIC_TYPES, McapRecorder, ros2msg_definition
 from flexride_ros.recording.rerun_stream import RerunStreamer
 
 REPO = Path(__file__).resolve().parents[1]

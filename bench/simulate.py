@@ -41,8 +41,8 @@ RATE = 1000.0
 
 
 def _job_model():
-    from flexride_ros.solver import build_model, discretize, make_road_source
     from flexride_ros.config import load_preset
+    from flexride_ros.solver import build_model, discretize, make_road_source
     from flexride_ros.solver.streaming import road_steps
 
     model = build_model(load_preset("paper"))

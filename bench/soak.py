@@ -199,6 +199,7 @@ def ring_steps() -> int:
     """Rows of the sim node's output ring (``OutputWorker`` capacity, default 16384)."""
     try:
         import inspect
+
         from flexride_ros.recording.output_worker import OutputWorker
 
         return int(inspect.signature(OutputWorker).parameters["capacity"].default)
@@ -311,9 +312,9 @@ class _DiagListener:
 
     def __init__(self, domain: int | None, hardware_id: str) -> None:
         import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
-        from diagnostic_msgs.msg import DiagnosticArray
 
         self.reports: list[tuple[float, int, int]] = []  # (monotonic, steps, overruns)
         self.hardware_id = hardware_id  # the node's fully qualified name: other sim nodes

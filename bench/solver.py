@@ -115,7 +115,7 @@ def _time(fn, repeats: int) -> float:
 
 
 def _lsim(dm: DiscreteModel, u: np.ndarray):
-    """lsim on the continuous shifted-state system; the u' feed-through added afterwards."""
+    """Lsim on the continuous shifted-state system; the u' feed-through added afterwards."""
     sysc = scipy.signal.StateSpace(dm.A, dm.B, dm.Cz, dm.Ds)
     T = np.arange(len(u)) * dm.dt
     x0 = dm.static_state(u[0]) - dm.B1 @ u[0]
@@ -277,11 +277,11 @@ def dropped_e(
     2. a smooth road (two sines, 1.1 and 3.7 Hz, smooth start, 10 m/s, 1 s at 10 kHz) with its
        exact derivative: the same dropped-E error, and the velocity-input form's error.
     """
+    import dataclasses
+
     from flexride_ros.config import load_preset
     from flexride_ros.solver.road import Iso8608Profile, SpatialSource
     from flexride_ros.solver.statespace import state_space
-
-    import dataclasses
 
     # pinned: the paper vehicle with 2 analytical bending modes (the default model before issue 14)
     model = build_model(

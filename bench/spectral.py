@@ -45,6 +45,7 @@ WHEELS = {
 
 
 def main(argv=None) -> int:
+    from flexride_ros.config import load_preset
     from flexride_ros.solver import (
         build_model,
         comfort_metrics,
@@ -54,7 +55,6 @@ def main(argv=None) -> int:
         simulate_batch,
         weighting_response,
     )
-    from flexride_ros.config import load_preset
     from flexride_ros.solver.spectral import spectral_response
 
     ap = OneLineParser(prog="python -m bench.spectral", description=__doc__.split("\n\n")[0])
@@ -137,8 +137,8 @@ def main(argv=None) -> int:
 
 
 def accuracy() -> int:
-    from flexride_ros.solver import build_model, frf, iso8608_psd, params_from_mapping
     from flexride_ros.config import load_preset
+    from flexride_ros.solver import build_model, frf, iso8608_psd, params_from_mapping
     from flexride_ros.solver.spectral import model_poles, spectral_response
 
     vehicles = {"paper": load_preset("paper"), "wheels": params_from_mapping(WHEELS)}

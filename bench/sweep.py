@@ -61,12 +61,11 @@ def spec_text(method: str, cases: int, length_m: float, seed: int) -> str:
 
 
 def _warm(n_workers: int):
+    import dask
     from distributed import Client, LocalCluster
 
     from flexride_ros.sweep.metrics import evaluate_cases
     from flexride_ros.sweep.spec import parse_spec
-
-    import dask
 
     t0 = time.perf_counter()
     with dask.config.set(

@@ -75,10 +75,10 @@ asyncio.run(main(sys.argv[1], float(sys.argv[2])))
 
 
 def run_data(seconds: float):
+    from flexride_ros.config import load_preset
     from flexride_ros.solver.batch import simulate_batch
     from flexride_ros.solver.discrete import discretize
     from flexride_ros.solver.model import build_model
-    from flexride_ros.config import load_preset
 
     model = build_model(load_preset("paper"))
     dm = discretize(model.system, model.outputs, 1e-3)

@@ -12,7 +12,6 @@ import scipy.signal
 
 from flexride_ros.solver.system import OutputMap, SecondOrderSystem
 
-
 # ---- vehicles and roads
 WHEELS = {
     "wheels.front.mass": 45.0,

@@ -15,14 +15,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import scipy.signal
+from support import random_system, two_mass_system
 
 from flexride_ros.solver import build_model, discretize, params_from_mapping, simulate_batch
 from flexride_ros.solver.discrete import DEFAULT_ACCELERATION_OUTPUT
 from flexride_ros.solver.params import ParamsError, RideParams
 from flexride_ros.solver.stepper import Stepper
 from flexride_ros.solver.streaming import simulate_chunked
-
-from support import random_system, two_mass_system
 
 
 def _rough_road(N, m, seed, scale=1e-3):

@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 
 from bench.convergence import OUTPUTS, ROADS, TOL, fem_reference, rel_l2, road, simulate
-from flexride_ros.solver import build_model, params_from_mapping
 from flexride_ros.config import load_preset
+from flexride_ros.solver import build_model, params_from_mapping
 from flexride_ros.solver.params import params_to_flat
 
 TOL_VEC = np.array([TOL[o] for o in OUTPUTS])
@@ -68,6 +68,7 @@ def test_foh_filter_equals_the_augmented_exponential(a0, a1):
     (scipy.signal.cont2discrete + ss2tf is less precise here: 6e-6 on the stiff case.)"""
     import scipy.linalg
     import scipy.signal
+
     from flexride_ros.solver.accuracy import DT_S, _foh_filter
 
     A, B = np.array([[0.0, 1.0], [-a0, -a1]]), np.array([0.0, 0.5])

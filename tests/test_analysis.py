@@ -166,7 +166,7 @@ def test_paper_rigid_inertia_halves_pitch_frequency():
 
 
 def test_frf_static_limit(flex):
-    """w -> 0: the body follows the road rigidly, the beam is not bent."""
+    """W -> 0: the body follows the road rigidly, the beam is not bent."""
     S, O = flex.system, flex.outputs
     for w in (0.0, 1e-5):
         both = an.frf(S, O, [w], input="both")

@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import scipy.linalg
+from support import bump_and_random_road, lsim_second_order, rel_l2
 
 from flexride_ros.solver.analytical import beam_frequencies as natural_frequencies
 from flexride_ros.solver.batch import simulate_batch
@@ -17,8 +18,6 @@ from flexride_ros.solver.chassis import chassis_fem, chassis_free_modes, mass_pr
 from flexride_ros.solver.discrete import discretize
 from flexride_ros.solver.model import build_model
 from flexride_ros.solver.params import ParamsError, params_from_mapping
-
-from support import bump_and_random_road, lsim_second_order, rel_l2
 
 CAR = {
     "vehicle.length": 4.0,

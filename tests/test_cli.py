@@ -71,10 +71,10 @@ def _write_road(path, t, front, rear):
 
 
 def test_simulate_csv_roundtrip_matches_batch(tmp_path):
+    from flexride_ros.config import load_preset
     from flexride_ros.solver.batch import simulate_batch
     from flexride_ros.solver.discrete import discretize
     from flexride_ros.solver.model import build_model
-    from flexride_ros.config import load_preset
 
     # irregular time stamps: the CLI resamples linearly onto 1/rate
     rng = np.random.default_rng(3)
@@ -170,8 +170,8 @@ def test_ss_export_json_and_npz(tmp_path):
     flexride("ss", "--preset", "paper", "--out", tmp_path / "m.json")
     flexride("ss", "--preset", "paper", "--model", "rigid", "--out", tmp_path / "r.npz")
     ss = load_state_space(tmp_path / "m.json")
-    from flexride_ros.solver import build_model
     from flexride_ros.config import load_preset
+    from flexride_ros.solver import build_model
 
     nz = 2 * build_model(load_preset("paper")).system.n_dof  # [q, q'] of the preset's model
     assert np.asarray(ss["A"]).shape == (nz, nz) and ss["input_names"] == ["front", "rear"]
@@ -205,7 +205,6 @@ def test_simulate_actuator_model_runs_passive(tmp_path):
 def test_simulate_road_chunks_join_exactly():
     """The CLI runs long roads in chunks (for the progress bar): the joins must be exact."""
     from flexride_ros.cli.commands import simulate_road
-    from flexride_ros.config import load_preset
 
     rng = np.random.default_rng(11)
     u = np.cumsum(rng.normal(size=(2500, 2)), axis=0) * 1e-4

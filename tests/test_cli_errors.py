@@ -15,7 +15,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from mcaputil import mcap_bytes
 
 REPO = Path(__file__).resolve().parents[1]

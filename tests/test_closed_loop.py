@@ -58,10 +58,10 @@ import time
 
 import numpy as np
 import pytest
+from rosutil import REPO, NodeProcess, TestClient, domain_id, have_rclpy
 
 from bench.closed_loop import matched_delays, node_delay_figures
 from flexride_ros.ros.skyhook_node import check_parameter, skyhook_force
-from rosutil import REPO, NodeProcess, TestClient, domain_id, have_rclpy
 
 RATE = 1000  # Hz
 DURATION = 6.0  # s of sim time per run (a 5 s comfort window when the loop closes at once, 2 s at FIRST_FORCE_S)
@@ -352,7 +352,7 @@ def test_forces_are_the_skyhook_law_with_a_causal_delay(loops):
     sat = np.mean(np.abs(r["u"][:, 2:]) >= F_MAX)
     hist = {k: float(np.mean(d == k)) for k in range(0, 6)}
     print(
-        f"\nloop delay (steps of 1 ms): "
+        "\nloop delay (steps of 1 ms): "
         + ", ".join(f"{k}: {100 * v:.1f} %" for k, v in hist.items())
         + f", >5: {100 * np.mean(d > 5):.1f} %, unmatched {100 * np.mean(d < 0):.2f} %, "
         f"median {np.median(d[d >= 0]):.0f}, p99 {np.percentile(d[d >= 0], 99):.0f}; "

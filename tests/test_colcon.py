@@ -22,7 +22,6 @@ import sys
 from pathlib import Path
 
 import pytest
-
 from rosutil import REPO, domain_id, have_rclpy, ros_env
 
 pytestmark = [

@@ -15,8 +15,8 @@ import subprocess
 import numpy as np
 import pytest
 
-from flexride_ros.studies.comfort_input import comfort_of_input, read_signal
 from flexride_ros.solver.comfort import comfort_metrics
+from flexride_ros.studies.comfort_input import comfort_of_input, read_signal
 from flexride_ros.studies.toolkit import StudyError
 
 FS = 1000.0

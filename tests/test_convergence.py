@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 
 from bench.convergence import (
+    OUTPUTS,
     ROADS,
     TOL,
-    OUTPUTS,
     fem_reference,
     params_for,
     random_vehicles,

@@ -15,11 +15,9 @@ from __future__ import annotations
 import ipaddress
 import json
 import subprocess
-import sys
 import time
 
 import pytest
-
 from rosutil import PYTHON, REPO, domain_id, have_rclpy, ros_args, ros_env
 
 pytestmark = [

@@ -14,13 +14,11 @@ import numpy as np
 import pytest
 import scipy.linalg
 from scipy.integrate import solve_ivp
+from support import random_system, two_mass_system  # noqa: E402
 
 from flexride_ros.solver.discrete import DiscreteModel, discretize
 from flexride_ros.solver.stepper import Stepper
 from flexride_ros.solver.system import OutputMap, SecondOrderSystem
-
-from support import random_system, two_mass_system  # noqa: E402
-
 
 # ---- test systems -------------------------------------------------------------------------
 
@@ -135,7 +133,7 @@ def test_constant_input_is_exact():
 
 @pytest.mark.parametrize("seed", [3, 4])
 def test_linear_input_is_exact(seed):
-    """u = a + b t: z = z_p(t) + expm(A t) (z0 - z_p(0)) with the polynomial particular solution."""
+    """U = a + b t: z = z_p(t) + expm(A t) (z0 - z_p(0)) with the polynomial particular solution."""
     s, o = random_system(seed, n=4, m=2)
     dt = 0.02
     A, _, _ = ref_matrices(s)

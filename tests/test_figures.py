@@ -155,8 +155,8 @@ def test_frf_out_directory_form_still_works(tmp_path):
 
 @pytest.fixture(scope="module")
 def frf_fig(tmp_path_factory):
-    from flexride_ros.studies.toolkit import frf_study
     from flexride_ros.studies.support import pyplot
+    from flexride_ros.studies.toolkit import frf_study
 
     d = tmp_path_factory.mktemp("frf_fig")
     st = frf_study(paper(4), d, omega_max=3000.0, points=300, keep_figures=True)
@@ -205,9 +205,9 @@ def test_frf_phase_panel_is_np_angle_and_magnitude_is_h(frf_fig):
 
 
 def test_frf_natural_frequency_markers_are_not_grid_lines(frf_fig):
-    from flexride_ros.studies.figures import NATURAL_FREQUENCY_COLOR
     from flexride_ros.solver.analysis import natural_frequencies
     from flexride_ros.solver.model import build_model
+    from flexride_ros.studies.figures import NATURAL_FREQUENCY_COLOR
 
     st, fig = frf_fig
     f_nat = np.asarray(natural_frequencies(build_model(paper(4)))) / (2 * np.pi)
@@ -226,8 +226,8 @@ def test_frf_natural_frequency_markers_are_not_grid_lines(frf_fig):
 
 
 def test_frf_rad_s_axis_option(tmp_path):
-    from flexride_ros.studies.toolkit import frf_study
     from flexride_ros.studies.support import pyplot
+    from flexride_ros.studies.toolkit import frf_study
 
     st = frf_study(paper(2), tmp_path, omega_max=500.0, points=50, axis="rad_s", keep_figures=True)
     fig = st.figures["frf"]
@@ -240,8 +240,8 @@ def test_frf_rad_s_axis_option(tmp_path):
 
 def test_frf_both_wheels_equals_delayed_sum_and_is_bounded(tmp_path):
     from flexride_ros.solver.model import build_model
-    from flexride_ros.studies.toolkit import COMB_POINTS_PER_PERIOD, frf_study
     from flexride_ros.studies.support import pyplot
+    from flexride_ros.studies.toolkit import COMB_POINTS_PER_PERIOD, frf_study
 
     V = 20.0
     st = frf_study(
@@ -278,8 +278,8 @@ def test_frf_both_wheels_equals_delayed_sum_and_is_bounded(tmp_path):
 
 @pytest.fixture(scope="module")
 def bump_fig(tmp_path_factory):
-    from flexride_ros.studies.toolkit import compare_study
     from flexride_ros.studies.support import pyplot
+    from flexride_ros.studies.toolkit import compare_study
 
     d = tmp_path_factory.mktemp("bump")
     st = compare_study(
@@ -321,8 +321,8 @@ def test_bump_figure_shows_every_curve_on_its_own_scale(bump_fig):
 
 @pytest.fixture(scope="module")
 def iso_run(tmp_path_factory):
-    from flexride_ros.studies.toolkit import compare_study
     from flexride_ros.studies.support import pyplot
+    from flexride_ros.studies.toolkit import compare_study
 
     d = tmp_path_factory.mktemp("iso")
     st = compare_study(paper(4), "iso8608", d, duration=12.0, dt=2e-3, keep_figures=True)
@@ -397,10 +397,10 @@ def test_psd_figure_marks_the_wk_band_and_is_log_log(iso_run):
 
 
 def test_flexible_modes_option_reaches_the_model(tmp_path):
+    import json
+
     from flexride_ros.solver.frequencies import natural_frequencies
     from flexride_ros.solver.model import build_model
-
-    import json
 
     res = flexride(
         "modes", "--method", "system", "--count", "6", "--flexible-modes", "2", "--json"
@@ -488,8 +488,8 @@ def test_bad_option_in_a_real_process_has_no_traceback(tmp_path):
 def test_impulse_under_both_wheels_title_and_scale(tmp_path):
     """Both wheels: the title names them properly, and the y axis is scaled on the response
     outside the 0.3 s after EACH impulse (front at 0, rear at L/V), so the rigid curve is readable."""
-    from flexride_ros.studies.toolkit import SETTLE_S, compare_study
     from flexride_ros.studies.support import pyplot
+    from flexride_ros.studies.toolkit import SETTLE_S, compare_study
 
     st = compare_study(
         paper(2), "impulse", tmp_path, duration=1.5, input="both", speed=10.0, keep_figures=True

@@ -24,7 +24,6 @@ import subprocess
 import time
 
 import pytest
-
 from rosutil import PYTHON, REPO, NodeProcess, domain_id, have_rclpy, ros_env
 
 pytestmark = [

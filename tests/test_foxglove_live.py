@@ -29,10 +29,10 @@ psutil = pytest.importorskip("psutil")
 
 def full_model():
     """Paper vehicle with wheels, two seats and actuators (every kind of output)."""
+    from flexride_ros.config import load_preset
     from flexride_ros.solver.discrete import discretize
     from flexride_ros.solver.model import build_model
     from flexride_ros.solver.params import params_from_mapping, params_to_flat
-    from flexride_ros.config import load_preset
 
     flat = params_to_flat(load_preset("paper"))
     for c in ("front", "rear"):

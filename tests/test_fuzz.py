@@ -24,7 +24,6 @@ import math
 import os
 import re
 import tempfile
-import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -33,7 +32,9 @@ import yaml
 from hypothesis import HealthCheck, Phase, event, example, given, settings
 from hypothesis import strategies as st
 from hypothesis.errors import HypothesisException
+from mcaputil import mcap_bytes
 
+from flexride_ros.config import load_params
 from flexride_ros.solver import params as params_mod
 from flexride_ros.solver import road as road_mod
 from flexride_ros.solver import roadio
@@ -43,10 +44,8 @@ from flexride_ros.solver.params import (
     RideParams,
     params_from_mapping,
 )
-from flexride_ros.config import load_params
 from flexride_ros.solver.road import ROAD_KINDS, RoadConfigError, make_road_source
 from flexride_ros.solver.roadio import RoadFileError, read_profile_csv, read_road_file, read_table
-from mcaputil import mcap_bytes
 
 # Deeper runs off CI: FLEXRIDE_FUZZ_SCALE=20 multiplies every example budget;
 # FLEXRIDE_FUZZ_RANDOM=1 draws fresh random examples instead of the fixed derandomized ones.

@@ -22,15 +22,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from mcaputil import mcap_bytes
 
 from flexride_ros.cli.commands import main
+from flexride_ros.config import load_params, load_preset
 from flexride_ros.recording.paths import check_distinct, same_file
 from flexride_ros.solver import limits
 from flexride_ros.solver.checks import ValidationError, check_discrete, check_model, check_number
 from flexride_ros.solver.params import ParamsError
-from flexride_ros.config import load_params, load_preset
 
 REPO = Path(__file__).resolve().parents[1]
 NONFINITE = re.compile(r"(?<![A-Za-z_])(nan|inf|-inf|NaN|Inf|infinity)(?![A-Za-z_])")

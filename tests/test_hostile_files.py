@@ -19,11 +19,10 @@ import sys
 from pathlib import Path
 
 import pytest
+from test_hostile_cli import assert_one_line_error, run_cli
 
 from flexride_ros.recording.paths import claim_new_file, not_replaceable, output_path
 from flexride_ros.recording.table_stream import open_table_writer
-
-from test_hostile_cli import assert_one_line_error, run_cli
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -397,6 +396,7 @@ def test_only_the_listed_storage_files_are_read(tmp_path, recorded_bag):
     """An empty stray .mcap (or any file) beside the listed one is no part of the bag: the
     replay is the same as without it."""
     import shutil
+
     import numpy as np
 
     clean = tmp_path / "clean"

@@ -17,7 +17,6 @@ import subprocess
 
 import numpy as np
 import pytest
-
 from rosutil import PYTHON, REPO, NodeProcess, TestClient, domain_id, have_rclpy, ros_env
 
 pytestmark = [
@@ -368,8 +367,8 @@ def test_a_params_file_with_mixed_or_empty_lists_runs_the_node(tmp_path):
 def test_plain_and_ros_params_files_give_the_node_and_the_cli_the_same_parameters(tmp_path):
     """The node reads a plain mapping as the CLI does (issue 13, item 10): every form of the same
     values gives the node the same parameters (as it records them) and the CLI the same model."""
-    from flexride_ros.config import node_params as NP
     from flexride_ros.config import load_params
+    from flexride_ros.config import node_params as NP
 
     recorded, cli = {}, {}
     for name, text in PARAMS_FORMS.items():
@@ -942,7 +941,7 @@ def test_params_file_mistakes_of_every_node_are_one_line_exit_2(
 
 
 def _rcl_full_name(remaps: list[str]) -> str:
-    """rcl's full name of the node flexride_sim after ``remaps`` (RCLError if rcl refuses them)."""
+    """Rcl's full name of the node flexride_sim after ``remaps`` (RCLError if rcl refuses them)."""
     import rclpy
     from rclpy.context import Context
     from rclpy.node import Node

@@ -18,7 +18,6 @@ import re
 
 import numpy as np
 import pytest
-
 from rosutil import NodeProcess, TestClient, domain_id, have_rclpy
 
 pytestmark = [

@@ -21,16 +21,21 @@ pytest.importorskip("mcap_ros2")
 from mcap.reader import make_reader  # noqa: E402
 from mcap_ros2._dynamic import generate_dynamic, serialize_dynamic  # noqa: E402
 from mcap_ros2.decoder import DecoderFactory  # noqa: E402
-
-from flexride_ros.recording import mcap_recorder as mr  # noqa: E402
-from flexride_ros.recording import McapRecorder, RecordingError, read_messages  # noqa: E402
-
 from support import (  # noqa: E402
     RECORDER_STATIONS as STATIONS,
+)
+from support import (
     RECORDER_TOPICS as TOPICS,
+)
+from support import (
     recorder_output_names as output_names,
+)
+from support import (
     recorder_synthetic as synthetic,
 )
+
+from flexride_ros.recording import McapRecorder, RecordingError, read_messages  # noqa: E402
+from flexride_ros.recording import mcap_recorder as mr  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -16,7 +16,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from rosutil import PYTHON, REPO, NodeProcess, TestClient, domain_id, have_rclpy, ros_env
 
 pytestmark = [pytest.mark.ros, pytest.mark.skipif(not have_rclpy(), reason="rclpy not available")]
@@ -224,8 +223,8 @@ RCLPY_OWN_PARAMETERS = {"use_sim_time", "start_type_description_service"}
 
 def _rclpy_own_declaration(data: bytes) -> bool:
     """A serialized ParameterEvent that only declares rclpy's own parameters."""
-    from rclpy.serialization import deserialize_message
     from rcl_interfaces.msg import ParameterEvent
+    from rclpy.serialization import deserialize_message
 
     m = deserialize_message(data, ParameterEvent)
     names = {p.name for p in m.new_parameters}
@@ -798,10 +797,10 @@ def test_sqlite3_bag_replays_through_simulate(tmp_path):
     replays its road on the preset, equal to the batch solver on the same samples."""
     from rosbags.rosbag2 import StoragePlugin, Writer
 
+    from flexride_ros.config import load_preset
     from flexride_ros.solver.batch import simulate_batch
     from flexride_ros.solver.discrete import discretize
     from flexride_ros.solver.model import build_model
-    from flexride_ros.config import load_preset
 
     ts = _typestore()
     Float64 = ts.types["std_msgs/msg/Float64"]
@@ -850,7 +849,7 @@ def test_bad_bag_is_one_line_exit_2(tmp_path):
 
 @pytest.mark.slow
 def test_road_node_plays_a_bag_into_a_live_sim(tmp_path):
-    """road node (road.source mcap on a bag directory) -> sim (road.source topic): the sim
+    """Road node (road.source mcap on a bag directory) -> sim (road.source topic): the sim
     used the recorded road samples."""
     src = tmp_path / "src"
     proc = NodeProcess(

@@ -19,7 +19,6 @@ import time
 
 import numpy as np
 import pytest
-
 from rosutil import (
     NodeProcess,
     TestClient,
@@ -354,8 +353,9 @@ def _listening_tcp(pid: int) -> list[str]:
 def test_actuator_step_force_matches_batch_and_times_out(tmp_path):
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64
-    from flexride_ros.solver.batch import simulate_batch
+
     from flexride_ros.recording.mcap_reader import read_messages
+    from flexride_ros.solver.batch import simulate_batch
 
     path = tmp_path / "act.mcap"
     port = free_port()
@@ -478,6 +478,7 @@ def test_comfort_snapshots_equal_the_offline_meter(tmp_path):
     bag holds.  The node runs until the subscriber has seen the bump's (a 10 s run once ended
     before a loaded suite's subscriber had matched: 0 of 11 received)."""
     from std_msgs.msg import Float64MultiArray
+
     from flexride_ros.recording.mcap_reader import read_messages
     from flexride_ros.solver.batch import simulate_batch
     from flexride_ros.solver.comfort import RunningComfort
@@ -658,7 +659,7 @@ def _recording_disabled(diag):
 
 
 def _flushed_bounce(path) -> int:
-    """bounce messages readable in a growing MCAP so far (0 before the first flush)."""
+    """Bounce messages readable in a growing MCAP so far (0 before the first flush)."""
     try:
         return len(_times(path, ["bounce"]).get("bounce", []))
     except Exception:
@@ -892,7 +893,7 @@ def _tmpfs(path, size: str):
 
 @pytest.mark.ros
 def test_rerun_disk_full_reported_when_it_happens_and_the_rrd_not_listed(tmp_path):
-    """rerun's file writer only logs a full disk (its first write, a few s into the run or
+    """Rerun's file writer only logs a full disk (its first write, a few s into the run or
     later when the output child is behind, fills the 256 kB); the node sees it while running
     (log line, /diagnostics ERROR), stepping goes on, and after SIGINT the summary names the
     .rrd as failed, exit code 1."""
@@ -939,7 +940,7 @@ def test_rerun_disk_full_reported_when_it_happens_and_the_rrd_not_listed(tmp_pat
 
 @pytest.mark.ros
 def test_rerun_serve_on_a_busy_port_reported_at_start(tmp_path):
-    """rerun's gRPC server reports a busy port only in its own log: the node refuses it at
+    """Rerun's gRPC server reports a busy port only in its own log: the node refuses it at
     open (one error line, /diagnostics ERROR from the first report), steps on, exit code 1."""
     import socket
 
@@ -974,7 +975,7 @@ def test_rerun_serve_on_a_busy_port_reported_at_start(tmp_path):
 
 
 def test_with_message_info_gets_msg_and_info_under_both_executor_conventions():
-    """rclpy chooses the two-argument form from the signature; the SingleThreadedExecutor
+    """Rclpy chooses the two-argument form from the signature; the SingleThreadedExecutor
     calls ``cb(msg, info)``, rclpy 7.1's EventsExecutor ``cb((msg, info))``: both arrive."""
     from rclpy.subscription import Subscription
 

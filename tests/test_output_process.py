@@ -19,14 +19,18 @@ import pytest
 pytest.importorskip("mcap")
 pytest.importorskip("mcap_ros2")
 
-from flexride_ros.recording import McapRecorder, read_messages  # noqa: E402
-from flexride_ros.recording.output_process import OutputProcess  # noqa: E402
-
 from support import (  # noqa: E402
     RECORDER_STATIONS as STATIONS,
+)
+from support import (
     recorder_output_names as output_names,
+)
+from support import (
     recorder_synthetic as synthetic,
 )
+
+from flexride_ros.recording import McapRecorder, read_messages  # noqa: E402
+from flexride_ros.recording.output_process import OutputProcess  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 

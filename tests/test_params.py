@@ -4,6 +4,7 @@ import textwrap
 
 import pytest
 
+from flexride_ros.config import load_params, load_preset
 from flexride_ros.solver.params import (
     PRESETS,
     ParamsError,
@@ -12,7 +13,6 @@ from flexride_ros.solver.params import (
     params_to_flat,
     station_positions,
 )
-from flexride_ros.config import load_params, load_preset
 
 
 def write(tmp_path, text, name="p.yaml"):

@@ -9,7 +9,6 @@ import random
 
 import pytest
 import yaml
-
 from rosutil import domain_id, have_rclpy
 
 from flexride_ros.config.rcl_yaml import RclLoader, rcl_scalar
@@ -259,8 +258,8 @@ def test_several_sections_that_apply_are_merged_as_rcl_merges_them(tmp_path):
     from rclpy.context import Context
     from rclpy.node import Node
 
-    from flexride_ros.solver.params import flatten_params as _flatten
     from flexride_ros.config import read_params_file
+    from flexride_ros.solver.params import flatten_params as _flatten
 
     wild = "/**:\n  ros__parameters:\n    pa: 1\n    pb: 1\n    grp:\n      pc: 1\n"
     own = "/car/flexride_sim:\n  ros__parameters:\n    pa: 2\n    grp:\n      pd: 2\n"

@@ -38,7 +38,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import pytest
-
 from rosutil import REPO, domain_id, have_rclpy, ros_env
 
 pytestmark = [
@@ -357,10 +356,8 @@ def test_node_comfort_topic_is_the_offline_meter(readme_run):
     since the start. Its last message equals the offline metrics of the recorded accel_cg over
     the first n samples, for the n the meter had reached (it lags the message stamp by the
     output process's latency: searched over the 0.5 s before it), to 1e-6 relative."""
-    import numpy as np
-
-    from flexride_ros.studies.comfort_input import read_signal, recorded_comfort
     from flexride_ros.solver.comfort import comfort_metrics
+    from flexride_ros.studies.comfort_input import read_signal, recorded_comfort
 
     work, ran = readme_run
     assert all(r.returncode == 0 for r in ran), "a README block failed"

@@ -195,6 +195,7 @@ def test_nodes_try_sched_fifo_by_default_and_warn_once_when_refused(module, para
     import shutil
     import signal
     import time
+
     from rosutil import NodeProcess, domain_id, have_rclpy, ros_args, ros_env
 
     if not have_rclpy():
@@ -275,6 +276,7 @@ def test_an_in_process_skyhook_node_gives_the_threads_their_scheduling_back():
         pytest.skip("rclpy not installed")
     import rclpy
     from rclpy.context import Context
+
     from flexride_ros.ros.skyhook_node import SkyhookNode
 
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"

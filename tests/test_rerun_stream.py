@@ -15,10 +15,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from rosutil import free_port
 
 from flexride_ros.recording import RecordingError, RerunStreamer
 from flexride_ros.recording.rerun_stream import series_entity
-from rosutil import free_port
 
 RERUN = Path(sys.executable).with_name("rerun")
 STATIONS = np.linspace(0.0, 4.0, 9)
@@ -193,10 +193,10 @@ def test_write_rows_equals_write_and_partial_batches(tmp_path, batch, batch_s):
 
 def _full_model(tmp_path):
     """Paper vehicle with wheels, two seats and actuators: every kind of output."""
+    from flexride_ros.config import load_preset
     from flexride_ros.solver.discrete import discretize
     from flexride_ros.solver.model import build_model
     from flexride_ros.solver.params import params_from_mapping, params_to_flat
-    from flexride_ros.config import load_preset
 
     flat = params_to_flat(load_preset("paper"))
     for c in ("front", "rear"):
@@ -276,11 +276,11 @@ def test_rrd_and_mcap_of_one_run_agree(tmp_path):
     """The same run (paper vehicle, random road, 1 kHz) into MCAP and .rrd: mid-span
     deflection has every step in both, equal values, and the same spectral peak (<< 1 %)."""
     pytest.importorskip("mcap")
+    from flexride_ros.config import load_preset
     from flexride_ros.recording import McapRecorder, read_messages
     from flexride_ros.solver.batch import simulate_batch
     from flexride_ros.solver.discrete import discretize
     from flexride_ros.solver.model import build_model
-    from flexride_ros.config import load_preset
 
     model = build_model(load_preset("paper"))
     dm = discretize(model.system, model.outputs, 1e-3)

@@ -7,11 +7,11 @@ import pytest
 import scipy.linalg
 import scipy.signal
 
+from flexride_ros.config import load_preset
 from flexride_ros.solver.batch import simulate_batch
 from flexride_ros.solver.discrete import discretize
 from flexride_ros.solver.model import build_model
 from flexride_ros.solver.params import Corner, ModelOptions, RideParams, Suspension, Vehicle
-from flexride_ros.config import load_preset
 from flexride_ros.solver.rigid import rigid_frequencies
 
 CASES = {
@@ -25,7 +25,7 @@ CASES = {
 
 
 def lsim_reference(system, u: np.ndarray, dt: float) -> np.ndarray:
-    """bounce (z_cg) and pitch by scipy.signal.lsim with FOH, built here from M, C, K only.
+    """Bounce (z_cg) and pitch by scipy.signal.lsim with FOH, built here from M, C, K only.
 
     The damper input u' is removed with z~ = z - B1 u (B1 has no displacement rows, so the
     displacements are read directly from z~)."""

@@ -23,7 +23,6 @@ from flexride_ros.solver.road import (
     SmoothedStep,
     SpatialSource,
     TableSource,
-    TimeSource,
     make_road_source,
 )
 

@@ -16,7 +16,6 @@ import time
 
 import numpy as np
 import pytest
-
 from rosutil import (
     NodeProcess,
     TestClient,
@@ -40,10 +39,10 @@ NODE = "flexride_sim"
 
 
 def _model(overrides=None):
+    from flexride_ros.ros.messages import StateProjection
     from flexride_ros.solver.discrete import discretize
     from flexride_ros.solver.model import build_model
     from flexride_ros.solver.params import params_from_mapping
-    from flexride_ros.ros.messages import StateProjection
 
     model = build_model(params_from_mapping(dict(overrides or {})))
     dm = discretize(model.system, model.outputs, 1.0 / RATE)
@@ -188,6 +187,7 @@ def test_reset_service(sim):
 @pytest.mark.ros
 def test_diagnostics(sim):
     from diagnostic_msgs.msg import DiagnosticArray
+
     from flexride_ros.ros.messages import diagnostic_values
 
     got = []
@@ -309,7 +309,7 @@ def _assert_every_step_recorded_and_replayed(msgs, n_steps: int, rate_hz: int = 
 @pytest.mark.ros
 @pytest.mark.parametrize("executor", ["events", "single"])
 def test_timer_scheduler_records_every_step_with_either_executor(tmp_path, executor):
-    """scheduler = timer: the executor's wall timer runs the steps (timer.substeps per call)."""
+    """Scheduler = timer: the executor's wall timer runs the steps (timer.substeps per call)."""
     mcap_path = tmp_path / "timer.mcap"
     p = NodeProcess(
         "flexride_ros.ros.sim_node",
@@ -398,7 +398,7 @@ def test_sigterm_finishes_recording(tmp_path):
 
 @pytest.mark.ros
 def test_road_node_replays_mcap_into_sim(recorded):
-    """road node (mcap source, real time, looping) -> sim node (topic source): every nonzero
+    """Road node (mcap source, real time, looping) -> sim node (topic source): every nonzero
     front and rear input the sim used is one of the recorded samples.
 
     The recording is 1 s of a 50 mm bump passing the front axle and then the rear one, 50 ms
@@ -503,6 +503,7 @@ def test_cdr_encoders_round_trip():
     from rclpy.serialization import deserialize_message, serialize_message
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64, Float64MultiArray
+
     from flexride_ros.ros import messages as M
 
     for label, n in (("station", 11), ("point", 1), ("point", 3)):
@@ -540,6 +541,7 @@ def test_beam_marker_cdr_equals_rclpy_serialization(n, frame):
     (Not byte for byte: rclpy leaves CDR alignment padding uninitialized.)"""
     from rclpy.serialization import deserialize_message, serialize_message
     from visualization_msgs.msg import Marker
+
     from flexride_ros.ros import messages as M
 
     x = np.linspace(2.5, -2.5, n)
@@ -611,6 +613,7 @@ def test_two_wakers_run_every_step_when_one_stalls_near_the_end(stall_at):
     """A waker stalled inside a step near the end (holding the step lock): the other must not
     end the run early; all n steps run, each exactly once, in order."""
     import rclpy
+
     from flexride_ros.ros import parameters as P
     from flexride_ros.ros import sim_node as S
 
@@ -651,8 +654,10 @@ def test_two_wakers_run_every_step_when_one_stalls_near_the_end(stall_at):
 @pytest.mark.ros
 def test_make_executor_events_single_and_the_fallback_when_events_is_missing(monkeypatch):
     import sys as _sys
+
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
+
     from flexride_ros.ros import parameters as P
     from flexride_ros.ros import sim_node as S
 
@@ -711,6 +716,7 @@ def test_invalid_startup_parameters_one_line_exit_2(module, args, needle):
     is one line naming the parameter and exit code 2, for the sim and the road node alike."""
     import subprocess
     import sys
+
     from rosutil import REPO, ros_env
 
     res = subprocess.run(

@@ -22,17 +22,22 @@ from mcap.reader import make_reader  # noqa: E402
 from rosbags.highlevel import AnyReader  # noqa: E402
 from rosbags.rosbag2 import Reader  # noqa: E402
 from rosbags.typesys import Stores, get_typestore  # noqa: E402
+from support import (  # noqa: E402
+    RECORDER_STATIONS as STATIONS,
+)
+from support import (
+    RECORDER_TOPICS as TOPICS,
+)
+from support import (
+    recorder_output_names as output_names,
+)
+from support import (
+    recorder_synthetic as synthetic,
+)
 
 from flexride_ros.recording import McapRecorder, read_messages  # noqa: E402
 from flexride_ros.recording import rosbag2 as rb  # noqa: E402
 from flexride_ros.recording.bag_reader import read_bag  # noqa: E402
-
-from support import (  # noqa: E402
-    RECORDER_STATIONS as STATIONS,
-    RECORDER_TOPICS as TOPICS,
-    recorder_output_names as output_names,
-    recorder_synthetic as synthetic,
-)
 
 T0_NS = 1_765_000_000_123_456_789  # a wall-clock stamp (Dec 2025), not 1970
 N = 400
@@ -566,9 +571,9 @@ def test_writer_killed_bag_without_metadata_is_recovered_by_reindex(tmp_path):
 def test_recorded_ride_params_and_their_differences(tmp_path):
     """The solver keys of a bag's parameters build the RideParams the run used; the node's
     own keys are ignored; the differences to a preset are exactly the changed keys."""
+    from flexride_ros.config import load_preset
     from flexride_ros.recording.bag_reader import differing_parameters, recorded_ride_params
     from flexride_ros.solver.params import params_to_flat
-    from flexride_ros.config import load_preset
 
     preset = load_preset("paper")
     flat = dict(params_to_flat(preset))
@@ -589,12 +594,12 @@ def test_replay_with_the_recorded_parameters_reproduces_the_run(tmp_path):
     """A run with a non-default stiffness, recorded as a bag; reading the bag back (road and
     parameters, nothing else given) and simulating again gives the recorded bounce to 1e-9
     of its peak, while the preset's parameters do not."""
+    from flexride_ros.config import load_preset
     from flexride_ros.recording.bag_reader import differing_parameters, recorded_ride_params
     from flexride_ros.solver.batch import simulate_batch
     from flexride_ros.solver.discrete import discretize
     from flexride_ros.solver.model import build_model
     from flexride_ros.solver.params import params_from_mapping, params_to_flat
-    from flexride_ros.config import load_preset
 
     preset = load_preset("paper")
     flat = dict(params_to_flat(preset))
@@ -651,7 +656,7 @@ def test_replay_with_the_recorded_parameters_reproduces_the_run(tmp_path):
 
 
 def test_qos_from_rclpy_profiles():
-    """rclpy profiles as the node's publishers hold them, in rosbag2's version-9 spelling."""
+    """Rclpy profiles as the node's publishers hold them, in rosbag2's version-9 spelling."""
     qos = pytest.importorskip("rclpy.qos")
     from rclpy.duration import Duration
 

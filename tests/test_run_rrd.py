@@ -11,11 +11,9 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
-
 from rosutil import REPO, domain_id, have_rclpy, ros_env
 
 pytestmark = [pytest.mark.ros, pytest.mark.skipif(not have_rclpy(), reason="needs rclpy")]

@@ -22,8 +22,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from flexride_ros.solver.params import ParamsError
 from flexride_ros.config import load_params
+from flexride_ros.solver.params import ParamsError
 from flexride_ros.solver.road import RoadConfigError, make_road_source
 from flexride_ros.solver.roadio import RoadFileError, read_profile_csv, read_road_file, read_table
 

@@ -8,15 +8,14 @@ import dataclasses
 
 import numpy as np
 import pytest
+from support import WHEELS
 
+from flexride_ros.config import load_preset
 from flexride_ros.solver import (
-    BatchResult,
     DiscreteModel,
-    OutputMap,
     RideModel,
     RideStateSpace,
     RoadTable,
-    SecondOrderSystem,
     Stepper,
     analysis,
     build_model,
@@ -30,11 +29,7 @@ from flexride_ros.solver import (
     sine_response,
     state_space,
 )
-from flexride_ros.config import load_preset
-
 from flexride_ros.solver.params import ModelOptions
-
-from support import WHEELS
 
 DT = 1e-3
 

@@ -32,6 +32,7 @@ import numpy as np
 import pytest
 import scipy.integrate
 
+from flexride_ros.config import load_preset
 from flexride_ros.solver import (
     build_model,
     comfort_metrics,
@@ -42,7 +43,6 @@ from flexride_ros.solver import (
     params_from_mapping,
     simulate_batch,
 )
-from flexride_ros.config import load_preset
 from flexride_ros.solver.spectral import SpectralResult, spectral_response
 
 WHEELS = {

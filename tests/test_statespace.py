@@ -8,6 +8,7 @@ import json
 import numpy as np
 import pytest
 import scipy.signal
+from support import WHEELS
 
 from flexride_ros.solver.batch import simulate_batch
 from flexride_ros.solver.discrete import discretize
@@ -15,11 +16,9 @@ from flexride_ros.solver.model import build_model
 from flexride_ros.solver.params import params_from_mapping
 from flexride_ros.solver.statespace import export_state_space, load_state_space, state_space
 
-from support import WHEELS
-
 
 def lsim_exported(ss, t, u, z0=None):
-    """y = lsim(A, B, C, D) + E u' (left difference of u, the solver's convention)."""
+    """Y = lsim(A, B, C, D) + E u' (left difference of u, the solver's convention)."""
     x0 = np.zeros(len(ss["A"])) if z0 is None else z0 - ss["B1"] @ u[0]
     _, y, _ = scipy.signal.lsim(
         scipy.signal.StateSpace(ss["A"], ss["B"], ss["C"], ss["D"]), u, t, X0=x0

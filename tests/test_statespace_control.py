@@ -18,8 +18,8 @@ import scipy.signal
 
 control = pytest.importorskip("control")
 
-from flexride_ros.solver import build_model, discretize, simulate_batch, state_space  # noqa: E402
 from flexride_ros.config import load_preset  # noqa: E402
+from flexride_ros.solver import build_model, discretize, simulate_batch, state_space  # noqa: E402
 from flexride_ros.solver.params import ModelOptions  # noqa: E402
 
 W1, W2 = 2 * np.pi * 1.1, 2 * np.pi * 3.7  # rad/s, road harmonics
@@ -140,7 +140,7 @@ def test_lsim_of_to_scipy_equals_simulate_batch(model):
 
 
 def test_lsim_of_the_velocity_form_equals_python_control(model):
-    """scipy and python-control take the same arrays and agree (the same FOH algorithm)."""
+    """Scipy and python-control take the same arrays and agree (the same FOH algorithm)."""
     dt = 5e-4
     t, u, du = _roads(model, dt)
     ssv = state_space(model, velocity_inputs=True)
@@ -151,8 +151,9 @@ def test_lsim_of_the_velocity_form_equals_python_control(model):
 
 
 def test_velocity_form_of_an_actuated_model_keeps_the_force_inputs():
-    from flexride_ros.solver import params_from_mapping
     from support import WHEELS
+
+    from flexride_ros.solver import params_from_mapping
 
     m = build_model(params_from_mapping({**WHEELS, "actuators.enabled": True}))
     ssv = state_space(m, velocity_inputs=True)

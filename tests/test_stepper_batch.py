@@ -12,13 +12,12 @@ import tracemalloc
 
 import numpy as np
 import pytest
+from support import random_system, two_mass_system
 
 from flexride_ros.solver.batch import modal_decomposition, simulate_batch
 from flexride_ros.solver.discrete import discretize
 from flexride_ros.solver.stepper import Stepper
 from flexride_ros.solver.system import OutputMap, SecondOrderSystem
-
-from support import random_system, two_mass_system
 
 
 def stepper_outputs(dm, u, z0=None):
@@ -349,7 +348,8 @@ def test_batch_out_buffer():
         simulate_batch(dm, u, out=np.zeros((100, 7)))
 
 
-from hypothesis import given, settings, strategies as st_
+from hypothesis import given, settings
+from hypothesis import strategies as st_
 
 
 @settings(max_examples=15, deadline=None)

@@ -14,6 +14,8 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
+from flexride_ros.config import load_preset
+from flexride_ros.recording.table_stream import open_table_writer, round_significant
 from flexride_ros.solver import (
     build_model,
     discretize,
@@ -21,9 +23,7 @@ from flexride_ros.solver import (
     params_from_mapping,
     simulate_batch,
 )
-from flexride_ros.config import load_preset
 from flexride_ros.solver.streaming import iter_simulate, road_steps, simulate_chunked
-from flexride_ros.recording.table_stream import open_table_writer, round_significant
 
 WHEELS = {
     "wheels.front.mass": 45.0,

@@ -65,8 +65,8 @@ def test_road_profile_is_written_and_reproducible(tmp_path):
 
 
 def test_road_time_domain_rear_is_delayed_front_and_simulate_reads_it(tmp_path):
-    from flexride_ros.solver.model import build_model
     from flexride_ros.config import load_preset
+    from flexride_ros.solver.model import build_model
 
     out = tmp_path / "road_t.csv"
     V, rate = 10.0, 1000.0
@@ -174,8 +174,8 @@ def test_comfort_rejects_non_uniform_time(tmp_path):
 
 
 def test_plot_modes_overlays_analytical_and_fem(tmp_path):
-    from flexride_ros.solver.analytical import mode_shapes
     from flexride_ros.config import load_preset
+    from flexride_ros.solver.analytical import mode_shapes
     from flexride_ros.studies.toolkit import plot_modes
 
     p = load_preset("paper")
@@ -215,9 +215,9 @@ def test_modes_cli_plot(tmp_path):
 
 
 def test_frf_cli_writes_direct_h(tmp_path):
+    from flexride_ros.config import load_preset
     from flexride_ros.solver.analysis import frf
     from flexride_ros.solver.model import build_model
-    from flexride_ros.config import load_preset
 
     flexride(
         "frf", "--plot", "--preset", "paper", "--points", "60", "--paper-method", "--out", tmp_path
@@ -277,11 +277,12 @@ def test_compare_cli_writes_png_and_csv(tmp_path, excitation, extra):
 
 def test_sine_steady_state_matches_frf():
     """Time stepping and the direct H(jw) agree on the steady-state amplitude (within 1 %)."""
+    import tempfile
+
+    from flexride_ros.config import load_preset
     from flexride_ros.solver.analysis import frf
     from flexride_ros.solver.model import build_model
-    from flexride_ros.config import load_preset
     from flexride_ros.studies.toolkit import compare_study
-    import tempfile
 
     p = load_preset("paper")
     with tempfile.TemporaryDirectory() as d:
@@ -317,8 +318,8 @@ def _table_rows(md: str, title: str) -> list[list[str]]:
 
 
 def test_report_tables_agree_with_analytical(tmp_path):
-    from flexride_ros.solver.analytical import beam_frequencies as natural_frequencies
     from flexride_ros.config import load_preset
+    from flexride_ros.solver.analytical import beam_frequencies as natural_frequencies
 
     flexride("report", "--preset", "paper", "--out", tmp_path, "--quick")
     md = (tmp_path / "report.md").read_text()

@@ -365,9 +365,7 @@ def test_time_metrics_against_an_independent_computation():
     front, rear = src.sample(t)
     np.testing.assert_array_equal(rear, src.front(t - model.wheelbase / 15.0))
     # an independent integration: the real-time Stepper, one step at a time (not simulate_batch)
-    from flexride_ros.solver import Stepper
-
-    from flexride_ros.solver import simulate_batch
+    from flexride_ros.solver import Stepper, simulate_batch
 
     u = np.column_stack([front, rear])
     stepper = Stepper(dm, u0=u[0])
@@ -764,7 +762,6 @@ def test_a_huge_grid_num_is_refused_before_any_value_is_made():
     limit was checked; it is refused at once, naming num, in bounded memory (a peak resident
     size below 200 MB, imports included)."""
     import subprocess
-    import sys
 
     # VmHWM: this process's peak resident size (ru_maxrss would carry the forking parent's)
     code = (
@@ -795,9 +792,9 @@ def test_a_scheduler_address_that_is_no_dask_scheduler_is_one_line_in_bounded_ti
     --scheduler, exit 2, within CONNECT_TIMEOUT_S and a margin."""
     import socket
     import subprocess
-    import sys
     import threading
     import time
+
     from flexride_ros.sweep.execute import CONNECT_TIMEOUT_S
 
     srv = socket.socket()

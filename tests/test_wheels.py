@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 import scipy.signal
+from support import WHEELS, bump_and_random_road, lsim_second_order, rel_l2  # noqa: E402
 
 from flexride_ros.solver import fem
 from flexride_ros.solver.batch import simulate_batch
@@ -22,8 +23,6 @@ from flexride_ros.solver.model import build_model
 from flexride_ros.solver.params import ParamsError, params_from_mapping
 from flexride_ros.solver.rigid import rigid_frequencies
 from flexride_ros.solver.stepper import Stepper
-
-from support import WHEELS, lsim_second_order, bump_and_random_road, rel_l2  # noqa: E402
 
 
 def P(**kw):

@@ -8,7 +8,6 @@ import sys
 from pathlib import Path
 
 import pytest
-
 from rosutil import domain_id, ros_env
 
 pytest.importorskip("mcap")

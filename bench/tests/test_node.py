@@ -15,7 +15,6 @@ import time
 
 import numpy as np
 import pytest
-
 from rosutil import REPO, domain_id, have_rclpy, ros_env
 
 from bench.node import CpuFloor, floor_stats, sleep_loop_baseline
@@ -152,6 +151,7 @@ def test_redundant_stepping_processes_run_each_step_once_in_order():
     Each step is done exactly once, in order: the shared state at the end equals one stepper
     run over the same road."""
     import numpy as np
+
     from bench.redundant import road_m, run_redundant
     from flexride_ros.solver.discrete import discretize
     from flexride_ros.solver.model import build_model

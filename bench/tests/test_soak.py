@@ -26,9 +26,9 @@ import sys
 
 import numpy as np
 import pytest
+from rosutil import REPO, domain_id, have_rclpy, ros_env
 
 from bench import soak
-from rosutil import REPO, domain_id, have_rclpy, ros_env
 
 CI_DURATION = 30.0
 CI_MAX_SLOPE_MB_H = 150.0

@@ -419,10 +419,10 @@ _FS_ERRNOS = {
 
 def known_errors() -> tuple[type[BaseException], ...]:
     """The user-input error types of the package (each prints as one line)."""
+    from flexride_ros.recording.paths import OutputRefused
     from flexride_ros.solver.params import ParamsError
     from flexride_ros.solver.road import RoadConfigError
     from flexride_ros.solver.roadio import RoadFileError
-    from flexride_ros.recording.paths import OutputRefused
     from flexride_ros.studies.toolkit import StudyError
     from flexride_ros.sweep.execute import SweepRunError
     from flexride_ros.sweep.spec import SpecError

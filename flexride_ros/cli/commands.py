@@ -141,7 +141,7 @@ def _road_options(items: Sequence[str]) -> dict:
 
 
 def _simulate_params(args: argparse.Namespace, run, notes: list[str]):
-    """simulate's RideParams: for a recorded run (``run`` from read_bag) the recorded ones
+    """Simulate's RideParams: for a recorded run (``run`` from read_bag) the recorded ones
     unless --params/--preset is given (then the keys that differ are printed); else as
     every command (--preset/--params, then --model/--flexible-modes). What it has to say goes to
     ``notes``, printed once the run succeeded (an error stays the only line on stderr)."""
@@ -196,13 +196,13 @@ def _simulate_params(args: argparse.Namespace, run, notes: list[str]):
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     """Stream the model over a road file or a generated road into --out (:mod:`flexride_ros.studies.simulate_file`)."""
-    from flexride_ros.studies.simulate_file import select_columns, simulate_to_file
+    from flexride_ros.recording.table_stream import SUFFIXES
     from flexride_ros.solver.discrete import discretize
     from flexride_ros.solver.model import build_model
     from flexride_ros.solver.road import RoadConfigError, TableSource, make_road_source
     from flexride_ros.solver.roadio import read_road_file
     from flexride_ros.solver.streaming import road_steps
-    from flexride_ros.recording.table_stream import SUFFIXES
+    from flexride_ros.studies.simulate_file import select_columns, simulate_to_file
 
     run, notes = None, []
     if args.road and not args.road_opt:

@@ -41,8 +41,8 @@ def load_params_from_args(args: argparse.Namespace, **overrides):
     re-validated through the mapping path so overrides get the same checks as a file."""
     from dataclasses import replace
 
-    from flexride_ros.solver.params import params_from_mapping, params_to_flat
     from flexride_ros.config.params_file import load_params, load_preset
+    from flexride_ros.solver.params import params_from_mapping, params_to_flat
 
     if getattr(args, "params", None):
         params = load_params(args.params, allowed_extra=node_keys())

@@ -96,9 +96,9 @@ def cmd_road(args: argparse.Namespace) -> int:
 
 def cmd_comfort(args: argparse.Namespace) -> int:
     """ISO 2631-1 metrics of one column of a uniformly sampled time table or a recorded run."""
-    from flexride_ros.studies.comfort_input import comfort_of_input
-
     import numpy as np
+
+    from flexride_ros.studies.comfort_input import comfort_of_input
 
     with np.errstate(
         over="ignore", invalid="ignore"

@@ -17,7 +17,6 @@ import math
 from dataclasses import dataclass
 from typing import Any, Iterable, Mapping
 
-
 #: the longest string parameter value taken (characters)
 MAX_STR_CHARS = 4096
 

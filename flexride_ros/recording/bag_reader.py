@@ -386,8 +386,8 @@ def recorded_ride_params(run: RecordedRun, source: str = "<bag>") -> Any:
     (``vehicle.*``, ``suspension.*``, ``model.*``, ...; the node's own parameters ignored),
     validated as a params file would be; None if the bag has no parameters.
     Raises :class:`~flexride_ros.solver.params.ParamsError` naming ``source``."""
-    from ..solver.params import params_from_mapping, params_to_flat
     from ..config.params_file import load_preset
+    from ..solver.params import params_from_mapping, params_to_flat
 
     if not run.parameters:
         return None

@@ -61,9 +61,9 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
+from ..solver.names import state_joint_names
 from .cdr import CdrLayout, JointStateFields
 from .mcap_recorder import CdrLayouts, RecordingError, ros2msg_definition
-from ..solver.names import state_joint_names
 
 __all__ = [
     "FOXGLOVE_MODES",

@@ -55,10 +55,10 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from .paths import NOFOLLOW
 from .cdr import CdrLayouts
 from .mcap_prefix import complete_prefix_length
 from .mcap_reader import read_messages
+from .paths import NOFOLLOW
 from .ros2msg import ros2msg_definition
 from .step_messages import (
     ACTUATOR_TOPICS,

@@ -17,7 +17,6 @@ from typing import IO
 
 from flexride_ros.solver.roadio import not_a_file_to_read
 
-
 #: how each front end asks to replace an existing output file (named in the refusal)
 REPLACE_HINT = {"node": "-p replace:=true", "cli": "--replace"}
 

@@ -74,8 +74,8 @@ from urllib.parse import urlparse
 
 import numpy as np
 
-from .paths import NOFOLLOW
 from .mcap_recorder import RecordingError
+from .paths import NOFOLLOW
 
 __all__ = ["RERUN_MODES", "RerunStreamer", "DEFAULT_URL", "series_entity"]
 

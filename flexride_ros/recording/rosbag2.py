@@ -39,9 +39,9 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import yaml
 
-from .paths import special_kind
 from .ament_share import share_dirs
 from .mcap_prefix import LimitedReader, complete_prefix_length
+from .paths import special_kind
 
 __all__ = [
     "METADATA_VERSION",

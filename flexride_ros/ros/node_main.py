@@ -169,8 +169,8 @@ def check_params_files(args: Sequence[str] | None, node_name: str) -> list[tuple
     rcl never parses the user's YAML itself (it refuses plain mappings and mixed-type lists).
     """
     from ..config import node_params as NP
-    from ..solver.params import ParamsError
     from ..config.params_file import load_params, read_params_file
+    from ..solver.params import ParamsError
 
     # the node's name and namespace after remaps, as rcl takes them: the first __node (or
     # __name) rule that is global or names this node, then the first __ns rule that is global
@@ -370,7 +370,7 @@ def run_node(
     except invalid as e:
         print(f"{name}: invalid parameters: {e}", file=stream, flush=True)
         code = 2
-    except RCLError as e:
+    except RCLError:
         if rclpy.ok():
             raise
         # the context shut down under the node being made (rclpy's SIGINT handler): a stop

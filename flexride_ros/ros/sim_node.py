@@ -159,7 +159,8 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.clock import Clock as RosClock, ClockType
+from rclpy.clock import Clock as RosClock
+from rclpy.clock import ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
@@ -183,6 +184,7 @@ from ..solver.comfort import low_rate_reason
 from ..solver.params import ParamsError
 from . import messages as M
 from . import parameters as P
+from .checked_parameters import CheckedParameters
 from .node_main import (
     guard_clock_subscription,
     make_executor,
@@ -190,7 +192,6 @@ from .node_main import (
     run_node,
     with_message_info,
 )
-from .checked_parameters import CheckedParameters
 from .own_topics import OwnTopics
 from .polled_inputs import PolledInputs
 from .step_publisher import RecordedPublisher, StepPublisher

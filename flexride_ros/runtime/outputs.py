@@ -29,8 +29,8 @@ from urllib.parse import urlparse
 
 import numpy as np
 
-from ..recording.paths import claim_new_file, output_path
 from ..recording.foxglove_live import beyond_loopback, foxglove_spec
+from ..recording.paths import claim_new_file, output_path
 
 #: period of the watch thread's file-system checks (s)
 WATCH_PERIOD_S = 0.25

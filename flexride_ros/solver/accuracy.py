@@ -195,6 +195,7 @@ def _mode_responses(p, model, j: np.ndarray) -> list[tuple[np.ndarray, np.ndarra
     free-free mode ``j[i]`` to bounce, pitch, deflection_mid under the model's suspension forces,
     ``ref`` (3,) the L2 norms of the model's own outputs."""
     import scipy.signal  # deferred: importing scipy.signal takes ~0.6 s
+
     from .batch import simulate_batch
     from .discrete import discretize
 

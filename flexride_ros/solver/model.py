@@ -54,11 +54,11 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg
 
+from .accuracy import automatic_flexible_modes, warn_if_inaccurate
 from .analytical import beam_frequencies, chordless_basis
 from .beam import ChordlessBasis
 from .discrete import DiscreteModel, discretize
 from .fem import fem_chordless_basis
-from .accuracy import automatic_flexible_modes, warn_if_inaccurate
 from .names import names_summary, state_joint_names  # noqa: F401 - state_joint_names: public here too
 
 #: Bending bases: chordless analytical bending modes, the same plus the chordless parts

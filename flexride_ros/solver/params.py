@@ -45,7 +45,7 @@ class Vehicle:
 
     @property
     def mass_per_length(self) -> float:
-        """rho A (kg/m)."""
+        """Rho A (kg/m)."""
         return self.mass / self.length
 
 

@@ -49,7 +49,6 @@ from .checks import ValidationError, check_road_values
 from .road_profiles import (
     ISO8608_GD0,
     ISO8608_N0,
-    MAX_ISO_SAMPLES,
     MAX_SETTING,
     MIN_POSITIVE,
     Chirp,
@@ -65,7 +64,6 @@ from .road_profiles import (
 )
 from .road_profiles import check_interpolable as _check_slopes
 from .road_profiles import require as _require
-
 
 __all__ = [
     "RoadConfigError",

@@ -90,7 +90,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 
 __all__ = [
     "WeightingParameters",
@@ -444,8 +443,6 @@ def weighting_filter(weighting: str, fs_hz: float) -> np.ndarray:
     invariance for the roll-off); magnitude within 0.05 % of
     :func:`weighting_response` from 0.5 to 80 Hz at 1 kHz.
     """
-    import scipy.signal  # deferred: importing scipy.signal takes ~0.6 s
-
     p = weighting_parameters(weighting)
     fs = check_rate_hz(fs_hz)
     return design_sos(p.name, fs).copy()

@@ -16,7 +16,6 @@ import numpy as np
 
 from flexride_ros.solver.names import NamedColumns
 from flexride_ros.studies.support import (
-    DPI,
     EXCITATIONS,
     PAPER_MODES,
     SETTLE_S,
@@ -28,13 +27,11 @@ from flexride_ros.studies.support import (
     out_dir_path,
     paper_method_quietly,
     progress,
-    pyplot,
     rigid_counterpart,
     save_figure,
     simulate,
     write_csv,
 )
-
 
 # ---------------------------------------------------------------------------- time responses (Fig. 6-7)
 
@@ -64,9 +61,9 @@ def _road_input(
     from flexride_ros.solver.road import (
         HalfSineBump,
         Iso8608Profile,
+        Sine,
         SpatialSource,
         TimeSource,
-        Sine,
     )
 
     info: dict[str, Any] = {"speed_mps": speed, "rear_delay_s": wheelbase / speed}

@@ -28,8 +28,8 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from . import toolkit as studies
 from ..recording.paths import NewOutput, check_new_output
+from . import toolkit as studies
 
 __all__ = ["build_report", "PAPER_TABLE1", "PAPER_TABLE2"]
 
@@ -143,10 +143,10 @@ class ReportData:
 
 def compute_tables(params, el_ref: int, preset: str | None, quick: bool, out: Path) -> ReportData:
     """Tables 1-2 and the rigid model's frequencies of ``params`` (no studies run yet)."""
-    from flexride_ros.solver.frequencies import natural_frequencies
-    from flexride_ros.solver.model import build_model
     from flexride_ros.config.params_file import load_preset
     from flexride_ros.solver.analysis import paper_rigid_model
+    from flexride_ros.solver.frequencies import natural_frequencies
+    from flexride_ros.solver.model import build_model
 
     flex = build_model(studies.flexible_counterpart(params))
     rig = load_preset("rig")

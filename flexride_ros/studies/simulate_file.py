@@ -17,9 +17,9 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from flexride_ros.recording.table_stream import open_table_writer
 from flexride_ros.solver.discrete import DiscreteModel
 from flexride_ros.solver.streaming import iter_simulate, road_chunks
-from flexride_ros.recording.table_stream import open_table_writer
 
 __all__ = ["ROAD_COLUMNS", "available_columns", "select_columns", "simulate_to_file", "RunSummary"]
 

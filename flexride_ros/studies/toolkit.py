@@ -33,10 +33,8 @@ import numpy as np
 
 from flexride_ros.studies.compare import compare_study, fem_check  # noqa: F401 (re-exported)
 from flexride_ros.studies.support import (
-    DPI,
     EXCITATIONS,
     PAPER_MODES,
-    SETTLE_S,
     Study,  # noqa: F401 (report)
     StudyError,
     accel_output,

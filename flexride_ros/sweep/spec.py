@@ -41,8 +41,8 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 import yaml
 
-from flexride_ros.solver import ParamsError, comfort_metrics, params_from_mapping
 from flexride_ros.config.params_file import load_params, load_preset
+from flexride_ros.solver import ParamsError, comfort_metrics, params_from_mapping
 from flexride_ros.solver.params import PRESETS, SOLVER_KEYS, params_to_flat
 
 from .metrics import METRICS, check_metrics

@@ -226,7 +226,6 @@ class OutLock:
 def read_results(out: str | os.PathLike):
     """The results so far (file + parts), one row per case_id (first wins), or None."""
     import pyarrow as pa
-    import pyarrow.compute as pc
 
     out = Path(out)
     tables = ([_read_one(out)] if out.exists() else []) + [_read_one(p) for p in _part_files(out)]
