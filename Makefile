@@ -5,7 +5,7 @@ VPY := $(VENV)/bin/python
 STAMP := $(VENV)/.setup-stamp
 DURATION ?= 30
 
-.PHONY: setup run test test-fast test-solver bench bench-node soak clean
+.PHONY: setup run test test-fast test-solver lint format bench bench-node soak clean
 
 # Idempotent: re-runs pip only when the requirement files or setup.py change.
 setup: $(STAMP)
@@ -49,6 +49,15 @@ test-fast: setup
 # The tests without DDS.
 test-solver: setup
 	$(call two_phase,not ros,tests,yes)
+
+# The linter and the formatter (ruff; settings in ruff.toml). .ci/run runs lint before the tests.
+lint: setup
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+
+format: setup
+	$(VENV)/bin/ruff format .
+	$(VENV)/bin/ruff check --fix .
 
 # Solver benchmark (stepper us/step, batch steps/s against scipy lsim): bench/solver.py.
 bench: setup
