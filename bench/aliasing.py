@@ -232,14 +232,14 @@ def cost() -> int:
         st = Stepper(dm, u0=u[0])
         fr, rr = [float(x) for x in u[:20_000, 0]], [float(x) for x in u[:20_000, 1]]
 
-        def steps():
+        def steps(st=st, fr=fr, rr=rr):
             for a, b in zip(fr, rr):
                 st.step(a, b)
 
         res[mode] = (
             best(steps) / 20_000 * 1e6,
-            best(lambda: simulate_batch(dm, u)),
-            best(lambda: simulate_batch(dm, u, names=[OUTPUT])),
+            best(lambda dm=dm: simulate_batch(dm, u)),
+            best(lambda dm=dm: simulate_batch(dm, u, names=[OUTPUT])),
         )
         print(
             f"  {mode:<8} Stepper.step {res[mode][0]:6.2f} us   simulate_batch 60 s all outputs {res[mode][1]:6.3f} s"

@@ -214,10 +214,16 @@ def fem_reference(params, elements: int) -> tuple[SecondOrderSystem, OutputMap]:
     _, Phi = fem_modes(params.vehicle, params.suspension, elements, nb)
     T = np.eye(N)
     T[:nb, :nb] = Phi / np.sqrt(params.vehicle.mass)  # Phi^T M Phi = m I -> I
-    tr = lambda A: T.T @ A @ T
+
+    def tr(A):
+        return T.T @ A @ T
+
     names = tuple(f"xi_{i}" for i in range(nb)) + tuple(f"z_wheel_{c}" for c in corners)
     sysm = SecondOrderSystem(tr(M), tr(C), tr(K), T.T @ K_in, T.T @ C_in, names)
-    pad = lambda A: np.pad(A, ((0, 0), (0, N - nb))) @ T
+
+    def pad(A):
+        return np.pad(A, ((0, 0), (0, N - nb))) @ T
+
     outs = OutputMap(o0.names, pad(o0.Cq), pad(o0.Cv), pad(o0.Ca), o0.Du, o0.Ddu, units=o0.units)
     return sysm, outs
 

@@ -249,11 +249,10 @@ def verdict(res: SoakResult, *, max_slope_mb_h: float, max_drift_s: float) -> li
 
 def parse_summary(text: str) -> dict[str, Any] | None:
     """Steps, sim time, wall time, achieved rate, overruns and error of the node's summary."""
-    m = None
-    for m in _SUMMARY_RE.finditer(text):
-        pass
-    if m is None:
+    matches = list(_SUMMARY_RE.finditer(text))
+    if not matches:
         return None
+    m = matches[-1]  # the last summary of the text
     line_end = text.find("\n", m.start())
     line = text[m.start() : line_end if line_end >= 0 else len(text)]
     err = line.split(" ERROR: ", 1)[1].strip() if " ERROR: " in line else ""

@@ -151,23 +151,27 @@ def run_benchmark(
             if verbose:
                 print(f"[bench] {nm} modes: batch {method} ...", flush=True)
             simulate_batch(dm, u, method=method)  # warm-up (first-touch pages)
-            batch_s[method] = _time(lambda: simulate_batch(dm, u, method=method), repeats)
+            batch_s[method] = _time(
+                lambda dm=dm, u=u, method=method: simulate_batch(dm, u, method=method), repeats
+            )
         if "modal" in methods:
             # Same with a reused result buffer: no page faults for the (N, ny) result.
             buf = np.empty((steps, dm.n_outputs))
             batch_s["modal+out"] = _time(
-                lambda: simulate_batch(dm, u, method="modal", out=buf), repeats
+                lambda dm=dm, u=u, buf=buf: simulate_batch(dm, u, method="modal", out=buf), repeats
             )
             del buf
         nd = min(dlsim_steps, steps)
         batch_s["dlsim"] = (
-            _time(lambda: simulate_batch(dm, u[:nd], method="dlsim"), 1) * steps / nd
+            _time(lambda dm=dm, u=u, nd=nd: simulate_batch(dm, u[:nd], method="dlsim"), 1)
+            * steps
+            / nd
         )
         nl = min(lsim_steps, steps)
         if verbose:
             print(f"[bench] {nm} modes: lsim on {nl} steps ...", flush=True)
         y_l = _lsim(dm, u[:nl])
-        lsim_s = _time(lambda: _lsim(dm, u[:nl]), repeats) * steps / nl
+        lsim_s = _time(lambda dm=dm, u=u, nl=nl: _lsim(dm, u[:nl]), repeats) * steps / nl
         y_b = simulate_batch(dm, u[:nl]).outputs
         scale = np.abs(y_l).max(axis=0)
         scale[scale == 0] = 1.0
@@ -209,7 +213,10 @@ def format_table(rows: list[BenchRow]) -> str:
         f"{'lsim st/s':>10} {'batch/lsim':>10} {'lsim err':>9}"
     )
     lines.append(hdr)
-    rate = lambda r, k: r.batch_rate(k) if k in r.batch_s else float("nan")
+
+    def rate(r, k):
+        return r.batch_rate(k) if k in r.batch_s else float("nan")
+
     for r in rows:
         lines.append(
             f"{r.modes:>5} {r.n_state:>6} {r.n_outputs:>4} {r.stepper_us:>8.2f} "
@@ -269,7 +276,7 @@ def dropped_e(
     duration_s: float = 10.0, speed_mps: float = 20.0, road_class: str = "C", seed: int = 1
 ) -> str:
     """The design decision behind the velocity-input state space, two measurements (the paper
-    vehicle, 2 analytical bending modes):
+    vehicle, 2 analytical bending modes).
 
     1. ISO 8608 road at 1 kHz: relative RMS error of ``accel_cg`` and ``susp_force_front`` when
        the shifted form's ``(A, B, C, D)`` is used alone (``E u'`` dropped, what

@@ -162,7 +162,7 @@ def accuracy() -> int:
             for name in names:
                 j = model.outputs.names.index(name)
 
-                def g(f):
+                def g(f, model=model, V=V, j=j):
                     H = frf(
                         model,
                         [2 * np.pi * f],

@@ -246,7 +246,7 @@ def _bench(a, model, dm, t_ns, u, y, Old, tmp: str) -> int:
             p = os.path.join(tmp, f"old{r}.rrd")
             s = Old("save", path=p, **kw)
             us = cpu_per_step(
-                lambda: (
+                lambda s=s: (
                     [s.log(t_ns[k] * 1e-9, u[k, 0], u[k, 1], y[k]) for k in range(n)],
                     s.close(),
                 ),
@@ -258,7 +258,7 @@ def _bench(a, model, dm, t_ns, u, y, Old, tmp: str) -> int:
         p = os.path.join(tmp, f"new{r}.rrd")
         s = RerunStreamer("save", path=p, comfort_fs_hz=1000.0, **kw).open()
         us = cpu_per_step(
-            lambda: ([s.write(int(t_ns[k]), u[k], y[k]) for k in range(n)], s.close()), n
+            lambda s=s: ([s.write(int(t_ns[k]), u[k], y[k]) for k in range(n)], s.close()), n
         )
         print(
             f"round {r}: rerun every step write {us:6.1f} us/step  {os.path.getsize(p) / a.seconds / 1e3:7.1f} kB/s sim"
@@ -266,7 +266,7 @@ def _bench(a, model, dm, t_ns, u, y, Old, tmp: str) -> int:
         p = os.path.join(tmp, f"rows{r}.rrd")
         s = RerunStreamer("save", path=p, comfort_fs_hz=1000.0, **kw).open()
         us = cpu_per_step(
-            lambda: ([s.write_rows(t_ns[i:j], u[i:j], y[i:j]) for i, j in rows], s.close()), n
+            lambda s=s: ([s.write_rows(t_ns[i:j], u[i:j], y[i:j]) for i, j in rows], s.close()), n
         )
         print(f"round {r}: rerun every step rows  {us:6.1f} us/step")
         f = FoxgloveLive(
@@ -276,7 +276,9 @@ def _bench(a, model, dm, t_ns, u, y, Old, tmp: str) -> int:
             station_positions=model.stations.tolist(),
             comfort_fs_hz=1000.0,
         ).open()
-        us = cpu_per_step(lambda: [f.write_rows(t_ns[i:j], u[i:j], y[i:j]) for i, j in rows], n)
+        us = cpu_per_step(
+            lambda f=f: [f.write_rows(t_ns[i:j], u[i:j], y[i:j]) for i, j in rows], n
+        )
         print(f"round {r}: foxglove, no client     {us:6.1f} us/step")
         f.close()
         f = FoxgloveLive(
@@ -298,7 +300,7 @@ def _bench(a, model, dm, t_ns, u, y, Old, tmp: str) -> int:
             time.sleep(0.01)
         period = 0.05
 
-        def paced():
+        def paced(f=f, period=period):
             w0 = time.monotonic()
             for m, (i, j) in enumerate(rows):  # 50 rows every 50 ms of wall time, as the child
                 f.write_rows(t_ns[i:j], u[i:j], y[i:j])
