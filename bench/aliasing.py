@@ -1,8 +1,9 @@
-"""Measurement: time-domain a_w with instantaneous vs step-mean accelerations against the spectral a_w.
+"""Measurement: time-domain a_w with instantaneous vs step-mean accelerations against the
+spectral a_w.
 
 ``python -m bench.aliasing`` (``--seeds``, ``--seconds``, ``--rates``) prints, for the paper
-preset (default model: augmented basis, automatic bending-mode count, no tyres) and the same vehicle with
-wheels, on ISO 8608 class C at 20 m/s:
+preset (default model: augmented basis, automatic bending-mode count, no tyres) and the same
+vehicle with wheels, on ISO 8608 class C at 20 m/s:
 
 * ``spectral``: :func:`flexride_ros.solver.spectral.spectral_response` a_w (continuous, validated
   against quad and seeded roads in tests/test_spectral.py);
@@ -64,7 +65,8 @@ def vehicles():
 def discrete_frequency_response(
     dm, f_hz: np.ndarray, row: int, triangle: bool = False
 ) -> np.ndarray:
-    """(nf, m) response of output ``row`` at ``t_k`` to the input samples ``u_k`` at ``z = e^{j 2 pi f dt}``.
+    """(nf, m) response of output ``row`` at ``t_k`` to the input samples ``u_k`` at
+    ``z = e^{j 2 pi f dt}``.
 
     From the step of :class:`~flexride_ros.solver.discrete.DiscreteModel`:
     ``z~ = (z I - Phi)^-1 (G0 + z G1) u``, ``y = Sz z~ + Su u + Sdu (1 - 1/z) u / dt`` plus, for a
@@ -105,11 +107,13 @@ def expected_a_w(
     road_class: str = ROAD_CLASS,
     n_freq: int = 100_001,
 ) -> float:
-    """Exact expected Wk a_w of ``OUTPUT`` from the sampled time-domain pipeline (module docstring).
+    """Exact expected Wk a_w of ``OUTPUT`` from the sampled time-domain pipeline (module
+    docstring).
 
     ``acceleration_output`` may also be ``"triangle"``, a kernel the solver does not offer (the
     acceleration weighted by a triangle over the two steps ending at ``t_k``, i.e. the second
-    difference of the displacement samples over dt^2: response sinc^2, delay dt), for ``--triangle``."""
+    difference of the displacement samples over dt^2: response sinc^2, delay dt), for
+    ``--triangle``."""
     triangle = acceleration_output == "triangle"
     if triangle:
         acceleration_output = "mean"
@@ -183,7 +187,8 @@ def time_domain_a_w(
 
 
 def folds(model, rate_hz: float, band_hz: float = 100.0) -> list[tuple[float, float, float]]:
-    """(mode frequency, alias frequency, |sinc(f / rate)|) of the bending modes aliasing below ``band_hz``."""
+    """(mode frequency, alias frequency, |sinc(f / rate)|) of the bending modes aliasing below
+    ``band_hz``."""
     out = []
     for f in model.system.undamped_frequencies()[2:] / (2 * np.pi):
         k = round(f / rate_hz)
@@ -224,7 +229,8 @@ def cost() -> int:
         return min(out)
 
     print(
-        f"default model ({model.system.n_dof} DOF, {model.outputs.Cq.shape[0]} outputs) at 1 kHz, CPU s, best of 5"
+        f"default model ({model.system.n_dof} DOF, {model.outputs.Cq.shape[0]} outputs) "
+        "at 1 kHz, CPU s, best of 5"
     )
     res = {}
     for mode in ("instant", "mean"):
@@ -242,7 +248,8 @@ def cost() -> int:
             best(lambda dm=dm: simulate_batch(dm, u, names=[OUTPUT])),
         )
         print(
-            f"  {mode:<8} Stepper.step {res[mode][0]:6.2f} us   simulate_batch 60 s all outputs {res[mode][1]:6.3f} s"
+            f"  {mode:<8} Stepper.step {res[mode][0]:6.2f} us   "
+            f"simulate_batch 60 s all outputs {res[mode][1]:6.3f} s"
             f"   {OUTPUT} only {res[mode][2]:6.3f} s"
         )
     r = [m / i for m, i in zip(res["mean"], res["instant"])]
@@ -253,12 +260,14 @@ def cost() -> int:
 
 
 def triangle_table(rates) -> int:
-    """Expected a_w (relative to spectral) of the step mean and of a triangle kernel, per vehicle and rate."""
+    """Expected a_w (relative to spectral) of the step mean and of a triangle kernel, per
+    vehicle and rate."""
     from flexride_ros.solver import build_model
     from flexride_ros.solver.spectral import spectral_response
 
     print(
-        f"expected a_w (Wk, {OUTPUT}) on ISO 8608 {ROAD_CLASS} at {SPEED_MPS:g} m/s, relative to spectral"
+        f"expected a_w (Wk, {OUTPUT}) on ISO 8608 {ROAD_CLASS} at {SPEED_MPS:g} m/s, "
+        "relative to spectral"
     )
     print(
         f"{'vehicle':<7} {'modes':>5} {'rate Hz':>7} {'spectral':>8} {'mean':>8} {'triangle':>8}"
@@ -269,7 +278,8 @@ def triangle_table(rates) -> int:
         for rate in rates:
             m, t = (expected_a_w(model, rate, k) / ref - 1 for k in ("mean", "triangle"))
             print(
-                f"{label:<7} {model.params.model.flexible_modes:>5} {rate:>7g} {ref:>8.4g} {m:>+8.2%} {t:>+8.2%}"
+                f"{label:<7} {model.params.model.flexible_modes:>5} {rate:>7g} {ref:>8.4g} "
+                f"{m:>+8.2%} {t:>+8.2%}"
             )
     return 0
 
@@ -293,7 +303,8 @@ def main(argv=None) -> int:
     ap.add_argument(
         "--triangle",
         action="store_true",
-        help="instead: the expected a_w of the step mean against a triangle kernel (sinc^2), no simulation",
+        help="instead: the expected a_w of the step mean against a triangle kernel (sinc^2), "
+        "no simulation",
     )
     args = ap.parse_args(argv)
     warnings.simplefilter("ignore", RuntimeWarning)
@@ -303,11 +314,13 @@ def main(argv=None) -> int:
         return triangle_table([float(r) for r in args.rates.split(",")])
     rates = [float(r) for r in args.rates.split(",")]
     print(
-        f"a_w (Wk, {OUTPUT}) on ISO 8608 {ROAD_CLASS} at {SPEED_MPS:g} m/s; time domain: {args.seeds} seeds x "
+        f"a_w (Wk, {OUTPUT}) on ISO 8608 {ROAD_CLASS} at {SPEED_MPS:g} m/s; "
+        f"time domain: {args.seeds} seeds x "
         f"{args.seconds:g} s (+20 s warm-up); deviations relative to spectral"
     )
     print(
-        f"{'vehicle':<7} {'rate Hz':>7} {'spectral':>8} | {'instant':>16} {'expected':>8} | {'mean':>16} "
+        f"{'vehicle':<7} {'rate Hz':>7} {'spectral':>8} | {'instant':>16} {'expected':>8} | "
+        f"{'mean':>16} "
         f"{'expected':>8} | {'1 s.e.':>6}"
     )
     for label, params in vehicles().items():
@@ -332,7 +345,8 @@ def main(argv=None) -> int:
             for rate in rates:
                 for f, alias, att in folds(model, rate):
                     print(
-                        f"        {rate:>7g} Hz: bending mode {f:8.1f} Hz aliases to {alias:5.1f} Hz; "
+                        f"        {rate:>7g} Hz: bending mode {f:8.1f} Hz aliases to "
+                        f"{alias:5.1f} Hz; "
                         f"step mean |sinc| {att:.3f}"
                     )
     return 0

@@ -52,7 +52,8 @@ GOAL_DELAY_P50, GOAL_DELAY_P99 = 1, 3
 RECORDED = ["body_velocity", "actuator/front", "actuator/rear"]
 
 _SUMMARY = re.compile(
-    r"flexride_sim: (?P<steps>\d+) steps .*?overruns (?P<misses>\d+) in .*?\((?P<on_time>[\d.]+) % on time\); "
+    r"flexride_sim: (?P<steps>\d+) steps .*?overruns (?P<misses>\d+) in "
+    r".*?\((?P<on_time>[\d.]+) % on time\); "
     r"CPU (?P<cpu>[\d.]+) % of one core.*?(?:loop delay (?P<delay>[^;]+); )?files written"
 )
 
@@ -276,7 +277,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ]
     if bad or not loads or not scheds:
         print(
-            f"bench-closed-loop: --loads / --scheduling: {bad[0] if bad else 'empty'!r} is not one of "
+            f"bench-closed-loop: --loads / --scheduling: {bad[0] if bad else 'empty'!r} "
+            "is not one of "
             "idle, busy / default, normal",
             file=sys.stderr,
         )
@@ -390,11 +392,14 @@ def report(
     steps = int(round(duration_s * rate_hz))
     print(
         f"\n[{tag}]{'  (SCHED_FIFO refused: normal scheduling)' if loop['fifo_refused'] else ''}\n"
-        f"  sim alone        misses {alone['misses']:5d} of {steps} ({alone['on_time_pct']:.3f} % on time), "
+        f"  sim alone        misses {alone['misses']:5d} of {steps} "
+        f"({alone['on_time_pct']:.3f} % on time), "
         f"CPU {alone['cpu_pct']:.1f} %\n"
-        f"  sim + controller misses {loop['misses']:5d} of {steps} ({loop['on_time_pct']:.3f} % on time), "
+        f"  sim + controller misses {loop['misses']:5d} of {steps} "
+        f"({loop['on_time_pct']:.3f} % on time), "
         f"CPU {loop['cpu_pct']:.1f} %; controller CPU {loop['controller_cpu_pct']:.1f} %\n"
-        f"  loop delay       node: {loop['node_delay'] or 'none reported'}; bag: p50 {loop['bag_p50']}, "
+        f"  loop delay       node: {loop['node_delay'] or 'none reported'}; "
+        f"bag: p50 {loop['bag_p50']}, "
         f"p99 {loop['bag_p99']}, max {loop['bag_max']} steps ({loop['bag_n']} forces, "
         f"{loop['bag_unmatched']} unmatched)",
         flush=True,

@@ -32,7 +32,8 @@ from flexride_ros.recording.output_process import OutputProcess
 def _figures(ns: list[int]) -> str:
     a = np.asarray(ns, dtype=float) * 1e-3
     return (
-        f"mean {a.mean():7.2f} us  p50 {np.percentile(a, 50):7.2f}  p99 {np.percentile(a, 99):7.2f}  "
+        f"mean {a.mean():7.2f} us  p50 {np.percentile(a, 50):7.2f}  "
+        f"p99 {np.percentile(a, 99):7.2f}  "
         f"max {a.max():8.2f}  (n = {a.size})"
     )
 

@@ -219,7 +219,8 @@ class CpuFloor:
         self.join(5.0)
 
     def lateness_ns(self) -> Any:
-        """``(n_cpus, n)`` int64 array: lateness of each loop at each deadline (ns; -1: not reached)."""
+        """``(n_cpus, n)`` int64 array: lateness of each loop at each deadline (ns; -1: not
+        reached)."""
         import numpy as np
 
         return np.array([np.frombuffer(b, dtype=np.int64) for b in self._bufs])
@@ -359,11 +360,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         f = cpu_floor(a.rate, a.floor, a.priority)
         for c, on, mx in zip(f["cpus"], f["on_time_pct"], f["max_ms"]):
             print(
-                f"  CPU {c}: empty sleep loop {f['steps']} deadlines at {a.rate} Hz, on time {on:.3f} %, "
+                f"  CPU {c}: empty sleep loop {f['steps']} deadlines at {a.rate} Hz, "
+                f"on time {on:.3f} %, "
                 f"max lateness {mx:.3f} ms"
             )
         print(
-            f"  earliest of the {len(f['cpus'])} loops: on time {f['earliest_on_time_pct']:.3f} %, "
+            f"  earliest of the {len(f['cpus'])} loops: "
+            f"on time {f['earliest_on_time_pct']:.3f} %, "
             f"max lateness {f['earliest_max_ms']:.3f} ms"
         )
         return 0
@@ -399,7 +402,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         overrides.update({"rerun.mode": "save", "rerun.path": os.path.join(out, "bench.rrd")})
     print(
         f"bench-node: {a.duration:g} s at {a.rate} Hz, scheduler {a.scheduler}, "
-        f"priority {a.priority}, {a.wakers} waker(s), executor {a.executor}, memory {'pageable' if a.no_lock_memory else 'locked'}, record {'off' if a.no_record else 'on'}, rerun "
+        f"priority {a.priority}, {a.wakers} waker(s), executor {a.executor}, "
+        f"memory {'pageable' if a.no_lock_memory else 'locked'}, "
+        f"record {'off' if a.no_record else 'on'}, rerun "
         f"{'off' if a.no_rerun else 'save'}",
         flush=True,
     )
@@ -425,7 +430,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 f"  achieved rate    {s.achieved_rate_hz:.2f} Hz (nominal {s.rate_hz:g})",
                 f"  lateness         p50 {s.late_p50_ms:.3f} ms  p99 {s.late_p99_ms:.3f} ms  "
                 f"max {s.late_max_ms:.3f} ms",
-                f"  missed steps     {s.overruns} ({100 - on_time:.3f} %) in {s.overrun_episodes} episodes "
+                f"  missed steps     {s.overruns} ({100 - on_time:.3f} %) "
+                f"in {s.overrun_episodes} episodes "
                 f"(longest {s.longest_overrun_steps} steps), on time {on_time:.3f} %  "
                 f"[goal >= {GOAL_ON_TIME_PCT} %: {'PASS' if ok_time else 'FAIL'}]",
                 f"  CPU              {s.cpu_pct:.1f} % of one core "
@@ -440,8 +446,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     if base:
         print(
             f"  baseline         empty sleep loop, {a.baseline:g} s at {a.rate} Hz, same priority"
-            f"{' (refused)' if base.get('priority_refused') else ''}: on time {base['on_time_pct']:.3f} %, "
-            f"lateness p50 {base['p50_ms']:.3f} ms p99 {base['p99_ms']:.3f} ms max {base['max_ms']:.3f} ms; "
+            f"{' (refused)' if base.get('priority_refused') else ''}: "
+            f"on time {base['on_time_pct']:.3f} %, "
+            f"lateness p50 {base['p50_ms']:.3f} ms p99 {base['p99_ms']:.3f} ms "
+            f"max {base['max_ms']:.3f} ms; "
             f"node misses / floor misses = "
             + (
                 f"{(100 - on_time) / (100 - base['on_time_pct']):.2f}"

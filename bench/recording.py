@@ -5,9 +5,10 @@
 Prints:
 
 * the node-to-child ring (:class:`~flexride_ros.recording.output_process.OutputProcess`)
-  against the one of the commit before it (``BASELINE_TAG``, loaded with ``git show``), in the same run,
-  alternating: rows/s through the ring with no sink (producer as fast as the ring lets it),
-  and the stepping-side cost of one ``put`` called at 1 kHz (mean, p50, p99, max in us);
+  against the one of the commit before it (``BASELINE_TAG``, loaded with ``git show``), in the
+  same run, alternating: rows/s through the ring with no sink (producer as fast as the ring
+  lets it), and the stepping-side cost of one ``put`` called at 1 kHz (mean, p50, p99, max in
+  us);
 
 per simulated step (6 MCAP messages):
 
@@ -170,7 +171,8 @@ def bench_rerun(path: str, steps: int, y: np.ndarray, names: list[str], st: np.n
 
 
 def baseline_ring_class(tmp: str) -> Any:
-    """``OutputProcess`` of commit ``BASELINE_TAG`` (its ring relies on x86 store order), or None without git.
+    """``OutputProcess`` of commit ``BASELINE_TAG`` (its ring relies on x86 store order), or
+    None without git.
 
     Its child runs ``python -m flexride_ros.recording.output_process`` from the directory of
     the parent module's file, so the old module is written into a package tree under ``tmp``.
@@ -340,8 +342,10 @@ def main(argv: list[str] | None = None) -> None:
         os.makedirs(d, exist_ok=True)
         r = bench_recorder(os.path.join(d, "bench_recorder.mcap"), a.steps, y, names, st)
         print(
-            f"McapRecorder.record_step : {r['mean_us']:7.1f} us/step mean (CPU {r['cpu_us']:.1f}), "
-            f"p99 {r['p99_us']:.1f} us, max {r['max_us']:.0f} us, {r['bytes_per_step']:.0f} B/step "
+            f"McapRecorder.record_step : {r['mean_us']:7.1f} us/step mean "
+            f"(CPU {r['cpu_us']:.1f}), "
+            f"p99 {r['p99_us']:.1f} us, max {r['max_us']:.0f} us, "
+            f"{r['bytes_per_step']:.0f} B/step "
             f"-> {r['cpu_us'] / 10:.2f} % of a core at 1 kHz"
         )
         m = bench_mcap_ros2(os.path.join(d, "bench_mcap_ros2.mcap"), a.steps, y, names, st)

@@ -238,9 +238,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     on = 100.0 * float(np.mean(late[done] <= period)) if done.any() else 0.0
     cpu = [100.0 * c / a.duration for c in r["cpu_s"]]
     print(
-        f"redundant stepping processes: {r['steps']} of {r['n']} steps at {a.rate} Hz, on time {on:.3f} %, "
-        f"lateness p50 {np.median(late[done]) / 1e6:.3f} ms p99 {np.percentile(late[done], 99) / 1e6:.3f} ms "
-        f"max {late[done].max() / 1e6:.3f} ms; steps by the backup process {int(np.sum(r['who'][done] == 1))}; "
+        f"redundant stepping processes: {r['steps']} of {r['n']} steps at {a.rate} Hz, "
+        f"on time {on:.3f} %, "
+        f"lateness p50 {np.median(late[done]) / 1e6:.3f} ms "
+        f"p99 {np.percentile(late[done], 99) / 1e6:.3f} ms "
+        f"max {late[done].max() / 1e6:.3f} ms; "
+        f"steps by the backup process {int(np.sum(r['who'][done] == 1))}; "
         f"CPU {cpu[0]:.1f} + {cpu[1]:.1f} = {sum(cpu):.1f} % of one core (no recording)",
         flush=True,
     )

@@ -16,8 +16,8 @@ Then, in this process, CSV writer throughput: the streaming writer (9 digits, py
 ``numpy.savetxt(fmt="%.17g")`` (the former writer) on the same rows.
 
 Ratios are of whole-process CPU times (user + system, from ``wait4``; the machine is shared, so
-wall times include other processes' load; both are printed) measured in the same run. ``--hours H`` changes the
-1 h job (e.g. 0.1 for a smoke run).
+wall times include other processes' load; both are printed) measured in the same run.
+``--hours H`` changes the 1 h job (e.g. 0.1 for a smoke run).
 """
 
 from __future__ import annotations
@@ -266,15 +266,18 @@ def main(argv=None) -> int:
         ):
             start[name] = _run(cmd)[2]
         print(
-            f"  start-up CPU (10 ms jobs): flexride {start['flexride']:.2f} s, lsim {start['lsim']:.2f} s, "
+            f"  start-up CPU (10 ms jobs): flexride {start['flexride']:.2f} s, "
+            f"lsim {start['lsim']:.2f} s, "
             f"lfilter {start['lfilter']:.2f} s"
         )
         if not args.no_10h:
-            # before this process reads the result tables: a forked child's peak RSS (wait4) starts
-            # from the parent's RSS at the fork (measured: 795 MB when run after _read, 273 MB before)
+            # before this process reads the result tables: a forked child's peak RSS (wait4)
+            # starts from the parent's RSS at the fork (measured: 795 MB when run after _read,
+            # 273 MB before)
             wall, rss, cpu = _run(_flexride_cmd(36000.0, f"{d}/ten.parquet"))
             print(
-                f"  flexride simulate 10 h -> .parquet  CPU {cpu:8.2f} s  wall {wall:8.2f} s  peak RSS {rss:7.1f} MB"
+                f"  flexride simulate 10 h -> .parquet  CPU {cpu:8.2f} s  wall {wall:8.2f} s  "
+                f"peak RSS {rss:7.1f} MB"
                 f"  (goal < 500 MB)"
             )
         csv_mb = os.path.getsize(f"{d}/f.csv") / 1e6
@@ -291,7 +294,8 @@ def main(argv=None) -> int:
             ("lfilter", "lfilter floor -> .parquet", "<= 2"),
         ):
             print(
-                f"  ratio flexride(.parquet) / {label:<8} CPU {t_f / res[key]:.3f}  wall {w_f / wall_of[key]:.3f}"
+                f"  ratio flexride(.parquet) / {label:<8} CPU {t_f / res[key]:.3f}  "
+                f"wall {w_f / wall_of[key]:.3f}"
                 f"  (goal {goal})"
             )
         run_f = t_f - start["flexride"]
@@ -300,16 +304,19 @@ def main(argv=None) -> int:
             ("lfilter", "lfilter floor -> .parquet", "lfilter"),
         ):
             print(
-                f"  ratio without start-up, flexride / {label:<8} CPU {run_f / (res[key] - start[short]):.3f}"
+                f"  ratio without start-up, flexride / {label:<8} "
+                f"CPU {run_f / (res[key] - start[short]):.3f}"
             )
         key = "flexride simulate -> .csv"
         print(
-            f"  ratio flexride(.csv) / lfilter   CPU {res[key] / res['lfilter floor -> .parquet']:.3f}"
+            "  ratio flexride(.csv) / lfilter   "
+            f"CPU {res[key] / res['lfilter floor -> .parquet']:.3f}"
             f"  (CSV {csv_mb:.0f} MB, {csv_mb / res[key]:.0f} MB per CPU s, whole process)"
         )
     new, old = _csv_writers(min(n, 720_000))
     print(
-        f"CSV writer, 5 columns: streaming 9 digits {new:.0f} MB per CPU s, numpy.savetxt %.17g {old:.0f} MB per CPU s "
+        f"CSV writer, 5 columns: streaming 9 digits {new:.0f} MB per CPU s, "
+        f"numpy.savetxt %.17g {old:.0f} MB per CPU s "
         f"({new / old:.1f}x)"
     )
     return 0

@@ -1,5 +1,5 @@
-"""``make soak`` (``python -m bench.soak``): a long run of the ``flexride_sim`` node that checks for memory growth,
-time drift and step errors.
+"""``make soak`` (``python -m bench.soak``): a long run of the ``flexride_sim`` node that checks
+for memory growth, time drift and step errors.
 
 The sim node runs as a child process (``python -m flexride_ros.ros.sim_node``, exactly as
 deployed) for ``--duration`` s of sim time at ``--rate-hz`` with MCAP recording on (a
@@ -32,7 +32,8 @@ Figures (printed, and written as JSON with ``--json``):
 * ``overruns`` (steps finished more than one period late; reported, not judged: they depend
   on the machine's load) and ``error`` (the node's step / recording error, if any);
 * ``mcap_messages`` per topic; each per-step topic is checked equal to ``steps + 1`` (step 0 is
-  recorded too); the message topics (marker, comfort, diagnostics, rosout, parameter events) are not.
+  recorded too); the message topics (marker, comfort, diagnostics, rosout, parameter events)
+  are not.
 
 Verdict (exit code 1 with the reasons, 0 if all hold): the node exited with code 0 and no
 error, ``steps == expected_steps``, every per-step MCAP topic holds ``steps + 1`` messages,
@@ -43,12 +44,12 @@ Memory that grows *by design* of the MCAP writer (``mcap`` 1.6 Python ``Writer``
 one ``ChunkIndex`` per written chunk (with a dict of per-channel message-index offsets) in
 memory until it writes the summary at close.  Measured with ``tracemalloc``: ~900 bytes per
 chunk; the recorder's 64 KiB chunks close ~7.8 times a second at 1 kHz, i.e. ~26 MB/h
-(soak figures with and without recording: docs/measurements.md).  The report prints this expected figure
-(``mcap_index_mb_per_h`` = chunks per hour x ``MCAP_INDEX_BYTES_PER_CHUNK``) next to the
-measured slope.  The default threshold (10 MB/h) is NOT widened for it: a run of hours at
-1 kHz would grow by tens of MB per hour of recording, which is a finding (larger chunks or
-file rotation in the recorder would bound it), not noise.  A leak of one small object per
-step at 1 kHz (>= 50 bytes) would be >= 180 MB/h.
+(soak figures with and without recording: docs/measurements.md).  The report prints this
+expected figure (``mcap_index_mb_per_h`` = chunks per hour x ``MCAP_INDEX_BYTES_PER_CHUNK``)
+next to the measured slope.  The default threshold (10 MB/h) is NOT widened for it: a run of
+hours at 1 kHz would grow by tens of MB per hour of recording, which is a finding (larger
+chunks or file rotation in the recorder would bound it), not noise.  A leak of one small
+object per step at 1 kHz (>= 50 bytes) would be >= 180 MB/h.
 """
 
 from __future__ import annotations
@@ -78,7 +79,8 @@ DEFAULT_MAX_DRIFT_S = 0.5
 MCAP_INDEX_BYTES_PER_CHUNK = 900.0
 
 _SUMMARY_RE = re.compile(
-    r"flexride_sim: (?P<steps>\d+) steps \((?P<sim>[\d.]+) s sim time\) in (?P<wall>[\d.]+) s wall, "
+    r"flexride_sim: (?P<steps>\d+) steps \((?P<sim>[\d.]+) s sim time\) "
+    r"in (?P<wall>[\d.]+) s wall, "
     r"achieved (?P<rate>[\d.]+) Hz.*?overruns (?P<overruns>\d+)"
 )
 
@@ -123,7 +125,8 @@ class SoakResult:
 
     def text(self) -> str:
         lines = [
-            f"soak: {self.duration_s:g} s at {self.rate_hz} Hz, {self.wall_s:.1f} s wall, node exit "
+            f"soak: {self.duration_s:g} s at {self.rate_hz} Hz, {self.wall_s:.1f} s wall, "
+            "node exit "
             f"code {self.exit_code}",
             f"  steps {self.steps} of {self.expected_steps} expected, achieved "
             f"{self.achieved_rate_hz:.2f} Hz, overruns {self.overruns}"
@@ -132,8 +135,10 @@ class SoakResult:
             f"  RSS start {self.rss_start_mb:.1f} MB, end {self.rss_end_mb:.1f} MB, peak "
             f"{self.rss_peak_mb:.1f} MB; slope {self.rss_slope_mb_per_h:+.2f} MB/h over "
             f"{self.rss_fit_window_s:.0f} s ({self.rss_samples} samples)",
-            f"  drift (lag of steps behind wall time x rate): max {1e3 * self.drift_max_s:.1f} ms, "
-            f"last {1e3 * self.drift_last_s:.1f} ms, trend {1e3 * self.drift_slope_s_per_h:+.1f} ms/h "
+            "  drift (lag of steps behind wall time x rate): "
+            f"max {1e3 * self.drift_max_s:.1f} ms, "
+            f"last {1e3 * self.drift_last_s:.1f} ms, "
+            f"trend {1e3 * self.drift_slope_s_per_h:+.1f} ms/h "
             f"({self.diagnostics_reports} reports"
             + (
                 f"; {self.foreign_reports} of other sim nodes ignored)"
@@ -442,7 +447,8 @@ def run_soak(
     ps = psutil.Process(proc.pid)
     samples: list[tuple[float, float]] = []  # (monotonic, MB)
     log(
-        f"soak: sim node pid {proc.pid}, {duration_s:g} s at {rate_hz} Hz, recording {record or 'off'}"
+        f"soak: sim node pid {proc.pid}, {duration_s:g} s at {rate_hz} Hz, "
+        f"recording {record or 'off'}"
     )
     next_log = t0 + 60.0
     try:
@@ -461,7 +467,8 @@ def run_soak(
             if now >= next_log and listener.reports:
                 _, k, ov = listener.reports[-1]
                 log(
-                    f"soak: {now - t0:7.0f} s wall, step {k}, overruns {ov}, RSS {samples[-1][1]:.1f} MB"
+                    f"soak: {now - t0:7.0f} s wall, step {k}, overruns {ov}, "
+                    f"RSS {samples[-1][1]:.1f} MB"
                 )
                 next_log += 60.0
             nxt += sample_period_s

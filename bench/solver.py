@@ -66,10 +66,10 @@ class BenchRow:
 
 
 def ride_discrete_model(modes: int, dt: float = DT) -> tuple[DiscreteModel, float, str]:
-    """Discrete ride model with ``modes`` analytical bending modes (``build_model(RideParams(...))``,
-    the paper vehicle; the basis pinned so that the figures stay comparable across default
-    changes, and the instantaneous accelerations that its lsim reference computes); returns
-    (dm, wheelbase, source)."""
+    """Discrete ride model with ``modes`` analytical bending modes
+    (``build_model(RideParams(...))``, the paper vehicle; the basis pinned so that the figures
+    stay comparable across default changes, and the instantaneous accelerations that its lsim
+    reference computes); returns (dm, wheelbase, source)."""
     rm = build_model(RideParams(model=ModelOptions(flexible_modes=modes, basis="analytical")))
     return (
         rm.discretize(dt, acceleration_output="instant"),
@@ -226,13 +226,15 @@ def format_table(rows: list[BenchRow]) -> str:
         )
     lines.append(
         f"stepper: median us per Stepper.step(front, rear) incl. the Python loop. batch: best "
-        f"of {rows[0].repeats} runs of simulate_batch over the full N after a warm-up run (fresh result array; "
+        f"of {rows[0].repeats} runs of simulate_batch over the full N after a warm-up run "
+        "(fresh result array; "
         f"'+out=' reuses a preallocated one). batch/lsim uses the best of modal / blocked "
         f"with a fresh result array."
     )
     lines.append(
         f"lsim: scipy.signal.lsim(interp=True), best of {rows[0].repeats} runs on the first "
-        f"{rows[0].lsim_steps} steps, scaled linearly to N (it loops per sample); dlsim once on a prefix. "
+        f"{rows[0].lsim_steps} steps, scaled linearly to N (it loops per sample); "
+        "dlsim once on a prefix. "
         f"'lsim err' = max |batch - lsim| / max |lsim| over outputs on that prefix."
     )
     for r in rows:
@@ -341,7 +343,8 @@ def dropped_e(
         for n in names
     )
     return (
-        f"{model!r}\nISO 8608 class {road_class} road, {speed_mps:g} m/s, {duration_s:g} s at 1 kHz, (A, B, C, D) "
+        f"{model!r}\nISO 8608 class {road_class} road, {speed_mps:g} m/s, "
+        f"{duration_s:g} s at 1 kHz, (A, B, C, D) "
         f"with E dropped, relative RMS error against simulate_batch: {rough}\n"
         f"smooth road, exact road velocity, 10 kHz: {smooth}"
     )

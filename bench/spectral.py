@@ -75,10 +75,12 @@ def main(argv=None) -> int:
     speeds = (10.0, 20.0, 30.0)
     vehicles = {"paper": load_preset("paper"), "wheels": params_from_mapping(WHEELS)}
     print(
-        f"a_w (Wk, accel_cg) on ISO 8608 C; time domain: {args.seconds:g} s + 20 s warm-up at {args.rate:g} Hz"
+        f"a_w (Wk, accel_cg) on ISO 8608 C; time domain: {args.seconds:g} s + 20 s warm-up "
+        f"at {args.rate:g} Hz"
     )
     print(
-        f"{'vehicle':<8} {'V m/s':>6} {'spectral':>10} {'time dom.':>10} {'rel. dev':>9} {'1-sigma':>8}"
+        f"{'vehicle':<8} {'V m/s':>6} {'spectral':>10} {'time dom.':>10} {'rel. dev':>9} "
+        f"{'1-sigma':>8}"
     )
     t_spec = t_spec_build = t_time = 0.0
     n_spec = n_time = 0
@@ -117,11 +119,13 @@ def main(argv=None) -> int:
                 / scipy.integrate.trapezoid(S, sp.freq_hz)
             )
             print(
-                f"{label:<8} {V:>6g} {sp.a_w:>10.5g} {a_w:>10.5g} {a_w / sp.a_w - 1:>+9.4f} {se:>8.4f}"
+                f"{label:<8} {V:>6g} {sp.a_w:>10.5g} {a_w:>10.5g} {a_w / sp.a_w - 1:>+9.4f} "
+                f"{se:>8.4f}"
             )
     spec_rate, time_rate = n_spec / t_spec, n_time / t_time
     print(
-        f"spectral: {spec_rate:.1f} cases per CPU s ({1e3 / spec_rate:.2f} ms/case, model built once); with build_model "
+        f"spectral: {spec_rate:.1f} cases per CPU s ({1e3 / spec_rate:.2f} ms/case, "
+        "model built once); with build_model "
         f"per case {len(vehicles) * len(speeds) / t_spec_build:.1f} cases/s"
     )
     print("(cases/s below are per CPU second)")
@@ -144,7 +148,8 @@ def accuracy() -> int:
     vehicles = {"paper": load_preset("paper"), "wheels": params_from_mapping(WHEELS)}
     names = ("bounce", "pitch", "accel_cg", "susp_defl_front", "deflection_mid")
     print(
-        f"{'vehicle':<8} {'V':>4} {'nf':>5}  max |ms/quad - 1| over {', '.join(names)}   built-in estimate (max)"
+        f"{'vehicle':<8} {'V':>4} {'nf':>5}  max |ms/quad - 1| over {', '.join(names)}   "
+        "built-in estimate (max)"
     )
     for label, params in vehicles.items():
         model = build_model(params)

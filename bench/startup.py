@@ -53,7 +53,8 @@ def main(argv: list[str] | None = None) -> int:
     for tree in trees:
         if not any((tree / "flexride_ros" / f).is_file() for f in ("cli.py", "cli/__main__.py")):
             ap.error(
-                f"{tree}: not a flexride_ros source tree (no flexride_ros/cli.py nor cli/__main__.py)"
+                f"{tree}: not a flexride_ros source tree "
+                "(no flexride_ros/cli.py nor cli/__main__.py)"
             )
     for tree in trees:
         for name, args in CASES.items():

@@ -163,20 +163,25 @@ def main(argv=None) -> int:
                     rows.append(run(method, workers, args.cases, args.length, 100 + r, tmp))
                     x = rows[-1]
                     print(
-                        f"  {method:<8} workers {workers}: {x['cases']} cases in {x['wall_s']:.2f} s = "
-                        f"{x['cases_per_s']:.1f} cases/s, {x['cases'] / x['cpu_s']:.1f} cases per CPU-s, workers "
-                        f"busy {100 * x['busy']:.0f} % (cluster start + warm-up {x['startup_s']:.1f} s)",
+                        f"  {method:<8} workers {workers}: {x['cases']} cases in "
+                        f"{x['wall_s']:.2f} s = "
+                        f"{x['cases_per_s']:.1f} cases/s, "
+                        f"{x['cases'] / x['cpu_s']:.1f} cases per CPU-s, workers "
+                        f"busy {100 * x['busy']:.0f} % "
+                        f"(cluster start + warm-up {x['startup_s']:.1f} s)",
                         flush=True,
                     )
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     load = os.getloadavg()
     print(
-        f"\nsweep throughput ({os.cpu_count()} CPUs, load average {load[0]:.1f} {load[1]:.1f} {load[2]:.1f}; "
+        f"\nsweep throughput ({os.cpu_count()} CPUs, "
+        f"load average {load[0]:.1f} {load[1]:.1f} {load[2]:.1f}; "
         f"best of {args.repeat})"
     )
     print(
-        "| method | in-process (cases/s) | 1 worker (cases/s) | 2 workers (cases/s) | 2 w / 1 w | 1 w / in-process "
+        "| method | in-process (cases/s) | 1 worker (cases/s) | 2 workers (cases/s) "
+        "| 2 w / 1 w | 1 w / in-process "
         "| cases per CPU-s: in-process, 1 w, 2 w | workers busy: 1 w, 2 w |"
     )
     print("|---|---|---|---|---|---|---|---|")
@@ -188,7 +193,8 @@ def main(argv=None) -> int:
         eff = {w: max(x["cases"] / x["cpu_s"] for x in sel[w]) for w in sel}
         busy = {w: max(x["busy"] for x in sel[w]) for w in sel}
         print(
-            f"| {method} | {best[0]:.1f} | {best[1]:.1f} | {best[2]:.1f} | {best[2] / best[1]:.2f} | "
+            f"| {method} | {best[0]:.1f} | {best[1]:.1f} | {best[2]:.1f} | "
+            f"{best[2] / best[1]:.2f} | "
             f"{best[1] / best[0]:.2f} | {eff[0]:.1f}, {eff[1]:.1f}, {eff[2]:.1f} | "
             f"{100 * busy[1]:.0f} %, {100 * busy[2]:.0f} % |"
         )

@@ -162,13 +162,16 @@ def compare(mcap_path: str, rrd_path: str) -> int:
     fs = 1e9 / float(np.median(np.diff(t_m)))
     print(f"station {mid} at {st[mid]:.4f} m of L = {st[-1]:.4f} m; step rate {fs:.1f} Hz")
     print(
-        f"MCAP samples {len(t_m)}, .rrd samples {len(t_r)}, same times: {np.array_equal(t_m, t_r)}, "
-        f"max |difference| {np.max(abs(v_m - v_r)) if np.array_equal(t_m, t_r) else float('nan'):.3g} m"
+        f"MCAP samples {len(t_m)}, .rrd samples {len(t_r)}, "
+        f"same times: {np.array_equal(t_m, t_r)}, "
+        "max |difference| "
+        f"{np.max(abs(v_m - v_r)) if np.array_equal(t_m, t_r) else float('nan'):.3g} m"
     )
     f_m, f_r = peak_hz(v_m, fs), peak_hz(v_r, fs)
     dec = int(round(fs / 30))
     print(
-        f"peak above 5 Hz: MCAP {f_m:.3f} Hz, .rrd {f_r:.3f} Hz ({100 * (f_r - f_m) / f_m:+.3f} %); "
+        f"peak above 5 Hz: MCAP {f_m:.3f} Hz, .rrd {f_r:.3f} Hz "
+        f"({100 * (f_r - f_m) / f_m:+.3f} %); "
         f"30 Hz point samples of the same: {peak_hz(v_m[::dec], fs / dec):.3f} Hz"
     )
     return 0
@@ -206,7 +209,8 @@ def serve_memory(limit: str, seconds: float) -> int:
     grow = p.memory_info().rss - rss0
     r.close()
     print(
-        f"server_memory_limit {limit}: RSS growth {grow / 1e6:.1f} MB over {seconds:g} s of sim time "
+        f"server_memory_limit {limit}: RSS growth {grow / 1e6:.1f} MB "
+        f"over {seconds:g} s of sim time "
         f"({grow / seconds / 1e3:.0f} kB/s)"
     )
     return 0
@@ -253,7 +257,8 @@ def _bench(a, model, dm, t_ns, u, y, Old, tmp: str) -> int:
                 n,
             )
             print(
-                f"round {r}: rerun old (30 Hz)      {us:6.1f} us/step  {os.path.getsize(p) / a.seconds / 1e3:7.1f} kB/s sim"
+                f"round {r}: rerun old (30 Hz)      {us:6.1f} us/step  "
+                f"{os.path.getsize(p) / a.seconds / 1e3:7.1f} kB/s sim"
             )
         p = os.path.join(tmp, f"new{r}.rrd")
         s = RerunStreamer("save", path=p, comfort_fs_hz=1000.0, **kw).open()
@@ -261,7 +266,8 @@ def _bench(a, model, dm, t_ns, u, y, Old, tmp: str) -> int:
             lambda s=s: ([s.write(int(t_ns[k]), u[k], y[k]) for k in range(n)], s.close()), n
         )
         print(
-            f"round {r}: rerun every step write {us:6.1f} us/step  {os.path.getsize(p) / a.seconds / 1e3:7.1f} kB/s sim"
+            f"round {r}: rerun every step write {us:6.1f} us/step  "
+            f"{os.path.getsize(p) / a.seconds / 1e3:7.1f} kB/s sim"
         )
         p = os.path.join(tmp, f"rows{r}.rrd")
         s = RerunStreamer("save", path=p, comfort_fs_hz=1000.0, **kw).open()
@@ -312,7 +318,8 @@ def _bench(a, model, dm, t_ns, u, y, Old, tmp: str) -> int:
         got = c.communicate(timeout=a.seconds + 30)[0].strip()
         sent = n * (len(f.topics) - 1) + int(a.seconds * 2)
         print(
-            f"round {r}: foxglove, 1 client      {us:6.1f} us/step  ({line}; {got} of {sent} sent; "
+            f"round {r}: foxglove, 1 client      {us:6.1f} us/step  "
+            f"({line}; {got} of {sent} sent; "
             f"outbox-full reports {f.slow_client_reports})"
         )
     return 0

@@ -1,4 +1,5 @@
-"""Bad values of the benchmark commands' options: one line (no usage block), exit 2, no traceback."""
+"""Bad values of the benchmark commands' options: one line (no usage block), exit 2, no
+traceback."""
 
 import subprocess
 import sys
