@@ -62,10 +62,11 @@ def test_rig_with_two_modes_warns_rightly(fem):
 
 @pytest.mark.parametrize("a0, a1", [(400.0, 0.0), (4e4, 12.0), (3.9e9, 800.0), (2500.0, 100.0)])
 def test_foh_filter_equals_the_augmented_exponential(a0, a1):
-    """The estimate's closed-form first-order hold of one omitted mode (undamped, light, kHz-stiff and
-    critically damped oscillators) against the FOH from one expm of the augmented matrix
-    ``[[A dt, B dt, 0], [0, 0, 1], [0, 0, 0]]`` (model.md §7): the same response at every frequency.
-    (scipy.signal.cont2discrete + ss2tf is less precise here: 6e-6 on the stiff case.)"""
+    """The estimate's closed-form first-order hold of one omitted mode (undamped, light,
+    kHz-stiff and critically damped oscillators) against the FOH from one expm of the
+    augmented matrix ``[[A dt, B dt, 0], [0, 0, 1], [0, 0, 0]]`` (model.md §7): the same
+    response at every frequency. scipy.signal.cont2discrete + ss2tf is less precise here:
+    6e-6 on the stiff case."""
     import scipy.linalg
     import scipy.signal
 

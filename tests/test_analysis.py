@@ -167,11 +167,11 @@ def test_paper_rigid_inertia_halves_pitch_frequency():
 
 def test_frf_static_limit(flex):
     """W -> 0: the body follows the road rigidly, the beam is not bent."""
-    S, O = flex.system, flex.outputs
+    S, outs = flex.system, flex.outputs
     for w in (0.0, 1e-5):
-        both = an.frf(S, O, [w], input="both")
-        front = an.frf(S, O, [w], input="front")
-        rear = an.frf(S, O, [w], input="rear")
+        both = an.frf(S, outs, [w], input="both")
+        front = an.frf(S, outs, [w], input="front")
+        rear = an.frf(S, outs, [w], input="rear")
         # Any static road is followed by a rigid motion with unstretched springs and dampers,
         # so the deviation is O(w^2 m / k) ~ 1e-12 at w = 1e-5 (no O(w) damper term).
         tol = 1e-8
@@ -180,29 +180,29 @@ def test_frf_static_limit(flex):
         assert front["bounce"][0] == pytest.approx(0.5, abs=tol)
         assert front["pitch"][0] == pytest.approx(-1.0 / L, abs=tol)
         assert rear["pitch"][0] == pytest.approx(1.0 / L, abs=tol)
-        for name in O.names:
+        for name in outs.names:
             if name.startswith(("deflection", "eta_", "susp_defl")):
                 assert abs(both[name][0]) < tol and abs(front[name][0]) < tol, name
     # deflection vanishes like w^2 (inertial loading), not like w
     w = np.array([1e-3, 2e-3])
-    d = an.frf(S, O, w, input="front")["deflection_mid"]
+    d = an.frf(S, outs, w, input="front")["deflection_mid"]
     assert abs(d[1]) / abs(d[0]) == pytest.approx(4.0, rel=1e-3)
 
 
 def test_both_with_delay_is_front_plus_delayed_rear(flex):
-    S, O = flex.system, flex.outputs
+    S, outs = flex.system, flex.outputs
     w = np.linspace(0.0, 300.0, 61)
     speed = 7.3
     tau = flex.wheelbase / speed
-    both = an.frf(S, O, w, input="both", wheelbase_m=flex.wheelbase, speed_mps=speed)
-    front = an.frf(S, O, w, input="front").H
-    rear = an.frf(S, O, w, input="rear").H
+    both = an.frf(S, outs, w, input="both", wheelbase_m=flex.wheelbase, speed_mps=speed)
+    front = an.frf(S, outs, w, input="front").H
+    rear = an.frf(S, outs, w, input="rear").H
     assert both.delay_s == pytest.approx(tau)
     expected = front + rear * np.exp(-1j * w * tau)[:, None]
     np.testing.assert_allclose(both.H, expected, rtol=1e-12, atol=1e-12 * np.abs(expected).max())
     # no speed: both wheels in phase
     np.testing.assert_allclose(
-        an.frf(S, O, w, input="both").H,
+        an.frf(S, outs, w, input="both").H,
         front + rear,
         rtol=1e-12,
         atol=1e-12 * np.abs(front + rear).max(),
@@ -321,15 +321,15 @@ def test_frf_equals_fourier_transform_of_impulse_response(flex, inp, j):
 
 def test_delayed_impulse_is_exact_off_grid(flex):
     """'both': y = h_front(t) + h_rear(t - tau), checked with a direct expm at a few times."""
-    S, O = flex.system, flex.outputs
+    S, outs = flex.system, flex.outputs
     dt, speed = 1e-3, 9.7  # tau = 0.43814.. s, not on the grid
     res = an.impulse_response(
-        S, O, 1.0, dt, input="both", wheelbase_m=flex.wheelbase, speed_mps=speed
+        S, outs, 1.0, dt, input="both", wheelbase_m=flex.wheelbase, speed_mps=speed
     )
-    front = an.impulse_response(S, O, 1.0, dt, input="front")
+    front = an.impulse_response(S, outs, 1.0, dt, input="front")
     tau = flex.wheelbase / speed
     A, B0, B1 = continuous_state_space(S)
-    dm = discretize(S, O, dt)
+    dm = discretize(S, outs, dt)
     for k in (439, 500, 777, 1000):
         h_rear = dm.Cz @ scipy.linalg.expm(A * (k * dt - tau)) @ (B0 + A @ B1)[:, 1]
         np.testing.assert_allclose(
@@ -346,11 +346,11 @@ def test_delayed_impulse_is_exact_off_grid(flex):
     "w, dt, T", [(1.0, 2e-3, 40.0), (10.5, 1e-3, 10.0), (18.3, 1e-3, 10.0), (243.9, 1e-4, 4.0)]
 )
 def test_sine_response_steady_state_equals_frf(flex, w, dt, T):
-    S, O = flex.system, flex.outputs
-    res = an.sine_response(S, O, 0.02, w, T, dt, input="front", n_periods=3)
-    H = an.frf(S, O, [w], input="front").H[0]
-    dm = discretize(S, O, dt)
-    for k, name in enumerate(O.names):
+    S, outs = flex.system, flex.outputs
+    res = an.sine_response(S, outs, 0.02, w, T, dt, input="front", n_periods=3)
+    H = an.frf(S, outs, [w], input="front").H[0]
+    dm = discretize(S, outs, dt)
+    for k, name in enumerate(outs.names):
         if abs(H[k]) < 1e-9 * np.abs(H).max():
             continue
         # The run is exact for the FOH (piecewise linear) road, whose fundamental has gain
@@ -368,12 +368,12 @@ def test_sine_response_steady_state_equals_frf(flex, w, dt, T):
 
 
 def test_sine_response_both_with_delay_equals_frf(flex):
-    S, O = flex.system, flex.outputs
+    S, outs = flex.system, flex.outputs
     w, speed = 6.0, 3.0
     res = an.sine_response(
-        S, O, 0.01, w, 12.0, 1e-3, input="both", wheelbase_m=flex.wheelbase, speed_mps=speed
+        S, outs, 0.01, w, 12.0, 1e-3, input="both", wheelbase_m=flex.wheelbase, speed_mps=speed
     )
-    H = an.frf(S, O, [w], input="both", wheelbase_m=flex.wheelbase, speed_mps=speed)
+    H = an.frf(S, outs, [w], input="both", wheelbase_m=flex.wheelbase, speed_mps=speed)
     for name in ("bounce", "pitch", "deflection_mid", "susp_defl_rear"):
         k = res.index(name)
         assert abs(res.gain[k] - H.H[0, k]) <= 2e-3 * abs(H.H[0, k]), name
@@ -408,13 +408,13 @@ def test_natural_frequencies(flex):
 
 
 def test_input_validation(flex):
-    S, O = flex.system, flex.outputs
+    S, outs = flex.system, flex.outputs
     with pytest.raises(ValueError):
-        an.frf(S, O, [1.0], input="middle")
+        an.frf(S, outs, [1.0], input="middle")
     with pytest.raises(ValueError):
-        an.frf(S, O, [1.0], input="both", speed_mps=3.0)  # no wheelbase
+        an.frf(S, outs, [1.0], input="both", speed_mps=3.0)  # no wheelbase
     with pytest.raises(ValueError):
-        an.sine_response(S, O, 0.01, 1.0, 5.0, 1e-2, n_periods=4)  # window > duration
+        an.sine_response(S, outs, 0.01, 1.0, 5.0, 1e-2, n_periods=4)  # window > duration
 
 
 def test_natural_frequencies_rigid_closed_form_matches_system():

@@ -579,7 +579,10 @@ def test_skyhook_node_answers_and_validates_parameters():
             while time.monotonic() < end:
                 stamp = velocity(v)
                 if client.wait_for(
-                    lambda: any(g == (("front", "rear"), stamp, expect) for g in got[-5:]), 0.2
+                    lambda stamp=stamp: any(
+                        g == (("front", "rear"), stamp, expect) for g in got[-5:]
+                    ),
+                    0.2,
                 ):
                     return
             raise AssertionError(f"no {expect} for {v}: got {got[-3:]}\n" + sky.text())

@@ -217,7 +217,10 @@ def test_plain_bilinear_would_fail_wf_so_the_design_matters():
     """Justifies the design choice: a bilinear design of the same factors, each
     prewarped at its corner, misses 2 % for Wf at 80 Hz (frequency warping 2.1 % and a
     f^-4 slope), while the shipped filter does not."""
-    w = lambda f: 2 * np.pi * f
+
+    def w(f):
+        return 2 * np.pi * f
+
     sections = []
     for z, p, k, fc in [
         ([0, 0], np.roots([1, w(0.08) * 2**0.5, w(0.08) ** 2]), 1, 0.08),

@@ -1,10 +1,10 @@
-"""CSV cells are numbers as CSV writers write them, and a UTF-8 byte-order mark is not part
+r"""CSV cells are numbers as CSV writers write them, and a UTF-8 byte-order mark is not part
 of the header (flexride_ros.solver.roadio).
 
-Python's ``float()`` reads ``"1_0"`` as 10 and ``"\\u0661\\u0662"`` (Arabic-Indic digits) as
+Python's ``float()`` reads ``"1_0"`` as 10 and ``"\u0661\u0662"`` (Arabic-Indic digits) as
 12; a CSV writer means neither, so both are refused as non-numeric with the line and column.
 Excel and Windows tools write UTF-8 CSV with a leading BOM, which used to become part of
-the first column name (``"\\ufefftime"``), so ``time`` was "missing".
+the first column name (``"\ufefftime"``), so ``time`` was "missing".
 """
 
 from __future__ import annotations

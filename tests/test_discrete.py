@@ -143,7 +143,10 @@ def test_linear_input_is_exact(seed):
     Kinv = np.linalg.inv(s.K)
     qp1 = Kinv @ s.K_in @ b  # q_p' (constant)
     qp0 = Kinv @ (s.K_in @ a + s.C_in @ b - s.C @ qp1)  # q_p(0)
-    zp = lambda t: np.concatenate([qp0 + qp1 * t, qp1])
+
+    def zp(t):
+        return np.concatenate([qp0 + qp1 * t, qp1])
+
     t = np.arange(60) * dt
     u = a + np.outer(t, b)
     Z, Y = run_stepper(discretize(s, o, dt, acceleration_output="instant"), u, z0)

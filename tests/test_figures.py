@@ -58,7 +58,7 @@ def direct_h(model, omega, wheel: int | None = 0, delay_s: float = 0.0) -> dict[
     """H_y(jw) of every output, one scipy solve per frequency (independent of analysis.frf):
     (K - w^2 M + j w C) Q = (K_in + j w C_in) U, y = (Cq + j w Cv - w^2 Ca) Q + (Du + j w Ddu) U,
     U = e_wheel (front 0, rear 1) or, for wheel None, [1, exp(-j w tau)]."""
-    S, O = model.system, model.outputs
+    S, outs = model.system, model.outputs
     rows = []
     for w in np.atleast_1d(omega):
         U = np.zeros(S.n_inputs, complex)
@@ -68,9 +68,11 @@ def direct_h(model, omega, wheel: int | None = 0, delay_s: float = 0.0) -> dict[
             U[wheel] = 1.0
         Z = S.K - w**2 * S.M + 1j * w * S.C
         Q = scipy.linalg.solve(Z, (S.K_in + 1j * w * S.C_in) @ U)
-        rows.append((O.Cq + 1j * w * O.Cv - w**2 * O.Ca) @ Q + (O.Du + 1j * w * O.Ddu) @ U)
+        rows.append(
+            (outs.Cq + 1j * w * outs.Cv - w**2 * outs.Ca) @ Q + (outs.Du + 1j * w * outs.Ddu) @ U
+        )
     Y = np.array(rows)
-    return {n: Y[:, i] for i, n in enumerate(O.names)}
+    return {n: Y[:, i] for i, n in enumerate(outs.names)}
 
 
 def wrap_deg(a):

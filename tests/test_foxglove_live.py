@@ -22,7 +22,7 @@ from flexride_ros.recording.mcap_recorder import ros2msg_definition
 
 foxglove = pytest.importorskip("foxglove")
 websockets = pytest.importorskip("websockets")
-import websockets.exceptions  # noqa: E402  (websockets 17 imports its submodules lazily)
+pytest.importorskip("websockets.exceptions")  # websockets 17 imports its submodules lazily
 
 psutil = pytest.importorskip("psutil")
 
@@ -514,7 +514,7 @@ def test_node_serves_bounce_to_a_loopback_client():
         deadline = time.monotonic() + 30
         port = None
         while port is None and time.monotonic() < deadline:
-            for ip, p in listeners():  # the Foxglove server answers the handshake
+            for _ip, p in listeners():  # the Foxglove server answers the handshake
                 try:
 
                     async def probe(p=p):

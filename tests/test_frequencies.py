@@ -159,10 +159,15 @@ def test_chordless_integrals_quadrature_and_fem():
     modes = an.mode_shapes(v, s, 8)[2:]
     for i, md in enumerate(modes):
         iv = scipy.integrate.quad(
-            lambda x: md.v(np.array([x]))[0], 0, L, epsabs=1e-13, epsrel=1e-12, limit=200
+            lambda x, md=md: md.v(np.array([x]))[0], 0, L, epsabs=1e-13, epsrel=1e-12, limit=200
         )[0]
         ixv = scipy.integrate.quad(
-            lambda x: x * md.v(np.array([x]))[0], 0, L, epsabs=1e-13, epsrel=1e-12, limit=200
+            lambda x, md=md: x * md.v(np.array([x]))[0],
+            0,
+            L,
+            epsabs=1e-13,
+            epsrel=1e-12,
+            limit=200,
         )[0]
         assert abs(b.int_v[i] - iv) < 1e-12 * L
         assert abs(b.int_xv[i] - ixv) < 1e-12 * L**2

@@ -472,7 +472,7 @@ def test_road_topics_far_apart_are_refused_not_extrapolated(tmp_path):
     ],
 )
 def test_names_that_are_not_utf8_are_one_line_and_create_nothing(tmp_path, argv):
-    """A name with a byte that is not UTF-8 (b'\\xff', as the shell passes it): Parquet and
+    r"""A name with a byte that is not UTF-8 (b'\xff', as the shell passes it): Parquet and
     MCAP cannot take it (a UnicodeEncodeError and an empty ``.parts`` folder before)."""
     (tmp_path / "s.yaml").write_text(
         "method: spectral\nparameters:\n  suspension.front.damping: [1000, 2000]\n"

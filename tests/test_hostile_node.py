@@ -521,7 +521,7 @@ def _read_mcap(path) -> dict[str, list]:
     with open(path, "rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
         assert reader.get_summary() is not None, "MCAP without summary (not finished)"
-        for _schema, channel, message, ros in reader.iter_decoded_messages():
+        for _schema, channel, _message, ros in reader.iter_decoded_messages():
             out.setdefault(channel.topic.lstrip("/"), []).append(ros)  # "bounce" or "/bounce"
     return out
 

@@ -76,7 +76,7 @@ def runs(tmp_path_factory):
 def test_low_rate_has_no_comfort_topic_and_nothing_non_finite(runs):
     """What the node should do when the meter cannot run: no ``comfort`` publisher (rather
     than a topic that is silent or carries NaN), and no non-finite ``comfort_*`` value in
-    /diagnostics.  (First in this file: it runs while the ``runs`` nodes step.)"""
+    /diagnostics.  First in this file: it runs while the ``runs`` nodes step."""
     from std_msgs.msg import Float64MultiArray
 
     rate_hz, duration = 2, 6.0

@@ -240,7 +240,7 @@ def test_record_and_read_back(tmp_path, eta_vel):
         assert json.loads(md["flexride.recording"]["station_positions_m"]) == STATIONS.tolist()
 
         got: dict[str, list] = {t: [] for t in TOPICS}
-        for schema, channel, message, decoded in reader.iter_decoded_messages():
+        for _schema, channel, message, decoded in reader.iter_decoded_messages():
             assert message.publish_time == message.log_time
             got[channel.topic].append((message.log_time, decoded))
 
@@ -256,7 +256,7 @@ def test_record_and_read_back(tmp_path, eta_vel):
     assert [m.data for _, m in got["pitch"]] == Y[:, idx["pitch"]].tolist()
     joints = ["bounce", "pitch", "eta_1", "eta_2"]
     vel = ["bounce_velocity", "pitch_velocity", "eta_1_velocity", "eta_2_velocity"]
-    for k, (t, m) in enumerate(got["state"]):
+    for k, (_t, m) in enumerate(got["state"]):
         assert list(m.name) == joints
         assert m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec == times[k]
         assert list(m.position) == Y[k, [idx[j] for j in joints]].tolist()
@@ -265,7 +265,7 @@ def test_record_and_read_back(tmp_path, eta_vel):
         else:  # the output table has no eta velocities: NaN, documented
             assert list(m.velocity[:2]) == Y[k, [idx[v] for v in vel[:2]]].tolist()
             assert all(math.isnan(v) for v in m.velocity[2:])
-    for k, (t, m) in enumerate(got["deflection"]):
+    for k, (_t, m) in enumerate(got["deflection"]):
         assert m.layout.dim[0].label == "station" and m.layout.dim[0].size == 11
         assert list(m.data) == Y[k, [idx[f"deflection_{i}"] for i in range(11)]].tolist()
 
@@ -387,7 +387,7 @@ def test_sigkill_leaves_readable_file(tmp_path):
     msgs = list(read_messages(path))
     counts = {t: 0 for t in TOPICS}
     last = {}
-    for topic, t, m in msgs:
+    for topic, t, _m in msgs:
         counts[topic] += 1
         last[topic] = t
     n = counts["bounce"]

@@ -513,7 +513,7 @@ def test_comfort_snapshots_equal_the_offline_meter(tmp_path):
     assert rc == 0, proc.text()[-2000:]
     assert seen, (comfort, proc.text()[-2000:])
     msgs: dict[str, list] = {}
-    for topic, t, m in read_messages(path, ["/road/front", "/road/rear"]):
+    for topic, _t, m in read_messages(path, ["/road/front", "/road/rear"]):
         msgs.setdefault(topic.lstrip("/"), []).append(m.data)
     u = np.c_[msgs["road/front"], msgs["road/rear"]]
     dm, _ = _model(PAPER_MODES, rate=1000)
@@ -718,7 +718,7 @@ def test_disk_full_mid_run_disables_recording_stepping_continues(tmp_path):
 def test_device_record_path_is_refused_at_start():
     """A device (here /dev/full) is never taken for the recording file: one line, exit 2.
     (A write failure while running is reported and stepping continues: the output child's
-    death below, and the recorder's own ENOSPC test on /dev/full.)"""
+    death below, and the recorder's own ENOSPC test on /dev/full)."""
     proc = NodeProcess(
         "flexride_ros.ros.sim_node", {"record.path": "/dev/full", "duration": 1.0}, domain_id()
     )

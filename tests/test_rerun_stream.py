@@ -510,7 +510,7 @@ def test_headless_web_viewer_on_loopback(tmp_path):
         try:
             proc = psutil.Process(p.pid)
 
-            def addrs() -> list[str]:
+            def addrs(proc=proc) -> list[str]:
                 out = []
                 for q in [proc, *proc.children(recursive=True)]:
                     try:
@@ -520,7 +520,9 @@ def test_headless_web_viewer_on_loopback(tmp_path):
                 return out
 
             assert _wait(
-                lambda: len(addrs()) >= (1 if args and args[0].startswith("rerun+") else 2)
+                lambda args=args: (
+                    len(addrs()) >= (1 if args and args[0].startswith("rerun+") else 2)
+                )
             ), addrs()
             with urllib.request.urlopen(f"http://127.0.0.1:{web}/", timeout=10) as resp:
                 assert resp.status == 200 and b"<html" in resp.read(4096).lower()

@@ -497,7 +497,7 @@ def test_extra_per_step_topics_decode_to_what_the_node_publishes(tmp_path):
         assert t == T0_NS + k * 2_000_000 and m.layout.dim[0].label == "point"
         np.testing.assert_array_equal(m.data, y[k, i_acc : i_acc + 3])
     prev = np.zeros(2)
-    for k, (t, m) in enumerate(got["road/used"]):
+    for k, (_t, m) in enumerate(got["road/used"]):
         assert list(m.name) == ["front", "rear"]
         np.testing.assert_array_equal(m.position, u[k])
         np.testing.assert_allclose(m.velocity, (u[k] - prev) * rate, rtol=1e-12, atol=0)

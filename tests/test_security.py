@@ -307,7 +307,10 @@ def test_road_file_paths_give_clean_errors(tmp_path, suffix):
     for case, (path, fragment) in _bad_paths(tmp_path, suffix).items():
         for reader in READERS[suffix]:
             with pytest.raises(RoadFileError, match=fragment) as info:
-                _call_with_timeout(lambda: reader(path), fifo=path if case == "fifo" else None)
+                _call_with_timeout(
+                    lambda reader=reader, path=path: reader(path),
+                    fifo=path if case == "fifo" else None,
+                )
             msg = str(info.value)
             assert str(path) in msg and "\n" not in msg, (case, msg)
 
@@ -321,9 +324,11 @@ def test_nul_byte_in_a_road_path_is_a_clean_error():
 
 
 def test_params_file_paths_give_clean_errors(tmp_path):
-    for case, (path, fragment) in _bad_paths(tmp_path, ".yaml").items():
+    for case, (path, _fragment) in _bad_paths(tmp_path, ".yaml").items():
         with pytest.raises(ParamsError) as info:
-            _call_with_timeout(lambda: load_params(path), fifo=path if case == "fifo" else None)
+            _call_with_timeout(
+                lambda path=path: load_params(path), fifo=path if case == "fifo" else None
+            )
         msg = str(info.value)
         assert str(path) in msg and "\n" not in msg, (case, msg)
         if case in ("directory", "fifo"):

@@ -124,7 +124,7 @@ def test_sim_time_steps_follow_clock_and_equal_a_stepper_run_by_hand():
     feed, dm, st = _hand(v)
     ib = dm.index("bounce")
     assert [t for t, _, _ in w.rows] == [T0_NS + k * DT_NS for k in range(1, 41)]
-    for k, (t_ns, u, y) in enumerate(w.rows, start=1):
+    for k, (_t_ns, u, y) in enumerate(w.rows, start=1):
         front, rear = feed.sample(k)
         np.testing.assert_array_equal(u, [front, rear])
         np.testing.assert_array_equal(y, st.step(front, rear))
@@ -280,7 +280,7 @@ def test_actuated_steps_take_the_forces_and_publish_feedback_first():
     rt.on_clock(T0_NS + 3 * DT_NS)
     assert taken == [0, 1, 2] * 3
     feed, dm, st = _hand(v)
-    for k, (t_ns, u, y) in enumerate(w.rows, start=1):
+    for k, (_t_ns, u, y) in enumerate(w.rows, start=1):
         np.testing.assert_array_equal(u, [*feed.sample(k), 0.0, 250.0])
         np.testing.assert_array_equal(y, st.step_inputs(u))
     assert [t for t, _ in sink.feedback] == [T0_NS + k * DT_NS for k in (1, 2, 3)]

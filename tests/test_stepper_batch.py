@@ -12,6 +12,8 @@ import tracemalloc
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st_
 from support import random_system, two_mass_system
 
 from flexride_ros.solver.batch import modal_decomposition, simulate_batch
@@ -346,10 +348,6 @@ def test_batch_out_buffer():
     np.testing.assert_array_equal(buf, simulate_batch(dm, u).outputs)
     with pytest.raises(ValueError, match="out must be"):
         simulate_batch(dm, u, out=np.zeros((100, 7)))
-
-
-from hypothesis import given, settings
-from hypothesis import strategies as st_
 
 
 @settings(max_examples=15, deadline=None)

@@ -666,7 +666,7 @@ def test_solver_warnings_are_recorded_per_case_not_printed(monkeypatch, recwarn)
     real = solver.build_model
 
     def warning_build_model(params):
-        warnings.warn("model truncation estimate: 1.2 %", RuntimeWarning)
+        warnings.warn("model truncation estimate: 1.2 %", RuntimeWarning, stacklevel=1)
         return real(params)
 
     monkeypatch.setattr(solver, "build_model", warning_build_model)
