@@ -4,9 +4,10 @@ The rig has no dampers: an omitted mode excited by a force that steps at every s
 forever, so the estimate must not hold the (continuous) spring forces as steps. Reference: the
 full FEM of bench/convergence.py on its bump and ISO roads, at 48 elements (fast; on the rig it
 differs from 96 elements by 0.24 of the tolerance, while the automatic 8-mode model differs from
-the 96-element FEM by 0.12 of it: hence the bound 0.5 below). Expectations: the rig with the default (automatic) count (config/rig.yaml)
-is well within the issue-14 tolerances and builds silently; with 2 modes it is far outside and
-the warning fires. The soft-beam case the warning must keep flagging (r10) is in test_convergence.py.
+the 96-element FEM by 0.12 of it: hence the bound 0.5 below). Expectations: the rig with the
+default (automatic) count (config/rig.yaml) is well within the issue-14 tolerances and builds
+silently; with 2 modes it is far outside and the warning fires. The soft-beam case the warning must
+keep flagging (r10) is in test_convergence.py.
 """
 
 import warnings

@@ -33,7 +33,8 @@ CAR = {
 
 
 def reference_fem(p, h=0.04):
-    """Independent FEM (M, C, K, K_in, C_in, nodes, i_front, i_rear) of the chassis on its springs."""
+    """Independent FEM (M, C, K, K_in, C_in, nodes, i_front, i_rear) of the chassis on its
+    springs."""
     L = p.vehicle.length
     s, ch = p.suspension, p.chassis
     x1, x2 = s.front.position, L - s.rear.position

@@ -35,7 +35,8 @@ def flexride(*args, cwd=REPO):
 
 
 def assert_clean_error(res, path, fragment):
-    """Exit 2, one stderr line naming ``path`` and matching ``fragment``, no traceback, empty stdout."""
+    """Exit 2, one stderr line naming ``path`` and matching ``fragment``, no traceback, empty
+    stdout."""
     err = res.stderr
     assert res.returncode == 2, (res.returncode, err[-2000:])
     assert "Traceback" not in err, err[-2000:]
@@ -293,7 +294,8 @@ def test_simulate_unwritable_out(tmp_path, out):
 
 
 def test_report_takes_flexible_modes_like_every_model_building_command(capsys):
-    """``report --flexible-modes N`` reaches the model the report builds; a bad N is one line, exit 2."""
+    """``report --flexible-modes N`` reaches the model the report builds; a bad N is one line,
+    exit 2."""
     from flexride_ros.cli.commands import build_parser, main
 
     args = build_parser().parse_args(["report", "--out", "unused", "--flexible-modes", "4"])

@@ -25,7 +25,8 @@ reduction is ~9 standard errors from zero and ``MARGIN`` = 0.92 is 5.2 of them a
 1-2 steps of a node that gets its CPU (3.7 at 3 steps; a 12 s window: 6.8).  On this test's
 road (seed 7) the ratio is 0.84 / 0.85 / 0.88 / 0.91 at 1 / 2 / 3 / 4 steps for 4 s and
 0.83 / 0.84 / 0.86 / 0.89 for 12 s: what decides the test is the loop delay (hence
-``serial``), not the record length (docs/measurements.md, "Test infrastructure: suite time and the length of the long tests").
+``serial``), not the record length (docs/measurements.md, "Test infrastructure: suite time and the
+length of the long tests").
 
 ``model.structural_damping = 0.02``: the paper's beam has no structural damping, so its first
 bending mode (38.8 Hz) would be damped only by the suspension dampers at the beam ends.
@@ -64,7 +65,9 @@ from bench.closed_loop import matched_delays, node_delay_figures
 from flexride_ros.ros.skyhook_node import check_parameter, skyhook_force
 
 RATE = 1000  # Hz
-DURATION = 6.0  # s of sim time per run (a 5 s comfort window when the loop closes at once, 2 s at FIRST_FORCE_S)
+#: s of sim time per run (a 5 s comfort window when the loop closes at once, 2 s at
+#: FIRST_FORCE_S)
+DURATION = 6.0
 #: the latest sim time of the first actuator force: DDS discovery between the two nodes took
 #: up to 2.8 s here (idle, serial phase); before it the loop is open and the forces are 0
 FIRST_FORCE_S = 3.5
@@ -210,7 +213,8 @@ def comfort_start_s(runs) -> float:
 
 
 def _niced(increment: int):
-    """preexec_fn: lower the child's CPU priority (its children, the output process, inherit it)."""
+    """preexec_fn: lower the child's CPU priority (its children, the output process, inherit
+    it)."""
 
     def apply() -> None:
         os.nice(increment)
@@ -431,7 +435,8 @@ def test_a_user_written_controller_closes_the_loop(tmp_path):
     d = np.concatenate([matched_delays(f[:, j], v[:, j], C_SKY, F_MAX) for j in (0, 1)])
     ok = d[d >= 0]
     print(
-        f"\nuser controller: {sim.text().splitlines()[-1]}\nmatched delay: median {np.median(ok):.0f}, "
+        f"\nuser controller: {sim.text().splitlines()[-1]}\n"
+        f"matched delay: median {np.median(ok):.0f}, "
         f"p99 {np.percentile(ok, 99):.0f}, {d.size} forces, {np.sum(d < 0)} unmatched"
     )
     on = np.flatnonzero(np.any(f != 0.0, axis=1))
@@ -691,7 +696,8 @@ def window_statistics(
     ]
     for j, w in enumerate(windows_s):
         cells = [
-            f"{ratios[:, j, k].mean():.3f} / {ratios[:, j, k].std(ddof=1):.3f} / {ratios[:, j, k].max():.3f}"
+            f"{ratios[:, j, k].mean():.3f} / {ratios[:, j, k].std(ddof=1):.3f} / "
+            f"{ratios[:, j, k].max():.3f}"
             for k in range(len(delays))
         ]
         lines.append(

@@ -36,7 +36,8 @@ SOURCE_LINE = "source install/setup.bash"
 RUN_PREFIX = "ros2 run flexride_ros sim --ros-args --params-file src/flexride_ros/config/sim.yaml"
 
 # the stand-in for `ros2 run` where the ros2 CLI is missing; prints what it resolved
-ROS2_SHIM = r'''
+ROS2_SHIM = (
+    r'''
 if ! command -v ros2 >/dev/null 2>&1; then
 ros2() {
     if [ "$1" != run ] || [ $# -lt 3 ]; then
@@ -44,18 +45,23 @@ ros2() {
     fi
     local pkg="$2" exe="$3" prefix
     shift 3
-    prefix="$(python3 -c 'import sys, ament_index_python as a; print(a.get_package_prefix(sys.argv[1]))' "$pkg")" || return 1
+    prefix="$(python3 -c 'import sys, ament_index_python as a; '''
+    r'''print(a.get_package_prefix(sys.argv[1]))' "$pkg")" || return 1
     echo "ros2 run -> $prefix/lib/$pkg/$exe" >&2
     "$prefix/lib/$pkg/$exe" "$@"
 }
 fi
 '''
+)
 
 # probes run in the same shell after the block: where things resolve once setup.bash is sourced
-PROBES = r'''
-echo "PROBE prefix=$(python3 -c 'import ament_index_python as a; print(a.get_package_prefix("flexride_ros"))')"
+PROBES = (
+    r'''
+echo "PROBE prefix=$(python3 -c 'import ament_index_python as a; '''
+    r'''print(a.get_package_prefix("flexride_ros"))')"
 echo "PROBE module=$(python3 -c 'import flexride_ros; print(flexride_ros.__file__)')"
 '''
+)
 
 _COPY_IGNORE = shutil.ignore_patterns(
     ".git",

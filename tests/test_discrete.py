@@ -133,7 +133,8 @@ def test_constant_input_is_exact():
 
 @pytest.mark.parametrize("seed", [3, 4])
 def test_linear_input_is_exact(seed):
-    """U = a + b t: z = z_p(t) + expm(A t) (z0 - z_p(0)) with the polynomial particular solution."""
+    """U = a + b t: z = z_p(t) + expm(A t) (z0 - z_p(0)) with the polynomial particular
+    solution."""
     s, o = random_system(seed, n=4, m=2)
     dt = 0.02
     A, _, _ = ref_matrices(s)

@@ -20,7 +20,8 @@ import json
 from flexride_ros.solver.model import build_model
 from flexride_ros.solver.params import params_from_mapping
 from flexride_ros.solver.accuracy import truncation_error_estimate
-m = build_model(params_from_mapping({"vehicle.mass": 777.0, "suspension.front.stiffness": 41234.0}))
+m = build_model(params_from_mapping({"vehicle.mass": 777.0, \
+"suspension.front.stiffness": 41234.0}))
 print(json.dumps([m.params.model.flexible_modes, truncation_error_estimate(m)]))
 """
 

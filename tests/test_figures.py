@@ -1,4 +1,5 @@
-"""The study figures and the CLI options of frf / compare / modes (issue 14, "figures an engineer trusts").
+"""The study figures and the CLI options of frf / compare / modes (issue 14, "figures an engineer
+trusts").
 
 Numbers in the CSVs and on the figures are checked against independent computations:
 ``H(jw) = (K - w^2 M + j w C)^-1 (K_in + j w C_in)`` solved frequency by frequency with
@@ -79,7 +80,7 @@ def wrap_deg(a):
     return (np.asarray(a) + 180.0) % 360.0 - 180.0
 
 
-# ------------------------------------------------------------------ frf --frequencies-hz and --out FILE
+# ------------------------------------------------------------- frf --frequencies-hz and --out FILE
 
 
 @pytest.fixture(scope="module")
@@ -152,7 +153,7 @@ def test_frf_out_directory_form_still_works(tmp_path):
     assert (tmp_path / "x.csv" / "frf.csv").is_file()
 
 
-# ------------------------------------------------------------------ the FRF figure: phase, Hz axis, markers
+# --------------------------------------------------------- the FRF figure: phase, Hz axis, markers
 
 
 @pytest.fixture(scope="module")
@@ -275,7 +276,7 @@ def test_frf_both_wheels_equals_delayed_sum_and_is_bounded(tmp_path):
     pyplot().close(fig)
 
 
-# ------------------------------------------------------------------ time responses: every curve visible
+# ------------------------------------------------------------- time responses: every curve visible
 
 
 @pytest.fixture(scope="module")
@@ -318,7 +319,7 @@ def test_bump_figure_shows_every_curve_on_its_own_scale(bump_fig):
     np.testing.assert_allclose(flex.get_ydata(), cols["flexible_bounce"] * 1e3, rtol=1e-15)
 
 
-# ------------------------------------------------------------------ PSD: Welch, Parseval, the Wk band
+# --------------------------------------------------------------- PSD: Welch, Parseval, the Wk band
 
 
 @pytest.fixture(scope="module")
@@ -361,8 +362,8 @@ def test_psd_integrates_to_the_variance(iso_run):
                 ]
             )
             assert power == pytest.approx(seg.mean(), rel=1e-10)
-            # ... which estimates the signal's variance: within 4 standard errors of the mean of the
-            # segment estimates (sampling error; 50 % overlapping Hann segments are nearly
+            # ... which estimates the signal's variance: within 4 standard errors of the mean of
+            # the segment estimates (sampling error; 50 % overlapping Hann segments are nearly
             # independent for a broadband signal)
             tol = 4 * seg.std(ddof=1) / np.sqrt(seg.size)
             assert abs(power - np.var(x)) < tol, (key, o, power, np.var(x), tol)
@@ -489,7 +490,8 @@ def test_bad_option_in_a_real_process_has_no_traceback(tmp_path):
 
 def test_impulse_under_both_wheels_title_and_scale(tmp_path):
     """Both wheels: the title names them properly, and the y axis is scaled on the response
-    outside the 0.3 s after EACH impulse (front at 0, rear at L/V), so the rigid curve is readable."""
+    outside the 0.3 s after EACH impulse (front at 0, rear at L/V), so the rigid curve is
+    readable."""
     from flexride_ros.studies.support import pyplot
     from flexride_ros.studies.toolkit import SETTLE_S, compare_study
 

@@ -1,4 +1,5 @@
-"""A road-topic flood must not starve /diagnostics, the stepping or stale detection (issue 13, item 4).
+"""A road-topic flood must not starve /diagnostics, the stepping or stale detection (issue 13,
+item 4).
 
 ``FLOOD_PROCS`` publisher processes per road topic (``FLEXRIDE_FLOOD_PROCS``, default 1;
 rclpy, best effort like the node's sensor-data subscription, publishing one pre-serialized
@@ -12,9 +13,9 @@ diagnostics.period`` (sim_node module docstring), measured from the rear publish
 publish (CLOCK_MONOTONIC is shared by processes).
 
 The achieved publish rates are printed (``pytest -s``; figures in
-docs/measurements.md, "Road-topic flood and output checks").  A flood short of ``FLOOD_HZ`` because other processes took the
-publishers' CPU (2 shared cores) makes the test xfail with the figures, after every
-assertion on the node has passed; a publisher too slow with a whole core fails it.
+docs/measurements.md, "Road-topic flood and output checks").  A flood short of ``FLOOD_HZ`` because
+other processes took the publishers' CPU (2 shared cores) makes the test xfail with the figures,
+after every assertion on the node has passed; a publisher too slow with a whole core fails it.
 """
 
 from __future__ import annotations
@@ -44,13 +45,15 @@ TIMEOUT_S = 1.0  # road.timeout
 #: was descheduled in favour of other processes (starved), not too slow
 STARVED_CPU = 0.9
 #: allowed on top of the stale bound: the diagnostics thread's wake-up jitter and the report's
-#: delivery to the monitor (both a few ms when nothing is starved; docs/measurements.md, "Road-topic flood and output checks")
+#: delivery to the monitor (both a few ms when nothing is starved; docs/measurements.md,
+#: "Road-topic flood and output checks")
 JITTER_S = 0.1
 
 #: ``python -c`` publisher: argv topic, rate (msg/s), duration (s), start (CLOCK_MONOTONIC s);
 #: publishes from ``start`` on, to an absolute schedule in bursts of up to 200; prints
 #: ``sent <n> in <s> s, last at <monotonic s>, cpu <process CPU s while publishing> s`` when done
-FLOOD_PUB = r"""
+FLOOD_PUB = (
+    r"""
 import sys, time
 import rclpy
 from rclpy.qos import qos_profile_sensor_data
@@ -77,16 +80,19 @@ while True:
         publish(raw)
     n += k
 last = time.monotonic()
-print(f"sent {n} in {last - t0:.3f} s, last at {last:.6f}, cpu {time.process_time() - c0:.3f} s", flush=True)
+print(f"sent {n} in {last - t0:.3f} s, last at {last:.6f}, """
+    r"""cpu {time.process_time() - c0:.3f} s", flush=True)
 node.destroy_node()
 rclpy.shutdown()
 """
+)
 
 
 #: ``python -c`` outside monitor: a process of its own that subscribes to /diagnostics only
 #: (reliable, depth 10) and prints one line per report: ``diag <callback CLOCK_MONOTONIC s>
 #: <DDS receive CLOCK_REALTIME s> <report_seq> <road_rear_stale> <values as key=value;...>``
-MONITOR = r"""
+MONITOR = (
+    r"""
 import sys, time
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
@@ -97,7 +103,8 @@ node = rclpy.create_node("flood_monitor")
 def on_diag(m, info):
     kv = {k.key: k.value for k in m.status[0].values}
     print("diag", f"{time.monotonic():.6f}", f"{info['received_timestamp'] * 1e-9:.6f}",
-          ";".join(f"{k}={v}" for k, v in kv.items() if "=" not in k + v and ";" not in k + v), flush=True)
+          ";".join(f"{k}={v}" for k, v in kv.items() if "=" not in k + v and ";" not in k + v), """
+    r"""flush=True)
 qos = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
 node.create_subscription(DiagnosticArray, "/diagnostics", with_message_info(on_diag), qos)
 print("monitor ready", flush=True)
@@ -107,6 +114,7 @@ except KeyboardInterrupt:
     pass
 rclpy.try_shutdown()
 """
+)
 
 
 def _arrivals(text: str) -> list[tuple[float, float, dict]]:
@@ -236,14 +244,21 @@ def test_flood_keeps_diagnostics_stepping_and_stale_detection():
     late_p99_ms = max(float(kv["lateness_p99_ms"]) for _, _, kv in flood)  # worst window
     on_time = float(flood[-1][2]["on_time_pct"])  # since the start
     print(
-        f"\nflood ({FLOOD_PROCS} process(es) per topic, aim {FLOOD_HZ} msg/s): published road/front "
-        f"{rate_front:.0f} msg/s, road/rear {rate_rear:.0f} msg/s; node handled road/front {rx_rate:.0f} msg/s, "
-        f"receive-to-handling max {queue_ms:.1f} ms; stepping {step_rate:.1f} Hz (lateness p99 <= {late_p99_ms:.2f} ms, "
+        f"\nflood ({FLOOD_PROCS} process(es) per topic, aim {FLOOD_HZ} msg/s): "
+        "published road/front "
+        f"{rate_front:.0f} msg/s, road/rear {rate_rear:.0f} msg/s; "
+        f"node handled road/front {rx_rate:.0f} msg/s, "
+        f"receive-to-handling max {queue_ms:.1f} ms; stepping {step_rate:.1f} Hz "
+        f"(lateness p99 <= {late_p99_ms:.2f} ms, "
         f"{on_time:.1f} % on time); {made_count} reports made in "
-        f"{span:.2f} s (mean gap {span / made_count:.3f} s, max {max(made_gaps):.3f} s), {len(flood) - 1} received, "
-        f"{lost} lost; monitor gaps max {max(gaps):.3f} s (callback), {max(rx_gaps):.3f} s (DDS receive), period "
-        f"{PERIOD_S} s; stale made {stale_made:.3f} s, seen {stale_seen:.3f} s after the last rear message "
-        f"(bound {TIMEOUT_S + PERIOD_S} s); publishers' CPU {cpu_front:.0%} / {cpu_rear:.0%} of a core, "
+        f"{span:.2f} s (mean gap {span / made_count:.3f} s, max {max(made_gaps):.3f} s), "
+        f"{len(flood) - 1} received, "
+        f"{lost} lost; monitor gaps max {max(gaps):.3f} s (callback), "
+        f"{max(rx_gaps):.3f} s (DDS receive), period "
+        f"{PERIOD_S} s; stale made {stale_made:.3f} s, "
+        f"seen {stale_seen:.3f} s after the last rear message "
+        f"(bound {TIMEOUT_S + PERIOD_S} s); "
+        f"publishers' CPU {cpu_front:.0%} / {cpu_rear:.0%} of a core, "
         f"load average {load1:.1f}"
     )
     assert rate_front >= MIN_FLOOD_HZ and rate_rear >= MIN_FLOOD_HZ, (rate_front, rate_rear)

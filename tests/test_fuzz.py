@@ -296,7 +296,8 @@ def test_params_from_mapping_random(mapping):
 
 
 def test_params_pathological_yaml_is_a_clean_error():
-    # billion laughs through aliases (exponential if expanded), deep nesting, huge integers, binary.
+    # billion laughs through aliases (exponential if expanded), deep nesting, huge integers,
+    # binary.
     laughs = ["l0: &l0 {x: 1, y: 1}"] + [
         f"l{i}: &l{i} {{a: *l{i - 1}, b: *l{i - 1}}}" for i in range(1, 40)
     ]
@@ -376,7 +377,8 @@ VALID_CSV = csv_bytes({"time": _t, "front": 0.01 * np.sin(7 * _t), "rear": 0.01 
 
 @st.composite
 def mutations(draw, base: bytes, max_ops: int = 4) -> bytes:
-    """Random byte-level edits of ``base``: flip, overwrite, delete, insert, duplicate, truncate."""
+    """Random byte-level edits of ``base``: flip, overwrite, delete, insert, duplicate,
+    truncate."""
     data = bytearray(base)
     for _ in range(draw(st.integers(1, max_ops))):
         if not data:
@@ -429,7 +431,8 @@ cell_floats = st.one_of(
 
 @st.composite
 def numeric_tables(draw):
-    """A road table with random values (often valid), random column order, extra columns, format."""
+    """A road table with random values (often valid), random column order, extra columns,
+    format."""
     n = draw(st.integers(0, 12))
     if draw(st.booleans()):  # mostly increasing time: reach the success path often
         steps = draw(st.lists(st.floats(min_value=1e-6, max_value=10.0), min_size=n, max_size=n))
@@ -658,7 +661,8 @@ def test_mcap_mutant_without_checks_is_caught(monkeypatch):
         from mcap.reader import make_reader
         from mcap_ros2.decoder import DecoderFactory
 
-        # Every failure is wrapped as a RoadFileError: only the NaN / time-order checks are missing.
+        # Every failure is wrapped as a RoadFileError: only the NaN / time-order checks are
+        # missing.
         try:
             out = {"front": ([], []), "rear": ([], [])}
             with open(path, "rb") as fh:
@@ -890,7 +894,8 @@ def test_absurd_road_settings_are_refused_cleanly(kind, settings_):
 
 
 def test_road_source_mutant_is_caught(monkeypatch):
-    """A settings reader that converts with float() unchecked (NaN, inf, strings pass) must be caught."""
+    """A settings reader that converts with float() unchecked (NaN, inf, strings pass) must be
+    caught."""
 
     def naive_number(self, name, default=None, *, positive=False, nonneg=False):
         return float(self.values.get(name, 1.0 if default is None else default))

@@ -187,7 +187,8 @@ OPTION_CASES = {
     ),
     "road_samples": (
         ["road", "--rate", "1e7", "--speed", "0.001", "--out", "r.csv"],
-        r"this would need .* GB \(limit 4 GB; raise it with --memory-limit-gb or FLEXRIDE_MEMORY_LIMIT_GB\)",
+        r"this would need .* GB \(limit 4 GB; "
+        r"raise it with --memory-limit-gb or FLEXRIDE_MEMORY_LIMIT_GB\)",
     ),
     "road_dx": (["road", "--length", "1e7", "--dx", "1e-6", "--out", "r.csv"], r"this would need"),
     "road_length_min": (
@@ -196,7 +197,8 @@ OPTION_CASES = {
     ),
     "road_iso_samples": (
         ["--memory-limit-gb", "100", "road", "--length", "1e7", "--out", "r.csv"],
-        r"--length 1e\+07 m at --dx 0\.05 m is 2e\+08 samples, more than the 33554432 .* raise --dx",
+        r"--length 1e\+07 m at --dx 0\.05 m is 2e\+08 samples, "
+        r"more than the 33554432 .* raise --dx",
     ),
     "compare_amp_nan": (
         ["compare", "--excitation", "sine", "--amplitude", "nan"],
@@ -355,7 +357,8 @@ def test_comfort_of_a_zero_signal_prints_no_nan(case_dir):
 
 @pytest.mark.parametrize("kind", ["csv", "npz", "mcap"])
 def test_road_files_are_held_to_road_max_abs(case_dir, kind):
-    """1e300 m in a road file is refused like on a topic (road.max_abs, default 1 m), naming the place."""
+    """1e300 m in a road file is refused like on a topic (road.max_abs, default 1 m), naming the
+    place."""
     if kind == "csv":
         (case_dir / "big.csv").write_text("time,front,rear\n0,0,0\n0.5,1e300,0\n1,0,0\n")
         where = r"line 3, column front"
@@ -612,7 +615,8 @@ def test_interrupted_simulate_leaves_no_output_under_its_name(case_dir, signum):
     assert "Traceback" not in err
     lines = [ln for ln in err.splitlines() if ln.strip()]
     assert lines == [
-        f"flexride simulate: interrupted by {signal.Signals(signum).name}; nothing written to old.csv"
+        f"flexride simulate: interrupted by {signal.Signals(signum).name}; "
+        "nothing written to old.csv"
     ]
     assert snapshot(case_dir) == before  # old.csv as it was, no partial file left
 
@@ -762,9 +766,9 @@ def test_check_number_and_model_checks():
 
     model = build_model(load_preset("paper"))
     poles = check_model(model)
-    # independent: the undamped frequencies of the same system are the |imag| of lightly damped poles
-    # within the damping; here just that the slowest pole magnitude is the first natural frequency
-    # to within the damping ratio's effect (|s| = omega_n for a second-order pole pair)
+    # independent: the undamped frequencies of the same system are the |imag| of lightly damped
+    # poles within the damping; here just that the slowest pole magnitude is the first natural
+    # frequency to within the damping ratio's effect (|s| = omega_n for a second-order pole pair)
     w = model.system.undamped_frequencies()
     assert abs(np.min(np.abs(poles)) / np.min(w) - 1) < 0.5
     check_discrete(discretize(model, 1e-3))
@@ -902,7 +906,7 @@ def test_full_disk(case_dir, argv):
         )  # keep.txt untouched, the partial outputs removed
 
 
-# ----------------------------------------------------------- CSV forms (item 10) and generated cases
+# --------------------------------------------------------- CSV forms (item 10) and generated cases
 
 
 def test_csv_underscore_number_and_bom(case_dir):

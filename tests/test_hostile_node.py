@@ -212,12 +212,16 @@ SAME_PARAMS = {
 }
 PARAMS_FORMS = {
     # a plain mapping, nested and dotted keys mixed
-    "plain.yaml": "rate_hz: 500\nduration: 0.2\nsuspension:\n  front:\n    damping: 2500.0\nvehicle.mass: 1300.0\n"
+    "plain.yaml": "rate_hz: 500\nduration: 0.2\nsuspension:\n  front:\n    damping: 2500.0\n"
+    "vehicle.mass: 1300.0\n"
     "marker.frame_id: plain_frame\noutput.stations: [0.5, 1.5]\n",
     # the ROS 2 form, wildcard section and the node's own name
-    "ros.yaml": "/**:\n  ros__parameters:\n    rate_hz: 500\n    duration: 0.2\n    suspension.front.damping: 2500.0\n"
-    "    vehicle:\n      mass: 1300.0\n    marker.frame_id: plain_frame\n    output.stations: [0.5, 1.5]\n",
-    "named.yaml": "flexride_sim:\n  ros__parameters:\n    rate_hz: 500\n    duration: 0.2\n    suspension:\n"
+    "ros.yaml": "/**:\n  ros__parameters:\n    rate_hz: 500\n    duration: 0.2\n"
+    "    suspension.front.damping: 2500.0\n"
+    "    vehicle:\n      mass: 1300.0\n    marker.frame_id: plain_frame\n"
+    "    output.stations: [0.5, 1.5]\n",
+    "named.yaml": "flexride_sim:\n  ros__parameters:\n    rate_hz: 500\n    duration: 0.2\n"
+    "    suspension:\n"
     "      front: {damping: 2500.0}\n    vehicle.mass: 1300.0\n    marker.frame_id: plain_frame\n"
     "    output.stations: [0.5, 1.5]\n",
 }
@@ -353,7 +357,8 @@ def test_a_params_file_with_mixed_or_empty_lists_runs_the_node(tmp_path):
     for stations, want in (("[1, 2.5]", [1.0, 2.5]), ("[]", [])):
         f = tmp_path / "lists.yaml"
         f.write_text(
-            f"flexride_sim:\n  ros__parameters:\n    duration: 0.1\n    output.stations: {stations}\n"
+            "flexride_sim:\n  ros__parameters:\n    duration: 0.1\n"
+            f"    output.stations: {stations}\n"
         )
         out_mcap = tmp_path / f"lists{len(want)}.mcap"
         rc, out = _run(
@@ -657,7 +662,8 @@ def test_runtime_changes_rejected_with_reason_and_nothing_non_finite(tmp_path):
         ("flexride_ros.ros.road_node", "road.rate_hz:=abc", "road.rate_hz"),
         ("flexride_ros.ros.skyhook_node", "skyhook.coefficient:=abc", "skyhook.coefficient"),
         ("flexride_ros.ros.road_node", "road.speed:=0.0", "road.speed"),
-        # the wheelbase taken from vehicle.length (road.wheelbase 0): the message names what was given
+        # the wheelbase taken from vehicle.length (road.wheelbase 0): the message names what was
+        # given
         ("flexride_ros.ros.road_node", "vehicle.length:=1e20", "vehicle.length = 1e+20 m"),
     ],
 )
@@ -897,7 +903,8 @@ def test_generated_runtime_changes_are_applied_in_range_or_refused_with_a_reason
 @pytest.mark.parametrize(
     "module,node,text,needles",
     [
-        # more output stations than the limit, from a params file (200 k: the same check, 14 s of YAML)
+        # more output stations than the limit, from a params file (200 k: the same check, 14 s of
+        # YAML)
         (
             MODULE,
             "flexride_sim",

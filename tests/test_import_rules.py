@@ -195,7 +195,8 @@ def test_no_benchmark_or_soak_module_in_the_package():
 
 
 def test_the_top_level_holds_packages_only():
-    """Folders are the layers: nothing but packages (and ``__init__.py``) directly in the package."""
+    """Folders are the layers: nothing but packages (and ``__init__.py``) directly in the
+    package."""
     loose = sorted(p.name for p in PKG.iterdir() if p.suffix == ".py" and p.name != "__init__.py")
     not_packages = sorted(
         p.name

@@ -5,8 +5,8 @@ stamped at ``floor(k * 1e9 / rate_hz)`` ns from the first, so the stamps never d
 At these rates the ISO 2631-1 Wk comfort meter cannot be built (its 0.5-80 Hz band does not
 fit below the Nyquist frequency; see :func:`flexride_ros.solver.comfort.low_rate_reason`):
 it used to raise in the output child, which aborted and recorded nothing.  Here the node must
-run its duration, exit 0, record every step in the MCAP (log time ``floor(k * 1e9 / rate_hz)`` ns), and the
-recording must read back and replay: the batch solver at ``dt = 1 / rate_hz`` over the
+run its duration, exit 0, record every step in the MCAP (log time ``floor(k * 1e9 / rate_hz)`` ns),
+and the recording must read back and replay: the batch solver at ``dt = 1 / rate_hz`` over the
 recorded road inputs gives the recorded bounce.  The four runs start at once (module fixture
 ``runs``, one DDS domain each): at these rates a node steps a few times in seconds of wall time.
 """

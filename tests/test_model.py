@@ -87,7 +87,8 @@ def bump_road(L: float, duration: float = 2.0) -> np.ndarray:
 
 
 def random_road(L: float, seed: int = 1, duration: float = 4.0) -> np.ndarray:
-    """White noise through a 0.5 Hz first-order low-pass (PSD ~ f^-2 above, like ISO 8608), 10 mm RMS."""
+    """White noise through a 0.5 Hz first-order low-pass (PSD ~ f^-2 above, like ISO 8608),
+    10 mm RMS."""
     n = int(round(duration / DT)) + 1
     d = int(round(L / SPEED / DT))  # 425 samples: the delay is an exact number of steps
     white = np.random.default_rng(seed).standard_normal(n + d)
@@ -360,7 +361,8 @@ def test_bump_response_matches_full_fem(fem_bump):
     print("bump rel. L2 error (bounce, pitch, deflection_mid) for 2/4/6 bending modes:\n", errs)
     assert np.all(errs[2, :2] <= 5e-3) and errs[2, 2] <= 2e-2
     assert np.all(np.diff(errs, axis=0) < 0)
-    # model.md §5, 4 system modes: 3.1e-3 / 9.5e-4 / 9.5e-3 (road discretization details differ slightly)
+    # model.md §5, 4 system modes: 3.1e-3 / 9.5e-4 / 9.5e-3 (road discretization details differ
+    # slightly)
     np.testing.assert_allclose(errs[0], [3.1e-3, 9.5e-4, 9.5e-3], rtol=0.15)
     np.testing.assert_allclose(np.abs(yf).max(axis=0), [8.28e-3, 7.05e-3, 2.47e-3], rtol=2e-3)
 
@@ -435,7 +437,8 @@ def test_augmented_basis_converges_faster_on_a_stiff_suspension():
                 foh_response(md.system, md.outputs.select(COMPARED).Cq, u, DT), yf
             )
     print("rig bump rel. L2 (bounce, pitch, deflection_mid):", errs)
-    # measured: plain 0.45/0.94/0.79 (2 modes), 0.26/0.23/0.47 (4); augmented 2.1e-2/5.8e-3/3.9e-3, 1.1e-3/3e-4/7e-4
+    # measured: plain 0.45/0.94/0.79 (2 modes), 0.26/0.23/0.47 (4); augmented
+    # 2.1e-2/5.8e-3/3.9e-3, 1.1e-3/3e-4/7e-4
     assert np.all(errs["augmented", 2] < errs["analytical", 2] / 10)
     assert np.all(errs["augmented", 2] < 3e-2) and np.all(errs["augmented", 4] < 3e-3)
     assert np.all(errs["augmented", 4] < errs["augmented", 2])

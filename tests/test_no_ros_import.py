@@ -43,7 +43,8 @@ def test_solver_does_not_pull_rclpy_into_a_normal_python():
         [
             sys.executable,
             "-c",
-            "import sys, flexride_ros.solver, flexride_ros.solver.params, flexride_ros.solver.system;"
+            "import sys, flexride_ros.solver, flexride_ros.solver.params, "
+            "flexride_ros.solver.system;"
             "print('rclpy' in sys.modules)",
         ],
         cwd=REPO,

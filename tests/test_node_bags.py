@@ -57,7 +57,8 @@ def _fields(msg):
         names = [f.name for f in dataclasses.fields(msg)]
     else:  # mcap_ros2's dynamic classes
         names = getattr(msg, "__slots__", None) or vars(msg)
-    # ROS 2 field names are lower case; upper-case names are constants (rosbags keeps them as fields)
+    # ROS 2 field names are lower case; upper-case names are constants (rosbags keeps them as
+    # fields)
     return {
         n: _fields(getattr(msg, n)) for n in names if not n.startswith("_") and not n.isupper()
     }
@@ -240,9 +241,10 @@ def test_message_topics_are_recorded_as_published(make_run):
     """beam_marker, comfort, /diagnostics and the node's own /rosout and /parameter_events,
     which are not one per step, are in the bag as `ros2 bag record -a` would catch them
     (the node's share of them): every message the live subscriber received is in
-    the bag byte for byte (up to the transport's padding to 4 bytes); none is missing (beam_marker: every 33rd step, at that step's
-    stamp; /diagnostics: report_seq 1, 2, ... without a gap); log_time is the stamp of the
-    latest step at publication (the header stamp where there is one)."""
+    the bag byte for byte (up to the transport's padding to 4 bytes); none is missing (beam_marker:
+    every 33rd step, at that step's stamp; /diagnostics: report_seq 1, 2, ... without a gap);
+    log_time is the stamp of the latest step at publication (the header stamp where there is
+    one)."""
     bag, live = make_run["bag"], make_run["live"]
     from rosbags.highlevel import AnyReader
 

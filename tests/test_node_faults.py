@@ -640,7 +640,8 @@ def test_sigkill_of_the_node_the_output_process_still_finishes_the_mcap(tmp_path
         assert r.end_time - 1 == int(b[-1])
     lost = (t_kill - int(b[-1])) * 1e-9
     print(
-        f"\nSIGKILL at sim t >= {(t_kill - b[0]) * 1e-9:.3f} s: bag finished, last step {(b[-1] - b[0]) * 1e-9:.3f} s"
+        f"\nSIGKILL at sim t >= {(t_kill - b[0]) * 1e-9:.3f} s: bag finished, "
+        f"last step {(b[-1] - b[0]) * 1e-9:.3f} s"
     )
     assert lost <= 0.0, lost  # every step published before the kill was recorded
 
@@ -761,7 +762,8 @@ def test_output_process_killed_recording_disabled_stepping_continues(tmp_path):
         children = _children(proc.proc.pid)
         assert len(children) == 1, children
         os.kill(children[0], signal.SIGKILL)
-        # 30 s: the TestClient, also subscribed to 4 k msg/s, can lag seconds under load (test_flood)
+        # 30 s: the TestClient, also subscribed to 4 k msg/s, can lag seconds under load
+        # (test_flood)
         ok = client.wait_for(lambda: _recording_disabled(diag) is not None, 30)
         rc = proc.wait(timeout=30)
     out = proc.text()

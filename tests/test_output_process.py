@@ -159,12 +159,14 @@ _PARENT = textwrap.dedent("""
     names = output_names()
     topics = ["road/front", "road/rear", "bounce", "pitch", "state", "deflection", "/diagnostics"]
     out = OutputProcess(len(names), 2, record={{"path": {path!r}, "output_names": names,
-        "dof_names": ["y"], "station_positions": STATIONS.tolist(), "bag": {bag!r}, "topics": topics}})
+        "dof_names": ["y"], "station_positions": STATIONS.tolist(), "bag": {bag!r}, \
+"topics": topics}})
     u, y = synthetic(3000, names)
     for k in range(3000):
         out.put(k * 1_000_000, u[k], y[k])
         if k % 100 == 99:
-            assert out.put_message("/diagnostics", k * 1_000_000, bytes(8) + k.to_bytes(4, "little"))
+            assert out.put_message("/diagnostics", k * 1_000_000, \
+bytes(8) + k.to_bytes(4, "little"))
             time.sleep(0.01)
     print("PUT", out.pid, flush=True)
     time.sleep(60)
@@ -239,7 +241,8 @@ _FULL = textwrap.dedent("""
 
 
 def test_write_failure_in_the_child_disables_the_sink_and_is_reported(tmp_path):
-    """A file size limit (EFBIG, like a full disk) hit mid-run: reported once, rows still drained."""
+    """A file size limit (EFBIG, like a full disk) hit mid-run: reported once, rows still
+    drained."""
     import json
 
     path = tmp_path / "f.mcap"

@@ -153,7 +153,8 @@ def test_scalars_are_typed_as_rcl_types_them():
         "    t4: !foo 5\n    t5: !!timestamp 2001-12-14\n    t6: !!binary aGVsbG8=\n    t7: ! 5\n"
         "    t8: !bar [1, 2]\n    t9: '1_0'\n"
         # block scalars: typed by content (|- strips the newline; | keeps it: a string)
-        "    b0: |-\n      5\n    b1: >-\n      true\n    b2: |\n      5\n    b3: |-\n      4e-06\n"
+        "    b0: |-\n      5\n    b1: >-\n      true\n    b2: |\n      5\n"
+        "    b3: |-\n      4e-06\n"
         # ... with leading spaces kept by an indentation indicator (strtol/strtod skip
         # them; a boolean word is compared whole)
         "    b4: |2-\n        1200\n    b5: |2-\n        4e-06\n    b6: |2-\n        true\n"

@@ -52,8 +52,12 @@ MARKER = "Not run by the README test"
 SKIPPED = {
     "make test": "the whole suite, this test included",
     "colcon build --packages-select flexride_ros": "run as written by tests/test_colcon.py",
-    "rerun --serve-web --bind 127.0.0.1 --web-viewer-port 9090 runs/*.rrd": "the viewers serve until Ctrl-C",
-    "flexride report --preset paper --out report --quick": "15-30 s; tests/test_studies.py runs it",
+    "rerun --serve-web --bind 127.0.0.1 --web-viewer-port 9090 runs/*.rrd": (
+        "the viewers serve until Ctrl-C"
+    ),
+    "flexride report --preset paper --out report --quick": (
+        "15-30 s; tests/test_studies.py runs it"
+    ),
 }
 BLOCK_TIMEOUT_S = 240
 
@@ -65,10 +69,13 @@ ROS2_RUN = {
     "road": "python -m flexride_ros.ros.road_node",
 }
 # anything else of ros2 is not available here: a block using it fails, naming it
-PRELUDE = r'''
-ros2() { echo "ros2 $*: not available here (the README test has only the 'ros2 run flexride_ros' equivalents)" >&2; return 2; }
+PRELUDE = (
+    r'''
+ros2() { echo "ros2 $*: not available here '''
+    r'''(the README test has only the 'ros2 run flexride_ros' equivalents)" >&2; return 2; }
 make() { command make -o .venv/.setup-stamp "$@"; }
 '''
+)
 
 
 def in_venv(block: str) -> str:
@@ -119,7 +126,8 @@ def readme_blocks(text: str | None = None) -> list[Block]:
 
 
 def _command_lines(block: str) -> list[str]:
-    """The block's commands: continuation lines joined, here-document bodies and comments left out."""
+    """The block's commands: continuation lines joined, here-document bodies and comments left
+    out."""
     lines, heredoc, joined = [], None, ""
     for raw in block.splitlines():
         if heredoc is not None:
@@ -287,7 +295,10 @@ def readme_run(tmp_path_factory):
 
 
 def _show(r: Ran) -> str:
-    return f"README.md line {r.block.line} ({r.block.lang} block):\n{r.block.text}\n---- exit {r.returncode}\n{r.output[-6000:]}"
+    return (
+        f"README.md line {r.block.line} ({r.block.lang} block):\n{r.block.text}\n"
+        f"---- exit {r.returncode}\n{r.output[-6000:]}"
+    )
 
 
 def test_skipped_blocks_are_exactly_the_pinned_set():
@@ -300,7 +311,8 @@ def test_output_parsing():
         "flexride road --out road.csv   # writes road.csv\n"
         "ros2 run flexride_ros sim --ros-args -p a:=1 \\\n    -p record.path:=runs/x\n"
         "cat > spec.yaml <<'EOF'\nkey: --out not_a_file\nEOF\n"
-        "flexride sweep spec.yaml --out s.parquet --plot s.png\nflexride frf --plot --out studies\n"
+        "flexride sweep spec.yaml --out s.parquet --plot s.png\n"
+        "flexride frf --plot --out studies\n"
         "DURATION=2 make run\n"
     )
     assert written_files(block) == [
@@ -336,8 +348,9 @@ def test_every_named_output_is_written(readme_run):
 def test_bag_comfort_equals_its_replay(readme_run):
     """`flexride comfort --in runs/passive` (the node's recorded accel_cg) and the comfort of
     `flexride simulate --road runs/passive` (the solver on the recorded road, with the recorded
-    parameters; for runs/skyhook with the recorded forces too) agree: the node's acceleration is the model's, to the replay's rounding
-    (relative 1e-7; the replay reproduces the recorded bounce to 1e-9 of its peak)."""
+    parameters; for runs/skyhook with the recorded forces too) agree: the node's acceleration is
+    the model's, to the replay's rounding (relative 1e-7; the replay reproduces the recorded bounce
+    to 1e-9 of its peak)."""
     from flexride_ros.studies.comfort_input import comfort_of_input
 
     work, ran = readme_run

@@ -66,7 +66,8 @@ def test_lock_memory_refuses_a_finite_memlock_limit_up_front():
     locks (VmLck > 0).  Run in a child process so that this one's memory stays as it is."""
     code = (
         "import resource, os\n"
-        "resource.setrlimit(resource.RLIMIT_MEMLOCK, (65536, resource.getrlimit(resource.RLIMIT_MEMLOCK)[1]))\n"
+        "resource.setrlimit(resource.RLIMIT_MEMLOCK, "
+        "(65536, resource.getrlimit(resource.RLIMIT_MEMLOCK)[1]))\n"
         "from flexride_ros.runtime.realtime import lock_memory, status_kb\n"
         "why = lock_memory()\n"
         "print(os.geteuid() == 0, why, status_kb('VmLck'))\n"

@@ -112,7 +112,8 @@ def static_names(path: Path) -> dict[str, list[str]]:
 
 
 def peak_hz(x: np.ndarray, fs_hz: float, above_hz: float = 0.0, pad: int = 1 << 19) -> float:
-    """Frequency of the largest Hann-windowed, zero-padded DFT bin (bin 1/pad/fs: 2 mHz at 1 kHz)."""
+    """Frequency of the largest Hann-windowed, zero-padded DFT bin (bin 1/pad/fs: 2 mHz
+    at 1 kHz)."""
     X = np.abs(np.fft.rfft((x - x.mean()) * np.hanning(len(x)), pad))
     f = np.fft.rfftfreq(pad, 1.0 / fs_hz)
     sel = f > above_hz
@@ -546,7 +547,8 @@ def test_package_imports_without_mcap_rerun_rclpy():
         "import sys\n"
         "for m in ('mcap', 'mcap_ros2', 'rerun', 'rclpy', 'foxglove'): sys.modules[m] = None\n"
         "import flexride_ros.recording as rec\n"
-        "r = rec.RerunStreamer('off', output_names=['bounce', 'pitch'], stations_m=[0.0, 1.0], length_m=1.0)\n"
+        "r = rec.RerunStreamer('off', output_names=['bounce', 'pitch'], "
+        "stations_m=[0.0, 1.0], length_m=1.0)\n"
         "assert not r.log(0.0, 0.0, 0.0, [0.0, 0.0]); r.close()\n"
         "try:\n"
         "    rec.McapRecorder('/tmp/x.mcap', output_names=['bounce', 'pitch'], dof_names=[],\n"

@@ -190,7 +190,7 @@ def test_sampled_profile_interpolation_and_hold():
         SampledProfile([0.0, 0.0, 1.0], [0, 0, 0])
 
 
-# ------------------------------------------------------------------ sources: time mapping and delay
+# ----------------------------------------------------------------- sources: time mapping and delay
 
 
 def test_spatial_source_time_mapping_and_exact_delay_analytic():
@@ -372,7 +372,8 @@ def test_factory_csv_profile_and_time_table(tmp_path):
 def test_solver_road_modules_import_no_ros_and_no_mcap():
     code = (
         "import sys, flexride_ros.solver.road, flexride_ros.solver.roadio\n"
-        "bad = [m for m in sys.modules if m.split('.')[0] in ('rclpy', 'rosidl_runtime_py', 'mcap', 'mcap_ros2')]\n"
+        "bad = [m for m in sys.modules "
+        "if m.split('.')[0] in ('rclpy', 'rosidl_runtime_py', 'mcap', 'mcap_ros2')]\n"
         "assert not bad, bad\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True, timeout=60)

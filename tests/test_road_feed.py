@@ -138,7 +138,8 @@ def test_a_bag_directory_road_file_gives_the_recorded_samples_and_its_bound(tmp_
 
 
 def test_road_feed_time_source_rear_from_front_is_the_front_delayed():
-    """A time source (csv): with rear_from_front the rear is the front wheelbase / speed earlier."""
+    """A time source (csv): with rear_from_front the rear is the front wheelbase / speed
+    earlier."""
     src = make_road_source("sine", amplitude=0.01, wavelength=5.0, speed=10.0, wheelbase=2.0)
 
     class TimeOnly:  # the time interface of a file road, from the sine

@@ -702,12 +702,14 @@ def test_make_executor_events_single_and_the_fallback_when_events_is_missing(mon
         (
             "flexride_ros.ros.road_node",
             ["-p", "road.source:=csv", "-p", "road.file:=/nonexistent.csv"],
-            "flexride_road: invalid parameters: road.source = csv: road.file = '/nonexistent.csv': no such file",
+            "flexride_road: invalid parameters: road.source = csv: "
+            "road.file = '/nonexistent.csv': no such file",
         ),
         (
             "flexride_ros.ros.sim_node",
             ["-p", "road.source:=mcap", "-p", "road.file:=/nonexistent.mcap"],
-            "flexride_sim: invalid parameters: road.source = mcap: road.file = '/nonexistent.mcap': no such file",
+            "flexride_sim: invalid parameters: road.source = mcap: "
+            "road.file = '/nonexistent.mcap': no such file",
         ),
     ],
 )

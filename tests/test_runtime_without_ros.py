@@ -32,7 +32,8 @@ SCRIPT = (
     textwrap.dedent("""
     import importlib, pkgutil, sys
     BLOCKED = ("rclpy", "rosidl", "rmw", "rcl", "rcl_interfaces", "std_msgs", "sensor_msgs",
-               "geometry_msgs", "visualization_msgs", "diagnostic_msgs", "rosgraph_msgs", "std_srvs",
+               "geometry_msgs", "visualization_msgs", "diagnostic_msgs", "rosgraph_msgs", \
+"std_srvs",
                "builtin_interfaces", "ament_index_python")
     class NoRos:
         def find_spec(self, name, path=None, target=None):

@@ -341,7 +341,8 @@ def test_yaml_python_tags_are_not_executed(tmp_path):
     marker = tmp_path / "pwned"
     path = tmp_path / "evil.yaml"
     path.write_text(
-        f"vehicle.mass: !!python/object/apply:pathlib.Path.touch [!!python/object/apply:pathlib.Path "
+        "vehicle.mass: !!python/object/apply:pathlib.Path.touch "
+        "[!!python/object/apply:pathlib.Path "
         f"['{marker}']]\n"
     )
     with pytest.raises(ParamsError, match="invalid YAML"):

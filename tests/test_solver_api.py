@@ -36,7 +36,8 @@ DT = 1e-3
 
 @pytest.fixture(scope="module")
 def model() -> RideModel:
-    # pinned: the paper vehicle with its 2 analytical bending modes (the project defaults may change)
+    # pinned: the paper vehicle with its 2 analytical bending modes (the project defaults may
+    # change)
     return build_model(
         dataclasses.replace(
             load_preset("paper"), model=ModelOptions(flexible_modes=2, basis="analytical")

@@ -50,7 +50,8 @@ def private_imports(roots=None) -> list[str]:
                 for alias in node.names:
                     if alias.name.startswith("_") and not alias.name.startswith("__"):
                         bad.append(
-                            f"{path.relative_to(REPO)}:{node.lineno}: from {target} import {alias.name}"
+                            f"{path.relative_to(REPO)}:{node.lineno}: "
+                            f"from {target} import {alias.name}"
                         )
             elif isinstance(node, ast.Import):
                 for alias in node.names:
@@ -63,13 +64,15 @@ def private_imports(roots=None) -> list[str]:
 
 
 def test_the_checker_sees_a_private_import(tmp_path):
-    """The ast check itself: a module importing a private name is reported (relative and absolute)."""
+    """The ast check itself: a module importing a private name is reported (relative and
+    absolute)."""
     pkg = tmp_path / "flexride_ros" / "solver"
     pkg.mkdir(parents=True)
     (pkg / "__init__.py").write_text("")
     (pkg / "a.py").write_text("def _hidden():\n    pass\n")
     (pkg / "b.py").write_text(
-        "def f():\n    from .a import _hidden\n    from flexride_ros.solver.a import _hidden as h\n"
+        "def f():\n    from .a import _hidden\n"
+        "    from flexride_ros.solver.a import _hidden as h\n"
     )
     global REPO
     saved, REPO = REPO, tmp_path

@@ -56,7 +56,8 @@ WHEELS = {
 
 
 def random_asymmetric_params(seed: int = 7):
-    """A random vehicle, front and rear different, offset attachments (general FEM chassis path)."""
+    """A random vehicle, front and rear different, offset attachments (general FEM chassis
+    path)."""
     rng = np.random.default_rng(seed)
     L = float(rng.uniform(3.5, 5.0))
     return params_from_mapping(
@@ -71,8 +72,9 @@ def random_asymmetric_params(seed: int = 7):
             "suspension.front.position": float(rng.uniform(0.2, 0.6)),
             "suspension.rear.position": float(rng.uniform(0.3, 0.8)),
             "model.structural_damping": 0.02,
-            # 4 bending modes: from 6 on, the augmented general-chassis basis of this vehicle gives a
-            # mass matrix of condition 6e12 .. 3e15 (build_model refuses it; reported to the solver)
+            # 4 bending modes: from 6 on, the augmented general-chassis basis of this vehicle gives
+            # a mass matrix of condition 6e12 .. 3e15 (build_model refuses it; reported to the
+            # solver)
             "model.flexible_modes": 4,
             "wheels.front.mass": float(rng.uniform(30, 50)),
             "wheels.front.tyre_stiffness": 1.9e5,
@@ -182,8 +184,8 @@ def test_rms_equals_adaptive_quadrature(model, V):
             epsrel=1e-10,
         )
         assert err < 1e-8 * q
-        # the grid's trapezoid error is < 5e-4 of the mean square (measured <= 2e-4 on these cases);
-        # the coarse-grid estimate is of that order (an indication, not a bound)
+        # the grid's trapezoid error is < 5e-4 of the mean square (measured <= 2e-4 on these
+        # cases); the coarse-grid estimate is of that order (an indication, not a bound)
         assert res.rms[name] ** 2 == pytest.approx(q, rel=5e-4), name
         assert res.rel_error[name] < 2e-3, name
     # Wk-weighted a_w against quad of |W|^2 S_acc
@@ -204,7 +206,8 @@ def test_rms_equals_adaptive_quadrature(model, V):
 
 
 def test_wheelbase_delay_matters_and_road_scaling():
-    """The cross-spectrum changes the pitch response; the mean square scales with the class (x4 per class)."""
+    """The cross-spectrum changes the pitch response; the mean square scales with the class
+    (x4 per class)."""
     m = MODELS["paper"]()
     a, b = spectral_response(m, "B", 20.0), spectral_response(m, "C", 20.0)
     for n in ("bounce", "pitch", "accel_cg"):
@@ -286,12 +289,13 @@ def test_full_period_time_domain_equals_harmonic_sum_and_spectral(td_model):
         y = res.outputs[warm:, j]
         ms_time = float(np.mean((y - y.mean()) ** 2))
         ms_sum = float(np.sum(np.abs(H[:, j]) ** 2 * iso8608_psd(n_k, "C") * dn))
-        # FOH at 4 kHz and the decayed start transient: < 0.3 % of the mean square (measured < 0.06 %);
-        # an output with a road-velocity feed-through (tyre damping) samples the held left difference
-        # (u_k - u_{k-1}) / dt instead of u'(t_k): < 1 % (measured 0.44 %)
+        # FOH at 4 kHz and the decayed start transient: < 0.3 % of the mean square (measured
+        # < 0.06 %); an output with a road-velocity feed-through (tyre damping) samples the held
+        # left difference (u_k - u_{k-1}) / dt instead of u'(t_k): < 1 % (measured 0.44 %)
         feed = bool(np.any(model.outputs.Ddu[j] != 0))
         assert ms_time == pytest.approx(ms_sum, rel=1e-2 if feed else 3e-3), name
-        # generator's Riemann bias: first bin counted whole, ~ dn/(2 n_min) = 2.5 % for n^-2; plus 1 %
+        # generator's Riemann bias: first bin counted whole, ~ dn/(2 n_min) = 2.5 % for n^-2;
+        # plus 1 %
         assert ms_sum == pytest.approx(sp.rms[name] ** 2, rel=0.035), name
     # a_w: the Wk filter of flexride comfort on accel_cg over the same period
     acc = res.outputs[:, model.outputs.names.index("accel_cg")]
@@ -300,7 +304,8 @@ def test_full_period_time_domain_equals_harmonic_sum_and_spectral(td_model):
 
 
 def _seeded_check(model, names, n_seeds, T, rate=2000.0, length=10_000.0):
-    """Mean RMS over ``n_seeds`` windows of T s on 10 km seeded roads vs spectral (module docstring, 3.).
+    """Mean RMS over ``n_seeds`` windows of T s on 10 km seeded roads vs spectral (module
+    docstring, 3.).
 
     Allowance for the deterministic time-domain biases: the FOH hold at 2 kHz on a_w (paper car
     -0.57 %, measured over a full period: 0.8 %) and, for every output, the generator's first bin
@@ -347,16 +352,18 @@ def _seeded_check(model, names, n_seeds, T, rate=2000.0, length=10_000.0):
         bias = 0.008 if name == "a_w" else 0.002
         assert 3 * se_mean + bias < 0.03, (name, se_mean)  # the check is sharp enough for 3 %
         assert abs(rel) < 3 * se_mean + bias, (name, rel, se_mean)
-        # the scatter across seeds does not exceed the estimate (sd of n_seeds - 1 dof: < 1.8 se with
-        # probability > 0.999). It may be smaller: a window of 20 % of the road period sees a good part
-        # of the period's harmonics, whose mean square over the whole period is seed-independent.
+        # the scatter across seeds does not exceed the estimate (sd of n_seeds - 1 dof: < 1.8 se
+        # with probability > 0.999). It may be smaller: a window of 20 % of the road period sees a
+        # good part of the period's harmonics, whose mean square over the whole period is
+        # seed-independent.
         sd = np.std(values, ddof=1) / ref
         assert sd < 1.8 * se_one, (name, sd, se_one)
 
 
 def test_seeded_roads_statistical_agreement(td_model):
     model = td_model
-    """Broad-band outputs and a_w: 8 seeds x 100 s (relative standard error of the mean <= 0.6 %)."""
+    """Broad-band outputs and a_w: 8 seeds x 100 s (relative standard error of the mean
+    <= 0.6 %)."""
     names = ["a_w", "deflection_mid"] + [
         n_ for n_ in model.outputs.names if n_.startswith("tyre_load")
     ]
@@ -378,8 +385,9 @@ def test_seeded_roads_statistical_agreement_bounce_pitch(td_model):
 
 # ------------------------------------------ accelerations of the default (automatic-count) model
 # Step-mean accelerations (model.acceleration_output: mean, the default): an integrate-and-dump
-# anti-alias against the kHz bending modes (solver/discrete.py; docs/measurements.md, "Acceleration outputs: instantaneous samples vs step means",
-# python -m bench.aliasing). 4 seeds x 100 s: standard error of the mean 0.72 % of a_w.
+# anti-alias against the kHz bending modes (solver/discrete.py; docs/measurements.md, "Acceleration
+# outputs: instantaneous samples vs step means", python -m bench.aliasing). 4 seeds x 100 s:
+# standard error of the mean 0.72 % of a_w.
 
 
 @pytest.fixture(scope="module")
@@ -402,12 +410,13 @@ def test_default_model_mean_acceleration_a_w_equals_spectral(default_models, veh
 
 
 def test_default_model_mean_acceleration_a_w_at_1khz_is_the_predicted_alias(default_models):
-    """The paper car at 1 kHz keeps a residual: its bending mode at 959.6 Hz folds onto 40.4 Hz, where the
-    first bending mode (38.8 Hz) carries over half of the Wk mean square without tyres, and the step
-    mean's |sinc(0.96)| = 0.042 does not cancel a resonance of Q ~ 185. The time domain must equal the
-    exact expectation of the sampled pipeline (discrete transfer function x digital Wk, bench.aliasing)
-    within 3 standard errors, and that expectation lies closer to spectral than the instantaneous
-    samples' (their alias can fall either side: +7 % with 16 modes, -17 % with the automatic 8)."""
+    """The paper car at 1 kHz keeps a residual: its bending mode at 959.6 Hz folds onto 40.4 Hz,
+    where the first bending mode (38.8 Hz) carries over half of the Wk mean square without tyres,
+    and the step mean's |sinc(0.96)| = 0.042 does not cancel a resonance of Q ~ 185. The time
+    domain must equal the exact expectation of the sampled pipeline (discrete transfer function x
+    digital Wk, bench.aliasing) within 3 standard errors, and that expectation lies closer to
+    spectral than the instantaneous samples' (their alias can fall either side: +7 % with 16 modes,
+    -17 % with the automatic 8)."""
     from bench.aliasing import expected_a_w, relative_standard_error, time_domain_a_w
 
     model = default_models["paper"]

@@ -43,7 +43,8 @@ def road_velocity(t):
 
 @pytest.fixture(scope="module")
 def model():
-    # pinned: the paper vehicle with its 2 analytical bending modes (the project defaults may change)
+    # pinned: the paper vehicle with its 2 analytical bending modes (the project defaults may
+    # change)
     return build_model(
         dataclasses.replace(
             load_preset("paper"), model=ModelOptions(flexible_modes=2, basis="analytical")

@@ -41,7 +41,8 @@ def _road(n, seed=5):
 
 
 #: the 1e-12 check needs a model whose own rounding level is below it: the analytical bending basis
-#: (the solver's modal and blocked methods differ by ~1e-12 there, by ~2e-11 with the augmented basis)
+#: (the solver's modal and blocked methods differ by ~1e-12 there, by ~2e-11 with the augmented
+#: basis)
 TWO_MODES = {"model.flexible_modes": 2, "model.basis": "analytical"}
 
 
@@ -60,8 +61,8 @@ def test_chunked_equals_one_shot(params, chunk, mode):
     assert len(parts) == -(-len(u) // chunk)
     got = np.concatenate([p.outputs for p in parts])
     # scale of a column: its own peak, but at least 0.1 of the largest peak of the same unit (a
-    # restart rounds relative to the state's norm, so a tiny modal coordinate such as eta_2_velocity
-    # or the zero deflection at the support carries the rounding of the large ones)
+    # restart rounds relative to the state's norm, so a tiny modal coordinate such as
+    # eta_2_velocity or the zero deflection at the support carries the rounding of the large ones)
     peak = np.abs(whole.outputs).max(axis=0)
     units = np.array(whole.units)
     scale = np.array([max(p, 0.1 * peak[units == u].max()) for p, u in zip(peak, units)])
@@ -70,11 +71,11 @@ def test_chunked_equals_one_shot(params, chunk, mode):
     # ~cond(V) eps: with one-sample chunks (4000 restarts) that adds up to ~3e-11 of the state;
     # realistic chunks (a few restarts) stay below 1e-12
     tol = np.full(len(worst), 1e-10 if chunk == 1 else 1e-12)
-    # an acceleration amplifies the restart's rounding of the state: a step-mean one differences two
-    # velocities and divides by dt (the rounding grows by v / (a dt), ~300 for the wheeled body
-    # here); an instantaneous one is C x + D u with C entries of order omega^2 of the stiffest mode,
-    # whose terms cancel to a small a (pitch_acceleration of the wheeled body: 4e-13 with numpy 2.4 /
-    # scipy 1.17, 1.6e-12 with numpy 2.5 / scipy 1.18 on Python 3.12)
+    # an acceleration amplifies the restart's rounding of the state: a step-mean one differences
+    # two velocities and divides by dt (the rounding grows by v / (a dt), ~300 for the wheeled body
+    # here); an instantaneous one is C x + D u with C entries of order omega^2 of the stiffest
+    # mode, whose terms cancel to a small a (pitch_acceleration of the wheeled body: 4e-13 with
+    # numpy 2.4 / scipy 1.17, 1.6e-12 with numpy 2.5 / scipy 1.18 on Python 3.12)
     accel = [j for j, unit in enumerate(whole.units) if unit.endswith("/s^2")]
     tol[sorted(set(accel) | set(dm.mean_rows))] *= 5
     assert np.all(worst <= tol), dict(zip(whole.names, worst))
@@ -93,11 +94,12 @@ def test_chunked_equals_one_shot(params, chunk, mode):
     "params", [load_preset("paper"), params_from_mapping(WHEELS)], ids=["paper", "wheels"]
 )
 def test_chunked_default_model_within_the_solvers_own_rounding(params):
-    """The default models (augmented basis, large stiffness terms in the accelerations): each restart
-    converts the state to modal coordinates once more, rounding at ~cond(V) eps of the state, and a
-    step-mean acceleration divides a velocity difference by dt. The chunked run must stay within
-    10 cond(V) eps of each output's scale (its peak, floored at a tenth of the largest peak of the
-    same unit, as above: a modal coordinate with a tiny peak is not held to its own scale)."""
+    """The default models (augmented basis, large stiffness terms in the accelerations): each
+    restart converts the state to modal coordinates once more, rounding at ~cond(V) eps of the
+    state, and a step-mean acceleration divides a velocity difference by dt. The chunked run must
+    stay within 10 cond(V) eps of each output's scale (its peak, floored at a tenth of the largest
+    peak of the same unit, as above: a modal coordinate with a tiny peak is not held to its own
+    scale)."""
     dm = discretize(build_model(params), 1e-3)
     u = _road(4000)
     modal = simulate_batch(dm, u, method="modal")
@@ -155,7 +157,8 @@ def test_round_significant_prints_short():
 
 
 def flexride(*args, check=True):
-    """The CLI in a child; build_model's accuracy RuntimeWarning (a second stderr line) is silenced."""
+    """The CLI in a child; build_model's accuracy RuntimeWarning (a second stderr line) is
+    silenced."""
     res = subprocess.run(
         [
             sys.executable,
@@ -175,7 +178,8 @@ def flexride(*args, check=True):
 
 
 def test_simulate_outputs_and_formats_agree(tmp_path):
-    """--road-kind: the same job to .parquet, .csv and .npz; the chosen columns only; values = batch."""
+    """--road-kind: the same job to .parquet, .csv and .npz; the chosen columns only;
+    values = batch."""
     cols = "bounce,accel_cg,road_rear,susp_defl_front"
     common = [
         "simulate",
@@ -210,8 +214,9 @@ def test_simulate_outputs_and_formats_agree(tmp_path):
         "iso8608", road_class="C", speed=20.0, seed=4, length=400.0, wheelbase=model.wheelbase
     )
     u = np.column_stack(src.sample(np.arange(n) / 800.0))
-    # the road sampled at the CLI's times k dt (the step-mean accelerations see the road's last-digit
-    # differences between k / rate and k dt through the damper feed-through, ~1e-11 of their peak)
+    # the road sampled at the CLI's times k dt (the step-mean accelerations see the road's
+    # last-digit differences between k / rate and k dt through the damper feed-through, ~1e-11 of
+    # their peak)
     ref = simulate_batch(dm, np.column_stack(src.sample(np.arange(n) * dm.dt)))
     for name in ("bounce", "accel_cg", "susp_defl_front"):
         np.testing.assert_allclose(

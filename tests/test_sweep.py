@@ -1,4 +1,5 @@
-"""flexride sweep: spec validation (line-numbered errors), case generation, metrics, Parquet, resume.
+"""flexride sweep: spec validation (line-numbered errors), case generation, metrics, Parquet,
+resume.
 
 The cluster runs (LocalCluster, separate scheduler/worker processes) are in test_sweep_cluster.py.
 """
@@ -333,7 +334,8 @@ def test_case_id_depends_on_what_sets_the_result_only(tmp_path):
 
 
 def test_time_metrics_against_an_independent_computation():
-    """A case's time metrics equal the same road simulated by hand through the public solver API."""
+    """A case's time metrics equal the same road simulated by hand through the public solver
+    API."""
     from flexride_ros.solver import (
         build_model,
         comfort_metrics,
@@ -350,7 +352,8 @@ def test_time_metrics_against_an_independent_computation():
         parameters: {{suspension.front.damping: [3000]}}
         road: {{classes: [D], speeds_mps: [15], seeds: [5], length_m: 150}}
         time: {{rate_hz: 500, discard_s: 1.5}}
-        metrics: [a_w, vdv, mtvv, susp_travel_rms, susp_travel_peak, tyre_load_rms, deflection_mid_peak]
+        metrics: [a_w, vdv, mtvv, susp_travel_rms, susp_travel_peak, tyre_load_rms, \
+deflection_mid_peak]
         """)
     )
     row = evaluate_case(spec.cases[0].task(spec.metrics))
@@ -722,7 +725,8 @@ def test_parts_merge_keeps_first_row_per_case_and_cleans_up(tmp_path):
 
 
 def test_spec_duplicate_key_is_refused_naming_both_lines():
-    """A key given twice (PyYAML keeps the last silently; the spec ran): refused like in params files."""
+    """A key given twice (PyYAML keeps the last silently; the spec ran): refused like in params
+    files."""
     text = (
         "method: spectral\nparameters:\n  suspension.front.damping: [1000, 2000]\n"
         "  suspension.front.damping: [3000, 4000]\n"
@@ -769,7 +773,8 @@ def test_a_huge_grid_num_is_refused_before_any_value_is_made():
         "from flexride_ros.sweep.spec import parse_spec, SpecError\n"
         "t = time.monotonic()\n"
         "try:\n"
-        "    parse_spec('design: grid\\nparameters:\\n  vehicle.mass: {min: 100, max: 200, num: 1000000000}\\n')\n"
+        "    parse_spec('design: grid\\nparameters:\\n  "
+        "vehicle.mass: {min: 100, max: 200, num: 1000000000}\\n')\n"
         "except SpecError as e:\n"
         "    print(e)\n"
         "hwm = [ln.split()[1] for ln in open('/proc/self/status') if ln.startswith('VmHWM:')][0]\n"

@@ -29,7 +29,8 @@ SPEC = """
       model.flexible_modes: [1, 2, 3]
     road: {classes: [B, D], speeds_mps: [20], seeds: [1, 2], length_m: 200}
     time: {rate_hz: 500, discard_s: 1}
-    metrics: [a_w, vdv, mtvv, susp_travel_rms, susp_travel_peak, tyre_load_rms, deflection_mid_peak]
+    metrics: [a_w, vdv, mtvv, susp_travel_rms, susp_travel_peak, tyre_load_rms, \
+deflection_mid_peak]
     """
 CASES = 6 * 2 * 2
 # columns that hold results; elapsed_s, worker and run_id describe the run, not the case
@@ -59,7 +60,8 @@ def results(out: Path) -> tuple[list[dict], set[str]]:
 
 @pytest.fixture
 def external_cluster(tmp_path):
-    """`dask scheduler` and two `dask worker` processes on 127.0.0.1; yields the scheduler address."""
+    """`dask scheduler` and two `dask worker` processes on 127.0.0.1; yields the scheduler
+    address."""
     sched_file = tmp_path / "scheduler.json"
     env = dict(os.environ, DASK_DISTRIBUTED__WORKER__DAEMON="False")
     procs = [

@@ -38,7 +38,8 @@ def wp(extra=None):
 
 
 def fem_with_wheels(params, elements=40):
-    """Full FEM (uniform beam, springs at the ends) + wheel DOFs [.., z_f, z_r]; u = road [front, rear].
+    """Full FEM (uniform beam, springs at the ends) + wheel DOFs [.., z_f, z_r];
+    u = road [front, rear].
 
     Returns (M, C, K, K_in, C_in, ndof_beam)."""
     v, s, w = params.vehicle, params.suspension, params.wheels
@@ -195,7 +196,8 @@ def test_stepper_equals_batch_with_wheels_and_actuators():
 
 
 def four_dof(m, J, l1, l2, k1, k2, m1, m2, kt1, kt2):
-    """Textbook 4-DOF half car q = [z_cg, theta, z_f, z_r] (theta rear up: w_f = z - l1 th, w_r = z + l2 th)."""
+    """Textbook 4-DOF half car q = [z_cg, theta, z_f, z_r] (theta rear up: w_f = z - l1 th,
+    w_r = z + l2 th)."""
     M = np.diag([m, J, m1, m2])
     K = np.array(
         [
@@ -217,7 +219,8 @@ def test_rigid_model_with_wheels_is_the_classic_four_dof():
     w = np.sqrt(scipy.linalg.eigh(model.system.K, model.system.M, eigvals_only=True))
     ref = four_dof(603.043, 800.0, 1.9, 4.25 - 1.9, 35000.0, 32000.0, 45.0, 38.0, 2.0e5, 1.8e5)
     np.testing.assert_allclose(w, ref, rtol=1e-12)
-    # textbook sanity: wheel hop ~ sqrt((k + kt) / mw), body modes ~ rigid 2-DOF on the series rates
+    # textbook sanity: wheel hop ~ sqrt((k + kt) / mw), body modes ~ rigid 2-DOF on the series
+    # rates
     hop = np.sort([np.sqrt((35000 + 2e5) / 45.0), np.sqrt((32000 + 1.8e5) / 38.0)])
     np.testing.assert_allclose(w[2:], hop, rtol=0.03)
     ke = lambda k, kt: k * kt / (k + kt)  # noqa: E731
@@ -226,8 +229,8 @@ def test_rigid_model_with_wheels_is_the_classic_four_dof():
 
 
 def test_stiff_flexible_beam_tends_to_the_four_dof():
-    # EI x 1e4: first bending ~2.4e4 rad/s; the rigid-like / wheel modes shift by at most ~(w / w_bend)^2
-    # ~ 1e-5 (measured 3e-7: their bending content is small)
+    # EI x 1e4: first bending ~2.4e4 rad/s; the rigid-like / wheel modes shift by at most
+    # ~(w / w_bend)^2 ~ 1e-5 (measured 3e-7: their bending content is small)
     params = wp({"vehicle.area_moment": 0.26})
     model = build_model(params)
     w = np.sort(np.sqrt(scipy.linalg.eigh(model.system.K, model.system.M, eigvals_only=True)))[:4]
@@ -277,7 +280,8 @@ def test_actuator_static_force_balance(wheels):
 
 
 def test_actuator_frf_matches_time_response():
-    """Steady-state sine response to force_front equals the FRF (K - w^2 M + j w C)^-1 K_in[:, 2]."""
+    """Steady-state sine response to force_front equals the FRF
+    (K - w^2 M + j w C)^-1 K_in[:, 2]."""
     model = build_model(wp({"actuators.enabled": True}))
     s = model.system
     dt, w = 1e-3, 12.0
