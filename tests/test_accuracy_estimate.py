@@ -4,9 +4,10 @@ The rig has no dampers: an omitted mode excited by a force that steps at every s
 forever, so the estimate must not hold the (continuous) spring forces as steps. Reference: the
 full FEM of bench/convergence.py on its bump and ISO roads, at 48 elements (fast; on the rig it
 differs from 96 elements by 0.24 of the tolerance, while the automatic 8-mode model differs from
-the 96-element FEM by 0.12 of it: hence the bound 0.5 below). Expectations: the rig with the default (automatic) count (config/rig.yaml)
-is well within the issue-14 tolerances and builds silently; with 2 modes it is far outside and
-the warning fires. The soft-beam case the warning must keep flagging (r10) is in test_convergence.py.
+the 96-element FEM by 0.12 of it: hence the bound 0.5 below). Expectations: the rig with the
+default (automatic) count (config/rig.yaml) is well within the issue-14 tolerances and builds
+silently; with 2 modes it is far outside and the warning fires. The soft-beam case the warning must
+keep flagging (r10) is in test_convergence.py.
 """
 
 import warnings
@@ -62,10 +63,11 @@ def test_rig_with_two_modes_warns_rightly(fem):
 
 @pytest.mark.parametrize("a0, a1", [(400.0, 0.0), (4e4, 12.0), (3.9e9, 800.0), (2500.0, 100.0)])
 def test_foh_filter_equals_the_augmented_exponential(a0, a1):
-    """The estimate's closed-form first-order hold of one omitted mode (undamped, light, kHz-stiff and
-    critically damped oscillators) against the FOH from one expm of the augmented matrix
-    ``[[A dt, B dt, 0], [0, 0, 1], [0, 0, 0]]`` (model.md §7): the same response at every frequency.
-    (scipy.signal.cont2discrete + ss2tf is less precise here: 6e-6 on the stiff case.)"""
+    """The estimate's closed-form first-order hold of one omitted mode (undamped, light,
+    kHz-stiff and critically damped oscillators) against the FOH from one expm of the
+    augmented matrix ``[[A dt, B dt, 0], [0, 0, 1], [0, 0, 0]]`` (model.md §7): the same
+    response at every frequency. scipy.signal.cont2discrete + ss2tf is less precise here:
+    6e-6 on the stiff case."""
     import scipy.linalg
     import scipy.signal
 

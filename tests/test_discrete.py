@@ -133,7 +133,8 @@ def test_constant_input_is_exact():
 
 @pytest.mark.parametrize("seed", [3, 4])
 def test_linear_input_is_exact(seed):
-    """U = a + b t: z = z_p(t) + expm(A t) (z0 - z_p(0)) with the polynomial particular solution."""
+    """U = a + b t: z = z_p(t) + expm(A t) (z0 - z_p(0)) with the polynomial particular
+    solution."""
     s, o = random_system(seed, n=4, m=2)
     dt = 0.02
     A, _, _ = ref_matrices(s)
@@ -143,7 +144,10 @@ def test_linear_input_is_exact(seed):
     Kinv = np.linalg.inv(s.K)
     qp1 = Kinv @ s.K_in @ b  # q_p' (constant)
     qp0 = Kinv @ (s.K_in @ a + s.C_in @ b - s.C @ qp1)  # q_p(0)
-    zp = lambda t: np.concatenate([qp0 + qp1 * t, qp1])
+
+    def zp(t):
+        return np.concatenate([qp0 + qp1 * t, qp1])
+
     t = np.arange(60) * dt
     u = a + np.outer(t, b)
     Z, Y = run_stepper(discretize(s, o, dt, acceleration_output="instant"), u, z0)

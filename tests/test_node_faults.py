@@ -513,7 +513,7 @@ def test_comfort_snapshots_equal_the_offline_meter(tmp_path):
     assert rc == 0, proc.text()[-2000:]
     assert seen, (comfort, proc.text()[-2000:])
     msgs: dict[str, list] = {}
-    for topic, t, m in read_messages(path, ["/road/front", "/road/rear"]):
+    for topic, _t, m in read_messages(path, ["/road/front", "/road/rear"]):
         msgs.setdefault(topic.lstrip("/"), []).append(m.data)
     u = np.c_[msgs["road/front"], msgs["road/rear"]]
     dm, _ = _model(PAPER_MODES, rate=1000)
@@ -640,7 +640,8 @@ def test_sigkill_of_the_node_the_output_process_still_finishes_the_mcap(tmp_path
         assert r.end_time - 1 == int(b[-1])
     lost = (t_kill - int(b[-1])) * 1e-9
     print(
-        f"\nSIGKILL at sim t >= {(t_kill - b[0]) * 1e-9:.3f} s: bag finished, last step {(b[-1] - b[0]) * 1e-9:.3f} s"
+        f"\nSIGKILL at sim t >= {(t_kill - b[0]) * 1e-9:.3f} s: bag finished, "
+        f"last step {(b[-1] - b[0]) * 1e-9:.3f} s"
     )
     assert lost <= 0.0, lost  # every step published before the kill was recorded
 
@@ -718,7 +719,7 @@ def test_disk_full_mid_run_disables_recording_stepping_continues(tmp_path):
 def test_device_record_path_is_refused_at_start():
     """A device (here /dev/full) is never taken for the recording file: one line, exit 2.
     (A write failure while running is reported and stepping continues: the output child's
-    death below, and the recorder's own ENOSPC test on /dev/full.)"""
+    death below, and the recorder's own ENOSPC test on /dev/full)."""
     proc = NodeProcess(
         "flexride_ros.ros.sim_node", {"record.path": "/dev/full", "duration": 1.0}, domain_id()
     )
@@ -761,7 +762,8 @@ def test_output_process_killed_recording_disabled_stepping_continues(tmp_path):
         children = _children(proc.proc.pid)
         assert len(children) == 1, children
         os.kill(children[0], signal.SIGKILL)
-        # 30 s: the TestClient, also subscribed to 4 k msg/s, can lag seconds under load (test_flood)
+        # 30 s: the TestClient, also subscribed to 4 k msg/s, can lag seconds under load
+        # (test_flood)
         ok = client.wait_for(lambda: _recording_disabled(diag) is not None, 30)
         rc = proc.wait(timeout=30)
     out = proc.text()

@@ -112,7 +112,8 @@ def static_names(path: Path) -> dict[str, list[str]]:
 
 
 def peak_hz(x: np.ndarray, fs_hz: float, above_hz: float = 0.0, pad: int = 1 << 19) -> float:
-    """Frequency of the largest Hann-windowed, zero-padded DFT bin (bin 1/pad/fs: 2 mHz at 1 kHz)."""
+    """Frequency of the largest Hann-windowed, zero-padded DFT bin (bin 1/pad/fs: 2 mHz
+    at 1 kHz)."""
     X = np.abs(np.fft.rfft((x - x.mean()) * np.hanning(len(x)), pad))
     f = np.fft.rfftfreq(pad, 1.0 / fs_hz)
     sel = f > above_hz
@@ -510,7 +511,7 @@ def test_headless_web_viewer_on_loopback(tmp_path):
         try:
             proc = psutil.Process(p.pid)
 
-            def addrs() -> list[str]:
+            def addrs(proc=proc) -> list[str]:
                 out = []
                 for q in [proc, *proc.children(recursive=True)]:
                     try:
@@ -520,7 +521,9 @@ def test_headless_web_viewer_on_loopback(tmp_path):
                 return out
 
             assert _wait(
-                lambda: len(addrs()) >= (1 if args and args[0].startswith("rerun+") else 2)
+                lambda args=args: (
+                    len(addrs()) >= (1 if args and args[0].startswith("rerun+") else 2)
+                )
             ), addrs()
             with urllib.request.urlopen(f"http://127.0.0.1:{web}/", timeout=10) as resp:
                 assert resp.status == 200 and b"<html" in resp.read(4096).lower()
@@ -544,7 +547,8 @@ def test_package_imports_without_mcap_rerun_rclpy():
         "import sys\n"
         "for m in ('mcap', 'mcap_ros2', 'rerun', 'rclpy', 'foxglove'): sys.modules[m] = None\n"
         "import flexride_ros.recording as rec\n"
-        "r = rec.RerunStreamer('off', output_names=['bounce', 'pitch'], stations_m=[0.0, 1.0], length_m=1.0)\n"
+        "r = rec.RerunStreamer('off', output_names=['bounce', 'pitch'], "
+        "stations_m=[0.0, 1.0], length_m=1.0)\n"
         "assert not r.log(0.0, 0.0, 0.0, [0.0, 0.0]); r.close()\n"
         "try:\n"
         "    rec.McapRecorder('/tmp/x.mcap', output_names=['bounce', 'pitch'], dof_names=[],\n"
