@@ -45,7 +45,7 @@ class Vehicle:
 
     @property
     def mass_per_length(self) -> float:
-        """Rho A (kg/m)."""
+        """Mass per unit length rho A (kg/m)."""
         return self.mass / self.length
 
 

@@ -314,6 +314,7 @@ def _bilinear_prewarped(zpk, f_warp_hz: float, fs: float):
 
 def _impulse_invariant(zpk, fs: float):
     """Impulse-invariant discretisation (h_d[n] = T h(nT)) of a strictly proper zpk."""
+    import scipy.linalg
     import scipy.signal  # deferred: importing scipy.signal takes ~0.6 s
 
     z, p, k = zpk
