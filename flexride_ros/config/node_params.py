@@ -1,4 +1,5 @@
-"""ROS-free schema of the ``flexride_sim`` / ``flexride_road`` / ``flexride_skyhook`` node parameters.
+"""ROS-free schema of the ``flexride_sim`` / ``flexride_road`` / ``flexride_skyhook`` node
+parameters.
 
 The solver keys (``vehicle.*``, ``suspension.*``, ``model.*``, ``output.*``) are owned by
 :mod:`flexride_ros.solver.params`; this module lists every *node* parameter beyond them:
@@ -148,7 +149,10 @@ class NodeParam:
             ]
             if bad:
                 also = "; or a fully qualified name as resolved, /..." if self.absolute_ok else ""
-                return f"{self.name}: unknown name {bad[0]!r} (valid: {', '.join(self.choices)}{also})"
+                return (
+                    f"{self.name}: unknown name {bad[0]!r} "
+                    f"(valid: {', '.join(self.choices)}{also})"
+                )
             return None
         return f"{self.name}: unknown kind {self.kind}"
 
@@ -168,7 +172,8 @@ NODE_PARAMS: tuple[NodeParam, ...] = (
         "int",
         1000,
         "Step rate; every step uses dt = 1 / rate_hz. Step k is due and stamped "
-        "floor(k * 1e9 / rate_hz) ns after the first (exact for any rate, 60 Hz included; no drift). "
+        "floor(k * 1e9 / rate_hz) ns after the first (exact for any rate, 60 Hz included; "
+        "no drift). "
         "An integer, so that deadlines, stamps, the recorded rate and replays share one exact "
         "rate: -p rate_hz:=1000.0 is accepted as 1000, 1000.5 is refused.",
         "Hz",
@@ -199,7 +204,8 @@ NODE_PARAMS: tuple[NodeParam, ...] = (
         "events",
         "rclpy executor serving subscriptions, services, parameters and timers: 'events' "
         "(rclpy.experimental.EventsExecutor: waits and dispatches in C++, so it holds the "
-        "GIL far less often than the Python executor and delays the stepping threads less) or 'single' (SingleThreadedExecutor, "
+        "GIL far less often than the Python executor and delays the stepping threads less) "
+        "or 'single' (SingleThreadedExecutor, "
         "pure Python). If 'events' is missing from the rclpy install, the node warns and "
         "uses 'single'.",
         read_only=True,
@@ -234,10 +240,11 @@ NODE_PARAMS: tuple[NodeParam, ...] = (
         "realtime.priority",
         "int",
         50,
-        "SCHED_FIFO priority (1..99; 0 = normal scheduling) of the node's real-time threads: the sim's "
-        "stepping threads (its executor thread one below), every thread of the skyhook controller. "
-        "Tried by default; it needs an rtprio limit or CAP_SYS_NICE: if refused the node warns once "
-        "and runs with normal scheduling, each real-time thread asking for a short time slice.",
+        "SCHED_FIFO priority (1..99; 0 = normal scheduling) of the node's real-time threads: "
+        "the sim's stepping threads (its executor thread one below), every thread of the "
+        "skyhook controller. Tried by default; it needs an rtprio limit or CAP_SYS_NICE: if "
+        "refused the node warns once and runs with normal scheduling, each real-time thread "
+        "asking for a short time slice.",
         read_only=True,
         range=(0, 99),
         nodes=("sim", "skyhook"),
@@ -662,8 +669,8 @@ _BY_NAME: dict[str, NodeParam] = {p.name: p for p in NODE_PARAMS}
 def node_parameter_names(node: str | None = None) -> tuple[str, ...]:
     """Names of the node parameters (beyond the solver keys).
 
-    ``node`` = ``"sim"``, ``"road"`` or ``"skyhook"`` restricts to the parameters that node declares;
-    ``None`` gives all of them (what the CLI's params loader should accept).
+    ``node`` = ``"sim"``, ``"road"`` or ``"skyhook"`` restricts to the parameters that node
+    declares; ``None`` gives all of them (what the CLI's params loader should accept).
     """
     return tuple(p.name for p in NODE_PARAMS if node is None or node in p.nodes)
 

@@ -47,7 +47,8 @@ def _key_lines(
     out: dict[str, int] = {} if _out is None else _out
     if _depth > MAX_DEPTH:
         raise ParamsError(
-            f"{source}: parameters nested deeper than {MAX_DEPTH} levels (at {prefix.rstrip('.')!r})"
+            f"{source}: parameters nested deeper than {MAX_DEPTH} levels "
+            f"(at {prefix.rstrip('.')!r})"
         )
     if isinstance(node, yaml.MappingNode):
         seen: dict[object, int] = {}
@@ -106,7 +107,8 @@ def _ros_section(doc: Mapping, source: str, node_name: str | None) -> tuple[Mapp
     matching = [n for n in ros_nodes if section_applies(str(n), node)]
     if not matching:
         raise ParamsError(
-            f"{source}: no section for node {node!r} (sections: {', '.join(map(str, ros_nodes))}); "
+            f"{source}: no section for node {node!r} "
+            f"(sections: {', '.join(map(str, ros_nodes))}); "
             f"name it '/**' or '{node}'"
         )
     sections = []
@@ -226,7 +228,8 @@ def _refuse_empty(
         name = f"{prefix}{k}"
         if v is None:
             raise ParamsError(
-                f"{_where(source, lines.get(name))}: {name}: no value (give one, or leave the key out)"
+                f"{_where(source, lines.get(name))}: {name}: no value "
+                "(give one, or leave the key out)"
             )
         if isinstance(v, Mapping):
             _refuse_empty(v, lines, source, name + ".", _depth + 1)
