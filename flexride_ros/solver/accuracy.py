@@ -1,4 +1,5 @@
-"""Cheap estimate of the modal truncation error of a built model, and the warning build_model emits.
+"""Cheap estimate of the modal truncation error of a built model, and the warning build_model
+emits.
 
 Tolerances (relative L2 error against a converged full FEM on a bump and an ISO 8608
 road at 1 kHz): bounce and pitch 1e-3, mid-span deflection 5e-3 (:data:`TOLERANCES`).
@@ -59,7 +60,8 @@ _NAMES = ("bounce", "pitch", "deflection_mid")
 
 
 def _free_free(j: np.ndarray):
-    """``(lam, W(L/2))`` of free-free elastic modes ``j`` (1-based); ``W(0) = 2``, ``W(L) = 2 (-1)^(j+1)``."""
+    """``(lam, W(L/2))`` of free-free elastic modes ``j`` (1-based); ``W(0) = 2``,
+    ``W(L) = 2 (-1)^(j+1)``."""
     lam = (j + 0.5) * np.pi
     low = lam < 30.0
     for _ in range(20):  # Newton on cos(l) cosh(l) = 1 (the asymptote is exact to e^-lam above 30)
@@ -75,11 +77,13 @@ def _free_free(j: np.ndarray):
 
 
 def _transition(a0: float, a1: float) -> tuple[np.ndarray, np.ndarray]:
-    """``(expm(A DT_S), A)`` for ``A = [[0, 1], [-a0, -a1]]``: ``expm(A dt) = c0 I + c1 A`` (Cayley-Hamilton).
+    """``(expm(A DT_S), A)`` for ``A = [[0, 1], [-a0, -a1]]``: ``expm(A dt) = c0 I + c1 A``
+    (Cayley-Hamilton).
 
-    Eigenvalues ``lam +- r/2`` (``lam = -a1/2``, ``r = sqrt(a1^2 - 4 a0)``): ``c1 = (e1 - e2) / r``,
-    ``c0 = (l1 e2 - l2 e1) / r``; near critical damping (``|r dt| < 1e-3``) the same in the
-    cancellation-free form ``c1 = e^{lam dt} dt sinh(x)/x``, ``c0 = e^{lam dt} (cosh x - lam dt sinh(x)/x)``,
+    Eigenvalues ``lam +- r/2`` (``lam = -a1/2``, ``r = sqrt(a1^2 - 4 a0)``):
+    ``c1 = (e1 - e2) / r``, ``c0 = (l1 e2 - l2 e1) / r``; near critical damping
+    (``|r dt| < 1e-3``) the same in the cancellation-free form
+    ``c1 = e^{lam dt} dt sinh(x)/x``, ``c0 = e^{lam dt} (cosh x - lam dt sinh(x)/x)``,
     ``x = r dt / 2``, by series.
     """
     r = np.sqrt(complex(a1 * a1 - 4.0 * a0))
@@ -98,7 +102,8 @@ def _transition(a0: float, a1: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _zoh_filter(a0: float, a1: float, gain: float) -> tuple[np.ndarray, np.ndarray]:
-    """Exact zero-order-hold discretization (step DT_S) of ``x'' + a1 x' + a0 x = gain f``, as lfilter (b, a).
+    """Exact zero-order-hold discretization (step DT_S) of ``x'' + a1 x' + a0 x = gain f``, as
+    lfilter (b, a).
 
     ``Bd = A^-1 (Ad - I) B``; ``H(z) = ((z - Ad11) Bd0 + Ad01 Bd1) / (z^2 - tr Ad z + det Ad)``.
     """
@@ -110,13 +115,13 @@ def _zoh_filter(a0: float, a1: float, gain: float) -> tuple[np.ndarray, np.ndarr
 
 
 def _foh_filter(a0: float, a1: float, gain: float) -> tuple[np.ndarray, np.ndarray]:
-    """Exact first-order-hold discretization (step DT_S) of ``x'' + a1 x' + a0 x = gain f``, as lfilter (b, a):
-    ``x(t_k)`` from the samples ``f_0 .. f_k`` of a force linear between them.
+    """Exact first-order-hold discretization (step DT_S) of ``x'' + a1 x' + a0 x = gain f``, as
+    lfilter (b, a): ``x(t_k)`` from the samples ``f_0 .. f_k`` of a force linear between them.
 
     ``x_{k+1} = Ad x_k + G0 f_k + G1 f_{k+1}`` with ``Z = A^-1 (Ad - I) B`` (the ZOH input),
-    ``J = int_0^dt s e^{As} ds B = A^-1 (dt Ad B - Z)``, ``G1 = Z - J / dt``, ``G0 = Z - G1``; first
-    row of ``(z I - Ad)^-1 (G0 + z G1)`` (tests/test_accuracy_estimate.py: the same as the exponential
-    of the augmented FOH matrix to 2e-11).
+    ``J = int_0^dt s e^{As} ds B = A^-1 (dt Ad B - Z)``, ``G1 = Z - J / dt``,
+    ``G0 = Z - G1``; first row of ``(z I - Ad)^-1 (G0 + z G1)`` (tests/test_accuracy_estimate.py:
+    the same as the exponential of the augmented FOH matrix to 2e-11).
     """
     Ad, A = _transition(a0, a1)
     B = np.array([0.0, gain])
@@ -143,7 +148,8 @@ def _road(spec: dict, wheelbase: float) -> np.ndarray:
 
 
 def truncation_error_estimate(model) -> dict[str, float] | None:
-    """Estimated relative L2 truncation error of bounce, pitch, deflection_mid (worst of the two roads).
+    """Estimated relative L2 truncation error of bounce, pitch, deflection_mid (worst of the two
+    roads).
 
     None for models it does not cover (rigid, general chassis). With actuator inputs: the
     estimate with the forces held at zero (that of the passive vehicle).
@@ -283,7 +289,8 @@ def _choose_count(params, build) -> int:
 
     if params.general_chassis:
         return AUTO_FALLBACK_MODES
-    # the passive vehicle: actuator inputs (forces at the spring attachments) do not change the count
+    # the passive vehicle: actuator inputs (forces at the spring attachments) do not change the
+    # count
     probe_p = dataclasses.replace(
         params,
         model=dataclasses.replace(params.model, flexible_modes=AUTO_PROBE_MODES),
@@ -323,8 +330,8 @@ def _quiet():
 
 
 def warn_if_inaccurate(model, stacklevel: int = 3) -> dict[str, float] | None:
-    """Warn (RuntimeWarning) when the estimate times :data:`SAFETY` exceeds a tolerance; returns the
-    estimate (None inside :func:`_quiet`: nothing is estimated there)."""
+    """Warn (RuntimeWarning) when the estimate times :data:`SAFETY` exceeds a tolerance; returns
+    the estimate (None inside :func:`_quiet`: nothing is estimated there)."""
     from .params import MAX_FLEXIBLE_MODES
 
     if _QUIET.get():
@@ -339,7 +346,8 @@ def warn_if_inaccurate(model, stacklevel: int = 3) -> dict[str, float] | None:
             f"{k} ~{100 * est[k]:.2g} % (tolerance {100 * TOLERANCES[k]:g} %)" for k in over
         )
         warnings.warn(
-            f"model.basis = {p.basis} with model.flexible_modes = {p.flexible_modes}: estimated truncation error "
+            f"model.basis = {p.basis} with model.flexible_modes = {p.flexible_modes}: "
+            "estimated truncation error "
             f"against a converged FEM at 1 kHz: {detail}; "
             + (
                 f"no count up to {MAX_FLEXIBLE_MODES} meets them here"

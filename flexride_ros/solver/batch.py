@@ -80,7 +80,8 @@ class BatchResult(NamedColumns):
         n = len(self.time)
         span = f", t={self.time[0]:g}..{self.time[-1]:g} s" if n else ""
         return (
-            f"BatchResult(samples={n}, outputs={names_summary(self.names)}, dt={self.dt:g} s{span}, "
+            f"BatchResult(samples={n}, outputs={names_summary(self.names)}, "
+            f"dt={self.dt:g} s{span}, "
             f"method={self.method})"
         )
 

@@ -85,15 +85,16 @@ def check_nodes(nodes) -> np.ndarray:
 
 
 def beam_key(vehicle: Vehicle, suspension: Suspension) -> tuple[float, float, float, float, float]:
-    """``(m, L, EI, k1, k2)`` after validation: the only numbers the free end-spring modes depend on."""
+    """``(m, L, EI, k1, k2)`` after validation: the only numbers the free end-spring modes
+    depend on."""
     m = positive(vehicle.mass, "vehicle.mass")
     L = positive(vehicle.length, "vehicle.length")
     E = positive(vehicle.youngs_modulus, "vehicle.youngs_modulus")
-    I = positive(vehicle.area_moment, "vehicle.area_moment")
+    area_moment = positive(vehicle.area_moment, "vehicle.area_moment")
     positive(vehicle.density, "vehicle.density")
     k1 = positive(suspension.front.stiffness, "suspension.front.stiffness")
     k2 = positive(suspension.rear.stiffness, "suspension.rear.stiffness")
-    return m, L, E * I, k1, k2
+    return m, L, E * area_moment, k1, k2
 
 
 # ---------------------------------------------------------------------------
@@ -114,8 +115,8 @@ def gauss_legendre(
 
 
 def augmenting_transform(Y: np.ndarray, lead: int = 2) -> np.ndarray:
-    """``T`` (m, m) such that the first ``lead`` columns of ``Y @ T`` are those of ``Y`` minus their
-    least-squares projection on the others, orthonormal; the other columns unchanged.
+    """``T`` (m, m) such that the first ``lead`` columns of ``Y @ T`` are those of ``Y`` minus
+    their least-squares projection on the others, orthonormal; the other columns unchanged.
 
     ``Y`` is the shapes under a factor of the inner product wanted (``sqrt(w) V`` on quadrature
     samples, ``Lm^T V`` with ``M = Lm Lm^T``): the augmented bases' added columns made
@@ -233,7 +234,8 @@ def beam_matrices(m: float, L: float, EI: float, elements: int) -> tuple[np.ndar
 
 
 def hermite_matrix_nodes(nodes, x, deriv: int = 0) -> np.ndarray:
-    """Interpolation matrix ``H`` (len(x), ndof) on an arbitrary mesh: ``w^(deriv)(x) = H @ dofs``."""
+    """Interpolation matrix ``H`` (len(x), ndof) on an arbitrary mesh:
+    ``w^(deriv)(x) = H @ dofs``."""
     xn = check_nodes(nodes)
     n = len(xn) - 1
     x = np.atleast_1d(np.asarray(x, dtype=float))
@@ -275,7 +277,8 @@ def chord_split_eig(
     count: int,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Lowest ``count`` (omega (rad/s), DOF vectors) of a free Hermite beam (``M``, bending
-    stiffness ``Kb``) on two springs ``k = (k_front, k_rear)`` at the nodes ``i_front``, ``i_rear``.
+    stiffness ``Kb``) on two springs ``k = (k_front, k_rear)`` at the nodes ``i_front``,
+    ``i_rear``.
 
     The soft spring directions are split off exactly before the eigen-solve:
     ``d = R a + E b`` with ``a`` the displacements at the two attachments driving the chord

@@ -110,7 +110,8 @@ def _distribution(params: RideParams):
 
 
 def mass_properties(params: RideParams) -> tuple[float, float, float]:
-    """``(m, x_cg, J_cg)`` of the chassis in closed form (kg, m from the front, kg m^2 about the CG).
+    """``(m, x_cg, J_cg)`` of the chassis in closed form (kg, m from the front, kg m^2 about the
+    CG).
 
     Piecewise-uniform segments (slender beam: no cross-section rotary inertia) plus the
     lumped masses and their own inertias.
@@ -135,7 +136,8 @@ def default_elements(n_modes: int) -> int:
 
 
 def chassis_fem(params: RideParams, elements: int | None = None) -> ChassisFEM:
-    """FEM model of ``params``' chassis with about ``elements`` elements (``chassis.fem_elements`` or auto)."""
+    """FEM model of ``params``' chassis with about ``elements`` elements
+    (``chassis.fem_elements`` or auto)."""
     v, s = params.vehicle, params.suspension
     L = float(v.length)
     if elements is None:
@@ -194,7 +196,8 @@ def chassis_fem(params: RideParams, elements: int | None = None) -> ChassisFEM:
 
 
 def chassis_free_modes(fem: ChassisFEM, count: int) -> tuple[np.ndarray, np.ndarray]:
-    """Lowest ``count`` undamped free modes ``(omega (rad/s), Phi (ndof, count))`` of the beam on its springs.
+    """Lowest ``count`` undamped free modes ``(omega (rad/s), Phi (ndof, count))`` of the beam on
+    its springs.
 
     ``Phi^T M Phi = m_total I``, sign ``w(x_front) > 0`` (else the rotation there).
     """
@@ -240,7 +243,8 @@ def chassis_basis(
     augmented: bool | None = None,
     elements: int | None = None,
 ) -> FemModalBasis:
-    """Chordless basis of the first ``n`` bending modes (``+2`` rigid-like ones if ``augmented``)."""
+    """Chordless basis of the first ``n`` bending modes (``+2`` rigid-like ones if
+    ``augmented``)."""
     n = int(params.model.flexible_modes if n is None else n)
     augmented = params.model.basis == "augmented" if augmented is None else bool(augmented)
     return _basis_cached(params, n, augmented, elements)

@@ -47,7 +47,8 @@ class ValidationError(ValueError):
     """A value is outside what the model can represent; the message names it (one line)."""
 
 
-#: |road height| above this (m) is refused, in files as on topics (the node's road.max_abs default).
+#: |road height| above this (m) is refused, in files as on topics (the node's road.max_abs
+#: default).
 ROAD_MAX_ABS_M = 1.0
 
 #: (minimum, maximum, unit) of each dimensional parameter, both inclusive; 0 stays allowed
@@ -209,8 +210,9 @@ def check_physics(params, where: str = "") -> None:
             ratio = k * length**3 / ei
             if not lo <= ratio <= hi:
                 raise ValidationError(
-                    f"{pre}suspension.{corner}.stiffness: k L^3 / (E I) = {ratio:.3g} (k = {k:g} N/m, L = "
-                    f"{length:g} m, E I = {ei:g} N m^2) is outside {lo:g} .. {hi:g}, where the flexible "
+                    f"{pre}suspension.{corner}.stiffness: k L^3 / (E I) = {ratio:.3g} "
+                    f"(k = {k:g} N/m, L = {length:g} m, E I = {ei:g} N m^2) is outside "
+                    f"{lo:g} .. {hi:g}, where the flexible "
                     "model's modes can be computed; use model.type rigid for a beam this stiff"
                 )
 

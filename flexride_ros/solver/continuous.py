@@ -8,7 +8,8 @@
 The outputs ``y = Cq q + Cv q' + Ca q'' + Du u + Ddu u'`` with ``q''`` eliminated by the
 equation of motion (the ``q''`` rows of ``A, B0, B1``)::
 
-    y = Cz z + D u + Dd u'       Cz = [Cq, Cv] + Ca A[n:],  D = Du + Ca B0[n:],  Dd = Ddu + Ca B1[n:]
+    y  = Cz z + D u + Dd u'
+    Cz = [Cq, Cv] + Ca A[n:],  D = Du + Ca B0[n:],  Dd = Ddu + Ca B1[n:]
 
 This is the one place where the accelerations are eliminated: :mod:`.discrete` (the FOH
 stepping) and :mod:`.statespace` (the export) both start from :func:`output_equations`.
@@ -65,7 +66,8 @@ class ContinuousForm:
 
 
 def output_equations(system: SecondOrderSystem, outputs: OutputMap) -> ContinuousForm:
-    """The continuous form of ``system`` and ``outputs`` with ``q''`` eliminated (module docstring).
+    """The continuous form of ``system`` and ``outputs`` with ``q''`` eliminated (module
+    docstring).
 
     Raises ValueError if ``outputs`` is not sized for ``system`` or ``M`` is singular.
     """

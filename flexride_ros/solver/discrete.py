@@ -203,7 +203,8 @@ class DiscreteModel(NamedIndex):
         return self.check_state(zt, "zt") + self.B1 @ self.check_input(u)
 
     def static_state(self, u0) -> np.ndarray:
-        """Physical static equilibrium for a constant road ``u0`` (m): ``K q = K_in u0, q' = 0``."""
+        """Physical static equilibrium for a constant road ``u0`` (m):
+        ``K q = K_in u0, q' = 0``."""
         u0 = self.check_input(u0, "u0")
         n = self.system.n_dof
         z = np.zeros(2 * n)
@@ -212,7 +213,8 @@ class DiscreteModel(NamedIndex):
 
     # ---- reference (allocating) evaluation: for tests, tools and the batch run ------
     def output(self, z, u, du) -> np.ndarray:
-        """Instantaneous outputs for physical state ``z``, input ``u`` (m) and road velocity ``du`` (m/s)."""
+        """Instantaneous outputs for physical state ``z``, input ``u`` (m) and road velocity
+        ``du`` (m/s)."""
         return (
             self.Cz @ self.check_state(z)
             + self.D @ self.check_input(u)
@@ -248,13 +250,17 @@ class DiscreteModel(NamedIndex):
         )
 
     def step_matrix(self) -> np.ndarray:
-        """Combined one-step matrix ``F`` (nz + ny, nz + 2 m)::
+        """Combined one-step matrix ``F`` (nz + ny, nz + 2 m).
+
+        It maps a step's state and inputs to the next state and the outputs::
 
             [z~_{k+1}; y_{k+1}] = F @ [z~_k; u_k; u_{k+1}]
 
         (used by the real-time stepper so that a step is a single matrix-vector product). The
-        output rows follow the class docstring: for a mean row
-        ``(p_{k+1} - p_k) / dt = Pz ((Phi - I) z~_k + G0 u_k + G1 u_{k+1}) / dt + Pu (u_{k+1} - u_k) / dt``.
+        output rows follow the class docstring: for a mean row::
+
+            (p_{k+1} - p_k) / dt = Pz ((Phi - I) z~_k + G0 u_k + G1 u_{k+1}) / dt
+                                   + Pu (u_{k+1} - u_k) / dt
         """
         nz, m, ny = self.n_state, self.n_inputs, self.n_outputs
         dd = self.Sdu / self.dt
@@ -341,7 +347,8 @@ def discretize(model, dt: float, *, acceleration_output: str | None = None) -> D
     G1 = Gw
     Ds = cf.D + cf.Cz @ B1
 
-    # Step-mean rows: p = Ca q' = Ca [0 I] z = Pz z~ + Pu u; their sample part keeps the other terms.
+    # Step-mean rows: p = Ca q' = Ca [0 I] z = Pz z~ + Pu u; their sample part keeps the other
+    # terms.
     Ca = outputs.Ca
     mean_rows = (
         tuple(int(i) for i in np.flatnonzero(np.any(Ca != 0.0, axis=1))) if mode == "mean" else ()

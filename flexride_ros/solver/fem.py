@@ -68,7 +68,8 @@ def fem_matrices(vehicle: Vehicle, suspension: Suspension, elements: int):
 def fem_frequencies(
     vehicle: Vehicle, suspension: Suspension, elements: int, count: int
 ) -> np.ndarray:
-    """Lowest ``count`` natural frequencies (rad/s, ascending) of the FEM beam on its end springs."""
+    """Lowest ``count`` natural frequencies (rad/s, ascending) of the FEM beam on its end
+    springs."""
     return spring_beam_eig(*beam_key(vehicle, suspension), check_elements(elements), int(count))[0]
 
 
@@ -85,7 +86,8 @@ def _modes_cached(m, L, EI, k1, k2, elements, count):
 
 
 def fem_modes(vehicle: Vehicle, suspension: Suspension, elements: int, count: int):
-    """``(omega, Phi)``: lowest ``count`` frequencies (rad/s) and mode vectors (columns, ``Phi^T M Phi = m I``)."""
+    """``(omega, Phi)``: lowest ``count`` frequencies (rad/s) and mode vectors (columns,
+    ``Phi^T M Phi = m I``)."""
     return _modes_cached(*beam_key(vehicle, suspension), check_elements(elements), int(count))
 
 
@@ -110,7 +112,8 @@ def fem_system(vehicle: Vehicle, suspension: Suspension, elements: int) -> Secon
 
 
 def fem_output_map(vehicle: Vehicle, elements: int, stations=()) -> OutputMap:
-    """Outputs of :func:`fem_system`: bounce, pitch, deflection_mid, deflection_<i> at ``stations``.
+    """Outputs of :func:`fem_system`: bounce, pitch, deflection_mid, deflection_<i> at
+    ``stations``.
 
     bounce = (w(0) + w(L)) / 2 (m), pitch = (w(L) - w(0)) / L (rad, rear up positive),
     deflection v(x) = w(x) - chord (m) by Hermite interpolation.

@@ -75,7 +75,8 @@ def natural_frequencies(
         params, built = model, None
     else:
         raise TypeError(
-            f"model must be a RideModel, RideParams or SecondOrderSystem, got {type(model).__name__}"
+            "model must be a RideModel, RideParams or SecondOrderSystem, "
+            f"got {type(model).__name__}"
         )
     rigid = params.model.type == "rigid"
     wheels = params.wheels.front.present or params.wheels.rear.present
@@ -105,8 +106,8 @@ def natural_frequencies(
     if params.general_chassis:
         if method == "analytical":
             raise ValueError(
-                "method='analytical' describes a uniform beam with springs at its ends; this chassis "
-                "has offset springs, segments or lumped masses: use 'fem' or 'system'"
+                "method='analytical' describes a uniform beam with springs at its ends; "
+                "this chassis has offset springs, segments or lumped masses: use 'fem' or 'system'"
             )
         from .chassis import chassis_fem, chassis_free_modes
 

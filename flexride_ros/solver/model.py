@@ -60,13 +60,13 @@ from .beam import ChordlessBasis
 from .discrete import DiscreteModel, discretize
 from .fem import fem_chordless_basis
 from .names import names_summary, state_joint_names  # noqa: F401 - state_joint_names: public here too
+from .params import AUTO_FLEXIBLE_MODES, AUTO_NEEDS_AUGMENTED, MAX_FLEXIBLE_MODES, RideParams
+from .rigid import rigid_matrices
+from .system import OutputMap, SecondOrderSystem
 
 #: Bending bases: chordless analytical bending modes, the same plus the chordless parts
 #: of the two rigid-like modes (exact first n+2 free modes), or FEM bending modes.
 BASES = ("analytical", "augmented", "fem")
-from .params import AUTO_FLEXIBLE_MODES, AUTO_NEEDS_AUGMENTED, MAX_FLEXIBLE_MODES, RideParams
-from .rigid import rigid_matrices
-from .system import OutputMap, SecondOrderSystem
 
 __all__ = ["RideModel", "build_model", "MAX_FLEXIBLE_MODES", "DEFAULT_STATIONS"]
 
@@ -98,7 +98,8 @@ class RideModel:
         kind = "rigid" if self.is_rigid else f"flexible, basis {self.basis.source}"
         return (
             f"RideModel({kind}: dof={names_summary(self.system.dof_names)}, "
-            f"inputs=[{', '.join(self.system.input_names)}], outputs={names_summary(self.outputs.names)}, "
+            f"inputs=[{', '.join(self.system.input_names)}], "
+            f"outputs={names_summary(self.outputs.names)}, "
             f"wheelbase={self.wheelbase:g} m)"
         )
 
@@ -123,7 +124,8 @@ class RideModel:
 
     @property
     def wheel_corners(self) -> tuple[str, ...]:
-        """Corners with an unsprung mass, in DOF order (``z_wheel_<corner>`` after the body DOFs)."""
+        """Corners with an unsprung mass, in DOF order (``z_wheel_<corner>`` after the body
+        DOFs)."""
         return tuple(c for c in ("front", "rear") if getattr(self.params.wheels, c).present)
 
     def _pad(self, S: np.ndarray) -> np.ndarray:
@@ -131,7 +133,8 @@ class RideModel:
         return np.hstack([S, np.zeros((S.shape[0], extra))]) if extra else S
 
     def shape_matrix(self, x) -> np.ndarray:
-        """``S`` (len(x), n_dof) with ``w(x) = S @ q``: absolute body displacement (m) at x (m from front)."""
+        """``S`` (len(x), n_dof) with ``w(x) = S @ q``: absolute body displacement (m) at x (m
+        from front)."""
         x = self._stations(x)
         if self.basis is None:
             return self._pad(np.column_stack([np.ones_like(x), x - self.cg_position]))
@@ -140,14 +143,16 @@ class RideModel:
         )
 
     def deflection_matrix(self, x) -> np.ndarray:
-        """``D`` (len(x), n_dof) with ``v(x) = D @ q``: bending deflection from the chord (m); zeros if rigid."""
+        """``D`` (len(x), n_dof) with ``v(x) = D @ q``: bending deflection from the chord (m);
+        zeros if rigid."""
         x = self._stations(x)
         if self.basis is None:
             return self._pad(np.zeros((len(x), 2)))
         return self._pad(np.column_stack([np.zeros((len(x), 2)), self.basis.evaluate(x)]))
 
     def attachment_vectors(self) -> np.ndarray:
-        """(2, n_dof) exact rows ``s_j`` with ``w(x_j) = s_j @ q`` at the front / rear attachment."""
+        """(2, n_dof) exact rows ``s_j`` with ``w(x_j) = s_j @ q`` at the front / rear
+        attachment."""
         n = self.system.n_dof
         s = np.zeros((2, n))
         if self.basis is None:
@@ -218,7 +223,8 @@ def _validate(p: RideParams) -> None:
         )
     if n == AUTO_FLEXIBLE_MODES and mo.type == "flexible" and mo.basis != "augmented":
         raise ValueError(
-            f"model.flexible_modes = 0 (automatic) needs model.basis: augmented; with model.basis: "
+            "model.flexible_modes = 0 (automatic) needs model.basis: augmented; "
+            "with model.basis: "
             f"{mo.basis} set the count (1..{MAX_FLEXIBLE_MODES}): {AUTO_NEEDS_AUGMENTED}"
         )
     _finite(mo.structural_damping, "model.structural_damping", 0.0)
@@ -409,9 +415,11 @@ def _warn_if_rigid_like_modes_missed(params: RideParams, system: SecondOrderSyst
     err = rigid_like_frequency_error(params, system)
     if np.max(np.abs(err)) > RIGID_LIKE_WARN_REL:
         warnings.warn(
-            f"model.basis = {params.model.basis} with model.flexible_modes = {params.model.flexible_modes} "
-            f"misses the rigid-like frequencies by {100 * err[0]:.1f} % / {100 * err[1]:.1f} % (the suspension "
-            "is stiff against the beam); use model.basis: augmented or more flexible modes",
+            f"model.basis = {params.model.basis} "
+            f"with model.flexible_modes = {params.model.flexible_modes} "
+            f"misses the rigid-like frequencies by {100 * err[0]:.1f} % / {100 * err[1]:.1f} % "
+            "(the suspension is stiff against the beam); "
+            "use model.basis: augmented or more flexible modes",
             RuntimeWarning,
             stacklevel=3,
         )
@@ -429,7 +437,8 @@ def _add_wheels_and_actuators(
     moves to the tyre, ``K_in[:, j] = kt_j e``. The body block is untouched.
 
     Actuator force ``F_j`` (N, pushing the body up at ``x_j``, reaction on the wheel, or on the
-    road without a wheel): generalized force ``(s_j - e_j) F_j``, input columns 2 + j, no ``u'`` term.
+    road without a wheel): generalized force ``(s_j - e_j) F_j``, input columns 2 + j, no ``u'``
+    term.
     """
     wheels = params.wheels
     corners = tuple(c for c in ("front", "rear") if getattr(wheels, c).present)
@@ -558,9 +567,10 @@ def build_model(params: RideParams) -> RideModel:
             err = system.undamped_frequencies()[:2] / basis.exact_omegas[:2] - 1.0
             if np.max(np.abs(err)) > RIGID_LIKE_WARN_REL:
                 warnings.warn(
-                    f"general chassis with model.flexible_modes = {params.model.flexible_modes} misses the "
-                    f"rigid-like frequencies by {100 * err[0]:.1f} % / {100 * err[1]:.1f} %; use model.basis: "
-                    "augmented or more flexible modes",
+                    "general chassis with model.flexible_modes = "
+                    f"{params.model.flexible_modes} misses the rigid-like frequencies by "
+                    f"{100 * err[0]:.1f} % / {100 * err[1]:.1f} %; "
+                    "use model.basis: augmented or more flexible modes",
                     RuntimeWarning,
                     stacklevel=2,
                 )

@@ -154,7 +154,8 @@ class RideParams:
 
     @property
     def general_chassis(self) -> bool:
-        """True when the beam needs the general FEM-mode path (offset springs, segments, lumped masses)."""
+        """True when the beam needs the general FEM-mode path (offset springs, segments, lumped
+        masses)."""
         s = self.suspension
         return bool(
             s.front.position or s.rear.position or self.chassis.segmented or self.chassis.lumped
@@ -293,8 +294,8 @@ SOLVER_KEYS: tuple[KeySpec, ...] = (
         "floats",
         [],
         "m",
-        "non-uniform beam: end of each segment from the front (increasing, last = vehicle.length); "
-        "empty = uniform vehicle beam",
+        "non-uniform beam: end of each segment from the front "
+        "(increasing, last = vehicle.length); empty = uniform vehicle beam",
     ),
     KeySpec("chassis.segment_bending_stiffness", "floats", [], "N m^2", "E I of each segment"),
     KeySpec(
@@ -345,8 +346,9 @@ SOLVER_KEYS: tuple[KeySpec, ...] = (
         0,
         "",
         "bending modes kept; 0 = automatic (model.basis augmented): the fewest from 8 whose "
-        "estimated truncation error meets the tolerances of docs/convergence.md for this vehicle (with or "
-        "without actuators; 16 for a general chassis); 2 with model.basis analytical gives the paper's four system modes",
+        "estimated truncation error meets the tolerances of docs/convergence.md for this "
+        "vehicle (with or without actuators; 16 for a general chassis); 2 with model.basis "
+        "analytical gives the paper's four system modes",
         minimum=0,
         maximum=MAX_FLEXIBLE_MODES,
     ),
@@ -364,8 +366,9 @@ SOLVER_KEYS: tuple[KeySpec, ...] = (
         "str",
         "augmented",
         "",
-        "bending basis: analytical bending eigenmodes (n+2 DOF), augmented (adds the chordless parts of "
-        "the two rigid-like modes: n+4 DOF, exact first n+2 frequencies) or FEM bending modes",
+        "bending basis: analytical bending eigenmodes (n+2 DOF), augmented (adds the chordless "
+        "parts of the two rigid-like modes: n+4 DOF, exact first n+2 frequencies) or FEM "
+        "bending modes",
         choices=("analytical", "augmented", "fem"),
     ),
     KeySpec(
@@ -373,9 +376,9 @@ SOLVER_KEYS: tuple[KeySpec, ...] = (
         "str",
         "mean",
         "",
-        "acceleration outputs at t_k: mean = exact mean over the step (t_k - dt, t_k] (an anti-alias "
-        "against the kHz bending modes; delay dt/2), instant = the sample at t_k (aliases them at 1-4 kHz; "
-        "docs/measurements.md, acceleration outputs)",
+        "acceleration outputs at t_k: mean = exact mean over the step (t_k - dt, t_k] "
+        "(an anti-alias against the kHz bending modes; delay dt/2), instant = the sample at "
+        "t_k (aliases them at 1-4 kHz; docs/measurements.md, acceleration outputs)",
         choices=("mean", "instant"),
     ),
     KeySpec(
@@ -493,7 +496,8 @@ def _coerce(spec: KeySpec, value: object, where: str) -> object:
             hint = difflib.get_close_matches(value, spec.choices, n=1)
             more = f" (did you mean {hint[0]!r}?)" if hint else ""
             raise ParamsError(
-                f"{where}: {key}: expected one of {', '.join(spec.choices)}, got {_short(value)}{more}"
+                f"{where}: {key}: expected one of {', '.join(spec.choices)}, "
+                f"got {_short(value)}{more}"
             )
         return value
     if spec.kind == "bool":
@@ -527,7 +531,8 @@ def flatten_params(
     flat: dict[str, object] = {} if _flat is None else _flat
     if _depth > MAX_DEPTH:
         raise ParamsError(
-            f"{source}: parameters nested deeper than {MAX_DEPTH} levels (at {prefix.rstrip('.')!r})"
+            f"{source}: parameters nested deeper than {MAX_DEPTH} levels "
+            f"(at {prefix.rstrip('.')!r})"
         )
     for k, v in mapping.items():
         name = f"{prefix}{k}"
@@ -867,7 +872,8 @@ def station_positions(params: RideParams) -> tuple[float, ...]:
 
 PRESETS = {
     "paper": "paper.yaml",  # the paper's Table 4 vehicle (flexible)
-    "paper_rigid": "paper_rigid.yaml",  # Table 3 rigid model as printed (J = m L^2/3, the END inertia)
+    # Table 3 rigid model as printed (J = m L^2/3, the END inertia)
+    "paper_rigid": "paper_rigid.yaml",
     "rig": "rig.yaml",  # the paper's experimental rig (Table 5)
 }
 

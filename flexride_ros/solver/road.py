@@ -138,14 +138,16 @@ class SpatialSource:
         self.delay_s = self.wheelbase / self.speed
         _require(
             math.isfinite(self.delay_s),
-            f"road.wheelbase / road.speed (the rear delay) overflows: {self.wheelbase:g} / {self.speed:g}",
+            "road.wheelbase / road.speed (the rear delay) overflows: "
+            f"{self.wheelbase:g} / {self.speed:g}",
         )
         periodic = getattr(profile, "periodic", False)
         if duration_s is None and np.isfinite(profile.s_end) and not periodic:
             duration_s = max(0.0, (profile.s_end + self.wheelbase - self.x0) / self.speed)
             _require(
                 math.isfinite(duration_s),
-                f"road.speed ({self.speed:g} m/s) is too low: the run would never end; set road.duration",
+                f"road.speed ({self.speed:g} m/s) is too low: the run would never end; "
+                "set road.duration",
             )
         self.duration_s = None if duration_s is None else float(duration_s)
 
@@ -278,7 +280,8 @@ class _Settings:
         unknown = sorted(set(self.values) - allowed)
         if strict and unknown:
             raise RoadConfigError(
-                f"road.{unknown[0]} is not a setting of road kind {kind!r} (allowed: {', '.join(sorted(allowed))})"
+                f"road.{unknown[0]} is not a setting of road kind {kind!r} "
+                f"(allowed: {', '.join(sorted(allowed))})"
             )
 
     def has(self, name: str) -> bool:

@@ -92,7 +92,8 @@ class SampledProfile(Profile):
         z = np.array(z, dtype=float)
         if s.ndim != 1 or s.shape != z.shape or s.size < 2:
             raise ValueError(
-                f"SampledProfile: need equal 1-D arrays of >= 2 samples, got {s.shape} and {z.shape}"
+                "SampledProfile: need equal 1-D arrays of >= 2 samples, "
+                f"got {s.shape} and {z.shape}"
             )
         if not (np.all(np.isfinite(s)) and np.all(np.isfinite(z))):
             raise ValueError("SampledProfile: samples must be finite")
@@ -180,7 +181,8 @@ class Iso8608Profile(SampledProfile):
 
 
 class HalfSineBump(Profile):
-    """Half-sine bump ``height * sin(pi (s - start) / length)`` on ``[start, start + length]``, 0 elsewhere.
+    """Half-sine bump ``height * sin(pi (s - start) / length)`` on ``[start, start + length]``,
+    0 elsewhere.
 
     height m (negative gives a dip), length and start in m (or s).
     """
@@ -267,7 +269,8 @@ class Sine(Profile):
 
 
 class Chirp(Profile):
-    """Swept sine ``amplitude * sin(phi(s))`` from ``f_start`` to ``f_end`` over ``[start, start + sweep]``.
+    """Swept sine ``amplitude * sin(phi(s))`` from ``f_start`` to ``f_end`` over
+    ``[start, start + sweep]``.
 
     Frequencies in cycles/m (space) or Hz (time); sweep in m or s. method "linear"
     (frequency linear in s) or "log" (exponential/logarithmic sweep, both

@@ -175,7 +175,8 @@ def _parse_csv(path: Path) -> tuple[list[str], np.ndarray, np.ndarray]:
             continue
         if len(fields) != len(names):
             raise RoadFileError(
-                f"{path}: line {lineno}: expected {len(names)} fields (header at line {header_line}), got {len(fields)}"
+                f"{path}: line {lineno}: expected {len(names)} fields "
+                f"(header at line {header_line}), got {len(fields)}"
             )
         row = []
         for col, (name, cell) in enumerate(zip(names, fields), start=1):
@@ -231,8 +232,9 @@ def _check_series(
     if bad.size:
         i = int(bad[0]) + 1
         raise RoadFileError(
-            f"{path}: {where(i)}: {axis_name} {float(axis[i])!r} is not greater than the previous {axis_name} "
-            f"{float(axis[i - 1])!r} ({where(i - 1)}); {axis_name} must be strictly increasing"
+            f"{path}: {where(i)}: {axis_name} {float(axis[i])!r} is not greater than the "
+            f"previous {axis_name} {float(axis[i - 1])!r} ({where(i - 1)}); "
+            f"{axis_name} must be strictly increasing"
         )
     if not np.isfinite(axis[-1] - axis[0]):
         raise RoadFileError(
@@ -272,7 +274,8 @@ def _npz_columns(
     missing = [w for w in wanted if w not in arrays]
     if missing:
         raise RoadFileError(
-            f"{path}: missing array(s) {', '.join(missing)} (archive has: {', '.join(sorted(arrays)) or 'nothing'})"
+            f"{path}: missing array(s) {', '.join(missing)} "
+            f"(archive has: {', '.join(sorted(arrays)) or 'nothing'})"
         )
     out = []
     n = None
@@ -333,13 +336,15 @@ def _read_mcap(path: Path, front_topic: str, rear_topic: str) -> RoadTable:
                 ):
                     got = "no schema" if schema is None else f"schema {schema.name!r}"
                     raise RoadFileError(
-                        f"{path}: topic {channel.topic}: {got} with encoding {channel.message_encoding!r}; "
+                        f"{path}: topic {channel.topic}: {got} "
+                        f"with encoding {channel.message_encoding!r}; "
                         f"expected {FLOAT64_TYPE} in cdr"
                     )
                 decode = factory.decoder_for(channel.message_encoding, schema)
                 if decode is None:
                     raise RoadFileError(
-                        f"{path}: topic {channel.topic}: schema encoding {schema.encoding!r} is not ros2msg"
+                        f"{path}: topic {channel.topic}: "
+                        f"schema encoding {schema.encoding!r} is not ros2msg"
                     )
                 stamps[which].append(int(message.log_time))
                 values[which].append(float(decode(message.data).data))
@@ -357,7 +362,8 @@ def _read_mcap(path: Path, front_topic: str, rear_topic: str) -> RoadTable:
         if not stamps[which]:
             have = ", ".join(sorted(topics_seen)) or "none"
             raise RoadFileError(
-                f"{path}: topic {label[which]} ({which}) has no messages; topics in the file: {have}"
+                f"{path}: topic {label[which]} ({which}) has no messages; "
+                f"topics in the file: {have}"
             )
     for which in ("front", "rear"):
         ns = np.array(stamps[which], dtype=np.int64)
@@ -370,7 +376,8 @@ def _read_mcap(path: Path, front_topic: str, rear_topic: str) -> RoadTable:
                 else f"is {(ns[i - 1] - ns[i]) / 1e9:.9g} s before the previous message's"
             )
             raise RoadFileError(
-                f"{path}: topic {label[which]}, message {i} (in file order): log_time {ns[i]} ns {how} "
+                f"{path}: topic {label[which]}, message {i} (in file order): "
+                f"log_time {ns[i]} ns {how} "
                 f"({ns[i - 1]} ns, message {i - 1}); log_time must be strictly increasing"
             )
     first = min(stamps["front"][0], stamps["rear"][0])
@@ -384,7 +391,8 @@ def _read_mcap(path: Path, front_topic: str, rear_topic: str) -> RoadTable:
         if bad.size:
             i = int(bad[0])
             raise RoadFileError(
-                f"{path}: topic {topic}, message {i} (t = {t[i]:.9f} s): non-finite value {float(v[i])!r}"
+                f"{path}: topic {topic}, message {i} (t = {t[i]:.9f} s): "
+                f"non-finite value {float(v[i])!r}"
             )
         close = np.flatnonzero(np.diff(t) <= 0)
         if close.size:  # distinct ns, equal as float seconds: a span of more than ~100 days
@@ -403,7 +411,8 @@ def _read_mcap(path: Path, front_topic: str, rear_topic: str) -> RoadTable:
         bad = np.flatnonzero(~np.isfinite(merged))
         if bad.size:  # finite samples, but a slope beyond the float range
             raise RoadFileError(
-                f"{path}: topic {label[which]}: interpolating onto the merged time axis overflows at "
+                f"{path}: topic {label[which]}: "
+                "interpolating onto the merged time axis overflows at "
                 f"t = {time[bad[0]]:.9f} s (values too large for the time step)"
             )
     return RoadTable(time, front, rear)
@@ -532,8 +541,8 @@ def resample(table: RoadTable, rate_hz: float) -> tuple[np.ndarray, np.ndarray]:
     bad = np.flatnonzero(~np.all(np.isfinite(u), axis=1))
     if bad.size:  # finite samples, but a slope beyond the float range
         raise RoadFileError(
-            f"road table: resampling at {rate:g} Hz overflows at t = {t[bad[0]]!r} s (values too large for the "
-            "time step)"
+            f"road table: resampling at {rate:g} Hz overflows at t = {t[bad[0]]!r} s "
+            "(values too large for the time step)"
         )
     return t, u
 

@@ -115,7 +115,8 @@ class SpectralResult:
         return self.psd[:, self.index(name)]
 
     def to_dict(self) -> dict:
-        """JSON-able summary: ``a_w``, ``rms``, ``weighted_rms`` and the road / band (no PSD arrays)."""
+        """JSON-able summary: ``a_w``, ``rms``, ``weighted_rms`` and the road / band (no PSD
+        arrays)."""
         return {
             "a_w": float(self.a_w),
             "weighting": self.weighting,
@@ -224,7 +225,8 @@ def frequency_grid(
 
 
 def _mean_square(f: np.ndarray, S: np.ndarray, keep: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Trapezoid integral of ``S`` (nf, k) in f, and its relative change on the coarse grid ``keep``."""
+    """Trapezoid integral of ``S`` (nf, k) in f, and its relative change on the coarse grid
+    ``keep``."""
     full = scipy.integrate.trapezoid(S, f, axis=0)
     half = scipy.integrate.trapezoid(S[keep], f[keep], axis=0)
     with np.errstate(invalid="ignore", divide="ignore"):

@@ -111,7 +111,8 @@ class RideStateSpace:
     def __repr__(self) -> str:
         form = "velocity inputs" if self.velocity_form else "shifted state, E u' feedthrough"
         return (
-            f"RideStateSpace({form}: states={len(self.state_names)}, inputs=[{', '.join(self.input_names)}], "
+            f"RideStateSpace({form}: states={len(self.state_names)}, "
+            f"inputs=[{', '.join(self.input_names)}], "
             f"outputs={names_summary(self.output_names)})"
         )
 
@@ -162,7 +163,8 @@ class RideStateSpace:
                 "inputs other than road displacements have a derivative term; "
                 "the velocity-input form needs it only on the road inputs"
             )
-        # physical state: z = x + B1 u, so z' = A z + (B - A B1) u + B1 u', y = C z + (D - C B1) u + E u'
+        # physical state: z = x + B1 u, so z' = A z + (B - A B1) u + B1 u',
+        # y = C z + (D - C B1) u + E u'
         B0 = self.B - self.A @ self.B1
         D0 = self.D - self.C @ self.B1
         nv = len(road)
@@ -197,7 +199,8 @@ class RideStateSpace:
         bad = [n for n, row in zip(ss.output_names, ss.E) if np.any(row)]
         if bad:
             raise ValueError(
-                f"outputs with a road-velocity feedthrough E u' cannot be expressed by (A, B, C, D) "
+                "outputs with a road-velocity feedthrough E u' cannot be expressed by "
+                "(A, B, C, D) "
                 f"in the shifted form: {', '.join(bad)}; use .velocity_inputs().to_scipy()"
             )
         return scipy.signal.StateSpace(
@@ -240,7 +243,8 @@ def state_space(model, *, velocity_inputs: bool = False) -> RideStateSpace:
 
 
 def export_state_space(model, path: str | os.PathLike, file: BinaryIO | None = None) -> Path:
-    """Write the shifted-form state space of ``model`` to ``path`` (``.npz`` or ``.json``); returns the path.
+    """Write the shifted-form state space of ``model`` to ``path`` (``.npz`` or ``.json``);
+    returns the path.
 
     ``path``'s suffix chooses the format; the bytes go to ``file`` (an open binary file) when
     given, else to ``path`` itself.  State names ending in ``~`` are shifted
@@ -272,7 +276,8 @@ def export_state_space(model, path: str | os.PathLike, file: BinaryIO | None = N
 
 
 def load_state_space(path: str | os.PathLike) -> dict:
-    """Read a file written by :func:`export_state_space` (arrays as float64, names as lists of str)."""
+    """Read a file written by :func:`export_state_space` (arrays as float64, names as lists of
+    str)."""
     path = Path(path)
     if path.suffix.lower() == ".npz":
         with np.load(path, allow_pickle=False) as f:

@@ -37,7 +37,8 @@ DEFAULT_CHUNK_STEPS = 1 << 16
 
 
 def road_steps(source: RoadSource, dt: float, duration_s: float | None = None) -> int:
-    """Samples ``floor(T / dt) + 1`` covering ``[0, T]`` with ``T = duration_s`` or ``source.duration_s``.
+    """Samples ``floor(T / dt) + 1`` covering ``[0, T]`` with ``T = duration_s`` or
+    ``source.duration_s``.
 
     Raises ValueError when neither is set (an unbounded source needs a duration) or T is not > 0.
     """
@@ -152,7 +153,8 @@ def iter_simulate(
 def simulate_chunked(
     dm: DiscreteModel, road, chunk_steps: int = DEFAULT_CHUNK_STEPS, **kwargs
 ) -> BatchResult:
-    """All chunks of :func:`iter_simulate` concatenated into one BatchResult (for tests and short runs)."""
+    """All chunks of :func:`iter_simulate` concatenated into one BatchResult (for tests and short
+    runs)."""
     parts = list(iter_simulate(dm, road, chunk_steps, **kwargs))
     if not parts:
         raise ValueError("road: no samples")

@@ -153,7 +153,10 @@ class OutputMap(NamedIndex):
         object.__setattr__(self, "units", tuple(self.units))
 
     def __repr__(self) -> str:
-        return f"OutputMap(outputs={names_summary(self.names)}, dof={self.Cq.shape[1]}, inputs={self.Du.shape[1]})"
+        return (
+            f"OutputMap(outputs={names_summary(self.names)}, dof={self.Cq.shape[1]}, "
+            f"inputs={self.Du.shape[1]})"
+        )
 
     def select(self, names) -> "OutputMap":
         """A new map holding only the outputs ``names``, in that order."""

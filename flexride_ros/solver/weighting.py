@@ -15,8 +15,8 @@ product of four factors in the Laplace variable ``s = j 2 pi f``::
 
 An infinite ``f3`` drops the ``s / w3`` term, infinite ``f5 = f6`` makes ``Hs = 1``.
 The parameters (Hz) are the exact values tabulated in ISO 8041, as reproduced in the
-Larson Davis HVM200 Reference Manual, Table 3.1 "Parameters and transfer functions of the frequency weightings
-(source: ISO 8041)":
+Larson Davis HVM200 Reference Manual, Table 3.1 "Parameters and transfer functions of the
+frequency weightings (source: ISO 8041)":
 
     ====  =====  ===  ====  ====  ====  ======  ====  =====  ====  ===
     name  f1     f2   f3    f4    Q4    f5      Q5    f6     Q6    K
