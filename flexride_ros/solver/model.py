@@ -293,9 +293,7 @@ def _flexible_system(p: RideParams) -> tuple[SecondOrderSystem, ChordlessBasis]:
 
 
 def _output_map(model: RideModel) -> OutputMap:
-    sysm = model.system
-    nq = sysm.n_dof
-    mi = sysm.n_inputs
+    nq, mi = model.system.n_dof, model.system.n_inputs
     L = model.beam_length
     x1, x2 = model.attachments
     nb = nq - len(model.wheel_corners)  # body DOFs
@@ -495,6 +493,36 @@ def _general_flexible_system(p: RideParams):
     return SecondOrderSystem(M, C, K, K_in, C_in, names), basis
 
 
+def _rigid_system(params: RideParams, x1: float, x2: float) -> tuple[SecondOrderSystem, float]:
+    """``(system, cg)`` of the rigid model with springs at ``x1``, ``x2`` (m from the front)."""
+    v, s = params.vehicle, params.suspension
+    L = float(v.length)
+    if params.chassis.segmented or params.chassis.lumped:
+        from .chassis import mass_properties
+
+        mass, cg, J = mass_properties(params)
+    else:
+        mass = v.mass
+        cg = L / 2 if v.cg_position is None else float(v.cg_position)
+        J = v.mass * L**2 / 12 if v.pitch_inertia is None else float(v.pitch_inertia)
+    if not x1 <= cg <= x2:
+        raise ValueError(
+            f"vehicle.cg_position: the rigid model needs the CG ({cg:g} m) between the "
+            f"springs [{x1:g}, {x2:g}] m"
+        )
+    M, C, K, K_in, C_in = rigid_matrices(
+        mass,
+        J,
+        cg - x1,
+        x2 - cg,
+        s.front.stiffness,
+        s.rear.stiffness,
+        s.front.damping,
+        s.rear.damping,
+    )
+    return SecondOrderSystem(M, C, K, K_in, C_in, ("z_cg", "theta")), cg
+
+
 def build_model(params: RideParams) -> RideModel:
     """Build the coupled modal (``model.type = flexible``) or rigid model of ``params``.
 
@@ -534,30 +562,7 @@ def build_model(params: RideParams) -> RideModel:
     )
     general = params.general_chassis
     if params.model.type == "rigid":
-        if params.chassis.segmented or params.chassis.lumped:
-            from .chassis import mass_properties
-
-            mass, cg, J = mass_properties(params)
-        else:
-            mass = v.mass
-            cg = L / 2 if v.cg_position is None else float(v.cg_position)
-            J = v.mass * L**2 / 12 if v.pitch_inertia is None else float(v.pitch_inertia)
-        if not x1 <= cg <= x2:
-            raise ValueError(
-                f"vehicle.cg_position: the rigid model needs the CG ({cg:g} m) between the "
-                f"springs [{x1:g}, {x2:g}] m"
-            )
-        M, C, K, K_in, C_in = rigid_matrices(
-            mass,
-            J,
-            cg - x1,
-            x2 - cg,
-            s.front.stiffness,
-            s.rear.stiffness,
-            s.front.damping,
-            s.rear.damping,
-        )
-        system, basis = SecondOrderSystem(M, C, K, K_in, C_in, ("z_cg", "theta")), None
+        (system, cg), basis = _rigid_system(params, x1, x2), None
     elif general:
         system, basis = _general_flexible_system(params)
         cg = basis.fem.x_cg
@@ -609,7 +614,5 @@ def build_model(params: RideParams) -> RideModel:
     from .checks import check_model  # finite, not unstable poles (ValidationError, a ValueError)
 
     check_model(model)
-    warn_if_inaccurate(
-        model
-    )  # estimated truncation error vs the issue-14 tolerances (accuracy.py)
+    warn_if_inaccurate(model)  # estimated truncation error vs the tolerances of accuracy.py
     return model

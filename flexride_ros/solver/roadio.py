@@ -302,6 +302,34 @@ def _topic_key(topic: str) -> str:
     return topic.strip().lstrip("/")
 
 
+def _check_stamps(
+    path: Path, label: dict[str, str], stamps: dict[str, list[int]], topics_seen: set[str]
+) -> None:
+    """Refuse a wanted topic without messages or with log times not strictly increasing."""
+    for which in ("front", "rear"):
+        if not stamps[which]:
+            have = ", ".join(sorted(topics_seen)) or "none"
+            raise RoadFileError(
+                f"{path}: topic {label[which]} ({which}) has no messages; "
+                f"topics in the file: {have}"
+            )
+    for which in ("front", "rear"):
+        ns = np.array(stamps[which], dtype=np.int64)
+        bad = np.flatnonzero(np.diff(ns) <= 0)
+        if bad.size:
+            i = int(bad[0]) + 1
+            how = (
+                "repeats the previous message's"
+                if ns[i] == ns[i - 1]
+                else f"is {(ns[i - 1] - ns[i]) / 1e9:.9g} s before the previous message's"
+            )
+            raise RoadFileError(
+                f"{path}: topic {label[which]}, message {i} (in file order): "
+                f"log_time {ns[i]} ns {how} "
+                f"({ns[i - 1]} ns, message {i - 1}); log_time must be strictly increasing"
+            )
+
+
 def _read_mcap(path: Path, front_topic: str, rear_topic: str) -> RoadTable:
     """Read Float64 front/rear topics from a ROS 2 MCAP (see module docstring)."""
     from mcap.reader import make_reader
@@ -358,28 +386,7 @@ def _read_mcap(path: Path, front_topic: str, rear_topic: str) -> RoadTable:
         raise RoadFileError(
             f"{path}: corrupt or truncated MCAP ({type(exc).__name__}: {exc})"
         ) from None
-    for which in ("front", "rear"):
-        if not stamps[which]:
-            have = ", ".join(sorted(topics_seen)) or "none"
-            raise RoadFileError(
-                f"{path}: topic {label[which]} ({which}) has no messages; "
-                f"topics in the file: {have}"
-            )
-    for which in ("front", "rear"):
-        ns = np.array(stamps[which], dtype=np.int64)
-        bad = np.flatnonzero(np.diff(ns) <= 0)
-        if bad.size:
-            i = int(bad[0]) + 1
-            how = (
-                "repeats the previous message's"
-                if ns[i] == ns[i - 1]
-                else f"is {(ns[i - 1] - ns[i]) / 1e9:.9g} s before the previous message's"
-            )
-            raise RoadFileError(
-                f"{path}: topic {label[which]}, message {i} (in file order): "
-                f"log_time {ns[i]} ns {how} "
-                f"({ns[i - 1]} ns, message {i - 1}); log_time must be strictly increasing"
-            )
+    _check_stamps(path, label, stamps, topics_seen)
     first = min(stamps["front"][0], stamps["rear"][0])
     series = {}
     for which in ("front", "rear"):

@@ -234,6 +234,49 @@ def _mean_square(f: np.ndarray, S: np.ndarray, keep: np.ndarray) -> tuple[np.nda
     return full, rel
 
 
+def _road_psd(road_class, road_psd):
+    """``(class or None, G_d)``: the ISO 8608 PSD of ``road_class``, or the callable given."""
+    if road_psd is None:
+        cls = _road_class(road_class)
+
+        def gd(n):
+            return iso8608_psd(n, cls)
+
+        return cls, gd
+    if not callable(road_psd):
+        raise ValueError(
+            f"road_psd must be a callable G_d(n) in m^3, got {type(road_psd).__name__}"
+        )
+    return None, road_psd
+
+
+def _output_names(outputs, all_names: tuple[str, ...]) -> tuple[str, ...]:
+    """The requested output names (all of them for None), checked, without repeats."""
+    if outputs is None:
+        return all_names
+    if isinstance(outputs, str):
+        outputs = [outputs]
+    unknown = [o for o in outputs if o not in all_names]
+    if unknown:
+        raise ValueError(f"outputs: unknown output {unknown[0]!r}; known: {', '.join(all_names)}")
+    return tuple(dict.fromkeys(outputs))
+
+
+def _output_rows(om: OutputMap, need: tuple[str, ...]) -> OutputMap:
+    """The rows of ``om`` named ``need``, in that order."""
+    all_names = tuple(om.names)
+    rows = [all_names.index(n) for n in need]
+    return OutputMap(
+        need,
+        om.Cq[rows],
+        om.Cv[rows],
+        om.Ca[rows],
+        om.Du[rows],
+        om.Ddu[rows],
+        tuple(om.units[i] for i in rows),
+    )
+
+
 def spectral_response(
     model: RideModel,
     road_class: str | None = "C",
@@ -278,29 +321,9 @@ def spectral_response(
         ):
             raise ValueError(f"{name} must be an integer in {lo}..1000000, got {val!r}")
     wname = _weighting(weighting)
-    if road_psd is None:
-        cls = _road_class(road_class)
-
-        def gd(n):
-            return iso8608_psd(n, cls)
-    else:
-        if not callable(road_psd):
-            raise ValueError(
-                f"road_psd must be a callable G_d(n) in m^3, got {type(road_psd).__name__}"
-            )
-        cls, gd = None, road_psd
+    cls, gd = _road_psd(road_class, road_psd)
     all_names = tuple(model.outputs.names)
-    if outputs is None:
-        names = all_names
-    else:
-        if isinstance(outputs, str):
-            outputs = [outputs]
-        unknown = [o for o in outputs if o not in all_names]
-        if unknown:
-            raise ValueError(
-                f"outputs: unknown output {unknown[0]!r}; known: {', '.join(all_names)}"
-            )
-        names = tuple(dict.fromkeys(outputs))
+    names = _output_names(outputs, all_names)
     f_lo, f_hi = V * n_lo, V * n_hi
     f, coarse = frequency_grid(
         model, f_lo, f_hi, int(n_freq), int(points_per_mode), model.wheelbase / V
@@ -312,17 +335,7 @@ def spectral_response(
     need = tuple(
         dict.fromkeys(names + tuple(o for o in WEIGHTED_OUTPUT.values() if o in all_names))
     )
-    om = model.outputs
-    rows = [all_names.index(n) for n in need]
-    sub = OutputMap(
-        need,
-        om.Cq[rows],
-        om.Cv[rows],
-        om.Ca[rows],
-        om.Du[rows],
-        om.Ddu[rows],
-        tuple(om.units[i] for i in rows),
-    )
+    sub = _output_rows(model.outputs, need)
     res = frf(
         (model.system, sub), 2 * np.pi * f, input="both", wheelbase_m=model.wheelbase, speed_mps=V
     )
