@@ -3,7 +3,8 @@
 :func:`guarded` runs a subcommand after :func:`validate_options` (every number option
 finite and in the range of :data:`OPTION_RULES`; sizes checked against the memory budget,
 :mod:`flexride_ros.solver.limits`) and :func:`check_paths` (no output is an input or
-another output, also through symlinks and hard links: :func:`flexride_ros.recording.paths.check_distinct`).
+another output, also through symlinks and hard links:
+:func:`flexride_ros.recording.paths.check_distinct`).
 Known error types (:data:`KNOWN_ERRORS`, and OSError on the user's paths) become one line
 ``flexride <command>: error: ...`` and exit code 2; files this run created before it failed
 are removed and said so. Any other exception keeps its traceback: it is a bug.
@@ -70,7 +71,8 @@ _POS = dict(minimum=0.0, exclusive_min=True)
 #: the highest angular frequency an option may ask for (rad/s): 1e9 rad/s is far beyond any
 #: mode of a vehicle, and (1e9)^2 * M stays far from overflow
 OMEGA_MAX_RAD_S = 1e9
-#: largest upper bound of the model's DOF (MAX_FLEXIBLE_MODES bending modes + 4 + 2 wheels): for estimates
+#: largest upper bound of the model's DOF (MAX_FLEXIBLE_MODES bending modes + 4 + 2 wheels):
+#: for estimates
 _MAX_DOF = MAX_FLEXIBLE_MODES + 6
 
 #: the slowest vehicle speed an option may give (m/s): far below it the road's temporal
@@ -171,12 +173,14 @@ def _memory_checks(command: str, args: argparse.Namespace) -> None:
             check_array(
                 duration * args.rate,
                 BYTES_PER_ROAD_SAMPLE,
-                f"road: {duration:g} s at --rate {args.rate:g} ({duration * args.rate:.3g} samples)",
+                f"road: {duration:g} s at --rate {args.rate:g} "
+                f"({duration * args.rate:.3g} samples)",
             )
         check_array(
             args.length / args.dx,
             BYTES_PER_ROAD_SAMPLE,
-            f"road: --length {args.length:g} at --dx {args.dx:g} ({args.length / args.dx:.3g} samples)",
+            f"road: --length {args.length:g} at --dx {args.dx:g} "
+            f"({args.length / args.dx:.3g} samples)",
         )
         from flexride_ros.solver.road import MAX_ISO_SAMPLES
 
@@ -521,7 +525,8 @@ NODE_COMMANDS = ("sim", "skyhook", "run")
 
 
 class Terminated(BaseException):
-    """SIGTERM received (raised by the handler :func:`guarded` installs), like KeyboardInterrupt."""
+    """SIGTERM received (raised by the handler :func:`guarded` installs), like
+    KeyboardInterrupt."""
 
     def __init__(self, signum: int) -> None:
         super().__init__(f"signal {signum}")

@@ -53,7 +53,8 @@ def natural_frequencies(
     params, count: int, method: str = "analytical", elements: int = 400
 ) -> np.ndarray:
     """Natural frequencies (rad/s, ascending) of ``params`` by ``method``:
-    :func:`flexride_ros.solver.frequencies.natural_frequencies` with the options' names in its errors."""
+    :func:`flexride_ros.solver.frequencies.natural_frequencies` with the options' names in its
+    errors."""
     from flexride_ros.solver.frequencies import natural_frequencies as solver_frequencies
 
     if count < 1:
@@ -95,7 +96,8 @@ def cmd_modes(args: argparse.Namespace) -> int:
 
 
 def simulate_road(params, t: np.ndarray, u: np.ndarray, rate_hz: float, chunk: int = 500_000):
-    """Simulate ``params`` on the road ``u`` (N, 2) sampled at ``rate_hz``, ``chunk`` samples at a time.
+    """Simulate ``params`` on the road ``u`` (N, 2) sampled at ``rate_hz``, ``chunk`` samples at
+    a time.
 
     Returns ``(names, units, y)`` (all outputs in memory: for short runs; ``flexride simulate``
     streams instead, :mod:`flexride_ros.studies.simulate_file`).
@@ -163,7 +165,8 @@ def _simulate_params(args: argparse.Namespace, run, notes: list[str]):
         args.rate = 1000.0 if rate is None else float(rate)  # replay at the recorded step rate
     elif rate is not None and float(rate) != float(args.rate):
         notes.append(
-            f"flexride simulate: {args.road} was recorded at rate_hz {rate}; replaying at --rate {args.rate:g}"
+            f"flexride simulate: {args.road} was recorded at rate_hz {rate}; "
+            f"replaying at --rate {args.rate:g}"
         )
     if recorded is None or args.params or args.preset:
         params = load_params_from_args(args, **model_kw)
@@ -176,7 +179,8 @@ def _simulate_params(args: argparse.Namespace, run, notes: list[str]):
         diff = differing_parameters(recorded, params)
         if diff:
             notes.append(
-                f"flexride simulate: {given} differs from the parameters recorded in {args.road} in "
+                f"flexride simulate: {given} differs from the parameters recorded in "
+                f"{args.road} in "
                 f"{len(diff)} keys: "
                 + ", ".join(f"{k} (recorded {a!r}, given {b!r})" for k, (a, b) in diff.items())
             )
@@ -195,7 +199,8 @@ def _simulate_params(args: argparse.Namespace, run, notes: list[str]):
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
-    """Stream the model over a road file or a generated road into --out (:mod:`flexride_ros.studies.simulate_file`)."""
+    """Stream the model over a road file or a generated road into --out
+    (:mod:`flexride_ros.studies.simulate_file`)."""
     from flexride_ros.recording.table_stream import SUFFIXES
     from flexride_ros.solver.discrete import discretize
     from flexride_ros.solver.model import build_model
@@ -274,7 +279,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
                     )
                 else:
                     notes.append(
-                        f"flexride simulate: {args.road} holds actuator forces but the model has no "
+                        f"flexride simulate: {args.road} holds actuator forces but the model "
+                        "has no "
                         "actuator inputs (actuators.enabled false): they are not applied"
                     )
             elif dm.n_inputs == 4:
@@ -316,8 +322,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         print(note, file=sys.stderr)
     peaks = summary.peaks
     print(
-        f"simulated {summary.n_steps} steps ({summary.duration_s:.3f} s at {args.rate:g} Hz, model "
-        f"{params.model.type}); peak |bounce| {peaks.get('bounce', math.nan) * 1e3:.3f} mm, peak |pitch| "
+        f"simulated {summary.n_steps} steps ({summary.duration_s:.3f} s at {args.rate:g} Hz, "
+        f"model {params.model.type}); "
+        f"peak |bounce| {peaks.get('bounce', math.nan) * 1e3:.3f} mm, peak |pitch| "
         f"{peaks.get('pitch', math.nan) * 1e3:.3f} mrad; {len(columns)} columns -> {args.out}",
         file=sys.stderr,
     )
@@ -343,7 +350,8 @@ def cmd_ss(args: argparse.Namespace) -> int:
         raise CliError(f"{out}: cannot write: {exc.strerror or exc}") from None
     n = 2 * model.system.n_dof
     print(
-        f"wrote {out}: {n} states, {model.system.n_inputs} inputs ({', '.join(model.system.input_names)}), "
+        f"wrote {out}: {n} states, {model.system.n_inputs} inputs "
+        f"({', '.join(model.system.input_names)}), "
         f"{len(model.outputs.names)} outputs; x = z - B1 u, x' = A x + B u, y = C x + D u + E u'",
         file=sys.stderr,
     )
@@ -394,7 +402,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.params:
         ros_args += ["--params-file", args.params]
     print(
-        f"flexride run: {args.duration:g} s of the sim node on its default road -> bag {bag_path}/, {rrd_path}",
+        f"flexride run: {args.duration:g} s of the sim node on its default road "
+        f"-> bag {bag_path}/, {rrd_path}",
         file=sys.stderr,
     )
     return sim_main(["flexride-sim", *ros_args]) or 0
@@ -437,7 +446,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--flexible-modes",
         type=int,
         metavar="N",
-        help="override model.flexible_modes (the coupled model of --method system; 1-38, 0 = automatic)",
+        help="override model.flexible_modes (the coupled model of --method system; 1-38, "
+        "0 = automatic)",
     )
     p.add_argument("--json", action="store_true", help="print only JSON on stdout")
     p.add_argument("--plot", metavar="DIR", help="also write mode-shape figures to DIR")
@@ -465,7 +475,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--road-opt",
         action="append",
         metavar="KEY=VALUE[,...]",
-        help="road.* setting of --road-kind, e.g. road_class=C,speed=20,seed=1 (wheelbase: the model's); "
+        help="road.* setting of --road-kind, e.g. road_class=C,speed=20,seed=1 "
+        "(wheelbase: the model's); "
         "values typed as in a params file (4e1 a number, 1_0 and '20' strings)",
     )
     p.add_argument(

@@ -1,6 +1,7 @@
 """``flexride spectral``: random-road response of a vehicle from its frequency response.
 
-``register(subparsers)`` adds the subcommand (called by :func:`flexride_ros.cli.commands.build_parser`).
+``register(subparsers)`` adds the subcommand (called by
+:func:`flexride_ros.cli.commands.build_parser`).
 Prints a table of the weighted a_w and every output's RMS, or with ``--json`` one object
 (:meth:`flexride_ros.solver.spectral.SpectralResult.to_dict`: at least ``a_w`` and ``rms``).
 Bad input: one line on stderr naming the option, exit code 2.

@@ -36,7 +36,8 @@ def _add_flexible_modes_arg(p: argparse.ArgumentParser) -> None:
         "--flexible-modes",
         type=int,
         metavar="N",
-        help="override model.flexible_modes (bending modes of the flexible model, 1-38, 0 = automatic)",
+        help="override model.flexible_modes (bending modes of the flexible model, 1-38, "
+        "0 = automatic)",
     )
 
 
@@ -79,16 +80,19 @@ def cmd_road(args: argparse.Namespace) -> int:
     )
     if "time" in cols:
         print(
-            f"ISO 8608 class {args.road_class.upper()} road, seed {args.seed}: {len(cols['time'])} samples, "
-            f"{cols['time'][-1]:.3f} s at {args.rate:g} Hz, V = {args.speed:g} m/s, rear delayed by "
+            f"ISO 8608 class {args.road_class.upper()} road, seed {args.seed}: "
+            f"{len(cols['time'])} samples, "
+            f"{cols['time'][-1]:.3f} s at {args.rate:g} Hz, V = {args.speed:g} m/s, "
+            f"rear delayed by "
             f"{wheelbase / args.speed:.6g} s (wheelbase {wheelbase:g} m) -> {path}",
             file=sys.stderr,
         )
     else:
         z = cols["z"]
         print(
-            f"ISO 8608 class {args.road_class.upper()} road, seed {args.seed}: {len(z)} samples over "
-            f"{args.length:g} m (dx {args.dx:g} m), rms {float((z**2).mean()) ** 0.5 * 1e3:.3f} mm -> {path}",
+            f"ISO 8608 class {args.road_class.upper()} road, seed {args.seed}: {len(z)} samples "
+            f"over {args.length:g} m (dx {args.dx:g} m), "
+            f"rms {float((z**2).mean()) ** 0.5 * 1e3:.3f} mm -> {path}",
             file=sys.stderr,
         )
     return 0
@@ -125,7 +129,8 @@ def cmd_comfort(args: argparse.Namespace) -> int:
     print(f"  VDV          {m.vdv:.6g} {vdv_unit}")
     if m.a_w > 0.0:
         print(
-            f"  MTVV         {m.mtvv:.6g} {unit}  (max 1 s running r.m.s., at {m.mtvv_time_s:.3f} s)"
+            f"  MTVV         {m.mtvv:.6g} {unit}  (max 1 s running r.m.s., "
+            f"at {m.mtvv_time_s:.3f} s)"
         )
         print(f"  crest factor {m.crest_factor:.4g}")
     else:  # peak / a_w is 0/0, and a maximum of a zero running r.m.s. has no time
@@ -136,7 +141,8 @@ def cmd_comfort(args: argparse.Namespace) -> int:
     node = recorded_comfort(args.input)  # a recording: the node's own running meter, as published
     if node is not None:
         print(
-            f"  node's comfort topic (accel_cg, Wk, from its first step; last of {node.messages} messages, "
+            f"  node's comfort topic (accel_cg, Wk, from its first step; "
+            f"last of {node.messages} messages, "
             f"at {node.time_s:.3f} s): a_w {node.a_w:.6g} m/s², MTVV {node.mtvv:.6g} m/s², "
             f"VDV {node.vdv:.6g} m/s^1.75"
         )
@@ -186,8 +192,10 @@ def cmd_frf(args: argparse.Namespace) -> int:
     _report_paths(st.paths)
     s = st.summary
     print(
-        f"bounce FRF peak: flexible {s['flexible_bounce_peak']:.4g} m/m at {s['flexible_bounce_peak_hz']:.4g} Hz "
-        f"({s['flexible_bounce_peak_omega_rad_s']:.4g} rad/s), rigid {s['rigid_bounce_peak']:.4g} m/m at "
+        f"bounce FRF peak: flexible {s['flexible_bounce_peak']:.4g} m/m "
+        f"at {s['flexible_bounce_peak_hz']:.4g} Hz "
+        f"({s['flexible_bounce_peak_omega_rad_s']:.4g} rad/s), "
+        f"rigid {s['rigid_bounce_peak']:.4g} m/m at "
         f"{s['rigid_bounce_peak_hz']:.4g} Hz ({s['rigid_bounce_peak_omega_rad_s']:.4g} rad/s), "
         f"{s['points']} frequencies",
         file=sys.stderr,
@@ -232,7 +240,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
             if f"{key}_bounce_amplitude" in s:
                 extra = f", steady bounce amplitude {s[f'{key}_bounce_amplitude'] * 1e3:.4g} mm"
             print(
-                f"{key:>15}: peak |bounce| {s[f'{key}_bounce_peak']:.4g}, peak |pitch| {s[f'{key}_pitch_peak']:.4g}"
+                f"{key:>15}: peak |bounce| {s[f'{key}_bounce_peak']:.4g}, "
+                f"peak |pitch| {s[f'{key}_pitch_peak']:.4g}"
                 f"{extra} (SI units)",
                 file=sys.stderr,
             )
@@ -290,7 +299,8 @@ def register(subparsers) -> None:
         "--length",
         type=_positive_float,
         default=1000.0,
-        help="road length in m, the period it repeats with (default 1000; 10 .. 1e7; below 1 / --n-min the band starts at 1 / length)",
+        help="road length in m, the period it repeats with (default 1000; 10 .. 1e7; "
+        "below 1 / --n-min the band starts at 1 / length)",
     )
     p.add_argument(
         "--dx", type=_positive_float, default=0.05, help="sample spacing in m (default 0.05)"
@@ -363,15 +373,16 @@ def register(subparsers) -> None:
     p.add_argument(
         "--plot",
         action="store_true",
-        help="write the PNG figure: magnitude over phase, natural frequencies marked (the CSV is always "
-        "written)",
+        help="write the PNG figure: magnitude over phase, natural frequencies marked "
+        "(the CSV is always written)",
     )
     p.add_argument(
         "--out",
         default="studies",
         metavar="DIR|FILE.csv",
-        help="a path ending in .csv that is not an existing folder names the CSV (the PNG beside it, "
-        "same name, .png); anything else is a folder for frf.csv and frf.png (default studies)",
+        help="a path ending in .csv that is not an existing folder names the CSV "
+        "(the PNG beside it, same name, .png); anything else is a folder for frf.csv and "
+        "frf.png (default studies)",
     )
     p.add_argument("--replace", action="store_true", help=REPLACE_HELP)
     p.add_argument(
@@ -394,8 +405,9 @@ def register(subparsers) -> None:
     p.add_argument(
         "--frequencies-hz",
         metavar="F1,F2,...",
-        help="compute exactly at these frequencies (Hz, comma-separated, each > 0; CSV rows in this "
-        "order, nothing added); excludes --omega-min, --omega-max and --points",
+        help="compute exactly at these frequencies (Hz, comma-separated, each > 0; "
+        "CSV rows in this order, nothing added); excludes --omega-min, --omega-max and "
+        "--points",
     )
     p.add_argument(
         "--omega-min", type=_positive_float, help=f"rad/s (default {FRF_OMEGA_MIN_RAD_S:g})"
@@ -427,8 +439,9 @@ def register(subparsers) -> None:
     p.add_argument(
         "--plot",
         action="store_true",
-        help="write the PNG figure (the CSV is always written); for iso8608 and runs of 60 s or more also "
-        "<name>_psd.png, Welch PSDs of the accelerations with the ISO 2631-1 band (and its CSV)",
+        help="write the PNG figure (the CSV is always written); for iso8608 and runs of 60 s "
+        "or more also <name>_psd.png, Welch PSDs of the accelerations with the ISO 2631-1 band "
+        "(and its CSV)",
     )
     p.add_argument(
         "--out", default="studies", metavar="DIR", help="output folder (default studies)"

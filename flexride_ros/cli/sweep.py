@@ -1,6 +1,7 @@
 """``flexride sweep SPEC.yaml --out results.parquet``: a design study on Dask.
 
-``register(subparsers)`` adds the subcommand (called from :func:`flexride_ros.cli.commands.build_parser`).
+``register(subparsers)`` adds the subcommand (called from
+:func:`flexride_ros.cli.commands.build_parser`).
 Bad input (spec, options, an incompatible output file, an unreachable scheduler) is one
 line on stderr and exit code 2; the spec is fully checked before any case runs.
 """
@@ -27,7 +28,8 @@ def _check_args(args: argparse.Namespace, out: Path) -> None:
     if args.scheduler and args.scheduler.startswith("tls://"):
         raise CliError(
             f"--scheduler {args.scheduler}: a TLS scheduler needs certificates (a Dask security "
-            "configuration) that flexride sweep does not take; use tcp:// (e.g. through an SSH tunnel)"
+            "configuration) that flexride sweep does not take; use tcp:// (e.g. through an SSH "
+            "tunnel)"
         )
     if args.scheduler and not args.scheduler.startswith(("tcp://", "inproc://", "ucx://")):
         raise CliError(f"--scheduler {args.scheduler}: expected an address like tcp://HOST:PORT")
@@ -84,7 +86,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     )
     rate = summary.ran / summary.elapsed_s if summary.elapsed_s > 0 else float("nan")
     print(
-        f"flexride sweep: ran {summary.ran} cases ({summary.failed} failed), skipped {summary.skipped}, "
+        f"flexride sweep: ran {summary.ran} cases ({summary.failed} failed), "
+        f"skipped {summary.skipped}, "
         f"in {summary.elapsed_s:.1f} s ({rate:.1f} cases/s); {summary.rows} rows in {out}",
         file=sys.stderr,
     )
@@ -104,7 +107,8 @@ def register(sub) -> None:
     p = sub.add_parser(
         "sweep",
         help="parameter sweep (grid / Latin hypercube) on Dask -> Parquet",
-        description="Evaluate every case of a sweep spec (see config/sweep.yaml) on a Dask cluster; "
+        description="Evaluate every case of a sweep spec (see config/sweep.yaml) on a Dask "
+        "cluster; "
         "cases already in --out are skipped.",
     )
     p.add_argument("spec", metavar="SPEC.yaml", help="sweep spec (YAML)")
@@ -118,7 +122,8 @@ def register(sub) -> None:
         "--workers",
         type=int,
         metavar="N",
-        help="worker processes of the local cluster (default: the number of CPUs; 0 = in this process)",
+        help="worker processes of the local cluster (default: the number of CPUs; "
+        "0 = in this process)",
     )
     p.add_argument(
         "--plot", metavar="FILE.png", help="also plot the results (Pareto front or heat map)"

@@ -8,7 +8,8 @@ The road inputs are the ``std_msgs/msg/Float64`` topics ``road/front`` and ``roa
 (matched as fully qualified names: ``/road/front`` or any ``/<namespace>/road/front`` if
 exactly one topic ends so), under the names the recording's ``flexride.recording`` record
 gives them; where they resolve to one topic (the node's inputs remapped onto one, named so by
-the recording) and no name was given by hand, that topic is both wheels' road. Times are ``log_time`` from the first road message, in s.
+the recording) and no name was given by hand, that topic is both wheels' road. Times are
+``log_time`` from the first road message, in s.
 The actuator forces the node used (``actuator/front``, ``actuator/rear``, Float64, N), when
 the bag holds them, are read the same way, on the same time origin.
 
@@ -55,7 +56,8 @@ class RecordedRun:
 
 
 def is_bag(path: str | os.PathLike[str]) -> bool:
-    """True for what :func:`read_bag` opens: a directory with ``metadata.yaml``, ``.mcap``, ``.db3``."""
+    """True for what :func:`read_bag` opens: a directory with ``metadata.yaml``, ``.mcap``,
+    ``.db3``."""
     p = Path(path)
     return (p.is_dir() and (p / "metadata.yaml").is_file()) or p.suffix.lower() in (
         ".mcap",

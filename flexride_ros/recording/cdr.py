@@ -47,7 +47,8 @@ class CdrLayout:
         self._put(data)
 
     def var(self, nbytes: int, align: int, fmt: str = "") -> None:
-        """A variable field of ``nbytes`` (aligned to ``align``; struct format ``fmt``) goes here."""
+        """A variable field of ``nbytes`` (aligned to ``align``; struct format ``fmt``) goes
+        here."""
         self.align(align)
         self._segments.append(bytes(self._pending))
         self._formats.append(fmt)

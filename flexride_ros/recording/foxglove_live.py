@@ -427,7 +427,8 @@ class FoxgloveLive:
             self._server.broadcast_time(t_ns)
 
     def write_rows(self, t_ns: np.ndarray, u: np.ndarray, y: np.ndarray) -> None:
-        """Many steps: ``t_ns`` (N,), ``u`` (N, n_inputs), ``y`` (N, ny); then one time broadcast."""
+        """Many steps: ``t_ns`` (N,), ``u`` (N, n_inputs), ``y`` (N, ny); then one time
+        broadcast."""
         if self._closed:
             return self._not_open()
         t_ns = np.asarray(t_ns, dtype=np.int64)

@@ -11,7 +11,8 @@ log_time: int64 ns, serialized CDR bytes)`` per message on a local socket pair
 * Bounded: the queue is the socket's buffer (``SO_SNDBUF``, capped by the kernel's
   ``net.core.wmem_max``; a few hundred kB, seconds of marker and diagnostics messages).
 * Never blocks: :meth:`MessageChannel.send` gives up on a full queue (or a message larger
-  than the buffer, or a dead reader) and counts the drop per topic (:attr:`~MessageChannel.dropped`).
+  than the buffer, or a dead reader) and counts the drop per topic
+  (:attr:`~MessageChannel.dropped`).
 * End: a reader told to stop (end of file on the child's stdin, which follows every send
   of the parent) reads until the queue is empty (:meth:`MessageReader.read`).
 
@@ -86,7 +87,8 @@ class MessageChannel:
         i = self._index.get(key)
         if i is None:
             raise ValueError(
-                f"message topic {key!r} is not carried (carried: {', '.join(self.topics) or 'none'})"
+                f"message topic {key!r} is not carried "
+                f"(carried: {', '.join(self.topics) or 'none'})"
             )
         try:
             self._tx.sendmsg((HEADER.pack(i, int(t_ns)), data))

@@ -189,8 +189,9 @@ class OutputProcess:
     period_s : how often the child looks for new rows (s).
     publish_rows, publish_period_s : :meth:`put` rings the doorbell once ``publish_rows``
         rows are waiting (at most a quarter ring) or ``publish_period_s`` (s) after the last
-        ring, whichever comes first (at 1 kHz: one system call per 2 ms by default). Rows not yet published reach
-        the child at the next ring, at :meth:`close` or when the parent dies.
+        ring, whichever comes first (at 1 kHz: one system call per 2 ms by default). Rows not
+        yet published reach the child at the next ring, at :meth:`close` or when the parent
+        dies.
 
     Attributes
     ----------

@@ -80,7 +80,10 @@ class OutputWorker:
         n = self.produced
         if n - self.consumed >= self._cap:
             # no more rows (the files keep a complete prefix); every sink reported failed
-            self.error = f"output worker fell {self._cap} steps behind; outputs stopped at sim time {t_ns * 1e-9:.3f} s"
+            self.error = (
+                f"output worker fell {self._cap} steps behind; "
+                f"outputs stopped at sim time {t_ns * 1e-9:.3f} s"
+            )
             for name in list(self._sinks):
                 fail_sink(self._sinks, name, self.error, self._failed)
             return

@@ -288,5 +288,6 @@ def check_distinct(inputs: dict[str, str], outputs: dict[str, str]) -> None:
         for ko2, vo2 in outs[i + 1 :]:
             if same_file(vo, vo2):
                 raise ValueError(
-                    f"{ko} = {vo!r} and {ko2} = {vo2!r} are the same file; give each output its own"
+                    f"{ko} = {vo!r} and {ko2} = {vo2!r} are the same file; "
+                    "give each output its own"
                 )

@@ -453,7 +453,8 @@ def _scan(
     repair = None
     if src.stat().st_size < 8:  # shorter than the MCAP magic
         raise ValueError(
-            f"{src.name}: not an MCAP file ({src.stat().st_size} bytes: shorter than the MCAP magic)"
+            f"{src.name}: not an MCAP file "
+            f"({src.stat().st_size} bytes: shorter than the MCAP magic)"
         )
     with open(src, "rb") as f:
         records = StreamReader(

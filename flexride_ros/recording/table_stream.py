@@ -37,7 +37,8 @@ _LOG10_2 = 0.30102999566398120
 
 
 def round_significant(a: np.ndarray, digits: int = 9) -> np.ndarray:
-    """``a`` rounded to ``digits`` (sometimes ``digits + 1``) significant decimal digits, a new array.
+    """``a`` rounded to ``digits`` (sometimes ``digits + 1``) significant decimal digits, a new
+    array.
 
     The decimal exponent comes from the binary one (``frexp``), which may under-estimate it by
     one: then one more digit is kept. Zeros and non-finite values pass through.
