@@ -63,8 +63,8 @@ def ns_from_time(stamp: Time) -> int:
 # Encoding = joining constant byte strings with the packed numbers; ``publish(bytes)``
 # then skips rclpy's Python -> C message conversion (the gain: docs/measurements.md).
 # CDR (XCDR1, little endian, as rmw_fastrtps writes it): 4-byte encapsulation header, then
-# primitives aligned to their size relative to the body start.  ``tests/test_ros_node.py`` checks the bytes
-# against ``rclpy.serialization.serialize_message``.
+# primitives aligned to their size relative to the body start.  ``tests/test_ros_node.py``
+# checks the bytes against ``rclpy.serialization.serialize_message``.
 
 _F64 = struct.Struct("<4sd")
 _STAMP = struct.Struct("<iI")
@@ -141,10 +141,11 @@ class JointStateCdr:
 class StateProjection:
     """Maps the physical state ``z = [q, q']`` to the ``state`` JointState entries.
 
-    Positions are the outputs ``bounce, pitch, eta_1.. (, wheel_front, wheel_rear)`` (rows of ``Cq``) and velocities
-    the same rows applied to ``q'``; so ``positions = P q`` and ``velocities = P q'`` with
-    ``P`` square and invertible for both the flexible and the rigid model.  :meth:`state`
-    inverts it (used by the tests to restart a batch run from a published state).
+    Positions are the outputs ``bounce, pitch, eta_1.. (, wheel_front, wheel_rear)`` (rows
+    of ``Cq``) and velocities the same rows applied to ``q'``; so ``positions = P q`` and
+    ``velocities = P q'`` with ``P`` square and invertible for both the flexible and the
+    rigid model.  :meth:`state` inverts it (used by the tests to restart a batch run from a
+    published state).
     """
 
     def __init__(self, output_names: Sequence[str], Cq: np.ndarray) -> None:
@@ -226,12 +227,13 @@ class BeamMarkerCdr:
     """``beam_marker`` as pre-serialized CDR: stamp and point heights patched into a template.
 
     Building the 20-odd ``geometry_msgs/Point`` objects and converting them in ``publish``
-    made a late step every ``marker.rate_hz`` period (docs/measurements.md). Here a template made by :func:`beam_marker_message` is
-    serialized once by rclpy (so the layout is rclpy's own); :meth:`encode` writes the stamp
-    (the first 8 bytes after the CDR header: ``int32 sec, uint32 nanosec``) and the z of
-    every point (``points``: contiguous ``float64 x, y, z`` records, located in the template
-    by unique sentinel values) and returns bytes for ``Publisher.publish``. The frame id is
-    fixed per encoder (a change of ``marker.frame_id`` makes a new one).
+    made a late step every ``marker.rate_hz`` period (docs/measurements.md). Here a template
+    made by :func:`beam_marker_message` is serialized once by rclpy (so the layout is
+    rclpy's own); :meth:`encode` writes the stamp (the first 8 bytes after the CDR header:
+    ``int32 sec, uint32 nanosec``) and the z of every point (``points``: contiguous
+    ``float64 x, y, z`` records, located in the template by unique sentinel values) and
+    returns bytes for ``Publisher.publish``. The frame id is fixed per encoder (a change of
+    ``marker.frame_id`` makes a new one).
     """
 
     def __init__(self, x: Sequence[float], frame_id: str, ns: str = "flexride_beam") -> None:

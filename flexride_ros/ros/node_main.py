@@ -65,7 +65,10 @@ def _init(args: Sequence[str] | None, own_signals: bool) -> None:
         from rclpy.signals import SignalHandlerOptions
 
         kw["signal_handler_options"] = SignalHandlerOptions.NO
-    init = lambda: rclpy.init(args=None if args is None else list(args), **kw)  # noqa: E731
+
+    def init() -> None:
+        rclpy.init(args=None if args is None else list(args), **kw)
+
     try:
         if sys.stderr is not None:
             sys.stderr.flush()
@@ -212,7 +215,8 @@ def check_params_files(args: Sequence[str] | None, node_name: str) -> list[tuple
 def ros_params_text(parameters: dict) -> str:
     """A ROS 2 params file (``/**: ros__parameters:``, nested) holding the plain mapping
     ``parameters`` (nested or dotted keys, as
-    :func:`~flexride_ros.config.params_file.load_params` reads them): rcl then gives the node exactly the values the CLI reads."""
+    :func:`~flexride_ros.config.params_file.load_params` reads them): rcl then gives the node
+    exactly the values the CLI reads."""
     import json
 
     nested: dict = {}
@@ -318,7 +322,8 @@ def run_node(
             _init(args, own_signals)
     except UnknownROSArgsError as e:  # rcl's list of what it did not understand: one line
         print(
-            f"{name}: invalid arguments: unknown ROS arguments {str(e).strip() or '?'} (after --ros-args: "
+            f"{name}: invalid arguments: unknown ROS arguments {str(e).strip() or '?'} "
+            "(after --ros-args: "
             "-p NAME:=VALUE, -r FROM:=TO, --params-file FILE, --log-level LEVEL, --enclave E)",
             file=stream,
             flush=True,

@@ -21,11 +21,11 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from ..config import node_params as NP
+from ..config.node_params import ConfigError
+from ..solver.params import SOLVER_KEYS, params_from_mapping, params_to_flat
 
 #: parameters rclpy declares itself on every node (their overrides are not ours to refuse)
 RCLPY_PARAMETERS = frozenset({"use_sim_time", "start_type_description_service"})
-from ..config.node_params import ConfigError
-from ..solver.params import SOLVER_KEYS, params_from_mapping, params_to_flat
 
 _BIG = sys.float_info.max
 
@@ -166,8 +166,9 @@ def coerce_override(d: Decl, p: Parameter) -> Parameter:
 
     Accepted conversions: an integer for a float (``-p vehicle.mass:=600``), an integral
     float for an integer (``-p rate_hz:=1000.0``, what ROS users type: the parameter stays an
-    integer, a whole number of steps per second), an empty list of
-    any type (or no value: rcl's reading of ``[]``) for an array.  Numbers must be finite and within the declared range.
+    integer, a whole number of steps per second), an empty list of any type (or no value:
+    rcl's reading of ``[]``) for an array.  Numbers must be finite and within the declared
+    range.
     """
     t, v = p.type_, p.value
     out: Parameter | None = None

@@ -8,11 +8,11 @@ directory, an ``.mcap`` file or a rosbag2 sqlite3 ``.db3``, read through
 names, namespaced ones included), replayed in real time at ``road.rate_hz`` (linear
 interpolation between the recorded samples; run time 0 = the first recorded sample).  A
 recording that stores the sim node's ``rate_hz`` is replayed at that rate unless
-``road.rate_hz`` is given (differs from its default).  A sim node with ``road.source:=topic`` then drives
-on it.  Spatial roads are sampled at the distance travelled at ``road.speed`` (dynamic);
-the rear is the profile ``wheelbase`` behind the front (``road.wheelbase``, 0 =
-``vehicle.length``).  With ``road.rear_from_front`` a file's rear track is replaced by the
-front delayed by wheelbase / speed.
+``road.rate_hz`` is given (differs from its default).  A sim node with
+``road.source:=topic`` then drives on it.  Spatial roads are sampled at the distance
+travelled at ``road.speed`` (dynamic); the rear is the profile ``wheelbase`` behind the
+front (``road.wheelbase``, 0 = ``vehicle.length``).  With ``road.rear_from_front`` a file's
+rear track is replaced by the front delayed by wheelbase / speed.
 
 Publishing runs on a dedicated thread with absolute deadlines (the deadline loop of
 :mod:`flexride_ros.runtime.loop`, as the sim node's stepping).
@@ -206,7 +206,8 @@ def _finish(node: RoadNode) -> None:
 
 
 def main(args: Sequence[str] | None = None) -> int:
-    """Console script ``road`` (``ros2 run flexride_ros road --ros-args -p road.source:=mcap ...``)."""
+    """Console script ``road``
+    (``ros2 run flexride_ros road --ros-args -p road.source:=mcap ...``)."""
     code, _ = run_node(
         RoadNode,
         name=NODE_NAME,

@@ -5,26 +5,29 @@ wires.
 
 Topics (relative names, remappable; SI units; pitch positive nose-down = REP 103):
 
-=====================  ===================================  ======================================
-name                   type                                 content
-=====================  ===================================  ======================================
-road/front, road/rear  std_msgs/Float64 (subscribed,        road elevation under the front/rear
-                       sensor-data QoS)                     spring (m, up positive); last sample held
-bounce                 std_msgs/Float64                     CG bounce (w(0)+w(L))/2 (m)
-pitch                  std_msgs/Float64                     pitch (w(L)-w(0))/L (rad)
-deflection             std_msgs/Float64MultiArray           v(x) at ``output.stations`` (m), dim "station"
-state                  sensor_msgs/JointState               bounce, pitch, eta_1..: positions, velocities
-body_acceleration      std_msgs/Float64MultiArray           w_tt at [cg, seat_0..] (m/s^2), dim "point"
-road/used              sensor_msgs/JointState               front, rear inputs the step used (m, m/s)
-beam_marker            visualization_msgs/Marker            LINE_STRIP, deflection x marker.exaggeration
-comfort                std_msgs/Float64MultiArray           running ISO 2631-1 Wk metrics of accel_cg
-                                                            since the start, dim label "a_w,mtvv,vdv"
-                                                            size 3: a_w, MTVV (1 s) in m/s^2, VDV in
-                                                            m/s^1.75; at comfort.rate_hz (0 = off)
-/diagnostics           diagnostic_msgs/DiagnosticArray      step timing: rate, lateness, overruns, CPU;
-                                                            input health, recording state, comfort
-/clock                 rosgraph_msgs/Clock                  the step stamps (publish_clock; see Time)
-=====================  ===================================  ======================================
+=====================  ===============================  ===========================================
+name                   type                             content
+=====================  ===============================  ===========================================
+road/front, road/rear  std_msgs/Float64 (subscribed,    road elevation under the front/rear spring
+                       sensor-data QoS)                 (m, up positive); last sample held
+bounce                 std_msgs/Float64                 CG bounce (w(0)+w(L))/2 (m)
+pitch                  std_msgs/Float64                 pitch (w(L)-w(0))/L (rad)
+deflection             std_msgs/Float64MultiArray       v(x) at ``output.stations`` (m), dim
+                                                        "station"
+state                  sensor_msgs/JointState           bounce, pitch, eta_1..: positions,
+                                                        velocities
+body_acceleration      std_msgs/Float64MultiArray       w_tt at [cg, seat_0..] (m/s^2), dim "point"
+road/used              sensor_msgs/JointState           front, rear inputs the step used (m, m/s)
+beam_marker            visualization_msgs/Marker        LINE_STRIP, deflection x
+                                                        marker.exaggeration
+comfort                std_msgs/Float64MultiArray       running ISO 2631-1 Wk metrics of accel_cg
+                                                        since the start, dim label "a_w,mtvv,vdv"
+                                                        size 3: a_w, MTVV (1 s) in m/s^2, VDV in
+                                                        m/s^1.75; at comfort.rate_hz (0 = off)
+/diagnostics           diagnostic_msgs/DiagnosticArray  step timing: rate, lateness, overruns, CPU;
+                                                        input health, recording state, comfort
+/clock                 rosgraph_msgs/Clock              the step stamps (publish_clock; see Time)
+=====================  ===============================  ===========================================
 
 With ``actuators.enabled: true`` (model inputs ``front, rear, force_front, force_rear``):
 
@@ -45,11 +48,11 @@ actuator/front, /rear  std_msgs/Float64 (subscribed, best   one force each (N), 
 
 The stepping thread takes the newest actuator message of each topic at the start of every
 step (:mod:`.polled_inputs`; no executor callback); the last accepted force is held, zero
-after ``actuators.timeout`` s without a message.  While a stamped command is in force each step has a
-*loop delay*: the step minus the step whose ``body_velocity`` that command answers (1 step
-for a controller that answers every state within one period); its median, p99 and max are
-in /diagnostics (``loop_delay_steps_*``, per window) and in the summary line (whole run)
-(:mod:`flexride_ros.runtime.actuator_input`).
+after ``actuators.timeout`` s without a message.  While a stamped command is in force each
+step has a *loop delay*: the step minus the step whose ``body_velocity`` that command
+answers (1 step for a controller that answers every state within one period); its median,
+p99 and max are in /diagnostics (``loop_delay_steps_*``, per window) and in the summary line
+(whole run) (:mod:`flexride_ros.runtime.actuator_input`).
 
 The MCAP recording then also holds ``actuator/front``, ``actuator/rear``: the forces each step
 used, and ``body_velocity``.
@@ -112,15 +115,17 @@ Time: step ``k`` computes the state at sim time ``t_k = k / rate_hz`` (the run s
 no drift).  Stamps (header stamps, ``/clock``, ``/diagnostics``, the recording's
 ``log_time``) are on the node's ROS clock: the step's deadline in ROS (system) time.  With
 ``use_sim_time`` the steps follow ``/clock`` (then ``publish_clock`` must be false): the
-node logs "use_sim_time: waiting for /clock", takes the first ``/clock`` time as ``t_start``,
-and runs step ``k`` once a ``/clock`` at or past ``t_start + t_k`` has arrived, stamped
-``t_start + t_k`` (so no step is stamped 0 and a ``/clock`` coarser than dt still gives one
-stamp per step; a paused ``/clock`` pauses stepping; lateness is then in sim time).  The sim time of a recorded step is its message ``sequence`` / ``rate_hz``
-(``flexride.recording`` metadata). Every step uses the nominal dt. *Lateness* is the time from a step's deadline to
-the end of its work (inputs sampled, stepped, recorded, published); a step whose lateness
-exceeds one period is an *overrun* (it finished after the next step was due). Overruns are
-counted and reported (diagnostics, summary); late steps are still all computed, with the
-nominal dt, so the sim catches up and sim time stays locked to wall time.
+node logs "use_sim_time: waiting for /clock", takes the first ``/clock`` time as
+``t_start``, and runs step ``k`` once a ``/clock`` at or past ``t_start + t_k`` has arrived,
+stamped ``t_start + t_k`` (so no step is stamped 0 and a ``/clock`` coarser than dt still
+gives one stamp per step; a paused ``/clock`` pauses stepping; lateness is then in sim
+time).  The sim time of a recorded step is its message ``sequence`` / ``rate_hz``
+(``flexride.recording`` metadata). Every step uses the nominal dt. *Lateness* is the time
+from a step's deadline to the end of its work (inputs sampled, stepped, recorded,
+published); a step whose lateness exceeds one period is an *overrun* (it finished after the
+next step was due). Overruns are counted and reported (diagnostics, summary); late steps are
+still all computed, with the nominal dt, so the sim catches up and sim time stays locked to
+wall time.
 
 Scheduling (the measurements behind each choice: docs/measurements.md):
 
@@ -316,7 +321,8 @@ class SimNode(CheckedParameters, Node):
         return self.runtime.k
 
     def _record_topics(self) -> dict[str, tuple[str, Any]]:
-        """The topics a recording may hold; ConfigError for a record.topics name it lacks (exit 2)."""
+        """The topics a recording may hold; ConfigError for a record.topics name it lacks
+        (exit 2)."""
         others = (self._p_diag, self._p_comfort)
         topics = {
             **self._pub.record_topics(self, self.runtime.actuated, others),
@@ -496,7 +502,8 @@ class SimNode(CheckedParameters, Node):
         cpus = RT.stepping_cpus(int(v["realtime.wakers"])) if thread else [None]
         if thread and int(v["realtime.wakers"]) > 1 and cpus == [None]:
             log.info(
-                f"realtime.wakers: {v['realtime.wakers']} requested, 1 CPU available; one stepping thread"
+                f"realtime.wakers: {v['realtime.wakers']} requested, 1 CPU available; "
+                "one stepping thread"
             )
         # the start-up work first (the output worker, a full collection: 30-90 ms here), then
         # the first deadline: fixed before them, they made the first 30-100 steps late

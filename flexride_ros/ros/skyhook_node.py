@@ -40,9 +40,9 @@ name                       type    default  meaning
 =========================  ======  =======  =================================================
 
 Bad input: a ``body_velocity`` message that is malformed, has fewer than two velocities or a
-non-finite one is ignored (counted, warned with throttling); the last forces stay in force on the sim side
-until its ``actuators.timeout``.  When the node stops (SIGINT/SIGTERM) it publishes 0 N
-once, so the plant is not left with a stale force.
+non-finite one is ignored (counted, warned with throttling); the last forces stay in force
+on the sim side until its ``actuators.timeout``.  When the node stops (SIGINT/SIGTERM) it
+publishes 0 N once, so the plant is not left with a stale force.
 
 :func:`skyhook_force` is the ROS-free control law (tested with plain pytest).
 """

@@ -154,8 +154,9 @@ class StepPublisher:
         """``{key: (fully qualified name, offered QoS)}`` of the topics a recording may hold
         (keys of :data:`~flexride_ros.config.node_params.RECORD_TOPICS`): published ones (these and
         the node's ``others``, e.g. ``/diagnostics``) with their publisher's resolved name and
-        the QoS the graph reports for it (:mod:`.graph_qos`, as ``ros2 bag record`` stores); the inputs (``road/*``, ``actuator/*``: received, not published here) resolved
-        as the node's subscriptions resolve them, with rosbag2's default QoS (None)."""
+        the QoS the graph reports for it (:mod:`.graph_qos`, as ``ros2 bag record`` stores);
+        the inputs (``road/*``, ``actuator/*``: received, not published here) resolved as the
+        node's subscriptions resolve them, with rosbag2's default QoS (None)."""
         from .graph_qos import offered_qos
 
         out: dict[str, tuple[str, Any]] = {}
@@ -184,7 +185,8 @@ class StepPublisher:
         return out
 
     def set_frame_id(self, frame_id: str) -> None:
-        """New ``marker.frame_id`` (encoded here, off the stepping thread; it swaps a reference)."""
+        """New ``marker.frame_id`` (encoded here, off the stepping thread; it swaps a
+        reference)."""
         self._c_marker = M.BeamMarkerCdr(self._beam.x_marker, frame_id)
 
     def refresh_matched(self) -> None:

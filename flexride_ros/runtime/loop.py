@@ -1,4 +1,5 @@
-"""The deadline loop: steps ``k = 1, 2, ...`` due at ``origin_ns + floor(k * period_ns)`` (ROS-free).
+"""The deadline loop: steps ``k = 1, 2, ...`` due at ``origin_ns + floor(k * period_ns)``
+(ROS-free).
 
 One loop for every periodic job of the project: the sim node's stepping threads
 (:meth:`DeadlineLoop.run_waker`) and its timer scheduler (:meth:`DeadlineLoop.run_due`),

@@ -93,10 +93,10 @@ class FifoRequest:
             first = self.refusals == 1
         if first:
             self._warn(
-                f"realtime.priority: SCHED_FIFO {prio} refused for the {what} ({why}); this node runs "
-                "with normal scheduling. To grant it: an rtprio limit (/etc/security/limits.conf: "
-                "'<user> - rtprio 98', then log in again) or CAP_SYS_NICE; -p realtime.priority:=0 "
-                "does not ask"
+                f"realtime.priority: SCHED_FIFO {prio} refused for the {what} ({why}); "
+                "this node runs with normal scheduling. To grant it: an rtprio limit "
+                "(/etc/security/limits.conf: '<user> - rtprio 98', then log in again) or "
+                "CAP_SYS_NICE; -p realtime.priority:=0 does not ask"
             )
         return False
 

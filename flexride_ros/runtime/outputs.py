@@ -4,10 +4,11 @@
 (:class:`~flexride_ros.recording.output_process.OutputProcess`, own interpreter and GIL) or,
 if none can be started, runs the same sinks on an in-process
 :class:`~flexride_ros.recording.output_worker.OutputWorker` thread.  The stepping thread
-puts each step's ``(t_ns, u, y)`` (``t_ns``: the step's stamp on the node's ROS clock) into every object of :attr:`NodeOutputs.writers`
-(``put`` never raises).  An output that fails at open or while running is *disabled* and
-reported (``log_error``), listed in :attr:`NodeOutputs.errors`, and removed from
-:attr:`NodeOutputs.files`; stepping goes on.  Why a child process: docs/measurements.md.
+puts each step's ``(t_ns, u, y)`` (``t_ns``: the step's stamp on the node's ROS clock) into
+every object of :attr:`NodeOutputs.writers` (``put`` never raises).  An output that fails at
+open or while running is *disabled* and reported (``log_error``), listed in
+:attr:`NodeOutputs.errors`, and removed from :attr:`NodeOutputs.files`; stepping goes on.
+Why a child process: docs/measurements.md.
 
 Failures no sink raises are watched for while running, so that they are reported when they
 happen (log line, /diagnostics ERROR) and not only at exit: a ``rerun.mode: serve`` port
@@ -132,7 +133,8 @@ def verify_bag_metadata(bag_dir: str) -> str | None:
 
 
 def rerun_binary() -> str | None:
-    """The ``rerun`` command line tool of this environment (beside the interpreter, else on PATH)."""
+    """The ``rerun`` command line tool of this environment (beside the interpreter, else on
+    PATH)."""
     import shutil
     import sys
 
@@ -202,7 +204,11 @@ def selected_record_topics(values: Mapping[str, Any], topics: Mapping[str, Any])
     if CLOCK_RECEIVED in topics:  # on sim time '/clock' is the clock the node receives
         default = [CLOCK_RECEIVED if k == "/clock" else k for k in default]
         wanted = [CLOCK_RECEIVED if k == "/clock" else k for k in wanted]
-    shown = lambda k: "/clock" if k == CLOCK_RECEIVED else k  # noqa: E731 - the key as users write it
+
+    def shown(k: str) -> str:
+        """The key as users write it."""
+        return "/clock" if k == CLOCK_RECEIVED else k
+
     if sorted(wanted) == sorted(default):
         first: dict[str, str] = {}
         for k in default:
@@ -233,8 +239,8 @@ def selected_record_topics(values: Mapping[str, Any], topics: Mapping[str, Any])
         name = topics[k][0]
         if name in names:
             raise ValueError(
-                f"record.topics: {shown(names[name])} and {shown(k)} both resolve to {name}, and a bag "
-                "holds a topic once: choose one in record.topics"
+                f"record.topics: {shown(names[name])} and {shown(k)} both resolve to {name}, "
+                "and a bag holds a topic once: choose one in record.topics"
             )
         names[name] = k
     return chosen
@@ -252,12 +258,12 @@ def record_spec(
     """McapRecorder keyword arguments for ``record.path`` (raises ValueError naming it).
 
     ``record.path`` ending in ``.mcap`` (or naming an existing file) is one MCAP file,
-    anything else a rosbag2 bag directory (``bag=True``). ``topics``: ``{key: (fully qualified name, offered QoS or
-    None)}`` of every per-step topic this node has (keys of
-    :data:`~flexride_ros.config.node_params.RECORD_TOPICS`; QoS in
+    anything else a rosbag2 bag directory (``bag=True``). ``topics``:
+    ``{key: (fully qualified name, offered QoS or None)}`` of every per-step topic this node
+    has (keys of :data:`~flexride_ros.config.node_params.RECORD_TOPICS`; QoS in
     :func:`~flexride_ros.recording.rosbag2.qos_profile` form, None = rosbag2's default).
-    ``record.topics`` selects among them: its default records all of them; a name given
-    that this node does not have raises ValueError naming ``record.topics``.
+    ``record.topics`` selects among them: its default records all of them; a name given that
+    this node does not have raises ValueError naming ``record.topics``.
     """
     from ..solver.statespace import state_space
 
@@ -485,8 +491,8 @@ class NodeOutputs:
     ) -> None:
         """Before the first step: start the fallback worker if needed and put step 0 (stamped
         ``t0_ns`` on the node's ROS clock, the initial equilibrium, so that an offline replay
-        from static equilibrium reproduces the recording exactly).  ``publish_comfort(values)`` publishes a fallback comfort
-        snapshot ``[a_w, MTVV, VDV]`` every ``comfort.rate_hz``.
+        from static equilibrium reproduces the recording exactly).  ``publish_comfort(values)``
+        publishes a fallback comfort snapshot ``[a_w, MTVV, VDV]`` every ``comfort.rate_hz``.
 
         ``t0_ns=None``: step 0 is put later by :meth:`put_first`, once its stamp is known (the
         node fixes its first deadline after this start-up work, so that none of it makes the

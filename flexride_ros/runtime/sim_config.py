@@ -93,8 +93,10 @@ def validate(values: Mapping[str, Any], input_files: Sequence[str] = ()) -> list
 def output_paths(values: Mapping[str, Any]) -> list[str]:
     """Start-up only: why ``record.path`` / ``rerun.path`` (with ``rerun.mode = save``) cannot
     be created (an existing bag directory, a directory, a parent that is a file), so the node
-    refuses them before anything starts rather than running without them. (Not for runtime
-    changes: the running recorder has created its bag directory by then.)"""
+    refuses them before anything starts rather than running without them.
+
+    Not for runtime changes: the running recorder has created its bag directory by then.
+    """
     reasons = []
     for key in ("record.path", "rerun.path"):
         value = values.get(key, "")
