@@ -96,7 +96,8 @@ def _read_parquet(p: Path, column: str) -> tuple[float, np.ndarray]:
 
 
 def bag_columns(points: int) -> list[str]:
-    """Column names of a ``body_acceleration`` message with ``points`` values: accel_cg, accel_seat_<i>."""
+    """Column names of a ``body_acceleration`` message with ``points`` values: accel_cg,
+    accel_seat_<i>."""
     return ["accel_cg"] + [f"accel_seat_{i}" for i in range(points - 1)]
 
 
@@ -126,7 +127,8 @@ def _read_bag(p: Path, column: str) -> tuple[float, np.ndarray]:
             topic = _pick_topic(p, topics)
             if topics[topic] != "std_msgs/msg/Float64MultiArray":
                 raise _error(
-                    f"{p}: topic {topic} has type {topics[topic]}, expected std_msgs/msg/Float64MultiArray"
+                    f"{p}: topic {topic} has type {topics[topic]}, "
+                    "expected std_msgs/msg/Float64MultiArray"
                 )
             conns = [c for c in reader.connections if c.topic == topic]
             for conn, t_ns, raw in reader.messages(connections=conns):
@@ -145,7 +147,8 @@ def _read_bag(p: Path, column: str) -> tuple[float, np.ndarray]:
     sizes = {r.size for r in rows}
     if len(sizes) != 1:
         raise _error(
-            f"{p}: topic {topic}: messages of different lengths ({', '.join(map(str, sorted(sizes)))})"
+            f"{p}: topic {topic}: messages of different lengths "
+            f"({', '.join(map(str, sorted(sizes)))})"
         )
     names = bag_columns(sizes.pop())
     if column.lower() not in names:
@@ -238,7 +241,8 @@ def comfort_of_input(
     discard_s: float = 0.0,
     integration_s: float = 1.0,
 ):
-    """ISO 2631-1 metrics (:func:`flexride_ros.solver.comfort.comfort_metrics`) of ``column`` in ``path``."""
+    """ISO 2631-1 metrics (:func:`flexride_ros.solver.comfort.comfort_metrics`) of ``column``
+    in ``path``."""
     from flexride_ros.solver.comfort import comfort_metrics, weighting_names
 
     names = {n.lower(): n for n in weighting_names()}

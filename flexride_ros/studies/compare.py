@@ -33,7 +33,7 @@ from flexride_ros.studies.support import (
     write_csv,
 )
 
-# ---------------------------------------------------------------------------- time responses (Fig. 6-7)
+# ----------------------------------------------------------------------- time responses (Fig. 6-7)
 
 
 _TIME_DEFAULTS = {
@@ -554,8 +554,10 @@ def _psd_plot(cols, keys, labels, acc, summary, excitation):
     df = float(cols["frequency_hz"][1])
     title = (
         f"Acceleration spectra, {_time_title(excitation, summary).split(': ', 1)[1]}\n"
-        f"Welch, Hann, {summary['psd_segment_samples']} samples per segment (Δf = {df:.3g} Hz), 50 % overlap, "
-        f"first {summary['psd_discard_s']:g} s left out\naccelerations as output at dt = {summary['dt_s']:g} s "
+        f"Welch, Hann, {summary['psd_segment_samples']} samples per segment "
+        f"(Δf = {df:.3g} Hz), 50 % overlap, "
+        f"first {summary['psd_discard_s']:g} s left out\n"
+        f"accelerations as output at dt = {summary['dt_s']:g} s "
         f"(model.acceleration_output: {summary['acceleration_output']})"
     )
     return psd_figure(
@@ -581,7 +583,8 @@ def _time_title(excitation: str, summary) -> str:
     what = {
         "impulse": f"unit road impulse {where.get(summary.get('input'), '')} (cf. paper Fig. 6)",
         "sine": (
-            f"road sine {summary.get('amplitude_m', 0) * 1e3:g} mm at {summary.get('omega_rad_s', 0):.3g} "
+            f"road sine {summary.get('amplitude_m', 0) * 1e3:g} mm "
+            f"at {summary.get('omega_rad_s', 0):.3g} "
             f"rad/s, rear delayed by {summary.get('rear_delay_s', 0):.3g} s (cf. paper Fig. 7)"
         ),
         "bump": (

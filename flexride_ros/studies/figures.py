@@ -276,7 +276,7 @@ def frf_figure(
             ax.grid(True, which="minor", color="0.93", lw=0.4)
         axm.tick_params(labelbottom=False)
     ref.set_xlim(*xlim)
-    for i, o in enumerate(outputs):
+    for i, _o in enumerate(outputs):
         _natural_markers(all_axes[2 * i], xn, label=i < 2)
         _natural_markers(all_axes[2 * i + 1], xn, label=False)
     xlabel = "frequency f (Hz)" if axis == "hz" else "angular frequency ω (rad/s)"
@@ -446,7 +446,8 @@ def time_figure(
                         ax.text(
                             0.99,
                             0.04,
-                            f"off scale within {settle_s:g} s after the impulse at {at}: peak {off}",
+                            f"off scale within {settle_s:g} s after the impulse at {at}: "
+                            f"peak {off}",
                             transform=ax.transAxes,
                             ha="right",
                             fontsize=7,
@@ -570,7 +571,8 @@ def psd_figure(
     handles += [Patch(color="#fee391", alpha=0.6), Patch(color="#fe9929", alpha=0.45)]
     labs += [
         f"ISO 2631-1 evaluation band {band[0]:g}–{band[1]:g} Hz",
-        f"{_PEAK_BAND_HZ[0]:g}–{_PEAK_BAND_HZ[1]:g} Hz: Wk near its maximum (most sensitive to vertical vibration)",
+        f"{_PEAK_BAND_HZ[0]:g}–{_PEAK_BAND_HZ[1]:g} Hz: Wk near its maximum "
+        "(most sensitive to vertical vibration)",
     ]
     _legend_below(fig, handles, labs, ncol=2)
     fig.suptitle(title, fontsize=10)

@@ -535,7 +535,7 @@ def _render_fig7_8(d: ReportData) -> list[str]:
 
 def _render_bump_iso(d: ReportData) -> list[str]:
     out, bump, iso, acc = d.out, d.bump, d.iso, d.acc
-    B, I = bump.summary, iso.summary
+    B, Iso = bump.summary, iso.summary
     md = [
         "## Bump (50 mm x 0.5 m half sine at 10 m/s) and validation against the FEM beam\n",
         _img(bump.paths[0], out, "bump response") + "\n",
@@ -563,7 +563,7 @@ def _render_bump_iso(d: ReportData) -> list[str]:
         f"bounce {B['flexible_vs_fem_bounce_rel_l2']:.2e}, pitch "
         f"{B['flexible_vs_fem_pitch_rel_l2']:.2e}, mid-span deflection "
         f"{B['flexible_vs_fem_deflection_mid_rel_l2']:.2e}.\n",
-        f"## ISO 8608 class {I['road_class']} road at {I['speed_mps']:g} m/s and ISO 2631-1 "
+        f"## ISO 8608 class {Iso['road_class']} road at {Iso['speed_mps']:g} m/s and ISO 2631-1 "
         "comfort\n",
         _img(iso.paths[0], out, "ISO 8608 road response") + "\n",
     ]
@@ -571,8 +571,9 @@ def _render_bump_iso(d: ReportData) -> list[str]:
     if psd_png:
         md.append(_img(psd_png[0], out, "acceleration PSDs with the ISO 2631-1 band") + "\n")
         md.append(
-            f"Welch PSDs of the body and pitch accelerations ({I['psd_segment_samples']} samples "
-            f"per segment, first {I['psd_discard_s']:g} s left out), with the ISO 2631-1 "
+            f"Welch PSDs of the body and pitch accelerations "
+            f"({Iso['psd_segment_samples']} samples "
+            f"per segment, first {Iso['psd_discard_s']:g} s left out), with the ISO 2631-1 "
             "evaluation band 0.5-80 Hz shaded and Wk's most sensitive 4-8 Hz region darker; the "
             "thin dashed curves are the weighted PSDs |W|² S, whose integral is a_w². They show "
             "at which frequencies each model's a_w arises.\n"
@@ -590,11 +591,11 @@ def _render_bump_iso(d: ReportData) -> list[str]:
             [
                 [
                     k,
-                    f"{I[f'{k}_{acc}_Wk_a_w']:.4f}",
-                    f"{I[f'{k}_{acc}_Wk_vdv']:.4f}",
-                    f"{I[f'{k}_{acc}_Wk_mtvv']:.4f}",
-                    f"{I[f'{k}_{acc}_Wk_crest_factor']:.3f}",
-                    f"{I[f'{k}_pitch_acceleration_We_a_w']:.4f}",
+                    f"{Iso[f'{k}_{acc}_Wk_a_w']:.4f}",
+                    f"{Iso[f'{k}_{acc}_Wk_vdv']:.4f}",
+                    f"{Iso[f'{k}_{acc}_Wk_mtvv']:.4f}",
+                    f"{Iso[f'{k}_{acc}_Wk_crest_factor']:.3f}",
+                    f"{Iso[f'{k}_pitch_acceleration_We_a_w']:.4f}",
                 ]
                 for k in ("flexible", "rigid")
             ],
@@ -602,7 +603,8 @@ def _render_bump_iso(d: ReportData) -> list[str]:
         + "\n"
     )
     md.append(
-        f"Road seed {I['seed']}, {I['duration_s']:g} s; the first {I['comfort_discard_s']:g} s "
+        f"Road seed {Iso['seed']}, {Iso['duration_s']:g} s; "
+        f"the first {Iso['comfort_discard_s']:g} s "
         "are left out of the metrics (filter start-up). No structural damping is assumed in the "
         "bending modes unless `model.structural_damping` is set; the flexible model's higher "
         "weighted acceleration comes from the bending resonance within the Wk band.\n"

@@ -137,9 +137,14 @@ def model_labels(params, paper_modes: int) -> dict[str, str]:
     rig = build_model(rigid_counterpart(params))
     J = float(rig.system.M[1, 1])
     return {
-        "flexible": f"flexible, coupled modal ({build_model(flex).params.model.flexible_modes} bending modes)",
+        "flexible": (
+            "flexible, coupled modal "
+            f"({build_model(flex).params.model.flexible_modes} bending modes)"
+        ),
         "rigid": f"rigid, J = {J:.1f} kg m² about the CG",
-        "paper_per_mode": f"PAPER'S METHOD: sum of {paper_modes} per-mode 3-DOF systems (eq. 36-37, error)",
+        "paper_per_mode": (
+            f"PAPER'S METHOD: sum of {paper_modes} per-mode 3-DOF systems (eq. 36-37, error)"
+        ),
         "paper_rigid": (
             f"PAPER'S rigid: Table 3 J = m L²/3 = "
             f"{params.vehicle.mass * params.vehicle.length**2 / 3:.1f} kg m² (error)"

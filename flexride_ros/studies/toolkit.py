@@ -196,7 +196,8 @@ def uniform_rate_hz(
     if np.max(dev) > rel_tol * mean + abs_tol_s:
         k = int(np.argmax(dev)) + 1
         raise StudyError(
-            f"{path}: time is not uniformly sampled (step {d[k - 1]:.9g} s at row {k}, mean {mean:.9g} s); "
+            f"{path}: time is not uniformly sampled "
+            f"(step {d[k - 1]:.9g} s at row {k}, mean {mean:.9g} s); "
             "comfort metrics need uniform sampling: resample the signal first"
         )
     if np.any(~np.isfinite(y)):

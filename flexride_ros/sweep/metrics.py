@@ -171,8 +171,9 @@ def check_metrics(
                     flat.get("wheels.front.mass", 0) > 0 or flat.get("wheels.rear.mass", 0) > 0
                 ):
                     raise ValueError(
-                        f"metric {name!r} needs wheels (wheels.front.mass or wheels.rear.mass > 0, "
-                        f"with a tyre) in every case",
+                        f"metric {name!r} needs wheels "
+                        "(wheels.front.mass or wheels.rear.mass > 0, "
+                        "with a tyre) in every case",
                         i,
                     )
         if sep:

@@ -70,14 +70,16 @@ def plot_kind(spec) -> str:
         raise ValueError("a Pareto plot needs the metrics a_w and susp_travel_rms")
     if kind == "heatmap" and not spec.plot and len(spec.keys) < 2:
         raise ValueError(
-            "a heat map needs two swept keys (or the metrics a_w and susp_travel_rms for a Pareto plot)"
+            "a heat map needs two swept keys "
+            "(or the metrics a_w and susp_travel_rms for a Pareto plot)"
         )
     return kind
 
 
 def plot_results(results_path, out_png, spec, replace: bool = False) -> Path:
     """Draw the spec's plot (``spec.plot``, default pareto or else a heat map) into ``out_png``,
-    a new file (an existing one is refused unless ``replace``: :class:`~flexride_ros.recording.paths.NewOutput`)."""
+    a new file (an existing one is refused unless ``replace``:
+    :class:`~flexride_ros.recording.paths.NewOutput`)."""
     import matplotlib
 
     matplotlib.use("Agg")

@@ -164,7 +164,8 @@ def _lines(
                         str(p) for p in path + (knode.value,) if not isinstance(p, int)
                     )
                     raise SpecError(
-                        f"{source}:{line}: duplicate key {name} (first at line {seen[knode.value]})"
+                        f"{source}:{line}: duplicate key {name} "
+                        f"(first at line {seen[knode.value]})"
                     )
                 seen[knode.value] = line
             p = path + (knode.value,)
@@ -307,7 +308,8 @@ def _base_flat(doc: _Doc, data: Mapping) -> dict:
         if not isinstance(base, str) or not base:
             doc.fail(
                 path,
-                f"expected a preset name ({', '.join(PRESETS)}) or a params file, got {_show(base)}",
+                f"expected a preset name ({', '.join(PRESETS)}) or a params file, "
+                f"got {_show(base)}",
             )
         if base in PRESETS:
             params = load_preset(base)
@@ -350,7 +352,8 @@ def _check_params(doc: _Doc, flat: Mapping, lines: Mapping[str, int | None]) -> 
 
 
 def _axis(doc: _Doc, design: str, key: str, spec) -> dict:
-    """One swept key: {'values': [...]} or {'min', 'max', 'num', 'log'} with paths of each value."""
+    """One swept key: {'values': [...]} or {'min', 'max', 'num', 'log'} with paths of each
+    value."""
     path = ("parameters", key)
     kind = _KEYSPECS[key].kind
     if isinstance(spec, Mapping):
@@ -610,12 +613,12 @@ def _checked_points(
                 )
             except ParamsError as exc:
                 bad[(key, v)] = (" ".join(str(exc).split()), vpath)
-    for (key, v), (msg, vpath) in bad.items():
+    for (key, _v), (msg, _vpath) in bad.items():
         if "min" in axes[key]:
             raise SpecError(msg)  # a range: the range itself is bad
 
     points = _design_points(doc, design, axes, data)
-    for (key, v), (msg, vpath) in bad.items():
+    for (key, v), (msg, _vpath) in bad.items():
         # a value that fails on its own is a spec error unless some combination makes it valid
         with_v = [p for p in points if p.get(key) == v]
         if not any(_valid({**context, **p}) for p in with_v):

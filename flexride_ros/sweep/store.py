@@ -2,20 +2,21 @@
 
 Layout: the results file ``OUT.parquet`` and, while a sweep runs, a folder
 ``OUT.parquet.parts/`` of part files (each written as a new file through
-:class:`~flexride_ros.recording.paths.NewOutput`, so a part is either complete or absent). At the end
-of a run (and at the start of a resumed one) the file and the parts are merged into a new
-file that replaces ``OUT.parquet`` atomically; only then are the merged parts deleted. A reader
-(:func:`read_results`) takes the file and any parts, keeping the first row of each
-``case_id``, so every state a kill can leave reads as the cases done so far.
+:class:`~flexride_ros.recording.paths.NewOutput`, so a part is either complete or absent).
+At the end of a run (and at the start of a resumed one) the file and the parts are merged
+into a new file that replaces ``OUT.parquet`` atomically; only then are the merged parts
+deleted. A reader (:func:`read_results`) takes the file and any parts, keeping the first row
+of each ``case_id``, so every state a kill can leave reads as the cases done so far.
 
-Columns: ``case_id`` (string, a hash of everything that determines the case's result),
-the swept keys (their solver names), ``method``, ``road_class``, ``speed_mps``, ``seed``
-(null for spectral), one float64 column per metric (NaN when the case failed), ``error``
-(null or one line), ``elapsed_s`` (wall time of the case on its worker), ``worker``
-(``host:pid`` of the process that evaluated it), ``warning`` (null or the solver's warnings
-for the case in one line) and ``run_id`` (the invocation that computed the row). Schema metadata: ``flexride.sweep.spec`` (the
-spec's YAML text), ``flexride.sweep.versions`` (JSON: flexride_ros, numpy, scipy, dask,
-distributed, pyarrow), ``flexride.sweep.metrics`` and ``flexride.sweep.method``.
+Columns: ``case_id`` (string, a hash of everything that determines the case's result), the
+swept keys (their solver names), ``method``, ``road_class``, ``speed_mps``, ``seed`` (null
+for spectral), one float64 column per metric (NaN when the case failed), ``error`` (null or
+one line), ``elapsed_s`` (wall time of the case on its worker), ``worker`` (``host:pid`` of
+the process that evaluated it), ``warning`` (null or the solver's warnings for the case in
+one line) and ``run_id`` (the invocation that computed the row). Schema metadata:
+``flexride.sweep.spec`` (the spec's YAML text), ``flexride.sweep.versions`` (JSON:
+flexride_ros, numpy, scipy, dask, distributed, pyarrow), ``flexride.sweep.metrics`` and
+``flexride.sweep.method``.
 """
 
 from __future__ import annotations
@@ -138,7 +139,8 @@ def check_compatible(out: Path, spec) -> None:
             meta = pq.read_schema(path).metadata or {}
         except (OSError, ValueError) as exc:
             raise StoreError(
-                f"{path}: exists and is not a readable Parquet file ({' '.join(str(exc).split())}); "
+                f"{path}: exists and is not a readable Parquet file "
+                f"({' '.join(str(exc).split())}); "
                 f"refusing to overwrite it: choose another --out"
             ) from None
         if META_METRICS not in meta:
@@ -150,7 +152,8 @@ def check_compatible(out: Path, spec) -> None:
         method = meta.get(META_METHOD, b"").decode()
         if metrics != list(spec.metrics) or method != spec.method:
             raise StoreError(
-                f"{path}: holds method {method} with metrics {', '.join(metrics)}; the spec asks for "
+                f"{path}: holds method {method} with metrics {', '.join(metrics)}; "
+                f"the spec asks for "
                 f"method {spec.method} with {', '.join(spec.metrics)}: choose another --out"
             )
         if meta.get(META_SPEC_HASH, b"").decode() == want:
@@ -160,8 +163,8 @@ def check_compatible(out: Path, spec) -> None:
         if foreign:
             raise StoreError(
                 f"{path}: holds {len(foreign)} of its {len(ids)} cases from another sweep spec, "
-                "cases this spec does not have; resume it with the spec it was started with (or one "
-                "that extends it), or choose another --out"
+                "cases this spec does not have; resume it with the spec it was started with "
+                "(or one that extends it), or choose another --out"
             )
 
 
