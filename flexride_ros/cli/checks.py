@@ -182,7 +182,7 @@ def _memory_checks(command: str, args: argparse.Namespace) -> None:
             f"road: --length {args.length:g} at --dx {args.dx:g} "
             f"({args.length / args.dx:.3g} samples)",
         )
-        from flexride_ros.solver.road import MAX_ISO_SAMPLES
+        from flexride_ros.solver.road_profiles import MAX_ISO_SAMPLES
 
         if args.length / args.dx > MAX_ISO_SAMPLES:
             raise ValidationError(

@@ -35,6 +35,7 @@ from flexride_ros.studies.compare import compare_study, fem_check  # noqa: F401 
 from flexride_ros.studies.support import (
     EXCITATIONS,
     PAPER_MODES,
+    SETTLE_S,  # noqa: F401 (report, tests: studies.SETTLE_S)
     Study,  # noqa: F401 (report)
     StudyError,
     accel_output,
