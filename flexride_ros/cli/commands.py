@@ -280,8 +280,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
                 else:
                     notes.append(
                         f"flexride simulate: {args.road} holds actuator forces but the model "
-                        "has no "
-                        "actuator inputs (actuators.enabled false): they are not applied"
+                        "has no actuator inputs (actuators.enabled false): they are not applied"
                     )
             elif dm.n_inputs == 4:
                 notes.append(

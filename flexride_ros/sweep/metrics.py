@@ -172,8 +172,7 @@ def check_metrics(
                 ):
                     raise ValueError(
                         f"metric {name!r} needs wheels "
-                        "(wheels.front.mass or wheels.rear.mass > 0, "
-                        "with a tyre) in every case",
+                        "(wheels.front.mass or wheels.rear.mass > 0, with a tyre) in every case",
                         i,
                     )
         if sep:
