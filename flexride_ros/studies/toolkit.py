@@ -35,6 +35,7 @@ from flexride_ros.studies.compare import compare_study, fem_check  # noqa: F401 
 from flexride_ros.studies.support import (
     EXCITATIONS,
     PAPER_MODES,
+    SETTLE_S,  # noqa: F401 (report, tests: studies.SETTLE_S)
     Study,  # noqa: F401 (report)
     StudyError,
     accel_output,
@@ -196,7 +197,8 @@ def uniform_rate_hz(
     if np.max(dev) > rel_tol * mean + abs_tol_s:
         k = int(np.argmax(dev)) + 1
         raise StudyError(
-            f"{path}: time is not uniformly sampled (step {d[k - 1]:.9g} s at row {k}, mean {mean:.9g} s); "
+            f"{path}: time is not uniformly sampled "
+            f"(step {d[k - 1]:.9g} s at row {k}, mean {mean:.9g} s); "
             "comfort metrics need uniform sampling: resample the signal first"
         )
     if np.any(~np.isfinite(y)):
