@@ -18,6 +18,8 @@ import math
 from dataclasses import dataclass
 from typing import Any, Iterable, Mapping
 
+from ..recording.step_messages import CLOCK_RECEIVED, known_topics
+
 #: the longest string parameter value taken (characters)
 MAX_STR_CHARS = 4096
 
@@ -36,28 +38,11 @@ class ConfigError(ValueError):
 ROAD_SOURCES: tuple[str, ...] = ("topic", "iso8608", "bump", "sine", "csv", "mcap")
 #: Rerun modes (``off`` disables streaming).
 RERUN_MODES: tuple[str, ...] = ("off", "save", "spawn", "connect", "serve")
-#: Topics the sim node can record (``record.topics``), as the node names them: per step,
-#: then those published at their own rates (beam_marker, comfort, /diagnostics, and the
-#: node's own messages on /rosout and /parameter_events).
-RECORD_TOPICS: tuple[str, ...] = (
-    "road/front",
-    "road/rear",
-    "bounce",
-    "pitch",
-    "state",
-    "deflection",
-    "body_acceleration",
-    "road/used",
-    "/clock",
-    "actuator/front",
-    "actuator/rear",
-    "body_velocity",
-    "beam_marker",
-    "comfort",
-    "/diagnostics",
-    "/rosout",
-    "/parameter_events",
-)
+#: Topics the sim node can record (``record.topics``), as the node names them, in the
+#: recording's channel order (:func:`~flexride_ros.recording.step_messages.known_topics`):
+#: per step, then those published at their own rates (beam_marker, comfort, /diagnostics,
+#: and the node's own messages on /rosout and /parameter_events).
+RECORD_TOPICS: tuple[str, ...] = tuple(k for k in known_topics(True) if k != CLOCK_RECEIVED)
 #: ISO 8608 road classes.
 ISO8608_CLASSES: tuple[str, ...] = tuple("ABCDEFGH")
 #: Stepping designs (``thread``: dedicated thread with absolute-deadline sleeps;
