@@ -151,12 +151,14 @@ def test_table_writer_never_follows_a_link_planted_at_its_partial_name(tmp_path)
 
 def test_table_writer_refuses_a_link_planted_after_its_cleanup(tmp_path, monkeypatch):
     """A link that appears at the partial name between the cleanup of stale partials and the
-    writer's open (a race) is refused by the exclusive create, never written through."""
+    writer's open (a race by someone who guessed the random part) is refused by the exclusive
+    create, never written through."""
     import flexride_ros.recording.table_stream as T
 
     victim = tmp_path / "victim.txt"
     victim.write_text("keep\n")
-    partial = tmp_path / f".r.csv.partial-{os.getpid()}"
+    partial = tmp_path / f".r.csv.partial-{os.getpid()}-0123456789ab"
+    monkeypatch.setattr(T.secrets, "token_hex", lambda n: "0123456789ab")
     monkeypatch.setattr(T, "_remove_stale_partials", lambda path: partial.symlink_to(victim))
     with pytest.raises(
         ValueError, match=r"its partial file = .* is a symbolic link \(not followed\)"
@@ -485,3 +487,20 @@ def test_names_that_are_not_utf8_are_one_line_and_create_nothing(tmp_path, argv)
         rc, so, err, r"'[a-z]\\xff[^']*': the name is not valid UTF-8; give a UTF-8 name"
     )
     assert sorted(os.listdir(tmp_path)) == before
+
+
+def test_table_writer_partial_names_are_unpredictable(tmp_path):
+    """Each writer's partial name carries a random part beside the pid: a name that cannot be
+    guessed (and planted) in advance, different for two writers of one output."""
+    import re
+
+    a = open_table_writer(tmp_path / "out.csv", ["time", "bounce"])
+    b = open_table_writer(tmp_path / "other.csv", ["time", "bounce"])
+    for w in (a, b):
+        assert re.fullmatch(r"\.(out|other)\.csv\.partial-\d+-[0-9a-f]{12}", w.partial.name), (
+            w.partial
+        )
+    assert a.partial.name.split("-")[-1] != b.partial.name.split("-")[-1]
+    for w in (a, b):
+        w.__exit__(RuntimeError, RuntimeError("abandoned"), None)
+    assert sorted(os.listdir(tmp_path)) == []

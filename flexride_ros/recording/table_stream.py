@@ -19,6 +19,7 @@ from __future__ import annotations
 import json
 import os
 import re
+import secrets
 import shutil
 import tempfile
 import zipfile
@@ -152,12 +153,14 @@ def _pid_alive(pid: int) -> bool:
 
 def _remove_stale_partials(path: Path) -> None:
     """Remove what a killed (SIGKILL) writer of ``path`` left beside it: exactly
-    ``.<name>.partial-<pid>`` files and their ``.<name>.partial-<pid>.npz-XXXXXXXX`` scratch
+    ``.<name>.partial-<pid>[-<random>]`` files and their ``....npz-XXXXXXXX`` scratch
     directories whose process is gone (called before this writer makes its own).  Whether it
     is gone is judged on this machine (``kill(pid, 0)``): two hosts or containers with their
     own pid namespaces writing the same output name into one shared directory are not
     supported (one may take the other's live partial for a dead one's)."""
-    pattern = re.compile(rf"\.{re.escape(path.name)}\.partial-([0-9]+)(\.npz-[A-Za-z0-9_]{{8}})?")
+    pattern = re.compile(
+        rf"\.{re.escape(path.name)}\.partial-([0-9]+)(?:-[0-9a-f]{{12}})?(\.npz-[A-Za-z0-9_]{{8}})?"
+    )
     try:
         entries = list(path.parent.iterdir())
     except OSError:
@@ -178,11 +181,12 @@ def _remove_stale_partials(path: Path) -> None:
 
 
 class TableWriter:
-    """Context manager around one format writer, writing to ``.<name>.partial-<pid>`` beside
-    ``path`` and renaming it to ``path`` when closed: an interrupted or failed run (an exception,
-    SIGINT / SIGTERM turned into one by the CLI) removes the partial file and never leaves
-    anything under the final name; a file already there stays untouched until the rename.
-    What a SIGKILLed writer of the same path left (its process gone) is removed on open."""
+    """Context manager around one format writer, writing to ``.<name>.partial-<pid>-<random>``
+    beside ``path`` (created exclusively; an unpredictable name) and renaming it to ``path``
+    when closed: an interrupted or failed run (an exception, SIGINT / SIGTERM turned into one
+    by the CLI) removes the partial file and never leaves anything under the final name; a
+    file already there stays untouched until the rename.  What a SIGKILLed writer of the same
+    path left (its process gone) is removed on open."""
 
     def __init__(
         self,
@@ -200,7 +204,9 @@ class TableWriter:
                 f"{', '.join(SUFFIXES)})"
             )
         self.names = tuple(names)
-        self.partial = self.path.with_name(f".{self.path.name}.partial-{os.getpid()}")
+        self.partial = self.path.with_name(
+            f".{self.path.name}.partial-{os.getpid()}-{secrets.token_hex(6)}"
+        )
         _remove_stale_partials(self.path)
         claim_new_file(self.partial, f"{self.path}: its partial file")  # never a planted link
         try:
