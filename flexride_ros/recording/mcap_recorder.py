@@ -234,6 +234,54 @@ def _recording_metadata(rec: "McapRecorder") -> dict[str, Any]:
     }
 
 
+class _FsyncThread:
+    """``os.fsync`` of ``file`` in a daemon thread, on :meth:`request`: fsync can block for
+    tens of ms, the stepping thread must not."""
+
+    def __init__(self, file: Any) -> None:
+        self._file = file
+        self._event = threading.Event()
+        self._stopped = False
+        self._thread = threading.Thread(target=self._main, name="mcap-fsync", daemon=True)
+        self._thread.start()
+
+    def request(self) -> None:
+        self._event.set()
+
+    def stop(self) -> None:
+        self._stopped = True
+        self._event.set()
+        self._thread.join(timeout=5.0)
+
+    def _main(self) -> None:
+        while True:
+            self._event.wait()
+            self._event.clear()
+            if self._stopped:
+                return
+            try:
+                os.fsync(self._file.fileno())
+            except (OSError, ValueError):
+                return  # reported by the next write, if any
+
+
+def _write_bag_record(rec: "McapRecorder", at_open: bool = False) -> None:
+    """The MCAP ``rosbag2`` metadata record of ``rec``, written as Jazzy's rosbag2 writes it:
+    once at open (``SequentialWriter::open`` -> ``update_metadata``: no topics yet, no
+    messages, starting time the largest time point) and once at close (the final metadata),
+    so two records named ``rosbag2`` (pymcap-cli doctor's METADATA_NAME_DUPLICATE warning
+    holds for rosbag2's own files too; readers take the last one)."""
+    from .rosbag2 import opening_metadata, serialized_metadata
+
+    inner = rec.bag_metadata()["rosbag2_bagfile_information"]
+    if at_open:
+        inner = opening_metadata(inner)
+    record = {"serialized_metadata": serialized_metadata(inner)}
+    rec._writer.add_metadata("rosbag2", record)
+    if at_open:
+        rec._metadata_written.append(("rosbag2", record))  # kept by _rewrite_unchunked
+
+
 class McapRecorder:
     """Record every simulation step to an MCAP file (ROS 2 CDR, profile ``ros2``).
 
@@ -331,8 +379,7 @@ class McapRecorder:
         self._failed = False
         self._file: Any = None
         self._writer: Any = None
-        self._fsync_thread: threading.Thread | None = None
-        self._fsync_event = threading.Event()
+        self._fsync: _FsyncThread | None = None
         self._channels: dict[str, int] = {}
         #: keys of the channels written by :meth:`record_message` -> [channel id, next sequence]
         self._msg_ch: dict[str, list[int]] = {}
@@ -374,17 +421,11 @@ class McapRecorder:
         try:
             self._start_writer(mw, comp)
         except OSError as e:
-            self._fail()
-            raise RecordingError(
-                f"cannot write MCAP recording {self.path!r}: {e.strerror or e}"
-            ) from e
+            raise self._write_failed(e) from e
         self._msg_ch = {k: [self._channels[k], 0] for k in MESSAGE_TOPICS if k in self._channels}
         self._next_flush = time.monotonic() + self._flush_interval
         if self._do_fsync:
-            self._fsync_thread = threading.Thread(
-                target=self._fsync_loop, name="mcap-fsync", daemon=True
-            )
-            self._fsync_thread.start()
+            self._fsync = _FsyncThread(self._file)
         return self
 
     def _open_file(self) -> None:
@@ -412,7 +453,7 @@ class McapRecorder:
         )
         self._writer.start(profile="ros2", library=self._library)
         self._channels = _register_channels(self._writer, self._stats)
-        self._write_bag_record(at_open=True)
+        _write_bag_record(self, at_open=True)
         self.add_metadata("flexride.recording", _recording_metadata(self))
         for name, d in self._metadata.items():
             self.add_metadata(name, d)
@@ -428,10 +469,7 @@ class McapRecorder:
             self._writer.add_metadata(name, rec)
             self._metadata_written.append((name, rec))
         except OSError as e:
-            self._fail()
-            raise RecordingError(
-                f"cannot write MCAP recording {self.path!r}: {e.strerror or e}"
-            ) from e
+            raise self._write_failed(e) from e
 
     def record_step(
         self,
@@ -465,10 +503,7 @@ class McapRecorder:
             if self._flush_interval > 0 and time.monotonic() >= self._next_flush:
                 self._periodic_flush(t_ns)
         except OSError as e:
-            self._fail()
-            raise RecordingError(
-                f"cannot write MCAP recording {self.path!r}: {e.strerror or e}"
-            ) from e
+            raise self._write_failed(e) from e
 
     @property
     def message_topics(self) -> tuple[str, ...]:
@@ -503,17 +538,14 @@ class McapRecorder:
             if self._flush_interval > 0 and time.monotonic() >= self._next_flush:
                 self._periodic_flush(self.last_t_ns if self.last_t_ns is not None else t_ns)
         except OSError as e:
-            self._fail()
-            raise RecordingError(
-                f"cannot write MCAP recording {self.path!r}: {e.strerror or e}"
-            ) from e
+            raise self._write_failed(e) from e
 
     def _periodic_flush(self, t_ns: int) -> None:
         self._writer.flush()  # closes the chunk and writes it to the OS
         self.last_flush_t_ns = t_ns
         self._next_flush = time.monotonic() + self._flush_interval
-        if self._do_fsync:
-            self._fsync_event.set()
+        if self._fsync is not None:
+            self._fsync.request()
 
     def flush(self) -> None:
         """Close the current chunk and hand everything written so far to the OS now."""
@@ -522,22 +554,7 @@ class McapRecorder:
             self._writer.flush()
             self._file.flush()
         except OSError as e:
-            self._fail()
-            raise RecordingError(
-                f"cannot write MCAP recording {self.path!r}: {e.strerror or e}"
-            ) from e
-
-    def _fsync_loop(self) -> None:
-        # a daemon thread: fsync can block for tens of ms, the stepping thread must not
-        while True:
-            self._fsync_event.wait()
-            self._fsync_event.clear()
-            if self._closed:
-                return
-            try:
-                os.fsync(self._file.fileno())
-            except (OSError, ValueError):
-                return  # reported by the next write, if any
+            raise self._write_failed(e) from e
 
     # -- lifecycle -----------------------------------------------------------
 
@@ -550,12 +567,15 @@ class McapRecorder:
             raise RecordingError(f"MCAP recording {self.path!r} is not open (call open())")
 
     def _stop_fsync_thread(self) -> None:
-        t = self._fsync_thread
-        self._fsync_thread = None
+        t, self._fsync = self._fsync, None
         if t is not None:
             self._closed = True
-            self._fsync_event.set()
-            t.join(timeout=5.0)
+            t.stop()
+
+    def _write_failed(self, e: OSError) -> RecordingError:
+        """Release the file after a write error; the error to raise."""
+        self._fail()
+        return RecordingError(f"cannot write MCAP recording {self.path!r}: {e.strerror or e}")
 
     def _fail(self) -> None:
         """Release the file after an I/O error without trying to finish it."""
@@ -594,22 +614,6 @@ class McapRecorder:
             ros_distro=self._ros_distro,
         )
 
-    def _write_bag_record(self, at_open: bool = False) -> None:
-        """The MCAP ``rosbag2`` metadata record, written as Jazzy's rosbag2 writes it: once at
-        open (``SequentialWriter::open`` -> ``update_metadata``: no topics yet, no messages,
-        starting time the largest time point) and once at close (the final metadata), so two
-        records named ``rosbag2`` (pymcap-cli doctor's METADATA_NAME_DUPLICATE warning holds
-        for rosbag2's own files too; readers take the last one)."""
-        from .rosbag2 import opening_metadata, serialized_metadata
-
-        inner = self.bag_metadata()["rosbag2_bagfile_information"]
-        if at_open:
-            inner = opening_metadata(inner)
-        rec = {"serialized_metadata": serialized_metadata(inner)}
-        self._writer.add_metadata("rosbag2", rec)
-        if at_open:
-            self._metadata_written.append(("rosbag2", rec))  # kept by _rewrite_unchunked
-
     def close(self) -> None:
         """Finish the file (last chunk, summary, chunk and metadata indexes, footer). Idempotent.
 
@@ -629,7 +633,7 @@ class McapRecorder:
                 self._writer = _rewrite_unchunked(
                     f, self._library, self._stats, self._metadata_written
                 )
-            self._write_bag_record()
+            _write_bag_record(self)
             self._writer.finish()
             f.flush()
             os.fsync(f.fileno())
