@@ -238,6 +238,51 @@ class ViewerTimeout(RecordingError):
     ``os._exit`` once its other files are finished."""
 
 
+def _check_arguments(
+    mode: str, rate_hz: float, length_m: float, batch: int, n_inputs: int, comfort_fs_hz: float
+) -> None:
+    """ValueError naming the first of :class:`RerunStreamer`'s arguments that is invalid."""
+    if mode not in RERUN_MODES:
+        raise ValueError(f"rerun.mode must be one of {', '.join(RERUN_MODES)}; got {mode!r}")
+    if not (rate_hz > 0 and math.isfinite(rate_hz)):
+        raise ValueError(f"rerun.rate_hz must be > 0, got {rate_hz!r}")
+    if not length_m > 0:
+        raise ValueError(f"length_m must be > 0, got {length_m!r}")
+    if int(batch) < 1:
+        raise ValueError(f"batch must be >= 1, got {batch!r}")
+    if int(n_inputs) not in (2, 4):
+        raise ValueError(f"n_inputs must be 2 or 4, got {n_inputs!r}")
+    if not (comfort_fs_hz >= 0 and math.isfinite(comfort_fs_hz)):
+        raise ValueError(f"comfort_fs_hz must be >= 0, got {comfort_fs_hz!r}")
+
+
+def _log_static(rr: Any, s: Any, x: np.ndarray, groups: Mapping[str, Sequence[str]]) -> None:
+    """The static entities of stream ``s``: the beam's reference line, shape and road points
+    styles, and the series names of each entity of ``groups``."""
+    ref = np.column_stack([x, np.zeros_like(x)])
+    s.log(
+        "beam/reference",
+        rr.LineStrips2D([ref], colors=[[128, 128, 128]], radii=0.005),
+        static=True,
+    )
+    s.log(
+        "beam/shape",
+        rr.LineStrips2D.from_fields(colors=[[255, 140, 0]], radii=0.02),
+        static=True,
+    )
+    s.log(
+        "beam/road",
+        rr.Points2D.from_fields(colors=[[40, 120, 255]], radii=0.04, labels=["front", "rear"]),
+        static=True,
+    )
+    for entity, labels in groups.items():
+        s.log(
+            entity,
+            rr.SeriesLines(names=list(labels), aggregation_policy="minmax"),
+            static=True,
+        )
+
+
 class RerunStreamer:
     """Stream every simulation step to rerun (scalars every step, beam at ``rate_hz``).
 
@@ -295,18 +340,7 @@ class RerunStreamer:
         comfort_fs_hz: float = 0.0,
         server_memory_limit: str = "256MiB",
     ) -> None:
-        if mode not in RERUN_MODES:
-            raise ValueError(f"rerun.mode must be one of {', '.join(RERUN_MODES)}; got {mode!r}")
-        if not (rate_hz > 0 and math.isfinite(rate_hz)):
-            raise ValueError(f"rerun.rate_hz must be > 0, got {rate_hz!r}")
-        if not length_m > 0:
-            raise ValueError(f"length_m must be > 0, got {length_m!r}")
-        if int(batch) < 1:
-            raise ValueError(f"batch must be >= 1, got {batch!r}")
-        if int(n_inputs) not in (2, 4):
-            raise ValueError(f"n_inputs must be 2 or 4, got {n_inputs!r}")
-        if not (comfort_fs_hz >= 0 and math.isfinite(comfort_fs_hz)):
-            raise ValueError(f"comfort_fs_hz must be >= 0, got {comfort_fs_hz!r}")
+        _check_arguments(mode, rate_hz, length_m, batch, n_inputs, comfort_fs_hz)
         self.mode = mode
         self.path = str(path)
         self.url = url or DEFAULT_URL
@@ -439,7 +473,7 @@ class RerunStreamer:
             self._stream = None
             raise
         self._closed = False
-        self._log_static(self._x)
+        _log_static(rr, self._stream, self._x, self.groups)
         return self
 
     def _not_open(self) -> bool:
@@ -458,31 +492,6 @@ class RerunStreamer:
         return _blueprint(self.groups, self.length_m)
 
     _port_from_url = staticmethod(_port_from_url)
-
-    def _log_static(self, x: np.ndarray) -> None:
-        rr, s = self._rr, self._stream
-        ref = np.column_stack([x, np.zeros_like(x)])
-        s.log(
-            "beam/reference",
-            rr.LineStrips2D([ref], colors=[[128, 128, 128]], radii=0.005),
-            static=True,
-        )
-        s.log(
-            "beam/shape",
-            rr.LineStrips2D.from_fields(colors=[[255, 140, 0]], radii=0.02),
-            static=True,
-        )
-        s.log(
-            "beam/road",
-            rr.Points2D.from_fields(colors=[[40, 120, 255]], radii=0.04, labels=["front", "rear"]),
-            static=True,
-        )
-        for entity, labels in self.groups.items():
-            s.log(
-                entity,
-                rr.SeriesLines(names=list(labels), aggregation_policy="minmax"),
-                static=True,
-            )
 
     # -- logging -------------------------------------------------------------
 
