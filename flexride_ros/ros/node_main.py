@@ -285,22 +285,11 @@ class CallbackFailures:
             )
 
 
-def run_node(
-    make_node: Callable[[], Any],
-    *,
-    name: str,
-    args: Sequence[str] | None,
-    invalid: tuple[type[BaseException], ...],
-    make_executor: Callable[[Any], Executor] | None = None,
-    on_exit: Callable[[Any], int | None] | None = None,
-    own_signals: bool = False,
-) -> tuple[int, Any]:
-    """Run a node until it finishes or is shut down; returns ``(exit code, node or None)``.
-
-    See the module docstring.  ``make_executor(node)`` defaults to a SingleThreadedExecutor
-    on the node's context.  The one line of an invalid parameter or argument goes to stderr.
-    """
-    stream = sys.stderr
+def _start_ros(
+    args: Sequence[str] | None, name: str, own_signals: bool, stream: Any
+) -> int | None:
+    """Check the parameter arguments and files, then initialize rclpy: None, or the exit code
+    of a start that failed (its one line printed to ``stream``)."""
     from rclpy._rclpy_pybind11 import RCLError, UnknownROSArgsError
 
     from ..solver.params import ParamsError
@@ -311,7 +300,7 @@ def run_node(
         _PARAMS_FILES.set(tuple(p for p in _ros_arg(list(args or ()), ("--params-file",)) if p))
     except (ParamsError, ValueError) as e:
         print(f"{name}: invalid parameters: {e}", file=stream, flush=True)
-        return 2, None
+        return 2
     try:
         if plain:  # rcl reads its params files in rcl_init, so the copies live only until then
             import tempfile
@@ -328,7 +317,7 @@ def run_node(
             file=stream,
             flush=True,
         )
-        return 2, None
+        return 2
     except RCLError as e:  # what rcl refuses beyond the checks above (bad --ros-args): one line
         reason = _rcl_reason(e)
         # rcl's arguments, or its environment (log directory, security keystore, RMW)
@@ -341,10 +330,34 @@ def run_node(
             else "cannot start ROS"
         )
         print(f"{name}: {what}: {reason}", file=stream, flush=True)
-        return 2, None
+        return 2
     except KeyboardInterrupt:  # Ctrl-C before the node exists
         print(f"{name}: interrupted during start-up", file=stream, flush=True)
-        return 130, None
+        return 130
+    return None
+
+
+def run_node(
+    make_node: Callable[[], Any],
+    *,
+    name: str,
+    args: Sequence[str] | None,
+    invalid: tuple[type[BaseException], ...],
+    make_executor: Callable[[Any], Executor] | None = None,
+    on_exit: Callable[[Any], int | None] | None = None,
+    own_signals: bool = False,
+) -> tuple[int, Any]:
+    """Run a node until it finishes or is shut down; returns ``(exit code, node or None)``.
+
+    See the module docstring.  ``make_executor(node)`` defaults to a SingleThreadedExecutor
+    on the node's context.  The one line of an invalid parameter or argument goes to stderr.
+    """
+    stream = sys.stderr
+    from rclpy._rclpy_pybind11 import RCLError
+
+    code = _start_ros(args, name, own_signals, stream)
+    if code is not None:
+        return code, None
     if own_signals:
         old = {
             sig: signal.signal(sig, _raise_interrupt) for sig in (signal.SIGINT, signal.SIGTERM)
