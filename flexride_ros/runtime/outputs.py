@@ -392,45 +392,65 @@ class NodeOutputs:
         self._watch: Any = None  # threading.Thread of :meth:`_watch_main`
         self._watch_stop: Any = None
         self._comfort = comfort
-        v = values
-        if v["record.path"]:
-            try:
-                self.record = record_spec(
-                    v, model, dm, actuated, topics=record_topics, rate_hz=rate_hz
-                )
-                if not self.record["bag"]:  # a bag's directory is created new by the recorder
-                    claim_new_file(self.record["path"], "record.path", bool(v["replace"]))
-                self.files.append(v["record.path"])
-            except (OSError, ValueError) as e:
-                self._failed_at_open("record", str(e))
-        if v["rerun.mode"] != "off":
-            try:
-                self.rerun = rerun_spec(v, model, dm)
-                if v["rerun.mode"] == "save":
-                    claim_new_file(self.rerun["path"], "rerun.path", bool(v["replace"]))
-                    self.files.append(v["rerun.path"])
-                elif v["rerun.mode"] == "serve":
-                    # rerun's gRPC server reports a busy port only in its own thread's log
-                    from ..recording.rerun_stream import SERVE_HOST, RerunStreamer
-
-                    port = RerunStreamer._port_from_url(self.rerun["url"])
-                    host = urlparse(re.sub(r"^rerun\+", "", self.rerun["url"])).hostname
-                    if host and beyond_loopback(host):
-                        self._log_warning(
-                            f"rerun.url {self.rerun['url']!r}: rerun.mode 'serve' binds "
-                            f"{SERVE_HOST} only (its host {host!r} is not used); a viewer on "
-                            "another machine reaches it through an SSH tunnel"
-                        )
-                    why = port_in_use(SERVE_HOST, port)
-                    if why is not None:
-                        self.rerun = None
-                        self._failed_at_open(
-                            "rerun", f"cannot serve on {SERVE_HOST}:{port}: {why}"
-                        )
-            except (OSError, ValueError) as e:
-                self.rerun = None
-                self._failed_at_open("rerun", str(e))
         self.foxglove: dict[str, Any] | None = None
+        if values["record.path"]:
+            self._open_record(values, model, dm, actuated, record_topics, rate_hz)
+        if values["rerun.mode"] != "off":
+            self._open_rerun(values, model, dm)
+        self._open_foxglove(values, model, dm, rate_hz)
+        comfort_kw = {"fs_hz": float(rate_hz), "index": self._i_acc} if comfort else None
+        if self.record or self.rerun or comfort_kw or self.foxglove:
+            self._start_process(dm.n_outputs, comfort_kw)
+
+    def _open_record(
+        self,
+        v: Mapping[str, Any],
+        model: Any,
+        dm: Any,
+        actuated: bool,
+        record_topics: Mapping[str, tuple[str, Any]] | None,
+        rate_hz: int,
+    ) -> None:
+        """The recording's spec (``record.path``), its file claimed (not a bag's directory)."""
+        try:
+            self.record = record_spec(
+                v, model, dm, actuated, topics=record_topics, rate_hz=rate_hz
+            )
+            if not self.record["bag"]:  # a bag's directory is created new by the recorder
+                claim_new_file(self.record["path"], "record.path", bool(v["replace"]))
+            self.files.append(v["record.path"])
+        except (OSError, ValueError) as e:
+            self._failed_at_open("record", str(e))
+
+    def _open_rerun(self, v: Mapping[str, Any], model: Any, dm: Any) -> None:
+        """The rerun stream's spec: its .rrd claimed (``save``), its port checked (``serve``)."""
+        try:
+            self.rerun = rerun_spec(v, model, dm)
+            if v["rerun.mode"] == "save":
+                claim_new_file(self.rerun["path"], "rerun.path", bool(v["replace"]))
+                self.files.append(v["rerun.path"])
+            elif v["rerun.mode"] == "serve":
+                # rerun's gRPC server reports a busy port only in its own thread's log
+                from ..recording.rerun_stream import SERVE_HOST, RerunStreamer
+
+                port = RerunStreamer._port_from_url(self.rerun["url"])
+                host = urlparse(re.sub(r"^rerun\+", "", self.rerun["url"])).hostname
+                if host and beyond_loopback(host):
+                    self._log_warning(
+                        f"rerun.url {self.rerun['url']!r}: rerun.mode 'serve' binds "
+                        f"{SERVE_HOST} only (its host {host!r} is not used); a viewer on "
+                        "another machine reaches it through an SSH tunnel"
+                    )
+                why = port_in_use(SERVE_HOST, port)
+                if why is not None:
+                    self.rerun = None
+                    self._failed_at_open("rerun", f"cannot serve on {SERVE_HOST}:{port}: {why}")
+        except (OSError, ValueError) as e:
+            self.rerun = None
+            self._failed_at_open("rerun", str(e))
+
+    def _open_foxglove(self, v: Mapping[str, Any], model: Any, dm: Any, rate_hz: int) -> None:
+        """The live view's spec (None: off); a warning if it is served beyond loopback."""
         try:
             self.foxglove = foxglove_spec(
                 v,
@@ -447,34 +467,33 @@ class NodeOutputs:
                 "machine's loopback, to anyone who can reach that address (the Foxglove WebSocket "
                 "protocol has no authentication)"
             )
-        comfort_kw = {"fs_hz": float(rate_hz), "index": self._i_acc} if comfort else None
-        if self.record or self.rerun or comfort_kw or self.foxglove:
-            from ..recording.output_process import OutputProcess, open_sinks
 
-            try:
-                # started now: its ~2 s of imports overlap the rest of the node's start
-                self.process = OutputProcess(
-                    dm.n_outputs,
-                    self._n_in,
-                    record=self.record,
-                    rerun=self.rerun,
-                    comfort=comfort_kw,
-                    foxglove=self.foxglove,
-                )
-                self.process.on_sink_error = self.failed
-            except OSError as e:
-                # e.g. RLIMIT_FSIZE below the ring's size, or no fork/exec allowed: same outputs,
-                # written by a thread of this process (more GIL contention with the stepping)
-                log_warning(
-                    f"output process unavailable ({e}); MCAP / rerun are "
-                    "written by a thread of this process"
-                )
-                self._sinks, self._closers = open_sinks(
-                    self.record, self.rerun, self._failed_at_open
-                )
-                from ..recording.foxglove_live import open_foxglove
+    def _start_process(self, n_outputs: int, comfort_kw: dict[str, Any] | None) -> None:
+        """The output process (started now: its ~2 s of imports overlap the rest of the
+        node's start), else the same outputs opened here for the fallback worker thread."""
+        from ..recording.output_process import OutputProcess, open_sinks
 
-                open_foxglove(self.foxglove, self._sinks, self._closers, self._failed_at_open)
+        try:
+            self.process = OutputProcess(
+                n_outputs,
+                self._n_in,
+                record=self.record,
+                rerun=self.rerun,
+                comfort=comfort_kw,
+                foxglove=self.foxglove,
+            )
+            self.process.on_sink_error = self.failed
+        except OSError as e:
+            # e.g. RLIMIT_FSIZE below the ring's size, or no fork/exec allowed: same outputs,
+            # written by a thread of this process (more GIL contention with the stepping)
+            self._log_warning(
+                f"output process unavailable ({e}); MCAP / rerun are "
+                "written by a thread of this process"
+            )
+            self._sinks, self._closers = open_sinks(self.record, self.rerun, self._failed_at_open)
+            from ..recording.foxglove_live import open_foxglove
+
+            open_foxglove(self.foxglove, self._sinks, self._closers, self._failed_at_open)
 
     @property
     def child_meters_comfort(self) -> bool:
