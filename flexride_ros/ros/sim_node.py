@@ -214,6 +214,95 @@ ACTUATOR_INPUTS = (
 WARN_THROTTLE_S = H.WARN_THROTTLE_S
 
 
+def _start_line(v: Mapping[str, Any], rt: SimRuntime) -> str:
+    """The node's one start-up line: model, rate, road, scheduler, outputs."""
+    return (
+        f"{v['model.type']} model{sim_config.modes_note(v, rt.model)}, "
+        f"{rt.model.system.n_dof} DOF, {rt.rate_hz} Hz, road {v['road.source']} at "
+        f"{v['road.speed']:g} m/s, scheduler {v['scheduler']}, "
+        f"record {v['record.path'] or 'off'}, rerun {v['rerun.mode']}"
+    )
+
+
+def _stepping_cpus(v: Mapping[str, Any], info: Callable[[str], Any]) -> list[int | None]:
+    """The CPU of each stepping thread (``scheduler`` thread; [None]: one, unpinned)."""
+    cpus = RT.stepping_cpus(int(v["realtime.wakers"]))
+    if int(v["realtime.wakers"]) > 1 and cpus == [None]:
+        info(
+            f"realtime.wakers: {v['realtime.wakers']} requested, 1 CPU available; "
+            "one stepping thread"
+        )
+    return cpus
+
+
+def _plain(table: Mapping[str, Any], params: list[Parameter]) -> dict[str, Any]:
+    """``{name: plain value}`` of ``params``, typed as declared in ``table``."""
+    return {
+        p.name: P.plain(p.value, table[p.name].kind) if p.name in table else p.value
+        for p in params
+    }
+
+
+def _on_road(rt: SimRuntime, j: int, msg: Float64, info: Mapping[str, Any] | None) -> None:
+    """road/front (j = 0) or road/rear (j = 1): validate, then hold (policy: module doc);
+    freshness counts from the message's receive time (``info``)."""
+    rx = None if info is None else info.get("received_timestamp")
+    rt.on_road(j, msg.data, rx)
+
+
+def _input_subscriptions(
+    node: SimNode, road_topic: bool
+) -> tuple[list[tuple[str, Any]], PolledInputs | None]:
+    """The road (``road_topic``) and actuator (actuated model: polled by the stepping thread
+    at each step, not the executor) subscriptions of ``node``: ``(label, subscription)`` of
+    each, and the polled inputs (None: none)."""
+    subs: list[tuple[str, Any]] = []
+    if road_topic:
+        for j, side in enumerate(("front", "rear")):
+            sub = node.create_subscription(
+                Float64,
+                f"road/{side}",
+                with_message_info(functools.partial(_on_road, node.runtime, j)),
+                qos_profile_sensor_data,
+            )
+            subs.append((f"road/{side}", sub))
+    polled = None
+    if node.runtime.actuated:
+        polled = PolledInputs(node, ACTUATOR_INPUTS)
+        for (name, _), sub in zip(ACTUATOR_INPUTS, polled.subscriptions):
+            subs.append((name, sub))
+    return subs, polled
+
+
+def _publisher_counts(node: Node, subs: Sequence[tuple[str, Any]]) -> list[tuple[str, int]]:
+    """``(label, publisher count)`` of each watched input topic (diagnostics thread)."""
+    publishers = []
+    for label, sub in subs:
+        try:
+            publishers.append((label, node.count_publishers(sub.topic_name)))
+        except Exception:  # graph query failed (shutdown): skip this round
+            continue
+    return publishers
+
+
+def _record_topics(node: SimNode) -> dict[str, tuple[str, Any]]:
+    """The topics a recording of ``node`` may hold; ConfigError for a record.topics name it
+    lacks (exit 2)."""
+    others = (node._p_diag, node._p_comfort)
+    topics = {
+        **node._pub.record_topics(node, node.runtime.actuated, others),
+        **node._own.record_topics(),
+    }
+    if node.get_clock().ros_time_is_active:  # the /clock it steps on, as received
+        topics[CLOCK_RECEIVED] = (node.resolve_topic_name("/clock"), None)  # remapped too
+    try:
+        if node._values.get("record.path"):  # what is not recorded is not checked
+            selected_record_topics(node._values, topics)
+    except ValueError as e:
+        raise ConfigError(str(e)) from None
+    return topics
+
+
 class SimNode(CheckedParameters, Node):
     """The ``flexride_sim`` node (see the module docstring).
 
@@ -268,7 +357,7 @@ class SimNode(CheckedParameters, Node):
             comfort=self._p_comfort is not None,
             log_error=log.error,
             log_warning=log.warning,
-            record_topics=self._record_topics(),
+            record_topics=_record_topics(self),
         )
         polled = self._polled
         rt.connect(
@@ -288,7 +377,7 @@ class SimNode(CheckedParameters, Node):
             self._out,
             self._tap,
             period_s=float(v["diagnostics.period"]),
-            publishers=self._publisher_counts,
+            publishers=functools.partial(_publisher_counts, self, self._input_subs),
             publish=self._publish_diagnostics,
             progress=on_progress,
             i_bounce=self._pub.i_bounce,
@@ -300,65 +389,27 @@ class SimNode(CheckedParameters, Node):
         self._timer = self._clock_timer = None
         self._started = False
         self._closed = False
-        self._executor_scheduling: RT.ThreadScheduling | None = (
-            None  # the executor thread's, before FIFO
-        )
+        #: the executor thread's scheduling before FIFO (given back in close())
+        self._executor_scheduling: RT.ThreadScheduling | None = None
 
         self.context.on_shutdown(rt.stop.set)
         self.add_pre_set_parameters_callback(self._coerce_parameters)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._on_parameters_set)
-        log.info(
-            f"{v['model.type']} model{sim_config.modes_note(v, rt.model)}, "
-            f"{rt.model.system.n_dof} DOF, {rt.rate_hz} Hz, road {v['road.source']} at "
-            f"{v['road.speed']:g} m/s, scheduler {v['scheduler']}, "
-            f"record {v['record.path'] or 'off'}, rerun {v['rerun.mode']}"
-        )
+        log.info(_start_line(v, rt))
 
     @property
     def _k(self) -> int:
         """The last step computed (0 before the first)."""
         return self.runtime.k
 
-    def _record_topics(self) -> dict[str, tuple[str, Any]]:
-        """The topics a recording may hold; ConfigError for a record.topics name it lacks
-        (exit 2)."""
-        others = (self._p_diag, self._p_comfort)
-        topics = {
-            **self._pub.record_topics(self, self.runtime.actuated, others),
-            **self._own.record_topics(),
-        }
-        if self.get_clock().ros_time_is_active:  # the /clock it steps on, as received
-            topics[CLOCK_RECEIVED] = (self.resolve_topic_name("/clock"), None)  # remapped too
-        try:
-            if self._values.get("record.path"):  # what is not recorded is not checked
-                selected_record_topics(self._values, topics)
-        except ValueError as e:
-            raise ConfigError(str(e)) from None
-        return topics
-
     def _make_interfaces(self, v: Mapping[str, Any]) -> None:
         q = 10
         self._p_diag = RecordedPublisher(
             self.create_publisher(DiagnosticArray, "/diagnostics", q), "/diagnostics"
         )
-        self._input_subs: list[
-            tuple[str, Any]
-        ] = []  # (label, subscription) watched by diagnostics
-        if v["road.source"] == "topic":
-            for j, side in enumerate(("front", "rear")):
-                sub = self.create_subscription(
-                    Float64,
-                    f"road/{side}",
-                    with_message_info(lambda m, info, j=j: self._on_road(j, m, info)),
-                    qos_profile_sensor_data,
-                )
-                self._input_subs.append((f"road/{side}", sub))
-        self._polled: PolledInputs | None = None
-        if self.runtime.actuated:  # read by the stepping thread at each step, not the executor
-            self._polled = PolledInputs(self, ACTUATOR_INPUTS)
-            for (name, _), sub in zip(ACTUATOR_INPUTS, self._polled.subscriptions):
-                self._input_subs.append((name, sub))
+        #: (label, subscription) of each input topic, watched by diagnostics
+        self._input_subs, self._polled = _input_subscriptions(self, v["road.source"] == "topic")
         comfort_on = float(v["comfort.rate_hz"]) > 0
         low_rate = low_rate_reason("Wk", float(self.rate_hz)) if comfort_on else None
         if low_rate is not None:  # no topic, no meter (child or in-process): said once
@@ -372,17 +423,9 @@ class SimNode(CheckedParameters, Node):
         self.create_service(Trigger, "reset", self._on_reset)
 
     # ---- parameters (executor thread) ----------------------------------------------------
-    def _plain(self, params: list[Parameter]) -> dict[str, Any]:
-        """``{name: plain value}`` of ``params``, typed as declared."""
-        table = self._table
-        return {
-            p.name: P.plain(p.value, table[p.name].kind) if p.name in table else p.value
-            for p in params
-        }
-
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         """Validate a parameter change (runs before the change is stored)."""
-        changed = self._plain(params)
+        changed = _plain(self._table, params)
         reasons, warnings = self.runtime.check_change({**self._values, **changed}, changed)
         if reasons:
             reason = "; ".join(reasons)
@@ -396,7 +439,7 @@ class SimNode(CheckedParameters, Node):
 
     def _on_parameters_set(self, params: list[Parameter]) -> None:
         """Apply an accepted change (speed, damping, structural damping, marker, limits)."""
-        changed = self._plain(params)
+        changed = _plain(self._table, params)
         self._values.update(changed)
         v = self._values
         self.runtime.apply_change(v, changed.keys())
@@ -406,18 +449,6 @@ class SimNode(CheckedParameters, Node):
             self._pub.set_frame_id(str(v["marker.frame_id"]))
 
     # ---- callbacks (executor thread) -----------------------------------------------------
-    def _on_road(self, j: int, msg: Float64, info: Mapping[str, Any] | None = None) -> None:
-        """road/front (j = 0) or road/rear (j = 1): validate, then hold (policy: module doc);
-        freshness counts from the message's receive time (``info``)."""
-        feed = self.runtime.feed
-        held = feed.topic_front if j == 0 else feed.topic_rear
-        rx = None if info is None else info.get("received_timestamp")
-        if self.runtime.health.accept_road(j, msg.data, held, rx):
-            if j == 0:
-                feed.topic_front = msg.data
-            else:
-                feed.topic_rear = msg.data
-
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         ok, message = self.runtime.reset()
         response.success = bool(ok)
@@ -429,28 +460,10 @@ class SimNode(CheckedParameters, Node):
         if vals is not None and "comfort" not in self._out.errors:
             self._p_comfort.publish(self._c_comfort.encode(np.array(vals)), self.runtime.stamp_ns)
 
-    def _publisher_counts(self) -> list[tuple[str, int]]:
-        """``(label, publisher count)`` of each watched input topic (diagnostics thread)."""
-        publishers = []
-        for label, sub in self._input_subs:
-            try:
-                publishers.append((label, self.count_publishers(sub.topic_name)))
-            except Exception:  # graph query failed (shutdown): skip this round
-                continue
-        return publishers
-
     def _publish_diagnostics(self, stamp: int, level: int, msg: str, vals: dict[str, Any]) -> None:
-        self._p_diag.publish(
-            M.diagnostic_array(
-                stamp,
-                "flexride_sim: stepping",
-                self.get_fully_qualified_name(),
-                bytes([level]),
-                msg,
-                vals,
-            ),
-            stamp,
-        )
+        name = self.get_fully_qualified_name()
+        diag = M.diagnostic_array(stamp, "flexride_sim: stepping", name, bytes([level]), msg, vals)
+        self._p_diag.publish(diag, stamp)
 
     def _on_clock(self, raw: bytes) -> None:
         """A ``/clock`` message (serialized; use_sim_time): the latest sim time, then every step
@@ -499,12 +512,7 @@ class SimNode(CheckedParameters, Node):
             NT.lock_memory(log.info, log.warning)
         rt.meter.start()
         thread = v["scheduler"] == "thread"
-        cpus = RT.stepping_cpus(int(v["realtime.wakers"])) if thread else [None]
-        if thread and int(v["realtime.wakers"]) > 1 and cpus == [None]:
-            log.info(
-                f"realtime.wakers: {v['realtime.wakers']} requested, 1 CPU available; "
-                "one stepping thread"
-            )
+        cpus = _stepping_cpus(v, log.info) if thread else [None]
         # the start-up work first (the output worker, a full collection: 30-90 ms here), then
         # the first deadline: fixed before them, they made the first 30-100 steps late
         comfort = self._p_comfort

@@ -278,6 +278,18 @@ class SimRuntime:
         on ``/clock`` when the node runs on sim time (``use_sim_time``)."""
         return self.loop.deadline_ns(k) + self.ros_offset_ns
 
+    # ---- road topics (executor thread) ----------------------------------------------------
+    def on_road(self, j: int, value: float, rx: int | None) -> None:
+        """road/front (j = 0) or road/rear (j = 1) ``value`` received at ``rx`` (ns, None:
+        unknown): validated by the input health, then held by the road feed."""
+        feed = self.feed
+        held = feed.topic_front if j == 0 else feed.topic_rear
+        if self.health.accept_road(j, value, held, rx):
+            if j == 0:
+                feed.topic_front = value
+            else:
+                feed.topic_rear = value
+
     # ---- sim time (executor thread) -------------------------------------------------------
     def on_clock(self, t_ns: int, raw: bytes = b"") -> None:
         """A ``/clock`` time ``t_ns`` (ns; ``raw``: its serialized message): the latest sim
