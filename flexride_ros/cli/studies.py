@@ -279,10 +279,8 @@ def _positive_float(text: str) -> float:
     return v
 
 
-def register(subparsers) -> None:
-    """Add ``road``, ``comfort``, ``frf``, ``compare`` and ``report`` to ``subparsers``."""
-    from flexride_ros.studies.toolkit import EXCITATIONS, FRF_OMEGA_MIN_RAD_S, FRF_POINTS
-
+def _add_road_parser(subparsers) -> None:
+    """The ``road`` subcommand: a seeded ISO 8608 road file."""
     p = subparsers.add_parser(
         "road", help="write a seeded ISO 8608 road profile (x,z) or road file (time,front,rear)"
     )
@@ -333,6 +331,9 @@ def register(subparsers) -> None:
     p.add_argument("--replace", action="store_true", help=REPLACE_HELP)
     p.set_defaults(func=cmd_road)
 
+
+def _add_comfort_parser(subparsers) -> None:
+    """The ``comfort`` subcommand: ISO 2631-1 metrics of a column or a recorded run."""
     p = subparsers.add_parser(
         "comfort", help="ISO 2631-1 comfort metrics of a column of a time table or a recorded run"
     )
@@ -364,6 +365,11 @@ def register(subparsers) -> None:
         '(crest_factor null when the weighted signal is zero: 0/0)',
     )
     p.set_defaults(func=cmd_comfort)
+
+
+def _add_frf_parser(subparsers) -> None:
+    """The ``frf`` subcommand: frequency responses rigid vs flexible."""
+    from flexride_ros.studies.toolkit import FRF_OMEGA_MIN_RAD_S, FRF_POINTS
 
     p = subparsers.add_parser(
         "frf", help="frequency responses rigid vs flexible (direct H(jw)), PNG + CSV"
@@ -430,6 +436,11 @@ def register(subparsers) -> None:
     )
     p.set_defaults(func=cmd_frf)
 
+
+def _add_compare_parser(subparsers) -> None:
+    """The ``compare`` subcommand: time responses rigid vs flexible."""
+    from flexride_ros.studies.toolkit import EXCITATIONS
+
     p = subparsers.add_parser(
         "compare", help="time responses rigid vs flexible (impulse, sine, bump, ISO road)"
     )
@@ -492,6 +503,9 @@ def register(subparsers) -> None:
     p.add_argument("--json", action="store_true", help="print the key numbers as JSON on stdout")
     p.set_defaults(func=cmd_compare)
 
+
+def _add_report_parser(subparsers) -> None:
+    """The ``report`` subcommand: the Markdown report page."""
     p = subparsers.add_parser(
         "report", help="Markdown report reproducing the paper's Tables 1-2 and Figures 5-8"
     )
@@ -505,3 +519,12 @@ def register(subparsers) -> None:
     )
     _add_flexible_modes_arg(p)
     p.set_defaults(func=cmd_report)
+
+
+def register(subparsers) -> None:
+    """Add ``road``, ``comfort``, ``frf``, ``compare`` and ``report`` to ``subparsers``."""
+    _add_road_parser(subparsers)
+    _add_comfort_parser(subparsers)
+    _add_frf_parser(subparsers)
+    _add_compare_parser(subparsers)
+    _add_report_parser(subparsers)
