@@ -198,18 +198,10 @@ def _simulate_params(args: argparse.Namespace, run, notes: list[str]):
     return recorded
 
 
-def cmd_simulate(args: argparse.Namespace) -> int:
-    """Stream the model over a road file or a generated road into --out
-    (:mod:`flexride_ros.studies.simulate_file`)."""
-    from flexride_ros.recording.table_stream import SUFFIXES
-    from flexride_ros.solver.discrete import discretize
-    from flexride_ros.solver.model import build_model
-    from flexride_ros.solver.road import RoadConfigError, TableSource, make_road_source
-    from flexride_ros.solver.roadio import read_road_file
-    from flexride_ros.solver.streaming import road_steps
-    from flexride_ros.studies.simulate_file import select_columns, simulate_to_file
-
-    run, notes = None, []
+def _recorded_run(args: argparse.Namespace):
+    """The recorded run --road names (a bag directory, .mcap, .db3), or None for a road file or
+    a generated road."""
+    run = None
     if args.road and not args.road_opt:
         from flexride_ros.recording.bag_reader import (
             is_bag,
@@ -225,21 +217,15 @@ def cmd_simulate(args: argparse.Namespace) -> int:
                     raise
                 # a single MCAP that rosbags cannot open (torn, not ros2): the project's own MCAP
                 # reader reads what it can, or names what is wrong with the file
-    params = _simulate_params(args, run, notes)
-    if args.rate is None:
-        args.rate = 1000.0
-    if not (math.isfinite(args.rate) and 0 < args.rate <= 1e7):
-        raise CliError(f"--rate must be a finite number in (0, 1e7] Hz, got {args.rate:g}")
-    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
-        raise CliError(f"--duration must be a finite number of seconds > 0, got {args.duration:g}")
-    if Path(args.out).suffix.lower() not in SUFFIXES:
-        raise CliError(f"--out {args.out}: unsupported suffix (expected {', '.join(SUFFIXES)})")
-    model = build_model(params)
-    dm = discretize(model, 1.0 / args.rate)
-    try:
-        columns = select_columns(dm, args.outputs)
-    except ValueError as exc:
-        raise CliError(str(exc)) from None
+    return run
+
+
+def _simulate_source(args: argparse.Namespace, model, dm, run, notes: list[str]):
+    """The road source of ``simulate`` and its start time: the recorded run, the road file
+    or the generated road (--road-kind, --road-opt)."""
+    from flexride_ros.solver.road import RoadConfigError, TableSource, make_road_source
+    from flexride_ros.solver.roadio import read_road_file
+
     try:
         if args.road:
             if args.road_opt:
@@ -296,6 +282,35 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             source, t0 = make_road_source(args.road_kind, duration=args.duration, **opts), 0.0
     except RoadConfigError as exc:
         raise CliError(f"{args.road or '--road-opt'}: {exc}") from None
+    return source, t0
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    """Stream the model over a road file or a generated road into --out
+    (:mod:`flexride_ros.studies.simulate_file`)."""
+    from flexride_ros.recording.table_stream import SUFFIXES
+    from flexride_ros.solver.discrete import discretize
+    from flexride_ros.solver.model import build_model
+    from flexride_ros.solver.streaming import road_steps
+    from flexride_ros.studies.simulate_file import select_columns, simulate_to_file
+
+    run, notes = _recorded_run(args), []
+    params = _simulate_params(args, run, notes)
+    if args.rate is None:
+        args.rate = 1000.0
+    if not (math.isfinite(args.rate) and 0 < args.rate <= 1e7):
+        raise CliError(f"--rate must be a finite number in (0, 1e7] Hz, got {args.rate:g}")
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        raise CliError(f"--duration must be a finite number of seconds > 0, got {args.duration:g}")
+    if Path(args.out).suffix.lower() not in SUFFIXES:
+        raise CliError(f"--out {args.out}: unsupported suffix (expected {', '.join(SUFFIXES)})")
+    model = build_model(params)
+    dm = discretize(model, 1.0 / args.rate)
+    try:
+        columns = select_columns(dm, args.outputs)
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
+    source, t0 = _simulate_source(args, model, dm, run, notes)
     try:
         n = road_steps(source, dm.dt, args.duration)
     except ValueError as exc:  # an unbounded road without --duration, or too many samples
