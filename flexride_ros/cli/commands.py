@@ -432,20 +432,8 @@ def cmd_skyhook(args: argparse.Namespace, rest: Sequence[str]) -> int:
 # ------------------------------------------------------------------------------- parser
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = OneLineParser(
-        prog="flexride",
-        description="Flexible half-car ride model: solver, analyses and ROS 2 node.",
-    )
-    parser.add_argument(
-        "--memory-limit-gb",
-        type=float,
-        metavar="GB",
-        help="memory budget of one command (default 4, or FLEXRIDE_MEMORY_LIMIT_GB); "
-        "give it before the command",
-    )
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-
+def _add_modes_parser(sub) -> None:
+    """The ``modes`` subcommand: natural frequencies."""
     p = sub.add_parser("modes", help="natural frequencies (analytical or FEM)")
     add_params_args(p)
     p.add_argument("--count", type=int, default=6, help="number of modes (default 6)")
@@ -468,6 +456,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--replace", action="store_true", help=REPLACE_HELP)
     p.set_defaults(func=cmd_modes)
 
+
+def _add_simulate_parser(sub) -> None:
+    """The ``simulate`` subcommand: the model over a road, streamed to a file."""
     p = sub.add_parser(
         "simulate", help="run the model over a road file or a generated road, streaming to a file"
     )
@@ -522,6 +513,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--replace", action="store_true", help=REPLACE_HELP)
     p.set_defaults(func=cmd_simulate)
 
+
+def _add_ss_parser(sub) -> None:
+    """The ``ss`` subcommand: the continuous state space."""
     p = sub.add_parser("ss", help="export the continuous state space (A, B, C, D, E and names)")
     add_params_args(p)
     p.add_argument("--model", choices=("flexible", "rigid"), help="override model.type")
@@ -530,6 +524,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--replace", action="store_true", help=REPLACE_HELP)
     p.set_defaults(func=cmd_ss)
 
+
+def _add_node_parsers(sub) -> None:
+    """The subcommands of the ROS 2 nodes: ``sim``, ``run`` and ``skyhook``."""
     p = sub.add_parser(
         "sim", help="run the ROS 2 sim node (accepts --ros-args ...)", add_help=False
     )
@@ -549,6 +546,26 @@ def build_parser() -> argparse.ArgumentParser:
         help="run the ROS 2 skyhook controller node (accepts --ros-args ...)",
         add_help=False,
     )
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = OneLineParser(
+        prog="flexride",
+        description="Flexible half-car ride model: solver, analyses and ROS 2 node.",
+    )
+    parser.add_argument(
+        "--memory-limit-gb",
+        type=float,
+        metavar="GB",
+        help="memory budget of one command (default 4, or FLEXRIDE_MEMORY_LIMIT_GB); "
+        "give it before the command",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    _add_modes_parser(sub)
+    _add_simulate_parser(sub)
+    _add_ss_parser(sub)
+    _add_node_parsers(sub)  # sim, run, skyhook
 
     from flexride_ros.cli.studies import register as register_studies
 
