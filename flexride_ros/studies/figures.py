@@ -173,6 +173,41 @@ def _frf_legend(fig, all_axes: Sequence[Any], unit: str, xc: float | None) -> No
     _legend_below(fig, handles, labs, ncol=2)
 
 
+def _magnitude_range(
+    curves: Mapping[str, Mapping[str, np.ndarray]], o: str
+) -> tuple[float, float]:
+    """The largest |H| of output ``o`` over the models, and the smallest one above 1e-14 of it."""
+    peak = max((float(np.max(np.abs(h[o]))) for h in curves.values() if o in h), default=0.0)
+    floor = min(
+        (
+            float(np.min(np.abs(h[o])[np.abs(h[o]) > 1e-14 * peak]))
+            for h in curves.values()
+            if o in h and np.any(np.abs(h[o]) > 1e-14 * peak)
+        ),
+        default=peak,
+    )
+    return peak, floor
+
+
+def _style_frf_axes(axm, axp, o: str, output_titles, peak: float, floor: float) -> None:
+    """Log scales, the magnitude range, labels, phase ticks and grids of one output's pair of
+    axes."""
+    name, yunit = output_titles.get(o, (o, ""))
+    axm.set_xscale("log")
+    axm.set_yscale("log")
+    ymax = axm.get_ylim()[1]
+    if peak > 0:  # the curves' own range (the band's deep notches may go below it)
+        axm.set_ylim(max(0.5 * floor, ymax * 1e-9), ymax)
+    axm.set_ylabel(f"|{name}| ({yunit})", fontsize=9)
+    axp.set_ylabel("phase (°)")
+    axp.set_ylim(-190, 190)
+    axp.set_yticks([-180, -90, 0, 90, 180])
+    for ax in (axm, axp):
+        ax.grid(True, which="major", color="0.85", lw=0.6)
+        ax.grid(True, which="minor", color="0.93", lw=0.4)
+    axm.tick_params(labelbottom=False)
+
+
 def frf_figure(
     freq_hz: np.ndarray,
     curves: Mapping[str, Mapping[str, np.ndarray]],
@@ -222,15 +257,7 @@ def frf_figure(
         axm.set_label(f"mag:{o}")
         axp.set_label(f"phase:{o}")
         all_axes += [axm, axp]
-        peak = max((float(np.max(np.abs(h[o]))) for h in curves.values() if o in h), default=0.0)
-        floor = min(
-            (
-                float(np.min(np.abs(h[o])[np.abs(h[o]) > 1e-14 * peak]))
-                for h in curves.values()
-                if o in h and np.any(np.abs(h[o]) > 1e-14 * peak)
-            ),
-            default=peak,
-        )
+        peak, floor = _magnitude_range(curves, o)
         if bounds is not None and o in bounds.get("flexible", {}):
             lo, hi = bounds["flexible"][o]
             axm.fill_between(
@@ -261,20 +288,7 @@ def frf_figure(
         if above.any():
             axm.axvline(xc, color="0.35", lw=0.9, ls=(0, (2, 2)), zorder=5)
             axp.axvspan(xc, x[-1], color="0.5", alpha=0.08, lw=0)
-        name, yunit = output_titles.get(o, (o, ""))
-        axm.set_xscale("log")
-        axm.set_yscale("log")
-        ymax = axm.get_ylim()[1]
-        if peak > 0:  # the curves' own range (the band's deep notches may go below it)
-            axm.set_ylim(max(0.5 * floor, ymax * 1e-9), ymax)
-        axm.set_ylabel(f"|{name}| ({yunit})", fontsize=9)
-        axp.set_ylabel("phase (°)")
-        axp.set_ylim(-190, 190)
-        axp.set_yticks([-180, -90, 0, 90, 180])
-        for ax in (axm, axp):
-            ax.grid(True, which="major", color="0.85", lw=0.6)
-            ax.grid(True, which="minor", color="0.93", lw=0.4)
-        axm.tick_params(labelbottom=False)
+        _style_frf_axes(axm, axp, o, output_titles, peak, floor)
     ref.set_xlim(*xlim)
     for i, _o in enumerate(outputs):
         _natural_markers(all_axes[2 * i], xn, label=i < 2)
@@ -312,6 +326,95 @@ TIME_TITLES = {
     "accel_seat_0": "seat 0 vertical acceleration (incl. bending)",
     "pitch_acceleration": "pitch acceleration",
 }
+
+
+def _road_axis(fig, cell, ref, t: np.ndarray, u: np.ndarray):
+    """The road-input row of :func:`time_figure`: both wheels' elevations, in mm."""
+    ax = fig.add_subplot(cell, sharex=ref)
+    ax.set_label("road")
+    ax.plot(t, u[:, 0] * 1e3, color="0.25", lw=1.1, label="road under the front wheel")
+    ax.plot(
+        t,
+        u[:, 1] * 1e3,
+        color="0.55",
+        lw=1.1,
+        ls="--",
+        label="road under the rear wheel (delayed by L/V)",
+    )
+    ax.set_title("road input", fontsize=10, loc="left")
+    ax.set_ylabel("elevation (mm)")
+    ax.grid(color="0.9", lw=0.6)
+    return ax
+
+
+def _accel_peaks_note(ax, runs, o: str, drawn: Sequence[str], k: float, unit: str) -> None:
+    """Print the peak |a| of each drawn curve in the corner of an acceleration axis."""
+    peaks = ", ".join(f"{key} {np.max(np.abs(runs[key][o])) * k:.3g}" for key in drawn)
+    ax.text(
+        0.99,
+        0.96,
+        f"peak |a| ({unit}): {peaks}",
+        transform=ax.transAxes,
+        ha="right",
+        va="top",
+        fontsize=7,
+        color="0.25",
+        bbox=dict(facecolor="white", edgecolor="none", alpha=0.8, pad=1.5),
+    )
+
+
+def _impulse_ylim(
+    ax,
+    t: np.ndarray,
+    runs,
+    o: str,
+    drawn: Sequence[str],
+    k: float,
+    settle_s: float,
+    impulse_times_s: Sequence[float],
+) -> None:
+    """Scale the y axis on the response after ``settle_s`` of each impulse; print the peaks
+    that fall off that scale."""
+    late = np.ones(t.shape, bool)
+    for ti in impulse_times_s:
+        late &= ~((t >= ti) & (t < ti + settle_s))
+    vals = [runs[key][o] for key in drawn if o in runs[key]]
+    lim = max((float(np.max(np.abs(v[late]))) for v in vals if late.any()), default=0.0)
+    if lim > 0:
+        ax.set_ylim(-1.35 * lim * k, 1.35 * lim * k)
+        off = ", ".join(
+            f"{key} {np.max(np.abs(runs[key][o][~late])):.3g}"
+            for key in drawn
+            if np.max(np.abs(runs[key][o][~late])) > 1.35 * lim
+        )
+        at = " and ".join(f"{ti:.3g} s" for ti in impulse_times_s)
+        if off:
+            ax.text(
+                0.99,
+                0.04,
+                f"off scale within {settle_s:g} s after the impulse at {at}: peak {off}",
+                transform=ax.transAxes,
+                ha="right",
+                fontsize=7,
+                color="0.3",
+                zorder=10,
+                bbox=dict(facecolor="white", edgecolor="none", alpha=0.85, pad=1.5),
+            )
+
+
+def _finish_time_figure(fig, axes, ref, ncol: int, t: np.ndarray, title: str) -> None:
+    """Time labels on the bottom row only, the x range, the legend below and the title."""
+    for ax in axes:
+        ax.tick_params(labelbottom=False)
+    bottom = [ax for ax in axes if ax.get_label() == "road"] or axes[-ncol:]
+    for ax in bottom:
+        ax.tick_params(labelbottom=True)
+        ax.set_xlabel("time (s)")
+    if t.size > 1:
+        ref.set_xlim(t[0], t[-1])
+    handles, labs = _collect_legend(axes)
+    _legend_below(fig, handles, labs, ncol=2)
+    fig.suptitle(title, fontsize=10)
 
 
 def time_figure(
@@ -353,21 +456,7 @@ def time_figure(
     axes = []
     for r, o in enumerate(rows):
         if o == "road":
-            ax = fig.add_subplot(gs[r, :], sharex=ref)
-            ax.set_label("road")
-            ax.plot(t, u[:, 0] * 1e3, color="0.25", lw=1.1, label="road under the front wheel")
-            ax.plot(
-                t,
-                u[:, 1] * 1e3,
-                color="0.55",
-                lw=1.1,
-                ls="--",
-                label="road under the rear wheel (delayed by L/V)",
-            )
-            ax.set_title("road input", fontsize=10, loc="left")
-            ax.set_ylabel("elevation (mm)")
-            ax.grid(color="0.9", lw=0.6)
-            axes.append(ax)
+            axes.append(_road_axis(fig, gs[r, :], ref, t, u))
             continue
         k, unit = scales.get(o, (1.0, ""))
         cols = [("time", correct, "correct models")] + (
@@ -401,18 +490,7 @@ def time_figure(
                 ax.plot(t, y * k, label=labels[key], gid=key, **st)
                 drawn.append(key)
             if o.startswith("accel") and drawn:
-                peaks = ", ".join(f"{key} {np.max(np.abs(runs[key][o])) * k:.3g}" for key in drawn)
-                ax.text(
-                    0.99,
-                    0.96,
-                    f"peak |a| ({unit}): {peaks}",
-                    transform=ax.transAxes,
-                    ha="right",
-                    va="top",
-                    fontsize=7,
-                    color="0.25",
-                    bbox=dict(facecolor="white", edgecolor="none", alpha=0.8, pad=1.5),
-                )
+                _accel_peaks_note(ax, runs, o, drawn, k, unit)
             ax.set_title(f"{TIME_TITLES.get(o, o)}: {what}", fontsize=9.5, loc="left")
             ax.set_ylabel(unit, fontsize=9)
             ax.grid(color="0.9", lw=0.6)
@@ -427,49 +505,37 @@ def time_figure(
                     color="#b2182b",
                 )
             if impulse and o in ("bounce", "pitch"):
-                late = np.ones(t.shape, bool)
-                for ti in impulse_times_s:
-                    late &= ~((t >= ti) & (t < ti + settle_s))
-                vals = [runs[key][o] for key in drawn if o in runs[key]]
-                lim = max(
-                    (float(np.max(np.abs(v[late]))) for v in vals if late.any()), default=0.0
-                )
-                if lim > 0:
-                    ax.set_ylim(-1.35 * lim * k, 1.35 * lim * k)
-                    off = ", ".join(
-                        f"{key} {np.max(np.abs(runs[key][o][~late])):.3g}"
-                        for key in drawn
-                        if np.max(np.abs(runs[key][o][~late])) > 1.35 * lim
-                    )
-                    at = " and ".join(f"{ti:.3g} s" for ti in impulse_times_s)
-                    if off:
-                        ax.text(
-                            0.99,
-                            0.04,
-                            f"off scale within {settle_s:g} s after the impulse at {at}: "
-                            f"peak {off}",
-                            transform=ax.transAxes,
-                            ha="right",
-                            fontsize=7,
-                            color="0.3",
-                            zorder=10,
-                            bbox=dict(facecolor="white", edgecolor="none", alpha=0.85, pad=1.5),
-                        )
-    for ax in axes:
-        ax.tick_params(labelbottom=False)
-    bottom = [ax for ax in axes if ax.get_label() == "road"] or axes[-ncol:]
-    for ax in bottom:
-        ax.tick_params(labelbottom=True)
-        ax.set_xlabel("time (s)")
-    if t.size > 1:
-        ref.set_xlim(t[0], t[-1])
-    handles, labs = _collect_legend(axes)
-    _legend_below(fig, handles, labs, ncol=2)
-    fig.suptitle(title, fontsize=10)
+                _impulse_ylim(ax, t, runs, o, drawn, k, settle_s, impulse_times_s)
+    _finish_time_figure(fig, axes, ref, ncol, t, title)
     return fig
 
 
 # ------------------------------------------------------------------------------ PSD
+
+
+def _weighting_panel(fig, cell, f: np.ndarray, pos: np.ndarray, outputs):
+    """The top panel of :func:`psd_figure`: the gains |W(f)| of the outputs' weightings; returns
+    the axis and its frequency grid."""
+    from flexride_ros.solver.weighting import weighting_response
+
+    axw = fig.add_subplot(cell)
+    axw.set_label("weighting")
+    fw = np.geomspace(max(f[pos][0], 0.05), f[-1], 600)
+    weights = list(dict.fromkeys(w for _, w, _ in outputs))
+    for w, ls in zip(weights, ("-", "--", ":")):
+        axw.plot(
+            fw,
+            np.abs(weighting_response(w, fw)),
+            color="k",
+            lw=1.2,
+            ls=ls,
+            label=f"ISO 2631-1 {w} gain |{w}(f)|",
+        )
+    axw.set_ylabel("|W| (–)")
+    axw.set_title(
+        "ISO 2631-1 frequency weightings (solver/weighting.py)", fontsize=9.5, loc="left"
+    )
+    return axw, fw
 
 
 def psd_figure(
@@ -493,24 +559,8 @@ def psd_figure(
     pos = f > 0
     fig = plt.figure(figsize=(10.5, 2.2 + 3.4 * len(outputs) + 1.4), layout="constrained")
     gs = fig.add_gridspec(1 + len(outputs), 1, height_ratios=[0.75] + [1.5] * len(outputs))
-    axw = fig.add_subplot(gs[0])
-    axw.set_label("weighting")
+    axw, fw = _weighting_panel(fig, gs[0], f, pos, outputs)
     band = EVALUATION_BAND_HZ["Wk"]
-    fw = np.geomspace(max(f[pos][0], 0.05), f[-1], 600)
-    weights = list(dict.fromkeys(w for _, w, _ in outputs))
-    for w, ls in zip(weights, ("-", "--", ":")):
-        axw.plot(
-            fw,
-            np.abs(weighting_response(w, fw)),
-            color="k",
-            lw=1.2,
-            ls=ls,
-            label=f"ISO 2631-1 {w} gain |{w}(f)|",
-        )
-    axw.set_ylabel("|W| (–)")
-    axw.set_title(
-        "ISO 2631-1 frequency weightings (solver/weighting.py)", fontsize=9.5, loc="left"
-    )
     axes = [axw]
     for i, (o, w, unit) in enumerate(outputs):
         ax = fig.add_subplot(gs[1 + i], sharex=axw)
