@@ -491,6 +491,44 @@ def _frf_plot(
     )
 
 
+def _frf_evaluators(params, flex, rig, paper: bool, paper_modes: int) -> dict:
+    """``{model: evaluate(omega, input)}`` of :func:`frf_study`: the coupled flexible and rigid
+    models, and with ``paper`` the paper's per-mode sum and its Table 3 rigid inertia."""
+    from flexride_ros.solver import analysis
+
+    evaluators = {
+        "flexible": lambda w, i: analysis.frf(flex, w, input=i),
+        "rigid": lambda w, i: analysis.frf(rig, w, input=i),
+    }
+    if paper:
+        pflex, prig = flexible_counterpart(params), analysis.paper_rigid_model(params)
+        evaluators["paper_per_mode"] = lambda w, i: paper_method_quietly(
+            analysis.paper_per_mode_frf, pflex, w, int(paper_modes), input=i
+        )
+        evaluators["paper_rigid"] = lambda w, i: analysis.frf(prig, w, input=i)
+    return evaluators
+
+
+def _frf_table(
+    results, bounds, outs, omega, f_given, tau: float, cols: dict, summary: dict
+) -> None:
+    """Fill the CSV columns (magnitude, phase, and with a delay the bounds) and the bounce peaks
+    of the summary, model by model."""
+    for key, r in results.items():
+        for o in outs:
+            if o in r:
+                cols[f"{key}_{o}_mag"] = np.abs(r[o])
+                cols[f"{key}_{o}_phase_rad"] = np.angle(r[o])
+                if tau and key in bounds:
+                    cols[f"{key}_{o}_min_mag"], cols[f"{key}_{o}_max_mag"] = bounds[key][o]
+        hb = np.abs(r["bounce"])
+        k = int(np.argmax(hb))
+        summary[f"{key}_bounce_peak"] = float(hb.max())
+        summary[f"{key}_bounce_peak_omega_rad_s"] = float(omega[k])
+        summary[f"{key}_bounce_peak_hz"] = float(f_given[k])
+        summary[f"{key}_bounce_gain_at_omega_min"] = float(hb[int(np.argmin(omega))])
+
+
 def frf_study(
     params,
     out_dir,
@@ -546,16 +584,7 @@ def frf_study(
     )
     acc = accel_output(flex)
     outs = ["bounce", "pitch", "deflection_mid", acc]
-    evaluators = {
-        "flexible": lambda w, i: analysis.frf(flex, w, input=i),
-        "rigid": lambda w, i: analysis.frf(rig, w, input=i),
-    }
-    if paper:
-        pflex, prig = flexible_counterpart(params), analysis.paper_rigid_model(params)
-        evaluators["paper_per_mode"] = lambda w, i: paper_method_quietly(
-            analysis.paper_per_mode_frf, pflex, w, int(paper_modes), input=i
-        )
-        evaluators["paper_rigid"] = lambda w, i: analysis.frf(prig, w, input=i)
+    evaluators = _frf_evaluators(params, flex, rig, paper, paper_modes)
     results, bounds = _frf_evaluate(evaluators, omega, input, tau)
     labels = model_labels(params, int(paper_modes))
     cols: dict[str, np.ndarray] = {"frequency_hz": f_given, "omega_rad_s": omega}
@@ -568,19 +597,7 @@ def frf_study(
         "points": int(omega.size),
         "comb_drawn_to_rad_s": comb_limit,
     }
-    for key, r in results.items():
-        for o in outs:
-            if o in r:
-                cols[f"{key}_{o}_mag"] = np.abs(r[o])
-                cols[f"{key}_{o}_phase_rad"] = np.angle(r[o])
-                if tau and key in bounds:
-                    cols[f"{key}_{o}_min_mag"], cols[f"{key}_{o}_max_mag"] = bounds[key][o]
-        hb = np.abs(r["bounce"])
-        k = int(np.argmax(hb))
-        summary[f"{key}_bounce_peak"] = float(hb.max())
-        summary[f"{key}_bounce_peak_omega_rad_s"] = float(omega[k])
-        summary[f"{key}_bounce_peak_hz"] = float(f_given[k])
-        summary[f"{key}_bounce_gain_at_omega_min"] = float(hb[int(np.argmin(omega))])
+    _frf_table(results, bounds, outs, omega, f_given, tau, cols, summary)
     out = out_dir_path(out_dir)
     paths, figs = [], {}
     if plot:
