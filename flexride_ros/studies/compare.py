@@ -294,6 +294,55 @@ def _key_numbers(
             )
 
 
+def _compare_models(params, paper: bool, paper_modes: int, fem_elements: int):
+    """The models of :func:`compare_study`: the flexible parameters and model, the rigid model,
+    the keys of the runs and their legend labels."""
+    from flexride_ros.solver.model import build_model
+
+    pflex = flexible_counterpart(params)
+    flex = build_model(pflex)
+    rig = build_model(rigid_counterpart(params))
+    labels = model_labels(params, int(paper_modes))
+    labels["fem"] = f"FEM beam, {int(fem_elements)} Hermite elements (reference)"
+    keys = ["flexible", "rigid"] + (["paper_per_mode", "paper_rigid"] if paper else [])
+    if fem_elements:
+        keys.append("fem")
+    return pflex, flex, rig, keys, labels
+
+
+def _run_excitation(
+    excitation: str,
+    models,
+    summary,
+    T: float,
+    dt: float,
+    V,
+    inp,
+    road_kw,
+    paper_modes: int,
+    fem_elements: int,
+):
+    """Run each model of ``models`` (params, flexible params, flexible, rigid, keys) under the
+    excitation, a progress bar over the models; returns the responses, their time axis and the
+    road input (None for the impulse)."""
+    L = models[2].wheelbase
+    N = int(round(T / dt)) + 1
+    t = np.arange(N) * dt
+    u = None
+    with progress(len(models[-1]), f"compare {excitation}") as bar:
+        if excitation == "impulse":
+            kw = dict(input=inp, wheelbase_m=L, speed_mps=V)
+            summary.update(
+                input=inp, speed_mps=V, rear_delay_s=L / V if (inp == "both" and V) else 0.0
+            )
+            ys, t = _impulse_runs(*models, T, dt, kw, paper_modes, fem_elements, bar)
+        else:
+            u, info = _road_input(excitation, t, L, V, **road_kw)
+            summary.update(info)
+            ys = _road_runs(*models, u, dt, paper_modes, fem_elements, bar)
+    return ys, t, u
+
+
 def compare_study(
     params,
     excitation: str,
@@ -345,52 +394,28 @@ def compare_study(
     ``Study.figures`` (``"time"``, ``"psd"``). An existing output file is refused unless
     ``replace``.
     """
-    from flexride_ros.solver.model import build_model
-
     T, V, inp = _time_args(excitation, dt, duration, speed, input, amplitude, omega)
-    pflex = flexible_counterpart(params)
-    flex = build_model(pflex)
-    rig = build_model(rigid_counterpart(params))
+    pflex, flex, rig, keys, labels = _compare_models(params, paper, paper_modes, fem_elements)
     L = flex.wheelbase
     acc = accel_output(flex)
     outs = ["bounce", "pitch", "deflection_mid", acc, "pitch_acceleration"]
-    labels = model_labels(params, int(paper_modes))
-    labels["fem"] = f"FEM beam, {int(fem_elements)} Hermite elements (reference)"
-    keys = ["flexible", "rigid"] + (["paper_per_mode", "paper_rigid"] if paper else [])
-    if fem_elements:
-        keys.append("fem")
     summary: dict[str, Any] = {
         "excitation": excitation,
         "duration_s": T,
         "dt_s": dt,
         "acceleration_output": getattr(params.model, "acceleration_output", "instant"),
     }
-    N = int(round(T / dt)) + 1
-    t = np.arange(N) * dt
-    u = None
     models = (params, pflex, flex, rig, keys)
-    with progress(len(keys), f"compare {excitation}") as bar:
-        if excitation == "impulse":
-            kw = dict(input=inp, wheelbase_m=L, speed_mps=V)
-            summary.update(
-                input=inp, speed_mps=V, rear_delay_s=L / V if (inp == "both" and V) else 0.0
-            )
-            ys, t = _impulse_runs(*models, T, dt, kw, int(paper_modes), int(fem_elements), bar)
-        else:
-            u, info = _road_input(
-                excitation,
-                t,
-                L,
-                V,
-                amplitude=amplitude,
-                omega=omega,
-                road_class=road_class,
-                seed=seed,
-                bump_height=bump_height,
-                bump_length=bump_length,
-            )
-            summary.update(info)
-            ys = _road_runs(*models, u, dt, int(paper_modes), int(fem_elements), bar)
+    road_kw = dict(
+        amplitude=amplitude,
+        omega=omega,
+        road_class=road_class,
+        seed=seed,
+        bump_height=bump_height,
+        bump_length=bump_length,
+    )
+    pm, fe = int(paper_modes), int(fem_elements)
+    ys, t, u = _run_excitation(excitation, models, summary, T, dt, V, inp, road_kw, pm, fe)
     _key_numbers(
         summary, ys, keys, outs, t, excitation, omega=omega, L=L, V=V, acc=acc, T=T, dt=dt
     )
