@@ -198,18 +198,10 @@ def _simulate_params(args: argparse.Namespace, run, notes: list[str]):
     return recorded
 
 
-def cmd_simulate(args: argparse.Namespace) -> int:
-    """Stream the model over a road file or a generated road into --out
-    (:mod:`flexride_ros.studies.simulate_file`)."""
-    from flexride_ros.recording.table_stream import SUFFIXES
-    from flexride_ros.solver.discrete import discretize
-    from flexride_ros.solver.model import build_model
-    from flexride_ros.solver.road import RoadConfigError, TableSource, make_road_source
-    from flexride_ros.solver.roadio import read_road_file
-    from flexride_ros.solver.streaming import road_steps
-    from flexride_ros.studies.simulate_file import select_columns, simulate_to_file
-
-    run, notes = None, []
+def _recorded_run(args: argparse.Namespace):
+    """The recorded run --road names (a bag directory, .mcap, .db3), or None for a road file or
+    a generated road."""
+    run = None
     if args.road and not args.road_opt:
         from flexride_ros.recording.bag_reader import (
             is_bag,
@@ -225,21 +217,15 @@ def cmd_simulate(args: argparse.Namespace) -> int:
                     raise
                 # a single MCAP that rosbags cannot open (torn, not ros2): the project's own MCAP
                 # reader reads what it can, or names what is wrong with the file
-    params = _simulate_params(args, run, notes)
-    if args.rate is None:
-        args.rate = 1000.0
-    if not (math.isfinite(args.rate) and 0 < args.rate <= 1e7):
-        raise CliError(f"--rate must be a finite number in (0, 1e7] Hz, got {args.rate:g}")
-    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
-        raise CliError(f"--duration must be a finite number of seconds > 0, got {args.duration:g}")
-    if Path(args.out).suffix.lower() not in SUFFIXES:
-        raise CliError(f"--out {args.out}: unsupported suffix (expected {', '.join(SUFFIXES)})")
-    model = build_model(params)
-    dm = discretize(model, 1.0 / args.rate)
-    try:
-        columns = select_columns(dm, args.outputs)
-    except ValueError as exc:
-        raise CliError(str(exc)) from None
+    return run
+
+
+def _simulate_source(args: argparse.Namespace, model, dm, run, notes: list[str]):
+    """The road source of ``simulate`` and its start time: the recorded run, the road file
+    or the generated road (--road-kind, --road-opt)."""
+    from flexride_ros.solver.road import RoadConfigError, TableSource, make_road_source
+    from flexride_ros.solver.roadio import read_road_file
+
     try:
         if args.road:
             if args.road_opt:
@@ -296,6 +282,35 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             source, t0 = make_road_source(args.road_kind, duration=args.duration, **opts), 0.0
     except RoadConfigError as exc:
         raise CliError(f"{args.road or '--road-opt'}: {exc}") from None
+    return source, t0
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    """Stream the model over a road file or a generated road into --out
+    (:mod:`flexride_ros.studies.simulate_file`)."""
+    from flexride_ros.recording.table_stream import SUFFIXES
+    from flexride_ros.solver.discrete import discretize
+    from flexride_ros.solver.model import build_model
+    from flexride_ros.solver.streaming import road_steps
+    from flexride_ros.studies.simulate_file import select_columns, simulate_to_file
+
+    run, notes = _recorded_run(args), []
+    params = _simulate_params(args, run, notes)
+    if args.rate is None:
+        args.rate = 1000.0
+    if not (math.isfinite(args.rate) and 0 < args.rate <= 1e7):
+        raise CliError(f"--rate must be a finite number in (0, 1e7] Hz, got {args.rate:g}")
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        raise CliError(f"--duration must be a finite number of seconds > 0, got {args.duration:g}")
+    if Path(args.out).suffix.lower() not in SUFFIXES:
+        raise CliError(f"--out {args.out}: unsupported suffix (expected {', '.join(SUFFIXES)})")
+    model = build_model(params)
+    dm = discretize(model, 1.0 / args.rate)
+    try:
+        columns = select_columns(dm, args.outputs)
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
+    source, t0 = _simulate_source(args, model, dm, run, notes)
     try:
         n = road_steps(source, dm.dt, args.duration)
     except ValueError as exc:  # an unbounded road without --duration, or too many samples
@@ -417,20 +432,8 @@ def cmd_skyhook(args: argparse.Namespace, rest: Sequence[str]) -> int:
 # ------------------------------------------------------------------------------- parser
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = OneLineParser(
-        prog="flexride",
-        description="Flexible half-car ride model: solver, analyses and ROS 2 node.",
-    )
-    parser.add_argument(
-        "--memory-limit-gb",
-        type=float,
-        metavar="GB",
-        help="memory budget of one command (default 4, or FLEXRIDE_MEMORY_LIMIT_GB); "
-        "give it before the command",
-    )
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-
+def _add_modes_parser(sub) -> None:
+    """The ``modes`` subcommand: natural frequencies."""
     p = sub.add_parser("modes", help="natural frequencies (analytical or FEM)")
     add_params_args(p)
     p.add_argument("--count", type=int, default=6, help="number of modes (default 6)")
@@ -453,6 +456,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--replace", action="store_true", help=REPLACE_HELP)
     p.set_defaults(func=cmd_modes)
 
+
+def _add_simulate_parser(sub) -> None:
+    """The ``simulate`` subcommand: the model over a road, streamed to a file."""
     p = sub.add_parser(
         "simulate", help="run the model over a road file or a generated road, streaming to a file"
     )
@@ -507,6 +513,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--replace", action="store_true", help=REPLACE_HELP)
     p.set_defaults(func=cmd_simulate)
 
+
+def _add_ss_parser(sub) -> None:
+    """The ``ss`` subcommand: the continuous state space."""
     p = sub.add_parser("ss", help="export the continuous state space (A, B, C, D, E and names)")
     add_params_args(p)
     p.add_argument("--model", choices=("flexible", "rigid"), help="override model.type")
@@ -515,6 +524,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--replace", action="store_true", help=REPLACE_HELP)
     p.set_defaults(func=cmd_ss)
 
+
+def _add_node_parsers(sub) -> None:
+    """The subcommands of the ROS 2 nodes: ``sim``, ``run`` and ``skyhook``."""
     p = sub.add_parser(
         "sim", help="run the ROS 2 sim node (accepts --ros-args ...)", add_help=False
     )
@@ -534,6 +546,26 @@ def build_parser() -> argparse.ArgumentParser:
         help="run the ROS 2 skyhook controller node (accepts --ros-args ...)",
         add_help=False,
     )
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = OneLineParser(
+        prog="flexride",
+        description="Flexible half-car ride model: solver, analyses and ROS 2 node.",
+    )
+    parser.add_argument(
+        "--memory-limit-gb",
+        type=float,
+        metavar="GB",
+        help="memory budget of one command (default 4, or FLEXRIDE_MEMORY_LIMIT_GB); "
+        "give it before the command",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    _add_modes_parser(sub)
+    _add_simulate_parser(sub)
+    _add_ss_parser(sub)
+    _add_node_parsers(sub)  # sim, run, skyhook
 
     from flexride_ros.cli.studies import register as register_studies
 
