@@ -331,9 +331,8 @@ def check_paths(command: str, args: argparse.Namespace) -> None:
             if os.path.exists(value) and not os.path.isdir(value):
                 raise ValidationError(f"{what} = {value!r} exists and is not a directory")
         check_distinct(inputs, {**files, **dirs})
-    except (
-        ValueError
-    ) as exc:  # recording.paths raises ValueError (the node reports it as configuration)
+    # recording.paths raises ValueError (the node reports it as configuration)
+    except ValueError as exc:
         raise ValidationError(str(exc)) from None
 
 

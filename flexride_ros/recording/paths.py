@@ -62,33 +62,6 @@ def not_replaceable(path: str | os.PathLike[str]) -> str | None:
     )
 
 
-def claim_new_file(
-    path: str | os.PathLike[str],
-    what: str,
-    replace: bool = False,
-    hint: str = REPLACE_HINT["node"],
-) -> None:
-    """Create ``path`` as a new empty regular file, exclusively (``O_EXCL | O_NOFOLLOW``: a
-    link planted there is never followed, a file that appeared since the checks is never
-    clobbered).  With ``replace`` a regular file there is removed first; a link, FIFO,
-    device or directory never is.  ValueError naming ``what`` otherwise.  The writer then
-    opens the file it owns."""
-    why = not_replaceable(path)
-    if why is not None:
-        raise ValueError(f"{what} = {os.fspath(path)!r} {why}; give a regular file's name")
-    if replace:
-        try:
-            os.unlink(path)
-        except FileNotFoundError:
-            pass
-    try:
-        os.close(os.open(path, NEW_FILE_FLAGS, 0o666))
-    except FileExistsError:
-        raise ValueError(
-            f"{what} = {os.fspath(path)!r} exists; give a new name, or {hint} to replace it"
-        ) from None
-
-
 class OutputRefused(ValueError):
     """An output that may not be written (it exists, or a link, FIFO, device or folder stands at
     its name): the message names the option or parameter."""
@@ -107,6 +80,31 @@ def check_new_output(
         raise OutputRefused(
             f"{what} = {os.fspath(path)!r} exists; give a new name, or {hint} to replace it"
         )
+
+
+def claim_new_file(
+    path: str | os.PathLike[str],
+    what: str,
+    replace: bool = False,
+    hint: str = REPLACE_HINT["node"],
+) -> None:
+    """Create ``path`` as a new empty regular file, exclusively (``O_EXCL | O_NOFOLLOW``: a
+    link planted there is never followed, a file that appeared since the checks is never
+    clobbered).  With ``replace`` a regular file there is removed first; a link, FIFO,
+    device or directory never is.  ValueError naming ``what`` otherwise.  The writer then
+    opens the file it owns."""
+    check_new_output(path, what, replace=True)  # refuses a link, FIFO, device or folder
+    if replace:
+        try:
+            os.unlink(path)
+        except FileNotFoundError:
+            pass
+    try:
+        os.close(os.open(path, NEW_FILE_FLAGS, 0o666))
+    except FileExistsError:
+        raise ValueError(
+            f"{what} = {os.fspath(path)!r} exists; give a new name, or {hint} to replace it"
+        ) from None
 
 
 class NewOutput:

@@ -69,15 +69,7 @@ def road_source(values: Mapping[str, Any], wheelbase: float) -> Any:
                 "csv", path=input_path(v["road.file"], "road.file"), **bound, **common
             )
         if kind == "mcap" and _is_bag_storage(v["road.file"]):
-            table, _ = recorded_road(v)
-            if bound:
-                check_road_values(
-                    f"road.file = {v['road.file']!r}",
-                    {"front": table.front, "rear": table.rear},
-                    bound["max_abs"],
-                    where=lambda i: f"sample {i}",
-                )
-            return table
+            return recorded_road(v, bound.get("max_abs"))[0]
         if kind == "mcap":
             return make_road_source(
                 "mcap",
@@ -101,9 +93,12 @@ def _is_bag_storage(value: str) -> bool:
     return os.path.isdir(path) or path.lower().endswith(".db3")
 
 
-def recorded_road(v: Mapping[str, Any]) -> tuple[TableSource, float | None]:
+def recorded_road(
+    v: Mapping[str, Any], max_abs_m: float | None = None
+) -> tuple[TableSource, float | None]:
     """``(TableSource, recorded rate_hz or None)`` of ``road.file`` (a bag directory, .mcap or
-    .db3, topics ``road.mcap.front_topic`` / ``rear_topic``); ConfigError naming road.file."""
+    .db3, topics ``road.mcap.front_topic`` / ``rear_topic``); ConfigError naming road.file,
+    ValidationError for a height beyond ``max_abs_m`` (m; None: no bound)."""
     from ..recording.bag_reader import is_bag, read_bag  # rosbags: only when a bag is read
 
     path = os.path.expanduser(str(v["road.file"]))
@@ -124,6 +119,13 @@ def recorded_road(v: Mapping[str, Any]) -> tuple[TableSource, float | None]:
     except RoadFileError as e:
         raise ConfigError(f"road.source = mcap: road.file: {e}") from e
     t = run.road
+    if max_abs_m is not None:
+        check_road_values(
+            f"road.file = {v['road.file']!r}",
+            {"front": t.front, "rear": t.rear},
+            max_abs_m,
+            where=lambda i: f"sample {i}",
+        )
     rate = run.parameters.get("rate_hz")
     return TableSource(t.time, t.front, t.rear), (float(rate) if rate else None)
 

@@ -137,8 +137,6 @@ def write_road(
     unless ``replace``); returns ``(path, columns)``."""
     cols = road_columns(**kwargs)
     path = Path(out)
-    if path.parent and not path.parent.exists():
-        path.parent.mkdir(parents=True, exist_ok=True)
     try:
         write_csv(path, cols, replace)
     except ValueError as exc:

@@ -287,7 +287,6 @@ class PartWriter:
 
         if not rows:
             return None
-        self.dir.mkdir(parents=True, exist_ok=True)
         self.count += 1
         path = self.dir / f"part-{self.run_id}-{self.count:06d}.parquet"
         with NewOutput(path, "--out (part)") as fh:
