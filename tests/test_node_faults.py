@@ -350,6 +350,7 @@ def _listening_tcp(pid: int) -> list[str]:
 
 
 @pytest.mark.ros
+@pytest.mark.serial  # the held time is measured in wall time: a loaded CPU delays the first force
 def test_actuator_step_force_matches_batch_and_times_out(tmp_path):
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64
