@@ -285,7 +285,16 @@ def test_an_in_process_skyhook_node_gives_the_threads_their_scheduling_back():
     def sched(tid):
         return os.sched_getscheduler(tid), RT.thread_slice_ns(tid)
 
-    before = {tid: sched(tid) for tid in RT.process_threads()}
+    def snapshot(tids):
+        out = {}
+        for tid in tids:
+            try:
+                out[tid] = sched(tid)
+            except ProcessLookupError:  # a thread of an earlier test ended meanwhile
+                pass
+        return out
+
+    before = snapshot(RT.process_threads())
     ctx = Context()
     rclpy.init(context=ctx, domain_id=domain_id())
     try:
@@ -295,5 +304,5 @@ def test_an_in_process_skyhook_node_gives_the_threads_their_scheduling_back():
     finally:
         rclpy.shutdown(context=ctx)
     assert during != before[threading.get_native_id()]  # it did change this thread
-    still = set(RT.process_threads()) & set(before)
-    assert {tid: sched(tid) for tid in still} == {tid: before[tid] for tid in still}
+    after = snapshot(set(RT.process_threads()) & set(before))
+    assert after == {tid: before[tid] for tid in after}
