@@ -31,7 +31,7 @@ from flexride_ros.solver import limits
 from flexride_ros.solver.checks import ValidationError, check_discrete, check_model, check_number
 from flexride_ros.solver.params import ParamsError
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 NONFINITE = re.compile(r"(?<![A-Za-z_])(nan|inf|-inf|NaN|Inf|infinity)(?![A-Za-z_])")
 
 

@@ -7,7 +7,7 @@ from flexride_ros.cli.commands import build_parser
 from flexride_ros.config.node_params import NODE_PARAMS
 from flexride_ros.solver.params import SOLVER_KEYS
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 README = (ROOT / "README.md").read_text(encoding="utf-8")
 PARAMETERS_DOC = ROOT / "docs" / "parameters.md"
 PARAMETERS = PARAMETERS_DOC.read_text(encoding="utf-8")
@@ -88,7 +88,7 @@ def test_parameter_tables_are_the_code_s():
     defaults, units, dynamic flags, ranges and descriptions), so no row can go stale."""
     from flexride_ros.config.node_params import markdown_table, solver_markdown_table
 
-    doc = (Path(__file__).resolve().parents[1] / "docs" / "parameters.md").read_text(
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "parameters.md").read_text(
         encoding="utf-8"
     )
     for what, table in [

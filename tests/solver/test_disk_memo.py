@@ -11,7 +11,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 #: builds a vehicle that is not a preset (so no other test's process filled the entry),
 #: prints the count and the estimate

@@ -5,7 +5,7 @@ import sys
 import textwrap
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 # An import hook that makes every ROS module unimportable, as in a Python with no ROS.
 SCRIPT = textwrap.dedent("""

@@ -541,7 +541,12 @@ def test_writer_killed_bag_without_metadata_is_recovered_by_reindex(tmp_path):
 
     d = tmp_path / "torn"
     p = subprocess.Popen(
-        [sys.executable, "-c", _KILLED.format(tests=str(Path(__file__).parent), t0=T0_NS), str(d)],
+        [
+            sys.executable,
+            "-c",
+            _KILLED.format(tests=str(Path(__file__).parents[1]), t0=T0_NS),
+            str(d),
+        ],
         stdout=subprocess.PIPE,
         text=True,
     )

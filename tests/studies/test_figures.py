@@ -21,7 +21,7 @@ import scipy.linalg
 
 from flexride_ros.solver.roadio import read_table
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 # models with few modes on purpose (cheap); build_model's accuracy warning is beside the point here
 pytestmark = pytest.mark.filterwarnings("ignore:model.basis = :RuntimeWarning")
 OUTS = ("bounce", "pitch", "deflection_mid", "accel_cg")

@@ -558,7 +558,7 @@ def test_package_imports_without_mcap_rerun_rclpy():
         "else:\n"
         "    raise SystemExit('expected RecordingError')\n"
     )
-    root = Path(__file__).resolve().parents[1]
+    root = Path(__file__).resolve().parents[2]
     p = subprocess.run(
         [sys.executable, "-c", code], cwd=root, capture_output=True, text=True, timeout=60
     )

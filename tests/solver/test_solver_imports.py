@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 PKG = REPO / "flexride_ros"
 SOLVER_MODULES = sorted(p.stem for p in (PKG / "solver").glob("*.py") if p.stem != "__init__")
 

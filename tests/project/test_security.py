@@ -27,7 +27,7 @@ from flexride_ros.solver.params import ParamsError
 from flexride_ros.solver.road import RoadConfigError, make_road_source
 from flexride_ros.solver.roadio import RoadFileError, read_profile_csv, read_road_file, read_table
 
-PACKAGE = Path(__file__).resolve().parents[1] / "flexride_ros"
+PACKAGE = Path(__file__).resolve().parents[2] / "flexride_ros"
 
 #: RclLoader, SpecLoader: the params-file and sweep-spec loaders (flexride_ros.config.rcl_yaml),
 #: SafeLoader subclasses (test_rcl_loader_is_a_safe_loader)

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from mcaputil import mcap_bytes
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 
 def flexride(*args, cwd=REPO):

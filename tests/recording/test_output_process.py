@@ -32,7 +32,7 @@ from support import (
 from flexride_ros.recording import McapRecorder, read_messages  # noqa: E402
 from flexride_ros.recording.output_process import OutputProcess  # noqa: E402
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 
 def _record_spec(path: Path, names: list[str], **kw) -> dict:

@@ -24,7 +24,7 @@ from test_hostile_cli import assert_one_line_error, run_cli
 from flexride_ros.recording.paths import claim_new_file, not_replaceable, output_path
 from flexride_ros.recording.table_stream import open_table_writer
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 #: the CLI's commands that write one output file, and a quick way to run each
 CLI_WRITERS = {

@@ -18,7 +18,7 @@ import pytest
 
 from flexride_ros.solver.roadio import RoadFileError, read_road_file, read_table
 
-REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 
 def _csv(tmp_path, text: str, name: str = "road.csv", bom: bool = False, crlf: bool = False):

@@ -37,7 +37,7 @@ from support import (
 from flexride_ros.recording import McapRecorder, RecordingError, read_messages  # noqa: E402
 from flexride_ros.recording import mcap_recorder as mr  # noqa: E402
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 
 # -- CDR layouts against mcap_ros2 ------------------------------------------------------

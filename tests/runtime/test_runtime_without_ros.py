@@ -8,7 +8,7 @@ import sys
 import textwrap
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 #: the ROS-free modules of the node side
 MODULES = (
@@ -16,7 +16,7 @@ MODULES = (
     "flexride_ros.recording.paths",
     "flexride_ros.recording.output_worker",
 )
-#: their test files (tests/<name>.py)
+#: their test files (tests/<layer>/<name>.py)
 TEST_FILES = (
     "test_road_feed",
     "test_step_timing",
@@ -47,7 +47,7 @@ SCRIPT = (
     names += MODULES
     for name in names:
         importlib.import_module(name)
-    sys.path.insert(0, "tests")
+    sys.path[:0] = ["tests", "tests/runtime", "tests/recording"]
     for name in TEST_FILES:
         importlib.import_module(name)
     # and they work: one road step, one loop run

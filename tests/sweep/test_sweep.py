@@ -25,7 +25,7 @@ from flexride_ros.sweep import evaluate_case, load_spec, parse_spec
 from flexride_ros.sweep.spec import SpecError
 from flexride_ros.sweep.store import META_SPEC, META_VERSIONS, parts_dir, read_results
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 WHEELS = (
     "fixed: {wheels.front.mass: 40, wheels.front.tyre_stiffness: 200000, "
     "wheels.rear.mass: 40, wheels.rear.tyre_stiffness: 200000}"

@@ -484,7 +484,7 @@ def test_node_serves_bounce_to_a_loopback_client():
     import sys
     from pathlib import Path
 
-    sys.path.insert(0, str(Path(__file__).parent))
+    sys.path.insert(0, str(Path(__file__).parents[1]))
     from rosutil import NodeProcess, domain_id, have_rclpy
 
     if not have_rclpy():
