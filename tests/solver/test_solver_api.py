@@ -4,8 +4,6 @@ one natural-frequency routine whose three methods agree where they describe the 
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import pytest
 from support import WHEELS
@@ -29,20 +27,8 @@ from flexride_ros.solver import (
     sine_response,
     state_space,
 )
-from flexride_ros.solver.params import ModelOptions
 
 DT = 1e-3
-
-
-@pytest.fixture(scope="module")
-def model() -> RideModel:
-    # pinned: the paper vehicle with its 2 analytical bending modes (the project defaults may
-    # change)
-    return build_model(
-        dataclasses.replace(
-            load_preset("paper"), model=ModelOptions(flexible_modes=2, basis="analytical")
-        )
-    )
 
 
 @pytest.fixture(scope="module")

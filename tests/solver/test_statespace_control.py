@@ -10,17 +10,13 @@
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import pytest
 import scipy.signal
 
 control = pytest.importorskip("control")
 
-from flexride_ros.config import load_preset  # noqa: E402
 from flexride_ros.solver import build_model, discretize, simulate_batch, state_space  # noqa: E402
-from flexride_ros.solver.params import ModelOptions  # noqa: E402
 
 W1, W2 = 2 * np.pi * 1.1, 2 * np.pi * 3.7  # rad/s, road harmonics
 T_RAMP = 0.3  # s, smooth start (the road and its slope start at 0)
@@ -39,17 +35,6 @@ def road_velocity(t):
     f = 0.01 * np.sin(W1 * s) + 0.004 * np.sin(W2 * s + 0.3)
     df = 0.01 * W1 * np.cos(W1 * s) + 0.004 * W2 * np.cos(W2 * s + 0.3)
     return np.where(t > 0.0, df * (1.0 - g) + f * 2.0 * s / T_RAMP**2 * g, 0.0)
-
-
-@pytest.fixture(scope="module")
-def model():
-    # pinned: the paper vehicle with its 2 analytical bending modes (the project defaults may
-    # change)
-    return build_model(
-        dataclasses.replace(
-            load_preset("paper"), model=ModelOptions(flexible_modes=2, basis="analytical")
-        )
-    )
 
 
 def _roads(model, dt, duration_s=1.0):
