@@ -210,7 +210,8 @@ def test_simulate_road_chunks_join_exactly():
     u = np.cumsum(rng.normal(size=(2500, 2)), axis=0) * 1e-4
     t = np.arange(len(u)) * 1e-3
     # the analytical basis: the 16-mode augmented default rounds each restart at ~3e-8 of the peak
-    # (the stiff modes' accelerations; the same with the former join code), tests/test_streaming.py
+    # (the stiff modes' accelerations; the same with the former join code),
+    # tests/solver/test_streaming.py
     from flexride_ros.solver.params import params_from_mapping
 
     params = params_from_mapping({"model.flexible_modes": 2, "model.basis": "analytical"})

@@ -51,12 +51,14 @@ MARKER = "Not run by the README test"
 #: first line of every block the README marks as not runnable here -> why (the README says it too)
 SKIPPED = {
     "make test": "the whole suite, this test included",
-    "colcon build --packages-select flexride_ros": "run as written by tests/test_colcon.py",
+    "colcon build --packages-select flexride_ros": (
+        "run as written by tests/project/test_colcon.py"
+    ),
     "rerun --serve-web --bind 127.0.0.1 --web-viewer-port 9090 runs/*.rrd": (
         "the viewers serve until Ctrl-C"
     ),
     "flexride report --preset paper --out report --quick": (
-        "15-30 s; tests/test_studies.py runs it"
+        "15-30 s; tests/studies/test_studies.py runs it"
     ),
 }
 BLOCK_TIMEOUT_S = 240

@@ -1,7 +1,7 @@
 """Cycle-free solver imports: every solver module imports alone in a fresh interpreter, without
 the package ``__init__`` importing everything first (an import cycle then fails as a partially
 initialised module), and no solver-side module imports another module's private
-(underscore) names (checked on the source with ``ast``; tests/test_import_rules.py applies
+(underscore) names (checked on the source with ``ast``; tests/project/test_import_rules.py applies
 the same rule to the whole package)."""
 
 from __future__ import annotations

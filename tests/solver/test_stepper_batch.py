@@ -323,7 +323,7 @@ def test_ride_model_batch_equals_stepper(modes):
 
 def test_batch_matches_scipy_lsim():
     """scipy.signal.lsim (interp=True) on the continuous shifted system, u' term added: the
-    instantaneous outputs (the step means: tests/test_accel_output.py)."""
+    instantaneous outputs (the step means: tests/solver/test_accel_output.py)."""
     import scipy.signal
 
     s, o = two_mass_system()
