@@ -6,10 +6,10 @@ preset (default model: augmented basis, automatic bending-mode count, no tyres) 
 vehicle with wheels, on ISO 8608 class C at 20 m/s:
 
 * ``spectral``: :func:`flexride_ros.solver.spectral.spectral_response` a_w (continuous, validated
-  against quad and seeded roads in tests/test_spectral.py);
+  against quad and seeded roads in tests/solver/test_spectral.py);
 * ``instant`` / ``mean``: time-domain a_w of ``accel_cg`` (``model.acceleration_output``), the
   mean over ``--seeds`` seeded roads of ``--seconds`` s (plus 20 s warm-up), with the standard
-  error of that mean (from the PSD, as in tests/test_spectral.py);
+  error of that mean (from the PSD, as in tests/solver/test_spectral.py);
 * ``expected``: the exact ensemble value of the same sampled pipeline, computed in the frequency
   domain (:func:`expected_a_w`): the discrete transfer function of the FOH model from the road
   samples to the output samples, times the digital Wk filter of ``flexride comfort``, integrated
@@ -26,8 +26,8 @@ solver does not offer (sinc^2, the second difference of the displacement samples
 (< 100 Hz), with the step mean's attenuation ``|sinc(f / rate)|`` there.
 
 Road samples: ``dx = V / rate`` (every simulation sample is a road sample, as in
-tests/test_spectral.py); the rear input is the front one delayed by wheelbase / V, which falls
-between road samples and is linearly interpolated; :func:`expected_a_w` includes that too.
+tests/solver/test_spectral.py); the rear input is the front one delayed by wheelbase / V, which
+falls between road samples and is linearly interpolated; :func:`expected_a_w` includes that too.
 """
 
 from __future__ import annotations
@@ -145,7 +145,8 @@ def expected_a_w(
 def relative_standard_error(
     model, seconds: float, speed_mps: float = SPEED_MPS, road_class: str = ROAD_CLASS
 ) -> float:
-    """Relative standard error of a_w over one record of ``seconds`` (tests/test_spectral.py)."""
+    """Relative standard error of a_w over one record of ``seconds``
+    (tests/solver/test_spectral.py)."""
     from flexride_ros.solver import weighting_response
     from flexride_ros.solver.spectral import spectral_response
 

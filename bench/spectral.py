@@ -12,8 +12,8 @@ vehicle with wheels) on ISO 8608 class C at several speeds, two ways, in this pr
   leave +2.6 % at 1 kHz and < 0.1 % from 2 kHz: ``python -m bench.aliasing``) over ``--seconds``
   (default 200 s, plus 20 s warm-up), the Wk filter and a_w
   (``comfort_metrics``), i.e. what ``flexride simulate`` + ``flexride comfort`` compute. Its
-  statistical standard error for that duration (from the PSD, as in tests/test_spectral.py) is
-  printed, with the observed deviation from the spectral value.
+  statistical standard error for that duration (from the PSD, as in
+  tests/solver/test_spectral.py) is printed, with the observed deviation from the spectral value.
 
 ``--accuracy``: instead, the grid + trapezoid mean square against ``scipy.integrate.quad``
 (epsrel 1e-10) of the same integrand, per vehicle, speed and output, and the built-in estimate.

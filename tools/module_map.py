@@ -3,7 +3,7 @@
 Each package and module is listed with the first sentence of its docstring, in the tree's
 order (each package followed by its contents, then the modules, alphabetically).  ``--write``
 puts the map into docs/architecture.md between its two markers;
-``tests/test_architecture_map.py`` checks that the page holds exactly what this prints.
+``tests/project/test_architecture_map.py`` checks that the page holds exactly what this prints.
 
     python tools/module_map.py [--write]
 """

@@ -15,7 +15,7 @@ Topic keys and their ROS 2 types:
 the actuator forces) into the CDR payload of every selected per-step channel. The message
 shapes never change during a recording, so it gathers ``y`` once per step and packs
 precomputed layouts (:class:`~flexride_ros.recording.cdr.CdrLayouts`);
-``tests/test_mcap_recorder.py`` checks the payloads byte for byte against mcap_ros2.
+``tests/recording/test_mcap_recorder.py`` checks the payloads byte for byte against mcap_ros2.
 """
 
 from __future__ import annotations

@@ -63,7 +63,7 @@ def ns_from_time(stamp: Time) -> int:
 # Encoding = joining constant byte strings with the packed numbers; ``publish(bytes)``
 # then skips rclpy's Python -> C message conversion (the gain: docs/measurements.md).
 # CDR (XCDR1, little endian, as rmw_fastrtps writes it): 4-byte encapsulation header, then
-# primitives aligned to their size relative to the body start.  ``tests/test_ros_node.py``
+# primitives aligned to their size relative to the body start.  ``tests/ros/test_ros_node.py``
 # checks the bytes against ``rclpy.serialization.serialize_message``.
 
 _F64 = struct.Struct("<4sd")

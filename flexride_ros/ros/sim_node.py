@@ -64,7 +64,7 @@ topics from the ring rows of the output child; ``beam_marker``, ``comfort`` and
 in /diagnostics), and this node's own ``/rosout`` and ``/parameter_events`` messages
 (:mod:`flexride_ros.ros.own_topics`).
 
-Input policy (documented contract; ``tests/test_node_faults.py`` checks it):
+Input policy (documented contract; ``tests/ros/test_node_faults.py`` checks it):
 
 * A road sample that is NaN, Inf or has ``|z| > road.max_abs`` (default 1 m) is *rejected*:
   the last good value is held, the rejection is counted (``road_<side>_rejected`` in
@@ -83,7 +83,7 @@ Input policy (documented contract; ``tests/test_node_faults.py`` checks it):
   it), so the warning comes within ``road.timeout + diagnostics.period`` after the last
   message's middleware receive time (``MessageInfo.received_timestamp``), not after the
   executor handled it: queued road events under a flood cannot make a stopped publisher look
-  alive (``road_<side>_queue_max_ms`` reports that backlog; tests/test_flood.py).
+  alive (``road_<side>_queue_max_ms`` reports that backlog; tests/ros/test_flood.py).
 * Publisher count changes on an input topic (``count_publishers`` in the diagnostics thread)
   are warned; with more than one publisher /diagnostics stays WARN: their samples
   interleave and the last one received wins (no arbitration).

@@ -1,7 +1,7 @@
 """The sim node's periodic report: /diagnostics level, message and values, and the progress line.
 
 :class:`DiagnosticsReporter` runs on a thread of its own (not an executor timer: a flood of
-road messages queues the executor's events and would starve it; tests/test_flood.py), every
+road messages queues the executor's events and would starve it; tests/ros/test_flood.py), every
 ``diagnostics.period`` s on absolute deadlines.  Each report computes, ROS-free, the
 stepping figures of the last window (rate, lateness, overruns, CPU:
 :func:`~flexride_ros.runtime.health.stepping_status`), the input health (stale road topics,

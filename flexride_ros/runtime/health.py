@@ -57,7 +57,7 @@ class InputHealth:
     message (``received_ns`` of :meth:`accept_road`, the ``received_timestamp`` of rclpy's
     message info, CLOCK_REALTIME ns), not from when the executor got to it: a flood queues
     the executor's events, and a message handled late must not make a stopped publisher look
-    alive (tests/test_flood.py).  The receive time is mapped to the monotonic clock through
+    alive (tests/ros/test_flood.py).  The receive time is mapped to the monotonic clock through
     ``wall_ns`` at the moment of handling (a stamp in the future counts as now).  The largest
     receive-to-handling delay of each window is reported (``road_<side>_queue_max_ms``).
     """

@@ -19,7 +19,7 @@ Their summed contribution to bounce, pitch and deflection_mid, relative to the
 model's outputs, estimates the error on the two canonical roads of ``bench/convergence.py``. For
 the ``augmented`` basis the quasi-static part of that response is removed (the chordless
 rigid-like shapes already carry the inertia-relief deflection). Checked against the FEM in
-``tests/test_convergence.py``; the figures are in docs/convergence.md.
+``tests/solver/test_convergence.py``; the figures are in docs/convergence.md.
 """
 
 from __future__ import annotations
@@ -120,8 +120,9 @@ def _foh_filter(a0: float, a1: float, gain: float) -> tuple[np.ndarray, np.ndarr
 
     ``x_{k+1} = Ad x_k + G0 f_k + G1 f_{k+1}`` with ``Z = A^-1 (Ad - I) B`` (the ZOH input),
     ``J = int_0^dt s e^{As} ds B = A^-1 (dt Ad B - Z)``, ``G1 = Z - J / dt``,
-    ``G0 = Z - G1``; first row of ``(z I - Ad)^-1 (G0 + z G1)`` (tests/test_accuracy_estimate.py:
-    the same as the exponential of the augmented FOH matrix to 2e-11).
+    ``G0 = Z - G1``; first row of ``(z I - Ad)^-1 (G0 + z G1)``
+    (tests/solver/test_accuracy_estimate.py: the same as the exponential of the augmented FOH
+    matrix to 2e-11).
     """
     Ad, A = _transition(a0, a1)
     B = np.array([0.0, gain])

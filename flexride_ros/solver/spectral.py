@@ -33,7 +33,7 @@ Discretization error: ``SpectralResult.rel_error`` holds, per output, the relati
 the mean square on the coarse sub-grid (every other point of each part): an indication of
 the order of the error, not a bound. Against ``scipy.integrate.quad`` (epsrel 1e-10) the
 mean squares agree to <= 2.4e-4 (RMS 1.2e-4) for the presets, with wheels and a random asymmetric
-vehicle at 5-40 m/s (tests/test_spectral.py; ``python -m bench.spectral --accuracy``).
+vehicle at 5-40 m/s (tests/solver/test_spectral.py; ``python -m bench.spectral --accuracy``).
 """
 
 from __future__ import annotations
