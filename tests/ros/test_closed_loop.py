@@ -656,7 +656,8 @@ def test_skyhook_node_invalid_startup_parameters_exit_2(arg, needle):
 
 
 # ----------------------------------------------------------------------------------------
-# why DURATION is enough: `python tests/ros/test_closed_loop.py` (offline, no ROS; ~1 min)
+# why DURATION is enough (offline, no ROS; ~1 min):
+# `PYTHONPATH=tests:. python tests/ros/test_closed_loop.py`
 # ----------------------------------------------------------------------------------------
 
 
