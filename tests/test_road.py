@@ -7,6 +7,7 @@ import sys
 
 import numpy as np
 import pytest
+import scipy.integrate
 import scipy.interpolate
 import scipy.signal
 
@@ -61,6 +62,58 @@ def test_iso_welch_psd_level_and_slope(cls):
     fit = (f >= 0.05) & (f <= 2.0)
     slope = np.polyfit(np.log(f[fit]), np.log(pxx[fit]), 1)[0]
     assert slope == pytest.approx(-2.0, abs=0.15)
+
+
+def test_iso_grid_holds_the_harmonic_sum_between_the_samples():
+    # the evaluation grid (dx / refine) carries the road's harmonics: computed here directly,
+    # as sum_k A_k cos(2 pi n_k x + phi_k) from the rfft of the dx samples, at grid points
+    # between the samples; and p(x) at the samples returns them
+    p = Iso8608Profile("C", length=200.0, dx=0.05, seed=5)
+    assert p.refine == 8 and p.grid_dx == pytest.approx(0.05 / 8)
+    c = np.fft.rfft(p.z) / p.z.size
+    n = np.arange(c.size) / 200.0
+    x = (np.arange(40) * 37 + 3) * p.grid_dx  # off the dx samples
+    direct = 2 * np.real(np.exp(2j * np.pi * np.outer(x, n)) @ c)
+    np.testing.assert_allclose(p(x), direct, rtol=0, atol=1e-12 * np.abs(p.z).max())
+    # at the samples: the samples, to rounding of the positions j dx
+    np.testing.assert_allclose(p(np.arange(50) * 0.05), p.z[:50], rtol=0, atol=1e-15)
+
+
+@pytest.mark.parametrize("speed", [10.0, 25.0])
+@pytest.mark.parametrize("rate", [1000.0, 4000.0])
+def test_iso_road_at_the_step_rate_follows_iso_in_every_octave(speed, rate):
+    """The road a vehicle samples, front and rear, at each step (the default dx 0.05 m),
+    against ISO 8608 per octave band from 0.05 c/m up to n_max = 10 c/m: within 3 %.
+
+    The estimate has no variance: the road's harmonics have deterministic amplitudes and
+    one full period (length / speed s, an integer number of steps) puts each harmonic
+    n_k = k / length on its own DFT bin f = speed n_k, so the periodogram gives each
+    harmonic's power exactly (no leakage, no statistics). What remains is the generator's
+    and the sampling's own error, and the Riemann sum of the harmonics against the ISO
+    integral over the octave (at most dn / lo = 1 % for the lowest octave, dn = 1 / length).
+    Before the road was evaluated on its fine grid, linear interpolation of the 0.05 m
+    samples left 0.92 of ISO over 1.6-3.2 c/m and 0.72 over 3.2-6.4 c/m.
+    """
+    length, wheelbase = 2000.0, 4.25
+    src = make_road_source(
+        "iso8608", road_class="C", seed=11, length=length, speed=speed, wheelbase=wheelbase
+    )
+    n_steps = round(length / speed * rate)
+    assert n_steps == pytest.approx(length / speed * rate, abs=1e-9)
+    front, rear = src.sample(np.arange(n_steps) / rate)
+    n = np.fft.rfftfreq(n_steps, d=1.0 / rate) / speed  # cycles/m
+    dn = 1.0 / length
+    lo = 0.05
+    while lo < 10.0:
+        hi = min(2 * lo, 10.0)
+        band = (n >= lo) & (n < hi)
+        iso = scipy.integrate.quad(lambda v: GD0_TABLE["C"] * (v / 0.1) ** -2, lo, hi)[0]
+        for name, y in (("front", front), ("rear", rear)):
+            power = 2 * np.abs(np.fft.rfft(y) / n_steps) ** 2  # one-sided mean square per bin
+            measured = power[band].sum()
+            assert measured == pytest.approx(iso, rel=0.03), (name, lo, hi, measured / iso)
+        lo = hi
+    assert dn / 0.05 <= 0.01
 
 
 def test_iso_variance_equals_psd_integral():
@@ -379,13 +432,12 @@ def test_solver_road_modules_import_no_ros_and_no_mcap():
     subprocess.run([sys.executable, "-c", code], check=True, timeout=60)
 
 
-@pytest.mark.parametrize("length", [10.0, 600_000.0, 1e6])
+@pytest.mark.parametrize("length", [10.0, 2e5])
 def test_iso_documented_length_range_works(length):
-    """road.iso8608.length is documented [10, 1e6] m (dx 0.05 m): both ends and 600 km work.
-    Above 524288 m the positions j dx rounded to a spread of 2e-9 dx and the uniform-grid
-    check refused the road ('a periodic profile needs a uniform grid'); below 1/n_min = 100 m
-    it was refused naming road.n_min, no node parameter. A road repeating after 10 m starts
-    at its lowest harmonic 1/length."""
+    """road.iso8608.length is documented [10, 2e5] m (dx 0.05 m, evaluated on a grid of
+    dx / 8 for n_max 10 cycles/m: 2e5 m is 3.2e7 points, under MAX_ISO_SAMPLES): both ends
+    work. Below 1/n_min = 100 m it was refused naming road.n_min, no node parameter. A road
+    repeating after 10 m starts at its lowest harmonic 1/length."""
     src = make_road_source(
         "iso8608", speed=20.0, wheelbase=4.25, length=length, road_class="C", seed=1
     )

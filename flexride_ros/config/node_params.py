@@ -348,7 +348,7 @@ NODE_PARAMS: tuple[NodeParam, ...] = (
         "Length of the generated ISO 8608 profile (repeats after that).",
         "m",
         read_only=True,
-        range=(10.0, 1e6),
+        range=(10.0, 2e5),
         nodes=("sim", "road"),
     ),
     NodeParam(

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 import os
-from typing import Any, Callable, Mapping
+from typing import Any, Mapping
 
 import numpy as np
 
@@ -18,7 +18,6 @@ from ..recording.paths import input_path
 from ..solver.checks import ValidationError, check_road_values
 from ..solver.road import (
     RoadConfigError,
-    SampledProfile,
     SpatialSource,
     TableSource,
     make_road_source,
@@ -193,7 +192,6 @@ class RoadFeed:
         self._speed = float(speed)
         self._new_speed: float | None = None
         self.spatial = isinstance(source, SpatialSource)
-        self._fast_eval = self._periodic_evaluator(source.profile) if self.spatial else None
         self._delay: DelayLine | None = None
         if source is None and self.rear_from_front:
             self._delay = DelayLine(
@@ -269,35 +267,8 @@ class RoadFeed:
         self._blk_front, self._blk_rear = f, r
 
     def _profile(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        f = self._fast_eval
-        if f is None:
-            p = self.source.profile
-            return np.asarray(p(x), float), np.asarray(p(x - self.source.wheelbase), float)
-        return f(x), f(x - self.source.wheelbase)
-
-    @staticmethod
-    def _periodic_evaluator(profile: Any) -> Callable[[np.ndarray], np.ndarray] | None:
-        """Fast linear interpolation of a periodic uniform-grid profile (the ISO road).
-
-        ``np.interp(..., period=)`` re-sorts the whole grid on every call (ms for a 10 km
-        road); on a uniform grid the cell index is a division.  Same values to rounding.
-        """
-        if not (isinstance(profile, SampledProfile) and profile.periodic):
-            return None
-        s0 = float(profile.s[0])
-        dx = float(profile.s[1] - profile.s[0])
-        z = np.asarray(profile.z, float)
-        n = z.shape[0]
-        z_next = np.roll(z, -1)
-
-        def evaluate(x: np.ndarray) -> np.ndarray:
-            u = (np.asarray(x, float) - s0) / dx
-            i = np.floor(u)
-            frac = u - i
-            j = np.mod(i, n).astype(np.intp)
-            return z[j] + frac * (z_next[j] - z[j])
-
-        return evaluate
+        p = self.source.profile
+        return np.asarray(p(x), float), np.asarray(p(x - self.source.wheelbase), float)
 
     def _time_block(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         f, r = self.source.sample(t)

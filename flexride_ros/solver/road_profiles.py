@@ -19,6 +19,7 @@ __all__ = [
     "MAX_SETTING",
     "MIN_POSITIVE",
     "MAX_ISO_SAMPLES",
+    "GRID_PER_BAND_TOP",
     "iso8608_psd",
     "Profile",
     "SampledProfile",
@@ -29,6 +30,7 @@ __all__ = [
     "Sine",
     "Chirp",
     "check_interpolable",
+    "periodic_linear",
     "require",
 ]
 
@@ -37,8 +39,12 @@ ISO8608_N0 = 0.1
 #: Bounds of every numeric road setting (SI units): beyond them the signals overflow.
 MAX_SETTING = 1e12
 MIN_POSITIVE = 1e-12
-#: Largest ISO 8608 road synthesized (samples, ~0.8 GB of working memory).
+#: Largest ISO 8608 road synthesized (samples of its evaluation grid, ~0.8 GB of working memory).
 MAX_ISO_SAMPLES = 2**25
+#: The ISO 8608 road is evaluated on a grid of at most 1 / (GRID_PER_BAND_TOP n_max): linear
+#: interpolation on it keeps at least sinc^2(1/16) = 98.7 % of the PSD at the band's top
+#: (positions on the grid get the exact values)
+GRID_PER_BAND_TOP = 16
 #: ISO 8608 geometric-mean Gd(n0) per class, m^3.
 ISO8608_GD0 = {c: 16e-6 * 4**i for i, c in enumerate("ABCDEFGH")}
 
@@ -114,12 +120,38 @@ class SampledProfile(Profile):
             self.period = None
 
     def _eval(self, s: np.ndarray) -> np.ndarray:
-        # np.interp holds end values, and wraps when given a period.
-        return np.interp(s, self.s, self.z, period=self.period)
+        if self.periodic:
+            return periodic_linear(s, float(self.s[0]), float(self.s[1] - self.s[0]), self.z)
+        # np.interp holds end values
+        return np.interp(s, self.s, self.z)
+
+
+def periodic_linear(
+    s: np.ndarray, s0: float, dx: float, z: np.ndarray, refine: int = 1
+) -> np.ndarray:
+    """Linear interpolation at ``s`` of the periodic samples ``z[j]`` at ``s0 + j dx / refine``
+    (the period is ``len(z) dx / refine``); on a uniform grid the cell is a division
+    (``np.interp`` with a period sorts the whole grid on every call). Positions ``s0 + i dx``
+    fall on ``z[i refine]`` as exactly as on a grid of ``dx``."""
+    u = (np.asarray(s, dtype=float) - s0) / dx * refine
+    i = np.floor(u)
+    frac = u - i
+    n = z.shape[0]
+    j = np.mod(i, n).astype(np.intp)
+    k = j + 1
+    k[k == n] = 0
+    return z[j] + frac * (z[k] - z[j])
 
 
 class Iso8608Profile(SampledProfile):
     """Seeded ISO 8608 random road (see the module docstring), periodic in x.
+
+    The road is the sum of its harmonics ``n_k = k / length`` inside the band. ``s`` and ``z``
+    are its samples at ``x = j dx``; between them it is evaluated by linear interpolation on a
+    grid ``refine`` times finer (``grid_dx = dx / refine``, at most
+    ``1 / (GRID_PER_BAND_TOP n_max)``), whose values are the harmonic sum too. So a road
+    sampled anywhere (at each step of a vehicle at any speed) keeps its PSD within 1.3 % up to
+    ``n_max``, where linear interpolation of the ``dx`` samples alone would lose up to 60 %.
 
     Args:
         road_class: "A" .. "H".
@@ -154,9 +186,16 @@ class Iso8608Profile(SampledProfile):
             "(no harmonic of the road would be inside the band)",
         )
         ratio = length / dx
+        refine = max(1, math.ceil(dx * GRID_PER_BAND_TOP * n_max * (1 - 1e-12)))
         require(
-            math.isfinite(ratio) and ratio <= MAX_ISO_SAMPLES,
-            f"road.length / road.dx ({ratio:g}) must be <= {MAX_ISO_SAMPLES} samples",
+            math.isfinite(ratio) and ratio * refine <= MAX_ISO_SAMPLES,
+            f"road.length / road.dx ({ratio:g}) must be <= {MAX_ISO_SAMPLES // refine} samples"
+            + (
+                f" (the road is evaluated on a grid of road.dx / {refine}, for road.n_max "
+                f"{n_max:g} cycles/m: at most {MAX_ISO_SAMPLES} points)"
+                if refine > 1
+                else ""
+            ),
         )
         n_samples = int(round(ratio))
         require(n_samples >= 4, "road.length must be at least 4 road.dx")
@@ -175,9 +214,22 @@ class Iso8608Profile(SampledProfile):
         amp = np.zeros(k.size)
         amp[band] = np.sqrt(2.0 * iso8608_psd(n[band], cls) * dn)
         # irfft(c)_j = sum_k A_k cos(2 pi k j / N + phi_k) when c_k = N/2 A_k e^{i phi_k}.
-        spectrum = 0.5 * n_samples * amp * np.exp(1j * phase)
-        z = np.fft.irfft(spectrum, n=n_samples)
+        coefficients = amp * np.exp(1j * phase)
+        z = np.fft.irfft(0.5 * n_samples * coefficients, n=n_samples)
         super().__init__(np.arange(n_samples) * dx, z, periodic=True)
+        self.refine = refine
+        self.grid_dx = self.dx / refine
+        if refine == 1:
+            self.grid_z = self.z
+        else:  # the same harmonics on the finer grid (zero-padded spectrum)
+            m = n_samples * refine
+            fine = np.zeros(m // 2 + 1, dtype=complex)
+            fine[: k.size] = 0.5 * m * coefficients
+            self.grid_z = np.fft.irfft(fine, n=m)
+            self.grid_z[::refine] = self.z  # equal to rounding: the samples themselves
+
+    def _eval(self, s: np.ndarray) -> np.ndarray:
+        return periodic_linear(s, 0.0, self.dx, self.grid_z, self.refine)
 
 
 class HalfSineBump(Profile):
