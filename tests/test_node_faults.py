@@ -776,7 +776,7 @@ def test_output_process_killed_recording_disabled_stepping_continues(tmp_path):
     assert b.size >= n_before and np.array_equal(
         b - b[0], np.arange(b.size, dtype=np.int64) * 1_000_000
     )
-    from flexride_ros.runtime.outputs import verify_mcap, verify_rrd
+    from flexride_ros.recording.verify import verify_mcap, verify_rrd
 
     summary = _summary_line(out)
     assert (
@@ -828,27 +828,27 @@ def test_files_listed_as_written_are_verified_finished(recorded, tmp_path):
     before listing it: a copy broken in each way the checks know is refused, with its reason."""
     import shutil
 
-    from flexride_ros.runtime import outputs as O
+    from flexride_ros.recording import verify as V
 
     bag, rrd, out = recorded
     assert f"files written: {bag}, {rrd}." in _summary_line(out), out
     mcap = bag / "bag_0.mcap"
-    assert O.verify_record(str(bag), None) is None and O.verify_rrd(str(rrd)) is None
+    assert V.verify_record(str(bag), None) is None and V.verify_rrd(str(rrd)) is None
     from mcap.reader import make_reader
 
     with open(mcap, "rb") as f:
         s = make_reader(f).get_summary()
     counts = {s.channels[c].topic: n for c, n in s.statistics.channel_message_counts.items()}
     assert (
-        counts["/bounce"] == 1001 and O.verify_mcap(str(mcap), counts) is None
+        counts["/bounce"] == 1001 and V.verify_mcap(str(mcap), counts) is None
     )  # step 0 + 1000 steps
-    assert "holds 1001 messages, 1002 were written" in O.verify_mcap(
+    assert "holds 1001 messages, 1002 were written" in V.verify_mcap(
         str(mcap), {**counts, "/bounce": 1002}
     )
     # a truncated MCAP (a killed writer: no summary, no footer)
     data = mcap.read_bytes()
     (tmp_path / "cut.mcap").write_bytes(data[: len(data) // 2])
-    assert "not a finished MCAP file" in O.verify_mcap(str(tmp_path / "cut.mcap"))
+    assert "not a finished MCAP file" in V.verify_mcap(str(tmp_path / "cut.mcap"))
     # a bag whose metadata.yaml is missing, unparsable or counts other messages
     for name, meta in (
         ("nometa", None),
@@ -866,13 +866,13 @@ def test_files_listed_as_written_are_verified_finished(recorded, tmp_path):
             (b / "metadata.yaml").unlink()
         else:
             (b / "metadata.yaml").write_text(meta)
-        why = O.verify_record(str(b), None)
+        why = V.verify_record(str(b), None)
         assert why is not None and "metadata.yaml" in why, (name, why)
-    assert "its files hold" in O.verify_record(str(tmp_path / "count"), None)
+    assert "its files hold" in V.verify_record(str(tmp_path / "count"), None)
     # a truncated .rrd (no footer): rerun rrd verify refuses it
     cut = tmp_path / "cut.rrd"
     cut.write_bytes(rrd.read_bytes()[: rrd.stat().st_size // 2])
-    assert O.verify_rrd(str(cut)).startswith("rerun rrd verify failed: ")
+    assert V.verify_rrd(str(cut)).startswith("rerun rrd verify failed: ")
 
 
 def _tmpfs(path, size: str):
