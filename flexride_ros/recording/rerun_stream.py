@@ -77,7 +77,14 @@ import numpy as np
 from .mcap_recorder import RecordingError
 from .paths import NOFOLLOW
 
-__all__ = ["RERUN_MODES", "RerunStreamer", "DEFAULT_URL", "series_entity"]
+__all__ = [
+    "RERUN_MODES",
+    "RerunStreamer",
+    "DEFAULT_URL",
+    "series_entity",
+    "port_from_url",
+    "url_host",
+]
 
 RERUN_MODES = ("off", "save", "spawn", "connect", "serve")
 DEFAULT_URL = "rerun+http://127.0.0.1:9876/proxy"
@@ -165,7 +172,12 @@ def _blueprint(groups: Mapping[str, Any], length_m: float) -> Any:
     )
 
 
-def _port_from_url(url: str) -> int:
+def url_host(url: str) -> str | None:
+    """The host a rerun URL names (``rerun+http://HOST:PORT/proxy``), or None."""
+    return urlparse(re.sub(r"^rerun\+", "", url)).hostname
+
+
+def port_from_url(url: str) -> int:
     """The port of a rerun URL (default 9876); ValueError naming rerun.url if bad."""
     u = urlparse(re.sub(r"^rerun\+", "", url))
     try:
@@ -197,7 +209,7 @@ def _open_sink(
                 f"rerun.mode 'save': cannot write rerun.path {path!r}: {e}"
             ) from e
     elif mode == "serve":
-        port = _port_from_url(url)
+        port = port_from_url(url)
         try:
             sink = rr.GrpcServerSink(
                 bind_ip=SERVE_HOST, port=port, server_memory_limit=server_memory_limit
@@ -224,7 +236,7 @@ def _open_sink(
                 "rerun.mode 'spawn' needs a display (DISPLAY / WAYLAND_DISPLAY unset); "
                 "use rerun.mode 'save' or 'serve' instead"
             )
-        port = _port_from_url(url)
+        port = port_from_url(url)
         try:
             s.spawn(port=port, default_blueprint=blueprint)
         except Exception as e:
@@ -490,8 +502,6 @@ class RerunStreamer:
     def blueprint(self) -> Any:
         """The rerun blueprint: the ride at a glance (time series by kind, the beam view)."""
         return _blueprint(self.groups, self.length_m)
-
-    _port_from_url = staticmethod(_port_from_url)
 
     # -- logging -------------------------------------------------------------
 

@@ -24,9 +24,7 @@ reason in the error (exit code 1).
 from __future__ import annotations
 
 import os
-import re
 from typing import Any, Callable, Mapping
-from urllib.parse import urlparse
 
 import numpy as np
 
@@ -320,10 +318,10 @@ class NodeOutputs:
                 self.files.append(v["rerun.path"])
             elif v["rerun.mode"] == "serve":
                 # rerun's gRPC server reports a busy port only in its own thread's log
-                from ..recording.rerun_stream import SERVE_HOST, RerunStreamer
+                from ..recording.rerun_stream import SERVE_HOST, port_from_url, url_host
 
-                port = RerunStreamer._port_from_url(self.rerun["url"])
-                host = urlparse(re.sub(r"^rerun\+", "", self.rerun["url"])).hostname
+                port = port_from_url(self.rerun["url"])
+                host = url_host(self.rerun["url"])
                 if host and beyond_loopback(host):
                     self._log_warning(
                         f"rerun.url {self.rerun['url']!r}: rerun.mode 'serve' binds "
