@@ -93,7 +93,7 @@ def test_node_outputs_refuse_a_directory_and_start_nothing_when_all_are_off(tmp_
         comfort=False,
         log_error=errors.append,
         log_warning=errors.append,
-    )
+    ).open()
     assert (
         out.process is None
         and out.files == []
@@ -133,7 +133,7 @@ def test_rerun_serve_says_when_the_host_it_was_given_is_not_used(url, warned):
         comfort=False,
         log_error=warnings.append,
         log_warning=warnings.append,
-    )
+    ).open()
     try:
         said = [w for w in warnings if "is not used" in w]
         assert bool(said) == warned, warnings

@@ -358,7 +358,7 @@ class SimNode(CheckedParameters, Node):
             log_error=log.error,
             log_warning=log.warning,
             record_topics=_record_topics(self),
-        )
+        ).open()
         polled = self._polled
         rt.connect(
             self._pub,

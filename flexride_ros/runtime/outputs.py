@@ -1,6 +1,7 @@
 """The sim node's outputs beside the topics: MCAP recording, rerun, comfort meter (ROS-free).
 
-:class:`NodeOutputs` checks the output paths, starts the output child process
+:class:`NodeOutputs` stores the node's output settings; its :meth:`~NodeOutputs.open` checks
+the output paths and starts the output child process
 (:class:`~flexride_ros.recording.output_process.OutputProcess`, own interpreter and GIL) or,
 if none can be started, runs the same sinks on an in-process
 :class:`~flexride_ros.recording.output_worker.OutputWorker` thread.  The stepping thread
@@ -236,6 +237,10 @@ def rerun_spec(values: Mapping[str, Any], model: Any, dm: Any) -> dict[str, Any]
 class NodeOutputs:
     """MCAP / rerun / comfort of one node run (see the module docstring).
 
+    The constructor only stores its arguments; :meth:`open` opens the outputs (as
+    ``McapRecorder`` / ``RerunStreamer`` / ``FoxgloveLive`` do), :meth:`start` puts step 0,
+    :meth:`close` finishes and verifies them.
+
     ``values``: the node's parameters; ``comfort``: meter ``accel_cg`` (``comfort.rate_hz`` > 0);
     ``record_topics``: the node's per-step topics for :func:`record_spec` (None: the
     recorder's own relative names and default QoS);
@@ -260,7 +265,7 @@ class NodeOutputs:
         self._n_in = int(n_inputs)
         self._ny = dm.n_outputs
         self._rate_hz = int(rate_hz)
-        self._i_acc = dm.output_names.index("accel_cg")
+        self._i_acc = -1  # accel_cg's column of y, looked up by open()
         self._log_error, self._log_warning = log_error, log_warning
         self.files: list[str] = []
         self.errors: dict[str, str] = {}
@@ -280,14 +285,29 @@ class NodeOutputs:
         self._watch_stop: Any = None
         self._comfort = comfort
         self.foxglove: dict[str, Any] | None = None
-        if values["record.path"]:
-            self._open_record(values, model, dm, actuated, record_topics, rate_hz)
-        if values["rerun.mode"] != "off":
-            self._open_rerun(values, model, dm)
-        self._open_foxglove(values, model, dm, rate_hz)
-        comfort_kw = {"fs_hz": float(rate_hz), "index": self._i_acc} if comfort else None
+        self._model, self._dm, self._actuated = model, dm, actuated
+        self._record_topics = record_topics
+        self._opened = False
+
+    def open(self) -> "NodeOutputs":
+        """Check the output paths, claim the files, check the rerun port, then start the
+        output process (or open the sinks for the fallback thread).  An output that cannot
+        be opened is disabled and reported (``log_error``), not raised.  Returns the outputs.
+        """
+        if self._opened:
+            raise RuntimeError("NodeOutputs was opened already")
+        self._opened = True
+        v, model, dm, rate_hz = self._v, self._model, self._dm, self._rate_hz
+        self._i_acc = dm.output_names.index("accel_cg")
+        if v["record.path"]:
+            self._open_record(v, model, dm, self._actuated, self._record_topics, rate_hz)
+        if v["rerun.mode"] != "off":
+            self._open_rerun(v, model, dm)
+        self._open_foxglove(v, model, dm, rate_hz)
+        comfort_kw = {"fs_hz": float(rate_hz), "index": self._i_acc} if self._comfort else None
         if self.record or self.rerun or comfort_kw or self.foxglove:
             self._start_process(dm.n_outputs, comfort_kw)
+        return self
 
     def _open_record(
         self,
@@ -403,6 +423,8 @@ class NodeOutputs:
         ``t0_ns=None``: step 0 is put later by :meth:`put_first`, once its stamp is known (the
         node fixes its first deadline after this start-up work, so that none of it makes the
         first steps late)."""
+        if not self._opened:
+            raise RuntimeError("NodeOutputs.start() before open()")
         sinks = dict(self._sinks)
         if self._comfort and self.process is None and publish_comfort is not None:
             sinks["comfort"] = self._comfort_sink(publish_comfort)
