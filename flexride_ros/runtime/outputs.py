@@ -25,13 +25,23 @@ reason in the error (exit code 1).
 from __future__ import annotations
 
 import os
+import resource
+import socket
+import threading
 from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from ..recording.foxglove_live import beyond_loopback, foxglove_spec
+from ..config.node_params import get as node_param
+from ..recording.foxglove_live import beyond_loopback, foxglove_spec, open_foxglove
+from ..recording.output_process import OutputProcess, open_sinks
+from ..recording.output_worker import OutputWorker
 from ..recording.paths import claim_new_file, output_path
+from ..recording.rerun_stream import SERVE_HOST, port_from_url, url_host
+from ..recording.step_messages import CLOCK_RECEIVED, MESSAGE_TOPICS
 from ..recording.verify import verify_record, verify_rrd
+from ..solver.comfort import RunningComfort
+from ..solver.statespace import state_space
 
 #: period of the watch thread's file-system checks (s)
 WATCH_PERIOD_S = 0.25
@@ -39,8 +49,6 @@ WATCH_PERIOD_S = 0.25
 
 def port_in_use(host: str, port: int) -> str | None:
     """Why ``host:port`` cannot be listened on (e.g. "Address already in use"), or None."""
-    import socket
-
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
         sock.setsockopt(
             socket.SOL_SOCKET, socket.SO_REUSEADDR, 1
@@ -56,8 +64,6 @@ def file_system_problem(path: str) -> str | None:
     """Why writing more to ``path`` must fail now, or None: no free block on its file system
     (the reserved ones count for root, who may use them), or its size at this process's
     RLIMIT_FSIZE."""
-    import resource
-
     d = os.path.dirname(os.path.abspath(path))
     try:
         st = os.statvfs(d)
@@ -84,9 +90,6 @@ def selected_record_topics(values: Mapping[str, Any], topics: Mapping[str, Any])
     (``bounce``) or the fully qualified name a key resolves to (``/car/bounce``, a remap's
     target).  ValueError naming ``record.topics`` for a name this node does not have, and for
     two keys given that resolve to one name (a bag holds a topic once: choose one)."""
-    from ..config.node_params import get as node_param
-    from ..recording.step_messages import CLOCK_RECEIVED
-
     default = list(node_param("record.topics").default)
     wanted = list(values.get("record.topics", default))
     if CLOCK_RECEIVED in topics:  # on sim time '/clock' is the clock the node receives
@@ -153,8 +156,6 @@ def record_spec(
     ``record.topics`` selects among them: its default records all of them; a name given that
     this node does not have raises ValueError naming ``record.topics``.
     """
-    from ..solver.statespace import state_space
-
     replace = bool(values.get("replace", False))
     path = output_path(values["record.path"], "record.path", replace=replace)
     bag = not (
@@ -338,8 +339,6 @@ class NodeOutputs:
                 self.files.append(v["rerun.path"])
             elif v["rerun.mode"] == "serve":
                 # rerun's gRPC server reports a busy port only in its own thread's log
-                from ..recording.rerun_stream import SERVE_HOST, port_from_url, url_host
-
                 port = port_from_url(self.rerun["url"])
                 host = url_host(self.rerun["url"])
                 if host and beyond_loopback(host):
@@ -378,8 +377,6 @@ class NodeOutputs:
     def _start_process(self, n_outputs: int, comfort_kw: dict[str, Any] | None) -> None:
         """The output process (started now: its ~2 s of imports overlap the rest of the
         node's start), else the same outputs opened here for the fallback worker thread."""
-        from ..recording.output_process import OutputProcess, open_sinks
-
         try:
             self.process = OutputProcess(
                 n_outputs,
@@ -398,8 +395,6 @@ class NodeOutputs:
                 "written by a thread of this process"
             )
             self._sinks, self._closers = open_sinks(self.record, self.rerun, self._failed_at_open)
-            from ..recording.foxglove_live import open_foxglove
-
             open_foxglove(self.foxglove, self._sinks, self._closers, self._failed_at_open)
 
     @property
@@ -429,8 +424,6 @@ class NodeOutputs:
         if self._comfort and self.process is None and publish_comfort is not None:
             sinks["comfort"] = self._comfort_sink(publish_comfort)
         if sinks:
-            from ..recording.output_worker import OutputWorker
-
             self.worker = OutputWorker(
                 self._ny, sinks, n_inputs=self._n_in, on_thread_start=on_worker_start
             )
@@ -440,8 +433,6 @@ class NodeOutputs:
         if t0_ns is not None:
             self.put_first(t0_ns)
         if self._watched() and self._watch is None:
-            import threading
-
             self._watch_stop = threading.Event()
             self._watch = threading.Thread(
                 target=self._watch_main, daemon=True, name="flexride-outputs-watch"
@@ -476,8 +467,6 @@ class NodeOutputs:
     def _comfort_sink(
         self, publish: Callable[[np.ndarray], Any]
     ) -> Callable[[int, list, np.ndarray], None]:
-        from ..solver.comfort import RunningComfort
-
         self.meter = rc = RunningComfort(float(self._rate_hz), "Wk")
         i_acc = self._i_acc
         every = max(1, int(round(self._rate_hz / float(self._v["comfort.rate_hz"]))))
@@ -587,8 +576,6 @@ class NodeOutputs:
         rep = self.process.closed_report if self.process is not None else {}
         if not rep or self.record is None or "topic_names" not in self.record:
             return None
-        from ..recording.step_messages import MESSAGE_TOPICS
-
         rows, messages = int(rep.get("consumed", 0)), dict(rep.get("messages") or {})
         return {
             name: (int(messages.get(key, 0)) if key in MESSAGE_TOPICS else rows)
