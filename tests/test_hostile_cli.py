@@ -679,7 +679,7 @@ def test_stale_partial_cleanup_removes_exactly_the_dead_writers_files(tmp_path):
     symlinked directory's target stay."""
     import os
 
-    from flexride_ros.recording.table_stream import _remove_stale_partials
+    from flexride_ros.recording.paths import remove_stale_partials
 
     dead = 2**22 + 12345  # above the kernel's pid_max default: no such process
     gone = [f".out.npz.partial-{dead}", f".out.npz.partial-{dead}.npz-abcd_123"]
@@ -700,7 +700,7 @@ def test_stale_partial_cleanup_removes_exactly_the_dead_writers_files(tmp_path):
     (tmp_path / f".out.npz.partial-{dead + 1}.npz-zzzzzzzz").symlink_to(
         target, target_is_directory=True
     )
-    _remove_stale_partials(tmp_path / "out.npz")
+    remove_stale_partials(tmp_path / "out.npz")
     left = {e.name for e in tmp_path.iterdir()}
     assert not set(gone) & left and set(kept) <= left, sorted(left)
     assert (target / "f").read_text() == "keep"

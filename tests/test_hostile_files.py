@@ -153,13 +153,14 @@ def test_table_writer_refuses_a_link_planted_after_its_cleanup(tmp_path, monkeyp
     """A link that appears at the partial name between the cleanup of stale partials and the
     writer's open (a race by someone who guessed the random part) is refused by the exclusive
     create, never written through."""
+    import flexride_ros.recording.paths as P
     import flexride_ros.recording.table_stream as T
 
     victim = tmp_path / "victim.txt"
     victim.write_text("keep\n")
     partial = tmp_path / f".r.csv.partial-{os.getpid()}-0123456789ab"
-    monkeypatch.setattr(T.secrets, "token_hex", lambda n: "0123456789ab")
-    monkeypatch.setattr(T, "_remove_stale_partials", lambda path: partial.symlink_to(victim))
+    monkeypatch.setattr(P.secrets, "token_hex", lambda n: "0123456789ab")
+    monkeypatch.setattr(T, "remove_stale_partials", lambda path: partial.symlink_to(victim))
     with pytest.raises(
         ValueError, match=r"its partial file = .* is a symbolic link \(not followed\)"
     ):

@@ -18,17 +18,15 @@ from __future__ import annotations
 
 import json
 import os
-import re
-import secrets
 import shutil
 import tempfile
 import zipfile
 from pathlib import Path
-from typing import Sequence
+from typing import BinaryIO, Sequence
 
 import numpy as np
 
-from flexride_ros.recording.paths import claim_new_file, not_replaceable
+from flexride_ros.recording.paths import REPLACE_HINT, create_partial, remove_stale_partials
 
 __all__ = ["SUFFIXES", "open_table_writer", "round_significant"]
 
@@ -59,12 +57,12 @@ def round_significant(a: np.ndarray, digits: int = 9) -> np.ndarray:
 
 
 class _CsvWriter:
-    def __init__(self, path: Path, names: Sequence[str], digits: Sequence[int]) -> None:
+    def __init__(self, fh: BinaryIO, names: Sequence[str], digits: Sequence[int]) -> None:
         import pyarrow as pa
         import pyarrow.csv as pacsv
 
         self._pa, self._names, self._digits = pa, list(names), list(digits)
-        self._fh = open(path, "wb")
+        self._fh = fh
         self._fh.write((",".join(names) + "\n").encode())
         schema = pa.schema([(n, pa.float64()) for n in names])
         self._writer = pacsv.CSVWriter(
@@ -83,11 +81,10 @@ class _CsvWriter:
 
     def close(self) -> None:
         self._writer.close()
-        self._fh.close()
 
 
 class _ParquetWriter:
-    def __init__(self, path: Path, names: Sequence[str], units: Sequence[str] | None) -> None:
+    def __init__(self, fh: BinaryIO, names: Sequence[str], units: Sequence[str] | None) -> None:
         import pyarrow as pa
         import pyarrow.parquet as pq
 
@@ -95,7 +92,7 @@ class _ParquetWriter:
         schema = pa.schema([(n, pa.float64()) for n in names], metadata=meta)
         self._pa, self._names = pa, list(names)
         # no dictionary encoding: float signals have no repeated values (7x faster, smaller file)
-        self._writer = pq.ParquetWriter(str(path), schema, use_dictionary=False)
+        self._writer = pq.ParquetWriter(fh, schema, use_dictionary=False)
         self._schema = schema
 
     def write(self, block: np.ndarray) -> None:
@@ -107,9 +104,10 @@ class _ParquetWriter:
 
 
 class _NpzWriter:
-    def __init__(self, path: Path, names: Sequence[str]) -> None:
-        self._path, self._names, self._rows = path, list(names), 0
-        self._tmp = tempfile.mkdtemp(prefix=f"{path.name}.npz-", dir=path.parent)
+    def __init__(self, fh: BinaryIO, partial: Path, names: Sequence[str]) -> None:
+        self._fh, self._names, self._rows = fh, list(names), 0
+        # the columns' scratch directory beside the partial file, removed with it
+        self._tmp = tempfile.mkdtemp(prefix=f"{partial.name}.npz-", dir=partial.parent)
         self._files = [open(os.path.join(self._tmp, f"{i}.raw"), "wb") for i in range(len(names))]
 
     def write(self, block: np.ndarray) -> None:
@@ -123,7 +121,7 @@ class _NpzWriter:
                 fh.close()
             header = {"descr": "<f8", "fortran_order": False, "shape": (self._rows,)}
             with zipfile.ZipFile(
-                self._path, "w", compression=zipfile.ZIP_STORED, allowZip64=True
+                self._fh, "w", compression=zipfile.ZIP_STORED, allowZip64=True
             ) as zf:
                 for i, name in enumerate(self._names):
                     with (
@@ -141,52 +139,17 @@ class _NpzWriter:
         shutil.rmtree(self._tmp, ignore_errors=True)
 
 
-def _pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except (PermissionError, OverflowError, ValueError):
-        return True  # another user's process (or not a pid we can judge): leave it
-    return True
-
-
-def _remove_stale_partials(path: Path) -> None:
-    """Remove what a killed (SIGKILL) writer of ``path`` left beside it: exactly
-    ``.<name>.partial-<pid>[-<random>]`` files and their ``....npz-XXXXXXXX`` scratch
-    directories whose process is gone (called before this writer makes its own).  Whether it
-    is gone is judged on this machine (``kill(pid, 0)``): two hosts or containers with their
-    own pid namespaces writing the same output name into one shared directory are not
-    supported (one may take the other's live partial for a dead one's)."""
-    pattern = re.compile(
-        rf"\.{re.escape(path.name)}\.partial-([0-9]+)(?:-[0-9a-f]{{12}})?(\.npz-[A-Za-z0-9_]{{8}})?"
-    )
-    try:
-        entries = list(path.parent.iterdir())
-    except OSError:
-        return
-    for e in entries:
-        m = pattern.fullmatch(e.name)
-        pid = int(m.group(1)) if m else 0
-        # this process's own pid: left by an earlier process that had it (pid reuse)
-        if m is None or (pid != os.getpid() and _pid_alive(pid)):
-            continue
-        try:
-            if m.group(2) and e.is_dir() and not e.is_symlink():
-                shutil.rmtree(e)
-            elif not m.group(2) and not e.is_dir():
-                e.unlink()
-        except OSError:
-            pass
-
-
 class TableWriter:
     """Context manager around one format writer, writing to ``.<name>.partial-<pid>-<random>``
-    beside ``path`` (created exclusively; an unpredictable name) and renaming it to ``path``
-    when closed: an interrupted or failed run (an exception, SIGINT / SIGTERM turned into one
-    by the CLI) removes the partial file and never leaves anything under the final name; a
-    file already there stays untouched until the rename.  What a SIGKILLed writer of the same
-    path left (its process gone) is removed on open."""
+    beside ``path`` (:func:`~flexride_ros.recording.paths.create_partial`: created
+    exclusively, an unpredictable name, written through the descriptor it opened) and
+    publishing it at ``path`` when closed (:meth:`~flexride_ros.recording.paths.Partial.publish`:
+    with ``replace``, the default, a rename over a regular file there; without, a file that
+    appeared meanwhile is refused, ``hint`` says how to replace it): an interrupted or failed
+    run (an exception, SIGINT / SIGTERM turned into one by the CLI) removes the partial file
+    and never leaves anything under the final name; a file already there stays untouched
+    until the rename.  What a SIGKILLed writer of the same path left (its process gone) is
+    removed on open (:func:`~flexride_ros.recording.paths.remove_stale_partials`)."""
 
     def __init__(
         self,
@@ -195,6 +158,9 @@ class TableWriter:
         units: Sequence[str] | None = None,
         digits: int = 9,
         time_digits: int = 12,
+        *,
+        replace: bool = True,
+        hint: str = REPLACE_HINT["cli"],
     ) -> None:
         self.path = Path(path)
         suffix = self.path.suffix.lower()
@@ -204,24 +170,25 @@ class TableWriter:
                 f"{', '.join(SUFFIXES)})"
             )
         self.names = tuple(names)
-        self.partial = self.path.with_name(
-            f".{self.path.name}.partial-{os.getpid()}-{secrets.token_hex(6)}"
-        )
-        _remove_stale_partials(self.path)
-        claim_new_file(self.partial, f"{self.path}: its partial file")  # never a planted link
+        self.replace, self.hint = bool(replace), hint
+        remove_stale_partials(self.path)
+        self._partial = create_partial(self.path, pid=True)
+        self.partial = Path(self._partial.path)
+        self._fh = os.fdopen(self._partial.fd, "wb")
         try:
             if suffix == ".csv":
                 self._w = _CsvWriter(
-                    self.partial,
+                    self._fh,
                     self.names,
                     [time_digits if n == "time" else digits for n in self.names],
                 )
             elif suffix == ".parquet":
-                self._w = _ParquetWriter(self.partial, self.names, units)
+                self._w = _ParquetWriter(self._fh, self.names, units)
             else:
-                self._w = _NpzWriter(self.partial, self.names)
+                self._w = _NpzWriter(self._fh, self.partial, self.names)
         except BaseException:
-            self.partial.unlink(missing_ok=True)
+            self._fh.close()
+            self._partial.discard()
             raise
         self.rows = 0
 
@@ -235,13 +202,11 @@ class TableWriter:
     def close(self) -> None:
         try:
             self._w.close()
-            why = not_replaceable(self.path)  # it may have appeared while the rows were written
-            if why is not None:
-                raise ValueError(f"{self.path} {why}; not replaced (the result is not written)")
-            os.replace(self.partial, self.path)
-        except BaseException:
-            self.partial.unlink(missing_ok=True)
-            raise
+            self._fh.close()
+            self._partial.publish(replace=self.replace, hint=self.hint)
+        finally:
+            self._fh.close()
+            self._partial.discard()
 
     def __enter__(self) -> "TableWriter":
         return self
@@ -256,7 +221,8 @@ class TableWriter:
             else:
                 self._w.close()
         finally:
-            self.partial.unlink(missing_ok=True)
+            self._fh.close()
+            self._partial.discard()
 
 
 def open_table_writer(
