@@ -30,9 +30,11 @@ the bag to ``NAME.torn/`` beside it, see :func:`torn_dir`).
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import re
+import shutil
 import sys
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
@@ -41,7 +43,7 @@ import yaml
 
 from .ament_share import share_dirs
 from .mcap_prefix import LimitedReader, complete_prefix_length
-from .paths import special_kind
+from .paths import NewOutput, create_partial, special_kind
 
 __all__ = [
     "METADATA_VERSION",
@@ -319,15 +321,6 @@ def serialized_metadata(meta: Mapping[str, Any]) -> str:
     return _dump(dict(meta))
 
 
-def temp_beside(path: Path) -> tuple[int, Path]:
-    """A new, exclusively created file in ``path``'s directory under an unpredictable hidden
-    name (``O_EXCL``: a link planted at any name is never followed): ``(fd, its path)``."""
-    import tempfile
-
-    fd, name = tempfile.mkstemp(dir=os.fspath(path.parent), prefix=f".{path.name}.", suffix=".tmp")
-    return fd, Path(name)
-
-
 def replaceable(path: Path) -> str | None:
     """Why ``path`` must not be replaced by a new file (a link, directory, FIFO, device), or
     None when it is absent or a regular file."""
@@ -336,23 +329,16 @@ def replaceable(path: Path) -> str | None:
 
 
 def write_metadata_yaml(bag_dir: str | os.PathLike[str], meta: Mapping[str, Any]) -> Path:
-    """Write ``bag_dir/metadata.yaml`` atomically: a new file of an unpredictable name
-    (:func:`temp_beside`) renamed over it; ValueError if ``metadata.yaml`` is a link, a
-    directory or anything but a regular file (never written through or replaced)."""
+    """Write ``bag_dir/metadata.yaml`` atomically and durably: a new file of an unpredictable
+    name, flushed to disk and renamed over it (:class:`~flexride_ros.recording.paths.NewOutput`
+    with ``replace``: it is rewritten on purpose); ValueError if ``metadata.yaml`` is a link,
+    a directory or anything but a regular file (never written through or replaced)."""
     path = Path(bag_dir) / "metadata.yaml"
     why = replaceable(path)
     if why is not None:
         raise ValueError(f"{why}; not replaced")
-    fd, tmp = temp_beside(path)
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(serialized_metadata(meta))
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    with NewOutput(path, None, replace=True, text=True, fsync=True) as f:
+        f.write(serialized_metadata(meta))
     return path
 
 
@@ -395,8 +381,6 @@ def torn_dir(bag_dir: str | os.PathLike[str]) -> Path:
 def _keep_original(src: Path, keep: Path) -> Path:
     """Move ``src`` into ``keep`` under its own name, or ``name.1``, ``name.2``... if taken
     (a file kept there before is never written over)."""
-    import shutil
-
     dst, i = keep / src.name, 0
     while os.path.lexists(dst):
         i += 1
@@ -406,14 +390,15 @@ def _keep_original(src: Path, keep: Path) -> Path:
 
 
 class _Repair:
-    """The finished copy of a torn storage file, being written (a hidden new file beside it)."""
+    """The finished copy of a torn storage file, being written (a hidden new file beside it,
+    :func:`~flexride_ros.recording.paths.create_partial`)."""
 
     def __init__(self, src: Path, header: Any) -> None:
         import mcap.writer as mw
 
         self.src = src
-        fd, self.tmp = temp_beside(src)
-        self.out = os.fdopen(fd, "wb")
+        self.partial = create_partial(src)
+        self.out = os.fdopen(self.partial.fd, "wb")
         self.ids: dict[tuple[str, int], int] = {}
         self.writer = mw.Writer(
             self.out,
@@ -429,9 +414,13 @@ class _Repair:
         os.fsync(self.out.fileno())
         self.out.close()
 
+    def publish(self) -> None:
+        """Put the finished copy in place of the torn file (moved away before)."""
+        self.partial.publish(replace=True)
+
     def discard(self) -> None:
         self.out.close()
-        self.tmp.unlink(missing_ok=True)
+        self.partial.discard()
 
 
 def _scan(
@@ -597,17 +586,15 @@ def reindex(bag_dir: str | os.PathLike[str]) -> Path:
     for i, r in enumerate(repairs):
         try:
             _keep_original(r.src, keep)
+            r.publish()
         except BaseException:
-            for r2 in repairs[i:]:  # those not moved yet: their files as they were
+            for r2 in repairs[i:]:  # those not put in place yet: their copies removed
                 r2.discard()
             raise
-        os.replace(r.tmp, r.src)
     return write_metadata_yaml(d, meta)
 
 
 def _main(argv: list[str] | None = None) -> int:
-    import argparse
-
     ap = argparse.ArgumentParser(
         prog="python -m flexride_ros.recording.rosbag2",
         description="Rebuild metadata.yaml of a bag from its MCAP storage files.",
