@@ -1,6 +1,7 @@
 """The sim node's outputs beside the topics: MCAP recording, rerun, comfort meter (ROS-free).
 
-:class:`NodeOutputs` checks the output paths, starts the output child process
+:class:`NodeOutputs` stores the node's output settings; its :meth:`~NodeOutputs.open` checks
+the output paths and starts the output child process
 (:class:`~flexride_ros.recording.output_process.OutputProcess`, own interpreter and GIL) or,
 if none can be started, runs the same sinks on an in-process
 :class:`~flexride_ros.recording.output_worker.OutputWorker` thread.  The stepping thread
@@ -17,35 +18,37 @@ file system or a reached file size limit under an output file (rerun's file writ
 that) is seen by a watch thread within :data:`WATCH_PERIOD_S`.
 
 A file is listed in :attr:`NodeOutputs.files` only once :meth:`NodeOutputs.close` has
-verified it finished (:func:`verify_mcap`, :func:`verify_bag_metadata`, :func:`verify_rrd`);
-one that fails is named with the reason in the error (exit code 1).
+verified it finished (:mod:`flexride_ros.recording.verify`); one that fails is named with the
+reason in the error (exit code 1).
 """
 
 from __future__ import annotations
 
 import os
-import re
+import resource
+import socket
+import threading
 from typing import Any, Callable, Mapping
-from urllib.parse import urlparse
 
 import numpy as np
 
-from ..recording.foxglove_live import beyond_loopback, foxglove_spec
+from ..config.node_params import get as node_param
+from ..recording.foxglove_live import beyond_loopback, foxglove_spec, open_foxglove
+from ..recording.output_process import OutputProcess, open_sinks
+from ..recording.output_worker import OutputWorker
 from ..recording.paths import claim_new_file, output_path
+from ..recording.rerun_stream import SERVE_HOST, port_from_url, url_host
+from ..recording.step_messages import CLOCK_RECEIVED, MESSAGE_TOPICS
+from ..recording.verify import verify_record, verify_rrd
+from ..solver.comfort import RunningComfort
+from ..solver.statespace import state_space
 
 #: period of the watch thread's file-system checks (s)
 WATCH_PERIOD_S = 0.25
-#: longest a ``rerun rrd verify`` may take at close: this many s plus 1 s per
-#: :data:`RRD_VERIFY_BYTES_PER_S` bytes of file (it decodes every message: ~80 MB/s after
-#: 0.15 s of start-up here, docs/measurements.md, "Road-topic flood and output checks")
-RRD_VERIFY_TIMEOUT_S = 60.0
-RRD_VERIFY_BYTES_PER_S = 10e6
 
 
 def port_in_use(host: str, port: int) -> str | None:
     """Why ``host:port`` cannot be listened on (e.g. "Address already in use"), or None."""
-    import socket
-
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
         sock.setsockopt(
             socket.SOL_SOCKET, socket.SO_REUSEADDR, 1
@@ -61,8 +64,6 @@ def file_system_problem(path: str) -> str | None:
     """Why writing more to ``path`` must fail now, or None: no free block on its file system
     (the reserved ones count for root, who may use them), or its size at this process's
     RLIMIT_FSIZE."""
-    import resource
-
     d = os.path.dirname(os.path.abspath(path))
     try:
         st = os.statvfs(d)
@@ -81,113 +82,6 @@ def file_system_problem(path: str) -> str | None:
     return None
 
 
-def verify_mcap(path: str, expected: Mapping[str, int] | None = None) -> str | None:
-    """Why the MCAP file ``path`` is not a finished recording, or None: it must end in a
-    footer with a summary holding statistics, and each channel whose topic is in
-    ``expected`` (``{topic: messages written}``) must hold that many messages."""
-    try:
-        from mcap.reader import make_reader
-
-        with open(path, "rb") as f:
-            summary = make_reader(f).get_summary()
-    except Exception as e:  # noqa: BLE001 - mcap raises assorted errors for a truncated file
-        return f"not a finished MCAP file ({type(e).__name__}: {e})"
-    if summary is None or summary.statistics is None:
-        return "not a finished MCAP file (no summary section)"
-    counts = {
-        summary.channels[cid].topic: n
-        for cid, n in summary.statistics.channel_message_counts.items()
-    }
-    for topic, n in (expected or {}).items():
-        if counts.get(topic, 0) != n:
-            return f"{topic} holds {counts.get(topic, 0)} messages, {n} were written"
-    return None
-
-
-def verify_bag_metadata(bag_dir: str) -> str | None:
-    """Why the rosbag2 directory ``bag_dir`` is not complete, or None: ``metadata.yaml``
-    parses, names files that exist, and its message count is that of those files."""
-    import yaml
-
-    meta = os.path.join(bag_dir, "metadata.yaml")
-    try:
-        with open(meta, encoding="utf-8") as fh:
-            info = (yaml.safe_load(fh) or {})["rosbag2_bagfile_information"]
-        files = list(info["relative_file_paths"])
-        declared = int(info["message_count"])
-    except (OSError, ValueError, KeyError, TypeError, yaml.YAMLError) as e:
-        return f"{meta}: not a rosbag2 metadata file ({type(e).__name__}: {e})"
-    total = 0
-    from mcap.reader import make_reader
-
-    for name in files:
-        f = os.path.join(bag_dir, name)
-        why = verify_mcap(f)
-        if why is not None:
-            return f"{f}: {why}"
-        with open(f, "rb") as fh:
-            total += make_reader(fh).get_summary().statistics.message_count
-    if total != declared:
-        return f"{meta}: message_count {declared}, its files hold {total}"
-    return None
-
-
-def rerun_binary() -> str | None:
-    """The ``rerun`` command line tool of this environment (beside the interpreter, else on
-    PATH)."""
-    import shutil
-    import sys
-
-    here = os.path.join(os.path.dirname(sys.executable), "rerun")
-    return here if os.access(here, os.X_OK) else shutil.which("rerun")
-
-
-def verify_rrd(path: str) -> str | None:
-    """Why the .rrd file ``path`` is not finished, or None (``rerun rrd verify``: it decodes
-    every message and checks the footers)."""
-    import subprocess
-
-    exe = rerun_binary()
-    if exe is None:
-        return "cannot verify: no rerun command line tool"
-    try:
-        timeout = RRD_VERIFY_TIMEOUT_S + os.path.getsize(path) / RRD_VERIFY_BYTES_PER_S
-        res = subprocess.run(
-            [exe, "rrd", "verify", path],
-            stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT,
-            text=True,
-            timeout=timeout,
-            stdin=subprocess.DEVNULL,
-        )
-    except (OSError, subprocess.TimeoutExpired) as e:
-        return f"cannot verify: {e}"
-    if res.returncode != 0:
-        lines = [
-            ln.strip()
-            for ln in res.stdout.splitlines()
-            if ln.strip() and "Verification failed" not in ln
-        ]
-        detail = "; ".join(lines).replace(f'"{path}": ', "")
-        return f"rerun rrd verify failed: {detail or f'exit code {res.returncode}'}"
-    return None
-
-
-def verify_record(path: str, expected: Mapping[str, int] | None) -> str | None:
-    """:func:`verify_mcap` for a ``.mcap`` file; for a rosbag2 directory
-    :func:`verify_bag_metadata` and the counts of its one MCAP file."""
-    if not os.path.isdir(path):
-        return verify_mcap(path, expected)
-    why = verify_bag_metadata(path)
-    if why is None:
-        import glob
-
-        mcaps = sorted(glob.glob(os.path.join(glob.escape(path), "*.mcap")))
-        if len(mcaps) == 1:
-            why = verify_mcap(mcaps[0], expected)
-    return why
-
-
 def selected_record_topics(values: Mapping[str, Any], topics: Mapping[str, Any]) -> list[str]:
     """The keys ``record.topics`` selects among the node's ``topics`` (``{key: (fully
     qualified name, ...)}``; its default, or every name of it in any order: all of them, each
@@ -196,9 +90,6 @@ def selected_record_topics(values: Mapping[str, Any], topics: Mapping[str, Any])
     (``bounce``) or the fully qualified name a key resolves to (``/car/bounce``, a remap's
     target).  ValueError naming ``record.topics`` for a name this node does not have, and for
     two keys given that resolve to one name (a bag holds a topic once: choose one)."""
-    from ..config.node_params import get as node_param
-    from ..recording.step_messages import CLOCK_RECEIVED
-
     default = list(node_param("record.topics").default)
     wanted = list(values.get("record.topics", default))
     if CLOCK_RECEIVED in topics:  # on sim time '/clock' is the clock the node receives
@@ -265,8 +156,6 @@ def record_spec(
     ``record.topics`` selects among them: its default records all of them; a name given that
     this node does not have raises ValueError naming ``record.topics``.
     """
-    from ..solver.statespace import state_space
-
     replace = bool(values.get("replace", False))
     path = output_path(values["record.path"], "record.path", replace=replace)
     bag = not (
@@ -349,6 +238,10 @@ def rerun_spec(values: Mapping[str, Any], model: Any, dm: Any) -> dict[str, Any]
 class NodeOutputs:
     """MCAP / rerun / comfort of one node run (see the module docstring).
 
+    The constructor only stores its arguments; :meth:`open` opens the outputs (as
+    ``McapRecorder`` / ``RerunStreamer`` / ``FoxgloveLive`` do), :meth:`start` puts step 0,
+    :meth:`close` finishes and verifies them.
+
     ``values``: the node's parameters; ``comfort``: meter ``accel_cg`` (``comfort.rate_hz`` > 0);
     ``record_topics``: the node's per-step topics for :func:`record_spec` (None: the
     recorder's own relative names and default QoS);
@@ -373,7 +266,7 @@ class NodeOutputs:
         self._n_in = int(n_inputs)
         self._ny = dm.n_outputs
         self._rate_hz = int(rate_hz)
-        self._i_acc = dm.output_names.index("accel_cg")
+        self._i_acc = -1  # accel_cg's column of y, looked up by open()
         self._log_error, self._log_warning = log_error, log_warning
         self.files: list[str] = []
         self.errors: dict[str, str] = {}
@@ -393,14 +286,29 @@ class NodeOutputs:
         self._watch_stop: Any = None
         self._comfort = comfort
         self.foxglove: dict[str, Any] | None = None
-        if values["record.path"]:
-            self._open_record(values, model, dm, actuated, record_topics, rate_hz)
-        if values["rerun.mode"] != "off":
-            self._open_rerun(values, model, dm)
-        self._open_foxglove(values, model, dm, rate_hz)
-        comfort_kw = {"fs_hz": float(rate_hz), "index": self._i_acc} if comfort else None
+        self._model, self._dm, self._actuated = model, dm, actuated
+        self._record_topics = record_topics
+        self._opened = False
+
+    def open(self) -> "NodeOutputs":
+        """Check the output paths, claim the files, check the rerun port, then start the
+        output process (or open the sinks for the fallback thread).  An output that cannot
+        be opened is disabled and reported (``log_error``), not raised.  Returns the outputs.
+        """
+        if self._opened:
+            raise RuntimeError("NodeOutputs was opened already")
+        self._opened = True
+        v, model, dm, rate_hz = self._v, self._model, self._dm, self._rate_hz
+        self._i_acc = dm.output_names.index("accel_cg")
+        if v["record.path"]:
+            self._open_record(v, model, dm, self._actuated, self._record_topics, rate_hz)
+        if v["rerun.mode"] != "off":
+            self._open_rerun(v, model, dm)
+        self._open_foxglove(v, model, dm, rate_hz)
+        comfort_kw = {"fs_hz": float(rate_hz), "index": self._i_acc} if self._comfort else None
         if self.record or self.rerun or comfort_kw or self.foxglove:
             self._start_process(dm.n_outputs, comfort_kw)
+        return self
 
     def _open_record(
         self,
@@ -431,10 +339,8 @@ class NodeOutputs:
                 self.files.append(v["rerun.path"])
             elif v["rerun.mode"] == "serve":
                 # rerun's gRPC server reports a busy port only in its own thread's log
-                from ..recording.rerun_stream import SERVE_HOST, RerunStreamer
-
-                port = RerunStreamer._port_from_url(self.rerun["url"])
-                host = urlparse(re.sub(r"^rerun\+", "", self.rerun["url"])).hostname
+                port = port_from_url(self.rerun["url"])
+                host = url_host(self.rerun["url"])
                 if host and beyond_loopback(host):
                     self._log_warning(
                         f"rerun.url {self.rerun['url']!r}: rerun.mode 'serve' binds "
@@ -471,8 +377,6 @@ class NodeOutputs:
     def _start_process(self, n_outputs: int, comfort_kw: dict[str, Any] | None) -> None:
         """The output process (started now: its ~2 s of imports overlap the rest of the
         node's start), else the same outputs opened here for the fallback worker thread."""
-        from ..recording.output_process import OutputProcess, open_sinks
-
         try:
             self.process = OutputProcess(
                 n_outputs,
@@ -491,8 +395,6 @@ class NodeOutputs:
                 "written by a thread of this process"
             )
             self._sinks, self._closers = open_sinks(self.record, self.rerun, self._failed_at_open)
-            from ..recording.foxglove_live import open_foxglove
-
             open_foxglove(self.foxglove, self._sinks, self._closers, self._failed_at_open)
 
     @property
@@ -516,12 +418,12 @@ class NodeOutputs:
         ``t0_ns=None``: step 0 is put later by :meth:`put_first`, once its stamp is known (the
         node fixes its first deadline after this start-up work, so that none of it makes the
         first steps late)."""
+        if not self._opened:
+            raise RuntimeError("NodeOutputs.start() before open()")
         sinks = dict(self._sinks)
         if self._comfort and self.process is None and publish_comfort is not None:
             sinks["comfort"] = self._comfort_sink(publish_comfort)
         if sinks:
-            from ..recording.output_worker import OutputWorker
-
             self.worker = OutputWorker(
                 self._ny, sinks, n_inputs=self._n_in, on_thread_start=on_worker_start
             )
@@ -531,8 +433,6 @@ class NodeOutputs:
         if t0_ns is not None:
             self.put_first(t0_ns)
         if self._watched() and self._watch is None:
-            import threading
-
             self._watch_stop = threading.Event()
             self._watch = threading.Thread(
                 target=self._watch_main, daemon=True, name="flexride-outputs-watch"
@@ -567,8 +467,6 @@ class NodeOutputs:
     def _comfort_sink(
         self, publish: Callable[[np.ndarray], Any]
     ) -> Callable[[int, list, np.ndarray], None]:
-        from ..solver.comfort import RunningComfort
-
         self.meter = rc = RunningComfort(float(self._rate_hz), "Wk")
         i_acc = self._i_acc
         every = max(1, int(round(self._rate_hz / float(self._v["comfort.rate_hz"]))))
@@ -678,8 +576,6 @@ class NodeOutputs:
         rep = self.process.closed_report if self.process is not None else {}
         if not rep or self.record is None or "topic_names" not in self.record:
             return None
-        from ..recording.step_messages import MESSAGE_TOPICS
-
         rows, messages = int(rep.get("consumed", 0)), dict(rep.get("messages") or {})
         return {
             name: (int(messages.get(key, 0)) if key in MESSAGE_TOPICS else rows)
