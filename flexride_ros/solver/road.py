@@ -24,13 +24,20 @@ Displacement PSD in the **spatial-frequency form** (n in cycles/m, n0 = 0.1
 cycles/m), not the angular form (Omega in rad/m, Omega0 = 1 rad/m):
 ``Gd(n) = Gd(n0) (n / n0)^-2`` (waviness w = 2), one-sided, in m^3 =
 m^2 / (cycles/m). Gd(n0) is the class's **geometric mean** (A: 16e-6 ...
-H: 262144e-6 m^3), not a class bound. The road is a seeded sum of harmonics
-at the FFT frequencies ``n_k = k / length`` inside ``[n_min, n_max]`` (k >= 1: a
-road shorter than ``1 / n_min`` starts at its lowest harmonic ``1 / length``) with
-deterministic amplitudes ``sqrt(2 Gd(n_k) dn)`` and uniform random phases from
-``numpy.random.default_rng(seed)``, synthesized by an inverse real FFT on the
-grid ``x = j dx``. The result is exactly periodic with period ``length``; a
-source built from it wraps periodically, so its duration is unbounded.
+H: 262144e-6 m^3), not a class bound, on the band ``[n_min, n_max]`` (default
+0.01-10 cycles/m: wavelengths of 10 cm to 100 m; the spectral method,
+:mod:`.spectral`, integrates the same band). Two generators follow it:
+
+* without a length, :class:`~.iso8608_stream.Iso8608Stream`: stationary Gaussian noise
+  shaped by a filter, seeded per block of road, without end or period;
+* with ``length``, :class:`Iso8608Profile`: a seeded sum of harmonics at the FFT
+  frequencies ``n_k = k / length`` inside the band (k >= 1: a road shorter than
+  ``1 / n_min`` starts at its lowest harmonic ``1 / length``) with deterministic amplitudes
+  ``sqrt(2 Gd(n_k) dn)`` and uniform random phases from ``numpy.random.default_rng(seed)``,
+  exactly periodic with period ``length`` (a source built from it wraps periodically).
+
+Both are evaluated between their grid points by linear interpolation on a grid of at most
+``1 / (16 n_max)``, so that the road sampled at any step keeps its PSD up to ``n_max``.
 
 The profile classes and the ISO 8608 synthesis live in :mod:`.road_profiles` (re-exported
 here). This module is part of the pure solver package and never imports ROS.
@@ -46,6 +53,7 @@ import numpy as np
 
 from . import roadio
 from .checks import ValidationError, check_road_values
+from .iso8608_stream import Iso8608Stream
 from .road_profiles import (
     ISO8608_GD0,
     ISO8608_N0,
@@ -358,8 +366,11 @@ def make_road_source(kind: str, *, strict: bool = True, **settings: Any) -> Road
 
     Kinds and their settings (defaults in brackets):
 
-    * ``iso8608``: road_class [C], seed [0], length [10000 m], dx [0.05 m],
-      n_min [0.01 cycles/m], n_max [10 cycles/m]. Periodic, unbounded.
+    * ``iso8608``: road_class [C], seed [0], n_min [0.01 cycles/m], n_max [10 cycles/m],
+      length [0: none], dx. Without a length (or 0) the road has no end and no period
+      (:class:`~.iso8608_stream.Iso8608Stream`, dx: its grid, at most 1 / (16 n_max));
+      with one it is the periodic sum of harmonics of that period (:class:`Iso8608Profile`,
+      dx [0.05 m]: the spacing of its samples).
     * ``bump``: height [0.05 m], length [0.5 m], start [1 m] (half sine).
     * ``pothole``: depth [0.05 m], length [0.5 m], start [1 m], shape [rounded|half_sine].
     * ``step``: height [0.05 m], ramp_length [0.5 m], start [1 m].
@@ -415,12 +426,18 @@ def _shape_profile(kind: str, s: _Settings) -> Profile:
         cls = s.text("road_class", "C")
         if cls.upper() not in ISO8608_GD0:
             raise RoadConfigError(f"road.road_class must be one of A-H, got {cls!r}")
+        length = s.number("length", 0.0, nonneg=True)
+        n_min = s.number("n_min", 0.01, positive=True)
+        n_max = s.number("n_max", 10.0, positive=True)
+        if length == 0:  # no length: the road without end
+            dx = s.number("dx", 0.0, nonneg=True)
+            return Iso8608Stream(cls, n_min, n_max, seed=s.integer("seed", 0), dx=dx or None)
         return Iso8608Profile(
             road_class=cls,
-            length=s.number("length", 10_000.0, positive=True),
+            length=s.number("length", positive=True),
             dx=s.number("dx", 0.05, positive=True),
-            n_min=s.number("n_min", 0.01, positive=True),
-            n_max=s.number("n_max", 10.0, positive=True),
+            n_min=n_min,
+            n_max=n_max,
             seed=s.integer("seed", 0),
         )
     if kind == "bump":
