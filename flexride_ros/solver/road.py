@@ -93,6 +93,7 @@ __all__ = [
     "TimeSource",
     "TableSource",
     "make_road_source",
+    "band_note",
     "ROAD_KINDS",
 ]
 
@@ -407,6 +408,25 @@ def make_road_source(kind: str, *, strict: bool = True, **settings: Any) -> Road
     if kind == "table":
         return _table_source(s, duration)
     return _file_source(kind, s, duration)
+
+
+def band_note(source: object, rate_hz: float) -> str | None:
+    """Why a generated ISO 8608 road sampled at ``rate_hz`` cannot carry its band (its top
+    ``speed * n_max`` Hz at or above the Nyquist frequency ``rate_hz / 2``: the road's short
+    wavelengths then alias at the steps), or None."""
+    profile = getattr(source, "profile", None)
+    if not isinstance(profile, (Iso8608Profile, Iso8608Stream)):
+        return None
+    top_hz = source.speed * profile.n_max
+    if top_hz < 0.5 * rate_hz:
+        return None
+    return (
+        f"the ISO 8608 road's band reaches {top_hz:g} Hz at {source.speed:g} m/s (n_max "
+        f"{profile.n_max:g} cycles/m), above the Nyquist frequency of {rate_hz:g} Hz steps "
+        f"({0.5 * rate_hz:g} Hz): its wavelengths under {2 * source.speed / rate_hz:g} m alias; "
+        f"raise the rate above {2 * top_hz:g} Hz or lower road.n_max to "
+        f"{0.5 * rate_hz / source.speed:g}"
+    )
 
 
 def _spatial(s: _Settings, profile: Profile, duration: float | None) -> SpatialSource:

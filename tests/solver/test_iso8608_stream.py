@@ -140,3 +140,15 @@ def test_bad_settings_name_the_setting():
     ]:
         with pytest.raises(ValueError, match=word.replace(".", r"\.")):
             Iso8608Stream(**kwargs)
+
+
+def test_a_rate_that_cannot_carry_the_band_is_named():
+    from flexride_ros.solver.road import band_note
+
+    for length in (None, 2000.0):
+        extra = {} if length is None else {"length": length}
+        src = make_road_source("iso8608", speed=40.0, wheelbase=3.0, **extra)
+        assert band_note(src, 1000.0) is None  # 400 Hz < 500 Hz
+        note = band_note(src, 500.0)  # 400 Hz >= 250 Hz
+        assert "400 Hz" in note and "250 Hz" in note and "road.n_max to 6.25" in note
+    assert band_note(make_road_source("bump", speed=40.0, wheelbase=3.0), 10.0) is None
