@@ -421,7 +421,7 @@ def _add_frf_parser(subparsers) -> None:
     p.add_argument(
         "--omega-max",
         type=_positive_float,
-        help="rad/s (default 2x the highest natural frequency)",
+        help="rad/s (default 1.5x the first natural frequency above 80 Hz, or the highest)",
     )
     p.add_argument(
         "--points",

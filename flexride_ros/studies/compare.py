@@ -14,7 +14,9 @@ from typing import Any
 
 import numpy as np
 
+from flexride_ros.solver.frequencies import natural_frequencies
 from flexride_ros.solver.names import NamedColumns
+from flexride_ros.studies.figures import time_figure
 from flexride_ros.studies.support import (
     EXCITATIONS,
     PAPER_MODES,
@@ -22,14 +24,20 @@ from flexride_ros.studies.support import (
     Study,
     StudyError,
     accel_output,
+    action_window_s,
+    envelope_window_s,
     flexible_counterpart,
+    frf_top_hz,
     model_labels,
     out_dir_path,
     paper_method_quietly,
     progress,
+    psd_segment_samples,
     rigid_counterpart,
     save_figure,
     simulate,
+    vehicle_name,
+    windowed_envelope,
     write_csv,
 )
 
@@ -416,6 +424,7 @@ def compare_study(
     )
     pm, fe = int(paper_modes), int(fem_elements)
     ys, t, u = _run_excitation(excitation, models, summary, T, dt, V, inp, road_kw, pm, fe)
+    look = _look(params, flex)
     _key_numbers(
         summary, ys, keys, outs, t, excitation, omega=omega, L=L, V=V, acc=acc, T=T, dt=dt
     )
@@ -433,10 +442,27 @@ def compare_study(
         acc=acc,
         T=T,
         inp=inp,
+        look=look,
         plot=plot,
         keep_figures=keep_figures,
         replace=replace,
     )
+
+
+@dataclass(frozen=True)
+class _Look:
+    """What the figures of a comparison say about the vehicle: its name (titles) and its
+    lowest natural frequency (Hz: the PSD's resolution and a random road's windows)."""
+
+    vehicle: str
+    lowest_hz: float
+    top_hz: float  #: the top of the PSD's frequency axis (:func:`support.frf_top_hz`)
+
+
+def _look(params, model) -> _Look:
+    """The vehicle's name, lowest natural frequency and :func:`support.frf_top_hz` (Hz)."""
+    f = np.asarray(natural_frequencies(model), dtype=float) / (2 * np.pi)
+    return _Look(vehicle_name(params), float(f[f > 0][0]), frf_top_hz(f))
 
 
 def _write_comparison(
@@ -454,6 +480,7 @@ def _write_comparison(
     acc: str,
     T: float,
     inp: str,
+    look: _Look,
     plot: bool,
     keep_figures: bool,
     replace: bool,
@@ -477,46 +504,18 @@ def _write_comparison(
 
     psd_wanted = excitation == "iso8608" or T >= PSD_MIN_DURATION_S
     psd_cols = (
-        _psd_columns(t, col, keys, acc, summary, excitation)
+        _psd_columns(t, col, keys, acc, summary, look.lowest_hz)
         if psd_wanted and excitation != "impulse"
         else None
     )
     if plot:
-        from flexride_ros.studies.figures import time_figure
-
         shown = outs[:3] if excitation == "impulse" else outs[:4]
-        runs = {key: {o: col(key, o) for o in shown if col(key, o) is not None} for key in keys}
-        title = _time_title(excitation, summary)
-        window = None
-        if psd_cols is not None and T > TIME_WINDOW_S:
-            window = TIME_WINDOW_S
-            title += (
-                f"\nfirst {TIME_WINDOW_S:g} s of the {T:g} s run shown (all of it in the CSV"
-                + (" and the PSD figure)" if psd_cols is not None else ")")
-            )
-        times = [0.0] + (
-            [summary["rear_delay_s"]] if summary.get("rear_delay_s") and inp == "both" else []
-        )
-        emit(
-            "time",
-            time_figure(
-                t,
-                u,
-                runs,
-                labels,
-                shown,
-                title=title,
-                impulse=excitation == "impulse",
-                settle_s=SETTLE_S,
-                window_s=window,
-                impulse_times_s=times,
-            ),
-            out / f"{name}.png",
-        )
+        fig = _time_plot(t, u, col, keys, shown, labels, summary, excitation, inp, look)
+        emit("time", fig, out / f"{name}.png")
         if psd_cols is not None:
             emit(
                 "psd",
-                _psd_plot(psd_cols, keys, labels, acc, summary, excitation),
+                _psd_plot(psd_cols, keys, labels, acc, summary, excitation, look),
                 out / f"{name}_psd.png",
             )
     paths.append(write_csv(out / f"{name}.csv", cols, replace))
@@ -527,36 +526,85 @@ def _write_comparison(
 
 #: runs at least this long (s) also get the PSD figure (a time plot of them is a solid band)
 PSD_MIN_DURATION_S = 60.0
-#: with a PSD figure, the time figure shows at most this many seconds from the start (the CSV
-#: and the PSD hold the whole run)
-TIME_WINDOW_S = 10.0
 
 
-def _psd_columns(t, col, keys, acc, summary, excitation) -> dict[str, np.ndarray]:
+def _time_plot(t, u, col, keys, shown, labels, summary, excitation, inp, look):
+    """The time figure (:func:`figures.time_figure`) of a comparison: the range from the first
+    input to where the responses have settled; a random road as RMS and peak in windows."""
+    runs = {key: {o: col(key, o) for o in shown if col(key, o) is not None} for key in keys}
+    title = f"{_time_title(excitation, summary)}\n{look.vehicle}"
+    times = [0.0] + (
+        [summary["rear_delay_s"]] if summary.get("rear_delay_s") and inp == "both" else []
+    )
+    envelope_s = None
+    if excitation == "iso8608":
+        envelope_s = envelope_window_s(look.lowest_hz, float(t[-1] - t[0]))
+        runs = {
+            key: {o: windowed_envelope(t, y, envelope_s) for o, y in d.items()}
+            for key, d in runs.items()
+        }
+        xlim = (float(t[0]), float(t[-1]))
+        title += f"; the whole {t[-1] - t[0]:g} s run, as RMS and peak in windows"
+    else:
+        impulse = excitation == "impulse"
+        curves = [y for d in runs.values() for y in d.values()]
+        xlim = action_window_s(
+            t,
+            u,
+            curves,
+            start_s=0.0 if impulse else None,
+            settled_from_s=max(times) + SETTLE_S if impulse else None,
+        )
+        if xlim[1] < t[-1] - 1e-9 or xlim[0] > t[0] + 1e-9:
+            title += (
+                f"; {xlim[0]:.2f}-{xlim[1]:.2f} s shown (first input to settled) of the "
+                f"{t[-1] - t[0]:g} s run"
+            )
+    return time_figure(
+        t,
+        u,
+        runs,
+        labels,
+        shown,
+        title=title,
+        xlim=xlim,
+        impulse=excitation == "impulse",
+        settle_s=SETTLE_S,
+        impulse_times_s=times,
+        envelope_s=envelope_s,
+    )
+
+
+def _psd_columns(t, col, keys, acc, summary, lowest_hz: float) -> dict[str, np.ndarray]:
     """Welch PSDs (:func:`figures.welch_psd`) of the body and pitch accelerations of each model
     after ``comfort_discard_s`` (the comfort metrics' start-up cut): ``frequency_hz`` and
-    ``<model>_<output>_psd`` ((m/s²)²/Hz, (rad/s²)²/Hz)."""
+    ``<model>_<output>_psd`` ((m/s²)²/Hz, (rad/s²)²/Hz). Segments of
+    :func:`support.psd_segment_samples`: the lowest natural frequency ``lowest_hz`` resolved."""
     from flexride_ros.studies.figures import welch_psd
 
     dt = float(t[1] - t[0])
     discard = summary.get("comfort_discard_s", min(1.0, 0.2 * float(t[-1])))
     summary.setdefault("comfort_discard_s", discard)
     sel = t >= t[0] + discard - 1e-12
+    nseg = psd_segment_samples(1.0 / dt, lowest_hz, int(np.count_nonzero(sel)))
     cols: dict[str, np.ndarray] = {}
     for key in keys:
         for o in (acc, "pitch_acceleration"):
             c = col(key, o)
             if c is None:
                 continue
-            f, p, nper = welch_psd(c[sel], 1.0 / dt)
+            f, p, nper = welch_psd(c[sel], 1.0 / dt, nseg)
             cols.setdefault("frequency_hz", f)
             cols[f"{key}_{o}_psd"] = p
             summary["psd_segment_samples"] = nper
     summary["psd_discard_s"] = discard
+    summary["psd_lowest_mode_hz"] = lowest_hz
+    n = int(np.count_nonzero(sel))
+    summary["psd_segments"] = max(1, (n - nseg) // (nseg // 2) + 1)
     return cols
 
 
-def _psd_plot(cols, keys, labels, acc, summary, excitation):
+def _psd_plot(cols, keys, labels, acc, summary, excitation, look):
     from flexride_ros.studies.figures import psd_figure
 
     psds = {
@@ -579,8 +627,10 @@ def _psd_plot(cols, keys, labels, acc, summary, excitation):
     df = float(cols["frequency_hz"][1])
     title = (
         f"Acceleration spectra, {_time_title(excitation, summary).split(': ', 1)[1]}\n"
+        f"{look.vehicle}\n"
         f"Welch, Hann, {summary['psd_segment_samples']} samples per segment "
-        f"(Δf = {df:.3g} Hz), 50 % overlap, "
+        f"(Δf = {df:.3g} Hz = 1/{look.lowest_hz / df:.3g} of the lowest mode, "
+        f"{look.lowest_hz:.3g} Hz), {summary['psd_segments']} segments, 50 % overlap, "
         f"first {summary['psd_discard_s']:g} s left out\n"
         f"accelerations as output at dt = {summary['dt_s']:g} s "
         f"(model.acceleration_output: {summary['acceleration_output']})"
@@ -592,6 +642,7 @@ def _psd_plot(cols, keys, labels, acc, summary, excitation):
         [(acc, "Wk", "m/s²"), ("pitch_acceleration", "We", "rad/s²")],
         title=title,
         a_w=a_w,
+        f_max_hz=look.top_hz,
     )
 
 

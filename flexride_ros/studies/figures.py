@@ -20,7 +20,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from flexride_ros.studies.support import pyplot
+from flexride_ros.studies.support import Envelope, pyplot
 
 __all__ = [
     "STYLES",
@@ -63,20 +63,26 @@ def wrapped_phase_deg(x: np.ndarray, H: np.ndarray) -> tuple[np.ndarray, np.ndar
     return np.insert(x, jumps, np.nan), np.insert(p, jumps, np.nan)
 
 
-def welch_psd(x: np.ndarray, fs_hz: float) -> tuple[np.ndarray, np.ndarray, int]:
+def welch_psd(
+    x: np.ndarray, fs_hz: float, nperseg: int | None = None
+) -> tuple[np.ndarray, np.ndarray, int]:
     """One-sided Welch PSD of ``x`` (Hann window, 50 % overlap, each segment's mean removed).
 
-    Segment length: the largest power of two giving at least 8 averaged segments, at most
-    about 8 s (0.12 Hz resolution) and at least 16 samples. Returns ``(f_hz, psd, nperseg)``;
-    ``sum(psd) * fs / nperseg`` is the mean over the segments of their window-weighted
-    variance (Parseval).
+    Segment length: ``nperseg`` samples when given (at most ``x.size``; e.g.
+    :func:`support.psd_segment_samples`, from the lowest natural frequency); else the largest
+    power of two giving at least 8 averaged segments, at most about 8 s (0.12 Hz resolution)
+    and at least 16 samples. Returns ``(f_hz, psd, nperseg)``; ``sum(psd) * fs / nperseg`` is
+    the mean over the segments of their window-weighted variance (Parseval).
     """
     import scipy.signal
 
     x = np.asarray(x, dtype=float)
     n = x.size
-    nper = 2 ** int(np.floor(np.log2(max(2 * n / 9, 16))))
-    nper = int(min(nper, 2 ** int(round(np.log2(8 * fs_hz))), n))
+    if nperseg is not None:
+        nper = int(min(max(int(nperseg), 16), n))
+    else:
+        nper = 2 ** int(np.floor(np.log2(max(2 * n / 9, 16))))
+        nper = int(min(nper, 2 ** int(round(np.log2(8 * fs_hz))), n))
     f, p = scipy.signal.welch(
         x,
         fs=fs_hz,
@@ -328,23 +334,35 @@ TIME_TITLES = {
 }
 
 
-def _road_axis(fig, cell, ref, t: np.ndarray, u: np.ndarray):
-    """The road-input row of :func:`time_figure`: both wheels' elevations, in mm."""
-    ax = fig.add_subplot(cell, sharex=ref)
-    ax.set_label("road")
-    ax.plot(t, u[:, 0] * 1e3, color="0.25", lw=1.1, label="road under the front wheel")
+def _road_panel(ax, t: np.ndarray, u: np.ndarray, *, front_only: bool = False) -> None:
+    """The road-input row of :func:`time_figure`: both wheels' elevations, in mm (a long
+    random road: the front one only, thin, the rear being the same later)."""
+    if front_only:
+        ax.plot(
+            t,
+            u[:, 0] * 1e3,
+            color="0.25",
+            lw=0.5,
+            label="road under the front wheel (the rear one is the same, delayed by "
+            "wheelbase / speed)",
+        )
+        ax.set_title("road input", fontsize=9.5, loc="left")
+        ax.set_ylabel("elevation (mm)", fontsize=9)
+        ax.grid(color="0.9", lw=0.6)
+        return
+    ax.plot(t, u[:, 0] * 1e3, color="0.2", lw=1.1, label="road under the front wheel", zorder=3)
     ax.plot(
         t,
         u[:, 1] * 1e3,
-        color="0.55",
-        lw=1.1,
-        ls="--",
-        label="road under the rear wheel (delayed by L/V)",
+        color="0.5",
+        lw=1.6,
+        ls=(0, (4, 2)),
+        label="road under the rear wheel (the front's, delayed by wheelbase / speed)",
+        zorder=2,
     )
-    ax.set_title("road input", fontsize=10, loc="left")
-    ax.set_ylabel("elevation (mm)")
+    ax.set_title("road input", fontsize=9.5, loc="left")
+    ax.set_ylabel("elevation (mm)", fontsize=9)
     ax.grid(color="0.9", lw=0.6)
-    return ax
 
 
 def _accel_peaks_note(ax, runs, o: str, drawn: Sequence[str], k: float, unit: str) -> None:
@@ -359,6 +377,7 @@ def _accel_peaks_note(ax, runs, o: str, drawn: Sequence[str], k: float, unit: st
         va="top",
         fontsize=7,
         color="0.25",
+        zorder=10,
         bbox=dict(facecolor="white", edgecolor="none", alpha=0.8, pad=1.5),
     )
 
@@ -402,17 +421,88 @@ def _impulse_ylim(
             )
 
 
-def _finish_time_figure(fig, axes, ref, ncol: int, t: np.ndarray, title: str) -> None:
-    """Time labels on the bottom row only, the x range, the legend below and the title."""
-    for ax in axes:
-        ax.tick_params(labelbottom=False)
-    bottom = [ax for ax in axes if ax.get_label() == "road"] or axes[-ncol:]
-    for ax in bottom:
-        ax.tick_params(labelbottom=True)
-        ax.set_xlabel("time (s)")
-    if t.size > 1:
-        ref.set_xlim(t[0], t[-1])
+def _time_grid(fig, rows: Sequence[str], columns: Sequence[str]) -> tuple[list, Any]:
+    """One axes per row and column, all on ONE shared time axis (``sharex``) and of the same
+    width; the road row (``"road"``) the lowest and flatter. Returns ``([(ax, kind, row)],
+    ref)`` with ``kind`` the column (``"time"``, ``"paper"``); the axes are labelled
+    ``"<kind>:<row>"`` (``"road"`` in the first column, ``"road:paper"`` in the second)."""
+    ratios = [0.75 if o == "road" else 1.0 for o in rows]
+    gs = fig.add_gridspec(len(rows), len(columns), height_ratios=ratios)
+    ref, cells = None, []
+    for r, o in enumerate(rows):
+        for c, kind in enumerate(columns):
+            ax = fig.add_subplot(gs[r, c], sharex=ref)
+            ref = ref or ax
+            if o == "road":
+                ax.set_label("road" if c == 0 else f"road:{kind}")
+            else:
+                ax.set_label(f"{kind}:{o}")
+            cells.append((ax, kind, o))
+    return cells, ref
+
+
+def _curve_style(key: str, o: str, runs) -> dict[str, Any]:
+    """A model's line style on a time panel: the coupled model dashed over the FEM; the rigid
+    model on top of the flexible one in an acceleration (small beside the bending-driven
+    one), with the flexible one thinned so both show."""
+    st = _style(key, dashed=key == "flexible" and o in runs.get("fem", {}))
+    if o.startswith("accel") and key in ("rigid", "paper_rigid"):
+        st.update(zorder=5, lw=max(st["lw"], 2.2))
+    if o.startswith("accel") and key in ("flexible", "paper_per_mode"):
+        st.update(lw=0.7, alpha=0.85)
+    return st
+
+
+def _panel_curves(ax, t, kind: str, o: str, keys, runs, labels, k: float) -> list[str]:
+    """Draw the models of ``keys`` for output ``o`` on ``ax`` (the paper's column also the
+    coupled flexible model thin grey, for reference); returns the keys drawn."""
+    if kind == "paper" and o in runs.get("flexible", {}):
+        ref = runs["flexible"][o]
+        x, y = (ref.t, ref.rms) if isinstance(ref, Envelope) else (t, ref)
+        ax.plot(
+            x,
+            y * k,
+            color="0.6",
+            lw=0.8,
+            zorder=1,
+            label="coupled flexible model (reference, thin grey)",
+            gid="flexible",
+        )
+    drawn = []
+    for key in keys:
+        y = runs[key].get(o)
+        if y is None or (key in ("rigid", "paper_rigid") and o == "deflection_mid"):
+            continue
+        st = _curve_style(key, o, runs)
+        if isinstance(y, Envelope):  # the RMS in the model's style, the peak thin dotted
+            ax.plot(y.t, y.rms * k, label=labels[key], gid=key, drawstyle="steps-mid", **st)
+            st.update(lw=min(st["lw"], 1.2), ls=(0, (1.0, 1.3)), alpha=1.0)
+            ax.plot(y.t, y.peak * k, gid=f"{key}:peak", drawstyle="steps-mid", **st)
+        else:
+            ax.plot(t, y * k, label=labels[key], gid=key, **st)
+        drawn.append(key)
+    return drawn
+
+
+def _finish_time_figure(fig, cells, ref, xlim, title: str, envelope_s: float | None) -> None:
+    """Time tick labels and a "time (s)" label on the bottom row only, the x range, the legend
+    below and the title."""
+    bottom = max(ax.get_subplotspec().rowspan.start for ax, _, _ in cells)
+    for ax, _, _ in cells:
+        last = ax.get_subplotspec().rowspan.start == bottom
+        ax.tick_params(labelbottom=last)
+        if last:
+            ax.set_xlabel("time (s)")
+    ref.set_xlim(*xlim)
+    axes = [ax for ax, _, _ in cells]
     handles, labs = _collect_legend(axes)
+    if envelope_s is not None:
+        from matplotlib.lines import Line2D
+
+        handles.append(Line2D([], [], color="0.3", lw=1.2, drawstyle="steps-mid"))
+        labs.append(f"steps in the model's style: RMS in each {envelope_s:.2g} s window")
+        handles.append(Line2D([], [], color="0.3", lw=1.0, ls=(0, (1.0, 1.3))))
+        labs.append("thin dotted, same colour: largest |value| in each window")
     _legend_below(fig, handles, labs, ncol=2)
     fig.suptitle(title, fontsize=10)
 
@@ -420,93 +510,62 @@ def _finish_time_figure(fig, axes, ref, ncol: int, t: np.ndarray, title: str) ->
 def time_figure(
     t: np.ndarray,
     u: np.ndarray | None,
-    runs: Mapping[str, Mapping[str, np.ndarray]],
+    runs: Mapping[str, Mapping[str, Any]],
     labels: Mapping[str, str],
     outputs: Sequence[str],
     *,
     title: str,
+    xlim: tuple[float, float] | None = None,
     impulse: bool = False,
     settle_s: float = 0.0,
-    window_s: float | None = None,
     impulse_times_s: Sequence[float] = (0.0,),
+    envelope_s: float | None = None,
 ):
-    """One row per output (and the road input last): the correct models (FEM reference,
-    coupled flexible, rigid) on the left; with the paper's method in ``runs``, its curves on
-    a right-hand column with their own y axes (the coupled flexible model drawn thin grey
-    there for reference), so they do not flatten the others. ``runs[model][output]``: arrays
-    on ``t``. For an impulse the y axes of bounce and pitch are scaled on the response after
-    ``settle_s`` of each impulse at ``impulse_times_s`` (the Dirac excites every bending mode: the
-    peaks just after it are off scale and printed instead). ``window_s``:
-    draw only the first ``window_s`` seconds (a long run at 1 kHz is a solid band)."""
+    """One row per output and the road input at the bottom, all panels on ONE time axis:
+    the correct models (FEM reference, coupled flexible, rigid) on the left; with the paper's
+    method in ``runs``, its curves on a right-hand column with their own y axes (the coupled
+    flexible model thin grey there for reference) and the road under that column too.
+
+    ``runs[model][output]``: an array on ``t``, or an :class:`~support.Envelope` (a random
+    road: RMS and peak in windows of ``envelope_s``, drawn instead of the signal). ``xlim``:
+    the time range shown (default all of ``t``). For an impulse the y axes of bounce and
+    pitch are scaled on the response after ``settle_s`` of each impulse at
+    ``impulse_times_s`` (the Dirac excites every bending mode: the peaks just after it are
+    off scale and printed instead)."""
     plt = pyplot()
-    if window_s is not None and t.size and t[-1] - t[0] > window_s:
-        keep = t <= t[0] + window_s
-        t, u = t[keep], (None if u is None else u[keep])
-        runs = {k: {o: y[keep] for o, y in d.items()} for k, d in runs.items()}
     paper = [k for k in PAPER_KEYS if k in runs]
     correct = [k for k in ("fem", "rigid", "flexible") if k in runs]
-    ncol = 2 if paper else 1
+    columns = ["time", "paper"] if paper else ["time"]
     rows = list(outputs) + ([] if u is None else ["road"])
-    fig = plt.figure(
-        figsize=(13.0 if paper else 9.0, 2.35 * len(rows) + 1.6), layout="constrained"
-    )
-    gs = fig.add_gridspec(len(rows), ncol)
+    fig = plt.figure(figsize=(13.0 if paper else 9.0, 2.3 * len(rows) + 1.9), layout="constrained")
+    cells, ref = _time_grid(fig, rows, columns)
     scales = _IMPULSE_SCALE if impulse else _TIME_SCALE
-    ref = None
-    axes = []
-    for r, o in enumerate(rows):
+    what = {"time": "correct models", "paper": "the paper's method (errors)"}
+    for ax, kind, o in cells:
         if o == "road":
-            axes.append(_road_axis(fig, gs[r, :], ref, t, u))
+            _road_panel(ax, t, u, front_only=envelope_s is not None)
             continue
         k, unit = scales.get(o, (1.0, ""))
-        cols = [("time", correct, "correct models")] + (
-            [("paper", paper, "the paper's method (errors)")] if paper else []
+        keys = paper if kind == "paper" else correct
+        drawn = _panel_curves(ax, t, kind, o, keys, runs, labels, k)
+        raw = envelope_s is None
+        if o.startswith("accel") and drawn and raw:
+            _accel_peaks_note(ax, runs, o, drawn, k, unit)
+        none = o == "deflection_mid" and kind == "time" and "rigid" in correct
+        ax.set_title(
+            f"{TIME_TITLES.get(o, o)}: {what[kind]}"
+            + (" (the rigid model has none)" if none else ""),
+            fontsize=9.5,
+            loc="left",
         )
-        for c, (kind, keys, what) in enumerate(cols):
-            ax = fig.add_subplot(gs[r, c], sharex=ref)
-            ref = ref or ax
-            ax.set_label(f"{kind}:{o}")
-            axes.append(ax)
-            drawn = []
-            if kind == "paper" and o in runs.get("flexible", {}):
-                ax.plot(
-                    t,
-                    runs["flexible"][o] * k,
-                    color="0.6",
-                    lw=0.8,
-                    zorder=1,
-                    label="coupled flexible model (reference, thin grey)",
-                    gid="flexible",
-                )
-            for key in keys:
-                y = runs[key].get(o)
-                if y is None or (key in ("rigid", "paper_rigid") and o == "deflection_mid"):
-                    continue
-                st = _style(key, dashed=key == "flexible" and o in runs.get("fem", {}))
-                if key == "rigid" and o.startswith("accel"):
-                    st["zorder"] = (
-                        5  # small next to the bending-driven flexible curve: drawn on top
-                    )
-                ax.plot(t, y * k, label=labels[key], gid=key, **st)
-                drawn.append(key)
-            if o.startswith("accel") and drawn:
-                _accel_peaks_note(ax, runs, o, drawn, k, unit)
-            ax.set_title(f"{TIME_TITLES.get(o, o)}: {what}", fontsize=9.5, loc="left")
-            ax.set_ylabel(unit, fontsize=9)
-            ax.grid(color="0.9", lw=0.6)
-            if o == "deflection_mid" and kind == "time" and "rigid" in keys:
-                ax.text(
-                    0.99,
-                    0.04,
-                    "rigid model: no bending deflection",
-                    transform=ax.transAxes,
-                    ha="right",
-                    fontsize=7,
-                    color="#b2182b",
-                )
-            if impulse and o in ("bounce", "pitch"):
-                _impulse_ylim(ax, t, runs, o, drawn, k, settle_s, impulse_times_s)
-    _finish_time_figure(fig, axes, ref, ncol, t, title)
+        ax.set_ylabel(unit if raw else f"{unit} (RMS, peak)", fontsize=9)
+        ax.grid(color="0.9", lw=0.6)
+        if not raw:
+            ax.set_ylim(bottom=0.0)
+        if impulse and o in ("bounce", "pitch"):
+            _impulse_ylim(ax, t, runs, o, drawn, k, settle_s, impulse_times_s)
+    xl = xlim if xlim is not None else (float(t[0]), float(t[-1]))
+    _finish_time_figure(fig, cells, ref, xl, title, envelope_s)
     return fig
 
 
@@ -546,17 +605,21 @@ def psd_figure(
     *,
     title: str,
     a_w: Mapping[str, Mapping[str, float]] | None = None,
+    f_max_hz: float | None = None,
 ):
     """Log-log Welch PSDs: a top panel with the ISO 2631-1 weightings' gains |W(f)| and one
     panel per ``(output, weighting, unit)`` in ``outputs`` with each model's PSD (solid) and its
     weighted PSD ``|W(f)|^2 S(f)`` (thin, same colour; its integral over 0.5-80 Hz is a_w^2).
     The evaluation band 0.5-80 Hz is shaded light, Wk's 4-8 Hz most-sensitive region darker.
-    ``a_w[model][output]``: the time-domain a_w, quoted in the legend."""
+    ``a_w[model][output]``: the time-domain a_w, quoted in the legend. ``f_max_hz``: the top of
+    the frequency axis (default the Nyquist frequency; e.g. :func:`support.frf_top_hz`)."""
     from flexride_ros.solver.weighting import EVALUATION_BAND_HZ, weighting_response
 
     plt = pyplot()
     f = np.asarray(f_hz, dtype=float)
     pos = f > 0
+    top_hz = float(f[-1]) if f_max_hz is None else min(float(f_max_hz), float(f[-1]))
+    shown = pos & (f <= top_hz)
     fig = plt.figure(figsize=(10.5, 2.2 + 3.4 * len(outputs) + 1.4), layout="constrained")
     gs = fig.add_gridspec(1 + len(outputs), 1, height_ratios=[0.75] + [1.5] * len(outputs))
     axw, fw = _weighting_panel(fig, gs[0], f, pos, outputs)
@@ -591,7 +654,7 @@ def psd_figure(
                 ls=(0, (3, 1.5)),
                 zorder=st.get("zorder", 2) + 1,
             )
-            top = max(top, float(np.max(d[o][pos])))
+            top = max(top, float(np.max(d[o][shown])))
         ax.plot(
             [],
             [],
@@ -614,7 +677,7 @@ def psd_figure(
         ax.tick_params(labelbottom=False)
     axes[-1].tick_params(labelbottom=True)
     axes[-1].set_xlabel("frequency f (Hz)")
-    axw.set_xlim(fw[0], f[-1])
+    axw.set_xlim(fw[0], top_hz)
     handles, labs = _collect_legend(axes)
     from matplotlib.patches import Patch
 

@@ -30,6 +30,7 @@ import numpy as np
 
 from ..recording.paths import NewOutput, check_new_output
 from . import toolkit as studies
+from .support import psd_run_s
 
 __all__ = ["build_report", "PAPER_TABLE1", "PAPER_TABLE2"]
 
@@ -45,6 +46,8 @@ PAPER_TABLE2 = {
     "experiment": (69.12, 182.20, 314.11, 552.34),
 }
 N_TABLE_MODES = 4
+#: the start-up the ISO road's comfort metrics and PSDs leave out (s; compare's default)
+ISO_DISCARD_S = 1.0
 
 
 def _same_vehicle(a, b) -> bool:
@@ -188,7 +191,7 @@ def run_studies(d: ReportData, fig_dir: Path, replace: bool, step: Callable[[str
         params, "sine", fig_dir, paper=True, name="fig7_sine", replace=replace
     )
     step("sine")
-    # up to 3x the 4th natural frequency (the paper's four modes): the kHz modes of the
+    # up to a bit above the modes of the ride band (support.frf_top_hz): the kHz modes of the
     # default model would crowd the ride range into a corner of the figure
     d.frf = studies.frf_study(
         params,
@@ -196,7 +199,6 @@ def run_studies(d: ReportData, fig_dir: Path, replace: bool, step: Callable[[str
         paper=True,
         points=300 if quick else 1500,
         name="fig8_frf",
-        omega_max=3.0 * float(d.w_an[N_TABLE_MODES - 1]),
         replace=replace,
     )
     step("frf")
@@ -210,13 +212,14 @@ def run_studies(d: ReportData, fig_dir: Path, replace: bool, step: Callable[[str
         replace=replace,
     )
     step("bump")
-    # quick: 12 s (11 s after the comfort cut) so that the PSD resolves the body modes (0.5 Hz
-    # bins)
+    # long enough for Welch segments that resolve the lowest mode, averaged 8 times (quick)
+    # or 24 times
+    lowest_hz = float(d.w_sys[0]) / (2 * np.pi)
     d.iso = studies.compare_study(
         params,
         "iso8608",
         fig_dir,
-        duration=12.0 if quick else 20.0,
+        duration=psd_run_s(lowest_hz, ISO_DISCARD_S, segments=8 if quick else 24),
         name="iso8608",
         replace=replace,
     )

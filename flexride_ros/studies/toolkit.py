@@ -40,12 +40,14 @@ from flexride_ros.studies.support import (
     StudyError,
     accel_output,
     flexible_counterpart,
+    frf_top_hz,
     model_labels,
     out_dir_path,
     paper_method_quietly,
     pyplot,
     rigid_counterpart,
     save_figure,
+    vehicle_name,
     write_csv,
 )
 
@@ -390,7 +392,11 @@ def _frf_omega(frequencies_hz, omega_min, omega_max, points, w_nat, systems, tau
         if f_given.size == 0 or not np.all(np.isfinite(f_given) & (f_given > 0)):
             raise StudyError("--frequencies-hz: every frequency must be a finite number > 0 Hz")
         return 2 * np.pi * f_given, f_given, comb_limit
-    wmax = float(omega_max) if omega_max is not None else max(2.0 * float(w_nat[-1]), 100.0)
+    wmax = (
+        float(omega_max)
+        if omega_max is not None
+        else 2 * np.pi * frf_top_hz(np.asarray(w_nat) / (2 * np.pi))
+    )
     wmin = float(omega_min)
     if not (0 < wmin < wmax):
         raise StudyError(f"need 0 < omega_min < omega_max, got {wmin:g}, {wmax:g} rad/s")
@@ -446,6 +452,7 @@ def _frf_plot(
     axis,
     comb_limit,
     given: bool,
+    vehicle: str,
 ):
     """The FRF figure (:func:`figures.frf_figure`) of the results, in ascending frequency."""
     from flexride_ros.studies.figures import frf_figure
@@ -461,7 +468,7 @@ def _frf_plot(
         ),
     }
     title = (
-        f"Frequency response to a unit road displacement {where[input]}\n"
+        f"Frequency response to a unit road displacement {where[input]}\n{vehicle}; "
         "H(jω) = (K − ω²M + jωC)⁻¹(K_in + jωC_in) evaluated directly (cf. paper Fig. 8)"
     )
 
@@ -550,7 +557,8 @@ def frf_study(
     Computed directly from ``H(jw) = (K - w^2 M + j w C)^-1 (K_in + j w C_in)``
     (:func:`analysis.frf`, model.md §8.4). Frequencies: exactly ``frequencies_hz`` (Hz, in the
     order given, nothing added) when given; else :func:`frf_grid` from ``omega_min`` to
-    ``omega_max`` rad/s (default 2x the highest natural frequency of the flexible model).
+    ``omega_max`` rad/s (default :func:`support.frf_top_hz` of the flexible model's natural
+    frequencies: 1.5x the highest mode in the ride band, 0-80 Hz, or the first one above it).
     ``input``: ``front`` (default: a unit road displacement under the front wheel only),
     ``rear``, or ``both`` (rear = front delayed by wheelbase / ``speed``; in phase without
     ``speed``). ``paper=True`` overlays the paper's per-mode sum and its Table 3 rigid inertia,
@@ -613,6 +621,7 @@ def frf_study(
             axis=axis,
             comb_limit=comb_limit,
             given=frequencies_hz is not None,
+            vehicle=vehicle_name(params),
         )
         if keep_figures:
             figs["frf"] = fig

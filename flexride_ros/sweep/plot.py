@@ -12,8 +12,11 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import yaml
 
 from flexride_ros.recording.paths import NewOutput
+from flexride_ros.solver.params import PRESETS
+from flexride_ros.studies.support import wheels_text
 
 from .metrics import metric_unit
 
@@ -60,6 +63,30 @@ def _frame(table, spec):
     return {k: np.asarray(v) for k, v in frame.items()}, keys
 
 
+def vehicle_text(spec) -> str:
+    """The swept vehicle in words: its base (preset or params file) and its wheels (from the
+    cases' parameters; "swept" when the spec varies them), e.g. ``"base paper, 40 kg wheels on
+    200 kN/m tyres"``."""
+    try:
+        base = (yaml.safe_load(spec.text) or {}).get("base", "paper")
+    except yaml.YAMLError:
+        base = "?"
+    if any(k.startswith("wheels.") for k in spec.keys):
+        wheels = "wheels swept"
+    elif spec.cases:
+        f = spec.cases[0].flat
+        wheels = wheels_text(
+            float(f.get("wheels.front.mass", 0.0)),
+            float(f.get("wheels.front.tyre_stiffness", 0.0)),
+            float(f.get("wheels.rear.mass", 0.0)),
+            float(f.get("wheels.rear.tyre_stiffness", 0.0)),
+        )
+    else:
+        wheels = ""
+    kind = "preset" if base in PRESETS else "params file"
+    return f"{kind} {base}" + (f", {wheels}" if wheels else "")
+
+
 def plot_kind(spec) -> str:
     """The plot a spec makes (``pareto`` or ``heatmap``); ValueError if it can make none."""
     kind = spec.plot.get("kind") if spec.plot else None
@@ -104,7 +131,8 @@ def plot_results(results_path, out_png, spec, replace: bool = False) -> Path:
         _heatmap(ax, fig, frame, x, y, metric, spec.design)
     n_fail = sum(e is not None for e in table.column("error").to_pylist())
     title = f"{Path(spec.path).name}: {table.num_rows} cases, method {spec.method}"
-    ax.set_title(title + (f" ({n_fail} failed, not shown)" if n_fail else ""), fontsize=10)
+    title += f" ({n_fail} failed, not shown)" if n_fail else ""
+    ax.set_title(f"{title}\n{vehicle_text(spec)}", fontsize=10)
     out = Path(out_png)
     with NewOutput(out, "--plot", replace=replace) as fh:
         fig.savefig(fh, dpi=130, format=out.suffix.lstrip(".").lower())
