@@ -107,16 +107,32 @@ def plot_results(results_path, out_png, spec, replace: bool = False) -> Path:
     """Draw the spec's plot (``spec.plot``, default pareto or else a heat map) into ``out_png``,
     a new file (an existing one is refused unless ``replace``:
     :class:`~flexride_ros.recording.paths.NewOutput`)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     from .store import read_results
 
     table = read_results(results_path)
     if table is None or table.num_rows == 0:
         raise ValueError(f"{results_path}: no results to plot")
+    fig = results_figure(table, spec)
+    out = Path(out_png)
+    with NewOutput(out, "--plot", replace=replace) as fh:
+        fig.savefig(fh, dpi=130, format=out.suffix.lstrip(".").lower())
+    _pyplot().close(fig)
+    return out
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def results_figure(table, spec):
+    """The Figure of a results table (:func:`plot_kind` of ``spec``), titled with the spec,
+    its case count and method, and the vehicle (:func:`vehicle_text`)."""
+    plt = _pyplot()
     frame, keys = _frame(table, spec)
     if frame["speed_mps"].size == 0:
         raise ValueError("every case failed: nothing to plot")
@@ -133,11 +149,7 @@ def plot_results(results_path, out_png, spec, replace: bool = False) -> Path:
     title = f"{Path(spec.path).name}: {table.num_rows} cases, method {spec.method}"
     title += f" ({n_fail} failed, not shown)" if n_fail else ""
     ax.set_title(f"{title}\n{vehicle_text(spec)}", fontsize=10)
-    out = Path(out_png)
-    with NewOutput(out, "--plot", replace=replace) as fh:
-        fig.savefig(fh, dpi=130, format=out.suffix.lstrip(".").lower())
-    plt.close(fig)
-    return out
+    return fig
 
 
 def _pareto(ax, frame, plt) -> None:

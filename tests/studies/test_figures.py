@@ -324,11 +324,16 @@ def test_bump_figure_shows_every_curve_on_its_own_scale(bump_fig):
 
 @pytest.fixture(scope="module")
 def iso_run(tmp_path_factory):
-    from flexride_ros.studies.support import pyplot
+    from flexride_ros.solver.frequencies import natural_frequencies
+    from flexride_ros.solver.model import build_model
+    from flexride_ros.studies.support import psd_run_s, pyplot
     from flexride_ros.studies.toolkit import compare_study
 
     d = tmp_path_factory.mktemp("iso")
-    st = compare_study(paper(4), "iso8608", d, duration=12.0, dt=2e-3, keep_figures=True)
+    # long enough for 8 averaged Welch segments of the resolution the body modes need
+    f1 = float(natural_frequencies(build_model(paper(4)))[0]) / (2 * np.pi)
+    T = psd_run_s(f1, 1.0)
+    st = compare_study(paper(4), "iso8608", d, duration=T, dt=2e-3, keep_figures=True)
     yield d, st
     for f in st.figures.values():
         pyplot().close(f)
