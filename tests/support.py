@@ -7,10 +7,56 @@ recorder run of the MCAP, output-process and rosbag2 tests.
 
 from __future__ import annotations
 
+import contextlib
+import io
+import os
+import re
+import warnings
+from pathlib import Path
+
 import numpy as np
 import scipy.signal
 
 from flexride_ros.solver.system import OutputMap, SecondOrderSystem
+
+# ---- the CLI in-process
+
+#: a non-finite number printed
+NONFINITE = re.compile(r"(?<![A-Za-z_])(nan|inf|-inf|NaN|Inf|infinity)(?![A-Za-z_])")
+
+
+def run_cli(*args, cwd: Path):
+    """main(args) in ``cwd`` with stdout/stderr captured; (rc, stdout, stderr)."""
+    from flexride_ros.cli.commands import main  # not imported by the solver tests
+
+    out, err = io.StringIO(), io.StringIO()
+    old = os.getcwd()
+    os.chdir(cwd)
+    try:
+        with (
+            contextlib.redirect_stdout(out),
+            contextlib.redirect_stderr(err),
+            warnings.catch_warnings(),
+        ):
+            warnings.simplefilter("error")  # a warning would be an extra stderr line
+            try:
+                rc = main([str(a) for a in args])
+            except SystemExit as exc:  # argparse
+                rc = exc.code
+    finally:
+        os.chdir(old)
+    return rc, out.getvalue(), err.getvalue()
+
+
+def assert_one_line_error(rc, out, err, fragment):
+    assert rc == 2, (rc, err[-2000:])
+    assert "Traceback" not in err, err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1, err
+    assert re.search(fragment, lines[0]), (fragment, lines[0])
+    assert not NONFINITE.search(out), out
+    return lines[0]
+
 
 # ---- vehicles and roads
 WHEELS = {

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
-import io
 import json
 import math
 import os
@@ -23,8 +22,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 from mcaputil import mcap_bytes
+from support import NONFINITE, assert_one_line_error, run_cli
 
-from flexride_ros.cli.commands import main
 from flexride_ros.config import load_params, load_preset
 from flexride_ros.recording.paths import check_distinct, same_file
 from flexride_ros.solver import limits
@@ -32,7 +31,6 @@ from flexride_ros.solver.checks import ValidationError, check_discrete, check_mo
 from flexride_ros.solver.params import ParamsError
 
 REPO = Path(__file__).resolve().parents[2]
-NONFINITE = re.compile(r"(?<![A-Za-z_])(nan|inf|-inf|NaN|Inf|infinity)(?![A-Za-z_])")
 
 
 def snapshot(root: Path) -> dict[str, tuple[int, str]]:
@@ -44,37 +42,6 @@ def snapshot(root: Path) -> dict[str, tuple[int, str]]:
                 hashlib.sha256(p.read_bytes()).hexdigest(),
             )
     return out
-
-
-def run_cli(*args, cwd: Path):
-    """main(args) in ``cwd`` with stdout/stderr captured; (rc, stdout, stderr)."""
-    out, err = io.StringIO(), io.StringIO()
-    old = os.getcwd()
-    os.chdir(cwd)
-    try:
-        with (
-            contextlib.redirect_stdout(out),
-            contextlib.redirect_stderr(err),
-            warnings.catch_warnings(),
-        ):
-            warnings.simplefilter("error")  # a warning would be an extra stderr line
-            try:
-                rc = main([str(a) for a in args])
-            except SystemExit as exc:  # argparse
-                rc = exc.code
-    finally:
-        os.chdir(old)
-    return rc, out.getvalue(), err.getvalue()
-
-
-def assert_one_line_error(rc, out, err, fragment):
-    assert rc == 2, (rc, err[-2000:])
-    assert "Traceback" not in err, err
-    lines = [ln for ln in err.splitlines() if ln.strip()]
-    assert len(lines) == 1, err
-    assert re.search(fragment, lines[0]), (fragment, lines[0])
-    assert not NONFINITE.search(out), out
-    return lines[0]
 
 
 # --------------------------------------------------------------------------- fixtures

@@ -19,7 +19,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from test_hostile_cli import assert_one_line_error, run_cli
+from support import assert_one_line_error, run_cli
 
 from flexride_ros.recording.paths import claim_new_file, not_replaceable, output_path
 from flexride_ros.recording.table_stream import open_table_writer

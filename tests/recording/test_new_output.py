@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 
 import pytest
-from test_hostile_cli import assert_one_line_error, run_cli
+from support import assert_one_line_error, run_cli
 
 from flexride_ros.recording.paths import NewOutput, OutputRefused
 
