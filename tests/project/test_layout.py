@@ -62,3 +62,24 @@ def test_conftest_is_never_imported():
     files = [p for p in TESTS.rglob("*.py") if "__pycache__" not in p.parts]
     assert len(files) > 60
     assert [_rel(p) for p in sorted(files) if imports_conftest(p)] == []
+
+
+def test_no_test_module_imports_another():
+    """Shared helpers live in tests/support.py (or rosutil, mcaputil): a test module imported
+    by another works only when pytest has already imported it."""
+
+    def imported_tests(path: Path) -> list[str]:
+        found = []
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"), str(path))):
+            names = (
+                [node.module or ""]
+                if isinstance(node, ast.ImportFrom)
+                else [a.name for a in node.names]
+                if isinstance(node, ast.Import)
+                else []
+            )
+            found += [n for n in names if n.split(".")[-1].startswith("test_")]
+        return found
+
+    files = [p for p in TESTS.rglob("*.py") if "__pycache__" not in p.parts]
+    assert {_rel(p): imported_tests(p) for p in sorted(files) if imported_tests(p)} == {}
