@@ -102,9 +102,8 @@ def test_automatic_count_where_it_is_defined_and_where_not():
         ):
             params_for(v, basis, 0)  # a parameter file or mapping
         plain = dataclasses.replace(p, model=dataclasses.replace(p.model, basis=basis))
-        with pytest.raises(
-            ValueError,
-            match=r"model.flexible_modes = 0 \(automatic\) needs model.basis: augmented",
+        with pytest.raises(  # the same rule, written once: the same words
+            ValueError, match=f"model.basis: model.basis {basis} needs model.flexible_modes set"
         ):
             build_model(plain)  # RideParams built in code
     rigid = dataclasses.replace(p, model=dataclasses.replace(p.model, type="rigid"))

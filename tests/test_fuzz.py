@@ -46,6 +46,7 @@ from flexride_ros.solver.params import (
 )
 from flexride_ros.solver.road import ROAD_KINDS, RoadConfigError, make_road_source
 from flexride_ros.solver.roadio import RoadFileError, read_profile_csv, read_road_file, read_table
+from flexride_ros.solver.schema import Param
 
 # Deeper runs off CI: FLEXRIDE_FUZZ_SCALE=20 multiplies every example budget;
 # FLEXRIDE_FUZZ_RANDOM=1 draws fresh random examples instead of the fixed derandomized ones.
@@ -316,9 +317,9 @@ def test_params_pathological_yaml_is_a_clean_error():
 
 def test_params_mutant_is_caught(monkeypatch):
     """A loader whose number coercion trusts its input (float(v) of anything) must be caught."""
-    original = params_mod._coerce
+    original = Param.coerce
 
-    def naive_coerce(spec, value, where):
+    def naive_coerce(spec, value, where=""):
         if spec.kind == "float":
             return float(value)  # TypeError on lists / None, OverflowError on huge ints ...
         return original(spec, value, where)
@@ -330,7 +331,7 @@ def test_params_mutant_is_caught(monkeypatch):
             )
         )
     )
-    expect_mutant_caught(run, monkeypatch, params_mod, "_coerce", naive_coerce)
+    expect_mutant_caught(run, monkeypatch, Param, "coerce", naive_coerce)
 
 
 # =================================================================== road readers: common check

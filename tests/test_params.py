@@ -74,7 +74,7 @@ def test_exponent_without_dot_is_a_number(tmp_path):
             "model:\n  basis: analytical\n",
             "model.basis: model.basis analytical needs model.flexible_modes set",
         ),
-        ("model:\n  flexible_modes: 99\n", "model.flexible_modes: must be <= 38"),
+        ("model:\n  flexible_modes: 99\n", "model.flexible_modes: must be >= 0 and <= 38"),
         ("model:\n  flexible_modes: 2.5\n", "model.flexible_modes: expected an integer"),
         ("model:\n  type: flexibel\n", "did you mean 'flexible'"),
         ("output:\n  stations: [0.0, 9.0]\n", "output.stations: 9 m lies outside"),

@@ -60,13 +60,19 @@ from .beam import ChordlessBasis
 from .discrete import DiscreteModel, discretize
 from .fem import fem_chordless_basis
 from .names import names_summary, state_joint_names  # noqa: F401 - state_joint_names: public here too
-from .params import AUTO_FLEXIBLE_MODES, AUTO_NEEDS_AUGMENTED, MAX_FLEXIBLE_MODES, RideParams
+from .params import (
+    AUTO_FLEXIBLE_MODES,
+    MAX_FLEXIBLE_MODES,
+    SOLVER_SPECS,
+    RideParams,
+    check_params,
+)
 from .rigid import rigid_matrices
 from .system import OutputMap, SecondOrderSystem
 
 #: Bending bases: chordless analytical bending modes, the same plus the chordless parts
 #: of the two rigid-like modes (exact first n+2 free modes), or FEM bending modes.
-BASES = ("analytical", "augmented", "fem")
+BASES = SOLVER_SPECS["model.basis"].choices
 
 __all__ = ["RideModel", "build_model", "MAX_FLEXIBLE_MODES", "DEFAULT_STATIONS"]
 
@@ -172,66 +178,9 @@ class RideModel:
         return x
 
 
-# ---------------------------------------------------------------------------
-# validation
-
-
-def _finite(value, name: str, lo: float | None = None, lo_open: bool = False) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number, got {value!r}") from None
-    if not np.isfinite(v) or (lo is not None and (v <= lo if lo_open else v < lo)):
-        bound = "" if lo is None else f" {'>' if lo_open else '>='} {lo}"
-        raise ValueError(f"{name} must be a finite number{bound}, got {value!r}")
-    return v
-
-
-def _points(values, name: str, L: float) -> np.ndarray:
-    try:
-        x = np.atleast_1d(np.asarray(values, dtype=float))
-    except (TypeError, ValueError):
-        raise ValueError(
-            f"{name} must be a list of numbers (m from the front), got {values!r}"
-        ) from None
-    if x.ndim != 1 or np.any(~np.isfinite(x)) or np.any(x < 0.0) or np.any(x > L):
-        raise ValueError(f"{name} must lie in [0, vehicle.length = {L}] m, got {values!r}")
-    return x
-
-
-def _validate(p: RideParams) -> None:
-    v, s, mo = p.vehicle, p.suspension, p.model
-    for key in ("mass", "length", "youngs_modulus", "area_moment", "density"):
-        _finite(getattr(v, key), f"vehicle.{key}", 0.0, lo_open=True)
-    for corner in ("front", "rear"):
-        c = getattr(s, corner)
-        _finite(c.stiffness, f"suspension.{corner}.stiffness", 0.0, lo_open=True)
-        _finite(c.damping, f"suspension.{corner}.damping", 0.0)
-    if mo.type not in ("flexible", "rigid"):
-        raise ValueError(f"model.type must be 'flexible' or 'rigid', got {mo.type!r}")
-    if mo.basis not in BASES:
-        raise ValueError(f"model.basis must be one of {', '.join(BASES)}, got {mo.basis!r}")
-    n = mo.flexible_modes
-    if (
-        isinstance(n, bool)
-        or not isinstance(n, (int, np.integer))
-        or not 0 <= n <= MAX_FLEXIBLE_MODES
-    ):
-        raise ValueError(
-            f"model.flexible_modes must be an integer in 1..{MAX_FLEXIBLE_MODES} "
-            f"or 0 (automatic), got {n!r}"
-        )
-    if n == AUTO_FLEXIBLE_MODES and mo.type == "flexible" and mo.basis != "augmented":
-        raise ValueError(
-            "model.flexible_modes = 0 (automatic) needs model.basis: augmented; "
-            "with model.basis: "
-            f"{mo.basis} set the count (1..{MAX_FLEXIBLE_MODES}): {AUTO_NEEDS_AUGMENTED}"
-        )
-    _finite(mo.structural_damping, "model.structural_damping", 0.0)
-    if v.pitch_inertia is not None:
-        _finite(v.pitch_inertia, "vehicle.pitch_inertia", 0.0, lo_open=True)
-    if v.cg_position is not None:
-        _points(v.cg_position, "vehicle.cg_position", float(v.length))
+def _points(values) -> np.ndarray:
+    """Points on the beam (checked by :func:`~.params.check_params`) as an array."""
+    return np.atleast_1d(np.asarray(values, dtype=float))
 
 
 # ---------------------------------------------------------------------------
@@ -536,7 +485,7 @@ def build_model(params: RideParams) -> RideModel:
 
     Raises ValueError naming the offending parameter key.
     """
-    _validate(params)
+    check_params(params)  # every key and the rules between them, as a file's values
     if params.model.flexible_modes == AUTO_FLEXIBLE_MODES and params.model.type == "flexible":
         n = automatic_flexible_modes(params, build_model)
         params = dataclasses.replace(
@@ -545,20 +494,15 @@ def build_model(params: RideParams) -> RideModel:
     v, s = params.vehicle, params.suspension
     L = float(v.length)
     x1, x2 = float(s.front.position), L - float(s.rear.position)
-    if not 0.0 <= x1 < x2 <= L:
-        raise ValueError(
-            f"suspension.front.position / suspension.rear.position: attachments at {x1} m and "
-            f"{x2} m from the front must satisfy 0 <= x1 < x2 <= vehicle.length = {L} m"
-        )
     stations = (
         np.linspace(0.0, L, DEFAULT_STATIONS)
         if params.output.stations is None
-        else _points(params.output.stations, "output.stations", L)
+        else _points(params.output.stations)
     )
     seats = (
         np.zeros(0)
         if params.output.seats is None or len(params.output.seats) == 0
-        else _points(params.output.seats, "output.seats", L)
+        else _points(params.output.seats)
     )
     general = params.general_chassis
     if params.model.type == "rigid":

@@ -1,4 +1,5 @@
-"""Typed parameter set of the ride model (SI units): the key schema, a mapping of keys
+"""Typed parameter set of the ride model (SI units): the solver keys (each a
+:class:`~flexride_ros.solver.schema.Param`), the rules between them, a mapping of keys
 validated into :class:`RideParams`, and where the presets are.
 
 Keys are dotted (``vehicle.mass``) or nested (``vehicle: {mass: ..}``).  Reading them from
@@ -8,7 +9,6 @@ a file is :mod:`flexride_ros.config.params_file`'s work (files and presets).
 from __future__ import annotations
 
 import difflib
-import math
 import sys
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import NoReturn
 
 from .checks import ValidationError, check_physics
-from .number_text import is_number_text
+from .schema import NONNEGATIVE, POSITIVE, Param, ParamsError
 
 
 @dataclass(frozen=True)
@@ -167,27 +167,6 @@ class RideParams:
 # --------------------------------------------------------------------------------------
 
 
-class ParamsError(ValueError):
-    """A parameter file or mapping is invalid; the message names the file and the key."""
-
-
-@dataclass(frozen=True)
-class KeySpec:
-    """One solver parameter: dotted name, kind, constraint, unit and description."""
-
-    name: str
-    kind: str  # "float" | "int" | "str" | "floats" | "bool"
-    default: object
-    unit: str
-    doc: str
-    minimum: float | None = None  # inclusive unless exclusive_min
-    exclusive_min: bool = False
-    maximum: float | None = None
-    choices: tuple[str, ...] = ()
-
-
-_POS = dict(minimum=0.0, exclusive_min=True)
-_NONNEG = dict(minimum=0.0)
 #: most bending modes a model may keep (the analytical roots and shapes are validated to 40 free
 #: modes, and the augmented basis adds the two rigid-like ones); 0 asks for an automatic count
 MAX_FLEXIBLE_MODES = 38
@@ -198,98 +177,113 @@ AUTO_NEEDS_AUGMENTED = (
     "estimate does not see the bending the plain basis misses in the rigid-like modes"
 )
 
-SOLVER_KEYS: tuple[KeySpec, ...] = (
-    KeySpec(
-        "vehicle.mass", "float", 603.043, "kg", "total beam (sprung) mass m = rho A L", **_POS
+SOLVER_KEYS: tuple[Param, ...] = (
+    Param(
+        "vehicle.mass", "float", 603.043, "kg", "total beam (sprung) mass m = rho A L", **POSITIVE
     ),
-    KeySpec(
+    Param(
         "vehicle.length",
         "float",
         4.25,
         "m",
         "beam length = distance between the front and rear springs",
-        **_POS,
+        **POSITIVE,
     ),
-    KeySpec("vehicle.youngs_modulus", "float", 210e9, "Pa", "Young's modulus E", **_POS),
-    KeySpec("vehicle.area_moment", "float", 2.6e-5, "m^4", "area moment of inertia I", **_POS),
-    KeySpec(
-        "vehicle.density", "float", 7850.0, "kg/m^3", "density rho (area A = m / (rho L))", **_POS
+    Param("vehicle.youngs_modulus", "float", 210e9, "Pa", "Young's modulus E", **POSITIVE),
+    Param("vehicle.area_moment", "float", 2.6e-5, "m^4", "area moment of inertia I", **POSITIVE),
+    Param(
+        "vehicle.density",
+        "float",
+        7850.0,
+        "kg/m^3",
+        "density rho (area A = m / (rho L))",
+        **POSITIVE,
     ),
-    KeySpec(
+    Param(
         "vehicle.pitch_inertia",
         "float",
         0.0,
         "kg m^2",
         "rigid model only: pitch inertia about the CG; 0 means m L^2 / 12",
-        **_NONNEG,
+        **NONNEGATIVE,
     ),
-    KeySpec(
+    Param(
         "vehicle.cg_position",
         "float",
         0.0,
         "m",
         "rigid model only: CG distance from the front spring; 0 means L / 2",
-        **_NONNEG,
+        **NONNEGATIVE,
     ),
-    KeySpec(
-        "suspension.front.stiffness", "float", 35000.0, "N/m", "front spring stiffness k1", **_POS
+    Param(
+        "suspension.front.stiffness",
+        "float",
+        35000.0,
+        "N/m",
+        "front spring stiffness k1",
+        **POSITIVE,
     ),
-    KeySpec("suspension.front.damping", "float", 2570.0, "N s/m", "front damper c1", **_NONNEG),
-    KeySpec(
-        "suspension.rear.stiffness", "float", 32000.0, "N/m", "rear spring stiffness k2", **_POS
+    Param("suspension.front.damping", "float", 2570.0, "N s/m", "front damper c1", **NONNEGATIVE),
+    Param(
+        "suspension.rear.stiffness",
+        "float",
+        32000.0,
+        "N/m",
+        "rear spring stiffness k2",
+        **POSITIVE,
     ),
-    KeySpec("suspension.rear.damping", "float", 2480.0, "N s/m", "rear damper c2", **_NONNEG),
-    KeySpec(
+    Param("suspension.rear.damping", "float", 2480.0, "N s/m", "rear damper c2", **NONNEGATIVE),
+    Param(
         "suspension.front.position",
         "float",
         0.0,
         "m",
         "front spring attachment: distance from the front end (0 = at the end)",
-        **_NONNEG,
+        **NONNEGATIVE,
     ),
-    KeySpec(
+    Param(
         "suspension.rear.position",
         "float",
         0.0,
         "m",
         "rear spring attachment: distance from the rear end (0 = at the end)",
-        **_NONNEG,
+        **NONNEGATIVE,
     ),
-    KeySpec(
+    Param(
         "wheels.front.mass",
         "float",
         0.0,
         "kg",
         "front unsprung mass; 0 = no wheel (road on the spring)",
-        **_NONNEG,
+        **NONNEGATIVE,
     ),
-    KeySpec(
+    Param(
         "wheels.front.tyre_stiffness",
         "float",
         0.0,
         "N/m",
         "front tyre stiffness (needed with a wheel)",
-        **_NONNEG,
+        **NONNEGATIVE,
     ),
-    KeySpec("wheels.front.tyre_damping", "float", 0.0, "N s/m", "front tyre damping", **_NONNEG),
-    KeySpec(
+    Param("wheels.front.tyre_damping", "float", 0.0, "N s/m", "front tyre damping", **NONNEGATIVE),
+    Param(
         "wheels.rear.mass",
         "float",
         0.0,
         "kg",
         "rear unsprung mass; 0 = no wheel (road on the spring)",
-        **_NONNEG,
+        **NONNEGATIVE,
     ),
-    KeySpec(
+    Param(
         "wheels.rear.tyre_stiffness",
         "float",
         0.0,
         "N/m",
         "rear tyre stiffness (needed with a wheel)",
-        **_NONNEG,
+        **NONNEGATIVE,
     ),
-    KeySpec("wheels.rear.tyre_damping", "float", 0.0, "N s/m", "rear tyre damping", **_NONNEG),
-    KeySpec(
+    Param("wheels.rear.tyre_damping", "float", 0.0, "N s/m", "rear tyre damping", **NONNEGATIVE),
+    Param(
         "chassis.segment_ends",
         "floats",
         [],
@@ -297,26 +291,26 @@ SOLVER_KEYS: tuple[KeySpec, ...] = (
         "non-uniform beam: end of each segment from the front "
         "(increasing, last = vehicle.length); empty = uniform vehicle beam",
     ),
-    KeySpec("chassis.segment_bending_stiffness", "floats", [], "N m^2", "E I of each segment"),
-    KeySpec(
+    Param("chassis.segment_bending_stiffness", "floats", [], "N m^2", "E I of each segment"),
+    Param(
         "chassis.segment_mass_per_length", "floats", [], "kg/m", "mass per length of each segment"
     ),
-    KeySpec(
+    Param(
         "chassis.lumped_positions",
         "floats",
         [],
         "m",
         "lumped masses (engine, passengers): m from the front",
     ),
-    KeySpec("chassis.lumped_masses", "floats", [], "kg", "lumped masses, one per position"),
-    KeySpec(
+    Param("chassis.lumped_masses", "floats", [], "kg", "lumped masses, one per position"),
+    Param(
         "chassis.lumped_inertias",
         "floats",
         [],
         "kg m^2",
         "rotary inertia of each lumped mass about its centre; empty = none",
     ),
-    KeySpec(
+    Param(
         "chassis.fem_elements",
         "int",
         0,
@@ -325,14 +319,14 @@ SOLVER_KEYS: tuple[KeySpec, ...] = (
         minimum=0,
         maximum=2000,
     ),
-    KeySpec(
+    Param(
         "actuators.enabled",
         "bool",
         False,
         "",
         "add the actuator force inputs force_front, force_rear (N, pushing the body up)",
     ),
-    KeySpec(
+    Param(
         "model.type",
         "str",
         "flexible",
@@ -340,7 +334,7 @@ SOLVER_KEYS: tuple[KeySpec, ...] = (
         "flexible (beam, coupled modal) or rigid (2-DOF)",
         choices=("flexible", "rigid"),
     ),
-    KeySpec(
+    Param(
         "model.flexible_modes",
         "int",
         0,
@@ -352,7 +346,7 @@ SOLVER_KEYS: tuple[KeySpec, ...] = (
         minimum=0,
         maximum=MAX_FLEXIBLE_MODES,
     ),
-    KeySpec(
+    Param(
         "model.structural_damping",
         "float",
         0.0,
@@ -361,7 +355,7 @@ SOLVER_KEYS: tuple[KeySpec, ...] = (
         minimum=0.0,
         maximum=0.999,
     ),
-    KeySpec(
+    Param(
         "model.basis",
         "str",
         "augmented",
@@ -371,7 +365,7 @@ SOLVER_KEYS: tuple[KeySpec, ...] = (
         "bending modes",
         choices=("analytical", "augmented", "fem"),
     ),
-    KeySpec(
+    Param(
         "model.acceleration_output",
         "str",
         "mean",
@@ -381,14 +375,14 @@ SOLVER_KEYS: tuple[KeySpec, ...] = (
         "t_k (aliases them at 1-4 kHz; docs/measurements.md, acceleration outputs)",
         choices=("mean", "instant"),
     ),
-    KeySpec(
+    Param(
         "output.stations",
         "floats",
         [],
         "m",
         "deflection stations from the front end; empty means 11 equally spaced over L",
     ),
-    KeySpec(
+    Param(
         "output.seats",
         "floats",
         [],
@@ -397,118 +391,15 @@ SOLVER_KEYS: tuple[KeySpec, ...] = (
     ),
 )
 SOLVER_KEY_NAMES: tuple[str, ...] = tuple(k.name for k in SOLVER_KEYS)
-_SPECS = {k.name: k for k in SOLVER_KEYS}
+#: name -> :class:`~flexride_ros.solver.schema.Param` of every solver key
+SOLVER_SPECS: dict[str, Param] = {k.name: k for k in SOLVER_KEYS}
+_SPECS = SOLVER_SPECS
 # Standard ROS keys that may appear in a shared params file.
 ROS_STANDARD_KEYS = ("use_sim_time", "start_type_description_service")
 
 
 def _where(source: str, line: int | None) -> str:
     return f"{source}:{line}" if line else source
-
-
-def _short(v: object, n: int = 60) -> str:
-    """``repr(v)``, cut to about ``n`` characters (an error line stays one readable line)."""
-    r = repr(v)
-    if len(r) <= n:
-        return r
-    size = (
-        f"{len(v)} characters"
-        if isinstance(v, str)
-        else (f"{len(v)} items" if isinstance(v, (list, tuple, dict)) else f"{len(r)} characters")
-    )
-    return f"{r[:n]}... ({size})"
-
-
-def _looks_numeric(v: str) -> bool:
-    """A string Python would read as a number ('600', '1_200.0'): quoted, or in YAML 1.1's
-    spelling, which C's strtod does not read as a number."""
-    try:
-        float(v.replace(":", ""))
-    except ValueError:
-        return False
-    return True
-
-
-def _coerce(spec: KeySpec, value: object, where: str) -> object:
-    """Convert ``value`` to the spec's kind, raising ParamsError naming the key."""
-    key = spec.name
-
-    def number(v: object) -> float:
-        if isinstance(v, bool) or v is None:
-            raise ParamsError(f"{where}: {key}: expected a number, got {_short(v)}")
-        if isinstance(v, (int, float)):
-            try:
-                f = float(v)
-            except OverflowError:  # a YAML integer beyond the float range
-                raise ParamsError(
-                    f"{where}: {key}: must be finite, got an integer of {len(str(v))} digits"
-                ) from None
-        elif isinstance(v, str):
-            # file loaders type numbers as C's strtol / strtod read them ('4e-06' too): a
-            # string here is quoted, not such a number ('6_00.0'), or beyond the double range
-            if is_number_text(v):
-                raise ParamsError(
-                    f"{where}: {key}: must be finite, got a number beyond the double range "
-                    f"({_short(v)})"
-                )
-            hint = (
-                " (a string: a number is written without quotes, _ or :)"
-                if _looks_numeric(v)
-                else ""
-            )
-            raise ParamsError(f"{where}: {key}: expected a number, got {_short(v)}{hint}")
-        else:
-            raise ParamsError(
-                f"{where}: {key}: expected a number, got {type(v).__name__} {_short(v)}"
-            )
-        if not math.isfinite(f):
-            raise ParamsError(f"{where}: {key}: must be finite, got {_short(v)}")
-        return f
-
-    def check_range(f: float) -> None:
-        if spec.minimum is not None:
-            if spec.exclusive_min and not f > spec.minimum:
-                raise ParamsError(
-                    f"{where}: {key}: must be > {spec.minimum:g} {spec.unit}".rstrip()
-                    + f", got {f:g}"
-                )
-            if not spec.exclusive_min and f < spec.minimum:
-                raise ParamsError(f"{where}: {key}: must be >= {spec.minimum:g}, got {f:g}")
-        if spec.maximum is not None and f > spec.maximum:
-            raise ParamsError(f"{where}: {key}: must be <= {spec.maximum:g}, got {f:g}")
-
-    if spec.kind == "float":
-        f = number(value)
-        check_range(f)
-        return f
-    if spec.kind == "int":
-        f = number(value)
-        if f != int(f):
-            raise ParamsError(f"{where}: {key}: expected an integer, got {_short(value)}")
-        check_range(f)
-        return int(f)
-    if spec.kind == "str":
-        if not isinstance(value, str):
-            raise ParamsError(
-                f"{where}: {key}: expected one of {', '.join(spec.choices)}, got {_short(value)}"
-            )
-        if spec.choices and value not in spec.choices:
-            hint = difflib.get_close_matches(value, spec.choices, n=1)
-            more = f" (did you mean {hint[0]!r}?)" if hint else ""
-            raise ParamsError(
-                f"{where}: {key}: expected one of {', '.join(spec.choices)}, "
-                f"got {_short(value)}{more}"
-            )
-        return value
-    if spec.kind == "bool":
-        if not isinstance(value, bool):
-            raise ParamsError(f"{where}: {key}: expected true or false, got {_short(value)}")
-        return value
-    if spec.kind == "floats":
-        if isinstance(value, (str, bytes)) or not isinstance(value, (list, tuple)):
-            raise ParamsError(f"{where}: {key}: expected a list of numbers, got {_short(value)}")
-        return [number(v) for v in value]
-    raise AssertionError(spec.kind)  # pragma: no cover
 
 
 #: Guards against pathological documents (YAML aliases can make a small file expand
@@ -548,10 +439,12 @@ def flatten_params(
 
 
 class _Values:
-    """The validated values of a mapping's solver keys, and the errors that name a key."""
+    """Solver keys' values, each already of its kind, and the errors that name a key."""
 
-    def __init__(self, values: dict[str, object], source: str, lines: Mapping[str, int]):
-        self.values, self.source, self.lines = values, source, lines
+    def __init__(
+        self, values: dict[str, object], source: str = "", lines: Mapping[str, int] | None = None
+    ):
+        self.values, self.source, self.lines = values, source, lines or {}
 
     def get(self, key: str) -> object:
         """The value of ``key``: the one given, else the schema's default."""
@@ -561,8 +454,10 @@ class _Values:
         return key in self.values
 
     def fail(self, key: str, reason: str) -> NoReturn:
-        """Raise :class:`ParamsError` ``SOURCE[:LINE]: KEY: REASON``."""
-        raise ParamsError(f"{_where(self.source, self.lines.get(key))}: {key}: {reason}")
+        """Raise :class:`ParamsError` ``SOURCE[:LINE]: KEY: REASON`` (``KEY: REASON`` without
+        a source)."""
+        where = _where(self.source, self.lines.get(key))
+        raise ParamsError(f"{where}: {key}: {reason}" if where else f"{key}: {reason}")
 
 
 def _schema_values(
@@ -578,7 +473,7 @@ def _schema_values(
     for key, value in flat.items():
         where = _where(source, lines.get(key))
         if key in _SPECS:
-            values[key] = _coerce(_SPECS[key], value, where)
+            values[key] = _SPECS[key].coerce(value, where)
         elif key not in extra:
             hint = difflib.get_close_matches(key, known, n=1, cutoff=0.6)
             more = f" (did you mean {hint[0]!r}?)" if hint else ""
@@ -586,24 +481,19 @@ def _schema_values(
     return values
 
 
-def _vehicle(v: _Values) -> Vehicle:
-    """The beam; a rigid model's CG must lie between the springs."""
-    vehicle = Vehicle(
-        mass=v.get("vehicle.mass"),
-        length=v.get("vehicle.length"),
-        youngs_modulus=v.get("vehicle.youngs_modulus"),
-        area_moment=v.get("vehicle.area_moment"),
-        density=v.get("vehicle.density"),
-        pitch_inertia=v.get("vehicle.pitch_inertia") or None,
-        cg_position=v.get("vehicle.cg_position") or None,
-    )
-    if vehicle.cg_position is not None and not vehicle.cg_position < vehicle.length:
+# --------------------------------------------------------------------------------------
+# The rules between keys (check_relations)
+# --------------------------------------------------------------------------------------
+
+
+def _check_cg(v: _Values, length: float) -> None:
+    """A rigid model's CG lies between the springs."""
+    cg = v.get("vehicle.cg_position")
+    if cg and not cg < length:
         v.fail(
             "vehicle.cg_position",
-            f"must lie between the springs (0 < x < vehicle.length = "
-            f"{vehicle.length:g} m), got {vehicle.cg_position:g}",
+            f"must lie between the springs (0 < x < vehicle.length = {length:g} m), got {cg:g}",
         )
-    return vehicle
 
 
 def _check_output_points(v: _Values, length: float) -> None:
@@ -620,8 +510,8 @@ def _check_output_points(v: _Values, length: float) -> None:
                 v.fail(key, f"{x:g} m lies outside the beam [0, {length:g}] m")
 
 
-def _suspension(v: _Values, length: float) -> Suspension:
-    """The two corners; their attachments must not overlap."""
+def _check_attachments(v: _Values, length: float) -> None:
+    """The two spring attachments do not overlap."""
     p1, p2 = v.get("suspension.front.position"), v.get("suspension.rear.position")
     if not p1 + p2 < length:
         rear_given = v.given("suspension.rear.position")
@@ -630,34 +520,24 @@ def _suspension(v: _Values, length: float) -> Suspension:
             f"the attachments overlap: front {p1:g} m + rear {p2:g} m from the ends must be < "
             f"vehicle.length = {length:g} m",
         )
-    return Suspension(
-        front=Corner(v.get("suspension.front.stiffness"), v.get("suspension.front.damping"), p1),
-        rear=Corner(v.get("suspension.rear.stiffness"), v.get("suspension.rear.damping"), p2),
-    )
 
 
-def _wheels(v: _Values) -> Wheels:
-    """The unsprung masses: a wheel needs a tyre, a tyre needs a wheel."""
-    wheels = {}
+def _check_wheels(v: _Values) -> None:
+    """A wheel needs a tyre, a tyre needs a wheel."""
     for corner in ("front", "rear"):
-        w = Wheel(
-            v.get(f"wheels.{corner}.mass"),
-            v.get(f"wheels.{corner}.tyre_stiffness"),
-            v.get(f"wheels.{corner}.tyre_damping"),
-        )
-        if w.mass > 0 and not w.tyre_stiffness > 0:
+        mass = v.get(f"wheels.{corner}.mass")
+        stiffness = v.get(f"wheels.{corner}.tyre_stiffness")
+        if mass > 0 and not stiffness > 0:
             v.fail(
                 f"wheels.{corner}.tyre_stiffness",
-                f"must be > 0 N/m with a wheel (wheels.{corner}.mass = {w.mass:g} kg)",
+                f"must be > 0 N/m with a wheel (wheels.{corner}.mass = {mass:g} kg)",
             )
-        if w.mass == 0 and (w.tyre_stiffness > 0 or w.tyre_damping > 0):
+        if mass == 0 and (stiffness > 0 or v.get(f"wheels.{corner}.tyre_damping") > 0):
             v.fail(
                 f"wheels.{corner}.mass",
                 "must be > 0 kg when a tyre is given (a massless tyre "
                 "in series with the spring is not modelled)",
             )
-        wheels[corner] = w
-    return Wheels(**wheels)
 
 
 def _check_segments(v: _Values, length: float) -> None:
@@ -665,7 +545,7 @@ def _check_segments(v: _Values, length: float) -> None:
     ends = v.get("chassis.segment_ends")
     seg_ei = v.get("chassis.segment_bending_stiffness")
     seg_mu = v.get("chassis.segment_mass_per_length")
-    if not (ends or seg_ei or seg_mu):
+    if not (len(ends) or len(seg_ei) or len(seg_mu)):
         return
     for key, arr in (
         ("chassis.segment_bending_stiffness", seg_ei),
@@ -678,11 +558,11 @@ def _check_segments(v: _Values, length: float) -> None:
                 f"got {len(arr)}",
             )
         if any(not a > 0 for a in arr):
-            v.fail(key, f"every value must be > 0, got {arr}")
+            v.fail(key, f"every value must be > 0, got {list(arr)}")
     prev = 0.0
     for e in ends:
         if not e > prev:
-            v.fail("chassis.segment_ends", f"must increase strictly from 0, got {ends}")
+            v.fail("chassis.segment_ends", f"must increase strictly from 0, got {list(ends)}")
         prev = e
     if abs(ends[-1] - length) > 1e-9 * length:
         v.fail(
@@ -695,14 +575,14 @@ def _check_lumped(v: _Values, length: float) -> None:
     """One mass (> 0) per position on the beam, and one inertia (>= 0) per position or none."""
     lp, lm = v.get("chassis.lumped_positions"), v.get("chassis.lumped_masses")
     lj = v.get("chassis.lumped_inertias")
-    if not (lp or lm or lj):
+    if not (len(lp) or len(lm) or len(lj)):
         return
     if len(lm) != len(lp):
         v.fail(
             "chassis.lumped_masses",
             f"needs one value per position ({len(lp)} in chassis.lumped_positions), got {len(lm)}",
         )
-    if lj and len(lj) != len(lp):
+    if len(lj) and len(lj) != len(lp):
         v.fail(
             "chassis.lumped_inertias",
             f"needs one value per position ({len(lp)}) or none, got {len(lj)}",
@@ -711,31 +591,16 @@ def _check_lumped(v: _Values, length: float) -> None:
         if not 0.0 <= x <= length:
             v.fail("chassis.lumped_positions", f"{x:g} m lies outside the beam [0, {length:g}] m")
     if any(not a > 0 for a in lm):
-        v.fail("chassis.lumped_masses", f"every mass must be > 0 kg, got {lm}")
+        v.fail("chassis.lumped_masses", f"every mass must be > 0 kg, got {list(lm)}")
     if any(not a >= 0 for a in lj):
-        v.fail("chassis.lumped_inertias", f"every inertia must be >= 0 kg m^2, got {lj}")
+        v.fail("chassis.lumped_inertias", f"every inertia must be >= 0 kg m^2, got {list(lj)}")
 
 
-def _chassis(v: _Values, length: float) -> Chassis:
-    """Segments and lumped masses, checked (no inertias given: zero for each mass)."""
-    _check_segments(v, length)
-    _check_lumped(v, length)
-    lj = v.get("chassis.lumped_inertias")
-    return Chassis(
-        tuple(v.get("chassis.segment_ends")),
-        tuple(v.get("chassis.segment_bending_stiffness")),
-        tuple(v.get("chassis.segment_mass_per_length")),
-        tuple(v.get("chassis.lumped_positions")),
-        tuple(v.get("chassis.lumped_masses")),
-        tuple(lj) if lj else tuple(0.0 for _ in v.get("chassis.lumped_positions")),
-        v.get("chassis.fem_elements"),
-    )
-
-
-def _model_options(v: _Values, chassis: Chassis) -> ModelOptions:
-    """The model options; a rigid general chassis computes its own pitch inertia and CG, and
-    the automatic mode count needs the augmented basis."""
-    if (chassis.segmented or chassis.lumped) and v.get("model.type") == "rigid":
+def _check_model_options(v: _Values) -> None:
+    """A rigid general chassis computes its own pitch inertia and CG, and the automatic mode
+    count needs the augmented basis."""
+    general = len(v.get("chassis.segment_ends")) or len(v.get("chassis.lumped_masses"))
+    if general and v.get("model.type") == "rigid":
         for key in ("vehicle.pitch_inertia", "vehicle.cg_position"):
             if v.get(key):
                 v.fail(
@@ -753,12 +618,78 @@ def _model_options(v: _Values, chassis: Chassis) -> ModelOptions:
             f"model.basis {v.get('model.basis')} needs model.flexible_modes set "
             f"(1..{MAX_FLEXIBLE_MODES}): " + AUTO_NEEDS_AUGMENTED,
         )
-    return ModelOptions(
-        type=v.get("model.type"),
-        flexible_modes=v.get("model.flexible_modes"),
-        structural_damping=v.get("model.structural_damping"),
-        basis=v.get("model.basis"),
-        acceleration_output=v.get("model.acceleration_output"),
+
+
+def check_relations(v: _Values) -> None:
+    """Every rule between solver keys, each written once (a key's own kind and range are its
+    :class:`~flexride_ros.solver.schema.Param`'s): the CG between the springs, output points
+    and lumped masses on the beam, spring attachments that do not overlap, a tyre with each
+    wheel, consistent chassis segments and lumped masses, the rigid model's own inertia, the
+    automatic mode count with the augmented basis.  ``v`` holds values of their kinds;
+    ParamsError naming the key.  Used by :func:`params_from_mapping` and
+    :func:`check_params` (the model builder's check)."""
+    length = v.get("vehicle.length")
+    _check_cg(v, length)
+    _check_output_points(v, length)
+    _check_attachments(v, length)
+    _check_wheels(v)
+    _check_segments(v, length)
+    _check_lumped(v, length)
+    _check_model_options(v)
+
+
+# --------------------------------------------------------------------------------------
+# RideParams from checked values, and back
+# --------------------------------------------------------------------------------------
+
+
+def _ride_params(v: _Values) -> RideParams:
+    """The :class:`RideParams` of checked values (no lumped inertias given: zero for each
+    mass; 0 for the pitch inertia or the CG: its default)."""
+
+    def corner(c: str) -> Corner:
+        keys = ("stiffness", "damping", "position")
+        return Corner(*(v.get(f"suspension.{c}.{k}") for k in keys))
+
+    def wheel(c: str) -> Wheel:
+        return Wheel(
+            *(v.get(f"wheels.{c}.{k}") for k in ("mass", "tyre_stiffness", "tyre_damping"))
+        )
+
+    lp, lj = v.get("chassis.lumped_positions"), v.get("chassis.lumped_inertias")
+    stations = v.get("output.stations")
+    return RideParams(
+        vehicle=Vehicle(
+            mass=v.get("vehicle.mass"),
+            length=v.get("vehicle.length"),
+            youngs_modulus=v.get("vehicle.youngs_modulus"),
+            area_moment=v.get("vehicle.area_moment"),
+            density=v.get("vehicle.density"),
+            pitch_inertia=v.get("vehicle.pitch_inertia") or None,
+            cg_position=v.get("vehicle.cg_position") or None,
+        ),
+        suspension=Suspension(front=corner("front"), rear=corner("rear")),
+        wheels=Wheels(front=wheel("front"), rear=wheel("rear")),
+        chassis=Chassis(
+            tuple(v.get("chassis.segment_ends")),
+            tuple(v.get("chassis.segment_bending_stiffness")),
+            tuple(v.get("chassis.segment_mass_per_length")),
+            tuple(lp),
+            tuple(v.get("chassis.lumped_masses")),
+            tuple(lj) if lj else tuple(0.0 for _ in lp),
+            v.get("chassis.fem_elements"),
+        ),
+        actuators=Actuators(bool(v.get("actuators.enabled"))),
+        model=ModelOptions(
+            type=v.get("model.type"),
+            flexible_modes=v.get("model.flexible_modes"),
+            structural_damping=v.get("model.structural_damping"),
+            basis=v.get("model.basis"),
+            acceleration_output=v.get("model.acceleration_output"),
+        ),
+        output=OutputOptions(
+            stations=tuple(stations) if stations else None, seats=tuple(v.get("output.seats"))
+        ),
     )
 
 
@@ -771,10 +702,13 @@ def params_from_mapping(
     """Build and validate :class:`RideParams` from a plain mapping.
 
     ``mapping`` holds solver keys, flat (``"vehicle.mass": 603``) or nested
-    (``{"vehicle": {"mass": 603}}``). Keys in ``allowed_extra`` (for example the
-    node's own parameters) are accepted and ignored; any other unknown key raises
+    (``{"vehicle": {"mass": 603}}``). Keys in ``allowed_extra`` (for example a program's
+    own parameters) are accepted and ignored; any other unknown key raises
     :class:`ParamsError` with a "did you mean" hint. ``source`` (a file name) and
-    ``lines`` (key -> line number) only make the messages precise.
+    ``lines`` (key -> line number) only make the messages precise.  Each key is checked by
+    its :class:`~flexride_ros.solver.schema.Param`, then the keys together by
+    :func:`check_relations` and the physics by
+    :func:`~flexride_ros.solver.checks.check_physics`.
     """
     if not isinstance(mapping, Mapping):
         raise ParamsError(
@@ -782,25 +716,8 @@ def params_from_mapping(
         )
     lines = lines or {}
     v = _Values(_schema_values(mapping, source, allowed_extra, lines), source, lines)
-    vehicle = _vehicle(v)
-    length = vehicle.length
-    _check_output_points(v, length)
-    suspension = _suspension(v, length)
-    wheels = _wheels(v)
-    chassis = _chassis(v, length)
-    stations = v.get("output.stations")
-    params = RideParams(
-        vehicle=vehicle,
-        suspension=suspension,
-        wheels=wheels,
-        chassis=chassis,
-        actuators=Actuators(bool(v.get("actuators.enabled"))),
-        model=_model_options(v, chassis),
-        output=OutputOptions(
-            stations=tuple(stations) if stations else None,
-            seats=tuple(v.get("output.seats")),
-        ),
-    )
+    check_relations(v)
+    params = _ride_params(v)
     try:
         check_physics(params)
     except ValidationError as exc:
@@ -809,34 +726,30 @@ def params_from_mapping(
     return params
 
 
-def params_to_flat(params: RideParams) -> dict[str, object]:
-    """Every solver key with its value (ROS-parameter friendly: no None, lists of floats).
-
-    Optional values use their "default" encoding (0 for pitch inertia and CG position);
-    ``output.stations`` is written out explicitly.
-    """
-    v, s, m, o = params.vehicle, params.suspension, params.model, params.output
+def _attributes(params: RideParams) -> dict[str, object]:
+    """Every solver key's value as ``params`` holds it (no pitch inertia or CG: 0, no
+    stations: an empty list, as a file gives them)."""
+    v, s, m, o, c = params.vehicle, params.suspension, params.model, params.output, params.chassis
     return {
         "vehicle.mass": v.mass,
         "vehicle.length": v.length,
         "vehicle.youngs_modulus": v.youngs_modulus,
         "vehicle.area_moment": v.area_moment,
         "vehicle.density": v.density,
-        "vehicle.pitch_inertia": v.pitch_inertia or 0.0,
-        "vehicle.cg_position": v.cg_position or 0.0,
-        "suspension.front.stiffness": s.front.stiffness,
-        "suspension.front.damping": s.front.damping,
-        "suspension.rear.stiffness": s.rear.stiffness,
-        "suspension.rear.damping": s.rear.damping,
-        "suspension.front.position": s.front.position,
-        "suspension.rear.position": s.rear.position,
+        "vehicle.pitch_inertia": 0.0 if v.pitch_inertia is None else v.pitch_inertia,
+        "vehicle.cg_position": 0.0 if v.cg_position is None else v.cg_position,
         **{
-            f"wheels.{c}.{k}": float(getattr(getattr(params.wheels, c), k))
-            for c in ("front", "rear")
+            f"suspension.{corner}.{k}": getattr(getattr(s, corner), k)
+            for corner in ("front", "rear")
+            for k in ("stiffness", "damping", "position")
+        },
+        **{
+            f"wheels.{corner}.{k}": getattr(getattr(params.wheels, corner), k)
+            for corner in ("front", "rear")
             for k in ("mass", "tyre_stiffness", "tyre_damping")
         },
         **{
-            f"chassis.{k}": [float(x) for x in getattr(params.chassis, k)]
+            f"chassis.{k}": getattr(c, k)
             for k in (
                 "segment_ends",
                 "segment_bending_stiffness",
@@ -846,16 +759,42 @@ def params_to_flat(params: RideParams) -> dict[str, object]:
                 "lumped_inertias",
             )
         },
-        "chassis.fem_elements": int(params.chassis.fem_elements),
-        "actuators.enabled": bool(params.actuators.enabled),
+        "chassis.fem_elements": c.fem_elements,
+        "actuators.enabled": params.actuators.enabled,
         "model.type": m.type,
         "model.flexible_modes": m.flexible_modes,
         "model.structural_damping": m.structural_damping,
         "model.basis": m.basis,
         "model.acceleration_output": m.acceleration_output,
-        "output.stations": [float(x) for x in station_positions(params)],
-        "output.seats": [float(x) for x in o.seats],
+        "output.stations": [] if o.stations is None else o.stations,
+        "output.seats": () if o.seats is None else o.seats,
     }
+
+
+def check_params(params: RideParams) -> None:
+    """``params``, however built (by hand, field by field), checked as a file's values are:
+    each key by its :class:`~flexride_ros.solver.schema.Param`, then :func:`check_relations`;
+    ParamsError ``KEY: reason``."""
+    values = {k: _SPECS[k].coerce(x) for k, x in _attributes(params).items()}
+    check_relations(_Values(values))
+
+
+def params_to_flat(params: RideParams) -> dict[str, object]:
+    """Every solver key with its value (ROS-parameter friendly: no None, lists of floats).
+
+    Optional values use their "default" encoding (0 for pitch inertia and CG position);
+    ``output.stations`` is written out explicitly.
+    """
+    flat = _attributes(params)
+    flat["output.stations"] = station_positions(params)
+    return {k: _plain(_SPECS[k].kind, x) for k, x in flat.items()}
+
+
+def _plain(kind: str, x: object) -> object:
+    """``x`` as the plain Python value of ``kind``."""
+    if kind == "floats":
+        return [float(i) for i in x]
+    return {"float": float, "int": int, "bool": bool}.get(kind, lambda y: y)(x)
 
 
 def station_positions(params: RideParams) -> tuple[float, ...]:
