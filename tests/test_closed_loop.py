@@ -118,7 +118,9 @@ def test_skyhook_force_law():
 def test_skyhook_parameter_checks():
     assert check_parameter("skyhook.coefficient", 2500.0) is None
     assert check_parameter("skyhook.coefficient", 3000) is None
-    assert "out of range" in check_parameter("skyhook.coefficient", -1.0)
+    assert "must be >= 0 and <= 1e+06 N s/m, got -1.0" in check_parameter(
+        "skyhook.coefficient", -1.0
+    )
     assert "finite" in check_parameter("skyhook.force_limit", math.inf)
     assert "number" in check_parameter("skyhook.force_limit", "big")
     assert "number" in check_parameter("skyhook.force_limit", True)
@@ -636,7 +638,7 @@ def test_skyhook_node_answers_and_validates_parameters():
 @pytest.mark.parametrize(
     "arg, needle",
     [
-        ("skyhook.coefficient:=-5.0", "out of range"),
+        ("skyhook.coefficient:=-5.0", "skyhook.coefficient: must be >= 0 and <= 1e+06 N s/m"),
         ("enabled:=3", "enabled: expected a bool, e.g. -p enabled:=true; got 3"),
     ],
 )

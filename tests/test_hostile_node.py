@@ -57,10 +57,10 @@ STARTUP = [
     # (-p value, what the one line must name)
     ("rate_hz:=1000.5", ("rate_hz", "integer", "-p rate_hz:=")),
     ("rate_hz:=abc", ("rate_hz", "integer", "'abc'")),
-    ("rate_hz:=0", ("rate_hz", "range")),
-    ("rate_hz:=-1", ("rate_hz", "range")),
-    ("rate_hz:=10001", ("rate_hz", "range")),
-    ("duration:=-1", ("duration", "range")),
+    ("rate_hz:=0", ("rate_hz", "must be >= 1 and <= 10000 Hz, got 0")),
+    ("rate_hz:=-1", ("rate_hz", "must be >= 1 and <= 10000 Hz")),
+    ("rate_hz:=10001", ("rate_hz", "must be >= 1 and <= 10000 Hz")),
+    ("duration:=-1", ("duration", "must be >= 0")),
     ("duration:=nan", ("duration", "finite")),
     ("duration:=inf", ("duration", "finite")),
     ("duration:=1e308", ("duration", "1e+09")),
@@ -68,8 +68,8 @@ STARTUP = [
     ("vehicle.mass:=-1.0", ("vehicle.mass",)),
     ("vehicle.mass:=1.0e-300", ("vehicle.mass",)),
     ("suspension.front.damping:=1.0e300", ("suspension.front.damping",)),
-    ("road.speed:=0.0", ("road.speed", "range")),
-    ("diagnostics.period:=0.0", ("diagnostics.period", "range")),
+    ("road.speed:=0.0", ("road.speed", "must be >= 0.1 and <= 100 m/s")),
+    ("diagnostics.period:=0.0", ("diagnostics.period", "must be >= 0.05 and <= 3600 s")),
     ("output.stations:=[abc]", ("output.stations", "list of numbers")),
     ("output.stations:=abc", ("output.stations", "list of numbers")),
     ("record.path:=123", ("record.path", "string")),
@@ -372,8 +372,7 @@ def test_a_params_file_with_mixed_or_empty_lists_runs_the_node(tmp_path):
 def test_plain_and_ros_params_files_give_the_node_and_the_cli_the_same_parameters(tmp_path):
     """The node reads a plain mapping as the CLI does (issue 13, item 10): every form of the same
     values gives the node the same parameters (as it records them) and the CLI the same model."""
-    from flexride_ros.config import load_params
-    from flexride_ros.config import node_params as NP
+    from flexride_ros.config import load_params, node_params
 
     recorded, cli = {}, {}
     for name, text in PARAMS_FORMS.items():
@@ -384,7 +383,7 @@ def test_plain_and_ros_params_files_give_the_node_and_the_cli_the_same_parameter
         assert rc == 0, (name, out)
         assert "flexride_sim: 100 steps" in out and "500 Hz" in out, (name, out)
         recorded[name] = _recorded_parameters(out_mcap)
-        cli[name] = load_params(f, allowed_extra=NP.node_parameter_names())
+        cli[name] = load_params(f, allowed_extra=node_params.node_parameter_names())
     for name in PARAMS_FORMS:
         got = {k: recorded[name][k] for k in SAME_PARAMS}
         assert got == SAME_PARAMS, (name, got)
@@ -813,10 +812,11 @@ def test_generated_runtime_changes_are_applied_in_range_or_refused_with_a_reason
     from hypothesis import strategies as st
     from std_msgs.msg import Float64
 
-    from flexride_ros.config import node_params as NP
+    from flexride_ros.config import node_params
 
     dynamic = sorted(
-        [p.name for p in NP.node_params("sim") if not p.read_only] + list(NP.DYNAMIC_SOLVER_KEYS)
+        [p.name for p in node_params.node_params("sim") if not p.read_only]
+        + list(node_params.DYNAMIC_SOLVER_KEYS)
     )
     names = st.sampled_from(dynamic + ["rate_hz", "vehicle.mass", "road.speedd"])
     values = st.one_of(
@@ -855,7 +855,9 @@ def test_generated_runtime_changes_are_applied_in_range_or_refused_with_a_reason
             after = client.get_parameters(NODE, [name])[0] if declared else None
             if res.successful:
                 seen["applied"] += 1
-                spec = NP.get(name) if name not in NP.DYNAMIC_SOLVER_KEYS else None
+                spec = (
+                    node_params.get(name) if name not in node_params.DYNAMIC_SOLVER_KEYS else None
+                )
                 if isinstance(value, str):
                     assert after == value, (name, value, after)
                 else:
@@ -865,8 +867,10 @@ def test_generated_runtime_changes_are_applied_in_range_or_refused_with_a_reason
                         res.reason,
                     )
                     assert after == float(value), (name, value, after)
-                    if spec is not None and spec.range is not None:
-                        assert spec.range[0] <= after <= spec.range[1], (name, value)
+                    if spec is not None and spec.minimum is not None:
+                        assert spec.minimum <= after, (name, value)
+                    if spec is not None and spec.maximum is not None:
+                        assert after <= spec.maximum, (name, value)
             else:
                 seen["refused"] += 1
                 reason = res.reason.strip()
@@ -1046,6 +1050,6 @@ def test_a_megabyte_frame_id_from_a_params_file_is_refused(tmp_path):
     )
     rc, out = _run(["--params-file", str(f)])
     line = _assert_one_line_error(
-        rc, out, "marker.frame_id must be at most 4096 characters, got 1000000"
+        rc, out, "marker.frame_id: must be at most 4096 characters, got 1000000"
     )
     assert len(line) < 400, len(line)

@@ -456,9 +456,9 @@ def test_road_node_replays_mcap_into_sim(recorded):
 
 
 def test_node_parameter_table():
-    from flexride_ros.config import node_params as NP
+    from flexride_ros.config import node_params
 
-    names = NP.node_parameter_names()
+    names = node_params.node_parameter_names()
     for key in (
         "rate_hz",
         "duration",
@@ -484,12 +484,14 @@ def test_node_parameter_table():
         "marker.frame_id",
     ):
         assert key in names
-    assert NP.get("rate_hz").read_only and not NP.get("road.speed").read_only
-    assert NP.validate(NP.defaults()) == []
-    assert any("road.speed" in r for r in NP.validate({"road.speed": 0.0}))
-    assert any("rerun.mode" in r for r in NP.validate({"rerun.mode": "tv"}))
-    assert any("road.file" in r for r in NP.validate({"road.source": "csv", "road.file": ""}))
-    table = NP.markdown_table()
+    assert node_params.get("rate_hz").read_only and not node_params.get("road.speed").read_only
+    assert node_params.validate(node_params.defaults()) == []
+    assert any("road.speed" in r for r in node_params.validate({"road.speed": 0.0}))
+    assert any("rerun.mode" in r for r in node_params.validate({"rerun.mode": "tv"}))
+    assert any(
+        "road.file" in r for r in node_params.validate({"road.source": "csv", "road.file": ""})
+    )
+    table = node_params.markdown_table()
     assert "| `road.speed` | float | `20.0` | m/s | yes |" in table
     # the shared YAML loads with the solver's loader when the node keys are allowed
     from flexride_ros.config import load_params

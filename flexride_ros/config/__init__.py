@@ -1,5 +1,5 @@
-"""Configuration: the nodes' parameter schema (:mod:`.node_params`), parameters files and
-presets read as ROS 2 reads them (:mod:`.params_file`, :mod:`.rcl_yaml`).
+"""Configuration: the nodes' parameter table and rules (:mod:`.node_params`), parameters files
+and presets read as ROS 2 reads them (:mod:`.params_file`, :mod:`.rcl_yaml`).
 
 ``load_params``, ``load_preset`` and ``read_params_file`` are offered here, imported on
 first use, so that ``from flexride_ros.config.node_params import ...`` loads no YAML reader.

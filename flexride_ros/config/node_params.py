@@ -1,27 +1,51 @@
-"""ROS-free schema of the ``flexride_sim`` / ``flexride_road`` / ``flexride_skyhook`` node
-parameters.
+"""ROS-free table of the ``flexride_sim`` / ``flexride_road`` / ``flexride_skyhook`` node
+parameters, and the rules between them.
 
 The solver keys (``vehicle.*``, ``suspension.*``, ``model.*``, ``output.*``) are owned by
-:mod:`flexride_ros.solver.params`; this module lists every *node* parameter beyond them:
-name, type, default, unit, description, whether it is read-only (needs a restart), its
-numeric range and its allowed string values.  The ROS node declares its parameters from
-this table, the CLI's params loader accepts these keys in a shared YAML file
-(:func:`node_parameter_names`), and the README parameter table is generated from it
-(:func:`markdown_table`).
+:mod:`flexride_ros.solver.params`; this module lists every *node* parameter beyond them, each a
+:class:`~flexride_ros.solver.schema.Param` (the one spec type: name, kind, default, unit,
+description, read-only (needs a restart), numeric range, allowed values; ``scope``: the nodes
+that declare it).  The ROS nodes declare their parameters from :func:`declared`, the CLI's
+params loader accepts these keys in a shared YAML file (:func:`node_parameter_names`),
+:func:`validate` checks their values, and the tables of
+docs/parameters.md are generated from here (:func:`markdown_table`,
+:func:`solver_markdown_table`).
 
 Nothing here imports ROS.
 """
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
-from typing import Any, Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import replace
+from functools import partial
+from typing import Any
 
 from ..recording.step_messages import CLOCK_RECEIVED, known_topics
+from ..solver.params import SOLVER_KEYS
+from ..solver.schema import MAX_STR_CHARS, Param, bound_text
 
-#: the longest string parameter value taken (characters)
-MAX_STR_CHARS = 4096
+__all__ = [
+    "ConfigError",
+    "MAX_STR_CHARS",
+    "NODE_PARAMS",
+    "ROAD_SOURCES",
+    "RERUN_MODES",
+    "RECORD_TOPICS",
+    "ISO8608_CLASSES",
+    "SCHEDULERS",
+    "EXECUTORS",
+    "DYNAMIC_SOLVER_KEYS",
+    "declared",
+    "node_parameter_names",
+    "node_params",
+    "get",
+    "defaults",
+    "validate",
+    "markdown_table",
+    "solver_markdown_table",
+    "shown_name",
+]
 
 
 def shown_name(name: str, limit: int = 80) -> str:
@@ -54,619 +78,268 @@ EXECUTORS: tuple[str, ...] = ("events", "single")
 
 #: Solver keys that may change while the node runs (re-discretized without a jump).
 DYNAMIC_SOLVER_KEYS: frozenset[str] = frozenset(
-    {
-        "suspension.front.damping",
-        "suspension.rear.damping",
-        "model.structural_damping",
-    }
+    {"suspension.front.damping", "suspension.rear.damping", "model.structural_damping"}
 )
 
-
-@dataclass(frozen=True)
-class NodeParam:
-    """One node parameter.
-
-    ``kind`` is one of ``bool``, ``int``, ``float``, ``str``, ``float_array``, ``str_array``
-    (``choices`` then lists the allowed elements).
-    ``range`` is an inclusive ``(low, high)`` for numbers (``math.inf`` allowed);
-    ``choices`` lists the allowed values of a string parameter (empty: any string);
-    ``absolute_ok``: a ``str_array`` element may also be a fully qualified name (``/...``),
-    checked by the node against what it has (``record.topics``: a topic as resolved).
-    """
-
-    name: str
-    kind: str
-    default: Any
-    description: str
-    unit: str = ""
-    read_only: bool = False
-    range: tuple[float, float] | None = None
-    choices: tuple[str, ...] = ()
-    nodes: tuple[str, ...] = ("sim",)  # which nodes declare it: "sim", "road", "skyhook"
-    absolute_ok: bool = False
-
-    def check(self, value: Any) -> str | None:
-        """Return a reason string if ``value`` is not acceptable, else ``None``."""
-        if self.kind == "bool":
-            if not isinstance(value, bool):
-                return f"{self.name} must be a bool, got {value!r}"
-            return None
-        if self.kind in ("int", "float"):
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                return f"{self.name} must be a number, got {value!r}"
-            if self.kind == "int" and not float(value).is_integer():
-                return f"{self.name} must be an integer, got {value!r}"
-            if not math.isfinite(float(value)):
-                return f"{self.name} must be finite, got {value!r}"
-            if self.range is not None:
-                lo, hi = self.range
-                if not lo <= float(value) <= hi:
-                    return (
-                        f"{self.name} = {value!r} is out of range "
-                        f"[{_fmt(lo)}, {_fmt(hi)}]{' ' + self.unit if self.unit else ''}"
-                    )
-            return None
-        if self.kind == "str":
-            if not isinstance(value, str):
-                return f"{self.name} must be a string, got {value!r}"
-            if len(value) > MAX_STR_CHARS:  # a path (PATH_MAX), a URL, a frame id: all far shorter
-                return f"{self.name} must be at most {MAX_STR_CHARS} characters, got {len(value)}"
-            if self.choices and value not in self.choices:
-                return f"{self.name} = {value!r} is not one of {', '.join(self.choices)}"
-            return None
-        if self.kind == "float_array":
-            try:
-                vals = [float(v) for v in value]
-            except (TypeError, ValueError):
-                return f"{self.name} must be a list of numbers, got {value!r}"
-            if not all(math.isfinite(v) for v in vals):
-                return f"{self.name} must hold finite numbers"
-            return None
-        if self.kind == "str_array":
-            if isinstance(value, str) or not all(isinstance(v, str) for v in value):
-                return f"{self.name} must be a list of strings, got {value!r}"
-            bad = [
-                v
-                for v in value
-                if self.choices
-                and v not in self.choices
-                and not (self.absolute_ok and v.startswith("/"))
-            ]
-            if bad:
-                also = "; or a fully qualified name as resolved, /..." if self.absolute_ok else ""
-                return (
-                    f"{self.name}: unknown name {bad[0]!r} "
-                    f"(valid: {', '.join(self.choices)}{also})"
-                )
-            return None
-        return f"{self.name}: unknown kind {self.kind}"
+#: the nodes that declare a parameter (``Param.scope``)
+SIM, ROAD, SKYHOOK = ("sim",), ("road",), ("skyhook",)
+SIM_ROAD, SIM_SKYHOOK = ("sim", "road"), ("sim", "skyhook")
 
 
-def _fmt(x: float) -> str:
-    if math.isinf(x):
-        return "inf" if x > 0 else "-inf"
-    return f"{x:g}"
+def _spec(
+    kind: str,
+    name: str,
+    default: Any,
+    lo: float | None = None,
+    hi: float | None = None,
+    unit: str = "",
+    *,
+    choices: tuple[str, ...] = (),
+    dynamic: bool = False,
+    scope: tuple[str, ...] = SIM,
+    absolute_ok: bool = False,
+) -> Callable[[str], Param]:
+    """``_int(name, default, lo, hi, unit, ...)(description)``: one node parameter, read-only
+    unless ``dynamic``, declared by the sim node unless ``scope`` says otherwise.  The
+    description comes in a call of its own so that each entry of the table reads as its spec
+    on one line, then its text."""
+    return lambda doc: Param(
+        name,
+        kind,
+        default,
+        unit,
+        doc,
+        minimum=lo,
+        maximum=hi,
+        choices=choices,
+        read_only=not dynamic,
+        scope=scope,
+        absolute_ok=absolute_ok,
+    )
 
 
-INF = math.inf
+_bool, _int, _float = partial(_spec, "bool"), partial(_spec, "int"), partial(_spec, "float")
+_str, _strs = partial(_spec, "str"), partial(_spec, "strs")
 
-NODE_PARAMS: tuple[NodeParam, ...] = (
+NODE_PARAMS: tuple[Param, ...] = (
     # --- stepping -------------------------------------------------------------------------
-    NodeParam(
-        "rate_hz",
-        "int",
-        1000,
-        "Step rate; every step uses dt = 1 / rate_hz. Step k is due and stamped "
-        "floor(k * 1e9 / rate_hz) ns after the first (exact for any rate, 60 Hz included; "
-        "no drift). "
-        "An integer, so that deadlines, stamps, the recorded rate and replays share one exact "
-        "rate: -p rate_hz:=1000.0 is accepted as 1000, 1000.5 is refused.",
-        "Hz",
-        read_only=True,
-        range=(1, 10000),
+    _int("rate_hz", 1000, 1, 10000, "Hz")(
+        "Step rate; every step uses dt = 1 / rate_hz. Step k is due and stamped floor(k * 1e9 / "
+        "rate_hz) ns after the first (exact for any rate, 60 Hz included; no drift). An "
+        "integer, so that deadlines, stamps, the recorded rate and replays share one exact "
+        "rate: -p rate_hz:=1000.0 is accepted as 1000, 1000.5 is refused."
     ),
-    NodeParam(
-        "duration",
-        "float",
-        0.0,
-        "Sim time after which the node stops and prints a summary; 0 runs until shutdown.",
-        "s",
-        read_only=True,
-        range=(0.0, INF),
+    _float("duration", 0.0, 0.0, None, "s")(
+        "Sim time after which the node stops and prints a summary; 0 runs until shutdown."
     ),
-    NodeParam(
-        "scheduler",
-        "str",
-        "thread",
-        "Stepping design: 'thread' (dedicated thread, absolute-deadline sleeps, publishes "
-        "from that thread) or 'timer' (rclpy wall timer running timer.substeps steps).",
-        read_only=True,
-        choices=SCHEDULERS,
+    _str("scheduler", "thread", choices=SCHEDULERS)(
+        "Stepping design: 'thread' (dedicated thread, absolute-deadline sleeps, publishes from "
+        "that thread) or 'timer' (rclpy wall timer running timer.substeps steps)."
     ),
-    NodeParam(
-        "executor",
-        "str",
-        "events",
+    _str("executor", "events", choices=EXECUTORS)(
         "rclpy executor serving subscriptions, services, parameters and timers: 'events' "
-        "(rclpy.experimental.EventsExecutor: waits and dispatches in C++, so it holds the "
-        "GIL far less often than the Python executor and delays the stepping threads less) "
-        "or 'single' (SingleThreadedExecutor, "
-        "pure Python). If 'events' is missing from the rclpy install, the node warns and "
-        "uses 'single'.",
-        read_only=True,
-        choices=EXECUTORS,
+        "(rclpy.experimental.EventsExecutor: waits and dispatches in C++, so it holds the GIL "
+        "far less often than the Python executor and delays the stepping threads less) or "
+        "'single' (SingleThreadedExecutor, pure Python). If 'events' is missing from the rclpy "
+        "install, the node warns and uses 'single'."
     ),
-    NodeParam(
-        "timer.substeps",
-        "int",
-        10,
-        "Steps per timer callback when scheduler = timer (timer period = substeps / rate_hz).",
-        read_only=True,
-        range=(1, 1000),
+    _int("timer.substeps", 10, 1, 1000)(
+        "Steps per timer callback when scheduler = timer (timer period = substeps / rate_hz)."
     ),
-    NodeParam(
-        "publish_decimation",
-        "int",
-        1,
-        "Publish bounce/pitch/deflection/state/body_acceleration/road_used every N-th step "
-        "(1 = every step). Recording always covers every step.",
-        read_only=True,
-        range=(1, 10000),
+    _int("publish_decimation", 1, 1, 10000)(
+        "Publish bounce/pitch/deflection/state/body_acceleration/road_used every N-th step (1 = "
+        "every step). Recording always covers every step."
     ),
-    NodeParam(
-        "publish_clock",
-        "bool",
-        False,
+    _bool("publish_clock", False)(
         "Publish /clock (rosgraph_msgs/Clock) every published step, with that step's stamp (its "
-        "deadline on the node's ROS clock, the stamp of its messages and bag records).",
-        read_only=True,
+        "deadline on the node's ROS clock, the stamp of its messages and bag records)."
     ),
-    NodeParam(
-        "realtime.priority",
-        "int",
-        50,
+    _int("realtime.priority", 50, 0, 99, scope=SIM_SKYHOOK)(
         "SCHED_FIFO priority (1..99; 0 = normal scheduling) of the node's real-time threads: "
         "the sim's stepping threads (its executor thread one below), every thread of the "
         "skyhook controller. Tried by default; it needs an rtprio limit or CAP_SYS_NICE: if "
         "refused the node warns once and runs with normal scheduling, each real-time thread "
-        "asking for a short time slice.",
-        read_only=True,
-        range=(0, 99),
-        nodes=("sim", "skyhook"),
+        "asking for a short time slice."
     ),
-    NodeParam(
-        "realtime.wakers",
-        "int",
-        2,
+    _int("realtime.wakers", 2, 1, 64)(
         "Stepping threads (scheduler = thread), pinned to distinct CPUs; the first free one "
-        "runs each due step, so a stall of one CPU does not delay the step. Capped at the "
-        "CPUs available; 1 = a single unpinned thread.",
-        read_only=True,
-        range=(1, 64),
+        "runs each due step, so a stall of one CPU does not delay the step. Capped at the CPUs "
+        "available; 1 = a single unpinned thread."
     ),
-    NodeParam(
-        "realtime.backup_delay",
-        "float",
-        0.0003,
-        "How long after a step's deadline the i-th backup stepping thread wakes (x i) to do "
-        "the step if it is still not done.",
-        "s",
-        read_only=True,
-        range=(0.0, 0.1),
+    _float("realtime.backup_delay", 0.0003, 0.0, 0.1, "s")(
+        "How long after a step's deadline the i-th backup stepping thread wakes (x i) to do the "
+        "step if it is still not done."
     ),
-    NodeParam(
-        "realtime.lock_memory",
-        "bool",
-        False,
-        "mlockall(MCL_CURRENT | MCL_FUTURE) at start: no page of the node is paged out "
-        "and faulted back in while stepping. Needs CAP_IPC_LOCK or a large enough "
-        "RLIMIT_MEMLOCK; if refused the node warns and goes on.",
-        read_only=True,
+    _bool("realtime.lock_memory", False)(
+        "mlockall(MCL_CURRENT | MCL_FUTURE) at start: no page of the node is paged out and "
+        "faulted back in while stepping. Needs CAP_IPC_LOCK or a large enough RLIMIT_MEMLOCK; "
+        "if refused the node warns and goes on."
     ),
-    NodeParam(
-        "progress",
-        "bool",
-        False,
-        "Print a one-line status (sim time, rate, lateness, overruns, CPU, bounce) to "
-        "stderr every diagnostics.period (used by `make run`).",
-        read_only=True,
+    _bool("progress", False)(
+        "Print a one-line status (sim time, rate, lateness, overruns, CPU, bounce) to stderr "
+        "every diagnostics.period (used by `make run`)."
     ),
-    NodeParam(
-        "diagnostics.period",
-        "float",
-        1.0,
-        "Period of the /diagnostics report.",
-        "s",
-        read_only=True,
-        range=(0.05, 3600.0),
-    ),
+    _float("diagnostics.period", 1.0, 0.05, 3600.0, "s")("Period of the /diagnostics report."),
     # --- road -----------------------------------------------------------------------------
-    NodeParam(
-        "road.source",
-        "str",
-        "iso8608",
-        "Road input: 'topic' (subscribe road/front, road/rear), or a built-in source "
-        "(iso8608, bump, sine, csv, mcap).",
-        read_only=True,
-        choices=ROAD_SOURCES,
-        nodes=("sim", "road"),
+    _str("road.source", "iso8608", choices=ROAD_SOURCES, scope=SIM_ROAD)(
+        "Road input: 'topic' (subscribe road/front, road/rear), or a built-in source (iso8608, "
+        "bump, sine, csv, mcap)."
     ),
-    NodeParam(
-        "road.speed",
-        "float",
-        20.0,
+    _float("road.speed", 20.0, 0.1, 100.0, "m/s", dynamic=True, scope=SIM_ROAD)(
         "Forward speed. Built-in spatial roads (iso8608, bump, sine) are sampled at the "
-        "distance travelled; the rear delay is wheelbase / speed. Dynamic.",
-        "m/s",
-        range=(0.1, 100.0),
-        nodes=("sim", "road"),
+        "distance travelled; the rear delay is wheelbase / speed. Dynamic."
     ),
-    NodeParam(
-        "road.rear_from_front",
-        "bool",
-        False,
+    _bool("road.rear_from_front", False, scope=SIM_ROAD)(
         "Rear input = front input delayed by wheelbase / speed, ignoring the rear track "
-        "(road/rear topic, the file's rear column or topic). Built-in spatial roads "
-        "(iso8608, bump, sine) always drive the rear over the front's profile, "
-        "wheelbase later.",
-        read_only=True,
-        nodes=("sim", "road"),
+        "(road/rear topic, the file's rear column or topic). Built-in spatial roads (iso8608, "
+        "bump, sine) always drive the rear over the front's profile, wheelbase later."
     ),
-    NodeParam(
-        "road.wheelbase",
-        "float",
-        0.0,
-        "Wheelbase used for the rear delay by the road node (sim node: the model's "
-        "wheelbase); 0 = vehicle.length.",
-        "m",
-        read_only=True,
-        range=(0.0, 100.0),
-        nodes=("road",),
+    _float("road.wheelbase", 0.0, 0.0, 100.0, "m", scope=ROAD)(
+        "Wheelbase used for the rear delay by the road node (sim node: the model's wheelbase); "
+        "0 = vehicle.length."
     ),
-    NodeParam(
-        "road.iso8608.class",
-        "str",
-        "C",
-        "ISO 8608 road class (A best .. H worst).",
-        read_only=True,
-        choices=ISO8608_CLASSES,
-        nodes=("sim", "road"),
+    _str("road.iso8608.class", "C", choices=ISO8608_CLASSES, scope=SIM_ROAD)(
+        "ISO 8608 road class (A best .. H worst)."
     ),
-    NodeParam(
-        "road.iso8608.seed",
-        "int",
-        1,
-        "Random seed of the ISO 8608 road.",
-        read_only=True,
-        range=(0, 2**31 - 1),
-        nodes=("sim", "road"),
+    _int("road.iso8608.seed", 1, 0, 2**31 - 1, scope=SIM_ROAD)(
+        "Random seed of the ISO 8608 road."
     ),
-    NodeParam(
-        "road.iso8608.length",
-        "float",
-        2000.0,
-        "Length of the generated ISO 8608 profile (repeats after that).",
-        "m",
-        read_only=True,
-        range=(10.0, 1e6),
-        nodes=("sim", "road"),
+    _float("road.iso8608.length", 2000.0, 10.0, 1000000.0, "m", scope=SIM_ROAD)(
+        "Length of the generated ISO 8608 profile (repeats after that)."
     ),
-    NodeParam(
-        "road.bump.height",
-        "float",
-        0.05,
-        "Bump height (positive up).",
-        "m",
-        read_only=True,
-        range=(-1.0, 1.0),
-        nodes=("sim", "road"),
+    _float("road.bump.height", 0.05, -1.0, 1.0, "m", scope=SIM_ROAD)("Bump height (positive up)."),
+    _float("road.bump.length", 0.5, 0.01, 100.0, "m", scope=SIM_ROAD)(
+        "Bump length along the road."
     ),
-    NodeParam(
-        "road.bump.length",
-        "float",
-        0.5,
-        "Bump length along the road.",
-        "m",
-        read_only=True,
-        range=(0.01, 100.0),
-        nodes=("sim", "road"),
+    _float("road.bump.start", 5.0, 0.0, 1000000.0, "m", scope=SIM_ROAD)(
+        "Distance travelled by the front axle when the bump starts."
     ),
-    NodeParam(
-        "road.bump.start",
-        "float",
-        5.0,
-        "Distance travelled by the front axle when the bump starts.",
-        "m",
-        read_only=True,
-        range=(0.0, 1e6),
-        nodes=("sim", "road"),
+    _float("road.sine.amplitude", 0.01, 0.0, 1.0, "m", scope=SIM_ROAD)("Sine road amplitude."),
+    _float("road.sine.wavelength", 5.0, 0.01, 10000.0, "m", scope=SIM_ROAD)(
+        "Sine road wavelength."
     ),
-    NodeParam(
-        "road.sine.amplitude",
-        "float",
-        0.01,
-        "Sine road amplitude.",
-        "m",
-        read_only=True,
-        range=(0.0, 1.0),
-        nodes=("sim", "road"),
+    _str("road.file", "", scope=SIM_ROAD)(
+        "Road file for road.source = csv (.csv) or mcap (a rosbag2 bag directory, .mcap or .db3)."
     ),
-    NodeParam(
-        "road.sine.wavelength",
-        "float",
-        5.0,
-        "Sine road wavelength.",
-        "m",
-        read_only=True,
-        range=(0.01, 1e4),
-        nodes=("sim", "road"),
+    _str("road.mcap.front_topic", "/road/front", scope=SIM_ROAD)(
+        "Front road topic read from the MCAP file."
     ),
-    NodeParam(
-        "road.file",
-        "str",
-        "",
-        "Road file for road.source = csv (.csv) or mcap (a rosbag2 bag directory, .mcap or .db3).",
-        read_only=True,
-        nodes=("sim", "road"),
+    _str("road.mcap.rear_topic", "/road/rear", scope=SIM_ROAD)(
+        "Rear road topic read from the MCAP file."
     ),
-    NodeParam(
-        "road.mcap.front_topic",
-        "str",
-        "/road/front",
-        "Front road topic read from the MCAP file.",
-        read_only=True,
-        nodes=("sim", "road"),
+    _bool("road.loop", False, scope=ROAD)(
+        "Road node: restart a file road at its end instead of stopping."
     ),
-    NodeParam(
-        "road.mcap.rear_topic",
-        "str",
-        "/road/rear",
-        "Rear road topic read from the MCAP file.",
-        read_only=True,
-        nodes=("sim", "road"),
+    _float("road.rate_hz", 1000.0, 1.0, 10000.0, "Hz", scope=ROAD)("Road node publish rate."),
+    _float("road.duration", 0.0, 0.0, None, "s", scope=ROAD)(
+        "Road node: stop after this time (0 = the file's length, or until shutdown)."
     ),
-    NodeParam(
-        "road.loop",
-        "bool",
-        False,
-        "Road node: restart a file road at its end instead of stopping.",
-        read_only=True,
-        nodes=("road",),
+    _float("road.max_abs", 1.0, 1e-06, 1000.0, "m", dynamic=True)(
+        "Road topic samples with |z| above this (or NaN/Inf) are rejected: the last good sample "
+        "is held, the rejection counted, warned (throttled) and reported in /diagnostics. A "
+        "road file (csv, mcap) with such a sample is refused at start. Dynamic."
     ),
-    NodeParam(
-        "road.rate_hz",
-        "float",
-        1000.0,
-        "Road node publish rate.",
-        "Hz",
-        read_only=True,
-        range=(1.0, 10000.0),
-        nodes=("road",),
-    ),
-    NodeParam(
-        "road.duration",
-        "float",
-        0.0,
-        "Road node: stop after this time (0 = the file's length, or until shutdown).",
-        "s",
-        read_only=True,
-        range=(0.0, INF),
-        nodes=("road",),
-    ),
-    NodeParam(
-        "road.max_abs",
-        "float",
-        1.0,
-        "Road topic samples with |z| above this (or NaN/Inf) are rejected: the last good "
-        "sample is held, the rejection counted, warned (throttled) and reported in "
-        "/diagnostics. A road file (csv, mcap) with such a sample is refused at start. "
-        "Dynamic.",
-        "m",
-        range=(1e-6, 1e3),
-    ),
-    NodeParam(
-        "road.timeout",
-        "float",
-        1.0,
-        "Road topic: warn (throttled) and report 'stale' in /diagnostics when no valid "
-        "message arrived on road/front or road/rear for this long; the last sample is "
-        "held (no decay). Dynamic.",
-        "s",
-        range=(0.01, 3600.0),
+    _float("road.timeout", 1.0, 0.01, 3600.0, "s", dynamic=True)(
+        "Road topic: warn (throttled) and report 'stale' in /diagnostics when no valid message "
+        "arrived on road/front or road/rear for this long; the last sample is held (no decay). "
+        "Dynamic."
     ),
     # --- actuators (models with actuators.enabled: true) ----------------------------------
-    NodeParam(
-        "actuators.timeout",
-        "float",
-        0.1,
-        "Actuator force inputs (actuator/front, actuator/rear) drop to zero when no "
-        "valid message arrived for this long (counted, reported in /diagnostics). "
-        "Dynamic.",
-        "s",
-        range=(0.001, 3600.0),
+    _float("actuators.timeout", 0.1, 0.001, 3600.0, "s", dynamic=True)(
+        "Actuator force inputs (actuator/front, actuator/rear) drop to zero when no valid "
+        "message arrived for this long (counted, reported in /diagnostics). Dynamic."
     ),
-    NodeParam(
-        "actuators.max_force",
-        "float",
-        1e6,
-        "Actuator messages with |F| above this (or NaN/Inf) are rejected (last good value "
-        "held, counted, warned). Dynamic.",
-        "N",
-        range=(1.0, 1e9),
+    _float("actuators.max_force", 1000000.0, 1.0, 1000000000.0, "N", dynamic=True)(
+        "Actuator messages with |F| above this (or NaN/Inf) are rejected (last good value held, "
+        "counted, warned). Dynamic."
     ),
     # --- comfort --------------------------------------------------------------------------
-    NodeParam(
-        "comfort.rate_hz",
-        "float",
-        2.0,
-        "Publish rate of `comfort` (running ISO 2631-1 Wk a_w, MTVV, VDV of accel_cg, "
-        "computed in the output process); 0 = off.",
-        "Hz",
-        read_only=True,
-        range=(0.0, 100.0),
+    _float("comfort.rate_hz", 2.0, 0.0, 100.0, "Hz")(
+        "Publish rate of `comfort` (running ISO 2631-1 Wk a_w, MTVV, VDV of accel_cg, computed "
+        "in the output process); 0 = off."
     ),
     # --- recording and viewing ------------------------------------------------------------
-    NodeParam(
-        "record.path",
-        "str",
-        "",
-        "Recording of every step (inputs as used and outputs), stamped on the node's ROS "
-        "clock: a rosbag2 bag directory (NAME/metadata.yaml + NAME/NAME_0.mcap, as "
-        "`ros2 bag record -o NAME -s mcap`), or one .mcap file if the path ends in .mcap or "
-        "names an existing file (replaced with replace = true; refused without it); "
-        "'' is off.",
-        read_only=True,
+    _str("record.path", "")(
+        "Recording of every step (inputs as used and outputs), stamped on the node's ROS clock: "
+        "a rosbag2 bag directory (NAME/metadata.yaml + NAME/NAME_0.mcap, as `ros2 bag record -o "
+        "NAME -s mcap`), or one .mcap file if the path ends in .mcap or names an existing file "
+        "(replaced with replace = true; refused without it); '' is off."
     ),
-    NodeParam(
-        "record.topics",
-        "str_array",
-        list(RECORD_TOPICS),
-        "Topics recorded: names as the node uses them (before namespace and remaps), or "
-        "as resolved (fully qualified, e.g. /car/bounce or a remap's target): "
-        "per step, and beam_marker, comfort, /diagnostics, the node's /rosout and "
-        "/parameter_events messages as published; the default "
-        "records all of them that this node has (actuator/* and body_velocity with "
-        "actuators, /clock with publish_clock or, with use_sim_time, the /clock received, comfort "
-        "with comfort.rate_hz > 0), each resolved name once (road/rear remapped to road/front: "
-        "the one /road/front topic); two names given that resolve to one are refused.",
-        read_only=True,
-        choices=RECORD_TOPICS,
-        absolute_ok=True,
+    _strs("record.topics", list(RECORD_TOPICS), choices=RECORD_TOPICS, absolute_ok=True)(
+        "Topics recorded: names as the node uses them (before namespace and remaps), or as "
+        "resolved (fully qualified, e.g. /car/bounce or a remap's target): per step, and "
+        "beam_marker, comfort, /diagnostics, the node's /rosout and /parameter_events messages "
+        "as published; the default records all of them that this node has (actuator/* and "
+        "body_velocity with actuators, /clock with publish_clock or, with use_sim_time, the "
+        "/clock received, comfort with comfort.rate_hz > 0), each resolved name once (road/rear "
+        "remapped to road/front: the one /road/front topic); two names given that resolve to "
+        "one are refused."
     ),
-    NodeParam(
-        "record.flush_interval",
-        "float",
-        0.5,
-        "MCAP flush period.",
-        "s",
-        read_only=True,
-        range=(0.01, 60.0),
+    _float("record.flush_interval", 0.5, 0.01, 60.0, "s")("MCAP flush period."),
+    _str("rerun.mode", "off", choices=RERUN_MODES)(
+        "Rerun streaming: off, save (.rrd), spawn, connect, serve (gRPC server on localhost)."
     ),
-    NodeParam(
-        "rerun.mode",
-        "str",
-        "off",
-        "Rerun streaming: off, save (.rrd), spawn, connect, serve (gRPC server on localhost).",
-        read_only=True,
-        choices=RERUN_MODES,
-    ),
-    NodeParam(
-        "replace",
-        "bool",
-        False,
+    _bool("replace", False)(
         "Replace an existing file at record.path (then one .mcap file) or rerun.path; without "
         "it an existing file is refused. A symbolic link, FIFO, device or directory is never "
-        "written through or replaced.",
-        read_only=True,
+        "written through or replaced."
     ),
-    NodeParam("rerun.path", "str", "", "Output .rrd for rerun.mode = save.", read_only=True),
-    NodeParam(
-        "rerun.url",
-        "str",
-        "rerun+http://127.0.0.1:9876/proxy",
-        "Viewer URL for rerun.mode = connect.",
-        read_only=True,
+    _str("rerun.path", "")("Output .rrd for rerun.mode = save."),
+    _str("rerun.url", "rerun+http://127.0.0.1:9876/proxy")("Viewer URL for rerun.mode = connect."),
+    _float("rerun.rate_hz", 30.0, 1.0, 1000.0, "Hz")(
+        "Rate of the beam drawing in rerun (every scalar is logged every step)."
     ),
-    NodeParam(
-        "rerun.rate_hz",
-        "float",
-        30.0,
-        "Rate of the beam drawing in rerun (every scalar is logged every step).",
-        "Hz",
-        read_only=True,
-        range=(1.0, 1000.0),
+    _str("foxglove.mode", "off", choices=("off", "serve"))(
+        "Foxglove live view: off, serve (the topics over the Foxglove WebSocket protocol)."
     ),
-    NodeParam(
-        "foxglove.mode",
-        "str",
-        "off",
-        "Foxglove live view: off, serve (the topics over the Foxglove WebSocket protocol).",
-        read_only=True,
-        choices=("off", "serve"),
+    _str("foxglove.host", "127.0.0.1")("Address the Foxglove server binds."),
+    _int("foxglove.port", 8765, 0, 65535)("Port of the Foxglove server (0 = any free port)."),
+    _float("marker.exaggeration", 100.0, 0.0, 1000000.0, dynamic=True)(
+        "Scale of the bending deflection in beam_marker (rigid-body motion unscaled). Dynamic."
     ),
-    NodeParam(
-        "foxglove.host", "str", "127.0.0.1", "Address the Foxglove server binds.", read_only=True
+    _str("marker.frame_id", "base_link", dynamic=True)("frame_id of beam_marker. Dynamic."),
+    _int("marker.points", 21, 2, 1000)("Points of the beam_marker LINE_STRIP."),
+    _float("marker.rate_hz", 30.0, 0.1, 1000.0, "Hz")("beam_marker publish rate."),
+    # --- the skyhook controller (flexride_skyhook; all dynamic) ---------------------------
+    _float("skyhook.coefficient", 2000.0, 0.0, 1000000.0, "N s/m", dynamic=True, scope=SKYHOOK)(
+        "Skyhook damping coefficient c_sky: F = -c_sky * v_body."
     ),
-    NodeParam(
-        "foxglove.port",
-        "int",
-        8765,
-        "Port of the Foxglove server (0 = any free port).",
-        read_only=True,
-        range=(0, 65535),
+    _float("skyhook.force_limit", 2000.0, 0.0, 1000000.0, "N", dynamic=True, scope=SKYHOOK)(
+        "Actuator force saturation: |F| <= force_limit."
     ),
-    NodeParam(
-        "marker.exaggeration",
-        "float",
-        100.0,
-        "Scale of the bending deflection in beam_marker (rigid-body motion unscaled). Dynamic.",
-        range=(0.0, 1e6),
-    ),
-    NodeParam("marker.frame_id", "str", "base_link", "frame_id of beam_marker. Dynamic."),
-    NodeParam(
-        "marker.points",
-        "int",
-        21,
-        "Points of the beam_marker LINE_STRIP.",
-        read_only=True,
-        range=(2, 1000),
-    ),
-    NodeParam(
-        "marker.rate_hz",
-        "float",
-        30.0,
-        "beam_marker publish rate.",
-        "Hz",
-        read_only=True,
-        range=(0.1, 1000.0),
-    ),
-    # ---- the skyhook controller node (flexride_skyhook); all dynamic
-    NodeParam(
-        "skyhook.coefficient",
-        "float",
-        2000.0,
-        "Skyhook damping coefficient c_sky: F = -c_sky * v_body.",
-        "N s/m",
-        range=(0.0, 1.0e6),
-        nodes=("skyhook",),
-    ),
-    NodeParam(
-        "skyhook.force_limit",
-        "float",
-        2000.0,
-        "Actuator force saturation: |F| <= force_limit.",
-        "N",
-        range=(0.0, 1.0e6),
-        nodes=("skyhook",),
-    ),
-    NodeParam(
-        "enabled",
-        "bool",
-        True,
-        "false: publish 0 N (actuators stay alive at zero force).",
-        nodes=("skyhook",),
+    _bool("enabled", True, dynamic=True, scope=SKYHOOK)(
+        "false: publish 0 N (actuators stay alive at zero force)."
     ),
 )
 
-_BY_NAME: dict[str, NodeParam] = {p.name: p for p in NODE_PARAMS}
+_BY_NAME: dict[str, Param] = {p.name: p for p in NODE_PARAMS}
+
+
+def node_params(node: str | None = None) -> tuple[Param, ...]:
+    """The node parameters of ``node`` (``"sim"``, ``"road"``, ``"skyhook"``; ``None``: all),
+    without the solver keys."""
+    return tuple(p for p in NODE_PARAMS if node is None or node in p.scope)
 
 
 def node_parameter_names(node: str | None = None) -> tuple[str, ...]:
-    """Names of the node parameters (beyond the solver keys).
-
-    ``node`` = ``"sim"``, ``"road"`` or ``"skyhook"`` restricts to the parameters that node
-    declares; ``None`` gives all of them (what the CLI's params loader should accept).
-    """
-    return tuple(p.name for p in NODE_PARAMS if node is None or node in p.nodes)
+    """Names of the node parameters of ``node`` (``None``: all of them, what the CLI's params
+    loader should accept beside the solver keys)."""
+    return tuple(p.name for p in node_params(node))
 
 
-def node_params(node: str | None = None) -> tuple[NodeParam, ...]:
-    """The :class:`NodeParam` entries of ``node`` (``None``: all)."""
-    return tuple(p for p in NODE_PARAMS if node is None or node in p.nodes)
+def declared(node: str) -> tuple[Param, ...]:
+    """Every parameter ``node`` declares: for ``"sim"`` the solver keys first (read-only but
+    :data:`DYNAMIC_SOLVER_KEYS`), then its node parameters."""
+    own = node_params(node)
+    if node != "sim":
+        return own
+    return (
+        tuple(replace(k, read_only=k.name not in DYNAMIC_SOLVER_KEYS) for k in SOLVER_KEYS) + own
+    )
 
 
-def get(name: str) -> NodeParam:
-    """The entry of one parameter (``KeyError`` if unknown)."""
+def get(name: str) -> Param:
+    """The entry of one node parameter (``KeyError`` if unknown)."""
     return _BY_NAME[name]
 
 
@@ -682,13 +355,7 @@ def validate(values: Mapping[str, Any]) -> list[str]:
     checks (e.g. ``road.file`` needed for csv/mcap, ``rerun.path`` for save) are included
     when the keys involved are present.
     """
-    reasons = []
-    for name, value in values.items():
-        p = _BY_NAME.get(name)
-        if p is not None:
-            r = p.check(value)
-            if r:
-                reasons.append(r)
+    reasons = [r for n, v in values.items() if n in _BY_NAME and (r := _BY_NAME[n].check(v))]
     src = values.get("road.source")
     if src in ("csv", "mcap") and "road.file" in values and not values["road.file"]:
         reasons.append(f"road.source = {src} needs road.file")
@@ -697,23 +364,31 @@ def validate(values: Mapping[str, Any]) -> list[str]:
     return reasons
 
 
+def _range_text(p: Param) -> str:
+    """`` Range [lo, hi].`` of a number parameter ('' without bounds)."""
+    if p.minimum is None and p.maximum is None:
+        return ""
+    lo = "-inf" if p.minimum is None else bound_text(p.minimum)
+    hi = "inf" if p.maximum is None else bound_text(p.maximum)
+    return f" Range {'(' if p.exclusive_min else '['}{lo}, {hi}]."
+
+
 def markdown_table(node: str | None = "sim", extra: Iterable[tuple[str, Any, str]] = ()) -> str:
-    """A Markdown table of the node parameters (for the README)."""
+    """A Markdown table of the node parameters (for docs/parameters.md)."""
     rows = [
         "| parameter | type | default | unit | dynamic | description |",
         "|---|---|---|---|---|---|",
     ]
     for p in node_params(node):
-        desc = p.description
+        desc = p.doc
         if p.choices:
             desc += (
-                (" Each one of: " if p.kind.endswith("_array") else " One of: ")
+                (" Each one of: " if p.kind == "strs" else " One of: ")
                 + ", ".join(f"`{c}`" for c in p.choices)
                 + (", or the fully qualified name one resolves to" if p.absolute_ok else "")
                 + "."
             )
-        if p.range is not None:
-            desc += f" Range [{_fmt(p.range[0])}, {_fmt(p.range[1])}]."
+        desc += _range_text(p)
         default = f"`{p.default!r}`" if p.kind == "str" else f"`{p.default}`"
         rows.append(
             f"| `{p.name}` | {p.kind} | {default} | {p.unit} | "
@@ -727,8 +402,6 @@ def markdown_table(node: str | None = "sim", extra: Iterable[tuple[str, Any, str
 def solver_markdown_table() -> str:
     """A Markdown table of the solver keys (``SOLVER_KEYS``) as docs/parameters.md shows them:
     defaults of the ``paper`` preset, ``dynamic in the node`` from :data:`DYNAMIC_SOLVER_KEYS`."""
-    from ..solver.params import SOLVER_KEYS
-
     rows = [
         "| parameter | type | default | unit | dynamic in the node | description |",
         "|---|---|---|---|---|---|",
@@ -757,22 +430,3 @@ def solver_markdown_table() -> str:
 def _cell(text: str) -> str:
     """``text`` safe inside a Markdown table cell (``|`` escaped)."""
     return text.replace("|", "\\|")
-
-
-__all__ = [
-    "NodeParam",
-    "NODE_PARAMS",
-    "ROAD_SOURCES",
-    "RERUN_MODES",
-    "ISO8608_CLASSES",
-    "SCHEDULERS",
-    "EXECUTORS",
-    "DYNAMIC_SOLVER_KEYS",
-    "node_parameter_names",
-    "node_params",
-    "get",
-    "defaults",
-    "validate",
-    "markdown_table",
-    "solver_markdown_table",
-]

@@ -1,12 +1,13 @@
 """Parameter changes with one-line reasons that name the parameter (a mixin for rclpy nodes).
 
 :class:`CheckedParameters` gives a node whose declarations are ``self._table``
-(``{name: parameters.Decl}``) a pre-set callback that coerces integral values as at
-start-up (``damping := 3000`` is the float 3000.0; an integral float for an integer
-parameter), and a ``set_parameters_atomically`` whose rejection reason always names the
-parameter and the expected type with an example (rclpy's own says only "Wrong parameter
-type ..."); an accepted change keeps the note the node's callback left in
-``self._accepted_note`` (e.g. a model build warning) as its reason, which rclpy would drop.
+(``{name: Param}``, :class:`~flexride_ros.solver.schema.Param`) a pre-set callback that
+coerces integral values as at start-up (``damping := 3000`` is the float 3000.0; an
+integral float for an integer parameter), and a ``set_parameters_atomically`` whose
+rejection reason always names the parameter and the expected type with an example
+(rclpy's own says only "Wrong parameter type ..."); an accepted change keeps the note the
+node's callback left in ``self._accepted_note`` (e.g. a model build warning) as its reason,
+which rclpy would drop.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.parameter import Parameter
 
 from ..config.node_params import ConfigError, shown_name
-from . import parameters as P
+from . import parameters
 
 
 class CheckedParameters:
@@ -35,7 +36,7 @@ class CheckedParameters:
         for p in params:
             d = self._table.get(p.name)
             try:
-                out.append(P.coerce_override(d, p) if d is not None else p)
+                out.append(parameters.coerce_override(d, p) if d is not None else p)
             except ConfigError:
                 out.append(p)
         return out
@@ -65,7 +66,7 @@ class CheckedParameters:
             if len(parameter_list) == 1 and parameter_list[0].name in self._table:
                 p = parameter_list[0]
                 try:
-                    P.coerce_override(self._table[p.name], p)
+                    parameters.coerce_override(self._table[p.name], p)
                 except ConfigError as e:
                     result.reason = str(e)
             if not any(p.name in result.reason for p in parameter_list):

@@ -1,10 +1,12 @@
-"""Declaring a node's ROS parameters from the ROS-free schemas (used by all three nodes).
+"""Declaring a node's ROS parameters from the ROS-free schema (used by all three nodes).
 
-A :class:`Decl` is one parameter (name, kind, default, description, read-only, range,
-choices).  :func:`node_decls` makes them from :mod:`flexride_ros.config.node_params`,
-:func:`sim_decls` adds the solver keys of :mod:`flexride_ros.solver.params` for the sim node;
-:func:`declare` declares them on a node with a :func:`descriptor` each (ranges and choices
-visible to ``ros2 param describe``) and returns the plain values (:func:`plain`).
+Each parameter is a :class:`~flexride_ros.solver.schema.Param` (the one spec type);
+:func:`node_decls` / :func:`sim_decls` are the ones a node declares
+(:func:`flexride_ros.config.node_params.declared`: the sim node's are the solver keys of
+:mod:`flexride_ros.solver.params` and its node parameters); :func:`declare` declares them on a
+node with a :func:`descriptor` each (ranges and choices visible to ``ros2 param describe``),
+start-up values converted from their ROS types and checked by the spec
+(:func:`coerce_override`), and returns the plain values (:func:`plain`).
 """
 
 from __future__ import annotations
@@ -12,7 +14,6 @@ from __future__ import annotations
 import difflib
 import math
 import sys
-from dataclasses import dataclass
 from typing import Any, Iterable, Mapping
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
@@ -20,9 +21,10 @@ from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from ..config import node_params as NP
+from ..config import node_params
 from ..config.node_params import ConfigError
-from ..solver.params import SOLVER_KEYS, params_from_mapping, params_to_flat
+from ..solver.params import SOLVER_KEY_NAMES
+from ..solver.schema import Param
 
 #: parameters rclpy declares itself on every node (their overrides are not ours to refuse)
 RCLPY_PARAMETERS = frozenset({"use_sim_time", "start_type_description_service"})
@@ -30,88 +32,40 @@ RCLPY_PARAMETERS = frozenset({"use_sim_time", "start_type_description_service"})
 _BIG = sys.float_info.max
 
 
-@dataclass(frozen=True)
-class Decl:
-    """One parameter to declare; ``kind``: bool | int | float | str | floats."""
-
-    name: str
-    kind: str
-    default: Any
-    description: str
-    read_only: bool
-    lo: float | None = None
-    hi: float | None = None
-    choices: tuple[str, ...] = ()
+def node_decls(node: str) -> tuple[Param, ...]:
+    """The parameters ``node`` ("sim", "road", "skyhook") declares."""
+    return node_params.declared(node)
 
 
-def node_decls(node: str) -> tuple[Decl, ...]:
-    """The :mod:`~flexride_ros.config.node_params` parameters of ``node`` ("sim", "road")."""
-    out = []
-    for p in NP.node_params(node):
-        lo, hi = p.range if p.range is not None else (None, None)
-        desc = f"{p.description} ({p.unit})" if p.unit else p.description
-        out.append(
-            Decl(
-                p.name,
-                "floats" if p.kind == "float_array" else p.kind,
-                p.default,
-                desc,
-                p.read_only,
-                lo,
-                hi,
-                p.choices,
-            )
-        )
-    return tuple(out)
-
-
-def sim_decls() -> tuple[Decl, ...]:
+def sim_decls() -> tuple[Param, ...]:
     """Every parameter the sim node declares (solver keys first)."""
-    out = []
-    defaults = params_to_flat(params_from_mapping({}))
-    for spec in SOLVER_KEYS:
-        kind = "floats" if spec.kind == "floats" else spec.kind
-        default = spec.default if kind == "floats" else defaults.get(spec.name, spec.default)
-        desc = f"{spec.doc} ({spec.unit})" if spec.unit else spec.doc
-        if spec.choices:
-            desc += "; one of " + ", ".join(spec.choices)
-        out.append(
-            Decl(
-                spec.name,
-                kind,
-                default,
-                desc,
-                spec.name not in NP.DYNAMIC_SOLVER_KEYS,
-                spec.minimum,
-                spec.maximum,
-                spec.choices,
-            )
-        )
-    return tuple(out) + node_decls("sim")
+    return node_params.declared("sim")
 
 
-def descriptor(d: Decl) -> ParameterDescriptor:
-    """The ParameterDescriptor of ``d``: description, read-only, range or choices."""
-    desc = ParameterDescriptor(description=d.description, read_only=d.read_only)
+def descriptor(d: Param) -> ParameterDescriptor:
+    """The ParameterDescriptor of ``d``: description (unit), read-only, range or choices."""
+    text = f"{d.doc} ({d.unit})" if d.unit else d.doc
+    desc = ParameterDescriptor(description=text, read_only=d.read_only)
     if d.kind == "floats":
         # an empty default cannot carry a type in rclpy: typed by the value given
         desc.dynamic_typing = True
         desc.additional_constraints = "list of numbers (m from the front end)"
     if d.choices:
         desc.additional_constraints = "one of: " + ", ".join(d.choices)
-    if d.kind == "float" and (d.lo is not None or d.hi is not None):
+    lo, hi = d.minimum, d.maximum
+    if d.kind == "float" and (lo is not None or hi is not None):
         desc.floating_point_range = [
             FloatingPointRange(
-                from_value=float(d.lo if d.lo is not None else -_BIG),
-                to_value=float(d.hi if d.hi is not None and math.isfinite(d.hi) else _BIG),
+                from_value=float(lo if lo is not None else -_BIG),
+                to_value=float(hi if hi is not None and math.isfinite(hi) else _BIG),
                 step=0.0,
             )
         ]
-    if d.kind == "int" and (d.lo is not None or d.hi is not None):
+    if d.kind == "int" and (lo is not None or hi is not None):
         desc.integer_range = [
             IntegerRange(
-                from_value=int(d.lo if d.lo is not None else -(2**63)),
-                to_value=int(d.hi if d.hi is not None else 2**63 - 1),
+                from_value=int(lo if lo is not None else -(2**63)),
+                to_value=int(hi if hi is not None else 2**63 - 1),
                 step=1,
             )
         ]
@@ -135,14 +89,14 @@ _EXPECTED = {
     "float": ("a number", None),
     "str": ("a string", "text"),
     "floats": ("a list of numbers", "[1.0, 2.5]"),
-    "str_array": ("a list of strings", "['a', 'b']"),
+    "strs": ("a list of strings", "['a', 'b']"),
 }
 #: the words YAML 1.1 (rcl's params parser) turns into a bool
 _YAML_TRUE, _YAML_FALSE = ("on", "yes", "true", "y"), ("off", "no", "false", "n")
 _ARRAYS = (_T.BYTE_ARRAY, _T.BOOL_ARRAY, _T.INTEGER_ARRAY, _T.DOUBLE_ARRAY, _T.STRING_ARRAY)
 
 
-def _example(d: Decl) -> str:
+def _example(d: Param) -> str:
     what, ex = _EXPECTED.get(d.kind, (d.kind, None))
     if d.choices and d.kind == "str":
         ex = (
@@ -159,7 +113,7 @@ def _type_name(p: Parameter) -> str:
     return p.type_.name.lower().replace("double", "float").replace("integer", "int")
 
 
-def coerce_override(d: Decl, p: Parameter) -> Parameter:
+def coerce_override(d: Param, p: Parameter) -> Parameter:
     """The start-up value ``p`` (``-p`` or params file) of parameter ``d`` as the type ``d``
     declares, or ConfigError (one line: the parameter, the type expected, an example, what
     was given).
@@ -167,8 +121,8 @@ def coerce_override(d: Decl, p: Parameter) -> Parameter:
     Accepted conversions: an integer for a float (``-p vehicle.mass:=600``), an integral
     float for an integer (``-p rate_hz:=1000.0``, what ROS users type: the parameter stays an
     integer, a whole number of steps per second), an empty list of any type (or no value:
-    rcl's reading of ``[]``) for an array.  Numbers must be finite and within the declared
-    range.
+    rcl's reading of ``[]``) for an array.  The value is then checked by ``d``
+    (:meth:`~flexride_ros.solver.schema.Param.check`: finite, in range, one of the choices).
     """
     t, v = p.type_, p.value
     out: Parameter | None = None
@@ -198,7 +152,7 @@ def coerce_override(d: Decl, p: Parameter) -> Parameter:
             out = Parameter(d.name, _T.DOUBLE_ARRAY, [float(x) for x in v])
         elif t == _T.NOT_SET:  # rcl reads an empty YAML list ([]) as no value
             out = Parameter(d.name, _T.DOUBLE_ARRAY, [])
-    elif d.kind == "str_array":
+    elif d.kind == "strs":
         if t == _T.STRING_ARRAY:
             out = p
         elif (t in _ARRAYS and len(v) == 0) or t == _T.NOT_SET:
@@ -208,22 +162,13 @@ def coerce_override(d: Decl, p: Parameter) -> Parameter:
     if out is None:
         given = "nothing" if t == _T.NOT_SET else f"{v!r} ({_type_name(p)})"
         raise ConfigError(f"{d.name}: {_example(d)}; got {given}")
-    values = (
-        [out.value] if d.kind in ("int", "float") else (out.value if d.kind == "floats" else [])
-    )
-    for x in values:
-        if not math.isfinite(float(x)):
-            raise ConfigError(f"{d.name}: must be finite, got {x!r}")
-        if d.lo is not None and x < d.lo or d.hi is not None and x > d.hi:
-            lo = "-inf" if d.lo is None else f"{d.lo:g}"
-            hi = "inf" if d.hi is None else f"{d.hi:g}"
-            raise ConfigError(f"{d.name}: {x!r} is out of range [{lo}, {hi}]")
-    if d.choices and d.kind == "str" and out.value not in d.choices:
-        raise ConfigError(f"{d.name}: {out.value!r} is not one of {', '.join(d.choices)}")
+    reason = d.check(out.value)
+    if reason:
+        raise ConfigError(reason)
     return out
 
 
-def declare(node: Node, decls: Iterable[Decl]) -> dict[str, Any]:
+def declare(node: Node, decls: Iterable[Param]) -> dict[str, Any]:
     """Declare ``decls`` on ``node``; return ``{name: plain value}`` as given at start-up.
 
     Start-up values are checked and converted first (:func:`coerce_override`); every
@@ -233,20 +178,16 @@ def declare(node: Node, decls: Iterable[Decl]) -> dict[str, Any]:
     table = {d.name: d for d in decls}
     overrides = getattr(node, "_parameter_overrides", None)
     problems = []
-    if isinstance(
-        overrides, dict
-    ):  # -p NAME:=VALUE (or a file's) for no parameter of any node here: a typo
-        from ..solver.params import (
-            SOLVER_KEYS,
-        )  # another node's, from a params file shared by the nodes
-
-        shared = set(NP.node_parameter_names()) | {k.name for k in SOLVER_KEYS}
+    if isinstance(overrides, dict):
+        # -p NAME:=VALUE (or a file's) for no parameter of any node here is a typo; another
+        # node's, from a params file shared by the nodes, is not
+        shared = set(node_params.node_parameter_names()) | set(SOLVER_KEY_NAMES)
         for name in sorted(set(overrides) - set(table)):
             if name in RCLPY_PARAMETERS or name in shared or name.startswith("qos_overrides."):
                 continue
             hint = difflib.get_close_matches(name, list(table), n=1) if len(name) <= 200 else []
             problems.append(
-                f"{NP.shown_name(name)}: not a parameter of this node"
+                f"{node_params.shown_name(name)}: not a parameter of this node"
                 + (f" (did you mean {hint[0]}?)" if hint else "")
                 + "; its parameters are in docs/parameters.md"
             )

@@ -40,6 +40,7 @@ from ..config.node_params import ConfigError
 from ..runtime.loop import DeadlineLoop
 from ..runtime.road_feed import RoadFeed, recorded_road, road_source
 from ..runtime.timing import StepTiming
+from ..solver.schema import Param
 from . import parameters as P
 from .node_main import run_node
 
@@ -47,17 +48,17 @@ NODE_NAME = "flexride_road"
 NS_PER_S = 1_000_000_000
 
 
-def decls() -> tuple[P.Decl, ...]:
+def decls() -> tuple[Param, ...]:
     """The road node's parameters: its node_params plus ``vehicle.length``."""
     return P.node_decls("road") + (
-        P.Decl(
+        Param(
             "vehicle.length",
             "float",
             4.25,
-            "wheelbase used when road.wheelbase = 0 (m)",
-            True,
-            0.0,
-            None,
+            "m",
+            "wheelbase used when road.wheelbase = 0",
+            minimum=0.0,
+            read_only=True,
         ),
     )
 
@@ -82,7 +83,7 @@ class RoadNode(Node):
             )
         self.rate_hz = float(v["road.rate_hz"])
         wheelbase = float(v["road.wheelbase"]) or float(v["vehicle.length"])
-        lo, hi = NP.get("road.wheelbase").range
+        hi = NP.get("road.wheelbase").maximum
         if not float(v["road.wheelbase"]) and not 0.0 < wheelbase <= hi:
             raise ConfigError(
                 f"vehicle.length = {wheelbase:g} m is the wheelbase here (road.wheelbase 0): "
