@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from flexride_ros.config import node_params as NP
+from flexride_ros.config import node_params
 from flexride_ros.runtime import sim_config
 from flexride_ros.runtime.outputs import NodeOutputs
 from flexride_ros.solver.discrete import discretize
@@ -16,7 +16,7 @@ from flexride_ros.solver.params import params_from_mapping, params_to_flat
 
 def _values(**kw):
     v = dict(params_to_flat(params_from_mapping({})))
-    v.update(NP.defaults("sim"))
+    v.update(node_params.defaults("sim"))
     v.update(kw)
     return v
 
@@ -26,7 +26,7 @@ def test_validate_names_each_bad_parameter():
     r = sim_config.validate(_values(**{"marker.frame_id": "/map", "road.speed": 0.0}))
     assert any("marker.frame_id" in x for x in r) and any("road.speed" in x for x in r)
     r = sim_config.validate(_values(**{"output.stations": ["a"]}))
-    assert r == ["output.stations must be a list of numbers, got ['a']"]
+    assert r == ["parameters: output.stations: expected a number, got 'a'"]
     r = sim_config.validate(_values(**{"vehicle.mass": -1.0}))
     assert len(r) == 1 and "vehicle.mass" in r[0]
 

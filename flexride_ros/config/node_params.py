@@ -7,7 +7,7 @@ The solver keys (``vehicle.*``, ``suspension.*``, ``model.*``, ``output.*``) are
 description, read-only (needs a restart), numeric range, allowed values; ``scope``: the nodes
 that declare it).  The ROS nodes declare their parameters from :func:`declared`, the CLI's
 params loader accepts these keys in a shared YAML file (:func:`node_parameter_names`),
-:func:`validate` checks their values, and the tables of
+:func:`validate` holds every rule of the node parameters, and the tables of
 docs/parameters.md are generated from here (:func:`markdown_table`,
 :func:`solver_markdown_table`).
 
@@ -16,11 +16,12 @@ Nothing here imports ROS.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import replace
 from functools import partial
 from typing import Any
 
+from ..recording.paths import check_distinct
 from ..recording.step_messages import CLOCK_RECEIVED, known_topics
 from ..solver.params import SOLVER_KEYS
 from ..solver.schema import MAX_STR_CHARS, Param, bound_text
@@ -36,12 +37,14 @@ __all__ = [
     "SCHEDULERS",
     "EXECUTORS",
     "DYNAMIC_SOLVER_KEYS",
+    "MAX_DURATION_S",
     "declared",
     "node_parameter_names",
     "node_params",
     "get",
     "defaults",
     "validate",
+    "distinct_paths",
     "markdown_table",
     "solver_markdown_table",
     "shown_name",
@@ -75,6 +78,8 @@ SCHEDULERS: tuple[str, ...] = ("thread", "timer")
 #: rclpy executors for the sim node's subscriptions, services, parameters and timers
 #: (``events``: rclpy.experimental.EventsExecutor, C++; ``single``: SingleThreadedExecutor).
 EXECUTORS: tuple[str, ...] = ("events", "single")
+#: longest ``duration`` (s): ``k * dt_ns`` stays far inside int64 ns at 10 kHz (1e18 ns)
+MAX_DURATION_S = 1e9
 
 #: Solver keys that may change while the node runs (re-discretized without a jump).
 DYNAMIC_SOLVER_KEYS: frozenset[str] = frozenset(
@@ -129,7 +134,7 @@ NODE_PARAMS: tuple[Param, ...] = (
         "integer, so that deadlines, stamps, the recorded rate and replays share one exact "
         "rate: -p rate_hz:=1000.0 is accepted as 1000, 1000.5 is refused."
     ),
-    _float("duration", 0.0, 0.0, None, "s")(
+    _float("duration", 0.0, 0.0, MAX_DURATION_S, "s")(
         "Sim time after which the node stops and prints a summary; 0 runs until shutdown."
     ),
     _str("scheduler", "thread", choices=SCHEDULERS)(
@@ -348,12 +353,20 @@ def defaults(node: str | None = None) -> dict[str, Any]:
     return {p.name: p.default for p in node_params(node)}
 
 
-def validate(values: Mapping[str, Any]) -> list[str]:
+def _is_number(x: Any) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+
+def validate(values: Mapping[str, Any], input_files: Sequence[str] = ()) -> list[str]:
     """Reasons why the node parameter values in ``values`` are rejected (empty: all fine).
 
-    Unknown keys are ignored (the solver validates its own keys).  Cross-parameter
-    checks (e.g. ``road.file`` needed for csv/mcap, ``rerun.path`` for save) are included
-    when the keys involved are present.
+    Each node parameter is checked by its :class:`~flexride_ros.solver.schema.Param`, then
+    every rule between node parameters (this is their one place; a rule applies when its
+    keys are present): ``road.file`` for a file road, ``rerun.path`` for ``rerun.mode =
+    save``, a ``duration`` of at least one step at ``rate_hz``, a ``marker.frame_id`` that is
+    a frame name; then, if all that holds, outputs that clobber no input and no other output
+    (:func:`distinct_paths`; ``input_files``: the node's ``--params-file`` paths).  Other keys
+    are ignored (the solver validates its own keys).
     """
     reasons = [r for n, v in values.items() if n in _BY_NAME and (r := _BY_NAME[n].check(v))]
     src = values.get("road.source")
@@ -361,7 +374,46 @@ def validate(values: Mapping[str, Any]) -> list[str]:
         reasons.append(f"road.source = {src} needs road.file")
     if values.get("rerun.mode") == "save" and "rerun.path" in values and not values["rerun.path"]:
         reasons.append("rerun.mode = save needs rerun.path")
+    dur, rate = values.get("duration", 0.0), values.get("rate_hz", 1000)
+    if _is_number(dur) and _is_number(rate) and rate > 0 and 0 < dur < 1.0:
+        if round(dur * rate) < 1:
+            reasons.append(
+                f"duration = {dur!r} s is shorter than one step (1 / rate_hz = {1.0 / rate:g} "
+                "s): give at least one step, or 0 to run until shutdown"
+            )
+    fid = values.get("marker.frame_id", "x")
+    if isinstance(fid, str) and (not fid or fid.startswith("/") or any(c.isspace() for c in fid)):
+        reasons.append(
+            f"marker.frame_id = {fid!r} must be a non-empty frame name without "
+            "a leading '/' or spaces"
+        )
+    if not reasons:
+        why = distinct_paths(values, input_files)
+        if why:
+            reasons.append(why)
     return reasons
+
+
+def distinct_paths(values: Mapping[str, Any], input_files: Sequence[str] = ()) -> str | None:
+    """Why the node's output files would clobber its inputs or each other (``record.path``,
+    ``rerun.path`` with ``rerun.mode = save``; inputs ``road.file`` with a file road and the
+    ``input_files``, its params files), also through symlinks and hard links
+    (:func:`flexride_ros.recording.paths.check_distinct`); None if they do not."""
+    inputs = (
+        {"road.file": values.get("road.file", "")}
+        if values.get("road.source") in ("csv", "mcap")
+        else {}
+    )
+    for i, path in enumerate(input_files):
+        inputs["--params-file" + (f" ({i + 1})" if len(input_files) > 1 else "")] = path
+    outputs = {"record.path": values.get("record.path", "")}
+    if values.get("rerun.mode") == "save":
+        outputs["rerun.path"] = values.get("rerun.path", "")
+    try:
+        check_distinct(inputs, outputs)
+    except ValueError as e:
+        return str(e)
+    return None
 
 
 def _range_text(p: Param) -> str:

@@ -2,89 +2,43 @@
 
 ``values`` is the mapping of every parameter the sim node declares (solver keys of
 :mod:`flexride_ros.solver.params` and node keys of :mod:`flexride_ros.config.node_params`) to
-plain Python values (float arrays as lists).
+plain Python values (float arrays as lists): checked by :func:`validate`, built by
+:func:`build` and :func:`rebuild`.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import math
 import warnings
 from typing import Any, Callable, Mapping, Sequence
 
-from ..config import node_params as NP
+from ..config import node_params
 from ..config.node_params import ConfigError
-from ..recording.paths import check_distinct, output_path
+from ..recording.paths import output_path
 from ..solver.checks import ValidationError, check_discrete, check_model
 from ..solver.discrete import discretize
 from ..solver.model import build_model
 from ..solver.params import AUTO_FLEXIBLE_MODES, SOLVER_KEYS, ParamsError, params_from_mapping
 
-#: longest ``duration`` (s): ``k * dt_ns`` stays far inside int64 ns at 10 kHz (1e18 ns)
-MAX_DURATION_S = 1e9
 #: the solver's parameter names (model, vehicle, suspension, output)
 SOLVER_NAMES = frozenset(k.name for k in SOLVER_KEYS)
 
 
-def float_list(value: Any) -> list[float]:
-    """A float-array parameter as a list of floats (``None`` -> ``[]``); raises on non-numbers."""
-    return [] if value is None else [float(v) for v in value]
-
-
 def solver_mapping(values: Mapping[str, Any]) -> dict[str, Any]:
     """The solver keys of ``values`` (what ``params_from_mapping`` takes)."""
-    return {
-        k: (float_list(values[k]) if k.startswith("output.") else values[k])
-        for k in SOLVER_NAMES
-        if k in values
-    }
+    return {k: values[k] for k in SOLVER_NAMES if k in values}
 
 
 def validate(values: Mapping[str, Any], input_files: Sequence[str] = ()) -> list[str]:
     """Reasons why ``values`` (all parameters) are rejected, each naming its parameter;
-    builds nothing. ``input_files``: the node's ``--params-file`` paths (no output may be one)."""
-    reasons = NP.validate({k: v for k, v in values.items() if k not in SOLVER_NAMES})
-    dur = values.get("duration", 0.0)
-    if isinstance(dur, (int, float)) and math.isfinite(dur) and dur > MAX_DURATION_S:
-        reasons.append(
-            f"duration = {dur!r} s is longer than {MAX_DURATION_S:g} s (sim time in ns must fit "
-            "64 bits); use 0 to run until shutdown"
-        )
-    rate = values.get("rate_hz", 1000)
-    if (
-        isinstance(dur, (int, float))
-        and isinstance(rate, (int, float))
-        and math.isfinite(dur)
-        and rate > 0
-        and 0 < dur < 1.0
-        and round(dur * rate) < 1
-    ):
-        reasons.append(
-            f"duration = {dur!r} s is shorter than one step (1 / rate_hz = {1.0 / rate:g} s): "
-            "give at least one step, or 0 to run until shutdown"
-        )
-    fid = values.get("marker.frame_id", "x")
-    if not fid or fid.startswith("/") or any(c.isspace() for c in fid):
-        reasons.append(
-            f"marker.frame_id = {fid!r} must be a non-empty frame name without "
-            "a leading '/' or spaces"
-        )
-    for key in ("output.stations", "output.seats"):
-        try:
-            float_list(values.get(key, []))
-        except (TypeError, ValueError):
-            reasons.append(f"{key} must be a list of numbers, got {values.get(key)!r}")
-    if not reasons:
-        why = distinct_paths(values, input_files)
-        if why:
-            reasons.append(why)
+    builds nothing: the node parameters and their rules
+    (:func:`flexride_ros.config.node_params.validate`; ``input_files``: the node's
+    ``--params-file`` paths, which no output may be), then the solver keys and theirs
+    (:func:`~flexride_ros.solver.params.params_from_mapping`)."""
+    reasons = node_params.validate(values, input_files)
     if not reasons:
         try:
-            params_from_mapping(
-                solver_mapping(values),
-                source="parameters",
-                allowed_extra=NP.node_parameter_names(),
-            )
+            params_from_mapping(solver_mapping(values), source="parameters")
         except ParamsError as e:
             reasons.append(str(e))
     return reasons
@@ -106,28 +60,6 @@ def output_paths(values: Mapping[str, Any]) -> list[str]:
             except ValueError as e:
                 reasons.append(str(e))
     return reasons
-
-
-def distinct_paths(values: Mapping[str, Any], input_files: Sequence[str] = ()) -> str | None:
-    """Why the node's output files would clobber its inputs or each other (``record.path``,
-    ``rerun.path`` with ``rerun.mode = save``; inputs ``road.file`` with a file road and the
-    ``input_files``, its params files), also through symlinks and hard links
-    (:func:`flexride_ros.recording.paths.check_distinct`); None if they do not."""
-    inputs = (
-        {"road.file": values.get("road.file", "")}
-        if values.get("road.source") in ("csv", "mcap")
-        else {}
-    )
-    for i, path in enumerate(input_files):
-        inputs["--params-file" + (f" ({i + 1})" if len(input_files) > 1 else "")] = path
-    outputs = {"record.path": values.get("record.path", "")}
-    if values.get("rerun.mode") == "save":
-        outputs["rerun.path"] = values.get("rerun.path", "")
-    try:
-        check_distinct(inputs, outputs)
-    except ValueError as e:
-        return str(e)
-    return None
 
 
 def checked_model(
