@@ -22,12 +22,21 @@ import signal
 import stat
 import sys
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import replace
 from pathlib import Path
 
-from flexride_ros.solver.checks import ROAD_MAX_ABS_M, ValidationError, check_number
-from flexride_ros.solver.limits import check_array
-from flexride_ros.solver.params import MAX_FLEXIBLE_MODES
+from flexride_ros.recording.paths import (
+    REPLACE_HINT,
+    OutputRefused,
+    check_distinct,
+    output_path,
+)
+from flexride_ros.solver.checks import ROAD_MAX_ABS_M, ValidationError
+from flexride_ros.solver.limits import check_array, memory_limit_bytes, set_memory_limit_gb
+from flexride_ros.solver.params import MAX_FLEXIBLE_MODES, SOLVER_SPECS, ParamsError
+from flexride_ros.solver.road_profiles import MAX_ISO_SAMPLES
+from flexride_ros.solver.roadio import RoadFileError, not_a_file_to_read
+from flexride_ros.solver.schema import POSITIVE, Param
 
 #: exit code of every refused command line or input (argparse's, too)
 EXIT_USAGE = 2
@@ -36,7 +45,6 @@ __all__ = [
     "CliError",
     "EXIT_USAGE",
     "OneLineParser",
-    "Rule",
     "OPTION_RULES",
     "validate_options",
     "check_paths",
@@ -56,18 +64,6 @@ class OneLineParser(argparse.ArgumentParser):
         self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
 
 
-@dataclass(frozen=True)
-class Rule:
-    """Range of one option (``dest`` of argparse); None: unbounded on that side."""
-
-    minimum: float | None = None
-    maximum: float | None = None
-    integer: bool = False
-    exclusive_min: bool = False
-    unit: str = ""
-
-
-_POS = dict(minimum=0.0, exclusive_min=True)
 #: the highest angular frequency an option may ask for (rad/s): 1e9 rad/s is far beyond any
 #: mode of a vehicle, and (1e9)^2 * M stays far from overflow
 OMEGA_MAX_RAD_S = 1e9
@@ -81,55 +77,74 @@ SPEED_MIN_MPS = 1e-3
 #: the lowest spatial frequency an option may give (cycles/m): a wavelength of 1000 km
 N_MIN_CYCLES_PER_M = 1e-6
 
-OPTION_RULES: dict[str, dict[str, Rule]] = {
-    "modes": {
-        "count": Rule(1, 40, integer=True),
-        "elements": Rule(2, 5000, integer=True),
-        "flexible_modes": Rule(0, MAX_FLEXIBLE_MODES, integer=True),
-    },
-    "simulate": {
-        "rate": Rule(maximum=1e7, unit="Hz", **_POS),
-        "duration": Rule(unit="s", **_POS),
-        "flexible_modes": Rule(0, MAX_FLEXIBLE_MODES, integer=True),
-    },
-    "ss": {"flexible_modes": Rule(0, MAX_FLEXIBLE_MODES, integer=True)},
-    "run": {"duration": Rule(maximum=1e7, unit="s", **_POS)},
-    "road": {
-        "seed": Rule(0, 2**32 - 1, integer=True),
-        "length": Rule(10.0, 1e7, unit="m"),
-        "dx": Rule(maximum=100.0, unit="m", **_POS),
-        "n_min": Rule(N_MIN_CYCLES_PER_M, 1e3, unit="cycles/m"),
-        "n_max": Rule(N_MIN_CYCLES_PER_M, 1e3, unit="cycles/m"),
-        "speed": Rule(SPEED_MIN_MPS, 1e3, unit="m/s"),
-        "rate": Rule(maximum=1e7, unit="Hz", **_POS),
-        "duration": Rule(maximum=1e9, unit="s", **_POS),
-    },
-    "comfort": {"discard": Rule(0.0, unit="s")},
-    "frf": {
-        "points": Rule(2, 10**9, integer=True),
-        "speed": Rule(SPEED_MIN_MPS, 1e3, unit="m/s"),
-        "omega_min": Rule(maximum=OMEGA_MAX_RAD_S, unit="rad/s", **_POS),
-        "omega_max": Rule(maximum=OMEGA_MAX_RAD_S, unit="rad/s", **_POS),
-        "flexible_modes": Rule(0, MAX_FLEXIBLE_MODES, integer=True),
-    },
-    "compare": {
-        "dt": Rule(maximum=1.0, unit="s", **_POS),
-        "duration": Rule(maximum=1e7, unit="s", **_POS),
-        "speed": Rule(SPEED_MIN_MPS, 1e3, unit="m/s"),
-        "amplitude": Rule(-ROAD_MAX_ABS_M, ROAD_MAX_ABS_M, unit="m"),
-        "omega": Rule(maximum=OMEGA_MAX_RAD_S, unit="rad/s", **_POS),
-        "seed": Rule(0, 2**32 - 1, integer=True),
-        "fem_elements": Rule(0, 2000, integer=True),
-        "flexible_modes": Rule(0, MAX_FLEXIBLE_MODES, integer=True),
-    },
-    "spectral": {
-        "speed": Rule(SPEED_MIN_MPS, 1e3, unit="m/s"),
-        "n_min": Rule(N_MIN_CYCLES_PER_M, 1e3, unit="cycles/m"),
-        "n_max": Rule(N_MIN_CYCLES_PER_M, 1e3, unit="cycles/m"),
-        "flexible_modes": Rule(0, MAX_FLEXIBLE_MODES, integer=True),
-    },
-    "sweep": {"workers": Rule(0, 256, integer=True), "flush_every": Rule(0.0, 1e6, unit="s")},
-    "report": {"flexible_modes": Rule(0, MAX_FLEXIBLE_MODES, integer=True)},
+
+def _option(dest: str) -> str:
+    return "--" + dest.replace("_", "-")
+
+
+def _int(dest: str, lo: int, hi: int) -> Param:
+    """The spec of the integer option ``--DEST`` in ``[lo, hi]``."""
+    return Param(_option(dest), "int", None, minimum=lo, maximum=hi)
+
+
+def _num(dest: str, lo: float | None, hi: float | None = None, unit: str = "") -> Param:
+    """The spec of the number option ``--DEST`` in ``[lo, hi]`` (None: unbounded)."""
+    return Param(_option(dest), "float", None, unit, minimum=lo, maximum=hi)
+
+
+def _pos(dest: str, hi: float | None = None, unit: str = "") -> Param:
+    """The spec of the number option ``--DEST`` in ``(0, hi]``."""
+    return Param(_option(dest), "float", None, unit, maximum=hi, **POSITIVE)
+
+
+def _key(dest: str, key: str) -> Param:
+    """The spec of the option ``--DEST`` that sets the solver key ``key``: its kind and range."""
+    return replace(SOLVER_SPECS[key], name=_option(dest), default=None)
+
+
+_MODES = _key("flexible_modes", "model.flexible_modes")
+_SPEED = _num("speed", SPEED_MIN_MPS, 1e3, "m/s")
+_N_MIN, _N_MAX = (_num(d, N_MIN_CYCLES_PER_M, 1e3, "cycles/m") for d in ("n_min", "n_max"))
+_SEED = _int("seed", 0, 2**32 - 1)
+
+#: the number options of each command (each a :class:`~flexride_ros.solver.schema.Param`
+#: named ``--option``): :func:`validate_options` checks every one given
+OPTION_RULES: dict[str, tuple[Param, ...]] = {
+    "modes": (_int("count", 1, 40), _int("elements", 2, 5000), _MODES),
+    "simulate": (_pos("rate", 1e7, "Hz"), _pos("duration", None, "s"), _MODES),
+    "ss": (_MODES,),
+    "run": (_pos("duration", 1e7, "s"),),
+    "road": (
+        _SEED,
+        _num("length", 10.0, 1e7, "m"),
+        _pos("dx", 100.0, "m"),
+        _N_MIN,
+        _N_MAX,
+        _SPEED,
+        _pos("rate", 1e7, "Hz"),
+        _pos("duration", 1e9, "s"),
+    ),
+    "comfort": (_num("discard", 0.0, None, "s"),),
+    "frf": (
+        _int("points", 2, 10**9),
+        _SPEED,
+        _pos("omega_min", OMEGA_MAX_RAD_S, "rad/s"),
+        _pos("omega_max", OMEGA_MAX_RAD_S, "rad/s"),
+        _MODES,
+    ),
+    "compare": (
+        _pos("dt", 1.0, "s"),
+        _pos("duration", 1e7, "s"),
+        _SPEED,
+        _num("amplitude", -ROAD_MAX_ABS_M, ROAD_MAX_ABS_M, "m"),
+        _pos("omega", OMEGA_MAX_RAD_S, "rad/s"),
+        _SEED,
+        _key("fem_elements", "chassis.fem_elements"),
+        _MODES,
+    ),
+    "spectral": (_SPEED, _N_MIN, _N_MAX, _MODES),
+    "sweep": (_int("workers", 0, 256), _num("flush_every", 0.0, 1e6, "s")),
+    "report": (_MODES,),
 }
 
 #: bytes kept per sample / frequency point, upper bounds of what the studies allocate:
@@ -143,12 +158,10 @@ BYTES_PER_FRF_POINT = 4 * 16 * _MAX_DOF * _MAX_DOF
 _DEFAULT_DURATION = {"impulse": 5.0, "sine": 30.0, "bump": 3.0, "iso8608": 10.0}
 
 
-def _option(dest: str) -> str:
-    return "--" + dest.replace("_", "-")
-
-
 def _memory_checks(command: str, args: argparse.Namespace) -> None:
     if command == "frf":
+        # lazy: studies.toolkit (matplotlib's pieces, the studies) adds ~30 ms (measured with
+        # -X importtime) to every command's start-up; only frf needs it here
         from flexride_ros.studies.toolkit import FRF_POINTS
 
         if getattr(args, "frequencies_hz", None):
@@ -182,8 +195,6 @@ def _memory_checks(command: str, args: argparse.Namespace) -> None:
             f"road: --length {args.length:g} at --dx {args.dx:g} "
             f"({args.length / args.dx:.3g} samples)",
         )
-        from flexride_ros.solver.road_profiles import MAX_ISO_SAMPLES
-
         if args.length / args.dx > MAX_ISO_SAMPLES:
             raise ValidationError(
                 f"--length {args.length:g} m at --dx {args.dx:g} m is {args.length / args.dx:.3g} "
@@ -195,21 +206,14 @@ def _memory_checks(command: str, args: argparse.Namespace) -> None:
 def validate_options(command: str, args: argparse.Namespace) -> None:
     """Raise :class:`ValidationError` naming the first bad option of ``args``: any float not
     finite, a value outside :data:`OPTION_RULES` or a size beyond the memory budget."""
-    rules = OPTION_RULES.get(command, {})
     for dest, value in vars(args).items():
         if isinstance(value, float) and not math.isfinite(value):
             raise ValidationError(f"{_option(dest)}: must be finite, got {value!r}")
-        rule = rules.get(dest)
-        if rule is not None and value is not None:
-            check_number(
-                _option(dest),
-                value,
-                rule.minimum,
-                rule.maximum,
-                integer=rule.integer,
-                exclusive_min=rule.exclusive_min,
-                unit=rule.unit,
-            )
+    for rule in OPTION_RULES.get(command, ()):
+        value = getattr(args, rule.name[2:].replace("-", "_"), None)
+        reason = None if value is None else rule.check(value)
+        if reason:
+            raise ValidationError(reason)
     if command == "frf" and getattr(args, "frequencies_hz", None) is not None:
         number_list(
             args.frequencies_hz,
@@ -222,13 +226,15 @@ def validate_options(command: str, args: argparse.Namespace) -> None:
             raise ValidationError(
                 f"--frequencies-hz gives the frequencies itself; drop {_option(given[0])}"
             )
-    from flexride_ros.studies.toolkit import FRF_OMEGA_MIN_RAD_S
+    if command == "frf" and args.omega_max is not None:
+        # lazy, as in _memory_checks: ~30 ms of start-up for the one command that needs it
+        from flexride_ros.studies.toolkit import FRF_OMEGA_MIN_RAD_S
 
-    omega_min = getattr(args, "omega_min", None) or FRF_OMEGA_MIN_RAD_S
-    if command == "frf" and args.omega_max is not None and not args.omega_max > omega_min:
-        raise ValidationError(
-            f"--omega-max {args.omega_max:g} must be > --omega-min {omega_min:g} rad/s"
-        )
+        omega_min = getattr(args, "omega_min", None) or FRF_OMEGA_MIN_RAD_S
+        if not args.omega_max > omega_min:
+            raise ValidationError(
+                f"--omega-max {args.omega_max:g} must be > --omega-min {omega_min:g} rad/s"
+            )
     if command == "road" and args.n_max is not None and not args.n_max > args.n_min:
         raise ValidationError(f"--n-max {args.n_max:g} must be > --n-min {args.n_min:g} cycles/m")
     if command == "compare" and args.omega is not None and not args.omega < math.pi / args.dt:
@@ -249,6 +255,7 @@ def number_list(
         raise ValidationError(
             f"{option}: expected a comma-separated list of numbers, got {text!r}"
         )
+    spec = Param(option, "float", None, unit, maximum=maximum, **POSITIVE)
     values = []
     for x in items:
         try:
@@ -257,7 +264,9 @@ def number_list(
             raise ValidationError(
                 f"{option}: {x!r} is not a number (expected e.g. 1.5,10,38.8)"
             ) from None
-        check_number(option, v, 0.0, maximum, exclusive_min=True, unit=unit)
+        reason = spec.check(v)
+        if reason:
+            raise ValidationError(reason)
         values.append(v)
     return values
 
@@ -286,7 +295,7 @@ def _paths(
     files = {_option(d): ns[d] for d in FILE_OUTPUTS.get(command, ()) if ns.get(d)}
     dirs = {_option(d): ns[d] for d in DIR_OUTPUTS.get(command, ()) if ns.get(d)}
     if command == "frf" and ns.get("out"):  # --out FILE.csv (not a folder): the CSV, PNG beside it
-        from flexride_ros.studies.toolkit import frf_out_paths
+        from flexride_ros.studies.toolkit import frf_out_paths  # lazy: see _memory_checks
 
         csv, png = frf_out_paths(ns["out"])
         if csv.parent != Path(ns["out"]):
@@ -301,9 +310,6 @@ def check_paths(command: str, args: argparse.Namespace) -> None:
     """Refuse (ValueError naming both options) an output that is an input or another output,
     an output file that is a directory, an output folder that is a file, a name that is not
     valid UTF-8."""
-    from flexride_ros.recording.paths import REPLACE_HINT, check_distinct, output_path
-    from flexride_ros.solver.roadio import not_a_file_to_read
-
     inputs, files, dirs = _paths(command, args)
     try:
         for what, value in {**inputs, **files, **dirs}.items():
@@ -422,10 +428,11 @@ _FS_ERRNOS = {
 
 def known_errors() -> tuple[type[BaseException], ...]:
     """The user-input error types of the package (each prints as one line)."""
-    from flexride_ros.recording.paths import OutputRefused
-    from flexride_ros.solver.params import ParamsError
+    # lazy: imported when an error is being handled; these modules add ~16 ms (solver.road),
+    # ~30 ms (studies.toolkit), ~150 ms (sweep.*, pandas and pyarrow) and ~20 ms
+    # (config.node_params) to a command's start-up (measured with -X importtime)
+    from flexride_ros.config.node_params import ConfigError
     from flexride_ros.solver.road import RoadConfigError
-    from flexride_ros.solver.roadio import RoadFileError
     from flexride_ros.studies.toolkit import StudyError
     from flexride_ros.sweep.execute import SweepRunError
     from flexride_ros.sweep.spec import SpecError
@@ -443,13 +450,8 @@ def known_errors() -> tuple[type[BaseException], ...]:
         StoreError,
         SweepRunError,
         MemoryError,
+        ConfigError,
     ]
-    try:
-        from flexride_ros.config.node_params import ConfigError
-
-        errors.append(ConfigError)
-    except ImportError:  # pragma: no cover
-        pass
     return tuple(errors)
 
 
@@ -467,8 +469,6 @@ def guarded(command: str, args: argparse.Namespace | None, call: Callable[[], in
     try:
         # the memory limit in force (--memory-limit-gb, else FLEXRIDE_MEMORY_LIMIT_GB) is checked
         # by every command, not only by those that estimate a size
-        from flexride_ros.solver.limits import memory_limit_bytes
-
         memory_limit_bytes()
         if args is not None:
             validate_options(command, args)
@@ -567,8 +567,6 @@ def reject_passthrough_extras(command: str, rest: list[str]) -> None:
 
 def split_global_options(argv: list[str]) -> list[str]:
     """Apply and remove the leading global options (``--memory-limit-gb GB``) of ``argv``."""
-    from flexride_ros.solver.limits import set_memory_limit_gb
-
     argv = list(argv)
     while argv and argv[0].startswith("--memory-limit-gb"):
         opt = argv.pop(0)

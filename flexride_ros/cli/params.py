@@ -7,12 +7,17 @@ file or preset is read, checked and overridden the same way everywhere.
 from __future__ import annotations
 
 import argparse
+from dataclasses import replace
+
+from flexride_ros.solver.params import params_from_mapping, params_to_flat
 
 __all__ = ["node_keys", "add_params_args", "load_params_from_args"]
 
 
 def node_keys() -> tuple[str, ...]:
     """Node parameter names a params file may also hold (ignored by the solver)."""
+    # lazy, as the params files below: ~20 ms of start-up for the commands that read no file
+    # (measured with -X importtime)
     from flexride_ros.config.node_params import node_parameter_names
 
     return tuple(node_parameter_names())
@@ -39,10 +44,9 @@ def add_params_args(p: argparse.ArgumentParser) -> None:
 def load_params_from_args(args: argparse.Namespace, **overrides):
     """RideParams from --preset/--params, then the ``model`` overrides given (None = not given),
     re-validated through the mapping path so overrides get the same checks as a file."""
-    from dataclasses import replace
-
+    # lazy: the YAML reader adds ~30 ms to the start-up of every command, also of those that
+    # read no parameters (--help; measured with -X importtime)
     from flexride_ros.config.params_file import load_params, load_preset
-    from flexride_ros.solver.params import params_from_mapping, params_to_flat
 
     if getattr(args, "params", None):
         params = load_params(args.params, allowed_extra=node_keys())

@@ -13,13 +13,15 @@ import argparse
 import json
 
 from flexride_ros.cli.checks import CliError
-from flexride_ros.cli.params import load_params_from_args
+from flexride_ros.cli.params import add_params_args, load_params_from_args
 
 __all__ = ["register", "cmd_spectral"]
 
 
 def _check(args: argparse.Namespace) -> None:
     """What the option table (:data:`~flexride_ros.cli.checks.OPTION_RULES`) cannot say."""
+    # lazy, as in cmd_spectral: ~30 ms of every command's start-up (scipy.signal; measured
+    # with -X importtime)
     from flexride_ros.solver.comfort import weighting_names
     from flexride_ros.solver.road import ISO8608_GD0
 
@@ -37,6 +39,8 @@ def _check(args: argparse.Namespace) -> None:
 
 def cmd_spectral(args: argparse.Namespace) -> int:
     """Spectral RMS / a_w of the vehicle on an ISO 8608 road at a speed."""
+    # lazy: the model and its analyses (scipy.linalg and the rest) add far more than 100 ms to
+    # the start-up of every command (measured with -X importtime)
     from flexride_ros.solver.model import build_model
     from flexride_ros.solver.spectral import spectral_response, spectral_table
 
@@ -69,13 +73,7 @@ def register(sub) -> None:
     p = sub.add_parser(
         "spectral", help="random-road RMS and ISO 2631 a_w from H(jw) (ISO 8608 class, speed)"
     )
-    g = p.add_mutually_exclusive_group()
-    g.add_argument("--preset", help="built-in vehicle: paper (default), paper_rigid, rig")
-    g.add_argument(
-        "--params",
-        metavar="FILE",
-        help="YAML parameters file (ROS 2 params file or plain mapping)",
-    )
+    add_params_args(p)
     p.add_argument("--road-class", default="C", help="ISO 8608 class A..H (default C)")
     p.add_argument("--speed", type=float, default=20.0, help="vehicle speed in m/s (default 20)")
     p.add_argument(
