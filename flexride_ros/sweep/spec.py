@@ -41,9 +41,10 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 import yaml
 
+from flexride_ros.config.node_params import node_parameter_names
 from flexride_ros.config.params_file import load_params, load_preset
 from flexride_ros.solver import ParamsError, comfort_metrics, params_from_mapping
-from flexride_ros.solver.params import PRESETS, SOLVER_KEYS, params_to_flat
+from flexride_ros.solver.params import PRESETS, SOLVER_SPECS, params_to_flat
 
 from .metrics import METRICS, check_metrics
 
@@ -70,7 +71,6 @@ PLOT_KEYS = ("kind", "x", "y", "metric")
 ROAD_CLASSES = tuple("ABCDEFGH")
 #: Largest number of cases a spec may generate (a guard against a typo in ``num``).
 MAX_CASES = 1_000_000
-_KEYSPECS = {k.name: k for k in SOLVER_KEYS}
 
 
 class SpecError(ValueError):
@@ -124,7 +124,7 @@ class SweepSpec:
     method: str
     design: str
     keys: tuple[str, ...]  # swept solver keys, in spec order
-    key_kinds: Mapping[str, str]  # key -> KeySpec kind (float, int, str, bool)
+    key_kinds: Mapping[str, str]  # key -> its Param's kind (float, int, str, bool)
     metrics: tuple[str, ...]
     cases: tuple[Case, ...]
     plot: Mapping[str, Any] = field(default_factory=dict)
@@ -291,7 +291,7 @@ def _flatten(doc: _Doc, path: tuple, mapping: Mapping, prefix: str = "", out=Non
 
 def _normalize(key: str, value):
     """A validated value in a canonical type (for hashing, Parquet columns and the solver)."""
-    kind = _KEYSPECS[key].kind if key in _KEYSPECS else None
+    kind = SOLVER_SPECS[key].kind if key in SOLVER_SPECS else None
     if kind == "float":
         return float(value)
     if kind == "int":
@@ -323,22 +323,13 @@ def _base_flat(doc: _Doc, data: Mapping) -> dict:
                     f"{base!r} is neither a preset ({', '.join(PRESETS)}) nor a params file "
                     f"(looked for {file})",
                 )
-            params = load_params(file, allowed_extra=_node_keys())
+            params = load_params(file, allowed_extra=node_parameter_names())
     except ParamsError as exc:
         doc.fail(path, str(exc))
     flat = params_to_flat(params)
     if params.output.stations is None:
         del flat["output.stations"]  # default stations follow vehicle.length when it is swept
     return flat
-
-
-def _node_keys() -> tuple[str, ...]:
-    try:
-        from flexride_ros.config.node_params import node_parameter_names
-
-        return tuple(node_parameter_names())
-    except Exception:  # pragma: no cover - the node schema is optional here
-        return ()
 
 
 def _check_params(doc: _Doc, flat: Mapping, lines: Mapping[str, int | None]) -> None:
@@ -355,7 +346,7 @@ def _axis(doc: _Doc, design: str, key: str, spec) -> dict:
     """One swept key: {'values': [...]} or {'min', 'max', 'num', 'log'} with paths of each
     value."""
     path = ("parameters", key)
-    kind = _KEYSPECS[key].kind
+    kind = SOLVER_SPECS[key].kind
     if isinstance(spec, Mapping):
         allowed = ("min", "max", "num", "log") if design == "grid" else ("min", "max", "log")
         for k in spec:
@@ -451,7 +442,7 @@ def _design_points(doc: _Doc, design: str, axes: Mapping[str, dict], data: Mappi
                     if ax["log"]
                     else lo + row[j] * (hi - lo)
                 )
-                point[k] = int(round(v)) if _KEYSPECS[k].kind == "int" else float(v)
+                point[k] = int(round(v)) if SOLVER_SPECS[k].kind == "int" else float(v)
         points.append(point)
     return points
 
@@ -536,7 +527,7 @@ def parse_spec(text: str, source: str = "<spec>") -> SweepSpec:
         method=method,
         design=design,
         keys=tuple(axes),
-        key_kinds={k: _KEYSPECS[k].kind for k in axes},
+        key_kinds={k: SOLVER_SPECS[k].kind for k in axes},
         metrics=tuple(metrics),
         cases=tuple(cases),
         plot=plot,
@@ -565,8 +556,8 @@ def _context(doc: _Doc, data: Mapping, source: str) -> tuple[dict, dict, dict]:
     fixed_raw = _mapping(doc, ("fixed",), data.get("fixed"))
     fixed, fixed_lines = _flatten(doc, ("fixed",), fixed_raw)
     for k in fixed:
-        if k not in _KEYSPECS:
-            hint = difflib.get_close_matches(k, list(_KEYSPECS), n=1, cutoff=0.6)
+        if k not in SOLVER_SPECS:
+            hint = difflib.get_close_matches(k, list(SOLVER_SPECS), n=1, cutoff=0.6)
             more = f" (did you mean {hint[0]!r}?)" if hint else ""
             raise SpecError(
                 f"{source}:{fixed_lines[k]}: fixed.{k}: unknown solver parameter{more}"
@@ -582,8 +573,8 @@ def _swept_axis(
 ) -> dict:
     """The axis of swept parameter ``key`` (a sweepable scalar key not in ``fixed``)."""
     path = ("parameters", key)
-    if not isinstance(key, str) or key not in _KEYSPECS:
-        hint = difflib.get_close_matches(str(key), list(_KEYSPECS), n=1, cutoff=0.6)
+    if not isinstance(key, str) or key not in SOLVER_SPECS:
+        hint = difflib.get_close_matches(str(key), list(SOLVER_SPECS), n=1, cutoff=0.6)
         more = f" (did you mean {hint[0]!r}?)" if hint else ""
         doc.fail(path, f"unknown solver parameter{more}")
     if not key.startswith(SWEEPABLE_PREFIXES):
@@ -591,7 +582,7 @@ def _swept_axis(
             path,
             f"cannot be swept: only {', '.join(p + '*' for p in SWEEPABLE_PREFIXES)} keys can",
         )
-    if _KEYSPECS[key].kind == "floats":
+    if SOLVER_SPECS[key].kind == "floats":
         doc.fail(path, "list-valued keys cannot be swept")
     if key in fixed:
         doc.fail(path, f"is also set in fixed (line {fixed_lines[key]})")
