@@ -18,9 +18,15 @@ dependency, and a cycle through one is still a cycle.
 from __future__ import annotations
 
 import ast
+import re
 from pathlib import Path
 
 import pytest
+
+from flexride_ros.cli.checks import OPTION_RULES
+from flexride_ros.config import node_params
+from flexride_ros.solver.params import SOLVER_KEYS, SOLVER_SPECS
+from flexride_ros.solver.schema import Param
 
 REPO = Path(__file__).resolve().parents[1]
 PKG = REPO / "flexride_ros"
@@ -275,3 +281,33 @@ def test_the_sim_node_class_only_wires():
     tree = ast.parse(MODULES["flexride_ros.ros.sim_node"].read_text())
     (node,) = [c for c in tree.body if isinstance(c, ast.ClassDef) and c.name == "SimNode"]
     assert node.end_lineno - node.lineno + 1 <= MAX_SIM_NODE_LINES
+
+
+#: the spec types the one parameter schema replaced (solver keys, node parameters, CLI
+#: options, ROS declarations)
+OLD_SPEC_TYPES = {"KeySpec", "NodeParam", "Rule", "Decl"}
+
+
+def test_one_parameter_spec_type():
+    """Every solver key, node parameter, node declaration and CLI option rule is a
+    :class:`flexride_ros.solver.schema.Param`, and no other spec type is defined."""
+    classes = [
+        f"{name}:{node.lineno} class {node.name}"
+        for name, path in MODULES.items()
+        for node in ast.walk(ast.parse(path.read_text(), str(path)))
+        if isinstance(node, ast.ClassDef) and node.name in OLD_SPEC_TYPES
+    ]
+    assert not classes, "\n".join(classes)
+    specs = [*SOLVER_KEYS, *SOLVER_SPECS.values(), *node_params.NODE_PARAMS]
+    specs += [p for node in ("sim", "road", "skyhook") for p in node_params.declared(node)]
+    specs += [rule for rules in OPTION_RULES.values() for rule in rules]
+    assert specs and all(type(p) is Param for p in specs), [
+        p for p in specs if type(p) is not Param
+    ]
+
+
+def test_the_schema_names_no_ros_word():
+    """The spec type is ROS-free in its words too: no node, ROS or rcl in its module."""
+    text = (PKG / "solver" / "schema.py").read_text()
+    words = sorted(set(re.findall(r"\b(?:nodes?|ros|rcl\w*)\b", text, flags=re.I)))
+    assert not words, words
