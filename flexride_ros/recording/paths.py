@@ -198,13 +198,19 @@ class Partial:
 
 
 def create_partial(
-    path: str | os.PathLike[str], what: str | None = None, *, pid: bool = False
+    path: str | os.PathLike[str],
+    what: str | None = None,
+    *,
+    pid: bool = False,
+    make_folders: bool = True,
 ) -> Partial:
-    """Create :func:`partial_name` beside ``path`` (missing folders made), exclusively
-    (``O_EXCL | O_NOFOLLOW``: a link planted at its name is never followed).
-    :class:`OutputRefused` naming ``what`` if anything stands at that name."""
+    """Create :func:`partial_name` beside ``path`` (missing folders made if
+    ``make_folders``, else FileNotFoundError), exclusively (``O_EXCL | O_NOFOLLOW``: a link
+    planted at its name is never followed). :class:`OutputRefused` naming ``what`` if
+    anything stands at that name."""
     target = os.fspath(path)
-    os.makedirs(os.path.dirname(os.path.abspath(target)), exist_ok=True)
+    if make_folders:
+        os.makedirs(os.path.dirname(os.path.abspath(target)), exist_ok=True)
     partial = partial_name(target, pid=pid)
     try:
         fd = os.open(partial, NEW_FILE_FLAGS, 0o666)

@@ -172,7 +172,8 @@ class TableWriter:
         self.names = tuple(names)
         self.replace, self.hint = bool(replace), hint
         remove_stale_partials(self.path)
-        self._partial = create_partial(self.path, pid=True)
+        # a missing folder is the user's mistake in --out (a typo): refused, not made
+        self._partial = create_partial(self.path, pid=True, make_folders=False)
         self.partial = Path(self._partial.path)
         self._fh = os.fdopen(self._partial.fd, "wb")
         try:

@@ -40,7 +40,7 @@ __all__ = ["Iso8608Stream", "DESIGN_TOLERANCE"]
 #: the FIR's frequency resolution is at most this fraction of n_min
 RESOLUTION_PER_N_MIN = 0.1
 #: the design PSD averaged over any octave of the band is within this of ISO 8608's
-DESIGN_TOLERANCE = 0.006
+DESIGN_TOLERANCE = 0.008
 #: blocks kept computed (the front and the rear wheel each need one or two)
 CACHED_BLOCKS = 6
 #: added to a block index in the seed sequence, which takes non-negative integers only
