@@ -3,10 +3,13 @@
 Convention (architecture.md): the state at ``t_0`` is ``z0`` (default: static equilibrium
 for ``u[0]``); row 0 of the result is the instantaneous output at ``t_0`` with zero road
 velocity; row ``k >= 1`` is the output after the exact FOH step from ``u[k-1]`` to ``u[k]``
-with the left road derivative ``(u[k] - u[k-1]) / dt`` and, with
-``dm.acceleration_output == "mean"``, the accelerations as exact means over the step
-``(t_{k-1}, t_k]`` (``(p_k - p_{k-1}) / dt`` of the velocities ``p = Pz z~ + Pu u``,
-:mod:`.discrete`), identical (to rounding) to ``Stepper.step``.
+with the left road derivative ``(u[k] - u[k-1]) / dt`` and the accelerations by
+``dm.acceleration_output`` (:mod:`.discrete`): with ``"triangle"`` (the default) the 5-tap
+kernel on the displacement samples ``h = Hz z~ + Hu u`` (one product for ``h`` per chunk,
+then the filter along time; the samples before ``t_0`` continue the initial state with zero
+acceleration, or are the ``history`` passed in), with ``"mean"`` the exact means over the
+step ``(t_{k-1}, t_k]`` (``(p_k - p_{k-1}) / dt`` of the velocities ``p = Pz z~ + Pu u``);
+identical (to rounding) to ``Stepper.step``.
 
 Methods (``method=``):
 
@@ -43,7 +46,7 @@ from typing import Iterator, Sequence
 import numpy as np
 import scipy.linalg
 
-from .discrete import DiscreteModel
+from .discrete import HISTORY_LENGTH, TRIANGLE_TAPS, DiscreteModel
 from .names import NamedColumns, names_summary
 
 __all__ = ["BatchResult", "simulate_batch", "modal_decomposition", "METHODS"]
@@ -63,6 +66,11 @@ class BatchResult(NamedColumns):
     final_state : physical state ``[q, q']`` at the last sample.
     final_input : last input row ``u[N-1]`` (m).
     method : the method actually used.
+    final_history : (3, nh) displacement history of the triangle rows at the last sample,
+        ``h_{N-1-j} - h_{N-1}`` for j = 3, 2, 1 (relative to the last sample: a run continued
+        from ``final_state`` with ``history=final_history`` then differences no restart
+        rounding, since the kernel ignores a common offset); None when no triangle row was
+        computed.
     """
 
     outputs: np.ndarray
@@ -73,6 +81,7 @@ class BatchResult(NamedColumns):
     final_state: np.ndarray
     final_input: np.ndarray
     method: str
+    final_history: np.ndarray | None = None
 
     # index(name), get(name) / result[name] -> the column (a view, shape (N,)): NamedColumns
 
@@ -369,6 +378,80 @@ def _stepped_state(md: ModalDecomposition | None, zt: np.ndarray) -> np.ndarray:
     return np.concatenate([w[: md.n_real].real, w[md.n_real :].real, w[md.n_real :].imag])
 
 
+class _MeanRows:
+    """The step-mean rows among the requested outputs of one batch run: the velocities
+    ``p_k = [s_k; u_k]^T Gp`` per chunk, whose differences / dt are added to their columns.
+    ``P[0]`` holds ``p`` at the sample before the chunk."""
+
+    def __init__(self, dm, rows, md, R, zt0, u0, chunk) -> None:
+        pos = {r: i for i, r in enumerate(dm.mean_rows)}
+        self.cols = [j for j, r in enumerate(rows) if r in pos]
+        if not self.cols:
+            return
+        sel = [pos[rows[j]] for j in self.cols]
+        self.Gp = np.vstack([(dm.Pz[sel] @ R).T, dm.Pu[sel].T])
+        self.P = np.empty((chunk + 1, len(self.cols)))
+        # p at t_0 through the same product as the later samples (the large feed-through parts of
+        # Pz z~ and Pu u cancel; the same rounding path keeps their difference consistent)
+        self.P[0] = np.concatenate([_stepped_state(md, zt0), u0]) @ self.Gp
+        self.inv_dt = 1.0 / dm.dt
+
+    def add(self, X: np.ndarray, Y: np.ndarray) -> None:
+        """Add the step means of the chunk ``X = [s_k; u_k]`` (nz + m, n) to its rows ``Y``."""
+        n, P = X.shape[1], self.P
+        _mm_tall(X.T, self.Gp, P[1 : n + 1])
+        Y[:, self.cols] += (P[1 : n + 1] - P[:n]) * self.inv_dt
+        P[0] = P[n]
+
+
+class _TriangleRows:
+    """The triangle rows among the requested outputs of one batch run (:mod:`.discrete`):
+    ``h_k = [s_k; u_k]^T Gh`` per chunk, then the 5-tap kernel along time, added to their
+    columns. ``H`` holds the four samples before the chunk in its first rows."""
+
+    def __init__(self, dm, rows, md, R, zt0, z0, u0, chunk, history) -> None:
+        pos = {r: i for i, r in enumerate(dm.triangle_rows)}
+        self.cols = [j for j, r in enumerate(rows) if r in pos]
+        if not self.cols:
+            return
+        nh, L = dm.history_size, HISTORY_LENGTH
+        self.C = (dm.Ch[[pos[rows[j]] for j in self.cols]] / dm.dt**2).T  # (nh, cols)
+        self.Gh = np.vstack([(dm.Hz @ R).T, dm.Hu.T])
+        self.H = np.empty((chunk + L, nh))
+        self.T = np.empty((chunk, nh))
+        self.tmp = np.empty((chunk, nh))
+        self.Yt = np.empty((chunk, len(self.cols)))
+        # h_0 through the same product as the later samples (the kernel differences them)
+        self.H[L - 1] = np.concatenate([_stepped_state(md, zt0), u0]) @ self.Gh
+        if history is None:  # zero acceleration before t_0 (DiscreteModel.start_history)
+            offsets = dm.start_history(z0, u0)[: L - 1] - dm.start_history(z0, u0)[L - 1]
+        else:
+            offsets = np.asarray(history, dtype=float)
+            if offsets.shape != (L - 1, nh) or not np.all(np.isfinite(offsets)):
+                raise ValueError(
+                    f"history must be a finite ({L - 1}, {nh}) array (a BatchResult's "
+                    f"final_history), got {offsets.shape}"
+                )
+        self.H[: L - 1] = self.H[L - 1] + offsets
+
+    def add(self, X: np.ndarray, Y: np.ndarray) -> None:
+        """Add the triangle terms of the chunk ``X = [s_k; u_k]`` (nz + m, n) to its rows ``Y``
+        (n, ny), then keep its last four samples."""
+        n, L, H, T, tmp = X.shape[1], HISTORY_LENGTH, self.H, self.T, self.tmp
+        _mm_tall(X.T, self.Gh, H[L : L + n])
+        np.multiply(H[L : L + n], TRIANGLE_TAPS[0], out=T[:n])
+        for j in range(1, L + 1):  # h_{k-j}
+            np.multiply(H[L - j : L + n - j], TRIANGLE_TAPS[j], out=tmp[:n])
+            T[:n] += tmp[:n]
+        _mm_tall(T[:n], self.C, self.Yt[:n])
+        Y[:, self.cols] += self.Yt[:n]
+        H[:L] = H[n : n + L].copy()  # may overlap when n < L
+
+    def final_history(self) -> np.ndarray:
+        L = HISTORY_LENGTH
+        return self.H[: L - 1] - self.H[L - 1]
+
+
 def simulate_batch(
     dm: DiscreteModel,
     u,
@@ -380,6 +463,7 @@ def simulate_batch(
     chunk: int = 1 << 16,
     cond_limit: float = 1e6,
     out: np.ndarray | None = None,
+    history=None,
 ) -> BatchResult:
     """Simulate ``dm`` over the road samples ``u`` (N, m) in metres.
 
@@ -396,6 +480,9 @@ def simulate_batch(
         ``"blocked"``, explicit ``"modal"`` raises ValueError).
     out : optional preallocated C-contiguous float64 (N, ny) array for the outputs (reused
         across runs it saves the first-touch page faults of a fresh large array).
+    history : (3, nh) displacement history of the triangle rows before row 0, relative to row 0
+        (``final_history`` of the run this one continues from its ``final_state``); default:
+        the initial state continued with zero acceleration (:mod:`.discrete`).
 
     Returns
     -------
@@ -412,12 +499,6 @@ def simulate_batch(
     out_names = tuple(dm.output_names[r] for r in rows)
     units = tuple(dm.output_units[r] for r in rows)
     Sz, Su, Sdu = dm.Sz[rows], dm.Su[rows], dm.Sdu[rows] / dm.dt
-    # step-mean rows among the requested ones: columns of Y and rows of (Pz, Pu)
-    mean_pos = {r: i for i, r in enumerate(dm.mean_rows)}
-    mean_cols = [j for j, r in enumerate(rows) if r in mean_pos]
-    Pz = dm.Pz[[mean_pos[rows[j]] for j in mean_cols]]
-    Pu = dm.Pu[[mean_pos[rows[j]] for j in mean_cols]]
-
     used, md = _choose_method(dm, method, cond_limit)
 
     nz = dm.n_state
@@ -429,26 +510,21 @@ def simulate_batch(
         R = np.eye(nz)
         gen = (_blocked_states if used == "blocked" else _dlsim_states)(dm, u, zt0, XT)
 
-    # One GEMM per chunk: y_k = [s_k; u_k; u_{k-1}]^T G; for step-mean rows a second one gives
-    # the velocities p_k = [s_k; u_k]^T Gp, whose differences / dt are added.
+    # One GEMM per chunk: y_k = [s_k; u_k; u_{k-1}]^T G; step-mean and triangle rows add a second
+    # product on [s_k; u_k] (velocities, displacements) and its difference or 5-tap filter.
     G = np.vstack([(Sz @ R).T, (Su + Sdu).T, (-Sdu).T])
-    Gp = np.vstack([(Pz @ R).T, Pu.T]) if mean_cols else None
     Y = _output_array(out, N, len(rows))
     Y[0] = dm.Cz[rows] @ zt0 + dm.Ds[rows] @ u[0]  # instantaneous, zero road velocity
-    if mean_cols:
-        P = np.empty((XT.shape[1] + 1, len(mean_cols)))  # row 0: p at the sample before the chunk
-        # p at t_0 through the same product as the later samples (the large feed-through parts of
-        # Pz z~ and Pu u cancel; the same rounding path keeps their difference consistent)
-        P[0] = np.concatenate([_stepped_state(md if used == "modal" else None, zt0), u[0]]) @ Gp
-        inv_dt = 1.0 / dm.dt
+    ms = md if used == "modal" else None
+    mean = _MeanRows(dm, rows, ms, R, zt0, u[0], XT.shape[1])
+    tri = _TriangleRows(dm, rows, ms, R, zt0, z0, u[0], XT.shape[1], history)
+    extra = [a for a in (mean, tri) if a.cols]
     s_last = None
     for k0, k1 in gen:
         n = k1 - k0
         _mm_tall(XT[:, :n].T, G, Y[k0:k1])
-        if mean_cols:
-            _mm_tall(XT[: nz + m, :n].T, Gp, P[1 : n + 1])
-            Y[k0:k1, mean_cols] += (P[1 : n + 1] - P[:n]) * inv_dt
-            P[0] = P[n]
+        for a in extra:
+            a.add(XT[: nz + m, :n], Y[k0:k1])
         s_last = XT[:nz, n - 1].copy()
     zt_final = zt0 if s_last is None else R @ s_last
     z_final = zt_final + dm.B1 @ u[-1]
@@ -462,4 +538,5 @@ def simulate_batch(
         final_state=z_final,
         final_input=u[-1].copy(),
         method=used,
+        final_history=tri.final_history() if tri.cols else None,
     )

@@ -24,24 +24,46 @@ jump at the samples, where the left derivative of the road on the step just take
     y_k  = Cz z_k  + D u_k + Dd u'_k          (physical state)
          = Cz z~_k + Ds u_k + Dd u'_k         (shifted state, Ds = D + Cz B1)
 
-Acceleration outputs (``acceleration_output``, solver key ``model.acceleration_output``):
+Acceleration outputs (``acceleration_output``, solver key ``model.acceleration_output``).
+Every output row with an acceleration term ``Ca q''`` reports that term at ``t_k`` as:
 
-``"mean"`` (default)
-    Every output row with an acceleration term ``Ca q''`` reports, at ``t_k``, the exact mean
-    of that term over the step ``(t_{k-1}, t_k]``: ``Ca (q'_k - q'_{k-1}) / dt``, with
-    ``q'_k = [0 I] z~_k + M^-1 C_in u_k`` exact at the samples. The value at ``t_k`` is thus
-    the mean over the step ending at ``t_k`` (a delay of ``dt / 2``). It is an
+``"triangle"`` (default)
+    A sharpened triangle-weighted mean, exact from the displacement samples. The
+    triangle-weighted mean of ``Ca q''`` over the two steps ``(t_{k-2}, t_k]`` is the second
+    difference ``T_k = Ca (q_k - 2 q_{k-1} + q_{k-2}) / dt^2`` (response ``sinc^2(f dt)``:
+    double zeros at every multiple of the rate, so the kHz bending modes excited by the FOH
+    road's slope kinks do not fold into the comfort band). The 3-tap FIR
+    ``-a T_k + (1 + 2a) T_{k-1} - a T_{k-2}`` with ``a = 1/6`` (magnitude
+    ``1 + 2a (1 - cos(2 pi f dt))``) then cancels, to ``O((f dt)^4)``, the in-band loss of the
+    triangle and of the road's FOH hold (another ``sinc^2``, on the input), while the images
+    stay suppressed to second order. On ``h = Ca q`` the two make the symmetric 5-tap kernel::
+
+        (-a h_k + (1+4a) h_{k-1} - (2+6a) h_{k-2} + (1+4a) h_{k-3} - a h_{k-4}) / dt^2
+
+    whose weights sum to zero with zero first moment: it is linear phase, a pure delay of
+    ``2 dt`` (the value at ``t_k`` is the filtered acceleration at ``t_{k-2}``), response
+    ``sinc^2(f dt) (1 + 2a (1 - cos(2 pi f dt)))``. With the sampled pipeline (digital Wk, ISO
+    8608 C at 20 m/s) the expected a_w of ``accel_cg`` on the default vehicle without tyres is
+    within 1.5 % of the continuous one at 500 Hz and within 0.7 % at >= 1 kHz
+    (docs/measurements.md, "Acceleration outputs", "A sharpened triangle").
+    Start-up: before ``t_0`` the history continues the initial state with zero acceleration,
+    ``h_{-j} = h_0 - j dt h'_0`` (exact for a vehicle at rest on a constant road, the default
+    start), so the kernel sees only the acceleration after ``t_0``; the same holds after
+    ``Stepper.set_model`` and the ``Stepper.state`` setter, which restart the history.
+``"mean"``
+    The exact mean over the step ``(t_{k-1}, t_k]``: ``Ca (q'_k - q'_{k-1}) / dt``, with
+    ``q'_k = [0 I] z~_k + M^-1 C_in u_k`` exact at the samples (a delay of ``dt / 2``). It is an
     integrate-and-dump anti-alias filter, ``|sinc(f dt)|``: zeros at every multiple of the
-    sample rate, so bending-mode content that would fold near DC is suppressed, while the
-    comfort band loses < 1.1 % at <= 80 Hz for rates >= 1 kHz. Other terms of the same row
-    (displacement, velocity, road) stay sample values. Without it the kHz bending modes of
-    the default model (no tyres), excited by the FOH road's slope kinks, alias into the ISO 2631
-    band (docs/measurements.md, "Acceleration outputs: instantaneous samples vs step means").
+    sample rate, but only first order, so a bending mode near a multiple of the rate still
+    folds (default vehicle at 1 kHz: +2.2 % on a_w; docs/measurements.md, "Acceleration
+    outputs: instantaneous samples vs step means").
 ``"instant"``
-    The sample ``y_k`` above (left road derivative).
+    The sample ``y_k`` above (left road derivative); the kHz bending modes of the default model
+    (no tyres) alias into the ISO 2631 band.
 
-In both, the output at the initial time (``Stepper.reset``, row 0 of a batch) is the
-instantaneous value with zero road velocity (no step precedes it).
+Other terms of the same row (displacement, velocity, road) stay sample values in all three.
+The output at the initial time (``Stepper.reset``, row 0 of a batch) is the instantaneous value
+with zero road velocity (no step precedes it).
 
 Units: SI throughout; ``dt`` in s, ``u`` in m (road elevation), ``u'`` in m/s.
 """
@@ -64,11 +86,23 @@ __all__ = [
     "continuous_state_space",
     "ACCELERATION_OUTPUTS",
     "DEFAULT_ACCELERATION_OUTPUT",
+    "TRIANGLE_SHARPENING",
+    "TRIANGLE_TAPS",
+    "HISTORY_LENGTH",
 ]
 
 #: values of ``acceleration_output`` (module docstring); the first is the default.
-ACCELERATION_OUTPUTS = ("mean", "instant")
+ACCELERATION_OUTPUTS = ("triangle", "mean", "instant")
 DEFAULT_ACCELERATION_OUTPUT = ACCELERATION_OUTPUTS[0]
+
+#: ``a`` of the triangle's 3-tap compensation ``-a T_k + (1 + 2a) T_{k-1} - a T_{k-2}``: 1/6
+#: cancels the ``(f dt)^2`` terms of the triangle's and the FOH hold's losses (module docstring).
+TRIANGLE_SHARPENING = 1.0 / 6.0
+_A = TRIANGLE_SHARPENING
+#: weights of ``h_k, h_{k-1}, ..., h_{k-4}`` (times ``1 / dt^2``) of a ``"triangle"`` row.
+TRIANGLE_TAPS = (-_A, 1.0 + 4.0 * _A, -(2.0 + 6.0 * _A), 1.0 + 4.0 * _A, -_A)
+#: displacement samples before ``t_k`` that a ``"triangle"`` row needs (``h_{k-1} .. h_{k-4}``).
+HISTORY_LENGTH = len(TRIANGLE_TAPS) - 1
 
 
 @dataclass(frozen=True, eq=False)
@@ -84,7 +118,15 @@ class DiscreteModel(NamedIndex):
     With ``acceleration_output = "instant"`` (or for rows without an acceleration term)
     ``Sz, Su, Sdu`` are ``Cz, Ds, Dd`` and the ``p`` term is absent. With ``"mean"`` the rows
     ``mean_rows`` (those with ``Ca != 0``) carry ``p = Ca q'`` (exact velocity at the samples)
-    and ``Sz, Su, Sdu`` keep only their non-acceleration terms (module docstring).
+    and ``Sz, Su, Sdu`` keep only their non-acceleration terms (module docstring). With
+    ``"triangle"`` those rows are ``triangle_rows`` instead and add, in place of the ``p`` term,
+    the 5-tap kernel on the displacement samples ``h_k = Hz z~_k + Hu u_k = Hq q_k``::
+
+        y_k += Ch sum_j TRIANGLE_TAPS[j] h_{k-j} / dt^2,      j = 0 .. 4
+
+    ``h`` is ``Ca q`` of those rows, or ``q`` itself when there are more rows than degrees of
+    freedom (``Ch`` is then ``Ca``, else the identity), so that the history is as short as it
+    can be exactly.
 
     Attributes
     ----------
@@ -98,11 +140,16 @@ class DiscreteModel(NamedIndex):
     Dd : (ny, m) feed-through of the road velocity ``u'`` (m/s).
     A, B : continuous shifted-state matrices (``z~' = A z~ + B u``), for reference/lsim.
     system, outputs : the continuous model this was built from.
-    acceleration_output : ``"mean"`` or ``"instant"`` (module docstring).
-    mean_rows : output rows reported as step means (empty for ``"instant"``).
+    acceleration_output : ``"triangle"``, ``"mean"`` or ``"instant"`` (module docstring).
+    mean_rows : output rows reported as step means (empty unless ``"mean"``).
+    triangle_rows : output rows reported with the triangle kernel (empty unless
+        ``"triangle"``).
     Sz, Su, Sdu : (ny, nz), (ny, m), (ny, m) sample part of every output (shifted state).
     Pz, Pu : (len(mean_rows), nz), (len(mean_rows), m): ``p = Pz z~ + Pu u = Ca q'`` (m/s, rad/s
         or the unit of the acceleration times s) of the mean rows.
+    Hz, Hu : (nh, nz), (nh, m): the displacement samples ``h = Hz z~ + Hu u`` of the triangle
+        rows (``nh = 0`` unless ``"triangle"``).
+    Ch : (len(triangle_rows), nh): ``Ca q = Ch h`` on those rows.
 
     ``Cz, D, Ds, Dd`` are always the instantaneous output equations (:meth:`output`).
     """
@@ -127,6 +174,10 @@ class DiscreteModel(NamedIndex):
     Sdu: np.ndarray
     Pz: np.ndarray
     Pu: np.ndarray
+    triangle_rows: tuple[int, ...]
+    Hz: np.ndarray
+    Hu: np.ndarray
+    Ch: np.ndarray
 
     _names_field = "output_names"
 
@@ -150,6 +201,12 @@ class DiscreteModel(NamedIndex):
     @property
     def n_outputs(self) -> int:
         return self.Cz.shape[0]
+
+    @property
+    def history_size(self) -> int:
+        """``nh``: entries of one displacement sample ``h`` of the triangle rows (0 unless
+        ``"triangle"``); a step needs :data:`HISTORY_LENGTH` of them before ``t_k``."""
+        return self.Hz.shape[0]
 
     @property
     def output_names(self) -> tuple[str, ...]:
@@ -229,9 +286,13 @@ class DiscreteModel(NamedIndex):
             + self.Dd @ self.check_input(du, "du")
         )
 
-    def output_after_step(self, zt_prev, u_prev, zt, u) -> np.ndarray:
+    def output_after_step(self, zt_prev, u_prev, zt, u, history=None) -> np.ndarray:
         """Outputs at ``t_k`` by this model's convention, from the shifted states and inputs at
-        ``t_{k-1}`` (``zt_prev``, ``u_prev``) and ``t_k`` (``zt``, ``u``); what a step returns."""
+        ``t_{k-1}`` (``zt_prev``, ``u_prev``) and ``t_k`` (``zt``, ``u``); what a step returns.
+
+        ``history`` (``"triangle"`` only, required there): the displacement samples
+        ``h_{k-4}, .., h_{k-1}`` of the triangle rows, shape (4, nh), oldest first (see
+        :meth:`start_history` for the samples before ``t_0``)."""
         zt_prev, zt = self.check_state(zt_prev, "zt_prev"), self.check_state(zt, "zt")
         u_prev, u = self.check_input(u_prev, "u_prev"), self.check_input(u, "u")
         y = self.Sz @ zt + self.Su @ u + self.Sdu @ (u - u_prev) / self.dt
@@ -239,7 +300,30 @@ class DiscreteModel(NamedIndex):
             y[list(self.mean_rows)] += (
                 self.Pz @ (zt - zt_prev) + self.Pu @ (u - u_prev)
             ) / self.dt
+        if self.triangle_rows:
+            hist = np.asarray(history, dtype=float) if history is not None else None
+            if hist is None or hist.shape != (HISTORY_LENGTH, self.history_size):
+                raise ValueError(
+                    f"history must have shape ({HISTORY_LENGTH}, {self.history_size}) "
+                    f"for triangle rows, got {None if hist is None else hist.shape}"
+                )
+            h = np.vstack([hist, (self.Hz @ zt + self.Hu @ u)[None]])  # h_{k-4} .. h_k
+            taps = np.asarray(TRIANGLE_TAPS[::-1])
+            y[list(self.triangle_rows)] += self.Ch @ (taps @ h) / self.dt**2
         return y
+
+    def start_history(self, z, u) -> np.ndarray:
+        """The displacement samples ``h_{-3}, .., h_0`` (4, nh) of the triangle rows that a run
+        starting at physical state ``z`` and input ``u`` (m) assumes: ``h_0 = Hq q``, and before
+        it the initial state continued with zero acceleration, ``h_{-j} = h_0 - j dt Hq q'``
+        (module docstring). Oldest first; the first step's history."""
+        z, u = self.check_state(z), self.check_input(u)
+        n = self.system.n_dof
+        zt = z - self.B1 @ u
+        h0 = self.Hz @ zt + self.Hu @ u
+        v0 = self.Hz[:, :n] @ z[n:]  # Hz = [Hq, 0]: h' = Hq q'
+        lag = np.arange(HISTORY_LENGTH - 1, -1, -1.0)[:, None]  # 3, 2, 1, 0
+        return h0[None] - lag * self.dt * v0[None]
 
     def step_shifted(self, zt, u_prev, u_new) -> np.ndarray:
         """One exact FOH step of the shifted state: ``Phi z~ + G0 u_prev + G1 u_new``."""
@@ -250,32 +334,55 @@ class DiscreteModel(NamedIndex):
         )
 
     def step_matrix(self) -> np.ndarray:
-        """Combined one-step matrix ``F`` (nz + ny, nz + 2 m).
+        """Combined one-step matrix ``F`` (nz + 4 nh + ny, nz + 4 nh + 2 m).
 
-        It maps a step's state and inputs to the next state and the outputs::
+        It maps a step's state, displacement history and inputs to the next state, the next
+        history and the outputs::
 
-            [z~_{k+1}; y_{k+1}] = F @ [z~_k; u_k; u_{k+1}]
+            [z~_{k+1}; H_{k+1}; y_{k+1}] = F @ [z~_k; H_k; u_k; u_{k+1}]
+            H_k = [h_{k-3}; h_{k-2}; h_{k-1}; h_k]      (triangle rows only: nh = 0 otherwise)
 
-        (used by the real-time stepper so that a step is a single matrix-vector product). The
-        output rows follow the class docstring: for a mean row::
+        (used by the real-time stepper so that a step is a single matrix-vector product; without
+        triangle rows it is ``[z~_{k+1}; y_{k+1}] = F @ [z~_k; u_k; u_{k+1}]``). The output rows
+        follow the class docstring: for a mean row::
 
             (p_{k+1} - p_k) / dt = Pz ((Phi - I) z~_k + G0 u_k + G1 u_{k+1}) / dt
                                    + Pu (u_{k+1} - u_k) / dt
+
+        and a triangle row adds ``Ch (TRIANGLE_TAPS[0] h_{k+1} + ... + TRIANGLE_TAPS[4]
+        h_{k-3}) / dt^2`` with ``h_{k+1} = Hz (Phi z~_k + G0 u_k + G1 u_{k+1}) + Hu u_{k+1}``.
         """
-        nz, m, ny = self.n_state, self.n_inputs, self.n_outputs
+        nz, m, ny, nh = self.n_state, self.n_inputs, self.n_outputs, self.history_size
+        L = HISTORY_LENGTH
+        nx = nz + L * nh  # state and history: the part of x a step replaces
         dd = self.Sdu / self.dt
-        F = np.empty((nz + ny, nz + 2 * m))
-        F[:nz, :nz] = self.Phi
-        F[:nz, nz : nz + m] = self.G0
-        F[:nz, nz + m :] = self.G1
-        F[nz:, :nz] = self.Sz @ self.Phi
-        F[nz:, nz : nz + m] = self.Sz @ self.G0 - dd
-        F[nz:, nz + m :] = self.Sz @ self.G1 + self.Su + dd
+        F = np.zeros((nx + ny, nx + 2 * m))
+        zs, u0s, u1s = slice(0, nz), slice(nx, nx + m), slice(nx + m, nx + 2 * m)
+        F[zs, zs] = self.Phi
+        F[zs, u0s] = self.G0
+        F[zs, u1s] = self.G1
+        y = slice(nx, nx + ny)
+        F[y, zs] = self.Sz @ self.Phi
+        F[y, u0s] = self.Sz @ self.G0 - dd
+        F[y, u1s] = self.Sz @ self.G1 + self.Su + dd
         if self.mean_rows:
-            rows = nz + np.asarray(self.mean_rows)
-            F[rows, :nz] += self.Pz @ (self.Phi - np.eye(nz)) / self.dt
-            F[rows, nz : nz + m] += (self.Pz @ self.G0 - self.Pu) / self.dt
-            F[rows, nz + m :] += (self.Pz @ self.G1 + self.Pu) / self.dt
+            rows = nx + np.asarray(self.mean_rows)
+            F[rows, zs] += self.Pz @ (self.Phi - np.eye(nz)) / self.dt
+            F[rows, u0s] += (self.Pz @ self.G0 - self.Pu) / self.dt
+            F[rows, u1s] += (self.Pz @ self.G1 + self.Pu) / self.dt
+        if nh:
+            hist = [slice(nz + b * nh, nz + (b + 1) * nh) for b in range(L)]  # blocks of H
+            for b in range(L - 1):  # H_{k+1} blocks 0..2 are H_k blocks 1..3
+                F[hist[b], hist[b + 1]] = np.eye(nh)
+            new = hist[L - 1]  # h_{k+1}
+            F[new, zs] = self.Hz @ self.Phi
+            F[new, u0s] = self.Hz @ self.G0
+            F[new, u1s] = self.Hz @ self.G1 + self.Hu
+            rows = nx + np.asarray(self.triangle_rows)
+            C = self.Ch / self.dt**2
+            for b in range(L):  # H_k block b is h_{k-3+b}: lag 4 - b from k+1
+                F[rows, hist[b]] += TRIANGLE_TAPS[L - b] * C
+            F[np.ix_(rows, range(nx + 2 * m))] += TRIANGLE_TAPS[0] * C @ F[new]
         return F
 
 
@@ -313,7 +420,8 @@ def discretize(model, dt: float, *, acceleration_output: str | None = None) -> D
     that is linear between samples and stable for any ``dt`` (no ODE solver; one matrix
     exponential). See the module docstring for the equations.
 
-    ``acceleration_output``: ``"mean"`` or ``"instant"`` (module docstring); ``None`` takes the
+    ``acceleration_output``: ``"triangle"``, ``"mean"`` or ``"instant"`` (module docstring);
+    ``None`` takes the
     RideModel's ``model.acceleration_output``, or :data:`DEFAULT_ACCELERATION_OUTPUT` for a pair.
 
     Raises
@@ -347,16 +455,22 @@ def discretize(model, dt: float, *, acceleration_output: str | None = None) -> D
     G1 = Gw
     Ds = cf.D + cf.Cz @ B1
 
-    # Step-mean rows: p = Ca q' = Ca [0 I] z = Pz z~ + Pu u; their sample part keeps the other
-    # terms.
+    # Step-mean rows: p = Ca q' = Ca [0 I] z = Pz z~ + Pu u; triangle rows: h = Hq q = Hz z~ + Hu u
+    # (Hq = Ca of the rows, or I when that is shorter), Ca q = Ch h. Their sample part keeps the
+    # other terms.
     Ca = outputs.Ca
-    mean_rows = (
-        tuple(int(i) for i in np.flatnonzero(np.any(Ca != 0.0, axis=1))) if mode == "mean" else ()
-    )
-    r = list(mean_rows)
-    Pz = np.zeros((len(r), nz))
-    Pz[:, n:] = Ca[r]
+    acc_rows = tuple(int(i) for i in np.flatnonzero(np.any(Ca != 0.0, axis=1)))
+    mean_rows = acc_rows if mode == "mean" else ()
+    triangle_rows = acc_rows if mode == "triangle" else ()
+    Pz = np.zeros((len(mean_rows), nz))
+    Pz[:, n:] = Ca[list(mean_rows)]
     Pu = Pz @ B1
+    t = list(triangle_rows)
+    Hq, Ch = (Ca[t], np.eye(len(t))) if len(t) <= n else (np.eye(n), Ca[t])
+    Hz = np.zeros((len(Hq), nz))
+    Hz[:, :n] = Hq
+    Hu = Hz @ B1
+    r = list(acc_rows) if mode != "instant" else []
     Sz, Sd, Sdu = cf.Cz.copy(), cf.D.copy(), cf.Dd.copy()
     Sz[r] = np.hstack([outputs.Cq[r], outputs.Cv[r]])
     Sd[r] = outputs.Du[r]
@@ -384,6 +498,10 @@ def discretize(model, dt: float, *, acceleration_output: str | None = None) -> D
         Sdu=readonly(Sdu),
         Pz=readonly(Pz),
         Pu=readonly(Pu),
+        triangle_rows=triangle_rows,
+        Hz=readonly(Hz),
+        Hu=readonly(Hu),
+        Ch=readonly(Ch),
     )
     from .checks import (
         check_discrete,

@@ -4,20 +4,23 @@ Convention (architecture.md): the state at ``t_0`` is ``z0`` (default: static eq
 for ``u0``) with last input ``u0``.  Each :meth:`Stepper.step` advances one ``dt`` with the
 road linear between the previous and the new sample (exact FOH) and returns the outputs at
 the new time.  Damper terms (and ``"instant"`` accelerations) use the left road derivative
-``(u_k - u_{k-1}) / dt``; with ``dm.acceleration_output == "mean"`` (the default) each
-acceleration output is the exact mean over the step just taken, ``(t_{k-1}, t_k]``
-(:mod:`.discrete`). Both are rows of the one step matrix ``F``.
+``(u_k - u_{k-1}) / dt``; with ``dm.acceleration_output == "triangle"`` (the default) each
+acceleration output is the sharpened triangle kernel on the displacement samples
+``h_k .. h_{k-4}`` (a delay of ``2 dt``), with ``"mean"`` the exact mean over the step just
+taken, ``(t_{k-1}, t_k]`` (:mod:`.discrete`). All are rows of the one step matrix ``F``.
 
-Hot path: the state lives in one preallocated vector ``x = [z~, u_prev, u_new]`` and one
-step is ``np.dot(F, x, out=r)`` with ``r = [z~_new, y_new]``, followed by two ``copyto``
-between views created once.  No numpy array is allocated per step.
+Hot path: the state lives in one preallocated vector ``x = [z~, H, u_prev, u_new]``, where
+``H = [h_{k-3}, h_{k-2}, h_{k-1}, h_k]`` is the displacement history of the triangle rows
+(4 nh entries, empty for the other conventions), and one step is ``np.dot(F, x, out=r)`` with
+``r = [z~_new, H_new, y_new]``, followed by two ``copyto`` between views created once (the
+inputs, then state and history together).  No numpy array is allocated per step.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from .discrete import DiscreteModel
+from .discrete import HISTORY_LENGTH, DiscreteModel
 from .names import NamedIndex, unknown_name
 
 __all__ = ["Stepper"]
@@ -51,19 +54,22 @@ class Stepper(NamedIndex):
     def _install(self, dm: DiscreteModel) -> None:
         """Build F and the buffers/views for ``dm`` (state not set)."""
         nz, m, ny = dm.n_state, dm.n_inputs, dm.n_outputs
+        nx = nz + HISTORY_LENGTH * dm.history_size  # state and history
         self._dm = dm
         self._nz, self._m, self._ny = nz, m, ny
         self._F = np.ascontiguousarray(dm.step_matrix())
-        self._x = np.zeros(nz + 2 * m)
-        self._r = np.zeros(nz + ny)
+        self._x = np.zeros(nx + 2 * m)
+        self._r = np.zeros(nx + ny)
         # Views created once: slicing in the hot path would allocate view objects.
         self._zt = self._x[:nz]
-        self._u_prev = self._x[nz : nz + m]
-        self._u_new = self._x[nz + m :]
-        self._r_z = self._r[:nz]
-        self._y = self._r[nz:]
-        self._i_front = nz + m  # index of u_new[0] in x (fast 2-input path)
-        self._i_rear = nz + m + 1
+        self._hist = self._x[nz:nx].reshape(HISTORY_LENGTH, dm.history_size)
+        self._x_state = self._x[:nx]
+        self._u_prev = self._x[nx : nx + m]
+        self._u_new = self._x[nx + m :]
+        self._r_state = self._r[:nx]
+        self._y = self._r[nx:]
+        self._i_front = nx + m  # index of u_new[0] in x (fast 2-input path)
+        self._i_rear = nx + m + 1
         # The (front, rear) fast path is only meaningful for 2 inputs; shadow it otherwise.
         if m != 2:
             self.step = self._step_wrong_arity
@@ -76,7 +82,8 @@ class Stepper(NamedIndex):
 
         ``z0=None`` selects the static equilibrium for ``u0``.  The current outputs are the
         instantaneous ones at ``t0`` with zero road velocity (no step precedes them); the first
-        step's mean accelerations are taken from this state.
+        step's mean accelerations are taken from this state, and the triangle rows' history
+        continues it with zero acceleration before ``t0`` (``DiscreteModel.start_history``).
         """
         dm = self._dm
         u0 = np.zeros(self._m) if u0 is None else dm.check_input(u0, "u0")
@@ -86,9 +93,7 @@ class Stepper(NamedIndex):
             raise ValueError(f"t0 must be finite, got {t0}")
         self._u_new[:] = u0
         self._u_prev[:] = u0
-        self._zt[:] = z0 - dm.B1 @ u0
-        self._r_z[:] = self._zt
-        self._y[:] = dm.output(z0, u0, np.zeros(self._m))
+        self._start(z0, u0)
         self._t_base = t0
         self._k_base = 0
         self._count = 0
@@ -100,6 +105,8 @@ class Stepper(NamedIndex):
         ``z~_new = z - B1_new u_prev``.  The next step's road derivative uses the last input
         and the new ``dt``.  The output buffer is replaced (the outputs of the current
         instant are recomputed with the new output map and zero road velocity).
+
+        The triangle rows' history restarts as at :meth:`reset` (zero acceleration before now).
 
         Raises ValueError if the state size or the number of inputs differs.
         """
@@ -119,12 +126,20 @@ class Stepper(NamedIndex):
         self._install(dm)
         self._u_new[:] = u
         self._u_prev[:] = u
-        self._zt[:] = z - dm.B1 @ u
-        self._r_z[:] = self._zt
-        self._y[:] = dm.output(z, u, np.zeros(self._m))
+        self._start(z, u)
         self._t_base = time_now
         self._k_base = count
         self._count = count
+
+    def _start(self, z: np.ndarray, u: np.ndarray) -> None:
+        """State ``z`` (physical) at input ``u``: shifted state, fresh history, outputs with
+        zero road velocity."""
+        dm = self._dm
+        self._zt[:] = z - dm.B1 @ u
+        if dm.history_size:
+            self._hist[:] = dm.start_history(z, u)
+        self._r_state[:] = self._x_state
+        self._y[:] = dm.output(z, u, np.zeros(self._m))
 
     # ---- hot path ----------------------------------------------------------------------
     def step(self, front: float, rear: float) -> np.ndarray:
@@ -138,7 +153,7 @@ class Stepper(NamedIndex):
         x[self._i_front] = front
         x[self._i_rear] = rear
         np.dot(self._F, x, out=self._r)
-        np.copyto(self._zt, self._r_z)
+        np.copyto(self._x_state, self._r_state)
         self._count += 1
         return self._y
 
@@ -161,7 +176,7 @@ class Stepper(NamedIndex):
             np.copyto(self._u_new, self._u_prev)  # leave the state untouched
             raise ValueError(f"u must have shape ({self._m},), got {np.shape(u)}") from None
         np.dot(self._F, self._x, out=self._r)
-        np.copyto(self._zt, self._r_z)
+        np.copyto(self._x_state, self._r_state)
         self._count += 1
         return self._y
 
@@ -197,11 +212,10 @@ class Stepper(NamedIndex):
 
     @state.setter
     def state(self, z) -> None:
-        """Set the physical state at the current time and input (outputs recomputed, u' = 0)."""
+        """Set the physical state at the current time and input (outputs recomputed, u' = 0;
+        the triangle rows' history restarts as at :meth:`reset`)."""
         z = self._dm.check_state(z, "state")
-        self._zt[:] = z - self._dm.B1 @ self._u_new
-        self._r_z[:] = self._zt
-        self._y[:] = self._dm.output(z, self._u_new, np.zeros(self._m))
+        self._start(z, self._u_new.copy())
 
     @property
     def last_input(self) -> np.ndarray:

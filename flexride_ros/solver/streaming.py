@@ -6,7 +6,9 @@ chunk's ``final_state`` with the previous chunk's last road sample prepended (an
 output row dropped), so the concatenated rows are those of one :func:`simulate_batch` call over
 the whole road (the same exact FOH steps; equal to rounding, tested to 1e-12); step-mean
 accelerations (``dm.acceleration_output == "mean"``) across a chunk boundary use the carried
-state, so they too equal the one-shot rows. Memory is
+state, and triangle ones (``"triangle"``, the default) the carried displacement history
+(``BatchResult.final_history``, relative to the last sample so that the restart's rounding of
+the state is a common offset the kernel ignores), so they too equal the one-shot rows. Memory is
 ``O(chunk_steps * (n_outputs + n_state))`` whatever the duration when the road comes from a
 :class:`.road.RoadSource` (sampled chunk by chunk) or from an iterator of chunks.
 
@@ -121,7 +123,7 @@ def iter_simulate(
         chunks = road_chunks(road, dm.dt, n, chunk, dm.n_inputs)
     else:
         chunks = road
-    z, u_last, k0 = z0, None, 0
+    z, u_last, hist, k0 = z0, None, None, 0
     for u in chunks:
         u = np.asarray(u, dtype=float)
         if u.ndim == 1 and dm.n_inputs == 1:
@@ -133,7 +135,12 @@ def iter_simulate(
             rows = res.outputs
         else:
             res = simulate_batch(
-                dm, np.concatenate([u_last[None], u]), z0=z, names=names, method=method
+                dm,
+                np.concatenate([u_last[None], u]),
+                z0=z,
+                names=names,
+                method=method,
+                history=hist,
             )
             rows = res.outputs[1:]
         n = len(rows)
@@ -146,8 +153,9 @@ def iter_simulate(
             final_state=res.final_state,
             final_input=res.final_input,
             method=res.method,
+            final_history=res.final_history,
         )
-        z, u_last, k0 = res.final_state, res.final_input, k0 + n
+        z, u_last, hist, k0 = res.final_state, res.final_input, res.final_history, k0 + n
 
 
 def simulate_chunked(
@@ -168,4 +176,5 @@ def simulate_chunked(
         final_state=last.final_state,
         final_input=last.final_input,
         method=last.method,
+        final_history=last.final_history,
     )
