@@ -1,29 +1,34 @@
-"""Measurement: time-domain a_w with instantaneous vs step-mean accelerations against the
-spectral a_w.
+"""Measurement: time-domain a_w with the acceleration-output conventions against the spectral
+a_w.
 
-``python -m bench.aliasing`` (``--seeds``, ``--seconds``, ``--rates``) prints, for the paper
-preset (default model: augmented basis, automatic bending-mode count, no tyres) and the same
-vehicle with wheels, on ISO 8608 class C at 20 m/s:
+``python -m bench.aliasing`` (``--seeds``, ``--seconds``, ``--rates``, ``--kinds``) prints, for
+the paper preset (default model: augmented basis, automatic bending-mode count, no tyres) and
+the same vehicle with wheels, on ISO 8608 class C at 20 m/s:
 
 * ``spectral``: :func:`flexride_ros.solver.spectral.spectral_response` a_w (continuous, validated
   against quad and seeded roads in tests/test_spectral.py);
-* ``instant`` / ``mean``: time-domain a_w of ``accel_cg`` (``model.acceleration_output``), the
-  mean over ``--seeds`` seeded roads of ``--seconds`` s (plus 20 s warm-up), with the standard
-  error of that mean (from the PSD, as in tests/test_spectral.py);
+* one column pair per ``--kinds`` entry (default ``mean,triangle``; ``instant`` too): the
+  time-domain a_w of ``accel_cg`` with that ``model.acceleration_output``, the mean over
+  ``--seeds`` seeded roads of ``--seconds`` s (plus 20 s warm-up), with the standard error of
+  that mean (from the PSD, as in tests/test_spectral.py);
 * ``expected``: the exact ensemble value of the same sampled pipeline, computed in the frequency
   domain (:func:`expected_a_w`): the discrete transfer function of the FOH model from the road
   samples to the output samples, times the digital Wk filter of ``flexride comfort``, integrated
   against the road PSD. It contains every alias the sampling produces, and no statistics.
 
-``--cost``: instead, the CPU cost of the two conventions on the default model at 1 kHz, in this
-process: ``Stepper.step`` (the same one matrix-vector product) and ``simulate_batch`` of all
-outputs and of ``accel_cg`` alone (a second product for the velocities), best of 5.
+``--cost``: instead, the CPU cost of the three conventions on the default model at 1 kHz, in
+this process: ``Stepper.step`` (one matrix-vector product; the triangle's adds the
+displacement history to it) and ``simulate_batch`` of all outputs and of ``accel_cg`` alone (a
+second product for the velocities or displacements, then the difference or the 5-tap
+filter), best of 5.
 
-``--triangle``: instead, the expected a_w only, of the step mean and of a triangle kernel the
-solver does not offer (sinc^2, the second difference of the displacement samples), to show why.
+``--triangle``: instead, the expected a_w only, of the step mean, of the bare triangle kernel
+(sinc^2, the second difference of the displacement samples; not a solver convention) and of
+the solver's ``triangle`` (that kernel sharpened by its 3-tap FIR).
 
 ``--folds``: for each rate, the bending modes whose alias ``|f - k rate|`` falls in the Wk band
-(< 100 Hz), with the step mean's attenuation ``|sinc(f / rate)|`` there.
+(< 100 Hz), with the attenuation there of the step mean, ``|sinc(f / rate)|``, and of the
+triangle, :func:`triangle_gain`.
 
 Road samples: ``dx = V / rate`` (every simulation sample is a road sample, as in
 tests/test_spectral.py); the rear input is the front one delayed by wheelbase / V, which falls
@@ -53,6 +58,8 @@ WHEELS = {
 SPEED_MPS = 20.0
 ROAD_CLASS = "C"
 OUTPUT = "accel_cg"
+#: the solver's acceleration-output conventions, in the order of the tables
+KINDS = ("instant", "mean", "triangle")
 
 
 def vehicles():
@@ -70,8 +77,12 @@ def discrete_frequency_response(
 
     From the step of :class:`~flexride_ros.solver.discrete.DiscreteModel`:
     ``z~ = (z I - Phi)^-1 (G0 + z G1) u``, ``y = Sz z~ + Su u + Sdu (1 - 1/z) u / dt`` plus, for a
-    step-mean row, ``(Pz z~ + Pu u) (1 - 1/z) / dt``.
+    step-mean row, ``(Pz z~ + Pu u) (1 - 1/z) / dt``, for a triangle row
+    ``Ch (Hz z~ + Hu u) sum_j TRIANGLE_TAPS[j] z^-j / dt^2``. ``triangle`` (a step-mean row
+    only): the bare triangle instead of the step mean, ``Ca q (1 - 1/z)^2 / dt^2``.
     """
+    from flexride_ros.solver.discrete import TRIANGLE_TAPS
+
     lam, V = np.linalg.eig(dm.Phi)
     Vi = np.linalg.inv(V)
     z = np.exp(2j * np.pi * np.asarray(f_hz) * dm.dt)
@@ -96,6 +107,10 @@ def discrete_frequency_response(
             H = H + (through(Qz) + (Qz @ dm.B1)[None]) * d * d
         else:
             H = H + (through(dm.Pz[i]) + dm.Pu[i][None]) * d
+    elif row in dm.triangle_rows:
+        c = dm.Ch[dm.triangle_rows.index(row)]  # Ca q = c @ h
+        kernel = sum(tap * z**-j for j, tap in enumerate(TRIANGLE_TAPS)) / dm.dt**2
+        H = H + (through(c @ dm.Hz) + (c @ dm.Hu)[None]) * kernel[:, None]
     return H
 
 
@@ -110,12 +125,13 @@ def expected_a_w(
     """Exact expected Wk a_w of ``OUTPUT`` from the sampled time-domain pipeline (module
     docstring).
 
-    ``acceleration_output`` may also be ``"triangle"``, a kernel the solver does not offer (the
-    acceleration weighted by a triangle over the two steps ending at ``t_k``, i.e. the second
-    difference of the displacement samples over dt^2: response sinc^2, delay dt), for
+    ``acceleration_output``: a solver convention (``"triangle"``, ``"mean"``, ``"instant"``) or
+    ``"bare_triangle"``, a kernel the solver does not offer (the acceleration weighted by a
+    triangle over the two steps ending at ``t_k``, i.e. the second difference of the
+    displacement samples over dt^2: response sinc^2, delay dt, no sharpening), for
     ``--triangle``."""
-    triangle = acceleration_output == "triangle"
-    if triangle:
+    bare = acceleration_output == "bare_triangle"
+    if bare:
         acceleration_output = "mean"
     from flexride_ros.solver import discretize
     from flexride_ros.solver.road import iso8608_psd
@@ -126,7 +142,7 @@ def expected_a_w(
     lo, hi = sp.band_hz
     f = np.unique(np.concatenate([np.linspace(lo, hi, n_freq), sp.freq_hz]))
     dm = discretize(model, 1.0 / rate_hz, acceleration_output=acceleration_output)
-    H = discrete_frequency_response(dm, f, dm.index(OUTPUT), triangle=triangle)
+    H = discrete_frequency_response(dm, f, dm.index(OUTPUT), triangle=bare)
     dt, w = dm.dt, 2 * np.pi * f
     alpha = (-model.wheelbase / (speed_mps * dt)) % 1.0  # rear sample between road samples
     rear = np.exp(-1j * w * model.wheelbase / speed_mps) * (
@@ -233,7 +249,7 @@ def cost() -> int:
         "at 1 kHz, CPU s, best of 5"
     )
     res = {}
-    for mode in ("instant", "mean"):
+    for mode in KINDS:
         dm = discretize(model, 1e-3, acceleration_output=mode)
         st = Stepper(dm, u0=u[0])
         fr, rr = [float(x) for x in u[:20_000, 0]], [float(x) for x in u[:20_000, 1]]
@@ -252,16 +268,18 @@ def cost() -> int:
             f"simulate_batch 60 s all outputs {res[mode][1]:6.3f} s"
             f"   {OUTPUT} only {res[mode][2]:6.3f} s"
         )
-    r = [m / i for m, i in zip(res["mean"], res["instant"])]
-    print(
-        f"  ratio mean / instant: step {r[0]:.2f}, batch all {r[1]:.2f}, batch {OUTPUT} {r[2]:.2f}"
-    )
+    for mode in KINDS[1:]:
+        r = [m / i for m, i in zip(res[mode], res["instant"])]
+        print(
+            f"  ratio {mode} / instant: step {r[0]:.2f}, batch all {r[1]:.2f}, "
+            f"batch {OUTPUT} {r[2]:.2f}"
+        )
     return 0
 
 
 def triangle_table(rates) -> int:
-    """Expected a_w (relative to spectral) of the step mean and of a triangle kernel, per
-    vehicle and rate."""
+    """Expected a_w (relative to spectral) of the step mean, the bare triangle kernel and the
+    solver's sharpened triangle, per vehicle and rate."""
     from flexride_ros.solver import build_model
     from flexride_ros.solver.spectral import spectral_response
 
@@ -270,24 +288,75 @@ def triangle_table(rates) -> int:
         "relative to spectral"
     )
     print(
-        f"{'vehicle':<7} {'modes':>5} {'rate Hz':>7} {'spectral':>8} {'mean':>8} {'triangle':>8}"
+        f"{'vehicle':<7} {'modes':>5} {'rate Hz':>7} {'spectral':>8} {'mean':>8} "
+        f"{'bare tri':>8} {'triangle':>8}"
     )
     for label, params in vehicles().items():
         model = build_model(params)
         ref = spectral_response(model, ROAD_CLASS, SPEED_MPS).a_w
         for rate in rates:
-            m, t = (expected_a_w(model, rate, k) / ref - 1 for k in ("mean", "triangle"))
+            m, b, t = (
+                expected_a_w(model, rate, k) / ref - 1
+                for k in ("mean", "bare_triangle", "triangle")
+            )
             print(
                 f"{label:<7} {model.params.model.flexible_modes:>5} {rate:>7g} {ref:>8.4g} "
-                f"{m:>+8.2%} {t:>+8.2%}"
+                f"{m:>+8.2%} {b:>+8.2%} {t:>+8.2%}",
+                flush=True,
             )
     return 0
 
 
-def main(argv=None) -> int:
+def time_domain_table(rates, kinds, seeds: int, seconds: float, show_folds: bool) -> int:
+    """Time-domain and expected a_w of each convention in ``kinds``, per vehicle and rate."""
     from flexride_ros.solver import build_model
     from flexride_ros.solver.spectral import spectral_response
 
+    print(
+        f"a_w (Wk, {OUTPUT}) on ISO 8608 {ROAD_CLASS} at {SPEED_MPS:g} m/s; "
+        f"time domain: {seeds} seeds x "
+        f"{seconds:g} s (+20 s warm-up); deviations relative to spectral"
+    )
+    print(
+        f"{'vehicle':<7} {'rate Hz':>7} {'spectral':>8} | "
+        + " | ".join(f"{k:>16} {'expected':>8}" for k in kinds)
+        + f" | {'1 s.e.':>6}"
+    )
+    for label, params in vehicles().items():
+        model = build_model(params)
+        ref = spectral_response(model, ROAD_CLASS, SPEED_MPS).a_w
+        se = relative_standard_error(model, seconds) / math.sqrt(seeds)
+        for rate in rates:
+            row = []
+            for mode in kinds:
+                td = np.mean(
+                    [time_domain_a_w(model, rate, mode, seed, seconds) for seed in range(seeds)]
+                )
+                ex = expected_a_w(model, rate, mode)
+                row.append(f"{td:>7.4g} ({td / ref - 1:>+6.2%}) {ex / ref - 1:>+8.2%}")
+            print(
+                f"{label:<7} {rate:>7g} {ref:>8.4g} | " + " | ".join(row) + f" | {se:>6.2%}",
+                flush=True,
+            )
+        if show_folds:
+            for rate in rates:
+                for f, alias, att in folds(model, rate):
+                    print(
+                        f"        {rate:>7g} Hz: bending mode {f:8.1f} Hz aliases to "
+                        f"{alias:5.1f} Hz; step mean |sinc| {att:.3f}, "
+                        f"triangle {triangle_gain(f / rate):.4f}"
+                    )
+    return 0
+
+
+def triangle_gain(f_dt: float) -> float:
+    """|response| of the solver's triangle kernel at ``f dt`` (solver/discrete.py)."""
+    from flexride_ros.solver.discrete import TRIANGLE_SHARPENING as a
+
+    return float(np.sinc(f_dt) ** 2 * (1 + 2 * a * (1 - math.cos(2 * math.pi * f_dt))))
+
+
+def main(argv=None) -> int:
     ap = OneLineParser(prog="python -m bench.aliasing", description=__doc__.split("\n\n")[0])
     ap.add_argument("--seeds", type=int, default=4, help="seeded roads per case (default 4)")
     ap.add_argument(
@@ -299,57 +368,31 @@ def main(argv=None) -> int:
     ap.add_argument(
         "--folds", action="store_true", help="list the bending modes that alias into the Wk band"
     )
-    ap.add_argument("--cost", action="store_true", help="CPU cost of mean vs instant instead")
+    ap.add_argument("--cost", action="store_true", help="CPU cost of the conventions instead")
+    ap.add_argument(
+        "--kinds",
+        default="mean,triangle",
+        help=f"acceleration outputs of the time-domain table, comma separated "
+        f"({', '.join(KINDS)}; default mean,triangle)",
+    )
     ap.add_argument(
         "--triangle",
         action="store_true",
-        help="instead: the expected a_w of the step mean against a triangle kernel (sinc^2), "
-        "no simulation",
+        help="instead: the expected a_w of the step mean, the bare triangle (sinc^2) and the "
+        "sharpened triangle, no simulation",
     )
     args = ap.parse_args(argv)
     warnings.simplefilter("ignore", RuntimeWarning)
     if args.cost:
         return cost()
-    if args.triangle:
-        return triangle_table([float(r) for r in args.rates.split(",")])
     rates = [float(r) for r in args.rates.split(",")]
-    print(
-        f"a_w (Wk, {OUTPUT}) on ISO 8608 {ROAD_CLASS} at {SPEED_MPS:g} m/s; "
-        f"time domain: {args.seeds} seeds x "
-        f"{args.seconds:g} s (+20 s warm-up); deviations relative to spectral"
-    )
-    print(
-        f"{'vehicle':<7} {'rate Hz':>7} {'spectral':>8} | {'instant':>16} {'expected':>8} | "
-        f"{'mean':>16} "
-        f"{'expected':>8} | {'1 s.e.':>6}"
-    )
-    for label, params in vehicles().items():
-        model = build_model(params)
-        ref = spectral_response(model, ROAD_CLASS, SPEED_MPS).a_w
-        se = relative_standard_error(model, args.seconds) / math.sqrt(args.seeds)
-        for rate in rates:
-            row = []
-            for mode in ("instant", "mean"):
-                td = np.mean(
-                    [
-                        time_domain_a_w(model, rate, mode, seed, args.seconds)
-                        for seed in range(args.seeds)
-                    ]
-                )
-                ex = expected_a_w(model, rate, mode)
-                row.append(f"{td:>7.4g} ({td / ref - 1:>+6.2%}) {ex / ref - 1:>+8.2%}")
-            print(
-                f"{label:<7} {rate:>7g} {ref:>8.4g} | {row[0]} | {row[1]} | {se:>6.2%}", flush=True
-            )
-        if args.folds:
-            for rate in rates:
-                for f, alias, att in folds(model, rate):
-                    print(
-                        f"        {rate:>7g} Hz: bending mode {f:8.1f} Hz aliases to "
-                        f"{alias:5.1f} Hz; "
-                        f"step mean |sinc| {att:.3f}"
-                    )
-    return 0
+    if args.triangle:
+        return triangle_table(rates)
+    kinds = [k.strip() for k in args.kinds.split(",") if k.strip()]
+    bad = [k for k in kinds if k not in KINDS]
+    if bad or not kinds:
+        ap.error(f"--kinds: one or more of {', '.join(KINDS)}, got {args.kinds!r}")
+    return time_domain_table(rates, kinds, args.seeds, args.seconds, args.folds)
 
 
 if __name__ == "__main__":
