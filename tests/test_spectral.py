@@ -26,6 +26,7 @@ outputs checked have their power.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -384,17 +385,25 @@ def test_seeded_roads_statistical_agreement_bounce_pitch(td_model):
 
 
 # ------------------------------------------ accelerations of the default (automatic-count) model
-# Step-mean accelerations (model.acceleration_output: mean, the default): an integrate-and-dump
-# anti-alias against the kHz bending modes (solver/discrete.py; docs/measurements.md, "Acceleration
-# outputs: instantaneous samples vs step means", python -m bench.aliasing). 4 seeds x 100 s:
-# standard error of the mean 0.72 % of a_w.
+# Step-mean accelerations (model.acceleration_output: mean, set here; the default is the
+# sharpened triangle, tests/test_accel_triangle.py): an integrate-and-dump anti-alias against the
+# kHz bending modes (solver/discrete.py; docs/measurements.md, "Acceleration outputs:
+# instantaneous samples vs step means", python -m bench.aliasing). 4 seeds x 100 s: standard
+# error of the mean 0.72 % of a_w.
+
+
+def _step_mean(params):
+    return dataclasses.replace(
+        params, model=dataclasses.replace(params.model, acceleration_output="mean")
+    )
 
 
 @pytest.fixture(scope="module")
 def default_models():
+    """The default vehicles (paper preset, with wheels) with step-mean accelerations."""
     return {
-        "paper": build_model(load_preset("paper")),
-        "wheels": build_model(params_from_mapping(WHEELS)),
+        "paper": build_model(_step_mean(load_preset("paper"))),
+        "wheels": build_model(_step_mean(params_from_mapping(WHEELS))),
     }
 
 

@@ -132,7 +132,7 @@ class ModelOptions:
     structural_damping: float = 0.0  # modal damping ratio of the bending modes
     basis: str = "augmented"  # "analytical" | "augmented" | "fem" (see SOLVER_KEYS)
     acceleration_output: str = (
-        "mean"  # "mean" (over the step ending at t_k) | "instant" (see SOLVER_KEYS)
+        "triangle"  # "triangle" (sharpened, 2 dt delay) | "mean" | "instant" (see SOLVER_KEYS)
     )
 
 
@@ -374,12 +374,12 @@ SOLVER_KEYS: tuple[KeySpec, ...] = (
     KeySpec(
         "model.acceleration_output",
         "str",
-        "mean",
+        "triangle",
         "",
         "acceleration outputs at t_k: mean = exact mean over the step (t_k - dt, t_k] "
         "(an anti-alias against the kHz bending modes; delay dt/2), instant = the sample at "
         "t_k (aliases them at 1-4 kHz; docs/measurements.md, acceleration outputs)",
-        choices=("mean", "instant"),
+        choices=("triangle", "mean", "instant"),
     ),
     KeySpec(
         "output.stations",
