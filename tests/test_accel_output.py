@@ -99,7 +99,7 @@ def test_mean_rows_and_untouched_rows():
     )
 
 
-@pytest.mark.parametrize("mode", ["mean", "instant"])
+@pytest.mark.parametrize("mode", ["triangle", "mean", "instant"])
 def test_ride_model_stepper_batch_streaming_agree(mode):
     # analytical basis: the models whose solver rounding is below 1e-10 (test_stepper_batch.py)
     rm = build_model(

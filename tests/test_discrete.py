@@ -56,7 +56,9 @@ def ivp_reference(
     s: SecondOrderSystem, o: OutputMap, u: np.ndarray, dt: float, z0, mode: str = "instant"
 ):
     """solve_ivp over each FOH interval (u' constant on it), outputs with the left slope;
-    ``mode="mean"``: the acceleration terms as ``Ca (q'_k - q'_{k-1}) / dt`` (step means)."""
+    ``mode="mean"``: the acceleration terms as ``Ca (q'_k - q'_{k-1}) / dt`` (step means);
+    ``mode="triangle"``: as ``Ca`` times the 5-tap kernel (-a, 1+4a, -(2+6a), 1+4a, -a) / dt^2,
+    a = 1/6, on ``q_k .. q_{k-4}``, with ``q_{-j} = q_0 - j dt q'_0`` before the start."""
     A, B0, B1 = ref_matrices(s)
     n = s.n_dof
     z = np.array(z0, float)
@@ -72,18 +74,27 @@ def ivp_reference(
         z_prev, z = z, sol.y[:, -1]
         Z.append(z.copy())
         y = ref_output(s, o, z, u[k], du)
-        if mode == "mean":
+        if mode in ("mean", "triangle"):
             qdd = np.linalg.solve(s.M, s.K_in @ u[k] + s.C_in @ du - s.C @ z[n:] - s.K @ z[:n])
-            y = y - o.Ca @ qdd + o.Ca @ (z[n:] - z_prev[n:]) / dt
+            y = y - o.Ca @ qdd
+        if mode == "mean":
+            y = y + o.Ca @ (z[n:] - z_prev[n:]) / dt
         Y.append(y)
-    return np.array(Z), np.array(Y)
+    Z, Y = np.array(Z), np.array(Y)
+    if mode == "triangle":
+        a = 1.0 / 6.0
+        taps = (-a, 1 + 4 * a, -(2 + 6 * a), 1 + 4 * a, -a)
+        q = np.vstack([Z[0, :n] - j * dt * Z[0, n:] for j in (3, 2, 1)] + [Z[:, :n]])
+        for k in range(1, len(u)):  # q[k + 3] = q_k
+            Y[k] += o.Ca @ sum(taps[j] * q[k + 3 - j] for j in range(5)) / dt**2
+    return Z, Y
 
 
 # ---- FOH against the continuous system ----------------------------------------------------
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
-@pytest.mark.parametrize("mode", ["instant", "mean"])
+@pytest.mark.parametrize("mode", ["instant", "mean", "triangle"])
 def test_foh_matches_solve_ivp_random_system(seed, mode):
     s, o = random_system(seed)
     dt = 0.013

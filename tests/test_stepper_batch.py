@@ -56,7 +56,7 @@ def critically_damped_system():
 # ---- stepper ------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("mode", ["instant", "mean"])
+@pytest.mark.parametrize("mode", ["instant", "mean", "triangle"])
 def test_stepper_matches_reference_step_and_fast_path(mode):
     s, o = random_system(11)
     dm = discretize(s, o, 4e-3, acceleration_output=mode)
@@ -65,9 +65,11 @@ def test_stepper_matches_reference_step_and_fast_path(mode):
     st_fast = Stepper(dm, u0=u[0], z0=z0)
     st_gen = Stepper(dm, u0=u[0], z0=z0)
     zt = dm.to_shifted(z0, u[0])
+    hist = dm.start_history(z0, u[0])  # h_{k-4} .. h_{k-1} of the triangle rows
     for k in range(1, len(u)):
         zt_prev, zt = zt, dm.step_shifted(zt, u[k - 1], u[k])
-        y_ref = dm.output_after_step(zt_prev, u[k - 1], zt, u[k])
+        y_ref = dm.output_after_step(zt_prev, u[k - 1], zt, u[k], history=hist)
+        hist = np.vstack([hist[1:], (dm.Hz @ zt + dm.Hu @ u[k])[None]])
         if mode == "instant":
             np.testing.assert_allclose(
                 y_ref,
@@ -77,7 +79,14 @@ def test_stepper_matches_reference_step_and_fast_path(mode):
             )
         y_fast = st_fast.step(u[k, 0], u[k, 1])
         y_gen = st_gen.step_inputs(u[k])
-        np.testing.assert_allclose(y_fast, y_ref, rtol=0, atol=1e-12 * np.abs(y_ref).max())
+        tol = 1e-12 * np.abs(y_ref).max()
+        if mode == "triangle":
+            # the fused step rows and the reference each round h at ~2 eps of |h|; a row weights
+            # h by Ch (row sums of |Ch| up to ~3 here) and the kernel by its |weights| (sum 20/3)
+            # over dt^2
+            eps_h = 4 * np.finfo(float).eps * np.abs(hist).max()
+            tol += 20 / 3 * np.abs(dm.Ch).sum(axis=1).max() * eps_h / dm.dt**2
+        np.testing.assert_allclose(y_fast, y_ref, rtol=0, atol=tol)
         np.testing.assert_array_equal(y_fast, y_gen)
     np.testing.assert_allclose(st_fast.state, dm.to_physical(zt, u[-1]), rtol=0, atol=1e-14)
 
@@ -178,7 +187,7 @@ def test_generic_inputs_and_shape_errors():
         Stepper(object())
 
 
-@pytest.mark.parametrize("mode", ["instant", "mean"])
+@pytest.mark.parametrize("mode", ["instant", "mean", "triangle"])
 def test_step_allocates_nothing(mode):
     """10k fast-path steps: no growth in allocated blocks, traced peak far below one array."""
     s, o = random_system(13, n=4, ny=30)
@@ -209,7 +218,7 @@ def test_step_allocates_nothing(mode):
 
 @pytest.mark.parametrize("method", ["auto", "modal", "blocked", "dlsim"])
 @pytest.mark.parametrize("seed", [21, 22])
-@pytest.mark.parametrize("mode", ["instant", "mean"])
+@pytest.mark.parametrize("mode", ["instant", "mean", "triangle"])
 def test_batch_equals_stepper(method, seed, mode):
     s, o = random_system(seed, n=4, ny=9)
     dm = discretize(s, o, 3e-3, acceleration_output=mode)

@@ -52,7 +52,7 @@ TWO_MODES = {"model.flexible_modes": 2, "model.basis": "analytical"}
     ids=["paper2", "wheels2"],
 )
 @pytest.mark.parametrize("chunk", [1, 7, 250, 1000, 1333, 4096, 10_000])
-@pytest.mark.parametrize("mode", ["mean", "instant"])
+@pytest.mark.parametrize("mode", ["triangle", "mean", "instant"])
 def test_chunked_equals_one_shot(params, chunk, mode):
     dm = discretize(build_model(params), 1e-3, acceleration_output=mode)
     u = _road(4000)
@@ -78,6 +78,12 @@ def test_chunked_equals_one_shot(params, chunk, mode):
     # numpy 2.4 / scipy 1.17, 1.6e-12 with numpy 2.5 / scipy 1.18 on Python 3.12)
     accel = [j for j, unit in enumerate(whole.units) if unit.endswith("/s^2")]
     tol[sorted(set(accel) | set(dm.mean_rows))] *= 5
+    # a triangle one takes the second difference of displacements over dt^2: the carried history
+    # is relative to the last sample, so the restart's rounding of the slow displacement cancels,
+    # but its share in the fast modes (a free response within a few steps) passes the kernel with
+    # a weight of up to 20/3 / dt^2 (the wheeled body's bounce_acceleration: 2e-11 with 7-sample
+    # chunks)
+    tol[list(dm.triangle_rows)] *= 20
     assert np.all(worst <= tol), dict(zip(whole.names, worst))
     np.testing.assert_allclose(
         np.concatenate([p.time for p in parts]), whole.time, rtol=0, atol=1e-12
