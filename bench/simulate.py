@@ -68,11 +68,21 @@ def child(kind: str, duration_s: float, out: str) -> None:
     U = np.column_stack(src.sample(t))
     rows = [dm.index(o) for o in OUTPUTS]
     # the same outputs as flexride simulate: sample parts, plus for step-mean accelerations
-    # (model.acceleration_output: mean) the velocities p = Pz z~ + Pu u, differenced below
+    # (model.acceleration_output: mean) the velocities p = Pz z~ + Pu u, differenced below, and
+    # for triangle ones (the default) the displacements Ch h = Ch (Hz z~ + Hu u), filtered below
     mean = [(j, dm.mean_rows.index(r)) for j, r in enumerate(rows) if r in dm.mean_rows]
-    Cz = np.vstack([dm.Sz[rows]] + [dm.Pz[i][None] for _, i in mean])
-    Ds = np.vstack([dm.Su[rows]] + [dm.Pu[i][None] for _, i in mean])
-    Dd = np.vstack([dm.Sdu[rows] / dm.dt] + [np.zeros((1, dm.n_inputs)) for _ in mean])
+    tri = [(j, dm.triangle_rows.index(r)) for j, r in enumerate(rows) if r in dm.triangle_rows]
+    Cz = np.vstack(
+        [dm.Sz[rows]]
+        + [dm.Pz[i][None] for _, i in mean]
+        + [(dm.Ch[i] @ dm.Hz)[None] for _, i in tri]
+    )
+    Ds = np.vstack(
+        [dm.Su[rows]]
+        + [dm.Pu[i][None] for _, i in mean]
+        + [(dm.Ch[i] @ dm.Hu)[None] for _, i in tri]
+    )
+    Dd = np.vstack([dm.Sdu[rows] / dm.dt] + [np.zeros((1, dm.n_inputs)) for _ in mean + tri])
     z0 = dm.static_state(U[0])
     zt0 = z0 - dm.B1 @ U[0]
     du = np.zeros_like(U)
@@ -105,6 +115,15 @@ def child(kind: str, duration_s: float, out: str) -> None:
         y[0, j] = (
             dm.Cz[rows[j]] @ zt0 + dm.Ds[rows[j]] @ U[0]
         )  # t_0: instantaneous, zero road velocity
+    from flexride_ros.solver.discrete import TRIANGLE_TAPS
+
+    for k, (j, _) in enumerate(tri):
+        h = y[:, len(rows) + len(mean) + k]
+        hp = np.concatenate([np.full(3, h[0]), h])  # at rest before t_0 (static start)
+        y[1:, j] += (
+            sum(w * hp[4 - i : len(h) + 3 - i] for i, w in enumerate(TRIANGLE_TAPS)) / dm.dt**2
+        )
+        y[0, j] = dm.Cz[rows[j]] @ zt0 + dm.Ds[rows[j]] @ U[0]
     _write_parquet(out, t, y[:, : len(rows)])
 
 
