@@ -257,8 +257,8 @@ def spectral_a_w(vehicles):
 def test_expected_a_w_of_the_triangle_within_1_5_percent(vehicles, spectral_a_w, vehicle, rate):
     """The exact ensemble a_w of the sampled pipeline (discrete transfer function x digital Wk x
     road PSD, no statistics; the trapezoid over 1e5 frequencies is converged far below 0.01 %)
-    against the continuous spectral a_w (docs/measurements.md, "Acceleration outputs"; paper
-    -1.44 %, -0.62 %, +0.00 %, wheels within 0.2 %)."""
+    against the continuous spectral a_w (docs/measurements.md, "A sharpened triangle
+    (`triangle`): the default"; paper -1.44 %, -0.62 %, +0.00 %, wheels within 0.2 %)."""
     from bench.aliasing import expected_a_w
 
     rel = expected_a_w(vehicles[vehicle], rate, "triangle") / spectral_a_w[vehicle] - 1

@@ -67,10 +67,10 @@ class BatchResult(NamedColumns):
     final_input : last input row ``u[N-1]`` (m).
     method : the method actually used.
     final_history : (3, nh) displacement history of the triangle rows at the last sample,
-        ``h_{N-1-j} - h_{N-1}`` for j = 3, 2, 1 (relative to the last sample: a run continued
-        from ``final_state`` with ``history=final_history`` then differences no restart
-        rounding, since the kernel ignores a common offset); None when no triangle row was
-        computed.
+        ``h_{N-1-j} - h_{N-1}`` for j = 3, 2, 1 (relative to the last sample: in a run
+        continued from ``final_state`` with ``history=final_history`` the restart's rounding of
+        the slow displacement is a common offset, which the kernel ignores); None when no
+        triangle row was computed.
     """
 
     outputs: np.ndarray

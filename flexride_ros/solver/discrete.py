@@ -45,7 +45,7 @@ Every output row with an acceleration term ``Ca q''`` reports that term at ``t_k
     ``sinc^2(f dt) (1 + 2a (1 - cos(2 pi f dt)))``. With the sampled pipeline (digital Wk, ISO
     8608 C at 20 m/s) the expected a_w of ``accel_cg`` on the default vehicle without tyres is
     within 1.5 % of the continuous one at 500 Hz and within 0.7 % at >= 1 kHz
-    (docs/measurements.md, "Acceleration outputs", "A sharpened triangle").
+    (docs/measurements.md, "A sharpened triangle (``triangle``): the default").
     Start-up: before ``t_0`` the history continues the initial state with zero acceleration,
     ``h_{-j} = h_0 - j dt h'_0`` (exact for a vehicle at rest on a constant road, the default
     start), so the kernel sees only the acceleration after ``t_0``; the same holds after

@@ -7,8 +7,9 @@ output row dropped), so the concatenated rows are those of one :func:`simulate_b
 the whole road (the same exact FOH steps; equal to rounding, tested to 1e-12); step-mean
 accelerations (``dm.acceleration_output == "mean"``) across a chunk boundary use the carried
 state, and triangle ones (``"triangle"``, the default) the carried displacement history
-(``BatchResult.final_history``, relative to the last sample so that the restart's rounding of
-the state is a common offset the kernel ignores), so they too equal the one-shot rows. Memory is
+(``BatchResult.final_history``, relative to the last sample, so that the restart's rounding of
+the slow displacement is a common offset the kernel ignores), so they too equal the one-shot
+rows. Memory is
 ``O(chunk_steps * (n_outputs + n_state))`` whatever the duration when the road comes from a
 :class:`.road.RoadSource` (sampled chunk by chunk) or from an iterator of chunks.
 
