@@ -424,7 +424,8 @@ class _TriangleRows:
         # h_0 through the same product as the later samples (the kernel differences them)
         self.H[L - 1] = np.concatenate([_stepped_state(md, zt0), u0]) @ self.Gh
         if history is None:  # zero acceleration before t_0 (DiscreteModel.start_history)
-            offsets = dm.start_history(z0, u0)[: L - 1] - dm.start_history(z0, u0)[L - 1]
+            start = dm.start_history(z0, u0)
+            offsets = start[: L - 1] - start[L - 1]
         else:
             offsets = np.asarray(history, dtype=float)
             if offsets.shape != (L - 1, nh) or not np.all(np.isfinite(offsets)):

@@ -421,8 +421,8 @@ def discretize(model, dt: float, *, acceleration_output: str | None = None) -> D
     exponential). See the module docstring for the equations.
 
     ``acceleration_output``: ``"triangle"``, ``"mean"`` or ``"instant"`` (module docstring);
-    ``None`` takes the
-    RideModel's ``model.acceleration_output``, or :data:`DEFAULT_ACCELERATION_OUTPUT` for a pair.
+    ``None`` takes the RideModel's ``model.acceleration_output``, or
+    :data:`DEFAULT_ACCELERATION_OUTPUT` for a pair.
 
     Raises
     ------
