@@ -370,9 +370,11 @@ SOLVER_KEYS: tuple[Param, ...] = (
         "str",
         "triangle",
         "",
-        "acceleration outputs at t_k: mean = exact mean over the step (t_k - dt, t_k] "
-        "(an anti-alias against the kHz bending modes; delay dt/2), instant = the sample at "
-        "t_k (aliases them at 1-4 kHz; docs/measurements.md, acceleration outputs)",
+        "acceleration outputs at t_k: triangle = the two-step triangle mean sharpened by a "
+        "3-tap FIR (an anti-alias against the kHz bending modes, flat over the comfort band; "
+        "delay 2 dt), mean = exact mean over the step (t_k - dt, t_k] (delay dt/2), instant = "
+        "the sample at t_k (aliases the bending modes at 1-4 kHz; docs/model.md, acceleration "
+        "outputs)",
         choices=("triangle", "mean", "instant"),
     ),
     Param(
