@@ -64,7 +64,7 @@ def _stepper_process(
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64, Float64MultiArray
 
-    from flexride_ros.ros import messages as M
+    from flexride_ros.ros import messages
     from flexride_ros.solver.discrete import discretize
     from flexride_ros.solver.model import build_model
     from flexride_ros.solver.params import params_from_mapping
@@ -86,17 +86,17 @@ def _stepper_process(
     names = [nm for nm in dm.output_names if nm.startswith("deflection")]
     sl_defl = [dm.index(nm) for nm in names]
     c_defl, c_acc, c_used = (
-        M.MultiArrayCdr("station", len(sl_defl)),
-        M.MultiArrayCdr("point", 3),
-        M.MultiArrayCdr("point", 4),
+        messages.MultiArrayCdr("station", len(sl_defl)),
+        messages.MultiArrayCdr("point", 3),
+        messages.MultiArrayCdr("point", 4),
     )
     n_dof = st.state.shape[0] // 2
-    c_state = M.JointStateCdr([f"q{j}" for j in range(n_dof)])
+    c_state = messages.JointStateCdr([f"q{j}" for j in range(n_dof)])
     x = np.frombuffer(x_sh, dtype=np.float64)[: st._x.shape[0]]
     late = np.frombuffer(late_sh, dtype=np.int64)
     who = np.frombuffer(who_sh, dtype=np.int8)
     f64 = struct.Struct("<4sd").pack
-    hdr = M.CDR_HEADER
+    hdr = messages.CDR_HEADER
     period = 1_000_000_000 // rate_hz
     delay = int(round(index * backup_delay_s * 1e9))
     mono, sleep = time.monotonic_ns, time.sleep

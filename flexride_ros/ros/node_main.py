@@ -22,7 +22,7 @@ from typing import Any, Callable, Sequence
 import rclpy
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 
-from ..runtime import realtime as RT
+from ..runtime import realtime
 from ..runtime.health import Throttle
 
 
@@ -171,7 +171,7 @@ def check_params_files(args: Sequence[str] | None, node_name: str) -> list[tuple
     :func:`run_node` hands them to rcl as ROS 2 params files (:func:`ros_params_text`), so
     rcl never parses the user's YAML itself (it refuses plain mappings and mixed-type lists).
     """
-    from ..config import node_params as NP
+    from ..config import node_params
     from ..config.params_file import load_params, read_params_file
     from ..solver.params import ParamsError
 
@@ -203,7 +203,7 @@ def check_params_files(args: Sequence[str] | None, node_name: str) -> list[tuple
     for path in _ros_arg(list(args or ()), ("--params-file",)):
         if path is None:
             raise ParamsError("--params-file: no file name given")
-        load_params(path, allowed_extra=NP.node_parameter_names(), node_name=name)
+        load_params(path, allowed_extra=node_params.node_parameter_names(), node_name=name)
         section, _, _ = read_params_file(path, name)
         # every file goes to rcl as the section this node reads, re-emitted: a plain mapping
         # (rcl reads only ROS 2 params files) and a ROS one alike, so that rcl gets the values
@@ -367,7 +367,7 @@ def run_node(
     node = None
     executor: Executor | None = None
     code = 0
-    scheduling = RT.ThreadScheduling()  # the node may make this (executor) thread real time
+    scheduling = realtime.ThreadScheduling()  # the node may make this (executor) thread real time
     try:
         node = make_node()
         executor = (make_executor or (lambda n: SingleThreadedExecutor(context=n.context)))(node)

@@ -35,22 +35,22 @@ from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data
 from std_msgs.msg import Float64
 
-from ..config import node_params as NP
+from ..config import node_params
 from ..config.node_params import ConfigError
 from ..runtime.loop import DeadlineLoop
 from ..runtime.road_feed import RoadFeed, recorded_road, road_source
 from ..runtime.timing import StepTiming
-from . import parameters as P
+from . import parameters
 from .node_main import run_node
 
 NODE_NAME = "flexride_road"
 NS_PER_S = 1_000_000_000
 
 
-def decls() -> tuple[P.Decl, ...]:
+def decls() -> tuple[parameters.Decl, ...]:
     """The road node's parameters: its node_params plus ``vehicle.length``."""
-    return P.node_decls("road") + (
-        P.Decl(
+    return parameters.node_decls("road") + (
+        parameters.Decl(
             "vehicle.length",
             "float",
             4.25,
@@ -69,8 +69,8 @@ class RoadNode(Node):
         self, *, parameter_overrides: Sequence[Parameter] | None = None, **kwargs: Any
     ) -> None:
         super().__init__(NODE_NAME, parameter_overrides=list(parameter_overrides or []), **kwargs)
-        v = P.declare(self, decls())
-        reasons = NP.validate(v)
+        v = parameters.declare(self, decls())
+        reasons = node_params.validate(v)
         if reasons:
             raise ConfigError("; ".join(reasons))
         self.values = v
@@ -82,7 +82,7 @@ class RoadNode(Node):
             )
         self.rate_hz = float(v["road.rate_hz"])
         wheelbase = float(v["road.wheelbase"]) or float(v["vehicle.length"])
-        lo, hi = NP.get("road.wheelbase").range
+        lo, hi = node_params.get("road.wheelbase").range
         if not float(v["road.wheelbase"]) and not 0.0 < wheelbase <= hi:
             raise ConfigError(
                 f"vehicle.length = {wheelbase:g} m is the wheelbase here (road.wheelbase 0): "
@@ -90,7 +90,7 @@ class RoadNode(Node):
             )
         if kind == "mcap":
             src, recorded_rate = recorded_road(v)
-            if recorded_rate and v["road.rate_hz"] == NP.get("road.rate_hz").default:
+            if recorded_rate and v["road.rate_hz"] == node_params.get("road.rate_hz").default:
                 self.rate_hz = float(recorded_rate)
         else:
             src = road_source(v, wheelbase)
@@ -137,7 +137,7 @@ class RoadNode(Node):
         """``road.speed`` is dynamic; everything else is read-only (descriptor)."""
         for p in params:
             if p.name == "road.speed":
-                r = NP.get("road.speed").check(p.value)
+                r = node_params.get("road.speed").check(p.value)
                 if r:
                     return SetParametersResult(successful=False, reason=r)
         for p in params:

@@ -176,10 +176,7 @@ from std_srvs.srv import Trigger
 
 from ..config.node_params import ConfigError
 from ..recording.step_messages import CLOCK_RECEIVED
-from ..runtime import health as H
-from ..runtime import node_tasks as NT
-from ..runtime import realtime as RT
-from ..runtime import sim_config
+from ..runtime import health, node_tasks, realtime, sim_config
 from ..runtime.diagnostics import DiagnosticsReporter
 from ..runtime.message_tap import MessageTap
 from ..runtime.outputs import NodeOutputs, selected_record_topics
@@ -187,8 +184,7 @@ from ..runtime.sim_runtime import SimRuntime
 from ..runtime.timing import RunSummary
 from ..solver.comfort import low_rate_reason
 from ..solver.params import ParamsError
-from . import messages as M
-from . import parameters as P
+from . import messages, parameters
 from .checked_parameters import CheckedParameters
 from .node_main import (
     guard_clock_subscription,
@@ -211,7 +207,7 @@ ACTUATOR_INPUTS = (
     ("actuator/rear", Float64),
 )
 #: minimum period of repeated warnings of one kind (s)
-WARN_THROTTLE_S = H.WARN_THROTTLE_S
+WARN_THROTTLE_S = health.WARN_THROTTLE_S
 
 
 def _start_line(v: Mapping[str, Any], rt: SimRuntime) -> str:
@@ -226,7 +222,7 @@ def _start_line(v: Mapping[str, Any], rt: SimRuntime) -> str:
 
 def _stepping_cpus(v: Mapping[str, Any], info: Callable[[str], Any]) -> list[int | None]:
     """The CPU of each stepping thread (``scheduler`` thread; [None]: one, unpinned)."""
-    cpus = RT.stepping_cpus(int(v["realtime.wakers"]))
+    cpus = realtime.stepping_cpus(int(v["realtime.wakers"]))
     if int(v["realtime.wakers"]) > 1 and cpus == [None]:
         info(
             f"realtime.wakers: {v['realtime.wakers']} requested, 1 CPU available; "
@@ -238,7 +234,7 @@ def _stepping_cpus(v: Mapping[str, Any], info: Callable[[str], Any]) -> list[int
 def _plain(table: Mapping[str, Any], params: list[Parameter]) -> dict[str, Any]:
     """``{name: plain value}`` of ``params``, typed as declared in ``table``."""
     return {
-        p.name: P.plain(p.value, table[p.name].kind) if p.name in table else p.value
+        p.name: parameters.plain(p.value, table[p.name].kind) if p.name in table else p.value
         for p in params
     }
 
@@ -323,8 +319,8 @@ class SimNode(CheckedParameters, Node):
     ) -> None:
         super().__init__(NODE_NAME, parameter_overrides=list(parameter_overrides or []), **kwargs)
         self._own = OwnTopics(self)  # /parameter_events subscribed before declaring
-        self._table = {d.name: d for d in P.sim_decls()}
-        self._values: dict[str, Any] = P.declare(self, self._table.values())
+        self._table = {d.name: d for d in parameters.sim_decls()}
+        self._values: dict[str, Any] = parameters.declare(self, self._table.values())
         v, log = self._values, self.get_logger()
         reasons = sim_config.validate(v, params_file_paths()) or sim_config.output_paths(v)
         if reasons:
@@ -390,7 +386,7 @@ class SimNode(CheckedParameters, Node):
         self._started = False
         self._closed = False
         #: the executor thread's scheduling before FIFO (given back in close())
-        self._executor_scheduling: RT.ThreadScheduling | None = None
+        self._executor_scheduling: realtime.ThreadScheduling | None = None
 
         self.context.on_shutdown(rt.stop.set)
         self.add_pre_set_parameters_callback(self._coerce_parameters)
@@ -419,7 +415,7 @@ class SimNode(CheckedParameters, Node):
             if comfort_on and low_rate is None
             else None
         )
-        self._c_comfort = M.MultiArrayCdr(COMFORT_LABEL, 3)
+        self._c_comfort = messages.MultiArrayCdr(COMFORT_LABEL, 3)
         self.create_service(Trigger, "reset", self._on_reset)
 
     # ---- parameters (executor thread) ----------------------------------------------------
@@ -462,13 +458,15 @@ class SimNode(CheckedParameters, Node):
 
     def _publish_diagnostics(self, stamp: int, level: int, msg: str, vals: dict[str, Any]) -> None:
         name = self.get_fully_qualified_name()
-        diag = M.diagnostic_array(stamp, "flexride_sim: stepping", name, bytes([level]), msg, vals)
+        diag = messages.diagnostic_array(
+            stamp, "flexride_sim: stepping", name, bytes([level]), msg, vals
+        )
         self._p_diag.publish(diag, stamp)
 
     def _on_clock(self, raw: bytes) -> None:
         """A ``/clock`` message (serialized; use_sim_time): the latest sim time, then every step
         it made due."""
-        self.runtime.on_clock(M.clock_ns(raw), raw)
+        self.runtime.on_clock(messages.clock_ns(raw), raw)
 
     # ---- stepping ------------------------------------------------------------------------
     def start(self) -> None:
@@ -488,7 +486,7 @@ class SimNode(CheckedParameters, Node):
                 QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT),
                 raw=True,
             )
-        wait = NT.ClockStart(lambda: self.runtime.clock_ns, self._start_stepping)
+        wait = node_tasks.ClockStart(lambda: self.runtime.clock_ns, self._start_stepping)
         if self._clock_timer is None and not wait.poll():
             self.get_logger().info("use_sim_time: waiting for /clock")
             self._clock_timer = self.create_timer(
@@ -504,12 +502,12 @@ class SimNode(CheckedParameters, Node):
         self._started = True
         v, log = self._values, self.get_logger()
         prio = int(v["realtime.priority"])
-        self._fifo = NT.FifoRequest(log.warning)
+        self._fifo = node_tasks.FifoRequest(log.warning)
         on_worker = (
             (lambda: self._fifo.apply(prio - 2, "output thread")) if prio > 2 else None
         )  # below the executor
         if v["realtime.lock_memory"]:
-            NT.lock_memory(log.info, log.warning)
+            node_tasks.lock_memory(log.info, log.warning)
         rt.meter.start()
         thread = v["scheduler"] == "thread"
         cpus = _stepping_cpus(v, log.info) if thread else [None]
@@ -525,7 +523,7 @@ class SimNode(CheckedParameters, Node):
             on_worker,
             t0_ns=None,
         )
-        RT.freeze_gc()
+        realtime.freeze_gc()
         sim_time = self.get_clock().ros_time_is_active
         loop = rt.begin(
             sim_time=sim_time,
@@ -543,7 +541,7 @@ class SimNode(CheckedParameters, Node):
             if prio > 1:
                 # a preempted normal-priority GIL holder would stall the FIFO stepping thread
                 # (priority inversion): the executor thread runs FIFO one level below it
-                self._executor_scheduling = RT.ThreadScheduling()  # given back in close()
+                self._executor_scheduling = realtime.ThreadScheduling()  # given back in close()
                 self._fifo.apply(prio - 1, "executor thread")
             self._threads = [
                 threading.Thread(
@@ -558,7 +556,7 @@ class SimNode(CheckedParameters, Node):
 
     def _thread_main(self, index: int, cpu: int | None) -> None:
         """Stepping thread ``index``: real-time settings, then the deadline loop's waker."""
-        NT.realtime_thread(
+        node_tasks.realtime_thread(
             int(self._values["realtime.priority"]), cpu, self._fifo, self.get_logger().warning
         )
         delay = int(round(index * float(self._values["realtime.backup_delay"]) * 1e9))
@@ -633,7 +631,9 @@ def run(
 
     on_progress = (lambda line: print(line, file=stream, flush=True)) if progress else None
     code, _ = run_node(
-        lambda: SimNode(parameter_overrides=P.overrides(overrides), on_progress=on_progress),
+        lambda: SimNode(
+            parameter_overrides=parameters.overrides(overrides), on_progress=on_progress
+        ),
         name=NODE_NAME,
         args=argv,
         invalid=(ConfigError, ParamsError),

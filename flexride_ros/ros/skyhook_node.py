@@ -54,10 +54,10 @@ import sys
 import time
 from typing import Any, Sequence
 
-from ..config import node_params as NP
+from ..config import node_params
 
 NODE_NAME = "flexride_skyhook"
-_PARAMS = {p.name: p for p in NP.node_params("skyhook")}
+_PARAMS = {p.name: p for p in node_params.node_params("skyhook")}
 
 
 def skyhook_force(v: float, c: float, limit: float) -> float:
@@ -101,8 +101,8 @@ try:
     from sensor_msgs.msg import JointState
 
     from ..recording.cdr import JointStateFields, JointStateReader
-    from ..runtime import node_tasks as NT
-    from . import parameters as P
+    from ..runtime import node_tasks
+    from . import parameters
 except ImportError as _e:  # pragma: no cover - exercised by a Python without ROS
     _ROS_IMPORT_ERROR: ImportError | None = _e
     Node = object  # type: ignore[assignment,misc]
@@ -115,16 +115,16 @@ class SkyhookNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
-        values = P.declare(
-            self, P.node_decls("skyhook")
+        values = parameters.declare(
+            self, parameters.node_decls("skyhook")
         )  # "-p skyhook.coefficient:=3000" (an int) accepted
         # values given at start-up (-p / params file) go through the same checks
         reasons = [r for r in (check_parameter(n, val) for n, val in values.items()) if r]
         if reasons:
             raise ValueError("; ".join(reasons))
         # the controller's latency is the loop's: every thread real time (DDS's included)
-        self._scheduling = NT.realtime_process(
-            int(values["realtime.priority"]), NT.FifoRequest(self.get_logger().warning)
+        self._scheduling = node_tasks.realtime_process(
+            int(values["realtime.priority"]), node_tasks.FifoRequest(self.get_logger().warning)
         )
         self._c = float(values["skyhook.coefficient"])
         self._limit = float(values["skyhook.force_limit"])

@@ -29,7 +29,7 @@ from std_msgs.msg import Float64, Float64MultiArray
 from visualization_msgs.msg import Marker
 
 from ..recording.cdr import JointStateFields
-from . import messages as M
+from . import messages
 
 NS_PER_S = 1_000_000_000
 _F64 = struct.Struct("<4sd")
@@ -83,7 +83,7 @@ class StepPublisher:
         nseat = len(model.seats)
         ia = idx["accel_cg"]
         self._sl_acc = slice(ia, ia + 1 + nseat)
-        self._proj = M.StateProjection(names, model.outputs.Cq)
+        self._proj = messages.StateProjection(names, model.outputs.Cq)
         # JointState straight from the outputs when the model has every velocity output
         vel_names = [f"{n}_velocity" for n in self._proj.names]
         self._i_pos = np.array([idx[n] for n in self._proj.names], dtype=np.intp)
@@ -92,21 +92,21 @@ class StepPublisher:
             if all(n in idx for n in vel_names)
             else None
         )
-        self._c_defl = M.MultiArrayCdr("station", S)
-        self._c_acc = M.MultiArrayCdr("point", 1 + nseat)
-        self._c_state = M.JointStateCdr(self._proj.names)
-        self._c_used = M.JointStateCdr(("front", "rear"))
+        self._c_defl = messages.MultiArrayCdr("station", S)
+        self._c_acc = messages.MultiArrayCdr("point", 1 + nseat)
+        self._c_state = messages.JointStateCdr(self._proj.names)
+        self._c_used = messages.JointStateCdr(("front", "rear"))
         nj = len(self._proj.names)
         self._v_pos, self._v_vel = np.zeros(nj), np.zeros(nj)
         self._v_upos, self._v_uvel = np.zeros(2), np.zeros(2)
         self._m_clock = Clock()
         npts = int(v["marker.points"])
         xs = np.linspace(0.0, model.wheelbase, npts)
-        self._beam = M.BeamShape(
+        self._beam = messages.BeamShape(
             model.shape_matrix(xs), model.deflection_matrix(xs), xs, model.wheelbase
         )
         self.exaggeration = float(v["marker.exaggeration"])
-        self._c_marker = M.BeamMarkerCdr(self._beam.x_marker, str(v["marker.frame_id"]))
+        self._c_marker = messages.BeamMarkerCdr(self._beam.x_marker, str(v["marker.frame_id"]))
         self._nq = model.system.n_dof
         #: the road input of the last step (m), for the road/used velocity
         self.u_prev = (0.0, 0.0)
@@ -187,7 +187,7 @@ class StepPublisher:
     def set_frame_id(self, frame_id: str) -> None:
         """New ``marker.frame_id`` (encoded here, off the stepping thread; it swaps a
         reference)."""
-        self._c_marker = M.BeamMarkerCdr(self._beam.x_marker, frame_id)
+        self._c_marker = messages.BeamMarkerCdr(self._beam.x_marker, frame_id)
 
     def refresh_matched(self) -> None:
         """Note which per-step topics have a subscription now (the stepping thread calls this
@@ -206,9 +206,9 @@ class StepPublisher:
         live = self._live
         hdr_f64 = _F64.pack
         if live[0]:
-            self._p_bounce.publish(hdr_f64(M.CDR_HEADER, y.item(self.i_bounce)))
+            self._p_bounce.publish(hdr_f64(messages.CDR_HEADER, y.item(self.i_bounce)))
         if live[1]:
-            self._p_pitch.publish(hdr_f64(M.CDR_HEADER, y.item(self._i_pitch)))
+            self._p_pitch.publish(hdr_f64(messages.CDR_HEADER, y.item(self._i_pitch)))
         if live[2]:
             self._p_defl.publish(self._c_defl.encode(y[self._sl_defl]))
         if live[3]:

@@ -18,8 +18,7 @@ import threading
 import time
 from typing import Any, Callable, Sequence
 
-from . import health as H
-from . import node_tasks as NT
+from . import health, node_tasks
 
 
 class DiagnosticsReporter:
@@ -56,7 +55,7 @@ class DiagnosticsReporter:
         self._publishers, self._publish, self._progress = publishers, publish, progress
         self._i_bounce = int(i_bounce)
         self._error, self._ok = error, ok
-        self._rates = H.RateWindow()
+        self._rates = health.RateWindow()
         #: reports published so far (``report_seq``: lets a monitor tell lost reports from late)
         self.seq = 0
         self.thread: threading.Thread | None = None
@@ -76,7 +75,7 @@ class DiagnosticsReporter:
             if not rt.stop.is_set() and self._ok():
                 self._error(f"diagnostics stopped: {type(e).__name__}: {e}")
 
-        NT.run_periodic(self.period_s, rt.stop, self.report, failed)
+        node_tasks.run_periodic(self.period_s, rt.stop, self.report, failed)
 
     def report(self) -> tuple[int, str, dict[str, Any]] | None:
         """One report: published (and the progress line given); returns ``(level, message,
@@ -88,7 +87,7 @@ class DiagnosticsReporter:
         if rates is None or not rt.started:
             return None
         rate, cpu_pct = rates
-        level, msg, vals = H.stepping_status(
+        level, msg, vals = health.stepping_status(
             rt.timing,
             rate_hz=rt.rate_hz,
             achieved_rate_hz=rate,
@@ -108,14 +107,14 @@ class DiagnosticsReporter:
         out = self._out
         if self._tap.topics:
             vals["record_messages_dropped"] = self._tap.dropped
-        errors = H.outputs_values(
+        errors = health.outputs_values(
             vals, dict(out.errors), out.record is not None, out.backlog, out.comfort_now()
         )
-        level, msg = H.overall_status(level, msg, problems, errors)
+        level, msg = health.overall_status(level, msg, problems, errors)
         self._publish(rt.stamp_ns, level, msg, vals)
         if self._progress is not None:
             self._progress(
-                NT.progress_line(
+                node_tasks.progress_line(
                     t_s=k * rt.dt,
                     total_s=rt.n_steps * rt.dt,
                     rate_hz=rate,

@@ -9,7 +9,7 @@ import threading
 import time
 from typing import Any, Callable, Collection, Mapping
 
-from . import realtime as RT
+from . import realtime
 
 NS_PER_S = 1_000_000_000
 
@@ -85,7 +85,7 @@ class FifoRequest:
 
     def apply(self, prio: int, what: str) -> bool:
         """SCHED_FIFO ``prio`` for the calling thread (``what`` names it); True if granted."""
-        why = RT.sched_fifo(prio)
+        why = realtime.sched_fifo(prio)
         if why is None:
             return True
         with self._lock:
@@ -101,17 +101,17 @@ class FifoRequest:
         return False
 
 
-def realtime_process(prio: int, fifo: FifoRequest) -> list[RT.ThreadScheduling]:
+def realtime_process(prio: int, fifo: FifoRequest) -> list[realtime.ThreadScheduling]:
     """Every thread of this process now: SCHED_FIFO ``prio`` if > 0 and granted, else normal
     scheduling with a short time slice.  Returns what each thread had (restore them when the
     node ends: it may run inside a larger process)."""
-    saved = [RT.ThreadScheduling(tid) for tid in RT.process_threads()]
+    saved = [realtime.ThreadScheduling(tid) for tid in realtime.process_threads()]
     if prio > 0 and fifo.apply(prio, "controller's threads"):
         for s in saved:
-            RT.sched_fifo(prio, s.tid)
+            realtime.sched_fifo(prio, s.tid)
     else:
         for s in saved:
-            RT.fair_slice(tid=s.tid)
+            realtime.fair_slice(tid=s.tid)
     return saved
 
 
@@ -120,22 +120,21 @@ def realtime_thread(
 ) -> None:
     """On a stepping thread: the GIL switch interval, SCHED_FIFO ``prio`` (if > 0, through
     ``fifo``), pinned to ``cpu`` (if given); a refused pinning warned."""
-    RT.set_gil_switch_interval()
+    realtime.set_gil_switch_interval()
     if not (prio > 0 and fifo.apply(prio, "stepping thread")):
-        RT.fair_slice()  # normal scheduling: picked sooner on each wake-up
+        realtime.fair_slice()  # normal scheduling: picked sooner on each wake-up
     if cpu is not None:
-        why = RT.pin_to_cpu(cpu)
+        why = realtime.pin_to_cpu(cpu)
         if why is not None:
             warn(f"realtime.wakers: cannot pin a stepping thread to CPU {cpu} ({why})")
 
 
 def lock_memory(info: Callable[[str], Any], warn: Callable[[str], Any]) -> None:
     """``realtime.lock_memory``: mlockall, said in one line either way."""
-    why = RT.lock_memory()
+    why = realtime.lock_memory()
     if why is None:
-        info(
-            f"realtime.lock_memory: memory locked (resident {RT.status_kb('VmRSS') / 1024:.0f} MB)"
-        )
+        resident_mb = realtime.status_kb("VmRSS") / 1024
+        info(f"realtime.lock_memory: memory locked (resident {resident_mb:.0f} MB)")
     else:
         warn(f"realtime.lock_memory: {why}; memory stays pageable")
 

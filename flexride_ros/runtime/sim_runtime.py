@@ -50,10 +50,9 @@ import numpy as np
 from ..config.node_params import ConfigError
 from ..recording.step_messages import CLOCK_RECEIVED
 from ..solver.stepper import Stepper
-from . import health as H
-from . import node_tasks as NT
-from . import sim_config
+from . import node_tasks, sim_config
 from .actuator_input import ActuatorInput
+from .health import InputHealth
 from .loop import DeadlineLoop
 from .road_feed import RoadFeed, road_source
 from .timing import RunMeter, RunSummary, StepTiming
@@ -131,7 +130,7 @@ class SimRuntime:
             raise ConfigError(f"model inputs {names} are not supported by the node")
         self._u = np.zeros(self.n_inputs)  # the step's inputs (preallocated)
         self._u[0], self._u[1] = self.feed.initial()
-        self.health = H.InputHealth(
+        self.health = InputHealth(
             road_topics=v["road.source"] == "topic",
             actuated=self.actuated,
             road_max_m=float(v["road.max_abs"]),
@@ -167,7 +166,7 @@ class SimRuntime:
         self.sim_time = False  # stepping on /clock (use_sim_time), set at start
         self.clock_ns = 0  # the latest /clock time taken (ns; use_sim_time)
         self.clock_refused = 0  # /clock times refused (ClockGuard)
-        self.clock_guard = NT.ClockGuard()
+        self.clock_guard = node_tasks.ClockGuard()
         self.loop: DeadlineLoop | None = None
         self.reset_message = ""
         self._clock_send: Callable[[str, int, bytes], Any] | None = None
@@ -372,7 +371,7 @@ class SimRuntime:
             with self._lock:
                 self._pending_dm = dm  # the stepping thread calls Stepper.set_model
             self._info(f"re-discretizing for {', '.join(sorted(solver_changed))}")
-        NT.apply_input_settings(values, changed, self.feed, self.health)
+        node_tasks.apply_input_settings(values, changed, self.feed, self.health)
 
     def _take_requests(self) -> None:
         """A model swap, then a reset, handed over by the executor (stepping thread)."""
