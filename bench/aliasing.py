@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import math
 import sys
+import time
 import warnings
 
 import numpy as np
@@ -41,6 +42,19 @@ import scipy.integrate
 import scipy.signal
 
 from flexride_ros.cli.checks import OneLineParser
+from flexride_ros.solver import (
+    Stepper,
+    build_model,
+    comfort_metrics,
+    discretize,
+    make_road_source,
+    params_from_mapping,
+    simulate_batch,
+    weighting_response,
+)
+from flexride_ros.solver.road import iso8608_psd
+from flexride_ros.solver.spectral import spectral_response
+from flexride_ros.solver.weighting import design_sos
 
 WHEELS = {
     "wheels.front.mass": 45.0,
@@ -57,7 +71,6 @@ OUTPUT = "accel_cg"
 
 def vehicles():
     from flexride_ros.config import load_preset
-    from flexride_ros.solver import params_from_mapping
 
     return {"paper": load_preset("paper"), "wheels": params_from_mapping(WHEELS)}
 
@@ -117,11 +130,6 @@ def expected_a_w(
     triangle = acceleration_output == "triangle"
     if triangle:
         acceleration_output = "mean"
-    from flexride_ros.solver import discretize
-    from flexride_ros.solver.road import iso8608_psd
-    from flexride_ros.solver.spectral import spectral_response
-    from flexride_ros.solver.weighting import design_sos
-
     sp = spectral_response(model, road_class, speed_mps)
     lo, hi = sp.band_hz
     f = np.unique(np.concatenate([np.linspace(lo, hi, n_freq), sp.freq_hz]))
@@ -146,9 +154,6 @@ def relative_standard_error(
     model, seconds: float, speed_mps: float = SPEED_MPS, road_class: str = ROAD_CLASS
 ) -> float:
     """Relative standard error of a_w over one record of ``seconds`` (tests/test_spectral.py)."""
-    from flexride_ros.solver import weighting_response
-    from flexride_ros.solver.spectral import spectral_response
-
     sp = spectral_response(model, road_class, speed_mps)
     S = sp[OUTPUT] * np.abs(weighting_response("Wk", sp.freq_hz)) ** 2
     return (
@@ -169,8 +174,6 @@ def time_domain_a_w(
     road_class: str = ROAD_CLASS,
 ) -> float:
     """a_w of one seeded road (``flexride simulate`` + ``flexride comfort``)."""
-    from flexride_ros.solver import comfort_metrics, discretize, make_road_source, simulate_batch
-
     dm = discretize(model, 1.0 / rate_hz, acceleration_output=acceleration_output)
     src = make_road_source(
         "iso8608",
@@ -199,16 +202,6 @@ def folds(model, rate_hz: float, band_hz: float = 100.0) -> list[tuple[float, fl
 
 
 def cost() -> int:
-    import time
-
-    from flexride_ros.solver import (
-        Stepper,
-        build_model,
-        discretize,
-        make_road_source,
-        simulate_batch,
-    )
-
     model = build_model(vehicles()["paper"])
     src = make_road_source(
         "iso8608",
@@ -262,9 +255,6 @@ def cost() -> int:
 def triangle_table(rates) -> int:
     """Expected a_w (relative to spectral) of the step mean and of a triangle kernel, per
     vehicle and rate."""
-    from flexride_ros.solver import build_model
-    from flexride_ros.solver.spectral import spectral_response
-
     print(
         f"expected a_w (Wk, {OUTPUT}) on ISO 8608 {ROAD_CLASS} at {SPEED_MPS:g} m/s, "
         "relative to spectral"
@@ -285,9 +275,6 @@ def triangle_table(rates) -> int:
 
 
 def main(argv=None) -> int:
-    from flexride_ros.solver import build_model
-    from flexride_ros.solver.spectral import spectral_response
-
     ap = OneLineParser(prog="python -m bench.aliasing", description=__doc__.split("\n\n")[0])
     ap.add_argument("--seeds", type=int, default=4, help="seeded roads per case (default 4)")
     ap.add_argument(

@@ -11,6 +11,8 @@ from __future__ import annotations
 import time
 import warnings
 
+from flexride_ros.solver.checks import check_discrete, check_model, check_physics
+
 
 def _best(func, repeat: int = 30) -> float:
     best = float("inf")
@@ -24,7 +26,6 @@ def _best(func, repeat: int = 30) -> float:
 def main() -> None:
     warnings.simplefilter("ignore", RuntimeWarning)
     from flexride_ros.config import load_preset
-    from flexride_ros.solver.checks import check_discrete, check_model, check_physics
     from flexride_ros.solver.discrete import discretize
     from flexride_ros.solver.model import build_model
 

@@ -43,6 +43,8 @@ import numpy as np
 
 from bench.options import positive_float, positive_int
 from flexride_ros.cli.checks import OneLineParser
+from flexride_ros.recording.cdr import read_joint_state
+from flexride_ros.recording.mcap_reader import read_messages
 
 C_SKY = 2000.0  # N s/m (the skyhook node's default)
 F_MAX = 2000.0  # N
@@ -104,9 +106,6 @@ def matched_delays(
 def bag_delays(path: str) -> np.ndarray:
     """:func:`matched_delays` of both wheels from a sim recording (``body_velocity`` and the
     forces each step used, aligned on the log time)."""
-    from flexride_ros.recording.cdr import read_joint_state
-    from flexride_ros.recording.mcap_reader import read_messages
-
     vel: dict[int, tuple[float, float]] = {}
     force: dict[str, dict[int, float]] = {"/actuator/front": {}, "/actuator/rear": {}}
     for topic, t_ns, raw in read_messages(path, ["/" + t for t in RECORDED], decode=False):

@@ -40,7 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from flexride_ros.cli.checks import OneLineParser
-from flexride_ros.config import load_params
+from flexride_ros.config import load_params, node_params
 from flexride_ros.solver import (
     OutputMap,
     SecondOrderSystem,
@@ -62,7 +62,7 @@ from flexride_ros.solver.accuracy import (
     truncation_error_estimate,
 )
 from flexride_ros.solver.fem import fem_modes
-from flexride_ros.solver.params import MAX_FLEXIBLE_MODES
+from flexride_ros.solver.params import MAX_FLEXIBLE_MODES, params_to_flat
 
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "convergence.md"
@@ -156,14 +156,10 @@ def preset_vehicles() -> list[Vehicle]:
 
 def _node_keys() -> tuple[str, ...]:
     """Node parameter names (a node params file such as config/sim.yaml carries them)."""
-    from flexride_ros.config import node_params
-
     return tuple(node_params.node_parameter_names())
 
 
 def _flat(p):
-    from flexride_ros.solver.params import params_to_flat
-
     return params_to_flat(p)
 
 

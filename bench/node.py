@@ -29,14 +29,22 @@ Every loop here is :class:`flexride_ros.runtime.loop.DeadlineLoop`, the node's o
 
 from __future__ import annotations
 
+import multiprocessing as mp
 import os
 import shutil
+import signal
 import sys
 import tempfile
+import threading
+import time
 from typing import Any, Sequence
+
+import numpy as np
 
 from bench.options import positive_float, positive_int
 from flexride_ros.cli.checks import OneLineParser
+from flexride_ros.runtime.loop import DeadlineLoop
+from flexride_ros.runtime.realtime import pin_to_cpu, sched_fifo
 
 GOAL_ON_TIME_PCT = 99.9
 GOAL_CPU_PCT = 25.0
@@ -72,14 +80,6 @@ def sleep_loop_baseline(rate_hz: float, duration_s: float, priority: int = 0) ->
     period) come from the OS and the hypervisor alone, so no Python design can do better on
     this machine.
     """
-    import threading
-    import time
-
-    import numpy as np
-
-    from flexride_ros.runtime.loop import DeadlineLoop
-    from flexride_ros.runtime.realtime import sched_fifo
-
     result: dict[str, float] = {}
 
     def loop() -> None:
@@ -108,10 +108,6 @@ def sleep_loop_baseline(rate_hz: float, duration_s: float, priority: int = 0) ->
 def pin_child_process(cpu: int, priority: int) -> None:
     """Set up a measurement child process: SIGINT ignored (its parent ends it), SCHED_FIFO at
     ``priority`` if > 0 (silently normal if refused), pinned to ``cpu``."""
-    import signal
-
-    from flexride_ros.runtime.realtime import pin_to_cpu, sched_fifo
-
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     if priority > 0:
         sched_fifo(priority)
@@ -132,12 +128,6 @@ def _floor_loop(
     """One pinned empty sleep loop (a child process of :class:`CpuFloor`): reports ready,
     waits for the common origin, then writes its lateness per deadline into ``out`` until
     ``n`` deadlines or ``stop``."""
-    import time
-
-    import numpy as np
-
-    from flexride_ros.runtime.loop import DeadlineLoop
-
     pin_child_process(cpu, priority)
     ready[index] = 1
     while origin.value == 0 and not stop.value:
@@ -166,11 +156,6 @@ class CpuFloor:
     def __init__(
         self, rate_hz: float, max_s: float, priority: int = 10, ready_timeout_s: float = 30.0
     ) -> None:
-        import multiprocessing as mp
-        import time
-
-        import numpy as np
-
         self.cpus = sorted(os.sched_getaffinity(0))
         self.period_ns = int(round(1e9 / rate_hz))
         n = max(1, int(max_s * rate_hz))
@@ -221,8 +206,6 @@ class CpuFloor:
     def lateness_ns(self) -> Any:
         """``(n_cpus, n)`` int64 array: lateness of each loop at each deadline (ns; -1: not
         reached)."""
-        import numpy as np
-
         return np.array([np.frombuffer(b, dtype=np.int64) for b in self._bufs])
 
     def stats(self, t0_ns: int | None = None, t1_ns: int | None = None) -> dict[str, Any]:
@@ -243,8 +226,6 @@ def floor_stats(
     """On-time share (lateness <= one period) and maximum lateness of each loop and of the
     earliest of them, over the deadlines ``origin_ns + k period_ns`` in [t0_ns, t1_ns] that
     every loop reached (``late``: ``(loops, deadlines)`` ns, -1 = not reached)."""
-    import numpy as np
-
     late = np.asarray(late)
     d = origin_ns + period_ns * np.arange(late.shape[1])
     keep = np.all(late >= 0, axis=0)
@@ -371,7 +352,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
         return 0
 
-    from flexride_ros.ros.sim_node import run  # imports rclpy: keep --help fast and ROS-free
+    from flexride_ros.ros.sim_node import run
 
     try:
         out = a.out or tempfile.mkdtemp(prefix="flexride-bench-")

@@ -18,6 +18,8 @@ The result (it did not beat the node): docs/measurements.md.
 
 from __future__ import annotations
 
+import gc
+import multiprocessing as mp
 import os
 import struct
 import sys
@@ -26,7 +28,9 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from bench.node import pin_child_process
 from flexride_ros.cli.checks import OneLineParser
+from flexride_ros.solver.params import params_from_mapping
 
 
 def road_m(k: int, rate_hz: int) -> tuple[float, float]:
@@ -54,10 +58,6 @@ def _stepper_process(
     stop: Any,
 ) -> None:
     """One of the redundant stepping processes (spawned by :func:`run_redundant`)."""
-    import gc
-
-    from bench.node import pin_child_process
-
     pin_child_process(cpu, priority)
     sys.setswitchinterval(0.0005)
     import rclpy
@@ -67,7 +67,6 @@ def _stepper_process(
     from flexride_ros.ros import messages
     from flexride_ros.solver.discrete import discretize
     from flexride_ros.solver.model import build_model
-    from flexride_ros.solver.params import params_from_mapping
     from flexride_ros.solver.stepper import Stepper
 
     context = rclpy.Context()
@@ -160,8 +159,6 @@ def run_redundant(
     """Run the two redundant stepping processes for ``duration_s``; per-step lateness (ns),
     which process did each step, each process's CPU (s, stepping loop only) and the shared
     stepper state at the end (``x``, the leading entries; the rest is zero)."""
-    import multiprocessing as mp
-
     ctx = mp.get_context("spawn")
     n = max(1, int(round(duration_s * rate_hz)))
     cpus = sorted(os.sched_getaffinity(0))

@@ -34,6 +34,9 @@ from pathlib import Path
 import numpy as np
 
 from flexride_ros.cli.checks import OneLineParser
+from flexride_ros.recording.table_stream import open_table_writer
+from flexride_ros.solver import build_model, discretize, make_road_source
+from flexride_ros.solver.streaming import road_steps
 
 OUTPUTS = ("bounce", "pitch", "accel_cg", "susp_defl_front")
 ROAD = dict(road_class="C", speed=20.0, seed=1)
@@ -42,8 +45,6 @@ RATE = 1000.0
 
 def _job_model():
     from flexride_ros.config import load_preset
-    from flexride_ros.solver import build_model, discretize, make_road_source
-    from flexride_ros.solver.streaming import road_steps
 
     model = build_model(load_preset("paper"))
     dm = discretize(model, 1.0 / RATE)
@@ -154,8 +155,6 @@ def _read(path: str) -> dict[str, np.ndarray]:
 
 def _csv_writers(rows: int) -> tuple[float, float]:
     """MB/s of the streaming CSV writer and of numpy.savetxt %.17g on the same (rows, 5) data."""
-    from flexride_ros.recording.table_stream import open_table_writer
-
     rng = np.random.default_rng(0)
     data = np.column_stack(
         [np.arange(rows) / RATE, rng.standard_normal((rows, 4)) * [1e-2, 1e-3, 3.0, 5e-3]]

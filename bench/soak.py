@@ -55,6 +55,7 @@ object per step at 1 kHz (>= 50 bytes) would be >= 180 MB/h.
 from __future__ import annotations
 
 import argparse
+import inspect
 import json
 import math
 import os
@@ -72,6 +73,8 @@ from typing import Any, Sequence
 import numpy as np
 
 from flexride_ros.cli.checks import OneLineParser
+from flexride_ros.recording.output_worker import OutputWorker
+from flexride_ros.recording.step_messages import MESSAGE_TOPICS
 
 DEFAULT_MAX_SLOPE_MB_H = 10.0
 DEFAULT_MAX_DRIFT_S = 0.5
@@ -203,10 +206,6 @@ def drift(
 def ring_steps() -> int:
     """Rows of the sim node's output ring (``OutputWorker`` capacity, default 16384)."""
     try:
-        import inspect
-
-        from flexride_ros.recording.output_worker import OutputWorker
-
         return int(inspect.signature(OutputWorker).parameters["capacity"].default)
     except Exception:
         return 1 << 14
@@ -286,8 +285,6 @@ def mcap_chunks(path: str) -> int:
 def _message_topic(topic: str) -> bool:
     """True for a topic recorded at its own rate (beam_marker, comfort, /diagnostics, /rosout,
     /parameter_events: ``MESSAGE_TOPICS``), not once per step; ``topic`` is fully qualified."""
-    from flexride_ros.recording.step_messages import MESSAGE_TOPICS
-
     return topic.rsplit("/", 1)[-1] in {k.rsplit("/", 1)[-1] for k in MESSAGE_TOPICS}
 
 

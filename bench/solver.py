@@ -22,6 +22,7 @@ rear, rear delayed by wheelbase / speed):
 
 from __future__ import annotations
 
+import dataclasses
 import statistics
 import time
 from dataclasses import dataclass
@@ -36,6 +37,8 @@ from flexride_ros.solver.batch import modal_decomposition, simulate_batch
 from flexride_ros.solver.discrete import DiscreteModel
 from flexride_ros.solver.model import build_model
 from flexride_ros.solver.params import ModelOptions, RideParams
+from flexride_ros.solver.road import Iso8608Profile, SpatialSource
+from flexride_ros.solver.statespace import state_space
 from flexride_ros.solver.stepper import Stepper
 
 __all__ = ["BenchRow", "run_benchmark", "main", "ride_discrete_model"]
@@ -286,11 +289,7 @@ def dropped_e(
     2. a smooth road (two sines, 1.1 and 3.7 Hz, smooth start, 10 m/s, 1 s at 10 kHz) with its
        exact derivative: the same dropped-E error, and the velocity-input form's error.
     """
-    import dataclasses
-
     from flexride_ros.config import load_preset
-    from flexride_ros.solver.road import Iso8608Profile, SpatialSource
-    from flexride_ros.solver.statespace import state_space
 
     # pinned: the paper vehicle with 2 analytical bending modes (the default model before issue 14)
     model = build_model(

@@ -33,6 +33,18 @@ import numpy as np
 import scipy.integrate
 
 from flexride_ros.cli.checks import OneLineParser
+from flexride_ros.solver import (
+    build_model,
+    comfort_metrics,
+    discretize,
+    frf,
+    iso8608_psd,
+    make_road_source,
+    params_from_mapping,
+    simulate_batch,
+    weighting_response,
+)
+from flexride_ros.solver.spectral import model_poles, spectral_response
 
 WHEELS = {
     "wheels.front.mass": 45.0,
@@ -46,16 +58,6 @@ WHEELS = {
 
 def main(argv=None) -> int:
     from flexride_ros.config import load_preset
-    from flexride_ros.solver import (
-        build_model,
-        comfort_metrics,
-        discretize,
-        make_road_source,
-        params_from_mapping,
-        simulate_batch,
-        weighting_response,
-    )
-    from flexride_ros.solver.spectral import spectral_response
 
     ap = OneLineParser(prog="python -m bench.spectral", description=__doc__.split("\n\n")[0])
     ap.add_argument(
@@ -142,8 +144,6 @@ def main(argv=None) -> int:
 
 def accuracy() -> int:
     from flexride_ros.config import load_preset
-    from flexride_ros.solver import build_model, frf, iso8608_psd, params_from_mapping
-    from flexride_ros.solver.spectral import model_poles, spectral_response
 
     vehicles = {"paper": load_preset("paper"), "wheels": params_from_mapping(WHEELS)}
     names = ("bounce", "pitch", "accel_cg", "susp_defl_front", "deflection_mid")

@@ -32,7 +32,9 @@ count and time steps, and the spectral peak above 5 Hz of each (and of 30 Hz poi
 from __future__ import annotations
 
 import importlib.util
+import json
 import os
+import socket
 import subprocess
 import sys
 import tempfile
@@ -42,6 +44,9 @@ from pathlib import Path
 import numpy as np
 
 from flexride_ros.cli.checks import OneLineParser
+from flexride_ros.recording.foxglove_live import FoxgloveLive
+from flexride_ros.recording.mcap_reader import read_messages
+from flexride_ros.recording.rerun_stream import RerunStreamer
 
 REPO = Path(__file__).resolve().parents[1]
 BASELINE = "46ca013"  # rerun_stream.py before "every step" (30 Hz point samples)
@@ -127,12 +132,8 @@ def peak_hz(x: np.ndarray, fs_hz: float, above_hz: float = 5.0, pad: int = 1 << 
 
 
 def compare(mcap_path: str, rrd_path: str) -> int:
-    import json
-
     from mcap.reader import make_reader
     from rerun.chunk import RrdReader
-
-    from flexride_ros.recording.mcap_reader import read_messages
 
     with open(mcap_path, "rb") as f:
         meta = {m.name: m.metadata for m in make_reader(f).iter_metadata()}
@@ -178,11 +179,7 @@ def compare(mcap_path: str, rrd_path: str) -> int:
 
 
 def serve_memory(limit: str, seconds: float) -> int:
-    import socket
-
     import psutil
-
-    from flexride_ros.recording.rerun_stream import RerunStreamer
 
     model, dm, t_ns, u, y = run_data(seconds + 1.0)
     with socket.socket() as s:
@@ -234,9 +231,6 @@ def main(argv=None) -> int:
 
 
 def _bench(a, model, dm, t_ns, u, y, Old, tmp: str) -> int:
-    from flexride_ros.recording.foxglove_live import FoxgloveLive
-    from flexride_ros.recording.rerun_stream import RerunStreamer
-
     n = len(t_ns)
     kw = dict(
         output_names=list(dm.output_names),

@@ -653,11 +653,10 @@ def test_two_wakers_run_every_step_when_one_stalls_near_the_end(stall_at):
 
 @pytest.mark.ros
 def test_make_executor_events_single_and_the_fallback_when_events_is_missing(monkeypatch):
-    import sys as _sys
-
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
 
+    from flexride_ros.ros import node_main
     from flexride_ros.ros import parameters as P
     from flexride_ros.ros import sim_node as S
 
@@ -681,7 +680,7 @@ def test_make_executor_events_single_and_the_fallback_when_events_is_missing(mon
         monkeypatch.setattr(
             n, "get_logger", lambda: type("L", (), {"warning": staticmethod(warnings.append)})()
         )
-        monkeypatch.setitem(_sys.modules, "rclpy.experimental", None)  # import fails
+        monkeypatch.setattr(node_main, "EventsExecutor", None)  # an rclpy without it
         assert isinstance(S.make_executor(n, n.executor_kind), SingleThreadedExecutor)
         assert len(warnings) == 1 and "'events' is not available" in warnings[0]
     finally:

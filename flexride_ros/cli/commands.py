@@ -12,7 +12,10 @@ import argparse
 import json
 import math
 import sys
+import time
+import warnings
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -26,7 +29,23 @@ from flexride_ros.cli.checks import (
     split_global_options,
 )
 from flexride_ros.cli.params import REPLACE_HELP, add_params_args, load_params_from_args
+from flexride_ros.cli.spectral import register as register_spectral
+from flexride_ros.cli.studies import register as register_studies
+from flexride_ros.cli.sweep import register as register_sweep
+from flexride_ros.recording.bag_reader import (
+    differing_parameters,
+    is_bag,
+    read_bag,
+    recorded_ride_params,
+)
 from flexride_ros.recording.paths import NewOutput
+from flexride_ros.recording.table_stream import SUFFIXES
+from flexride_ros.solver.checks import ROAD_MAX_ABS_M, ValidationError, check_road_values
+from flexride_ros.solver.limits import check_disk
+from flexride_ros.solver.params import params_from_mapping, params_to_flat
+from flexride_ros.solver.road import RoadConfigError, TableSource, make_road_source
+from flexride_ros.solver.roadio import RoadFileError, read_road_file
+from flexride_ros.studies.toolkit import plot_modes
 
 # ------------------------------------------------------------------------------- helpers
 
@@ -79,8 +98,6 @@ def cmd_modes(args: argparse.Namespace) -> int:
         for i, (w, f) in enumerate(zip(omega, freq), 1):
             print(f"{i:>4}  {w:>14.6f}  {f:>10.5f}")
     if getattr(args, "plot", None):
-        from flexride_ros.studies.toolkit import plot_modes
-
         for path in plot_modes(
             params,
             out_dir=Path(args.plot),
@@ -147,8 +164,6 @@ def _simulate_params(args: argparse.Namespace, run, notes: list[str]):
     unless --params/--preset is given (then the keys that differ are printed); else as
     every command (--preset/--params, then --model/--flexible-modes). What it has to say goes to
     ``notes``, printed once the run succeeded (an error stays the only line on stderr)."""
-    from dataclasses import replace
-
     model_kw = {
         k: v
         for k, v in (("type", args.model), ("flexible_modes", args.flexible_modes))
@@ -156,9 +171,6 @@ def _simulate_params(args: argparse.Namespace, run, notes: list[str]):
     }
     if run is None:
         return load_params_from_args(args, **model_kw)
-    from flexride_ros.recording.bag_reader import differing_parameters, recorded_ride_params
-    from flexride_ros.solver.params import params_from_mapping, params_to_flat
-
     recorded = recorded_ride_params(run, source=args.road)
     rate = run.parameters.get("rate_hz")
     if args.rate is None:
@@ -203,12 +215,6 @@ def _recorded_run(args: argparse.Namespace):
     a generated road."""
     run = None
     if args.road and not args.road_opt:
-        from flexride_ros.recording.bag_reader import (
-            is_bag,
-            read_bag,
-        )  # not in solver/roadio: no recording there
-        from flexride_ros.solver.roadio import RoadFileError
-
         if is_bag(args.road):
             try:
                 run = read_bag(args.road, front_topic=args.front_topic, rear_topic=args.rear_topic)
@@ -223,20 +229,11 @@ def _recorded_run(args: argparse.Namespace):
 def _simulate_source(args: argparse.Namespace, model, dm, run, notes: list[str]):
     """The road source of ``simulate`` and its start time: the recorded run, the road file
     or the generated road (--road-kind, --road-opt)."""
-    from flexride_ros.solver.road import RoadConfigError, TableSource, make_road_source
-    from flexride_ros.solver.roadio import read_road_file
-
     try:
         if args.road:
             if args.road_opt:
                 raise CliError("--road-opt applies to --road-kind, not to a road file")
-            from flexride_ros.solver.checks import (
-                ROAD_MAX_ABS_M,
-            )  # the node's road.max_abs default
-
             if run is not None:
-                from flexride_ros.solver.checks import check_road_values
-
                 table = (
                     run.road
                 )  # the same bound as every road file (roadio) and the node's topics
@@ -288,7 +285,6 @@ def _simulate_source(args: argparse.Namespace, model, dm, run, notes: list[str])
 def cmd_simulate(args: argparse.Namespace) -> int:
     """Stream the model over a road file or a generated road into --out
     (:mod:`flexride_ros.studies.simulate_file`)."""
-    from flexride_ros.recording.table_stream import SUFFIXES
     from flexride_ros.solver.discrete import discretize
     from flexride_ros.solver.model import build_model
     from flexride_ros.solver.streaming import road_steps
@@ -315,10 +311,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         n = road_steps(source, dm.dt, args.duration)
     except ValueError as exc:  # an unbounded road without --duration, or too many samples
         raise CliError(f"--duration: {exc}") from None
-    from flexride_ros.solver.limits import (
-        check_disk,
-    )  # before writing: a road spanning 1e6 s is 1e9 rows
-
+    # before writing: a road spanning 1e6 s is 1e9 rows
     per_value = 17 if Path(args.out).suffix.lower() == ".csv" else 8
     check_disk(
         float(n) * (len(columns) + 1) * per_value,
@@ -384,8 +377,6 @@ def cmd_sim(args: argparse.Namespace, rest: Sequence[str]) -> int:
 def cmd_run(args: argparse.Namespace) -> int:
     """`make run`: the sim node on the built-in default road, recording a rosbag2 bag
     directory ``runs/<stamp>/`` (metadata.yaml + <stamp>_0.mcap) and ``runs/<stamp>.rrd``."""
-    import time
-
     from flexride_ros.ros.sim_node import main as sim_main
 
     if args.params:  # the same loader and errors as every CLI command, before the node starts
@@ -567,14 +558,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_ss_parser(sub)
     _add_node_parsers(sub)  # sim, run, skyhook
 
-    from flexride_ros.cli.studies import register as register_studies
-
     register_studies(sub)  # road, comfort, frf, compare, report
-    from flexride_ros.cli.spectral import register as register_spectral
-
     register_spectral(sub)  # spectral
-    from flexride_ros.cli.sweep import register as register_sweep
-
     register_sweep(sub)  # sweep
     return parser
 
@@ -582,7 +567,6 @@ def build_parser() -> argparse.ArgumentParser:
 def _one_line_warnings(command: str) -> None:
     """Show warnings (e.g. build_model's accuracy estimate) as ``flexride CMD: warning: ...``,
     one line each, instead of Python's two-line form with a source line."""
-    import warnings
 
     def show(message, category, filename, lineno, file=None, line=None):
         print(f"flexride {command}: warning: {message}", file=file or sys.stderr)
@@ -591,8 +575,6 @@ def _one_line_warnings(command: str) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from flexride_ros.solver.checks import ValidationError
-
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
         argv = split_global_options(argv)  # --memory-limit-gb GB

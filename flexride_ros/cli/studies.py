@@ -15,7 +15,22 @@ import json
 import math
 import sys
 
-from flexride_ros.cli.params import REPLACE_HELP, add_params_args
+import numpy as np
+
+from flexride_ros.cli.checks import number_list
+from flexride_ros.cli.params import REPLACE_HELP, add_params_args, load_params_from_args
+from flexride_ros.solver.checks import check_finite_result
+from flexride_ros.studies.comfort_input import comfort_of_input, recorded_comfort
+from flexride_ros.studies.report import build_report
+from flexride_ros.studies.toolkit import (
+    EXCITATIONS,
+    FRF_OMEGA_MIN_RAD_S,
+    FRF_POINTS,
+    compare_study,
+    frf_out_paths,
+    frf_study,
+    write_road,
+)
 
 __all__ = ["register", "cmd_road", "cmd_comfort", "cmd_frf", "cmd_compare", "cmd_report"]
 
@@ -26,8 +41,6 @@ __all__ = ["register", "cmd_road", "cmd_comfort", "cmd_frf", "cmd_compare", "cmd
 def _load_params(args: argparse.Namespace):
     """--preset/--params, then --flexible-modes where the command has it: the CLI's one loader
     (:func:`flexride_ros.cli.params.load_params_from_args`, as ``simulate`` and ``ss``)."""
-    from flexride_ros.cli.params import load_params_from_args
-
     return load_params_from_args(args, flexible_modes=getattr(args, "flexible_modes", None))
 
 
@@ -57,8 +70,6 @@ def _json_safe(d: dict) -> dict:
 
 def cmd_road(args: argparse.Namespace) -> int:
     """Write a seeded ISO 8608 road: ``x,z`` or, with --speed and --rate, ``time,front,rear``."""
-    from flexride_ros.studies.toolkit import write_road
-
     wheelbase = None
     if args.speed is not None or args.rate is not None:
         from flexride_ros.solver.model import build_model
@@ -100,18 +111,11 @@ def cmd_road(args: argparse.Namespace) -> int:
 
 def cmd_comfort(args: argparse.Namespace) -> int:
     """ISO 2631-1 metrics of one column of a uniformly sampled time table or a recorded run."""
-    import numpy as np
-
-    from flexride_ros.studies.comfort_input import comfort_of_input
-
     with np.errstate(
         over="ignore", invalid="ignore"
     ):  # an overflow is reported below, as an error
         m = comfort_of_input(args.input, args.column, args.weighting, discard_s=args.discard)
-    from flexride_ros.solver.checks import (
-        check_finite_result,
-    )  # a non-finite metric is an error, never printed
-
+    # a non-finite metric is an error, never printed
     check_finite_result(
         {k: getattr(m, k) for k in ("a_w", "vdv", "mtvv")},
         f"{args.input}: column {args.column}",
@@ -136,8 +140,6 @@ def cmd_comfort(args: argparse.Namespace) -> int:
     else:  # peak / a_w is 0/0, and a maximum of a zero running r.m.s. has no time
         print(f"  MTVV         {m.mtvv:.6g} {unit}  (max 1 s running r.m.s.)")
         print("  crest factor n/a (the weighted signal is zero)")
-    from flexride_ros.studies.comfort_input import recorded_comfort
-
     node = recorded_comfort(args.input)  # a recording: the node's own running meter, as published
     if node is not None:
         print(
@@ -156,14 +158,6 @@ def cmd_comfort(args: argparse.Namespace) -> int:
 
 def cmd_frf(args: argparse.Namespace) -> int:
     """FRFs rigid vs flexible (direct H(jw)); PNG (with --plot) and CSV."""
-    from flexride_ros.cli.checks import number_list
-    from flexride_ros.studies.toolkit import (
-        FRF_OMEGA_MIN_RAD_S,
-        FRF_POINTS,
-        frf_out_paths,
-        frf_study,
-    )
-
     params = _load_params(args)
     freqs = number_list(args.frequencies_hz, "--frequencies-hz") if args.frequencies_hz else None
     csv, _png = frf_out_paths(args.out)
@@ -182,10 +176,7 @@ def cmd_frf(args: argparse.Namespace) -> int:
         axis="rad_s" if args.rad_s else "hz",
         replace=args.replace,
     )
-    from flexride_ros.solver.checks import (
-        check_finite_result,
-    )  # a non-finite result is an error, never printed
-
+    # a non-finite result is an error, never printed
     check_finite_result(
         st.summary, "frf", cause="the frequency range or the parameters overflow the response"
     )
@@ -205,8 +196,6 @@ def cmd_frf(args: argparse.Namespace) -> int:
 
 def cmd_compare(args: argparse.Namespace) -> int:
     """Time responses rigid vs flexible under one excitation; PNG (with --plot) and CSV."""
-    from flexride_ros.studies.toolkit import compare_study
-
     params = _load_params(args)
     kw = dict(
         dt=args.dt,
@@ -225,10 +214,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     if args.omega is not None:
         kw["omega"] = args.omega
     st = compare_study(params, args.excitation, args.out, **kw)
-    from flexride_ros.solver.checks import (
-        check_finite_result,
-    )  # a non-finite result is an error, never printed
-
+    # a non-finite result is an error, never printed
     check_finite_result(
         st.summary, "compare", cause="the excitation or the parameters overflow the response"
     )
@@ -252,8 +238,6 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 def cmd_report(args: argparse.Namespace) -> int:
     """The report page (Markdown) reproducing the paper's Tables 1-2 and Figures 5-8."""
-    from flexride_ros.studies.report import build_report
-
     params = _load_params(args)
     path = build_report(
         params,
@@ -369,8 +353,6 @@ def _add_comfort_parser(subparsers) -> None:
 
 def _add_frf_parser(subparsers) -> None:
     """The ``frf`` subcommand: frequency responses rigid vs flexible."""
-    from flexride_ros.studies.toolkit import FRF_OMEGA_MIN_RAD_S, FRF_POINTS
-
     p = subparsers.add_parser(
         "frf", help="frequency responses rigid vs flexible (direct H(jw)), PNG + CSV"
     )
@@ -439,8 +421,6 @@ def _add_frf_parser(subparsers) -> None:
 
 def _add_compare_parser(subparsers) -> None:
     """The ``compare`` subcommand: time responses rigid vs flexible."""
-    from flexride_ros.studies.toolkit import EXCITATIONS
-
     p = subparsers.add_parser(
         "compare", help="time responses rigid vs flexible (impulse, sine, bump, ISO road)"
     )

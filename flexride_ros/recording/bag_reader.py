@@ -28,6 +28,8 @@ from typing import Any
 
 import numpy as np
 
+from ..config.node_params import node_parameter_names
+from ..solver.params import params_from_mapping, params_to_flat
 from ..solver.roadio import RoadFileError, RoadTable, not_a_file_to_read
 
 __all__ = ["RecordedRun", "read_bag", "is_bag", "recorded_ride_params", "differing_parameters"]
@@ -389,14 +391,11 @@ def recorded_ride_params(run: RecordedRun, source: str = "<bag>") -> Any:
     validated as a params file would be; None if the bag has no parameters.
     Raises :class:`~flexride_ros.solver.params.ParamsError` naming ``source``."""
     from ..config.params_file import load_preset
-    from ..solver.params import params_from_mapping, params_to_flat
 
     if not run.parameters:
         return None
     solver_keys = set(params_to_flat(load_preset("paper")))
     prefixes = {k.split(".", 1)[0] + "." for k in solver_keys}
-    from ..config.node_params import node_parameter_names
-
     node_keys = set(
         node_parameter_names()
     )  # e.g. actuators.max_force: a node key under a solver prefix
@@ -410,7 +409,5 @@ def recorded_ride_params(run: RecordedRun, source: str = "<bag>") -> Any:
 
 def differing_parameters(recorded: Any, given: Any) -> dict[str, tuple[Any, Any]]:
     """``{key: (recorded value, given value)}`` of the solver keys where two RideParams differ."""
-    from ..solver.params import params_to_flat
-
     a, b = params_to_flat(recorded), params_to_flat(given)
     return {k: (a.get(k), b.get(k)) for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)}

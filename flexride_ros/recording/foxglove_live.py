@@ -54,6 +54,7 @@ costs one ``has_sinks`` check per step (no encoding).
 
 from __future__ import annotations
 
+import ipaddress
 import logging
 import math
 import re
@@ -61,6 +62,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
+from ..solver.comfort import RunningComfort
 from ..solver.names import state_joint_names
 from .cdr import CdrLayout, JointStateFields
 from .mcap_recorder import CdrLayouts, RecordingError, ros2msg_definition
@@ -219,8 +221,6 @@ class FoxgloveLive:
         self._comfort_period_ns = 1e9 / float(comfort_rate_hz)
         self._comfort_next = -math.inf
         if comfort_fs_hz > 0 and "accel_cg" in index:
-            from ..solver.comfort import RunningComfort
-
             # None below ~413 Hz
             self._comfort = RunningComfort.if_meterable(float(comfort_fs_hz), "Wk")
             self._i_acc = index["accel_cg"]
@@ -474,8 +474,6 @@ class FoxgloveLive:
 def beyond_loopback(host: str) -> bool:
     """Whether binding ``host`` reaches beyond this machine: anything but ``localhost`` and a
     loopback address (``0.0.0.0`` / ``::`` bind every interface; a name may resolve anywhere)."""
-    import ipaddress
-
     if host.strip().lower() == "localhost":
         return False
     try:

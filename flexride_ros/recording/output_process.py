@@ -68,6 +68,13 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
+from ..solver.comfort import RunningComfort
+from .foxglove_live import open_foxglove
+from .mcap_recorder import McapRecorder
+from .message_channel import MessageChannel, MessageReader
+from .rerun_stream import RerunStreamer
+from .step_messages import MESSAGE_TOPICS
+
 _HEADER_WORDS = 16  # int64; only word 0 is used (room for alignment / later fields)
 _PRODUCED = 0  # rows written by the parent; read by the child only after EOF
 _REPORT_PERIOD_S = 0.1  # the child's ``stats`` reports, at most this often (s) ...
@@ -228,12 +235,8 @@ class OutputProcess:
         self._bell: Doorbell | None = None
         self._msgs: Any = None
         try:
-            from .step_messages import MESSAGE_TOPICS
-
             keys = [k for k in (record or {}).get("topics") or () if k in MESSAGE_TOPICS]
             if keys:
-                from .message_channel import MessageChannel
-
                 self._msgs = MessageChannel(keys)
             self._bell = Doorbell()
             self._mm = mmap.mmap(self._fd, size)
@@ -610,8 +613,6 @@ def open_sinks(
     closers: dict[str, Callable[[], Any]] = {}
     if record:
         try:
-            from .mcap_recorder import McapRecorder
-
             kw = dict(record)
             rec = McapRecorder(kw.pop("path"), **kw).open()
             sinks["record"] = _record_sink(rec)
@@ -620,8 +621,6 @@ def open_sinks(
             on_open_failed("record", str(e) or type(e).__name__)
     if rerun:
         try:
-            from .rerun_stream import RerunStreamer
-
             kw = dict(rerun)
             rr = RerunStreamer(kw.pop("mode"), **kw).open()
             first_ns: list[int] = []
@@ -718,20 +717,14 @@ class _OutputChild:
             spec.get("record"), spec.get("rerun"), self.open_failed
         )
         if spec.get("foxglove"):
-            from .foxglove_live import open_foxglove
-
             open_foxglove(spec["foxglove"], self.sinks, self.closers, self.open_failed)
         if spec.get("comfort"):
-            from ..solver.comfort import RunningComfort
-
             self.meter = RunningComfort(float(spec["comfort"]["fs_hz"]), "Wk")
             self._i_acc = int(spec["comfort"]["index"])
             self.sinks["comfort"] = self._meter_row
         self._cpu0 = time.process_time_ns()  # report the running cost, not the start-up imports
         self._sent_at = time.monotonic()
         if spec.get("messages"):
-            from .message_channel import MessageReader
-
             self.reader = MessageReader(spec["messages"]["fd"], spec["messages"]["topics"])
             os.set_inheritable(int(spec["messages"]["fd"]), False)
 

@@ -74,6 +74,7 @@ from urllib.parse import urlparse
 
 import numpy as np
 
+from ..solver.comfort import RunningComfort
 from .mcap_recorder import RecordingError
 from .paths import NOFOLLOW
 
@@ -381,8 +382,6 @@ class RerunStreamer:
 
         self._comfort: Any = None
         if comfort_fs_hz > 0 and "accel_cg" in index:
-            from ..solver.comfort import RunningComfort
-
             # None below ~413 Hz
             self._comfort = RunningComfort.if_meterable(float(comfort_fs_hz), "Wk")
             self._i_acc = index["accel_cg"]

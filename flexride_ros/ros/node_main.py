@@ -15,15 +15,33 @@ context alive (the skyhook node publishes a last 0 N with it).
 from __future__ import annotations
 
 import contextvars
+import inspect
+import json
+import os
+import re
 import signal
 import sys
+import tempfile
 from typing import Any, Callable, Sequence
 
 import rclpy
+from rclpy._rclpy_pybind11 import RCLError, UnknownROSArgsError
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+from rclpy.signals import SignalHandlerOptions
+from rclpy.time_source import TimeSource
 
+from ..config import node_params
 from ..runtime import realtime
 from ..runtime.health import Throttle
+from ..solver.params import ParamsError
+
+try:
+    from rclpy.experimental import EventsExecutor
+except ImportError as _e:  # an rclpy without it: make_executor falls back to "single"
+    EventsExecutor = None
+    _NO_EVENTS_EXECUTOR = f" ({_e})"
+else:
+    _NO_EVENTS_EXECUTOR = ""
 
 
 def with_message_info(callback: Callable[[Any, dict], Any]) -> Callable[..., Any]:
@@ -35,7 +53,6 @@ def with_message_info(callback: Callable[[Any, dict], Any]) -> Callable[..., Any
     the installed rclpy 7.1 passes the ``(msg, info)`` tuple as one argument (its C++
     ``HandleSubscriptionReady`` does not unpack it).  The wrapper accepts both.
     """
-    import inspect
 
     def on_message(*args: Any) -> Any:
         msg, info = args if len(args) == 2 else args[0]
@@ -57,13 +74,8 @@ def _init(args: Sequence[str] | None, own_signals: bool) -> None:
     successful init, dropped after a failure (rcl logs "[ERROR] [rcl]: Failed to parse global
     arguments" before raising: the caller's one line says why).  With stderr closed or not
     writable, rcl writes where it would have."""
-    import os
-    import tempfile
-
     kw = {}
     if own_signals:
-        from rclpy.signals import SignalHandlerOptions
-
         kw["signal_handler_options"] = SignalHandlerOptions.NO
 
     def init() -> None:
@@ -101,8 +113,6 @@ def _init(args: Sequence[str] | None, own_signals: bool) -> None:
 
 def _rcl_reason(e: Exception) -> str:
     """The first line of an rcl error without its source locations (``, at /.../x.c:380``)."""
-    import re
-
     line = str(e).splitlines()[0] if str(e) else type(e).__name__
     return re.sub(r",? at /\S+?\.(?:c|cc|cpp|cxx|h|hpp):\d+", "", line).strip()
 
@@ -130,8 +140,6 @@ def _ros_arg(args: Sequence[str], flags: tuple[str, ...]) -> list[str | None]:
 def check_param_args(args: Sequence[str] | None) -> None:
     """Refuse a parameter given twice with ``-p`` (rcl would keep one value silently: with
     ``-p duration:=1.0 -p duration:=abc`` the mistake went unseen). Raises ParamsError."""
-    from ..solver.params import ParamsError
-
     seen: dict[str, str] = {}
     for item in _ros_arg(list(args or ()), ("-p", "--param")):
         if item is None:
@@ -171,9 +179,7 @@ def check_params_files(args: Sequence[str] | None, node_name: str) -> list[tuple
     :func:`run_node` hands them to rcl as ROS 2 params files (:func:`ros_params_text`), so
     rcl never parses the user's YAML itself (it refuses plain mappings and mixed-type lists).
     """
-    from ..config import node_params
     from ..config.params_file import load_params, read_params_file
-    from ..solver.params import ParamsError
 
     # the node's name and namespace after remaps, as rcl takes them: the first __node (or
     # __name) rule that is global or names this node, then the first __ns rule that is global
@@ -217,8 +223,6 @@ def ros_params_text(parameters: dict) -> str:
     ``parameters`` (nested or dotted keys, as
     :func:`~flexride_ros.config.params_file.load_params` reads them): rcl then gives the node
     exactly the values the CLI reads."""
-    import json
-
     nested: dict = {}
 
     def put(prefix: str, value: object) -> None:
@@ -252,8 +256,6 @@ def _with_ros_params_files(
 ) -> list[str]:
     """``args`` with each plain-mapping ``--params-file`` replaced by a ROS 2 params file
     written into ``tmp_dir``."""
-    import os
-
     out = list(args)
     files = dict(plain)
     for i in _ros_flag_positions(out, ("--params-file",)):
@@ -290,10 +292,6 @@ def _start_ros(
 ) -> int | None:
     """Check the parameter arguments and files, then initialize rclpy: None, or the exit code
     of a start that failed (its one line printed to ``stream``)."""
-    from rclpy._rclpy_pybind11 import RCLError, UnknownROSArgsError
-
-    from ..solver.params import ParamsError
-
     try:
         check_param_args(args)
         plain = check_params_files(args, name)
@@ -303,8 +301,6 @@ def _start_ros(
         return 2
     try:
         if plain:  # rcl reads its params files in rcl_init, so the copies live only until then
-            import tempfile
-
             with tempfile.TemporaryDirectory(prefix="flexride_params_") as tmp:
                 _init(_with_ros_params_files(list(args or ()), plain, tmp), own_signals)
         else:
@@ -353,8 +349,6 @@ def run_node(
     on the node's context.  The one line of an invalid parameter or argument goes to stderr.
     """
     stream = sys.stderr
-    from rclpy._rclpy_pybind11 import RCLError
-
     code = _start_ros(args, name, own_signals, stream)
     if code is not None:
         return code, None
@@ -421,15 +415,12 @@ def make_executor(node: Any, kind: str) -> Executor:
     """The executor for ``node``: ``events`` (rclpy's EventsExecutor, falling back to
     ``single`` with a warning if this rclpy has none) or ``single`` (SingleThreadedExecutor)."""
     if kind == "events":
-        try:
-            from rclpy.experimental import EventsExecutor
-        except ImportError as e:
-            node.get_logger().warning(
-                f"executor: 'events' is not available in this rclpy ({e}); "
-                "using 'single' (SingleThreadedExecutor)"
-            )
-        else:
+        if EventsExecutor is not None:
             return EventsExecutor(context=node.context)
+        node.get_logger().warning(
+            f"executor: 'events' is not available in this rclpy{_NO_EVENTS_EXECUTOR}; "
+            "using 'single' (SingleThreadedExecutor)"
+        )
     return SingleThreadedExecutor(context=node.context)
 
 
@@ -442,8 +433,6 @@ def guard_clock_subscription(
     a time it cannot hold (negative seconds, sent by any participant), or one ``why(sec,
     nanosec)`` gives a reason for, is dropped and handed to ``on_refused(sec, nanosec,
     reason)`` instead of reaching the node's clock.  True if it was there."""
-    from rclpy.time_source import TimeSource
-
     for sub in node.subscriptions:
         cb = sub.callback
         if getattr(cb, "__func__", None) is TimeSource.clock_callback:

@@ -103,6 +103,7 @@ try:
     from ..recording.cdr import JointStateFields, JointStateReader
     from ..runtime import node_tasks
     from . import parameters
+    from .node_main import make_executor, run_node
 except ImportError as _e:  # pragma: no cover - exercised by a Python without ROS
     _ROS_IMPORT_ERROR: ImportError | None = _e
     Node = object  # type: ignore[assignment,misc]
@@ -227,8 +228,6 @@ def main(args: Sequence[str] | None = None) -> int:
     if _ROS_IMPORT_ERROR is not None:
         print(f"{NODE_NAME}: needs ROS 2 (rclpy): {_ROS_IMPORT_ERROR}", file=sys.stderr)
         return 2
-    from .node_main import make_executor, run_node
-
     code, _ = run_node(
         SkyhookNode,
         name=NODE_NAME,

@@ -8,9 +8,11 @@ normal scheduling).  Why each setting is there: docs/measurements.md.
 
 from __future__ import annotations
 
+import ctypes
 import gc
 import math
 import os
+import resource
 import sys
 import threading
 
@@ -130,9 +132,6 @@ def lock_memory() -> str | None:
     MCL_FUTURE every later allocation counts against the limit and would fail mid-run
     beyond it.  Returns None when the memory is locked, else the reason it is not.
     """
-    import ctypes
-    import resource
-
     soft, _ = resource.getrlimit(resource.RLIMIT_MEMLOCK)
     if soft != resource.RLIM_INFINITY and os.geteuid() != 0:
         return f"RLIMIT_MEMLOCK is {soft // 1024} KiB, not unlimited"
@@ -162,8 +161,6 @@ _SCHED_ATTR_SYSCALLS = {
 
 
 def _sched_attr_type():
-    import ctypes
-
     class SchedAttr(ctypes.Structure):
         _fields_ = [
             ("size", ctypes.c_uint32),
@@ -191,8 +188,6 @@ def fair_slice(slice_ns: int = SHORT_SLICE_NS, tid: int = 0) -> str | None:
     when it wakes.  Returns None when set, else the reason (an older kernel: EINVAL ignored as
     "not supported").
     """
-    import ctypes
-
     numbers = _SCHED_ATTR_SYSCALLS.get(os.uname().machine)
     if numbers is None:
         return f"sched_setattr: unknown system call number on {os.uname().machine}"
@@ -215,8 +210,6 @@ def fair_slice(slice_ns: int = SHORT_SLICE_NS, tid: int = 0) -> str | None:
 def thread_slice_ns(tid: int = 0) -> int | None:
     """Thread ``tid``'s time slice (ns; the kernel's default if none was asked for), or None
     where sched_getattr is not available."""
-    import ctypes
-
     numbers = _SCHED_ATTR_SYSCALLS.get(os.uname().machine)
     if numbers is None:
         return None

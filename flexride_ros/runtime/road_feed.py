@@ -14,6 +14,7 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from ..config.node_params import ConfigError
+from ..recording.bag_reader import is_bag, read_bag
 from ..recording.paths import input_path
 from ..solver.checks import ValidationError, check_road_values
 from ..solver.road import (
@@ -99,8 +100,6 @@ def recorded_road(
     """``(TableSource, recorded rate_hz or None)`` of ``road.file`` (a bag directory, .mcap or
     .db3, topics ``road.mcap.front_topic`` / ``rear_topic``); ConfigError naming road.file,
     ValidationError for a height beyond ``max_abs_m`` (m; None: no bound)."""
-    from ..recording.bag_reader import is_bag, read_bag  # rosbags: only when a bag is read
-
     path = os.path.expanduser(str(v["road.file"]))
     if not v["road.file"] or not os.path.exists(path):
         raise ConfigError(f"road.source = mcap: road.file = {v['road.file']!r}: no such file")

@@ -31,6 +31,10 @@ import warnings
 
 import numpy as np
 
+from .disk_memo import remembered
+from .params import MAX_FLEXIBLE_MODES
+from .road import make_road_source
+
 __all__ = [
     "TOLERANCES",
     "truncation_error_estimate",
@@ -137,8 +141,6 @@ def _foh_filter(a0: float, a1: float, gain: float) -> tuple[np.ndarray, np.ndarr
 
 
 def _road(spec: dict, wheelbase: float) -> np.ndarray:
-    from .road import make_road_source
-
     spec = dict(spec)
     seconds = spec.pop("seconds")
     kind = spec.pop("kind")
@@ -167,8 +169,6 @@ def _memo(cache: dict, key, compute, kind: str, valid):
     """``cache[key]``; on a miss what an earlier process kept (:mod:`.disk_memo`, as ``kind``,
     accepted by ``valid``) or ``compute()``; at most 64 entries in ``cache`` (the oldest goes);
     an unhashable ``key`` is computed every time."""
-    from .disk_memo import remembered
-
     try:
         hit = cache.get(key)
     except TypeError:
@@ -191,8 +191,6 @@ def _is_estimate(v) -> bool:
 
 
 def _is_count(v) -> bool:
-    from .params import MAX_FLEXIBLE_MODES
-
     return isinstance(v, int) and not isinstance(v, bool) and 1 <= v <= MAX_FLEXIBLE_MODES
 
 
@@ -200,7 +198,7 @@ def _mode_responses(p, model, j: np.ndarray) -> list[tuple[np.ndarray, np.ndarra
     """Per road of :data:`ROADS`: ``(resp, ref)``, ``resp[i]`` (steps, 3) the contribution of
     free-free mode ``j[i]`` to bounce, pitch, deflection_mid under the model's suspension forces,
     ``ref`` (3,) the L2 norms of the model's own outputs."""
-    import scipy.signal  # deferred: importing scipy.signal takes ~0.6 s
+    import scipy.signal
 
     from .batch import simulate_batch
     from .discrete import discretize
@@ -285,8 +283,6 @@ def automatic_flexible_modes(params, build) -> int:
 
 
 def _choose_count(params, build) -> int:
-    from .params import MAX_FLEXIBLE_MODES
-
     if params.general_chassis:
         return AUTO_FALLBACK_MODES
     # the passive vehicle: actuator inputs (forces at the spring attachments) do not change the
@@ -332,8 +328,6 @@ def _quiet():
 def warn_if_inaccurate(model, stacklevel: int = 3) -> dict[str, float] | None:
     """Warn (RuntimeWarning) when the estimate times :data:`SAFETY` exceeds a tolerance; returns
     the estimate (None inside :func:`_quiet`: nothing is estimated there)."""
-    from .params import MAX_FLEXIBLE_MODES
-
     if _QUIET.get():
         return None
     est = truncation_error_estimate(model)

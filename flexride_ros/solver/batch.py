@@ -208,7 +208,7 @@ def _fill_inputs(XT: np.ndarray, u: np.ndarray, k0: int, k1: int, nz: int) -> No
 def _modal_states(
     md: ModalDecomposition, dm: DiscreteModel, u: np.ndarray, zt0: np.ndarray, XT: np.ndarray
 ) -> Iterator[tuple[int, int]]:
-    import scipy.signal  # deferred: importing scipy.signal takes ~0.6 s
+    import scipy.signal
 
     nr, npair = md.n_real, md.n_pair
     nz = dm.n_state
@@ -292,7 +292,7 @@ def _dlsim_states(
     dm: DiscreteModel, u: np.ndarray, zt0: np.ndarray, XT: np.ndarray
 ) -> Iterator[tuple[int, int]]:
     # Standard form: xi_k = z~_k - G1 u_k  ->  xi_{k+1} = Phi xi_k + (G0 + Phi G1) u_k.
-    import scipy.signal  # deferred: importing scipy.signal takes ~0.6 s
+    import scipy.signal
 
     nz, m = dm.n_state, dm.n_inputs
     if len(u) < 2:

@@ -143,7 +143,7 @@ def running_rms(
     being zero before its first sample.  ``"exponential"``: first-order smoothing of
     ``a_w^2`` with time constant ``integration_s``, starting from 0.
     """
-    import scipy.signal  # deferred: importing scipy.signal takes ~0.6 s
+    import scipy.signal
 
     x = check_signal(a_w, "a_w")
     fs = check_rate_hz(fs_hz)
@@ -219,7 +219,7 @@ def comfort_metrics(
     Raises ValueError naming ``fs_hz`` when ``weighting`` cannot be metered at ``fs_hz``
     (:func:`low_rate_reason`: the band does not fit, or the filter misses the tolerance).
     """
-    import scipy.signal  # deferred: importing scipy.signal takes ~0.6 s
+    import scipy.signal
 
     x = check_signal(accel)
     fs = check_rate_hz(fs_hz)
@@ -377,7 +377,7 @@ class RunningComfort:
 
     # -- block path ------------------------------------------------------------------
     def _block(self, x: np.ndarray) -> None:
-        import scipy.signal  # deferred: importing scipy.signal takes ~0.6 s
+        import scipy.signal
 
         if self._sos is None:
             y = x.copy()

@@ -54,6 +54,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
+from .checks import check_discrete
 from .continuous import continuous_state_space, output_equations
 from .names import NamedIndex, names_summary
 from .system import OutputMap, SecondOrderSystem, accepts_model, model_parts, readonly
@@ -385,9 +386,6 @@ def discretize(model, dt: float, *, acceleration_output: str | None = None) -> D
         Pz=readonly(Pz),
         Pu=readonly(Pu),
     )
-    from .checks import (
-        check_discrete,
-    )  # finite and not growing at dt (ValidationError, a ValueError)
-
+    # finite and not growing at dt (ValidationError, a ValueError)
     check_discrete(dm)
     return dm

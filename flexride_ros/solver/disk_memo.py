@@ -31,6 +31,8 @@ import tempfile
 from pathlib import Path
 from typing import Any, Callable
 
+import numpy as np
+
 MAX_ENTRIES = 20_000
 #: code versions kept side by side (two checkouts or venvs sharing a cache do not evict
 #: each other's results on every write)
@@ -56,10 +58,9 @@ def cache_dir() -> Path | None:
 def code_version() -> str:
     """16 hex digits: every solver source file, numpy's and scipy's versions."""
     if not _VERSION:
-        import numpy
         import scipy
 
-        h = hashlib.sha256(f"numpy {numpy.__version__} scipy {scipy.__version__}\n".encode())
+        h = hashlib.sha256(f"numpy {np.__version__} scipy {scipy.__version__}\n".encode())
         for p in sorted(Path(__file__).resolve().parent.glob("*.py")):
             h.update(p.name.encode() + b"\0" + p.read_bytes() + b"\0")
         _VERSION.append(h.hexdigest()[:16])

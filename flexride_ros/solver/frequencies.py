@@ -22,6 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from .analytical import beam_frequencies
+from .chassis import chassis_fem, chassis_free_modes
 from .fem import fem_frequencies
 from .model import RideModel, build_model
 from .params import AUTO_FLEXIBLE_MODES, RideParams
@@ -109,8 +110,6 @@ def natural_frequencies(
                 "method='analytical' describes a uniform beam with springs at its ends; "
                 "this chassis has offset springs, segments or lumped masses: use 'fem' or 'system'"
             )
-        from .chassis import chassis_fem, chassis_free_modes
-
         return np.asarray(chassis_free_modes(chassis_fem(params, int(elements)), n)[0][:n])
     if method == "fem":
         return np.asarray(fem_frequencies(params.vehicle, params.suspension, int(elements), n))

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 import os
+import shutil
 
 from .checks import ValidationError
 
@@ -85,8 +86,6 @@ def check_array(n_items: float, bytes_per_item: float, what: str) -> int:
 def check_disk(n_bytes: float, path: str | os.PathLike, what: str) -> None:
     """Raise :class:`MemoryBudgetError` if writing ``n_bytes`` to ``path`` would not fit in the
     free space of its file system (the nearest existing parent folder is asked)."""
-    import shutil
-
     probe = os.path.abspath(os.fspath(path))
     while probe and not os.path.isdir(probe):
         parent = os.path.dirname(probe)

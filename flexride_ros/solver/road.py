@@ -533,8 +533,6 @@ def _with_duration(source: TableSource, duration: float | None) -> TableSource:
 
 def _csv_is_profile(path: str) -> bool:
     """True when the CSV header names ``x`` and ``z`` but no ``time`` column."""
-    from . import roadio
-
     if not os.path.isfile(path):
         return False  # read_road_file reports the missing file
     try:

@@ -306,7 +306,7 @@ class Chirp(Profile):
         self.s_start, self.s_end = float(start), float(start) + float(sweep)
 
     def _eval(self, s: np.ndarray) -> np.ndarray:
-        import scipy.signal  # deferred: importing scipy.signal takes ~0.6 s
+        import scipy.signal
 
         if self.f_start == self.f_end:
             # scipy's log chirp divides by log(f1/f0); a constant frequency is a plain sine.

@@ -49,6 +49,7 @@ from typing import BinaryIO, Callable, ClassVar, Mapping
 
 import numpy as np
 
+from .checks import ValidationError, check_road_values
 from .names import NamedColumns
 
 __all__ = [
@@ -495,8 +496,6 @@ def read_road_file(
             "a rosbag2 bag directory or a .db3)"
         )
     if max_abs_m is not None:
-        from .checks import ValidationError, check_road_values
-
         try:  # the same bound as road topics (the node's road.max_abs)
             check_road_values(str(p), {"front": front, "rear": rear}, max_abs_m, where=where)
         except ValidationError as exc:

@@ -295,7 +295,7 @@ def weighting_response(weighting: str, f_hz: float | Sequence[float] | np.ndarra
 # --------------------------------------------------------------------------- digital
 def _bilinear_prewarped(zpk, f_warp_hz: float, fs: float):
     """Bilinear transform of an analog zpk, prewarped so ``f_warp_hz`` maps exactly."""
-    import scipy.signal  # deferred: importing scipy.signal takes ~0.6 s
+    import scipy.signal
 
     z, p, k = zpk
     if f_warp_hz >= fs / 2.0:
@@ -315,7 +315,7 @@ def _bilinear_prewarped(zpk, f_warp_hz: float, fs: float):
 def _impulse_invariant(zpk, fs: float):
     """Impulse-invariant discretisation (h_d[n] = T h(nT)) of a strictly proper zpk."""
     import scipy.linalg
-    import scipy.signal  # deferred: importing scipy.signal takes ~0.6 s
+    import scipy.signal
 
     z, p, k = zpk
     a, b, c, d = scipy.signal.zpk2ss(z, p, k)
@@ -337,7 +337,7 @@ def _impulse_invariant(zpk, fs: float):
 
 @functools.lru_cache(maxsize=64)
 def design_sos(name: str, fs: float) -> np.ndarray:
-    import scipy.signal  # deferred: importing scipy.signal takes ~0.6 s
+    import scipy.signal
 
     p = WEIGHTINGS[name]
     hh, lp, hs = _analog_factors(p)
@@ -365,7 +365,7 @@ _ERROR_GRID_POINTS = 400  # log-spaced frequencies over the band for weighting_e
 
 @functools.lru_cache(maxsize=256)
 def _weighting_error(name: str, fs: float) -> float:
-    import scipy.signal  # deferred: importing scipy.signal takes ~0.6 s
+    import scipy.signal
 
     lo, hi = EVALUATION_BAND_HZ[name]
     if fs / 2.0 <= hi:
@@ -462,7 +462,7 @@ def check_signal(accel, name: str = "accel") -> np.ndarray:
 
 def apply_weighting(accel, fs_hz: float, weighting: str) -> np.ndarray:
     """Weighted signal ``a_w(t)`` (same unit as ``accel``), filter starting at rest."""
-    import scipy.signal  # deferred: importing scipy.signal takes ~0.6 s
+    import scipy.signal
 
     x = check_signal(accel)
     return scipy.signal.sosfilt(weighting_filter(weighting, fs_hz), x)

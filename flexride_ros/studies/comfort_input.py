@@ -27,6 +27,10 @@ from pathlib import Path
 
 import numpy as np
 
+from flexride_ros.recording.bag_reader import is_bag
+from flexride_ros.solver.comfort import comfort_metrics, weighting_names
+from flexride_ros.studies.toolkit import StudyError, read_uniform_signal, uniform_rate_hz
+
 __all__ = [
     "read_signal",
     "comfort_of_input",
@@ -49,14 +53,10 @@ _STAMP_TOL_NS = 1.0
 
 
 def _error(message: str):
-    from flexride_ros.studies.toolkit import StudyError
-
     return StudyError(message)
 
 
 def _is_bag(p: Path) -> bool:
-    from flexride_ros.recording.bag_reader import is_bag
-
     return is_bag(p)
 
 
@@ -64,8 +64,6 @@ def _uniform(
     path: Path, t: np.ndarray, y: np.ndarray, column: str, abs_tol_s: float = 0.0
 ) -> float:
     """Check ``t`` (s) is strictly increasing and uniform, ``y`` finite; return the rate in Hz."""
-    from flexride_ros.studies.toolkit import uniform_rate_hz
-
     return uniform_rate_hz(path, t, y, column, rel_tol=_REL_TOL, abs_tol_s=abs_tol_s)
 
 
@@ -135,8 +133,6 @@ def _read_bag(p: Path, column: str) -> tuple[float, np.ndarray]:
                 stamps.append(int(t_ns))
                 rows.append(np.asarray(reader.deserialize(raw, conn.msgtype).data, dtype=float))
     except Exception as exc:  # noqa: BLE001 - rosbags raises assorted errors on damaged input
-        from flexride_ros.studies.toolkit import StudyError
-
         if isinstance(exc, StudyError):
             raise
         raise _error(
@@ -217,8 +213,6 @@ def read_signal(path: str | os.PathLike[str], column: str) -> tuple[float, np.nd
     p = Path(path)
     suffix = p.suffix.lower()
     if suffix in (".csv", ".npz"):
-        from flexride_ros.studies.toolkit import read_uniform_signal
-
         fs, _t, y = read_uniform_signal(p, column)
         return fs, y
     if not p.exists():
@@ -243,8 +237,6 @@ def comfort_of_input(
 ):
     """ISO 2631-1 metrics (:func:`flexride_ros.solver.comfort.comfort_metrics`) of ``column``
     in ``path``."""
-    from flexride_ros.solver.comfort import comfort_metrics, weighting_names
-
     names = {n.lower(): n for n in weighting_names()}
     if weighting.lower() not in names:
         raise _error(

@@ -14,7 +14,10 @@ from typing import Any
 
 import numpy as np
 
+from flexride_ros.solver.comfort import comfort_metrics
 from flexride_ros.solver.names import NamedColumns
+from flexride_ros.solver.road import HalfSineBump, Iso8608Profile, Sine, SpatialSource, TimeSource
+from flexride_ros.studies.figures import psd_figure, time_figure, welch_psd
 from flexride_ros.studies.support import (
     EXCITATIONS,
     PAPER_MODES,
@@ -58,14 +61,6 @@ def _road_input(
     bump_height,
     bump_length,
 ) -> tuple[np.ndarray, dict[str, Any]]:
-    from flexride_ros.solver.road import (
-        HalfSineBump,
-        Iso8608Profile,
-        Sine,
-        SpatialSource,
-        TimeSource,
-    )
-
     info: dict[str, Any] = {"speed_mps": speed, "rear_delay_s": wheelbase / speed}
     if excitation == "sine":
         src = TimeSource(Sine(amplitude, 2 * np.pi / omega), rear_delay_s=wheelbase / speed)
@@ -246,7 +241,6 @@ def _key_numbers(
     """Add the peaks, the impulse's jumps and settled peaks, the sine's steady amplitudes,
     the ISO road's comfort metrics and the FEM differences to ``summary``."""
     from flexride_ros.solver import analysis
-    from flexride_ros.solver.comfort import comfort_metrics
 
     col = partial(_col, ys)
     for key in keys:
@@ -482,8 +476,6 @@ def _write_comparison(
         else None
     )
     if plot:
-        from flexride_ros.studies.figures import time_figure
-
         shown = outs[:3] if excitation == "impulse" else outs[:4]
         runs = {key: {o: col(key, o) for o in shown if col(key, o) is not None} for key in keys}
         title = _time_title(excitation, summary)
@@ -536,8 +528,6 @@ def _psd_columns(t, col, keys, acc, summary, excitation) -> dict[str, np.ndarray
     """Welch PSDs (:func:`figures.welch_psd`) of the body and pitch accelerations of each model
     after ``comfort_discard_s`` (the comfort metrics' start-up cut): ``frequency_hz`` and
     ``<model>_<output>_psd`` ((m/s²)²/Hz, (rad/s²)²/Hz)."""
-    from flexride_ros.studies.figures import welch_psd
-
     dt = float(t[1] - t[0])
     discard = summary.get("comfort_discard_s", min(1.0, 0.2 * float(t[-1])))
     summary.setdefault("comfort_discard_s", discard)
@@ -557,8 +547,6 @@ def _psd_columns(t, col, keys, acc, summary, excitation) -> dict[str, np.ndarray
 
 
 def _psd_plot(cols, keys, labels, acc, summary, excitation):
-    from flexride_ros.studies.figures import psd_figure
-
     psds = {
         key: {
             o: cols[f"{key}_{o}_psd"]

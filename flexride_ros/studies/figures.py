@@ -20,6 +20,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from flexride_ros.solver.weighting import EVALUATION_BAND_HZ, weighting_response
 from flexride_ros.studies.support import pyplot
 
 __all__ = [
@@ -516,8 +517,6 @@ def time_figure(
 def _weighting_panel(fig, cell, f: np.ndarray, pos: np.ndarray, outputs):
     """The top panel of :func:`psd_figure`: the gains |W(f)| of the outputs' weightings; returns
     the axis and its frequency grid."""
-    from flexride_ros.solver.weighting import weighting_response
-
     axw = fig.add_subplot(cell)
     axw.set_label("weighting")
     fw = np.geomspace(max(f[pos][0], 0.05), f[-1], 600)
@@ -552,8 +551,6 @@ def psd_figure(
     weighted PSD ``|W(f)|^2 S(f)`` (thin, same colour; its integral over 0.5-80 Hz is a_w^2).
     The evaluation band 0.5-80 Hz is shaded light, Wk's 4-8 Hz most-sensitive region darker.
     ``a_w[model][output]``: the time-domain a_w, quoted in the legend."""
-    from flexride_ros.solver.weighting import EVALUATION_BAND_HZ, weighting_response
-
     plt = pyplot()
     f = np.asarray(f_hz, dtype=float)
     pos = f > 0

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import sys
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
@@ -12,6 +14,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from flexride_ros.recording.paths import NewOutput
+from flexride_ros.solver.roadio import write_table
 
 EXCITATIONS = ("impulse", "sine", "bump", "iso8608")
 PAPER_MODES = 4  # the paper sums one 3-DOF system for each of its "first four modes"
@@ -54,8 +57,6 @@ def write_csv(
 ) -> Path:
     """``columns`` written to ``path`` (.csv or .npz) as a new file (:class:`NewOutput`: an
     existing one is refused unless ``replace``; ``what`` is the option named in a refusal)."""
-    from flexride_ros.solver.roadio import write_table
-
     with NewOutput(path, what, replace=replace) as fh:
         write_table(path, columns, file=fh)
     return path
@@ -97,8 +98,6 @@ def paper_method_quietly(func, *args, **kwargs):
     """Call ``func`` (building the paper's per-mode systems) without build_model's accuracy
     warning: those systems are the paper's 4 analytical modes on purpose (they reproduce its
     errors), so a truncation warning about them would only confuse the user."""
-    import warnings
-
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=r"model\.basis = ", category=RuntimeWarning)
         return func(*args, **kwargs)
@@ -110,8 +109,6 @@ def accel_output(model) -> str:
 
 
 def progress(total: int, desc: str):
-    import sys
-
     from tqdm import tqdm
 
     return tqdm(total=total, desc=desc, file=sys.stderr, disable=None, leave=False)

@@ -31,7 +31,10 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from flexride_ros.solver.road import Iso8608Profile, RoadConfigError, SpatialSource
+from flexride_ros.solver.roadio import RoadFileError, read_table
 from flexride_ros.studies.compare import compare_study, fem_check  # noqa: F401 (re-exported)
+from flexride_ros.studies.figures import frf_figure
 from flexride_ros.studies.support import (
     EXCITATIONS,
     PAPER_MODES,
@@ -93,8 +96,6 @@ def road_columns(
     ``t_k = k / rate`` for ``duration`` s (default ``length / speed``).
     ``n_max`` defaults to ``min(10, 1 / (2 dx))`` cycles/m.
     """
-    from flexride_ros.solver.road import Iso8608Profile, RoadConfigError, SpatialSource
-
     try:
         if not (dx > 0 and math.isfinite(dx)):
             raise StudyError(f"--dx must be > 0 m, got {dx:g}")
@@ -156,8 +157,6 @@ def read_uniform_signal(
     else :class:`StudyError` (resample the file first, e.g. with ``flexride simulate``).
     Column names are matched case-insensitively.
     """
-    from flexride_ros.solver.roadio import RoadFileError, read_table
-
     try:
         table = read_table(path)
     except (RoadFileError, OSError) as exc:
@@ -448,8 +447,6 @@ def _frf_plot(
     given: bool,
 ):
     """The FRF figure (:func:`figures.frf_figure`) of the results, in ascending frequency."""
-    from flexride_ros.studies.figures import frf_figure
-
     order = np.argsort(omega, kind="stable")
     where = {
         "front": "under the front wheel only",

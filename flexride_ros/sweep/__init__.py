@@ -10,6 +10,7 @@ suspension-travel Pareto front or a heat map.
 Only the solver is imported here; Dask, pyarrow and matplotlib are imported when used.
 """
 
+from .execute import run_sweep
 from .metrics import METRICS, evaluate_case, evaluate_cases
 from .spec import Case, SpecError, SweepSpec, load_spec, parse_spec
 
@@ -24,10 +25,3 @@ __all__ = [
     "parse_spec",
     "run_sweep",
 ]
-
-
-def run_sweep(*args, **kwargs):
-    """See :func:`flexride_ros.sweep.execute.run_sweep`."""
-    from .execute import run_sweep as _run
-
-    return _run(*args, **kwargs)

@@ -12,8 +12,10 @@ it), so every way of running gives the same numbers.
 
 from __future__ import annotations
 
+import logging
 import math
 import sys
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -64,8 +66,6 @@ def _connect(client_type, scheduler: str):
     """A client of the Dask scheduler at ``scheduler``, or SweepRunError within
     :data:`CONNECT_TIMEOUT_S`: distributed bounds the TCP connect but not the handshake, so a
     listener that is no Dask scheduler (an HTTP server, a silent port) would hold it for good."""
-    import threading
-
     box: dict = {}
 
     def connect() -> None:
@@ -95,8 +95,6 @@ def _connect(client_type, scheduler: str):
 
 def _client(scheduler: str | None, workers: int):
     """(client, cluster or None, number of workers)."""
-    import logging
-
     from distributed import Client, LocalCluster
 
     if scheduler:

@@ -18,6 +18,7 @@ mean). Where a metric takes front and rear, it is the larger of the two.
 
 from __future__ import annotations
 
+import difflib
 import json
 import math
 import os
@@ -28,6 +29,10 @@ from dataclasses import dataclass
 from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
+
+from flexride_ros.solver.comfort import comfort_metrics
+from flexride_ros.solver.params import ParamsError, params_from_mapping
+from flexride_ros.solver.road import make_road_source
 
 
 @dataclass(frozen=True)
@@ -144,8 +149,6 @@ def check_metrics(
     names: Sequence, method: str, flats: Sequence[Mapping[str, Any]]
 ) -> tuple[str, ...]:
     """Validate metric names for ``method``; raises ``ValueError(message, index)``."""
-    import difflib
-
     out = []
     known = list(METRICS) + ["rms:OUTPUT", "peak:OUTPUT"]
     output_names = None
@@ -192,7 +195,7 @@ def check_metrics(
 
 def _output_names(flats) -> tuple[str, ...] | None:
     """Output names of the first case that validates (None if none does)."""
-    from flexride_ros.solver import ParamsError, build_model, params_from_mapping
+    from flexride_ros.solver import build_model
 
     for flat in flats:
         try:
@@ -228,7 +231,7 @@ class _ModelCache:
         self.warnings: list[str] = []  # warnings of building the model
 
     def get(self, flat: Mapping[str, Any]):
-        from flexride_ros.solver import build_model, params_from_mapping
+        from flexride_ros.solver import build_model
 
         key = json.dumps(flat, sort_keys=True)
         if key != self.key:
@@ -259,7 +262,7 @@ def _present(names: Iterable[str], available: Sequence[str], metric: str) -> lis
 
 
 def _time_metrics(task: Mapping, cache: _ModelCache) -> dict[str, float]:
-    from flexride_ros.solver import comfort_metrics, make_road_source, simulate_batch
+    from flexride_ros.solver import simulate_batch
 
     rate, speed, length = task["rate_hz"], task["speed_mps"], task["length_m"]
     model, dm = cache.discretized(task["flat"], rate)

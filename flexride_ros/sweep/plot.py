@@ -14,8 +14,10 @@ from pathlib import Path
 import numpy as np
 
 from flexride_ros.recording.paths import NewOutput
+from flexride_ros.solver.params import SOLVER_KEYS
 
 from .metrics import metric_unit
+from .store import read_results
 
 
 def pareto_mask(x: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -84,8 +86,6 @@ def plot_results(results_path, out_png, spec, replace: bool = False) -> Path:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from .store import read_results
 
     table = read_results(results_path)
     if table is None or table.num_rows == 0:
@@ -178,8 +178,6 @@ def _heatmap(ax, fig, frame, x: str, y: str, metric: str, design: str) -> None:
 
 
 def _key_label(key: str) -> str:
-    from flexride_ros.solver.params import SOLVER_KEYS
-
     unit = {k.name: k.unit for k in SOLVER_KEYS}.get(key, "")
     return f"{key} ({unit})" if unit else key
 

@@ -21,12 +21,17 @@ flexride_ros, numpy, scipy, dask, distributed, pyarrow), ``flexride.sweep.metric
 
 from __future__ import annotations
 
+import fcntl
+import hashlib
 import json
 import os
 import uuid
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
+import numpy
+
+import flexride_ros
 from flexride_ros.recording.paths import NOFOLLOW, NewOutput
 
 META_SPEC = b"flexride.sweep.spec"
@@ -48,11 +53,8 @@ def parts_dir(out: Path) -> Path:
 def versions() -> dict[str, str]:
     import dask
     import distributed
-    import numpy
     import pyarrow
     import scipy
-
-    import flexride_ros
 
     return {
         "flexride_ros": flexride_ros.__version__,
@@ -90,8 +92,6 @@ def spec_hash(spec) -> str:
     """What makes two specs the same sweep: the set of their cases (each ``case_id`` a hash of
     everything that determines its result), the metrics and the method; comments, key order
     and formatting of the YAML do not count.  SHA-256, hex."""
-    import hashlib
-
     ident = {"cases": sorted(spec.case_ids), "metrics": list(spec.metrics), "method": spec.method}
     return hashlib.sha256(json.dumps(ident, sort_keys=True).encode()).hexdigest()
 
@@ -181,8 +181,6 @@ class OutLock:
         self._fd: int | None = None
 
     def acquire(self) -> "OutLock":
-        import fcntl
-
         flags = os.O_RDWR | os.O_CREAT | NOFOLLOW | getattr(os, "O_CLOEXEC", 0)
         for _ in range(10):
             try:
