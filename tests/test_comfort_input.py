@@ -17,7 +17,7 @@ import pytest
 
 from flexride_ros.solver.comfort import comfort_metrics
 from flexride_ros.studies.comfort_input import comfort_of_input, read_signal
-from flexride_ros.studies.toolkit import StudyError
+from flexride_ros.studies.support import StudyError
 
 FS = 1000.0
 

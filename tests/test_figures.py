@@ -281,8 +281,8 @@ def test_frf_both_wheels_equals_delayed_sum_and_is_bounded(tmp_path):
 
 @pytest.fixture(scope="module")
 def bump_fig(tmp_path_factory):
+    from flexride_ros.studies.compare import compare_study
     from flexride_ros.studies.support import pyplot
-    from flexride_ros.studies.toolkit import compare_study
 
     d = tmp_path_factory.mktemp("bump")
     st = compare_study(
@@ -324,8 +324,8 @@ def test_bump_figure_shows_every_curve_on_its_own_scale(bump_fig):
 
 @pytest.fixture(scope="module")
 def iso_run(tmp_path_factory):
+    from flexride_ros.studies.compare import compare_study
     from flexride_ros.studies.support import pyplot
-    from flexride_ros.studies.toolkit import compare_study
 
     d = tmp_path_factory.mktemp("iso")
     st = compare_study(paper(4), "iso8608", d, duration=12.0, dt=2e-3, keep_figures=True)
@@ -492,8 +492,8 @@ def test_impulse_under_both_wheels_title_and_scale(tmp_path):
     """Both wheels: the title names them properly, and the y axis is scaled on the response
     outside the 0.3 s after EACH impulse (front at 0, rear at L/V), so the rigid curve is
     readable."""
-    from flexride_ros.studies.support import pyplot
-    from flexride_ros.studies.toolkit import SETTLE_S, compare_study
+    from flexride_ros.studies.compare import compare_study
+    from flexride_ros.studies.support import SETTLE_S, pyplot
 
     st = compare_study(
         paper(2), "impulse", tmp_path, duration=1.5, input="both", speed=10.0, keep_figures=True

@@ -282,7 +282,7 @@ def test_sine_steady_state_matches_frf():
     from flexride_ros.config import load_preset
     from flexride_ros.solver.analysis import frf
     from flexride_ros.solver.model import build_model
-    from flexride_ros.studies.toolkit import compare_study
+    from flexride_ros.studies.compare import compare_study
 
     p = load_preset("paper")
     with tempfile.TemporaryDirectory() as d:
@@ -299,7 +299,7 @@ def test_paper_per_mode_sine_is_four_times_the_road():
     import tempfile
 
     from flexride_ros.config import load_preset
-    from flexride_ros.studies.toolkit import compare_study
+    from flexride_ros.studies.compare import compare_study
 
     with tempfile.TemporaryDirectory() as d:
         st = compare_study(load_preset("paper"), "sine", d, paper=True, plot=False)

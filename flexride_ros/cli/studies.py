@@ -21,12 +21,12 @@ from flexride_ros.cli.checks import number_list
 from flexride_ros.cli.params import REPLACE_HELP, add_params_args, load_params_from_args
 from flexride_ros.solver.checks import check_finite_result
 from flexride_ros.studies.comfort_input import comfort_of_input, recorded_comfort
+from flexride_ros.studies.compare import compare_study
 from flexride_ros.studies.report import build_report
+from flexride_ros.studies.support import EXCITATIONS
 from flexride_ros.studies.toolkit import (
-    EXCITATIONS,
     FRF_OMEGA_MIN_RAD_S,
     FRF_POINTS,
-    compare_study,
     frf_out_paths,
     frf_study,
     write_road,

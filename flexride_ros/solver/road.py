@@ -49,7 +49,6 @@ from .checks import ValidationError, check_road_values
 from .road_profiles import (
     ISO8608_GD0,
     ISO8608_N0,
-    MAX_ISO_SAMPLES,
     MAX_SETTING,
     MIN_POSITIVE,
     Chirp,
@@ -70,7 +69,6 @@ __all__ = [
     "RoadConfigError",
     "ISO8608_GD0",
     "ISO8608_N0",
-    "MAX_ISO_SAMPLES",
     "iso8608_psd",
     "Profile",
     "SampledProfile",

@@ -15,8 +15,8 @@ Inputs (chosen by the path):
   recording is uniform to the nanosecond; a missing or repeated step is an error.
   :func:`recorded_comfort` reads the node's own running figure, the last ``comfort`` message.
 
-Every failure is a :class:`flexride_ros.studies.StudyError` whose text is one line naming the
-file (the CLI prints it and exits 2).
+Every failure is a :class:`flexride_ros.studies.support.StudyError` whose text is one line
+naming the file (the CLI prints it and exits 2).
 """
 
 from __future__ import annotations
@@ -29,7 +29,8 @@ import numpy as np
 
 from flexride_ros.recording.bag_reader import is_bag
 from flexride_ros.solver.comfort import comfort_metrics, weighting_names
-from flexride_ros.studies.toolkit import StudyError, read_uniform_signal, uniform_rate_hz
+from flexride_ros.studies.support import StudyError
+from flexride_ros.studies.toolkit import read_uniform_signal, uniform_rate_hz
 
 __all__ = [
     "read_signal",

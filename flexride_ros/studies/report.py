@@ -29,7 +29,9 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from ..recording.paths import NewOutput, check_new_output
-from . import toolkit as studies
+from .compare import compare_study
+from .support import PAPER_MODES, SETTLE_S, flexible_counterpart, rigid_counterpart
+from .toolkit import frf_study, plot_modes
 
 __all__ = ["build_report", "PAPER_TABLE1", "PAPER_TABLE2"]
 
@@ -148,9 +150,9 @@ def compute_tables(params, el_ref: int, preset: str | None, quick: bool, out: Pa
     from flexride_ros.solver.frequencies import natural_frequencies
     from flexride_ros.solver.model import build_model
 
-    flex = build_model(studies.flexible_counterpart(params))
+    flex = build_model(flexible_counterpart(params))
     rig = load_preset("rig")
-    rig_ok = build_model(studies.rigid_counterpart(params))
+    rig_ok = build_model(rigid_counterpart(params))
     rig_paper = paper_rigid_model(params)
     return ReportData(
         params=params,
@@ -178,19 +180,17 @@ def run_studies(d: ReportData, fig_dir: Path, replace: bool, step: Callable[[str
     """Run the studies of Figures 5-8, the bump and the ISO road into ``d`` (their figures
     and CSVs go to ``fig_dir``); ``step(name)`` after each."""
     params, quick = d.params, d.quick
-    d.fig5 = studies.plot_modes(params, fig_dir, count=6, elements=d.el_ref, replace=replace)
+    d.fig5 = plot_modes(params, fig_dir, count=6, elements=d.el_ref, replace=replace)
     step("modes")
-    d.imp = studies.compare_study(
+    d.imp = compare_study(
         params, "impulse", fig_dir, paper=True, name="fig6_impulse", replace=replace
     )
     step("impulse")
-    d.sine = studies.compare_study(
-        params, "sine", fig_dir, paper=True, name="fig7_sine", replace=replace
-    )
+    d.sine = compare_study(params, "sine", fig_dir, paper=True, name="fig7_sine", replace=replace)
     step("sine")
     # up to 3x the 4th natural frequency (the paper's four modes): the kHz modes of the
     # default model would crowd the ride range into a corner of the figure
-    d.frf = studies.frf_study(
+    d.frf = frf_study(
         params,
         fig_dir,
         paper=True,
@@ -200,7 +200,7 @@ def run_studies(d: ReportData, fig_dir: Path, replace: bool, step: Callable[[str
         replace=replace,
     )
     step("frf")
-    d.bump = studies.compare_study(
+    d.bump = compare_study(
         params,
         "bump",
         fig_dir,
@@ -212,7 +212,7 @@ def run_studies(d: ReportData, fig_dir: Path, replace: bool, step: Callable[[str
     step("bump")
     # quick: 12 s (11 s after the comfort cut) so that the PSD resolves the body modes (0.5 Hz
     # bins)
-    d.iso = studies.compare_study(
+    d.iso = compare_study(
         params,
         "iso8608",
         fig_dir,
@@ -453,9 +453,9 @@ def _render_fig5_6(d: ReportData) -> list[str]:
             [
                 "model",
                 "bounce at t = 0+ (1/s)",
-                f"max abs bounce, t ≥ {studies.SETTLE_S:g} s (1/s)",
+                f"max abs bounce, t ≥ {SETTLE_S:g} s (1/s)",
                 "pitch at t = 0+ (rad/(m s))",
-                f"max abs pitch, t ≥ {studies.SETTLE_S:g} s (rad/(m s))",
+                f"max abs pitch, t ≥ {SETTLE_S:g} s (rad/(m s))",
             ],
             [
                 [
@@ -474,7 +474,7 @@ def _render_fig5_6(d: ReportData) -> list[str]:
         "with the bending modes, so the bounce (mean of the end displacements) and the pitch "
         "ring at the bending frequencies at first, and the jump at t = 0+ grows with the number "
         "of bending modes kept (the continuous beam has no finite limit). Once the bending modes "
-        f"have rung out (t ≥ {studies.SETTLE_S:g} s) the coupled flexible model and the rigid "
+        f"have rung out (t ≥ {SETTLE_S:g} s) the coupled flexible model and the rigid "
         f"model (J about the CG) move alike (bounce {Ii['flexible_bounce_peak_settled']:.3f} vs "
         f"{Ii['rigid_bounce_peak_settled']:.3f}). The paper's \"rigid under-predicts bounce by "
         "more than 50 %\" comes from the per-mode summation (dashed), and its sluggish rigid "
@@ -512,7 +512,7 @@ def _render_fig7_8(d: ReportData) -> list[str]:
         f"{S['flexible_bounce_amplitude'] * 1e3:.2f} mm for a 10 mm road, like the rigid one. The "
         f"paper's \"transmissibility of four\" ({S['paper_per_mode_bounce_amplitude'] * 1e3:.1f} "
         "mm) is the per-mode summation adding the same rigid-body motion once per mode "
-        f"({studies.PAPER_MODES} systems). The rear input is the front one delayed by L/V = "
+        f"({PAPER_MODES} systems). The rear input is the front one delayed by L/V = "
         f"{S['rear_delay_s']:.3g} s.\n",
         "## Figure 8: frequency responses, rigid vs flexible\n",
         _img(frf.paths[0], out, "FRF") + "\n",

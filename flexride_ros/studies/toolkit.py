@@ -1,9 +1,11 @@
-"""Ride studies with figures and data files: roads, comfort, mode shapes, FRF, time responses.
+"""Ride studies with figures and data files: roads, comfort, mode shapes and FRFs.
 
 Every study writes a Matplotlib PNG (Agg backend, no display) and a CSV of the plotted data
 to an output folder and returns a :class:`Study` (the written paths plus a dict of the key
-numbers). The CLI front end is :mod:`flexride_ros.cli.studies`; the report page that puts
-the studies together is :mod:`flexride_ros.studies.report`.
+numbers). The time responses are :mod:`flexride_ros.studies.compare`'s, the shared pieces
+(:class:`Study`, the models compared) :mod:`flexride_ros.studies.support`'s. The CLI front
+end is :mod:`flexride_ros.cli.studies`; the report page that puts the studies together is
+:mod:`flexride_ros.studies.report`.
 
 Models compared (model.md):
 
@@ -33,13 +35,10 @@ import numpy as np
 
 from flexride_ros.solver.road import Iso8608Profile, RoadConfigError, SpatialSource
 from flexride_ros.solver.roadio import RoadFileError, read_table
-from flexride_ros.studies.compare import compare_study, fem_check  # noqa: F401 (re-exported)
 from flexride_ros.studies.figures import frf_figure
 from flexride_ros.studies.support import (
-    EXCITATIONS,
     PAPER_MODES,
-    SETTLE_S,  # noqa: F401 (report, tests: studies.SETTLE_S)
-    Study,  # noqa: F401 (report)
+    Study,
     StudyError,
     accel_output,
     flexible_counterpart,
@@ -53,11 +52,6 @@ from flexride_ros.studies.support import (
 )
 
 __all__ = [
-    "Study",
-    "StudyError",
-    "EXCITATIONS",
-    "rigid_counterpart",
-    "flexible_counterpart",
     "road_columns",
     "write_road",
     "read_uniform_signal",
@@ -65,8 +59,6 @@ __all__ = [
     "plot_modes",
     "frf_study",
     "frf_out_paths",
-    "compare_study",
-    "fem_check",
 ]
 
 
