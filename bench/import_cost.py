@@ -12,7 +12,9 @@ numpy's own cost is no module's.
 archive COMMIT | tar -x -C /tmp/old``, to compare in the same run), what ``python -m
 flexride_ros.cli ARGS`` started in that tree imports (ms, the modules from the package's
 on; the interpreter's own start-up before it is every tree's), for ``--help`` and a few
-subcommands' ``--help``, the trees taking turns run by run.
+subcommands' ``--help``, the trees taking turns run by run; with more than one tree, each
+line after the first tree's also gives the modules that tree imports and the first does not
+(and the other way round) with their time, the part of the difference that is not noise.
 
 Each figure is the sum over the modules imported of each one's least self time over ``N``
 runs (other jobs on the machine only add time, and a spike in one run then costs nothing),
@@ -114,11 +116,15 @@ def _entries(stderr: str) -> list[tuple[int, int, str]]:
     return out
 
 
-def _least_sum(runs: list[dict[str, int]]) -> float:
-    """Sum (ms) over the modules of each one's least self time over ``runs`` (a load spike
-    in one run then costs nothing)."""
+def _least(runs: list[dict[str, int]]) -> dict[str, float]:
+    """``{module: least self time (ms) over runs}`` (a load spike in one run costs nothing)."""
     names = set().union(*runs)
-    return sum(min(r[n] for r in runs if n in r) for n in names) / 1000
+    return {n: min(r[n] for r in runs if n in r) / 1000 for n in names}
+
+
+def _least_sum(runs: list[dict[str, int]]) -> float:
+    """Sum (ms) over the modules of each one's least self time over ``runs``."""
+    return sum(_least(runs).values())
 
 
 def _self_times(entries: list[tuple[int, int, str]]) -> dict[str, int]:
@@ -153,10 +159,10 @@ def module_ms(module: str, runs: int, base: str = "numpy") -> float:
     return _least_sum(times[1:])
 
 
-def command_ms(trees: Sequence[Path], args: list[str], runs: int) -> list[float]:
-    """Import time (ms) of ``python -m flexride_ros.cli ARGS`` in each of ``trees``: the
-    modules imported from the package's on (the interpreter's own start-up before it is the
-    same for every tree).  The trees take turns, run by run."""
+def command_ms(trees: Sequence[Path], args: list[str], runs: int) -> list[dict[str, float]]:
+    """``{module: ms}`` that ``python -m flexride_ros.cli ARGS`` imports in each of
+    ``trees``: the modules imported from the package's on (the interpreter's own start-up
+    before it is the same for every tree).  The trees take turns, run by run."""
     times: list[list[dict[str, int]]] = [[] for _ in trees]
     for _ in range(runs + 1):
         for i, tree in enumerate(trees):
@@ -173,7 +179,7 @@ def command_ms(trees: Sequence[Path], args: list[str], runs: int) -> list[float]
             ours = next(j for j, e in enumerate(entries) if e[1] == 0 and e[2] == "flexride_ros")
             before = max((j for j in range(ours) if entries[j][1] == 0), default=-1)
             times[i].append(_self_times(entries[before + 1 :]))
-    return [_least_sum(t[1:]) for t in times]
+    return [_least(t[1:]) for t in times]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -198,8 +204,19 @@ def main(argv: list[str] | None = None) -> int:
             print(f"module  {module:40s} {module_ms(module, a.runs, a.base):8.1f} ms", flush=True)
     if not a.no_commands:
         for name, args in COMMANDS.items():
-            for tree, ms in zip(trees, command_ms(trees, args, a.runs)):
-                print(f"command {str(tree):24s} {name:18s} {ms:8.1f} ms", flush=True)
+            loaded = command_ms(trees, args, a.runs)
+            for tree, mods in zip(trees, loaded):
+                ms = sum(mods.values())
+                line = f"command {str(tree):24s} {name:18s} {ms:8.1f} ms"
+                if mods is not loaded[0]:
+                    # what this tree imports and the first does not, and the other way round
+                    more = sorted(set(mods) - set(loaded[0]))
+                    less = sorted(set(loaded[0]) - set(mods))
+                    line += (
+                        f"  (+{len(more)} modules {sum(mods[m] for m in more):.1f} ms,"
+                        f" -{len(less)} modules {sum(loaded[0][m] for m in less):.1f} ms)"
+                    )
+                print(line, flush=True)
     return 0
 
 
