@@ -9,7 +9,10 @@
 - no module imports another module's private (underscore) names;
 - nothing installed is a benchmark or soak tool (those live in the top-level ``bench/``);
 - no function or method is over 100 lines, no class over 400 (``end_lineno - lineno + 1``),
-  except those named in :data:`LONG_DEFINITIONS_ALLOWED`.
+  except those named in :data:`LONG_DEFINITIONS_ALLOWED`;
+- imports sit at the top of the module: a function imports only a module of
+  :data:`LAZY_MODULES` (costly to import), one of ours that loads such a module, or one of
+  :data:`LAZY_CYCLES` (package, ``bench/`` and ``tools/``).
 
 Every import statement is counted, also the ones inside functions: a lazy import is still a
 dependency, and a cycle through one is still a cycle.
@@ -18,6 +21,7 @@ dependency, and a cycle through one is still a cycle.
 from __future__ import annotations
 
 import ast
+import re
 from pathlib import Path
 
 import pytest
@@ -275,3 +279,233 @@ def test_the_sim_node_class_only_wires():
     tree = ast.parse(MODULES["flexride_ros.ros.sim_node"].read_text())
     (node,) = [c for c in tree.body if isinstance(c, ast.ClassDef) and c.name == "SimNode"]
     assert node.end_lineno - node.lineno + 1 <= MAX_SIM_NODE_LINES
+
+
+# ---------------------------------------------------------------------- function-level imports
+
+#: Third-party modules that a function may import instead of its module's top: each adds 5 ms
+#: or more to a process that has already imported numpy (figures: docs/measurements.md,
+#: "Import cost of modules and of the CLI's start"), so it is imported where it is used.  An
+#: entry covers its submodules (``mcap`` covers ``mcap.reader``) unless they have an entry of
+#: their own; rclpy and the ROS message packages (:data:`ROS_TOP`) count as entries too (as
+#: costly, and what the ROS-free tools start without).  The same list is in
+#: docs/architecture.md ("Layers and import rules"); a test below keeps the two the same.
+LAZY_MODULES = (
+    "dask",
+    "distributed",
+    "foxglove",
+    "matplotlib",
+    "matplotlib.pyplot",
+    "mcap",
+    "mcap_ros2",
+    "pandas",
+    "psutil",
+    "pyarrow",
+    "rerun",
+    "rosbags",
+    "scipy",
+    "scipy.linalg",
+    "scipy.signal",
+    "scipy.stats",
+    "tqdm",
+    "yaml",
+)
+
+#: ``(importer, imported)``: a function-level import kept because the two modules import each
+#: other (a cycle at the top would fail on a partly initialised module); each is named in
+#: docs/architecture.md.
+LAZY_CYCLES: set[tuple[str, str]] = set()
+
+# Files other helpers are rewriting while this rule lands: their function-level imports are
+# theirs to move.  The lead removes this set after merging those branches.
+PENDING = {
+    "flexride_ros/solver/params.py",
+    "flexride_ros/solver/schema.py",
+    "flexride_ros/solver/model.py",
+    "flexride_ros/config/node_params.py",
+    "flexride_ros/config/__init__.py",
+    "flexride_ros/config/params_file.py",
+    "flexride_ros/runtime/sim_config.py",
+    "flexride_ros/cli/checks.py",
+    "flexride_ros/cli/params.py",
+    "flexride_ros/cli/spectral.py",
+    "flexride_ros/ros/parameters.py",
+    "flexride_ros/ros/checked_parameters.py",
+    "flexride_ros/sweep/spec.py",
+    "flexride_ros/runtime/outputs.py",
+    "flexride_ros/recording/rosbag2.py",
+    "flexride_ros/recording/table_stream.py",
+    "flexride_ros/recording/paths.py",
+}
+
+#: the modules the rule covers: the package and the tools beside it (tests are not covered)
+RULED = {
+    _module_name(p): p
+    for root in (PKG, REPO / "bench", REPO / "tools")
+    for p in sorted(root.rglob("*.py"))
+    if "tests" not in p.relative_to(REPO).parts
+}
+
+
+def _entry(module: str) -> str | None:
+    """The :data:`LAZY_MODULES` entry that covers ``module`` (the longest), its ROS package,
+    or None."""
+    top = module.split(".")[0]
+    if top in ROS_TOP:
+        return top
+    covering = [m for m in LAZY_MODULES if module == m or module.startswith(m + ".")]
+    return max(covering, key=len) if covering else None
+
+
+def _exports(package: str) -> dict[str, str]:
+    """``name -> submodule`` of a package whose ``__init__`` resolves names lazily
+    (``_EXPORTS`` of solver/lazy_names.py)."""
+    path = RULED.get(package)
+    if path is None or path.name != "__init__.py":
+        return {}
+    for node in ast.parse(path.read_text()).body:
+        if isinstance(node, ast.Assign) and any(
+            isinstance(t, ast.Name) and t.id == "_EXPORTS" for t in node.targets
+        ):
+            return {k: f"{package}.{v}" for k, v in ast.literal_eval(node.value).items()}
+    return {}
+
+
+def _targets(node: ast.Import | ast.ImportFrom, current: str) -> list[str]:
+    """The modules an import statement in ``current`` loads: ``from pkg import sub`` is
+    ``pkg.sub``, a lazily exported name is the module that defines it."""
+    if isinstance(node, ast.Import):
+        return [a.name for a in node.names]
+    base = current.split(".")
+    if RULED[current].name != "__init__.py":
+        base = base[:-1]
+    if node.level:
+        base = base[: len(base) - (node.level - 1)]
+        target = ".".join(base + ([node.module] if node.module else []))
+    else:
+        target = node.module or ""
+    exported = _exports(target)
+    out = []
+    for a in node.names:
+        if f"{target}.{a.name}" in RULED:
+            out.append(f"{target}.{a.name}")
+        elif a.name in exported:
+            out.append(exported[a.name])
+        elif target not in out:
+            out.append(target)
+    return out
+
+
+def _split_imports(name: str) -> tuple[list[str], list[tuple[int, str, str]]]:
+    """(modules imported at import time, ``(line, function, module)`` of the imports inside
+    functions) of module ``name``."""
+    top: list[str] = []
+    inner: list[tuple[int, str, str]] = []
+
+    def walk(node: ast.AST, function: str) -> None:
+        for child in ast.iter_child_nodes(node):
+            if isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                walk(child, f"{function}.{child.name}" if function else child.name)
+            elif isinstance(child, (ast.Import, ast.ImportFrom)):
+                for t in _targets(child, name):
+                    if function:
+                        inner.append((child.lineno, function, t))
+                    else:
+                        top.append(t)
+            else:
+                walk(child, function)
+
+    walk(ast.parse(RULED[name].read_text(), str(RULED[name])), "")
+    return top, inner
+
+
+SPLIT = {m: _split_imports(m) for m in RULED}
+
+
+def _with_parents(module: str) -> list[str]:
+    parts = module.split(".")
+    return [".".join(parts[:i]) for i in range(1, len(parts) + 1)]
+
+
+def _listed_at_import(module: str) -> set[str]:
+    """The :data:`LAZY_MODULES` entries (:func:`_entry`) that importing ``module`` loads: what
+    its top-level imports load, and theirs, through our modules and their packages."""
+    seen: set[str] = set()
+    listed: set[str] = set()
+    todo = [module]
+    while todo:
+        m = todo.pop()
+        for p in _with_parents(m):
+            if p in seen:
+                continue
+            seen.add(p)
+            if p in RULED:
+                todo += SPLIT[p][0]
+            elif _entry(p):
+                listed.add(_entry(p))
+    return listed
+
+
+def _is_ours(module: str) -> bool:
+    return module.split(".")[0] in ("flexride_ros", "bench", "tools")
+
+
+def function_level_imports_not_allowed() -> list[str]:
+    """``file:line function() imports X: why not`` for every import inside a function that
+    the rule does not allow (docs/architecture.md, "Layers and import rules")."""
+    bad = []
+    for name, path in RULED.items():
+        rel = path.relative_to(REPO).as_posix()
+        if rel in PENDING:
+            continue
+        loaded = _listed_at_import(name)
+        for line, function, target in SPLIT[name][1]:
+            where = f"{rel}:{line} {function}() imports {target}"
+            if (name, target) in LAZY_CYCLES:
+                continue
+            if _is_ours(target):
+                if not _listed_at_import(target) - loaded:
+                    bad.append(f"{where}: it loads no listed module that {name} lacks")
+            elif _entry(target) is None:
+                bad.append(f"{where}: not on the list (LAZY_MODULES)")
+            elif _entry(target) in loaded:
+                bad.append(f"{where}: {name} loads {_entry(target)} at import already")
+    return bad
+
+
+def test_function_level_imports_only_of_costly_modules_or_cycles():
+    """Imports sit at the top of the module, except one of :data:`LAZY_MODULES` (or ROS) that
+    the importer does not load at import yet, one of ours that loads such a module, or one of
+    :data:`LAZY_CYCLES`."""
+    bad = function_level_imports_not_allowed()
+    assert not bad, "move these imports to the top of the module:\n" + "\n".join(bad)
+
+
+def test_the_architecture_page_lists_the_lazy_modules_and_cycles():
+    page = (REPO / "docs" / "architecture.md").read_text()
+    section = page.split("## Layers and import rules", 1)[1].split("\n## ", 1)[0]
+    listed = section.split("<!-- lazy imports -->", 1)[1].split("<!-- end of lazy imports -->")[0]
+    named = set(re.findall(r"^\| `([^`]+)` \|", listed, re.M))
+    expected = set(LAZY_MODULES) | {"ROS"} | {f"cycle: {a} <-> {b}" for a, b in LAZY_CYCLES}
+    assert named == expected, named ^ expected
+
+
+def test_the_lazy_import_check_refuses_a_cheap_or_needless_one(monkeypatch):
+    """The check itself: a standard-library module and one of ours that loads nothing of the
+    list are refused inside a function, a listed module and one of ours that loads it are
+    not."""
+    fake = "flexride_ros.cli.fake_module"
+    inner = [
+        (3, "a", "os"),
+        (4, "b", "scipy.signal"),
+        (5, "c", "flexride_ros.solver.checks"),
+        (6, "d", "flexride_ros.solver.model"),
+    ]
+    monkeypatch.setitem(RULED, fake, PKG / "cli" / "fake_module.py")
+    monkeypatch.setitem(SPLIT, fake, (["numpy"], inner))
+    bad = [b for b in function_level_imports_not_allowed() if "fake_module" in b]
+    assert len(bad) == 2, bad
+    assert "a() imports os: not on the list" in bad[0]
+    assert "c() imports flexride_ros.solver.checks: it loads no listed module" in bad[1]
+    assert _entry("scipy.signal.windows") == "scipy.signal" and _entry("rclpy.node") == "rclpy"
+    assert "scipy.linalg" in _listed_at_import("flexride_ros.solver.model")
