@@ -509,3 +509,27 @@ def test_the_lazy_import_check_refuses_a_cheap_or_needless_one(monkeypatch):
     assert "c() imports flexride_ros.solver.checks: it loads no listed module" in bad[1]
     assert _entry("scipy.signal.windows") == "scipy.signal" and _entry("rclpy.node") == "rclpy"
     assert "scipy.linalg" in _listed_at_import("flexride_ros.solver.model")
+
+
+def test_our_modules_are_imported_under_their_own_names():
+    """No one- or two-letter alias of one of our modules (``from . import health as H``): the
+    plain name (``health.InputHealth``) says what it is."""
+    bad = []
+    for name, path in RULED.items():
+        rel = path.relative_to(REPO).as_posix()
+        if rel in PENDING:
+            continue
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if not isinstance(node, (ast.Import, ast.ImportFrom)):
+                continue
+            for alias in node.names:
+                if alias.asname is None or len(alias.asname) > 2:
+                    continue
+                if isinstance(node, ast.Import):
+                    module = alias.name
+                else:  # a module only when it names a submodule, not a function or class
+                    (target,) = _targets(ast.ImportFrom(node.module, [alias], node.level), name)
+                    module = target if target.endswith("." + alias.name) else ""
+                if module in RULED:
+                    bad.append(f"{rel}:{node.lineno} {module} as {alias.asname}")
+    assert not bad, "\n".join(bad)

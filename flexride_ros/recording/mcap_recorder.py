@@ -133,17 +133,17 @@ def _topic_stats(
     topic_prefix: str,
 ) -> dict[str, Any]:
     """``{key: rosbag2.TopicStats}`` of the selected topics: name, type, offered QoS, hash."""
-    from . import rosbag2 as rb
+    from . import rosbag2
 
     stats: dict[str, Any] = {}
     for key in selected:
-        q = qos.get(key, rb.DEFAULT_QOS)
+        q = qos.get(key, rosbag2.DEFAULT_QOS)
         default_name = key if key.startswith("/") else topic_prefix + key
-        stats[key] = rb.TopicStats(
+        stats[key] = rosbag2.TopicStats(
             names_given.get(key, default_name),
             known[key],
             [q] if isinstance(q, Mapping) else list(q),
-            rb.type_description_hash(known[key]),
+            rosbag2.type_description_hash(known[key]),
         )
     return stats
 
@@ -597,7 +597,7 @@ class McapRecorder:
         """``{"rosbag2_bagfile_information": ...}`` of what was written so far (a per-step
         topic has one message per step, at the step's stamp; a :data:`MESSAGE_TOPICS` one
         those given to :meth:`record_message`)."""
-        from . import rosbag2 as rb
+        from . import rosbag2
 
         for key, st in self._stats.items():
             if key not in MESSAGE_TOPICS:
@@ -607,7 +607,7 @@ class McapRecorder:
             if self._parameters
             else {}
         )
-        return rb.bag_metadata(
+        return rosbag2.bag_metadata(
             self._stats.values(),
             os.path.basename(self.path),
             custom_data=custom,
