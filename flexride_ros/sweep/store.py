@@ -29,7 +29,7 @@ import uuid
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
-import numpy
+import numpy as np
 
 import flexride_ros
 from flexride_ros.recording.paths import NOFOLLOW, NewOutput
@@ -58,7 +58,7 @@ def versions() -> dict[str, str]:
 
     return {
         "flexride_ros": flexride_ros.__version__,
-        "numpy": numpy.__version__,
+        "numpy": np.__version__,
         "scipy": scipy.__version__,
         "dask": dask.__version__,
         "distributed": distributed.__version__,
