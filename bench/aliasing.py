@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import math
 import sys
+import time
 import warnings
 
 import numpy as np
@@ -47,6 +48,21 @@ import scipy.integrate
 import scipy.signal
 
 from flexride_ros.cli.checks import OneLineParser
+from flexride_ros.config import load_preset
+from flexride_ros.solver import (
+    Stepper,
+    build_model,
+    comfort_metrics,
+    discretize,
+    make_road_source,
+    params_from_mapping,
+    simulate_batch,
+    weighting_response,
+)
+from flexride_ros.solver.discrete import TRIANGLE_SHARPENING, TRIANGLE_TAPS
+from flexride_ros.solver.road import iso8608_psd
+from flexride_ros.solver.spectral import spectral_response
+from flexride_ros.solver.weighting import design_sos
 
 WHEELS = {
     "wheels.front.mass": 45.0,
@@ -64,9 +80,6 @@ KINDS = ("instant", "mean", "triangle")
 
 
 def vehicles():
-    from flexride_ros.config import load_preset
-    from flexride_ros.solver import params_from_mapping
-
     return {"paper": load_preset("paper"), "wheels": params_from_mapping(WHEELS)}
 
 
@@ -82,8 +95,6 @@ def discrete_frequency_response(
     ``Ch (Hz z~ + Hu u) sum_j TRIANGLE_TAPS[j] z^-j / dt^2``. ``triangle`` (a step-mean row
     only): the bare triangle instead of the step mean, ``Ca q (1 - 1/z)^2 / dt^2``.
     """
-    from flexride_ros.solver.discrete import TRIANGLE_TAPS
-
     lam, V = np.linalg.eig(dm.Phi)
     Vi = np.linalg.inv(V)
     z = np.exp(2j * np.pi * np.asarray(f_hz) * dm.dt)
@@ -134,11 +145,6 @@ def expected_a_w(
     bare = acceleration_output == "bare_triangle"
     if bare:
         acceleration_output = "mean"
-    from flexride_ros.solver import discretize
-    from flexride_ros.solver.road import iso8608_psd
-    from flexride_ros.solver.spectral import spectral_response
-    from flexride_ros.solver.weighting import design_sos
-
     sp = spectral_response(model, road_class, speed_mps)
     lo, hi = sp.band_hz
     f = np.unique(np.concatenate([np.linspace(lo, hi, n_freq), sp.freq_hz]))
@@ -164,9 +170,6 @@ def relative_standard_error(
 ) -> float:
     """Relative standard error of a_w over one record of ``seconds``
     (tests/solver/test_spectral.py)."""
-    from flexride_ros.solver import weighting_response
-    from flexride_ros.solver.spectral import spectral_response
-
     sp = spectral_response(model, road_class, speed_mps)
     S = sp[OUTPUT] * np.abs(weighting_response("Wk", sp.freq_hz)) ** 2
     return (
@@ -187,8 +190,6 @@ def time_domain_a_w(
     road_class: str = ROAD_CLASS,
 ) -> float:
     """a_w of one seeded road (``flexride simulate`` + ``flexride comfort``)."""
-    from flexride_ros.solver import comfort_metrics, discretize, make_road_source, simulate_batch
-
     dm = discretize(model, 1.0 / rate_hz, acceleration_output=acceleration_output)
     src = make_road_source(
         "iso8608",
@@ -217,16 +218,6 @@ def folds(model, rate_hz: float, band_hz: float = 100.0) -> list[tuple[float, fl
 
 
 def cost() -> int:
-    import time
-
-    from flexride_ros.solver import (
-        Stepper,
-        build_model,
-        discretize,
-        make_road_source,
-        simulate_batch,
-    )
-
     model = build_model(vehicles()["paper"])
     src = make_road_source(
         "iso8608",
@@ -282,9 +273,6 @@ def cost() -> int:
 def triangle_table(rates) -> int:
     """Expected a_w (relative to spectral) of the step mean, the bare triangle kernel and the
     solver's sharpened triangle, per vehicle and rate."""
-    from flexride_ros.solver import build_model
-    from flexride_ros.solver.spectral import spectral_response
-
     print(
         f"expected a_w (Wk, {OUTPUT}) on ISO 8608 {ROAD_CLASS} at {SPEED_MPS:g} m/s, "
         "relative to spectral"
@@ -311,9 +299,6 @@ def triangle_table(rates) -> int:
 
 def time_domain_table(rates, kinds, seeds: int, seconds: float, show_folds: bool) -> int:
     """Time-domain and expected a_w of each convention in ``kinds``, per vehicle and rate."""
-    from flexride_ros.solver import build_model
-    from flexride_ros.solver.spectral import spectral_response
-
     print(
         f"a_w (Wk, {OUTPUT}) on ISO 8608 {ROAD_CLASS} at {SPEED_MPS:g} m/s; "
         f"time domain: {seeds} seeds x "
@@ -353,8 +338,7 @@ def time_domain_table(rates, kinds, seeds: int, seconds: float, show_folds: bool
 
 def triangle_gain(f_dt: float) -> float:
     """|response| of the solver's triangle kernel at ``f dt`` (solver/discrete.py)."""
-    from flexride_ros.solver.discrete import TRIANGLE_SHARPENING as a
-
+    a = TRIANGLE_SHARPENING
     return float(np.sinc(f_dt) ** 2 * (1 + 2 * a * (1 - math.cos(2 * math.pi * f_dt))))
 
 

@@ -18,6 +18,8 @@ The result (it did not beat the node): docs/measurements.md.
 
 from __future__ import annotations
 
+import gc
+import multiprocessing as mp
 import os
 import struct
 import sys
@@ -26,7 +28,9 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from bench.node import pin_child_process
 from flexride_ros.cli.checks import OneLineParser
+from flexride_ros.solver.params import params_from_mapping
 
 
 def road_m(k: int, rate_hz: int) -> tuple[float, float]:
@@ -54,20 +58,15 @@ def _stepper_process(
     stop: Any,
 ) -> None:
     """One of the redundant stepping processes (spawned by :func:`run_redundant`)."""
-    import gc
-
-    from bench.node import pin_child_process
-
     pin_child_process(cpu, priority)
     sys.setswitchinterval(0.0005)
     import rclpy
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64, Float64MultiArray
 
-    from flexride_ros.ros import messages as M
+    from flexride_ros.ros import messages
     from flexride_ros.solver.discrete import discretize
     from flexride_ros.solver.model import build_model
-    from flexride_ros.solver.params import params_from_mapping
     from flexride_ros.solver.stepper import Stepper
 
     context = rclpy.Context()
@@ -86,17 +85,17 @@ def _stepper_process(
     names = [nm for nm in dm.output_names if nm.startswith("deflection")]
     sl_defl = [dm.index(nm) for nm in names]
     c_defl, c_acc, c_used = (
-        M.MultiArrayCdr("station", len(sl_defl)),
-        M.MultiArrayCdr("point", 3),
-        M.MultiArrayCdr("point", 4),
+        messages.MultiArrayCdr("station", len(sl_defl)),
+        messages.MultiArrayCdr("point", 3),
+        messages.MultiArrayCdr("point", 4),
     )
     n_dof = st.state.shape[0] // 2
-    c_state = M.JointStateCdr([f"q{j}" for j in range(n_dof)])
+    c_state = messages.JointStateCdr([f"q{j}" for j in range(n_dof)])
     x = np.frombuffer(x_sh, dtype=np.float64)[: st._x.shape[0]]
     late = np.frombuffer(late_sh, dtype=np.int64)
     who = np.frombuffer(who_sh, dtype=np.int8)
     f64 = struct.Struct("<4sd").pack
-    hdr = M.CDR_HEADER
+    hdr = messages.CDR_HEADER
     period = 1_000_000_000 // rate_hz
     delay = int(round(index * backup_delay_s * 1e9))
     mono, sleep = time.monotonic_ns, time.sleep
@@ -160,8 +159,6 @@ def run_redundant(
     """Run the two redundant stepping processes for ``duration_s``; per-step lateness (ns),
     which process did each step, each process's CPU (s, stepping loop only) and the shared
     stepper state at the end (``x``, the leading entries; the rest is zero)."""
-    import multiprocessing as mp
-
     ctx = mp.get_context("spawn")
     n = max(1, int(round(duration_s * rate_hz)))
     cpus = sorted(os.sched_getaffinity(0))

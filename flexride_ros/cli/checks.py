@@ -25,6 +25,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import replace
 from pathlib import Path
 
+from flexride_ros.config.node_params import ConfigError
 from flexride_ros.recording.paths import (
     REPLACE_HINT,
     OutputRefused,
@@ -34,6 +35,7 @@ from flexride_ros.recording.paths import (
 from flexride_ros.solver.checks import ROAD_MAX_ABS_M, ValidationError
 from flexride_ros.solver.limits import check_array, memory_limit_bytes, set_memory_limit_gb
 from flexride_ros.solver.params import MAX_FLEXIBLE_MODES, SOLVER_SPECS, ParamsError
+from flexride_ros.solver.road import RoadConfigError
 from flexride_ros.solver.road_profiles import MAX_ISO_SAMPLES
 from flexride_ros.solver.roadio import RoadFileError, not_a_file_to_read
 from flexride_ros.solver.schema import POSITIVE, Param
@@ -431,8 +433,6 @@ def known_errors() -> tuple[type[BaseException], ...]:
     # lazy: imported when an error is being handled; these modules add ~16 ms (solver.road),
     # ~30 ms (studies.toolkit), ~150 ms (sweep.*, pandas and pyarrow) and ~20 ms
     # (config.node_params) to a command's start-up (measured with -X importtime)
-    from flexride_ros.config.node_params import ConfigError
-    from flexride_ros.solver.road import RoadConfigError
     from flexride_ros.studies.toolkit import StudyError
     from flexride_ros.sweep.execute import SweepRunError
     from flexride_ros.sweep.spec import SpecError

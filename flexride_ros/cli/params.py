@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 from dataclasses import replace
 
+from flexride_ros.config.node_params import node_parameter_names
 from flexride_ros.solver.params import params_from_mapping, params_to_flat
 
 __all__ = ["node_keys", "add_params_args", "load_params_from_args"]
@@ -18,7 +19,6 @@ def node_keys() -> tuple[str, ...]:
     """Node parameter names a params file may also hold (ignored by the solver)."""
     # lazy, as the params files below: ~20 ms of start-up for the commands that read no file
     # (measured with -X importtime)
-    from flexride_ros.config.node_params import node_parameter_names
 
     return tuple(node_parameter_names())
 

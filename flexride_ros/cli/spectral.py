@@ -14,6 +14,8 @@ import json
 
 from flexride_ros.cli.checks import CliError
 from flexride_ros.cli.params import add_params_args, load_params_from_args
+from flexride_ros.solver.comfort import weighting_names
+from flexride_ros.solver.road import ISO8608_GD0
 
 __all__ = ["register", "cmd_spectral"]
 
@@ -22,8 +24,6 @@ def _check(args: argparse.Namespace) -> None:
     """What the option table (:data:`~flexride_ros.cli.checks.OPTION_RULES`) cannot say."""
     # lazy, as in cmd_spectral: ~30 ms of every command's start-up (scipy.signal; measured
     # with -X importtime)
-    from flexride_ros.solver.comfort import weighting_names
-    from flexride_ros.solver.road import ISO8608_GD0
 
     if args.road_class.upper() not in ISO8608_GD0:
         raise CliError(

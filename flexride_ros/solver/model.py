@@ -57,6 +57,8 @@ import scipy.linalg
 from .accuracy import automatic_flexible_modes, warn_if_inaccurate
 from .analytical import beam_frequencies, chordless_basis
 from .beam import ChordlessBasis
+from .chassis import chassis_basis, chassis_matrices, mass_properties
+from .checks import check_model
 from .discrete import DiscreteModel, discretize
 from .fem import fem_chordless_basis
 from .names import names_summary, state_joint_names  # noqa: F401 - state_joint_names: public here too
@@ -433,8 +435,6 @@ def _add_wheels_and_actuators(
 
 def _general_flexible_system(p: RideParams):
     """Body system of the general chassis (FEM modal basis, :mod:`.chassis`)."""
-    from .chassis import chassis_basis, chassis_matrices
-
     basis = chassis_basis(p)
     M, C, K, K_in, C_in = chassis_matrices(p, basis)
     C[2:, 2:] = _structural_damping(M, K, float(p.model.structural_damping))
@@ -447,8 +447,6 @@ def _rigid_system(params: RideParams, x1: float, x2: float) -> tuple[SecondOrder
     v, s = params.vehicle, params.suspension
     L = float(v.length)
     if params.chassis.segmented or params.chassis.lumped:
-        from .chassis import mass_properties
-
         mass, cg, J = mass_properties(params)
     else:
         mass = v.mass
@@ -555,7 +553,6 @@ def build_model(params: RideParams) -> RideModel:
         front_position=x1,
     )
     object.__setattr__(model, "outputs", _output_map(model))
-    from .checks import check_model  # finite, not unstable poles (ValidationError, a ValueError)
 
     check_model(model)
     warn_if_inaccurate(model)  # estimated truncation error vs the tolerances of accuracy.py

@@ -57,7 +57,6 @@ from .iso8608_stream import Iso8608Stream
 from .road_profiles import (
     ISO8608_GD0,
     ISO8608_N0,
-    MAX_ISO_SAMPLES,
     MAX_SETTING,
     MIN_POSITIVE,
     Chirp,
@@ -78,7 +77,6 @@ __all__ = [
     "RoadConfigError",
     "ISO8608_GD0",
     "ISO8608_N0",
-    "MAX_ISO_SAMPLES",
     "iso8608_psd",
     "Profile",
     "SampledProfile",
@@ -570,8 +568,6 @@ def _with_duration(source: TableSource, duration: float | None) -> TableSource:
 
 def _csv_is_profile(path: str) -> bool:
     """True when the CSV header names ``x`` and ``z`` but no ``time`` column."""
-    from . import roadio
-
     if not os.path.isfile(path):
         return False  # read_road_file reports the missing file
     try:

@@ -14,9 +14,16 @@ from typing import Any
 
 import numpy as np
 
+from flexride_ros.solver import analysis
+from flexride_ros.solver.batch import simulate_batch
+from flexride_ros.solver.comfort import comfort_metrics
+from flexride_ros.solver.discrete import discretize
+from flexride_ros.solver.fem import fem_output_map, fem_system
 from flexride_ros.solver.frequencies import natural_frequencies
+from flexride_ros.solver.model import build_model
 from flexride_ros.solver.names import NamedColumns
-from flexride_ros.studies.figures import time_figure
+from flexride_ros.solver.road import HalfSineBump, Iso8608Profile, Sine, SpatialSource, TimeSource
+from flexride_ros.studies.figures import psd_figure, time_figure, welch_psd
 from flexride_ros.studies.support import (
     EXCITATIONS,
     PAPER_MODES,
@@ -66,14 +73,6 @@ def _road_input(
     bump_height,
     bump_length,
 ) -> tuple[np.ndarray, dict[str, Any]]:
-    from flexride_ros.solver.road import (
-        HalfSineBump,
-        Iso8608Profile,
-        Sine,
-        SpatialSource,
-        TimeSource,
-    )
-
     info: dict[str, Any] = {"speed_mps": speed, "rear_delay_s": wheelbase / speed}
     if excitation == "sine":
         src = TimeSource(Sine(amplitude, 2 * np.pi / omega), rear_delay_s=wheelbase / speed)
@@ -95,10 +94,6 @@ def fem_check(params, u: np.ndarray, dt: float, elements: int = 60):
     """Time response of the full FEM beam (same end springs/dampers): ``(names, y)``.
 
     Outputs ``bounce, pitch, deflection_mid`` (:func:`fem.fem_output_map`)."""
-    from flexride_ros.solver.batch import simulate_batch
-    from flexride_ros.solver.discrete import discretize
-    from flexride_ros.solver.fem import fem_output_map, fem_system
-
     sysm = fem_system(params.vehicle, params.suspension, int(elements))
     outm = fem_output_map(params.vehicle, int(elements))
     res = simulate_batch(discretize((sysm, outm), dt), u)
@@ -164,8 +159,6 @@ def _impulse_runs(
     bar: Any,
 ) -> tuple[dict[str, _Run], np.ndarray]:
     """The exact impulse response of each model of ``keys``: ``(runs, t)``."""
-    from flexride_ros.solver import analysis
-
     ys: dict[str, _Run] = {}
     for key in keys:
         if key == "flexible":
@@ -187,8 +180,6 @@ def _impulse_runs(
             r = analysis.impulse_response(m, T, dt, **kw)
             ys[key] = _Run(r.output_names, np.asarray(r.y))
         elif key == "fem":
-            from flexride_ros.solver.fem import fem_output_map, fem_system
-
             sysm = fem_system(params.vehicle, params.suspension, fem_elements)
             om = fem_output_map(params.vehicle, fem_elements)
             r = analysis.impulse_response((sysm, om), T, dt, **kw)
@@ -210,8 +201,6 @@ def _road_runs(
     bar: Any,
 ) -> dict[str, _Run]:
     """The response of each model of ``keys`` to the road rows ``u`` (front, rear)."""
-    from flexride_ros.solver import analysis
-
     ys: dict[str, _Run] = {}
     for key in keys:
         if key == "flexible":
@@ -253,9 +242,6 @@ def _key_numbers(
 ) -> None:
     """Add the peaks, the impulse's jumps and settled peaks, the sine's steady amplitudes,
     the ISO road's comfort metrics and the FEM differences to ``summary``."""
-    from flexride_ros.solver import analysis
-    from flexride_ros.solver.comfort import comfort_metrics
-
     col = partial(_col, ys)
     for key in keys:
         for o in outs:
@@ -305,8 +291,6 @@ def _key_numbers(
 def _compare_models(params, paper: bool, paper_modes: int, fem_elements: int):
     """The models of :func:`compare_study`: the flexible parameters and model, the rigid model,
     the keys of the runs and their legend labels."""
-    from flexride_ros.solver.model import build_model
-
     pflex = flexible_counterpart(params)
     flex = build_model(pflex)
     rig = build_model(rigid_counterpart(params))
@@ -580,8 +564,6 @@ def _psd_columns(t, col, keys, acc, summary, lowest_hz: float) -> dict[str, np.n
     after ``comfort_discard_s`` (the comfort metrics' start-up cut): ``frequency_hz`` and
     ``<model>_<output>_psd`` ((m/s²)²/Hz, (rad/s²)²/Hz). Segments of
     :func:`support.psd_segment_samples`: the lowest natural frequency ``lowest_hz`` resolved."""
-    from flexride_ros.studies.figures import welch_psd
-
     dt = float(t[1] - t[0])
     discard = summary.get("comfort_discard_s", min(1.0, 0.2 * float(t[-1])))
     summary.setdefault("comfort_discard_s", discard)
@@ -605,8 +587,6 @@ def _psd_columns(t, col, keys, acc, summary, lowest_hz: float) -> dict[str, np.n
 
 
 def _psd_plot(cols, keys, labels, acc, summary, excitation, look):
-    from flexride_ros.studies.figures import psd_figure
-
     psds = {
         key: {
             o: cols[f"{key}_{o}_psd"]

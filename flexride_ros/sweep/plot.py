@@ -15,10 +15,11 @@ import numpy as np
 import yaml
 
 from flexride_ros.recording.paths import NewOutput
-from flexride_ros.solver.params import PRESETS
+from flexride_ros.solver.params import PRESETS, SOLVER_KEYS
 from flexride_ros.studies.support import wheels_text
 
 from .metrics import metric_unit
+from .store import read_results
 
 
 def pareto_mask(x: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -107,8 +108,6 @@ def plot_results(results_path, out_png, spec, replace: bool = False) -> Path:
     """Draw the spec's plot (``spec.plot``, default pareto or else a heat map) into ``out_png``,
     a new file (an existing one is refused unless ``replace``:
     :class:`~flexride_ros.recording.paths.NewOutput`)."""
-    from .store import read_results
-
     table = read_results(results_path)
     if table is None or table.num_rows == 0:
         raise ValueError(f"{results_path}: no results to plot")
@@ -218,8 +217,6 @@ def _heatmap(ax, fig, frame, x: str, y: str, metric: str, design: str) -> None:
 
 
 def _key_label(key: str) -> str:
-    from flexride_ros.solver.params import SOLVER_KEYS
-
     unit = {k.name: k.unit for k in SOLVER_KEYS}.get(key, "")
     return f"{key} ({unit})" if unit else key
 

@@ -42,9 +42,9 @@ import numpy as np
 import yaml
 
 from flexride_ros.config.node_params import node_parameter_names
-from flexride_ros.config.params_file import load_params, load_preset
+from flexride_ros.config.params_file import load_params, load_preset, parse_yaml
 from flexride_ros.solver import ParamsError, comfort_metrics, params_from_mapping
-from flexride_ros.solver.params import PRESETS, SOLVER_SPECS, params_to_flat
+from flexride_ros.solver.params import MAX_DEPTH, MAX_KEYS, PRESETS, SOLVER_SPECS, params_to_flat
 
 from .metrics import METRICS, check_metrics
 
@@ -147,8 +147,6 @@ def _lines(
     ``MAX_KEYS`` keys and items (a "billion laughs" file: counted while walking, before anything
     is expanded) and nesting deeper than ``MAX_DEPTH``.
     """
-    from flexride_ros.solver.params import MAX_DEPTH, MAX_KEYS
-
     out = {} if out is None else out
     if len(path) > MAX_DEPTH:
         raise SpecError(
@@ -196,7 +194,6 @@ class _Doc:
 
     def __init__(self, source: str, text: str) -> None:
         self.source = source
-        from flexride_ros.config.params_file import parse_yaml
 
         self.data, root = parse_yaml(text, source, SpecError, spec=True)
         self.lines = _lines(root, source) if root is not None else {}
