@@ -46,7 +46,7 @@ from flexride_ros.solver.frequencies import natural_frequencies as solver_freque
 from flexride_ros.solver.limits import check_disk
 from flexride_ros.solver.model import build_model
 from flexride_ros.solver.params import params_from_mapping, params_to_flat
-from flexride_ros.solver.road import RoadConfigError, TableSource, make_road_source
+from flexride_ros.solver.road import RoadConfigError, TableSource, band_note, make_road_source
 from flexride_ros.solver.roadio import RoadFileError, read_road_file
 from flexride_ros.solver.statespace import export_state_space
 from flexride_ros.solver.streaming import road_steps, simulate_chunked
@@ -277,6 +277,9 @@ def _simulate_source(args: argparse.Namespace, model, dm, run, notes: list[str])
             opts = _road_options(args.road_opt)
             opts.setdefault("wheelbase", model.wheelbase)
             source, t0 = make_road_source(args.road_kind, duration=args.duration, **opts), 0.0
+            why = band_note(source, args.rate)
+            if why is not None:
+                notes.append(f"flexride simulate: note: {why}")
     except RoadConfigError as exc:
         raise CliError(f"{args.road or '--road-opt'}: {exc}") from None
     return source, t0

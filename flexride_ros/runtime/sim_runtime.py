@@ -49,6 +49,7 @@ import numpy as np
 
 from ..config.node_params import ConfigError
 from ..recording.step_messages import CLOCK_RECEIVED
+from ..solver.road import band_note
 from ..solver.stepper import Stepper
 from . import node_tasks, sim_config
 from .actuator_input import ActuatorInput
@@ -115,8 +116,12 @@ class SimRuntime:
         self.dt_ns = int(period_ns) if period_ns.denominator == 1 else period_ns
         self.params, self.model, self.dm = sim_config.build(v, self.dt, warn)
         wheelbase = float(self.model.wheelbase)
+        source = road_source(v, wheelbase)
+        why = band_note(source, self.rate_hz)
+        if why is not None:
+            warn(f"road: {why}")
         self.feed = RoadFeed(
-            road_source(v, wheelbase),
+            source,
             dt=self.dt,
             wheelbase=wheelbase,
             speed=float(v["road.speed"]),

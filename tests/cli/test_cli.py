@@ -218,3 +218,18 @@ def test_simulate_road_chunks_join_exactly():
     names, _, whole = simulate_road(params, t, u, 1000.0)
     _, _, chunked = simulate_road(params, t, u, 1000.0, chunk=333)
     np.testing.assert_allclose(chunked, whole, rtol=0, atol=1e-12 * np.abs(whole).max())
+
+
+def test_simulate_says_when_the_rate_cannot_carry_the_generated_road(tmp_path):
+    from support import run_cli
+
+    args = ["simulate", "--preset", "paper", "--road-kind", "iso8608", "--duration", "0.5"]
+    rc, _, err = run_cli(
+        *args, "--road-opt", "speed=40", "--rate", "500", "--out", "a.csv", cwd=tmp_path
+    )
+    assert rc == 0, err
+    assert "400 Hz" in err and "raise the rate above 800 Hz" in err, err
+    rc, _, err = run_cli(
+        *args, "--road-opt", "speed=40", "--rate", "1000", "--out", "b.csv", cwd=tmp_path
+    )
+    assert rc == 0 and "Nyquist" not in err, err
