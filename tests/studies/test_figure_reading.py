@@ -20,7 +20,8 @@ from flexride_ros.solver.model import build_model
 from flexride_ros.solver.params import Wheel, Wheels
 from flexride_ros.solver.roadio import read_table
 from flexride_ros.studies.support import pyplot
-from flexride_ros.studies.toolkit import compare_study, frf_study
+from flexride_ros.studies.compare import compare_study
+from flexride_ros.studies.toolkit import frf_study
 
 pytestmark = pytest.mark.filterwarnings("ignore:model.basis = :RuntimeWarning")
 TIME_KINDS = ("time", "paper", "road")
