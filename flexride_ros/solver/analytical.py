@@ -23,7 +23,7 @@ Numerics
   0.05 above: the two rigid-like roots are at least a factor 3^(1/4) apart, the
   bending roots ~pi apart), cross-checked against a coarse Hermite FEM (whose
   frequencies are upper bounds); missing roots trigger a local dense re-scan.
-  ``brentq`` refines each root to machine precision.
+  Every bracket is refined at once (vectorized Illinois regula falsi) to machine precision.
 
 Mode normalization: ``rho A int_0^L W^2 dx = m`` (i.e. the mean of ``W^2`` over
 the beam is 1, ``W`` dimensionless) with the sign chosen so that ``W(0) > 0``
@@ -35,9 +35,9 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass
+from typing import Sequence
 
 import numpy as np
-from scipy.optimize import brentq
 
 from .beam import (
     MAX_MODES,
@@ -80,35 +80,46 @@ def _basis(lam: float, a: float, xi: np.ndarray, deriv: int) -> np.ndarray:
     return lam**deriv * np.stack([trig[0], trig[1], sign0 * e0, e1], axis=-1)
 
 
-def _boundary_matrix(lam: float, beta1: float, beta2: float, end: str) -> np.ndarray:
-    """Row-scaled 4x4 boundary matrix ``D(lam)``; ``det D = 0`` at the eigenvalues.
+def _boundary_matrices(lams, beta1: float, beta2: float, end: str) -> np.ndarray:
+    """Row-scaled 4x4 boundary matrices ``D(lam)``, shape (len(lams), 4, 4); ``det D = 0`` at
+    the eigenvalues.
 
     end = "spring": whole beam, spring ``beta2`` at xi = 1.
     end = "sym" / "anti": half beam [0, 1/2], symmetric (W' = W''' = 0) or
     antisymmetric (W = W'' = 0) conditions at mid-span.
+
+    The rows are the conditions on the basis functions of :func:`_basis`, each derivative
+    divided by its power of ``lam`` (every entry O(1)), for all ``lams`` at once.
     """
+    lam = np.atleast_1d(np.asarray(lams, dtype=float))
     a = 1.0 if end == "spring" else 0.5
-    x0 = np.array([0.0])
-    xa = np.array([a])
-    l3 = lam**3
+    one, zero = np.ones_like(lam), np.zeros_like(lam)
+    ea = np.exp(-lam * a)  # the exponential that has decayed across the segment
+    ca, sa = np.cos(lam * a), np.sin(lam * a)
+    b1 = beta1 / lam**3
     rows = [
-        _basis(lam, a, x0, 2)[0] / lam**2,  # W''(0) = 0
-        _basis(lam, a, x0, 3)[0] / l3
-        + beta1 / l3 * _basis(lam, a, x0, 0)[0],  # W'''(0) + beta1 W(0) = 0
+        (-one, zero, one, ea),  # W''(0) = 0
+        (b1, -one, b1 - 1.0, (1.0 + b1) * ea),  # W'''(0) + beta1 W(0) = 0
     ]
     if end == "spring":
-        rows.append(_basis(lam, a, xa, 2)[0] / lam**2)  # W''(1) = 0
-        rows.append(_basis(lam, a, xa, 3)[0] / l3 - beta2 / l3 * _basis(lam, a, xa, 0)[0])
+        b2 = beta2 / lam**3
+        rows.append((-ca, -sa, ea, one))  # W''(1) = 0
+        rows.append((sa - b2 * ca, -ca - b2 * sa, -(1.0 + b2) * ea, one - b2))  # W''' - b2 W
     elif end == "sym":
-        rows.append(_basis(lam, a, xa, 1)[0] / lam)
-        rows.append(_basis(lam, a, xa, 3)[0] / l3)
+        rows.append((-sa, ca, -ea, one))  # W'(1/2) = 0
+        rows.append((sa, -ca, -ea, one))  # W'''(1/2) = 0
     elif end == "anti":
-        rows.append(_basis(lam, a, xa, 0)[0])
-        rows.append(_basis(lam, a, xa, 2)[0] / lam**2)
+        rows.append((ca, sa, ea, one))  # W(1/2) = 0
+        rows.append((-ca, -sa, ea, one))  # W''(1/2) = 0
     else:  # pragma: no cover - internal
         raise ValueError(f"unknown end condition {end!r}")
-    D = np.array(rows)
-    return D / np.max(np.abs(D), axis=1, keepdims=True)
+    D = np.stack([np.stack(r, axis=-1) for r in rows], axis=1)
+    return D / np.max(np.abs(D), axis=2, keepdims=True)
+
+
+def _boundary_matrix(lam: float, beta1: float, beta2: float, end: str) -> np.ndarray:
+    """Row-scaled 4x4 boundary matrix ``D(lam)`` of :func:`_boundary_matrices`."""
+    return _boundary_matrices([lam], beta1, beta2, end)[0]
 
 
 def characteristic_determinant(
@@ -120,6 +131,11 @@ def characteristic_determinant(
     eigenvalues; continuous in ``lam`` with a sign change at every simple root.
     """
     return float(np.linalg.det(_boundary_matrix(lam, beta1, beta2, end)))
+
+
+def _determinants(lams, beta1: float, beta2: float, end: str) -> np.ndarray:
+    """:func:`characteristic_determinant` at every ``lam`` of an array, in one batched call."""
+    return np.linalg.det(_boundary_matrices(lams, beta1, beta2, end))
 
 
 # ---------------------------------------------------------------------------
@@ -143,18 +159,60 @@ def _scan_grid(lo: float, hi: float, rel: float = 0.01, absolute: float = 0.05) 
     return g
 
 
+#: a refined root's bracket is at most 2 (XTOL_REL lam + RTOL lam) wide
+XTOL_REL = 1e-15
+RTOL = 4 * np.finfo(float).eps
+
+
+def _refine(f, a: np.ndarray, b: np.ndarray, fa: np.ndarray, fb: np.ndarray) -> np.ndarray:
+    """Roots of the vectorized ``f`` in the brackets ``[a, b]`` (``fa fb < 0``), all at once.
+
+    Illinois regula falsi (the value at the end kept twice in a row is halved), with a
+    bisection on every other step whose bracket has not halved since the last check; a
+    bracket ends narrower than ``2 (XTOL_REL + RTOL) lam``.
+    """
+    a, b, fa, fb = (np.array(v, dtype=float) for v in (a, b, fa, fb))
+    x = 0.5 * (a + b)
+    last = np.zeros(a.size, dtype=int)  # the end replaced on the last step: -1 a, +1 b
+    check = b - a  # bracket width at the last check
+    done = np.zeros(a.size, dtype=bool)
+    for it in range(400):
+        done |= (b - a) <= 2.0 * (XTOL_REL + RTOL) * np.abs(x)
+        if done.all():
+            break
+        i = np.flatnonzero(~done)
+        ai, bi, fai, fbi = a[i], b[i], fa[i], fb[i]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            c = (ai * fbi - bi * fai) / (fbi - fai)
+        slow = (it % 2 == 1) & (bi - ai > 0.5 * check[i])
+        bisect = ~((c > ai) & (c < bi)) | slow
+        c = np.where(bisect, 0.5 * (ai + bi), c)
+        if it % 2 == 1:
+            check[i] = bi - ai
+        fc = f(c)
+        on_a = np.sign(fc) == np.sign(fai)  # the root lies in [c, b]: c replaces a
+        a[i] = np.where(on_a, c, ai)
+        b[i] = np.where(on_a, bi, c)
+        fa[i] = np.where(on_a, fc, np.where(last[i] == 1, 0.5 * fai, fai))
+        fb[i] = np.where(on_a, np.where(last[i] == -1, 0.5 * fbi, fbi), fc)
+        last[i] = np.where(on_a, -1, 1)
+        x[i] = c
+        hit = i[fc == 0.0]
+        a[hit] = b[hit] = x[hit]
+        done[hit] = True
+    return x
+
+
 def _roots_in(grid: np.ndarray, f) -> list[float]:
-    vals = np.array([f(x) for x in grid])
-    roots = []
-    for i in range(len(grid) - 1):
-        a, b, fa, fb = grid[i], grid[i + 1], vals[i], vals[i + 1]
-        if fa == 0.0:
-            roots.append(a)
-        elif fa * fb < 0.0:
-            roots.append(
-                brentq(f, a, b, xtol=1e-15 * b, rtol=4 * np.finfo(float).eps, maxiter=200)
-            )
-    return roots
+    """Roots of the vectorized ``f`` on ``grid`` (ascending): grid points where it is 0, and
+    one in every interval where it changes sign (:func:`_refine`)."""
+    vals = f(grid)
+    fa, fb = vals[:-1], vals[1:]
+    change = np.flatnonzero(fa * fb < 0.0)
+    roots = list(grid[:-1][fa == 0.0])
+    if change.size:
+        roots += list(_refine(f, grid[change], grid[change + 1], fa[change], fb[change]))
+    return sorted(float(r) for r in roots)
 
 
 def _fem_lambdas(m: float, L: float, EI: float, k1: float, k2: float, count: int) -> np.ndarray:
@@ -175,14 +233,14 @@ def _lambdas(
     ends = ("sym", "anti") if k1 == k2 else ("spring",)
     found: list[tuple[float, str]] = []
     for end in ends:
-        f = functools.partial(_det_of, beta1=b1, beta2=b2, end=end)
+        f = functools.partial(_determinants, beta1=b1, beta2=b2, end=end)
         found += [(r, end) for r in _roots_in(_scan_grid(lo, hi), f)]
     found.sort()
     # Cross-check with the FEM: every FEM value has an exact root at or just below it.
     for lf in lam_fem[:count]:
         if not any(lf * (1 - 1e-2) <= r <= lf * (1 + 1e-9) for r, _ in found):
             for end in ends:
-                f = functools.partial(_det_of, beta1=b1, beta2=b2, end=end)
+                f = functools.partial(_determinants, beta1=b1, beta2=b2, end=end)
                 new = _roots_in(np.linspace(lf * (1 - 1e-2), lf * (1 + 1e-9), 4001), f)
                 found += [(r, end) for r in new if all(abs(r - q) > 1e-12 * r for q, _ in found)]
             found.sort()
@@ -197,10 +255,6 @@ def _lambdas(
             f"analytical roots {lams} disagree with the FEM estimate {lam_fem[:count]}"
         )
     return found[:count]
-
-
-def _det_of(lam: float, beta1: float, beta2: float, end: str) -> float:
-    return characteristic_determinant(lam, beta1, beta2, end)
 
 
 # ---------------------------------------------------------------------------
@@ -252,20 +306,76 @@ class BeamMode:
         return self._eval(x, 0) - self.chord(x)
 
 
-def _make_mode(lam: float, end: str, b1: float, b2: float, L: float, omega: float) -> BeamMode:
-    D = _boundary_matrix(lam, b1, b2, end)
-    _, _, vt = np.linalg.svd(D)
-    coeffs = vt[-1]
-    parity = {"spring": 0, "sym": 1, "anti": -1}[end]
-    mode = BeamMode(omega, lam, L, tuple(coeffs), parity)
-    x, wt = gauss_legendre(0.0, L, panels=int(np.ceil(lam / 3)) + 2)
-    mean_sq = np.sum(wt * mode.w(x) ** 2) / L
-    scale = 1.0 / np.sqrt(mean_sq)
-    ends = mode.w(np.array([0.0]))[0], mode.w(np.array([0.0]), 1)[0] * L
-    ref = ends[0] if abs(ends[0]) * scale > 1e-8 else ends[1]
-    if ref < 0:
-        scale = -scale
-    return BeamMode(omega, lam, L, tuple(coeffs * scale), parity)
+def _modes_values(modes: Sequence[BeamMode], x, deriv: int = 0) -> np.ndarray:
+    """``d^deriv W_j / dx^deriv`` of every mode at every ``x`` (m): (len(x), len(modes)), one
+    vectorized evaluation (the same values as :meth:`BeamMode.w`)."""
+    if not modes:
+        return np.zeros((np.size(x), 0))
+    L = modes[0].length
+    xi = np.atleast_1d(np.asarray(x, dtype=float))[:, None] / L
+    lam = np.array([md.lam for md in modes])
+    parity = np.array([md.parity for md in modes])
+    c = np.array([md.coeffs for md in modes])  # (nm, 4)
+    half = parity != 0
+    a = np.where(half, 0.5, 1.0)
+    left = xi <= 0.5
+    xr = np.where(half & ~left, 1.0 - xi, xi)  # rear half reflected onto the front half
+    cs, sn = np.cos(lam * xr), np.sin(lam * xr)
+    e0, e1 = np.exp(-lam * xr), np.exp(-lam * (a - xr))
+    trig = [(cs, sn), (-sn, cs), (-cs, -sn), (sn, -cs)][deriv % 4]
+    sign0 = -1.0 if deriv % 2 else 1.0
+    val = lam**deriv * (
+        c[:, 0] * trig[0] + c[:, 1] * trig[1] + c[:, 2] * sign0 * e0 + c[:, 3] * e1
+    )
+    mirror = parity * (-1.0) ** deriv
+    val = np.where(half & ~left, mirror * val, val)
+    return L**-deriv * val
+
+
+def _modes_chordless(modes: Sequence[BeamMode], x) -> np.ndarray:
+    """Chordless shapes ``V_j(x)`` of every mode (:meth:`BeamMode.v`): (len(x), len(modes))."""
+    if not modes:
+        return np.zeros((np.size(x), 0))
+    L = modes[0].length
+    x = np.atleast_1d(np.asarray(x, dtype=float))
+    ends = _modes_values(modes, np.array([0.0, L]))
+    return _modes_values(modes, x) - (ends[0] + (ends[1] - ends[0]) * x[:, None] / L)
+
+
+def _make_modes(roots, b1: float, b2: float, L: float, c: float) -> tuple[BeamMode, ...]:
+    """The modes of eigenvalues ``roots`` ((lam, end) pairs), ``omega = c lam^2``, normalized
+    (:class:`BeamMode`; the mean square on one composite Gauss-Legendre grid fine enough for
+    the highest of them)."""
+    if not roots:
+        return ()
+    parities = {"spring": 0, "sym": 1, "anti": -1}
+    raw = []
+    for end in dict.fromkeys(e for _, e in roots):
+        lams = np.array([lam for lam, e in roots if e == end])
+        vt = np.linalg.svd(_boundary_matrices(lams, b1, b2, end))[2]
+        raw += [(lam, end, vt[i, -1]) for i, lam in enumerate(lams)]
+    raw.sort(key=lambda r: r[0])
+    modes = [BeamMode(c * lam**2, lam, L, tuple(v), parities[end]) for lam, end, v in raw]
+    x, wt = gauss_legendre(0.0, L, panels=int(np.ceil(raw[-1][0] / 3)) + 2)
+    scale = 1.0 / np.sqrt(wt @ _modes_values(modes, x) ** 2 / L)
+    w0 = _modes_values(modes, np.array([0.0]))[0]
+    slope0 = _modes_values(modes, np.array([0.0]), 1)[0] * L
+    ref = np.where(np.abs(w0) * scale > 1e-8, w0, slope0)
+    scale = np.where(ref < 0, -scale, scale)
+    return tuple(
+        BeamMode(md.omega, md.lam, L, tuple(np.asarray(md.coeffs) * s), md.parity)
+        for md, s in zip(modes, scale)
+    )
+
+
+#: the root search finds at least this many eigenvalues: the automatic mode count's probe
+#: (16 bending modes) and every smaller model of the same beam then share one search
+SEARCH_MIN_COUNT = 18
+
+
+@functools.lru_cache(maxsize=64)
+def _searched(m: float, L: float, EI: float, k1: float, k2: float, count: int):
+    return tuple(_lambdas(m, L, EI, k1, k2, count))
 
 
 @functools.lru_cache(maxsize=64)
@@ -274,17 +384,16 @@ def _modes_cached(
 ) -> tuple[BeamMode, ...]:
     b1, b2 = k1 * L**3 / EI, k2 * L**3 / EI
     c = np.sqrt(EI / (m / L)) / L**2  # omega = c lam^2
-    return tuple(
-        _make_mode(lam, end, b1, b2, L, c * lam**2)
-        for lam, end in _lambdas(m, L, EI, k1, k2, count)
-    )
+    roots = _searched(m, L, EI, k1, k2, max(count, SEARCH_MIN_COUNT))[:count]
+    return _make_modes(roots, b1, b2, L, c)
 
 
 def mode_shapes(vehicle: Vehicle, suspension: Suspension, count: int) -> tuple[BeamMode, ...]:
     """The first ``count`` free modes (ascending frequency), see :class:`BeamMode`.
 
     Modes 1-2 are the rigid-like (bounce/pitch) ones, 3.. are bending modes.
-    Results are cached on (m, L, E I, k1, k2, count).
+    Results are cached on (m, L, E I, k1, k2, count); every count up to
+    :data:`SEARCH_MIN_COUNT` takes the first roots of one search of that many.
     """
     return _modes_cached(*beam_key(vehicle, suspension), check_count(count))
 
@@ -318,13 +427,12 @@ def _chordless_cached(m, L, EI, k1, k2, n, augmented=False) -> ChordlessBasis:
     # frequencies stay exact to ~1e-11 on the study's vehicles; with springs of ~1 N/m the
     # residual is tiny and they drift to ~1e-6 at 20-38 modes).
     T = np.eye(len(modes))
+    V = _modes_chordless(modes, x)
     if augmented:
-        T = augmenting_transform(
-            np.sqrt(wt)[:, None] * np.stack([md.v(x) for md in modes], axis=1)
-        )
+        T = augmenting_transform(np.sqrt(wt)[:, None] * V)
         T[:, :2] *= np.sqrt(L)  # unit r.m.s. over the beam, like the bending shapes
-    V = np.stack([md.v(x) for md in modes], axis=1) @ T
-    Vdd = np.stack([md.w_dd(x) for md in modes], axis=1) @ T
+    V = V @ T
+    Vdd = _modes_values(modes, x, 2) @ T
     arrays = dict(
         int_v=wt @ V,
         int_xv=(wt * x) @ V,
@@ -336,7 +444,7 @@ def _chordless_cached(m, L, EI, k1, k2, n, augmented=False) -> ChordlessBasis:
         a.setflags(write=False)
 
     def shapes(xq: np.ndarray) -> np.ndarray:
-        return np.stack([md.v(xq) for md in modes], axis=1) @ T
+        return _modes_chordless(modes, xq) @ T
 
     return ChordlessBasis(
         length=L,

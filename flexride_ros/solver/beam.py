@@ -11,6 +11,7 @@ Hermite DOF order: ``[w_0, r_0, w_1, r_1, ..., w_N, r_N]`` with nodal displaceme
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -101,11 +102,19 @@ def beam_key(vehicle: Vehicle, suspension: Suspension) -> tuple[float, float, fl
 # quadrature
 
 
+@functools.lru_cache(maxsize=8)
+def _leggauss(order: int) -> tuple[np.ndarray, np.ndarray]:
+    t, w = np.polynomial.legendre.leggauss(order)
+    t.setflags(write=False)
+    w.setflags(write=False)
+    return t, w
+
+
 def gauss_legendre(
     a: float, b: float, panels: int, order: int = 20
 ) -> tuple[np.ndarray, np.ndarray]:
     """Composite Gauss-Legendre nodes and weights on [a, b] (``panels`` equal panels)."""
-    t, w = np.polynomial.legendre.leggauss(order)
+    t, w = _leggauss(int(order))
     edges = np.linspace(a, b, panels + 1)
     half = 0.5 * np.diff(edges)
     mid = 0.5 * (edges[1:] + edges[:-1])
