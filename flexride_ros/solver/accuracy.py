@@ -27,9 +27,12 @@ from __future__ import annotations
 import contextlib
 import contextvars
 import dataclasses
+import functools
 import warnings
 
 import numpy as np
+
+from .system import OutputMap
 
 __all__ = [
     "TOLERANCES",
@@ -76,9 +79,9 @@ def _free_free(j: np.ndarray):
     return lam, np.where(low, direct, np.cos(h) - np.sin(h))
 
 
-def _transition(a0: float, a1: float) -> tuple[np.ndarray, np.ndarray]:
-    """``(expm(A DT_S), A)`` for ``A = [[0, 1], [-a0, -a1]]``: ``expm(A dt) = c0 I + c1 A``
-    (Cayley-Hamilton).
+def _transitions(a0: np.ndarray, a1: np.ndarray) -> np.ndarray:
+    """``expm(A DT_S)`` (n, 2, 2) for ``A = [[0, 1], [-a0, -a1]]`` (arrays of n oscillators):
+    ``expm(A dt) = c0 I + c1 A`` (Cayley-Hamilton).
 
     Eigenvalues ``lam +- r/2`` (``lam = -a1/2``, ``r = sqrt(a1^2 - 4 a0)``):
     ``c1 = (e1 - e2) / r``, ``c0 = (l1 e2 - l2 e1) / r``; near critical damping
@@ -86,55 +89,69 @@ def _transition(a0: float, a1: float) -> tuple[np.ndarray, np.ndarray]:
     ``c1 = e^{lam dt} dt sinh(x)/x``, ``c0 = e^{lam dt} (cosh x - lam dt sinh(x)/x)``,
     ``x = r dt / 2``, by series.
     """
-    r = np.sqrt(complex(a1 * a1 - 4.0 * a0))
-    A = np.array([[0.0, 1.0], [-a0, -a1]])
-    if abs(r) * DT_S >= 1e-3:
-        l1, l2 = (-a1 + r) / 2, (-a1 - r) / 2
-        e1, e2 = np.exp(l1 * DT_S), np.exp(l2 * DT_S)
-        c1 = (e1 - e2) / (l1 - l2)
-        c0 = (l1 * e2 - l2 * e1) / (l1 - l2)
-    else:
-        lam, x2 = -a1 / 2, (r * DT_S / 2) ** 2
-        shc, ch = 1 + x2 / 6 + x2 * x2 / 120, 1 + x2 / 2 + x2 * x2 / 24
-        e = np.exp(lam * DT_S)
-        c1, c0 = e * DT_S * shc, e * (ch - lam * DT_S * shc)
-    return np.real(c0 * np.eye(2) + c1 * A), A
+    a0, a1 = np.asarray(a0, dtype=float), np.asarray(a1, dtype=float)
+    r = np.sqrt((a1 * a1 - 4.0 * a0).astype(complex))
+    near = np.abs(r) * DT_S < 1e-3
+    rs = np.where(near, 1.0, r)  # the exact branch is not used there
+    l1, l2 = (-a1 + rs) / 2, (-a1 - rs) / 2
+    e1, e2 = np.exp(l1 * DT_S), np.exp(l2 * DT_S)
+    c1 = (e1 - e2) / (l1 - l2)
+    c0 = (l1 * e2 - l2 * e1) / (l1 - l2)
+    lam, x2 = -a1 / 2, (r * DT_S / 2) ** 2
+    shc, ch = 1 + x2 / 6 + x2 * x2 / 120, 1 + x2 / 2 + x2 * x2 / 24
+    e = np.exp(lam * DT_S)
+    c1 = np.real(np.where(near, e * DT_S * shc, c1))
+    c0 = np.real(np.where(near, e * (ch - lam * DT_S * shc), c0))
+    Ad = np.empty(a0.shape + (2, 2))
+    Ad[..., 0, 0], Ad[..., 0, 1] = c0, c1
+    Ad[..., 1, 0], Ad[..., 1, 1] = -a0 * c1, c0 - a1 * c1
+    return Ad
+
+
+def _filter_coefficients(a0, a1, gain: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Exact discretizations (step DT_S) of ``x'' + a1 x' + a0 x = gain f`` for arrays of n
+    oscillators, as lfilter coefficients ``(b_zoh, b_foh, a)``, each (n, 3).
+
+    Zero-order hold: ``Bd = A^-1 (Ad - I) B``;
+    ``H(z) = ((z - Ad11) Bd0 + Ad01 Bd1) / (z^2 - tr Ad z + det Ad)``.
+    First-order hold (``x(t_k)`` from the samples ``f_0 .. f_k`` of a force linear between
+    them): ``x_{k+1} = Ad x_k + G0 f_k + G1 f_{k+1}`` with ``Z = A^-1 (Ad - I) B`` (the ZOH
+    input), ``J = int_0^dt s e^{As} ds B = A^-1 (dt Ad B - Z)``, ``G1 = Z - J / dt``,
+    ``G0 = Z - G1``; first row of ``(z I - Ad)^-1 (G0 + z G1)``
+    (tests/solver/test_accuracy_estimate.py: the same as the exponential of the augmented FOH
+    matrix to 2e-11). ``A^-1 y = [-(y1 + a1 y0) / a0, y0]``.
+    """
+    a0, a1 = np.atleast_1d(np.asarray(a0, dtype=float)), np.atleast_1d(np.asarray(a1, dtype=float))
+    Ad = _transitions(a0, a1)
+    d00, d01, d10, d11 = Ad[:, 0, 0], Ad[:, 0, 1], Ad[:, 1, 0], Ad[:, 1, 1]
+
+    def a_inv(y0, y1):
+        return -(y1 + a1 * y0) / a0, y0
+
+    Z0, Z1 = a_inv(gain * d01, gain * (d11 - 1.0))
+    J0, J1 = a_inv(DT_S * gain * d01 - Z0, DT_S * gain * d11 - Z1)
+    G10, G11 = Z0 - J0 / DT_S, Z1 - J1 / DT_S
+    G00, G01 = Z0 - G10, Z1 - G11
+    zero = np.zeros_like(a0)
+    b_zoh = np.stack([zero, Z0, d01 * Z1 - d11 * Z0], axis=1)
+    b_foh = np.stack([G10, G00 - d11 * G10 + d01 * G11, d01 * G01 - d11 * G00], axis=1)
+    a = np.stack([np.ones_like(a0), -(d00 + d11), d00 * d11 - d01 * d10], axis=1)
+    return b_zoh, b_foh, a
 
 
 def _zoh_filter(a0: float, a1: float, gain: float) -> tuple[np.ndarray, np.ndarray]:
     """Exact zero-order-hold discretization (step DT_S) of ``x'' + a1 x' + a0 x = gain f``, as
-    lfilter (b, a).
-
-    ``Bd = A^-1 (Ad - I) B``; ``H(z) = ((z - Ad11) Bd0 + Ad01 Bd1) / (z^2 - tr Ad z + det Ad)``.
-    """
-    Ad, A = _transition(a0, a1)
-    Bd = np.linalg.solve(A, (Ad - np.eye(2)) @ np.array([0.0, gain]))
-    b = np.array([0.0, Bd[0], Ad[0, 1] * Bd[1] - Ad[1, 1] * Bd[0]])
-    a = np.array([1.0, -np.trace(Ad), np.linalg.det(Ad)])
-    return b, a
+    lfilter (b, a) (:func:`_filter_coefficients`)."""
+    b, _, a = _filter_coefficients(a0, a1, gain)
+    return b[0], a[0]
 
 
 def _foh_filter(a0: float, a1: float, gain: float) -> tuple[np.ndarray, np.ndarray]:
     """Exact first-order-hold discretization (step DT_S) of ``x'' + a1 x' + a0 x = gain f``, as
-    lfilter (b, a): ``x(t_k)`` from the samples ``f_0 .. f_k`` of a force linear between them.
-
-    ``x_{k+1} = Ad x_k + G0 f_k + G1 f_{k+1}`` with ``Z = A^-1 (Ad - I) B`` (the ZOH input),
-    ``J = int_0^dt s e^{As} ds B = A^-1 (dt Ad B - Z)``, ``G1 = Z - J / dt``,
-    ``G0 = Z - G1``; first row of ``(z I - Ad)^-1 (G0 + z G1)``
-    (tests/solver/test_accuracy_estimate.py: the same as the exponential of the augmented FOH
-    matrix to 2e-11).
-    """
-    Ad, A = _transition(a0, a1)
-    B = np.array([0.0, gain])
-    Z = np.linalg.solve(A, (Ad - np.eye(2)) @ B)
-    J = np.linalg.solve(A, DT_S * Ad @ B - Z)
-    G1 = Z - J / DT_S
-    G0 = Z - G1
-    b = np.array(
-        [G1[0], G0[0] - Ad[1, 1] * G1[0] + Ad[0, 1] * G1[1], Ad[0, 1] * G0[1] - Ad[1, 1] * G0[0]]
-    )
-    a = np.array([1.0, -np.trace(Ad), np.linalg.det(Ad)])
-    return b, a
+    lfilter (b, a): ``x(t_k)`` from the samples ``f_0 .. f_k`` of a force linear between them
+    (:func:`_filter_coefficients`)."""
+    _, b, a = _filter_coefficients(a0, a1, gain)
+    return b[0], a[0]
 
 
 def _road(spec: dict, wheelbase: float) -> np.ndarray:
@@ -146,6 +163,119 @@ def _road(spec: dict, wheelbase: float) -> np.ndarray:
     src = make_road_source(kind, wheelbase=wheelbase, **spec)
     t = np.arange(int(round(seconds / DT_S)) + 1) * DT_S
     return np.column_stack(src.sample(t))
+
+
+@functools.lru_cache(maxsize=16)
+def _roads(wheelbase: float) -> tuple[np.ndarray, ...]:
+    """The road inputs of :data:`ROADS` for ``wheelbase`` (read-only, kept: every estimate of
+    a vehicle with that wheelbase drives the same two roads)."""
+    roads = tuple(_road(spec, wheelbase) for spec in ROADS)
+    for u in roads:
+        u.setflags(write=False)
+    return roads
+
+
+@dataclasses.dataclass(frozen=True)
+class _Drive:
+    """A model's suspension forces on the body over the roads of :data:`ROADS`.
+
+    Per road: ``jump`` (T, 2), the damper's road-velocity term ``c u'`` at a corner without a
+    wheel (constant over each step under the FOH road), ``cont`` (T, 2) the rest (continuous in
+    time), and ``ref`` (3,) the L2 norms of the model's bounce, pitch and deflection_mid."""
+
+    jump: tuple[np.ndarray, ...]
+    cont: tuple[np.ndarray, ...]
+    ref: tuple[np.ndarray, ...]
+
+
+def _drive(p, model) -> _Drive:
+    from .batch import simulate_batch
+    from .discrete import discretize
+
+    s = p.suspension
+    names = _NAMES + ("susp_force_front", "susp_force_rear")
+    rows = [model.outputs.index(n) for n in names]
+    om = model.outputs
+    units = tuple(om.units[i] for i in rows)
+    sub = OutputMap(names, om.Cq[rows], om.Cv[rows], om.Ca[rows], om.Du[rows], om.Ddu[rows], units)
+    dm = discretize(model.system, sub, DT_S)  # the five outputs only
+    # damper road-velocity coefficient of each corner whose damper stands on the road (no wheel)
+    c_road = np.array(
+        [0.0 if getattr(p.wheels, c).present else getattr(s, c).damping for c in ("front", "rear")]
+    )
+    jump, cont, ref = [], [], []
+    for u in _roads(float(model.wheelbase)):
+        if dm.n_inputs > 2:  # actuator forces held at zero
+            u = np.hstack([u, np.zeros((len(u), dm.n_inputs - 2))])
+        y = simulate_batch(dm, u, names=names, method="blocked").outputs
+        F = y[:, 3:5] - y[0, 3:5]
+        F_jump = np.zeros_like(F)  # c u' on step (t_{k-1}, t_k], constant under FOH
+        F_jump[1:] = np.diff(u[:, :2], axis=0) / DT_S * c_road
+        jump.append(F_jump)
+        cont.append(F - F_jump)  # continuous in time
+        ref.append(np.linalg.norm(y[:, :3], axis=0))
+    return _Drive(tuple(jump), tuple(cont), tuple(ref))
+
+
+def _mode_constants(p, j: np.ndarray):
+    """``(w0, w1, coef, a0, a1, k_static)`` of the free-free modes ``j`` (module docstring):
+    end values, contributions (modes, 3) to bounce, pitch, deflection_mid per unit amplitude,
+    the oscillator ``eta'' + a1 eta' + a0 eta = f / m`` and its static stiffness."""
+    v, s = p.vehicle, p.suspension
+    m, L, EI = float(v.mass), float(v.length), float(v.bending_stiffness)
+    lam, w_half = _free_free(np.asarray(j, dtype=float))
+    w0, w1 = 2.0 * np.ones_like(lam), np.where(np.asarray(j) % 2 == 1, 2.0, -2.0)
+    omega = np.sqrt(EI / (m / L)) * (lam / L) ** 2
+    c_mode = s.front.damping * w0**2 + s.rear.damping * w1**2
+    k_mode = s.front.stiffness * w0**2 + s.rear.stiffness * w1**2
+    coef = np.column_stack([(w0 + w1) / 2, (w1 - w0) / L, w_half - (w0 + w1) / 2])  # (modes, 3)
+    return w0, w1, coef, omega**2 + k_mode / m, c_mode / m, m * omega**2 + k_mode
+
+
+def _etas(p, drive: _Drive, j: np.ndarray) -> list[np.ndarray]:
+    """Per road, ``E`` (T, len(j)): the amplitude of every free-free mode ``j`` driven by the
+    forces of ``drive`` (ZOH of the jump part, FOH of the continuous part); with the augmented
+    basis without its quasi-static part (the chordless rigid-like shapes already carry it).
+
+    A mode's force is ``w0 F_front + w1 F_rear`` with ``w0 = 2``, ``w1 = +-2`` (odd / even
+    mode): two signals per part, filtered for both roads in one ``lfilter`` call each.
+    """
+    import scipy.signal  # deferred: importing scipy.signal takes ~0.6 s
+
+    w0, w1, _, a0, a1, k_static = _mode_constants(p, j)
+    b_zoh, b_foh, a = _filter_coefficients(a0, a1, 1.0 / float(p.vehicle.mass))
+    lengths = [len(f) for f in drive.cont]
+    T = max(lengths)
+    quasi_static_done = p.model.basis == "augmented"
+    inputs = {}
+    for sign in (2.0, -2.0):  # w1 of odd / even modes
+        cont, jump, shifted = (np.zeros((len(lengths), T)) for _ in range(3))
+        for r, n in enumerate(lengths):
+            fj = 2.0 * drive.jump[r][:, 0] + sign * drive.jump[r][:, 1]
+            cont[r, :n] = 2.0 * drive.cont[r][:, 0] + sign * drive.cont[r][:, 1]
+            jump[r, :n] = fj
+            shifted[r, :n] = np.r_[fj[1:], fj[-1:]]  # the jump over (t_{k-1}, t_k] drives k-1
+        inputs[sign] = (cont, shifted, (cont + jump) if quasi_static_done else None)
+    out = [np.empty((n, len(j))) for n in lengths]
+    for i in range(len(j)):
+        cont, shifted, static = inputs[w1[i]]
+        eta = scipy.signal.lfilter(b_zoh[i], a[i], shifted, axis=-1)
+        eta += scipy.signal.lfilter(b_foh[i], a[i], cont, axis=-1)
+        if quasi_static_done:
+            eta -= static / k_static[i]
+        for r, n in enumerate(lengths):
+            out[r][:, i] = eta[r, :n]
+    return out
+
+
+def _worst(drive: _Drive, etas: list[np.ndarray], coef: np.ndarray) -> dict[str, float]:
+    """Relative error of omitting the modes of ``etas`` (columns, with contributions
+    ``coef`` (modes, 3)), worst of the roads."""
+    worst = np.zeros(3)
+    for E, ref in zip(etas, drive.ref):
+        tail = E @ coef  # (T, 3): the omitted modes' bounce, pitch and deflection_mid
+        worst = np.maximum(worst, np.linalg.norm(tail, axis=0) / np.where(ref > 0, ref, np.inf))
+    return dict(zip(_NAMES, (float(x) for x in worst)))
 
 
 def truncation_error_estimate(model) -> dict[str, float] | None:
@@ -197,71 +327,11 @@ def _is_count(v) -> bool:
     return isinstance(v, int) and not isinstance(v, bool) and 1 <= v <= MAX_FLEXIBLE_MODES
 
 
-def _mode_responses(p, model, j: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Per road of :data:`ROADS`: ``(resp, ref)``, ``resp[i]`` (steps, 3) the contribution of
-    free-free mode ``j[i]`` to bounce, pitch, deflection_mid under the model's suspension forces,
-    ``ref`` (3,) the L2 norms of the model's own outputs."""
-    import scipy.signal  # deferred: importing scipy.signal takes ~0.6 s
-
-    from .batch import simulate_batch
-    from .discrete import discretize
-
-    v, s = p.vehicle, p.suspension
-    m, L, EI = float(v.mass), float(v.length), float(v.bending_stiffness)
-    lam, w_half = _free_free(np.asarray(j, dtype=float))
-    w0, w1 = 2.0 * np.ones_like(lam), np.where(np.asarray(j) % 2 == 1, 2.0, -2.0)
-    omega = np.sqrt(EI / (m / L)) * (lam / L) ** 2
-    c_mode = s.front.damping * w0**2 + s.rear.damping * w1**2
-    k_mode = s.front.stiffness * w0**2 + s.rear.stiffness * w1**2
-    coef = np.column_stack([(w0 + w1) / 2, (w1 - w0) / L, w_half - (w0 + w1) / 2])  # (modes, 3)
-    quasi_static_done = p.model.basis == "augmented"
-    dm = discretize(model.system, model.outputs, DT_S)
-    names = _NAMES + ("susp_force_front", "susp_force_rear")
-    # damper road-velocity coefficient of each corner whose damper stands on the road (no wheel)
-    c_road = np.array(
-        [0.0 if getattr(p.wheels, c).present else getattr(s, c).damping for c in ("front", "rear")]
-    )
-    out = []
-    for spec in ROADS:
-        u = _road(spec, float(model.wheelbase))
-        if dm.n_inputs > 2:  # actuator forces held at zero
-            u = np.hstack([u, np.zeros((len(u), dm.n_inputs - 2))])
-        y = simulate_batch(dm, u, names=names, method="blocked").outputs
-        F = y[:, 3:5] - y[0, 3:5]
-        F_jump = np.zeros_like(F)  # c u' on step (t_{k-1}, t_k], constant under FOH
-        F_jump[1:] = np.diff(u[:, :2], axis=0) / DT_S * c_road
-        F_cont = F - F_jump  # continuous in time
-        resp = np.empty((len(lam), len(u), 3))
-        for i in range(len(lam)):
-            a0, a1 = omega[i] ** 2 + k_mode[i] / m, c_mode[i] / m
-            f_jump = w0[i] * F_jump[:, 0] + w1[i] * F_jump[:, 1]
-            f_cont = w0[i] * F_cont[:, 0] + w1[i] * F_cont[:, 1]
-            b, a = _zoh_filter(a0, a1, 1.0 / m)
-            eta = scipy.signal.lfilter(
-                b, a, np.r_[f_jump[1:], f_jump[-1:]]
-            )  # from f_jump over (t_{k-1}, t_k]
-            b, a = _foh_filter(a0, a1, 1.0 / m)
-            eta += scipy.signal.lfilter(b, a, f_cont)
-            if quasi_static_done:
-                eta = eta - (f_cont + f_jump) / (m * omega[i] ** 2 + k_mode[i])
-            resp[i] = np.outer(eta, coef[i])
-        out.append((resp, np.linalg.norm(y[:, :3], axis=0)))
-    return out
-
-
-def _worst(per_road, first: int) -> dict[str, float]:
-    """Relative error of omitting modes ``first .. first + EXTRA_MODES - 1`` (indices into
-    :func:`_mode_responses`' ``j``), worst of the roads."""
-    worst = np.zeros(3)
-    for resp, ref in per_road:
-        tail = resp[first : first + EXTRA_MODES].sum(axis=0)
-        worst = np.maximum(worst, np.linalg.norm(tail, axis=0) / np.where(ref > 0, ref, np.inf))
-    return dict(zip(_NAMES, (float(x) for x in worst)))
-
-
 def _estimate(p, model) -> dict[str, float]:
     n = int(p.model.flexible_modes)
-    return _worst(_mode_responses(p, model, np.arange(n + 1, n + 1 + EXTRA_MODES)), 0)
+    j = np.arange(n + 1, n + 1 + EXTRA_MODES)
+    drive = _drive(p, model)
+    return _worst(drive, _etas(p, drive, j), _mode_constants(p, j)[2])
 
 
 def _within(est: dict[str, float], margin: float = 1.0) -> bool:
@@ -299,17 +369,20 @@ def _choose_count(params, build) -> int:
     )
     with _quiet():  # the probe's own accuracy is not the user's model: no estimate of it
         probe = build(probe_p)
-    per_road = _mode_responses(
-        probe_p, probe, np.arange(AUTO_MIN_MODES + 1, MAX_FLEXIBLE_MODES + EXTRA_MODES + 1)
-    )
-    return next(
-        (
-            c
-            for c in range(AUTO_MIN_MODES, MAX_FLEXIBLE_MODES + 1)
-            if _within(_worst(per_road, c - AUTO_MIN_MODES), AUTO_MARGIN)
-        ),
-        MAX_FLEXIBLE_MODES,
-    )
+    drive = _drive(probe_p, probe)
+    j = np.arange(AUTO_MIN_MODES + 1, MAX_FLEXIBLE_MODES + EXTRA_MODES + 1)
+    coef = _mode_constants(probe_p, j)[2]
+    etas: list[np.ndarray] = []  # columns: the modes of j computed so far
+    for c in range(AUTO_MIN_MODES, MAX_FLEXIBLE_MODES + 1):
+        first = c - AUTO_MIN_MODES  # the count c omits j[first : first + EXTRA_MODES]
+        have = etas[0].shape[1] if etas else 0
+        if have < first + EXTRA_MODES:  # the next modes, a few at a time (most stop at 8)
+            more = _etas(probe_p, drive, j[have : min(len(j), first + EXTRA_MODES + 7)])
+            etas = more if not etas else [np.hstack([e, m]) for e, m in zip(etas, more)]
+        window = slice(first, first + EXTRA_MODES)
+        if _within(_worst(drive, [e[:, window] for e in etas], coef[window]), AUTO_MARGIN):
+            return c
+    return MAX_FLEXIBLE_MODES
 
 
 _AUTO_CACHE: dict = {}
