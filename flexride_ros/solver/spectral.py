@@ -48,6 +48,7 @@ import scipy.linalg
 
 from .analysis import frf
 from .comfort import weighting_names, weighting_response
+from .continuous import output_equations
 from .model import RideModel
 from .road import ISO8608_GD0, iso8608_psd
 from .system import OutputMap
@@ -55,6 +56,7 @@ from .system import OutputMap
 __all__ = [
     "SpectralResult",
     "spectral_response",
+    "spectral_responses",
     "spectral_table",
     "frequency_grid",
     "model_poles",
@@ -188,6 +190,8 @@ def frequency_grid(
     points_per_mode: int = 97,
     delay_s: float = 0.0,
     points_per_delay_period: int = 25,
+    *,
+    poles: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Integration grid (Hz) on ``[f_lo_hz, f_hi_hz]`` and the mask of its coarse sub-grid.
 
@@ -196,14 +200,15 @@ def frequency_grid(
     (``f_hi tau`` periods over the band: ``n_max * wheelbase`` of them, whatever the speed),
     and ``points_per_mode`` points ``f_d + b tan(theta)`` at every damped pole in the band
     (module docstring). The coarse sub-grid takes every other point of each part (about half
-    the density everywhere) and gives the trapezoid error estimate.
+    the density everywhere) and gives the trapezoid error estimate. ``poles`` (rad/s): the
+    model's, when already known (default :func:`model_poles`).
     """
     parts = [np.geomspace(f_lo_hz, f_hi_hz, int(n_freq))]
     if delay_s > 0.0:
         n_lin = int(math.ceil((f_hi_hz - f_lo_hz) * delay_s * points_per_delay_period)) + 1
         parts.append(np.linspace(f_lo_hz, f_hi_hz, max(n_lin, 3) | 1))
     theta = np.linspace(-0.5 * np.pi, 0.5 * np.pi, int(points_per_mode) + 2)[1:-1]
-    for lam in model_poles(model):
+    for lam in model_poles(model) if poles is None else poles:
         if lam.imag <= 0.0:
             continue
         f_d, b = lam.imag / (2 * np.pi), abs(lam.real) / (2 * np.pi)
@@ -277,6 +282,96 @@ def _output_rows(om: OutputMap, need: tuple[str, ...]) -> OutputMap:
     )
 
 
+def _checked_band(speed_mps, n_min, n_max, n_freq, points_per_mode) -> tuple[float, float, float]:
+    """``(V, n_lo, n_hi)`` checked (ValueError naming the parameter)."""
+    V = _positive(speed_mps, "speed_mps")
+    n_lo, n_hi = _positive(n_min, "n_min"), _positive(n_max, "n_max")
+    if not n_lo < n_hi:
+        raise ValueError(f"n_min ({n_lo:g}) must be < n_max ({n_hi:g}) cycles/m")
+    for name, val, lo in (("n_freq", n_freq, 16), ("points_per_mode", points_per_mode, 8)):
+        if (
+            isinstance(val, bool)
+            or not isinstance(val, (int, np.integer))
+            or not lo <= val <= 1_000_000
+        ):
+            raise ValueError(f"{name} must be an integer in {lo}..1000000, got {val!r}")
+    return V, n_lo, n_hi
+
+
+def _needed_outputs(model: RideModel, outputs) -> tuple[tuple[str, ...], OutputMap]:
+    """The requested output names and the OutputMap of those plus the weighted ones."""
+    all_names = tuple(model.outputs.names)
+    names = _output_names(outputs, all_names)
+    need = tuple(
+        dict.fromkeys(names + tuple(o for o in WEIGHTED_OUTPUT.values() if o in all_names))
+    )
+    return names, _output_rows(model.outputs, need)
+
+
+def _road_grid(model, V, n_lo, n_hi, n_freq, points_per_mode, gd, poles=None):
+    """``(f, coarse, G)``: the grid of the road band at ``V`` and the road's temporal PSD."""
+    f, coarse = frequency_grid(
+        model,
+        V * n_lo,
+        V * n_hi,
+        int(n_freq),
+        int(points_per_mode),
+        model.wheelbase / V,
+        poles=poles,
+    )
+    G = np.asarray(gd(f / V), dtype=float) / V
+    if G.shape != f.shape or not np.all(np.isfinite(G)) or np.any(G < 0):
+        raise ValueError("road_psd must return finite values >= 0 of the shape of n")
+    return f, coarse, G
+
+
+def _assemble(
+    H: np.ndarray,
+    f: np.ndarray,
+    coarse: np.ndarray,
+    G: np.ndarray,
+    names: tuple[str, ...],
+    sub: OutputMap,
+    wname: str,
+    weightings: Sequence[str] | None,
+    road: tuple[str | None, float, float, float],
+) -> SpectralResult:
+    """The :class:`SpectralResult` of the FRF ``H`` (nf, len(sub.names)) on the grid ``f``."""
+    need = tuple(sub.names)
+    H2 = np.abs(H) ** 2
+    cols = [need.index(n) for n in names]
+    psd = H2[:, cols] * G[:, None]
+    ms, rel = _mean_square(f, psd, coarse)
+    weighted, wrel = {}, {}
+    for w, out in WEIGHTED_OUTPUT.items():
+        if out not in need or (weightings is not None and w not in weightings and w != wname):
+            continue
+        Sw = H2[:, need.index(out)] * G * np.abs(weighting_response(w, f)) ** 2
+        m, r = _mean_square(f, Sw[:, None], coarse)
+        weighted[w], wrel[f"{w}({out})"] = math.sqrt(float(m[0])), float(r[0])
+    if wname not in weighted:
+        raise ValueError(f"weighting {wname}: the model has no output {WEIGHTED_OUTPUT[wname]}")
+    psd.setflags(write=False)
+    f.setflags(write=False)
+    cls, V, n_lo, n_hi = road
+    return SpectralResult(
+        freq_hz=f,
+        psd=psd,
+        names=names,
+        units=tuple(sub.units[i] for i in cols),
+        rms={n: math.sqrt(float(m)) for n, m in zip(names, ms)},
+        a_w=weighted[wname],
+        weighting=wname,
+        weighted_rms=weighted,
+        rel_error={n: float(r) for n, r in zip(names, rel)} | wrel,
+        road_class=cls,
+        speed_mps=V,
+        n_min=n_lo,
+        n_max=n_hi,
+        band_hz=(V * n_lo, V * n_hi),
+    )
+
+
 def spectral_response(
     model: RideModel,
     road_class: str | None = "C",
@@ -309,70 +404,107 @@ def spectral_response(
     """
     if not isinstance(model, RideModel):
         raise TypeError(f"model must be a RideModel (build_model), got {type(model).__name__}")
-    V = _positive(speed_mps, "speed_mps")
-    n_lo, n_hi = _positive(n_min, "n_min"), _positive(n_max, "n_max")
-    if not n_lo < n_hi:
-        raise ValueError(f"n_min ({n_lo:g}) must be < n_max ({n_hi:g}) cycles/m")
-    for name, val, lo in (("n_freq", n_freq, 16), ("points_per_mode", points_per_mode, 8)):
-        if (
-            isinstance(val, bool)
-            or not isinstance(val, (int, np.integer))
-            or not lo <= val <= 1_000_000
-        ):
-            raise ValueError(f"{name} must be an integer in {lo}..1000000, got {val!r}")
+    V, n_lo, n_hi = _checked_band(speed_mps, n_min, n_max, n_freq, points_per_mode)
     wname = _weighting(weighting)
     cls, gd = _road_psd(road_class, road_psd)
-    all_names = tuple(model.outputs.names)
-    names = _output_names(outputs, all_names)
-    f_lo, f_hi = V * n_lo, V * n_hi
-    f, coarse = frequency_grid(
-        model, f_lo, f_hi, int(n_freq), int(points_per_mode), model.wheelbase / V
-    )
-    G = np.asarray(gd(f / V), dtype=float) / V
-    if G.shape != f.shape or not np.all(np.isfinite(G)) or np.any(G < 0):
-        raise ValueError("road_psd must return finite values >= 0 of the shape of n")
+    names, sub = _needed_outputs(model, outputs)
+    f, coarse, G = _road_grid(model, V, n_lo, n_hi, n_freq, points_per_mode, gd)
     # the FRF of the requested outputs and the weighted ones only (rows of the model's OutputMap)
-    need = tuple(
-        dict.fromkeys(names + tuple(o for o in WEIGHTED_OUTPUT.values() if o in all_names))
-    )
-    sub = _output_rows(model.outputs, need)
     res = frf(
         (model.system, sub), 2 * np.pi * f, input="both", wheelbase_m=model.wheelbase, speed_mps=V
     )
-    H2 = np.abs(res.H) ** 2  # (nf, len(need))
-    all_names = need
-    cols = [need.index(n) for n in names]
-    psd = H2[:, cols] * G[:, None]
-    ms, rel = _mean_square(f, psd, coarse)
-    weighted, wrel = {}, {}
-    for w, out in WEIGHTED_OUTPUT.items():
-        if out not in all_names:
-            continue
-        Sw = H2[:, all_names.index(out)] * G * np.abs(weighting_response(w, f)) ** 2
-        m, r = _mean_square(f, Sw[:, None], coarse)
-        weighted[w], wrel[f"{w}({out})"] = math.sqrt(float(m[0])), float(r[0])
-    if wname not in weighted:
-        raise ValueError(f"weighting {wname}: the model has no output {WEIGHTED_OUTPUT[wname]}")
-    psd.setflags(write=False)
-    f.setflags(write=False)
-    units = tuple(sub.units[i] for i in cols)
-    rel_error = {n: float(r) for n, r in zip(names, rel)} | wrel
-    return SpectralResult(
-        freq_hz=f,
-        psd=psd,
-        names=names,
-        units=units,
-        rms={n: math.sqrt(float(m)) for n, m in zip(names, ms)},
-        a_w=weighted[wname],
-        weighting=wname,
-        weighted_rms=weighted,
-        rel_error=rel_error,
-        road_class=cls,
-        speed_mps=V,
-        n_min=n_lo,
-        n_max=n_hi,
-        band_hz=(f_lo, f_hi),
+    return _assemble(res.H, f, coarse, G, names, sub, wname, None, (cls, V, n_lo, n_hi))
+
+
+#: largest condition number of the eigenvector matrix for which :func:`spectral_responses`
+#: sums the modes; above it (near-defective poles) it solves at every frequency instead
+MODAL_COND_LIMIT = 1e6
+
+
+@dataclass(frozen=True, eq=False)
+class _ModalFrf:
+    """``H(jw)`` of the road inputs from one eigen-decomposition ``A = V diag(lam) V^-1`` of
+    the continuous form: ``z = sum_i V_i (V^-1 (B0 + jw B1) u)_i / (jw - lam_i)``."""
+
+    lam: np.ndarray  # (2n,) poles (rad/s)
+    CV: np.ndarray  # (ny, 2n) Cz V
+    B0: np.ndarray  # (2n, 2) V^-1 B0 of the front and rear road inputs
+    B1: np.ndarray  # (2n, 2) V^-1 B1
+    D: np.ndarray  # (ny, 2)
+    Dd: np.ndarray  # (ny, 2)
+
+    def H(self, w: np.ndarray, delay_s: float) -> np.ndarray:
+        """(nw, ny) responses to the road under both wheels, the rear delayed by ``delay_s``."""
+        jw = 1j * w[:, None]
+        u = np.ones((w.size, 2), dtype=complex)
+        u[:, 1] = np.exp(-1j * w * delay_s)
+        du = jw * u
+        z = (u @ self.B0.T + du @ self.B1.T) / (jw - self.lam)
+        return z @ self.CV.T + (u @ self.D.T + du @ self.Dd.T)
+
+
+def _modal_frf(model: RideModel, sub: OutputMap) -> _ModalFrf | None:
+    """The modal form of ``model`` for the outputs ``sub``, or None where the eigenvector
+    matrix is too ill-conditioned (:data:`MODAL_COND_LIMIT`)."""
+    cf = output_equations(model.system, sub)
+    lam, V = scipy.linalg.eig(cf.A)
+    cond = np.linalg.cond(V)
+    if not np.isfinite(cond) or cond > MODAL_COND_LIMIT:
+        return None
+    Vi = np.linalg.solve(V, np.eye(V.shape[0]))
+    return _ModalFrf(
+        lam, cf.Cz @ V, Vi @ cf.B0[:, :2], Vi @ cf.B1[:, :2], cf.D[:, :2], cf.Dd[:, :2]
     )
+
+
+def spectral_responses(
+    model: RideModel,
+    roads: Sequence[tuple[str | None, float]],
+    *,
+    n_min: float = 0.01,
+    n_max: float = 10.0,
+    road_psd: Callable[[np.ndarray], np.ndarray] | None = None,
+    outputs: Sequence[str] | None = None,
+    n_freq: int = 401,
+    points_per_mode: int = 97,
+    weighting: str = "Wk",
+    weightings: Sequence[str] | None = None,
+) -> list[SpectralResult]:
+    """:func:`spectral_response` of one model on several roads ``(road_class, speed_mps)``.
+
+    The frequency response comes from one eigen-decomposition of the continuous state matrix,
+    shared by every road (and by the grids' resonance points): per frequency a sum over the
+    poles instead of a linear solve. The results equal :func:`spectral_response`'s to ~1e-12
+    relative (tests/solver/test_spectral.py); where the eigenvector matrix is ill-conditioned
+    (cond > :data:`MODAL_COND_LIMIT`, near-defective poles) it solves at every frequency as
+    :func:`spectral_response` does. ``weightings`` (default all) limits ``weighted_rms`` to
+    those named (``weighting`` is always computed). Other arguments as
+    :func:`spectral_response`; errors too, raised before any road is computed.
+    """
+    if not isinstance(model, RideModel):
+        raise TypeError(f"model must be a RideModel (build_model), got {type(model).__name__}")
+    checked = []
+    for road_class, speed in roads:
+        V, n_lo, n_hi = _checked_band(speed, n_min, n_max, n_freq, points_per_mode)
+        checked.append((_road_psd(road_class, road_psd), V))
+    wname = _weighting(weighting)
+    if weightings is not None:
+        weightings = tuple(_weighting(w) for w in weightings)
+    names, sub = _needed_outputs(model, outputs)
+    modal = _modal_frf(model, sub) if checked else None
+    out = []
+    for (cls, gd), V in checked:
+        poles = None if modal is None else modal.lam
+        f, coarse, G = _road_grid(model, V, n_lo, n_hi, n_freq, points_per_mode, gd, poles)
+        w = 2 * np.pi * f
+        if modal is None:
+            H = frf(
+                (model.system, sub), w, input="both", wheelbase_m=model.wheelbase, speed_mps=V
+            ).H
+        else:
+            H = modal.H(w, model.wheelbase / V)
+        out.append(_assemble(H, f, coarse, G, names, sub, wname, weightings, (cls, V, n_lo, n_hi)))
+    return out
 
 
 def spectral_table(result: SpectralResult) -> list[str]:
