@@ -203,11 +203,12 @@ def _drive(p, model) -> _Drive:
     c_road = np.array(
         [0.0 if getattr(p.wheels, c).present else getattr(s, c).damping for c in ("front", "rear")]
     )
+    roads = _roads(float(model.wheelbase))
+    if dm.n_inputs > 2:  # actuator forces held at zero
+        roads = tuple(np.hstack([u, np.zeros((len(u), dm.n_inputs - 2))]) for u in roads)
     jump, cont, ref = [], [], []
-    for u in _roads(float(model.wheelbase)):
-        if dm.n_inputs > 2:  # actuator forces held at zero
-            u = np.hstack([u, np.zeros((len(u), dm.n_inputs - 2))])
-        y = simulate_batch(dm, u, names=names, method="blocked").outputs
+    for u in roads:
+        y = simulate_batch(dm, u, method="blocked").outputs
         F = y[:, 3:5] - y[0, 3:5]
         F_jump = np.zeros_like(F)  # c u' on step (t_{k-1}, t_k], constant under FOH
         F_jump[1:] = np.diff(u[:, :2], axis=0) / DT_S * c_road
@@ -238,7 +239,8 @@ def _etas(p, drive: _Drive, j: np.ndarray) -> list[np.ndarray]:
     basis without its quasi-static part (the chordless rigid-like shapes already carry it).
 
     A mode's force is ``w0 F_front + w1 F_rear`` with ``w0 = 2``, ``w1 = +-2`` (odd / even
-    mode): two signals per part, filtered for both roads in one ``lfilter`` call each.
+    mode): two signals per part. The two filters of a mode share their denominator: both
+    numerators are applied first, then the denominator for both roads in one ``lfilter`` call.
     """
     import scipy.signal  # deferred: importing scipy.signal takes ~0.6 s
 
@@ -256,16 +258,20 @@ def _etas(p, drive: _Drive, j: np.ndarray) -> list[np.ndarray]:
             jump[r, :n] = fj
             shifted[r, :n] = np.r_[fj[1:], fj[-1:]]  # the jump over (t_{k-1}, t_k] drives k-1
         inputs[sign] = (cont, shifted, (cont + jump) if quasi_static_done else None)
-    out = [np.empty((n, len(j))) for n in lengths]
+    eta = np.empty((len(j), len(lengths), T))
+    one = np.array([1.0])
     for i in range(len(j)):
         cont, shifted, static = inputs[w1[i]]
-        eta = scipy.signal.lfilter(b_zoh[i], a[i], shifted, axis=-1)
-        eta += scipy.signal.lfilter(b_foh[i], a[i], cont, axis=-1)
-        if quasi_static_done:
-            eta -= static / k_static[i]
-        for r, n in enumerate(lengths):
-            out[r][:, i] = eta[r, :n]
-    return out
+        # both numerators first (causal FIRs), then the shared denominator in one pass
+        v = b_foh[i, 0] * cont  # b_zoh[i, 0] = 0
+        v[:, 1:] += b_zoh[i, 1] * shifted[:, :-1] + b_foh[i, 1] * cont[:, :-1]
+        v[:, 2:] += b_zoh[i, 2] * shifted[:, :-2] + b_foh[i, 2] * cont[:, :-2]
+        eta[i] = scipy.signal.lfilter(one, a[i], v, axis=-1)
+    if quasi_static_done:
+        for sign in (2.0, -2.0):
+            sel = w1 == sign
+            eta[sel] -= inputs[sign][2][None] / k_static[sel, None, None]
+    return [eta[:, r, :n].T for r, n in enumerate(lengths)]
 
 
 def _worst(drive: _Drive, etas: list[np.ndarray], coef: np.ndarray) -> dict[str, float]:
@@ -377,7 +383,7 @@ def _choose_count(params, build) -> int:
         first = c - AUTO_MIN_MODES  # the count c omits j[first : first + EXTRA_MODES]
         have = etas[0].shape[1] if etas else 0
         if have < first + EXTRA_MODES:  # the next modes, a few at a time (most stop at 8)
-            more = _etas(probe_p, drive, j[have : min(len(j), first + EXTRA_MODES + 7)])
+            more = _etas(probe_p, drive, j[have : min(len(j), first + EXTRA_MODES + 3)])
             etas = more if not etas else [np.hstack([e, m]) for e, m in zip(etas, more)]
         window = slice(first, first + EXTRA_MODES)
         if _within(_worst(drive, [e[:, window] for e in etas], coef[window]), AUTO_MARGIN):
