@@ -22,6 +22,8 @@ the time.  At most :data:`MAX_ENTRIES` files per version (then nothing more is w
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import hashlib
 import json
 import os
@@ -40,8 +42,29 @@ _OWN_FILE = re.compile(r"(?:[a-z0-9_-]+-[0-9a-f]{32}|\.tmp-[^/]*)\.json")
 _VERSION: list[str] = []
 
 
+_SKIPPED: contextvars.ContextVar[bool] = contextvars.ContextVar(
+    "flexride_disk_memo_skipped", default=False
+)
+
+
+@contextlib.contextmanager
+def skipped():
+    """Inside, :func:`remembered` neither reads nor writes the disk (it computes).
+
+    For runs over many one-off parameter sets, such as a sweep's cases: their results would
+    fill the cache (:data:`MAX_ENTRIES`) with entries no later run reads, and every write
+    costs a directory listing."""
+    token = _SKIPPED.set(True)
+    try:
+        yield
+    finally:
+        _SKIPPED.reset(token)
+
+
 def cache_dir() -> Path | None:
     """The cache directory for this code version, or None when disabled."""
+    if _SKIPPED.get():
+        return None
     env = os.environ.get("FLEXRIDE_CACHE_DIR")
     if env is not None and env.strip().lower() in ("", "off", "0", "none"):
         return None

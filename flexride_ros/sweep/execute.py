@@ -39,7 +39,15 @@ class SweepSummary:
 
 
 def _batches(tasks: list, size: int) -> list[list]:
-    return [tasks[i : i + size] for i in range(0, len(tasks), size)]
+    """Consecutive runs of about ``size`` tasks, cut only where the parameters change (the
+    cases of one design point share their model, and their spectral roads one computation)."""
+    out: list[list] = []
+    start = 0
+    for i in range(1, len(tasks) + 1):
+        if i == len(tasks) or (i - start >= size and tasks[i]["flat"] != tasks[i - 1]["flat"]):
+            out.append(tasks[start:i])
+            start = i
+    return out
 
 
 def _progress(total: int, quiet: bool):
@@ -55,6 +63,10 @@ def _progress(total: int, quiet: bool):
         dynamic_ncols=True,
     )
 
+
+#: cases per batch in this process (``workers=0``): progress and parts are written between
+#: batches, and the cases of one design point are evaluated together
+IN_PROCESS_BATCH = 16
 
 #: how long a --scheduler address may take to answer as a Dask scheduler (s)
 CONNECT_TIMEOUT_S = 15.0
@@ -206,7 +218,7 @@ def _run_locked(
     try:
         if tasks and workers == 0 and not scheduler:
             with _progress(len(tasks), quiet) as bar:
-                for batch in _batches(tasks, batch_size or 1):
+                for batch in _batches(tasks, batch_size or IN_PROCESS_BATCH):
                     collect(evaluate_cases(batch), bar)
         elif tasks:
             client, cluster, n_workers = _client(scheduler, workers)

@@ -18,6 +18,7 @@ mean). Where a metric takes front and rear, it is the larger of the two.
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import os
@@ -219,12 +220,19 @@ def _one_line_text(text: str, limit: int = 500) -> str:
 
 
 class _ModelCache:
-    """The last built model (consecutive cases of a task usually share their parameters)."""
+    """The last built model (consecutive cases of a task usually share their parameters), its
+    discretizations and its spectral results.
+
+    ``roads``: the ``(road_class, speed_mps)`` of the spectral cases that share the current
+    parameters (set by :func:`evaluate_cases`); the first of them computes all (one
+    :func:`~flexride_ros.solver.spectral.spectral_responses` call)."""
 
     def __init__(self) -> None:
         self.key = None
         self.model = None
         self.discrete: dict[float, Any] = {}
+        self.spectral: dict[tuple, Any] = {}
+        self.roads: list[tuple] = []
         self.warnings: list[str] = []  # warnings of building the model
 
     def get(self, flat: Mapping[str, Any]):
@@ -233,6 +241,7 @@ class _ModelCache:
         key = json.dumps(flat, sort_keys=True)
         if key != self.key:
             self.key, self.model, self.discrete, self.warnings = None, None, {}, []
+            self.spectral = {}
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always")
                 self.model = build_model(params_from_mapping(flat, source="case"))
@@ -303,11 +312,28 @@ def _time_metrics(task: Mapping, cache: _ModelCache) -> dict[str, float]:
     return out
 
 
+def _spectral_outputs(metrics: Sequence[str], available: Sequence[str]) -> list[str]:
+    """The model outputs the spectral metrics read (those the model has)."""
+    need: list[str] = []
+    for name in metrics:
+        m = _metric(name)
+        need += [o for o in m.outputs if o in available and o not in need]
+    return need
+
+
 def _spectral_metrics(task: Mapping, cache: _ModelCache) -> dict[str, float]:
-    from flexride_ros.solver.spectral import spectral_response
+    from flexride_ros.solver.spectral import spectral_responses
 
     model = cache.get(task["flat"])
-    res = spectral_response(model, road_class=task["road_class"], speed_mps=task["speed_mps"])
+    road = (task["road_class"], float(task["speed_mps"]))
+    res = cache.spectral.get(road)
+    if res is None:  # this case's road and the other roads of the same parameters, at once
+        roads = [road] + [r for r in dict.fromkeys(cache.roads) if r != road]
+        roads = [r for r in roads if r not in cache.spectral]
+        outputs = _spectral_outputs(task["metrics"], model.outputs.names)
+        results = spectral_responses(model, roads, outputs=outputs, weightings=("Wk",))
+        cache.spectral.update(zip(roads, results))
+        res = cache.spectral[road]
     out = {}
     for name in task["metrics"]:
         m = _metric(name)
@@ -359,6 +385,24 @@ def evaluate_case(task: Mapping, cache: _ModelCache | None = None) -> dict[str, 
 
 
 def evaluate_cases(tasks: Sequence[Mapping]) -> list[dict[str, Any]]:
-    """:func:`evaluate_case` over a batch of tasks (one Dask task), sharing the model cache."""
+    """:func:`evaluate_case` over a batch of tasks (one Dask task), sharing the model cache.
+
+    Consecutive tasks with the same parameters share one model; their spectral roads are
+    computed together. Results the solver would keep on disk between processes
+    (:mod:`flexride_ros.solver.disk_memo`) are not kept for the cases of a sweep.
+    """
+    from flexride_ros.solver import disk_memo
+
     cache = _ModelCache()
-    return [evaluate_case(t, cache) for t in tasks]
+    rows = []
+    with disk_memo.skipped():
+        for i, task in enumerate(tasks):
+            if i == 0 or task["flat"] != tasks[i - 1]["flat"]:
+                flat = task["flat"]
+                cache.roads = [
+                    (t["road_class"], float(t["speed_mps"]))
+                    for t in itertools.takewhile(lambda t, f=flat: t["flat"] == f, tasks[i:])
+                    if t["method"] == "spectral" and not t.get("error")
+                ]
+            rows.append(evaluate_case(task, cache))
+    return rows
