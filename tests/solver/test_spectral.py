@@ -43,7 +43,8 @@ from flexride_ros.solver import (
     params_from_mapping,
     simulate_batch,
 )
-from flexride_ros.solver.spectral import SpectralResult, spectral_response
+from flexride_ros.solver.params import params_to_flat
+from flexride_ros.solver.spectral import SpectralResult, spectral_response, spectral_responses
 
 WHEELS = {
     "wheels.front.mass": 45.0,
@@ -487,3 +488,44 @@ def test_cli_bad_input_one_line_exit_2(args, needle):
     lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
     assert res.returncode == 2 and len(lines) == 1 and needle in lines[0], res.stderr
     assert "Traceback" not in res.stderr and res.stdout == ""
+
+
+# ---------------------------------------------------------------------------- several roads
+
+
+@pytest.mark.parametrize("preset", ["paper", "rig", "paper_rigid"])
+def test_spectral_responses_equal_spectral_response_road_by_road(preset, monkeypatch):
+    """One modal decomposition for every road gives spectral_response's numbers (1e-9), and
+    the solve it falls back to gives them exactly."""
+    import flexride_ros.solver.spectral as spectral
+
+    flat = params_to_flat(load_preset(preset))
+    flat.update({"wheels.front.mass": 35.0, "wheels.front.tyre_stiffness": 1.8e5})
+    if not flat["suspension.front.damping"]:  # the undamped rig has no finite random response
+        flat["suspension.front.damping"] = flat["suspension.rear.damping"] = 900.0
+    model = build_model(params_from_mapping(flat, source="test"))
+    roads = [("C", 15.0), ("B", 25.0), ("D", 7.0)]
+    for use_modes in (True, False):
+        if not use_modes:
+            monkeypatch.setattr(spectral, "MODAL_COND_LIMIT", 0.0)
+        got = spectral.spectral_responses(model, roads)
+        for (cls, speed), res in zip(roads, got):
+            ref = spectral.spectral_response(model, cls, speed)
+            assert res.names == ref.names and res.road_class == ref.road_class
+            np.testing.assert_array_equal(res.freq_hz.shape, ref.freq_hz.shape)
+            tol = 1e-9 if use_modes else 0.0
+            assert res.a_w == pytest.approx(ref.a_w, rel=tol, abs=0)
+            assert res.weighted_rms == pytest.approx(ref.weighted_rms, rel=tol, abs=0)
+            for name, value in ref.rms.items():
+                # outputs zero to rounding (deflection at an attachment) only absolutely
+                unit = ref.units[ref.index(name)]
+                big = max(v for k, v in ref.rms.items() if ref.units[ref.index(k)] == unit)
+                assert res.rms[name] == pytest.approx(value, rel=tol, abs=1e-9 * big)
+
+
+def test_spectral_responses_checks_every_road_first():
+    model = build_model(load_preset("paper"))
+    with pytest.raises(ValueError, match="speed_mps"):
+        spectral_responses(model, [("C", 20.0), ("C", -1.0)])
+    with pytest.raises(ValueError, match="road_class"):
+        spectral_responses(model, [("C", 20.0), ("Z", 20.0)])
