@@ -38,15 +38,17 @@ from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
+import scipy.linalg
 
 from .beam import (
     MAX_MODES,
     ChordlessBasis,
     augmenting_transform,
     beam_key,
+    beam_matrices,
     check_count,
+    chord_split_pencil,
     gauss_legendre,
-    spring_beam_eig,
 )
 from .params import Suspension, Vehicle
 
@@ -215,10 +217,38 @@ def _roots_in(grid: np.ndarray, f) -> list[float]:
     return sorted(float(r) for r in roots)
 
 
+@functools.lru_cache(maxsize=8)
+def _fem_pencil(m: float, L: float, EI: float, elements: int) -> np.ndarray:
+    """``C0 = L^-1 M' L^-T`` of the chord-split Hermite beam (:func:`.beam.chord_split_pencil`)
+    for unit springs, ``K' = L L^T = I2 (+) chol(Kb') chol(Kb')^T``: with springs
+    ``k1, k2`` the pencil ``(M', K')`` is the symmetric ``S C0 S``,
+    ``S = diag(k1^-1/2, k2^-1/2, 1, ..)``, so only its first two rows and columns change."""
+    M, Kb = beam_matrices(m, L, EI, elements)
+    _, Mp, Kbb = chord_split_pencil(M, Kb, np.linspace(0.0, L, elements + 1), 0, elements)
+    Linv = np.eye(Mp.shape[0])
+    Linv[2:, 2:] = scipy.linalg.solve_triangular(
+        np.linalg.cholesky(Kbb), np.eye(Kbb.shape[0]), lower=True
+    )
+    C0 = Linv @ Mp @ Linv.T
+    C0 = 0.5 * (C0 + C0.T)
+    C0.setflags(write=False)
+    return C0
+
+
 def _fem_lambdas(m: float, L: float, EI: float, k1: float, k2: float, count: int) -> np.ndarray:
-    """Coarse FEM eigenvalues lam = k L (upper bounds of the exact ones)."""
+    """Coarse FEM eigenvalues lam = k L (upper bounds of the exact ones, to ~1e-9).
+
+    The lowest ``count + 1`` of the beam on end springs (:func:`.beam.spring_beam_eig`'s
+    problem, ``max(24, 4 count)`` elements) as the largest eigenvalues ``mu = 1 / w^2`` of
+    :func:`_fem_pencil`'s symmetric matrix (absolute error ~eps mu_max: ~1e-9 relative at
+    the highest mode kept; a cross-check and scan bounds need no more)."""
     elements = max(24, 4 * count)
-    w = spring_beam_eig(m, L, EI, k1, k2, elements, count + 1)[0]
+    s = np.ones(2 * (elements + 1))
+    s[:2] = 1.0 / np.sqrt([k1, k2])
+    C = _fem_pencil(m, L, EI, elements) * s[:, None] * s[None, :]
+    n = C.shape[0]
+    mu = scipy.linalg.eigh(C, eigvals_only=True, subset_by_index=[n - count - 1, n - 1])
+    w = np.sqrt(1.0 / mu[::-1])
     return L * (m / L * w**2 / EI) ** 0.25
 
 

@@ -33,6 +33,7 @@ __all__ = [
     "beam_matrices",
     "beam_matrices_nodes",
     "hermite_matrix_nodes",
+    "chord_split_pencil",
     "chord_split_eig",
     "spring_beam_eig",
     "augmenting_transform",
@@ -276,6 +277,27 @@ def hermite_matrix_nodes(nodes, x, deriv: int = 0) -> np.ndarray:
 # FEM eigen-solve of the uniform beam on end springs
 
 
+def chord_split_pencil(
+    M: np.ndarray, Kb: np.ndarray, nodes, i_front: int, i_rear: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(T, M', Kb')`` of :func:`chord_split_eig`'s split ``d = T [a; b]`` (``a`` the
+    displacements at the two attachments driving the chord, ``b`` the other DOFs):
+    ``M' = T^T M T`` and the bending stiffness on ``b`` (the springs are not in it: they are
+    ``diag(k_front, k_rear)`` on ``a``)."""
+    x = check_nodes(nodes)
+    ndof = M.shape[0]
+    x1, x2 = x[i_front], x[i_rear]
+    d = x2 - x1
+    R = np.zeros((ndof, 2))
+    R[0::2, 0], R[1::2, 0] = (x2 - x) / d, -1.0 / d
+    R[0::2, 1], R[1::2, 1] = (x - x1) / d, 1.0 / d
+    b = np.setdiff1d(np.arange(ndof), [2 * i_front, 2 * i_rear])
+    T = np.zeros((ndof, ndof))
+    T[:, :2] = R
+    T[b, 2 + np.arange(len(b))] = 1.0
+    return T, T.T @ M @ T, Kb[np.ix_(b, b)]
+
+
 def chord_split_eig(
     M: np.ndarray,
     Kb: np.ndarray,
@@ -292,28 +314,19 @@ def chord_split_eig(
     The soft spring directions are split off exactly before the eigen-solve:
     ``d = R a + E b`` with ``a`` the displacements at the two attachments driving the chord
     (the linear function through them, on which the beam stiffness vanishes exactly) and
-    ``b`` the remaining DOFs. Then ``K' = diag(k_front, k_rear) (+) E^T Kb E`` is block
+    ``b`` the remaining DOFs (:func:`chord_split_pencil`). Then
+    ``K' = diag(k_front, k_rear) (+) E^T Kb E`` is block
     diagonal, so the Cholesky round-off of the ~1e12 times stiffer bending block no longer
     leaks into the rigid-like modes (a plain ``eigh(M, K)`` loses them, model.md §6). Solved
     as the inverse pencil ``M' z = mu K' z`` (mu = 1/w^2); the frequencies are Rayleigh
     quotients (the eigenvalues carry an absolute error ~eps mu_max, large relative to the
     stiff modes; the quotient squares the vector error). Vectors are not normalized.
     """
-    x = check_nodes(nodes)
+    T, Mp, Kbb = chord_split_pencil(M, Kb, nodes, i_front, i_rear)
     ndof = M.shape[0]
-    x1, x2 = x[i_front], x[i_rear]
-    d = x2 - x1
-    R = np.zeros((ndof, 2))
-    R[0::2, 0], R[1::2, 0] = (x2 - x) / d, -1.0 / d
-    R[0::2, 1], R[1::2, 1] = (x - x1) / d, 1.0 / d
-    b = np.setdiff1d(np.arange(ndof), [2 * i_front, 2 * i_rear])
-    T = np.zeros((ndof, ndof))
-    T[:, :2] = R
-    T[b, 2 + np.arange(len(b))] = 1.0
-    Mp = T.T @ M @ T
     Kp = np.zeros_like(Mp)
     Kp[0, 0], Kp[1, 1] = k
-    Kp[2:, 2:] = Kb[np.ix_(b, b)]
+    Kp[2:, 2:] = Kbb
     count = min(int(count), ndof)
     _, z = scipy.linalg.eigh(Mp, Kp, subset_by_index=[ndof - count, ndof - 1])
     w2 = np.einsum("ij,ik,kj->j", z, Kp, z) / np.einsum("ij,ik,kj->j", z, Mp, z)
