@@ -83,13 +83,16 @@ def _warm(n_workers: int):
     import dask
     from distributed import Client, LocalCluster
 
+    from flexride_ros.sweep import execute
     from flexride_ros.sweep.metrics import evaluate_cases
     from flexride_ros.sweep.spec import parse_spec
 
+    # as run_sweep's LocalCluster (code without cluster_config: its former setting)
+    config = getattr(
+        execute, "cluster_config", lambda: {"distributed.worker.profile.enabled": False}
+    )()
     t0 = time.perf_counter()
-    with dask.config.set(
-        {"distributed.worker.profile.enabled": False}
-    ):  # as run_sweep's LocalCluster
+    with dask.config.set(config):
         cluster = LocalCluster(
             n_workers=n_workers,
             threads_per_worker=1,

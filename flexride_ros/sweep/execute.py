@@ -105,6 +105,25 @@ def _connect(client_type, scheduler: str):
     ) from None
 
 
+def cluster_config() -> dict:
+    """Dask settings of the local cluster (``dask.config.set``).
+
+    No statistical profiler (there is no dashboard to show it; a sampling thread per worker).
+    The workers' glibc malloc keeps its own, dynamic thresholds: Dask's default
+    ``MALLOC_TRIM_THRESHOLD_`` (64 KiB, set before the workers start) also freezes the mmap
+    threshold at 128 KiB, so every numpy temporary above it is mapped and unmapped again;
+    the page faults cost a sweep's spectral case about as much system time as its own CPU
+    (docs/measurements.md, "Sweep measurements")."""
+    import dask
+
+    env = dict(dask.config.get("distributed.nanny.pre-spawn-environ", default={}) or {})
+    env.pop("MALLOC_TRIM_THRESHOLD_", None)
+    return {
+        "distributed.worker.profile.enabled": False,
+        "distributed.nanny.pre-spawn-environ": env,
+    }
+
+
 def _client(scheduler: str | None, workers: int):
     """(client, cluster or None, number of workers)."""
     import logging
@@ -126,8 +145,7 @@ def _client(scheduler: str | None, workers: int):
         return client, None, n
     import dask
 
-    # no dashboard, so no use for the workers' statistical profiler (a sampling thread per worker)
-    with dask.config.set({"distributed.worker.profile.enabled": False}):
+    with dask.config.set(cluster_config()):
         cluster = LocalCluster(
             n_workers=workers,
             threads_per_worker=1,
