@@ -48,7 +48,7 @@ import scipy.linalg
 
 from .analysis import frf
 from .comfort import weighting_names, weighting_response
-from .continuous import output_equations
+from .continuous import continuous_state_space
 from .model import RideModel
 from .road import ISO8608_GD0, iso8608_psd
 from .system import OutputMap
@@ -424,14 +424,16 @@ MODAL_COND_LIMIT = 1e6
 @dataclass(frozen=True, eq=False)
 class _ModalFrf:
     """``H(jw)`` of the road inputs from one eigen-decomposition ``A = V diag(lam) V^-1`` of
-    the continuous form: ``z = sum_i V_i (V^-1 (B0 + jw B1) u)_i / (jw - lam_i)``."""
+    the continuous form: ``z = sum_i V_i (V^-1 (B0 + jw B1) u)_i / (jw - lam_i)``, and the
+    outputs from the displacements as :func:`.analysis.frf` forms them,
+    ``y = (Cq + jw Cv - w^2 Ca) q + (Du + jw Ddu) u`` (the accelerations from ``q``, not from
+    the state equation, whose terms cancel at low frequency)."""
 
     lam: np.ndarray  # (2n,) poles (rad/s)
-    CV: np.ndarray  # (ny, 2n) Cz V
+    Vq: np.ndarray  # (n, 2n) displacement rows of V
     B0: np.ndarray  # (2n, 2) V^-1 B0 of the front and rear road inputs
     B1: np.ndarray  # (2n, 2) V^-1 B1
-    D: np.ndarray  # (ny, 2)
-    Dd: np.ndarray  # (ny, 2)
+    outputs: OutputMap
 
     def H(self, w: np.ndarray, delay_s: float) -> np.ndarray:
         """(nw, ny) responses to the road under both wheels, the rear delayed by ``delay_s``."""
@@ -439,22 +441,28 @@ class _ModalFrf:
         u = np.ones((w.size, 2), dtype=complex)
         u[:, 1] = np.exp(-1j * w * delay_s)
         du = jw * u
-        z = (u @ self.B0.T + du @ self.B1.T) / (jw - self.lam)
-        return z @ self.CV.T + (u @ self.D.T + du @ self.Dd.T)
+        q = ((u @ self.B0.T + du @ self.B1.T) / (jw - self.lam)) @ self.Vq.T
+        om = self.outputs
+        return (
+            q @ om.Cq.T
+            + jw * (q @ om.Cv.T)
+            - (w**2)[:, None] * (q @ om.Ca.T)
+            + u @ om.Du[:, :2].T
+            + du @ om.Ddu[:, :2].T
+        )
 
 
 def _modal_frf(model: RideModel, sub: OutputMap) -> _ModalFrf | None:
     """The modal form of ``model`` for the outputs ``sub``, or None where the eigenvector
     matrix is too ill-conditioned (:data:`MODAL_COND_LIMIT`)."""
-    cf = output_equations(model.system, sub)
-    lam, V = scipy.linalg.eig(cf.A)
+    A, B0, B1 = continuous_state_space(model.system)
+    lam, V = scipy.linalg.eig(A)
     cond = np.linalg.cond(V)
     if not np.isfinite(cond) or cond > MODAL_COND_LIMIT:
         return None
     Vi = np.linalg.solve(V, np.eye(V.shape[0]))
-    return _ModalFrf(
-        lam, cf.Cz @ V, Vi @ cf.B0[:, :2], Vi @ cf.B1[:, :2], cf.D[:, :2], cf.Dd[:, :2]
-    )
+    n = model.system.n_dof
+    return _ModalFrf(lam, V[:n], Vi @ B0[:, :2], Vi @ B1[:, :2], sub)
 
 
 def spectral_responses(
