@@ -331,7 +331,11 @@ def _spectral_metrics(task: Mapping, cache: _ModelCache) -> dict[str, float]:
         roads = [road] + [r for r in dict.fromkeys(cache.roads) if r != road]
         roads = [r for r in roads if r not in cache.spectral]
         outputs = _spectral_outputs(task["metrics"], model.outputs.names)
-        results = spectral_responses(model, roads, outputs=outputs, weightings=("Wk",))
+        try:
+            results = spectral_responses(model, roads, outputs=outputs, weightings=("Wk",))
+        except Exception:  # noqa: BLE001 - then this case's road alone: its own error, if any
+            roads = [road]
+            results = spectral_responses(model, roads, outputs=outputs, weightings=("Wk",))
         cache.spectral.update(zip(roads, results))
         res = cache.spectral[road]
     out = {}
