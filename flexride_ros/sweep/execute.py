@@ -41,7 +41,15 @@ class SweepSummary:
 
 
 def _batches(tasks: list, size: int) -> list[list]:
-    return [tasks[i : i + size] for i in range(0, len(tasks), size)]
+    """Consecutive runs of about ``size`` tasks, cut only where the parameters change (the
+    cases of one design point share their model, and their spectral roads one computation)."""
+    out: list[list] = []
+    start = 0
+    for i in range(1, len(tasks) + 1):
+        if i == len(tasks) or (i - start >= size and tasks[i]["flat"] != tasks[i - 1]["flat"]):
+            out.append(tasks[start:i])
+            start = i
+    return out
 
 
 def _progress(total: int, quiet: bool):
@@ -57,6 +65,10 @@ def _progress(total: int, quiet: bool):
         dynamic_ncols=True,
     )
 
+
+#: cases per batch in this process (``workers=0``): progress and parts are written between
+#: batches, and the cases of one design point are evaluated together
+IN_PROCESS_BATCH = 16
 
 #: how long a --scheduler address may take to answer as a Dask scheduler (s)
 CONNECT_TIMEOUT_S = 15.0
@@ -93,6 +105,25 @@ def _connect(client_type, scheduler: str):
     ) from None
 
 
+def cluster_config() -> dict:
+    """Dask settings of the local cluster (``dask.config.set``).
+
+    No statistical profiler (there is no dashboard to show it; a sampling thread per worker).
+    The workers' glibc malloc keeps its own, dynamic thresholds: Dask's default
+    ``MALLOC_TRIM_THRESHOLD_`` (64 KiB, set before the workers start) also freezes the mmap
+    threshold at 128 KiB, so every numpy temporary above it is mapped and unmapped again;
+    the page faults cost a sweep's spectral case about as much system time as its own CPU
+    (docs/measurements.md, "Sweep measurements")."""
+    import dask
+
+    env = dict(dask.config.get("distributed.nanny.pre-spawn-environ", default={}) or {})
+    env.pop("MALLOC_TRIM_THRESHOLD_", None)
+    return {
+        "distributed.worker.profile.enabled": False,
+        "distributed.nanny.pre-spawn-environ": env,
+    }
+
+
 def _client(scheduler: str | None, workers: int):
     """(client, cluster or None, number of workers)."""
     from distributed import Client, LocalCluster
@@ -112,8 +143,7 @@ def _client(scheduler: str | None, workers: int):
         return client, None, n
     import dask
 
-    # no dashboard, so no use for the workers' statistical profiler (a sampling thread per worker)
-    with dask.config.set({"distributed.worker.profile.enabled": False}):
+    with dask.config.set(cluster_config()):
         cluster = LocalCluster(
             n_workers=workers,
             threads_per_worker=1,
@@ -204,7 +234,7 @@ def _run_locked(
     try:
         if tasks and workers == 0 and not scheduler:
             with _progress(len(tasks), quiet) as bar:
-                for batch in _batches(tasks, batch_size or 1):
+                for batch in _batches(tasks, batch_size or IN_PROCESS_BATCH):
                     collect(evaluate_cases(batch), bar)
         elif tasks:
             client, cluster, n_workers = _client(scheduler, workers)
