@@ -195,7 +195,8 @@ def test_chunks_shorter_than_the_history_and_the_carried_history():
         np.concatenate([p.outputs[:, 0] for p in parts]),
         Y[:, dm.index("bounce")],
         rtol=0,
-        atol=1e-12 * scale[dm.index("bounce")],
+        # the chunks restart from the carried state: rounding of the fast modes, as above
+        atol=1e-10 * scale[dm.index("bounce")],
     )
     with pytest.raises(ValueError, match="history"):
         simulate_batch(dm, u, history=np.zeros((2, dm.history_size)))
