@@ -201,9 +201,7 @@ class RoadNode(Node):
 def _finish(node: RoadNode) -> None:
     node.stop()
     print(
-        f"flexride_road: published {node.published} samples per topic ({node.late_steps} late: "
-        "sent more than one period after their time; a sim on these topics holds the previous "
-        "sample until a late one arrives)",
+        f"flexride_road: published {node.published} samples per topic ({node.late_steps} late)",
         flush=True,
     )
 

@@ -188,8 +188,7 @@ class InputHealth:
             old = self.pub_counts.get(label)
             self.pub_counts[label] = n
             if old is not None and n != old:
-                # a publisher coming or going is normal; two at once interleave
-                (self._warn if n > 1 else self._info)(
+                self._warn(
                     f"{label}: publisher count changed {old} -> {n}"
                     + (
                         "; messages of all publishers interleave (the last one received wins)"
@@ -215,13 +214,9 @@ class InputHealth:
                 stale = age > self.road_timeout_s
                 if stale and not self.road_stale[j]:
                     self.road_stale_events[j] += 1
-                    waiting = rx is None and self.pub_counts.get(f"road/{side}", 1) == 0
-                    # before the first message and with no publisher: the road is not up yet
-                    (self._info if waiting else self._warn)(
-                        f"road/{side}: "
-                        + ("no publisher yet" if waiting else "no valid message")
-                        + f" for {age:.2f} s (road.timeout = {self.road_timeout_s:g} s); "
-                        f"holding the last sample {held[j]:+.6g} m"
+                    self._warn(
+                        f"road/{side}: no valid message for {age:.2f} s (road.timeout = "
+                        f"{self.road_timeout_s:g} s); holding the last sample {held[j]:+.6g} m"
                     )
                 elif not stale and self.road_stale[j]:
                     self._info(f"road/{side}: messages again")

@@ -450,36 +450,6 @@ def test_road_node_replays_mcap_into_sim(recorded):
         assert sim_p.stop(signal.SIGINT) == 0, sim_p.text()
 
 
-def test_a_normal_run_with_a_road_publisher_logs_no_warning():
-    """A sim on road topics and a road node publishing them, started and stopped as a user
-    would: the publisher appearing is INFO, not WARN, and neither node logs a WARN line (a
-    warning must mean something went wrong)."""
-    dom = domain_id()
-    sim_p = NodeProcess(
-        "flexride_ros.ros.sim_node", {"road.source": "topic", "diagnostics.period": 0.25}, dom
-    )
-    road_p = None
-    try:
-        assert sim_p.wait_for_line("flexible model", 60), sim_p.text()
-        time.sleep(1.0)  # the first reports count no publisher
-        road_p = NodeProcess(
-            "flexride_ros.ros.road_node", {"road.source": "iso8608", "road.speed": 20.0}, dom
-        )
-        assert sim_p.wait_for_line("publisher count changed 0 -> 1", 90), (
-            sim_p.text() + road_p.text()
-        )
-        time.sleep(2.0)
-    finally:
-        assert sim_p.stop(signal.SIGINT) == 0, sim_p.text()
-        if road_p is not None:
-            assert road_p.stop(signal.SIGINT) == 0, road_p.text()
-    for what, text in (("sim", sim_p.text()), ("road", road_p.text())):
-        warned = [ln for ln in text.splitlines() if "[WARN]" in ln or "[ERROR]" in ln]
-        assert warned == [], (what, warned)
-    line = next(ln for ln in sim_p.text().splitlines() if "publisher count changed" in ln)
-    assert "[INFO]" in line, line
-
-
 # ----------------------------------------------------------------------------------------
 # In-process pieces of the node (no DDS traffic)
 # ----------------------------------------------------------------------------------------

@@ -97,32 +97,10 @@ def test_report_stale_roads_publishers_and_rejections():
     vals = {}
     p = h.report(vals, [("road/front", 1), ("road/rear", 1)], (0.1, -0.01))
     assert vals["road_front_stale"] is False and vals["road_rear_stale"] is True
-    assert [i for i in infos if "count changed" not in i] == ["road/front: messages again"]
-    assert "road/rear: publisher count changed 2 -> 1" in infos  # back to one: no warning
+    assert infos == ["road/front: messages again"]
     assert "1 input samples rejected (NaN, Inf or out of range)" in p
     assert vals["road_front_stale_events"] == 1 and vals["road_rear_stale_events"] == 1
     assert "actuator_front_force_n" not in vals
-
-
-def test_log_levels_of_a_normal_start_and_of_a_road_that_stops():
-    """No publisher yet, then one appearing: INFO. A publisher that sends nothing, or a road
-    that stops after its first messages: WARN."""
-    h, clock, warns, infos = _health(actuated=False)
-    h.report({}, [("road/front", 0), ("road/rear", 0)], (0.0, 0.0))
-    clock.ns += S
-    h.report({}, [("road/front", 0), ("road/rear", 1)], (0.0, 0.0))
-    assert any(i.startswith("road/front: no publisher yet for 1.00 s") for i in infos), infos
-    assert "road/rear: publisher count changed 0 -> 1" in infos
-    assert [w for w in warns if "road/rear" in w] == [
-        "road/rear: no valid message for 1.00 s (road.timeout = 0.5 s); "
-        "holding the last sample +0 m"
-    ]
-    assert not any("road/front" in w for w in warns)
-    h.accept_road(0, 0.01, held=0.0)
-    h.report({}, [("road/front", 1), ("road/rear", 1)], (0.01, 0.0))
-    clock.ns += S
-    h.report({}, [("road/front", 0), ("road/rear", 1)], (0.01, 0.0))
-    assert any(w.startswith("road/front: no valid message for 1.00 s") for w in warns), warns
 
 
 def test_road_freshness_counts_from_the_receive_time_not_the_handling_time():
