@@ -28,9 +28,8 @@ import numpy as np
 
 from .road_profiles import (
     GRID_PER_BAND_TOP,
-    ISO8608_GD0,
     Profile,
-    RoadConfigError,
+    iso8608_class,
     iso8608_psd,
     require,
 )
@@ -67,9 +66,7 @@ class Iso8608Stream(Profile):
         seed: int = 0,
         dx: float | None = None,
     ) -> None:
-        cls = str(road_class).upper()
-        if cls not in ISO8608_GD0:
-            raise RoadConfigError(f"road.road_class must be one of A-H, got {road_class!r}")
+        cls = iso8608_class(road_class)
         require(0 < n_min < n_max, "road.n_min and road.n_max must satisfy 0 < n_min < n_max")
         require(int(seed) == seed and seed >= 0, f"road.seed must be >= 0, got {seed!r}")
         finest = 1.0 / (GRID_PER_BAND_TOP * n_max)

@@ -20,6 +20,7 @@ __all__ = [
     "MIN_POSITIVE",
     "MAX_ISO_SAMPLES",
     "GRID_PER_BAND_TOP",
+    "iso8608_class",
     "iso8608_psd",
     "Profile",
     "SampledProfile",
@@ -53,11 +54,17 @@ class RoadConfigError(ValueError):
     """Invalid road setting; the one-line message names the setting (``road.<name>``)."""
 
 
-def iso8608_psd(n: np.ndarray | float, road_class: str) -> np.ndarray:
-    """ISO 8608 one-sided displacement PSD Gd(n) in m^3 at spatial frequency n (cycles/m)."""
+def iso8608_class(road_class: str) -> str:
+    """The ISO 8608 class letter ("A" .. "H", any case); RoadConfigError naming road.road_class."""
     cls = str(road_class).upper()
     if cls not in ISO8608_GD0:
         raise RoadConfigError(f"road.road_class must be one of A-H, got {road_class!r}")
+    return cls
+
+
+def iso8608_psd(n: np.ndarray | float, road_class: str) -> np.ndarray:
+    """ISO 8608 one-sided displacement PSD Gd(n) in m^3 at spatial frequency n (cycles/m)."""
+    cls = iso8608_class(road_class)
     n = np.asarray(n, dtype=float)
     return ISO8608_GD0[cls] * (n / ISO8608_N0) ** -2.0
 
@@ -171,9 +178,7 @@ class Iso8608Profile(SampledProfile):
         n_max: float = 10.0,
         seed: int | None = 0,
     ) -> None:
-        cls = str(road_class).upper()
-        if cls not in ISO8608_GD0:
-            raise RoadConfigError(f"road.road_class must be one of A-H, got {road_class!r}")
+        cls = iso8608_class(road_class)
         require(dx > 0, "road.dx must be > 0")
         require(0 < n_min < n_max, "road.n_min and road.n_max must satisfy 0 < n_min < n_max")
         require(
